@@ -1,0 +1,477 @@
+//! The theorems' promises for a run's parameters: `rho`, `eps1`, `eps2`, `Gamma`, every condition of
+//! Theorems 1 and 2 with its margin, the admissible delay bound `tau_max`, and the time-triggered
+//! comparison's `sigma` and `T*`.
+
+use crate::model::PlantConstants;
+use crate::roots::monotone_boundary;
+use serde::Serialize;
+
+/// The threshold line `a e^{-b t}` that the event triggers compare `V(x(t))` against.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ThresholdLine {
+    /// Height at `t = 0`.
+    pub a: f64,
+    /// Decay rate.
+    pub b: f64,
+}
+
+impl ThresholdLine {
+    /// `a e^{-b t}`.
+    pub fn at(&self, t: f64) -> f64 {
+        self.a * (-self.b * t).exp()
+    }
+}
+
+/// Which rule decides the event times.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TriggerKind {
+    /// Continuous detection (eq. `ETM1`).
+    Etm1,
+    /// Periodic detection on the global grid `j delta` (eq. `ETM2`).
+    Etm2,
+    /// Periodic detection on a grid restarting at each impulse (eq. `ETM3`, Remark 3).
+    Etm3,
+    /// Impulses at fixed period: the paper's time-triggered comparison.
+    Tt,
+}
+
+impl TriggerKind {
+    /// The name used on the command line and in reports.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Etm1 => "etm1",
+            Self::Etm2 => "etm2",
+            Self::Etm3 => "etm3",
+            Self::Tt => "tt",
+        }
+    }
+}
+
+/// Everything the theorems need to know about a run.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunParameters {
+    /// Which trigger runs.
+    pub trigger: TriggerKind,
+    /// The threshold line.
+    pub line: ThresholdLine,
+    /// Actuation delay.
+    pub tau: f64,
+    /// Sampling period of ETM2/ETM3 (ignored otherwise).
+    pub delta: f64,
+    /// Impulse period of the time-triggered loop (ignored otherwise).
+    pub period: f64,
+    /// `V(x0)`.
+    pub v0: f64,
+}
+
+/// One inequality of a theorem, evaluated: `lhs < rhs` (or `<=`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Condition {
+    /// The paper's label, or a short name for conditions it states inline.
+    pub name: &'static str,
+    /// The inequality in words.
+    pub statement: &'static str,
+    /// Left-hand side.
+    pub lhs: f64,
+    /// Right-hand side (`null` in JSON when infinite).
+    pub rhs: f64,
+    /// Whether the inequality is strict.
+    pub strict: bool,
+    /// Whether it holds.
+    pub holds: bool,
+    /// `rhs - lhs`: the slack when it holds, minus the excess when it fails.
+    pub margin: f64,
+}
+
+impl Condition {
+    fn new(name: &'static str, statement: &'static str, lhs: f64, rhs: f64, strict: bool) -> Self {
+        let holds = if strict { lhs < rhs } else { lhs <= rhs };
+        Self {
+            name,
+            statement,
+            lhs,
+            rhs,
+            strict,
+            holds,
+            margin: rhs - lhs,
+        }
+    }
+}
+
+/// The time-triggered comparison of the paper (from its reference KZ-EB:2021).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimeTriggeredBounds {
+    /// Convergence rate chosen equal to the threshold's `b`.
+    pub lambda: f64,
+    /// The delay the comparison is made at.
+    pub tau: f64,
+    /// `rho(tau)` at that delay.
+    pub rho: f64,
+    /// `sigma = ln(1/rho)`, its largest value (one impulse in each window `(s_k - tau, s_k]`).
+    pub sigma: f64,
+    /// `T* = sigma / (L1 + lambda)`: at least one impulse per `T*` on average.
+    pub t_star: f64,
+}
+
+impl TimeTriggeredBounds {
+    /// The comparison at delay `tau` with rate `lambda`.
+    pub fn new(constants: &PlantConstants, tau: f64, lambda: f64) -> Self {
+        let rho = constants.rho(tau);
+        let sigma = (1.0 / rho).ln();
+        Self {
+            lambda,
+            tau,
+            rho,
+            sigma,
+            t_star: sigma / (constants.l1 + lambda),
+        }
+    }
+}
+
+/// The theorems' verdict on a run's parameters.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Analysis {
+    /// `||f(x)|| <= L1 ||x||`.
+    #[serde(rename = "L1")]
+    pub l1: f64,
+    /// `||x + g(x)|| <= L2 ||x||`.
+    #[serde(rename = "L2")]
+    pub l2: f64,
+    /// `D+V <= mu V`.
+    pub mu: f64,
+    /// Radius of validity of the assumptions (`null` when infinite).
+    #[serde(rename = "R")]
+    pub radius: f64,
+    /// `rho(tau)`.
+    pub rho: f64,
+    /// Theorem 1's `eps1 = ln(alpha1(R)/a) / mu` (`null` when infinite).
+    pub eps1: f64,
+    /// Theorem 1's `eps2 = ln(1/rho) / b`.
+    pub eps2: f64,
+    /// The theorem's lower bound `Gamma` on inter-event times (Theorem 1 for ETM1, Theorem 2 for
+    /// ETM2/ETM3; `null` for the time-triggered loop).
+    pub gamma: Option<f64>,
+    /// The bound every gap between events must respect: `Gamma`, raised by Remark 2 (`delta`) for
+    /// ETM2 and Remark 3 (`tau + delta`) for ETM3; the period for the time-triggered loop.
+    pub inter_event_bound: f64,
+    /// Largest admissible delay for this trigger and the other parameters (`null` when no delay is
+    /// admissible, infinite never happens for `b > 0`).
+    pub tau_max: Option<f64>,
+    /// `V(x(t)) < a e^{-bt} * envelope_factor` is promised for all `t`.
+    pub envelope_factor: f64,
+    /// Every condition, in the theorem's order.
+    pub conditions: Vec<Condition>,
+    /// All conditions hold.
+    pub admissible: bool,
+    /// The time-triggered comparison at the same delay.
+    pub time_triggered: TimeTriggeredBounds,
+    /// Remarks on how the paper was read.
+    pub notes: Vec<&'static str>,
+}
+
+/// The note shown wherever Theorem 2's conditions are evaluated.
+pub const PAPER_SLIP_NOTE: &str = "the paper's example condition (example-condtion2) writes \
+e^{L1 tau} where Theorem 2's inequality (2.3) has e^{mu delta}; etic follows the theorem \
+(with the paper's own ETM2 parameters e^{L1 tau} would give 1.080 > 1, e^{mu delta} gives 0.884 < 1)";
+
+/// The note shown for the time-triggered loop.
+pub const TIME_TRIGGERED_NOTE: &str = "the time-triggered condition rho e^{sigma N} <= 1 counts \
+the N impulses in each window (s_k - tau, s_k]; the paper's T* assumes N = 1, which a period \
+shorter than tau contradicts, so etic checks the period against T*/N with N = ceil(tau/period)";
+
+fn theorem1_conditions(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> {
+    let a = p.line.a;
+    let rho = c.rho(p.tau);
+    let eps1 = (c.radius / a).ln() / c.mu;
+    let eps2 = (1.0 / rho).ln() / p.line.b;
+    vec![
+        Condition::new("x0_in_ball", "V(x0) < a", p.v0, a, true),
+        Condition::new("rho_below_one", "rho < 1", rho, 1.0, true),
+        Condition::new("a_below_alpha1_R", "a < alpha1(R)", a, c.radius, true),
+        Condition::new("tau_below_eps1", "tau < eps1 = ln(alpha1(R)/a)/mu", p.tau, eps1, true),
+        Condition::new("tau_below_eps2", "tau < eps2 = ln(1/rho)/b", p.tau, eps2, true),
+        Condition::new(
+            "inequality1",
+            "rho(tau) < R / alpha1^{-1}(a)",
+            rho,
+            c.radius / a,
+            true,
+        ),
+    ]
+}
+
+fn theorem2_conditions(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> {
+    let (a, b, mu, tau, delta) = (p.line.a, p.line.b, c.mu, p.tau, p.delta);
+    let rho = c.rho(tau);
+    let a_bar = a * ((mu + b) * delta).exp();
+    let growth = ((mu + b) * delta).exp().max((mu * (tau + delta)).exp());
+    vec![
+        Condition::new("x0_in_ball", "V(x0) < a", p.v0, a, true),
+        Condition::new(
+            "inequality2.1",
+            "max(e^{(mu+b) delta}, e^{mu (tau+delta)}) <= alpha1(R)/a",
+            growth,
+            c.radius / a,
+            false,
+        ),
+        Condition::new(
+            "inequality2.3",
+            "rho e^{b (tau+delta)} e^{mu delta} < 1",
+            rho * (b * (tau + delta)).exp() * (mu * delta).exp(),
+            1.0,
+            true,
+        ),
+        Condition::new(
+            "inequality1_abar",
+            "rho(tau) < R / alpha1^{-1}(a e^{(mu+b) delta})",
+            rho,
+            c.radius / a_bar,
+            true,
+        ),
+    ]
+}
+
+/// Impulses in each window `(s_k - tau, s_k]` of a loop firing every `period`.
+fn impulses_per_delay_window(tau: f64, period: f64) -> f64 {
+    (tau / period).ceil().max(1.0)
+}
+
+fn time_triggered_conditions(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> {
+    let rho = c.rho(p.tau);
+    let per_window = impulses_per_delay_window(p.tau, p.period);
+    let t_star_n = (1.0 / rho).ln() / per_window / (c.l1 + p.line.b);
+    vec![
+        Condition::new("rho_below_one", "rho < 1", rho, 1.0, true),
+        Condition::new(
+            "reverse_adt",
+            "period <= T*/N = ln(1/rho) / (N (L1 + lambda)), N = ceil(tau/period)",
+            p.period,
+            t_star_n,
+            false,
+        ),
+    ]
+}
+
+fn conditions_for(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> {
+    match p.trigger {
+        TriggerKind::Etm1 => theorem1_conditions(c, p),
+        TriggerKind::Etm2 | TriggerKind::Etm3 => theorem2_conditions(c, p),
+        TriggerKind::Tt => time_triggered_conditions(c, p),
+    }
+}
+
+/// Evaluates the theorem that covers `params.trigger`.
+pub fn analyse(c: &PlantConstants, params: &RunParameters) -> Analysis {
+    let RunParameters {
+        trigger,
+        line,
+        tau,
+        delta,
+        period,
+        ..
+    } = *params;
+    let (b, mu) = (line.b, c.mu);
+    let rho = c.rho(tau);
+    let conditions = conditions_for(c, params);
+    let admissible = conditions.iter().all(|k| k.holds);
+
+    let (gamma, inter_event_bound, envelope_factor) = match trigger {
+        TriggerKind::Etm1 => {
+            let gamma = tau - (rho * (b * tau).exp()).ln() / (b + mu);
+            (Some(gamma), gamma, ((b + mu) * tau).exp())
+        }
+        TriggerKind::Etm2 | TriggerKind::Etm3 => {
+            let gamma = tau - (rho * (b * (tau + delta)).exp() * (mu * delta).exp()).ln() / (b + mu);
+            let remark = if trigger == TriggerKind::Etm2 {
+                delta
+            } else {
+                tau + delta
+            };
+            (
+                Some(gamma),
+                gamma.max(remark),
+                ((b + mu) * (tau + delta)).exp(),
+            )
+        }
+        TriggerKind::Tt => (None, period, ((b + mu) * tau).exp()),
+    };
+
+    let tau_max = admissible_delay(c, params);
+    let mut notes = Vec::new();
+    if matches!(trigger, TriggerKind::Etm2 | TriggerKind::Etm3) {
+        notes.push(PAPER_SLIP_NOTE);
+    }
+    if trigger == TriggerKind::Tt {
+        notes.push(TIME_TRIGGERED_NOTE);
+    }
+    Analysis {
+        l1: c.l1,
+        l2: c.l2,
+        mu,
+        radius: c.radius,
+        rho,
+        eps1: (c.radius / line.a).ln() / mu,
+        eps2: (1.0 / rho).ln() / b,
+        gamma,
+        inter_event_bound,
+        tau_max,
+        envelope_factor,
+        conditions,
+        admissible,
+        time_triggered: TimeTriggeredBounds::new(c, tau, b),
+        notes,
+    }
+}
+
+/// The largest delay under which the theorem for `params.trigger` still holds, the other
+/// parameters fixed: `sup{tau : every tau-dependent condition holds}`.
+///
+/// Each condition only gets harder as `tau` grows (`rho(tau)` and the exponentials increase), so
+/// the admissible set is an interval starting at 0 and its end is found by bisection. The
+/// condition on `V(x0)` does not depend on the delay and is left out.
+pub fn admissible_delay(c: &PlantConstants, params: &RunParameters) -> Option<f64> {
+    let holds = |tau: f64| {
+        let probe = RunParameters {
+            tau,
+            v0: 0.0,
+            ..*params
+        };
+        conditions_for(c, &probe).iter().all(|k| k.holds)
+    };
+    monotone_boundary(holds, 0.0, 1e-3)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::{PaperExample, Plant};
+
+    fn paper(trigger: TriggerKind, tau: f64, delta: f64, period: f64) -> RunParameters {
+        RunParameters {
+            trigger,
+            line: ThresholdLine { a: 0.294, b: 0.1 },
+            tau,
+            delta,
+            period,
+            v0: (0.1f64 * 0.1 + 0.2 * 0.2 + 0.1 * 0.1).sqrt(),
+        }
+    }
+
+    fn constants() -> PlantConstants {
+        PaperExample::new().constants()
+    }
+
+    #[test]
+    fn theorem1_reproduces_the_paper() {
+        let a = analyse(&constants(), &paper(TriggerKind::Etm1, 0.05, 0.0, 0.0));
+        assert!((a.rho - 0.8958324081).abs() < 1e-9);
+        assert!((a.gamma.unwrap() - 0.0629474432).abs() < 1e-9);
+        assert!(a.admissible, "{:#?}", a.conditions);
+        assert!(a.gamma.unwrap() > 0.05);
+    }
+
+    #[test]
+    fn theorem2_reproduces_the_paper() {
+        for kind in [TriggerKind::Etm2, TriggerKind::Etm3] {
+            let a = analyse(&constants(), &paper(kind, 0.04, 0.015, 0.0));
+            assert!((a.rho - 0.7792800935).abs() < 1e-9);
+            assert!((a.gamma.unwrap() - 0.0552575875).abs() < 1e-9);
+            assert!(a.admissible, "{:#?}", a.conditions);
+            let ineq = a.conditions.iter().find(|k| k.name == "inequality2.3").unwrap();
+            assert!((ineq.lhs - 0.884).abs() < 5e-4, "{}", ineq.lhs);
+            assert!(a.notes.contains(&PAPER_SLIP_NOTE));
+        }
+        let etm3 = analyse(&constants(), &paper(TriggerKind::Etm3, 0.04, 0.015, 0.0));
+        assert!(etm3.inter_event_bound >= 0.055);
+    }
+
+    #[test]
+    fn papers_slip_would_fail_its_own_parameters() {
+        let c = constants();
+        let slip = c.rho(0.04) * (0.1f64 * 0.055).exp() * (c.l1 * 0.04).exp();
+        assert!((slip - 1.08).abs() < 5e-3 && slip > 1.0, "{slip}");
+    }
+
+    #[test]
+    fn time_triggered_matches_the_paper() {
+        let t = TimeTriggeredBounds::new(&constants(), 0.05, 0.1);
+        assert!((t.sigma - 0.1100019281).abs() < 1e-9);
+        assert!((t.t_star - 0.0135639768).abs() < 1e-9);
+    }
+
+    #[test]
+    fn tau_max_is_the_boundary_of_rho_e_btau_below_one() {
+        let c = constants();
+        let tau_max = admissible_delay(&c, &paper(TriggerKind::Etm1, 0.05, 0.0, 0.0)).unwrap();
+        let at = |tau: f64| c.rho(tau) * (0.1 * tau).exp();
+        assert!(at(tau_max) < 1.0);
+        assert!(at(tau_max * (1.0 + 1e-12)) >= 1.0 || at(tau_max + 1e-15) >= 1.0);
+        assert!(tau_max > 0.05 && tau_max < 0.1, "{tau_max}");
+    }
+
+    #[test]
+    fn theorem2_tau_max_shrinks_with_delta() {
+        let c = constants();
+        let small = admissible_delay(&c, &paper(TriggerKind::Etm2, 0.0, 0.005, 0.0)).unwrap();
+        let large = admissible_delay(&c, &paper(TriggerKind::Etm2, 0.0, 0.015, 0.0)).unwrap();
+        assert!(large < small, "{large} vs {small}");
+        assert!(large > 0.04);
+    }
+
+    #[test]
+    fn failing_conditions_say_by_how_much() {
+        let a = analyse(&constants(), &paper(TriggerKind::Etm1, 0.2, 0.0, 0.0));
+        assert!(!a.admissible);
+        let failing: Vec<_> = a.conditions.iter().filter(|k| !k.holds).collect();
+        assert!(failing.iter().any(|k| k.name == "rho_below_one"));
+        assert!(failing.iter().all(|k| k.margin < 0.0));
+    }
+
+    #[test]
+    fn initial_state_outside_the_ball_is_flagged() {
+        let mut p = paper(TriggerKind::Etm1, 0.05, 0.0, 0.0);
+        p.v0 = 0.5;
+        let a = analyse(&constants(), &p);
+        assert!(!a.admissible);
+        assert!(a.conditions.iter().any(|k| k.name == "x0_in_ball" && !k.holds));
+        // The delay bound itself does not depend on x0.
+        assert!(a.tau_max.is_some());
+    }
+
+    #[test]
+    fn finite_radius_makes_eps1_and_inequality1_bind() {
+        // f = g = x^3 on B(R): L1 = L2 = R^2 (the paper's remark).
+        let r: f64 = 0.8;
+        let c = PlantConstants {
+            l1: r * r,
+            l2: r * r,
+            mu: r * r,
+            radius: r,
+        };
+        let p = RunParameters {
+            trigger: TriggerKind::Etm1,
+            line: ThresholdLine { a: 0.5, b: 0.1 },
+            tau: 0.1,
+            delta: 0.0,
+            period: 0.0,
+            v0: 0.1,
+        };
+        let a = analyse(&c, &p);
+        let eps1 = a.conditions.iter().find(|k| k.name == "tau_below_eps1").unwrap();
+        assert!(eps1.rhs.is_finite());
+        let tau_max = a.tau_max.unwrap();
+        assert!(tau_max <= a.eps1);
+    }
+
+    #[test]
+    fn no_delay_is_admissible_when_l2_is_too_large() {
+        let c = PlantConstants {
+            l1: 1.0,
+            l2: 1.2,
+            mu: 1.0,
+            radius: f64::INFINITY,
+        };
+        assert_eq!(admissible_delay(&c, &paper(TriggerKind::Etm1, 0.0, 0.0, 0.0)), None);
+    }
+}
