@@ -101,11 +101,8 @@ pub enum StepError {
     },
 }
 
-// Dormand-Prince 5(4) tableau and Hairer's dense-output coefficients (DOPRI5, contd5).
-const C2: f64 = 1.0 / 5.0;
-const C3: f64 = 3.0 / 10.0;
-const C4: f64 = 4.0 / 5.0;
-const C5: f64 = 8.0 / 9.0;
+// Dormand-Prince 5(4) tableau and Hairer's dense-output coefficients (DOPRI5, contd5). The nodes
+// c_i are not needed: the plants are autonomous, `x' = f(x)`.
 const A21: f64 = 1.0 / 5.0;
 const A31: f64 = 3.0 / 40.0;
 const A32: f64 = 9.0 / 40.0;
