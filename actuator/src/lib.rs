@@ -140,7 +140,9 @@ mod tests {
             buf.push(snap(k, t));
         }
         assert_eq!(buf.max_pending(), 5);
-        let order: Vec<u64> = std::iter::from_fn(|| buf.pop_due(10.0)).map(|s| s.k).collect();
+        let order: Vec<u64> = std::iter::from_fn(|| buf.pop_due(10.0))
+            .map(|s| s.k)
+            .collect();
         assert_eq!(order, vec![1, 2, 5, 3, 4]);
         assert_eq!(buf.late_arrivals(), 0);
     }
@@ -166,7 +168,11 @@ mod tests {
         assert_eq!(released, (1..=k).collect::<Vec<_>>());
         // Right after a push: this step's three plus three from each of the 5 earlier steps still
         // inside the delay (6 when rounding keeps one more).
-        assert!((18..=21).contains(&buf.max_pending()), "{}", buf.max_pending());
+        assert!(
+            (18..=21).contains(&buf.max_pending()),
+            "{}",
+            buf.max_pending()
+        );
     }
 
     #[test]

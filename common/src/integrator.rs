@@ -328,7 +328,11 @@ impl<const N: usize> Dopri5<N> {
                 // A step clipped to the stop time says little about the natural step size; keep
                 // the larger of the old proposal and the new one so the next step is not crippled.
                 let h_next = h / fac;
-                self.h = if lands_on_stop { h_next.max(self.h) } else { h_next };
+                self.h = if lands_on_stop {
+                    h_next.max(self.h)
+                } else {
+                    h_next
+                };
                 self.t = t_new;
                 self.x = x_new;
                 self.dx = k7;

@@ -189,8 +189,20 @@ fn theorem1_conditions(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> 
         Condition::new("x0_in_ball", "V(x0) < a", p.v0, a, true),
         Condition::new("rho_below_one", "rho < 1", rho, 1.0, true),
         Condition::new("a_below_alpha1_R", "a < alpha1(R)", a, c.radius, true),
-        Condition::new("tau_below_eps1", "tau < eps1 = ln(alpha1(R)/a)/mu", p.tau, eps1, true),
-        Condition::new("tau_below_eps2", "tau < eps2 = ln(1/rho)/b", p.tau, eps2, true),
+        Condition::new(
+            "tau_below_eps1",
+            "tau < eps1 = ln(alpha1(R)/a)/mu",
+            p.tau,
+            eps1,
+            true,
+        ),
+        Condition::new(
+            "tau_below_eps2",
+            "tau < eps2 = ln(1/rho)/b",
+            p.tau,
+            eps2,
+            true,
+        ),
         Condition::new(
             "inequality1",
             "rho(tau) < R / alpha1^{-1}(a)",
@@ -282,7 +294,8 @@ pub fn analyse(c: &PlantConstants, params: &RunParameters) -> Analysis {
             (Some(gamma), gamma, ((b + mu) * tau).exp())
         }
         TriggerKind::Etm2 | TriggerKind::Etm3 => {
-            let gamma = tau - (rho * (b * (tau + delta)).exp() * (mu * delta).exp()).ln() / (b + mu);
+            let gamma =
+                tau - (rho * (b * (tau + delta)).exp() * (mu * delta).exp()).ln() / (b + mu);
             let remark = if trigger == TriggerKind::Etm2 {
                 delta
             } else {
@@ -378,7 +391,11 @@ mod tests {
             assert!((a.rho - 0.7792800935).abs() < 1e-9);
             assert!((a.gamma.unwrap() - 0.0552575875).abs() < 1e-9);
             assert!(a.admissible, "{:#?}", a.conditions);
-            let ineq = a.conditions.iter().find(|k| k.name == "inequality2.3").unwrap();
+            let ineq = a
+                .conditions
+                .iter()
+                .find(|k| k.name == "inequality2.3")
+                .unwrap();
             assert!((ineq.lhs - 0.884).abs() < 5e-4, "{}", ineq.lhs);
             assert!(a.notes.contains(&PAPER_SLIP_NOTE));
         }
@@ -434,7 +451,10 @@ mod tests {
         p.v0 = 0.5;
         let a = analyse(&constants(), &p);
         assert!(!a.admissible);
-        assert!(a.conditions.iter().any(|k| k.name == "x0_in_ball" && !k.holds));
+        assert!(a
+            .conditions
+            .iter()
+            .any(|k| k.name == "x0_in_ball" && !k.holds));
         // The delay bound itself does not depend on x0.
         assert!(a.tau_max.is_some());
     }
@@ -458,7 +478,11 @@ mod tests {
             v0: 0.1,
         };
         let a = analyse(&c, &p);
-        let eps1 = a.conditions.iter().find(|k| k.name == "tau_below_eps1").unwrap();
+        let eps1 = a
+            .conditions
+            .iter()
+            .find(|k| k.name == "tau_below_eps1")
+            .unwrap();
         assert!(eps1.rhs.is_finite());
         let tau_max = a.tau_max.unwrap();
         assert!(tau_max <= a.eps1);
@@ -472,6 +496,9 @@ mod tests {
             mu: 1.0,
             radius: f64::INFINITY,
         };
-        assert_eq!(admissible_delay(&c, &paper(TriggerKind::Etm1, 0.0, 0.0, 0.0)), None);
+        assert_eq!(
+            admissible_delay(&c, &paper(TriggerKind::Etm1, 0.0, 0.0, 0.0)),
+            None
+        );
     }
 }

@@ -1,1 +1,8 @@
-//! placeholder
+//! The etic command's library: scenario validation, the one-process simulation in virtual time,
+//! reports and figures. `main.rs` only parses flags and maps outcomes to exit codes.
+
+pub mod cli;
+pub mod plot;
+pub mod report;
+pub mod scenario;
+pub mod simulate;

@@ -115,7 +115,9 @@ mod tests {
     fn locates_the_crossing_exactly() {
         let mut etm = Etm1::new(flat_line(0.5));
         // x goes 0 -> 1 over [0, 1]: crossing of 0.5 at t = 0.5.
-        let d = etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         assert!((d.t - 0.5).abs() < 1e-15, "{}", d.t);
         assert!(d.x[0] >= 0.5);
         assert!(!etm.is_armed());
@@ -126,41 +128,55 @@ mod tests {
         let line = ThresholdLine { a: 1.0, b: 1.0 };
         let mut etm = Etm1::new(line);
         // V = t on [0, 1] meets e^{-t} at the omega constant 0.5671432904097838.
-        let d = etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         assert!((d.t - 0.567_143_290_409_783_8).abs() < 1e-14, "{}", d.t);
     }
 
     #[test]
     fn equality_at_the_window_start_is_an_event() {
         let mut etm = Etm1::new(flat_line(0.5));
-        let d = etm.inspect(&linear_segment(2.0, 3.0, 0.5, 0.1), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(2.0, 3.0, 0.5, 0.1), abs)
+            .unwrap();
         assert_eq!(d.t, 2.0);
     }
 
     #[test]
     fn nothing_is_monitored_until_the_impulse() {
         let mut etm = Etm1::new(flat_line(0.5));
-        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
-        assert!(etm.inspect(&linear_segment(1.0, 2.0, 0.9, 0.9), abs).is_none());
+        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
+        assert!(etm
+            .inspect(&linear_segment(1.0, 2.0, 0.9, 0.9), abs)
+            .is_none());
         etm.impulse_applied(2.0);
-        let d = etm.inspect(&linear_segment(2.0, 3.0, 0.9, 0.9), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(2.0, 3.0, 0.9, 0.9), abs)
+            .unwrap();
         assert_eq!(d.t, 2.0);
     }
 
     #[test]
     fn monitoring_restarts_at_the_actual_impulse_time() {
         let mut etm = Etm1::new(flat_line(0.5));
-        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         etm.impulse_applied(1.5);
         // Above the line before 1.5 but that part of the segment is not monitored.
-        let d = etm.inspect(&linear_segment(1.0, 2.0, 0.9, 0.9), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(1.0, 2.0, 0.9, 0.9), abs)
+            .unwrap();
         assert_eq!(d.t, 1.5);
     }
 
     #[test]
     fn no_crossing_means_no_event() {
         let mut etm = Etm1::new(flat_line(0.5));
-        assert!(etm.inspect(&linear_segment(0.0, 1.0, 0.1, 0.4), abs).is_none());
+        assert!(etm
+            .inspect(&linear_segment(0.0, 1.0, 0.1, 0.4), abs)
+            .is_none());
         assert!(etm.is_armed());
     }
 }

@@ -220,19 +220,26 @@ mod tests {
     fn etm2_fires_on_the_first_grid_point_above_the_line() {
         let mut etm = Etm2::new(flat_line(0.5), 0.1);
         // V = t crosses 0.5 at t = 0.5 exactly; the grid point 0.5 sees equality: an event.
-        let d = etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         assert!((d.t - 0.5).abs() < 1e-15);
         let mut etm = Etm2::new(flat_line(0.55), 0.1);
-        let d = etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         assert!((d.t - 0.6).abs() < 1e-15, "{}", d.t);
     }
 
     #[test]
     fn etm2_keeps_the_global_grid_after_an_impulse() {
         let mut etm = Etm2::new(flat_line(0.5), 0.1);
-        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         etm.impulse_applied(0.73);
-        let d = etm.inspect(&linear_segment(0.73, 2.0, 0.9, 0.9), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.73, 2.0, 0.9, 0.9), abs)
+            .unwrap();
         assert!((d.t - 0.8).abs() < 1e-12, "{}", d.t);
     }
 
@@ -253,9 +260,12 @@ mod tests {
     #[test]
     fn etm3_samples_from_the_impulse_on() {
         let mut etm = Etm3::new(flat_line(0.5), 0.1);
-        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
+            .unwrap();
         etm.impulse_applied(0.73);
-        let d = etm.inspect(&linear_segment(0.73, 2.0, 0.9, 0.9), abs).unwrap();
+        let d = etm
+            .inspect(&linear_segment(0.73, 2.0, 0.9, 0.9), abs)
+            .unwrap();
         assert!((d.t - 0.83).abs() < 1e-12, "{}", d.t);
     }
 

@@ -1,0 +1,193 @@
+//! The `etic` command line: subcommands, their flags, and what each prints; exit codes follow the
+//! project's conventions (0 guarantee held, 1 bound violated or unstable, 2 bad input, 3 failure).
+
+use crate::plot::TrajectoryFigure;
+use crate::report::{bounds_report, bounds_text, simulate_scenario, simulation_text};
+use crate::scenario::{ScenarioArgs, ScenarioError};
+use clap::{Args, Parser, Subcommand};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+const EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held; 1 it completed \
+but a bound was violated or the loop went unstable; 2 bad input; 3 a process or the machine failed.";
+
+/// Event-triggered impulsive control with actuation delays: the theorems' bounds and the closed
+/// loop, checked against each other.
+#[derive(Debug, Parser)]
+#[command(name = "etic", version, after_help = EXIT_CODES)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print the theorems' constants (rho, eps1, eps2, Gamma, tau_max, sigma, T*) and each
+    /// condition's verdict for a scenario.
+    #[command(after_help = EXIT_CODES)]
+    Bounds(BoundsArgs),
+    /// Run plant, trigger and actuator in one process in virtual time with the exact delay tau,
+    /// and check the run against the theorem.
+    #[command(after_help = EXIT_CODES)]
+    Simulate(SimulateArgs),
+}
+
+/// Flags of `etic bounds`.
+#[derive(Debug, Args)]
+pub struct BoundsArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Print one JSON document on stdout instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// Flags of `etic simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Print the JSON report on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Write the paper's figure (||x(t)|| against the threshold line) to this SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+}
+
+/// Why a command could not do its work.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// An output path cannot be written.
+    #[error("--{flag} {path}: {reason}")]
+    BadOutputPath {
+        /// The flag.
+        flag: &'static str,
+        /// The path given.
+        path: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// Writing an output failed.
+    #[error("writing {path}: {source}")]
+    Write {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+}
+
+impl CliError {
+    /// The exit code this error maps to.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Scenario(_) | Self::BadOutputPath { .. } => 2,
+            Self::Write { .. } => 3,
+        }
+    }
+}
+
+/// Checks before any work that an output file can be created, so bad input fails fast and leaves
+/// nothing behind.
+fn check_output_path(flag: &'static str, path: &Path, extension: &str) -> Result<(), CliError> {
+    let bad = |reason: String| CliError::BadOutputPath {
+        flag,
+        path: path.display().to_string(),
+        reason,
+    };
+    if path.extension().and_then(|e| e.to_str()) != Some(extension) {
+        return Err(bad(format!("expected a file name ending in .{extension}")));
+    }
+    if path.is_dir() {
+        return Err(bad("is a directory, expected a file".into()));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(bad(format!(
+            "directory {} does not exist",
+            parent.display()
+        )));
+    }
+    Ok(())
+}
+
+/// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
+/// sees a half-written file.
+pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
+    let err = |source| CliError::Write {
+        path: path.display().to_string(),
+        source,
+    };
+    let name = path.file_name().map_or_else(
+        || "output".to_string(),
+        |n| n.to_string_lossy().into_owned(),
+    );
+    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
+    let result = std::fs::File::create(&tmp)
+        .and_then(|mut f| f.write_all(contents).and_then(|()| f.sync_all()))
+        .and_then(|()| std::fs::rename(&tmp, path));
+    if let Err(e) = result {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(err(e));
+    }
+    Ok(())
+}
+
+fn print_json<T: serde::Serialize>(value: &T) {
+    // Serialising our own report types cannot fail: they hold no maps with non-string keys.
+    let text = serde_json::to_string_pretty(value).unwrap_or_default();
+    println!("{text}");
+}
+
+/// Runs a parsed command and returns its exit code.
+pub fn run(cli: Cli) -> Result<u8, CliError> {
+    match cli.command {
+        Command::Bounds(args) => {
+            let scenario = args.scenario.validate()?;
+            let report = bounds_report(&scenario);
+            if args.json {
+                print_json(&report);
+            } else {
+                print!("{}", bounds_text(&scenario, &report));
+            }
+            Ok(if report.bounds.admissible { 0 } else { 1 })
+        }
+        Command::Simulate(args) => {
+            let scenario = args.scenario.validate()?;
+            if let Some(path) = &args.plot {
+                check_output_path("plot", path, "svg")?;
+            }
+            let (report, outcome) = simulate_scenario(&scenario, args.plot.is_some());
+            if let Some(path) = &args.plot {
+                let title = format!("{scenario}");
+                let svg = TrajectoryFigure {
+                    title: &title,
+                    trajectory: &outcome.trajectory,
+                    events: &report.events,
+                    line: scenario.line,
+                    horizon: scenario.horizon,
+                }
+                .to_svg();
+                write_atomically(path, svg.as_bytes())?;
+            }
+            if args.json {
+                print_json(&report);
+            } else {
+                print!("{}", simulation_text(&scenario, &report));
+                if let Some(path) = &args.plot {
+                    println!("  figure: {}", path.display());
+                }
+            }
+            Ok(report.exit_code())
+        }
+    }
+}

@@ -1,0 +1,427 @@
+//! The reports of `etic bounds` and `etic simulate`: the JSON documents (field names are a stable
+//! interface) and the short human summaries.
+
+use crate::scenario::{Scenario, PLANT_DIM};
+use crate::simulate::{run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason};
+use etic_common::theory::{analyse, Analysis, TriggerKind};
+use etic_common::{PaperExample, Plant};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// Gaps between events may fall short of the bound by this much (relative) before the run counts as
+/// not Zeno-free: grid times and event times carry rounding in their last bits.
+const GAP_TOLERANCE: f64 = 1e-9;
+
+/// The scenario's parameters as reported.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Params {
+    /// Threshold height.
+    pub a: f64,
+    /// Threshold decay rate.
+    pub b: f64,
+    /// Actuation delay.
+    pub tau: f64,
+    /// Sampling period (ETM2/ETM3), else `null`.
+    pub delta: Option<f64>,
+    /// Impulse period (tt), else `null`.
+    pub period: Option<f64>,
+    /// Model time simulated.
+    pub horizon: f64,
+    /// Initial state.
+    pub x0: Vec<f64>,
+    /// Relative tolerance.
+    pub rtol: f64,
+    /// Absolute tolerance.
+    pub atol: f64,
+}
+
+impl Params {
+    fn of(s: &Scenario) -> Self {
+        Self {
+            a: s.line.a,
+            b: s.line.b,
+            tau: s.tau,
+            delta: s.delta,
+            period: s.period,
+            horizon: s.horizon,
+            x0: s.x0.iter().copied().collect(),
+            rtol: s.tolerances.rtol,
+            atol: s.tolerances.atol,
+        }
+    }
+}
+
+/// The report of `etic bounds`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BoundsReport {
+    /// Trigger name.
+    pub trigger: &'static str,
+    /// Plant name.
+    pub plant: &'static str,
+    /// The parameters.
+    pub params: Params,
+    /// Constants and conditions.
+    pub bounds: Analysis,
+}
+
+/// Builds the bounds report of a scenario.
+pub fn bounds_report(s: &Scenario) -> BoundsReport {
+    let plant = PaperExample::new();
+    BoundsReport {
+        trigger: s.trigger.as_str(),
+        plant: plant.name(),
+        params: Params::of(s),
+        bounds: analyse(&plant.constants(), &s.run_parameters(&plant)),
+    }
+}
+
+/// The time-triggered loop run over the same horizon and delay, for the paper's comparison.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TimeTriggeredComparison {
+    /// Its period, `T*` at this delay.
+    pub period: f64,
+    /// Impulses its schedule fires over the horizon (`t_k = k T*`, `t_k + tau <= horizon`): the
+    /// count the paper's comparison is about.
+    pub scheduled_impulses: u64,
+    /// Impulses the simulated time-triggered loop actually applied before it stopped.
+    pub impulses: u64,
+    /// Model time the simulated loop reached.
+    pub final_time: f64,
+    /// `V` at the end.
+    pub final_norm: f64,
+    /// Whether it reached the horizon with `V` peaking lower in the second half than in the first.
+    pub stable: bool,
+}
+
+/// Event-triggered against time-triggered impulse counts.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Impulses of this run.
+    pub event_triggered_impulses: u64,
+    /// The time-triggered loop at `T*`.
+    pub time_triggered: TimeTriggeredComparison,
+}
+
+/// Work counters of the run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Stats {
+    /// Accepted integrator steps.
+    pub steps: u64,
+    /// Rejected integrator steps.
+    pub rejected: u64,
+    /// Evaluations of `f`.
+    pub f_evals: u64,
+    /// State samples the trigger examined.
+    pub trigger_samples: u64,
+    /// Most snapshots pending in the actuator at once.
+    pub max_pending: usize,
+}
+
+/// Did the theorem's guarantee hold?
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Verdict {
+    /// Every condition of the theorem holds for the parameters.
+    pub admissible: bool,
+    /// Every gap between events respects the inter-event bound.
+    pub zeno_free: bool,
+    /// `V(x(t)) < a e^{-bt} * envelope_factor` at every checked point.
+    pub envelope_ok: bool,
+    /// The run reached the horizon and `V` peaked lower in its second half than in its first.
+    pub stable: bool,
+    /// All of the above.
+    pub guarantee_held: bool,
+}
+
+/// The report of `etic simulate`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SimulationReport {
+    /// Trigger name.
+    pub trigger: &'static str,
+    /// Plant name.
+    pub plant: &'static str,
+    /// The parameters.
+    pub params: Params,
+    /// Constants and conditions.
+    pub bounds: Analysis,
+    /// Every event.
+    pub events: Vec<EventRecord>,
+    /// Impulses applied.
+    pub impulses: u64,
+    /// `V` at the end.
+    pub final_norm: f64,
+    /// Model time reached.
+    pub final_time: f64,
+    /// Largest `V` over the first and the second half of the horizon (the stability evidence).
+    pub half_peaks: [f64; 2],
+    /// Smallest gap between events (`null` with fewer than two events).
+    pub min_inter_event: Option<f64>,
+    /// The envelope check.
+    pub envelope: EnvelopePeak,
+    /// Against the time-triggered loop (`null` when this run is the time-triggered loop, or when
+    /// `rho(tau) >= 1` leaves no `T*`).
+    pub comparison: Option<Comparison>,
+    /// Work counters.
+    pub stats: Stats,
+    /// Why the run stopped.
+    pub stop: StopReason,
+    /// The verdict.
+    pub verdict: Verdict,
+}
+
+impl SimulationReport {
+    /// Exit status by the command-line conventions: 0 when the guarantee held, 1 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        if self.verdict.guarantee_held {
+            0
+        } else {
+            1
+        }
+    }
+}
+
+/// The loop configuration for a scenario.
+pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -> LoopConfig {
+    LoopConfig {
+        trigger: s.trigger,
+        line: s.line,
+        tau: s.tau,
+        delta: s.delta.unwrap_or(0.0),
+        period: s.period.unwrap_or(0.0),
+        horizon: s.horizon,
+        tolerances: s.tolerances,
+        envelope_factor: analysis.envelope_factor,
+        record_trajectory,
+    }
+}
+
+/// Runs the scenario in one process and builds its report; also returns the raw outcome (which
+/// carries the trajectory when `record_trajectory` is set).
+pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationReport, LoopOutcome) {
+    let plant = PaperExample::new();
+    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
+    let cfg = loop_config(s, &analysis, record_trajectory);
+    let outcome = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+
+    // The comparison exists only where T* does: rho(tau) < 1.
+    let t_star = analysis.time_triggered.t_star;
+    let comparable = s.trigger != TriggerKind::Tt && t_star.is_finite() && t_star > 0.0;
+    let comparison = comparable.then(|| {
+        let period = t_star;
+        let tt_cfg = LoopConfig {
+            trigger: TriggerKind::Tt,
+            period,
+            record_trajectory: false,
+            ..cfg
+        };
+        let tt = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &tt_cfg);
+        let scheduled = if s.horizon >= s.tau {
+            ((s.horizon - s.tau) / period).floor() as u64
+        } else {
+            0
+        };
+        Comparison {
+            event_triggered_impulses: outcome.impulses,
+            time_triggered: TimeTriggeredComparison {
+                period,
+                scheduled_impulses: scheduled,
+                impulses: tt.impulses,
+                final_time: tt.final_time,
+                final_norm: tt.final_norm,
+                stable: tt.stable(),
+            },
+        }
+    });
+
+    let zeno_free = outcome
+        .min_inter_event
+        .is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE))
+        && !matches!(outcome.stop, StopReason::Zeno { .. });
+    let envelope_ok = outcome.envelope_ok(analysis.envelope_factor);
+    let stable = outcome.stable();
+    let verdict = Verdict {
+        admissible: analysis.admissible,
+        zeno_free,
+        envelope_ok,
+        stable,
+        guarantee_held: analysis.admissible && zeno_free && envelope_ok && stable,
+    };
+    let report = SimulationReport {
+        trigger: s.trigger.as_str(),
+        plant: plant.name(),
+        params: Params::of(s),
+        bounds: analysis,
+        events: outcome.events.clone(),
+        impulses: outcome.impulses,
+        final_norm: outcome.final_norm,
+        final_time: outcome.final_time,
+        half_peaks: outcome.half_peaks,
+        min_inter_event: outcome.min_inter_event,
+        envelope: outcome.envelope,
+        comparison,
+        stats: Stats {
+            steps: outcome.integrator.steps,
+            rejected: outcome.integrator.rejected,
+            f_evals: outcome.integrator.f_evals,
+            trigger_samples: outcome.trigger_samples,
+            max_pending: outcome.max_pending,
+        },
+        stop: outcome.stop.clone(),
+        verdict,
+    };
+    (report, outcome)
+}
+
+fn yes_no(ok: bool, yes: &str, no: &str) -> String {
+    if ok {
+        yes.to_string()
+    } else {
+        no.to_string()
+    }
+}
+
+fn theorem_name(trigger: TriggerKind) -> &'static str {
+    match trigger {
+        TriggerKind::Etm1 => "Theorem 1",
+        TriggerKind::Etm2 => "Theorem 2",
+        TriggerKind::Etm3 => "Theorem 2 with Remark 3",
+        TriggerKind::Tt => "time-triggered (KZ-EB:2021)",
+    }
+}
+
+fn fmt_opt(v: Option<f64>) -> String {
+    v.map_or_else(|| "none".to_string(), |v| format!("{v:.6}"))
+}
+
+/// The human text of `etic bounds`.
+pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
+    let b = &r.bounds;
+    let mut out = String::new();
+    let _ = writeln!(out, "etic bounds: {s}");
+    let _ = writeln!(
+        out,
+        "  L1 = {:.10}  L2 = {}  mu = {:.10}  R = {}",
+        b.l1, b.l2, b.mu, b.radius
+    );
+    let _ = writeln!(
+        out,
+        "  rho(tau) = {:.10}  eps1 = {}  eps2 = {:.10}",
+        b.rho, b.eps1, b.eps2
+    );
+    let _ = writeln!(
+        out,
+        "  Gamma = {}  inter-event bound = {:.10}  envelope factor = {:.6}",
+        fmt_opt(b.gamma),
+        b.inter_event_bound,
+        b.envelope_factor
+    );
+    let _ = writeln!(out, "  tau_max = {}", fmt_opt(b.tau_max));
+    let tt = &b.time_triggered;
+    let _ = writeln!(
+        out,
+        "  time-triggered at tau = {}: sigma = {:.10}  T* = {:.10}",
+        tt.tau, tt.sigma, tt.t_star
+    );
+    let _ = writeln!(out, "  {} conditions:", theorem_name(s.trigger));
+    for c in &b.conditions {
+        let _ = writeln!(
+            out,
+            "    [{}] {:<18} {}: {:.6} {} {:.6}  (margin {:+.3e})",
+            if c.holds { "ok" } else { "FAIL" },
+            c.name,
+            c.statement,
+            c.lhs,
+            if c.strict { "<" } else { "<=" },
+            c.rhs,
+            c.margin
+        );
+    }
+    for note in &b.notes {
+        let _ = writeln!(out, "  note: {note}");
+    }
+    let _ = writeln!(
+        out,
+        "  verdict: {}",
+        yes_no(b.admissible, "admissible", "NOT admissible")
+    );
+    out
+}
+
+/// The human text of `etic simulate`.
+pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
+    let b = &r.bounds;
+    let v = &r.verdict;
+    let mut out = String::new();
+    let _ = writeln!(out, "etic simulate: {s}");
+    let _ = writeln!(
+        out,
+        "  {}: rho = {:.4}, Gamma = {}, tau_max = {}: {}",
+        theorem_name(s.trigger),
+        b.rho,
+        fmt_opt(b.gamma),
+        fmt_opt(b.tau_max),
+        yes_no(v.admissible, "admissible", "NOT admissible")
+    );
+    for c in b.conditions.iter().filter(|c| !c.holds) {
+        let _ = writeln!(
+            out,
+            "    fails {}: {} ({:.6} vs {:.6})",
+            c.name, c.statement, c.lhs, c.rhs
+        );
+    }
+    let _ = writeln!(out, "  events {}, impulses {}", r.events.len(), r.impulses);
+    if let Some(c) = &r.comparison {
+        let tt = &c.time_triggered;
+        let _ = writeln!(
+            out,
+            "  time-triggered at T* = {:.6} schedules {} impulses over the same horizon ({:.1}x more)",
+            tt.period,
+            tt.scheduled_impulses,
+            tt.scheduled_impulses as f64 / (r.impulses.max(1)) as f64
+        );
+        let _ = writeln!(
+            out,
+            "    simulated with the same delay it {} ({} impulses applied, V = {:.3e} at t = {:.4})",
+            yes_no(tt.stable, "stays stable", "does NOT stay stable"),
+            tt.impulses,
+            tt.final_norm,
+            tt.final_time
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  min inter-event {} against bound {:.6}: {}",
+        fmt_opt(r.min_inter_event),
+        b.inter_event_bound,
+        yes_no(v.zeno_free, "Zeno-free", "bound VIOLATED")
+    );
+    let _ = writeln!(
+        out,
+        "  peak V / line {:.4} at t = {:.4} against envelope factor {:.4}: {}",
+        r.envelope.ratio,
+        r.envelope.t,
+        b.envelope_factor,
+        yes_no(v.envelope_ok, "envelope held", "envelope VIOLATED")
+    );
+    let _ = writeln!(
+        out,
+        "  final V = {:.6e} at t = {:.4} (line {:.6e}); peak V {:.4e} in the first half, {:.4e} in the second: {}",
+        r.final_norm,
+        r.final_time,
+        s.line.at(r.final_time),
+        r.half_peaks[0],
+        r.half_peaks[1],
+        yes_no(v.stable, "stable", "NOT stable")
+    );
+    if r.stop != StopReason::Horizon {
+        let _ = writeln!(out, "  stopped early: {:?}", r.stop);
+    }
+    for note in &b.notes {
+        let _ = writeln!(out, "  note: {note}");
+    }
+    let _ = writeln!(
+        out,
+        "  verdict: {}",
+        yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
+    );
+    out
+}

@@ -1,0 +1,449 @@
+//! The closed loop in one process and in virtual time: plant, trigger and actuator state machines
+//! wired together with the exact delay `tau`, producing the event record and the checks of the
+//! theorems' promises (inter-event bound, envelope, stability).
+
+use etic_actuator::{Snapshot, SnapshotBuffer};
+use etic_common::integrator::IntegratorStats;
+use etic_common::theory::{ThresholdLine, TriggerKind};
+use etic_common::{Plant, State, Tolerances};
+use etic_plant::PlantSimulator;
+use etic_trigger::Trigger;
+use serde::Serialize;
+
+/// Consecutive events closer than this are taken to happen at the same instant.
+const SAME_INSTANT: f64 = 1e-12;
+/// That many events at one instant is Zeno behaviour: the run stops instead of looping forever.
+const ZENO_BURST: u32 = 1000;
+/// `V` growing this many times past `max(a, V(x0))` is divergence: the run stops.
+const DIVERGENCE_FACTOR: f64 = 1e6;
+/// Points recorded inside each step when a trajectory is wanted (for figures).
+const TRAJECTORY_POINTS_PER_STEP: usize = 4;
+
+/// What the loop runs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LoopConfig {
+    /// Which trigger.
+    pub trigger: TriggerKind,
+    /// The threshold line.
+    pub line: ThresholdLine,
+    /// Actuation delay.
+    pub tau: f64,
+    /// Sampling period of ETM2/ETM3.
+    pub delta: f64,
+    /// Impulse period of the time-triggered loop.
+    pub period: f64,
+    /// Model time to reach.
+    pub horizon: f64,
+    /// Integrator tolerances.
+    pub tolerances: Tolerances,
+    /// `V < a e^{-bt} * envelope_factor` is the promise checked along the run.
+    pub envelope_factor: f64,
+    /// Keep `(t, V)` points for figures.
+    pub record_trajectory: bool,
+}
+
+/// One event and what became of its impulse.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EventRecord {
+    /// Event number, from 1.
+    pub k: u64,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// When the impulse was applied (`null` when the horizon came first).
+    pub t_impulse: Option<f64>,
+    /// `V(x(t_k))`.
+    pub norm_at_event: f64,
+    /// `V(x((t_k + tau)^-))`, just before the jump.
+    pub norm_before_impulse: Option<f64>,
+    /// `V(x(t_k + tau))`, just after the jump.
+    pub norm_after_impulse: Option<f64>,
+}
+
+/// Why the loop stopped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum StopReason {
+    /// The horizon was reached.
+    Horizon,
+    /// `V` grew past the divergence limit.
+    Diverged {
+        /// Model time.
+        t: f64,
+        /// `V` there.
+        norm: f64,
+    },
+    /// Events piled up at one instant.
+    Zeno {
+        /// Model time.
+        t: f64,
+    },
+    /// The integrator failed.
+    IntegratorFailed {
+        /// Model time.
+        t: f64,
+        /// The integrator's message.
+        message: String,
+    },
+}
+
+/// The largest `V / (a e^{-bt})` seen, and where.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct EnvelopePeak {
+    /// `max V(x(t)) / (a e^{-bt})` over the checked points.
+    pub ratio: f64,
+    /// Where it was reached.
+    pub t: f64,
+    /// Points checked.
+    pub points: u64,
+}
+
+/// Everything the loop produced.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoopOutcome {
+    /// Every event, in order.
+    pub events: Vec<EventRecord>,
+    /// Impulses applied.
+    pub impulses: u64,
+    /// `V` at the end.
+    pub final_norm: f64,
+    /// Model time reached.
+    pub final_time: f64,
+    /// Smallest gap between consecutive events.
+    pub min_inter_event: Option<f64>,
+    /// The envelope check.
+    pub envelope: EnvelopePeak,
+    /// Largest `V` over the first and the second half of the horizon.
+    pub half_peaks: [f64; 2],
+    /// Why it stopped.
+    pub stop: StopReason,
+    /// Integrator work.
+    pub integrator: IntegratorStats,
+    /// Samples the trigger examined.
+    pub trigger_samples: u64,
+    /// Most snapshots pending in the actuator at once.
+    pub max_pending: usize,
+    /// `(t, V)` points, with two points at each impulse time (before and after the jump).
+    pub trajectory: Vec<(f64, f64)>,
+}
+
+impl LoopOutcome {
+    /// Every point checked stayed strictly inside the envelope.
+    pub fn envelope_ok(&self, factor: f64) -> bool {
+        self.envelope.ratio < factor
+    }
+
+    /// The run reached the horizon and `V` peaked lower in its second half than in its first: the
+    /// finite-horizon evidence of convergence. It asks for no particular rate (asymptotic stability
+    /// does not), and it is independent of the theorem, so it still means something for parameters
+    /// the theorem does not cover.
+    pub fn stable(&self) -> bool {
+        self.stop == StopReason::Horizon && self.half_peaks[1] < self.half_peaks[0]
+    }
+}
+
+struct EnvelopeMonitor {
+    line: ThresholdLine,
+    peak: EnvelopePeak,
+    half_time: f64,
+    half_peaks: [f64; 2],
+}
+
+impl EnvelopeMonitor {
+    fn check(&mut self, t: f64, v: f64) {
+        let half = usize::from(t >= self.half_time);
+        self.half_peaks[half] = self.half_peaks[half].max(v);
+        let ratio = v / self.line.at(t);
+        self.peak.points += 1;
+        if ratio > self.peak.ratio || ratio.is_nan() {
+            self.peak.ratio = ratio;
+            self.peak.t = t;
+        }
+    }
+}
+
+/// Runs the loop from `x0` until the horizon (or until it diverges or goes Zeno).
+pub fn run_loop<P: Plant<N>, const N: usize>(
+    model: P,
+    x0: State<N>,
+    cfg: &LoopConfig,
+) -> LoopOutcome {
+    let mut plant = PlantSimulator::new(model, x0, cfg.tolerances);
+    let mut trigger = Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period);
+    let mut buffer = SnapshotBuffer::<N>::new();
+    let mut events: Vec<EventRecord> = Vec::new();
+    let v0 = plant.lyapunov();
+    let divergence = DIVERGENCE_FACTOR * cfg.line.a.max(v0);
+    let mut monitor = EnvelopeMonitor {
+        line: cfg.line,
+        peak: EnvelopePeak {
+            ratio: f64::NEG_INFINITY,
+            t: 0.0,
+            points: 0,
+        },
+        half_time: cfg.horizon / 2.0,
+        half_peaks: [0.0; 2],
+    };
+    monitor.check(0.0, v0);
+    let mut trajectory = Vec::new();
+    if cfg.record_trajectory {
+        trajectory.push((0.0, v0));
+    }
+    let mut min_gap: Option<f64> = None;
+    let mut burst = 0u32;
+
+    let stop = 'run: loop {
+        if plant.time() >= cfg.horizon {
+            break StopReason::Horizon;
+        }
+        let limit = buffer
+            .next_fire_time()
+            .map_or(cfg.horizon, |f| f.min(cfg.horizon));
+        let mut segment = match plant.advance_toward(limit) {
+            Ok(s) => s,
+            Err(e) => {
+                break StopReason::IntegratorFailed {
+                    t: plant.time(),
+                    message: e.to_string(),
+                }
+            }
+        };
+        let model = plant.model();
+        while let Some(hit) = trigger.inspect(&segment, |x| model.lyapunov(x)) {
+            let k = events.len() as u64 + 1;
+            let norm_at_event = model.lyapunov(&hit.x);
+            if let Some(prev) = events.last() {
+                let gap = hit.t - prev.t_event;
+                min_gap = Some(min_gap.map_or(gap, |g: f64| g.min(gap)));
+                burst = if gap < SAME_INSTANT { burst + 1 } else { 0 };
+                if burst >= ZENO_BURST {
+                    break 'run StopReason::Zeno { t: hit.t };
+                }
+            }
+            monitor.check(hit.t, norm_at_event);
+            let fire_at = hit.t + cfg.tau;
+            buffer.push(Snapshot {
+                k,
+                t_event: hit.t,
+                fire_at,
+                u: model.impulse(hit.t, &hit.x),
+            });
+            events.push(EventRecord {
+                k,
+                t_event: hit.t,
+                t_impulse: None,
+                norm_at_event,
+                norm_before_impulse: None,
+                norm_after_impulse: None,
+            });
+            // The impulse lands inside this step: the flow after it is not this step's any more.
+            if fire_at < segment.t1 {
+                segment.truncate(fire_at);
+            }
+        }
+        if segment.t1 < plant.time() {
+            plant.rewind_to(segment.t1);
+        }
+        if cfg.record_trajectory {
+            let model = plant.model();
+            for i in 1..=TRAJECTORY_POINTS_PER_STEP {
+                let t = segment.t0
+                    + (segment.t1 - segment.t0) * i as f64 / TRAJECTORY_POINTS_PER_STEP as f64;
+                trajectory.push((t, model.lyapunov(&segment.eval(t))));
+            }
+        }
+        let v = plant.lyapunov();
+        monitor.check(plant.time(), v);
+        if v.is_nan() || v > divergence {
+            break StopReason::Diverged {
+                t: plant.time(),
+                norm: v,
+            };
+        }
+        while let Some(due) = buffer.pop_due(plant.time()) {
+            let applied = plant.apply_impulse(&due.u);
+            trigger.impulse_applied(applied.t);
+            let model = plant.model();
+            let (before, after) = (
+                model.lyapunov(&applied.before),
+                model.lyapunov(&applied.after),
+            );
+            let record = &mut events[(due.k - 1) as usize];
+            record.t_impulse = Some(applied.t);
+            record.norm_before_impulse = Some(before);
+            record.norm_after_impulse = Some(after);
+            monitor.check(applied.t, after);
+            if cfg.record_trajectory {
+                trajectory.push((applied.t, after));
+            }
+        }
+    };
+
+    LoopOutcome {
+        impulses: plant.impulses_applied(),
+        final_norm: plant.lyapunov(),
+        final_time: plant.time(),
+        min_inter_event: min_gap,
+        envelope: monitor.peak,
+        half_peaks: monitor.half_peaks,
+        stop,
+        integrator: plant.stats(),
+        trigger_samples: trigger.samples_examined(),
+        max_pending: buffer.max_pending(),
+        trajectory,
+        events,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use etic_common::theory::{analyse, RunParameters};
+    use etic_common::PaperExample;
+
+    fn x0() -> State<3> {
+        State::<3>::new(0.1, 0.2, -0.1)
+    }
+
+    fn config(trigger: TriggerKind, tau: f64, delta: f64, horizon: f64) -> LoopConfig {
+        let line = ThresholdLine { a: 0.294, b: 0.1 };
+        let plant = PaperExample::new();
+        let analysis = analyse(
+            &plant.constants(),
+            &RunParameters {
+                trigger,
+                line,
+                tau,
+                delta,
+                period: 0.0,
+                v0: plant.lyapunov(&x0()),
+            },
+        );
+        LoopConfig {
+            trigger,
+            line,
+            tau,
+            delta,
+            period: 0.0,
+            horizon,
+            tolerances: Tolerances::default(),
+            envelope_factor: analysis.envelope_factor,
+            record_trajectory: false,
+        }
+    }
+
+    #[test]
+    fn etm1_example_is_stable_zeno_free_and_inside_the_envelope() {
+        let cfg = config(TriggerKind::Etm1, 0.05, 0.0, 10.0);
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(out.stop, StopReason::Horizon);
+        assert!(out.events.len() > 10, "{} events", out.events.len());
+        assert!(out.min_inter_event.unwrap() >= 0.0629474432 - 1e-9);
+        assert!(out.envelope_ok(cfg.envelope_factor), "{:?}", out.envelope);
+        assert!(out.stable());
+        for e in &out.events {
+            // Each event sits on the line (exact crossing) and each impulse brings V below it.
+            assert!(
+                (e.norm_at_event / cfg.line.at(e.t_event) - 1.0).abs() < 1e-9,
+                "{e:?}"
+            );
+            if let Some(t) = e.t_impulse {
+                assert!((t - e.t_event - 0.05).abs() < 1e-12);
+                assert!(e.norm_after_impulse.unwrap() < cfg.line.at(t));
+            }
+        }
+    }
+
+    #[test]
+    fn periodic_events_lie_on_their_grids() {
+        for kind in [TriggerKind::Etm2, TriggerKind::Etm3] {
+            let cfg = config(kind, 0.04, 0.015, 10.0);
+            let out = run_loop(PaperExample::new(), x0(), &cfg);
+            assert_eq!(out.stop, StopReason::Horizon);
+            assert!(out.stable(), "{kind:?}");
+            let first = out.events[0].t_event / 0.015;
+            assert!((first - first.round()).abs() < 1e-9);
+            for pair in out.events.windows(2) {
+                let origin = match kind {
+                    TriggerKind::Etm2 => 0.0,
+                    _ => pair[0].t_impulse.unwrap(),
+                };
+                let j = (pair[1].t_event - origin) / 0.015;
+                assert!((j - j.round()).abs() < 1e-6, "{kind:?} {pair:?}");
+                assert!(pair[1].t_event - pair[0].t_event >= 0.015 - 1e-12);
+            }
+        }
+    }
+
+    #[test]
+    fn runs_are_bitwise_deterministic() {
+        let cfg = config(TriggerKind::Etm1, 0.05, 0.0, 5.0);
+        let a = run_loop(PaperExample::new(), x0(), &cfg);
+        let b = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(a, b);
+    }
+
+    #[test]
+    fn tighter_tolerances_converge_on_the_first_events() {
+        let mut loose = config(TriggerKind::Etm1, 0.05, 0.0, 10.0);
+        loose.tolerances = Tolerances {
+            rtol: 1e-9,
+            atol: 1e-12,
+        };
+        let mut tight = loose;
+        tight.tolerances = Tolerances {
+            rtol: 1e-12,
+            atol: 1e-14,
+        };
+        let a = run_loop(PaperExample::new(), x0(), &loose);
+        let b = run_loop(PaperExample::new(), x0(), &tight);
+        assert!(a.events.len() >= 5);
+        for (ea, eb) in a.events.iter().zip(&b.events).take(5) {
+            assert!((ea.t_event - eb.t_event).abs() < 1e-6, "{ea:?} vs {eb:?}");
+        }
+    }
+
+    #[test]
+    fn zero_delay_still_works() {
+        let cfg = config(TriggerKind::Etm1, 0.0, 0.0, 5.0);
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(out.stop, StopReason::Horizon);
+        for e in &out.events {
+            assert_eq!(e.t_impulse, Some(e.t_event));
+        }
+    }
+
+    #[test]
+    fn a_delay_far_beyond_the_bound_destabilises_the_loop() {
+        let cfg = config(TriggerKind::Etm1, 0.5, 0.0, 10.0);
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        assert!(!out.stable(), "{:?}", out.stop);
+    }
+
+    #[test]
+    fn time_triggered_fires_on_schedule_with_several_snapshots_pending() {
+        // A horizon short enough to end before this loop diverges (it does, see the next test).
+        let mut cfg = config(TriggerKind::Tt, 0.05, 0.0, 0.5);
+        cfg.period = 0.0135639768;
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(out.stop, StopReason::Horizon);
+        let expected = ((0.5 - 0.05) / cfg.period).floor() as u64;
+        assert_eq!(out.impulses, expected);
+        assert_eq!(out.max_pending, 4);
+    }
+
+    #[test]
+    fn time_triggered_loop_is_stable_only_with_one_impulse_per_delay_window() {
+        // Each impulse subtracts a stale copy of the state; with several in flight they overshoot.
+        let mut cfg = config(TriggerKind::Tt, 0.05, 0.0, 10.0);
+        cfg.period = 0.0135639768;
+        let fast = run_loop(PaperExample::new(), x0(), &cfg);
+        assert!(
+            matches!(fast.stop, StopReason::Diverged { .. }),
+            "{:?}",
+            fast.stop
+        );
+        cfg.period = 0.06;
+        let slow = run_loop(PaperExample::new(), x0(), &cfg);
+        assert!(slow.stable());
+    }
+}
