@@ -166,14 +166,23 @@ pub struct Analysis {
     pub admissible: bool,
     /// The time-triggered comparison at the same delay.
     pub time_triggered: TimeTriggeredBounds,
-    /// Remarks on how the paper was read.
-    pub notes: Vec<&'static str>,
+    /// Remarks on how the paper was read, with this run's numbers.
+    pub notes: Vec<String>,
 }
 
-/// The note shown wherever Theorem 2's conditions are evaluated.
-pub const PAPER_SLIP_NOTE: &str = "the paper's example condition (example-condtion2) writes \
-e^{L1 tau} where Theorem 2's inequality (2.3) has e^{mu delta}; etic follows the theorem \
-(with the paper's own ETM2 parameters e^{L1 tau} would give 1.080 > 1, e^{mu delta} gives 0.884 < 1)";
+/// The note shown wherever Theorem 2's conditions are evaluated: the paper's example condition
+/// (`example-condtion2`) has `e^{L1 tau}` where the theorem has `e^{mu delta}`.
+fn paper_slip_note(c: &PlantConstants, p: &RunParameters) -> String {
+    let (b, tau, delta) = (p.line.b, p.tau, p.delta);
+    let common = c.rho(tau) * (b * (tau + delta)).exp();
+    format!(
+        "the paper's example condition (example-condtion2) writes e^{{L1 tau}} where Theorem 2's \
+         inequality (2.3) has e^{{mu delta}}; etic follows the theorem: here rho e^{{b(tau+delta)}} \
+         e^{{mu delta}} = {:.4}, while the printed e^{{L1 tau}} would give {:.4}",
+        common * (c.mu * delta).exp(),
+        common * (c.l1 * tau).exp()
+    )
+}
 
 /// The note shown for the time-triggered loop.
 pub const TIME_TRIGGERED_NOTE: &str = "the time-triggered condition rho e^{sigma N} <= 1 counts \
@@ -313,10 +322,10 @@ pub fn analyse(c: &PlantConstants, params: &RunParameters) -> Analysis {
     let tau_max = admissible_delay(c, params);
     let mut notes = Vec::new();
     if matches!(trigger, TriggerKind::Etm2 | TriggerKind::Etm3) {
-        notes.push(PAPER_SLIP_NOTE);
+        notes.push(paper_slip_note(c, params));
     }
     if trigger == TriggerKind::Tt {
-        notes.push(TIME_TRIGGERED_NOTE);
+        notes.push(TIME_TRIGGERED_NOTE.to_string());
     }
     Analysis {
         l1: c.l1,
@@ -397,7 +406,7 @@ mod tests {
                 .find(|k| k.name == "inequality2.3")
                 .unwrap();
             assert!((ineq.lhs - 0.884).abs() < 5e-4, "{}", ineq.lhs);
-            assert!(a.notes.contains(&PAPER_SLIP_NOTE));
+            assert!(a.notes[0].contains("= 0.8836") && a.notes[0].contains("give 1.0795"));
         }
         let etm3 = analyse(&constants(), &paper(TriggerKind::Etm3, 0.04, 0.015, 0.0));
         assert!(etm3.inter_event_bound >= 0.055);

@@ -131,8 +131,18 @@ impl TrajectoryFigure<'_> {
             r##"<polyline points="{path}" fill="none" stroke="#d62728" stroke-width="1.6" stroke-dasharray="6 4"/>"##
         );
 
+        // The state norm.
+        let mut path = String::new();
+        for &(t, v) in self.trajectory {
+            let _ = write!(path, "{:.2},{:.2} ", sx(t), sy(v));
+        }
+        let _ = writeln!(
+            svg,
+            r##"<polyline points="{path}" fill="none" stroke="#1f77b4" stroke-width="1.3"/>"##
+        );
+
         // Impulses: vertical segments from the value before the jump to the value after.
-        let _ = writeln!(svg, r##"<g stroke="#2ca02c" stroke-width="1.2">"##);
+        let _ = writeln!(svg, r##"<g stroke="#2ca02c" stroke-width="1.8">"##);
         for e in self.events {
             if let (Some(t), Some(before), Some(after)) =
                 (e.t_impulse, e.norm_before_impulse, e.norm_after_impulse)
@@ -147,16 +157,6 @@ impl TrajectoryFigure<'_> {
             }
         }
         let _ = writeln!(svg, "</g>");
-
-        // The state norm.
-        let mut path = String::new();
-        for &(t, v) in self.trajectory {
-            let _ = write!(path, "{:.2},{:.2} ", sx(t), sy(v));
-        }
-        let _ = writeln!(
-            svg,
-            r##"<polyline points="{path}" fill="none" stroke="#1f77b4" stroke-width="1.3"/>"##
-        );
 
         // Event times.
         let _ = writeln!(svg, r##"<g fill="#ff7f0e">"##);

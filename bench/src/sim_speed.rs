@@ -1,0 +1,289 @@
+//! Speed and accuracy of the one-process simulation on the paper's ETM1 case, beside a SciPy
+//! reference (`reference/etm1_scipy.py`) run in the same session when python3 has SciPy.
+
+use anyhow::{bail, Context, Result};
+use etic::report::loop_config;
+use etic::scenario::{Scenario, PLANT_DIM};
+use etic::simulate::run_loop;
+use etic_common::theory::{analyse, ThresholdLine, TriggerKind};
+use etic_common::{PaperExample, Plant, State, Tolerances};
+use serde::Serialize;
+use std::path::PathBuf;
+use std::process::Command;
+use std::time::Instant;
+
+/// Flags of `etic-bench sim-speed`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Model seconds per timed run.
+    #[arg(long, default_value_t = 100.0)]
+    horizon: f64,
+    /// Relative tolerance of etic's integrator.
+    #[arg(long, default_value_t = 1e-10)]
+    rtol: f64,
+    /// Timed runs of etic (the median is reported).
+    #[arg(long, default_value_t = 31)]
+    repeat: usize,
+    /// Skip the SciPy reference even when it is available.
+    #[arg(long)]
+    no_scipy: bool,
+    /// Relative tolerance given to SciPy's DOP853 for its timing (its error per step is smaller
+    /// than etic's Dormand-Prince 5(4) at the same number, so it is run one decade tighter).
+    #[arg(long, default_value_t = 1e-11)]
+    scipy_rtol: f64,
+    /// Model seconds per SciPy timed run (SciPy is slow: its figure is scaled per 10 model s).
+    #[arg(long, default_value_t = 10.0)]
+    scipy_horizon: f64,
+    /// Print one JSON document instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct EticTiming {
+    horizon: f64,
+    rtol: f64,
+    runs: usize,
+    median_ms: f64,
+    min_ms: f64,
+    max_ms: f64,
+    ms_per_10_model_s: f64,
+    impulses: u64,
+    steps: u64,
+    f_evals: u64,
+    ns_per_step: f64,
+}
+
+#[derive(Debug, Serialize, serde::Deserialize)]
+struct ScipyTiming {
+    solver: String,
+    horizon: f64,
+    rtol: f64,
+    median_ms: f64,
+    min_ms: f64,
+    ms_per_10_model_s: f64,
+    impulses: u64,
+}
+
+#[derive(Debug, Serialize)]
+struct CrossCheck {
+    events_compared: usize,
+    max_abs_diff_first_10: f64,
+    max_abs_diff_compared: f64,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    machine_cores: usize,
+    etic: EticTiming,
+    scipy: Option<ScipyTiming>,
+    speedup_vs_scipy: Option<f64>,
+    cross_check: Option<CrossCheck>,
+}
+
+fn scenario(horizon: f64, rtol: f64, atol: f64) -> Scenario {
+    Scenario {
+        trigger: TriggerKind::Etm1,
+        line: ThresholdLine { a: 0.294, b: 0.1 },
+        tau: 0.05,
+        delta: None,
+        period: None,
+        horizon,
+        x0: State::<PLANT_DIM>::new(0.1, 0.2, -0.1),
+        tolerances: Tolerances { rtol, atol },
+    }
+}
+
+fn event_times(s: &Scenario) -> Vec<f64> {
+    let plant = PaperExample::new();
+    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
+    let cfg = loop_config(s, &analysis, false);
+    run_loop::<_, PLANT_DIM>(plant, s.x0, &cfg)
+        .events
+        .iter()
+        .map(|e| e.t_event)
+        .collect()
+}
+
+fn median(sorted: &[f64]) -> f64 {
+    let n = sorted.len();
+    if n % 2 == 1 {
+        sorted[n / 2]
+    } else {
+        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
+    }
+}
+
+fn time_etic(args: &Args) -> EticTiming {
+    let s = scenario(args.horizon, args.rtol, 1e-12);
+    let plant = PaperExample::new();
+    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
+    let cfg = loop_config(&s, &analysis, false);
+    // One untimed run warms caches and gives the work counters.
+    let warm = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+    let mut ms: Vec<f64> = (0..args.repeat.max(1))
+        .map(|_| {
+            let start = Instant::now();
+            let out = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+            let elapsed = start.elapsed().as_secs_f64() * 1e3;
+            std::hint::black_box(out.final_norm);
+            elapsed
+        })
+        .collect();
+    ms.sort_by(f64::total_cmp);
+    let med = median(&ms);
+    EticTiming {
+        horizon: args.horizon,
+        rtol: args.rtol,
+        runs: ms.len(),
+        median_ms: med,
+        min_ms: ms[0],
+        max_ms: ms[ms.len() - 1],
+        ms_per_10_model_s: med * 10.0 / args.horizon,
+        impulses: warm.impulses,
+        steps: warm.integrator.steps,
+        f_evals: warm.integrator.f_evals,
+        ns_per_step: med * 1e6 / warm.integrator.steps as f64,
+    }
+}
+
+fn reference_script() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/etm1_scipy.py")
+}
+
+fn scipy_available() -> bool {
+    Command::new("python3")
+        .args(["-c", "import scipy"])
+        .output()
+        .is_ok_and(|o| o.status.success())
+}
+
+fn run_reference(args: &[&str]) -> Result<serde_json::Value> {
+    let script = reference_script();
+    let out = Command::new("python3")
+        .arg(&script)
+        .args(args)
+        .output()
+        .with_context(|| format!("running {}", script.display()))?;
+    if !out.status.success() {
+        bail!(
+            "{} {:?} failed: {}",
+            script.display(),
+            args,
+            String::from_utf8_lossy(&out.stderr).trim()
+        );
+    }
+    serde_json::from_slice(&out.stdout).context("parsing the reference's JSON")
+}
+
+fn time_scipy(args: &Args) -> Result<ScipyTiming> {
+    let v = run_reference(&[
+        "time",
+        "--horizon",
+        &args.scipy_horizon.to_string(),
+        "--rtol",
+        &args.scipy_rtol.to_string(),
+        "--atol",
+        "1e-12",
+        "--repeat",
+        "7",
+    ])?;
+    serde_json::from_value(v).context("reading the reference's timing")
+}
+
+fn cross_check() -> Result<CrossCheck> {
+    let v = run_reference(&[
+        "events",
+        "--horizon",
+        "10",
+        "--rtol",
+        "1e-12",
+        "--atol",
+        "1e-14",
+    ])?;
+    let theirs: Vec<f64> = v["events"]
+        .as_array()
+        .context("reference events")?
+        .iter()
+        .filter_map(|e| e["t_event"].as_f64())
+        .collect();
+    let ours = event_times(&scenario(10.0, 1e-12, 1e-14));
+    let n = ours.len().min(theirs.len());
+    let diffs: Vec<f64> = ours
+        .iter()
+        .zip(&theirs)
+        .map(|(a, b)| (a - b).abs())
+        .collect();
+    Ok(CrossCheck {
+        events_compared: n,
+        max_abs_diff_first_10: diffs.iter().take(10).copied().fold(0.0, f64::max),
+        max_abs_diff_compared: diffs.iter().copied().fold(0.0, f64::max),
+    })
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(args: &Args) -> Result<()> {
+    if !(args.horizon > 0.0 && args.rtol > 0.0) {
+        bail!("--horizon and --rtol must be positive");
+    }
+    let use_scipy = !args.no_scipy && scipy_available();
+    if !args.json {
+        eprintln!(
+            "timing etic: {} runs of {} model s of ETM1 at rtol {:e}...",
+            args.repeat, args.horizon, args.rtol
+        );
+    }
+    let etic = time_etic(args);
+    let (scipy, cross) = if use_scipy {
+        if !args.json {
+            eprintln!("timing SciPy's DOP853 on the same loop, and cross-checking event times...");
+        }
+        (Some(time_scipy(args)?), Some(cross_check()?))
+    } else {
+        (None, None)
+    };
+    let report = Report {
+        machine_cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        speedup_vs_scipy: scipy
+            .as_ref()
+            .map(|s| s.ms_per_10_model_s / etic.ms_per_10_model_s),
+        etic,
+        scipy,
+        cross_check: cross,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    let e = &report.etic;
+    println!(
+        "etic   ETM1, {} model s, rtol {:e}: median {:.3} ms (min {:.3}, max {:.3}, {} runs) = {:.4} ms per 10 model s",
+        e.horizon, e.rtol, e.median_ms, e.min_ms, e.max_ms, e.runs, e.ms_per_10_model_s
+    );
+    println!(
+        "       {} impulses, {} steps, {} f evaluations, {:.0} ns per step",
+        e.impulses, e.steps, e.f_evals, e.ns_per_step
+    );
+    match (&report.scipy, report.speedup_vs_scipy) {
+        (Some(s), Some(x)) => {
+            println!(
+                "{}, {} model s, rtol {:e}: median {:.1} ms = {:.2} ms per 10 model s",
+                s.solver, s.horizon, s.rtol, s.median_ms, s.ms_per_10_model_s
+            );
+            println!("speed-up of etic over SciPy (per 10 model s, medians): {x:.0}x (target >= 20x)");
+        }
+        _ => println!(
+            "SciPy not available (pip install scipy) or --no-scipy: the brief's reference figure is \
+             about 17 ms per 10 model s, giving {:.0}x",
+            17.0 / e.ms_per_10_model_s
+        ),
+    }
+    if let Some(c) = &report.cross_check {
+        println!(
+            "event times against SciPy at rtol 1e-12: first 10 agree to {:.1e}, all {} to {:.1e} \
+             (ETM1 amplifies differences about tenfold per few events)",
+            c.max_abs_diff_first_10, c.events_compared, c.max_abs_diff_compared
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,209 @@
+//! Integration tests: launch the real `etic` binary and check what a user sees (stdout, stderr,
+//! exit codes, files written).
+
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::{Command, Output};
+
+fn etic(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(args)
+        .output()
+        .expect("the etic binary runs")
+}
+
+fn json_of(out: &Output) -> Value {
+    let text = String::from_utf8(out.stdout.clone()).expect("utf-8 stdout");
+    serde_json::from_str(&text)
+        .unwrap_or_else(|e| panic!("stdout is not one JSON document: {e}\n{text}"))
+}
+
+fn close(v: &Value, expected: f64, tol: f64) -> bool {
+    v.as_f64().is_some_and(|x| (x - expected).abs() <= tol)
+}
+
+fn scratch_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("etic-test-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+// Bad input: one line on stderr naming the value, exit 2, nothing on stdout, no panic.
+#[test]
+fn bad_input_gets_one_line_and_exit_2() {
+    let cases: &[&[&str]] = &[
+        &["simulate", "--a", "nan"],
+        &["simulate", "--a", "-0.3"],
+        &["simulate", "--b", "inf"],
+        &["simulate", "--tau", "-1"],
+        &["simulate", "--trigger", "etm2", "--delta", "0"],
+        &["simulate", "--trigger", "tt", "--period", "NaN"],
+        &["simulate", "--horizon", "0"],
+        &["simulate", "--rtol", "-1e-9"],
+        &["simulate", "--atol", "0"],
+        &["simulate", "--x0", "1,2"],
+        &["simulate", "--x0", "1,2,inf"],
+        &["simulate", "--x0", "a,b,c"],
+        &["simulate", "--a", "abc"],
+        &["simulate", "--trigger", "etm9"],
+        &["bounds", "--tau", "nan", "--json"],
+        &["simulate", "--no-such-flag"],
+    ];
+    for args in cases {
+        let out = etic(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        assert!(stderr.starts_with("etic: "), "{args:?}: {stderr}");
+    }
+    let out = etic(&["simulate", "--x0", "0.1,0.2"]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("--x0") && stderr.contains("3 components"),
+        "{stderr}"
+    );
+}
+
+// The paper's numbers, from the JSON of `etic bounds`.
+#[test]
+fn bounds_reproduce_the_paper() {
+    let out = etic(&["bounds", "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    let b = &r["bounds"];
+    assert!(close(&b["L1"], 8.010, 5e-4), "{}", b["L1"]);
+    assert!(close(&b["rho"], 0.896, 5e-4));
+    assert!(close(&b["gamma"], 0.063, 5e-4));
+    assert!(close(&b["time_triggered"]["sigma"], 0.110, 5e-4));
+    assert!(close(&b["time_triggered"]["t_star"], 0.014, 5e-4));
+    assert!(b["tau_max"].as_f64().unwrap() > 0.05);
+    assert_eq!(b["admissible"], Value::Bool(true));
+
+    let r = json_of(&etic(&["bounds", "--trigger", "etm2", "--json"]));
+    assert!(close(&r["bounds"]["rho"], 0.779, 5e-4));
+    assert!(close(&r["bounds"]["gamma"], 0.055, 5e-4));
+    let notes = r["bounds"]["notes"].as_array().unwrap();
+    assert!(notes
+        .iter()
+        .any(|n| n.as_str().unwrap().contains("e^{mu delta}")));
+}
+
+// The simulate report: required fields, stability, and fewer impulses than time-triggered.
+#[test]
+fn simulate_report_has_the_stable_fields_and_the_paper_holds() {
+    for trigger in ["etm1", "etm2", "etm3"] {
+        let out = etic(&["simulate", "--trigger", trigger, "--json"]);
+        assert_eq!(out.status.code(), Some(0), "{trigger}");
+        let r = json_of(&out);
+        assert_eq!(r["trigger"], trigger);
+        for key in ["a", "b", "tau", "delta", "period", "horizon", "x0"] {
+            assert!(r["params"].get(key).is_some(), "params.{key}");
+        }
+        for key in ["L1", "L2", "mu", "rho", "gamma", "tau_max"] {
+            assert!(r["bounds"].get(key).is_some(), "bounds.{key}");
+        }
+        let events = r["events"].as_array().unwrap();
+        assert!(events.len() >= 5, "{trigger}: {} events", events.len());
+        for key in [
+            "k",
+            "t_event",
+            "t_impulse",
+            "norm_at_event",
+            "norm_after_impulse",
+        ] {
+            assert!(events[0].get(key).is_some(), "events[0].{key}");
+        }
+        for key in ["admissible", "zeno_free", "envelope_ok"] {
+            assert_eq!(
+                r["verdict"][key],
+                Value::Bool(true),
+                "{trigger} verdict.{key}"
+            );
+        }
+        assert_eq!(r["verdict"]["stable"], Value::Bool(true));
+        assert!(r["min_inter_event"].as_f64().unwrap() >= r["bounds"]["gamma"].as_f64().unwrap());
+        let impulses = r["impulses"].as_u64().unwrap();
+        let scheduled = r["comparison"]["time_triggered"]["scheduled_impulses"]
+            .as_u64()
+            .unwrap();
+        assert!(
+            scheduled > 10 * impulses,
+            "{trigger}: {scheduled} vs {impulses}"
+        );
+        assert!(r["final_norm"].as_f64().unwrap() < 0.245);
+    }
+}
+
+// Same inputs, byte-identical JSON.
+#[test]
+fn json_is_byte_identical_across_runs() {
+    let args = ["simulate", "--json", "--horizon", "20"];
+    let a = etic(&args);
+    let b = etic(&args);
+    assert_eq!(a.status.code(), Some(0));
+    assert!(!a.stdout.is_empty());
+    assert_eq!(a.stdout, b.stdout);
+}
+
+// A delay past tau_max is allowed, flagged, and exits 1.
+#[test]
+fn inadmissible_delay_runs_and_exits_1() {
+    let out = etic(&["simulate", "--tau", "0.1", "--json"]);
+    assert_eq!(out.status.code(), Some(1));
+    let r = json_of(&out);
+    assert_eq!(r["verdict"]["admissible"], Value::Bool(false));
+    let failing: Vec<&str> = r["bounds"]["conditions"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| c["holds"] == Value::Bool(false))
+        .map(|c| c["name"].as_str().unwrap())
+        .collect();
+    assert!(failing.contains(&"tau_below_eps2"), "{failing:?}");
+
+    let out = etic(&["simulate", "--a", "0.2", "--json"]);
+    assert_eq!(out.status.code(), Some(1), "V(x0) >= a is flagged");
+    let out = etic(&["bounds", "--tau", "0.1"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&out.stdout).contains("FAIL"));
+}
+
+// --plot writes the figure atomically and checks its path before running.
+#[test]
+fn plot_is_written_and_bad_paths_leave_nothing() {
+    let dir = scratch_dir("plot");
+    let path = dir.join("etm1.svg");
+    let out = etic(&["simulate", "--json", "--plot", path.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0));
+    json_of(&out);
+    let svg = std::fs::read_to_string(&path).unwrap();
+    assert!(svg.starts_with("<svg") && svg.contains("</svg>"));
+    assert!(svg.matches("<line").count() > 10);
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names.len(), 1, "{names:?}");
+
+    let missing = dir.join("no/such/dir/x.svg");
+    let out = etic(&["simulate", "--plot", missing.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"));
+    let out = etic(&["simulate", "--plot", dir.join("x.png").to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!dir.join("x.png").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// Help documents the exit codes.
+#[test]
+fn help_documents_exit_codes() {
+    let out = etic(&["simulate", "--help"]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(text.contains("Exit codes"), "{text}");
+    assert!(text.contains("--tau"));
+}
