@@ -105,11 +105,7 @@ impl Etm1 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::{abs, linear_segment};
-
-    fn flat_line(a: f64) -> ThresholdLine {
-        ThresholdLine { a, b: 0.0 }
-    }
+    use crate::test_support::{abs, flat_line, linear_segment};
 
     #[test]
     fn locates_the_crossing_exactly() {

@@ -129,4 +129,9 @@ pub(crate) mod test_support {
     pub fn abs(x: &State<1>) -> f64 {
         x[0].abs()
     }
+
+    /// A threshold that does not decay.
+    pub fn flat_line(a: f64) -> etic_common::ThresholdLine {
+        etic_common::ThresholdLine { a, b: 0.0 }
+    }
 }

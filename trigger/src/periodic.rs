@@ -70,34 +70,64 @@ impl SampleGrid {
     }
 }
 
-/// Periodic detection on the global grid `j delta`, `j = 1, 2, ...` (eq. `ETM2`).
+/// What ETM2 and ETM3 share: compare the sample at each grid time with the line, rest after an event.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Etm2 {
+struct LineSampler {
     line: ThresholdLine,
     grid: SampleGrid,
     armed: bool,
     samples: u64,
+}
+
+impl LineSampler {
+    fn new(line: ThresholdLine, delta: f64) -> Self {
+        Self {
+            line,
+            grid: SampleGrid::new(0.0, delta, 1),
+            armed: true,
+            samples: 0,
+        }
+    }
+
+    fn inspect<const N: usize>(
+        &mut self,
+        segment: &DenseSegment<N>,
+        lyapunov: impl Fn(&State<N>) -> f64,
+    ) -> Option<Detection<N>> {
+        if !self.armed {
+            return None;
+        }
+        let line = self.line;
+        let hit = self
+            .grid
+            .scan(segment, |t, x| lyapunov(x) >= line.at(t), &mut self.samples)?;
+        self.armed = false;
+        Some(hit)
+    }
+}
+
+/// Periodic detection on the global grid `j delta`, `j = 1, 2, ...` (eq. `ETM2`).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Etm2 {
+    sampler: LineSampler,
 }
 
 impl Etm2 {
     /// Sampling every `delta` from `t = delta` on.
     pub fn new(line: ThresholdLine, delta: f64) -> Self {
         Self {
-            line,
-            grid: SampleGrid::new(0.0, delta, 1),
-            armed: true,
-            samples: 0,
+            sampler: LineSampler::new(line, delta),
         }
     }
 
     /// Whether the trigger is monitoring.
     pub fn is_armed(&self) -> bool {
-        self.armed
+        self.sampler.armed
     }
 
     /// Grid samples examined so far.
     pub fn samples_examined(&self) -> u64 {
-        self.samples
+        self.sampler.samples
     }
 
     /// The first grid time in the segment whose sample is at or above the line.
@@ -106,54 +136,40 @@ impl Etm2 {
         segment: &DenseSegment<N>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
-        if !self.armed {
-            return None;
-        }
-        let line = self.line;
-        let hit = self
-            .grid
-            .scan(segment, |t, x| lyapunov(x) >= line.at(t), &mut self.samples)?;
-        self.armed = false;
-        Some(hit)
+        self.sampler.inspect(segment, lyapunov)
     }
 
     /// Monitoring restarts with the first grid time at or after the impulse.
     pub fn impulse_applied(&mut self, t: f64) {
-        self.grid.skip_to(t);
-        self.armed = true;
+        self.sampler.grid.skip_to(t);
+        self.sampler.armed = true;
     }
 }
 
 /// Periodic detection from each impulse: `t_k + tau + j delta`, `j = 1, 2, ...` (eq. `ETM3`).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Etm3 {
-    line: ThresholdLine,
+    sampler: LineSampler,
     delta: f64,
-    grid: SampleGrid,
-    armed: bool,
-    samples: u64,
 }
 
 impl Etm3 {
     /// The first event is found on the global grid, as in ETM2.
     pub fn new(line: ThresholdLine, delta: f64) -> Self {
         Self {
-            line,
+            sampler: LineSampler::new(line, delta),
             delta,
-            grid: SampleGrid::new(0.0, delta, 1),
-            armed: true,
-            samples: 0,
         }
     }
 
     /// Whether the trigger is monitoring.
     pub fn is_armed(&self) -> bool {
-        self.armed
+        self.sampler.armed
     }
 
     /// Grid samples examined so far.
     pub fn samples_examined(&self) -> u64 {
-        self.samples
+        self.sampler.samples
     }
 
     /// The first grid time in the segment whose sample is at or above the line.
@@ -162,21 +178,13 @@ impl Etm3 {
         segment: &DenseSegment<N>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
-        if !self.armed {
-            return None;
-        }
-        let line = self.line;
-        let hit = self
-            .grid
-            .scan(segment, |t, x| lyapunov(x) >= line.at(t), &mut self.samples)?;
-        self.armed = false;
-        Some(hit)
+        self.sampler.inspect(segment, lyapunov)
     }
 
     /// Sampling restarts one `delta` after the actual impulse time.
     pub fn impulse_applied(&mut self, t: f64) {
-        self.grid = SampleGrid::new(t, self.delta, 1);
-        self.armed = true;
+        self.sampler.grid = SampleGrid::new(t, self.delta, 1);
+        self.sampler.armed = true;
     }
 }
 
@@ -210,11 +218,7 @@ impl TimeTriggered {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::test_support::{abs, linear_segment};
-
-    fn flat_line(a: f64) -> ThresholdLine {
-        ThresholdLine { a, b: 0.0 }
-    }
+    use crate::test_support::{abs, flat_line, linear_segment};
 
     #[test]
     fn etm2_fires_on_the_first_grid_point_above_the_line() {
