@@ -3,8 +3,10 @@
 
 pub mod clock;
 pub mod integrator;
+pub mod ipc;
 pub mod model;
 pub mod roots;
+pub mod scenario;
 pub mod theory;
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};

@@ -3,7 +3,7 @@
 
 use crate::plot::TrajectoryFigure;
 use crate::report::{bounds_report, bounds_text, simulate_scenario, simulation_text};
-use crate::scenario::{ScenarioArgs, ScenarioError};
+use etic_common::scenario::{ScenarioArgs, ScenarioError};
 use clap::{Args, Parser, Subcommand};
 use std::io::Write;
 use std::path::{Path, PathBuf};

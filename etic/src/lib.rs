@@ -4,5 +4,4 @@
 pub mod cli;
 pub mod plot;
 pub mod report;
-pub mod scenario;
 pub mod simulate;

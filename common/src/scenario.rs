@@ -2,8 +2,8 @@
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
 use clap::{Args, ValueEnum};
-use etic_common::theory::{RunParameters, ThresholdLine, TriggerKind};
-use etic_common::{PaperExample, Plant, State, Tolerances};
+use crate::theory::{RunParameters, ThresholdLine, TriggerKind};
+use crate::{PaperExample, Plant, State, Tolerances};
 use std::fmt;
 
 /// Dimension of the built-in plant (the paper's Section V example).
@@ -276,6 +276,31 @@ impl Scenario {
             period: self.period.unwrap_or(0.0),
             v0: plant.lyapunov(&self.x0),
         }
+    }
+}
+
+impl Scenario {
+    /// A canonical one-line text of every parameter, for comparing scenarios across processes.
+    pub fn canonical(&self) -> String {
+        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:e}"));
+        format!(
+            "plant=paper-example trigger={} a={:e} b={:e} tau={:e} delta={} period={} horizon={:e} \
+             x0={} rtol={:e} atol={:e}",
+            self.trigger.as_str(),
+            self.line.a,
+            self.line.b,
+            self.tau,
+            opt(self.delta),
+            opt(self.period),
+            self.horizon,
+            self.x0
+                .iter()
+                .map(|v| format!("{v:e}"))
+                .collect::<Vec<_>>()
+                .join(","),
+            self.tolerances.rtol,
+            self.tolerances.atol
+        )
     }
 }
 

@@ -1,0 +1,9 @@
+//! The transport side shared by the three processes: wire types, the model clock, the port layer
+//! over iceoryx2, latency histograms, run settings and stop signals.
+
+pub mod clock;
+pub mod latency;
+pub mod ports;
+pub mod run;
+pub mod signals;
+pub mod wire;

@@ -1,0 +1,358 @@
+//! etic's port layer over iceoryx2: a publish/subscribe service paired with an event service of
+//! the same name, opened with the run's scenario as a required attribute, and waits that block,
+//! spin, or block then spin.
+
+use super::clock::{monotonic_ns, sleep_until_ns, spin_until_ns};
+use super::run::{RunContext, WaitStrategy};
+use super::signals::stop_requested;
+use iceoryx2::port::{BackpressureAction, BackpressureInfo};
+use iceoryx2::prelude::*;
+use iceoryx2::service::attribute::{AttributeKey, AttributeVerifier};
+use iceoryx2::service::builder::publish_subscribe::{
+    PublishSubscribeOpenError, PublishSubscribeOpenOrCreateError,
+};
+use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFactory;
+use std::fmt::Debug;
+use std::time::Duration;
+
+/// Attribute key under which a service records the scenario of the run that created it.
+const SCENARIO_KEY: &str = "etic.scenario";
+/// Hybrid waits start spinning this long before a deadline: above the blocking wake-up's p99.
+pub const HYBRID_SPIN_NS: u64 = 200_000;
+
+/// Why a channel could not be opened.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ConnectError {
+    /// The node could not be created.
+    #[error("cannot create node {name}: {reason}")]
+    Node {
+        /// Node name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The service could not be opened or created.
+    #[error("cannot open service {name}: {reason}")]
+    Service {
+        /// Service name.
+        name: String,
+        /// iceoryx2's reason.
+        reason: String,
+    },
+    /// The run was started with another scenario.
+    #[error("refused to join run: it runs `{theirs}`, this process was started with `{ours}`")]
+    ScenarioMismatch {
+        /// This process's scenario.
+        ours: String,
+        /// The run's scenario.
+        theirs: String,
+    },
+}
+
+/// Why a message could not be moved.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum TransferError {
+    /// Sending failed: the receiver is gone or did not drain its buffer within the stall timeout.
+    #[error("sending on {name} failed: {reason}")]
+    Send {
+        /// Service name.
+        name: String,
+        /// What happened.
+        reason: String,
+    },
+    /// Receiving failed.
+    #[error("receiving on {name} failed: {reason}")]
+    Receive {
+        /// Service name.
+        name: String,
+        /// What happened.
+        reason: String,
+    },
+}
+
+/// Queue depths and limits of a channel.
+#[derive(Debug, Clone, Copy)]
+pub struct ChannelQos {
+    /// Samples a subscriber can hold before the publisher has to wait.
+    pub buffer: usize,
+}
+
+/// Creates the node of a role.
+pub fn create_node<S: Service>(ctx: &RunContext, name: &str) -> Result<Node<S>, ConnectError> {
+    let err = |reason: String| ConnectError::Node {
+        name: name.to_string(),
+        reason,
+    };
+    let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
+    NodeBuilder::new()
+        .name(&node_name)
+        .config(&ctx.config)
+        // etic's own handler turns SIGINT/SIGTERM into a flag every loop checks.
+        .signal_handling_mode(SignalHandlingMode::Disabled)
+        .create::<S>()
+        .map_err(|e| err(format!("{e:?}")))
+}
+
+fn scenario_value(ctx: &RunContext) -> String {
+    // Attribute values hold at most 256 bytes; a longer fingerprint is compared by its hash.
+    if ctx.fingerprint.len() <= 256 {
+        ctx.fingerprint.clone()
+    } else {
+        use std::hash::{Hash, Hasher};
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        ctx.fingerprint.hash(&mut h);
+        format!("hash:{:016x}", h.finish())
+    }
+}
+
+struct Services<S: Service, T: Debug + ZeroCopySend + 'static> {
+    name: String,
+    pubsub: PubSubFactory<S, T, ()>,
+    event: iceoryx2::service::port_factory::event::PortFactory<S>,
+}
+
+fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    node: &Node<S>,
+    ctx: &RunContext,
+    channel: &str,
+    qos: ChannelQos,
+) -> Result<Services<S, T>, ConnectError> {
+    let name = ctx.service_name(channel);
+    let err = |reason: String| ConnectError::Service {
+        name: name.clone(),
+        reason,
+    };
+    let service_name = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
+    let key = AttributeKey::new(SCENARIO_KEY.as_bytes()).map_err(|e| err(format!("{e:?}")))?;
+    let ours = scenario_value(ctx);
+    let value = iceoryx2::service::attribute::AttributeValue::new(ours.as_bytes())
+        .map_err(|e| err(format!("{e:?}")))?;
+    let verifier = AttributeVerifier::new()
+        .require(&key, &value)
+        .map_err(|e| err(format!("{e:?}")))?;
+    let builder = || {
+        node.service_builder(&service_name)
+            .publish_subscribe::<T>()
+            // Nothing of the loop may be lost silently: a full queue makes the sender wait.
+            .enable_safe_overflow(false)
+            .history_size(0)
+            .subscriber_max_buffer_size(qos.buffer)
+            .subscriber_max_borrowed_samples(2)
+            .max_publishers(1)
+            .max_subscribers(2)
+            .max_nodes(4)
+    };
+    let pubsub = match builder().open_or_create_with_attributes(&verifier) {
+        Ok(f) => f,
+        Err(PublishSubscribeOpenOrCreateError::PublishSubscribeOpenError(
+            PublishSubscribeOpenError::IncompatibleAttributes,
+        )) => {
+            let theirs = builder()
+                .open()
+                .ok()
+                .and_then(|f| {
+                    f.attributes()
+                        .key_value(&key, 0)
+                        .map(|v| v.to_string())
+                })
+                .unwrap_or_else(|| "an unknown scenario".to_string());
+            return Err(ConnectError::ScenarioMismatch { ours, theirs });
+        }
+        Err(e) => return Err(err(format!("{e:?}"))),
+    };
+    let event = node
+        .service_builder(&service_name)
+        .event()
+        .max_notifiers(2)
+        .max_listeners(2)
+        .open_or_create()
+        .map_err(|e| err(format!("{e:?}")))?;
+    Ok(Services {
+        name,
+        pubsub,
+        event,
+    })
+}
+
+/// The sending end of a channel.
+pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    services: Services<S, T>,
+    publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
+    notifier: iceoryx2::port::notifier::Notifier<S>,
+    notify: bool,
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
+    /// Opens `channel` for sending. A receiver that does not drain its queue within
+    /// `stall_timeout_ns` makes `send` fail instead of blocking forever.
+    pub fn open(
+        node: &Node<S>,
+        ctx: &RunContext,
+        channel: &str,
+        qos: ChannelQos,
+    ) -> Result<Self, ConnectError> {
+        let services = open_services::<S, T>(node, ctx, channel, qos)?;
+        let err = |reason: String| ConnectError::Service {
+            name: services.name.clone(),
+            reason,
+        };
+        let stall = Duration::from_nanos(ctx.settings.stall_timeout_ns);
+        let publisher = services
+            .pubsub
+            .publisher_builder()
+            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+            .set_backpressure_handler(move |info: &BackpressureInfo| {
+                if info.elapsed_time > stall || stop_requested() {
+                    BackpressureAction::DiscardDataAndFail
+                } else {
+                    BackpressureAction::Retry
+                }
+            })
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let notifier = services
+            .event
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(Self {
+            services,
+            publisher,
+            notifier,
+            // Spinning receivers never sleep, so waking them would cost a syscall for nothing.
+            notify: ctx.settings.wait != WaitStrategy::Spin,
+        })
+    }
+
+    /// Sends a copy of `value` and wakes a blocked receiver.
+    pub fn send(&self, value: T) -> Result<(), TransferError> {
+        let err = |reason: String| TransferError::Send {
+            name: self.services.name.clone(),
+            reason,
+        };
+        self.publisher
+            .send_copy(value)
+            .map_err(|e| err(format!("{e:?}")))?;
+        if self.notify {
+            self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
+        }
+        Ok(())
+    }
+
+    /// Receivers connected.
+    pub fn receivers(&self) -> usize {
+        self.services.pubsub.dynamic_config().number_of_subscribers()
+    }
+}
+
+/// The receiving end of a channel.
+pub struct Inbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    services: Services<S, T>,
+    subscriber: iceoryx2::port::subscriber::Subscriber<S, T, ()>,
+    listener: iceoryx2::port::listener::Listener<S>,
+    wait: WaitStrategy,
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
+    /// Opens `channel` for receiving.
+    pub fn open(
+        node: &Node<S>,
+        ctx: &RunContext,
+        channel: &str,
+        qos: ChannelQos,
+    ) -> Result<Self, ConnectError> {
+        let services = open_services::<S, T>(node, ctx, channel, qos)?;
+        let err = |reason: String| ConnectError::Service {
+            name: services.name.clone(),
+            reason,
+        };
+        let subscriber = services
+            .pubsub
+            .subscriber_builder()
+            .buffer_size(qos.buffer)
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        let listener = services
+            .event
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("{e:?}")))?;
+        Ok(Self {
+            services,
+            subscriber,
+            listener,
+            wait: ctx.settings.wait,
+        })
+    }
+
+    /// Senders connected.
+    pub fn senders(&self) -> usize {
+        self.services.pubsub.dynamic_config().number_of_publishers()
+    }
+
+    /// The next message, if one is waiting.
+    pub fn try_receive(&self) -> Result<Option<T>, TransferError> {
+        match self.subscriber.receive() {
+            Ok(Some(sample)) => Ok(Some(*sample.payload())),
+            Ok(None) => Ok(None),
+            Err(e) => Err(TransferError::Receive {
+                name: self.services.name.clone(),
+                reason: format!("{e:?}"),
+            }),
+        }
+    }
+
+    fn block_until(&self, deadline_ns: u64) -> Result<(), TransferError> {
+        let now = monotonic_ns();
+        if now >= deadline_ns {
+            return Ok(());
+        }
+        self.listener
+            .timed_wait(|_| {}, Duration::from_nanos(deadline_ns - now))
+            .map(|_| ())
+            .map_err(|e| TransferError::Receive {
+                name: self.services.name.clone(),
+                reason: format!("{e:?}"),
+            })
+    }
+
+    /// Waits for the next message until monotonic time `deadline_ns`; `None` when the deadline
+    /// passed (or a stop was requested) first.
+    pub fn receive_until(&self, deadline_ns: u64) -> Result<Option<T>, TransferError> {
+        let spin_from = match self.wait {
+            WaitStrategy::Spin => 0,
+            WaitStrategy::Block => u64::MAX,
+            WaitStrategy::Hybrid => deadline_ns.saturating_sub(HYBRID_SPIN_NS),
+        };
+        loop {
+            if let Some(v) = self.try_receive()? {
+                return Ok(Some(v));
+            }
+            let now = monotonic_ns();
+            if now >= deadline_ns || stop_requested() {
+                return Ok(None);
+            }
+            if now >= spin_from {
+                std::hint::spin_loop();
+            } else {
+                // Wake up at the deadline, at the spin window, or at least every 50 ms to see a
+                // stop request.
+                let wake = deadline_ns.min(spin_from).min(now + 50_000_000);
+                self.block_until(wake)?;
+            }
+        }
+    }
+}
+
+/// Waits until monotonic time `target_ns` as precisely as the strategy allows: an absolute sleep
+/// (block), a spin (spin), or an absolute sleep to shortly before and a spin for the rest (hybrid).
+pub fn wait_precisely_until(target_ns: u64, wait: WaitStrategy) {
+    match wait {
+        WaitStrategy::Block => sleep_until_ns(target_ns),
+        WaitStrategy::Spin => spin_until_ns(target_ns),
+        WaitStrategy::Hybrid => {
+            sleep_until_ns(target_ns.saturating_sub(HYBRID_SPIN_NS));
+            spin_until_ns(target_ns);
+        }
+    }
+}

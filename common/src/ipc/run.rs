@@ -1,0 +1,236 @@
+//! What a process needs to take part in a run: the run flags (`--run-id`, `--speed`, `--wait`, ...),
+//! the iceoryx2 configuration that isolates the run, the service names, and the scenario
+//! fingerprint that refuses a process started with a different scenario.
+
+use crate::scenario::Scenario;
+use clap::{Args, ValueEnum};
+use iceoryx2::prelude::*;
+use std::fmt;
+
+/// How a process waits for its next message or deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WaitStrategy {
+    /// Sleep in the kernel until notified or until the deadline (one syscall and a context switch
+    /// per wake-up; least CPU).
+    Block,
+    /// Poll shared memory without sleeping (lowest latency; one core per process).
+    Spin,
+    /// Block until shortly before each deadline, then spin.
+    Hybrid,
+}
+
+impl WaitStrategy {
+    /// The default for a speed: blocking while the slack in wall time is milliseconds, spinning
+    /// when it is microseconds.
+    pub fn default_for_speed(speed: f64) -> Self {
+        if speed <= 10.0 {
+            Self::Block
+        } else if speed <= 100.0 {
+            Self::Hybrid
+        } else {
+            Self::Spin
+        }
+    }
+
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Block => "block",
+            Self::Spin => "spin",
+            Self::Hybrid => "hybrid",
+        }
+    }
+}
+
+/// The flags that place a process in a run.
+#[derive(Debug, Clone, Args)]
+pub struct RunArgs {
+    /// Run identifier: every service name carries it, so runs with different ids never meet.
+    #[arg(long, default_value = "default")]
+    pub run_id: String,
+    /// Model seconds per wall second (any value > 0; accelerated time is the same code path).
+    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
+    pub speed: f64,
+    /// Wait strategy; default block up to speed 10, hybrid up to 100, spin above.
+    #[arg(long, value_enum)]
+    pub wait: Option<WaitStrategy>,
+    /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
+    /// and etm3 if smaller), at most 0.005.
+    #[arg(long, allow_hyphen_values = true)]
+    pub sample_interval: Option<f64>,
+    /// Wall seconds without a message from a peer after which a process gives up on it.
+    #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
+    pub stall_timeout: f64,
+}
+
+/// A run identifier that is safe in service and file names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunId(String);
+
+impl fmt::Display for RunId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Why run flags were refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunArgsError {
+    /// The run id has characters that cannot go into names.
+    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {0:?}")]
+    BadRunId(String),
+    /// A number that must be positive is not.
+    #[error("--{flag} must be a positive finite number, got {value}")]
+    NotPositive {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+    },
+}
+
+/// Validated run settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// The run id.
+    pub run_id: RunId,
+    /// Model seconds per wall second.
+    pub speed: f64,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Longest model time between two samples.
+    pub sample_interval: f64,
+    /// Wall nanoseconds of silence before giving up on a peer.
+    pub stall_timeout_ns: u64,
+}
+
+fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(RunArgsError::NotPositive { flag, value })
+    }
+}
+
+impl RunArgs {
+    /// Checks the flags; the sample interval default depends on the scenario.
+    pub fn validate(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
+        let id = &self.run_id;
+        let id_ok = !id.is_empty()
+            && id.len() <= 32
+            && id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !id_ok {
+            return Err(RunArgsError::BadRunId(id.clone()));
+        }
+        let speed = positive("speed", self.speed)?;
+        let default_interval = {
+            let mut i = 0.005f64;
+            if scenario.tau > 0.0 {
+                i = i.min(scenario.tau / 10.0);
+            }
+            if let Some(d) = scenario.delta {
+                i = i.min(d / 3.0);
+            }
+            i
+        };
+        let sample_interval = match self.sample_interval {
+            Some(v) => positive("sample-interval", v)?,
+            None => default_interval,
+        };
+        let stall = positive("stall-timeout", self.stall_timeout)?;
+        Ok(RunSettings {
+            run_id: RunId(id.clone()),
+            speed,
+            wait: self
+                .wait
+                .unwrap_or_else(|| WaitStrategy::default_for_speed(speed)),
+            sample_interval,
+            stall_timeout_ns: (stall * 1e9) as u64,
+        })
+    }
+}
+
+/// The three roles of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Integrates the plant and applies impulses.
+    Plant,
+    /// Watches V against the line and publishes snapshots.
+    Trigger,
+    /// Buffers snapshots and fires impulses.
+    Actuator,
+}
+
+impl Role {
+    /// All roles, in launch order.
+    pub const ALL: [Role; 3] = [Role::Plant, Role::Trigger, Role::Actuator];
+
+    /// The role's name, which is also its binary's name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Trigger => "trigger",
+            Self::Actuator => "actuator",
+        }
+    }
+}
+
+/// Everything about a run that its processes agree on.
+#[derive(Debug, Clone)]
+pub struct RunContext {
+    /// Validated run settings.
+    pub settings: RunSettings,
+    /// The scenario.
+    pub scenario: Scenario,
+    /// iceoryx2 configuration with the run's prefix.
+    pub config: Config,
+    /// Canonical text of scenario and run settings; processes must agree on it to join.
+    pub fingerprint: String,
+}
+
+/// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
+pub fn resource_prefix(id: &RunId) -> String {
+    format!("iox2_etic_{id}_")
+}
+
+impl RunContext {
+    /// The context of a run.
+    pub fn new(scenario: Scenario, settings: RunSettings) -> Self {
+        let mut config = Config::default();
+        // A run id is validated to letters, digits, '-' and '_', all valid in file names.
+        if let Ok(prefix) = FileName::new(resource_prefix(&settings.run_id).as_bytes()) {
+            config.global.prefix = prefix;
+        }
+        let fingerprint = format!(
+            "{} speed={} wait={} sample={}",
+            scenario.canonical(),
+            settings.speed,
+            settings.wait.as_str(),
+            settings.sample_interval
+        );
+        Self {
+            settings,
+            scenario,
+            config,
+            fingerprint,
+        }
+    }
+
+    /// The service name of a channel of this run.
+    pub fn service_name(&self, channel: &str) -> String {
+        format!("etic/{}/{channel}", self.settings.run_id)
+    }
+
+    /// The node name of a role in this run.
+    pub fn node_name(&self, role: Role) -> String {
+        format!("etic-{}-{}", self.settings.run_id, role.as_str())
+    }
+}
+
+/// Silences iceoryx2's informational logging; warnings and errors still reach stderr.
+pub fn quiet_transport_logs() {
+    set_log_level(LogLevel::Warn);
+}

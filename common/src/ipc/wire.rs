@@ -1,0 +1,241 @@
+//! The messages of the loop, as they lie in shared memory: `#[repr(C)]`, plain numbers and fixed
+//! arrays, one definition for all three processes (two copies would not match by type name).
+//!
+//! States are stored in arrays of [`MAX_DIM`] entries of which the first `dim` are used: etic
+//! supports plants of dimension up to 8.
+
+use crate::integrator::DenseSegment;
+use crate::model::State;
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Largest plant dimension a message can carry.
+pub const MAX_DIM: usize = 8;
+
+/// `StateSample::flags`: the plant reached the horizon; no further sample follows.
+pub const SAMPLE_FINAL: u32 = 1;
+/// `StateSample::flags`: an impulse was applied at `t1`; `x_end` is the post-impulse state.
+pub const SAMPLE_IMPULSE: u32 = 2;
+/// `ControllerSnapshot::flags`: the run is over; no further snapshot follows.
+pub const SNAPSHOT_END: u32 = 1;
+/// `Impulse::flags`: the run is over; no further impulse follows.
+pub const IMPULSE_END: u32 = 1;
+
+fn pack<const N: usize>(x: &State<N>) -> [f64; MAX_DIM] {
+    let mut out = [0.0; MAX_DIM];
+    out[..N].copy_from_slice(x.as_slice());
+    out
+}
+
+fn unpack<const N: usize>(x: &[f64; MAX_DIM]) -> State<N> {
+    State::<N>::from_column_slice(&x[..N])
+}
+
+/// One plant step: the interpolant of the flow on `[t0, t1]` (so the trigger can locate crossings
+/// between samples exactly as in-process) and the state at `t1`.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("etic::StateSample")]
+#[repr(C)]
+pub struct StateSample {
+    /// Sequence number, from 0.
+    pub seq: u64,
+    /// CLOCK_MONOTONIC nanoseconds when the plant sent it.
+    pub send_ns: u64,
+    /// The run's epoch (CLOCK_MONOTONIC ns at model time 0), chosen by the plant.
+    pub epoch_ns: u64,
+    /// The run's speed.
+    pub speed: f64,
+    /// Plant dimension.
+    pub dim: u32,
+    /// `SAMPLE_*` bits.
+    pub flags: u32,
+    /// Start of the step.
+    pub t0: f64,
+    /// End of the step (the sample's model time).
+    pub t1: f64,
+    /// Length of the step the coefficients belong to.
+    pub h: f64,
+    /// Hairer's dense-output coefficients.
+    pub coefficients: [[f64; MAX_DIM]; 5],
+    /// State at `t1` (after the impulse when `SAMPLE_IMPULSE` is set).
+    pub x_end: [f64; MAX_DIM],
+    /// Number of the last impulse applied (0 before the first).
+    pub last_impulse_k: u64,
+    /// Model time of the last impulse applied.
+    pub last_impulse_t: f64,
+}
+
+impl StateSample {
+    /// A sample of `segment` ending in state `x_end`.
+    pub fn new<const N: usize>(segment: &DenseSegment<N>, x_end: &State<N>) -> Self {
+        let mut coefficients = [[0.0; MAX_DIM]; 5];
+        for (slot, c) in coefficients.iter_mut().zip(&segment.coefficients) {
+            *slot = pack(c);
+        }
+        Self {
+            seq: 0,
+            send_ns: 0,
+            epoch_ns: 0,
+            speed: 0.0,
+            dim: N as u32,
+            flags: 0,
+            t0: segment.t0,
+            t1: segment.t1,
+            h: segment.h,
+            coefficients,
+            x_end: pack(x_end),
+            last_impulse_k: 0,
+            last_impulse_t: 0.0,
+        }
+    }
+
+    /// The interpolant carried.
+    pub fn segment<const N: usize>(&self) -> DenseSegment<N> {
+        DenseSegment {
+            t0: self.t0,
+            t1: self.t1,
+            h: self.h,
+            coefficients: self.coefficients.map(|c| unpack(&c)),
+        }
+    }
+
+    /// The state at `t1`.
+    pub fn state<const N: usize>(&self) -> State<N> {
+        unpack(&self.x_end)
+    }
+}
+
+/// The controller's snapshot at an event: `u_k = g(t_k, x(t_k))` and when it is due.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("etic::ControllerSnapshot")]
+#[repr(C)]
+pub struct ControllerSnapshot {
+    /// Event number, from 1 (0 for the end marker).
+    pub k: u64,
+    /// `SNAPSHOT_*` bits.
+    pub flags: u32,
+    /// Plant dimension.
+    pub dim: u32,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// When the impulse is due: `t_k + tau`.
+    pub fire_at: f64,
+    /// `x(t_k)`.
+    pub x: [f64; MAX_DIM],
+    /// `u_k`.
+    pub u: [f64; MAX_DIM],
+    /// The run's epoch, relayed from the plant.
+    pub epoch_ns: u64,
+    /// The run's speed.
+    pub speed: f64,
+    /// When the sample that revealed the event was sent.
+    pub sample_send_ns: u64,
+    /// When the trigger sent this snapshot.
+    pub send_ns: u64,
+}
+
+impl ControllerSnapshot {
+    /// The snapshot of event `k`.
+    pub fn new<const N: usize>(
+        k: u64,
+        t_event: f64,
+        fire_at: f64,
+        x: &State<N>,
+        u: &State<N>,
+    ) -> Self {
+        Self {
+            k,
+            flags: 0,
+            dim: N as u32,
+            t_event,
+            fire_at,
+            x: pack(x),
+            u: pack(u),
+            epoch_ns: 0,
+            speed: 0.0,
+            sample_send_ns: 0,
+            send_ns: 0,
+        }
+    }
+
+    /// The control.
+    pub fn control<const N: usize>(&self) -> State<N> {
+        unpack(&self.u)
+    }
+}
+
+/// The actuator's command to jump: apply `u` now.
+#[derive(Debug, Clone, Copy, ZeroCopySend)]
+#[type_name("etic::Impulse")]
+#[repr(C)]
+pub struct Impulse {
+    /// Event number.
+    pub k: u64,
+    /// `IMPULSE_*` bits.
+    pub flags: u32,
+    /// Plant dimension.
+    pub dim: u32,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// The fire time it was meant for (`t_k + tau`); the plant does not use it to apply the jump.
+    pub fire_at: f64,
+    /// The control.
+    pub u: [f64; MAX_DIM],
+    /// CLOCK_MONOTONIC ns the actuator aimed at.
+    pub target_ns: u64,
+    /// When the actuator sent it.
+    pub send_ns: u64,
+}
+
+impl Impulse {
+    /// The impulse of a snapshot.
+    pub fn of(snapshot: &ControllerSnapshot) -> Self {
+        Self {
+            k: snapshot.k,
+            flags: 0,
+            dim: snapshot.dim,
+            t_event: snapshot.t_event,
+            fire_at: snapshot.fire_at,
+            u: snapshot.u,
+            target_ns: 0,
+            send_ns: 0,
+        }
+    }
+
+    /// The control.
+    pub fn control<const N: usize>(&self) -> State<N> {
+        unpack(&self.u)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sample_carries_the_interpolant_exactly() {
+        let seg = DenseSegment::<3> {
+            t0: 1.0,
+            t1: 1.5,
+            h: 0.5,
+            coefficients: [
+                State::<3>::new(1.0, 2.0, 3.0),
+                State::<3>::new(0.1, 0.2, 0.3),
+                State::<3>::new(-0.01, 0.0, 0.02),
+                State::<3>::new(0.001, 0.002, 0.003),
+                State::<3>::new(1e-4, -1e-4, 0.0),
+            ],
+        };
+        let sample = StateSample::new(&seg, &seg.end());
+        let back: DenseSegment<3> = sample.segment();
+        assert_eq!(back, seg);
+        assert_eq!(sample.state::<3>(), seg.end());
+        assert_eq!(sample.dim, 3);
+    }
+
+    #[test]
+    fn messages_have_a_fixed_size() {
+        // What lies in shared memory must not change silently between builds.
+        assert_eq!(std::mem::size_of::<StateSample>(), 464);
+        assert_eq!(std::mem::size_of::<Impulse>(), 112);
+    }
+}
