@@ -1,6 +1,8 @@
 //! The actuator's buffer as a pure state machine: controller snapshots held in fire-time order and
 //! released each at its `t_k + tau`, never out of order, never dropped.
 
+pub mod process;
+
 use etic_common::State;
 use std::collections::VecDeque;
 

@@ -3,8 +3,8 @@
 
 use anyhow::{bail, Context, Result};
 use etic::report::loop_config;
-use etic_common::scenario::{Scenario, PLANT_DIM};
 use etic::simulate::run_loop;
+use etic_common::scenario::{Scenario, PLANT_DIM};
 use etic_common::theory::{analyse, ThresholdLine, TriggerKind};
 use etic_common::{PaperExample, Plant, State, Tolerances};
 use serde::Serialize;

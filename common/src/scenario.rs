@@ -1,9 +1,9 @@
 //! The scenario flags shared by every etic command, and their validation into a [`Scenario`]: bad
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
-use clap::{Args, ValueEnum};
 use crate::theory::{RunParameters, ThresholdLine, TriggerKind};
 use crate::{PaperExample, Plant, State, Tolerances};
+use clap::{Args, ValueEnum};
 use std::fmt;
 
 /// Dimension of the built-in plant (the paper's Section V example).

@@ -3,8 +3,8 @@
 
 use crate::plot::TrajectoryFigure;
 use crate::report::{bounds_report, bounds_text, simulate_scenario, simulation_text};
-use etic_common::scenario::{ScenarioArgs, ScenarioError};
 use clap::{Args, Parser, Subcommand};
+use etic_common::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 

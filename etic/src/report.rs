@@ -1,8 +1,8 @@
 //! The reports of `etic bounds` and `etic simulate`: the JSON documents (field names are a stable
 //! interface) and the short human summaries.
 
-use etic_common::scenario::{Scenario, PLANT_DIM};
 use crate::simulate::{run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason};
+use etic_common::scenario::{Scenario, PLANT_DIM};
 use etic_common::theory::{analyse, Analysis, TriggerKind};
 use etic_common::{PaperExample, Plant};
 use serde::Serialize;

@@ -2,6 +2,8 @@
 //! at a time and never past the time it is allowed to reach, and applies each impulse at the model
 //! time it is handed.
 
+pub mod process;
+
 use etic_common::integrator::{IntegratorStats, StepError};
 use etic_common::{DenseSegment, Dopri5, Plant, State, Tolerances};
 

@@ -4,6 +4,7 @@
 
 mod continuous;
 mod periodic;
+pub mod process;
 
 pub use continuous::Etm1;
 pub use periodic::{Etm2, Etm3, SampleGrid, TimeTriggered};

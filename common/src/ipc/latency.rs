@@ -2,7 +2,7 @@
 //! and the percentile-distribution text that HdrHistogram's tools read.
 
 use hdrhistogram::Histogram;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
 /// Highest value a histogram holds: 60 s in nanoseconds. Larger values are clamped and counted.
@@ -17,7 +17,7 @@ pub struct LatencyHistogram {
 }
 
 /// The figures a report keeps of a histogram, in the histogram's unit.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct LatencySummary {
     /// Values recorded.
     pub count: u64,

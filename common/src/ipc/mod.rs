@@ -4,6 +4,7 @@
 pub mod clock;
 pub mod latency;
 pub mod ports;
+pub mod process;
 pub mod run;
 pub mod signals;
 pub mod wire;

@@ -19,6 +19,11 @@ use std::time::Duration;
 const SCENARIO_KEY: &str = "etic.scenario";
 /// Hybrid waits start spinning this long before a deadline: above the blocking wake-up's p99.
 pub const HYBRID_SPIN_NS: u64 = 200_000;
+/// Blocking waits hand over from the notification wait to short naps this long before a deadline,
+/// since the notification wait's timeout has millisecond granularity.
+pub const COARSE_MARGIN_NS: u64 = 5_000_000;
+/// Length of one nap in the last part of a blocking wait.
+pub const NAP_NS: u64 = 50_000;
 
 /// Why a channel could not be opened.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -150,11 +155,7 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
             let theirs = builder()
                 .open()
                 .ok()
-                .and_then(|f| {
-                    f.attributes()
-                        .key_value(&key, 0)
-                        .map(|v| v.to_string())
-                })
+                .and_then(|f| f.attributes().key_value(&key, 0).map(|v| v.to_string()))
                 .unwrap_or_else(|| "an unknown scenario".to_string());
             return Err(ConnectError::ScenarioMismatch { ours, theirs });
         }
@@ -241,7 +242,10 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
 
     /// Receivers connected.
     pub fn receivers(&self) -> usize {
-        self.services.pubsub.dynamic_config().number_of_subscribers()
+        self.services
+            .pubsub
+            .dynamic_config()
+            .number_of_subscribers()
     }
 }
 
@@ -318,12 +322,12 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
 
     /// Waits for the next message until monotonic time `deadline_ns`; `None` when the deadline
     /// passed (or a stop was requested) first.
+    ///
+    /// A blocking wait is woken by the sender's notification at once, but its timeout is only as
+    /// fine as the kernel's millisecond timers; so it blocks to [`COARSE_MARGIN_NS`] before the
+    /// deadline and naps in [`NAP_NS`] steps from there (hybrid spins the last
+    /// [`HYBRID_SPIN_NS`] instead).
     pub fn receive_until(&self, deadline_ns: u64) -> Result<Option<T>, TransferError> {
-        let spin_from = match self.wait {
-            WaitStrategy::Spin => 0,
-            WaitStrategy::Block => u64::MAX,
-            WaitStrategy::Hybrid => deadline_ns.saturating_sub(HYBRID_SPIN_NS),
-        };
         loop {
             if let Some(v) = self.try_receive()? {
                 return Ok(Some(v));
@@ -332,13 +336,19 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             if now >= deadline_ns || stop_requested() {
                 return Ok(None);
             }
-            if now >= spin_from {
-                std::hint::spin_loop();
-            } else {
-                // Wake up at the deadline, at the spin window, or at least every 50 ms to see a
-                // stop request.
-                let wake = deadline_ns.min(spin_from).min(now + 50_000_000);
-                self.block_until(wake)?;
+            let remaining = deadline_ns - now;
+            match self.wait {
+                WaitStrategy::Spin => std::hint::spin_loop(),
+                WaitStrategy::Hybrid if remaining <= HYBRID_SPIN_NS => std::hint::spin_loop(),
+                _ if remaining > COARSE_MARGIN_NS => {
+                    // At least every 50 ms, to see a stop request.
+                    let wake = (remaining - COARSE_MARGIN_NS).min(50_000_000);
+                    self.block_until(now + wake)?;
+                }
+                WaitStrategy::Hybrid => {
+                    sleep_until_ns(now + NAP_NS.min(remaining - HYBRID_SPIN_NS));
+                }
+                WaitStrategy::Block => sleep_until_ns(now + NAP_NS.min(remaining)),
             }
         }
     }

@@ -153,7 +153,7 @@ impl RunArgs {
 }
 
 /// The three roles of the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Role {
     /// Integrates the plant and applies impulses.
@@ -177,6 +177,18 @@ impl Role {
         }
     }
 }
+
+/// Channel carrying state samples from the plant to the trigger.
+pub const STATE_CHANNEL: &str = "state";
+/// Channel carrying controller snapshots from the trigger to the actuator.
+pub const SNAPSHOT_CHANNEL: &str = "snapshot";
+/// Channel carrying impulses from the actuator to the plant.
+pub const IMPULSE_CHANNEL: &str = "impulse";
+
+/// Wall time the plant waits for the trigger and the actuator to join before giving up.
+pub const JOIN_TIMEOUT_NS: u64 = 15_000_000_000;
+/// Wall time between two checks for dead peers.
+pub const PEER_CHECK_NS: u64 = 100_000_000;
 
 /// Everything about a run that its processes agree on.
 #[derive(Debug, Clone)]

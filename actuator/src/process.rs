@@ -1,0 +1,183 @@
+//! The actuator process: buffers snapshots and fires each at `t_k + tau` by the model clock with a
+//! precise timer (absolute sleep, spin, or sleep then spin, by the wait strategy), measuring how far
+//! each send lands from its target.
+
+use crate::{Snapshot, SnapshotBuffer};
+use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::latency::LatencyHistogram;
+use etic_common::ipc::ports::{
+    create_node, wait_precisely_until, ChannelQos, Inbox, Outbox, HYBRID_SPIN_NS,
+};
+use etic_common::ipc::process::{
+    ActuatorPart, NamedHistograms, ProcessReport, ProcessStatus, RoleError,
+};
+use etic_common::ipc::run::{
+    Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
+};
+use etic_common::ipc::signals::stop_requested;
+use etic_common::ipc::wire::{ControllerSnapshot, Impulse, SNAPSHOT_END};
+use iceoryx2::prelude::*;
+
+const N: usize = 3;
+
+struct ActuatorLoop<'a, S: Service> {
+    ctx: &'a RunContext,
+    node: Node<S>,
+    snapshots: Inbox<S, ControllerSnapshot>,
+    impulses: Outbox<S, Impulse>,
+    buffer: SnapshotBuffer<N>,
+    clock: Option<ModelClock>,
+    part: ActuatorPart,
+    snapshot_hop: LatencyHistogram,
+    fire_error: LatencyHistogram,
+    dim: u32,
+}
+
+impl<S: Service> ActuatorLoop<'_, S> {
+    fn on_snapshot(&mut self, s: &ControllerSnapshot) {
+        let received = monotonic_ns();
+        self.snapshot_hop.record(received as i64 - s.send_ns as i64);
+        let clock = ModelClock {
+            epoch_ns: s.epoch_ns,
+            speed: s.speed,
+        };
+        self.clock = Some(clock);
+        self.dim = s.dim;
+        if s.fire_at < clock.model_at(received) {
+            self.part.arrived_late += 1;
+        }
+        self.buffer.push(Snapshot {
+            k: s.k,
+            t_event: s.t_event,
+            fire_at: s.fire_at,
+            u: s.control::<N>(),
+        });
+        self.part.max_pending = self.buffer.max_pending();
+    }
+
+    fn fire_due(&mut self, clock: ModelClock) -> Result<(), RoleError> {
+        while let Some(s) = self.buffer.pop_due(clock.now()) {
+            let target_ns = clock.wall_ns_at(s.fire_at);
+            let mut impulse = Impulse::of(&ControllerSnapshot::new(
+                s.k, s.t_event, s.fire_at, &s.u, &s.u,
+            ));
+            impulse.dim = self.dim;
+            impulse.target_ns = target_ns;
+            impulse.send_ns = monotonic_ns();
+            self.impulses.send(impulse)?;
+            self.fire_error
+                .record(impulse.send_ns as i64 - target_ns as i64);
+            self.part.fired += 1;
+        }
+        Ok(())
+    }
+
+    fn run(&mut self) -> Result<ProcessStatus, RoleError> {
+        let wait = self.ctx.settings.wait;
+        // How long before a fire time the actuator stops listening and starts its precise wait.
+        let margin = match wait {
+            WaitStrategy::Block => 0,
+            WaitStrategy::Hybrid | WaitStrategy::Spin => HYBRID_SPIN_NS,
+        };
+        let mut ending = false;
+        let mut seen_trigger = false;
+        let mut next_peer_check = 0;
+        loop {
+            if stop_requested() {
+                return Ok(ProcessStatus::Interrupted);
+            }
+            let now = monotonic_ns();
+            if now >= next_peer_check {
+                next_peer_check = now + PEER_CHECK_NS;
+                self.node.try_cleanup_dead_nodes();
+                let trigger_there = self.snapshots.senders() > 0;
+                seen_trigger |= trigger_there;
+                if seen_trigger && !trigger_there && !ending {
+                    return Err(RoleError::Peer(
+                        "the trigger is gone (its process died or closed its port)".into(),
+                    ));
+                }
+            }
+            let next_fire = self
+                .clock
+                .zip(self.buffer.next_fire_time())
+                .map(|(c, t)| c.wall_ns_at(t));
+            if ending && next_fire.is_none() {
+                return Ok(ProcessStatus::Completed);
+            }
+            let wake = next_fire
+                .map_or(next_peer_check, |f| f.saturating_sub(margin))
+                .min(next_peer_check);
+            if let Some(s) = self.snapshots.receive_until(wake)? {
+                if s.flags & SNAPSHOT_END != 0 {
+                    ending = true;
+                    // Impulses due after the plant's horizon can no longer land.
+                    self.part.unfired = self.buffer.len() as u64;
+                    while self.buffer.pop_due(f64::INFINITY).is_some() {}
+                } else {
+                    self.on_snapshot(&s);
+                }
+                continue;
+            }
+            if let (Some(fire_ns), Some(clock)) = (next_fire, self.clock) {
+                if monotonic_ns() + margin >= fire_ns {
+                    wait_precisely_until(fire_ns, wait);
+                    self.fire_due(clock)?;
+                }
+            }
+        }
+    }
+}
+
+/// Runs the actuator's part of the run over the service type `S`.
+pub fn run_actuator<S: Service>(
+    ctx: &RunContext,
+) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+    let mut report = ProcessReport::new(Role::Actuator);
+    let mut histograms: NamedHistograms = Vec::new();
+    let setup = (|| {
+        let node = create_node::<S>(ctx, &ctx.node_name(Role::Actuator))?;
+        let snapshots = Inbox::<S, ControllerSnapshot>::open(
+            &node,
+            ctx,
+            SNAPSHOT_CHANNEL,
+            ChannelQos { buffer: 64 },
+        )?;
+        let impulses =
+            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos { buffer: 64 })?;
+        Ok::<_, RoleError>((node, snapshots, impulses))
+    })();
+    let (node, snapshots, impulses) = match setup {
+        Ok(v) => v,
+        Err(e) => return (report, histograms, Some(e)),
+    };
+    let mut lp = ActuatorLoop {
+        ctx,
+        node,
+        snapshots,
+        impulses,
+        buffer: SnapshotBuffer::new(),
+        clock: None,
+        part: ActuatorPart {
+            fired: 0,
+            unfired: 0,
+            max_pending: 0,
+            arrived_late: 0,
+        },
+        snapshot_hop: LatencyHistogram::new(),
+        fire_error: LatencyHistogram::new(),
+        dim: N as u32,
+    };
+    let outcome = lp.run();
+    let error = match outcome {
+        Ok(status) => {
+            report.status = status;
+            None
+        }
+        Err(e) => Some(e),
+    };
+    report.actuator = Some(lp.part.clone());
+    histograms.push(("snapshot", lp.snapshot_hop.clone(), 1000.0));
+    histograms.push(("fire_error", lp.fire_error.clone(), 1000.0));
+    (report, histograms, error)
+}

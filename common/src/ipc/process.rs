@@ -1,0 +1,302 @@
+//! What every role process shares around its loop: the command line of the three binaries, the
+//! report each prints as JSON when it ends, histogram files, and the mapping to exit codes.
+
+use super::latency::{LatencyHistogram, LatencySummary};
+use super::ports::{ConnectError, TransferError};
+use super::run::{quiet_transport_logs, Role, RunArgs, RunArgsError, RunContext};
+use super::signals::install_stop_handler;
+use crate::scenario::{ScenarioArgs, ScenarioError};
+use clap::Parser;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Command line of the `plant`, `trigger` and `actuator` binaries.
+#[derive(Debug, Parser)]
+pub struct RoleCli {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    run: RunArgs,
+    /// Print the process report as one JSON document on stdout when the run ends.
+    #[arg(long)]
+    json: bool,
+    /// Write each histogram as HdrHistogram percentile-distribution text (`.hgrm`) into DIR.
+    #[arg(long, value_name = "DIR")]
+    histograms: Option<PathBuf>,
+}
+
+/// How a process's part of the run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ProcessStatus {
+    /// Reached the end of the run.
+    Completed,
+    /// Stopped by SIGINT/SIGTERM.
+    Interrupted,
+    /// Failed; the message names the cause.
+    Failed {
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// Why a role could not run.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RoleError {
+    /// Bad flags.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// Bad run flags.
+    #[error(transparent)]
+    Run(#[from] RunArgsError),
+    /// Ports could not be opened (includes a scenario that differs from the run's).
+    #[error(transparent)]
+    Connect(#[from] ConnectError),
+    /// A message could not be moved.
+    #[error(transparent)]
+    Transfer(#[from] TransferError),
+    /// A peer did not show up or went silent.
+    #[error("{0}")]
+    Peer(String),
+    /// The plant's integrator failed.
+    #[error("integrator failed: {0}")]
+    Integrator(String),
+}
+
+impl RoleError {
+    /// Exit code: 2 for bad input (including a refused scenario), 3 for failures.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Scenario(_) | Self::Run(_) => 2,
+            Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
+            _ => 3,
+        }
+    }
+}
+
+/// One impulse as the plant applied it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AppliedImpulse {
+    /// Event number.
+    pub k: u64,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// Model time the plant applied it.
+    pub t_apply: f64,
+    /// The realised delay `t_apply - t_k`.
+    pub real_delay: f64,
+    /// `V` just before the jump.
+    pub norm_before: f64,
+    /// `V` just after.
+    pub norm_after: f64,
+}
+
+/// The plant's part of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlantPart {
+    /// Every impulse applied.
+    pub impulses: Vec<AppliedImpulse>,
+    /// `V` at the end.
+    pub final_norm: f64,
+    /// Model time reached.
+    pub final_time: f64,
+    /// `max V/(a e^{-bt})` over step ends and impulses, and where.
+    pub envelope_ratio: f64,
+    /// Where the envelope ratio peaked.
+    pub envelope_t: f64,
+    /// Largest `V` in the first and second half of the horizon.
+    pub half_peaks: [f64; 2],
+    /// Samples published.
+    pub samples: u64,
+    /// Integrator steps.
+    pub steps: u64,
+    /// Whether `V` diverged (the run stops).
+    pub diverged: bool,
+    /// Largest lag of the plant behind the model clock when publishing [model s].
+    pub max_lag: f64,
+}
+
+/// One event as the trigger saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DetectedEvent {
+    /// Event number.
+    pub k: u64,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// `V(x(t_k))`.
+    pub norm_at_event: f64,
+    /// Model time when the trigger published the snapshot.
+    pub t_published: f64,
+}
+
+/// The trigger's part of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TriggerPart {
+    /// Every event.
+    pub events: Vec<DetectedEvent>,
+    /// State samples received.
+    pub samples: u64,
+    /// Samples the trigger rule examined (grid points or interpolant evaluations).
+    pub rule_samples: u64,
+}
+
+/// The actuator's part of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorPart {
+    /// Impulses sent.
+    pub fired: u64,
+    /// Snapshots still pending when the run ended (due after the horizon).
+    pub unfired: u64,
+    /// Most snapshots pending at once.
+    pub max_pending: usize,
+    /// Snapshots that arrived after their fire time.
+    pub arrived_late: u64,
+}
+
+/// What a process prints when it ends.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport {
+    /// Which role.
+    pub role: Role,
+    /// Its process id.
+    pub pid: u32,
+    /// How it ended.
+    pub status: ProcessStatus,
+    /// Its histograms' summaries, by name.
+    pub latency: BTreeMap<String, LatencySummary>,
+    /// The plant's figures.
+    pub plant: Option<PlantPart>,
+    /// The trigger's figures.
+    pub trigger: Option<TriggerPart>,
+    /// The actuator's figures.
+    pub actuator: Option<ActuatorPart>,
+}
+
+/// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
+/// wall nanoseconds shown in microseconds).
+pub type NamedHistograms = Vec<(&'static str, LatencyHistogram, f64)>;
+
+impl ProcessReport {
+    /// An empty report of `role` for this process.
+    pub fn new(role: Role) -> Self {
+        Self {
+            role,
+            pid: std::process::id(),
+            status: ProcessStatus::Completed,
+            latency: BTreeMap::new(),
+            plant: None,
+            trigger: None,
+            actuator: None,
+        }
+    }
+
+    /// Adds the summaries of `histograms`.
+    pub fn add_histograms(&mut self, histograms: &NamedHistograms) {
+        for (name, h, _) in histograms {
+            self.latency.insert((*name).to_string(), h.summary());
+        }
+    }
+}
+
+/// Writes `role-name.hgrm` files into `dir`.
+pub fn write_histograms(
+    dir: &Path,
+    role: Role,
+    histograms: &NamedHistograms,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for (name, h, scale) in histograms {
+        let path = dir.join(format!("{}-{name}.hgrm", role.as_str()));
+        std::fs::write(path, h.percentile_distribution(*scale))?;
+    }
+    Ok(())
+}
+
+/// The body of a role binary: parses flags, validates, runs `body` and prints the report.
+/// `body` returns the report, the histograms, and the error that ended the run early, if any.
+pub fn role_main<F>(role: Role, body: F) -> std::process::ExitCode
+where
+    F: FnOnce(&RunContext) -> (ProcessReport, NamedHistograms, Option<RoleError>),
+{
+    use std::process::ExitCode;
+    let cli = match RoleCli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                let _ = e.print();
+                return ExitCode::SUCCESS;
+            }
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("invalid arguments");
+            eprintln!("{}: {}", role.as_str(), first.trim_start_matches("error: "));
+            return ExitCode::from(2);
+        }
+    };
+    let validated = cli
+        .scenario
+        .validate()
+        .map_err(RoleError::from)
+        .and_then(|s| Ok((cli.run.validate(&s)?, s)));
+    let (settings, scenario) = match validated {
+        Ok(v) => v,
+        Err(e) => {
+            eprintln!("{}: {e}", role.as_str());
+            return ExitCode::from(e.exit_code());
+        }
+    };
+    if let Some(dir) = &cli.histograms {
+        if dir.exists() && !dir.is_dir() {
+            eprintln!(
+                "{}: --histograms {}: exists and is not a directory",
+                role.as_str(),
+                dir.display()
+            );
+            return ExitCode::from(2);
+        }
+    }
+    install_stop_handler();
+    quiet_transport_logs();
+    let ctx = RunContext::new(scenario, settings);
+    let (mut report, histograms, error) = body(&ctx);
+    report.add_histograms(&histograms);
+    let mut code = 0u8;
+    if let Some(e) = &error {
+        eprintln!("{}: {e}", role.as_str());
+        report.status = ProcessStatus::Failed {
+            message: e.to_string(),
+        };
+        code = e.exit_code();
+    }
+    if let Some(dir) = &cli.histograms {
+        if let Err(e) = write_histograms(dir, role, &histograms) {
+            eprintln!(
+                "{}: writing histograms to {}: {e}",
+                role.as_str(),
+                dir.display()
+            );
+            code = code.max(3);
+        }
+    }
+    if cli.json {
+        println!(
+            "{}",
+            serde_json::to_string(&report).unwrap_or_else(|_| "{}".to_string())
+        );
+    } else {
+        eprintln!(
+            "{} (pid {}): {:?}; {}",
+            role.as_str(),
+            report.pid,
+            report.status,
+            report
+                .latency
+                .iter()
+                .map(|(k, s)| format!("{k} p50 {} p99 {} max {}", s.p50, s.p99, s.max))
+                .collect::<Vec<_>>()
+                .join("; ")
+        );
+    }
+    ExitCode::from(code)
+}

@@ -1,0 +1,11 @@
+//! The `plant` binary: one process of the real loop (see `etic run` for launching all three).
+
+use etic_common::ipc::process::role_main;
+use etic_common::ipc::run::Role;
+
+fn main() -> std::process::ExitCode {
+    role_main(
+        Role::Plant,
+        etic_plant::process::run_plant::<iceoryx2::prelude::ipc::Service>,
+    )
+}

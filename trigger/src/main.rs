@@ -1,0 +1,11 @@
+//! The `trigger` binary: one process of the real loop (see `etic run` for launching all three).
+
+use etic_common::ipc::process::role_main;
+use etic_common::ipc::run::Role;
+
+fn main() -> std::process::ExitCode {
+    role_main(
+        Role::Trigger,
+        etic_trigger::process::run_trigger::<iceoryx2::prelude::ipc::Service>,
+    )
+}

@@ -1,0 +1,201 @@
+//! The trigger process: runs the chosen rule on the stream of state samples (each carries its
+//! step's interpolant, so ETM1 locates crossings between samples exactly as in-process), publishes
+//! a snapshot at each event, and re-arms only when a sample shows the plant applied the impulse.
+
+use crate::Trigger;
+use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::latency::LatencyHistogram;
+use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, Outbox};
+use etic_common::ipc::process::{
+    DetectedEvent, NamedHistograms, ProcessReport, ProcessStatus, RoleError, TriggerPart,
+};
+use etic_common::ipc::run::{
+    Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
+};
+use etic_common::ipc::signals::stop_requested;
+use etic_common::ipc::wire::{
+    ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
+};
+use etic_common::{PaperExample, Plant};
+use iceoryx2::prelude::*;
+
+const N: usize = 3;
+
+struct TriggerLoop<'a, S: Service> {
+    ctx: &'a RunContext,
+    node: Node<S>,
+    states: Inbox<S, StateSample>,
+    snapshots: Outbox<S, ControllerSnapshot>,
+    rule: Trigger,
+    model: PaperExample,
+    part: TriggerPart,
+    state_hop: LatencyHistogram,
+    detection_lag: LatencyHistogram,
+    clock: Option<ModelClock>,
+}
+
+impl<S: Service> TriggerLoop<'_, S> {
+    fn on_sample(&mut self, sample: &StateSample) -> Result<(), RoleError> {
+        let received = monotonic_ns();
+        self.state_hop
+            .record(received as i64 - sample.send_ns as i64);
+        self.part.samples += 1;
+        let clock = ModelClock {
+            epoch_ns: sample.epoch_ns,
+            speed: sample.speed,
+        };
+        self.clock = Some(clock);
+        let segment = sample.segment::<N>();
+        let model = &self.model;
+        while let Some(hit) = self.rule.inspect(&segment, |x| model.lyapunov(x)) {
+            let k = self.part.events.len() as u64 + 1;
+            let u = model.impulse(hit.t, &hit.x);
+            let mut snapshot =
+                ControllerSnapshot::new(k, hit.t, hit.t + self.ctx.scenario.tau, &hit.x, &u);
+            snapshot.epoch_ns = sample.epoch_ns;
+            snapshot.speed = sample.speed;
+            snapshot.sample_send_ns = sample.send_ns;
+            snapshot.send_ns = monotonic_ns();
+            self.snapshots.send(snapshot)?;
+            let t_published = clock.model_at(snapshot.send_ns);
+            self.detection_lag
+                .record(((t_published - hit.t) * 1e9) as i64);
+            self.part.events.push(DetectedEvent {
+                k,
+                t_event: hit.t,
+                norm_at_event: model.lyapunov(&hit.x),
+                t_published,
+            });
+        }
+        if sample.flags & SAMPLE_IMPULSE != 0 {
+            self.rule.impulse_applied(sample.last_impulse_t);
+        }
+        Ok(())
+    }
+
+    fn run(&mut self) -> Result<ProcessStatus, RoleError> {
+        let stall = self.ctx.settings.stall_timeout_ns;
+        let mut silent_since = monotonic_ns();
+        let mut next_peer_check = 0;
+        loop {
+            // Before the first sample the plant may still be waiting for the actuator.
+            let patience = if self.part.samples == 0 {
+                JOIN_TIMEOUT_NS + stall
+            } else {
+                stall
+            };
+            let now = monotonic_ns();
+            if now >= next_peer_check {
+                next_peer_check = now + PEER_CHECK_NS;
+                self.node.try_cleanup_dead_nodes();
+                if self.part.samples > 0 && self.states.senders() == 0 {
+                    return Err(RoleError::Peer(
+                        "the plant is gone (its process died or closed its port)".into(),
+                    ));
+                }
+                if self.part.samples > 0 && self.snapshots.receivers() == 0 {
+                    return Err(RoleError::Peer(
+                        "the actuator is gone (its process died or closed its port)".into(),
+                    ));
+                }
+            }
+            let deadline = (silent_since + patience).min(next_peer_check);
+            match self.states.receive_until(deadline)? {
+                Some(sample) => {
+                    silent_since = monotonic_ns();
+                    self.on_sample(&sample)?;
+                    if sample.flags & SAMPLE_FINAL != 0 {
+                        return Ok(ProcessStatus::Completed);
+                    }
+                }
+                None if stop_requested() => return Ok(ProcessStatus::Interrupted),
+                None if monotonic_ns() >= silent_since + patience => {
+                    return Err(RoleError::Peer(format!(
+                        "no state sample from the plant for {:.1} s (hung or stopped)",
+                        patience as f64 / 1e9
+                    )));
+                }
+                None => {}
+            }
+        }
+    }
+
+    fn finish(&mut self) {
+        let mut end = ControllerSnapshot::new::<N>(
+            0,
+            0.0,
+            f64::INFINITY,
+            &Default::default(),
+            &Default::default(),
+        );
+        end.flags = SNAPSHOT_END;
+        end.send_ns = monotonic_ns();
+        if self.snapshots.send(end).is_ok() {
+            let give_up = monotonic_ns() + self.ctx.settings.stall_timeout_ns;
+            while self.snapshots.receivers() > 0 && monotonic_ns() < give_up {
+                std::thread::sleep(std::time::Duration::from_millis(1));
+                self.node.try_cleanup_dead_nodes();
+            }
+        }
+        self.part.rule_samples = self.rule.samples_examined();
+    }
+}
+
+/// Runs the trigger's part of the run over the service type `S`.
+pub fn run_trigger<S: Service>(
+    ctx: &RunContext,
+) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+    let mut report = ProcessReport::new(Role::Trigger);
+    let mut histograms: NamedHistograms = Vec::new();
+    let setup = (|| {
+        let node = create_node::<S>(ctx, &ctx.node_name(Role::Trigger))?;
+        let snapshots = Outbox::<S, ControllerSnapshot>::open(
+            &node,
+            ctx,
+            SNAPSHOT_CHANNEL,
+            ChannelQos { buffer: 64 },
+        )?;
+        let states =
+            Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, ChannelQos { buffer: 256 })?;
+        Ok::<_, RoleError>((node, states, snapshots))
+    })();
+    let (node, states, snapshots) = match setup {
+        Ok(v) => v,
+        Err(e) => return (report, histograms, Some(e)),
+    };
+    let s = &ctx.scenario;
+    let mut lp = TriggerLoop {
+        ctx,
+        node,
+        states,
+        snapshots,
+        rule: Trigger::new(
+            s.trigger,
+            s.line,
+            s.delta.unwrap_or(0.0),
+            s.period.unwrap_or(0.0),
+        ),
+        model: PaperExample::new(),
+        part: TriggerPart {
+            events: Vec::new(),
+            samples: 0,
+            rule_samples: 0,
+        },
+        state_hop: LatencyHistogram::new(),
+        detection_lag: LatencyHistogram::new(),
+        clock: None,
+    };
+    let outcome = lp.run();
+    lp.finish();
+    let error = match outcome {
+        Ok(status) => {
+            report.status = status;
+            None
+        }
+        Err(e) => Some(e),
+    };
+    report.trigger = Some(lp.part.clone());
+    histograms.push(("state", lp.state_hop.clone(), 1000.0));
+    histograms.push(("detection_lag", lp.detection_lag.clone(), 1e9));
+    (report, histograms, error)
+}
