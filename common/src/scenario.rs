@@ -280,6 +280,41 @@ impl Scenario {
 }
 
 impl Scenario {
+    /// The flags that recreate this scenario in a child process (floats print round-trip exact).
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = vec![
+            "--trigger".to_string(),
+            self.trigger.as_str().to_string(),
+            "--a".into(),
+            self.line.a.to_string(),
+            "--b".into(),
+            self.line.b.to_string(),
+            "--tau".into(),
+            self.tau.to_string(),
+        ];
+        if let Some(d) = self.delta {
+            args.extend(["--delta".into(), d.to_string()]);
+        }
+        if let Some(p) = self.period {
+            args.extend(["--period".into(), p.to_string()]);
+        }
+        args.extend([
+            "--horizon".into(),
+            self.horizon.to_string(),
+            "--x0".into(),
+            self.x0
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(","),
+            "--rtol".into(),
+            self.tolerances.rtol.to_string(),
+            "--atol".into(),
+            self.tolerances.atol.to_string(),
+        ]);
+        args
+    }
+
     /// A canonical one-line text of every parameter, for comparing scenarios across processes.
     pub fn canonical(&self) -> String {
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:e}"));

@@ -4,6 +4,7 @@
 use crate::plot::TrajectoryFigure;
 use crate::report::{bounds_report, bounds_text, simulate_scenario, simulation_text};
 use clap::{Args, Parser, Subcommand};
+use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId};
 use etic_common::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -32,6 +33,33 @@ pub enum Command {
     /// and check the run against the theorem.
     #[command(after_help = EXIT_CODES)]
     Simulate(SimulateArgs),
+    /// Run the real loop: plant, trigger and actuator as three processes over iceoryx2 shared
+    /// memory, in wall-clock or accelerated time, with every hop and every impulse's real delay
+    /// measured against the admissible bound.
+    #[command(after_help = RUN_EXIT_CODES)]
+    Run(RunCommandArgs),
+}
+
+const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
+delay below tau_max, stable); 1 it completed but a bound was violated or the loop went unstable; \
+2 bad input; 3 a process or the machine failed; 130 interrupted by Ctrl-C (the report covers what ran).";
+
+/// Flags of `etic run`.
+#[derive(Debug, Args)]
+pub struct RunCommandArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    run: RunArgs,
+    /// Print the merged JSON report on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Also write the merged JSON report to this file.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write every histogram as HdrHistogram percentile-distribution text (.hgrm) into DIR.
+    #[arg(long, value_name = "DIR")]
+    histograms: Option<PathBuf>,
 }
 
 /// Flags of `etic bounds`.
@@ -73,6 +101,12 @@ pub enum CliError {
         /// What is wrong with it.
         reason: String,
     },
+    /// The run flags are invalid.
+    #[error(transparent)]
+    Run(#[from] RunArgsError),
+    /// The loop could not be launched.
+    #[error(transparent)]
+    Launch(#[from] crate::launch::LaunchError),
     /// Writing an output failed.
     #[error("writing {path}: {source}")]
     Write {
@@ -87,8 +121,8 @@ impl CliError {
     /// The exit code this error maps to.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Scenario(_) | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } => 3,
+            Self::Scenario(_) | Self::Run(_) | Self::BadOutputPath { .. } => 2,
+            Self::Write { .. } | Self::Launch(_) => 3,
         }
     }
 }
@@ -189,5 +223,47 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             }
             Ok(report.exit_code())
         }
+        Command::Run(args) => run_loop_command(args),
     }
+}
+
+fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
+    let scenario = args.scenario.validate()?;
+    let mut run = args.run.clone();
+    if run.run_id.is_none() {
+        run.run_id = Some(RunId::fresh().to_string());
+    }
+    let settings = run.validate(&scenario)?;
+    if let Some(path) = &args.report {
+        check_output_path("report", path, "json")?;
+    }
+    if let Some(dir) = &args.histograms {
+        if dir.exists() && !dir.is_dir() {
+            return Err(CliError::BadOutputPath {
+                flag: "histograms",
+                path: dir.display().to_string(),
+                reason: "exists and is not a directory".into(),
+            });
+        }
+    }
+    etic_common::ipc::signals::install_stop_handler();
+    etic_common::ipc::run::quiet_transport_logs();
+    let ctx = RunContext::new(scenario, settings);
+    let launched = crate::launch::launch(&ctx, args.histograms.as_deref())?;
+    for child in &launched.children {
+        for line in child.stderr.lines() {
+            eprintln!("  [{}] {line}", child.role.as_str());
+        }
+    }
+    let report = crate::run_report::merge(&ctx, &launched);
+    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+    if let Some(path) = &args.report {
+        write_atomically(path, format!("{json}\n").as_bytes())?;
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{}", crate::run_report::run_text(&ctx, &report));
+    }
+    Ok(report.exit_code())
 }

@@ -2,6 +2,8 @@
 //! reports and figures. `main.rs` only parses flags and maps outcomes to exit codes.
 
 pub mod cli;
+pub mod launch;
 pub mod plot;
 pub mod report;
+pub mod run_report;
 pub mod simulate;

@@ -10,7 +10,7 @@ use std::fmt::Write as _;
 
 /// Gaps between events may fall short of the bound by this much (relative) before the run counts as
 /// not Zeno-free: grid times and event times carry rounding in their last bits.
-const GAP_TOLERANCE: f64 = 1e-9;
+pub(crate) const GAP_TOLERANCE: f64 = 1e-9;
 
 /// The scenario's parameters as reported.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -36,7 +36,8 @@ pub struct Params {
 }
 
 impl Params {
-    fn of(s: &Scenario) -> Self {
+    /// The parameters of a scenario.
+    pub fn of(s: &Scenario) -> Self {
         Self {
             a: s.line.a,
             b: s.line.b,
@@ -194,6 +195,43 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
     }
 }
 
+/// The paper's comparison: the time-triggered loop at `T*` over the same horizon and delay, counted
+/// (its schedule) and simulated. `None` for a time-triggered run, or when `rho(tau) >= 1` leaves no
+/// `T*`.
+pub fn time_triggered_comparison(
+    s: &Scenario,
+    analysis: &Analysis,
+    event_triggered_impulses: u64,
+) -> Option<Comparison> {
+    let t_star = analysis.time_triggered.t_star;
+    if s.trigger == TriggerKind::Tt || !t_star.is_finite() || t_star <= 0.0 {
+        return None;
+    }
+    let plant = PaperExample::new();
+    let tt_cfg = LoopConfig {
+        trigger: TriggerKind::Tt,
+        period: t_star,
+        ..loop_config(s, analysis, false)
+    };
+    let tt = run_loop::<_, PLANT_DIM>(plant, s.x0, &tt_cfg);
+    let scheduled = if s.horizon >= s.tau {
+        ((s.horizon - s.tau) / t_star).floor() as u64
+    } else {
+        0
+    };
+    Some(Comparison {
+        event_triggered_impulses,
+        time_triggered: TimeTriggeredComparison {
+            period: t_star,
+            scheduled_impulses: scheduled,
+            impulses: tt.impulses,
+            final_time: tt.final_time,
+            final_norm: tt.final_norm,
+            stable: tt.stable(),
+        },
+    })
+}
+
 /// Runs the scenario in one process and builds its report; also returns the raw outcome (which
 /// carries the trajectory when `record_trajectory` is set).
 pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationReport, LoopOutcome) {
@@ -202,35 +240,7 @@ pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationRe
     let cfg = loop_config(s, &analysis, record_trajectory);
     let outcome = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
 
-    // The comparison exists only where T* does: rho(tau) < 1.
-    let t_star = analysis.time_triggered.t_star;
-    let comparable = s.trigger != TriggerKind::Tt && t_star.is_finite() && t_star > 0.0;
-    let comparison = comparable.then(|| {
-        let period = t_star;
-        let tt_cfg = LoopConfig {
-            trigger: TriggerKind::Tt,
-            period,
-            record_trajectory: false,
-            ..cfg
-        };
-        let tt = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &tt_cfg);
-        let scheduled = if s.horizon >= s.tau {
-            ((s.horizon - s.tau) / period).floor() as u64
-        } else {
-            0
-        };
-        Comparison {
-            event_triggered_impulses: outcome.impulses,
-            time_triggered: TimeTriggeredComparison {
-                period,
-                scheduled_impulses: scheduled,
-                impulses: tt.impulses,
-                final_time: tt.final_time,
-                final_norm: tt.final_norm,
-                stable: tt.stable(),
-            },
-        }
-    });
+    let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);
 
     let zeno_free = outcome
         .min_inter_event
@@ -271,7 +281,7 @@ pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationRe
     (report, outcome)
 }
 
-fn yes_no(ok: bool, yes: &str, no: &str) -> String {
+pub(crate) fn yes_no(ok: bool, yes: &str, no: &str) -> String {
     if ok {
         yes.to_string()
     } else {
@@ -279,7 +289,7 @@ fn yes_no(ok: bool, yes: &str, no: &str) -> String {
     }
 }
 
-fn theorem_name(trigger: TriggerKind) -> &'static str {
+pub(crate) fn theorem_name(trigger: TriggerKind) -> &'static str {
     match trigger {
         TriggerKind::Etm1 => "Theorem 1",
         TriggerKind::Etm2 => "Theorem 2",
@@ -288,7 +298,7 @@ fn theorem_name(trigger: TriggerKind) -> &'static str {
     }
 }
 
-fn fmt_opt(v: Option<f64>) -> String {
+pub(crate) fn fmt_opt(v: Option<f64>) -> String {
     v.map_or_else(|| "none".to_string(), |v| format!("{v:.6}"))
 }
 

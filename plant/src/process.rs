@@ -313,9 +313,19 @@ pub fn run_plant<S: Service>(
         }
         Err(e) => Some(e),
     };
-    report.plant = Some(lp.part.clone());
-    histograms.push(("impulse", lp.impulse_hop.clone(), 1000.0));
-    histograms.push(("real_delay", lp.real_delay.clone(), 1e9));
-    histograms.push(("publish_lag", lp.publish_lag.clone(), 1e9));
+    let (part, impulse_hop, real_delay, publish_lag) = (
+        lp.part.clone(),
+        lp.impulse_hop.clone(),
+        lp.real_delay.clone(),
+        lp.publish_lag.clone(),
+    );
+    // The plant leaves last (the actuator and then the trigger go first): with its ports and
+    // node gone, the run's domain segment can go too.
+    drop(lp);
+    etic_common::ipc::ports::remove_domain_if_unused::<S>(ctx);
+    report.plant = Some(part);
+    histograms.push(("impulse", impulse_hop, 1000.0));
+    histograms.push(("real_delay", real_delay, 1e9));
+    histograms.push(("publish_lag", publish_lag, 1e9));
     (report, histograms, error)
 }

@@ -366,3 +366,20 @@ pub fn wait_precisely_until(target_ns: u64, wait: WaitStrategy) {
         }
     }
 }
+
+/// Removes the run's iceoryx2 domain segment (a node counter iceoryx2 keeps per prefix and never
+/// deletes) once no node of the run is left, alive or dead, so a finished run leaves nothing in
+/// /dev/shm. Returns whether it was removed.
+pub fn remove_domain_if_unused<S: Service>(ctx: &RunContext) -> bool {
+    let mut nodes = 0usize;
+    let listed = Node::<S>::list(&ctx.config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    });
+    if listed.is_err() || nodes > 0 {
+        return false;
+    }
+    // SAFETY: the domain is this run's own prefix and no node of it exists any more, so no
+    // process uses the segment.
+    unsafe { iceoryx2::testing::remove_global_mgmt_segment::<S>(&ctx.config) }.unwrap_or(false)
+}

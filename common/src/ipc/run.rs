@@ -45,9 +45,10 @@ impl WaitStrategy {
 /// The flags that place a process in a run.
 #[derive(Debug, Clone, Args)]
 pub struct RunArgs {
-    /// Run identifier: every service name carries it, so runs with different ids never meet.
-    #[arg(long, default_value = "default")]
-    pub run_id: String,
+    /// Run identifier: every service name carries it, so runs with different ids never meet
+    /// [default: "default" for the role binaries, a fresh id for `etic run`].
+    #[arg(long)]
+    pub run_id: Option<String>,
     /// Model seconds per wall second (any value > 0; accelerated time is the same code path).
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub speed: f64,
@@ -66,6 +67,17 @@ pub struct RunArgs {
 /// A run identifier that is safe in service and file names.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct RunId(String);
+
+impl RunId {
+    /// A fresh id, unique on this host at this moment (pid and monotonic clock).
+    pub fn fresh() -> Self {
+        Self(format!(
+            "r{}x{:x}",
+            std::process::id(),
+            super::clock::monotonic_ns() % 0xffff_ffff
+        ))
+    }
+}
 
 impl fmt::Display for RunId {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
@@ -104,6 +116,24 @@ pub struct RunSettings {
     pub stall_timeout_ns: u64,
 }
 
+impl RunSettings {
+    /// The flags that recreate these settings in a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            "--run-id".into(),
+            self.run_id.to_string(),
+            "--speed".into(),
+            self.speed.to_string(),
+            "--wait".into(),
+            self.wait.as_str().into(),
+            "--sample-interval".into(),
+            self.sample_interval.to_string(),
+            "--stall-timeout".into(),
+            (self.stall_timeout_ns as f64 / 1e9).to_string(),
+        ]
+    }
+}
+
 fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
@@ -115,14 +145,14 @@ fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
 impl RunArgs {
     /// Checks the flags; the sample interval default depends on the scenario.
     pub fn validate(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
-        let id = &self.run_id;
+        let id = self.run_id.as_deref().unwrap_or("default");
         let id_ok = !id.is_empty()
             && id.len() <= 32
             && id
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
         if !id_ok {
-            return Err(RunArgsError::BadRunId(id.clone()));
+            return Err(RunArgsError::BadRunId(id.to_string()));
         }
         let speed = positive("speed", self.speed)?;
         let default_interval = {
@@ -141,7 +171,7 @@ impl RunArgs {
         };
         let stall = positive("stall-timeout", self.stall_timeout)?;
         Ok(RunSettings {
-            run_id: RunId(id.clone()),
+            run_id: RunId(id.to_string()),
             speed,
             wait: self
                 .wait

@@ -1,0 +1,454 @@
+//! The report of `etic run`: the three processes' reports merged into the simulate report's shape,
+//! plus per-hop latency, the realised delay of every impulse and the verdict against `tau_max`.
+
+use crate::launch::LaunchOutcome;
+use crate::report::{
+    fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
+};
+use etic_common::ipc::latency::LatencySummary;
+use etic_common::ipc::process::{AppliedImpulse, ProcessStatus};
+use etic_common::ipc::run::{Role, RunContext};
+use etic_common::scenario::Scenario;
+use etic_common::theory::{analyse, Analysis};
+use etic_common::{PaperExample, Plant};
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// The run's own parameters beside the scenario's.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunParams {
+    /// The scenario.
+    #[serde(flatten)]
+    pub scenario: Params,
+    /// Run id.
+    pub run_id: String,
+    /// Model seconds per wall second.
+    pub speed: f64,
+    /// Wait strategy.
+    pub wait: &'static str,
+    /// Longest model time between two samples.
+    pub sample_interval: f64,
+}
+
+/// One event of the real loop.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RunEvent {
+    /// Event number.
+    pub k: u64,
+    /// The event time `t_k` (from the trigger).
+    pub t_event: f64,
+    /// When the plant applied the impulse (`null` if it never did).
+    pub t_impulse: Option<f64>,
+    /// `V(x(t_k))`.
+    pub norm_at_event: f64,
+    /// `V` just before the jump.
+    pub norm_before_impulse: Option<f64>,
+    /// `V` just after.
+    pub norm_after_impulse: Option<f64>,
+    /// `t_impulse - t_event` in model time.
+    pub real_delay: Option<f64>,
+    /// Model time the trigger published the snapshot.
+    pub t_snapshot: f64,
+}
+
+/// A process of the run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProcessEntry {
+    /// Its role.
+    pub role: Role,
+    /// Its pid.
+    pub pid: u32,
+    /// Its exit code (`null` when a signal ended it).
+    pub exit_code: Option<i32>,
+    /// How its part ended.
+    pub status: Option<ProcessStatus>,
+}
+
+/// Per-hop latency in wall nanoseconds.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Latency {
+    /// Plant to trigger.
+    pub state: Option<LatencySummary>,
+    /// Trigger to actuator.
+    pub snapshot: Option<LatencySummary>,
+    /// Actuator to plant.
+    pub impulse: Option<LatencySummary>,
+    /// Actuator's send minus its target.
+    pub fire_error: Option<LatencySummary>,
+}
+
+/// The realised delays in model seconds.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct RealDelay {
+    /// Smallest.
+    pub min: f64,
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+}
+
+/// Did the guarantee hold under real timing?
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunVerdict {
+    /// Every realised delay stayed below `tau_max`, the other conditions hold, and the loop
+    /// stayed stable.
+    pub admissible: bool,
+    /// Impulses whose realised delay reached `tau_max`.
+    pub violations: u64,
+    /// The theorem's admissible delay bound.
+    pub tau_max: Option<f64>,
+    /// The largest realised delay.
+    pub max_delay: Option<f64>,
+    /// `tau_max - max_delay`.
+    pub slack: Option<f64>,
+    /// Every gap between events respects the inter-event bound.
+    pub zeno_free: bool,
+    /// `V` stayed inside the theorem's envelope at every checked point.
+    pub envelope_ok: bool,
+    /// The horizon was reached with `V` peaking lower in the second half than in the first.
+    pub stable: bool,
+    /// All processes completed.
+    pub completed: bool,
+    /// All of the above.
+    pub guarantee_held: bool,
+}
+
+/// Resource use of the run.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Resources {
+    /// Wall seconds from launch to reap.
+    pub wall_seconds: f64,
+    /// CPU seconds of the three processes together.
+    pub cpu_seconds: f64,
+    /// `cpu_seconds / wall_seconds`: cores used on average.
+    pub cores_used: f64,
+    /// Dead nodes the launcher cleaned up.
+    pub cleaned_dead_nodes: u64,
+    /// The run's files still in /dev/shm after cleanup (should be empty).
+    pub leftover_resources: Vec<String>,
+}
+
+/// Why the run stopped.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum RunStop {
+    /// The plant reached the horizon.
+    Horizon,
+    /// `V` diverged and the plant stopped.
+    Diverged,
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+    /// A process failed.
+    Failed {
+        /// What failed, naming the process.
+        message: String,
+    },
+}
+
+/// The report of `etic run`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct RunReport {
+    /// Trigger name.
+    pub trigger: &'static str,
+    /// Plant name.
+    pub plant: &'static str,
+    /// Parameters.
+    pub params: RunParams,
+    /// The theorem's constants and conditions for the nominal parameters.
+    pub bounds: Analysis,
+    /// Every event.
+    pub events: Vec<RunEvent>,
+    /// Impulses applied.
+    pub impulses: u64,
+    /// `V` at the end.
+    pub final_norm: Option<f64>,
+    /// Model time reached.
+    pub final_time: Option<f64>,
+    /// Largest `V` in the first and second half.
+    pub half_peaks: Option<[f64; 2]>,
+    /// Smallest gap between events.
+    pub min_inter_event: Option<f64>,
+    /// `max V/(a e^{-bt})`.
+    pub envelope_ratio: Option<f64>,
+    /// Against the time-triggered loop.
+    pub comparison: Option<Comparison>,
+    /// The processes.
+    pub processes: Vec<ProcessEntry>,
+    /// Per-hop latency.
+    pub latency: Latency,
+    /// Every named histogram of every process (wall ns, or model ns for delays and lags).
+    pub histograms: std::collections::BTreeMap<String, LatencySummary>,
+    /// The realised delays.
+    pub real_delay: Option<RealDelay>,
+    /// Resource use.
+    pub resources: Resources,
+    /// Why it stopped.
+    pub stop: RunStop,
+    /// The verdict.
+    pub verdict: RunVerdict,
+}
+
+impl RunReport {
+    /// Exit status: 0 guarantee held, 1 bound violated or unstable, 3 a process failed, 130
+    /// interrupted.
+    pub fn exit_code(&self) -> u8 {
+        match self.stop {
+            RunStop::Failed { .. } => 3,
+            RunStop::Interrupted => 130,
+            _ if self.verdict.guarantee_held => 0,
+            _ => 1,
+        }
+    }
+}
+
+fn quantile(sorted: &[f64], q: f64) -> f64 {
+    let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+    sorted[i.min(sorted.len() - 1)]
+}
+
+/// Merges what the launcher collected.
+pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
+    let s: &Scenario = &ctx.scenario;
+    let plant_model = PaperExample::new();
+    let analysis = analyse(&plant_model.constants(), &s.run_parameters(&plant_model));
+    let report_of = |role: Role| {
+        launched
+            .children
+            .iter()
+            .find(|c| c.role == role)
+            .and_then(|c| c.report.as_ref())
+    };
+    let plant = report_of(Role::Plant).and_then(|r| r.plant.clone());
+    let trigger = report_of(Role::Trigger).and_then(|r| r.trigger.clone());
+
+    let applied: Vec<AppliedImpulse> = plant
+        .as_ref()
+        .map(|p| p.impulses.clone())
+        .unwrap_or_default();
+    let events: Vec<RunEvent> = trigger
+        .as_ref()
+        .map(|t| {
+            t.events
+                .iter()
+                .map(|e| {
+                    let imp = applied.iter().find(|a| a.k == e.k);
+                    RunEvent {
+                        k: e.k,
+                        t_event: e.t_event,
+                        t_impulse: imp.map(|a| a.t_apply),
+                        norm_at_event: e.norm_at_event,
+                        norm_before_impulse: imp.map(|a| a.norm_before),
+                        norm_after_impulse: imp.map(|a| a.norm_after),
+                        real_delay: imp.map(|a| a.real_delay),
+                        t_snapshot: e.t_published,
+                    }
+                })
+                .collect()
+        })
+        .unwrap_or_default();
+
+    let mut delays: Vec<f64> = applied.iter().map(|a| a.real_delay).collect();
+    delays.sort_by(f64::total_cmp);
+    let real_delay = (!delays.is_empty()).then(|| RealDelay {
+        min: delays[0],
+        p50: quantile(&delays, 0.5),
+        p99: quantile(&delays, 0.99),
+        max: delays[delays.len() - 1],
+    });
+    let max_delay = real_delay.map(|d| d.max);
+    let violations = match analysis.tau_max {
+        Some(tm) => delays.iter().filter(|&&d| d >= tm).count() as u64,
+        None => delays.len() as u64,
+    };
+    let min_inter_event = events
+        .windows(2)
+        .map(|w| w[1].t_event - w[0].t_event)
+        .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))));
+
+    let stop = if launched.interrupted {
+        RunStop::Interrupted
+    } else if let Some(f) = &launched.failure {
+        RunStop::Failed { message: f.clone() }
+    } else if plant.as_ref().is_some_and(|p| p.diverged) {
+        RunStop::Diverged
+    } else {
+        RunStop::Horizon
+    };
+    let completed = stop == RunStop::Horizon;
+    let stable = completed
+        && plant
+            .as_ref()
+            .is_some_and(|p| p.half_peaks[1] < p.half_peaks[0] && p.final_time >= s.horizon);
+    let envelope_ok = plant
+        .as_ref()
+        .is_some_and(|p| p.envelope_ratio < analysis.envelope_factor);
+    let zeno_free =
+        min_inter_event.is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
+    let admissible = analysis.admissible && violations == 0 && stable;
+    let verdict = RunVerdict {
+        admissible,
+        violations,
+        tau_max: analysis.tau_max,
+        max_delay,
+        slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
+        zeno_free,
+        envelope_ok,
+        stable,
+        completed,
+        guarantee_held: admissible && zeno_free && envelope_ok && completed,
+    };
+
+    let mut histograms = std::collections::BTreeMap::new();
+    for c in &launched.children {
+        if let Some(r) = &c.report {
+            for (name, summary) in &r.latency {
+                histograms.insert(format!("{}.{name}", c.role.as_str()), *summary);
+            }
+        }
+    }
+    let hist = |key: &str| histograms.get(key).copied();
+    let latency = Latency {
+        state: hist("trigger.state"),
+        snapshot: hist("actuator.snapshot"),
+        impulse: hist("plant.impulse"),
+        fire_error: hist("actuator.fire_error"),
+    };
+    let impulses = applied.len() as u64;
+    RunReport {
+        trigger: s.trigger.as_str(),
+        plant: plant_model.name(),
+        params: RunParams {
+            scenario: Params::of(s),
+            run_id: ctx.settings.run_id.to_string(),
+            speed: ctx.settings.speed,
+            wait: ctx.settings.wait.as_str(),
+            sample_interval: ctx.settings.sample_interval,
+        },
+        comparison: time_triggered_comparison(s, &analysis, impulses),
+        bounds: analysis,
+        events,
+        impulses,
+        final_norm: plant.as_ref().map(|p| p.final_norm),
+        final_time: plant.as_ref().map(|p| p.final_time),
+        half_peaks: plant.as_ref().map(|p| p.half_peaks),
+        min_inter_event,
+        envelope_ratio: plant.as_ref().map(|p| p.envelope_ratio),
+        processes: launched
+            .children
+            .iter()
+            .map(|c| ProcessEntry {
+                role: c.role,
+                pid: c.pid,
+                exit_code: c.exit_code,
+                status: c.report.as_ref().map(|r| r.status.clone()),
+            })
+            .collect(),
+        latency,
+        histograms,
+        real_delay,
+        resources: Resources {
+            wall_seconds: launched.wall_seconds,
+            cpu_seconds: launched.cpu_seconds,
+            cores_used: launched.cpu_seconds / launched.wall_seconds.max(1e-9),
+            cleaned_dead_nodes: launched.cleaned_dead_nodes,
+            leftover_resources: launched.leftover_resources.clone(),
+        },
+        stop,
+        verdict,
+    }
+}
+
+fn hop(name: &str, s: &Option<LatencySummary>) -> String {
+    match s {
+        Some(s) => format!(
+            "  {name:<11} p50 {:>9.1} us  p99 {:>9.1} us  max {:>9.1} us  ({} messages)",
+            s.p50 as f64 / 1e3,
+            s.p99 as f64 / 1e3,
+            s.max as f64 / 1e3,
+            s.count
+        ),
+        None => format!("  {name:<11} (not measured)"),
+    }
+}
+
+/// The human text of `etic run`.
+pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
+    let mut out = String::new();
+    let v = &r.verdict;
+    let _ = writeln!(
+        out,
+        "etic run {}: {} at speed {} ({} wait)",
+        r.params.run_id, ctx.scenario, r.params.speed, r.params.wait
+    );
+    for p in &r.processes {
+        let _ = writeln!(
+            out,
+            "  {:<9} pid {:>7}  exit {}",
+            p.role.as_str(),
+            p.pid,
+            p.exit_code.map_or("signal".to_string(), |c| c.to_string())
+        );
+    }
+    let _ = writeln!(out, "  events {}, impulses {}", r.events.len(), r.impulses);
+    let _ = writeln!(out, "{}", hop("state", &r.latency.state));
+    let _ = writeln!(out, "{}", hop("snapshot", &r.latency.snapshot));
+    let _ = writeln!(out, "{}", hop("impulse", &r.latency.impulse));
+    let _ = writeln!(out, "{}", hop("fire error", &r.latency.fire_error));
+    if let Some(d) = &r.real_delay {
+        let _ = writeln!(
+            out,
+            "  real delay  min {:.6}  p50 {:.6}  p99 {:.6}  max {:.6} (model s; tau = {})",
+            d.min, d.p50, d.p99, d.max, ctx.scenario.tau
+        );
+    }
+    let _ = writeln!(
+        out,
+        "  {}: tau_max = {}, slack = {}, violations = {}",
+        theorem_name(ctx.scenario.trigger),
+        fmt_opt(v.tau_max),
+        fmt_opt(v.slack),
+        v.violations
+    );
+    let _ = writeln!(
+        out,
+        "  final V = {} at t = {}; {}; {}; {}",
+        r.final_norm.map_or("-".into(), |v| format!("{v:.4e}")),
+        r.final_time.map_or("-".into(), |v| format!("{v:.4}")),
+        yes_no(v.stable, "stable", "NOT stable"),
+        yes_no(v.zeno_free, "Zeno-free", "inter-event bound VIOLATED"),
+        yes_no(v.envelope_ok, "envelope held", "envelope VIOLATED")
+    );
+    let _ = writeln!(
+        out,
+        "  CPU {:.2} s over {:.2} s wall = {:.2} cores; leftover shared memory: {}",
+        r.resources.cpu_seconds,
+        r.resources.wall_seconds,
+        r.resources.cores_used,
+        if r.resources.leftover_resources.is_empty() {
+            "none".to_string()
+        } else {
+            r.resources.leftover_resources.join(", ")
+        }
+    );
+    match &r.stop {
+        RunStop::Failed { message } => {
+            let _ = writeln!(out, "  FAILED: {message}");
+        }
+        RunStop::Interrupted => {
+            let _ = writeln!(out, "  interrupted: the report covers what ran");
+        }
+        RunStop::Diverged => {
+            let _ = writeln!(out, "  the loop diverged");
+        }
+        RunStop::Horizon => {}
+    }
+    let _ = writeln!(
+        out,
+        "  verdict: {}",
+        yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
+    );
+    out
+}
