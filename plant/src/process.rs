@@ -319,10 +319,6 @@ pub fn run_plant<S: Service>(
         lp.real_delay.clone(),
         lp.publish_lag.clone(),
     );
-    // The plant leaves last (the actuator and then the trigger go first): with its ports and
-    // node gone, the run's domain segment can go too.
-    drop(lp);
-    etic_common::ipc::ports::remove_domain_if_unused::<S>(ctx);
     report.plant = Some(part);
     histograms.push(("impulse", impulse_hop, 1000.0));
     histograms.push(("real_delay", real_delay, 1e9));

@@ -19,11 +19,18 @@ use std::time::Duration;
 const SCENARIO_KEY: &str = "etic.scenario";
 /// Hybrid waits start spinning this long before a deadline: above the blocking wake-up's p99.
 pub const HYBRID_SPIN_NS: u64 = 200_000;
-/// Blocking waits hand over from the notification wait to short naps this long before a deadline,
-/// since the notification wait's timeout has millisecond granularity.
-pub const COARSE_MARGIN_NS: u64 = 5_000_000;
-/// Length of one nap in the last part of a blocking wait.
-pub const NAP_NS: u64 = 50_000;
+/// Blocking waits hand over from the notification wait to short naps this long before a deadline:
+/// the notification wait's timeout is a socket timeout, rounded to kernel ticks (measured
+/// overshoots of up to 8 ms on this machine class).
+pub const COARSE_MARGIN_NS: u64 = 12_000_000;
+/// Longest nap in the last part of a blocking wait; shorter at high speed (see [`nap_ns`]).
+pub const MAX_NAP_NS: u64 = 200_000;
+
+/// The nap of blocking waits at `speed`: 0.0005 model s, at most [`MAX_NAP_NS`], so a message
+/// that arrives during a nap waits no longer than that.
+pub fn nap_ns(speed: f64) -> u64 {
+    ((5e5 / speed) as u64).clamp(1_000, MAX_NAP_NS)
+}
 
 /// Why a channel could not be opened.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -255,6 +262,7 @@ pub struct Inbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     subscriber: iceoryx2::port::subscriber::Subscriber<S, T, ()>,
     listener: iceoryx2::port::listener::Listener<S>,
     wait: WaitStrategy,
+    nap_ns: u64,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
@@ -286,6 +294,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             subscriber,
             listener,
             wait: ctx.settings.wait,
+            nap_ns: nap_ns(ctx.settings.speed),
         })
     }
 
@@ -325,7 +334,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
     ///
     /// A blocking wait is woken by the sender's notification at once, but its timeout is only as
     /// fine as the kernel's millisecond timers; so it blocks to [`COARSE_MARGIN_NS`] before the
-    /// deadline and naps in [`NAP_NS`] steps from there (hybrid spins the last
+    /// deadline and naps in [`nap_ns`] steps from there (hybrid spins the last
     /// [`HYBRID_SPIN_NS`] instead).
     pub fn receive_until(&self, deadline_ns: u64) -> Result<Option<T>, TransferError> {
         loop {
@@ -346,9 +355,9 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
                     self.block_until(now + wake)?;
                 }
                 WaitStrategy::Hybrid => {
-                    sleep_until_ns(now + NAP_NS.min(remaining - HYBRID_SPIN_NS));
+                    sleep_until_ns(now + self.nap_ns.min(remaining - HYBRID_SPIN_NS));
                 }
-                WaitStrategy::Block => sleep_until_ns(now + NAP_NS.min(remaining)),
+                WaitStrategy::Block => sleep_until_ns(now + self.nap_ns.min(remaining)),
             }
         }
     }
@@ -382,4 +391,76 @@ pub fn remove_domain_if_unused<S: Service>(ctx: &RunContext) -> bool {
     // SAFETY: the domain is this run's own prefix and no node of it exists any more, so no
     // process uses the segment.
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<S>(&ctx.config) }.unwrap_or(false)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ipc::run::{resource_prefix, RunArgs};
+    use crate::scenario::ScenarioArgs;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn context(id: &str) -> RunContext {
+        let flags = Flags::parse_from(["test", "--run-id", id]);
+        let scenario = flags.scenario.validate().unwrap();
+        let settings = flags.run.validate(&scenario).unwrap();
+        RunContext::new(scenario, settings)
+    }
+
+    fn shm_files(ctx: &RunContext) -> Vec<String> {
+        let prefix = resource_prefix(&ctx.settings.run_id);
+        std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .map(|e| e.file_name().to_string_lossy().into_owned())
+            .filter(|n| n.starts_with(&prefix))
+            .collect()
+    }
+
+    #[test]
+    fn a_finished_run_leaves_no_domain_segment() {
+        let ctx = context(&format!("dom{}", std::process::id()));
+        {
+            let node = create_node::<ipc::Service>(&ctx, "etic-test-node").unwrap();
+            let _out =
+                Outbox::<ipc::Service, u64>::open(&node, &ctx, "x", ChannelQos { buffer: 4 })
+                    .unwrap();
+            assert!(!shm_files(&ctx).is_empty());
+            assert!(
+                !remove_domain_if_unused::<ipc::Service>(&ctx),
+                "a node is alive"
+            );
+        }
+        assert!(remove_domain_if_unused::<ipc::Service>(&ctx));
+        assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
+    }
+
+    #[test]
+    fn a_different_scenario_is_refused_naming_both() {
+        let ctx = context(&format!("ref{}", std::process::id()));
+        let mut other = ctx.clone();
+        other.fingerprint.push_str(" changed");
+        let node = create_node::<local::Service>(&ctx, "etic-a").unwrap();
+        let _a = Outbox::<local::Service, u64>::open(&node, &ctx, "x", ChannelQos { buffer: 4 })
+            .unwrap();
+        let node_b = create_node::<local::Service>(&other, "etic-b").unwrap();
+        let refused =
+            Inbox::<local::Service, u64>::open(&node_b, &other, "x", ChannelQos { buffer: 4 });
+        match refused {
+            Err(ConnectError::ScenarioMismatch { ours, theirs }) => {
+                assert!(ours.ends_with(" changed"));
+                assert_eq!(theirs, ctx.fingerprint);
+            }
+            Err(e) => panic!("wrong error: {e}"),
+            Ok(_) => panic!("a different scenario was accepted"),
+        }
+    }
 }

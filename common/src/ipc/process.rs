@@ -260,6 +260,8 @@ where
     quiet_transport_logs();
     let ctx = RunContext::new(scenario, settings);
     let (mut report, histograms, error) = body(&ctx);
+    // The last process of a run to leave takes the run's domain segment with it.
+    super::ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);
     report.add_histograms(&histograms);
     let mut code = 0u8;
     if let Some(e) = &error {

@@ -1,0 +1,385 @@
+//! The real loop: `etic run` and the three role binaries over ipc::Service, and the same loop over
+//! local::Service in one process. Every wait is guarded by a timeout so a hang fails fast.
+
+use etic_common::ipc::run::{resource_prefix, RunArgs, RunContext, WaitStrategy};
+use etic_common::scenario::{Scenario, ScenarioArgs};
+use serde_json::Value;
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_etic"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn role_bin(name: &str) -> PathBuf {
+    let path = bin_dir().join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run the tests with `cargo test --workspace`",
+        path.display()
+    );
+    path
+}
+
+fn unique_id(tag: &str) -> String {
+    format!("t{tag}{}", std::process::id())
+}
+
+/// Waits for a child with a deadline; kills it (and fails) if it does not finish.
+fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            return child.wait_with_output().unwrap();
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "timed out after {limit:?}; stderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+fn etic_run(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_etic"))
+        .arg("run")
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn shm_leftovers(run_id: &str) -> Vec<String> {
+    let prefix = format!("iox2_etic_{run_id}_");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+fn json(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON document ({e}); stderr: {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+// The three real binaries over shared memory: a short accelerated run, checked end to end.
+#[test]
+fn etic_run_launches_three_processes_and_the_guarantee_holds() {
+    for name in ["plant", "trigger", "actuator"] {
+        role_bin(name);
+    }
+    let id = unique_id("ok");
+    let child = etic_run(&[
+        "--speed",
+        "5",
+        "--horizon",
+        "2.5",
+        "--json",
+        "--run-id",
+        &id,
+        "--wait",
+        "block",
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "stderr: {stderr}");
+    assert!(
+        !stderr.contains("WARN") && !stderr.contains("config"),
+        "{stderr}"
+    );
+    let r = json(&out);
+    let pids: std::collections::BTreeSet<u64> = r["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["pid"].as_u64().unwrap())
+        .collect();
+    assert_eq!(pids.len(), 3, "{}", r["processes"]);
+    assert!(!pids.contains(&(std::process::id() as u64)));
+    let events = r["events"].as_array().unwrap();
+    assert!(events.len() >= 2, "{} events", events.len());
+    // An event too close to the horizon has no impulse (null delay).
+    let delays: Vec<f64> = events.iter().filter_map(|e| e["real_delay"].as_f64()).collect();
+    assert!(delays.len() >= 2 && delays.iter().all(|&d| d >= 0.05), "{delays:?}");
+    for hop in ["state", "snapshot", "impulse", "fire_error"] {
+        assert!(
+            r["latency"][hop]["count"].as_u64().unwrap() > 0,
+            "{hop} empty"
+        );
+        assert!(r["latency"][hop]["max"].as_u64().unwrap() > 0, "{hop} zero");
+    }
+    let v = &r["verdict"];
+    assert_eq!(v["stable"], Value::Bool(true));
+    assert_eq!(v["admissible"], Value::Bool(true), "{v}");
+    assert_eq!(v["violations"], 0);
+    assert!(v["slack"].as_f64().unwrap() > 0.0);
+    assert!(r["real_delay"]["max"].as_f64().unwrap() < v["tau_max"].as_f64().unwrap());
+    assert!(r["resources"]["leftover_resources"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+// A process started with another scenario is refused with a clear error.
+#[test]
+fn a_process_with_a_different_scenario_is_refused() {
+    let id = unique_id("mismatch");
+    let plant = Command::new(role_bin("plant"))
+        .args(["--run-id", &id, "--speed", "1", "--horizon", "5"])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(300));
+    let trigger = Command::new(role_bin("trigger"))
+        .args([
+            "--run-id",
+            &id,
+            "--speed",
+            "1",
+            "--horizon",
+            "5",
+            "--a",
+            "0.3",
+        ])
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let out = wait_with_timeout(trigger, Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("refused to join run"), "{stderr}");
+    assert!(
+        stderr.contains("a=2.94e-1") && stderr.contains("a=3e-1"),
+        "{stderr}"
+    );
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(plant.id() as i32, libc::SIGINT) };
+    let out = wait_with_timeout(plant, Duration::from_secs(20));
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+fn pid_of(role: &str, run_id: &str) -> Option<i32> {
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let is_role = args
+            .first()
+            .is_some_and(|a| a.ends_with(&format!("/{role}")));
+        if is_role && args.iter().any(|a| a == run_id) {
+            return Some(pid);
+        }
+    }
+    None
+}
+
+fn wait_for_pid(role: &str, run_id: &str) -> i32 {
+    let start = Instant::now();
+    loop {
+        if let Some(pid) = pid_of(role, run_id) {
+            return pid;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "no {role} process"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+// A process that dies is noticed, the run ends naming it, and nothing is left in shared memory.
+#[test]
+fn a_killed_process_is_named_and_its_resources_are_cleaned() {
+    let id = unique_id("kill");
+    let child = etic_run(&["--speed", "1", "--horizon", "30", "--json", "--run-id", &id]);
+    let trigger = wait_for_pid("trigger", &id);
+    std::thread::sleep(Duration::from_millis(800));
+    // SAFETY: killing the trigger child of our own launcher.
+    unsafe { libc::kill(trigger, libc::SIGKILL) };
+    let out = wait_with_timeout(child, Duration::from_secs(40));
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&out);
+    let message = r["stop"]["message"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(message.contains("trigger"), "{message}");
+    assert!(r["resources"]["leftover_resources"]
+        .as_array()
+        .unwrap()
+        .is_empty());
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+// Ctrl-C (SIGINT to the launcher) stops all three and still writes the report of what ran.
+#[test]
+fn interrupt_stops_cleanly_and_writes_the_report() {
+    let id = unique_id("int");
+    let dir = std::env::temp_dir().join(format!("etic-int-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let report = dir.join("run.json");
+    let hist = dir.join("hist");
+    let child = etic_run(&[
+        "--speed",
+        "2",
+        "--horizon",
+        "60",
+        "--run-id",
+        &id,
+        "--report",
+        report.to_str().unwrap(),
+        "--histograms",
+        hist.to_str().unwrap(),
+    ]);
+    wait_for_pid("plant", &id);
+    std::thread::sleep(Duration::from_millis(1500));
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
+    let out = wait_with_timeout(child, Duration::from_secs(30));
+    assert_eq!(
+        out.status.code(),
+        Some(130),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
+    assert_eq!(r["stop"]["kind"], "interrupted");
+    assert!(
+        r["final_time"].as_f64().unwrap() > 0.5,
+        "{}",
+        r["final_time"]
+    );
+    assert!(r["latency"]["state"]["count"].as_u64().unwrap() > 10);
+    let hgrm = std::fs::read_to_string(hist.join("trigger-state.hgrm")).unwrap();
+    assert!(hgrm.contains("Percentile") && hgrm.contains("#[Max"));
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// Two runs with different ids at the same time do not interfere.
+#[test]
+fn concurrent_runs_with_different_ids_do_not_interfere() {
+    let ids = [unique_id("a"), unique_id("b")];
+    let children: Vec<Child> = ids
+        .iter()
+        .map(|id| {
+            etic_run(&[
+                "--speed",
+                "4",
+                "--horizon",
+                "2",
+                "--json",
+                "--run-id",
+                id,
+                "--wait",
+                "block",
+            ])
+        })
+        .collect();
+    for (child, id) in children.into_iter().zip(&ids) {
+        let out = wait_with_timeout(child, Duration::from_secs(60));
+        let r = json(&out);
+        assert_eq!(r["stop"]["kind"], "horizon", "{id}: {}", r["stop"]);
+        assert_eq!(r["params"]["run_id"], id.as_str());
+        assert!(!r["events"].as_array().unwrap().is_empty());
+        assert!(shm_leftovers(id).is_empty());
+    }
+}
+
+// The same loop over local::Service: three threads of this test process.
+#[test]
+fn the_loop_runs_over_local_service_in_one_process() {
+    use clap::Parser;
+    use iceoryx2::prelude::local;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+    let id = unique_id("local");
+    let flags = Flags::parse_from([
+        "test",
+        "--speed",
+        "5",
+        "--horizon",
+        "2.5",
+        "--run-id",
+        &id,
+        "--wait",
+        "block",
+    ]);
+    let scenario: Scenario = flags.scenario.validate().unwrap();
+    let settings = flags.run.validate(&scenario).unwrap();
+    assert_eq!(settings.wait, WaitStrategy::Block);
+    let ctx = RunContext::new(scenario, settings);
+    let (c1, c2, c3) = (ctx.clone(), ctx.clone(), ctx.clone());
+    let actuator =
+        std::thread::spawn(move || etic_actuator::process::run_actuator::<local::Service>(&c3).0);
+    let trigger =
+        std::thread::spawn(move || etic_trigger::process::run_trigger::<local::Service>(&c2).0);
+    let (plant_report, plant_histograms, plant_error) =
+        etic_plant::process::run_plant::<local::Service>(&c1);
+    assert!(plant_error.is_none(), "{plant_error:?}");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while !(trigger.is_finished() && actuator.is_finished()) {
+        assert!(Instant::now() < deadline, "the local loop hung");
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let trigger_report = trigger.join().unwrap();
+    let actuator_report = actuator.join().unwrap();
+    let plant = plant_report.plant.unwrap();
+    let events = trigger_report.trigger.unwrap().events;
+    assert!(events.len() >= 2);
+    assert_eq!(plant.impulses.len(), events.len());
+    assert!(plant
+        .impulses
+        .iter()
+        .all(|i| i.real_delay >= 0.05 && i.real_delay < 0.0578));
+    assert!(plant.half_peaks[1] < plant.half_peaks[0]);
+    assert_eq!(actuator_report.actuator.unwrap().fired, events.len() as u64);
+    let impulse_hop = plant_histograms
+        .iter()
+        .find(|(n, _, _)| *n == "impulse")
+        .unwrap();
+    assert!(impulse_hop.1.len() > 0);
+    assert!(!resource_prefix(&ctx.settings.run_id).is_empty());
+}
