@@ -380,6 +380,6 @@ fn the_loop_runs_over_local_service_in_one_process() {
         .iter()
         .find(|(n, _, _)| *n == "impulse")
         .unwrap();
-    assert!(impulse_hop.1.len() > 0);
+    assert!(!impulse_hop.1.is_empty());
     assert!(!resource_prefix(&ctx.settings.run_id).is_empty());
 }
