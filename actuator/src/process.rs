@@ -6,7 +6,7 @@ use crate::{Snapshot, SnapshotBuffer};
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    create_node, wait_precisely_until, ChannelQos, Inbox, Outbox, HYBRID_SPIN_NS,
+    create_node, wait_precisely_until, ChannelQos, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
 };
 use etic_common::ipc::process::{
     ActuatorPart, NamedHistograms, ProcessReport, ProcessStatus, RoleError,
@@ -15,12 +15,12 @@ use etic_common::ipc::run::{
     Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
-use etic_common::ipc::wire::{ControllerSnapshot, Impulse, SNAPSHOT_END};
+use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
 use iceoryx2::prelude::*;
 
 const N: usize = 3;
 
-struct ActuatorLoop<'a, S: Service> {
+struct ActuatorLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
     snapshots: Inbox<S, ControllerSnapshot>,
@@ -33,8 +33,8 @@ struct ActuatorLoop<'a, S: Service> {
     dim: u32,
 }
 
-impl<S: Service> ActuatorLoop<'_, S> {
-    fn on_snapshot(&mut self, s: &ControllerSnapshot) {
+impl<S: LoopService> ActuatorLoop<'_, S> {
+    fn on_snapshot(&mut self, s: &ControllerSnapshot) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.snapshot_hop.record(received as i64 - s.send_ns as i64);
         let clock = ModelClock {
@@ -53,6 +53,16 @@ impl<S: Service> ActuatorLoop<'_, S> {
             u: s.control::<N>(),
         });
         self.part.max_pending = self.buffer.max_pending();
+        if self.ctx.settings.wait == WaitStrategy::Hybrid {
+            // Tell the plant when to be awake; the impulse itself still decides when it jumps.
+            let mut notice = Impulse::of(s);
+            notice.flags = IMPULSE_ANNOUNCE;
+            notice.u = [0.0; etic_common::ipc::wire::MAX_DIM];
+            notice.target_ns = clock.wall_ns_at(s.fire_at);
+            notice.send_ns = monotonic_ns();
+            self.impulses.send(notice)?;
+        }
+        Ok(())
     }
 
     fn fire_due(&mut self, clock: ModelClock) -> Result<(), RoleError> {
@@ -115,7 +125,7 @@ impl<S: Service> ActuatorLoop<'_, S> {
                     self.part.unfired = self.buffer.len() as u64;
                     while self.buffer.pop_due(f64::INFINITY).is_some() {}
                 } else {
-                    self.on_snapshot(&s);
+                    self.on_snapshot(&s)?;
                 }
                 continue;
             }
@@ -130,7 +140,7 @@ impl<S: Service> ActuatorLoop<'_, S> {
 }
 
 /// Runs the actuator's part of the run over the service type `S`.
-pub fn run_actuator<S: Service>(
+pub fn run_actuator<S: LoopService>(
     ctx: &RunContext,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Actuator);

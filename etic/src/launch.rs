@@ -238,7 +238,15 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             terminate_at = Some(now + TERMINATE_GRACE_NS + ctx.settings.stall_timeout_ns);
         }
         if now > overall_deadline && failure.is_none() {
-            failure = Some("the run did not finish in time; a process hung".into());
+            let hung: Vec<String> = running
+                .iter()
+                .filter(|r| r.status.is_none())
+                .map(|r| format!("{} (pid {})", r.role.as_str(), r.child.id()))
+                .collect();
+            failure = Some(format!(
+                "the run did not finish in time; still running: {}",
+                hung.join(", ")
+            ));
         }
         if failure.is_some() && terminate_at.is_none() {
             for r in running.iter().filter(|r| r.status.is_none()) {

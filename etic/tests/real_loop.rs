@@ -114,8 +114,14 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     let events = r["events"].as_array().unwrap();
     assert!(events.len() >= 2, "{} events", events.len());
     // An event too close to the horizon has no impulse (null delay).
-    let delays: Vec<f64> = events.iter().filter_map(|e| e["real_delay"].as_f64()).collect();
-    assert!(delays.len() >= 2 && delays.iter().all(|&d| d >= 0.05), "{delays:?}");
+    let delays: Vec<f64> = events
+        .iter()
+        .filter_map(|e| e["real_delay"].as_f64())
+        .collect();
+    assert!(
+        delays.len() >= 2 && delays.iter().all(|&d| d >= 0.05),
+        "{delays:?}"
+    );
     for hop in ["state", "snapshot", "impulse", "fire_error"] {
         assert!(
             r["latency"][hop]["count"].as_u64().unwrap() > 0,

@@ -6,7 +6,10 @@ use crate::PlantSimulator;
 use etic_common::integrator::DenseSegment;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{create_node, wait_precisely_until, ChannelQos, Inbox, Outbox};
+use etic_common::ipc::ports::HYBRID_SPIN_NS;
+use etic_common::ipc::ports::{
+    create_node, wait_precisely_until, ChannelQos, Inbox, LoopService, Outbox,
+};
 use etic_common::ipc::process::{
     AppliedImpulse, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError,
 };
@@ -14,7 +17,9 @@ use etic_common::ipc::run::{
     Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
-use etic_common::ipc::wire::{Impulse, StateSample, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE};
+use etic_common::ipc::wire::{
+    Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
+};
 use etic_common::{PaperExample, Plant, State};
 use iceoryx2::prelude::*;
 
@@ -25,7 +30,7 @@ const START_LEAD_NS: u64 = 20_000_000;
 /// `V` growing this many times past `max(a, V(x0))` ends the run as diverged.
 const DIVERGENCE_FACTOR: f64 = 1e6;
 
-struct PlantLoop<'a, S: Service> {
+struct PlantLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
     states: Outbox<S, StateSample>,
@@ -39,9 +44,11 @@ struct PlantLoop<'a, S: Service> {
     real_delay: LatencyHistogram,
     publish_lag: LatencyHistogram,
     next_peer_check: u64,
+    /// Impulses the actuator announced: (k, wall ns it aims at).
+    announced: Vec<(u64, u64)>,
 }
 
-impl<S: Service> PlantLoop<'_, S> {
+impl<S: LoopService> PlantLoop<'_, S> {
     fn publish(
         &mut self,
         segment: &DenseSegment<N>,
@@ -97,17 +104,67 @@ impl<S: Service> PlantLoop<'_, S> {
         Ok(())
     }
 
-    /// Applies an impulse that arrived while the plant was waiting to publish `segment`.
+    /// Applies an impulse that arrived while the plant was waiting to publish `segment`, at the
+    /// model time of its arrival.
+    ///
+    /// Normally that time lies inside the step: the step is cut there. If the plant had fallen
+    /// behind the clock (a late wake-up), it first publishes the step, integrates on to the
+    /// arrival time and applies the jump there, so the delay it reports is the real one.
     fn apply(&mut self, impulse: &Impulse, segment: &DenseSegment<N>) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.impulse_hop
             .record(received as i64 - impulse.send_ns as i64);
-        // The plant's time is where the clock is, within the step it is waiting on (if it fell
-        // behind the clock, the jump lands at the end of the step it has).
-        let t_apply = self.clock.model_at(received).clamp(segment.t0, segment.t1);
-        let mut cut = *segment;
-        cut.truncate(t_apply);
-        self.plant.rewind_to(t_apply);
+        let horizon = self.ctx.scenario.horizon;
+        let t_arrival = self.clock.model_at(received).max(segment.t0).min(horizon);
+        let cut = if t_arrival <= segment.t1 {
+            let mut cut = *segment;
+            cut.truncate(t_arrival);
+            self.plant.rewind_to(t_arrival);
+            cut
+        } else {
+            let x = *self.plant.state();
+            self.publish(segment, &x, 0)?;
+            self.observe(segment.t1, self.plant.lyapunov());
+            while self.plant.time() < t_arrival {
+                let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(t_arrival);
+                let step = self
+                    .plant
+                    .advance_toward(limit)
+                    .map_err(|e| RoleError::Integrator(e.to_string()))?;
+                let x = *self.plant.state();
+                if self.plant.time() < t_arrival {
+                    self.publish(&step, &x, 0)?;
+                    self.observe(step.t1, self.plant.lyapunov());
+                } else {
+                    // The last piece is published below, with the jump at its end.
+                    return self.jump(impulse, &step, t_arrival);
+                }
+            }
+            let x = *self.plant.state();
+            DenseSegment {
+                t0: t_arrival,
+                t1: t_arrival,
+                h: 0.0,
+                coefficients: [
+                    x,
+                    State::zeros(),
+                    State::zeros(),
+                    State::zeros(),
+                    State::zeros(),
+                ],
+            }
+        };
+        self.jump(impulse, &cut, t_arrival)
+    }
+
+    /// Adds the impulse to the state at `t_apply` (the end of `cut`) and publishes `cut` with the
+    /// post-impulse state.
+    fn jump(
+        &mut self,
+        impulse: &Impulse,
+        cut: &DenseSegment<N>,
+        t_apply: f64,
+    ) -> Result<(), RoleError> {
         let applied = self.plant.apply_impulse(&impulse.control::<N>());
         let model = self.plant.model();
         let (before, after) = (
@@ -127,7 +184,7 @@ impl<S: Service> PlantLoop<'_, S> {
         self.last_impulse = (impulse.k, t_apply);
         self.observe(t_apply, before);
         self.observe(t_apply, after);
-        self.publish(&cut, &applied.after, SAMPLE_IMPULSE)
+        self.publish(cut, &applied.after, SAMPLE_IMPULSE)
     }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
@@ -163,10 +220,27 @@ impl<S: Service> PlantLoop<'_, S> {
                 .advance_toward(limit)
                 .map_err(|e| RoleError::Integrator(e.to_string()))?;
             let due = self.clock.wall_ns_at(segment.t1);
-            while let Some(impulse) = self.impulses.receive_until(due)? {
+            loop {
+                // A hybrid wait spins only around announced impulses: publishing a sample a few
+                // microseconds late costs nothing, applying an impulse late costs slack.
+                let spin_from = self
+                    .announced
+                    .iter()
+                    .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
+                    .min()
+                    .unwrap_or(u64::MAX);
+                let Some(impulse) = self.impulses.receive_until_spinning_from(due, spin_from)?
+                else {
+                    break;
+                };
                 if impulse.flags & IMPULSE_END != 0 {
                     continue;
                 }
+                if impulse.flags & IMPULSE_ANNOUNCE != 0 {
+                    self.announced.push((impulse.k, impulse.target_ns));
+                    continue;
+                }
+                self.announced.retain(|&(k, _)| k != impulse.k);
                 self.apply(&impulse, &segment)?;
                 continue 'run;
             }
@@ -215,7 +289,7 @@ impl<S: Service> PlantLoop<'_, S> {
     }
 }
 
-fn wait_for_peers<S: Service>(
+fn wait_for_peers<S: LoopService>(
     node: &Node<S>,
     states: &Outbox<S, StateSample>,
     impulses: &Inbox<S, Impulse>,
@@ -249,7 +323,7 @@ fn wait_for_peers<S: Service>(
 }
 
 /// Runs the plant's part of the run over the service type `S`.
-pub fn run_plant<S: Service>(
+pub fn run_plant<S: LoopService>(
     ctx: &RunContext,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Plant);
@@ -303,6 +377,7 @@ pub fn run_plant<S: Service>(
         real_delay: LatencyHistogram::new(),
         publish_lag: LatencyHistogram::new(),
         next_peer_check: 0,
+        announced: Vec::new(),
     };
     let outcome = lp.run();
     lp.finish();

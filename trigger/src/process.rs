@@ -5,7 +5,7 @@
 use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, Outbox};
+use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, LoopService, Outbox};
 use etic_common::ipc::process::{
     DetectedEvent, NamedHistograms, ProcessReport, ProcessStatus, RoleError, TriggerPart,
 };
@@ -21,7 +21,7 @@ use iceoryx2::prelude::*;
 
 const N: usize = 3;
 
-struct TriggerLoop<'a, S: Service> {
+struct TriggerLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
     states: Inbox<S, StateSample>,
@@ -34,7 +34,7 @@ struct TriggerLoop<'a, S: Service> {
     clock: Option<ModelClock>,
 }
 
-impl<S: Service> TriggerLoop<'_, S> {
+impl<S: LoopService> TriggerLoop<'_, S> {
     fn on_sample(&mut self, sample: &StateSample) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.state_hop
@@ -142,7 +142,7 @@ impl<S: Service> TriggerLoop<'_, S> {
 }
 
 /// Runs the trigger's part of the run over the service type `S`.
-pub fn run_trigger<S: Service>(
+pub fn run_trigger<S: LoopService>(
     ctx: &RunContext,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Trigger);

@@ -38,6 +38,25 @@ pub fn spin_until_ns(target_ns: u64) {
     }
 }
 
+/// Makes this process's timed sleeps precise: Linux lets a sleep end up to the "timer slack"
+/// (50 us by default) late so it can batch wake-ups; 1 us costs nothing here.
+pub fn tighten_timer_slack() {
+    // SAFETY: PR_SET_TIMERSLACK takes a plain integer and affects only this thread.
+    unsafe {
+        libc::prctl(libc::PR_SET_TIMERSLACK, 1000 as libc::c_ulong, 0, 0, 0);
+    }
+}
+
+/// Asks the scheduler to favour this process (nice -10) when it wakes: the actuator's timer and
+/// the plant's impulse path are the latency-critical ones. Silently does nothing without the
+/// privilege.
+pub fn favour_this_process() {
+    // SAFETY: setpriority on our own process.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, 0, -10);
+    }
+}
+
 /// Model time of a run: `speed * (monotonic - epoch)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelClock {

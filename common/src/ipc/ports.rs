@@ -15,22 +15,32 @@ use iceoryx2::service::port_factory::publish_subscribe::PortFactory as PubSubFac
 use std::fmt::Debug;
 use std::time::Duration;
 
+/// The iceoryx2 service types etic runs over: those whose event listener is a socket, so a wait
+/// can poll its file descriptor with a nanosecond timeout (the listener's own timed wait is a
+/// socket timeout, rounded to kernel ticks of 4 ms here).
+pub trait LoopService: Service {
+    /// The listener's file descriptor.
+    fn listener_fd(listener: &iceoryx2::port::listener::Listener<Self>) -> i32;
+}
+
+impl LoopService for ipc::Service {
+    fn listener_fd(listener: &iceoryx2::port::listener::Listener<Self>) -> i32 {
+        // SAFETY: the descriptor stays valid for the listener's lifetime; it is only polled.
+        unsafe { listener.file_descriptor().native_handle() }
+    }
+}
+
+impl LoopService for local::Service {
+    fn listener_fd(listener: &iceoryx2::port::listener::Listener<Self>) -> i32 {
+        // SAFETY: as above.
+        unsafe { listener.file_descriptor().native_handle() }
+    }
+}
+
 /// Attribute key under which a service records the scenario of the run that created it.
 const SCENARIO_KEY: &str = "etic.scenario";
 /// Hybrid waits start spinning this long before a deadline: above the blocking wake-up's p99.
 pub const HYBRID_SPIN_NS: u64 = 200_000;
-/// Blocking waits hand over from the notification wait to short naps this long before a deadline:
-/// the notification wait's timeout is a socket timeout, rounded to kernel ticks (measured
-/// overshoots of up to 8 ms on this machine class).
-pub const COARSE_MARGIN_NS: u64 = 12_000_000;
-/// Longest nap in the last part of a blocking wait; shorter at high speed (see [`nap_ns`]).
-pub const MAX_NAP_NS: u64 = 200_000;
-
-/// The nap of blocking waits at `speed`: 0.0005 model s, at most [`MAX_NAP_NS`], so a message
-/// that arrives during a nap waits no longer than that.
-pub fn nap_ns(speed: f64) -> u64 {
-    ((5e5 / speed) as u64).clamp(1_000, MAX_NAP_NS)
-}
 
 /// Why a channel could not be opened.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -90,7 +100,7 @@ pub struct ChannelQos {
 }
 
 /// Creates the node of a role.
-pub fn create_node<S: Service>(ctx: &RunContext, name: &str) -> Result<Node<S>, ConnectError> {
+pub fn create_node<S: LoopService>(ctx: &RunContext, name: &str) -> Result<Node<S>, ConnectError> {
     let err = |reason: String| ConnectError::Node {
         name: name.to_string(),
         reason,
@@ -238,9 +248,12 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             name: self.services.name.clone(),
             reason,
         };
-        self.publisher
-            .send_copy(value)
-            .map_err(|e| err(format!("{e:?}")))?;
+        self.publisher.send_copy(value).map_err(|e| match e {
+            iceoryx2::port::SendError::UnableToDeliver => err(
+                "the receiver took no message for the stall timeout (hung, stopped or gone)".into(),
+            ),
+            e => err(format!("{e:?}")),
+        })?;
         if self.notify {
             self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
         }
@@ -257,15 +270,15 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
 }
 
 /// The receiving end of a channel.
-pub struct Inbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+pub struct Inbox<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> {
     services: Services<S, T>,
     subscriber: iceoryx2::port::subscriber::Subscriber<S, T, ()>,
     listener: iceoryx2::port::listener::Listener<S>,
     wait: WaitStrategy,
-    nap_ns: u64,
+    fd: i32,
 }
 
-impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
+impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
     /// Opens `channel` for receiving.
     pub fn open(
         node: &Node<S>,
@@ -289,12 +302,13 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             .listener_builder()
             .create()
             .map_err(|e| err(format!("{e:?}")))?;
+        let fd = S::listener_fd(&listener);
         Ok(Self {
             services,
             subscriber,
             listener,
             wait: ctx.settings.wait,
-            nap_ns: nap_ns(ctx.settings.speed),
+            fd,
         })
     }
 
@@ -315,28 +329,54 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         }
     }
 
+    /// Sleeps until a notification arrives or monotonic time `deadline_ns`, whichever is first.
     fn block_until(&self, deadline_ns: u64) -> Result<(), TransferError> {
         let now = monotonic_ns();
         if now >= deadline_ns {
             return Ok(());
         }
-        self.listener
-            .timed_wait(|_| {}, Duration::from_nanos(deadline_ns - now))
-            .map(|_| ())
-            .map_err(|e| TransferError::Receive {
-                name: self.services.name.clone(),
-                reason: format!("{e:?}"),
-            })
+        let wait = deadline_ns - now;
+        let timeout = libc::timespec {
+            tv_sec: (wait / 1_000_000_000) as libc::time_t,
+            tv_nsec: (wait % 1_000_000_000) as libc::c_long,
+        };
+        let mut pfd = libc::pollfd {
+            fd: self.fd,
+            events: libc::POLLIN,
+            revents: 0,
+        };
+        // SAFETY: one valid pollfd and a valid timespec; a signal ends the poll early (EINTR),
+        // which the caller's loop tolerates.
+        let ready = unsafe { libc::ppoll(&mut pfd, 1, &timeout, std::ptr::null()) };
+        if ready > 0 {
+            // Consume the notifications, or the descriptor stays readable and polls spin.
+            self.listener
+                .try_wait(|_| {})
+                .map_err(|e| TransferError::Receive {
+                    name: self.services.name.clone(),
+                    reason: format!("{e:?}"),
+                })?;
+        }
+        Ok(())
     }
 
     /// Waits for the next message until monotonic time `deadline_ns`; `None` when the deadline
     /// passed (or a stop was requested) first.
     ///
-    /// A blocking wait is woken by the sender's notification at once, but its timeout is only as
-    /// fine as the kernel's millisecond timers; so it blocks to [`COARSE_MARGIN_NS`] before the
-    /// deadline and naps in [`nap_ns`] steps from there (hybrid spins the last
-    /// [`HYBRID_SPIN_NS`] instead).
+    /// A blocking wait polls the listener's descriptor with a nanosecond timeout: the sender's
+    /// notification wakes it at once, the deadline within the timer slack. A hybrid wait spins
+    /// the last [`HYBRID_SPIN_NS`] before the deadline.
     pub fn receive_until(&self, deadline_ns: u64) -> Result<Option<T>, TransferError> {
+        self.receive_until_spinning_from(deadline_ns, deadline_ns.saturating_sub(HYBRID_SPIN_NS))
+    }
+
+    /// As [`Self::receive_until`], but a hybrid wait spins from `spin_from_ns` on (a moment the
+    /// caller expects a message around) instead of shortly before the deadline.
+    pub fn receive_until_spinning_from(
+        &self,
+        deadline_ns: u64,
+        spin_from_ns: u64,
+    ) -> Result<Option<T>, TransferError> {
         loop {
             if let Some(v) = self.try_receive()? {
                 return Ok(Some(v));
@@ -345,20 +385,22 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             if now >= deadline_ns || stop_requested() {
                 return Ok(None);
             }
-            let remaining = deadline_ns - now;
-            match self.wait {
-                WaitStrategy::Spin => std::hint::spin_loop(),
-                WaitStrategy::Hybrid if remaining <= HYBRID_SPIN_NS => std::hint::spin_loop(),
-                _ if remaining > COARSE_MARGIN_NS => {
-                    // At least every 50 ms, to see a stop request.
-                    let wake = (remaining - COARSE_MARGIN_NS).min(50_000_000);
-                    self.block_until(now + wake)?;
-                }
-                WaitStrategy::Hybrid => {
-                    sleep_until_ns(now + self.nap_ns.min(remaining - HYBRID_SPIN_NS));
-                }
-                WaitStrategy::Block => sleep_until_ns(now + self.nap_ns.min(remaining)),
+            let spinning = match self.wait {
+                WaitStrategy::Spin => true,
+                WaitStrategy::Hybrid => now >= spin_from_ns,
+                WaitStrategy::Block => false,
+            };
+            if spinning {
+                std::hint::spin_loop();
+                continue;
             }
+            // Sleep toward the deadline, or toward the spin window if that comes first, and at
+            // least every 50 ms to see a stop request.
+            let until = match self.wait {
+                WaitStrategy::Hybrid => deadline_ns.min(spin_from_ns),
+                _ => deadline_ns,
+            };
+            self.block_until(until.min(now + 50_000_000))?;
         }
     }
 }
@@ -379,7 +421,7 @@ pub fn wait_precisely_until(target_ns: u64, wait: WaitStrategy) {
 /// Removes the run's iceoryx2 domain segment (a node counter iceoryx2 keeps per prefix and never
 /// deletes) once no node of the run is left, alive or dead, so a finished run leaves nothing in
 /// /dev/shm. Returns whether it was removed.
-pub fn remove_domain_if_unused<S: Service>(ctx: &RunContext) -> bool {
+pub fn remove_domain_if_unused<S: LoopService>(ctx: &RunContext) -> bool {
     let mut nodes = 0usize;
     let listed = Node::<S>::list(&ctx.config, |_| {
         nodes += 1;

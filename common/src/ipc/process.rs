@@ -258,7 +258,11 @@ where
     }
     install_stop_handler();
     quiet_transport_logs();
+    super::clock::tighten_timer_slack();
     let ctx = RunContext::new(scenario, settings);
+    if role != Role::Trigger && ctx.settings.wait != super::run::WaitStrategy::Block {
+        super::clock::favour_this_process();
+    }
     let (mut report, histograms, error) = body(&ctx);
     // The last process of a run to leave takes the run's domain segment with it.
     super::ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);

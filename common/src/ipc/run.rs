@@ -20,15 +20,14 @@ pub enum WaitStrategy {
 }
 
 impl WaitStrategy {
-    /// The default for a speed: blocking while the slack in wall time is milliseconds, spinning
-    /// when it is microseconds.
+    /// The default for a speed: blocking while the slack in wall time is milliseconds, hybrid
+    /// (spinning only around the moments that matter) above. Plain spinning is never the default:
+    /// three spinning processes on two cores preempt each other for milliseconds.
     pub fn default_for_speed(speed: f64) -> Self {
         if speed <= 10.0 {
             Self::Block
-        } else if speed <= 100.0 {
-            Self::Hybrid
         } else {
-            Self::Spin
+            Self::Hybrid
         }
     }
 
@@ -52,11 +51,11 @@ pub struct RunArgs {
     /// Model seconds per wall second (any value > 0; accelerated time is the same code path).
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub speed: f64,
-    /// Wait strategy; default block up to speed 10, hybrid up to 100, spin above.
+    /// Wait strategy; default block up to speed 10, hybrid above.
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
-    /// and etm3 if smaller), at most 0.005.
+    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4).
     #[arg(long, allow_hyphen_values = true)]
     pub sample_interval: Option<f64>,
     /// Wall seconds without a message from a peer after which a process gives up on it.
@@ -163,7 +162,15 @@ impl RunArgs {
             if let Some(d) = scenario.delta {
                 i = i.min(d / 3.0);
             }
-            i
+            // At high speed a sample every 0.005 model s is one every few microseconds of wall
+            // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
+            // the delay, so a snapshot still reaches the actuator well before its fire time.
+            let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
+            let mut ceiling = f64::INFINITY;
+            if scenario.tau > 0.0 {
+                ceiling = scenario.tau / 4.0;
+            }
+            i.max(wall_floor.min(ceiling))
         };
         let sample_interval = match self.sample_interval {
             Some(v) => positive("sample-interval", v)?,
@@ -181,6 +188,9 @@ impl RunArgs {
         })
     }
 }
+
+/// Least wall time between two state samples by default.
+pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
 
 /// The three roles of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]

@@ -19,6 +19,10 @@ pub const SAMPLE_IMPULSE: u32 = 2;
 pub const SNAPSHOT_END: u32 = 1;
 /// `Impulse::flags`: the run is over; no further impulse follows.
 pub const IMPULSE_END: u32 = 1;
+/// `Impulse::flags`: not an impulse but notice that impulse `k` is due at `target_ns`, so the
+/// plant can be awake for it (hybrid waits spin only around announced impulses). It carries no
+/// control and changes nothing in the plant: the jump still happens when the impulse arrives.
+pub const IMPULSE_ANNOUNCE: u32 = 2;
 
 fn pack<const N: usize>(x: &State<N>) -> [f64; MAX_DIM] {
     let mut out = [0.0; MAX_DIM];
