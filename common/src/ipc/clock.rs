@@ -57,6 +57,21 @@ pub fn favour_this_process() {
     }
 }
 
+/// Pins this process to CPU `index` (modulo the CPUs available). Does nothing on a single-CPU
+/// machine.
+pub fn pin_to_cpu(index: usize) {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cpus < 2 {
+        return;
+    }
+    // SAFETY: a zeroed cpu_set_t with one bit set, for this process.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(index % cpus, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+    }
+}
+
 /// Model time of a run: `speed * (monotonic - epoch)`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelClock {

@@ -39,8 +39,10 @@ impl LoopService for local::Service {
 
 /// Attribute key under which a service records the scenario of the run that created it.
 const SCENARIO_KEY: &str = "etic.scenario";
-/// Hybrid waits start spinning this long before a deadline: above the blocking wake-up's p99.
-pub const HYBRID_SPIN_NS: u64 = 200_000;
+/// Hybrid waits start spinning this long before a deadline or an announced impulse. Wake-ups from
+/// a sleep are usually 50-100 us late here, but one in a few hundred is a millisecond late (a
+/// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.
+pub const HYBRID_SPIN_NS: u64 = 1_000_000;
 
 /// Why a channel could not be opened.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]

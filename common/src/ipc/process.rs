@@ -260,8 +260,18 @@ where
     quiet_transport_logs();
     super::clock::tighten_timer_slack();
     let ctx = RunContext::new(scenario, settings);
-    if role != Role::Trigger && ctx.settings.wait != super::run::WaitStrategy::Block {
-        super::clock::favour_this_process();
+    // The plant and the actuator both spin around each impulse. On one core the one that wakes
+    // second waits out the other's scheduler slice (measured: 2-5 ms fire errors at speed 100),
+    // so the actuator gets a core of its own and the plant shares the other with the trigger,
+    // which only blocks; both spinners get the scheduler's favour.
+    if ctx.settings.wait != super::run::WaitStrategy::Block {
+        match role {
+            Role::Plant | Role::Trigger => super::clock::pin_to_cpu(0),
+            Role::Actuator => super::clock::pin_to_cpu(1),
+        }
+        if role != Role::Trigger {
+            super::clock::favour_this_process();
+        }
     }
     let (mut report, histograms, error) = body(&ctx);
     // The last process of a run to leave takes the run's domain segment with it.

@@ -282,7 +282,26 @@ impl RunContext {
     }
 }
 
-/// Silences iceoryx2's informational logging; warnings and errors still reach stderr.
+/// iceoryx2's log messages, passed to stderr with one exception (see [`quiet_transport_logs`]).
+struct TransportLog;
+
+impl iceoryx2_log::Log for TransportLog {
+    fn log(&self, level: LogLevel, origin: core::fmt::Arguments, message: core::fmt::Arguments) {
+        let text = message.to_string();
+        if text.starts_with("No config file was loaded") {
+            return;
+        }
+        eprintln!("iceoryx2 {level:?} {origin}: {text}");
+    }
+}
+
+static TRANSPORT_LOG: TransportLog = TransportLog;
+
+/// Routes iceoryx2's warnings and errors to stderr, without its informational messages and
+/// without the one warning that does not apply: every etic node is built with the run's own
+/// configuration, but cleaning up a dead node whose details are unreadable falls back to
+/// iceoryx2's global configuration, which then warns that no config file was found.
 pub fn quiet_transport_logs() {
+    set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
 }
