@@ -49,6 +49,8 @@ pub struct ChildOutcome {
     pub signal: Option<i32>,
     /// Its report, if it printed one.
     pub report: Option<ProcessReport>,
+    /// The launcher stopped it (after another process failed).
+    pub stopped_by_launcher: bool,
     /// What it printed on stderr.
     pub stderr: String,
 }
@@ -78,6 +80,8 @@ struct Running {
     stdout: Option<JoinHandle<String>>,
     stderr: Option<JoinHandle<String>>,
     status: Option<std::process::ExitStatus>,
+    /// The launcher itself sent it SIGTERM or SIGKILL.
+    stopped_by_launcher: bool,
 }
 
 fn drain(mut pipe: impl Read + Send + 'static) -> JoinHandle<String> {
@@ -195,6 +199,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             stdout,
             stderr,
             status: None,
+            stopped_by_launcher: false,
         });
     }
 
@@ -249,7 +254,8 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             ));
         }
         if failure.is_some() && terminate_at.is_none() {
-            for r in running.iter().filter(|r| r.status.is_none()) {
+            for r in running.iter_mut().filter(|r| r.status.is_none()) {
+                r.stopped_by_launcher = true;
                 signal_child(r.child.id(), libc::SIGTERM);
             }
             terminate_at = Some(now + TERMINATE_GRACE_NS);
@@ -291,6 +297,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             signal: status.and_then(|s| s.signal()),
             report,
             stderr,
+            stopped_by_launcher: r.stopped_by_launcher,
         });
     }
     // Name the process whose own error started the failure, not the ones that noticed it.
@@ -301,7 +308,10 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             && c.exit_code != Some(0)
     }) {
         if let Some(ProcessStatus::Failed { message }) = first.report.as_ref().map(|r| &r.status) {
-            let dead: Vec<&ChildOutcome> = children.iter().filter(|c| c.signal.is_some()).collect();
+            let dead: Vec<&ChildOutcome> = children
+                .iter()
+                .filter(|c| c.signal.is_some() && !c.stopped_by_launcher)
+                .collect();
             failure = Some(match dead.first() {
                 Some(d) if !interrupted => format!(
                     "the {} process (pid {}) was killed by signal {}; the {} reported: {message}",

@@ -253,6 +253,44 @@ fn a_killed_process_is_named_and_its_resources_are_cleaned() {
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
 
+// A process that hangs (SIGSTOP) is noticed by its peer, named, and the run is torn down.
+#[test]
+fn a_hung_process_is_noticed_and_named() {
+    let id = unique_id("hang");
+    let child = etic_run(&[
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+        "--json",
+        "--run-id",
+        &id,
+        "--stall-timeout",
+        "1",
+    ]);
+    let plant = wait_for_pid("plant", &id);
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: stopping the plant child of our own launcher; the launcher kills it later.
+    unsafe { libc::kill(plant, libc::SIGSTOP) };
+    let out = wait_with_timeout(child, Duration::from_secs(40));
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&out);
+    let message = r["stop"]["message"]
+        .as_str()
+        .unwrap_or_default()
+        .to_string();
+    assert!(
+        message.contains("plant") && message.contains("hung or stopped"),
+        "{message}"
+    );
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
 // Ctrl-C (SIGINT to the launcher) stops all three and still writes the report of what ran.
 #[test]
 fn interrupt_stops_cleanly_and_writes_the_report() {
