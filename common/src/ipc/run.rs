@@ -7,6 +7,9 @@ use clap::{Args, ValueEnum};
 use iceoryx2::prelude::*;
 use std::fmt;
 
+/// The least slack, in wall time, for which blocking waits are the default.
+pub const BLOCK_MIN_SLACK_WALL_NS: u64 = 5_000_000;
+
 /// How a process waits for its next message or deadline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum WaitStrategy {
@@ -20,11 +23,18 @@ pub enum WaitStrategy {
 }
 
 impl WaitStrategy {
-    /// The default for a speed: blocking while the slack in wall time is milliseconds, hybrid
-    /// (spinning only around the moments that matter) above. Plain spinning is never the default:
-    /// three spinning processes on two cores preempt each other for milliseconds.
-    pub fn default_for_speed(speed: f64) -> Self {
-        if speed <= 10.0 {
+    /// The default for a run: blocking while the delay's slack (`tau_max - tau`) is at least
+    /// [`BLOCK_MIN_SLACK_WALL_NS`] of wall time, hybrid (spinning only around the moments that
+    /// matter) below. A blocked wake-up is usually 50-150 us late here but now and then 1 ms.
+    /// Plain spinning is never the default: three spinners on two cores preempt each other for
+    /// milliseconds.
+    pub fn default_for(scenario: &Scenario, speed: f64) -> Self {
+        use crate::theory::analyse;
+        use crate::{PaperExample, Plant};
+        let plant = PaperExample::new();
+        let tau_max = analyse(&plant.constants(), &scenario.run_parameters(&plant)).tau_max;
+        let slack_wall_ns = tau_max.map_or(0.0, |m| (m - scenario.tau) / speed * 1e9);
+        if slack_wall_ns >= BLOCK_MIN_SLACK_WALL_NS as f64 {
             Self::Block
         } else {
             Self::Hybrid
@@ -51,7 +61,8 @@ pub struct RunArgs {
     /// Model seconds per wall second (any value > 0; accelerated time is the same code path).
     #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
     pub speed: f64,
-    /// Wait strategy; default block up to speed 10, hybrid above.
+    /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
+    /// wall time (speed up to about 1.5 for the paper's ETM1), hybrid above.
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
@@ -182,7 +193,7 @@ impl RunArgs {
             speed,
             wait: self
                 .wait
-                .unwrap_or_else(|| WaitStrategy::default_for_speed(speed)),
+                .unwrap_or_else(|| WaitStrategy::default_for(scenario, speed)),
             sample_interval,
             stall_timeout_ns: (stall * 1e9) as u64,
         })
