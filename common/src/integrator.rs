@@ -42,6 +42,23 @@ pub struct DenseSegment<const N: usize> {
 }
 
 impl<const N: usize> DenseSegment<N> {
+    /// A segment of length zero at `(t, x)`: the first sample of a run, or the piece before a
+    /// jump that lands exactly where the plant stands.
+    pub fn point(t: f64, x: State<N>) -> Self {
+        Self {
+            t0: t,
+            t1: t,
+            h: 0.0,
+            coefficients: [
+                x,
+                State::zeros(),
+                State::zeros(),
+                State::zeros(),
+                State::zeros(),
+            ],
+        }
+    }
+
     /// The interpolated state at `t`; `t` is clamped into the step so rounding never extrapolates.
     pub fn eval(&self, t: f64) -> State<N> {
         let theta = if self.h > 0.0 {

@@ -141,18 +141,7 @@ impl<S: LoopService> PlantLoop<'_, S> {
                 }
             }
             let x = *self.plant.state();
-            DenseSegment {
-                t0: t_arrival,
-                t1: t_arrival,
-                h: 0.0,
-                coefficients: [
-                    x,
-                    State::zeros(),
-                    State::zeros(),
-                    State::zeros(),
-                    State::zeros(),
-                ],
-            }
+            DenseSegment::point(t_arrival, x)
         };
         self.jump(impulse, &cut, t_arrival)
     }
@@ -194,18 +183,7 @@ impl<S: LoopService> PlantLoop<'_, S> {
         let v0 = self.plant.lyapunov();
         let divergence = DIVERGENCE_FACTOR * self.ctx.scenario.line.a.max(v0);
         let x0 = *self.plant.state();
-        let start = DenseSegment {
-            t0: 0.0,
-            t1: 0.0,
-            h: 0.0,
-            coefficients: [
-                x0,
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-            ],
-        };
+        let start = DenseSegment::point(0.0, x0);
         wait_precisely_until(self.clock.wall_ns_at(0.0), wait);
         self.observe(0.0, v0);
         self.publish(&start, &x0, 0)?;
@@ -262,29 +240,15 @@ impl<S: LoopService> PlantLoop<'_, S> {
     fn finish(&mut self) {
         let x = *self.plant.state();
         let t = self.plant.time();
-        let end = DenseSegment {
-            t0: t,
-            t1: t,
-            h: 0.0,
-            coefficients: [
-                x,
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-            ],
-        };
+        let end = DenseSegment::point(t, x);
         self.part.final_norm = self.plant.lyapunov();
         self.part.final_time = t;
         self.part.steps = self.plant.stats().steps;
         if self.publish(&end, &x, SAMPLE_FINAL).is_ok() {
             // Stay until the trigger has read the final sample and left, so it is not lost with
-            // this publisher; bounded by the stall timeout.
-            let give_up = monotonic_ns() + self.ctx.settings.stall_timeout_ns;
-            while self.states.receivers() > 0 && monotonic_ns() < give_up {
-                std::thread::sleep(std::time::Duration::from_millis(1));
-                self.node.try_cleanup_dead_nodes();
-            }
+            // this publisher.
+            self.states
+                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
     }
 }

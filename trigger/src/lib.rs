@@ -7,7 +7,7 @@ mod periodic;
 pub mod process;
 
 pub use continuous::Etm1;
-pub use periodic::{Etm2, Etm3, SampleGrid, TimeTriggered};
+pub use periodic::{GridAnchor, PeriodicTrigger, SampleGrid, TimeTriggered};
 
 use etic_common::theory::{ThresholdLine, TriggerKind};
 use etic_common::{DenseSegment, State};
@@ -26,10 +26,8 @@ pub struct Detection<const N: usize> {
 pub enum Trigger {
     /// Continuous detection.
     Etm1(Etm1),
-    /// Periodic detection on the global grid.
-    Etm2(Etm2),
-    /// Periodic detection restarting at each impulse.
-    Etm3(Etm3),
+    /// Periodic detection: ETM2 on the global grid, ETM3 restarting at each impulse.
+    Periodic(PeriodicTrigger),
     /// Fixed-period impulses.
     Tt(TimeTriggered),
 }
@@ -39,8 +37,12 @@ impl Trigger {
     pub fn new(kind: TriggerKind, line: ThresholdLine, delta: f64, period: f64) -> Self {
         match kind {
             TriggerKind::Etm1 => Self::Etm1(Etm1::new(line)),
-            TriggerKind::Etm2 => Self::Etm2(Etm2::new(line, delta)),
-            TriggerKind::Etm3 => Self::Etm3(Etm3::new(line, delta)),
+            TriggerKind::Etm2 => {
+                Self::Periodic(PeriodicTrigger::new(line, delta, GridAnchor::Global))
+            }
+            TriggerKind::Etm3 => {
+                Self::Periodic(PeriodicTrigger::new(line, delta, GridAnchor::FromImpulse))
+            }
             TriggerKind::Tt => Self::Tt(TimeTriggered::new(period)),
         }
     }
@@ -49,8 +51,10 @@ impl Trigger {
     pub fn kind(&self) -> TriggerKind {
         match self {
             Self::Etm1(_) => TriggerKind::Etm1,
-            Self::Etm2(_) => TriggerKind::Etm2,
-            Self::Etm3(_) => TriggerKind::Etm3,
+            Self::Periodic(p) => match p.anchor() {
+                GridAnchor::Global => TriggerKind::Etm2,
+                GridAnchor::FromImpulse => TriggerKind::Etm3,
+            },
             Self::Tt(_) => TriggerKind::Tt,
         }
     }
@@ -68,8 +72,7 @@ impl Trigger {
     ) -> Option<Detection<N>> {
         match self {
             Self::Etm1(t) => t.inspect(segment, lyapunov),
-            Self::Etm2(t) => t.inspect(segment, lyapunov),
-            Self::Etm3(t) => t.inspect(segment, lyapunov),
+            Self::Periodic(t) => t.inspect(segment, lyapunov),
             Self::Tt(t) => t.inspect(segment),
         }
     }
@@ -79,8 +82,7 @@ impl Trigger {
     pub fn impulse_applied(&mut self, t: f64) {
         match self {
             Self::Etm1(tr) => tr.impulse_applied(t),
-            Self::Etm2(tr) => tr.impulse_applied(t),
-            Self::Etm3(tr) => tr.impulse_applied(t),
+            Self::Periodic(tr) => tr.impulse_applied(t),
             Self::Tt(_) => {}
         }
     }
@@ -89,8 +91,7 @@ impl Trigger {
     pub fn is_armed(&self) -> bool {
         match self {
             Self::Etm1(t) => t.is_armed(),
-            Self::Etm2(t) => t.is_armed(),
-            Self::Etm3(t) => t.is_armed(),
+            Self::Periodic(t) => t.is_armed(),
             Self::Tt(_) => true,
         }
     }
@@ -100,8 +101,7 @@ impl Trigger {
     pub fn samples_examined(&self) -> u64 {
         match self {
             Self::Etm1(t) => t.samples_examined(),
-            Self::Etm2(t) => t.samples_examined(),
-            Self::Etm3(t) => t.samples_examined(),
+            Self::Periodic(t) => t.samples_examined(),
             Self::Tt(t) => t.samples_examined(),
         }
     }

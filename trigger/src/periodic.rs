@@ -1,5 +1,6 @@
 //! The sampled triggers: ETM2 on the global grid `j delta`, ETM3 on a grid restarting at each
-//! impulse, and the time-triggered comparison with a fixed period. All walk a [`SampleGrid`].
+//! impulse (one [`PeriodicTrigger`] with two anchors), and the time-triggered comparison with a
+//! fixed period. All walk a [`SampleGrid`].
 
 use crate::Detection;
 use etic_common::theory::ThresholdLine;
@@ -106,60 +107,37 @@ impl LineSampler {
     }
 }
 
-/// Periodic detection on the global grid `j delta`, `j = 1, 2, ...` (eq. `ETM2`).
-#[derive(Debug, Clone, PartialEq)]
-pub struct Etm2 {
-    sampler: LineSampler,
+/// Where the sampling grid of a periodic trigger stands after an impulse.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum GridAnchor {
+    /// ETM2: the global grid `j delta`, resumed at the first grid time at or after the impulse.
+    Global,
+    /// ETM3 (Remark 3): a new grid `t_k + tau + j delta`, `j = 1, 2, ...`, from the impulse.
+    FromImpulse,
 }
 
-impl Etm2 {
-    /// Sampling every `delta` from `t = delta` on.
-    pub fn new(line: ThresholdLine, delta: f64) -> Self {
-        Self {
-            sampler: LineSampler::new(line, delta),
-        }
-    }
-
-    /// Whether the trigger is monitoring.
-    pub fn is_armed(&self) -> bool {
-        self.sampler.armed
-    }
-
-    /// Grid samples examined so far.
-    pub fn samples_examined(&self) -> u64 {
-        self.sampler.samples
-    }
-
-    /// The first grid time in the segment whose sample is at or above the line.
-    pub fn inspect<const N: usize>(
-        &mut self,
-        segment: &DenseSegment<N>,
-        lyapunov: impl Fn(&State<N>) -> f64,
-    ) -> Option<Detection<N>> {
-        self.sampler.inspect(segment, lyapunov)
-    }
-
-    /// Monitoring restarts with the first grid time at or after the impulse.
-    pub fn impulse_applied(&mut self, t: f64) {
-        self.sampler.grid.skip_to(t);
-        self.sampler.armed = true;
-    }
-}
-
-/// Periodic detection from each impulse: `t_k + tau + j delta`, `j = 1, 2, ...` (eq. `ETM3`).
+/// Periodic event detection: ETM2 or ETM3 by its [`GridAnchor`]. The first event is found on the
+/// global grid `j delta`, `j = 1, 2, ...`, for both.
 #[derive(Debug, Clone, PartialEq)]
-pub struct Etm3 {
+pub struct PeriodicTrigger {
     sampler: LineSampler,
     delta: f64,
+    anchor: GridAnchor,
 }
 
-impl Etm3 {
-    /// The first event is found on the global grid, as in ETM2.
-    pub fn new(line: ThresholdLine, delta: f64) -> Self {
+impl PeriodicTrigger {
+    /// Sampling every `delta` from `t = delta` on; after impulses as `anchor` says.
+    pub fn new(line: ThresholdLine, delta: f64, anchor: GridAnchor) -> Self {
         Self {
             sampler: LineSampler::new(line, delta),
             delta,
+            anchor,
         }
+    }
+
+    /// ETM2 or ETM3.
+    pub fn anchor(&self) -> GridAnchor {
+        self.anchor
     }
 
     /// Whether the trigger is monitoring.
@@ -181,9 +159,12 @@ impl Etm3 {
         self.sampler.inspect(segment, lyapunov)
     }
 
-    /// Sampling restarts one `delta` after the actual impulse time.
+    /// Monitoring restarts from the actual impulse time.
     pub fn impulse_applied(&mut self, t: f64) {
-        self.sampler.grid = SampleGrid::new(t, self.delta, 1);
+        match self.anchor {
+            GridAnchor::Global => self.sampler.grid.skip_to(t),
+            GridAnchor::FromImpulse => self.sampler.grid = SampleGrid::new(t, self.delta, 1),
+        }
         self.sampler.armed = true;
     }
 }
@@ -222,13 +203,13 @@ mod tests {
 
     #[test]
     fn etm2_fires_on_the_first_grid_point_above_the_line() {
-        let mut etm = Etm2::new(flat_line(0.5), 0.1);
+        let mut etm = PeriodicTrigger::new(flat_line(0.5), 0.1, GridAnchor::Global);
         // V = t crosses 0.5 at t = 0.5 exactly; the grid point 0.5 sees equality: an event.
         let d = etm
             .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
             .unwrap();
         assert!((d.t - 0.5).abs() < 1e-15);
-        let mut etm = Etm2::new(flat_line(0.55), 0.1);
+        let mut etm = PeriodicTrigger::new(flat_line(0.55), 0.1, GridAnchor::Global);
         let d = etm
             .inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
             .unwrap();
@@ -237,7 +218,7 @@ mod tests {
 
     #[test]
     fn etm2_keeps_the_global_grid_after_an_impulse() {
-        let mut etm = Etm2::new(flat_line(0.5), 0.1);
+        let mut etm = PeriodicTrigger::new(flat_line(0.5), 0.1, GridAnchor::Global);
         etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
             .unwrap();
         etm.impulse_applied(0.73);
@@ -251,7 +232,7 @@ mod tests {
     fn a_sample_at_the_impulse_time_sees_the_post_impulse_state() {
         // The impulse lands exactly on the grid point 0.3: the pre-impulse segment ends there and
         // must leave that sample to the post-impulse segment.
-        let mut etm = Etm2::new(flat_line(0.5), 0.1);
+        let mut etm = PeriodicTrigger::new(flat_line(0.5), 0.1, GridAnchor::Global);
         let pre = linear_segment(0.0, 0.1 * 3.0, 0.0, 0.9);
         assert!(etm.inspect(&pre, abs).is_some()); // at 0.2: 0.6 >= 0.5
         etm.impulse_applied(0.1 * 3.0);
@@ -263,7 +244,7 @@ mod tests {
 
     #[test]
     fn etm3_samples_from_the_impulse_on() {
-        let mut etm = Etm3::new(flat_line(0.5), 0.1);
+        let mut etm = PeriodicTrigger::new(flat_line(0.5), 0.1, GridAnchor::FromImpulse);
         etm.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs)
             .unwrap();
         etm.impulse_applied(0.73);

@@ -131,11 +131,8 @@ impl<S: LoopService> TriggerLoop<'_, S> {
         end.flags = SNAPSHOT_END;
         end.send_ns = monotonic_ns();
         if self.snapshots.send(end).is_ok() {
-            let give_up = monotonic_ns() + self.ctx.settings.stall_timeout_ns;
-            while self.snapshots.receivers() > 0 && monotonic_ns() < give_up {
-                std::thread::sleep(std::time::Duration::from_millis(1));
-                self.node.try_cleanup_dead_nodes();
-            }
+            self.snapshots
+                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
         self.part.rule_samples = self.rule.samples_examined();
     }

@@ -269,6 +269,16 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             .dynamic_config()
             .number_of_subscribers()
     }
+
+    /// Waits (at most `timeout_ns`) until every receiver has left, so the last messages are read
+    /// before this sender goes; dead receivers are cleaned up on the way.
+    pub fn wait_for_receivers_to_leave(&self, node: &Node<S>, timeout_ns: u64) {
+        let give_up = monotonic_ns() + timeout_ns;
+        while self.receivers() > 0 && monotonic_ns() < give_up {
+            std::thread::sleep(Duration::from_millis(1));
+            node.try_cleanup_dead_nodes();
+        }
+    }
 }
 
 /// The receiving end of a channel.
