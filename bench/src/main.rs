@@ -1,6 +1,7 @@
 //! `etic-bench`: benchmarks that print figures. Each subcommand measures side by side in one run
 //! and prints medians and ratios; none of them asserts a time.
 
+mod latency;
 mod sim_speed;
 
 use clap::{Parser, Subcommand};
@@ -19,7 +20,15 @@ enum Command {
     /// Speed of the one-process simulation: model seconds of the paper's ETM1 loop per wall
     /// millisecond, beside SciPy's DOP853 driving the same events when python3 has SciPy.
     SimSpeed(sim_speed::Args),
+    /// One-way latency side by side: the shared-memory floor, bare iceoryx2, etic's port layer with
+    /// each wait strategy, and a Unix-domain socket.
+    Latency(latency::Args),
 }
+
+/// A flag value the benchmark cannot use: exit code 2, as for every etic command.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
 
 fn main() -> ExitCode {
     let cli = match Cli::try_parse() {
@@ -32,12 +41,17 @@ fn main() -> ExitCode {
     };
     let result = match cli.command {
         Command::SimSpeed(args) => sim_speed::run(&args),
+        Command::Latency(args) => latency::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("etic-bench: {e:#}");
-            ExitCode::from(3)
+            ExitCode::from(if e.downcast_ref::<BadInput>().is_some() {
+                2
+            } else {
+                3
+            })
         }
     }
 }

@@ -223,8 +223,12 @@ fn cross_check() -> Result<CrossCheck> {
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    if !(args.horizon > 0.0 && args.rtol > 0.0) {
-        bail!("--horizon and --rtol must be positive");
+    if !(args.horizon > 0.0 && args.rtol > 0.0 && args.horizon.is_finite()) {
+        return Err(crate::BadInput(format!(
+            "--horizon and --rtol must be positive finite numbers, got {} and {}",
+            args.horizon, args.rtol
+        ))
+        .into());
     }
     let use_scipy = !args.no_scipy && scipy_available();
     if !args.json {

@@ -38,6 +38,13 @@ pub enum Command {
     /// measured against the admissible bound.
     #[command(after_help = RUN_EXIT_CODES)]
     Run(RunCommandArgs),
+    /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
+    /// `etic-bench` binary next to `etic` with the rest of the command line.
+    Bench {
+        /// The benchmark and its flags (see `etic bench --help`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
 }
 
 const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
@@ -224,7 +231,31 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(report.exit_code())
         }
         Command::Run(args) => run_loop_command(args),
+        Command::Bench { args } => run_bench(&args),
     }
+}
+
+fn run_bench(args: &[String]) -> Result<u8, CliError> {
+    let exe = std::env::current_exe().unwrap_or_default();
+    let path = exe.with_file_name("etic-bench");
+    if !path.is_file() {
+        return Err(CliError::Launch(
+            crate::launch::LaunchError::MissingBinary {
+                role: "etic-bench",
+                path: path.display().to_string(),
+            },
+        ));
+    }
+    let status = std::process::Command::new(&path)
+        .args(args)
+        .status()
+        .map_err(|source| {
+            CliError::Launch(crate::launch::LaunchError::Spawn {
+                role: "etic-bench",
+                source,
+            })
+        })?;
+    Ok(status.code().map_or(3, |c| c.clamp(0, 255) as u8))
 }
 
 fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
