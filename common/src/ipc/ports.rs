@@ -37,6 +37,9 @@ impl LoopService for local::Service {
     }
 }
 
+/// Polls of an empty queue between two clock reads while spinning.
+const SPIN_BURST: usize = 32;
+
 /// Attribute key under which a service records the scenario of the run that created it.
 const SCENARIO_KEY: &str = "etic.scenario";
 /// Hybrid waits start spinning this long before a deadline or an announced impulse. Wake-ups from
@@ -403,7 +406,14 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
                 WaitStrategy::Block => false,
             };
             if spinning {
-                std::hint::spin_loop();
+                // Poll a burst before looking at the clock again: a clock read costs as much as
+                // a poll of an empty queue.
+                for _ in 0..SPIN_BURST {
+                    if let Some(v) = self.try_receive()? {
+                        return Ok(Some(v));
+                    }
+                    std::hint::spin_loop();
+                }
                 continue;
             }
             // Sleep toward the deadline, or toward the spin window if that comes first, and at
