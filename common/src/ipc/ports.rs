@@ -392,28 +392,27 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         deadline_ns: u64,
         spin_from_ns: u64,
     ) -> Result<Option<T>, TransferError> {
+        // While spinning, poll a burst of times between two clock reads: on this VM a clock read
+        // costs more than a poll of an empty queue.
+        let mut spinning = self.wait == WaitStrategy::Spin;
         loop {
-            if let Some(v) = self.try_receive()? {
-                return Ok(Some(v));
+            let polls = if spinning { SPIN_BURST } else { 1 };
+            for _ in 0..polls {
+                if let Some(v) = self.try_receive()? {
+                    return Ok(Some(v));
+                }
+                std::hint::spin_loop();
             }
             let now = monotonic_ns();
             if now >= deadline_ns || stop_requested() {
                 return Ok(None);
             }
-            let spinning = match self.wait {
+            spinning = match self.wait {
                 WaitStrategy::Spin => true,
                 WaitStrategy::Hybrid => now >= spin_from_ns,
                 WaitStrategy::Block => false,
             };
             if spinning {
-                // Poll a burst before looking at the clock again: a clock read costs as much as
-                // a poll of an empty queue.
-                for _ in 0..SPIN_BURST {
-                    if let Some(v) = self.try_receive()? {
-                        return Ok(Some(v));
-                    }
-                    std::hint::spin_loop();
-                }
                 continue;
             }
             // Sleep toward the deadline, or toward the spin window if that comes first, and at
