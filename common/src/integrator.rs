@@ -170,6 +170,7 @@ pub struct Dopri5<const N: usize> {
     h: f64,
     err_old: f64,
     tolerances: Tolerances,
+    atol_scale: f64,
     last: Option<DenseSegment<N>>,
     stats: IntegratorStats,
 }
@@ -184,6 +185,7 @@ impl<const N: usize> Dopri5<N> {
             h: 0.0,
             err_old: 1e-4,
             tolerances,
+            atol_scale: 1.0,
             last: None,
             stats: IntegratorStats::default(),
         };
@@ -209,6 +211,14 @@ impl<const N: usize> Dopri5<N> {
     /// Work counters.
     pub fn stats(&self) -> IntegratorStats {
         self.stats
+    }
+
+    /// Multiplies the absolute tolerance by `scale` from the next step on: a solution that decays
+    /// by orders of magnitude keeps its relative accuracy when the absolute tolerance decays too.
+    pub fn set_atol_scale(&mut self, scale: f64) {
+        if scale.is_finite() && scale > 0.0 {
+            self.atol_scale = scale;
+        }
     }
 
     /// Continues from `(t, x)`: after a state jump, or from a point inside the last step.
@@ -246,6 +256,7 @@ impl<const N: usize> Dopri5<N> {
 
     fn error_scale(&self, a: &State<N>, b: &State<N>) -> State<N> {
         let Tolerances { rtol, atol } = self.tolerances;
+        let atol = atol * self.atol_scale;
         a.zip_map(b, |p, q| atol + rtol * p.abs().max(q.abs()))
     }
 
@@ -519,6 +530,42 @@ mod tests {
         assert_eq!(integ.last_segment().unwrap().t1, mid);
         integ.advance_to(&Growth, 1.0).unwrap();
         assert!((integ.state()[0] - 1.0_f64.exp()).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_scaled_absolute_tolerance_keeps_a_decaying_solution_accurate() {
+        // x' = -x from 1e-20: far below atol = 1e-12, so without scaling the error control is
+        // blind and the steps grow wild; with the tolerance scaled to the solution it is not.
+        struct Decay;
+        impl Plant<1> for Decay {
+            fn name(&self) -> &'static str {
+                "decay"
+            }
+            fn flow(&self, x: &State<1>, dx: &mut State<1>) {
+                *dx = -x;
+            }
+            fn impulse(&self, _t: f64, x: &State<1>) -> State<1> {
+                -x
+            }
+            fn constants(&self) -> PlantConstants {
+                PlantConstants {
+                    l1: 1.0,
+                    l2: 0.0,
+                    mu: 1.0,
+                    radius: f64::INFINITY,
+                }
+            }
+        }
+        let run = |scale: f64| {
+            let x0 = State::<1>::new(1e-20);
+            let mut integ = Dopri5::new(&Decay, 0.0, x0, Tolerances::default());
+            integ.set_atol_scale(scale);
+            integ.restart(&Decay, 0.0, x0);
+            integ.advance_to(&Decay, 5.0).unwrap();
+            (integ.state()[0] / (1e-20 * (-5.0f64).exp()) - 1.0).abs()
+        };
+        assert!(run(1e-20) < 1e-8, "{:e}", run(1e-20));
+        assert!(run(1.0) > 1e-6, "{:e}", run(1.0));
     }
 
     #[test]

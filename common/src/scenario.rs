@@ -63,7 +63,8 @@ pub struct ScenarioArgs {
     /// Relative tolerance of the integrator.
     #[arg(long, default_value_t = 1e-10, allow_hyphen_values = true)]
     pub rtol: f64,
-    /// Absolute tolerance of the integrator [units of x].
+    /// Absolute tolerance of the integrator at t = 0 [units of x]; it decays with the threshold
+    /// line, as e^(-b t), so long runs keep their accuracy as the state decays.
     #[arg(long, default_value_t = 1e-12, allow_hyphen_values = true)]
     pub atol: f64,
 }

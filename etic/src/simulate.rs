@@ -198,6 +198,9 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         let limit = buffer
             .next_fire_time()
             .map_or(cfg.horizon, |f| f.min(cfg.horizon));
+        // The state decays with the threshold line; so does the absolute tolerance, which keeps
+        // long runs as accurate as short ones (scale-free error control).
+        plant.set_atol_scale(cfg.line.at(plant.time()) / cfg.line.a);
         let mut segment = match plant.advance_toward(limit) {
             Ok(s) => s,
             Err(e) => {

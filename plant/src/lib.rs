@@ -67,6 +67,11 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
         self.integrator.stats()
     }
 
+    /// Scales the integrator's absolute tolerance (see [`Dopri5::set_atol_scale`]).
+    pub fn set_atol_scale(&mut self, scale: f64) {
+        self.integrator.set_atol_scale(scale);
+    }
+
     /// One accepted step toward `t_limit`, ending at it exactly when within reach.
     pub fn advance_toward(&mut self, t_limit: f64) -> Result<DenseSegment<N>, StepError> {
         self.integrator.step_toward(&self.model, t_limit)

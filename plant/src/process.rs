@@ -192,6 +192,10 @@ impl<S: LoopService> PlantLoop<'_, S> {
                 return Ok(ProcessStatus::Interrupted);
             }
             self.check_peers()?;
+            // The absolute tolerance decays with the threshold line, as in the one-process loop.
+            let line = self.ctx.scenario.line;
+            self.plant
+                .set_atol_scale(line.at(self.plant.time()) / line.a);
             let limit = (self.plant.time() + interval).min(horizon);
             let segment = self
                 .plant
