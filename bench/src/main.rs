@@ -2,6 +2,7 @@
 //! and prints medians and ratios; none of them asserts a time.
 
 mod latency;
+mod loop_bench;
 mod sim_speed;
 
 use clap::{Parser, Subcommand};
@@ -23,6 +24,9 @@ enum Command {
     /// One-way latency side by side: the shared-memory floor, bare iceoryx2, etic's port layer with
     /// each wait strategy, and a Unix-domain socket.
     Latency(latency::Args),
+    /// The real three-process loop at several speeds until N impulses each: violations, real
+    /// delay against tau_max, latency tails, CPU, and the highest speed without violations.
+    Loop(loop_bench::Args),
 }
 
 /// A flag value the benchmark cannot use: exit code 2, as for every etic command.
@@ -42,6 +46,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         Command::SimSpeed(args) => sim_speed::run(&args),
         Command::Latency(args) => latency::run(&args),
+        Command::Loop(args) => loop_bench::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

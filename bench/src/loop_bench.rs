@@ -1,0 +1,239 @@
+//! `etic-bench loop`: the real three-process loop at a list of speeds, each until at least N
+//! impulses, reporting violations, the largest real delay against `tau_max`, the share of the
+//! slack used, the tails of every hop, CPU, and the highest speed with zero violations.
+
+use anyhow::{Context, Result};
+use etic::launch::launch;
+use etic::report::simulate_scenario;
+use etic::run_report::{merge, RunReport};
+use etic_common::ipc::latency::LatencySummary;
+use etic_common::ipc::run::{RunArgs, RunContext, RunId};
+use etic_common::ipc::signals::{install_stop_handler, stop_requested};
+use etic_common::scenario::ScenarioArgs;
+use serde::Serialize;
+
+/// Flags of `etic-bench loop`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Speeds to run at, comma separated.
+    #[arg(long, default_value = "1,10,100,1000")]
+    speeds: String,
+    /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
+    #[arg(long, default_value_t = 1000)]
+    impulses: u64,
+    /// Wait strategy for every speed (default: each speed's own default).
+    #[arg(long, value_enum)]
+    wait: Option<etic_common::ipc::run::WaitStrategy>,
+    /// Print one JSON document instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Tail {
+    p9999: u64,
+    max: u64,
+}
+
+impl From<&Option<LatencySummary>> for Tail {
+    fn from(s: &Option<LatencySummary>) -> Self {
+        s.map_or(Tail { p9999: 0, max: 0 }, |s| Tail {
+            p9999: s.p9999,
+            max: s.max,
+        })
+    }
+}
+
+#[derive(Debug, Serialize)]
+struct Row {
+    speed: f64,
+    wait: &'static str,
+    horizon: f64,
+    impulses: u64,
+    violations: u64,
+    tau: f64,
+    tau_max: Option<f64>,
+    max_delay: Option<f64>,
+    /// `(max_delay - tau) / (tau_max - tau)`: how much of the slack the run used.
+    slack_used: Option<f64>,
+    fire_error_ns: Tail,
+    state_ns: Tail,
+    snapshot_ns: Tail,
+    impulse_ns: Tail,
+    cores_used: f64,
+    wall_seconds: f64,
+    stop: String,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    impulses_per_speed: u64,
+    rows: Vec<Row>,
+    highest_speed_without_violations: Option<f64>,
+}
+
+fn parse_speeds(text: &str) -> Result<Vec<f64>> {
+    let speeds: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| crate::BadInput(format!("--speeds must be positive numbers, got {text:?}")))?;
+    if speeds.is_empty() || speeds.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(
+            crate::BadInput(format!("--speeds must be positive numbers, got {text:?}")).into(),
+        );
+    }
+    Ok(speeds)
+}
+
+fn row(speed: f64, r: &RunReport, tau: f64) -> Row {
+    let v = &r.verdict;
+    Row {
+        speed,
+        wait: r.params.wait,
+        horizon: r.params.scenario.horizon,
+        impulses: r.impulses,
+        violations: v.violations,
+        tau,
+        tau_max: v.tau_max,
+        max_delay: v.max_delay,
+        slack_used: v
+            .tau_max
+            .zip(v.max_delay)
+            .map(|(m, d)| (d - tau) / (m - tau)),
+        fire_error_ns: (&r.latency.fire_error).into(),
+        state_ns: (&r.latency.state).into(),
+        snapshot_ns: (&r.latency.snapshot).into(),
+        impulse_ns: (&r.latency.impulse).into(),
+        cores_used: r.resources.cores_used,
+        wall_seconds: r.resources.wall_seconds,
+        stop: serde_json::to_value(&r.stop)
+            .ok()
+            .and_then(|v| v["kind"].as_str().map(str::to_string))
+            .unwrap_or_default(),
+    }
+}
+
+/// Runs the benchmark and prints its figures.
+pub fn run(args: &Args) -> Result<()> {
+    let speeds = parse_speeds(&args.speeds)?;
+    let mut scenario = args
+        .scenario
+        .validate()
+        .map_err(|e| crate::BadInput(e.to_string()))?;
+    if args.impulses == 0 {
+        return Err(crate::BadInput("--impulses must be at least 1".into()).into());
+    }
+    // The horizon that gives the impulses asked for, from the one-process loop's impulse rate.
+    let probe_horizon = 100.0;
+    scenario.horizon = probe_horizon;
+    let (probe, _) = simulate_scenario(&scenario, false);
+    let rate = probe.impulses as f64 / probe_horizon;
+    if rate <= 0.0 {
+        return Err(crate::BadInput("this scenario fires no impulse in 100 model s".into()).into());
+    }
+    scenario.horizon = (args.impulses as f64 / rate * 1.15).ceil();
+    install_stop_handler();
+    etic_common::ipc::run::quiet_transport_logs();
+
+    let mut rows = Vec::new();
+    for &speed in &speeds {
+        if stop_requested() {
+            break;
+        }
+        let run_args = RunArgs {
+            run_id: Some(RunId::fresh().to_string()),
+            speed,
+            wait: args.wait,
+            sample_interval: None,
+            stall_timeout: 3.0,
+        };
+        let settings = run_args
+            .validate(&scenario)
+            .map_err(|e| crate::BadInput(e.to_string()))?;
+        if !args.json {
+            eprintln!(
+                "speed {speed} ({}): {} model s, about {:.0} s of wall time...",
+                settings.wait.as_str(),
+                scenario.horizon,
+                scenario.horizon / speed
+            );
+        }
+        let ctx = RunContext::new(scenario.clone(), settings);
+        let launched = launch(&ctx, None).context("launching the loop")?;
+        let report = merge(&ctx, &launched);
+        let r = row(speed, &report, scenario.tau);
+        if !args.json {
+            eprintln!(
+                "  {} impulses, {} violations, max delay {}, cores {:.2}",
+                r.impulses,
+                r.violations,
+                r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
+                r.cores_used
+            );
+        }
+        rows.push(r);
+    }
+    let highest = rows
+        .iter()
+        .filter(|r| r.violations == 0 && r.stop == "horizon" && r.impulses >= args.impulses)
+        .map(|r| r.speed)
+        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))));
+    let report = Report {
+        impulses_per_speed: args.impulses,
+        rows,
+        highest_speed_without_violations: highest,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "{:>7} {:>7} {:>8} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6}",
+        "speed",
+        "wait",
+        "impulses",
+        "viol",
+        "max delay",
+        "tau_max",
+        "slack%",
+        "fire p9999/max",
+        "state p9999/max",
+        "snap p9999/max",
+        "imp p9999/max",
+        "cores"
+    );
+    let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
+    for r in &report.rows {
+        println!(
+            "{:>7} {:>7} {:>8} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2}",
+            r.speed,
+            r.wait,
+            r.impulses,
+            r.violations,
+            r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
+            r.tau_max.map_or("-".into(), |d| format!("{d:.5}")),
+            r.slack_used
+                .map_or("-".into(), |s| format!("{:.0}", s * 100.0)),
+            us(&r.fire_error_ns),
+            us(&r.state_ns),
+            us(&r.snapshot_ns),
+            us(&r.impulse_ns),
+            r.cores_used
+        );
+    }
+    println!("(latency tails in wall microseconds; slack% = (max delay - tau) / (tau_max - tau))");
+    match report.highest_speed_without_violations {
+        Some(s) => println!(
+            "highest speed with zero violations over {} impulses: {s}",
+            args.impulses
+        ),
+        None => println!(
+            "no speed ran {} impulses without a violation",
+            args.impulses
+        ),
+    }
+    Ok(())
+}
