@@ -53,6 +53,8 @@ struct Row {
     horizon: f64,
     impulses: u64,
     violations: u64,
+    /// Violations whose snapshot was published after `t_k + tau` (the state path was late).
+    late_snapshot: u64,
     tau: f64,
     tau_max: Option<f64>,
     max_delay: Option<f64>,
@@ -96,6 +98,7 @@ fn row(speed: f64, r: &RunReport, tau: f64) -> Row {
         horizon: r.params.scenario.horizon,
         impulses: r.impulses,
         violations: v.violations,
+        late_snapshot: v.violations_with_late_snapshot,
         tau,
         tau_max: v.tau_max,
         max_delay: v.max_delay,
@@ -191,11 +194,12 @@ pub fn run(args: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:>7} {:>7} {:>8} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6}",
+        "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6}",
         "speed",
         "wait",
         "impulses",
         "viol",
+        "late",
         "max delay",
         "tau_max",
         "slack%",
@@ -208,11 +212,12 @@ pub fn run(args: &Args) -> Result<()> {
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>7} {:>8} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2}",
+            "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2}",
             r.speed,
             r.wait,
             r.impulses,
             r.violations,
+            r.late_snapshot,
             r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
             r.tau_max.map_or("-".into(), |d| format!("{d:.5}")),
             r.slack_used
@@ -224,7 +229,10 @@ pub fn run(args: &Args) -> Result<()> {
             r.cores_used
         );
     }
-    println!("(latency tails in wall microseconds; slack% = (max delay - tau) / (tau_max - tau))");
+    println!(
+        "(late: violations whose snapshot was published after t_k + tau; latency tails in wall \
+         microseconds; slack% = (max delay - tau) / (tau_max - tau))"
+    );
     match report.highest_speed_without_violations {
         Some(s) => println!(
             "highest speed with zero violations over {} impulses: {s}",

@@ -98,6 +98,9 @@ pub struct RunVerdict {
     pub admissible: bool,
     /// Impulses whose realised delay reached `tau_max`.
     pub violations: u64,
+    /// Of those, the ones whose snapshot the trigger published only after `t_k + tau` (the state
+    /// path was late, not the actuator).
+    pub violations_with_late_snapshot: u64,
     /// The theorem's admissible delay bound.
     pub tau_max: Option<f64>,
     /// The largest realised delay.
@@ -263,6 +266,13 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         Some(tm) => delays.iter().filter(|&&d| d >= tm).count() as u64,
         None => delays.len() as u64,
     };
+    let violations_with_late_snapshot = match analysis.tau_max {
+        Some(tm) => events
+            .iter()
+            .filter(|e| e.real_delay.is_some_and(|d| d >= tm) && e.t_snapshot > e.t_event + s.tau)
+            .count() as u64,
+        None => 0,
+    };
     let min_inter_event = events
         .windows(2)
         .map(|w| w[1].t_event - w[0].t_event)
@@ -291,6 +301,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let verdict = RunVerdict {
         admissible,
         violations,
+        violations_with_late_snapshot,
         tau_max: analysis.tau_max,
         max_delay,
         slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
@@ -406,11 +417,12 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     }
     let _ = writeln!(
         out,
-        "  {}: tau_max = {}, slack = {}, violations = {}",
+        "  {}: tau_max = {}, slack = {}, violations = {} ({} with the snapshot published after t_k + tau)",
         theorem_name(ctx.scenario.trigger),
         fmt_opt(v.tau_max),
         fmt_opt(v.slack),
-        v.violations
+        v.violations,
+        v.violations_with_late_snapshot
     );
     let _ = writeln!(
         out,
