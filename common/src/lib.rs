@@ -2,6 +2,7 @@
 //! bounds and the model clock, used by every role and by the one-process simulation.
 
 pub mod clock;
+pub mod faults;
 pub mod integrator;
 pub mod ipc;
 pub mod model;

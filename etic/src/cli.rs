@@ -2,7 +2,7 @@
 //! project's conventions (0 guarantee held, 1 bound violated or unstable, 2 bad input, 3 failure).
 
 use crate::plot::TrajectoryFigure;
-use crate::report::{bounds_report, bounds_text, simulate_scenario, simulation_text};
+use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId};
 use etic_common::scenario::{ScenarioArgs, ScenarioError};
@@ -90,6 +90,11 @@ pub struct SimulateArgs {
     /// Write the paper's figure (||x(t)|| against the threshold line) to this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
+    /// Inject message faults in virtual time, repeatable: CHANNEL:SPEC with CHANNEL state,
+    /// snapshot or impulse and SPEC a comma list of delay=D, jitter=D [model s], drop=P, dup=P,
+    /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
 }
 
 /// Why a command could not do its work.
@@ -108,6 +113,9 @@ pub enum CliError {
         /// What is wrong with it.
         reason: String,
     },
+    /// A fault specification is invalid.
+    #[error(transparent)]
+    Fault(#[from] etic_common::faults::FaultParseError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -128,7 +136,7 @@ impl CliError {
     /// The exit code this error maps to.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Scenario(_) | Self::Run(_) | Self::BadOutputPath { .. } => 2,
+            Self::Scenario(_) | Self::Run(_) | Self::Fault(_) | Self::BadOutputPath { .. } => 2,
             Self::Write { .. } | Self::Launch(_) => 3,
         }
     }
@@ -204,10 +212,12 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         }
         Command::Simulate(args) => {
             let scenario = args.scenario.validate()?;
+            let faults = etic_common::faults::FaultPlan::parse(&args.fault)?;
             if let Some(path) = &args.plot {
                 check_output_path("plot", path, "svg")?;
             }
-            let (report, outcome) = simulate_scenario(&scenario, args.plot.is_some());
+            let (report, outcome) =
+                crate::report::simulate_with_faults(&scenario, args.plot.is_some(), &faults);
             if let Some(path) = &args.plot {
                 let title = format!("{scenario}");
                 let svg = TrajectoryFigure {

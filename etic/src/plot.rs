@@ -235,6 +235,7 @@ mod tests {
             norm_at_event: 0.27,
             norm_before_impulse: Some(0.3),
             norm_after_impulse: Some(0.1),
+            real_delay: Some(0.05),
         }];
         let traj = [
             (0.0, 0.245),

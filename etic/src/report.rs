@@ -2,6 +2,7 @@
 //! interface) and the short human summaries.
 
 use crate::simulate::{run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason};
+use etic_common::faults::{FaultPlan, FaultRecord};
 use etic_common::scenario::{Scenario, PLANT_DIM};
 use etic_common::theory::{analyse, Analysis, TriggerKind};
 use etic_common::{PaperExample, Plant};
@@ -118,11 +119,23 @@ pub struct Stats {
     pub max_pending: usize,
 }
 
+/// The faults of a run: what was asked for and what was done.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FaultReport {
+    /// The plan, per channel (`null` for a channel without faults).
+    pub plan: FaultPlan,
+    /// Every fault injected, in order.
+    pub log: Vec<FaultRecord>,
+}
+
 /// Did the theorem's guarantee hold?
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Verdict {
-    /// Every condition of the theorem holds for the parameters.
+    /// Every condition of the theorem holds for the parameters, and every realised delay stayed
+    /// below `tau_max`.
     pub admissible: bool,
+    /// Impulses whose realised delay reached `tau_max` (only faults make it differ from `tau`).
+    pub violations: u64,
     /// Every gap between events respects the inter-event bound.
     pub zeno_free: bool,
     /// `V(x(t)) < a e^{-bt} * envelope_factor` at every checked point.
@@ -165,6 +178,8 @@ pub struct SimulationReport {
     pub stats: Stats,
     /// Why the run stopped.
     pub stop: StopReason,
+    /// Injected faults (`null` without `--fault`).
+    pub faults: Option<FaultReport>,
     /// The verdict.
     pub verdict: Verdict,
 }
@@ -192,6 +207,7 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         tolerances: s.tolerances,
         envelope_factor: analysis.envelope_factor,
         record_trajectory,
+        faults: FaultPlan::default(),
     }
 }
 
@@ -235,9 +251,21 @@ pub fn time_triggered_comparison(
 /// Runs the scenario in one process and builds its report; also returns the raw outcome (which
 /// carries the trajectory when `record_trajectory` is set).
 pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationReport, LoopOutcome) {
+    simulate_with_faults(s, record_trajectory, &FaultPlan::default())
+}
+
+/// As [`simulate_scenario`], with message faults injected in virtual time.
+pub fn simulate_with_faults(
+    s: &Scenario,
+    record_trajectory: bool,
+    faults: &FaultPlan,
+) -> (SimulationReport, LoopOutcome) {
     let plant = PaperExample::new();
     let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
-    let cfg = loop_config(s, &analysis, record_trajectory);
+    let cfg = LoopConfig {
+        faults: *faults,
+        ..loop_config(s, &analysis, record_trajectory)
+    };
     let outcome = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
 
     let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);
@@ -248,12 +276,20 @@ pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationRe
         && !matches!(outcome.stop, StopReason::Zeno { .. });
     let envelope_ok = outcome.envelope_ok(analysis.envelope_factor);
     let stable = outcome.stable();
+    let violations = outcome
+        .events
+        .iter()
+        .filter_map(|e| e.real_delay)
+        .filter(|&d| analysis.tau_max.is_none_or(|m| d >= m))
+        .count() as u64;
+    let admissible = analysis.admissible && violations == 0;
     let verdict = Verdict {
-        admissible: analysis.admissible,
+        admissible,
+        violations,
         zeno_free,
         envelope_ok,
         stable,
-        guarantee_held: analysis.admissible && zeno_free && envelope_ok && stable,
+        guarantee_held: admissible && zeno_free && envelope_ok && stable,
     };
     let report = SimulationReport {
         trigger: s.trigger.as_str(),
@@ -276,6 +312,10 @@ pub fn simulate_scenario(s: &Scenario, record_trajectory: bool) -> (SimulationRe
             max_pending: outcome.max_pending,
         },
         stop: outcome.stop.clone(),
+        faults: (!faults.is_empty()).then(|| FaultReport {
+            plan: *faults,
+            log: outcome.faults.clone(),
+        }),
         verdict,
     };
     (report, outcome)

@@ -3,6 +3,7 @@
 //! theorems' promises (inter-event bound, envelope, stability).
 
 use etic_actuator::{Snapshot, SnapshotBuffer};
+use etic_common::faults::{Channel, FaultInjector, FaultPlan, FaultRecord};
 use etic_common::integrator::IntegratorStats;
 use etic_common::theory::{ThresholdLine, TriggerKind};
 use etic_common::{Plant, State, Tolerances};
@@ -40,6 +41,8 @@ pub struct LoopConfig {
     pub envelope_factor: f64,
     /// Keep `(t, V)` points for figures.
     pub record_trajectory: bool,
+    /// Message faults, applied in virtual time.
+    pub faults: FaultPlan,
 }
 
 /// One event and what became of its impulse.
@@ -57,6 +60,8 @@ pub struct EventRecord {
     pub norm_before_impulse: Option<f64>,
     /// `V(x(t_k + tau))`, just after the jump.
     pub norm_after_impulse: Option<f64>,
+    /// `t_impulse - t_event`: `tau` exactly, unless faults delayed the impulse.
+    pub real_delay: Option<f64>,
 }
 
 /// Why the loop stopped.
@@ -124,6 +129,8 @@ pub struct LoopOutcome {
     pub max_pending: usize,
     /// `(t, V)` points, with two points at each impulse time (before and after the jump).
     pub trajectory: Vec<(f64, f64)>,
+    /// Every fault injected.
+    pub faults: Vec<FaultRecord>,
 }
 
 impl LoopOutcome {
@@ -190,6 +197,15 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
     }
     let mut min_gap: Option<f64> = None;
     let mut burst = 0u32;
+    let mut state_faults = cfg.faults.state.map(FaultInjector::new);
+    let mut snapshot_faults = cfg.faults.snapshot.map(FaultInjector::new);
+    let mut impulse_faults = cfg.faults.impulse.map(FaultInjector::new);
+    let mut fault_log: Vec<FaultRecord> = Vec::new();
+    // Snapshots or impulses held back by a reorder fault, delivered behind the next one.
+    let mut held: Vec<Snapshot<N>> = Vec::new();
+    // An impulse whose sample was dropped: the trigger learns of it from the next sample.
+    let mut pending_rearm: Option<f64> = None;
+    let mut sample_seq = 0u64;
 
     let stop = 'run: loop {
         if plant.time() >= cfg.horizon {
@@ -210,8 +226,30 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
                 }
             }
         };
+        sample_seq += 1;
+        let state = state_faults.as_mut().map(|f| f.decide());
+        if let Some(d) = state.filter(|d| d.is_fault()) {
+            fault_log.push(FaultRecord {
+                channel: Channel::State,
+                message: sample_seq,
+                t: segment.t1,
+                decision: d,
+            });
+        }
+        let sample_delivered = !state.is_some_and(|d| d.dropped);
+        let state_delay = state.map_or(0.0, |d| d.extra_delay);
+        if sample_delivered {
+            if let Some(t) = pending_rearm.take() {
+                trigger.impulse_applied(t);
+            }
+        }
         let model = plant.model();
-        while let Some(hit) = trigger.inspect(&segment, |x| model.lyapunov(x)) {
+        // A dropped sample is not inspected: the trigger never saw that piece of the flow.
+        #[allow(clippy::while_immutable_condition)] // the loop ends by `break` once no hit is left
+        while sample_delivered {
+            let Some(hit) = trigger.inspect(&segment, |x| model.lyapunov(x)) else {
+                break;
+            };
             let k = events.len() as u64 + 1;
             let norm_at_event = model.lyapunov(&hit.x);
             if let Some(prev) = events.last() {
@@ -223,13 +261,6 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
                 }
             }
             monitor.check(hit.t, norm_at_event);
-            let fire_at = hit.t + cfg.tau;
-            buffer.push(Snapshot {
-                k,
-                t_event: hit.t,
-                fire_at,
-                u: model.impulse(hit.t, &hit.x),
-            });
             events.push(EventRecord {
                 k,
                 t_event: hit.t,
@@ -237,10 +268,57 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
                 norm_at_event,
                 norm_before_impulse: None,
                 norm_after_impulse: None,
+                real_delay: None,
             });
-            // The impulse lands inside this step: the flow after it is not this step's any more.
-            if fire_at < segment.t1 {
-                segment.truncate(fire_at);
+            let mut log = |channel, d: Option<etic_common::faults::Decision>| {
+                if let Some(d) = d.filter(|d| d.is_fault()) {
+                    fault_log.push(FaultRecord {
+                        channel,
+                        message: k,
+                        t: hit.t,
+                        decision: d,
+                    });
+                }
+            };
+            let snap = snapshot_faults.as_mut().map(|f| f.decide());
+            let imp = impulse_faults.as_mut().map(|f| f.decide());
+            log(Channel::Snapshot, snap);
+            log(Channel::Impulse, imp);
+            if snap.is_some_and(|d| d.dropped) || imp.is_some_and(|d| d.dropped) {
+                continue;
+            }
+            // The actuator has the snapshot once the sample and the snapshot have travelled; it
+            // fires at t_k + tau or on arrival if that is later; the impulse then travels too.
+            let arrives = hit.t + state_delay + snap.map_or(0.0, |d| d.extra_delay);
+            let fired = (hit.t + cfg.tau).max(arrives);
+            let delivered = fired + imp.map_or(0.0, |d| d.extra_delay);
+            let snapshot = Snapshot {
+                k,
+                t_event: hit.t,
+                fire_at: delivered,
+                u: model.impulse(hit.t, &hit.x),
+            };
+            let copies = 1
+                + usize::from(snap.is_some_and(|d| d.duplicated))
+                + usize::from(imp.is_some_and(|d| d.duplicated));
+            if snap.is_some_and(|d| d.reordered) || imp.is_some_and(|d| d.reordered) {
+                held.extend(std::iter::repeat_n(snapshot, copies));
+            } else {
+                for _ in 0..copies {
+                    buffer.push(snapshot);
+                }
+                for h in held.drain(..) {
+                    buffer.push(Snapshot {
+                        fire_at: h.fire_at.max(delivered),
+                        ..h
+                    });
+                }
+            }
+            // An impulse lands inside this step: the flow after it is not this step's any more.
+            if let Some(next) = buffer.next_fire_time() {
+                if next < segment.t1 {
+                    segment.truncate(next.max(segment.t0));
+                }
             }
         }
         if segment.t1 < plant.time() {
@@ -264,16 +342,24 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         }
         while let Some(due) = buffer.pop_due(plant.time()) {
             let applied = plant.apply_impulse(&due.u);
-            trigger.impulse_applied(applied.t);
+            if sample_delivered {
+                trigger.impulse_applied(applied.t);
+            } else {
+                pending_rearm = Some(applied.t);
+            }
             let model = plant.model();
             let (before, after) = (
                 model.lyapunov(&applied.before),
                 model.lyapunov(&applied.after),
             );
             let record = &mut events[(due.k - 1) as usize];
-            record.t_impulse = Some(applied.t);
-            record.norm_before_impulse = Some(before);
-            record.norm_after_impulse = Some(after);
+            // A duplicated impulse jumps twice; the record keeps the first.
+            if record.t_impulse.is_none() {
+                record.t_impulse = Some(applied.t);
+                record.real_delay = Some(applied.t - record.t_event);
+                record.norm_before_impulse = Some(before);
+                record.norm_after_impulse = Some(after);
+            }
             monitor.check(applied.t, after);
             if cfg.record_trajectory {
                 trajectory.push((applied.t, after));
@@ -294,6 +380,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         max_pending: buffer.max_pending(),
         trajectory,
         events,
+        faults: fault_log,
     }
 }
 
@@ -331,6 +418,7 @@ mod tests {
             tolerances: Tolerances::default(),
             envelope_factor: analysis.envelope_factor,
             record_trajectory: false,
+            faults: FaultPlan::default(),
         }
     }
 

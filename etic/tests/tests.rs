@@ -207,3 +207,58 @@ fn help_documents_exit_codes() {
     assert!(text.contains("Exit codes"), "{text}");
     assert!(text.contains("--tau"));
 }
+
+// Message faults in virtual time: below the slack the guarantee holds, above it violations are
+// counted; the same seed replays the same run.
+#[test]
+fn faults_in_simulate_move_the_verdict_across_the_slack() {
+    // tau_max - tau = 0.0078 model s for the paper's ETM1.
+    let below = etic(&["simulate", "--json", "--fault", "impulse:delay=0.004"]);
+    assert_eq!(below.status.code(), Some(0));
+    let r = json_of(&below);
+    assert_eq!(r["verdict"]["violations"], 0);
+    let log = r["faults"]["log"].as_array().unwrap();
+    assert_eq!(log.len() as u64, r["impulses"].as_u64().unwrap());
+    assert!(log.iter().all(|f| f["channel"] == "impulse"));
+    let delays: Vec<f64> = r["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|e| e["real_delay"].as_f64())
+        .collect();
+    assert!(
+        delays.iter().all(|d| (d - 0.054).abs() < 1e-9),
+        "{delays:?}"
+    );
+
+    let above = etic(&["simulate", "--json", "--fault", "impulse:delay=0.02"]);
+    assert_eq!(above.status.code(), Some(1));
+    let r = json_of(&above);
+    assert!(r["verdict"]["violations"].as_u64().unwrap() > 5);
+    assert_eq!(r["verdict"]["admissible"], Value::Bool(false));
+
+    let args = [
+        "simulate",
+        "--json",
+        "--fault",
+        "impulse:jitter=0.01,drop=0.05,seed=11",
+        "--fault",
+        "state:drop=0.1,seed=3",
+    ];
+    let a = etic(&args);
+    let b = etic(&args);
+    assert_eq!(a.stdout, b.stdout, "a seeded faulty run replays exactly");
+    let other = etic(&[
+        "simulate",
+        "--json",
+        "--fault",
+        "impulse:jitter=0.01,drop=0.05,seed=12",
+        "--fault",
+        "state:drop=0.1,seed=3",
+    ]);
+    assert_ne!(a.stdout, other.stdout);
+
+    let bad = etic(&["simulate", "--fault", "impulse:drop=2"]);
+    assert_eq!(bad.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&bad.stderr).contains("probability in [0, 1]"));
+}

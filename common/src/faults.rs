@@ -1,0 +1,397 @@
+//! Seeded, reproducible message faults: `--fault CHANNEL:SPEC` parsed into a plan, and the
+//! injector that decides, message by message, what happens to each (extra delay, drop, duplicate,
+//! reorder). The same plan gives the same decisions in virtual time and in the real loop.
+
+use serde::Serialize;
+use std::fmt;
+
+/// A channel of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channel {
+    /// Plant to trigger.
+    State,
+    /// Trigger to actuator.
+    Snapshot,
+    /// Actuator to plant.
+    Impulse,
+}
+
+impl Channel {
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::State => "state",
+            Self::Snapshot => "snapshot",
+            Self::Impulse => "impulse",
+        }
+    }
+}
+
+/// What may happen to each message of one channel.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FaultSpec {
+    /// Constant extra delay [model s].
+    pub delay: f64,
+    /// Extra delay drawn uniformly from `[0, jitter)` [model s].
+    pub jitter: f64,
+    /// Probability that a message is lost.
+    pub drop: f64,
+    /// Probability that a message is delivered twice.
+    pub dup: f64,
+    /// Probability that a message is held back and delivered after the next one.
+    pub reorder: f64,
+    /// Seed of the channel's random stream.
+    pub seed: u64,
+}
+
+impl Default for FaultSpec {
+    fn default() -> Self {
+        Self {
+            delay: 0.0,
+            jitter: 0.0,
+            drop: 0.0,
+            dup: 0.0,
+            reorder: 0.0,
+            seed: 1,
+        }
+    }
+}
+
+/// Why a `--fault` value was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FaultParseError {
+    /// The value is not `CHANNEL:SPEC`.
+    #[error("--fault {0:?}: expected CHANNEL:SPEC, e.g. impulse:delay=0.01,seed=7")]
+    Shape(String),
+    /// Unknown channel.
+    #[error("--fault {text:?}: unknown channel {channel:?}, expected state, snapshot or impulse")]
+    Channel {
+        /// The whole value.
+        text: String,
+        /// The channel given.
+        channel: String,
+    },
+    /// Unknown key or bad number.
+    #[error("--fault {text:?}: {detail}")]
+    Item {
+        /// The whole value.
+        text: String,
+        /// What is wrong.
+        detail: String,
+    },
+    /// The same channel twice.
+    #[error("--fault: channel {0} is given twice; put all its faults in one SPEC")]
+    Repeated(&'static str),
+}
+
+/// Faults per channel.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct FaultPlan {
+    /// Plant to trigger.
+    pub state: Option<FaultSpec>,
+    /// Trigger to actuator.
+    pub snapshot: Option<FaultSpec>,
+    /// Actuator to plant.
+    pub impulse: Option<FaultSpec>,
+}
+
+fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
+    let (channel, spec) = text
+        .split_once(':')
+        .ok_or_else(|| FaultParseError::Shape(text.to_string()))?;
+    let channel = match channel.trim() {
+        "state" => Channel::State,
+        "snapshot" => Channel::Snapshot,
+        "impulse" => Channel::Impulse,
+        other => {
+            return Err(FaultParseError::Channel {
+                text: text.to_string(),
+                channel: other.to_string(),
+            })
+        }
+    };
+    let item_err = |detail: String| FaultParseError::Item {
+        text: text.to_string(),
+        detail,
+    };
+    let mut f = FaultSpec::default();
+    for item in spec.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+        let (key, value) = item
+            .split_once('=')
+            .ok_or_else(|| item_err(format!("{item:?} is not KEY=VALUE")))?;
+        let number = || {
+            value
+                .trim()
+                .parse::<f64>()
+                .ok()
+                .filter(|v| v.is_finite())
+                .ok_or_else(|| item_err(format!("{key}={value} is not a finite number")))
+        };
+        let duration = || {
+            let v = number()?;
+            if v < 0.0 {
+                return Err(item_err(format!(
+                    "{key}={value}: expected a non-negative number of model seconds"
+                )));
+            }
+            Ok(v)
+        };
+        let probability = || {
+            let v = number()?;
+            if !(0.0..=1.0).contains(&v) {
+                return Err(item_err(format!(
+                    "{key}={value}: expected a probability in [0, 1]"
+                )));
+            }
+            Ok(v)
+        };
+        match key.trim() {
+            "delay" => f.delay = duration()?,
+            "jitter" => f.jitter = duration()?,
+            "drop" => f.drop = probability()?,
+            "dup" => f.dup = probability()?,
+            "reorder" => f.reorder = probability()?,
+            "seed" => {
+                f.seed = value.trim().parse::<u64>().map_err(|_| {
+                    item_err(format!("seed={value}: expected a non-negative integer"))
+                })?
+            }
+            other => {
+                return Err(item_err(format!(
+                    "unknown key {other:?}, expected delay, jitter, drop, dup, reorder or seed"
+                )))
+            }
+        }
+    }
+    Ok((channel, f))
+}
+
+impl FaultPlan {
+    /// Parses the values of every `--fault` flag.
+    pub fn parse(values: &[String]) -> Result<Self, FaultParseError> {
+        let mut plan = Self::default();
+        for text in values {
+            let (channel, spec) = parse_one(text)?;
+            if channel == Channel::State && spec.reorder > 0.0 {
+                return Err(FaultParseError::Item {
+                    text: text.clone(),
+                    detail: "reorder applies to the snapshot and impulse channels; state samples \
+                             are segments of one trajectory"
+                        .into(),
+                });
+            }
+            let slot = match channel {
+                Channel::State => &mut plan.state,
+                Channel::Snapshot => &mut plan.snapshot,
+                Channel::Impulse => &mut plan.impulse,
+            };
+            if slot.is_some() {
+                return Err(FaultParseError::Repeated(channel.as_str()));
+            }
+            *slot = Some(spec);
+        }
+        Ok(plan)
+    }
+
+    /// Whether no fault is planned.
+    pub fn is_empty(&self) -> bool {
+        self.state.is_none() && self.snapshot.is_none() && self.impulse.is_none()
+    }
+
+    /// The flags that recreate the plan in a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        let mut args = Vec::new();
+        for (channel, spec) in [
+            (Channel::State, self.state),
+            (Channel::Snapshot, self.snapshot),
+            (Channel::Impulse, self.impulse),
+        ] {
+            if let Some(f) = spec {
+                args.push("--fault".to_string());
+                args.push(format!(
+                    "{}:delay={},jitter={},drop={},dup={},reorder={},seed={}",
+                    channel.as_str(),
+                    f.delay,
+                    f.jitter,
+                    f.drop,
+                    f.dup,
+                    f.reorder,
+                    f.seed
+                ));
+            }
+        }
+        args
+    }
+}
+
+impl fmt::Display for FaultPlan {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.to_args().join(" "))
+    }
+}
+
+/// SplitMix64: a small, fast, well-mixed generator; enough for fault decisions and reproducible
+/// across builds and platforms.
+#[derive(Debug, Clone)]
+struct SplitMix64(u64);
+
+impl SplitMix64 {
+    fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[0, 1)`.
+    fn next_f64(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
+    }
+}
+
+/// One injected fault, as the report logs it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FaultRecord {
+    /// The channel.
+    pub channel: Channel,
+    /// The message: the sample number on the state channel, the event number `k` otherwise.
+    pub message: u64,
+    /// Model time of the message (the sample's end, or the event time).
+    pub t: f64,
+    /// What was done.
+    pub decision: Decision,
+}
+
+/// What happens to one message.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Decision {
+    /// Extra delay [model s].
+    pub extra_delay: f64,
+    /// Lost.
+    pub dropped: bool,
+    /// Delivered twice.
+    pub duplicated: bool,
+    /// Held back behind the next message.
+    pub reordered: bool,
+}
+
+impl Decision {
+    /// Whether anything was done to the message.
+    pub fn is_fault(&self) -> bool {
+        self.extra_delay > 0.0 || self.dropped || self.duplicated || self.reordered
+    }
+}
+
+/// The decisions for one channel, in message order.
+#[derive(Debug, Clone)]
+pub struct FaultInjector {
+    spec: FaultSpec,
+    rng: SplitMix64,
+}
+
+impl FaultInjector {
+    /// The injector of `spec`.
+    pub fn new(spec: FaultSpec) -> Self {
+        Self {
+            spec,
+            rng: SplitMix64(spec.seed),
+        }
+    }
+
+    /// Decides for the next message. Every message draws the same number of random numbers, so
+    /// the decision for message n does not depend on what happened to the ones before.
+    pub fn decide(&mut self) -> Decision {
+        let (u_jitter, u_drop, u_dup, u_reorder) = (
+            self.rng.next_f64(),
+            self.rng.next_f64(),
+            self.rng.next_f64(),
+            self.rng.next_f64(),
+        );
+        let s = &self.spec;
+        let dropped = u_drop < s.drop;
+        Decision {
+            extra_delay: s.delay + s.jitter * u_jitter,
+            dropped,
+            duplicated: !dropped && u_dup < s.dup,
+            reordered: !dropped && u_reorder < s.reorder,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plan(values: &[&str]) -> Result<FaultPlan, FaultParseError> {
+        FaultPlan::parse(&values.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+    }
+
+    #[test]
+    fn parses_every_key() {
+        let p = plan(&["impulse:delay=0.01,jitter=0.002,drop=0.1,dup=0.05,reorder=0.2,seed=9"])
+            .unwrap();
+        let f = p.impulse.unwrap();
+        assert_eq!(
+            (f.delay, f.jitter, f.drop, f.dup, f.reorder, f.seed),
+            (0.01, 0.002, 0.1, 0.05, 0.2, 9)
+        );
+        assert!(p.state.is_none() && p.snapshot.is_none());
+        let back = FaultPlan::parse(&p.to_args()[1..]).unwrap();
+        assert_eq!(back, p);
+    }
+
+    #[test]
+    fn refuses_bad_values_with_one_line_naming_them() {
+        for (value, expected) in [
+            ("impulse", "expected CHANNEL:SPEC"),
+            ("radio:delay=1", "unknown channel \"radio\""),
+            ("state:delay=-1", "non-negative number of model seconds"),
+            ("state:drop=1.5", "probability in [0, 1]"),
+            ("state:drop=nan", "not a finite number"),
+            ("state:speed=2", "unknown key \"speed\""),
+            ("state:seed=-3", "non-negative integer"),
+            ("state:delay", "is not KEY=VALUE"),
+        ] {
+            let e = plan(&[value]).unwrap_err().to_string();
+            assert!(e.contains(expected), "{value}: {e}");
+            assert!(!e.contains('\n'));
+        }
+        let e = plan(&["state:delay=1", "state:drop=0.1"]).unwrap_err();
+        assert_eq!(e, FaultParseError::Repeated("state"));
+    }
+
+    #[test]
+    fn decisions_are_reproducible_and_follow_the_probabilities() {
+        let spec = FaultSpec {
+            drop: 0.2,
+            dup: 0.1,
+            jitter: 0.01,
+            delay: 0.005,
+            seed: 42,
+            ..FaultSpec::default()
+        };
+        let a: Vec<Decision> = {
+            let mut i = FaultInjector::new(spec);
+            (0..10_000).map(|_| i.decide()).collect()
+        };
+        let b: Vec<Decision> = {
+            let mut i = FaultInjector::new(spec);
+            (0..10_000).map(|_| i.decide()).collect()
+        };
+        assert_eq!(a, b);
+        let dropped = a.iter().filter(|d| d.dropped).count() as f64 / 1e4;
+        let duplicated = a.iter().filter(|d| d.duplicated).count() as f64 / 1e4;
+        assert!((dropped - 0.2).abs() < 0.02, "{dropped}");
+        assert!((duplicated - 0.08).abs() < 0.02, "{duplicated}");
+        assert!(a
+            .iter()
+            .all(|d| d.extra_delay >= 0.005 && d.extra_delay < 0.015));
+        let other: Vec<Decision> = {
+            let mut i = FaultInjector::new(FaultSpec { seed: 43, ..spec });
+            (0..100).map(|_| i.decide()).collect()
+        };
+        assert_ne!(other[..], a[..100]);
+    }
+}
