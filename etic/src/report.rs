@@ -117,6 +117,8 @@ pub struct Stats {
     pub trigger_samples: u64,
     /// Most snapshots pending in the actuator at once.
     pub max_pending: usize,
+    /// Impulses the trigger gave up on (none within twice the admissible delay of its event).
+    pub missed_impulses: u64,
 }
 
 /// The faults of a run: what was asked for and what was done.
@@ -134,7 +136,8 @@ pub struct Verdict {
     /// Every condition of the theorem holds for the parameters, and every realised delay stayed
     /// below `tau_max`.
     pub admissible: bool,
-    /// Impulses whose realised delay reached `tau_max` (only faults make it differ from `tau`).
+    /// Impulses whose realised delay reached `tau_max` (only faults make it differ from `tau`),
+    /// plus impulses lost (the trigger gave up on them).
     pub violations: u64,
     /// Every gap between events respects the inter-event bound.
     pub zeno_free: bool,
@@ -208,6 +211,7 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         envelope_factor: analysis.envelope_factor,
         record_trajectory,
         faults: FaultPlan::default(),
+        impulse_deadline: etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max),
     }
 }
 
@@ -282,6 +286,8 @@ pub fn simulate_with_faults(
         .filter_map(|e| e.real_delay)
         .filter(|&d| analysis.tau_max.is_none_or(|m| d >= m))
         .count() as u64;
+    // A lost impulse breaks the theorem's premise (every event gets its impulse): it counts too.
+    let violations = violations + outcome.missed_impulses;
     let admissible = analysis.admissible && violations == 0;
     let verdict = Verdict {
         admissible,
@@ -310,6 +316,7 @@ pub fn simulate_with_faults(
             f_evals: outcome.integrator.f_evals,
             trigger_samples: outcome.trigger_samples,
             max_pending: outcome.max_pending,
+            missed_impulses: outcome.missed_impulses,
         },
         stop: outcome.stop.clone(),
         faults: (!faults.is_empty()).then(|| FaultReport {

@@ -43,6 +43,8 @@ pub struct LoopConfig {
     pub record_trajectory: bool,
     /// Message faults, applied in virtual time.
     pub faults: FaultPlan,
+    /// Model time after an event at which the trigger gives up on its impulse.
+    pub impulse_deadline: f64,
 }
 
 /// One event and what became of its impulse.
@@ -125,6 +127,8 @@ pub struct LoopOutcome {
     pub integrator: IntegratorStats,
     /// Samples the trigger examined.
     pub trigger_samples: u64,
+    /// Impulses the trigger gave up on.
+    pub missed_impulses: u64,
     /// Most snapshots pending in the actuator at once.
     pub max_pending: usize,
     /// `(t, V)` points, with two points at each impulse time (before and after the jump).
@@ -175,7 +179,8 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
     cfg: &LoopConfig,
 ) -> LoopOutcome {
     let mut plant = PlantSimulator::new(model, x0, cfg.tolerances);
-    let mut trigger = Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period);
+    let mut trigger = Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period)
+        .with_impulse_deadline(cfg.impulse_deadline);
     let mut buffer = SnapshotBuffer::<N>::new();
     let mut events: Vec<EventRecord> = Vec::new();
     let v0 = plant.lyapunov();
@@ -204,7 +209,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
     // Snapshots or impulses held back by a reorder fault, delivered behind the next one.
     let mut held: Vec<Snapshot<N>> = Vec::new();
     // An impulse whose sample was dropped: the trigger learns of it from the next sample.
-    let mut pending_rearm: Option<f64> = None;
+    let mut pending_rearm: Option<(u64, f64)> = None;
     let mut sample_seq = 0u64;
 
     let stop = 'run: loop {
@@ -239,8 +244,8 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         let sample_delivered = !state.is_some_and(|d| d.dropped);
         let state_delay = state.map_or(0.0, |d| d.extra_delay);
         if sample_delivered {
-            if let Some(t) = pending_rearm.take() {
-                trigger.impulse_applied(t);
+            if let Some((k, t)) = pending_rearm.take() {
+                trigger.impulse_applied(k, t);
             }
         }
         let model = plant.model();
@@ -250,7 +255,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
             let Some(hit) = trigger.inspect(&segment, |x| model.lyapunov(x)) else {
                 break;
             };
-            let k = events.len() as u64 + 1;
+            let k = trigger.detections();
             let norm_at_event = model.lyapunov(&hit.x);
             if let Some(prev) = events.last() {
                 let gap = hit.t - prev.t_event;
@@ -343,9 +348,9 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         while let Some(due) = buffer.pop_due(plant.time()) {
             let applied = plant.apply_impulse(&due.u);
             if sample_delivered {
-                trigger.impulse_applied(applied.t);
+                trigger.impulse_applied(due.k, applied.t);
             } else {
-                pending_rearm = Some(applied.t);
+                pending_rearm = Some((due.k, applied.t));
             }
             let model = plant.model();
             let (before, after) = (
@@ -377,6 +382,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
         stop,
         integrator: plant.stats(),
         trigger_samples: trigger.samples_examined(),
+        missed_impulses: trigger.missed_impulses(),
         max_pending: buffer.max_pending(),
         trajectory,
         events,
@@ -419,6 +425,7 @@ mod tests {
             envelope_factor: analysis.envelope_factor,
             record_trajectory: false,
             faults: FaultPlan::default(),
+            impulse_deadline: Trigger::default_impulse_deadline(tau, analysis.tau_max),
         }
     }
 

@@ -258,6 +258,17 @@ fn faults_in_simulate_move_the_verdict_across_the_slack() {
     ]);
     assert_ne!(a.stdout, other.stdout);
 
+    // A lost impulse: the trigger gives up on it at the deadline, re-arms, and the loop recovers;
+    // the loss counts as a violation of the theorem's premise.
+    let lossy = etic(&["simulate", "--json", "--fault", "impulse:drop=0.3,seed=3"]);
+    assert_eq!(lossy.status.code(), Some(1));
+    let r = json_of(&lossy);
+    let missed = r["stats"]["missed_impulses"].as_u64().unwrap();
+    assert!(missed >= 1);
+    assert!(r["verdict"]["violations"].as_u64().unwrap() >= missed);
+    assert_eq!(r["verdict"]["stable"], Value::Bool(true));
+    assert!(r["events"].as_array().unwrap().iter().any(|e| e["t_impulse"].is_null()));
+
     let bad = etic(&["simulate", "--fault", "impulse:drop=2"]);
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("probability in [0, 1]"));

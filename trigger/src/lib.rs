@@ -21,9 +21,9 @@ pub struct Detection<const N: usize> {
     pub x: State<N>,
 }
 
-/// Any of the four triggers, chosen at run time.
+/// Any of the four rules, chosen at run time.
 #[derive(Debug, Clone, PartialEq)]
-pub enum Trigger {
+pub enum Rule {
     /// Continuous detection.
     Etm1(Etm1),
     /// Periodic detection: ETM2 on the global grid, ETM3 restarting at each impulse.
@@ -32,8 +32,8 @@ pub enum Trigger {
     Tt(TimeTriggered),
 }
 
-impl Trigger {
-    /// The trigger of `kind`; `delta` matters to ETM2/ETM3 and `period` to the time-triggered loop.
+impl Rule {
+    /// The rule of `kind`; `delta` matters to ETM2/ETM3 and `period` to the time-triggered loop.
     pub fn new(kind: TriggerKind, line: ThresholdLine, delta: f64, period: f64) -> Self {
         match kind {
             TriggerKind::Etm1 => Self::Etm1(Etm1::new(line)),
@@ -77,8 +77,8 @@ impl Trigger {
         }
     }
 
-    /// The plant applied an impulse at model time `t`: event triggers re-arm from there (the actual
-    /// impulse time, which under real timing is later than `t_k + tau`).
+    /// The plant applied the awaited impulse at model time `t`: event triggers re-arm from there
+    /// (the actual impulse time, which under real timing is later than `t_k + tau`).
     pub fn impulse_applied(&mut self, t: f64) {
         match self {
             Self::Etm1(tr) => tr.impulse_applied(t),
@@ -104,6 +104,152 @@ impl Trigger {
             Self::Periodic(t) => t.samples_examined(),
             Self::Tt(t) => t.samples_examined(),
         }
+    }
+}
+
+/// A rule with the bookkeeping every event trigger needs: which event's impulse it waits for, and
+/// when it stops waiting.
+///
+/// An event trigger rests between an event and its impulse. If the impulse never comes (lost on the
+/// way, or the actuator is gone), waiting forever would leave the plant uncontrolled; so when
+/// `impulse_deadline` of model time has passed since the event with no impulse applied, the
+/// trigger counts it missed and re-arms from there. It re-arms rather than re-sending: a late
+/// impulse may still arrive, and a re-sent snapshot would then jump the state twice.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Trigger {
+    rule: Rule,
+    detections: u64,
+    awaiting: Option<(u64, f64)>,
+    impulse_deadline: f64,
+    missed: u64,
+}
+
+impl Trigger {
+    /// The trigger of `kind`, waiting for each impulse without a deadline.
+    pub fn new(kind: TriggerKind, line: ThresholdLine, delta: f64, period: f64) -> Self {
+        Self {
+            rule: Rule::new(kind, line, delta, period),
+            detections: 0,
+            awaiting: None,
+            impulse_deadline: f64::INFINITY,
+            missed: 0,
+        }
+    }
+
+    /// Gives up on an impulse `deadline` model seconds after its event.
+    pub fn with_impulse_deadline(mut self, deadline: f64) -> Self {
+        if deadline > 0.0 {
+            self.impulse_deadline = deadline;
+        }
+        self
+    }
+
+    /// The deadline that etic uses: twice the larger of `tau` and `tau_max`, so that only an
+    /// impulse far past the admissible delay counts as lost.
+    pub fn default_impulse_deadline(tau: f64, tau_max: Option<f64>) -> f64 {
+        2.0 * tau.max(tau_max.unwrap_or(tau)).max(1e-6)
+    }
+
+    /// Which trigger this is.
+    pub fn kind(&self) -> TriggerKind {
+        self.rule.kind()
+    }
+
+    fn is_event_trigger(&self) -> bool {
+        self.kind() != TriggerKind::Tt
+    }
+
+    /// Looks at the flow on `segment` and returns the next event in it (see [`Rule::inspect`]);
+    /// the event number is [`Self::detections`] afterwards.
+    pub fn inspect<const N: usize>(
+        &mut self,
+        segment: &DenseSegment<N>,
+        lyapunov: impl Fn(&State<N>) -> f64,
+    ) -> Option<Detection<N>> {
+        if let Some((_, t_event)) = self.awaiting {
+            let give_up = t_event + self.impulse_deadline;
+            if segment.t1 >= give_up {
+                self.missed += 1;
+                self.awaiting = None;
+                self.rule.impulse_applied(give_up);
+            }
+        }
+        let hit = self.rule.inspect(segment, lyapunov)?;
+        self.detections += 1;
+        if self.is_event_trigger() {
+            self.awaiting = Some((self.detections, hit.t));
+        }
+        Some(hit)
+    }
+
+    /// The plant applied impulse `k` at model time `t`. An event trigger re-arms from there if it
+    /// was waiting for that impulse; an impulse it already gave up on, or a duplicate, changes
+    /// nothing.
+    pub fn impulse_applied(&mut self, k: u64, t: f64) {
+        if self.awaiting.is_some_and(|(awaited, _)| awaited == k) {
+            self.awaiting = None;
+            self.rule.impulse_applied(t);
+        }
+    }
+
+    /// Events detected so far.
+    pub fn detections(&self) -> u64 {
+        self.detections
+    }
+
+    /// Impulses given up on.
+    pub fn missed_impulses(&self) -> u64 {
+        self.missed
+    }
+
+    /// Whether the trigger is monitoring.
+    pub fn is_armed(&self) -> bool {
+        self.rule.is_armed()
+    }
+
+    /// State samples the rule examined.
+    pub fn samples_examined(&self) -> u64 {
+        self.rule.samples_examined()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::test_support::{abs, flat_line, linear_segment};
+
+    #[test]
+    fn a_lost_impulse_is_given_up_on_at_the_deadline() {
+        let mut t =
+            Trigger::new(TriggerKind::Etm1, flat_line(0.5), 0.0, 0.0).with_impulse_deadline(0.2);
+        let hit = t.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        assert_eq!(t.detections(), 1);
+        // No impulse: before the deadline nothing is monitored...
+        assert!(t
+            .inspect(&linear_segment(hit.t, hit.t + 0.1, 0.9, 0.9), abs)
+            .is_none());
+        // ...after it, monitoring restarts at the deadline and finds V above the line there.
+        let again = t
+            .inspect(&linear_segment(hit.t + 0.1, hit.t + 0.3, 0.9, 0.9), abs)
+            .unwrap();
+        assert!((again.t - (hit.t + 0.2)).abs() < 1e-12);
+        assert_eq!(t.missed_impulses(), 1);
+        // The first impulse arriving late now changes nothing.
+        t.impulse_applied(1, hit.t + 0.35);
+        assert!(!t.is_armed());
+        t.impulse_applied(2, hit.t + 0.4);
+        assert!(t.is_armed());
+    }
+
+    #[test]
+    fn a_duplicate_impulse_does_not_re_arm_twice() {
+        let mut t = Trigger::new(TriggerKind::Etm1, flat_line(0.5), 0.0, 0.0);
+        t.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        t.impulse_applied(1, 1.0);
+        let hit = t.inspect(&linear_segment(1.0, 2.0, 0.9, 0.9), abs).unwrap();
+        assert_eq!(hit.t, 1.0);
+        t.impulse_applied(1, 1.05); // the duplicate of impulse 1
+        assert!(!t.is_armed(), "still waiting for impulse 2");
     }
 }
 

@@ -32,6 +32,7 @@ struct TriggerLoop<'a, S: LoopService> {
     state_hop: LatencyHistogram,
     detection_lag: LatencyHistogram,
     clock: Option<ModelClock>,
+    last_impulse_seen: u64,
 }
 
 impl<S: LoopService> TriggerLoop<'_, S> {
@@ -48,7 +49,7 @@ impl<S: LoopService> TriggerLoop<'_, S> {
         let segment = sample.segment::<N>();
         let model = &self.model;
         while let Some(hit) = self.rule.inspect(&segment, |x| model.lyapunov(x)) {
-            let k = self.part.events.len() as u64 + 1;
+            let k = self.rule.detections();
             let u = model.impulse(hit.t, &hit.x);
             let mut snapshot =
                 ControllerSnapshot::new(k, hit.t, hit.t + self.ctx.scenario.tau, &hit.x, &u);
@@ -67,8 +68,11 @@ impl<S: LoopService> TriggerLoop<'_, S> {
                 t_published,
             });
         }
-        if sample.flags & SAMPLE_IMPULSE != 0 {
-            self.rule.impulse_applied(sample.last_impulse_t);
+        // Every sample names the last impulse applied, so a re-arm is not lost with one sample.
+        if sample.flags & SAMPLE_IMPULSE != 0 || sample.last_impulse_k > self.last_impulse_seen {
+            self.last_impulse_seen = self.last_impulse_seen.max(sample.last_impulse_k);
+            self.rule
+                .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
         }
         Ok(())
     }
@@ -171,7 +175,11 @@ pub fn run_trigger<S: LoopService>(
             s.line,
             s.delta.unwrap_or(0.0),
             s.period.unwrap_or(0.0),
-        ),
+        )
+        .with_impulse_deadline(Trigger::default_impulse_deadline(s.tau, {
+            let plant = PaperExample::new();
+            etic_common::theory::analyse(&plant.constants(), &s.run_parameters(&plant)).tau_max
+        })),
         model: PaperExample::new(),
         part: TriggerPart {
             events: Vec::new(),
@@ -181,6 +189,7 @@ pub fn run_trigger<S: LoopService>(
         state_hop: LatencyHistogram::new(),
         detection_lag: LatencyHistogram::new(),
         clock: None,
+        last_impulse_seen: 0,
     };
     let outcome = lp.run();
     lp.finish();
