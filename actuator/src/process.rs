@@ -179,13 +179,7 @@ pub fn run_actuator<S: LoopService>(
         dim: N as u32,
     };
     let outcome = lp.run();
-    let error = match outcome {
-        Ok(status) => {
-            report.status = status;
-            None
-        }
-        Err(e) => Some(e),
-    };
+    let error = report.settle(outcome);
     report.actuator = Some(lp.part.clone());
     histograms.push(("snapshot", lp.snapshot_hop.clone(), 1000.0));
     histograms.push(("fire_error", lp.fire_error.clone(), 1000.0));

@@ -224,15 +224,17 @@ fn wait_for_pid(role: &str, run_id: &str) -> i32 {
     }
 }
 
-// A process that dies is noticed, the run ends naming it, and nothing is left in shared memory.
-#[test]
-fn a_killed_process_is_named_and_its_resources_are_cleaned() {
-    let id = unique_id("kill");
-    let child = etic_run(&["--speed", "1", "--horizon", "30", "--json", "--run-id", &id]);
-    let trigger = wait_for_pid("trigger", &id);
-    std::thread::sleep(Duration::from_millis(800));
-    // SAFETY: killing the trigger child of our own launcher.
-    unsafe { libc::kill(trigger, libc::SIGKILL) };
+/// Starts `etic run` with `args`, sends `signal` to its `role` child after `after`, and returns
+/// the report once the launcher has torn the run down (exit 3), checking /dev/shm is clean.
+fn run_and_signal(tag: &str, args: &[&str], role: &str, signal: i32, after: Duration) -> Value {
+    let id = unique_id(tag);
+    let mut all = vec!["--json", "--run-id", &id];
+    all.extend_from_slice(args);
+    let child = etic_run(&all);
+    let pid = wait_for_pid(role, &id);
+    std::thread::sleep(after);
+    // SAFETY: signalling a child of our own launcher.
+    unsafe { libc::kill(pid, signal) };
     let out = wait_with_timeout(child, Duration::from_secs(40));
     assert_eq!(
         out.status.code(),
@@ -240,7 +242,20 @@ fn a_killed_process_is_named_and_its_resources_are_cleaned() {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    let r = json(&out);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    json(&out)
+}
+
+// A process that dies is noticed, the run ends naming it, and nothing is left in shared memory.
+#[test]
+fn a_killed_process_is_named_and_its_resources_are_cleaned() {
+    let r = run_and_signal(
+        "kill",
+        &["--speed", "1", "--horizon", "30"],
+        "trigger",
+        libc::SIGKILL,
+        Duration::from_millis(800),
+    );
     let message = r["stop"]["message"]
         .as_str()
         .unwrap_or_default()
@@ -250,36 +265,18 @@ fn a_killed_process_is_named_and_its_resources_are_cleaned() {
         .as_array()
         .unwrap()
         .is_empty());
-    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
 
 // A process that hangs (SIGSTOP) is noticed by its peer, named, and the run is torn down.
 #[test]
 fn a_hung_process_is_noticed_and_named() {
-    let id = unique_id("hang");
-    let child = etic_run(&[
-        "--speed",
-        "1",
-        "--horizon",
-        "60",
-        "--json",
-        "--run-id",
-        &id,
-        "--stall-timeout",
-        "1",
-    ]);
-    let plant = wait_for_pid("plant", &id);
-    std::thread::sleep(Duration::from_millis(700));
-    // SAFETY: stopping the plant child of our own launcher; the launcher kills it later.
-    unsafe { libc::kill(plant, libc::SIGSTOP) };
-    let out = wait_with_timeout(child, Duration::from_secs(40));
-    assert_eq!(
-        out.status.code(),
-        Some(3),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
+    let r = run_and_signal(
+        "hang",
+        &["--speed", "1", "--horizon", "60", "--stall-timeout", "1"],
+        "plant",
+        libc::SIGSTOP,
+        Duration::from_millis(700),
     );
-    let r = json(&out);
     let message = r["stop"]["message"]
         .as_str()
         .unwrap_or_default()
@@ -288,7 +285,6 @@ fn a_hung_process_is_noticed_and_named() {
         message.contains("plant") && message.contains("hung or stopped"),
         "{message}"
     );
-    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
 
 // Ctrl-C (SIGINT to the launcher) stops all three and still writes the report of what ran.

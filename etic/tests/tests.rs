@@ -267,7 +267,11 @@ fn faults_in_simulate_move_the_verdict_across_the_slack() {
     assert!(missed >= 1);
     assert!(r["verdict"]["violations"].as_u64().unwrap() >= missed);
     assert_eq!(r["verdict"]["stable"], Value::Bool(true));
-    assert!(r["events"].as_array().unwrap().iter().any(|e| e["t_impulse"].is_null()));
+    assert!(r["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .any(|e| e["t_impulse"].is_null()));
 
     let bad = etic(&["simulate", "--fault", "impulse:drop=2"]);
     assert_eq!(bad.status.code(), Some(2));

@@ -349,13 +349,7 @@ pub fn run_plant<S: LoopService>(
     };
     let outcome = lp.run();
     lp.finish();
-    let error = match outcome {
-        Ok(status) => {
-            report.status = status;
-            None
-        }
-        Err(e) => Some(e),
-    };
+    let error = report.settle(outcome);
     let (part, impulse_hop, real_delay, publish_lag) = (
         lp.part.clone(),
         lp.impulse_hop.clone(),

@@ -193,13 +193,7 @@ pub fn run_trigger<S: LoopService>(
     };
     let outcome = lp.run();
     lp.finish();
-    let error = match outcome {
-        Ok(status) => {
-            report.status = status;
-            None
-        }
-        Err(e) => Some(e),
-    };
+    let error = report.settle(outcome);
     report.trigger = Some(lp.part.clone());
     histograms.push(("state", lp.state_hop.clone(), 1000.0));
     histograms.push(("detection_lag", lp.detection_lag.clone(), 1e9));

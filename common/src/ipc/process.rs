@@ -191,6 +191,17 @@ impl ProcessReport {
         }
     }
 
+    /// Records how the loop ended: its status when it ended normally, or the error to report.
+    pub fn settle(&mut self, outcome: Result<ProcessStatus, RoleError>) -> Option<RoleError> {
+        match outcome {
+            Ok(status) => {
+                self.status = status;
+                None
+            }
+            Err(e) => Some(e),
+        }
+    }
+
     /// Adds the summaries of `histograms`.
     pub fn add_histograms(&mut self, histograms: &NamedHistograms) {
         for (name, h, _) in histograms {
