@@ -6,7 +6,8 @@ use crate::{Snapshot, SnapshotBuffer};
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    create_node, wait_precisely_until, ChannelQos, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
+    create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
+    HYBRID_SPIN_NS,
 };
 use etic_common::ipc::process::{
     ActuatorPart, NamedHistograms, ProcessReport, ProcessStatus, RoleError,
@@ -24,7 +25,7 @@ struct ActuatorLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
     snapshots: Inbox<S, ControllerSnapshot>,
-    impulses: Outbox<S, Impulse>,
+    impulses: FaultyOutbox<S, Impulse>,
     buffer: SnapshotBuffer<N>,
     clock: Option<ModelClock>,
     part: ActuatorPart,
@@ -60,7 +61,7 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             notice.u = [0.0; etic_common::ipc::wire::MAX_DIM];
             notice.target_ns = clock.wall_ns_at(s.fire_at);
             notice.send_ns = monotonic_ns();
-            self.impulses.send(notice)?;
+            self.impulses.outbox().send(notice)?;
         }
         Ok(())
     }
@@ -73,10 +74,12 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             ));
             impulse.dim = self.dim;
             impulse.target_ns = target_ns;
-            impulse.send_ns = monotonic_ns();
-            self.impulses.send(impulse)?;
-            self.fire_error
-                .record(impulse.send_ns as i64 - target_ns as i64);
+            let fired = monotonic_ns();
+            self.impulses.send(impulse, s.k, s.t_event, &clock, |i| {
+                i.send_ns = monotonic_ns()
+            })?;
+            // The actuator's own timing; an injected delay shows in the real delay instead.
+            self.fire_error.record(fired as i64 - target_ns as i64);
             self.part.fired += 1;
         }
         Ok(())
@@ -112,13 +115,16 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
                 .clock
                 .zip(self.buffer.next_fire_time())
                 .map(|(c, t)| c.wall_ns_at(t));
-            if ending && next_fire.is_none() {
+            if ending && next_fire.is_none() && self.impulses.next_release().is_none() {
                 return Ok(ProcessStatus::Completed);
             }
             let wake = next_fire
                 .map_or(next_peer_check, |f| f.saturating_sub(margin))
                 .min(next_peer_check);
-            if let Some(s) = self.snapshots.receive_until(wake)? {
+            let wake = self.impulses.next_release().map_or(wake, |r| r.min(wake));
+            let received = self.snapshots.receive_until(wake)?;
+            self.impulses.flush(|i| i.send_ns = monotonic_ns())?;
+            if let Some(s) = received {
                 if s.flags & SNAPSHOT_END != 0 {
                     ending = true;
                     // Impulses due after the plant's horizon can no longer land.
@@ -161,6 +167,11 @@ pub fn run_actuator<S: LoopService>(
         Ok(v) => v,
         Err(e) => return (report, histograms, Some(e)),
     };
+    let impulses = FaultyOutbox::new(
+        impulses,
+        etic_common::faults::Channel::Impulse,
+        ctx.faults.impulse,
+    );
     let mut lp = ActuatorLoop {
         ctx,
         node,
@@ -181,6 +192,7 @@ pub fn run_actuator<S: LoopService>(
     let outcome = lp.run();
     let error = report.settle(outcome);
     report.actuator = Some(lp.part.clone());
+    report.faults = lp.impulses.log().to_vec();
     histograms.push(("snapshot", lp.snapshot_hop.clone(), 1000.0));
     histograms.push(("fire_error", lp.fire_error.clone(), 1000.0));
     (report, histograms, error)

@@ -2,11 +2,11 @@
 //! injector that decides, message by message, what happens to each (extra delay, drop, duplicate,
 //! reorder). The same plan gives the same decisions in virtual time and in the real loop.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// A channel of the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Channel {
     /// Plant to trigger.
@@ -252,7 +252,7 @@ impl SplitMix64 {
 }
 
 /// One injected fault, as the report logs it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct FaultRecord {
     /// The channel.
     pub channel: Channel,
@@ -265,7 +265,7 @@ pub struct FaultRecord {
 }
 
 /// What happens to one message.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Decision {
     /// Extra delay [model s].
     pub extra_delay: f64,

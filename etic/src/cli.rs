@@ -67,6 +67,10 @@ pub struct RunCommandArgs {
     /// Write every histogram as HdrHistogram percentile-distribution text (.hgrm) into DIR.
     #[arg(long, value_name = "DIR")]
     histograms: Option<PathBuf>,
+    /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`; each process injects
+    /// those of the channel it sends on, delays measured on the model clock.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
 }
 
 /// Flags of `etic bounds`.
@@ -275,6 +279,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         run.run_id = Some(RunId::fresh().to_string());
     }
     let settings = run.validate(&scenario)?;
+    let faults = etic_common::faults::FaultPlan::parse(&args.fault)?;
     if let Some(path) = &args.report {
         check_output_path("report", path, "json")?;
     }
@@ -289,7 +294,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
-    let ctx = RunContext::new(scenario, settings);
+    let ctx = RunContext::new(scenario, settings).with_faults(faults);
     let launched = crate::launch::launch(&ctx, args.histograms.as_deref())?;
     for child in &launched.children {
         for line in child.stderr.lines() {

@@ -164,6 +164,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
         .collect::<Result<Vec<_>, _>>()?;
     let mut args = ctx.scenario.to_args();
     args.extend(ctx.settings.to_args());
+    args.extend(ctx.faults.to_args());
     args.push("--json".into());
     if let Some(dir) = histograms {
         args.extend(["--histograms".into(), dir.display().to_string()]);

@@ -96,7 +96,7 @@ pub struct RunVerdict {
     /// Every realised delay stayed below `tau_max`, the other conditions hold, and the loop
     /// stayed stable.
     pub admissible: bool,
-    /// Impulses whose realised delay reached `tau_max`.
+    /// Impulses whose realised delay reached `tau_max`, plus impulses lost.
     pub violations: u64,
     /// Of those, the ones whose snapshot the trigger published only after `t_k + tau` (the state
     /// path was late, not the actuator).
@@ -190,6 +190,8 @@ pub struct RunReport {
     pub resources: Resources,
     /// Why it stopped.
     pub stop: RunStop,
+    /// Injected faults (`null` without `--fault`).
+    pub faults: Option<crate::report::FaultReport>,
     /// The verdict.
     pub verdict: RunVerdict,
 }
@@ -262,10 +264,13 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         max: delays[delays.len() - 1],
     });
     let max_delay = real_delay.map(|d| d.max);
-    let violations = match analysis.tau_max {
-        Some(tm) => delays.iter().filter(|&&d| d >= tm).count() as u64,
-        None => delays.len() as u64,
-    };
+    // A lost impulse (the trigger gave up on it) breaks the theorem's premise: it counts too.
+    let missed = trigger.as_ref().map_or(0, |t| t.missed_impulses);
+    let violations = missed
+        + match analysis.tau_max {
+            Some(tm) => delays.iter().filter(|&&d| d >= tm).count() as u64,
+            None => delays.len() as u64,
+        };
     let violations_with_late_snapshot = match analysis.tau_max {
         Some(tm) => events
             .iter()
@@ -368,6 +373,19 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
             leftover_resources: launched.leftover_resources.clone(),
         },
         stop,
+        faults: (!ctx.faults.is_empty()).then(|| {
+            let mut log: Vec<_> = launched
+                .children
+                .iter()
+                .filter_map(|c| c.report.as_ref())
+                .flat_map(|r| r.faults.iter().copied())
+                .collect();
+            log.sort_by(|a, b| a.t.total_cmp(&b.t));
+            crate::report::FaultReport {
+                plan: ctx.faults,
+                log,
+            }
+        }),
         verdict,
     }
 }

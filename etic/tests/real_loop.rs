@@ -423,3 +423,40 @@ fn the_loop_runs_over_local_service_in_one_process() {
     assert!(!impulse_hop.1.is_empty());
     assert!(!resource_prefix(&ctx.settings.run_id).is_empty());
 }
+
+// Message faults in the real loop: an extra impulse delay below the slack keeps the guarantee,
+// one far above it makes every impulse a violation; each injected fault is logged.
+#[test]
+fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
+    let run = |tag: &str, fault: &str| {
+        let id = unique_id(tag);
+        let child = etic_run(&[
+            "--speed",
+            "5",
+            "--horizon",
+            "2.5",
+            "--json",
+            "--run-id",
+            &id,
+            "--wait",
+            "block",
+            "--fault",
+            fault,
+        ]);
+        let out = wait_with_timeout(child, Duration::from_secs(60));
+        assert!(shm_leftovers(&id).is_empty());
+        (out.status.code(), json(&out))
+    };
+    // tau_max - tau = 0.0078 model s; 0.002 leaves about 5.8 ms of model slack (1.2 ms wall).
+    let (code, r) = run("fok", "impulse:delay=0.002");
+    assert_eq!(code, Some(0), "{}", r["verdict"]);
+    assert_eq!(r["verdict"]["violations"], 0);
+    let log = r["faults"]["log"].as_array().unwrap();
+    assert!(!log.is_empty() && log.iter().all(|f| f["channel"] == "impulse"));
+    let (code, r) = run("fbad", "impulse:delay=0.03");
+    assert_eq!(code, Some(1));
+    let impulses = r["impulses"].as_u64().unwrap();
+    assert!(impulses >= 2);
+    assert_eq!(r["verdict"]["violations"].as_u64().unwrap(), impulses);
+    assert!(r["real_delay"]["min"].as_f64().unwrap() >= 0.08);
+}

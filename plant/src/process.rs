@@ -8,7 +8,7 @@ use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
-    create_node, wait_precisely_until, ChannelQos, Inbox, LoopService, Outbox,
+    create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
 };
 use etic_common::ipc::process::{
     AppliedImpulse, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError,
@@ -33,7 +33,7 @@ const DIVERGENCE_FACTOR: f64 = 1e6;
 struct PlantLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
-    states: Outbox<S, StateSample>,
+    states: FaultyOutbox<S, StateSample>,
     impulses: Inbox<S, Impulse>,
     plant: PlantSimulator<PaperExample, N>,
     clock: ModelClock,
@@ -62,11 +62,14 @@ impl<S: LoopService> PlantLoop<'_, S> {
         sample.flags = flags;
         sample.last_impulse_k = self.last_impulse.0;
         sample.last_impulse_t = self.last_impulse.1;
-        sample.send_ns = monotonic_ns();
-        let lag = self.clock.model_at(sample.send_ns) - segment.t1;
+        let submitted = monotonic_ns();
+        let lag = self.clock.model_at(submitted) - segment.t1;
         self.part.max_lag = self.part.max_lag.max(lag);
         self.publish_lag.record((lag * 1e9) as i64);
-        self.states.send(sample)?;
+        self.states
+            .send(sample, self.seq, segment.t1, &self.clock, |s| {
+                s.send_ns = monotonic_ns()
+            })?;
         self.seq += 1;
         self.part.samples += 1;
         Ok(())
@@ -91,7 +94,7 @@ impl<S: LoopService> PlantLoop<'_, S> {
         self.next_peer_check = now + PEER_CHECK_NS;
         // Removing dead nodes drops their ports, so the counts below see who is really there.
         self.node.try_cleanup_dead_nodes();
-        if self.states.receivers() == 0 {
+        if self.states.outbox().receivers() == 0 {
             return Err(RoleError::Peer(
                 "the trigger is gone (its process died or closed its port)".into(),
             ));
@@ -211,8 +214,13 @@ impl<S: LoopService> PlantLoop<'_, S> {
                     .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
                     .min()
                     .unwrap_or(u64::MAX);
-                let Some(impulse) = self.impulses.receive_until_spinning_from(due, spin_from)?
+                let wake = self.states.next_release().map_or(due, |r| r.min(due));
+                let Some(impulse) = self.impulses.receive_until_spinning_from(wake, spin_from)?
                 else {
+                    self.states.flush(|s| s.send_ns = monotonic_ns())?;
+                    if monotonic_ns() < due && !stop_requested() {
+                        continue;
+                    }
                     break;
                 };
                 if impulse.flags & IMPULSE_END != 0 {
@@ -248,10 +256,26 @@ impl<S: LoopService> PlantLoop<'_, S> {
         self.part.final_norm = self.plant.lyapunov();
         self.part.final_time = t;
         self.part.steps = self.plant.stats().steps;
-        if self.publish(&end, &x, SAMPLE_FINAL).is_ok() {
+        // Delayed samples still on their way go out first, and the final marker is never faulted.
+        let mut end_sample = StateSample::new(&end, &x);
+        end_sample.seq = self.seq;
+        end_sample.epoch_ns = self.clock.epoch_ns;
+        end_sample.speed = self.clock.speed;
+        end_sample.flags = SAMPLE_FINAL;
+        end_sample.last_impulse_k = self.last_impulse.0;
+        end_sample.last_impulse_t = self.last_impulse.1;
+        while let Some(r) = self.states.next_release() {
+            etic_common::ipc::clock::sleep_until_ns(r);
+            if self.states.flush(|s| s.send_ns = monotonic_ns()).is_err() {
+                break;
+            }
+        }
+        end_sample.send_ns = monotonic_ns();
+        if self.states.outbox().send(end_sample).is_ok() {
             // Stay until the trigger has read the final sample and left, so it is not lost with
             // this publisher.
             self.states
+                .outbox()
                 .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
     }
@@ -317,6 +341,11 @@ pub fn run_plant<S: LoopService>(
         Err(e) => return (report, histograms, Some(e)),
     }
     let s = &ctx.scenario;
+    let states = FaultyOutbox::new(
+        states,
+        etic_common::faults::Channel::State,
+        ctx.faults.state,
+    );
     let mut lp = PlantLoop {
         ctx,
         node,
@@ -357,6 +386,7 @@ pub fn run_plant<S: LoopService>(
         lp.publish_lag.clone(),
     );
     report.plant = Some(part);
+    report.faults = lp.states.log().to_vec();
     histograms.push(("impulse", impulse_hop, 1000.0));
     histograms.push(("real_delay", real_delay, 1e9));
     histograms.push(("publish_lag", publish_lag, 1e9));

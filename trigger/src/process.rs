@@ -5,7 +5,7 @@
 use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, LoopService, Outbox};
+use etic_common::ipc::ports::{create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox};
 use etic_common::ipc::process::{
     DetectedEvent, NamedHistograms, ProcessReport, ProcessStatus, RoleError, TriggerPart,
 };
@@ -25,7 +25,7 @@ struct TriggerLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
     node: Node<S>,
     states: Inbox<S, StateSample>,
-    snapshots: Outbox<S, ControllerSnapshot>,
+    snapshots: FaultyOutbox<S, ControllerSnapshot>,
     rule: Trigger,
     model: PaperExample,
     part: TriggerPart,
@@ -56,9 +56,10 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             snapshot.epoch_ns = sample.epoch_ns;
             snapshot.speed = sample.speed;
             snapshot.sample_send_ns = sample.send_ns;
-            snapshot.send_ns = monotonic_ns();
-            self.snapshots.send(snapshot)?;
-            let t_published = clock.model_at(snapshot.send_ns);
+            let submitted = monotonic_ns();
+            self.snapshots
+                .send(snapshot, k, hit.t, &clock, |s| s.send_ns = monotonic_ns())?;
+            let t_published = clock.model_at(submitted);
             self.detection_lag
                 .record(((t_published - hit.t) * 1e9) as i64);
             self.part.events.push(DetectedEvent {
@@ -97,14 +98,20 @@ impl<S: LoopService> TriggerLoop<'_, S> {
                         "the plant is gone (its process died or closed its port)".into(),
                     ));
                 }
-                if self.part.samples > 0 && self.snapshots.receivers() == 0 {
+                if self.part.samples > 0 && self.snapshots.outbox().receivers() == 0 {
                     return Err(RoleError::Peer(
                         "the actuator is gone (its process died or closed its port)".into(),
                     ));
                 }
             }
             let deadline = (silent_since + patience).min(next_peer_check);
-            match self.states.receive_until(deadline)? {
+            let deadline = self
+                .snapshots
+                .next_release()
+                .map_or(deadline, |r| r.min(deadline));
+            let received = self.states.receive_until(deadline)?;
+            self.snapshots.flush(|s| s.send_ns = monotonic_ns())?;
+            match received {
                 Some(sample) => {
                     silent_since = monotonic_ns();
                     self.on_sample(&sample)?;
@@ -133,12 +140,25 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             &Default::default(),
         );
         end.flags = SNAPSHOT_END;
+        // Delayed snapshots still on their way go out first; the end marker is never faulted.
+        while let Some(r) = self.snapshots.next_release() {
+            etic_common::ipc::clock::sleep_until_ns(r);
+            if self
+                .snapshots
+                .flush(|s| s.send_ns = monotonic_ns())
+                .is_err()
+            {
+                break;
+            }
+        }
         end.send_ns = monotonic_ns();
-        if self.snapshots.send(end).is_ok() {
+        if self.snapshots.outbox().send(end).is_ok() {
             self.snapshots
+                .outbox()
                 .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
         self.part.rule_samples = self.rule.samples_examined();
+        self.part.missed_impulses = self.rule.missed_impulses();
     }
 }
 
@@ -165,6 +185,11 @@ pub fn run_trigger<S: LoopService>(
         Err(e) => return (report, histograms, Some(e)),
     };
     let s = &ctx.scenario;
+    let snapshots = FaultyOutbox::new(
+        snapshots,
+        etic_common::faults::Channel::Snapshot,
+        ctx.faults.snapshot,
+    );
     let mut lp = TriggerLoop {
         ctx,
         node,
@@ -185,6 +210,7 @@ pub fn run_trigger<S: LoopService>(
             events: Vec::new(),
             samples: 0,
             rule_samples: 0,
+            missed_impulses: 0,
         },
         state_hop: LatencyHistogram::new(),
         detection_lag: LatencyHistogram::new(),
@@ -195,6 +221,7 @@ pub fn run_trigger<S: LoopService>(
     lp.finish();
     let error = report.settle(outcome);
     report.trigger = Some(lp.part.clone());
+    report.faults = lp.snapshots.log().to_vec();
     histograms.push(("state", lp.state_hop.clone(), 1000.0));
     histograms.push(("detection_lag", lp.detection_lag.clone(), 1e9));
     (report, histograms, error)

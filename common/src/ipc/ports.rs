@@ -456,6 +456,109 @@ pub fn remove_domain_if_unused<S: LoopService>(ctx: &RunContext) -> bool {
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<S>(&ctx.config) }.unwrap_or(false)
 }
 
+/// A sending end with message faults: each message goes through the channel's
+/// [`FaultInjector`](crate::faults::FaultInjector) and is sent at once, later, twice, after the
+/// next one, or not at all. Without a fault plan for the channel it sends directly.
+pub struct FaultyOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    outbox: Outbox<S, T>,
+    channel: crate::faults::Channel,
+    injector: Option<crate::faults::FaultInjector>,
+    delayed: Vec<(u64, T)>,
+    held: Vec<T>,
+    log: Vec<crate::faults::FaultRecord>,
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
+    /// Wraps `outbox`; `spec` is the plan for `channel`, if any.
+    pub fn new(
+        outbox: Outbox<S, T>,
+        channel: crate::faults::Channel,
+        spec: Option<crate::faults::FaultSpec>,
+    ) -> Self {
+        Self {
+            outbox,
+            channel,
+            injector: spec.map(crate::faults::FaultInjector::new),
+            delayed: Vec::new(),
+            held: Vec::new(),
+            log: Vec::new(),
+        }
+    }
+
+    /// The plain outbox.
+    pub fn outbox(&self) -> &Outbox<S, T> {
+        &self.outbox
+    }
+
+    /// Sends `value` (message number `message`, model time `t`) through the faults; a delay is
+    /// measured on `clock`. `stamp` sets the send stamp just before the message really goes.
+    pub fn send(
+        &mut self,
+        value: T,
+        message: u64,
+        t: f64,
+        clock: &super::clock::ModelClock,
+        stamp: impl Fn(&mut T),
+    ) -> Result<(), TransferError> {
+        let Some(injector) = self.injector.as_mut() else {
+            let mut v = value;
+            stamp(&mut v);
+            return self.outbox.send(v);
+        };
+        let d = injector.decide();
+        if d.is_fault() {
+            self.log.push(crate::faults::FaultRecord {
+                channel: self.channel,
+                message,
+                t,
+                decision: d,
+            });
+        }
+        if d.dropped {
+            return Ok(());
+        }
+        let copies = if d.duplicated { 2 } else { 1 };
+        if d.reordered {
+            self.held.extend(std::iter::repeat_n(value, copies));
+            return Ok(());
+        }
+        let release = clock.wall_ns_at(clock.model_at(monotonic_ns()) + d.extra_delay);
+        for _ in 0..copies {
+            self.delayed.push((release, value));
+        }
+        // What was held back goes right behind this one.
+        for v in self.held.drain(..) {
+            self.delayed.push((release, v));
+        }
+        self.flush(stamp)
+    }
+
+    /// Sends every delayed message whose time has come, in order.
+    pub fn flush(&mut self, stamp: impl Fn(&mut T)) -> Result<(), TransferError> {
+        if self.delayed.is_empty() {
+            return Ok(());
+        }
+        let now = monotonic_ns();
+        self.delayed.sort_by_key(|(release, _)| *release);
+        let due = self.delayed.partition_point(|(release, _)| *release <= now);
+        for (_, mut v) in self.delayed.drain(..due).collect::<Vec<_>>() {
+            stamp(&mut v);
+            self.outbox.send(v)?;
+        }
+        Ok(())
+    }
+
+    /// When the next delayed message is due.
+    pub fn next_release(&self) -> Option<u64> {
+        self.delayed.iter().map(|(r, _)| *r).min()
+    }
+
+    /// Every fault injected so far.
+    pub fn log(&self) -> &[crate::faults::FaultRecord] {
+        &self.log
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -24,6 +24,10 @@ pub struct RoleCli {
     /// Write each histogram as HdrHistogram percentile-distribution text (`.hgrm`) into DIR.
     #[arg(long, value_name = "DIR")]
     histograms: Option<PathBuf>,
+    /// Message faults, repeatable: CHANNEL:SPEC (see `etic simulate --help`); each process
+    /// injects those of the channel it sends on. Every process of a run must be given the same.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
 }
 
 /// How a process's part of the run ended.
@@ -50,6 +54,9 @@ pub enum RoleError {
     /// Bad run flags.
     #[error(transparent)]
     Run(#[from] RunArgsError),
+    /// Bad fault specification.
+    #[error(transparent)]
+    Fault(#[from] crate::faults::FaultParseError),
     /// Ports could not be opened (includes a scenario that differs from the run's).
     #[error(transparent)]
     Connect(#[from] ConnectError),
@@ -68,7 +75,7 @@ impl RoleError {
     /// Exit code: 2 for bad input (including a refused scenario), 3 for failures.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Scenario(_) | Self::Run(_) => 2,
+            Self::Scenario(_) | Self::Run(_) | Self::Fault(_) => 2,
             Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
             _ => 3,
         }
@@ -139,6 +146,9 @@ pub struct TriggerPart {
     pub samples: u64,
     /// Samples the trigger rule examined (grid points or interpolant evaluations).
     pub rule_samples: u64,
+    /// Impulses the trigger gave up on (none applied within its deadline).
+    #[serde(default)]
+    pub missed_impulses: u64,
 }
 
 /// The actuator's part of a run.
@@ -171,6 +181,8 @@ pub struct ProcessReport {
     pub trigger: Option<TriggerPart>,
     /// The actuator's figures.
     pub actuator: Option<ActuatorPart>,
+    /// Faults this process injected on the channel it sends on.
+    pub faults: Vec<crate::faults::FaultRecord>,
 }
 
 /// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
@@ -188,6 +200,7 @@ impl ProcessReport {
             plant: None,
             trigger: None,
             actuator: None,
+            faults: Vec::new(),
         }
     }
 
@@ -249,8 +262,9 @@ where
         .scenario
         .validate()
         .map_err(RoleError::from)
-        .and_then(|s| Ok((cli.run.validate(&s)?, s)));
-    let (settings, scenario) = match validated {
+        .and_then(|s| Ok((cli.run.validate(&s)?, s)))
+        .and_then(|(settings, s)| Ok((settings, s, crate::faults::FaultPlan::parse(&cli.fault)?)));
+    let (settings, scenario, faults) = match validated {
         Ok(v) => v,
         Err(e) => {
             eprintln!("{}: {e}", role.as_str());
@@ -270,7 +284,7 @@ where
     install_stop_handler();
     quiet_transport_logs();
     super::clock::tighten_timer_slack();
-    let ctx = RunContext::new(scenario, settings);
+    let ctx = RunContext::new(scenario, settings).with_faults(faults);
     // The plant and the actuator both spin around each impulse. On one core the one that wakes
     // second waits out the other's scheduler slice (measured: 2-5 ms fire errors at speed 100),
     // so the actuator gets a core of its own and the plant shares the other with the trigger,

@@ -252,6 +252,8 @@ pub struct RunContext {
     pub config: Config,
     /// Canonical text of scenario and run settings; processes must agree on it to join.
     pub fingerprint: String,
+    /// Message faults, injected by each channel's sender.
+    pub faults: crate::faults::FaultPlan,
 }
 
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
@@ -279,7 +281,17 @@ impl RunContext {
             scenario,
             config,
             fingerprint,
+            faults: crate::faults::FaultPlan::default(),
         }
+    }
+
+    /// The same run with message faults; they are part of what processes must agree on.
+    pub fn with_faults(mut self, faults: crate::faults::FaultPlan) -> Self {
+        if !faults.is_empty() {
+            self.fingerprint = format!("{} faults={faults}", self.fingerprint);
+        }
+        self.faults = faults;
+        self
     }
 
     /// The service name of a channel of this run.
