@@ -1,6 +1,7 @@
 //! `etic-bench`: benchmarks that print figures. Each subcommand measures side by side in one run
 //! and prints medians and ratios; none of them asserts a time.
 
+mod faults_bench;
 mod latency;
 mod loop_bench;
 mod sim_speed;
@@ -27,6 +28,9 @@ enum Command {
     /// The real three-process loop at several speeds until N impulses each: violations, real
     /// delay against tau_max, latency tails, CPU, and the highest speed without violations.
     Loop(loop_bench::Args),
+    /// A campaign of injected impulse delays and drop rates in virtual time, and the empirical
+    /// stability boundary beside the theorem's tau_max.
+    Faults(faults_bench::Args),
 }
 
 /// A flag value the benchmark cannot use: exit code 2, as for every etic command.
@@ -47,6 +51,7 @@ fn main() -> ExitCode {
         Command::SimSpeed(args) => sim_speed::run(&args),
         Command::Latency(args) => latency::run(&args),
         Command::Loop(args) => loop_bench::run(&args),
+        Command::Faults(args) => faults_bench::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

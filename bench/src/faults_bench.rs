@@ -1,0 +1,158 @@
+//! `etic-bench faults`: a campaign of injected impulse delays (0 to 3x the slack) and drop rates
+//! over the one-process loop in virtual time, and the empirical stability boundary (the smallest
+//! extra delay that destabilises the loop) beside the theorem's `tau_max`.
+
+use anyhow::Result;
+use etic::report::simulate_with_faults;
+use etic_common::faults::{FaultPlan, FaultSpec};
+use etic_common::scenario::{Scenario, ScenarioArgs};
+use serde::Serialize;
+
+/// Flags of `etic-bench faults`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Seeds per row (the row reports the worst).
+    #[arg(long, default_value_t = 3)]
+    seeds: u64,
+    /// Print one JSON document instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Row {
+    extra_delay: f64,
+    drop: f64,
+    /// Worst over the seeds.
+    violations: u64,
+    impulses: u64,
+    final_norm: f64,
+    stable: bool,
+}
+
+#[derive(Debug, Serialize)]
+struct Report {
+    tau: f64,
+    tau_max: Option<f64>,
+    slack: Option<f64>,
+    rows: Vec<Row>,
+    /// Smallest extra impulse delay (model s) at which the loop no longer converges.
+    empirical_boundary_extra_delay: Option<f64>,
+    /// `tau + empirical boundary`: the largest delay the example tolerates in practice.
+    empirical_tau: Option<f64>,
+}
+
+fn row(s: &Scenario, extra: f64, drop: f64, seeds: u64) -> Row {
+    let mut worst = Row {
+        extra_delay: extra,
+        drop,
+        violations: 0,
+        impulses: 0,
+        final_norm: 0.0,
+        stable: true,
+    };
+    for seed in 1..=seeds.max(1) {
+        let plan = FaultPlan {
+            impulse: Some(FaultSpec {
+                delay: extra,
+                drop,
+                seed,
+                ..FaultSpec::default()
+            }),
+            ..FaultPlan::default()
+        };
+        let (r, _) = simulate_with_faults(s, false, &plan);
+        worst.violations = worst.violations.max(r.verdict.violations);
+        worst.impulses = worst.impulses.max(r.impulses);
+        worst.final_norm = worst.final_norm.max(r.final_norm);
+        worst.stable &= r.verdict.stable;
+    }
+    worst
+}
+
+/// Runs the campaign and prints its figures.
+pub fn run(args: &Args) -> Result<()> {
+    let s = args
+        .scenario
+        .validate()
+        .map_err(|e| crate::BadInput(e.to_string()))?;
+    let (nominal, _) = simulate_with_faults(&s, false, &FaultPlan::default());
+    let tau_max = nominal.bounds.tau_max;
+    let slack = tau_max.map(|m| m - s.tau).filter(|v| *v > 0.0);
+    let unit = slack.unwrap_or(s.tau.max(0.01));
+    let mut rows = Vec::new();
+    for i in 0..=12 {
+        rows.push(row(&s, unit * i as f64 / 4.0, 0.0, args.seeds));
+    }
+    for drop in [0.05, 0.1, 0.2, 0.3] {
+        rows.push(row(&s, 0.0, drop, args.seeds));
+    }
+    // The boundary: scan up to 50x the slack, then bisect between the last stable and first not.
+    let stable_at = |extra: f64| row(&s, extra, 0.0, args.seeds).stable;
+    let mut lo = 0.0;
+    let mut hi = None;
+    for i in 1..=200 {
+        let extra = unit * i as f64 / 4.0;
+        if !stable_at(extra) {
+            hi = Some(extra);
+            break;
+        }
+        lo = extra;
+    }
+    let boundary = hi.map(|mut hi| {
+        for _ in 0..20 {
+            let mid = 0.5 * (lo + hi);
+            if stable_at(mid) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
+        }
+        hi
+    });
+    let report = Report {
+        tau: s.tau,
+        tau_max,
+        slack,
+        rows,
+        empirical_boundary_extra_delay: boundary,
+        empirical_tau: boundary.map(|b| s.tau + b),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "{} in virtual time, tau = {}, tau_max = {}, slack = {} (worst of {} seeds per row)",
+        s.trigger.as_str(),
+        s.tau,
+        tau_max.map_or("-".into(), |v| format!("{v:.6}")),
+        slack.map_or("-".into(), |v| format!("{v:.6}")),
+        args.seeds
+    );
+    println!(
+        "{:>12} {:>6} {:>10} {:>9} {:>12} {:>7}",
+        "extra delay", "drop", "violations", "impulses", "final norm", "stable"
+    );
+    for r in &report.rows {
+        println!(
+            "{:>12.6} {:>6.2} {:>10} {:>9} {:>12.4e} {:>7}",
+            r.extra_delay, r.drop, r.violations, r.impulses, r.final_norm, r.stable
+        );
+    }
+    match (report.empirical_boundary_extra_delay, tau_max) {
+        (Some(b), Some(m)) => println!(
+            "empirical boundary: the loop stops converging at an extra delay of {:.4} (total delay \
+             {:.4}), {:.1}x the theorem's tau_max = {:.4}",
+            b,
+            s.tau + b,
+            (s.tau + b) / m,
+            m
+        ),
+        (Some(b), None) => println!("empirical boundary: extra delay {b:.4}"),
+        _ => println!("the loop stayed stable up to 50x the slack"),
+    }
+    Ok(())
+}
