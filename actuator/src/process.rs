@@ -31,7 +31,6 @@ struct ActuatorLoop<'a, S: LoopService> {
     part: ActuatorPart,
     snapshot_hop: LatencyHistogram,
     fire_error: LatencyHistogram,
-    dim: u32,
 }
 
 impl<S: LoopService> ActuatorLoop<'_, S> {
@@ -43,7 +42,6 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             speed: s.speed,
         };
         self.clock = Some(clock);
-        self.dim = s.dim;
         if s.fire_at < clock.model_at(received) {
             self.part.arrived_late += 1;
         }
@@ -69,10 +67,7 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
     fn fire_due(&mut self, clock: ModelClock) -> Result<(), RoleError> {
         while let Some(s) = self.buffer.pop_due(clock.now()) {
             let target_ns = clock.wall_ns_at(s.fire_at);
-            let mut impulse = Impulse::of(&ControllerSnapshot::new(
-                s.k, s.t_event, s.fire_at, &s.u, &s.u,
-            ));
-            impulse.dim = self.dim;
+            let mut impulse = Impulse::new(s.k, s.t_event, s.fire_at, &s.u);
             impulse.target_ns = target_ns;
             let fired = monotonic_ns();
             self.impulses.send(impulse, s.k, s.t_event, &clock, |i| {
@@ -187,7 +182,6 @@ pub fn run_actuator<S: LoopService>(
         },
         snapshot_hop: LatencyHistogram::new(),
         fire_error: LatencyHistogram::new(),
-        dim: N as u32,
     };
     let outcome = lp.run();
     let error = report.settle(outcome);

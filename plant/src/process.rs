@@ -49,12 +49,8 @@ struct PlantLoop<'a, S: LoopService> {
 }
 
 impl<S: LoopService> PlantLoop<'_, S> {
-    fn publish(
-        &mut self,
-        segment: &DenseSegment<N>,
-        x_end: &State<N>,
-        flags: u32,
-    ) -> Result<(), RoleError> {
+    /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
+    fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
         let mut sample = StateSample::new(segment, x_end);
         sample.seq = self.seq;
         sample.epoch_ns = self.clock.epoch_ns;
@@ -62,6 +58,16 @@ impl<S: LoopService> PlantLoop<'_, S> {
         sample.flags = flags;
         sample.last_impulse_k = self.last_impulse.0;
         sample.last_impulse_t = self.last_impulse.1;
+        sample
+    }
+
+    fn publish(
+        &mut self,
+        segment: &DenseSegment<N>,
+        x_end: &State<N>,
+        flags: u32,
+    ) -> Result<(), RoleError> {
+        let sample = self.sample(segment, x_end, flags);
         let submitted = monotonic_ns();
         let lag = self.clock.model_at(submitted) - segment.t1;
         self.part.max_lag = self.part.max_lag.max(lag);
@@ -257,13 +263,7 @@ impl<S: LoopService> PlantLoop<'_, S> {
         self.part.final_time = t;
         self.part.steps = self.plant.stats().steps;
         // Delayed samples still on their way go out first, and the final marker is never faulted.
-        let mut end_sample = StateSample::new(&end, &x);
-        end_sample.seq = self.seq;
-        end_sample.epoch_ns = self.clock.epoch_ns;
-        end_sample.speed = self.clock.speed;
-        end_sample.flags = SAMPLE_FINAL;
-        end_sample.last_impulse_k = self.last_impulse.0;
-        end_sample.last_impulse_t = self.last_impulse.1;
+        let mut end_sample = self.sample(&end, &x, SAMPLE_FINAL);
         while let Some(r) = self.states.next_release() {
             etic_common::ipc::clock::sleep_until_ns(r);
             if self.states.flush(|s| s.send_ns = monotonic_ns()).is_err() {

@@ -31,7 +31,6 @@ struct TriggerLoop<'a, S: LoopService> {
     part: TriggerPart,
     state_hop: LatencyHistogram,
     detection_lag: LatencyHistogram,
-    clock: Option<ModelClock>,
     last_impulse_seen: u64,
 }
 
@@ -45,7 +44,6 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             epoch_ns: sample.epoch_ns,
             speed: sample.speed,
         };
-        self.clock = Some(clock);
         let segment = sample.segment::<N>();
         let model = &self.model;
         while let Some(hit) = self.rule.inspect(&segment, |x| model.lyapunov(x)) {
@@ -214,7 +212,6 @@ pub fn run_trigger<S: LoopService>(
         },
         state_hop: LatencyHistogram::new(),
         detection_lag: LatencyHistogram::new(),
-        clock: None,
         last_impulse_seen: 0,
     };
     let outcome = lp.run();

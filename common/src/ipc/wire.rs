@@ -191,6 +191,20 @@ pub struct Impulse {
 }
 
 impl Impulse {
+    /// Impulse `k` of event `t_event`, due at `fire_at`, with control `u`.
+    pub fn new<const N: usize>(k: u64, t_event: f64, fire_at: f64, u: &State<N>) -> Self {
+        Self {
+            k,
+            flags: 0,
+            dim: N as u32,
+            t_event,
+            fire_at,
+            u: pack(u),
+            target_ns: 0,
+            send_ns: 0,
+        }
+    }
+
     /// The impulse of a snapshot.
     pub fn of(snapshot: &ControllerSnapshot) -> Self {
         Self {

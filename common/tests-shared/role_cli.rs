@@ -1,0 +1,40 @@
+//! The command-line checks every role binary must pass; each role crate's `tests/cli.rs` runs
+//! them on its own binary (cargo names a binary's path only to its own crate's tests).
+
+use std::process::Command;
+
+/// Bad input is refused with one line naming the binary, exit code 2 and nothing on stdout.
+pub fn bad_input_is_refused_with_exit_2(bin: &str, role: &str) {
+    for args in [
+        &["--speed", "0"][..],
+        &["--speed", "nan"],
+        &["--run-id", "no/slashes"],
+        &["--tau", "-1"],
+        &["--x0", "1,2"],
+        &["--sample-interval", "-0.1"],
+    ] {
+        let out = Command::new(bin).args(args).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(stderr.starts_with(&format!("{role}: ")), "{stderr}");
+        assert!(out.stdout.is_empty());
+    }
+}
+
+/// `--help` names the run flags.
+pub fn help_names_the_run_flags(bin: &str) {
+    let out = Command::new(bin).arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0));
+    for flag in [
+        "--run-id",
+        "--speed",
+        "--wait",
+        "--json",
+        "--trigger",
+        "--fault",
+    ] {
+        assert!(text.contains(flag), "{flag} missing from --help");
+    }
+}
