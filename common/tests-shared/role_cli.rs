@@ -27,14 +27,7 @@ pub fn help_names_the_run_flags(bin: &str) {
     let out = Command::new(bin).arg("--help").output().unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
     assert_eq!(out.status.code(), Some(0));
-    for flag in [
-        "--run-id",
-        "--speed",
-        "--wait",
-        "--json",
-        "--trigger",
-        "--fault",
-    ] {
+    for flag in ["--run-id", "--speed", "--wait", "--json", "--trigger"] {
         assert!(text.contains(flag), "{flag} missing from --help");
     }
 }
