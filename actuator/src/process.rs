@@ -4,13 +4,14 @@
 
 use crate::{Snapshot, SnapshotBuffer};
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
     create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
     HYBRID_SPIN_NS,
 };
 use etic_common::ipc::process::{
-    ActuatorPart, NamedHistograms, ProcessReport, ProcessStatus, RoleError,
+    ActuatorPart, NamedHistograms, PeerPresence, ProcessReport, ProcessStatus, RoleError,
 };
 use etic_common::ipc::run::{
     Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
@@ -31,6 +32,7 @@ struct ActuatorLoop<'a, S: LoopService> {
     part: ActuatorPart,
     snapshot_hop: LatencyHistogram,
     fire_error: LatencyHistogram,
+    journal: Journal,
 }
 
 impl<S: LoopService> ActuatorLoop<'_, S> {
@@ -76,6 +78,7 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             // The actuator's own timing; an injected delay shows in the real delay instead.
             self.fire_error.record(fired as i64 - target_ns as i64);
             self.part.fired += 1;
+            self.journal.append(&JournalRecord::Fired { k: s.k })?;
         }
         Ok(())
     }
@@ -88,7 +91,7 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             WaitStrategy::Hybrid | WaitStrategy::Spin => HYBRID_SPIN_NS,
         };
         let mut ending = false;
-        let mut seen_trigger = false;
+        let mut trigger = PeerPresence::new("trigger", self.ctx.settings.stall_timeout_ns);
         let mut next_peer_check = 0;
         loop {
             if stop_requested() {
@@ -98,13 +101,8 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             if now >= next_peer_check {
                 next_peer_check = now + PEER_CHECK_NS;
                 self.node.try_cleanup_dead_nodes();
-                let trigger_there = self.snapshots.senders() > 0;
-                seen_trigger |= trigger_there;
-                if seen_trigger && !trigger_there && !ending {
-                    return Err(RoleError::Peer(
-                        "the trigger is gone (its process died or closed its port)".into(),
-                    ));
-                }
+                let trigger_there = self.snapshots.senders() > 0 || ending;
+                trigger.observe(trigger_there, now)?;
             }
             let next_fire = self
                 .clock
@@ -162,6 +160,15 @@ pub fn run_actuator<S: LoopService>(
         Ok(v) => v,
         Err(e) => return (report, histograms, Some(e)),
     };
+    let (journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
+        Ok(v) => v,
+        Err(e) => return (report, histograms, Some(e.into())),
+    };
+    // A restarted actuator counts its predecessor's impulses; the snapshots it held died with it.
+    let fired_before = earlier
+        .iter()
+        .filter(|r| matches!(r, JournalRecord::Fired { .. }))
+        .count() as u64;
     let impulses = FaultyOutbox::new(
         impulses,
         etic_common::faults::Channel::Impulse,
@@ -175,13 +182,14 @@ pub fn run_actuator<S: LoopService>(
         buffer: SnapshotBuffer::new(),
         clock: None,
         part: ActuatorPart {
-            fired: 0,
+            fired: fired_before,
             unfired: 0,
             max_pending: 0,
             arrived_late: 0,
         },
         snapshot_hop: LatencyHistogram::new(),
         fire_error: LatencyHistogram::new(),
+        journal,
     };
     let outcome = lp.run();
     let error = report.settle(outcome);

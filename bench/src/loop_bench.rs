@@ -165,8 +165,8 @@ pub fn run(args: &Args) -> Result<()> {
             );
         }
         let ctx = RunContext::new(scenario.clone(), settings);
-        let launched = launch(&ctx, None).context("launching the loop")?;
-        let report = merge(&ctx, &launched);
+        let launched = launch(&ctx, None, &Default::default()).context("launching the loop")?;
+        let report = merge(&ctx, &launched, &Default::default());
         let r = row(speed, &report, scenario.tau);
         if !args.json {
             eprintln!(

@@ -71,6 +71,16 @@ pub struct RunCommandArgs {
     /// those of the channel it sends on, delays measured on the model clock.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
+    /// Kill a process at model time T [model s] with SIGKILL, repeatable; the launcher restarts
+    /// it at once and it resumes from its journal: the plant integrates on from the state after
+    /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
+    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator.
+    #[arg(long, value_name = "ROLE@T")]
+    kill: Vec<String>,
+    /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
+    /// repeatable; e.g. --pause actuator@2.5:0.1.
+    #[arg(long, value_name = "ROLE@T:D")]
+    pause: Vec<String>,
 }
 
 /// Flags of `etic bounds`.
@@ -120,6 +130,9 @@ pub enum CliError {
     /// A fault specification is invalid.
     #[error(transparent)]
     Fault(#[from] etic_common::faults::FaultParseError),
+    /// A process fault is invalid.
+    #[error(transparent)]
+    ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -140,7 +153,11 @@ impl CliError {
     /// The exit code this error maps to.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Scenario(_) | Self::Run(_) | Self::Fault(_) | Self::BadOutputPath { .. } => 2,
+            Self::Scenario(_)
+            | Self::Run(_)
+            | Self::Fault(_)
+            | Self::ProcessFault(_)
+            | Self::BadOutputPath { .. } => 2,
             Self::Write { .. } | Self::Launch(_) => 3,
         }
     }
@@ -280,6 +297,11 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     let settings = run.validate(&scenario)?;
     let faults = etic_common::faults::FaultPlan::parse(&args.fault)?;
+    let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
+        &args.kill,
+        &args.pause,
+        scenario.horizon,
+    )?;
     if let Some(path) = &args.report {
         check_output_path("report", path, "json")?;
     }
@@ -295,13 +317,13 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
     let ctx = RunContext::new(scenario, settings).with_faults(faults);
-    let launched = crate::launch::launch(&ctx, args.histograms.as_deref())?;
+    let launched = crate::launch::launch(&ctx, args.histograms.as_deref(), &process_faults)?;
     for child in &launched.children {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());
         }
     }
-    let report = crate::run_report::merge(&ctx, &launched);
+    let report = crate::run_report::merge(&ctx, &launched, &process_faults);
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
     if let Some(path) = &args.report {
         write_atomically(path, format!("{json}\n").as_bytes())?;

@@ -1,10 +1,13 @@
-//! `etic run`: launches plant, trigger and actuator as child processes, watches them, reaps them,
-//! cleans what a dead one left in shared memory, and merges their reports.
+//! `etic run`: launches plant, trigger and actuator as child processes, watches them, carries out
+//! the scheduled process faults (kill and restart, pause and continue), reaps them, cleans what a
+//! dead one left in shared memory, and merges their reports.
 
 use etic_common::ipc::clock::monotonic_ns;
+use etic_common::ipc::journal::{journal_clock, read_journal};
 use etic_common::ipc::process::{ProcessReport, ProcessStatus};
 use etic_common::ipc::run::{resource_prefix, Role, RunContext};
 use etic_common::ipc::signals::stop_requested;
+use etic_common::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use iceoryx2::prelude::*;
 use std::io::Read;
 use std::path::{Path, PathBuf};
@@ -34,6 +37,32 @@ pub enum LaunchError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// The run's journal directory could not be made.
+    #[error("cannot create the journal directory {path}: {source}")]
+    JournalDir {
+        /// The directory.
+        path: String,
+        /// The OS error.
+        source: std::io::Error,
+    },
+}
+
+/// What the launcher did about one scheduled process fault.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ProcessFaultRecord {
+    /// The fault as scheduled.
+    #[serde(flatten)]
+    pub fault: ProcessFault,
+    /// Model time the signal was sent (`null` if it never was).
+    pub done_at: Option<f64>,
+    /// Model time the process was back: restarted after a kill, continued after a pause.
+    pub back_at: Option<f64>,
+    /// The pid hit.
+    pub pid: Option<u32>,
+    /// The pid of the restarted process.
+    pub new_pid: Option<u32>,
+    /// Why it was not carried out, if it was not.
+    pub skipped: Option<String>,
 }
 
 /// What one child did.
@@ -51,6 +80,10 @@ pub struct ChildOutcome {
     pub report: Option<ProcessReport>,
     /// The launcher stopped it (after another process failed).
     pub stopped_by_launcher: bool,
+    /// Which life of its role this was: 0 first, 1 after the first restart, ...
+    pub life: u32,
+    /// It was killed by a scheduled `--kill` fault (and restarted).
+    pub killed_by_fault: bool,
     /// What it printed on stderr.
     pub stderr: String,
 }
@@ -72,6 +105,8 @@ pub struct LaunchOutcome {
     pub leftover_resources: Vec<String>,
     /// Dead nodes the launcher cleaned up.
     pub cleaned_dead_nodes: u64,
+    /// What became of each scheduled process fault.
+    pub process_faults: Vec<ProcessFaultRecord>,
 }
 
 struct Running {
@@ -82,6 +117,66 @@ struct Running {
     status: Option<std::process::ExitStatus>,
     /// The launcher itself sent it SIGTERM or SIGKILL.
     stopped_by_launcher: bool,
+    life: u32,
+    killed_by_fault: bool,
+    /// Stopped by a `--pause` fault; continued at this wall time.
+    paused_until: Option<u64>,
+}
+
+impl Running {
+    fn start(role: Role, path: &Path, args: &[String], life: u32) -> Result<Self, LaunchError> {
+        let mut child = Command::new(path)
+            .args(args)
+            .stdin(Stdio::null())
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|source| LaunchError::Spawn {
+                role: role.as_str(),
+                source,
+            })?;
+        let stdout = child.stdout.take().map(drain);
+        let stderr = child.stderr.take().map(drain);
+        Ok(Self {
+            role,
+            child,
+            stdout,
+            stderr,
+            status: None,
+            stopped_by_launcher: false,
+            life,
+            killed_by_fault: false,
+            paused_until: None,
+        })
+    }
+
+    fn is_running(&self) -> bool {
+        self.status.is_none()
+    }
+}
+
+/// The directory that holds the run's journals, removed when the launcher is done.
+struct JournalDir(PathBuf);
+
+impl JournalDir {
+    fn create(ctx: &RunContext) -> Result<Self, LaunchError> {
+        let path = std::env::temp_dir().join(format!("etic-{}", ctx.settings.run_id));
+        std::fs::create_dir_all(&path).map_err(|source| LaunchError::JournalDir {
+            path: path.display().to_string(),
+            source,
+        })?;
+        Ok(Self(path))
+    }
+
+    fn of(&self, role: Role) -> PathBuf {
+        self.0.join(format!("{}.jsonl", role.as_str()))
+    }
+}
+
+impl Drop for JournalDir {
+    fn drop(&mut self) {
+        let _ = std::fs::remove_dir_all(&self.0);
+    }
 }
 
 fn drain(mut pipe: impl Read + Send + 'static) -> JoinHandle<String> {
@@ -129,8 +224,8 @@ fn children_cpu_seconds() -> f64 {
     tv(usage.ru_utime) + tv(usage.ru_stime)
 }
 
-/// Removes what dead nodes of the run left behind and lists the run's files still in /dev/shm.
-pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
+/// Removes the ports and nodes that dead processes of the run left behind; returns how many.
+fn clean_dead_nodes(ctx: &RunContext) -> u64 {
     let mut cleaned = 0;
     let _ = Node::<ipc::Service>::list(&ctx.config, |state| {
         if let NodeState::Dead(view) = state {
@@ -140,6 +235,12 @@ pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
         }
         CallbackProgression::Continue
     });
+    cleaned
+}
+
+/// Removes what dead nodes of the run left behind and lists the run's files still in /dev/shm.
+pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
+    let cleaned = clean_dead_nodes(ctx);
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
     let prefix = resource_prefix(&ctx.settings.run_id);
     let leftovers = std::fs::read_dir("/dev/shm")
@@ -153,15 +254,21 @@ pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
     (cleaned, leftovers)
 }
 
-/// Launches the three roles for `ctx`, waits for them and reaps them.
+/// Launches the three roles for `ctx`, carries out `process_faults`, waits for them and reaps
+/// them.
 ///
 /// The children share the launcher's process group, so a Ctrl-C at the terminal reaches all of
 /// them; a SIGINT or SIGTERM sent to the launcher alone is forwarded.
-pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutcome, LaunchError> {
+pub fn launch(
+    ctx: &RunContext,
+    histograms: Option<&Path>,
+    process_faults: &ProcessFaultPlan,
+) -> Result<LaunchOutcome, LaunchError> {
     let binaries = Role::ALL
         .iter()
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
+    let journals = JournalDir::create(ctx)?;
     let mut args = ctx.scenario.to_args();
     args.extend(ctx.settings.to_args());
     args.extend(ctx.faults.to_args());
@@ -169,47 +276,52 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
     if let Some(dir) = histograms {
         args.extend(["--histograms".into(), dir.display().to_string()]);
     }
+    let args_of = |role: Role, resume: bool| {
+        let mut a = args.clone();
+        a.extend(["--journal".into(), journals.of(role).display().to_string()]);
+        if resume {
+            a.push("--resume".into());
+        }
+        a
+    };
     let started = monotonic_ns();
     let cpu_before = children_cpu_seconds();
     let mut running: Vec<Running> = Vec::new();
-    for (role, path) in binaries {
-        let spawned = Command::new(&path)
-            .args(&args)
-            .stdin(Stdio::null())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn();
-        let mut child = match spawned {
-            Ok(c) => c,
-            Err(source) => {
+    for (role, path) in &binaries {
+        match Running::start(*role, path, &args_of(*role, false), 0) {
+            Ok(r) => running.push(r),
+            Err(e) => {
                 for r in &mut running {
                     let _ = r.child.kill();
                     let _ = r.child.wait();
                 }
-                return Err(LaunchError::Spawn {
-                    role: role.as_str(),
-                    source,
-                });
+                return Err(e);
             }
-        };
-        let stdout = child.stdout.take().map(drain);
-        let stderr = child.stderr.take().map(drain);
-        running.push(Running {
-            role,
-            child,
-            stdout,
-            stderr,
-            status: None,
-            stopped_by_launcher: false,
-        });
+        }
     }
+    let mut faults: Vec<ProcessFaultRecord> = process_faults
+        .faults
+        .iter()
+        .map(|&fault| ProcessFaultRecord {
+            fault,
+            done_at: None,
+            back_at: None,
+            pid: None,
+            new_pid: None,
+            skipped: None,
+        })
+        .collect();
+    // The run's clock, once the plant has journaled it.
+    let mut clock: Option<etic_common::ipc::clock::ModelClock> = None;
 
     // A run that has not ended long after its horizon has hung somewhere.
-    let expected_ns = ctx.scenario.horizon / ctx.settings.speed * 1e9;
+    let speed = ctx.settings.speed;
+    let expected_ns = (ctx.scenario.horizon + process_faults.total_pause()) / speed * 1e9;
+    let restarts = process_faults.faults.len() as u64;
     let overall_deadline = started
         + expected_ns as u64
         + etic_common::ipc::run::JOIN_TIMEOUT_NS
-        + 4 * ctx.settings.stall_timeout_ns
+        + (4 + restarts) * ctx.settings.stall_timeout_ns
         + 10_000_000_000;
     let mut failure: Option<String> = None;
     let mut interrupted = false;
@@ -236,9 +348,90 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             break;
         }
         let now = monotonic_ns();
+        if clock.is_none() && !faults.is_empty() {
+            clock = read_journal(&journals.of(Role::Plant))
+                .ok()
+                .and_then(|records| journal_clock(&records))
+                .map(|(epoch_ns, speed)| etic_common::ipc::clock::ModelClock { epoch_ns, speed });
+        }
+        if let (Some(clock), true) = (clock, failure.is_none() && !interrupted) {
+            for record in faults
+                .iter_mut()
+                .filter(|f| f.done_at.is_none() && f.skipped.is_none())
+            {
+                if now < clock.wall_ns_at(record.fault.at) {
+                    continue;
+                }
+                let role = record.fault.role;
+                let Some(i) = running
+                    .iter()
+                    .rposition(|r| r.role == role && r.is_running())
+                else {
+                    record.skipped =
+                        Some(format!("the {} process had already ended", role.as_str()));
+                    continue;
+                };
+                if running[i].paused_until.is_some() {
+                    record.skipped = Some(format!("the {} process was paused", role.as_str()));
+                    continue;
+                }
+                record.pid = Some(running[i].child.id());
+                match record.fault.action {
+                    ProcessAction::Kill => {
+                        let victim = &mut running[i];
+                        let _ = victim.child.kill();
+                        record.done_at = Some(clock.model_at(monotonic_ns()));
+                        victim.status = victim.child.wait().ok();
+                        victim.killed_by_fault = true;
+                        // The dead process's ports must go before its successor opens its own.
+                        clean_dead_nodes(ctx);
+                        let path = &binaries
+                            .iter()
+                            .find(|(r, _)| *r == role)
+                            .expect("every role")
+                            .1;
+                        let life = victim.life + 1;
+                        match Running::start(role, path, &args_of(role, true), life) {
+                            Ok(next) => {
+                                record.new_pid = Some(next.child.id());
+                                record.back_at = Some(clock.model_at(monotonic_ns()));
+                                running.push(next);
+                            }
+                            Err(e) => {
+                                failure = Some(format!("restarting after {}: {e}", record.fault))
+                            }
+                        }
+                    }
+                    ProcessAction::Pause { duration } => {
+                        signal_child(running[i].child.id(), libc::SIGSTOP);
+                        record.done_at = Some(clock.model_at(monotonic_ns()));
+                        running[i].paused_until =
+                            Some(clock.wall_ns_at(record.fault.at + duration));
+                    }
+                }
+            }
+        }
+        for r in running.iter_mut().filter(|r| r.is_running()) {
+            let Some(until) = r.paused_until else {
+                continue;
+            };
+            let ending = failure.is_some() || interrupted;
+            if now >= until || ending {
+                signal_child(r.child.id(), libc::SIGCONT);
+                r.paused_until = None;
+                if let (Some(record), Some(clock)) = (
+                    faults.iter_mut().rev().find(|f| {
+                        f.pid == Some(r.child.id()) && f.back_at.is_none() && f.done_at.is_some()
+                    }),
+                    clock,
+                ) {
+                    record.back_at = Some(clock.model_at(monotonic_ns()));
+                }
+            }
+        }
         if stop_requested() && !interrupted {
             interrupted = true;
-            for r in running.iter().filter(|r| r.status.is_none()) {
+            for r in running.iter().filter(|r| r.is_running()) {
                 signal_child(r.child.id(), libc::SIGINT);
             }
             terminate_at = Some(now + TERMINATE_GRACE_NS + ctx.settings.stall_timeout_ns);
@@ -246,7 +439,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
         if now > overall_deadline && failure.is_none() {
             let hung: Vec<String> = running
                 .iter()
-                .filter(|r| r.status.is_none())
+                .filter(|r| r.is_running())
                 .map(|r| format!("{} (pid {})", r.role.as_str(), r.child.id()))
                 .collect();
             failure = Some(format!(
@@ -255,21 +448,32 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             ));
         }
         if failure.is_some() && terminate_at.is_none() {
-            for r in running.iter_mut().filter(|r| r.status.is_none()) {
+            for r in running.iter_mut().filter(|r| r.is_running()) {
                 r.stopped_by_launcher = true;
+                signal_child(r.child.id(), libc::SIGCONT);
                 signal_child(r.child.id(), libc::SIGTERM);
             }
             terminate_at = Some(now + TERMINATE_GRACE_NS);
         }
         if terminate_at.is_some_and(|t| now > t) {
-            for r in running.iter_mut().filter(|r| r.status.is_none()) {
+            for r in running.iter_mut().filter(|r| r.is_running()) {
                 let _ = r.child.kill();
             }
         }
-        std::thread::sleep(Duration::from_millis(5));
+        std::thread::sleep(Duration::from_millis(2));
     }
     let wall_seconds = (monotonic_ns() - started) as f64 * 1e-9;
     let cpu_seconds = children_cpu_seconds() - cpu_before;
+    for record in faults
+        .iter_mut()
+        .filter(|f| f.done_at.is_none() && f.skipped.is_none())
+    {
+        record.skipped = Some(if clock.is_none() {
+            "the run's clock never started".into()
+        } else {
+            "the run had ended".into()
+        });
+    }
 
     let mut children = Vec::new();
     for mut r in running {
@@ -299,6 +503,8 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
             report,
             stderr,
             stopped_by_launcher: r.stopped_by_launcher,
+            life: r.life,
+            killed_by_fault: r.killed_by_fault,
         });
     }
     // Name the process whose own error started the failure, not the ones that noticed it.
@@ -311,7 +517,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
         if let Some(ProcessStatus::Failed { message }) = first.report.as_ref().map(|r| &r.status) {
             let dead: Vec<&ChildOutcome> = children
                 .iter()
-                .filter(|c| c.signal.is_some() && !c.stopped_by_launcher)
+                .filter(|c| c.signal.is_some() && !c.stopped_by_launcher && !c.killed_by_fault)
                 .collect();
             failure = Some(match dead.first() {
                 Some(d) if !interrupted => format!(
@@ -326,6 +532,7 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
         }
     }
     let (cleaned_dead_nodes, leftover_resources) = clean_run_resources(ctx);
+    drop(journals);
     Ok(LaunchOutcome {
         children,
         failure,
@@ -334,5 +541,6 @@ pub fn launch(ctx: &RunContext, histograms: Option<&Path>) -> Result<LaunchOutco
         cpu_seconds,
         leftover_resources,
         cleaned_dead_nodes,
+        process_faults: faults,
     })
 }

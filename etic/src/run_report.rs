@@ -49,6 +49,41 @@ pub struct RunEvent {
     pub real_delay: Option<f64>,
     /// Model time the trigger published the snapshot.
     pub t_snapshot: f64,
+    /// What became of it.
+    pub outcome: EventOutcome,
+}
+
+/// What became of an event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EventOutcome {
+    /// Its impulse was applied with a real delay below `tau_max`.
+    OnTime,
+    /// Its impulse was applied, but with a real delay at or past `tau_max`.
+    Late,
+    /// Its impulse was never applied, though it was due before the horizon.
+    Lost,
+    /// Its impulse was due at or after the horizon (or the run stopped early).
+    Pending,
+}
+
+/// Every event, accounted for.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Accounting {
+    /// Events the trigger published, over all its lives.
+    pub events: u64,
+    /// Applied with a real delay below `tau_max`.
+    pub on_time: u64,
+    /// Applied at or past `tau_max`.
+    pub late: u64,
+    /// Never applied.
+    pub lost: u64,
+    /// Due at or after the end of the run.
+    pub pending: u64,
+    /// The largest real delay of a late impulse.
+    pub max_late_delay: Option<f64>,
+    /// Impulses the trigger gave up waiting for and re-armed (lost, or late past its deadline).
+    pub re_armed: u64,
 }
 
 /// A process of the run.
@@ -62,6 +97,21 @@ pub struct ProcessEntry {
     pub exit_code: Option<i32>,
     /// How its part ended.
     pub status: Option<ProcessStatus>,
+    /// The signal that ended it.
+    pub signal: Option<i32>,
+    /// Which life of its role: 0 first, 1 after the first restart, ...
+    pub life: u32,
+    /// A scheduled `--kill` ended it.
+    pub killed_by_fault: bool,
+}
+
+/// The process faults of the run and what the launcher did about each.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ProcessFaultReport {
+    /// As scheduled.
+    pub plan: etic_common::process_faults::ProcessFaultPlan,
+    /// As carried out.
+    pub log: Vec<crate::launch::ProcessFaultRecord>,
 }
 
 /// Per-hop latency in wall nanoseconds.
@@ -164,6 +214,8 @@ pub struct RunReport {
     pub bounds: Analysis,
     /// Every event.
     pub events: Vec<RunEvent>,
+    /// Every event accounted for: on time, late or lost.
+    pub accounting: Accounting,
     /// Impulses applied.
     pub impulses: u64,
     /// `V` at the end.
@@ -192,6 +244,8 @@ pub struct RunReport {
     pub stop: RunStop,
     /// Injected faults (`null` without `--fault`).
     pub faults: Option<crate::report::FaultReport>,
+    /// Process faults (`null` without `--kill` or `--pause`).
+    pub process_faults: Option<ProcessFaultReport>,
     /// The verdict.
     pub verdict: RunVerdict,
 }
@@ -215,15 +269,21 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Merges what the launcher collected.
-pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
+pub fn merge(
+    ctx: &RunContext,
+    launched: &LaunchOutcome,
+    process_faults: &etic_common::process_faults::ProcessFaultPlan,
+) -> RunReport {
     let s: &Scenario = &ctx.scenario;
     let plant_model = PaperExample::new();
     let analysis = analyse(&plant_model.constants(), &s.run_parameters(&plant_model));
+    // A restarted process takes over its predecessors' journal, so its report covers all lives.
     let report_of = |role: Role| {
         launched
             .children
             .iter()
-            .find(|c| c.role == role)
+            .rev()
+            .find(|c| c.role == role && c.report.is_some())
             .and_then(|c| c.report.as_ref())
     };
     let plant = report_of(Role::Plant).and_then(|r| r.plant.clone());
@@ -233,6 +293,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         .as_ref()
         .map(|p| p.impulses.clone())
         .unwrap_or_default();
+    let final_time = plant.as_ref().map_or(0.0, |p| p.final_time);
     let events: Vec<RunEvent> = trigger
         .as_ref()
         .map(|t| {
@@ -249,6 +310,12 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
                         norm_after_impulse: imp.map(|a| a.norm_after),
                         real_delay: imp.map(|a| a.real_delay),
                         t_snapshot: e.t_published,
+                        outcome: match (imp, analysis.tau_max) {
+                            (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
+                            (Some(_), _) => EventOutcome::Late,
+                            (None, _) if e.t_event + s.tau < final_time => EventOutcome::Lost,
+                            (None, _) => EventOutcome::Pending,
+                        },
                     }
                 })
                 .collect()
@@ -264,13 +331,22 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         max: delays[delays.len() - 1],
     });
     let max_delay = real_delay.map(|d| d.max);
-    // A lost impulse (the trigger gave up on it) breaks the theorem's premise: it counts too.
-    let missed = trigger.as_ref().map_or(0, |t| t.missed_impulses);
-    let violations = missed
-        + match analysis.tau_max {
-            Some(tm) => delays.iter().filter(|&&d| d >= tm).count() as u64,
-            None => delays.len() as u64,
-        };
+    let count = |o: EventOutcome| events.iter().filter(|e| e.outcome == o).count() as u64;
+    let accounting = Accounting {
+        events: events.len() as u64,
+        on_time: count(EventOutcome::OnTime),
+        late: count(EventOutcome::Late),
+        lost: count(EventOutcome::Lost),
+        pending: count(EventOutcome::Pending),
+        max_late_delay: events
+            .iter()
+            .filter(|e| e.outcome == EventOutcome::Late)
+            .filter_map(|e| e.real_delay)
+            .reduce(f64::max),
+        re_armed: trigger.as_ref().map_or(0, |t| t.missed_impulses),
+    };
+    // A lost impulse breaks the theorem's premise as much as a late one: both count.
+    let violations = accounting.late + accounting.lost;
     let violations_with_late_snapshot = match analysis.tau_max {
         Some(tm) => events
             .iter()
@@ -346,6 +422,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         comparison: time_triggered_comparison(s, &analysis, impulses),
         bounds: analysis,
         events,
+        accounting,
         impulses,
         final_norm: plant.as_ref().map(|p| p.final_norm),
         final_time: plant.as_ref().map(|p| p.final_time),
@@ -360,6 +437,9 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
                 pid: c.pid,
                 exit_code: c.exit_code,
                 status: c.report.as_ref().map(|r| r.status.clone()),
+                signal: c.signal,
+                life: c.life,
+                killed_by_fault: c.killed_by_fault,
             })
             .collect(),
         latency,
@@ -385,6 +465,10 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
                 plan: ctx.faults,
                 log,
             }
+        }),
+        process_faults: (!process_faults.is_empty()).then(|| ProcessFaultReport {
+            plan: process_faults.clone(),
+            log: launched.process_faults.clone(),
         }),
         verdict,
     }
@@ -413,15 +497,52 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         r.params.run_id, ctx.scenario, r.params.speed, r.params.wait
     );
     for p in &r.processes {
+        let ended = match (p.exit_code, p.signal) {
+            (Some(c), _) => format!("exit {c}"),
+            (None, Some(sig)) if p.killed_by_fault => format!("killed (signal {sig}) by --kill"),
+            (None, Some(sig)) => format!("signal {sig}"),
+            (None, None) => "exit ?".to_string(),
+        };
+        let life = if p.life > 0 {
+            format!("  (restart {})", p.life)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             out,
-            "  {:<9} pid {:>7}  exit {}",
+            "  {:<9} pid {:>7}  {ended}{life}",
             p.role.as_str(),
-            p.pid,
-            p.exit_code.map_or("signal".to_string(), |c| c.to_string())
+            p.pid
         );
     }
-    let _ = writeln!(out, "  events {}, impulses {}", r.events.len(), r.impulses);
+    if let Some(pf) = &r.process_faults {
+        for f in &pf.log {
+            let what = match (&f.skipped, f.done_at, f.back_at) {
+                (Some(why), _, _) => format!("not done: {why}"),
+                (None, Some(done), Some(back)) => format!(
+                    "done at t = {done:.4}, back at t = {back:.4} (pid {} -> {})",
+                    f.pid.unwrap_or(0),
+                    f.new_pid.or(f.pid).unwrap_or(0)
+                ),
+                (None, Some(done), None) => format!("done at t = {done:.4}, never back"),
+                (None, None, _) => "not done".to_string(),
+            };
+            let _ = writeln!(out, "  fault {}: {what}", f.fault);
+        }
+    }
+    let a = &r.accounting;
+    let _ = writeln!(
+        out,
+        "  events {}: {} on time, {} late{}, {} lost, {} pending at the end; impulses {}",
+        a.events,
+        a.on_time,
+        a.late,
+        a.max_late_delay
+            .map_or(String::new(), |d| format!(" (max delay {d:.6})")),
+        a.lost,
+        a.pending,
+        r.impulses
+    );
     let _ = writeln!(out, "{}", hop("state", &r.latency.state));
     let _ = writeln!(out, "{}", hop("snapshot", &r.latency.snapshot));
     let _ = writeln!(out, "{}", hop("impulse", &r.latency.impulse));

@@ -460,3 +460,143 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
     assert_eq!(r["verdict"]["violations"].as_u64().unwrap(), impulses);
     assert!(r["real_delay"]["min"].as_f64().unwrap() >= 0.08);
 }
+
+/// `etic run` with process faults, at speed 1 over 2.5 model s; returns exit code and report, after
+/// checking that neither shared memory nor the journal directory is left behind.
+fn run_with_process_faults(tag: &str, faults: &[&str]) -> (Option<i32>, Value) {
+    let id = unique_id(tag);
+    let mut args = vec![
+        "--speed",
+        "1",
+        "--horizon",
+        "2.5",
+        "--json",
+        "--run-id",
+        &id,
+    ];
+    args.extend_from_slice(faults);
+    let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    let journals = std::env::temp_dir().join(format!("etic-{id}"));
+    assert!(!journals.exists(), "{} left behind", journals.display());
+    (out.status.code(), json(&out))
+}
+
+fn outcomes(r: &Value) -> Vec<(u64, f64, String)> {
+    r["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| {
+            (
+                e["k"].as_u64().unwrap(),
+                e["t_event"].as_f64().unwrap(),
+                e["outcome"].as_str().unwrap().to_string(),
+            )
+        })
+        .collect()
+}
+
+// The paper's ETM1 events in this window: t = 0.338 (impulse at 0.388) and t = 1.88-1.90; the
+// faults below fall well clear of both.
+#[test]
+fn killed_processes_are_restarted_and_the_guarantee_still_holds() {
+    let (code, r) = run_with_process_faults(
+        "pkill",
+        &[
+            "--kill",
+            "actuator@1.0",
+            "--kill",
+            "trigger@1.3",
+            "--kill",
+            "plant@1.6",
+        ],
+    );
+    assert_eq!(code, Some(0), "{}\n{}", r["verdict"], r["stop"]);
+    let processes = r["processes"].as_array().unwrap();
+    assert_eq!(processes.len(), 6);
+    for role in ["plant", "trigger", "actuator"] {
+        let lives: Vec<&Value> = processes.iter().filter(|p| p["role"] == role).collect();
+        assert_eq!(lives.len(), 2, "{role}");
+        assert_eq!(lives[0]["killed_by_fault"], true);
+        assert_eq!(lives[0]["signal"], 9);
+        assert_eq!(lives[1]["life"], 1);
+        assert_eq!(lives[1]["exit_code"], 0);
+    }
+    for f in r["process_faults"]["log"].as_array().unwrap() {
+        let (at, done, back) = (
+            f["at"].as_f64().unwrap(),
+            f["done_at"].as_f64().unwrap(),
+            f["back_at"].as_f64().unwrap(),
+        );
+        assert!(done >= at && done < at + 0.05, "{f}");
+        assert!(back >= done && back < done + 1.0, "{f}");
+    }
+    // Every event numbered once, in order, across the trigger's two lives, and every one on time.
+    let events = outcomes(&r);
+    assert!(events.len() >= 2, "{events:?}");
+    for (i, (k, _, outcome)) in events.iter().enumerate() {
+        assert_eq!(*k, i as u64 + 1);
+        assert_eq!(outcome, "on_time");
+    }
+    assert_eq!(r["accounting"]["on_time"], events.len() as u64);
+    // The restarted plant integrated on to the horizon.
+    assert_eq!(r["final_time"], 2.5);
+    assert_eq!(r["impulses"], events.len() as u64);
+}
+
+#[test]
+fn a_killed_actuator_loses_its_snapshot_and_the_trigger_re_arms() {
+    // The first event's snapshot is held from t = 0.342 until its fire time 0.388.
+    let (code, r) = run_with_process_faults("pkilla", &["--kill", "actuator@0.365"]);
+    assert_eq!(
+        code,
+        Some(1),
+        "a lost impulse is a violation: {}",
+        r["verdict"]
+    );
+    let events = outcomes(&r);
+    assert_eq!(events[0].2, "lost", "{events:?}");
+    assert!(r["accounting"]["re_armed"].as_u64().unwrap() >= 1);
+    assert_eq!(r["accounting"]["lost"], 1);
+    // The trigger re-armed at its deadline and the restarted actuator fired every later impulse.
+    assert!(events.len() >= 2);
+    assert!(events[1..].iter().all(|e| e.2 == "on_time"), "{events:?}");
+    assert_eq!(r["verdict"]["violations"], 1);
+    assert_eq!(r["final_time"], 2.5);
+}
+
+#[test]
+fn a_paused_actuator_fires_late_and_the_delay_is_reported() {
+    let (code, r) = run_with_process_faults("ppause", &["--pause", "actuator@0.36:0.2"]);
+    assert_eq!(code, Some(1), "{}", r["verdict"]);
+    let first = &r["events"][0];
+    assert_eq!(first["outcome"], "late");
+    let delay = first["real_delay"].as_f64().unwrap();
+    assert!((0.15..0.4).contains(&delay), "delay {delay}");
+    assert_eq!(r["accounting"]["lost"], 0);
+    let log = &r["process_faults"]["log"][0];
+    let paused_for = log["back_at"].as_f64().unwrap() - log["done_at"].as_f64().unwrap();
+    assert!((0.19..0.3).contains(&paused_for), "{log}");
+}
+
+#[test]
+fn bad_process_faults_are_refused_before_anything_starts() {
+    for (args, expected) in [
+        (["--kill", "motor@1"], "unknown process \"motor\""),
+        (["--kill", "plant@20"], "[0, 10)"),
+        (["--pause", "trigger@1"], "ROLE@T:D"),
+        (["--pause", "trigger@1:-2"], "positive"),
+    ] {
+        let id = unique_id("pbad");
+        let mut all = vec!["--run-id", id.as_str()];
+        all.extend_from_slice(&args);
+        let out = wait_with_timeout(etic_run(&all), Duration::from_secs(20));
+        assert_eq!(out.status.code(), Some(2), "{args:?}");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{stderr}");
+        assert!(out.stdout.is_empty());
+        assert!(shm_leftovers(&id).is_empty());
+    }
+}

@@ -37,6 +37,17 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
         }
     }
 
+    /// Starts `model` at `x` at model time `t`: a restarted plant process going on from the state
+    /// its journal recorded.
+    pub fn resume_at(model: P, t: f64, x: State<N>, tolerances: Tolerances, impulses: u64) -> Self {
+        let integrator = Dopri5::new(&model, t, x, tolerances);
+        Self {
+            model,
+            integrator,
+            impulses,
+        }
+    }
+
     /// The plant model.
     pub fn model(&self) -> &P {
         &self.model

@@ -5,13 +5,15 @@
 use crate::PlantSimulator;
 use etic_common::integrator::DenseSegment;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::{Journal, JournalError, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
     create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
 };
 use etic_common::ipc::process::{
-    AppliedImpulse, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError,
+    AppliedImpulse, NamedHistograms, PeerPresence, PlantPart, ProcessReport, ProcessStatus,
+    RoleError,
 };
 use etic_common::ipc::run::{
     Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
@@ -46,6 +48,11 @@ struct PlantLoop<'a, S: LoopService> {
     next_peer_check: u64,
     /// Impulses the actuator announced: (k, wall ns it aims at).
     announced: Vec<(u64, u64)>,
+    journal: Journal,
+    trigger_presence: PeerPresence,
+    actuator_presence: PeerPresence,
+    /// Model time this life starts at: 0, or where a restarted plant took over.
+    resumed_at: Option<f64>,
 }
 
 impl<S: LoopService> PlantLoop<'_, S> {
@@ -100,16 +107,10 @@ impl<S: LoopService> PlantLoop<'_, S> {
         self.next_peer_check = now + PEER_CHECK_NS;
         // Removing dead nodes drops their ports, so the counts below see who is really there.
         self.node.try_cleanup_dead_nodes();
-        if self.states.outbox().receivers() == 0 {
-            return Err(RoleError::Peer(
-                "the trigger is gone (its process died or closed its port)".into(),
-            ));
-        }
-        if self.impulses.senders() == 0 {
-            return Err(RoleError::Peer(
-                "the actuator is gone (its process died or closed its port)".into(),
-            ));
-        }
+        self.trigger_presence
+            .observe(self.states.outbox().receivers() > 0, now)?;
+        self.actuator_presence
+            .observe(self.impulses.senders() > 0, now)?;
         Ok(())
     }
 
@@ -182,7 +183,36 @@ impl<S: LoopService> PlantLoop<'_, S> {
         self.last_impulse = (impulse.k, t_apply);
         self.observe(t_apply, before);
         self.observe(t_apply, after);
-        self.publish(cut, &applied.after, SAMPLE_IMPULSE)
+        self.publish(cut, &applied.after, SAMPLE_IMPULSE)?;
+        let record = JournalRecord::Applied {
+            impulse: *self.part.impulses.last().expect("pushed above"),
+            x_after: applied.after.iter().copied().collect(),
+            next_seq: self.seq,
+            envelope_ratio: self.part.envelope_ratio,
+            envelope_t: self.part.envelope_t,
+            half_peaks: self.part.half_peaks,
+            samples: self.part.samples,
+        };
+        Ok(self.journal.append(&record)?)
+    }
+
+    /// A restarted plant: the flow went on while no process integrated it, so integrate silently
+    /// from the journal's last state up to the clock, then publish from there on.
+    fn catch_up(&mut self, from: f64) -> Result<(), RoleError> {
+        let horizon = self.ctx.scenario.horizon;
+        let line = self.ctx.scenario.line;
+        let now = self.clock.now().min(horizon);
+        while self.plant.time() < now {
+            self.plant
+                .set_atol_scale(line.at(self.plant.time()) / line.a);
+            let step = self
+                .plant
+                .advance_toward(now)
+                .map_err(|e| RoleError::Integrator(e.to_string()))?;
+            self.observe(step.t1, self.plant.lyapunov());
+        }
+        self.journal.append(&JournalRecord::Resumed { t: from })?;
+        Ok(())
     }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
@@ -191,11 +221,16 @@ impl<S: LoopService> PlantLoop<'_, S> {
         let wait = self.ctx.settings.wait;
         let v0 = self.plant.lyapunov();
         let divergence = DIVERGENCE_FACTOR * self.ctx.scenario.line.a.max(v0);
-        let x0 = *self.plant.state();
-        let start = DenseSegment::point(0.0, x0);
-        wait_precisely_until(self.clock.wall_ns_at(0.0), wait);
-        self.observe(0.0, v0);
-        self.publish(&start, &x0, 0)?;
+        match self.resumed_at {
+            Some(from) => self.catch_up(from)?,
+            None => {
+                let x0 = *self.plant.state();
+                let start = DenseSegment::point(0.0, x0);
+                wait_precisely_until(self.clock.wall_ns_at(0.0), wait);
+                self.observe(0.0, v0);
+                self.publish(&start, &x0, 0)?;
+            }
+        }
         'run: while self.plant.time() < horizon {
             if stop_requested() {
                 return Ok(ProcessStatus::Interrupted);
@@ -281,6 +316,79 @@ impl<S: LoopService> PlantLoop<'_, S> {
     }
 }
 
+fn empty_part() -> PlantPart {
+    PlantPart {
+        impulses: Vec::new(),
+        final_norm: 0.0,
+        final_time: 0.0,
+        envelope_ratio: f64::NEG_INFINITY,
+        envelope_t: 0.0,
+        half_peaks: [0.0; 2],
+        samples: 0,
+        steps: 0,
+        diverged: false,
+        max_lag: f64::NEG_INFINITY,
+    }
+}
+
+/// Where a restarted plant goes on from: the state after the last impulse its killed predecessor
+/// journaled (or the initial state), on the run's clock.
+struct Resume {
+    clock: ModelClock,
+    t: f64,
+    x: State<N>,
+    next_seq: u64,
+    last_impulse: (u64, f64),
+    part: PlantPart,
+}
+
+impl Resume {
+    fn from_journal(
+        records: &[JournalRecord],
+        s: &etic_common::scenario::Scenario,
+    ) -> Result<Self, &'static str> {
+        let (epoch_ns, speed) = etic_common::ipc::journal::journal_clock(records)
+            .ok_or("has no start record (the plant never fixed the run's clock)")?;
+        let mut r = Resume {
+            clock: ModelClock { epoch_ns, speed },
+            t: 0.0,
+            x: s.x0,
+            next_seq: 0,
+            last_impulse: (0, 0.0),
+            part: empty_part(),
+        };
+        for record in records {
+            if let JournalRecord::Applied {
+                impulse,
+                x_after,
+                next_seq,
+                envelope_ratio,
+                envelope_t,
+                half_peaks,
+                samples,
+            } = record
+            {
+                if x_after.len() != N {
+                    return Err("records a state of another dimension");
+                }
+                r.t = impulse.t_apply;
+                r.x = State::<N>::from_column_slice(x_after);
+                r.next_seq = *next_seq;
+                r.last_impulse = (impulse.k, impulse.t_apply);
+                r.part.impulses.push(*impulse);
+                r.part.envelope_ratio = *envelope_ratio;
+                r.part.envelope_t = *envelope_t;
+                r.part.half_peaks = *half_peaks;
+                r.part.samples = *samples;
+            }
+        }
+        // Samples the killed plant published after its last journaled impulse are not counted
+        // again; sequence numbers jump past them so none repeats.
+        r.next_seq += 1 << 20;
+        Ok(r)
+    }
+}
+
 fn wait_for_peers<S: LoopService>(
     node: &Node<S>,
     states: &Outbox<S, StateSample>,
@@ -320,6 +428,24 @@ pub fn run_plant<S: LoopService>(
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Plant);
     let mut histograms: NamedHistograms = Vec::new();
+    let s = &ctx.scenario;
+    let (mut journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
+        Ok(v) => v,
+        Err(e) => return (report, histograms, Some(e.into())),
+    };
+    let resume = match ctx.journal.as_ref().filter(|j| j.resume) {
+        Some(target) => match Resume::from_journal(&earlier, s) {
+            Ok(r) => Some(r),
+            Err(detail) => {
+                let e = JournalError::NothingToResume {
+                    path: target.path.display().to_string(),
+                    detail,
+                };
+                return (report, histograms, Some(e.into()));
+            }
+        },
+        None => None,
+    };
     let setup = (|| {
         let node = create_node::<S>(ctx, &ctx.node_name(Role::Plant))?;
         let states =
@@ -332,49 +458,80 @@ pub fn run_plant<S: LoopService>(
         Ok(v) => v,
         Err(e) => return (report, histograms, Some(e)),
     };
-    match wait_for_peers(&node, &states, &impulses) {
-        Ok(true) => {}
-        Ok(false) => {
-            report.status = ProcessStatus::Interrupted;
-            return (report, histograms, None);
+    // A restarted plant joins a run in progress: its peers are there, or coming back.
+    if resume.is_none() {
+        match wait_for_peers(&node, &states, &impulses) {
+            Ok(true) => {}
+            Ok(false) => {
+                report.status = ProcessStatus::Interrupted;
+                return (report, histograms, None);
+            }
+            Err(e) => return (report, histograms, Some(e)),
         }
-        Err(e) => return (report, histograms, Some(e)),
     }
-    let s = &ctx.scenario;
+    let clock = match &resume {
+        Some(r) => r.clock,
+        None => ModelClock {
+            epoch_ns: monotonic_ns() + START_LEAD_NS,
+            speed: ctx.settings.speed,
+        },
+    };
+    if resume.is_none() {
+        let start = JournalRecord::Start {
+            epoch_ns: clock.epoch_ns,
+            speed: clock.speed,
+        };
+        if let Err(e) = journal.append(&start) {
+            return (report, histograms, Some(e.into()));
+        }
+    }
     let states = FaultyOutbox::new(
         states,
         etic_common::faults::Channel::State,
         ctx.faults.state,
     );
+    let (plant, seq, last_impulse, part, resumed_at) = match resume {
+        Some(r) => (
+            PlantSimulator::resume_at(
+                PaperExample::new(),
+                r.t,
+                r.x,
+                s.tolerances,
+                r.part.impulses.len() as u64,
+            ),
+            r.next_seq,
+            r.last_impulse,
+            r.part,
+            Some(r.t),
+        ),
+        None => (
+            PlantSimulator::new(PaperExample::new(), s.x0, s.tolerances),
+            0,
+            (0, 0.0),
+            empty_part(),
+            None,
+        ),
+    };
+    let grace = ctx.settings.stall_timeout_ns;
     let mut lp = PlantLoop {
         ctx,
         node,
         states,
         impulses,
-        plant: PlantSimulator::new(PaperExample::new(), s.x0, s.tolerances),
-        clock: ModelClock {
-            epoch_ns: monotonic_ns() + START_LEAD_NS,
-            speed: ctx.settings.speed,
-        },
-        seq: 0,
-        last_impulse: (0, 0.0),
-        part: PlantPart {
-            impulses: Vec::new(),
-            final_norm: 0.0,
-            final_time: 0.0,
-            envelope_ratio: f64::NEG_INFINITY,
-            envelope_t: 0.0,
-            half_peaks: [0.0; 2],
-            samples: 0,
-            steps: 0,
-            diverged: false,
-            max_lag: f64::NEG_INFINITY,
-        },
+        plant,
+        clock,
+        seq,
+        last_impulse,
+        part,
         impulse_hop: LatencyHistogram::new(),
         real_delay: LatencyHistogram::new(),
         publish_lag: LatencyHistogram::new(),
         next_peer_check: 0,
         announced: Vec::new(),
+        journal,
+        trigger_presence: PeerPresence::new("trigger", grace),
+        actuator_presence: PeerPresence::new("actuator", grace),
+        resumed_at,
     };
     let outcome = lp.run();
     lp.finish();

@@ -12,3 +12,24 @@ fn bad_input_is_refused_with_exit_2() {
 fn help_names_the_run_flags() {
     role_cli::help_names_the_run_flags(env!("CARGO_BIN_EXE_plant"));
 }
+
+#[test]
+fn resuming_from_a_journal_without_a_start_is_refused() {
+    let journal = std::env::temp_dir().join(format!("etic-empty-journal-{}", std::process::id()));
+    std::fs::write(&journal, "").unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_plant"))
+        .args([
+            "--run-id",
+            &format!("tresume{}", std::process::id()),
+            "--resume",
+            "--journal",
+        ])
+        .arg(&journal)
+        .output()
+        .unwrap();
+    std::fs::remove_file(&journal).unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("cannot resume"), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+}

@@ -100,6 +100,11 @@ impl Etm1 {
     pub fn impulse_applied(&mut self, t: f64) {
         self.monitoring = Monitoring::From(t);
     }
+
+    /// Stops monitoring until the next impulse, as after an event.
+    pub fn rest(&mut self) {
+        self.monitoring = Monitoring::AwaitingImpulse;
+    }
 }
 
 #[cfg(test)]

@@ -87,6 +87,15 @@ impl Rule {
         }
     }
 
+    /// Stops an event trigger monitoring until the next impulse, as after an event.
+    pub fn rest(&mut self) {
+        match self {
+            Self::Etm1(t) => t.rest(),
+            Self::Periodic(t) => t.rest(),
+            Self::Tt(_) => {}
+        }
+    }
+
     /// Whether the trigger is monitoring (event triggers rest between an event and its impulse).
     pub fn is_armed(&self) -> bool {
         match self {
@@ -192,6 +201,19 @@ impl Trigger {
         }
     }
 
+    /// Takes over from a killed predecessor: `detections` events so far, `missed` impulses given
+    /// up on, and the event whose impulse was still awaited (number, time), if any. The trigger
+    /// rests until a sample shows that impulse applied or its deadline passes, so a restart never
+    /// sends a second snapshot for an impulse that is still on its way.
+    pub fn resume(&mut self, detections: u64, missed: u64, awaiting: Option<(u64, f64)>) {
+        self.detections = detections;
+        self.missed = missed;
+        self.awaiting = awaiting.filter(|_| self.is_event_trigger());
+        if self.awaiting.is_some() {
+            self.rule.rest();
+        }
+    }
+
     /// Events detected so far.
     pub fn detections(&self) -> u64 {
         self.detections
@@ -239,6 +261,42 @@ mod tests {
         assert!(!t.is_armed());
         t.impulse_applied(2, hit.t + 0.4);
         assert!(t.is_armed());
+    }
+
+    #[test]
+    fn a_resumed_trigger_waits_for_the_impulse_in_flight_then_numbers_on() {
+        let mut t =
+            Trigger::new(TriggerKind::Etm1, flat_line(0.5), 0.0, 0.0).with_impulse_deadline(0.5);
+        t.resume(4, 1, Some((4, 2.0)));
+        assert!(!t.is_armed());
+        // V above the line, but impulse 4 is on its way: no second snapshot.
+        assert!(t
+            .inspect(&linear_segment(2.1, 2.2, 0.9, 0.9), abs)
+            .is_none());
+        t.impulse_applied(4, 2.25);
+        let hit = t
+            .inspect(&linear_segment(2.25, 2.4, 0.9, 0.9), abs)
+            .unwrap();
+        assert_eq!(hit.t, 2.25);
+        assert_eq!(t.detections(), 5);
+        assert_eq!(t.missed_impulses(), 1);
+    }
+
+    #[test]
+    fn a_resumed_trigger_gives_up_on_a_lost_impulse_at_its_deadline() {
+        let mut t =
+            Trigger::new(TriggerKind::Etm3, flat_line(0.5), 0.1, 0.0).with_impulse_deadline(0.5);
+        t.resume(2, 0, Some((2, 1.0)));
+        assert!(t
+            .inspect(&linear_segment(1.2, 1.4, 0.9, 0.9), abs)
+            .is_none());
+        let again = t.inspect(&linear_segment(1.4, 1.8, 0.9, 0.9), abs).unwrap();
+        assert!(
+            again.t >= 1.5,
+            "monitoring restarts at the deadline, got {}",
+            again.t
+        );
+        assert_eq!((t.detections(), t.missed_impulses()), (3, 1));
     }
 
     #[test]

@@ -167,6 +167,11 @@ impl PeriodicTrigger {
         }
         self.sampler.armed = true;
     }
+
+    /// Stops sampling until the next impulse, as after an event.
+    pub fn rest(&mut self) {
+        self.sampler.armed = false;
+    }
 }
 
 /// Impulses at the fixed times `j * period`, `j = 1, 2, ...`: the time-triggered comparison.

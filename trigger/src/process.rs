@@ -4,10 +4,12 @@
 
 use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox};
 use etic_common::ipc::process::{
-    DetectedEvent, NamedHistograms, ProcessReport, ProcessStatus, RoleError, TriggerPart,
+    DetectedEvent, NamedHistograms, PeerPresence, ProcessReport, ProcessStatus, RoleError,
+    TriggerPart,
 };
 use etic_common::ipc::run::{
     Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
@@ -32,6 +34,9 @@ struct TriggerLoop<'a, S: LoopService> {
     state_hop: LatencyHistogram,
     detection_lag: LatencyHistogram,
     last_impulse_seen: u64,
+    journal: Journal,
+    plant_presence: PeerPresence,
+    actuator_presence: PeerPresence,
 }
 
 impl<S: LoopService> TriggerLoop<'_, S> {
@@ -60,12 +65,20 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             let t_published = clock.model_at(submitted);
             self.detection_lag
                 .record(((t_published - hit.t) * 1e9) as i64);
-            self.part.events.push(DetectedEvent {
+            let event = DetectedEvent {
                 k,
                 t_event: hit.t,
                 norm_at_event: model.lyapunov(&hit.x),
                 t_published,
-            });
+            };
+            self.part.events.push(event);
+            self.journal.append(&JournalRecord::Event { event })?;
+        }
+        if self.rule.missed_impulses() > self.part.missed_impulses {
+            self.part.missed_impulses = self.rule.missed_impulses();
+            self.journal.append(&JournalRecord::Missed {
+                total: self.part.missed_impulses,
+            })?;
         }
         // Every sample names the last impulse applied, so a re-arm is not lost with one sample.
         if sample.flags & SAMPLE_IMPULSE != 0 || sample.last_impulse_k > self.last_impulse_seen {
@@ -74,6 +87,28 @@ impl<S: LoopService> TriggerLoop<'_, S> {
                 .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
         }
         Ok(())
+    }
+
+    /// Takes over the events of the killed predecessor: their numbers go on, and the last one's
+    /// impulse is awaited as if this process had sent it.
+    fn resume_from(&mut self, records: &[JournalRecord]) {
+        let mut awaiting = None;
+        for record in records {
+            match record {
+                JournalRecord::Event { event } => {
+                    self.part.events.push(*event);
+                    awaiting = Some((event.k, event.t_event));
+                }
+                JournalRecord::Missed { total } => {
+                    self.part.missed_impulses = self.part.missed_impulses.max(*total);
+                    awaiting = None;
+                }
+                _ => {}
+            }
+        }
+        let detections = self.part.events.iter().map(|e| e.k).max().unwrap_or(0);
+        self.rule
+            .resume(detections, self.part.missed_impulses, awaiting);
     }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
@@ -91,16 +126,10 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             if now >= next_peer_check {
                 next_peer_check = now + PEER_CHECK_NS;
                 self.node.try_cleanup_dead_nodes();
-                if self.part.samples > 0 && self.states.senders() == 0 {
-                    return Err(RoleError::Peer(
-                        "the plant is gone (its process died or closed its port)".into(),
-                    ));
-                }
-                if self.part.samples > 0 && self.snapshots.outbox().receivers() == 0 {
-                    return Err(RoleError::Peer(
-                        "the actuator is gone (its process died or closed its port)".into(),
-                    ));
-                }
+                self.plant_presence
+                    .observe(self.states.senders() > 0, now)?;
+                self.actuator_presence
+                    .observe(self.snapshots.outbox().receivers() > 0, now)?;
             }
             let deadline = (silent_since + patience).min(next_peer_check);
             let deadline = self
@@ -183,6 +212,10 @@ pub fn run_trigger<S: LoopService>(
         Err(e) => return (report, histograms, Some(e)),
     };
     let s = &ctx.scenario;
+    let (journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
+        Ok(v) => v,
+        Err(e) => return (report, histograms, Some(e.into())),
+    };
     let snapshots = FaultyOutbox::new(
         snapshots,
         etic_common::faults::Channel::Snapshot,
@@ -213,7 +246,13 @@ pub fn run_trigger<S: LoopService>(
         state_hop: LatencyHistogram::new(),
         detection_lag: LatencyHistogram::new(),
         last_impulse_seen: 0,
+        journal,
+        plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
+        actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
     };
+    if ctx.journal.as_ref().is_some_and(|j| j.resume) {
+        lp.resume_from(&earlier);
+    }
     let outcome = lp.run();
     lp.finish();
     let error = report.settle(outcome);

@@ -2,6 +2,7 @@
 //! over iceoryx2, latency histograms, run settings and stop signals.
 
 pub mod clock;
+pub mod journal;
 pub mod latency;
 pub mod ports;
 pub mod process;

@@ -28,6 +28,15 @@ pub struct RoleCli {
     /// injects those of the channel it sends on. Every process of a run must be given the same.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
+    /// Append one JSON line per event to FILE, written so that it survives a SIGKILL (`etic run`
+    /// gives each process one, and restarts a killed process with --resume).
+    #[arg(long, value_name = "FILE")]
+    journal: Option<PathBuf>,
+    /// Go on from the journal of this role's killed predecessor instead of starting the run: the
+    /// plant from the state after its last impulse, on the run's clock; the trigger with its event
+    /// count and the impulse it was waiting for.
+    #[arg(long, requires = "journal")]
+    resume: bool,
 }
 
 /// How a process's part of the run ended.
@@ -69,6 +78,9 @@ pub enum RoleError {
     /// The plant's integrator failed.
     #[error("integrator failed: {0}")]
     Integrator(String),
+    /// The journal could not be written or resumed from.
+    #[error(transparent)]
+    Journal(#[from] super::journal::JournalError),
 }
 
 impl RoleError {
@@ -77,8 +89,58 @@ impl RoleError {
         match self {
             Self::Scenario(_) | Self::Run(_) | Self::Fault(_) => 2,
             Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
+            Self::Journal(super::journal::JournalError::NothingToResume { .. }) => 2,
             _ => 3,
         }
+    }
+}
+
+/// Watches whether a peer's port is there. A peer may be absent for a while (it is being
+/// restarted after a kill); only one gone for longer than the grace period has died for good.
+#[derive(Debug, Clone)]
+pub struct PeerPresence {
+    peer: &'static str,
+    grace_ns: u64,
+    absent_since: Option<u64>,
+    seen: bool,
+}
+
+impl PeerPresence {
+    /// Watches `peer`, tolerating `grace_ns` of absence once it has been seen.
+    pub fn new(peer: &'static str, grace_ns: u64) -> Self {
+        Self {
+            peer,
+            grace_ns,
+            absent_since: None,
+            seen: false,
+        }
+    }
+
+    /// Records whether the peer is there at wall time `now_ns`; fails once it has been gone for
+    /// longer than the grace period.
+    pub fn observe(&mut self, present: bool, now_ns: u64) -> Result<(), RoleError> {
+        if present {
+            self.seen = true;
+            self.absent_since = None;
+            return Ok(());
+        }
+        if !self.seen {
+            return Ok(());
+        }
+        let since = *self.absent_since.get_or_insert(now_ns);
+        if now_ns.saturating_sub(since) > self.grace_ns {
+            return Err(RoleError::Peer(format!(
+                "the {} is gone (its process died or closed its port) and did not come back within {:.1} s",
+                self.peer,
+                self.grace_ns as f64 / 1e9
+            )));
+        }
+        Ok(())
+    }
+
+    /// Whether the peer is absent right now.
+    pub fn is_absent(&self) -> bool {
+        self.absent_since.is_some()
     }
 }
 
@@ -284,7 +346,11 @@ where
     install_stop_handler();
     quiet_transport_logs();
     super::clock::tighten_timer_slack();
-    let ctx = RunContext::new(scenario, settings).with_faults(faults);
+    let mut ctx = RunContext::new(scenario, settings).with_faults(faults);
+    ctx.journal = cli.journal.map(|path| super::journal::JournalTarget {
+        path,
+        resume: cli.resume,
+    });
     // The plant and the actuator both spin around each impulse. On one core the one that wakes
     // second waits out the other's scheduler slice (measured: 2-5 ms fire errors at speed 100),
     // so the actuator gets a core of its own and the plant shares the other with the trigger,
@@ -325,7 +391,8 @@ where
             "{}",
             serde_json::to_string(&report).unwrap_or_else(|_| "{}".to_string())
         );
-    } else {
+    } else if error.is_none() {
+        // On failure the one line above has said it all.
         eprintln!(
             "{} (pid {}): {:?}; {}",
             role.as_str(),
@@ -340,4 +407,27 @@ where
         );
     }
     ExitCode::from(code)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_peer_may_be_away_for_the_grace_period_but_not_longer() {
+        let mut peer = PeerPresence::new("trigger", 1_000);
+        // Not there yet: still joining, never an error.
+        assert!(peer.observe(false, 0).is_ok());
+        assert!(peer.observe(false, 5_000).is_ok());
+        assert!(peer.observe(true, 6_000).is_ok());
+        // Gone: tolerated for the grace period, then an error naming the peer.
+        assert!(peer.observe(false, 7_000).is_ok());
+        assert!(peer.is_absent());
+        assert!(peer.observe(false, 8_000).is_ok());
+        // Back again (restarted): the clock starts over.
+        assert!(peer.observe(true, 8_500).is_ok());
+        assert!(peer.observe(false, 9_000).is_ok());
+        let err = peer.observe(false, 10_001).unwrap_err().to_string();
+        assert!(err.contains("the trigger is gone"), "{err}");
+    }
 }

@@ -254,6 +254,8 @@ pub struct RunContext {
     pub fingerprint: String,
     /// Message faults, injected by each channel's sender.
     pub faults: crate::faults::FaultPlan,
+    /// This process's journal (not part of what processes agree on).
+    pub journal: Option<super::journal::JournalTarget>,
 }
 
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
@@ -282,6 +284,7 @@ impl RunContext {
             config,
             fingerprint,
             faults: crate::faults::FaultPlan::default(),
+            journal: None,
         }
     }
 

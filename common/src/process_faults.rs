@@ -1,0 +1,278 @@
+//! Process faults of `etic run`: `--kill ROLE@T` (SIGKILL at model time T, then a restart) and
+//! `--pause ROLE@T:D` (SIGSTOP for D of model time, then SIGCONT), parsed and checked here; the
+//! launcher carries them out.
+
+use crate::ipc::run::Role;
+use serde::Serialize;
+use std::fmt;
+
+/// What the launcher does to a process.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ProcessAction {
+    /// SIGKILL, then start the role again; it resumes from its journal.
+    Kill,
+    /// SIGSTOP, then SIGCONT after `duration` of model time.
+    Pause {
+        /// How long the process stays stopped [model s].
+        duration: f64,
+    },
+}
+
+/// One scheduled process fault.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ProcessFault {
+    /// The process it hits.
+    pub role: Role,
+    /// Model time it happens [model s].
+    pub at: f64,
+    /// What happens.
+    #[serde(flatten)]
+    pub action: ProcessAction,
+}
+
+impl fmt::Display for ProcessFault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self.action {
+            ProcessAction::Kill => write!(f, "--kill {}@{}", self.role.as_str(), self.at),
+            ProcessAction::Pause { duration } => {
+                write!(f, "--pause {}@{}:{duration}", self.role.as_str(), self.at)
+            }
+        }
+    }
+}
+
+/// Why a process fault was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ProcessFaultError {
+    /// Not `ROLE@T` (or `ROLE@T:D`).
+    #[error("--{flag} {text:?}: expected {expected}")]
+    Syntax {
+        /// `kill` or `pause`.
+        flag: &'static str,
+        /// What was typed.
+        text: String,
+        /// The expected form.
+        expected: &'static str,
+    },
+    /// Not one of the three roles.
+    #[error("--{flag} {text:?}: unknown process {role:?}, expected plant, trigger or actuator")]
+    UnknownRole {
+        /// `kill` or `pause`.
+        flag: &'static str,
+        /// What was typed.
+        text: String,
+        /// The role given.
+        role: String,
+    },
+    /// The time is not inside the run.
+    #[error(
+        "--{flag} {text:?}: the time must be a number in [0, {horizon}) (the horizon), got {value}"
+    )]
+    TimeOutside {
+        /// `kill` or `pause`.
+        flag: &'static str,
+        /// What was typed.
+        text: String,
+        /// The value.
+        value: f64,
+        /// The run's horizon.
+        horizon: f64,
+    },
+    /// The pause duration is not positive.
+    #[error("--pause {text:?}: the duration must be a positive finite number of model seconds, got {value}")]
+    BadDuration {
+        /// What was typed.
+        text: String,
+        /// The value.
+        value: f64,
+    },
+    /// Two faults hit the same process at overlapping times.
+    #[error("{first} and {second} hit the {role} at overlapping times; give them further apart")]
+    Overlap {
+        /// The earlier fault.
+        first: String,
+        /// The later one.
+        second: String,
+        /// The process.
+        role: &'static str,
+    },
+}
+
+/// The process faults of a run, in time order.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ProcessFaultPlan {
+    /// Every fault, sorted by time.
+    pub faults: Vec<ProcessFault>,
+}
+
+/// Least model time between two faults on one process: a restarted process needs a moment to
+/// rejoin before it can be hit again.
+const MIN_SPACING: f64 = 1e-3;
+
+fn parse_role(flag: &'static str, text: &str, role: &str) -> Result<Role, ProcessFaultError> {
+    Role::ALL
+        .into_iter()
+        .find(|r| r.as_str() == role)
+        .ok_or_else(|| ProcessFaultError::UnknownRole {
+            flag,
+            text: text.to_string(),
+            role: role.to_string(),
+        })
+}
+
+fn parse_number(text: &str) -> Option<f64> {
+    text.trim().parse::<f64>().ok()
+}
+
+impl ProcessFaultPlan {
+    /// Parses `--kill` and `--pause` values for a run of `horizon` model seconds.
+    pub fn parse(
+        kills: &[String],
+        pauses: &[String],
+        horizon: f64,
+    ) -> Result<Self, ProcessFaultError> {
+        let mut faults = Vec::new();
+        let in_run = |flag: &'static str, text: &str, value: f64| {
+            if value.is_finite() && (0.0..horizon).contains(&value) {
+                Ok(value)
+            } else {
+                Err(ProcessFaultError::TimeOutside {
+                    flag,
+                    text: text.to_string(),
+                    value,
+                    horizon,
+                })
+            }
+        };
+        for text in kills {
+            let syntax = || ProcessFaultError::Syntax {
+                flag: "kill",
+                text: text.clone(),
+                expected: "ROLE@T, e.g. actuator@2.5",
+            };
+            let (role, at) = text.split_once('@').ok_or_else(syntax)?;
+            let role = parse_role("kill", text, role.trim())?;
+            let at = in_run("kill", text, parse_number(at).ok_or_else(syntax)?)?;
+            faults.push(ProcessFault {
+                role,
+                at,
+                action: ProcessAction::Kill,
+            });
+        }
+        for text in pauses {
+            let syntax = || ProcessFaultError::Syntax {
+                flag: "pause",
+                text: text.clone(),
+                expected: "ROLE@T:D, e.g. trigger@2.5:0.2",
+            };
+            let (role, rest) = text.split_once('@').ok_or_else(syntax)?;
+            let role = parse_role("pause", text, role.trim())?;
+            let (at, duration) = rest.split_once(':').ok_or_else(syntax)?;
+            let at = in_run("pause", text, parse_number(at).ok_or_else(syntax)?)?;
+            let duration = parse_number(duration).ok_or_else(syntax)?;
+            if !(duration.is_finite() && duration > 0.0) {
+                return Err(ProcessFaultError::BadDuration {
+                    text: text.clone(),
+                    value: duration,
+                });
+            }
+            faults.push(ProcessFault {
+                role,
+                at,
+                action: ProcessAction::Pause { duration },
+            });
+        }
+        faults.sort_by(|a, b| a.at.total_cmp(&b.at));
+        for (i, first) in faults.iter().enumerate() {
+            let busy_until = first.at
+                + match first.action {
+                    ProcessAction::Kill => MIN_SPACING,
+                    ProcessAction::Pause { duration } => duration + MIN_SPACING,
+                };
+            if let Some(second) = faults[i + 1..]
+                .iter()
+                .find(|f| f.role == first.role && f.at < busy_until)
+            {
+                return Err(ProcessFaultError::Overlap {
+                    first: first.to_string(),
+                    second: second.to_string(),
+                    role: first.role.as_str(),
+                });
+            }
+        }
+        Ok(Self { faults })
+    }
+
+    /// No process faults.
+    pub fn is_empty(&self) -> bool {
+        self.faults.is_empty()
+    }
+
+    /// Model time the run is stretched by: every pause holds up the loop at most its duration.
+    pub fn total_pause(&self) -> f64 {
+        self.faults
+            .iter()
+            .map(|f| match f.action {
+                ProcessAction::Kill => 0.0,
+                ProcessAction::Pause { duration } => duration,
+            })
+            .sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn strings(v: &[&str]) -> Vec<String> {
+        v.iter().map(|s| s.to_string()).collect()
+    }
+
+    #[test]
+    fn kills_and_pauses_parse_into_time_order() {
+        let plan = ProcessFaultPlan::parse(
+            &strings(&["actuator@2.5", "plant@1"]),
+            &strings(&["trigger@0.5:0.2"]),
+            10.0,
+        )
+        .unwrap();
+        let got: Vec<String> = plan.faults.iter().map(|f| f.to_string()).collect();
+        assert_eq!(
+            got,
+            [
+                "--pause trigger@0.5:0.2",
+                "--kill plant@1",
+                "--kill actuator@2.5"
+            ]
+        );
+        assert_eq!(plan.total_pause(), 0.2);
+    }
+
+    #[test]
+    fn bad_values_are_named() {
+        let err = |k: &[&str], p: &[&str]| {
+            ProcessFaultPlan::parse(&strings(k), &strings(p), 10.0)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err(&["actuator"], &[]).contains("expected ROLE@T"));
+        assert!(err(&["motor@1"], &[]).contains("unknown process \"motor\""));
+        assert!(err(&["plant@12"], &[]).contains("[0, 10)"));
+        assert!(err(&["plant@nan"], &[]).contains("got NaN"));
+        assert!(err(&[], &["plant@1"]).contains("expected ROLE@T:D"));
+        assert!(err(&[], &["plant@1:0"]).contains("positive"));
+        assert!(err(&["plant@1.1"], &["plant@1:0.5"]).contains("overlapping"));
+    }
+
+    #[test]
+    fn faults_on_different_processes_may_overlap() {
+        let plan = ProcessFaultPlan::parse(
+            &strings(&["actuator@1.1"]),
+            &strings(&["plant@1:0.5"]),
+            10.0,
+        )
+        .unwrap();
+        assert_eq!(plan.faults.len(), 2);
+    }
+}
