@@ -24,7 +24,8 @@ const N: usize = 3;
 
 struct ActuatorLoop<'a, S: LoopService> {
     ctx: &'a RunContext,
-    node: Node<S>,
+    /// The node its ports belong to, alive as long as they are.
+    _node: Node<S>,
     snapshots: Inbox<S, ControllerSnapshot>,
     impulses: FaultyOutbox<S, Impulse>,
     buffer: SnapshotBuffer<N>,
@@ -100,7 +101,6 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
             let now = monotonic_ns();
             if now >= next_peer_check {
                 next_peer_check = now + PEER_CHECK_NS;
-                self.node.try_cleanup_dead_nodes();
                 let trigger_there = self.snapshots.senders() > 0 || ending;
                 trigger.observe(trigger_there, now)?;
             }
@@ -176,7 +176,7 @@ pub fn run_actuator<S: LoopService>(
     );
     let mut lp = ActuatorLoop {
         ctx,
-        node,
+        _node: node,
         snapshots,
         impulses,
         buffer: SnapshotBuffer::new(),
@@ -191,6 +191,7 @@ pub fn run_actuator<S: LoopService>(
         fire_error: LatencyHistogram::new(),
         journal,
     };
+    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
     let outcome = lp.run();
     let error = report.settle(outcome);
     report.actuator = Some(lp.part.clone());

@@ -165,7 +165,19 @@ pub fn run(args: &Args) -> Result<()> {
             );
         }
         let ctx = RunContext::new(scenario.clone(), settings);
-        let launched = launch(&ctx, None, &Default::default()).context("launching the loop")?;
+        let mut status = etic::progress::StatusLine::new(false);
+        let (horizon, tau) = (scenario.horizon, scenario.tau);
+        let tau_max = etic::run_report::tau_max_of(&scenario);
+        let launched = launch(&ctx, None, &Default::default(), &mut |s| {
+            status.update(|| {
+                format!(
+                    "speed {speed}: {}",
+                    etic::progress::run_status(s, horizon, tau, tau_max)
+                )
+            })
+        })
+        .context("launching the loop")?;
+        status.finish();
         let report = merge(&ctx, &launched, &Default::default());
         let r = row(speed, &report, scenario.tau);
         if !args.json {

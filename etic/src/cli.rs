@@ -81,6 +81,9 @@ pub struct RunCommandArgs {
     /// repeatable; e.g. --pause actuator@2.5:0.1.
     #[arg(long, value_name = "ROLE@T:D")]
     pause: Vec<String>,
+    /// No live status line on stderr (it is shown only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
 }
 
 /// Flags of `etic bounds`.
@@ -317,7 +320,19 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
     let ctx = RunContext::new(scenario, settings).with_faults(faults);
-    let launched = crate::launch::launch(&ctx, args.histograms.as_deref(), &process_faults)?;
+    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let (horizon, tau, tau_max) = (
+        ctx.scenario.horizon,
+        ctx.scenario.tau,
+        crate::run_report::tau_max_of(&ctx.scenario),
+    );
+    let launched = crate::launch::launch(
+        &ctx,
+        args.histograms.as_deref(),
+        &process_faults,
+        &mut |s| status.update(|| crate::progress::run_status(s, horizon, tau, tau_max)),
+    )?;
+    status.finish();
     for child in &launched.children {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());

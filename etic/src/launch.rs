@@ -3,7 +3,7 @@
 //! dead one left in shared memory, and merges their reports.
 
 use etic_common::ipc::clock::monotonic_ns;
-use etic_common::ipc::journal::{journal_clock, read_journal};
+use etic_common::ipc::journal::{JournalRecord, JournalTail};
 use etic_common::ipc::process::{ProcessReport, ProcessStatus};
 use etic_common::ipc::run::{resource_prefix, Role, RunContext};
 use etic_common::ipc::signals::stop_requested;
@@ -45,6 +45,54 @@ pub enum LaunchError {
         /// The OS error.
         source: std::io::Error,
     },
+}
+
+/// What a running loop has done so far, read from its journals as they grow.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct LiveStatus {
+    /// Model time now (0 before the plant has started the clock).
+    pub model_time: f64,
+    /// Events the trigger published.
+    pub events: u64,
+    /// Impulses the plant applied.
+    pub impulses: u64,
+    /// The largest real delay so far.
+    pub max_delay: Option<f64>,
+}
+
+/// Follows the plant's and the trigger's journals.
+struct Watch {
+    plant: JournalTail,
+    trigger: JournalTail,
+    clock: Option<etic_common::ipc::clock::ModelClock>,
+    status: LiveStatus,
+}
+
+impl Watch {
+    fn poll(&mut self) {
+        for record in self.plant.poll() {
+            match record {
+                JournalRecord::Start { epoch_ns, speed } => {
+                    self.clock = Some(etic_common::ipc::clock::ModelClock { epoch_ns, speed })
+                }
+                JournalRecord::Applied { impulse, .. } => {
+                    self.status.impulses += 1;
+                    let d = impulse.real_delay;
+                    self.status.max_delay = Some(self.status.max_delay.map_or(d, |m| m.max(d)));
+                }
+                _ => {}
+            }
+        }
+        self.status.events += self
+            .trigger
+            .poll()
+            .iter()
+            .filter(|r| matches!(r, JournalRecord::Event { .. }))
+            .count() as u64;
+        if let Some(c) = self.clock {
+            self.status.model_time = c.now().max(0.0);
+        }
+    }
 }
 
 /// What the launcher did about one scheduled process fault.
@@ -259,10 +307,13 @@ pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
 ///
 /// The children share the launcher's process group, so a Ctrl-C at the terminal reaches all of
 /// them; a SIGINT or SIGTERM sent to the launcher alone is forwarded.
+///
+/// `on_status` is called about every 100 ms with what the loop has done so far.
 pub fn launch(
     ctx: &RunContext,
     histograms: Option<&Path>,
     process_faults: &ProcessFaultPlan,
+    on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<LaunchOutcome, LaunchError> {
     let binaries = Role::ALL
         .iter()
@@ -311,8 +362,13 @@ pub fn launch(
             skipped: None,
         })
         .collect();
-    // The run's clock, once the plant has journaled it.
-    let mut clock: Option<etic_common::ipc::clock::ModelClock> = None;
+    let mut watch = Watch {
+        plant: JournalTail::new(journals.of(Role::Plant)),
+        trigger: JournalTail::new(journals.of(Role::Trigger)),
+        clock: None,
+        status: LiveStatus::default(),
+    };
+    let mut next_status = 0u64;
 
     // A run that has not ended long after its horizon has hung somewhere.
     let speed = ctx.settings.speed;
@@ -348,12 +404,15 @@ pub fn launch(
             break;
         }
         let now = monotonic_ns();
-        if clock.is_none() && !faults.is_empty() {
-            clock = read_journal(&journals.of(Role::Plant))
-                .ok()
-                .and_then(|records| journal_clock(&records))
-                .map(|(epoch_ns, speed)| etic_common::ipc::clock::ModelClock { epoch_ns, speed });
+        // The clock is needed at once when faults are due; the status only every 100 ms.
+        if (watch.clock.is_none() && !faults.is_empty()) || now >= next_status {
+            watch.poll();
         }
+        if now >= next_status {
+            next_status = now + 100_000_000;
+            on_status(&watch.status);
+        }
+        let clock = watch.clock;
         if let (Some(clock), true) = (clock, failure.is_none() && !interrupted) {
             for record in faults
                 .iter_mut()
@@ -468,7 +527,7 @@ pub fn launch(
         .iter_mut()
         .filter(|f| f.done_at.is_none() && f.skipped.is_none())
     {
-        record.skipped = Some(if clock.is_none() {
+        record.skipped = Some(if watch.clock.is_none() {
             "the run's clock never started".into()
         } else {
             "the run had ended".into()

@@ -105,8 +105,7 @@ impl<S: LoopService> PlantLoop<'_, S> {
             return Ok(());
         }
         self.next_peer_check = now + PEER_CHECK_NS;
-        // Removing dead nodes drops their ports, so the counts below see who is really there.
-        self.node.try_cleanup_dead_nodes();
+        // The janitor thread removes dead nodes' ports, so the counts below see who is there.
         self.trigger_presence
             .observe(self.states.outbox().receivers() > 0, now)?;
         self.actuator_presence
@@ -533,6 +532,7 @@ pub fn run_plant<S: LoopService>(
         actuator_presence: PeerPresence::new("actuator", grace),
         resumed_at,
     };
+    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
     let outcome = lp.run();
     lp.finish();
     let error = report.settle(outcome);

@@ -125,7 +125,6 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             let now = monotonic_ns();
             if now >= next_peer_check {
                 next_peer_check = now + PEER_CHECK_NS;
-                self.node.try_cleanup_dead_nodes();
                 self.plant_presence
                     .observe(self.states.senders() > 0, now)?;
                 self.actuator_presence
@@ -253,6 +252,7 @@ pub fn run_trigger<S: LoopService>(
     if ctx.journal.as_ref().is_some_and(|j| j.resume) {
         lp.resume_from(&earlier);
     }
+    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
     let outcome = lp.run();
     lp.finish();
     let error = report.settle(outcome);

@@ -187,6 +187,51 @@ pub fn read_journal(path: &Path) -> Result<Vec<JournalRecord>, JournalError> {
     Ok(records)
 }
 
+/// Follows a journal as it grows: each call returns the records appended since the last one.
+#[derive(Debug)]
+pub struct JournalTail {
+    path: PathBuf,
+    offset: u64,
+    partial: String,
+}
+
+impl JournalTail {
+    /// Follows the journal at `path` from its start (it need not exist yet).
+    pub fn new(path: PathBuf) -> Self {
+        Self {
+            path,
+            offset: 0,
+            partial: String::new(),
+        }
+    }
+
+    /// The whole records appended since the last call; a line still being written waits for the
+    /// next call.
+    pub fn poll(&mut self) -> Vec<JournalRecord> {
+        use std::io::{Read, Seek, SeekFrom};
+        let Ok(mut file) = File::open(&self.path) else {
+            return Vec::new();
+        };
+        if file.seek(SeekFrom::Start(self.offset)).is_err() {
+            return Vec::new();
+        }
+        let mut fresh = String::new();
+        let Ok(read) = file.read_to_string(&mut fresh) else {
+            return Vec::new();
+        };
+        self.offset += read as u64;
+        self.partial.push_str(&fresh);
+        let Some(end) = self.partial.rfind('\n') else {
+            return Vec::new();
+        };
+        let complete: String = self.partial.drain(..=end).collect();
+        complete
+            .lines()
+            .filter_map(|l| serde_json::from_str(l).ok())
+            .collect()
+    }
+}
+
 /// The run's clock from the plant's journal, once the plant has fixed it.
 pub fn journal_clock(records: &[JournalRecord]) -> Option<(u64, f64)> {
     records.iter().find_map(|r| match r {
@@ -240,6 +285,33 @@ mod tests {
         let (_j, earlier) = Journal::open(Some(&t)).unwrap();
         assert!(earlier.is_empty());
         assert!(read_journal(&t.path).unwrap().is_empty());
+        std::fs::remove_file(&t.path).unwrap();
+    }
+
+    #[test]
+    fn a_tail_returns_each_record_once_and_waits_for_whole_lines() {
+        let t = target("tail", false);
+        let (mut j, _) = Journal::open(Some(&t)).unwrap();
+        let mut tail = JournalTail::new(t.path.clone());
+        assert!(tail.poll().is_empty());
+        j.append(&JournalRecord::Fired { k: 1 }).unwrap();
+        j.append(&JournalRecord::Fired { k: 2 }).unwrap();
+        assert_eq!(tail.poll().len(), 2);
+        assert!(tail.poll().is_empty());
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&t.path)
+            .unwrap()
+            .write_all(b"{\"kind\":\"fired\",")
+            .unwrap();
+        assert!(tail.poll().is_empty(), "half a line is not a record yet");
+        std::fs::OpenOptions::new()
+            .append(true)
+            .open(&t.path)
+            .unwrap()
+            .write_all(b"\"k\":3}\n")
+            .unwrap();
+        assert_eq!(tail.poll(), vec![JournalRecord::Fired { k: 3 }]);
         std::fs::remove_file(&t.path).unwrap();
     }
 

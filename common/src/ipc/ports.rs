@@ -18,7 +18,7 @@ use std::time::Duration;
 /// The iceoryx2 service types etic runs over: those whose event listener is a socket, so a wait
 /// can poll its file descriptor with a nanosecond timeout (the listener's own timed wait is a
 /// socket timeout, rounded to kernel ticks of 4 ms here).
-pub trait LoopService: Service {
+pub trait LoopService: Service + 'static {
     /// The listener's file descriptor.
     fn listener_fd(listener: &iceoryx2::port::listener::Listener<Self>) -> i32;
 }
@@ -102,6 +102,59 @@ pub enum TransferError {
 pub struct ChannelQos {
     /// Samples a subscriber can hold before the publisher has to wait.
     pub buffer: usize,
+}
+
+/// Removes what dead processes of the run left behind (their nodes and ports), from a thread of
+/// its own at idle priority, every [`super::run::PEER_CHECK_NS`].
+///
+/// Only then do a dead peer's port counts drop, which is how a process notices the peer is gone.
+/// A scan costs 200-400 us here (measured with three nodes); on the loop's own thread it landed
+/// every 100 ms inside some impulse's window and ate the whole wall slack at speed 100 (78 us).
+/// Under SCHED_IDLE it runs only on time the loop leaves free.
+#[derive(Debug)]
+pub struct Janitor {
+    stop: std::sync::Arc<std::sync::atomic::AtomicBool>,
+    handle: Option<std::thread::JoinHandle<()>>,
+}
+
+impl Janitor {
+    /// Starts cleaning for the run of `ctx`.
+    pub fn start<S: LoopService>(ctx: &RunContext) -> Self {
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let stop = std::sync::Arc::new(AtomicBool::new(false));
+        let config = ctx.config.clone();
+        let stopping = stop.clone();
+        let handle = std::thread::Builder::new()
+            .name("etic-janitor".into())
+            .spawn(move || {
+                // SAFETY: sets the calling thread's own policy from an initialised struct.
+                unsafe {
+                    let param = libc::sched_param { sched_priority: 0 };
+                    libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
+                }
+                while !stopping.load(Ordering::Relaxed) {
+                    let _ = Node::<S>::list(&config, |state| {
+                        if let NodeState::Dead(view) = state {
+                            let _ = view.try_remove_stale_resources();
+                        }
+                        CallbackProgression::Continue
+                    });
+                    std::thread::park_timeout(Duration::from_nanos(super::run::PEER_CHECK_NS));
+                }
+            })
+            .ok();
+        Self { stop, handle }
+    }
+}
+
+impl Drop for Janitor {
+    fn drop(&mut self) {
+        self.stop.store(true, std::sync::atomic::Ordering::Relaxed);
+        if let Some(h) = self.handle.take() {
+            h.thread().unpark();
+            let _ = h.join();
+        }
+    }
 }
 
 /// Creates the node of a role.

@@ -1,0 +1,130 @@
+//! Progress on a terminal: one status line on stderr, redrawn in place, shown only when stderr is
+//! a terminal and the user did not ask for quiet; a pipe or a log file never sees it.
+
+use std::io::{IsTerminal, Write};
+use std::time::{Duration, Instant};
+
+/// Least time between two redraws: a terminal needs no more, and a slow one would lag.
+const REDRAW: Duration = Duration::from_millis(100);
+
+/// A status line on stderr.
+#[derive(Debug)]
+pub struct StatusLine {
+    enabled: bool,
+    drawn: bool,
+    last: Option<Instant>,
+}
+
+impl StatusLine {
+    /// A status line, drawn only if stderr is a terminal and `quiet` is false.
+    pub fn new(quiet: bool) -> Self {
+        Self {
+            enabled: !quiet && std::io::stderr().is_terminal(),
+            drawn: false,
+            last: None,
+        }
+    }
+
+    /// Whether anything will be drawn.
+    pub fn is_enabled(&self) -> bool {
+        self.enabled
+    }
+
+    /// Redraws the line with `text` (at most every 100 ms).
+    pub fn update(&mut self, text: impl FnOnce() -> String) {
+        if !self.enabled || self.last.is_some_and(|t| t.elapsed() < REDRAW) {
+            return;
+        }
+        self.last = Some(Instant::now());
+        let mut err = std::io::stderr().lock();
+        let _ = write!(err, "\r{}\x1b[K", text());
+        let _ = err.flush();
+        self.drawn = true;
+    }
+
+    /// Clears the line, so what follows starts on a clean one.
+    pub fn finish(&mut self) {
+        if self.drawn {
+            let mut err = std::io::stderr().lock();
+            let _ = write!(err, "\r\x1b[K");
+            let _ = err.flush();
+            self.drawn = false;
+        }
+    }
+}
+
+impl Drop for StatusLine {
+    fn drop(&mut self) {
+        self.finish();
+    }
+}
+
+/// A text bar of `width` cells for `done` of `total`, e.g. `[#####.....]`.
+pub fn bar(done: f64, total: f64, width: usize) -> String {
+    let share = if total > 0.0 {
+        (done / total).clamp(0.0, 1.0)
+    } else {
+        0.0
+    };
+    let filled = (share * width as f64).round() as usize;
+    format!("[{}{}]", "#".repeat(filled), ".".repeat(width - filled))
+}
+
+/// The live status of `etic run`: model time, events, the largest real delay so far and the slack
+/// it leaves.
+pub fn run_status(
+    s: &crate::launch::LiveStatus,
+    horizon: f64,
+    tau: f64,
+    tau_max: Option<f64>,
+) -> String {
+    let delay = match (s.max_delay, tau_max) {
+        (Some(d), Some(m)) => format!("max delay {d:.5} (tau {tau}), slack left {:.5}", m - d),
+        (Some(d), None) => format!("max delay {d:.5}"),
+        (None, _) => "no impulse yet".to_string(),
+    };
+    format!(
+        "{} t {:.2}/{horizon} model s, {} events, {} impulses, {delay}",
+        bar(s.model_time, horizon, 20),
+        s.model_time,
+        s.events,
+        s.impulses
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_bar_fills_with_the_share_done() {
+        assert_eq!(bar(0.0, 10.0, 4), "[....]");
+        assert_eq!(bar(5.0, 10.0, 4), "[##..]");
+        assert_eq!(bar(12.0, 10.0, 4), "[####]");
+        assert_eq!(bar(1.0, 0.0, 4), "[....]");
+    }
+
+    #[test]
+    fn the_run_status_names_time_events_delay_and_slack() {
+        let s = crate::launch::LiveStatus {
+            model_time: 5.0,
+            events: 7,
+            impulses: 6,
+            max_delay: Some(0.0502),
+        };
+        let text = run_status(&s, 10.0, 0.05, Some(0.0578));
+        assert!(
+            text.starts_with("[##########..........] t 5.00/10 model s"),
+            "{text}"
+        );
+        assert!(text.contains("7 events, 6 impulses"), "{text}");
+        assert!(text.contains("slack left 0.00760"), "{text}");
+    }
+
+    #[test]
+    fn a_quiet_status_line_draws_nothing() {
+        let mut line = StatusLine::new(true);
+        assert!(!line.is_enabled());
+        line.update(|| unreachable!("never rendered when quiet"));
+    }
+}
