@@ -67,6 +67,13 @@ struct Row {
     cores_used: f64,
     wall_seconds: f64,
     stop: String,
+    /// Violations per impulse.
+    violation_rate: f64,
+    /// The machine's floor at this speed, probed just before the run (see `etic bench jitter`):
+    /// share of time a spinning thread spent inside stalls longer than the wall slack.
+    machine_share_inside_stalls_longer_than_slack: f64,
+    /// Such stalls per second on the worst CPU.
+    machine_stalls_longer_than_slack_per_second: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -76,7 +83,7 @@ struct Report {
     highest_speed_without_violations: Option<f64>,
 }
 
-fn parse_speeds(text: &str) -> Result<Vec<f64>> {
+pub fn parse_speeds(text: &str) -> Result<Vec<f64>> {
     let speeds: Vec<f64> = text
         .split(',')
         .map(|p| p.trim().parse::<f64>())
@@ -90,9 +97,12 @@ fn parse_speeds(text: &str) -> Result<Vec<f64>> {
     Ok(speeds)
 }
 
-fn row(speed: f64, r: &RunReport, tau: f64) -> Row {
+fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -> Row {
     let v = &r.verdict;
     Row {
+        violation_rate: v.violations as f64 / r.impulses.max(1) as f64,
+        machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
+        machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
         speed,
         wait: r.params.wait,
         horizon: r.params.scenario.horizon,
@@ -118,6 +128,9 @@ fn row(speed: f64, r: &RunReport, tau: f64) -> Row {
             .unwrap_or_default(),
     }
 }
+
+/// Wall seconds of the machine-noise probe beside each speed's run.
+const MACHINE_PROBE_SECONDS: f64 = 2.0;
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
@@ -179,14 +192,21 @@ pub fn run(args: &Args) -> Result<()> {
         .context("launching the loop")?;
         status.finish();
         let report = merge(&ctx, &launched, &Default::default());
-        let r = row(speed, &report, scenario.tau);
+        // The machine's noise right before this speed's run, side by side with it.
+        let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS);
+        let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(&scenario), &[speed]);
+        let r = row(speed, &report, scenario.tau, &floor[0]);
         if !args.json {
             eprintln!(
-                "  {} impulses, {} violations, max delay {}, cores {:.2}",
+                "  {} impulses, {} violations ({:.2}%), max delay {}, cores {:.2}; machine: {:.1} \
+                 stalls/s longer than the slack, {:.3}% of the time inside them",
                 r.impulses,
                 r.violations,
+                r.violation_rate * 100.0,
                 r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
-                r.cores_used
+                r.cores_used,
+                r.machine_stalls_longer_than_slack_per_second,
+                r.machine_share_inside_stalls_longer_than_slack * 100.0
             );
         }
         rows.push(r);
@@ -206,7 +226,7 @@ pub fn run(args: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6}",
+        "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8}",
         "speed",
         "wait",
         "impulses",
@@ -219,12 +239,13 @@ pub fn run(args: &Args) -> Result<()> {
         "state p9999/max",
         "snap p9999/max",
         "imp p9999/max",
-        "cores"
+        "cores",
+        "machine%"
     );
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2}",
+            "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3}",
             r.speed,
             r.wait,
             r.impulses,
@@ -238,12 +259,14 @@ pub fn run(args: &Args) -> Result<()> {
             us(&r.state_ns),
             us(&r.snapshot_ns),
             us(&r.impulse_ns),
-            r.cores_used
+            r.cores_used,
+            r.machine_share_inside_stalls_longer_than_slack * 100.0
         );
     }
     println!(
         "(late: violations whose snapshot was published after t_k + tau; latency tails in wall \
-         microseconds; slack% = (max delay - tau) / (tau_max - tau))"
+         microseconds; slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
+         spinning thread spent inside stalls longer than the wall slack, probed beside the run)"
     );
     match report.highest_speed_without_violations {
         Some(s) => println!(

@@ -2,6 +2,7 @@
 //! and prints medians and ratios; none of them asserts a time.
 
 mod faults_bench;
+mod jitter;
 mod latency;
 mod loop_bench;
 mod sim_speed;
@@ -28,6 +29,10 @@ enum Command {
     /// The real three-process loop at several speeds until N impulses each: violations, real
     /// delay against tau_max, latency tails, CPU, and the highest speed without violations.
     Loop(loop_bench::Args),
+    /// The machine's own scheduling noise, side by side on every CPU: stalls of a spinning thread
+    /// and lateness of absolute sleeps, and per loop speed the share of time inside stalls longer
+    /// than the wall slack (what no wait strategy can beat).
+    Jitter(jitter::Args),
     /// A campaign of injected impulse delays and drop rates in virtual time, and the empirical
     /// stability boundary beside the theorem's tau_max.
     Faults(faults_bench::Args),
@@ -52,6 +57,7 @@ fn main() -> ExitCode {
         Command::Latency(args) => latency::run(&args),
         Command::Loop(args) => loop_bench::run(&args),
         Command::Faults(args) => faults_bench::run(&args),
+        Command::Jitter(args) => jitter::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -114,17 +114,22 @@ impl<S: LoopService> PlantLoop<'_, S> {
     }
 
     /// Applies an impulse that arrived while the plant was waiting to publish `segment`, at the
-    /// model time of its arrival.
+    /// model time it was delivered.
     ///
-    /// Normally that time lies inside the step: the step is cut there. If the plant had fallen
-    /// behind the clock (a late wake-up), it first publishes the step, integrates on to the
-    /// arrival time and applies the jump there, so the delay it reports is the real one.
+    /// Delivered means published into shared memory (the actuator stamps the moment): the plant
+    /// process stands for physics, which does not wait for its emulator to be scheduled, so how
+    /// late this process reads the impulse is not part of the loop's delay (it shows in the
+    /// impulse hop's latency). The delivery time is never before what the plant has already
+    /// published (`segment.t0`); normally it lies inside the step, which is cut there. If the
+    /// plant had fallen behind the clock, it first publishes the step, integrates on to the
+    /// delivery time and applies the jump there.
     fn apply(&mut self, impulse: &Impulse, segment: &DenseSegment<N>) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.impulse_hop
             .record(received as i64 - impulse.send_ns as i64);
         let horizon = self.ctx.scenario.horizon;
-        let t_arrival = self.clock.model_at(received).max(segment.t0).min(horizon);
+        let delivered = impulse.send_ns.min(received);
+        let t_arrival = self.clock.model_at(delivered).max(segment.t0).min(horizon);
         let cut = if t_arrival <= segment.t1 {
             let mut cut = *segment;
             cut.truncate(t_arrival);
