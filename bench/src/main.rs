@@ -5,6 +5,7 @@ mod faults_bench;
 mod jitter;
 mod latency;
 mod loop_bench;
+mod results;
 mod sim_speed;
 
 use clap::{Parser, Subcommand};
@@ -33,6 +34,10 @@ enum Command {
     /// and lateness of absolute sleeps, and per loop speed the share of time inside stalls longer
     /// than the wall slack (what no wait strategy can beat).
     Jitter(jitter::Args),
+    /// Every benchmark in turn, written to bench/RESULTS.md with the date, the machine, the
+    /// commands and the figures (about 16 minutes with the defaults: the loop at speed 1 runs
+    /// 1000 impulses in real time).
+    Results(results::Args),
     /// A campaign of injected impulse delays and drop rates in virtual time, and the empirical
     /// stability boundary beside the theorem's tau_max.
     Faults(faults_bench::Args),
@@ -58,6 +63,7 @@ fn main() -> ExitCode {
         Command::Loop(args) => loop_bench::run(&args),
         Command::Faults(args) => faults_bench::run(&args),
         Command::Jitter(args) => jitter::run(&args),
+        Command::Results(args) => results::run(&args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

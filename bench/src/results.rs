@@ -1,0 +1,482 @@
+//! `etic-bench results`: runs every benchmark, one after the other on this machine, and writes
+//! `bench/RESULTS.md` from their JSON: the date, the machine, the commands and the figures. Each
+//! benchmark runs as a child `etic-bench NAME --json`, so what is written is exactly what a user
+//! gets from the same command.
+
+use anyhow::{bail, Context, Result};
+use serde_json::Value;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+
+/// Flags of `etic-bench results`.
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Where to write the results.
+    #[arg(long, default_value = "bench/RESULTS.md", value_name = "FILE.md")]
+    out: PathBuf,
+    /// Impulses per speed of the loop benchmark.
+    #[arg(long, default_value_t = 1000)]
+    impulses: u64,
+    /// Speeds of the loop benchmark.
+    #[arg(long, default_value = "1,10,100,1000")]
+    speeds: String,
+}
+
+/// One benchmark to run: its arguments after `etic-bench`.
+struct Step {
+    title: &'static str,
+    args: Vec<String>,
+}
+
+fn strings(v: &[&str]) -> Vec<String> {
+    v.iter().map(|s| s.to_string()).collect()
+}
+
+fn run_child(step: &Step) -> Result<Value> {
+    let exe = std::env::current_exe().context("locating etic-bench")?;
+    let out = Command::new(exe)
+        .args(&step.args)
+        .arg("--json")
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit())
+        .output()
+        .with_context(|| format!("running etic-bench {}", step.args.join(" ")))?;
+    if !out.status.success() {
+        bail!(
+            "etic-bench {} failed with {}",
+            step.args.join(" "),
+            out.status
+        );
+    }
+    serde_json::from_slice(&out.stdout)
+        .with_context(|| format!("etic-bench {} printed no JSON", step.args.join(" ")))
+}
+
+/// Today's date (UTC) as YYYY-MM-DD, from the system clock.
+fn today() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_secs());
+    // Days since 1970-01-01 to a civil date (Howard Hinnant's algorithm).
+    let z = (secs / 86_400) as i64 + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z - era * 146_097;
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let day = doy - (153 * mp + 2) / 5 + 1;
+    let month = if mp < 10 { mp + 3 } else { mp - 9 };
+    let year = yoe + era * 400 + i64::from(month <= 2);
+    format!("{year:04}-{month:02}-{day:02}")
+}
+
+fn machine() -> String {
+    let cpuinfo = std::fs::read_to_string("/proc/cpuinfo").unwrap_or_default();
+    let model = cpuinfo
+        .lines()
+        .find_map(|l| l.strip_prefix("model name"))
+        .and_then(|l| l.split(':').nth(1))
+        .map_or("unknown CPU".to_string(), |m| m.trim().to_string());
+    let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
+        .map_or("unknown".to_string(), |k| k.trim().to_string());
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let mem_gib = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|m| {
+            m.lines()
+                .find_map(|l| l.strip_prefix("MemTotal:"))
+                .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
+        })
+        .map_or(String::new(), |kib| format!(", {:.0} GiB", kib / 1048576.0));
+    format!("{cores} cores ({model}){mem_gib}, Linux {kernel}")
+}
+
+fn commit() -> Option<String> {
+    let out = Command::new("git")
+        .args(["rev-parse", "--short", "HEAD"])
+        .stderr(Stdio::null())
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+fn f(v: &Value) -> f64 {
+    v.as_f64().unwrap_or(f64::NAN)
+}
+
+fn us(v: &Value) -> String {
+    format!("{:.1}", f(v) / 1e3)
+}
+
+fn opt(v: &Value, digits: usize) -> String {
+    v.as_f64()
+        .map_or("-".to_string(), |x| format!("{x:.digits$}"))
+}
+
+fn jitter_section(out: &mut String, j: &Value) {
+    let _ = writeln!(
+        out,
+        "A thread spinning alone on each CPU records every gap between two clock reads (the CPU \
+         taken from it by the hypervisor, interrupts or kernel threads); then a thread per CPU \
+         sleeps to absolute deadlines 1 ms apart. No wait strategy does better than this floor.\n"
+    );
+    let _ = writeln!(
+        out,
+        "| CPU | stalls/s > 20 us | > 50 us | > 100 us | > 500 us | > 1 ms | longest stall | sleep late p50 | p99 | p99.9 | max |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let spinning = j["spinning"].as_array().cloned().unwrap_or_default();
+    let sleeping = j["sleeping"].as_array().cloned().unwrap_or_default();
+    for (s, z) in spinning.iter().zip(&sleeping) {
+        let r = &s["stalls_per_second"];
+        let l = &z["late_ns"];
+        let _ = writeln!(
+            out,
+            "| {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {} us | {} us | {} us | {} us | {} us |",
+            s["cpu"],
+            f(&r[0]),
+            f(&r[1]),
+            f(&r[2]),
+            f(&r[3]),
+            f(&r[4]),
+            us(&s["max_ns"]),
+            us(&l["p50"]),
+            us(&l["p99"]),
+            us(&l["p999"]),
+            us(&l["max"])
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nAgainst the paper's ETM1 slack `tau_max - tau` = {:.6} model s:\n",
+        f(&j["slack_model_s"])
+    );
+    let _ = writeln!(
+        out,
+        "| speed | wall slack | stalls longer, per second (worst CPU) | share of time inside them |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|");
+    for p in j["per_speed"].as_array().cloned().unwrap_or_default() {
+        let _ = writeln!(
+            out,
+            "| {} | {:.1} us | {:.2} | {:.4}% |",
+            p["speed"],
+            f(&p["slack_wall_ns"]) / 1e3,
+            f(&p["stalls_longer_than_slack_per_second"]),
+            f(&p["share_of_time_inside"]) * 100.0
+        );
+    }
+}
+
+fn latency_section(out: &mut String, l: &Value) {
+    let _ = writeln!(
+        out,
+        "One-way latency (half a round trip between two threads pinned to two CPUs) carrying \
+         etic's {}-byte state sample; ratios are p50 over the floor's p50.\n",
+        l["payload_bytes"]
+    );
+    let _ = writeln!(out, "| transport | p50 | p99 | p99.9 | max | p50 / floor |");
+    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    for r in l["rows"].as_array().cloned().unwrap_or_default() {
+        let o = &r["one_way_ns"];
+        let _ = writeln!(
+            out,
+            "| {} | {} us | {} us | {} us | {} us | {:.2} |",
+            r["transport"].as_str().unwrap_or("?"),
+            us(&o["p50"]),
+            us(&o["p99"]),
+            us(&o["p999"]),
+            us(&o["max"]),
+            f(&r["p50_ratio_to_floor"])
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\netic's port layer (spin) over bare iceoryx2, p50: **{:.2}** (target at most 1.2). Bare \
+         iceoryx2 over the Unix-domain socket, p50: **{:.3}** (target at most 0.5).",
+        f(&l["etic_spin_over_bare"]),
+        f(&l["bare_over_socket"])
+    );
+}
+
+fn loop_section(out: &mut String, l: &Value) {
+    let _ = writeln!(
+        out,
+        "The real three-process loop on the paper's ETM1 case at each speed until at least {} \
+         impulses. Tails in wall microseconds (p99.99 / max); `machine` is the share of time a \
+         spinning thread spent inside stalls longer than that speed's wall slack, probed right \
+         after the run.\n",
+        l["impulses_per_speed"]
+    );
+    let _ = writeln!(
+        out,
+        "| speed | wait | impulses | violations | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in l["rows"].as_array().cloned().unwrap_or_default() {
+        let tail = |t: &Value| format!("{} / {}", us(&t["p9999"]), us(&t["max"]));
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% |",
+            r["speed"],
+            r["wait"].as_str().unwrap_or("?"),
+            r["impulses"],
+            r["violations"],
+            f(&r["violation_rate"]) * 100.0,
+            r["late_snapshot"],
+            opt(&r["max_delay"], 5),
+            r["slack_used"]
+                .as_f64()
+                .map_or("-".into(), |s| format!("{:.0}%", s * 100.0)),
+            tail(&r["fire_error_ns"]),
+            tail(&r["state_ns"]),
+            tail(&r["snapshot_ns"]),
+            tail(&r["impulse_ns"]),
+            f(&r["cores_used"]),
+            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0
+        );
+    }
+    let _ = writeln!(
+        out,
+        "\nHighest speed with zero violations over {} impulses: **{}**.",
+        l["impulses_per_speed"],
+        l["highest_speed_without_violations"]
+            .as_f64()
+            .map_or("none".to_string(), |s| s.to_string())
+    );
+}
+
+fn faults_section(out: &mut String, campaigns: &[(String, Value)]) {
+    let _ = writeln!(
+        out,
+        "Extra impulse delay injected in virtual time (the one-process loop, exact timing), from 0 \
+         to 3x the slack and beyond, and drop rates. The empirical boundary is the smallest total \
+         delay that destabilises the loop.\n"
+    );
+    let _ = writeln!(
+        out,
+        "| trigger | tau | tau_max (theorem) | empirical boundary (total delay) | ratio |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|");
+    for (name, c) in campaigns {
+        let boundary = c["empirical_tau"].as_f64();
+        let _ = writeln!(
+            out,
+            "| {name} | {} | {} | {} | {} |",
+            opt(&c["tau"], 3),
+            opt(&c["tau_max"], 6),
+            boundary.map_or("not reached".to_string(), |b| format!("{b:.4}")),
+            boundary
+                .zip(c["tau_max"].as_f64())
+                .map_or("-".to_string(), |(b, m)| format!("{:.1}x", b / m))
+        );
+    }
+    if let Some((name, c)) = campaigns.first() {
+        let _ = writeln!(out, "\nThe {name} campaign row by row:\n");
+        let _ = writeln!(
+            out,
+            "| extra delay | drop rate | impulses | violations | final V | stable |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
+        for r in c["rows"].as_array().cloned().unwrap_or_default() {
+            let _ = writeln!(
+                out,
+                "| {:.4} | {} | {} | {} | {:.3e} | {} |",
+                f(&r["extra_delay"]),
+                r["drop"],
+                r["impulses"],
+                r["violations"],
+                f(&r["final_norm"]),
+                if r["stable"].as_bool() == Some(true) {
+                    "yes"
+                } else {
+                    "no"
+                }
+            );
+        }
+    }
+}
+
+fn sim_section(out: &mut String, s: &Value) {
+    let e = &s["etic"];
+    let _ = writeln!(
+        out,
+        "ETM1 for {} model s at rtol {}: median **{:.3} ms** over {} runs ({:.3} ms per 10 model s, \
+         {} impulses, {} steps, {:.0} ns per step).",
+        e["horizon"],
+        e["rtol"],
+        f(&e["median_ms"]),
+        e["runs"],
+        f(&e["ms_per_10_model_s"]),
+        e["impulses"],
+        e["steps"],
+        f(&e["ns_per_step"])
+    );
+    match s["scipy"].as_object() {
+        Some(sc) => {
+            let _ = writeln!(
+                out,
+                "SciPy's {} driving the same events, side by side: {:.2} ms per 10 model s, so etic \
+                 is **{:.0}x** faster (target 20x). Event times agree to {:.1e} over the first 10.",
+                sc.get("solver").and_then(Value::as_str).unwrap_or("DOP853"),
+                sc.get("ms_per_10_model_s").map_or(f64::NAN, f),
+                f(&s["speedup_vs_scipy"]),
+                f(&s["cross_check"]["max_abs_diff_first_10"])
+            );
+        }
+        None => {
+            let _ = writeln!(out, "SciPy was not available: no reference figure.");
+        }
+    }
+}
+
+fn write_atomically(path: &Path, text: &str) -> Result<()> {
+    let tmp = path.with_extension("md.partial");
+    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+}
+
+/// Runs every benchmark and writes the results file.
+pub fn run(args: &Args) -> Result<()> {
+    crate::loop_bench::parse_speeds(&args.speeds)?;
+    if args.impulses == 0 {
+        return Err(crate::BadInput("--impulses must be at least 1".into()).into());
+    }
+    match args.out.parent() {
+        Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => {
+            return Err(crate::BadInput(format!(
+                "--out {}: the directory {} does not exist",
+                args.out.display(),
+                dir.display()
+            ))
+            .into())
+        }
+        _ => {}
+    }
+    let impulses = args.impulses.to_string();
+    let mut steps = vec![
+        Step {
+            title: "machine noise",
+            args: strings(&["jitter"]),
+        },
+        Step {
+            title: "latency of one hop",
+            args: strings(&["latency"]),
+        },
+        Step {
+            title: "simulation speed",
+            args: strings(&["sim-speed"]),
+        },
+    ];
+    for trigger in ["etm1", "etm2", "etm3"] {
+        steps.push(Step {
+            title: "fault campaign",
+            args: strings(&["faults", "--trigger", trigger]),
+        });
+    }
+    steps.push(Step {
+        title: "the real loop",
+        args: strings(&["loop", "--speeds", &args.speeds, "--impulses", &impulses]),
+    });
+    let mut outputs = Vec::new();
+    let started = std::time::Instant::now();
+    for (i, step) in steps.iter().enumerate() {
+        eprintln!(
+            "[{}/{}] {} (etic bench {}), {:.0} s so far",
+            i + 1,
+            steps.len(),
+            step.title,
+            step.args.join(" "),
+            started.elapsed().as_secs_f64()
+        );
+        outputs.push(run_child(step)?);
+    }
+
+    let mut out = String::new();
+    let _ = writeln!(out, "# etic benchmark results\n");
+    let _ = writeln!(
+        out,
+        "Written by `./target/release/etic bench results` on {} ({}), commit {}, in {:.0} s. Every \
+         figure below comes from the command shown with its section, run one after the other in \
+         that one invocation; latency is wall time on CLOCK_MONOTONIC, delays are model time.\n",
+        today(),
+        machine(),
+        commit().unwrap_or_else(|| "unknown".into()),
+        started.elapsed().as_secs_f64()
+    );
+    let _ = writeln!(out, "## Machine noise (`etic bench jitter`)\n");
+    jitter_section(&mut out, &outputs[0]);
+    let _ = writeln!(out, "\n## Latency of one hop (`etic bench latency`)\n");
+    latency_section(&mut out, &outputs[1]);
+    let _ = writeln!(
+        out,
+        "\n## The real loop (`etic bench loop --speeds {} --impulses {}`)\n",
+        args.speeds, args.impulses
+    );
+    loop_section(&mut out, &outputs[6]);
+    let _ = writeln!(
+        out,
+        "\n## How conservative the theorem is (`etic bench faults --trigger etm1|etm2|etm3`)\n"
+    );
+    let campaigns: Vec<(String, Value)> = ["ETM1", "ETM2", "ETM3"]
+        .iter()
+        .zip(&outputs[3..6])
+        .map(|(n, v)| (n.to_string(), v.clone()))
+        .collect();
+    faults_section(&mut out, &campaigns);
+    let _ = writeln!(
+        out,
+        "\n## Speed of the one-process simulation (`etic bench sim-speed`)\n"
+    );
+    sim_section(&mut out, &outputs[2]);
+    write_atomically(&args.out, &out)?;
+    eprintln!(
+        "wrote {} in {:.0} s",
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_date_is_a_civil_date() {
+        let d = today();
+        assert_eq!(d.len(), 10);
+        let (y, rest) = d.split_at(4);
+        assert!(y.parse::<u32>().unwrap() >= 2024);
+        assert!(rest.starts_with('-'));
+    }
+
+    #[test]
+    fn sections_render_the_figures_they_are_given() {
+        let mut out = String::new();
+        let l: Value = serde_json::json!({
+            "impulses_per_speed": 10,
+            "rows": [{"speed": 10.0, "wait": "hybrid", "impulses": 12, "violations": 0,
+                      "violation_rate": 0.0, "late_snapshot": 0, "max_delay": 0.0501,
+                      "slack_used": 0.02, "fire_error_ns": {"p9999": 1000, "max": 2000},
+                      "state_ns": {"p9999": 1000, "max": 2000},
+                      "snapshot_ns": {"p9999": 1000, "max": 2000},
+                      "impulse_ns": {"p9999": 1000, "max": 2000}, "cores_used": 0.2,
+                      "machine_share_inside_stalls_longer_than_slack": 0.001}],
+            "highest_speed_without_violations": 10.0
+        });
+        loop_section(&mut out, &l);
+        assert!(
+            out.contains("| 10.0 | hybrid | 12 | 0 (0.00%) | 0 | 0.05010 | 2% |"),
+            "{out}"
+        );
+        assert!(
+            out.contains("zero violations over 10 impulses: **10**"),
+            "{out}"
+        );
+    }
+}
