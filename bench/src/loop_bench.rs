@@ -161,10 +161,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
         let run_args = RunArgs {
             run_id: Some(RunId::fresh().to_string()),
-            speed,
+            speed: Some(speed),
             wait: args.wait,
             sample_interval: None,
-            stall_timeout: 3.0,
+            stall_timeout: Some(3.0),
         };
         let settings = run_args
             .validate(&scenario)

@@ -83,6 +83,9 @@ pub enum FaultParseError {
     /// The same channel twice.
     #[error("--fault: channel {0} is given twice; put all its faults in one SPEC")]
     Repeated(&'static str),
+    /// A `[faults.CHANNEL]` table of the scenario file is wrong where it stands.
+    #[error(transparent)]
+    File(#[from] crate::scenario_file::ScenarioFileError),
 }
 
 /// Faults per channel.
@@ -192,6 +195,39 @@ impl FaultPlan {
             *slot = Some(spec);
         }
         Ok(plan)
+    }
+
+    /// The `--fault` flags over the `[faults]` tables of a scenario file: a channel that a flag
+    /// names replaces the file's table for it.
+    pub fn parse_over_file(
+        values: &[String],
+        file: Option<&crate::scenario_file::LoadedFile>,
+    ) -> Result<Self, FaultParseError> {
+        let Some(loaded) = file else {
+            return Self::parse(values);
+        };
+        let flagged: Vec<&str> = values
+            .iter()
+            .filter_map(|v| v.split_once(':').map(|(c, _)| c.trim()))
+            .collect();
+        let mut all = Vec::new();
+        for spec in loaded.fault_specs() {
+            let channel = spec.split_once(':').map_or("", |(c, _)| c).to_string();
+            if flagged.contains(&channel.as_str()) {
+                continue;
+            }
+            if let Err(e) = Self::parse(std::slice::from_ref(&spec)) {
+                let offset = loaded.fault_offset(&channel).unwrap_or(0);
+                let text = match e {
+                    FaultParseError::Item { detail, .. } => format!("[faults.{channel}]: {detail}"),
+                    other => other.to_string(),
+                };
+                return Err(loaded.error_at(offset, text).into());
+            }
+            all.push(spec);
+        }
+        all.extend(values.iter().cloned());
+        Self::parse(&all)
     }
 
     /// Whether no fault is planned.

@@ -9,6 +9,7 @@ pub mod model;
 pub mod process_faults;
 pub mod roots;
 pub mod scenario;
+pub mod scenario_file;
 pub mod theory;
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};

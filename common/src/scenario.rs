@@ -1,10 +1,13 @@
 //! The scenario flags shared by every etic command, and their validation into a [`Scenario`]: bad
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
+use crate::scenario_file::{LoadedFile, ScenarioFileError};
 use crate::theory::{RunParameters, ThresholdLine, TriggerKind};
 use crate::{PaperExample, Plant, State, Tolerances};
 use clap::{Args, ValueEnum};
 use std::fmt;
+use std::path::PathBuf;
+use toml::Spanned;
 
 /// Dimension of the built-in plant (the paper's Section V example).
 pub const PLANT_DIM: usize = 3;
@@ -33,18 +36,22 @@ impl From<TriggerArg> for TriggerKind {
     }
 }
 
-/// The scenario as typed on the command line. Defaults are the paper's Section V.
-#[derive(Debug, Clone, Args)]
+/// The scenario as typed on the command line, over an optional scenario file. Every value left
+/// out comes from the file, and failing that from the paper's Section V.
+#[derive(Debug, Clone, Default, Args)]
 pub struct ScenarioArgs {
-    /// Event trigger.
-    #[arg(long, value_enum, default_value = "etm1")]
-    pub trigger: TriggerArg,
-    /// Height of the threshold line a*e^(-b t) at t = 0 [units of V].
-    #[arg(long, default_value_t = 0.294, allow_hyphen_values = true)]
-    pub a: f64,
-    /// Decay rate b of the threshold line [1/model s].
-    #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
-    pub b: f64,
+    /// Read the scenario from a TOML file (see examples/); flags given as well override it.
+    #[arg(long, value_name = "FILE.toml")]
+    pub scenario: Option<PathBuf>,
+    /// Event trigger [default: etm1].
+    #[arg(long, value_enum)]
+    pub trigger: Option<TriggerArg>,
+    /// Height of the threshold line a*e^(-b t) at t = 0 [units of V; default 0.294].
+    #[arg(long, allow_hyphen_values = true)]
+    pub a: Option<f64>,
+    /// Decay rate b of the threshold line [1/model s; default 0.1].
+    #[arg(long, allow_hyphen_values = true)]
+    pub b: Option<f64>,
     /// Actuation delay tau [model s]; default 0.05 for etm1 and tt, 0.04 for etm2 and etm3.
     #[arg(long, allow_hyphen_values = true)]
     pub tau: Option<f64>,
@@ -54,19 +61,29 @@ pub struct ScenarioArgs {
     /// Impulse period of tt [model s]; default T* = ln(1/rho(tau)) / (L1 + b).
     #[arg(long, allow_hyphen_values = true)]
     pub period: Option<f64>,
-    /// Model time to simulate [model s].
-    #[arg(long, default_value_t = 10.0, allow_hyphen_values = true)]
-    pub horizon: f64,
-    /// Initial state, comma separated.
-    #[arg(long, default_value = "0.1,0.2,-0.1", allow_hyphen_values = true)]
-    pub x0: String,
-    /// Relative tolerance of the integrator.
-    #[arg(long, default_value_t = 1e-10, allow_hyphen_values = true)]
-    pub rtol: f64,
-    /// Absolute tolerance of the integrator at t = 0 [units of x]; it decays with the threshold
-    /// line, as e^(-b t), so long runs keep their accuracy as the state decays.
-    #[arg(long, default_value_t = 1e-12, allow_hyphen_values = true)]
-    pub atol: f64,
+    /// Model time to simulate [model s; default 10].
+    #[arg(long, allow_hyphen_values = true)]
+    pub horizon: Option<f64>,
+    /// Initial state, comma separated [units of x; default 0.1,0.2,-0.1].
+    #[arg(long, allow_hyphen_values = true)]
+    pub x0: Option<String>,
+    /// Relative tolerance of the integrator [default 1e-10].
+    #[arg(long, allow_hyphen_values = true)]
+    pub rtol: Option<f64>,
+    /// Absolute tolerance of the integrator at t = 0 [units of x; default 1e-12]; it decays with
+    /// the threshold line, as e^(-b t), so long runs keep their accuracy as the state decays.
+    #[arg(long, allow_hyphen_values = true)]
+    pub atol: Option<f64>,
+}
+
+/// A scenario with the file it came from, whose `[run]` and `[faults]` tables the run flags and
+/// the fault flags fall back on.
+#[derive(Debug, Clone)]
+pub struct ResolvedScenario {
+    /// The validated scenario.
+    pub scenario: Scenario,
+    /// The scenario file, if one was given.
+    pub file: Option<LoadedFile>,
 }
 
 /// A validated scenario.
@@ -93,6 +110,15 @@ pub struct Scenario {
 /// Why a scenario was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
+    /// The scenario file is unreadable, or wrong at a place it names.
+    #[error(transparent)]
+    File(#[from] ScenarioFileError),
+    /// The plant model is not one etic knows.
+    #[error("unknown plant model {0:?}, expected \"paper\" (the paper's Section V example)")]
+    UnknownPlant(String),
+    /// The trigger kind is not one etic knows.
+    #[error("unknown trigger kind {0:?}, expected etm1, etm2, etm3 or tt")]
+    UnknownTrigger(String),
     /// A value that must be positive and finite is not.
     #[error("--{flag} must be a positive finite number, got {value}")]
     NotPositive {
@@ -205,65 +231,193 @@ fn parse_x0(text: &str, plant: &'static str) -> Result<State<PLANT_DIM>, Scenari
     Ok(State::<PLANT_DIM>::from_column_slice(&values))
 }
 
+impl ScenarioError {
+    /// The flag (or file key) the error is about, if it is about one.
+    pub fn flag(&self) -> Option<&'static str> {
+        match self {
+            Self::NotPositive { flag, .. }
+            | Self::Negative { flag, .. }
+            | Self::NotApplicable { flag, .. } => Some(flag),
+            Self::X0Syntax { .. } | Self::X0Length { .. } | Self::X0NotFinite { .. } => Some("x0"),
+            Self::UnknownTrigger(_) => Some("trigger"),
+            Self::UnknownPlant(_) => Some("plant"),
+            Self::NoDefaultPeriod { .. } => Some("period"),
+            Self::File(_) => None,
+        }
+    }
+}
+
+/// A value and where it came from: `Some(offset)` into the scenario file, `None` for a flag.
+type Sourced<T> = Option<(T, Option<usize>)>;
+
+fn pick<T: Clone>(flag: &Option<T>, file: Option<&Spanned<T>>) -> Sourced<T> {
+    match (flag, file) {
+        (Some(v), _) => Some((v.clone(), None)),
+        (None, Some(s)) => Some((s.get_ref().clone(), Some(s.span().start))),
+        (None, None) => None,
+    }
+}
+
+/// The values to validate, each with its origin.
+struct Raw {
+    trigger: Sourced<String>,
+    a: Sourced<f64>,
+    b: Sourced<f64>,
+    tau: Sourced<f64>,
+    delta: Sourced<f64>,
+    period: Sourced<f64>,
+    horizon: Sourced<f64>,
+    x0: Sourced<String>,
+    rtol: Sourced<f64>,
+    atol: Sourced<f64>,
+}
+
+impl Raw {
+    /// Where in the file the value of `flag` came from, if it came from the file.
+    fn origin(&self, flag: &str) -> Option<usize> {
+        let at = |v: &Sourced<f64>| v.as_ref().and_then(|(_, o)| *o);
+        match flag {
+            "trigger" => self.trigger.as_ref().and_then(|(_, o)| *o),
+            "x0" => self.x0.as_ref().and_then(|(_, o)| *o),
+            "a" => at(&self.a),
+            "b" => at(&self.b),
+            "tau" => at(&self.tau),
+            "delta" => at(&self.delta),
+            "period" => at(&self.period),
+            "horizon" => at(&self.horizon),
+            "rtol" => at(&self.rtol),
+            "atol" => at(&self.atol),
+            _ => None,
+        }
+    }
+}
+
+fn value<T: Clone>(v: &Sourced<T>, default: T) -> T {
+    v.as_ref().map_or(default, |(v, _)| v.clone())
+}
+
 impl ScenarioArgs {
     /// Checks every value and fills in the trigger-dependent defaults.
     pub fn validate(&self) -> Result<Scenario, ScenarioError> {
-        let plant = PaperExample::new();
-        let trigger = TriggerKind::from(self.trigger);
-        let line = ThresholdLine {
-            a: positive("a", self.a)?,
-            b: positive("b", self.b)?,
-        };
-        let default_tau = match trigger {
-            TriggerKind::Etm1 | TriggerKind::Tt => 0.05,
-            TriggerKind::Etm2 | TriggerKind::Etm3 => 0.04,
-        };
-        let tau = non_negative("tau", self.tau.unwrap_or(default_tau))?;
-        let sampled = matches!(trigger, TriggerKind::Etm2 | TriggerKind::Etm3);
-        let delta = match (sampled, self.delta) {
-            (true, d) => Some(positive("delta", d.unwrap_or(0.015))?),
-            (false, None) => None,
-            (false, Some(_)) => {
-                return Err(ScenarioError::NotApplicable {
-                    flag: "delta",
-                    trigger: trigger.as_str(),
-                    used_by: "etm2 and etm3",
-                })
-            }
-        };
-        let period = match (trigger, self.period) {
-            (TriggerKind::Tt, Some(p)) => Some(positive("period", p)?),
-            (TriggerKind::Tt, None) => {
-                let constants = plant.constants();
-                let t_star = (1.0 / constants.rho(tau)).ln() / (constants.l1 + line.b);
-                if t_star.is_nan() || t_star <= 0.0 {
-                    return Err(ScenarioError::NoDefaultPeriod { tau, t_star });
-                }
-                Some(t_star)
-            }
-            (_, None) => None,
-            (_, Some(_)) => {
-                return Err(ScenarioError::NotApplicable {
-                    flag: "period",
-                    trigger: trigger.as_str(),
-                    used_by: "tt",
-                })
-            }
-        };
-        Ok(Scenario {
-            trigger,
-            line,
-            tau,
-            delta,
-            period,
-            horizon: positive("horizon", self.horizon)?,
-            x0: parse_x0(&self.x0, plant.name())?,
-            tolerances: Tolerances {
-                rtol: positive("rtol", self.rtol)?,
-                atol: positive("atol", self.atol)?,
-            },
-        })
+        Ok(self.resolve()?.scenario)
     }
+
+    /// Reads the scenario file (if any), lays the flags over it, checks every value and fills in
+    /// the defaults. A bad value that came from the file is reported at its line and column.
+    pub fn resolve(&self) -> Result<ResolvedScenario, ScenarioError> {
+        let file = self.scenario.as_deref().map(LoadedFile::load).transpose()?;
+        let f = file.as_ref().map(|l| &l.file);
+        if let Some(model) = f.and_then(|f| f.plant.model.as_ref()) {
+            if model.get_ref() != "paper" {
+                let e = ScenarioError::UnknownPlant(model.get_ref().clone());
+                let loaded = file.as_ref().expect("a model comes from a file");
+                return Err(loaded.error_at(model.span().start, e.to_string()).into());
+            }
+        }
+        let t = f.map(|f| &f.trigger);
+        let sim = f.map(|f| &f.simulation);
+        let x0_file = sim.and_then(|s| s.x0.as_ref()).map(|s| {
+            let text = s
+                .get_ref()
+                .iter()
+                .map(|v| v.to_string())
+                .collect::<Vec<_>>()
+                .join(",");
+            Spanned::new(s.span(), text)
+        });
+        let raw = Raw {
+            trigger: pick(
+                &self
+                    .trigger
+                    .map(|t| TriggerKind::from(t).as_str().to_string()),
+                t.and_then(|t| t.kind.as_ref()),
+            ),
+            a: pick(&self.a, t.and_then(|t| t.a.as_ref())),
+            b: pick(&self.b, t.and_then(|t| t.b.as_ref())),
+            tau: pick(&self.tau, t.and_then(|t| t.tau.as_ref())),
+            delta: pick(&self.delta, t.and_then(|t| t.delta.as_ref())),
+            period: pick(&self.period, t.and_then(|t| t.period.as_ref())),
+            horizon: pick(&self.horizon, sim.and_then(|s| s.horizon.as_ref())),
+            x0: pick(&self.x0, x0_file.as_ref()),
+            rtol: pick(&self.rtol, sim.and_then(|s| s.rtol.as_ref())),
+            atol: pick(&self.atol, sim.and_then(|s| s.atol.as_ref())),
+        };
+        match check(&raw) {
+            Ok(scenario) => Ok(ResolvedScenario { scenario, file }),
+            Err(e) => match (e.flag().and_then(|flag| raw.origin(flag)), &file) {
+                (Some(offset), Some(loaded)) => {
+                    // In a file the value has no dashes: "tau must be ...", not "--tau ...".
+                    let text = e.to_string().replacen("--", "", 1);
+                    Err(loaded.error_at(offset, text).into())
+                }
+                _ => Err(e),
+            },
+        }
+    }
+}
+
+/// Checks every value of `raw` and fills in the trigger-dependent defaults.
+fn check(raw: &Raw) -> Result<Scenario, ScenarioError> {
+    let plant = PaperExample::new();
+    let trigger_name = value(&raw.trigger, "etm1".to_string());
+    let trigger = TriggerArg::from_str(&trigger_name, false)
+        .map(TriggerKind::from)
+        .map_err(|_| ScenarioError::UnknownTrigger(trigger_name.clone()))?;
+    let line = ThresholdLine {
+        a: positive("a", value(&raw.a, 0.294))?,
+        b: positive("b", value(&raw.b, 0.1))?,
+    };
+    let default_tau = match trigger {
+        TriggerKind::Etm1 | TriggerKind::Tt => 0.05,
+        TriggerKind::Etm2 | TriggerKind::Etm3 => 0.04,
+    };
+    let tau = non_negative("tau", value(&raw.tau, default_tau))?;
+    let sampled = matches!(trigger, TriggerKind::Etm2 | TriggerKind::Etm3);
+    let given_delta = raw.delta.as_ref().map(|(v, _)| *v);
+    let delta = match (sampled, given_delta) {
+        (true, d) => Some(positive("delta", d.unwrap_or(0.015))?),
+        (false, None) => None,
+        (false, Some(_)) => {
+            return Err(ScenarioError::NotApplicable {
+                flag: "delta",
+                trigger: trigger.as_str(),
+                used_by: "etm2 and etm3",
+            })
+        }
+    };
+    let given_period = raw.period.as_ref().map(|(v, _)| *v);
+    let period = match (trigger, given_period) {
+        (TriggerKind::Tt, Some(p)) => Some(positive("period", p)?),
+        (TriggerKind::Tt, None) => {
+            let constants = plant.constants();
+            let t_star = (1.0 / constants.rho(tau)).ln() / (constants.l1 + line.b);
+            if t_star.is_nan() || t_star <= 0.0 {
+                return Err(ScenarioError::NoDefaultPeriod { tau, t_star });
+            }
+            Some(t_star)
+        }
+        (_, None) => None,
+        (_, Some(_)) => {
+            return Err(ScenarioError::NotApplicable {
+                flag: "period",
+                trigger: trigger.as_str(),
+                used_by: "tt",
+            })
+        }
+    };
+    Ok(Scenario {
+        trigger,
+        line,
+        tau,
+        delta,
+        period,
+        horizon: positive("horizon", value(&raw.horizon, 10.0))?,
+        x0: parse_x0(&value(&raw.x0, "0.1,0.2,-0.1".to_string()), plant.name())?,
+        tolerances: Tolerances {
+            rtol: positive("rtol", value(&raw.rtol, 1e-10))?,
+            atol: positive("atol", value(&raw.atol, 1e-12))?,
+        },
+    })
 }
 
 impl Scenario {
@@ -472,5 +626,68 @@ mod tests {
             .to_string();
         assert!(err.contains("needs --period"), "{err}");
         assert!(parse(&["--trigger", "tt", "--tau", "0.3", "--period", "0.1"]).is_ok());
+    }
+
+    fn with_file(name: &str, text: &str, args: &[&str]) -> Result<Scenario, ScenarioError> {
+        let path =
+            std::env::temp_dir().join(format!("etic-scn-{}-{name}.toml", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        let path_text = path.display().to_string();
+        let mut all = vec!["--scenario", path_text.as_str()];
+        all.extend_from_slice(args);
+        let result = parse(&all);
+        std::fs::remove_file(&path).unwrap();
+        result
+    }
+
+    #[test]
+    fn a_scenario_file_sets_values_and_flags_override_it() {
+        let text =
+            "[trigger]\nkind = \"etm3\"\ntau = 0.03\ndelta = 0.01\n[simulation]\nhorizon = 4.0\n";
+        let s = with_file("set", text, &[]).unwrap();
+        assert_eq!(s.trigger, TriggerKind::Etm3);
+        assert_eq!((s.tau, s.delta, s.horizon), (0.03, Some(0.01), 4.0));
+        // Unset keys keep the paper's defaults.
+        assert_eq!(s.line.a, 0.294);
+        let s = with_file("override", text, &["--tau", "0.02", "--horizon", "2"]).unwrap();
+        assert_eq!((s.tau, s.delta, s.horizon), (0.02, Some(0.01), 2.0));
+    }
+
+    #[test]
+    fn a_bad_value_in_the_file_is_reported_at_its_place() {
+        let err = with_file("bad", "[trigger]\ntau = -0.5\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.ends_with(":2:7: tau must be a non-negative finite number, got -0.5"),
+            "{err}"
+        );
+        // The same value given as a flag is the flag's error.
+        let err = with_file("badflag", "[trigger]\ntau = 0.05\n", &["--tau", "-1"])
+            .unwrap_err()
+            .to_string();
+        assert!(err.starts_with("--tau must be"), "{err}");
+        let err = with_file("kind", "[trigger]\nkind = \"etm4\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(":2:8: unknown trigger kind \"etm4\""), "{err}");
+        let err = with_file("plant", "[plant]\nmodel = \"pendulum\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(":2:9: unknown plant model \"pendulum\""),
+            "{err}"
+        );
+        let err = with_file("x0", "[simulation]\nx0 = [1.0, 2.0]\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains(":2:6: x0 must have 3 components"), "{err}");
+        let err = with_file("delta", "[trigger]\ndelta = 0.01\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains(":2:9: delta does not apply to --trigger etm1"),
+            "{err}"
+        );
     }
 }

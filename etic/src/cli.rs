@@ -38,6 +38,9 @@ pub enum Command {
     /// measured against the admissible bound.
     #[command(after_help = RUN_EXIT_CODES)]
     Run(RunCommandArgs),
+    /// Scenario files: `etic scenario show` prints the effective scenario (file, then flags).
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
     /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
     /// `etic-bench` binary next to `etic` with the rest of the command line.
     Bench {
@@ -92,6 +95,30 @@ pub struct BoundsArgs {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Print one JSON document on stdout instead of text.
+    #[arg(long)]
+    json: bool,
+}
+
+/// `etic scenario ...`.
+#[derive(Debug, Subcommand)]
+pub enum ScenarioCommand {
+    /// Print the effective scenario, run settings and faults as a scenario file: the file given
+    /// with --scenario, overridden by the flags, with every default filled in. What it prints
+    /// loads back to the same run.
+    Show(ShowArgs),
+}
+
+/// Flags of `etic scenario show`.
+#[derive(Debug, Args)]
+pub struct ShowArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    run: RunArgs,
+    /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
+    /// Print one JSON document on stdout instead of TOML.
     #[arg(long)]
     json: bool,
 }
@@ -221,11 +248,23 @@ fn print_json<T: serde::Serialize>(value: &T) {
     println!("{text}");
 }
 
+/// A scenario file's `[run]` and `[faults]` tables are checked even by commands that do not use
+/// them, so a mistake in a file is reported wherever the file is used.
+fn check_rest_of_file(resolved: &etic_common::scenario::ResolvedScenario) -> Result<(), CliError> {
+    if let Some(file) = &resolved.file {
+        RunArgs::default().validate_in(&resolved.scenario, Some(file))?;
+        etic_common::faults::FaultPlan::parse_over_file(&[], Some(file))?;
+    }
+    Ok(())
+}
+
 /// Runs a parsed command and returns its exit code.
 pub fn run(cli: Cli) -> Result<u8, CliError> {
     match cli.command {
         Command::Bounds(args) => {
-            let scenario = args.scenario.validate()?;
+            let resolved = args.scenario.resolve()?;
+            check_rest_of_file(&resolved)?;
+            let scenario = resolved.scenario;
             let report = bounds_report(&scenario);
             if args.json {
                 print_json(&report);
@@ -235,8 +274,13 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(if report.bounds.admissible { 0 } else { 1 })
         }
         Command::Simulate(args) => {
-            let scenario = args.scenario.validate()?;
-            let faults = etic_common::faults::FaultPlan::parse(&args.fault)?;
+            let resolved = args.scenario.resolve()?;
+            let faults = etic_common::faults::FaultPlan::parse_over_file(
+                &args.fault,
+                resolved.file.as_ref(),
+            )?;
+            check_rest_of_file(&resolved)?;
+            let scenario = resolved.scenario;
             if let Some(path) = &args.plot {
                 check_output_path("plot", path, "svg")?;
             }
@@ -265,6 +309,28 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(report.exit_code())
         }
         Command::Run(args) => run_loop_command(args),
+        Command::Scenario(ScenarioCommand::Show(args)) => {
+            let resolved = args.scenario.resolve()?;
+            let mut run = args.run.clone();
+            if run.run_id.is_none() {
+                run.run_id = Some("show".into());
+            }
+            let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
+            let faults = etic_common::faults::FaultPlan::parse_over_file(
+                &args.fault,
+                resolved.file.as_ref(),
+            )?;
+            let text =
+                etic_common::scenario_file::effective_toml(&resolved.scenario, &settings, &faults);
+            if args.json {
+                // The same document as JSON: parse our own TOML back as a generic table.
+                let table: toml::Table = toml::from_str(&text).unwrap_or_default();
+                print_json(&table);
+            } else {
+                print!("{text}");
+            }
+            Ok(0)
+        }
         Command::Bench { args } => run_bench(&args),
     }
 }
@@ -293,13 +359,15 @@ fn run_bench(args: &[String]) -> Result<u8, CliError> {
 }
 
 fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
-    let scenario = args.scenario.validate()?;
+    let resolved = args.scenario.resolve()?;
+    let scenario = resolved.scenario;
     let mut run = args.run.clone();
     if run.run_id.is_none() {
         run.run_id = Some(RunId::fresh().to_string());
     }
-    let settings = run.validate(&scenario)?;
-    let faults = etic_common::faults::FaultPlan::parse(&args.fault)?;
+    let settings = run.validate_in(&scenario, resolved.file.as_ref())?;
+    let faults =
+        etic_common::faults::FaultPlan::parse_over_file(&args.fault, resolved.file.as_ref())?;
     let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
         &args.kill,
         &args.pause,

@@ -277,3 +277,98 @@ fn faults_in_simulate_move_the_verdict_across_the_slack() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("probability in [0, 1]"));
 }
+
+fn example(name: &str) -> String {
+    format!("{}/../examples/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+// Scenario files: the examples reproduce the flags they stand for, flags override them, and what
+// `etic scenario show` prints loads back to the same scenario.
+#[test]
+fn scenario_files_stand_for_their_flags_and_show_round_trips() {
+    for (file, trigger) in [
+        ("etm1.toml", "etm1"),
+        ("etm2.toml", "etm2"),
+        ("etm3.toml", "etm3"),
+    ] {
+        let from_file = etic(&["simulate", "--json", "--scenario", &example(file)]);
+        let from_flags = etic(&["simulate", "--json", "--trigger", trigger]);
+        assert_eq!(from_file.status.code(), Some(0), "{file}");
+        assert_eq!(from_file.stdout, from_flags.stdout, "{file}");
+    }
+    let out = etic(&[
+        "scenario",
+        "show",
+        "--scenario",
+        &example("etm2.toml"),
+        "--tau",
+        "0.03",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let shown = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        shown.contains("kind = \"etm2\"") && shown.contains("tau = 0.03"),
+        "{shown}"
+    );
+    let dir = scratch_dir("show");
+    let saved = dir.join("shown.toml");
+    std::fs::write(&saved, &shown).unwrap();
+    let again = etic(&["scenario", "show", "--scenario", saved.to_str().unwrap()]);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), shown);
+    let json = json_of(&etic(&[
+        "scenario",
+        "show",
+        "--json",
+        "--scenario",
+        &example("faults.toml"),
+    ]));
+    assert_eq!(json["run"]["speed"], 10.0);
+    assert_eq!(json["faults"]["impulse"]["seed"], 7);
+    assert_eq!(json["faults"]["snapshot"]["drop"], 0.1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_bad_scenario_file_names_file_line_and_column() {
+    let dir = scratch_dir("badfile");
+    for (text, expected) in [
+        (
+            "[trigger]\ntau = 0.05\nspeed = 3.0\n",
+            ":3:1: unknown field `speed`",
+        ),
+        ("[simulation]\nhorizon = \"ten\"\n", ":2:11: "),
+        (
+            "[run]\nspeed = -2.0\n",
+            ":2:9: speed must be a positive finite number, got -2",
+        ),
+        (
+            "[run]\nwait = \"sleepy\"\n",
+            ":2:8: unknown wait strategy \"sleepy\"",
+        ),
+        ("[faults.impulse]\ndrop = 1.5\n", ":1:1: [faults.impulse]: "),
+    ] {
+        let path = dir.join("bad.toml");
+        std::fs::write(&path, text).unwrap();
+        for command in [
+            &["simulate"][..],
+            &["scenario", "show"],
+            &["run", "--horizon", "1"],
+        ] {
+            let mut args = command.to_vec();
+            args.extend(["--scenario", path.to_str().unwrap()]);
+            let out = etic(&args);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{command:?} {text:?}: {stderr}");
+            assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+            assert!(
+                stderr.contains(&format!("bad.toml{expected}")),
+                "{command:?}: {stderr}"
+            );
+            assert!(out.stdout.is_empty());
+        }
+    }
+    let out = etic(&["simulate", "--scenario", "/nonexistent/s.toml"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--scenario /nonexistent/s.toml: "));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

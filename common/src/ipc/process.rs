@@ -322,10 +322,13 @@ where
     };
     let validated = cli
         .scenario
-        .validate()
+        .resolve()
         .map_err(RoleError::from)
-        .and_then(|s| Ok((cli.run.validate(&s)?, s)))
-        .and_then(|(settings, s)| Ok((settings, s, crate::faults::FaultPlan::parse(&cli.fault)?)));
+        .and_then(|r| Ok((cli.run.validate_in(&r.scenario, r.file.as_ref())?, r)))
+        .and_then(|(settings, r)| {
+            let faults = crate::faults::FaultPlan::parse_over_file(&cli.fault, r.file.as_ref())?;
+            Ok((settings, r.scenario, faults))
+        });
     let (settings, scenario, faults) = match validated {
         Ok(v) => v,
         Err(e) => {

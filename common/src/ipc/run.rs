@@ -52,15 +52,16 @@ impl WaitStrategy {
 }
 
 /// The flags that place a process in a run.
-#[derive(Debug, Clone, Args)]
+#[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
     /// Run identifier: every service name carries it, so runs with different ids never meet
     /// [default: "default" for the role binaries, a fresh id for `etic run`].
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Model seconds per wall second (any value > 0; accelerated time is the same code path).
-    #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
-    pub speed: f64,
+    /// Model seconds per wall second (any value > 0; accelerated time is the same code path)
+    /// [default: 1].
+    #[arg(long, allow_hyphen_values = true)]
+    pub speed: Option<f64>,
     /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
     /// wall time (speed up to about 1.5 for the paper's ETM1), hybrid above.
     #[arg(long, value_enum)]
@@ -69,9 +70,10 @@ pub struct RunArgs {
     /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4).
     #[arg(long, allow_hyphen_values = true)]
     pub sample_interval: Option<f64>,
-    /// Wall seconds without a message from a peer after which a process gives up on it.
-    #[arg(long, default_value_t = 3.0, allow_hyphen_values = true)]
-    pub stall_timeout: f64,
+    /// Wall seconds without a message from a peer after which a process gives up on it
+    /// [default: 3].
+    #[arg(long, allow_hyphen_values = true)]
+    pub stall_timeout: Option<f64>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -109,6 +111,12 @@ pub enum RunArgsError {
         /// The value.
         value: f64,
     },
+    /// The wait strategy is not one etic knows.
+    #[error("unknown wait strategy {0:?}, expected block, spin or hybrid")]
+    UnknownWait(String),
+    /// A value of the scenario file's `[run]` table is wrong where it stands.
+    #[error(transparent)]
+    File(#[from] crate::scenario_file::ScenarioFileError),
 }
 
 /// Validated run settings.
@@ -155,6 +163,65 @@ fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
 impl RunArgs {
     /// Checks the flags; the sample interval default depends on the scenario.
     pub fn validate(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
+        self.validate_in(scenario, None)
+    }
+
+    /// As [`Self::validate`], with the `[run]` table of a scenario file under the flags; a bad
+    /// value from the file is reported at its line and column.
+    pub fn validate_in(
+        &self,
+        scenario: &Scenario,
+        file: Option<&crate::scenario_file::LoadedFile>,
+    ) -> Result<RunSettings, RunArgsError> {
+        let Some(loaded) = file else {
+            return self.check(scenario);
+        };
+        let run = &loaded.file.run;
+        let mut merged = self.clone();
+        let mut origins: Vec<(&'static str, usize)> = Vec::new();
+        if merged.speed.is_none() {
+            if let Some(v) = &run.speed {
+                merged.speed = Some(*v.get_ref());
+                origins.push(("speed", v.span().start));
+            }
+        }
+        if merged.sample_interval.is_none() {
+            if let Some(v) = &run.sample_interval {
+                merged.sample_interval = Some(*v.get_ref());
+                origins.push(("sample-interval", v.span().start));
+            }
+        }
+        if merged.stall_timeout.is_none() {
+            if let Some(v) = &run.stall_timeout {
+                merged.stall_timeout = Some(*v.get_ref());
+                origins.push(("stall-timeout", v.span().start));
+            }
+        }
+        if merged.wait.is_none() {
+            if let Some(v) = &run.wait {
+                let wait = WaitStrategy::from_str(v.get_ref(), false).map_err(|_| {
+                    loaded.error_at(
+                        v.span().start,
+                        RunArgsError::UnknownWait(v.get_ref().clone()).to_string(),
+                    )
+                })?;
+                merged.wait = Some(wait);
+            }
+        }
+        merged.check(scenario).map_err(|e| match &e {
+            RunArgsError::NotPositive { flag, .. } => {
+                match origins.iter().find(|(f, _)| f == flag) {
+                    Some((_, offset)) => loaded
+                        .error_at(*offset, e.to_string().replacen("--", "", 1))
+                        .into(),
+                    None => e,
+                }
+            }
+            _ => e,
+        })
+    }
+
+    fn check(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
         let id = self.run_id.as_deref().unwrap_or("default");
         let id_ok = !id.is_empty()
             && id.len() <= 32
@@ -164,7 +231,7 @@ impl RunArgs {
         if !id_ok {
             return Err(RunArgsError::BadRunId(id.to_string()));
         }
-        let speed = positive("speed", self.speed)?;
+        let speed = positive("speed", self.speed.unwrap_or(1.0))?;
         let default_interval = {
             let mut i = 0.005f64;
             if scenario.tau > 0.0 {
@@ -187,7 +254,7 @@ impl RunArgs {
             Some(v) => positive("sample-interval", v)?,
             None => default_interval,
         };
-        let stall = positive("stall-timeout", self.stall_timeout)?;
+        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
         Ok(RunSettings {
             run_id: RunId(id.to_string()),
             speed,

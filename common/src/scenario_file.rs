@@ -1,0 +1,352 @@
+//! Scenario files: a TOML file with the plant, the trigger, its parameters, the horizon, the run
+//! settings and the faults, read with the position of every value, so that a wrong key, type or
+//! value is reported as `FILE:LINE:COLUMN: what is wrong`. Command-line flags override the file.
+
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+use toml::Spanned;
+
+/// The `[plant]` table.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlantSection {
+    /// The plant model; `"paper"` is the paper's Section V example.
+    pub model: Option<Spanned<String>>,
+}
+
+/// The `[trigger]` table.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TriggerSection {
+    /// `etm1`, `etm2`, `etm3` or `tt`.
+    pub kind: Option<Spanned<String>>,
+    /// Height of the threshold line at t = 0.
+    pub a: Option<Spanned<f64>>,
+    /// Decay rate of the threshold line.
+    pub b: Option<Spanned<f64>>,
+    /// Actuation delay.
+    pub tau: Option<Spanned<f64>>,
+    /// Sampling period of etm2 and etm3.
+    pub delta: Option<Spanned<f64>>,
+    /// Impulse period of tt.
+    pub period: Option<Spanned<f64>>,
+}
+
+/// The `[simulation]` table.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulationSection {
+    /// Model time to simulate.
+    pub horizon: Option<Spanned<f64>>,
+    /// Initial state.
+    pub x0: Option<Spanned<Vec<f64>>>,
+    /// Relative tolerance.
+    pub rtol: Option<Spanned<f64>>,
+    /// Absolute tolerance at t = 0.
+    pub atol: Option<Spanned<f64>>,
+}
+
+/// The `[run]` table: how the real loop runs.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// Model seconds per wall second.
+    pub speed: Option<Spanned<f64>>,
+    /// `block`, `spin` or `hybrid`.
+    pub wait: Option<Spanned<String>>,
+    /// Longest model time between two state samples.
+    pub sample_interval: Option<Spanned<f64>>,
+    /// Wall seconds of silence after which a peer counts as hung.
+    pub stall_timeout: Option<Spanned<f64>>,
+}
+
+/// One channel's faults, as in `--fault CHANNEL:SPEC`.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChannelFaults {
+    /// Constant extra delay [model s].
+    pub delay: Option<f64>,
+    /// Uniform extra delay in [0, jitter) [model s].
+    pub jitter: Option<f64>,
+    /// Probability of loss.
+    pub drop: Option<f64>,
+    /// Probability of a duplicate.
+    pub dup: Option<f64>,
+    /// Probability of being held back behind the next message.
+    pub reorder: Option<f64>,
+    /// Seed of the channel's random stream.
+    pub seed: Option<u64>,
+}
+
+/// The `[faults.CHANNEL]` tables.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FaultsSection {
+    /// Plant to trigger.
+    pub state: Option<Spanned<ChannelFaults>>,
+    /// Trigger to actuator.
+    pub snapshot: Option<Spanned<ChannelFaults>>,
+    /// Actuator to plant.
+    pub impulse: Option<Spanned<ChannelFaults>>,
+}
+
+/// The whole file.
+#[derive(Debug, Clone, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ScenarioFile {
+    /// `[plant]`.
+    #[serde(default)]
+    pub plant: PlantSection,
+    /// `[trigger]`.
+    #[serde(default)]
+    pub trigger: TriggerSection,
+    /// `[simulation]`.
+    #[serde(default)]
+    pub simulation: SimulationSection,
+    /// `[run]`.
+    #[serde(default)]
+    pub run: RunSection,
+    /// `[faults.state]`, `[faults.snapshot]`, `[faults.impulse]`.
+    #[serde(default)]
+    pub faults: FaultsSection,
+}
+
+/// Why a scenario file was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ScenarioFileError {
+    /// The file could not be read.
+    #[error("--scenario {path}: {detail}")]
+    Unreadable {
+        /// The file.
+        path: String,
+        /// The OS error.
+        detail: String,
+    },
+    /// A key, a type or a value is wrong at this place in the file.
+    #[error("{path}:{line}:{column}: {message}")]
+    At {
+        /// The file.
+        path: String,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// What is wrong.
+        message: String,
+    },
+}
+
+/// A scenario file as read, with its text for locating values.
+#[derive(Debug, Clone)]
+pub struct LoadedFile {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// Its text.
+    pub text: String,
+    /// Its contents.
+    pub file: ScenarioFile,
+}
+
+/// 1-based line and column of byte `offset` in `text`.
+fn line_column(text: &str, offset: usize) -> (usize, usize) {
+    let before = &text[..offset.min(text.len())];
+    let line = before.matches('\n').count() + 1;
+    let column = before.rfind('\n').map_or(before.chars().count(), |nl| {
+        before[nl + 1..].chars().count()
+    }) + 1;
+    (line, column)
+}
+
+impl LoadedFile {
+    /// Reads and parses `path`.
+    pub fn load(path: &Path) -> Result<Self, ScenarioFileError> {
+        let text = std::fs::read_to_string(path).map_err(|e| ScenarioFileError::Unreadable {
+            path: path.display().to_string(),
+            detail: e.to_string(),
+        })?;
+        let file: ScenarioFile = toml::from_str(&text).map_err(|e| {
+            let (line, column) = e
+                .span()
+                .map_or((1, 1), |span| line_column(&text, span.start));
+            ScenarioFileError::At {
+                path: path.display().to_string(),
+                line,
+                column,
+                message: e.message().trim().to_string(),
+            }
+        })?;
+        Ok(Self {
+            path: path.to_path_buf(),
+            text,
+            file,
+        })
+    }
+
+    /// An error about the value whose span starts at byte `offset`.
+    pub fn error_at(&self, offset: usize, message: impl Into<String>) -> ScenarioFileError {
+        let (line, column) = line_column(&self.text, offset);
+        ScenarioFileError::At {
+            path: self.path.display().to_string(),
+            line,
+            column,
+            message: message.into(),
+        }
+    }
+
+    /// The `[faults]` tables as `--fault CHANNEL:SPEC` values.
+    pub fn fault_specs(&self) -> Vec<String> {
+        let f = &self.file.faults;
+        [
+            ("state", &f.state),
+            ("snapshot", &f.snapshot),
+            ("impulse", &f.impulse),
+        ]
+        .into_iter()
+        .filter_map(|(channel, spec)| {
+            let spec = spec.as_ref()?.get_ref();
+            let mut parts = Vec::new();
+            let mut push = |key: &str, v: Option<String>| {
+                if let Some(v) = v {
+                    parts.push(format!("{key}={v}"));
+                }
+            };
+            push("delay", spec.delay.map(|v| v.to_string()));
+            push("jitter", spec.jitter.map(|v| v.to_string()));
+            push("drop", spec.drop.map(|v| v.to_string()));
+            push("dup", spec.dup.map(|v| v.to_string()));
+            push("reorder", spec.reorder.map(|v| v.to_string()));
+            push("seed", spec.seed.map(|v| v.to_string()));
+            (!parts.is_empty()).then(|| format!("{channel}:{}", parts.join(",")))
+        })
+        .collect()
+    }
+
+    /// Where the `[faults.CHANNEL]` table of `channel` starts, if the file has one.
+    pub fn fault_offset(&self, channel: &str) -> Option<usize> {
+        let f = &self.file.faults;
+        match channel {
+            "state" => f.state.as_ref(),
+            "snapshot" => f.snapshot.as_ref(),
+            "impulse" => f.impulse.as_ref(),
+            _ => None,
+        }
+        .map(|s| s.span().start)
+    }
+}
+
+/// The effective scenario, run settings and faults as a scenario file: what `etic scenario show`
+/// prints, and loads back to the same run.
+pub fn effective_toml(
+    scenario: &crate::scenario::Scenario,
+    run: &crate::ipc::run::RunSettings,
+    faults: &crate::faults::FaultPlan,
+) -> String {
+    use std::fmt::Write as _;
+    // `{:?}` prints every f64 so that it reads back exactly, and always as a TOML float.
+    let mut out = String::new();
+    let _ = writeln!(out, "[plant]\nmodel = \"paper\"\n");
+    let _ = writeln!(out, "[trigger]\nkind = \"{}\"", scenario.trigger.as_str());
+    let _ = writeln!(
+        out,
+        "a = {:?}\nb = {:?}\ntau = {:?}",
+        scenario.line.a, scenario.line.b, scenario.tau
+    );
+    if let Some(d) = scenario.delta {
+        let _ = writeln!(out, "delta = {d:?}");
+    }
+    if let Some(p) = scenario.period {
+        let _ = writeln!(out, "period = {p:?}");
+    }
+    let x0: Vec<String> = scenario.x0.iter().map(|v| format!("{v:?}")).collect();
+    let _ = writeln!(
+        out,
+        "\n[simulation]\nhorizon = {:?}\nx0 = [{}]\nrtol = {:?}\natol = {:?}",
+        scenario.horizon,
+        x0.join(", "),
+        scenario.tolerances.rtol,
+        scenario.tolerances.atol
+    );
+    let _ = writeln!(
+        out,
+        "\n[run]\nspeed = {:?}\nwait = \"{}\"\nsample_interval = {:?}\nstall_timeout = {:?}",
+        run.speed,
+        run.wait.as_str(),
+        run.sample_interval,
+        run.stall_timeout_ns as f64 / 1e9
+    );
+    for (name, spec) in [
+        ("state", faults.state),
+        ("snapshot", faults.snapshot),
+        ("impulse", faults.impulse),
+    ] {
+        if let Some(f) = spec {
+            let _ = writeln!(
+                out,
+                "\n[faults.{name}]\ndelay = {:?}\njitter = {:?}\ndrop = {:?}\ndup = {:?}\nreorder = {:?}\nseed = {}",
+                f.delay, f.jitter, f.drop, f.dup, f.reorder, f.seed
+            );
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn load_text(name: &str, text: &str) -> Result<LoadedFile, ScenarioFileError> {
+        let path = std::env::temp_dir().join(format!("etic-sf-{}-{name}.toml", std::process::id()));
+        std::fs::write(&path, text).unwrap();
+        let loaded = LoadedFile::load(&path);
+        std::fs::remove_file(&path).unwrap();
+        loaded
+    }
+
+    #[test]
+    fn every_table_reads() {
+        let f = load_text(
+            "ok",
+            "[plant]\nmodel = \"paper\"\n[trigger]\nkind = \"etm2\"\ntau = 0.04\ndelta = 0.015\n\
+             [simulation]\nhorizon = 5.0\nx0 = [0.1, 0.2, -0.1]\n[run]\nspeed = 10.0\nwait = \"hybrid\"\n\
+             [faults.impulse]\ndelay = 0.01\nseed = 7\n",
+        )
+        .unwrap();
+        assert_eq!(f.file.trigger.kind.as_ref().unwrap().get_ref(), "etm2");
+        assert_eq!(*f.file.simulation.horizon.as_ref().unwrap().get_ref(), 5.0);
+        assert_eq!(
+            f.fault_specs(),
+            vec!["impulse:delay=0.01,seed=7".to_string()]
+        );
+    }
+
+    #[test]
+    fn an_unknown_key_names_line_and_column() {
+        let e = load_text("unknown", "[trigger]\ntau = 0.05\n  tua = 0.1\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(":3:3: unknown field `tua`"), "{e}");
+    }
+
+    #[test]
+    fn a_wrong_type_names_line_and_column() {
+        let e = load_text("type", "[simulation]\nhorizon = \"long\"\n")
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(":2:11: "), "{e}");
+        assert!(e.contains("expected f64"), "{e}");
+    }
+
+    #[test]
+    fn a_missing_file_is_named() {
+        let e = LoadedFile::load(Path::new("/nonexistent/x.toml"))
+            .unwrap_err()
+            .to_string();
+        assert!(e.starts_with("--scenario /nonexistent/x.toml: "), "{e}");
+    }
+
+    #[test]
+    fn line_and_column_count_from_one() {
+        assert_eq!(line_column("ab\ncd", 0), (1, 1));
+        assert_eq!(line_column("ab\ncd", 4), (2, 2));
+    }
+}
