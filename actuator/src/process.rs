@@ -20,9 +20,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
 use iceoryx2::prelude::*;
 
-const N: usize = 3;
-
-struct ActuatorLoop<'a, S: LoopService> {
+struct ActuatorLoop<'a, S: LoopService, const N: usize> {
     ctx: &'a RunContext,
     /// The node its ports belong to, alive as long as they are.
     _node: Node<S>,
@@ -36,7 +34,7 @@ struct ActuatorLoop<'a, S: LoopService> {
     journal: Journal,
 }
 
-impl<S: LoopService> ActuatorLoop<'_, S> {
+impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
     fn on_snapshot(&mut self, s: &ControllerSnapshot) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.snapshot_hop.record(received as i64 - s.send_ns as i64);
@@ -142,6 +140,15 @@ impl<S: LoopService> ActuatorLoop<'_, S> {
 pub fn run_actuator<S: LoopService>(
     ctx: &RunContext,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+    // The actuator only needs the dimension of the controls it holds.
+    etic_common::with_plant!(&ctx.scenario.plant, |_model, N| {
+        run_actuator_with::<S, N>(ctx)
+    })
+}
+
+fn run_actuator_with<S: LoopService, const N: usize>(
+    ctx: &RunContext,
+) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Actuator);
     let mut histograms: NamedHistograms = Vec::new();
     let setup = (|| {
@@ -179,7 +186,7 @@ pub fn run_actuator<S: LoopService>(
         _node: node,
         snapshots,
         impulses,
-        buffer: SnapshotBuffer::new(),
+        buffer: SnapshotBuffer::<N>::new(),
         clock: None,
         part: ActuatorPart {
             fired: fired_before,

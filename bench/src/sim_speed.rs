@@ -5,8 +5,8 @@ use anyhow::{bail, Context, Result};
 use etic::report::loop_config;
 use etic::simulate::run_loop;
 use etic_common::scenario::{Scenario, PLANT_DIM};
-use etic_common::theory::{analyse, ThresholdLine, TriggerKind};
-use etic_common::{PaperExample, Plant, State, Tolerances};
+use etic_common::theory::{ThresholdLine, TriggerKind};
+use etic_common::{PaperExample, Tolerances};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::Command;
@@ -83,22 +83,22 @@ struct Report {
 
 fn scenario(horizon: f64, rtol: f64, atol: f64) -> Scenario {
     Scenario {
+        plant: etic_common::plants::PlantSpec::Paper,
         trigger: TriggerKind::Etm1,
         line: ThresholdLine { a: 0.294, b: 0.1 },
         tau: 0.05,
         delta: None,
         period: None,
         horizon,
-        x0: State::<PLANT_DIM>::new(0.1, 0.2, -0.1),
+        x0: vec![0.1, 0.2, -0.1],
         tolerances: Tolerances { rtol, atol },
     }
 }
 
 fn event_times(s: &Scenario) -> Vec<f64> {
     let plant = PaperExample::new();
-    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
-    let cfg = loop_config(s, &analysis, false);
-    run_loop::<_, PLANT_DIM>(plant, s.x0, &cfg)
+    let cfg = loop_config(s, &s.analysis(), false);
+    run_loop::<_, PLANT_DIM>(plant, s.x0_state::<PLANT_DIM>(), &cfg)
         .events
         .iter()
         .map(|e| e.t_event)
@@ -117,14 +117,14 @@ fn median(sorted: &[f64]) -> f64 {
 fn time_etic(args: &Args) -> EticTiming {
     let s = scenario(args.horizon, args.rtol, 1e-12);
     let plant = PaperExample::new();
-    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
-    let cfg = loop_config(&s, &analysis, false);
+    let cfg = loop_config(&s, &s.analysis(), false);
+    let x0 = s.x0_state::<PLANT_DIM>();
     // One untimed run warms caches and gives the work counters.
-    let warm = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+    let warm = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
     let mut ms: Vec<f64> = (0..args.repeat.max(1))
         .map(|_| {
             let start = Instant::now();
-            let out = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+            let out = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
             let elapsed = start.elapsed().as_secs_f64() * 1e3;
             std::hint::black_box(out.final_norm);
             elapsed

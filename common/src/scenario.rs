@@ -1,15 +1,16 @@
 //! The scenario flags shared by every etic command, and their validation into a [`Scenario`]: bad
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
+use crate::plants::{GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
 use crate::scenario_file::{LoadedFile, ScenarioFileError};
-use crate::theory::{RunParameters, ThresholdLine, TriggerKind};
-use crate::{PaperExample, Plant, State, Tolerances};
+use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
+use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
 use std::fmt;
 use std::path::PathBuf;
 use toml::Spanned;
 
-/// Dimension of the built-in plant (the paper's Section V example).
+/// Dimension of the paper's Section V example.
 pub const PLANT_DIM: usize = 3;
 
 /// `--trigger` values.
@@ -89,6 +90,8 @@ pub struct ResolvedScenario {
 /// A validated scenario.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Scenario {
+    /// The plant.
+    pub plant: PlantSpec,
     /// Which trigger runs.
     pub trigger: TriggerKind,
     /// The threshold line.
@@ -101,8 +104,8 @@ pub struct Scenario {
     pub period: Option<f64>,
     /// Model time to simulate.
     pub horizon: f64,
-    /// Initial state.
-    pub x0: State<PLANT_DIM>,
+    /// Initial state (as many components as the plant's dimension).
+    pub x0: Vec<f64>,
     /// Integrator tolerances.
     pub tolerances: Tolerances,
 }
@@ -114,7 +117,7 @@ pub enum ScenarioError {
     #[error(transparent)]
     File(#[from] ScenarioFileError),
     /// The plant model is not one etic knows.
-    #[error("unknown plant model {0:?}, expected \"paper\" (the paper's Section V example)")]
+    #[error("unknown plant model {0:?}, expected paper, linear, cubic or power-impulse")]
     UnknownPlant(String),
     /// The trigger kind is not one etic knows.
     #[error("unknown trigger kind {0:?}, expected etm1, etm2, etm3 or tt")]
@@ -136,7 +139,7 @@ pub enum ScenarioError {
         value: f64,
     },
     /// `--x0` is not a comma-separated list of numbers.
-    #[error("--x0 must be {PLANT_DIM} comma-separated numbers, got {text:?} ({detail})")]
+    #[error("--x0 must be comma-separated numbers, got {text:?} ({detail})")]
     X0Syntax {
         /// What was typed.
         text: String,
@@ -155,6 +158,17 @@ pub enum ScenarioError {
         /// The plant's name.
         plant: &'static str,
     },
+    /// The plant has no default initial state.
+    #[error("--x0 is needed for the {plant} plant ({dim} components): only the paper's example has a default")]
+    X0Missing {
+        /// The plant's name.
+        plant: &'static str,
+        /// Its dimension.
+        dim: usize,
+    },
+    /// The `[plant]` table of the scenario file is wrong.
+    #[error("{0}")]
+    BadPlant(String),
     /// A component of `--x0` is not finite.
     #[error("--x0 component {index} must be finite, got {value}")]
     X0NotFinite {
@@ -202,7 +216,7 @@ fn non_negative(flag: &'static str, value: f64) -> Result<f64, ScenarioError> {
     }
 }
 
-fn parse_x0(text: &str, plant: &'static str) -> Result<State<PLANT_DIM>, ScenarioError> {
+fn parse_x0(text: &str, dim: usize, plant: &'static str) -> Result<Vec<f64>, ScenarioError> {
     let values = text
         .split(',')
         .map(|part| {
@@ -214,11 +228,11 @@ fn parse_x0(text: &str, plant: &'static str) -> Result<State<PLANT_DIM>, Scenari
                 })
         })
         .collect::<Result<Vec<f64>, _>>()?;
-    if values.len() != PLANT_DIM {
+    if values.len() != dim {
         return Err(ScenarioError::X0Length {
             text: text.to_string(),
             got: values.len(),
-            expected: PLANT_DIM,
+            expected: dim,
             plant,
         });
     }
@@ -228,7 +242,169 @@ fn parse_x0(text: &str, plant: &'static str) -> Result<State<PLANT_DIM>, Scenari
             value,
         });
     }
-    Ok(State::<PLANT_DIM>::from_column_slice(&values))
+    Ok(values)
+}
+
+/// The plant of a scenario file's `[plant]` table (the paper's example when there is none).
+fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
+    let Some(loaded) = file else {
+        return Ok(PlantSpec::Paper);
+    };
+    let p = &loaded.file.plant;
+    let at = |offset: usize, message: String| -> ScenarioError {
+        loaded.error_at(offset, message).into()
+    };
+    let model_offset = p.model.as_ref().map_or(0, |m| m.span().start);
+    let model = p.model.as_ref().map_or("paper", |m| m.get_ref().as_str());
+    // Keys of one model given to another are mistakes, not silently ignored values.
+    let stray = |keys: &[(&str, Option<usize>)]| -> Result<(), ScenarioError> {
+        match keys.iter().find_map(|(k, o)| o.map(|o| (k, o))) {
+            Some((key, offset)) => Err(at(
+                offset,
+                format!("{key} does not apply to the {model} plant"),
+            )),
+            None => Ok(()),
+        }
+    };
+    let a_at = p.a.as_ref().map(|v| v.span().start);
+    let b_at = p.b.as_ref().map(|v| v.span().start);
+    let c_at = p.c.as_ref().map(|v| v.span().start);
+    let sat_at = p.saturation.as_ref().map(|v| v.span().start);
+    let radius_at = p.radius.as_ref().map(|v| v.span().start);
+    let rate_at = p.rate.as_ref().map(|v| v.span().start);
+    let positive_at = |name: &str, v: Option<&Spanned<f64>>| -> Result<f64, ScenarioError> {
+        match v {
+            Some(v) if v.get_ref().is_finite() && *v.get_ref() > 0.0 => Ok(*v.get_ref()),
+            Some(v) => Err(at(
+                v.span().start,
+                format!(
+                    "{name} must be a positive finite number, got {}",
+                    v.get_ref()
+                ),
+            )),
+            None => Err(at(model_offset, format!("the {model} plant needs {name}"))),
+        }
+    };
+    match model {
+        "paper" => {
+            stray(&[
+                ("a", a_at),
+                ("b", b_at),
+                ("c", c_at),
+                ("saturation", sat_at),
+                ("radius", radius_at),
+                ("rate", rate_at),
+            ])?;
+            Ok(PlantSpec::Paper)
+        }
+        "cubic" => {
+            stray(&[
+                ("a", a_at),
+                ("b", b_at),
+                ("c", c_at),
+                ("saturation", sat_at),
+                ("rate", rate_at),
+            ])?;
+            Ok(PlantSpec::Cubic {
+                radius: positive_at("radius", p.radius.as_ref())?,
+            })
+        }
+        "power-impulse" => {
+            stray(&[
+                ("a", a_at),
+                ("b", b_at),
+                ("c", c_at),
+                ("saturation", sat_at),
+            ])?;
+            Ok(PlantSpec::PowerImpulse {
+                c: positive_at("rate", p.rate.as_ref())?,
+                radius: positive_at("radius", p.radius.as_ref())?,
+            })
+        }
+        "linear" => {
+            stray(&[("radius", radius_at), ("rate", rate_at)])?;
+            let a = p.a.as_ref().ok_or_else(|| {
+                at(
+                    model_offset,
+                    "the linear plant needs a (its matrix A, as rows)".into(),
+                )
+            })?;
+            let dim = a.get_ref().len();
+            if dim == 0 || dim > MAX_PLANT_DIM {
+                return Err(at(a.span().start, format!("a must be a square matrix of dimension 1 to {MAX_PLANT_DIM}, got {dim} rows")));
+            }
+            let square =
+                |name: &str, m: &Spanned<Vec<Vec<f64>>>| -> Result<Vec<f64>, ScenarioError> {
+                    let rows = m.get_ref();
+                    if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
+                        let shape: Vec<String> = rows.iter().map(|r| r.len().to_string()).collect();
+                        return Err(at(
+                            m.span().start,
+                            format!(
+                                "{name} must be {dim}x{dim} like a, got rows of {} entries",
+                                shape.join(", ")
+                            ),
+                        ));
+                    }
+                    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+                    if let Some(v) = flat.iter().find(|v| !v.is_finite()) {
+                        return Err(at(
+                            m.span().start,
+                            format!("{name} must have finite entries, got {v}"),
+                        ));
+                    }
+                    Ok(flat)
+                };
+            let a_flat = square("a", a)?;
+            let b_flat = match &p.b {
+                Some(b) => square("b", b)?,
+                None => vec![0.0; dim * dim],
+            };
+            let c = p.c.as_ref().ok_or_else(|| {
+                at(
+                    model_offset,
+                    "the linear plant needs c (its impulse gain C(t), as rows)".into(),
+                )
+            })?;
+            let rows = c.get_ref();
+            if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
+                return Err(at(c.span().start, format!("c must be {dim}x{dim} like a")));
+            }
+            let mut entries = Vec::with_capacity(dim * dim);
+            for g in rows.iter().flatten() {
+                let e = match g {
+                    crate::scenario_file::GainValue::Constant(v) => GainEntry {
+                        value: *v,
+                        ..Default::default()
+                    },
+                    crate::scenario_file::GainValue::Sinusoid(s) => GainEntry {
+                        value: s.value,
+                        amplitude: s.amplitude,
+                        omega: s.omega,
+                        phase: s.phase,
+                    },
+                };
+                if ![e.value, e.amplitude, e.omega, e.phase]
+                    .iter()
+                    .all(|v| v.is_finite())
+                {
+                    return Err(at(c.span().start, "c must have finite entries".into()));
+                }
+                entries.push(e);
+            }
+            Ok(PlantSpec::Linear(LinearSpec {
+                dim,
+                a: a_flat,
+                b: b_flat,
+                saturation: p.saturation.as_ref().is_some_and(|s| *s.get_ref()),
+                c: entries,
+            }))
+        }
+        other => Err(at(
+            model_offset,
+            ScenarioError::UnknownPlant(other.to_string()).to_string(),
+        )),
+    }
 }
 
 impl ScenarioError {
@@ -238,7 +414,11 @@ impl ScenarioError {
             Self::NotPositive { flag, .. }
             | Self::Negative { flag, .. }
             | Self::NotApplicable { flag, .. } => Some(flag),
-            Self::X0Syntax { .. } | Self::X0Length { .. } | Self::X0NotFinite { .. } => Some("x0"),
+            Self::X0Syntax { .. }
+            | Self::X0Length { .. }
+            | Self::X0NotFinite { .. }
+            | Self::X0Missing { .. } => Some("x0"),
+            Self::BadPlant(_) => Some("plant"),
             Self::UnknownTrigger(_) => Some("trigger"),
             Self::UnknownPlant(_) => Some("plant"),
             Self::NoDefaultPeriod { .. } => Some("period"),
@@ -307,13 +487,7 @@ impl ScenarioArgs {
     pub fn resolve(&self) -> Result<ResolvedScenario, ScenarioError> {
         let file = self.scenario.as_deref().map(LoadedFile::load).transpose()?;
         let f = file.as_ref().map(|l| &l.file);
-        if let Some(model) = f.and_then(|f| f.plant.model.as_ref()) {
-            if model.get_ref() != "paper" {
-                let e = ScenarioError::UnknownPlant(model.get_ref().clone());
-                let loaded = file.as_ref().expect("a model comes from a file");
-                return Err(loaded.error_at(model.span().start, e.to_string()).into());
-            }
-        }
+        let plant = plant_of(file.as_ref())?;
         let t = f.map(|f| &f.trigger);
         let sim = f.map(|f| &f.simulation);
         let x0_file = sim.and_then(|s| s.x0.as_ref()).map(|s| {
@@ -342,7 +516,7 @@ impl ScenarioArgs {
             rtol: pick(&self.rtol, sim.and_then(|s| s.rtol.as_ref())),
             atol: pick(&self.atol, sim.and_then(|s| s.atol.as_ref())),
         };
-        match check(&raw) {
+        match check(&raw, plant) {
             Ok(scenario) => Ok(ResolvedScenario { scenario, file }),
             Err(e) => match (e.flag().and_then(|flag| raw.origin(flag)), &file) {
                 (Some(offset), Some(loaded)) => {
@@ -357,8 +531,7 @@ impl ScenarioArgs {
 }
 
 /// Checks every value of `raw` and fills in the trigger-dependent defaults.
-fn check(raw: &Raw) -> Result<Scenario, ScenarioError> {
-    let plant = PaperExample::new();
+fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
     let trigger_name = value(&raw.trigger, "etm1".to_string());
     let trigger = TriggerArg::from_str(&trigger_name, false)
         .map(TriggerKind::from)
@@ -405,14 +578,25 @@ fn check(raw: &Raw) -> Result<Scenario, ScenarioError> {
             })
         }
     };
+    let x0 = match (&raw.x0, &plant) {
+        (Some((text, _)), _) => parse_x0(text, plant.dim(), plant.name())?,
+        (None, PlantSpec::Paper) => vec![0.1, 0.2, -0.1],
+        (None, _) => {
+            return Err(ScenarioError::X0Missing {
+                plant: plant.name(),
+                dim: plant.dim(),
+            })
+        }
+    };
     Ok(Scenario {
+        plant,
         trigger,
         line,
         tau,
         delta,
         period,
         horizon: positive("horizon", value(&raw.horizon, 10.0))?,
-        x0: parse_x0(&value(&raw.x0, "0.1,0.2,-0.1".to_string()), plant.name())?,
+        x0,
         tolerances: Tolerances {
             rtol: positive("rtol", value(&raw.rtol, 1e-10))?,
             atol: positive("atol", value(&raw.atol, 1e-12))?,
@@ -422,19 +606,32 @@ fn check(raw: &Raw) -> Result<Scenario, ScenarioError> {
 
 impl Scenario {
     /// What the theorems need to know about this scenario.
-    pub fn run_parameters<P: Plant<PLANT_DIM>>(&self, plant: &P) -> RunParameters {
+    pub fn run_parameters(&self) -> RunParameters {
         RunParameters {
             trigger: self.trigger,
             line: self.line,
             tau: self.tau,
             delta: self.delta.unwrap_or(0.0),
             period: self.period.unwrap_or(0.0),
-            v0: plant.lyapunov(&self.x0),
+            // V = ||x|| for every plant etic knows.
+            v0: self.x0.iter().map(|v| v * v).sum::<f64>().sqrt(),
         }
     }
 }
 
 impl Scenario {
+    /// The theorems' constants and conditions for this scenario's plant and parameters.
+    pub fn analysis(&self) -> Analysis {
+        let mut analysis = crate::theory::analyse(&self.plant.constants(), &self.run_parameters());
+        analysis.notes.extend(self.plant.note());
+        analysis
+    }
+
+    /// The initial state as a vector of the plant's dimension `N`.
+    pub fn x0_state<const N: usize>(&self) -> State<N> {
+        State::<N>::from_iterator(self.x0.iter().copied().chain(std::iter::repeat(0.0)))
+    }
+
     /// The flags that recreate this scenario in a child process (floats print round-trip exact).
     pub fn to_args(&self) -> Vec<String> {
         let mut args = vec![
@@ -474,8 +671,9 @@ impl Scenario {
     pub fn canonical(&self) -> String {
         let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:e}"));
         format!(
-            "plant=paper-example trigger={} a={:e} b={:e} tau={:e} delta={} period={} horizon={:e} \
+            "plant={} trigger={} a={:e} b={:e} tau={:e} delta={} period={} horizon={:e} \
              x0={} rtol={:e} atol={:e}",
+            self.plant.canonical(),
             self.trigger.as_str(),
             self.line.a,
             self.line.b,
@@ -546,7 +744,7 @@ mod tests {
         assert_eq!(s.trigger, TriggerKind::Etm1);
         assert_eq!((s.line.a, s.line.b, s.tau), (0.294, 0.1, 0.05));
         assert_eq!(s.delta, None);
-        assert_eq!(s.x0, State::<3>::new(0.1, 0.2, -0.1));
+        assert_eq!(s.x0, vec![0.1, 0.2, -0.1]);
         let s = parse(&["--trigger", "etm2"]).unwrap();
         assert_eq!((s.tau, s.delta), (0.04, Some(0.015)));
         let s = parse(&["--trigger", "tt"]).unwrap();
@@ -689,5 +887,40 @@ mod tests {
             err.contains(":2:9: delta does not apply to --trigger etm1"),
             "{err}"
         );
+    }
+
+    #[test]
+    fn plant_tables_are_checked_where_they_stand() {
+        let cases: &[(&str, &str)] = &[
+            ("[plant]\nmodel = \"linear\"\na = [[1.0, 0.0], [0.0]]\nc = [[0.0, 0.0], [0.0, 0.0]]\n", ":3:5: a must be 2x2 like a, got rows of 2, 1 entries"),
+            ("[plant]\nmodel = \"linear\"\na = [[1.0]]\n", ":2:9: the linear plant needs c"),
+            ("[plant]\nmodel = \"linear\"\na = [[1.0]]\nc = [[{ amplitude = 1.0 }]]\n", ":4:7: missing field `omega`"),
+            ("[plant]\nmodel = \"cubic\"\nradius = -1.0\n", ":3:10: radius must be a positive finite number, got -1"),
+            ("[plant]\nmodel = \"cubic\"\nradius = 1.0\nrate = 2.0\n", ":4:8: rate does not apply to the cubic plant"),
+            ("[plant]\nmodel = \"paper\"\nradius = 1.0\n", ":3:10: radius does not apply to the paper plant"),
+            ("[plant]\nmodel = \"pendulum\"\n", ":2:9: unknown plant model \"pendulum\", expected paper, linear"),
+            ("[plant]\nmodel = \"cubic\"\nradius = 1.0\n", "--x0 is needed for the cubic plant (1 components)"),
+        ];
+        for (i, (text, expected)) in cases.iter().enumerate() {
+            let err = with_file(&format!("plant{i}"), text, &[])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(expected), "{text:?}: {err}");
+            assert!(!err.contains('\n'), "{err}");
+        }
+        let s = with_file(
+            "linear",
+            "[plant]\nmodel = \"linear\"\na = [[0.0, 1.0], [-1.0, 0.0]]\nc = [[-0.5, 0.0], [0.0, -0.5]]\n[simulation]\nx0 = [1.0, 0.0]\n",
+            &[],
+        )
+        .unwrap();
+        assert_eq!(s.plant.dim(), 2);
+        // ||A + 0|| = 1 (a rotation), ||I + C|| = 0.5.
+        let c = s.plant.constants();
+        assert!(
+            (c.l1 - 1.0).abs() < 1e-12 && (c.l2 - 0.5).abs() < 1e-12,
+            "{c:?}"
+        );
+        assert!(s.canonical().starts_with("plant=linear n=2"));
     }
 }

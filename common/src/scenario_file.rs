@@ -10,8 +10,74 @@ use toml::Spanned;
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlantSection {
-    /// The plant model; `"paper"` is the paper's Section V example.
+    /// `"paper"` (the paper's Section V example), `"linear"` (`x' = A x + B h(x)`,
+    /// `dx = C(t) x`), `"cubic"` (`f = g = x^3`) or `"power-impulse"` (`f = c x`, `g = x^{3/2}`).
     pub model: Option<Spanned<String>>,
+    /// `A` of a linear plant, as rows.
+    pub a: Option<Spanned<Vec<Vec<f64>>>>,
+    /// `B` of a linear plant, as rows (default zero).
+    pub b: Option<Spanned<Vec<Vec<f64>>>>,
+    /// Whether `h` is the saturation `clamp(z, -1, 1)` (default false: `h(x) = x`).
+    pub saturation: Option<Spanned<bool>>,
+    /// `C(t)` of a linear plant, as rows; each entry a number or a table
+    /// `{ value, amplitude, omega, phase }` for `value + amplitude sin(omega t + phase)`.
+    pub c: Option<Spanned<Vec<Vec<GainValue>>>>,
+    /// The radius `R` of the ball of the scalar examples.
+    pub radius: Option<Spanned<f64>>,
+    /// The growth rate `c` of the power-impulse example.
+    pub rate: Option<Spanned<f64>>,
+}
+
+/// One entry of `C(t)` in a file.
+#[derive(Debug, Clone)]
+pub enum GainValue {
+    /// A constant.
+    Constant(f64),
+    /// `value + amplitude sin(omega t + phase)`.
+    Sinusoid(SinusoidEntry),
+}
+
+impl<'de> Deserialize<'de> for GainValue {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        // By hand rather than untagged, so a table with a wrong key says which key.
+        struct Entry;
+        impl<'de> serde::de::Visitor<'de> for Entry {
+            type Value = GainValue;
+            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+                f.write_str("a number or a table { value, amplitude, omega, phase }")
+            }
+            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<GainValue, E> {
+                Ok(GainValue::Constant(v))
+            }
+            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<GainValue, E> {
+                Ok(GainValue::Constant(v as f64))
+            }
+            fn visit_map<M: serde::de::MapAccess<'de>>(
+                self,
+                map: M,
+            ) -> Result<GainValue, M::Error> {
+                SinusoidEntry::deserialize(serde::de::value::MapAccessDeserializer::new(map))
+                    .map(GainValue::Sinusoid)
+            }
+        }
+        d.deserialize_any(Entry)
+    }
+}
+
+/// A sinusoidal entry of `C(t)`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SinusoidEntry {
+    /// Constant part (default 0).
+    #[serde(default)]
+    pub value: f64,
+    /// Amplitude.
+    pub amplitude: f64,
+    /// Angular frequency [rad per model s].
+    pub omega: f64,
+    /// Phase [rad] (default 0; pi/2 for a cosine).
+    #[serde(default)]
+    pub phase: f64,
 }
 
 /// The `[trigger]` table.
@@ -234,6 +300,56 @@ impl LoadedFile {
     }
 }
 
+/// The `[plant]` table of `plant`.
+pub fn plant_toml(plant: &crate::plants::PlantSpec) -> String {
+    use crate::plants::PlantSpec;
+    let rows = |dim: usize, m: &[f64]| {
+        m.chunks(dim)
+            .map(|r| {
+                let cells: Vec<String> = r.iter().map(|v| format!("{v:?}")).collect();
+                format!("[{}]", cells.join(", "))
+            })
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
+    match plant {
+        PlantSpec::Paper => "[plant]\nmodel = \"paper\"\n".into(),
+        PlantSpec::Cubic { radius } => format!("[plant]\nmodel = \"cubic\"\nradius = {radius:?}\n"),
+        PlantSpec::PowerImpulse { c, radius } => {
+            format!("[plant]\nmodel = \"power-impulse\"\nrate = {c:?}\nradius = {radius:?}\n")
+        }
+        PlantSpec::Linear(l) => {
+            let c = l
+                .c
+                .chunks(l.dim)
+                .map(|r| {
+                    let cells: Vec<String> = r
+                        .iter()
+                        .map(|e| {
+                            if e.amplitude == 0.0 {
+                                format!("{:?}", e.value)
+                            } else {
+                                format!(
+                                    "{{ value = {:?}, amplitude = {:?}, omega = {:?}, phase = {:?} }}",
+                                    e.value, e.amplitude, e.omega, e.phase
+                                )
+                            }
+                        })
+                        .collect();
+                    format!("[{}]", cells.join(", "))
+                })
+                .collect::<Vec<_>>()
+                .join(", ");
+            format!(
+                "[plant]\nmodel = \"linear\"\na = [{}]\nb = [{}]\nsaturation = {}\nc = [{c}]\n",
+                rows(l.dim, &l.a),
+                rows(l.dim, &l.b),
+                l.saturation
+            )
+        }
+    }
+}
+
 /// The effective scenario, run settings and faults as a scenario file: what `etic scenario show`
 /// prints, and loads back to the same run.
 pub fn effective_toml(
@@ -244,7 +360,7 @@ pub fn effective_toml(
     use std::fmt::Write as _;
     // `{:?}` prints every f64 so that it reads back exactly, and always as a TOML float.
     let mut out = String::new();
-    let _ = writeln!(out, "[plant]\nmodel = \"paper\"\n");
+    let _ = writeln!(out, "{}", plant_toml(&scenario.plant));
     let _ = writeln!(out, "[trigger]\nkind = \"{}\"", scenario.trigger.as_str());
     let _ = writeln!(
         out,

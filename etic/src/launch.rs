@@ -320,7 +320,19 @@ pub fn launch(
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
     let journals = JournalDir::create(ctx)?;
-    let mut args = ctx.scenario.to_args();
+    // The flags carry every number of the scenario but not the plant's matrices: those go to the
+    // children as a scenario file holding just the [plant] table (the flags override the rest).
+    let plant_file = journals.0.join("plant.toml");
+    std::fs::write(
+        &plant_file,
+        etic_common::scenario_file::plant_toml(&ctx.scenario.plant),
+    )
+    .map_err(|source| LaunchError::JournalDir {
+        path: plant_file.display().to_string(),
+        source,
+    })?;
+    let mut args = vec!["--scenario".to_string(), plant_file.display().to_string()];
+    args.extend(ctx.scenario.to_args());
     args.extend(ctx.settings.to_args());
     args.extend(ctx.faults.to_args());
     args.push("--json".into());

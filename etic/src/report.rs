@@ -3,9 +3,8 @@
 
 use crate::simulate::{run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason};
 use etic_common::faults::{FaultPlan, FaultRecord};
-use etic_common::scenario::{Scenario, PLANT_DIM};
-use etic_common::theory::{analyse, Analysis, TriggerKind};
-use etic_common::{PaperExample, Plant};
+use etic_common::scenario::Scenario;
+use etic_common::theory::{Analysis, TriggerKind};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -46,7 +45,7 @@ impl Params {
             delta: s.delta,
             period: s.period,
             horizon: s.horizon,
-            x0: s.x0.iter().copied().collect(),
+            x0: s.x0.clone(),
             rtol: s.tolerances.rtol,
             atol: s.tolerances.atol,
         }
@@ -68,12 +67,11 @@ pub struct BoundsReport {
 
 /// Builds the bounds report of a scenario.
 pub fn bounds_report(s: &Scenario) -> BoundsReport {
-    let plant = PaperExample::new();
     BoundsReport {
         trigger: s.trigger.as_str(),
-        plant: plant.name(),
+        plant: s.plant.name(),
         params: Params::of(s),
-        bounds: analyse(&plant.constants(), &s.run_parameters(&plant)),
+        bounds: s.analysis(),
     }
 }
 
@@ -227,13 +225,14 @@ pub fn time_triggered_comparison(
     if s.trigger == TriggerKind::Tt || !t_star.is_finite() || t_star <= 0.0 {
         return None;
     }
-    let plant = PaperExample::new();
     let tt_cfg = LoopConfig {
         trigger: TriggerKind::Tt,
         period: t_star,
         ..loop_config(s, analysis, false)
     };
-    let tt = run_loop::<_, PLANT_DIM>(plant, s.x0, &tt_cfg);
+    let tt = etic_common::with_plant!(&s.plant, |plant, N| {
+        run_loop::<_, N>(plant, s.x0_state::<N>(), &tt_cfg)
+    });
     let scheduled = if s.horizon >= s.tau {
         ((s.horizon - s.tau) / t_star).floor() as u64
     } else {
@@ -264,13 +263,14 @@ pub fn simulate_with_faults(
     record_trajectory: bool,
     faults: &FaultPlan,
 ) -> (SimulationReport, LoopOutcome) {
-    let plant = PaperExample::new();
-    let analysis = analyse(&plant.constants(), &s.run_parameters(&plant));
+    let analysis = s.analysis();
     let cfg = LoopConfig {
         faults: *faults,
         ..loop_config(s, &analysis, record_trajectory)
     };
-    let outcome = run_loop::<_, PLANT_DIM>(plant.clone(), s.x0, &cfg);
+    let outcome = etic_common::with_plant!(&s.plant, |plant, N| {
+        run_loop::<_, N>(plant, s.x0_state::<N>(), &cfg)
+    });
 
     let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);
 
@@ -299,7 +299,7 @@ pub fn simulate_with_faults(
     };
     let report = SimulationReport {
         trigger: s.trigger.as_str(),
-        plant: plant.name(),
+        plant: s.plant.name(),
         params: Params::of(s),
         bounds: analysis,
         events: outcome.events.clone(),

@@ -9,8 +9,7 @@ use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::process::{AppliedImpulse, ProcessStatus};
 use etic_common::ipc::run::{Role, RunContext};
 use etic_common::scenario::Scenario;
-use etic_common::theory::{analyse, Analysis};
-use etic_common::{PaperExample, Plant};
+use etic_common::theory::Analysis;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -270,8 +269,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 
 /// The theorem's admissible delay for `s` on the paper's plant.
 pub fn tau_max_of(s: &Scenario) -> Option<f64> {
-    let plant = PaperExample::new();
-    analyse(&plant.constants(), &s.run_parameters(&plant)).tau_max
+    s.analysis().tau_max
 }
 
 /// Merges what the launcher collected.
@@ -281,8 +279,7 @@ pub fn merge(
     process_faults: &etic_common::process_faults::ProcessFaultPlan,
 ) -> RunReport {
     let s: &Scenario = &ctx.scenario;
-    let plant_model = PaperExample::new();
-    let analysis = analyse(&plant_model.constants(), &s.run_parameters(&plant_model));
+    let analysis = s.analysis();
     // A restarted process takes over its predecessors' journal, so its report covers all lives.
     let report_of = |role: Role| {
         launched
@@ -417,7 +414,7 @@ pub fn merge(
     let impulses = applied.len() as u64;
     RunReport {
         trigger: s.trigger.as_str(),
-        plant: plant_model.name(),
+        plant: s.plant.name(),
         params: RunParams {
             scenario: Params::of(s),
             run_id: ctx.settings.run_id.to_string(),

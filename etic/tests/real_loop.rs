@@ -600,3 +600,27 @@ fn bad_process_faults_are_refused_before_anything_starts() {
         assert!(shm_leftovers(&id).is_empty());
     }
 }
+
+#[test]
+fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
+    let id = unique_id("user");
+    let file = format!("{}/../examples/linear-2d.toml", env!("CARGO_MANIFEST_DIR"));
+    let child = etic_run(&[
+        "--scenario",
+        &file,
+        "--speed",
+        "10",
+        "--horizon",
+        "6",
+        "--json",
+        "--run-id",
+        &id,
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let r = json(&out);
+    assert_eq!(out.status.code(), Some(0), "{}", r["verdict"]);
+    assert_eq!(r["plant"], "linear");
+    assert!(r["impulses"].as_u64().unwrap() >= 1);
+    assert_eq!(r["params"]["x0"].as_array().unwrap().len(), 2);
+    assert!(shm_leftovers(&id).is_empty());
+}

@@ -372,3 +372,77 @@ fn a_bad_scenario_file_names_file_line_and_column() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--scenario /nonexistent/s.toml: "));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// User-defined plants: the paper's example typed in as a linear plant gives the paper's constants
+// and events; the remark's scalar examples show the R-conditions.
+#[test]
+fn the_paper_typed_in_as_a_linear_plant_reproduces_the_paper() {
+    let linear = json_of(&etic(&[
+        "simulate",
+        "--json",
+        "--scenario",
+        &example("paper-as-linear.toml"),
+    ]));
+    let paper = json_of(&etic(&["simulate", "--json"]));
+    assert_eq!(linear["plant"], "linear");
+    assert!(close(&linear["bounds"]["L1"], 8.0098581551, 1e-9));
+    assert!(close(&linear["bounds"]["L2"], 0.4, 1e-6));
+    assert_eq!(linear["impulses"], paper["impulses"]);
+    for k in 0..5 {
+        let (a, b) = (
+            &linear["events"][k]["t_event"],
+            &paper["events"][k]["t_event"],
+        );
+        assert!(close(a, b.as_f64().unwrap(), 1e-9), "event {k}: {a} vs {b}");
+    }
+}
+
+#[test]
+fn the_remarks_scalar_examples_show_the_r_conditions() {
+    let bounds = |file: &str, radius: &str| {
+        let dir = scratch_dir(&format!("remark-{radius}"));
+        let text = std::fs::read_to_string(example(file))
+            .unwrap()
+            .replace("radius = 0.5", &format!("radius = {radius}"));
+        let path = dir.join("s.toml");
+        std::fs::write(&path, text).unwrap();
+        let b = json_of(&etic(&[
+            "bounds",
+            "--json",
+            "--scenario",
+            path.to_str().unwrap(),
+        ]));
+        std::fs::remove_dir_all(&dir).unwrap();
+        b["bounds"].clone()
+    };
+    let small = bounds("cubic.toml", "0.5");
+    let large = bounds("cubic.toml", "2.0");
+    // eps1 = ln(R/a)/R^2 and inequality1's bound R/a are finite and move with R.
+    assert!(
+        close(&small["eps1"], (0.5f64 / 0.1).ln() / 0.25, 1e-12),
+        "{}",
+        small["eps1"]
+    );
+    assert!(close(&large["eps1"], (2.0f64 / 0.1).ln() / 4.0, 1e-12));
+    let rhs = |b: &Value, name: &str| {
+        b["conditions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .find(|c| c["name"] == name)
+            .unwrap()["rhs"]
+            .as_f64()
+            .unwrap()
+    };
+    assert_eq!(rhs(&small, "inequality1"), 5.0);
+    assert_eq!(rhs(&large, "inequality1"), 20.0);
+    assert!(small["notes"][0].as_str().unwrap().contains("L2 = 1 + R^2"));
+    let power = json_of(&etic(&[
+        "bounds",
+        "--json",
+        "--scenario",
+        &example("power-impulse.toml"),
+    ]));
+    assert!(close(&power["bounds"]["L2"], 3.0, 1e-12));
+    assert!(power["bounds"]["eps1"].as_f64().unwrap().is_finite());
+}

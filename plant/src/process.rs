@@ -22,22 +22,21 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
-use etic_common::{PaperExample, Plant, State};
+use etic_common::{Plant, State};
 use iceoryx2::prelude::*;
 
-const N: usize = 3;
 /// Model time between the plant choosing the epoch and model time 0: lets every process see the
 /// first sample on time.
 const START_LEAD_NS: u64 = 20_000_000;
 /// `V` growing this many times past `max(a, V(x0))` ends the run as diverged.
 const DIVERGENCE_FACTOR: f64 = 1e6;
 
-struct PlantLoop<'a, S: LoopService> {
+struct PlantLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     ctx: &'a RunContext,
     node: Node<S>,
     states: FaultyOutbox<S, StateSample>,
     impulses: Inbox<S, Impulse>,
-    plant: PlantSimulator<PaperExample, N>,
+    plant: PlantSimulator<P, N>,
     clock: ModelClock,
     seq: u64,
     last_impulse: (u64, f64),
@@ -55,7 +54,7 @@ struct PlantLoop<'a, S: LoopService> {
     resumed_at: Option<f64>,
 }
 
-impl<S: LoopService> PlantLoop<'_, S> {
+impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
     /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
     fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
         let mut sample = StateSample::new(segment, x_end);
@@ -337,7 +336,7 @@ fn empty_part() -> PlantPart {
 
 /// Where a restarted plant goes on from: the state after the last impulse its killed predecessor
 /// journaled (or the initial state), on the run's clock.
-struct Resume {
+struct Resume<const N: usize> {
     clock: ModelClock,
     t: f64,
     x: State<N>,
@@ -346,7 +345,7 @@ struct Resume {
     part: PlantPart,
 }
 
-impl Resume {
+impl<const N: usize> Resume<N> {
     fn from_journal(
         records: &[JournalRecord],
         s: &etic_common::scenario::Scenario,
@@ -356,7 +355,7 @@ impl Resume {
         let mut r = Resume {
             clock: ModelClock { epoch_ns, speed },
             t: 0.0,
-            x: s.x0,
+            x: s.x0_state::<N>(),
             next_seq: 0,
             last_impulse: (0, 0.0),
             part: empty_part(),
@@ -426,9 +425,18 @@ fn wait_for_peers<S: LoopService>(
     }
 }
 
-/// Runs the plant's part of the run over the service type `S`.
+/// Runs the plant's part of the run over the service type `S`, with the scenario's plant.
 pub fn run_plant<S: LoopService>(
     ctx: &RunContext,
+) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+    etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
+        run_plant_with::<S, _, N>(ctx, model)
+    })
+}
+
+fn run_plant_with<S: LoopService, P: Plant<N> + Clone, const N: usize>(
+    ctx: &RunContext,
+    model: P,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Plant);
     let mut histograms: NamedHistograms = Vec::new();
@@ -438,7 +446,7 @@ pub fn run_plant<S: LoopService>(
         Err(e) => return (report, histograms, Some(e.into())),
     };
     let resume = match ctx.journal.as_ref().filter(|j| j.resume) {
-        Some(target) => match Resume::from_journal(&earlier, s) {
+        Some(target) => match Resume::<N>::from_journal(&earlier, s) {
             Ok(r) => Some(r),
             Err(detail) => {
                 let e = JournalError::NothingToResume {
@@ -497,7 +505,7 @@ pub fn run_plant<S: LoopService>(
     let (plant, seq, last_impulse, part, resumed_at) = match resume {
         Some(r) => (
             PlantSimulator::resume_at(
-                PaperExample::new(),
+                model.clone(),
                 r.t,
                 r.x,
                 s.tolerances,
@@ -509,7 +517,7 @@ pub fn run_plant<S: LoopService>(
             Some(r.t),
         ),
         None => (
-            PlantSimulator::new(PaperExample::new(), s.x0, s.tolerances),
+            PlantSimulator::new(model, s.x0_state::<N>(), s.tolerances),
             0,
             (0, 0.0),
             empty_part(),

@@ -18,18 +18,16 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
-use etic_common::{PaperExample, Plant};
+use etic_common::Plant;
 use iceoryx2::prelude::*;
 
-const N: usize = 3;
-
-struct TriggerLoop<'a, S: LoopService> {
+struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     ctx: &'a RunContext,
     node: Node<S>,
     states: Inbox<S, StateSample>,
     snapshots: FaultyOutbox<S, ControllerSnapshot>,
     rule: Trigger,
-    model: PaperExample,
+    model: P,
     part: TriggerPart,
     state_hop: LatencyHistogram,
     detection_lag: LatencyHistogram,
@@ -39,7 +37,7 @@ struct TriggerLoop<'a, S: LoopService> {
     actuator_presence: PeerPresence,
 }
 
-impl<S: LoopService> TriggerLoop<'_, S> {
+impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
     fn on_sample(&mut self, sample: &StateSample) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.state_hop
@@ -162,8 +160,8 @@ impl<S: LoopService> TriggerLoop<'_, S> {
             0,
             0.0,
             f64::INFINITY,
-            &Default::default(),
-            &Default::default(),
+            &etic_common::State::<N>::zeros(),
+            &etic_common::State::<N>::zeros(),
         );
         end.flags = SNAPSHOT_END;
         // Delayed snapshots still on their way go out first; the end marker is never faulted.
@@ -191,6 +189,15 @@ impl<S: LoopService> TriggerLoop<'_, S> {
 /// Runs the trigger's part of the run over the service type `S`.
 pub fn run_trigger<S: LoopService>(
     ctx: &RunContext,
+) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+    etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
+        run_trigger_with::<S, _, N>(ctx, model)
+    })
+}
+
+fn run_trigger_with<S: LoopService, P: Plant<N>, const N: usize>(
+    ctx: &RunContext,
+    model: P,
 ) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
     let mut report = ProcessReport::new(Role::Trigger);
     let mut histograms: NamedHistograms = Vec::new();
@@ -231,11 +238,11 @@ pub fn run_trigger<S: LoopService>(
             s.delta.unwrap_or(0.0),
             s.period.unwrap_or(0.0),
         )
-        .with_impulse_deadline(Trigger::default_impulse_deadline(s.tau, {
-            let plant = PaperExample::new();
-            etic_common::theory::analyse(&plant.constants(), &s.run_parameters(&plant)).tau_max
-        })),
-        model: PaperExample::new(),
+        .with_impulse_deadline(Trigger::default_impulse_deadline(
+            s.tau,
+            s.analysis().tau_max,
+        )),
+        model,
         part: TriggerPart {
             events: Vec::new(),
             samples: 0,

@@ -29,10 +29,7 @@ impl WaitStrategy {
     /// Plain spinning is never the default: three spinners on two cores preempt each other for
     /// milliseconds.
     pub fn default_for(scenario: &Scenario, speed: f64) -> Self {
-        use crate::theory::analyse;
-        use crate::{PaperExample, Plant};
-        let plant = PaperExample::new();
-        let tau_max = analyse(&plant.constants(), &scenario.run_parameters(&plant)).tau_max;
+        let tau_max = scenario.analysis().tau_max;
         let slack_wall_ns = tau_max.map_or(0.0, |m| (m - scenario.tau) / speed * 1e9);
         if slack_wall_ns >= BLOCK_MIN_SLACK_WALL_NS as f64 {
             Self::Block

@@ -1,0 +1,500 @@
+//! The plants a scenario can name, chosen at run time: the paper's Section V example, the family
+//! `x' = A x + B h(x)`, `dx = C(t) x` of any dimension up to [`MAX_PLANT_DIM`] with `L1`, `L2` and
+//! `mu` computed from the matrices, and the two scalar examples of the paper's remark on `R`.
+//! [`with_plant!`](crate::with_plant) turns a [`PlantSpec`] into a concrete [`Plant`] of its
+//! dimension for code that is generic over both.
+
+use crate::model::{PaperExample, Plant, PlantConstants, State};
+use nalgebra::{DMatrix, SMatrix};
+
+/// The largest state dimension etic runs (the wire format's fixed arrays hold this many).
+pub const MAX_PLANT_DIM: usize = crate::ipc::wire::MAX_DIM;
+
+/// One entry of the impulse gain `C(t)`: `value + amplitude * sin(omega * t + phase)`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct GainEntry {
+    /// The constant part.
+    pub value: f64,
+    /// Amplitude of the sinusoid.
+    pub amplitude: f64,
+    /// Angular frequency [rad per model s].
+    pub omega: f64,
+    /// Phase [rad]; `pi/2` makes it a cosine.
+    pub phase: f64,
+}
+
+impl GainEntry {
+    /// The entry at time `t`.
+    pub fn at(&self, t: f64) -> f64 {
+        if self.amplitude == 0.0 {
+            self.value
+        } else {
+            self.value + self.amplitude * (self.omega * t + self.phase).sin()
+        }
+    }
+}
+
+/// `x' = A x + B h(x)`, `dx = C(t) x`, `V = ||x||`, with `h` the saturation `q` or the identity.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LinearSpec {
+    /// The dimension.
+    pub dim: usize,
+    /// `A`, row-major.
+    pub a: Vec<f64>,
+    /// `B`, row-major.
+    pub b: Vec<f64>,
+    /// Whether `h` is the paper's saturation `q(z) = clamp(z, -1, 1)` (else the identity).
+    pub saturation: bool,
+    /// `C(t)`, row-major.
+    pub c: Vec<GainEntry>,
+}
+
+/// A plant a scenario names.
+#[derive(Debug, Clone, PartialEq)]
+pub enum PlantSpec {
+    /// The paper's Section V example.
+    Paper,
+    /// A user's plant of the linear-with-saturation family.
+    Linear(LinearSpec),
+    /// The remark's `f(x) = g(x) = x^3` on `B(R)`: `L1 = L2 = R^2` (only locally Lipschitz, finite
+    /// escape time without impulses, so `R` and `eps1` bind).
+    Cubic {
+        /// Radius of the ball on which the assumptions are taken.
+        radius: f64,
+    },
+    /// The remark's `f(x) = c x`, `g(x) = x^{3/2}` (odd extension) on `B(R)`: `L1 = c`,
+    /// `L2 = sqrt(R)`.
+    PowerImpulse {
+        /// The growth rate `c > 0`.
+        c: f64,
+        /// Radius of the ball.
+        radius: f64,
+    },
+}
+
+impl PlantSpec {
+    /// The state dimension.
+    pub fn dim(&self) -> usize {
+        match self {
+            Self::Paper => 3,
+            Self::Linear(l) => l.dim,
+            Self::Cubic { .. } | Self::PowerImpulse { .. } => 1,
+        }
+    }
+
+    /// The name in reports.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Paper => "paper-example",
+            Self::Linear(_) => "linear",
+            Self::Cubic { .. } => "cubic",
+            Self::PowerImpulse { .. } => "power-impulse",
+        }
+    }
+
+    /// The assumptions' constants, computed from the plant's definition.
+    pub fn constants(&self) -> PlantConstants {
+        match self {
+            Self::Paper => PaperExample::new().constants(),
+            Self::Linear(l) => linear_constants(l),
+            // Assumption II.1 bounds ||x + g(x)||: |x + x^3| <= (1 + R^2)|x| on B(R).
+            Self::Cubic { radius } => PlantConstants {
+                l1: radius * radius,
+                l2: 1.0 + radius * radius,
+                mu: radius * radius,
+                radius: *radius,
+            },
+            // |x + x^{3/2}| <= (1 + sqrt(R))|x| on B(R).
+            Self::PowerImpulse { c, radius } => PlantConstants {
+                l1: *c,
+                l2: 1.0 + radius.sqrt(),
+                mu: *c,
+                radius: *radius,
+            },
+        }
+    }
+
+    /// What the report should say about this plant's constants, if anything.
+    pub fn note(&self) -> Option<String> {
+        let (paper, ours, formula) = match self {
+            Self::Cubic { radius } => (radius * radius, 1.0 + radius * radius, "R^2"),
+            Self::PowerImpulse { radius, .. } => (radius.sqrt(), 1.0 + radius.sqrt(), "sqrt(R)"),
+            _ => return None,
+        };
+        Some(format!(
+            "the paper's remark on R takes L2 = {formula} = {paper:.6}, a bound on ||g(x)||; \
+             Assumption II.1 bounds ||x + g(x)||, so etic uses L2 = 1 + {formula} = {ours:.6}. \
+             With L2 > 1, rho > 1 and no delay is admissible for this impulse; what the remark is \
+             about shows in eps1 = ln(R/a)/mu and inequality1, the two conditions that depend on R"
+        ))
+    }
+
+    /// A one-line text of every parameter, for comparing scenarios across processes.
+    pub fn canonical(&self) -> String {
+        match self {
+            Self::Paper => "paper-example".into(),
+            Self::Linear(l) => {
+                let list = |v: &[f64]| {
+                    v.iter()
+                        .map(|x| format!("{x:e}"))
+                        .collect::<Vec<_>>()
+                        .join(",")
+                };
+                let c: Vec<String> =
+                    l.c.iter()
+                        .map(|e| {
+                            format!(
+                                "{:e}+{:e}sin({:e}t+{:e})",
+                                e.value, e.amplitude, e.omega, e.phase
+                            )
+                        })
+                        .collect();
+                format!(
+                    "linear n={} A={} B={} h={} C={}",
+                    l.dim,
+                    list(&l.a),
+                    list(&l.b),
+                    if l.saturation { "sat" } else { "id" },
+                    c.join(",")
+                )
+            }
+            Self::Cubic { radius } => format!("cubic R={radius:e}"),
+            Self::PowerImpulse { c, radius } => format!("power-impulse c={c:e} R={radius:e}"),
+        }
+    }
+}
+
+/// Largest singular value of a square matrix given row-major.
+pub fn spectral_norm_of(dim: usize, row_major: &[f64]) -> f64 {
+    let m = DMatrix::from_row_slice(dim, dim, row_major);
+    let gram = m.transpose() * &m;
+    gram.symmetric_eigenvalues().max().max(0.0).sqrt()
+}
+
+/// Points per period of the slowest sinusoid at which `||I + C(t)||` is evaluated for `L2`.
+const GAIN_SAMPLES: usize = 4096;
+
+fn linear_constants(l: &LinearSpec) -> PlantConstants {
+    let n = l.dim;
+    // ||h(x)|| <= ||x|| for the saturation, so ||f(x)|| <= (||A|| + ||B||) ||x||; with h the
+    // identity f is linear and ||A + B|| is the exact bound.
+    let l1 = if l.saturation {
+        spectral_norm_of(n, &l.a) + spectral_norm_of(n, &l.b)
+    } else {
+        let sum: Vec<f64> = l.a.iter().zip(&l.b).map(|(a, b)| a + b).collect();
+        spectral_norm_of(n, &sum)
+    };
+    // L2 = sup_t ||I + C(t)||: exact for a constant C; for sinusoidal entries the largest value
+    // over a fine grid of several periods of the slowest one (a grid can only miss the peak by
+    // the curvature between two points, far below the figures' precision).
+    let slowest =
+        l.c.iter()
+            .filter(|e| e.amplitude != 0.0 && e.omega != 0.0)
+            .map(|e| e.omega.abs())
+            .fold(f64::INFINITY, f64::min);
+    let times: Vec<f64> = if slowest.is_finite() {
+        let span = 4.0 * std::f64::consts::TAU / slowest;
+        (0..4 * GAIN_SAMPLES)
+            .map(|i| span * i as f64 / (4 * GAIN_SAMPLES) as f64)
+            .collect()
+    } else {
+        vec![0.0]
+    };
+    let l2 = times
+        .iter()
+        .map(|&t| {
+            let mut m: Vec<f64> = l.c.iter().map(|e| e.at(t)).collect();
+            for i in 0..n {
+                m[i * n + i] += 1.0;
+            }
+            spectral_norm_of(n, &m)
+        })
+        .fold(0.0, f64::max);
+    PlantConstants {
+        l1,
+        l2,
+        // D+V <= ||f(x)|| for V = ||x||, as the paper takes it.
+        mu: l1,
+        radius: f64::INFINITY,
+    }
+}
+
+/// A [`LinearSpec`] as a plant of dimension `N`.
+#[derive(Debug, Clone)]
+pub struct LinearPlant<const N: usize> {
+    a: SMatrix<f64, N, N>,
+    b: SMatrix<f64, N, N>,
+    saturation: bool,
+    c: Vec<GainEntry>,
+    constants: PlantConstants,
+}
+
+impl<const N: usize> LinearPlant<N> {
+    /// The plant of `spec`, whose dimension must be `N`.
+    pub fn new(spec: &LinearSpec) -> Self {
+        debug_assert_eq!(spec.dim, N);
+        Self {
+            a: SMatrix::from_row_slice(&spec.a),
+            b: SMatrix::from_row_slice(&spec.b),
+            saturation: spec.saturation,
+            c: spec.c.clone(),
+            constants: linear_constants(spec),
+        }
+    }
+}
+
+impl<const N: usize> Plant<N> for LinearPlant<N> {
+    fn name(&self) -> &'static str {
+        "linear"
+    }
+
+    fn flow(&self, x: &State<N>, dx: &mut State<N>) {
+        if self.saturation {
+            *dx = self.a * x + self.b * x.map(|z| z.clamp(-1.0, 1.0));
+        } else {
+            *dx = self.a * x + self.b * x;
+        }
+    }
+
+    fn impulse(&self, t_event: f64, x: &State<N>) -> State<N> {
+        let c = SMatrix::<f64, N, N>::from_fn(|i, j| self.c[i * N + j].at(t_event));
+        c * x
+    }
+
+    fn constants(&self) -> PlantConstants {
+        self.constants
+    }
+}
+
+/// `f(x) = g(x) = x^3`.
+#[derive(Debug, Clone)]
+pub struct CubicPlant {
+    constants: PlantConstants,
+}
+
+impl CubicPlant {
+    /// The plant on `B(radius)`.
+    pub fn new(radius: f64) -> Self {
+        Self {
+            constants: PlantSpec::Cubic { radius }.constants(),
+        }
+    }
+}
+
+impl Plant<1> for CubicPlant {
+    fn name(&self) -> &'static str {
+        "cubic"
+    }
+
+    fn flow(&self, x: &State<1>, dx: &mut State<1>) {
+        dx[0] = x[0].powi(3);
+    }
+
+    fn impulse(&self, _t_event: f64, x: &State<1>) -> State<1> {
+        State::<1>::new(x[0].powi(3))
+    }
+
+    fn constants(&self) -> PlantConstants {
+        self.constants
+    }
+}
+
+/// `f(x) = c x`, `g(x) = sign(x) |x|^{3/2}`.
+#[derive(Debug, Clone)]
+pub struct PowerImpulsePlant {
+    c: f64,
+    constants: PlantConstants,
+}
+
+impl PowerImpulsePlant {
+    /// The plant with growth `c` on `B(radius)`.
+    pub fn new(c: f64, radius: f64) -> Self {
+        Self {
+            c,
+            constants: PlantSpec::PowerImpulse { c, radius }.constants(),
+        }
+    }
+}
+
+impl Plant<1> for PowerImpulsePlant {
+    fn name(&self) -> &'static str {
+        "power-impulse"
+    }
+
+    fn flow(&self, x: &State<1>, dx: &mut State<1>) {
+        dx[0] = self.c * x[0];
+    }
+
+    fn impulse(&self, _t_event: f64, x: &State<1>) -> State<1> {
+        State::<1>::new(x[0].signum() * x[0].abs().powf(1.5))
+    }
+
+    fn constants(&self) -> PlantConstants {
+        self.constants
+    }
+}
+
+/// Runs `$body` with `$plant` bound to the concrete plant of `$spec` and `$n` to its dimension
+/// (a `const usize`), so code generic over `P: Plant<N>` and `const N` runs any scenario's plant.
+#[macro_export]
+macro_rules! with_plant {
+    ($spec:expr, |$plant:ident, $n:ident| $body:expr) => {{
+        use $crate::plants::{CubicPlant, LinearPlant, PlantSpec, PowerImpulsePlant};
+        match $spec {
+            PlantSpec::Paper => {
+                const $n: usize = 3;
+                let $plant = $crate::PaperExample::new();
+                $body
+            }
+            PlantSpec::Cubic { radius } => {
+                const $n: usize = 1;
+                let $plant = CubicPlant::new(*radius);
+                $body
+            }
+            PlantSpec::PowerImpulse { c, radius } => {
+                const $n: usize = 1;
+                let $plant = PowerImpulsePlant::new(*c, *radius);
+                $body
+            }
+            PlantSpec::Linear(spec) => match spec.dim {
+                1 => {
+                    const $n: usize = 1;
+                    let $plant = LinearPlant::<1>::new(spec);
+                    $body
+                }
+                2 => {
+                    const $n: usize = 2;
+                    let $plant = LinearPlant::<2>::new(spec);
+                    $body
+                }
+                3 => {
+                    const $n: usize = 3;
+                    let $plant = LinearPlant::<3>::new(spec);
+                    $body
+                }
+                4 => {
+                    const $n: usize = 4;
+                    let $plant = LinearPlant::<4>::new(spec);
+                    $body
+                }
+                5 => {
+                    const $n: usize = 5;
+                    let $plant = LinearPlant::<5>::new(spec);
+                    $body
+                }
+                6 => {
+                    const $n: usize = 6;
+                    let $plant = LinearPlant::<6>::new(spec);
+                    $body
+                }
+                7 => {
+                    const $n: usize = 7;
+                    let $plant = LinearPlant::<7>::new(spec);
+                    $body
+                }
+                _ => {
+                    // Scenario validation admits 1..=MAX_PLANT_DIM only.
+                    const $n: usize = 8;
+                    let $plant = LinearPlant::<8>::new(spec);
+                    $body
+                }
+            },
+        }
+    }};
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The paper's example written as a user's linear plant.
+    pub fn paper_as_linear() -> LinearSpec {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let e = |value: f64| GainEntry {
+            value,
+            ..Default::default()
+        };
+        let s = |value: f64, amplitude: f64, omega: f64, phase: f64| GainEntry {
+            value,
+            amplitude,
+            omega,
+            phase,
+        };
+        LinearSpec {
+            dim: 3,
+            a: vec![-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0],
+            b: vec![1.25, -3.2, -3.2, -3.2, 1.1, -4.4, -3.2, 4.4, 1.0],
+            saturation: true,
+            c: vec![
+                e(-1.0),
+                e(0.0),
+                s(0.0, -0.4, PI, FRAC_PI_2),
+                e(0.0),
+                s(-1.0, -0.4, PI, 0.0),
+                e(0.0),
+                s(0.0, -0.4, 2.0, 0.0),
+                e(0.0),
+                e(-1.0),
+            ],
+        }
+    }
+
+    #[test]
+    fn the_paper_as_a_linear_plant_has_the_papers_constants() {
+        let c = PlantSpec::Linear(paper_as_linear()).constants();
+        let paper = PaperExample::new().constants();
+        assert!((c.l1 - paper.l1).abs() < 1e-12, "L1 {}", c.l1);
+        assert!((c.l2 - 0.4).abs() < 1e-6, "L2 {}", c.l2);
+        assert_eq!(c.mu, c.l1);
+        assert!(c.radius.is_infinite());
+    }
+
+    #[test]
+    fn the_paper_as_a_linear_plant_flows_and_jumps_like_the_paper() {
+        let linear = LinearPlant::<3>::new(&paper_as_linear());
+        let paper = PaperExample::new();
+        let x = State::<3>::new(0.7, -1.4, 2.1);
+        let (mut a, mut b) = (State::<3>::zeros(), State::<3>::zeros());
+        linear.flow(&x, &mut a);
+        paper.flow(&x, &mut b);
+        assert!((a - b).norm() < 1e-14);
+        for t in [0.0, 0.3, 1.7, 5.5] {
+            let d = linear.impulse(t, &x) - paper.impulse(t, &x);
+            assert!(d.norm() < 1e-14, "t = {t}");
+        }
+    }
+
+    #[test]
+    fn the_scalar_examples_have_the_remarks_constants() {
+        let c = PlantSpec::Cubic { radius: 0.5 }.constants();
+        assert_eq!((c.l1, c.l2, c.mu, c.radius), (0.25, 1.25, 0.25, 0.5));
+        let c = PlantSpec::PowerImpulse {
+            c: 2.0,
+            radius: 0.04,
+        }
+        .constants();
+        assert_eq!((c.l1, c.l2, c.mu), (2.0, 1.2, 2.0));
+        assert!(PlantSpec::Cubic { radius: 0.5 }
+            .note()
+            .unwrap()
+            .contains("L2 = R^2 = 0.250000"));
+        let p = PowerImpulsePlant::new(2.0, 0.04);
+        assert_eq!(p.impulse(0.0, &State::<1>::new(-0.04))[0], -0.008);
+    }
+
+    #[test]
+    fn with_plant_gives_each_spec_its_dimension() {
+        fn dim_of<P: Plant<N>, const N: usize>(_: &P) -> usize {
+            N
+        }
+        for (spec, dim) in [
+            (PlantSpec::Paper, 3),
+            (PlantSpec::Cubic { radius: 1.0 }, 1),
+            (PlantSpec::Linear(paper_as_linear()), 3),
+        ] {
+            let got = crate::with_plant!(&spec, |plant, N| dim_of::<_, N>(&plant));
+            assert_eq!(got, dim);
+            assert_eq!(spec.dim(), dim);
+        }
+    }
+}
