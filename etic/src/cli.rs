@@ -107,6 +107,10 @@ pub struct SimulateArgs {
     /// Write the paper's figure (||x(t)|| against the threshold line) to this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
+    /// Write the recorded trajectory to this CSV file: header t,x1,..,xN,V,threshold, one row per
+    /// recorded point (two at each impulse time, before and after the jump).
+    #[arg(long, value_name = "FILE.csv")]
+    csv: Option<PathBuf>,
     /// Inject message faults in virtual time, repeatable: CHANNEL:SPEC with CHANNEL state,
     /// snapshot or impulse and SPEC a comma list of delay=D, jitter=D [model s], drop=P, dup=P,
     /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
@@ -240,8 +244,11 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             if let Some(path) = &args.plot {
                 check_output_path("plot", path, "svg")?;
             }
-            let (report, outcome) =
-                crate::report::simulate_with_faults(&scenario, args.plot.is_some(), &faults);
+            if let Some(path) = &args.csv {
+                check_output_path("csv", path, "csv")?;
+            }
+            let record = args.plot.is_some() || args.csv.is_some();
+            let (report, outcome) = crate::report::simulate_with_faults(&scenario, record, &faults);
             if let Some(path) = &args.plot {
                 let title = format!("{scenario}");
                 let svg = TrajectoryFigure {
@@ -254,12 +261,23 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 .to_svg();
                 write_atomically(path, svg.as_bytes())?;
             }
+            if let Some(path) = &args.csv {
+                let csv = crate::trajectory_csv::trajectory_csv(
+                    &outcome.trajectory,
+                    etic_common::scenario::PLANT_DIM,
+                    scenario.line,
+                );
+                write_atomically(path, csv.as_bytes())?;
+            }
             if args.json {
                 print_json(&report);
             } else {
                 print!("{}", simulation_text(&scenario, &report));
                 if let Some(path) = &args.plot {
                     println!("  figure: {}", path.display());
+                }
+                if let Some(path) = &args.csv {
+                    println!("  trajectory: {}", path.display());
                 }
             }
             Ok(report.exit_code())

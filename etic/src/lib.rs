@@ -8,3 +8,4 @@ pub mod progress;
 pub mod report;
 pub mod run_report;
 pub mod simulate;
+pub mod trajectory_csv;

@@ -1,7 +1,7 @@
 //! The paper's figure as SVG: `||x(t)||` against the threshold line `a e^{-bt}`, impulses as
 //! vertical segments, event times marked.
 
-use crate::simulate::EventRecord;
+use crate::simulate::{EventRecord, TrajectoryPoint};
 use etic_common::theory::ThresholdLine;
 use std::fmt::Write as _;
 
@@ -16,8 +16,8 @@ const BOTTOM: f64 = 55.0;
 pub struct TrajectoryFigure<'a> {
     /// Title line.
     pub title: &'a str,
-    /// `(t, V)` points in time order; two at each impulse time (before and after).
-    pub trajectory: &'a [(f64, f64)],
+    /// Points in time order; two at each impulse time (before and after).
+    pub trajectory: &'a [TrajectoryPoint],
     /// Events (their times are marked, their impulses drawn).
     pub events: &'a [EventRecord],
     /// The threshold line.
@@ -49,7 +49,7 @@ impl TrajectoryFigure<'_> {
         let v_max = self
             .trajectory
             .iter()
-            .map(|&(_, v)| v)
+            .map(|p| p.v)
             .filter(|v| v.is_finite())
             .fold(self.line.a, f64::max)
             * 1.08;
@@ -133,8 +133,8 @@ impl TrajectoryFigure<'_> {
 
         // The state norm.
         let mut path = String::new();
-        for &(t, v) in self.trajectory {
-            let _ = write!(path, "{:.2},{:.2} ", sx(t), sy(v));
+        for p in self.trajectory {
+            let _ = write!(path, "{:.2},{:.2} ", sx(p.t), sy(p.v));
         }
         let _ = writeln!(
             svg,
@@ -237,13 +237,20 @@ mod tests {
             norm_after_impulse: Some(0.1),
             real_delay: Some(0.05),
         }];
-        let traj = [
+        let traj: Vec<TrajectoryPoint> = [
             (0.0, 0.245),
             (1.0, 0.27),
             (1.05, 0.3),
             (1.05, 0.1),
             (2.0, 0.2),
-        ];
+        ]
+        .into_iter()
+        .map(|(t, v)| TrajectoryPoint {
+            t,
+            x: vec![v, 0.0, 0.0],
+            v,
+        })
+        .collect();
         let svg = TrajectoryFigure {
             title: "ETM1 <test>",
             trajectory: &traj,

@@ -17,7 +17,7 @@ const SAME_INSTANT: f64 = 1e-12;
 const ZENO_BURST: u32 = 1000;
 /// `V` growing this many times past `max(a, V(x0))` is divergence: the run stops.
 const DIVERGENCE_FACTOR: f64 = 1e6;
-/// Points recorded inside each step when a trajectory is wanted (for figures).
+/// Points recorded inside each step when a trajectory is wanted (for figures and the CSV).
 const TRAJECTORY_POINTS_PER_STEP: usize = 4;
 
 /// What the loop runs.
@@ -104,6 +104,27 @@ pub struct EnvelopePeak {
     pub points: u64,
 }
 
+/// One recorded point of the trajectory, for figures and the CSV export.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrajectoryPoint {
+    /// Model time.
+    pub t: f64,
+    /// The state `x(t)` (a `Vec`, so the outcome does not carry the plant's dimension).
+    pub x: Vec<f64>,
+    /// `V(x(t))`.
+    pub v: f64,
+}
+
+impl TrajectoryPoint {
+    fn new<P: Plant<N>, const N: usize>(model: &P, t: f64, x: &State<N>) -> Self {
+        Self {
+            t,
+            x: x.iter().copied().collect(),
+            v: model.lyapunov(x),
+        }
+    }
+}
+
 /// Everything the loop produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LoopOutcome {
@@ -131,8 +152,9 @@ pub struct LoopOutcome {
     pub missed_impulses: u64,
     /// Most snapshots pending in the actuator at once.
     pub max_pending: usize,
-    /// `(t, V)` points, with two points at each impulse time (before and after the jump).
-    pub trajectory: Vec<(f64, f64)>,
+    /// Recorded points in time order, with two at each impulse time (before and after the jump);
+    /// empty unless `record_trajectory` was set.
+    pub trajectory: Vec<TrajectoryPoint>,
     /// Every fault injected.
     pub faults: Vec<FaultRecord>,
 }
@@ -198,7 +220,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
     monitor.check(0.0, v0);
     let mut trajectory = Vec::new();
     if cfg.record_trajectory {
-        trajectory.push((0.0, v0));
+        trajectory.push(TrajectoryPoint::new(plant.model(), 0.0, &x0));
     }
     let mut min_gap: Option<f64> = None;
     let mut burst = 0u32;
@@ -334,7 +356,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
             for i in 1..=TRAJECTORY_POINTS_PER_STEP {
                 let t = segment.t0
                     + (segment.t1 - segment.t0) * i as f64 / TRAJECTORY_POINTS_PER_STEP as f64;
-                trajectory.push((t, model.lyapunov(&segment.eval(t))));
+                trajectory.push(TrajectoryPoint::new(model, t, &segment.eval(t)));
             }
         }
         let v = plant.lyapunov();
@@ -367,7 +389,7 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
             }
             monitor.check(applied.t, after);
             if cfg.record_trajectory {
-                trajectory.push((applied.t, after));
+                trajectory.push(TrajectoryPoint::new(model, applied.t, &applied.after));
             }
         }
     };

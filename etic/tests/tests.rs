@@ -277,3 +277,60 @@ fn faults_in_simulate_move_the_verdict_across_the_slack() {
     assert_eq!(bad.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&bad.stderr).contains("probability in [0, 1]"));
 }
+
+// --csv writes the recorded trajectory: the header, one row per point (two at each impulse), V the
+// norm of the state, the threshold the line; bad paths leave nothing.
+#[test]
+fn csv_holds_the_recorded_trajectory() {
+    let dir = scratch_dir("csv");
+    let path = dir.join("etm1.csv");
+    let out = etic(&[
+        "simulate",
+        "--json",
+        "--horizon",
+        "5",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x1,x2,x3,V,threshold"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.iter().all(|row| row.len() == 6));
+    assert_eq!(rows[0][..4], [0.0, 0.1, 0.2, -0.1]);
+    assert_eq!(rows[0][5], 0.294);
+    let last = rows.last().unwrap();
+    assert_eq!(last[0], r["final_time"].as_f64().unwrap());
+    assert_eq!(last[4], r["final_norm"].as_f64().unwrap());
+    // Every accepted step contributes its points, every impulse one more at the same time.
+    let steps = r["stats"]["steps"].as_u64().unwrap() as usize;
+    assert!(rows.len() > steps, "{} rows, {steps} steps", rows.len());
+    let same_time = rows.windows(2).filter(|w| w[0][0] == w[1][0]).count();
+    assert_eq!(same_time as u64, r["impulses"].as_u64().unwrap());
+    assert!(rows.windows(2).all(|w| w[0][0] <= w[1][0]));
+    for row in &rows {
+        let norm = (row[1] * row[1] + row[2] * row[2] + row[3] * row[3]).sqrt();
+        assert!((norm - row[4]).abs() < 1e-15, "{row:?}");
+        assert!(
+            (0.294 * (-0.1 * row[0]).exp() - row[5]).abs() < 1e-15,
+            "{row:?}"
+        );
+    }
+
+    for bad in [dir.join("x.txt"), dir.join("no/such/dir/x.csv")] {
+        let out = etic(&["simulate", "--csv", bad.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(out.stdout.is_empty());
+        assert!(String::from_utf8_lossy(&out.stderr).starts_with("etic: --csv "));
+    }
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("etm1.csv")]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
