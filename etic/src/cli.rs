@@ -38,6 +38,11 @@ pub enum Command {
     /// measured against the admissible bound.
     #[command(after_help = RUN_EXIT_CODES)]
     Run(RunCommandArgs),
+    /// Step one parameter (tau, delta, a or b) over an even grid and simulate every point in one
+    /// process, in parallel over the cores: where the loop stays stable, beside where the
+    /// theorem's conditions hold and, for tau, the theorem's tau_max.
+    #[command(after_help = SWEEP_EXIT_CODES)]
+    Sweep(SweepArgs),
     /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
     /// `etic-bench` binary next to `etic` with the rest of the command line.
     Bench {
@@ -50,6 +55,40 @@ pub enum Command {
 const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
 delay below tau_max, stable); 1 it completed but a bound was violated or the loop went unstable; \
 2 bad input; 3 a process or the machine failed; 130 interrupted by Ctrl-C (the report covers what ran).";
+
+const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exploration: a point \
+where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
+a failure); 2 bad input (a value of the grid that the scenario refuses, e.g. a negative tau or \
+--param delta with etm1, included); 3 a point could not be run or an output could not be written.";
+
+/// Flags of `etic sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// The parameter to step; it replaces the scenario flag of the same name.
+    #[arg(long, value_enum)]
+    param: crate::sweep::SweepParam,
+    /// First value of the grid.
+    #[arg(long, allow_hyphen_values = true)]
+    from: f64,
+    /// Last value of the grid (included).
+    #[arg(long, allow_hyphen_values = true)]
+    to: f64,
+    /// Number of evenly spaced values, both ends included (2 to 10000).
+    #[arg(long, allow_hyphen_values = true)]
+    steps: usize,
+    /// Print one JSON document on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Write the stability map (impulses against the parameter, stable or not, inside the
+    /// theorem's conditions or not) to this SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+    /// No progress line on stderr (it is shown only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
+}
 
 /// Flags of `etic run`.
 #[derive(Debug, Args)]
@@ -140,6 +179,12 @@ pub enum CliError {
     /// A process fault is invalid.
     #[error(transparent)]
     ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
+    /// The sweep flags, or a value of the grid, are invalid.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
+    /// A point of a sweep did not finish.
+    #[error(transparent)]
+    SweepRun(#[from] crate::sweep::SweepRunError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -164,8 +209,9 @@ impl CliError {
             | Self::Run(_)
             | Self::Fault(_)
             | Self::ProcessFault(_)
+            | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } | Self::Launch(_) => 3,
+            Self::Write { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
         }
     }
 }
@@ -283,8 +329,58 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(report.exit_code())
         }
         Command::Run(args) => run_loop_command(args),
+        Command::Sweep(args) => run_sweep_command(&args),
         Command::Bench { args } => run_bench(&args),
     }
+}
+
+fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
+    use crate::sweep::{SweepPlan, SweepSpec};
+    let plan = SweepPlan::new(
+        &args.scenario,
+        SweepSpec {
+            param: args.param,
+            from: args.from,
+            to: args.to,
+            steps: args.steps,
+        },
+    )?;
+    if let Some(path) = &args.plot {
+        check_output_path("plot", path, "svg")?;
+    }
+    let n = plan.points.len();
+    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let text = |done: usize| {
+        format!(
+            "{} {done}/{n} points",
+            crate::progress::bar(done as f64, n as f64, 20)
+        )
+    };
+    status.update(|| text(0));
+    let report = crate::sweep::run(&plan, crate::sweep::default_workers(), &mut |done| {
+        status.update(|| text(done));
+    })?;
+    status.finish();
+    if let Some(path) = &args.plot {
+        let title = format!("{} swept: {}", args.param.name(), plan.fixed_text());
+        let svg = crate::sweep_plot::SweepFigure {
+            title: &title,
+            axis_label: &args.param.label(),
+            report: &report,
+        }
+        .to_svg();
+        write_atomically(path, svg.as_bytes())?;
+    }
+    if args.json {
+        print_json(&report);
+    } else {
+        print!("{}", crate::sweep::sweep_text(&plan, &report));
+        if let Some(path) = &args.plot {
+            println!("  figure: {}", path.display());
+        }
+    }
+    // Unstable or inadmissible points are findings of the exploration, not failures.
+    Ok(0)
 }
 
 fn run_bench(args: &[String]) -> Result<u8, CliError> {

@@ -8,4 +8,6 @@ pub mod progress;
 pub mod report;
 pub mod run_report;
 pub mod simulate;
+pub mod sweep;
+pub mod sweep_plot;
 pub mod trajectory_csv;

@@ -17,9 +17,20 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             // One line: clap's first line names the flag and the value; the usage block is noise.
+            // A missing argument is named on the indented lines after it, so those join it.
             let text = e.render().to_string();
-            let first = text.lines().next().unwrap_or("invalid arguments");
-            eprintln!("etic: {}", first.trim_start_matches("error: "));
+            let mut lines = text.lines();
+            let first = lines.next().unwrap_or("invalid arguments");
+            let named: Vec<&str> = lines
+                .take_while(|l| l.starts_with("  "))
+                .map(str::trim)
+                .collect();
+            let first = first.trim_start_matches("error: ");
+            if named.is_empty() {
+                eprintln!("etic: {first}");
+            } else {
+                eprintln!("etic: {first} {}", named.join(", "));
+            }
             return ExitCode::from(2);
         }
     };

@@ -27,7 +27,7 @@ pub struct TrajectoryFigure<'a> {
 }
 
 /// A "nice" tick step for a span, so ticks land on 1, 2 or 5 times a power of ten.
-fn tick_step(span: f64, target_ticks: f64) -> f64 {
+pub(crate) fn tick_step(span: f64, target_ticks: f64) -> f64 {
     let raw = span / target_ticks;
     let magnitude = 10f64.powf(raw.log10().floor());
     let residual = raw / magnitude;
@@ -199,7 +199,8 @@ impl TrajectoryFigure<'_> {
     }
 }
 
-fn trim_number(v: f64) -> String {
+/// `v` to 4 decimals without trailing zeros, for tick labels.
+pub(crate) fn trim_number(v: f64) -> String {
     let s = format!("{v:.4}");
     let s = s.trim_end_matches('0').trim_end_matches('.');
     if s.is_empty() || s == "-0" {
@@ -209,7 +210,7 @@ fn trim_number(v: f64) -> String {
     }
 }
 
-fn xml_escape(s: &str) -> String {
+pub(crate) fn xml_escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")

@@ -334,3 +334,200 @@ fn csv_holds_the_recorded_trajectory() {
     assert_eq!(names, vec![std::ffi::OsString::from("etm1.csv")]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// `etic sweep`: a parameter stepped over a grid, each point simulated, set against the theorem.
+mod sweep {
+    use super::*;
+
+    const TAU_SWEEP: [&str; 11] = [
+        "sweep",
+        "--param",
+        "tau",
+        "--from",
+        "0.01",
+        "--to",
+        "0.3",
+        "--steps",
+        "8",
+        "--horizon",
+        "5",
+    ];
+
+    #[test]
+    fn a_tau_sweep_is_stable_at_low_delays_and_marks_tau_max() {
+        let mut args = TAU_SWEEP.to_vec();
+        args.push("--json");
+        let out = etic(&args);
+        assert_eq!(out.status.code(), Some(0));
+        assert!(
+            out.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r = json_of(&out);
+        assert_eq!(
+            (r["param"].as_str(), r["steps"].as_u64()),
+            (Some("tau"), Some(8))
+        );
+        assert_eq!(r["theorem_bound"]["name"], "tau_max");
+        let tau_max = r["theorem_bound"]["value"].as_f64().unwrap();
+        assert!(
+            close(&r["theorem_bound"]["value"], 0.0578, 1e-4),
+            "{tau_max}"
+        );
+        let points = r["points"].as_array().unwrap();
+        assert_eq!(points.len(), 8);
+        assert!(close(&points[0]["value"], 0.01, 0.0) && close(&points[7]["value"], 0.3, 0.0));
+        for p in points {
+            let value = p["value"].as_f64().unwrap();
+            for key in [
+                "impulses",
+                "min_inter_event",
+                "inter_event_bound",
+                "final_norm",
+            ] {
+                assert!(p.get(key).is_some(), "points[].{key}");
+            }
+            assert_eq!(p["admissible"], Value::Bool(value < tau_max), "{p}");
+            if value < tau_max {
+                // Inside the theorem's conditions the guarantee holds: stable, gaps above Gamma.
+                assert_eq!(p["stable"], Value::Bool(true), "{p}");
+                assert_eq!(p["guarantee_held"], Value::Bool(true), "{p}");
+                assert!(p["gap_ratio"].as_f64().unwrap() >= 1.0, "{p}");
+            }
+        }
+        let first_unstable = points
+            .iter()
+            .find(|p| p["stable"] == Value::Bool(false))
+            .map(|p| p["value"].clone())
+            .unwrap_or(Value::Null);
+        assert_eq!(r["empirical_boundary"], first_unstable);
+    }
+
+    #[test]
+    fn the_table_and_the_map() {
+        let dir = scratch_dir("sweep-plot");
+        let path = dir.join("tau.svg");
+        let mut args = TAU_SWEEP.to_vec();
+        args.extend(["--plot", path.to_str().unwrap()]);
+        let out = etic(&args);
+        assert_eq!(out.status.code(), Some(0));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("tau_max = 0.0578"), "{text}");
+        assert!(
+            text.contains("tau [model s]") && text.contains("empirical boundary"),
+            "{text}"
+        );
+        assert_eq!(
+            text.lines().filter(|l| l.contains("held")).count(),
+            8 + 1,
+            "{text}"
+        );
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert!(svg.contains("tau_max (Theorem)") && svg.contains("tau [model s]"));
+        // Eight points and the legend's three markers.
+        assert_eq!(svg.matches("<circle").count(), 11);
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names.len(), 1, "{names:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn bad_input_gets_one_line_exit_2_and_writes_nothing() {
+        let dir = scratch_dir("sweep-bad");
+        let svg = dir.join("x.svg");
+        let svg = svg.to_str().unwrap();
+        let cases: &[(&[&str], &str)] = &[
+            (
+                &[
+                    "--param", "gamma", "--from", "0", "--to", "1", "--steps", "3",
+                ],
+                "'gamma'",
+            ),
+            (
+                &["--param", "tau", "--from", "0", "--to", "1", "--steps", "1"],
+                "--steps must be between 2",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "nan", "--to", "1", "--steps", "3",
+                ],
+                "--from must be a finite number, got NaN",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "0", "--to", "inf", "--steps", "3",
+                ],
+                "--to must be a finite number, got inf",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "-0.1", "--to", "0.3", "--steps", "3",
+                ],
+                "--tau must be a non-negative finite number, got -0.1",
+            ),
+            (
+                &[
+                    "--param", "delta", "--from", "0.01", "--to", "0.02", "--steps", "3",
+                ],
+                "--delta does not apply to --trigger etm1",
+            ),
+            (
+                &[
+                    "--param", "b", "--from", "0.2", "--to", "-1", "--steps", "3",
+                ],
+                "--param b at -0.4 (point 2 of 3): --b must be a positive finite number, got -0.4",
+            ),
+            (&["--param", "tau", "--from", "0", "--to", "1"], "--steps"),
+            (
+                &[
+                    "--param",
+                    "tau",
+                    "--from",
+                    "0",
+                    "--to",
+                    "1",
+                    "--steps",
+                    "3",
+                    "--plot",
+                    "/no/such/dir/x.svg",
+                ],
+                "does not exist",
+            ),
+        ];
+        for (flags, expected) in cases {
+            let mut args = vec!["sweep"];
+            args.extend_from_slice(flags);
+            if !flags.contains(&"--plot") {
+                args.extend(["--plot", svg]);
+            }
+            let out = etic(&args);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
+            assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+            assert!(
+                stderr.starts_with("etic: ") && stderr.contains(expected),
+                "{args:?}: {stderr}"
+            );
+        }
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn help_says_an_unstable_point_is_not_a_failure() {
+        let out = etic(&["sweep", "--help"]);
+        assert_eq!(out.status.code(), Some(0));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Exit codes: 0 every point ran"), "{text}");
+        assert!(
+            text.contains("not a failure") && text.contains("--param"),
+            "{text}"
+        );
+    }
+}
