@@ -41,6 +41,11 @@ pub enum Command {
     /// Scenario files: `etic scenario show` prints the effective scenario (file, then flags).
     #[command(subcommand)]
     Scenario(ScenarioCommand),
+    /// Step one parameter (tau, delta, a or b) over an even grid and simulate every point in one
+    /// process, in parallel over the cores: where the loop stays stable, beside where the
+    /// theorem's conditions hold and, for tau, the theorem's tau_max.
+    #[command(after_help = SWEEP_EXIT_CODES)]
+    Sweep(SweepArgs),
     /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
     /// `etic-bench` binary next to `etic` with the rest of the command line.
     Bench {
@@ -53,6 +58,40 @@ pub enum Command {
 const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
 delay below tau_max, stable); 1 it completed but a bound was violated or the loop went unstable; \
 2 bad input; 3 a process or the machine failed; 130 interrupted by Ctrl-C (the report covers what ran).";
+
+const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exploration: a point \
+where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
+a failure); 2 bad input (a value of the grid that the scenario refuses, e.g. a negative tau or \
+--param delta with etm1, included); 3 a point could not be run or an output could not be written.";
+
+/// Flags of `etic sweep`.
+#[derive(Debug, Args)]
+pub struct SweepArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// The parameter to step; it replaces the scenario flag of the same name.
+    #[arg(long, value_enum)]
+    param: crate::sweep::SweepParam,
+    /// First value of the grid.
+    #[arg(long, allow_hyphen_values = true)]
+    from: f64,
+    /// Last value of the grid (included).
+    #[arg(long, allow_hyphen_values = true)]
+    to: f64,
+    /// Number of evenly spaced values, both ends included (2 to 10000).
+    #[arg(long, allow_hyphen_values = true)]
+    steps: usize,
+    /// Print one JSON document on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
+    /// Write the stability map (impulses against the parameter, stable or not, inside the
+    /// theorem's conditions or not) to this SVG file.
+    #[arg(long, value_name = "FILE.svg")]
+    plot: Option<PathBuf>,
+    /// No progress line on stderr (it is shown only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
+}
 
 /// Flags of `etic run`.
 #[derive(Debug, Args)]
@@ -134,6 +173,10 @@ pub struct SimulateArgs {
     /// Write the paper's figure (||x(t)|| against the threshold line) to this SVG file.
     #[arg(long, value_name = "FILE.svg")]
     plot: Option<PathBuf>,
+    /// Write the recorded trajectory to this CSV file: header t,x1,..,xN,V,threshold, one row per
+    /// recorded point (two at each impulse time, before and after the jump).
+    #[arg(long, value_name = "FILE.csv")]
+    csv: Option<PathBuf>,
     /// Inject message faults in virtual time, repeatable: CHANNEL:SPEC with CHANNEL state,
     /// snapshot or impulse and SPEC a comma list of delay=D, jitter=D [model s], drop=P, dup=P,
     /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
@@ -163,6 +206,12 @@ pub enum CliError {
     /// A process fault is invalid.
     #[error(transparent)]
     ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
+    /// The sweep flags, or a value of the grid, are invalid.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
+    /// A point of a sweep did not finish.
+    #[error(transparent)]
+    SweepRun(#[from] crate::sweep::SweepRunError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -187,8 +236,9 @@ impl CliError {
             | Self::Run(_)
             | Self::Fault(_)
             | Self::ProcessFault(_)
+            | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } | Self::Launch(_) => 3,
+            Self::Write { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
         }
     }
 }
@@ -284,8 +334,11 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             if let Some(path) = &args.plot {
                 check_output_path("plot", path, "svg")?;
             }
-            let (report, outcome) =
-                crate::report::simulate_with_faults(&scenario, args.plot.is_some(), &faults);
+            if let Some(path) = &args.csv {
+                check_output_path("csv", path, "csv")?;
+            }
+            let record = args.plot.is_some() || args.csv.is_some();
+            let (report, outcome) = crate::report::simulate_with_faults(&scenario, record, &faults);
             if let Some(path) = &args.plot {
                 let title = format!("{scenario}");
                 let svg = TrajectoryFigure {
@@ -298,12 +351,23 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 .to_svg();
                 write_atomically(path, svg.as_bytes())?;
             }
+            if let Some(path) = &args.csv {
+                let csv = crate::trajectory_csv::trajectory_csv(
+                    &outcome.trajectory,
+                    scenario.plant.dim(),
+                    scenario.line,
+                );
+                write_atomically(path, csv.as_bytes())?;
+            }
             if args.json {
                 print_json(&report);
             } else {
                 print!("{}", simulation_text(&scenario, &report));
                 if let Some(path) = &args.plot {
                     println!("  figure: {}", path.display());
+                }
+                if let Some(path) = &args.csv {
+                    println!("  trajectory: {}", path.display());
                 }
             }
             Ok(report.exit_code())
@@ -331,8 +395,58 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             }
             Ok(0)
         }
+        Command::Sweep(args) => run_sweep_command(&args),
         Command::Bench { args } => run_bench(&args),
     }
+}
+
+fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
+    use crate::sweep::{SweepPlan, SweepSpec};
+    let plan = SweepPlan::new(
+        &args.scenario,
+        SweepSpec {
+            param: args.param,
+            from: args.from,
+            to: args.to,
+            steps: args.steps,
+        },
+    )?;
+    if let Some(path) = &args.plot {
+        check_output_path("plot", path, "svg")?;
+    }
+    let n = plan.points.len();
+    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let text = |done: usize| {
+        format!(
+            "{} {done}/{n} points",
+            crate::progress::bar(done as f64, n as f64, 20)
+        )
+    };
+    status.update(|| text(0));
+    let report = crate::sweep::run(&plan, crate::sweep::default_workers(), &mut |done| {
+        status.update(|| text(done));
+    })?;
+    status.finish();
+    if let Some(path) = &args.plot {
+        let title = format!("{} swept: {}", args.param.name(), plan.fixed_text());
+        let svg = crate::sweep_plot::SweepFigure {
+            title: &title,
+            axis_label: &args.param.label(),
+            report: &report,
+        }
+        .to_svg();
+        write_atomically(path, svg.as_bytes())?;
+    }
+    if args.json {
+        print_json(&report);
+    } else {
+        print!("{}", crate::sweep::sweep_text(&plan, &report));
+        if let Some(path) = &args.plot {
+            println!("  figure: {}", path.display());
+        }
+    }
+    // Unstable or inadmissible points are findings of the exploration, not failures.
+    Ok(0)
 }
 
 fn run_bench(args: &[String]) -> Result<u8, CliError> {

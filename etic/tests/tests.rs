@@ -446,3 +446,275 @@ fn the_remarks_scalar_examples_show_the_r_conditions() {
     assert!(close(&power["bounds"]["L2"], 3.0, 1e-12));
     assert!(power["bounds"]["eps1"].as_f64().unwrap().is_finite());
 }
+
+// --csv writes the recorded trajectory: the header, one row per point (two at each impulse), V the
+// norm of the state, the threshold the line; bad paths leave nothing.
+#[test]
+fn csv_holds_the_recorded_trajectory() {
+    let dir = scratch_dir("csv");
+    let path = dir.join("etm1.csv");
+    let out = etic(&[
+        "simulate",
+        "--json",
+        "--horizon",
+        "5",
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    let text = std::fs::read_to_string(&path).unwrap();
+    let mut lines = text.lines();
+    assert_eq!(lines.next(), Some("t,x1,x2,x3,V,threshold"));
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|f| f.parse().unwrap()).collect())
+        .collect();
+    assert!(rows.iter().all(|row| row.len() == 6));
+    assert_eq!(rows[0][..4], [0.0, 0.1, 0.2, -0.1]);
+    assert_eq!(rows[0][5], 0.294);
+    let last = rows.last().unwrap();
+    assert_eq!(last[0], r["final_time"].as_f64().unwrap());
+    assert_eq!(last[4], r["final_norm"].as_f64().unwrap());
+    // Every accepted step contributes its points, every impulse one more at the same time.
+    let steps = r["stats"]["steps"].as_u64().unwrap() as usize;
+    assert!(rows.len() > steps, "{} rows, {steps} steps", rows.len());
+    let same_time = rows.windows(2).filter(|w| w[0][0] == w[1][0]).count();
+    assert_eq!(same_time as u64, r["impulses"].as_u64().unwrap());
+    assert!(rows.windows(2).all(|w| w[0][0] <= w[1][0]));
+    for row in &rows {
+        let norm = (row[1] * row[1] + row[2] * row[2] + row[3] * row[3]).sqrt();
+        assert!((norm - row[4]).abs() < 1e-15, "{row:?}");
+        assert!(
+            (0.294 * (-0.1 * row[0]).exp() - row[5]).abs() < 1e-15,
+            "{row:?}"
+        );
+    }
+
+    for bad in [dir.join("x.txt"), dir.join("no/such/dir/x.csv")] {
+        let out = etic(&["simulate", "--csv", bad.to_str().unwrap()]);
+        assert_eq!(out.status.code(), Some(2));
+        assert!(out.stdout.is_empty());
+        assert!(String::from_utf8_lossy(&out.stderr).starts_with("etic: --csv "));
+    }
+    let names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, vec![std::ffi::OsString::from("etm1.csv")]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// `etic sweep`: a parameter stepped over a grid, each point simulated, set against the theorem.
+mod sweep {
+    use super::*;
+
+    const TAU_SWEEP: [&str; 11] = [
+        "sweep",
+        "--param",
+        "tau",
+        "--from",
+        "0.01",
+        "--to",
+        "0.3",
+        "--steps",
+        "8",
+        "--horizon",
+        "5",
+    ];
+
+    #[test]
+    fn a_tau_sweep_is_stable_at_low_delays_and_marks_tau_max() {
+        let mut args = TAU_SWEEP.to_vec();
+        args.push("--json");
+        let out = etic(&args);
+        assert_eq!(out.status.code(), Some(0));
+        assert!(
+            out.stderr.is_empty(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let r = json_of(&out);
+        assert_eq!(
+            (r["param"].as_str(), r["steps"].as_u64()),
+            (Some("tau"), Some(8))
+        );
+        assert_eq!(r["theorem_bound"]["name"], "tau_max");
+        let tau_max = r["theorem_bound"]["value"].as_f64().unwrap();
+        assert!(
+            close(&r["theorem_bound"]["value"], 0.0578, 1e-4),
+            "{tau_max}"
+        );
+        let points = r["points"].as_array().unwrap();
+        assert_eq!(points.len(), 8);
+        assert!(close(&points[0]["value"], 0.01, 0.0) && close(&points[7]["value"], 0.3, 0.0));
+        for p in points {
+            let value = p["value"].as_f64().unwrap();
+            for key in [
+                "impulses",
+                "min_inter_event",
+                "inter_event_bound",
+                "final_norm",
+            ] {
+                assert!(p.get(key).is_some(), "points[].{key}");
+            }
+            assert_eq!(p["admissible"], Value::Bool(value < tau_max), "{p}");
+            if value < tau_max {
+                // Inside the theorem's conditions the guarantee holds: stable, gaps above Gamma.
+                assert_eq!(p["stable"], Value::Bool(true), "{p}");
+                assert_eq!(p["guarantee_held"], Value::Bool(true), "{p}");
+                assert!(p["gap_ratio"].as_f64().unwrap() >= 1.0, "{p}");
+            }
+        }
+        let first_unstable = points
+            .iter()
+            .find(|p| p["stable"] == Value::Bool(false))
+            .map(|p| p["value"].clone())
+            .unwrap_or(Value::Null);
+        assert_eq!(r["empirical_boundary"], first_unstable);
+    }
+
+    #[test]
+    fn the_table_and_the_map() {
+        let dir = scratch_dir("sweep-plot");
+        let path = dir.join("tau.svg");
+        let mut args = TAU_SWEEP.to_vec();
+        args.extend(["--plot", path.to_str().unwrap()]);
+        let out = etic(&args);
+        assert_eq!(out.status.code(), Some(0));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("tau_max = 0.0578"), "{text}");
+        assert!(
+            text.contains("tau [model s]") && text.contains("empirical boundary"),
+            "{text}"
+        );
+        assert_eq!(
+            text.lines().filter(|l| l.contains("held")).count(),
+            8 + 1,
+            "{text}"
+        );
+        let svg = std::fs::read_to_string(&path).unwrap();
+        assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        assert!(svg.contains("tau_max (Theorem)") && svg.contains("tau [model s]"));
+        // Eight points and the legend's three markers.
+        assert_eq!(svg.matches("<circle").count(), 11);
+        let names: Vec<_> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name())
+            .collect();
+        assert_eq!(names.len(), 1, "{names:?}");
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn bad_input_gets_one_line_exit_2_and_writes_nothing() {
+        let dir = scratch_dir("sweep-bad");
+        let svg = dir.join("x.svg");
+        let svg = svg.to_str().unwrap();
+        let cases: &[(&[&str], &str)] = &[
+            (
+                &[
+                    "--param", "gamma", "--from", "0", "--to", "1", "--steps", "3",
+                ],
+                "'gamma'",
+            ),
+            (
+                &["--param", "tau", "--from", "0", "--to", "1", "--steps", "1"],
+                "--steps must be between 2",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "nan", "--to", "1", "--steps", "3",
+                ],
+                "--from must be a finite number, got NaN",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "0", "--to", "inf", "--steps", "3",
+                ],
+                "--to must be a finite number, got inf",
+            ),
+            (
+                &[
+                    "--param", "tau", "--from", "-0.1", "--to", "0.3", "--steps", "3",
+                ],
+                "--tau must be a non-negative finite number, got -0.1",
+            ),
+            (
+                &[
+                    "--param", "delta", "--from", "0.01", "--to", "0.02", "--steps", "3",
+                ],
+                "--delta does not apply to --trigger etm1",
+            ),
+            (
+                &[
+                    "--param", "b", "--from", "0.2", "--to", "-1", "--steps", "3",
+                ],
+                "--param b at -0.4 (point 2 of 3): --b must be a positive finite number, got -0.4",
+            ),
+            (&["--param", "tau", "--from", "0", "--to", "1"], "--steps"),
+            (
+                &[
+                    "--param",
+                    "tau",
+                    "--from",
+                    "0",
+                    "--to",
+                    "1",
+                    "--steps",
+                    "3",
+                    "--plot",
+                    "/no/such/dir/x.svg",
+                ],
+                "does not exist",
+            ),
+        ];
+        for (flags, expected) in cases {
+            let mut args = vec!["sweep"];
+            args.extend_from_slice(flags);
+            if !flags.contains(&"--plot") {
+                args.extend(["--plot", svg]);
+            }
+            let out = etic(&args);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
+            assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+            assert!(
+                stderr.starts_with("etic: ") && stderr.contains(expected),
+                "{args:?}: {stderr}"
+            );
+        }
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn help_says_an_unstable_point_is_not_a_failure() {
+        let out = etic(&["sweep", "--help"]);
+        assert_eq!(out.status.code(), Some(0));
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(text.contains("Exit codes: 0 every point ran"), "{text}");
+        assert!(
+            text.contains("not a failure") && text.contains("--param"),
+            "{text}"
+        );
+    }
+}
+
+#[test]
+fn csv_has_a_column_per_state_component_of_the_plant() {
+    let dir = scratch_dir("csv2d");
+    let path = dir.join("t.csv");
+    let out = etic(&[
+        "simulate",
+        "--scenario",
+        &example("linear-2d.toml"),
+        "--csv",
+        path.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let text = std::fs::read_to_string(&path).unwrap();
+    assert!(text.starts_with("t,x1,x2,V,threshold\n"), "{}", &text[..40]);
+    assert!(text.lines().skip(1).all(|l| l.split(',').count() == 5));
+    std::fs::remove_dir_all(&dir).unwrap();
+}
