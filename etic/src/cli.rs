@@ -177,6 +177,9 @@ pub struct SimulateArgs {
     /// recorded point (two at each impulse time, before and after the jump).
     #[arg(long, value_name = "FILE.csv")]
     csv: Option<PathBuf>,
+    /// No progress bar on stderr (it is drawn only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
     /// Inject message faults in virtual time, repeatable: CHANNEL:SPEC with CHANNEL state,
     /// snapshot or impulse and SPEC a comma list of delay=D, jitter=D [model s], drop=P, dup=P,
     /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
@@ -338,7 +341,18 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 check_output_path("csv", path, "csv")?;
             }
             let record = args.plot.is_some() || args.csv.is_some();
-            let (report, outcome) = crate::report::simulate_with_faults(&scenario, record, &faults);
+            let mut status = crate::progress::StatusLine::new(args.quiet);
+            let horizon = scenario.horizon;
+            let (report, outcome) =
+                crate::report::simulate_observed(&scenario, record, &faults, &mut |t| {
+                    status.update(|| {
+                        format!(
+                            "{} t {t:.1}/{horizon} model s",
+                            crate::progress::bar(t, horizon, 20)
+                        )
+                    })
+                });
+            status.finish();
             if let Some(path) = &args.plot {
                 let title = format!("{scenario}");
                 let svg = TrajectoryFigure {

@@ -263,13 +263,23 @@ pub fn simulate_with_faults(
     record_trajectory: bool,
     faults: &FaultPlan,
 ) -> (SimulationReport, LoopOutcome) {
+    simulate_observed(s, record_trajectory, faults, &mut |_| {})
+}
+
+/// As [`simulate_with_faults`], calling `progress` with the model time reached as it goes.
+pub fn simulate_observed(
+    s: &Scenario,
+    record_trajectory: bool,
+    faults: &FaultPlan,
+    progress: &mut dyn FnMut(f64),
+) -> (SimulationReport, LoopOutcome) {
     let analysis = s.analysis();
     let cfg = LoopConfig {
         faults: *faults,
         ..loop_config(s, &analysis, record_trajectory)
     };
     let outcome = etic_common::with_plant!(&s.plant, |plant, N| {
-        run_loop::<_, N>(plant, s.x0_state::<N>(), &cfg)
+        crate::simulate::run_loop_observed::<_, N>(plant, s.x0_state::<N>(), &cfg, progress)
     });
 
     let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);

@@ -200,6 +200,20 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
     x0: State<N>,
     cfg: &LoopConfig,
 ) -> LoopOutcome {
+    run_loop_observed(model, x0, cfg, &mut |_| {})
+}
+
+/// Integrator steps between two calls of a progress observer: often enough for a terminal, rare
+/// enough to cost nothing.
+const PROGRESS_EVERY_STEPS: u64 = 8192;
+
+/// As [`run_loop`], calling `progress` with the model time reached every few thousand steps.
+pub fn run_loop_observed<P: Plant<N>, const N: usize>(
+    model: P,
+    x0: State<N>,
+    cfg: &LoopConfig,
+    progress: &mut dyn FnMut(f64),
+) -> LoopOutcome {
     let mut plant = PlantSimulator::new(model, x0, cfg.tolerances);
     let mut trigger = Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period)
         .with_impulse_deadline(cfg.impulse_deadline);
@@ -254,6 +268,9 @@ pub fn run_loop<P: Plant<N>, const N: usize>(
             }
         };
         sample_seq += 1;
+        if sample_seq % PROGRESS_EVERY_STEPS == 0 {
+            progress(plant.time());
+        }
         let state = state_faults.as_mut().map(|f| f.decide());
         if let Some(d) = state.filter(|d| d.is_fault()) {
             fault_log.push(FaultRecord {
