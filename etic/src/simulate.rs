@@ -268,7 +268,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
             }
         };
         sample_seq += 1;
-        if sample_seq % PROGRESS_EVERY_STEPS == 0 {
+        if sample_seq.is_multiple_of(PROGRESS_EVERY_STEPS) {
             progress(plant.time());
         }
         let state = state_faults.as_mut().map(|f| f.decide());
