@@ -157,10 +157,10 @@ fn run_actuator_with<S: LoopService, const N: usize>(
             &node,
             ctx,
             SNAPSHOT_CHANNEL,
-            ChannelQos { buffer: 64 },
+            ChannelQos::queue(64),
         )?;
         let impulses =
-            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos { buffer: 64 })?;
+            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
         Ok::<_, RoleError>((node, snapshots, impulses))
     })();
     let (node, snapshots, impulses) = match setup {

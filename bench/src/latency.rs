@@ -211,7 +211,7 @@ fn bare_iceoryx2(cpus: [usize; 2], n: usize) -> Result<LatencyHistogram> {
 
 fn etic_ports(cpus: [usize; 2], n: usize, wait: WaitStrategy) -> Result<LatencyHistogram> {
     let ctx = bench_context(wait)?;
-    let qos = ChannelQos { buffer: 4 };
+    let qos = ChannelQos::queue(4);
     let node = create_node::<ipc::Service>(&ctx, "bench-ping")?;
     let ping_out = Outbox::<ipc::Service, StateSample>::open(&node, &ctx, "ping", qos)?;
     let pong_in = Inbox::<ipc::Service, StateSample>::open(&node, &ctx, "pong", qos)?;

@@ -171,9 +171,6 @@ pub fn spectral_norm_of(dim: usize, row_major: &[f64]) -> f64 {
     gram.symmetric_eigenvalues().max().max(0.0).sqrt()
 }
 
-/// Points per period of the slowest sinusoid at which `||I + C(t)||` is evaluated for `L2`.
-const GAIN_SAMPLES: usize = 4096;
-
 fn linear_constants(l: &LinearSpec) -> PlantConstants {
     let n = l.dim;
     // ||h(x)|| <= ||x|| for the saturation, so ||f(x)|| <= (||A|| + ||B||) ||x||; with h the
@@ -184,32 +181,17 @@ fn linear_constants(l: &LinearSpec) -> PlantConstants {
         let sum: Vec<f64> = l.a.iter().zip(&l.b).map(|(a, b)| a + b).collect();
         spectral_norm_of(n, &sum)
     };
-    // L2 = sup_t ||I + C(t)||: exact for a constant C; for sinusoidal entries the largest value
-    // over a fine grid of several periods of the slowest one (a grid can only miss the peak by
-    // the curvature between two points, far below the figures' precision).
-    let slowest =
-        l.c.iter()
-            .filter(|e| e.amplitude != 0.0 && e.omega != 0.0)
-            .map(|e| e.omega.abs())
-            .fold(f64::INFINITY, f64::min);
-    let times: Vec<f64> = if slowest.is_finite() {
-        let span = 4.0 * std::f64::consts::TAU / slowest;
-        (0..4 * GAIN_SAMPLES)
-            .map(|i| span * i as f64 / (4 * GAIN_SAMPLES) as f64)
-            .collect()
-    } else {
-        vec![0.0]
-    };
-    let l2 = times
-        .iter()
-        .map(|&t| {
-            let mut m: Vec<f64> = l.c.iter().map(|e| e.at(t)).collect();
-            for i in 0..n {
-                m[i * n + i] += 1.0;
-            }
-            spectral_norm_of(n, &m)
-        })
-        .fold(0.0, f64::max);
+    // L2 bounds sup_t ||I + C(t)||. With C(t) = C0 + S(t), |S(t)_ij| <= |amplitude_ij|, and the
+    // spectral norm is monotone in the entries' magnitudes, so ||I + C0|| + || |amplitudes| || is
+    // a bound that holds for every t and every mix of frequencies (a grid of times can miss the
+    // peak when frequencies alias). It is exact when the sinusoids can all peak at once, as in
+    // the paper's example (0.4).
+    let mut constant: Vec<f64> = l.c.iter().map(|e| e.value).collect();
+    for i in 0..n {
+        constant[i * n + i] += 1.0;
+    }
+    let amplitudes: Vec<f64> = l.c.iter().map(|e| e.amplitude.abs()).collect();
+    let l2 = spectral_norm_of(n, &constant) + spectral_norm_of(n, &amplitudes);
     PlantConstants {
         l1,
         l2,
@@ -444,7 +426,7 @@ mod tests {
         let c = PlantSpec::Linear(paper_as_linear()).constants();
         let paper = PaperExample::new().constants();
         assert!((c.l1 - paper.l1).abs() < 1e-12, "L1 {}", c.l1);
-        assert!((c.l2 - 0.4).abs() < 1e-6, "L2 {}", c.l2);
+        assert!((c.l2 - 0.4).abs() < 1e-12, "L2 {}", c.l2);
         assert_eq!(c.mu, c.l1);
         assert!(c.radius.is_infinite());
     }
@@ -462,6 +444,45 @@ mod tests {
             let d = linear.impulse(t, &x) - paper.impulse(t, &x);
             assert!(d.norm() < 1e-14, "t = {t}");
         }
+    }
+
+    #[test]
+    fn l2_bounds_every_time_even_when_frequencies_alias() {
+        let spec = LinearSpec {
+            dim: 2,
+            a: vec![0.0; 4],
+            b: vec![0.0; 4],
+            saturation: false,
+            c: vec![
+                GainEntry {
+                    value: -1.0,
+                    amplitude: 0.5,
+                    omega: 1.0,
+                    phase: 0.0,
+                },
+                GainEntry {
+                    value: 0.0,
+                    amplitude: 0.5,
+                    omega: 2048.0,
+                    phase: 0.0,
+                },
+                GainEntry::default(),
+                GainEntry {
+                    value: -1.0,
+                    ..Default::default()
+                },
+            ],
+        };
+        let l2 = PlantSpec::Linear(spec.clone()).constants().l2;
+        // Sample densely: no time exceeds the bound.
+        for i in 0..200_000 {
+            let t = i as f64 * 1e-4;
+            let mut m: Vec<f64> = spec.c.iter().map(|e| e.at(t)).collect();
+            m[0] += 1.0;
+            m[3] += 1.0;
+            assert!(spectral_norm_of(2, &m) <= l2 + 1e-12, "t = {t}");
+        }
+        assert!(l2 >= 0.7, "{l2}");
     }
 
     #[test]

@@ -516,6 +516,18 @@ impl ScenarioArgs {
             rtol: pick(&self.rtol, sim.and_then(|s| s.rtol.as_ref())),
             atol: pick(&self.atol, sim.and_then(|s| s.atol.as_ref())),
         };
+        // A trigger given as a flag overrides the file's, and with it the file's keys that only
+        // the file's trigger uses.
+        let mut raw = raw;
+        if let Some(flagged) = self.trigger.map(TriggerKind::from) {
+            let from_file = |v: &Sourced<f64>| v.as_ref().is_some_and(|(_, o)| o.is_some());
+            if !matches!(flagged, TriggerKind::Etm2 | TriggerKind::Etm3) && from_file(&raw.delta) {
+                raw.delta = None;
+            }
+            if flagged != TriggerKind::Tt && from_file(&raw.period) {
+                raw.period = None;
+            }
+        }
         match check(&raw, plant) {
             Ok(scenario) => Ok(ResolvedScenario { scenario, file }),
             Err(e) => match (e.flag().and_then(|flag| raw.origin(flag)), &file) {
@@ -922,5 +934,16 @@ mod tests {
             "{c:?}"
         );
         assert!(s.canonical().starts_with("plant=linear n=2"));
+    }
+
+    #[test]
+    fn a_trigger_flag_overrides_the_files_trigger_and_its_keys() {
+        let text = "[trigger]\nkind = \"etm2\"\ntau = 0.04\ndelta = 0.02\n";
+        let s = with_file("trig", text, &["--trigger", "etm1"]).unwrap();
+        assert_eq!((s.trigger, s.delta), (TriggerKind::Etm1, None));
+        let s = with_file("trig3", text, &["--trigger", "etm3"]).unwrap();
+        assert_eq!((s.trigger, s.delta), (TriggerKind::Etm3, Some(0.02)));
+        // Given as a flag, a key the trigger does not use is still an error.
+        assert!(with_file("trigd", text, &["--trigger", "etm1", "--delta", "0.1"]).is_err());
     }
 }

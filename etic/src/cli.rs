@@ -209,6 +209,9 @@ pub enum CliError {
     /// A process fault is invalid.
     #[error(transparent)]
     ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
+    /// A pause the peers would not wait out.
+    #[error("{0}")]
+    BadPauseLength(String),
     /// The sweep flags, or a value of the grid, are invalid.
     #[error(transparent)]
     Sweep(#[from] crate::sweep::SweepError),
@@ -239,6 +242,7 @@ impl CliError {
             | Self::Run(_)
             | Self::Fault(_)
             | Self::ProcessFault(_)
+            | Self::BadPauseLength(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
             Self::Write { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
@@ -501,6 +505,22 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         &args.pause,
         scenario.horizon,
     )?;
+    // A process stopped for longer than the stall timeout is given up on by its peers: such a
+    // pause can only end the run as a failure, so it is refused here.
+    for f in &process_faults.faults {
+        if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
+            let wall = duration / settings.speed;
+            let stall = settings.stall_timeout_ns as f64 / 1e9;
+            if wall >= stall {
+                return Err(CliError::BadPauseLength(format!(
+                    "{f}: {duration} model s is {wall} s of wall time at speed {}, not shorter \
+                     than the stall timeout ({stall} s) after which the peers give up; raise \
+                     --stall-timeout or shorten the pause",
+                    settings.speed
+                )));
+            }
+        }
+    }
     if let Some(path) = &args.report {
         check_output_path("report", path, "json")?;
     }

@@ -209,6 +209,9 @@ struct JournalDir(PathBuf);
 impl JournalDir {
     fn create(ctx: &RunContext) -> Result<Self, LaunchError> {
         let path = std::env::temp_dir().join(format!("etic-{}", ctx.settings.run_id));
+        // A directory of the same name is what a killed launcher of an earlier run with this id
+        // left: its journals would give this run a wrong clock.
+        let _ = std::fs::remove_dir_all(&path);
         std::fs::create_dir_all(&path).map_err(|source| LaunchError::JournalDir {
             path: path.display().to_string(),
             source,

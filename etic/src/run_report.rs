@@ -60,9 +60,9 @@ pub enum EventOutcome {
     OnTime,
     /// Its impulse was applied, but with a real delay at or past `tau_max`.
     Late,
-    /// Its impulse was never applied, though it was due before the horizon.
+    /// Its impulse was never applied, and the trigger's deadline for it passed inside the run.
     Lost,
-    /// Its impulse was due at or after the horizon (or the run stopped early).
+    /// Its impulse was not applied, and its deadline had not passed when the run ended.
     Pending,
 }
 
@@ -75,9 +75,10 @@ pub struct Accounting {
     pub on_time: u64,
     /// Applied at or past `tau_max`.
     pub late: u64,
-    /// Never applied.
+    /// Never applied, though the trigger's deadline for it (`2 max(tau, tau_max)` after the
+    /// event) passed inside the run.
     pub lost: u64,
-    /// Due at or after the end of the run.
+    /// Not applied, and still within that deadline when the run ended.
     pub pending: u64,
     /// The largest real delay of a late impulse.
     pub max_late_delay: Option<f64>,
@@ -297,6 +298,7 @@ pub fn merge(
         .map(|p| p.impulses.clone())
         .unwrap_or_default();
     let final_time = plant.as_ref().map_or(0.0, |p| p.final_time);
+    let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
     let events: Vec<RunEvent> = trigger
         .as_ref()
         .map(|t| {
@@ -316,7 +318,9 @@ pub fn merge(
                         outcome: match (imp, analysis.tau_max) {
                             (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
                             (Some(_), _) => EventOutcome::Late,
-                            (None, _) if e.t_event + s.tau < final_time => EventOutcome::Lost,
+                            // Lost once the trigger would have given up on it inside the run; an
+                            // impulse still on its way when the plant stopped is pending.
+                            (None, _) if e.t_event + deadline <= final_time => EventOutcome::Lost,
                             (None, _) => EventOutcome::Pending,
                         },
                     }

@@ -540,6 +540,9 @@ fn killed_processes_are_restarted_and_the_guarantee_still_holds() {
         assert_eq!(outcome, "on_time");
     }
     assert_eq!(r["accounting"]["on_time"], events.len() as u64);
+    // The restarted trigger saw from its first sample that the impulse it had waited for was
+    // applied long ago: no false give-up.
+    assert_eq!(r["accounting"]["re_armed"], 0);
     // The restarted plant integrated on to the horizon.
     assert_eq!(r["final_time"], 2.5);
     assert_eq!(r["impulses"], events.len() as u64);

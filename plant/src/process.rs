@@ -10,6 +10,7 @@ use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
     create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
+    STATE_QOS,
 };
 use etic_common::ipc::process::{
     AppliedImpulse, NamedHistograms, PeerPresence, PlantPart, ProcessReport, ProcessStatus,
@@ -199,8 +200,9 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         Ok(self.journal.append(&record)?)
     }
 
-    /// A restarted plant: the flow went on while no process integrated it, so integrate silently
-    /// from the journal's last state up to the clock, then publish from there on.
+    /// A restarted plant: the flow went on while no process integrated it, so integrate from the
+    /// journal's last state up to the clock and publish those steps at once, late: the trigger
+    /// then finds a crossing of the gap at its true time, and the delay it causes is counted.
     fn catch_up(&mut self, from: f64) -> Result<(), RoleError> {
         let horizon = self.ctx.scenario.horizon;
         let line = self.ctx.scenario.line;
@@ -208,10 +210,13 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         while self.plant.time() < now {
             self.plant
                 .set_atol_scale(line.at(self.plant.time()) / line.a);
+            let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(now);
             let step = self
                 .plant
-                .advance_toward(now)
+                .advance_toward(limit)
                 .map_err(|e| RoleError::Integrator(e.to_string()))?;
+            let x = *self.plant.state();
+            self.publish(&step, &x, 0)?;
             self.observe(step.t1, self.plant.lyapunov());
         }
         self.journal.append(&JournalRecord::Resumed { t: from })?;
@@ -460,10 +465,9 @@ fn run_plant_with<S: LoopService, P: Plant<N> + Clone, const N: usize>(
     };
     let setup = (|| {
         let node = create_node::<S>(ctx, &ctx.node_name(Role::Plant))?;
-        let states =
-            Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, ChannelQos { buffer: 256 })?;
+        let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         let impulses =
-            Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos { buffer: 64 })?;
+            Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
         Ok::<_, RoleError>((node, states, impulses))
     })();
     let (node, states, impulses) = match setup {

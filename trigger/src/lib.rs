@@ -175,8 +175,8 @@ impl Trigger {
         segment: &DenseSegment<N>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
-        if let Some((_, t_event)) = self.awaiting {
-            let give_up = t_event + self.impulse_deadline;
+        if let Some((_, waiting_since)) = self.awaiting {
+            let give_up = waiting_since + self.impulse_deadline;
             if segment.t1 >= give_up {
                 self.missed += 1;
                 self.awaiting = None;
@@ -191,6 +191,16 @@ impl Trigger {
         Some(hit)
     }
 
+    /// The snapshot of the awaited event went out at model time `t`: the deadline runs from
+    /// there, not from the event, because no impulse can come before its snapshot has gone out
+    /// (a trigger that detects a crossing late, in samples it had queued or in a restarted
+    /// life's history, must not give up on an impulse it has only just asked for).
+    pub fn snapshot_sent(&mut self, t: f64) {
+        if let Some((_, since)) = &mut self.awaiting {
+            *since = since.max(t);
+        }
+    }
+
     /// The plant applied impulse `k` at model time `t`. An event trigger re-arms from there if it
     /// was waiting for that impulse; an impulse it already gave up on, or a duplicate, changes
     /// nothing.
@@ -202,7 +212,8 @@ impl Trigger {
     }
 
     /// Takes over from a killed predecessor: `detections` events so far, `missed` impulses given
-    /// up on, and the event whose impulse was still awaited (number, time), if any. The trigger
+    /// up on, and the event whose impulse was still awaited (number, and when its snapshot went
+    /// out), if any. The trigger
     /// rests until a sample shows that impulse applied or its deadline passes, so a restart never
     /// sends a second snapshot for an impulse that is still on its way.
     pub fn resume(&mut self, detections: u64, missed: u64, awaiting: Option<(u64, f64)>) {

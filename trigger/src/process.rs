@@ -6,7 +6,9 @@ use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox};
+use etic_common::ipc::ports::{
+    create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
+};
 use etic_common::ipc::process::{
     DetectedEvent, NamedHistograms, PeerPresence, ProcessReport, ProcessStatus, RoleError,
     TriggerPart,
@@ -48,8 +50,23 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
             speed: sample.speed,
         };
         let segment = sample.segment::<N>();
+        // An impulse applied before this segment began (the first sample a restarted trigger
+        // sees) re-arms before the segment is inspected, so its deadline does not pass first.
+        if sample.last_impulse_k > self.last_impulse_seen && sample.last_impulse_t <= segment.t0 {
+            self.last_impulse_seen = sample.last_impulse_k;
+            self.rule
+                .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
+        }
         let model = &self.model;
         while let Some(hit) = self.rule.inspect(&segment, |x| model.lyapunov(x)) {
+            // A give-up inside this inspection is journaled before the event it let through, so
+            // a restarted trigger reads them in the order they happened.
+            if self.rule.missed_impulses() > self.part.missed_impulses {
+                self.part.missed_impulses = self.rule.missed_impulses();
+                self.journal.append(&JournalRecord::Missed {
+                    total: self.part.missed_impulses,
+                })?;
+            }
             let k = self.rule.detections();
             let u = model.impulse(hit.t, &hit.x);
             let mut snapshot =
@@ -58,19 +75,22 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
             snapshot.speed = sample.speed;
             snapshot.sample_send_ns = sample.send_ns;
             let submitted = monotonic_ns();
-            self.snapshots
-                .send(snapshot, k, hit.t, &clock, |s| s.send_ns = monotonic_ns())?;
             let t_published = clock.model_at(submitted);
-            self.detection_lag
-                .record(((t_published - hit.t) * 1e9) as i64);
             let event = DetectedEvent {
                 k,
                 t_event: hit.t,
                 norm_at_event: model.lyapunov(&hit.x),
                 t_published,
             };
-            self.part.events.push(event);
+            // Journaled before it is sent: a kill in between leaves an event that shows as
+            // lost, never a number that a restarted trigger would use twice.
             self.journal.append(&JournalRecord::Event { event })?;
+            self.snapshots
+                .send(snapshot, k, hit.t, &clock, |s| s.send_ns = monotonic_ns())?;
+            self.rule.snapshot_sent(t_published);
+            self.detection_lag
+                .record(((t_published - hit.t) * 1e9) as i64);
+            self.part.events.push(event);
         }
         if self.rule.missed_impulses() > self.part.missed_impulses {
             self.part.missed_impulses = self.rule.missed_impulses();
@@ -95,7 +115,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
             match record {
                 JournalRecord::Event { event } => {
                     self.part.events.push(*event);
-                    awaiting = Some((event.k, event.t_event));
+                    awaiting = Some((event.k, event.t_published.max(event.t_event)));
                 }
                 JournalRecord::Missed { total } => {
                     self.part.missed_impulses = self.part.missed_impulses.max(*total);
@@ -207,10 +227,9 @@ fn run_trigger_with<S: LoopService, P: Plant<N>, const N: usize>(
             &node,
             ctx,
             SNAPSHOT_CHANNEL,
-            ChannelQos { buffer: 64 },
+            ChannelQos::queue(64),
         )?;
-        let states =
-            Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, ChannelQos { buffer: 256 })?;
+        let states = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         Ok::<_, RoleError>((node, states, snapshots))
     })();
     let (node, states, snapshots) = match setup {

@@ -212,6 +212,11 @@ impl JournalTail {
         let Ok(mut file) = File::open(&self.path) else {
             return Vec::new();
         };
+        // A file shorter than what was read is a fresh start of the same journal.
+        if file.metadata().is_ok_and(|m| m.len() < self.offset) {
+            self.offset = 0;
+            self.partial.clear();
+        }
         if file.seek(SeekFrom::Start(self.offset)).is_err() {
             return Vec::new();
         }

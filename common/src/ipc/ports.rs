@@ -102,6 +102,24 @@ pub enum TransferError {
 pub struct ChannelQos {
     /// Samples a subscriber can hold before the publisher has to wait.
     pub buffer: usize,
+    /// The last samples a subscriber that joins late receives at once (at most `buffer`).
+    pub history: usize,
+}
+
+/// The state channel: a queue deep enough for a paused trigger, and a history, so a trigger
+/// restarted after a kill receives the samples it missed while it was dead and finds a crossing
+/// there at its true time (128 samples: 0.64 model s at the default cadence at speed 1, more
+/// than a restart takes at any speed the loop holds).
+pub const STATE_QOS: ChannelQos = ChannelQos {
+    buffer: 256,
+    history: 128,
+};
+
+impl ChannelQos {
+    /// A queue of `buffer` samples and no history.
+    pub const fn queue(buffer: usize) -> Self {
+        Self { buffer, history: 0 }
+    }
 }
 
 /// Removes what dead processes of the run left behind (their nodes and ports), from a thread of
@@ -215,7 +233,7 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
             .publish_subscribe::<T>()
             // Nothing of the loop may be lost silently: a full queue makes the sender wait.
             .enable_safe_overflow(false)
-            .history_size(0)
+            .history_size(qos.history)
             .subscriber_max_buffer_size(qos.buffer)
             .subscriber_max_borrowed_samples(2)
             .max_publishers(1)
@@ -650,8 +668,7 @@ mod tests {
         {
             let node = create_node::<ipc::Service>(&ctx, "etic-test-node").unwrap();
             let _out =
-                Outbox::<ipc::Service, u64>::open(&node, &ctx, "x", ChannelQos { buffer: 4 })
-                    .unwrap();
+                Outbox::<ipc::Service, u64>::open(&node, &ctx, "x", ChannelQos::queue(4)).unwrap();
             assert!(!shm_files(&ctx).is_empty());
             assert!(
                 !remove_domain_if_unused::<ipc::Service>(&ctx),
@@ -668,11 +685,11 @@ mod tests {
         let mut other = ctx.clone();
         other.fingerprint.push_str(" changed");
         let node = create_node::<local::Service>(&ctx, "etic-a").unwrap();
-        let _a = Outbox::<local::Service, u64>::open(&node, &ctx, "x", ChannelQos { buffer: 4 })
-            .unwrap();
+        let _a =
+            Outbox::<local::Service, u64>::open(&node, &ctx, "x", ChannelQos::queue(4)).unwrap();
         let node_b = create_node::<local::Service>(&other, "etic-b").unwrap();
         let refused =
-            Inbox::<local::Service, u64>::open(&node_b, &other, "x", ChannelQos { buffer: 4 });
+            Inbox::<local::Service, u64>::open(&node_b, &other, "x", ChannelQos::queue(4));
         match refused {
             Err(ConnectError::ScenarioMismatch { ours, theirs }) => {
                 assert!(ours.ends_with(" changed"));
