@@ -4,6 +4,7 @@
 pub mod cli;
 pub mod launch;
 pub mod plot;
+pub mod png;
 pub mod progress;
 pub mod report;
 pub mod run_report;
