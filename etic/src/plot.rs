@@ -1,6 +1,7 @@
 //! The paper's figure as SVG: `||x(t)||` against the threshold line `a e^{-bt}`, impulses as
 //! vertical segments, event times marked.
 
+use crate::figure::{tick_step, trim_number, xml_escape};
 use crate::simulate::{EventRecord, TrajectoryPoint};
 use etic_common::theory::ThresholdLine;
 use std::fmt::Write as _;
@@ -24,23 +25,6 @@ pub struct TrajectoryFigure<'a> {
     pub line: ThresholdLine,
     /// Right end of the time axis.
     pub horizon: f64,
-}
-
-/// A "nice" tick step for a span, so ticks land on 1, 2 or 5 times a power of ten.
-pub(crate) fn tick_step(span: f64, target_ticks: f64) -> f64 {
-    let raw = span / target_ticks;
-    let magnitude = 10f64.powf(raw.log10().floor());
-    let residual = raw / magnitude;
-    let nice = if residual < 1.5 {
-        1.0
-    } else if residual < 3.5 {
-        2.0
-    } else if residual < 7.5 {
-        5.0
-    } else {
-        10.0
-    };
-    nice * magnitude
 }
 
 impl TrajectoryFigure<'_> {
@@ -199,33 +183,9 @@ impl TrajectoryFigure<'_> {
     }
 }
 
-/// `v` to 4 decimals without trailing zeros, for tick labels.
-pub(crate) fn trim_number(v: f64) -> String {
-    let s = format!("{v:.4}");
-    let s = s.trim_end_matches('0').trim_end_matches('.');
-    if s.is_empty() || s == "-0" {
-        "0".to_string()
-    } else {
-        s.to_string()
-    }
-}
-
-pub(crate) fn xml_escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn ticks_are_nice_numbers() {
-        assert_eq!(tick_step(10.0, 8.0), 1.0);
-        assert_eq!(tick_step(0.3, 6.0), 0.05);
-        assert_eq!(tick_step(100.0, 8.0), 10.0);
-    }
 
     #[test]
     fn figure_has_every_element() {

@@ -2,7 +2,7 @@
 //! marker per point, green where the loop stayed stable and red where it did not, hollow where the
 //! theorem's conditions fail, and the theorem's `tau_max` as a dashed line.
 
-use crate::plot::{tick_step, trim_number, xml_escape};
+use crate::figure::{tick_step, ticks, trim_number, xml_escape};
 use crate::sweep::{SweepPoint, SweepReport};
 use std::fmt::Write as _;
 
@@ -25,21 +25,6 @@ pub struct SweepFigure<'a> {
     pub axis_label: &'a str,
     /// The sweep.
     pub report: &'a SweepReport,
-}
-
-/// Ticks of a step from `tick_step` that fall inside `[lo, hi]`.
-fn ticks(lo: f64, hi: f64, target: f64) -> Vec<f64> {
-    let span = hi - lo;
-    if !(span.is_finite() && span > 0.0) {
-        return vec![lo];
-    }
-    let step = tick_step(span, target);
-    // A hair of slack, so an end that is a multiple of the step (0.3 / 0.05 = 5.999..) keeps
-    // its tick.
-    let first = (lo / step - 1e-9).ceil() as i64;
-    let last = (hi / step + 1e-9).floor() as i64;
-    // Ticks from an integer index, so rounding does not accumulate along the axis.
-    (first..=last).map(|i| i as f64 * step).collect()
 }
 
 impl SweepFigure<'_> {
@@ -276,16 +261,6 @@ mod tests {
                 point(0.3, 11, false, false),
             ],
         }
-    }
-
-    #[test]
-    fn ticks_fall_inside_the_range_on_nice_numbers() {
-        let t = ticks(0.0, 0.3, 6.0);
-        assert_eq!(t.len(), 7, "{t:?}");
-        let labels: Vec<String> = t.iter().map(|&v| trim_number(v)).collect();
-        assert_eq!(labels, ["0", "0.05", "0.1", "0.15", "0.2", "0.25", "0.3"]);
-        assert_eq!(ticks(-0.02, 0.31, 6.0).first(), Some(&0.0));
-        assert_eq!(ticks(1.0, 1.0, 6.0), vec![1.0]);
     }
 
     #[test]
