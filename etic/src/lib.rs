@@ -2,6 +2,7 @@
 //! reports and figures. `main.rs` only parses flags and maps outcomes to exit codes.
 
 pub mod cli;
+pub mod components_plot;
 pub mod figure;
 pub mod launch;
 pub mod plot;
