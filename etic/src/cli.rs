@@ -2,6 +2,7 @@
 //! project's conventions (0 guarantee held, 1 bound violated or unstable, 2 bad input, 3 failure).
 
 use crate::plot::TrajectoryFigure;
+use crate::png::{PngError, PngRenderer};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId};
@@ -85,9 +86,12 @@ pub struct SweepArgs {
     #[arg(long)]
     json: bool,
     /// Write the stability map (impulses against the parameter, stable or not, inside the
-    /// theorem's conditions or not) to this SVG file.
-    #[arg(long, value_name = "FILE.svg")]
+    /// theorem's conditions or not) to this file: SVG or PNG, by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     plot: Option<PathBuf>,
+    /// Write the stability map into DIR (created if missing) as stability.svg and stability.png.
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<PathBuf>,
     /// No progress line on stderr (it is shown only when stderr is a terminal).
     #[arg(long, short)]
     quiet: bool,
@@ -109,6 +113,11 @@ pub struct RunCommandArgs {
     /// Write every histogram as HdrHistogram percentile-distribution text (.hgrm) into DIR.
     #[arg(long, value_name = "DIR")]
     histograms: Option<PathBuf>,
+    /// Write the run's figures into DIR (created if missing), each as SVG and PNG:
+    /// real-delay (histogram of every impulse's real delay against tau and tau_max) and latency
+    /// (per-hop latency percentiles from the report's summaries).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<PathBuf>,
     /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`; each process injects
     /// those of the channel it sends on, delays measured on the model clock.
     #[arg(long, value_name = "CHANNEL:SPEC")]
@@ -170,9 +179,14 @@ pub struct SimulateArgs {
     /// Print the JSON report on stdout instead of the summary.
     #[arg(long)]
     json: bool,
-    /// Write the paper's figure (||x(t)|| against the threshold line) to this SVG file.
-    #[arg(long, value_name = "FILE.svg")]
+    /// Write the paper's figure (||x(t)|| against the threshold line) to this file: SVG or PNG,
+    /// by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
     plot: Option<PathBuf>,
+    /// Write the figures into DIR (created if missing), each as SVG and PNG: trajectory (the
+    /// paper's figure) and components (every state component x_i(t), impulses marked).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<PathBuf>,
     /// Write the recorded trajectory to this CSV file: header t,x1,..,xN,V,threshold, one row per
     /// recorded point (two at each impulse time, before and after the jump).
     #[arg(long, value_name = "FILE.csv")]
@@ -226,6 +240,14 @@ pub enum CliError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// A figure could not be rasterised to PNG.
+    #[error("writing {path}: {source}")]
+    Png {
+        /// The file.
+        path: String,
+        /// Why.
+        source: PngError,
+    },
 }
 
 impl CliError {
@@ -238,21 +260,29 @@ impl CliError {
             | Self::ProcessFault(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
+            Self::Write { .. } | Self::Png { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
         }
     }
 }
 
+/// The extensions a figure file may have: the format is chosen by the file name.
+const FIGURE_EXTENSIONS: &[&str] = &["svg", "png"];
+
 /// Checks before any work that an output file can be created, so bad input fails fast and leaves
-/// nothing behind.
-fn check_output_path(flag: &'static str, path: &Path, extension: &str) -> Result<(), CliError> {
+/// nothing behind. `extensions` are the accepted ones, without the dot.
+fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Result<(), CliError> {
     let bad = |reason: String| CliError::BadOutputPath {
         flag,
         path: path.display().to_string(),
         reason,
     };
-    if path.extension().and_then(|e| e.to_str()) != Some(extension) {
-        return Err(bad(format!("expected a file name ending in .{extension}")));
+    let extension = path.extension().and_then(|e| e.to_str());
+    if !extensions.iter().any(|e| Some(*e) == extension) {
+        let names: Vec<String> = extensions.iter().map(|e| format!(".{e}")).collect();
+        return Err(bad(format!(
+            "expected a file name ending in {}",
+            names.join(" or ")
+        )));
     }
     if path.is_dir() {
         return Err(bad("is a directory, expected a file".into()));
@@ -268,6 +298,81 @@ fn check_output_path(flag: &'static str, path: &Path, extension: &str) -> Result
         )));
     }
     Ok(())
+}
+
+/// Checks before any work that `--plot-dir` can hold the figures, and creates it if missing: a
+/// path that exists and is not a directory is bad input.
+fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
+    let bad = |reason: String| CliError::BadOutputPath {
+        flag: "plot-dir",
+        path: dir.display().to_string(),
+        reason,
+    };
+    if dir.exists() && !dir.is_dir() {
+        return Err(bad("exists and is not a directory".into()));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot be created: {e}")))
+}
+
+/// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
+/// the first PNG, and a machine without any gets one warning, not one per file.
+#[derive(Default)]
+pub struct FigureWriter {
+    renderer: Option<PngRenderer>,
+    written: Vec<PathBuf>,
+}
+
+impl FigureWriter {
+    /// A writer that has loaded nothing yet.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Writes `svg` to `path` atomically: as it is for `.svg`, rasterised for `.png`.
+    pub fn write(&mut self, path: &Path, svg: &str) -> Result<(), CliError> {
+        if path.extension().and_then(|e| e.to_str()) == Some("png") {
+            let renderer = self.renderer.get_or_insert_with(|| {
+                let r = PngRenderer::with_system_fonts();
+                if !r.has_fonts() {
+                    eprintln!(
+                        "etic: warning: no system font was found, so the PNG figures have no text"
+                    );
+                }
+                r
+            });
+            let png = renderer.render(svg).map_err(|source| CliError::Png {
+                path: path.display().to_string(),
+                source,
+            })?;
+            write_atomically(path, &png)?;
+        } else {
+            write_atomically(path, svg.as_bytes())?;
+        }
+        self.written.push(path.to_path_buf());
+        Ok(())
+    }
+
+    /// Writes `NAME.svg` and `NAME.png` into `dir`.
+    pub fn write_both(&mut self, dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
+        for extension in FIGURE_EXTENSIONS {
+            self.write(&dir.join(format!("{name}.{extension}")), svg)?;
+        }
+        Ok(())
+    }
+
+    /// The human line listing the files written (none if nothing was).
+    pub fn summary_line(&self) -> Option<String> {
+        let names: Vec<String> = self
+            .written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect();
+        match names.len() {
+            0 => None,
+            1 => Some(format!("  figure: {}", names[0])),
+            _ => Some(format!("  figures: {}", names.join(", "))),
+        }
+    }
 }
 
 /// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
@@ -332,24 +437,41 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             check_rest_of_file(&resolved)?;
             let scenario = resolved.scenario;
             if let Some(path) = &args.plot {
-                check_output_path("plot", path, "svg")?;
+                check_output_path("plot", path, FIGURE_EXTENSIONS)?;
             }
             if let Some(path) = &args.csv {
-                check_output_path("csv", path, "csv")?;
+                check_output_path("csv", path, &["csv"])?;
             }
-            let record = args.plot.is_some() || args.csv.is_some();
+            if let Some(dir) = &args.plot_dir {
+                check_plot_dir(dir)?;
+            }
+            let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
             let (report, outcome) = crate::report::simulate_with_faults(&scenario, record, &faults);
-            if let Some(path) = &args.plot {
-                let title = format!("{scenario}");
-                let svg = TrajectoryFigure {
+            let title = format!("{scenario}");
+            let trajectory = || {
+                TrajectoryFigure {
                     title: &title,
                     trajectory: &outcome.trajectory,
                     events: &report.events,
                     line: scenario.line,
                     horizon: scenario.horizon,
                 }
+                .to_svg()
+            };
+            let mut figures = FigureWriter::new();
+            if let Some(path) = &args.plot {
+                figures.write(path, &trajectory())?;
+            }
+            if let Some(dir) = &args.plot_dir {
+                figures.write_both(dir, "trajectory", &trajectory())?;
+                let components = crate::components_plot::ComponentsFigure {
+                    title: &title,
+                    trajectory: &outcome.trajectory,
+                    events: &report.events,
+                    horizon: scenario.horizon,
+                }
                 .to_svg();
-                write_atomically(path, svg.as_bytes())?;
+                figures.write_both(dir, "components", &components)?;
             }
             if let Some(path) = &args.csv {
                 let csv = crate::trajectory_csv::trajectory_csv(
@@ -363,8 +485,8 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 print_json(&report);
             } else {
                 print!("{}", simulation_text(&scenario, &report));
-                if let Some(path) = &args.plot {
-                    println!("  figure: {}", path.display());
+                if let Some(line) = figures.summary_line() {
+                    println!("{line}");
                 }
                 if let Some(path) = &args.csv {
                     println!("  trajectory: {}", path.display());
@@ -412,7 +534,10 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
         },
     )?;
     if let Some(path) = &args.plot {
-        check_output_path("plot", path, "svg")?;
+        check_output_path("plot", path, FIGURE_EXTENSIONS)?;
+    }
+    if let Some(dir) = &args.plot_dir {
+        check_plot_dir(dir)?;
     }
     let n = plan.points.len();
     let mut status = crate::progress::StatusLine::new(args.quiet);
@@ -427,7 +552,8 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
         status.update(|| text(done));
     })?;
     status.finish();
-    if let Some(path) = &args.plot {
+    let mut figures = FigureWriter::new();
+    if args.plot.is_some() || args.plot_dir.is_some() {
         let title = format!("{} swept: {}", args.param.name(), plan.fixed_text());
         let svg = crate::sweep_plot::SweepFigure {
             title: &title,
@@ -435,14 +561,19 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
             report: &report,
         }
         .to_svg();
-        write_atomically(path, svg.as_bytes())?;
+        if let Some(path) = &args.plot {
+            figures.write(path, &svg)?;
+        }
+        if let Some(dir) = &args.plot_dir {
+            figures.write_both(dir, "stability", &svg)?;
+        }
     }
     if args.json {
         print_json(&report);
     } else {
         print!("{}", crate::sweep::sweep_text(&plan, &report));
-        if let Some(path) = &args.plot {
-            println!("  figure: {}", path.display());
+        if let Some(line) = figures.summary_line() {
+            println!("{line}");
         }
     }
     // Unstable or inadmissible points are findings of the exploration, not failures.
@@ -488,7 +619,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         scenario.horizon,
     )?;
     if let Some(path) = &args.report {
-        check_output_path("report", path, "json")?;
+        check_output_path("report", path, &["json"])?;
     }
     if let Some(dir) = &args.histograms {
         if dir.exists() && !dir.is_dir() {
@@ -498,6 +629,9 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
                 reason: "exists and is not a directory".into(),
             });
         }
+    }
+    if let Some(dir) = &args.plot_dir {
+        check_plot_dir(dir)?;
     }
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
@@ -525,10 +659,46 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     if let Some(path) = &args.report {
         write_atomically(path, format!("{json}\n").as_bytes())?;
     }
+    let mut figures = FigureWriter::new();
+    if let Some(dir) = &args.plot_dir {
+        write_run_figures(&mut figures, dir, &ctx, &report)?;
+    }
     if args.json {
         println!("{json}");
     } else {
         print!("{}", crate::run_report::run_text(&ctx, &report));
+        if let Some(line) = figures.summary_line() {
+            println!("{line}");
+        }
     }
     Ok(report.exit_code())
+}
+
+/// The figures of a real-loop run: its report has no trajectory (the plant does not send one
+/// back), so these are the real delays and the per-hop latencies.
+fn write_run_figures(
+    figures: &mut FigureWriter,
+    dir: &Path,
+    ctx: &RunContext,
+    report: &crate::run_report::RunReport,
+) -> Result<(), CliError> {
+    use crate::run_plot::{real_delays, LatencyFigure, RealDelayFigure};
+    let delays = real_delays(report);
+    let title = format!(
+        "real delay of each impulse: {}, tau = {}, speed {}",
+        report.trigger, ctx.scenario.tau, report.params.speed
+    );
+    let svg = RealDelayFigure::of(&title, report, &delays).to_svg();
+    figures.write_both(dir, "real-delay", &svg)?;
+    let title = format!(
+        "one-way latency per hop: run {} at speed {}",
+        report.params.run_id, report.params.speed
+    );
+    let hops = LatencyFigure::hops_of(report);
+    let svg = LatencyFigure {
+        title: &title,
+        hops: &hops,
+    }
+    .to_svg();
+    figures.write_both(dir, "latency", &svg)
 }

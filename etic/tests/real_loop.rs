@@ -624,3 +624,61 @@ fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
     assert_eq!(r["params"]["x0"].as_array().unwrap().len(), 2);
     assert!(shm_leftovers(&id).is_empty());
 }
+
+// --plot-dir on the real loop: the real-delay histogram and the per-hop latency figure, each as
+// SVG and PNG, and nothing left in shared memory.
+#[test]
+fn etic_run_writes_its_figures_into_plot_dir() {
+    let id = unique_id("figs");
+    let dir = std::env::temp_dir().join(format!("etic-figs-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let figures = dir.join("figures");
+    let child = etic_run(&[
+        "--speed",
+        "10",
+        "--horizon",
+        "2",
+        "--run-id",
+        &id,
+        "--plot-dir",
+        figures.to_str().unwrap(),
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("figures: "), "{stdout}");
+    let mut names: Vec<String> = std::fs::read_dir(&figures)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(
+        names,
+        [
+            "latency.png",
+            "latency.svg",
+            "real-delay.png",
+            "real-delay.svg"
+        ]
+    );
+    for name in &names {
+        let bytes = std::fs::read(figures.join(name)).unwrap();
+        assert!(bytes.len() > 1000, "{name}: {} bytes", bytes.len());
+        if name.ends_with(".png") {
+            assert_eq!(etic::png::png_size(&bytes), Some((1000, 640)), "{name}");
+        }
+    }
+    let delay = std::fs::read_to_string(figures.join("real-delay.svg")).unwrap();
+    assert!(delay.contains(">tau</text>") && delay.contains(">tau_max</text>"));
+    let latency = std::fs::read_to_string(figures.join("latency.svg")).unwrap();
+    for hop in ["state:", "snapshot:", "impulse:", "fire error:"] {
+        assert!(latency.contains(hop), "{hop}");
+    }
+    assert!(!latency.contains("not measured"), "every hop measured");
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    std::fs::remove_dir_all(&dir).unwrap();
+}

@@ -192,9 +192,141 @@ fn plot_is_written_and_bad_paths_leave_nothing() {
     let out = etic(&["simulate", "--plot", missing.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("does not exist"));
-    let out = etic(&["simulate", "--plot", dir.join("x.png").to_str().unwrap()]);
+    let out = etic(&["simulate", "--plot", dir.join("x.pdf").to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
-    assert!(!dir.join("x.png").exists());
+    assert!(!dir.join("x.pdf").exists());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// Width and height of a PNG file, after checking its signature.
+fn png_size_of(path: &std::path::Path) -> (u32, u32) {
+    let png = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    assert_eq!(png[..8], etic::png::PNG_SIGNATURE, "{}", path.display());
+    etic::png::png_size(&png).unwrap()
+}
+
+fn names_in(dir: &std::path::Path) -> Vec<String> {
+    let mut names: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names
+}
+
+// Figures as PNG: a .png path gets our SVG rasterised at twice its size; any other extension is
+// bad input, named with the accepted ones.
+#[test]
+fn plot_to_png_is_the_svg_at_twice_its_size() {
+    let dir = scratch_dir("png");
+    let path = dir.join("etm1.png");
+    let out = etic(&["simulate", "--plot", path.to_str().unwrap()]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    // This machine has fonts: no warning that text is missing.
+    assert!(stderr.is_empty(), "{stderr}");
+    assert!(String::from_utf8_lossy(&out.stdout).contains(&format!("figure: {}", path.display())));
+    // The paper's figure is 720 x 420.
+    assert_eq!(png_size_of(&path), (1440, 840));
+    assert_eq!(names_in(&dir), ["etm1.png"]);
+
+    for bad in ["x.pdf", "x.SVG", "x"] {
+        let path = dir.join(bad);
+        let out = etic(&["simulate", "--plot", path.to_str().unwrap()]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{bad}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(&path.display().to_string())
+                && stderr.contains("expected a file name ending in .svg or .png"),
+            "{stderr}"
+        );
+        assert!(out.stdout.is_empty());
+    }
+    assert_eq!(names_in(&dir), ["etm1.png"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// --plot-dir: every figure of the command as SVG and PNG in a directory it creates; a path that
+// is a file is bad input, refused before any work.
+#[test]
+fn plot_dir_holds_every_figure_in_both_formats() {
+    let dir = scratch_dir("plot-dir");
+    let figures = dir.join("new/figures");
+    let out = etic(&[
+        "simulate",
+        "--trigger",
+        "etm2",
+        "--plot-dir",
+        figures.to_str().unwrap(),
+    ]);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        names_in(&figures),
+        [
+            "components.png",
+            "components.svg",
+            "trajectory.png",
+            "trajectory.svg"
+        ]
+    );
+    for name in names_in(&figures) {
+        assert!(
+            std::fs::metadata(figures.join(&name)).unwrap().len() > 1000,
+            "{name}"
+        );
+    }
+    assert_eq!(png_size_of(&figures.join("trajectory.png")), (1440, 840));
+    assert_eq!(png_size_of(&figures.join("components.png")), (1000, 640));
+    let svg = std::fs::read_to_string(figures.join("components.svg")).unwrap();
+    for text in [
+        ">x1<",
+        ">x2<",
+        ">x3<",
+        "impulse at t_k + tau",
+        "model time t [s]",
+    ] {
+        assert!(svg.contains(text), "{text}");
+    }
+    assert!(String::from_utf8_lossy(&out.stdout).contains("figures: "));
+    // Running again overwrites in place, leaving no temporary files.
+    let out = etic(&[
+        "simulate",
+        "--json",
+        "--plot-dir",
+        figures.to_str().unwrap(),
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    json_of(&out);
+    assert_eq!(names_in(&figures).len(), 4);
+
+    let file = dir.join("a-file");
+    std::fs::write(&file, "x").unwrap();
+    for command in [
+        &["simulate"][..],
+        &[
+            "sweep", "--param", "tau", "--from", "0.01", "--to", "0.05", "--steps", "2",
+        ],
+        &["run"],
+    ] {
+        let mut args = command.to_vec();
+        args.extend(["--plot-dir", file.to_str().unwrap()]);
+        let out = etic(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains("--plot-dir") && stderr.contains("exists and is not a directory"),
+            "{stderr}"
+        );
+        assert!(out.stdout.is_empty());
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "x");
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
@@ -685,6 +817,43 @@ mod sweep {
             );
         }
         assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).unwrap();
+    }
+
+    #[test]
+    fn plot_dir_holds_the_map_in_both_formats_and_plot_takes_png() {
+        let dir = scratch_dir("sweep-plot-dir");
+        let figures = dir.join("figs");
+        let png = dir.join("map.png");
+        let out = etic(&[
+            "sweep",
+            "--param",
+            "tau",
+            "--from",
+            "0.01",
+            "--to",
+            "0.08",
+            "--steps",
+            "4",
+            "--horizon",
+            "3",
+            "--plot-dir",
+            figures.to_str().unwrap(),
+            "--plot",
+            png.to_str().unwrap(),
+        ]);
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert_eq!(names_in(&figures), ["stability.png", "stability.svg"]);
+        // The map is 500 x 320.
+        assert_eq!(png_size_of(&figures.join("stability.png")), (1000, 640));
+        assert_eq!(png_size_of(&png), (1000, 640));
+        let svg = std::fs::read_to_string(figures.join("stability.svg")).unwrap();
+        assert!(svg.contains("tau [model s]") && svg.contains("tau_max (Theorem)"));
         std::fs::remove_dir_all(&dir).unwrap();
     }
 
