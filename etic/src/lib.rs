@@ -2,10 +2,14 @@
 //! reports and figures. `main.rs` only parses flags and maps outcomes to exit codes.
 
 pub mod cli;
+pub mod components_plot;
+pub mod figure;
 pub mod launch;
 pub mod plot;
+pub mod png;
 pub mod progress;
 pub mod report;
+pub mod run_plot;
 pub mod run_report;
 pub mod simulate;
 pub mod sweep;
