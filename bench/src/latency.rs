@@ -33,6 +33,10 @@ pub struct Args {
     /// Print one JSON document instead of text.
     #[arg(long)]
     json: bool,
+    /// Write the latency-against-percentile curves of every transport into DIR (latency.svg and
+    /// latency.png).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Serialize)]
@@ -295,6 +299,9 @@ fn parse_cpus(text: &str) -> Result<[usize; 2]> {
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
     let cpus = parse_cpus(&args.cpu)?;
+    if let Some(dir) = &args.plot_dir {
+        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+    }
     let n = args.round_trips.max(1);
     let slow = (n / 5).max(1);
     let mut measured: Vec<(String, usize, LatencyHistogram)> = Vec::new();
@@ -338,6 +345,28 @@ pub fn run(args: &Args) -> Result<()> {
         bare_over_socket: p50(1) / p50(5),
         rows,
     };
+    if let Some(dir) = &args.plot_dir {
+        let hops: Vec<etic::run_plot::Hop> = report
+            .rows
+            .iter()
+            .map(|r| etic::run_plot::Hop {
+                name: &r.transport,
+                summary: Some(r.one_way_ns),
+            })
+            .collect();
+        let title = format!(
+            "one-way latency, {} byte payload, CPUs {} and {}",
+            report.payload_bytes, cpus[0], cpus[1]
+        );
+        let svg = etic::run_plot::LatencyFigure {
+            title: &title,
+            hops: &hops,
+        }
+        .to_svg();
+        etic::cli::FigureWriter::new()
+            .write_both(dir, "latency", &svg)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

@@ -29,6 +29,10 @@ pub struct Args {
     /// Print one JSON document instead of text.
     #[arg(long)]
     json: bool,
+    /// Write each speed's real-delay histogram and per-hop latency curves into DIR
+    /// (real-delay-speed-S.svg/.png, latency-speed-S.svg/.png).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Serialize)]
@@ -142,6 +146,10 @@ pub fn run(args: &Args) -> Result<()> {
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
+    if let Some(dir) = &args.plot_dir {
+        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+    }
+    let mut figures = etic::cli::FigureWriter::new();
     // The horizon that gives the impulses asked for, from the one-process loop's impulse rate.
     let probe_horizon = 100.0;
     scenario.horizon = probe_horizon;
@@ -196,6 +204,27 @@ pub fn run(args: &Args) -> Result<()> {
         let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS);
         let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(&scenario), &[speed]);
         let r = row(speed, &report, scenario.tau, &floor[0]);
+        if let Some(dir) = &args.plot_dir {
+            let delays = etic::run_plot::real_delays(&report);
+            let title = format!(
+                "real delay of each impulse: {} at speed {speed}",
+                report.trigger
+            );
+            let svg = etic::run_plot::RealDelayFigure::of(&title, &report, &delays).to_svg();
+            let write = |f: &mut etic::cli::FigureWriter, name: String, svg: &str| {
+                f.write_both(dir, &name, svg)
+                    .map_err(|e| anyhow::anyhow!("{e}"))
+            };
+            write(&mut figures, format!("real-delay-speed-{speed}"), &svg)?;
+            let hops = etic::run_plot::LatencyFigure::hops_of(&report);
+            let title = format!("one-way latency per hop at speed {speed}");
+            let svg = etic::run_plot::LatencyFigure {
+                title: &title,
+                hops: &hops,
+            }
+            .to_svg();
+            write(&mut figures, format!("latency-speed-{speed}"), &svg)?;
+        }
         if !args.json {
             eprintln!(
                 "  {} impulses, {} violations ({:.2}%), max delay {}, cores {:.2}; machine: {:.1} \

@@ -309,7 +309,7 @@ fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Re
 
 /// Checks before any work that `--plot-dir` can hold the figures, and creates it if missing: a
 /// path that exists and is not a directory is bad input.
-fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
+pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     let bad = |reason: String| CliError::BadOutputPath {
         flag: "plot-dir",
         path: dir.display().to_string(),

@@ -276,7 +276,7 @@ impl<'a> LatencyFigure<'a> {
             .collect();
         legend.push(LegendEntry::new(
             Symbol::None,
-            "points: min, p50, p90, p99, p99.9, p99.99, max of the run report",
+            "points: min, p50, p90, p99, p99.9, p99.99, max of each histogram",
         ));
         if zeros > 0 {
             legend.push(LegendEntry::new(
