@@ -19,6 +19,10 @@ pub struct Args {
     /// Print one JSON document instead of text.
     #[arg(long)]
     json: bool,
+    /// Write the campaign's figure into DIR (faults.svg and faults.png): final V against the
+    /// total impulse delay, up to past the empirical boundary, with tau_max marked.
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<std::path::PathBuf>,
 }
 
 #[derive(Debug, Serialize)]
@@ -78,6 +82,9 @@ pub fn run(args: &Args) -> Result<()> {
         .scenario
         .validate()
         .map_err(|e| crate::BadInput(e.to_string()))?;
+    if let Some(dir) = &args.plot_dir {
+        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+    }
     let (nominal, _) = simulate_with_faults(&s, false, &FaultPlan::default());
     let tau_max = nominal.bounds.tau_max;
     let slack = tau_max.map(|m| m - s.tau).filter(|v| *v > 0.0);
@@ -120,6 +127,39 @@ pub fn run(args: &Args) -> Result<()> {
         empirical_boundary_extra_delay: boundary,
         empirical_tau: boundary.map(|b| s.tau + b),
     };
+    if let Some(dir) = &args.plot_dir {
+        // The figure goes past the table's 3x the slack, to a quarter-slack beyond the boundary.
+        let last = boundary
+            .map_or(12, |b| ((b / unit) * 4.0).ceil() as u64 + 1)
+            .max(12);
+        let points: Vec<etic::faults_plot::CampaignPoint> = (0..=last)
+            .map(|i| {
+                let r = row(&s, unit * i as f64 / 4.0, 0.0, args.seeds);
+                etic::faults_plot::CampaignPoint {
+                    total_delay: s.tau + r.extra_delay,
+                    final_norm: r.final_norm,
+                    stable: r.stable,
+                }
+            })
+            .collect();
+        let title = format!(
+            "injected impulse delay: {}, tau = {}, horizon = {}",
+            s.trigger.as_str(),
+            s.tau,
+            s.horizon
+        );
+        let svg = etic::faults_plot::FaultCampaignFigure {
+            title: &title,
+            points: &points,
+            tau: s.tau,
+            tau_max,
+            boundary: report.empirical_tau,
+        }
+        .to_svg();
+        etic::cli::FigureWriter::new()
+            .write_both(dir, "faults", &svg)
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());

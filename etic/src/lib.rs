@@ -3,6 +3,7 @@
 
 pub mod cli;
 pub mod components_plot;
+pub mod faults_plot;
 pub mod figure;
 pub mod launch;
 pub mod plot;
