@@ -92,6 +92,10 @@ pub struct SweepArgs {
     /// Write the stability map into DIR (created if missing) as stability.svg and stability.png.
     #[arg(long, value_name = "DIR")]
     plot_dir: Option<PathBuf>,
+    /// Message faults injected at every point, repeatable: CHANNEL:SPEC as for `etic simulate`
+    /// (a scenario file's [faults] tables apply too, under these).
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
     /// No progress line on stderr (it is shown only when stderr is a terminal).
     #[arg(long, short)]
     quiet: bool,
@@ -551,6 +555,11 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
             steps: args.steps,
         },
     )?;
+    let mut plan = plan;
+    let resolved = args.scenario.resolve()?;
+    check_rest_of_file(&resolved)?;
+    plan.faults =
+        etic_common::faults::FaultPlan::parse_over_file(&args.fault, resolved.file.as_ref())?;
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }

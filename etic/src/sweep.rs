@@ -2,7 +2,7 @@
 //! process (in parallel over the cores), and where the loop stays stable set beside where the
 //! theorem's conditions hold.
 
-use crate::report::{bounds_report, fmt_opt, simulate_scenario, theorem_name, Params};
+use crate::report::{bounds_report, fmt_opt, theorem_name, Params};
 use crate::simulate::StopReason;
 use clap::ValueEnum;
 use etic_common::scenario::{Scenario, ScenarioArgs, ScenarioError};
@@ -163,6 +163,8 @@ pub struct SweepPlan {
     pub points: Vec<(f64, Scenario)>,
     /// Whether the time-triggered period is the default `T*`, which follows `tau` and `b`.
     period_is_default: bool,
+    /// Message faults injected at every point (virtual time, as in `etic simulate`).
+    pub faults: etic_common::faults::FaultPlan,
 }
 
 impl SweepPlan {
@@ -204,6 +206,7 @@ impl SweepPlan {
             base,
             points,
             period_is_default: args.period.is_none(),
+            faults: etic_common::faults::FaultPlan::default(),
         })
     }
 
@@ -355,7 +358,8 @@ pub fn run(
                     let Some((value, scenario)) = plan.points.get(i) else {
                         break;
                     };
-                    let (report, _) = simulate_scenario(scenario, false);
+                    let (report, _) =
+                        crate::report::simulate_with_faults(scenario, false, &plan.faults);
                     if tx.send((i, SweepPoint::of(*value, &report))).is_err() {
                         break;
                     }
@@ -513,6 +517,7 @@ pub fn sweep_text(plan: &SweepPlan, r: &SweepReport) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::simulate_scenario;
     use clap::Parser;
 
     #[derive(Parser)]

@@ -887,3 +887,20 @@ fn csv_has_a_column_per_state_component_of_the_plant() {
     assert!(text.lines().skip(1).all(|l| l.split(',').count() == 5));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[test]
+fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
+    let sweep = |extra: &[&str]| {
+        let mut args = vec![
+            "sweep", "--param", "tau", "--from", "0.03", "--to", "0.05", "--steps", "2", "--json",
+        ];
+        args.extend_from_slice(extra);
+        json_of(&etic(&args))
+    };
+    let clean = sweep(&[]);
+    let delayed = sweep(&["--fault", "impulse:delay=0.02"]);
+    // tau = 0.05 plus 0.02 is past tau_max = 0.0578: the guarantee goes at that point only.
+    assert_eq!(clean["points"][1]["guarantee_held"], true);
+    assert_eq!(delayed["points"][1]["guarantee_held"], false);
+    assert_eq!(delayed["points"][0]["guarantee_held"], true);
+}
