@@ -51,8 +51,14 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         };
         let segment = sample.segment::<N>();
         // An impulse applied before this segment began (the first sample a restarted trigger
-        // sees) re-arms before the segment is inspected, so its deadline does not pass first.
-        if sample.last_impulse_k > self.last_impulse_seen && sample.last_impulse_t <= segment.t0 {
+        // sees) re-arms before the segment is inspected, so its deadline does not pass first. Not
+        // on the sample that carries the jump itself: its segment ends with the state before the
+        // jump (at its start, when the impulse landed on the step's first instant), which the
+        // re-armed rule must not see.
+        if sample.flags & SAMPLE_IMPULSE == 0
+            && sample.last_impulse_k > self.last_impulse_seen
+            && sample.last_impulse_t <= segment.t0
+        {
             self.last_impulse_seen = sample.last_impulse_k;
             self.rule
                 .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
