@@ -156,9 +156,18 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
             "dup" => f.dup = probability()?,
             "reorder" => f.reorder = probability()?,
             "seed" => {
-                f.seed = value.trim().parse::<u64>().map_err(|_| {
-                    item_err(format!("seed={value}: expected a non-negative integer"))
-                })?
+                // At most i64::MAX, so every seed also fits a scenario file's TOML integer.
+                f.seed = value
+                    .trim()
+                    .parse::<u64>()
+                    .ok()
+                    .filter(|&v| v <= i64::MAX as u64)
+                    .ok_or_else(|| {
+                        item_err(format!(
+                            "seed={value}: expected a non-negative integer up to {}",
+                            i64::MAX
+                        ))
+                    })?
             }
             other => {
                 return Err(item_err(format!(
@@ -388,6 +397,10 @@ mod tests {
             ("state:drop=nan", "not a finite number"),
             ("state:speed=2", "unknown key \"speed\""),
             ("state:seed=-3", "non-negative integer"),
+            (
+                "state:seed=9223372036854775808",
+                "up to 9223372036854775807",
+            ),
             ("state:delay", "is not KEY=VALUE"),
         ] {
             let e = plan(&[value]).unwrap_err().to_string();

@@ -13,6 +13,7 @@ pub fn bad_input_is_refused_with_exit_2(bin: &str, role: &str) {
         &["--x0", "1,2"],
         &["--sample-interval", "-0.1"],
         &["--resume"],
+        &["--stall-timeout", "1e11"],
         &["--scenario", "/nonexistent/s.toml"],
     ] {
         let out = Command::new(bin).args(args).output().unwrap();

@@ -108,6 +108,16 @@ pub enum RunArgsError {
         /// The value.
         value: f64,
     },
+    /// A duration beyond what a run can use.
+    #[error("--{flag} must be a positive number of seconds up to {max}, got {value}")]
+    TooLong {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+        /// The largest accepted.
+        max: f64,
+    },
     /// The wait strategy is not one etic knows.
     #[error("unknown wait strategy {0:?}, expected block, spin or hybrid")]
     UnknownWait(String),
@@ -206,7 +216,7 @@ impl RunArgs {
             }
         }
         merged.check(scenario).map_err(|e| match &e {
-            RunArgsError::NotPositive { flag, .. } => {
+            RunArgsError::NotPositive { flag, .. } | RunArgsError::TooLong { flag, .. } => {
                 match origins.iter().find(|(f, _)| f == flag) {
                     Some((_, offset)) => loaded
                         .error_at(*offset, e.to_string().replacen("--", "", 1))
@@ -252,6 +262,15 @@ impl RunArgs {
             None => default_interval,
         };
         let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
+        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
+        // adds it to a clock reading far from overflow.
+        if stall > MAX_STALL_TIMEOUT_S {
+            return Err(RunArgsError::TooLong {
+                flag: "stall-timeout",
+                value: stall,
+                max: MAX_STALL_TIMEOUT_S,
+            });
+        }
         Ok(RunSettings {
             run_id: RunId(id.to_string()),
             speed,
@@ -263,6 +282,9 @@ impl RunArgs {
         })
     }
 }
+
+/// The longest `--stall-timeout` accepted [s].
+pub const MAX_STALL_TIMEOUT_S: f64 = 3600.0;
 
 /// Least wall time between two state samples by default.
 pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
