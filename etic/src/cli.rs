@@ -101,6 +101,9 @@ pub struct SweepArgs {
     quiet: bool,
 }
 
+/// Wall seconds a killed process is given to start again and rejoin before the run ends.
+const KILL_REJOIN_WALL_S: f64 = 0.2;
+
 /// Flags of `etic run`.
 #[derive(Debug, Args)]
 pub struct RunCommandArgs {
@@ -227,9 +230,10 @@ pub enum CliError {
     /// A process fault is invalid.
     #[error(transparent)]
     ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
-    /// A pause the peers would not wait out.
+    /// A process fault the run cannot carry out: a pause the peers would not wait out, or a
+    /// kill too close to the horizon for the process to rejoin.
     #[error("{0}")]
-    BadPauseLength(String),
+    BadProcessFault(String),
     /// The sweep flags, or a value of the grid, are invalid.
     #[error(transparent)]
     Sweep(#[from] crate::sweep::SweepError),
@@ -268,7 +272,7 @@ impl CliError {
             | Self::Run(_)
             | Self::Fault(_)
             | Self::ProcessFault(_)
-            | Self::BadPauseLength(_)
+            | Self::BadProcessFault(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
             Self::Write { .. } | Self::Png { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
@@ -648,11 +652,24 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     // A process stopped for longer than the stall timeout is given up on by its peers: such a
     // pause can only end the run as a failure, so it is refused here.
     for f in &process_faults.faults {
+        // A killed process needs a moment of wall time to start again and rejoin; one killed in
+        // the run's last moment would miss the end of the run and hang its peers.
+        let rejoin = KILL_REJOIN_WALL_S * settings.speed;
+        if f.action == etic_common::process_faults::ProcessAction::Kill
+            && f.at + rejoin >= scenario.horizon
+        {
+            return Err(CliError::BadProcessFault(format!(
+                "{f}: too close to the horizon {}: a restarted process needs about \
+                 {KILL_REJOIN_WALL_S} s of wall time ({rejoin} model s at speed {}) to rejoin \
+                 before the run ends",
+                scenario.horizon, settings.speed
+            )));
+        }
         if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
             let wall = duration / settings.speed;
             let stall = settings.stall_timeout_ns as f64 / 1e9;
             if wall >= stall {
-                return Err(CliError::BadPauseLength(format!(
+                return Err(CliError::BadProcessFault(format!(
                     "{f}: {duration} model s is {wall} s of wall time at speed {}, not shorter \
                      than the stall timeout ({stall} s) after which the peers give up; raise \
                      --stall-timeout or shorten the pause",

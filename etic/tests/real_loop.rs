@@ -590,6 +590,11 @@ fn bad_process_faults_are_refused_before_anything_starts() {
         (["--kill", "plant@20"], "[0, 10)"),
         (["--pause", "trigger@1"], "ROLE@T:D"),
         (["--pause", "trigger@1:-2"], "positive"),
+        (["--kill", "actuator@9.95"], "too close to the horizon 10"),
+        (
+            ["--pause", "plant@1:5"],
+            "not shorter than the stall timeout",
+        ),
     ] {
         let id = unique_id("pbad");
         let mut all = vec!["--run-id", id.as_str()];
