@@ -83,7 +83,7 @@ pub fn run(args: &Args) -> Result<()> {
         .validate()
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if let Some(dir) = &args.plot_dir {
-        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+        crate::check_plot_dir(dir)?;
     }
     let (nominal, _) = simulate_with_faults(&s, false, &FaultPlan::default());
     let tau_max = nominal.bounds.tau_max;
@@ -156,9 +156,7 @@ pub fn run(args: &Args) -> Result<()> {
             boundary: report.empirical_tau,
         }
         .to_svg();
-        etic::cli::FigureWriter::new()
-            .write_both(dir, "faults", &svg)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        crate::write_figure(&mut etic::cli::FigureWriter::new(), dir, "faults", &svg)?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -300,7 +300,7 @@ fn parse_cpus(text: &str) -> Result<[usize; 2]> {
 pub fn run(args: &Args) -> Result<()> {
     let cpus = parse_cpus(&args.cpu)?;
     if let Some(dir) = &args.plot_dir {
-        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+        crate::check_plot_dir(dir)?;
     }
     let n = args.round_trips.max(1);
     let slow = (n / 5).max(1);
@@ -363,9 +363,7 @@ pub fn run(args: &Args) -> Result<()> {
             hops: &hops,
         }
         .to_svg();
-        etic::cli::FigureWriter::new()
-            .write_both(dir, "latency", &svg)
-            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        crate::write_figure(&mut etic::cli::FigureWriter::new(), dir, "latency", &svg)?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -147,7 +147,7 @@ pub fn run(args: &Args) -> Result<()> {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
     if let Some(dir) = &args.plot_dir {
-        etic::cli::check_plot_dir(dir).map_err(|e| crate::BadInput(e.to_string()))?;
+        crate::check_plot_dir(dir)?;
     }
     let mut figures = etic::cli::FigureWriter::new();
     // The horizon that gives the impulses asked for, from the one-process loop's impulse rate.
@@ -211,11 +211,12 @@ pub fn run(args: &Args) -> Result<()> {
                 report.trigger
             );
             let svg = etic::run_plot::RealDelayFigure::of(&title, &report, &delays).to_svg();
-            let write = |f: &mut etic::cli::FigureWriter, name: String, svg: &str| {
-                f.write_both(dir, &name, svg)
-                    .map_err(|e| anyhow::anyhow!("{e}"))
-            };
-            write(&mut figures, format!("real-delay-speed-{speed}"), &svg)?;
+            crate::write_figure(
+                &mut figures,
+                dir,
+                &format!("real-delay-speed-{speed}"),
+                &svg,
+            )?;
             let hops = etic::run_plot::LatencyFigure::hops_of(&report);
             let title = format!("one-way latency per hop at speed {speed}");
             let svg = etic::run_plot::LatencyFigure {
@@ -223,7 +224,7 @@ pub fn run(args: &Args) -> Result<()> {
                 hops: &hops,
             }
             .to_svg();
-            write(&mut figures, format!("latency-speed-{speed}"), &svg)?;
+            crate::write_figure(&mut figures, dir, &format!("latency-speed-{speed}"), &svg)?;
         }
         if !args.json {
             eprintln!(

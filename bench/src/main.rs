@@ -43,6 +43,23 @@ enum Command {
     Faults(faults_bench::Args),
 }
 
+/// Checks `--plot-dir` before any work (creating it); a file in its place is bad input.
+pub fn check_plot_dir(dir: &std::path::Path) -> anyhow::Result<()> {
+    etic::cli::check_plot_dir(dir).map_err(|e| BadInput(e.to_string()).into())
+}
+
+/// Writes `svg` into `dir` as NAME.svg and NAME.png.
+pub fn write_figure(
+    figures: &mut etic::cli::FigureWriter,
+    dir: &std::path::Path,
+    name: &str,
+    svg: &str,
+) -> anyhow::Result<()> {
+    figures
+        .write_both(dir, name, svg)
+        .map_err(|e| anyhow::anyhow!("{e}"))
+}
+
 /// A flag value the benchmark cannot use: exit code 2, as for every etic command.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]

@@ -5,8 +5,9 @@ use crate::plot::TrajectoryFigure;
 use crate::png::{PngError, PngRenderer};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
-use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId};
-use etic_common::scenario::{ScenarioArgs, ScenarioError};
+use etic_common::faults::FaultPlan;
+use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId, RunSettings};
+use etic_common::scenario::{ResolvedScenario, ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -418,23 +419,27 @@ fn print_json<T: serde::Serialize>(value: &T) {
     println!("{text}");
 }
 
-/// A scenario file's `[run]` and `[faults]` tables are checked even by commands that do not use
-/// them, so a mistake in a file is reported wherever the file is used.
-fn check_rest_of_file(resolved: &etic_common::scenario::ResolvedScenario) -> Result<(), CliError> {
-    if let Some(file) = &resolved.file {
-        RunArgs::default().validate_in(&resolved.scenario, Some(file))?;
-        etic_common::faults::FaultPlan::parse_over_file(&[], Some(file))?;
-    }
-    Ok(())
+/// The scenario with its file, the fault flags laid over the file's `[faults]`, and the run
+/// flags over its `[run]`. Commands that do not run the loop still pass (default) run flags, so
+/// a mistake anywhere in a file is reported wherever the file is used.
+fn resolve_all(
+    scenario: &ScenarioArgs,
+    fault_flags: &[String],
+    run: &RunArgs,
+) -> Result<(ResolvedScenario, FaultPlan, RunSettings), CliError> {
+    let resolved = scenario.resolve()?;
+    let faults = FaultPlan::parse_over_file(fault_flags, resolved.file.as_ref())?;
+    let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
+    Ok((resolved, faults, settings))
 }
 
 /// Runs a parsed command and returns its exit code.
 pub fn run(cli: Cli) -> Result<u8, CliError> {
     match cli.command {
         Command::Bounds(args) => {
-            let resolved = args.scenario.resolve()?;
-            check_rest_of_file(&resolved)?;
-            let scenario = resolved.scenario;
+            let scenario = resolve_all(&args.scenario, &[], &RunArgs::default())?
+                .0
+                .scenario;
             let report = bounds_report(&scenario);
             if args.json {
                 print_json(&report);
@@ -444,12 +449,8 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             Ok(if report.bounds.admissible { 0 } else { 1 })
         }
         Command::Simulate(args) => {
-            let resolved = args.scenario.resolve()?;
-            let faults = etic_common::faults::FaultPlan::parse_over_file(
-                &args.fault,
-                resolved.file.as_ref(),
-            )?;
-            check_rest_of_file(&resolved)?;
+            let (resolved, faults, _) =
+                resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
             let scenario = resolved.scenario;
             if let Some(path) = &args.plot {
                 check_output_path("plot", path, FIGURE_EXTENSIONS)?;
@@ -522,16 +523,11 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         }
         Command::Run(args) => run_loop_command(args),
         Command::Scenario(ScenarioCommand::Show(args)) => {
-            let resolved = args.scenario.resolve()?;
             let mut run = args.run.clone();
             if run.run_id.is_none() {
                 run.run_id = Some("show".into());
             }
-            let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
-            let faults = etic_common::faults::FaultPlan::parse_over_file(
-                &args.fault,
-                resolved.file.as_ref(),
-            )?;
+            let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
             let text =
                 etic_common::scenario_file::effective_toml(&resolved.scenario, &settings, &faults);
             if args.json {
@@ -560,10 +556,7 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
         },
     )?;
     let mut plan = plan;
-    let resolved = args.scenario.resolve()?;
-    check_rest_of_file(&resolved)?;
-    plan.faults =
-        etic_common::faults::FaultPlan::parse_over_file(&args.fault, resolved.file.as_ref())?;
+    plan.faults = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?.1;
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }
@@ -635,15 +628,12 @@ fn run_bench(args: &[String]) -> Result<u8, CliError> {
 }
 
 fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
-    let resolved = args.scenario.resolve()?;
-    let scenario = resolved.scenario;
     let mut run = args.run.clone();
     if run.run_id.is_none() {
         run.run_id = Some(RunId::fresh().to_string());
     }
-    let settings = run.validate_in(&scenario, resolved.file.as_ref())?;
-    let faults =
-        etic_common::faults::FaultPlan::parse_over_file(&args.fault, resolved.file.as_ref())?;
+    let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
+    let scenario = resolved.scenario;
     let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
         &args.kill,
         &args.pause,

@@ -33,7 +33,6 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     part: TriggerPart,
     state_hop: LatencyHistogram,
     detection_lag: LatencyHistogram,
-    last_impulse_seen: u64,
     journal: Journal,
     plant_presence: PeerPresence,
     actuator_presence: PeerPresence,
@@ -54,12 +53,10 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         // sees) re-arms before the segment is inspected, so its deadline does not pass first. Not
         // on the sample that carries the jump itself: its segment ends with the state before the
         // jump (at its start, when the impulse landed on the step's first instant), which the
-        // re-armed rule must not see.
-        if sample.flags & SAMPLE_IMPULSE == 0
-            && sample.last_impulse_k > self.last_impulse_seen
-            && sample.last_impulse_t <= segment.t0
-        {
-            self.last_impulse_seen = sample.last_impulse_k;
+        // re-armed rule must not see. (Trigger::impulse_applied ignores every impulse but the
+        // awaited one, so repeating it is harmless.)
+        let carries_jump = sample.flags & SAMPLE_IMPULSE != 0;
+        if !carries_jump && sample.last_impulse_t <= segment.t0 {
             self.rule
                 .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
         }
@@ -67,12 +64,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         while let Some(hit) = self.rule.inspect(&segment, |x| model.lyapunov(x)) {
             // A give-up inside this inspection is journaled before the event it let through, so
             // a restarted trigger reads them in the order they happened.
-            if self.rule.missed_impulses() > self.part.missed_impulses {
-                self.part.missed_impulses = self.rule.missed_impulses();
-                self.journal.append(&JournalRecord::Missed {
-                    total: self.part.missed_impulses,
-                })?;
-            }
+            Self::journal_give_ups(&self.rule, &mut self.part, &mut self.journal)?;
             let k = self.rule.detections();
             let u = model.impulse(hit.t, &hit.x);
             let mut snapshot =
@@ -98,17 +90,25 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
                 .record(((t_published - hit.t) * 1e9) as i64);
             self.part.events.push(event);
         }
-        if self.rule.missed_impulses() > self.part.missed_impulses {
-            self.part.missed_impulses = self.rule.missed_impulses();
-            self.journal.append(&JournalRecord::Missed {
-                total: self.part.missed_impulses,
-            })?;
-        }
+        Self::journal_give_ups(&self.rule, &mut self.part, &mut self.journal)?;
         // Every sample names the last impulse applied, so a re-arm is not lost with one sample.
-        if sample.flags & SAMPLE_IMPULSE != 0 || sample.last_impulse_k > self.last_impulse_seen {
-            self.last_impulse_seen = self.last_impulse_seen.max(sample.last_impulse_k);
-            self.rule
-                .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
+        self.rule
+            .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
+        Ok(())
+    }
+
+    /// Journals the impulses `rule` gave up on since the last call (by fields, so it can run
+    /// while the model is borrowed).
+    fn journal_give_ups(
+        rule: &Trigger,
+        part: &mut TriggerPart,
+        journal: &mut Journal,
+    ) -> Result<(), RoleError> {
+        if rule.missed_impulses() > part.missed_impulses {
+            part.missed_impulses = rule.missed_impulses();
+            journal.append(&JournalRecord::Missed {
+                total: part.missed_impulses,
+            })?;
         }
         Ok(())
     }
@@ -276,7 +276,6 @@ fn run_trigger_with<S: LoopService, P: Plant<N>, const N: usize>(
         },
         state_hop: LatencyHistogram::new(),
         detection_lag: LatencyHistogram::new(),
-        last_impulse_seen: 0,
         journal,
         plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
         actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
