@@ -73,21 +73,12 @@ pub struct SleepProbe {
     pub late_ns: LatencySummary,
 }
 
-fn pin(cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t with one bit set, for the calling thread.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
-
 fn cpus() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
 }
 
 fn spin_on(cpu: usize, seconds: f64) -> SpinProbe {
-    pin(cpu);
+    etic_common::ipc::clock::pin_to_cpu(cpu);
     let end = monotonic_ns() + (seconds * 1e9) as u64;
     let mut gaps_ns = Vec::new();
     let mut last = monotonic_ns();
@@ -111,7 +102,7 @@ fn spin_on(cpu: usize, seconds: f64) -> SpinProbe {
 }
 
 fn sleep_on(cpu: usize, seconds: f64) -> SleepProbe {
-    pin(cpu);
+    etic_common::ipc::clock::pin_to_cpu(cpu);
     etic_common::ipc::clock::tighten_timer_slack();
     let mut late = LatencyHistogram::new();
     let end = monotonic_ns() + (seconds * 1e9) as u64;
@@ -187,7 +178,10 @@ pub fn floors(probes: &[SpinProbe], slack_model: f64, speeds: &[f64]) -> Vec<Spe
 
 /// The slack `tau_max - tau` of `scenario` [model s] (0 when no delay is admissible).
 pub fn slack_of(scenario: &etic_common::scenario::Scenario) -> f64 {
-    etic::run_report::tau_max_of(scenario).map_or(0.0, |m| (m - scenario.tau).max(0.0))
+    scenario
+        .analysis()
+        .tau_max
+        .map_or(0.0, |m| (m - scenario.tau).max(0.0))
 }
 
 #[derive(Debug, Serialize)]

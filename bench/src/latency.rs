@@ -58,15 +58,6 @@ struct Report {
     bare_over_socket: f64,
 }
 
-fn pin(cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t with one bit set, for the calling thread.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
-    }
-}
-
 /// Runs `ping` on CPU `a` and `pong` on CPU `b`: `pong(total, barrier)` sets itself up, waits on
 /// the barrier and echoes `total` messages; `ping` is timed here `total` times and must return
 /// only once the echo is back.
@@ -79,10 +70,10 @@ where
     let b2 = barrier.clone();
     let total = n + WARM_UP;
     let ponger = std::thread::spawn(move || {
-        pin(cpus[1]);
+        etic_common::ipc::clock::pin_to_cpu(cpus[1]);
         pong(total, b2);
     });
-    pin(cpus[0]);
+    etic_common::ipc::clock::pin_to_cpu(cpus[0]);
     barrier.wait();
     let mut h = LatencyHistogram::new();
     for i in 0..total {

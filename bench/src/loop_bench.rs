@@ -188,7 +188,7 @@ pub fn run(args: &Args) -> Result<()> {
         let ctx = RunContext::new(scenario.clone(), settings);
         let mut status = etic::progress::StatusLine::new(false);
         let (horizon, tau) = (scenario.horizon, scenario.tau);
-        let tau_max = etic::run_report::tau_max_of(&scenario);
+        let tau_max = scenario.analysis().tau_max;
         let launched = launch(&ctx, None, &Default::default(), &mut |s| {
             status.update(|| {
                 format!(

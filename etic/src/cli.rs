@@ -690,7 +690,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     let (horizon, tau, tau_max) = (
         ctx.scenario.horizon,
         ctx.scenario.tau,
-        crate::run_report::tau_max_of(&ctx.scenario),
+        ctx.scenario.analysis().tau_max,
     );
     let launched = crate::launch::launch(
         &ctx,

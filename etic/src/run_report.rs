@@ -268,11 +268,6 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
     sorted[i.min(sorted.len() - 1)]
 }
 
-/// The theorem's admissible delay for `s` on the paper's plant.
-pub fn tau_max_of(s: &Scenario) -> Option<f64> {
-    s.analysis().tau_max
-}
-
 /// Merges what the launcher collected.
 pub fn merge(
     ctx: &RunContext,

@@ -57,14 +57,14 @@ pub fn favour_this_process() {
     }
 }
 
-/// Pins this process to CPU `index` (modulo the CPUs available). Does nothing on a single-CPU
-/// machine.
+/// Pins the calling thread (in a one-thread process: the process) to CPU `index` (modulo the
+/// CPUs available). Does nothing on a single-CPU machine.
 pub fn pin_to_cpu(index: usize) {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     if cpus < 2 {
         return;
     }
-    // SAFETY: a zeroed cpu_set_t with one bit set, for this process.
+    // SAFETY: a zeroed cpu_set_t with one bit set, for the calling thread (pid 0).
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
         libc::CPU_SET(index % cpus, &mut set);
