@@ -2,14 +2,15 @@
 //! the scheduled process faults (kill and restart, pause and continue), reaps them, cleans what a
 //! dead one left in shared memory, and merges their reports.
 
-use etic_common::ipc::clock::monotonic_ns;
+use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{JournalRecord, JournalTail};
-use etic_common::ipc::process::{ProcessReport, ProcessStatus};
+use etic_common::ipc::process::{AppliedImpulse, DetectedEvent, ProcessReport, ProcessStatus};
 use etic_common::ipc::run::{resource_prefix, Role, RunContext};
-use etic_common::ipc::signals::stop_requested;
+use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_common::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use iceoryx2::prelude::*;
 use std::io::Read;
+use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::thread::JoinHandle;
@@ -60,12 +61,27 @@ pub struct LiveStatus {
     pub max_delay: Option<f64>,
 }
 
+/// The accounting as the journals hold it: what the roles wrote line by line, which survives a
+/// process killed before it could print its report.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct JournalAccounting {
+    /// Every event the trigger journalled, over all its lives.
+    pub events: Vec<DetectedEvent>,
+    /// Every impulse the plant journalled as applied, over all its lives.
+    pub applied: Vec<AppliedImpulse>,
+    /// Impulses the trigger gave up on.
+    pub missed: u64,
+    /// Model time the plant's last life ended (`None` if it never started the clock).
+    pub plant_ended_at: Option<f64>,
+}
+
 /// Follows the plant's and the trigger's journals.
 struct Watch {
     plant: JournalTail,
     trigger: JournalTail,
-    clock: Option<etic_common::ipc::clock::ModelClock>,
+    clock: Option<ModelClock>,
     status: LiveStatus,
+    journal: JournalAccounting,
 }
 
 impl Watch {
@@ -73,22 +89,29 @@ impl Watch {
         for record in self.plant.poll() {
             match record {
                 JournalRecord::Start { epoch_ns, speed } => {
-                    self.clock = Some(etic_common::ipc::clock::ModelClock { epoch_ns, speed })
+                    self.clock = Some(ModelClock { epoch_ns, speed })
                 }
                 JournalRecord::Applied { impulse, .. } => {
                     self.status.impulses += 1;
                     let d = impulse.real_delay;
                     self.status.max_delay = Some(self.status.max_delay.map_or(d, |m| m.max(d)));
+                    self.journal.applied.push(impulse);
                 }
                 _ => {}
             }
         }
-        self.status.events += self
-            .trigger
-            .poll()
-            .iter()
-            .filter(|r| matches!(r, JournalRecord::Event { .. }))
-            .count() as u64;
+        for record in self.trigger.poll() {
+            match record {
+                JournalRecord::Event { event } => {
+                    self.status.events += 1;
+                    self.journal.events.push(event);
+                }
+                JournalRecord::Missed { total } => {
+                    self.journal.missed = self.journal.missed.max(total)
+                }
+                _ => {}
+            }
+        }
         if let Some(c) = self.clock {
             self.status.model_time = c.now().max(0.0);
         }
@@ -149,12 +172,16 @@ pub struct LaunchOutcome {
     pub wall_seconds: f64,
     /// CPU seconds (user + system) the children used.
     pub cpu_seconds: f64,
-    /// Shared-memory files of the run still present after cleanup.
+    /// Files of the run still present after cleanup, in /dev/shm and under iceoryx2's root.
     pub leftover_resources: Vec<String>,
     /// Dead nodes the launcher cleaned up.
     pub cleaned_dead_nodes: u64,
     /// What became of each scheduled process fault.
     pub process_faults: Vec<ProcessFaultRecord>,
+    /// The signal that stopped the launcher itself, when `interrupted` by one.
+    pub stop_signal: Option<i32>,
+    /// The accounting read back from the journals.
+    pub journal: JournalAccounting,
 }
 
 struct Running {
@@ -169,20 +196,58 @@ struct Running {
     killed_by_fault: bool,
     /// Stopped by a `--pause` fault; continued at this wall time.
     paused_until: Option<u64>,
+    /// Model time it was first seen stopped (state T) without a `--pause` of the launcher's.
+    stopped_since: Option<f64>,
+    /// Model time it ended (`None` before the clock started, or while it runs).
+    ended_at: Option<f64>,
+    /// Its report, read once it ended.
+    report: Option<ProcessReport>,
 }
 
 impl Running {
     fn start(role: Role, path: &Path, args: &[String], life: u32) -> Result<Self, LaunchError> {
-        let mut child = Command::new(path)
+        // The launcher's pid, taken before the fork: the child compares its parent with it once
+        // the death signal is armed, which closes the race of a launcher killed in between.
+        // SAFETY: getpid has no preconditions.
+        let launcher = unsafe { libc::getpid() };
+        let mut command = Command::new(path);
+        command
             .args(args)
             .stdin(Stdio::null())
             .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|source| LaunchError::Spawn {
-                role: role.as_str(),
-                source,
-            })?;
+            .stderr(Stdio::piped());
+        // A child dies with the launcher (SIGKILL, a crash, a hang-up), never running on to the
+        // horizon unattended. SIGTERM rather than SIGKILL: a role stops on SIGTERM within one
+        // peer check (100 ms) and removes its iceoryx2 node, shared memory and files on the way
+        // out, where SIGKILL would leave them for a later run of the same id to clean, and run
+        // ids are not reused. The price: a child that is stopped or hung when the launcher dies
+        // does not act on SIGTERM until it runs again. The signal goes when the spawning thread
+        // ends, so every child, restarts included, is spawned by `launch` on its own thread,
+        // which lives as long as the launcher runs the loop.
+        // SAFETY: the closure runs in the child between fork and exec and calls only prctl,
+        // getppid and _exit, which are async-signal-safe; it allocates nothing.
+        unsafe {
+            command.pre_exec(move || {
+                if libc::prctl(
+                    libc::PR_SET_PDEATHSIG,
+                    libc::SIGTERM as libc::c_ulong,
+                    0,
+                    0,
+                    0,
+                ) != 0
+                {
+                    return Err(std::io::Error::last_os_error());
+                }
+                if libc::getppid() != launcher {
+                    libc::_exit(1);
+                }
+                Ok(())
+            });
+        }
+        let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
+            role: role.as_str(),
+            source,
+        })?;
         let stdout = child.stdout.take().map(drain);
         let stderr = child.stderr.take().map(drain);
         Ok(Self {
@@ -195,11 +260,70 @@ impl Running {
             life,
             killed_by_fault: false,
             paused_until: None,
+            stopped_since: None,
+            ended_at: None,
+            report: None,
         })
     }
 
     fn is_running(&self) -> bool {
         self.status.is_none()
+    }
+
+    /// Records that it ended: when, and what it reported (its stdout closes as it exits).
+    fn ended(&mut self, status: std::process::ExitStatus, clock: Option<ModelClock>) {
+        self.status = Some(status);
+        self.ended_at = clock.map(|c| c.model_at(monotonic_ns()));
+        if let Some(h) = self.stdout.take() {
+            let text = h.join().unwrap_or_default();
+            self.report = serde_json::from_str(text.trim()).ok();
+        }
+    }
+
+    fn at(&self, t: Option<f64>) -> String {
+        t.map_or("before the run's clock started".into(), |t| {
+            format!("at model t = {t:.4}")
+        })
+    }
+
+    /// Why it ended if it was not asked to by the launcher and did not finish its part: killed
+    /// or stopped by a signal from outside the run, or failed.
+    fn unbidden_end(&self) -> Option<String> {
+        let status = self.status?;
+        let (role, pid, at) = (self.role.as_str(), self.child.id(), self.at(self.ended_at));
+        if let Some(sig) = status.signal() {
+            return Some(format!(
+                "the {role} process (pid {pid}) was killed by signal {sig} ({}) {at}",
+                signal_name(sig)
+            ));
+        }
+        if let Some(rep) = &self.report {
+            if rep.status == ProcessStatus::Interrupted {
+                return Some(match rep.stop_signal {
+                    Some(sig) => format!(
+                        "the {role} process (pid {pid}) was stopped by signal {sig} ({}) {at}, \
+                         which etic did not send",
+                        signal_name(sig)
+                    ),
+                    None => format!("the {role} process (pid {pid}) stopped early {at}"),
+                });
+            }
+        }
+        match status.code() {
+            Some(0) | None => None,
+            Some(code) => Some(format!("the {role} process exited with code {code}")),
+        }
+    }
+
+    /// Whether the process is stopped (SIGSTOP, SIGTSTP or a tracer), from its /proc state.
+    fn is_stopped(&self) -> bool {
+        let path = format!("/proc/{}/stat", self.child.id());
+        std::fs::read_to_string(path).is_ok_and(|stat| {
+            // The state follows the command name, which is in parentheses and may hold spaces.
+            stat.rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().next())
+                .is_some_and(|state| state == "T" || state == "t")
+        })
     }
 }
 
@@ -289,19 +413,85 @@ fn clean_dead_nodes(ctx: &RunContext) -> u64 {
     cleaned
 }
 
-/// Removes what dead nodes of the run left behind and lists the run's files still in /dev/shm.
-pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
-    let cleaned = clean_dead_nodes(ctx);
-    etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
+/// The run's files under `dir` and its subdirectories down to `depth` levels, by name prefix.
+fn files_with_prefix(dir: &Path, prefix: &str, depth: u32, found: &mut Vec<PathBuf>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        if is_dir && depth > 0 {
+            files_with_prefix(&path, prefix, depth - 1, found);
+        } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+            found.push(path);
+        }
+    }
+}
+
+/// The run's files in /dev/shm and under iceoryx2's root directory (node details and service
+/// descriptions, `/tmp/iceoryx2/{nodes/ID,services}/PREFIX*` by default).
+fn run_files(ctx: &RunContext) -> Vec<PathBuf> {
     let prefix = resource_prefix(&ctx.settings.run_id);
-    let leftovers = std::fs::read_dir("/dev/shm")
-        .map(|dir| {
-            dir.filter_map(|e| e.ok())
-                .map(|e| e.file_name().to_string_lossy().into_owned())
-                .filter(|n| n.starts_with(&prefix))
-                .collect()
-        })
-        .unwrap_or_default();
+    let mut found = Vec::new();
+    files_with_prefix(Path::new("/dev/shm"), &prefix, 0, &mut found);
+    let root = Path::new(ctx.config.global.root_path().as_str()).to_path_buf();
+    files_with_prefix(&root, &prefix, 2, &mut found);
+    found
+}
+
+/// Removes the details of nodes that died while being created: iceoryx2 writes a node's details
+/// (`nodes/ID/PREFIXnode.details`) before its monitoring token, so a process killed between the
+/// two (a `--kill` that lands on a process just restarted) leaves details that no node list
+/// shows, dead or alive, and that `try_remove_stale_resources` never sees. Only safe once no
+/// process of the run is left: a node being created looks the same.
+fn remove_orphaned_node_details(ctx: &RunContext) -> u64 {
+    let mut listed = std::collections::HashSet::new();
+    let _ = Node::<ipc::Service>::list(&ctx.config, |state| {
+        listed.insert(state.node_id().value().to_string());
+        CallbackProgression::Continue
+    });
+    let prefix = resource_prefix(&ctx.settings.run_id);
+    let node_dir = PathBuf::from(ctx.config.global.node_dir().as_str());
+    let Ok(entries) = std::fs::read_dir(&node_dir) else {
+        return 0;
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if !entry.file_type().is_ok_and(|t| t.is_dir()) || listed.contains(&name) {
+            continue;
+        }
+        let files: Vec<PathBuf> = std::fs::read_dir(entry.path())
+            .map(|d| d.flatten().map(|e| e.path()).collect())
+            .unwrap_or_default();
+        // Another run's node, or something not iceoryx2's: not ours to touch.
+        let ours = |f: &PathBuf| {
+            f.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&prefix))
+        };
+        if files.is_empty() || !files.iter().all(ours) {
+            continue;
+        }
+        for f in &files {
+            let _ = std::fs::remove_file(f);
+        }
+        if std::fs::remove_dir(entry.path()).is_ok() {
+            removed += 1;
+        }
+    }
+    removed
+}
+
+/// Removes what dead nodes of the run left behind and lists the run's files still present, in
+/// /dev/shm and under iceoryx2's root. Called once every process of the run has been reaped.
+pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
+    let cleaned = clean_dead_nodes(ctx) + remove_orphaned_node_details(ctx);
+    etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
+    let leftovers = run_files(ctx)
+        .iter()
+        .map(|p| p.display().to_string())
+        .collect();
     (cleaned, leftovers)
 }
 
@@ -382,6 +572,7 @@ pub fn launch(
         trigger: JournalTail::new(journals.of(Role::Trigger)),
         clock: None,
         status: LiveStatus::default(),
+        journal: JournalAccounting::default(),
     };
     let mut next_status = 0u64;
 
@@ -395,22 +586,30 @@ pub fn launch(
         + (4 + restarts) * ctx.settings.stall_timeout_ns
         + 10_000_000_000;
     let mut failure: Option<String> = None;
+    // What started the failure when it came from outside the run (a signal etic did not send, a
+    // process stopped): named before whatever its peers reported on noticing it.
+    let mut cause: Option<(u32, String)> = None;
     let mut interrupted = false;
     let mut terminate_at: Option<u64> = None;
     loop {
         for r in &mut running {
             if r.status.is_none() {
                 if let Ok(Some(status)) = r.child.try_wait() {
-                    r.status = Some(status);
-                    if !status.success() && failure.is_none() && !interrupted {
-                        failure = Some(match status.code() {
-                            Some(code) => {
-                                format!("the {} process exited with code {code}", r.role.as_str())
+                    r.ended(status, watch.clock);
+                    // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
+                    // a stop asked for, even before the launcher's loop has seen its own flag.
+                    let asked = interrupted || stop_requested() || r.stopped_by_launcher;
+                    if failure.is_none() && !asked {
+                        if let Some(why) = r.unbidden_end() {
+                            let from_outside = status.signal().is_some()
+                                || r.report
+                                    .as_ref()
+                                    .is_some_and(|rep| rep.status == ProcessStatus::Interrupted);
+                            if from_outside {
+                                cause = Some((r.child.id(), why.clone()));
                             }
-                            None => {
-                                format!("the {} process was killed by a signal", r.role.as_str())
-                            }
-                        });
+                            failure = Some(why);
+                        }
                     }
                 }
             }
@@ -426,6 +625,16 @@ pub fn launch(
         if now >= next_status {
             next_status = now + 100_000_000;
             on_status(&watch.status);
+            // A process stopped by someone else hangs its peers, who then report the silence;
+            // the one that stopped answering is known only from here.
+            for r in running.iter_mut().filter(|r| r.is_running()) {
+                let stopped = r.paused_until.is_none() && r.is_stopped();
+                if !stopped {
+                    r.stopped_since = None;
+                } else if r.stopped_since.is_none() {
+                    r.stopped_since = Some(watch.clock.map_or(0.0, |c| c.model_at(now)));
+                }
+            }
         }
         let clock = watch.clock;
         if let (Some(clock), true) = (clock, failure.is_none() && !interrupted) {
@@ -522,6 +731,22 @@ pub fn launch(
             ));
         }
         if failure.is_some() && terminate_at.is_none() {
+            if cause.is_none() && !interrupted {
+                cause = running
+                    .iter()
+                    .filter(|r| r.is_running() && r.paused_until.is_none())
+                    .find(|r| r.stopped_since.is_some() || r.is_stopped())
+                    .map(|r| {
+                        let why = format!(
+                            "the {} process (pid {}) stopped answering: it was stopped (SIGSTOP) \
+                             {}, not by etic",
+                            r.role.as_str(),
+                            r.child.id(),
+                            r.at(r.stopped_since.or(watch.clock.map(|c| c.model_at(now))))
+                        );
+                        (r.child.id(), why)
+                    });
+            }
             for r in running.iter_mut().filter(|r| r.is_running()) {
                 r.stopped_by_launcher = true;
                 signal_child(r.child.id(), libc::SIGCONT);
@@ -549,21 +774,30 @@ pub fn launch(
         });
     }
 
+    // Every line the roles journalled is in by now: the accounting of a process that died
+    // without its report is rebuilt from them.
+    watch.poll();
+    let mut journal = watch.journal;
+    journal.plant_ended_at = running
+        .iter()
+        .rev()
+        .find(|r| r.role == Role::Plant)
+        .and_then(|r| r.ended_at)
+        .map(|t| t.min(ctx.scenario.horizon));
+
     let mut children = Vec::new();
     for mut r in running {
-        let stdout = r
-            .stdout
-            .take()
-            .and_then(|h| h.join().ok())
-            .unwrap_or_default();
+        if let Some(h) = r.stdout.take() {
+            let text = h.join().unwrap_or_default();
+            r.report = serde_json::from_str(text.trim()).ok();
+        }
         let stderr = r
             .stderr
             .take()
             .and_then(|h| h.join().ok())
             .unwrap_or_default();
         let status = r.status.take();
-        use std::os::unix::process::ExitStatusExt;
-        let report: Option<ProcessReport> = serde_json::from_str(stdout.trim()).ok();
+        let report = r.report.take();
         if let (Some(rep), None) = (&report, &failure) {
             if let ProcessStatus::Failed { message } = &rep.status {
                 failure = Some(format!("the {} process failed: {message}", r.role.as_str()));
@@ -581,29 +815,26 @@ pub fn launch(
             killed_by_fault: r.killed_by_fault,
         });
     }
-    // Name the process whose own error started the failure, not the ones that noticed it.
+    // Name the process whose own error started the failure, not the ones that noticed it; when
+    // a signal from outside the run started it, that process first, then what a peer saw.
+    let cause_pid = cause.as_ref().map(|(pid, _)| *pid);
     if let Some(first) = children.iter().find(|c| {
         c.report
             .as_ref()
             .is_some_and(|r| matches!(r.status, ProcessStatus::Failed { .. }))
             && c.exit_code != Some(0)
+            && Some(c.pid) != cause_pid
     }) {
         if let Some(ProcessStatus::Failed { message }) = first.report.as_ref().map(|r| &r.status) {
-            let dead: Vec<&ChildOutcome> = children
-                .iter()
-                .filter(|c| c.signal.is_some() && !c.stopped_by_launcher && !c.killed_by_fault)
-                .collect();
-            failure = Some(match dead.first() {
-                Some(d) if !interrupted => format!(
-                    "the {} process (pid {}) was killed by signal {}; the {} reported: {message}",
-                    d.role.as_str(),
-                    d.pid,
-                    d.signal.unwrap_or(0),
-                    first.role.as_str()
-                ),
+            failure = Some(match &cause {
+                Some((_, cause)) if !interrupted => {
+                    format!("{cause}; the {} reported: {message}", first.role.as_str())
+                }
                 _ => format!("the {} process failed: {message}", first.role.as_str()),
             });
         }
+    } else if let (Some((_, cause)), false) = (&cause, interrupted) {
+        failure = Some(cause.clone());
     }
     let (cleaned_dead_nodes, leftover_resources) = clean_run_resources(ctx);
     drop(journals);
@@ -616,5 +847,7 @@ pub fn launch(
         leftover_resources,
         cleaned_dead_nodes,
         process_faults: faults,
+        stop_signal: if interrupted { stop_signal() } else { None },
+        journal,
     })
 }

@@ -192,8 +192,11 @@ pub enum RunStop {
     Horizon,
     /// `V` diverged and the plant stopped.
     Diverged,
-    /// Ctrl-C or SIGTERM.
-    Interrupted,
+    /// Ctrl-C, SIGTERM or SIGHUP to the launcher.
+    Interrupted {
+        /// The signal (`null` when the stop came from inside).
+        signal: Option<i32>,
+    },
     /// A process failed.
     Failed {
         /// What failed, naming the process.
@@ -251,12 +254,14 @@ pub struct RunReport {
 }
 
 impl RunReport {
-    /// Exit status: 0 guarantee held, 1 bound violated or unstable, 3 a process failed, 130
-    /// interrupted.
+    /// Exit status: 0 guarantee held, 1 bound violated or unstable, 3 a process failed, 128 +
+    /// the signal when interrupted (SIGHUP 129, SIGINT 130, SIGTERM 143).
     pub fn exit_code(&self) -> u8 {
         match self.stop {
             RunStop::Failed { .. } => 3,
-            RunStop::Interrupted => 130,
+            RunStop::Interrupted { signal } => {
+                etic_common::ipc::signals::interrupted_exit_code(signal)
+            }
             _ if self.verdict.guarantee_held => 0,
             _ => 1,
         }
@@ -285,14 +290,41 @@ pub fn merge(
             .find(|c| c.role == role && c.report.is_some())
             .and_then(|c| c.report.as_ref())
     };
-    let plant = report_of(Role::Plant).and_then(|r| r.plant.clone());
-    let trigger = report_of(Role::Trigger).and_then(|r| r.trigger.clone());
+    // A role whose last life died before printing its report (killed by a signal, not
+    // restarted) left its accounting only in its journal, which every life writes line by line.
+    let reported = |role: Role| {
+        launched
+            .children
+            .iter()
+            .rev()
+            .find(|c| c.role == role)
+            .is_some_and(|c| c.report.is_some())
+    };
+    let journal = &launched.journal;
+    let plant = report_of(Role::Plant)
+        .and_then(|r| r.plant.clone())
+        .filter(|_| reported(Role::Plant));
+    let trigger = report_of(Role::Trigger)
+        .and_then(|r| r.trigger.clone())
+        .filter(|_| reported(Role::Trigger))
+        .or_else(|| {
+            (!journal.events.is_empty()).then(|| etic_common::ipc::process::TriggerPart {
+                events: journal.events.clone(),
+                samples: 0,
+                rule_samples: 0,
+                missed_impulses: journal.missed,
+            })
+        });
 
     let applied: Vec<AppliedImpulse> = plant
         .as_ref()
-        .map(|p| p.impulses.clone())
-        .unwrap_or_default();
-    let final_time = plant.as_ref().map_or(0.0, |p| p.final_time);
+        .map_or_else(|| journal.applied.clone(), |p| p.impulses.clone());
+    // Where the plant died, an impulse is lost only if its deadline passed while the plant ran.
+    let final_time = plant
+        .as_ref()
+        .map(|p| p.final_time)
+        .or(journal.plant_ended_at)
+        .unwrap_or(0.0);
     let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
     let events: Vec<RunEvent> = trigger
         .as_ref()
@@ -362,7 +394,9 @@ pub fn merge(
         .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))));
 
     let stop = if launched.interrupted {
-        RunStop::Interrupted
+        RunStop::Interrupted {
+            signal: launched.stop_signal,
+        }
     } else if let Some(f) = &launched.failure {
         RunStop::Failed { message: f.clone() }
     } else if plant.as_ref().is_some_and(|p| p.diverged) {
@@ -590,8 +624,15 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         RunStop::Failed { message } => {
             let _ = writeln!(out, "  FAILED: {message}");
         }
-        RunStop::Interrupted => {
-            let _ = writeln!(out, "  interrupted: the report covers what ran");
+        RunStop::Interrupted { signal } => {
+            let by = signal.map_or(String::new(), |s| {
+                format!(" by {}", etic_common::ipc::signals::signal_name(s))
+            });
+            let when = match r.final_time {
+                Some(t) if t > 0.0 => format!(" at t = {t:.4}"),
+                _ => " while the processes were starting".to_string(),
+            };
+            let _ = writeln!(out, "  interrupted{by}{when}: the report covers what ran");
         }
         RunStop::Diverged => {
             let _ = writeln!(out, "  the loop diverged");

@@ -690,3 +690,7 @@ fn etic_run_writes_its_figures_into_plot_dir() {
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// Children die with the launcher, nothing is left behind, and the report names who a signal hit.
+#[path = "real_loop/lifecycle.rs"]
+mod lifecycle;

@@ -245,6 +245,10 @@ pub struct ProcessReport {
     pub actuator: Option<ActuatorPart>,
     /// Faults this process injected on the channel it sends on.
     pub faults: Vec<crate::faults::FaultRecord>,
+    /// The signal (SIGINT, SIGTERM or SIGHUP) that stopped it, when one did: the launcher tells
+    /// a stop it asked for from one nobody in the run asked for.
+    #[serde(default)]
+    pub stop_signal: Option<i32>,
 }
 
 /// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
@@ -263,6 +267,7 @@ impl ProcessReport {
             trigger: None,
             actuator: None,
             faults: Vec::new(),
+            stop_signal: None,
         }
     }
 
@@ -368,10 +373,21 @@ where
         }
     }
     let (mut report, histograms, error) = body(&ctx);
+    report.stop_signal = super::signals::stop_signal();
     // The last process of a run to leave takes the run's domain segment with it.
     super::ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);
     report.add_histograms(&histograms);
     let mut code = 0u8;
+    // An error while a stop was requested is the stop's doing (iceoryx2 gives up opening a
+    // service when a signal interrupts it): the process was interrupted, and says nothing more.
+    let error = error.filter(|_| {
+        if super::signals::stop_requested() {
+            report.status = ProcessStatus::Interrupted;
+            false
+        } else {
+            true
+        }
+    });
     if let Some(e) = &error {
         eprintln!("{}: {e}", role.as_str());
         report.status = ProcessStatus::Failed {

@@ -403,6 +403,18 @@ impl iceoryx2_log::Log for TransportLog {
         if text.starts_with("No config file was loaded") {
             return;
         }
+        // iceoryx2's origins carry the `{:?}` of their arguments, whole configurations among
+        // them (5-9 KB a line): the function's name says where, the message says what.
+        let origin = origin.to_string();
+        let origin = origin
+            .split(['(', '<', ' '])
+            .next()
+            .unwrap_or_default()
+            .chars()
+            .take(80)
+            .collect::<String>();
+        let text = text.lines().next().unwrap_or_default();
+        let text: String = text.chars().take(300).collect();
         eprintln!("iceoryx2 {level:?} {origin}: {text}");
     }
 }

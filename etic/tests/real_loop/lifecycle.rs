@@ -1,0 +1,380 @@
+//! The launcher's children live and die with it, whatever kills what, nothing of a run is left in
+//! /dev/shm or under iceoryx2's root, and the report names the process a signal from outside the
+//! run ended or stopped, with the accounting its journals hold.
+
+use super::{etic_run, json, pid_of, shm_leftovers, unique_id, wait_for_pid, wait_with_timeout};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+const ROLES: [&str; 3] = ["plant", "trigger", "actuator"];
+
+/// Files of run `id` under iceoryx2's root (node details, service descriptions, tokens).
+fn iceoryx2_leftovers(id: &str) -> Vec<String> {
+    fn walk(dir: &Path, prefix: &str, found: &mut Vec<String>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                walk(&e.path(), prefix, found);
+            } else if e.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(e.path().display().to_string());
+            }
+        }
+    }
+    let config = iceoryx2::config::Config::default();
+    let root = PathBuf::from(config.global.root_path().as_str());
+    let mut found = Vec::new();
+    walk(&root, &format!("iox2_etic_{id}_"), &mut found);
+    found
+}
+
+/// Whether `pid` has ended: gone from /proc, or a zombie waiting for whoever adopted it.
+fn is_gone(pid: i32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        Err(_) => true,
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .and_then(|(_, rest)| rest.split_whitespace().next())
+            .is_some_and(|state| state == "Z" || state == "X"),
+    }
+}
+
+/// Waits until every pid in `pids` has ended; fails naming the survivors after `limit`.
+fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
+    let start = Instant::now();
+    loop {
+        let alive: Vec<_> = pids.iter().filter(|(_, p)| !is_gone(*p)).collect();
+        if alive.is_empty() {
+            return;
+        }
+        if start.elapsed() > limit {
+            for (_, pid) in &alive {
+                // SAFETY: cleaning up after a failed test; these are processes this test started.
+                unsafe { libc::kill(*pid, libc::SIGKILL) };
+            }
+            panic!("still running {limit:?} after their launcher died: {alive:?}");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn role_pids(id: &str) -> Vec<(&'static str, i32)> {
+    ROLES.iter().map(|&r| (r, wait_for_pid(r, id))).collect()
+}
+
+/// The journal a role of the launcher writes, from its command line.
+fn journal_of(pid: i32) -> PathBuf {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap();
+    let args: Vec<String> = cmdline
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let i = args.iter().position(|a| a == "--journal").unwrap();
+    PathBuf::from(&args[i + 1])
+}
+
+/// Waits until the journal at `path` holds `count` records of `kind`.
+fn wait_for_records(path: &Path, kind: &str, count: usize) {
+    let tag = format!("\"kind\":\"{kind}\"");
+    let start = Instant::now();
+    loop {
+        let text = std::fs::read_to_string(path).unwrap_or_default();
+        if text.lines().filter(|l| l.contains(&tag)).count() >= count {
+            return;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{}: fewer than {count} {kind} records: {text}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// A short run with `id` after a dead one: it cleans what the dead run left, and nothing of
+/// either is left after it.
+fn next_run_leaves_nothing(id: &str) {
+    let out = wait_with_timeout(
+        etic_run(&[
+            "--speed",
+            "5",
+            "--horizon",
+            "1",
+            "--json",
+            "--run-id",
+            id,
+            "--wait",
+            "block",
+        ]),
+        Duration::from_secs(60),
+    );
+    let r = json(&out);
+    assert!(
+        r["resources"]["leftover_resources"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
+        "{}",
+        r["resources"]
+    );
+    assert!(shm_leftovers(id).is_empty(), "{:?}", shm_leftovers(id));
+    assert!(
+        iceoryx2_leftovers(id).is_empty(),
+        "{:?}",
+        iceoryx2_leftovers(id)
+    );
+}
+
+// SIGKILL of `etic run` cannot be caught: its children die with it (the death signal armed in
+// each before exec), and the next run of the id finds nothing of them.
+#[test]
+fn a_sigkilled_launcher_takes_its_processes_with_it() {
+    let id = unique_id("lkill");
+    let mut launcher = etic_run(&["--speed", "1", "--horizon", "60", "--run-id", &id]);
+    let pids = role_pids(&id);
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    wait_until_gone(&pids, Duration::from_secs(10));
+    next_run_leaves_nothing(&id);
+}
+
+// SIGHUP (the terminal or ssh session went away) stops the run like SIGTERM: torn down,
+// cleaned, reported, and the exit code says which signal (128 + 1).
+#[test]
+fn a_hung_up_launcher_stops_cleans_and_exits_129() {
+    let id = unique_id("lhup");
+    let launcher = etic_run(&["--speed", "1", "--horizon", "60", "--json", "--run-id", &id]);
+    let pids = role_pids(&id);
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(launcher.id() as i32, libc::SIGHUP) };
+    let out = wait_with_timeout(launcher, Duration::from_secs(30));
+    assert_eq!(
+        out.status.code(),
+        Some(129),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&out);
+    assert_eq!(r["stop"]["kind"], "interrupted", "{}", r["stop"]);
+    assert_eq!(r["stop"]["signal"], libc::SIGHUP);
+    wait_until_gone(&pids, Duration::from_secs(10));
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    assert!(
+        iceoryx2_leftovers(&id).is_empty(),
+        "{:?}",
+        iceoryx2_leftovers(&id)
+    );
+}
+
+// A role that catches SIGTERM ends its part cleanly, as it does when the launcher asks; sent by
+// someone else it is a process failure of the run, named, with the signal.
+#[test]
+fn a_child_sigtermed_from_outside_is_a_named_process_failure() {
+    let r = super::run_and_signal(
+        "lterm",
+        &["--speed", "1", "--horizon", "30"],
+        "trigger",
+        libc::SIGTERM,
+        Duration::from_millis(800),
+    );
+    let message = r["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.starts_with("the trigger process") && message.contains("signal 15 (SIGTERM)"),
+        "{message}"
+    );
+    assert!(message.contains("at model t = "), "{message}");
+}
+
+// A stopped trigger hangs the loop; the peer that gives up on the silence reports it, but the
+// run names the process that stopped answering.
+#[test]
+fn a_stopped_trigger_is_named_not_the_peer_that_noticed() {
+    let id = unique_id("lstop");
+    let launcher = etic_run(&[
+        "--json",
+        "--run-id",
+        &id,
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+        "--stall-timeout",
+        "1",
+    ]);
+    let pids = role_pids(&id);
+    let trigger = pids[1].1;
+    std::thread::sleep(Duration::from_millis(700));
+    // SAFETY: signalling a child of our own launcher.
+    unsafe { libc::kill(trigger, libc::SIGSTOP) };
+    let out = wait_with_timeout(launcher, Duration::from_secs(40));
+    // Whatever the verdict, the stopped process must not outlive the test.
+    if !is_gone(trigger) {
+        // SAFETY: as above.
+        unsafe {
+            libc::kill(trigger, libc::SIGKILL);
+            libc::kill(trigger, libc::SIGCONT);
+        }
+    }
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r = json(&out);
+    let message = r["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.starts_with("the trigger process") && message.contains("stopped answering"),
+        "{message}"
+    );
+    wait_until_gone(&pids, Duration::from_secs(10));
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+/// Starts a run, waits until the plant has applied `impulses` impulses, SIGKILLs `role` (not a
+/// scheduled `--kill`: it is not restarted) and returns the report.
+fn kill_after_impulses(tag: &str, role: &str, impulses: usize) -> Value {
+    let id = unique_id(tag);
+    let launcher = etic_run(&["--speed", "2", "--horizon", "30", "--json", "--run-id", &id]);
+    let plant = wait_for_pid("plant", &id);
+    wait_for_records(&journal_of(plant), "applied", impulses);
+    let victim = pid_of(role, &id).expect("the role is running");
+    // SAFETY: signalling a child of our own launcher.
+    unsafe { libc::kill(victim, libc::SIGKILL) };
+    let out = wait_with_timeout(launcher, Duration::from_secs(40));
+    assert_eq!(
+        out.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    json(&out)
+}
+
+/// Every applied impulse belongs to a listed event, which shows as applied (on time or late).
+fn assert_accounting_matches_impulses(r: &Value, at_least: u64) {
+    let events = r["events"].as_array().unwrap();
+    let impulses = r["impulses"].as_u64().unwrap();
+    assert!(impulses >= at_least, "{impulses} impulses");
+    let applied = events
+        .iter()
+        .filter(|e| matches!(e["outcome"].as_str(), Some("on_time" | "late")))
+        .count() as u64;
+    assert_eq!(applied, impulses, "{}", r["events"]);
+    assert!(
+        events
+            .iter()
+            .all(|e| e["t_impulse"].is_null() || e["outcome"] != "pending"),
+        "{}",
+        r["events"]
+    );
+    for (i, e) in events.iter().enumerate() {
+        assert_eq!(e["k"], i as u64 + 1, "{}", r["events"]);
+    }
+    let a = &r["accounting"];
+    assert_eq!(a["events"], events.len() as u64);
+    assert_eq!(
+        a["on_time"].as_u64().unwrap() + a["late"].as_u64().unwrap(),
+        impulses
+    );
+}
+
+// A trigger SIGKILLed before its report: its events come back from its journal.
+#[test]
+fn a_sigkilled_trigger_keeps_its_events_in_the_report() {
+    let r = kill_after_impulses("ljtrig", "trigger", 2);
+    assert_accounting_matches_impulses(&r, 2);
+    let message = r["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.starts_with("the trigger process") && message.contains("SIGKILL"),
+        "{message}"
+    );
+}
+
+// A plant SIGKILLed before its report: the impulses it applied come back from its journal, so
+// their events are applied, not pending.
+#[test]
+fn a_sigkilled_plant_keeps_its_impulses_in_the_report() {
+    let r = kill_after_impulses("ljplant", "plant", 2);
+    assert_accounting_matches_impulses(&r, 2);
+    let message = r["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.starts_with("the plant process") && message.contains("SIGKILL"),
+        "{message}"
+    );
+}
+
+// Kills that land on a process still starting (each restart killed again 10 ms later) leave
+// node details that no node list shows; the launcher finds and removes them.
+#[test]
+fn rapid_kills_leave_nothing_under_iceoryx2s_root() {
+    let id = unique_id("lrapid");
+    let out = wait_with_timeout(
+        etic_run(&[
+            "--speed",
+            "1",
+            "--horizon",
+            "2.5",
+            "--json",
+            "--run-id",
+            &id,
+            "--kill",
+            "plant@1",
+            "--kill",
+            "plant@1.01",
+            "--kill",
+            "plant@1.02",
+        ]),
+        Duration::from_secs(60),
+    );
+    let r = json(&out);
+    assert!(
+        r["resources"]["leftover_resources"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
+        "{}",
+        r["resources"]
+    );
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    assert!(
+        iceoryx2_leftovers(&id).is_empty(),
+        "{:?}",
+        iceoryx2_leftovers(&id)
+    );
+}
+
+// Ctrl-C while the processes are still setting up: a line or two on stderr, never iceoryx2's
+// debug dump of its configuration, and exit 130.
+#[test]
+fn an_early_interrupt_says_one_line() {
+    for delay_ms in [0u64, 1, 2, 3, 4, 6, 8, 10, 12, 15, 20] {
+        let id = unique_id(&format!("lint{delay_ms}_"));
+        let launcher = etic_run(&["--speed", "1", "--horizon", "30", "--run-id", &id]);
+        let plant = wait_for_pid("plant", &id);
+        std::thread::sleep(Duration::from_millis(delay_ms));
+        // SAFETY: signalling our own child.
+        unsafe { libc::kill(launcher.id() as i32, libc::SIGINT) };
+        let out = wait_with_timeout(launcher, Duration::from_secs(30));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            Some(130),
+            "after {delay_ms} ms: {stderr}"
+        );
+        let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
+        assert!(lines.len() <= 1, "after {delay_ms} ms: {stderr}");
+        // Neither iceoryx2's `{:?}` of a node or configuration nor of an error enum.
+        assert!(
+            !stderr.contains(" { ") && !stderr.contains("Error(") && stderr.len() < 300,
+            "after {delay_ms} ms: {stderr}"
+        );
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        assert!(stdout.contains("interrupted by SIGINT"), "{stdout}");
+        wait_until_gone(&[("plant", plant)], Duration::from_secs(10));
+        assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    }
+}
