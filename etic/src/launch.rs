@@ -9,6 +9,7 @@ use etic_common::ipc::run::{resource_prefix, Role, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_common::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use iceoryx2::prelude::*;
+use std::collections::HashSet;
 use std::io::Read;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
@@ -440,45 +441,64 @@ fn run_files(ctx: &RunContext) -> Vec<PathBuf> {
     found
 }
 
-/// Removes the details of nodes that died while being created: iceoryx2 writes a node's details
-/// (`nodes/ID/PREFIXnode.details`) before its monitoring token, so a process killed between the
-/// two (a `--kill` that lands on a process just restarted) leaves details that no node list
-/// shows, dead or alive, and that `try_remove_stale_resources` never sees. Only safe once no
-/// process of the run is left: a node being created looks the same.
-fn remove_orphaned_node_details(ctx: &RunContext) -> u64 {
-    let mut listed = std::collections::HashSet::new();
+/// Removes what nodes that died while being created left: iceoryx2 writes a node's details
+/// (`nodes/ID/PREFIXnode.details`) before its monitoring token (`nodes/PREFIXID.node_monitor*`),
+/// so a process killed in between (a `--kill` that lands on a process just restarted) leaves
+/// details that no node list shows, or a dead node whose half-written details send
+/// `try_remove_stale_resources` to iceoryx2's global configuration instead of the run's, where it
+/// finds nothing to remove. Such a node never opened a port, so its files are all there is. Only
+/// safe once no process of the run is left: a node being created looks the same.
+fn remove_half_made_nodes(ctx: &RunContext) -> u64 {
+    let (mut keep, mut stale) = (HashSet::new(), HashSet::new());
     let _ = Node::<ipc::Service>::list(&ctx.config, |state| {
-        listed.insert(state.node_id().value().to_string());
+        let id = state.node_id().value().to_string();
+        match state {
+            NodeState::Dead(_) | NodeState::Undefined(_) => stale.insert(id),
+            NodeState::Alive(_) | NodeState::Inaccessible(_) => keep.insert(id),
+        };
         CallbackProgression::Continue
     });
     let prefix = resource_prefix(&ctx.settings.run_id);
     let node_dir = PathBuf::from(ctx.config.global.node_dir().as_str());
-    let Ok(entries) = std::fs::read_dir(&node_dir) else {
-        return 0;
+    let ours = |f: &Path| {
+        f.file_name()
+            .is_some_and(|n| n.to_string_lossy().starts_with(&prefix))
     };
-    let mut removed = 0;
-    for entry in entries.flatten() {
-        let name = entry.file_name().to_string_lossy().into_owned();
-        if !entry.file_type().is_ok_and(|t| t.is_dir()) || listed.contains(&name) {
-            continue;
-        }
-        let files: Vec<PathBuf> = std::fs::read_dir(entry.path())
+    let files_in = |dir: &Path| -> Vec<PathBuf> {
+        std::fs::read_dir(dir)
             .map(|d| d.flatten().map(|e| e.path()).collect())
-            .unwrap_or_default();
+            .unwrap_or_default()
+    };
+    // Details without a token: a directory of the run's files that no listed node owns.
+    for entry in std::fs::read_dir(&node_dir).into_iter().flatten().flatten() {
+        let id = entry.file_name().to_string_lossy().into_owned();
+        let files = files_in(&entry.path());
+        let is_dir = entry.file_type().is_ok_and(|t| t.is_dir());
+        if is_dir && !keep.contains(&id) && !files.is_empty() && files.iter().all(|f| ours(f)) {
+            stale.insert(id);
+        }
+    }
+    let mut removed = 0;
+    for id in &stale {
+        let token = format!("{prefix}{id}.");
+        let mut gone = false;
+        for f in files_in(&node_dir) {
+            if f.file_name()
+                .is_some_and(|n| n.to_string_lossy().starts_with(&token))
+            {
+                gone |= std::fs::remove_file(&f).is_ok();
+            }
+        }
+        let dir = node_dir.join(id);
+        let files = files_in(&dir);
         // Another run's node, or something not iceoryx2's: not ours to touch.
-        let ours = |f: &PathBuf| {
-            f.file_name()
-                .is_some_and(|n| n.to_string_lossy().starts_with(&prefix))
-        };
-        if files.is_empty() || !files.iter().all(ours) {
-            continue;
+        if files.iter().all(|f| ours(f)) {
+            for f in &files {
+                let _ = std::fs::remove_file(f);
+            }
+            gone |= std::fs::remove_dir(&dir).is_ok();
         }
-        for f in &files {
-            let _ = std::fs::remove_file(f);
-        }
-        if std::fs::remove_dir(entry.path()).is_ok() {
-            removed += 1;
-        }
+        removed += u64::from(gone);
     }
     removed
 }
@@ -486,7 +506,7 @@ fn remove_orphaned_node_details(ctx: &RunContext) -> u64 {
 /// Removes what dead nodes of the run left behind and lists the run's files still present, in
 /// /dev/shm and under iceoryx2's root. Called once every process of the run has been reaped.
 pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
-    let cleaned = clean_dead_nodes(ctx) + remove_orphaned_node_details(ctx);
+    let cleaned = clean_dead_nodes(ctx) + remove_half_made_nodes(ctx);
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
     let leftovers = run_files(ctx)
         .iter()

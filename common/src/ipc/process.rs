@@ -406,10 +406,11 @@ where
         }
     }
     if cli.json {
-        println!(
-            "{}",
-            serde_json::to_string(&report).unwrap_or_else(|_| "{}".to_string())
-        );
+        // A launcher that died (its children are then stopped by their death signal) has closed
+        // the pipe: the report has no reader left, and that is no reason to panic.
+        use std::io::Write;
+        let json = serde_json::to_string(&report).unwrap_or_else(|_| "{}".to_string());
+        let _ = writeln!(std::io::stdout(), "{json}");
     } else if error.is_none() {
         // On failure the one line above has said it all.
         eprintln!(

@@ -238,11 +238,26 @@ fn a_stopped_trigger_is_named_not_the_peer_that_noticed() {
 fn kill_after_impulses(tag: &str, role: &str, impulses: usize) -> Value {
     let id = unique_id(tag);
     let launcher = etic_run(&["--speed", "2", "--horizon", "30", "--json", "--run-id", &id]);
-    let plant = wait_for_pid("plant", &id);
-    wait_for_records(&journal_of(plant), "applied", impulses);
+    let plant_journal = journal_of(wait_for_pid("plant", &id));
+    wait_for_records(&plant_journal, "applied", impulses);
     let victim = pid_of(role, &id).expect("the role is running");
+    let trigger_journal = journal_of(wait_for_pid("trigger", &id));
     // SAFETY: signalling a child of our own launcher.
     unsafe { libc::kill(victim, libc::SIGKILL) };
+    // What the journals held at the kill: the report must account for at least that much (the
+    // launcher removes them once the run is torn down, so they are read at once).
+    let count = |path: &Path, kind: &str| {
+        let tag = format!("\"kind\":\"{kind}\"");
+        std::fs::read_to_string(path)
+            .unwrap_or_default()
+            .lines()
+            .filter(|l| l.contains(&tag))
+            .count() as u64
+    };
+    let journalled = (
+        count(&trigger_journal, "event"),
+        count(&plant_journal, "applied"),
+    );
     let out = wait_with_timeout(launcher, Duration::from_secs(40));
     assert_eq!(
         out.status.code(),
@@ -251,7 +266,19 @@ fn kill_after_impulses(tag: &str, role: &str, impulses: usize) -> Value {
         String::from_utf8_lossy(&out.stderr)
     );
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
-    json(&out)
+    let r = json(&out);
+    let (events, applied) = journalled;
+    assert!(
+        r["events"].as_array().unwrap().len() as u64 >= events,
+        "{events} events journalled: {}",
+        r["events"]
+    );
+    assert!(
+        r["impulses"].as_u64().unwrap() >= applied,
+        "{applied} impulses journalled: {}",
+        r["impulses"]
+    );
+    r
 }
 
 /// Every applied impulse belongs to a listed event, which shows as applied (on time or late).
