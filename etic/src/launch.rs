@@ -871,3 +871,50 @@ pub fn launch(
         journal,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn wait_until(what: &str, mut condition: impl FnMut() -> bool) {
+        let deadline = monotonic_ns() + 10_000_000_000;
+        while !condition() {
+            assert!(monotonic_ns() < deadline, "timed out waiting until {what}");
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    #[test]
+    fn a_child_stopped_by_a_signal_is_seen_stopped() {
+        let mut r = Running::start(Role::Trigger, Path::new("/bin/sleep"), &["30".into()], 0)
+            .expect("sleep starts");
+        let pid = r.child.id();
+        signal_child(pid, libc::SIGSTOP);
+        wait_until("the child is stopped", || r.is_stopped());
+        signal_child(pid, libc::SIGCONT);
+        wait_until("the child runs again", || !r.is_stopped());
+        let _ = r.child.kill();
+        let _ = r.child.wait();
+    }
+
+    // The death signal follows the thread that spawned the child: a child spawned by a thread
+    // that ends gets SIGTERM at once, which is why `launch` spawns every child on its own thread.
+    #[test]
+    fn a_child_gets_sigterm_when_its_spawning_thread_ends() {
+        let pid = std::thread::spawn(|| {
+            let r = Running::start(Role::Plant, Path::new("/bin/sleep"), &["30".into()], 0)
+                .expect("sleep starts");
+            let pid = r.child.id();
+            std::mem::forget(r);
+            pid
+        })
+        .join()
+        .expect("the spawning thread");
+        let mut status = 0;
+        // SAFETY: reaping our own child, whose Child handle was forgotten.
+        let reaped = unsafe { libc::waitpid(pid as libc::pid_t, &mut status, 0) };
+        assert_eq!(reaped, pid as libc::pid_t);
+        assert!(libc::WIFSIGNALED(status), "status {status:#x}");
+        assert_eq!(libc::WTERMSIG(status), libc::SIGTERM);
+    }
+}

@@ -403,6 +403,11 @@ impl iceoryx2_log::Log for TransportLog {
         if text.starts_with("No config file was loaded") {
             return;
         }
+        // Once a stop is requested, iceoryx2 warns of every operation the signal interrupted
+        // (measured: "Failed to check if the service ... contains dead nodes"): the stop says it.
+        if level <= LogLevel::Warn && super::signals::stop_requested() {
+            return;
+        }
         // iceoryx2's origins carry the `{:?}` of their arguments, whole configurations among
         // them (5-9 KB a line): the function's name says where, the message says what.
         let origin = origin.to_string();
