@@ -452,9 +452,14 @@ fn remove_half_made_nodes(ctx: &RunContext) -> u64 {
     let (mut keep, mut stale) = (HashSet::new(), HashSet::new());
     let _ = Node::<ipc::Service>::list(&ctx.config, |state| {
         let id = state.node_id().value().to_string();
-        match state {
-            NodeState::Dead(_) | NodeState::Undefined(_) => stale.insert(id),
-            NodeState::Alive(_) | NodeState::Inaccessible(_) => keep.insert(id),
+        // A dead node with readable details was cleaned above, or holds ports that iceoryx2's
+        // own cleanup must remove from their services: left alone.
+        match &state {
+            NodeState::Dead(view) if iceoryx2::node::NodeView::details(view).is_none() => {
+                stale.insert(id)
+            }
+            NodeState::Undefined(_) => stale.insert(id),
+            _ => keep.insert(id),
         };
         CallbackProgression::Continue
     });
