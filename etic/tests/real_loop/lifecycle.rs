@@ -168,6 +168,26 @@ fn a_hung_up_launcher_stops_cleans_and_exits_129() {
     );
 }
 
+// SIGTERM to the launcher: the same clean stop, exit 128 + 15.
+#[test]
+fn a_sigtermed_launcher_stops_cleans_and_exits_143() {
+    let id = unique_id("lterml");
+    let launcher = etic_run(&["--speed", "1", "--horizon", "60", "--json", "--run-id", &id]);
+    let pids = role_pids(&id);
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(launcher.id() as i32, libc::SIGTERM) };
+    let out = wait_with_timeout(launcher, Duration::from_secs(30));
+    assert_eq!(
+        out.status.code(),
+        Some(143),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(json(&out)["stop"]["signal"], libc::SIGTERM);
+    wait_until_gone(&pids, Duration::from_secs(10));
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
 // A role that catches SIGTERM ends its part cleanly, as it does when the launcher asks; sent by
 // someone else it is a process failure of the run, named, with the signal.
 #[test]
