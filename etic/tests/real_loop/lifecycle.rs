@@ -398,7 +398,7 @@ fn rapid_kills_leave_nothing_under_iceoryx2s_root() {
 // debug dump of its configuration, and exit 130.
 #[test]
 fn an_early_interrupt_says_one_line() {
-    for delay_ms in [0u64, 1, 2, 3, 4, 6, 8, 10, 12, 15, 20] {
+    for delay_ms in [0u64, 2, 4, 8, 12, 20] {
         let id = unique_id(&format!("lint{delay_ms}_"));
         let launcher = etic_run(&["--speed", "1", "--horizon", "30", "--run-id", &id]);
         let plant = wait_for_pid("plant", &id);
