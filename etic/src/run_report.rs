@@ -180,7 +180,8 @@ pub struct Resources {
     pub cores_used: f64,
     /// Dead nodes the launcher cleaned up.
     pub cleaned_dead_nodes: u64,
-    /// The run's files still in /dev/shm after cleanup (should be empty).
+    /// The run's files still in /dev/shm or under iceoryx2's root (`/tmp/iceoryx2`) after
+    /// cleanup (should be empty).
     pub leftover_resources: Vec<String>,
 }
 
@@ -610,7 +611,7 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     );
     let _ = writeln!(
         out,
-        "  CPU {:.2} s over {:.2} s wall = {:.2} cores; leftover shared memory: {}",
+        "  CPU {:.2} s over {:.2} s wall = {:.2} cores; left in /dev/shm and iceoryx2's root: {}",
         r.resources.cpu_seconds,
         r.resources.wall_seconds,
         r.resources.cores_used,
