@@ -99,6 +99,8 @@ pub struct ProcessEntry {
     pub status: Option<ProcessStatus>,
     /// The signal that ended it.
     pub signal: Option<i32>,
+    /// The signal it caught and stopped on (SIGINT, SIGTERM, SIGHUP), whoever sent it.
+    pub stop_signal: Option<i32>,
     /// Which life of its role: 0 first, 1 after the first restart, ...
     pub life: u32,
     /// A scheduled `--kill` ended it.
@@ -475,6 +477,7 @@ pub fn merge(
                 exit_code: c.exit_code,
                 status: c.report.as_ref().map(|r| r.status.clone()),
                 signal: c.signal,
+                stop_signal: c.report.as_ref().and_then(|r| r.stop_signal),
                 life: c.life,
                 killed_by_fault: c.killed_by_fault,
             })

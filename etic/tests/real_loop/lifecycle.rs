@@ -205,6 +205,13 @@ fn a_child_sigtermed_from_outside_is_a_named_process_failure() {
         "{message}"
     );
     assert!(message.contains("at model t = "), "{message}");
+    let trigger = r["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["role"] == "trigger")
+        .unwrap();
+    assert_eq!(trigger["stop_signal"], libc::SIGTERM, "{trigger}");
 }
 
 // A stopped trigger hangs the loop; the peer that gives up on the silence reports it, but the
