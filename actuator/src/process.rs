@@ -106,7 +106,14 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
                 .clock
                 .zip(self.buffer.next_fire_time())
                 .map(|(c, t)| c.wall_ns_at(t));
-            if ending && next_fire.is_none() && self.impulses.next_release().is_none() {
+            // An impulse a delay fault holds back past the horizon can no longer land either:
+            // waiting for its release (a jitter of 1e3 model s) would outlive the run.
+            let horizon_ns = self.clock.map(|c| c.wall_ns_at(self.ctx.scenario.horizon));
+            let held_can_land = self
+                .impulses
+                .next_release()
+                .is_some_and(|r| horizon_ns.is_none_or(|h| r <= h));
+            if ending && next_fire.is_none() && !held_can_land {
                 return Ok(ProcessStatus::Completed);
             }
             let wake = next_fire

@@ -2,6 +2,7 @@
 //! injector that decides, message by message, what happens to each (extra delay, drop, duplicate,
 //! reorder). The same plan gives the same decisions in virtual time and in the real loop.
 
+use crate::scenario::excerpt;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -62,10 +63,10 @@ impl Default for FaultSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FaultParseError {
     /// The value is not `CHANNEL:SPEC`.
-    #[error("--fault {0:?}: expected CHANNEL:SPEC, e.g. impulse:delay=0.01,seed=7")]
+    #[error("--fault {:?}: expected CHANNEL:SPEC, e.g. impulse:delay=0.01,seed=7", crate::scenario::excerpt(.0))]
     Shape(String),
     /// Unknown channel.
-    #[error("--fault {text:?}: unknown channel {channel:?}, expected state, snapshot or impulse")]
+    #[error("--fault {:?}: unknown channel {:?}, expected state, snapshot or impulse", crate::scenario::excerpt(.text), crate::scenario::excerpt(.channel))]
     Channel {
         /// The whole value.
         text: String,
@@ -73,12 +74,25 @@ pub enum FaultParseError {
         channel: String,
     },
     /// Unknown key or bad number.
-    #[error("--fault {text:?}: {detail}")]
+    #[error("--fault {:?}: {detail}", crate::scenario::excerpt(.text))]
     Item {
         /// The whole value.
         text: String,
         /// What is wrong.
         detail: String,
+    },
+    /// A constant delay that no message of the run could outlast.
+    #[error(
+        "--fault {channel}:delay={delay}: the extra delay is not shorter than the horizon \
+         {horizon}, so no message on the {channel} channel could arrive within the run"
+    )]
+    BeyondHorizon {
+        /// The channel.
+        channel: &'static str,
+        /// Its constant extra delay.
+        delay: f64,
+        /// The run's horizon.
+        horizon: f64,
     },
     /// The same channel twice.
     #[error("--fault: channel {0} is given twice; put all its faults in one SPEC")]
@@ -119,23 +133,48 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
         detail,
     };
     let mut f = FaultSpec::default();
-    for item in spec.split(',').map(str::trim).filter(|i| !i.is_empty()) {
-        let (key, value) = item
+    let items: Vec<&str> = spec.split(',').map(str::trim).collect();
+    // An empty SPEC (`impulse:`) or an empty item (`delay=0.1,,seed=2`) is a typo, not "no
+    // faults": a run that silently injects nothing would pass for a tested fault.
+    if items.iter().all(|i| i.is_empty()) {
+        return Err(item_err(
+            "the SPEC after the channel is empty, expected KEY=VALUE items, e.g. delay=0.01".into(),
+        ));
+    }
+    if items.iter().any(|i| i.is_empty()) {
+        return Err(item_err(
+            "an item of the SPEC is empty (two commas?)".into(),
+        ));
+    }
+    let mut seen: Vec<&str> = Vec::new();
+    for item in items {
+        let (key, full_value) = item
             .split_once('=')
-            .ok_or_else(|| item_err(format!("{item:?} is not KEY=VALUE")))?;
+            .ok_or_else(|| item_err(format!("{:?} is not KEY=VALUE", excerpt(item))))?;
+        // Which of two values would win is a guess the user should not have to make.
+        if seen.contains(&key.trim()) {
+            return Err(item_err(format!(
+                "{} is given twice; give each key once",
+                excerpt(key.trim())
+            )));
+        }
+        seen.push(key.trim());
+        let key = excerpt(key);
+        let value = full_value.trim();
+        let shown = excerpt(value);
         let number = || {
             value
                 .trim()
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| item_err(format!("{key}={value} is not a finite number")))
+                .ok_or_else(|| item_err(format!("{key}={shown} is not a finite number")))
         };
         let duration = || {
             let v = number()?;
             if v < 0.0 {
                 return Err(item_err(format!(
-                    "{key}={value}: expected a non-negative number of model seconds"
+                    "{key}={shown}: expected a non-negative number of model seconds"
                 )));
             }
             Ok(v)
@@ -144,7 +183,7 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
             let v = number()?;
             if !(0.0..=1.0).contains(&v) {
                 return Err(item_err(format!(
-                    "{key}={value}: expected a probability in [0, 1]"
+                    "{key}={shown}: expected a probability in [0, 1]"
                 )));
             }
             Ok(v)
@@ -164,7 +203,7 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
                     .filter(|&v| v <= i64::MAX as u64)
                     .ok_or_else(|| {
                         item_err(format!(
-                            "seed={value}: expected a non-negative integer up to {}",
+                            "seed={shown}: expected a non-negative integer up to {}",
                             i64::MAX
                         ))
                     })?
@@ -237,6 +276,26 @@ impl FaultPlan {
         }
         all.extend(values.iter().cloned());
         Self::parse(&all)
+    }
+
+    /// Refuses a plan that no run of `horizon` could carry out: a constant delay at least the
+    /// horizon delivers nothing on its channel, which the one-process loop reports as lost
+    /// impulses and the real loop as a hang; either way it is known before the run.
+    pub fn check_horizon(&self, horizon: f64) -> Result<(), FaultParseError> {
+        for (channel, spec) in [
+            (Channel::State, self.state),
+            (Channel::Snapshot, self.snapshot),
+            (Channel::Impulse, self.impulse),
+        ] {
+            if let Some(f) = spec.filter(|f| f.delay >= horizon) {
+                return Err(FaultParseError::BeyondHorizon {
+                    channel: channel.as_str(),
+                    delay: f.delay,
+                    horizon,
+                });
+            }
+        }
+        Ok(())
     }
 
     /// Whether no fault is planned.
@@ -402,6 +461,10 @@ mod tests {
                 "up to 9223372036854775807",
             ),
             ("state:delay", "is not KEY=VALUE"),
+            ("impulse:delay=0.1,delay=0.2", "delay is given twice"),
+            ("impulse:", "the SPEC after the channel is empty"),
+            ("impulse: , ", "the SPEC after the channel is empty"),
+            ("impulse:delay=0.1,,seed=2", "an item of the SPEC is empty"),
         ] {
             let e = plan(&[value]).unwrap_err().to_string();
             assert!(e.contains(expected), "{value}: {e}");
@@ -409,6 +472,10 @@ mod tests {
         }
         let e = plan(&["state:delay=1", "state:drop=0.1"]).unwrap_err();
         assert_eq!(e, FaultParseError::Repeated("state"));
+        let long = plan(&["impulse:delay=10"]).unwrap();
+        assert!(long.check_horizon(10.5).is_ok());
+        let e = long.check_horizon(10.0).unwrap_err().to_string();
+        assert!(e.contains("no message on the impulse channel"), "{e}");
     }
 
     #[test]

@@ -256,7 +256,9 @@ impl<const N: usize> Dopri5<N> {
 
     fn error_scale(&self, a: &State<N>, b: &State<N>) -> State<N> {
         let Tolerances { rtol, atol } = self.tolerances;
-        let atol = atol * self.atol_scale;
+        // Never below the smallest normal f64: a decayed tolerance that reaches subnormals (and
+        // then 0, once e^(-bt) underflows near t = 745/b) divides every error estimate by 0.
+        let atol = (atol * self.atol_scale).max(f64::MIN_POSITIVE);
         a.zip_map(b, |p, q| atol + rtol * p.abs().max(q.abs()))
     }
 

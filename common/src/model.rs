@@ -66,7 +66,10 @@ impl PaperExample {
     pub fn new() -> Self {
         let a = -Matrix3::identity();
         let b = Matrix3::new(1.25, -3.2, -3.2, -3.2, 1.1, -4.4, -3.2, 4.4, 1.0);
-        let l1 = spectral_norm(&a) + spectral_norm(&b);
+        // The paper's matrices are small constants, so their norms exist; were one not to, NaN
+        // would make every condition fail rather than pass.
+        let norm = |m: &Matrix3<f64>| spectral_norm(m).unwrap_or(f64::NAN);
+        let l1 = norm(&a) + norm(&b);
         let constants = PlantConstants {
             l1,
             // ||I + C(t)|| <= 2/5 for every t: I + C(t) has the single entries -0.4 cos, -0.4 sin.
@@ -118,13 +121,11 @@ impl Plant<3> for PaperExample {
     }
 }
 
-/// Largest singular value of a 3x3 matrix.
-pub fn spectral_norm(m: &Matrix3<f64>) -> f64 {
-    // The eigenvalues of the symmetric M^T M are the squared singular values; the symmetric
-    // eigen-solver is more accurate here than an SVD iteration.
-    let gram = m.transpose() * m;
-    let eigen = gram.symmetric_eigenvalues();
-    eigen.max().max(0.0).sqrt()
+/// Largest singular value of a 3x3 matrix (see [`crate::plants::spectral_norm_of`]).
+pub fn spectral_norm(m: &Matrix3<f64>) -> Result<f64, crate::plants::NormError> {
+    // nalgebra stores column-major: the transpose's storage is the row-major order.
+    let row_major: Vec<f64> = m.transpose().iter().copied().collect();
+    crate::plants::spectral_norm_of(3, &row_major)
 }
 
 #[cfg(test)]
@@ -150,7 +151,7 @@ mod tests {
         for i in 0..2000 {
             let t = i as f64 * 0.01;
             let m = Matrix3::identity() + PaperExample::gain(t);
-            assert!(spectral_norm(&m) <= 0.4 + 1e-12, "t = {t}");
+            assert!(spectral_norm(&m).unwrap() <= 0.4 + 1e-12, "t = {t}");
         }
     }
 

@@ -66,7 +66,9 @@ pub fn monotone_boundary(holds: impl Fn(f64) -> bool, lo: f64, scale: f64) -> Op
             return Some(f64::INFINITY);
         }
     };
-    for _ in 0..200 {
+    // From good = 0, halving needs up to ~1075 steps to reach a boundary near the smallest f64
+    // (a plant with L1 ~ 1e155 has tau_max ~ 1e-155); the test below ends it at full precision.
+    for _ in 0..2200 {
         let mid = 0.5 * (good + bad);
         if mid <= good || mid >= bad {
             break;
@@ -111,6 +113,12 @@ mod tests {
         let b = monotone_boundary(|x| x * x < 3.0, 0.0, 0.01).unwrap();
         assert!((b - 3f64.sqrt()).abs() < 1e-14);
         assert!(b * b < 3.0);
+    }
+
+    #[test]
+    fn monotone_boundary_finds_a_boundary_far_below_its_scale() {
+        let b = monotone_boundary(|x| x < 6e-156, 0.0, 1e-3).unwrap();
+        assert!(b > 0.0 && (b / 6e-156 - 1.0).abs() < 1e-14, "{b}");
     }
 
     #[test]

@@ -117,10 +117,10 @@ pub enum ScenarioError {
     #[error(transparent)]
     File(#[from] ScenarioFileError),
     /// The plant model is not one etic knows.
-    #[error("unknown plant model {0:?}, expected paper, linear, cubic or power-impulse")]
+    #[error("unknown plant model {:?}, expected paper, linear, cubic or power-impulse", excerpt(.0))]
     UnknownPlant(String),
     /// The trigger kind is not one etic knows.
-    #[error("unknown trigger kind {0:?}, expected etm1, etm2, etm3 or tt")]
+    #[error("unknown trigger kind {:?}, expected etm1, etm2, etm3 or tt", excerpt(.0))]
     UnknownTrigger(String),
     /// A value that must be positive and finite is not.
     #[error("--{flag} must be a positive finite number, got {value}")]
@@ -139,7 +139,7 @@ pub enum ScenarioError {
         value: f64,
     },
     /// `--x0` is not a comma-separated list of numbers.
-    #[error("--x0 must be comma-separated numbers, got {text:?} ({detail})")]
+    #[error("--x0 must be comma-separated numbers, got {:?} ({detail})", excerpt(.text))]
     X0Syntax {
         /// What was typed.
         text: String,
@@ -147,7 +147,7 @@ pub enum ScenarioError {
         detail: String,
     },
     /// `--x0` has the wrong number of components.
-    #[error("--x0 must have {expected} components for the {plant} plant, got {got} ({text:?})")]
+    #[error("--x0 must have {expected} components for the {plant} plant, got {got} ({:?})", excerpt(.text))]
     X0Length {
         /// What was typed.
         text: String,
@@ -187,6 +187,16 @@ pub enum ScenarioError {
         /// The triggers that use it.
         used_by: &'static str,
     },
+    /// A value outside the range the run can serve, with the reason.
+    #[error("--{flag} {value}: {reason}")]
+    OutOfRange {
+        /// The flag, without dashes.
+        flag: &'static str,
+        /// The value given.
+        value: f64,
+        /// The accepted range and why.
+        reason: String,
+    },
     /// The time-triggered default period does not exist for this delay.
     #[error(
         "--trigger tt needs --period: the default T* = ln(1/rho(tau))/(L1 + b) is {t_star} at \
@@ -198,6 +208,19 @@ pub enum ScenarioError {
         /// The computed `T*`.
         t_star: f64,
     },
+}
+
+/// Characters of a user's value quoted in an error message: enough to recognise it, never so
+/// many that a runaway value (a million-entry `--x0`) floods the terminal with one "line".
+pub const EXCERPT_CHARS: usize = 40;
+
+/// `text` as quoted in an error message: whole when short, else its first [`EXCERPT_CHARS`]
+/// characters and its length.
+pub fn excerpt(text: &str) -> String {
+    match text.char_indices().nth(EXCERPT_CHARS) {
+        Some((cut, _)) => format!("{}... ({} bytes)", &text[..cut], text.len()),
+        None => text.to_string(),
+    }
 }
 
 fn positive(flag: &'static str, value: f64) -> Result<f64, ScenarioError> {
@@ -224,7 +247,7 @@ fn parse_x0(text: &str, dim: usize, plant: &'static str) -> Result<Vec<f64>, Sce
                 .parse::<f64>()
                 .map_err(|e| ScenarioError::X0Syntax {
                     text: text.to_string(),
-                    detail: format!("{:?}: {e}", part.trim()),
+                    detail: format!("{:?}: {e}", excerpt(part.trim())),
                 })
         })
         .collect::<Result<Vec<f64>, _>>()?;
@@ -305,9 +328,12 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
                 ("saturation", sat_at),
                 ("rate", rate_at),
             ])?;
-            Ok(PlantSpec::Cubic {
+            let spec = PlantSpec::Cubic {
                 radius: positive_at("radius", p.radius.as_ref())?,
-            })
+            };
+            spec.try_constants()
+                .map_err(|e| at(radius_at.unwrap_or(model_offset), e.to_string()))?;
+            Ok(spec)
         }
         "power-impulse" => {
             stray(&[
@@ -392,13 +418,29 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
                 }
                 entries.push(e);
             }
-            Ok(PlantSpec::Linear(LinearSpec {
+            let spec = PlantSpec::Linear(LinearSpec {
                 dim,
                 a: a_flat,
                 b: b_flat,
                 saturation: p.saturation.as_ref().is_some_and(|s| *s.get_ref()),
                 c: entries,
-            }))
+            });
+            // A constant that is not a finite number would make every verdict meaningless: the
+            // plant is refused at the matrix that makes it so, never run with a clamped value.
+            spec.try_constants().map_err(|e| {
+                let offset = match e.matrix {
+                    "b" => b_at.unwrap_or(a.span().start),
+                    "c" => c.span().start,
+                    _ => a.span().start,
+                };
+                at(
+                    offset,
+                    format!(
+                        "{e}; scale the model (e.g. its time unit) so that L1 and L2 are finite"
+                    ),
+                )
+            })?;
+            Ok(spec)
         }
         other => Err(at(
             model_offset,
@@ -413,6 +455,7 @@ impl ScenarioError {
         match self {
             Self::NotPositive { flag, .. }
             | Self::Negative { flag, .. }
+            | Self::OutOfRange { flag, .. }
             | Self::NotApplicable { flag, .. } => Some(flag),
             Self::X0Syntax { .. }
             | Self::X0Length { .. }
@@ -600,6 +643,22 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
             })
         }
     };
+    let horizon = positive("horizon", value(&raw.horizon, 10.0))?;
+    check_horizon(horizon, line)?;
+    check_schedule(trigger, horizon, delta, period)?;
+    let rtol = positive("rtol", value(&raw.rtol, 1e-10))?;
+    if !(MIN_RTOL..=MAX_RTOL).contains(&rtol) {
+        return Err(ScenarioError::OutOfRange {
+            flag: "rtol",
+            value: rtol,
+            reason: format!(
+                "expected a relative tolerance in [{MIN_RTOL:e}, {MAX_RTOL}]: above it the \
+                 integrator's error is too coarse for event times and verdicts to mean anything, \
+                 below it the tolerance is rounding noise of f64 (1 ulp = 2.2e-16) that no step \
+                 can meet"
+            ),
+        });
+    }
     Ok(Scenario {
         plant,
         trigger,
@@ -607,13 +666,87 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
         tau,
         delta,
         period,
-        horizon: positive("horizon", value(&raw.horizon, 10.0))?,
+        horizon,
         x0,
         tolerances: Tolerances {
-            rtol: positive("rtol", value(&raw.rtol, 1e-10))?,
+            rtol,
             atol: positive("atol", value(&raw.atol, 1e-12))?,
         },
     })
+}
+
+/// The loosest `--rtol` accepted.
+pub const MAX_RTOL: f64 = 0.1;
+/// The tightest `--rtol` accepted: about 45 ulps of f64.
+pub const MIN_RTOL: f64 = 1e-14;
+/// The smallest height of the threshold line a run may reach: past it `V` and the line are no
+/// longer normal `f64` numbers with their 16 digits (the smallest normal is 2.2e-308), and
+/// near 1e-324 the line is exactly 0, every `V >= 0` is an event and every envelope ratio 0/0.
+pub const MIN_LINE_HEIGHT: f64 = 1e-300;
+/// The most events a run may schedule or record (each event record is about 100 bytes, the
+/// trigger's and the report's copies included: about 0.2 GB at the limit).
+pub const MAX_EVENTS: f64 = 1e6;
+/// The most samples a periodic trigger may take over a run (each costs an interpolation, about
+/// 100 ns: 1e9 of them are a couple of minutes).
+pub const MAX_GRID_SAMPLES: f64 = 1e9;
+
+/// Refuses a horizon past which the threshold line `a e^{-bt}` falls below [`MIN_LINE_HEIGHT`].
+fn check_horizon(horizon: f64, line: ThresholdLine) -> Result<(), ScenarioError> {
+    let limit = (line.a / MIN_LINE_HEIGHT).ln() / line.b;
+    if horizon > limit {
+        return Err(ScenarioError::OutOfRange {
+            flag: "horizon",
+            value: horizon,
+            reason: format!(
+                "expected at most {limit:.6e} for a = {} and b = {}: there the threshold line \
+                 a e^(-bt) falls below {MIN_LINE_HEIGHT:e}, and V and the line can no longer be \
+                 compared in f64 (the state has decayed by 300 orders of magnitude; a shorter \
+                 horizon shows all there is)",
+                line.a, line.b
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Refuses a run that would schedule more impulses, or take more grid samples, than a run may.
+fn check_schedule(
+    trigger: TriggerKind,
+    horizon: f64,
+    delta: Option<f64>,
+    period: Option<f64>,
+) -> Result<(), ScenarioError> {
+    let count = |step: f64| (horizon / step).floor();
+    if let (TriggerKind::Tt, Some(p)) = (trigger, period) {
+        let n = count(p);
+        if n > MAX_EVENTS {
+            return Err(ScenarioError::OutOfRange {
+                flag: "period",
+                value: p,
+                reason: format!(
+                    "the time-triggered period {p:e} over horizon {horizon} schedules {n:e} \
+                     impulses; at most {MAX_EVENTS:e} are allowed (a longer period, or a shorter \
+                     horizon)"
+                ),
+            });
+        }
+    }
+    if let Some(d) = delta {
+        let n = count(d);
+        if n > MAX_GRID_SAMPLES {
+            return Err(ScenarioError::OutOfRange {
+                flag: "delta",
+                value: d,
+                reason: format!(
+                    "the sampling period {d:e} over horizon {horizon} is {n:e} samples; at most \
+                     {MAX_GRID_SAMPLES:e} are allowed (a longer delta, or a shorter horizon)"
+                ),
+            });
+        }
+    }
+    // ETM1's events are at least Gamma apart when the theorem holds and nothing bounds them
+    // when it does not: the loop itself stops at MAX_EVENTS (simulate's TooManyEvents).
+    Ok(())
 }
 
 impl Scenario {

@@ -213,6 +213,73 @@ pub struct LoadedFile {
     pub file: ScenarioFile,
 }
 
+/// The largest scenario file read [bytes]. The paper's scenario is under 1 KiB and an 8x8 plant
+/// with sinusoidal gains a few KiB; a limit keeps `--scenario /dev/zero` or a runaway generated file
+/// from filling memory before a line of it is parsed.
+pub const MAX_SCENARIO_BYTES: u64 = 1 << 20;
+
+/// The text of a scenario file, read only if it is a regular file of at most
+/// [`MAX_SCENARIO_BYTES`]: a FIFO would block the read forever and a device never ends.
+///
+/// The path is checked before it is opened, and the opened descriptor again (a path swapped in
+/// between is caught); it is opened non-blocking so that not even a FIFO swapped in at that moment
+/// can block the open, and the read stops one byte past the limit whatever the file does meanwhile.
+fn read_bounded(path: &Path) -> Result<String, String> {
+    use std::io::Read as _;
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let check = |meta: &std::fs::Metadata| -> Result<(), String> {
+        if !meta.is_file() {
+            return Err(format!(
+                "is not a regular file (it is a {}): a scenario is read from a file",
+                kind_of(meta)
+            ));
+        }
+        if meta.len() > MAX_SCENARIO_BYTES {
+            return Err(too_large(meta.len()));
+        }
+        Ok(())
+    };
+    check(&std::fs::metadata(path).map_err(|e| e.to_string())?)?;
+    let file = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| e.to_string())?;
+    check(&file.metadata().map_err(|e| e.to_string())?)?;
+    let mut bytes = Vec::new();
+    file.take(MAX_SCENARIO_BYTES + 1)
+        .read_to_end(&mut bytes)
+        .map_err(|e| e.to_string())?;
+    if bytes.len() as u64 > MAX_SCENARIO_BYTES {
+        return Err(too_large(bytes.len() as u64));
+    }
+    String::from_utf8(bytes).map_err(|e| format!("is not UTF-8 text ({e})"))
+}
+
+fn too_large(len: u64) -> String {
+    format!(
+        "is {len} bytes, more than the {MAX_SCENARIO_BYTES} bytes (1 MiB) a scenario file may have"
+    )
+}
+
+fn kind_of(meta: &std::fs::Metadata) -> &'static str {
+    use std::os::unix::fs::FileTypeExt as _;
+    let t = meta.file_type();
+    if t.is_dir() {
+        "directory"
+    } else if t.is_fifo() {
+        "FIFO"
+    } else if t.is_char_device() {
+        "character device"
+    } else if t.is_block_device() {
+        "block device"
+    } else if t.is_socket() {
+        "socket"
+    } else {
+        "special file"
+    }
+}
+
 /// 1-based line and column of byte `offset` in `text`.
 fn line_column(text: &str, offset: usize) -> (usize, usize) {
     let before = &text[..offset.min(text.len())];
@@ -226,9 +293,9 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
 impl LoadedFile {
     /// Reads and parses `path`.
     pub fn load(path: &Path) -> Result<Self, ScenarioFileError> {
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioFileError::Unreadable {
+        let text = read_bounded(path).map_err(|detail| ScenarioFileError::Unreadable {
             path: path.display().to_string(),
-            detail: e.to_string(),
+            detail,
         })?;
         let file: ScenarioFile = toml::from_str(&text).map_err(|e| {
             let (line, column) = e
@@ -458,6 +525,32 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(e.starts_with("--scenario /nonexistent/x.toml: "), "{e}");
+    }
+
+    #[test]
+    fn only_regular_files_under_the_limit_are_read() {
+        let e = LoadedFile::load(Path::new("/dev/zero"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("is not a regular file (it is a character device)"),
+            "{e}"
+        );
+        let e = LoadedFile::load(Path::new("/")).unwrap_err().to_string();
+        assert!(e.contains("(it is a directory)"), "{e}");
+        let dir = std::env::temp_dir().join(format!("etic-sf-big-{}", std::process::id()));
+        std::fs::create_dir(&dir).unwrap();
+        let big = dir.join("big.toml");
+        std::fs::write(&big, vec![b'#'; MAX_SCENARIO_BYTES as usize + 1]).unwrap();
+        let e = LoadedFile::load(&big).unwrap_err().to_string();
+        assert!(e.contains("is 1048577 bytes, more than the 1048576"), "{e}");
+        let fifo = dir.join("fifo.toml");
+        let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+        // SAFETY: a valid NUL-terminated path.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let e = LoadedFile::load(&fifo).unwrap_err().to_string();
+        assert!(e.contains("(it is a FIFO)"), "{e}");
+        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

@@ -22,6 +22,27 @@ impl ThresholdLine {
     }
 }
 
+/// Relative slack within which a measured value equal to its bound counts as within it.
+///
+/// At an exact crossing, `V / (a e^{-bt})` is 1 up to the rounding of the event location (to
+/// about 2 ulps of `t`), of the norm and of the exponential: a few ulps, 1e-15 relative. With
+/// `tau = 0` the envelope factor is exactly 1, so every event sits on the bound and an exact `<`
+/// reported "VIOLATED 1.0000 vs 1.0000". 1e-12 is ~4500 ulps, room for that rounding, and six
+/// orders of magnitude below any excess the theorem's envelope could meaningfully show.
+pub const ROUNDING_TOLERANCE: f64 = 1e-12;
+
+/// `value < bound`, or equal to it within [`ROUNDING_TOLERANCE`]; never for NaN.
+pub fn within_bound(value: f64, bound: f64) -> bool {
+    value < bound || value <= bound + bound.abs() * ROUNDING_TOLERANCE
+}
+
+/// The finite-horizon evidence of convergence from the largest `V` over the first and the second
+/// half of a run: the second peak is lower, or `V` is zero throughout (the loop started at the
+/// equilibrium and stayed there, which is stable though nothing decays).
+pub fn decayed(half_peaks: [f64; 2]) -> bool {
+    half_peaks[1] < half_peaks[0] || half_peaks == [0.0, 0.0]
+}
+
 /// Which rule decides the event times.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
 #[serde(rename_all = "lowercase")]
@@ -382,6 +403,19 @@ mod tests {
 
     fn constants() -> PlantConstants {
         PaperExample::new().constants()
+    }
+
+    #[test]
+    fn a_value_on_its_bound_within_rounding_holds_and_nan_never_does() {
+        assert!(within_bound(1.0, 1.0));
+        assert!(within_bound(1.0 + 4.0 * f64::EPSILON, 1.0));
+        assert!(!within_bound(1.0 + 1e-9, 1.0));
+        assert!(!within_bound(f64::NAN, 1.0));
+        assert!(!within_bound(1.0, f64::NAN));
+        assert!(decayed([0.0, 0.0]));
+        assert!(decayed([1.0, 0.5]));
+        assert!(!decayed([1.0, 1.0]));
+        assert!(!decayed([f64::NAN, 0.0]));
     }
 
     #[test]

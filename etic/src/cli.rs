@@ -255,6 +255,9 @@ pub enum CliError {
         /// The I/O error.
         source: std::io::Error,
     },
+    /// The report could not be written to stdout (other than to a closed pipe).
+    #[error("writing the report to stdout: {0}")]
+    Stdout(std::io::Error),
     /// A figure could not be rasterised to PNG.
     #[error("writing {path}: {source}")]
     Png {
@@ -276,7 +279,11 @@ impl CliError {
             | Self::BadProcessFault(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } | Self::Png { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
+            Self::Write { .. }
+            | Self::Stdout(_)
+            | Self::Png { .. }
+            | Self::Launch(_)
+            | Self::SweepRun(_) => 3,
         }
     }
 }
@@ -313,7 +320,72 @@ fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Re
             parent.display()
         )));
     }
-    Ok(())
+    writable_dir(parent).map_err(bad)
+}
+
+/// Whether files can be created in `dir` (an existing directory). `access(W_OK)` is not
+/// enough: root passes it everywhere, even in `/proc`. So a probe file of unguessable name is
+/// created exclusively (`O_EXCL`, never following a planted link) and removed at once: a
+/// read-only file system, a directory without write permission for this user, or one that
+/// takes no files is refused before the run, not after it.
+fn writable_dir(dir: &Path) -> Result<(), String> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos());
+    let probe = dir.join(format!(
+        ".etic-probe-{}-{nanos:x}-{:x}",
+        std::process::id(),
+        etic_common::ipc::clock::monotonic_ns()
+    ));
+    let created = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .mode(0o600)
+        .open(&probe);
+    match created {
+        Ok(_) => {
+            let _ = std::fs::remove_file(&probe);
+            Ok(())
+        }
+        Err(e) => Err(format!("directory {} is not writable: {e}", dir.display())),
+    }
+}
+
+/// Checks before the run that the directory a flag names can be written by the processes: it is
+/// a writable directory, or it does not exist yet and its nearest existing ancestor is one (the
+/// processes create it). Nothing is created here.
+fn check_output_dir(flag: &'static str, dir: &Path) -> Result<(), CliError> {
+    let bad = |reason: String| CliError::BadOutputPath {
+        flag,
+        path: dir.display().to_string(),
+        reason,
+    };
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(bad("exists and is not a directory".into()));
+        }
+        return writable_dir(dir).map_err(bad);
+    }
+    let ancestor = dir
+        .ancestors()
+        .skip(1)
+        .map(|a| {
+            if a.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                a
+            }
+        })
+        .find(|a| a.exists())
+        .unwrap_or(Path::new("."));
+    if !ancestor.is_dir() {
+        return Err(bad(format!(
+            "{} exists and is not a directory",
+            ancestor.display()
+        )));
+    }
+    writable_dir(ancestor).map_err(bad)
 }
 
 /// Checks before any work that `--plot-dir` can hold the figures, and creates it if missing: a
@@ -327,7 +399,8 @@ pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     if dir.exists() && !dir.is_dir() {
         return Err(bad("exists and is not a directory".into()));
     }
-    std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot be created: {e}")))
+    std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot be created: {e}")))?;
+    writable_dir(dir).map_err(bad)
 }
 
 /// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
@@ -413,10 +486,23 @@ pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
     Ok(())
 }
 
-fn print_json<T: serde::Serialize>(value: &T) {
+/// Writes `text` to stdout, where every report goes: `print!` panics when stdout fails. A reader
+/// that stopped reading (`etic simulate --json | head -c 10`: a closed pipe) is not an error of
+/// the run: the rest is dropped quietly and the command still exits with its verdict, as if the
+/// reader had read it all (so `PIPESTATUS` keeps the verdict). Any other write error (stdout on
+/// a full disk, `/dev/full`) means the report is lost: one line and exit 3.
+fn emit(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(CliError::Stdout(e)),
+        _ => Ok(()),
+    }
+}
+
+fn print_json<T: serde::Serialize>(value: &T) -> Result<(), CliError> {
     // Serialising our own report types cannot fail: they hold no maps with non-string keys.
     let text = serde_json::to_string_pretty(value).unwrap_or_default();
-    println!("{text}");
+    emit(&format!("{text}\n"))
 }
 
 /// The scenario with its file, the fault flags laid over the file's `[faults]`, and the run
@@ -429,6 +515,7 @@ fn resolve_all(
 ) -> Result<(ResolvedScenario, FaultPlan, RunSettings), CliError> {
     let resolved = scenario.resolve()?;
     let faults = FaultPlan::parse_over_file(fault_flags, resolved.file.as_ref())?;
+    faults.check_horizon(resolved.scenario.horizon)?;
     let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
     Ok((resolved, faults, settings))
 }
@@ -442,9 +529,9 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 .scenario;
             let report = bounds_report(&scenario);
             if args.json {
-                print_json(&report);
+                print_json(&report)?;
             } else {
-                print!("{}", bounds_text(&scenario, &report));
+                emit(&bounds_text(&scenario, &report))?;
             }
             Ok(if report.bounds.admissible { 0 } else { 1 })
         }
@@ -474,6 +561,14 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                     })
                 });
             status.finish();
+            if let Some(t) = outcome.trajectory_truncated_at {
+                eprintln!(
+                    "etic: warning: the trajectory's recording stopped at t = {t} after {} \
+                     points, the most a run records; the figures and the CSV end there (a \
+                     shorter --horizon records all of it)",
+                    crate::simulate::MAX_TRAJECTORY_POINTS
+                );
+            }
             let title = format!("{scenario}");
             let trajectory = || {
                 TrajectoryFigure {
@@ -509,15 +604,16 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 write_atomically(path, csv.as_bytes())?;
             }
             if args.json {
-                print_json(&report);
+                print_json(&report)?;
             } else {
-                print!("{}", simulation_text(&scenario, &report));
+                let mut text = simulation_text(&scenario, &report);
                 if let Some(line) = figures.summary_line() {
-                    println!("{line}");
+                    text.push_str(&format!("{line}\n"));
                 }
                 if let Some(path) = &args.csv {
-                    println!("  trajectory: {}", path.display());
+                    text.push_str(&format!("  trajectory: {}\n", path.display()));
                 }
+                emit(&text)?;
             }
             Ok(report.exit_code())
         }
@@ -533,9 +629,9 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             if args.json {
                 // The same document as JSON: parse our own TOML back as a generic table.
                 let table: toml::Table = toml::from_str(&text).unwrap_or_default();
-                print_json(&table);
+                print_json(&table)?;
             } else {
-                print!("{text}");
+                emit(&text)?;
             }
             Ok(0)
         }
@@ -593,12 +689,13 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
         }
     }
     if args.json {
-        print_json(&report);
+        print_json(&report)?;
     } else {
-        print!("{}", crate::sweep::sweep_text(&plan, &report));
+        let mut text = crate::sweep::sweep_text(&plan, &report);
         if let Some(line) = figures.summary_line() {
-            println!("{line}");
+            text.push_str(&format!("{line}\n"));
         }
+        emit(&text)?;
     }
     // Unstable or inadmissible points are findings of the exploration, not failures.
     Ok(0)
@@ -633,7 +730,13 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         run.run_id = Some(RunId::fresh().to_string());
     }
     let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
+    let explicit_interval = run.sample_interval.is_some()
+        || resolved
+            .file
+            .as_ref()
+            .is_some_and(|f| f.file.run.sample_interval.is_some());
     let scenario = resolved.scenario;
+    settings.check_servable(&scenario, explicit_interval)?;
     let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
         &args.kill,
         &args.pause,
@@ -672,13 +775,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         check_output_path("report", path, &["json"])?;
     }
     if let Some(dir) = &args.histograms {
-        if dir.exists() && !dir.is_dir() {
-            return Err(CliError::BadOutputPath {
-                flag: "histograms",
-                path: dir.display().to_string(),
-                reason: "exists and is not a directory".into(),
-            });
-        }
+        check_output_dir("histograms", dir)?;
     }
     if let Some(dir) = &args.plot_dir {
         check_plot_dir(dir)?;
@@ -714,12 +811,13 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
         write_run_figures(&mut figures, dir, &ctx, &report)?;
     }
     if args.json {
-        println!("{json}");
+        emit(&format!("{json}\n"))?;
     } else {
-        print!("{}", crate::run_report::run_text(&ctx, &report));
+        let mut text = crate::run_report::run_text(&ctx, &report);
         if let Some(line) = figures.summary_line() {
-            println!("{line}");
+            text.push_str(&format!("{line}\n"));
         }
+        emit(&text)?;
     }
     Ok(report.exit_code())
 }

@@ -172,8 +172,9 @@ pub struct SimulationReport {
     pub min_inter_event: Option<f64>,
     /// The envelope check.
     pub envelope: EnvelopePeak,
-    /// Against the time-triggered loop (`null` when this run is the time-triggered loop, or when
-    /// `rho(tau) >= 1` leaves no `T*`).
+    /// Against the time-triggered loop (`null` when this run is the time-triggered loop, when
+    /// `rho(tau) >= 1` leaves no `T*`, or when `T*` is so short that its schedule exceeds the
+    /// most events a run may hold).
     pub comparison: Option<Comparison>,
     /// Work counters.
     pub stats: Stats,
@@ -223,6 +224,11 @@ pub fn time_triggered_comparison(
 ) -> Option<Comparison> {
     let t_star = analysis.time_triggered.t_star;
     if s.trigger == TriggerKind::Tt || !t_star.is_finite() || t_star <= 0.0 {
+        return None;
+    }
+    // A plant with a huge L1 has a tiny T*: its schedule would be more impulses than a run may
+    // hold, so the comparison is left out rather than run out of memory.
+    if s.horizon / t_star > etic_common::scenario::MAX_EVENTS {
         return None;
     }
     let tt_cfg = LoopConfig {
@@ -356,7 +362,19 @@ pub(crate) fn theorem_name(trigger: TriggerKind) -> &'static str {
 }
 
 pub(crate) fn fmt_opt(v: Option<f64>) -> String {
-    v.map_or_else(|| "none".to_string(), |v| format!("{v:.6}"))
+    v.map_or_else(|| "none".to_string(), |v| num(v, 6))
+}
+
+/// `v` with `digits` decimals, or in scientific notation where fixed decimals would print a
+/// hundred-digit integer (L1 of a plant with entries of 1e155) or hide a non-zero value as 0
+/// (its tau_max of 1e-155).
+pub(crate) fn num(v: f64, digits: usize) -> String {
+    let tiny = 10f64.powi(2 - digits as i32);
+    if v.is_finite() && v != 0.0 && (v.abs() >= 1e9 || v.abs() < tiny) {
+        format!("{v:.digits$e}")
+    } else {
+        format!("{v:.digits$}")
+    }
 }
 
 /// The human text of `etic bounds`.
@@ -366,39 +384,46 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
     let _ = writeln!(out, "etic bounds: {s}");
     let _ = writeln!(
         out,
-        "  L1 = {:.10}  L2 = {}  mu = {:.10}  R = {}",
-        b.l1, b.l2, b.mu, b.radius
+        "  L1 = {}  L2 = {}  mu = {}  R = {}",
+        num(b.l1, 10),
+        b.l2,
+        num(b.mu, 10),
+        b.radius
     );
     let _ = writeln!(
         out,
-        "  rho(tau) = {:.10}  eps1 = {}  eps2 = {:.10}",
-        b.rho, b.eps1, b.eps2
+        "  rho(tau) = {}  eps1 = {}  eps2 = {}",
+        num(b.rho, 10),
+        b.eps1,
+        num(b.eps2, 10)
     );
     let _ = writeln!(
         out,
-        "  Gamma = {}  inter-event bound = {:.10}  envelope factor = {:.6}",
+        "  Gamma = {}  inter-event bound = {}  envelope factor = {}",
         fmt_opt(b.gamma),
-        b.inter_event_bound,
-        b.envelope_factor
+        num(b.inter_event_bound, 10),
+        num(b.envelope_factor, 6)
     );
     let _ = writeln!(out, "  tau_max = {}", fmt_opt(b.tau_max));
     let tt = &b.time_triggered;
     let _ = writeln!(
         out,
-        "  time-triggered at tau = {}: sigma = {:.10}  T* = {:.10}",
-        tt.tau, tt.sigma, tt.t_star
+        "  time-triggered at tau = {}: sigma = {}  T* = {}",
+        tt.tau,
+        num(tt.sigma, 10),
+        num(tt.t_star, 10)
     );
     let _ = writeln!(out, "  {} conditions:", theorem_name(s.trigger));
     for c in &b.conditions {
         let _ = writeln!(
             out,
-            "    [{}] {:<18} {}: {:.6} {} {:.6}  (margin {:+.3e})",
+            "    [{}] {:<18} {}: {} {} {}  (margin {:+.3e})",
             if c.holds { "ok" } else { "FAIL" },
             c.name,
             c.statement,
-            c.lhs,
+            num(c.lhs, 6),
             if c.strict { "<" } else { "<=" },
-            c.rhs,
+            num(c.rhs, 6),
             c.margin
         );
     }

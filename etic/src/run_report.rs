@@ -9,7 +9,7 @@ use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::process::{AppliedImpulse, ProcessStatus};
 use etic_common::ipc::run::{Role, RunContext};
 use etic_common::scenario::Scenario;
-use etic_common::theory::Analysis;
+use etic_common::theory::{decayed, within_bound, Analysis};
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -374,10 +374,10 @@ pub fn merge(
     let stable = completed
         && plant
             .as_ref()
-            .is_some_and(|p| p.half_peaks[1] < p.half_peaks[0] && p.final_time >= s.horizon);
+            .is_some_and(|p| decayed(p.half_peaks) && p.final_time >= s.horizon);
     let envelope_ok = plant
         .as_ref()
-        .is_some_and(|p| p.envelope_ratio < analysis.envelope_factor);
+        .is_some_and(|p| within_bound(p.envelope_ratio, analysis.envelope_factor));
     let zeno_free =
         min_inter_event.is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
     let admissible = analysis.admissible && violations == 0 && stable;

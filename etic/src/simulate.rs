@@ -19,6 +19,12 @@ const ZENO_BURST: u32 = 1000;
 const DIVERGENCE_FACTOR: f64 = 1e6;
 /// Points recorded inside each step when a trajectory is wanted (for figures and the CSV).
 const TRAJECTORY_POINTS_PER_STEP: usize = 4;
+/// The most trajectory points recorded (about 100 bytes each for the largest plant: 0.2 GB);
+/// past it recording stops and the outcome says where.
+pub const MAX_TRAJECTORY_POINTS: usize = 2_000_000;
+/// The most events a run records: the scenario's check refuses a schedule above it, and a loop
+/// that fires faster than its parameters foretell (outside the theorem) stops here.
+pub const MAX_EVENTS: usize = etic_common::scenario::MAX_EVENTS as usize;
 
 /// What the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,6 +89,13 @@ pub enum StopReason {
     Zeno {
         /// Model time.
         t: f64,
+    },
+    /// The loop fired more events than a run may record ([`MAX_EVENTS`]).
+    TooManyEvents {
+        /// Model time.
+        t: f64,
+        /// Events recorded.
+        events: usize,
     },
     /// The integrator failed.
     IntegratorFailed {
@@ -157,12 +170,15 @@ pub struct LoopOutcome {
     pub trajectory: Vec<TrajectoryPoint>,
     /// Every fault injected.
     pub faults: Vec<FaultRecord>,
+    /// Where recording stopped at [`MAX_TRAJECTORY_POINTS`], if it did.
+    pub trajectory_truncated_at: Option<f64>,
 }
 
 impl LoopOutcome {
-    /// Every point checked stayed strictly inside the envelope.
+    /// Every point checked stayed inside the envelope (equal to it within rounding counts as
+    /// inside: see [`etic_common::theory::ROUNDING_TOLERANCE`]).
     pub fn envelope_ok(&self, factor: f64) -> bool {
-        self.envelope.ratio < factor
+        etic_common::theory::within_bound(self.envelope.ratio, factor)
     }
 
     /// The run reached the horizon and `V` peaked lower in its second half than in its first: the
@@ -170,7 +186,7 @@ impl LoopOutcome {
     /// does not), and it is independent of the theorem, so it still means something for parameters
     /// the theorem does not cover.
     pub fn stable(&self) -> bool {
-        self.stop == StopReason::Horizon && self.half_peaks[1] < self.half_peaks[0]
+        self.stop == StopReason::Horizon && etic_common::theory::decayed(self.half_peaks)
     }
 }
 
@@ -247,6 +263,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
     // An impulse whose sample was dropped: the trigger learns of it from the next sample.
     let mut pending_rearm: Option<(u64, f64)> = None;
     let mut sample_seq = 0u64;
+    let mut truncated_at: Option<f64> = None;
 
     let stop = 'run: loop {
         if plant.time() >= cfg.horizon {
@@ -305,6 +322,12 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 }
             }
             monitor.check(hit.t, norm_at_event);
+            if events.len() >= MAX_EVENTS {
+                break 'run StopReason::TooManyEvents {
+                    t: hit.t,
+                    events: events.len(),
+                };
+            }
             events.push(EventRecord {
                 k,
                 t_event: hit.t,
@@ -368,7 +391,10 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
         if segment.t1 < plant.time() {
             plant.rewind_to(segment.t1);
         }
-        if cfg.record_trajectory {
+        if cfg.record_trajectory && trajectory.len() >= MAX_TRAJECTORY_POINTS {
+            truncated_at.get_or_insert(segment.t0);
+        }
+        if cfg.record_trajectory && truncated_at.is_none() {
             let model = plant.model();
             for i in 1..=TRAJECTORY_POINTS_PER_STEP {
                 let t = segment.t0
@@ -405,7 +431,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 record.norm_after_impulse = Some(after);
             }
             monitor.check(applied.t, after);
-            if cfg.record_trajectory {
+            if cfg.record_trajectory && truncated_at.is_none() {
                 trajectory.push(TrajectoryPoint::new(model, applied.t, &applied.after));
             }
         }
@@ -426,6 +452,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
         trajectory,
         events,
         faults: fault_log,
+        trajectory_truncated_at: truncated_at,
     }
 }
 

@@ -49,6 +49,15 @@ fn bad_input_gets_one_line_and_exit_2() {
         &["simulate", "--trigger", "etm9"],
         &["bounds", "--tau", "nan", "--json"],
         &["simulate", "--no-such-flag"],
+        &["simulate", "--fault", "impulse:delay=0.1,delay=0.2"],
+        &["simulate", "--fault", "impulse:"],
+        &["simulate", "--rtol", "1"],
+        &["simulate", "--horizon", "1e6"],
+        &["simulate", "--trigger", "tt", "--period", "1e-9"],
+        &["bounds", "--scenario", "/dev/zero"],
+        &["run", "--horizon", "1e12", "--quiet"],
+        &["run", "--speed", "1e-12", "--quiet"],
+        &["run", "--sample-interval", "1e-12", "--quiet"],
     ];
     for args in cases {
         let out = etic(args);
@@ -904,3 +913,7 @@ fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
     assert_eq!(delayed["points"][1]["guarantee_held"], false);
     assert_eq!(delayed["points"][0]["guarantee_held"], true);
 }
+
+// The certificate never lies: constants never clamped, bad input refused before the run.
+#[path = "tests/validation.rs"]
+mod validation;

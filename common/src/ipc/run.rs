@@ -98,7 +98,7 @@ impl fmt::Display for RunId {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunArgsError {
     /// The run id has characters that cannot go into names.
-    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {0:?}")]
+    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::scenario::excerpt(.0))]
     BadRunId(String),
     /// A number that must be positive is not.
     #[error("--{flag} must be a positive finite number, got {value}")]
@@ -118,8 +118,18 @@ pub enum RunArgsError {
         /// The largest accepted.
         max: f64,
     },
+    /// A value outside the range the run can serve, with the reason.
+    #[error("--{flag} {value}: {reason}")]
+    OutOfRange {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+        /// The accepted range and why.
+        reason: String,
+    },
     /// The wait strategy is not one etic knows.
-    #[error("unknown wait strategy {0:?}, expected block, spin or hybrid")]
+    #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::scenario::excerpt(.0))]
     UnknownWait(String),
     /// A value of the scenario file's `[run]` table is wrong where it stands.
     #[error(transparent)]
@@ -164,6 +174,66 @@ fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
         Ok(value)
     } else {
         Err(RunArgsError::NotPositive { flag, value })
+    }
+}
+
+impl RunSettings {
+    /// Checks that the real loop can serve these settings for `scenario`: a wall duration within
+    /// [`MAX_RUN_WALL_S`], and state samples neither closer than one message hop nor so far apart
+    /// that the trigger takes the plant for hung. `etic run` checks this before it starts any
+    /// process; commands that do not run the loop in wall time need not. `explicit` says whether
+    /// the sample interval was given (else it is the default, and the message says so).
+    pub fn check_servable(&self, scenario: &Scenario, explicit: bool) -> Result<(), RunArgsError> {
+        let speed = self.speed;
+        let sample_interval = self.sample_interval;
+        let stall = self.stall_timeout_ns as f64 / 1e9;
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
+        let wall_s = scenario.horizon / speed;
+        if wall_s > MAX_RUN_WALL_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "the horizon {} at speed {speed} lasts {wall_s:.3e} s of wall time, more than \
+                     the {MAX_RUN_WALL_S:e} s (a year) a run may last; raise --speed or shorten \
+                     --horizon",
+                    scenario.horizon
+                ),
+            });
+        }
+        let shortest_interval = speed * MIN_SAMPLE_INTERVAL_WALL_S;
+        if sample_interval < shortest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at least {shortest_interval:e} model s at speed {speed}: a sample \
+                     every {:e} s of wall time is more often than one message hop (about 1 us) \
+                     can carry, so samples would queue up and the trigger fall behind{}",
+                    sample_interval / speed,
+                    if explicit {
+                        ""
+                    } else {
+                        " (this is the default for this tau and speed: give --sample-interval)"
+                    }
+                ),
+            });
+        }
+        if sample_interval > longest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at most {longest_interval:e} model s at speed {speed}: the trigger \
+                     hears from the plant only through samples and gives up on it after \
+                     --stall-timeout {stall} s of silence, and a sample every {:e} s of wall time \
+                     would leave it silent longer than {:e} s",
+                    sample_interval / speed,
+                    stall / SAMPLES_PER_STALL
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -216,7 +286,9 @@ impl RunArgs {
             }
         }
         merged.check(scenario).map_err(|e| match &e {
-            RunArgsError::NotPositive { flag, .. } | RunArgsError::TooLong { flag, .. } => {
+            RunArgsError::NotPositive { flag, .. }
+            | RunArgsError::TooLong { flag, .. }
+            | RunArgsError::OutOfRange { flag, .. } => {
                 match origins.iter().find(|(f, _)| f == flag) {
                     Some((_, offset)) => loaded
                         .error_at(*offset, e.to_string().replacen("--", "", 1))
@@ -239,6 +311,31 @@ impl RunArgs {
             return Err(RunArgsError::BadRunId(id.to_string()));
         }
         let speed = positive("speed", self.speed.unwrap_or(1.0))?;
+        if speed > MAX_SPEED {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "expected a speed in (0, {MAX_SPEED:e}]: one message hop between the \
+                     processes takes about 1 us of wall time at best, which at speed {MAX_SPEED:e} \
+                     is already 0.01 model s; faster, the loop measures its transport, not the \
+                     plant"
+                ),
+            });
+        }
+        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
+        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
+        // adds it to a clock reading far from overflow.
+        if stall > MAX_STALL_TIMEOUT_S {
+            return Err(RunArgsError::TooLong {
+                flag: "stall-timeout",
+                value: stall,
+                max: MAX_STALL_TIMEOUT_S,
+            });
+        }
+        // The trigger hears from the plant only through samples and gives up on it after the
+        // stall timeout of silence: samples must come well within it at any speed.
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
         let default_interval = {
             let mut i = 0.005f64;
             if scenario.tau > 0.0 {
@@ -255,22 +352,12 @@ impl RunArgs {
             if scenario.tau > 0.0 {
                 ceiling = scenario.tau / 4.0;
             }
-            i.max(wall_floor.min(ceiling))
+            i.max(wall_floor.min(ceiling)).min(longest_interval)
         };
         let sample_interval = match self.sample_interval {
             Some(v) => positive("sample-interval", v)?,
             None => default_interval,
         };
-        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
-        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
-        // adds it to a clock reading far from overflow.
-        if stall > MAX_STALL_TIMEOUT_S {
-            return Err(RunArgsError::TooLong {
-                flag: "stall-timeout",
-                value: stall,
-                max: MAX_STALL_TIMEOUT_S,
-            });
-        }
         Ok(RunSettings {
             run_id: RunId(id.to_string()),
             speed,
@@ -285,6 +372,19 @@ impl RunArgs {
 
 /// The longest `--stall-timeout` accepted [s].
 pub const MAX_STALL_TIMEOUT_S: f64 = 3600.0;
+
+/// The fastest `--speed` accepted.
+pub const MAX_SPEED: f64 = 1e4;
+
+/// The longest wall time a run may last [s]: a year. It keeps every wall deadline, in
+/// nanoseconds from a clock reading, far from `u64` overflow (a year is 3.2e16 ns of 1.8e19).
+pub const MAX_RUN_WALL_S: f64 = 365.0 * 86400.0;
+
+/// Least wall time between two state samples a run accepts [s]: about one message hop.
+pub const MIN_SAMPLE_INTERVAL_WALL_S: f64 = 1e-6;
+
+/// Samples the trigger must receive within one stall timeout at least.
+const SAMPLES_PER_STALL: f64 = 4.0;
 
 /// Least wall time between two state samples by default.
 pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;

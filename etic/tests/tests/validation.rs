@@ -1,0 +1,343 @@
+//! The certificate never lies and bad input fails before the run: every value that can be
+//! checked up front is refused with one line and exit 2, the constants are never clamped into
+//! a verdict, and the reports survive a reader that goes away.
+
+use super::{etic, json_of, scratch_dir};
+use std::io::Read as _;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+/// Runs etic, killing it (and failing) if it is not done within `limit`: a refusal must come at
+/// once, not after a run, a blocked read or a memory blow-up.
+fn etic_within(args: &[&str], limit: Duration) -> std::process::Output {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the etic binary runs");
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "{args:?} still running after {limit:?}; stderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// Asserts the refusal convention: exit 2, one line on stderr starting `etic: ` and containing
+/// every one of `expected`, nothing on stdout.
+fn assert_refused(args: &[&str], expected: &[&str]) -> String {
+    let out = etic_within(args, Duration::from_secs(20));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    assert!(out.stdout.is_empty(), "{args:?} printed on stdout");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+    assert!(stderr.starts_with("etic: "), "{args:?}: {stderr}");
+    assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+    for e in expected {
+        assert!(stderr.contains(e), "{args:?}: {e:?} not in {stderr}");
+    }
+    stderr
+}
+
+fn write_scenario(dir: &Path, name: &str, text: &str) -> String {
+    let path = dir.join(name);
+    std::fs::write(&path, text).unwrap();
+    path.display().to_string()
+}
+
+// A plant with a huge entry: its norm is computed (scaled), never NaN clamped to 0, so no
+// certificate is issued; a plant whose norm exceeds f64 is refused at the matrix, exit 2.
+#[test]
+fn an_exploding_plant_gets_no_certificate() {
+    let dir = scratch_dir("valid-explode");
+    let huge = write_scenario(
+        &dir,
+        "huge.toml",
+        "[plant]\nmodel = \"linear\"\na = [[1e155, 0.0], [0.0, -1.0]]\nc = [[-1.0, 0.0], [0.0, -1.0]]\n\
+         [simulation]\nx0 = [0.1, 0.1]\n",
+    );
+    let out = etic(&["bounds", "--scenario", &huge, "--json"]);
+    assert_eq!(out.status.code(), Some(1), "{:?}", out);
+    let r = json_of(&out);
+    let l1 = r["bounds"]["L1"].as_f64().unwrap();
+    assert!((l1 / 1e155 - 1.0).abs() < 1e-12, "L1 = {l1}");
+    assert_eq!(r["bounds"]["admissible"], false);
+    // tau_max is where rho(tau) = L2 + ~tau L1 reaches 1: about 1e-155, found, not 0.
+    let tau_max = r["bounds"]["tau_max"].as_f64().unwrap();
+    assert!(tau_max > 0.0 && tau_max < 1e-150, "tau_max = {tau_max}");
+
+    let max = write_scenario(
+        &dir,
+        "max.toml",
+        "[plant]\nmodel = \"linear\"\na = [[1.7e308, 1.7e308], [1.7e308, 1.7e308]]\n\
+         saturation = true\nc = [[-1.0, 0.0], [0.0, -1.0]]\n[simulation]\nx0 = [0.1, 0.1]\n",
+    );
+    for command in ["bounds", "simulate"] {
+        assert_refused(
+            &[command, "--scenario", &max],
+            &[
+                "max.toml:3:5: a: its spectral norm is not finite",
+                "1.7e308",
+            ],
+        );
+    }
+    let sum = write_scenario(
+        &dir,
+        "sum.toml",
+        "[plant]\nmodel = \"linear\"\na = [[1.7e308]]\nb = [[1.7e308]]\nc = [[-1.0]]\n\
+         [simulation]\nx0 = [0.1]\n",
+    );
+    assert_refused(
+        &["bounds", "--scenario", &sum],
+        &["sum.toml:3:5: a + b: it has a non-finite entry (inf)"],
+    );
+    let cubic = write_scenario(
+        &dir,
+        "cubic.toml",
+        "[plant]\nmodel = \"cubic\"\nradius = 1e200\n[simulation]\nx0 = [0.1]\n",
+    );
+    assert_refused(
+        &["bounds", "--scenario", &cubic],
+        &["cubic.toml:3:10: radius: ", "R^2"],
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// The equilibrium is stable, and with tau = 0 a ratio equal to its bound within rounding holds.
+#[test]
+fn no_false_alarm_at_the_equilibrium_or_with_zero_delay() {
+    let out = etic(&["simulate", "--x0", "0,0,0", "--json"]);
+    let r = json_of(&out);
+    assert_eq!(r["verdict"]["stable"], true, "{}", r["verdict"]);
+    assert_eq!(out.status.code(), Some(0), "{}", r["verdict"]);
+    assert_eq!(r["final_norm"], 0.0);
+
+    let out = etic(&["simulate", "--tau", "0", "--json"]);
+    let r = json_of(&out);
+    assert_eq!(r["verdict"]["envelope_ok"], true, "{}", r["envelope"]);
+    assert_eq!(out.status.code(), Some(0), "{}", r["verdict"]);
+    let out = etic(&["simulate", "--tau", "0"]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(!text.contains("VIOLATED"), "{text}");
+}
+
+// Values that cannot serve a run are refused before it, naming the value and the range.
+#[test]
+fn values_a_run_cannot_serve_are_refused_before_it() {
+    assert_refused(
+        &["simulate", "--rtol", "1"],
+        &["--rtol 1: expected", "0.1]"],
+    );
+    assert_refused(
+        &["simulate", "--rtol", "1e-20"],
+        &["--rtol 0.00000000000000000001"],
+    );
+    assert_refused(
+        &["simulate", "--horizon", "1e6"],
+        &["--horizon 1000000: expected at most 6.8", "threshold line"],
+    );
+    assert_refused(
+        &["simulate", "--trigger", "tt", "--period", "1e-9"],
+        &["the time-triggered period 1e-9 over horizon 10 schedules 1e10 impulses; at most 1e6"],
+    );
+    assert_refused(
+        &["simulate", "--trigger", "etm2", "--delta", "1e-12"],
+        &[
+            "--delta 0.000000000001: the sampling period 1e-12",
+            "at most 1e9",
+        ],
+    );
+    // The real loop's limits are checked before any process starts: these come back at once.
+    let id = format!("tvalid{}", std::process::id());
+    for (args, expected) in [
+        // (a slow threshold line, so that the horizon itself is not refused first)
+        (
+            vec!["run", "--b", "1e-12", "--horizon", "1e12"],
+            "--speed 1: the horizon 1000000000000 at speed 1 lasts 1.000e12 s of wall time",
+        ),
+        (
+            vec!["run", "--horizon", "1e12"],
+            "--horizon 1000000000000: expected at most",
+        ),
+        (
+            vec!["run", "--speed", "1e-12"],
+            "lasts 1.000e13 s of wall time",
+        ),
+        (
+            vec!["run", "--speed", "1e9"],
+            "--speed 1000000000: expected a speed in (0, 1e4]",
+        ),
+        (
+            vec!["run", "--sample-interval", "1e-12"],
+            "--sample-interval 0.000000000001: expected at least 1e-6 model s",
+        ),
+        (
+            vec!["run", "--sample-interval", "10"],
+            "--sample-interval 10: expected at most",
+        ),
+        (
+            vec!["run", "--fault", "impulse:delay=1e6"],
+            "no message on the impulse channel",
+        ),
+    ] {
+        let mut all = args.clone();
+        all.extend(["--run-id", &id, "--quiet"]);
+        assert_refused(&all, &[expected]);
+    }
+    assert!(
+        !std::fs::read_dir("/dev/shm")
+            .unwrap()
+            .filter_map(|e| e.ok())
+            .any(|e| e.file_name().to_string_lossy().contains(&id)),
+        "a refused run left shared memory"
+    );
+}
+
+// A delay fault that holds impulses past the horizon: the real loop ends at its horizon and
+// reports the lost impulses (exit 1, as `simulate` does), instead of waiting for their release.
+#[test]
+fn impulses_held_past_the_horizon_do_not_hang_the_real_loop() {
+    let id = format!("tvalidj{}", std::process::id());
+    let args = [
+        "--speed",
+        "10",
+        "--fault",
+        "impulse:jitter=1e3,seed=3",
+        "--quiet",
+    ];
+    let sim = etic(&["simulate", args[2], args[3], "--quiet"]);
+    assert_eq!(sim.status.code(), Some(1));
+    let mut all = vec!["run", "--run-id", &id];
+    all.extend(args);
+    let out = etic_within(&all, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+}
+
+// Output paths that cannot be written are refused before the run, and nothing is created.
+#[test]
+fn unwritable_output_paths_are_refused_before_the_run() {
+    let dir = scratch_dir("valid-paths");
+    let id = format!("tvalidp{}", std::process::id());
+    let missing = dir.join("no-such-dir").join("r.json");
+    let missing = missing.to_str().unwrap();
+    let a_dir = dir.join("d.json");
+    std::fs::create_dir(&a_dir).unwrap();
+    let a_file = dir.join("file");
+    std::fs::write(&a_file, "x").unwrap();
+    let a_file = a_file.to_str().unwrap();
+    let under_file = format!("{a_file}/r.json");
+    let read_only = "/proc/r.json";
+    for (flag, path, expected) in [
+        ("--report", missing, "directory"),
+        ("--report", a_dir.to_str().unwrap(), "is a directory"),
+        ("--report", under_file.as_str(), "directory"),
+        ("--report", read_only, "directory /proc is not writable"),
+        ("--histograms", a_file, "exists and is not a directory"),
+        (
+            "--histograms",
+            "/proc/etic-hist",
+            "directory /proc is not writable",
+        ),
+    ] {
+        assert_refused(
+            &["run", "--run-id", &id, "--quiet", flag, path],
+            &[&format!("{flag} {path}: {expected}")],
+        );
+    }
+    assert!(!Path::new(missing).exists());
+    let left: Vec<_> = std::fs::read_dir(&dir).unwrap().collect();
+    assert_eq!(left.len(), 2, "{left:?}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// What a run may schedule or read is capped before it starts: no memory blow-up, no blocked
+// read, no four-megabyte error line.
+#[test]
+fn unbounded_inputs_are_refused_at_once() {
+    assert_refused(
+        &["bounds", "--scenario", "/dev/zero"],
+        &["--scenario /dev/zero: is not a regular file (it is a character device)"],
+    );
+    let dir = scratch_dir("valid-unbounded");
+    let fifo = dir.join("fifo.toml");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    assert_refused(
+        &["bounds", "--scenario", fifo.to_str().unwrap()],
+        &["is not a regular file (it is a FIFO)"],
+    );
+    let big = dir.join("big.toml");
+    std::fs::write(&big, vec![b'#'; (1 << 20) + 1]).unwrap();
+    assert_refused(
+        &["bounds", "--scenario", big.to_str().unwrap()],
+        &["is 1048577 bytes, more than the 1048576 bytes"],
+    );
+    // As long as one argument may be (128 KiB), and in a file as long as a scenario may be.
+    let x0 = vec!["1"; 60_000].join(",");
+    let stderr = assert_refused(
+        &["simulate", "--x0", &x0],
+        &["--x0 must have 3 components", "got 60000", "(119999 bytes)"],
+    );
+    assert!(stderr.len() < 300, "{} bytes: {stderr}", stderr.len());
+    let long = dir.join("long.toml");
+    let entries = vec!["1.0"; 250_000].join(",");
+    std::fs::write(&long, format!("[simulation]\nx0 = [{entries}]\n")).unwrap();
+    let stderr = assert_refused(
+        &["simulate", "--scenario", long.to_str().unwrap()],
+        &["long.toml:2:6: x0 must have 3 components", "got 250000"],
+    );
+    assert!(stderr.len() < 400, "{} bytes: {stderr}", stderr.len());
+    let spec = format!("impulse:delay={}", "9".repeat(100_000));
+    let stderr = assert_refused(&["simulate", "--fault", &spec], &["--fault"]);
+    assert!(stderr.len() < 400, "{} bytes: {stderr}", stderr.len());
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+// A reader that goes away ends the command quietly with its verdict; a full disk is one line,
+// exit 3.
+#[test]
+fn a_closed_pipe_ends_quietly_and_a_full_stdout_is_one_line() {
+    let mut child = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["simulate", "--json", "--horizon", "200", "--quiet"])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Read a few bytes, as `head -c 10` does, then close the pipe.
+    let mut stdout = child.stdout.take().unwrap();
+    let mut first = [0u8; 10];
+    stdout.read_exact(&mut first).unwrap();
+    drop(stdout);
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.is_empty(), "{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["bounds"])
+        .stdout(full)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with("etic: writing the report to stdout: "),
+        "{stderr}"
+    );
+}
