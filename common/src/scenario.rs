@@ -62,13 +62,14 @@ pub struct ScenarioArgs {
     /// Impulse period of tt [model s]; default T* = ln(1/rho(tau)) / (L1 + b).
     #[arg(long, allow_hyphen_values = true)]
     pub period: Option<f64>,
-    /// Model time to simulate [model s; default 10].
+    /// Model time to simulate [model s; default 10]; at most ln(a/1e-300)/b (6895 for the
+    /// paper's line), where the threshold line leaves the range of f64.
     #[arg(long, allow_hyphen_values = true)]
     pub horizon: Option<f64>,
     /// Initial state, comma separated [units of x; default 0.1,0.2,-0.1].
     #[arg(long, allow_hyphen_values = true)]
     pub x0: Option<String>,
-    /// Relative tolerance of the integrator [default 1e-10].
+    /// Relative tolerance of the integrator, 1e-14 to 0.1 [default 1e-10].
     #[arg(long, allow_hyphen_values = true)]
     pub rtol: Option<f64>,
     /// Absolute tolerance of the integrator at t = 0 [units of x; default 1e-12]; it decays with

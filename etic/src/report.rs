@@ -211,6 +211,8 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         record_trajectory,
         faults: FaultPlan::default(),
         impulse_deadline: etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max),
+        max_events: crate::simulate::MAX_EVENTS,
+        max_trajectory_points: crate::simulate::MAX_TRAJECTORY_POINTS,
     }
 }
 

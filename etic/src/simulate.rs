@@ -51,6 +51,10 @@ pub struct LoopConfig {
     pub faults: FaultPlan,
     /// Model time after an event at which the trigger gives up on its impulse.
     pub impulse_deadline: f64,
+    /// The most events recorded before the run stops ([`MAX_EVENTS`] for every command).
+    pub max_events: usize,
+    /// The most trajectory points recorded ([`MAX_TRAJECTORY_POINTS`] for every command).
+    pub max_trajectory_points: usize,
 }
 
 /// One event and what became of its impulse.
@@ -322,7 +326,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 }
             }
             monitor.check(hit.t, norm_at_event);
-            if events.len() >= MAX_EVENTS {
+            if events.len() >= cfg.max_events {
                 break 'run StopReason::TooManyEvents {
                     t: hit.t,
                     events: events.len(),
@@ -391,7 +395,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
         if segment.t1 < plant.time() {
             plant.rewind_to(segment.t1);
         }
-        if cfg.record_trajectory && trajectory.len() >= MAX_TRAJECTORY_POINTS {
+        if cfg.record_trajectory && trajectory.len() >= cfg.max_trajectory_points {
             truncated_at.get_or_insert(segment.t0);
         }
         if cfg.record_trajectory && truncated_at.is_none() {
@@ -492,7 +496,30 @@ mod tests {
             record_trajectory: false,
             faults: FaultPlan::default(),
             impulse_deadline: Trigger::default_impulse_deadline(tau, analysis.tau_max),
+            max_events: MAX_EVENTS,
+            max_trajectory_points: MAX_TRAJECTORY_POINTS,
         }
+    }
+
+    #[test]
+    fn a_loop_firing_past_the_event_cap_stops_there_and_recording_stops_at_its_cap() {
+        let mut cfg = config(TriggerKind::Tt, 0.05, 0.0, 10.0);
+        cfg.period = 0.06;
+        cfg.max_events = 50;
+        cfg.record_trajectory = true;
+        cfg.max_trajectory_points = 100;
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        assert!(
+            matches!(out.stop, StopReason::TooManyEvents { events: 50, .. }),
+            "{:?}",
+            out.stop
+        );
+        assert_eq!(out.events.len(), 50);
+        assert!(!out.stable());
+        let cut = out.trajectory_truncated_at.expect("recording stopped");
+        assert!(cut > 0.0 && cut < out.final_time, "{cut}");
+        // The last step's points and an impulse's pair may land past the cap, no more.
+        assert!(out.trajectory.len() <= 100 + TRAJECTORY_POINTS_PER_STEP + 2);
     }
 
     #[test]

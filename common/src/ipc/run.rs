@@ -55,8 +55,8 @@ pub struct RunArgs {
     /// [default: "default" for the role binaries, a fresh id for `etic run`].
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Model seconds per wall second (any value > 0; accelerated time is the same code path)
-    /// [default: 1].
+    /// Model seconds per wall second, up to 1e4, with the run's wall time horizon/speed at most
+    /// a year (accelerated time is the same code path) [default: 1].
     #[arg(long, allow_hyphen_values = true)]
     pub speed: Option<f64>,
     /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
@@ -64,11 +64,13 @@ pub struct RunArgs {
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
-    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4).
+    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4),
+    /// and at most a quarter of the stall timeout in wall time. Accepted: from 1 us of wall time
+    /// to a quarter of the stall timeout.
     #[arg(long, allow_hyphen_values = true)]
     pub sample_interval: Option<f64>,
-    /// Wall seconds without a message from a peer after which a process gives up on it
-    /// [default: 3].
+    /// Wall seconds without a message from a peer after which a process gives up on it, 0.5 to
+    /// 3600 [default: 3].
     #[arg(long, allow_hyphen_values = true)]
     pub stall_timeout: Option<f64>,
 }
@@ -333,6 +335,17 @@ impl RunArgs {
                 max: MAX_STALL_TIMEOUT_S,
             });
         }
+        if stall < MIN_STALL_TIMEOUT_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "stall-timeout",
+                value: stall,
+                reason: format!(
+                    "expected at least {MIN_STALL_TIMEOUT_S} s: peers are looked for every {} s, \
+                     and a process held up by the scheduler for a moment is not hung",
+                    PEER_CHECK_NS as f64 / 1e9
+                ),
+            });
+        }
         // The trigger hears from the plant only through samples and gives up on it after the
         // stall timeout of silence: samples must come well within it at any speed.
         let longest_interval = speed * stall / SAMPLES_PER_STALL;
@@ -372,6 +385,9 @@ impl RunArgs {
 
 /// The longest `--stall-timeout` accepted [s].
 pub const MAX_STALL_TIMEOUT_S: f64 = 3600.0;
+
+/// The shortest `--stall-timeout` accepted [s]: a few peer checks ([`PEER_CHECK_NS`]).
+pub const MIN_STALL_TIMEOUT_S: f64 = 0.5;
 
 /// The fastest `--speed` accepted.
 pub const MAX_SPEED: f64 = 1e4;
@@ -516,4 +532,87 @@ static TRANSPORT_LOG: TransportLog = TransportLog;
 pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::ScenarioArgs;
+
+    fn scenario(horizon: f64, b: f64) -> Scenario {
+        ScenarioArgs {
+            horizon: Some(horizon),
+            b: Some(b),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap()
+    }
+
+    fn settings(s: &Scenario, args: RunArgs) -> Result<RunSettings, RunArgsError> {
+        let settings = args.validate(s)?;
+        settings.check_servable(s, args.sample_interval.is_some())?;
+        Ok(settings)
+    }
+
+    #[test]
+    fn a_run_the_loop_cannot_serve_is_refused_naming_the_value_and_the_reason() {
+        let s = scenario(10.0, 0.1);
+        let with = |speed: Option<f64>, sample_interval: Option<f64>| RunArgs {
+            speed,
+            sample_interval,
+            ..Default::default()
+        };
+        let cases: &[(RunArgs, &str)] = &[
+            (
+                with(Some(1e9), None),
+                "--speed 1000000000: expected a speed in (0, 1e4]",
+            ),
+            (
+                with(Some(1e-12), None),
+                "lasts 1.000e13 s of wall time, more than",
+            ),
+            (
+                with(None, Some(1e-12)),
+                "expected at least 1e-6 model s at speed 1",
+            ),
+            (
+                with(None, Some(10.0)),
+                "expected at most 7.5e-1 model s at speed 1",
+            ),
+            (
+                RunArgs {
+                    stall_timeout: Some(1e-9),
+                    ..Default::default()
+                },
+                "--stall-timeout 0.000000001: expected at least 0.5 s",
+            ),
+        ];
+        for (args, expected) in cases {
+            let e = settings(&s, args.clone()).unwrap_err().to_string();
+            assert!(e.contains(expected), "{args:?}: {e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+        // The longest run accepted is a year of wall time.
+        let long = scenario(3e7, 1e-6);
+        assert!(settings(&long, with(Some(1.0), None)).is_ok());
+        assert!(settings(&scenario(4e7, 1e-6), with(Some(1.0), None)).is_err());
+    }
+
+    #[test]
+    fn the_default_sample_interval_keeps_the_trigger_hearing_from_the_plant_at_slow_speeds() {
+        let s = scenario(10.0, 0.1);
+        for speed in [1e-3, 0.1, 1.0, 100.0, 1e4] {
+            let args = RunArgs {
+                speed: Some(speed),
+                ..Default::default()
+            };
+            let got = settings(&s, args).unwrap_or_else(|e| panic!("speed {speed}: {e}"));
+            // A sample at least every quarter of the 3 s stall timeout, in wall time.
+            assert!(
+                got.sample_interval / speed <= 0.75,
+                "speed {speed}: {got:?}"
+            );
+        }
+    }
 }
