@@ -62,8 +62,8 @@ pub struct ScenarioArgs {
     /// Impulse period of tt [model s]; default T* = ln(1/rho(tau)) / (L1 + b).
     #[arg(long, allow_hyphen_values = true)]
     pub period: Option<f64>,
-    /// Model time to simulate [model s; default 10]; at most ln(a/1e-300)/b (6895 for the
-    /// paper's line), where the threshold line leaves the range of f64.
+    /// Model time to simulate [model s; default 10]; at most ln(a/1e-140)/b (3211 for the
+    /// paper's line), where V of a state below the threshold line leaves the range of f64.
     #[arg(long, allow_hyphen_values = true)]
     pub horizon: Option<f64>,
     /// Initial state, comma separated [units of x; default 0.1,0.2,-0.1].
@@ -680,10 +680,13 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
 pub const MAX_RTOL: f64 = 0.1;
 /// The tightest `--rtol` accepted: about 45 ulps of f64.
 pub const MIN_RTOL: f64 = 1e-14;
-/// The smallest height of the threshold line a run may reach: past it `V` and the line are no
-/// longer normal `f64` numbers with their 16 digits (the smallest normal is 2.2e-308), and
-/// near 1e-324 the line is exactly 0, every `V >= 0` is an event and every envelope ratio 0/0.
-pub const MIN_LINE_HEIGHT: f64 = 1e-300;
+/// The smallest height of the threshold line a run may reach. `V = ||x||` is computed from the
+/// squares of the components, which underflow below about 1.5e-154: a state that small reads as
+/// `V = 0`, the trigger stops firing, and the state grows unseen until its squares are normal
+/// again, 1e140 times above the line (seen at t = 6889 of the paper's loop). 1e-140 keeps the
+/// state's squares normal with ten orders of magnitude to spare below the line. (Near t = 745/b
+/// the line itself underflows to 0, every `V >= 0` is an event and every envelope ratio 0/0.)
+pub const MIN_LINE_HEIGHT: f64 = 1e-140;
 /// The most events a run may schedule or record (each event record is about 100 bytes, the
 /// trigger's and the report's copies included: about 0.2 GB at the limit).
 pub const MAX_EVENTS: f64 = 1e6;
@@ -700,9 +703,9 @@ fn check_horizon(horizon: f64, line: ThresholdLine) -> Result<(), ScenarioError>
             value: horizon,
             reason: format!(
                 "expected at most {limit:.6e} for a = {} and b = {}: there the threshold line \
-                 a e^(-bt) falls below {MIN_LINE_HEIGHT:e}, and V and the line can no longer be \
-                 compared in f64 (the state has decayed by 300 orders of magnitude; a shorter \
-                 horizon shows all there is)",
+                 a e^(-bt) falls below {MIN_LINE_HEIGHT:e}, and V = ||x|| of a state that small \
+                 can no longer be computed in f64 (its squares underflow); the state has then \
+                 decayed by 140 orders of magnitude, and a shorter horizon shows all there is",
                 line.a, line.b
             ),
         });

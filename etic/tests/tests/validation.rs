@@ -143,7 +143,10 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
     );
     assert_refused(
         &["simulate", "--horizon", "1e6"],
-        &["--horizon 1000000: expected at most 6.8", "threshold line"],
+        &[
+            "--horizon 1000000: expected at most 3.211",
+            "threshold line",
+        ],
     );
     assert_refused(
         &["simulate", "--trigger", "tt", "--period", "1e-9"],
@@ -200,6 +203,18 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
             .any(|e| e.file_name().to_string_lossy().contains(&id)),
         "a refused run left shared memory"
     );
+}
+
+// The longest horizon accepted runs to its end with the guarantee held: the decayed absolute
+// tolerance has a floor and V of the decayed state is still computable (a 1e6 horizon once
+// failed at t = 7454 when atol reached 0, and V read 0 near t = 6889).
+#[test]
+fn the_longest_horizon_accepted_keeps_its_guarantee() {
+    let out = etic(&["simulate", "--horizon", "3211", "--json"]);
+    let r = json_of(&out);
+    assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
+    assert_eq!(r["verdict"]["guarantee_held"], true, "{}", r["verdict"]);
+    assert_eq!(out.status.code(), Some(0));
 }
 
 // A delay fault that holds impulses past the horizon: the real loop ends at its horizon and
