@@ -3,6 +3,7 @@
 //! launcher carries them out.
 
 use crate::ipc::run::Role;
+use crate::scenario::excerpt;
 use serde::Serialize;
 use std::fmt;
 
@@ -34,11 +35,25 @@ pub struct ProcessFault {
 impl fmt::Display for ProcessFault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.action {
-            ProcessAction::Kill => write!(f, "--kill {}@{}", self.role.as_str(), self.at),
-            ProcessAction::Pause { duration } => {
-                write!(f, "--pause {}@{}:{duration}", self.role.as_str(), self.at)
-            }
+            ProcessAction::Kill => write!(f, "--kill {}@{}", self.role.as_str(), short(self.at)),
+            ProcessAction::Pause { duration } => write!(
+                f,
+                "--pause {}@{}:{}",
+                self.role.as_str(),
+                short(self.at),
+                short(duration)
+            ),
         }
+    }
+}
+
+/// `v` as typed back in a message: plainly, or in scientific notation where plain decimals
+/// would run to hundreds of digits (a pause of 1e300).
+pub fn short(v: f64) -> String {
+    if v.is_finite() && v != 0.0 && (v.abs() >= 1e9 || v.abs() < 1e-6) {
+        format!("{v:e}")
+    } else {
+        format!("{v}")
     }
 }
 
@@ -46,7 +61,7 @@ impl fmt::Display for ProcessFault {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ProcessFaultError {
     /// Not `ROLE@T` (or `ROLE@T:D`).
-    #[error("--{flag} {text:?}: expected {expected}")]
+    #[error("--{flag} {:?}: expected {expected}", excerpt(.text))]
     Syntax {
         /// `kill` or `pause`.
         flag: &'static str,
@@ -56,7 +71,7 @@ pub enum ProcessFaultError {
         expected: &'static str,
     },
     /// Not one of the three roles.
-    #[error("--{flag} {text:?}: unknown process {role:?}, expected plant, trigger or actuator")]
+    #[error("--{flag} {:?}: unknown process {:?}, expected plant, trigger or actuator", excerpt(.text), excerpt(.role))]
     UnknownRole {
         /// `kill` or `pause`.
         flag: &'static str,
@@ -67,7 +82,9 @@ pub enum ProcessFaultError {
     },
     /// The time is not inside the run.
     #[error(
-        "--{flag} {text:?}: the time must be a number in [0, {horizon}) (the horizon), got {value}"
+        "--{flag} {:?}: the time must be a number in [0, {horizon}) (the horizon), got {}",
+        excerpt(.text),
+        short(*.value)
     )]
     TimeOutside {
         /// `kill` or `pause`.
@@ -80,7 +97,7 @@ pub enum ProcessFaultError {
         horizon: f64,
     },
     /// The pause duration is not positive.
-    #[error("--pause {text:?}: the duration must be a positive finite number of model seconds, got {value}")]
+    #[error("--pause {:?}: the duration must be a positive finite number of model seconds, got {}", excerpt(.text), short(*.value))]
     BadDuration {
         /// What was typed.
         text: String,

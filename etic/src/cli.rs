@@ -762,10 +762,13 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
             let wall = duration / settings.speed;
             let stall = settings.stall_timeout_ns as f64 / 1e9;
             if wall >= stall {
+                use etic_common::process_faults::short;
                 return Err(CliError::BadProcessFault(format!(
-                    "{f}: {duration} model s is {wall} s of wall time at speed {}, not shorter \
-                     than the stall timeout ({stall} s) after which the peers give up; raise \
+                    "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
+                     stall timeout ({stall} s) after which the peers give up; raise \
                      --stall-timeout or shorten the pause",
+                    short(duration),
+                    short(wall),
                     settings.speed
                 )));
             }

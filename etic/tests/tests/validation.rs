@@ -316,6 +316,13 @@ fn unbounded_inputs_are_refused_at_once() {
     let spec = format!("impulse:delay={}", "9".repeat(100_000));
     let stderr = assert_refused(&["simulate", "--fault", &spec], &["--fault"]);
     assert!(stderr.len() < 400, "{} bytes: {stderr}", stderr.len());
+    let kill = format!("{}@1", "x".repeat(100_000));
+    let stderr = assert_refused(&["run", "--kill", &kill, "--quiet"], &["(100002 bytes)"]);
+    assert!(stderr.len() < 400, "{} bytes: {stderr}", stderr.len());
+    assert_refused(
+        &["run", "--pause", "actuator@1:1e300", "--quiet"],
+        &["--pause actuator@1:1e300: 1e300 model s is 1e300 s of wall time"],
+    );
     let _ = std::fs::remove_dir_all(&dir);
 }
 
