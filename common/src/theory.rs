@@ -205,6 +205,19 @@ fn paper_slip_note(c: &PlantConstants, p: &RunParameters) -> String {
     )
 }
 
+/// `rho * e^{x_1} * e^{x_2} ...`, as the theorems write it, except where that product is 0 * inf
+/// (rho = 0 for a plant whose impulse zeroes the state, and a delay long enough for `e^{b tau}` to
+/// overflow): there it is taken in logarithms, which gives the limit 0 instead of NaN. Elsewhere
+/// the product is kept as it is, so every ordinary figure keeps its bits.
+fn times_exp(rho: f64, exponents: &[f64]) -> f64 {
+    let product = exponents.iter().fold(rho, |p, x| p * x.exp());
+    if product.is_nan() {
+        (rho.ln() + exponents.iter().sum::<f64>()).exp()
+    } else {
+        product
+    }
+}
+
 /// The note shown for the time-triggered loop.
 pub const TIME_TRIGGERED_NOTE: &str = "the time-triggered condition rho e^{sigma N} <= 1 counts \
 the N impulses in each window (s_k - tau, s_k]; the paper's T* assumes N = 1, which a period \
@@ -260,7 +273,7 @@ fn theorem2_conditions(c: &PlantConstants, p: &RunParameters) -> Vec<Condition> 
         Condition::new(
             "inequality2.3",
             "rho e^{b (tau+delta)} e^{mu delta} < 1",
-            rho * (b * (tau + delta)).exp() * (mu * delta).exp(),
+            times_exp(rho, &[b * (tau + delta), mu * delta]),
             1.0,
             true,
         ),
@@ -320,12 +333,11 @@ pub fn analyse(c: &PlantConstants, params: &RunParameters) -> Analysis {
 
     let (gamma, inter_event_bound, envelope_factor) = match trigger {
         TriggerKind::Etm1 => {
-            let gamma = tau - (rho * (b * tau).exp()).ln() / (b + mu);
+            let gamma = tau - times_exp(rho, &[b * tau]).ln() / (b + mu);
             (Some(gamma), gamma, ((b + mu) * tau).exp())
         }
         TriggerKind::Etm2 | TriggerKind::Etm3 => {
-            let gamma =
-                tau - (rho * (b * (tau + delta)).exp() * (mu * delta).exp()).ln() / (b + mu);
+            let gamma = tau - times_exp(rho, &[b * (tau + delta), mu * delta]).ln() / (b + mu);
             let remark = if trigger == TriggerKind::Etm2 {
                 delta
             } else {
@@ -416,6 +428,24 @@ mod tests {
         assert!(decayed([1.0, 0.5]));
         assert!(!decayed([1.0, 1.0]));
         assert!(!decayed([f64::NAN, 0.0]));
+    }
+
+    #[test]
+    fn an_impulse_that_zeroes_the_state_gives_no_nan_even_at_long_delays() {
+        let zero = PlantConstants {
+            l1: 0.0,
+            l2: 0.0,
+            mu: 0.0,
+            radius: f64::INFINITY,
+        };
+        for trigger in [TriggerKind::Etm1, TriggerKind::Etm2, TriggerKind::Etm3] {
+            let a = analyse(&zero, &paper(trigger, 1e4, 0.015, 0.0));
+            assert_eq!(a.gamma, Some(f64::INFINITY), "{trigger:?}");
+            assert!(!a.inter_event_bound.is_nan(), "{trigger:?}");
+            for c in &a.conditions {
+                assert!(!c.lhs.is_nan() && !c.rhs.is_nan(), "{trigger:?}: {c:?}");
+            }
+        }
     }
 
     #[test]
