@@ -55,8 +55,8 @@ pub struct RunArgs {
     /// [default: "default" for the role binaries, a fresh id for `etic run`].
     #[arg(long)]
     pub run_id: Option<String>,
-    /// Model seconds per wall second (any value > 0; accelerated time is the same code path)
-    /// [default: 1].
+    /// Model seconds per wall second, up to 1e4, with the run's wall time horizon/speed at most
+    /// a year (accelerated time is the same code path) [default: 1].
     #[arg(long, allow_hyphen_values = true)]
     pub speed: Option<f64>,
     /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
@@ -64,11 +64,13 @@ pub struct RunArgs {
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
-    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4).
+    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4),
+    /// and at most a quarter of the stall timeout in wall time. Accepted: from 1 us of wall time
+    /// to a quarter of the stall timeout.
     #[arg(long, allow_hyphen_values = true)]
     pub sample_interval: Option<f64>,
-    /// Wall seconds without a message from a peer after which a process gives up on it
-    /// [default: 3].
+    /// Wall seconds without a message from a peer after which a process gives up on it, 0.5 to
+    /// 3600 [default: 3].
     #[arg(long, allow_hyphen_values = true)]
     pub stall_timeout: Option<f64>,
 }
@@ -98,7 +100,7 @@ impl fmt::Display for RunId {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunArgsError {
     /// The run id has characters that cannot go into names.
-    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {0:?}")]
+    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::scenario::excerpt(.0))]
     BadRunId(String),
     /// A number that must be positive is not.
     #[error("--{flag} must be a positive finite number, got {value}")]
@@ -118,8 +120,18 @@ pub enum RunArgsError {
         /// The largest accepted.
         max: f64,
     },
+    /// A value outside the range the run can serve, with the reason.
+    #[error("--{flag} {value}: {reason}")]
+    OutOfRange {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+        /// The accepted range and why.
+        reason: String,
+    },
     /// The wait strategy is not one etic knows.
-    #[error("unknown wait strategy {0:?}, expected block, spin or hybrid")]
+    #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::scenario::excerpt(.0))]
     UnknownWait(String),
     /// A value of the scenario file's `[run]` table is wrong where it stands.
     #[error(transparent)]
@@ -164,6 +176,66 @@ fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
         Ok(value)
     } else {
         Err(RunArgsError::NotPositive { flag, value })
+    }
+}
+
+impl RunSettings {
+    /// Checks that the real loop can serve these settings for `scenario`: a wall duration within
+    /// [`MAX_RUN_WALL_S`], and state samples neither closer than one message hop nor so far apart
+    /// that the trigger takes the plant for hung. `etic run` checks this before it starts any
+    /// process; commands that do not run the loop in wall time need not. `explicit` says whether
+    /// the sample interval was given (else it is the default, and the message says so).
+    pub fn check_servable(&self, scenario: &Scenario, explicit: bool) -> Result<(), RunArgsError> {
+        let speed = self.speed;
+        let sample_interval = self.sample_interval;
+        let stall = self.stall_timeout_ns as f64 / 1e9;
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
+        let wall_s = scenario.horizon / speed;
+        if wall_s > MAX_RUN_WALL_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "the horizon {} at speed {speed} lasts {wall_s:.3e} s of wall time, more than \
+                     the {MAX_RUN_WALL_S:e} s (a year) a run may last; raise --speed or shorten \
+                     --horizon",
+                    scenario.horizon
+                ),
+            });
+        }
+        let shortest_interval = speed * MIN_SAMPLE_INTERVAL_WALL_S;
+        if sample_interval < shortest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at least {shortest_interval:e} model s at speed {speed}: a sample \
+                     every {:e} s of wall time is more often than one message hop (about 1 us) \
+                     can carry, so samples would queue up and the trigger fall behind{}",
+                    sample_interval / speed,
+                    if explicit {
+                        ""
+                    } else {
+                        " (this is the default for this tau and speed: give --sample-interval)"
+                    }
+                ),
+            });
+        }
+        if sample_interval > longest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at most {longest_interval:e} model s at speed {speed}: the trigger \
+                     hears from the plant only through samples and gives up on it after \
+                     --stall-timeout {stall} s of silence, and a sample every {:e} s of wall time \
+                     would leave it silent longer than {:e} s",
+                    sample_interval / speed,
+                    stall / SAMPLES_PER_STALL
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -216,7 +288,9 @@ impl RunArgs {
             }
         }
         merged.check(scenario).map_err(|e| match &e {
-            RunArgsError::NotPositive { flag, .. } | RunArgsError::TooLong { flag, .. } => {
+            RunArgsError::NotPositive { flag, .. }
+            | RunArgsError::TooLong { flag, .. }
+            | RunArgsError::OutOfRange { flag, .. } => {
                 match origins.iter().find(|(f, _)| f == flag) {
                     Some((_, offset)) => loaded
                         .error_at(*offset, e.to_string().replacen("--", "", 1))
@@ -239,6 +313,42 @@ impl RunArgs {
             return Err(RunArgsError::BadRunId(id.to_string()));
         }
         let speed = positive("speed", self.speed.unwrap_or(1.0))?;
+        if speed > MAX_SPEED {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "expected a speed in (0, {MAX_SPEED:e}]: one message hop between the \
+                     processes takes about 1 us of wall time at best, which at speed {MAX_SPEED:e} \
+                     is already 0.01 model s; faster, the loop measures its transport, not the \
+                     plant"
+                ),
+            });
+        }
+        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
+        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
+        // adds it to a clock reading far from overflow.
+        if stall > MAX_STALL_TIMEOUT_S {
+            return Err(RunArgsError::TooLong {
+                flag: "stall-timeout",
+                value: stall,
+                max: MAX_STALL_TIMEOUT_S,
+            });
+        }
+        if stall < MIN_STALL_TIMEOUT_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "stall-timeout",
+                value: stall,
+                reason: format!(
+                    "expected at least {MIN_STALL_TIMEOUT_S} s: peers are looked for every {} s, \
+                     and a process held up by the scheduler for a moment is not hung",
+                    PEER_CHECK_NS as f64 / 1e9
+                ),
+            });
+        }
+        // The trigger hears from the plant only through samples and gives up on it after the
+        // stall timeout of silence: samples must come well within it at any speed.
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
         let default_interval = {
             let mut i = 0.005f64;
             if scenario.tau > 0.0 {
@@ -255,22 +365,12 @@ impl RunArgs {
             if scenario.tau > 0.0 {
                 ceiling = scenario.tau / 4.0;
             }
-            i.max(wall_floor.min(ceiling))
+            i.max(wall_floor.min(ceiling)).min(longest_interval)
         };
         let sample_interval = match self.sample_interval {
             Some(v) => positive("sample-interval", v)?,
             None => default_interval,
         };
-        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
-        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
-        // adds it to a clock reading far from overflow.
-        if stall > MAX_STALL_TIMEOUT_S {
-            return Err(RunArgsError::TooLong {
-                flag: "stall-timeout",
-                value: stall,
-                max: MAX_STALL_TIMEOUT_S,
-            });
-        }
         Ok(RunSettings {
             run_id: RunId(id.to_string()),
             speed,
@@ -285,6 +385,22 @@ impl RunArgs {
 
 /// The longest `--stall-timeout` accepted [s].
 pub const MAX_STALL_TIMEOUT_S: f64 = 3600.0;
+
+/// The shortest `--stall-timeout` accepted [s]: a few peer checks ([`PEER_CHECK_NS`]).
+pub const MIN_STALL_TIMEOUT_S: f64 = 0.5;
+
+/// The fastest `--speed` accepted.
+pub const MAX_SPEED: f64 = 1e4;
+
+/// The longest wall time a run may last [s]: a year. It keeps every wall deadline, in
+/// nanoseconds from a clock reading, far from `u64` overflow (a year is 3.2e16 ns of 1.8e19).
+pub const MAX_RUN_WALL_S: f64 = 365.0 * 86400.0;
+
+/// Least wall time between two state samples a run accepts [s]: about one message hop.
+pub const MIN_SAMPLE_INTERVAL_WALL_S: f64 = 1e-6;
+
+/// Samples the trigger must receive within one stall timeout at least.
+const SAMPLES_PER_STALL: f64 = 4.0;
 
 /// Least wall time between two state samples by default.
 pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
@@ -433,4 +549,87 @@ static TRANSPORT_LOG: TransportLog = TransportLog;
 pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::ScenarioArgs;
+
+    fn scenario(horizon: f64, b: f64) -> Scenario {
+        ScenarioArgs {
+            horizon: Some(horizon),
+            b: Some(b),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap()
+    }
+
+    fn settings(s: &Scenario, args: RunArgs) -> Result<RunSettings, RunArgsError> {
+        let settings = args.validate(s)?;
+        settings.check_servable(s, args.sample_interval.is_some())?;
+        Ok(settings)
+    }
+
+    #[test]
+    fn a_run_the_loop_cannot_serve_is_refused_naming_the_value_and_the_reason() {
+        let s = scenario(10.0, 0.1);
+        let with = |speed: Option<f64>, sample_interval: Option<f64>| RunArgs {
+            speed,
+            sample_interval,
+            ..Default::default()
+        };
+        let cases: &[(RunArgs, &str)] = &[
+            (
+                with(Some(1e9), None),
+                "--speed 1000000000: expected a speed in (0, 1e4]",
+            ),
+            (
+                with(Some(1e-12), None),
+                "lasts 1.000e13 s of wall time, more than",
+            ),
+            (
+                with(None, Some(1e-12)),
+                "expected at least 1e-6 model s at speed 1",
+            ),
+            (
+                with(None, Some(10.0)),
+                "expected at most 7.5e-1 model s at speed 1",
+            ),
+            (
+                RunArgs {
+                    stall_timeout: Some(1e-9),
+                    ..Default::default()
+                },
+                "--stall-timeout 0.000000001: expected at least 0.5 s",
+            ),
+        ];
+        for (args, expected) in cases {
+            let e = settings(&s, args.clone()).unwrap_err().to_string();
+            assert!(e.contains(expected), "{args:?}: {e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+        // The longest run accepted is a year of wall time.
+        let long = scenario(3e7, 1e-6);
+        assert!(settings(&long, with(Some(1.0), None)).is_ok());
+        assert!(settings(&scenario(4e7, 1e-6), with(Some(1.0), None)).is_err());
+    }
+
+    #[test]
+    fn the_default_sample_interval_keeps_the_trigger_hearing_from_the_plant_at_slow_speeds() {
+        let s = scenario(10.0, 0.1);
+        for speed in [1e-3, 0.1, 1.0, 100.0, 1e4] {
+            let args = RunArgs {
+                speed: Some(speed),
+                ..Default::default()
+            };
+            let got = settings(&s, args).unwrap_or_else(|e| panic!("speed {speed}: {e}"));
+            // A sample at least every quarter of the 3 s stall timeout, in wall time.
+            assert!(
+                got.sample_interval / speed <= 0.75,
+                "speed {speed}: {got:?}"
+            );
+        }
+    }
 }
