@@ -6,6 +6,7 @@ pub mod faults;
 pub mod integrator;
 pub mod ipc;
 pub mod model;
+pub mod output_file;
 pub mod plants;
 pub mod process_faults;
 pub mod roots;

@@ -8,7 +8,6 @@ use clap::{Args, Parser, Subcommand};
 use etic_common::faults::FaultPlan;
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId, RunSettings};
 use etic_common::scenario::{ResolvedScenario, ScenarioArgs, ScenarioError};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 const EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held; 1 it completed \
@@ -276,7 +275,8 @@ impl CliError {
             | Self::BadProcessFault(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. } | Self::Png { .. } | Self::Launch(_) | Self::SweepRun(_) => 3,
+            Self::Launch(e) => e.exit_code(),
+            Self::Write { .. } | Self::Png { .. } | Self::SweepRun(_) => 3,
         }
     }
 }
@@ -316,8 +316,10 @@ fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Re
     Ok(())
 }
 
-/// Checks before any work that `--plot-dir` can hold the figures, and creates it if missing: a
-/// path that exists and is not a directory is bad input.
+/// Checks before any work that `--plot-dir` can hold the figures: a path that exists and is not a
+/// directory is bad input, and so is one whose nearest existing ancestor is not a directory. A
+/// missing directory is made only when the figures are written, so a run that is refused or fails
+/// before leaves nothing behind.
 pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     let bad = |reason: String| CliError::BadOutputPath {
         flag: "plot-dir",
@@ -327,7 +329,20 @@ pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     if dir.exists() && !dir.is_dir() {
         return Err(bad("exists and is not a directory".into()));
     }
-    std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot be created: {e}")))
+    let mut ancestor = dir;
+    while !ancestor.exists() {
+        ancestor = match ancestor.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+    }
+    if !ancestor.is_dir() {
+        return Err(bad(format!(
+            "cannot be created: {} is not a directory",
+            ancestor.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
@@ -368,8 +383,12 @@ impl FigureWriter {
         Ok(())
     }
 
-    /// Writes `NAME.svg` and `NAME.png` into `dir`.
+    /// Writes `NAME.svg` and `NAME.png` into `dir`, made first if missing.
     pub fn write_both(&mut self, dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Write {
+            path: dir.display().to_string(),
+            source,
+        })?;
         for extension in FIGURE_EXTENSIONS {
             self.write(&dir.join(format!("{name}.{extension}")), svg)?;
         }
@@ -393,24 +412,13 @@ impl FigureWriter {
 
 /// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
 /// sees a half-written file.
+/// The temporary file has a random name and is created exclusively, so a symlink another user
+/// planted in a shared directory is never followed (see [`etic_common::output_file`]).
 pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
-    let err = |source| CliError::Write {
+    etic_common::output_file::write_atomically(path, contents).map_err(|source| CliError::Write {
         path: path.display().to_string(),
         source,
-    };
-    let name = path.file_name().map_or_else(
-        || "output".to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(contents).and_then(|()| f.sync_all()))
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(err(e));
-    }
-    Ok(())
+    })
 }
 
 fn print_json<T: serde::Serialize>(value: &T) {
@@ -605,16 +613,7 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
 }
 
 fn run_bench(args: &[String]) -> Result<u8, CliError> {
-    let exe = std::env::current_exe().unwrap_or_default();
-    let path = exe.with_file_name("etic-bench");
-    if !path.is_file() {
-        return Err(CliError::Launch(
-            crate::launch::LaunchError::MissingBinary {
-                role: "etic-bench",
-                path: path.display().to_string(),
-            },
-        ));
-    }
+    let path = crate::launch::find_binary("etic-bench")?;
     let status = std::process::Command::new(&path)
         .args(args)
         .status()

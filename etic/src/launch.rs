@@ -21,13 +21,19 @@ const TERMINATE_GRACE_NS: u64 = 3_000_000_000;
 /// Why the launcher could not run the loop.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    /// A role binary is not where it should be.
-    #[error("cannot find the {role} binary at {path} (build all binaries with `cargo build --workspace`)")]
+    /// A binary `etic` launches is neither next to it nor on `PATH`.
+    #[error(
+        "cannot find the {role} binary: not in {next_to} (beside etic) nor on PATH ({path_var}); \
+         install every etic binary (see the README's install command) or build them with \
+         `cargo build --release --workspace`"
+    )]
     MissingBinary {
-        /// The role.
+        /// The binary.
         role: &'static str,
-        /// Where it was looked for.
-        path: String,
+        /// The directory of the running `etic`.
+        next_to: String,
+        /// The `PATH` searched.
+        path_var: String,
     },
     /// A child could not be started.
     #[error("cannot start the {role} process: {source}")]
@@ -37,14 +43,27 @@ pub enum LaunchError {
         /// The OS error.
         source: std::io::Error,
     },
-    /// The run's journal directory could not be made.
-    #[error("cannot create the journal directory {path}: {source}")]
+    /// The run's directory could not be made, or the run id is taken.
+    #[error(transparent)]
+    RunDir(#[from] crate::run_dir::RunDirError),
+    /// A file of the run's directory could not be written.
+    #[error("cannot write {path}: {source}")]
     JournalDir {
         /// The directory.
         path: String,
         /// The OS error.
         source: std::io::Error,
     },
+}
+
+impl LaunchError {
+    /// The exit code: 2 for what the user can fix by what they typed, 3 otherwise.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::RunDir(e) if e.is_bad_input() => 2,
+            _ => 3,
+        }
+    }
 }
 
 /// What a running loop has done so far, read from its journals as they grow.
@@ -203,33 +222,6 @@ impl Running {
     }
 }
 
-/// The directory that holds the run's journals, removed when the launcher is done.
-struct JournalDir(PathBuf);
-
-impl JournalDir {
-    fn create(ctx: &RunContext) -> Result<Self, LaunchError> {
-        let path = std::env::temp_dir().join(format!("etic-{}", ctx.settings.run_id));
-        // A directory of the same name is what a killed launcher of an earlier run with this id
-        // left: its journals would give this run a wrong clock.
-        let _ = std::fs::remove_dir_all(&path);
-        std::fs::create_dir_all(&path).map_err(|source| LaunchError::JournalDir {
-            path: path.display().to_string(),
-            source,
-        })?;
-        Ok(Self(path))
-    }
-
-    fn of(&self, role: Role) -> PathBuf {
-        self.0.join(format!("{}.jsonl", role.as_str()))
-    }
-}
-
-impl Drop for JournalDir {
-    fn drop(&mut self) {
-        let _ = std::fs::remove_dir_all(&self.0);
-    }
-}
-
 fn drain(mut pipe: impl Read + Send + 'static) -> JoinHandle<String> {
     // Each pipe is read on its own thread: a report larger than the pipe buffer would otherwise
     // block the child before it exits.
@@ -240,21 +232,34 @@ fn drain(mut pipe: impl Read + Send + 'static) -> JoinHandle<String> {
     })
 }
 
-/// Where the role binaries live: next to the running `etic`.
+/// Where the role binaries live: next to the running `etic`, else on `PATH`.
 pub fn role_binary(role: Role) -> Result<PathBuf, LaunchError> {
-    let exe = std::env::current_exe().unwrap_or_default();
-    let path = exe
-        .parent()
-        .map(|d| d.join(role.as_str()))
-        .unwrap_or_default();
-    if path.is_file() {
-        Ok(path)
-    } else {
-        Err(LaunchError::MissingBinary {
-            role: role.as_str(),
-            path: path.display().to_string(),
-        })
-    }
+    find_binary(role.as_str())
+}
+
+/// Finds the binary `name` that `etic` runs: next to the running `etic` first (a build directory
+/// or an install holds all of them), then in the directories of `PATH` (`cargo install` puts each
+/// crate's binaries in `~/.cargo/bin`); empty `PATH` entries, the working directory, are skipped.
+pub fn find_binary(name: &'static str) -> Result<PathBuf, LaunchError> {
+    use std::os::unix::fs::PermissionsExt;
+    let is_executable = |p: &Path| {
+        std::fs::metadata(p).is_ok_and(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+    };
+    let next_to = std::env::current_exe()
+        .ok()
+        .and_then(|exe| exe.parent().map(Path::to_path_buf));
+    let path_var = std::env::var_os("PATH").unwrap_or_default();
+    let found = next_to
+        .iter()
+        .cloned()
+        .chain(std::env::split_paths(&path_var).filter(|d| !d.as_os_str().is_empty()))
+        .map(|dir| dir.join(name))
+        .find(|p| is_executable(p.as_path()));
+    found.ok_or_else(|| LaunchError::MissingBinary {
+        role: name,
+        next_to: next_to.map_or_else(|| "?".into(), |d| d.display().to_string()),
+        path_var: path_var.to_string_lossy().into_owned(),
+    })
 }
 
 fn signal_child(pid: u32, signal: libc::c_int) {
@@ -318,22 +323,22 @@ pub fn launch(
     process_faults: &ProcessFaultPlan,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<LaunchOutcome, LaunchError> {
+    // First what the user can fix by what they typed (TMPDIR, a run id in use), and before any
+    // iceoryx2 resource exists.
+    let journals = crate::run_dir::RunDir::create(&ctx.settings.run_id)?;
     let binaries = Role::ALL
         .iter()
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
-    let journals = JournalDir::create(ctx)?;
     // The flags carry every number of the scenario but not the plant's matrices: those go to the
     // children as a scenario file holding just the [plant] table (the flags override the rest).
-    let plant_file = journals.0.join("plant.toml");
-    std::fs::write(
-        &plant_file,
-        etic_common::scenario_file::plant_toml(&ctx.scenario.plant),
-    )
-    .map_err(|source| LaunchError::JournalDir {
-        path: plant_file.display().to_string(),
-        source,
-    })?;
+    let plant_toml = etic_common::scenario_file::plant_toml(&ctx.scenario.plant);
+    let plant_file = journals
+        .write_file("plant.toml", plant_toml.as_bytes())
+        .map_err(|source| LaunchError::JournalDir {
+            path: journals.path().join("plant.toml").display().to_string(),
+            source,
+        })?;
     let mut args = vec!["--scenario".to_string(), plant_file.display().to_string()];
     args.extend(ctx.scenario.to_args());
     args.extend(ctx.settings.to_args());
@@ -344,7 +349,10 @@ pub fn launch(
     }
     let args_of = |role: Role, resume: bool| {
         let mut a = args.clone();
-        a.extend(["--journal".into(), journals.of(role).display().to_string()]);
+        a.extend([
+            "--journal".into(),
+            journals.journal_of(role).display().to_string(),
+        ]);
         if resume {
             a.push("--resume".into());
         }
@@ -378,8 +386,8 @@ pub fn launch(
         })
         .collect();
     let mut watch = Watch {
-        plant: JournalTail::new(journals.of(Role::Plant)),
-        trigger: JournalTail::new(journals.of(Role::Trigger)),
+        plant: JournalTail::new(journals.journal_of(Role::Plant)),
+        trigger: JournalTail::new(journals.journal_of(Role::Trigger)),
         clock: None,
         status: LiveStatus::default(),
     };

@@ -10,6 +10,7 @@ pub mod plot;
 pub mod png;
 pub mod progress;
 pub mod report;
+pub mod run_dir;
 pub mod run_plot;
 pub mod run_report;
 pub mod simulate;

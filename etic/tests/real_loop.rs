@@ -68,6 +68,20 @@ fn shm_leftovers(run_id: &str) -> Vec<String> {
         .collect()
 }
 
+/// The private run directories of run `id` in $TMPDIR: those whose `run.lock` names it.
+fn run_dirs_of(id: &str) -> Vec<PathBuf> {
+    std::fs::read_dir(std::env::temp_dir())
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.file_name().to_string_lossy().starts_with("etic-"))
+        .map(|e| e.path())
+        .filter(|p| {
+            std::fs::read_to_string(p.join("run.lock"))
+                .is_ok_and(|lock| lock.lines().nth(1) == Some(id))
+        })
+        .collect()
+}
+
 fn json(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
@@ -477,8 +491,11 @@ fn run_with_process_faults(tag: &str, faults: &[&str]) -> (Option<i32>, Value) {
     args.extend_from_slice(faults);
     let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
-    let journals = std::env::temp_dir().join(format!("etic-{id}"));
-    assert!(!journals.exists(), "{} left behind", journals.display());
+    assert!(
+        run_dirs_of(&id).is_empty(),
+        "{:?} left behind",
+        run_dirs_of(&id)
+    );
     (out.status.code(), json(&out))
 }
 
@@ -690,3 +707,11 @@ fn etic_run_writes_its_figures_into_plot_dir() {
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+#[path = "support/second_user.rs"]
+mod second_user;
+
+// A shared host: the private run directory, outputs another user cannot redirect, one live run
+// per id, a killed launcher's directory removed by the next run, binaries found on PATH.
+#[path = "real_loop/files.rs"]
+mod files;

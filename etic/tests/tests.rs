@@ -904,3 +904,10 @@ fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
     assert_eq!(delayed["points"][1]["guarantee_held"], false);
     assert_eq!(delayed["points"][0]["guarantee_held"], true);
 }
+
+#[path = "support/second_user.rs"]
+mod second_user;
+
+// Files in shared places: no symlink another user planted is followed, nothing is left behind.
+#[path = "tests/files.rs"]
+mod files;

@@ -7,6 +7,7 @@ use super::process::{AppliedImpulse, DetectedEvent};
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
+use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
 
 /// One line of a journal.
@@ -117,9 +118,13 @@ impl Journal {
         } else {
             Vec::new()
         };
+        // Only its owner reads a journal; it lives in the launcher's private run directory, and
+        // refusing a symlink there too keeps a journal from ever being written through one.
         let file = OpenOptions::new()
             .create(true)
             .append(true)
+            .mode(0o600)
+            .custom_flags(libc::O_NOFOLLOW)
             .open(&target.path)
             .map_err(|e| io_error(&target.path, e))?;
         if !target.resume {
@@ -249,16 +254,19 @@ pub fn journal_clock(records: &[JournalRecord]) -> Option<(u64, f64)> {
 mod tests {
     use super::*;
 
-    fn target(name: &str, resume: bool) -> JournalTarget {
-        JournalTarget {
-            path: std::env::temp_dir().join(format!("etic-journal-{}-{name}", std::process::id())),
-            resume,
-        }
+    /// A journal in a private directory of its own, removed with the returned guard.
+    fn target(name: &str, resume: bool) -> (tempfile::TempDir, JournalTarget) {
+        let dir = tempfile::Builder::new()
+            .prefix("etic-journal-")
+            .tempdir()
+            .unwrap();
+        let path = dir.path().join(format!("{name}.jsonl"));
+        (dir, JournalTarget { path, resume })
     }
 
     #[test]
     fn a_resumed_journal_returns_the_earlier_records_and_appends() {
-        let t = target("resume", false);
+        let (_dir, t) = target("resume", false);
         let (mut j, earlier) = Journal::open(Some(&t)).unwrap();
         assert!(earlier.is_empty());
         j.append(&JournalRecord::Start {
@@ -295,7 +303,7 @@ mod tests {
 
     #[test]
     fn a_tail_returns_each_record_once_and_waits_for_whole_lines() {
-        let t = target("tail", false);
+        let (_dir, t) = target("tail", false);
         let (mut j, _) = Journal::open(Some(&t)).unwrap();
         let mut tail = JournalTail::new(t.path.clone());
         assert!(tail.poll().is_empty());
@@ -318,6 +326,28 @@ mod tests {
             .unwrap();
         assert_eq!(tail.poll(), vec![JournalRecord::Fired { k: 3 }]);
         std::fs::remove_file(&t.path).unwrap();
+    }
+
+    #[test]
+    fn a_journal_is_private_to_its_owner_and_never_written_through_a_symlink() {
+        use std::os::unix::fs::PermissionsExt;
+        let (dir, t) = target("private", false);
+        drop(Journal::open(Some(&t)).unwrap());
+        let mode = std::fs::metadata(&t.path).unwrap().permissions().mode();
+        assert_eq!(mode & 0o777, 0o600);
+        let precious = dir.path().join("precious");
+        std::fs::write(&precious, "precious").unwrap();
+        let link = dir.path().join("link.jsonl");
+        std::os::unix::fs::symlink(&precious, &link).unwrap();
+        for resume in [false, true] {
+            let err = Journal::open(Some(&JournalTarget {
+                path: link.clone(),
+                resume,
+            }))
+            .unwrap_err();
+            assert!(err.to_string().contains("link.jsonl"), "{err}");
+        }
+        assert_eq!(std::fs::read_to_string(&precious).unwrap(), "precious");
     }
 
     #[test]

@@ -285,7 +285,8 @@ impl ProcessReport {
     }
 }
 
-/// Writes `role-name.hgrm` files into `dir`.
+/// Writes `role-name.hgrm` files into `dir`, each through an exclusive temporary file: the names
+/// are fixed, so in a shared directory another user could have planted symlinks at them.
 pub fn write_histograms(
     dir: &Path,
     role: Role,
@@ -294,7 +295,7 @@ pub fn write_histograms(
     std::fs::create_dir_all(dir)?;
     for (name, h, scale) in histograms {
         let path = dir.join(format!("{}-{name}.hgrm", role.as_str()));
-        std::fs::write(path, h.percentile_distribution(*scale))?;
+        crate::output_file::write_atomically(&path, h.percentile_distribution(*scale).as_bytes())?;
     }
     Ok(())
 }
@@ -320,6 +321,16 @@ where
             return ExitCode::from(2);
         }
     };
+    // The three processes of a run meet by its id: a fixed default would be a name another user
+    // could guess and block (see `RunId::fresh`), and a fresh one per process would meet no peer.
+    if cli.run.run_id.is_none() {
+        eprintln!(
+            "{}: --run-id is required: the plant, trigger and actuator of a run meet by it \
+             (choose one other users cannot guess; `etic run` makes a random one)",
+            role.as_str()
+        );
+        return ExitCode::from(2);
+    }
     let validated = cli
         .scenario
         .resolve()

@@ -52,7 +52,7 @@ impl WaitStrategy {
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
     /// Run identifier: every service name carries it, so runs with different ids never meet
-    /// [default: "default" for the role binaries, a fresh id for `etic run`].
+    /// [required by the role binaries; default for `etic run`: a fresh random id].
     #[arg(long)]
     pub run_id: Option<String>,
     /// Model seconds per wall second (any value > 0; accelerated time is the same code path)
@@ -78,13 +78,45 @@ pub struct RunArgs {
 pub struct RunId(String);
 
 impl RunId {
-    /// A fresh id, unique on this host at this moment (pid and monotonic clock).
+    /// A fresh id of 64 random bits (`r` and 16 hex digits). It must be one no other local user
+    /// can guess: iceoryx2 names a run's shared memory after it and creates some of it readable
+    /// and writable by everyone (its per-prefix `global_mgmt` segment, mode 0666), so whoever
+    /// knows the id in advance can create those files first and block the run.
     pub fn fresh() -> Self {
-        Self(format!(
-            "r{}x{:x}",
-            std::process::id(),
-            super::clock::monotonic_ns() % 0xffff_ffff
-        ))
+        let mut bytes = [0u8; 8];
+        fill_random(&mut bytes);
+        Self(format!("r{:016x}", u64::from_ne_bytes(bytes)))
+    }
+}
+
+/// Fills `buf` from the kernel's random source (`getrandom(2)`, else `/dev/urandom`). Both are
+/// always there on Linux; should neither answer, the pid and the clock are the last resort, so an
+/// id is still unique, though guessable.
+fn fill_random(buf: &mut [u8]) {
+    let mut filled = 0;
+    while filled < buf.len() {
+        // SAFETY: the kernel writes at most `buf.len() - filled` bytes into the rest of `buf`.
+        let n =
+            unsafe { libc::getrandom(buf[filled..].as_mut_ptr().cast(), buf.len() - filled, 0) };
+        if n > 0 {
+            filled += n as usize;
+        } else if std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+            break;
+        }
+    }
+    if filled == buf.len() {
+        return;
+    }
+    use std::io::Read;
+    if std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(buf))
+        .is_ok()
+    {
+        return;
+    }
+    let fallback = (u64::from(std::process::id()) << 40) ^ super::clock::monotonic_ns();
+    for (b, f) in buf.iter_mut().zip(fallback.to_ne_bytes().iter().cycle()) {
+        *b = *f;
     }
 }
 
@@ -229,14 +261,18 @@ impl RunArgs {
     }
 
     fn check(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
-        let id = self.run_id.as_deref().unwrap_or("default");
+        // No fixed default: a run under a name known in advance can be blocked by another user.
+        let id = match self.run_id.as_deref() {
+            Some(id) => id.to_string(),
+            None => RunId::fresh().0,
+        };
         let id_ok = !id.is_empty()
             && id.len() <= 32
             && id
                 .chars()
                 .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
         if !id_ok {
-            return Err(RunArgsError::BadRunId(id.to_string()));
+            return Err(RunArgsError::BadRunId(id));
         }
         let speed = positive("speed", self.speed.unwrap_or(1.0))?;
         let default_interval = {
@@ -272,7 +308,7 @@ impl RunArgs {
             });
         }
         Ok(RunSettings {
-            run_id: RunId(id.to_string()),
+            run_id: RunId(id),
             speed,
             wait: self
                 .wait
@@ -416,4 +452,56 @@ static TRANSPORT_LOG: TransportLog = TransportLog;
 pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::ScenarioArgs;
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn settings(args: &[&str]) -> Result<RunSettings, RunArgsError> {
+        let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
+        let scenario = flags.scenario.validate().unwrap();
+        flags.run.validate(&scenario)
+    }
+
+    fn is_random_id(id: &str) -> bool {
+        id.len() == 17
+            && id.starts_with('r')
+            && id[1..].chars().all(|c| c.is_ascii_hexdigit())
+            && !id.contains(&std::process::id().to_string())
+    }
+
+    #[test]
+    fn fresh_ids_are_random_and_valid_names() {
+        let ids: std::collections::HashSet<String> =
+            (0..100).map(|_| RunId::fresh().to_string()).collect();
+        assert_eq!(ids.len(), 100);
+        for id in &ids {
+            assert!(is_random_id(id), "{id}");
+            assert_eq!(settings(&["--run-id", id]).unwrap().run_id.to_string(), *id);
+        }
+    }
+
+    #[test]
+    fn without_an_id_a_run_gets_a_fresh_one_not_a_fixed_default() {
+        let a = settings(&[]).unwrap().run_id.to_string();
+        let b = settings(&[]).unwrap().run_id.to_string();
+        assert!(is_random_id(&a), "{a}");
+        assert_ne!(a, b);
+        assert_eq!(
+            settings(&["--run-id", "demo"]).unwrap().run_id.to_string(),
+            "demo"
+        );
+        assert!(settings(&["--run-id", "a/b"]).is_err());
+    }
 }
