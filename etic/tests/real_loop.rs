@@ -68,6 +68,22 @@ fn shm_leftovers(run_id: &str) -> Vec<String> {
         .collect()
 }
 
+/// The context of run `id` with the default scenario, for cleaning up after a killed run.
+fn context_of(id: &str) -> RunContext {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+    let flags = Flags::parse_from(["test", "--run-id", id]);
+    let scenario: Scenario = flags.scenario.validate().unwrap();
+    let settings = flags.run.validate(&scenario).unwrap();
+    RunContext::new(scenario, settings)
+}
+
 /// The private run directories of run `id` in $TMPDIR: those whose `run.lock` names it.
 fn run_dirs_of(id: &str) -> Vec<PathBuf> {
     std::fs::read_dir(std::env::temp_dir())
