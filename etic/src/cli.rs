@@ -279,11 +279,8 @@ impl CliError {
             | Self::BadProcessFault(_)
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
-            Self::Write { .. }
-            | Self::Stdout(_)
-            | Self::Png { .. }
-            | Self::Launch(_)
-            | Self::SweepRun(_) => 3,
+            Self::Launch(e) => e.exit_code(),
+            Self::Write { .. } | Self::Stdout(_) | Self::Png { .. } | Self::SweepRun(_) => 3,
         }
     }
 }
@@ -329,27 +326,14 @@ fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Re
 /// read-only file system, a directory without write permission for this user, or one that
 /// takes no files is refused before the run, not after it.
 fn writable_dir(dir: &Path) -> Result<(), String> {
-    use std::os::unix::fs::OpenOptionsExt as _;
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.subsec_nanos());
-    let probe = dir.join(format!(
-        ".etic-probe-{}-{nanos:x}-{:x}",
-        std::process::id(),
-        etic_common::ipc::clock::monotonic_ns()
-    ));
-    let created = std::fs::OpenOptions::new()
-        .write(true)
-        .create_new(true)
-        .mode(0o600)
-        .open(&probe);
-    match created {
-        Ok(_) => {
-            let _ = std::fs::remove_file(&probe);
-            Ok(())
-        }
-        Err(e) => Err(format!("directory {} is not writable: {e}", dir.display())),
-    }
+    // A probe of random name created exclusively (tempfile's O_EXCL, mode 0600) and removed at
+    // once: `access(W_OK)` says yes to root even where a write fails, and a guessable probe name
+    // could be planted.
+    tempfile::Builder::new()
+        .prefix(".etic-probe-")
+        .tempfile_in(dir)
+        .map(drop)
+        .map_err(|e| format!("directory {} is not writable: {e}", dir.display()))
 }
 
 /// Checks before the run that the directory a flag names can be written by the processes: it is
@@ -388,8 +372,10 @@ fn check_output_dir(flag: &'static str, dir: &Path) -> Result<(), CliError> {
     writable_dir(ancestor).map_err(bad)
 }
 
-/// Checks before any work that `--plot-dir` can hold the figures, and creates it if missing: a
-/// path that exists and is not a directory is bad input.
+/// Checks before any work that `--plot-dir` can hold the figures: a path that exists and is not a
+/// directory is bad input, and so is one whose nearest existing ancestor is not a directory. A
+/// missing directory is made only when the figures are written, so a run that is refused or fails
+/// before leaves nothing behind.
 pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     let bad = |reason: String| CliError::BadOutputPath {
         flag: "plot-dir",
@@ -399,8 +385,20 @@ pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     if dir.exists() && !dir.is_dir() {
         return Err(bad("exists and is not a directory".into()));
     }
-    std::fs::create_dir_all(dir).map_err(|e| bad(format!("cannot be created: {e}")))?;
-    writable_dir(dir).map_err(bad)
+    let mut ancestor = dir;
+    while !ancestor.exists() {
+        ancestor = match ancestor.parent() {
+            Some(p) if !p.as_os_str().is_empty() => p,
+            _ => Path::new("."),
+        };
+    }
+    if !ancestor.is_dir() {
+        return Err(bad(format!(
+            "cannot be created: {} is not a directory",
+            ancestor.display()
+        )));
+    }
+    writable_dir(ancestor).map_err(bad)
 }
 
 /// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
@@ -441,8 +439,12 @@ impl FigureWriter {
         Ok(())
     }
 
-    /// Writes `NAME.svg` and `NAME.png` into `dir`.
+    /// Writes `NAME.svg` and `NAME.png` into `dir`, made first if missing.
     pub fn write_both(&mut self, dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
+        std::fs::create_dir_all(dir).map_err(|source| CliError::Write {
+            path: dir.display().to_string(),
+            source,
+        })?;
         for extension in FIGURE_EXTENSIONS {
             self.write(&dir.join(format!("{name}.{extension}")), svg)?;
         }
@@ -466,24 +468,13 @@ impl FigureWriter {
 
 /// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
 /// sees a half-written file.
+/// The temporary file has a random name and is created exclusively, so a symlink another user
+/// planted in a shared directory is never followed (see [`etic_common::output_file`]).
 pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
-    let err = |source| CliError::Write {
+    etic_common::output_file::write_atomically(path, contents).map_err(|source| CliError::Write {
         path: path.display().to_string(),
         source,
-    };
-    let name = path.file_name().map_or_else(
-        || "output".to_string(),
-        |n| n.to_string_lossy().into_owned(),
-    );
-    let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-    let result = std::fs::File::create(&tmp)
-        .and_then(|mut f| f.write_all(contents).and_then(|()| f.sync_all()))
-        .and_then(|()| std::fs::rename(&tmp, path));
-    if let Err(e) = result {
-        let _ = std::fs::remove_file(&tmp);
-        return Err(err(e));
-    }
-    Ok(())
+    })
 }
 
 /// Writes `text` to stdout, where every report goes: `print!` panics when stdout fails. A reader
@@ -702,16 +693,7 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
 }
 
 fn run_bench(args: &[String]) -> Result<u8, CliError> {
-    let exe = std::env::current_exe().unwrap_or_default();
-    let path = exe.with_file_name("etic-bench");
-    if !path.is_file() {
-        return Err(CliError::Launch(
-            crate::launch::LaunchError::MissingBinary {
-                role: "etic-bench",
-                path: path.display().to_string(),
-            },
-        ));
-    }
+    let path = crate::launch::find_binary("etic-bench")?;
     let status = std::process::Command::new(&path)
         .args(args)
         .status()

@@ -917,3 +917,10 @@ fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
 // The certificate never lies: constants never clamped, bad input refused before the run.
 #[path = "tests/validation.rs"]
 mod validation;
+
+#[path = "support/second_user.rs"]
+mod second_user;
+
+// Files in shared places: no symlink another user planted is followed, nothing is left behind.
+#[path = "tests/files.rs"]
+mod files;
