@@ -378,7 +378,13 @@ fn a_run_without_an_id_gets_an_unpredictable_one_and_the_roles_want_one() {
     let launcher = Launcher::start(&["--speed", "5", "--horizon", "1", "--json"]);
     let pid = launcher.pid();
     let out = launcher.finish();
-    assert_eq!(out.status.code(), Some(0), "{}", stderr_of(&out));
+    // The run's id is the subject here, not its verdict: a loaded machine may make one impulse
+    // late (exit 1), which says nothing about the id.
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        stderr_of(&out)
+    );
     let r = json(&out);
     let id = r["params"]["run_id"].as_str().unwrap();
     assert!(
