@@ -976,15 +976,16 @@ mod tests {
     }
 
     fn with_file(name: &str, text: &str, args: &[&str]) -> Result<Scenario, ScenarioError> {
-        let path =
-            std::env::temp_dir().join(format!("etic-scn-{}-{name}.toml", std::process::id()));
+        let dir = tempfile::Builder::new()
+            .prefix("etic-scn-")
+            .tempdir()
+            .unwrap();
+        let path = dir.path().join(format!("{name}.toml"));
         std::fs::write(&path, text).unwrap();
         let path_text = path.display().to_string();
         let mut all = vec!["--scenario", path_text.as_str()];
         all.extend_from_slice(args);
-        let result = parse(&all);
-        std::fs::remove_file(&path).unwrap();
-        result
+        parse(&all)
     }
 
     #[test]

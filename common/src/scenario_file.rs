@@ -478,11 +478,13 @@ mod tests {
     use super::*;
 
     fn load_text(name: &str, text: &str) -> Result<LoadedFile, ScenarioFileError> {
-        let path = std::env::temp_dir().join(format!("etic-sf-{}-{name}.toml", std::process::id()));
+        let dir = tempfile::Builder::new()
+            .prefix("etic-sf-")
+            .tempdir()
+            .unwrap();
+        let path = dir.path().join(format!("{name}.toml"));
         std::fs::write(&path, text).unwrap();
-        let loaded = LoadedFile::load(&path);
-        std::fs::remove_file(&path).unwrap();
-        loaded
+        LoadedFile::load(&path)
     }
 
     #[test]
@@ -538,8 +540,11 @@ mod tests {
         );
         let e = LoadedFile::load(Path::new("/")).unwrap_err().to_string();
         assert!(e.contains("(it is a directory)"), "{e}");
-        let dir = std::env::temp_dir().join(format!("etic-sf-big-{}", std::process::id()));
-        std::fs::create_dir(&dir).unwrap();
+        let scratch = tempfile::Builder::new()
+            .prefix("etic-sf-big-")
+            .tempdir()
+            .unwrap();
+        let dir = scratch.path();
         let big = dir.join("big.toml");
         std::fs::write(&big, vec![b'#'; MAX_SCENARIO_BYTES as usize + 1]).unwrap();
         let e = LoadedFile::load(&big).unwrap_err().to_string();
@@ -550,7 +555,6 @@ mod tests {
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
         let e = LoadedFile::load(&fifo).unwrap_err().to_string();
         assert!(e.contains("(it is a FIFO)"), "{e}");
-        std::fs::remove_dir_all(&dir).unwrap();
     }
 
     #[test]

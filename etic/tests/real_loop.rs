@@ -321,8 +321,11 @@ fn a_hung_process_is_noticed_and_named() {
 #[test]
 fn interrupt_stops_cleanly_and_writes_the_report() {
     let id = unique_id("int");
-    let dir = std::env::temp_dir().join(format!("etic-int-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = tempfile::Builder::new()
+        .prefix("etic-int-")
+        .tempdir()
+        .unwrap()
+        .keep();
     let report = dir.join("run.json");
     let hist = dir.join("hist");
     let child = etic_run(&[
@@ -671,8 +674,11 @@ fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
 #[test]
 fn etic_run_writes_its_figures_into_plot_dir() {
     let id = unique_id("figs");
-    let dir = std::env::temp_dir().join(format!("etic-figs-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = tempfile::Builder::new()
+        .prefix("etic-figs-")
+        .tempdir()
+        .unwrap()
+        .keep();
     let figures = dir.join("figures");
     let child = etic_run(&[
         "--speed",

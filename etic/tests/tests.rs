@@ -23,10 +23,13 @@ fn close(v: &Value, expected: f64, tol: f64) -> bool {
 }
 
 fn scratch_dir(name: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("etic-test-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
+    // A private directory of random name (mode 0700), never a guessable path in /tmp; the test
+    // removes it when it is done.
+    tempfile::Builder::new()
+        .prefix(&format!("etic-test-{name}-"))
+        .tempdir()
+        .unwrap()
+        .keep()
 }
 
 // Bad input: one line on stderr naming the value, exit 2, nothing on stdout, no panic.

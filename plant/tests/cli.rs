@@ -15,8 +15,8 @@ fn help_names_the_run_flags() {
 
 #[test]
 fn resuming_from_a_journal_without_a_start_is_refused() {
-    let journal = std::env::temp_dir().join(format!("etic-empty-journal-{}", std::process::id()));
-    std::fs::write(&journal, "").unwrap();
+    // An empty journal, created exclusively under a random name.
+    let journal = tempfile::NamedTempFile::new().unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_plant"))
         .args([
             "--run-id",
@@ -24,10 +24,9 @@ fn resuming_from_a_journal_without_a_start_is_refused() {
             "--resume",
             "--journal",
         ])
-        .arg(&journal)
+        .arg(journal.path())
         .output()
         .unwrap();
-    std::fs::remove_file(&journal).unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("cannot resume"), "{stderr}");

@@ -340,7 +340,17 @@ where
         .scenario
         .resolve()
         .map_err(RoleError::from)
-        .and_then(|r| Ok((cli.run.validate_in(&r.scenario, r.file.as_ref())?, r)))
+        .and_then(|r| {
+            let settings = cli.run.validate_in(&r.scenario, r.file.as_ref())?;
+            // A role started by hand gets the launcher's pre-run checks too: a speed or sample
+            // interval the loop cannot serve is refused here, not found out after a stall.
+            let explicit_interval = cli.run.sample_interval.is_some()
+                || r.file
+                    .as_ref()
+                    .is_some_and(|f| f.file.run.sample_interval.is_some());
+            settings.check_servable(&r.scenario, explicit_interval)?;
+            Ok((settings, r))
+        })
         .and_then(|(settings, r)| {
             let faults = crate::faults::FaultPlan::parse_over_file(&cli.fault, r.file.as_ref())?;
             Ok((settings, r.scenario, faults))
