@@ -38,6 +38,8 @@ struct Row {
 
 #[derive(Debug, Serialize)]
 struct Report {
+    /// CPUs the campaign's one thread was seen on (start and end).
+    ran_on: etic_common::ipc::clock::CpusSeen,
     tau: f64,
     tau_max: Option<f64>,
     slack: Option<f64>,
@@ -57,7 +59,7 @@ fn row(s: &Scenario, extra: f64, drop: f64, seeds: u64) -> Row {
         final_norm: 0.0,
         stable: true,
     };
-    for seed in 1..=seeds.max(1) {
+    for seed in 1..=seeds {
         let plan = FaultPlan {
             impulse: Some(FaultSpec {
                 delay: extra,
@@ -82,6 +84,13 @@ pub fn run(args: &Args) -> Result<()> {
         .scenario
         .validate()
         .map_err(|e| crate::BadInput(e.to_string()))?;
+    if args.seeds == 0 {
+        return Err(
+            crate::BadInput("--seeds 0: each row needs at least 1 seed to run".into()).into(),
+        );
+    }
+    let mut ran_on = etic_common::ipc::clock::CpusSeen::default();
+    ran_on.sample();
     if let Some(dir) = &args.plot_dir {
         crate::check_plot_dir(dir)?;
     }
@@ -90,10 +99,18 @@ pub fn run(args: &Args) -> Result<()> {
     let slack = tau_max.map(|m| m - s.tau).filter(|v| *v > 0.0);
     let unit = slack.unwrap_or(s.tau.max(0.01));
     let mut rows = Vec::new();
+    let stopped = || -> Result<()> {
+        if crate::stop::requested() {
+            return Err(crate::stop::Stopped.into());
+        }
+        Ok(())
+    };
     for i in 0..=12 {
+        stopped()?;
         rows.push(row(&s, unit * i as f64 / 4.0, 0.0, args.seeds));
     }
     for drop in [0.05, 0.1, 0.2, 0.3] {
+        stopped()?;
         rows.push(row(&s, 0.0, drop, args.seeds));
     }
     // The boundary: scan up to 50x the slack, then bisect between the last stable and first not.
@@ -101,6 +118,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut lo = 0.0;
     let mut hi = None;
     for i in 1..=200 {
+        stopped()?;
         let extra = unit * i as f64 / 4.0;
         if !stable_at(extra) {
             hi = Some(extra);
@@ -110,6 +128,9 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let boundary = hi.map(|mut hi| {
         for _ in 0..20 {
+            if crate::stop::requested() {
+                break;
+            }
             let mid = 0.5 * (lo + hi);
             if stable_at(mid) {
                 lo = mid;
@@ -119,7 +140,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
         hi
     });
+    stopped()?;
+    ran_on.sample();
     let report = Report {
+        ran_on,
         tau: s.tau,
         tau_max,
         slack,
@@ -163,12 +187,14 @@ pub fn run(args: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{} in virtual time, tau = {}, tau_max = {}, slack = {} (worst of {} seeds per row)",
+        "{} in virtual time, tau = {}, tau_max = {}, slack = {} (worst of {} seeds per row; ran \
+         on CPU {})",
         s.trigger.as_str(),
         s.tau,
         tau_max.map_or("-".into(), |v| format!("{v:.6}")),
         slack.map_or("-".into(), |v| format!("{v:.6}")),
-        args.seeds
+        args.seeds,
+        report.ran_on
     );
     println!(
         "{:>12} {:>6} {:>10} {:>9} {:>12} {:>7}",

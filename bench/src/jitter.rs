@@ -6,7 +6,7 @@
 //! no wait strategy can beat.
 
 use anyhow::Result;
-use etic_common::ipc::clock::{monotonic_ns, sleep_until_ns};
+use etic_common::ipc::clock::{allowed_cpus, monotonic_ns, pin_to_cpu, sleep_until_ns, CpusSeen};
 use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
 use serde::Serialize;
 
@@ -36,8 +36,10 @@ pub struct Args {
 /// What a spinning thread saw on one CPU.
 #[derive(Debug, Clone, Serialize)]
 pub struct SpinProbe {
-    /// The CPU.
+    /// The CPU it was pinned to (the kernel's number).
     pub cpu: usize,
+    /// The CPUs it was seen on, at the start and the end of the probe.
+    pub ran_on: CpusSeen,
     /// Wall seconds probed.
     pub seconds: f64,
     /// Every gap of at least 2 us between two clock reads [ns].
@@ -65,24 +67,40 @@ impl SpinProbe {
 /// How late absolute sleeps woke on one CPU.
 #[derive(Debug, Clone, Serialize)]
 pub struct SleepProbe {
-    /// The CPU.
+    /// The CPU it was pinned to (the kernel's number).
     pub cpu: usize,
+    /// The CPUs it was seen on, at the start and the end of the probe.
+    pub ran_on: CpusSeen,
     /// Wake-ups measured.
     pub wakeups: u64,
     /// Lateness of each wake-up past its target [ns].
     pub late_ns: LatencySummary,
 }
 
+/// CPUs this process may run on: one probe each.
 fn cpus() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get())
+    allowed_cpus().len()
 }
 
-fn spin_on(cpu: usize, seconds: f64) -> SpinProbe {
-    etic_common::ipc::clock::pin_to_cpu(cpu);
+/// Pins the calling thread to the `index`-th allowed CPU: its kernel number and where it runs.
+fn pinned(index: usize) -> Result<(usize, CpusSeen)> {
+    let cpu = pin_to_cpu(index)?;
+    let mut seen = CpusSeen::default();
+    seen.sample();
+    Ok((cpu, seen))
+}
+
+fn spin_on(index: usize, seconds: f64) -> Result<SpinProbe> {
+    let (cpu, mut ran_on) = pinned(index)?;
     let end = monotonic_ns() + (seconds * 1e9) as u64;
     let mut gaps_ns = Vec::new();
     let mut last = monotonic_ns();
+    let mut reads = 0u32;
     while last < end {
+        reads = reads.wrapping_add(1);
+        if reads.is_multiple_of(crate::stop::POLLS_PER_STOP_CHECK) && crate::stop::requested() {
+            return Err(crate::stop::Stopped.into());
+        }
         let now = monotonic_ns();
         let gap = now - last;
         if gap >= GAP_FLOOR_NS {
@@ -90,51 +108,71 @@ fn spin_on(cpu: usize, seconds: f64) -> SpinProbe {
         }
         last = now;
     }
+    ran_on.sample();
     let mut probe = SpinProbe {
         cpu,
+        ran_on,
         seconds,
         stalls_per_second: [0.0; 5],
         max_ns: gaps_ns.iter().copied().max().unwrap_or(0),
         gaps_ns,
     };
     probe.stalls_per_second = THRESHOLDS_NS.map(|t| probe.rate_longer_than(t));
-    probe
+    Ok(probe)
 }
 
-fn sleep_on(cpu: usize, seconds: f64) -> SleepProbe {
-    etic_common::ipc::clock::pin_to_cpu(cpu);
+fn sleep_on(index: usize, seconds: f64) -> Result<SleepProbe> {
+    let (cpu, mut ran_on) = pinned(index)?;
     etic_common::ipc::clock::tighten_timer_slack();
     let mut late = LatencyHistogram::new();
     let end = monotonic_ns() + (seconds * 1e9) as u64;
     let mut target = monotonic_ns() + 1_000_000;
     let mut wakeups = 0;
     while target < end {
+        if crate::stop::requested() {
+            return Err(crate::stop::Stopped.into());
+        }
         sleep_until_ns(target);
         late.record(monotonic_ns() as i64 - target as i64);
         wakeups += 1;
         // Odd spacing, so the wake-ups do not lock onto the timer tick.
         target += 997_000;
     }
-    SleepProbe {
+    ran_on.sample();
+    Ok(SleepProbe {
         cpu,
+        ran_on,
         wakeups,
         late_ns: late.summary(),
-    }
+    })
+}
+
+/// Runs `probe(index)` on every allowed CPU at once, one thread each.
+fn on_every_cpu<T: Send>(probe: impl Fn(usize) -> Result<T> + Sync) -> Result<Vec<T>> {
+    std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..cpus())
+            .map(|index| {
+                let probe = &probe;
+                scope.spawn(move || probe(index))
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .map_err(|_| anyhow::anyhow!("a probe thread panicked"))?
+            })
+            .collect()
+    })
 }
 
 /// Spins on every CPU at once for `seconds`.
-pub fn spin_probes(seconds: f64) -> Vec<SpinProbe> {
-    let handles: Vec<_> = (0..cpus())
-        .map(|cpu| std::thread::spawn(move || spin_on(cpu, seconds)))
-        .collect();
-    handles.into_iter().filter_map(|h| h.join().ok()).collect()
+pub fn spin_probes(seconds: f64) -> Result<Vec<SpinProbe>> {
+    on_every_cpu(|index| spin_on(index, seconds))
 }
 
-fn sleep_probes(seconds: f64) -> Vec<SleepProbe> {
-    let handles: Vec<_> = (0..cpus())
-        .map(|cpu| std::thread::spawn(move || sleep_on(cpu, seconds)))
-        .collect();
-    handles.into_iter().filter_map(|h| h.join().ok()).collect()
+fn sleep_probes(seconds: f64) -> Result<Vec<SleepProbe>> {
+    on_every_cpu(|index| sleep_on(index, seconds))
 }
 
 /// The stalls that matter at one loop speed.
@@ -186,7 +224,10 @@ pub fn slack_of(scenario: &etic_common::scenario::Scenario) -> f64 {
 
 #[derive(Debug, Serialize)]
 struct Report {
+    /// CPUs probed: every CPU this process may run on.
     cpus: usize,
+    /// Their kernel numbers.
+    allowed_cpus: Vec<usize>,
     spinning: Vec<SpinProbe>,
     sleeping: Vec<SleepProbe>,
     slack_model_s: f64,
@@ -215,11 +256,12 @@ pub fn run(args: &Args) -> Result<()> {
             args.seconds
         );
     }
-    let spinning = spin_probes(args.seconds);
-    let sleeping = sleep_probes(args.seconds);
+    let spinning = spin_probes(args.seconds)?;
+    let sleeping = sleep_probes(args.seconds)?;
     let slack = slack_of(&scenario);
     let report = Report {
         cpus: cpus(),
+        allowed_cpus: allowed_cpus().to_vec(),
         per_speed: floors(&spinning, slack, &speeds),
         spinning,
         sleeping,
@@ -233,8 +275,9 @@ pub fn run(args: &Args) -> Result<()> {
     for p in &report.spinning {
         let r = p.stalls_per_second;
         println!(
-            "  cpu {}: {:.0} / {:.0} / {:.1} / {:.1} / {:.1}; max {:.0} us",
+            "  cpu {} (ran on {}): {:.0} / {:.0} / {:.1} / {:.1} / {:.1}; max {:.0} us",
             p.cpu,
+            p.ran_on,
             r[0],
             r[1],
             r[2],
@@ -247,8 +290,9 @@ pub fn run(args: &Args) -> Result<()> {
     for p in &report.sleeping {
         let s = &p.late_ns;
         println!(
-            "  cpu {}: p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.0}  ({} wake-ups)",
+            "  cpu {} (ran on {}): p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.0}  ({} wake-ups)",
             p.cpu,
+            p.ran_on,
             s.p50 as f64 / 1e3,
             s.p99 as f64 / 1e3,
             s.p999 as f64 / 1e3,
@@ -280,6 +324,7 @@ mod tests {
     fn shares_and_rates_count_only_the_stalls_past_the_threshold() {
         let probe = SpinProbe {
             cpu: 0,
+            ran_on: CpusSeen::default(),
             seconds: 1.0,
             gaps_ns: vec![3_000, 60_000, 2_000_000],
             stalls_per_second: [0.0; 5],

@@ -7,8 +7,8 @@ use etic::launch::launch;
 use etic::report::simulate_scenario;
 use etic::run_report::{merge, RunReport};
 use etic_common::ipc::latency::LatencySummary;
-use etic_common::ipc::run::{RunArgs, RunContext, RunId};
-use etic_common::ipc::signals::{install_stop_handler, stop_requested};
+use etic_common::ipc::run::{RunArgs, RunContext};
+use etic_common::ipc::signals::stop_requested;
 use etic_common::scenario::ScenarioArgs;
 use serde::Serialize;
 
@@ -33,6 +33,10 @@ pub struct Args {
     /// (real-delay-speed-S.svg/.png, latency-speed-S.svg/.png).
     #[arg(long, value_name = "DIR")]
     plot_dir: Option<std::path::PathBuf>,
+    /// Prefix of the run ids (one run per speed), so of every shared-memory and iceoryx2 file of
+    /// the runs (letters, digits, - and _; at most 24) [default: a random one].
+    #[arg(long, value_name = "PREFIX")]
+    run_id_prefix: Option<String>,
 }
 
 #[derive(Debug, Serialize)]
@@ -55,7 +59,11 @@ struct Row {
     speed: f64,
     wait: &'static str,
     horizon: f64,
+    /// Events the trigger published (each is applied on time, late, lost or still pending).
+    events: u64,
+    /// Impulses applied.
     impulses: u64,
+    /// Events whose impulse came at or past `tau_max`, or never came (late + lost).
     violations: u64,
     /// Violations whose snapshot was published after `t_k + tau` (the state path was late).
     late_snapshot: u64,
@@ -71,7 +79,8 @@ struct Row {
     cores_used: f64,
     wall_seconds: f64,
     stop: String,
-    /// Violations per impulse.
+    /// Violations per event (at most 1: a lost event is a violation without an impulse, so a
+    /// share of impulses could pass 100%).
     violation_rate: f64,
     /// The machine's floor at this speed, probed just before the run (see `etic bench jitter`):
     /// share of time a spinning thread spent inside stalls longer than the wall slack.
@@ -101,10 +110,20 @@ pub fn parse_speeds(text: &str) -> Result<Vec<f64>> {
     Ok(speeds)
 }
 
+/// `violations` as a share of `events`; no event, no violation.
+fn violation_share(violations: u64, events: u64) -> f64 {
+    if events == 0 {
+        0.0
+    } else {
+        violations.min(events) as f64 / events as f64
+    }
+}
+
 fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -> Row {
     let v = &r.verdict;
     Row {
-        violation_rate: v.violations as f64 / r.impulses.max(1) as f64,
+        violation_rate: violation_share(v.violations, r.accounting.events),
+        events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
         speed,
@@ -146,6 +165,7 @@ pub fn run(args: &Args) -> Result<()> {
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
+    let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
     if let Some(dir) = &args.plot_dir {
         crate::check_plot_dir(dir)?;
     }
@@ -159,16 +179,15 @@ pub fn run(args: &Args) -> Result<()> {
         return Err(crate::BadInput("this scenario fires no impulse in 100 model s".into()).into());
     }
     scenario.horizon = (args.impulses as f64 / rate * 1.15).ceil();
-    install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
 
     let mut rows = Vec::new();
-    for &speed in &speeds {
+    for (i, &speed) in speeds.iter().enumerate() {
         if stop_requested() {
-            break;
+            return Err(crate::stop::Stopped.into());
         }
         let run_args = RunArgs {
-            run_id: Some(RunId::fresh().to_string()),
+            run_id: Some(format!("{prefix}s{i}")),
             speed: Some(speed),
             wait: args.wait,
             sample_interval: None,
@@ -199,9 +218,16 @@ pub fn run(args: &Args) -> Result<()> {
         })
         .context("launching the loop")?;
         status.finish();
+        // Stopped: the launcher has stopped and reaped the roles; a run cut short is no figure.
+        if stop_requested() {
+            return Err(crate::stop::Stopped.into());
+        }
         let report = merge(&ctx, &launched, &Default::default());
         // The machine's noise right before this speed's run, side by side with it.
-        let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS);
+        let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS)?;
+        if stop_requested() {
+            return Err(crate::stop::Stopped.into());
+        }
         let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(&scenario), &[speed]);
         let r = row(speed, &report, scenario.tau, &floor[0]);
         if let Some(dir) = &args.plot_dir {
@@ -228,8 +254,10 @@ pub fn run(args: &Args) -> Result<()> {
         }
         if !args.json {
             eprintln!(
-                "  {} impulses, {} violations ({:.2}%), max delay {}, cores {:.2}; machine: {:.1} \
-                 stalls/s longer than the slack, {:.3}% of the time inside them",
+                "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
+                 {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
+                 them",
+                r.events,
                 r.impulses,
                 r.violations,
                 r.violation_rate * 100.0,
@@ -256,11 +284,12 @@ pub fn run(args: &Args) -> Result<()> {
         return Ok(());
     }
     println!(
-        "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8}",
+        "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8}",
         "speed",
         "wait",
+        "events",
         "impulses",
-        "viol",
+        "viol (%ev)",
         "late",
         "max delay",
         "tau_max",
@@ -275,11 +304,12 @@ pub fn run(args: &Args) -> Result<()> {
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>7} {:>8} {:>5} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3}",
+            "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3}",
             r.speed,
             r.wait,
+            r.events,
             r.impulses,
-            r.violations,
+            format!("{} ({:.1}%)", r.violations, r.violation_rate * 100.0),
             r.late_snapshot,
             r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
             r.tau_max.map_or("-".into(), |d| format!("{d:.5}")),
@@ -294,7 +324,8 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     println!(
-        "(late: violations whose snapshot was published after t_k + tau; latency tails in wall \
+        "(viol: events whose impulse came at or past tau_max or never came, and their share of \
+         events; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
          microseconds; slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
          spinning thread spent inside stalls longer than the wall slack, probed beside the run)"
     );
@@ -309,4 +340,20 @@ pub fn run(args: &Args) -> Result<()> {
         ),
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// RESULTS.md once showed "1409 (100.07%)": 1409 violations over 1408 impulses applied, the
+    /// lost events counted against impulses. Against events the share stays within 100%.
+    #[test]
+    fn violations_are_a_share_of_events_never_above_one() {
+        assert_eq!(violation_share(0, 0), 0.0);
+        assert_eq!(violation_share(30, 1146), 30.0 / 1146.0);
+        // Every event violated: 100%, however few impulses were applied.
+        assert_eq!(violation_share(1409, 1409), 1.0);
+        assert!(violation_share(1409, 1408) <= 1.0);
+    }
 }

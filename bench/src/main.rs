@@ -7,6 +7,7 @@ mod latency;
 mod loop_bench;
 mod results;
 mod sim_speed;
+mod stop;
 
 use clap::{Parser, Subcommand};
 use std::process::ExitCode;
@@ -66,6 +67,10 @@ pub fn write_figure(
 pub struct BadInput(pub String);
 
 fn main() -> ExitCode {
+    // Before any thread exists or pins itself: the CPUs the process may use, and the handler
+    // every spawned thread shares.
+    let _ = etic_common::ipc::clock::allowed_cpus();
+    stop::install();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
         Err(e) => {
@@ -82,6 +87,11 @@ fn main() -> ExitCode {
         Command::Jitter(args) => jitter::run(&args),
         Command::Results(args) => results::run(&args),
     };
+    // A stopped benchmark has cleaned up on its way out; it exits as an interrupted command.
+    if let Some(code) = stop::exit_code() {
+        eprintln!("etic-bench: stopped by a signal");
+        return ExitCode::from(code);
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

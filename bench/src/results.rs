@@ -81,7 +81,8 @@ fn machine() -> String {
         .map_or("unknown CPU".to_string(), |m| m.trim().to_string());
     let kernel = std::fs::read_to_string("/proc/sys/kernel/osrelease")
         .map_or("unknown".to_string(), |k| k.trim().to_string());
-    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let allowed = etic_common::ipc::clock::allowed_cpus();
+    let cores = allowed.len();
     let mem_gib = std::fs::read_to_string("/proc/meminfo")
         .ok()
         .and_then(|m| {
@@ -90,7 +91,10 @@ fn machine() -> String {
                 .and_then(|v| v.split_whitespace().next()?.parse::<f64>().ok())
         })
         .map_or(String::new(), |kib| format!(", {:.0} GiB", kib / 1048576.0));
-    format!("{cores} cores ({model}){mem_gib}, Linux {kernel}")
+    format!(
+        "{cores} CPUs usable ({}), {model}{mem_gib}, Linux {kernel}",
+        etic_common::ipc::clock::cpu_list(allowed)
+    )
 }
 
 fn commit() -> Option<String> {
@@ -136,8 +140,10 @@ fn jitter_section(out: &mut String, j: &Value) {
         let l = &z["late_ns"];
         let _ = writeln!(
             out,
-            "| {} | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {} us | {} us | {} us | {} us | {} us |",
+            "| {} (ran on {} / {}) | {:.0} | {:.0} | {:.1} | {:.1} | {:.1} | {} us | {} us | {} us | {} us | {} us |",
             s["cpu"],
+            cpus(&s["ran_on"]),
+            cpus(&z["ran_on"]),
             f(&r[0]),
             f(&r[1]),
             f(&r[2]),
@@ -175,32 +181,55 @@ fn jitter_section(out: &mut String, j: &Value) {
 fn latency_section(out: &mut String, l: &Value) {
     let _ = writeln!(
         out,
-        "One-way latency (half a round trip between two threads pinned to two CPUs) carrying \
-         etic's {}-byte state sample; ratios are p50 over the floor's p50.\n",
-        l["payload_bytes"]
+        "One-way latency between two threads pinned to CPUs {} and {} carrying etic's {}-byte \
+         state sample. p50 to max: each round trip timed alone and halved; mean: one batch of \
+         round trips timed together over twice their number (how iceoryx2's own benchmark \
+         reports); ratios are p50 over the floor's p50; ran on: the CPUs the ping / pong thread \
+         was seen on.\n",
+        l["cpus"][0], l["cpus"][1], l["payload_bytes"]
     );
-    let _ = writeln!(out, "| transport | p50 | p99 | p99.9 | max | p50 / floor |");
-    let _ = writeln!(out, "|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "| transport | p50 | p99 | p99.9 | max | mean | p50 / floor | ran on |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
     for r in l["rows"].as_array().cloned().unwrap_or_default() {
         let o = &r["one_way_ns"];
         let _ = writeln!(
             out,
-            "| {} | {} us | {} us | {} us | {} us | {:.2} |",
+            "| {} | {} us | {} us | {} us | {} us | {:.3} us | {:.2} | {} / {} |",
             r["transport"].as_str().unwrap_or("?"),
             us(&o["p50"]),
             us(&o["p99"]),
             us(&o["p999"]),
             us(&o["max"]),
-            f(&r["p50_ratio_to_floor"])
+            f(&r["batch_mean_one_way_ns"]) / 1e3,
+            f(&r["p50_ratio_to_floor"]),
+            cpus(&r["ping_cpus"]),
+            cpus(&r["pong_cpus"])
         );
     }
     let _ = writeln!(
         out,
-        "\netic's port layer (spin) over bare iceoryx2, p50: **{:.2}** (target at most 1.2). Bare \
-         iceoryx2 over the Unix-domain socket, p50: **{:.3}** (target at most 0.5).",
+        "\netic's port layer (spin) over bare iceoryx2: **{:.2}** at p50, **{:.2}** in batch mean \
+         (target at most 1.2). Bare iceoryx2 over the Unix-domain socket, p50: **{:.3}** (target \
+         at most 0.5).",
         f(&l["etic_spin_over_bare"]),
+        f(&l["etic_spin_over_bare_batch_mean"]),
         f(&l["bare_over_socket"])
     );
+}
+
+/// A JSON list of CPU numbers as `0,1`, `?` when absent.
+fn cpus(v: &Value) -> String {
+    match v.as_array() {
+        Some(a) if !a.is_empty() => a
+            .iter()
+            .map(|c| c.to_string())
+            .collect::<Vec<_>>()
+            .join(","),
+        _ => "?".to_string(),
+    }
 }
 
 fn loop_section(out: &mut String, l: &Value) {
@@ -214,16 +243,20 @@ fn loop_section(out: &mut String, l: &Value) {
     );
     let _ = writeln!(
         out,
-        "| speed | wait | impulses | violations | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine |"
+        "| speed | wait | events | impulses | violations (of events) | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     for r in l["rows"].as_array().cloned().unwrap_or_default() {
         let tail = |t: &Value| format!("{} / {}", us(&t["p9999"]), us(&t["max"]));
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% |",
+            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% |",
             r["speed"],
             r["wait"].as_str().unwrap_or("?"),
+            r["events"],
             r["impulses"],
             r["violations"],
             f(&r["violation_rate"]) * 100.0,
@@ -276,7 +309,11 @@ fn faults_section(out: &mut String, campaigns: &[(String, Value)]) {
         );
     }
     if let Some((name, c)) = campaigns.first() {
-        let _ = writeln!(out, "\nThe {name} campaign row by row:\n");
+        let _ = writeln!(
+            out,
+            "\nThe {name} campaign row by row (ran on CPU {}):\n",
+            cpus(&c["ran_on"])
+        );
         let _ = writeln!(
             out,
             "| extra delay | drop rate | impulses | violations | final V | stable |"
@@ -306,7 +343,7 @@ fn sim_section(out: &mut String, s: &Value) {
     let _ = writeln!(
         out,
         "ETM1 for {} model s at rtol {}: median **{:.3} ms** over {} runs ({:.3} ms per 10 model s, \
-         {} impulses, {} steps, {:.0} ns per step).",
+         {} impulses, {} steps, {:.0} ns per step; ran on CPU {}).",
         e["horizon"],
         e["rtol"],
         f(&e["median_ms"]),
@@ -314,7 +351,8 @@ fn sim_section(out: &mut String, s: &Value) {
         f(&e["ms_per_10_model_s"]),
         e["impulses"],
         e["steps"],
-        f(&e["ns_per_step"])
+        f(&e["ns_per_step"]),
+        cpus(&s["ran_on"])
     );
     match s["scipy"].as_object() {
         Some(sc) => {
@@ -460,7 +498,7 @@ mod tests {
         let mut out = String::new();
         let l: Value = serde_json::json!({
             "impulses_per_speed": 10,
-            "rows": [{"speed": 10.0, "wait": "hybrid", "impulses": 12, "violations": 0,
+            "rows": [{"speed": 10.0, "wait": "hybrid", "events": 12, "impulses": 12, "violations": 0,
                       "violation_rate": 0.0, "late_snapshot": 0, "max_delay": 0.0501,
                       "slack_used": 0.02, "fire_error_ns": {"p9999": 1000, "max": 2000},
                       "state_ns": {"p9999": 1000, "max": 2000},
@@ -471,7 +509,7 @@ mod tests {
         });
         loop_section(&mut out, &l);
         assert!(
-            out.contains("| 10.0 | hybrid | 12 | 0 (0.00%) | 0 | 0.05010 | 2% |"),
+            out.contains("| 10.0 | hybrid | 12 | 12 | 0 (0.00%) | 0 | 0.05010 | 2% |"),
             "{out}"
         );
         assert!(

@@ -74,7 +74,10 @@ struct CrossCheck {
 
 #[derive(Debug, Serialize)]
 struct Report {
+    /// CPUs this process may run on.
     machine_cores: usize,
+    /// CPUs etic's timed runs were seen on (start and end).
+    ran_on: etic_common::ipc::clock::CpusSeen,
     etic: EticTiming,
     scipy: Option<ScipyTiming>,
     speedup_vs_scipy: Option<f64>,
@@ -114,25 +117,28 @@ fn median(sorted: &[f64]) -> f64 {
     }
 }
 
-fn time_etic(args: &Args) -> EticTiming {
+fn time_etic(args: &Args) -> Result<EticTiming> {
     let s = scenario(args.horizon, args.rtol, 1e-12);
     let plant = PaperExample::new();
     let cfg = loop_config(&s, &s.analysis(), false);
     let x0 = s.x0_state::<PLANT_DIM>();
     // One untimed run warms caches and gives the work counters.
     let warm = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
-    let mut ms: Vec<f64> = (0..args.repeat.max(1))
+    let mut ms: Vec<f64> = (0..args.repeat)
         .map(|_| {
+            if crate::stop::requested() {
+                return Err(crate::stop::Stopped);
+            }
             let start = Instant::now();
             let out = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
             let elapsed = start.elapsed().as_secs_f64() * 1e3;
             std::hint::black_box(out.final_norm);
-            elapsed
+            Ok(elapsed)
         })
-        .collect();
+        .collect::<Result<_, _>>()?;
     ms.sort_by(f64::total_cmp);
     let med = median(&ms);
-    EticTiming {
+    Ok(EticTiming {
         horizon: args.horizon,
         rtol: args.rtol,
         runs: ms.len(),
@@ -144,7 +150,7 @@ fn time_etic(args: &Args) -> EticTiming {
         steps: warm.integrator.steps,
         f_evals: warm.integrator.f_evals,
         ns_per_step: med * 1e6 / warm.integrator.steps as f64,
-    }
+    })
 }
 
 fn reference_script() -> PathBuf {
@@ -230,6 +236,12 @@ pub fn run(args: &Args) -> Result<()> {
         ))
         .into());
     }
+    if args.repeat == 0 {
+        return Err(crate::BadInput(
+            "--repeat 0: at least 1 timed run is needed for a median".into(),
+        )
+        .into());
+    }
     let use_scipy = !args.no_scipy && scipy_available();
     if !args.json {
         eprintln!(
@@ -237,7 +249,10 @@ pub fn run(args: &Args) -> Result<()> {
             args.repeat, args.horizon, args.rtol
         );
     }
-    let etic = time_etic(args);
+    let mut ran_on = etic_common::ipc::clock::CpusSeen::default();
+    ran_on.sample();
+    let etic = time_etic(args)?;
+    ran_on.sample();
     let (scipy, cross) = if use_scipy {
         if !args.json {
             eprintln!("timing SciPy's DOP853 on the same loop, and cross-checking event times...");
@@ -247,7 +262,8 @@ pub fn run(args: &Args) -> Result<()> {
         (None, None)
     };
     let report = Report {
-        machine_cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        machine_cores: etic_common::ipc::clock::allowed_cpus().len(),
+        ran_on,
         speedup_vs_scipy: scipy
             .as_ref()
             .map(|s| s.ms_per_10_model_s / etic.ms_per_10_model_s),
@@ -265,8 +281,8 @@ pub fn run(args: &Args) -> Result<()> {
         e.horizon, e.rtol, e.median_ms, e.min_ms, e.max_ms, e.runs, e.ms_per_10_model_s
     );
     println!(
-        "       {} impulses, {} steps, {} f evaluations, {:.0} ns per step",
-        e.impulses, e.steps, e.f_evals, e.ns_per_step
+        "       {} impulses, {} steps, {} f evaluations, {:.0} ns per step; ran on CPU {}",
+        e.impulses, e.steps, e.f_evals, e.ns_per_step, report.ran_on
     );
     match (&report.scipy, report.speedup_vs_scipy) {
         (Some(s), Some(x)) => {

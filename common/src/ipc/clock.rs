@@ -57,18 +57,152 @@ pub fn favour_this_process() {
     }
 }
 
-/// Pins the calling thread (in a one-thread process: the process) to CPU `index` (modulo the
-/// CPUs available). Does nothing on a single-CPU machine.
-pub fn pin_to_cpu(index: usize) {
-    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    if cpus < 2 {
-        return;
-    }
-    // SAFETY: a zeroed cpu_set_t with one bit set, for the calling thread (pid 0).
+/// Why a thread could not be pinned to a CPU.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum PinError {
+    /// The index is not below the number of CPUs this process may run on.
+    #[error("CPU index {index} is out of range: this process may run on {allowed} CPU(s) ({list}), so use an index below {allowed}")]
+    OutOfRange {
+        /// The index asked for.
+        index: usize,
+        /// How many CPUs the process may run on.
+        allowed: usize,
+        /// Those CPUs, as the kernel numbers them.
+        list: String,
+    },
+    /// The kernel refused the affinity.
+    #[error("cannot pin to CPU {cpu}: {reason}")]
+    Affinity {
+        /// The CPU (the kernel's number).
+        cpu: usize,
+        /// The kernel's reason.
+        reason: String,
+    },
+}
+
+static ALLOWED_CPUS: std::sync::OnceLock<Vec<usize>> = std::sync::OnceLock::new();
+
+fn affinity_of_calling_thread() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t filled by the kernel for the calling thread (pid 0).
     unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(index % cpus, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set);
+        if libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set) != 0 {
+            return Vec::new();
+        }
+        (0..libc::CPU_SETSIZE as usize)
+            .filter(|&c| libc::CPU_ISSET(c, &set))
+            .collect()
+    }
+}
+
+/// The CPUs this process may run on, in the kernel's numbering, as they were before anything in
+/// it pinned a thread.
+///
+/// Linux keeps an affinity mask per thread, and a thread inherits its creator's: once a thread
+/// has pinned itself, the mask it (and every thread it spawns) sees is that one CPU. So the set
+/// is read once, by the first call here or to [`pin_to_cpu`], which the binaries make first
+/// thing in `main`. Never empty: if the kernel cannot say, the CPU this thread runs on.
+pub fn allowed_cpus() -> &'static [usize] {
+    ALLOWED_CPUS.get_or_init(|| {
+        let cpus = affinity_of_calling_thread();
+        if cpus.is_empty() {
+            vec![current_cpu().unwrap_or(0)]
+        } else {
+            cpus
+        }
+    })
+}
+
+/// The CPUs of `cpus` as a short list, `0-3,6`.
+pub fn cpu_list(cpus: &[usize]) -> String {
+    let mut sorted = cpus.to_vec();
+    sorted.sort_unstable();
+    sorted.dedup();
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < sorted.len() {
+        let mut j = i;
+        while j + 1 < sorted.len() && sorted[j + 1] == sorted[j] + 1 {
+            j += 1;
+        }
+        parts.push(if i == j {
+            sorted[i].to_string()
+        } else {
+            format!("{}-{}", sorted[i], sorted[j])
+        });
+        i = j + 1;
+    }
+    parts.join(",")
+}
+
+/// Pins the calling thread (in a one-thread process: the process) to the `index`-th CPU of those
+/// the process may run on ([`allowed_cpus`]), and returns that CPU's kernel number.
+pub fn pin_to_cpu(index: usize) -> Result<usize, PinError> {
+    let allowed = allowed_cpus();
+    let &cpu = allowed.get(index).ok_or_else(|| PinError::OutOfRange {
+        index,
+        allowed: allowed.len(),
+        list: cpu_list(allowed),
+    })?;
+    // SAFETY: a zeroed cpu_set_t with one bit set, for the calling thread (pid 0).
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc != 0 {
+        return Err(PinError::Affinity {
+            cpu,
+            reason: std::io::Error::last_os_error().to_string(),
+        });
+    }
+    Ok(cpu)
+}
+
+/// The CPU the calling thread runs on right now (`sched_getcpu`), `None` if the kernel cannot say.
+pub fn current_cpu() -> Option<usize> {
+    // SAFETY: sched_getcpu takes no arguments and only reads the calling thread's state.
+    let cpu = unsafe { libc::sched_getcpu() };
+    usize::try_from(cpu).ok()
+}
+
+/// The CPUs a set of threads was seen on, sampled with [`current_cpu`] at the start and the end of
+/// each measurement (a thread that migrated shows two): what a benchmark reports beside its
+/// figures, so a result measured on one shared CPU cannot pass for one measured on two.
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct CpusSeen(std::collections::BTreeSet<usize>);
+
+impl CpusSeen {
+    /// Records the CPU the calling thread runs on now.
+    pub fn sample(&mut self) {
+        if let Some(cpu) = current_cpu() {
+            self.0.insert(cpu);
+        }
+    }
+
+    /// Adds every CPU `other` saw.
+    pub fn merge(&mut self, other: &CpusSeen) {
+        self.0.extend(other.0.iter().copied());
+    }
+
+    /// The CPUs, ascending.
+    pub fn cpus(&self) -> Vec<usize> {
+        self.0.iter().copied().collect()
+    }
+}
+
+impl serde::Serialize for CpusSeen {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.collect_seq(self.0.iter())
+    }
+}
+
+impl std::fmt::Display for CpusSeen {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.0.is_empty() {
+            return f.write_str("?");
+        }
+        f.write_str(&cpu_list(&self.cpus()))
     }
 }
 
@@ -122,6 +256,55 @@ mod tests {
         assert_eq!(clock.wall_ns_at(1.0), 5_010_000_000);
         assert!((clock.model_at(5_010_000_000) - 1.0).abs() < 1e-12);
         assert!(clock.model_at(4_000_000_000) < 0.0);
+    }
+
+    #[test]
+    fn cpu_lists_are_short_ranges() {
+        assert_eq!(cpu_list(&[3, 0, 1, 2, 6, 8, 9]), "0-3,6,8-9");
+        assert_eq!(cpu_list(&[5]), "5");
+        assert_eq!(cpu_list(&[]), "");
+    }
+
+    #[test]
+    fn an_index_past_the_allowed_cpus_is_refused() {
+        let n = allowed_cpus().len();
+        match pin_to_cpu(n) {
+            Err(PinError::OutOfRange { index, allowed, .. }) => {
+                assert_eq!((index, allowed), (n, n));
+            }
+            other => panic!("index {n} of {n} CPUs was not refused: {other:?}"),
+        }
+    }
+
+    /// The regression of issue 9: threads spawned by an already pinned thread inherit its one-CPU
+    /// mask; pinning them by index must still put them on distinct CPUs.
+    #[test]
+    fn threads_spawned_from_a_pinned_thread_pin_to_distinct_cpus() {
+        if allowed_cpus().len() < 2 {
+            println!(
+                "skipped: this process may run on {} CPU only",
+                allowed_cpus().len()
+            );
+            return;
+        }
+        let outer = std::thread::spawn(|| {
+            let first = pin_to_cpu(0).unwrap();
+            assert_eq!(current_cpu(), Some(first));
+            let pinned = |index: usize| {
+                std::thread::spawn(move || {
+                    let cpu = pin_to_cpu(index).unwrap();
+                    // The kernel moves a thread off a CPU it may no longer use before
+                    // sched_setaffinity returns.
+                    (cpu, current_cpu())
+                })
+            };
+            let (a, b) = (pinned(0), pinned(1));
+            (a.join().unwrap(), b.join().unwrap())
+        });
+        let ((cpu_a, ran_a), (cpu_b, ran_b)) = outer.join().unwrap();
+        assert_eq!(ran_a, Some(cpu_a));
+        assert_eq!(ran_b, Some(cpu_b));
+        assert_ne!(ran_a, ran_b, "both threads ran on CPU {cpu_a}");
     }
 
     #[test]

@@ -359,9 +359,12 @@ where
     // so the actuator gets a core of its own and the plant shares the other with the trigger,
     // which only blocks; both spinners get the scheduler's favour.
     if ctx.settings.wait != super::run::WaitStrategy::Block {
-        match role {
-            Role::Plant | Role::Trigger => super::clock::pin_to_cpu(0),
-            Role::Actuator => super::clock::pin_to_cpu(1),
+        let index = if role == Role::Actuator { 1 } else { 0 };
+        // One allowed CPU: nothing to spread over, and the process runs where it may.
+        if super::clock::allowed_cpus().len() >= 2 {
+            if let Err(e) = super::clock::pin_to_cpu(index) {
+                eprintln!("{}: running unpinned: {e}", role.as_str());
+            }
         }
         if role != Role::Trigger {
             super::clock::favour_this_process();

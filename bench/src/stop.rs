@@ -1,0 +1,117 @@
+//! How a benchmark ends and what it leaves: SIGINT and SIGTERM as the shared stop flag every loop
+//! of etic checks (plus which signal it was, so a stopped benchmark exits 130 or 143), and run ids
+//! no other run can guess, so nothing of two runs meets in /dev/shm or /tmp/iceoryx2.
+
+use std::sync::atomic::{AtomicI32, Ordering};
+
+static SIGNAL: AtomicI32 = AtomicI32::new(0);
+
+extern "C" fn on_signal(signal: libc::c_int) {
+    SIGNAL.store(signal, Ordering::SeqCst);
+    etic_common::ipc::signals::request_stop();
+}
+
+/// Installs the handler for SIGINT and SIGTERM; call before any thread is spawned, so every
+/// thread shares it.
+pub fn install() {
+    // SAFETY: the handler only stores to atomics, which is async-signal-safe.
+    unsafe {
+        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        libc::signal(libc::SIGINT, handler);
+        libc::signal(libc::SIGTERM, handler);
+    }
+}
+
+/// Whether SIGINT or SIGTERM arrived.
+#[inline(always)]
+pub fn requested() -> bool {
+    etic_common::ipc::signals::stop_requested()
+}
+
+/// The exit code of a run that was stopped by a signal: 128 + its number (130 for SIGINT, 143
+/// for SIGTERM); `None` if no signal came.
+pub fn exit_code() -> Option<u8> {
+    match SIGNAL.load(Ordering::SeqCst) {
+        0 => None,
+        s => Some((128 + s).clamp(0, 255) as u8),
+    }
+}
+
+/// A measurement ended early because a stop was requested.
+#[derive(Debug, thiserror::Error)]
+#[error("stopped by a signal")]
+pub struct Stopped;
+
+/// Polls of a busy wait between two looks at the stop flag: a relaxed load every 1024 polls costs
+/// nothing measurable, and 1024 polls take well under a millisecond.
+pub const POLLS_PER_STOP_CHECK: u32 = 1024;
+
+/// Busy-polls `ready` until it yields a value, looking at the stop flag (and `abandoned`, set when
+/// the partner thread failed) every [`POLLS_PER_STOP_CHECK`] polls; no clock read, no syscall.
+#[inline(always)]
+pub fn spin_for<T>(
+    abandoned: &std::sync::atomic::AtomicBool,
+    mut ready: impl FnMut() -> Option<T>,
+) -> Result<T, Stopped> {
+    let mut polls = 0u32;
+    loop {
+        if let Some(v) = ready() {
+            return Ok(v);
+        }
+        polls = polls.wrapping_add(1);
+        if polls.is_multiple_of(POLLS_PER_STOP_CHECK)
+            && (requested() || abandoned.load(Ordering::Relaxed))
+        {
+            return Err(Stopped);
+        }
+    }
+}
+
+/// A fresh run id for one benchmark run: random, so parallel runs (and other users) never meet in
+/// a service name or a shared-memory file, and nobody can pre-create its files.
+pub fn unique_run_id(tag: &str) -> String {
+    let mut bytes = [0u8; 8];
+    // SAFETY: getrandom writes at most `bytes.len()` bytes into the buffer.
+    let got = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
+    let random = if got == bytes.len() as isize {
+        u64::from_ne_bytes(bytes)
+    } else {
+        // No entropy call (very old kernel): the clock's low bits still differ per run.
+        etic_common::ipc::clock::monotonic_ns().rotate_left(29) ^ u64::from(std::process::id())
+    };
+    format!("b{tag}{random:016x}")
+}
+
+/// The run id prefix of a benchmark: the user's `--run-id-prefix`, checked, or a random one.
+pub fn run_id_prefix(given: Option<&str>) -> Result<String, crate::BadInput> {
+    match given {
+        None => Ok(unique_run_id("")),
+        Some(p)
+            if !p.is_empty()
+                && p.len() <= 24
+                && p.chars()
+                    .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_') =>
+        {
+            Ok(p.to_string())
+        }
+        Some(p) => Err(crate::BadInput(format!(
+            "--run-id-prefix {p:?}: expected 1 to 24 letters, digits, - or _"
+        ))),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_ids_are_fresh_and_prefixes_checked() {
+        let (a, b) = (unique_run_id("x"), unique_run_id("x"));
+        assert_ne!(a, b);
+        assert!(a.len() <= 24, "{a}");
+        assert!(run_id_prefix(Some("ok-1_2")).is_ok());
+        assert!(run_id_prefix(Some("no/slash")).is_err());
+        assert!(run_id_prefix(Some(&"x".repeat(25))).is_err());
+        assert!(run_id_prefix(None).unwrap().starts_with('b'));
+    }
+}

@@ -1,0 +1,205 @@
+//! SIGINT and SIGTERM during a benchmark: the real `etic-bench` (and the `etic bench` wrapper)
+//! stops promptly, removes the shared memory and iceoryx2 files it made, and exits 130 or 143.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+fn bench_bin() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_etic-bench"))
+}
+
+/// A prefix no other test, run or user has: the test's pid, a tag and the clock's low bits.
+fn unique_prefix(tag: &str) -> String {
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .subsec_nanos();
+    format!("t{tag}{}x{nanos:x}", std::process::id())
+}
+
+/// Every file under /dev/shm and /tmp/iceoryx2 whose name contains `prefix`.
+fn files_of(prefix: &str) -> Vec<PathBuf> {
+    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let path = e.path();
+            if e.file_name().to_string_lossy().contains(prefix) {
+                found.push(path.clone());
+            }
+            if e.file_type().is_ok_and(|t| t.is_dir()) {
+                walk(&path, prefix, found);
+            }
+        }
+    }
+    let mut found = Vec::new();
+    walk(Path::new("/dev/shm"), prefix, &mut found);
+    walk(Path::new("/tmp/iceoryx2"), prefix, &mut found);
+    found
+}
+
+/// Waits until `ready()` holds, failing (and killing `child`) after `limit`.
+fn wait_for(child: &mut Child, limit: Duration, what: &str, ready: impl Fn() -> bool) {
+    let start = Instant::now();
+    while !ready() {
+        if let Ok(Some(status)) = child.try_wait() {
+            panic!("the benchmark ended ({status}) before {what}");
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("{what} did not happen within {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
+/// Sends `signal` and waits for the exit, killing the child after `limit`: (exit code, time).
+fn stop_with(child: &mut Child, signal: i32, limit: Duration) -> (Option<i32>, Duration, String) {
+    // SAFETY: kill on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, signal);
+    }
+    let start = Instant::now();
+    loop {
+        if let Some(status) = child.try_wait().unwrap() {
+            let mut err = String::new();
+            if let Some(mut e) = child.stderr.take() {
+                use std::io::Read as _;
+                let _ = e.read_to_string(&mut err);
+            }
+            return (status.code(), start.elapsed(), err);
+        }
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let _ = child.wait();
+            panic!("still running {limit:?} after signal {signal}");
+        }
+        std::thread::sleep(Duration::from_millis(2));
+    }
+}
+
+fn spawn(bin: &Path, args: &[&str]) -> Child {
+    Command::new(bin)
+        .args(args)
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The latency bench spinning inside iceoryx2 (its files exist, so it is past set-up), then a
+/// signal: it leaves within the deadline, exit 128 + signal, nothing of its prefix left.
+fn latency_stops_on(bin: &Path, pre: &[&str], signal: i32, code: i32, tag: &str) {
+    let prefix = unique_prefix(tag);
+    let mut args: Vec<&str> = pre.to_vec();
+    args.extend([
+        "latency",
+        "--transport",
+        "iceoryx2,spin",
+        "--round-trips",
+        "100000000",
+        "--run-id-prefix",
+        &prefix,
+    ]);
+    let mut child = spawn(bin, &args);
+    wait_for(
+        &mut child,
+        Duration::from_secs(60),
+        "the bench's iceoryx2 files appearing",
+        || !files_of(&prefix).is_empty(),
+    );
+    // The generous deadline is for a loaded machine; the stop itself is checked every 1024 polls.
+    let (got, took, err) = stop_with(&mut child, signal, Duration::from_secs(10));
+    assert_eq!(got, Some(code), "exit after {took:?}; stderr: {err}");
+    let left = files_of(&prefix);
+    assert!(left.is_empty(), "left behind: {left:?}");
+    assert!(!err.contains("panicked"), "{err}");
+}
+
+#[test]
+fn sigint_stops_the_latency_bench_clean_with_130() {
+    latency_stops_on(&bench_bin(), &[], libc::SIGINT, 130, "li");
+}
+
+#[test]
+fn sigterm_stops_the_latency_bench_clean_with_143() {
+    latency_stops_on(&bench_bin(), &[], libc::SIGTERM, 143, "lt");
+}
+
+/// `etic bench` execs the bench: the pid the user holds is the bench itself, so a signal to it
+/// can never leave a bench running behind a dead wrapper.
+#[test]
+fn the_etic_wrapper_is_the_bench_and_a_signal_to_it_stops_the_bench() {
+    let etic = bench_bin().with_file_name("etic");
+    if !etic.is_file() {
+        println!(
+            "skipped: {} is not built (run `cargo test --workspace`)",
+            etic.display()
+        );
+        return;
+    }
+    latency_stops_on(&etic, &["bench"], libc::SIGINT, 130, "w");
+}
+
+/// `bench loop` with its three role processes running: SIGINT reaches the launcher, which stops
+/// and reaps the roles; nothing of the run is left and the bench exits 130.
+#[test]
+fn sigint_stops_the_loop_bench_and_its_roles_clean_with_130() {
+    let prefix = unique_prefix("lp");
+    let mut child = spawn(
+        &bench_bin(),
+        &[
+            "loop",
+            "--speeds",
+            "1",
+            "--impulses",
+            "2000",
+            "--run-id-prefix",
+            &prefix,
+        ],
+    );
+    wait_for(
+        &mut child,
+        Duration::from_secs(60),
+        "the loop's iceoryx2 files appearing",
+        || !files_of(&prefix).is_empty(),
+    );
+    let (got, took, err) = stop_with(&mut child, libc::SIGINT, Duration::from_secs(20));
+    assert_eq!(got, Some(130), "exit after {took:?}; stderr: {err}");
+    // The roles are the launcher's children, reaped before it returned: their files went with
+    // them (give iceoryx2's last unlinks of a just-dead node no time at all).
+    let left = files_of(&prefix);
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
+#[test]
+fn zero_counts_are_refused_naming_the_value() {
+    for (args, value) in [
+        (&["latency", "--round-trips", "0"][..], "--round-trips 0"),
+        (&["faults", "--seeds", "0"][..], "--seeds 0"),
+        (&["sim-speed", "--repeat", "0"][..], "--repeat 0"),
+    ] {
+        let out = Command::new(bench_bin()).args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(value), "{args:?}: {err}");
+        assert!(out.stdout.is_empty(), "{args:?}");
+    }
+}
+
+#[test]
+fn the_same_cpu_twice_is_refused_for_spinning_transports() {
+    let out = Command::new(bench_bin())
+        .args(["latency", "--cpu", "1,1"])
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert_eq!(err.trim().lines().count(), 1, "{err}");
+    assert!(err.contains("--cpu \"1,1\""), "{err}");
+}
