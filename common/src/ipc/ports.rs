@@ -37,8 +37,9 @@ impl LoopService for local::Service {
     }
 }
 
-/// Polls of an empty queue between two clock reads while spinning.
-const SPIN_BURST: usize = 32;
+/// Polls of an empty queue between two clock reads while spinning (a deadline is seen at most
+/// this many polls late, about 2 us here).
+const SPIN_BURST: usize = 64;
 
 /// Attribute key under which a service records the scenario of the run that created it.
 const SCENARIO_KEY: &str = "etic.scenario";
@@ -268,8 +269,16 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     })
 }
 
+/// A sample loaned from the publisher ahead of the send that fills it.
+type Loan<S, T> = iceoryx2::sample_mut_uninit::SampleMutUninit<S, std::mem::MaybeUninit<T>, ()>;
+
 /// The sending end of a channel.
 pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    /// The sample the next `send` fills: loaned right after the previous send, while the message
+    /// is in flight, so the loan (a walk over returned samples and a pool allocation, about half
+    /// of a 400 ns hop here) is not on the sender's path. Declared first: it goes back to the
+    /// publisher before the publisher goes.
+    next: std::cell::RefCell<Option<Loan<S, T>>>,
     services: Services<S, T>,
     publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
     notifier: iceoryx2::port::notifier::Notifier<S>,
@@ -309,7 +318,9 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             .notifier_builder()
             .create()
             .map_err(|e| err(format!("{e:?}")))?;
+        let next = std::cell::RefCell::new(publisher.loan_uninit().ok());
         Ok(Self {
+            next,
             services,
             publisher,
             notifier,
@@ -324,7 +335,25 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             name: self.services.name.clone(),
             reason,
         };
-        self.publisher.send_copy(value).map_err(|e| match e {
+        // Without a loan ready (the pool was short the last time), loan now: the same as a
+        // send_copy.
+        let loan = match self.next.borrow_mut().take() {
+            Some(loan) => loan,
+            None => self
+                .publisher
+                .loan_uninit()
+                .map_err(|e| err(format!("{e:?}")))?,
+        };
+        let sent = loan.write_payload(value).send();
+        // Loaned even when the send failed, so a retry finds one; a failed loan is retried at
+        // the next send. The loaned sample is written at once (the value is overwritten by the
+        // next send): its cache lines, last read by the receiver's CPU, come back to this one now,
+        // while the message is in flight, and not inside the next send.
+        *self.next.borrow_mut() = self.publisher.loan_uninit().ok().map(|mut loan| {
+            loan.payload_mut().write(value);
+            loan
+        });
+        sent.map_err(|e| match e {
             iceoryx2::port::SendError::UnableToDeliver => err(
                 "the receiver took no message for the stall timeout (hung, stopped or gone)".into(),
             ),
@@ -468,11 +497,12 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         let mut spinning = self.wait == WaitStrategy::Spin;
         loop {
             let polls = if spinning { SPIN_BURST } else { 1 };
+            // No spin hint between polls: on this VM's CPUs a `pause` takes about 140 cycles, a
+            // third of a hop, and the poll itself already waits on the cache line.
             for _ in 0..polls {
                 if let Some(v) = self.try_receive()? {
                     return Ok(Some(v));
                 }
-                std::hint::spin_loop();
             }
             let now = monotonic_ns();
             if now >= deadline_ns || stop_requested() {
@@ -677,6 +707,29 @@ mod tests {
         }
         assert!(remove_domain_if_unused::<ipc::Service>(&ctx));
         assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
+    }
+
+    /// The loan taken ahead of each send (and written with the previous value) must never leak
+    /// into what is received: every value arrives once, in order, including after the queue was
+    /// filled to its depth.
+    #[test]
+    fn each_value_arrives_once_in_order_with_the_loan_taken_ahead() {
+        let ctx = context(&format!("ord{}", std::process::id()));
+        let node = create_node::<local::Service>(&ctx, "etic-order").unwrap();
+        let qos = ChannelQos::queue(4);
+        let out = Outbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+        let inbox = Inbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+        for i in 0..100u64 {
+            out.send(i).unwrap();
+            assert_eq!(inbox.try_receive().unwrap(), Some(i));
+        }
+        for i in 100..104u64 {
+            out.send(i).unwrap();
+        }
+        for i in 100..104u64 {
+            assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(i));
+        }
+        assert_eq!(inbox.try_receive().unwrap(), None);
     }
 
     #[test]
