@@ -615,16 +615,14 @@ fn run_bench(args: &[String]) -> Result<u8, CliError> {
             },
         ));
     }
-    let status = std::process::Command::new(&path)
-        .args(args)
-        .status()
-        .map_err(|source| {
-            CliError::Launch(crate::launch::LaunchError::Spawn {
-                role: "etic-bench",
-                source,
-            })
-        })?;
-    Ok(status.code().map_or(3, |c| c.clamp(0, 255) as u8))
+    // The bench replaces this process (same pid, same signals, same exit code): a wrapper left
+    // waiting could be killed alone and leave the bench running.
+    use std::os::unix::process::CommandExt as _;
+    let source = std::process::Command::new(&path).args(args).exec();
+    Err(CliError::Launch(crate::launch::LaunchError::Spawn {
+        role: "etic-bench",
+        source,
+    }))
 }
 
 fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
