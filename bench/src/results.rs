@@ -197,10 +197,10 @@ fn latency_section(out: &mut String, l: &Value) {
         let o = &r["one_way_ns"];
         let _ = writeln!(
             out,
-            "| {} | {} us | {} us | {} us | {} us | {:.3} us | {:.2} | {} / {} |",
+            "| {} | {:.3} us | {:.3} us | {} us | {} us | {:.3} us | {:.2} | {} / {} |",
             r["transport"].as_str().unwrap_or("?"),
-            us(&o["p50"]),
-            us(&o["p99"]),
+            f(&o["p50"]) / 1e3,
+            f(&o["p99"]) / 1e3,
             us(&o["p999"]),
             us(&o["max"]),
             f(&r["batch_mean_one_way_ns"]) / 1e3,
@@ -212,10 +212,13 @@ fn latency_section(out: &mut String, l: &Value) {
     let _ = writeln!(
         out,
         "\netic's port layer (spin) over bare iceoryx2: **{:.2}** at p50, **{:.2}** in batch mean \
-         (target at most 1.2). Bare iceoryx2 over the Unix-domain socket, p50: **{:.3}** (target \
-         at most 0.5).",
+         (target at most 1.2); over iceoryx2 with the payload written and read: **{:.2}** at p50, \
+         **{:.2}** in batch mean. Bare iceoryx2 over the Unix-domain socket, p50: **{:.3}** \
+         (target at most 0.5).",
         f(&l["etic_spin_over_bare"]),
         f(&l["etic_spin_over_bare_batch_mean"]),
+        f(&l["etic_spin_over_bare_with_payload"]),
+        f(&l["etic_spin_over_bare_with_payload_batch_mean"]),
         f(&l["bare_over_socket"])
     );
 }
@@ -491,6 +494,28 @@ mod tests {
         let (y, rest) = d.split_at(4);
         assert!(y.parse::<u32>().unwrap() >= 2024);
         assert!(rest.starts_with('-'));
+    }
+
+    #[test]
+    fn the_latency_section_names_the_cpus_each_row_ran_on() {
+        let mut out = String::new();
+        let l: Value = serde_json::json!({
+            "cpus": [2, 3], "payload_bytes": 464,
+            "rows": [{"transport": "etic ports, spin", "key": "spin",
+                      "one_way_ns": {"p50": 640, "p99": 900, "p999": 5000, "max": 9000},
+                      "batch_mean_one_way_ns": 700.0, "p50_ratio_to_floor": 6.0,
+                      "ping_cpus": [2], "pong_cpus": [3]}],
+            "etic_spin_over_bare": 1.5, "etic_spin_over_bare_batch_mean": 1.4,
+            "etic_spin_over_bare_with_payload": 1.1,
+            "etic_spin_over_bare_with_payload_batch_mean": 1.05, "bare_over_socket": 0.02
+        });
+        latency_section(&mut out, &l);
+        assert!(out.contains("pinned to CPUs 2 and 3"), "{out}");
+        assert!(
+            out.contains("| etic ports, spin | 0.640 us | 0.900 us | 5.0 us | 9.0 us | 0.700 us | 6.00 | 2 / 3 |"),
+            "{out}"
+        );
+        assert!(out.contains("**1.10** at p50"), "{out}");
     }
 
     #[test]

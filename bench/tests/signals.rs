@@ -40,6 +40,21 @@ fn files_of(prefix: &str) -> Vec<PathBuf> {
     found
 }
 
+/// Pids of the processes whose command line mentions `prefix` (the roles carry `--run-id`).
+fn processes_of(prefix: &str) -> Vec<u32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<u32>().ok())
+        .filter(|pid| {
+            std::fs::read(format!("/proc/{pid}/cmdline"))
+                .is_ok_and(|c| String::from_utf8_lossy(&c).contains(prefix))
+        })
+        .collect()
+}
+
 /// Waits until `ready()` holds, failing (and killing `child`) after `limit`.
 fn wait_for(child: &mut Child, limit: Duration, what: &str, ready: impl Fn() -> bool) {
     let start = Instant::now();
@@ -162,11 +177,12 @@ fn sigint_stops_the_loop_bench_and_its_roles_clean_with_130() {
             &prefix,
         ],
     );
+    // Running: the three roles exist and have made the run's files.
     wait_for(
         &mut child,
         Duration::from_secs(60),
-        "the loop's iceoryx2 files appearing",
-        || !files_of(&prefix).is_empty(),
+        "the three roles running with their iceoryx2 files",
+        || processes_of(&format!("{prefix}s0")).len() >= 3 && !files_of(&prefix).is_empty(),
     );
     let (got, took, err) = stop_with(&mut child, libc::SIGINT, Duration::from_secs(20));
     assert_eq!(got, Some(130), "exit after {took:?}; stderr: {err}");
@@ -174,6 +190,8 @@ fn sigint_stops_the_loop_bench_and_its_roles_clean_with_130() {
     // them (give iceoryx2's last unlinks of a just-dead node no time at all).
     let left = files_of(&prefix);
     assert!(left.is_empty(), "left behind: {left:?}");
+    let alive = processes_of(&format!("{prefix}s0"));
+    assert!(alive.is_empty(), "roles still running: {alive:?}");
 }
 
 #[test]
