@@ -4,7 +4,8 @@
 # spinning transport slower than 50 us at p50 on a machine with two CPUs or more (the symptom of
 # ping and pong sharing one CPU, issue 9). It never judges a fine timing figure.
 #
-# Usage: bench/smoke.sh [PATH/TO/etic-bench]   (default target/release/etic-bench)
+# Usage: bench/smoke.sh [PATH/TO/etic-bench]   (default target/release/etic-bench; .ci/run passes
+# the debug build, which is fast enough for bounds this coarse)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bench=${1:-target/release/etic-bench}
