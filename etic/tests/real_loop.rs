@@ -107,7 +107,9 @@ fn json(out: &Output) -> Value {
     })
 }
 
-// The three real binaries over shared memory: a short accelerated run, checked end to end.
+// The three real binaries over shared memory: a short run, checked end to end. At speed 1: the
+// verdict is asserted, so the wall slack (7.8 ms) must hold above the machine's 1-3 ms stalls
+// while the whole suite runs on two cores.
 #[test]
 fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     for name in ["plant", "trigger", "actuator"] {
@@ -116,7 +118,7 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     let id = unique_id("ok");
     let child = etic_run(&[
         "--speed",
-        "5",
+        "1",
         "--horizon",
         "2.5",
         "--json",
@@ -412,7 +414,7 @@ fn the_loop_runs_over_local_service_in_one_process() {
     let flags = Flags::parse_from([
         "test",
         "--speed",
-        "5",
+        "1",
         "--horizon",
         "2.5",
         "--run-id",
@@ -440,8 +442,12 @@ fn the_loop_runs_over_local_service_in_one_process() {
     let trigger_report = trigger.join().unwrap();
     let actuator_report = actuator.join().unwrap();
     let plant = plant_report.plant.unwrap();
-    let events = trigger_report.trigger.unwrap().events;
-    assert!(events.len() >= 2);
+    let events = trigger_report.trigger.clone().unwrap().events;
+    assert!(
+        events.len() >= 2,
+        "{events:?}\n{:?}\n{plant:?}\n{actuator_report:?}",
+        trigger_report
+    );
     assert_eq!(plant.impulses.len(), events.len());
     assert!(plant
         .impulses
@@ -465,7 +471,7 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
         let id = unique_id(tag);
         let child = etic_run(&[
             "--speed",
-            "5",
+            "1",
             "--horizon",
             "2.5",
             "--json",
@@ -480,7 +486,8 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
         assert!(shm_leftovers(&id).is_empty());
         (out.status.code(), json(&out))
     };
-    // tau_max - tau = 0.0078 model s; 0.002 leaves about 5.8 ms of model slack (1.2 ms wall).
+    // tau_max - tau = 0.0078 model s; 0.002 leaves 5.8 ms of slack, in wall time too at speed 1:
+    // a margin above the 1-3 ms stalls this machine kind has while the whole suite runs.
     let (code, r) = run("fok", "impulse:delay=0.002");
     assert_eq!(code, Some(0), "{}", r["verdict"]);
     assert_eq!(r["verdict"]["violations"], 0);
