@@ -70,6 +70,12 @@ fn main() -> ExitCode {
     // Before any thread exists or pins itself: the CPUs the process may use, and the handler
     // every spawned thread shares.
     let _ = etic_common::ipc::clock::allowed_cpus();
+    // A closed stdout (`| head`) ends the benchmark quietly, as it does any Unix filter, instead
+    // of a panic in println!: a benchmark prints its figures only after it has cleaned up.
+    // SAFETY: setting a signal's disposition before any thread exists.
+    unsafe {
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
     stop::install();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,

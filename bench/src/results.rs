@@ -376,9 +376,10 @@ fn sim_section(out: &mut String, s: &Value) {
 }
 
 fn write_atomically(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("md.partial");
-    std::fs::write(&tmp, text).with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("writing {}", path.display()))
+    // A random-named temporary file created exclusively beside the destination, then renamed: a
+    // fixed `.partial` name could be a symlink someone planted.
+    etic_common::output_file::write_atomically(path, text.as_bytes())
+        .with_context(|| format!("writing {}", path.display()))
 }
 
 /// Runs every benchmark and writes the results file.

@@ -221,3 +221,32 @@ fn the_same_cpu_twice_is_refused_for_spinning_transports() {
     assert_eq!(err.trim().lines().count(), 1, "{err}");
     assert!(err.contains("--cpu \"1,1\""), "{err}");
 }
+
+// A reader that stops reading (`| head`) ends the benchmark quietly: by SIGPIPE, as any Unix
+// filter, never with a panic and a backtrace.
+#[test]
+fn a_closed_stdout_ends_the_bench_quietly() {
+    use std::os::unix::process::ExitStatusExt as _;
+    let mut child = Command::new(bench_bin())
+        .args([
+            "sim-speed",
+            "--repeat",
+            "3",
+            "--horizon",
+            "10",
+            "--no-scipy",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert!(
+        out.status.signal() == Some(libc::SIGPIPE) || out.status.code() == Some(0),
+        "{:?}: {stderr}",
+        out.status
+    );
+}
