@@ -377,28 +377,7 @@ fn check_output_dir(flag: &'static str, dir: &Path) -> Result<(), CliError> {
 /// missing directory is made only when the figures are written, so a run that is refused or fails
 /// before leaves nothing behind.
 pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
-    let bad = |reason: String| CliError::BadOutputPath {
-        flag: "plot-dir",
-        path: dir.display().to_string(),
-        reason,
-    };
-    if dir.exists() && !dir.is_dir() {
-        return Err(bad("exists and is not a directory".into()));
-    }
-    let mut ancestor = dir;
-    while !ancestor.exists() {
-        ancestor = match ancestor.parent() {
-            Some(p) if !p.as_os_str().is_empty() => p,
-            _ => Path::new("."),
-        };
-    }
-    if !ancestor.is_dir() {
-        return Err(bad(format!(
-            "cannot be created: {} is not a directory",
-            ancestor.display()
-        )));
-    }
-    writable_dir(ancestor).map_err(bad)
+    check_output_dir("plot-dir", dir)
 }
 
 /// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
