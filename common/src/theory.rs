@@ -115,7 +115,9 @@ impl Condition {
             rhs,
             strict,
             holds,
-            margin: rhs - lhs,
+            // Equal sides are a tie, margin 0, also when both are the same infinity (an
+            // overflowing rho against an infinite radius), where `rhs - lhs` would be NaN.
+            margin: if lhs == rhs { 0.0 } else { rhs - lhs },
         }
     }
 }
@@ -573,5 +575,16 @@ mod tests {
             admissible_delay(&c, &paper(TriggerKind::Etm1, 0.0, 0.0, 0.0)),
             None
         );
+    }
+
+    #[test]
+    fn a_tie_has_margin_zero_even_between_infinities() {
+        let c = Condition::new("t", "inf < inf", f64::INFINITY, f64::INFINITY, true);
+        assert!(!c.holds);
+        assert_eq!(c.margin, 0.0);
+        let c = Condition::new("t", "1 <= 1", 1.0, 1.0, false);
+        assert!(c.holds);
+        assert_eq!(c.margin, 0.0);
+        assert_eq!(Condition::new("t", "", 1.0, 3.0, true).margin, 2.0);
     }
 }

@@ -507,7 +507,7 @@ pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
         yes_no(v.stable, "stable", "NOT stable")
     );
     if r.stop != StopReason::Horizon {
-        let _ = writeln!(out, "  stopped early: {:?}", r.stop);
+        let _ = writeln!(out, "  stopped early: {}", r.stop);
     }
     for note in &b.notes {
         let _ = writeln!(out, "  note: {note}");

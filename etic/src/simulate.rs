@@ -110,6 +110,22 @@ pub enum StopReason {
     },
 }
 
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Horizon => write!(f, "reached the horizon"),
+            Self::Diverged { t, norm } => write!(f, "diverged at t = {t:.4} (norm {norm:.3e})"),
+            Self::Zeno { t } => write!(f, "Zeno behaviour at t = {t:.4}"),
+            Self::TooManyEvents { t, events } => {
+                write!(f, "too many events: {events} by t = {t:.4}")
+            }
+            Self::IntegratorFailed { t, message } => {
+                write!(f, "the integrator failed at t = {t:.4}: {message}")
+            }
+        }
+    }
+}
+
 /// The largest `V / (a e^{-bt})` seen, and where.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct EnvelopePeak {
@@ -636,5 +652,18 @@ mod tests {
         cfg.period = 0.06;
         let slow = run_loop(PaperExample::new(), x0(), &cfg);
         assert!(slow.stable());
+    }
+
+    #[test]
+    fn a_stop_reason_reads_as_a_sentence_not_a_debug_dump() {
+        let stop = StopReason::IntegratorFailed {
+            t: 0.0,
+            message: "step size underflow".into(),
+        };
+        assert_eq!(
+            stop.to_string(),
+            "the integrator failed at t = 0.0000: step size underflow"
+        );
+        assert!(!StopReason::Zeno { t: 1.0 }.to_string().contains('{'));
     }
 }
