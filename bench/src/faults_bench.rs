@@ -100,7 +100,7 @@ pub fn run(args: &Args) -> Result<()> {
     let unit = slack.unwrap_or(s.tau.max(0.01));
     let mut rows = Vec::new();
     let stopped = || -> Result<()> {
-        if crate::stop::requested() {
+        if etic_common::ipc::signals::stop_requested() {
             return Err(crate::stop::Stopped.into());
         }
         Ok(())
@@ -128,7 +128,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let boundary = hi.map(|mut hi| {
         for _ in 0..20 {
-            if crate::stop::requested() {
+            if etic_common::ipc::signals::stop_requested() {
                 break;
             }
             let mid = 0.5 * (lo + hi);

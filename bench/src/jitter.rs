@@ -98,7 +98,9 @@ fn spin_on(index: usize, seconds: f64) -> Result<SpinProbe> {
     let mut reads = 0u32;
     while last < end {
         reads = reads.wrapping_add(1);
-        if reads.is_multiple_of(crate::stop::POLLS_PER_STOP_CHECK) && crate::stop::requested() {
+        if reads.is_multiple_of(crate::stop::POLLS_PER_STOP_CHECK)
+            && etic_common::ipc::signals::stop_requested()
+        {
             return Err(crate::stop::Stopped.into());
         }
         let now = monotonic_ns();
@@ -129,7 +131,7 @@ fn sleep_on(index: usize, seconds: f64) -> Result<SleepProbe> {
     let mut target = monotonic_ns() + 1_000_000;
     let mut wakeups = 0;
     while target < end {
-        if crate::stop::requested() {
+        if etic_common::ipc::signals::stop_requested() {
             return Err(crate::stop::Stopped.into());
         }
         sleep_until_ns(target);

@@ -210,7 +210,10 @@ where
             .map_err(|_| anyhow::anyhow!("the pong thread panicked"))?;
         // A failed pong is the cause of a failed ping, except when both saw a stop.
         let (((rtt, batch_mean_one_way_ns), ping_cpus), pong_cpus) = match (pinged, ponged) {
-            (Err(e), _) if e.downcast_ref::<Stopped>().is_some() && crate::stop::requested() => {
+            (Err(e), _)
+                if e.downcast_ref::<Stopped>().is_some()
+                    && etic_common::ipc::signals::stop_requested() =>
+            {
                 return Err(e)
             }
             (_, Err(e)) => return Err(e.context("the pong side failed")),
@@ -468,7 +471,9 @@ fn etic_ports(prefix: &str, cpus: [usize; 2], n: usize, wait: WaitStrategy) -> R
                 for _ in 0..total {
                     match ping_in.receive_until(give_up)? {
                         Some(s) => pong_out.send(s)?,
-                        None if crate::stop::requested() => return Err(Stopped.into()),
+                        None if etic_common::ipc::signals::stop_requested() => {
+                            return Err(Stopped.into())
+                        }
                         None => {
                             anyhow::bail!("no ping within {} s", PARTNER_TIMEOUT_NS / 1_000_000_000)
                         }
@@ -509,7 +514,9 @@ fn unix_socket(cpus: [usize; 2], n: usize) -> Result<Measured> {
                             | std::io::ErrorKind::Interrupted
                     ) =>
                 {
-                    if crate::stop::requested() || abandoned.load(Ordering::Relaxed) {
+                    if etic_common::ipc::signals::stop_requested()
+                        || abandoned.load(Ordering::Relaxed)
+                    {
                         return Err(Stopped);
                     }
                 }

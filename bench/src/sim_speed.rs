@@ -126,7 +126,7 @@ fn time_etic(args: &Args) -> Result<EticTiming> {
     let warm = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
     let mut ms: Vec<f64> = (0..args.repeat)
         .map(|_| {
-            if crate::stop::requested() {
+            if etic_common::ipc::signals::stop_requested() {
                 return Err(crate::stop::Stopped);
             }
             let start = Instant::now();

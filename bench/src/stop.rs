@@ -1,40 +1,23 @@
-//! How a benchmark ends and what it leaves: SIGINT and SIGTERM as the shared stop flag every loop
+//! How a benchmark ends and what it leaves: etic's stop handler and flag, which every loop
 //! of etic checks (plus which signal it was, so a stopped benchmark exits 130 or 143), and run ids
 //! no other run can guess, so nothing of two runs meets in /dev/shm or /tmp/iceoryx2.
 
-use std::sync::atomic::{AtomicI32, Ordering};
+use std::sync::atomic::Ordering;
 
-static SIGNAL: AtomicI32 = AtomicI32::new(0);
+use etic_common::ipc::signals::{
+    install_stop_handler, interrupted_exit_code, stop_requested, stop_signal,
+};
 
-extern "C" fn on_signal(signal: libc::c_int) {
-    SIGNAL.store(signal, Ordering::SeqCst);
-    etic_common::ipc::signals::request_stop();
-}
-
-/// Installs the handler for SIGINT and SIGTERM; call before any thread is spawned, so every
-/// thread shares it.
+/// Installs etic's stop handler (SIGINT, SIGTERM, SIGHUP set the flag every loop checks); call
+/// before any thread is spawned, so every thread shares it.
 pub fn install() {
-    // SAFETY: the handler only stores to atomics, which is async-signal-safe.
-    unsafe {
-        let handler = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
-        libc::signal(libc::SIGINT, handler);
-        libc::signal(libc::SIGTERM, handler);
-    }
-}
-
-/// Whether SIGINT or SIGTERM arrived.
-#[inline(always)]
-pub fn requested() -> bool {
-    etic_common::ipc::signals::stop_requested()
+    install_stop_handler();
 }
 
 /// The exit code of a run that was stopped by a signal: 128 + its number (130 for SIGINT, 143
 /// for SIGTERM); `None` if no signal came.
 pub fn exit_code() -> Option<u8> {
-    match SIGNAL.load(Ordering::SeqCst) {
-        0 => None,
-        s => Some((128 + s).clamp(0, 255) as u8),
-    }
+    stop_signal().map(|s| interrupted_exit_code(Some(s)))
 }
 
 /// A measurement ended early because a stop was requested.
@@ -60,7 +43,7 @@ pub fn spin_for<T>(
         }
         polls = polls.wrapping_add(1);
         if polls.is_multiple_of(POLLS_PER_STOP_CHECK)
-            && (requested() || abandoned.load(Ordering::Relaxed))
+            && (stop_requested() || abandoned.load(Ordering::Relaxed))
         {
             return Err(Stopped);
         }
@@ -70,16 +53,7 @@ pub fn spin_for<T>(
 /// A fresh run id for one benchmark run: random, so parallel runs (and other users) never meet in
 /// a service name or a shared-memory file, and nobody can pre-create its files.
 pub fn unique_run_id(tag: &str) -> String {
-    let mut bytes = [0u8; 8];
-    // SAFETY: getrandom writes at most `bytes.len()` bytes into the buffer.
-    let got = unsafe { libc::getrandom(bytes.as_mut_ptr().cast(), bytes.len(), 0) };
-    let random = if got == bytes.len() as isize {
-        u64::from_ne_bytes(bytes)
-    } else {
-        // No entropy call (very old kernel): the clock's low bits still differ per run.
-        etic_common::ipc::clock::monotonic_ns().rotate_left(29) ^ u64::from(std::process::id())
-    };
-    format!("b{tag}{random:016x}")
+    format!("b{tag}{:016x}", etic_common::ipc::run::random_u64())
 }
 
 /// The run id prefix of a benchmark: the user's `--run-id-prefix`, checked, or a random one.

@@ -112,7 +112,6 @@ impl Watch {
                     self.clock = Some(ModelClock { epoch_ns, speed })
                 }
                 JournalRecord::Applied { impulse, .. } => {
-                    self.status.impulses += 1;
                     let d = impulse.real_delay;
                     self.status.max_delay = Some(self.status.max_delay.map_or(d, |m| m.max(d)));
                     self.journal.applied.push(impulse);
@@ -122,16 +121,16 @@ impl Watch {
         }
         for record in self.trigger.poll() {
             match record {
-                JournalRecord::Event { event } => {
-                    self.status.events += 1;
-                    self.journal.events.push(event);
-                }
+                JournalRecord::Event { event } => self.journal.events.push(event),
                 JournalRecord::Missed { total } => {
                     self.journal.missed = self.journal.missed.max(total)
                 }
                 _ => {}
             }
         }
+        // The status counts what the journals hold, so the two can never disagree.
+        self.status.events = self.journal.events.len() as u64;
+        self.status.impulses = self.journal.applied.len() as u64;
         if let Some(c) = self.clock {
             self.status.model_time = c.now().max(0.0);
         }

@@ -70,6 +70,11 @@ fn shm_leftovers(run_id: &str) -> Vec<String> {
 
 /// The context of run `id` with the default scenario, for cleaning up after a killed run.
 fn context_of(id: &str) -> RunContext {
+    context_with(&["--run-id", id])
+}
+
+/// The context the scenario and run flags `args` describe, as a role binary would build it.
+fn context_with(args: &[&str]) -> RunContext {
     use clap::Parser;
     #[derive(Parser)]
     struct Flags {
@@ -78,7 +83,7 @@ fn context_of(id: &str) -> RunContext {
         #[command(flatten)]
         run: RunArgs,
     }
-    let flags = Flags::parse_from(["test", "--run-id", id]);
+    let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
     let scenario: Scenario = flags.scenario.validate().unwrap();
     let settings = flags.run.validate(&scenario).unwrap();
     RunContext::new(scenario, settings)
@@ -400,19 +405,10 @@ fn concurrent_runs_with_different_ids_do_not_interfere() {
 // The same loop over local::Service: three threads of this test process.
 #[test]
 fn the_loop_runs_over_local_service_in_one_process() {
-    use clap::Parser;
     use iceoryx2::prelude::local;
 
-    #[derive(Parser)]
-    struct Flags {
-        #[command(flatten)]
-        scenario: ScenarioArgs,
-        #[command(flatten)]
-        run: RunArgs,
-    }
     let id = unique_id("local");
-    let flags = Flags::parse_from([
-        "test",
+    let ctx = context_with(&[
         "--speed",
         "1",
         "--horizon",
@@ -422,10 +418,7 @@ fn the_loop_runs_over_local_service_in_one_process() {
         "--wait",
         "block",
     ]);
-    let scenario: Scenario = flags.scenario.validate().unwrap();
-    let settings = flags.run.validate(&scenario).unwrap();
-    assert_eq!(settings.wait, WaitStrategy::Block);
-    let ctx = RunContext::new(scenario, settings);
+    assert_eq!(ctx.settings.wait, WaitStrategy::Block);
     let (c1, c2, c3) = (ctx.clone(), ctx.clone(), ctx.clone());
     let actuator =
         std::thread::spawn(move || etic_actuator::process::run_actuator::<local::Service>(&c3).0);

@@ -85,10 +85,15 @@ impl RunId {
     /// and writable by everyone (its per-prefix `global_mgmt` segment, mode 0666), so whoever
     /// knows the id in advance can create those files first and block the run.
     pub fn fresh() -> Self {
-        let mut bytes = [0u8; 8];
-        fill_random(&mut bytes);
-        Self(format!("r{:016x}", u64::from_ne_bytes(bytes)))
+        Self(format!("r{:016x}", random_u64()))
     }
+}
+
+/// 64 bits from the kernel's random source, for names no other local user can guess.
+pub fn random_u64() -> u64 {
+    let mut bytes = [0u8; 8];
+    fill_random(&mut bytes);
+    u64::from_ne_bytes(bytes)
 }
 
 /// Fills `buf` from the kernel's random source (`getrandom(2)`, else `/dev/urandom`). Both are
