@@ -18,7 +18,7 @@ use anyhow::{Context, Result};
 use clap::Parser as _;
 use etic_common::ipc::clock::{allowed_cpus, cpu_list, monotonic_ns, pin_to_cpu, CpusSeen};
 use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
-use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, Outbox};
+use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, Outbox, TemplateOutbox, STATE_QOS};
 use etic_common::ipc::run::{RunArgs, RunContext, WaitStrategy};
 use etic_common::ipc::wire::StateSample;
 use etic_common::scenario::ScenarioArgs;
@@ -36,6 +36,12 @@ pub struct Args {
     /// Round trips per measurement of each spinning transport (the blocking ones use a fifth).
     #[arg(long, default_value_t = 50_000)]
     round_trips: usize,
+    /// Measure every transport (and iceoryx2's own benchmark) this many times, interleaved, and
+    /// report medians of the rounds' means and the percentiles of all rounds together: on a
+    /// shared VM a figure drifts by 10-20 % from one minute to the next, and interleaving puts
+    /// that drift on every row alike.
+    #[arg(long, default_value_t = 1, value_name = "N")]
+    rounds: usize,
     /// The two CPUs the ping and the pong threads are pinned to, as indices into the CPUs this
     /// process may run on (0 is the first allowed CPU); distinct for the spinning transports.
     #[arg(long, default_value = "0,1", value_name = "A,B")]
@@ -54,6 +60,11 @@ pub struct Args {
     /// digits, - and _; at most 24) [default: a random one].
     #[arg(long, value_name = "PREFIX")]
     run_id_prefix: Option<String>,
+    /// iceoryx2's own `benchmark-publish-subscribe` (built from iceoryx2's repository), run
+    /// after the rows with the same payload size, CPUs and round trips: its mean one-way hop is
+    /// the reference the port layer is held to (at most 1.2x, in place).
+    #[arg(long, value_name = "PATH")]
+    iceoryx2_benchmark: Option<std::path::PathBuf>,
 }
 
 /// A transport the benchmark measures.
@@ -69,6 +80,17 @@ enum Transport {
     Iceoryx2Payload,
     /// etic's port layer, spin wait.
     Spin,
+    /// etic's port layer, spin wait, each side taking the message where it lies
+    /// (`receive_in_place_until`) without reading it and replying with a sample written ahead
+    /// (`TemplateOutbox`): the work iceoryx2's own benchmark and [`Transport::Iceoryx2`] do, so
+    /// the three compare the port layer's own cost.
+    SpinUntouched,
+    /// The same, each side reading the message's sequence number in place and setting it in its
+    /// reply: the least a receiver and a sender that use the message at all must do.
+    SpinInPlace,
+    /// As [`Transport::SpinInPlace`], over a channel with the loop's state-channel queue and
+    /// history (256 and 128 samples): what the deeper queue the loop needs costs a hop.
+    SpinStateQos,
     /// etic's port layer, hybrid wait.
     Hybrid,
     /// etic's port layer, block wait.
@@ -78,11 +100,14 @@ enum Transport {
 }
 
 impl Transport {
-    const ALL: [Transport; 7] = [
+    const ALL: [Transport; 10] = [
         Transport::Floor,
         Transport::Iceoryx2,
         Transport::Iceoryx2Payload,
         Transport::Spin,
+        Transport::SpinUntouched,
+        Transport::SpinInPlace,
+        Transport::SpinStateQos,
         Transport::Hybrid,
         Transport::Block,
         Transport::Socket,
@@ -94,6 +119,9 @@ impl Transport {
             Transport::Iceoryx2 => "iceoryx2 pub/sub, busy poll",
             Transport::Iceoryx2Payload => "iceoryx2, payload written + read",
             Transport::Spin => "etic ports, spin",
+            Transport::SpinUntouched => "etic ports, spin, payload untouched",
+            Transport::SpinInPlace => "etic ports, spin, 1 field in place",
+            Transport::SpinStateQos => "etic ports, 1 field, state queue",
             Transport::Hybrid => "etic ports, hybrid",
             Transport::Block => "etic ports, block",
             Transport::Socket => "unix socket pair, blocking",
@@ -122,8 +150,11 @@ struct Row {
     round_trips: usize,
     /// Half of each round trip, timed one by one.
     one_way_ns: LatencySummary,
-    /// `round_trips` round trips timed as one batch, over `2 * round_trips`.
+    /// `round_trips` round trips timed as one batch, over `2 * round_trips`: the median over
+    /// the rounds.
     batch_mean_one_way_ns: f64,
+    /// The batch mean of each round, in order.
+    batch_mean_one_way_ns_per_round: Vec<f64>,
     p50_ratio_to_floor: f64,
     /// CPUs the ping thread was seen on.
     ping_cpus: CpusSeen,
@@ -138,17 +169,48 @@ struct Report {
     /// The CPUs ping and pong were pinned to (kernel numbers).
     cpus: [usize; 2],
     payload_bytes: usize,
+    /// Times every transport was measured, interleaved.
+    rounds: usize,
     rows: Vec<Row>,
-    /// etic's port layer (spin) p50 over bare iceoryx2 p50; target <= 1.2 (null unless both ran).
+    /// etic's port layer (spin, sample copied out) p50 over bare iceoryx2 p50 (null unless both
+    /// ran).
     etic_spin_over_bare: Option<f64>,
     /// The same ratio of batch means.
     etic_spin_over_bare_batch_mean: Option<f64>,
+    /// etic's port layer (spin, payload untouched) p50 over bare iceoryx2 p50: the layer's own
+    /// cost, the same work on both sides; target <= 1.2.
+    etic_untouched_over_bare: Option<f64>,
+    /// The same ratio of batch means.
+    etic_untouched_over_bare_batch_mean: Option<f64>,
     /// etic's port layer (spin) over iceoryx2 with the payload written and read, p50.
     etic_spin_over_bare_with_payload: Option<f64>,
     /// The same ratio of batch means.
     etic_spin_over_bare_with_payload_batch_mean: Option<f64>,
     /// Bare iceoryx2 p50 over the Unix socket p50; target <= 0.5.
     bare_over_socket: Option<f64>,
+    /// iceoryx2's own benchmark, run beside the rows (null unless `--iceoryx2-benchmark`).
+    iceoryx2_own: Option<OwnBenchmark>,
+}
+
+/// What iceoryx2's own `benchmark-publish-subscribe --bench-ipc` printed, and the batch means
+/// of etic's rows over it.
+#[derive(Debug, Serialize)]
+struct OwnBenchmark {
+    /// The command run.
+    command: String,
+    /// Its `Latency:` figure, the mean one-way hop of the zero-copy ipc service: the median over
+    /// the rounds.
+    mean_one_way_ns: f64,
+    /// Its figure in each round, in order.
+    mean_one_way_ns_per_round: Vec<f64>,
+    /// Bare iceoryx2 (this bench's row) batch mean over it.
+    bare_over_own: Option<f64>,
+    /// etic's ports (spin, payload untouched) batch mean over it: the same work; target <= 1.2.
+    etic_untouched_over_own: Option<f64>,
+    /// etic's ports (spin, one field read in place) batch mean over it.
+    etic_in_place_over_own: Option<f64>,
+    /// etic's ports (spin, sample copied out) batch mean over it.
+    etic_spin_over_own: Option<f64>,
 }
 
 /// What one transport measured.
@@ -441,36 +503,210 @@ fn iceoryx2_with_payload(prefix: &str, cpus: [usize; 2], n: usize) -> Result<Mea
     measured
 }
 
-fn etic_ports(prefix: &str, cpus: [usize; 2], n: usize, wait: WaitStrategy) -> Result<Measured> {
-    let ctx = bench_context(prefix, wait)?;
+/// Measures transport `t` once, for `trips` round trips.
+fn measure_transport(
+    t: Transport,
+    prefix: &str,
+    cpus: [usize; 2],
+    trips: usize,
+) -> Result<Measured> {
+    let ports = |wait, taking, qos| etic_ports(prefix, cpus, trips, wait, taking, qos);
+    match t {
+        Transport::Floor => floor(cpus, trips),
+        Transport::Iceoryx2 => bare_iceoryx2(prefix, cpus, trips),
+        Transport::Iceoryx2Payload => iceoryx2_with_payload(prefix, cpus, trips),
+        Transport::Spin => ports(WaitStrategy::Spin, Taking::Copy, PING_PONG_QOS),
+        Transport::SpinUntouched => ports(WaitStrategy::Spin, Taking::Untouched, PING_PONG_QOS),
+        Transport::SpinInPlace => ports(WaitStrategy::Spin, Taking::InPlace, PING_PONG_QOS),
+        Transport::SpinStateQos => ports(WaitStrategy::Spin, Taking::InPlace, STATE_QOS),
+        Transport::Hybrid => ports(WaitStrategy::Hybrid, Taking::Copy, PING_PONG_QOS),
+        Transport::Block => ports(WaitStrategy::Block, Taking::Copy, PING_PONG_QOS),
+        Transport::Socket => unix_socket(cpus, trips),
+    }
+    .with_context(|| t.title())
+}
+
+/// The median of `values` (the mean of the middle two for an even count; 0 for none).
+fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
+impl Measured {
+    /// The rounds of one transport as one: every round trip's histogram together, the median
+    /// of the batch means, every CPU seen.
+    fn combine(rounds: Vec<Measured>) -> Measured {
+        let batch: Vec<f64> = rounds.iter().map(|m| m.batch_mean_one_way_ns).collect();
+        let mut all = rounds.into_iter();
+        let mut first = all.next().unwrap_or_else(|| Measured {
+            rtt: LatencyHistogram::new(),
+            batch_mean_one_way_ns: 0.0,
+            ping_cpus: CpusSeen::default(),
+            pong_cpus: CpusSeen::default(),
+        });
+        for m in all {
+            first.rtt.merge(&m.rtt);
+            first.ping_cpus.merge(&m.ping_cpus);
+            first.pong_cpus.merge(&m.pong_cpus);
+        }
+        first.batch_mean_one_way_ns = median(&batch);
+        first
+    }
+}
+
+/// Runs iceoryx2's own benchmark on kernel CPUs `cpus` for `n` round trips of `payload` bytes
+/// and returns the command and the mean one-way hop it printed.
+fn iceoryx2_own_benchmark(
+    path: &std::path::Path,
+    cpus: [usize; 2],
+    n: usize,
+    payload: usize,
+) -> Result<(String, f64)> {
+    let args = [
+        "--bench-ipc".to_string(),
+        "--iterations".into(),
+        n.to_string(),
+        "--payload-size".into(),
+        payload.to_string(),
+        "--cpu-core-participant-1".into(),
+        cpus[0].to_string(),
+        "--cpu-core-participant-2".into(),
+        cpus[1].to_string(),
+    ];
+    let command = format!("{} {}", path.display(), args.join(" "));
+    let mut child = std::process::Command::new(path);
+    child.args(&args).stdin(std::process::Stdio::null());
+    // The benchmark dies with this process (it spins on both CPUs until it is done).
+    // SAFETY: prctl only, between fork and exec; it allocates nothing.
+    unsafe {
+        use std::os::unix::process::CommandExt as _;
+        child.pre_exec(|| {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGTERM as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+    let out = child
+        .output()
+        .with_context(|| format!("cannot run {command}"))?;
+    let text = String::from_utf8_lossy(&out.stdout);
+    if !out.status.success() {
+        anyhow::bail!("{command} failed ({}): {}", out.status, text.trim());
+    }
+    let latency = own_latency(&text)
+        .with_context(|| format!("{command} printed no ipc::Service latency: {}", text.trim()))?;
+    Ok((command, latency))
+}
+
+/// The `Latency:` figure of the zero-copy inter-process service in the benchmark's output (one
+/// line per service type; that one is `...::ipc::Service`, not `ipc_threadsafe` or `local`).
+fn own_latency(text: &str) -> Option<f64> {
+    text.lines()
+        .find(|l| l.contains("::ipc::Service :::"))
+        .and_then(|l| l.split("Latency:").nth(1))
+        .and_then(|rest| rest.split_whitespace().next())
+        .and_then(|ns| ns.parse::<f64>().ok())
+}
+
+/// The port-layer rows' queue: one message, as the bare rows and iceoryx2's own benchmark have
+/// (a ping-pong never has two in flight), so the rows differ by the port layer alone.
+const PING_PONG_QOS: ChannelQos = ChannelQos::queue(1);
+
+/// How a side of the port-layer ping-pong takes and sends a message.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Taking {
+    /// The whole sample copied out (`receive_until`) and copied back in (`send_ref`), as the
+    /// roles do today.
+    Copy,
+    /// Zero copy: the sequence number read where the message lies, the reply a template
+    /// written ahead with only its sequence number set on the hop (`TemplateOutbox`).
+    InPlace,
+    /// Zero copy with nothing read or written on the hop, as iceoryx2's own benchmark.
+    Untouched,
+}
+
+fn etic_ports(
+    prefix: &str,
+    cpus: [usize; 2],
+    n: usize,
+    wait: WaitStrategy,
+    taking: Taking,
+    qos: ChannelQos,
+) -> Result<Measured> {
+    let tag = format!("{}{}", taking as u8, qos.buffer);
+    let ctx = bench_context(&format!("{prefix}{tag}"), wait)?;
     let give_up = monotonic_ns() + PARTNER_TIMEOUT_NS;
-    let qos = ChannelQos::queue(4);
     let payload = sample();
     let measured = {
         let node = create_node::<ipc::Service>(&ctx, "bench-ping")?;
-        let ping_out = Outbox::<ipc::Service, StateSample>::open(&node, &ctx, "ping", qos)?;
+        let ping_out = TemplateOutbox::new(
+            Outbox::<ipc::Service, StateSample>::open(&node, &ctx, "ping", qos)?,
+            payload,
+        );
         let pong_in = Inbox::<ipc::Service, StateSample>::open(&node, &ctx, "pong", qos)?;
         let ctx2 = ctx.clone();
         ping_pong(
             cpus,
             n,
             |_| {
-                ping_out.send(payload).map_err(|_| Stopped)?;
+                let sent = match taking {
+                    Taking::Copy => ping_out.outbox().send_ref(&payload),
+                    Taking::InPlace => ping_out.send(|s| s.seq += 1),
+                    Taking::Untouched => ping_out.send(|_| ()),
+                };
+                sent.map_err(|_| Stopped)?;
                 // None: a stop was requested (the port layer's wait looks at the flag itself).
-                match pong_in.receive_until(give_up) {
-                    Ok(Some(_)) => Ok(()),
+                let received = match taking {
+                    Taking::Copy => pong_in.receive_until(give_up).map(|s| {
+                        s.map(|v| {
+                            std::hint::black_box(v);
+                        })
+                    }),
+                    Taking::InPlace => pong_in.receive_in_place_until(give_up, |s| {
+                        std::hint::black_box(s.seq);
+                    }),
+                    Taking::Untouched => pong_in.receive_in_place_until(give_up, |_| ()),
+                };
+                match received {
+                    Ok(Some(())) => Ok(()),
                     _ => Err(Stopped),
                 }
             },
             move |total, barrier, _| {
                 let node = create_node::<ipc::Service>(&ctx2, "bench-pong")?;
                 let ping_in = Inbox::<ipc::Service, StateSample>::open(&node, &ctx2, "ping", qos)?;
-                let pong_out =
-                    Outbox::<ipc::Service, StateSample>::open(&node, &ctx2, "pong", qos)?;
+                let pong_out = TemplateOutbox::new(
+                    Outbox::<ipc::Service, StateSample>::open(&node, &ctx2, "pong", qos)?,
+                    payload,
+                );
                 barrier.wait();
                 for _ in 0..total {
-                    match ping_in.receive_until(give_up)? {
-                        Some(s) => pong_out.send(s)?,
+                    let echoed = match taking {
+                        Taking::Copy => ping_in
+                            .receive_until(give_up)?
+                            .map(|s| pong_out.outbox().send_ref(&s)),
+                        Taking::InPlace => ping_in
+                            .receive_in_place_until(give_up, |s| s.seq)?
+                            .map(|seq| pong_out.send(|s| s.seq = seq)),
+                        Taking::Untouched => ping_in
+                            .receive_in_place_until(give_up, |_| ())?
+                            .map(|()| pong_out.send(|_| ())),
+                    };
+                    match echoed {
+                        Some(sent) => sent?,
                         None if etic_common::ipc::signals::stop_requested() => {
                             return Err(Stopped.into())
                         }
@@ -600,59 +836,127 @@ pub fn run(args: &Args) -> Result<()> {
         .into());
     }
     let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
+    if let Some(path) = &args.iceoryx2_benchmark {
+        use std::os::unix::fs::PermissionsExt as _;
+        let runnable = std::fs::metadata(path)
+            .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+            .unwrap_or(false);
+        if !runnable {
+            return Err(crate::BadInput(format!(
+                "--iceoryx2-benchmark {}: not an executable file (expected iceoryx2's \
+                 benchmark-publish-subscribe, built from its repository)",
+                path.display()
+            ))
+            .into());
+        }
+    }
     if let Some(dir) = &args.plot_dir {
         crate::check_plot_dir(dir)?;
+    }
+    if args.rounds == 0 || args.rounds > 1000 {
+        return Err(crate::BadInput(format!(
+            "--rounds {}: expected 1 to 1000 rounds",
+            args.rounds
+        ))
+        .into());
     }
     let n = args.round_trips;
     let slow = (n / 5).max(1);
     let progress = !args.json && std::io::stderr().is_terminal();
-    let mut measured: Vec<(Transport, usize, Measured)> = Vec::new();
-    for &t in &transports {
-        let rounds = if t.blocks() { slow } else { n };
-        if progress {
-            eprintln!("measuring {} (2 x {rounds} round trips)...", t.title());
+    let allowed = allowed_cpus();
+    let kernel_cpus = [allowed[cpus[0]], allowed[cpus[1]]];
+    let payload_bytes = std::mem::size_of::<StateSample>();
+    let mut rounds_measured: Vec<Vec<Measured>> = transports.iter().map(|_| Vec::new()).collect();
+    let mut own_per_round: Vec<(String, f64)> = Vec::new();
+    for round in 1..=args.rounds {
+        for (i, &t) in transports.iter().enumerate() {
+            let trips = if t.blocks() { slow } else { n };
+            if progress {
+                eprintln!(
+                    "round {round}/{}: measuring {} (2 x {trips} round trips)...",
+                    args.rounds,
+                    t.title()
+                );
+            }
+            rounds_measured[i].push(measure_transport(t, &prefix, cpus, trips)?);
         }
-        let m = match t {
-            Transport::Floor => floor(cpus, rounds),
-            Transport::Iceoryx2 => bare_iceoryx2(&prefix, cpus, rounds),
-            Transport::Iceoryx2Payload => iceoryx2_with_payload(&prefix, cpus, rounds),
-            Transport::Spin => etic_ports(&prefix, cpus, rounds, WaitStrategy::Spin),
-            Transport::Hybrid => etic_ports(&prefix, cpus, rounds, WaitStrategy::Hybrid),
-            Transport::Block => etic_ports(&prefix, cpus, rounds, WaitStrategy::Block),
-            Transport::Socket => unix_socket(cpus, rounds),
+        if let Some(path) = &args.iceoryx2_benchmark {
+            if progress {
+                eprintln!(
+                    "round {round}/{}: iceoryx2's own benchmark ({n} round trips)...",
+                    args.rounds
+                );
+            }
+            own_per_round.push(iceoryx2_own_benchmark(path, kernel_cpus, n, payload_bytes)?);
         }
-        .with_context(|| t.title())?;
-        measured.push((t, rounds, m));
     }
+    let measured: Vec<(Transport, usize, Measured, Vec<f64>)> = transports
+        .iter()
+        .zip(rounds_measured)
+        .map(|(&t, ms)| {
+            let per_round: Vec<f64> = ms.iter().map(|m| m.batch_mean_one_way_ns).collect();
+            (
+                t,
+                if t.blocks() { slow } else { n },
+                Measured::combine(ms),
+                per_round,
+            )
+        })
+        .collect();
     let floor_p50 = measured
         .iter()
-        .find(|(t, _, _)| *t == Transport::Floor)
-        .map(|(_, _, m)| m.rtt.summary().p50.max(1) as f64);
+        .find(|(t, ..)| *t == Transport::Floor)
+        .map(|(_, _, m, _)| m.rtt.summary().p50.max(1) as f64);
     let rows: Vec<Row> = measured
         .iter()
-        .map(|(t, rounds, m)| Row {
+        .map(|(t, trips, m, per_round)| Row {
             transport: t.title().to_string(),
             key: clap::ValueEnum::to_possible_value(t)
                 .map_or_else(String::new, |v| v.get_name().to_string()),
-            round_trips: *rounds,
+            round_trips: *trips,
             one_way_ns: m.rtt.summary(),
             batch_mean_one_way_ns: m.batch_mean_one_way_ns,
+            batch_mean_one_way_ns_per_round: per_round.clone(),
             p50_ratio_to_floor: floor_p50.map_or(f64::NAN, |f| m.rtt.summary().p50 as f64 / f),
             ping_cpus: m.ping_cpus.clone(),
             pong_cpus: m.pong_cpus.clone(),
         })
         .collect();
-    let of = |t: Transport| measured.iter().find(|(x, _, _)| *x == t).map(|(_, _, m)| m);
+    let of = |t: Transport| {
+        measured
+            .iter()
+            .find(|(x, ..)| *x == t)
+            .map(|(_, _, m, _)| m)
+    };
     let p50 = |t: Transport| of(t).map(|m| m.rtt.summary().p50.max(1) as f64);
     let mean = |t: Transport| of(t).map(|m| m.batch_mean_one_way_ns.max(1.0));
     let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
-    let allowed = allowed_cpus();
+    let iceoryx2_own = own_per_round.first().map(|(command, _)| {
+        let per_round: Vec<f64> = own_per_round.iter().map(|(_, ns)| *ns).collect();
+        let own = median(&per_round);
+        let over_own = |t| mean(t).map(|m| m / own.max(1.0));
+        OwnBenchmark {
+            command: command.clone(),
+            mean_one_way_ns: own,
+            mean_one_way_ns_per_round: per_round,
+            bare_over_own: over_own(Transport::Iceoryx2),
+            etic_untouched_over_own: over_own(Transport::SpinUntouched),
+            etic_in_place_over_own: over_own(Transport::SpinInPlace),
+            etic_spin_over_own: over_own(Transport::Spin),
+        }
+    });
     let report = Report {
         allowed_cpus: allowed.to_vec(),
-        cpus: [allowed[cpus[0]], allowed[cpus[1]]],
-        payload_bytes: std::mem::size_of::<StateSample>(),
+        cpus: kernel_cpus,
+        payload_bytes,
+        rounds: args.rounds,
         etic_spin_over_bare: ratio(p50(Transport::Spin), p50(Transport::Iceoryx2)),
         etic_spin_over_bare_batch_mean: ratio(mean(Transport::Spin), mean(Transport::Iceoryx2)),
+        etic_untouched_over_bare: ratio(p50(Transport::SpinUntouched), p50(Transport::Iceoryx2)),
+        etic_untouched_over_bare_batch_mean: ratio(
+            mean(Transport::SpinUntouched),
+            mean(Transport::Iceoryx2),
+        ),
         etic_spin_over_bare_with_payload: ratio(
             p50(Transport::Spin),
             p50(Transport::Iceoryx2Payload),
@@ -662,6 +966,7 @@ pub fn run(args: &Args) -> Result<()> {
             mean(Transport::Iceoryx2Payload),
         ),
         bare_over_socket: ratio(p50(Transport::Iceoryx2), p50(Transport::Socket)),
+        iceoryx2_own,
         rows,
     };
     if let Some(dir) = &args.plot_dir {
@@ -729,7 +1034,16 @@ fn print_text(report: &Report) {
         report.etic_spin_over_bare_batch_mean,
     ) {
         println!(
-            "  etic ports (spin) / bare iceoryx2: {p:.2} at p50, {m:.2} in batch mean (target <= 1.2)"
+            "  etic ports (spin, copied out) / bare iceoryx2: {p:.2} at p50, {m:.2} in batch mean"
+        );
+    }
+    if let (Some(p), Some(m)) = (
+        report.etic_untouched_over_bare,
+        report.etic_untouched_over_bare_batch_mean,
+    ) {
+        println!(
+            "  etic ports (spin, payload untouched) / bare iceoryx2: {p:.2} at p50, {m:.2} in \
+             batch mean (target <= 1.2)"
         );
     }
     if let (Some(p), Some(m)) = (
@@ -744,11 +1058,43 @@ fn print_text(report: &Report) {
     if let Some(r) = report.bare_over_socket {
         println!("  bare iceoryx2 / unix socket at p50: {r:.2} (target <= 0.5)");
     }
+    if let Some(own) = &report.iceoryx2_own {
+        let f = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.2}"));
+        println!(
+            "  iceoryx2's own benchmark: {:.0} ns mean one-way ({}); batch means over it: bare \
+             iceoryx2 {}, etic ports untouched {} (target <= 1.2), 1 field in place {}, copied \
+             out {}",
+            own.mean_one_way_ns,
+            own.command,
+            f(own.bare_over_own),
+            f(own.etic_untouched_over_own),
+            f(own.etic_in_place_over_own),
+            f(own.etic_spin_over_own)
+        );
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_ipc_figure_is_read_from_the_benchmarks_output() {
+        // As benchmark-publish-subscribe --bench-ipc printed it on this machine.
+        let text = "iceoryx2::service::ipc::Service ::: Iterations: 1000000, Time: 0.677362246 s, \
+                    Latency: 338 ns, Sample Size: 464\n\
+                    iceoryx2::service::ipc_threadsafe::Service ::: Iterations: 1000000, Time: \
+                    0.8 s, Latency: 401 ns, Sample Size: 464\n";
+        assert_eq!(own_latency(text), Some(338.0));
+        assert_eq!(own_latency("Please use either '--bench-all'"), None);
+    }
+
+    #[test]
+    fn medians_of_odd_and_even_counts() {
+        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert_eq!(median(&[]), 0.0);
+    }
 
     #[test]
     fn the_same_cpu_twice_and_an_index_out_of_range_are_refused() {

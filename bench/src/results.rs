@@ -21,12 +21,27 @@ pub struct Args {
     /// Speeds of the loop benchmark.
     #[arg(long, default_value = "1,10,100,1000")]
     speeds: String,
+    /// iceoryx2's own `benchmark-publish-subscribe`, run beside the latency rows as their
+    /// reference (see `etic-bench latency --iceoryx2-benchmark`).
+    #[arg(long, value_name = "PATH")]
+    iceoryx2_benchmark: Option<PathBuf>,
 }
 
 /// One benchmark to run: its arguments after `etic-bench`.
 struct Step {
     title: &'static str,
     args: Vec<String>,
+}
+
+/// The latency step: five interleaved rounds (the figures drift between minutes on a VM), with
+/// iceoryx2's own benchmark among them when given.
+fn latency_args(iceoryx2_benchmark: Option<&std::path::Path>) -> Vec<String> {
+    let mut a = strings(&["latency", "--rounds", "5"]);
+    if let Some(path) = iceoryx2_benchmark {
+        a.push("--iceoryx2-benchmark".into());
+        a.push(path.display().to_string());
+    }
+    a
 }
 
 fn strings(v: &[&str]) -> Vec<String> {
@@ -182,11 +197,15 @@ fn latency_section(out: &mut String, l: &Value) {
     let _ = writeln!(
         out,
         "One-way latency between two threads pinned to CPUs {} and {} carrying etic's {}-byte \
-         state sample. p50 to max: each round trip timed alone and halved; mean: one batch of \
-         round trips timed together over twice their number (how iceoryx2's own benchmark \
-         reports); ratios are p50 over the floor's p50; ran on: the CPUs the ping / pong thread \
-         was seen on.\n",
-        l["cpus"][0], l["cpus"][1], l["payload_bytes"]
+         state sample, every transport measured {} times, interleaved. p50 to max: each round \
+         trip timed alone and halved, all rounds together; mean: one batch of round trips timed \
+         together over twice their number (how iceoryx2's own benchmark reports), the median of \
+         the rounds; ratios are p50 over the floor's p50; ran on: the CPUs the ping / pong \
+         thread was seen on.\n",
+        l["cpus"][0],
+        l["cpus"][1],
+        l["payload_bytes"],
+        l["rounds"].as_u64().unwrap_or(1)
     );
     let _ = writeln!(
         out,
@@ -211,16 +230,46 @@ fn latency_section(out: &mut String, l: &Value) {
     }
     let _ = writeln!(
         out,
-        "\netic's port layer (spin) over bare iceoryx2: **{:.2}** at p50, **{:.2}** in batch mean \
-         (target at most 1.2); over iceoryx2 with the payload written and read: **{:.2}** at p50, \
-         **{:.2}** in batch mean. Bare iceoryx2 over the Unix-domain socket, p50: **{:.3}** \
-         (target at most 0.5).",
+        "\netic's port layer doing what bare iceoryx2 does (spin, payload untouched) over bare \
+         iceoryx2: **{:.2}** at p50, **{:.2}** in batch mean (target at most 1.2). With the \
+         sample copied out (spin): **{:.2}** at p50, **{:.2}** in batch mean over bare iceoryx2, \
+         **{:.2}** and **{:.2}** over iceoryx2 with the payload written and read. Bare iceoryx2 \
+         over the Unix-domain socket, p50: **{:.3}** (target at most 0.5).",
+        f(&l["etic_untouched_over_bare"]),
+        f(&l["etic_untouched_over_bare_batch_mean"]),
         f(&l["etic_spin_over_bare"]),
         f(&l["etic_spin_over_bare_batch_mean"]),
         f(&l["etic_spin_over_bare_with_payload"]),
         f(&l["etic_spin_over_bare_with_payload_batch_mean"]),
         f(&l["bare_over_socket"])
     );
+    let own = &l["iceoryx2_own"];
+    if own.is_object() {
+        let _ =
+            writeln!(
+            out,
+            "\niceoryx2's own benchmark, run in the same rounds (`{}`): **{:.0} ns** mean one-way \
+             (median; rounds {}). Batch means over it: bare iceoryx2 **{:.2}**, etic's ports \
+             with the payload untouched **{:.2}** (target at most 1.2), one field read in place \
+             **{:.2}**, the sample copied out **{:.2}**.",
+            own["command"].as_str().unwrap_or("?"),
+            f(&own["mean_one_way_ns"]),
+            own["mean_one_way_ns_per_round"]
+                .as_array()
+                .map(|a| a.iter().map(|v| format!("{:.0}", f(v))).collect::<Vec<_>>().join(", "))
+                .unwrap_or_default(),
+            f(&own["bare_over_own"]),
+            f(&own["etic_untouched_over_own"]),
+            f(&own["etic_in_place_over_own"]),
+            f(&own["etic_spin_over_own"])
+        );
+    } else {
+        let _ = writeln!(
+            out,
+            "\niceoryx2's own benchmark was not run beside these rows (`etic bench results \
+             --iceoryx2-benchmark PATH` runs it)."
+        );
+    }
 }
 
 /// A JSON list of CPU numbers as `0,1`, `?` when absent.
@@ -407,7 +456,7 @@ pub fn run(args: &Args) -> Result<()> {
         },
         Step {
             title: "latency of one hop",
-            args: strings(&["latency"]),
+            args: latency_args(args.iceoryx2_benchmark.as_deref()),
         },
         Step {
             title: "simulation speed",
@@ -506,6 +555,12 @@ mod tests {
                       "one_way_ns": {"p50": 640, "p99": 900, "p999": 5000, "max": 9000},
                       "batch_mean_one_way_ns": 700.0, "p50_ratio_to_floor": 6.0,
                       "ping_cpus": [2], "pong_cpus": [3]}],
+            "rounds": 3, "etic_untouched_over_bare": 1.05,
+            "etic_untouched_over_bare_batch_mean": 1.04,
+            "iceoryx2_own": {"command": "own -p 464", "mean_one_way_ns": 330.0,
+                             "mean_one_way_ns_per_round": [320.0, 330.0, 340.0],
+                             "bare_over_own": 0.97, "etic_untouched_over_own": 1.16,
+                             "etic_in_place_over_own": 1.18, "etic_spin_over_own": 1.21},
             "etic_spin_over_bare": 1.5, "etic_spin_over_bare_batch_mean": 1.4,
             "etic_spin_over_bare_with_payload": 1.1,
             "etic_spin_over_bare_with_payload_batch_mean": 1.05, "bare_over_socket": 0.02
@@ -516,7 +571,20 @@ mod tests {
             out.contains("| etic ports, spin | 0.640 us | 0.900 us | 5.0 us | 9.0 us | 0.700 us | 6.00 | 2 / 3 |"),
             "{out}"
         );
-        assert!(out.contains("**1.10** at p50"), "{out}");
+        assert!(out.contains("**1.10** and **1.05**"), "{out}");
+        assert!(out.contains("measured 3 times, interleaved"), "{out}");
+        assert!(
+            out.contains("payload untouched) over bare iceoryx2: **1.05** at p50"),
+            "{out}"
+        );
+        assert!(
+            out.contains("**330 ns** mean one-way (median; rounds 320, 330, 340)"),
+            "{out}"
+        );
+        assert!(
+            out.contains("payload untouched **1.16** (target at most 1.2)"),
+            "{out}"
+        );
     }
 
     #[test]

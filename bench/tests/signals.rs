@@ -222,6 +222,26 @@ fn the_same_cpu_twice_is_refused_for_spinning_transports() {
     assert!(err.contains("--cpu \"1,1\""), "{err}");
 }
 
+#[test]
+fn zero_rounds_and_a_missing_reference_benchmark_are_refused_in_one_line() {
+    for (args, expected) in [
+        (
+            &["latency", "--rounds", "0"][..],
+            "--rounds 0: expected 1 to 1000",
+        ),
+        (
+            &["latency", "--iceoryx2-benchmark", "/nonexistent/benchmark"][..],
+            "--iceoryx2-benchmark /nonexistent/benchmark: not an executable file",
+        ),
+    ] {
+        let out = Command::new(bench_bin()).args(args).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.contains(expected), "{args:?}: {err}");
+    }
+}
+
 // A reader that stops reading (`| head`) ends the benchmark quietly: by SIGPIPE, as any Unix
 // filter, never with a panic and a backtrace.
 #[test]

@@ -73,6 +73,14 @@ impl LatencyHistogram {
         self.histogram.saturating_record(v);
     }
 
+    /// Adds every value `other` recorded (both have the same bounds, so none is lost).
+    pub fn merge(&mut self, other: &LatencyHistogram) {
+        // Same bounds and precision on both sides: `add` cannot fail.
+        let _ = self.histogram.add(&other.histogram);
+        self.clamped += other.clamped;
+        self.negative += other.negative;
+    }
+
     /// Values recorded.
     pub fn len(&self) -> u64 {
         self.histogram.len()

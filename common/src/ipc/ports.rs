@@ -269,6 +269,9 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     })
 }
 
+/// A received message, still in the sender's shared memory until dropped.
+type Sample<S, T> = iceoryx2::sample::Sample<S, T, ()>;
+
 /// A sample loaned from the publisher ahead of the send that fills it.
 type Loan<S, T> = iceoryx2::sample_mut_uninit::SampleMutUninit<S, std::mem::MaybeUninit<T>, ()>;
 
@@ -279,6 +282,9 @@ pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     /// of a 400 ns hop here) is not on the sender's path. Declared first: it goes back to the
     /// publisher before the publisher goes.
     next: std::cell::RefCell<Option<Loan<S, T>>>,
+    /// Whether `next` is written with the value the last send gave as ahead (not so for the
+    /// first loan, taken at open).
+    next_holds_ahead: std::cell::Cell<bool>,
     services: Services<S, T>,
     publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
     notifier: iceoryx2::port::notifier::Notifier<S>,
@@ -321,6 +327,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         let next = std::cell::RefCell::new(publisher.loan_uninit().ok());
         Ok(Self {
             next,
+            next_holds_ahead: std::cell::Cell::new(false),
             services,
             publisher,
             notifier,
@@ -331,28 +338,57 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
 
     /// Sends a copy of `value` and wakes a blocked receiver.
     pub fn send(&self, value: T) -> Result<(), TransferError> {
+        self.send_ref(&value)
+    }
+
+    /// As [`Self::send`], copying `value` straight from where it lies into shared memory: one
+    /// copy of the message on the sender's path, not one per call frame it is passed through.
+    pub fn send_ref(&self, value: &T) -> Result<(), TransferError> {
+        self.send_loaned(
+            |payload, _| {
+                payload.write(*value);
+            },
+            value,
+        )
+    }
+
+    /// Sends the sample loaned ahead once `fill` has initialised its payload; `fill` is told
+    /// whether the payload already holds `ahead`. The next sample is loaned right after and
+    /// written with `ahead`.
+    fn send_loaned(
+        &self,
+        fill: impl FnOnce(&mut std::mem::MaybeUninit<T>, bool),
+        ahead: &T,
+    ) -> Result<(), TransferError> {
         let err = |reason: String| TransferError::Send {
             name: self.services.name.clone(),
             reason,
         };
         // Without a loan ready (the pool was short the last time), loan now: the same as a
         // send_copy.
-        let loan = match self.next.borrow_mut().take() {
-            Some(loan) => loan,
-            None => self
-                .publisher
-                .loan_uninit()
-                .map_err(|e| err(format!("{e:?}")))?,
+        let taken = self.next.borrow_mut().take();
+        let (mut loan, holds_ahead) = match taken {
+            Some(loan) => (loan, self.next_holds_ahead.get()),
+            None => (
+                self.publisher
+                    .loan_uninit()
+                    .map_err(|e| err(format!("{e:?}")))?,
+                false,
+            ),
         };
-        let sent = loan.write_payload(value).send();
+        fill(loan.payload_mut(), holds_ahead);
+        // SAFETY: `fill` initialises the payload (both callers write it whole, or find it
+        // written with `ahead`).
+        let sent = unsafe { loan.assume_init() }.send();
         // Loaned even when the send failed, so a retry finds one; a failed loan is retried at
-        // the next send. The loaned sample is written at once (the value is overwritten by the
-        // next send): its cache lines, last read by the receiver's CPU, come back to this one now,
-        // while the message is in flight, and not inside the next send.
+        // the next send. The loaned sample is written at once: its cache lines, last read by the
+        // receiver's CPU, come back to this one now, while the message is in flight, and not
+        // inside the next send.
         *self.next.borrow_mut() = self.publisher.loan_uninit().ok().map(|mut loan| {
-            loan.payload_mut().write(value);
+            loan.payload_mut().write(*ahead);
             loan
         });
+        self.next_holds_ahead.set(true);
         sent.map_err(|e| match e {
             iceoryx2::port::SendError::UnableToDeliver => err(
                 "the receiver took no message for the stall timeout (hung, stopped or gone)".into(),
@@ -381,6 +417,44 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             std::thread::sleep(Duration::from_millis(1));
             node.try_cleanup_dead_nodes();
         }
+    }
+}
+
+/// A sending end whose messages are one template with a few fields changed each time (a
+/// sequence number, a time stamp): each sample is loaned and written with the template ahead,
+/// while the previous message is in flight, so a send writes only what `update` changes. Writing
+/// a whole 464-byte state sample on the sender's path costs about 40 ns of a 350 ns hop here.
+pub struct TemplateOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    outbox: Outbox<S, T>,
+    template: T,
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> TemplateOutbox<S, T> {
+    /// Sends through `outbox` messages made from `template`.
+    pub fn new(outbox: Outbox<S, T>, template: T) -> Self {
+        Self { outbox, template }
+    }
+
+    /// Sends the template as `update` leaves it (`update` sees the template, never an earlier
+    /// message) and wakes a blocked receiver.
+    pub fn send(&self, update: impl FnOnce(&mut T)) -> Result<(), TransferError> {
+        self.outbox.send_loaned(
+            |payload, holds_template| {
+                let message = if holds_template {
+                    // SAFETY: the loan was written with the template when it was taken.
+                    unsafe { payload.assume_init_mut() }
+                } else {
+                    payload.write(self.template)
+                };
+                update(message);
+            },
+            &self.template,
+        )
+    }
+
+    /// The underlying sending end.
+    pub fn outbox(&self) -> &Outbox<S, T> {
+        &self.outbox
     }
 }
 
@@ -432,16 +506,19 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         self.services.pubsub.dynamic_config().number_of_publishers()
     }
 
-    /// The next message, if one is waiting.
-    pub fn try_receive(&self) -> Result<Option<T>, TransferError> {
-        match self.subscriber.receive() {
-            Ok(Some(sample)) => Ok(Some(*sample.payload())),
-            Ok(None) => Ok(None),
-            Err(e) => Err(TransferError::Receive {
+    /// The next message, if one is waiting, still in shared memory.
+    fn try_receive_sample(&self) -> Result<Option<Sample<S, T>>, TransferError> {
+        self.subscriber
+            .receive()
+            .map_err(|e| TransferError::Receive {
                 name: self.services.name.clone(),
                 reason: format!("{e:?}"),
-            }),
-        }
+            })
+    }
+
+    /// The next message, if one is waiting.
+    pub fn try_receive(&self) -> Result<Option<T>, TransferError> {
+        Ok(self.try_receive_sample()?.map(|sample| *sample.payload()))
     }
 
     /// Sleeps until a notification arrives or monotonic time `deadline_ns`, whichever is first.
@@ -492,6 +569,32 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         deadline_ns: u64,
         spin_from_ns: u64,
     ) -> Result<Option<T>, TransferError> {
+        Ok(self
+            .wait_for_sample(deadline_ns, spin_from_ns)?
+            .map(|sample| *sample.payload()))
+    }
+
+    /// As [`Self::receive_until`], but `read` looks at the message where the sender wrote it,
+    /// in shared memory, and only what it returns leaves the port: a receiver that needs a few
+    /// fields of a large message does not pay for copying the rest across CPUs (464 bytes of a
+    /// state sample are 8 cache lines, about 100 ns of a 500 ns hop here).
+    pub fn receive_in_place_until<R>(
+        &self,
+        deadline_ns: u64,
+        read: impl FnOnce(&T) -> R,
+    ) -> Result<Option<R>, TransferError> {
+        Ok(self
+            .wait_for_sample(deadline_ns, deadline_ns.saturating_sub(HYBRID_SPIN_NS))?
+            .map(|sample| read(sample.payload())))
+    }
+
+    /// Waits for the next message as [`Self::receive_until_spinning_from`] and hands it over
+    /// still loaned from shared memory.
+    fn wait_for_sample(
+        &self,
+        deadline_ns: u64,
+        spin_from_ns: u64,
+    ) -> Result<Option<Sample<S, T>>, TransferError> {
         // While spinning, poll a burst of times between two clock reads: on this VM a clock read
         // costs more than a poll of an empty queue.
         let mut spinning = self.wait == WaitStrategy::Spin;
@@ -500,8 +603,8 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             // No spin hint between polls: on this VM's CPUs a `pause` takes about 140 cycles, a
             // third of a hop, and the poll itself already waits on the cache line.
             for _ in 0..polls {
-                if let Some(v) = self.try_receive()? {
-                    return Ok(Some(v));
+                if let Some(sample) = self.try_receive_sample()? {
+                    return Ok(Some(sample));
                 }
             }
             let now = monotonic_ns();
@@ -730,6 +833,42 @@ mod tests {
             assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(i));
         }
         assert_eq!(inbox.try_receive().unwrap(), None);
+    }
+
+    #[test]
+    fn a_template_send_carries_the_template_with_only_the_update_applied() {
+        let ctx = context(&format!("tpl{}", std::process::id()));
+        let node = create_node::<local::Service>(&ctx, "etic-template").unwrap();
+        let qos = ChannelQos::queue(4);
+        let out = Outbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+        let inbox = Inbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+        let out = TemplateOutbox::new(out, [7; 8]);
+        // The first send finds a loan not yet written; later ones one written ahead. The update
+        // of one message never shows in the next.
+        for i in 0..10u64 {
+            out.send(|m| m[i as usize % 8] = i).unwrap();
+            let mut expected = [7; 8];
+            expected[i as usize % 8] = i;
+            assert_eq!(inbox.try_receive().unwrap(), Some(expected));
+        }
+        assert_eq!(out.outbox().receivers(), 1);
+    }
+
+    #[test]
+    fn an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline() {
+        let ctx = context(&format!("inp{}", std::process::id()));
+        let node = create_node::<local::Service>(&ctx, "etic-inplace").unwrap();
+        let qos = ChannelQos::queue(4);
+        let out = Outbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+        let inbox = Inbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+        for i in 0..10u64 {
+            out.send([i; 8]).unwrap();
+            let read = inbox.receive_in_place_until(u64::MAX, |m| m[0] + m[7]);
+            assert_eq!(read.unwrap(), Some(2 * i));
+        }
+        // Nothing is waiting: a deadline already past returns at once, and read is not called.
+        let read = inbox.receive_in_place_until(monotonic_ns(), |_| unreachable!());
+        assert_eq!(read.unwrap(), None::<()>);
     }
 
     #[test]
