@@ -812,16 +812,23 @@ mod tests {
         assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
     }
 
+    /// Both ends of one channel (a queue of 4) of a fresh run named `tag`, on one node.
+    fn loopback<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static>(
+        tag: &str,
+    ) -> (RunContext, Node<S>, Outbox<S, T>, Inbox<S, T>) {
+        let ctx = context(&format!("{tag}{}", std::process::id()));
+        let node = create_node::<S>(&ctx, "etic-loopback").unwrap();
+        let qos = ChannelQos::queue(4);
+        let out = Outbox::<S, T>::open(&node, &ctx, "x", qos).unwrap();
+        let inbox = Inbox::<S, T>::open(&node, &ctx, "x", qos).unwrap();
+        (ctx, node, out, inbox)
+    }
+
     /// The loan taken ahead of each send (and written with the previous value) must never leak
     /// into what is received: every value arrives once, in order, including after the queue was
     /// filled to its depth.
-    #[test]
-    fn each_value_arrives_once_in_order_with_the_loan_taken_ahead() {
-        let ctx = context(&format!("ord{}", std::process::id()));
-        let node = create_node::<local::Service>(&ctx, "etic-order").unwrap();
-        let qos = ChannelQos::queue(4);
-        let out = Outbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
-        let inbox = Inbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+    fn each_value_arrives_once_in_order_with_the_loan_taken_ahead<S: LoopService>(tag: &str) {
+        let (ctx, node, out, inbox) = loopback::<S, u64>(&format!("ord{tag}"));
         for i in 0..100u64 {
             out.send(i).unwrap();
             assert_eq!(inbox.try_receive().unwrap(), Some(i));
@@ -833,15 +840,24 @@ mod tests {
             assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(i));
         }
         assert_eq!(inbox.try_receive().unwrap(), None);
+        drop((out, inbox, node));
+        remove_domain_if_unused::<S>(&ctx);
     }
 
     #[test]
-    fn a_template_send_carries_the_template_with_only_the_update_applied() {
-        let ctx = context(&format!("tpl{}", std::process::id()));
-        let node = create_node::<local::Service>(&ctx, "etic-template").unwrap();
-        let qos = ChannelQos::queue(4);
-        let out = Outbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
-        let inbox = Inbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+    fn each_value_arrives_once_in_order_with_the_loan_taken_ahead_ipc() {
+        each_value_arrives_once_in_order_with_the_loan_taken_ahead::<ipc::Service>("i");
+    }
+
+    #[test]
+    fn each_value_arrives_once_in_order_with_the_loan_taken_ahead_local() {
+        each_value_arrives_once_in_order_with_the_loan_taken_ahead::<local::Service>("l");
+    }
+
+    fn a_template_send_carries_the_template_with_only_the_update_applied<S: LoopService>(
+        tag: &str,
+    ) {
+        let (ctx, node, out, inbox) = loopback::<S, [u64; 8]>(&format!("tpl{tag}"));
         let out = TemplateOutbox::new(out, [7; 8]);
         // The first send finds a loan not yet written; later ones one written ahead. The update
         // of one message never shows in the next.
@@ -852,15 +868,24 @@ mod tests {
             assert_eq!(inbox.try_receive().unwrap(), Some(expected));
         }
         assert_eq!(out.outbox().receivers(), 1);
+        drop((out, inbox, node));
+        remove_domain_if_unused::<S>(&ctx);
     }
 
     #[test]
-    fn an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline() {
-        let ctx = context(&format!("inp{}", std::process::id()));
-        let node = create_node::<local::Service>(&ctx, "etic-inplace").unwrap();
-        let qos = ChannelQos::queue(4);
-        let out = Outbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
-        let inbox = Inbox::<local::Service, [u64; 8]>::open(&node, &ctx, "x", qos).unwrap();
+    fn a_template_send_carries_the_template_with_only_the_update_applied_ipc() {
+        a_template_send_carries_the_template_with_only_the_update_applied::<ipc::Service>("i");
+    }
+
+    #[test]
+    fn a_template_send_carries_the_template_with_only_the_update_applied_local() {
+        a_template_send_carries_the_template_with_only_the_update_applied::<local::Service>("l");
+    }
+
+    fn an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline<S: LoopService>(
+        tag: &str,
+    ) {
+        let (ctx, node, out, inbox) = loopback::<S, [u64; 8]>(&format!("inp{tag}"));
         for i in 0..10u64 {
             out.send([i; 8]).unwrap();
             let read = inbox.receive_in_place_until(u64::MAX, |m| m[0] + m[7]);
@@ -869,6 +894,84 @@ mod tests {
         // Nothing is waiting: a deadline already past returns at once, and read is not called.
         let read = inbox.receive_in_place_until(monotonic_ns(), |_| unreachable!());
         assert_eq!(read.unwrap(), None::<()>);
+        drop((out, inbox, node));
+        remove_domain_if_unused::<S>(&ctx);
+    }
+
+    #[test]
+    fn an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline_ipc() {
+        an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline::<ipc::Service>(
+            "i",
+        );
+    }
+
+    #[test]
+    fn an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline_local() {
+        an_in_place_read_sees_each_message_once_and_returns_none_at_the_deadline::<local::Service>(
+            "l",
+        );
+    }
+
+    /// Every wait strategy returns a message another process-like peer (a thread with its own
+    /// node) sends while it waits, and returns `None` no earlier than the deadline when nothing
+    /// comes. Only ordering is asserted, never how quickly: the suite runs on 2 busy cores.
+    fn each_wait_strategy_receives_and_honours_its_deadline(wait: WaitStrategy) {
+        let tag = &wait.as_str()[..2];
+        let flags = Flags::parse_from([
+            "test",
+            "--run-id",
+            &format!("wt{tag}{}", std::process::id()),
+            "--wait",
+            wait.as_str(),
+        ]);
+        let scenario = flags.scenario.validate().unwrap();
+        let settings = flags.run.validate(&scenario).unwrap();
+        let ctx = RunContext::new(scenario, settings);
+        let node = create_node::<ipc::Service>(&ctx, "etic-wait-rx").unwrap();
+        let qos = ChannelQos::queue(4);
+        let inbox = Inbox::<ipc::Service, u64>::open(&node, &ctx, "w", qos).unwrap();
+        let deadline = monotonic_ns() + 20_000_000;
+        assert_eq!(inbox.receive_until(deadline).unwrap(), None);
+        assert!(monotonic_ns() >= deadline, "returned before its deadline");
+        let (ready_tx, ready_rx) = std::sync::mpsc::channel();
+        let (go_tx, go_rx) = std::sync::mpsc::channel::<()>();
+        let peer_ctx = ctx.clone();
+        let sender = std::thread::spawn(move || {
+            let node = create_node::<ipc::Service>(&peer_ctx, "etic-wait-tx").unwrap();
+            let out = Outbox::<ipc::Service, u64>::open(&node, &peer_ctx, "w", qos).unwrap();
+            ready_tx.send(()).unwrap();
+            // Sent as the receiver starts to wait (or just before): either way the wait returns it.
+            go_rx.recv().unwrap();
+            out.send(42).unwrap();
+            // Kept open until the message is taken: a gone sender's samples go with it.
+            go_rx.recv().ok();
+        });
+        ready_rx.recv().unwrap();
+        go_tx.send(()).unwrap();
+        let got = inbox
+            .receive_until(monotonic_ns() + 30_000_000_000)
+            .unwrap();
+        drop(go_tx);
+        sender.join().unwrap();
+        assert_eq!(got, Some(42), "{wait:?} missed the message");
+        drop((inbox, node));
+        assert!(remove_domain_if_unused::<ipc::Service>(&ctx));
+        assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
+    }
+
+    #[test]
+    fn a_blocking_wait_receives_and_honours_its_deadline() {
+        each_wait_strategy_receives_and_honours_its_deadline(WaitStrategy::Block);
+    }
+
+    #[test]
+    fn a_spinning_wait_receives_and_honours_its_deadline() {
+        each_wait_strategy_receives_and_honours_its_deadline(WaitStrategy::Spin);
+    }
+
+    #[test]
+    fn a_hybrid_wait_receives_and_honours_its_deadline() {
+        each_wait_strategy_receives_and_honours_its_deadline(WaitStrategy::Hybrid);
     }
 
     #[test]
