@@ -220,6 +220,18 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
 
 impl FaultPlan {
     /// Parses the values of every `--fault` flag.
+    ///
+    /// ```
+    /// use etic_common::faults::FaultPlan;
+    ///
+    /// let plan = FaultPlan::parse(&["impulse:delay=0.01,drop=0.1,seed=7".to_string()]).unwrap();
+    /// let impulse = plan.impulse.unwrap();
+    /// assert_eq!((impulse.delay, impulse.drop, impulse.seed), (0.01, 0.1, 7));
+    /// assert!(plan.state.is_none() && plan.snapshot.is_none());
+    /// // A channel given twice is refused, naming it.
+    /// let twice = ["snapshot:delay=0.1".to_string(), "snapshot:drop=0.5".to_string()];
+    /// assert!(FaultPlan::parse(&twice).unwrap_err().to_string().contains("snapshot"));
+    /// ```
     pub fn parse(values: &[String]) -> Result<Self, FaultParseError> {
         let mut plan = Self::default();
         for text in values {

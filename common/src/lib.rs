@@ -1,18 +1,17 @@
-//! Shared foundation of etic: the plant model, the integrator with dense output, the theorems'
-//! bounds and the model clock, used by every role and by the one-process simulation.
+//! What every etic process shares above the mathematics: the description of a run (scenario,
+//! scenario files, message and process faults) and the transport (`ipc`: wire types, ports,
+//! clocks, journals). The mathematics is the `etic-model` crate, re-exported here.
 
-pub mod clock;
 pub mod faults;
-pub mod integrator;
 pub mod ipc;
-pub mod model;
 pub mod output_file;
-pub mod plants;
 pub mod process_faults;
-pub mod roots;
 pub mod scenario;
 pub mod scenario_file;
-pub mod theory;
+
+// The mathematics lives in its own crate, below this one; re-exported so every path into it
+// (`etic_common::model::..`) reads as before.
+pub use etic_model::{integrator, model, plants, roots, theory, with_plant};
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};
 pub use model::{PaperExample, Plant, PlantConstants, State};

@@ -207,6 +207,17 @@ impl std::fmt::Display for CpusSeen {
 }
 
 /// Model time of a run: `speed * (monotonic - epoch)`.
+///
+/// ```
+/// use etic_common::ipc::clock::ModelClock;
+///
+/// // At speed 10, one wall second is ten model seconds.
+/// let clock = ModelClock { epoch_ns: 5_000_000_000, speed: 10.0 };
+/// assert_eq!(clock.model_at(6_000_000_000), 10.0);
+/// assert_eq!(clock.wall_ns_at(10.0), 6_000_000_000);
+/// // Before the epoch, model time is negative.
+/// assert_eq!(clock.model_at(4_900_000_000), -1.0);
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ModelClock {
     /// Monotonic nanoseconds at model time 0.

@@ -9,7 +9,7 @@ use crate::model::State;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Largest plant dimension a message can carry.
-pub const MAX_DIM: usize = 8;
+pub const MAX_DIM: usize = crate::plants::MAX_PLANT_DIM;
 
 /// `StateSample::flags`: the plant reached the horizon; no further sample follows.
 pub const SAMPLE_FINAL: u32 = 1;

@@ -29,6 +29,21 @@ impl Default for Tolerances {
 ///
 /// The five coefficient vectors are all a receiver needs to rebuild the plant's interpolant, so a
 /// segment can travel between processes and the trigger locates crossings exactly as in-process.
+///
+/// ```
+/// use etic_model::{Dopri5, PaperExample, Plant, State, Tolerances};
+///
+/// let plant = PaperExample::new();
+/// let x0 = State::<3>::new(1.0, -1.0, 0.5);
+/// let mut integrator = Dopri5::new(&plant, 0.0, x0, Tolerances::default());
+/// integrator.advance_to(&plant, 0.1).unwrap();
+/// let segment = integrator.last_segment().unwrap();
+/// // The interpolant meets the integrator's state at the step's end, and x(t) between steps
+/// // comes from the segment alone.
+/// assert!((segment.eval(segment.t1) - integrator.state()).norm() < 1e-12);
+/// let midway = segment.eval((segment.t0 + segment.t1) / 2.0);
+/// assert!(midway.iter().all(|v| v.is_finite()));
+/// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct DenseSegment<const N: usize> {
     /// Start of the step.

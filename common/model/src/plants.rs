@@ -7,8 +7,8 @@
 use crate::model::{PaperExample, Plant, PlantConstants, State};
 use nalgebra::{DMatrix, SMatrix};
 
-/// The largest state dimension etic runs (the wire format's fixed arrays hold this many).
-pub const MAX_PLANT_DIM: usize = crate::ipc::wire::MAX_DIM;
+/// The largest state dimension etic runs; the wire format's fixed arrays are sized by it.
+pub const MAX_PLANT_DIM: usize = 8;
 
 /// One entry of the impulse gain `C(t)`: `value + amplitude * sin(omega * t + phase)`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]

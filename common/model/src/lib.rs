@@ -1,0 +1,14 @@
+//! etic's pure mathematics: the plant model `x' = f(x)` with its impulses, the plants a run can
+//! name, the Dormand-Prince integrator with dense output, root finding, and the bounds the
+//! paper's theorems give. No transport, no command line, no I/O: every other layer builds on this
+//! one and the compiler keeps it so (its only dependencies are nalgebra, serde and thiserror).
+
+pub mod integrator;
+pub mod model;
+pub mod plants;
+pub mod roots;
+pub mod theory;
+
+pub use integrator::{DenseSegment, Dopri5, Tolerances};
+pub use model::{PaperExample, Plant, PlantConstants, State};
+pub use theory::{ThresholdLine, TriggerKind};
