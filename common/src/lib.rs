@@ -2,16 +2,13 @@
 //! scenario files, message and process faults) and the transport (`ipc`: wire types, ports,
 //! clocks, journals). The mathematics is the `etic-model` crate, re-exported here.
 
-pub mod faults;
 pub mod ipc;
-pub mod output_file;
-pub mod process_faults;
-pub mod scenario;
-pub mod scenario_file;
 
 // The mathematics lives in its own crate, below this one; re-exported so every path into it
 // (`etic_common::model::..`) reads as before.
 pub use etic_model::{integrator, model, plants, roots, theory, with_plant};
+// So is the description of a run.
+pub use etic_spec::{faults, output_file, process_faults, scenario, scenario_file};
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};
 pub use model::{PaperExample, Plant, PlantConstants, State};

@@ -3,12 +3,41 @@
 //! SIGKILL. A restarted process reads its journal back to resume where its killed life stopped,
 //! and the launcher reads the plant's to learn the run's clock.
 
-use super::process::{AppliedImpulse, DetectedEvent};
 use serde::{Deserialize, Serialize};
 use std::fs::{File, OpenOptions};
 use std::io::{BufRead, BufReader, Write};
 use std::os::unix::fs::OpenOptionsExt;
 use std::path::{Path, PathBuf};
+
+/// One impulse as the plant applied it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct AppliedImpulse {
+    /// Event number.
+    pub k: u64,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// Model time the plant applied it.
+    pub t_apply: f64,
+    /// The realised delay `t_apply - t_k`.
+    pub real_delay: f64,
+    /// `V` just before the jump.
+    pub norm_before: f64,
+    /// `V` just after.
+    pub norm_after: f64,
+}
+
+/// One event as the trigger saw it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DetectedEvent {
+    /// Event number.
+    pub k: u64,
+    /// The event time `t_k`.
+    pub t_event: f64,
+    /// `V(x(t_k))`.
+    pub norm_at_event: f64,
+    /// Model time when the trigger published the snapshot.
+    pub t_published: f64,
+}
 
 /// One line of a journal.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

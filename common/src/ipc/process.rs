@@ -5,6 +5,8 @@ use super::latency::{LatencyHistogram, LatencySummary};
 use super::ports::{ConnectError, TransferError};
 use super::run::{quiet_transport_logs, Role, RunArgs, RunArgsError, RunContext};
 use super::signals::install_stop_handler;
+// The journaled records are the journal's; the report parts hold them.
+pub use super::journal::{AppliedImpulse, DetectedEvent};
 use crate::scenario::{ScenarioArgs, ScenarioError};
 use clap::Parser;
 use serde::{Deserialize, Serialize};
@@ -144,23 +146,6 @@ impl PeerPresence {
     }
 }
 
-/// One impulse as the plant applied it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct AppliedImpulse {
-    /// Event number.
-    pub k: u64,
-    /// The event time `t_k`.
-    pub t_event: f64,
-    /// Model time the plant applied it.
-    pub t_apply: f64,
-    /// The realised delay `t_apply - t_k`.
-    pub real_delay: f64,
-    /// `V` just before the jump.
-    pub norm_before: f64,
-    /// `V` just after.
-    pub norm_after: f64,
-}
-
 /// The plant's part of a run.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantPart {
@@ -184,19 +169,6 @@ pub struct PlantPart {
     pub diverged: bool,
     /// Largest lag of the plant behind the model clock when publishing [model s].
     pub max_lag: f64,
-}
-
-/// One event as the trigger saw it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct DetectedEvent {
-    /// Event number.
-    pub k: u64,
-    /// The event time `t_k`.
-    pub t_event: f64,
-    /// `V(x(t_k))`.
-    pub norm_at_event: f64,
-    /// Model time when the trigger published the snapshot.
-    pub t_published: f64,
 }
 
 /// The trigger's part of a run.

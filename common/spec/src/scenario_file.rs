@@ -421,7 +421,7 @@ pub fn plant_toml(plant: &crate::plants::PlantSpec) -> String {
 /// prints, and loads back to the same run.
 pub fn effective_toml(
     scenario: &crate::scenario::Scenario,
-    run: &crate::ipc::run::RunSettings,
+    run: &crate::settings::RunSettings,
     faults: &crate::faults::FaultPlan,
 ) -> String {
     use std::fmt::Write as _;

@@ -2,8 +2,8 @@
 //! `--pause ROLE@T:D` (SIGSTOP for D of model time, then SIGCONT), parsed and checked here; the
 //! launcher carries them out.
 
-use crate::ipc::run::Role;
 use crate::scenario::excerpt;
+use crate::settings::Role;
 use serde::Serialize;
 use std::fmt;
 

@@ -222,7 +222,7 @@ impl FaultPlan {
     /// Parses the values of every `--fault` flag.
     ///
     /// ```
-    /// use etic_common::faults::FaultPlan;
+    /// use etic_spec::faults::FaultPlan;
     ///
     /// let plan = FaultPlan::parse(&["impulse:delay=0.01,drop=0.1,seed=7".to_string()]).unwrap();
     /// let impulse = plan.impulse.unwrap();

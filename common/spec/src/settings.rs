@@ -1,0 +1,615 @@
+//! How a run goes, beside what it runs: the run flags (`--run-id`, `--speed`, `--wait`, ...) and
+//! their validation against the scenario, the run id, the roles, and the limits a run must keep.
+
+use crate::scenario::Scenario;
+use clap::{Args, ValueEnum};
+use std::fmt;
+
+/// Wall time the plant waits for the trigger and the actuator to join before giving up.
+pub const JOIN_TIMEOUT_NS: u64 = 15_000_000_000;
+/// Wall time between two checks for dead peers.
+pub const PEER_CHECK_NS: u64 = 100_000_000;
+
+/// The least slack, in wall time, for which blocking waits are the default.
+pub const BLOCK_MIN_SLACK_WALL_NS: u64 = 5_000_000;
+
+/// How a process waits for its next message or deadline.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum WaitStrategy {
+    /// Sleep in the kernel until notified or until the deadline (one syscall and a context switch
+    /// per wake-up; least CPU).
+    Block,
+    /// Poll shared memory without sleeping (lowest latency; one core per process).
+    Spin,
+    /// Block until shortly before each deadline, then spin.
+    Hybrid,
+}
+
+impl WaitStrategy {
+    /// The default for a run: blocking while the delay's slack (`tau_max - tau`) is at least
+    /// [`BLOCK_MIN_SLACK_WALL_NS`] of wall time, hybrid (spinning only around the moments that
+    /// matter) below. A blocked wake-up is usually 50-150 us late here but now and then 1 ms.
+    /// Plain spinning is never the default: three spinners on two cores preempt each other for
+    /// milliseconds.
+    pub fn default_for(scenario: &Scenario, speed: f64) -> Self {
+        let tau_max = scenario.analysis().tau_max;
+        let slack_wall_ns = tau_max.map_or(0.0, |m| (m - scenario.tau) / speed * 1e9);
+        if slack_wall_ns >= BLOCK_MIN_SLACK_WALL_NS as f64 {
+            Self::Block
+        } else {
+            Self::Hybrid
+        }
+    }
+
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Block => "block",
+            Self::Spin => "spin",
+            Self::Hybrid => "hybrid",
+        }
+    }
+}
+
+/// The flags that place a process in a run.
+#[derive(Debug, Clone, Default, Args)]
+pub struct RunArgs {
+    /// Run identifier: every service name carries it, so runs with different ids never meet
+    /// [required by the role binaries; default for `etic run`: a fresh random id].
+    #[arg(long)]
+    pub run_id: Option<String>,
+    /// Model seconds per wall second, up to 1e4, with the run's wall time horizon/speed at most
+    /// a year (accelerated time is the same code path) [default: 1].
+    #[arg(long, allow_hyphen_values = true)]
+    pub speed: Option<f64>,
+    /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
+    /// wall time (speed up to about 1.5 for the paper's ETM1), hybrid above.
+    #[arg(long, value_enum)]
+    pub wait: Option<WaitStrategy>,
+    /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
+    /// and etm3 if smaller), at most 0.005, but at least 200 us of wall time (capped at tau/4),
+    /// and at most a quarter of the stall timeout in wall time. Accepted: from 1 us of wall time
+    /// to a quarter of the stall timeout.
+    #[arg(long, allow_hyphen_values = true)]
+    pub sample_interval: Option<f64>,
+    /// Wall seconds without a message from a peer after which a process gives up on it, 0.5 to
+    /// 3600 [default: 3].
+    #[arg(long, allow_hyphen_values = true)]
+    pub stall_timeout: Option<f64>,
+}
+
+/// A run identifier that is safe in service and file names.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct RunId(String);
+
+impl RunId {
+    /// A fresh id of 64 random bits (`r` and 16 hex digits). It must be one no other local user
+    /// can guess: iceoryx2 names a run's shared memory after it and creates some of it readable
+    /// and writable by everyone (its per-prefix `global_mgmt` segment, mode 0666), so whoever
+    /// knows the id in advance can create those files first and block the run.
+    pub fn fresh() -> Self {
+        Self(format!("r{:016x}", random_u64()))
+    }
+}
+
+/// 64 bits from the kernel's random source, for names no other local user can guess.
+pub fn random_u64() -> u64 {
+    let mut bytes = [0u8; 8];
+    fill_random(&mut bytes);
+    u64::from_ne_bytes(bytes)
+}
+
+/// Fills `buf` from the kernel's random source (`getrandom(2)`, else `/dev/urandom`). Both are
+/// always there on Linux; should neither answer, the pid and the clock are the last resort, so an
+/// id is still unique, though guessable.
+fn fill_random(buf: &mut [u8]) {
+    let mut filled = 0;
+    while filled < buf.len() {
+        // SAFETY: the kernel writes at most `buf.len() - filled` bytes into the rest of `buf`.
+        let n =
+            unsafe { libc::getrandom(buf[filled..].as_mut_ptr().cast(), buf.len() - filled, 0) };
+        if n > 0 {
+            filled += n as usize;
+        } else if std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
+            break;
+        }
+    }
+    if filled == buf.len() {
+        return;
+    }
+    use std::io::Read;
+    if std::fs::File::open("/dev/urandom")
+        .and_then(|mut f| f.read_exact(buf))
+        .is_ok()
+    {
+        return;
+    }
+    let fallback = (u64::from(std::process::id()) << 40)
+        ^ std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map_or(0, |d| d.as_nanos() as u64);
+    for (b, f) in buf.iter_mut().zip(fallback.to_ne_bytes().iter().cycle()) {
+        *b = *f;
+    }
+}
+
+impl fmt::Display for RunId {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+/// Why run flags were refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RunArgsError {
+    /// The run id has characters that cannot go into names.
+    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::scenario::excerpt(.0))]
+    BadRunId(String),
+    /// A number that must be positive is not.
+    #[error("--{flag} must be a positive finite number, got {value}")]
+    NotPositive {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+    },
+    /// A duration beyond what a run can use.
+    #[error("--{flag} must be a positive number of seconds up to {max}, got {value}")]
+    TooLong {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+        /// The largest accepted.
+        max: f64,
+    },
+    /// A value outside the range the run can serve, with the reason.
+    #[error("--{flag} {value}: {reason}")]
+    OutOfRange {
+        /// The flag.
+        flag: &'static str,
+        /// The value.
+        value: f64,
+        /// The accepted range and why.
+        reason: String,
+    },
+    /// The wait strategy is not one etic knows.
+    #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::scenario::excerpt(.0))]
+    UnknownWait(String),
+    /// A value of the scenario file's `[run]` table is wrong where it stands.
+    #[error(transparent)]
+    File(#[from] crate::scenario_file::ScenarioFileError),
+}
+
+/// Validated run settings.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunSettings {
+    /// The run id.
+    pub run_id: RunId,
+    /// Model seconds per wall second.
+    pub speed: f64,
+    /// Wait strategy.
+    pub wait: WaitStrategy,
+    /// Longest model time between two samples.
+    pub sample_interval: f64,
+    /// Wall nanoseconds of silence before giving up on a peer.
+    pub stall_timeout_ns: u64,
+}
+
+impl RunSettings {
+    /// The flags that recreate these settings in a child process.
+    pub fn to_args(&self) -> Vec<String> {
+        vec![
+            "--run-id".into(),
+            self.run_id.to_string(),
+            "--speed".into(),
+            self.speed.to_string(),
+            "--wait".into(),
+            self.wait.as_str().into(),
+            "--sample-interval".into(),
+            self.sample_interval.to_string(),
+            "--stall-timeout".into(),
+            (self.stall_timeout_ns as f64 / 1e9).to_string(),
+        ]
+    }
+}
+
+fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
+    if value.is_finite() && value > 0.0 {
+        Ok(value)
+    } else {
+        Err(RunArgsError::NotPositive { flag, value })
+    }
+}
+
+impl RunSettings {
+    /// Checks that the real loop can serve these settings for `scenario`: a wall duration within
+    /// [`MAX_RUN_WALL_S`], and state samples neither closer than one message hop nor so far apart
+    /// that the trigger takes the plant for hung. `etic run` checks this before it starts any
+    /// process; commands that do not run the loop in wall time need not. `explicit` says whether
+    /// the sample interval was given (else it is the default, and the message says so).
+    pub fn check_servable(&self, scenario: &Scenario, explicit: bool) -> Result<(), RunArgsError> {
+        let speed = self.speed;
+        let sample_interval = self.sample_interval;
+        let stall = self.stall_timeout_ns as f64 / 1e9;
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
+        let wall_s = scenario.horizon / speed;
+        if wall_s > MAX_RUN_WALL_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "the horizon {} at speed {speed} lasts {wall_s:.3e} s of wall time, more than \
+                     the {MAX_RUN_WALL_S:e} s (a year) a run may last; raise --speed or shorten \
+                     --horizon",
+                    scenario.horizon
+                ),
+            });
+        }
+        let shortest_interval = speed * MIN_SAMPLE_INTERVAL_WALL_S;
+        if sample_interval < shortest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at least {shortest_interval:e} model s at speed {speed}: a sample \
+                     every {:e} s of wall time is more often than one message hop (about 1 us) \
+                     can carry, so samples would queue up and the trigger fall behind{}",
+                    sample_interval / speed,
+                    if explicit {
+                        ""
+                    } else {
+                        " (this is the default for this tau and speed: give --sample-interval)"
+                    }
+                ),
+            });
+        }
+        if sample_interval > longest_interval {
+            return Err(RunArgsError::OutOfRange {
+                flag: "sample-interval",
+                value: sample_interval,
+                reason: format!(
+                    "expected at most {longest_interval:e} model s at speed {speed}: the trigger \
+                     hears from the plant only through samples and gives up on it after \
+                     --stall-timeout {stall} s of silence, and a sample every {:e} s of wall time \
+                     would leave it silent longer than {:e} s",
+                    sample_interval / speed,
+                    stall / SAMPLES_PER_STALL
+                ),
+            });
+        }
+        Ok(())
+    }
+}
+
+impl RunArgs {
+    /// Checks the flags; the sample interval default depends on the scenario.
+    pub fn validate(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
+        self.validate_in(scenario, None)
+    }
+
+    /// As [`Self::validate`], with the `[run]` table of a scenario file under the flags; a bad
+    /// value from the file is reported at its line and column.
+    pub fn validate_in(
+        &self,
+        scenario: &Scenario,
+        file: Option<&crate::scenario_file::LoadedFile>,
+    ) -> Result<RunSettings, RunArgsError> {
+        let Some(loaded) = file else {
+            return self.check(scenario);
+        };
+        let run = &loaded.file.run;
+        let mut merged = self.clone();
+        let mut origins: Vec<(&'static str, usize)> = Vec::new();
+        if merged.speed.is_none() {
+            if let Some(v) = &run.speed {
+                merged.speed = Some(*v.get_ref());
+                origins.push(("speed", v.span().start));
+            }
+        }
+        if merged.sample_interval.is_none() {
+            if let Some(v) = &run.sample_interval {
+                merged.sample_interval = Some(*v.get_ref());
+                origins.push(("sample-interval", v.span().start));
+            }
+        }
+        if merged.stall_timeout.is_none() {
+            if let Some(v) = &run.stall_timeout {
+                merged.stall_timeout = Some(*v.get_ref());
+                origins.push(("stall-timeout", v.span().start));
+            }
+        }
+        if merged.wait.is_none() {
+            if let Some(v) = &run.wait {
+                let wait = WaitStrategy::from_str(v.get_ref(), false).map_err(|_| {
+                    loaded.error_at(
+                        v.span().start,
+                        RunArgsError::UnknownWait(v.get_ref().clone()).to_string(),
+                    )
+                })?;
+                merged.wait = Some(wait);
+            }
+        }
+        merged.check(scenario).map_err(|e| match &e {
+            RunArgsError::NotPositive { flag, .. }
+            | RunArgsError::TooLong { flag, .. }
+            | RunArgsError::OutOfRange { flag, .. } => {
+                match origins.iter().find(|(f, _)| f == flag) {
+                    Some((_, offset)) => loaded
+                        .error_at(*offset, e.to_string().replacen("--", "", 1))
+                        .into(),
+                    None => e,
+                }
+            }
+            _ => e,
+        })
+    }
+
+    fn check(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
+        // No fixed default: a run under a name known in advance can be blocked by another user.
+        let id = match self.run_id.as_deref() {
+            Some(id) => id.to_string(),
+            None => RunId::fresh().0,
+        };
+        let id_ok = !id.is_empty()
+            && id.len() <= 32
+            && id
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+        if !id_ok {
+            return Err(RunArgsError::BadRunId(id));
+        }
+        let speed = positive("speed", self.speed.unwrap_or(1.0))?;
+        if speed > MAX_SPEED {
+            return Err(RunArgsError::OutOfRange {
+                flag: "speed",
+                value: speed,
+                reason: format!(
+                    "expected a speed in (0, {MAX_SPEED:e}]: one message hop between the \
+                     processes takes about 1 us of wall time at best, which at speed {MAX_SPEED:e} \
+                     is already 0.01 model s; faster, the loop measures its transport, not the \
+                     plant"
+                ),
+            });
+        }
+        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
+        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
+        // adds it to a clock reading far from overflow.
+        if stall > MAX_STALL_TIMEOUT_S {
+            return Err(RunArgsError::TooLong {
+                flag: "stall-timeout",
+                value: stall,
+                max: MAX_STALL_TIMEOUT_S,
+            });
+        }
+        if stall < MIN_STALL_TIMEOUT_S {
+            return Err(RunArgsError::OutOfRange {
+                flag: "stall-timeout",
+                value: stall,
+                reason: format!(
+                    "expected at least {MIN_STALL_TIMEOUT_S} s: peers are looked for every {} s, \
+                     and a process held up by the scheduler for a moment is not hung",
+                    PEER_CHECK_NS as f64 / 1e9
+                ),
+            });
+        }
+        // The trigger hears from the plant only through samples and gives up on it after the
+        // stall timeout of silence: samples must come well within it at any speed.
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
+        let default_interval = {
+            let mut i = 0.005f64;
+            if scenario.tau > 0.0 {
+                i = i.min(scenario.tau / 10.0);
+            }
+            if let Some(d) = scenario.delta {
+                i = i.min(d / 3.0);
+            }
+            // At high speed a sample every 0.005 model s is one every few microseconds of wall
+            // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
+            // the delay, so a snapshot still reaches the actuator well before its fire time.
+            let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
+            let mut ceiling = f64::INFINITY;
+            if scenario.tau > 0.0 {
+                ceiling = scenario.tau / 4.0;
+            }
+            i.max(wall_floor.min(ceiling)).min(longest_interval)
+        };
+        let sample_interval = match self.sample_interval {
+            Some(v) => positive("sample-interval", v)?,
+            None => default_interval,
+        };
+        Ok(RunSettings {
+            run_id: RunId(id),
+            speed,
+            wait: self
+                .wait
+                .unwrap_or_else(|| WaitStrategy::default_for(scenario, speed)),
+            sample_interval,
+            stall_timeout_ns: (stall * 1e9) as u64,
+        })
+    }
+}
+
+/// The longest `--stall-timeout` accepted [s].
+pub const MAX_STALL_TIMEOUT_S: f64 = 3600.0;
+
+/// The shortest `--stall-timeout` accepted [s]: a few peer checks ([`PEER_CHECK_NS`]).
+pub const MIN_STALL_TIMEOUT_S: f64 = 0.5;
+
+/// The fastest `--speed` accepted.
+pub const MAX_SPEED: f64 = 1e4;
+
+/// The longest wall time a run may last [s]: a year. It keeps every wall deadline, in
+/// nanoseconds from a clock reading, far from `u64` overflow (a year is 3.2e16 ns of 1.8e19).
+pub const MAX_RUN_WALL_S: f64 = 365.0 * 86400.0;
+
+/// Least wall time between two state samples a run accepts [s]: about one message hop.
+pub const MIN_SAMPLE_INTERVAL_WALL_S: f64 = 1e-6;
+
+/// Samples the trigger must receive within one stall timeout at least.
+const SAMPLES_PER_STALL: f64 = 4.0;
+
+/// Least wall time between two state samples by default.
+pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
+
+/// The three roles of the loop.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Role {
+    /// Integrates the plant and applies impulses.
+    Plant,
+    /// Watches V against the line and publishes snapshots.
+    Trigger,
+    /// Buffers snapshots and fires impulses.
+    Actuator,
+}
+
+impl Role {
+    /// All roles, in launch order.
+    pub const ALL: [Role; 3] = [Role::Plant, Role::Trigger, Role::Actuator];
+
+    /// The role's name, which is also its binary's name.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Trigger => "trigger",
+            Self::Actuator => "actuator",
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::ScenarioArgs;
+
+    fn scenario(horizon: f64, b: f64) -> Scenario {
+        ScenarioArgs {
+            horizon: Some(horizon),
+            b: Some(b),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap()
+    }
+
+    fn settings(s: &Scenario, args: RunArgs) -> Result<RunSettings, RunArgsError> {
+        let settings = args.validate(s)?;
+        settings.check_servable(s, args.sample_interval.is_some())?;
+        Ok(settings)
+    }
+
+    #[test]
+    fn a_run_the_loop_cannot_serve_is_refused_naming_the_value_and_the_reason() {
+        let s = scenario(10.0, 0.1);
+        let with = |speed: Option<f64>, sample_interval: Option<f64>| RunArgs {
+            speed,
+            sample_interval,
+            ..Default::default()
+        };
+        let cases: &[(RunArgs, &str)] = &[
+            (
+                with(Some(1e9), None),
+                "--speed 1000000000: expected a speed in (0, 1e4]",
+            ),
+            (
+                with(Some(1e-12), None),
+                "lasts 1.000e13 s of wall time, more than",
+            ),
+            (
+                with(None, Some(1e-12)),
+                "expected at least 1e-6 model s at speed 1",
+            ),
+            (
+                with(None, Some(10.0)),
+                "expected at most 7.5e-1 model s at speed 1",
+            ),
+            (
+                RunArgs {
+                    stall_timeout: Some(1e-9),
+                    ..Default::default()
+                },
+                "--stall-timeout 0.000000001: expected at least 0.5 s",
+            ),
+        ];
+        for (args, expected) in cases {
+            let e = settings(&s, args.clone()).unwrap_err().to_string();
+            assert!(e.contains(expected), "{args:?}: {e}");
+            assert!(!e.contains('\n'), "{e}");
+        }
+        // The longest run accepted is a year of wall time.
+        let long = scenario(3e7, 1e-6);
+        assert!(settings(&long, with(Some(1.0), None)).is_ok());
+        assert!(settings(&scenario(4e7, 1e-6), with(Some(1.0), None)).is_err());
+    }
+
+    #[test]
+    fn the_default_sample_interval_keeps_the_trigger_hearing_from_the_plant_at_slow_speeds() {
+        let s = scenario(10.0, 0.1);
+        for speed in [1e-3, 0.1, 1.0, 100.0, 1e4] {
+            let args = RunArgs {
+                speed: Some(speed),
+                ..Default::default()
+            };
+            let got = settings(&s, args).unwrap_or_else(|e| panic!("speed {speed}: {e}"));
+            // A sample at least every quarter of the 3 s stall timeout, in wall time.
+            assert!(
+                got.sample_interval / speed <= 0.75,
+                "speed {speed}: {got:?}"
+            );
+        }
+    }
+
+    use clap::Parser;
+
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+
+    fn settings_of(args: &[&str]) -> Result<RunSettings, RunArgsError> {
+        let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
+        let scenario = flags.scenario.validate().unwrap();
+        flags.run.validate(&scenario)
+    }
+
+    fn is_random_id(id: &str) -> bool {
+        id.len() == 17
+            && id.starts_with('r')
+            && id[1..].chars().all(|c| c.is_ascii_hexdigit())
+            && !id.contains(&std::process::id().to_string())
+    }
+
+    #[test]
+    fn fresh_ids_are_random_and_valid_names() {
+        let ids: std::collections::HashSet<String> =
+            (0..100).map(|_| RunId::fresh().to_string()).collect();
+        assert_eq!(ids.len(), 100);
+        for id in &ids {
+            assert!(is_random_id(id), "{id}");
+            assert_eq!(
+                settings_of(&["--run-id", id]).unwrap().run_id.to_string(),
+                *id
+            );
+        }
+    }
+
+    #[test]
+    fn without_an_id_a_run_gets_a_fresh_one_not_a_fixed_default() {
+        let a = settings_of(&[]).unwrap().run_id.to_string();
+        let b = settings_of(&[]).unwrap().run_id.to_string();
+        assert!(is_random_id(&a), "{a}");
+        assert_ne!(a, b);
+        assert_eq!(
+            settings_of(&["--run-id", "demo"])
+                .unwrap()
+                .run_id
+                .to_string(),
+            "demo"
+        );
+        assert!(settings_of(&["--run-id", "a/b"]).is_err());
+    }
+}
