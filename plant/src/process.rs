@@ -13,8 +13,8 @@ use etic_common::ipc::ports::{
     STATE_QOS,
 };
 use etic_common::ipc::process::{
-    AppliedImpulse, NamedHistograms, PeerPresence, PlantPart, ProcessReport, ProcessStatus,
-    RoleError,
+    AppliedImpulse, NamedHistograms, PeerError, PeerPresence, PlantPart, ProcessReport,
+    ProcessStatus, RoleError,
 };
 use etic_common::ipc::run::{
     Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
@@ -141,10 +141,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             self.observe(segment.t1, self.plant.lyapunov());
             while self.plant.time() < t_arrival {
                 let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(t_arrival);
-                let step = self
-                    .plant
-                    .advance_toward(limit)
-                    .map_err(|e| RoleError::Integrator(e.to_string()))?;
+                let step = self.plant.advance_toward(limit)?;
                 let x = *self.plant.state();
                 if self.plant.time() < t_arrival {
                     self.publish(&step, &x, 0)?;
@@ -211,10 +208,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             self.plant
                 .set_atol_scale(line.at(self.plant.time()) / line.a);
             let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(now);
-            let step = self
-                .plant
-                .advance_toward(limit)
-                .map_err(|e| RoleError::Integrator(e.to_string()))?;
+            let step = self.plant.advance_toward(limit)?;
             let x = *self.plant.state();
             self.publish(&step, &x, 0)?;
             self.observe(step.t1, self.plant.lyapunov());
@@ -249,10 +243,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             self.plant
                 .set_atol_scale(line.at(self.plant.time()) / line.a);
             let limit = (self.plant.time() + interval).min(horizon);
-            let segment = self
-                .plant
-                .advance_toward(limit)
-                .map_err(|e| RoleError::Integrator(e.to_string()))?;
+            let segment = self.plant.advance_toward(limit)?;
             let due = self.clock.wall_ns_at(segment.t1);
             loop {
                 // A hybrid wait spins only around announced impulses: publishing a sample a few
@@ -419,11 +410,11 @@ fn wait_for_peers<S: LoopService>(
             .filter(|(m, _)| *m)
             .map(|(_, n)| *n)
             .collect();
-            return Err(RoleError::Peer(format!(
-                "the {} did not join within {} s",
-                missing.join(" and "),
-                JOIN_TIMEOUT_NS / 1_000_000_000
-            )));
+            return Err(PeerError::DidNotJoin {
+                missing: missing.join(" and "),
+                timeout_s: JOIN_TIMEOUT_NS / 1_000_000_000,
+            }
+            .into());
         }
         node.try_cleanup_dead_nodes();
         std::thread::sleep(std::time::Duration::from_millis(1));

@@ -10,8 +10,8 @@ use etic_common::ipc::ports::{
     create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
 };
 use etic_common::ipc::process::{
-    DetectedEvent, NamedHistograms, PeerPresence, ProcessReport, ProcessStatus, RoleError,
-    TriggerPart,
+    DetectedEvent, NamedHistograms, PeerError, PeerPresence, ProcessReport, ProcessStatus,
+    RoleError, TriggerPart,
 };
 use etic_common::ipc::run::{
     Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
@@ -171,10 +171,10 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
                 }
                 None if stop_requested() => return Ok(ProcessStatus::Interrupted),
                 None if monotonic_ns() >= silent_since + patience => {
-                    return Err(RoleError::Peer(format!(
-                        "no state sample from the plant for {:.1} s (hung or stopped)",
-                        patience as f64 / 1e9
-                    )));
+                    return Err(PeerError::Silent {
+                        silent_s: patience as f64 / 1e9,
+                    }
+                    .into());
                 }
                 None => {}
             }

@@ -48,24 +48,34 @@ const SCENARIO_KEY: &str = "etic.scenario";
 /// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.
 pub const HYBRID_SPIN_NS: u64 = 1_000_000;
 
-/// Why a channel could not be opened.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// iceoryx2's error behind one of ours, kept whole as its `source()`.
+pub type TransportCause = Box<dyn std::error::Error + Send + Sync + 'static>;
+
+fn cause(e: impl std::error::Error + Send + Sync + 'static) -> TransportCause {
+    Box::new(e)
+}
+
+/// Why a channel could not be opened. iceoryx2's error is the `source()`; print the chain
+/// (`ipc::process::with_causes`) to see it.
+#[derive(Debug, thiserror::Error)]
 pub enum ConnectError {
     /// The node could not be created.
-    #[error("cannot create node {name}: {reason}")]
+    #[error("cannot create node {name}")]
     Node {
         /// Node name.
         name: String,
-        /// iceoryx2's reason.
-        reason: String,
+        /// iceoryx2's error.
+        #[source]
+        source: TransportCause,
     },
     /// The service could not be opened or created.
-    #[error("cannot open service {name}: {reason}")]
+    #[error("cannot open service {name}")]
     Service {
         /// Service name.
         name: String,
-        /// iceoryx2's reason.
-        reason: String,
+        /// iceoryx2's error.
+        #[source]
+        source: TransportCause,
     },
     /// The run was started with another scenario.
     #[error("refused to join run: it runs `{theirs}`, this process was started with `{ours}`")]
@@ -77,24 +87,35 @@ pub enum ConnectError {
     },
 }
 
-/// Why a message could not be moved.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+/// Why a message could not be moved. iceoryx2's error, where there is one, is the `source()`.
+#[derive(Debug, thiserror::Error)]
 pub enum TransferError {
-    /// Sending failed: the receiver is gone or did not drain its buffer within the stall timeout.
-    #[error("sending on {name} failed: {reason}")]
+    /// The receiver took no message for the stall timeout: it is hung, stopped or gone.
+    #[error(
+        "sending on {name} failed: the receiver took no message for the stall timeout (hung, \
+         stopped or gone)"
+    )]
+    Stalled {
+        /// Service name.
+        name: String,
+    },
+    /// Sending failed.
+    #[error("sending on {name} failed")]
     Send {
         /// Service name.
         name: String,
-        /// What happened.
-        reason: String,
+        /// iceoryx2's error.
+        #[source]
+        source: TransportCause,
     },
     /// Receiving failed.
-    #[error("receiving on {name} failed: {reason}")]
+    #[error("receiving on {name} failed")]
     Receive {
         /// Service name.
         name: String,
-        /// What happened.
-        reason: String,
+        /// iceoryx2's error.
+        #[source]
+        source: TransportCause,
     },
 }
 
@@ -178,18 +199,18 @@ impl Drop for Janitor {
 
 /// Creates the node of a role.
 pub fn create_node<S: LoopService>(ctx: &RunContext, name: &str) -> Result<Node<S>, ConnectError> {
-    let err = |reason: String| ConnectError::Node {
+    let err = |source: TransportCause| ConnectError::Node {
         name: name.to_string(),
-        reason,
+        source,
     };
-    let node_name = NodeName::new(name).map_err(|e| err(format!("{e:?}")))?;
+    let node_name = NodeName::new(name).map_err(|e| err(cause(e)))?;
     NodeBuilder::new()
         .name(&node_name)
         .config(&ctx.config)
         // etic's own handler turns SIGINT/SIGTERM into a flag every loop checks.
         .signal_handling_mode(SignalHandlingMode::Disabled)
         .create::<S>()
-        .map_err(|e| err(format!("{e:?}")))
+        .map_err(|e| err(cause(e)))
 }
 
 fn scenario_value(ctx: &RunContext) -> String {
@@ -217,18 +238,18 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     qos: ChannelQos,
 ) -> Result<Services<S, T>, ConnectError> {
     let name = ctx.service_name(channel);
-    let err = |reason: String| ConnectError::Service {
+    let err = |source: TransportCause| ConnectError::Service {
         name: name.clone(),
-        reason,
+        source,
     };
-    let service_name = ServiceName::new(&name).map_err(|e| err(format!("{e:?}")))?;
-    let key = AttributeKey::new(SCENARIO_KEY.as_bytes()).map_err(|e| err(format!("{e:?}")))?;
+    let service_name = ServiceName::new(&name).map_err(|e| err(cause(e)))?;
+    let key = AttributeKey::new(SCENARIO_KEY.as_bytes()).map_err(|e| err(cause(e)))?;
     let ours = scenario_value(ctx);
     let value = iceoryx2::service::attribute::AttributeValue::new(ours.as_bytes())
-        .map_err(|e| err(format!("{e:?}")))?;
+        .map_err(|e| err(cause(e)))?;
     let verifier = AttributeVerifier::new()
         .require(&key, &value)
-        .map_err(|e| err(format!("{e:?}")))?;
+        .map_err(|e| err(cause(e)))?;
     let builder = || {
         node.service_builder(&service_name)
             .publish_subscribe::<T>()
@@ -253,7 +274,7 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
                 .unwrap_or_else(|| "an unknown scenario".to_string());
             return Err(ConnectError::ScenarioMismatch { ours, theirs });
         }
-        Err(e) => return Err(err(format!("{e:?}"))),
+        Err(e) => return Err(err(cause(e))),
     };
     let event = node
         .service_builder(&service_name)
@@ -261,7 +282,7 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
         .max_notifiers(2)
         .max_listeners(2)
         .open_or_create()
-        .map_err(|e| err(format!("{e:?}")))?;
+        .map_err(|e| err(cause(e)))?;
     Ok(Services {
         name,
         pubsub,
@@ -301,9 +322,9 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         qos: ChannelQos,
     ) -> Result<Self, ConnectError> {
         let services = open_services::<S, T>(node, ctx, channel, qos)?;
-        let err = |reason: String| ConnectError::Service {
+        let err = |source: TransportCause| ConnectError::Service {
             name: services.name.clone(),
-            reason,
+            source,
         };
         let stall = Duration::from_nanos(ctx.settings.stall_timeout_ns);
         let publisher = services
@@ -318,12 +339,12 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
                 }
             })
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(cause(e)))?;
         let notifier = services
             .event
             .notifier_builder()
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(cause(e)))?;
         let next = std::cell::RefCell::new(publisher.loan_uninit().ok());
         Ok(Self {
             next,
@@ -360,9 +381,9 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         fill: impl FnOnce(&mut std::mem::MaybeUninit<T>, bool),
         ahead: &T,
     ) -> Result<(), TransferError> {
-        let err = |reason: String| TransferError::Send {
+        let err = |source: TransportCause| TransferError::Send {
             name: self.services.name.clone(),
-            reason,
+            source,
         };
         // Without a loan ready (the pool was short the last time), loan now: the same as a
         // send_copy.
@@ -370,9 +391,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         let (mut loan, holds_ahead) = match taken {
             Some(loan) => (loan, self.next_holds_ahead.get()),
             None => (
-                self.publisher
-                    .loan_uninit()
-                    .map_err(|e| err(format!("{e:?}")))?,
+                self.publisher.loan_uninit().map_err(|e| err(cause(e)))?,
                 false,
             ),
         };
@@ -390,13 +409,13 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         });
         self.next_holds_ahead.set(true);
         sent.map_err(|e| match e {
-            iceoryx2::port::SendError::UnableToDeliver => err(
-                "the receiver took no message for the stall timeout (hung, stopped or gone)".into(),
-            ),
-            e => err(format!("{e:?}")),
+            iceoryx2::port::SendError::UnableToDeliver => TransferError::Stalled {
+                name: self.services.name.clone(),
+            },
+            e => err(cause(e)),
         })?;
         if self.notify {
-            self.notifier.notify().map_err(|e| err(format!("{e:?}")))?;
+            self.notifier.notify().map_err(|e| err(cause(e)))?;
         }
         Ok(())
     }
@@ -476,21 +495,21 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         qos: ChannelQos,
     ) -> Result<Self, ConnectError> {
         let services = open_services::<S, T>(node, ctx, channel, qos)?;
-        let err = |reason: String| ConnectError::Service {
+        let err = |source: TransportCause| ConnectError::Service {
             name: services.name.clone(),
-            reason,
+            source,
         };
         let subscriber = services
             .pubsub
             .subscriber_builder()
             .buffer_size(qos.buffer)
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(cause(e)))?;
         let listener = services
             .event
             .listener_builder()
             .create()
-            .map_err(|e| err(format!("{e:?}")))?;
+            .map_err(|e| err(cause(e)))?;
         let fd = S::listener_fd(&listener);
         Ok(Self {
             services,
@@ -512,7 +531,7 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             .receive()
             .map_err(|e| TransferError::Receive {
                 name: self.services.name.clone(),
-                reason: format!("{e:?}"),
+                source: cause(e),
             })
     }
 
@@ -546,7 +565,7 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
                 .try_wait(|_| {})
                 .map_err(|e| TransferError::Receive {
                     name: self.services.name.clone(),
-                    reason: format!("{e:?}"),
+                    source: cause(e),
                 })?;
         }
         Ok(())
@@ -972,6 +991,23 @@ mod tests {
     #[test]
     fn a_hybrid_wait_receives_and_honours_its_deadline() {
         each_wait_strategy_receives_and_honours_its_deadline(WaitStrategy::Hybrid);
+    }
+
+    #[test]
+    fn a_transport_error_keeps_iceoryx2s_error_as_its_source() {
+        use std::error::Error as _;
+        let ctx = context(&format!("src{}", std::process::id()));
+        // iceoryx2 refuses a node name this long; the refusal travels as the source.
+        let too_long = "n".repeat(4096);
+        let Err(e) = create_node::<local::Service>(&ctx, &too_long) else {
+            panic!("a 4096-byte node name was accepted");
+        };
+        assert!(matches!(e, ConnectError::Node { .. }), "{e:?}");
+        let source = e.source().expect("the cause is kept");
+        let text = crate::ipc::process::with_causes(&e);
+        assert!(text.starts_with("cannot create node nnn"), "{text}");
+        assert!(text.ends_with(&source.to_string()), "{text}");
+        assert!(text.len() > e.to_string().len() + 2, "{text}");
     }
 
     #[test]

@@ -57,7 +57,7 @@ pub enum ProcessStatus {
 }
 
 /// Why a role could not run.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[derive(Debug, thiserror::Error)]
 pub enum RoleError {
     /// Bad flags.
     #[error(transparent)]
@@ -75,14 +75,57 @@ pub enum RoleError {
     #[error(transparent)]
     Transfer(#[from] TransferError),
     /// A peer did not show up or went silent.
-    #[error("{0}")]
-    Peer(String),
+    #[error(transparent)]
+    Peer(#[from] PeerError),
     /// The plant's integrator failed.
-    #[error("integrator failed: {0}")]
-    Integrator(String),
+    #[error("integrator failed")]
+    Integrator(#[from] crate::integrator::StepError),
     /// The journal could not be written or resumed from.
     #[error(transparent)]
     Journal(#[from] super::journal::JournalError),
+}
+
+/// How a peer let a role down.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PeerError {
+    /// The peer was there and left.
+    #[error(
+        "the {peer} is gone (its process died or closed its port) and did not come back within \
+         {grace_s:.1} s"
+    )]
+    Gone {
+        /// The peer's role.
+        peer: &'static str,
+        /// How long it was waited for [wall s].
+        grace_s: f64,
+    },
+    /// No state sample arrived for too long.
+    #[error("no state sample from the plant for {silent_s:.1} s (hung or stopped)")]
+    Silent {
+        /// How long nothing came [wall s].
+        silent_s: f64,
+    },
+    /// Peers never joined.
+    #[error("the {missing} did not join within {timeout_s} s")]
+    DidNotJoin {
+        /// The roles missing, joined by "and".
+        missing: String,
+        /// How long they were waited for [wall s].
+        timeout_s: u64,
+    },
+}
+
+/// `e` and every error behind it, joined by ": " (what a user reads: our error says what failed,
+/// its sources why).
+pub fn with_causes(e: &(dyn std::error::Error + 'static)) -> String {
+    let mut text = e.to_string();
+    let mut next = e.source();
+    while let Some(cause) = next {
+        text.push_str(": ");
+        text.push_str(&cause.to_string());
+        next = cause.source();
+    }
+    text
 }
 
 impl RoleError {
@@ -131,11 +174,11 @@ impl PeerPresence {
         }
         let since = *self.absent_since.get_or_insert(now_ns);
         if now_ns.saturating_sub(since) > self.grace_ns {
-            return Err(RoleError::Peer(format!(
-                "the {} is gone (its process died or closed its port) and did not come back within {:.1} s",
-                self.peer,
-                self.grace_ns as f64 / 1e9
-            )));
+            return Err(PeerError::Gone {
+                peer: self.peer,
+                grace_s: self.grace_ns as f64 / 1e9,
+            }
+            .into());
         }
         Ok(())
     }
@@ -330,7 +373,7 @@ where
     let (settings, scenario, faults) = match validated {
         Ok(v) => v,
         Err(e) => {
-            eprintln!("{}: {e}", role.as_str());
+            eprintln!("{}: {}", role.as_str(), with_causes(&e));
             return ExitCode::from(e.exit_code());
         }
     };
@@ -385,10 +428,9 @@ where
         }
     });
     if let Some(e) = &error {
-        eprintln!("{}: {e}", role.as_str());
-        report.status = ProcessStatus::Failed {
-            message: e.to_string(),
-        };
+        let message = with_causes(e);
+        eprintln!("{}: {message}", role.as_str());
+        report.status = ProcessStatus::Failed { message };
         code = e.exit_code();
     }
     if let Some(dir) = &cli.histograms {
