@@ -156,10 +156,10 @@ pub fn run(args: &Args) -> Result<()> {
         let last = boundary
             .map_or(12, |b| ((b / unit) * 4.0).ceil() as u64 + 1)
             .max(12);
-        let points: Vec<etic::faults_plot::CampaignPoint> = (0..=last)
+        let points: Vec<etic::figures::faults_plot::CampaignPoint> = (0..=last)
             .map(|i| {
                 let r = row(&s, unit * i as f64 / 4.0, 0.0, args.seeds);
-                etic::faults_plot::CampaignPoint {
+                etic::figures::faults_plot::CampaignPoint {
                     total_delay: s.tau + r.extra_delay,
                     final_norm: r.final_norm,
                     stable: r.stable,
@@ -172,7 +172,7 @@ pub fn run(args: &Args) -> Result<()> {
             s.tau,
             s.horizon
         );
-        let svg = etic::faults_plot::FaultCampaignFigure {
+        let svg = etic::figures::faults_plot::FaultCampaignFigure {
             title: &title,
             points: &points,
             tau: s.tau,
@@ -180,7 +180,7 @@ pub fn run(args: &Args) -> Result<()> {
             boundary: report.empirical_tau,
         }
         .to_svg();
-        crate::write_figure(&mut etic::cli::FigureWriter::new(), dir, "faults", &svg)?;
+        crate::write_figure(&mut etic::figures::FigureWriter::new(), dir, "faults", &svg)?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -970,10 +970,10 @@ pub fn run(args: &Args) -> Result<()> {
         rows,
     };
     if let Some(dir) = &args.plot_dir {
-        let hops: Vec<etic::run_plot::Hop> = report
+        let hops: Vec<etic::figures::run_plot::Hop> = report
             .rows
             .iter()
-            .map(|r| etic::run_plot::Hop {
+            .map(|r| etic::figures::run_plot::Hop {
                 name: &r.transport,
                 summary: Some(r.one_way_ns),
             })
@@ -982,12 +982,17 @@ pub fn run(args: &Args) -> Result<()> {
             "one-way latency, {} byte payload, CPUs {} and {}",
             report.payload_bytes, report.cpus[0], report.cpus[1]
         );
-        let svg = etic::run_plot::LatencyFigure {
+        let svg = etic::figures::run_plot::LatencyFigure {
             title: &title,
             hops: &hops,
         }
         .to_svg();
-        crate::write_figure(&mut etic::cli::FigureWriter::new(), dir, "latency", &svg)?;
+        crate::write_figure(
+            &mut etic::figures::FigureWriter::new(),
+            dir,
+            "latency",
+            &svg,
+        )?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);

@@ -4,8 +4,8 @@
 
 use anyhow::{Context, Result};
 use etic::launch::launch;
+use etic::report::run::{merge, RunReport};
 use etic::report::simulate_scenario;
-use etic::run_report::{merge, RunReport};
 use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::{RunArgs, RunContext};
 use etic_common::ipc::signals::stop_requested;
@@ -169,7 +169,7 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(dir) = &args.plot_dir {
         crate::check_plot_dir(dir)?;
     }
-    let mut figures = etic::cli::FigureWriter::new();
+    let mut figures = etic::figures::FigureWriter::new();
     // The horizon that gives the impulses asked for, from the one-process loop's impulse rate.
     let probe_horizon = 100.0;
     scenario.horizon = probe_horizon;
@@ -231,21 +231,22 @@ pub fn run(args: &Args) -> Result<()> {
         let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(&scenario), &[speed]);
         let r = row(speed, &report, scenario.tau, &floor[0]);
         if let Some(dir) = &args.plot_dir {
-            let delays = etic::run_plot::real_delays(&report);
+            let delays = etic::figures::run_plot::real_delays(&report);
             let title = format!(
                 "real delay of each impulse: {} at speed {speed}",
                 report.trigger
             );
-            let svg = etic::run_plot::RealDelayFigure::of(&title, &report, &delays).to_svg();
+            let svg =
+                etic::figures::run_plot::RealDelayFigure::of(&title, &report, &delays).to_svg();
             crate::write_figure(
                 &mut figures,
                 dir,
                 &format!("real-delay-speed-{speed}"),
                 &svg,
             )?;
-            let hops = etic::run_plot::LatencyFigure::hops_of(&report);
+            let hops = etic::figures::run_plot::LatencyFigure::hops_of(&report);
             let title = format!("one-way latency per hop at speed {speed}");
-            let svg = etic::run_plot::LatencyFigure {
+            let svg = etic::figures::run_plot::LatencyFigure {
                 title: &title,
                 hops: &hops,
             }

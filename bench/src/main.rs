@@ -51,7 +51,7 @@ pub fn check_plot_dir(dir: &std::path::Path) -> anyhow::Result<()> {
 
 /// Writes `svg` into `dir` as NAME.svg and NAME.png.
 pub fn write_figure(
-    figures: &mut etic::cli::FigureWriter,
+    figures: &mut etic::figures::FigureWriter,
     dir: &std::path::Path,
     name: &str,
     svg: &str,

@@ -1,8 +1,8 @@
 //! The `etic` command line: subcommands, their flags, and what each prints; exit codes follow the
 //! project's conventions (0 guarantee held, 1 bound violated or unstable, 2 bad input, 3 failure).
 
-use crate::plot::TrajectoryFigure;
-use crate::png::{PngError, PngRenderer};
+use crate::figures::plot::TrajectoryFigure;
+pub use crate::figures::{FigureWriter, FIGURE_EXTENSIONS};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::faults::FaultPlan;
@@ -258,14 +258,9 @@ pub enum CliError {
     /// The report could not be written to stdout (other than to a closed pipe).
     #[error("writing the report to stdout: {0}")]
     Stdout(std::io::Error),
-    /// A figure could not be rasterised to PNG.
-    #[error("writing {path}: {source}")]
-    Png {
-        /// The file.
-        path: String,
-        /// Why.
-        source: PngError,
-    },
+    /// A figure could not be written.
+    #[error(transparent)]
+    Figure(#[from] crate::figures::FigureError),
 }
 
 impl CliError {
@@ -280,13 +275,10 @@ impl CliError {
             | Self::Sweep(_)
             | Self::BadOutputPath { .. } => 2,
             Self::Launch(e) => e.exit_code(),
-            Self::Write { .. } | Self::Stdout(_) | Self::Png { .. } | Self::SweepRun(_) => 3,
+            Self::Write { .. } | Self::Stdout(_) | Self::Figure(_) | Self::SweepRun(_) => 3,
         }
     }
 }
-
-/// The extensions a figure file may have: the format is chosen by the file name.
-const FIGURE_EXTENSIONS: &[&str] = &["svg", "png"];
 
 /// Checks before any work that an output file can be created, so bad input fails fast and leaves
 /// nothing behind. `extensions` are the accepted ones, without the dot.
@@ -378,71 +370,6 @@ fn check_output_dir(flag: &'static str, dir: &Path) -> Result<(), CliError> {
 /// before leaves nothing behind.
 pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
     check_output_dir("plot-dir", dir)
-}
-
-/// Writes figures in the format their file names ask for. The fonts for PNGs are loaded once, at
-/// the first PNG, and a machine without any gets one warning, not one per file.
-#[derive(Default)]
-pub struct FigureWriter {
-    renderer: Option<PngRenderer>,
-    written: Vec<PathBuf>,
-}
-
-impl FigureWriter {
-    /// A writer that has loaded nothing yet.
-    pub fn new() -> Self {
-        Self::default()
-    }
-
-    /// Writes `svg` to `path` atomically: as it is for `.svg`, rasterised for `.png`.
-    pub fn write(&mut self, path: &Path, svg: &str) -> Result<(), CliError> {
-        if path.extension().and_then(|e| e.to_str()) == Some("png") {
-            let renderer = self.renderer.get_or_insert_with(|| {
-                let r = PngRenderer::with_system_fonts();
-                if !r.has_fonts() {
-                    eprintln!(
-                        "etic: warning: no system font was found, so the PNG figures have no text"
-                    );
-                }
-                r
-            });
-            let png = renderer.render(svg).map_err(|source| CliError::Png {
-                path: path.display().to_string(),
-                source,
-            })?;
-            write_atomically(path, &png)?;
-        } else {
-            write_atomically(path, svg.as_bytes())?;
-        }
-        self.written.push(path.to_path_buf());
-        Ok(())
-    }
-
-    /// Writes `NAME.svg` and `NAME.png` into `dir`, made first if missing.
-    pub fn write_both(&mut self, dir: &Path, name: &str, svg: &str) -> Result<(), CliError> {
-        std::fs::create_dir_all(dir).map_err(|source| CliError::Write {
-            path: dir.display().to_string(),
-            source,
-        })?;
-        for extension in FIGURE_EXTENSIONS {
-            self.write(&dir.join(format!("{name}.{extension}")), svg)?;
-        }
-        Ok(())
-    }
-
-    /// The human line listing the files written (none if nothing was).
-    pub fn summary_line(&self) -> Option<String> {
-        let names: Vec<String> = self
-            .written
-            .iter()
-            .map(|p| p.display().to_string())
-            .collect();
-        match names.len() {
-            0 => None,
-            1 => Some(format!("  figure: {}", names[0])),
-            _ => Some(format!("  figures: {}", names.join(", "))),
-        }
-    }
 }
 
 /// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
@@ -556,7 +483,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
             }
             if let Some(dir) = &args.plot_dir {
                 figures.write_both(dir, "trajectory", &trajectory())?;
-                let components = crate::components_plot::ComponentsFigure {
+                let components = crate::figures::components_plot::ComponentsFigure {
                     title: &title,
                     trajectory: &outcome.trajectory,
                     events: &report.events,
@@ -566,7 +493,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
                 figures.write_both(dir, "components", &components)?;
             }
             if let Some(path) = &args.csv {
-                let csv = crate::trajectory_csv::trajectory_csv(
+                let csv = crate::report::trajectory_csv::trajectory_csv(
                     &outcome.trajectory,
                     scenario.plant.dim(),
                     scenario.line,
@@ -645,7 +572,7 @@ fn run_sweep_command(args: &SweepArgs) -> Result<u8, CliError> {
     let mut figures = FigureWriter::new();
     if args.plot.is_some() || args.plot_dir.is_some() {
         let title = format!("{} swept: {}", args.param.name(), plan.fixed_text());
-        let svg = crate::sweep_plot::SweepFigure {
+        let svg = crate::figures::sweep_plot::SweepFigure {
             title: &title,
             axis_label: &args.param.label(),
             report: &report,
@@ -763,7 +690,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
             eprintln!("  [{}] {line}", child.role.as_str());
         }
     }
-    let report = crate::run_report::merge(&ctx, &launched, &process_faults);
+    let report = crate::report::run::merge(&ctx, &launched, &process_faults);
     let json = serde_json::to_string_pretty(&report).unwrap_or_default();
     if let Some(path) = &args.report {
         write_atomically(path, format!("{json}\n").as_bytes())?;
@@ -775,7 +702,7 @@ fn run_loop_command(args: RunCommandArgs) -> Result<u8, CliError> {
     if args.json {
         emit(&format!("{json}\n"))?;
     } else {
-        let mut text = crate::run_report::run_text(&ctx, &report);
+        let mut text = crate::report::run::run_text(&ctx, &report);
         if let Some(line) = figures.summary_line() {
             text.push_str(&format!("{line}\n"));
         }
@@ -790,9 +717,9 @@ fn write_run_figures(
     figures: &mut FigureWriter,
     dir: &Path,
     ctx: &RunContext,
-    report: &crate::run_report::RunReport,
+    report: &crate::report::run::RunReport,
 ) -> Result<(), CliError> {
-    use crate::run_plot::{real_delays, LatencyFigure, RealDelayFigure};
+    use crate::figures::run_plot::{real_delays, LatencyFigure, RealDelayFigure};
     let delays = real_delays(report);
     let title = format!(
         "real delay of each impulse: {}, tau = {}, speed {}",
@@ -810,5 +737,5 @@ fn write_run_figures(
         hops: &hops,
     }
     .to_svg();
-    figures.write_both(dir, "latency", &svg)
+    Ok(figures.write_both(dir, "latency", &svg)?)
 }

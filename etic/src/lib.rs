@@ -1,19 +1,17 @@
-//! The etic command's library: scenario validation, the one-process simulation in virtual time,
-//! reports and figures. `main.rs` only parses flags and maps outcomes to exit codes.
+//! The etic command's library: the one-process closed loop in virtual time ([`simulate`],
+//! [`sweep`]), the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
+//! ([`report`]), the figures ([`figures`]) and the command line over them ([`cli`]). `main.rs`
+//! only parses flags and maps outcomes to exit codes.
 
 pub mod cli;
-pub mod components_plot;
-pub mod faults_plot;
-pub mod figure;
+pub mod figures;
 pub mod launch;
-pub mod plot;
-pub mod png;
 pub mod progress;
 pub mod report;
 pub mod run_dir;
-pub mod run_plot;
-pub mod run_report;
 pub mod simulate;
 pub mod sweep;
-pub mod sweep_plot;
-pub mod trajectory_csv;
+
+// Earlier paths of the moved modules, so callers outside this crate keep compiling.
+pub use figures::{components_plot, faults_plot, frame as figure, plot, png, run_plot, sweep_plot};
+pub use report::{run as run_report, trajectory_csv};

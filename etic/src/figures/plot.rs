@@ -1,7 +1,7 @@
 //! The paper's figure as SVG: `||x(t)||` against the threshold line `a e^{-bt}`, impulses as
 //! vertical segments, event times marked.
 
-use crate::figure::{tick_step, trim_number, xml_escape};
+use crate::figures::frame::{tick_step, trim_number, xml_escape};
 use crate::simulate::{EventRecord, TrajectoryPoint};
 use etic_common::theory::ThresholdLine;
 use std::fmt::Write as _;

@@ -1,7 +1,7 @@
 //! The trajectory per component as SVG: every state component `x_i(t)` of a one-process run
 //! against model time, with the impulse times marked.
 
-use crate::figure::{linear_ticks, Frame, LegendEntry, Symbol, MARK, PALETTE};
+use crate::figures::frame::{linear_ticks, Frame, LegendEntry, Symbol, MARK, PALETTE};
 use crate::simulate::{EventRecord, TrajectoryPoint};
 use std::fmt::Write as _;
 

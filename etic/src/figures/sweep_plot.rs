@@ -2,7 +2,7 @@
 //! marker per point, green where the loop stayed stable and red where it did not, hollow where the
 //! theorem's conditions fail, and the theorem's `tau_max` as a dashed line.
 
-use crate::figure::{tick_step, ticks, trim_number, xml_escape};
+use crate::figures::frame::{tick_step, ticks, trim_number, xml_escape};
 use crate::sweep::{SweepPoint, SweepReport};
 use std::fmt::Write as _;
 

@@ -1,11 +1,11 @@
 //! Figures of a real-loop run (`etic run`) as SVG: the histogram of the realised delays against
 //! `tau` and `tau_max`, and the per-hop latency percentiles on HdrHistogram's nines scale.
 
-use crate::figure::{
+use crate::figures::frame::{
     decades, linear_ticks, log_ticks, trim_number, xml_escape, Frame, LegendEntry, Symbol, MARK,
     PALETTE,
 };
-use crate::run_report::RunReport;
+use crate::report::run::RunReport;
 use etic_common::ipc::latency::LatencySummary;
 use std::fmt::Write as _;
 

@@ -1,7 +1,9 @@
 //! The fault campaign's figure (`etic bench faults --plot-dir`): the final `V` of each injected
 //! impulse delay, stable or not, against the theorem's `tau_max` and the empirical boundary.
 
-use crate::figure::{decades, linear_ticks, log_ticks, xml_escape, Frame, LegendEntry, Symbol};
+use crate::figures::frame::{
+    decades, linear_ticks, log_ticks, xml_escape, Frame, LegendEntry, Symbol,
+};
 use std::fmt::Write as _;
 
 const STABLE: &str = "#2ca02c";

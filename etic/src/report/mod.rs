@@ -1,0 +1,9 @@
+//! What etic reports: the simulate and bounds reports ([`simulation`]), the real run's report
+//! merged from its three processes ([`run`]), and the trajectory as CSV.
+
+pub mod run;
+pub mod simulation;
+pub mod trajectory_csv;
+
+// The simulate report's types are what most callers want: at the module's top, as before.
+pub use simulation::*;
