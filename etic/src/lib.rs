@@ -1,9 +1,9 @@
 //! The etic command's library: the one-process closed loop in virtual time ([`simulate`],
 //! [`sweep`]), the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
-//! ([`report`]), the figures ([`figures`]) and the command line over them ([`cli`]). `main.rs`
+//! ([`report`]), the figures ([`figures`]) and the command line over them ([`commands`]). `main.rs`
 //! only parses flags and maps outcomes to exit codes.
 
-pub mod cli;
+pub mod commands;
 pub mod figures;
 pub mod launch;
 pub mod progress;
@@ -13,5 +13,6 @@ pub mod simulate;
 pub mod sweep;
 
 // Earlier paths of the moved modules, so callers outside this crate keep compiling.
+pub use commands as cli;
 pub use figures::{components_plot, faults_plot, frame as figure, plot, png, run_plot, sweep_plot};
 pub use report::{run as run_report, trajectory_csv};

@@ -1,0 +1,301 @@
+//! The `etic` command line: the subcommands (one module each), the error every command returns,
+//! and what they share (output checks, printing); exit codes follow the project's conventions
+//! (0 guarantee held, 1 bound violated or unstable, 2 bad input, 3 failure).
+
+use crate::figures::plot::TrajectoryFigure;
+pub use crate::figures::{FigureWriter, FIGURE_EXTENSIONS};
+use crate::report::{bounds_report, bounds_text, simulation_text};
+use clap::{Args, Parser, Subcommand};
+use etic_common::faults::FaultPlan;
+use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId, RunSettings};
+use etic_common::scenario::{ResolvedScenario, ScenarioArgs, ScenarioError};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+mod bench;
+mod bounds;
+mod run;
+mod scenario;
+mod simulate;
+mod sweep;
+
+pub use bounds::BoundsArgs;
+pub use run::RunCommandArgs;
+pub use scenario::{ScenarioCommand, ShowArgs};
+pub use simulate::SimulateArgs;
+pub use sweep::SweepArgs;
+
+const EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held; 1 it completed \
+but a bound was violated or the loop went unstable; 2 bad input; 3 a process or the machine failed.";
+
+/// Event-triggered impulsive control with actuation delays: the theorems' bounds and the closed
+/// loop, checked against each other.
+#[derive(Debug, Parser)]
+#[command(name = "etic", version, after_help = EXIT_CODES)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The subcommands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Print the theorems' constants (rho, eps1, eps2, Gamma, tau_max, sigma, T*) and each
+    /// condition's verdict for a scenario.
+    #[command(after_help = EXIT_CODES)]
+    Bounds(BoundsArgs),
+    /// Run plant, trigger and actuator in one process in virtual time with the exact delay tau,
+    /// and check the run against the theorem.
+    #[command(after_help = EXIT_CODES)]
+    Simulate(SimulateArgs),
+    /// Run the real loop: plant, trigger and actuator as three processes over iceoryx2 shared
+    /// memory, in wall-clock or accelerated time, with every hop and every impulse's real delay
+    /// measured against the admissible bound.
+    #[command(after_help = RUN_EXIT_CODES)]
+    Run(RunCommandArgs),
+    /// Scenario files: `etic scenario show` prints the effective scenario (file, then flags).
+    #[command(subcommand)]
+    Scenario(ScenarioCommand),
+    /// Step one parameter (tau, delta, a or b) over an even grid and simulate every point in one
+    /// process, in parallel over the cores: where the loop stays stable, beside where the
+    /// theorem's conditions hold and, for tau, the theorem's tau_max.
+    #[command(after_help = SWEEP_EXIT_CODES)]
+    Sweep(SweepArgs),
+    /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
+    /// `etic-bench` binary next to `etic` with the rest of the command line.
+    Bench {
+        /// The benchmark and its flags (see `etic bench --help`).
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<String>,
+    },
+}
+
+const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
+delay below tau_max, stable); 1 it completed but a bound was violated or the loop went unstable; \
+2 bad input; 3 a process or the machine failed; 130 interrupted by Ctrl-C (the report covers what ran).";
+
+const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exploration: a point \
+where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
+a failure); 2 bad input (a value of the grid that the scenario refuses, e.g. a negative tau or \
+--param delta with etm1, included); 3 a point could not be run or an output could not be written.";
+
+/// Why a command could not do its work.
+#[derive(Debug, thiserror::Error)]
+pub enum CliError {
+    /// The scenario is invalid.
+    #[error(transparent)]
+    Scenario(#[from] ScenarioError),
+    /// An output path cannot be written.
+    #[error("--{flag} {path}: {reason}")]
+    BadOutputPath {
+        /// The flag.
+        flag: &'static str,
+        /// The path given.
+        path: String,
+        /// What is wrong with it.
+        reason: String,
+    },
+    /// A fault specification is invalid.
+    #[error(transparent)]
+    Fault(#[from] etic_common::faults::FaultParseError),
+    /// A process fault is invalid.
+    #[error(transparent)]
+    ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
+    /// A process fault the run cannot carry out: a pause the peers would not wait out, or a
+    /// kill too close to the horizon for the process to rejoin.
+    #[error("{0}")]
+    BadProcessFault(String),
+    /// The sweep flags, or a value of the grid, are invalid.
+    #[error(transparent)]
+    Sweep(#[from] crate::sweep::SweepError),
+    /// A point of a sweep did not finish.
+    #[error(transparent)]
+    SweepRun(#[from] crate::sweep::SweepRunError),
+    /// The run flags are invalid.
+    #[error(transparent)]
+    Run(#[from] RunArgsError),
+    /// The loop could not be launched.
+    #[error(transparent)]
+    Launch(#[from] crate::launch::LaunchError),
+    /// Writing an output failed.
+    #[error("writing {path}: {source}")]
+    Write {
+        /// The file.
+        path: String,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The report could not be written to stdout (other than to a closed pipe).
+    #[error("writing the report to stdout: {0}")]
+    Stdout(std::io::Error),
+    /// A figure could not be written.
+    #[error(transparent)]
+    Figure(#[from] crate::figures::FigureError),
+}
+
+impl CliError {
+    /// The exit code this error maps to.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Self::Scenario(_)
+            | Self::Run(_)
+            | Self::Fault(_)
+            | Self::ProcessFault(_)
+            | Self::BadProcessFault(_)
+            | Self::Sweep(_)
+            | Self::BadOutputPath { .. } => 2,
+            Self::Launch(e) => e.exit_code(),
+            Self::Write { .. } | Self::Stdout(_) | Self::Figure(_) | Self::SweepRun(_) => 3,
+        }
+    }
+}
+
+/// Checks before any work that an output file can be created, so bad input fails fast and leaves
+/// nothing behind. `extensions` are the accepted ones, without the dot.
+fn check_output_path(flag: &'static str, path: &Path, extensions: &[&str]) -> Result<(), CliError> {
+    let bad = |reason: String| CliError::BadOutputPath {
+        flag,
+        path: path.display().to_string(),
+        reason,
+    };
+    let extension = path.extension().and_then(|e| e.to_str());
+    if !extensions.iter().any(|e| Some(*e) == extension) {
+        let names: Vec<String> = extensions.iter().map(|e| format!(".{e}")).collect();
+        return Err(bad(format!(
+            "expected a file name ending in {}",
+            names.join(" or ")
+        )));
+    }
+    if path.is_dir() {
+        return Err(bad("is a directory, expected a file".into()));
+    }
+    let parent = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(bad(format!(
+            "directory {} does not exist",
+            parent.display()
+        )));
+    }
+    writable_dir(parent).map_err(bad)
+}
+
+/// Whether files can be created in `dir` (an existing directory). `access(W_OK)` is not
+/// enough: root passes it everywhere, even in `/proc`. So a probe file of unguessable name is
+/// created exclusively (`O_EXCL`, never following a planted link) and removed at once: a
+/// read-only file system, a directory without write permission for this user, or one that
+/// takes no files is refused before the run, not after it.
+fn writable_dir(dir: &Path) -> Result<(), String> {
+    // A probe of random name created exclusively (tempfile's O_EXCL, mode 0600) and removed at
+    // once: `access(W_OK)` says yes to root even where a write fails, and a guessable probe name
+    // could be planted.
+    tempfile::Builder::new()
+        .prefix(".etic-probe-")
+        .tempfile_in(dir)
+        .map(drop)
+        .map_err(|e| format!("directory {} is not writable: {e}", dir.display()))
+}
+
+/// Checks before the run that the directory a flag names can be written by the processes: it is
+/// a writable directory, or it does not exist yet and its nearest existing ancestor is one (the
+/// processes create it). Nothing is created here.
+fn check_output_dir(flag: &'static str, dir: &Path) -> Result<(), CliError> {
+    let bad = |reason: String| CliError::BadOutputPath {
+        flag,
+        path: dir.display().to_string(),
+        reason,
+    };
+    if dir.exists() {
+        if !dir.is_dir() {
+            return Err(bad("exists and is not a directory".into()));
+        }
+        return writable_dir(dir).map_err(bad);
+    }
+    let ancestor = dir
+        .ancestors()
+        .skip(1)
+        .map(|a| {
+            if a.as_os_str().is_empty() {
+                Path::new(".")
+            } else {
+                a
+            }
+        })
+        .find(|a| a.exists())
+        .unwrap_or(Path::new("."));
+    if !ancestor.is_dir() {
+        return Err(bad(format!(
+            "{} exists and is not a directory",
+            ancestor.display()
+        )));
+    }
+    writable_dir(ancestor).map_err(bad)
+}
+
+/// Checks before any work that `--plot-dir` can hold the figures: a path that exists and is not a
+/// directory is bad input, and so is one whose nearest existing ancestor is not a directory. A
+/// missing directory is made only when the figures are written, so a run that is refused or fails
+/// before leaves nothing behind.
+pub fn check_plot_dir(dir: &Path) -> Result<(), CliError> {
+    check_output_dir("plot-dir", dir)
+}
+
+/// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
+/// sees a half-written file.
+/// The temporary file has a random name and is created exclusively, so a symlink another user
+/// planted in a shared directory is never followed (see [`etic_common::output_file`]).
+pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
+    etic_common::output_file::write_atomically(path, contents).map_err(|source| CliError::Write {
+        path: path.display().to_string(),
+        source,
+    })
+}
+
+/// Writes `text` to stdout, where every report goes: `print!` panics when stdout fails. A reader
+/// that stopped reading (`etic simulate --json | head -c 10`: a closed pipe) is not an error of
+/// the run: the rest is dropped quietly and the command still exits with its verdict, as if the
+/// reader had read it all (so `PIPESTATUS` keeps the verdict). Any other write error (stdout on
+/// a full disk, `/dev/full`) means the report is lost: one line and exit 3.
+fn emit(text: &str) -> Result<(), CliError> {
+    let mut out = std::io::stdout().lock();
+    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(CliError::Stdout(e)),
+        _ => Ok(()),
+    }
+}
+
+fn print_json<T: serde::Serialize>(value: &T) -> Result<(), CliError> {
+    // Serialising our own report types cannot fail: they hold no maps with non-string keys.
+    let text = serde_json::to_string_pretty(value).unwrap_or_default();
+    emit(&format!("{text}\n"))
+}
+
+/// The scenario with its file, the fault flags laid over the file's `[faults]`, and the run
+/// flags over its `[run]`. Commands that do not run the loop still pass (default) run flags, so
+/// a mistake anywhere in a file is reported wherever the file is used.
+fn resolve_all(
+    scenario: &ScenarioArgs,
+    fault_flags: &[String],
+    run: &RunArgs,
+) -> Result<(ResolvedScenario, FaultPlan, RunSettings), CliError> {
+    let resolved = scenario.resolve()?;
+    let faults = FaultPlan::parse_over_file(fault_flags, resolved.file.as_ref())?;
+    faults.check_horizon(resolved.scenario.horizon)?;
+    let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
+    Ok((resolved, faults, settings))
+}
+
+/// Runs a parsed command and returns its exit code.
+pub fn run(cli: Cli) -> Result<u8, CliError> {
+    match cli.command {
+        Command::Bounds(args) => bounds::run(&args),
+        Command::Simulate(args) => simulate::run(&args),
+        Command::Run(args) => run::run(args),
+        Command::Scenario(ScenarioCommand::Show(args)) => scenario::show(&args),
+        Command::Sweep(args) => sweep::run(&args),
+        Command::Bench { args } => bench::run(&args),
+    }
+}

@@ -1,0 +1,177 @@
+//! `etic run`: the real loop launched as three processes, its report and figures.
+
+use super::*;
+
+/// Wall seconds a killed process is given to start again and rejoin before the run ends.
+const KILL_REJOIN_WALL_S: f64 = 0.2;
+
+/// Flags of `etic run`.
+#[derive(Debug, Args)]
+pub struct RunCommandArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    run: RunArgs,
+    /// Print the merged JSON report on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Also write the merged JSON report to this file.
+    #[arg(long, value_name = "FILE.json")]
+    report: Option<PathBuf>,
+    /// Write every histogram as HdrHistogram percentile-distribution text (.hgrm) into DIR.
+    #[arg(long, value_name = "DIR")]
+    histograms: Option<PathBuf>,
+    /// Write the run's figures into DIR (created if missing), each as SVG and PNG:
+    /// real-delay (histogram of every impulse's real delay against tau and tau_max) and latency
+    /// (per-hop latency percentiles from the report's summaries).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<PathBuf>,
+    /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`; each process injects
+    /// those of the channel it sends on, delays measured on the model clock.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
+    /// Kill a process at model time T [model s] with SIGKILL, repeatable; the launcher restarts
+    /// it at once and it resumes from its journal: the plant integrates on from the state after
+    /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
+    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator.
+    #[arg(long, value_name = "ROLE@T")]
+    kill: Vec<String>,
+    /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
+    /// repeatable; e.g. --pause actuator@2.5:0.1.
+    #[arg(long, value_name = "ROLE@T:D")]
+    pause: Vec<String>,
+    /// No live status line on stderr (it is shown only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
+}
+
+/// Runs `etic run`.
+pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
+    let mut run = args.run.clone();
+    if run.run_id.is_none() {
+        run.run_id = Some(RunId::fresh().to_string());
+    }
+    let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
+    let explicit_interval = run.sample_interval.is_some()
+        || resolved
+            .file
+            .as_ref()
+            .is_some_and(|f| f.file.run.sample_interval.is_some());
+    let scenario = resolved.scenario;
+    settings.check_servable(&scenario, explicit_interval)?;
+    let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
+        &args.kill,
+        &args.pause,
+        scenario.horizon,
+    )?;
+    // A process stopped for longer than the stall timeout is given up on by its peers: such a
+    // pause can only end the run as a failure, so it is refused here.
+    for f in &process_faults.faults {
+        // A killed process needs a moment of wall time to start again and rejoin; one killed in
+        // the run's last moment would miss the end of the run and hang its peers.
+        let rejoin = KILL_REJOIN_WALL_S * settings.speed;
+        if f.action == etic_common::process_faults::ProcessAction::Kill
+            && f.at + rejoin >= scenario.horizon
+        {
+            return Err(CliError::BadProcessFault(format!(
+                "{f}: too close to the horizon {}: a restarted process needs about \
+                 {KILL_REJOIN_WALL_S} s of wall time ({rejoin} model s at speed {}) to rejoin \
+                 before the run ends",
+                scenario.horizon, settings.speed
+            )));
+        }
+        if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
+            let wall = duration / settings.speed;
+            let stall = settings.stall_timeout_ns as f64 / 1e9;
+            if wall >= stall {
+                use etic_common::process_faults::short;
+                return Err(CliError::BadProcessFault(format!(
+                    "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
+                     stall timeout ({stall} s) after which the peers give up; raise \
+                     --stall-timeout or shorten the pause",
+                    short(duration),
+                    short(wall),
+                    settings.speed
+                )));
+            }
+        }
+    }
+    if let Some(path) = &args.report {
+        check_output_path("report", path, &["json"])?;
+    }
+    if let Some(dir) = &args.histograms {
+        check_output_dir("histograms", dir)?;
+    }
+    if let Some(dir) = &args.plot_dir {
+        check_plot_dir(dir)?;
+    }
+    etic_common::ipc::signals::install_stop_handler();
+    etic_common::ipc::run::quiet_transport_logs();
+    let ctx = RunContext::new(scenario, settings).with_faults(faults);
+    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let (horizon, tau, tau_max) = (
+        ctx.scenario.horizon,
+        ctx.scenario.tau,
+        ctx.scenario.analysis().tau_max,
+    );
+    let launched = crate::launch::launch(
+        &ctx,
+        args.histograms.as_deref(),
+        &process_faults,
+        &mut |s| status.update(|| crate::progress::run_status(s, horizon, tau, tau_max)),
+    )?;
+    status.finish();
+    for child in &launched.children {
+        for line in child.stderr.lines() {
+            eprintln!("  [{}] {line}", child.role.as_str());
+        }
+    }
+    let report = crate::report::run::merge(&ctx, &launched, &process_faults);
+    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+    if let Some(path) = &args.report {
+        write_atomically(path, format!("{json}\n").as_bytes())?;
+    }
+    let mut figures = FigureWriter::new();
+    if let Some(dir) = &args.plot_dir {
+        write_run_figures(&mut figures, dir, &ctx, &report)?;
+    }
+    if args.json {
+        emit(&format!("{json}\n"))?;
+    } else {
+        let mut text = crate::report::run::run_text(&ctx, &report);
+        if let Some(line) = figures.summary_line() {
+            text.push_str(&format!("{line}\n"));
+        }
+        emit(&text)?;
+    }
+    Ok(report.exit_code())
+}
+
+/// The figures of a real-loop run: its report has no trajectory (the plant does not send one
+/// back), so these are the real delays and the per-hop latencies.
+fn write_run_figures(
+    figures: &mut FigureWriter,
+    dir: &Path,
+    ctx: &RunContext,
+    report: &crate::report::run::RunReport,
+) -> Result<(), CliError> {
+    use crate::figures::run_plot::{real_delays, LatencyFigure, RealDelayFigure};
+    let delays = real_delays(report);
+    let title = format!(
+        "real delay of each impulse: {}, tau = {}, speed {}",
+        report.trigger, ctx.scenario.tau, report.params.speed
+    );
+    let svg = RealDelayFigure::of(&title, report, &delays).to_svg();
+    figures.write_both(dir, "real-delay", &svg)?;
+    let title = format!(
+        "one-way latency per hop: run {} at speed {}",
+        report.params.run_id, report.params.speed
+    );
+    let hops = LatencyFigure::hops_of(report);
+    let svg = LatencyFigure {
+        title: &title,
+        hops: &hops,
+    }
+    .to_svg();
+    Ok(figures.write_both(dir, "latency", &svg)?)
+}

@@ -1,0 +1,116 @@
+//! `etic simulate`: the closed loop in one process in virtual time, its report, figures and CSV.
+
+use super::*;
+
+/// Flags of `etic simulate`.
+#[derive(Debug, Args)]
+pub struct SimulateArgs {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    /// Print the JSON report on stdout instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Write the paper's figure (||x(t)|| against the threshold line) to this file: SVG or PNG,
+    /// by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    plot: Option<PathBuf>,
+    /// Write the figures into DIR (created if missing), each as SVG and PNG: trajectory (the
+    /// paper's figure) and components (every state component x_i(t), impulses marked).
+    #[arg(long, value_name = "DIR")]
+    plot_dir: Option<PathBuf>,
+    /// Write the recorded trajectory to this CSV file: header t,x1,..,xN,V,threshold, one row per
+    /// recorded point (two at each impulse time, before and after the jump).
+    #[arg(long, value_name = "FILE.csv")]
+    csv: Option<PathBuf>,
+    /// No progress bar on stderr (it is drawn only when stderr is a terminal).
+    #[arg(long, short)]
+    quiet: bool,
+    /// Inject message faults in virtual time, repeatable: CHANNEL:SPEC with CHANNEL state,
+    /// snapshot or impulse and SPEC a comma list of delay=D, jitter=D [model s], drop=P, dup=P,
+    /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
+}
+
+/// Runs `etic simulate`.
+pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
+    let (resolved, faults, _) = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
+    let scenario = resolved.scenario;
+    if let Some(path) = &args.plot {
+        check_output_path("plot", path, FIGURE_EXTENSIONS)?;
+    }
+    if let Some(path) = &args.csv {
+        check_output_path("csv", path, &["csv"])?;
+    }
+    if let Some(dir) = &args.plot_dir {
+        check_plot_dir(dir)?;
+    }
+    let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
+    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let horizon = scenario.horizon;
+    let (report, outcome) =
+        crate::report::simulate_observed(&scenario, record, &faults, &mut |t| {
+            status.update(|| {
+                format!(
+                    "{} t {t:.1}/{horizon} model s",
+                    crate::progress::bar(t, horizon, 20)
+                )
+            })
+        });
+    status.finish();
+    if let Some(t) = outcome.trajectory_truncated_at {
+        eprintln!(
+            "etic: warning: the trajectory's recording stopped at t = {t} after {} \
+             points, the most a run records; the figures and the CSV end there (a \
+             shorter --horizon records all of it)",
+            crate::simulate::MAX_TRAJECTORY_POINTS
+        );
+    }
+    let title = format!("{scenario}");
+    let trajectory = || {
+        TrajectoryFigure {
+            title: &title,
+            trajectory: &outcome.trajectory,
+            events: &report.events,
+            line: scenario.line,
+            horizon: scenario.horizon,
+        }
+        .to_svg()
+    };
+    let mut figures = FigureWriter::new();
+    if let Some(path) = &args.plot {
+        figures.write(path, &trajectory())?;
+    }
+    if let Some(dir) = &args.plot_dir {
+        figures.write_both(dir, "trajectory", &trajectory())?;
+        let components = crate::figures::components_plot::ComponentsFigure {
+            title: &title,
+            trajectory: &outcome.trajectory,
+            events: &report.events,
+            horizon: scenario.horizon,
+        }
+        .to_svg();
+        figures.write_both(dir, "components", &components)?;
+    }
+    if let Some(path) = &args.csv {
+        let csv = crate::report::trajectory_csv::trajectory_csv(
+            &outcome.trajectory,
+            scenario.plant.dim(),
+            scenario.line,
+        );
+        write_atomically(path, csv.as_bytes())?;
+    }
+    if args.json {
+        print_json(&report)?;
+    } else {
+        let mut text = simulation_text(&scenario, &report);
+        if let Some(line) = figures.summary_line() {
+            text.push_str(&format!("{line}\n"));
+        }
+        if let Some(path) = &args.csv {
+            text.push_str(&format!("  trajectory: {}\n", path.display()));
+        }
+        emit(&text)?;
+    }
+    Ok(report.exit_code())
+}
