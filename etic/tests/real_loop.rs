@@ -1,7 +1,7 @@
 //! The real loop: `etic run` and the three role binaries over ipc::Service, and the same loop over
 //! local::Service in one process. Every wait is guarded by a timeout so a hang fails fast.
 
-use etic_common::ipc::run::{resource_prefix, RunArgs, RunContext, WaitStrategy};
+use etic_common::ipc::run::{RunArgs, RunContext, WaitStrategy, STATE_CHANNEL};
 use etic_common::scenario::{Scenario, ScenarioArgs};
 use serde_json::Value;
 use std::path::PathBuf;
@@ -103,6 +103,14 @@ fn run_dirs_of(id: &str) -> Vec<PathBuf> {
         .collect()
 }
 
+/// The speed of the tests that assert a timing verdict (no impulse late, every event on time).
+/// The wall slack is `(tau_max - tau) / speed`: 7.8 ms at speed 1 is less than the stalls this
+/// 2-core machine shows with two CPU hogs beside the suite (an impulse 19 ms late was measured;
+/// scheduler slices among the hogs and the run's own processes), while at 0.25 it is 31 ms, and
+/// every model-time window of these tests (a snapshot held, a restart, a pause) is four times
+/// wider in wall time. Slower beats a test-binary lock: the hogs are outside the binary.
+const VERDICT_SPEED: &str = "0.25";
+
 fn json(out: &Output) -> Value {
     serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
         panic!(
@@ -112,9 +120,8 @@ fn json(out: &Output) -> Value {
     })
 }
 
-// The three real binaries over shared memory: a short run, checked end to end. At speed 1: the
-// verdict is asserted, so the wall slack (7.8 ms) must hold above the machine's 1-3 ms stalls
-// while the whole suite runs on two cores.
+// The three real binaries over shared memory: a short run, checked end to end. The verdict is
+// asserted, so at VERDICT_SPEED (31 ms of wall slack).
 #[test]
 fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     for name in ["plant", "trigger", "actuator"] {
@@ -123,7 +130,7 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     let id = unique_id("ok");
     let child = etic_run(&[
         "--speed",
-        "1",
+        VERDICT_SPEED,
         "--horizon",
         "2.5",
         "--json",
@@ -189,7 +196,16 @@ fn a_process_with_a_different_scenario_is_refused() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(300));
+    // The trigger must find the run the plant made: it joins once the plant's state service
+    // exists (had it come first, it would make the run and the plant would be the one refused).
+    wait_for_state_service(&context_with(&[
+        "--run-id",
+        &id,
+        "--speed",
+        "1",
+        "--horizon",
+        "5",
+    ]));
     let trigger = Command::new(role_bin("trigger"))
         .args([
             "--run-id",
@@ -261,15 +277,84 @@ fn wait_for_pid(role: &str, run_id: &str) -> i32 {
     }
 }
 
-/// Starts `etic run` with `args`, sends `signal` to its `role` child after `after`, and returns
-/// the report once the launcher has torn the run down (exit 3), checking /dev/shm is clean.
-fn run_and_signal(tag: &str, args: &[&str], role: &str, signal: i32, after: Duration) -> Value {
+/// Whether the run of `ctx` has its state service: the plant made its node and opened the
+/// channel, so a process that joins now joins the plant's run.
+fn state_service_exists(ctx: &RunContext) -> bool {
+    use iceoryx2::prelude::{ipc, MessagingPattern, ServiceName};
+    use iceoryx2::service::Service as _;
+    let name = ServiceName::new(&ctx.service_name(STATE_CHANNEL)).unwrap();
+    // An error is a service still being made: not yet.
+    ipc::Service::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe)
+        .unwrap_or(false)
+}
+
+/// Waits until the run of `ctx` has its state service (see [`state_service_exists`]).
+fn wait_for_state_service(ctx: &RunContext) {
+    let start = Instant::now();
+    while !state_service_exists(ctx) {
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no state service of run {}",
+            ctx.settings.run_id
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// The journal a role of the launcher writes, from its command line.
+fn journal_of(pid: i32) -> PathBuf {
+    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap();
+    let args: Vec<String> = cmdline
+        .split(|&b| b == 0)
+        .map(|a| String::from_utf8_lossy(a).into_owned())
+        .collect();
+    let i = args.iter().position(|a| a == "--journal").unwrap();
+    PathBuf::from(&args[i + 1])
+}
+
+/// The records of `kind` the journal at `path` holds now (none if it does not exist yet).
+fn journal_records(path: &std::path::Path, kind: &str) -> Vec<Value> {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|r| r["kind"] == kind)
+        .collect()
+}
+
+/// Waits until the journal at `path` holds `count` records of `kind`, and returns them.
+fn wait_for_records(path: &std::path::Path, kind: &str, count: usize) -> Vec<Value> {
+    let start = Instant::now();
+    loop {
+        let records = journal_records(path, kind);
+        if records.len() >= count {
+            return records;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "{}: fewer than {count} {kind} records: {records:?}",
+            path.display()
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+/// Waits until run `id` is in mid-run: its trigger has journalled an event, so the plant has
+/// fixed the clock and published, and the trigger has received and acted on its samples.
+fn wait_until_mid_run(id: &str) {
+    wait_for_records(&journal_of(wait_for_pid("trigger", id)), "event", 1);
+}
+
+/// Starts `etic run` with `args`, sends `signal` to its `role` child once the run is in mid-run
+/// (see [`wait_until_mid_run`]), and returns the report once the launcher has torn the run down
+/// (exit 3), checking /dev/shm is clean.
+fn run_and_signal(tag: &str, args: &[&str], role: &str, signal: i32) -> Value {
     let id = unique_id(tag);
     let mut all = vec!["--json", "--run-id", &id];
     all.extend_from_slice(args);
     let child = etic_run(&all);
     let pid = wait_for_pid(role, &id);
-    std::thread::sleep(after);
+    wait_until_mid_run(&id);
     // SAFETY: signalling a child of our own launcher.
     unsafe { libc::kill(pid, signal) };
     let out = wait_with_timeout(child, Duration::from_secs(40));
@@ -291,7 +376,6 @@ fn a_killed_process_is_named_and_its_resources_are_cleaned() {
         &["--speed", "1", "--horizon", "30"],
         "trigger",
         libc::SIGKILL,
-        Duration::from_millis(800),
     );
     let message = r["stop"]["message"]
         .as_str()
@@ -312,7 +396,6 @@ fn a_hung_process_is_noticed_and_named() {
         &["--speed", "1", "--horizon", "60", "--stall-timeout", "1"],
         "plant",
         libc::SIGSTOP,
-        Duration::from_millis(700),
     );
     let message = r["stop"]["message"]
         .as_str()
@@ -347,8 +430,10 @@ fn interrupt_stops_cleanly_and_writes_the_report() {
         "--histograms",
         hist.to_str().unwrap(),
     ]);
-    wait_for_pid("plant", &id);
-    std::thread::sleep(Duration::from_millis(1500));
+    // Interrupted once the loop has gone round (the plant applied the first impulse), so the
+    // report has samples, an event and an impulse to show.
+    let applied = wait_for_records(&journal_of(wait_for_pid("plant", &id)), "applied", 1);
+    let applied_at = applied[0]["impulse"]["t_apply"].as_f64().unwrap();
     // SAFETY: signalling our own child.
     unsafe { libc::kill(child.id() as i32, libc::SIGINT) };
     let out = wait_with_timeout(child, Duration::from_secs(30));
@@ -361,10 +446,11 @@ fn interrupt_stops_cleanly_and_writes_the_report() {
     let r: Value = serde_json::from_slice(&std::fs::read(&report).unwrap()).unwrap();
     assert_eq!(r["stop"]["kind"], "interrupted");
     assert!(
-        r["final_time"].as_f64().unwrap() > 0.5,
-        "{}",
+        r["final_time"].as_f64().unwrap() >= applied_at,
+        "{} before the impulse applied at {applied_at}",
         r["final_time"]
     );
+    assert!(r["impulses"].as_u64().unwrap() >= 1, "{}", r["impulses"]);
     assert!(r["latency"]["state"]["count"].as_u64().unwrap() > 10);
     let hgrm = std::fs::read_to_string(hist.join("trigger-state.hgrm")).unwrap();
     assert!(hgrm.contains("Percentile") && hgrm.contains("#[Max"));
@@ -410,7 +496,7 @@ fn the_loop_runs_over_local_service_in_one_process() {
     let id = unique_id("local");
     let ctx = context_with(&[
         "--speed",
-        "1",
+        VERDICT_SPEED,
         "--horizon",
         "2.5",
         "--run-id",
@@ -442,10 +528,14 @@ fn the_loop_runs_over_local_service_in_one_process() {
         trigger_report
     );
     assert_eq!(plant.impulses.len(), events.len());
-    assert!(plant
-        .impulses
-        .iter()
-        .all(|i| i.real_delay >= 0.05 && i.real_delay < 0.0578));
+    assert!(
+        plant
+            .impulses
+            .iter()
+            .all(|i| i.real_delay >= 0.05 && i.real_delay < 0.0578),
+        "{:?}",
+        plant.impulses
+    );
     assert!(plant.half_peaks[1] < plant.half_peaks[0]);
     assert_eq!(actuator_report.actuator.unwrap().fired, events.len() as u64);
     let impulse_hop = plant_histograms
@@ -453,7 +543,22 @@ fn the_loop_runs_over_local_service_in_one_process() {
         .find(|(n, _, _)| *n == "impulse")
         .unwrap();
     assert!(!impulse_hop.1.is_empty());
-    assert!(!resource_prefix(&ctx.settings.run_id).is_empty());
+    // The loop over local::Service lives in this process alone: it made nothing in /dev/shm,
+    // and each role dropped its node when it returned (the three are named after the run).
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    let mut nodes_left = Vec::new();
+    iceoryx2::node::Node::<local::Service>::list(&ctx.config, |state| {
+        use iceoryx2::node::{NodeState, NodeView};
+        let name = match &state {
+            NodeState::Alive(view) => view.details().as_ref().map(|d| d.name().to_string()),
+            NodeState::Dead(view) => view.details().as_ref().map(|d| d.name().to_string()),
+            other => Some(format!("{other:?}")),
+        };
+        nodes_left.extend(name.filter(|n| n.contains(&id)));
+        iceoryx2::prelude::CallbackProgression::Continue
+    })
+    .unwrap();
+    assert!(nodes_left.is_empty(), "{nodes_left:?}");
 }
 
 // Message faults in the real loop: an extra impulse delay below the slack keeps the guarantee,
@@ -464,7 +569,7 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
         let id = unique_id(tag);
         let child = etic_run(&[
             "--speed",
-            "1",
+            VERDICT_SPEED,
             "--horizon",
             "2.5",
             "--json",
@@ -479,8 +584,8 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
         assert!(shm_leftovers(&id).is_empty());
         (out.status.code(), json(&out))
     };
-    // tau_max - tau = 0.0078 model s; 0.002 leaves 5.8 ms of slack, in wall time too at speed 1:
-    // a margin above the 1-3 ms stalls this machine kind has while the whole suite runs.
+    // tau_max - tau = 0.0078 model s; 0.002 leaves 5.8 ms of model slack, 23 ms of wall time at
+    // VERDICT_SPEED: a margin above the stalls of a loaded 2-core machine.
     let (code, r) = run("fok", "impulse:delay=0.002");
     assert_eq!(code, Some(0), "{}", r["verdict"]);
     assert_eq!(r["verdict"]["violations"], 0);
@@ -494,13 +599,14 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
     assert!(r["real_delay"]["min"].as_f64().unwrap() >= 0.08);
 }
 
-/// `etic run` with process faults, at speed 1 over 2.5 model s; returns exit code and report, after
-/// checking that neither shared memory nor the journal directory is left behind.
+/// `etic run` with process faults, at [`VERDICT_SPEED`] over 2.5 model s (each asserts the
+/// outcome of every event); returns exit code and report, after checking that neither shared
+/// memory nor the journal directory is left behind.
 fn run_with_process_faults(tag: &str, faults: &[&str]) -> (Option<i32>, Value) {
     let id = unique_id(tag);
     let mut args = vec![
         "--speed",
-        "1",
+        VERDICT_SPEED,
         "--horizon",
         "2.5",
         "--json",
@@ -662,7 +768,9 @@ fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
     ]);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let r = json(&out);
-    assert_eq!(out.status.code(), Some(0), "{}", r["verdict"]);
+    // The subject is the user's plant in the loop, not the verdict at speed 10 (78 us of wall
+    // slack): a loaded machine may make an impulse late (exit 1).
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
     assert_eq!(r["plant"], "linear");
     assert!(r["impulses"].as_u64().unwrap() >= 1);
     assert_eq!(r["params"]["x0"].as_array().unwrap().len(), 2);

@@ -2,7 +2,10 @@
 //! /dev/shm or under iceoryx2's root, and the report names the process a signal from outside the
 //! run ended or stopped, with the accounting its journals hold.
 
-use super::{etic_run, json, pid_of, shm_leftovers, unique_id, wait_for_pid, wait_with_timeout};
+use super::{
+    etic_run, journal_of, journal_records, json, pid_of, shm_leftovers, unique_id, wait_for_pid,
+    wait_for_records, wait_until_mid_run, wait_with_timeout,
+};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
@@ -62,35 +65,6 @@ fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
 
 fn role_pids(id: &str) -> Vec<(&'static str, i32)> {
     ROLES.iter().map(|&r| (r, wait_for_pid(r, id))).collect()
-}
-
-/// The journal a role of the launcher writes, from its command line.
-fn journal_of(pid: i32) -> PathBuf {
-    let cmdline = std::fs::read(format!("/proc/{pid}/cmdline")).unwrap();
-    let args: Vec<String> = cmdline
-        .split(|&b| b == 0)
-        .map(|a| String::from_utf8_lossy(a).into_owned())
-        .collect();
-    let i = args.iter().position(|a| a == "--journal").unwrap();
-    PathBuf::from(&args[i + 1])
-}
-
-/// Waits until the journal at `path` holds `count` records of `kind`.
-fn wait_for_records(path: &Path, kind: &str, count: usize) {
-    let tag = format!("\"kind\":\"{kind}\"");
-    let start = Instant::now();
-    loop {
-        let text = std::fs::read_to_string(path).unwrap_or_default();
-        if text.lines().filter(|l| l.contains(&tag)).count() >= count {
-            return;
-        }
-        assert!(
-            start.elapsed() < Duration::from_secs(30),
-            "{}: fewer than {count} {kind} records: {text}",
-            path.display()
-        );
-        std::thread::sleep(Duration::from_millis(20));
-    }
 }
 
 /// A short run with `id` after a dead one: it cleans what the dead run left, and nothing of
@@ -197,7 +171,6 @@ fn a_child_sigtermed_from_outside_is_a_named_process_failure() {
         &["--speed", "1", "--horizon", "30"],
         "trigger",
         libc::SIGTERM,
-        Duration::from_millis(800),
     );
     let message = r["stop"]["message"].as_str().unwrap_or_default();
     assert!(
@@ -232,7 +205,8 @@ fn a_stopped_trigger_is_named_not_the_peer_that_noticed() {
     ]);
     let pids = role_pids(&id);
     let trigger = pids[1].1;
-    std::thread::sleep(Duration::from_millis(700));
+    // Stopped in mid-run, so the peers are waiting on its messages, not still setting up.
+    wait_until_mid_run(&id);
     // SAFETY: signalling a child of our own launcher.
     unsafe { libc::kill(trigger, libc::SIGSTOP) };
     let out = wait_with_timeout(launcher, Duration::from_secs(40));
@@ -273,14 +247,7 @@ fn kill_after_impulses(tag: &str, role: &str, impulses: usize) -> Value {
     unsafe { libc::kill(victim, libc::SIGKILL) };
     // What the journals held at the kill: the report must account for at least that much (the
     // launcher removes them once the run is torn down, so they are read at once).
-    let count = |path: &Path, kind: &str| {
-        let tag = format!("\"kind\":\"{kind}\"");
-        std::fs::read_to_string(path)
-            .unwrap_or_default()
-            .lines()
-            .filter(|l| l.contains(&tag))
-            .count() as u64
-    };
+    let count = |path: &Path, kind: &str| journal_records(path, kind).len() as u64;
     let journalled = (
         count(&trigger_journal, "event"),
         count(&plant_journal, "applied"),
@@ -401,30 +368,77 @@ fn rapid_kills_leave_nothing_under_iceoryx2s_root() {
     );
 }
 
+/// The names of the live iceoryx2 nodes of run `id`.
+fn live_nodes(id: &str) -> Vec<String> {
+    use iceoryx2::node::{Node, NodeState, NodeView};
+    use iceoryx2::prelude::{ipc, CallbackProgression};
+    let mut names = Vec::new();
+    // A failed listing (a node being made or removed meanwhile) lists none: the caller polls.
+    let _ = Node::<ipc::Service>::list(&super::context_of(id).config, |state| {
+        if let NodeState::Alive(view) = state {
+            names.extend(view.details().as_ref().map(|d| d.name().to_string()));
+        }
+        CallbackProgression::Continue
+    });
+    names.retain(|n| n.contains(id));
+    names
+}
+
+/// Whether run `id` has reached `stage` of its setup, each seen from outside the run.
+fn setup_reached(stage: &str, id: &str) -> bool {
+    let node_of = |role: &str| format!("etic-{id}-{role}");
+    match stage {
+        "the plant process exists" => pid_of("plant", id).is_some(),
+        "the three processes exist" => ROLES.iter().all(|r| pid_of(r, id).is_some()),
+        "the plant's node exists" => live_nodes(id).contains(&node_of("plant")),
+        "the plant's state service exists" => super::state_service_exists(&super::context_of(id)),
+        "the three nodes exist" => {
+            let nodes = live_nodes(id);
+            ROLES.iter().all(|r| nodes.contains(&node_of(r)))
+        }
+        "the plant has fixed the run's clock" => pid_of("plant", id)
+            .is_some_and(|pid| !journal_records(&journal_of(pid), "start").is_empty()),
+        _ => unreachable!("no setup stage {stage}"),
+    }
+}
+
 // Ctrl-C while the processes are still setting up: a line or two on stderr, never iceoryx2's
-// debug dump of its configuration, and exit 130.
+// debug dump of its configuration, and exit 130. Each round interrupts at a later stage of the
+// setup (not after a fixed delay, which a busy machine stretches past the setup or shrinks to
+// nothing).
 #[test]
 fn an_early_interrupt_says_one_line() {
-    for delay_ms in [0u64, 2, 4, 8, 12, 20] {
-        let id = unique_id(&format!("lint{delay_ms}_"));
+    for (round, stage) in [
+        "the plant process exists",
+        "the three processes exist",
+        "the plant's node exists",
+        "the plant's state service exists",
+        "the three nodes exist",
+        "the plant has fixed the run's clock",
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let id = unique_id(&format!("lint{round}_"));
         let launcher = etic_run(&["--speed", "1", "--horizon", "30", "--run-id", &id]);
         let plant = wait_for_pid("plant", &id);
-        std::thread::sleep(Duration::from_millis(delay_ms));
+        let start = Instant::now();
+        while !setup_reached(stage, &id) {
+            assert!(start.elapsed() < Duration::from_secs(20), "never: {stage}");
+            std::thread::sleep(Duration::from_millis(2));
+        }
+        let when = format!("once {stage}");
         // SAFETY: signalling our own child.
         unsafe { libc::kill(launcher.id() as i32, libc::SIGINT) };
         let out = wait_with_timeout(launcher, Duration::from_secs(30));
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(
-            out.status.code(),
-            Some(130),
-            "after {delay_ms} ms: {stderr}"
-        );
+        assert_eq!(out.status.code(), Some(130), "{when}: {stderr}");
         let lines: Vec<&str> = stderr.lines().filter(|l| !l.trim().is_empty()).collect();
-        assert!(lines.len() <= 1, "after {delay_ms} ms: {stderr}");
+        assert!(lines.len() <= 1, "{when}: {stderr}");
         // Neither iceoryx2's `{:?}` of a node or configuration nor of an error enum.
         assert!(
             !stderr.contains(" { ") && !stderr.contains("Error(") && stderr.len() < 300,
-            "after {delay_ms} ms: {stderr}"
+            "{when}: {stderr}"
         );
         let stdout = String::from_utf8_lossy(&out.stdout);
         assert!(stdout.contains("interrupted by SIGINT"), "{stdout}");
