@@ -3,7 +3,7 @@
 //! theorems' promises (inter-event bound, envelope, stability).
 
 use etic_actuator::{Snapshot, SnapshotBuffer};
-use etic_common::faults::{Channel, FaultInjector, FaultPlan, FaultRecord};
+use etic_common::faults::{Channel, FaultPlan, FaultRecord, ReleaseQueue};
 use etic_common::integrator::IntegratorStats;
 use etic_common::theory::{ThresholdLine, TriggerKind};
 use etic_common::{Plant, State, Tolerances};
@@ -274,12 +274,12 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
     }
     let mut min_gap: Option<f64> = None;
     let mut burst = 0u32;
-    let mut state_faults = cfg.faults.state.map(FaultInjector::new);
-    let mut snapshot_faults = cfg.faults.snapshot.map(FaultInjector::new);
-    let mut impulse_faults = cfg.faults.impulse.map(FaultInjector::new);
+    // The three channels' faults, the same release queues the real loop's senders use.
+    let mut state_faults = ReleaseQueue::<()>::new(Channel::State, cfg.faults.state);
+    let mut snapshot_faults =
+        ReleaseQueue::<Snapshot<N>>::new(Channel::Snapshot, cfg.faults.snapshot);
+    let mut impulse_faults = ReleaseQueue::<Snapshot<N>>::new(Channel::Impulse, cfg.faults.impulse);
     let mut fault_log: Vec<FaultRecord> = Vec::new();
-    // Snapshots or impulses held back by a reorder fault, delivered behind the next one.
-    let mut held: Vec<Snapshot<N>> = Vec::new();
     // An impulse whose sample was dropped: the trigger learns of it from the next sample.
     let mut pending_rearm: Option<(u64, f64)> = None;
     let mut sample_seq = 0u64;
@@ -308,17 +308,12 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
         if sample_seq.is_multiple_of(PROGRESS_EVERY_STEPS) {
             progress(plant.time());
         }
-        let state = state_faults.as_mut().map(|f| f.decide());
-        if let Some(d) = state.filter(|d| d.is_fault()) {
-            fault_log.push(FaultRecord {
-                channel: Channel::State,
-                message: sample_seq,
-                t: segment.t1,
-                decision: d,
-            });
-        }
-        let sample_delivered = !state.is_some_and(|d| d.dropped);
-        let state_delay = state.map_or(0.0, |d| d.extra_delay);
+        // The sample leaves the plant at its end time; a state delay makes everything the
+        // trigger decides from it later by as much, a drop hides it from the trigger.
+        let state = state_faults.offer((), sample_seq, segment.t1, segment.t1);
+        fault_log.extend(state_faults.take_log());
+        let sample_delivered = !state.is_empty();
+        let state_delay = state.first().map_or(0.0, |r| r.at - segment.t1);
         if sample_delivered {
             if let Some((k, t)) = pending_rearm.take() {
                 trigger.impulse_applied(k, t);
@@ -357,47 +352,26 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 norm_after_impulse: None,
                 real_delay: None,
             });
-            let mut log = |channel, d: Option<etic_common::faults::Decision>| {
-                if let Some(d) = d.filter(|d| d.is_fault()) {
-                    fault_log.push(FaultRecord {
-                        channel,
-                        message: k,
-                        t: hit.t,
-                        decision: d,
-                    });
-                }
-            };
-            let snap = snapshot_faults.as_mut().map(|f| f.decide());
-            let imp = impulse_faults.as_mut().map(|f| f.decide());
-            log(Channel::Snapshot, snap);
-            log(Channel::Impulse, imp);
-            if snap.is_some_and(|d| d.dropped) || imp.is_some_and(|d| d.dropped) {
-                continue;
-            }
-            // The actuator has the snapshot once the sample and the snapshot have travelled; it
-            // fires at t_k + tau or on arrival if that is later; the impulse then travels too.
-            let arrives = hit.t + state_delay + snap.map_or(0.0, |d| d.extra_delay);
-            let fired = (hit.t + cfg.tau).max(arrives);
-            let delivered = fired + imp.map_or(0.0, |d| d.extra_delay);
+            // The snapshot leaves the trigger once it has seen the sample; the actuator fires
+            // each copy that arrives at t_k + tau, or on arrival if that is later; the impulse
+            // then travels to the plant. Held copies leave behind the next message.
             let snapshot = Snapshot {
                 k,
                 t_event: hit.t,
-                fire_at: delivered,
+                fire_at: hit.t + cfg.tau,
                 u: model.impulse(hit.t, &hit.x),
             };
-            let copies = 1
-                + usize::from(snap.is_some_and(|d| d.duplicated))
-                + usize::from(imp.is_some_and(|d| d.duplicated));
-            if snap.is_some_and(|d| d.reordered) || imp.is_some_and(|d| d.reordered) {
-                held.extend(std::iter::repeat_n(snapshot, copies));
-            } else {
-                for _ in 0..copies {
-                    buffer.push(snapshot);
-                }
-                for h in held.drain(..) {
+            let arrivals = snapshot_faults.offer(snapshot, k, hit.t, hit.t + state_delay);
+            fault_log.extend(snapshot_faults.take_log());
+            for arrival in arrivals {
+                let s = arrival.value;
+                let fired = (s.t_event + cfg.tau).max(arrival.at);
+                let delivered = impulse_faults.offer(s, s.k, s.t_event, fired);
+                fault_log.extend(impulse_faults.take_log());
+                for impulse in delivered {
                     buffer.push(Snapshot {
-                        fire_at: h.fire_at.max(delivered),
-                        ..h
+                        fire_at: impulse.at,
+                        ..impulse.value
                     });
                 }
             }
@@ -536,6 +510,45 @@ mod tests {
         assert!(cut > 0.0 && cut < out.final_time, "{cut}");
         // The last step's points and an impulse's pair may land past the cap, no more.
         assert!(out.trajectory.len() <= 100 + TRAJECTORY_POINTS_PER_STEP + 2);
+    }
+
+    /// The real loop's trigger sends a reordered snapshot right behind the next one, and the
+    /// actuator fires it then (its `t_k + tau` long past): the virtual-time loop, through the same
+    /// release queue, must do the same, not hold it until the next impulse.
+    #[test]
+    fn a_reordered_snapshot_fires_when_the_next_one_arrives() {
+        let mut cfg = config(TriggerKind::Etm1, 0.05, 0.0, 20.0);
+        cfg.faults = FaultPlan::parse(&["snapshot:reorder=0.3,seed=6".to_string()]).unwrap();
+        let out = run_loop(PaperExample::new(), x0(), &cfg);
+        let reordered: Vec<u64> = out
+            .faults
+            .iter()
+            .filter(|r| r.channel == Channel::Snapshot && r.decision.reordered)
+            .map(|r| r.message)
+            .collect();
+        let event = |k: u64| out.events.iter().find(|e| e.k == k);
+        let mut checked = 0;
+        for &k in &reordered {
+            let (Some(held), Some(next)) = (event(k), event(k + 1)) else {
+                continue;
+            };
+            if reordered.contains(&(k + 1)) {
+                continue; // both held: they leave behind a later one
+            }
+            let fired = held
+                .t_impulse
+                .expect("the held snapshot's impulse is applied");
+            let expected = (held.t_event + cfg.tau).max(next.t_event);
+            assert!(
+                (fired - expected).abs() < 1e-9,
+                "k {k}: {fired} vs {expected}"
+            );
+            checked += 1;
+        }
+        assert!(
+            checked >= 3,
+            "only {checked} reordered snapshots checked of {reordered:?}"
+        );
     }
 
     #[test]

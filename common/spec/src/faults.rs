@@ -436,12 +436,182 @@ impl FaultInjector {
     }
 }
 
+/// One channel's faults as a pure function of what is sent: every message offered is dropped,
+/// delayed (constant plus jitter), duplicated or held back behind the next one, as the channel's
+/// [`FaultSpec`] draws, and [`ReleaseQueue::offer`] says what leaves the channel and at what model
+/// time. The virtual-time loop and the real loop's sending ends both push their messages through
+/// one, so a fault means the same thing in both; only when a released message really goes is
+/// theirs (the loop's event order, or the wall clock).
+#[derive(Debug, Clone)]
+pub struct ReleaseQueue<T> {
+    channel: Channel,
+    injector: Option<FaultInjector>,
+    held: Vec<T>,
+    log: Vec<FaultRecord>,
+}
+
+/// A message leaving a channel: `value` is delivered at model time `at`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Release<T> {
+    /// When it is delivered [model s].
+    pub at: f64,
+    /// The message.
+    pub value: T,
+}
+
+impl<T: Clone> ReleaseQueue<T> {
+    /// The queue of `channel` under `spec` (no spec: every message leaves at once, untouched).
+    pub fn new(channel: Channel, spec: Option<FaultSpec>) -> Self {
+        Self {
+            channel,
+            injector: spec.map(FaultInjector::new),
+            held: Vec::new(),
+            log: Vec::new(),
+        }
+    }
+
+    /// Offers message number `message` of model time `t` (the sample's end, or the event time:
+    /// what the fault log records), sent at model time `sent_at`, and returns what leaves the
+    /// channel because of it, in delivery order: nothing (dropped, or held back), the message
+    /// (twice if duplicated) at `sent_at` plus its delay, then every message held back before
+    /// it, at the same time (so they arrive right behind it, out of order).
+    ///
+    /// ```
+    /// use etic_spec::faults::{Channel, FaultSpec, ReleaseQueue};
+    ///
+    /// let spec = FaultSpec { delay: 0.01, ..FaultSpec::default() };
+    /// let mut queue = ReleaseQueue::new(Channel::Impulse, Some(spec));
+    /// let out = queue.offer("u1", 1, 0.5, 0.5);
+    /// assert_eq!((out.len(), out[0].at, out[0].value), (1, 0.51, "u1"));
+    /// assert_eq!(queue.log().len(), 1); // the delay is a fault, logged with the message number
+    /// ```
+    pub fn offer(&mut self, value: T, message: u64, t: f64, sent_at: f64) -> Vec<Release<T>> {
+        let Some(injector) = self.injector.as_mut() else {
+            return vec![Release { at: sent_at, value }];
+        };
+        let decision = injector.decide();
+        if decision.is_fault() {
+            self.log.push(FaultRecord {
+                channel: self.channel,
+                message,
+                t,
+                decision,
+            });
+        }
+        if decision.dropped {
+            return Vec::new();
+        }
+        let copies = if decision.duplicated { 2 } else { 1 };
+        if decision.reordered {
+            self.held.extend(std::iter::repeat_n(value, copies));
+            return Vec::new();
+        }
+        let at = sent_at + decision.extra_delay;
+        let mut out: Vec<Release<T>> = std::iter::repeat_n(value, copies)
+            .map(|value| Release { at, value })
+            .collect();
+        out.extend(self.held.drain(..).map(|value| Release { at, value }));
+        out
+    }
+
+    /// Messages held back and not yet released (they go behind the next message offered).
+    pub fn held(&self) -> usize {
+        self.held.len()
+    }
+
+    /// Every fault injected so far (and not taken), in message order.
+    pub fn log(&self) -> &[FaultRecord] {
+        &self.log
+    }
+
+    /// The faults injected since the last take, moved out: for a caller that keeps one log of
+    /// several channels in the order things happened.
+    pub fn take_log(&mut self) -> Vec<FaultRecord> {
+        std::mem::take(&mut self.log)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     fn plan(values: &[&str]) -> Result<FaultPlan, FaultParseError> {
         FaultPlan::parse(&values.iter().map(|s| s.to_string()).collect::<Vec<_>>())
+    }
+
+    fn queue(spec: &str) -> ReleaseQueue<u64> {
+        let plan = plan(&[&format!("impulse:{spec}")]).unwrap();
+        ReleaseQueue::new(Channel::Impulse, plan.impulse)
+    }
+
+    #[test]
+    fn a_queue_without_faults_releases_each_message_at_once() {
+        let mut q = ReleaseQueue::<u64>::new(Channel::Snapshot, None);
+        for k in 1..=5 {
+            assert_eq!(
+                q.offer(k, k, k as f64, k as f64),
+                vec![Release {
+                    at: k as f64,
+                    value: k
+                }]
+            );
+        }
+        assert!(q.log().is_empty());
+    }
+
+    #[test]
+    fn delay_and_jitter_shift_the_release_within_their_bounds() {
+        let mut q = queue("delay=0.01,jitter=0.004,seed=3");
+        for k in 1..=200u64 {
+            let out = q.offer(k, k, 1.0, 1.0);
+            assert_eq!(out.len(), 1);
+            assert!((1.01..1.014).contains(&out[0].at), "{}", out[0].at);
+        }
+        assert_eq!(q.log().len(), 200);
+    }
+
+    #[test]
+    fn drops_duplicates_and_reorders_keep_every_message_accounted_for() {
+        let mut q = queue("drop=0.2,dup=0.2,reorder=0.2,seed=11");
+        let (mut released, mut order) = (0usize, Vec::new());
+        for k in 1..=2000u64 {
+            for r in q.offer(k, k, k as f64, k as f64) {
+                // A held message leaves with a later one, at that one's time: never before it
+                // was sent.
+                assert!(r.at >= r.value as f64);
+                order.push(r.value);
+                released += 1;
+            }
+        }
+        let logged = |f: fn(&Decision) -> bool| q.log().iter().filter(|r| f(&r.decision)).count();
+        let (dropped, duplicated) = (logged(|d| d.dropped), logged(|d| d.duplicated));
+        assert_eq!(released + q.held(), 2000 - dropped + duplicated);
+        assert!(dropped > 300 && duplicated > 250, "{dropped} {duplicated}");
+        // Reordering shows: some message leaves after one sent later.
+        assert!(order.windows(2).any(|w| w[0] > w[1]));
+    }
+
+    #[test]
+    fn a_held_message_leaves_right_behind_the_next_one() {
+        // Find a seed whose first decision reorders and second does not: the first message must
+        // come out after the second, at the second's release time.
+        let seed = (1..10_000u64)
+            .find(|seed| {
+                let mut i = FaultInjector::new(FaultSpec {
+                    reorder: 0.5,
+                    seed: *seed,
+                    ..FaultSpec::default()
+                });
+                i.decide().reordered && !i.decide().reordered
+            })
+            .unwrap();
+        let mut q = queue(&format!("reorder=0.5,seed={seed}"));
+        assert!(q.offer(1, 1, 0.1, 0.1).is_empty());
+        let out = q.offer(2, 2, 0.2, 0.2);
+        assert_eq!(
+            out,
+            vec![Release { at: 0.2, value: 2 }, Release { at: 0.2, value: 1 }]
+        );
     }
 
     #[test]

@@ -684,11 +684,10 @@ pub fn remove_domain_if_unused<S: LoopService>(ctx: &RunContext) -> bool {
 /// next one, or not at all. Without a fault plan for the channel it sends directly.
 pub struct FaultyOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     outbox: Outbox<S, T>,
-    channel: crate::faults::Channel,
-    injector: Option<crate::faults::FaultInjector>,
+    /// What the faults release and when (model time); `None` without faults.
+    faults: Option<crate::faults::ReleaseQueue<T>>,
+    /// Released messages waiting for their wall time.
     delayed: Vec<(u64, T)>,
-    held: Vec<T>,
-    log: Vec<crate::faults::FaultRecord>,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
@@ -700,11 +699,8 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
     ) -> Self {
         Self {
             outbox,
-            channel,
-            injector: spec.map(crate::faults::FaultInjector::new),
+            faults: spec.map(|spec| crate::faults::ReleaseQueue::new(channel, Some(spec))),
             delayed: Vec::new(),
-            held: Vec::new(),
-            log: Vec::new(),
         }
     }
 
@@ -714,7 +710,8 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
     }
 
     /// Sends `value` (message number `message`, model time `t`) through the faults; a delay is
-    /// measured on `clock`. `stamp` sets the send stamp just before the message really goes.
+    /// measured on `clock` from now. `stamp` sets the send stamp just before the message really
+    /// goes.
     pub fn send(
         &mut self,
         value: T,
@@ -723,35 +720,15 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
         clock: &super::clock::ModelClock,
         stamp: impl Fn(&mut T),
     ) -> Result<(), TransferError> {
-        let Some(injector) = self.injector.as_mut() else {
+        let Some(faults) = self.faults.as_mut() else {
             let mut v = value;
             stamp(&mut v);
             return self.outbox.send(v);
         };
-        let d = injector.decide();
-        if d.is_fault() {
-            self.log.push(crate::faults::FaultRecord {
-                channel: self.channel,
-                message,
-                t,
-                decision: d,
-            });
-        }
-        if d.dropped {
-            return Ok(());
-        }
-        let copies = if d.duplicated { 2 } else { 1 };
-        if d.reordered {
-            self.held.extend(std::iter::repeat_n(value, copies));
-            return Ok(());
-        }
-        let release = clock.wall_ns_at(clock.model_at(monotonic_ns()) + d.extra_delay);
-        for _ in 0..copies {
-            self.delayed.push((release, value));
-        }
-        // What was held back goes right behind this one.
-        for v in self.held.drain(..) {
-            self.delayed.push((release, v));
+        let sent_at = clock.model_at(monotonic_ns());
+        for released in faults.offer(value, message, t, sent_at) {
+            self.delayed
+                .push((clock.wall_ns_at(released.at), released.value));
         }
         self.flush(stamp)
     }
@@ -778,7 +755,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
 
     /// Every fault injected so far.
     pub fn log(&self) -> &[crate::faults::FaultRecord] {
-        &self.log
+        self.faults.as_ref().map_or(&[], |q| q.log())
     }
 }
 
