@@ -987,6 +987,69 @@ mod tests {
         assert!(text.len() > e.to_string().len() + 2, "{text}");
     }
 
+    /// The real sending end applies the release queue: what arrives is what the queue released
+    /// (drops gone, duplicates twice), each delayed message no earlier than its release, and the
+    /// fault log is the queue's.
+    fn a_faulty_outbox_delivers_what_its_faults_release<S: LoopService>(tag: &str) {
+        use crate::faults::{Channel, FaultPlan};
+        // A queue deep enough for every message: this one thread sends and receives.
+        let ctx = context(&format!("fo{tag}{}", std::process::id()));
+        let node = create_node::<S>(&ctx, "etic-faulty").unwrap();
+        let out = Outbox::<S, u64>::open(&node, &ctx, "x", ChannelQos::queue(64)).unwrap();
+        let inbox = Inbox::<S, u64>::open(&node, &ctx, "x", ChannelQos::queue(64)).unwrap();
+        let plan =
+            FaultPlan::parse(&["snapshot:delay=1.0,drop=0.2,dup=0.3,seed=5".to_string()]).unwrap();
+        let mut out = FaultyOutbox::new(out, Channel::Snapshot, plan.snapshot);
+        // At speed 1000, a model second is a wall millisecond.
+        let clock = super::super::clock::ModelClock {
+            epoch_ns: monotonic_ns(),
+            speed: 1000.0,
+        };
+        let (mut received, mut sent_ns) = (Vec::new(), Vec::new());
+        for k in 1..=20u64 {
+            sent_ns.push(monotonic_ns());
+            out.send(k, k, clock.now(), &clock, |_| {}).unwrap();
+            while let Some(v) = inbox.try_receive().unwrap() {
+                received.push((v, monotonic_ns()));
+            }
+        }
+        let give_up = monotonic_ns() + 10_000_000_000;
+        while out.next_release().is_some() && monotonic_ns() < give_up {
+            out.flush(|_| {}).unwrap();
+            while let Some(v) = inbox.try_receive().unwrap() {
+                received.push((v, monotonic_ns()));
+            }
+        }
+        while let Some(v) = inbox.try_receive().unwrap() {
+            received.push((v, monotonic_ns()));
+        }
+        let log = out.log();
+        let dropped = log.iter().filter(|r| r.decision.dropped).count();
+        let duplicated = log.iter().filter(|r| r.decision.duplicated).count();
+        assert_eq!(received.len(), 20 - dropped + duplicated, "{received:?}");
+        assert!(dropped > 0 && duplicated > 0, "seed 5 draws both: {log:?}");
+        for (v, at) in &received {
+            // 1 model s of delay at speed 1000: at least 1 ms after it was sent.
+            assert!(
+                *at >= sent_ns[*v as usize - 1] + 1_000_000,
+                "message {v} early"
+            );
+            assert!(!log.iter().any(|r| r.message == *v && r.decision.dropped));
+        }
+        drop((out, inbox, node));
+        remove_domain_if_unused::<S>(&ctx);
+    }
+
+    #[test]
+    fn a_faulty_outbox_delivers_what_its_faults_release_ipc() {
+        a_faulty_outbox_delivers_what_its_faults_release::<ipc::Service>("i");
+    }
+
+    #[test]
+    fn a_faulty_outbox_delivers_what_its_faults_release_local() {
+        a_faulty_outbox_delivers_what_its_faults_release::<local::Service>("l");
+    }
+
     #[test]
     fn a_different_scenario_is_refused_naming_both() {
         let ctx = context(&format!("ref{}", std::process::id()));
