@@ -6,6 +6,7 @@ use etic_actuator::{Snapshot, SnapshotBuffer};
 use etic_common::faults::{Channel, FaultPlan, FaultRecord, ReleaseQueue};
 use etic_common::integrator::IntegratorStats;
 use etic_common::theory::{ThresholdLine, TriggerKind};
+use etic_common::DenseSegment;
 use etic_common::{Plant, State, Tolerances};
 use etic_plant::PlantSimulator;
 use etic_trigger::Trigger;
@@ -250,100 +251,175 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
     cfg: &LoopConfig,
     progress: &mut dyn FnMut(f64),
 ) -> LoopOutcome {
-    let mut plant = PlantSimulator::new(model, x0, cfg.tolerances);
-    let mut trigger = Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period)
-        .with_impulse_deadline(cfg.impulse_deadline);
-    let mut buffer = SnapshotBuffer::<N>::new();
-    let mut events: Vec<EventRecord> = Vec::new();
-    let v0 = plant.lyapunov();
-    let divergence = DIVERGENCE_FACTOR * cfg.line.a.max(v0);
-    let mut monitor = EnvelopeMonitor {
-        line: cfg.line,
-        peak: EnvelopePeak {
-            ratio: f64::NEG_INFINITY,
-            t: 0.0,
-            points: 0,
-        },
-        half_time: cfg.horizon / 2.0,
-        half_peaks: [0.0; 2],
-    };
-    monitor.check(0.0, v0);
-    let mut trajectory = Vec::new();
-    if cfg.record_trajectory {
-        trajectory.push(TrajectoryPoint::new(plant.model(), 0.0, &x0));
-    }
-    let mut min_gap: Option<f64> = None;
-    let mut burst = 0u32;
-    // The three channels' faults, the same release queues the real loop's senders use.
-    let mut state_faults = ReleaseQueue::<()>::new(Channel::State, cfg.faults.state);
-    let mut snapshot_faults =
-        ReleaseQueue::<Snapshot<N>>::new(Channel::Snapshot, cfg.faults.snapshot);
-    let mut impulse_faults = ReleaseQueue::<Snapshot<N>>::new(Channel::Impulse, cfg.faults.impulse);
-    let mut fault_log: Vec<FaultRecord> = Vec::new();
-    // An impulse whose sample was dropped: the trigger learns of it from the next sample.
-    let mut pending_rearm: Option<(u64, f64)> = None;
-    let mut sample_seq = 0u64;
-    let mut truncated_at: Option<f64> = None;
-
-    let stop = 'run: loop {
-        if plant.time() >= cfg.horizon {
-            break StopReason::Horizon;
+    let mut closed = ClosedLoop::new(model, x0, cfg);
+    let stop = loop {
+        if let Some(stop) = closed.step(progress) {
+            break stop;
         }
-        let limit = buffer
+    };
+    closed.finish(stop)
+}
+
+/// The closed loop in virtual time, one integrator step at a time: the plant, the trigger, the
+/// actuator's buffer, the three channels' faults, and what the run records.
+struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
+    cfg: &'c LoopConfig,
+    plant: PlantSimulator<P, N>,
+    trigger: Trigger,
+    buffer: SnapshotBuffer<N>,
+    events: Vec<EventRecord>,
+    divergence: f64,
+    monitor: EnvelopeMonitor,
+    trajectory: Vec<TrajectoryPoint>,
+    min_gap: Option<f64>,
+    burst: u32,
+    // The three channels' faults, the same release queues the real loop's senders use.
+    state_faults: ReleaseQueue<()>,
+    snapshot_faults: ReleaseQueue<Snapshot<N>>,
+    impulse_faults: ReleaseQueue<Snapshot<N>>,
+    fault_log: Vec<FaultRecord>,
+    // An impulse whose sample was dropped: the trigger learns of it from the next sample.
+    pending_rearm: Option<(u64, f64)>,
+    sample_seq: u64,
+    truncated_at: Option<f64>,
+}
+
+impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
+    fn new(model: P, x0: State<N>, cfg: &'c LoopConfig) -> Self {
+        let plant = PlantSimulator::new(model, x0, cfg.tolerances);
+        let v0 = plant.lyapunov();
+        let mut monitor = EnvelopeMonitor {
+            line: cfg.line,
+            peak: EnvelopePeak {
+                ratio: f64::NEG_INFINITY,
+                t: 0.0,
+                points: 0,
+            },
+            half_time: cfg.horizon / 2.0,
+            half_peaks: [0.0; 2],
+        };
+        monitor.check(0.0, v0);
+        let mut trajectory = Vec::new();
+        if cfg.record_trajectory {
+            trajectory.push(TrajectoryPoint::new(plant.model(), 0.0, &x0));
+        }
+        Self {
+            cfg,
+            trigger: Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period)
+                .with_impulse_deadline(cfg.impulse_deadline),
+            buffer: SnapshotBuffer::<N>::new(),
+            events: Vec::new(),
+            divergence: DIVERGENCE_FACTOR * cfg.line.a.max(v0),
+            monitor,
+            trajectory,
+            min_gap: None,
+            burst: 0,
+            state_faults: ReleaseQueue::new(Channel::State, cfg.faults.state),
+            snapshot_faults: ReleaseQueue::new(Channel::Snapshot, cfg.faults.snapshot),
+            impulse_faults: ReleaseQueue::new(Channel::Impulse, cfg.faults.impulse),
+            fault_log: Vec::new(),
+            pending_rearm: None,
+            sample_seq: 0,
+            truncated_at: None,
+            plant,
+        }
+    }
+
+    /// One integrator step toward the next impulse or the horizon, the trigger's look at it, and
+    /// the impulses due at its end; `Some` when the run stops.
+    fn step(&mut self, progress: &mut dyn FnMut(f64)) -> Option<StopReason> {
+        let cfg = self.cfg;
+        if self.plant.time() >= cfg.horizon {
+            return Some(StopReason::Horizon);
+        }
+        let limit = self
+            .buffer
             .next_fire_time()
             .map_or(cfg.horizon, |f| f.min(cfg.horizon));
         // The state decays with the threshold line; so does the absolute tolerance, which keeps
         // long runs as accurate as short ones (scale-free error control).
-        plant.set_atol_scale(cfg.line.at(plant.time()) / cfg.line.a);
-        let mut segment = match plant.advance_toward(limit) {
+        self.plant
+            .set_atol_scale(cfg.line.at(self.plant.time()) / cfg.line.a);
+        let mut segment = match self.plant.advance_toward(limit) {
             Ok(s) => s,
             Err(e) => {
-                break StopReason::IntegratorFailed {
-                    t: plant.time(),
+                return Some(StopReason::IntegratorFailed {
+                    t: self.plant.time(),
                     message: e.to_string(),
-                }
+                })
             }
         };
-        sample_seq += 1;
-        if sample_seq.is_multiple_of(PROGRESS_EVERY_STEPS) {
-            progress(plant.time());
+        self.sample_seq += 1;
+        if self.sample_seq.is_multiple_of(PROGRESS_EVERY_STEPS) {
+            progress(self.plant.time());
         }
-        // The sample leaves the plant at its end time; a state delay makes everything the
-        // trigger decides from it later by as much, a drop hides it from the trigger.
-        let state = state_faults.offer((), sample_seq, segment.t1, segment.t1);
-        fault_log.extend(state_faults.take_log());
-        let sample_delivered = !state.is_empty();
-        let state_delay = state.first().map_or(0.0, |r| r.at - segment.t1);
-        if sample_delivered {
-            if let Some((k, t)) = pending_rearm.take() {
-                trigger.impulse_applied(k, t);
+        let state_delay = self.deliver_sample(&segment);
+        if let Some(delay) = state_delay {
+            // A dropped sample is not inspected: the trigger never saw that piece of the flow.
+            if let Some(stop) = self.inspect(&mut segment, delay) {
+                return Some(stop);
             }
         }
-        let model = plant.model();
-        // A dropped sample is not inspected: the trigger never saw that piece of the flow.
-        #[allow(clippy::while_immutable_condition)] // the loop ends by `break` once no hit is left
-        while sample_delivered {
-            let Some(hit) = trigger.inspect(&segment, |x| model.lyapunov(x)) else {
-                break;
-            };
-            let k = trigger.detections();
+        if segment.t1 < self.plant.time() {
+            self.plant.rewind_to(segment.t1);
+        }
+        self.record_trajectory(&segment);
+        let v = self.plant.lyapunov();
+        self.monitor.check(self.plant.time(), v);
+        if v.is_nan() || v > self.divergence {
+            return Some(StopReason::Diverged {
+                t: self.plant.time(),
+                norm: v,
+            });
+        }
+        self.apply_due_impulses(state_delay.is_some());
+        None
+    }
+
+    /// The state channel's fault for this step's sample: its delay, `None` when it is dropped.
+    /// The sample leaves the plant at its end time; a state delay makes everything the trigger
+    /// decides from it later by as much.
+    fn deliver_sample(&mut self, segment: &DenseSegment<N>) -> Option<f64> {
+        let state = self
+            .state_faults
+            .offer((), self.sample_seq, segment.t1, segment.t1);
+        self.fault_log.extend(self.state_faults.take_log());
+        let delay = state.first().map(|r| r.at - segment.t1)?;
+        if let Some((k, t)) = self.pending_rearm.take() {
+            self.trigger.impulse_applied(k, t);
+        }
+        Some(delay)
+    }
+
+    /// Every event the trigger finds in `segment`, each snapshot sent through the snapshot and
+    /// impulse channels into the actuator's buffer; the segment is cut at the first impulse
+    /// that lands inside it. `Some` when the run stops (Zeno, too many events).
+    fn inspect(&mut self, segment: &mut DenseSegment<N>, state_delay: f64) -> Option<StopReason> {
+        let cfg = self.cfg;
+        let model = self.plant.model();
+        while let Some(hit) = self.trigger.inspect(segment, |x| model.lyapunov(x)) {
+            let k = self.trigger.detections();
             let norm_at_event = model.lyapunov(&hit.x);
-            if let Some(prev) = events.last() {
+            if let Some(prev) = self.events.last() {
                 let gap = hit.t - prev.t_event;
-                min_gap = Some(min_gap.map_or(gap, |g: f64| g.min(gap)));
-                burst = if gap < SAME_INSTANT { burst + 1 } else { 0 };
-                if burst >= ZENO_BURST {
-                    break 'run StopReason::Zeno { t: hit.t };
+                self.min_gap = Some(self.min_gap.map_or(gap, |g: f64| g.min(gap)));
+                self.burst = if gap < SAME_INSTANT {
+                    self.burst + 1
+                } else {
+                    0
+                };
+                if self.burst >= ZENO_BURST {
+                    return Some(StopReason::Zeno { t: hit.t });
                 }
             }
-            monitor.check(hit.t, norm_at_event);
-            if events.len() >= cfg.max_events {
-                break 'run StopReason::TooManyEvents {
+            self.monitor.check(hit.t, norm_at_event);
+            if self.events.len() >= cfg.max_events {
+                return Some(StopReason::TooManyEvents {
                     t: hit.t,
-                    events: events.len(),
-                };
+                    events: self.events.len(),
+                });
             }
-            events.push(EventRecord {
+            self.events.push(EventRecord {
                 k,
                 t_event: hit.t,
                 t_impulse: None,
@@ -361,62 +437,65 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 fire_at: hit.t + cfg.tau,
                 u: model.impulse(hit.t, &hit.x),
             };
-            let arrivals = snapshot_faults.offer(snapshot, k, hit.t, hit.t + state_delay);
-            fault_log.extend(snapshot_faults.take_log());
+            let arrivals = self
+                .snapshot_faults
+                .offer(snapshot, k, hit.t, hit.t + state_delay);
+            self.fault_log.extend(self.snapshot_faults.take_log());
             for arrival in arrivals {
                 let s = arrival.value;
                 let fired = (s.t_event + cfg.tau).max(arrival.at);
-                let delivered = impulse_faults.offer(s, s.k, s.t_event, fired);
-                fault_log.extend(impulse_faults.take_log());
+                let delivered = self.impulse_faults.offer(s, s.k, s.t_event, fired);
+                self.fault_log.extend(self.impulse_faults.take_log());
                 for impulse in delivered {
-                    buffer.push(Snapshot {
+                    self.buffer.push(Snapshot {
                         fire_at: impulse.at,
                         ..impulse.value
                     });
                 }
             }
             // An impulse lands inside this step: the flow after it is not this step's any more.
-            if let Some(next) = buffer.next_fire_time() {
+            if let Some(next) = self.buffer.next_fire_time() {
                 if next < segment.t1 {
                     segment.truncate(next.max(segment.t0));
                 }
             }
         }
-        if segment.t1 < plant.time() {
-            plant.rewind_to(segment.t1);
+        None
+    }
+
+    /// The step's points of the trajectory, while the recording has room.
+    fn record_trajectory(&mut self, segment: &DenseSegment<N>) {
+        let cfg = self.cfg;
+        if cfg.record_trajectory && self.trajectory.len() >= cfg.max_trajectory_points {
+            self.truncated_at.get_or_insert(segment.t0);
         }
-        if cfg.record_trajectory && trajectory.len() >= cfg.max_trajectory_points {
-            truncated_at.get_or_insert(segment.t0);
-        }
-        if cfg.record_trajectory && truncated_at.is_none() {
-            let model = plant.model();
+        if cfg.record_trajectory && self.truncated_at.is_none() {
+            let model = self.plant.model();
             for i in 1..=TRAJECTORY_POINTS_PER_STEP {
                 let t = segment.t0
                     + (segment.t1 - segment.t0) * i as f64 / TRAJECTORY_POINTS_PER_STEP as f64;
-                trajectory.push(TrajectoryPoint::new(model, t, &segment.eval(t)));
+                self.trajectory
+                    .push(TrajectoryPoint::new(model, t, &segment.eval(t)));
             }
         }
-        let v = plant.lyapunov();
-        monitor.check(plant.time(), v);
-        if v.is_nan() || v > divergence {
-            break StopReason::Diverged {
-                t: plant.time(),
-                norm: v,
-            };
-        }
-        while let Some(due) = buffer.pop_due(plant.time()) {
-            let applied = plant.apply_impulse(&due.u);
+    }
+
+    /// Applies every impulse due by now and records it with its event; the trigger re-arms now
+    /// if it saw this step's sample, else with the next sample it sees.
+    fn apply_due_impulses(&mut self, sample_delivered: bool) {
+        while let Some(due) = self.buffer.pop_due(self.plant.time()) {
+            let applied = self.plant.apply_impulse(&due.u);
             if sample_delivered {
-                trigger.impulse_applied(due.k, applied.t);
+                self.trigger.impulse_applied(due.k, applied.t);
             } else {
-                pending_rearm = Some((due.k, applied.t));
+                self.pending_rearm = Some((due.k, applied.t));
             }
-            let model = plant.model();
+            let model = self.plant.model();
             let (before, after) = (
                 model.lyapunov(&applied.before),
                 model.lyapunov(&applied.after),
             );
-            let record = &mut events[(due.k - 1) as usize];
+            let record = &mut self.events[(due.k - 1) as usize];
             // A duplicated impulse jumps twice; the record keeps the first.
             if record.t_impulse.is_none() {
                 record.t_impulse = Some(applied.t);
@@ -424,29 +503,33 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
                 record.norm_before_impulse = Some(before);
                 record.norm_after_impulse = Some(after);
             }
-            monitor.check(applied.t, after);
-            if cfg.record_trajectory && truncated_at.is_none() {
-                trajectory.push(TrajectoryPoint::new(model, applied.t, &applied.after));
+            self.monitor.check(applied.t, after);
+            if self.cfg.record_trajectory && self.truncated_at.is_none() {
+                self.trajectory
+                    .push(TrajectoryPoint::new(model, applied.t, &applied.after));
             }
         }
-    };
+    }
 
-    LoopOutcome {
-        impulses: plant.impulses_applied(),
-        final_norm: plant.lyapunov(),
-        final_time: plant.time(),
-        min_inter_event: min_gap,
-        envelope: monitor.peak,
-        half_peaks: monitor.half_peaks,
-        stop,
-        integrator: plant.stats(),
-        trigger_samples: trigger.samples_examined(),
-        missed_impulses: trigger.missed_impulses(),
-        max_pending: buffer.max_pending(),
-        trajectory,
-        events,
-        faults: fault_log,
-        trajectory_truncated_at: truncated_at,
+    /// What the run did, once it stopped for `stop`.
+    fn finish(self, stop: StopReason) -> LoopOutcome {
+        LoopOutcome {
+            impulses: self.plant.impulses_applied(),
+            final_norm: self.plant.lyapunov(),
+            final_time: self.plant.time(),
+            min_inter_event: self.min_gap,
+            envelope: self.monitor.peak,
+            half_peaks: self.monitor.half_peaks,
+            stop,
+            integrator: self.plant.stats(),
+            trigger_samples: self.trigger.samples_examined(),
+            missed_impulses: self.trigger.missed_impulses(),
+            max_pending: self.buffer.max_pending(),
+            trajectory: self.trajectory,
+            events: self.events,
+            faults: self.fault_log,
+            trajectory_truncated_at: self.truncated_at,
+        }
     }
 }
 
