@@ -170,105 +170,18 @@ pub fn run(args: &Args) -> Result<()> {
         crate::check_plot_dir(dir)?;
     }
     let mut figures = etic::figures::FigureWriter::new();
-    // The horizon that gives the impulses asked for, from the one-process loop's impulse rate.
-    let probe_horizon = 100.0;
-    scenario.horizon = probe_horizon;
-    let (probe, _) = simulate_scenario(&scenario, false);
-    let rate = probe.impulses as f64 / probe_horizon;
-    if rate <= 0.0 {
-        return Err(crate::BadInput("this scenario fires no impulse in 100 model s".into()).into());
-    }
-    scenario.horizon = (args.impulses as f64 / rate * 1.15).ceil();
+    scenario.horizon = horizon_for(&scenario, args.impulses)?;
     etic_common::ipc::run::quiet_transport_logs();
 
     let mut rows = Vec::new();
     for (i, &speed) in speeds.iter().enumerate() {
-        if stop_requested() {
-            return Err(crate::stop::Stopped.into());
-        }
-        let run_args = RunArgs {
-            run_id: Some(format!("{prefix}s{i}")),
-            speed: Some(speed),
-            wait: args.wait,
-            sample_interval: None,
-            stall_timeout: Some(3.0),
-        };
-        let settings = run_args
-            .validate(&scenario)
-            .map_err(|e| crate::BadInput(e.to_string()))?;
-        if !args.json {
-            eprintln!(
-                "speed {speed} ({}): {} model s, about {:.0} s of wall time...",
-                settings.wait.as_str(),
-                scenario.horizon,
-                scenario.horizon / speed
-            );
-        }
-        let ctx = RunContext::new(scenario.clone(), settings);
-        let mut status = etic::progress::StatusLine::new(false);
-        let (horizon, tau) = (scenario.horizon, scenario.tau);
-        let tau_max = scenario.analysis().tau_max;
-        let launched = launch(&ctx, None, &Default::default(), &mut |s| {
-            status.update(|| {
-                format!(
-                    "speed {speed}: {}",
-                    etic::progress::run_status(s, horizon, tau, tau_max)
-                )
-            })
-        })
-        .context("launching the loop")?;
-        status.finish();
-        // Stopped: the launcher has stopped and reaped the roles; a run cut short is no figure.
-        if stop_requested() {
-            return Err(crate::stop::Stopped.into());
-        }
-        let report = merge(&ctx, &launched, &Default::default());
-        // The machine's noise right before this speed's run, side by side with it.
-        let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS)?;
-        if stop_requested() {
-            return Err(crate::stop::Stopped.into());
-        }
-        let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(&scenario), &[speed]);
-        let r = row(speed, &report, scenario.tau, &floor[0]);
-        if let Some(dir) = &args.plot_dir {
-            let delays = etic::figures::run_plot::real_delays(&report);
-            let title = format!(
-                "real delay of each impulse: {} at speed {speed}",
-                report.trigger
-            );
-            let svg =
-                etic::figures::run_plot::RealDelayFigure::of(&title, &report, &delays).to_svg();
-            crate::write_figure(
-                &mut figures,
-                dir,
-                &format!("real-delay-speed-{speed}"),
-                &svg,
-            )?;
-            let hops = etic::figures::run_plot::LatencyFigure::hops_of(&report);
-            let title = format!("one-way latency per hop at speed {speed}");
-            let svg = etic::figures::run_plot::LatencyFigure {
-                title: &title,
-                hops: &hops,
-            }
-            .to_svg();
-            crate::write_figure(&mut figures, dir, &format!("latency-speed-{speed}"), &svg)?;
-        }
-        if !args.json {
-            eprintln!(
-                "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
-                 {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
-                 them",
-                r.events,
-                r.impulses,
-                r.violations,
-                r.violation_rate * 100.0,
-                r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
-                r.cores_used,
-                r.machine_stalls_longer_than_slack_per_second,
-                r.machine_share_inside_stalls_longer_than_slack * 100.0
-            );
-        }
-        rows.push(r);
+        rows.push(run_speed(
+            args,
+            &scenario,
+            format!("{prefix}s{i}"),
+            speed,
+            &mut figures,
+        )?);
     }
     let highest = rows
         .iter()
@@ -284,6 +197,131 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
+    print_table(&report);
+    Ok(())
+}
+
+/// The horizon that gives `impulses`, from the one-process loop's impulse rate.
+fn horizon_for(scenario: &etic_common::scenario::Scenario, impulses: u64) -> Result<f64> {
+    let probe_horizon = 100.0;
+    let mut probe_scenario = scenario.clone();
+    probe_scenario.horizon = probe_horizon;
+    let (probe, _) = simulate_scenario(&probe_scenario, false);
+    let rate = probe.impulses as f64 / probe_horizon;
+    if rate <= 0.0 {
+        return Err(crate::BadInput("this scenario fires no impulse in 100 model s".into()).into());
+    }
+    Ok((impulses as f64 / rate * 1.15).ceil())
+}
+
+/// One speed: the loop launched as run `run_id`, merged, set beside the machine's noise, its
+/// figures written and its line printed.
+fn run_speed(
+    args: &Args,
+    scenario: &etic_common::scenario::Scenario,
+    run_id: String,
+    speed: f64,
+    figures: &mut etic::figures::FigureWriter,
+) -> Result<Row> {
+    if stop_requested() {
+        return Err(crate::stop::Stopped.into());
+    }
+    let run_args = RunArgs {
+        run_id: Some(run_id),
+        speed: Some(speed),
+        wait: args.wait,
+        sample_interval: None,
+        stall_timeout: Some(3.0),
+    };
+    let settings = run_args
+        .validate(scenario)
+        .map_err(|e| crate::BadInput(e.to_string()))?;
+    if !args.json {
+        eprintln!(
+            "speed {speed} ({}): {} model s, about {:.0} s of wall time...",
+            settings.wait.as_str(),
+            scenario.horizon,
+            scenario.horizon / speed
+        );
+    }
+    let ctx = RunContext::new(scenario.clone(), settings);
+    let mut status = etic::progress::StatusLine::new(false);
+    let (horizon, tau) = (scenario.horizon, scenario.tau);
+    let tau_max = scenario.analysis().tau_max;
+    let launched = launch(&ctx, None, &Default::default(), &mut |s| {
+        status.update(|| {
+            format!(
+                "speed {speed}: {}",
+                etic::progress::run_status(s, horizon, tau, tau_max)
+            )
+        })
+    })
+    .context("launching the loop")?;
+    status.finish();
+    // Stopped: the launcher has stopped and reaped the roles; a run cut short is no figure.
+    if stop_requested() {
+        return Err(crate::stop::Stopped.into());
+    }
+    let report = merge(&ctx, &launched, &Default::default());
+    // The machine's noise right before this speed's run, side by side with it.
+    let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS)?;
+    if stop_requested() {
+        return Err(crate::stop::Stopped.into());
+    }
+    let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
+    let r = row(speed, &report, scenario.tau, &floor[0]);
+    if let Some(dir) = &args.plot_dir {
+        write_speed_figures(figures, dir, &report, speed)?;
+    }
+    if !args.json {
+        print_speed_line(&r);
+    }
+    Ok(r)
+}
+
+/// The real-delay histogram and the per-hop latency curves of one speed's run.
+fn write_speed_figures(
+    figures: &mut etic::figures::FigureWriter,
+    dir: &std::path::Path,
+    report: &RunReport,
+    speed: f64,
+) -> Result<()> {
+    let delays = etic::figures::run_plot::real_delays(report);
+    let title = format!(
+        "real delay of each impulse: {} at speed {speed}",
+        report.trigger
+    );
+    let svg = etic::figures::run_plot::RealDelayFigure::of(&title, report, &delays).to_svg();
+    crate::write_figure(figures, dir, &format!("real-delay-speed-{speed}"), &svg)?;
+    let hops = etic::figures::run_plot::LatencyFigure::hops_of(report);
+    let title = format!("one-way latency per hop at speed {speed}");
+    let svg = etic::figures::run_plot::LatencyFigure {
+        title: &title,
+        hops: &hops,
+    }
+    .to_svg();
+    crate::write_figure(figures, dir, &format!("latency-speed-{speed}"), &svg)
+}
+
+/// The line printed on stderr once a speed's run is done.
+fn print_speed_line(r: &Row) {
+    eprintln!(
+        "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
+         {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
+         them",
+        r.events,
+        r.impulses,
+        r.violations,
+        r.violation_rate * 100.0,
+        r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
+        r.cores_used,
+        r.machine_stalls_longer_than_slack_per_second,
+        r.machine_share_inside_stalls_longer_than_slack * 100.0
+    );
+}
+
+/// The text table of every speed and the highest speed without a violation.
+fn print_table(report: &Report) {
     println!(
         "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8}",
         "speed",
@@ -333,14 +371,13 @@ pub fn run(args: &Args) -> Result<()> {
     match report.highest_speed_without_violations {
         Some(s) => println!(
             "highest speed with zero violations over {} impulses: {s}",
-            args.impulses
+            report.impulses_per_speed
         ),
         None => println!(
             "no speed ran {} impulses without a violation",
-            args.impulses
+            report.impulses_per_speed
         ),
     }
-    Ok(())
 }
 
 #[cfg(test)]

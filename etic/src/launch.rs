@@ -544,6 +544,33 @@ pub fn launch(
         .iter()
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
+    let args = role_args(ctx, &journals, histograms)?;
+    // Every child, restarts included, is spawned from here, on the thread that called `launch`,
+    // which lives as long as the loop runs: the children's death signal follows that thread.
+    let mut supervisor = Supervisor::spawn_roles(ctx, &journals, binaries, args, process_faults)?;
+    while supervisor.poll_children() {
+        let now = monotonic_ns();
+        supervisor.follow_journals(now, on_status);
+        supervisor.apply_due_process_faults(now);
+        supervisor.resume_paused(now);
+        supervisor.forward_stop_request(now);
+        supervisor.check_overall_deadline(now);
+        supervisor.stop_all_after_failure(now);
+        supervisor.kill_after_grace(now);
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    let outcome = supervisor.collect();
+    drop(journals);
+    Ok(outcome)
+}
+
+/// The flags every role gets: the scenario, the settings, the network faults, and the scenario
+/// file that holds the plant's matrices.
+fn role_args(
+    ctx: &RunContext,
+    journals: &crate::run_dir::RunDir,
+    histograms: Option<&Path>,
+) -> Result<Vec<String>, LaunchError> {
     // The flags carry every number of the scenario but not the plant's matrices: those go to the
     // children as a scenario file holding just the [plant] table (the flags override the rest).
     let plant_toml = etic_common::scenario_file::plant_toml(&ctx.scenario.plant);
@@ -561,181 +588,243 @@ pub fn launch(
     if let Some(dir) = histograms {
         args.extend(["--histograms".into(), dir.display().to_string()]);
     }
-    let args_of = |role: Role, resume: bool| {
-        let mut a = args.clone();
-        a.extend([
-            "--journal".into(),
-            journals.journal_of(role).display().to_string(),
-        ]);
-        if resume {
-            a.push("--resume".into());
-        }
-        a
-    };
-    let started = monotonic_ns();
-    let cpu_before = children_cpu_seconds();
-    let mut running: Vec<Running> = Vec::new();
-    for (role, path) in &binaries {
-        match Running::start(*role, path, &args_of(*role, false), 0) {
-            Ok(r) => running.push(r),
-            Err(e) => {
-                for r in &mut running {
+    Ok(args)
+}
+
+/// One run's children and what the launcher knows of them, stepped by `launch` until every
+/// child has been reaped.
+struct Supervisor<'a> {
+    ctx: &'a RunContext,
+    journals: &'a crate::run_dir::RunDir,
+    binaries: Vec<(Role, PathBuf)>,
+    /// The flags every role gets; `args_of` adds the role's own.
+    args: Vec<String>,
+    /// Every life of every role, in the order they were spawned.
+    running: Vec<Running>,
+    faults: Vec<ProcessFaultRecord>,
+    watch: Watch,
+    started: u64,
+    cpu_before: f64,
+    next_status: u64,
+    /// A run that has not ended long after its horizon has hung somewhere.
+    overall_deadline: u64,
+    failure: Option<String>,
+    /// What started the failure when it came from outside the run (a signal etic did not send, a
+    /// process stopped): named before whatever its peers reported on noticing it.
+    cause: Option<(u32, String)>,
+    interrupted: bool,
+    terminate_at: Option<u64>,
+}
+
+impl<'a> Supervisor<'a> {
+    /// Spawns the first life of every role; if one cannot start, the ones started are killed.
+    fn spawn_roles(
+        ctx: &'a RunContext,
+        journals: &'a crate::run_dir::RunDir,
+        binaries: Vec<(Role, PathBuf)>,
+        args: Vec<String>,
+        process_faults: &ProcessFaultPlan,
+    ) -> Result<Self, LaunchError> {
+        let started = monotonic_ns();
+        let cpu_before = children_cpu_seconds();
+        let mut supervisor = Self {
+            ctx,
+            journals,
+            binaries,
+            args,
+            running: Vec::new(),
+            faults: process_faults
+                .faults
+                .iter()
+                .map(|&fault| ProcessFaultRecord {
+                    fault,
+                    done_at: None,
+                    back_at: None,
+                    pid: None,
+                    new_pid: None,
+                    skipped: None,
+                })
+                .collect(),
+            watch: Watch {
+                plant: JournalTail::new(journals.journal_of(Role::Plant)),
+                trigger: JournalTail::new(journals.journal_of(Role::Trigger)),
+                clock: None,
+                status: LiveStatus::default(),
+                journal: JournalAccounting::default(),
+            },
+            started,
+            cpu_before,
+            next_status: 0,
+            overall_deadline: overall_deadline(ctx, process_faults, started),
+            failure: None,
+            cause: None,
+            interrupted: false,
+            terminate_at: None,
+        };
+        for role in Role::ALL {
+            if let Err(e) = supervisor.spawn_role(role, false, 0) {
+                for r in &mut supervisor.running {
                     let _ = r.child.kill();
                     let _ = r.child.wait();
                 }
                 return Err(e);
             }
         }
+        Ok(supervisor)
     }
-    let mut faults: Vec<ProcessFaultRecord> = process_faults
-        .faults
-        .iter()
-        .map(|&fault| ProcessFaultRecord {
-            fault,
-            done_at: None,
-            back_at: None,
-            pid: None,
-            new_pid: None,
-            skipped: None,
-        })
-        .collect();
-    let mut watch = Watch {
-        plant: JournalTail::new(journals.journal_of(Role::Plant)),
-        trigger: JournalTail::new(journals.journal_of(Role::Trigger)),
-        clock: None,
-        status: LiveStatus::default(),
-        journal: JournalAccounting::default(),
-    };
-    let mut next_status = 0u64;
 
-    // A run that has not ended long after its horizon has hung somewhere.
-    let speed = ctx.settings.speed;
-    let expected_ns = (ctx.scenario.horizon + process_faults.total_pause()) / speed * 1e9;
-    let restarts = process_faults.faults.len() as u64;
-    let overall_deadline = started
-        + expected_ns as u64
-        + etic_common::ipc::run::JOIN_TIMEOUT_NS
-        + (4 + restarts) * ctx.settings.stall_timeout_ns
-        + 10_000_000_000;
-    let mut failure: Option<String> = None;
-    // What started the failure when it came from outside the run (a signal etic did not send, a
-    // process stopped): named before whatever its peers reported on noticing it.
-    let mut cause: Option<(u32, String)> = None;
-    let mut interrupted = false;
-    let mut terminate_at: Option<u64> = None;
-    loop {
-        for r in &mut running {
+    /// Spawns one life of `role`, resuming its journal after a restart; returns its pid.
+    fn spawn_role(&mut self, role: Role, resume: bool, life: u32) -> Result<u32, LaunchError> {
+        let path = &self
+            .binaries
+            .iter()
+            .find(|(r, _)| *r == role)
+            .expect("every role")
+            .1;
+        let mut args = self.args.clone();
+        args.extend([
+            "--journal".into(),
+            self.journals.journal_of(role).display().to_string(),
+        ]);
+        if resume {
+            args.push("--resume".into());
+        }
+        let next = Running::start(role, path, &args, life)?;
+        let pid = next.child.id();
+        self.running.push(next);
+        Ok(pid)
+    }
+
+    /// Reaps the children that ended and names the first that ended unbidden; returns whether
+    /// any is still running.
+    fn poll_children(&mut self) -> bool {
+        for r in &mut self.running {
             if r.status.is_none() {
                 if let Ok(Some(status)) = r.child.try_wait() {
-                    r.ended(status, watch.clock);
+                    r.ended(status, self.watch.clock);
                     // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
                     // a stop asked for, even before the launcher's loop has seen its own flag.
-                    let asked = interrupted || stop_requested() || r.stopped_by_launcher;
-                    if failure.is_none() && !asked {
+                    let asked = self.interrupted || stop_requested() || r.stopped_by_launcher;
+                    if self.failure.is_none() && !asked {
                         if let Some(why) = r.unbidden_end() {
                             let from_outside = status.signal().is_some()
                                 || r.report
                                     .as_ref()
                                     .is_some_and(|rep| rep.status == ProcessStatus::Interrupted);
                             if from_outside {
-                                cause = Some((r.child.id(), why.clone()));
+                                self.cause = Some((r.child.id(), why.clone()));
                             }
-                            failure = Some(why);
+                            self.failure = Some(why);
                         }
                     }
                 }
             }
         }
-        if running.iter().all(|r| r.status.is_some()) {
-            break;
-        }
-        let now = monotonic_ns();
+        !self.running.iter().all(|r| r.status.is_some())
+    }
+
+    /// Reads the journals, reports the status about every 100 ms and notes which children are
+    /// stopped by someone else.
+    fn follow_journals(&mut self, now: u64, on_status: &mut dyn FnMut(&LiveStatus)) {
         // The clock is needed at once when faults are due; the status only every 100 ms.
-        if (watch.clock.is_none() && !faults.is_empty()) || now >= next_status {
-            watch.poll();
+        if (self.watch.clock.is_none() && !self.faults.is_empty()) || now >= self.next_status {
+            self.watch.poll();
         }
-        if now >= next_status {
-            next_status = now + 100_000_000;
-            on_status(&watch.status);
+        if now >= self.next_status {
+            self.next_status = now + 100_000_000;
+            on_status(&self.watch.status);
             // A process stopped by someone else hangs its peers, who then report the silence;
             // the one that stopped answering is known only from here.
-            for r in running.iter_mut().filter(|r| r.is_running()) {
+            for r in self.running.iter_mut().filter(|r| r.is_running()) {
                 let stopped = r.paused_until.is_none() && r.is_stopped();
                 if !stopped {
                     r.stopped_since = None;
                 } else if r.stopped_since.is_none() {
-                    r.stopped_since = Some(watch.clock.map_or(0.0, |c| c.model_at(now)));
+                    r.stopped_since = Some(self.watch.clock.map_or(0.0, |c| c.model_at(now)));
                 }
             }
         }
-        let clock = watch.clock;
-        if let (Some(clock), true) = (clock, failure.is_none() && !interrupted) {
-            for record in faults
-                .iter_mut()
-                .filter(|f| f.done_at.is_none() && f.skipped.is_none())
-            {
-                if now < clock.wall_ns_at(record.fault.at) {
-                    continue;
-                }
-                let role = record.fault.role;
-                let Some(i) = running
-                    .iter()
-                    .rposition(|r| r.role == role && r.is_running())
-                else {
-                    record.skipped =
-                        Some(format!("the {} process had already ended", role.as_str()));
-                    continue;
-                };
-                if running[i].paused_until.is_some() {
-                    record.skipped = Some(format!("the {} process was paused", role.as_str()));
-                    continue;
-                }
-                record.pid = Some(running[i].child.id());
-                match record.fault.action {
-                    ProcessAction::Kill => {
-                        let victim = &mut running[i];
-                        let _ = victim.child.kill();
-                        record.done_at = Some(clock.model_at(monotonic_ns()));
-                        victim.status = victim.child.wait().ok();
-                        victim.killed_by_fault = true;
-                        // The dead process's ports must go before its successor opens its own.
-                        clean_dead_nodes(ctx);
-                        let path = &binaries
-                            .iter()
-                            .find(|(r, _)| *r == role)
-                            .expect("every role")
-                            .1;
-                        let life = victim.life + 1;
-                        match Running::start(role, path, &args_of(role, true), life) {
-                            Ok(next) => {
-                                record.new_pid = Some(next.child.id());
-                                record.back_at = Some(clock.model_at(monotonic_ns()));
-                                running.push(next);
-                            }
-                            Err(e) => {
-                                failure = Some(format!("restarting after {}: {e}", record.fault))
-                            }
-                        }
-                    }
-                    ProcessAction::Pause { duration } => {
-                        signal_child(running[i].child.id(), libc::SIGSTOP);
-                        record.done_at = Some(clock.model_at(monotonic_ns()));
-                        running[i].paused_until =
-                            Some(clock.wall_ns_at(record.fault.at + duration));
-                    }
-                }
+    }
+
+    /// Carries out the scheduled process faults whose time has come, once the run's clock has
+    /// started and while the run is neither failing nor interrupted.
+    fn apply_due_process_faults(&mut self, now: u64) {
+        let Some(clock) = self.watch.clock else {
+            return;
+        };
+        if self.failure.is_some() || self.interrupted {
+            return;
+        }
+        let mut faults = std::mem::take(&mut self.faults);
+        for record in faults
+            .iter_mut()
+            .filter(|f| f.done_at.is_none() && f.skipped.is_none())
+        {
+            if now >= clock.wall_ns_at(record.fault.at) {
+                self.apply_process_fault(record, clock);
             }
         }
-        for r in running.iter_mut().filter(|r| r.is_running()) {
+        self.faults = faults;
+    }
+
+    /// Carries out one due fault on the newest running life of its role, or says why not.
+    fn apply_process_fault(&mut self, record: &mut ProcessFaultRecord, clock: ModelClock) {
+        let role = record.fault.role;
+        let Some(i) = self
+            .running
+            .iter()
+            .rposition(|r| r.role == role && r.is_running())
+        else {
+            record.skipped = Some(format!("the {} process had already ended", role.as_str()));
+            return;
+        };
+        if self.running[i].paused_until.is_some() {
+            record.skipped = Some(format!("the {} process was paused", role.as_str()));
+            return;
+        }
+        record.pid = Some(self.running[i].child.id());
+        match record.fault.action {
+            ProcessAction::Kill => self.kill_and_restart(i, record, clock),
+            ProcessAction::Pause { duration } => {
+                signal_child(self.running[i].child.id(), libc::SIGSTOP);
+                record.done_at = Some(clock.model_at(monotonic_ns()));
+                self.running[i].paused_until = Some(clock.wall_ns_at(record.fault.at + duration));
+            }
+        }
+    }
+
+    /// A `--kill` fault: kills the child `i`, cleans what it left and starts its next life.
+    fn kill_and_restart(&mut self, i: usize, record: &mut ProcessFaultRecord, clock: ModelClock) {
+        let victim = &mut self.running[i];
+        let _ = victim.child.kill();
+        record.done_at = Some(clock.model_at(monotonic_ns()));
+        victim.status = victim.child.wait().ok();
+        victim.killed_by_fault = true;
+        let (role, life) = (victim.role, victim.life + 1);
+        // The dead process's ports must go before its successor opens its own.
+        clean_dead_nodes(self.ctx);
+        match self.spawn_role(role, true, life) {
+            Ok(pid) => {
+                record.new_pid = Some(pid);
+                record.back_at = Some(clock.model_at(monotonic_ns()));
+            }
+            Err(e) => self.failure = Some(format!("restarting after {}: {e}", record.fault)),
+        }
+    }
+
+    /// Continues the paused children whose pause is over, or all of them when the run ends.
+    fn resume_paused(&mut self, now: u64) {
+        let clock = self.watch.clock;
+        let ending = self.failure.is_some() || self.interrupted;
+        for r in self.running.iter_mut().filter(|r| r.is_running()) {
             let Some(until) = r.paused_until else {
                 continue;
             };
-            let ending = failure.is_some() || interrupted;
             if now >= until || ending {
                 signal_child(r.child.id(), libc::SIGCONT);
                 r.paused_until = None;
                 if let (Some(record), Some(clock)) = (
-                    faults.iter_mut().rev().find(|f| {
+                    self.faults.iter_mut().rev().find(|f| {
                         f.pid == Some(r.child.id()) && f.back_at.is_none() && f.done_at.is_some()
                     }),
                     clock,
@@ -744,144 +833,215 @@ pub fn launch(
                 }
             }
         }
-        if stop_requested() && !interrupted {
-            interrupted = true;
-            for r in running.iter().filter(|r| r.is_running()) {
+    }
+
+    /// Passes a stop asked of the launcher (Ctrl-C, SIGTERM) on to the children, once.
+    fn forward_stop_request(&mut self, now: u64) {
+        if stop_requested() && !self.interrupted {
+            self.interrupted = true;
+            for r in self.running.iter().filter(|r| r.is_running()) {
                 signal_child(r.child.id(), libc::SIGINT);
             }
-            terminate_at = Some(now + TERMINATE_GRACE_NS + ctx.settings.stall_timeout_ns);
+            self.terminate_at = Some(now + TERMINATE_GRACE_NS + self.ctx.settings.stall_timeout_ns);
         }
-        if now > overall_deadline && failure.is_none() {
-            let hung: Vec<String> = running
+    }
+
+    /// Fails the run, naming the children still running, once it has overrun its deadline.
+    fn check_overall_deadline(&mut self, now: u64) {
+        if now > self.overall_deadline && self.failure.is_none() {
+            let hung: Vec<String> = self
+                .running
                 .iter()
                 .filter(|r| r.is_running())
                 .map(|r| format!("{} (pid {})", r.role.as_str(), r.child.id()))
                 .collect();
-            failure = Some(format!(
+            self.failure = Some(format!(
                 "the run did not finish in time; still running: {}",
                 hung.join(", ")
             ));
         }
-        if failure.is_some() && terminate_at.is_none() {
-            if cause.is_none() && !interrupted {
-                cause = running
-                    .iter()
-                    .filter(|r| r.is_running() && r.paused_until.is_none())
-                    .find(|r| r.stopped_since.is_some() || r.is_stopped())
-                    .map(|r| {
-                        let why = format!(
-                            "the {} process (pid {}) stopped answering: it was stopped (SIGSTOP) \
-                             {}, not by etic",
-                            r.role.as_str(),
-                            r.child.id(),
-                            r.at(r.stopped_since.or(watch.clock.map(|c| c.model_at(now))))
-                        );
-                        (r.child.id(), why)
-                    });
-            }
-            for r in running.iter_mut().filter(|r| r.is_running()) {
-                r.stopped_by_launcher = true;
-                signal_child(r.child.id(), libc::SIGCONT);
-                signal_child(r.child.id(), libc::SIGTERM);
-            }
-            terminate_at = Some(now + TERMINATE_GRACE_NS);
+    }
+
+    /// Once the run has failed: names a child stopped from outside as the cause, and asks every
+    /// child still running to stop (continued first, so that it can act on SIGTERM).
+    fn stop_all_after_failure(&mut self, now: u64) {
+        if self.failure.is_none() || self.terminate_at.is_some() {
+            return;
         }
-        if terminate_at.is_some_and(|t| now > t) {
-            for r in running.iter_mut().filter(|r| r.is_running()) {
+        if self.cause.is_none() && !self.interrupted {
+            self.cause = self.stopped_from_outside(now);
+        }
+        for r in self.running.iter_mut().filter(|r| r.is_running()) {
+            r.stopped_by_launcher = true;
+            signal_child(r.child.id(), libc::SIGCONT);
+            signal_child(r.child.id(), libc::SIGTERM);
+        }
+        self.terminate_at = Some(now + TERMINATE_GRACE_NS);
+    }
+
+    /// A running child that someone other than etic stopped, and the sentence that says so.
+    fn stopped_from_outside(&self, now: u64) -> Option<(u32, String)> {
+        self.running
+            .iter()
+            .filter(|r| r.is_running() && r.paused_until.is_none())
+            .find(|r| r.stopped_since.is_some() || r.is_stopped())
+            .map(|r| {
+                let why = format!(
+                    "the {} process (pid {}) stopped answering: it was stopped (SIGSTOP) \
+                     {}, not by etic",
+                    r.role.as_str(),
+                    r.child.id(),
+                    r.at(r
+                        .stopped_since
+                        .or(self.watch.clock.map(|c| c.model_at(now))))
+                );
+                (r.child.id(), why)
+            })
+    }
+
+    /// Kills what still runs once the grace after SIGTERM or SIGINT has passed.
+    fn kill_after_grace(&mut self, now: u64) {
+        if self.terminate_at.is_some_and(|t| now > t) {
+            for r in self.running.iter_mut().filter(|r| r.is_running()) {
                 let _ = r.child.kill();
             }
         }
-        std::thread::sleep(Duration::from_millis(2));
-    }
-    let wall_seconds = (monotonic_ns() - started) as f64 * 1e-9;
-    let cpu_seconds = children_cpu_seconds() - cpu_before;
-    for record in faults
-        .iter_mut()
-        .filter(|f| f.done_at.is_none() && f.skipped.is_none())
-    {
-        record.skipped = Some(if watch.clock.is_none() {
-            "the run's clock never started".into()
-        } else {
-            "the run had ended".into()
-        });
     }
 
-    // Every line the roles journalled is in by now: the accounting of a process that died
-    // without its report is rebuilt from them.
-    watch.poll();
-    let mut journal = watch.journal;
-    journal.plant_ended_at = running
-        .iter()
-        .rev()
-        .find(|r| r.role == Role::Plant)
-        .and_then(|r| r.ended_at)
-        .map(|t| t.min(ctx.scenario.horizon));
-
-    let mut children = Vec::new();
-    for mut r in running {
-        if let Some(h) = r.stdout.take() {
-            let text = h.join().unwrap_or_default();
-            r.report = serde_json::from_str(text.trim()).ok();
+    /// Once every child is reaped: what became of the faults, the journals' accounting, each
+    /// child's outcome, the failure named, and the run's resources cleaned.
+    fn collect(mut self) -> LaunchOutcome {
+        let wall_seconds = (monotonic_ns() - self.started) as f64 * 1e-9;
+        let cpu_seconds = children_cpu_seconds() - self.cpu_before;
+        self.skip_faults_not_done();
+        let journal = self.read_journals();
+        let children = self.collect_children();
+        self.name_the_failure(&children);
+        let (cleaned_dead_nodes, leftover_resources) = clean_run_resources(self.ctx);
+        LaunchOutcome {
+            children,
+            failure: self.failure,
+            interrupted: self.interrupted,
+            wall_seconds,
+            cpu_seconds,
+            leftover_resources,
+            cleaned_dead_nodes,
+            process_faults: self.faults,
+            stop_signal: if self.interrupted {
+                stop_signal()
+            } else {
+                None
+            },
+            journal,
         }
-        let stderr = r
-            .stderr
-            .take()
-            .and_then(|h| h.join().ok())
-            .unwrap_or_default();
-        let status = r.status.take();
-        let report = r.report.take();
-        if let (Some(rep), None) = (&report, &failure) {
-            if let ProcessStatus::Failed { message } = &rep.status {
-                failure = Some(format!("the {} process failed: {message}", r.role.as_str()));
-            }
-        }
-        children.push(ChildOutcome {
-            role: r.role,
-            pid: r.child.id(),
-            exit_code: status.and_then(|s| s.code()),
-            signal: status.and_then(|s| s.signal()),
-            report,
-            stderr,
-            stopped_by_launcher: r.stopped_by_launcher,
-            life: r.life,
-            killed_by_fault: r.killed_by_fault,
-        });
     }
-    // Name the process whose own error started the failure, not the ones that noticed it; when
-    // a signal from outside the run started it, that process first, then what a peer saw.
-    let cause_pid = cause.as_ref().map(|(pid, _)| *pid);
-    if let Some(first) = children.iter().find(|c| {
-        c.report
-            .as_ref()
-            .is_some_and(|r| matches!(r.status, ProcessStatus::Failed { .. }))
-            && c.exit_code != Some(0)
-            && Some(c.pid) != cause_pid
-    }) {
-        if let Some(ProcessStatus::Failed { message }) = first.report.as_ref().map(|r| &r.status) {
-            failure = Some(match &cause {
-                Some((_, cause)) if !interrupted => {
-                    format!("{cause}; the {} reported: {message}", first.role.as_str())
-                }
-                _ => format!("the {} process failed: {message}", first.role.as_str()),
+
+    /// Says why each fault never carried out was not.
+    fn skip_faults_not_done(&mut self) {
+        for record in self
+            .faults
+            .iter_mut()
+            .filter(|f| f.done_at.is_none() && f.skipped.is_none())
+        {
+            record.skipped = Some(if self.watch.clock.is_none() {
+                "the run's clock never started".into()
+            } else {
+                "the run had ended".into()
             });
         }
-    } else if let (Some((_, cause)), false) = (&cause, interrupted) {
-        failure = Some(cause.clone());
     }
-    let (cleaned_dead_nodes, leftover_resources) = clean_run_resources(ctx);
-    drop(journals);
-    Ok(LaunchOutcome {
-        children,
-        failure,
-        interrupted,
-        wall_seconds,
-        cpu_seconds,
-        leftover_resources,
-        cleaned_dead_nodes,
-        process_faults: faults,
-        stop_signal: if interrupted { stop_signal() } else { None },
-        journal,
-    })
+
+    /// The accounting as the journals hold it, with the model time the plant's last life ended.
+    fn read_journals(&mut self) -> JournalAccounting {
+        // Every line the roles journalled is in by now: the accounting of a process that died
+        // without its report is rebuilt from them.
+        self.watch.poll();
+        let mut journal = std::mem::take(&mut self.watch.journal);
+        journal.plant_ended_at = self
+            .running
+            .iter()
+            .rev()
+            .find(|r| r.role == Role::Plant)
+            .and_then(|r| r.ended_at)
+            .map(|t| t.min(self.ctx.scenario.horizon));
+        journal
+    }
+
+    /// Each child's outcome with its report and stderr; the first failure a report names, when
+    /// nothing else failed first.
+    fn collect_children(&mut self) -> Vec<ChildOutcome> {
+        let mut children = Vec::new();
+        for mut r in std::mem::take(&mut self.running) {
+            if let Some(h) = r.stdout.take() {
+                let text = h.join().unwrap_or_default();
+                r.report = serde_json::from_str(text.trim()).ok();
+            }
+            let stderr = r
+                .stderr
+                .take()
+                .and_then(|h| h.join().ok())
+                .unwrap_or_default();
+            let status = r.status.take();
+            let report = r.report.take();
+            if let (Some(rep), None) = (&report, &self.failure) {
+                if let ProcessStatus::Failed { message } = &rep.status {
+                    self.failure =
+                        Some(format!("the {} process failed: {message}", r.role.as_str()));
+                }
+            }
+            children.push(ChildOutcome {
+                role: r.role,
+                pid: r.child.id(),
+                exit_code: status.and_then(|s| s.code()),
+                signal: status.and_then(|s| s.signal()),
+                report,
+                stderr,
+                stopped_by_launcher: r.stopped_by_launcher,
+                life: r.life,
+                killed_by_fault: r.killed_by_fault,
+            });
+        }
+        children
+    }
+
+    /// Names the process whose own error started the failure, not the ones that noticed it; when
+    /// a signal from outside the run started it, that process first, then what a peer saw.
+    fn name_the_failure(&mut self, children: &[ChildOutcome]) {
+        let cause_pid = self.cause.as_ref().map(|(pid, _)| *pid);
+        if let Some(first) = children.iter().find(|c| {
+            c.report
+                .as_ref()
+                .is_some_and(|r| matches!(r.status, ProcessStatus::Failed { .. }))
+                && c.exit_code != Some(0)
+                && Some(c.pid) != cause_pid
+        }) {
+            if let Some(ProcessStatus::Failed { message }) =
+                first.report.as_ref().map(|r| &r.status)
+            {
+                self.failure = Some(match &self.cause {
+                    Some((_, cause)) if !self.interrupted => {
+                        format!("{cause}; the {} reported: {message}", first.role.as_str())
+                    }
+                    _ => format!("the {} process failed: {message}", first.role.as_str()),
+                });
+            }
+        } else if let (Some((_, cause)), false) = (&self.cause, self.interrupted) {
+            self.failure = Some(cause.clone());
+        }
+    }
+}
+
+/// When a run that has not ended has hung: the horizon and the pauses at the run's speed, plus
+/// the join timeout, a stall timeout per restart and a few more, and ten seconds.
+fn overall_deadline(ctx: &RunContext, process_faults: &ProcessFaultPlan, started: u64) -> u64 {
+    let speed = ctx.settings.speed;
+    let expected_ns = (ctx.scenario.horizon + process_faults.total_pause()) / speed * 1e9;
+    let restarts = process_faults.faults.len() as u64;
+    started
+        + expected_ns as u64
+        + etic_common::ipc::run::JOIN_TIMEOUT_NS
+        + (4 + restarts) * ctx.settings.stall_timeout_ns
+        + 10_000_000_000
 }
 
 #[cfg(test)]

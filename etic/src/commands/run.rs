@@ -64,38 +64,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         &args.pause,
         scenario.horizon,
     )?;
-    // A process stopped for longer than the stall timeout is given up on by its peers: such a
-    // pause can only end the run as a failure, so it is refused here.
-    for f in &process_faults.faults {
-        // A killed process needs a moment of wall time to start again and rejoin; one killed in
-        // the run's last moment would miss the end of the run and hang its peers.
-        let rejoin = KILL_REJOIN_WALL_S * settings.speed;
-        if f.action == etic_common::process_faults::ProcessAction::Kill
-            && f.at + rejoin >= scenario.horizon
-        {
-            return Err(CliError::BadProcessFault(format!(
-                "{f}: too close to the horizon {}: a restarted process needs about \
-                 {KILL_REJOIN_WALL_S} s of wall time ({rejoin} model s at speed {}) to rejoin \
-                 before the run ends",
-                scenario.horizon, settings.speed
-            )));
-        }
-        if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
-            let wall = duration / settings.speed;
-            let stall = settings.stall_timeout_ns as f64 / 1e9;
-            if wall >= stall {
-                use etic_common::process_faults::short;
-                return Err(CliError::BadProcessFault(format!(
-                    "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
-                     stall timeout ({stall} s) after which the peers give up; raise \
-                     --stall-timeout or shorten the pause",
-                    short(duration),
-                    short(wall),
-                    settings.speed
-                )));
-            }
-        }
-    }
+    refuse_process_faults_that_cannot_end_well(&process_faults, &scenario, &settings)?;
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
     }
@@ -127,24 +96,75 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         }
     }
     let report = crate::report::run::merge(&ctx, &launched, &process_faults);
-    let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+    write_report(&args, &ctx, &report)?;
+    Ok(report.exit_code())
+}
+
+/// Refuses the process faults that can only end the run as a failure: a pause longer than the
+/// stall timeout, after which the peers give up on the process paused, and a kill too close to
+/// the horizon for the restarted process to rejoin.
+fn refuse_process_faults_that_cannot_end_well(
+    process_faults: &etic_common::process_faults::ProcessFaultPlan,
+    scenario: &etic_common::scenario::Scenario,
+    settings: &RunSettings,
+) -> Result<(), CliError> {
+    for f in &process_faults.faults {
+        // A killed process needs a moment of wall time to start again and rejoin; one killed in
+        // the run's last moment would miss the end of the run and hang its peers.
+        let rejoin = KILL_REJOIN_WALL_S * settings.speed;
+        if f.action == etic_common::process_faults::ProcessAction::Kill
+            && f.at + rejoin >= scenario.horizon
+        {
+            return Err(CliError::BadProcessFault(format!(
+                "{f}: too close to the horizon {}: a restarted process needs about \
+                 {KILL_REJOIN_WALL_S} s of wall time ({rejoin} model s at speed {}) to rejoin \
+                 before the run ends",
+                scenario.horizon, settings.speed
+            )));
+        }
+        if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
+            let wall = duration / settings.speed;
+            let stall = settings.stall_timeout_ns as f64 / 1e9;
+            if wall >= stall {
+                use etic_common::process_faults::short;
+                return Err(CliError::BadProcessFault(format!(
+                    "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
+                     stall timeout ({stall} s) after which the peers give up; raise \
+                     --stall-timeout or shorten the pause",
+                    short(duration),
+                    short(wall),
+                    settings.speed
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Writes the report where the flags ask (file, figures) and prints it, as JSON or as text.
+fn write_report(
+    args: &RunCommandArgs,
+    ctx: &RunContext,
+    report: &crate::report::run::RunReport,
+) -> Result<(), CliError> {
+    let json = serde_json::to_string_pretty(report).unwrap_or_default();
     if let Some(path) = &args.report {
         write_atomically(path, format!("{json}\n").as_bytes())?;
     }
     let mut figures = FigureWriter::new();
     if let Some(dir) = &args.plot_dir {
-        write_run_figures(&mut figures, dir, &ctx, &report)?;
+        write_run_figures(&mut figures, dir, ctx, report)?;
     }
     if args.json {
         emit(&format!("{json}\n"))?;
     } else {
-        let mut text = crate::report::run::run_text(&ctx, &report);
+        let mut text = crate::report::run::run_text(ctx, report);
         if let Some(line) = figures.summary_line() {
             text.push_str(&format!("{line}\n"));
         }
         emit(&text)?;
     }
-    Ok(report.exit_code())
+    Ok(())
 }
 
 /// The figures of a real-loop run: its report has no trajectory (the plant does not send one

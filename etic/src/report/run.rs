@@ -284,170 +284,23 @@ pub fn merge(
 ) -> RunReport {
     let s: &Scenario = &ctx.scenario;
     let analysis = s.analysis();
-    // A restarted process takes over its predecessors' journal, so its report covers all lives.
-    let report_of = |role: Role| {
-        launched
-            .children
-            .iter()
-            .rev()
-            .find(|c| c.role == role && c.report.is_some())
-            .and_then(|c| c.report.as_ref())
-    };
-    // A role whose last life died before printing its report (killed by a signal, not
-    // restarted) left its accounting only in its journal, which every life writes line by line.
-    let reported = |role: Role| {
-        launched
-            .children
-            .iter()
-            .rev()
-            .find(|c| c.role == role)
-            .is_some_and(|c| c.report.is_some())
-    };
-    let journal = &launched.journal;
-    let plant = report_of(Role::Plant)
-        .and_then(|r| r.plant.clone())
-        .filter(|_| reported(Role::Plant));
-    let trigger = report_of(Role::Trigger)
-        .and_then(|r| r.trigger.clone())
-        .filter(|_| reported(Role::Trigger))
-        .or_else(|| {
-            (!journal.events.is_empty()).then(|| etic_common::ipc::process::TriggerPart {
-                events: journal.events.clone(),
-                samples: 0,
-                rule_samples: 0,
-                missed_impulses: journal.missed,
-            })
-        });
-
-    let applied: Vec<AppliedImpulse> = plant
-        .as_ref()
-        .map_or_else(|| journal.applied.clone(), |p| p.impulses.clone());
-    // Where the plant died, an impulse is lost only if its deadline passed while the plant ran.
-    let final_time = plant
-        .as_ref()
-        .map(|p| p.final_time)
-        .or(journal.plant_ended_at)
-        .unwrap_or(0.0);
-    let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
-    let events: Vec<RunEvent> = trigger
-        .as_ref()
-        .map(|t| {
-            t.events
-                .iter()
-                .map(|e| {
-                    let imp = applied.iter().find(|a| a.k == e.k);
-                    RunEvent {
-                        k: e.k,
-                        t_event: e.t_event,
-                        t_impulse: imp.map(|a| a.t_apply),
-                        norm_at_event: e.norm_at_event,
-                        norm_before_impulse: imp.map(|a| a.norm_before),
-                        norm_after_impulse: imp.map(|a| a.norm_after),
-                        real_delay: imp.map(|a| a.real_delay),
-                        t_snapshot: e.t_published,
-                        outcome: match (imp, analysis.tau_max) {
-                            (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
-                            (Some(_), _) => EventOutcome::Late,
-                            // Lost once the trigger would have given up on it inside the run; an
-                            // impulse still on its way when the plant stopped is pending.
-                            (None, _) if e.t_event + deadline <= final_time => EventOutcome::Lost,
-                            (None, _) => EventOutcome::Pending,
-                        },
-                    }
-                })
-                .collect()
-        })
-        .unwrap_or_default();
-
-    let mut delays: Vec<f64> = applied.iter().map(|a| a.real_delay).collect();
-    delays.sort_by(f64::total_cmp);
-    let real_delay = (!delays.is_empty()).then(|| RealDelay {
-        min: delays[0],
-        p50: quantile(&delays, 0.5),
-        p99: quantile(&delays, 0.99),
-        max: delays[delays.len() - 1],
-    });
-    let max_delay = real_delay.map(|d| d.max);
-    let count = |o: EventOutcome| events.iter().filter(|e| e.outcome == o).count() as u64;
-    let accounting = Accounting {
-        events: events.len() as u64,
-        on_time: count(EventOutcome::OnTime),
-        late: count(EventOutcome::Late),
-        lost: count(EventOutcome::Lost),
-        pending: count(EventOutcome::Pending),
-        max_late_delay: events
-            .iter()
-            .filter(|e| e.outcome == EventOutcome::Late)
-            .filter_map(|e| e.real_delay)
-            .reduce(f64::max),
-        re_armed: trigger.as_ref().map_or(0, |t| t.missed_impulses),
-    };
-    // A lost impulse breaks the theorem's premise as much as a late one: both count.
-    let violations = accounting.late + accounting.lost;
-    let violations_with_late_snapshot = match analysis.tau_max {
-        Some(tm) => events
-            .iter()
-            .filter(|e| e.real_delay.is_some_and(|d| d >= tm) && e.t_snapshot > e.t_event + s.tau)
-            .count() as u64,
-        None => 0,
-    };
-    let min_inter_event = events
-        .windows(2)
-        .map(|w| w[1].t_event - w[0].t_event)
-        .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))));
-
-    let stop = if launched.interrupted {
-        RunStop::Interrupted {
-            signal: launched.stop_signal,
-        }
-    } else if let Some(f) = &launched.failure {
-        RunStop::Failed { message: f.clone() }
-    } else if plant.as_ref().is_some_and(|p| p.diverged) {
-        RunStop::Diverged
-    } else {
-        RunStop::Horizon
-    };
-    let completed = stop == RunStop::Horizon;
-    let stable = completed
-        && plant
-            .as_ref()
-            .is_some_and(|p| decayed(p.half_peaks) && p.final_time >= s.horizon);
-    let envelope_ok = plant
-        .as_ref()
-        .is_some_and(|p| within_bound(p.envelope_ratio, analysis.envelope_factor));
-    let zeno_free =
-        min_inter_event.is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
-    let admissible = analysis.admissible && violations == 0 && stable;
-    let verdict = RunVerdict {
-        admissible,
-        violations,
-        violations_with_late_snapshot,
-        tau_max: analysis.tau_max,
-        max_delay,
-        slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
-        zeno_free,
-        envelope_ok,
-        stable,
-        completed,
-        guarantee_held: admissible && zeno_free && envelope_ok && completed,
-    };
-
-    let mut histograms = std::collections::BTreeMap::new();
-    for c in &launched.children {
-        if let Some(r) = &c.report {
-            for (name, summary) in &r.latency {
-                histograms.insert(format!("{}.{name}", c.role.as_str()), *summary);
-            }
-        }
-    }
-    let hist = |key: &str| histograms.get(key).copied();
-    let latency = Latency {
-        state: hist("trigger.state"),
-        snapshot: hist("actuator.snapshot"),
-        impulse: hist("plant.impulse"),
-        fire_error: hist("actuator.fire_error"),
-    };
-    let impulses = applied.len() as u64;
+    let parts = Parts::of(launched);
+    let plant = parts.plant.as_ref();
+    let events = run_events(s, &analysis, &parts);
+    let real_delay = real_delay(&parts.applied);
+    let accounting = accounting(&events, parts.trigger.as_ref());
+    let stop = run_stop(launched, plant);
+    let verdict = verdict(
+        s,
+        &analysis,
+        plant,
+        &events,
+        &accounting,
+        &stop,
+        real_delay.map(|d| d.max),
+    );
+    let histograms = histograms(launched);
+    let impulses = parts.applied.len() as u64;
     RunReport {
         trigger: s.trigger.as_str(),
         plant: s.plant.name(),
@@ -460,29 +313,16 @@ pub fn merge(
         },
         comparison: time_triggered_comparison(s, &analysis, impulses),
         bounds: analysis,
+        min_inter_event: min_inter_event(&events),
         events,
         accounting,
         impulses,
-        final_norm: plant.as_ref().map(|p| p.final_norm),
-        final_time: plant.as_ref().map(|p| p.final_time),
-        half_peaks: plant.as_ref().map(|p| p.half_peaks),
-        min_inter_event,
-        envelope_ratio: plant.as_ref().map(|p| p.envelope_ratio),
-        processes: launched
-            .children
-            .iter()
-            .map(|c| ProcessEntry {
-                role: c.role,
-                pid: c.pid,
-                exit_code: c.exit_code,
-                status: c.report.as_ref().map(|r| r.status.clone()),
-                signal: c.signal,
-                stop_signal: c.report.as_ref().and_then(|r| r.stop_signal),
-                life: c.life,
-                killed_by_fault: c.killed_by_fault,
-            })
-            .collect(),
-        latency,
+        final_norm: plant.map(|p| p.final_norm),
+        final_time: plant.map(|p| p.final_time),
+        half_peaks: plant.map(|p| p.half_peaks),
+        envelope_ratio: plant.map(|p| p.envelope_ratio),
+        processes: processes(launched),
+        latency: Latency::of(&histograms),
         histograms,
         real_delay,
         resources: Resources {
@@ -493,25 +333,280 @@ pub fn merge(
             leftover_resources: launched.leftover_resources.clone(),
         },
         stop,
-        faults: (!ctx.faults.is_empty()).then(|| {
-            let mut log: Vec<_> = launched
-                .children
-                .iter()
-                .filter_map(|c| c.report.as_ref())
-                .flat_map(|r| r.faults.iter().copied())
-                .collect();
-            log.sort_by(|a, b| a.t.total_cmp(&b.t));
-            crate::report::FaultReport {
-                plan: ctx.faults,
-                log,
-            }
-        }),
+        faults: network_fault_report(ctx, launched),
         process_faults: (!process_faults.is_empty()).then(|| ProcessFaultReport {
             plan: process_faults.clone(),
             log: launched.process_faults.clone(),
         }),
         verdict,
     }
+}
+
+/// What the plant and the trigger did over all their lives, from their reports or, where the
+/// last life died before printing one, from their journals.
+struct Parts {
+    plant: Option<etic_common::ipc::process::PlantPart>,
+    trigger: Option<etic_common::ipc::process::TriggerPart>,
+    /// The impulses the plant applied.
+    applied: Vec<AppliedImpulse>,
+    /// Model time the plant stopped (0 if it never started the clock).
+    final_time: f64,
+}
+
+impl Parts {
+    fn of(launched: &LaunchOutcome) -> Self {
+        // A restarted process takes over its predecessors' journal, so its report covers all
+        // lives.
+        let report_of = |role: Role| {
+            launched
+                .children
+                .iter()
+                .rev()
+                .find(|c| c.role == role && c.report.is_some())
+                .and_then(|c| c.report.as_ref())
+        };
+        // A role whose last life died before printing its report (killed by a signal, not
+        // restarted) left its accounting only in its journal, which every life writes line by
+        // line.
+        let reported = |role: Role| {
+            launched
+                .children
+                .iter()
+                .rev()
+                .find(|c| c.role == role)
+                .is_some_and(|c| c.report.is_some())
+        };
+        let journal = &launched.journal;
+        let plant = report_of(Role::Plant)
+            .and_then(|r| r.plant.clone())
+            .filter(|_| reported(Role::Plant));
+        let trigger = report_of(Role::Trigger)
+            .and_then(|r| r.trigger.clone())
+            .filter(|_| reported(Role::Trigger))
+            .or_else(|| {
+                (!journal.events.is_empty()).then(|| etic_common::ipc::process::TriggerPart {
+                    events: journal.events.clone(),
+                    samples: 0,
+                    rule_samples: 0,
+                    missed_impulses: journal.missed,
+                })
+            });
+        let applied = plant
+            .as_ref()
+            .map_or_else(|| journal.applied.clone(), |p| p.impulses.clone());
+        // Where the plant died, an impulse is lost only if its deadline passed while the plant
+        // ran.
+        let final_time = plant
+            .as_ref()
+            .map(|p| p.final_time)
+            .or(journal.plant_ended_at)
+            .unwrap_or(0.0);
+        Self {
+            plant,
+            trigger,
+            applied,
+            final_time,
+        }
+    }
+}
+
+/// Every event the trigger detected, matched with the impulse the plant applied for it.
+fn run_events(s: &Scenario, analysis: &Analysis, parts: &Parts) -> Vec<RunEvent> {
+    let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
+    let Some(trigger) = &parts.trigger else {
+        return Vec::new();
+    };
+    trigger
+        .events
+        .iter()
+        .map(|e| {
+            let imp = parts.applied.iter().find(|a| a.k == e.k);
+            RunEvent {
+                k: e.k,
+                t_event: e.t_event,
+                t_impulse: imp.map(|a| a.t_apply),
+                norm_at_event: e.norm_at_event,
+                norm_before_impulse: imp.map(|a| a.norm_before),
+                norm_after_impulse: imp.map(|a| a.norm_after),
+                real_delay: imp.map(|a| a.real_delay),
+                t_snapshot: e.t_published,
+                outcome: match (imp, analysis.tau_max) {
+                    (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
+                    (Some(_), _) => EventOutcome::Late,
+                    // Lost once the trigger would have given up on it inside the run; an
+                    // impulse still on its way when the plant stopped is pending.
+                    (None, _) if e.t_event + deadline <= parts.final_time => EventOutcome::Lost,
+                    (None, _) => EventOutcome::Pending,
+                },
+            }
+        })
+        .collect()
+}
+
+/// The spread of the realised delays (`None` when no impulse was applied).
+fn real_delay(applied: &[AppliedImpulse]) -> Option<RealDelay> {
+    let mut delays: Vec<f64> = applied.iter().map(|a| a.real_delay).collect();
+    delays.sort_by(f64::total_cmp);
+    (!delays.is_empty()).then(|| RealDelay {
+        min: delays[0],
+        p50: quantile(&delays, 0.5),
+        p99: quantile(&delays, 0.99),
+        max: delays[delays.len() - 1],
+    })
+}
+
+/// The events counted by outcome.
+fn accounting(
+    events: &[RunEvent],
+    trigger: Option<&etic_common::ipc::process::TriggerPart>,
+) -> Accounting {
+    let count = |o: EventOutcome| events.iter().filter(|e| e.outcome == o).count() as u64;
+    Accounting {
+        events: events.len() as u64,
+        on_time: count(EventOutcome::OnTime),
+        late: count(EventOutcome::Late),
+        lost: count(EventOutcome::Lost),
+        pending: count(EventOutcome::Pending),
+        max_late_delay: events
+            .iter()
+            .filter(|e| e.outcome == EventOutcome::Late)
+            .filter_map(|e| e.real_delay)
+            .reduce(f64::max),
+        re_armed: trigger.map_or(0, |t| t.missed_impulses),
+    }
+}
+
+/// The shortest gap between two events in a row.
+fn min_inter_event(events: &[RunEvent]) -> Option<f64> {
+    events
+        .windows(2)
+        .map(|w| w[1].t_event - w[0].t_event)
+        .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))))
+}
+
+/// Why the run ended: interrupted, failed (naming the process), diverged, or at its horizon.
+fn run_stop(
+    launched: &LaunchOutcome,
+    plant: Option<&etic_common::ipc::process::PlantPart>,
+) -> RunStop {
+    if launched.interrupted {
+        RunStop::Interrupted {
+            signal: launched.stop_signal,
+        }
+    } else if let Some(f) = &launched.failure {
+        RunStop::Failed { message: f.clone() }
+    } else if plant.is_some_and(|p| p.diverged) {
+        RunStop::Diverged
+    } else {
+        RunStop::Horizon
+    }
+}
+
+/// The verdict against the theorem: its premise (every impulse within `tau_max`) and what it
+/// promises (no Zeno, the envelope, decay), for a run that completed.
+fn verdict(
+    s: &Scenario,
+    analysis: &Analysis,
+    plant: Option<&etic_common::ipc::process::PlantPart>,
+    events: &[RunEvent],
+    accounting: &Accounting,
+    stop: &RunStop,
+    max_delay: Option<f64>,
+) -> RunVerdict {
+    // A lost impulse breaks the theorem's premise as much as a late one: both count.
+    let violations = accounting.late + accounting.lost;
+    let violations_with_late_snapshot = match analysis.tau_max {
+        Some(tm) => events
+            .iter()
+            .filter(|e| e.real_delay.is_some_and(|d| d >= tm) && e.t_snapshot > e.t_event + s.tau)
+            .count() as u64,
+        None => 0,
+    };
+    let completed = *stop == RunStop::Horizon;
+    let stable =
+        completed && plant.is_some_and(|p| decayed(p.half_peaks) && p.final_time >= s.horizon);
+    let envelope_ok =
+        plant.is_some_and(|p| within_bound(p.envelope_ratio, analysis.envelope_factor));
+    let zeno_free = min_inter_event(events)
+        .is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
+    let admissible = analysis.admissible && violations == 0 && stable;
+    RunVerdict {
+        admissible,
+        violations,
+        violations_with_late_snapshot,
+        tau_max: analysis.tau_max,
+        max_delay,
+        slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
+        zeno_free,
+        envelope_ok,
+        stable,
+        completed,
+        guarantee_held: admissible && zeno_free && envelope_ok && completed,
+    }
+}
+
+/// Every latency histogram the processes reported, keyed `role.name`.
+fn histograms(launched: &LaunchOutcome) -> std::collections::BTreeMap<String, LatencySummary> {
+    let mut histograms = std::collections::BTreeMap::new();
+    for c in &launched.children {
+        if let Some(r) = &c.report {
+            for (name, summary) in &r.latency {
+                histograms.insert(format!("{}.{name}", c.role.as_str()), *summary);
+            }
+        }
+    }
+    histograms
+}
+
+impl Latency {
+    /// The latency of each hop, from the histograms of the processes that measure it.
+    fn of(histograms: &std::collections::BTreeMap<String, LatencySummary>) -> Self {
+        let hist = |key: &str| histograms.get(key).copied();
+        Self {
+            state: hist("trigger.state"),
+            snapshot: hist("actuator.snapshot"),
+            impulse: hist("plant.impulse"),
+            fire_error: hist("actuator.fire_error"),
+        }
+    }
+}
+
+/// Each life of each process: how it ended and what it reported.
+fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
+    launched
+        .children
+        .iter()
+        .map(|c| ProcessEntry {
+            role: c.role,
+            pid: c.pid,
+            exit_code: c.exit_code,
+            status: c.report.as_ref().map(|r| r.status.clone()),
+            signal: c.signal,
+            stop_signal: c.report.as_ref().and_then(|r| r.stop_signal),
+            life: c.life,
+            killed_by_fault: c.killed_by_fault,
+        })
+        .collect()
+}
+
+/// The network faults planned and the log of those the processes injected, in model time.
+fn network_fault_report(
+    ctx: &RunContext,
+    launched: &LaunchOutcome,
+) -> Option<crate::report::FaultReport> {
+    (!ctx.faults.is_empty()).then(|| {
+        let mut log: Vec<_> = launched
+            .children
+            .iter()
+            .filter_map(|c| c.report.as_ref())
+            .flat_map(|r| r.faults.iter().copied())
+            .collect();
+        log.sort_by(|a, b| a.t.total_cmp(&b.t));
+        crate::report::FaultReport {
+            plan: ctx.faults,
+            log,
+        }
+    })
 }
 
 fn hop(name: &str, s: &Option<LatencySummary>) -> String {
@@ -536,40 +631,7 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         "etic run {}: {} at speed {} ({} wait)",
         r.params.run_id, ctx.scenario, r.params.speed, r.params.wait
     );
-    for p in &r.processes {
-        let ended = match (p.exit_code, p.signal) {
-            (Some(c), _) => format!("exit {c}"),
-            (None, Some(sig)) if p.killed_by_fault => format!("killed (signal {sig}) by --kill"),
-            (None, Some(sig)) => format!("signal {sig}"),
-            (None, None) => "exit ?".to_string(),
-        };
-        let life = if p.life > 0 {
-            format!("  (restart {})", p.life)
-        } else {
-            String::new()
-        };
-        let _ = writeln!(
-            out,
-            "  {:<9} pid {:>7}  {ended}{life}",
-            p.role.as_str(),
-            p.pid
-        );
-    }
-    if let Some(pf) = &r.process_faults {
-        for f in &pf.log {
-            let what = match (&f.skipped, f.done_at, f.back_at) {
-                (Some(why), _, _) => format!("not done: {why}"),
-                (None, Some(done), Some(back)) => format!(
-                    "done at t = {done:.4}, back at t = {back:.4} (pid {} -> {})",
-                    f.pid.unwrap_or(0),
-                    f.new_pid.or(f.pid).unwrap_or(0)
-                ),
-                (None, Some(done), None) => format!("done at t = {done:.4}, never back"),
-                (None, None, _) => "not done".to_string(),
-            };
-            let _ = writeln!(out, "  fault {}: {what}", f.fault);
-        }
-    }
+    write_processes(&mut out, r);
     let a = &r.accounting;
     let _ = writeln!(
         out,
@@ -624,6 +686,55 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
             r.resources.leftover_resources.join(", ")
         }
     );
+    write_stop(&mut out, r);
+    let _ = writeln!(
+        out,
+        "  verdict: {}",
+        yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
+    );
+    out
+}
+
+/// Each process's lines: how each life ended, and what became of each scheduled process fault.
+fn write_processes(out: &mut String, r: &RunReport) {
+    for p in &r.processes {
+        let ended = match (p.exit_code, p.signal) {
+            (Some(c), _) => format!("exit {c}"),
+            (None, Some(sig)) if p.killed_by_fault => format!("killed (signal {sig}) by --kill"),
+            (None, Some(sig)) => format!("signal {sig}"),
+            (None, None) => "exit ?".to_string(),
+        };
+        let life = if p.life > 0 {
+            format!("  (restart {})", p.life)
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            out,
+            "  {:<9} pid {:>7}  {ended}{life}",
+            p.role.as_str(),
+            p.pid
+        );
+    }
+    if let Some(pf) = &r.process_faults {
+        for f in &pf.log {
+            let what = match (&f.skipped, f.done_at, f.back_at) {
+                (Some(why), _, _) => format!("not done: {why}"),
+                (None, Some(done), Some(back)) => format!(
+                    "done at t = {done:.4}, back at t = {back:.4} (pid {} -> {})",
+                    f.pid.unwrap_or(0),
+                    f.new_pid.or(f.pid).unwrap_or(0)
+                ),
+                (None, Some(done), None) => format!("done at t = {done:.4}, never back"),
+                (None, None, _) => "not done".to_string(),
+            };
+            let _ = writeln!(out, "  fault {}: {what}", f.fault);
+        }
+    }
+}
+
+/// Why the run stopped, when it did not reach its horizon.
+fn write_stop(out: &mut String, r: &RunReport) {
     match &r.stop {
         RunStop::Failed { message } => {
             let _ = writeln!(out, "  FAILED: {message}");
@@ -643,10 +754,4 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         }
         RunStop::Horizon => {}
     }
-    let _ = writeln!(
-        out,
-        "  verdict: {}",
-        yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
-    );
-    out
 }
