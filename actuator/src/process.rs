@@ -7,12 +7,10 @@ use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
-    HYBRID_SPIN_NS,
+    wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
 };
-use etic_common::ipc::process::{
-    ActuatorPart, NamedHistograms, PeerPresence, ProcessReport, ProcessStatus, RoleError,
-};
+use etic_common::ipc::process::{ActuatorPart, PeerPresence, ProcessStatus, RoleError};
+use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
 };
@@ -81,6 +79,53 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
         }
         Ok(())
     }
+}
+
+impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a, S, N> {
+    const ROLE: Role = Role::Actuator;
+    /// The actuator only needs the dimension of the controls it holds.
+    type Model = ();
+    type Part = ActuatorPart;
+
+    fn open(ctx: &'a RunContext, node: Node<S>, _: ()) -> Result<Option<Self>, RoleError> {
+        let snapshots = Inbox::<S, ControllerSnapshot>::open(
+            &node,
+            ctx,
+            SNAPSHOT_CHANNEL,
+            ChannelQos::queue(64),
+        )?;
+        let impulses =
+            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
+        let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
+        // A restarted actuator counts its predecessor's impulses; the snapshots it held died with
+        // it.
+        let fired_before = earlier
+            .iter()
+            .filter(|r| matches!(r, JournalRecord::Fired { .. }))
+            .count() as u64;
+        let impulses = FaultyOutbox::new(
+            impulses,
+            etic_common::faults::Channel::Impulse,
+            ctx.faults.impulse,
+        );
+        Ok(Some(ActuatorLoop {
+            ctx,
+            _node: node,
+            snapshots,
+            impulses,
+            buffer: SnapshotBuffer::<N>::new(),
+            clock: None,
+            part: ActuatorPart {
+                fired: fired_before,
+                unfired: 0,
+                max_pending: 0,
+                arrived_late: 0,
+            },
+            snapshot_hop: LatencyHistogram::new(),
+            fire_error: LatencyHistogram::new(),
+            journal,
+        }))
+    }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
         let wait = self.ctx.settings.wait;
@@ -141,76 +186,22 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
             }
         }
     }
+
+    fn finish(&mut self) -> Finished<ActuatorPart> {
+        Finished {
+            part: self.part.clone(),
+            faults: self.impulses.log().to_vec(),
+            histograms: vec![
+                ("snapshot", self.snapshot_hop.clone(), 1000.0),
+                ("fire_error", self.fire_error.clone(), 1000.0),
+            ],
+        }
+    }
 }
 
 /// Runs the actuator's part of the run over the service type `S`.
-pub fn run_actuator<S: LoopService>(
-    ctx: &RunContext,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
-    // The actuator only needs the dimension of the controls it holds.
+pub fn run_actuator<S: LoopService>(ctx: &RunContext) -> RoleRun {
     etic_common::with_plant!(&ctx.scenario.plant, |_model, N| {
-        run_actuator_with::<S, N>(ctx)
+        run_role::<S, ActuatorLoop<S, N>>(ctx, ())
     })
-}
-
-fn run_actuator_with<S: LoopService, const N: usize>(
-    ctx: &RunContext,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
-    let mut report = ProcessReport::new(Role::Actuator);
-    let mut histograms: NamedHistograms = Vec::new();
-    let setup = (|| {
-        let node = create_node::<S>(ctx, &ctx.node_name(Role::Actuator))?;
-        let snapshots = Inbox::<S, ControllerSnapshot>::open(
-            &node,
-            ctx,
-            SNAPSHOT_CHANNEL,
-            ChannelQos::queue(64),
-        )?;
-        let impulses =
-            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
-        Ok::<_, RoleError>((node, snapshots, impulses))
-    })();
-    let (node, snapshots, impulses) = match setup {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e)),
-    };
-    let (journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e.into())),
-    };
-    // A restarted actuator counts its predecessor's impulses; the snapshots it held died with it.
-    let fired_before = earlier
-        .iter()
-        .filter(|r| matches!(r, JournalRecord::Fired { .. }))
-        .count() as u64;
-    let impulses = FaultyOutbox::new(
-        impulses,
-        etic_common::faults::Channel::Impulse,
-        ctx.faults.impulse,
-    );
-    let mut lp = ActuatorLoop {
-        ctx,
-        _node: node,
-        snapshots,
-        impulses,
-        buffer: SnapshotBuffer::<N>::new(),
-        clock: None,
-        part: ActuatorPart {
-            fired: fired_before,
-            unfired: 0,
-            max_pending: 0,
-            arrived_late: 0,
-        },
-        snapshot_hop: LatencyHistogram::new(),
-        fire_error: LatencyHistogram::new(),
-        journal,
-    };
-    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
-    let outcome = lp.run();
-    let error = report.settle(outcome);
-    report.actuator = Some(lp.part.clone());
-    report.faults = lp.impulses.log().to_vec();
-    histograms.push(("snapshot", lp.snapshot_hop.clone(), 1000.0));
-    histograms.push(("fire_error", lp.fire_error.clone(), 1000.0));
-    (report, histograms, error)
 }

@@ -9,13 +9,12 @@ use etic_common::ipc::journal::{Journal, JournalError, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
-    create_node, wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox,
-    STATE_QOS,
+    wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
 };
 use etic_common::ipc::process::{
-    AppliedImpulse, NamedHistograms, PeerError, PeerPresence, PlantPart, ProcessReport,
-    ProcessStatus, RoleError,
+    AppliedImpulse, PeerError, PeerPresence, PlantPart, ProcessStatus, RoleError,
 };
+use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
 };
@@ -216,6 +215,96 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         self.journal.append(&JournalRecord::Resumed { t: from })?;
         Ok(())
     }
+}
+
+impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
+    for PlantLoop<'a, S, P, N>
+{
+    const ROLE: Role = Role::Plant;
+    type Model = P;
+    type Part = PlantPart;
+
+    fn open(ctx: &'a RunContext, node: Node<S>, model: P) -> Result<Option<Self>, RoleError> {
+        let s = &ctx.scenario;
+        let (mut journal, earlier) = Journal::open(ctx.journal.as_ref())?;
+        let resume = match ctx.journal.as_ref().filter(|j| j.resume) {
+            Some(target) => Some(Resume::<N>::from_journal(&earlier, s).map_err(|detail| {
+                JournalError::NothingToResume {
+                    path: target.path.display().to_string(),
+                    detail,
+                }
+            })?),
+            None => None,
+        };
+        let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
+        let impulses =
+            Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
+        // A restarted plant joins a run in progress: its peers are there, or coming back.
+        if resume.is_none() && !wait_for_peers(&node, &states, &impulses)? {
+            return Ok(None);
+        }
+        let clock = match &resume {
+            Some(r) => r.clock,
+            None => ModelClock {
+                epoch_ns: monotonic_ns() + START_LEAD_NS,
+                speed: ctx.settings.speed,
+            },
+        };
+        if resume.is_none() {
+            journal.append(&JournalRecord::Start {
+                epoch_ns: clock.epoch_ns,
+                speed: clock.speed,
+            })?;
+        }
+        let states = FaultyOutbox::new(
+            states,
+            etic_common::faults::Channel::State,
+            ctx.faults.state,
+        );
+        let (plant, seq, last_impulse, part, resumed_at) = match resume {
+            Some(r) => (
+                PlantSimulator::resume_at(
+                    model,
+                    r.t,
+                    r.x,
+                    s.tolerances,
+                    r.part.impulses.len() as u64,
+                ),
+                r.next_seq,
+                r.last_impulse,
+                r.part,
+                Some(r.t),
+            ),
+            None => (
+                PlantSimulator::new(model, s.x0_state::<N>(), s.tolerances),
+                0,
+                (0, 0.0),
+                empty_part(),
+                None,
+            ),
+        };
+        let grace = ctx.settings.stall_timeout_ns;
+        Ok(Some(PlantLoop {
+            ctx,
+            node,
+            states,
+            impulses,
+            plant,
+            clock,
+            seq,
+            last_impulse,
+            part,
+            impulse_hop: LatencyHistogram::new(),
+            real_delay: LatencyHistogram::new(),
+            publish_lag: LatencyHistogram::new(),
+            next_peer_check: 0,
+            announced: Vec::new(),
+            journal,
+            trigger_presence: PeerPresence::new("trigger", grace),
+            actuator_presence: PeerPresence::new("actuator", grace),
+            resumed_at,
+        }))
+    }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
         let horizon = self.ctx.scenario.horizon;
@@ -289,7 +378,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         Ok(ProcessStatus::Completed)
     }
 
-    fn finish(&mut self) {
+    fn finish(&mut self) -> Finished<PlantPart> {
         let x = *self.plant.state();
         let t = self.plant.time();
         let end = DenseSegment::point(t, x);
@@ -311,6 +400,15 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             self.states
                 .outbox()
                 .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
+        }
+        Finished {
+            part: self.part.clone(),
+            faults: self.states.log().to_vec(),
+            histograms: vec![
+                ("impulse", self.impulse_hop.clone(), 1000.0),
+                ("real_delay", self.real_delay.clone(), 1e9),
+                ("publish_lag", self.publish_lag.clone(), 1e9),
+            ],
         }
     }
 }
@@ -422,138 +520,8 @@ fn wait_for_peers<S: LoopService>(
 }
 
 /// Runs the plant's part of the run over the service type `S`, with the scenario's plant.
-pub fn run_plant<S: LoopService>(
-    ctx: &RunContext,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+pub fn run_plant<S: LoopService>(ctx: &RunContext) -> RoleRun {
     etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
-        run_plant_with::<S, _, N>(ctx, model)
+        run_role::<S, PlantLoop<S, _, N>>(ctx, model)
     })
-}
-
-fn run_plant_with<S: LoopService, P: Plant<N> + Clone, const N: usize>(
-    ctx: &RunContext,
-    model: P,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
-    let mut report = ProcessReport::new(Role::Plant);
-    let mut histograms: NamedHistograms = Vec::new();
-    let s = &ctx.scenario;
-    let (mut journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e.into())),
-    };
-    let resume = match ctx.journal.as_ref().filter(|j| j.resume) {
-        Some(target) => match Resume::<N>::from_journal(&earlier, s) {
-            Ok(r) => Some(r),
-            Err(detail) => {
-                let e = JournalError::NothingToResume {
-                    path: target.path.display().to_string(),
-                    detail,
-                };
-                return (report, histograms, Some(e.into()));
-            }
-        },
-        None => None,
-    };
-    let setup = (|| {
-        let node = create_node::<S>(ctx, &ctx.node_name(Role::Plant))?;
-        let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-        let impulses =
-            Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
-        Ok::<_, RoleError>((node, states, impulses))
-    })();
-    let (node, states, impulses) = match setup {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e)),
-    };
-    // A restarted plant joins a run in progress: its peers are there, or coming back.
-    if resume.is_none() {
-        match wait_for_peers(&node, &states, &impulses) {
-            Ok(true) => {}
-            Ok(false) => {
-                report.status = ProcessStatus::Interrupted;
-                return (report, histograms, None);
-            }
-            Err(e) => return (report, histograms, Some(e)),
-        }
-    }
-    let clock = match &resume {
-        Some(r) => r.clock,
-        None => ModelClock {
-            epoch_ns: monotonic_ns() + START_LEAD_NS,
-            speed: ctx.settings.speed,
-        },
-    };
-    if resume.is_none() {
-        let start = JournalRecord::Start {
-            epoch_ns: clock.epoch_ns,
-            speed: clock.speed,
-        };
-        if let Err(e) = journal.append(&start) {
-            return (report, histograms, Some(e.into()));
-        }
-    }
-    let states = FaultyOutbox::new(
-        states,
-        etic_common::faults::Channel::State,
-        ctx.faults.state,
-    );
-    let (plant, seq, last_impulse, part, resumed_at) = match resume {
-        Some(r) => (
-            PlantSimulator::resume_at(
-                model.clone(),
-                r.t,
-                r.x,
-                s.tolerances,
-                r.part.impulses.len() as u64,
-            ),
-            r.next_seq,
-            r.last_impulse,
-            r.part,
-            Some(r.t),
-        ),
-        None => (
-            PlantSimulator::new(model, s.x0_state::<N>(), s.tolerances),
-            0,
-            (0, 0.0),
-            empty_part(),
-            None,
-        ),
-    };
-    let grace = ctx.settings.stall_timeout_ns;
-    let mut lp = PlantLoop {
-        ctx,
-        node,
-        states,
-        impulses,
-        plant,
-        clock,
-        seq,
-        last_impulse,
-        part,
-        impulse_hop: LatencyHistogram::new(),
-        real_delay: LatencyHistogram::new(),
-        publish_lag: LatencyHistogram::new(),
-        next_peer_check: 0,
-        announced: Vec::new(),
-        journal,
-        trigger_presence: PeerPresence::new("trigger", grace),
-        actuator_presence: PeerPresence::new("actuator", grace),
-        resumed_at,
-    };
-    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
-    let outcome = lp.run();
-    lp.finish();
-    let error = report.settle(outcome);
-    let (part, impulse_hop, real_delay, publish_lag) = (
-        lp.part.clone(),
-        lp.impulse_hop.clone(),
-        lp.real_delay.clone(),
-        lp.publish_lag.clone(),
-    );
-    report.plant = Some(part);
-    report.faults = lp.states.log().to_vec();
-    histograms.push(("impulse", impulse_hop, 1000.0));
-    histograms.push(("real_delay", real_delay, 1e9));
-    histograms.push(("publish_lag", publish_lag, 1e9));
-    (report, histograms, error)
 }

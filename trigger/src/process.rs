@@ -6,13 +6,11 @@ use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{
-    create_node, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
-};
+use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
 use etic_common::ipc::process::{
-    DetectedEvent, NamedHistograms, PeerError, PeerPresence, ProcessReport, ProcessStatus,
-    RoleError, TriggerPart,
+    DetectedEvent, PeerError, PeerPresence, ProcessStatus, RoleError, TriggerPart,
 };
+use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
@@ -134,6 +132,63 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         self.rule
             .resume(detections, self.part.missed_impulses, awaiting);
     }
+}
+
+impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
+    for TriggerLoop<'a, S, P, N>
+{
+    const ROLE: Role = Role::Trigger;
+    type Model = P;
+    type Part = TriggerPart;
+
+    fn open(ctx: &'a RunContext, node: Node<S>, model: P) -> Result<Option<Self>, RoleError> {
+        let snapshots = Outbox::<S, ControllerSnapshot>::open(
+            &node,
+            ctx,
+            SNAPSHOT_CHANNEL,
+            ChannelQos::queue(64),
+        )?;
+        let states = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
+        let s = &ctx.scenario;
+        let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
+        let snapshots = FaultyOutbox::new(
+            snapshots,
+            etic_common::faults::Channel::Snapshot,
+            ctx.faults.snapshot,
+        );
+        let mut lp = TriggerLoop {
+            ctx,
+            node,
+            states,
+            snapshots,
+            rule: Trigger::new(
+                s.trigger,
+                s.line,
+                s.delta.unwrap_or(0.0),
+                s.period.unwrap_or(0.0),
+            )
+            .with_impulse_deadline(Trigger::default_impulse_deadline(
+                s.tau,
+                s.analysis().tau_max,
+            )),
+            model,
+            part: TriggerPart {
+                events: Vec::new(),
+                samples: 0,
+                rule_samples: 0,
+                missed_impulses: 0,
+            },
+            state_hop: LatencyHistogram::new(),
+            detection_lag: LatencyHistogram::new(),
+            journal,
+            plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
+            actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
+        };
+        if ctx.journal.as_ref().is_some_and(|j| j.resume) {
+            lp.resume_from(&earlier);
+        }
+        Ok(Some(lp))
+    }
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
         let stall = self.ctx.settings.stall_timeout_ns;
@@ -181,7 +236,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         }
     }
 
-    fn finish(&mut self) {
+    fn finish(&mut self) -> Finished<TriggerPart> {
         let mut end = ControllerSnapshot::new::<N>(
             0,
             0.0,
@@ -209,87 +264,20 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         }
         self.part.rule_samples = self.rule.samples_examined();
         self.part.missed_impulses = self.rule.missed_impulses();
+        Finished {
+            part: self.part.clone(),
+            faults: self.snapshots.log().to_vec(),
+            histograms: vec![
+                ("state", self.state_hop.clone(), 1000.0),
+                ("detection_lag", self.detection_lag.clone(), 1e9),
+            ],
+        }
     }
 }
 
 /// Runs the trigger's part of the run over the service type `S`.
-pub fn run_trigger<S: LoopService>(
-    ctx: &RunContext,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
+pub fn run_trigger<S: LoopService>(ctx: &RunContext) -> RoleRun {
     etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
-        run_trigger_with::<S, _, N>(ctx, model)
+        run_role::<S, TriggerLoop<S, _, N>>(ctx, model)
     })
-}
-
-fn run_trigger_with<S: LoopService, P: Plant<N>, const N: usize>(
-    ctx: &RunContext,
-    model: P,
-) -> (ProcessReport, NamedHistograms, Option<RoleError>) {
-    let mut report = ProcessReport::new(Role::Trigger);
-    let mut histograms: NamedHistograms = Vec::new();
-    let setup = (|| {
-        let node = create_node::<S>(ctx, &ctx.node_name(Role::Trigger))?;
-        let snapshots = Outbox::<S, ControllerSnapshot>::open(
-            &node,
-            ctx,
-            SNAPSHOT_CHANNEL,
-            ChannelQos::queue(64),
-        )?;
-        let states = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-        Ok::<_, RoleError>((node, states, snapshots))
-    })();
-    let (node, states, snapshots) = match setup {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e)),
-    };
-    let s = &ctx.scenario;
-    let (journal, earlier) = match Journal::open(ctx.journal.as_ref()) {
-        Ok(v) => v,
-        Err(e) => return (report, histograms, Some(e.into())),
-    };
-    let snapshots = FaultyOutbox::new(
-        snapshots,
-        etic_common::faults::Channel::Snapshot,
-        ctx.faults.snapshot,
-    );
-    let mut lp = TriggerLoop {
-        ctx,
-        node,
-        states,
-        snapshots,
-        rule: Trigger::new(
-            s.trigger,
-            s.line,
-            s.delta.unwrap_or(0.0),
-            s.period.unwrap_or(0.0),
-        )
-        .with_impulse_deadline(Trigger::default_impulse_deadline(
-            s.tau,
-            s.analysis().tau_max,
-        )),
-        model,
-        part: TriggerPart {
-            events: Vec::new(),
-            samples: 0,
-            rule_samples: 0,
-            missed_impulses: 0,
-        },
-        state_hop: LatencyHistogram::new(),
-        detection_lag: LatencyHistogram::new(),
-        journal,
-        plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
-        actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
-    };
-    if ctx.journal.as_ref().is_some_and(|j| j.resume) {
-        lp.resume_from(&earlier);
-    }
-    let _janitor = etic_common::ipc::ports::Janitor::start::<S>(ctx);
-    let outcome = lp.run();
-    lp.finish();
-    let error = report.settle(outcome);
-    report.trigger = Some(lp.part.clone());
-    report.faults = lp.snapshots.log().to_vec();
-    histograms.push(("state", lp.state_hop.clone(), 1000.0));
-    histograms.push(("detection_lag", lp.detection_lag.clone(), 1e9));
-    (report, histograms, error)
 }

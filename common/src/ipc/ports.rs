@@ -785,23 +785,10 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ipc::run::{resource_prefix, RunArgs};
-    use crate::scenario::ScenarioArgs;
-    use clap::Parser;
-
-    #[derive(Parser)]
-    struct Flags {
-        #[command(flatten)]
-        scenario: ScenarioArgs,
-        #[command(flatten)]
-        run: RunArgs,
-    }
+    use crate::ipc::run::{resource_prefix, test_context};
 
     fn context(id: &str) -> RunContext {
-        let flags = Flags::parse_from(["test", "--run-id", id]);
-        let scenario = flags.scenario.validate().unwrap();
-        let settings = flags.run.validate(&scenario).unwrap();
-        RunContext::new(scenario, settings)
+        test_context(&["--run-id", id])
     }
 
     fn shm_files(ctx: &RunContext) -> Vec<String> {
@@ -936,16 +923,12 @@ mod tests {
     /// comes. Only ordering is asserted, never how quickly: the suite runs on 2 busy cores.
     fn each_wait_strategy_receives_and_honours_its_deadline(wait: WaitStrategy) {
         let tag = &wait.as_str()[..2];
-        let flags = Flags::parse_from([
-            "test",
+        let ctx = test_context(&[
             "--run-id",
             &format!("wt{tag}{}", std::process::id()),
             "--wait",
             wait.as_str(),
         ]);
-        let scenario = flags.scenario.validate().unwrap();
-        let settings = flags.run.validate(&scenario).unwrap();
-        let ctx = RunContext::new(scenario, settings);
         let node = create_node::<ipc::Service>(&ctx, "etic-wait-rx").unwrap();
         let qos = ChannelQos::queue(4);
         let inbox = Inbox::<ipc::Service, u64>::open(&node, &ctx, "w", qos).unwrap();

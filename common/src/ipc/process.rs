@@ -321,10 +321,11 @@ pub fn write_histograms(
 }
 
 /// The body of a role binary: parses flags, validates, runs `body` and prints the report.
-/// `body` returns the report, the histograms, and the error that ended the run early, if any.
+/// `body` returns the report, the histograms, and the error that ended the run early, if any
+/// (what [`super::role::run_role`] returns).
 pub fn role_main<F>(role: Role, body: F) -> std::process::ExitCode
 where
-    F: FnOnce(&RunContext) -> (ProcessReport, NamedHistograms, Option<RoleError>),
+    F: FnOnce(&RunContext) -> super::role::RoleRun,
 {
     use std::process::ExitCode;
     let cli = match RoleCli::try_parse() {

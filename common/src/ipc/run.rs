@@ -122,3 +122,21 @@ pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
 }
+
+/// The context the scenario and run flags `args` describe, as a role binary builds it (without
+/// its pre-run checks), for tests.
+#[cfg(test)]
+pub(crate) fn test_context(args: &[&str]) -> RunContext {
+    use clap::Parser;
+    #[derive(Parser)]
+    struct Flags {
+        #[command(flatten)]
+        scenario: crate::scenario::ScenarioArgs,
+        #[command(flatten)]
+        run: RunArgs,
+    }
+    let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
+    let scenario = flags.scenario.validate().unwrap();
+    let settings = flags.run.validate(&scenario).unwrap();
+    RunContext::new(scenario, settings)
+}

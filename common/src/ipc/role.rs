@@ -1,0 +1,217 @@
+//! The life of one role's process, written once: the trait the plant, trigger and actuator
+//! adapters implement (open on a node, run the loop, finish), and the driver that creates the
+//! node, starts the janitor and turns how the role ended into its report.
+//!
+//! In the spirit of copper's task trait: the adapter owns its ports and its part of the report;
+//! the driver owns what every role does around it, so no adapter repeats the early returns or
+//! the report's assembly.
+
+use super::ports::{create_node, Janitor, LoopService};
+use super::process::{
+    ActuatorPart, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError, TriggerPart,
+};
+use super::run::{Role, RunContext};
+use crate::faults::FaultRecord;
+use iceoryx2::prelude::Node;
+
+/// What a role's process hands back: its report, its histograms, and the error that ended the
+/// run early, if one did (`role_main` prints it and chooses the exit code).
+pub type RoleRun = (ProcessReport, NamedHistograms, Option<RoleError>);
+
+/// One role's process over the service type `S`, borrowing the run's context for `'a`.
+pub trait RoleProcess<'a, S: LoopService>: Sized {
+    /// Which role it is (names its node and its report).
+    const ROLE: Role;
+    /// What it is built from besides the run: the plant model, or nothing.
+    type Model;
+    /// Its figures in the report.
+    type Part: ReportPart;
+
+    /// Opens its ports on `node` and gets ready to loop: `None` when a stop was requested before
+    /// it was (the report then says interrupted, with no part).
+    fn open(
+        ctx: &'a RunContext,
+        node: Node<S>,
+        model: Self::Model,
+    ) -> Result<Option<Self>, RoleError>;
+
+    /// Runs the loop until the run ends, a stop is requested, or it fails.
+    fn run(&mut self) -> Result<ProcessStatus, RoleError>;
+
+    /// Winds down after the loop however it ended (end markers out, peers given the time to read
+    /// them), and gives what goes into the report. Takes `&mut self`: the ports stay open until
+    /// the janitor has stopped.
+    fn finish(&mut self) -> Finished<Self::Part>;
+}
+
+/// What a role reports once its loop is over.
+#[derive(Debug)]
+pub struct Finished<P> {
+    /// Its figures.
+    pub part: P,
+    /// The faults it injected on the channel it sends on.
+    pub faults: Vec<FaultRecord>,
+    /// Its histograms.
+    pub histograms: NamedHistograms,
+}
+
+/// A role's figures, which know their place in the report.
+pub trait ReportPart {
+    /// Puts the figures into `report`.
+    fn place_in(self, report: &mut ProcessReport);
+}
+
+impl ReportPart for PlantPart {
+    fn place_in(self, report: &mut ProcessReport) {
+        report.plant = Some(self);
+    }
+}
+
+impl ReportPart for TriggerPart {
+    fn place_in(self, report: &mut ProcessReport) {
+        report.trigger = Some(self);
+    }
+}
+
+impl ReportPart for ActuatorPart {
+    fn place_in(self, report: &mut ProcessReport) {
+        report.actuator = Some(self);
+    }
+}
+
+/// Runs role `R` over `S`: creates its node, opens it, runs and finishes it with the janitor
+/// cleaning up after dead peers, and assembles what it reports.
+pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
+    ctx: &'a RunContext,
+    model: R::Model,
+) -> RoleRun {
+    let mut report = ProcessReport::new(R::ROLE);
+    let opened = create_node::<S>(ctx, &ctx.node_name(R::ROLE))
+        .map_err(RoleError::from)
+        .and_then(|node| R::open(ctx, node, model));
+    let mut role = match opened {
+        Ok(Some(role)) => role,
+        Ok(None) => {
+            report.status = ProcessStatus::Interrupted;
+            return (report, Vec::new(), None);
+        }
+        Err(e) => return (report, Vec::new(), Some(e)),
+    };
+    // Declared after the role, so it stops before the role's ports close.
+    let _janitor = Janitor::start::<S>(ctx);
+    let outcome = role.run();
+    let finished = role.finish();
+    let error = report.settle(outcome);
+    finished.part.place_in(&mut report);
+    report.faults = finished.faults;
+    (report, finished.histograms, error)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ipc::latency::LatencyHistogram;
+    use crate::ipc::ports::remove_domain_if_unused;
+    use crate::ipc::process::PeerError;
+    use crate::ipc::run::{random_u64, test_context};
+    use iceoryx2::prelude::local;
+
+    fn context() -> RunContext {
+        test_context(&["--run-id", &format!("role{:016x}", random_u64())])
+    }
+
+    /// How the fake role's `open` goes.
+    enum Opening {
+        Ready,
+        Stopped,
+        Refused,
+    }
+
+    /// A role whose loop is told how to end, to see what the driver makes of each ending.
+    struct FakeRole {
+        _node: Node<local::Service>,
+        ending: Option<ProcessStatus>,
+    }
+
+    impl<'a> RoleProcess<'a, local::Service> for FakeRole {
+        const ROLE: Role = Role::Actuator;
+        type Model = (Opening, Option<ProcessStatus>);
+        type Part = ActuatorPart;
+
+        fn open(
+            _: &'a RunContext,
+            node: Node<local::Service>,
+            (opening, ending): Self::Model,
+        ) -> Result<Option<Self>, RoleError> {
+            match opening {
+                Opening::Ready => Ok(Some(Self {
+                    _node: node,
+                    ending,
+                })),
+                Opening::Stopped => Ok(None),
+                Opening::Refused => Err(PeerError::Silent { silent_s: 1.0 }.into()),
+            }
+        }
+
+        fn run(&mut self) -> Result<ProcessStatus, RoleError> {
+            self.ending
+                .clone()
+                .ok_or_else(|| PeerError::Silent { silent_s: 2.0 }.into())
+        }
+
+        fn finish(&mut self) -> Finished<ActuatorPart> {
+            Finished {
+                part: ActuatorPart {
+                    fired: 7,
+                    unfired: 0,
+                    max_pending: 1,
+                    arrived_late: 0,
+                },
+                faults: Vec::new(),
+                histograms: vec![("snapshot", LatencyHistogram::new(), 1000.0)],
+            }
+        }
+    }
+
+    fn run(model: (Opening, Option<ProcessStatus>)) -> RoleRun {
+        let ctx = context();
+        let ran = run_role::<local::Service, FakeRole>(&ctx, model);
+        remove_domain_if_unused::<local::Service>(&ctx);
+        ran
+    }
+
+    #[test]
+    fn a_role_that_ran_reports_its_status_part_and_histograms() {
+        let (report, histograms, error) = run((Opening::Ready, Some(ProcessStatus::Interrupted)));
+        assert!(error.is_none());
+        assert_eq!(report.role, Role::Actuator);
+        assert_eq!(report.status, ProcessStatus::Interrupted);
+        assert_eq!(report.actuator.map(|p| p.fired), Some(7));
+        assert!(report.plant.is_none() && report.trigger.is_none());
+        assert_eq!(histograms.len(), 1);
+    }
+
+    #[test]
+    fn a_loop_that_failed_still_reports_its_part_and_hands_back_the_error() {
+        let (report, histograms, error) = run((Opening::Ready, None));
+        let error = error.expect("the loop's error");
+        assert!(error.to_string().contains("2.0 s"), "{error}");
+        assert!(report.actuator.is_some());
+        assert_eq!(histograms.len(), 1);
+    }
+
+    #[test]
+    fn a_role_that_did_not_open_reports_no_part() {
+        let (report, histograms, error) = run((Opening::Stopped, None));
+        assert!(error.is_none());
+        assert_eq!(report.status, ProcessStatus::Interrupted);
+        assert!(report.actuator.is_none() && histograms.is_empty());
+
+        let (report, histograms, error) = run((Opening::Refused, None));
+        assert!(error
+            .expect("the open's error")
+            .to_string()
+            .contains("1.0 s"));
+        assert!(report.actuator.is_none() && histograms.is_empty());
+    }
+}
