@@ -5,6 +5,10 @@
 use super::clock::{monotonic_ns, sleep_until_ns, spin_until_ns};
 use super::run::{RunContext, WaitStrategy};
 use super::signals::stop_requested;
+use iceoryx2::port::listener::ListenerCreateError;
+use iceoryx2::port::notifier::NotifierCreateError;
+use iceoryx2::port::publisher::PublisherCreateError;
+use iceoryx2::port::subscriber::SubscriberCreateError;
 use iceoryx2::port::{BackpressureAction, BackpressureInfo};
 use iceoryx2::prelude::*;
 use iceoryx2::service::attribute::{AttributeKey, AttributeVerifier};
@@ -173,18 +177,47 @@ impl Janitor {
                     libc::sched_setscheduler(0, libc::SCHED_IDLE, &param);
                 }
                 while !stopping.load(Ordering::Relaxed) {
-                    let _ = Node::<S>::list(&config, |state| {
-                        if let NodeState::Dead(view) = state {
-                            let _ = view.try_remove_stale_resources();
-                        }
-                        CallbackProgression::Continue
-                    });
+                    remove_dead_nodes::<S>(&config);
                     std::thread::park_timeout(Duration::from_nanos(super::run::PEER_CHECK_NS));
                 }
             })
             .ok();
         Self { stop, handle }
     }
+}
+
+/// How long a port waits for a dead process's port to be removed before it gives up.
+const LINGERING_PORT_TIMEOUT_NS: u64 = 5_000_000_000;
+
+/// Creates a port with `create`, which reports whether a failure is a service full of ports:
+/// then a dead process of the run (a role just killed, being restarted) may still hold its port,
+/// so the dead are removed and the port tried again, until [`LINGERING_PORT_TIMEOUT_NS`].
+fn while_the_dead_linger<S: Service, P, E>(
+    ctx: &RunContext,
+    mut create: impl FnMut() -> Result<P, (bool, E)>,
+) -> Result<P, E> {
+    let give_up = monotonic_ns() + LINGERING_PORT_TIMEOUT_NS;
+    loop {
+        match create() {
+            Ok(port) => return Ok(port),
+            Err((true, _)) if monotonic_ns() < give_up && !stop_requested() => {
+                remove_dead_nodes::<S>(&ctx.config);
+                std::thread::sleep(Duration::from_millis(2));
+            }
+            Err((_, e)) => return Err(e),
+        }
+    }
+}
+
+/// Removes every dead node of the run of `config` with what it left behind (its ports among it),
+/// at once, on the calling thread.
+pub fn remove_dead_nodes<S: Service>(config: &Config) {
+    let _ = Node::<S>::list(config, |state| {
+        if let NodeState::Dead(view) = state {
+            let _ = view.try_remove_stale_resources();
+        }
+        CallbackProgression::Continue
+    });
 }
 
 impl Drop for Janitor {
@@ -327,24 +360,33 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             source,
         };
         let stall = Duration::from_nanos(ctx.settings.stall_timeout_ns);
-        let publisher = services
-            .pubsub
-            .publisher_builder()
-            .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
-            .set_backpressure_handler(move |info: &BackpressureInfo| {
-                if info.elapsed_time > stall || stop_requested() {
-                    BackpressureAction::DiscardDataAndFail
-                } else {
-                    BackpressureAction::Retry
-                }
+        let publisher = while_the_dead_linger::<S, _, _>(ctx, || {
+            services
+                .pubsub
+                .publisher_builder()
+                .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
+                .set_backpressure_handler(move |info: &BackpressureInfo| {
+                    if info.elapsed_time > stall || stop_requested() {
+                        BackpressureAction::DiscardDataAndFail
+                    } else {
+                        BackpressureAction::Retry
+                    }
+                })
+                .create()
+                .map_err(|e| {
+                    let lingering =
+                        matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers);
+                    (lingering, e)
+                })
+        })
+        .map_err(|e| err(cause(e)))?;
+        let notifier = while_the_dead_linger::<S, _, _>(ctx, || {
+            services.event.notifier_builder().create().map_err(|e| {
+                let lingering = matches!(e, NotifierCreateError::ExceedsMaxSupportedNotifiers);
+                (lingering, e)
             })
-            .create()
-            .map_err(|e| err(cause(e)))?;
-        let notifier = services
-            .event
-            .notifier_builder()
-            .create()
-            .map_err(|e| err(cause(e)))?;
+        })
+        .map_err(|e| err(cause(e)))?;
         let next = std::cell::RefCell::new(publisher.loan_uninit().ok());
         Ok(Self {
             next,
@@ -499,17 +541,26 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             name: services.name.clone(),
             source,
         };
-        let subscriber = services
-            .pubsub
-            .subscriber_builder()
-            .buffer_size(qos.buffer)
-            .create()
-            .map_err(|e| err(cause(e)))?;
-        let listener = services
-            .event
-            .listener_builder()
-            .create()
-            .map_err(|e| err(cause(e)))?;
+        let subscriber = while_the_dead_linger::<S, _, _>(ctx, || {
+            services
+                .pubsub
+                .subscriber_builder()
+                .buffer_size(qos.buffer)
+                .create()
+                .map_err(|e| {
+                    let lingering =
+                        matches!(e, SubscriberCreateError::ExceedsMaxSupportedSubscribers);
+                    (lingering, e)
+                })
+        })
+        .map_err(|e| err(cause(e)))?;
+        let listener = while_the_dead_linger::<S, _, _>(ctx, || {
+            services.event.listener_builder().create().map_err(|e| {
+                let lingering = matches!(e, ListenerCreateError::ExceedsMaxSupportedListeners);
+                (lingering, e)
+            })
+        })
+        .map_err(|e| err(cause(e)))?;
         let fd = S::listener_fd(&listener);
         Ok(Self {
             services,

@@ -6,7 +6,7 @@
 //! the driver owns what every role does around it, so no adapter repeats the early returns or
 //! the report's assembly.
 
-use super::ports::{create_node, Janitor, LoopService};
+use super::ports::{create_node, remove_dead_nodes, Janitor, LoopService};
 use super::process::{
     ActuatorPart, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError, TriggerPart,
 };
@@ -86,6 +86,11 @@ pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
     model: R::Model,
 ) -> RoleRun {
     let mut report = ProcessReport::new(R::ROLE);
+    // A role restarted after a kill takes the place of its dead self, whose ports still count
+    // against each service's limits until they are removed. The janitor would, but it runs at
+    // idle priority and a busy machine starves it (seen: a restarted actuator refused with
+    // ExceedsMaxSupportedPublishers beside two CPU hogs), so the dead go before the ports open.
+    remove_dead_nodes::<S>(&ctx.config);
     let opened = create_node::<S>(ctx, &ctx.node_name(R::ROLE))
         .map_err(RoleError::from)
         .and_then(|node| R::open(ctx, node, model));
