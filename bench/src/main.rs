@@ -46,7 +46,7 @@ enum Command {
 
 /// Checks `--plot-dir` before any work (creating it); a file in its place is bad input.
 pub fn check_plot_dir(dir: &std::path::Path) -> anyhow::Result<()> {
-    etic::cli::check_plot_dir(dir).map_err(|e| BadInput(e.to_string()).into())
+    etic::output_paths::check_plot_dir(dir).map_err(|e| BadInput(e.to_string()).into())
 }
 
 /// Writes `svg` into `dir` as NAME.svg and NAME.png.

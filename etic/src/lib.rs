@@ -6,6 +6,7 @@
 pub mod commands;
 pub mod figures;
 pub mod launch;
+pub mod output_paths;
 pub mod progress;
 pub mod report;
 pub mod run_dir;
