@@ -526,17 +526,6 @@ fn measure_transport(
     .with_context(|| t.title())
 }
 
-/// The median of `values` (the mean of the middle two for an even count; 0 for none).
-fn median(values: &[f64]) -> f64 {
-    let mut v = values.to_vec();
-    v.sort_by(f64::total_cmp);
-    match v.len() {
-        0 => 0.0,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
-}
-
 impl Measured {
     /// The rounds of one transport as one: every round trip's histogram together, the median
     /// of the batch means, every CPU seen.
@@ -554,7 +543,7 @@ impl Measured {
             first.ping_cpus.merge(&m.ping_cpus);
             first.pong_cpus.merge(&m.pong_cpus);
         }
-        first.batch_mean_one_way_ns = median(&batch);
+        first.batch_mean_one_way_ns = crate::median(&batch);
         first
     }
 }
@@ -582,23 +571,7 @@ fn iceoryx2_own_benchmark(
     let mut child = std::process::Command::new(path);
     child.args(&args).stdin(std::process::Stdio::null());
     // The benchmark dies with this process (it spins on both CPUs until it is done).
-    // SAFETY: prctl only, between fork and exec; it allocates nothing.
-    unsafe {
-        use std::os::unix::process::CommandExt as _;
-        child.pre_exec(|| {
-            if libc::prctl(
-                libc::PR_SET_PDEATHSIG,
-                libc::SIGTERM as libc::c_ulong,
-                0,
-                0,
-                0,
-            ) != 0
-            {
-                return Err(std::io::Error::last_os_error());
-            }
-            Ok(())
-        });
-    }
+    etic::launch::die_with_parent(&mut child);
     let out = child
         .output()
         .with_context(|| format!("cannot run {command}"))?;
@@ -933,7 +906,7 @@ pub fn run(args: &Args) -> Result<()> {
     let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
     let iceoryx2_own = own_per_round.first().map(|(command, _)| {
         let per_round: Vec<f64> = own_per_round.iter().map(|(_, ns)| *ns).collect();
-        let own = median(&per_round);
+        let own = crate::median(&per_round);
         let over_own = |t| mean(t).map(|m| m / own.max(1.0));
         OwnBenchmark {
             command: command.clone(),
@@ -1096,9 +1069,9 @@ mod tests {
 
     #[test]
     fn medians_of_odd_and_even_counts() {
-        assert_eq!(median(&[3.0, 1.0, 2.0]), 2.0);
-        assert_eq!(median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
-        assert_eq!(median(&[]), 0.0);
+        assert_eq!(crate::median(&[3.0, 1.0, 2.0]), 2.0);
+        assert_eq!(crate::median(&[4.0, 1.0, 2.0, 3.0]), 2.5);
+        assert_eq!(crate::median(&[]), 0.0);
     }
 
     #[test]

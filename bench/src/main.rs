@@ -49,6 +49,17 @@ pub fn check_plot_dir(dir: &std::path::Path) -> anyhow::Result<()> {
     etic::output_paths::check_plot_dir(dir).map_err(|e| BadInput(e.to_string()).into())
 }
 
+/// The median of `values` (the mean of the middle two for an even count; 0 for none).
+pub fn median(values: &[f64]) -> f64 {
+    let mut v = values.to_vec();
+    v.sort_by(f64::total_cmp);
+    match v.len() {
+        0 => 0.0,
+        n if n % 2 == 1 => v[n / 2],
+        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
+    }
+}
+
 /// Writes `svg` into `dir` as NAME.svg and NAME.png.
 pub fn write_figure(
     figures: &mut etic::figures::FigureWriter,

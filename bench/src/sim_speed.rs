@@ -108,15 +108,6 @@ fn event_times(s: &Scenario) -> Vec<f64> {
         .collect()
 }
 
-fn median(sorted: &[f64]) -> f64 {
-    let n = sorted.len();
-    if n % 2 == 1 {
-        sorted[n / 2]
-    } else {
-        0.5 * (sorted[n / 2 - 1] + sorted[n / 2])
-    }
-}
-
 fn time_etic(args: &Args) -> Result<EticTiming> {
     let s = scenario(args.horizon, args.rtol, 1e-12);
     let plant = PaperExample::new();
@@ -137,7 +128,7 @@ fn time_etic(args: &Args) -> Result<EticTiming> {
         })
         .collect::<Result<_, _>>()?;
     ms.sort_by(f64::total_cmp);
-    let med = median(&ms);
+    let med = crate::median(&ms);
     Ok(EticTiming {
         horizon: args.horizon,
         rtol: args.rtol,

@@ -223,12 +223,37 @@ struct Running {
     report: Option<ProcessReport>,
 }
 
+/// Makes the child of `command` get SIGTERM when the thread that spawns it ends (the launcher
+/// dies), and end at once if its parent is already gone when that is armed.
+pub fn die_with_parent(command: &mut Command) {
+    // The parent's pid, taken before the fork: the child compares its parent with it once the
+    // death signal is armed, which closes the race of a parent killed in between.
+    // SAFETY: getpid has no preconditions.
+    let parent = unsafe { libc::getpid() };
+    // SAFETY: the closure runs in the child between fork and exec and calls only prctl, getppid
+    // and _exit, which are async-signal-safe; it allocates nothing.
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(
+                libc::PR_SET_PDEATHSIG,
+                libc::SIGTERM as libc::c_ulong,
+                0,
+                0,
+                0,
+            ) != 0
+            {
+                return Err(std::io::Error::last_os_error());
+            }
+            if libc::getppid() != parent {
+                libc::_exit(1);
+            }
+            Ok(())
+        });
+    }
+}
+
 impl Running {
     fn start(role: Role, path: &Path, args: &[String], life: u32) -> Result<Self, LaunchError> {
-        // The launcher's pid, taken before the fork: the child compares its parent with it once
-        // the death signal is armed, which closes the race of a launcher killed in between.
-        // SAFETY: getpid has no preconditions.
-        let launcher = unsafe { libc::getpid() };
         let mut command = Command::new(path);
         command
             .args(args)
@@ -243,26 +268,7 @@ impl Running {
         // does not act on SIGTERM until it runs again. The signal goes when the spawning thread
         // ends, so every child, restarts included, is spawned by `launch` on its own thread,
         // which lives as long as the launcher runs the loop.
-        // SAFETY: the closure runs in the child between fork and exec and calls only prctl,
-        // getppid and _exit, which are async-signal-safe; it allocates nothing.
-        unsafe {
-            command.pre_exec(move || {
-                if libc::prctl(
-                    libc::PR_SET_PDEATHSIG,
-                    libc::SIGTERM as libc::c_ulong,
-                    0,
-                    0,
-                    0,
-                ) != 0
-                {
-                    return Err(std::io::Error::last_os_error());
-                }
-                if libc::getppid() != launcher {
-                    libc::_exit(1);
-                }
-                Ok(())
-            });
-        }
+        die_with_parent(&mut command);
         let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
             role: role.as_str(),
             source,

@@ -486,8 +486,24 @@ impl<T: Clone> ReleaseQueue<T> {
     /// assert_eq!(queue.log().len(), 1); // the delay is a fault, logged with the message number
     /// ```
     pub fn offer(&mut self, value: T, message: u64, t: f64, sent_at: f64) -> Vec<Release<T>> {
+        let mut out = Vec::new();
+        self.offer_into(value, message, t, sent_at, &mut out);
+        out
+    }
+
+    /// As [`Self::offer`], appending what leaves to `out`: a caller that offers a message per
+    /// integrator step reuses one buffer instead of allocating one per step.
+    pub fn offer_into(
+        &mut self,
+        value: T,
+        message: u64,
+        t: f64,
+        sent_at: f64,
+        out: &mut Vec<Release<T>>,
+    ) {
         let Some(injector) = self.injector.as_mut() else {
-            return vec![Release { at: sent_at, value }];
+            out.push(Release { at: sent_at, value });
+            return;
         };
         let decision = injector.decide();
         if decision.is_fault() {
@@ -499,19 +515,16 @@ impl<T: Clone> ReleaseQueue<T> {
             });
         }
         if decision.dropped {
-            return Vec::new();
+            return;
         }
         let copies = if decision.duplicated { 2 } else { 1 };
         if decision.reordered {
             self.held.extend(std::iter::repeat_n(value, copies));
-            return Vec::new();
+            return;
         }
         let at = sent_at + decision.extra_delay;
-        let mut out: Vec<Release<T>> = std::iter::repeat_n(value, copies)
-            .map(|value| Release { at, value })
-            .collect();
+        out.extend(std::iter::repeat_n(value, copies).map(|value| Release { at, value }));
         out.extend(self.held.drain(..).map(|value| Release { at, value }));
-        out
     }
 
     /// Messages held back and not yet released (they go behind the next message offered).

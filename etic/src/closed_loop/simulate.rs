@@ -3,7 +3,7 @@
 //! theorems' promises (inter-event bound, envelope, stability).
 
 use etic_actuator::{Snapshot, SnapshotBuffer};
-use etic_common::faults::{Channel, FaultPlan, FaultRecord, ReleaseQueue};
+use etic_common::faults::{Channel, FaultPlan, FaultRecord, Release, ReleaseQueue};
 use etic_common::integrator::IntegratorStats;
 use etic_common::theory::{ThresholdLine, TriggerKind};
 use etic_common::DenseSegment;
@@ -275,6 +275,8 @@ struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
     burst: u32,
     // The three channels' faults, the same release queues the real loop's senders use.
     state_faults: ReleaseQueue<()>,
+    /// What the state channel released for the current step (one buffer for the whole run).
+    released_samples: Vec<Release<()>>,
     snapshot_faults: ReleaseQueue<Snapshot<N>>,
     impulse_faults: ReleaseQueue<Snapshot<N>>,
     fault_log: Vec<FaultRecord>,
@@ -315,6 +317,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
             min_gap: None,
             burst: 0,
             state_faults: ReleaseQueue::new(Channel::State, cfg.faults.state),
+            released_samples: Vec::with_capacity(2),
             snapshot_faults: ReleaseQueue::new(Channel::Snapshot, cfg.faults.snapshot),
             impulse_faults: ReleaseQueue::new(Channel::Impulse, cfg.faults.impulse),
             fault_log: Vec::new(),
@@ -380,11 +383,16 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     /// The sample leaves the plant at its end time; a state delay makes everything the trigger
     /// decides from it later by as much.
     fn deliver_sample(&mut self, segment: &DenseSegment<N>) -> Option<f64> {
-        let state = self
-            .state_faults
-            .offer((), self.sample_seq, segment.t1, segment.t1);
+        self.released_samples.clear();
+        self.state_faults.offer_into(
+            (),
+            self.sample_seq,
+            segment.t1,
+            segment.t1,
+            &mut self.released_samples,
+        );
         self.fault_log.extend(self.state_faults.take_log());
-        let delay = state.first().map(|r| r.at - segment.t1)?;
+        let delay = self.released_samples.first().map(|r| r.at - segment.t1)?;
         if let Some((k, t)) = self.pending_rearm.take() {
             self.trigger.impulse_applied(k, t);
         }
