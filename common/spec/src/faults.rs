@@ -527,6 +527,11 @@ impl<T: Clone> ReleaseQueue<T> {
         out.extend(self.held.drain(..).map(|value| Release { at, value }));
     }
 
+    /// Whether the channel has faults at all (without, every message leaves as sent).
+    pub fn has_faults(&self) -> bool {
+        self.injector.is_some()
+    }
+
     /// Messages held back and not yet released (they go behind the next message offered).
     pub fn held(&self) -> usize {
         self.held.len()

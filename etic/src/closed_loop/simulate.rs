@@ -383,16 +383,21 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     /// The sample leaves the plant at its end time; a state delay makes everything the trigger
     /// decides from it later by as much.
     fn deliver_sample(&mut self, segment: &DenseSegment<N>) -> Option<f64> {
-        self.released_samples.clear();
-        self.state_faults.offer_into(
-            (),
-            self.sample_seq,
-            segment.t1,
-            segment.t1,
-            &mut self.released_samples,
-        );
-        self.fault_log.extend(self.state_faults.take_log());
-        let delay = self.released_samples.first().map(|r| r.at - segment.t1)?;
+        // Without state faults (the common case, once per integrator step) no queue is asked.
+        let delay = if self.state_faults.has_faults() {
+            self.released_samples.clear();
+            self.state_faults.offer_into(
+                (),
+                self.sample_seq,
+                segment.t1,
+                segment.t1,
+                &mut self.released_samples,
+            );
+            self.fault_log.extend(self.state_faults.take_log());
+            self.released_samples.first().map(|r| r.at - segment.t1)?
+        } else {
+            0.0
+        };
         if let Some((k, t)) = self.pending_rearm.take() {
             self.trigger.impulse_applied(k, t);
         }
