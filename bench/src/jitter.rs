@@ -303,8 +303,9 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     println!(
-        "against the slack tau_max - tau = {:.6} model s of {scenario}:",
-        report.slack_model_s
+        "against the slack tau_max - tau = {:.6} model s of {}:",
+        report.slack_model_s,
+        etic::report::Params::of(&scenario).summary()
     );
     for f in &report.per_speed {
         println!(

@@ -57,7 +57,7 @@ impl From<&Option<LatencySummary>> for Tail {
 #[derive(Debug, Serialize)]
 struct Row {
     speed: f64,
-    wait: &'static str,
+    wait: String,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
     events: u64,
@@ -127,8 +127,8 @@ fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
         speed,
-        wait: r.params.wait,
-        horizon: r.params.scenario.horizon,
+        wait: r.params.run.wait.clone().unwrap_or_default(),
+        horizon: r.params.scenario.simulation.horizon.unwrap_or(0.0),
         impulses: r.impulses,
         violations: v.violations,
         late_snapshot: v.violations_with_late_snapshot,
@@ -248,7 +248,7 @@ fn run_speed(
     let mut status = etic::progress::StatusLine::new(false);
     let (horizon, tau) = (scenario.horizon, scenario.tau);
     let tau_max = scenario.analysis().tau_max;
-    let launched = launch(&ctx, None, &Default::default(), &mut |s| {
+    let launched = launch(&ctx, None, &mut |s| {
         status.update(|| {
             format!(
                 "speed {speed}: {}",
@@ -262,7 +262,7 @@ fn run_speed(
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
-    let report = merge(&ctx, &launched, &Default::default());
+    let report = merge(&ctx, &launched);
     // The machine's noise right before this speed's run, side by side with it.
     let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS)?;
     if stop_requested() {

@@ -8,7 +8,7 @@ pub mod ipc;
 // (`etic_common::model::..`) reads as before.
 pub use etic_model::{integrator, model, plants, roots, theory, with_plant};
 // So is the description of a run.
-pub use etic_spec::{faults, output_file, process_faults, scenario, scenario_file};
+pub use etic_spec::{faults, output_file, process_faults, run_spec, scenario, scenario_file};
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};
 pub use model::{PaperExample, Plant, PlantConstants, State};

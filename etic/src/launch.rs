@@ -540,9 +540,9 @@ pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
 pub fn launch(
     ctx: &RunContext,
     histograms: Option<&Path>,
-    process_faults: &ProcessFaultPlan,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<LaunchOutcome, LaunchError> {
+    let process_faults = &ctx.process_faults;
     // First what the user can fix by what they typed (TMPDIR, a run id in use), and before any
     // iceoryx2 resource exists.
     let journals = crate::run_dir::RunDir::create(&ctx.settings.run_id)?;
@@ -570,27 +570,28 @@ pub fn launch(
     Ok(outcome)
 }
 
-/// The flags every role gets: the scenario, the settings, the network faults, and the scenario
-/// file that holds the plant's matrices.
+/// The flags every role gets: the run's spec, one file that holds all of it (scenario, settings,
+/// faults), and where the report and the histograms go.
 fn role_args(
     ctx: &RunContext,
     journals: &crate::run_dir::RunDir,
     histograms: Option<&Path>,
 ) -> Result<Vec<String>, LaunchError> {
-    // The flags carry every number of the scenario but not the plant's matrices: those go to the
-    // children as a scenario file holding just the [plant] table (the flags override the rest).
-    let plant_toml = etic_common::scenario_file::plant_toml(&ctx.scenario.plant);
-    let plant_file = journals
-        .write_file("plant.toml", plant_toml.as_bytes())
+    let spec_file = journals
+        .write_file("run.toml", ctx.spec().to_toml().as_bytes())
         .map_err(|source| LaunchError::JournalDir {
-            path: journals.path().join("plant.toml").display().to_string(),
+            path: journals.path().join("run.toml").display().to_string(),
             source,
         })?;
-    let mut args = vec!["--scenario".to_string(), plant_file.display().to_string()];
-    args.extend(ctx.scenario.to_args());
-    args.extend(ctx.settings.to_args());
-    args.extend(ctx.faults.to_args());
-    args.push("--json".into());
+    // The run id is in the spec too; on the command line as well, it lets `ps` and `pgrep`
+    // tell which run a process belongs to.
+    let mut args = vec![
+        "--spec".to_string(),
+        spec_file.display().to_string(),
+        "--run-id".into(),
+        ctx.settings.run_id.to_string(),
+        "--json".into(),
+    ];
     if let Some(dir) = histograms {
         args.extend(["--histograms".into(), dir.display().to_string()]);
     }

@@ -226,7 +226,7 @@ fn a_process_with_a_different_scenario_is_refused() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("refused to join run"), "{stderr}");
     assert!(
-        stderr.contains("a=2.94e-1") && stderr.contains("a=3e-1"),
+        stderr.contains("a = 0.294") && stderr.contains("a = 0.3,"),
         "{stderr}"
     );
     // SAFETY: signalling our own child.

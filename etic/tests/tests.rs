@@ -489,7 +489,10 @@ fn a_bad_scenario_file_names_file_line_and_column() {
             "[run]\nwait = \"sleepy\"\n",
             ":2:8: unknown wait strategy \"sleepy\"",
         ),
-        ("[faults.impulse]\ndrop = 1.5\n", ":1:1: [faults.impulse]: "),
+        (
+            "[faults.impulse]\ndrop = 1.5\n",
+            ":2:8: [faults.impulse]: drop=1.5",
+        ),
     ] {
         let path = dir.join("bad.toml");
         std::fs::write(&path, text).unwrap();

@@ -150,40 +150,6 @@ impl PlantSpec {
              about shows in eps1 = ln(R/a)/mu and inequality1, the two conditions that depend on R"
         ))
     }
-
-    /// A one-line text of every parameter, for comparing scenarios across processes.
-    pub fn canonical(&self) -> String {
-        match self {
-            Self::Paper => "paper-example".into(),
-            Self::Linear(l) => {
-                let list = |v: &[f64]| {
-                    v.iter()
-                        .map(|x| format!("{x:e}"))
-                        .collect::<Vec<_>>()
-                        .join(",")
-                };
-                let c: Vec<String> =
-                    l.c.iter()
-                        .map(|e| {
-                            format!(
-                                "{:e}+{:e}sin({:e}t+{:e})",
-                                e.value, e.amplitude, e.omega, e.phase
-                            )
-                        })
-                        .collect();
-                format!(
-                    "linear n={} A={} B={} h={} C={}",
-                    l.dim,
-                    list(&l.a),
-                    list(&l.b),
-                    if l.saturation { "sat" } else { "id" },
-                    c.join(",")
-                )
-            }
-            Self::Cubic { radius } => format!("cubic R={radius:e}"),
-            Self::PowerImpulse { c, radius } => format!("power-impulse c={c:e} R={radius:e}"),
-        }
-    }
 }
 
 /// Why a matrix norm, or a constant built from norms, is not a finite number.

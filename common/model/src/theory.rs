@@ -44,7 +44,7 @@ pub fn decayed(half_peaks: [f64; 2]) -> bool {
 }
 
 /// Which rule decides the event times.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum TriggerKind {
     /// Continuous detection (eq. `ETM1`).

@@ -4,7 +4,6 @@
 
 use crate::scenario::excerpt;
 use serde::{Deserialize, Serialize};
-use std::fmt;
 
 /// A channel of the loop.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -19,6 +18,9 @@ pub enum Channel {
 }
 
 impl Channel {
+    /// The three channels, in the loop's order.
+    pub const ALL: [Channel; 3] = [Channel::State, Channel::Snapshot, Channel::Impulse];
+
     /// The name on the command line.
     pub fn as_str(self) -> &'static str {
         match self {
@@ -29,8 +31,10 @@ impl Channel {
     }
 }
 
-/// What may happen to each message of one channel.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// What may happen to each message of one channel: a `--fault CHANNEL:SPEC`, or a
+/// `[faults.CHANNEL]` table of a scenario file (every key optional).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct FaultSpec {
     /// Constant extra delay [model s].
     pub delay: f64,
@@ -55,6 +59,45 @@ impl Default for FaultSpec {
             dup: 0.0,
             reorder: 0.0,
             seed: 1,
+        }
+    }
+}
+
+impl FaultSpec {
+    /// The keys of a spec, in the order they are written.
+    pub const KEYS: [&'static str; 6] = ["delay", "jitter", "drop", "dup", "reorder", "seed"];
+
+    /// What is wrong with the value of `key` on `channel`, if anything: the one check of a value,
+    /// whether it came from a flag or from a file.
+    pub fn check_key(&self, channel: Channel, key: &str) -> Option<String> {
+        let duration = |v: f64| {
+            (!(v.is_finite() && v >= 0.0))
+                .then(|| format!("{key}={v}: expected a non-negative number of model seconds"))
+        };
+        let probability = |v: f64| {
+            (!(0.0..=1.0).contains(&v))
+                .then(|| format!("{key}={v}: expected a probability in [0, 1]"))
+        };
+        match key {
+            "delay" => duration(self.delay),
+            "jitter" => duration(self.jitter),
+            "drop" => probability(self.drop),
+            "dup" => probability(self.dup),
+            "reorder" if channel == Channel::State && self.reorder > 0.0 => Some(
+                "reorder applies to the snapshot and impulse channels; state samples are \
+                 segments of one trajectory"
+                    .into(),
+            ),
+            "reorder" => probability(self.reorder),
+            // At most i64::MAX, so every seed also fits a scenario file's TOML integer.
+            "seed" => (self.seed > i64::MAX as u64).then(|| {
+                format!(
+                    "seed={}: expected a non-negative integer up to {}",
+                    self.seed,
+                    i64::MAX
+                )
+            }),
+            _ => None,
         }
     }
 }
@@ -102,8 +145,9 @@ pub enum FaultParseError {
     File(#[from] crate::scenario_file::ScenarioFileError),
 }
 
-/// Faults per channel.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+/// Faults per channel: the `[faults]` tables of a run spec.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct FaultPlan {
     /// Plant to trigger.
     pub state: Option<FaultSpec>,
@@ -159,60 +203,39 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
             )));
         }
         seen.push(key.trim());
-        let key = excerpt(key);
+        let key = key.trim();
         let value = full_value.trim();
         let shown = excerpt(value);
         let number = || {
             value
-                .trim()
                 .parse::<f64>()
                 .ok()
                 .filter(|v| v.is_finite())
-                .ok_or_else(|| item_err(format!("{key}={shown} is not a finite number")))
+                .ok_or_else(|| item_err(format!("{}={shown} is not a finite number", excerpt(key))))
         };
-        let duration = || {
-            let v = number()?;
-            if v < 0.0 {
-                return Err(item_err(format!(
-                    "{key}={shown}: expected a non-negative number of model seconds"
-                )));
-            }
-            Ok(v)
-        };
-        let probability = || {
-            let v = number()?;
-            if !(0.0..=1.0).contains(&v) {
-                return Err(item_err(format!(
-                    "{key}={shown}: expected a probability in [0, 1]"
-                )));
-            }
-            Ok(v)
-        };
-        match key.trim() {
-            "delay" => f.delay = duration()?,
-            "jitter" => f.jitter = duration()?,
-            "drop" => f.drop = probability()?,
-            "dup" => f.dup = probability()?,
-            "reorder" => f.reorder = probability()?,
+        match key {
+            "delay" => f.delay = number()?,
+            "jitter" => f.jitter = number()?,
+            "drop" => f.drop = number()?,
+            "dup" => f.dup = number()?,
+            "reorder" => f.reorder = number()?,
             "seed" => {
-                // At most i64::MAX, so every seed also fits a scenario file's TOML integer.
-                f.seed = value
-                    .trim()
-                    .parse::<u64>()
-                    .ok()
-                    .filter(|&v| v <= i64::MAX as u64)
-                    .ok_or_else(|| {
-                        item_err(format!(
-                            "seed={shown}: expected a non-negative integer up to {}",
-                            i64::MAX
-                        ))
-                    })?
+                f.seed = value.parse::<u64>().map_err(|_| {
+                    item_err(format!(
+                        "seed={shown}: expected a non-negative integer up to {}",
+                        i64::MAX
+                    ))
+                })?
             }
             other => {
                 return Err(item_err(format!(
-                    "unknown key {other:?}, expected delay, jitter, drop, dup, reorder or seed"
+                    "unknown key {:?}, expected delay, jitter, drop, dup, reorder or seed",
+                    excerpt(other)
                 )))
             }
+        }
+        if let Some(detail) = f.check_key(channel, key) {
+            return Err(item_err(detail));
         }
     }
     Ok((channel, f))
@@ -236,19 +259,7 @@ impl FaultPlan {
         let mut plan = Self::default();
         for text in values {
             let (channel, spec) = parse_one(text)?;
-            if channel == Channel::State && spec.reorder > 0.0 {
-                return Err(FaultParseError::Item {
-                    text: text.clone(),
-                    detail: "reorder applies to the snapshot and impulse channels; state samples \
-                             are segments of one trajectory"
-                        .into(),
-                });
-            }
-            let slot = match channel {
-                Channel::State => &mut plan.state,
-                Channel::Snapshot => &mut plan.snapshot,
-                Channel::Impulse => &mut plan.impulse,
-            };
+            let slot = plan.channel_mut(channel);
             if slot.is_some() {
                 return Err(FaultParseError::Repeated(channel.as_str()));
             }
@@ -258,36 +269,52 @@ impl FaultPlan {
     }
 
     /// The `--fault` flags over the `[faults]` tables of a scenario file: a channel that a flag
-    /// names replaces the file's table for it.
-    pub fn parse_over_file(
+    /// names replaces the file's table for it. A bad value of the file is reported where it stands.
+    pub fn over_file(
         values: &[String],
         file: Option<&crate::scenario_file::LoadedFile>,
     ) -> Result<Self, FaultParseError> {
+        let flagged = Self::parse(values)?;
         let Some(loaded) = file else {
-            return Self::parse(values);
+            return Ok(flagged);
         };
-        let flagged: Vec<&str> = values
-            .iter()
-            .filter_map(|v| v.split_once(':').map(|(c, _)| c.trim()))
-            .collect();
-        let mut all = Vec::new();
-        for spec in loaded.fault_specs() {
-            let channel = spec.split_once(':').map_or("", |(c, _)| c).to_string();
-            if flagged.contains(&channel.as_str()) {
+        let mut plan = loaded.spec.faults;
+        for channel in Channel::ALL {
+            if let Some(spec) = flagged.channel(channel) {
+                *plan.channel_mut(channel) = Some(spec);
                 continue;
             }
-            if let Err(e) = Self::parse(std::slice::from_ref(&spec)) {
-                let offset = loaded.fault_offset(&channel).unwrap_or(0);
-                let text = match e {
-                    FaultParseError::Item { detail, .. } => format!("[faults.{channel}]: {detail}"),
-                    other => other.to_string(),
-                };
-                return Err(loaded.error_at(offset, text).into());
+            let Some(spec) = plan.channel(channel) else {
+                continue;
+            };
+            for key in FaultSpec::KEYS {
+                if let Some(detail) = spec.check_key(channel, key) {
+                    let name = channel.as_str();
+                    let at = format!("faults.{name}.{key}");
+                    return Err(loaded
+                        .error_at_key(&at, format!("[faults.{name}]: {detail}"))
+                        .into());
+                }
             }
-            all.push(spec);
         }
-        all.extend(values.iter().cloned());
-        Self::parse(&all)
+        Ok(plan)
+    }
+
+    /// The faults of `channel`.
+    pub fn channel(&self, channel: Channel) -> Option<FaultSpec> {
+        match channel {
+            Channel::State => self.state,
+            Channel::Snapshot => self.snapshot,
+            Channel::Impulse => self.impulse,
+        }
+    }
+
+    fn channel_mut(&mut self, channel: Channel) -> &mut Option<FaultSpec> {
+        match channel {
+            Channel::State => &mut self.state,
+            Channel::Snapshot => &mut self.snapshot,
+            Channel::Impulse => &mut self.impulse,
+        }
     }
 
     /// Refuses a plan that no run of `horizon` could carry out: a constant delay at least the
@@ -313,37 +340,6 @@ impl FaultPlan {
     /// Whether no fault is planned.
     pub fn is_empty(&self) -> bool {
         self.state.is_none() && self.snapshot.is_none() && self.impulse.is_none()
-    }
-
-    /// The flags that recreate the plan in a child process.
-    pub fn to_args(&self) -> Vec<String> {
-        let mut args = Vec::new();
-        for (channel, spec) in [
-            (Channel::State, self.state),
-            (Channel::Snapshot, self.snapshot),
-            (Channel::Impulse, self.impulse),
-        ] {
-            if let Some(f) = spec {
-                args.push("--fault".to_string());
-                args.push(format!(
-                    "{}:delay={},jitter={},drop={},dup={},reorder={},seed={}",
-                    channel.as_str(),
-                    f.delay,
-                    f.jitter,
-                    f.drop,
-                    f.dup,
-                    f.reorder,
-                    f.seed
-                ));
-            }
-        }
-        args
-    }
-}
-
-impl fmt::Display for FaultPlan {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(f, "{}", self.to_args().join(" "))
     }
 }
 
@@ -642,8 +638,8 @@ mod tests {
             (0.01, 0.002, 0.1, 0.05, 0.2, 9)
         );
         assert!(p.state.is_none() && p.snapshot.is_none());
-        let back = FaultPlan::parse(&p.to_args()[1..]).unwrap();
-        assert_eq!(back, p);
+        let text = toml::to_string(&p).unwrap();
+        assert_eq!(toml::from_str::<FaultPlan>(&text).unwrap(), p);
     }
 
     #[test]

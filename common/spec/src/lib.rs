@@ -6,6 +6,7 @@
 pub mod faults;
 pub mod output_file;
 pub mod process_faults;
+pub mod run_spec;
 pub mod scenario;
 pub mod scenario_file;
 pub mod settings;

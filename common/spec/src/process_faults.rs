@@ -4,7 +4,7 @@
 
 use crate::scenario::excerpt;
 use crate::settings::Role;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::fmt;
 
 /// What the launcher does to a process.
@@ -20,16 +20,71 @@ pub enum ProcessAction {
     },
 }
 
-/// One scheduled process fault.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+/// One scheduled process fault; in a run spec a `[[process_faults]]` table
+/// `{ role, at, kind = "kill" }` or `{ role, at, kind = "pause", duration }`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(try_from = "ProcessFaultTable", into = "ProcessFaultTable")]
 pub struct ProcessFault {
     /// The process it hits.
     pub role: Role,
     /// Model time it happens [model s].
     pub at: f64,
     /// What happens.
-    #[serde(flatten)]
     pub action: ProcessAction,
+}
+
+/// What a process fault does, as its table names it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum ProcessFaultKind {
+    Kill,
+    Pause,
+}
+
+/// A process fault as written: flat, so that an unknown key is refused (serde cannot refuse
+/// unknown keys beside a flattened enum).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct ProcessFaultTable {
+    role: Role,
+    at: f64,
+    kind: ProcessFaultKind,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    duration: Option<f64>,
+}
+
+impl TryFrom<ProcessFaultTable> for ProcessFault {
+    type Error = &'static str;
+    fn try_from(t: ProcessFaultTable) -> Result<Self, Self::Error> {
+        let action = match (t.kind, t.duration) {
+            (ProcessFaultKind::Kill, None) => ProcessAction::Kill,
+            (ProcessFaultKind::Pause, Some(duration)) => ProcessAction::Pause { duration },
+            (ProcessFaultKind::Kill, Some(_)) => {
+                return Err("a kill has no duration (a pause has: kind = \"pause\")")
+            }
+            (ProcessFaultKind::Pause, None) => return Err("a pause needs a duration [model s]"),
+        };
+        Ok(Self {
+            role: t.role,
+            at: t.at,
+            action,
+        })
+    }
+}
+
+impl From<ProcessFault> for ProcessFaultTable {
+    fn from(f: ProcessFault) -> Self {
+        let (kind, duration) = match f.action {
+            ProcessAction::Kill => (ProcessFaultKind::Kill, None),
+            ProcessAction::Pause { duration } => (ProcessFaultKind::Pause, Some(duration)),
+        };
+        Self {
+            role: f.role,
+            at: f.at,
+            kind,
+            duration,
+        }
+    }
 }
 
 impl fmt::Display for ProcessFault {
@@ -104,6 +159,9 @@ pub enum ProcessFaultError {
         /// The value.
         value: f64,
     },
+    /// A `[[process_faults]]` table of the scenario file is wrong where it stands.
+    #[error(transparent)]
+    File(#[from] crate::scenario_file::ScenarioFileError),
     /// Two faults hit the same process at overlapping times.
     #[error("{first} and {second} hit the {role} at overlapping times; give them further apart")]
     Overlap {
@@ -200,6 +258,54 @@ impl ProcessFaultPlan {
                 action: ProcessAction::Pause { duration },
             });
         }
+        Self::in_time_order(faults)
+    }
+
+    /// The `--kill` and `--pause` flags, or if none is given the `[[process_faults]]` tables of
+    /// the scenario file (flags replace the file's list as a whole: which of two schedules the
+    /// user meant is not for etic to guess). A bad value of the file is reported where it stands.
+    pub fn over_file(
+        kills: &[String],
+        pauses: &[String],
+        horizon: f64,
+        file: Option<&crate::scenario_file::LoadedFile>,
+    ) -> Result<Self, ProcessFaultError> {
+        let from_flags = !kills.is_empty() || !pauses.is_empty();
+        let (Some(loaded), false) = (file, from_flags) else {
+            return Self::parse(kills, pauses, horizon);
+        };
+        let listed = &loaded.spec.process_faults;
+        for (i, f) in listed.iter().enumerate() {
+            if !(f.at.is_finite() && (0.0..horizon).contains(&f.at)) {
+                return Err(loaded
+                    .error_at_key(
+                        &format!("process_faults.{i}.at"),
+                        format!(
+                            "at must be a model time in [0, {horizon}) (the horizon), got {}",
+                            short(f.at)
+                        ),
+                    )
+                    .into());
+            }
+            if let ProcessAction::Pause { duration } = f.action {
+                if !(duration.is_finite() && duration > 0.0) {
+                    return Err(loaded
+                        .error_at_key(
+                            &format!("process_faults.{i}.duration"),
+                            format!(
+                                "duration must be a positive finite number of model seconds, got {}",
+                                short(duration)
+                            ),
+                        )
+                        .into());
+                }
+            }
+        }
+        Self::in_time_order(listed.to_vec())
+    }
+
+    /// `faults` sorted by time, refused if two hit one process at overlapping times.
+    fn in_time_order(mut faults: Vec<ProcessFault>) -> Result<Self, ProcessFaultError> {
         faults.sort_by(|a, b| a.at.total_cmp(&b.at));
         for (i, first) in faults.iter().enumerate() {
             let busy_until = first.at

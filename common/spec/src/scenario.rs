@@ -2,13 +2,12 @@
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
 use crate::plants::{GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
+use crate::run_spec::{GainValue, PlantTable};
 use crate::scenario_file::{LoadedFile, ScenarioFileError};
 use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
 use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
-use std::fmt;
 use std::path::PathBuf;
-use toml::Spanned;
 
 /// Dimension of the paper's Section V example.
 pub const PLANT_DIM: usize = 3;
@@ -41,8 +40,9 @@ impl From<TriggerArg> for TriggerKind {
 /// out comes from the file, and failing that from the paper's Section V.
 #[derive(Debug, Clone, Default, Args)]
 pub struct ScenarioArgs {
-    /// Read the scenario from a TOML file (see examples/); flags given as well override it.
-    #[arg(long, value_name = "FILE.toml")]
+    /// Read the run from a TOML file, a run spec (see examples/; `etic scenario show` prints
+    /// one): plant, trigger, simulation, run settings and faults. Flags given as well override it.
+    #[arg(long, visible_alias = "spec", value_name = "FILE.toml")]
     pub scenario: Option<PathBuf>,
     /// Event trigger [default: etm1].
     #[arg(long, value_enum)]
@@ -274,179 +274,183 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
     let Some(loaded) = file else {
         return Ok(PlantSpec::Paper);
     };
-    let p = &loaded.file.plant;
-    let at = |offset: usize, message: String| -> ScenarioError {
-        loaded.error_at(offset, message).into()
+    let plant = PlantFile {
+        loaded,
+        table: &loaded.spec.plant,
+        model: loaded.spec.plant.model.as_deref().unwrap_or("paper"),
     };
-    let model_offset = p.model.as_ref().map_or(0, |m| m.span().start);
-    let model = p.model.as_ref().map_or("paper", |m| m.get_ref().as_str());
-    // Keys of one model given to another are mistakes, not silently ignored values.
-    let stray = |keys: &[(&str, Option<usize>)]| -> Result<(), ScenarioError> {
-        match keys.iter().find_map(|(k, o)| o.map(|o| (k, o))) {
-            Some((key, offset)) => Err(at(
-                offset,
-                format!("{key} does not apply to the {model} plant"),
-            )),
-            None => Ok(()),
-        }
-    };
-    let a_at = p.a.as_ref().map(|v| v.span().start);
-    let b_at = p.b.as_ref().map(|v| v.span().start);
-    let c_at = p.c.as_ref().map(|v| v.span().start);
-    let sat_at = p.saturation.as_ref().map(|v| v.span().start);
-    let radius_at = p.radius.as_ref().map(|v| v.span().start);
-    let rate_at = p.rate.as_ref().map(|v| v.span().start);
-    let positive_at = |name: &str, v: Option<&Spanned<f64>>| -> Result<f64, ScenarioError> {
-        match v {
-            Some(v) if v.get_ref().is_finite() && *v.get_ref() > 0.0 => Ok(*v.get_ref()),
-            Some(v) => Err(at(
-                v.span().start,
-                format!(
-                    "{name} must be a positive finite number, got {}",
-                    v.get_ref()
-                ),
-            )),
-            None => Err(at(model_offset, format!("the {model} plant needs {name}"))),
-        }
-    };
-    match model {
+    match plant.model {
         "paper" => {
-            stray(&[
-                ("a", a_at),
-                ("b", b_at),
-                ("c", c_at),
-                ("saturation", sat_at),
-                ("radius", radius_at),
-                ("rate", rate_at),
-            ])?;
+            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation", "radius", "rate"])?;
             Ok(PlantSpec::Paper)
         }
         "cubic" => {
-            stray(&[
-                ("a", a_at),
-                ("b", b_at),
-                ("c", c_at),
-                ("saturation", sat_at),
-                ("rate", rate_at),
-            ])?;
+            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation", "rate"])?;
             let spec = PlantSpec::Cubic {
-                radius: positive_at("radius", p.radius.as_ref())?,
+                radius: plant.positive("radius", plant.table.radius)?,
             };
             spec.try_constants()
-                .map_err(|e| at(radius_at.unwrap_or(model_offset), e.to_string()))?;
+                .map_err(|e| plant.at_key("radius", e.to_string()))?;
             Ok(spec)
         }
         "power-impulse" => {
-            stray(&[
-                ("a", a_at),
-                ("b", b_at),
-                ("c", c_at),
-                ("saturation", sat_at),
-            ])?;
+            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation"])?;
             Ok(PlantSpec::PowerImpulse {
-                c: positive_at("rate", p.rate.as_ref())?,
-                radius: positive_at("radius", p.radius.as_ref())?,
+                c: plant.positive("rate", plant.table.rate)?,
+                radius: plant.positive("radius", plant.table.radius)?,
             })
         }
         "linear" => {
-            stray(&[("radius", radius_at), ("rate", rate_at)])?;
-            let a = p.a.as_ref().ok_or_else(|| {
-                at(
-                    model_offset,
-                    "the linear plant needs a (its matrix A, as rows)".into(),
-                )
-            })?;
-            let dim = a.get_ref().len();
-            if dim == 0 || dim > MAX_PLANT_DIM {
-                return Err(at(a.span().start, format!("a must be a square matrix of dimension 1 to {MAX_PLANT_DIM}, got {dim} rows")));
-            }
-            let square =
-                |name: &str, m: &Spanned<Vec<Vec<f64>>>| -> Result<Vec<f64>, ScenarioError> {
-                    let rows = m.get_ref();
-                    if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
-                        let shape: Vec<String> = rows.iter().map(|r| r.len().to_string()).collect();
-                        return Err(at(
-                            m.span().start,
-                            format!(
-                                "{name} must be {dim}x{dim} like a, got rows of {} entries",
-                                shape.join(", ")
-                            ),
-                        ));
-                    }
-                    let flat: Vec<f64> = rows.iter().flatten().copied().collect();
-                    if let Some(v) = flat.iter().find(|v| !v.is_finite()) {
-                        return Err(at(
-                            m.span().start,
-                            format!("{name} must have finite entries, got {v}"),
-                        ));
-                    }
-                    Ok(flat)
-                };
-            let a_flat = square("a", a)?;
-            let b_flat = match &p.b {
-                Some(b) => square("b", b)?,
-                None => vec![0.0; dim * dim],
-            };
-            let c = p.c.as_ref().ok_or_else(|| {
-                at(
-                    model_offset,
-                    "the linear plant needs c (its impulse gain C(t), as rows)".into(),
-                )
-            })?;
-            let rows = c.get_ref();
-            if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
-                return Err(at(c.span().start, format!("c must be {dim}x{dim} like a")));
-            }
-            let mut entries = Vec::with_capacity(dim * dim);
-            for g in rows.iter().flatten() {
-                let e = match g {
-                    crate::scenario_file::GainValue::Constant(v) => GainEntry {
-                        value: *v,
-                        ..Default::default()
-                    },
-                    crate::scenario_file::GainValue::Sinusoid(s) => GainEntry {
-                        value: s.value,
-                        amplitude: s.amplitude,
-                        omega: s.omega,
-                        phase: s.phase,
-                    },
-                };
-                if ![e.value, e.amplitude, e.omega, e.phase]
-                    .iter()
-                    .all(|v| v.is_finite())
-                {
-                    return Err(at(c.span().start, "c must have finite entries".into()));
-                }
-                entries.push(e);
-            }
-            let spec = PlantSpec::Linear(LinearSpec {
-                dim,
-                a: a_flat,
-                b: b_flat,
-                saturation: p.saturation.as_ref().is_some_and(|s| *s.get_ref()),
-                c: entries,
-            });
-            // A constant that is not a finite number would make every verdict meaningless: the
-            // plant is refused at the matrix that makes it so, never run with a clamped value.
-            spec.try_constants().map_err(|e| {
-                let offset = match e.matrix {
-                    "b" => b_at.unwrap_or(a.span().start),
-                    "c" => c.span().start,
-                    _ => a.span().start,
-                };
-                at(
-                    offset,
-                    format!(
-                        "{e}; scale the model (e.g. its time unit) so that L1 and L2 are finite"
-                    ),
-                )
-            })?;
-            Ok(spec)
+            plant.refuse_keys_of_other_models(&["radius", "rate"])?;
+            plant.linear()
         }
-        other => Err(at(
-            model_offset,
+        other => Err(plant.at_key(
+            "model",
             ScenarioError::UnknownPlant(other.to_string()).to_string(),
         )),
+    }
+}
+
+/// A `[plant]` table being checked, with the file that places its values.
+struct PlantFile<'a> {
+    loaded: &'a LoadedFile,
+    table: &'a PlantTable,
+    model: &'a str,
+}
+
+impl PlantFile<'_> {
+    /// An error at `key` of the table, or at the model's name if the file does not give `key`.
+    fn at_key(&self, key: &str, message: String) -> ScenarioError {
+        let path = format!("plant.{key}");
+        let at = self
+            .loaded
+            .offset(&path)
+            .or_else(|| self.loaded.offset("plant.model"))
+            .unwrap_or(0);
+        self.loaded.error_at(at, message).into()
+    }
+
+    /// Keys of one model given to another are mistakes, not silently ignored values.
+    fn refuse_keys_of_other_models(&self, keys: &[&str]) -> Result<(), ScenarioError> {
+        let t = self.table;
+        let given = |key: &str| match key {
+            "a" => t.a.is_some(),
+            "b" => t.b.is_some(),
+            "c" => t.c.is_some(),
+            "saturation" => t.saturation.is_some(),
+            "radius" => t.radius.is_some(),
+            _ => t.rate.is_some(),
+        };
+        match keys.iter().find(|k| given(k)) {
+            Some(key) => Err(self.at_key(
+                key,
+                format!("{key} does not apply to the {} plant", self.model),
+            )),
+            None => Ok(()),
+        }
+    }
+
+    fn positive(&self, name: &str, v: Option<f64>) -> Result<f64, ScenarioError> {
+        match v {
+            Some(v) if v.is_finite() && v > 0.0 => Ok(v),
+            Some(v) => Err(self.at_key(
+                name,
+                format!("{name} must be a positive finite number, got {v}"),
+            )),
+            None => Err(self.at_key("model", format!("the {} plant needs {name}", self.model))),
+        }
+    }
+
+    /// `m` as a flat row-major `dim x dim` matrix of finite entries.
+    fn square(&self, name: &str, rows: &[Vec<f64>], dim: usize) -> Result<Vec<f64>, ScenarioError> {
+        if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
+            let shape: Vec<String> = rows.iter().map(|r| r.len().to_string()).collect();
+            return Err(self.at_key(
+                name,
+                format!(
+                    "{name} must be {dim}x{dim} like a, got rows of {} entries",
+                    shape.join(", ")
+                ),
+            ));
+        }
+        let flat: Vec<f64> = rows.iter().flatten().copied().collect();
+        if let Some(v) = flat.iter().find(|v| !v.is_finite()) {
+            return Err(self.at_key(name, format!("{name} must have finite entries, got {v}")));
+        }
+        Ok(flat)
+    }
+
+    /// The impulse gain `C(t)` of a linear plant of dimension `dim`.
+    fn gains(&self, rows: &[Vec<GainValue>], dim: usize) -> Result<Vec<GainEntry>, ScenarioError> {
+        if rows.len() != dim || rows.iter().any(|r| r.len() != dim) {
+            return Err(self.at_key("c", format!("c must be {dim}x{dim} like a")));
+        }
+        let entries: Vec<GainEntry> = rows
+            .iter()
+            .flatten()
+            .cloned()
+            .map(GainEntry::from)
+            .collect();
+        let finite = |e: &GainEntry| {
+            [e.value, e.amplitude, e.omega, e.phase]
+                .iter()
+                .all(|v| v.is_finite())
+        };
+        if !entries.iter().all(finite) {
+            return Err(self.at_key("c", "c must have finite entries".into()));
+        }
+        Ok(entries)
+    }
+
+    fn linear(&self) -> Result<PlantSpec, ScenarioError> {
+        let t = self.table;
+        let a = t.a.as_ref().ok_or_else(|| {
+            self.at_key(
+                "model",
+                "the linear plant needs a (its matrix A, as rows)".into(),
+            )
+        })?;
+        let dim = a.len();
+        if dim == 0 || dim > MAX_PLANT_DIM {
+            return Err(self.at_key(
+                "a",
+                format!(
+                    "a must be a square matrix of dimension 1 to {MAX_PLANT_DIM}, got {dim} rows"
+                ),
+            ));
+        }
+        let a = self.square("a", a, dim)?;
+        let b = match &t.b {
+            Some(b) => self.square("b", b, dim)?,
+            None => vec![0.0; dim * dim],
+        };
+        let c = t.c.as_ref().ok_or_else(|| {
+            self.at_key(
+                "model",
+                "the linear plant needs c (its impulse gain C(t), as rows)".into(),
+            )
+        })?;
+        let spec = PlantSpec::Linear(LinearSpec {
+            dim,
+            a,
+            b,
+            saturation: t.saturation.unwrap_or(false),
+            c: self.gains(c, dim)?,
+        });
+        // A constant that is not a finite number would make every verdict meaningless: the
+        // plant is refused at the matrix that makes it so, never run with a clamped value.
+        spec.try_constants().map_err(|e| {
+            let key = match e.matrix {
+                "b" if t.b.is_some() => "b",
+                "c" => "c",
+                _ => "a",
+            };
+            self.at_key(
+                key,
+                format!("{e}; scale the model (e.g. its time unit) so that L1 and L2 are finite"),
+            )
+        })?;
+        Ok(spec)
     }
 }
 
@@ -474,10 +478,16 @@ impl ScenarioError {
 /// A value and where it came from: `Some(offset)` into the scenario file, `None` for a flag.
 type Sourced<T> = Option<(T, Option<usize>)>;
 
-fn pick<T: Clone>(flag: &Option<T>, file: Option<&Spanned<T>>) -> Sourced<T> {
+/// The flag's value if given, else the file's at `key`, with its offset.
+fn pick<T: Clone>(
+    flag: &Option<T>,
+    file: Option<&LoadedFile>,
+    key: &str,
+    value: impl FnOnce(&crate::run_spec::RunSpec) -> Option<T>,
+) -> Sourced<T> {
     match (flag, file) {
         (Some(v), _) => Some((v.clone(), None)),
-        (None, Some(s)) => Some((s.get_ref().clone(), Some(s.span().start))),
+        (None, Some(loaded)) => value(&loaded.spec).map(|v| (v, loaded.offset(key))),
         (None, None) => None,
     }
 }
@@ -530,35 +540,31 @@ impl ScenarioArgs {
     /// the defaults. A bad value that came from the file is reported at its line and column.
     pub fn resolve(&self) -> Result<ResolvedScenario, ScenarioError> {
         let file = self.scenario.as_deref().map(LoadedFile::load).transpose()?;
-        let f = file.as_ref().map(|l| &l.file);
         let plant = plant_of(file.as_ref())?;
-        let t = f.map(|f| &f.trigger);
-        let sim = f.map(|f| &f.simulation);
-        let x0_file = sim.and_then(|s| s.x0.as_ref()).map(|s| {
-            let text = s
-                .get_ref()
-                .iter()
-                .map(|v| v.to_string())
-                .collect::<Vec<_>>()
-                .join(",");
-            Spanned::new(s.span(), text)
-        });
+        let f = file.as_ref();
+        let x0_text = |x0: &Vec<f64>| x0.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
         let raw = Raw {
             trigger: pick(
                 &self
                     .trigger
                     .map(|t| TriggerKind::from(t).as_str().to_string()),
-                t.and_then(|t| t.kind.as_ref()),
+                f,
+                "trigger.kind",
+                |s| s.trigger.kind.clone(),
             ),
-            a: pick(&self.a, t.and_then(|t| t.a.as_ref())),
-            b: pick(&self.b, t.and_then(|t| t.b.as_ref())),
-            tau: pick(&self.tau, t.and_then(|t| t.tau.as_ref())),
-            delta: pick(&self.delta, t.and_then(|t| t.delta.as_ref())),
-            period: pick(&self.period, t.and_then(|t| t.period.as_ref())),
-            horizon: pick(&self.horizon, sim.and_then(|s| s.horizon.as_ref())),
-            x0: pick(&self.x0, x0_file.as_ref()),
-            rtol: pick(&self.rtol, sim.and_then(|s| s.rtol.as_ref())),
-            atol: pick(&self.atol, sim.and_then(|s| s.atol.as_ref())),
+            a: pick(&self.a, f, "trigger.a", |s| s.trigger.a),
+            b: pick(&self.b, f, "trigger.b", |s| s.trigger.b),
+            tau: pick(&self.tau, f, "trigger.tau", |s| s.trigger.tau),
+            delta: pick(&self.delta, f, "trigger.delta", |s| s.trigger.delta),
+            period: pick(&self.period, f, "trigger.period", |s| s.trigger.period),
+            horizon: pick(&self.horizon, f, "simulation.horizon", |s| {
+                s.simulation.horizon
+            }),
+            x0: pick(&self.x0, f, "simulation.x0", |s| {
+                s.simulation.x0.as_ref().map(x0_text)
+            }),
+            rtol: pick(&self.rtol, f, "simulation.rtol", |s| s.simulation.rtol),
+            atol: pick(&self.atol, f, "simulation.atol", |s| s.simulation.atol),
         };
         // A trigger given as a flag overrides the file's, and with it the file's keys that only
         // the file's trigger uses.
@@ -780,94 +786,6 @@ impl Scenario {
     pub fn x0_state<const N: usize>(&self) -> State<N> {
         State::<N>::from_iterator(self.x0.iter().copied().chain(std::iter::repeat(0.0)))
     }
-
-    /// The flags that recreate this scenario in a child process (floats print round-trip exact).
-    pub fn to_args(&self) -> Vec<String> {
-        let mut args = vec![
-            "--trigger".to_string(),
-            self.trigger.as_str().to_string(),
-            "--a".into(),
-            self.line.a.to_string(),
-            "--b".into(),
-            self.line.b.to_string(),
-            "--tau".into(),
-            self.tau.to_string(),
-        ];
-        if let Some(d) = self.delta {
-            args.extend(["--delta".into(), d.to_string()]);
-        }
-        if let Some(p) = self.period {
-            args.extend(["--period".into(), p.to_string()]);
-        }
-        args.extend([
-            "--horizon".into(),
-            self.horizon.to_string(),
-            "--x0".into(),
-            self.x0
-                .iter()
-                .map(|v| v.to_string())
-                .collect::<Vec<_>>()
-                .join(","),
-            "--rtol".into(),
-            self.tolerances.rtol.to_string(),
-            "--atol".into(),
-            self.tolerances.atol.to_string(),
-        ]);
-        args
-    }
-
-    /// A canonical one-line text of every parameter, for comparing scenarios across processes.
-    pub fn canonical(&self) -> String {
-        let opt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:e}"));
-        format!(
-            "plant={} trigger={} a={:e} b={:e} tau={:e} delta={} period={} horizon={:e} \
-             x0={} rtol={:e} atol={:e}",
-            self.plant.canonical(),
-            self.trigger.as_str(),
-            self.line.a,
-            self.line.b,
-            self.tau,
-            opt(self.delta),
-            opt(self.period),
-            self.horizon,
-            self.x0
-                .iter()
-                .map(|v| format!("{v:e}"))
-                .collect::<Vec<_>>()
-                .join(","),
-            self.tolerances.rtol,
-            self.tolerances.atol
-        )
-    }
-}
-
-impl fmt::Display for Scenario {
-    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        write!(
-            f,
-            "{}: a = {}, b = {}, tau = {}",
-            self.trigger.as_str(),
-            self.line.a,
-            self.line.b,
-            self.tau
-        )?;
-        if let Some(d) = self.delta {
-            write!(f, ", delta = {d}")?;
-        }
-        if let Some(p) = self.period {
-            write!(f, ", period = {p:.6}")?;
-        }
-        write!(
-            f,
-            ", horizon = {}, x0 = ({})",
-            self.horizon,
-            self.x0
-                .iter()
-                .map(|v| v.to_string())
-                .collect::<Vec<_>>()
-                .join(", ")
-        )
-    }
 }
 
 #[cfg(test)]
@@ -1071,7 +989,7 @@ mod tests {
             (c.l1 - 1.0).abs() < 1e-12 && (c.l2 - 0.5).abs() < 1e-12,
             "{c:?}"
         );
-        assert!(s.canonical().starts_with("plant=linear n=2"));
+        assert!(matches!(&s.plant, PlantSpec::Linear(l) if !l.saturation && l.b == [0.0; 4]));
     }
 
     #[test]

@@ -1,181 +1,10 @@
-//! Scenario files: a TOML file with the plant, the trigger, its parameters, the horizon, the run
-//! settings and the faults, read with the position of every value, so that a wrong key, type or
-//! value is reported as `FILE:LINE:COLUMN: what is wrong`. Command-line flags override the file.
+//! Scenario files: a TOML file holding a [`RunSpec`] (plant, trigger, simulation, run settings,
+//! faults), read with the position of every value, so that a wrong key, type or value is reported
+//! as `FILE:LINE:COLUMN: what is wrong`. Command-line flags override the file.
 
-use serde::Deserialize;
+use crate::run_spec::RunSpec;
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use toml::Spanned;
-
-/// The `[plant]` table.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct PlantSection {
-    /// `"paper"` (the paper's Section V example), `"linear"` (`x' = A x + B h(x)`,
-    /// `dx = C(t) x`), `"cubic"` (`f = g = x^3`) or `"power-impulse"` (`f = c x`, `g = x^{3/2}`).
-    pub model: Option<Spanned<String>>,
-    /// `A` of a linear plant, as rows.
-    pub a: Option<Spanned<Vec<Vec<f64>>>>,
-    /// `B` of a linear plant, as rows (default zero).
-    pub b: Option<Spanned<Vec<Vec<f64>>>>,
-    /// Whether `h` is the saturation `clamp(z, -1, 1)` (default false: `h(x) = x`).
-    pub saturation: Option<Spanned<bool>>,
-    /// `C(t)` of a linear plant, as rows; each entry a number or a table
-    /// `{ value, amplitude, omega, phase }` for `value + amplitude sin(omega t + phase)`.
-    pub c: Option<Spanned<Vec<Vec<GainValue>>>>,
-    /// The radius `R` of the ball of the scalar examples.
-    pub radius: Option<Spanned<f64>>,
-    /// The growth rate `c` of the power-impulse example.
-    pub rate: Option<Spanned<f64>>,
-}
-
-/// One entry of `C(t)` in a file.
-#[derive(Debug, Clone)]
-pub enum GainValue {
-    /// A constant.
-    Constant(f64),
-    /// `value + amplitude sin(omega t + phase)`.
-    Sinusoid(SinusoidEntry),
-}
-
-impl<'de> Deserialize<'de> for GainValue {
-    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
-        // By hand rather than untagged, so a table with a wrong key says which key.
-        struct Entry;
-        impl<'de> serde::de::Visitor<'de> for Entry {
-            type Value = GainValue;
-            fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
-                f.write_str("a number or a table { value, amplitude, omega, phase }")
-            }
-            fn visit_f64<E: serde::de::Error>(self, v: f64) -> Result<GainValue, E> {
-                Ok(GainValue::Constant(v))
-            }
-            fn visit_i64<E: serde::de::Error>(self, v: i64) -> Result<GainValue, E> {
-                Ok(GainValue::Constant(v as f64))
-            }
-            fn visit_map<M: serde::de::MapAccess<'de>>(
-                self,
-                map: M,
-            ) -> Result<GainValue, M::Error> {
-                SinusoidEntry::deserialize(serde::de::value::MapAccessDeserializer::new(map))
-                    .map(GainValue::Sinusoid)
-            }
-        }
-        d.deserialize_any(Entry)
-    }
-}
-
-/// A sinusoidal entry of `C(t)`.
-#[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SinusoidEntry {
-    /// Constant part (default 0).
-    #[serde(default)]
-    pub value: f64,
-    /// Amplitude.
-    pub amplitude: f64,
-    /// Angular frequency [rad per model s].
-    pub omega: f64,
-    /// Phase [rad] (default 0; pi/2 for a cosine).
-    #[serde(default)]
-    pub phase: f64,
-}
-
-/// The `[trigger]` table.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct TriggerSection {
-    /// `etm1`, `etm2`, `etm3` or `tt`.
-    pub kind: Option<Spanned<String>>,
-    /// Height of the threshold line at t = 0.
-    pub a: Option<Spanned<f64>>,
-    /// Decay rate of the threshold line.
-    pub b: Option<Spanned<f64>>,
-    /// Actuation delay.
-    pub tau: Option<Spanned<f64>>,
-    /// Sampling period of etm2 and etm3.
-    pub delta: Option<Spanned<f64>>,
-    /// Impulse period of tt.
-    pub period: Option<Spanned<f64>>,
-}
-
-/// The `[simulation]` table.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct SimulationSection {
-    /// Model time to simulate.
-    pub horizon: Option<Spanned<f64>>,
-    /// Initial state.
-    pub x0: Option<Spanned<Vec<f64>>>,
-    /// Relative tolerance.
-    pub rtol: Option<Spanned<f64>>,
-    /// Absolute tolerance at t = 0.
-    pub atol: Option<Spanned<f64>>,
-}
-
-/// The `[run]` table: how the real loop runs.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct RunSection {
-    /// Model seconds per wall second.
-    pub speed: Option<Spanned<f64>>,
-    /// `block`, `spin` or `hybrid`.
-    pub wait: Option<Spanned<String>>,
-    /// Longest model time between two state samples.
-    pub sample_interval: Option<Spanned<f64>>,
-    /// Wall seconds of silence after which a peer counts as hung.
-    pub stall_timeout: Option<Spanned<f64>>,
-}
-
-/// One channel's faults, as in `--fault CHANNEL:SPEC`.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ChannelFaults {
-    /// Constant extra delay [model s].
-    pub delay: Option<f64>,
-    /// Uniform extra delay in [0, jitter) [model s].
-    pub jitter: Option<f64>,
-    /// Probability of loss.
-    pub drop: Option<f64>,
-    /// Probability of a duplicate.
-    pub dup: Option<f64>,
-    /// Probability of being held back behind the next message.
-    pub reorder: Option<f64>,
-    /// Seed of the channel's random stream.
-    pub seed: Option<u64>,
-}
-
-/// The `[faults.CHANNEL]` tables.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FaultsSection {
-    /// Plant to trigger.
-    pub state: Option<Spanned<ChannelFaults>>,
-    /// Trigger to actuator.
-    pub snapshot: Option<Spanned<ChannelFaults>>,
-    /// Actuator to plant.
-    pub impulse: Option<Spanned<ChannelFaults>>,
-}
-
-/// The whole file.
-#[derive(Debug, Clone, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ScenarioFile {
-    /// `[plant]`.
-    #[serde(default)]
-    pub plant: PlantSection,
-    /// `[trigger]`.
-    #[serde(default)]
-    pub trigger: TriggerSection,
-    /// `[simulation]`.
-    #[serde(default)]
-    pub simulation: SimulationSection,
-    /// `[run]`.
-    #[serde(default)]
-    pub run: RunSection,
-    /// `[faults.state]`, `[faults.snapshot]`, `[faults.impulse]`.
-    #[serde(default)]
-    pub faults: FaultsSection,
-}
 
 /// Why a scenario file was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -202,7 +31,7 @@ pub enum ScenarioFileError {
     },
 }
 
-/// A scenario file as read, with its text for locating values.
+/// A scenario file as read: its spec, and where each of its values stands in its text.
 #[derive(Debug, Clone)]
 pub struct LoadedFile {
     /// Where it was read from.
@@ -210,7 +39,9 @@ pub struct LoadedFile {
     /// Its text.
     pub text: String,
     /// Its contents.
-    pub file: ScenarioFile,
+    pub spec: RunSpec,
+    /// Byte offset of every value, by its dotted key path (`trigger.tau`, `process_faults.0.at`).
+    offsets: BTreeMap<String, usize>,
 }
 
 /// The largest scenario file read [bytes]. The paper's scenario is under 1 KiB and an 8x8 plant
@@ -290,6 +121,59 @@ fn line_column(text: &str, offset: usize) -> (usize, usize) {
     (line, column)
 }
 
+/// Records the offset of every value under `path` (dotted keys, array items by index).
+fn collect_offsets(path: &str, item: &toml_edit::Item, into: &mut BTreeMap<String, usize>) {
+    use toml_edit::Item;
+    match item {
+        Item::Table(table) => {
+            for (key, value) in table.iter() {
+                let key = join_key(path, key);
+                into.extend(value.span().map(|s| (key.clone(), s.start)));
+                collect_offsets(&key, value, into);
+            }
+        }
+        Item::ArrayOfTables(tables) => {
+            for (i, table) in tables.iter().enumerate() {
+                let key = join_key(path, &i.to_string());
+                into.extend(table.span().map(|s| (key.clone(), s.start)));
+                for (name, value) in table.iter() {
+                    let name = join_key(&key, name);
+                    into.extend(value.span().map(|s| (name.clone(), s.start)));
+                    collect_offsets(&name, value, into);
+                }
+            }
+        }
+        Item::Value(value) => collect_value_offsets(path, value, into),
+        Item::None => {}
+    }
+}
+
+fn collect_value_offsets(path: &str, value: &toml_edit::Value, into: &mut BTreeMap<String, usize>) {
+    let children: Vec<(String, &toml_edit::Value)> = match value {
+        toml_edit::Value::Array(items) => items
+            .iter()
+            .enumerate()
+            .map(|(i, v)| (join_key(path, &i.to_string()), v))
+            .collect(),
+        toml_edit::Value::InlineTable(table) => {
+            table.iter().map(|(k, v)| (join_key(path, k), v)).collect()
+        }
+        _ => Vec::new(),
+    };
+    for (key, child) in children {
+        into.extend(child.span().map(|s| (key.clone(), s.start)));
+        collect_value_offsets(&key, child, into);
+    }
+}
+
+fn join_key(path: &str, key: &str) -> String {
+    if path.is_empty() {
+        key.to_string()
+    } else {
+        format!("{path}.{key}")
+    }
+}
+
 impl LoadedFile {
     /// Reads and parses `path`.
     pub fn load(path: &Path) -> Result<Self, ScenarioFileError> {
@@ -297,7 +181,7 @@ impl LoadedFile {
             path: path.display().to_string(),
             detail,
         })?;
-        let file: ScenarioFile = toml::from_str(&text).map_err(|e| {
+        let at = |e: toml::de::Error| {
             let (line, column) = e
                 .span()
                 .map_or((1, 1), |span| line_column(&text, span.start));
@@ -307,12 +191,24 @@ impl LoadedFile {
                 column,
                 message: e.message().trim().to_string(),
             }
-        })?;
+        };
+        let spec: RunSpec = toml::from_str(&text).map_err(at)?;
+        // The same text again, for the place of every value: it parsed once, so it parses again.
+        let mut offsets = BTreeMap::new();
+        if let Ok(document) = toml_edit::ImDocument::parse(text.as_str()) {
+            collect_offsets("", document.as_item(), &mut offsets);
+        }
         Ok(Self {
             path: path.to_path_buf(),
             text,
-            file,
+            spec,
+            offsets,
         })
+    }
+
+    /// Where the value at dotted key path `key` (`trigger.tau`) starts, if the file gives it.
+    pub fn offset(&self, key: &str) -> Option<usize> {
+        self.offsets.get(key).copied()
     }
 
     /// An error about the value whose span starts at byte `offset`.
@@ -326,151 +222,11 @@ impl LoadedFile {
         }
     }
 
-    /// The `[faults]` tables as `--fault CHANNEL:SPEC` values.
-    pub fn fault_specs(&self) -> Vec<String> {
-        let f = &self.file.faults;
-        [
-            ("state", &f.state),
-            ("snapshot", &f.snapshot),
-            ("impulse", &f.impulse),
-        ]
-        .into_iter()
-        .filter_map(|(channel, spec)| {
-            let spec = spec.as_ref()?.get_ref();
-            let mut parts = Vec::new();
-            let mut push = |key: &str, v: Option<String>| {
-                if let Some(v) = v {
-                    parts.push(format!("{key}={v}"));
-                }
-            };
-            push("delay", spec.delay.map(|v| v.to_string()));
-            push("jitter", spec.jitter.map(|v| v.to_string()));
-            push("drop", spec.drop.map(|v| v.to_string()));
-            push("dup", spec.dup.map(|v| v.to_string()));
-            push("reorder", spec.reorder.map(|v| v.to_string()));
-            push("seed", spec.seed.map(|v| v.to_string()));
-            (!parts.is_empty()).then(|| format!("{channel}:{}", parts.join(",")))
-        })
-        .collect()
+    /// An error about the value at `key`, placed where it stands (at the file's start if the file
+    /// does not give it).
+    pub fn error_at_key(&self, key: &str, message: impl Into<String>) -> ScenarioFileError {
+        self.error_at(self.offset(key).unwrap_or(0), message)
     }
-
-    /// Where the `[faults.CHANNEL]` table of `channel` starts, if the file has one.
-    pub fn fault_offset(&self, channel: &str) -> Option<usize> {
-        let f = &self.file.faults;
-        match channel {
-            "state" => f.state.as_ref(),
-            "snapshot" => f.snapshot.as_ref(),
-            "impulse" => f.impulse.as_ref(),
-            _ => None,
-        }
-        .map(|s| s.span().start)
-    }
-}
-
-/// The `[plant]` table of `plant`.
-pub fn plant_toml(plant: &crate::plants::PlantSpec) -> String {
-    use crate::plants::PlantSpec;
-    let rows = |dim: usize, m: &[f64]| {
-        m.chunks(dim)
-            .map(|r| {
-                let cells: Vec<String> = r.iter().map(|v| format!("{v:?}")).collect();
-                format!("[{}]", cells.join(", "))
-            })
-            .collect::<Vec<_>>()
-            .join(", ")
-    };
-    match plant {
-        PlantSpec::Paper => "[plant]\nmodel = \"paper\"\n".into(),
-        PlantSpec::Cubic { radius } => format!("[plant]\nmodel = \"cubic\"\nradius = {radius:?}\n"),
-        PlantSpec::PowerImpulse { c, radius } => {
-            format!("[plant]\nmodel = \"power-impulse\"\nrate = {c:?}\nradius = {radius:?}\n")
-        }
-        PlantSpec::Linear(l) => {
-            let c = l
-                .c
-                .chunks(l.dim)
-                .map(|r| {
-                    let cells: Vec<String> = r
-                        .iter()
-                        .map(|e| {
-                            if e.amplitude == 0.0 {
-                                format!("{:?}", e.value)
-                            } else {
-                                format!(
-                                    "{{ value = {:?}, amplitude = {:?}, omega = {:?}, phase = {:?} }}",
-                                    e.value, e.amplitude, e.omega, e.phase
-                                )
-                            }
-                        })
-                        .collect();
-                    format!("[{}]", cells.join(", "))
-                })
-                .collect::<Vec<_>>()
-                .join(", ");
-            format!(
-                "[plant]\nmodel = \"linear\"\na = [{}]\nb = [{}]\nsaturation = {}\nc = [{c}]\n",
-                rows(l.dim, &l.a),
-                rows(l.dim, &l.b),
-                l.saturation
-            )
-        }
-    }
-}
-
-/// The effective scenario, run settings and faults as a scenario file: what `etic scenario show`
-/// prints, and loads back to the same run.
-pub fn effective_toml(
-    scenario: &crate::scenario::Scenario,
-    run: &crate::settings::RunSettings,
-    faults: &crate::faults::FaultPlan,
-) -> String {
-    use std::fmt::Write as _;
-    // `{:?}` prints every f64 so that it reads back exactly, and always as a TOML float.
-    let mut out = String::new();
-    let _ = writeln!(out, "{}", plant_toml(&scenario.plant));
-    let _ = writeln!(out, "[trigger]\nkind = \"{}\"", scenario.trigger.as_str());
-    let _ = writeln!(
-        out,
-        "a = {:?}\nb = {:?}\ntau = {:?}",
-        scenario.line.a, scenario.line.b, scenario.tau
-    );
-    if let Some(d) = scenario.delta {
-        let _ = writeln!(out, "delta = {d:?}");
-    }
-    if let Some(p) = scenario.period {
-        let _ = writeln!(out, "period = {p:?}");
-    }
-    let x0: Vec<String> = scenario.x0.iter().map(|v| format!("{v:?}")).collect();
-    let _ = writeln!(
-        out,
-        "\n[simulation]\nhorizon = {:?}\nx0 = [{}]\nrtol = {:?}\natol = {:?}",
-        scenario.horizon,
-        x0.join(", "),
-        scenario.tolerances.rtol,
-        scenario.tolerances.atol
-    );
-    let _ = writeln!(
-        out,
-        "\n[run]\nspeed = {:?}\nwait = \"{}\"\nsample_interval = {:?}\nstall_timeout = {:?}",
-        run.speed,
-        run.wait.as_str(),
-        run.sample_interval,
-        run.stall_timeout_ns as f64 / 1e9
-    );
-    for (name, spec) in [
-        ("state", faults.state),
-        ("snapshot", faults.snapshot),
-        ("impulse", faults.impulse),
-    ] {
-        if let Some(f) = spec {
-            let _ = writeln!(
-                out,
-                "\n[faults.{name}]\ndelay = {:?}\njitter = {:?}\ndrop = {:?}\ndup = {:?}\nreorder = {:?}\nseed = {}",
-                f.delay, f.jitter, f.drop, f.dup, f.reorder, f.seed
-            );
-        }
-    }
-    out
 }
 
 #[cfg(test)]
@@ -496,12 +252,20 @@ mod tests {
              [faults.impulse]\ndelay = 0.01\nseed = 7\n",
         )
         .unwrap();
-        assert_eq!(f.file.trigger.kind.as_ref().unwrap().get_ref(), "etm2");
-        assert_eq!(*f.file.simulation.horizon.as_ref().unwrap().get_ref(), 5.0);
-        assert_eq!(
-            f.fault_specs(),
-            vec!["impulse:delay=0.01,seed=7".to_string()]
-        );
+        assert_eq!(f.spec.trigger.kind.as_deref(), Some("etm2"));
+        assert_eq!(f.spec.simulation.horizon, Some(5.0));
+        let impulse = f.spec.faults.impulse.unwrap();
+        assert_eq!((impulse.delay, impulse.seed, impulse.drop), (0.01, 7, 0.0));
+        // Every value is found where it stands, inside arrays too.
+        let at = |key: &str| f.offset(key).map(|o| line_column(&f.text, o));
+        assert_eq!(at("trigger.tau"), Some((5, 7)));
+        assert_eq!(at("simulation.x0.1"), Some((9, 12)));
+        assert_eq!(at("faults.impulse.seed"), Some((15, 8)));
+        assert_eq!(at("run.sample_interval"), None);
+        assert!(f
+            .error_at_key("trigger.tau", "tau is wrong")
+            .to_string()
+            .ends_with("ok.toml:5:7: tau is wrong"));
     }
 
     #[test]

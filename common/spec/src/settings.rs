@@ -196,24 +196,6 @@ pub struct RunSettings {
     pub stall_timeout_ns: u64,
 }
 
-impl RunSettings {
-    /// The flags that recreate these settings in a child process.
-    pub fn to_args(&self) -> Vec<String> {
-        vec![
-            "--run-id".into(),
-            self.run_id.to_string(),
-            "--speed".into(),
-            self.speed.to_string(),
-            "--wait".into(),
-            self.wait.as_str().into(),
-            "--sample-interval".into(),
-            self.sample_interval.to_string(),
-            "--stall-timeout".into(),
-            (self.stall_timeout_ns as f64 / 1e9).to_string(),
-        ]
-    }
-}
-
 fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
     if value.is_finite() && value > 0.0 {
         Ok(value)
@@ -298,34 +280,37 @@ impl RunArgs {
         let Some(loaded) = file else {
             return self.check(scenario);
         };
-        let run = &loaded.file.run;
+        let run = &loaded.spec.run;
         let mut merged = self.clone();
         let mut origins: Vec<(&'static str, usize)> = Vec::new();
-        if merged.speed.is_none() {
-            if let Some(v) = &run.speed {
-                merged.speed = Some(*v.get_ref());
-                origins.push(("speed", v.span().start));
-            }
-        }
-        if merged.sample_interval.is_none() {
-            if let Some(v) = &run.sample_interval {
-                merged.sample_interval = Some(*v.get_ref());
-                origins.push(("sample-interval", v.span().start));
-            }
-        }
-        if merged.stall_timeout.is_none() {
-            if let Some(v) = &run.stall_timeout {
-                merged.stall_timeout = Some(*v.get_ref());
-                origins.push(("stall-timeout", v.span().start));
-            }
+        let mut fall_back =
+            |flag: &'static str, key: &str, slot: &mut Option<f64>, v: Option<f64>| {
+                if slot.is_none() && v.is_some() {
+                    *slot = v;
+                    origins.extend(loaded.offset(key).map(|o| (flag, o)));
+                }
+            };
+        fall_back("speed", "run.speed", &mut merged.speed, run.speed);
+        fall_back(
+            "sample-interval",
+            "run.sample_interval",
+            &mut merged.sample_interval,
+            run.sample_interval,
+        );
+        fall_back(
+            "stall-timeout",
+            "run.stall_timeout",
+            &mut merged.stall_timeout,
+            run.stall_timeout,
+        );
+        if merged.run_id.is_none() {
+            merged.run_id.clone_from(&run.run_id);
         }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
-                let wait = WaitStrategy::from_str(v.get_ref(), false).map_err(|_| {
-                    loaded.error_at(
-                        v.span().start,
-                        RunArgsError::UnknownWait(v.get_ref().clone()).to_string(),
-                    )
+                let wait = WaitStrategy::from_str(v, false).map_err(|_| {
+                    loaded
+                        .error_at_key("run.wait", RunArgsError::UnknownWait(v.clone()).to_string())
                 })?;
                 merged.wait = Some(wait);
             }
@@ -425,7 +410,8 @@ impl RunArgs {
                 .wait
                 .unwrap_or_else(|| WaitStrategy::default_for(scenario, speed)),
             sample_interval,
-            stall_timeout_ns: (stall * 1e9) as u64,
+            // Rounded, so that seconds written back (`RunTable::of`) read back to the same nanoseconds.
+            stall_timeout_ns: (stall * 1e9).round() as u64,
         })
     }
 }

@@ -47,6 +47,9 @@ const SPIN_BURST: usize = 64;
 
 /// Attribute key under which a service records the scenario of the run that created it.
 const SCENARIO_KEY: &str = "etic.scenario";
+/// A line a person can read of what the run runs, beside the fingerprint: what a refused process
+/// shows of the run it was refused by.
+const SUMMARY_KEY: &str = "etic.summary";
 /// Hybrid waits start spinning this long before a deadline or an announced impulse. Wake-ups from
 /// a sleep are usually 50-100 us late here, but one in a few hundred is a millisecond late (a
 /// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.
@@ -82,7 +85,10 @@ pub enum ConnectError {
         source: TransportCause,
     },
     /// The run was started with another scenario.
-    #[error("refused to join run: it runs `{theirs}`, this process was started with `{ours}`")]
+    #[error(
+        "refused to join run: its run spec ({theirs}) is not this process's ({ours}); start every \
+         process of a run with the same scenario, settings and faults (one --spec FILE)"
+    )]
     ScenarioMismatch {
         /// This process's scenario.
         ours: String,
@@ -258,6 +264,20 @@ fn scenario_value(ctx: &RunContext) -> String {
     }
 }
 
+/// The run's summary line, cut to what an attribute value holds.
+fn summary_value(ctx: &RunContext) -> String {
+    let mut line = ctx.spec().summary();
+    if line.len() > 256 {
+        let mut cut = 253;
+        while !line.is_char_boundary(cut) {
+            cut -= 1;
+        }
+        line.truncate(cut);
+        line.push_str("...");
+    }
+    line
+}
+
 struct Services<S: Service, T: Debug + ZeroCopySend + 'static> {
     name: String,
     pubsub: PubSubFactory<S, T, ()>,
@@ -277,11 +297,17 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     };
     let service_name = ServiceName::new(&name).map_err(|e| err(cause(e)))?;
     let key = AttributeKey::new(SCENARIO_KEY.as_bytes()).map_err(|e| err(cause(e)))?;
-    let ours = scenario_value(ctx);
-    let value = iceoryx2::service::attribute::AttributeValue::new(ours.as_bytes())
-        .map_err(|e| err(cause(e)))?;
+    let summary_key = AttributeKey::new(SUMMARY_KEY.as_bytes()).map_err(|e| err(cause(e)))?;
+    let fingerprint = scenario_value(ctx);
+    let summary = summary_value(ctx);
+    let attribute = |text: &str| {
+        iceoryx2::service::attribute::AttributeValue::new(text.as_bytes())
+            .map_err(|e| err(cause(e)))
+    };
+    let (fingerprint_value, summary_value) = (attribute(&fingerprint)?, attribute(&summary)?);
     let verifier = AttributeVerifier::new()
-        .require(&key, &value)
+        .require(&key, &fingerprint_value)
+        .and_then(|v| v.require(&summary_key, &summary_value))
         .map_err(|e| err(cause(e)))?;
     let builder = || {
         node.service_builder(&service_name)
@@ -303,8 +329,12 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
             let theirs = builder()
                 .open()
                 .ok()
-                .and_then(|f| f.attributes().key_value(&key, 0).map(|v| v.to_string()))
+                .and_then(|f| {
+                    let value = |k| f.attributes().key_value(k, 0).map(|v| v.to_string());
+                    Some(format!("{} [{}]", value(&summary_key)?, value(&key)?))
+                })
                 .unwrap_or_else(|| "an unknown scenario".to_string());
+            let ours = format!("{summary} [{fingerprint}]");
             return Err(ConnectError::ScenarioMismatch { ours, theirs });
         }
         Err(e) => return Err(err(cause(e))),
@@ -1097,8 +1127,12 @@ mod tests {
             Inbox::<local::Service, u64>::open(&node_b, &other, "x", ChannelQos::queue(4));
         match refused {
             Err(ConnectError::ScenarioMismatch { ours, theirs }) => {
-                assert!(ours.ends_with(" changed"));
-                assert_eq!(theirs, ctx.fingerprint);
+                assert!(ours.ends_with(" changed]"), "{ours}");
+                assert!(
+                    theirs.ends_with(&format!("[{}]", ctx.fingerprint)),
+                    "{theirs}"
+                );
+                assert!(theirs.starts_with("etm1: a = 0.294"), "{theirs}");
             }
             Err(e) => panic!("wrong error: {e}"),
             Ok(_) => panic!("a different scenario was accepted"),

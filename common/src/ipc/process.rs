@@ -7,7 +7,7 @@ use super::run::{quiet_transport_logs, Role, RunArgs, RunArgsError, RunContext};
 use super::signals::install_stop_handler;
 // The journaled records are the journal's; the report parts hold them.
 pub use super::journal::{AppliedImpulse, DetectedEvent};
-use crate::scenario::{ScenarioArgs, ScenarioError};
+use crate::scenario::ScenarioArgs;
 use clap::Parser;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
@@ -27,7 +27,8 @@ pub struct RoleCli {
     #[arg(long, value_name = "DIR")]
     histograms: Option<PathBuf>,
     /// Message faults, repeatable: CHANNEL:SPEC (see `etic simulate --help`); each process
-    /// injects those of the channel it sends on. Every process of a run must be given the same.
+    /// injects those of the channel it sends on. Every process of a run must be given the same
+    /// (`etic run` hands its children one run spec, `--spec FILE`, that holds them all).
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
     /// Append one JSON line per event to FILE, written so that it survives a SIGKILL (`etic run`
@@ -59,15 +60,18 @@ pub enum ProcessStatus {
 /// Why a role could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum RoleError {
-    /// Bad flags.
+    /// Bad flags or a bad run spec.
     #[error(transparent)]
-    Scenario(#[from] ScenarioError),
-    /// Bad run flags.
+    Spec(#[from] crate::run_spec::RunSpecError),
+    /// Run settings the loop cannot serve.
     #[error(transparent)]
     Run(#[from] RunArgsError),
-    /// Bad fault specification.
-    #[error(transparent)]
-    Fault(#[from] crate::faults::FaultParseError),
+    /// No run id, neither as a flag nor in the run spec.
+    #[error(
+        "--run-id is required: the plant, trigger and actuator of a run meet by it (choose one \
+         other users cannot guess; `etic run` makes a random one)"
+    )]
+    NoRunId,
     /// Ports could not be opened (includes a scenario that differs from the run's).
     #[error(transparent)]
     Connect(#[from] ConnectError),
@@ -132,7 +136,7 @@ impl RoleError {
     /// Exit code: 2 for bad input (including a refused scenario), 3 for failures.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Scenario(_) | Self::Run(_) | Self::Fault(_) => 2,
+            Self::Spec(_) | Self::Run(_) | Self::NoRunId => 2,
             Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
             Self::Journal(super::journal::JournalError::NothingToResume { .. }) => 2,
             _ => 3,
@@ -342,36 +346,28 @@ where
             return ExitCode::from(2);
         }
     };
-    // The three processes of a run meet by its id: a fixed default would be a name another user
-    // could guess and block (see `RunId::fresh`), and a fresh one per process would meet no peer.
-    if cli.run.run_id.is_none() {
-        eprintln!(
-            "{}: --run-id is required: the plant, trigger and actuator of a run meet by it \
-             (choose one other users cannot guess; `etic run` makes a random one)",
-            role.as_str()
-        );
-        return ExitCode::from(2);
-    }
-    let validated = cli
-        .scenario
-        .resolve()
-        .map_err(RoleError::from)
-        .and_then(|r| {
-            let settings = cli.run.validate_in(&r.scenario, r.file.as_ref())?;
-            // A role started by hand gets the launcher's pre-run checks too: a speed or sample
-            // interval the loop cannot serve is refused here, not found out after a stall.
-            let explicit_interval = cli.run.sample_interval.is_some()
-                || r.file
-                    .as_ref()
-                    .is_some_and(|f| f.file.run.sample_interval.is_some());
-            settings.check_servable(&r.scenario, explicit_interval)?;
-            Ok((settings, r))
-        })
-        .and_then(|(settings, r)| {
-            let faults = crate::faults::FaultPlan::parse_over_file(&cli.fault, r.file.as_ref())?;
-            Ok((settings, r.scenario, faults))
-        });
-    let (settings, scenario, faults) = match validated {
+    let validated = crate::run_spec::ResolvedRun::resolve(crate::run_spec::RunFlags {
+        scenario: &cli.scenario,
+        run: &cli.run,
+        faults: &cli.fault,
+        kills: &[],
+        pauses: &[],
+    })
+    .map_err(RoleError::from)
+    .and_then(|run| {
+        // The three processes of a run meet by its id: a fixed default would be a name another
+        // user could guess and block (see `RunId::fresh`), and a fresh one per process would
+        // meet no peer.
+        if !run.run_id_given {
+            return Err(RoleError::NoRunId);
+        }
+        // A role started by hand gets the launcher's pre-run checks too: a speed or sample
+        // interval the loop cannot serve is refused here, not found out after a stall.
+        run.settings
+            .check_servable(&run.scenario, run.sample_interval_given)?;
+        Ok(run)
+    });
+    let run = match validated {
         Ok(v) => v,
         Err(e) => {
             eprintln!("{}: {}", role.as_str(), with_causes(&e));
@@ -391,7 +387,7 @@ where
     install_stop_handler();
     quiet_transport_logs();
     super::clock::tighten_timer_slack();
-    let mut ctx = RunContext::new(scenario, settings).with_faults(faults);
+    let mut ctx = RunContext::of(run);
     ctx.journal = cli.journal.map(|path| super::journal::JournalTarget {
         path,
         resume: cli.resume,

@@ -5,6 +5,7 @@
 
 pub use etic_spec::settings::*;
 
+use crate::run_spec::RunSpec;
 use crate::scenario::Scenario;
 use iceoryx2::prelude::*;
 
@@ -24,10 +25,12 @@ pub struct RunContext {
     pub scenario: Scenario,
     /// iceoryx2 configuration with the run's prefix.
     pub config: Config,
-    /// Canonical text of scenario and run settings; processes must agree on it to join.
+    /// The run's whole description ([`RunSpec::fingerprint`]); processes must agree on it to join.
     pub fingerprint: String,
     /// Message faults, injected by each channel's sender.
     pub faults: crate::faults::FaultPlan,
+    /// Process faults (the launcher carries them out; the roles only agree on them).
+    pub process_faults: crate::process_faults::ProcessFaultPlan,
     /// This process's journal (not part of what processes agree on).
     pub journal: Option<super::journal::JournalTarget>,
 }
@@ -45,30 +48,48 @@ impl RunContext {
         if let Ok(prefix) = FileName::new(resource_prefix(&settings.run_id).as_bytes()) {
             config.global.prefix = prefix;
         }
-        let fingerprint = format!(
-            "{} speed={} wait={} sample={}",
-            scenario.canonical(),
-            settings.speed,
-            settings.wait.as_str(),
-            settings.sample_interval
-        );
-        Self {
+        let mut ctx = Self {
             settings,
             scenario,
             config,
-            fingerprint,
+            fingerprint: String::new(),
             faults: crate::faults::FaultPlan::default(),
+            process_faults: crate::process_faults::ProcessFaultPlan::default(),
             journal: None,
-        }
+        };
+        ctx.fingerprint = ctx.spec().fingerprint();
+        ctx
+    }
+
+    /// The context of a resolved run: its scenario, settings and faults.
+    pub fn of(run: crate::run_spec::ResolvedRun) -> Self {
+        Self::new(run.scenario, run.settings)
+            .with_faults(run.faults)
+            .with_process_faults(run.process_faults)
     }
 
     /// The same run with message faults; they are part of what processes must agree on.
     pub fn with_faults(mut self, faults: crate::faults::FaultPlan) -> Self {
-        if !faults.is_empty() {
-            self.fingerprint = format!("{} faults={faults}", self.fingerprint);
-        }
         self.faults = faults;
+        self.fingerprint = self.spec().fingerprint();
         self
+    }
+
+    /// The same run with process faults; they too are part of what processes must agree on.
+    pub fn with_process_faults(mut self, faults: crate::process_faults::ProcessFaultPlan) -> Self {
+        self.process_faults = faults;
+        self.fingerprint = self.spec().fingerprint();
+        self
+    }
+
+    /// The run's description, every default filled in: what the launcher hands its children.
+    pub fn spec(&self) -> RunSpec {
+        RunSpec::of(
+            &self.scenario,
+            &self.settings,
+            &self.faults,
+            &self.process_faults,
+        )
     }
 
     /// The service name of a channel of this run.

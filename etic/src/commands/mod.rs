@@ -6,9 +6,9 @@ use crate::figures::plot::TrajectoryFigure;
 pub use crate::figures::{FigureWriter, FIGURE_EXTENSIONS};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
-use etic_common::faults::FaultPlan;
-use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunId, RunSettings};
-use etic_common::scenario::{ResolvedScenario, ScenarioArgs, ScenarioError};
+use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunSettings};
+use etic_common::run_spec::{ResolvedRun, RunFlags, RunSpecError};
+use etic_common::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -127,6 +127,17 @@ pub enum CliError {
     Figure(#[from] crate::figures::FigureError),
 }
 
+impl From<RunSpecError> for CliError {
+    fn from(e: RunSpecError) -> Self {
+        match e {
+            RunSpecError::Scenario(e) => Self::Scenario(e),
+            RunSpecError::Run(e) => Self::Run(e),
+            RunSpecError::Fault(e) => Self::Fault(e),
+            RunSpecError::ProcessFault(e) => Self::ProcessFault(e),
+        }
+    }
+}
+
 impl CliError {
     /// The exit code this error maps to.
     pub fn exit_code(&self) -> u8 {
@@ -176,19 +187,21 @@ fn print_json<T: serde::Serialize>(value: &T) -> Result<(), CliError> {
     emit(&format!("{text}\n"))
 }
 
-/// The scenario with its file, the fault flags laid over the file's `[faults]`, and the run
-/// flags over its `[run]`. Commands that do not run the loop still pass (default) run flags, so
-/// a mistake anywhere in a file is reported wherever the file is used.
+/// The run the flags describe, each over its part of the scenario file. Commands that do not run
+/// the loop still pass (default) run flags, so a mistake anywhere in a file is reported wherever
+/// the file is used.
 fn resolve_all(
     scenario: &ScenarioArgs,
     fault_flags: &[String],
     run: &RunArgs,
-) -> Result<(ResolvedScenario, FaultPlan, RunSettings), CliError> {
-    let resolved = scenario.resolve()?;
-    let faults = FaultPlan::parse_over_file(fault_flags, resolved.file.as_ref())?;
-    faults.check_horizon(resolved.scenario.horizon)?;
-    let settings = run.validate_in(&resolved.scenario, resolved.file.as_ref())?;
-    Ok((resolved, faults, settings))
+) -> Result<ResolvedRun, CliError> {
+    Ok(ResolvedRun::resolve(RunFlags {
+        scenario,
+        run,
+        faults: fault_flags,
+        kills: &[],
+        pauses: &[],
+    })?)
 }
 
 /// Runs a parsed command and returns its exit code.

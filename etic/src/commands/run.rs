@@ -47,24 +47,17 @@ pub struct RunCommandArgs {
 
 /// Runs `etic run`.
 pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
-    let mut run = args.run.clone();
-    if run.run_id.is_none() {
-        run.run_id = Some(RunId::fresh().to_string());
-    }
-    let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
-    let explicit_interval = run.sample_interval.is_some()
-        || resolved
-            .file
-            .as_ref()
-            .is_some_and(|f| f.file.run.sample_interval.is_some());
-    let scenario = resolved.scenario;
-    settings.check_servable(&scenario, explicit_interval)?;
-    let process_faults = etic_common::process_faults::ProcessFaultPlan::parse(
-        &args.kill,
-        &args.pause,
-        scenario.horizon,
-    )?;
-    refuse_process_faults_that_cannot_end_well(&process_faults, &scenario, &settings)?;
+    let run = ResolvedRun::resolve(RunFlags {
+        scenario: &args.scenario,
+        run: &args.run,
+        faults: &args.fault,
+        kills: &args.kill,
+        pauses: &args.pause,
+    })?;
+    run.settings
+        .check_servable(&run.scenario, run.sample_interval_given)?;
+    let (scenario, settings, process_faults) = (&run.scenario, &run.settings, &run.process_faults);
+    refuse_process_faults_that_cannot_end_well(process_faults, scenario, settings)?;
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
     }
@@ -76,26 +69,23 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
-    let ctx = RunContext::new(scenario, settings).with_faults(faults);
+    let ctx = RunContext::of(run);
     let mut status = crate::progress::StatusLine::new(args.quiet);
     let (horizon, tau, tau_max) = (
         ctx.scenario.horizon,
         ctx.scenario.tau,
         ctx.scenario.analysis().tau_max,
     );
-    let launched = crate::launch::launch(
-        &ctx,
-        args.histograms.as_deref(),
-        &process_faults,
-        &mut |s| status.update(|| crate::progress::run_status(s, horizon, tau, tau_max)),
-    )?;
+    let launched = crate::launch::launch(&ctx, args.histograms.as_deref(), &mut |s| {
+        status.update(|| crate::progress::run_status(s, horizon, tau, tau_max))
+    })?;
     status.finish();
     for child in &launched.children {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());
         }
     }
-    let report = crate::report::run::merge(&ctx, &launched, &process_faults);
+    let report = crate::report::run::merge(&ctx, &launched);
     write_report(&args, &ctx, &report)?;
     Ok(report.exit_code())
 }
@@ -179,13 +169,13 @@ fn write_run_figures(
     let delays = real_delays(report);
     let title = format!(
         "real delay of each impulse: {}, tau = {}, speed {}",
-        report.trigger, ctx.scenario.tau, report.params.speed
+        report.trigger, ctx.scenario.tau, ctx.settings.speed
     );
     let svg = RealDelayFigure::of(&title, report, &delays).to_svg();
     figures.write_both(dir, "real-delay", &svg)?;
     let title = format!(
         "one-way latency per hop: run {} at speed {}",
-        report.params.run_id, report.params.speed
+        ctx.settings.run_id, ctx.settings.speed
     );
     let hops = LatencyFigure::hops_of(report);
     let svg = LatencyFigure {

@@ -21,6 +21,12 @@ pub struct ShowArgs {
     /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
+    /// Process faults of `etic run`, repeatable: ROLE@T (see `etic run --help`).
+    #[arg(long, value_name = "ROLE@T")]
+    kill: Vec<String>,
+    /// Process pauses of `etic run`, repeatable: ROLE@T:D (see `etic run --help`).
+    #[arg(long, value_name = "ROLE@T:D")]
+    pause: Vec<String>,
     /// Print one JSON document on stdout instead of TOML.
     #[arg(long)]
     json: bool,
@@ -28,18 +34,22 @@ pub struct ShowArgs {
 
 /// Runs `etic scenario show`.
 pub(super) fn show(args: &ShowArgs) -> Result<u8, CliError> {
-    let mut run = args.run.clone();
-    if run.run_id.is_none() {
-        run.run_id = Some("show".into());
+    let run = ResolvedRun::resolve(RunFlags {
+        scenario: &args.scenario,
+        run: &args.run,
+        faults: &args.fault,
+        kills: &args.kill,
+        pauses: &args.pause,
+    })?;
+    let mut spec = run.spec();
+    // A fresh id is this showing's, not the scenario's: a file meant for many runs has none.
+    if !run.run_id_given {
+        spec.run.run_id = None;
     }
-    let (resolved, faults, settings) = resolve_all(&args.scenario, &args.fault, &run)?;
-    let text = etic_common::scenario_file::effective_toml(&resolved.scenario, &settings, &faults);
     if args.json {
-        // The same document as JSON: parse our own TOML back as a generic table.
-        let table: toml::Table = toml::from_str(&text).unwrap_or_default();
-        print_json(&table)?;
+        print_json(&spec)?;
     } else {
-        emit(&text)?;
+        emit(&spec.to_toml())?;
     }
     Ok(0)
 }

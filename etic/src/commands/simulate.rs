@@ -34,8 +34,9 @@ pub struct SimulateArgs {
 
 /// Runs `etic simulate`.
 pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
-    let (resolved, faults, _) = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
-    let scenario = resolved.scenario;
+    let ResolvedRun {
+        scenario, faults, ..
+    } = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }
@@ -66,7 +67,7 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
             crate::simulate::MAX_TRAJECTORY_POINTS
         );
     }
-    let title = format!("{scenario}");
+    let title = crate::report::Params::of(&scenario).summary();
     let trajectory = || {
         TrajectoryFigure {
             title: &title,

@@ -51,7 +51,7 @@ pub(super) fn run(args: &SweepArgs) -> Result<u8, CliError> {
         },
     )?;
     let mut plan = plan;
-    plan.faults = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?.1;
+    plan.faults = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?.faults;
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }

@@ -35,7 +35,7 @@ impl<'a> RealDelayFigure<'a> {
             title,
             delays,
             not_applied: report.events.len() - delays.len().min(report.events.len()),
-            tau: report.params.scenario.tau,
+            tau: report.params.scenario.trigger.tau.unwrap_or(0.0),
             tau_max: report.verdict.tau_max,
         }
     }

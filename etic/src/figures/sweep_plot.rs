@@ -238,17 +238,14 @@ mod tests {
             from: 0.01,
             to: 0.3,
             steps: 3,
-            base: crate::report::Params {
-                a: 0.294,
-                b: 0.1,
-                tau: 0.05,
-                delta: None,
-                period: None,
-                horizon: 5.0,
-                x0: vec![0.1, 0.2, -0.1],
-                rtol: 1e-10,
-                atol: 1e-12,
-            },
+            base: crate::report::Params::of(
+                &etic_common::scenario::ScenarioArgs {
+                    horizon: Some(5.0),
+                    ..Default::default()
+                }
+                .validate()
+                .unwrap(),
+            ),
             theorem_bound: (param == SweepParam::Tau).then_some(AxisBound {
                 name: "tau_max",
                 theorem: "Theorem 1",

@@ -13,20 +13,16 @@ use etic_common::theory::{decayed, within_bound, Analysis};
 use serde::Serialize;
 use std::fmt::Write as _;
 
-/// The run's own parameters beside the scenario's.
+/// The run's own parameters beside the scenario's: the run spec's `[trigger]`, `[simulation]`
+/// and `[run]` tables, flattened.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct RunParams {
     /// The scenario.
     #[serde(flatten)]
     pub scenario: Params,
-    /// Run id.
-    pub run_id: String,
-    /// Model seconds per wall second.
-    pub speed: f64,
-    /// Wait strategy.
-    pub wait: &'static str,
-    /// Longest model time between two samples.
-    pub sample_interval: f64,
+    /// Run id, speed, wait strategy, sample interval, stall timeout.
+    #[serde(flatten)]
+    pub run: etic_common::run_spec::RunTable,
 }
 
 /// One event of the real loop.
@@ -277,11 +273,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 }
 
 /// Merges what the launcher collected.
-pub fn merge(
-    ctx: &RunContext,
-    launched: &LaunchOutcome,
-    process_faults: &etic_common::process_faults::ProcessFaultPlan,
-) -> RunReport {
+pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let s: &Scenario = &ctx.scenario;
     let analysis = s.analysis();
     let parts = Parts::of(launched);
@@ -306,10 +298,7 @@ pub fn merge(
         plant: s.plant.name(),
         params: RunParams {
             scenario: Params::of(s),
-            run_id: ctx.settings.run_id.to_string(),
-            speed: ctx.settings.speed,
-            wait: ctx.settings.wait.as_str(),
-            sample_interval: ctx.settings.sample_interval,
+            run: etic_common::run_spec::RunTable::of(&ctx.settings),
         },
         comparison: time_triggered_comparison(s, &analysis, impulses),
         bounds: analysis,
@@ -334,8 +323,8 @@ pub fn merge(
         },
         stop,
         faults: network_fault_report(ctx, launched),
-        process_faults: (!process_faults.is_empty()).then(|| ProcessFaultReport {
-            plan: process_faults.clone(),
+        process_faults: (!ctx.process_faults.is_empty()).then(|| ProcessFaultReport {
+            plan: ctx.process_faults.clone(),
             log: launched.process_faults.clone(),
         }),
         verdict,
@@ -629,7 +618,10 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     let _ = writeln!(
         out,
         "etic run {}: {} at speed {} ({} wait)",
-        r.params.run_id, ctx.scenario, r.params.speed, r.params.wait
+        ctx.settings.run_id,
+        Params::of(&ctx.scenario).summary(),
+        ctx.settings.speed,
+        ctx.settings.wait.as_str()
     );
     write_processes(&mut out, r);
     let a = &r.accounting;

@@ -12,45 +12,8 @@ use std::fmt::Write as _;
 /// not Zeno-free: grid times and event times carry rounding in their last bits.
 pub(crate) const GAP_TOLERANCE: f64 = 1e-9;
 
-/// The scenario's parameters as reported.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Params {
-    /// Threshold height.
-    pub a: f64,
-    /// Threshold decay rate.
-    pub b: f64,
-    /// Actuation delay.
-    pub tau: f64,
-    /// Sampling period (ETM2/ETM3), else `null`.
-    pub delta: Option<f64>,
-    /// Impulse period (tt), else `null`.
-    pub period: Option<f64>,
-    /// Model time simulated.
-    pub horizon: f64,
-    /// Initial state.
-    pub x0: Vec<f64>,
-    /// Relative tolerance.
-    pub rtol: f64,
-    /// Absolute tolerance.
-    pub atol: f64,
-}
-
-impl Params {
-    /// The parameters of a scenario.
-    pub fn of(s: &Scenario) -> Self {
-        Self {
-            a: s.line.a,
-            b: s.line.b,
-            tau: s.tau,
-            delta: s.delta,
-            period: s.period,
-            horizon: s.horizon,
-            x0: s.x0.clone(),
-            rtol: s.tolerances.rtol,
-            atol: s.tolerances.atol,
-        }
-    }
-}
+/// The scenario's parameters as reported: the run spec's `[trigger]` and `[simulation]` tables.
+pub use etic_common::run_spec::Params;
 
 /// The report of `etic bounds`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -383,7 +346,7 @@ pub(crate) fn num(v: f64, digits: usize) -> String {
 pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
     let b = &r.bounds;
     let mut out = String::new();
-    let _ = writeln!(out, "etic bounds: {s}");
+    let _ = writeln!(out, "etic bounds: {}", Params::of(s).summary());
     let _ = writeln!(
         out,
         "  L1 = {}  L2 = {}  mu = {}  R = {}",
@@ -445,7 +408,7 @@ pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
     let b = &r.bounds;
     let v = &r.verdict;
     let mut out = String::new();
-    let _ = writeln!(out, "etic simulate: {s}");
+    let _ = writeln!(out, "etic simulate: {}", Params::of(s).summary());
     let _ = writeln!(
         out,
         "  {}: rho = {:.4}, Gamma = {}, tau_max = {}: {}",

@@ -73,12 +73,7 @@ fn the_run_directory_is_private_and_one_planted_at_the_old_path_is_left_alone() 
     let id = unique_id("fplant");
     let precious = Precious::new();
     let old = std::env::temp_dir().join(format!("etic-{id}"));
-    let names = [
-        "plant.jsonl",
-        "trigger.jsonl",
-        "actuator.jsonl",
-        "plant.toml",
-    ];
+    let names = ["plant.jsonl", "trigger.jsonl", "actuator.jsonl", "run.toml"];
     let mut acts = vec![Act::mkdir(&old, 0o777)];
     for name in names {
         acts.push(Act::symlink(&precious.path, &old.join(name)));
@@ -102,7 +97,7 @@ fn the_run_directory_is_private_and_one_planted_at_the_old_path_is_left_alone() 
     });
     for file in journals
         .iter()
-        .chain([&dir.join("plant.toml"), &dir.join("run.lock")])
+        .chain([&dir.join("run.toml"), &dir.join("run.lock")])
     {
         assert_eq!(mode(file), 0o600, "{}", file.display());
     }
