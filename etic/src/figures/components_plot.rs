@@ -24,37 +24,8 @@ impl ComponentsFigure<'_> {
     /// The SVG document.
     pub fn to_svg(&self) -> String {
         let dim = self.trajectory.first().map_or(0, |p| p.x.len());
-        let (lo, hi) = self
-            .trajectory
-            .iter()
-            .flat_map(|p| p.x.iter().copied())
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-                (l.min(v), h.max(v))
-            });
-        let (lo, hi) = if lo <= hi { (lo, hi) } else { (-1.0, 1.0) };
-        let pad = (hi - lo) * 0.06;
         let impulses: Vec<f64> = self.events.iter().filter_map(|e| e.t_impulse).collect();
-
-        let mut legend: Vec<LegendEntry> = (0..dim)
-            .map(|i| {
-                LegendEntry::new(
-                    Symbol::Line {
-                        colour: colour(i),
-                        dash: None,
-                    },
-                    format!("x{}", i + 1),
-                )
-            })
-            .collect();
-        legend.push(LegendEntry::new(
-            Symbol::Line {
-                colour: MARK,
-                dash: Some(IMPULSE_DASH),
-            },
-            format!("impulse at t_k + tau ({})", impulses.len()),
-        ));
-        let frame = Frame::new((0.0, self.horizon), (lo - pad, hi + pad), false, legend);
+        let frame = self.frame(dim, impulses.len());
         let (y_lo, y_hi) = frame.y_range;
 
         let mut svg = String::new();
@@ -84,21 +55,52 @@ impl ComponentsFigure<'_> {
             );
         }
         for i in 0..dim {
-            let mut points = String::new();
-            for p in self.trajectory {
-                if let Some(v) = p.x.get(i).filter(|v| v.is_finite()) {
-                    let _ = write!(points, "{:.2},{:.2} ", frame.x(p.t), frame.y(*v));
-                }
-            }
-            let _ = writeln!(
-                svg,
-                r#"<polyline points="{points}" fill="none" stroke="{}" stroke-width="1.3"/>"#,
-                colour(i)
-            );
+            let points: Vec<(f64, f64)> = self
+                .trajectory
+                .iter()
+                .filter_map(|p| {
+                    let v = p.x.get(i).filter(|v| v.is_finite())?;
+                    Some((frame.x(p.t), frame.y(*v)))
+                })
+                .collect();
+            frame.polyline(&mut svg, &points, colour(i), 1.3, None);
         }
         frame.axes(&mut svg, "model time t [s]", "state x_i(t) [units of x]");
         frame.close(&mut svg);
         svg
+    }
+
+    /// Time across, every component's range with a margin up, a legend entry per component.
+    fn frame(&self, dim: usize, impulses: usize) -> Frame {
+        let (lo, hi) = self
+            .trajectory
+            .iter()
+            .flat_map(|p| p.x.iter().copied())
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+        let (lo, hi) = if lo <= hi { (lo, hi) } else { (-1.0, 1.0) };
+        let pad = (hi - lo) * 0.06;
+        let mut legend: Vec<LegendEntry> = (0..dim)
+            .map(|i| {
+                LegendEntry::new(
+                    Symbol::Line {
+                        colour: colour(i),
+                        dash: None,
+                    },
+                    format!("x{}", i + 1),
+                )
+            })
+            .collect();
+        legend.push(LegendEntry::new(
+            Symbol::Line {
+                colour: MARK,
+                dash: Some(IMPULSE_DASH),
+            },
+            format!("impulse at t_k + tau ({impulses})"),
+        ));
+        Frame::new((0.0, self.horizon), (lo - pad, hi + pad), false, legend)
     }
 }
 

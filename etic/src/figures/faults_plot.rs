@@ -2,7 +2,7 @@
 //! impulse delay, stable or not, against the theorem's `tau_max` and the empirical boundary.
 
 use crate::figures::frame::{
-    decades, linear_ticks, log_ticks, xml_escape, Frame, LegendEntry, Symbol,
+    decades, linear_ticks, log_ticks, Frame, LegendEntry, Symbol, VerticalMark,
 };
 use std::fmt::Write as _;
 
@@ -45,31 +45,65 @@ impl FaultCampaignFigure<'_> {
             .iter()
             .filter(|p| p.total_delay.is_finite() && p.final_norm.is_finite() && p.final_norm > 0.0)
             .collect();
+        let (y_lo, y_hi) = norm_decades(&finite);
+        let frame = Frame::new(self.delay_range(&finite), (y_lo, y_hi), true, self.legend());
+        let mut svg = String::new();
+        frame.open(&mut svg, self.title);
+        frame.grid(
+            &mut svg,
+            &linear_ticks(frame.x_range.0, frame.x_range.1, 6.0),
+            &log_ticks(y_lo, y_hi),
+        );
+        for (value, colour, dash, label) in [
+            (self.tau_max, THEOREM, "5,3", "tau_max"),
+            (self.boundary, EMPIRICAL, "2,2", "boundary"),
+        ] {
+            if let Some(at) = value {
+                let mark = VerticalMark {
+                    at,
+                    colour,
+                    dash,
+                    label,
+                    row: 0,
+                };
+                frame.vertical_mark(&mut svg, &mark);
+            }
+        }
+        for p in &finite {
+            let colour = if p.stable { STABLE } else { UNSTABLE };
+            let _ = writeln!(
+                svg,
+                r#"<circle cx="{:.2}" cy="{:.2}" r="3.6" fill="{colour}"/>"#,
+                frame.x(p.total_delay),
+                frame.y(p.final_norm)
+            );
+        }
+        frame.axes(
+            &mut svg,
+            "total impulse delay tau + injected [model s]",
+            "final V",
+        );
+        frame.close(&mut svg);
+        svg
+    }
+
+    /// The x axis: the rows' delays, tau and both bounds, with a margin.
+    fn delay_range(&self, finite: &[&CampaignPoint]) -> (f64, f64) {
         let xs = finite.iter().map(|p| p.total_delay).chain(
             [Some(self.tau), self.tau_max, self.boundary]
                 .into_iter()
                 .flatten(),
         );
-        let (x_lo, x_hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+        let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
             (l.min(v), h.max(v))
         });
-        let (x_lo, x_hi) = if x_lo.is_finite() {
-            (x_lo, x_hi)
-        } else {
-            (0.0, 1.0)
-        };
-        let pad = (x_hi - x_lo).max(1e-9) * 0.04;
-        let (y_lo, y_hi) = finite
-            .iter()
-            .map(|p| p.final_norm)
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-                (l.min(v), h.max(v))
-            });
-        let (y_lo, y_hi) = if y_lo.is_finite() {
-            decades(y_lo, y_hi)
-        } else {
-            (1e-3, 1.0)
-        };
+        let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+        let pad = (hi - lo).max(1e-9) * 0.04;
+        (lo - pad, hi + pad)
+    }
+
+    /// The two colours, then each bound that is known.
+    fn legend(&self) -> Vec<LegendEntry> {
         let mut legend = vec![
             LegendEntry::new(Symbol::Bar { colour: STABLE }, "stable"),
             LegendEntry::new(Symbol::Bar { colour: UNSTABLE }, "not stable"),
@@ -92,51 +126,22 @@ impl FaultCampaignFigure<'_> {
                 format!("empirical boundary = {b:.4}"),
             ));
         }
-        let frame = Frame::new((x_lo - pad, x_hi + pad), (y_lo, y_hi), true, legend);
-        let mut svg = String::new();
-        frame.open(&mut svg, self.title);
-        frame.grid(
-            &mut svg,
-            &linear_ticks(frame.x_range.0, frame.x_range.1, 6.0),
-            &log_ticks(y_lo, y_hi),
-        );
-        let (top, bottom) = (frame.top, frame.x_axis());
-        for (value, colour, dash, label) in [
-            (self.tau_max, THEOREM, "5,3", "tau_max"),
-            (self.boundary, EMPIRICAL, "2,2", "boundary"),
-        ] {
-            if let Some(v) = value {
-                let x = frame.x(v);
-                // A label near the right edge goes left of its line, so it is not cut off.
-                let (label_x, anchor) = if x > frame.right_edge() - 70.0 {
-                    (x - 3.0, "end")
-                } else {
-                    (x + 3.0, "start")
-                };
-                let _ = writeln!(
-                    svg,
-                    r#"<line x1="{x:.2}" y1="{top}" x2="{x:.2}" y2="{bottom}" stroke="{colour}" stroke-width="1.4" stroke-dasharray="{dash}"/><text x="{label_x:.2}" y="{:.2}" fill="{colour}" text-anchor="{anchor}">{}</text>"#,
-                    top + 12.0,
-                    xml_escape(label)
-                );
-            }
-        }
-        for p in &finite {
-            let colour = if p.stable { STABLE } else { UNSTABLE };
-            let _ = writeln!(
-                svg,
-                r#"<circle cx="{:.2}" cy="{:.2}" r="3.6" fill="{colour}"/>"#,
-                frame.x(p.total_delay),
-                frame.y(p.final_norm)
-            );
-        }
-        frame.axes(
-            &mut svg,
-            "total impulse delay tau + injected [model s]",
-            "final V",
-        );
-        frame.close(&mut svg);
-        svg
+        legend
+    }
+}
+
+/// Whole decades covering the rows' final `V` (1e-3 to 1 if there is none).
+fn norm_decades(finite: &[&CampaignPoint]) -> (f64, f64) {
+    let (lo, hi) = finite
+        .iter()
+        .map(|p| p.final_norm)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if lo.is_finite() {
+        decades(lo, hi)
+    } else {
+        (1e-3, 1.0)
     }
 }
 

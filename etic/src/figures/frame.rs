@@ -1,5 +1,5 @@
 //! What every figure shares: nice tick values, tick labels, text escaping, and the frame of a
-//! plot (SVG header, plot area, grid, axes, labels) that the newer figures draw on.
+//! plot (SVG header, plot area, grid, axes, labels, legend, marks) that every figure draws on.
 
 use std::fmt::Write as _;
 
@@ -65,12 +65,12 @@ pub fn tick_label(v: f64, step: f64) -> String {
 
 /// The font stack of every figure; a PNG gets the system's sans-serif (see `png`).
 pub const FONT_FAMILY: &str = "Helvetica, Arial, sans-serif";
-/// Text size of the newer figures, readable at 500 x 320 px.
+/// Text size of the column-sized figures, readable at 500 x 320 px.
 pub const FONT_SIZE: f64 = 11.0;
 /// Width of a character at `FONT_SIZE`, for laying out legends: DejaVu Sans, among the wider
 /// faces, averages 5.3 px on our legends' text.
 const CHAR_WIDTH: f64 = 5.6;
-/// Height of a legend row.
+/// Height of a legend row at `FONT_SIZE`.
 const LEGEND_ROW: f64 = 15.0;
 
 /// Colours that stay apart from each other on screen and in print (matplotlib's tab10,
@@ -81,6 +81,53 @@ pub const PALETTE: [&str; 9] = [
 ];
 /// The colour of marks that are not data (impulse times, bounds).
 pub const MARK: &str = "#555555";
+
+/// The size of a figure, its margins and its text: the page a [`Frame`] is laid out on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Page {
+    /// Figure width [px].
+    pub width: f64,
+    /// Figure height [px].
+    pub height: f64,
+    /// Margin left of the plot area (tick labels and the y label).
+    pub left: f64,
+    /// Margin right of it.
+    pub right: f64,
+    /// Margin above it (the title).
+    pub top: f64,
+    /// Size of tick labels and legend text [px]; every offset below the axis scales with it.
+    pub font_size: f64,
+    /// Size of the title [px].
+    pub title_size: f64,
+}
+
+impl Page {
+    /// Sized for a paper column: about 3.5 in wide at 144 dpi. Most figures.
+    pub const COLUMN: Page = Page {
+        width: 500.0,
+        height: 320.0,
+        left: 58.0,
+        right: 14.0,
+        top: 30.0,
+        font_size: FONT_SIZE,
+        title_size: 12.0,
+    };
+    /// The paper's figure (`etic simulate --plot`): wider, with larger text.
+    pub const PAPER: Page = Page {
+        width: 720.0,
+        height: 420.0,
+        left: 70.0,
+        right: 20.0,
+        top: 40.0,
+        font_size: 13.0,
+        title_size: 15.0,
+    };
+
+    /// How much larger than the column's text this page's is.
+    fn scale(&self) -> f64 {
+        self.font_size / FONT_SIZE
+    }
+}
 
 /// How a legend entry is drawn.
 #[derive(Debug, Clone, PartialEq)]
@@ -101,6 +148,20 @@ pub enum Symbol {
     LineDot {
         /// Colour of both.
         colour: &'static str,
+    },
+    /// A short vertical segment (a jump, such as an impulse).
+    Upright {
+        /// Stroke colour.
+        colour: &'static str,
+    },
+    /// A circle (a marker), outlined when `stroke` is set.
+    Circle {
+        /// Radius [px].
+        radius: f64,
+        /// Fill colour ("white" for a hollow marker).
+        fill: &'static str,
+        /// Outline colour, drawn 1.6 px wide.
+        stroke: Option<&'static str>,
     },
     /// Text alone.
     None,
@@ -124,14 +185,34 @@ impl LegendEntry {
         }
     }
 
-    fn width(&self) -> f64 {
+    fn width(&self, scale: f64) -> f64 {
         let symbol = if self.symbol == Symbol::None {
             0.0
         } else {
             24.0
         };
-        symbol + self.text.chars().count() as f64 * CHAR_WIDTH + 14.0
+        symbol + text_width(&self.text, scale) + 14.0
     }
+}
+
+/// The estimated width of `text` at `scale` times `FONT_SIZE`.
+fn text_width(text: &str, scale: f64) -> f64 {
+    text.chars().count() as f64 * CHAR_WIDTH * scale
+}
+
+/// A labelled vertical line across the plot area: a bound or a nominal value on the x axis.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VerticalMark<'a> {
+    /// Where, in data x.
+    pub at: f64,
+    /// Colour of the line and its label.
+    pub colour: &'a str,
+    /// Its dash array, e.g. "5 3".
+    pub dash: &'a str,
+    /// The label at its top.
+    pub label: &'a str,
+    /// The label's row from the top, so marks a few pixels apart keep their labels apart.
+    pub row: usize,
 }
 
 /// The plot area of a figure and the map from data to SVG coordinates. The legend goes in rows
@@ -154,50 +235,56 @@ pub struct Frame {
     pub y_range: (f64, f64),
     /// Logarithmic y axis.
     pub y_log: bool,
+    /// The text sizes of the page.
+    font_size: f64,
+    title_size: f64,
     /// The legend, laid out in rows.
     legend: Vec<Vec<LegendEntry>>,
 }
 
 impl Frame {
-    /// A frame of the newer figures' size (500 x 320 px) with its legend laid out in rows.
+    /// A frame on a [`Page::COLUMN`] with its legend laid out in rows.
     pub fn new(
         x_range: (f64, f64),
         y_range: (f64, f64),
         y_log: bool,
         legend: Vec<LegendEntry>,
     ) -> Self {
-        let (width, left, right) = (500.0, 58.0, 14.0);
-        let mut rows: Vec<Vec<LegendEntry>> = Vec::new();
-        let mut used = f64::INFINITY;
-        let room = width - 24.0;
-        for entry in legend {
-            let w = entry.width();
-            if used + w > room {
-                rows.push(Vec::new());
-                used = 0.0;
-            }
-            used += w;
-            if let Some(row) = rows.last_mut() {
-                row.push(entry);
-            }
-        }
+        Self::on_page(Page::COLUMN, x_range, y_range, y_log, legend)
+    }
+
+    /// A frame on `page` with its legend laid out in rows.
+    pub fn on_page(
+        page: Page,
+        x_range: (f64, f64),
+        y_range: (f64, f64),
+        y_log: bool,
+        legend: Vec<LegendEntry>,
+    ) -> Self {
         Self {
-            width,
-            height: 320.0,
-            left,
-            right,
-            top: 30.0,
+            width: page.width,
+            height: page.height,
+            left: page.left,
+            right: page.right,
+            top: page.top,
             x_range: widen(x_range),
             y_range: if y_log { y_range } else { widen(y_range) },
             y_log,
-            legend: rows,
+            font_size: page.font_size,
+            title_size: page.title_size,
+            legend: legend_rows(legend, page.width - 24.0, page.scale()),
         }
+    }
+
+    /// How much larger than the column's text this frame's is.
+    fn scale(&self) -> f64 {
+        self.font_size / FONT_SIZE
     }
 
     /// The bottom edge of the plot area: the x axis.
     pub fn x_axis(&self) -> f64 {
         // Tick labels, the axis label, then the legend rows.
-        self.height - 40.0 - LEGEND_ROW * self.legend.len() as f64
+        self.height - (40.0 + LEGEND_ROW * self.legend.len() as f64) * self.scale()
     }
 
     /// The right edge of the plot area.
@@ -229,13 +316,16 @@ impl Frame {
         let (w, h) = (self.width, self.height);
         let _ = writeln!(
             svg,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="{FONT_FAMILY}" font-size="{FONT_SIZE}">"#
+            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{w}" height="{h}" viewBox="0 0 {w} {h}" font-family="{FONT_FAMILY}" font-size="{}">"#,
+            self.font_size
         );
         let _ = writeln!(svg, r#"<rect width="{w}" height="{h}" fill="white"/>"#);
         let _ = writeln!(
             svg,
-            r#"<text x="{}" y="18" text-anchor="middle" font-size="12">{}</text>"#,
+            r#"<text x="{}" y="{}" text-anchor="middle" font-size="{}">{}</text>"#,
             w / 2.0,
+            self.top * 3.0 / 5.0,
+            self.title_size,
             xml_escape(title)
         );
     }
@@ -248,7 +338,7 @@ impl Frame {
             let _ = writeln!(
                 svg,
                 r##"<line x1="{x:.2}" y1="{top}" x2="{x:.2}" y2="{bottom}" stroke="#e4e4e4"/><text x="{x:.2}" y="{:.2}" text-anchor="middle">{}</text>"##,
-                bottom + 14.0,
+                bottom + 14.0 * self.scale(),
                 xml_escape(label)
             );
         }
@@ -260,7 +350,7 @@ impl Frame {
                 self.left,
                 self.right_edge(),
                 self.left - 5.0,
-                y + 4.0,
+                y + 4.0 * self.scale(),
                 xml_escape(label)
             );
         }
@@ -269,35 +359,83 @@ impl Frame {
     /// The two axes and their labels (each with its unit).
     pub fn axes(&self, svg: &mut String, x_label: &str, y_label: &str) {
         let (left, top, bottom, right) = (self.left, self.top, self.x_axis(), self.right_edge());
+        let label_size = self.font_size + 1.0;
         let _ = writeln!(
             svg,
             r#"<g stroke="black" stroke-width="1"><line x1="{left}" y1="{bottom}" x2="{right}" y2="{bottom}"/><line x1="{left}" y1="{top}" x2="{left}" y2="{bottom}"/></g>"#
         );
         let _ = writeln!(
             svg,
-            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle" font-size="12">{}</text>"#,
+            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle" font-size="{label_size}">{}</text>"#,
             (left + right) / 2.0,
-            bottom + 31.0,
+            bottom + 31.0 * self.scale(),
             xml_escape(x_label)
         );
         let _ = writeln!(
             svg,
-            r#"<text transform="translate(15 {:.2}) rotate(-90)" text-anchor="middle" font-size="12">{}</text>"#,
+            r#"<text transform="translate({:.2} {:.2}) rotate(-90)" text-anchor="middle" font-size="{label_size}">{}</text>"#,
+            15.0 * self.scale(),
             (top + bottom) / 2.0,
             xml_escape(y_label)
         );
     }
 
+    /// A curve through `points`, given in SVG coordinates (from `x` and `y`).
+    pub fn polyline(
+        &self,
+        svg: &mut String,
+        points: &[(f64, f64)],
+        colour: &str,
+        stroke_width: f64,
+        dash: Option<&str>,
+    ) {
+        let points: Vec<String> = points
+            .iter()
+            .map(|(x, y)| format!("{x:.2},{y:.2}"))
+            .collect();
+        let _ = writeln!(
+            svg,
+            r#"<polyline points="{}" fill="none" stroke="{colour}" stroke-width="{stroke_width}"{}/>"#,
+            points.join(" "),
+            dash.map_or(String::new(), |d| format!(r#" stroke-dasharray="{d}""#))
+        );
+    }
+
+    /// A dashed vertical line across the plot area with its label at the top, on the side away
+    /// from the right edge so the label stays inside the plot.
+    pub fn vertical_mark(&self, svg: &mut String, mark: &VerticalMark) {
+        let x = self.x(mark.at);
+        let room = text_width(mark.label, self.scale()) + 12.0;
+        let (anchor, dx) = if x > self.right_edge() - room {
+            ("end", -4.0)
+        } else {
+            ("start", 4.0)
+        };
+        let _ = writeln!(
+            svg,
+            r#"<line x1="{x:.2}" y1="{}" x2="{x:.2}" y2="{:.2}" stroke="{}" stroke-width="1.4" stroke-dasharray="{}"/><text x="{:.2}" y="{:.2}" text-anchor="{anchor}" fill="{}">{}</text>"#,
+            self.top,
+            self.x_axis(),
+            mark.colour,
+            mark.dash,
+            x + dx,
+            self.top + (11.0 + 13.0 * mark.row as f64) * self.scale(),
+            mark.colour,
+            xml_escape(mark.label)
+        );
+    }
+
     /// The legend rows under the axis label, then the end of the document.
     pub fn close(&self, svg: &mut String) {
+        let scale = self.scale();
         for (i, row) in self.legend.iter().enumerate() {
-            let y = self.x_axis() + 48.0 + LEGEND_ROW * i as f64;
+            let y = self.x_axis() + (48.0 + LEGEND_ROW * i as f64) * scale;
             let mut x = 16.0;
             for entry in row {
                 let text_x = match &entry.symbol {
                     Symbol::None => x,
                     symbol => {
-                        let _ = writeln!(svg, "{}", symbol_svg(symbol, x, y - 4.0));
+                        let _ = writeln!(svg, "{}", symbol_svg(symbol, x, y - 4.0 * scale));
                         x + 24.0
                     }
                 };
@@ -306,11 +444,29 @@ impl Frame {
                     r#"<text x="{text_x:.2}" y="{y:.2}">{}</text>"#,
                     xml_escape(&entry.text)
                 );
-                x += entry.width();
+                x += entry.width(scale);
             }
         }
         svg.push_str("</svg>\n");
     }
+}
+
+/// The entries in rows that fit in `room` px, in order.
+fn legend_rows(legend: Vec<LegendEntry>, room: f64, scale: f64) -> Vec<Vec<LegendEntry>> {
+    let mut rows: Vec<Vec<LegendEntry>> = Vec::new();
+    let mut used = f64::INFINITY;
+    for entry in legend {
+        let w = entry.width(scale);
+        if used + w > room {
+            rows.push(Vec::new());
+            used = 0.0;
+        }
+        used += w;
+        if let Some(row) = rows.last_mut() {
+            row.push(entry);
+        }
+    }
+    rows
 }
 
 /// A range that is not empty: a degenerate one grows about its value.
@@ -340,8 +496,33 @@ fn symbol_svg(symbol: &Symbol, x: f64, y: f64) -> String {
             x + 18.0,
             x + 9.0
         ),
+        Symbol::Upright { colour } => format!(
+            r#"<line x1="{0:.2}" y1="{1:.2}" x2="{0:.2}" y2="{2:.2}" stroke="{colour}" stroke-width="1.6"/>"#,
+            x + 9.0,
+            y - 6.0,
+            y + 6.0
+        ),
+        Symbol::Circle {
+            radius,
+            fill,
+            stroke,
+        } => format!(
+            r#"<circle cx="{:.2}" cy="{y:.2}" r="{radius}" fill="{fill}"{}/>"#,
+            x + 9.0,
+            stroke.map_or(String::new(), |s| format!(
+                r#" stroke="{s}" stroke-width="1.6""#
+            ))
+        ),
         Symbol::None => String::new(),
     }
+}
+
+/// Labelled ticks on whole numbers over `[0, top]`, for an axis of counts.
+pub fn count_ticks(top: f64) -> Vec<(f64, String)> {
+    linear_ticks(0.0, top, 5.0)
+        .into_iter()
+        .filter(|(v, _)| v.fract() == 0.0)
+        .collect()
 }
 
 /// Linear ticks over a range, labelled.
@@ -447,5 +628,78 @@ mod tests {
         many.close(&mut svg);
         assert_eq!(svg.matches("<rect").count(), 13);
         assert!(svg.trim_end().ends_with("</svg>"));
+    }
+
+    #[test]
+    fn the_paper_page_scales_its_text_and_the_offsets_under_the_axis() {
+        let column = Frame::new((0.0, 1.0), (0.0, 1.0), false, vec![]);
+        let paper = Frame::on_page(Page::PAPER, (0.0, 1.0), (0.0, 1.0), false, vec![]);
+        assert_eq!(column.x_axis(), 280.0);
+        assert!((paper.x_axis() - (420.0 - 40.0 * 13.0 / 11.0)).abs() < 1e-9);
+        let mut svg = String::new();
+        paper.open(&mut svg, "title");
+        assert!(svg.contains(r#"width="720" height="420""#) && svg.contains(r#"font-size="13""#));
+        assert!(svg.contains(r#"y="24" text-anchor="middle" font-size="15">title<"#));
+    }
+
+    #[test]
+    fn a_vertical_mark_keeps_its_label_inside_the_plot() {
+        let frame = Frame::new((0.0, 1.0), (0.0, 1.0), false, vec![]);
+        let mark = |at| VerticalMark {
+            at,
+            colour: MARK,
+            dash: "5 3",
+            label: "tau_max (Theorem)",
+            row: 1,
+        };
+        let mut svg = String::new();
+        frame.vertical_mark(&mut svg, &mark(0.1));
+        frame.vertical_mark(&mut svg, &mark(0.95));
+        let anchors: Vec<&str> = svg
+            .split("text-anchor=\"")
+            .skip(1)
+            .filter_map(|s| s.split('"').next())
+            .collect();
+        assert_eq!(anchors, ["start", "end"]);
+        // The second row's label sits 13 px under the first row's place.
+        assert_eq!(svg.matches(r#"y="54.00""#).count(), 2);
+        assert_eq!(svg.matches(r#"stroke-dasharray="5 3""#).count(), 2);
+    }
+
+    #[test]
+    fn markers_and_uprights_draw_in_the_legend() {
+        let legend = vec![
+            LegendEntry::new(
+                Symbol::Circle {
+                    radius: 4.0,
+                    fill: "white",
+                    stroke: Some(MARK),
+                },
+                "hollow",
+            ),
+            LegendEntry::new(Symbol::Upright { colour: MARK }, "jump"),
+        ];
+        let frame = Frame::new((0.0, 1.0), (0.0, 1.0), false, legend);
+        let mut svg = String::new();
+        frame.close(&mut svg);
+        assert!(svg.contains(r##"r="4" fill="white" stroke="#555555" stroke-width="1.6"/>"##));
+        // The upright is vertical: its two x are the same.
+        let line = svg.split("<line ").nth(1).unwrap();
+        let x1 = line
+            .split("x1=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        let x2 = line
+            .split("x2=\"")
+            .nth(1)
+            .unwrap()
+            .split('"')
+            .next()
+            .unwrap();
+        assert_eq!(x1, x2);
+        assert!(svg.contains(">hollow<") && svg.contains(">jump<"));
     }
 }

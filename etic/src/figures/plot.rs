@@ -1,17 +1,18 @@
 //! The paper's figure as SVG: `||x(t)||` against the threshold line `a e^{-bt}`, impulses as
 //! vertical segments, event times marked.
 
-use crate::figures::frame::{tick_step, trim_number, xml_escape};
+use crate::figures::frame::{linear_ticks, Frame, LegendEntry, Page, Symbol};
 use crate::simulate::{EventRecord, TrajectoryPoint};
 use etic_common::theory::ThresholdLine;
 use std::fmt::Write as _;
 
-const WIDTH: f64 = 720.0;
-const HEIGHT: f64 = 420.0;
-const LEFT: f64 = 70.0;
-const RIGHT: f64 = 20.0;
-const TOP: f64 = 40.0;
-const BOTTOM: f64 = 55.0;
+const NORM: &str = "#1f77b4";
+const THRESHOLD: &str = "#d62728";
+const THRESHOLD_DASH: &str = "6 4";
+const IMPULSE: &str = "#2ca02c";
+const EVENT: &str = "#ff7f0e";
+/// Segments of the threshold curve across the time axis.
+const THRESHOLD_SEGMENTS: usize = 400;
 
 /// What the figure shows.
 pub struct TrajectoryFigure<'a> {
@@ -30,6 +31,31 @@ pub struct TrajectoryFigure<'a> {
 impl TrajectoryFigure<'_> {
     /// The SVG document.
     pub fn to_svg(&self) -> String {
+        let frame = self.frame();
+        let (v_lo, v_hi) = frame.y_range;
+        let mut svg = String::new();
+        frame.open(&mut svg, self.title);
+        frame.grid(
+            &mut svg,
+            &linear_ticks(0.0, self.horizon, 8.0),
+            &linear_ticks(v_lo, v_hi, 6.0),
+        );
+        self.draw_threshold(&frame, &mut svg);
+        let norm: Vec<(f64, f64)> = self
+            .trajectory
+            .iter()
+            .map(|p| (frame.x(p.t), frame.y(p.v)))
+            .collect();
+        frame.polyline(&mut svg, &norm, NORM, 1.3, None);
+        self.draw_impulses(&frame, &mut svg);
+        self.draw_events(&frame, &mut svg);
+        frame.axes(&mut svg, "model time t [s]", "V(x(t)) = ||x(t)||");
+        frame.close(&mut svg);
+        svg
+    }
+
+    /// The paper's page, from 0 to a little over the largest of `V` and `a`.
+    fn frame(&self) -> Frame {
         let v_max = self
             .trajectory
             .iter()
@@ -37,96 +63,54 @@ impl TrajectoryFigure<'_> {
             .filter(|v| v.is_finite())
             .fold(self.line.a, f64::max)
             * 1.08;
-        let plot_w = WIDTH - LEFT - RIGHT;
-        let plot_h = HEIGHT - TOP - BOTTOM;
-        let sx = |t: f64| LEFT + t / self.horizon * plot_w;
-        let sy = |v: f64| TOP + plot_h - (v / v_max).clamp(0.0, 1.0) * plot_h;
+        let legend = vec![
+            LegendEntry::new(
+                Symbol::Line {
+                    colour: NORM,
+                    dash: None,
+                },
+                "||x(t)||",
+            ),
+            LegendEntry::new(
+                Symbol::Line {
+                    colour: THRESHOLD,
+                    dash: Some(THRESHOLD_DASH),
+                },
+                "threshold a e^(-bt)",
+            ),
+            LegendEntry::new(Symbol::Upright { colour: IMPULSE }, "impulse at t_k + tau"),
+            LegendEntry::new(
+                Symbol::Circle {
+                    radius: 3.0,
+                    fill: EVENT,
+                    stroke: None,
+                },
+                "event t_k",
+            ),
+        ];
+        Frame::on_page(
+            Page::PAPER,
+            (0.0, self.horizon),
+            (0.0, v_max),
+            false,
+            legend,
+        )
+    }
 
-        let mut svg = String::new();
-        let _ = writeln!(
-            svg,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="Helvetica, Arial, sans-serif" font-size="13">"#
-        );
-        let _ = writeln!(
-            svg,
-            r#"<rect width="{WIDTH}" height="{HEIGHT}" fill="white"/>"#
-        );
-        let _ = writeln!(
-            svg,
-            r#"<text x="{}" y="24" text-anchor="middle" font-size="15">{}</text>"#,
-            WIDTH / 2.0,
-            xml_escape(self.title)
-        );
+    /// The threshold line `a e^{-bt}`, sampled finely enough to look smooth.
+    fn draw_threshold(&self, frame: &Frame, svg: &mut String) {
+        let points: Vec<(f64, f64)> = (0..=THRESHOLD_SEGMENTS)
+            .map(|i| {
+                let t = self.horizon * i as f64 / THRESHOLD_SEGMENTS as f64;
+                (frame.x(t), frame.y(self.line.at(t)))
+            })
+            .collect();
+        frame.polyline(svg, &points, THRESHOLD, 1.6, Some(THRESHOLD_DASH));
+    }
 
-        // Axes, ticks and grid.
-        let _ = writeln!(
-            svg,
-            r#"<g stroke="black" stroke-width="1"><line x1="{LEFT}" y1="{0}" x2="{1}" y2="{0}"/><line x1="{LEFT}" y1="{TOP}" x2="{LEFT}" y2="{0}"/></g>"#,
-            TOP + plot_h,
-            LEFT + plot_w
-        );
-        let t_step = tick_step(self.horizon, 8.0);
-        let mut t = 0.0;
-        while t <= self.horizon * (1.0 + 1e-9) {
-            let x = sx(t);
-            let _ = writeln!(
-                svg,
-                r##"<line x1="{x:.2}" y1="{TOP}" x2="{x:.2}" y2="{0}" stroke="#e4e4e4"/><text x="{x:.2}" y="{1}" text-anchor="middle">{2}</text>"##,
-                TOP + plot_h,
-                TOP + plot_h + 18.0,
-                trim_number(t)
-            );
-            t += t_step;
-        }
-        let v_step = tick_step(v_max, 6.0);
-        let mut v = 0.0;
-        while v <= v_max {
-            let y = sy(v);
-            let _ = writeln!(
-                svg,
-                r##"<line x1="{LEFT}" y1="{y:.2}" x2="{0}" y2="{y:.2}" stroke="#e4e4e4"/><text x="{1}" y="{2:.2}" text-anchor="end">{3}</text>"##,
-                LEFT + plot_w,
-                LEFT - 6.0,
-                y + 4.0,
-                trim_number(v)
-            );
-            v += v_step;
-        }
-        let _ = writeln!(
-            svg,
-            r#"<text x="{}" y="{}" text-anchor="middle">model time t [s]</text>"#,
-            LEFT + plot_w / 2.0,
-            HEIGHT - 12.0
-        );
-        let _ = writeln!(
-            svg,
-            r#"<text transform="translate(18 {}) rotate(-90)" text-anchor="middle">V(x(t)) = ||x(t)||</text>"#,
-            TOP + plot_h / 2.0
-        );
-
-        // Threshold line a e^{-bt}.
-        let mut path = String::new();
-        for i in 0..=400 {
-            let t = self.horizon * i as f64 / 400.0;
-            let _ = write!(path, "{:.2},{:.2} ", sx(t), sy(self.line.at(t)));
-        }
-        let _ = writeln!(
-            svg,
-            r##"<polyline points="{path}" fill="none" stroke="#d62728" stroke-width="1.6" stroke-dasharray="6 4"/>"##
-        );
-
-        // The state norm.
-        let mut path = String::new();
-        for p in self.trajectory {
-            let _ = write!(path, "{:.2},{:.2} ", sx(p.t), sy(p.v));
-        }
-        let _ = writeln!(
-            svg,
-            r##"<polyline points="{path}" fill="none" stroke="#1f77b4" stroke-width="1.3"/>"##
-        );
-
-        // Impulses: vertical segments from the value before the jump to the value after.
-        let _ = writeln!(svg, r##"<g stroke="#2ca02c" stroke-width="1.8">"##);
+    /// Impulses: vertical segments from the value before the jump to the value after.
+    fn draw_impulses(&self, frame: &Frame, svg: &mut String) {
+        let _ = writeln!(svg, r#"<g stroke="{IMPULSE}" stroke-width="1.8">"#);
         for e in self.events {
             if let (Some(t), Some(before), Some(after)) =
                 (e.t_impulse, e.norm_before_impulse, e.norm_after_impulse)
@@ -134,52 +118,27 @@ impl TrajectoryFigure<'_> {
                 let _ = writeln!(
                     svg,
                     r#"<line x1="{0:.2}" y1="{1:.2}" x2="{0:.2}" y2="{2:.2}"/>"#,
-                    sx(t),
-                    sy(before),
-                    sy(after)
+                    frame.x(t),
+                    frame.y(before),
+                    frame.y(after)
                 );
             }
         }
         let _ = writeln!(svg, "</g>");
+    }
 
-        // Event times.
-        let _ = writeln!(svg, r##"<g fill="#ff7f0e">"##);
+    /// Event times, each a dot on the curve.
+    fn draw_events(&self, frame: &Frame, svg: &mut String) {
+        let _ = writeln!(svg, r#"<g fill="{EVENT}">"#);
         for e in self.events {
             let _ = writeln!(
                 svg,
                 r#"<circle cx="{:.2}" cy="{:.2}" r="2.4"/>"#,
-                sx(e.t_event),
-                sy(e.norm_at_event)
+                frame.x(e.t_event),
+                frame.y(e.norm_at_event)
             );
         }
         let _ = writeln!(svg, "</g>");
-
-        // Legend.
-        let lx = LEFT + plot_w - 190.0;
-        let ly = TOP + 10.0;
-        let _ = writeln!(
-            svg,
-            r##"<g><rect x="{lx}" y="{ly}" width="182" height="82" fill="white" stroke="#999"/>
-<line x1="{0}" y1="{1}" x2="{2}" y2="{1}" stroke="#1f77b4" stroke-width="1.6"/><text x="{3}" y="{4}">||x(t)||</text>
-<line x1="{0}" y1="{5}" x2="{2}" y2="{5}" stroke="#d62728" stroke-width="1.6" stroke-dasharray="6 4"/><text x="{3}" y="{6}">threshold a e^(-bt)</text>
-<line x1="{7}" y1="{8}" x2="{7}" y2="{9}" stroke="#2ca02c" stroke-width="1.6"/><text x="{3}" y="{10}">impulse at t_k + tau</text>
-<circle cx="{7}" cy="{11}" r="3" fill="#ff7f0e"/><text x="{3}" y="{12}">event t_k</text></g>"##,
-            lx + 8.0,
-            ly + 14.0,
-            lx + 36.0,
-            lx + 44.0,
-            ly + 18.0,
-            ly + 33.0,
-            ly + 37.0,
-            lx + 22.0,
-            ly + 45.0,
-            ly + 57.0,
-            ly + 55.0,
-            ly + 70.0,
-            ly + 74.0,
-        );
-        svg.push_str("</svg>\n");
-        svg
     }
 }
 
@@ -225,5 +184,66 @@ mod tests {
         assert!(svg.contains("model time t [s]"));
         assert_eq!(svg.matches("<circle").count(), 2); // the event and the legend's marker
         assert!(svg.contains("stroke-dasharray"));
+    }
+
+    /// The value of `attr` on every element named `tag`, in document order.
+    fn attribute(svg: &str, tag: &str, attr: &str) -> Vec<String> {
+        svg.split(&format!("<{tag} "))
+            .skip(1)
+            .filter_map(|e| {
+                let e = format!(" {e}");
+                let start = e.find(&format!(" {attr}=\""))? + attr.len() + 3;
+                Some(e[start..].split('"').next()?.to_string())
+            })
+            .collect()
+    }
+
+    #[test]
+    fn the_paper_figure_is_drawn_on_the_paper_page_with_both_curves() {
+        let traj: Vec<TrajectoryPoint> = (0..=10)
+            .map(|j| {
+                let t = j as f64 * 0.5;
+                TrajectoryPoint {
+                    t,
+                    x: vec![0.2],
+                    v: 0.2 + 0.01 * j as f64,
+                }
+            })
+            .collect();
+        let line = ThresholdLine { a: 0.294, b: 0.1 };
+        let svg = TrajectoryFigure {
+            title: "etm1: a = 0.294",
+            trajectory: &traj,
+            events: &[],
+            line,
+            horizon: 5.0,
+        }
+        .to_svg();
+        assert!(svg.contains(r#"width="720" height="420""#));
+        assert!(svg.contains(r#"font-size="15">etm1: a = 0.294</text>"#));
+        assert!(svg.contains(">V(x(t)) = ||x(t)||</text>"));
+        // The threshold (dashed, 401 points) and the norm (one point per trajectory point).
+        let polylines = attribute(&svg, "polyline", "points");
+        assert_eq!(polylines.len(), 2);
+        assert_eq!(polylines[0].split(' ').count(), 401);
+        assert_eq!(polylines[1].split(' ').count(), traj.len());
+        // The norm rises, so its last point is above (a smaller SVG y than) its first.
+        let y = |p: &str| p.split(',').nth(1).unwrap().parse::<f64>().unwrap();
+        let norm: Vec<&str> = polylines[1].split(' ').collect();
+        assert!(y(norm[norm.len() - 1]) < y(norm[0]));
+        // Time ticks every 0.5 or 1 s up to the horizon, V ticks from 0 past a = 0.294.
+        for tick in [">0<", ">1<", ">5<", ">0.3<"] {
+            assert!(svg.contains(tick), "{tick}");
+        }
+        for text in [
+            ">||x(t)||<",
+            ">threshold a e^(-bt)<",
+            ">impulse at t_k + tau<",
+            ">event t_k<",
+        ] {
+            assert!(svg.contains(text), "{text}");
+        }
+        // No events: only the legend's dot.
+        assert_eq!(svg.matches("<circle").count(), 1);
     }
 }

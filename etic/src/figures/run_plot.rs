@@ -2,8 +2,8 @@
 //! `tau` and `tau_max`, and the per-hop latency percentiles on HdrHistogram's nines scale.
 
 use crate::figures::frame::{
-    decades, linear_ticks, log_ticks, trim_number, xml_escape, Frame, LegendEntry, Symbol, MARK,
-    PALETTE,
+    count_ticks, decades, linear_ticks, log_ticks, trim_number, xml_escape, Frame, LegendEntry,
+    Symbol, VerticalMark, MARK, PALETTE,
 };
 use crate::report::run::RunReport;
 use etic_common::ipc::latency::LatencySummary;
@@ -48,31 +48,41 @@ impl<'a> RealDelayFigure<'a> {
             .copied()
             .filter(|d| d.is_finite())
             .collect();
-        // The axis covers the delays, tau and tau_max, so the slack is seen at a glance.
-        let marks = [Some(self.tau), self.tau_max];
-        let (lo, hi) = delays
-            .iter()
-            .copied()
-            .chain(marks.into_iter().flatten())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-                (l.min(v), h.max(v))
-            });
-        let span = if hi > lo {
-            hi - lo
-        } else {
-            lo.abs().max(1e-3) * 0.2
+        let histogram = DelayHistogram::of(&delays, self.tau, [Some(self.tau), self.tau_max]);
+        let frame = Frame::new(
+            histogram.x_range,
+            (0.0, histogram.top),
+            false,
+            self.legend(&delays),
+        );
+        let mut svg = String::new();
+        frame.open(&mut svg, self.title);
+        let (x_lo, x_hi) = frame.x_range;
+        frame.grid(
+            &mut svg,
+            &linear_ticks(x_lo, x_hi, 5.0),
+            &count_ticks(histogram.top),
+        );
+        histogram.draw_bars(&frame, &mut svg);
+        // On rows of their own: tau and tau_max can be a few pixels apart.
+        let mark = |at, colour, label, row| VerticalMark {
+            at,
+            colour,
+            dash: "5 3",
+            label,
+            row,
         };
-        let (x_lo, x_hi) = (lo - span * 0.08, hi + span * 0.08);
-        // Bins have an edge on tau, so the bar of the delays at tau starts there.
-        let width = (x_hi - x_lo) / DELAY_BINS as f64;
-        let mut counts = std::collections::BTreeMap::<i64, u64>::new();
-        for d in &delays {
-            *counts
-                .entry(((d - self.tau) / width).floor() as i64)
-                .or_default() += 1;
+        frame.vertical_mark(&mut svg, &mark(self.tau, MARK, "tau", 0));
+        if let Some(m) = self.tau_max {
+            frame.vertical_mark(&mut svg, &mark(m, BOUND, "tau_max", 1));
         }
-        let top = counts.values().copied().max().unwrap_or(0).max(1) as f64 * 1.15;
+        frame.axes(&mut svg, "real delay t_impulse - t_k [model s]", "impulses");
+        frame.close(&mut svg);
+        svg
+    }
 
+    /// The bars, tau, tau_max, the largest delay's slack and what is not drawn.
+    fn legend(&self, delays: &[f64]) -> Vec<LegendEntry> {
         let mut legend = vec![LegendEntry::new(
             Symbol::Bar { colour: BAR },
             format!("real delays ({} impulses)", delays.len()),
@@ -106,19 +116,63 @@ impl<'a> RealDelayFigure<'a> {
                 format!("{} events without an applied impulse", self.not_applied),
             ));
         }
-        let frame = Frame::new((x_lo, x_hi), (0.0, top), false, legend);
+        legend
+    }
+}
 
-        let mut svg = String::new();
-        frame.open(&mut svg, self.title);
-        let y_ticks: Vec<(f64, String)> = linear_ticks(0.0, top, 5.0)
-            .into_iter()
-            .filter(|(v, _)| v.fract() == 0.0)
-            .collect();
-        frame.grid(&mut svg, &linear_ticks(x_lo, x_hi, 5.0), &y_ticks);
+/// The delays counted in bins of equal width, one edge on `tau`.
+struct DelayHistogram {
+    /// The x axis: the delays and the marks, with a margin.
+    x_range: (f64, f64),
+    /// Where the bins' edges start.
+    tau: f64,
+    /// Width of a bin.
+    bin: f64,
+    /// Count per bin index from `tau`.
+    counts: std::collections::BTreeMap<i64, u64>,
+    /// The y axis's top: a little over the tallest bar.
+    top: f64,
+}
+
+impl DelayHistogram {
+    /// The histogram of `delays`, over an axis that also covers the `marks`, so the slack is
+    /// seen at a glance.
+    fn of(delays: &[f64], tau: f64, marks: [Option<f64>; 2]) -> Self {
+        let (lo, hi) = delays
+            .iter()
+            .copied()
+            .chain(marks.into_iter().flatten())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+                (l.min(v), h.max(v))
+            });
+        let span = if hi > lo {
+            hi - lo
+        } else {
+            lo.abs().max(1e-3) * 0.2
+        };
+        let (x_lo, x_hi) = (lo - span * 0.08, hi + span * 0.08);
+        // Bins have an edge on tau, so the bar of the delays at tau starts there.
+        let bin = (x_hi - x_lo) / DELAY_BINS as f64;
+        let mut counts = std::collections::BTreeMap::<i64, u64>::new();
+        for d in delays {
+            *counts.entry(((d - tau) / bin).floor() as i64).or_default() += 1;
+        }
+        let top = counts.values().copied().max().unwrap_or(0).max(1) as f64 * 1.15;
+        Self {
+            x_range: (x_lo, x_hi),
+            tau,
+            bin,
+            counts,
+            top,
+        }
+    }
+
+    /// A bar per non-empty bin, its count in its tooltip.
+    fn draw_bars(&self, frame: &Frame, svg: &mut String) {
         let base = frame.x_axis();
-        for (&i, &n) in &counts {
-            let x0 = frame.x(self.tau + i as f64 * width);
-            let x1 = frame.x(self.tau + (i + 1) as f64 * width);
+        for (&i, &n) in &self.counts {
+            let x0 = frame.x(self.tau + i as f64 * self.bin);
+            let x1 = frame.x(self.tau + (i + 1) as f64 * self.bin);
             let y = frame.y(n as f64);
             let _ = writeln!(
                 svg,
@@ -127,31 +181,6 @@ impl<'a> RealDelayFigure<'a> {
                 base - y
             );
         }
-        let mut line = |v: f64, colour: &str, label: &str, row: f64| {
-            let x = frame.x(v);
-            // Labels go on the side away from the right edge, so they stay inside the plot.
-            let (anchor, dx) = if x > frame.right_edge() - 110.0 {
-                ("end", -4.0)
-            } else {
-                ("start", 4.0)
-            };
-            let _ = writeln!(
-                svg,
-                r#"<line x1="{x:.2}" y1="{}" x2="{x:.2}" y2="{base:.2}" stroke="{colour}" stroke-width="1.4" stroke-dasharray="5 3"/><text x="{:.2}" y="{:.2}" text-anchor="{anchor}" fill="{colour}">{}</text>"#,
-                frame.top,
-                x + dx,
-                frame.top + 11.0 + 13.0 * row,
-                xml_escape(label)
-            );
-        };
-        // On rows of their own: tau and tau_max can be a few pixels apart.
-        line(self.tau, MARK, "tau", 0.0);
-        if let Some(m) = self.tau_max {
-            line(m, BOUND, "tau_max", 1.0);
-        }
-        frame.axes(&mut svg, "real delay t_impulse - t_k [model s]", "impulses");
-        frame.close(&mut svg);
-        svg
     }
 }
 
@@ -230,38 +259,57 @@ impl<'a> LatencyFigure<'a> {
 
     /// The SVG document.
     pub fn to_svg(&self) -> String {
-        let measured: Vec<(usize, &Hop, PercentilePoints)> = self
-            .hops
+        let measured = self.measured();
+        let (lo, hi) = value_decades(&measured);
+        let frame = Frame::new(
+            (0.0, MAX_COLUMN + 0.3),
+            (lo, hi),
+            true,
+            self.legend(zeros(&measured)),
+        );
+        let mut svg = String::new();
+        frame.open(&mut svg, self.title);
+        let x_ticks: Vec<(f64, String)> = [
+            (0.0, "0 %"),
+            (1.0, "90 %"),
+            (2.0, "99 %"),
+            (3.0, "99.9 %"),
+            (4.0, "99.99 %"),
+            (MAX_COLUMN, "max"),
+        ]
+        .into_iter()
+        .map(|(x, l)| (x, l.to_string()))
+        .collect();
+        frame.grid(&mut svg, &x_ticks, &log_ticks(lo, hi));
+        for hop in &measured {
+            draw_hop(&frame, &mut svg, hop);
+        }
+        frame.axes(
+            &mut svg,
+            "percentile (HdrHistogram nines scale)",
+            "one-way latency [us]",
+        );
+        frame.close(&mut svg);
+        svg
+    }
+
+    /// The hops that have a summary with samples: their index (for the colour), name and points.
+    fn measured(&self) -> Vec<MeasuredHop<'_>> {
+        self.hops
             .iter()
             .enumerate()
-            .filter_map(|(i, h)| {
-                h.summary
-                    .filter(|s| s.count > 0)
-                    .map(|s| (i, h, percentile_points(&s)))
+            .filter_map(|(index, h)| {
+                h.summary.filter(|s| s.count > 0).map(|s| MeasuredHop {
+                    index,
+                    name: h.name,
+                    points: percentile_points(&s),
+                })
             })
-            .collect();
-        let positive = || {
-            measured
-                .iter()
-                .flat_map(|(_, _, p)| p.iter().map(|q| q.1))
-                .filter(|v| *v > 0.0 && v.is_finite())
-        };
-        let (lo, hi) = positive().fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
-            (l.min(v), h.max(v))
-        });
-        let (lo, hi) = if lo <= hi {
-            decades(lo, hi)
-        } else {
-            (1.0, 1000.0)
-        };
-        // A zero (a fire error rounded to 0 ns, or a negative one recorded as 0) has no place
-        // on a log axis: it is left out and the legend says so.
-        let zeros = measured
-            .iter()
-            .flat_map(|(_, _, p)| p.iter())
-            .filter(|q| q.1 <= 0.0)
-            .count();
+            .collect()
+    }
 
+    /// An entry per hop, measured or not, what the points are, and how many zeros are left out.
+    fn legend(&self, zeros: usize) -> Vec<LegendEntry> {
         let mut legend: Vec<LegendEntry> = self
             .hops
             .iter()
@@ -284,61 +332,63 @@ impl<'a> LatencyFigure<'a> {
                 format!("{zeros} values of 0 not drawn (log axis)"),
             ));
         }
-        let frame = Frame::new((0.0, MAX_COLUMN + 0.3), (lo, hi), true, legend);
-
-        let mut svg = String::new();
-        frame.open(&mut svg, self.title);
-        let x_ticks: Vec<(f64, String)> = [
-            (0.0, "0 %"),
-            (1.0, "90 %"),
-            (2.0, "99 %"),
-            (3.0, "99.9 %"),
-            (4.0, "99.99 %"),
-            (MAX_COLUMN, "max"),
-        ]
-        .into_iter()
-        .map(|(x, l)| (x, l.to_string()))
-        .collect();
-        frame.grid(&mut svg, &x_ticks, &log_ticks(lo, hi));
-        for (i, hop, points) in &measured {
-            let c = colour(*i);
-            let at = |&(x, v): &(f64, f64)| (v > 0.0).then(|| (frame.x(x), frame.y(v)));
-            let path = |pts: &[(f64, f64)]| {
-                pts.iter()
-                    .map(|(x, y)| format!("{x:.2},{y:.2}"))
-                    .collect::<Vec<_>>()
-                    .join(" ")
-            };
-            let (percentiles, max) = points.split_at(points.len() - 1);
-            let on_scale: Vec<(f64, f64)> = percentiles.iter().filter_map(at).collect();
-            let max = max.first().and_then(at);
-            let _ = writeln!(
-                svg,
-                r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.5"/>"#,
-                path(&on_scale)
-            );
-            // Dotted to the max: its column is off the nines scale.
-            if let (Some(last), Some(m)) = (on_scale.last(), max) {
-                let _ = writeln!(
-                    svg,
-                    r#"<polyline points="{}" fill="none" stroke="{c}" stroke-width="1.2" stroke-dasharray="2 3"/>"#,
-                    path(&[*last, m])
-                );
-            }
-            let _ = write!(svg, r#"<g fill="{c}">"#);
-            for (x, y) in on_scale.iter().chain(max.iter()) {
-                let _ = write!(svg, r#"<circle cx="{x:.2}" cy="{y:.2}" r="2.6"/>"#);
-            }
-            let _ = writeln!(svg, "<title>{}</title></g>", xml_escape(hop.name));
-        }
-        frame.axes(
-            &mut svg,
-            "percentile (HdrHistogram nines scale)",
-            "one-way latency [us]",
-        );
-        frame.close(&mut svg);
-        svg
+        legend
     }
+}
+
+/// A hop with samples, ready to draw.
+struct MeasuredHop<'a> {
+    /// Its place among the figure's hops, which picks its colour.
+    index: usize,
+    /// Its name, for the tooltip.
+    name: &'a str,
+    /// Its points on the nines scale.
+    points: PercentilePoints,
+}
+
+/// Whole decades covering every positive value of the hops (1 to 1000 us if there is none).
+fn value_decades(measured: &[MeasuredHop]) -> (f64, f64) {
+    let (lo, hi) = measured
+        .iter()
+        .flat_map(|h| h.points.iter().map(|q| q.1))
+        .filter(|v| *v > 0.0 && v.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(l, h), v| {
+            (l.min(v), h.max(v))
+        });
+    if lo <= hi {
+        decades(lo, hi)
+    } else {
+        (1.0, 1000.0)
+    }
+}
+
+/// How many values are zero: a fire error rounded to 0 ns, or a negative one recorded as 0, has
+/// no place on a log axis, so it is left out and the legend says so.
+fn zeros(measured: &[MeasuredHop]) -> usize {
+    measured
+        .iter()
+        .flat_map(|h| h.points.iter())
+        .filter(|q| q.1 <= 0.0)
+        .count()
+}
+
+/// A hop's curve through its percentiles, dotted on to its max, and a dot at each point.
+fn draw_hop(frame: &Frame, svg: &mut String, hop: &MeasuredHop) {
+    let c = colour(hop.index);
+    let at = |&(x, v): &(f64, f64)| (v > 0.0).then(|| (frame.x(x), frame.y(v)));
+    let (percentiles, max) = hop.points.split_at(hop.points.len() - 1);
+    let on_scale: Vec<(f64, f64)> = percentiles.iter().filter_map(at).collect();
+    let max = max.first().and_then(at);
+    frame.polyline(svg, &on_scale, c, 1.5, None);
+    // Dotted to the max: its column is off the nines scale.
+    if let (Some(last), Some(m)) = (on_scale.last(), max) {
+        frame.polyline(svg, &[*last, m], c, 1.2, Some("2 3"));
+    }
+    let _ = write!(svg, r#"<g fill="{c}">"#);
+    for (x, y) in on_scale.iter().chain(max.iter()) {
+        let _ = write!(svg, r#"<circle cx="{x:.2}" cy="{y:.2}" r="2.6"/>"#);
+    }
+    let _ = writeln!(svg, "<title>{}</title></g>", xml_escape(hop.name));
 }
 
 fn colour(i: usize) -> &'static str {

@@ -2,20 +2,17 @@
 //! marker per point, green where the loop stayed stable and red where it did not, hollow where the
 //! theorem's conditions fail, and the theorem's `tau_max` as a dashed line.
 
-use crate::figures::frame::{tick_step, ticks, trim_number, xml_escape};
+use crate::figures::frame::{
+    count_ticks, linear_ticks, trim_number, Frame, LegendEntry, Symbol, VerticalMark,
+};
 use crate::sweep::{SweepPoint, SweepReport};
 use std::fmt::Write as _;
 
-// Sized for a paper column: about 3.5 in wide at 144 dpi.
-const WIDTH: f64 = 500.0;
-const HEIGHT: f64 = 320.0;
-const LEFT: f64 = 56.0;
-const RIGHT: f64 = 14.0;
-const TOP: f64 = 30.0;
-const BOTTOM: f64 = 76.0;
 const STABLE: &str = "#2ca02c";
 const UNSTABLE: &str = "#d62728";
 const BOUND: &str = "#555555";
+const BOUND_DASH: &str = "5 3";
+const MARKER_RADIUS: f64 = 4.0;
 
 /// What the figure shows.
 pub struct SweepFigure<'a> {
@@ -30,6 +27,40 @@ pub struct SweepFigure<'a> {
 impl SweepFigure<'_> {
     /// The SVG document.
     pub fn to_svg(&self) -> String {
+        let frame = self.frame();
+        let (x_lo, x_hi) = frame.x_range;
+        let mut svg = String::new();
+        frame.open(&mut svg, self.title);
+        frame.grid(
+            &mut svg,
+            &linear_ticks(x_lo, x_hi, 6.0),
+            &count_ticks(frame.y_range.1),
+        );
+        // The theorem's bound, where the axis has one and it falls on the axis.
+        if let Some(m) = self.bound_on_axis(&frame) {
+            frame.vertical_mark(
+                &mut svg,
+                &VerticalMark {
+                    at: m,
+                    colour: BOUND,
+                    dash: BOUND_DASH,
+                    label: "tau_max (Theorem)",
+                    row: 0,
+                },
+            );
+        }
+        for p in &self.report.points {
+            let (x, y) = (frame.x(p.value), frame.y(p.impulses as f64));
+            let _ = writeln!(svg, "{}", marker(x, y, p));
+        }
+        frame.axes(&mut svg, self.axis_label, "impulses over the horizon");
+        frame.close(&mut svg);
+        svg
+    }
+
+    /// The swept range with a margin either side, so the end markers are not cut by the axes,
+    /// and the impulses from 0 to a little over the most.
+    fn frame(&self) -> Frame {
         let points = &self.report.points;
         let (lo, hi) = points
             .iter()
@@ -41,151 +72,54 @@ impl SweepFigure<'_> {
         } else {
             (lo - 0.5, lo + 0.5)
         };
-        // A margin either side, so the end markers are not cut by the axes.
         let pad = (hi - lo) * 0.04;
-        let (x_lo, x_hi) = (lo - pad, hi + pad);
         let y_top = points.iter().map(|p| p.impulses).max().unwrap_or(0).max(1) as f64 * 1.12;
-        let plot_w = WIDTH - LEFT - RIGHT;
-        let plot_h = HEIGHT - TOP - BOTTOM;
-        let x_axis = TOP + plot_h;
-        let sx = |v: f64| LEFT + (v - x_lo) / (x_hi - x_lo) * plot_w;
-        let sy = |n: f64| x_axis - (n / y_top).clamp(0.0, 1.0) * plot_h;
+        Frame::new(
+            (lo - pad, hi + pad),
+            (0.0, y_top),
+            false,
+            self.legend(lo - pad, hi + pad),
+        )
+    }
 
-        let mut svg = String::new();
-        let _ = writeln!(
-            svg,
-            r#"<svg xmlns="http://www.w3.org/2000/svg" width="{WIDTH}" height="{HEIGHT}" viewBox="0 0 {WIDTH} {HEIGHT}" font-family="Helvetica, Arial, sans-serif" font-size="11">"#
-        );
-        let _ = writeln!(
-            svg,
-            r#"<rect width="{WIDTH}" height="{HEIGHT}" fill="white"/>"#
-        );
-        let _ = writeln!(
-            svg,
-            r#"<text x="{}" y="18" text-anchor="middle" font-size="12">{}</text>"#,
-            WIDTH / 2.0,
-            xml_escape(self.title)
-        );
+    /// The theorem's bound when it lies inside the frame's x range.
+    fn bound_on_axis(&self, frame: &Frame) -> Option<f64> {
+        let (lo, hi) = frame.x_range;
+        let bound = self.report.theorem_bound.as_ref()?.value?;
+        (lo..=hi).contains(&bound).then_some(bound)
+    }
 
-        // Grid and ticks first, so markers draw over them.
-        for v in ticks(x_lo, x_hi, 6.0) {
-            let x = sx(v);
-            let _ = writeln!(
-                svg,
-                r##"<line x1="{x:.2}" y1="{TOP}" x2="{x:.2}" y2="{x_axis}" stroke="#e4e4e4"/><text x="{x:.2}" y="{:.2}" text-anchor="middle">{}</text>"##,
-                x_axis + 14.0,
-                trim_number(v)
-            );
-        }
-        let y_step = tick_step(y_top, 5.0).max(1.0);
-        let mut n = 0.0;
-        while n <= y_top {
-            let y = sy(n);
-            let _ = writeln!(
-                svg,
-                r##"<line x1="{LEFT}" y1="{y:.2}" x2="{:.2}" y2="{y:.2}" stroke="#e4e4e4"/><text x="{:.2}" y="{:.2}" text-anchor="end">{}</text>"##,
-                LEFT + plot_w,
-                LEFT - 5.0,
-                y + 4.0,
-                trim_number(n)
-            );
-            n += y_step;
-        }
-        let _ = writeln!(
-            svg,
-            r#"<g stroke="black" stroke-width="1"><line x1="{LEFT}" y1="{x_axis}" x2="{:.2}" y2="{x_axis}"/><line x1="{LEFT}" y1="{TOP}" x2="{LEFT}" y2="{x_axis}"/></g>"#,
-            LEFT + plot_w
-        );
-        let _ = writeln!(
-            svg,
-            r#"<text x="{:.2}" y="{:.2}" text-anchor="middle" font-size="12">{}</text>"#,
-            LEFT + plot_w / 2.0,
-            x_axis + 32.0,
-            xml_escape(self.axis_label)
-        );
-        let _ = writeln!(
-            svg,
-            r#"<text transform="translate(16 {:.2}) rotate(-90)" text-anchor="middle" font-size="12">impulses over the horizon</text>"#,
-            TOP + plot_h / 2.0
-        );
-
-        // The theorem's bound, where the axis has one and it falls on the axis.
-        let tau_max = self
-            .report
-            .theorem_bound
-            .as_ref()
-            .map(|b| (b.name, b.value));
-        if let Some((_, Some(m))) = tau_max {
-            if (x_lo..=x_hi).contains(&m) {
-                let x = sx(m);
-                let (anchor, dx) = if x > LEFT + plot_w * 0.7 {
-                    ("end", -4.0)
-                } else {
-                    ("start", 4.0)
-                };
-                let _ = writeln!(
-                    svg,
-                    r##"<line x1="{x:.2}" y1="{TOP}" x2="{x:.2}" y2="{x_axis}" stroke="{BOUND}" stroke-width="1.4" stroke-dasharray="5 3"/><text x="{:.2}" y="{:.2}" text-anchor="{anchor}" fill="{BOUND}">tau_max (Theorem)</text>"##,
-                    x + dx,
-                    TOP + 11.0,
-                );
-            }
-        }
-
-        for p in points {
-            let _ = writeln!(svg, "{}", marker(sx(p.value), sy(p.impulses as f64), p));
-        }
-
-        // Legend: under the axis label, so it never covers a marker; the bound on a row of its own.
-        let bound_row = tau_max.is_some();
-        let ly = if bound_row {
-            HEIGHT - 26.0
-        } else {
-            HEIGHT - 14.0
+    /// The markers' meanings, then the bound (whether it is drawn, off the axis or missing).
+    fn legend(&self, x_lo: f64, x_hi: f64) -> Vec<LegendEntry> {
+        let circle = |fill, stroke| Symbol::Circle {
+            radius: MARKER_RADIUS,
+            fill,
+            stroke: Some(stroke),
         };
-        let x0 = LEFT - 20.0;
-        let dot = |x: f64, fill: &str, stroke: &str| {
-            format!(
-                r#"<circle cx="{x:.2}" cy="{ly:.2}" r="4" fill="{fill}" stroke="{stroke}" stroke-width="1.6"/>"#
-            )
-        };
-        let entries = [
-            (dot(x0, STABLE, STABLE), "stable", 0.0),
-            (dot(x0 + 62.0, UNSTABLE, UNSTABLE), "not stable", 62.0),
-            (
-                dot(x0 + 142.0, "white", "#333333"),
+        let mut legend = vec![
+            LegendEntry::new(circle(STABLE, STABLE), "stable"),
+            LegendEntry::new(circle(UNSTABLE, UNSTABLE), "not stable"),
+            LegendEntry::new(
+                circle("white", "#333333"),
                 "hollow: the theorem's conditions fail",
-                142.0,
             ),
         ];
-        for (symbol, text, dx) in entries {
-            let _ = writeln!(
-                svg,
-                r#"{symbol}<text x="{:.2}" y="{:.2}">{text}</text>"#,
-                x0 + dx + 9.0,
-                ly + 4.0
-            );
-        }
-        if let Some((name, value)) = tau_max {
-            let ly = HEIGHT - 10.0;
-            let text = match value {
+        if let Some(bound) = &self.report.theorem_bound {
+            let name = bound.name;
+            let text = match bound.value {
                 Some(m) if (x_lo..=x_hi).contains(&m) => {
                     format!("{name} (Theorem) = {}", trim_number(m))
                 }
                 Some(m) => format!("{name} (Theorem) = {}, off the axis", trim_number(m)),
                 None => format!("{name} (Theorem): no delay is admissible"),
             };
-            let _ = writeln!(
-                svg,
-                r#"<line x1="{x0:.2}" y1="{:.2}" x2="{x0:.2}" y2="{:.2}" stroke="{BOUND}" stroke-width="1.4" stroke-dasharray="5 3"/><text x="{:.2}" y="{:.2}">{text}</text>"#,
-                ly - 6.0,
-                ly + 5.0,
-                x0 + 9.0,
-                ly + 4.0
-            );
+            let symbol = Symbol::Line {
+                colour: BOUND,
+                dash: Some(BOUND_DASH),
+            };
+            legend.push(LegendEntry::new(symbol, text));
         }
-        svg.push_str("</svg>\n");
-        svg
+        legend
     }
 }
 
@@ -195,7 +129,7 @@ fn marker(x: f64, y: f64, p: &SweepPoint) -> String {
     let colour = if p.stable { STABLE } else { UNSTABLE };
     let fill = if p.admissible { colour } else { "white" };
     format!(
-        r#"<circle cx="{x:.2}" cy="{y:.2}" r="4" fill="{fill}" stroke="{colour}" stroke-width="1.6"><title>{} impulses{}{}</title></circle>"#,
+        r#"<circle cx="{x:.2}" cy="{y:.2}" r="{MARKER_RADIUS}" fill="{fill}" stroke="{colour}" stroke-width="1.6"><title>{} impulses{}{}</title></circle>"#,
         p.impulses,
         if p.stable { ", stable" } else { ", not stable" },
         if p.admissible {
@@ -314,5 +248,36 @@ mod tests {
         }
         .to_svg();
         assert!(!svg.contains("tau_max") && !svg.contains("stroke-dasharray"));
+    }
+
+    #[test]
+    fn more_impulses_sit_higher_on_whole_number_ticks_with_the_legend_under_the_axis() {
+        let r = report(SweepParam::Tau, Some(0.0578));
+        let svg = SweepFigure {
+            title: "t",
+            axis_label: "tau [model s]",
+            report: &r,
+        }
+        .to_svg();
+        // The points' centres, in the order of the report: 8, 12 and 11 impulses.
+        let cy: Vec<f64> = svg
+            .split("<circle ")
+            .skip(1)
+            .take(6)
+            .filter(|c| c.contains("<title>"))
+            .map(|c| {
+                let start = c.find("cy=\"").unwrap() + 4;
+                c[start..].split('"').next().unwrap().parse().unwrap()
+            })
+            .collect();
+        assert_eq!(cy.len(), 3);
+        assert!(cy[1] < cy[2] && cy[2] < cy[0], "{cy:?}");
+        // Counts have whole-number ticks only.
+        assert!(svg.contains(">10<") && !svg.contains(">2.5<"));
+        // The legend's rows are under the axis label.
+        let label_at = svg.find(">tau [model s]<").unwrap();
+        for entry in [">stable<", ">not stable<", "tau_max (Theorem) = 0.0578"] {
+            assert!(svg.find(entry).unwrap() > label_at, "{entry}");
+        }
     }
 }
