@@ -2,6 +2,7 @@
 //! released each at its `t_k + tau`, never out of order, never dropped.
 
 pub mod process;
+pub mod report;
 
 use etic_common::State;
 use std::collections::VecDeque;

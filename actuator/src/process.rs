@@ -2,6 +2,7 @@
 //! precise timer (absolute sleep, spin, or sleep then spin, by the wait strategy), measuring how far
 //! each send lands from its target.
 
+use crate::report::ActuatorPart;
 use crate::{Snapshot, SnapshotBuffer};
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
@@ -9,13 +10,13 @@ use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
     wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
 };
-use etic_common::ipc::process::{ActuatorPart, PeerPresence, ProcessStatus, RoleError};
-use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
+use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{PeerPresence, ProcessStatus, RoleError};
 use iceoryx2::prelude::*;
 
 struct ActuatorLoop<'a, S: LoopService, const N: usize> {
@@ -200,7 +201,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
 }
 
 /// Runs the actuator's part of the run over the service type `S`.
-pub fn run_actuator<S: LoopService>(ctx: &RunContext) -> RoleRun {
+pub fn run_actuator<S: LoopService>(ctx: &RunContext) -> RoleRun<ActuatorPart> {
     etic_common::with_plant!(&ctx.scenario.plant, |_model, N| {
         run_role::<S, ActuatorLoop<S, N>>(ctx, ())
     })

@@ -2,6 +2,7 @@
 //! scenario files, message and process faults) and the transport (`ipc`: wire types, ports,
 //! clocks, journals). The mathematics is the `etic-model` crate, re-exported here.
 
+pub mod causes;
 pub mod ipc;
 
 // The mathematics lives in its own crate, below this one; re-exported so every path into it

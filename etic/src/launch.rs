@@ -3,8 +3,13 @@
 //! dead one left in shared memory, and merges their reports.
 
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::{AppliedImpulse, DetectedEvent};
 use etic_common::ipc::journal::{JournalRecord, JournalTail};
-use etic_common::ipc::process::{AppliedImpulse, DetectedEvent, ProcessReport, ProcessStatus};
+use etic_role::ProcessStatus;
+
+/// A child's report as the launcher reads it: every field but the role's own part, which stays
+/// JSON until the run report takes it as its role's type (the launcher needs none of it).
+pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
 use etic_common::ipc::run::{resource_prefix, Role, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_common::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
@@ -167,7 +172,7 @@ pub struct ChildOutcome {
     /// The signal that ended it, if any.
     pub signal: Option<i32>,
     /// Its report, if it printed one.
-    pub report: Option<ProcessReport>,
+    pub report: Option<ChildReport>,
     /// The launcher stopped it (after another process failed).
     pub stopped_by_launcher: bool,
     /// Which life of its role this was: 0 first, 1 after the first restart, ...
@@ -220,7 +225,7 @@ struct Running {
     /// Model time it ended (`None` before the clock started, or while it runs).
     ended_at: Option<f64>,
     /// Its report, read once it ended.
-    report: Option<ProcessReport>,
+    report: Option<ChildReport>,
 }
 
 /// Makes the child of `command` get SIGTERM when the thread that spawns it ends (the launcher

@@ -520,8 +520,8 @@ fn the_loop_runs_over_local_service_in_one_process() {
     }
     let trigger_report = trigger.join().unwrap();
     let actuator_report = actuator.join().unwrap();
-    let plant = plant_report.plant.unwrap();
-    let events = trigger_report.trigger.clone().unwrap().events;
+    let plant = plant_report.part.unwrap();
+    let events = trigger_report.part.clone().unwrap().events;
     assert!(
         events.len() >= 2,
         "{events:?}\n{:?}\n{plant:?}\n{actuator_report:?}",
@@ -537,7 +537,7 @@ fn the_loop_runs_over_local_service_in_one_process() {
         plant.impulses
     );
     assert!(plant.half_peaks[1] < plant.half_peaks[0]);
-    assert_eq!(actuator_report.actuator.unwrap().fired, events.len() as u64);
+    assert_eq!(actuator_report.part.unwrap().fired, events.len() as u64);
     let impulse_hop = plant_histograms
         .iter()
         .find(|(n, _, _)| *n == "impulse")

@@ -3,6 +3,7 @@
 //! time it is handed.
 
 pub mod process;
+pub mod report;
 
 use etic_common::integrator::{IntegratorStats, StepError};
 use etic_common::{DenseSegment, Dopri5, Plant, State, Tolerances};

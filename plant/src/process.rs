@@ -2,19 +2,17 @@
 //! but published only when the clock reaches its end), and applies each impulse at the model time
 //! it arrives, cutting the step there. It is never told `t_k + tau`, so the delay it sees is real.
 
+use crate::report::PlantPart;
 use crate::PlantSimulator;
 use etic_common::integrator::DenseSegment;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::journal::{Journal, JournalError, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
     wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
 };
-use etic_common::ipc::process::{
-    AppliedImpulse, PeerError, PeerPresence, PlantPart, ProcessStatus, RoleError,
-};
-use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
 };
@@ -23,6 +21,8 @@ use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
 use etic_common::{Plant, State};
+use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use iceoryx2::prelude::*;
 
 /// Model time between the plant choosing the epoch and model time 0: lets every process see the
@@ -520,7 +520,7 @@ fn wait_for_peers<S: LoopService>(
 }
 
 /// Runs the plant's part of the run over the service type `S`, with the scenario's plant.
-pub fn run_plant<S: LoopService>(ctx: &RunContext) -> RoleRun {
+pub fn run_plant<S: LoopService>(ctx: &RunContext) -> RoleRun<PlantPart> {
     etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
         run_role::<S, PlantLoop<S, _, N>>(ctx, model)
     })

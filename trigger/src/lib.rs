@@ -5,6 +5,7 @@
 mod continuous;
 mod periodic;
 pub mod process;
+pub mod report;
 
 pub use continuous::Etm1;
 pub use periodic::{GridAnchor, PeriodicTrigger, SampleGrid, TimeTriggered};

@@ -2,15 +2,13 @@
 //! step's interpolant, so ETM1 locates crossings between samples exactly as in-process), publishes
 //! a snapshot at each event, and re-arms only when a sample shows the plant applied the impulse.
 
+use crate::report::TriggerPart;
 use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::journal::DetectedEvent;
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
-use etic_common::ipc::process::{
-    DetectedEvent, PeerError, PeerPresence, ProcessStatus, RoleError, TriggerPart,
-};
-use etic_common::ipc::role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_common::ipc::run::{
     Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
@@ -19,6 +17,8 @@ use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
 use etic_common::Plant;
+use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use iceoryx2::prelude::*;
 
 struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
@@ -276,7 +276,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
 }
 
 /// Runs the trigger's part of the run over the service type `S`.
-pub fn run_trigger<S: LoopService>(ctx: &RunContext) -> RoleRun {
+pub fn run_trigger<S: LoopService>(ctx: &RunContext) -> RoleRun<TriggerPart> {
     etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
         run_role::<S, TriggerLoop<S, _, N>>(ctx, model)
     })

@@ -63,7 +63,7 @@ fn cause(e: impl std::error::Error + Send + Sync + 'static) -> TransportCause {
 }
 
 /// Why a channel could not be opened. iceoryx2's error is the `source()`; print the chain
-/// (`ipc::process::with_causes`) to see it.
+/// (`etic_common::causes::with_causes`) to see it.
 #[derive(Debug, thiserror::Error)]
 pub enum ConnectError {
     /// The node could not be created.
@@ -843,7 +843,11 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ipc::run::{resource_prefix, test_context};
+    use crate::ipc::run::resource_prefix;
+
+    fn test_context(args: &[&str]) -> RunContext {
+        RunContext::from_flags(args).unwrap()
+    }
 
     fn context(id: &str) -> RunContext {
         test_context(&["--run-id", id])
@@ -1045,7 +1049,7 @@ mod tests {
         };
         assert!(matches!(e, ConnectError::Node { .. }), "{e:?}");
         let source = e.source().expect("the cause is kept");
-        let text = crate::ipc::process::with_causes(&e);
+        let text = crate::causes::with_causes(&e);
         assert!(text.starts_with("cannot create node nnn"), "{text}");
         assert!(text.ends_with(&source.to_string()), "{text}");
         assert!(text.len() > e.to_string().len() + 2, "{text}");

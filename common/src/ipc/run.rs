@@ -68,6 +68,31 @@ impl RunContext {
             .with_process_faults(run.process_faults)
     }
 
+    /// The context the scenario, run and fault flags `args` (as a role binary takes them) describe,
+    /// without the pre-run checks of `etic run`: for tests and tools that make a run by hand.
+    pub fn from_flags(args: &[&str]) -> Result<Self, FromFlagsError> {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Flags {
+            #[command(flatten)]
+            scenario: crate::scenario::ScenarioArgs,
+            #[command(flatten)]
+            run: RunArgs,
+            #[arg(long)]
+            fault: Vec<String>,
+        }
+        let flags = Flags::try_parse_from(std::iter::once("etic").chain(args.iter().copied()))
+            .map_err(|e| FromFlagsError::Flags(Box::new(e)))?;
+        let run = crate::run_spec::ResolvedRun::resolve(crate::run_spec::RunFlags {
+            scenario: &flags.scenario,
+            run: &flags.run,
+            faults: &flags.fault,
+            kills: &[],
+            pauses: &[],
+        })?;
+        Ok(Self::of(run))
+    }
+
     /// The same run with message faults; they are part of what processes must agree on.
     pub fn with_faults(mut self, faults: crate::faults::FaultPlan) -> Self {
         self.faults = faults;
@@ -101,6 +126,17 @@ impl RunContext {
     pub fn node_name(&self, role: Role) -> String {
         format!("etic-{}-{}", self.settings.run_id, role.as_str())
     }
+}
+
+/// Why [`RunContext::from_flags`] made no context.
+#[derive(Debug, thiserror::Error)]
+pub enum FromFlagsError {
+    /// The flags do not parse.
+    #[error("{0}")]
+    Flags(Box<clap::Error>),
+    /// They parse, but describe no valid run.
+    #[error(transparent)]
+    Spec(#[from] crate::run_spec::RunSpecError),
 }
 
 /// iceoryx2's log messages, passed to stderr with one exception (see [`quiet_transport_logs`]).
@@ -142,22 +178,4 @@ static TRANSPORT_LOG: TransportLog = TransportLog;
 pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
-}
-
-/// The context the scenario and run flags `args` describe, as a role binary builds it (without
-/// its pre-run checks), for tests.
-#[cfg(test)]
-pub(crate) fn test_context(args: &[&str]) -> RunContext {
-    use clap::Parser;
-    #[derive(Parser)]
-    struct Flags {
-        #[command(flatten)]
-        scenario: crate::scenario::ScenarioArgs,
-        #[command(flatten)]
-        run: RunArgs,
-    }
-    let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
-    let scenario = flags.scenario.validate().unwrap();
-    let settings = flags.run.validate(&scenario).unwrap();
-    RunContext::new(scenario, settings)
 }

@@ -5,11 +5,14 @@ use crate::launch::LaunchOutcome;
 use crate::report::{
     fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
 };
+use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
-use etic_common::ipc::process::{AppliedImpulse, ProcessStatus};
 use etic_common::ipc::run::{Role, RunContext};
 use etic_common::scenario::Scenario;
 use etic_common::theory::{decayed, within_bound, Analysis};
+use etic_plant::report::PlantPart;
+use etic_role::ProcessStatus;
+use etic_trigger::report::TriggerPart;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -334,8 +337,8 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
 /// What the plant and the trigger did over all their lives, from their reports or, where the
 /// last life died before printing one, from their journals.
 struct Parts {
-    plant: Option<etic_common::ipc::process::PlantPart>,
-    trigger: Option<etic_common::ipc::process::TriggerPart>,
+    plant: Option<PlantPart>,
+    trigger: Option<TriggerPart>,
     /// The impulses the plant applied.
     applied: Vec<AppliedImpulse>,
     /// Model time the plant stopped (0 if it never started the clock).
@@ -366,14 +369,18 @@ impl Parts {
                 .is_some_and(|c| c.report.is_some())
         };
         let journal = &launched.journal;
-        let plant = report_of(Role::Plant)
-            .and_then(|r| r.plant.clone())
-            .filter(|_| reported(Role::Plant));
-        let trigger = report_of(Role::Trigger)
-            .and_then(|r| r.trigger.clone())
-            .filter(|_| reported(Role::Trigger))
+        // A part that is not its role's shape (a binary of another build) counts as none.
+        let part_of = |role: Role| {
+            report_of(role)
+                .and_then(|r| r.part.clone())
+                .filter(|_| reported(role))
+        };
+        let plant: Option<PlantPart> =
+            part_of(Role::Plant).and_then(|p| serde_json::from_value(p).ok());
+        let trigger = part_of(Role::Trigger)
+            .and_then(|p| serde_json::from_value::<TriggerPart>(p).ok())
             .or_else(|| {
-                (!journal.events.is_empty()).then(|| etic_common::ipc::process::TriggerPart {
+                (!journal.events.is_empty()).then(|| TriggerPart {
                     events: journal.events.clone(),
                     samples: 0,
                     rule_samples: 0,
@@ -445,10 +452,7 @@ fn real_delay(applied: &[AppliedImpulse]) -> Option<RealDelay> {
 }
 
 /// The events counted by outcome.
-fn accounting(
-    events: &[RunEvent],
-    trigger: Option<&etic_common::ipc::process::TriggerPart>,
-) -> Accounting {
+fn accounting(events: &[RunEvent], trigger: Option<&TriggerPart>) -> Accounting {
     let count = |o: EventOutcome| events.iter().filter(|e| e.outcome == o).count() as u64;
     Accounting {
         events: events.len() as u64,
@@ -474,10 +478,7 @@ fn min_inter_event(events: &[RunEvent]) -> Option<f64> {
 }
 
 /// Why the run ended: interrupted, failed (naming the process), diverged, or at its horizon.
-fn run_stop(
-    launched: &LaunchOutcome,
-    plant: Option<&etic_common::ipc::process::PlantPart>,
-) -> RunStop {
+fn run_stop(launched: &LaunchOutcome, plant: Option<&PlantPart>) -> RunStop {
     if launched.interrupted {
         RunStop::Interrupted {
             signal: launched.stop_signal,
@@ -496,7 +497,7 @@ fn run_stop(
 fn verdict(
     s: &Scenario,
     analysis: &Analysis,
-    plant: Option<&etic_common::ipc::process::PlantPart>,
+    plant: Option<&PlantPart>,
     events: &[RunEvent],
     accounting: &Accounting,
     stop: &RunStop,

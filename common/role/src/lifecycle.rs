@@ -6,17 +6,16 @@
 //! the driver owns what every role does around it, so no adapter repeats the early returns or
 //! the report's assembly.
 
-use super::ports::{create_node, remove_dead_nodes, Janitor, LoopService};
-use super::process::{
-    ActuatorPart, NamedHistograms, PlantPart, ProcessReport, ProcessStatus, RoleError, TriggerPart,
-};
-use super::run::{Role, RunContext};
-use crate::faults::FaultRecord;
+use crate::error::RoleError;
+use crate::report::{NamedHistograms, ProcessReport, ProcessStatus};
+use etic_common::faults::FaultRecord;
+use etic_common::ipc::ports::{create_node, remove_dead_nodes, Janitor, LoopService};
+use etic_common::ipc::run::{Role, RunContext};
 use iceoryx2::prelude::Node;
 
-/// What a role's process hands back: its report, its histograms, and the error that ended the
-/// run early, if one did (`role_main` prints it and chooses the exit code).
-pub type RoleRun = (ProcessReport, NamedHistograms, Option<RoleError>);
+/// What a role's process hands back: its report (with its part `P`), its histograms, and the
+/// error that ended the run early, if one did (`role_main` prints it and chooses the exit code).
+pub type RoleRun<P> = (ProcessReport<P>, NamedHistograms, Option<RoleError>);
 
 /// One role's process over the service type `S`, borrowing the run's context for `'a`.
 pub trait RoleProcess<'a, S: LoopService>: Sized {
@@ -24,8 +23,8 @@ pub trait RoleProcess<'a, S: LoopService>: Sized {
     const ROLE: Role;
     /// What it is built from besides the run: the plant model, or nothing.
     type Model;
-    /// Its figures in the report.
-    type Part: ReportPart;
+    /// Its figures in the report: a type of the role's own crate.
+    type Part: serde::Serialize;
 
     /// Opens its ports on `node` and gets ready to loop: `None` when a stop was requested before
     /// it was (the report then says interrupted, with no part).
@@ -55,36 +54,12 @@ pub struct Finished<P> {
     pub histograms: NamedHistograms,
 }
 
-/// A role's figures, which know their place in the report.
-pub trait ReportPart {
-    /// Puts the figures into `report`.
-    fn place_in(self, report: &mut ProcessReport);
-}
-
-impl ReportPart for PlantPart {
-    fn place_in(self, report: &mut ProcessReport) {
-        report.plant = Some(self);
-    }
-}
-
-impl ReportPart for TriggerPart {
-    fn place_in(self, report: &mut ProcessReport) {
-        report.trigger = Some(self);
-    }
-}
-
-impl ReportPart for ActuatorPart {
-    fn place_in(self, report: &mut ProcessReport) {
-        report.actuator = Some(self);
-    }
-}
-
 /// Runs role `R` over `S`: creates its node, opens it, runs and finishes it with the janitor
 /// cleaning up after dead peers, and assembles what it reports.
 pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
     ctx: &'a RunContext,
     model: R::Model,
-) -> RoleRun {
+) -> RoleRun<R::Part> {
     let mut report = ProcessReport::new(R::ROLE);
     // A role restarted after a kill takes the place of its dead self, whose ports still count
     // against each service's limits until they are removed. The janitor would, but it runs at
@@ -107,7 +82,7 @@ pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
     let outcome = role.run();
     let finished = role.finish();
     let error = report.settle(outcome);
-    finished.part.place_in(&mut report);
+    report.part = Some(finished.part);
     report.faults = finished.faults;
     (report, finished.histograms, error)
 }
@@ -115,14 +90,20 @@ pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::ipc::latency::LatencyHistogram;
-    use crate::ipc::ports::remove_domain_if_unused;
-    use crate::ipc::process::PeerError;
-    use crate::ipc::run::{random_u64, test_context};
+    use crate::error::PeerError;
+    use etic_common::ipc::latency::LatencyHistogram;
+    use etic_common::ipc::ports::remove_domain_if_unused;
+    use etic_common::ipc::run::random_u64;
     use iceoryx2::prelude::local;
 
     fn context() -> RunContext {
-        test_context(&["--run-id", &format!("role{:016x}", random_u64())])
+        RunContext::from_flags(&["--run-id", &format!("role{:016x}", random_u64())]).unwrap()
+    }
+
+    /// The fake role's figures.
+    #[derive(Debug, serde::Serialize)]
+    struct FakePart {
+        fired: u64,
     }
 
     /// How the fake role's `open` goes.
@@ -141,7 +122,7 @@ mod tests {
     impl<'a> RoleProcess<'a, local::Service> for FakeRole {
         const ROLE: Role = Role::Actuator;
         type Model = (Opening, Option<ProcessStatus>);
-        type Part = ActuatorPart;
+        type Part = FakePart;
 
         fn open(
             _: &'a RunContext,
@@ -164,21 +145,16 @@ mod tests {
                 .ok_or_else(|| PeerError::Silent { silent_s: 2.0 }.into())
         }
 
-        fn finish(&mut self) -> Finished<ActuatorPart> {
+        fn finish(&mut self) -> Finished<FakePart> {
             Finished {
-                part: ActuatorPart {
-                    fired: 7,
-                    unfired: 0,
-                    max_pending: 1,
-                    arrived_late: 0,
-                },
+                part: FakePart { fired: 7 },
                 faults: Vec::new(),
                 histograms: vec![("snapshot", LatencyHistogram::new(), 1000.0)],
             }
         }
     }
 
-    fn run(model: (Opening, Option<ProcessStatus>)) -> RoleRun {
+    fn run(model: (Opening, Option<ProcessStatus>)) -> RoleRun<FakePart> {
         let ctx = context();
         let ran = run_role::<local::Service, FakeRole>(&ctx, model);
         remove_domain_if_unused::<local::Service>(&ctx);
@@ -191,8 +167,7 @@ mod tests {
         assert!(error.is_none());
         assert_eq!(report.role, Role::Actuator);
         assert_eq!(report.status, ProcessStatus::Interrupted);
-        assert_eq!(report.actuator.map(|p| p.fired), Some(7));
-        assert!(report.plant.is_none() && report.trigger.is_none());
+        assert_eq!(report.part.map(|p| p.fired), Some(7));
         assert_eq!(histograms.len(), 1);
     }
 
@@ -201,7 +176,7 @@ mod tests {
         let (report, histograms, error) = run((Opening::Ready, None));
         let error = error.expect("the loop's error");
         assert!(error.to_string().contains("2.0 s"), "{error}");
-        assert!(report.actuator.is_some());
+        assert!(report.part.is_some());
         assert_eq!(histograms.len(), 1);
     }
 
@@ -210,13 +185,13 @@ mod tests {
         let (report, histograms, error) = run((Opening::Stopped, None));
         assert!(error.is_none());
         assert_eq!(report.status, ProcessStatus::Interrupted);
-        assert!(report.actuator.is_none() && histograms.is_empty());
+        assert!(report.part.is_none() && histograms.is_empty());
 
         let (report, histograms, error) = run((Opening::Refused, None));
         assert!(error
             .expect("the open's error")
             .to_string()
             .contains("1.0 s"));
-        assert!(report.actuator.is_none() && histograms.is_empty());
+        assert!(report.part.is_none() && histograms.is_empty());
     }
 }

@@ -1,0 +1,16 @@
+//! The actuator's part of its process report: what only the actuator knows of a run.
+
+use serde::{Deserialize, Serialize};
+
+/// The actuator's part of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorPart {
+    /// Impulses sent.
+    pub fired: u64,
+    /// Snapshots still pending when the run ended (due after the horizon).
+    pub unfired: u64,
+    /// Most snapshots pending at once.
+    pub max_pending: usize,
+    /// Snapshots that arrived after their fire time.
+    pub arrived_late: u64,
+}

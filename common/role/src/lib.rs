@@ -1,0 +1,15 @@
+//! The life of a role's process, above the transport and below the roles: the `RoleProcess`
+//! trait the plant, trigger and actuator adapters implement and the driver that runs one
+//! (`lifecycle`), the report each process prints (`report`, generic over the role's own part,
+//! which the role's crate defines), the role's errors (`error`), and the one `main` of the three
+//! binaries (`role_main`: command line, validation, CPU pinning, printing).
+
+pub mod error;
+pub mod lifecycle;
+pub mod report;
+pub mod role_main;
+
+pub use error::{PeerError, PeerPresence, RoleError};
+pub use lifecycle::{run_role, Finished, RoleProcess, RoleRun};
+pub use report::{NamedHistograms, ProcessReport, ProcessStatus};
+pub use role_main::role_main;

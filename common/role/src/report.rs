@@ -1,0 +1,102 @@
+//! What a role's process prints when it ends: its report (status, latency summaries, its own
+//! part, the faults it injected) and its histograms, also written as `.hgrm` files.
+
+use crate::error::RoleError;
+use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
+use etic_common::ipc::run::Role;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::path::Path;
+
+/// How a process's part of the run ended.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case", tag = "kind")]
+pub enum ProcessStatus {
+    /// Reached the end of the run.
+    Completed,
+    /// Stopped by SIGINT/SIGTERM.
+    Interrupted,
+    /// Failed; the message names the cause.
+    Failed {
+        /// What went wrong.
+        message: String,
+    },
+}
+
+/// What a process prints when it ends; `P` is its role's own part (the plant's `PlantPart`, ...),
+/// which the role's crate defines. The launcher reads every report with `P` a JSON value and the
+/// run report takes each part as its role's type.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ProcessReport<P> {
+    /// Which role.
+    pub role: Role,
+    /// Its process id.
+    pub pid: u32,
+    /// How it ended.
+    pub status: ProcessStatus,
+    /// Its histograms' summaries, by name.
+    pub latency: BTreeMap<String, LatencySummary>,
+    /// The role's own figures (absent when it never got to run its loop).
+    pub part: Option<P>,
+    /// Faults this process injected on the channel it sends on.
+    pub faults: Vec<etic_common::faults::FaultRecord>,
+    /// The signal (SIGINT, SIGTERM or SIGHUP) that stopped it, when one did: the launcher tells
+    /// a stop it asked for from one nobody in the run asked for.
+    #[serde(default)]
+    pub stop_signal: Option<i32>,
+}
+
+/// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
+/// wall nanoseconds shown in microseconds).
+pub type NamedHistograms = Vec<(&'static str, LatencyHistogram, f64)>;
+
+impl<P> ProcessReport<P> {
+    /// An empty report of `role` for this process.
+    pub fn new(role: Role) -> Self {
+        Self {
+            role,
+            pid: std::process::id(),
+            status: ProcessStatus::Completed,
+            latency: BTreeMap::new(),
+            part: None,
+            faults: Vec::new(),
+            stop_signal: None,
+        }
+    }
+
+    /// Records how the loop ended: its status when it ended normally, or the error to report.
+    pub fn settle(&mut self, outcome: Result<ProcessStatus, RoleError>) -> Option<RoleError> {
+        match outcome {
+            Ok(status) => {
+                self.status = status;
+                None
+            }
+            Err(e) => Some(e),
+        }
+    }
+
+    /// Adds the summaries of `histograms`.
+    pub fn add_histograms(&mut self, histograms: &NamedHistograms) {
+        for (name, h, _) in histograms {
+            self.latency.insert((*name).to_string(), h.summary());
+        }
+    }
+}
+
+/// Writes `role-name.hgrm` files into `dir`, each through an exclusive temporary file: the names
+/// are fixed, so in a shared directory another user could have planted symlinks at them.
+pub fn write_histograms(
+    dir: &Path,
+    role: Role,
+    histograms: &NamedHistograms,
+) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    for (name, h, scale) in histograms {
+        let path = dir.join(format!("{}-{name}.hgrm", role.as_str()));
+        etic_common::output_file::write_atomically(
+            &path,
+            h.percentile_distribution(*scale).as_bytes(),
+        )?;
+    }
+    Ok(())
+}

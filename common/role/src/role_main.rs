@@ -1,0 +1,213 @@
+//! The `main` of the three role binaries, written once: the command line, validation into the
+//! run's context, where the process runs (CPU pinning), and the report printed at the end.
+
+use crate::error::{with_causes, RoleError};
+use crate::lifecycle::RoleRun;
+use crate::report::{write_histograms, ProcessReport, ProcessStatus};
+use clap::Parser;
+use etic_common::ipc::run::{quiet_transport_logs, Role, RunArgs, RunContext, WaitStrategy};
+use etic_common::ipc::{clock, journal, ports, signals};
+use etic_common::run_spec::{ResolvedRun, RunFlags};
+use etic_common::scenario::ScenarioArgs;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// Command line of the `plant`, `trigger` and `actuator` binaries.
+#[derive(Debug, Parser)]
+pub struct RoleCli {
+    #[command(flatten)]
+    scenario: ScenarioArgs,
+    #[command(flatten)]
+    run: RunArgs,
+    /// Print the process report as one JSON document on stdout when the run ends.
+    #[arg(long)]
+    json: bool,
+    /// Write each histogram as HdrHistogram percentile-distribution text (`.hgrm`) into DIR.
+    #[arg(long, value_name = "DIR")]
+    histograms: Option<PathBuf>,
+    /// Message faults, repeatable: CHANNEL:SPEC (see `etic simulate --help`); each process
+    /// injects those of the channel it sends on. Every process of a run must be given the same
+    /// (`etic run` hands its children one run spec, `--spec FILE`, that holds them all).
+    #[arg(long, value_name = "CHANNEL:SPEC")]
+    fault: Vec<String>,
+    /// Append one JSON line per event to FILE, written so that it survives a SIGKILL (`etic run`
+    /// gives each process one, and restarts a killed process with --resume).
+    #[arg(long, value_name = "FILE")]
+    journal: Option<PathBuf>,
+    /// Go on from the journal of this role's killed predecessor instead of starting the run: the
+    /// plant from the state after its last impulse, on the run's clock; the trigger with its event
+    /// count and the impulse it was waiting for.
+    #[arg(long, requires = "journal")]
+    resume: bool,
+}
+
+/// The body of a role binary: parses flags, validates, places the process, runs `body` and prints
+/// the report. `body` returns the report, the histograms, and the error that ended the run early,
+/// if any (what [`crate::lifecycle::run_role`] returns).
+pub fn role_main<P, F>(role: Role, body: F) -> ExitCode
+where
+    P: serde::Serialize,
+    F: FnOnce(&RunContext) -> RoleRun<P>,
+{
+    let cli = match RoleCli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => return refuse_flags(role, &e),
+    };
+    let mut ctx = match validate(&cli) {
+        Ok(run) => RunContext::of(run),
+        Err(e) => {
+            eprintln!("{}: {}", role.as_str(), with_causes(&e));
+            return ExitCode::from(e.exit_code());
+        }
+    };
+    if let Some(dir) = cli
+        .histograms
+        .as_ref()
+        .filter(|d| d.exists() && !d.is_dir())
+    {
+        eprintln!(
+            "{}: --histograms {}: exists and is not a directory",
+            role.as_str(),
+            dir.display()
+        );
+        return ExitCode::from(2);
+    }
+    install_signal_and_log_handlers();
+    ctx.journal = cli.journal.clone().map(|path| journal::JournalTarget {
+        path,
+        resume: cli.resume,
+    });
+    place_process(role, ctx.settings.wait);
+    let (mut report, histograms, error) = body(&ctx);
+    report.stop_signal = signals::stop_signal();
+    // The last process of a run to leave takes the run's domain segment with it.
+    ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);
+    report.add_histograms(&histograms);
+    let failure_code = settle_error(role, &mut report, error.as_ref());
+    let mut code = failure_code;
+    if let Some(dir) = &cli.histograms {
+        if let Err(e) = write_histograms(dir, role, &histograms) {
+            eprintln!(
+                "{}: writing histograms to {}: {e}",
+                role.as_str(),
+                dir.display()
+            );
+            code = code.max(3);
+        }
+    }
+    print_report(&cli, role, &report, failure_code == 0);
+    ExitCode::from(code)
+}
+
+/// Help and version are printed (exit 0); any other flag error is one line, exit 2.
+fn refuse_flags(role: Role, e: &clap::Error) -> ExitCode {
+    use clap::error::ErrorKind;
+    if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+        let _ = e.print();
+        return ExitCode::SUCCESS;
+    }
+    let text = e.render().to_string();
+    let first = text.lines().next().unwrap_or("invalid arguments");
+    eprintln!("{}: {}", role.as_str(), first.trim_start_matches("error: "));
+    ExitCode::from(2)
+}
+
+/// The run the flags (and the run spec they name) describe, with the launcher's pre-run checks.
+fn validate(cli: &RoleCli) -> Result<ResolvedRun, RoleError> {
+    let run = ResolvedRun::resolve(RunFlags {
+        scenario: &cli.scenario,
+        run: &cli.run,
+        faults: &cli.fault,
+        kills: &[],
+        pauses: &[],
+    })?;
+    // The three processes of a run meet by its id: a fixed default would be a name another user
+    // could guess and block (see `RunId::fresh`), and a fresh one per process would meet no peer.
+    if !run.run_id_given {
+        return Err(RoleError::NoRunId);
+    }
+    // A role started by hand gets the launcher's pre-run checks too: a speed or sample interval
+    // the loop cannot serve is refused here, not found out after a stall.
+    run.settings
+        .check_servable(&run.scenario, run.sample_interval_given)?;
+    Ok(run)
+}
+
+fn install_signal_and_log_handlers() {
+    signals::install_stop_handler();
+    quiet_transport_logs();
+    clock::tighten_timer_slack();
+}
+
+/// Where the process runs. The plant and the actuator both spin around each impulse. On one core
+/// the one that wakes second waits out the other's scheduler slice (measured: 2-5 ms fire errors
+/// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
+/// trigger, which only blocks; both spinners get the scheduler's favour. Blocking waits need
+/// none of it.
+fn place_process(role: Role, wait: WaitStrategy) {
+    if wait == WaitStrategy::Block {
+        return;
+    }
+    let index = if role == Role::Actuator { 1 } else { 0 };
+    // One allowed CPU: nothing to spread over, and the process runs where it may.
+    if clock::allowed_cpus().len() >= 2 {
+        if let Err(e) = clock::pin_to_cpu(index) {
+            eprintln!("{}: running unpinned: {e}", role.as_str());
+        }
+    }
+    if role != Role::Trigger {
+        clock::favour_this_process();
+    }
+}
+
+/// Puts the error that ended the run into the report and says it on stderr; the exit code.
+fn settle_error<P>(role: Role, report: &mut ProcessReport<P>, error: Option<&RoleError>) -> u8 {
+    let Some(e) = error else {
+        return 0;
+    };
+    // An error while a stop was requested is the stop's doing (iceoryx2 gives up opening a
+    // service when a signal interrupts it): the process was interrupted, and says nothing more.
+    if signals::stop_requested() {
+        report.status = ProcessStatus::Interrupted;
+        return 0;
+    }
+    let message = with_causes(e);
+    eprintln!("{}: {message}", role.as_str());
+    report.status = ProcessStatus::Failed { message };
+    e.exit_code()
+}
+
+/// The report as one JSON line on stdout (`--json`), or a summary line on stderr after a run
+/// that went well (after a failure, the error's line has said it all).
+fn print_report<P: serde::Serialize>(
+    cli: &RoleCli,
+    role: Role,
+    report: &ProcessReport<P>,
+    went_well: bool,
+) {
+    if cli.json {
+        // A launcher that died (its children are then stopped by their death signal) has closed
+        // the pipe: the report has no reader left, and that is no reason to panic.
+        use std::io::Write;
+        let json = serde_json::to_string(report).unwrap_or_else(|_| "{}".to_string());
+        let _ = writeln!(std::io::stdout(), "{json}");
+    } else if went_well {
+        eprintln!(
+            "{} (pid {}): {:?}; {}",
+            role.as_str(),
+            report.pid,
+            report.status,
+            latency_line(&report.latency)
+        );
+    }
+}
+
+fn latency_line(
+    latency: &std::collections::BTreeMap<String, etic_common::ipc::latency::LatencySummary>,
+) -> String {
+    latency
+        .iter()
+        .map(|(k, s)| format!("{k} p50 {} p99 {} max {}", s.p50, s.p99, s.max))
+        .collect::<Vec<_>>()
+        .join("; ")
+}

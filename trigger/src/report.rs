@@ -1,0 +1,18 @@
+//! The trigger's part of its process report: what only the trigger knows of a run.
+
+use etic_common::ipc::journal::DetectedEvent;
+use serde::{Deserialize, Serialize};
+
+/// The trigger's part of a run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TriggerPart {
+    /// Every event.
+    pub events: Vec<DetectedEvent>,
+    /// State samples received.
+    pub samples: u64,
+    /// Samples the trigger rule examined (grid points or interpolant evaluations).
+    pub rule_samples: u64,
+    /// Impulses the trigger gave up on (none applied within its deadline).
+    #[serde(default)]
+    pub missed_impulses: u64,
+}
