@@ -472,6 +472,27 @@ impl ResolvedRun {
     /// Reads the scenario file of `flags` (if any), lays every flag over it and validates the
     /// whole; a bad value from the file is reported at its line and column, one from a flag by
     /// its flag.
+    ///
+    /// ```
+    /// use etic_spec::run_spec::{ResolvedRun, RunFlags};
+    /// use etic_spec::scenario::ScenarioArgs;
+    /// use etic_spec::settings::RunArgs;
+    ///
+    /// let dir = tempfile::tempdir().unwrap();
+    /// let path = dir.path().join("run.toml");
+    /// std::fs::write(&path, "[trigger]\ntau = 0.03\n[run]\nspeed = 10.0\n").unwrap();
+    /// let scenario = ScenarioArgs { scenario: Some(path.clone()), horizon: Some(5.0), ..Default::default() };
+    /// let flags = RunFlags { scenario: &scenario, run: &RunArgs::default(), faults: &[], kills: &[], pauses: &[] };
+    /// let run = ResolvedRun::resolve(flags).unwrap();
+    /// // The file's values, the flag's horizon, and the defaults for the rest.
+    /// assert_eq!((run.scenario.tau, run.scenario.horizon, run.settings.speed), (0.03, 5.0, 10.0));
+    /// assert_eq!(run.scenario.line.a, 0.294);
+    ///
+    /// // A bad value in the file is named where it stands.
+    /// std::fs::write(&path, "[trigger]\ntau = -1.0\n").unwrap();
+    /// let e = ResolvedRun::resolve(flags).unwrap_err().to_string();
+    /// assert!(e.ends_with("run.toml:2:7: tau must be a non-negative finite number, got -1"), "{e}");
+    /// ```
     pub fn resolve(flags: RunFlags<'_>) -> Result<Self, RunSpecError> {
         let resolved = flags.scenario.resolve()?;
         let file = resolved.file.as_ref();

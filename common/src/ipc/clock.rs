@@ -206,7 +206,9 @@ impl std::fmt::Display for CpusSeen {
     }
 }
 
-/// Model time of a run: `speed * (monotonic - epoch)`.
+/// Model time of a run: `speed * (monotonic - epoch)`, the one conversion between wall time
+/// (`u64` nanoseconds on `CLOCK_MONOTONIC`, names ending in `_ns`) and model time (`f64` model
+/// seconds).
 ///
 /// ```
 /// use etic_common::ipc::clock::ModelClock;
@@ -227,17 +229,17 @@ pub struct ModelClock {
 }
 
 impl ModelClock {
-    /// Model time at monotonic instant `ns` (negative before the epoch).
-    pub fn model_at(&self, ns: u64) -> f64 {
-        (ns as f64 - self.epoch_ns as f64) * 1e-9 * self.speed
+    /// Model time [model s] at monotonic instant `wall_ns` (negative before the epoch).
+    pub fn model_at(&self, wall_ns: u64) -> f64 {
+        (wall_ns as f64 - self.epoch_ns as f64) * 1e-9 * self.speed
     }
 
-    /// Model time now.
+    /// Model time now [model s].
     pub fn now(&self) -> f64 {
         self.model_at(monotonic_ns())
     }
 
-    /// The monotonic instant at which model time reaches `t`.
+    /// The monotonic instant [ns] at which model time reaches `t` [model s].
     pub fn wall_ns_at(&self, t: f64) -> u64 {
         let offset = (t / self.speed * 1e9).round();
         if offset <= 0.0 {
@@ -247,7 +249,7 @@ impl ModelClock {
         }
     }
 
-    /// A model-time span in wall nanoseconds.
+    /// A span of model time [model s] in wall nanoseconds.
     pub fn wall_span_ns(&self, model_span: f64) -> f64 {
         model_span / self.speed * 1e9
     }

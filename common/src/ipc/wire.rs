@@ -3,6 +3,11 @@
 //!
 //! States are stored in arrays of [`MAX_DIM`] entries of which the first `dim` are used: etic
 //! supports plants of dimension up to 8.
+//!
+//! Units, by name: a field ending in `_ns` is nanoseconds on `CLOCK_MONOTONIC`, the wall clock
+//! every process of the host shares (`u64`); every other time (`t0`, `t1`, `h`, `t_event`,
+//! `fire_at`, `last_impulse_t`) is model seconds (`f64`). The one place that converts between
+//! them is [`crate::ipc::clock::ModelClock`].
 
 use crate::integrator::DenseSegment;
 use crate::model::State;
@@ -46,17 +51,17 @@ pub struct StateSample {
     pub send_ns: u64,
     /// The run's epoch (CLOCK_MONOTONIC ns at model time 0), chosen by the plant.
     pub epoch_ns: u64,
-    /// The run's speed.
+    /// The run's speed [model s per wall s].
     pub speed: f64,
     /// Plant dimension.
     pub dim: u32,
     /// `SAMPLE_*` bits.
     pub flags: u32,
-    /// Start of the step.
+    /// Start of the step [model s].
     pub t0: f64,
-    /// End of the step (the sample's model time).
+    /// End of the step, the sample's time [model s].
     pub t1: f64,
-    /// Length of the step the coefficients belong to.
+    /// Length of the step the coefficients belong to [model s].
     pub h: f64,
     /// Hairer's dense-output coefficients.
     pub coefficients: [[f64; MAX_DIM]; 5],
@@ -64,7 +69,7 @@ pub struct StateSample {
     pub x_end: [f64; MAX_DIM],
     /// Number of the last impulse applied (0 before the first).
     pub last_impulse_k: u64,
-    /// Model time of the last impulse applied.
+    /// Time of the last impulse applied [model s].
     pub last_impulse_t: f64,
 }
 
@@ -119,9 +124,9 @@ pub struct ControllerSnapshot {
     pub flags: u32,
     /// Plant dimension.
     pub dim: u32,
-    /// The event time `t_k`.
+    /// The event time `t_k` [model s].
     pub t_event: f64,
-    /// When the impulse is due: `t_k + tau`.
+    /// When the impulse is due: `t_k + tau` [model s].
     pub fire_at: f64,
     /// `x(t_k)`.
     pub x: [f64; MAX_DIM],
@@ -129,7 +134,7 @@ pub struct ControllerSnapshot {
     pub u: [f64; MAX_DIM],
     /// The run's epoch, relayed from the plant.
     pub epoch_ns: u64,
-    /// The run's speed.
+    /// The run's speed [model s per wall s].
     pub speed: f64,
     /// When the sample that revealed the event was sent.
     pub sample_send_ns: u64,
@@ -178,9 +183,10 @@ pub struct Impulse {
     pub flags: u32,
     /// Plant dimension.
     pub dim: u32,
-    /// The event time `t_k`.
+    /// The event time `t_k` [model s].
     pub t_event: f64,
-    /// The fire time it was meant for (`t_k + tau`); the plant does not use it to apply the jump.
+    /// The fire time it was meant for, `t_k + tau` [model s]; the plant does not use it to apply
+    /// the jump.
     pub fire_at: f64,
     /// The control.
     pub u: [f64; MAX_DIM],
