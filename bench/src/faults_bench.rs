@@ -97,50 +97,14 @@ pub fn run(args: &Args) -> Result<()> {
     let (nominal, _) = simulate_with_faults(&s, false, &FaultPlan::default());
     let tau_max = nominal.bounds.tau_max;
     let slack = tau_max.map(|m| m - s.tau).filter(|v| *v > 0.0);
-    let unit = slack.unwrap_or(s.tau.max(0.01));
-    let mut rows = Vec::new();
-    let stopped = || -> Result<()> {
-        if etic_common::ipc::signals::stop_requested() {
-            return Err(crate::stop::Stopped.into());
-        }
-        Ok(())
+    let campaign = Campaign {
+        s: &s,
+        seeds: args.seeds,
+        unit: slack.unwrap_or(s.tau.max(0.01)),
     };
-    for i in 0..=12 {
-        stopped()?;
-        rows.push(row(&s, unit * i as f64 / 4.0, 0.0, args.seeds));
-    }
-    for drop in [0.05, 0.1, 0.2, 0.3] {
-        stopped()?;
-        rows.push(row(&s, 0.0, drop, args.seeds));
-    }
-    // The boundary: scan up to 50x the slack, then bisect between the last stable and first not.
-    let stable_at = |extra: f64| row(&s, extra, 0.0, args.seeds).stable;
-    let mut lo = 0.0;
-    let mut hi = None;
-    for i in 1..=200 {
-        stopped()?;
-        let extra = unit * i as f64 / 4.0;
-        if !stable_at(extra) {
-            hi = Some(extra);
-            break;
-        }
-        lo = extra;
-    }
-    let boundary = hi.map(|mut hi| {
-        for _ in 0..20 {
-            if etic_common::ipc::signals::stop_requested() {
-                break;
-            }
-            let mid = 0.5 * (lo + hi);
-            if stable_at(mid) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        hi
-    });
-    stopped()?;
+    let rows = campaign.table()?;
+    let boundary = campaign.boundary()?;
+    stop_if_requested()?;
     ran_on.sample();
     let report = Report {
         ran_on,
@@ -152,13 +116,97 @@ pub fn run(args: &Args) -> Result<()> {
         empirical_tau: boundary.map(|b| s.tau + b),
     };
     if let Some(dir) = &args.plot_dir {
-        // The figure goes past the table's 3x the slack, to a quarter-slack beyond the boundary.
-        let last = boundary
-            .map_or(12, |b| ((b / unit) * 4.0).ceil() as u64 + 1)
+        campaign.write_figure(dir, &report)?;
+    }
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    print_text(&s, args.seeds, &report);
+    Ok(())
+}
+
+/// `Stopped` once a stop was requested (Ctrl-C), so a long campaign ends between rows.
+fn stop_if_requested() -> Result<()> {
+    if etic_common::ipc::signals::stop_requested() {
+        return Err(crate::stop::Stopped.into());
+    }
+    Ok(())
+}
+
+/// One scenario's campaign: rows of `seeds` seeds each, delays in steps of a quarter `unit` (the
+/// slack when the theorem gives one).
+struct Campaign<'a> {
+    s: &'a Scenario,
+    seeds: u64,
+    unit: f64,
+}
+
+impl Campaign<'_> {
+    /// The row `i` quarter units of extra delay in, without drops.
+    fn delayed(&self, i: u64) -> Row {
+        row(self.s, self.unit * i as f64 / 4.0, 0.0, self.seeds)
+    }
+
+    fn stable_at(&self, extra: f64) -> bool {
+        row(self.s, extra, 0.0, self.seeds).stable
+    }
+
+    /// The table: extra delays 0 to 3 units, then drop rates without extra delay.
+    fn table(&self) -> Result<Vec<Row>> {
+        let mut rows = Vec::new();
+        for i in 0..=12 {
+            stop_if_requested()?;
+            rows.push(self.delayed(i));
+        }
+        for drop in [0.05, 0.1, 0.2, 0.3] {
+            stop_if_requested()?;
+            rows.push(row(self.s, 0.0, drop, self.seeds));
+        }
+        Ok(rows)
+    }
+
+    /// The smallest extra delay that is not stable: a scan up to 50 units, then bisection between
+    /// the last stable and the first unstable delay (cut short, not failed, by a stop request).
+    fn boundary(&self) -> Result<Option<f64>> {
+        let mut lo = 0.0;
+        let mut hi = None;
+        for i in 1..=200 {
+            stop_if_requested()?;
+            let extra = self.unit * i as f64 / 4.0;
+            if !self.stable_at(extra) {
+                hi = Some(extra);
+                break;
+            }
+            lo = extra;
+        }
+        Ok(hi.map(|mut hi| {
+            for _ in 0..20 {
+                if etic_common::ipc::signals::stop_requested() {
+                    break;
+                }
+                let mid = 0.5 * (lo + hi);
+                if self.stable_at(mid) {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            hi
+        }))
+    }
+
+    /// Writes final V against the total delay into `dir`, past the table's 3 units to a quarter
+    /// unit beyond the boundary.
+    fn write_figure(&self, dir: &std::path::Path, report: &Report) -> Result<()> {
+        let s = self.s;
+        let last = report
+            .empirical_boundary_extra_delay
+            .map_or(12, |b| ((b / self.unit) * 4.0).ceil() as u64 + 1)
             .max(12);
         let points: Vec<etic::figures::faults_plot::CampaignPoint> = (0..=last)
             .map(|i| {
-                let r = row(&s, unit * i as f64 / 4.0, 0.0, args.seeds);
+                let r = self.delayed(i);
                 etic::figures::faults_plot::CampaignPoint {
                     total_delay: s.tau + r.extra_delay,
                     final_norm: r.final_norm,
@@ -176,24 +224,23 @@ pub fn run(args: &Args) -> Result<()> {
             title: &title,
             points: &points,
             tau: s.tau,
-            tau_max,
+            tau_max: report.tau_max,
             boundary: report.empirical_tau,
         }
         .to_svg();
-        crate::write_figure(&mut etic::figures::FigureWriter::new(), dir, "faults", &svg)?;
+        crate::write_figure(&mut etic::figures::FigureWriter::new(), dir, "faults", &svg)
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
-    }
+}
+
+fn print_text(s: &Scenario, seeds: u64, report: &Report) {
     println!(
         "{} in virtual time, tau = {}, tau_max = {}, slack = {} (worst of {} seeds per row; ran \
          on CPU {})",
         s.trigger.as_str(),
         s.tau,
-        tau_max.map_or("-".into(), |v| format!("{v:.6}")),
-        slack.map_or("-".into(), |v| format!("{v:.6}")),
-        args.seeds,
+        report.tau_max.map_or("-".into(), |v| format!("{v:.6}")),
+        report.slack.map_or("-".into(), |v| format!("{v:.6}")),
+        seeds,
         report.ran_on
     );
     println!(
@@ -206,7 +253,7 @@ pub fn run(args: &Args) -> Result<()> {
             r.extra_delay, r.drop, r.violations, r.impulses, r.final_norm, r.stable
         );
     }
-    match (report.empirical_boundary_extra_delay, tau_max) {
+    match (report.empirical_boundary_extra_delay, report.tau_max) {
         (Some(b), Some(m)) => println!(
             "empirical boundary: the loop stops converging at an extra delay of {:.4} (total delay \
              {:.4}), {:.1}x the theorem's tau_max = {:.4}",
@@ -218,5 +265,4 @@ pub fn run(args: &Args) -> Result<()> {
         (Some(b), None) => println!("empirical boundary: extra delay {b:.4}"),
         _ => println!("the loop stayed stable up to 50x the slack"),
     }
-    Ok(())
 }

@@ -793,121 +793,259 @@ fn parse_cpus(text: &str, spinning: bool) -> Result<[usize; 2]> {
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    let transports: Vec<Transport> = if args.transport.is_empty() {
-        Transport::ALL.to_vec()
-    } else {
-        Transport::ALL
-            .into_iter()
-            .filter(|t| args.transport.contains(t))
-            .collect()
-    };
-    let cpus = parse_cpus(&args.cpu, transports.iter().any(|t| t.spins()))?;
-    if args.round_trips == 0 {
-        return Err(crate::BadInput(
-            "--round-trips 0: at least 1 round trip is needed to measure anything".into(),
-        )
-        .into());
+    let plan = Plan::check(args)?;
+    let rounds = plan.measure_rounds(args)?;
+    let report = plan.report(args, rounds);
+    if let Some(dir) = &args.plot_dir {
+        write_latency_figure(dir, &report)?;
     }
-    let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
-    if let Some(path) = &args.iceoryx2_benchmark {
-        use std::os::unix::fs::PermissionsExt as _;
-        let runnable = std::fs::metadata(path)
-            .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
-            .unwrap_or(false);
-        if !runnable {
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    print_text(&report);
+    Ok(())
+}
+
+/// The checked flags of one run: which transports, on which CPUs, under which run id prefix.
+struct Plan {
+    transports: Vec<Transport>,
+    /// Indices into the allowed CPUs, as `--cpu` gave them.
+    cpus: [usize; 2],
+    prefix: String,
+}
+
+/// Every round's measurements: per transport (in the plan's order) one `Measured` a round, and
+/// iceoryx2's own benchmark's command and figure of each round (empty without
+/// `--iceoryx2-benchmark`).
+struct Rounds {
+    per_transport: Vec<Vec<Measured>>,
+    own_per_round: Vec<(String, f64)>,
+}
+
+impl Plan {
+    /// Checks the flags in the order a user reads them, each refusal a `BadInput`.
+    fn check(args: &Args) -> Result<Plan> {
+        let transports: Vec<Transport> = if args.transport.is_empty() {
+            Transport::ALL.to_vec()
+        } else {
+            Transport::ALL
+                .into_iter()
+                .filter(|t| args.transport.contains(t))
+                .collect()
+        };
+        let cpus = parse_cpus(&args.cpu, transports.iter().any(|t| t.spins()))?;
+        if args.round_trips == 0 {
+            return Err(crate::BadInput(
+                "--round-trips 0: at least 1 round trip is needed to measure anything".into(),
+            )
+            .into());
+        }
+        let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
+        if let Some(path) = &args.iceoryx2_benchmark {
+            check_own_benchmark_path(path)?;
+        }
+        if let Some(dir) = &args.plot_dir {
+            crate::check_plot_dir(dir)?;
+        }
+        if args.rounds == 0 || args.rounds > 1000 {
             return Err(crate::BadInput(format!(
-                "--iceoryx2-benchmark {}: not an executable file (expected iceoryx2's \
-                 benchmark-publish-subscribe, built from its repository)",
-                path.display()
+                "--rounds {}: expected 1 to 1000 rounds",
+                args.rounds
             ))
             .into());
         }
+        Ok(Plan {
+            transports,
+            cpus,
+            prefix,
+        })
     }
-    if let Some(dir) = &args.plot_dir {
-        crate::check_plot_dir(dir)?;
+
+    /// Round trips of one measurement of `t`: a fifth of `--round-trips` for the blocking ones.
+    fn trips(t: Transport, args: &Args) -> usize {
+        let n = args.round_trips;
+        if t.blocks() {
+            (n / 5).max(1)
+        } else {
+            n
+        }
     }
-    if args.rounds == 0 || args.rounds > 1000 {
+
+    /// The kernel numbers of the two CPUs ping and pong are pinned to.
+    fn kernel_cpus(&self) -> [usize; 2] {
+        let allowed = allowed_cpus();
+        [allowed[self.cpus[0]], allowed[self.cpus[1]]]
+    }
+
+    /// Measures every transport, then iceoryx2's own benchmark, once a round, `--rounds` times.
+    fn measure_rounds(&self, args: &Args) -> Result<Rounds> {
+        let n = args.round_trips;
+        let progress = !args.json && std::io::stderr().is_terminal();
+        let payload_bytes = std::mem::size_of::<StateSample>();
+        let mut per_transport: Vec<Vec<Measured>> =
+            self.transports.iter().map(|_| Vec::new()).collect();
+        let mut own_per_round: Vec<(String, f64)> = Vec::new();
+        for round in 1..=args.rounds {
+            for (i, &t) in self.transports.iter().enumerate() {
+                let trips = Plan::trips(t, args);
+                if progress {
+                    eprintln!(
+                        "round {round}/{}: measuring {} (2 x {trips} round trips)...",
+                        args.rounds,
+                        t.title()
+                    );
+                }
+                per_transport[i].push(measure_transport(t, &self.prefix, self.cpus, trips)?);
+            }
+            if let Some(path) = &args.iceoryx2_benchmark {
+                if progress {
+                    eprintln!(
+                        "round {round}/{}: iceoryx2's own benchmark ({n} round trips)...",
+                        args.rounds
+                    );
+                }
+                own_per_round.push(iceoryx2_own_benchmark(
+                    path,
+                    self.kernel_cpus(),
+                    n,
+                    payload_bytes,
+                )?);
+            }
+        }
+        Ok(Rounds {
+            per_transport,
+            own_per_round,
+        })
+    }
+
+    /// The rounds combined per transport, the rows and the ratios between them.
+    fn report(&self, args: &Args, rounds: Rounds) -> Report {
+        let measured: Vec<Combined> = self
+            .transports
+            .iter()
+            .zip(rounds.per_transport)
+            .map(|(&t, ms)| Combined {
+                transport: t,
+                trips: Plan::trips(t, args),
+                batch_mean_per_round: ms.iter().map(|m| m.batch_mean_one_way_ns).collect(),
+                measured: Measured::combine(ms),
+            })
+            .collect();
+        let figures = Figures(&measured);
+        let p50 = |t| figures.p50(t);
+        let mean = |t| figures.mean(t);
+        let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
+        Report {
+            allowed_cpus: allowed_cpus().to_vec(),
+            cpus: self.kernel_cpus(),
+            payload_bytes: std::mem::size_of::<StateSample>(),
+            rounds: args.rounds,
+            etic_spin_over_bare: ratio(p50(Transport::Spin), p50(Transport::Iceoryx2)),
+            etic_spin_over_bare_batch_mean: ratio(mean(Transport::Spin), mean(Transport::Iceoryx2)),
+            etic_untouched_over_bare: ratio(
+                p50(Transport::SpinUntouched),
+                p50(Transport::Iceoryx2),
+            ),
+            etic_untouched_over_bare_batch_mean: ratio(
+                mean(Transport::SpinUntouched),
+                mean(Transport::Iceoryx2),
+            ),
+            etic_spin_over_bare_with_payload: ratio(
+                p50(Transport::Spin),
+                p50(Transport::Iceoryx2Payload),
+            ),
+            etic_spin_over_bare_with_payload_batch_mean: ratio(
+                mean(Transport::Spin),
+                mean(Transport::Iceoryx2Payload),
+            ),
+            bare_over_socket: ratio(p50(Transport::Iceoryx2), p50(Transport::Socket)),
+            iceoryx2_own: own_benchmark(&rounds.own_per_round, &figures),
+            rows: figures.rows(),
+        }
+    }
+}
+
+/// `--iceoryx2-benchmark PATH` must name an executable file.
+fn check_own_benchmark_path(path: &std::path::Path) -> Result<()> {
+    use std::os::unix::fs::PermissionsExt as _;
+    let runnable = std::fs::metadata(path)
+        .map(|m| m.is_file() && m.permissions().mode() & 0o111 != 0)
+        .unwrap_or(false);
+    if !runnable {
         return Err(crate::BadInput(format!(
-            "--rounds {}: expected 1 to 1000 rounds",
-            args.rounds
+            "--iceoryx2-benchmark {}: not an executable file (expected iceoryx2's \
+             benchmark-publish-subscribe, built from its repository)",
+            path.display()
         ))
         .into());
     }
-    let n = args.round_trips;
-    let slow = (n / 5).max(1);
-    let progress = !args.json && std::io::stderr().is_terminal();
-    let allowed = allowed_cpus();
-    let kernel_cpus = [allowed[cpus[0]], allowed[cpus[1]]];
-    let payload_bytes = std::mem::size_of::<StateSample>();
-    let mut rounds_measured: Vec<Vec<Measured>> = transports.iter().map(|_| Vec::new()).collect();
-    let mut own_per_round: Vec<(String, f64)> = Vec::new();
-    for round in 1..=args.rounds {
-        for (i, &t) in transports.iter().enumerate() {
-            let trips = if t.blocks() { slow } else { n };
-            if progress {
-                eprintln!(
-                    "round {round}/{}: measuring {} (2 x {trips} round trips)...",
-                    args.rounds,
-                    t.title()
-                );
-            }
-            rounds_measured[i].push(measure_transport(t, &prefix, cpus, trips)?);
-        }
-        if let Some(path) = &args.iceoryx2_benchmark {
-            if progress {
-                eprintln!(
-                    "round {round}/{}: iceoryx2's own benchmark ({n} round trips)...",
-                    args.rounds
-                );
-            }
-            own_per_round.push(iceoryx2_own_benchmark(path, kernel_cpus, n, payload_bytes)?);
-        }
-    }
-    let measured: Vec<(Transport, usize, Measured, Vec<f64>)> = transports
-        .iter()
-        .zip(rounds_measured)
-        .map(|(&t, ms)| {
-            let per_round: Vec<f64> = ms.iter().map(|m| m.batch_mean_one_way_ns).collect();
-            (
-                t,
-                if t.blocks() { slow } else { n },
-                Measured::combine(ms),
-                per_round,
-            )
-        })
-        .collect();
-    let floor_p50 = measured
-        .iter()
-        .find(|(t, ..)| *t == Transport::Floor)
-        .map(|(_, _, m, _)| m.rtt.summary().p50.max(1) as f64);
-    let rows: Vec<Row> = measured
-        .iter()
-        .map(|(t, trips, m, per_round)| Row {
-            transport: t.title().to_string(),
-            key: clap::ValueEnum::to_possible_value(t)
-                .map_or_else(String::new, |v| v.get_name().to_string()),
-            round_trips: *trips,
-            one_way_ns: m.rtt.summary(),
-            batch_mean_one_way_ns: m.batch_mean_one_way_ns,
-            batch_mean_one_way_ns_per_round: per_round.clone(),
-            p50_ratio_to_floor: floor_p50.map_or(f64::NAN, |f| m.rtt.summary().p50 as f64 / f),
-            ping_cpus: m.ping_cpus.clone(),
-            pong_cpus: m.pong_cpus.clone(),
-        })
-        .collect();
-    let of = |t: Transport| {
-        measured
+    Ok(())
+}
+
+/// One transport's rounds as one.
+struct Combined {
+    transport: Transport,
+    /// Round trips of each of its measurements.
+    trips: usize,
+    /// The batch mean of each round, in order.
+    batch_mean_per_round: Vec<f64>,
+    measured: Measured,
+}
+
+/// The figures of the transports that ran, looked up by transport.
+struct Figures<'a>(&'a [Combined]);
+
+impl Figures<'_> {
+    fn of(&self, t: Transport) -> Option<&Measured> {
+        self.0
             .iter()
-            .find(|(x, ..)| *x == t)
-            .map(|(_, _, m, _)| m)
-    };
-    let p50 = |t: Transport| of(t).map(|m| m.rtt.summary().p50.max(1) as f64);
-    let mean = |t: Transport| of(t).map(|m| m.batch_mean_one_way_ns.max(1.0));
-    let ratio = |a: Option<f64>, b: Option<f64>| a.zip(b).map(|(a, b)| a / b);
-    let iceoryx2_own = own_per_round.first().map(|(command, _)| {
+            .find(|c| c.transport == t)
+            .map(|c| &c.measured)
+    }
+
+    /// The p50 one-way hop of `t` (at least 1 ns, so ratios over it stay finite).
+    fn p50(&self, t: Transport) -> Option<f64> {
+        self.of(t).map(|m| m.rtt.summary().p50.max(1) as f64)
+    }
+
+    /// The batch mean one-way hop of `t` (at least 1 ns).
+    fn mean(&self, t: Transport) -> Option<f64> {
+        self.of(t).map(|m| m.batch_mean_one_way_ns.max(1.0))
+    }
+
+    /// One row per transport, with its p50 over the floor's (NaN without the floor).
+    fn rows(&self) -> Vec<Row> {
+        let floor_p50 = self.p50(Transport::Floor);
+        self.0
+            .iter()
+            .map(|c| {
+                let m = &c.measured;
+                Row {
+                    transport: c.transport.title().to_string(),
+                    key: clap::ValueEnum::to_possible_value(&c.transport)
+                        .map_or_else(String::new, |v| v.get_name().to_string()),
+                    round_trips: c.trips,
+                    one_way_ns: m.rtt.summary(),
+                    batch_mean_one_way_ns: m.batch_mean_one_way_ns,
+                    batch_mean_one_way_ns_per_round: c.batch_mean_per_round.clone(),
+                    p50_ratio_to_floor: floor_p50
+                        .map_or(f64::NAN, |f| m.rtt.summary().p50 as f64 / f),
+                    ping_cpus: m.ping_cpus.clone(),
+                    pong_cpus: m.pong_cpus.clone(),
+                }
+            })
+            .collect()
+    }
+}
+
+/// iceoryx2's own benchmark over its rounds (its median figure) and etic's rows over it; `None`
+/// when it did not run.
+fn own_benchmark(own_per_round: &[(String, f64)], figures: &Figures) -> Option<OwnBenchmark> {
+    own_per_round.first().map(|(command, _)| {
         let per_round: Vec<f64> = own_per_round.iter().map(|(_, ns)| *ns).collect();
         let own = crate::median(&per_round);
-        let over_own = |t| mean(t).map(|m| m / own.max(1.0));
+        let over_own = |t| figures.mean(t).map(|m| m / own.max(1.0));
         OwnBenchmark {
             command: command.clone(),
             mean_one_way_ns: own,
@@ -917,62 +1055,34 @@ pub fn run(args: &Args) -> Result<()> {
             etic_in_place_over_own: over_own(Transport::SpinInPlace),
             etic_spin_over_own: over_own(Transport::Spin),
         }
-    });
-    let report = Report {
-        allowed_cpus: allowed.to_vec(),
-        cpus: kernel_cpus,
-        payload_bytes,
-        rounds: args.rounds,
-        etic_spin_over_bare: ratio(p50(Transport::Spin), p50(Transport::Iceoryx2)),
-        etic_spin_over_bare_batch_mean: ratio(mean(Transport::Spin), mean(Transport::Iceoryx2)),
-        etic_untouched_over_bare: ratio(p50(Transport::SpinUntouched), p50(Transport::Iceoryx2)),
-        etic_untouched_over_bare_batch_mean: ratio(
-            mean(Transport::SpinUntouched),
-            mean(Transport::Iceoryx2),
-        ),
-        etic_spin_over_bare_with_payload: ratio(
-            p50(Transport::Spin),
-            p50(Transport::Iceoryx2Payload),
-        ),
-        etic_spin_over_bare_with_payload_batch_mean: ratio(
-            mean(Transport::Spin),
-            mean(Transport::Iceoryx2Payload),
-        ),
-        bare_over_socket: ratio(p50(Transport::Iceoryx2), p50(Transport::Socket)),
-        iceoryx2_own,
-        rows,
-    };
-    if let Some(dir) = &args.plot_dir {
-        let hops: Vec<etic::figures::run_plot::Hop> = report
-            .rows
-            .iter()
-            .map(|r| etic::figures::run_plot::Hop {
-                name: &r.transport,
-                summary: Some(r.one_way_ns),
-            })
-            .collect();
-        let title = format!(
-            "one-way latency, {} byte payload, CPUs {} and {}",
-            report.payload_bytes, report.cpus[0], report.cpus[1]
-        );
-        let svg = etic::figures::run_plot::LatencyFigure {
-            title: &title,
-            hops: &hops,
-        }
-        .to_svg();
-        crate::write_figure(
-            &mut etic::figures::FigureWriter::new(),
-            dir,
-            "latency",
-            &svg,
-        )?;
+    })
+}
+
+/// Writes the latency-against-percentile curves of every row into `dir`.
+fn write_latency_figure(dir: &std::path::Path, report: &Report) -> Result<()> {
+    let hops: Vec<etic::figures::run_plot::Hop> = report
+        .rows
+        .iter()
+        .map(|r| etic::figures::run_plot::Hop {
+            name: &r.transport,
+            summary: Some(r.one_way_ns),
+        })
+        .collect();
+    let title = format!(
+        "one-way latency, {} byte payload, CPUs {} and {}",
+        report.payload_bytes, report.cpus[0], report.cpus[1]
+    );
+    let svg = etic::figures::run_plot::LatencyFigure {
+        title: &title,
+        hops: &hops,
     }
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
-    }
-    print_text(&report);
-    Ok(())
+    .to_svg();
+    crate::write_figure(
+        &mut etic::figures::FigureWriter::new(),
+        dir,
+        "latency",
+        &svg,
+    )
 }
 
 fn print_text(report: &Report) {

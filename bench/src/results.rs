@@ -433,21 +433,39 @@ fn write_atomically(path: &Path, text: &str) -> Result<()> {
 
 /// Runs every benchmark and writes the results file.
 pub fn run(args: &Args) -> Result<()> {
+    check_args(args)?;
+    let steps = steps(args);
+    let started = std::time::Instant::now();
+    let outputs = run_steps(&steps, started)?;
+    let text = results_text(args, &outputs, started);
+    write_atomically(&args.out, &text)?;
+    eprintln!(
+        "wrote {} in {:.0} s",
+        args.out.display(),
+        started.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
+
+/// Refuses flags that would fail only after minutes of benchmarks.
+fn check_args(args: &Args) -> Result<()> {
     crate::loop_bench::parse_speeds(&args.speeds)?;
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
     match args.out.parent() {
-        Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => {
-            return Err(crate::BadInput(format!(
-                "--out {}: the directory {} does not exist",
-                args.out.display(),
-                dir.display()
-            ))
-            .into())
-        }
-        _ => {}
+        Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => Err(crate::BadInput(format!(
+            "--out {}: the directory {} does not exist",
+            args.out.display(),
+            dir.display()
+        ))
+        .into()),
+        _ => Ok(()),
     }
+}
+
+/// The benchmarks in the order they run; [`results_text`] reads their outputs by this order.
+fn steps(args: &Args) -> Vec<Step> {
     let impulses = args.impulses.to_string();
     let mut steps = vec![
         Step {
@@ -473,8 +491,12 @@ pub fn run(args: &Args) -> Result<()> {
         title: "the real loop",
         args: strings(&["loop", "--speeds", &args.speeds, "--impulses", &impulses]),
     });
+    steps
+}
+
+/// Runs each step in turn, saying on stderr which one and how long the run has taken so far.
+fn run_steps(steps: &[Step], started: std::time::Instant) -> Result<Vec<Value>> {
     let mut outputs = Vec::new();
-    let started = std::time::Instant::now();
     for (i, step) in steps.iter().enumerate() {
         eprintln!(
             "[{}/{}] {} (etic bench {}), {:.0} s so far",
@@ -486,7 +508,12 @@ pub fn run(args: &Args) -> Result<()> {
         );
         outputs.push(run_child(step)?);
     }
+    Ok(outputs)
+}
 
+/// The results file: a header with the date, the machine and the commit, then one section per
+/// benchmark (`outputs` in the order of [`steps`]).
+fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> String {
     let mut out = String::new();
     let _ = writeln!(out, "# etic benchmark results\n");
     let _ = writeln!(
@@ -524,13 +551,7 @@ pub fn run(args: &Args) -> Result<()> {
         "\n## Speed of the one-process simulation (`etic bench sim-speed`)\n"
     );
     sim_section(&mut out, &outputs[2]);
-    write_atomically(&args.out, &out)?;
-    eprintln!(
-        "wrote {} in {:.0} s",
-        args.out.display(),
-        started.elapsed().as_secs_f64()
-    );
-    Ok(())
+    out
 }
 
 #[cfg(test)]

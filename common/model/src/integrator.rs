@@ -299,6 +299,11 @@ impl<const N: usize> Dopri5<N> {
         (100.0 * h0).min(h1)
     }
 
+    // One function of about 90 lines, on purpose: one step of Dormand-Prince with its error
+    // control (the seven stages, the error estimate, accept or shrink and retry, the dense
+    // coefficients), kept together so the optimiser sees the stages and the accepted step's
+    // use of them as one body, and the figure `etic-bench sim-speed` measures holds. Its error
+    // paths are single `return`s already: there is no cold part worth moving out.
     /// Takes one accepted step that ends no later than `t_stop` (exactly at it when it is within
     /// reach) and returns the step's interpolant.
     pub fn step_toward<P: Plant<N>>(

@@ -172,73 +172,82 @@ fn parse_one(text: &str) -> Result<(Channel, FaultSpec), FaultParseError> {
             })
         }
     };
-    let item_err = |detail: String| FaultParseError::Item {
+    let spec = parse_items(channel, spec).map_err(|detail| FaultParseError::Item {
         text: text.to_string(),
         detail,
-    };
+    })?;
+    Ok((channel, spec))
+}
+
+/// The SPEC after the channel: comma-separated KEY=VALUE items, each key once, each checked
+/// for `channel`. The error is what is wrong, for [`FaultParseError::Item`].
+fn parse_items(channel: Channel, spec: &str) -> Result<FaultSpec, String> {
     let mut f = FaultSpec::default();
     let items: Vec<&str> = spec.split(',').map(str::trim).collect();
     // An empty SPEC (`impulse:`) or an empty item (`delay=0.1,,seed=2`) is a typo, not "no
     // faults": a run that silently injects nothing would pass for a tested fault.
     if items.iter().all(|i| i.is_empty()) {
-        return Err(item_err(
+        return Err(
             "the SPEC after the channel is empty, expected KEY=VALUE items, e.g. delay=0.01".into(),
-        ));
+        );
     }
     if items.iter().any(|i| i.is_empty()) {
-        return Err(item_err(
-            "an item of the SPEC is empty (two commas?)".into(),
-        ));
+        return Err("an item of the SPEC is empty (two commas?)".into());
     }
     let mut seen: Vec<&str> = Vec::new();
     for item in items {
         let (key, full_value) = item
             .split_once('=')
-            .ok_or_else(|| item_err(format!("{:?} is not KEY=VALUE", excerpt(item))))?;
-        // Which of two values would win is a guess the user should not have to make.
-        if seen.contains(&key.trim()) {
-            return Err(item_err(format!(
-                "{} is given twice; give each key once",
-                excerpt(key.trim())
-            )));
-        }
-        seen.push(key.trim());
+            .ok_or_else(|| format!("{:?} is not KEY=VALUE", excerpt(item)))?;
         let key = key.trim();
-        let value = full_value.trim();
-        let shown = excerpt(value);
-        let number = || {
-            value
-                .parse::<f64>()
-                .ok()
-                .filter(|v| v.is_finite())
-                .ok_or_else(|| item_err(format!("{}={shown} is not a finite number", excerpt(key))))
-        };
-        match key {
-            "delay" => f.delay = number()?,
-            "jitter" => f.jitter = number()?,
-            "drop" => f.drop = number()?,
-            "dup" => f.dup = number()?,
-            "reorder" => f.reorder = number()?,
-            "seed" => {
-                f.seed = value.parse::<u64>().map_err(|_| {
-                    item_err(format!(
-                        "seed={shown}: expected a non-negative integer up to {}",
-                        i64::MAX
-                    ))
-                })?
-            }
-            other => {
-                return Err(item_err(format!(
-                    "unknown key {:?}, expected delay, jitter, drop, dup, reorder or seed",
-                    excerpt(other)
-                )))
-            }
+        // Which of two values would win is a guess the user should not have to make.
+        if seen.contains(&key) {
+            return Err(format!(
+                "{} is given twice; give each key once",
+                excerpt(key)
+            ));
         }
+        seen.push(key);
+        set_item(&mut f, key, full_value.trim())?;
         if let Some(detail) = f.check_key(channel, key) {
-            return Err(item_err(detail));
+            return Err(detail);
         }
     }
-    Ok((channel, f))
+    Ok(f)
+}
+
+/// Sets `key` of `f` to `value` as written (its range is checked by [`FaultSpec::check_key`]).
+fn set_item(f: &mut FaultSpec, key: &str, value: &str) -> Result<(), String> {
+    let shown = excerpt(value);
+    let number = || {
+        value
+            .parse::<f64>()
+            .ok()
+            .filter(|v| v.is_finite())
+            .ok_or_else(|| format!("{}={shown} is not a finite number", excerpt(key)))
+    };
+    match key {
+        "delay" => f.delay = number()?,
+        "jitter" => f.jitter = number()?,
+        "drop" => f.drop = number()?,
+        "dup" => f.dup = number()?,
+        "reorder" => f.reorder = number()?,
+        "seed" => {
+            f.seed = value.parse::<u64>().map_err(|_| {
+                format!(
+                    "seed={shown}: expected a non-negative integer up to {}",
+                    i64::MAX
+                )
+            })?
+        }
+        other => {
+            return Err(format!(
+                "unknown key {:?}, expected delay, jitter, drop, dup, reorder or seed",
+                excerpt(other)
+            ))
+        }
+    }
+    Ok(())
 }
 
 impl FaultPlan {

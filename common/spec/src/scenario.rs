@@ -594,10 +594,7 @@ impl ScenarioArgs {
 
 /// Checks every value of `raw` and fills in the trigger-dependent defaults.
 fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
-    let trigger_name = value(&raw.trigger, "etm1".to_string());
-    let trigger = TriggerArg::from_str(&trigger_name, false)
-        .map(TriggerKind::from)
-        .map_err(|_| ScenarioError::UnknownTrigger(trigger_name.clone()))?;
+    let trigger = check_trigger(raw)?;
     let line = ThresholdLine {
         a: positive("a", value(&raw.a, 0.294))?,
         b: positive("b", value(&raw.b, 0.1))?,
@@ -607,52 +604,94 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
         TriggerKind::Etm2 | TriggerKind::Etm3 => 0.04,
     };
     let tau = non_negative("tau", value(&raw.tau, default_tau))?;
+    let delta = check_delta(raw, trigger)?;
+    let period = check_period(raw, trigger, &plant, tau, line)?;
+    let x0 = check_x0(raw, &plant)?;
+    let horizon = positive("horizon", value(&raw.horizon, 10.0))?;
+    check_horizon(horizon, line)?;
+    check_schedule(trigger, horizon, delta, period)?;
+    let tolerances = check_tolerances(raw)?;
+    Ok(Scenario {
+        plant,
+        trigger,
+        line,
+        tau,
+        delta,
+        period,
+        horizon,
+        x0,
+        tolerances,
+    })
+}
+
+/// The trigger's name, `etm1` when none was given.
+fn check_trigger(raw: &Raw) -> Result<TriggerKind, ScenarioError> {
+    let trigger_name = value(&raw.trigger, "etm1".to_string());
+    TriggerArg::from_str(&trigger_name, false)
+        .map(TriggerKind::from)
+        .map_err(|_| ScenarioError::UnknownTrigger(trigger_name.clone()))
+}
+
+/// The sampling period: 0.015 by default for the sampled triggers (etm2, etm3), refused for the
+/// others.
+fn check_delta(raw: &Raw, trigger: TriggerKind) -> Result<Option<f64>, ScenarioError> {
     let sampled = matches!(trigger, TriggerKind::Etm2 | TriggerKind::Etm3);
     let given_delta = raw.delta.as_ref().map(|(v, _)| *v);
-    let delta = match (sampled, given_delta) {
-        (true, d) => Some(positive("delta", d.unwrap_or(0.015))?),
-        (false, None) => None,
-        (false, Some(_)) => {
-            return Err(ScenarioError::NotApplicable {
-                flag: "delta",
-                trigger: trigger.as_str(),
-                used_by: "etm2 and etm3",
-            })
-        }
-    };
+    match (sampled, given_delta) {
+        (true, d) => Ok(Some(positive("delta", d.unwrap_or(0.015))?)),
+        (false, None) => Ok(None),
+        (false, Some(_)) => Err(ScenarioError::NotApplicable {
+            flag: "delta",
+            trigger: trigger.as_str(),
+            used_by: "etm2 and etm3",
+        }),
+    }
+}
+
+/// The impulse period of tt: by default T* = ln(1/rho(tau)) / (L1 + b) of the plant, refused
+/// for the other triggers.
+fn check_period(
+    raw: &Raw,
+    trigger: TriggerKind,
+    plant: &PlantSpec,
+    tau: f64,
+    line: ThresholdLine,
+) -> Result<Option<f64>, ScenarioError> {
     let given_period = raw.period.as_ref().map(|(v, _)| *v);
-    let period = match (trigger, given_period) {
-        (TriggerKind::Tt, Some(p)) => Some(positive("period", p)?),
+    match (trigger, given_period) {
+        (TriggerKind::Tt, Some(p)) => Ok(Some(positive("period", p)?)),
         (TriggerKind::Tt, None) => {
             let constants = plant.constants();
             let t_star = (1.0 / constants.rho(tau)).ln() / (constants.l1 + line.b);
             if t_star.is_nan() || t_star <= 0.0 {
                 return Err(ScenarioError::NoDefaultPeriod { tau, t_star });
             }
-            Some(t_star)
+            Ok(Some(t_star))
         }
-        (_, None) => None,
-        (_, Some(_)) => {
-            return Err(ScenarioError::NotApplicable {
-                flag: "period",
-                trigger: trigger.as_str(),
-                used_by: "tt",
-            })
-        }
-    };
-    let x0 = match (&raw.x0, &plant) {
-        (Some((text, _)), _) => parse_x0(text, plant.dim(), plant.name())?,
-        (None, PlantSpec::Paper) => vec![0.1, 0.2, -0.1],
-        (None, _) => {
-            return Err(ScenarioError::X0Missing {
-                plant: plant.name(),
-                dim: plant.dim(),
-            })
-        }
-    };
-    let horizon = positive("horizon", value(&raw.horizon, 10.0))?;
-    check_horizon(horizon, line)?;
-    check_schedule(trigger, horizon, delta, period)?;
+        (_, None) => Ok(None),
+        (_, Some(_)) => Err(ScenarioError::NotApplicable {
+            flag: "period",
+            trigger: trigger.as_str(),
+            used_by: "tt",
+        }),
+    }
+}
+
+/// The initial state: one value per dimension of the plant; only the paper's plant has a
+/// default.
+fn check_x0(raw: &Raw, plant: &PlantSpec) -> Result<Vec<f64>, ScenarioError> {
+    match (&raw.x0, plant) {
+        (Some((text, _)), _) => parse_x0(text, plant.dim(), plant.name()),
+        (None, PlantSpec::Paper) => Ok(vec![0.1, 0.2, -0.1]),
+        (None, _) => Err(ScenarioError::X0Missing {
+            plant: plant.name(),
+            dim: plant.dim(),
+        }),
+    }
+}
+
+/// The integrator's tolerances: rtol inside [`MIN_RTOL`, `MAX_RTOL`], atol positive.
+fn check_tolerances(raw: &Raw) -> Result<Tolerances, ScenarioError> {
     let rtol = positive("rtol", value(&raw.rtol, 1e-10))?;
     if !(MIN_RTOL..=MAX_RTOL).contains(&rtol) {
         return Err(ScenarioError::OutOfRange {
@@ -666,19 +705,9 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
             ),
         });
     }
-    Ok(Scenario {
-        plant,
-        trigger,
-        line,
-        tau,
-        delta,
-        period,
-        horizon,
-        x0,
-        tolerances: Tolerances {
-            rtol,
-            atol: positive("atol", value(&raw.atol, 1e-12))?,
-        },
+    Ok(Tolerances {
+        rtol,
+        atol: positive("atol", value(&raw.atol, 1e-12))?,
     })
 }
 

@@ -331,77 +331,12 @@ impl RunArgs {
     }
 
     fn check(&self, scenario: &Scenario) -> Result<RunSettings, RunArgsError> {
-        // No fixed default: a run under a name known in advance can be blocked by another user.
-        let id = match self.run_id.as_deref() {
-            Some(id) => id.to_string(),
-            None => RunId::fresh().0,
-        };
-        let id_ok = !id.is_empty()
-            && id.len() <= 32
-            && id
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
-        if !id_ok {
-            return Err(RunArgsError::BadRunId(id));
-        }
-        let speed = positive("speed", self.speed.unwrap_or(1.0))?;
-        if speed > MAX_SPEED {
-            return Err(RunArgsError::OutOfRange {
-                flag: "speed",
-                value: speed,
-                reason: format!(
-                    "expected a speed in (0, {MAX_SPEED:e}]: one message hop between the \
-                     processes takes about 1 us of wall time at best, which at speed {MAX_SPEED:e} \
-                     is already 0.01 model s; faster, the loop measures its transport, not the \
-                     plant"
-                ),
-            });
-        }
-        let stall = positive("stall-timeout", self.stall_timeout.unwrap_or(3.0))?;
-        // An hour is longer than any peer is worth waiting for, and keeps every deadline that
-        // adds it to a clock reading far from overflow.
-        if stall > MAX_STALL_TIMEOUT_S {
-            return Err(RunArgsError::TooLong {
-                flag: "stall-timeout",
-                value: stall,
-                max: MAX_STALL_TIMEOUT_S,
-            });
-        }
-        if stall < MIN_STALL_TIMEOUT_S {
-            return Err(RunArgsError::OutOfRange {
-                flag: "stall-timeout",
-                value: stall,
-                reason: format!(
-                    "expected at least {MIN_STALL_TIMEOUT_S} s: peers are looked for every {} s, \
-                     and a process held up by the scheduler for a moment is not hung",
-                    PEER_CHECK_NS as f64 / 1e9
-                ),
-            });
-        }
-        // The trigger hears from the plant only through samples and gives up on it after the
-        // stall timeout of silence: samples must come well within it at any speed.
-        let longest_interval = speed * stall / SAMPLES_PER_STALL;
-        let default_interval = {
-            let mut i = 0.005f64;
-            if scenario.tau > 0.0 {
-                i = i.min(scenario.tau / 10.0);
-            }
-            if let Some(d) = scenario.delta {
-                i = i.min(d / 3.0);
-            }
-            // At high speed a sample every 0.005 model s is one every few microseconds of wall
-            // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
-            // the delay, so a snapshot still reaches the actuator well before its fire time.
-            let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
-            let mut ceiling = f64::INFINITY;
-            if scenario.tau > 0.0 {
-                ceiling = scenario.tau / 4.0;
-            }
-            i.max(wall_floor.min(ceiling)).min(longest_interval)
-        };
+        let id = check_run_id(self.run_id.as_deref())?;
+        let speed = check_speed(self.speed)?;
+        let stall = check_stall_timeout(self.stall_timeout)?;
         let sample_interval = match self.sample_interval {
             Some(v) => positive("sample-interval", v)?,
-            None => default_interval,
+            None => default_sample_interval(scenario, speed, stall),
         };
         Ok(RunSettings {
             run_id: RunId(id),
@@ -414,6 +349,94 @@ impl RunArgs {
             stall_timeout_ns: (stall * 1e9).round() as u64,
         })
     }
+}
+
+/// `--run-id`, or a fresh one: letters, digits, - and _, at most 32.
+fn check_run_id(given: Option<&str>) -> Result<String, RunArgsError> {
+    // No fixed default: a run under a name known in advance can be blocked by another user.
+    let id = match given {
+        Some(id) => id.to_string(),
+        None => RunId::fresh().0,
+    };
+    let id_ok = !id.is_empty()
+        && id.len() <= 32
+        && id
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_');
+    if !id_ok {
+        return Err(RunArgsError::BadRunId(id));
+    }
+    Ok(id)
+}
+
+/// `--speed`, 1 by default, at most [`MAX_SPEED`].
+fn check_speed(given: Option<f64>) -> Result<f64, RunArgsError> {
+    let speed = positive("speed", given.unwrap_or(1.0))?;
+    if speed > MAX_SPEED {
+        return Err(RunArgsError::OutOfRange {
+            flag: "speed",
+            value: speed,
+            reason: format!(
+                "expected a speed in (0, {MAX_SPEED:e}]: one message hop between the \
+                 processes takes about 1 us of wall time at best, which at speed {MAX_SPEED:e} \
+                 is already 0.01 model s; faster, the loop measures its transport, not the \
+                 plant"
+            ),
+        });
+    }
+    Ok(speed)
+}
+
+/// `--stall-timeout` [s], 3 by default, between [`MIN_STALL_TIMEOUT_S`] and
+/// [`MAX_STALL_TIMEOUT_S`].
+fn check_stall_timeout(given: Option<f64>) -> Result<f64, RunArgsError> {
+    let stall = positive("stall-timeout", given.unwrap_or(3.0))?;
+    // An hour is longer than any peer is worth waiting for, and keeps every deadline that
+    // adds it to a clock reading far from overflow.
+    if stall > MAX_STALL_TIMEOUT_S {
+        return Err(RunArgsError::TooLong {
+            flag: "stall-timeout",
+            value: stall,
+            max: MAX_STALL_TIMEOUT_S,
+        });
+    }
+    if stall < MIN_STALL_TIMEOUT_S {
+        return Err(RunArgsError::OutOfRange {
+            flag: "stall-timeout",
+            value: stall,
+            reason: format!(
+                "expected at least {MIN_STALL_TIMEOUT_S} s: peers are looked for every {} s, \
+                 and a process held up by the scheduler for a moment is not hung",
+                PEER_CHECK_NS as f64 / 1e9
+            ),
+        });
+    }
+    Ok(stall)
+}
+
+/// The plant's sample interval [model s] when `--sample-interval` is not given: fine enough for
+/// the delay and the sampling period, not so fine at high speed that samples crowd the wall
+/// clock, and always well within the stall timeout.
+fn default_sample_interval(scenario: &Scenario, speed: f64, stall: f64) -> f64 {
+    // The trigger hears from the plant only through samples and gives up on it after the
+    // stall timeout of silence: samples must come well within it at any speed.
+    let longest_interval = speed * stall / SAMPLES_PER_STALL;
+    let mut i = 0.005f64;
+    if scenario.tau > 0.0 {
+        i = i.min(scenario.tau / 10.0);
+    }
+    if let Some(d) = scenario.delta {
+        i = i.min(d / 3.0);
+    }
+    // At high speed a sample every 0.005 model s is one every few microseconds of wall
+    // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
+    // the delay, so a snapshot still reaches the actuator well before its fire time.
+    let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
+    let mut ceiling = f64::INFINITY;
+    if scenario.tau > 0.0 {
+        ceiling = scenario.tau / 4.0;
+    }
+    i.max(wall_floor.min(ceiling)).min(longest_interval)
 }
 
 /// The longest `--stall-timeout` accepted [s].

@@ -421,9 +421,16 @@ fn mark(ok: bool, yes: &'static str, no: &'static str) -> &'static str {
 
 /// The human text of `etic sweep`: a heading, one table row per point, the boundaries.
 pub fn sweep_text(plan: &SweepPlan, r: &SweepReport) -> String {
-    let param = plan.spec.param;
-    let name = param.name();
     let mut out = String::new();
+    write_heading(&mut out, plan, r);
+    write_table(&mut out, plan, r);
+    write_summary(&mut out, plan, r);
+    out
+}
+
+/// What is swept and what is fixed, and the theorem's bound on the swept value when it has one.
+fn write_heading(out: &mut String, plan: &SweepPlan, r: &SweepReport) {
+    let name = plan.spec.param.name();
     let _ = writeln!(
         out,
         "etic sweep: {name} from {} to {} in {} points; {}",
@@ -450,7 +457,11 @@ pub fn sweep_text(plan: &SweepPlan, r: &SweepReport) -> String {
             );
         }
     }
-    let label = param.label();
+}
+
+/// One row per point: the value, the inter-event gap against its bound and the verdicts.
+fn write_table(out: &mut String, plan: &SweepPlan, r: &SweepReport) {
+    let label = plan.spec.param.label();
     let width = label.len().max(10);
     let _ = writeln!(
         out,
@@ -480,6 +491,12 @@ pub fn sweep_text(plan: &SweepPlan, r: &SweepReport) -> String {
             }
         );
     }
+}
+
+/// The empirical boundary (the first point not stable), the counts of each verdict, and a note
+/// when every point has its own default period.
+fn write_summary(out: &mut String, plan: &SweepPlan, r: &SweepReport) {
+    let name = plan.spec.param.name();
     let stable = r.points.iter().filter(|p| p.stable).count();
     let admissible = r.points.iter().filter(|p| p.admissible).count();
     let held = r.points.iter().filter(|p| p.guarantee_held).count();
@@ -511,7 +528,6 @@ pub fn sweep_text(plan: &SweepPlan, r: &SweepReport) -> String {
              scenario's"
         );
     }
-    out
 }
 
 #[cfg(test)]

@@ -1,6 +1,10 @@
 //! `etic simulate`: the closed loop in one process in virtual time, its report, figures and CSV.
 
 use super::*;
+use crate::report::SimulationReport;
+use crate::simulate::LoopOutcome;
+use etic_common::faults::FaultPlan;
+use etic_common::scenario::Scenario;
 
 /// Flags of `etic simulate`.
 #[derive(Debug, Args)]
@@ -37,6 +41,43 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
     let ResolvedRun {
         scenario, faults, ..
     } = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
+    check_outputs(args)?;
+    let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
+    let (report, outcome) = simulate_with_progress(&scenario, record, &faults, args.quiet);
+    if let Some(t) = outcome.trajectory_truncated_at {
+        eprintln!(
+            "etic: warning: the trajectory's recording stopped at t = {t} after {} \
+             points, the most a run records; the figures and the CSV end there (a \
+             shorter --horizon records all of it)",
+            crate::simulate::MAX_TRAJECTORY_POINTS
+        );
+    }
+    let figures = write_figures(args, &scenario, &report, &outcome)?;
+    if let Some(path) = &args.csv {
+        let csv = crate::report::trajectory_csv::trajectory_csv(
+            &outcome.trajectory,
+            scenario.plant.dim(),
+            scenario.line,
+        );
+        write_atomically(path, csv.as_bytes())?;
+    }
+    if args.json {
+        print_json(&report)?;
+    } else {
+        let mut text = simulation_text(&scenario, &report);
+        if let Some(line) = figures.summary_line() {
+            text.push_str(&format!("{line}\n"));
+        }
+        if let Some(path) = &args.csv {
+            text.push_str(&format!("  trajectory: {}\n", path.display()));
+        }
+        emit(&text)?;
+    }
+    Ok(report.exit_code())
+}
+
+/// Refuses `--plot`, `--csv` and `--plot-dir` paths that cannot be written, before the run.
+fn check_outputs(args: &SimulateArgs) -> Result<(), CliError> {
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }
@@ -46,28 +87,38 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
     if let Some(dir) = &args.plot_dir {
         check_plot_dir(dir)?;
     }
-    let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
-    let mut status = crate::progress::StatusLine::new(args.quiet);
+    Ok(())
+}
+
+/// The simulation, with a progress bar of model time on stderr unless `quiet`.
+fn simulate_with_progress(
+    scenario: &Scenario,
+    record: bool,
+    faults: &FaultPlan,
+    quiet: bool,
+) -> (SimulationReport, LoopOutcome) {
+    let mut status = crate::progress::StatusLine::new(quiet);
     let horizon = scenario.horizon;
-    let (report, outcome) =
-        crate::report::simulate_observed(&scenario, record, &faults, &mut |t| {
-            status.update(|| {
-                format!(
-                    "{} t {t:.1}/{horizon} model s",
-                    crate::progress::bar(t, horizon, 20)
-                )
-            })
-        });
+    let simulated = crate::report::simulate_observed(scenario, record, faults, &mut |t| {
+        status.update(|| {
+            format!(
+                "{} t {t:.1}/{horizon} model s",
+                crate::progress::bar(t, horizon, 20)
+            )
+        })
+    });
     status.finish();
-    if let Some(t) = outcome.trajectory_truncated_at {
-        eprintln!(
-            "etic: warning: the trajectory's recording stopped at t = {t} after {} \
-             points, the most a run records; the figures and the CSV end there (a \
-             shorter --horizon records all of it)",
-            crate::simulate::MAX_TRAJECTORY_POINTS
-        );
-    }
-    let title = crate::report::Params::of(&scenario).summary();
+    simulated
+}
+
+/// Writes `--plot` and `--plot-dir`'s figures; the writer knows what it wrote for the summary.
+fn write_figures(
+    args: &SimulateArgs,
+    scenario: &Scenario,
+    report: &SimulationReport,
+    outcome: &LoopOutcome,
+) -> Result<FigureWriter, CliError> {
+    let title = crate::report::Params::of(scenario).summary();
     let trajectory = || {
         TrajectoryFigure {
             title: &title,
@@ -93,25 +144,5 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
         .to_svg();
         figures.write_both(dir, "components", &components)?;
     }
-    if let Some(path) = &args.csv {
-        let csv = crate::report::trajectory_csv::trajectory_csv(
-            &outcome.trajectory,
-            scenario.plant.dim(),
-            scenario.line,
-        );
-        write_atomically(path, csv.as_bytes())?;
-    }
-    if args.json {
-        print_json(&report)?;
-    } else {
-        let mut text = simulation_text(&scenario, &report);
-        if let Some(line) = figures.summary_line() {
-            text.push_str(&format!("{line}\n"));
-        }
-        if let Some(path) = &args.csv {
-            text.push_str(&format!("  trajectory: {}\n", path.display()));
-        }
-        emit(&text)?;
-    }
-    Ok(report.exit_code())
+    Ok(figures)
 }
