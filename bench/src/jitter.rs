@@ -273,6 +273,12 @@ pub fn run(args: &Args) -> Result<()> {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
+    print_text(&report, &scenario);
+    Ok(())
+}
+
+/// The probes' figures as text: spinning, then sleeping, then against the slack per speed.
+fn print_text(report: &Report, scenario: &etic_common::scenario::Scenario) {
     println!("stalls of a spinning thread, per second (longer than 20 us / 50 us / 100 us / 500 us / 1 ms), and the longest:");
     for p in &report.spinning {
         let r = p.stalls_per_second;
@@ -305,7 +311,7 @@ pub fn run(args: &Args) -> Result<()> {
     println!(
         "against the slack tau_max - tau = {:.6} model s of {}:",
         report.slack_model_s,
-        etic::report::Params::of(&scenario).summary()
+        etic::report::Params::of(scenario).summary()
     );
     for f in &report.per_speed {
         println!(
@@ -316,7 +322,6 @@ pub fn run(args: &Args) -> Result<()> {
             f.share_of_time_inside * 100.0
         );
     }
-    Ok(())
 }
 
 #[cfg(test)]

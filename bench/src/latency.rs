@@ -631,6 +631,12 @@ fn etic_ports(
         );
         let pong_in = Inbox::<ipc::Service, StateSample>::open(&node, &ctx, "pong", qos)?;
         let ctx2 = ctx.clone();
+        let pong = EticPong {
+            qos,
+            payload,
+            taking,
+            give_up,
+        };
         ping_pong(
             cpus,
             n,
@@ -658,42 +664,61 @@ fn etic_ports(
                     _ => Err(Stopped),
                 }
             },
-            move |total, barrier, _| {
-                let node = create_node::<ipc::Service>(&ctx2, "bench-pong")?;
-                let ping_in = Inbox::<ipc::Service, StateSample>::open(&node, &ctx2, "ping", qos)?;
-                let pong_out = TemplateOutbox::new(
-                    Outbox::<ipc::Service, StateSample>::open(&node, &ctx2, "pong", qos)?,
-                    payload,
-                );
-                barrier.wait();
-                for _ in 0..total {
-                    let echoed = match taking {
-                        Taking::Copy => ping_in
-                            .receive_until(give_up)?
-                            .map(|s| pong_out.outbox().send_ref(&s)),
-                        Taking::InPlace => ping_in
-                            .receive_in_place_until(give_up, |s| s.seq)?
-                            .map(|seq| pong_out.send(|s| s.seq = seq)),
-                        Taking::Untouched => ping_in
-                            .receive_in_place_until(give_up, |_| ())?
-                            .map(|()| pong_out.send(|_| ())),
-                    };
-                    match echoed {
-                        Some(sent) => sent?,
-                        None if etic_common::ipc::signals::stop_requested() => {
-                            return Err(Stopped.into())
-                        }
-                        None => {
-                            anyhow::bail!("no ping within {} s", PARTNER_TIMEOUT_NS / 1_000_000_000)
-                        }
-                    }
-                }
-                Ok(())
-            },
+            move |total, barrier, _| pong.echo(&ctx2, total, barrier),
         )
     };
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
     measured
+}
+
+/// The pong side of the port-layer ping-pong: the channel's queue, the reply's template, how it
+/// takes and sends, and the deadline past which a missing ping is an error.
+#[derive(Clone, Copy)]
+struct EticPong {
+    qos: ChannelQos,
+    payload: StateSample,
+    taking: Taking,
+    give_up: u64,
+}
+
+impl EticPong {
+    /// Opens its own node and ports, waits on `barrier`, then echoes `total` pings.
+    fn echo(self, ctx: &RunContext, total: usize, barrier: &Barrier) -> Result<()> {
+        let EticPong {
+            qos,
+            payload,
+            taking,
+            give_up,
+        } = self;
+        let node = create_node::<ipc::Service>(ctx, "bench-pong")?;
+        let ping_in = Inbox::<ipc::Service, StateSample>::open(&node, ctx, "ping", qos)?;
+        let pong_out = TemplateOutbox::new(
+            Outbox::<ipc::Service, StateSample>::open(&node, ctx, "pong", qos)?,
+            payload,
+        );
+        barrier.wait();
+        for _ in 0..total {
+            let echoed = match taking {
+                Taking::Copy => ping_in
+                    .receive_until(give_up)?
+                    .map(|s| pong_out.outbox().send_ref(&s)),
+                Taking::InPlace => ping_in
+                    .receive_in_place_until(give_up, |s| s.seq)?
+                    .map(|seq| pong_out.send(|s| s.seq = seq)),
+                Taking::Untouched => ping_in
+                    .receive_in_place_until(give_up, |_| ())?
+                    .map(|()| pong_out.send(|_| ())),
+            };
+            match echoed {
+                Some(sent) => sent?,
+                None if etic_common::ipc::signals::stop_requested() => return Err(Stopped.into()),
+                None => {
+                    anyhow::bail!("no ping within {} s", PARTNER_TIMEOUT_NS / 1_000_000_000)
+                }
+            }
+        }
+        Ok(())
+    }
 }
 
 fn unix_socket(cpus: [usize; 2], n: usize) -> Result<Measured> {
