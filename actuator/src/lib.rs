@@ -4,7 +4,7 @@
 pub mod process;
 pub mod report;
 
-use etic_common::State;
+use etic_model::State;
 use std::collections::VecDeque;
 
 /// A controller snapshot waiting for its impulse time.

@@ -106,7 +106,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
             .count() as u64;
         let impulses = FaultyOutbox::new(
             impulses,
-            etic_common::faults::Channel::Impulse,
+            etic_spec::faults::Channel::Impulse,
             ctx.faults.impulse,
         );
         Ok(Some(ActuatorLoop {
@@ -202,7 +202,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
 
 /// Runs the actuator's part of the run over the service type `S`.
 pub fn run_actuator<S: LoopService>(ctx: &RunContext) -> RoleRun<ActuatorPart> {
-    etic_common::with_plant!(&ctx.scenario.plant, |_model, N| {
+    etic_model::with_plant!(&ctx.scenario.plant, |_model, N| {
         run_role::<S, ActuatorLoop<S, N>>(ctx, ())
     })
 }

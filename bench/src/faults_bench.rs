@@ -4,8 +4,8 @@
 
 use anyhow::Result;
 use etic::report::simulate_with_faults;
-use etic_common::faults::{FaultPlan, FaultSpec};
-use etic_common::scenario::{Scenario, ScenarioArgs};
+use etic_spec::faults::{FaultPlan, FaultSpec};
+use etic_spec::scenario::{Scenario, ScenarioArgs};
 use serde::Serialize;
 
 /// Flags of `etic-bench faults`.

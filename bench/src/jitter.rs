@@ -21,7 +21,7 @@ pub struct Args {
     /// The scenario whose slack `tau_max - tau` the stalls are related to (default the paper's
     /// ETM1 example).
     #[command(flatten)]
-    scenario: etic_common::scenario::ScenarioArgs,
+    scenario: etic_spec::scenario::ScenarioArgs,
     /// Wall seconds of each probe (spinning, then sleeping) on every CPU at once.
     #[arg(long, default_value_t = 5.0)]
     seconds: f64,
@@ -217,7 +217,7 @@ pub fn floors(probes: &[SpinProbe], slack_model: f64, speeds: &[f64]) -> Vec<Spe
 }
 
 /// The slack `tau_max - tau` of `scenario` [model s] (0 when no delay is admissible).
-pub fn slack_of(scenario: &etic_common::scenario::Scenario) -> f64 {
+pub fn slack_of(scenario: &etic_spec::scenario::Scenario) -> f64 {
     scenario
         .analysis()
         .tau_max
@@ -278,7 +278,7 @@ pub fn run(args: &Args) -> Result<()> {
 }
 
 /// The probes' figures as text: spinning, then sleeping, then against the slack per speed.
-fn print_text(report: &Report, scenario: &etic_common::scenario::Scenario) {
+fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
     println!("stalls of a spinning thread, per second (longer than 20 us / 50 us / 100 us / 500 us / 1 ms), and the longest:");
     for p in &report.spinning {
         let r = p.stalls_per_second;

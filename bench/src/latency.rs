@@ -21,7 +21,7 @@ use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
 use etic_common::ipc::ports::{create_node, ChannelQos, Inbox, Outbox, TemplateOutbox, STATE_QOS};
 use etic_common::ipc::run::{RunArgs, RunContext, WaitStrategy};
 use etic_common::ipc::wire::StateSample;
-use etic_common::scenario::ScenarioArgs;
+use etic_spec::scenario::ScenarioArgs;
 use iceoryx2::prelude::*;
 use serde::Serialize;
 use std::io::{IsTerminal as _, Read, Write};
@@ -355,8 +355,8 @@ fn bench_context(prefix: &str, wait: WaitStrategy) -> Result<RunContext> {
 }
 
 fn sample() -> StateSample {
-    let seg = etic_common::DenseSegment::<3>::point(0.0, etic_common::State::<3>::zeros());
-    StateSample::new(&seg, &etic_common::State::<3>::zeros())
+    let seg = etic_model::DenseSegment::<3>::point(0.0, etic_model::State::<3>::zeros());
+    StateSample::new(&seg, &etic_model::State::<3>::zeros())
 }
 
 /// A node of the bench's own run, leaving SIGINT/SIGTERM to the bench's handler.

@@ -9,7 +9,7 @@ use etic::report::simulate_scenario;
 use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::{RunArgs, RunContext};
 use etic_common::ipc::signals::stop_requested;
-use etic_common::scenario::ScenarioArgs;
+use etic_spec::scenario::ScenarioArgs;
 use serde::Serialize;
 
 /// Flags of `etic-bench loop`.
@@ -202,7 +202,7 @@ pub fn run(args: &Args) -> Result<()> {
 }
 
 /// The horizon that gives `impulses`, from the one-process loop's impulse rate.
-fn horizon_for(scenario: &etic_common::scenario::Scenario, impulses: u64) -> Result<f64> {
+fn horizon_for(scenario: &etic_spec::scenario::Scenario, impulses: u64) -> Result<f64> {
     let probe_horizon = 100.0;
     let mut probe_scenario = scenario.clone();
     probe_scenario.horizon = probe_horizon;
@@ -218,7 +218,7 @@ fn horizon_for(scenario: &etic_common::scenario::Scenario, impulses: u64) -> Res
 /// figures written and its line printed.
 fn run_speed(
     args: &Args,
-    scenario: &etic_common::scenario::Scenario,
+    scenario: &etic_spec::scenario::Scenario,
     run_id: String,
     speed: f64,
     figures: &mut etic::figures::FigureWriter,

@@ -427,7 +427,7 @@ fn sim_section(out: &mut String, s: &Value) {
 fn write_atomically(path: &Path, text: &str) -> Result<()> {
     // A random-named temporary file created exclusively beside the destination, then renamed: a
     // fixed `.partial` name could be a symlink someone planted.
-    etic_common::output_file::write_atomically(path, text.as_bytes())
+    etic_spec::output_file::write_atomically(path, text.as_bytes())
         .with_context(|| format!("writing {}", path.display()))
 }
 

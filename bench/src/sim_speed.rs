@@ -2,11 +2,11 @@
 //! reference (`reference/etm1_scipy.py`) run in the same session when python3 has SciPy.
 
 use anyhow::{bail, Context, Result};
+use etic::closed_loop::simulate::run_loop;
 use etic::report::loop_config;
-use etic::simulate::run_loop;
-use etic_common::scenario::{Scenario, PLANT_DIM};
-use etic_common::theory::{ThresholdLine, TriggerKind};
-use etic_common::{PaperExample, Tolerances};
+use etic_model::theory::{ThresholdLine, TriggerKind};
+use etic_model::{PaperExample, Tolerances};
+use etic_spec::scenario::{Scenario, PLANT_DIM};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::Command;
@@ -86,7 +86,7 @@ struct Report {
 
 fn scenario(horizon: f64, rtol: f64, atol: f64) -> Scenario {
     Scenario {
-        plant: etic_common::plants::PlantSpec::Paper,
+        plant: etic_model::plants::PlantSpec::Paper,
         trigger: TriggerKind::Etm1,
         line: ThresholdLine { a: 0.294, b: 0.1 },
         tau: 0.05,

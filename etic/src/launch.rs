@@ -12,7 +12,7 @@ use etic_role::ProcessStatus;
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
 use etic_common::ipc::run::{resource_prefix, Role, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
-use etic_common::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
+use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use iceoryx2::prelude::*;
 use std::collections::HashSet;
 use std::io::Read;

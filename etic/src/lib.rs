@@ -11,9 +11,3 @@ pub mod output_paths;
 pub mod progress;
 pub mod report;
 pub mod run_dir;
-
-// Earlier paths of the moved modules, so callers outside this crate keep compiling.
-pub use closed_loop::{simulate, sweep};
-pub use commands as cli;
-pub use figures::{components_plot, faults_plot, frame as figure, plot, png, run_plot, sweep_plot};
-pub use report::{run as run_report, trajectory_csv};

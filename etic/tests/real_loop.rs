@@ -2,7 +2,7 @@
 //! local::Service in one process. Every wait is guarded by a timeout so a hang fails fast.
 
 use etic_common::ipc::run::{RunArgs, RunContext, WaitStrategy, STATE_CHANNEL};
-use etic_common::scenario::{Scenario, ScenarioArgs};
+use etic_spec::scenario::{Scenario, ScenarioArgs};
 use serde_json::Value;
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
@@ -862,7 +862,11 @@ fn etic_run_writes_its_figures_into_plot_dir() {
         let bytes = std::fs::read(figures.join(name)).unwrap();
         assert!(bytes.len() > 1000, "{name}: {} bytes", bytes.len());
         if name.ends_with(".png") {
-            assert_eq!(etic::png::png_size(&bytes), Some((1000, 640)), "{name}");
+            assert_eq!(
+                etic::figures::png::png_size(&bytes),
+                Some((1000, 640)),
+                "{name}"
+            );
         }
     }
     let delay = std::fs::read_to_string(figures.join("real-delay.svg")).unwrap();

@@ -213,8 +213,13 @@ fn plot_is_written_and_bad_paths_leave_nothing() {
 /// Width and height of a PNG file, after checking its signature.
 fn png_size_of(path: &std::path::Path) -> (u32, u32) {
     let png = std::fs::read(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    assert_eq!(png[..8], etic::png::PNG_SIGNATURE, "{}", path.display());
-    etic::png::png_size(&png).unwrap()
+    assert_eq!(
+        png[..8],
+        etic::figures::png::PNG_SIGNATURE,
+        "{}",
+        path.display()
+    );
+    etic::figures::png::png_size(&png).unwrap()
 }
 
 fn names_in(dir: &std::path::Path) -> Vec<String> {

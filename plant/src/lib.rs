@@ -5,8 +5,8 @@
 pub mod process;
 pub mod report;
 
-use etic_common::integrator::{IntegratorStats, StepError};
-use etic_common::{DenseSegment, Dopri5, Plant, State, Tolerances};
+use etic_model::integrator::{IntegratorStats, StepError};
+use etic_model::{DenseSegment, Dopri5, Plant, State, Tolerances};
 
 /// What an applied impulse did to the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -109,7 +109,7 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use etic_common::PaperExample;
+    use etic_model::PaperExample;
 
     #[test]
     fn never_integrates_past_its_limit() {

@@ -4,7 +4,6 @@
 
 use crate::report::PlantPart;
 use crate::PlantSimulator;
-use etic_common::integrator::DenseSegment;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::journal::{Journal, JournalError, JournalRecord};
@@ -20,7 +19,8 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
-use etic_common::{Plant, State};
+use etic_model::integrator::DenseSegment;
+use etic_model::{Plant, State};
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use iceoryx2::prelude::*;
@@ -256,11 +256,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 speed: clock.speed,
             })?;
         }
-        let states = FaultyOutbox::new(
-            states,
-            etic_common::faults::Channel::State,
-            ctx.faults.state,
-        );
+        let states = FaultyOutbox::new(states, etic_spec::faults::Channel::State, ctx.faults.state);
         let (plant, seq, last_impulse, part, resumed_at) = match resume {
             Some(r) => (
                 PlantSimulator::resume_at(
@@ -442,7 +438,7 @@ struct Resume<const N: usize> {
 impl<const N: usize> Resume<N> {
     fn from_journal(
         records: &[JournalRecord],
-        s: &etic_common::scenario::Scenario,
+        s: &etic_spec::scenario::Scenario,
     ) -> Result<Self, &'static str> {
         let (epoch_ns, speed) = etic_common::ipc::journal::journal_clock(records)
             .ok_or("has no start record (the plant never fixed the run's clock)")?;
@@ -521,7 +517,7 @@ fn wait_for_peers<S: LoopService>(
 
 /// Runs the plant's part of the run over the service type `S`, with the scenario's plant.
 pub fn run_plant<S: LoopService>(ctx: &RunContext) -> RoleRun<PlantPart> {
-    etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
+    etic_model::with_plant!(&ctx.scenario.plant, |model, N| {
         run_role::<S, PlantLoop<S, _, N>>(ctx, model)
     })
 }

@@ -2,9 +2,9 @@
 //! root finding on the integrator's dense output.
 
 use crate::Detection;
-use etic_common::roots::first_crossing;
-use etic_common::theory::ThresholdLine;
-use etic_common::{DenseSegment, State};
+use etic_model::roots::first_crossing;
+use etic_model::theory::ThresholdLine;
+use etic_model::{DenseSegment, State};
 
 /// Points at which each segment is probed before root finding. A crossing that goes up and back
 /// down between two probes (a graze shorter than a quarter step) is not seen; at the default

@@ -10,8 +10,8 @@ pub mod report;
 pub use continuous::Etm1;
 pub use periodic::{GridAnchor, PeriodicTrigger, SampleGrid, TimeTriggered};
 
-use etic_common::theory::{ThresholdLine, TriggerKind};
-use etic_common::{DenseSegment, State};
+use etic_model::theory::{ThresholdLine, TriggerKind};
+use etic_model::{DenseSegment, State};
 
 /// An event: the time `t_k` and the state `x(t_k)` the snapshot is taken from.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -325,7 +325,7 @@ mod tests {
 
 #[cfg(test)]
 pub(crate) mod test_support {
-    use etic_common::{DenseSegment, State};
+    use etic_model::{DenseSegment, State};
 
     /// A segment whose interpolant is the straight line from `x0` at `t0` to `x1` at `t1`.
     pub fn linear_segment(t0: f64, t1: f64, x0: f64, x1: f64) -> DenseSegment<1> {
@@ -348,7 +348,7 @@ pub(crate) mod test_support {
     }
 
     /// A threshold that does not decay.
-    pub fn flat_line(a: f64) -> etic_common::ThresholdLine {
-        etic_common::ThresholdLine { a, b: 0.0 }
+    pub fn flat_line(a: f64) -> etic_model::ThresholdLine {
+        etic_model::ThresholdLine { a, b: 0.0 }
     }
 }

@@ -3,8 +3,8 @@
 //! fixed period. All walk a [`SampleGrid`].
 
 use crate::Detection;
-use etic_common::theory::ThresholdLine;
-use etic_common::{DenseSegment, State};
+use etic_model::theory::ThresholdLine;
+use etic_model::{DenseSegment, State};
 
 /// Grid times closer than this fraction of the spacing to a segment boundary or to the re-arming
 /// time count as lying on it: `j delta` and `t_k + tau` computed in floating point differ in the

@@ -16,7 +16,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
-use etic_common::Plant;
+use etic_model::Plant;
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use iceoryx2::prelude::*;
@@ -153,7 +153,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
         let snapshots = FaultyOutbox::new(
             snapshots,
-            etic_common::faults::Channel::Snapshot,
+            etic_spec::faults::Channel::Snapshot,
             ctx.faults.snapshot,
         );
         let mut lp = TriggerLoop {
@@ -241,8 +241,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             0,
             0.0,
             f64::INFINITY,
-            &etic_common::State::<N>::zeros(),
-            &etic_common::State::<N>::zeros(),
+            &etic_model::State::<N>::zeros(),
+            &etic_model::State::<N>::zeros(),
         );
         end.flags = SNAPSHOT_END;
         // Delayed snapshots still on their way go out first; the end marker is never faulted.
@@ -277,7 +277,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
 
 /// Runs the trigger's part of the run over the service type `S`.
 pub fn run_trigger<S: LoopService>(ctx: &RunContext) -> RoleRun<TriggerPart> {
-    etic_common::with_plant!(&ctx.scenario.plant, |model, N| {
+    etic_model::with_plant!(&ctx.scenario.plant, |model, N| {
         run_role::<S, TriggerLoop<S, _, N>>(ctx, model)
     })
 }

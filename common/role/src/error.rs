@@ -11,7 +11,7 @@ use etic_common::ipc::run::RunArgsError;
 pub enum RoleError {
     /// Bad flags or a bad run spec.
     #[error(transparent)]
-    Spec(#[from] etic_common::run_spec::RunSpecError),
+    Spec(#[from] etic_spec::run_spec::RunSpecError),
     /// Run settings the loop cannot serve.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -32,7 +32,7 @@ pub enum RoleError {
     Peer(#[from] PeerError),
     /// The plant's integrator failed.
     #[error("integrator failed")]
-    Integrator(#[from] etic_common::integrator::StepError),
+    Integrator(#[from] etic_model::integrator::StepError),
     /// The journal could not be written or resumed from.
     #[error(transparent)]
     Journal(#[from] JournalError),

@@ -39,7 +39,7 @@ pub struct ProcessReport<P> {
     /// The role's own figures (absent when it never got to run its loop).
     pub part: Option<P>,
     /// Faults this process injected on the channel it sends on.
-    pub faults: Vec<etic_common::faults::FaultRecord>,
+    pub faults: Vec<etic_spec::faults::FaultRecord>,
     /// The signal (SIGINT, SIGTERM or SIGHUP) that stopped it, when one did: the launcher tells
     /// a stop it asked for from one nobody in the run asked for.
     #[serde(default)]
@@ -93,7 +93,7 @@ pub fn write_histograms(
     std::fs::create_dir_all(dir)?;
     for (name, h, scale) in histograms {
         let path = dir.join(format!("{}-{name}.hgrm", role.as_str()));
-        etic_common::output_file::write_atomically(
+        etic_spec::output_file::write_atomically(
             &path,
             h.percentile_distribution(*scale).as_bytes(),
         )?;

@@ -7,8 +7,8 @@ use crate::report::{write_histograms, ProcessReport, ProcessStatus};
 use clap::Parser;
 use etic_common::ipc::run::{quiet_transport_logs, Role, RunArgs, RunContext, WaitStrategy};
 use etic_common::ipc::{clock, journal, ports, signals};
-use etic_common::run_spec::{ResolvedRun, RunFlags};
-use etic_common::scenario::ScenarioArgs;
+use etic_spec::run_spec::{ResolvedRun, RunFlags};
+use etic_spec::scenario::ScenarioArgs;
 use std::path::PathBuf;
 use std::process::ExitCode;
 

@@ -761,12 +761,12 @@ pub fn remove_domain_if_unused<S: LoopService>(ctx: &RunContext) -> bool {
 }
 
 /// A sending end with message faults: each message goes through the channel's
-/// [`FaultInjector`](crate::faults::FaultInjector) and is sent at once, later, twice, after the
+/// [`FaultInjector`](etic_spec::faults::FaultInjector) and is sent at once, later, twice, after the
 /// next one, or not at all. Without a fault plan for the channel it sends directly.
 pub struct FaultyOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     outbox: Outbox<S, T>,
     /// What the faults release and when (model time); `None` without faults.
-    faults: Option<crate::faults::ReleaseQueue<T>>,
+    faults: Option<etic_spec::faults::ReleaseQueue<T>>,
     /// Released messages waiting for their wall time.
     delayed: Vec<(u64, T)>,
 }
@@ -775,12 +775,12 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
     /// Wraps `outbox`; `spec` is the plan for `channel`, if any.
     pub fn new(
         outbox: Outbox<S, T>,
-        channel: crate::faults::Channel,
-        spec: Option<crate::faults::FaultSpec>,
+        channel: etic_spec::faults::Channel,
+        spec: Option<etic_spec::faults::FaultSpec>,
     ) -> Self {
         Self {
             outbox,
-            faults: spec.map(|spec| crate::faults::ReleaseQueue::new(channel, Some(spec))),
+            faults: spec.map(|spec| etic_spec::faults::ReleaseQueue::new(channel, Some(spec))),
             delayed: Vec::new(),
         }
     }
@@ -835,7 +835,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
     }
 
     /// Every fault injected so far.
-    pub fn log(&self) -> &[crate::faults::FaultRecord] {
+    pub fn log(&self) -> &[etic_spec::faults::FaultRecord] {
         self.faults.as_ref().map_or(&[], |q| q.log())
     }
 }
@@ -1059,7 +1059,7 @@ mod tests {
     /// (drops gone, duplicates twice), each delayed message no earlier than its release, and the
     /// fault log is the queue's.
     fn a_faulty_outbox_delivers_what_its_faults_release<S: LoopService>(tag: &str) {
-        use crate::faults::{Channel, FaultPlan};
+        use etic_spec::faults::{Channel, FaultPlan};
         // A queue deep enough for every message: this one thread sends and receives.
         let ctx = context(&format!("fo{tag}{}", std::process::id()));
         let node = create_node::<S>(&ctx, "etic-faulty").unwrap();

@@ -5,8 +5,8 @@
 
 pub use etic_spec::settings::*;
 
-use crate::run_spec::RunSpec;
-use crate::scenario::Scenario;
+use etic_spec::run_spec::RunSpec;
+use etic_spec::scenario::Scenario;
 use iceoryx2::prelude::*;
 
 /// Channel carrying state samples from the plant to the trigger.
@@ -28,9 +28,9 @@ pub struct RunContext {
     /// The run's whole description ([`RunSpec::fingerprint`]); processes must agree on it to join.
     pub fingerprint: String,
     /// Message faults, injected by each channel's sender.
-    pub faults: crate::faults::FaultPlan,
+    pub faults: etic_spec::faults::FaultPlan,
     /// Process faults (the launcher carries them out; the roles only agree on them).
-    pub process_faults: crate::process_faults::ProcessFaultPlan,
+    pub process_faults: etic_spec::process_faults::ProcessFaultPlan,
     /// This process's journal (not part of what processes agree on).
     pub journal: Option<super::journal::JournalTarget>,
 }
@@ -53,8 +53,8 @@ impl RunContext {
             scenario,
             config,
             fingerprint: String::new(),
-            faults: crate::faults::FaultPlan::default(),
-            process_faults: crate::process_faults::ProcessFaultPlan::default(),
+            faults: etic_spec::faults::FaultPlan::default(),
+            process_faults: etic_spec::process_faults::ProcessFaultPlan::default(),
             journal: None,
         };
         ctx.fingerprint = ctx.spec().fingerprint();
@@ -62,7 +62,7 @@ impl RunContext {
     }
 
     /// The context of a resolved run: its scenario, settings and faults.
-    pub fn of(run: crate::run_spec::ResolvedRun) -> Self {
+    pub fn of(run: etic_spec::run_spec::ResolvedRun) -> Self {
         Self::new(run.scenario, run.settings)
             .with_faults(run.faults)
             .with_process_faults(run.process_faults)
@@ -75,7 +75,7 @@ impl RunContext {
         #[derive(Parser)]
         struct Flags {
             #[command(flatten)]
-            scenario: crate::scenario::ScenarioArgs,
+            scenario: etic_spec::scenario::ScenarioArgs,
             #[command(flatten)]
             run: RunArgs,
             #[arg(long)]
@@ -83,7 +83,7 @@ impl RunContext {
         }
         let flags = Flags::try_parse_from(std::iter::once("etic").chain(args.iter().copied()))
             .map_err(|e| FromFlagsError::Flags(Box::new(e)))?;
-        let run = crate::run_spec::ResolvedRun::resolve(crate::run_spec::RunFlags {
+        let run = etic_spec::run_spec::ResolvedRun::resolve(etic_spec::run_spec::RunFlags {
             scenario: &flags.scenario,
             run: &flags.run,
             faults: &flags.fault,
@@ -94,14 +94,17 @@ impl RunContext {
     }
 
     /// The same run with message faults; they are part of what processes must agree on.
-    pub fn with_faults(mut self, faults: crate::faults::FaultPlan) -> Self {
+    pub fn with_faults(mut self, faults: etic_spec::faults::FaultPlan) -> Self {
         self.faults = faults;
         self.fingerprint = self.spec().fingerprint();
         self
     }
 
     /// The same run with process faults; they too are part of what processes must agree on.
-    pub fn with_process_faults(mut self, faults: crate::process_faults::ProcessFaultPlan) -> Self {
+    pub fn with_process_faults(
+        mut self,
+        faults: etic_spec::process_faults::ProcessFaultPlan,
+    ) -> Self {
         self.process_faults = faults;
         self.fingerprint = self.spec().fingerprint();
         self
@@ -136,7 +139,7 @@ pub enum FromFlagsError {
     Flags(Box<clap::Error>),
     /// They parse, but describe no valid run.
     #[error(transparent)]
-    Spec(#[from] crate::run_spec::RunSpecError),
+    Spec(#[from] etic_spec::run_spec::RunSpecError),
 }
 
 /// iceoryx2's log messages, passed to stderr with one exception (see [`quiet_transport_logs`]).

@@ -9,12 +9,12 @@
 //! `fire_at`, `last_impulse_t`) is model seconds (`f64`). The one place that converts between
 //! them is [`crate::ipc::clock::ModelClock`].
 
-use crate::integrator::DenseSegment;
-use crate::model::State;
+use etic_model::integrator::DenseSegment;
+use etic_model::model::State;
 use iceoryx2::prelude::ZeroCopySend;
 
 /// Largest plant dimension a message can carry.
-pub const MAX_DIM: usize = crate::plants::MAX_PLANT_DIM;
+pub const MAX_DIM: usize = etic_model::plants::MAX_PLANT_DIM;
 
 /// `StateSample::flags`: the plant reached the horizon; no further sample follows.
 pub const SAMPLE_FINAL: u32 = 1;

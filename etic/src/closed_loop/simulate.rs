@@ -3,12 +3,12 @@
 //! theorems' promises (inter-event bound, envelope, stability).
 
 use etic_actuator::{Snapshot, SnapshotBuffer};
-use etic_common::faults::{Channel, FaultPlan, FaultRecord, Release, ReleaseQueue};
-use etic_common::integrator::IntegratorStats;
-use etic_common::theory::{ThresholdLine, TriggerKind};
-use etic_common::DenseSegment;
-use etic_common::{Plant, State, Tolerances};
+use etic_model::integrator::IntegratorStats;
+use etic_model::theory::{ThresholdLine, TriggerKind};
+use etic_model::DenseSegment;
+use etic_model::{Plant, State, Tolerances};
 use etic_plant::PlantSimulator;
+use etic_spec::faults::{Channel, FaultPlan, FaultRecord, Release, ReleaseQueue};
 use etic_trigger::Trigger;
 use serde::Serialize;
 
@@ -25,7 +25,7 @@ const TRAJECTORY_POINTS_PER_STEP: usize = 4;
 pub const MAX_TRAJECTORY_POINTS: usize = 2_000_000;
 /// The most events a run records: the scenario's check refuses a schedule above it, and a loop
 /// that fires faster than its parameters foretell (outside the theorem) stops here.
-pub const MAX_EVENTS: usize = etic_common::scenario::MAX_EVENTS as usize;
+pub const MAX_EVENTS: usize = etic_spec::scenario::MAX_EVENTS as usize;
 
 /// What the loop runs.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -197,9 +197,9 @@ pub struct LoopOutcome {
 
 impl LoopOutcome {
     /// Every point checked stayed inside the envelope (equal to it within rounding counts as
-    /// inside: see [`etic_common::theory::ROUNDING_TOLERANCE`]).
+    /// inside: see [`etic_model::theory::ROUNDING_TOLERANCE`]).
     pub fn envelope_ok(&self, factor: f64) -> bool {
-        etic_common::theory::within_bound(self.envelope.ratio, factor)
+        etic_model::theory::within_bound(self.envelope.ratio, factor)
     }
 
     /// The run reached the horizon and `V` peaked lower in its second half than in its first: the
@@ -207,7 +207,7 @@ impl LoopOutcome {
     /// does not), and it is independent of the theorem, so it still means something for parameters
     /// the theorem does not cover.
     pub fn stable(&self) -> bool {
-        self.stop == StopReason::Horizon && etic_common::theory::decayed(self.half_peaks)
+        self.stop == StopReason::Horizon && etic_model::theory::decayed(self.half_peaks)
     }
 }
 
@@ -549,8 +549,8 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use etic_common::theory::{analyse, RunParameters};
-    use etic_common::PaperExample;
+    use etic_model::theory::{analyse, RunParameters};
+    use etic_model::PaperExample;
 
     fn x0() -> State<3> {
         State::<3>::new(0.1, 0.2, -0.1)

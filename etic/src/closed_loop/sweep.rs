@@ -2,11 +2,11 @@
 //! process (in parallel over the cores), and where the loop stays stable set beside where the
 //! theorem's conditions hold.
 
+use crate::closed_loop::simulate::StopReason;
 use crate::report::{bounds_report, fmt_opt, theorem_name, Params};
-use crate::simulate::StopReason;
 use clap::ValueEnum;
-use etic_common::scenario::{Scenario, ScenarioArgs, ScenarioError};
-use etic_common::theory::TriggerKind;
+use etic_model::theory::TriggerKind;
+use etic_spec::scenario::{Scenario, ScenarioArgs, ScenarioError};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -164,7 +164,7 @@ pub struct SweepPlan {
     /// Whether the time-triggered period is the default `T*`, which follows `tau` and `b`.
     period_is_default: bool,
     /// Message faults injected at every point (virtual time, as in `etic simulate`).
-    pub faults: etic_common::faults::FaultPlan,
+    pub faults: etic_spec::faults::FaultPlan,
 }
 
 impl SweepPlan {
@@ -206,7 +206,7 @@ impl SweepPlan {
             base,
             points,
             period_is_default: args.period.is_none(),
-            faults: etic_common::faults::FaultPlan::default(),
+            faults: etic_spec::faults::FaultPlan::default(),
         })
     }
 

@@ -7,8 +7,8 @@ pub use crate::figures::{FigureWriter, FIGURE_EXTENSIONS};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunSettings};
-use etic_common::run_spec::{ResolvedRun, RunFlags, RunSpecError};
-use etic_common::scenario::{ScenarioArgs, ScenarioError};
+use etic_spec::run_spec::{ResolvedRun, RunFlags, RunSpecError};
+use etic_spec::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
@@ -91,20 +91,20 @@ pub enum CliError {
     BadOutputPath(#[from] crate::output_paths::BadOutputPath),
     /// A fault specification is invalid.
     #[error(transparent)]
-    Fault(#[from] etic_common::faults::FaultParseError),
+    Fault(#[from] etic_spec::faults::FaultParseError),
     /// A process fault is invalid.
     #[error(transparent)]
-    ProcessFault(#[from] etic_common::process_faults::ProcessFaultError),
+    ProcessFault(#[from] etic_spec::process_faults::ProcessFaultError),
     /// A process fault the run cannot carry out: a pause the peers would not wait out, or a
     /// kill too close to the horizon for the process to rejoin.
     #[error("{0}")]
     BadProcessFault(String),
     /// The sweep flags, or a value of the grid, are invalid.
     #[error(transparent)]
-    Sweep(#[from] crate::sweep::SweepError),
+    Sweep(#[from] crate::closed_loop::sweep::SweepError),
     /// A point of a sweep did not finish.
     #[error(transparent)]
-    SweepRun(#[from] crate::sweep::SweepRunError),
+    SweepRun(#[from] crate::closed_loop::sweep::SweepRunError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),
@@ -160,9 +160,9 @@ pub use crate::output_paths::{check_output_dir, check_output_path, check_plot_di
 /// Writes `contents` to a temporary file beside `path`, then renames it into place: a reader never
 /// sees a half-written file.
 /// The temporary file has a random name and is created exclusively, so a symlink another user
-/// planted in a shared directory is never followed (see [`etic_common::output_file`]).
+/// planted in a shared directory is never followed (see [`etic_spec::output_file`]).
 pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
-    etic_common::output_file::write_atomically(path, contents).map_err(|source| CliError::Write {
+    etic_spec::output_file::write_atomically(path, contents).map_err(|source| CliError::Write {
         path: path.display().to_string(),
         source,
     })

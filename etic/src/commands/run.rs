@@ -94,15 +94,15 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
 /// stall timeout, after which the peers give up on the process paused, and a kill too close to
 /// the horizon for the restarted process to rejoin.
 fn refuse_process_faults_that_cannot_end_well(
-    process_faults: &etic_common::process_faults::ProcessFaultPlan,
-    scenario: &etic_common::scenario::Scenario,
+    process_faults: &etic_spec::process_faults::ProcessFaultPlan,
+    scenario: &etic_spec::scenario::Scenario,
     settings: &RunSettings,
 ) -> Result<(), CliError> {
     for f in &process_faults.faults {
         // A killed process needs a moment of wall time to start again and rejoin; one killed in
         // the run's last moment would miss the end of the run and hang its peers.
         let rejoin = KILL_REJOIN_WALL_S * settings.speed;
-        if f.action == etic_common::process_faults::ProcessAction::Kill
+        if f.action == etic_spec::process_faults::ProcessAction::Kill
             && f.at + rejoin >= scenario.horizon
         {
             return Err(CliError::BadProcessFault(format!(
@@ -112,11 +112,11 @@ fn refuse_process_faults_that_cannot_end_well(
                 scenario.horizon, settings.speed
             )));
         }
-        if let etic_common::process_faults::ProcessAction::Pause { duration } = f.action {
+        if let etic_spec::process_faults::ProcessAction::Pause { duration } = f.action {
             let wall = duration / settings.speed;
             let stall = settings.stall_timeout_ns as f64 / 1e9;
             if wall >= stall {
-                use etic_common::process_faults::short;
+                use etic_spec::process_faults::short;
                 return Err(CliError::BadProcessFault(format!(
                     "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
                      stall timeout ({stall} s) after which the peers give up; raise \

@@ -1,10 +1,10 @@
 //! `etic simulate`: the closed loop in one process in virtual time, its report, figures and CSV.
 
 use super::*;
+use crate::closed_loop::simulate::LoopOutcome;
 use crate::report::SimulationReport;
-use crate::simulate::LoopOutcome;
-use etic_common::faults::FaultPlan;
-use etic_common::scenario::Scenario;
+use etic_spec::faults::FaultPlan;
+use etic_spec::scenario::Scenario;
 
 /// Flags of `etic simulate`.
 #[derive(Debug, Args)]
@@ -49,7 +49,7 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
             "etic: warning: the trajectory's recording stopped at t = {t} after {} \
              points, the most a run records; the figures and the CSV end there (a \
              shorter --horizon records all of it)",
-            crate::simulate::MAX_TRAJECTORY_POINTS
+            crate::closed_loop::simulate::MAX_TRAJECTORY_POINTS
         );
     }
     let figures = write_figures(args, &scenario, &report, &outcome)?;

@@ -1,8 +1,8 @@
 //! The trajectory per component as SVG: every state component `x_i(t)` of a one-process run
 //! against model time, with the impulse times marked.
 
+use crate::closed_loop::simulate::{EventRecord, TrajectoryPoint};
 use crate::figures::frame::{linear_ticks, Frame, LegendEntry, Symbol, MARK, PALETTE};
-use crate::simulate::{EventRecord, TrajectoryPoint};
 use std::fmt::Write as _;
 
 /// What the figure shows.

@@ -37,13 +37,11 @@ pub enum FigureError {
 }
 
 /// Writes `contents` to `path` through the exclusive temporary file and rename of
-/// [`etic_common::output_file`]: a reader never sees half a figure.
+/// [`etic_spec::output_file`]: a reader never sees half a figure.
 fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), FigureError> {
-    etic_common::output_file::write_atomically(path, contents).map_err(|source| {
-        FigureError::Write {
-            path: path.display().to_string(),
-            source,
-        }
+    etic_spec::output_file::write_atomically(path, contents).map_err(|source| FigureError::Write {
+        path: path.display().to_string(),
+        source,
     })
 }
 

@@ -1,9 +1,9 @@
 //! The paper's figure as SVG: `||x(t)||` against the threshold line `a e^{-bt}`, impulses as
 //! vertical segments, event times marked.
 
+use crate::closed_loop::simulate::{EventRecord, TrajectoryPoint};
 use crate::figures::frame::{linear_ticks, Frame, LegendEntry, Page, Symbol};
-use crate::simulate::{EventRecord, TrajectoryPoint};
-use etic_common::theory::ThresholdLine;
+use etic_model::theory::ThresholdLine;
 use std::fmt::Write as _;
 
 const NORM: &str = "#1f77b4";

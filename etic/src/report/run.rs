@@ -8,10 +8,10 @@ use crate::report::{
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::{Role, RunContext};
-use etic_common::scenario::Scenario;
-use etic_common::theory::{decayed, within_bound, Analysis};
+use etic_model::theory::{decayed, within_bound, Analysis};
 use etic_plant::report::PlantPart;
 use etic_role::ProcessStatus;
+use etic_spec::scenario::Scenario;
 use etic_trigger::report::TriggerPart;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -25,7 +25,7 @@ pub struct RunParams {
     pub scenario: Params,
     /// Run id, speed, wait strategy, sample interval, stall timeout.
     #[serde(flatten)]
-    pub run: etic_common::run_spec::RunTable,
+    pub run: etic_spec::run_spec::RunTable,
 }
 
 /// One event of the real loop.
@@ -110,7 +110,7 @@ pub struct ProcessEntry {
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct ProcessFaultReport {
     /// As scheduled.
-    pub plan: etic_common::process_faults::ProcessFaultPlan,
+    pub plan: etic_spec::process_faults::ProcessFaultPlan,
     /// As carried out.
     pub log: Vec<crate::launch::ProcessFaultRecord>,
 }
@@ -301,7 +301,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         plant: s.plant.name(),
         params: RunParams {
             scenario: Params::of(s),
-            run: etic_common::run_spec::RunTable::of(&ctx.settings),
+            run: etic_spec::run_spec::RunTable::of(&ctx.settings),
         },
         comparison: time_triggered_comparison(s, &analysis, impulses),
         bounds: analysis,

@@ -1,10 +1,12 @@
 //! The reports of `etic bounds` and `etic simulate`: the JSON documents (field names are a stable
 //! interface) and the short human summaries.
 
-use crate::simulate::{run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason};
-use etic_common::faults::{FaultPlan, FaultRecord};
-use etic_common::scenario::Scenario;
-use etic_common::theory::{Analysis, TriggerKind};
+use crate::closed_loop::simulate::{
+    run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
+};
+use etic_model::theory::{Analysis, TriggerKind};
+use etic_spec::faults::{FaultPlan, FaultRecord};
+use etic_spec::scenario::Scenario;
 use serde::Serialize;
 use std::fmt::Write as _;
 
@@ -13,7 +15,7 @@ use std::fmt::Write as _;
 pub(crate) const GAP_TOLERANCE: f64 = 1e-9;
 
 /// The scenario's parameters as reported: the run spec's `[trigger]` and `[simulation]` tables.
-pub use etic_common::run_spec::Params;
+pub use etic_spec::run_spec::Params;
 
 /// The report of `etic bounds`.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -174,8 +176,8 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         record_trajectory,
         faults: FaultPlan::default(),
         impulse_deadline: etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max),
-        max_events: crate::simulate::MAX_EVENTS,
-        max_trajectory_points: crate::simulate::MAX_TRAJECTORY_POINTS,
+        max_events: crate::closed_loop::simulate::MAX_EVENTS,
+        max_trajectory_points: crate::closed_loop::simulate::MAX_TRAJECTORY_POINTS,
     }
 }
 
@@ -193,7 +195,7 @@ pub fn time_triggered_comparison(
     }
     // A plant with a huge L1 has a tiny T*: its schedule would be more impulses than a run may
     // hold, so the comparison is left out rather than run out of memory.
-    if s.horizon / t_star > etic_common::scenario::MAX_EVENTS {
+    if s.horizon / t_star > etic_spec::scenario::MAX_EVENTS {
         return None;
     }
     let tt_cfg = LoopConfig {
@@ -201,7 +203,7 @@ pub fn time_triggered_comparison(
         period: t_star,
         ..loop_config(s, analysis, false)
     };
-    let tt = etic_common::with_plant!(&s.plant, |plant, N| {
+    let tt = etic_model::with_plant!(&s.plant, |plant, N| {
         run_loop::<_, N>(plant, s.x0_state::<N>(), &tt_cfg)
     });
     let scheduled = if s.horizon >= s.tau {
@@ -249,8 +251,13 @@ pub fn simulate_observed(
         faults: *faults,
         ..loop_config(s, &analysis, record_trajectory)
     };
-    let outcome = etic_common::with_plant!(&s.plant, |plant, N| {
-        crate::simulate::run_loop_observed::<_, N>(plant, s.x0_state::<N>(), &cfg, progress)
+    let outcome = etic_model::with_plant!(&s.plant, |plant, N| {
+        crate::closed_loop::simulate::run_loop_observed::<_, N>(
+            plant,
+            s.x0_state::<N>(),
+            &cfg,
+            progress,
+        )
     });
 
     let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);

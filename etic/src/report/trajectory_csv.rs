@@ -1,8 +1,8 @@
 //! The recorded trajectory as CSV (`etic simulate --csv`): one row per recorded point with the
 //! state, `V` and the threshold line, so the run can be redrawn or checked in any tool.
 
-use crate::simulate::TrajectoryPoint;
-use etic_common::theory::ThresholdLine;
+use crate::closed_loop::simulate::TrajectoryPoint;
+use etic_model::theory::ThresholdLine;
 use std::fmt::Write as _;
 
 /// The CSV text: header `t,x1,..,xN,V,threshold`, then one row per point. Numbers print in
