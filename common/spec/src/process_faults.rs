@@ -7,6 +7,21 @@ use crate::settings::Role;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
+/// The process-fault flags of `etic run` (and of `etic scenario show`, which prints them).
+#[derive(Debug, Clone, Default, clap::Args)]
+pub struct ProcessFaultArgs {
+    /// Kill a process at model time T [model s] with SIGKILL, repeatable; the launcher restarts
+    /// it at once and it resumes from its journal: the plant integrates on from the state after
+    /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
+    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator.
+    #[arg(long, value_name = "ROLE@T")]
+    pub kill: Vec<String>,
+    /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
+    /// repeatable; e.g. --pause actuator@2.5:0.1.
+    #[arg(long, value_name = "ROLE@T:D")]
+    pub pause: Vec<String>,
+}
+
 /// What the launcher does to a process.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 #[serde(rename_all = "snake_case", tag = "kind")]

@@ -30,16 +30,8 @@ pub struct RunCommandArgs {
     /// those of the channel it sends on, delays measured on the model clock.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
-    /// Kill a process at model time T [model s] with SIGKILL, repeatable; the launcher restarts
-    /// it at once and it resumes from its journal: the plant integrates on from the state after
-    /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
-    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator.
-    #[arg(long, value_name = "ROLE@T")]
-    kill: Vec<String>,
-    /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
-    /// repeatable; e.g. --pause actuator@2.5:0.1.
-    #[arg(long, value_name = "ROLE@T:D")]
-    pause: Vec<String>,
+    #[command(flatten)]
+    process_faults: etic_spec::process_faults::ProcessFaultArgs,
     /// No live status line on stderr (it is shown only when stderr is a terminal).
     #[arg(long, short)]
     quiet: bool,
@@ -51,8 +43,8 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         scenario: &args.scenario,
         run: &args.run,
         faults: &args.fault,
-        kills: &args.kill,
-        pauses: &args.pause,
+        kills: &args.process_faults.kill,
+        pauses: &args.process_faults.pause,
     })?;
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;

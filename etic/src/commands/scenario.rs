@@ -21,12 +21,8 @@ pub struct ShowArgs {
     /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
-    /// Process faults of `etic run`, repeatable: ROLE@T (see `etic run --help`).
-    #[arg(long, value_name = "ROLE@T")]
-    kill: Vec<String>,
-    /// Process pauses of `etic run`, repeatable: ROLE@T:D (see `etic run --help`).
-    #[arg(long, value_name = "ROLE@T:D")]
-    pause: Vec<String>,
+    #[command(flatten)]
+    process_faults: etic_spec::process_faults::ProcessFaultArgs,
     /// Print one JSON document on stdout instead of TOML.
     #[arg(long)]
     json: bool,
@@ -38,8 +34,8 @@ pub(super) fn show(args: &ShowArgs) -> Result<u8, CliError> {
         scenario: &args.scenario,
         run: &args.run,
         faults: &args.fault,
-        kills: &args.kill,
-        pauses: &args.pause,
+        kills: &args.process_faults.kill,
+        pauses: &args.process_faults.pause,
     })?;
     let mut spec = run.spec();
     // A fresh id is this showing's, not the scenario's: a file meant for many runs has none.

@@ -186,7 +186,11 @@ impl DelayHistogram {
 
 /// The real delay of every applied impulse of a run, in event order.
 pub fn real_delays(report: &RunReport) -> Vec<f64> {
-    report.events.iter().filter_map(|e| e.real_delay).collect()
+    report
+        .events
+        .iter()
+        .filter_map(|e| e.event.real_delay)
+        .collect()
 }
 
 /// One hop's latency summary, as the run report keeps it.

@@ -31,20 +31,10 @@ pub struct RunParams {
 /// One event of the real loop.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RunEvent {
-    /// Event number.
-    pub k: u64,
-    /// The event time `t_k` (from the trigger).
-    pub t_event: f64,
-    /// When the plant applied the impulse (`null` if it never did).
-    pub t_impulse: Option<f64>,
-    /// `V(x(t_k))`.
-    pub norm_at_event: f64,
-    /// `V` just before the jump.
-    pub norm_before_impulse: Option<f64>,
-    /// `V` just after.
-    pub norm_after_impulse: Option<f64>,
-    /// `t_impulse - t_event` in model time.
-    pub real_delay: Option<f64>,
+    /// The event and its impulse, as in the simulate report (`t_impulse` null if the plant never
+    /// applied it; `real_delay` in model time).
+    #[serde(flatten)]
+    pub event: crate::closed_loop::simulate::EventRecord,
     /// Model time the trigger published the snapshot.
     pub t_snapshot: f64,
     /// What became of it.
@@ -418,13 +408,15 @@ fn run_events(s: &Scenario, analysis: &Analysis, parts: &Parts) -> Vec<RunEvent>
         .map(|e| {
             let imp = parts.applied.iter().find(|a| a.k == e.k);
             RunEvent {
-                k: e.k,
-                t_event: e.t_event,
-                t_impulse: imp.map(|a| a.t_apply),
-                norm_at_event: e.norm_at_event,
-                norm_before_impulse: imp.map(|a| a.norm_before),
-                norm_after_impulse: imp.map(|a| a.norm_after),
-                real_delay: imp.map(|a| a.real_delay),
+                event: crate::closed_loop::simulate::EventRecord {
+                    k: e.k,
+                    t_event: e.t_event,
+                    t_impulse: imp.map(|a| a.t_apply),
+                    norm_at_event: e.norm_at_event,
+                    norm_before_impulse: imp.map(|a| a.norm_before),
+                    norm_after_impulse: imp.map(|a| a.norm_after),
+                    real_delay: imp.map(|a| a.real_delay),
+                },
                 t_snapshot: e.t_published,
                 outcome: match (imp, analysis.tau_max) {
                     (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
@@ -463,7 +455,7 @@ fn accounting(events: &[RunEvent], trigger: Option<&TriggerPart>) -> Accounting 
         max_late_delay: events
             .iter()
             .filter(|e| e.outcome == EventOutcome::Late)
-            .filter_map(|e| e.real_delay)
+            .filter_map(|e| e.event.real_delay)
             .reduce(f64::max),
         re_armed: trigger.map_or(0, |t| t.missed_impulses),
     }
@@ -473,7 +465,7 @@ fn accounting(events: &[RunEvent], trigger: Option<&TriggerPart>) -> Accounting 
 fn min_inter_event(events: &[RunEvent]) -> Option<f64> {
     events
         .windows(2)
-        .map(|w| w[1].t_event - w[0].t_event)
+        .map(|w| w[1].event.t_event - w[0].event.t_event)
         .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))))
 }
 
@@ -508,7 +500,10 @@ fn verdict(
     let violations_with_late_snapshot = match analysis.tau_max {
         Some(tm) => events
             .iter()
-            .filter(|e| e.real_delay.is_some_and(|d| d >= tm) && e.t_snapshot > e.t_event + s.tau)
+            .filter(|e| {
+                e.event.real_delay.is_some_and(|d| d >= tm)
+                    && e.t_snapshot > e.event.t_event + s.tau
+            })
             .count() as u64,
         None => 0,
     };
