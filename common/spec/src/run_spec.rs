@@ -436,6 +436,17 @@ pub enum RunSpecError {
     ProcessFault(#[from] crate::process_faults::ProcessFaultError),
 }
 
+/// Why [`ResolvedRun::from_flags`] made no run.
+#[derive(Debug, thiserror::Error)]
+pub enum FromFlagsError {
+    /// The flags do not parse.
+    #[error("{0}")]
+    Flags(Box<clap::Error>),
+    /// They parse, but describe no valid run.
+    #[error(transparent)]
+    Spec(#[from] RunSpecError),
+}
+
 /// The flags of a command that describe a run, each over its part of the scenario file.
 #[derive(Debug, Clone, Copy)]
 pub struct RunFlags<'a> {
@@ -514,6 +525,32 @@ impl ResolvedRun {
         })
     }
 
+    /// The run that flags `args` describe, as a command line would give them (scenario, run,
+    /// `--fault`, `--kill` and `--pause` flags): for tests and tools that make a run by hand.
+    pub fn from_flags(args: &[&str]) -> Result<Self, FromFlagsError> {
+        use clap::Parser;
+        #[derive(Parser)]
+        struct Flags {
+            #[command(flatten)]
+            scenario: crate::scenario::ScenarioArgs,
+            #[command(flatten)]
+            run: crate::settings::RunArgs,
+            #[arg(long)]
+            fault: Vec<String>,
+            #[command(flatten)]
+            process_faults: crate::process_faults::ProcessFaultArgs,
+        }
+        let flags = Flags::try_parse_from(std::iter::once("etic").chain(args.iter().copied()))
+            .map_err(|e| FromFlagsError::Flags(Box::new(e)))?;
+        Ok(Self::resolve(RunFlags {
+            scenario: &flags.scenario,
+            run: &flags.run,
+            faults: &flags.fault,
+            kills: &flags.process_faults.kill,
+            pauses: &flags.process_faults.pause,
+        })?)
+    }
+
     /// The description of this run, every default filled in.
     pub fn spec(&self) -> RunSpec {
         RunSpec::of(
@@ -573,39 +610,17 @@ mod tests {
         );
     }
 
-    fn resolve_file(text: &str, flags: &[&str]) -> Result<ResolvedRun, RunSpecError> {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct Flags {
-            #[command(flatten)]
-            scenario: ScenarioArgs,
-            #[command(flatten)]
-            run: crate::settings::RunArgs,
-            #[arg(long)]
-            fault: Vec<String>,
-            #[arg(long)]
-            kill: Vec<String>,
-        }
+    fn resolve_file(text: &str, flags: &[&str]) -> Result<ResolvedRun, FromFlagsError> {
         let dir = tempfile::Builder::new()
             .prefix("etic-spec-")
             .tempdir()
             .unwrap();
         let path = dir.path().join("spec.toml");
         std::fs::write(&path, text).unwrap();
-        let mut argv = vec![
-            "etic".to_string(),
-            "--spec".into(),
-            path.display().to_string(),
-        ];
-        argv.extend(flags.iter().map(|f| f.to_string()));
-        let f = Flags::parse_from(argv);
-        ResolvedRun::resolve(RunFlags {
-            scenario: &f.scenario,
-            run: &f.run,
-            faults: &f.fault,
-            kills: &f.kill,
-            pauses: &[],
-        })
+        let path = path.display().to_string();
+        let mut args = vec!["--spec", path.as_str()];
+        args.extend_from_slice(flags);
+        ResolvedRun::from_flags(&args)
     }
 
     #[test]

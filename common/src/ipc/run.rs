@@ -70,27 +70,8 @@ impl RunContext {
 
     /// The context the scenario, run and fault flags `args` (as a role binary takes them) describe,
     /// without the pre-run checks of `etic run`: for tests and tools that make a run by hand.
-    pub fn from_flags(args: &[&str]) -> Result<Self, FromFlagsError> {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct Flags {
-            #[command(flatten)]
-            scenario: etic_spec::scenario::ScenarioArgs,
-            #[command(flatten)]
-            run: RunArgs,
-            #[arg(long)]
-            fault: Vec<String>,
-        }
-        let flags = Flags::try_parse_from(std::iter::once("etic").chain(args.iter().copied()))
-            .map_err(|e| FromFlagsError::Flags(Box::new(e)))?;
-        let run = etic_spec::run_spec::ResolvedRun::resolve(etic_spec::run_spec::RunFlags {
-            scenario: &flags.scenario,
-            run: &flags.run,
-            faults: &flags.fault,
-            kills: &[],
-            pauses: &[],
-        })?;
-        Ok(Self::of(run))
+    pub fn from_flags(args: &[&str]) -> Result<Self, etic_spec::run_spec::FromFlagsError> {
+        etic_spec::run_spec::ResolvedRun::from_flags(args).map(Self::of)
     }
 
     /// The same run with message faults; they are part of what processes must agree on.
@@ -129,17 +110,6 @@ impl RunContext {
     pub fn node_name(&self, role: Role) -> String {
         format!("etic-{}-{}", self.settings.run_id, role.as_str())
     }
-}
-
-/// Why [`RunContext::from_flags`] made no context.
-#[derive(Debug, thiserror::Error)]
-pub enum FromFlagsError {
-    /// The flags do not parse.
-    #[error("{0}")]
-    Flags(Box<clap::Error>),
-    /// They parse, but describe no valid run.
-    #[error(transparent)]
-    Spec(#[from] etic_spec::run_spec::RunSpecError),
 }
 
 /// iceoryx2's log messages, passed to stderr with one exception (see [`quiet_transport_logs`]).

@@ -14,7 +14,13 @@ pub struct BoundsArgs {
 
 /// Runs `etic bounds`.
 pub(super) fn run(args: &BoundsArgs) -> Result<u8, CliError> {
-    let scenario = resolve_all(&args.scenario, &[], &RunArgs::default())?.scenario;
+    let scenario = resolve_all(
+        &args.scenario,
+        &[],
+        &RunArgs::default(),
+        &Default::default(),
+    )?
+    .scenario;
     let report = bounds_report(&scenario);
     if args.json {
         print_json(&report)?;

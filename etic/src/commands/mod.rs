@@ -7,6 +7,7 @@ pub use crate::figures::{FigureWriter, FIGURE_EXTENSIONS};
 use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunSettings};
+use etic_spec::process_faults::ProcessFaultArgs;
 use etic_spec::run_spec::{ResolvedRun, RunFlags, RunSpecError};
 use etic_spec::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
@@ -194,13 +195,14 @@ fn resolve_all(
     scenario: &ScenarioArgs,
     fault_flags: &[String],
     run: &RunArgs,
+    process_faults: &ProcessFaultArgs,
 ) -> Result<ResolvedRun, CliError> {
     Ok(ResolvedRun::resolve(RunFlags {
         scenario,
         run,
         faults: fault_flags,
-        kills: &[],
-        pauses: &[],
+        kills: &process_faults.kill,
+        pauses: &process_faults.pause,
     })?)
 }
 

@@ -39,13 +39,7 @@ pub struct RunCommandArgs {
 
 /// Runs `etic run`.
 pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
-    let run = ResolvedRun::resolve(RunFlags {
-        scenario: &args.scenario,
-        run: &args.run,
-        faults: &args.fault,
-        kills: &args.process_faults.kill,
-        pauses: &args.process_faults.pause,
-    })?;
+    let run = resolve_all(&args.scenario, &args.fault, &args.run, &args.process_faults)?;
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
     let (scenario, settings, process_faults) = (&run.scenario, &run.settings, &run.process_faults);

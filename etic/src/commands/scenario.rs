@@ -30,13 +30,7 @@ pub struct ShowArgs {
 
 /// Runs `etic scenario show`.
 pub(super) fn show(args: &ShowArgs) -> Result<u8, CliError> {
-    let run = ResolvedRun::resolve(RunFlags {
-        scenario: &args.scenario,
-        run: &args.run,
-        faults: &args.fault,
-        kills: &args.process_faults.kill,
-        pauses: &args.process_faults.pause,
-    })?;
+    let run = resolve_all(&args.scenario, &args.fault, &args.run, &args.process_faults)?;
     let mut spec = run.spec();
     // A fresh id is this showing's, not the scenario's: a file meant for many runs has none.
     if !run.run_id_given {

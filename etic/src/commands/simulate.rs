@@ -40,7 +40,12 @@ pub struct SimulateArgs {
 pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
     let ResolvedRun {
         scenario, faults, ..
-    } = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?;
+    } = resolve_all(
+        &args.scenario,
+        &args.fault,
+        &RunArgs::default(),
+        &Default::default(),
+    )?;
     check_outputs(args)?;
     let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
     let (report, outcome) = simulate_with_progress(&scenario, record, &faults, args.quiet);

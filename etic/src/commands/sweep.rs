@@ -51,7 +51,13 @@ pub(super) fn run(args: &SweepArgs) -> Result<u8, CliError> {
         },
     )?;
     let mut plan = plan;
-    plan.faults = resolve_all(&args.scenario, &args.fault, &RunArgs::default())?.faults;
+    plan.faults = resolve_all(
+        &args.scenario,
+        &args.fault,
+        &RunArgs::default(),
+        &Default::default(),
+    )?
+    .faults;
     if let Some(path) = &args.plot {
         check_output_path("plot", path, FIGURE_EXTENSIONS)?;
     }
