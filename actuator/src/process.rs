@@ -11,12 +11,13 @@ use etic_common::ipc::ports::{
     wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
 };
 use etic_common::ipc::run::{
-    Role, RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
+    RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerPresence, ProcessStatus, RoleError};
+use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
 struct ActuatorLoop<'a, S: LoopService, const N: usize> {

@@ -10,9 +10,10 @@ use etic_role::ProcessStatus;
 /// A child's report as the launcher reads it: every field but the role's own part, which stays
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
-use etic_common::ipc::run::{resource_prefix, Role, RunContext};
+use etic_common::ipc::run::{resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
+use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 use std::collections::HashSet;
 use std::io::Read;

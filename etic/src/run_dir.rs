@@ -16,7 +16,8 @@
 //! Everything else, other users' files above all, is left alone. Two launchers started at the same
 //! moment with the same id may both see the other and both be refused; neither harms the other.
 
-use etic_common::ipc::run::{Role, RunId};
+use etic_common::ipc::run::RunId;
+use etic_spec::role::Role;
 use std::fs::File;
 use std::io::{Read, Write};
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};

@@ -1,7 +1,7 @@
 //! The `plant` binary: one process of the real loop (see `etic run` for launching all three).
 
-use etic_common::ipc::run::Role;
 use etic_role::role_main;
+use etic_spec::role::Role;
 
 fn main() -> std::process::ExitCode {
     role_main(

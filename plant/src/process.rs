@@ -13,7 +13,7 @@ use etic_common::ipc::ports::{
     wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
 };
 use etic_common::ipc::run::{
-    Role, RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
+    RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
@@ -23,6 +23,7 @@ use etic_model::integrator::DenseSegment;
 use etic_model::{Plant, State};
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
+use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
 /// Model time between the plant choosing the epoch and model time 0: lets every process see the

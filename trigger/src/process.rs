@@ -10,7 +10,7 @@ use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
 use etic_common::ipc::run::{
-    Role, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
+    RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
@@ -19,6 +19,7 @@ use etic_common::ipc::wire::{
 use etic_model::Plant;
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
+use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
 struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {

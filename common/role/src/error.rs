@@ -11,7 +11,7 @@ use etic_common::ipc::run::RunArgsError;
 pub enum RoleError {
     /// Bad flags or a bad run spec.
     #[error(transparent)]
-    Spec(#[from] etic_spec::run_spec::RunSpecError),
+    Spec(#[from] etic_spec::resolve::RunSpecError),
     /// Run settings the loop cannot serve.
     #[error(transparent)]
     Run(#[from] RunArgsError),

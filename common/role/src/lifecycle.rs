@@ -9,8 +9,9 @@
 use crate::error::RoleError;
 use crate::report::{NamedHistograms, ProcessReport, ProcessStatus};
 use etic_common::ipc::ports::{create_node, remove_dead_nodes, Janitor, LoopService};
-use etic_common::ipc::run::{Role, RunContext};
+use etic_common::ipc::run::RunContext;
 use etic_spec::faults::FaultRecord;
+use etic_spec::role::Role;
 use iceoryx2::prelude::Node;
 
 /// What a role's process hands back: its report (with its part `P`), its histograms, and the

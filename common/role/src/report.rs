@@ -3,7 +3,7 @@
 
 use crate::error::RoleError;
 use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
-use etic_common::ipc::run::Role;
+use etic_spec::role::Role;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -2,7 +2,7 @@
 //! injector that decides, message by message, what happens to each (extra delay, drop, duplicate,
 //! reorder). The same plan gives the same decisions in virtual time and in the real loop.
 
-use crate::scenario::excerpt;
+use crate::quote::excerpt;
 use serde::{Deserialize, Serialize};
 
 /// A channel of the loop.
@@ -106,10 +106,10 @@ impl FaultSpec {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum FaultParseError {
     /// The value is not `CHANNEL:SPEC`.
-    #[error("--fault {:?}: expected CHANNEL:SPEC, e.g. impulse:delay=0.01,seed=7", crate::scenario::excerpt(.0))]
+    #[error("--fault {:?}: expected CHANNEL:SPEC, e.g. impulse:delay=0.01,seed=7", crate::quote::excerpt(.0))]
     Shape(String),
     /// Unknown channel.
-    #[error("--fault {:?}: unknown channel {:?}, expected state, snapshot or impulse", crate::scenario::excerpt(.text), crate::scenario::excerpt(.channel))]
+    #[error("--fault {:?}: unknown channel {:?}, expected state, snapshot or impulse", crate::quote::excerpt(.text), crate::quote::excerpt(.channel))]
     Channel {
         /// The whole value.
         text: String,
@@ -117,7 +117,7 @@ pub enum FaultParseError {
         channel: String,
     },
     /// Unknown key or bad number.
-    #[error("--fault {:?}: {detail}", crate::scenario::excerpt(.text))]
+    #[error("--fault {:?}: {detail}", crate::quote::excerpt(.text))]
     Item {
         /// The whole value.
         text: String,
@@ -142,7 +142,7 @@ pub enum FaultParseError {
     Repeated(&'static str),
     /// A `[faults.CHANNEL]` table of the scenario file is wrong where it stands.
     #[error(transparent)]
-    File(#[from] crate::scenario_file::ScenarioFileError),
+    File(#[from] crate::file_error::ScenarioFileError),
 }
 
 /// Faults per channel: the `[faults]` tables of a run spec.
@@ -277,38 +277,6 @@ impl FaultPlan {
         Ok(plan)
     }
 
-    /// The `--fault` flags over the `[faults]` tables of a scenario file: a channel that a flag
-    /// names replaces the file's table for it. A bad value of the file is reported where it stands.
-    pub fn over_file(
-        values: &[String],
-        file: Option<&crate::scenario_file::LoadedFile>,
-    ) -> Result<Self, FaultParseError> {
-        let flagged = Self::parse(values)?;
-        let Some(loaded) = file else {
-            return Ok(flagged);
-        };
-        let mut plan = loaded.spec.faults;
-        for channel in Channel::ALL {
-            if let Some(spec) = flagged.channel(channel) {
-                *plan.channel_mut(channel) = Some(spec);
-                continue;
-            }
-            let Some(spec) = plan.channel(channel) else {
-                continue;
-            };
-            for key in FaultSpec::KEYS {
-                if let Some(detail) = spec.check_key(channel, key) {
-                    let name = channel.as_str();
-                    let at = format!("faults.{name}.{key}");
-                    return Err(loaded
-                        .error_at_key(&at, format!("[faults.{name}]: {detail}"))
-                        .into());
-                }
-            }
-        }
-        Ok(plan)
-    }
-
     /// The faults of `channel`.
     pub fn channel(&self, channel: Channel) -> Option<FaultSpec> {
         match channel {
@@ -318,7 +286,8 @@ impl FaultPlan {
         }
     }
 
-    fn channel_mut(&mut self, channel: Channel) -> &mut Option<FaultSpec> {
+    /// The faults of `channel`, to set them.
+    pub fn channel_mut(&mut self, channel: Channel) -> &mut Option<FaultSpec> {
         match channel {
             Channel::State => &mut self.state,
             Channel::Snapshot => &mut self.snapshot,

@@ -2,8 +2,8 @@
 //! `--pause ROLE@T:D` (SIGSTOP for D of model time, then SIGCONT), parsed and checked here; the
 //! launcher carries them out.
 
-use crate::scenario::excerpt;
-use crate::settings::Role;
+use crate::quote::excerpt;
+use crate::role::Role;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -176,7 +176,7 @@ pub enum ProcessFaultError {
     },
     /// A `[[process_faults]]` table of the scenario file is wrong where it stands.
     #[error(transparent)]
-    File(#[from] crate::scenario_file::ScenarioFileError),
+    File(#[from] crate::file_error::ScenarioFileError),
     /// Two faults hit the same process at overlapping times.
     #[error("{first} and {second} hit the {role} at overlapping times; give them further apart")]
     Overlap {
@@ -276,51 +276,8 @@ impl ProcessFaultPlan {
         Self::in_time_order(faults)
     }
 
-    /// The `--kill` and `--pause` flags, or if none is given the `[[process_faults]]` tables of
-    /// the scenario file (flags replace the file's list as a whole: which of two schedules the
-    /// user meant is not for etic to guess). A bad value of the file is reported where it stands.
-    pub fn over_file(
-        kills: &[String],
-        pauses: &[String],
-        horizon: f64,
-        file: Option<&crate::scenario_file::LoadedFile>,
-    ) -> Result<Self, ProcessFaultError> {
-        let from_flags = !kills.is_empty() || !pauses.is_empty();
-        let (Some(loaded), false) = (file, from_flags) else {
-            return Self::parse(kills, pauses, horizon);
-        };
-        let listed = &loaded.spec.process_faults;
-        for (i, f) in listed.iter().enumerate() {
-            if !(f.at.is_finite() && (0.0..horizon).contains(&f.at)) {
-                return Err(loaded
-                    .error_at_key(
-                        &format!("process_faults.{i}.at"),
-                        format!(
-                            "at must be a model time in [0, {horizon}) (the horizon), got {}",
-                            short(f.at)
-                        ),
-                    )
-                    .into());
-            }
-            if let ProcessAction::Pause { duration } = f.action {
-                if !(duration.is_finite() && duration > 0.0) {
-                    return Err(loaded
-                        .error_at_key(
-                            &format!("process_faults.{i}.duration"),
-                            format!(
-                                "duration must be a positive finite number of model seconds, got {}",
-                                short(duration)
-                            ),
-                        )
-                        .into());
-                }
-            }
-        }
-        Self::in_time_order(listed.to_vec())
-    }
-
     /// `faults` sorted by time, refused if two hit one process at overlapping times.
-    fn in_time_order(mut faults: Vec<ProcessFault>) -> Result<Self, ProcessFaultError> {
+    pub fn in_time_order(mut faults: Vec<ProcessFault>) -> Result<Self, ProcessFaultError> {
         faults.sort_by(|a, b| a.at.total_cmp(&b.at));
         for (i, first) in faults.iter().enumerate() {
             let busy_until = first.at

@@ -9,10 +9,8 @@
 //! with every default filled in, so that a spec written by `toml` loads back to the same run.
 
 use crate::faults::FaultPlan;
-use crate::plants::{GainEntry, PlantSpec};
-use crate::process_faults::{ProcessFault, ProcessFaultPlan};
-use crate::scenario::Scenario;
-use crate::settings::RunSettings;
+use crate::plants::GainEntry;
+use crate::process_faults::ProcessFault;
 use serde::{Deserialize, Serialize};
 
 /// The whole description of a run.
@@ -211,108 +209,7 @@ pub struct RunTable {
     pub stall_timeout: Option<f64>,
 }
 
-impl PlantTable {
-    /// The table of `plant`, every value given.
-    pub fn of(plant: &PlantSpec) -> Self {
-        let named = |model: &str| Self {
-            model: Some(model.to_string()),
-            ..Self::default()
-        };
-        match plant {
-            PlantSpec::Paper => named("paper"),
-            PlantSpec::Cubic { radius } => Self {
-                radius: Some(*radius),
-                ..named("cubic")
-            },
-            PlantSpec::PowerImpulse { c, radius } => Self {
-                rate: Some(*c),
-                radius: Some(*radius),
-                ..named("power-impulse")
-            },
-            PlantSpec::Linear(l) => {
-                let rows = |m: &[f64]| m.chunks(l.dim).map(<[f64]>::to_vec).collect();
-                Self {
-                    a: Some(rows(&l.a)),
-                    b: Some(rows(&l.b)),
-                    saturation: Some(l.saturation),
-                    c: Some(
-                        l.c.chunks(l.dim)
-                            .map(|r| r.iter().map(|&e| GainValue::from(e)).collect())
-                            .collect(),
-                    ),
-                    ..named("linear")
-                }
-            }
-        }
-    }
-}
-
-impl TriggerTable {
-    /// The table of `scenario`, every default filled in.
-    pub fn of(scenario: &Scenario) -> Self {
-        Self {
-            kind: Some(scenario.trigger.as_str().to_string()),
-            a: Some(scenario.line.a),
-            b: Some(scenario.line.b),
-            tau: Some(scenario.tau),
-            delta: scenario.delta,
-            period: scenario.period,
-        }
-    }
-}
-
-impl SimulationTable {
-    /// The table of `scenario`, every default filled in.
-    pub fn of(scenario: &Scenario) -> Self {
-        Self {
-            horizon: Some(scenario.horizon),
-            x0: Some(scenario.x0.clone()),
-            rtol: Some(scenario.tolerances.rtol),
-            atol: Some(scenario.tolerances.atol),
-        }
-    }
-}
-
-impl RunTable {
-    /// The table of `settings`.
-    pub fn of(settings: &RunSettings) -> Self {
-        Self {
-            run_id: Some(settings.run_id.to_string()),
-            speed: Some(settings.speed),
-            wait: Some(settings.wait.as_str().to_string()),
-            sample_interval: Some(settings.sample_interval),
-            stall_timeout: Some(settings.stall_timeout_ns as f64 / 1e9),
-        }
-    }
-}
-
 impl RunSpec {
-    /// The description of a validated run, every default filled in: written by `toml`, it loads
-    /// back to the same run.
-    pub fn of(
-        scenario: &Scenario,
-        settings: &RunSettings,
-        faults: &FaultPlan,
-        process_faults: &ProcessFaultPlan,
-    ) -> Self {
-        Self {
-            run: RunTable::of(settings),
-            faults: *faults,
-            process_faults: process_faults.faults.clone(),
-            ..Self::of_scenario(scenario)
-        }
-    }
-
-    /// The description of a scenario alone (no run settings, no faults).
-    pub fn of_scenario(scenario: &Scenario) -> Self {
-        Self {
-            plant: PlantTable::of(&scenario.plant),
-            trigger: TriggerTable::of(scenario),
-            simulation: SimulationTable::of(scenario),
-            ..Self::default()
-        }
-    }
-
     /// One line of what the run runs: the trigger's and the simulation's values, the plant, the
     /// run settings and which channels and processes have faults.
     pub fn summary(&self) -> String {
@@ -382,14 +279,6 @@ pub struct Params {
 }
 
 impl Params {
-    /// The parameters of a scenario.
-    pub fn of(scenario: &Scenario) -> Self {
-        Self {
-            trigger: TriggerTable::of(scenario),
-            simulation: SimulationTable::of(scenario),
-        }
-    }
-
     /// One line for titles and summaries: `etm1: a = 0.294, b = 0.1, tau = 0.05, horizon = 10,
     /// x0 = (0.1, 0.2, -0.1)`, the values the spec gives, in the tables' order.
     pub fn summary(&self) -> String {
@@ -419,149 +308,6 @@ impl Params {
     }
 }
 
-/// Why a run's description was refused: the error of the part that is wrong.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum RunSpecError {
-    /// The scenario (plant, trigger, simulation), or the file itself.
-    #[error(transparent)]
-    Scenario(#[from] crate::scenario::ScenarioError),
-    /// The run settings.
-    #[error(transparent)]
-    Run(#[from] crate::settings::RunArgsError),
-    /// A message fault.
-    #[error(transparent)]
-    Fault(#[from] crate::faults::FaultParseError),
-    /// A process fault.
-    #[error(transparent)]
-    ProcessFault(#[from] crate::process_faults::ProcessFaultError),
-}
-
-/// Why [`ResolvedRun::from_flags`] made no run.
-#[derive(Debug, thiserror::Error)]
-pub enum FromFlagsError {
-    /// The flags do not parse.
-    #[error("{0}")]
-    Flags(Box<clap::Error>),
-    /// They parse, but describe no valid run.
-    #[error(transparent)]
-    Spec(#[from] RunSpecError),
-}
-
-/// The flags of a command that describe a run, each over its part of the scenario file.
-#[derive(Debug, Clone, Copy)]
-pub struct RunFlags<'a> {
-    /// The scenario flags, with `--scenario FILE`.
-    pub scenario: &'a crate::scenario::ScenarioArgs,
-    /// The run flags.
-    pub run: &'a crate::settings::RunArgs,
-    /// `--fault CHANNEL:SPEC` values.
-    pub faults: &'a [String],
-    /// `--kill ROLE@T` values.
-    pub kills: &'a [String],
-    /// `--pause ROLE@T:D` values.
-    pub pauses: &'a [String],
-}
-
-/// A run's description, validated: what the code runs on.
-#[derive(Debug, Clone, PartialEq)]
-pub struct ResolvedRun {
-    /// The scenario.
-    pub scenario: Scenario,
-    /// The run settings (a fresh run id unless one was given).
-    pub settings: RunSettings,
-    /// Message faults.
-    pub faults: FaultPlan,
-    /// Process faults.
-    pub process_faults: ProcessFaultPlan,
-    /// Whether the sample interval was given (by a flag or the file) rather than the default.
-    pub sample_interval_given: bool,
-    /// Whether the run id was given rather than made fresh.
-    pub run_id_given: bool,
-}
-
-impl ResolvedRun {
-    /// Reads the scenario file of `flags` (if any), lays every flag over it and validates the
-    /// whole; a bad value from the file is reported at its line and column, one from a flag by
-    /// its flag.
-    ///
-    /// ```
-    /// use etic_spec::run_spec::{ResolvedRun, RunFlags};
-    /// use etic_spec::scenario::ScenarioArgs;
-    /// use etic_spec::settings::RunArgs;
-    ///
-    /// let dir = tempfile::tempdir().unwrap();
-    /// let path = dir.path().join("run.toml");
-    /// std::fs::write(&path, "[trigger]\ntau = 0.03\n[run]\nspeed = 10.0\n").unwrap();
-    /// let scenario = ScenarioArgs { scenario: Some(path.clone()), horizon: Some(5.0), ..Default::default() };
-    /// let flags = RunFlags { scenario: &scenario, run: &RunArgs::default(), faults: &[], kills: &[], pauses: &[] };
-    /// let run = ResolvedRun::resolve(flags).unwrap();
-    /// // The file's values, the flag's horizon, and the defaults for the rest.
-    /// assert_eq!((run.scenario.tau, run.scenario.horizon, run.settings.speed), (0.03, 5.0, 10.0));
-    /// assert_eq!(run.scenario.line.a, 0.294);
-    ///
-    /// // A bad value in the file is named where it stands.
-    /// std::fs::write(&path, "[trigger]\ntau = -1.0\n").unwrap();
-    /// let e = ResolvedRun::resolve(flags).unwrap_err().to_string();
-    /// assert!(e.ends_with("run.toml:2:7: tau must be a non-negative finite number, got -1"), "{e}");
-    /// ```
-    pub fn resolve(flags: RunFlags<'_>) -> Result<Self, RunSpecError> {
-        let resolved = flags.scenario.resolve()?;
-        let file = resolved.file.as_ref();
-        let scenario = &resolved.scenario;
-        let faults = FaultPlan::over_file(flags.faults, file)?;
-        faults.check_horizon(scenario.horizon)?;
-        let settings = flags.run.validate_in(scenario, file)?;
-        let process_faults =
-            ProcessFaultPlan::over_file(flags.kills, flags.pauses, scenario.horizon, file)?;
-        let from_file = |value: fn(&RunTable) -> bool| file.is_some_and(|f| value(&f.spec.run));
-        Ok(Self {
-            sample_interval_given: flags.run.sample_interval.is_some()
-                || from_file(|r| r.sample_interval.is_some()),
-            run_id_given: flags.run.run_id.is_some() || from_file(|r| r.run_id.is_some()),
-            scenario: resolved.scenario,
-            settings,
-            faults,
-            process_faults,
-        })
-    }
-
-    /// The run that flags `args` describe, as a command line would give them (scenario, run,
-    /// `--fault`, `--kill` and `--pause` flags): for tests and tools that make a run by hand.
-    pub fn from_flags(args: &[&str]) -> Result<Self, FromFlagsError> {
-        use clap::Parser;
-        #[derive(Parser)]
-        struct Flags {
-            #[command(flatten)]
-            scenario: crate::scenario::ScenarioArgs,
-            #[command(flatten)]
-            run: crate::settings::RunArgs,
-            #[arg(long)]
-            fault: Vec<String>,
-            #[command(flatten)]
-            process_faults: crate::process_faults::ProcessFaultArgs,
-        }
-        let flags = Flags::try_parse_from(std::iter::once("etic").chain(args.iter().copied()))
-            .map_err(|e| FromFlagsError::Flags(Box::new(e)))?;
-        Ok(Self::resolve(RunFlags {
-            scenario: &flags.scenario,
-            run: &flags.run,
-            faults: &flags.fault,
-            kills: &flags.process_faults.kill,
-            pauses: &flags.process_faults.pause,
-        })?)
-    }
-
-    /// The description of this run, every default filled in.
-    pub fn spec(&self) -> RunSpec {
-        RunSpec::of(
-            &self.scenario,
-            &self.settings,
-            &self.faults,
-            &self.process_faults,
-        )
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -570,29 +316,31 @@ mod tests {
     #[test]
     fn a_linear_plant_with_sinusoidal_gains_round_trips_through_toml() {
         let spec = RunSpec {
-            plant: PlantTable::of(&PlantSpec::Linear(crate::plants::LinearSpec {
-                dim: 2,
-                a: vec![0.0, 1.0, -2.0, 0.5],
-                b: vec![0.0; 4],
-                saturation: true,
-                c: vec![
-                    GainEntry {
-                        value: -0.5,
-                        ..Default::default()
-                    },
-                    GainEntry {
-                        value: 0.1,
-                        amplitude: 0.2,
-                        omega: 3.0,
-                        phase: std::f64::consts::FRAC_PI_2,
-                    },
-                    GainEntry::default(),
-                    GainEntry {
-                        value: -0.25,
-                        ..Default::default()
-                    },
-                ],
-            })),
+            plant: PlantTable::of(&crate::plants::PlantSpec::Linear(
+                crate::plants::LinearSpec {
+                    dim: 2,
+                    a: vec![0.0, 1.0, -2.0, 0.5],
+                    b: vec![0.0; 4],
+                    saturation: true,
+                    c: vec![
+                        GainEntry {
+                            value: -0.5,
+                            ..Default::default()
+                        },
+                        GainEntry {
+                            value: 0.1,
+                            amplitude: 0.2,
+                            omega: 3.0,
+                            phase: std::f64::consts::FRAC_PI_2,
+                        },
+                        GainEntry::default(),
+                        GainEntry {
+                            value: -0.25,
+                            ..Default::default()
+                        },
+                    ],
+                },
+            )),
             ..RunSpec::default()
         };
         let text = spec.to_toml();
@@ -608,95 +356,6 @@ mod tests {
             Params::of(&s).summary(),
             "etm1: a = 0.294, b = 0.1, tau = 0.05, horizon = 10, x0 = (0.1, 0.2, -0.1)"
         );
-    }
-
-    fn resolve_file(text: &str, flags: &[&str]) -> Result<ResolvedRun, FromFlagsError> {
-        let dir = tempfile::Builder::new()
-            .prefix("etic-spec-")
-            .tempdir()
-            .unwrap();
-        let path = dir.path().join("spec.toml");
-        std::fs::write(&path, text).unwrap();
-        let path = path.display().to_string();
-        let mut args = vec!["--spec", path.as_str()];
-        args.extend_from_slice(flags);
-        ResolvedRun::from_flags(&args)
-    }
-
-    #[test]
-    fn a_written_spec_loads_back_to_the_same_run() {
-        let text = "[plant]\nmodel = \"linear\"\na = [[0.0, 1.0], [-1.0, 0.0]]\n\
-                    c = [[-0.5, { amplitude = 0.1, omega = 2.0 }], [0.0, -0.5]]\n\
-                    [trigger]\nkind = \"etm3\"\n[simulation]\nx0 = [1.0, 0.0]\nhorizon = 4.0\n\
-                    [run]\nspeed = 7.0\nstall_timeout = 0.7\n\
-                    [faults.snapshot]\ndrop = 0.1\nreorder = 0.2\n\
-                    [[process_faults]]\nrole = \"trigger\"\nat = 2.0\nkind = \"pause\"\nduration = 0.1\n";
-        let first = resolve_file(text, &["--tau", "0.03", "--kill", "plant@1"]).unwrap();
-        let spec = first.spec();
-        assert_eq!(spec.trigger.delta, Some(0.015));
-        assert_eq!(
-            spec.process_faults.len(),
-            1,
-            "flags replace the file's process faults"
-        );
-        let again = resolve_file(&spec.to_toml(), &[]).unwrap();
-        assert_eq!(
-            again,
-            ResolvedRun {
-                run_id_given: true,
-                sample_interval_given: true,
-                ..first
-            }
-        );
-        assert_eq!(again.spec().fingerprint(), spec.fingerprint());
-    }
-
-    #[test]
-    fn a_bad_value_of_the_file_is_placed_where_it_stands() {
-        for (text, expected) in [
-            (
-                "[faults.impulse]\ndrop = 1.5\n",
-                ":2:8: [faults.impulse]: drop=1.5: expected a probability",
-            ),
-            (
-                "[faults.state]\nreorder = 0.5\n",
-                ":2:11: [faults.state]: reorder applies to",
-            ),
-            (
-                "[faults.impulse]\nspeed = 1.0\n",
-                ":2:1: unknown field `speed`",
-            ),
-            (
-                "[[process_faults]]\nrole = \"plant\"\nat = 20.0\nkind = \"kill\"\n",
-                ":3:6: at must be a model time in [0, 10)",
-            ),
-            (
-                "[[process_faults]]\nrole = \"plant\"\nat = 2.0\nkind = \"pause\"\n",
-                "a pause needs a duration",
-            ),
-            (
-                "[[process_faults]]\nrole = \"motor\"\nat = 2.0\nkind = \"kill\"\n",
-                "unknown variant `motor`",
-            ),
-            (
-                "[run]\nstall_timeout = 0.1\n",
-                ":2:17: stall-timeout 0.1: expected at least 0.5 s",
-            ),
-            (
-                "[plant]\nmodel = \"cubic\"\nradius = 2.0\nrate = 1.0\n",
-                ":4:8: rate does not apply to the cubic plant",
-            ),
-        ] {
-            let e = resolve_file(text, &[]).unwrap_err().to_string();
-            assert!(e.contains(expected), "{text:?}: {e}");
-            assert!(!e.contains('\n'), "{e}");
-        }
-        // A flag for the channel replaces the file's table, bad value and all.
-        assert!(resolve_file(
-            "[faults.impulse]\ndrop = 1.5\n",
-            &["--fault", "impulse:drop=0.5"]
-        )
-        .is_ok());
     }
 
     #[test]

@@ -1,9 +1,11 @@
 //! The scenario flags shared by every etic command, and their validation into a [`Scenario`]: bad
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
+use crate::file_error::ScenarioFileError;
 use crate::plants::{GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
-use crate::run_spec::{GainValue, PlantTable};
-use crate::scenario_file::{LoadedFile, ScenarioFileError};
+use crate::quote::excerpt;
+use crate::run_spec::{GainValue, Params, PlantTable, RunSpec, SimulationTable, TriggerTable};
+use crate::scenario_file::LoadedFile;
 use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
 use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
@@ -209,19 +211,6 @@ pub enum ScenarioError {
         /// The computed `T*`.
         t_star: f64,
     },
-}
-
-/// Characters of a user's value quoted in an error message: enough to recognise it, never so
-/// many that a runaway value (a million-entry `--x0`) floods the terminal with one "line".
-pub const EXCERPT_CHARS: usize = 40;
-
-/// `text` as quoted in an error message: whole when short, else its first [`EXCERPT_CHARS`]
-/// characters and its length.
-pub fn excerpt(text: &str) -> String {
-    match text.char_indices().nth(EXCERPT_CHARS) {
-        Some((cut, _)) => format!("{}... ({} bytes)", &text[..cut], text.len()),
-        None => text.to_string(),
-    }
 }
 
 fn positive(flag: &'static str, value: f64) -> Result<f64, ScenarioError> {
@@ -814,6 +803,91 @@ impl Scenario {
     /// The initial state as a vector of the plant's dimension `N`.
     pub fn x0_state<const N: usize>(&self) -> State<N> {
         State::<N>::from_iterator(self.x0.iter().copied().chain(std::iter::repeat(0.0)))
+    }
+}
+
+/// The scenario written back as the run spec's tables, every default filled in.
+impl PlantTable {
+    /// The table of `plant`, every value given.
+    pub fn of(plant: &PlantSpec) -> Self {
+        let named = |model: &str| Self {
+            model: Some(model.to_string()),
+            ..Self::default()
+        };
+        match plant {
+            PlantSpec::Paper => named("paper"),
+            PlantSpec::Cubic { radius } => Self {
+                radius: Some(*radius),
+                ..named("cubic")
+            },
+            PlantSpec::PowerImpulse { c, radius } => Self {
+                rate: Some(*c),
+                radius: Some(*radius),
+                ..named("power-impulse")
+            },
+            PlantSpec::Linear(l) => {
+                let rows = |m: &[f64]| m.chunks(l.dim).map(<[f64]>::to_vec).collect();
+                Self {
+                    a: Some(rows(&l.a)),
+                    b: Some(rows(&l.b)),
+                    saturation: Some(l.saturation),
+                    c: Some(
+                        l.c.chunks(l.dim)
+                            .map(|r| r.iter().map(|&e| GainValue::from(e)).collect())
+                            .collect(),
+                    ),
+                    ..named("linear")
+                }
+            }
+        }
+    }
+}
+
+impl TriggerTable {
+    /// The table of `scenario`, every default filled in.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            kind: Some(scenario.trigger.as_str().to_string()),
+            a: Some(scenario.line.a),
+            b: Some(scenario.line.b),
+            tau: Some(scenario.tau),
+            delta: scenario.delta,
+            period: scenario.period,
+        }
+    }
+}
+
+impl SimulationTable {
+    /// The table of `scenario`, every default filled in.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            horizon: Some(scenario.horizon),
+            x0: Some(scenario.x0.clone()),
+            rtol: Some(scenario.tolerances.rtol),
+            atol: Some(scenario.tolerances.atol),
+        }
+    }
+}
+
+impl RunSpec {
+    /// The description of a scenario alone (no run settings, no faults).
+    pub fn of_scenario(scenario: &Scenario) -> Self {
+        Self {
+            plant: PlantTable::of(&scenario.plant),
+            trigger: TriggerTable::of(scenario),
+            simulation: SimulationTable::of(scenario),
+            ..Self::default()
+        }
+    }
+}
+
+impl Params {
+    /// The parameters of a scenario.
+    pub fn of(scenario: &Scenario) -> Self {
+        Self {
+            trigger: TriggerTable::of(scenario),
+            simulation: SimulationTable::of(scenario),
+        }
     }
 }
 

@@ -2,34 +2,10 @@
 //! faults), read with the position of every value, so that a wrong key, type or value is reported
 //! as `FILE:LINE:COLUMN: what is wrong`. Command-line flags override the file.
 
+use crate::file_error::ScenarioFileError;
 use crate::run_spec::RunSpec;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-
-/// Why a scenario file was refused.
-#[derive(Debug, Clone, PartialEq, thiserror::Error)]
-pub enum ScenarioFileError {
-    /// The file could not be read.
-    #[error("--scenario {path}: {detail}")]
-    Unreadable {
-        /// The file.
-        path: String,
-        /// The OS error.
-        detail: String,
-    },
-    /// A key, a type or a value is wrong at this place in the file.
-    #[error("{path}:{line}:{column}: {message}")]
-    At {
-        /// The file.
-        path: String,
-        /// 1-based line.
-        line: usize,
-        /// 1-based column.
-        column: usize,
-        /// What is wrong.
-        message: String,
-    },
-}
 
 /// A scenario file as read: its spec, and where each of its values stands in its text.
 #[derive(Debug, Clone)]

@@ -143,7 +143,7 @@ impl fmt::Display for RunId {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum RunArgsError {
     /// The run id has characters that cannot go into names.
-    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::scenario::excerpt(.0))]
+    #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::quote::excerpt(.0))]
     BadRunId(String),
     /// A number that must be positive is not.
     #[error("--{flag} must be a positive finite number, got {value}")]
@@ -174,11 +174,11 @@ pub enum RunArgsError {
         reason: String,
     },
     /// The wait strategy is not one etic knows.
-    #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::scenario::excerpt(.0))]
+    #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::quote::excerpt(.0))]
     UnknownWait(String),
     /// A value of the scenario file's `[run]` table is wrong where it stands.
     #[error(transparent)]
-    File(#[from] crate::scenario_file::ScenarioFileError),
+    File(#[from] crate::file_error::ScenarioFileError),
 }
 
 /// Validated run settings.
@@ -461,28 +461,15 @@ const SAMPLES_PER_STALL: f64 = 4.0;
 /// Least wall time between two state samples by default.
 pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
 
-/// The three roles of the loop.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
-#[serde(rename_all = "lowercase")]
-pub enum Role {
-    /// Integrates the plant and applies impulses.
-    Plant,
-    /// Watches V against the line and publishes snapshots.
-    Trigger,
-    /// Buffers snapshots and fires impulses.
-    Actuator,
-}
-
-impl Role {
-    /// All roles, in launch order.
-    pub const ALL: [Role; 3] = [Role::Plant, Role::Trigger, Role::Actuator];
-
-    /// The role's name, which is also its binary's name.
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Plant => "plant",
-            Self::Trigger => "trigger",
-            Self::Actuator => "actuator",
+impl crate::run_spec::RunTable {
+    /// The table of `settings`.
+    pub fn of(settings: &RunSettings) -> Self {
+        Self {
+            run_id: Some(settings.run_id.to_string()),
+            speed: Some(settings.speed),
+            wait: Some(settings.wait.as_str().to_string()),
+            sample_interval: Some(settings.sample_interval),
+            stall_timeout: Some(settings.stall_timeout_ns as f64 / 1e9),
         }
     }
 }

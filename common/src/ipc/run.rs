@@ -5,6 +5,7 @@
 
 pub use etic_spec::settings::*;
 
+use etic_spec::role::Role;
 use etic_spec::run_spec::RunSpec;
 use etic_spec::scenario::Scenario;
 use iceoryx2::prelude::*;
@@ -62,7 +63,7 @@ impl RunContext {
     }
 
     /// The context of a resolved run: its scenario, settings and faults.
-    pub fn of(run: etic_spec::run_spec::ResolvedRun) -> Self {
+    pub fn of(run: etic_spec::resolve::ResolvedRun) -> Self {
         Self::new(run.scenario, run.settings)
             .with_faults(run.faults)
             .with_process_faults(run.process_faults)
@@ -70,8 +71,8 @@ impl RunContext {
 
     /// The context the scenario, run and fault flags `args` (as a role binary takes them) describe,
     /// without the pre-run checks of `etic run`: for tests and tools that make a run by hand.
-    pub fn from_flags(args: &[&str]) -> Result<Self, etic_spec::run_spec::FromFlagsError> {
-        etic_spec::run_spec::ResolvedRun::from_flags(args).map(Self::of)
+    pub fn from_flags(args: &[&str]) -> Result<Self, etic_spec::resolve::FromFlagsError> {
+        etic_spec::resolve::ResolvedRun::from_flags(args).map(Self::of)
     }
 
     /// The same run with message faults; they are part of what processes must agree on.

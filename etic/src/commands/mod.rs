@@ -8,7 +8,7 @@ use crate::report::{bounds_report, bounds_text, simulation_text};
 use clap::{Args, Parser, Subcommand};
 use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunSettings};
 use etic_spec::process_faults::ProcessFaultArgs;
-use etic_spec::run_spec::{ResolvedRun, RunFlags, RunSpecError};
+use etic_spec::resolve::{ResolvedRun, RunFlags, RunSpecError};
 use etic_spec::scenario::{ScenarioArgs, ScenarioError};
 use std::io::Write;
 use std::path::{Path, PathBuf};

@@ -7,10 +7,11 @@ use crate::report::{
 };
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
-use etic_common::ipc::run::{Role, RunContext};
+use etic_common::ipc::run::RunContext;
 use etic_model::theory::{decayed, within_bound, Analysis};
 use etic_plant::report::PlantPart;
 use etic_role::ProcessStatus;
+use etic_spec::role::Role;
 use etic_spec::scenario::Scenario;
 use etic_trigger::report::TriggerPart;
 use serde::Serialize;
