@@ -245,7 +245,7 @@ pub fn run(args: &Args) -> Result<()> {
         ))
         .into());
     }
-    let speeds = crate::loop_bench::parse_speeds(&args.speeds)?;
+    let speeds = crate::parse_speeds(&args.speeds)?;
     let scenario = args
         .scenario
         .validate()

@@ -96,20 +96,6 @@ struct Report {
     highest_speed_without_violations: Option<f64>,
 }
 
-pub fn parse_speeds(text: &str) -> Result<Vec<f64>> {
-    let speeds: Vec<f64> = text
-        .split(',')
-        .map(|p| p.trim().parse::<f64>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| crate::BadInput(format!("--speeds must be positive numbers, got {text:?}")))?;
-    if speeds.is_empty() || speeds.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
-        return Err(
-            crate::BadInput(format!("--speeds must be positive numbers, got {text:?}")).into(),
-        );
-    }
-    Ok(speeds)
-}
-
 /// `violations` as a share of `events`; no event, no violation.
 fn violation_share(violations: u64, events: u64) -> f64 {
     if events == 0 {
@@ -157,7 +143,7 @@ const MACHINE_PROBE_SECONDS: f64 = 2.0;
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    let speeds = parse_speeds(&args.speeds)?;
+    let speeds = crate::parse_speeds(&args.speeds)?;
     let mut scenario = args
         .scenario
         .validate()

@@ -60,6 +60,20 @@ pub fn median(values: &[f64]) -> f64 {
     }
 }
 
+/// `--speeds` as the loop, jitter and results benchmarks take it: a comma-separated list of
+/// positive loop speeds; anything else is bad input.
+pub fn parse_speeds(text: &str) -> anyhow::Result<Vec<f64>> {
+    let speeds: Vec<f64> = text
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| BadInput(format!("--speeds must be positive numbers, got {text:?}")))?;
+    if speeds.is_empty() || speeds.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+        return Err(BadInput(format!("--speeds must be positive numbers, got {text:?}")).into());
+    }
+    Ok(speeds)
+}
+
 /// Writes `svg` into `dir` as NAME.svg and NAME.png.
 pub fn write_figure(
     figures: &mut etic::figures::FigureWriter,

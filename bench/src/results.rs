@@ -449,7 +449,7 @@ pub fn run(args: &Args) -> Result<()> {
 
 /// Refuses flags that would fail only after minutes of benchmarks.
 fn check_args(args: &Args) -> Result<()> {
-    crate::loop_bench::parse_speeds(&args.speeds)?;
+    crate::parse_speeds(&args.speeds)?;
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }

@@ -1,7 +1,8 @@
 //! The etic command's library: the one-process closed loop in virtual time ([`closed_loop`]),
 //! the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
-//! ([`report`]), the figures ([`figures`]), the output checks ([`output_paths`]) and the command
-//! line over them ([`commands`]). `main.rs` only parses flags and maps outcomes to exit codes.
+//! ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the figures
+//! ([`figures`]), the output checks ([`output_paths`]) and the command line over them
+//! ([`commands`]). `main.rs` only parses flags and maps outcomes to exit codes.
 
 pub mod closed_loop;
 pub mod commands;
@@ -11,3 +12,4 @@ pub mod output_paths;
 pub mod progress;
 pub mod report;
 pub mod run_dir;
+pub mod sweep;

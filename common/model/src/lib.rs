@@ -5,6 +5,7 @@
 
 pub mod integrator;
 pub mod model;
+pub mod norms;
 pub mod plants;
 pub mod roots;
 pub mod theory;

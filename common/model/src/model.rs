@@ -1,6 +1,7 @@
 //! The plant abstraction (flow `f`, impulse `g(t_k, x)`, Lyapunov candidate `V`, the assumptions'
 //! constants) and the paper's Section V example built on it.
 
+use crate::norms::spectral_norm;
 use nalgebra::{Matrix3, SVector};
 
 /// A state vector of dimension `N`.
@@ -119,13 +120,6 @@ impl Plant<3> for PaperExample {
     fn constants(&self) -> PlantConstants {
         self.constants
     }
-}
-
-/// Largest singular value of a 3x3 matrix (see [`crate::plants::spectral_norm_of`]).
-pub fn spectral_norm(m: &Matrix3<f64>) -> Result<f64, crate::plants::NormError> {
-    // nalgebra stores column-major: the transpose's storage is the row-major order.
-    let row_major: Vec<f64> = m.transpose().iter().copied().collect();
-    crate::plants::spectral_norm_of(3, &row_major)
 }
 
 #[cfg(test)]

@@ -1,6 +1,5 @@
 //! The closed loop in one process, in virtual time: plant, trigger and actuator composed with the
-//! exact delay `tau` and the channels' faults ([`simulate`]), and a parameter stepped over a grid
-//! with every point simulated in parallel ([`sweep`]).
+//! exact delay `tau` and the channels' faults ([`simulate`]). The reports ([`crate::report`]) and
+//! the parameter sweep ([`crate::sweep`]) are built on it, never the other way round.
 
 pub mod simulate;
-pub mod sweep;

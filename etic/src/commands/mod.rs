@@ -102,10 +102,10 @@ pub enum CliError {
     BadProcessFault(String),
     /// The sweep flags, or a value of the grid, are invalid.
     #[error(transparent)]
-    Sweep(#[from] crate::closed_loop::sweep::SweepError),
+    Sweep(#[from] crate::sweep::SweepError),
     /// A point of a sweep did not finish.
     #[error(transparent)]
-    SweepRun(#[from] crate::closed_loop::sweep::SweepRunError),
+    SweepRun(#[from] crate::sweep::SweepRunError),
     /// The run flags are invalid.
     #[error(transparent)]
     Run(#[from] RunArgsError),

@@ -9,7 +9,7 @@ pub struct SweepArgs {
     scenario: ScenarioArgs,
     /// The parameter to step; it replaces the scenario flag of the same name.
     #[arg(long, value_enum)]
-    param: crate::closed_loop::sweep::SweepParam,
+    param: crate::sweep::SweepParam,
     /// First value of the grid.
     #[arg(long, allow_hyphen_values = true)]
     from: f64,
@@ -40,7 +40,7 @@ pub struct SweepArgs {
 
 /// Runs `etic sweep`.
 pub(super) fn run(args: &SweepArgs) -> Result<u8, CliError> {
-    use crate::closed_loop::sweep::{SweepPlan, SweepSpec};
+    use crate::sweep::{SweepPlan, SweepSpec};
     let plan = SweepPlan::new(
         &args.scenario,
         SweepSpec {
@@ -73,13 +73,9 @@ pub(super) fn run(args: &SweepArgs) -> Result<u8, CliError> {
         )
     };
     status.update(|| text(0));
-    let report = crate::closed_loop::sweep::run(
-        &plan,
-        crate::closed_loop::sweep::default_workers(),
-        &mut |done| {
-            status.update(|| text(done));
-        },
-    )?;
+    let report = crate::sweep::run(&plan, crate::sweep::default_workers(), &mut |done| {
+        status.update(|| text(done));
+    })?;
     status.finish();
     let mut figures = FigureWriter::new();
     if args.plot.is_some() || args.plot_dir.is_some() {
@@ -100,7 +96,7 @@ pub(super) fn run(args: &SweepArgs) -> Result<u8, CliError> {
     if args.json {
         print_json(&report)?;
     } else {
-        let mut text = crate::closed_loop::sweep::sweep_text(&plan, &report);
+        let mut text = crate::sweep::sweep_text(&plan, &report);
         if let Some(line) = figures.summary_line() {
             text.push_str(&format!("{line}\n"));
         }

@@ -2,10 +2,10 @@
 //! marker per point, green where the loop stayed stable and red where it did not, hollow where the
 //! theorem's conditions fail, and the theorem's `tau_max` as a dashed line.
 
-use crate::closed_loop::sweep::{SweepPoint, SweepReport};
 use crate::figures::frame::{
     count_ticks, linear_ticks, trim_number, Frame, LegendEntry, Symbol, VerticalMark,
 };
+use crate::sweep::{SweepPoint, SweepReport};
 use std::fmt::Write as _;
 
 const STABLE: &str = "#2ca02c";
@@ -144,7 +144,7 @@ fn marker(x: f64, y: f64, p: &SweepPoint) -> String {
 mod tests {
     use super::*;
     use crate::closed_loop::simulate::StopReason;
-    use crate::closed_loop::sweep::{AxisBound, SweepParam};
+    use crate::sweep::{AxisBound, SweepParam};
 
     fn point(value: f64, impulses: u64, stable: bool, admissible: bool) -> SweepPoint {
         SweepPoint {
