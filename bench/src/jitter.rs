@@ -4,7 +4,13 @@
 //! sleeping thread records how late absolute `clock_nanosleep` wake-ups land. Per loop speed it
 //! gives the share of time spent inside stalls longer than that speed's wall slack, which is what
 //! no wait strategy can beat.
+//!
+//! The spinning threads start on a barrier and keep each stall's start and end instants, so the
+//! CPUs are also measured together: the share of time both are stalled at once and how many
+//! stalls of one meet a stall of the other ([`crate::stalls`]). That is what replicas spread over
+//! the CPUs cannot beat.
 
+use crate::stalls::{OverlapAtThreshold, Stall, ThresholdStalls};
 use anyhow::Result;
 use etic_common::ipc::clock::{allowed_cpus, monotonic_ns, pin_to_cpu, sleep_until_ns, CpusSeen};
 use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
@@ -12,8 +18,15 @@ use serde::Serialize;
 
 /// Gaps shorter than this are the loop's own cost (a clock read and a compare), not a stall.
 const GAP_FLOOR_NS: u64 = 2_000;
-/// Thresholds the report counts stalls above [ns].
-const THRESHOLDS_NS: [u64; 5] = [20_000, 50_000, 100_000, 500_000, 1_000_000];
+/// Thresholds the report counts stalls above [ns]: the paper example's wall slacks at speeds 100
+/// (78 us) and 10 (782 us), and round numbers around them.
+pub const THRESHOLDS_NS: [u64; 5] = [20_000, 78_000, 400_000, 782_000, 1_000_000];
+/// Stalls kept per CPU at most: 16 MiB, 40 minutes at the ~400 stalls/s seen here. Past it the
+/// probe keeps spinning, records nothing more and says so (`truncated`).
+const MAX_STALLS_PER_CPU: usize = 1 << 20;
+/// Room reserved up front per probed second, about ten times the rate seen here, so that the
+/// spinning loop seldom reallocates (a reallocation would itself show as a stall).
+const STALLS_RESERVED_PER_SECOND: f64 = 4_000.0;
 
 /// Flags of `etic-bench jitter`.
 #[derive(Debug, clap::Args)]
@@ -42,11 +55,20 @@ pub struct SpinProbe {
     pub ran_on: CpusSeen,
     /// Wall seconds probed.
     pub seconds: f64,
-    /// Every gap of at least 2 us between two clock reads [ns].
+    /// Every gap of at least 2 us between two clock reads, in order.
     #[serde(skip)]
-    pub gaps_ns: Vec<u64>,
-    /// Stalls per second longer than 20 us, 50 us, 100 us, 500 us, 1 ms.
+    pub stalls: Vec<Stall>,
+    /// The first and the last clock read of the probe [CLOCK_MONOTONIC ns].
+    #[serde(skip)]
+    pub window_ns: (u64, u64),
+    /// Stalls recorded (gaps of at least 2 us).
+    pub stalls_recorded: u64,
+    /// The record filled up before the probe ended: every figure counts only the stalls before.
+    pub truncated: bool,
+    /// Stalls per second longer than 20 us, 78 us, 400 us, 782 us, 1 ms (`THRESHOLDS_NS`).
     pub stalls_per_second: [f64; 5],
+    /// Per threshold of `THRESHOLDS_NS`: how many stalls, per second, share of time inside.
+    pub per_threshold: Vec<ThresholdStalls>,
     /// The longest stall [ns].
     pub max_ns: u64,
 }
@@ -54,14 +76,67 @@ pub struct SpinProbe {
 impl SpinProbe {
     /// Share of the probed time spent inside stalls longer than `ns`.
     pub fn share_inside_stalls_longer_than(&self, ns: u64) -> f64 {
-        let inside: u64 = self.gaps_ns.iter().filter(|&&g| g > ns).sum();
+        let inside = crate::stalls::time_inside_ns(&crate::stalls::longer_than(&self.stalls, ns));
         inside as f64 / (self.seconds * 1e9)
     }
 
     /// Stalls per second longer than `ns`.
     pub fn rate_longer_than(&self, ns: u64) -> f64 {
-        self.gaps_ns.iter().filter(|&&g| g > ns).count() as f64 / self.seconds
+        self.stalls.iter().filter(|s| s.len_ns() > ns).count() as f64 / self.seconds
     }
+
+    /// Its figures, from its stalls.
+    fn summarised(mut self) -> Self {
+        self.stalls_recorded = self.stalls.len() as u64;
+        self.max_ns = self.stalls.iter().map(Stall::len_ns).max().unwrap_or(0);
+        self.stalls_per_second = THRESHOLDS_NS.map(|t| self.rate_longer_than(t));
+        self.per_threshold =
+            crate::stalls::per_threshold(&self.stalls, self.seconds, &THRESHOLDS_NS);
+        self
+    }
+}
+
+/// What the stalls of two CPUs, spinning at once, have in common.
+#[derive(Debug, Clone, Serialize)]
+pub struct PairOverlap {
+    /// CPUs a and b (the kernel's numbers).
+    pub cpus: [usize; 2],
+    /// Wall seconds both probed.
+    pub seconds: f64,
+    /// Per threshold of `THRESHOLDS_NS`.
+    pub per_threshold: Vec<OverlapAtThreshold>,
+}
+
+/// The overlap of every pair of probes.
+pub fn overlaps(probes: &[SpinProbe]) -> Vec<PairOverlap> {
+    let mut pairs = Vec::new();
+    for (i, a) in probes.iter().enumerate() {
+        for b in &probes[i + 1..] {
+            let window_ns = crate::stalls::common_window_ns(a.window_ns, b.window_ns);
+            pairs.push(PairOverlap {
+                cpus: [a.cpu, b.cpu],
+                seconds: window_ns as f64 / 1e9,
+                per_threshold: crate::stalls::overlap(
+                    &a.stalls,
+                    &b.stalls,
+                    window_ns,
+                    &THRESHOLDS_NS,
+                ),
+            });
+        }
+    }
+    pairs
+}
+
+/// Share of the time the first two probes both ran during which both were inside a stall longer
+/// than `ns`; none with a single CPU.
+fn both_share_inside_stalls_longer_than(probes: &[SpinProbe], ns: u64) -> Option<f64> {
+    let [a, b, ..] = probes else {
+        return None;
+    };
+    let window_ns = crate::stalls::common_window_ns(a.window_ns, b.window_ns);
+    let o = crate::stalls::overlap(&a.stalls, &b.stalls, window_ns, &[ns]);
+    Some(o[0].share_of_time_both_inside)
 }
 
 /// How late absolute sleeps woke on one CPU.
@@ -90,11 +165,18 @@ fn pinned(index: usize) -> Result<(usize, CpusSeen)> {
     Ok((cpu, seen))
 }
 
-fn spin_on(index: usize, seconds: f64) -> Result<SpinProbe> {
-    let (cpu, mut ran_on) = pinned(index)?;
-    let end = monotonic_ns() + (seconds * 1e9) as u64;
-    let mut gaps_ns = Vec::new();
-    let mut last = monotonic_ns();
+fn spin_on(index: usize, seconds: f64, start: &std::sync::Barrier) -> Result<SpinProbe> {
+    let pinned = pinned(index);
+    // Every thread reaches the barrier, pinned or not, so a failed pin cannot leave the others
+    // waiting; the spinning starts together, so the windows the overlap compares coincide.
+    start.wait();
+    let (cpu, mut ran_on) = pinned?;
+    let cap = ((seconds * STALLS_RESERVED_PER_SECOND) as usize + 4_096).min(MAX_STALLS_PER_CPU);
+    let mut stalls = Vec::with_capacity(cap);
+    let mut truncated = false;
+    let first = monotonic_ns();
+    let end = first + (seconds * 1e9) as u64;
+    let mut last = first;
     let mut reads = 0u32;
     while last < end {
         reads = reads.wrapping_add(1);
@@ -104,23 +186,32 @@ fn spin_on(index: usize, seconds: f64) -> Result<SpinProbe> {
             return Err(crate::stop::Stopped.into());
         }
         let now = monotonic_ns();
-        let gap = now - last;
-        if gap >= GAP_FLOOR_NS {
-            gaps_ns.push(gap);
+        if now - last >= GAP_FLOOR_NS {
+            if stalls.len() < MAX_STALLS_PER_CPU {
+                stalls.push(Stall {
+                    start_ns: last,
+                    end_ns: now,
+                });
+            } else {
+                truncated = true;
+            }
         }
         last = now;
     }
     ran_on.sample();
-    let mut probe = SpinProbe {
+    Ok(SpinProbe {
         cpu,
         ran_on,
         seconds,
+        stalls,
+        window_ns: (first, last),
+        stalls_recorded: 0,
+        truncated,
         stalls_per_second: [0.0; 5],
-        max_ns: gaps_ns.iter().copied().max().unwrap_or(0),
-        gaps_ns,
-    };
-    probe.stalls_per_second = THRESHOLDS_NS.map(|t| probe.rate_longer_than(t));
-    Ok(probe)
+        per_threshold: Vec::new(),
+        max_ns: 0,
+    }
+    .summarised())
 }
 
 fn sleep_on(index: usize, seconds: f64) -> Result<SleepProbe> {
@@ -168,9 +259,10 @@ fn on_every_cpu<T: Send>(probe: impl Fn(usize) -> Result<T> + Sync) -> Result<Ve
     })
 }
 
-/// Spins on every CPU at once for `seconds`.
+/// Spins on every CPU at once for `seconds`, all starting together.
 pub fn spin_probes(seconds: f64) -> Result<Vec<SpinProbe>> {
-    on_every_cpu(|index| spin_on(index, seconds))
+    let start = std::sync::Barrier::new(cpus());
+    on_every_cpu(|index| spin_on(index, seconds, &start))
 }
 
 fn sleep_probes(seconds: f64) -> Result<Vec<SleepProbe>> {
@@ -189,6 +281,10 @@ pub struct SpeedFloor {
     /// Share of time inside such stalls, mean over the CPUs: roughly the chance that one given
     /// moment of the loop (a publish, a fire, an apply) is held past the slack.
     pub share_of_time_inside: f64,
+    /// Share of time the first two CPUs were both inside such a stall at once: roughly the chance
+    /// that a moment is held past the slack on both, the floor under replicas spread over them
+    /// (none with a single CPU).
+    pub both_share_of_time_inside: Option<f64>,
 }
 
 /// Relates the probes to the slack of the paper's ETM1 at each speed.
@@ -211,6 +307,7 @@ pub fn floors(probes: &[SpinProbe], slack_model: f64, speeds: &[f64]) -> Vec<Spe
                     .map(|p| p.share_inside_stalls_longer_than(ns))
                     .sum::<f64>()
                     / n,
+                both_share_of_time_inside: both_share_inside_stalls_longer_than(probes, ns),
             }
         })
         .collect()
@@ -231,6 +328,10 @@ struct Report {
     /// Their kernel numbers.
     allowed_cpus: Vec<usize>,
     spinning: Vec<SpinProbe>,
+    /// Thresholds of every `per_threshold` list and of `stalls_per_second` [ns].
+    thresholds_ns: [u64; 5],
+    /// What the stalls of every pair of CPUs have in common.
+    overlap: Vec<PairOverlap>,
     sleeping: Vec<SleepProbe>,
     slack_model_s: f64,
     per_speed: Vec<SpeedFloor>,
@@ -265,6 +366,8 @@ pub fn run(args: &Args) -> Result<()> {
         cpus: cpus(),
         allowed_cpus: allowed_cpus().to_vec(),
         per_speed: floors(&spinning, slack, &speeds),
+        thresholds_ns: THRESHOLDS_NS,
+        overlap: overlaps(&spinning),
         spinning,
         sleeping,
         slack_model_s: slack,
@@ -277,23 +380,90 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// The probes' figures as text: spinning, then sleeping, then against the slack per speed.
-fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
-    println!("stalls of a spinning thread, per second (longer than 20 us / 50 us / 100 us / 500 us / 1 ms), and the longest:");
-    for p in &report.spinning {
-        let r = p.stalls_per_second;
-        println!(
-            "  cpu {} (ran on {}): {:.0} / {:.0} / {:.1} / {:.1} / {:.1}; max {:.0} us",
-            p.cpu,
-            p.ran_on,
-            r[0],
-            r[1],
-            r[2],
-            r[3],
-            r[4],
-            p.max_ns as f64 / 1e3
-        );
+/// A threshold as the tables head it: "20 us", "1 ms".
+fn threshold_label(ns: u64) -> String {
+    if ns >= 1_000_000 && ns.is_multiple_of(1_000_000) {
+        format!("{} ms", ns / 1_000_000)
+    } else {
+        format!("{} us", ns / 1_000)
     }
+}
+
+/// Per CPU and threshold: stalls per second and the share of time inside them; the longest.
+fn print_per_cpu(report: &Report) {
+    println!(
+        "stalls of a spinning thread, every CPU spinning at once: per second / share of time \
+         inside them, longer than each threshold; and the longest:"
+    );
+    let mut head = format!("  {:<14}", "cpu (ran on)");
+    for &t in &report.thresholds_ns {
+        head += &format!(" {:>17}", format!("> {}", threshold_label(t)));
+    }
+    println!("{head} {:>9}", "longest");
+    for p in &report.spinning {
+        let mut line = format!("  {:<14}", format!("{} ({})", p.cpu, p.ran_on));
+        for t in &p.per_threshold {
+            let cell = format!(
+                "{:.1}/s {:.3}%",
+                t.per_second,
+                t.share_of_time_inside * 100.0
+            );
+            line += &format!(" {cell:>17}");
+        }
+        let truncated = if p.truncated {
+            "  (record full: later stalls not counted)"
+        } else {
+            ""
+        };
+        println!("{line} {:>6.0} us{truncated}", p.max_ns as f64 / 1e3);
+    }
+}
+
+/// Per pair and threshold: the share of time both CPUs were stalled, and the stalls that met.
+fn print_overlap(report: &Report) {
+    for o in &report.overlap {
+        let [a, b] = o.cpus;
+        println!(
+            "overlap of cpus {a} and {b} over {:.1} s (two stalls meet when their intervals \
+             intersect; both above the same threshold):",
+            o.seconds
+        );
+        println!(
+            "  {:>9} {:>12} {:>9} {:>22} {:>9} {:>22}",
+            "threshold",
+            "both time%",
+            format!("cpu {a}"),
+            format!("of them meeting cpu {b}"),
+            format!("cpu {b}"),
+            format!("of them meeting cpu {a}")
+        );
+        let of = |met: u64, all: u64| {
+            let pct = if all == 0 {
+                0.0
+            } else {
+                met as f64 / all as f64 * 100.0
+            };
+            format!("{met} ({pct:.1}%)")
+        };
+        for t in &o.per_threshold {
+            println!(
+                "  {:>9} {:>12.4} {:>9} {:>22} {:>9} {:>22}",
+                format!("> {}", threshold_label(t.threshold_ns)),
+                t.share_of_time_both_inside * 100.0,
+                t.a_stalls,
+                of(t.a_meeting_b, t.a_stalls),
+                t.b_stalls,
+                of(t.b_meeting_a, t.b_stalls)
+            );
+        }
+    }
+}
+
+/// The probes' figures as text: spinning per CPU and together, then sleeping, then against the
+/// slack per speed.
+fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
+    print_per_cpu(report);
+    print_overlap(report);
     println!("lateness of absolute sleeps (clock_nanosleep, 1 us timer slack), wall us:");
     for p in &report.sleeping {
         let s = &p.late_ns;
@@ -315,11 +485,13 @@ fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
     );
     for f in &report.per_speed {
         println!(
-            "  speed {:>6}: slack {:>9.1} us wall; stalls longer: {:>7.2}/s; share of time inside them {:.4}%",
+            "  speed {:>6}: slack {:>9.1} us wall; stalls longer: {:>7.2}/s; share of time inside them {:.4}%; both CPUs at once {}",
             f.speed,
             f.slack_wall_ns / 1e3,
             f.stalls_longer_than_slack_per_second,
-            f.share_of_time_inside * 100.0
+            f.share_of_time_inside * 100.0,
+            f.both_share_of_time_inside
+                .map_or("-".into(), |s| format!("{:.4}%", s * 100.0))
         );
     }
 }
@@ -328,21 +500,57 @@ fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
 mod tests {
     use super::*;
 
-    #[test]
-    fn shares_and_rates_count_only_the_stalls_past_the_threshold() {
-        let probe = SpinProbe {
-            cpu: 0,
+    fn probe(cpu: usize, intervals: &[(u64, u64)]) -> SpinProbe {
+        SpinProbe {
+            cpu,
             ran_on: CpusSeen::default(),
             seconds: 1.0,
-            gaps_ns: vec![3_000, 60_000, 2_000_000],
+            stalls: intervals
+                .iter()
+                .map(|&(start_ns, end_ns)| Stall { start_ns, end_ns })
+                .collect(),
+            window_ns: (0, 1_000_000_000),
+            stalls_recorded: 0,
+            truncated: false,
             stalls_per_second: [0.0; 5],
-            max_ns: 2_000_000,
-        };
+            per_threshold: Vec::new(),
+            max_ns: 0,
+        }
+        .summarised()
+    }
+
+    #[test]
+    fn shares_and_rates_count_only_the_stalls_past_the_threshold() {
+        let probe = probe(0, &[(0, 3_000), (10_000, 70_000), (100_000, 2_100_000)]);
+        assert_eq!(probe.max_ns, 2_000_000);
+        assert_eq!(probe.stalls_recorded, 3);
         assert_eq!(probe.rate_longer_than(50_000), 2.0);
+        assert_eq!(probe.stalls_per_second, [2.0, 1.0, 1.0, 1.0, 1.0]);
         assert!((probe.share_inside_stalls_longer_than(100_000) - 0.002).abs() < 1e-12);
         let f = floors(&[probe], 0.01, &[1.0, 100.0]);
         // 10 ms of slack at speed 1: no stall is longer; 100 us at speed 100: one is.
         assert_eq!(f[0].stalls_longer_than_slack_per_second, 0.0);
         assert_eq!(f[1].stalls_longer_than_slack_per_second, 1.0);
+        // One CPU: nothing to overlap.
+        assert_eq!(f[1].both_share_of_time_inside, None);
+    }
+
+    #[test]
+    fn two_cpus_are_set_side_by_side_per_speed_and_per_pair() {
+        // A 500 us stall on cpu 0 over a 30 us and a 200 us stall on cpu 1.
+        let a = probe(0, &[(1_000_000, 1_500_000)]);
+        let b = probe(1, &[(1_100_000, 1_130_000), (1_400_000, 1_600_000)]);
+        // Slack 100 us at speed 100: both inside stalls longer than it for [1.4 ms, 1.5 ms).
+        let f = floors(&[a.clone(), b.clone()], 0.01, &[100.0]);
+        assert_eq!(f[0].both_share_of_time_inside, Some(100_000.0 / 1e9));
+        let o = overlaps(&[a, b]);
+        assert_eq!(o.len(), 1);
+        assert_eq!(o[0].cpus, [0, 1]);
+        let (above_20, above_78) = (&o[0].per_threshold[0], &o[0].per_threshold[1]);
+        assert_eq!(above_20.share_of_time_both_inside, 130_000.0 / 1e9);
+        assert_eq!((above_20.a_meeting_b, above_20.b_meeting_a), (1, 2));
+        // Above 78 us the 30 us stall is gone: one of cpu 1's two meets cpu 0's.
+        assert_eq!((above_78.b_stalls, above_78.b_meeting_a), (1, 1));
+        assert_eq!(above_78.share_of_time_both_inside, 100_000.0 / 1e9);
     }
 }

@@ -87,6 +87,9 @@ struct Row {
     machine_share_inside_stalls_longer_than_slack: f64,
     /// Such stalls per second on the worst CPU.
     machine_stalls_longer_than_slack_per_second: f64,
+    /// Share of time the first two CPUs, spinning at once, were both inside such a stall: the
+    /// floor under replicas spread over them (none with a single CPU).
+    machine_both_share_inside_stalls_longer_than_slack: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
@@ -112,6 +115,7 @@ fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -
         events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
+        machine_both_share_inside_stalls_longer_than_slack: floor.both_share_of_time_inside,
         speed,
         wait: r.params.run.wait.clone().unwrap_or_default(),
         horizon: r.params.scenario.simulation.horizon.unwrap_or(0.0),
@@ -254,6 +258,7 @@ fn run_speed(
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
+    // Every CPU spun at once, so the probe also gives the share of time both were stalled.
     let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
     let r = row(speed, &report, scenario.tau, &floor[0]);
     if let Some(dir) = &args.plot_dir {
@@ -294,7 +299,7 @@ fn print_speed_line(r: &Row) {
     eprintln!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
          {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
-         them",
+         them, {} on both CPUs at once",
         r.events,
         r.impulses,
         r.violations,
@@ -302,14 +307,21 @@ fn print_speed_line(r: &Row) {
         r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
         r.cores_used,
         r.machine_stalls_longer_than_slack_per_second,
-        r.machine_share_inside_stalls_longer_than_slack * 100.0
+        r.machine_share_inside_stalls_longer_than_slack * 100.0,
+        both_percent(r)
     );
+}
+
+/// The both-CPUs share of time inside stalls longer than the slack, in percent ("-" with one CPU).
+fn both_percent(r: &Row) -> String {
+    r.machine_both_share_inside_stalls_longer_than_slack
+        .map_or("-".into(), |s| format!("{:.3}", s * 100.0))
 }
 
 /// The text table of every speed and the highest speed without a violation.
 fn print_table(report: &Report) {
     println!(
-        "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8}",
+        "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6}",
         "speed",
         "wait",
         "events",
@@ -324,12 +336,13 @@ fn print_table(report: &Report) {
         "snap p9999/max",
         "imp p9999/max",
         "cores",
-        "machine%"
+        "machine%",
+        "both%"
     );
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3}",
+            "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6}",
             r.speed,
             r.wait,
             r.events,
@@ -345,14 +358,16 @@ fn print_table(report: &Report) {
             us(&r.snapshot_ns),
             us(&r.impulse_ns),
             r.cores_used,
-            r.machine_share_inside_stalls_longer_than_slack * 100.0
+            r.machine_share_inside_stalls_longer_than_slack * 100.0,
+            both_percent(r)
         );
     }
     println!(
         "(viol: events whose impulse came at or past tau_max or never came, and their share of \
          events; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
          microseconds; slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
-         spinning thread spent inside stalls longer than the wall slack, probed beside the run)"
+         spinning thread spent inside stalls longer than the wall slack, probed beside the run; \
+         both% = share of time both CPUs, spinning at once, were inside such stalls together)"
     );
     match report.highest_speed_without_violations {
         Some(s) => println!(

@@ -7,6 +7,7 @@ mod latency;
 mod loop_bench;
 mod results;
 mod sim_speed;
+mod stalls;
 mod stop;
 
 use clap::{Parser, Subcommand};

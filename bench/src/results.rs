@@ -145,7 +145,7 @@ fn jitter_section(out: &mut String, j: &Value) {
     );
     let _ = writeln!(
         out,
-        "| CPU | stalls/s > 20 us | > 50 us | > 100 us | > 500 us | > 1 ms | longest stall | sleep late p50 | p99 | p99.9 | max |"
+        "| CPU | stalls/s > 20 us | > 78 us | > 400 us | > 782 us | > 1 ms | longest stall | sleep late p50 | p99 | p99.9 | max |"
     );
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
     let spinning = j["spinning"].as_array().cloned().unwrap_or_default();
@@ -171,6 +171,7 @@ fn jitter_section(out: &mut String, j: &Value) {
             us(&l["max"])
         );
     }
+    overlap_table(out, j);
     let _ = writeln!(
         out,
         "\nAgainst the paper's ETM1 slack `tau_max - tau` = {:.6} model s:\n",
@@ -190,6 +191,36 @@ fn jitter_section(out: &mut String, j: &Value) {
             f(&p["stalls_longer_than_slack_per_second"]),
             f(&p["share_of_time_inside"]) * 100.0
         );
+    }
+}
+
+/// Per pair of CPUs and threshold: the share of time both were stalled and the stalls that met.
+fn overlap_table(out: &mut String, j: &Value) {
+    for o in j["overlap"].as_array().cloned().unwrap_or_default() {
+        let (a, b) = (&o["cpus"][0], &o["cpus"][1]);
+        let _ = writeln!(
+            out,
+            "\nCPUs {a} and {b} spinning at once for {:.1} s: two stalls meet when their intervals \
+             intersect, both longer than the threshold.\n",
+            f(&o["seconds"])
+        );
+        let _ = writeln!(
+            out,
+            "| stalls longer than | both stalled, share of time | CPU {a} stalls | of them meeting CPU {b}'s | CPU {b} stalls | of them meeting CPU {a}'s |"
+        );
+        let _ = writeln!(out, "|---|---|---|---|---|---|");
+        for t in o["per_threshold"].as_array().cloned().unwrap_or_default() {
+            let _ = writeln!(
+                out,
+                "| {} us | {:.4}% | {} | {} | {} | {} |",
+                f(&t["threshold_ns"]) / 1e3,
+                f(&t["share_of_time_both_inside"]) * 100.0,
+                t["a_stalls"],
+                t["a_meeting_b"],
+                t["b_stalls"],
+                t["b_meeting_a"]
+            );
+        }
     }
 }
 
@@ -290,22 +321,23 @@ fn loop_section(out: &mut String, l: &Value) {
         "The real three-process loop on the paper's ETM1 case at each speed until at least {} \
          impulses. Tails in wall microseconds (p99.99 / max); `machine` is the share of time a \
          spinning thread spent inside stalls longer than that speed's wall slack, probed right \
-         after the run.\n",
+         after the run; `both` the share of time both CPUs, spinning at once, were inside such \
+         stalls together.\n",
         l["impulses_per_speed"]
     );
     let _ = writeln!(
         out,
-        "| speed | wait | events | impulses | violations (of events) | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine |"
+        "| speed | wait | events | impulses | violations (of events) | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine | both |"
     );
     let _ = writeln!(
         out,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in l["rows"].as_array().cloned().unwrap_or_default() {
         let tail = |t: &Value| format!("{} / {}", us(&t["p9999"]), us(&t["max"]));
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% |",
+            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} |",
             r["speed"],
             r["wait"].as_str().unwrap_or("?"),
             r["events"],
@@ -322,7 +354,10 @@ fn loop_section(out: &mut String, l: &Value) {
             tail(&r["snapshot_ns"]),
             tail(&r["impulse_ns"]),
             f(&r["cores_used"]),
-            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0
+            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
+            r["machine_both_share_inside_stalls_longer_than_slack"]
+                .as_f64()
+                .map_or("-".into(), |s| format!("{:.3}%", s * 100.0))
         );
     }
     let _ = writeln!(
@@ -606,6 +641,22 @@ mod tests {
             out.contains("payload untouched **1.16** (target at most 1.2)"),
             "{out}"
         );
+    }
+
+    #[test]
+    fn the_overlap_table_gives_both_directions_per_threshold() {
+        let mut out = String::new();
+        let j: Value = serde_json::json!({
+            "overlap": [{"cpus": [0, 1], "seconds": 20.0, "per_threshold": [
+                {"threshold_ns": 78000, "share_of_time_both_inside": 0.0098, "a_stalls": 664,
+                 "a_meeting_b": 88, "b_stalls": 700, "b_meeting_a": 90}]}]
+        });
+        overlap_table(&mut out, &j);
+        assert!(
+            out.contains("| 78 us | 0.9800% | 664 | 88 | 700 | 90 |"),
+            "{out}"
+        );
+        assert!(out.contains("of them meeting CPU 1's"), "{out}");
     }
 
     #[test]
