@@ -222,6 +222,7 @@ fn run_speed(
         wait: args.wait,
         sample_interval: None,
         stall_timeout: Some(3.0),
+        replicas: None,
     };
     let settings = run_args
         .validate(scenario)

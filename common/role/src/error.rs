@@ -21,6 +21,14 @@ pub enum RoleError {
          other users cannot guess; `etic run` makes a random one)"
     )]
     NoRunId,
+    /// `--replica` names a replica the run does not have.
+    #[error("--replica {replica}: expected an index below {replicas} (the run's --replicas; the plant has none)")]
+    NoSuchReplica {
+        /// The index given.
+        replica: u32,
+        /// How many the role has.
+        replicas: u32,
+    },
     /// Ports could not be opened (includes a scenario that differs from the run's).
     #[error(transparent)]
     Connect(#[from] ConnectError),
@@ -72,7 +80,7 @@ impl RoleError {
     /// Exit code: 2 for bad input (including a refused scenario), 3 for failures.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Spec(_) | Self::Run(_) | Self::NoRunId => 2,
+            Self::Spec(_) | Self::Run(_) | Self::NoRunId | Self::NoSuchReplica { .. } => 2,
             Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
             Self::Journal(JournalError::NothingToResume { .. }) => 2,
             _ => 3,

@@ -83,16 +83,16 @@ impl<P> ProcessReport<P> {
     }
 }
 
-/// Writes `role-name.hgrm` files into `dir`, each through an exclusive temporary file: the names
+/// Writes `process-name.hgrm` files (`trigger-state.hgrm`, `trigger.1-state.hgrm`) into `dir`, each through an exclusive temporary file: the names
 /// are fixed, so in a shared directory another user could have planted symlinks at them.
 pub fn write_histograms(
     dir: &Path,
-    role: Role,
+    process: &str,
     histograms: &NamedHistograms,
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     for (name, h, scale) in histograms {
-        let path = dir.join(format!("{}-{name}.hgrm", role.as_str()));
+        let path = dir.join(format!("{process}-{name}.hgrm"));
         etic_spec::output_file::write_atomically(
             &path,
             h.percentile_distribution(*scale).as_bytes(),

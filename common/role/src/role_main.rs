@@ -40,6 +40,10 @@ pub struct RoleCli {
     /// count and the impulse it was waiting for.
     #[arg(long, requires = "journal")]
     resume: bool,
+    /// Which replica of the trigger or the actuator this process is, from 0, below the run's
+    /// --replicas (`etic run` gives each its own).
+    #[arg(long, default_value_t = 0)]
+    replica: u32,
 }
 
 /// The body of a role binary: parses flags, validates, places the process, runs `body` and prints
@@ -54,7 +58,7 @@ where
         Ok(cli) => cli,
         Err(e) => return refuse_flags(role, &e),
     };
-    let mut ctx = match validate(&cli) {
+    let mut ctx = match validate(&cli, role) {
         Ok(run) => RunContext::of(run),
         Err(e) => {
             eprintln!("{}: {}", role.as_str(), with_causes(&e));
@@ -78,7 +82,8 @@ where
         path,
         resume: cli.resume,
     });
-    place_process(role, ctx.settings.wait);
+    ctx.replica = cli.replica;
+    place_process(role, &ctx);
     let (mut report, histograms, error) = body(&ctx);
     report.stop_signal = signals::stop_signal();
     // The last process of a run to leave takes the run's domain segment with it.
@@ -87,7 +92,7 @@ where
     let failure_code = settle_error(role, &mut report, error.as_ref());
     let mut code = failure_code;
     if let Some(dir) = &cli.histograms {
-        if let Err(e) = write_histograms(dir, role, &histograms) {
+        if let Err(e) = write_histograms(dir, &ctx.process_name(role), &histograms) {
             eprintln!(
                 "{}: writing histograms to {}: {e}",
                 role.as_str(),
@@ -114,7 +119,7 @@ fn refuse_flags(role: Role, e: &clap::Error) -> ExitCode {
 }
 
 /// The run the flags (and the run spec they name) describe, with the launcher's pre-run checks.
-fn validate(cli: &RoleCli) -> Result<ResolvedRun, RoleError> {
+fn validate(cli: &RoleCli, role: Role) -> Result<ResolvedRun, RoleError> {
     let run = ResolvedRun::resolve(RunFlags {
         scenario: &cli.scenario,
         run: &cli.run,
@@ -131,6 +136,17 @@ fn validate(cli: &RoleCli) -> Result<ResolvedRun, RoleError> {
     // the loop cannot serve is refused here, not found out after a stall.
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
+    let replicas = if role == Role::Plant {
+        1
+    } else {
+        run.settings.replicas
+    };
+    if cli.replica >= replicas {
+        return Err(RoleError::NoSuchReplica {
+            replica: cli.replica,
+            replicas,
+        });
+    }
     Ok(run)
 }
 
@@ -143,13 +159,19 @@ fn install_signal_and_log_handlers() {
 /// Where the process runs. The plant and the actuator both spin around each impulse. On one core
 /// the one that wakes second waits out the other's scheduler slice (measured: 2-5 ms fire errors
 /// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
-/// trigger, which only blocks; both spinners get the scheduler's favour. Blocking waits need
-/// none of it.
-fn place_process(role: Role, wait: WaitStrategy) {
-    if wait == WaitStrategy::Block {
+/// trigger, which only blocks; both spinners get the scheduler's favour. With replicas, replica
+/// `i` of the trigger and of the actuator runs on CPU `i`, so that a stall of one CPU leaves the
+/// other's pair on time; the plant stays on CPU 0. Blocking waits need none of it.
+fn place_process(role: Role, ctx: &RunContext) {
+    if ctx.settings.wait == WaitStrategy::Block {
         return;
     }
-    let index = if role == Role::Actuator { 1 } else { 0 };
+    let index = match role {
+        Role::Plant => 0,
+        _ if ctx.settings.replicas > 1 => ctx.replica as usize,
+        Role::Actuator => 1,
+        Role::Trigger => 0,
+    };
     // One allowed CPU: nothing to spread over, and the process runs where it may.
     if clock::allowed_cpus().len() >= 2 {
         if let Err(e) = clock::pin_to_cpu(index) {

@@ -207,6 +207,8 @@ pub struct RunTable {
     pub sample_interval: Option<f64>,
     /// Wall seconds of silence after which a peer counts as hung.
     pub stall_timeout: Option<f64>,
+    /// Trigger and actuator replicas, 1 or 2.
+    pub replicas: Option<u32>,
 }
 
 impl RunSpec {

@@ -10,9 +10,6 @@ pub const JOIN_TIMEOUT_NS: u64 = 15_000_000_000;
 /// Wall time between two checks for dead peers.
 pub const PEER_CHECK_NS: u64 = 100_000_000;
 
-/// The least slack, in wall time, for which blocking waits are the default.
-pub const BLOCK_MIN_SLACK_WALL_NS: u64 = 5_000_000;
-
 /// How a process waits for its next message or deadline.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub enum WaitStrategy {
@@ -26,20 +23,12 @@ pub enum WaitStrategy {
 }
 
 impl WaitStrategy {
-    /// The default for a run: blocking while the delay's slack (`tau_max - tau`) is at least
-    /// [`BLOCK_MIN_SLACK_WALL_NS`] of wall time, hybrid (spinning only around the moments that
-    /// matter) below. A blocked wake-up is usually 50-150 us late here but now and then 1 ms.
-    /// Plain spinning is never the default: three spinners on two cores preempt each other for
-    /// milliseconds.
-    pub fn default_for(scenario: &Scenario, speed: f64) -> Self {
-        let tau_max = scenario.analysis().tau_max;
-        let slack_wall_ns = tau_max.map_or(0.0, |m| (m - scenario.tau) / speed * 1e9);
-        if slack_wall_ns >= BLOCK_MIN_SLACK_WALL_NS as f64 {
-            Self::Block
-        } else {
-            Self::Hybrid
-        }
-    }
+    /// The default for every run: hybrid, so that the actuator fires on time to a few
+    /// microseconds at every speed (a blocked wake-up is usually 50-150 us late here and now and
+    /// then 1 ms; hybrid blocks until shortly before each deadline and spins the rest, at speed 1
+    /// for about 0.05 cores). `block` stays for users who want the least CPU. Plain spinning is
+    /// never the default: three spinners on two cores preempt each other for milliseconds.
+    pub const DEFAULT: Self = Self::Hybrid;
 
     /// The name on the command line.
     pub fn as_str(self) -> &'static str {
@@ -62,8 +51,8 @@ pub struct RunArgs {
     /// a year (accelerated time is the same code path) [default: 1].
     #[arg(long, allow_hyphen_values = true)]
     pub speed: Option<f64>,
-    /// Wait strategy; default block while the delay's slack tau_max - tau is at least 5 ms of
-    /// wall time (speed up to about 1.5 for the paper's ETM1), hybrid above.
+    /// Wait strategy [default: hybrid, precise to microseconds at every speed; block uses the
+    /// least CPU, at the cost of fire errors of 50 us to 1 ms].
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
@@ -76,6 +65,12 @@ pub struct RunArgs {
     /// 3600 [default: 3].
     #[arg(long, allow_hyphen_values = true)]
     pub stall_timeout: Option<f64>,
+    /// Trigger and actuator replicas, 1 or 2: with 2, two triggers and two actuators (one of each
+    /// per CPU) watch the same state samples and fire every snapshot; the first snapshot of an
+    /// event an actuator holds, and the first impulse of an event the plant receives, win, so no
+    /// single stalled CPU delays an impulse [default: 1].
+    #[arg(long)]
+    pub replicas: Option<u32>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -194,6 +189,8 @@ pub struct RunSettings {
     pub sample_interval: f64,
     /// Wall nanoseconds of silence before giving up on a peer.
     pub stall_timeout_ns: u64,
+    /// Trigger and actuator replicas (1 or 2).
+    pub replicas: u32,
 }
 
 fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
@@ -306,6 +303,10 @@ impl RunArgs {
         if merged.run_id.is_none() {
             merged.run_id.clone_from(&run.run_id);
         }
+        if merged.replicas.is_none() {
+            merged.replicas = run.replicas;
+            origins.extend(loaded.offset("run.replicas").map(|o| ("replicas", o)));
+        }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
                 let wait = WaitStrategy::from_str(v, false).map_err(|_| {
@@ -341,12 +342,31 @@ impl RunArgs {
         Ok(RunSettings {
             run_id: RunId(id),
             speed,
-            wait: self
-                .wait
-                .unwrap_or_else(|| WaitStrategy::default_for(scenario, speed)),
+            wait: self.wait.unwrap_or(WaitStrategy::DEFAULT),
             sample_interval,
             // Rounded, so that seconds written back (`RunTable::of`) read back to the same nanoseconds.
             stall_timeout_ns: (stall * 1e9).round() as u64,
+            replicas: check_replicas(self.replicas)?,
+        })
+    }
+}
+
+/// The most trigger and actuator replicas a run may have: one of each per CPU of a 2-CPU machine.
+pub const MAX_REPLICAS: u32 = 2;
+
+/// `--replicas`, 1 to [`MAX_REPLICAS`].
+fn check_replicas(given: Option<u32>) -> Result<u32, RunArgsError> {
+    let replicas = given.unwrap_or(1);
+    if (1..=MAX_REPLICAS).contains(&replicas) {
+        Ok(replicas)
+    } else {
+        Err(RunArgsError::OutOfRange {
+            flag: "replicas",
+            value: f64::from(replicas),
+            reason: format!(
+                "expected 1 to {MAX_REPLICAS}: one trigger and one actuator per CPU, on a machine \
+                 of {MAX_REPLICAS} CPUs"
+            ),
         })
     }
 }
@@ -470,6 +490,7 @@ impl crate::run_spec::RunTable {
             wait: Some(settings.wait.as_str().to_string()),
             sample_interval: Some(settings.sample_interval),
             stall_timeout: Some(settings.stall_timeout_ns as f64 / 1e9),
+            replicas: Some(settings.replicas),
         }
     }
 }
@@ -589,6 +610,19 @@ mod tests {
             assert_eq!(
                 settings_of(&["--run-id", id]).unwrap().run_id.to_string(),
                 *id
+            );
+        }
+    }
+
+    #[test]
+    fn replicas_are_one_or_two() {
+        assert_eq!(settings_of(&[]).unwrap().replicas, 1);
+        assert_eq!(settings_of(&["--replicas", "2"]).unwrap().replicas, 2);
+        for bad in ["0", "3"] {
+            let e = settings_of(&["--replicas", bad]).unwrap_err().to_string();
+            assert!(
+                e.contains(&format!("--replicas {bad}: expected 1 to 2")),
+                "{e}"
             );
         }
     }

@@ -309,6 +309,10 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
         .require(&key, &fingerprint_value)
         .and_then(|v| v.require(&summary_key, &summary_value))
         .map_err(|e| err(cause(e)))?;
+    // Every channel has at most one sender and one receiver per replica (the plant is one: the
+    // state channel's one sender, the impulse channel's one receiver), and room for one more of
+    // each while a restarted process takes its dead self's place.
+    let replicas = ctx.settings.replicas as usize;
     let builder = || {
         node.service_builder(&service_name)
             .publish_subscribe::<T>()
@@ -317,9 +321,9 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
             .history_size(qos.history)
             .subscriber_max_buffer_size(qos.buffer)
             .subscriber_max_borrowed_samples(2)
-            .max_publishers(1)
-            .max_subscribers(2)
-            .max_nodes(4)
+            .max_publishers(replicas)
+            .max_subscribers(replicas + 1)
+            .max_nodes(2 * replicas + 2)
     };
     let pubsub = match builder().open_or_create_with_attributes(&verifier) {
         Ok(f) => f,
@@ -342,8 +346,8 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     let event = node
         .service_builder(&service_name)
         .event()
-        .max_notifiers(2)
-        .max_listeners(2)
+        .max_notifiers(replicas + 1)
+        .max_listeners(replicas + 1)
         .open_or_create()
         .map_err(|e| err(cause(e)))?;
     Ok(Services {

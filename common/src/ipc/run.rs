@@ -34,6 +34,9 @@ pub struct RunContext {
     pub process_faults: etic_spec::process_faults::ProcessFaultPlan,
     /// This process's journal (not part of what processes agree on).
     pub journal: Option<super::journal::JournalTarget>,
+    /// Which replica of its role this process is, from 0 (the plant is always 0; not part of what
+    /// processes agree on).
+    pub replica: u32,
 }
 
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
@@ -57,6 +60,7 @@ impl RunContext {
             faults: etic_spec::faults::FaultPlan::default(),
             process_faults: etic_spec::process_faults::ProcessFaultPlan::default(),
             journal: None,
+            replica: 0,
         };
         ctx.fingerprint = ctx.spec().fingerprint();
         ctx
@@ -107,9 +111,19 @@ impl RunContext {
         format!("etic/{}/{channel}", self.settings.run_id)
     }
 
-    /// The node name of a role in this run.
+    /// The node name of this process, of role `role`, in this run: the replica's index follows a
+    /// replicated role's name (`trigger.1`).
     pub fn node_name(&self, role: Role) -> String {
-        format!("etic-{}-{}", self.settings.run_id, role.as_str())
+        format!("etic-{}-{}", self.settings.run_id, self.process_name(role))
+    }
+
+    /// This process's name in messages and reports: its role, and with replicas its index.
+    pub fn process_name(&self, role: Role) -> String {
+        if self.settings.replicas > 1 && role != Role::Plant {
+            format!("{}.{}", role.as_str(), self.replica)
+        } else {
+            role.as_str().to_string()
+        }
     }
 }
 
@@ -152,4 +166,24 @@ static TRANSPORT_LOG: TransportLog = TransportLog;
 pub fn quiet_transport_logs() {
     set_logger(&TRANSPORT_LOG);
     set_log_level(LogLevel::Warn);
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_replica_is_named_by_its_index_only_when_the_run_has_replicas() {
+        let mut one = RunContext::from_flags(&["--run-id", "names1"]).unwrap();
+        one.replica = 0;
+        assert_eq!(one.node_name(Role::Trigger), "etic-names1-trigger");
+        let mut two = RunContext::from_flags(&["--run-id", "names2", "--replicas", "2"]).unwrap();
+        two.replica = 1;
+        assert_eq!(two.process_name(Role::Actuator), "actuator.1");
+        assert_eq!(two.node_name(Role::Trigger), "etic-names2-trigger.1");
+        // The plant is never replicated.
+        assert_eq!(two.process_name(Role::Plant), "plant");
+        // Replicas are part of what the processes of a run agree on.
+        assert_ne!(one.spec().run.replicas, two.spec().run.replicas);
+    }
 }
