@@ -15,7 +15,7 @@ use etic_common::ipc::run::{
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
-use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
@@ -32,12 +32,19 @@ struct ActuatorLoop<'a, S: LoopService, const N: usize> {
     snapshot_hop: LatencyHistogram,
     fire_error: LatencyHistogram,
     journal: Journal,
+    /// With replicas, the events whose snapshot this actuator holds or fired: the other trigger's
+    /// copy is dropped.
+    first_copies: FirstCopies,
 }
 
 impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
     fn on_snapshot(&mut self, s: &ControllerSnapshot) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.snapshot_hop.record(received as i64 - s.send_ns as i64);
+        if self.ctx.settings.replicas > 1 && !self.first_copies.take(s.k) {
+            self.part.duplicate_snapshots += 1;
+            return Ok(());
+        }
         let clock = ModelClock {
             epoch_ns: s.epoch_ns,
             speed: s.speed,
@@ -59,6 +66,7 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
             notice.flags = IMPULSE_ANNOUNCE;
             notice.u = [0.0; etic_common::ipc::wire::MAX_DIM];
             notice.target_ns = clock.wall_ns_at(s.fire_at);
+            notice.replica = self.ctx.replica;
             notice.send_ns = monotonic_ns();
             self.impulses.outbox().send(notice)?;
         }
@@ -70,6 +78,7 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
             let target_ns = clock.wall_ns_at(s.fire_at);
             let mut impulse = Impulse::new(s.k, s.t_event, s.fire_at, &s.u);
             impulse.target_ns = target_ns;
+            impulse.replica = self.ctx.replica;
             let fired = monotonic_ns();
             self.impulses.send(impulse, s.k, s.t_event, &clock, |i| {
                 i.send_ns = monotonic_ns()
@@ -101,10 +110,14 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
         let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
         // A restarted actuator counts its predecessor's impulses; the snapshots it held died with
         // it.
-        let fired_before = earlier
-            .iter()
-            .filter(|r| matches!(r, JournalRecord::Fired { .. }))
-            .count() as u64;
+        let mut first_copies = FirstCopies::default();
+        let mut fired_before = 0;
+        for record in &earlier {
+            if let JournalRecord::Fired { k } = record {
+                first_copies.mark_taken(*k);
+                fired_before += 1;
+            }
+        }
         let impulses = FaultyOutbox::new(
             impulses,
             etic_spec::faults::Channel::Impulse,
@@ -122,10 +135,12 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 unfired: 0,
                 max_pending: 0,
                 arrived_late: 0,
+                duplicate_snapshots: 0,
             },
             snapshot_hop: LatencyHistogram::new(),
             fire_error: LatencyHistogram::new(),
             journal,
+            first_copies,
         }))
     }
 

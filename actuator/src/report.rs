@@ -13,4 +13,7 @@ pub struct ActuatorPart {
     pub max_pending: usize,
     /// Snapshots that arrived after their fire time.
     pub arrived_late: u64,
+    /// With replicas: the other trigger's copies of snapshots already held, dropped.
+    #[serde(default)]
+    pub duplicate_snapshots: u64,
 }

@@ -21,7 +21,7 @@ use etic_common::ipc::wire::{
 };
 use etic_model::integrator::DenseSegment;
 use etic_model::{Plant, State};
-use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
@@ -53,9 +53,24 @@ struct PlantLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     actuator_presence: PeerPresence,
     /// Model time this life starts at: 0, or where a restarted plant took over.
     resumed_at: Option<f64>,
+    /// With replicas, the events whose impulse has been applied: later copies are dropped.
+    first_copies: FirstCopies,
 }
 
 impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
+    /// A later copy of impulse `k` (another actuator replica's): how far it trailed the one
+    /// applied goes into that impulse's record.
+    fn note_trailing_copy(&mut self, copy: &Impulse) {
+        self.part.duplicate_impulses += 1;
+        // Fired when its actuator sent it, as the applied copy was (see `apply`).
+        let fired = self.clock.model_at(copy.send_ns.min(monotonic_ns()));
+        if let Some(applied) = self.part.impulses.iter_mut().rev().find(|a| a.k == copy.k) {
+            applied
+                .other_trailed_by
+                .get_or_insert(fired - applied.t_apply);
+        }
+    }
+
     /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
     fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
         let mut sample = StateSample::new(segment, x_end);
@@ -180,6 +195,8 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             real_delay,
             norm_before: before,
             norm_after: after,
+            replica: impulse.replica,
+            other_trailed_by: None,
         });
         self.last_impulse = (impulse.k, t_apply);
         self.observe(t_apply, before);
@@ -281,6 +298,11 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             ),
         };
         let grace = ctx.settings.stall_timeout_ns;
+        // A restarted plant drops the copies of impulses its dead self applied.
+        let mut first_copies = FirstCopies::default();
+        for applied in &part.impulses {
+            first_copies.mark_taken(applied.k);
+        }
         Ok(Some(PlantLoop {
             ctx,
             node,
@@ -300,6 +322,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             trigger_presence: PeerPresence::new("trigger", grace),
             actuator_presence: PeerPresence::new("actuator", grace),
             resumed_at,
+            first_copies,
         }))
     }
 
@@ -357,6 +380,10 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                     continue;
                 }
                 self.announced.retain(|&(k, _)| k != impulse.k);
+                if self.ctx.settings.replicas > 1 && !self.first_copies.take(impulse.k) {
+                    self.note_trailing_copy(&impulse);
+                    continue;
+                }
                 self.apply(&impulse, &segment)?;
                 continue 'run;
             }
@@ -422,6 +449,7 @@ fn empty_part() -> PlantPart {
         steps: 0,
         diverged: false,
         max_lag: f64::NEG_INFINITY,
+        duplicate_impulses: 0,
     }
 }
 

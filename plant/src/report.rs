@@ -26,4 +26,7 @@ pub struct PlantPart {
     pub diverged: bool,
     /// Largest lag of the plant behind the model clock when publishing [model s].
     pub max_lag: f64,
+    /// With replicas: later copies of impulses already applied, dropped.
+    #[serde(default)]
+    pub duplicate_impulses: u64,
 }

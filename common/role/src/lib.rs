@@ -2,14 +2,17 @@
 //! trait the plant, trigger and actuator adapters implement and the driver that runs one
 //! (`lifecycle`), the report each process prints (`report`, generic over the role's own part,
 //! which the role's crate defines), the role's errors (`error`), and the one `main` of the three
-//! binaries (`role_main`: command line, validation, CPU pinning, printing).
+//! binaries (`role_main`: command line, validation, CPU pinning, printing), and the rule of a
+//! replicated run that the first copy of each event wins (`first_copy`).
 
 pub mod error;
+pub mod first_copy;
 pub mod lifecycle;
 pub mod report;
 pub mod role_main;
 
 pub use error::{PeerError, PeerPresence, RoleError};
+pub use first_copy::FirstCopies;
 pub use lifecycle::{run_role, Finished, RoleProcess, RoleRun};
 pub use report::{NamedHistograms, ProcessReport, ProcessStatus};
 pub use role_main::role_main;

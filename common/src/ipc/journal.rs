@@ -24,6 +24,13 @@ pub struct AppliedImpulse {
     pub norm_before: f64,
     /// `V` just after.
     pub norm_after: f64,
+    /// Which actuator replica's impulse it was (0 without replicas).
+    #[serde(default)]
+    pub replica: u32,
+    /// With replicas: how long after it the other replica's copy arrived [model s] (`None` until
+    /// one does, and without replicas).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub other_trailed_by: Option<f64>,
 }
 
 /// One event as the trigger saw it.

@@ -194,6 +194,10 @@ pub struct Impulse {
     pub target_ns: u64,
     /// When the actuator sent it.
     pub send_ns: u64,
+    /// Which actuator replica fired it (0 without replicas).
+    pub replica: u32,
+    /// Unused; keeps the layout free of implicit padding.
+    pub reserved: u32,
 }
 
 impl Impulse {
@@ -208,6 +212,8 @@ impl Impulse {
             u: pack(u),
             target_ns: 0,
             send_ns: 0,
+            replica: 0,
+            reserved: 0,
         }
     }
 
@@ -222,6 +228,8 @@ impl Impulse {
             u: snapshot.u,
             target_ns: 0,
             send_ns: 0,
+            replica: 0,
+            reserved: 0,
         }
     }
 
@@ -260,6 +268,6 @@ mod tests {
     fn messages_have_a_fixed_size() {
         // What lies in shared memory must not change silently between builds.
         assert_eq!(std::mem::size_of::<StateSample>(), 464);
-        assert_eq!(std::mem::size_of::<Impulse>(), 112);
+        assert_eq!(std::mem::size_of::<Impulse>(), 120);
     }
 }
