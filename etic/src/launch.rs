@@ -10,7 +10,7 @@ use etic_role::ProcessStatus;
 /// A child's report as the launcher reads it: every field but the role's own part, which stays
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
-use etic_common::ipc::run::{resource_prefix, RunContext};
+use etic_common::ipc::run::{process_name, resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
@@ -91,8 +91,11 @@ pub struct LiveStatus {
 /// process killed before it could print its report.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct JournalAccounting {
-    /// Every event the trigger journalled, over all its lives.
+    /// Every event the trigger journalled, over all its lives; with replicas, each event once,
+    /// as the replica that published it first journalled it.
     pub events: Vec<DetectedEvent>,
+    /// With replicas: every copy of every event, by the trigger replica that journalled it.
+    pub copies: Vec<(u32, DetectedEvent)>,
     /// Every impulse the plant journalled as applied, over all its lives.
     pub applied: Vec<AppliedImpulse>,
     /// Impulses the trigger gave up on.
@@ -101,10 +104,11 @@ pub struct JournalAccounting {
     pub plant_ended_at: Option<f64>,
 }
 
-/// Follows the plant's and the trigger's journals.
+/// Follows the plant's and the triggers' journals.
 struct Watch {
     plant: JournalTail,
-    trigger: JournalTail,
+    /// Each trigger replica's journal.
+    triggers: Vec<(u32, JournalTail)>,
     clock: Option<ModelClock>,
     status: LiveStatus,
     journal: JournalAccounting,
@@ -125,13 +129,21 @@ impl Watch {
                 _ => {}
             }
         }
-        for record in self.trigger.poll() {
-            match record {
-                JournalRecord::Event { event } => self.journal.events.push(event),
-                JournalRecord::Missed { total } => {
-                    self.journal.missed = self.journal.missed.max(total)
+        let replicated = self.triggers.len() > 1;
+        for (replica, tail) in &mut self.triggers {
+            for record in tail.poll() {
+                match record {
+                    JournalRecord::Event { event } => {
+                        if replicated {
+                            self.journal.copies.push((*replica, event));
+                        }
+                        self.journal.add_event(event);
+                    }
+                    JournalRecord::Missed { total } => {
+                        self.journal.missed = self.journal.missed.max(total)
+                    }
+                    _ => {}
                 }
-                _ => {}
             }
         }
         // The status counts what the journals hold, so the two can never disagree.
@@ -139,6 +151,17 @@ impl Watch {
         self.status.impulses = self.journal.applied.len() as u64;
         if let Some(c) = self.clock {
             self.status.model_time = c.now().max(0.0);
+        }
+    }
+}
+
+impl JournalAccounting {
+    /// Adds an event journalled by a trigger: a replica's copy of an event already in counts
+    /// once, published when its first copy was.
+    fn add_event(&mut self, event: DetectedEvent) {
+        match self.events.iter_mut().rev().find(|e| e.k == event.k) {
+            Some(known) => known.t_published = known.t_published.min(event.t_published),
+            None => self.events.push(event),
         }
     }
 }
@@ -166,6 +189,10 @@ pub struct ProcessFaultRecord {
 pub struct ChildOutcome {
     /// Its role.
     pub role: Role,
+    /// Which replica of its role (0 without replicas).
+    pub replica: u32,
+    /// Its name: the role, or with replicas `trigger.1`.
+    pub name: String,
     /// Its pid.
     pub pid: u32,
     /// Its exit code (`None` when killed by a signal).
@@ -211,6 +238,9 @@ pub struct LaunchOutcome {
 
 struct Running {
     role: Role,
+    replica: u32,
+    /// `trigger`, or with replicas `trigger.1`: in every message about it.
+    name: String,
     child: Child,
     stdout: Option<JoinHandle<String>>,
     stderr: Option<JoinHandle<String>>,
@@ -259,7 +289,12 @@ pub fn die_with_parent(command: &mut Command) {
 }
 
 impl Running {
-    fn start(role: Role, path: &Path, args: &[String], life: u32) -> Result<Self, LaunchError> {
+    fn start(
+        (role, replica, name): (Role, u32, String),
+        path: &Path,
+        args: &[String],
+        life: u32,
+    ) -> Result<Self, LaunchError> {
         let mut command = Command::new(path);
         command
             .args(args)
@@ -283,6 +318,8 @@ impl Running {
         let stderr = child.stderr.take().map(drain);
         Ok(Self {
             role,
+            replica,
+            name,
             child,
             stdout,
             stderr,
@@ -321,7 +358,7 @@ impl Running {
     /// or stopped by a signal from outside the run, or failed.
     fn unbidden_end(&self) -> Option<String> {
         let status = self.status?;
-        let (role, pid, at) = (self.role.as_str(), self.child.id(), self.at(self.ended_at));
+        let (role, pid, at) = (&self.name, self.child.id(), self.at(self.ended_at));
         if let Some(sig) = status.signal() {
             return Some(format!(
                 "the {role} process (pid {pid}) was killed by signal {sig} ({}) {at}",
@@ -659,8 +696,13 @@ impl<'a> Supervisor<'a> {
                 })
                 .collect(),
             watch: Watch {
-                plant: JournalTail::new(journals.journal_of(Role::Plant)),
-                trigger: JournalTail::new(journals.journal_of(Role::Trigger)),
+                plant: JournalTail::new(journals.journal_of(Role::Plant.as_str())),
+                triggers: (0..ctx.settings.replicas)
+                    .map(|i| {
+                        let name = process_name(Role::Trigger, i, ctx.settings.replicas);
+                        (i, JournalTail::new(journals.journal_of(&name)))
+                    })
+                    .collect(),
                 clock: None,
                 status: LiveStatus::default(),
                 journal: JournalAccounting::default(),
@@ -674,8 +716,18 @@ impl<'a> Supervisor<'a> {
             interrupted: false,
             terminate_at: None,
         };
-        for role in Role::ALL {
-            if let Err(e) = supervisor.spawn_role(role, false, 0) {
+        let replicas = |role: Role| {
+            if role == Role::Plant {
+                1
+            } else {
+                ctx.settings.replicas
+            }
+        };
+        let members = Role::ALL
+            .into_iter()
+            .flat_map(|role| (0..replicas(role)).map(move |i| (role, i)));
+        for (role, replica) in members {
+            if let Err(e) = supervisor.spawn_role(role, replica, false, 0) {
                 for r in &mut supervisor.running {
                     let _ = r.child.kill();
                     let _ = r.child.wait();
@@ -686,23 +738,35 @@ impl<'a> Supervisor<'a> {
         Ok(supervisor)
     }
 
-    /// Spawns one life of `role`, resuming its journal after a restart; returns its pid.
-    fn spawn_role(&mut self, role: Role, resume: bool, life: u32) -> Result<u32, LaunchError> {
+    /// Spawns one life of replica `replica` of `role`, resuming its journal after a restart;
+    /// returns its pid.
+    fn spawn_role(
+        &mut self,
+        role: Role,
+        replica: u32,
+        resume: bool,
+        life: u32,
+    ) -> Result<u32, LaunchError> {
         let path = &self
             .binaries
             .iter()
             .find(|(r, _)| *r == role)
             .expect("every role")
             .1;
+        let replicas = self.ctx.settings.replicas;
+        let name = process_name(role, replica, replicas);
         let mut args = self.args.clone();
         args.extend([
             "--journal".into(),
-            self.journals.journal_of(role).display().to_string(),
+            self.journals.journal_of(&name).display().to_string(),
         ]);
+        if replicas > 1 && role != Role::Plant {
+            args.extend(["--replica".into(), replica.to_string()]);
+        }
         if resume {
             args.push("--resume".into());
         }
-        let next = Running::start(role, path, &args, life)?;
+        let next = Running::start((role, replica, name), path, &args, life)?;
         let pid = next.child.id();
         self.running.push(next);
         Ok(pid)
@@ -780,19 +844,21 @@ impl<'a> Supervisor<'a> {
         self.faults = faults;
     }
 
-    /// Carries out one due fault on the newest running life of its role, or says why not.
+    /// Carries out one due fault on the newest running life of the process it names, or says
+    /// why not.
     fn apply_process_fault(&mut self, record: &mut ProcessFaultRecord, clock: ModelClock) {
-        let role = record.fault.role;
+        let (role, replica) = (record.fault.role, record.fault.replica_index());
+        let name = process_name(role, replica, self.ctx.settings.replicas);
         let Some(i) = self
             .running
             .iter()
-            .rposition(|r| r.role == role && r.is_running())
+            .rposition(|r| r.role == role && r.replica == replica && r.is_running())
         else {
-            record.skipped = Some(format!("the {} process had already ended", role.as_str()));
+            record.skipped = Some(format!("the {name} process had already ended"));
             return;
         };
         if self.running[i].paused_until.is_some() {
-            record.skipped = Some(format!("the {} process was paused", role.as_str()));
+            record.skipped = Some(format!("the {name} process was paused"));
             return;
         }
         record.pid = Some(self.running[i].child.id());
@@ -813,10 +879,10 @@ impl<'a> Supervisor<'a> {
         record.done_at = Some(clock.model_at(monotonic_ns()));
         victim.status = victim.child.wait().ok();
         victim.killed_by_fault = true;
-        let (role, life) = (victim.role, victim.life + 1);
+        let (role, replica, life) = (victim.role, victim.replica, victim.life + 1);
         // The dead process's ports must go before its successor opens its own.
         clean_dead_nodes(self.ctx);
-        match self.spawn_role(role, true, life) {
+        match self.spawn_role(role, replica, true, life) {
             Ok(pid) => {
                 record.new_pid = Some(pid);
                 record.back_at = Some(clock.model_at(monotonic_ns()));
@@ -866,7 +932,7 @@ impl<'a> Supervisor<'a> {
                 .running
                 .iter()
                 .filter(|r| r.is_running())
-                .map(|r| format!("{} (pid {})", r.role.as_str(), r.child.id()))
+                .map(|r| format!("{} (pid {})", r.name, r.child.id()))
                 .collect();
             self.failure = Some(format!(
                 "the run did not finish in time; still running: {}",
@@ -902,7 +968,7 @@ impl<'a> Supervisor<'a> {
                 let why = format!(
                     "the {} process (pid {}) stopped answering: it was stopped (SIGSTOP) \
                      {}, not by etic",
-                    r.role.as_str(),
+                    r.name,
                     r.child.id(),
                     r.at(r
                         .stopped_since
@@ -998,12 +1064,13 @@ impl<'a> Supervisor<'a> {
             let report = r.report.take();
             if let (Some(rep), None) = (&report, &self.failure) {
                 if let ProcessStatus::Failed { message } = &rep.status {
-                    self.failure =
-                        Some(format!("the {} process failed: {message}", r.role.as_str()));
+                    self.failure = Some(format!("the {} process failed: {message}", r.name));
                 }
             }
             children.push(ChildOutcome {
                 role: r.role,
+                replica: r.replica,
+                name: r.name.clone(),
                 pid: r.child.id(),
                 exit_code: status.and_then(|s| s.code()),
                 signal: status.and_then(|s| s.signal()),
@@ -1033,9 +1100,9 @@ impl<'a> Supervisor<'a> {
             {
                 self.failure = Some(match &self.cause {
                     Some((_, cause)) if !self.interrupted => {
-                        format!("{cause}; the {} reported: {message}", first.role.as_str())
+                        format!("{cause}; the {} reported: {message}", first.name)
                     }
-                    _ => format!("the {} process failed: {message}", first.role.as_str()),
+                    _ => format!("the {} process failed: {message}", first.name),
                 });
             }
         } else if let (Some((_, cause)), false) = (&self.cause, self.interrupted) {
@@ -1071,8 +1138,13 @@ mod tests {
 
     #[test]
     fn a_child_stopped_by_a_signal_is_seen_stopped() {
-        let mut r = Running::start(Role::Trigger, Path::new("/bin/sleep"), &["30".into()], 0)
-            .expect("sleep starts");
+        let mut r = Running::start(
+            (Role::Trigger, 0, "trigger".into()),
+            Path::new("/bin/sleep"),
+            &["30".into()],
+            0,
+        )
+        .expect("sleep starts");
         let pid = r.child.id();
         signal_child(pid, libc::SIGSTOP);
         wait_until("the child is stopped", || r.is_stopped());
@@ -1087,8 +1159,13 @@ mod tests {
     #[test]
     fn a_child_gets_sigterm_when_its_spawning_thread_ends() {
         let pid = std::thread::spawn(|| {
-            let r = Running::start(Role::Plant, Path::new("/bin/sleep"), &["30".into()], 0)
-                .expect("sleep starts");
+            let r = Running::start(
+                (Role::Plant, 0, "plant".into()),
+                Path::new("/bin/sleep"),
+                &["30".into()],
+                0,
+            )
+            .expect("sleep starts");
             let pid = r.child.id();
             std::mem::forget(r);
             pid

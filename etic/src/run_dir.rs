@@ -17,7 +17,6 @@
 //! moment with the same id may both see the other and both be refused; neither harms the other.
 
 use etic_common::ipc::run::RunId;
-use etic_spec::role::Role;
 use std::fs::File;
 use std::io::{Read, Write};
 use std::os::unix::fs::{MetadataExt, OpenOptionsExt, PermissionsExt};
@@ -105,9 +104,10 @@ impl RunDir {
         self.dir.path()
     }
 
-    /// The journal of `role`.
-    pub fn journal_of(&self, role: Role) -> PathBuf {
-        self.path().join(format!("{}.jsonl", role.as_str()))
+    /// The journal of process `process` (`plant`, `trigger`, `trigger.1`).
+    pub fn journal_of(&self, process: &str) -> PathBuf {
+        self.path()
+            .join(etic_common::ipc::journal::journal_file_name(process))
     }
 
     /// Writes a new file `name` into the directory, readable by its owner only.

@@ -763,6 +763,64 @@ fn a_paused_actuator_fires_late_and_the_delay_is_reported() {
     assert!((0.19..0.3).contains(&paused_for), "{log}");
 }
 
+// Hot standby (issue 11): every fault below hits one replica while its peer carries the loop.
+// actuator.0 sleeps through the first event's fire time (0.388); trigger.1 is killed and
+// restarted before the second event (1.88-1.90), which it then detects alone, trigger.0 being
+// paused across it; actuator.0 is killed and restarted in between.
+#[test]
+fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
+    let (code, r) = run_with_process_faults(
+        "prepl",
+        &[
+            "--replicas",
+            "2",
+            "--pause",
+            "actuator.0@0.36:0.2",
+            "--kill",
+            "trigger.1@1.0",
+            "--kill",
+            "actuator.0@1.2",
+            "--pause",
+            "trigger.0@1.7:0.4",
+        ],
+    );
+    assert_eq!(code, Some(0), "{}\n{}", r["verdict"], r["stop"]);
+    assert_eq!(r["verdict"]["violations"], 0, "{}", r["verdict"]);
+    let events = r["events"].as_array().unwrap();
+    assert!(events.len() >= 2, "{events:?}");
+    for (i, e) in events.iter().enumerate() {
+        // Numbered once each, across both triggers and trigger.1's two lives.
+        assert_eq!(e["k"], i as u64 + 1, "{events:?}");
+        assert_eq!(e["outcome"], "on_time", "{e}");
+    }
+    assert_eq!(r["accounting"]["lost"], 0);
+    assert_eq!(r["accounting"]["re_armed"], 0);
+    // The survivors carried the faulted events.
+    assert_eq!(events[0]["actuator_replica"], 1, "{}", events[0]);
+    let second = events
+        .iter()
+        .find(|e| (1.7..2.1).contains(&e["t_event"].as_f64().unwrap()))
+        .expect("an event while trigger.0 is paused");
+    assert_eq!(second["trigger_replica"], 1, "{second}");
+    // trigger.0 published its copy once it ran again, or not at all.
+    if let Some(trailed) = second["trigger_trailed_by"].as_f64() {
+        assert!(trailed > 0.05, "{second}");
+    }
+    let processes = r["processes"].as_array().unwrap();
+    let lives = |name: &str| processes.iter().filter(|p| p["name"] == name).count();
+    assert_eq!(
+        [lives("plant"), lives("trigger.0"), lives("trigger.1")],
+        [1, 1, 2]
+    );
+    assert_eq!([lives("actuator.0"), lives("actuator.1")], [2, 1]);
+    assert_eq!(r["final_time"], 2.5);
+    assert_eq!(r["impulses"], events.len() as u64);
+    // Each replica's histograms, by name.
+    for key in ["trigger.1.state", "actuator.1.fire_error", "plant.impulse"] {
+        assert!(r["histograms"][key]["count"].as_u64().unwrap() > 0, "{key}");
+    }
+}
+
 #[test]
 fn bad_process_faults_are_refused_before_anything_starts() {
     for (args, expected) in [
@@ -771,6 +829,8 @@ fn bad_process_faults_are_refused_before_anything_starts() {
         (["--pause", "trigger@1"], "ROLE@T:D"),
         (["--pause", "trigger@1:-2"], "positive"),
         (["--kill", "actuator@9.95"], "too close to the horizon 10"),
+        (["--kill", "trigger.1@1"], "but the run has 1 replica"),
+        (["--kill", "plant.0@1"], "the plant has no replicas"),
         (
             ["--pause", "plant@1:5"],
             "not shorter than the stall timeout",

@@ -409,6 +409,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         self.part.final_norm = self.plant.lyapunov();
         self.part.final_time = t;
         self.part.steps = self.plant.stats().steps;
+        self.part.samples_discarded = self.states.outbox().discarded();
         // Delayed samples still on their way go out first, and the final marker is never faulted.
         let mut end_sample = self.sample(&end, &x, SAMPLE_FINAL);
         while let Some(r) = self.states.next_release() {
@@ -450,6 +451,7 @@ fn empty_part() -> PlantPart {
         diverged: false,
         max_lag: f64::NEG_INFINITY,
         duplicate_impulses: 0,
+        samples_discarded: 0,
     }
 }
 

@@ -29,4 +29,7 @@ pub struct PlantPart {
     /// With replicas: later copies of impulses already applied, dropped.
     #[serde(default)]
     pub duplicate_impulses: u64,
+    /// With replicas: samples discarded for a trigger replica whose queue was full.
+    #[serde(default)]
+    pub samples_discarded: u64,
 }

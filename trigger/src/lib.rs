@@ -226,6 +226,21 @@ impl Trigger {
         }
     }
 
+    /// A sample shows the plant applied impulse `k` at model time `t`, of an event this trigger
+    /// never numbered: a replica that lost samples while it was stalled, whose peer detected the
+    /// event. It takes the plant's numbering and re-arms from that impulse, so that its next event
+    /// has the number its peer gives it and its copy is recognised as the same event. Returns
+    /// whether it had fallen behind.
+    pub fn catch_up(&mut self, k: u64, t: f64) -> bool {
+        if k <= self.detections {
+            return false;
+        }
+        self.detections = k;
+        self.awaiting = None;
+        self.rule.impulse_applied(t);
+        true
+    }
+
     /// Events detected so far.
     pub fn detections(&self) -> u64 {
         self.detections
@@ -320,6 +335,23 @@ mod tests {
         assert_eq!(hit.t, 1.0);
         t.impulse_applied(1, 1.05); // the duplicate of impulse 1
         assert!(!t.is_armed(), "still waiting for impulse 2");
+    }
+
+    #[test]
+    fn a_replica_that_lost_an_event_takes_the_plants_numbering() {
+        let mut t =
+            Trigger::new(TriggerKind::Etm1, flat_line(0.5), 0.0, 0.0).with_impulse_deadline(0.5);
+        t.inspect(&linear_segment(0.0, 1.0, 0.0, 1.0), abs).unwrap();
+        t.impulse_applied(1, 1.0);
+        // Its peer numbered events 2 and 3 while it was stalled; the plant applied both.
+        assert!(t.catch_up(3, 2.0));
+        assert!(t.is_armed());
+        let hit = t.inspect(&linear_segment(2.0, 2.5, 0.9, 0.9), abs).unwrap();
+        assert_eq!(hit.t, 2.0);
+        assert_eq!(t.detections(), 4);
+        // A trigger that is not behind changes nothing.
+        assert!(!t.catch_up(3, 2.6));
+        assert!(!t.is_armed(), "still waiting for impulse 4");
     }
 }
 

@@ -6,7 +6,7 @@ use crate::report::TriggerPart;
 use crate::Trigger;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::DetectedEvent;
-use etic_common::ipc::journal::{Journal, JournalRecord};
+use etic_common::ipc::journal::{read_journal, Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
 use etic_common::ipc::run::{
@@ -55,6 +55,13 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         // re-armed rule must not see. (Trigger::impulse_applied ignores every impulse but the
         // awaited one, so repeating it is harmless.)
         let carries_jump = sample.flags & SAMPLE_IMPULSE != 0;
+        if self.ctx.settings.replicas > 1
+            && self
+                .rule
+                .catch_up(sample.last_impulse_k, sample.last_impulse_t)
+        {
+            self.part.caught_up += 1;
+        }
         if !carries_jump && sample.last_impulse_t <= segment.t0 {
             self.rule
                 .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
@@ -113,25 +120,67 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
     }
 
     /// Takes over the events of the killed predecessor: their numbers go on, and the last one's
-    /// impulse is awaited as if this process had sent it.
-    fn resume_from(&mut self, records: &[JournalRecord]) {
-        let mut awaiting = None;
+    /// impulse is awaited as if this process had sent it. A replica goes on from whichever
+    /// journal of its role is furthest on, its own or a peer's that ran on while it was dead.
+    fn resume_from(&mut self, records: &[JournalRecord]) -> Result<(), RoleError> {
+        let own = ResumePoint::of(records);
+        self.part.events = own.events.clone();
+        self.part.missed_impulses = own.missed;
+        let mut furthest = own;
+        for replica in (0..self.ctx.settings.replicas).filter(|&r| r != self.ctx.replica) {
+            let Some(target) = &self.ctx.journal else {
+                break;
+            };
+            let name = format!("{}.{replica}", Role::Trigger.as_str());
+            let peer = ResumePoint::of(&read_journal(&target.sibling(&name))?);
+            if peer.key() > furthest.key() {
+                furthest = peer;
+            }
+        }
+        self.rule
+            .resume(furthest.detections(), furthest.missed, furthest.awaiting);
+        Ok(())
+    }
+}
+
+/// Where a trigger's journal leaves off: its events, the impulses given up on, and the event
+/// whose impulse was awaited when it ended.
+struct ResumePoint {
+    events: Vec<DetectedEvent>,
+    missed: u64,
+    awaiting: Option<(u64, f64)>,
+}
+
+impl ResumePoint {
+    fn of(records: &[JournalRecord]) -> Self {
+        let mut point = Self {
+            events: Vec::new(),
+            missed: 0,
+            awaiting: None,
+        };
         for record in records {
             match record {
                 JournalRecord::Event { event } => {
-                    self.part.events.push(*event);
-                    awaiting = Some((event.k, event.t_published.max(event.t_event)));
+                    point.events.push(*event);
+                    point.awaiting = Some((event.k, event.t_published.max(event.t_event)));
                 }
                 JournalRecord::Missed { total } => {
-                    self.part.missed_impulses = self.part.missed_impulses.max(*total);
-                    awaiting = None;
+                    point.missed = point.missed.max(*total);
+                    point.awaiting = None;
                 }
                 _ => {}
             }
         }
-        let detections = self.part.events.iter().map(|e| e.k).max().unwrap_or(0);
-        self.rule
-            .resume(detections, self.part.missed_impulses, awaiting);
+        point
+    }
+
+    fn detections(&self) -> u64 {
+        self.events.iter().map(|e| e.k).max().unwrap_or(0)
+    }
+
+    /// How far on it is: events numbered, then impulses given up on.
+    fn key(&self) -> (u64, u64) {
+        (self.detections(), self.missed)
     }
 }
 
@@ -178,6 +227,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 samples: 0,
                 rule_samples: 0,
                 missed_impulses: 0,
+                caught_up: 0,
+                snapshots_discarded: 0,
             },
             state_hop: LatencyHistogram::new(),
             detection_lag: LatencyHistogram::new(),
@@ -186,7 +237,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
-            lp.resume_from(&earlier);
+            lp.resume_from(&earlier)?;
         }
         Ok(Some(lp))
     }
@@ -264,6 +315,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
         self.part.rule_samples = self.rule.samples_examined();
+        self.part.snapshots_discarded = self.snapshots.outbox().discarded();
         self.part.missed_impulses = self.rule.missed_impulses();
         Finished {
             part: self.part.clone(),

@@ -15,4 +15,11 @@ pub struct TriggerPart {
     /// Impulses the trigger gave up on (none applied within its deadline).
     #[serde(default)]
     pub missed_impulses: u64,
+    /// With replicas: times a sample showed an impulse of an event this replica never numbered
+    /// (it had lost samples while stalled) and it took the plant's numbering.
+    #[serde(default)]
+    pub caught_up: u64,
+    /// With replicas: snapshots discarded for an actuator replica whose queue was full.
+    #[serde(default)]
+    pub snapshots_discarded: u64,
 }

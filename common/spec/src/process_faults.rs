@@ -13,11 +13,12 @@ pub struct ProcessFaultArgs {
     /// Kill a process at model time T [model s] with SIGKILL, repeatable; the launcher restarts
     /// it at once and it resumes from its journal: the plant integrates on from the state after
     /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
-    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator.
+    /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator; with
+    /// `--replicas 2`, trigger.I or actuator.I names one replica (trigger alone is trigger.0).
     #[arg(long, value_name = "ROLE@T")]
     pub kill: Vec<String>,
     /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
-    /// repeatable; e.g. --pause actuator@2.5:0.1.
+    /// repeatable; e.g. --pause actuator@2.5:0.1, or --pause trigger.1@2.5:0.1 for one replica.
     #[arg(long, value_name = "ROLE@T:D")]
     pub pause: Vec<String>,
 }
@@ -36,12 +37,16 @@ pub enum ProcessAction {
 }
 
 /// One scheduled process fault; in a run spec a `[[process_faults]]` table
-/// `{ role, at, kind = "kill" }` or `{ role, at, kind = "pause", duration }`.
+/// `{ role, at, kind = "kill" }` or `{ role, at, kind = "pause", duration }`, with `replica = I`
+/// to name one replica of a replicated trigger or actuator.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ProcessFaultTable", into = "ProcessFaultTable")]
 pub struct ProcessFault {
     /// The process it hits.
     pub role: Role,
+    /// Which replica of the role (`trigger.1`); `None` names replica 0, the only one without
+    /// `--replicas`.
+    pub replica: Option<u32>,
     /// Model time it happens [model s].
     pub at: f64,
     /// What happens.
@@ -62,6 +67,8 @@ enum ProcessFaultKind {
 #[serde(deny_unknown_fields)]
 struct ProcessFaultTable {
     role: Role,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    replica: Option<u32>,
     at: f64,
     kind: ProcessFaultKind,
     #[serde(default, skip_serializing_if = "Option::is_none")]
@@ -79,8 +86,12 @@ impl TryFrom<ProcessFaultTable> for ProcessFault {
             }
             (ProcessFaultKind::Pause, None) => return Err("a pause needs a duration [model s]"),
         };
+        if t.role == Role::Plant && t.replica.is_some() {
+            return Err("the plant has no replicas: leave out replica");
+        }
         Ok(Self {
             role: t.role,
+            replica: t.replica,
             at: t.at,
             action,
         })
@@ -95,6 +106,7 @@ impl From<ProcessFault> for ProcessFaultTable {
         };
         Self {
             role: f.role,
+            replica: f.replica,
             at: f.at,
             kind,
             duration,
@@ -102,14 +114,29 @@ impl From<ProcessFault> for ProcessFaultTable {
     }
 }
 
+impl ProcessFault {
+    /// The process it names, as typed: `trigger`, or `trigger.1` for one replica.
+    pub fn target(&self) -> String {
+        match self.replica {
+            Some(i) => format!("{}.{i}", self.role.as_str()),
+            None => self.role.as_str().to_string(),
+        }
+    }
+
+    /// The replica it hits: the one named, else replica 0.
+    pub fn replica_index(&self) -> u32 {
+        self.replica.unwrap_or(0)
+    }
+}
+
 impl fmt::Display for ProcessFault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.action {
-            ProcessAction::Kill => write!(f, "--kill {}@{}", self.role.as_str(), short(self.at)),
+            ProcessAction::Kill => write!(f, "--kill {}@{}", self.target(), short(self.at)),
             ProcessAction::Pause { duration } => write!(
                 f,
                 "--pause {}@{}:{}",
-                self.role.as_str(),
+                self.target(),
                 short(self.at),
                 short(duration)
             ),
@@ -150,6 +177,28 @@ pub enum ProcessFaultError {
         /// The role given.
         role: String,
     },
+    /// A replica index that is not a number, or one given to the plant.
+    #[error("--{flag} {:?}: {:?} is no replica index; expected ROLE or ROLE.I with I a replica (trigger.1, actuator.0; the plant has no replicas)", excerpt(.text), excerpt(.replica))]
+    BadReplica {
+        /// `kill` or `pause`.
+        flag: &'static str,
+        /// What was typed.
+        text: String,
+        /// The index given.
+        replica: String,
+    },
+    /// A replica past the run's `--replicas`.
+    #[error("{fault} names {target}, but the run has {replicas} replica(s) of the {role} (--replicas): use an index below {replicas}")]
+    NoSuchReplica {
+        /// The fault as typed back.
+        fault: String,
+        /// The process it names.
+        target: String,
+        /// The run's replicas.
+        replicas: u32,
+        /// The role.
+        role: &'static str,
+    },
     /// The time is not inside the run.
     #[error(
         "--{flag} {:?}: the time must be a number in [0, {horizon}) (the horizon), got {}",
@@ -185,7 +234,7 @@ pub enum ProcessFaultError {
         /// The later one.
         second: String,
         /// The process.
-        role: &'static str,
+        role: String,
     },
 }
 
@@ -200,15 +249,35 @@ pub struct ProcessFaultPlan {
 /// rejoin before it can be hit again.
 const MIN_SPACING: f64 = 1e-3;
 
-fn parse_role(flag: &'static str, text: &str, role: &str) -> Result<Role, ProcessFaultError> {
-    Role::ALL
+/// `ROLE` or `ROLE.I`: the role, and the replica if one is named.
+fn parse_target(
+    flag: &'static str,
+    text: &str,
+    target: &str,
+) -> Result<(Role, Option<u32>), ProcessFaultError> {
+    let (role, replica) = match target.split_once('.') {
+        Some((role, replica)) => (role, Some(replica)),
+        None => (target, None),
+    };
+    let role = Role::ALL
         .into_iter()
         .find(|r| r.as_str() == role)
         .ok_or_else(|| ProcessFaultError::UnknownRole {
             flag,
             text: text.to_string(),
             role: role.to_string(),
-        })
+        })?;
+    let Some(replica) = replica else {
+        return Ok((role, None));
+    };
+    match replica.parse::<u32>() {
+        Ok(i) if role != Role::Plant && replica == i.to_string() => Ok((role, Some(i))),
+        _ => Err(ProcessFaultError::BadReplica {
+            flag,
+            text: text.to_string(),
+            replica: replica.to_string(),
+        }),
+    }
 }
 
 fn parse_number(text: &str) -> Option<f64> {
@@ -242,10 +311,11 @@ impl ProcessFaultPlan {
                 expected: "ROLE@T, e.g. actuator@2.5",
             };
             let (role, at) = text.split_once('@').ok_or_else(syntax)?;
-            let role = parse_role("kill", text, role.trim())?;
+            let (role, replica) = parse_target("kill", text, role.trim())?;
             let at = in_run("kill", text, parse_number(at).ok_or_else(syntax)?)?;
             faults.push(ProcessFault {
                 role,
+                replica,
                 at,
                 action: ProcessAction::Kill,
             });
@@ -257,7 +327,7 @@ impl ProcessFaultPlan {
                 expected: "ROLE@T:D, e.g. trigger@2.5:0.2",
             };
             let (role, rest) = text.split_once('@').ok_or_else(syntax)?;
-            let role = parse_role("pause", text, role.trim())?;
+            let (role, replica) = parse_target("pause", text, role.trim())?;
             let (at, duration) = rest.split_once(':').ok_or_else(syntax)?;
             let at = in_run("pause", text, parse_number(at).ok_or_else(syntax)?)?;
             let duration = parse_number(duration).ok_or_else(syntax)?;
@@ -269,6 +339,7 @@ impl ProcessFaultPlan {
             }
             faults.push(ProcessFault {
                 role,
+                replica,
                 at,
                 action: ProcessAction::Pause { duration },
             });
@@ -285,18 +356,31 @@ impl ProcessFaultPlan {
                     ProcessAction::Kill => MIN_SPACING,
                     ProcessAction::Pause { duration } => duration + MIN_SPACING,
                 };
-            if let Some(second) = faults[i + 1..]
-                .iter()
-                .find(|f| f.role == first.role && f.at < busy_until)
-            {
+            if let Some(second) = faults[i + 1..].iter().find(|f| {
+                (f.role, f.replica_index()) == (first.role, first.replica_index())
+                    && f.at < busy_until
+            }) {
                 return Err(ProcessFaultError::Overlap {
                     first: first.to_string(),
                     second: second.to_string(),
-                    role: first.role.as_str(),
+                    role: first.target(),
                 });
             }
         }
         Ok(Self { faults })
+    }
+
+    /// Refuses a fault that names a replica the run does not have.
+    pub fn check_replicas(&self, replicas: u32) -> Result<(), ProcessFaultError> {
+        match self.faults.iter().find(|f| f.replica_index() >= replicas) {
+            Some(f) => Err(ProcessFaultError::NoSuchReplica {
+                fault: f.to_string(),
+                target: f.target(),
+                replicas,
+                role: f.role.as_str(),
+            }),
+            None => Ok(()),
+        }
     }
 
     /// No process faults.
@@ -369,5 +453,48 @@ mod tests {
         )
         .unwrap();
         assert_eq!(plan.faults.len(), 2);
+    }
+
+    #[test]
+    fn a_fault_may_name_one_replica() {
+        let plan = ProcessFaultPlan::parse(
+            &strings(&["trigger.1@1", "actuator.0@1"]),
+            &strings(&["trigger.0@1:0.5"]),
+            10.0,
+        )
+        .unwrap();
+        let got: Vec<String> = plan.faults.iter().map(|f| f.to_string()).collect();
+        assert_eq!(
+            got,
+            [
+                "--kill trigger.1@1",
+                "--kill actuator.0@1",
+                "--pause trigger.0@1:0.5"
+            ]
+        );
+        assert_eq!(plan.check_replicas(2), Ok(()));
+        let e = plan.check_replicas(1).unwrap_err().to_string();
+        assert!(
+            e.contains("names trigger.1, but the run has 1 replica"),
+            "{e}"
+        );
+        // `trigger` is replica 0: the same process as `trigger.0`.
+        let e = ProcessFaultPlan::parse(
+            &strings(&["trigger@1.2"]),
+            &strings(&["trigger.0@1:0.5"]),
+            10.0,
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("overlapping"), "{e}");
+        let err = |k: &str| {
+            ProcessFaultPlan::parse(&strings(&[k]), &[], 10.0)
+                .unwrap_err()
+                .to_string()
+        };
+        assert!(err("plant.0@1").contains("the plant has no replicas"));
+        assert!(err("trigger.x@1").contains("\"x\" is no replica index"));
+        assert!(err("trigger.01@1").contains("is no replica index"));
+        assert!(err("motor.1@1").contains("unknown process \"motor\""));
     }
 }

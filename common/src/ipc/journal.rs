@@ -127,6 +127,19 @@ pub struct JournalTarget {
     pub resume: bool,
 }
 
+/// The file name of process `process`'s journal (`trigger.jsonl`, `trigger.1.jsonl`): what the
+/// launcher names it, and where a restarted replica finds its peers' journals.
+pub fn journal_file_name(process: &str) -> String {
+    format!("{process}.jsonl")
+}
+
+impl JournalTarget {
+    /// The journal of `process` beside this one.
+    pub fn sibling(&self, process: &str) -> PathBuf {
+        self.path.with_file_name(journal_file_name(process))
+    }
+}
+
 /// An open journal (or none: a process run by hand without `--journal` keeps no journal).
 #[derive(Debug, Default)]
 pub struct Journal {

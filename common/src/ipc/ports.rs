@@ -377,11 +377,15 @@ pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     publisher: iceoryx2::port::publisher::Publisher<S, T, ()>,
     notifier: iceoryx2::port::notifier::Notifier<S>,
     notify: bool,
+    /// Messages not delivered to a receiver whose queue was full (replicated runs only).
+    discarded: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
     /// Opens `channel` for sending. A receiver that does not drain its queue within
-    /// `stall_timeout_ns` makes `send` fail instead of blocking forever.
+    /// `stall_timeout_ns` makes `send` fail instead of blocking forever. With replicas, a full
+    /// queue is a stalled replica: the message is discarded for it alone, at once, and counted
+    /// ([`Outbox::discarded`]), so that no one replica can hold up the loop.
     pub fn open(
         node: &Node<S>,
         ctx: &RunContext,
@@ -394,13 +398,20 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             source,
         };
         let stall = Duration::from_nanos(ctx.settings.stall_timeout_ns);
+        let replicated = ctx.settings.replicas > 1;
+        let discarded = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
         let publisher = while_the_dead_linger::<S, _, _>(ctx, || {
+            let discarded = discarded.clone();
             services
                 .pubsub
                 .publisher_builder()
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
                 .set_backpressure_handler(move |info: &BackpressureInfo| {
-                    if info.elapsed_time > stall || stop_requested() {
+                    if replicated {
+                        // Called once per message and full receiver, on the first try.
+                        discarded.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        BackpressureAction::DiscardData
+                    } else if info.elapsed_time > stall || stop_requested() {
                         BackpressureAction::DiscardDataAndFail
                     } else {
                         BackpressureAction::Retry
@@ -430,7 +441,13 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             notifier,
             // Spinning receivers never sleep, so waking them would cost a syscall for nothing.
             notify: ctx.settings.wait != WaitStrategy::Spin,
+            discarded,
         })
+    }
+
+    /// Messages a replicated run discarded for a receiver whose queue was full.
+    pub fn discarded(&self) -> u64 {
+        self.discarded.load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Sends a copy of `value` and wakes a blocked receiver.

@@ -39,6 +39,16 @@ pub struct RunContext {
     pub replica: u32,
 }
 
+/// The name of replica `replica` of `role` in a run of `replicas`: the role alone (`plant`,
+/// `trigger`) without replicas, and for the plant, which is never replicated; else `trigger.1`.
+pub fn process_name(role: Role, replica: u32, replicas: u32) -> String {
+    if replicas > 1 && role != Role::Plant {
+        format!("{}.{replica}", role.as_str())
+    } else {
+        role.as_str().to_string()
+    }
+}
+
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
 pub fn resource_prefix(id: &RunId) -> String {
     format!("iox2_etic_{id}_")
@@ -119,11 +129,7 @@ impl RunContext {
 
     /// This process's name in messages and reports: its role, and with replicas its index.
     pub fn process_name(&self, role: Role) -> String {
-        if self.settings.replicas > 1 && role != Role::Plant {
-            format!("{}.{}", role.as_str(), self.replica)
-        } else {
-            role.as_str().to_string()
-        }
+        process_name(role, self.replica, self.settings.replicas)
     }
 }
 

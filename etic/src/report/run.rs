@@ -40,6 +40,24 @@ pub struct RunEvent {
     pub t_snapshot: f64,
     /// What became of it.
     pub outcome: EventOutcome,
+    /// With replicas: which replica of each hop was first, and by how much the other trailed.
+    #[serde(flatten)]
+    pub replicas: Option<ReplicaRecord>,
+}
+
+/// Which trigger replica published an event's snapshot first and which actuator replica's
+/// impulse the plant applied, with how far the other replica trailed on each hop (model s;
+/// `null` when the other never delivered: dead, paused, or its copy dropped).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReplicaRecord {
+    /// The trigger replica whose snapshot of the event went out first.
+    pub trigger_replica: u32,
+    /// How much later the other trigger replica published its snapshot of the event.
+    pub trigger_trailed_by: Option<f64>,
+    /// The actuator replica whose impulse the plant applied (`null` if none was).
+    pub actuator_replica: Option<u32>,
+    /// How much later the other actuator replica's impulse reached the plant.
+    pub actuator_trailed_by: Option<f64>,
 }
 
 /// What became of an event.
@@ -81,6 +99,8 @@ pub struct Accounting {
 pub struct ProcessEntry {
     /// Its role.
     pub role: Role,
+    /// Its name: the role, or with replicas `trigger.1`.
+    pub name: String,
     /// Its pid.
     pub pid: u32,
     /// Its exit code (`null` when a signal ended it).
@@ -272,7 +292,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let analysis = s.analysis();
     let parts = Parts::of(launched);
     let plant = parts.plant.as_ref();
-    let events = run_events(s, &analysis, &parts);
+    let events = run_events(s, &analysis, &parts, &launched.journal);
     let real_delay = real_delay(&parts.applied);
     let accounting = accounting(&events, parts.trigger.as_ref());
     let stop = run_stop(launched, plant);
@@ -286,6 +306,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         real_delay.map(|d| d.max),
     );
     let histograms = histograms(launched);
+    let latency = Latency::of(&histograms, ctx.settings.replicas);
     let impulses = parts.applied.len() as u64;
     RunReport {
         trigger: s.trigger.as_str(),
@@ -305,7 +326,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         half_peaks: plant.map(|p| p.half_peaks),
         envelope_ratio: plant.map(|p| p.envelope_ratio),
         processes: processes(launched),
-        latency: Latency::of(&histograms),
+        latency,
         histograms,
         real_delay,
         resources: Resources {
@@ -368,16 +389,29 @@ impl Parts {
         };
         let plant: Option<PlantPart> =
             part_of(Role::Plant).and_then(|p| serde_json::from_value(p).ok());
-        let trigger = part_of(Role::Trigger)
-            .and_then(|p| serde_json::from_value::<TriggerPart>(p).ok())
-            .or_else(|| {
-                (!journal.events.is_empty()).then(|| TriggerPart {
-                    events: journal.events.clone(),
-                    samples: 0,
-                    rule_samples: 0,
-                    missed_impulses: journal.missed,
-                })
-            });
+        let from_journal = || {
+            (!journal.events.is_empty()).then(|| TriggerPart {
+                events: journal.events.clone(),
+                samples: 0,
+                rule_samples: 0,
+                missed_impulses: journal.missed,
+                caught_up: 0,
+                snapshots_discarded: 0,
+            })
+        };
+        // Replicas publish copies of the same events: their journals, merged by event number,
+        // hold each once, as first published.
+        let replicated = launched.children.iter().any(|c| c.replica > 0);
+        let trigger = if replicated {
+            from_journal().map(|mut t| {
+                t.events.sort_by_key(|e| e.k);
+                t
+            })
+        } else {
+            part_of(Role::Trigger)
+                .and_then(|p| serde_json::from_value::<TriggerPart>(p).ok())
+                .or_else(from_journal)
+        };
         let applied = plant
             .as_ref()
             .map_or_else(|| journal.applied.clone(), |p| p.impulses.clone());
@@ -398,7 +432,12 @@ impl Parts {
 }
 
 /// Every event the trigger detected, matched with the impulse the plant applied for it.
-fn run_events(s: &Scenario, analysis: &Analysis, parts: &Parts) -> Vec<RunEvent> {
+fn run_events(
+    s: &Scenario,
+    analysis: &Analysis,
+    parts: &Parts,
+    journal: &crate::launch::JournalAccounting,
+) -> Vec<RunEvent> {
     let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
     let Some(trigger) = &parts.trigger else {
         return Vec::new();
@@ -419,6 +458,7 @@ fn run_events(s: &Scenario, analysis: &Analysis, parts: &Parts) -> Vec<RunEvent>
                     real_delay: imp.map(|a| a.real_delay),
                 },
                 t_snapshot: e.t_published,
+                replicas: replica_record(e.k, imp, journal),
                 outcome: match (imp, analysis.tau_max) {
                     (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
                     (Some(_), _) => EventOutcome::Late,
@@ -430,6 +470,32 @@ fn run_events(s: &Scenario, analysis: &Analysis, parts: &Parts) -> Vec<RunEvent>
             }
         })
         .collect()
+}
+
+/// Which replicas carried event `k` (`None` without replicas): the trigger replica whose
+/// snapshot went out first and the actuator replica whose impulse `applied` is.
+fn replica_record(
+    k: u64,
+    applied: Option<&AppliedImpulse>,
+    journal: &crate::launch::JournalAccounting,
+) -> Option<ReplicaRecord> {
+    let mut copies: Vec<(u32, f64)> = journal
+        .copies
+        .iter()
+        .filter(|(_, e)| e.k == k)
+        .map(|(replica, e)| (*replica, e.t_published))
+        .collect();
+    copies.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let (first, t_first) = *copies.first()?;
+    Some(ReplicaRecord {
+        trigger_replica: first,
+        trigger_trailed_by: copies
+            .iter()
+            .find(|(r, _)| *r != first)
+            .map(|(_, t)| t - t_first),
+        actuator_replica: applied.map(|a| a.replica),
+        actuator_trailed_by: applied.and_then(|a| a.other_trailed_by),
+    })
 }
 
 /// The spread of the realised delays (`None` when no impulse was applied).
@@ -531,13 +597,14 @@ fn verdict(
     }
 }
 
-/// Every latency histogram the processes reported, keyed `role.name`.
+/// Every latency histogram the processes reported, keyed `process.name` (`trigger.state`, with
+/// replicas `trigger.1.state`).
 fn histograms(launched: &LaunchOutcome) -> std::collections::BTreeMap<String, LatencySummary> {
     let mut histograms = std::collections::BTreeMap::new();
     for c in &launched.children {
         if let Some(r) = &c.report {
             for (name, summary) in &r.latency {
-                histograms.insert(format!("{}.{name}", c.role.as_str()), *summary);
+                histograms.insert(format!("{}.{name}", c.name), *summary);
             }
         }
     }
@@ -545,16 +612,41 @@ fn histograms(launched: &LaunchOutcome) -> std::collections::BTreeMap<String, La
 }
 
 impl Latency {
-    /// The latency of each hop, from the histograms of the processes that measure it.
-    fn of(histograms: &std::collections::BTreeMap<String, LatencySummary>) -> Self {
-        let hist = |key: &str| histograms.get(key).copied();
+    /// The latency of each hop, from the histograms of the processes that measure it; with
+    /// replicas, both replicas' figures together (see [`upper_bound`]).
+    fn of(histograms: &std::collections::BTreeMap<String, LatencySummary>, replicas: u32) -> Self {
+        let hist = |role: Role, name: &str| {
+            let per_replica: Vec<LatencySummary> = (0..replicas)
+                .filter_map(|i| {
+                    let process = etic_common::ipc::run::process_name(role, i, replicas);
+                    histograms.get(&format!("{process}.{name}")).copied()
+                })
+                .collect();
+            upper_bound(&per_replica)
+        };
         Self {
-            state: hist("trigger.state"),
-            snapshot: hist("actuator.snapshot"),
-            impulse: hist("plant.impulse"),
-            fire_error: hist("actuator.fire_error"),
+            state: hist(Role::Trigger, "state"),
+            snapshot: hist(Role::Actuator, "snapshot"),
+            impulse: hist(Role::Plant, "impulse"),
+            fire_error: hist(Role::Actuator, "fire_error"),
         }
     }
+}
+
+/// Replicas' summaries of one hop as one: counts added, and each quantile the larger of the
+/// replicas' (a quantile of the pooled values lies between the replicas' own, so this bounds it
+/// from above; the summaries keep no histogram to pool exactly). One summary is itself.
+fn upper_bound(summaries: &[LatencySummary]) -> Option<LatencySummary> {
+    summaries.iter().copied().reduce(|a, b| LatencySummary {
+        count: a.count + b.count,
+        p50: a.p50.max(b.p50),
+        p90: a.p90.max(b.p90),
+        p99: a.p99.max(b.p99),
+        p999: a.p999.max(b.p999),
+        p9999: a.p9999.max(b.p9999),
+        max: a.max.max(b.max),
+        min: a.min.min(b.min),
+    })
 }
 
 /// Each life of each process: how it ended and what it reported.
@@ -564,6 +656,7 @@ fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
         .iter()
         .map(|c| ProcessEntry {
             role: c.role,
+            name: c.name.clone(),
             pid: c.pid,
             exit_code: c.exit_code,
             status: c.report.as_ref().map(|r| r.status.clone()),
@@ -698,12 +791,7 @@ fn write_processes(out: &mut String, r: &RunReport) {
         } else {
             String::new()
         };
-        let _ = writeln!(
-            out,
-            "  {:<9} pid {:>7}  {ended}{life}",
-            p.role.as_str(),
-            p.pid
-        );
+        let _ = writeln!(out, "  {:<11} pid {:>7}  {ended}{life}", p.name, p.pid);
     }
     if let Some(pf) = &r.process_faults {
         for f in &pf.log {
