@@ -34,7 +34,7 @@ run() {
 
 run latency "0" latency --round-trips 2000
 # Exit 1 would be a loop that violated its bound: a finding, not a breakage.
-run loop "0 1" loop --speeds 10 --impulses 20
+run loop "0 1" loop --speeds 10 --replicas 1,2 --impulses 20
 run faults "0" faults --seeds 1
 run sim-speed "0" sim-speed --repeat 3 --horizon 10 --no-scipy
 run jitter "0" jitter --seconds 0.5

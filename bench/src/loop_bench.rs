@@ -1,6 +1,7 @@
-//! `etic-bench loop`: the real three-process loop at a list of speeds, each until at least N
-//! impulses, reporting violations, the largest real delay against `tau_max`, the share of the
-//! slack used, the tails of every hop, CPU, and the highest speed with zero violations.
+//! `etic-bench loop`: the real three-process loop at a list of speeds and replica counts, each
+//! until at least N impulses, reporting violations, the largest real delay against `tau_max`,
+//! the share of the slack used, the tails of every hop, CPU, the violation rate against the
+//! machine's own stalls probed beside each run, and the highest speed with zero violations.
 
 use anyhow::{Context, Result};
 use etic::launch::launch;
@@ -20,6 +21,10 @@ pub struct Args {
     /// Speeds to run at, comma separated.
     #[arg(long, default_value = "1,10,100,1000")]
     speeds: String,
+    /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
+    /// run per speed and count, alternated, so that the counts meet the same machine).
+    #[arg(long, default_value = "1")]
+    replicas: String,
     /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
     #[arg(long, default_value_t = 1000)]
     impulses: u64,
@@ -57,6 +62,8 @@ impl From<&Option<LatencySummary>> for Tail {
 #[derive(Debug, Serialize)]
 struct Row {
     speed: f64,
+    /// Trigger and actuator replicas.
+    replicas: u32,
     wait: String,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
@@ -90,13 +97,28 @@ struct Row {
     /// Share of time the first two CPUs, spinning at once, were both inside such a stall: the
     /// floor under replicas spread over them (none with a single CPU).
     machine_both_share_inside_stalls_longer_than_slack: Option<f64>,
+    /// `violation_rate / machine_share_inside_stalls_longer_than_slack`: how many times the
+    /// loop's violation rate is the share of time one CPU is stalled past the slack (above 1: the
+    /// loop amplifies the machine's stalls; `null` when the probe saw none).
+    amplification_vs_single_cpu: Option<f64>,
+    /// `violation_rate / machine_both_share_inside_stalls_longer_than_slack`: the same against
+    /// both CPUs stalled at once, the floor under replicas.
+    amplification_vs_both_cpus: Option<f64>,
 }
 
 #[derive(Debug, Serialize)]
 struct Report {
     impulses_per_speed: u64,
     rows: Vec<Row>,
+    /// Over every replica count.
     highest_speed_without_violations: Option<f64>,
+    /// Per replica count (`"1"`, `"2"`).
+    highest_speed_without_violations_by_replicas: std::collections::BTreeMap<String, Option<f64>>,
+}
+
+/// `rate / share`, where the share is above zero.
+fn ratio(rate: f64, share: Option<f64>) -> Option<f64> {
+    share.filter(|&s| s > 0.0).map(|s| rate / s)
 }
 
 /// `violations` as a share of `events`; no event, no violation.
@@ -110,8 +132,12 @@ fn violation_share(violations: u64, events: u64) -> f64 {
 
 fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -> Row {
     let v = &r.verdict;
+    let violation_rate = violation_share(v.violations, r.accounting.events);
     Row {
-        violation_rate: violation_share(v.violations, r.accounting.events),
+        violation_rate,
+        amplification_vs_single_cpu: ratio(violation_rate, Some(floor.share_of_time_inside)),
+        amplification_vs_both_cpus: ratio(violation_rate, floor.both_share_of_time_inside),
+        replicas: r.params.run.replicas.unwrap_or(1),
         events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
@@ -148,6 +174,7 @@ const MACHINE_PROBE_SECONDS: f64 = 2.0;
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
     let speeds = crate::parse_speeds(&args.speeds)?;
+    let replica_counts = parse_replicas(&args.replicas)?;
     let mut scenario = args
         .scenario
         .validate()
@@ -165,23 +192,32 @@ pub fn run(args: &Args) -> Result<()> {
 
     let mut rows = Vec::new();
     for (i, &speed) in speeds.iter().enumerate() {
-        rows.push(run_speed(
-            args,
-            &scenario,
-            format!("{prefix}s{i}"),
-            speed,
-            &mut figures,
-        )?);
+        for &replicas in &replica_counts {
+            rows.push(run_speed(
+                args,
+                &scenario,
+                (format!("{prefix}s{i}r{replicas}"), replicas),
+                speed,
+                &mut figures,
+            )?);
+        }
     }
-    let highest = rows
-        .iter()
-        .filter(|r| r.violations == 0 && r.stop == "horizon" && r.impulses >= args.impulses)
-        .map(|r| r.speed)
-        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))));
+    let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
+        rows.filter(|r| r.violations == 0 && r.stop == "horizon" && r.impulses >= args.impulses)
+            .map(|r| r.speed)
+            .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+    };
     let report = Report {
         impulses_per_speed: args.impulses,
+        highest_speed_without_violations: highest_of(&mut rows.iter()),
+        highest_speed_without_violations_by_replicas: replica_counts
+            .iter()
+            .map(|&n| {
+                let mut of_n = rows.iter().filter(|r| r.replicas == n);
+                (n.to_string(), highest_of(&mut of_n))
+            })
+            .collect(),
         rows,
-        highest_speed_without_violations: highest,
     };
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
@@ -189,6 +225,25 @@ pub fn run(args: &Args) -> Result<()> {
     }
     print_table(&report);
     Ok(())
+}
+
+/// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], comma separated.
+fn parse_replicas(text: &str) -> Result<Vec<u32>> {
+    let max = etic_spec::settings::MAX_REPLICAS;
+    let bad = || {
+        crate::BadInput(format!(
+            "--replicas must be counts from 1 to {max}, comma separated, got {text:?}"
+        ))
+    };
+    let counts: Vec<u32> = text
+        .split(',')
+        .map(|p| p.trim().parse::<u32>())
+        .collect::<Result<_, _>>()
+        .map_err(|_| bad())?;
+    if counts.is_empty() || counts.iter().any(|&n| n == 0 || n > max) {
+        return Err(bad().into());
+    }
+    Ok(counts)
 }
 
 /// The horizon that gives `impulses`, from the one-process loop's impulse rate.
@@ -209,7 +264,7 @@ fn horizon_for(scenario: &etic_spec::scenario::Scenario, impulses: u64) -> Resul
 fn run_speed(
     args: &Args,
     scenario: &etic_spec::scenario::Scenario,
-    run_id: String,
+    (run_id, replicas): (String, u32),
     speed: f64,
     figures: &mut etic::figures::FigureWriter,
 ) -> Result<Row> {
@@ -222,14 +277,14 @@ fn run_speed(
         wait: args.wait,
         sample_interval: None,
         stall_timeout: Some(3.0),
-        replicas: None,
+        replicas: Some(replicas),
     };
     let settings = run_args
         .validate(scenario)
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if !args.json {
         eprintln!(
-            "speed {speed} ({}): {} model s, about {:.0} s of wall time...",
+            "speed {speed}, {replicas} replica(s) ({}): {} model s, about {:.0} s of wall time...",
             settings.wait.as_str(),
             scenario.horizon,
             scenario.horizon / speed
@@ -263,7 +318,7 @@ fn run_speed(
     let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
     let r = row(speed, &report, scenario.tau, &floor[0]);
     if let Some(dir) = &args.plot_dir {
-        write_speed_figures(figures, dir, &report, speed)?;
+        write_speed_figures(figures, dir, &report, (speed, replicas))?;
     }
     if !args.json {
         print_speed_line(&r);
@@ -276,15 +331,21 @@ fn write_speed_figures(
     figures: &mut etic::figures::FigureWriter,
     dir: &std::path::Path,
     report: &RunReport,
-    speed: f64,
+    (speed, replicas): (f64, u32),
 ) -> Result<()> {
+    // One replica keeps the names figures had before replicas.
+    let suffix = if replicas > 1 {
+        format!("{speed}-replicas-{replicas}")
+    } else {
+        format!("{speed}")
+    };
     let delays = etic::figures::run_plot::real_delays(report);
     let title = format!(
         "real delay of each impulse: {} at speed {speed}",
         report.trigger
     );
     let svg = etic::figures::run_plot::RealDelayFigure::of(&title, report, &delays).to_svg();
-    crate::write_figure(figures, dir, &format!("real-delay-speed-{speed}"), &svg)?;
+    crate::write_figure(figures, dir, &format!("real-delay-speed-{suffix}"), &svg)?;
     let hops = etic::figures::run_plot::LatencyFigure::hops_of(report);
     let title = format!("one-way latency per hop at speed {speed}");
     let svg = etic::figures::run_plot::LatencyFigure {
@@ -292,7 +353,7 @@ fn write_speed_figures(
         hops: &hops,
     }
     .to_svg();
-    crate::write_figure(figures, dir, &format!("latency-speed-{speed}"), &svg)
+    crate::write_figure(figures, dir, &format!("latency-speed-{suffix}"), &svg)
 }
 
 /// The line printed on stderr once a speed's run is done.
@@ -300,7 +361,8 @@ fn print_speed_line(r: &Row) {
     eprintln!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
          {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
-         them, {} on both CPUs at once",
+         them, {} on both CPUs at once; violation rate {} x the one-CPU share, {} x the both-CPUs \
+         share",
         r.events,
         r.impulses,
         r.violations,
@@ -309,8 +371,15 @@ fn print_speed_line(r: &Row) {
         r.cores_used,
         r.machine_stalls_longer_than_slack_per_second,
         r.machine_share_inside_stalls_longer_than_slack * 100.0,
-        both_percent(r)
+        both_percent(r),
+        times(r.amplification_vs_single_cpu),
+        times(r.amplification_vs_both_cpus)
     );
+}
+
+/// A ratio as printed ("-" where there is none).
+fn times(ratio: Option<f64>) -> String {
+    ratio.map_or("-".into(), |x| format!("{x:.2}"))
 }
 
 /// The both-CPUs share of time inside stalls longer than the slack, in percent ("-" with one CPU).
@@ -322,8 +391,9 @@ fn both_percent(r: &Row) -> String {
 /// The text table of every speed and the highest speed without a violation.
 fn print_table(report: &Report) {
     println!(
-        "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6}",
+        "{:>7} {:>4} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
         "speed",
+        "repl",
         "wait",
         "events",
         "impulses",
@@ -338,13 +408,16 @@ fn print_table(report: &Report) {
         "imp p9999/max",
         "cores",
         "machine%",
-        "both%"
+        "both%",
+        "amp1",
+        "amp2"
     );
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6}",
+            "{:>7} {:>4} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
             r.speed,
+            r.replicas,
             r.wait,
             r.events,
             r.impulses,
@@ -360,7 +433,9 @@ fn print_table(report: &Report) {
             us(&r.impulse_ns),
             r.cores_used,
             r.machine_share_inside_stalls_longer_than_slack * 100.0,
-            both_percent(r)
+            both_percent(r),
+            times(r.amplification_vs_single_cpu),
+            times(r.amplification_vs_both_cpus)
         );
     }
     println!(
@@ -368,17 +443,20 @@ fn print_table(report: &Report) {
          events; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
          microseconds; slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
          spinning thread spent inside stalls longer than the wall slack, probed beside the run; \
-         both% = share of time both CPUs, spinning at once, were inside such stalls together)"
+         both% = share of time both CPUs, spinning at once, were inside such stalls together; \
+         amp1, amp2 = the violation share of events over machine% and over both%)"
     );
-    match report.highest_speed_without_violations {
-        Some(s) => println!(
-            "highest speed with zero violations over {} impulses: {s}",
-            report.impulses_per_speed
-        ),
-        None => println!(
-            "no speed ran {} impulses without a violation",
-            report.impulses_per_speed
-        ),
+    for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {
+        match highest {
+            Some(s) => println!(
+                "highest speed with zero violations over {} impulses, {replicas} replica(s): {s}",
+                report.impulses_per_speed
+            ),
+            None => println!(
+                "no speed ran {} impulses without a violation with {replicas} replica(s)",
+                report.impulses_per_speed
+            ),
+        }
     }
 }
 
@@ -395,5 +473,23 @@ mod tests {
         // Every event violated: 100%, however few impulses were applied.
         assert_eq!(violation_share(1409, 1409), 1.0);
         assert!(violation_share(1409, 1408) <= 1.0);
+    }
+
+    #[test]
+    fn replica_counts_are_one_or_two() {
+        assert_eq!(parse_replicas("1,2").unwrap(), [1, 2]);
+        assert_eq!(parse_replicas(" 2 ").unwrap(), [2]);
+        for bad in ["0", "3", "1,x", ""] {
+            let e = parse_replicas(bad).unwrap_err().to_string();
+            assert!(e.contains("--replicas must be counts from 1 to 2"), "{e}");
+        }
+    }
+
+    #[test]
+    fn amplification_is_the_violation_rate_over_the_stalled_share() {
+        assert_eq!(ratio(0.0069, Some(0.004)), Some(0.0069 / 0.004));
+        // No stall seen: no ratio, rather than an infinite one.
+        assert_eq!(ratio(0.01, Some(0.0)), None);
+        assert_eq!(ratio(0.01, None), None);
     }
 }

@@ -681,7 +681,10 @@ fn killed_processes_are_restarted_and_the_guarantee_still_holds_but_for_a_slow_r
             f["done_at"].as_f64().unwrap(),
             f["back_at"].as_f64().unwrap(),
         );
-        assert!(done >= at && done < at + 0.05, "{f}");
+        // Carried out at its time, or as soon as the launcher runs again: beside two CPU hogs
+        // and the rest of the suite, a kill due at 1.6 went out at 1.669 (the launcher waiting
+        // 276 ms of wall time for a CPU), so the bound is 0.25 model s (1 s of wall time).
+        assert!(done >= at && done < at + 0.25, "{f}");
         assert!(back >= done && back < done + 1.0, "{f}");
     }
     // Every event numbered once, in order, across the trigger's two lives, every one applied,
@@ -764,9 +767,11 @@ fn a_paused_actuator_fires_late_and_the_delay_is_reported() {
 }
 
 // Hot standby (issue 11): every fault below hits one replica while its peer carries the loop.
-// actuator.0 sleeps through the first event's fire time (0.388); trigger.1 is killed and
+// actuator.0 sleeps through the first event (0.338, fired at 0.388); trigger.1 is killed and
 // restarted before the second event (1.88-1.90), which it then detects alone, trigger.0 being
-// paused across it; actuator.0 is killed and restarted in between.
+// paused across it; actuator.0 is killed and restarted in between. Every fault starts at least
+// 0.18 model s (0.7 s of wall time) before the event it must cover: a launcher starved by CPU
+// hogs carried a fault out 0.069 model s late.
 #[test]
 fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
     let (code, r) = run_with_process_faults(
@@ -775,7 +780,7 @@ fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
             "--replicas",
             "2",
             "--pause",
-            "actuator.0@0.36:0.2",
+            "actuator.0@0.2:0.4",
             "--kill",
             "trigger.1@1.0",
             "--kill",

@@ -137,6 +137,12 @@ pub struct Latency {
     pub impulse: Option<LatencySummary>,
     /// Actuator's send minus its target.
     pub fire_error: Option<LatencySummary>,
+    /// From the true crossing `t_k` to the trigger's publication of its snapshot [model ns]: the
+    /// state path's share of a late impulse (the plant's publish lag, the state hop, the wait for
+    /// the sample that shows the crossing).
+    pub detection_lag: Option<LatencySummary>,
+    /// How far the plant published each sample behind the model clock [model ns].
+    pub publish_lag: Option<LatencySummary>,
 }
 
 /// The realised delays in model seconds.
@@ -629,6 +635,8 @@ impl Latency {
             snapshot: hist(Role::Actuator, "snapshot"),
             impulse: hist(Role::Plant, "impulse"),
             fire_error: hist(Role::Actuator, "fire_error"),
+            detection_lag: hist(Role::Trigger, "detection_lag"),
+            publish_lag: hist(Role::Plant, "publish_lag"),
         }
     }
 }
