@@ -4,7 +4,7 @@
 
 use crate::report::ActuatorPart;
 use crate::{Snapshot, SnapshotBuffer};
-use etic_common::ipc::clock::{monotonic_ns, ModelClock};
+use etic_common::ipc::clock::{monotonic_ns, spin_until_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
@@ -136,6 +136,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 max_pending: 0,
                 arrived_late: 0,
                 duplicate_snapshots: 0,
+                woke_past_fire_time: 0,
             },
             snapshot_hop: LatencyHistogram::new(),
             fire_error: LatencyHistogram::new(),
@@ -146,10 +147,12 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
         let wait = self.ctx.settings.wait;
-        // How long before a fire time the actuator stops listening and starts its precise wait.
+        // How long before a fire time the actuator stops listening and spins: two hybrid leads, a
+        // wake-up a millisecond late still leaves a millisecond of spin (as before the listening
+        // wait stopped spinning, when its own last 1 ms spun and then the precise wait's).
         let margin = match wait {
             WaitStrategy::Block => 0,
-            WaitStrategy::Hybrid | WaitStrategy::Spin => HYBRID_SPIN_NS,
+            WaitStrategy::Hybrid | WaitStrategy::Spin => 2 * HYBRID_SPIN_NS,
         };
         let mut ending = false;
         let mut trigger = PeerPresence::new("trigger", self.ctx.settings.stall_timeout_ns);
@@ -182,7 +185,9 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 .map_or(next_peer_check, |f| f.saturating_sub(margin))
                 .min(next_peer_check);
             let wake = self.impulses.next_release().map_or(wake, |r| r.min(wake));
-            let received = self.snapshots.receive_until(wake)?;
+            // Listening never spins: most wakes are peer checks (every 100 ms), and a spin before
+            // each cost 1 % of a core; the spin belongs to the fire time alone, below.
+            let received = self.snapshots.receive_until_spinning_from(wake, u64::MAX)?;
             self.impulses.flush(|i| i.send_ns = monotonic_ns())?;
             if let Some(s) = received {
                 if s.flags & SNAPSHOT_END != 0 {
@@ -196,8 +201,18 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 continue;
             }
             if let (Some(fire_ns), Some(clock)) = (next_fire, self.clock) {
-                if monotonic_ns() + margin >= fire_ns {
-                    wait_precisely_until(fire_ns, wait);
+                let now = monotonic_ns();
+                if now + margin >= fire_ns {
+                    // Woken past the fire time: the lead did not cover the wake-up, as opposed
+                    // to a stall while spinning (what the fire error's tail is made of).
+                    if now > fire_ns {
+                        self.part.woke_past_fire_time += 1;
+                    }
+                    match wait {
+                        WaitStrategy::Block => wait_precisely_until(fire_ns, wait),
+                        // Woken `margin` before the fire time: spin from here.
+                        WaitStrategy::Hybrid | WaitStrategy::Spin => spin_until_ns(fire_ns),
+                    }
                     self.fire_due(clock)?;
                 }
             }

@@ -16,4 +16,8 @@ pub struct ActuatorPart {
     /// With replicas: the other trigger's copies of snapshots already held, dropped.
     #[serde(default)]
     pub duplicate_snapshots: u64,
+    /// Fire times the actuator's wait woke up after (the wake-up later than the spin lead); the
+    /// rest of a fire error's tail is the CPU taken away while spinning.
+    #[serde(default)]
+    pub woke_past_fire_time: u64,
 }

@@ -44,6 +44,8 @@ struct PlantLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     part: PlantPart,
     impulse_hop: LatencyHistogram,
     real_delay: LatencyHistogram,
+    /// The fire error of each impulse applied (with replicas, of the copy that came first).
+    applied_fire_error: LatencyHistogram,
     publish_lag: LatencyHistogram,
     next_peer_check: u64,
     /// Impulses the actuator announced: (k, wall ns it aims at).
@@ -188,6 +190,8 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         );
         let real_delay = t_apply - impulse.t_event;
         self.real_delay.record((real_delay * 1e9) as i64);
+        self.applied_fire_error
+            .record(impulse.send_ns as i64 - impulse.target_ns as i64);
         self.part.impulses.push(AppliedImpulse {
             k: impulse.k,
             t_event: impulse.t_event,
@@ -315,6 +319,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             part,
             impulse_hop: LatencyHistogram::new(),
             real_delay: LatencyHistogram::new(),
+            applied_fire_error: LatencyHistogram::new(),
             publish_lag: LatencyHistogram::new(),
             next_peer_check: 0,
             announced: Vec::new(),
@@ -356,12 +361,15 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             let due = self.clock.wall_ns_at(segment.t1);
             loop {
                 // A hybrid wait spins only around announced impulses: publishing a sample a few
-                // microseconds late costs nothing, applying an impulse late costs slack.
+                // microseconds late costs nothing, applying an impulse late costs slack. Not with
+                // replicas: actuator.0 spins on the plant's CPU then, and of two spinners on one
+                // CPU the second waits out the first's slice (fire errors of 2-5 ms).
                 let spin_from = self
                     .announced
                     .iter()
                     .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
                     .min()
+                    .filter(|_| self.ctx.settings.replicas == 1)
                     .unwrap_or(u64::MAX);
                 let wake = self.states.next_release().map_or(due, |r| r.min(due));
                 let Some(impulse) = self.impulses.receive_until_spinning_from(wake, spin_from)?
@@ -433,6 +441,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 ("impulse", self.impulse_hop.clone(), 1000.0),
                 ("real_delay", self.real_delay.clone(), 1e9),
                 ("publish_lag", self.publish_lag.clone(), 1e9),
+                ("fire_error", self.applied_fire_error.clone(), 1000.0),
             ],
         }
     }

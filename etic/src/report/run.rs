@@ -137,6 +137,9 @@ pub struct Latency {
     pub impulse: Option<LatencySummary>,
     /// Actuator's send minus its target.
     pub fire_error: Option<LatencySummary>,
+    /// The same for the impulses the plant applied: with replicas, the copy that came first
+    /// (what the loop got), where `fire_error` holds both actuators' every firing.
+    pub applied_fire_error: Option<LatencySummary>,
     /// From the true crossing `t_k` to the trigger's publication of its snapshot [model ns]: the
     /// state path's share of a late impulse (the plant's publish lag, the state hop, the wait for
     /// the sample that shows the crossing).
@@ -635,6 +638,7 @@ impl Latency {
             snapshot: hist(Role::Actuator, "snapshot"),
             impulse: hist(Role::Plant, "impulse"),
             fire_error: hist(Role::Actuator, "fire_error"),
+            applied_fire_error: hist(Role::Plant, "fire_error"),
             detection_lag: hist(Role::Trigger, "detection_lag"),
             publish_lag: hist(Role::Plant, "publish_lag"),
         }
@@ -739,6 +743,10 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     let _ = writeln!(out, "{}", hop("snapshot", &r.latency.snapshot));
     let _ = writeln!(out, "{}", hop("impulse", &r.latency.impulse));
     let _ = writeln!(out, "{}", hop("fire error", &r.latency.fire_error));
+    if ctx.settings.replicas > 1 {
+        // Both actuators' every firing above; the copy the plant applied here.
+        let _ = writeln!(out, "{}", hop("applied", &r.latency.applied_fire_error));
+    }
     if let Some(d) = &r.real_delay {
         let _ = writeln!(
             out,

@@ -139,6 +139,7 @@ fn run_outputs_never_follow_a_symlink_another_user_planted() {
         return;
     }
     let hgrm = [
+        "plant-fire_error.hgrm",
         "plant-impulse.hgrm",
         "plant-real_delay.hgrm",
         "plant-publish_lag.hgrm",
