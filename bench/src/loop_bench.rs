@@ -31,6 +31,10 @@ pub struct Args {
     /// Wait strategy for every speed (default: each speed's own default).
     #[arg(long, value_enum)]
     wait: Option<etic_common::ipc::run::WaitStrategy>,
+    /// Wall seconds of the machine probe beside each run (both CPUs spinning at once). Stalls
+    /// of both CPUs together come a few times a minute: a short probe often sees none.
+    #[arg(long, default_value_t = MACHINE_PROBE_SECONDS, value_name = "SECONDS")]
+    probe_seconds: f64,
     /// Print one JSON document instead of text.
     #[arg(long)]
     json: bool,
@@ -80,6 +84,8 @@ struct Row {
     /// `(max_delay - tau) / (tau_max - tau)`: how much of the slack the run used.
     slack_used: Option<f64>,
     fire_error_ns: Tail,
+    /// The fire error of the impulses the plant applied: with replicas, of the first copy.
+    applied_fire_error_ns: Tail,
     state_ns: Tail,
     snapshot_ns: Tail,
     impulse_ns: Tail,
@@ -156,6 +162,7 @@ fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -
             .zip(v.max_delay)
             .map(|(m, d)| (d - tau) / (m - tau)),
         fire_error_ns: (&r.latency.fire_error).into(),
+        applied_fire_error_ns: (&r.latency.applied_fire_error).into(),
         state_ns: (&r.latency.state).into(),
         snapshot_ns: (&r.latency.snapshot).into(),
         impulse_ns: (&r.latency.impulse).into(),
@@ -181,6 +188,13 @@ pub fn run(args: &Args) -> Result<()> {
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
+    }
+    if !(args.probe_seconds.is_finite() && (0.1..=600.0).contains(&args.probe_seconds)) {
+        return Err(crate::BadInput(format!(
+            "--probe-seconds must be from 0.1 to 600, got {}",
+            args.probe_seconds
+        ))
+        .into());
     }
     let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
     if let Some(dir) = &args.plot_dir {
@@ -310,7 +324,7 @@ fn run_speed(
     }
     let report = merge(&ctx, &launched);
     // The machine's noise right before this speed's run, side by side with it.
-    let probe = crate::jitter::spin_probes(MACHINE_PROBE_SECONDS)?;
+    let probe = crate::jitter::spin_probes(args.probe_seconds)?;
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
@@ -427,7 +441,7 @@ fn print_table(report: &Report) {
             r.tau_max.map_or("-".into(), |d| format!("{d:.5}")),
             r.slack_used
                 .map_or("-".into(), |s| format!("{:.0}", s * 100.0)),
-            us(&r.fire_error_ns),
+            us(&r.applied_fire_error_ns),
             us(&r.state_ns),
             us(&r.snapshot_ns),
             us(&r.impulse_ns),
@@ -441,7 +455,7 @@ fn print_table(report: &Report) {
     println!(
         "(viol: events whose impulse came at or past tau_max or never came, and their share of \
          events; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
-         microseconds; slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
+         microseconds, fire: of the impulses the plant applied (with replicas, the first copy); slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
          spinning thread spent inside stalls longer than the wall slack, probed beside the run; \
          both% = share of time both CPUs, spinning at once, were inside such stalls together; \
          amp1, amp2 = the violation share of events over machine% and over both%)"

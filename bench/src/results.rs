@@ -21,6 +21,9 @@ pub struct Args {
     /// Speeds of the loop benchmark.
     #[arg(long, default_value = "1,10,100,1000")]
     speeds: String,
+    /// Replica counts of the loop benchmark (each speed runs with each, alternated).
+    #[arg(long, default_value = "1,2")]
+    replicas: String,
     /// iceoryx2's own `benchmark-publish-subscribe`, run beside the latency rows as their
     /// reference (see `etic-bench latency --iceoryx2-benchmark`).
     #[arg(long, value_name = "PATH")]
@@ -320,25 +323,29 @@ fn loop_section(out: &mut String, l: &Value) {
         out,
         "The real three-process loop on the paper's ETM1 case at each speed until at least {} \
          impulses. Tails in wall microseconds (p99.99 / max); `machine` is the share of time a \
-         spinning thread spent inside stalls longer than that speed's wall slack, probed right \
+         spinning thread spent inside stalls longer than that speed's wall slack, probed for 10 s right \
          after the run; `both` the share of time both CPUs, spinning at once, were inside such \
-         stalls together.\n",
+         stalls together; `amp1` and `amp2` the violation share of events divided by `machine` \
+         and by `both` (above 1, the loop turns the machine's stalls into more violations than \
+         the time they take; `-` where the probe saw no such stall). With 2 replicas, the fire \
+         error is that of the copy the plant applied.\n",
         l["impulses_per_speed"]
     );
     let _ = writeln!(
         out,
-        "| speed | wait | events | impulses | violations (of events) | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine | both |"
+        "| speed | replicas | wait | events | impulses | violations (of events) | of them snapshot late | max delay | slack used | fire error | state | snapshot | impulse | cores | machine | both | amp1 | amp2 |"
     );
     let _ = writeln!(
         out,
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for r in l["rows"].as_array().cloned().unwrap_or_default() {
         let tail = |t: &Value| format!("{} / {}", us(&t["p9999"]), us(&t["max"]));
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} |",
+            "| {} | {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} | {} | {} |",
             r["speed"],
+            r["replicas"].as_u64().unwrap_or(1),
             r["wait"].as_str().unwrap_or("?"),
             r["events"],
             r["impulses"],
@@ -349,7 +356,11 @@ fn loop_section(out: &mut String, l: &Value) {
             r["slack_used"]
                 .as_f64()
                 .map_or("-".into(), |s| format!("{:.0}%", s * 100.0)),
-            tail(&r["fire_error_ns"]),
+            tail(if r["applied_fire_error_ns"].is_object() {
+                &r["applied_fire_error_ns"]
+            } else {
+                &r["fire_error_ns"]
+            }),
             tail(&r["state_ns"]),
             tail(&r["snapshot_ns"]),
             tail(&r["impulse_ns"]),
@@ -357,17 +368,25 @@ fn loop_section(out: &mut String, l: &Value) {
             f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
             r["machine_both_share_inside_stalls_longer_than_slack"]
                 .as_f64()
-                .map_or("-".into(), |s| format!("{:.3}%", s * 100.0))
+                .map_or("-".into(), |s| format!("{:.3}%", s * 100.0)),
+            opt(&r["amplification_vs_single_cpu"], 2),
+            opt(&r["amplification_vs_both_cpus"], 2)
         );
     }
-    let _ = writeln!(
-        out,
-        "\nHighest speed with zero violations over {} impulses: **{}**.",
-        l["impulses_per_speed"],
-        l["highest_speed_without_violations"]
-            .as_f64()
-            .map_or("none".to_string(), |s| s.to_string())
-    );
+    let by_replicas = l["highest_speed_without_violations_by_replicas"]
+        .as_object()
+        .cloned()
+        .unwrap_or_default();
+    for (replicas, highest) in by_replicas {
+        let _ = writeln!(
+            out,
+            "\nHighest speed with zero violations over {} impulses, {replicas} replica(s): **{}**.",
+            l["impulses_per_speed"],
+            highest
+                .as_f64()
+                .map_or("none".to_string(), |s| s.to_string())
+        );
+    }
 }
 
 fn faults_section(out: &mut String, campaigns: &[(String, Value)]) {
@@ -524,7 +543,17 @@ fn steps(args: &Args) -> Vec<Step> {
     }
     steps.push(Step {
         title: "the real loop",
-        args: strings(&["loop", "--speeds", &args.speeds, "--impulses", &impulses]),
+        args: strings(&[
+            "loop",
+            "--speeds",
+            &args.speeds,
+            "--replicas",
+            &args.replicas,
+            "--probe-seconds",
+            "10",
+            "--impulses",
+            &impulses,
+        ]),
     });
     steps
 }
@@ -567,8 +596,8 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
     latency_section(&mut out, &outputs[1]);
     let _ = writeln!(
         out,
-        "\n## The real loop (`etic bench loop --speeds {} --impulses {}`)\n",
-        args.speeds, args.impulses
+        "\n## The real loop (`etic bench loop --speeds {} --replicas {} --probe-seconds 10 --impulses {}`)\n",
+        args.speeds, args.replicas, args.impulses
     );
     loop_section(&mut out, &outputs[6]);
     let _ = writeln!(
@@ -664,22 +693,30 @@ mod tests {
         let mut out = String::new();
         let l: Value = serde_json::json!({
             "impulses_per_speed": 10,
-            "rows": [{"speed": 10.0, "wait": "hybrid", "events": 12, "impulses": 12, "violations": 0,
-                      "violation_rate": 0.0, "late_snapshot": 0, "max_delay": 0.0501,
-                      "slack_used": 0.02, "fire_error_ns": {"p9999": 1000, "max": 2000},
+            "rows": [{"speed": 10.0, "replicas": 2, "wait": "hybrid", "events": 12, "impulses": 12,
+                      "violations": 3, "violation_rate": 0.25, "late_snapshot": 0,
+                      "max_delay": 0.0501, "slack_used": 0.02,
+                      "fire_error_ns": {"p9999": 1000, "max": 2000},
+                      "applied_fire_error_ns": {"p9999": 500, "max": 700},
                       "state_ns": {"p9999": 1000, "max": 2000},
                       "snapshot_ns": {"p9999": 1000, "max": 2000},
                       "impulse_ns": {"p9999": 1000, "max": 2000}, "cores_used": 0.2,
-                      "machine_share_inside_stalls_longer_than_slack": 0.001}],
-            "highest_speed_without_violations": 10.0
+                      "machine_share_inside_stalls_longer_than_slack": 0.001,
+                      "machine_both_share_inside_stalls_longer_than_slack": 0.0005,
+                      "amplification_vs_single_cpu": 250.0, "amplification_vs_both_cpus": 500.0}],
+            "highest_speed_without_violations": null,
+            "highest_speed_without_violations_by_replicas": {"2": null}
         });
         loop_section(&mut out, &l);
         assert!(
-            out.contains("| 10.0 | hybrid | 12 | 12 | 0 (0.00%) | 0 | 0.05010 | 2% |"),
+            out.contains(
+                "| 10.0 | 2 | hybrid | 12 | 12 | 3 (25.00%) | 0 | 0.05010 | 2% | 0.5 / 0.7 |"
+            ),
             "{out}"
         );
+        assert!(out.contains("| 0.050% | 250.00 | 500.00 |"), "{out}");
         assert!(
-            out.contains("zero violations over 10 impulses: **10**"),
+            out.contains("zero violations over 10 impulses, 2 replica(s): **none**"),
             "{out}"
         );
     }
