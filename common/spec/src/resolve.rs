@@ -292,6 +292,31 @@ mod tests {
     }
 
     #[test]
+    fn a_process_fault_of_the_file_may_name_a_replica() {
+        let text = "[run]\nreplicas = 2\n[[process_faults]]\nrole = \"trigger\"\nreplica = 1\n\
+                    at = 2.0\nkind = \"kill\"\n";
+        let run = resolve_file(text, &[]).unwrap();
+        assert_eq!(
+            run.process_faults.faults[0].to_string(),
+            "--kill trigger.1@2"
+        );
+        // Written back with its replica, and loaded back the same.
+        let again = resolve_file(&run.spec().to_toml(), &[]).unwrap();
+        assert_eq!(again.process_faults, run.process_faults);
+        let one = resolve_file(&text.replace("replicas = 2", "replicas = 1"), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            one.contains("names trigger.1, but the run has 1 replica"),
+            "{one}"
+        );
+        let plant = resolve_file(&text.replace("\"trigger\"", "\"plant\""), &[])
+            .unwrap_err()
+            .to_string();
+        assert!(plant.contains("the plant has no replicas"), "{plant}");
+    }
+
+    #[test]
     fn a_bad_value_of_the_file_is_placed_where_it_stands() {
         for (text, expected) in [
             (
