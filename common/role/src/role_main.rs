@@ -161,9 +161,13 @@ fn install_signal_and_log_handlers() {
 /// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
 /// trigger, which only blocks; both spinners get the scheduler's favour. With replicas, replica
 /// `i` of the trigger and of the actuator runs on CPU `i`, so that a stall of one CPU leaves the
-/// other's pair on time; the plant stays on CPU 0. Blocking waits need none of it.
+/// other's pair on time; the plant stays on CPU 0. Blocking waits need none of it, but for the
+/// replicas' spread.
 fn place_process(role: Role, ctx: &RunContext) {
-    if ctx.settings.wait == WaitStrategy::Block {
+    let blocking = ctx.settings.wait == WaitStrategy::Block;
+    // Replicas are spread over the CPUs whatever the wait: their point is that one CPU's stall
+    // leaves the other's pair running. A blocking plant may run anywhere.
+    if blocking && (ctx.settings.replicas == 1 || role == Role::Plant) {
         return;
     }
     let index = match role {
@@ -178,7 +182,7 @@ fn place_process(role: Role, ctx: &RunContext) {
             eprintln!("{}: running unpinned: {e}", role.as_str());
         }
     }
-    if role != Role::Trigger {
+    if role != Role::Trigger && !blocking {
         clock::favour_this_process();
     }
 }
