@@ -42,7 +42,6 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
         let received = monotonic_ns();
         self.snapshot_hop.record(received as i64 - s.send_ns as i64);
         if self.ctx.settings.replicas > 1 && !self.first_copies.take(s.k) {
-            self.part.duplicate_snapshots += 1;
             return Ok(());
         }
         let clock = ModelClock {
@@ -220,6 +219,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
     }
 
     fn finish(&mut self) -> Finished<ActuatorPart> {
+        self.part.duplicate_snapshots = self.first_copies.dropped();
         Finished {
             part: self.part.clone(),
             faults: self.impulses.log().to_vec(),

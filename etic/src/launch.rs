@@ -10,7 +10,7 @@ use etic_role::ProcessStatus;
 /// A child's report as the launcher reads it: every field but the role's own part, which stays
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
-use etic_common::ipc::run::{process_name, resource_prefix, RunContext};
+use etic_common::ipc::run::{process_name, replicas_of, resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
@@ -716,16 +716,9 @@ impl<'a> Supervisor<'a> {
             interrupted: false,
             terminate_at: None,
         };
-        let replicas = |role: Role| {
-            if role == Role::Plant {
-                1
-            } else {
-                ctx.settings.replicas
-            }
-        };
         let members = Role::ALL
             .into_iter()
-            .flat_map(|role| (0..replicas(role)).map(move |i| (role, i)));
+            .flat_map(|role| (0..replicas_of(role, ctx.settings.replicas)).map(move |i| (role, i)));
         for (role, replica) in members {
             if let Err(e) = supervisor.spawn_role(role, replica, false, 0) {
                 for r in &mut supervisor.running {

@@ -63,7 +63,6 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
     /// A later copy of impulse `k` (another actuator replica's): how far it trailed the one
     /// applied goes into that impulse's record.
     fn note_trailing_copy(&mut self, copy: &Impulse) {
-        self.part.duplicate_impulses += 1;
         // Fired when its actuator sent it, as the applied copy was (see `apply`).
         let fired = self.clock.model_at(copy.send_ns.min(monotonic_ns()));
         if let Some(applied) = self.part.impulses.iter_mut().rev().find(|a| a.k == copy.k) {
@@ -417,6 +416,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         self.part.final_norm = self.plant.lyapunov();
         self.part.final_time = t;
         self.part.steps = self.plant.stats().steps;
+        self.part.duplicate_impulses = self.first_copies.dropped();
         self.part.samples_discarded = self.states.outbox().discarded();
         // Delayed samples still on their way go out first, and the final marker is never faulted.
         let mut end_sample = self.sample(&end, &x, SAMPLE_FINAL);

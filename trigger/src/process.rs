@@ -10,7 +10,7 @@ use etic_common::ipc::journal::{read_journal, Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
 use etic_common::ipc::run::{
-    RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
+    process_name, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
@@ -127,14 +127,15 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         self.part.events = own.events.clone();
         self.part.missed_impulses = own.missed;
         let mut furthest = own;
-        for replica in (0..self.ctx.settings.replicas).filter(|&r| r != self.ctx.replica) {
-            let Some(target) = &self.ctx.journal else {
-                break;
-            };
-            let name = format!("{}.{replica}", Role::Trigger.as_str());
-            let peer = ResumePoint::of(&read_journal(&target.sibling(&name))?);
-            if peer.key() > furthest.key() {
-                furthest = peer;
+        let replicas = self.ctx.settings.replicas;
+        // The peers' journals lie beside this one.
+        if let Some(journal) = &self.ctx.journal {
+            for replica in (0..replicas).filter(|&r| r != self.ctx.replica) {
+                let peer = journal.sibling(&process_name(Role::Trigger, replica, replicas));
+                let peer = ResumePoint::of(&read_journal(&peer)?);
+                if peer.key() > furthest.key() {
+                    furthest = peer;
+                }
             }
         }
         self.rule

@@ -136,11 +136,7 @@ fn validate(cli: &RoleCli, role: Role) -> Result<ResolvedRun, RoleError> {
     // the loop cannot serve is refused here, not found out after a stall.
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
-    let replicas = if role == Role::Plant {
-        1
-    } else {
-        run.settings.replicas
-    };
+    let replicas = etic_common::ipc::run::replicas_of(role, run.settings.replicas);
     if cli.replica >= replicas {
         return Err(RoleError::NoSuchReplica {
             replica: cli.replica,

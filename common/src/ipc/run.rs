@@ -39,10 +39,19 @@ pub struct RunContext {
     pub replica: u32,
 }
 
+/// How many processes of `role` a run of `replicas` has: the plant is never replicated.
+pub fn replicas_of(role: Role, replicas: u32) -> u32 {
+    if role == Role::Plant {
+        1
+    } else {
+        replicas
+    }
+}
+
 /// The name of replica `replica` of `role` in a run of `replicas`: the role alone (`plant`,
 /// `trigger`) without replicas, and for the plant, which is never replicated; else `trigger.1`.
 pub fn process_name(role: Role, replica: u32, replicas: u32) -> String {
-    if replicas > 1 && role != Role::Plant {
+    if replicas_of(role, replicas) > 1 {
         format!("{}.{replica}", role.as_str())
     } else {
         role.as_str().to_string()

@@ -299,7 +299,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let s: &Scenario = &ctx.scenario;
     let analysis = s.analysis();
-    let parts = Parts::of(launched);
+    let parts = Parts::of(launched, ctx.settings.replicas);
     let plant = parts.plant.as_ref();
     let events = run_events(s, &analysis, &parts, &launched.journal);
     let real_delay = real_delay(&parts.applied);
@@ -367,7 +367,7 @@ struct Parts {
 }
 
 impl Parts {
-    fn of(launched: &LaunchOutcome) -> Self {
+    fn of(launched: &LaunchOutcome, replicas: u32) -> Self {
         // A restarted process takes over its predecessors' journal, so its report covers all
         // lives.
         let report_of = |role: Role| {
@@ -410,8 +410,7 @@ impl Parts {
         };
         // Replicas publish copies of the same events: their journals, merged by event number,
         // hold each once, as first published.
-        let replicated = launched.children.iter().any(|c| c.replica > 0);
-        let trigger = if replicated {
+        let trigger = if replicas > 1 {
             from_journal().map(|mut t| {
                 t.events.sort_by_key(|e| e.k);
                 t
@@ -451,6 +450,17 @@ fn run_events(
     let Some(trigger) = &parts.trigger else {
         return Vec::new();
     };
+    // Each event's copies, by the time each trigger replica published it: once, not per event.
+    let mut copies = std::collections::HashMap::<u64, Vec<(u32, f64)>>::new();
+    for (replica, e) in &journal.copies {
+        copies
+            .entry(e.k)
+            .or_default()
+            .push((*replica, e.t_published));
+    }
+    for published in copies.values_mut() {
+        published.sort_by(|a, b| a.1.total_cmp(&b.1));
+    }
     trigger
         .events
         .iter()
@@ -467,7 +477,7 @@ fn run_events(
                     real_delay: imp.map(|a| a.real_delay),
                 },
                 t_snapshot: e.t_published,
-                replicas: replica_record(e.k, imp, journal),
+                replicas: replica_record(copies.get(&e.k), imp),
                 outcome: match (imp, analysis.tau_max) {
                     (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
                     (Some(_), _) => EventOutcome::Late,
@@ -481,20 +491,14 @@ fn run_events(
         .collect()
 }
 
-/// Which replicas carried event `k` (`None` without replicas): the trigger replica whose
-/// snapshot went out first and the actuator replica whose impulse `applied` is.
+/// Which replicas carried an event (`None` without replicas): of its `copies` (trigger replica
+/// and publication time, earliest first) the first, and the actuator replica whose impulse
+/// `applied` is.
 fn replica_record(
-    k: u64,
+    copies: Option<&Vec<(u32, f64)>>,
     applied: Option<&AppliedImpulse>,
-    journal: &crate::launch::JournalAccounting,
 ) -> Option<ReplicaRecord> {
-    let mut copies: Vec<(u32, f64)> = journal
-        .copies
-        .iter()
-        .filter(|(_, e)| e.k == k)
-        .map(|(replica, e)| (*replica, e.t_published))
-        .collect();
-    copies.sort_by(|a, b| a.1.total_cmp(&b.1));
+    let copies = copies?;
     let (first, t_first) = *copies.first()?;
     Some(ReplicaRecord {
         trigger_replica: first,
