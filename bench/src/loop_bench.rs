@@ -22,7 +22,8 @@ pub struct Args {
     #[arg(long, default_value = "1,10,100,1000")]
     speeds: String,
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
-    /// run per speed and count, alternated, so that the counts meet the same machine).
+    /// run per speed and count, alternated, so that the counts meet the same machine); R/P for
+    /// P plant replicas beside R (2/2: the plant's shadow too).
     #[arg(long, default_value = "1")]
     replicas: String,
     /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
@@ -68,6 +69,8 @@ struct Row {
     speed: f64,
     /// Trigger and actuator replicas.
     replicas: u32,
+    /// Plant replicas.
+    plant_replicas: u32,
     wait: String,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
@@ -144,6 +147,7 @@ fn row(speed: f64, r: &RunReport, tau: f64, floor: &crate::jitter::SpeedFloor) -
         amplification_vs_single_cpu: ratio(violation_rate, Some(floor.share_of_time_inside)),
         amplification_vs_both_cpus: ratio(violation_rate, floor.both_share_of_time_inside),
         replicas: r.params.run.replicas.unwrap_or(1),
+        plant_replicas: r.params.run.plant_replicas.unwrap_or(1),
         events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
@@ -206,11 +210,14 @@ pub fn run(args: &Args) -> Result<()> {
 
     let mut rows = Vec::new();
     for (i, &speed) in speeds.iter().enumerate() {
-        for &replicas in &replica_counts {
+        for &layout in &replica_counts {
             rows.push(run_speed(
                 args,
                 &scenario,
-                (format!("{prefix}s{i}r{replicas}"), replicas),
+                (
+                    format!("{prefix}s{i}r{}", layout_name(layout).replace('/', "p")),
+                    layout,
+                ),
                 speed,
                 &mut figures,
             )?);
@@ -226,9 +233,11 @@ pub fn run(args: &Args) -> Result<()> {
         highest_speed_without_violations: highest_of(&mut rows.iter()),
         highest_speed_without_violations_by_replicas: replica_counts
             .iter()
-            .map(|&n| {
-                let mut of_n = rows.iter().filter(|r| r.replicas == n);
-                (n.to_string(), highest_of(&mut of_n))
+            .map(|&(n, p)| {
+                let mut of_n = rows
+                    .iter()
+                    .filter(|r| (r.replicas, r.plant_replicas) == (n, p));
+                (layout_name((n, p)), highest_of(&mut of_n))
             })
             .collect(),
         rows,
@@ -241,20 +250,37 @@ pub fn run(args: &Args) -> Result<()> {
     Ok(())
 }
 
-/// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], comma separated.
-fn parse_replicas(text: &str) -> Result<Vec<u32>> {
+/// Trigger and actuator replicas, and plant replicas, of one run: `R`, or `R/P` with plant
+/// replicas.
+fn layout_name((replicas, plant_replicas): (u32, u32)) -> String {
+    if plant_replicas > 1 {
+        format!("{replicas}/{plant_replicas}")
+    } else {
+        replicas.to_string()
+    }
+}
+
+/// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], each `R` or
+/// `R/P` with `P` plant replicas from 1 to `R`, comma separated.
+fn parse_replicas(text: &str) -> Result<Vec<(u32, u32)>> {
     let max = etic_spec::settings::MAX_REPLICAS;
     let bad = || {
         crate::BadInput(format!(
-            "--replicas must be counts from 1 to {max}, comma separated, got {text:?}"
+            "--replicas must be counts from 1 to {max}, each R or R/P with P plant replicas from \
+             1 to R, comma separated, got {text:?}"
         ))
     };
-    let counts: Vec<u32> = text
+    let layout = |part: &str| -> Option<(u32, u32)> {
+        let (r, p) = part.trim().split_once('/').unwrap_or((part.trim(), "1"));
+        let (r, p) = (r.parse::<u32>().ok()?, p.parse::<u32>().ok()?);
+        ((1..=max).contains(&r) && (1..=r).contains(&p)).then_some((r, p))
+    };
+    let counts: Vec<(u32, u32)> = text
         .split(',')
-        .map(|p| p.trim().parse::<u32>())
-        .collect::<Result<_, _>>()
-        .map_err(|_| bad())?;
-    if counts.is_empty() || counts.iter().any(|&n| n == 0 || n > max) {
+        .map(layout)
+        .collect::<Option<_>>()
+        .ok_or_else(bad)?;
+    if counts.is_empty() {
         return Err(bad().into());
     }
     Ok(counts)
@@ -278,7 +304,7 @@ fn horizon_for(scenario: &etic_spec::scenario::Scenario, impulses: u64) -> Resul
 fn run_speed(
     args: &Args,
     scenario: &etic_spec::scenario::Scenario,
-    (run_id, replicas): (String, u32),
+    (run_id, (replicas, plant_replicas)): (String, (u32, u32)),
     speed: f64,
     figures: &mut etic::figures::FigureWriter,
 ) -> Result<Row> {
@@ -292,13 +318,15 @@ fn run_speed(
         sample_interval: None,
         stall_timeout: Some(3.0),
         replicas: Some(replicas),
+        plant_replicas: Some(plant_replicas),
     };
     let settings = run_args
         .validate(scenario)
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if !args.json {
         eprintln!(
-            "speed {speed}, {replicas} replica(s) ({}): {} model s, about {:.0} s of wall time...",
+            "speed {speed}, {} replica(s) ({}): {} model s, about {:.0} s of wall time...",
+            layout_name((replicas, plant_replicas)),
             settings.wait.as_str(),
             scenario.horizon,
             scenario.horizon / speed
@@ -332,7 +360,7 @@ fn run_speed(
     let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
     let r = row(speed, &report, scenario.tau, &floor[0]);
     if let Some(dir) = &args.plot_dir {
-        write_speed_figures(figures, dir, &report, (speed, replicas))?;
+        write_speed_figures(figures, dir, &report, (speed, (replicas, plant_replicas)))?;
     }
     if !args.json {
         print_speed_line(&r);
@@ -345,13 +373,13 @@ fn write_speed_figures(
     figures: &mut etic::figures::FigureWriter,
     dir: &std::path::Path,
     report: &RunReport,
-    (speed, replicas): (f64, u32),
+    (speed, layout): (f64, (u32, u32)),
 ) -> Result<()> {
     // One replica keeps the names figures had before replicas.
-    let suffix = if replicas > 1 {
-        format!("{speed}-replicas-{replicas}")
-    } else {
-        format!("{speed}")
+    let suffix = match layout {
+        (1, _) => format!("{speed}"),
+        (replicas, 1) => format!("{speed}-replicas-{replicas}"),
+        (replicas, plants) => format!("{speed}-replicas-{replicas}-plants-{plants}"),
     };
     let delays = etic::figures::run_plot::real_delays(report);
     let title = format!(
@@ -431,7 +459,7 @@ fn print_table(report: &Report) {
         println!(
             "{:>7} {:>4} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
             r.speed,
-            r.replicas,
+            layout_name((r.replicas, r.plant_replicas)),
             r.wait,
             r.events,
             r.impulses,
@@ -491,9 +519,9 @@ mod tests {
 
     #[test]
     fn replica_counts_are_one_or_two() {
-        assert_eq!(parse_replicas("1,2").unwrap(), [1, 2]);
-        assert_eq!(parse_replicas(" 2 ").unwrap(), [2]);
-        for bad in ["0", "3", "1,x", ""] {
+        assert_eq!(parse_replicas("1,2").unwrap(), [(1, 1), (2, 1)]);
+        assert_eq!(parse_replicas(" 2 ,2/2").unwrap(), [(2, 1), (2, 2)]);
+        for bad in ["0", "3", "1,x", "", "1/2", "2/0", "2/"] {
             let e = parse_replicas(bad).unwrap_err().to_string();
             assert!(e.contains("--replicas must be counts from 1 to 2"), "{e}");
         }

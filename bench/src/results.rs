@@ -345,7 +345,10 @@ fn loop_section(out: &mut String, l: &Value) {
             out,
             "| {} | {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} | {} | {} |",
             r["speed"],
-            r["replicas"].as_u64().unwrap_or(1),
+            match r["plant_replicas"].as_u64().unwrap_or(1) {
+                1 => r["replicas"].as_u64().unwrap_or(1).to_string(),
+                plants => format!("{}/{plants}", r["replicas"].as_u64().unwrap_or(1)),
+            },
             r["wait"].as_str().unwrap_or("?"),
             r["events"],
             r["impulses"],

@@ -10,7 +10,7 @@ use etic_role::ProcessStatus;
 /// A child's report as the launcher reads it: every field but the role's own part, which stays
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
-use etic_common::ipc::run::{process_name, replicas_of, resource_prefix, RunContext};
+use etic_common::ipc::run::{resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
@@ -696,10 +696,12 @@ impl<'a> Supervisor<'a> {
                 })
                 .collect(),
             watch: Watch {
-                plant: JournalTail::new(journals.journal_of(Role::Plant.as_str())),
+                plant: JournalTail::new(
+                    journals.journal_of(&ctx.settings.process_name(Role::Plant, 0)),
+                ),
                 triggers: (0..ctx.settings.replicas)
                     .map(|i| {
-                        let name = process_name(Role::Trigger, i, ctx.settings.replicas);
+                        let name = ctx.settings.process_name(Role::Trigger, i);
                         (i, JournalTail::new(journals.journal_of(&name)))
                     })
                     .collect(),
@@ -718,7 +720,7 @@ impl<'a> Supervisor<'a> {
         };
         let members = Role::ALL
             .into_iter()
-            .flat_map(|role| (0..replicas_of(role, ctx.settings.replicas)).map(move |i| (role, i)));
+            .flat_map(|role| (0..ctx.settings.replicas_of(role)).map(move |i| (role, i)));
         for (role, replica) in members {
             if let Err(e) = supervisor.spawn_role(role, replica, false, 0) {
                 for r in &mut supervisor.running {
@@ -746,14 +748,14 @@ impl<'a> Supervisor<'a> {
             .find(|(r, _)| *r == role)
             .expect("every role")
             .1;
-        let replicas = self.ctx.settings.replicas;
-        let name = process_name(role, replica, replicas);
+        let replicas = self.ctx.settings.replicas_of(role);
+        let name = self.ctx.settings.process_name(role, replica);
         let mut args = self.args.clone();
         args.extend([
             "--journal".into(),
             self.journals.journal_of(&name).display().to_string(),
         ]);
-        if replicas > 1 && role != Role::Plant {
+        if replicas > 1 {
             args.extend(["--replica".into(), replica.to_string()]);
         }
         if resume {
@@ -841,7 +843,7 @@ impl<'a> Supervisor<'a> {
     /// why not.
     fn apply_process_fault(&mut self, record: &mut ProcessFaultRecord, clock: ModelClock) {
         let (role, replica) = (record.fault.role, record.fault.replica_index());
-        let name = process_name(role, replica, self.ctx.settings.replicas);
+        let name = self.ctx.settings.process_name(role, replica);
         let Some(i) = self
             .running
             .iter()
@@ -1033,7 +1035,7 @@ impl<'a> Supervisor<'a> {
             .running
             .iter()
             .rev()
-            .find(|r| r.role == Role::Plant)
+            .find(|r| r.role == Role::Plant && r.replica == 0)
             .and_then(|r| r.ended_at)
             .map(|t| t.min(self.ctx.scenario.horizon));
         journal

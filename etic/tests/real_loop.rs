@@ -826,6 +826,59 @@ fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
     }
 }
 
+// The plant's shadow (issue 11): plant.0 is paused across the second event (1.88-1.90), which
+// the triggers then find in the shadow's samples; its impulse waits in plant.0's queue and is
+// applied at the instant it was fired once plant.0 runs again (before the trigger's deadline for
+// it, 2 tau_max = 0.116 after the event). The shadow itself is killed and restarted before that,
+// and goes on from the plant's next sample.
+#[test]
+fn the_plants_shadow_carries_an_event_while_the_plant_is_paused() {
+    let (code, r) = run_with_process_faults(
+        "pshadow",
+        &[
+            "--replicas",
+            "2",
+            "--plant-replicas",
+            "2",
+            "--kill",
+            "plant.1@0.8",
+            "--pause",
+            "plant.0@1.7:0.25",
+        ],
+    );
+    assert_eq!(code, Some(0), "{}\n{}", r["verdict"], r["stop"]);
+    assert_eq!(r["verdict"]["violations"], 0, "{}", r["verdict"]);
+    let events = r["events"].as_array().unwrap();
+    assert!(events.len() >= 2, "{events:?}");
+    for e in events {
+        assert_eq!(e["outcome"], "on_time", "{e}");
+    }
+    let second = events
+        .iter()
+        .find(|e| (1.7..2.1).contains(&e["t_event"].as_f64().unwrap()))
+        .expect("an event while plant.0 is paused");
+    assert_eq!(second["plant_replica"], 1, "{second}");
+    let shadow = &r["plant_shadow"];
+    // The two plants took the same steps: every later copy equalled the first.
+    assert_eq!(shadow["differing_copies"], 0, "{shadow}");
+    assert!(shadow["events_revealed"].as_u64().unwrap() >= 1, "{shadow}");
+    assert!(shadow["samples_first"].as_u64().unwrap() > 0, "{shadow}");
+    // Its second life followed the plant from a sample, and after the impulse again.
+    assert!(shadow["follows"].as_u64().unwrap() >= 2, "{shadow}");
+    assert!(shadow["holds"].as_u64().unwrap() >= 1, "{shadow}");
+    let processes = r["processes"].as_array().unwrap();
+    let lives = |name: &str| processes.iter().filter(|p| p["name"] == name).count();
+    assert_eq!([lives("plant.0"), lives("plant.1")], [1, 2]);
+    assert_eq!(r["final_time"], 2.5);
+    assert_eq!(r["impulses"], events.len() as u64);
+    assert!(
+        r["histograms"]["plant.1.publish_lag"]["count"]
+            .as_u64()
+            .unwrap()
+            > 0
+    );
+}
+
 #[test]
 fn bad_process_faults_are_refused_before_anything_starts() {
     for (args, expected) in [
@@ -835,7 +888,14 @@ fn bad_process_faults_are_refused_before_anything_starts() {
         (["--pause", "trigger@1:-2"], "positive"),
         (["--kill", "actuator@9.95"], "too close to the horizon 10"),
         (["--kill", "trigger.1@1"], "but the run has 1 replica"),
-        (["--kill", "plant.0@1"], "the plant has no replicas"),
+        (
+            ["--kill", "plant.1@1"],
+            "replica(s) of the plant (--plant-replicas)",
+        ),
+        (
+            ["--plant-replicas", "2"],
+            "--plant-replicas 2: expected 1 to 1",
+        ),
         (
             ["--pause", "plant@1:5"],
             "not shorter than the stall timeout",

@@ -4,8 +4,9 @@
 
 pub mod process;
 pub mod report;
+mod shadow;
 
-use etic_model::integrator::{IntegratorStats, StepError};
+use etic_model::integrator::{IntegratorStats, StepController, StepError};
 use etic_model::{DenseSegment, Dopri5, Plant, State, Tolerances};
 
 /// What an applied impulse did to the state.
@@ -87,6 +88,18 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
     /// One accepted step toward `t_limit`, ending at it exactly when within reach.
     pub fn advance_toward(&mut self, t_limit: f64) -> Result<DenseSegment<N>, StepError> {
         self.integrator.step_toward(&self.model, t_limit)
+    }
+
+    /// The integrator's step controller (see [`Dopri5::controller`]).
+    pub fn controller(&self) -> StepController {
+        self.integrator.controller()
+    }
+
+    /// Goes on from another plant's sample: its time, state and step controller, so that the
+    /// steps that follow are the other's (see [`Dopri5::resume_exactly`]).
+    pub fn follow(&mut self, t: f64, x: State<N>, controller: StepController) {
+        self.integrator
+            .resume_exactly(&self.model, t, x, controller);
     }
 
     /// Takes the plant back to `t` inside the last step (the state from the step's interpolant):

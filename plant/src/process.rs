@@ -19,12 +19,49 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
-use etic_model::integrator::DenseSegment;
+use etic_model::integrator::{DenseSegment, StepController};
 use etic_model::{Plant, State};
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
+
+/// Where a sample stands in the run, as every plant replica stamps it on the samples it
+/// publishes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SampleHeader {
+    /// The sample's sequence number.
+    pub seq: u64,
+    /// The run's clock.
+    pub clock: ModelClock,
+    /// The last impulse applied: its number and model time.
+    pub last_impulse: (u64, f64),
+    /// The publishing replica.
+    pub replica: u32,
+}
+
+impl SampleHeader {
+    /// The sample of `segment`, ending in `x_end`, with the integrator's `controller` after it.
+    pub fn sample<const N: usize>(
+        &self,
+        segment: &DenseSegment<N>,
+        x_end: &State<N>,
+        controller: StepController,
+        flags: u32,
+    ) -> StateSample {
+        let mut sample = StateSample::new(segment, x_end);
+        sample.seq = self.seq;
+        sample.epoch_ns = self.clock.epoch_ns;
+        sample.speed = self.clock.speed;
+        sample.flags = flags;
+        sample.last_impulse_k = self.last_impulse.0;
+        sample.last_impulse_t = self.last_impulse.1;
+        sample.next_step = controller.next_step;
+        sample.err_old = controller.err_old;
+        sample.replica = self.replica;
+        sample
+    }
+}
 
 /// Model time between the plant choosing the epoch and model time 0: lets every process see the
 /// first sample on time.
@@ -74,14 +111,13 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
 
     /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
     fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
-        let mut sample = StateSample::new(segment, x_end);
-        sample.seq = self.seq;
-        sample.epoch_ns = self.clock.epoch_ns;
-        sample.speed = self.clock.speed;
-        sample.flags = flags;
-        sample.last_impulse_k = self.last_impulse.0;
-        sample.last_impulse_t = self.last_impulse.1;
-        sample
+        let header = SampleHeader {
+            seq: self.seq,
+            clock: self.clock,
+            last_impulse: self.last_impulse,
+            replica: 0,
+        };
+        header.sample(segment, x_end, self.plant.controller(), flags)
     }
 
     fn publish(
@@ -261,7 +297,9 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let impulses =
             Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
         // A restarted plant joins a run in progress: its peers are there, or coming back.
-        if resume.is_none() && !wait_for_peers(&node, &states, &impulses)? {
+        if resume.is_none()
+            && !wait_for_peers(&node, &states, &impulses, ctx.settings.plant_replicas)?
+        {
             return Ok(None);
         }
         let clock = match &resume {
@@ -363,9 +401,15 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 // microseconds late costs nothing, applying an impulse late costs slack. Not with
                 // replicas: actuator.0 spins on the plant's CPU then, and of two spinners on one
                 // CPU the second waits out the first's slice (fire errors of 2-5 ms).
+                // Nor past 1 ms after the aim: an impulse that late was held up (its actuator's
+                // CPU stalled), and spinning on for it at the plant's priority would take the
+                // CPU from the trigger beside it, making the state path late too. The jump
+                // lands at the impulse's own stamp however late it is read.
+                let now = monotonic_ns();
                 let spin_from = self
                     .announced
                     .iter()
+                    .filter(|&&(_, t)| now < t + HYBRID_SPIN_NS)
                     .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
                     .min()
                     .filter(|_| self.ctx.settings.replicas == 1)
@@ -447,7 +491,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
     }
 }
 
-fn empty_part() -> PlantPart {
+pub(crate) fn empty_part() -> PlantPart {
     PlantPart {
         impulses: Vec::new(),
         final_norm: 0.0,
@@ -461,6 +505,7 @@ fn empty_part() -> PlantPart {
         max_lag: f64::NEG_INFINITY,
         duplicate_impulses: 0,
         samples_discarded: 0,
+        shadow: None,
     }
 }
 
@@ -522,14 +567,17 @@ impl<const N: usize> Resume<N> {
     }
 }
 
+/// Waits until a trigger and an actuator are there (and the shadow, whose subscription to the
+/// state channel is one of `plant_replicas` the plant waits for).
 fn wait_for_peers<S: LoopService>(
     node: &Node<S>,
     states: &Outbox<S, StateSample>,
     impulses: &Inbox<S, Impulse>,
+    plant_replicas: u32,
 ) -> Result<bool, RoleError> {
     let give_up = monotonic_ns() + JOIN_TIMEOUT_NS;
     loop {
-        if states.receivers() > 0 && impulses.senders() > 0 {
+        if states.receivers() >= plant_replicas as usize && impulses.senders() > 0 {
             return Ok(true);
         }
         if stop_requested() {
@@ -555,9 +603,14 @@ fn wait_for_peers<S: LoopService>(
     }
 }
 
-/// Runs the plant's part of the run over the service type `S`, with the scenario's plant.
+/// Runs the plant's part of the run over the service type `S`, with the scenario's plant: the
+/// plant itself, or as replica 1 its shadow.
 pub fn run_plant<S: LoopService>(ctx: &RunContext) -> RoleRun<PlantPart> {
     etic_model::with_plant!(&ctx.scenario.plant, |model, N| {
-        run_role::<S, PlantLoop<S, _, N>>(ctx, model)
+        if ctx.replica == 0 {
+            run_role::<S, PlantLoop<S, _, N>>(ctx, model)
+        } else {
+            run_role::<S, crate::shadow::ShadowLoop<S, _, N>>(ctx, model)
+        }
     })
 }

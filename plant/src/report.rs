@@ -29,7 +29,22 @@ pub struct PlantPart {
     /// With replicas: later copies of impulses already applied, dropped.
     #[serde(default)]
     pub duplicate_impulses: u64,
-    /// With replicas: samples discarded for a trigger replica whose queue was full.
+    /// With replicas: samples discarded for a receiver whose queue was full.
     #[serde(default)]
     pub samples_discarded: u64,
+    /// The shadow's counts (`plant.1` of `--plant-replicas 2`; absent for the plant itself).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub shadow: Option<ShadowCounts>,
+}
+
+/// What the plant's shadow did besides publishing samples.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ShadowCounts {
+    /// Times it went on from a sample of the plant (its start and once per impulse).
+    pub follows: u64,
+    /// Events it held for, publishing nothing until the plant's sample showed the impulse.
+    pub holds: u64,
+    /// Impulses the plant applied before the shadow saw their event: samples it had published
+    /// past the impulse were not the plant's (counted, never expected on a loop on time).
+    pub overruns: u64,
 }

@@ -10,14 +10,14 @@ use etic_common::ipc::journal::{read_journal, Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
 use etic_common::ipc::run::{
-    process_name, RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
+    RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
 use etic_model::Plant;
-use etic_role::{run_role, Finished, RoleProcess, RoleRun};
+use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
@@ -35,13 +35,55 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     journal: Journal,
     plant_presence: PeerPresence,
     actuator_presence: PeerPresence,
+    /// With plant replicas, the samples taken, by sequence number: later copies are dropped.
+    first_samples: FirstCopies,
+    /// The last samples taken, to compare later copies with.
+    recent: std::collections::VecDeque<StateSample>,
 }
 
+/// Samples kept to compare a later copy with: the other plant's copy comes within a few steps.
+const RECENT_SAMPLES: usize = 64;
+
 impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
+    /// Whether `sample` is the first copy of its step (always, with one plant); a later copy is
+    /// compared with the first and dropped.
+    fn first_copy(&mut self, sample: &StateSample) -> bool {
+        if self.ctx.settings.plant_replicas == 1 {
+            return true;
+        }
+        if !self.first_samples.take(sample.seq) {
+            let differs = |first: &StateSample| {
+                (first.t0, first.t1, first.flags) != (sample.t0, sample.t1, sample.flags)
+                    || first.x_end != sample.x_end
+                    || first.coefficients != sample.coefficients
+            };
+            if self
+                .recent
+                .iter()
+                .find(|first| first.seq == sample.seq)
+                .is_some_and(differs)
+            {
+                self.part.differing_copies += 1;
+            }
+            return false;
+        }
+        if self.recent.len() == RECENT_SAMPLES {
+            self.recent.pop_front();
+        }
+        self.recent.push_back(*sample);
+        if sample.replica > 0 {
+            self.part.shadow_samples += 1;
+        }
+        true
+    }
+
     fn on_sample(&mut self, sample: &StateSample) -> Result<(), RoleError> {
         let received = monotonic_ns();
         self.state_hop
             .record(received as i64 - sample.send_ns as i64);
+        if !self.first_copy(sample) {
+            return Ok(());
+        }
         self.part.samples += 1;
         let clock = ModelClock {
             epoch_ns: sample.epoch_ns,
@@ -85,6 +127,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
                 t_event: hit.t,
                 norm_at_event: model.lyapunov(&hit.x),
                 t_published,
+                plant_replica: sample.replica,
             };
             // Journaled before it is sent: a kill in between leaves an event that shows as
             // lost, never a number that a restarted trigger would use twice.
@@ -131,7 +174,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         // The peers' journals lie beside this one.
         if let Some(journal) = &self.ctx.journal {
             for replica in (0..replicas).filter(|&r| r != self.ctx.replica) {
-                let peer = journal.sibling(&process_name(Role::Trigger, replica, replicas));
+                let peer = journal.sibling(&self.ctx.settings.process_name(Role::Trigger, replica));
                 let peer = ResumePoint::of(&read_journal(&peer)?);
                 if peer.key() > furthest.key() {
                     furthest = peer;
@@ -230,12 +273,17 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 missed_impulses: 0,
                 caught_up: 0,
                 snapshots_discarded: 0,
+                duplicate_samples: 0,
+                shadow_samples: 0,
+                differing_copies: 0,
             },
             state_hop: LatencyHistogram::new(),
             detection_lag: LatencyHistogram::new(),
             journal,
             plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
             actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
+            first_samples: FirstCopies::default(),
+            recent: std::collections::VecDeque::with_capacity(RECENT_SAMPLES),
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
             lp.resume_from(&earlier)?;
@@ -317,6 +365,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         }
         self.part.rule_samples = self.rule.samples_examined();
         self.part.snapshots_discarded = self.snapshots.outbox().discarded();
+        self.part.duplicate_samples = self.first_samples.dropped();
         self.part.missed_impulses = self.rule.missed_impulses();
         Finished {
             part: self.part.clone(),

@@ -22,4 +22,14 @@ pub struct TriggerPart {
     /// With replicas: snapshots discarded for an actuator replica whose queue was full.
     #[serde(default)]
     pub snapshots_discarded: u64,
+    /// With plant replicas: later copies of samples already taken, dropped.
+    #[serde(default)]
+    pub duplicate_samples: u64,
+    /// With plant replicas: samples whose first copy came from the shadow (`plant.1`).
+    #[serde(default)]
+    pub shadow_samples: u64,
+    /// With plant replicas: later copies that differed from the first copy of their sample (in
+    /// the step or the state; the two plants take the same steps, so never expected).
+    #[serde(default)]
+    pub differing_copies: u64,
 }

@@ -175,6 +175,15 @@ const MAX_SHRINK: f64 = 5.0;
 const BETA: f64 = 0.04;
 const EXPO1: f64 = 0.2 - BETA * 0.75;
 
+/// What decides an integrator's next step besides its state: see [`Dopri5::controller`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepController {
+    /// The next step's size [model s].
+    pub next_step: f64,
+    /// The last accepted step's error norm (the stabilised controller's memory).
+    pub err_old: f64,
+}
+
 /// The integrator state: current time and state, the FSAL derivative, the step-size proposal and
 /// the last accepted step's interpolant.
 #[derive(Debug, Clone)]
@@ -248,6 +257,34 @@ impl<const N: usize> Dopri5<N> {
         self.dx = dx;
         self.h = self.initial_step(plant);
         self.err_old = 1e-4;
+    }
+
+    /// The step controller's state: the next step's size [model s] and the last error norm.
+    pub fn controller(&self) -> StepController {
+        StepController {
+            next_step: self.h,
+            err_old: self.err_old,
+        }
+    }
+
+    /// Goes on from `(t, x)` with the step controller of another integrator of the same plant
+    /// that stood there: the steps that follow are the other's, bit for bit (the derivative is
+    /// recomputed from `x`, as the other's last stage computed it). Nothing is left to rewind into.
+    pub fn resume_exactly<P: Plant<N>>(
+        &mut self,
+        plant: &P,
+        t: f64,
+        x: State<N>,
+        controller: StepController,
+    ) {
+        self.t = t;
+        self.x = x;
+        let mut dx = State::zeros();
+        self.eval(plant, &x, &mut dx);
+        self.dx = dx;
+        self.h = controller.next_step;
+        self.err_old = controller.err_old;
+        self.last = None;
     }
 
     /// Moves back to time `t` inside the last accepted step, taking the state from its interpolant.
@@ -469,6 +506,34 @@ mod tests {
                 radius: f64::INFINITY,
             }
         }
+    }
+
+    #[test]
+    fn an_integrator_resumed_with_anothers_controller_takes_the_same_steps_bit_for_bit() {
+        let plant = DampedRotation::new();
+        let tol = Tolerances::default();
+        let mut leader = Dopri5::new(&plant, 0.0, State::<3>::new(1.0, 0.5, -0.2), tol);
+        for _ in 0..7 {
+            leader.step_toward(&plant, 10.0).unwrap();
+        }
+        let mut follower = Dopri5::new(&plant, 3.0, State::<3>::new(9.0, 9.0, 9.0), tol);
+        follower.resume_exactly(&plant, leader.time(), *leader.state(), leader.controller());
+        for _ in 0..50 {
+            let (a, b) = (
+                leader.step_toward(&plant, 10.0).unwrap(),
+                follower.step_toward(&plant, 10.0).unwrap(),
+            );
+            assert_eq!((a.t0, a.t1, a.h), (b.t0, b.t1, b.h));
+            assert_eq!(a.coefficients, b.coefficients);
+        }
+        assert_eq!(leader.state(), follower.state());
+        // Resumed from its state alone (a fresh controller) it would not: the steps differ.
+        let mut fresh = Dopri5::new(&plant, leader.time(), *leader.state(), tol);
+        let (a, b) = (
+            leader.step_toward(&plant, 10.0).unwrap(),
+            fresh.step_toward(&plant, 10.0).unwrap(),
+        );
+        assert_ne!(a.t1, b.t1);
     }
 
     #[test]

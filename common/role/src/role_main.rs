@@ -136,7 +136,7 @@ fn validate(cli: &RoleCli, role: Role) -> Result<ResolvedRun, RoleError> {
     // the loop cannot serve is refused here, not found out after a stall.
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
-    let replicas = etic_common::ipc::run::replicas_of(role, run.settings.replicas);
+    let replicas = run.settings.replicas_of(role);
     if cli.replica >= replicas {
         return Err(RoleError::NoSuchReplica {
             replica: cli.replica,
@@ -157,18 +157,21 @@ fn install_signal_and_log_handlers() {
 /// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
 /// trigger, which only blocks; both spinners get the scheduler's favour. With replicas, replica
 /// `i` of the trigger and of the actuator runs on CPU `i`, so that a stall of one CPU leaves the
-/// other's pair on time; the plant stays on CPU 0. Blocking waits need none of it, but for the
-/// replicas' spread.
+/// other's pair on time; the plant stays on CPU 0, and its shadow (`--plant-replicas 2`) runs on
+/// CPU 1. Blocking waits need none of it, but for the replicas' spread.
 fn place_process(role: Role, ctx: &RunContext) {
     let blocking = ctx.settings.wait == WaitStrategy::Block;
     // Replicas are spread over the CPUs whatever the wait: their point is that one CPU's stall
-    // leaves the other's pair running. A blocking plant may run anywhere.
-    if blocking && (ctx.settings.replicas == 1 || role == Role::Plant) {
+    // leaves the other's pair running. A blocking plant without a shadow may run anywhere.
+    if blocking
+        && ctx.settings.replicas_of(role) == 1
+        && (role == Role::Plant || ctx.settings.replicas == 1)
+    {
         return;
     }
     let index = match role {
+        _ if ctx.settings.replicas_of(role) > 1 => ctx.replica as usize,
         Role::Plant => 0,
-        _ if ctx.settings.replicas > 1 => ctx.replica as usize,
         Role::Actuator => 1,
         Role::Trigger => 0,
     };

@@ -4,6 +4,7 @@
 
 use crate::quote::excerpt;
 use crate::role::Role;
+use crate::settings::RunSettings;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -14,7 +15,8 @@ pub struct ProcessFaultArgs {
     /// it at once and it resumes from its journal: the plant integrates on from the state after
     /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
     /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator; with
-    /// `--replicas 2`, trigger.I or actuator.I names one replica (trigger alone is trigger.0).
+    /// `--replicas 2`, trigger.I or actuator.I names one replica (trigger alone is trigger.0),
+    /// with `--plant-replicas 2` plant.I.
     #[arg(long, value_name = "ROLE@T")]
     pub kill: Vec<String>,
     /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
@@ -38,7 +40,7 @@ pub enum ProcessAction {
 
 /// One scheduled process fault; in a run spec a `[[process_faults]]` table
 /// `{ role, at, kind = "kill" }` or `{ role, at, kind = "pause", duration }`, with `replica = I`
-/// to name one replica of a replicated trigger or actuator.
+/// to name one replica of a replicated role.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ProcessFaultTable", into = "ProcessFaultTable")]
 pub struct ProcessFault {
@@ -86,9 +88,6 @@ impl TryFrom<ProcessFaultTable> for ProcessFault {
             }
             (ProcessFaultKind::Pause, None) => return Err("a pause needs a duration [model s]"),
         };
-        if t.role == Role::Plant && t.replica.is_some() {
-            return Err("the plant has no replicas: leave out replica");
-        }
         Ok(Self {
             role: t.role,
             replica: t.replica,
@@ -178,7 +177,7 @@ pub enum ProcessFaultError {
         role: String,
     },
     /// A replica index that is not a number, or one given to the plant.
-    #[error("--{flag} {:?}: {:?} is no replica index; expected ROLE or ROLE.I with I a replica (trigger.1, actuator.0; the plant has no replicas)", excerpt(.text), excerpt(.replica))]
+    #[error("--{flag} {:?}: {:?} is no replica index; expected ROLE or ROLE.I with I a replica (trigger.1, actuator.0, plant.1)", excerpt(.text), excerpt(.replica))]
     BadReplica {
         /// `kill` or `pause`.
         flag: &'static str,
@@ -187,17 +186,19 @@ pub enum ProcessFaultError {
         /// The index given.
         replica: String,
     },
-    /// A replica past the run's `--replicas`.
-    #[error("{fault} names {target}, but the run has {replicas} replica(s) of the {role} (--replicas): use an index below {replicas}")]
+    /// A replica past the run's `--replicas` (`--plant-replicas` for the plant).
+    #[error("{fault} names {target}, but the run has {replicas} replica(s) of the {role} (--{flag}): use an index below {replicas}")]
     NoSuchReplica {
         /// The fault as typed back.
         fault: String,
         /// The process it names.
         target: String,
-        /// The run's replicas.
+        /// The run's replicas of the role.
         replicas: u32,
         /// The role.
         role: &'static str,
+        /// The flag that sets them.
+        flag: &'static str,
     },
     /// The time is not inside the run.
     #[error(
@@ -271,7 +272,7 @@ fn parse_target(
         return Ok((role, None));
     };
     match replica.parse::<u32>() {
-        Ok(i) if role != Role::Plant && replica == i.to_string() => Ok((role, Some(i))),
+        Ok(i) if replica == i.to_string() => Ok((role, Some(i))),
         _ => Err(ProcessFaultError::BadReplica {
             flag,
             text: text.to_string(),
@@ -371,13 +372,18 @@ impl ProcessFaultPlan {
     }
 
     /// Refuses a fault that names a replica the run does not have.
-    pub fn check_replicas(&self, replicas: u32) -> Result<(), ProcessFaultError> {
-        match self.faults.iter().find(|f| f.replica_index() >= replicas) {
+    pub fn check_replicas(&self, settings: &RunSettings) -> Result<(), ProcessFaultError> {
+        let beyond = |f: &&ProcessFault| f.replica_index() >= settings.replicas_of(f.role);
+        match self.faults.iter().find(beyond) {
             Some(f) => Err(ProcessFaultError::NoSuchReplica {
                 fault: f.to_string(),
                 target: f.target(),
-                replicas,
+                replicas: settings.replicas_of(f.role),
                 role: f.role.as_str(),
+                flag: match f.role {
+                    Role::Plant => "plant-replicas",
+                    Role::Trigger | Role::Actuator => "replicas",
+                },
             }),
             None => Ok(()),
         }
@@ -472,8 +478,16 @@ mod tests {
                 "--pause trigger.0@1:0.5"
             ]
         );
-        assert_eq!(plan.check_replicas(2), Ok(()));
-        let e = plan.check_replicas(1).unwrap_err().to_string();
+        let settings = |replicas: u32| {
+            let scenario = crate::scenario::ScenarioArgs::default().validate().unwrap();
+            let run = crate::settings::RunArgs {
+                replicas: Some(replicas),
+                ..Default::default()
+            };
+            run.validate(&scenario).unwrap()
+        };
+        assert_eq!(plan.check_replicas(&settings(2)), Ok(()));
+        let e = plan.check_replicas(&settings(1)).unwrap_err().to_string();
         assert!(
             e.contains("names trigger.1, but the run has 1 replica"),
             "{e}"
@@ -492,7 +506,7 @@ mod tests {
                 .unwrap_err()
                 .to_string()
         };
-        assert!(err("plant.0@1").contains("the plant has no replicas"));
+        assert!(ProcessFaultPlan::parse(&strings(&["plant.1@1"]), &[], 10.0).is_ok());
         assert!(err("trigger.x@1").contains("\"x\" is no replica index"));
         assert!(err("trigger.01@1").contains("is no replica index"));
         assert!(err("motor.1@1").contains("unknown process \"motor\""));

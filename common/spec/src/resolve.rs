@@ -121,7 +121,7 @@ impl ResolvedRun {
         let settings = flags.run.validate_in(scenario, file)?;
         let process_faults =
             process_faults_over_file(flags.kills, flags.pauses, scenario.horizon, file)?;
-        process_faults.check_replicas(settings.replicas)?;
+        process_faults.check_replicas(&settings)?;
         let from_file = |value: fn(&RunTable) -> bool| file.is_some_and(|f| value(&f.spec.run));
         Ok(Self {
             sample_interval_given: flags.run.sample_interval.is_some()
@@ -313,7 +313,17 @@ mod tests {
         let plant = resolve_file(&text.replace("\"trigger\"", "\"plant\""), &[])
             .unwrap_err()
             .to_string();
-        assert!(plant.contains("the plant has no replicas"), "{plant}");
+        assert!(
+            plant.contains(
+                "names plant.1, but the run has 1 replica(s) of the plant (--plant-replicas)"
+            ),
+            "{plant}"
+        );
+        let shadowed = text
+            .replace("\"trigger\"", "\"plant\"")
+            .replace("replicas = 2", "replicas = 2\nplant_replicas = 2");
+        let run = resolve_file(&shadowed, &[]).unwrap();
+        assert_eq!(run.process_faults.faults[0].to_string(), "--kill plant.1@2");
     }
 
     #[test]

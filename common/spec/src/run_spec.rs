@@ -209,6 +209,8 @@ pub struct RunTable {
     pub stall_timeout: Option<f64>,
     /// Trigger and actuator replicas, 1 or 2.
     pub replicas: Option<u32>,
+    /// Plant replicas, 1 or 2 (at most `replicas`).
+    pub plant_replicas: Option<u32>,
 }
 
 impl RunSpec {

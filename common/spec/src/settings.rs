@@ -1,6 +1,7 @@
 //! How a run goes, beside what it runs: the run flags (`--run-id`, `--speed`, `--wait`, ...) and
 //! their validation against the scenario, the run id, the roles, and the limits a run must keep.
 
+use crate::role::Role;
 use crate::scenario::Scenario;
 use clap::{Args, ValueEnum};
 use std::fmt;
@@ -71,6 +72,13 @@ pub struct RunArgs {
     /// single stalled CPU delays an impulse [default: 1].
     #[arg(long)]
     pub replicas: Option<u32>,
+    /// Plant replicas, 1 or 2, at most --replicas: with 2, a second plant on the other CPU
+    /// integrates the same flow (taking the first plant's state after each impulse) and publishes
+    /// the same samples, the triggers taking the first copy of each, so a stalled plant CPU does
+    /// not hold up the sample an event is found in. Impulses are applied by the first plant only
+    /// [default: 1].
+    #[arg(long)]
+    pub plant_replicas: Option<u32>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -191,6 +199,28 @@ pub struct RunSettings {
     pub stall_timeout_ns: u64,
     /// Trigger and actuator replicas (1 or 2).
     pub replicas: u32,
+    /// Plant replicas (1, or 2 with two trigger and actuator replicas).
+    pub plant_replicas: u32,
+}
+
+impl RunSettings {
+    /// How many processes of `role` the run has.
+    pub fn replicas_of(&self, role: Role) -> u32 {
+        match role {
+            Role::Plant => self.plant_replicas,
+            Role::Trigger | Role::Actuator => self.replicas,
+        }
+    }
+
+    /// The name of replica `replica` of `role`: the role alone (`plant`, `trigger`) when the
+    /// run has one of it, else `trigger.1`.
+    pub fn process_name(&self, role: Role, replica: u32) -> String {
+        if self.replicas_of(role) > 1 {
+            format!("{}.{replica}", role.as_str())
+        } else {
+            role.as_str().to_string()
+        }
+    }
 }
 
 fn positive(flag: &'static str, value: f64) -> Result<f64, RunArgsError> {
@@ -307,6 +337,14 @@ impl RunArgs {
             merged.replicas = run.replicas;
             origins.extend(loaded.offset("run.replicas").map(|o| ("replicas", o)));
         }
+        if merged.plant_replicas.is_none() {
+            merged.plant_replicas = run.plant_replicas;
+            origins.extend(
+                loaded
+                    .offset("run.plant_replicas")
+                    .map(|o| ("plant-replicas", o)),
+            );
+        }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
                 let wait = WaitStrategy::from_str(v, false).map_err(|_| {
@@ -339,6 +377,7 @@ impl RunArgs {
             Some(v) => positive("sample-interval", v)?,
             None => default_sample_interval(scenario, speed, stall),
         };
+        let replicas = check_replicas(self.replicas)?;
         Ok(RunSettings {
             run_id: RunId(id),
             speed,
@@ -346,7 +385,8 @@ impl RunArgs {
             sample_interval,
             // Rounded, so that seconds written back (`RunTable::of`) read back to the same nanoseconds.
             stall_timeout_ns: (stall * 1e9).round() as u64,
-            replicas: check_replicas(self.replicas)?,
+            replicas,
+            plant_replicas: check_plant_replicas(self.plant_replicas, replicas)?,
         })
     }
 }
@@ -478,6 +518,24 @@ pub const MIN_SAMPLE_INTERVAL_WALL_S: f64 = 1e-6;
 /// Samples the trigger must receive within one stall timeout at least.
 const SAMPLES_PER_STALL: f64 = 4.0;
 
+/// `--plant-replicas`, 1 or 2 and at most `replicas`: a second plant is of use only beside a
+/// second trigger on the other CPU.
+fn check_plant_replicas(given: Option<u32>, replicas: u32) -> Result<u32, RunArgsError> {
+    let plant_replicas = given.unwrap_or(1);
+    if (1..=replicas).contains(&plant_replicas) {
+        Ok(plant_replicas)
+    } else {
+        Err(RunArgsError::OutOfRange {
+            flag: "plant-replicas",
+            value: f64::from(plant_replicas),
+            reason: format!(
+                "expected 1 to {replicas} (the run's --replicas): a second plant feeds a second \
+                 trigger on the other CPU"
+            ),
+        })
+    }
+}
+
 /// Least wall time between two state samples by default.
 pub const MIN_SAMPLE_WALL_NS: u64 = 200_000;
 
@@ -491,6 +549,7 @@ impl crate::run_spec::RunTable {
             sample_interval: Some(settings.sample_interval),
             stall_timeout: Some(settings.stall_timeout_ns as f64 / 1e9),
             replicas: Some(settings.replicas),
+            plant_replicas: Some(settings.plant_replicas),
         }
     }
 }
@@ -625,6 +684,25 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn plant_replicas_are_at_most_the_replicas() {
+        assert_eq!(settings_of(&[]).unwrap().plant_replicas, 1);
+        let shadowed = settings_of(&["--replicas", "2", "--plant-replicas", "2"]).unwrap();
+        assert_eq!(shadowed.replicas_of(Role::Plant), 2);
+        assert_eq!(shadowed.process_name(Role::Plant, 1), "plant.1");
+        let e = settings_of(&["--plant-replicas", "2"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--plant-replicas 2: expected 1 to 1 (the run's --replicas)"),
+            "{e}"
+        );
+        let e = settings_of(&["--replicas", "2", "--plant-replicas", "0"])
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("--plant-replicas 0: expected 1 to 2"), "{e}");
     }
 
     #[test]

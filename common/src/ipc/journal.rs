@@ -44,6 +44,9 @@ pub struct DetectedEvent {
     pub norm_at_event: f64,
     /// Model time when the trigger published the snapshot.
     pub t_published: f64,
+    /// The plant replica whose sample revealed it (0 without plant replicas).
+    #[serde(default)]
+    pub plant_replica: u32,
 }
 
 /// One line of a journal.

@@ -39,25 +39,6 @@ pub struct RunContext {
     pub replica: u32,
 }
 
-/// How many processes of `role` a run of `replicas` has: the plant is never replicated.
-pub fn replicas_of(role: Role, replicas: u32) -> u32 {
-    if role == Role::Plant {
-        1
-    } else {
-        replicas
-    }
-}
-
-/// The name of replica `replica` of `role` in a run of `replicas`: the role alone (`plant`,
-/// `trigger`) without replicas, and for the plant, which is never replicated; else `trigger.1`.
-pub fn process_name(role: Role, replica: u32, replicas: u32) -> String {
-    if replicas_of(role, replicas) > 1 {
-        format!("{}.{replica}", role.as_str())
-    } else {
-        role.as_str().to_string()
-    }
-}
-
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
 pub fn resource_prefix(id: &RunId) -> String {
     format!("iox2_etic_{id}_")
@@ -138,7 +119,7 @@ impl RunContext {
 
     /// This process's name in messages and reports: its role, and with replicas its index.
     pub fn process_name(&self, role: Role) -> String {
-        process_name(role, self.replica, self.settings.replicas)
+        self.settings.process_name(role, self.replica)
     }
 }
 
@@ -196,9 +177,24 @@ mod tests {
         two.replica = 1;
         assert_eq!(two.process_name(Role::Actuator), "actuator.1");
         assert_eq!(two.node_name(Role::Trigger), "etic-names2-trigger.1");
-        // The plant is never replicated.
+        // The plant has a replica only when asked for one.
         assert_eq!(two.process_name(Role::Plant), "plant");
+        let flags = [
+            "--run-id",
+            "names3",
+            "--replicas",
+            "2",
+            "--plant-replicas",
+            "2",
+        ];
+        let mut shadowed = RunContext::from_flags(&flags).unwrap();
+        shadowed.replica = 1;
+        assert_eq!(shadowed.process_name(Role::Plant), "plant.1");
         // Replicas are part of what the processes of a run agree on.
         assert_ne!(one.spec().run.replicas, two.spec().run.replicas);
+        assert_ne!(
+            two.spec().run.plant_replicas,
+            shadowed.spec().run.plant_replicas
+        );
     }
 }

@@ -71,6 +71,16 @@ pub struct StateSample {
     pub last_impulse_k: u64,
     /// Time of the last impulse applied [model s].
     pub last_impulse_t: f64,
+    /// The integrator's step controller after the step: the next step's size [model s] and the
+    /// last error norm. A second plant that takes `x_end` at `t1` with these goes on with the
+    /// same steps, bit for bit, so both publish the same samples.
+    pub next_step: f64,
+    /// See `next_step`.
+    pub err_old: f64,
+    /// Which plant replica published it (0 without plant replicas).
+    pub replica: u32,
+    /// Unused: keeps the layout free of implicit padding.
+    pub reserved: u32,
 }
 
 impl StateSample {
@@ -94,6 +104,10 @@ impl StateSample {
             x_end: pack(x_end),
             last_impulse_k: 0,
             last_impulse_t: 0.0,
+            next_step: 0.0,
+            err_old: 0.0,
+            replica: 0,
+            reserved: 0,
         }
     }
 
@@ -267,7 +281,7 @@ mod tests {
     #[test]
     fn messages_have_a_fixed_size() {
         // What lies in shared memory must not change silently between builds.
-        assert_eq!(std::mem::size_of::<StateSample>(), 464);
+        assert_eq!(std::mem::size_of::<StateSample>(), 488);
         assert_eq!(std::mem::size_of::<Impulse>(), 120);
     }
 }

@@ -58,6 +58,26 @@ pub struct ReplicaRecord {
     pub actuator_replica: Option<u32>,
     /// How much later the other actuator replica's impulse reached the plant.
     pub actuator_trailed_by: Option<f64>,
+    /// With plant replicas: the plant replica whose sample revealed the event (1: the shadow).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_replica: Option<u32>,
+}
+
+/// What the plant's shadow (`--plant-replicas 2`) did for the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ShadowReport {
+    /// Samples it published.
+    pub samples: u64,
+    /// Its holds, follows and overruns.
+    #[serde(flatten)]
+    pub counts: etic_plant::report::ShadowCounts,
+    /// Samples whose first copy to reach a trigger was the shadow's (over both triggers).
+    pub samples_first: u64,
+    /// Events found in a sample of the shadow.
+    pub events_revealed: u64,
+    /// Later copies of a sample that differed from its first copy (over both triggers; the two
+    /// plants take the same steps bit for bit, so 0 unless something is wrong).
+    pub differing_copies: u64,
 }
 
 /// What became of an event.
@@ -271,6 +291,9 @@ pub struct RunReport {
     pub faults: Option<crate::report::FaultReport>,
     /// Process faults (`null` without `--kill` or `--pause`).
     pub process_faults: Option<ProcessFaultReport>,
+    /// The plant's shadow (left out without `--plant-replicas 2`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub plant_shadow: Option<ShadowReport>,
     /// The verdict.
     pub verdict: RunVerdict,
 }
@@ -299,7 +322,7 @@ fn quantile(sorted: &[f64], q: f64) -> f64 {
 pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let s: &Scenario = &ctx.scenario;
     let analysis = s.analysis();
-    let parts = Parts::of(launched, ctx.settings.replicas);
+    let parts = Parts::of(launched, &ctx.settings);
     let plant = parts.plant.as_ref();
     let events = run_events(s, &analysis, &parts, &launched.journal);
     let real_delay = real_delay(&parts.applied);
@@ -315,7 +338,8 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         real_delay.map(|d| d.max),
     );
     let histograms = histograms(launched);
-    let latency = Latency::of(&histograms, ctx.settings.replicas);
+    let latency = Latency::of(&histograms, &ctx.settings);
+    let plant_shadow = shadow_report(launched, &events);
     let impulses = parts.applied.len() as u64;
     RunReport {
         trigger: s.trigger.as_str(),
@@ -351,6 +375,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
             plan: ctx.process_faults.clone(),
             log: launched.process_faults.clone(),
         }),
+        plant_shadow,
         verdict,
     }
 }
@@ -364,18 +389,22 @@ struct Parts {
     applied: Vec<AppliedImpulse>,
     /// Model time the plant stopped (0 if it never started the clock).
     final_time: f64,
+    /// The run's plant replicas.
+    plant_replicas: u32,
 }
 
 impl Parts {
-    fn of(launched: &LaunchOutcome, replicas: u32) -> Self {
+    fn of(launched: &LaunchOutcome, settings: &etic_common::ipc::run::RunSettings) -> Self {
+        let replicas = settings.replicas;
         // A restarted process takes over its predecessors' journal, so its report covers all
         // lives.
+        // The plant's shadow (replica 1) applies no impulse: the plant's figures are replica 0's.
         let report_of = |role: Role| {
             launched
                 .children
                 .iter()
                 .rev()
-                .find(|c| c.role == role && c.report.is_some())
+                .find(|c| c.role == role && c.replica == 0 && c.report.is_some())
                 .and_then(|c| c.report.as_ref())
         };
         // A role whose last life died before printing its report (killed by a signal, not
@@ -386,7 +415,7 @@ impl Parts {
                 .children
                 .iter()
                 .rev()
-                .find(|c| c.role == role)
+                .find(|c| c.role == role && c.replica == 0)
                 .is_some_and(|c| c.report.is_some())
         };
         let journal = &launched.journal;
@@ -406,6 +435,9 @@ impl Parts {
                 missed_impulses: journal.missed,
                 caught_up: 0,
                 snapshots_discarded: 0,
+                duplicate_samples: 0,
+                shadow_samples: 0,
+                differing_copies: 0,
             })
         };
         // Replicas publish copies of the same events: their journals, merged by event number,
@@ -435,6 +467,7 @@ impl Parts {
             trigger,
             applied,
             final_time,
+            plant_replicas: settings.plant_replicas,
         }
     }
 }
@@ -477,7 +510,10 @@ fn run_events(
                     real_delay: imp.map(|a| a.real_delay),
                 },
                 t_snapshot: e.t_published,
-                replicas: replica_record(copies.get(&e.k), imp),
+                replicas: replica_record(copies.get(&e.k), imp).map(|r| ReplicaRecord {
+                    plant_replica: (parts.plant_replicas > 1).then_some(e.plant_replica),
+                    ..r
+                }),
                 outcome: match (imp, analysis.tau_max) {
                     (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
                     (Some(_), _) => EventOutcome::Late,
@@ -508,6 +544,35 @@ fn replica_record(
             .map(|(_, t)| t - t_first),
         actuator_replica: applied.map(|a| a.replica),
         actuator_trailed_by: applied.and_then(|a| a.other_trailed_by),
+        plant_replica: None,
+    })
+}
+
+/// What the plant's shadow did (`None` without one): its own counts, and from the triggers'
+/// reports (every life's) how often its copy came first.
+fn shadow_report(launched: &LaunchOutcome, events: &[RunEvent]) -> Option<ShadowReport> {
+    let part = |c: &crate::launch::ChildOutcome| c.report.as_ref().and_then(|r| r.part.clone());
+    let shadow: PlantPart = launched
+        .children
+        .iter()
+        .rev()
+        .filter(|c| c.role == Role::Plant && c.replica == 1)
+        .find_map(|c| part(c).and_then(|p| serde_json::from_value(p).ok()))?;
+    let triggers: Vec<TriggerPart> = launched
+        .children
+        .iter()
+        .filter(|c| c.role == Role::Trigger)
+        .filter_map(|c| part(c).and_then(|p| serde_json::from_value(p).ok()))
+        .collect();
+    Some(ShadowReport {
+        samples: shadow.samples,
+        counts: shadow.shadow.unwrap_or_default(),
+        samples_first: triggers.iter().map(|t| t.shadow_samples).sum(),
+        events_revealed: events
+            .iter()
+            .filter(|e| e.replicas.and_then(|r| r.plant_replica) == Some(1))
+            .count() as u64,
+        differing_copies: triggers.iter().map(|t| t.differing_copies).sum(),
     })
 }
 
@@ -627,11 +692,14 @@ fn histograms(launched: &LaunchOutcome) -> std::collections::BTreeMap<String, La
 impl Latency {
     /// The latency of each hop, from the histograms of the processes that measure it; with
     /// replicas, both replicas' figures together (see [`upper_bound`]).
-    fn of(histograms: &std::collections::BTreeMap<String, LatencySummary>, replicas: u32) -> Self {
+    fn of(
+        histograms: &std::collections::BTreeMap<String, LatencySummary>,
+        settings: &etic_common::ipc::run::RunSettings,
+    ) -> Self {
         let hist = |role: Role, name: &str| {
-            let per_replica: Vec<LatencySummary> = (0..replicas)
+            let per_replica: Vec<LatencySummary> = (0..settings.replicas_of(role))
                 .filter_map(|i| {
-                    let process = etic_common::ipc::run::process_name(role, i, replicas);
+                    let process = settings.process_name(role, i);
                     histograms.get(&format!("{process}.{name}")).copied()
                 })
                 .collect();
