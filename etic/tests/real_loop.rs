@@ -852,6 +852,13 @@ fn the_plants_shadow_carries_an_event_while_the_plant_is_paused() {
     assert!(events.len() >= 2, "{events:?}");
     for e in events {
         assert_eq!(e["outcome"], "on_time", "{e}");
+        // Every impulse was computed from the state at its event: it brings V down (a
+        // trigger that saw the state before an earlier jump would compute one that does not).
+        let (before, after) = (
+            e["norm_before_impulse"].as_f64().unwrap(),
+            e["norm_after_impulse"].as_f64().unwrap(),
+        );
+        assert!(after < before, "{e}");
     }
     let second = events
         .iter()

@@ -17,7 +17,7 @@ use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
 use etic_model::Plant;
-use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
+use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
@@ -35,8 +35,9 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     journal: Journal,
     plant_presence: PeerPresence,
     actuator_presence: PeerPresence,
-    /// With plant replicas, the samples taken, by sequence number: later copies are dropped.
-    first_samples: FirstCopies,
+    /// With plant replicas, the highest sequence number taken: copies of it and of anything
+    /// older are dropped.
+    highest_seq: Option<u64>,
     /// The last samples taken, to compare later copies with.
     recent: std::collections::VecDeque<StateSample>,
 }
@@ -47,26 +48,35 @@ const RECENT_SAMPLES: usize = 64;
 impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
     /// Whether `sample` is the first copy of its step (always, with one plant); a later copy is
     /// compared with the first and dropped.
+    ///
+    /// Samples are taken in order of their numbers, and one older than the newest taken is
+    /// dropped even if it is the first of its number (`stale_samples`): two senders' queues are
+    /// read in no set order, and the shadow's first sample after an impulse, read before the
+    /// plant's sample carrying the jump, would have re-armed the rule ahead of that sample, whose
+    /// interpolant runs up to the jump with the state before it (seen: a bogus event at the
+    /// impulse's instant, its control computed from the state before the jump). Nothing is lost
+    /// by dropping it: its step ends at the jump, which the rule was waiting for, disarmed.
     fn first_copy(&mut self, sample: &StateSample) -> bool {
         if self.ctx.settings.plant_replicas == 1 {
             return true;
         }
-        if !self.first_samples.take(sample.seq) {
-            let differs = |first: &StateSample| {
-                (first.t0, first.t1, first.flags) != (sample.t0, sample.t1, sample.flags)
-                    || first.x_end != sample.x_end
-                    || first.coefficients != sample.coefficients
-            };
-            if self
-                .recent
-                .iter()
-                .find(|first| first.seq == sample.seq)
-                .is_some_and(differs)
-            {
-                self.part.differing_copies += 1;
+        if self.highest_seq.is_some_and(|h| sample.seq <= h) {
+            match self.recent.iter().find(|first| first.seq == sample.seq) {
+                Some(first) => {
+                    self.part.duplicate_samples += 1;
+                    let differs = (first.t0, first.t1, first.flags)
+                        != (sample.t0, sample.t1, sample.flags)
+                        || first.x_end != sample.x_end
+                        || first.coefficients != sample.coefficients;
+                    if differs {
+                        self.part.differing_copies += 1;
+                    }
+                }
+                None => self.part.stale_samples += 1,
             }
             return false;
         }
+        self.highest_seq = Some(sample.seq);
         if self.recent.len() == RECENT_SAMPLES {
             self.recent.pop_front();
         }
@@ -274,6 +284,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 caught_up: 0,
                 snapshots_discarded: 0,
                 duplicate_samples: 0,
+                stale_samples: 0,
                 shadow_samples: 0,
                 differing_copies: 0,
             },
@@ -282,7 +293,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             journal,
             plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
             actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
-            first_samples: FirstCopies::default(),
+            highest_seq: None,
             recent: std::collections::VecDeque::with_capacity(RECENT_SAMPLES),
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
@@ -365,7 +376,6 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         }
         self.part.rule_samples = self.rule.samples_examined();
         self.part.snapshots_discarded = self.snapshots.outbox().discarded();
-        self.part.duplicate_samples = self.first_samples.dropped();
         self.part.missed_impulses = self.rule.missed_impulses();
         Finished {
             part: self.part.clone(),

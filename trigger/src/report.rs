@@ -25,6 +25,10 @@ pub struct TriggerPart {
     /// With plant replicas: later copies of samples already taken, dropped.
     #[serde(default)]
     pub duplicate_samples: u64,
+    /// With plant replicas: samples dropped because a newer one had been taken (the other
+    /// plant's copy of a later step read first; see the trigger's `first_copy`).
+    #[serde(default)]
+    pub stale_samples: u64,
     /// With plant replicas: samples whose first copy came from the shadow (`plant.1`).
     #[serde(default)]
     pub shadow_samples: u64,

@@ -155,7 +155,7 @@ impl ChannelQos {
 }
 
 /// Removes what dead processes of the run left behind (their nodes and ports), from a thread of
-/// its own at idle priority, every [`super::run::PEER_CHECK_NS`].
+/// its own at idle priority, every [`JANITOR_INTERVAL_NS`].
 ///
 /// Only then do a dead peer's port counts drop, which is how a process notices the peer is gone.
 /// A scan costs 200-400 us here (measured with three nodes); on the loop's own thread it landed
@@ -184,13 +184,19 @@ impl Janitor {
                 }
                 while !stopping.load(Ordering::Relaxed) {
                     remove_dead_nodes::<S>(&config);
-                    std::thread::park_timeout(Duration::from_nanos(super::run::PEER_CHECK_NS));
+                    std::thread::park_timeout(Duration::from_nanos(JANITOR_INTERVAL_NS));
                 }
             })
             .ok();
         Self { stop, handle }
     }
 }
+
+/// How often the janitor scans. Every 100 ms, the three janitors of a run took 1.5 % of a core
+/// each (measured in /proc with six processes), most of what the loop costs at speed 1; a dead
+/// peer must be noticed within the stall timeout (0.5 s at least), and a restarted role removes
+/// the dead before it opens its ports, so neither needs a faster scan.
+pub const JANITOR_INTERVAL_NS: u64 = 400_000_000;
 
 /// How long a port waits for a dead process's port to be removed before it gives up.
 const LINGERING_PORT_TIMEOUT_NS: u64 = 5_000_000_000;
@@ -663,14 +669,20 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         let ready = unsafe { libc::ppoll(&mut pfd, 1, &timeout, std::ptr::null()) };
         if ready > 0 {
             // Consume the notifications, or the descriptor stays readable and polls spin.
-            self.listener
-                .try_wait(|_| {})
-                .map_err(|e| TransferError::Receive {
-                    name: self.services.name.clone(),
-                    source: cause(e),
-                })?;
+            self.consume_notifications()?;
         }
         Ok(())
+    }
+
+    /// Takes every notification waiting on the listener.
+    fn consume_notifications(&self) -> Result<(), TransferError> {
+        self.listener
+            .try_wait(|_| {})
+            .map(|_| ())
+            .map_err(|e| TransferError::Receive {
+                name: self.services.name.clone(),
+                source: cause(e),
+            })
     }
 
     /// Waits for the next message until monotonic time `deadline_ns`; `None` when the deadline
@@ -739,6 +751,18 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
             };
             if spinning {
                 continue;
+            }
+            // iceoryx2 0.10's listener can be left marked as notified with nothing in its
+            // socket: a notification that lands between `try_wait`'s reset of the mark and its
+            // draining of the socket is drained unseen, and every later notification, finding
+            // the mark set, sends nothing. A sleep would then last to its deadline, and every
+            // later one too (seen: state hops of 50 ms for the rest of a run, most often with two
+            // senders notifying at the same instant). Taking the notifications before each sleep
+            // clears the mark, and a message whose notification it took is caught by a last
+            // look at the queue.
+            self.consume_notifications()?;
+            if let Some(sample) = self.try_receive_sample()? {
+                return Ok(Some(sample));
             }
             // Sleep toward the deadline, or toward the spin window if that comes first, and at
             // least every 50 ms to see a stop request.
@@ -1042,6 +1066,79 @@ mod tests {
         drop((inbox, node));
         assert!(remove_domain_if_unused::<ipc::Service>(&ctx));
         assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
+    }
+
+    /// Two senders notifying at once (two plants publishing the same step) used to leave the
+    /// receiver's listener marked as notified with nothing in its socket, after which no
+    /// notification woke it and every wait ran to its 50 ms cap (iceoryx2 0.10; see
+    /// `wait_for_sample`). Both senders send at the same instant, round after round, to a
+    /// receiver asleep, which wakes for the first and takes the notifications while the second
+    /// notifies. Every round must end well before the cap: the bound is half of it, wide for a
+    /// wake-up on a busy machine (about 0.1 ms here) and never met by a wait that sleeps to it.
+    #[test]
+    fn two_senders_at_once_never_leave_a_blocked_receiver_asleep() {
+        const ROUNDS: u64 = 30000;
+        let ctx = test_context(&[
+            "--run-id",
+            &format!("two{}", std::process::id()),
+            "--wait",
+            "block",
+            // A channel has room for one sender per replica.
+            "--replicas",
+            "2",
+        ]);
+        let node = create_node::<ipc::Service>(&ctx, "etic-two-rx").unwrap();
+        let qos = ChannelQos::queue(256);
+        let inbox = Inbox::<ipc::Service, u64>::open(&node, &ctx, "two", qos).unwrap();
+        let senders: Vec<_> = (0..2u64)
+            .map(|id| {
+                let ctx = ctx.clone();
+                let (ready_tx, ready_rx) = std::sync::mpsc::channel::<u64>();
+                let handle = std::thread::spawn(move || {
+                    let node =
+                        create_node::<ipc::Service>(&ctx, &format!("etic-two-tx{id}")).unwrap();
+                    let out = Outbox::<ipc::Service, u64>::open(&node, &ctx, "two", qos).unwrap();
+                    // Each round's instant comes from the receiver; both spin to it and send.
+                    while let Ok(at) = ready_rx.recv() {
+                        // The second sends a little later each round, sweeping the instant the
+                        // receiver is taking the first one's notification.
+                        let lag = if id == 1 {
+                            (at / 100_000) % 64 * 1_000
+                        } else {
+                            0
+                        };
+                        spin_until_ns(at + lag);
+                        out.send(at).unwrap();
+                    }
+                });
+                (handle, ready_tx)
+            })
+            .collect();
+        let mut slowest = 0;
+        for _ in 0..ROUNDS {
+            let at = monotonic_ns() + 100_000;
+            for (_, ready) in &senders {
+                ready.send(at).unwrap();
+            }
+            for _ in 0..2 {
+                assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(at));
+            }
+            slowest = slowest.max(monotonic_ns().saturating_sub(at));
+            if slowest >= 25_000_000 {
+                break;
+            }
+        }
+        for (handle, ready) in senders {
+            drop(ready);
+            handle.join().unwrap();
+        }
+        assert!(
+            slowest < 25_000_000,
+            "a wake-up took {} ms",
+            slowest / 1_000_000
+        );
+        drop((inbox, node));
+        remove_domain_if_unused::<ipc::Service>(&ctx);
     }
 
     #[test]

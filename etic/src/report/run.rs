@@ -78,6 +78,8 @@ pub struct ShadowReport {
     /// Later copies of a sample that differed from its first copy (over both triggers; the two
     /// plants take the same steps bit for bit, so 0 unless something is wrong).
     pub differing_copies: u64,
+    /// Samples the triggers dropped for coming after a newer one (over both triggers).
+    pub stale_samples: u64,
 }
 
 /// What became of an event.
@@ -436,6 +438,7 @@ impl Parts {
                 caught_up: 0,
                 snapshots_discarded: 0,
                 duplicate_samples: 0,
+                stale_samples: 0,
                 shadow_samples: 0,
                 differing_copies: 0,
             })
@@ -573,6 +576,7 @@ fn shadow_report(launched: &LaunchOutcome, events: &[RunEvent]) -> Option<Shadow
             .filter(|e| e.replicas.and_then(|r| r.plant_replica) == Some(1))
             .count() as u64,
         differing_copies: triggers.iter().map(|t| t.differing_copies).sum(),
+        stale_samples: triggers.iter().map(|t| t.stale_samples).sum(),
     })
 }
 
