@@ -23,7 +23,8 @@ pub struct Args {
     speeds: String,
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
     /// run per speed and count, alternated, so that the counts meet the same machine); R/P for
-    /// P plant replicas beside R (2/2: the plant's shadow too).
+    /// P plant replicas beside R (R alone: as many as R, as `etic run --replicas R`; 2/1: the
+    /// trigger and actuator replicas without the plant's shadow).
     #[arg(long, default_value = "1")]
     replicas: String,
     /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
@@ -253,15 +254,15 @@ pub fn run(args: &Args) -> Result<()> {
 /// Trigger and actuator replicas, and plant replicas, of one run: `R`, or `R/P` with plant
 /// replicas.
 fn layout_name((replicas, plant_replicas): (u32, u32)) -> String {
-    if plant_replicas > 1 {
-        format!("{replicas}/{plant_replicas}")
-    } else {
+    if plant_replicas == replicas {
         replicas.to_string()
+    } else {
+        format!("{replicas}/{plant_replicas}")
     }
 }
 
-/// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], each `R` or
-/// `R/P` with `P` plant replicas from 1 to `R`, comma separated.
+/// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], each `R` (as
+/// many plant replicas) or `R/P` with `P` plant replicas from 1 to `R`, comma separated.
 fn parse_replicas(text: &str) -> Result<Vec<(u32, u32)>> {
     let max = etic_spec::settings::MAX_REPLICAS;
     let bad = || {
@@ -271,8 +272,13 @@ fn parse_replicas(text: &str) -> Result<Vec<(u32, u32)>> {
         ))
     };
     let layout = |part: &str| -> Option<(u32, u32)> {
-        let (r, p) = part.trim().split_once('/').unwrap_or((part.trim(), "1"));
-        let (r, p) = (r.parse::<u32>().ok()?, p.parse::<u32>().ok()?);
+        let (r, p) = match part.trim().split_once('/') {
+            Some((r, p)) => (r.parse::<u32>().ok()?, p.parse::<u32>().ok()?),
+            None => {
+                let r = part.trim().parse::<u32>().ok()?;
+                (r, r)
+            }
+        };
         ((1..=max).contains(&r) && (1..=r).contains(&p)).then_some((r, p))
     };
     let counts: Vec<(u32, u32)> = text
@@ -519,8 +525,8 @@ mod tests {
 
     #[test]
     fn replica_counts_are_one_or_two() {
-        assert_eq!(parse_replicas("1,2").unwrap(), [(1, 1), (2, 1)]);
-        assert_eq!(parse_replicas(" 2 ,2/2").unwrap(), [(2, 1), (2, 2)]);
+        assert_eq!(parse_replicas("1,2").unwrap(), [(1, 1), (2, 2)]);
+        assert_eq!(parse_replicas(" 2/1 ,2/2").unwrap(), [(2, 1), (2, 2)]);
         for bad in ["0", "3", "1,x", "", "1/2", "2/0", "2/"] {
             let e = parse_replicas(bad).unwrap_err().to_string();
             assert!(e.contains("--replicas must be counts from 1 to 2"), "{e}");

@@ -21,8 +21,9 @@ pub struct Args {
     /// Speeds of the loop benchmark.
     #[arg(long, default_value = "1,10,100,1000")]
     speeds: String,
-    /// Replica counts of the loop benchmark (each speed runs with each, alternated).
-    #[arg(long, default_value = "1,2")]
+    /// Replica counts of the loop benchmark (each speed runs with each, alternated; R/P with P
+    /// plant replicas).
+    #[arg(long, default_value = "1,2/1,2")]
     replicas: String,
     /// iceoryx2's own `benchmark-publish-subscribe`, run beside the latency rows as their
     /// reference (see `etic-bench latency --iceoryx2-benchmark`).
@@ -328,7 +329,7 @@ fn loop_section(out: &mut String, l: &Value) {
          stalls together; `amp1` and `amp2` the violation share of events divided by `machine` \
          and by `both` (above 1, the loop turns the machine's stalls into more violations than \
          the time they take; `-` where the probe saw no such stall). With 2 replicas, the fire \
-         error is that of the copy the plant applied.\n",
+         error is that of the copy the plant applied; replicas 2/1: without the plant's shadow.\n",
         l["impulses_per_speed"]
     );
     let _ = writeln!(
@@ -345,9 +346,12 @@ fn loop_section(out: &mut String, l: &Value) {
             out,
             "| {} | {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} | {} | {} |",
             r["speed"],
-            match r["plant_replicas"].as_u64().unwrap_or(1) {
-                1 => r["replicas"].as_u64().unwrap_or(1).to_string(),
-                plants => format!("{}/{plants}", r["replicas"].as_u64().unwrap_or(1)),
+            match (
+                r["replicas"].as_u64().unwrap_or(1),
+                r["plant_replicas"].as_u64().unwrap_or(1),
+            ) {
+                (replicas, plants) if replicas == plants => replicas.to_string(),
+                (replicas, plants) => format!("{replicas}/{plants}"),
             },
             r["wait"].as_str().unwrap_or("?"),
             r["events"],
@@ -696,7 +700,8 @@ mod tests {
         let mut out = String::new();
         let l: Value = serde_json::json!({
             "impulses_per_speed": 10,
-            "rows": [{"speed": 10.0, "replicas": 2, "wait": "hybrid", "events": 12, "impulses": 12,
+            "rows": [{"speed": 10.0, "replicas": 2, "plant_replicas": 2, "wait": "hybrid",
+                      "events": 12, "impulses": 12,
                       "violations": 3, "violation_rate": 0.25, "late_snapshot": 0,
                       "max_delay": 0.0501, "slack_used": 0.02,
                       "fire_error_ns": {"p9999": 1000, "max": 2000},

@@ -779,6 +779,9 @@ fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
         &[
             "--replicas",
             "2",
+            // The trigger and actuator replicas alone (the plant's shadow has a test of its own).
+            "--plant-replicas",
+            "1",
             "--pause",
             "actuator.0@0.2:0.4",
             "--kill",
@@ -837,8 +840,6 @@ fn the_plants_shadow_carries_an_event_while_the_plant_is_paused() {
         "pshadow",
         &[
             "--replicas",
-            "2",
-            "--plant-replicas",
             "2",
             "--kill",
             "plant.1@0.8",

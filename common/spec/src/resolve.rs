@@ -310,18 +310,17 @@ mod tests {
             one.contains("names trigger.1, but the run has 1 replica"),
             "{one}"
         );
-        let plant = resolve_file(&text.replace("\"trigger\"", "\"plant\""), &[])
-            .unwrap_err()
-            .to_string();
+        let one_plant = text
+            .replace("\"trigger\"", "\"plant\"")
+            .replace("replicas = 2", "replicas = 2\nplant_replicas = 1");
+        let plant = resolve_file(&one_plant, &[]).unwrap_err().to_string();
         assert!(
             plant.contains(
                 "names plant.1, but the run has 1 replica(s) of the plant (--plant-replicas)"
             ),
             "{plant}"
         );
-        let shadowed = text
-            .replace("\"trigger\"", "\"plant\"")
-            .replace("replicas = 2", "replicas = 2\nplant_replicas = 2");
+        let shadowed = text.replace("\"trigger\"", "\"plant\"");
         let run = resolve_file(&shadowed, &[]).unwrap();
         assert_eq!(run.process_faults.faults[0].to_string(), "--kill plant.1@2");
     }

@@ -76,7 +76,7 @@ pub struct RunArgs {
     /// integrates the same flow (taking the first plant's state after each impulse) and publishes
     /// the same samples, the triggers taking the first copy of each, so a stalled plant CPU does
     /// not hold up the sample an event is found in. Impulses are applied by the first plant only
-    /// [default: 1].
+    /// [default: --replicas].
     #[arg(long)]
     pub plant_replicas: Option<u32>,
 }
@@ -519,9 +519,11 @@ pub const MIN_SAMPLE_INTERVAL_WALL_S: f64 = 1e-6;
 const SAMPLES_PER_STALL: f64 = 4.0;
 
 /// `--plant-replicas`, 1 or 2 and at most `replicas`: a second plant is of use only beside a
-/// second trigger on the other CPU.
+/// second trigger on the other CPU. By default as many as `replicas`: measured at speed 10, two
+/// triggers and actuators alone still lost an event or two per thousand to a stall of the
+/// plant's CPU, and none with the shadow (bench/RESULTS.md).
 fn check_plant_replicas(given: Option<u32>, replicas: u32) -> Result<u32, RunArgsError> {
-    let plant_replicas = given.unwrap_or(1);
+    let plant_replicas = given.unwrap_or(replicas);
     if (1..=replicas).contains(&plant_replicas) {
         Ok(plant_replicas)
     } else {
@@ -689,8 +691,10 @@ mod tests {
     #[test]
     fn plant_replicas_are_at_most_the_replicas() {
         assert_eq!(settings_of(&[]).unwrap().plant_replicas, 1);
-        let shadowed = settings_of(&["--replicas", "2", "--plant-replicas", "2"]).unwrap();
+        let shadowed = settings_of(&["--replicas", "2"]).unwrap();
         assert_eq!(shadowed.replicas_of(Role::Plant), 2);
+        let alone = settings_of(&["--replicas", "2", "--plant-replicas", "1"]).unwrap();
+        assert_eq!(alone.process_name(Role::Plant, 0), "plant");
         assert_eq!(shadowed.process_name(Role::Plant, 1), "plant.1");
         let e = settings_of(&["--plant-replicas", "2"])
             .unwrap_err()

@@ -173,21 +173,22 @@ mod tests {
         let mut one = RunContext::from_flags(&["--run-id", "names1"]).unwrap();
         one.replica = 0;
         assert_eq!(one.node_name(Role::Trigger), "etic-names1-trigger");
-        let mut two = RunContext::from_flags(&["--run-id", "names2", "--replicas", "2"]).unwrap();
-        two.replica = 1;
-        assert_eq!(two.process_name(Role::Actuator), "actuator.1");
-        assert_eq!(two.node_name(Role::Trigger), "etic-names2-trigger.1");
-        // The plant has a replica only when asked for one.
-        assert_eq!(two.process_name(Role::Plant), "plant");
         let flags = [
             "--run-id",
-            "names3",
+            "names2",
             "--replicas",
             "2",
             "--plant-replicas",
-            "2",
+            "1",
         ];
-        let mut shadowed = RunContext::from_flags(&flags).unwrap();
+        let mut two = RunContext::from_flags(&flags).unwrap();
+        two.replica = 1;
+        assert_eq!(two.process_name(Role::Actuator), "actuator.1");
+        assert_eq!(two.node_name(Role::Trigger), "etic-names2-trigger.1");
+        // Told to have one plant, the plant is named alone; by default it has its shadow.
+        assert_eq!(two.process_name(Role::Plant), "plant");
+        let mut shadowed =
+            RunContext::from_flags(&["--run-id", "names3", "--replicas", "2"]).unwrap();
         shadowed.replica = 1;
         assert_eq!(shadowed.process_name(Role::Plant), "plant.1");
         // Replicas are part of what the processes of a run agree on.
