@@ -4,6 +4,7 @@
 
 pub mod process;
 pub mod report;
+mod sample;
 mod shadow;
 
 use etic_model::integrator::{IntegratorStats, StepController, StepError};

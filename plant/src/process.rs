@@ -3,6 +3,7 @@
 //! it arrives, cutting the step there. It is never told `t_k + tau`, so the delay it sees is real.
 
 use crate::report::PlantPart;
+use crate::sample::SampleHeader;
 use crate::PlantSimulator;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::AppliedImpulse;
@@ -19,49 +20,12 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
-use etic_model::integrator::{DenseSegment, StepController};
+use etic_model::integrator::DenseSegment;
 use etic_model::{Plant, State};
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
-
-/// Where a sample stands in the run, as every plant replica stamps it on the samples it
-/// publishes.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub(crate) struct SampleHeader {
-    /// The sample's sequence number.
-    pub seq: u64,
-    /// The run's clock.
-    pub clock: ModelClock,
-    /// The last impulse applied: its number and model time.
-    pub last_impulse: (u64, f64),
-    /// The publishing replica.
-    pub replica: u32,
-}
-
-impl SampleHeader {
-    /// The sample of `segment`, ending in `x_end`, with the integrator's `controller` after it.
-    pub fn sample<const N: usize>(
-        &self,
-        segment: &DenseSegment<N>,
-        x_end: &State<N>,
-        controller: StepController,
-        flags: u32,
-    ) -> StateSample {
-        let mut sample = StateSample::new(segment, x_end);
-        sample.seq = self.seq;
-        sample.epoch_ns = self.clock.epoch_ns;
-        sample.speed = self.clock.speed;
-        sample.flags = flags;
-        sample.last_impulse_k = self.last_impulse.0;
-        sample.last_impulse_t = self.last_impulse.1;
-        sample.next_step = controller.next_step;
-        sample.err_old = controller.err_old;
-        sample.replica = self.replica;
-        sample
-    }
-}
 
 /// Model time between the plant choosing the epoch and model time 0: lets every process see the
 /// first sample on time.
@@ -334,7 +298,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 PlantSimulator::new(model, s.x0_state::<N>(), s.tolerances),
                 0,
                 (0, 0.0),
-                empty_part(),
+                PlantPart::empty(),
                 None,
             ),
         };
@@ -491,24 +455,6 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
     }
 }
 
-pub(crate) fn empty_part() -> PlantPart {
-    PlantPart {
-        impulses: Vec::new(),
-        final_norm: 0.0,
-        final_time: 0.0,
-        envelope_ratio: f64::NEG_INFINITY,
-        envelope_t: 0.0,
-        half_peaks: [0.0; 2],
-        samples: 0,
-        steps: 0,
-        diverged: false,
-        max_lag: f64::NEG_INFINITY,
-        duplicate_impulses: 0,
-        samples_discarded: 0,
-        shadow: None,
-    }
-}
-
 /// Where a restarted plant goes on from: the state after the last impulse its killed predecessor
 /// journaled (or the initial state), on the run's clock.
 struct Resume<const N: usize> {
@@ -533,7 +479,7 @@ impl<const N: usize> Resume<N> {
             x: s.x0_state::<N>(),
             next_seq: 0,
             last_impulse: (0, 0.0),
-            part: empty_part(),
+            part: PlantPart::empty(),
         };
         for record in records {
             if let JournalRecord::Applied {

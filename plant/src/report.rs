@@ -48,3 +48,24 @@ pub struct ShadowCounts {
     /// past the impulse were not the plant's (counted, never expected on a loop on time).
     pub overruns: u64,
 }
+
+impl PlantPart {
+    /// A part with nothing in it yet.
+    pub fn empty() -> Self {
+        PlantPart {
+            impulses: Vec::new(),
+            final_norm: 0.0,
+            final_time: 0.0,
+            envelope_ratio: f64::NEG_INFINITY,
+            envelope_t: 0.0,
+            half_peaks: [0.0; 2],
+            samples: 0,
+            steps: 0,
+            diverged: false,
+            max_lag: f64::NEG_INFINITY,
+            duplicate_impulses: 0,
+            samples_discarded: 0,
+            shadow: None,
+        }
+    }
+}

@@ -5,8 +5,8 @@
 //! shows the impulse applied, and goes on from that sample's state and step controller, so its
 //! steps are the plant's, bit for bit.
 
-use crate::process::SampleHeader;
 use crate::report::{PlantPart, ShadowCounts};
+use crate::sample::SampleHeader;
 use crate::PlantSimulator;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
@@ -264,7 +264,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 // It watches no envelope (the plant does); JSON has no -inf for "none yet".
                 envelope_ratio: 0.0,
                 max_lag: 0.0,
-                ..crate::process::empty_part()
+                ..PlantPart::empty()
             },
             counts: ShadowCounts::default(),
             publish_lag: LatencyHistogram::new(),

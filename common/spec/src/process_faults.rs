@@ -4,7 +4,6 @@
 
 use crate::quote::excerpt;
 use crate::role::Role;
-use crate::settings::RunSettings;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -372,13 +371,17 @@ impl ProcessFaultPlan {
     }
 
     /// Refuses a fault that names a replica the run does not have.
-    pub fn check_replicas(&self, settings: &RunSettings) -> Result<(), ProcessFaultError> {
-        let beyond = |f: &&ProcessFault| f.replica_index() >= settings.replicas_of(f.role);
+    /// `replicas_of` gives the run's replicas of a role (`RunSettings::replicas_of`).
+    pub fn check_replicas(
+        &self,
+        replicas_of: impl Fn(Role) -> u32,
+    ) -> Result<(), ProcessFaultError> {
+        let beyond = |f: &&ProcessFault| f.replica_index() >= replicas_of(f.role);
         match self.faults.iter().find(beyond) {
             Some(f) => Err(ProcessFaultError::NoSuchReplica {
                 fault: f.to_string(),
                 target: f.target(),
-                replicas: settings.replicas_of(f.role),
+                replicas: replicas_of(f.role),
                 role: f.role.as_str(),
                 flag: match f.role {
                     Role::Plant => "plant-replicas",
@@ -478,16 +481,8 @@ mod tests {
                 "--pause trigger.0@1:0.5"
             ]
         );
-        let settings = |replicas: u32| {
-            let scenario = crate::scenario::ScenarioArgs::default().validate().unwrap();
-            let run = crate::settings::RunArgs {
-                replicas: Some(replicas),
-                ..Default::default()
-            };
-            run.validate(&scenario).unwrap()
-        };
-        assert_eq!(plan.check_replicas(&settings(2)), Ok(()));
-        let e = plan.check_replicas(&settings(1)).unwrap_err().to_string();
+        assert_eq!(plan.check_replicas(|_| 2), Ok(()));
+        let e = plan.check_replicas(|_| 1).unwrap_err().to_string();
         assert!(
             e.contains("names trigger.1, but the run has 1 replica"),
             "{e}"

@@ -121,7 +121,7 @@ impl ResolvedRun {
         let settings = flags.run.validate_in(scenario, file)?;
         let process_faults =
             process_faults_over_file(flags.kills, flags.pauses, scenario.horizon, file)?;
-        process_faults.check_replicas(&settings)?;
+        process_faults.check_replicas(|role| settings.replicas_of(role))?;
         let from_file = |value: fn(&RunTable) -> bool| file.is_some_and(|f| value(&f.spec.run));
         Ok(Self {
             sample_interval_given: flags.run.sample_interval.is_some()
