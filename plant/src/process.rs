@@ -3,7 +3,7 @@
 //! it arrives, cutting the step there. It is never told `t_k + tau`, so the delay it sees is real.
 
 use crate::report::PlantPart;
-use crate::sample::SampleHeader;
+use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::AppliedImpulse;
@@ -91,16 +91,14 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         flags: u32,
     ) -> Result<(), RoleError> {
         let sample = self.sample(segment, x_end, flags);
-        let submitted = monotonic_ns();
-        let lag = self.clock.model_at(submitted) - segment.t1;
-        self.part.max_lag = self.part.max_lag.max(lag);
-        self.publish_lag.record((lag * 1e9) as i64);
-        self.states
-            .send(sample, self.seq, segment.t1, &self.clock, |s| {
-                s.send_ns = monotonic_ns()
-            })?;
+        publish_sample(
+            &mut self.states,
+            sample,
+            &self.clock,
+            &mut self.part,
+            &mut self.publish_lag,
+        )?;
         self.seq += 1;
-        self.part.samples += 1;
         Ok(())
     }
 
@@ -369,15 +367,17 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 // CPU stalled), and spinning on for it at the plant's priority would take the
                 // CPU from the trigger beside it, making the state path late too. The jump
                 // lands at the impulse's own stamp however late it is read.
-                let now = monotonic_ns();
-                let spin_from = self
-                    .announced
-                    .iter()
-                    .filter(|&&(_, t)| now < t + HYBRID_SPIN_NS)
-                    .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
-                    .min()
-                    .filter(|_| self.ctx.settings.replicas == 1)
-                    .unwrap_or(u64::MAX);
+                let spin_from = if self.ctx.settings.replicas == 1 {
+                    let now = monotonic_ns();
+                    self.announced
+                        .iter()
+                        .filter(|&&(_, t)| now < t + HYBRID_SPIN_NS)
+                        .map(|&(_, t)| t.saturating_sub(HYBRID_SPIN_NS))
+                        .min()
+                        .unwrap_or(u64::MAX)
+                } else {
+                    u64::MAX
+                };
                 let wake = self.states.next_release().map_or(due, |r| r.min(due));
                 let Some(impulse) = self.impulses.receive_until_spinning_from(wake, spin_from)?
                 else {

@@ -6,7 +6,7 @@
 //! steps are the plant's, bit for bit.
 
 use crate::report::{PlantPart, ShadowCounts};
-use crate::sample::SampleHeader;
+use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
@@ -34,6 +34,8 @@ enum Holding {
 
 pub(crate) struct ShadowLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     ctx: &'a RunContext,
+    /// The node its ports belong to, alive as long as they are.
+    _node: Node<S>,
     states: FaultyOutbox<S, StateSample>,
     /// The state channel as the triggers see it: the plant's samples (and this shadow's own).
     plant_samples: Inbox<S, StateSample>,
@@ -214,15 +216,14 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
         }
         let x = *self.plant.state();
         let sample = header.sample(&segment, &x, self.plant.controller(), 0);
-        let lag = header.clock.model_at(monotonic_ns()) - segment.t1;
-        self.part.max_lag = self.part.max_lag.max(lag);
-        self.publish_lag.record((lag * 1e9) as i64);
-        self.states
-            .send(sample, header.seq, segment.t1, &header.clock, |s| {
-                s.send_ns = monotonic_ns()
-            })?;
+        publish_sample(
+            &mut self.states,
+            sample,
+            &header.clock,
+            &mut self.part,
+            &mut self.publish_lag,
+        )?;
         self.published_to = segment.t1;
-        self.part.samples += 1;
         self.header = Some(SampleHeader {
             seq: header.seq + 1,
             ..header
@@ -253,6 +254,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let states = FaultyOutbox::new(states, etic_spec::faults::Channel::State, ctx.faults.state);
         Ok(Some(ShadowLoop {
             ctx,
+            _node: node,
             states,
             plant_samples,
             snapshots,

@@ -294,7 +294,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
             actuator_presence: PeerPresence::new("actuator", ctx.settings.stall_timeout_ns),
             highest_seq: None,
-            recent: std::collections::VecDeque::with_capacity(RECENT_SAMPLES),
+            // Kept only with plant replicas: grown, not allocated up front.
+            recent: std::collections::VecDeque::new(),
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
             lp.resume_from(&earlier)?;

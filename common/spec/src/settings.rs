@@ -396,17 +396,28 @@ pub const MAX_REPLICAS: u32 = 2;
 
 /// `--replicas`, 1 to [`MAX_REPLICAS`].
 fn check_replicas(given: Option<u32>) -> Result<u32, RunArgsError> {
-    let replicas = given.unwrap_or(1);
-    if (1..=MAX_REPLICAS).contains(&replicas) {
-        Ok(replicas)
+    replica_count("replicas", given.unwrap_or(1), MAX_REPLICAS, || {
+        format!(
+            "expected 1 to {MAX_REPLICAS}: one trigger and one actuator per CPU, on a machine of \
+             {MAX_REPLICAS} CPUs"
+        )
+    })
+}
+
+/// `count` if it is from 1 to `max`, else `--flag count` refused for `reason`.
+fn replica_count(
+    flag: &'static str,
+    count: u32,
+    max: u32,
+    reason: impl FnOnce() -> String,
+) -> Result<u32, RunArgsError> {
+    if (1..=max).contains(&count) {
+        Ok(count)
     } else {
         Err(RunArgsError::OutOfRange {
-            flag: "replicas",
-            value: f64::from(replicas),
-            reason: format!(
-                "expected 1 to {MAX_REPLICAS}: one trigger and one actuator per CPU, on a machine \
-                 of {MAX_REPLICAS} CPUs"
-            ),
+            flag,
+            value: f64::from(count),
+            reason: reason(),
         })
     }
 }
@@ -523,19 +534,17 @@ const SAMPLES_PER_STALL: f64 = 4.0;
 /// triggers and actuators alone still lost an event or two per thousand to a stall of the
 /// plant's CPU, and none with the shadow (bench/RESULTS.md).
 fn check_plant_replicas(given: Option<u32>, replicas: u32) -> Result<u32, RunArgsError> {
-    let plant_replicas = given.unwrap_or(replicas);
-    if (1..=replicas).contains(&plant_replicas) {
-        Ok(plant_replicas)
-    } else {
-        Err(RunArgsError::OutOfRange {
-            flag: "plant-replicas",
-            value: f64::from(plant_replicas),
-            reason: format!(
+    replica_count(
+        "plant-replicas",
+        given.unwrap_or(replicas),
+        replicas,
+        || {
+            format!(
                 "expected 1 to {replicas} (the run's --replicas): a second plant feeds a second \
-                 trigger on the other CPU"
-            ),
-        })
-    }
+             trigger on the other CPU"
+            )
+        },
+    )
 }
 
 /// Least wall time between two state samples by default.

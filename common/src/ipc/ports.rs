@@ -1132,13 +1132,14 @@ mod tests {
             drop(ready);
             handle.join().unwrap();
         }
+        // Cleaned up before the verdict, so a failure leaves nothing in /dev/shm.
+        drop((inbox, node));
+        remove_domain_if_unused::<ipc::Service>(&ctx);
         assert!(
             slowest < 25_000_000,
             "a wake-up took {} ms",
             slowest / 1_000_000
         );
-        drop((inbox, node));
-        remove_domain_if_unused::<ipc::Service>(&ctx);
     }
 
     #[test]
