@@ -561,10 +561,28 @@ fn remove_half_made_nodes(ctx: &RunContext) -> u64 {
     removed
 }
 
+/// Removes the run's files once no node of the run is left, dead or alive: what a process killed
+/// while it shut down left. The death signal makes a role shut down when its launcher dies, and a
+/// SIGKILL that lands while it drops a listener leaves the listener's `.event_mgmt` segment after
+/// the port has left its service, so no dead node's cleanup knows of it any more.
+fn remove_orphans(ctx: &RunContext) {
+    let mut nodes = 0;
+    let listed = Node::<ipc::Service>::list(&ctx.config, |_| {
+        nodes += 1;
+        CallbackProgression::Continue
+    });
+    if listed.is_ok() && nodes == 0 {
+        for file in run_files(ctx) {
+            let _ = std::fs::remove_file(file);
+        }
+    }
+}
+
 /// Removes what dead nodes of the run left behind and lists the run's files still present, in
 /// /dev/shm and under iceoryx2's root. Called once every process of the run has been reaped.
 pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
     let cleaned = clean_dead_nodes(ctx) + remove_half_made_nodes(ctx);
+    remove_orphans(ctx);
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
     let leftovers = run_files(ctx)
         .iter()

@@ -326,16 +326,18 @@ fn the_next_run_removes_the_directory_a_killed_launcher_left() {
     // What the killed processes left in shared memory is the dead run's own business (its id's
     // next run cleans it); this test removes it so as to leave nothing behind.
     let ctx = super::context_of(&id);
-    wait_for(
-        Duration::from_secs(20),
-        "the dead run's shared memory to go",
-        || {
-            etic::launch::clean_run_resources(&ctx)
-                .1
-                .is_empty()
-                .then_some(())
-        },
-    );
+    let start = Instant::now();
+    loop {
+        let left = etic::launch::clean_run_resources(&ctx).1;
+        if left.is_empty() {
+            break;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "the dead run's shared memory is still there: {left:?}"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 // `cargo install --path etic` puts etic alone in ~/.cargo/bin: etic finds the role binaries next
