@@ -8,7 +8,8 @@ use etic_common::ipc::clock::{monotonic_ns, spin_until_ns, ModelClock};
 use etic_common::ipc::journal::{Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS,
+    wait_precisely_until, FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS, IMPULSE_QOS,
+    SNAPSHOT_QOS,
 };
 use etic_common::ipc::run::{
     RunContext, WaitStrategy, IMPULSE_CHANNEL, PEER_CHECK_NS, SNAPSHOT_CHANNEL,
@@ -98,14 +99,9 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
     type Part = ActuatorPart;
 
     fn open(ctx: &'a RunContext, node: Node<S>, _: ()) -> Result<Option<Self>, RoleError> {
-        let snapshots = Inbox::<S, ControllerSnapshot>::open(
-            &node,
-            ctx,
-            SNAPSHOT_CHANNEL,
-            ChannelQos::queue(64),
-        )?;
-        let impulses =
-            Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
+        let snapshots =
+            Inbox::<S, ControllerSnapshot>::open(&node, ctx, SNAPSHOT_CHANNEL, SNAPSHOT_QOS)?;
+        let impulses = Outbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
         let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
         // A restarted actuator counts its predecessor's impulses; the snapshots it held died with
         // it.
@@ -136,6 +132,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 arrived_late: 0,
                 duplicate_snapshots: 0,
                 woke_past_fire_time: 0,
+                observer_drops: 0,
             },
             snapshot_hop: LatencyHistogram::new(),
             fire_error: LatencyHistogram::new(),
@@ -220,6 +217,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
 
     fn finish(&mut self) -> Finished<ActuatorPart> {
         self.part.duplicate_snapshots = self.first_copies.dropped();
+        self.part.observer_drops = self.impulses.outbox().dropped_for_observers();
         Finished {
             part: self.part.clone(),
             faults: self.impulses.log().to_vec(),

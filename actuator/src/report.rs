@@ -20,4 +20,7 @@ pub struct ActuatorPart {
     /// rest of a fire error's tail is the CPU taken away while spinning.
     #[serde(default)]
     pub woke_past_fire_time: u64,
+    /// Messages an observer (a recorder, a watcher) missed, its queue full: dropped for it alone.
+    #[serde(default)]
+    pub observer_drops: u64,
 }

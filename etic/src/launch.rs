@@ -54,6 +54,9 @@ pub enum LaunchError {
     /// The run's directory could not be made, or the run id is taken.
     #[error(transparent)]
     RunDir(#[from] crate::run_dir::RunDirError),
+    /// The recording could not be started.
+    #[error(transparent)]
+    Record(#[from] etic_record::RecordError),
     /// A file of the run's directory could not be written.
     #[error("cannot write {path}: {source}")]
     JournalDir {
@@ -69,6 +72,7 @@ impl LaunchError {
     pub fn exit_code(&self) -> u8 {
         match self {
             Self::RunDir(e) if e.is_bad_input() => 2,
+            Self::Record(e) if e.is_bad_input() => 2,
             _ => 3,
         }
     }
@@ -234,6 +238,11 @@ pub struct LaunchOutcome {
     pub stop_signal: Option<i32>,
     /// The accounting read back from the journals.
     pub journal: JournalAccounting,
+    /// The run's clock, once the plant had started it.
+    pub clock: Option<ModelClock>,
+    /// CPU seconds the launcher itself used (its supervision and, with `--record`, the
+    /// recorder's threads).
+    pub launcher_cpu_seconds: f64,
 }
 
 struct Running {
@@ -443,10 +452,15 @@ fn signal_child(pid: u32, signal: libc::c_int) {
 }
 
 fn children_cpu_seconds() -> f64 {
+    cpu_seconds(libc::RUSAGE_CHILDREN)
+}
+
+/// User and system CPU seconds of `who` (`RUSAGE_SELF` or `RUSAGE_CHILDREN`).
+fn cpu_seconds(who: libc::c_int) -> f64 {
     // SAFETY: getrusage writes into the zeroed struct we own.
     let usage = unsafe {
         let mut u: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_CHILDREN, &mut u);
+        libc::getrusage(who, &mut u);
         u
     };
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
@@ -603,6 +617,18 @@ pub fn launch(
     histograms: Option<&Path>,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<LaunchOutcome, LaunchError> {
+    Ok(launch_recorded(ctx, histograms, None, on_status)?.0)
+}
+
+/// As [`launch`], recording the run's messages to `record` (an MCAP file) when given: the
+/// recording joins the channels before the roles start, and is handed back stopped, for the
+/// caller to add the run's records and report and finish.
+pub fn launch_recorded(
+    ctx: &RunContext,
+    histograms: Option<&Path>,
+    record: Option<&Path>,
+    on_status: &mut dyn FnMut(&LiveStatus),
+) -> Result<(LaunchOutcome, Option<etic_record::Recording>), LaunchError> {
     let process_faults = &ctx.process_faults;
     // First what the user can fix by what they typed (TMPDIR, a run id in use), and before any
     // iceoryx2 resource exists.
@@ -612,9 +638,29 @@ pub fn launch(
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
     let args = role_args(ctx, &journals, histograms)?;
+    let cpu_before = self_cpu_seconds();
+    // After the run directory: its lock says the run id is this run's alone, so the recording
+    // joins no other run's channels.
+    let mut recording = match record {
+        Some(path) => Some(etic_record::Recording::start::<ipc::Service>(
+            path,
+            ctx,
+            &ctx.spec().to_toml(),
+        )?),
+        None => None,
+    };
     // Every child, restarts included, is spawned from here, on the thread that called `launch`,
     // which lives as long as the loop runs: the children's death signal follows that thread.
-    let mut supervisor = Supervisor::spawn_roles(ctx, &journals, binaries, args, process_faults)?;
+    let mut supervisor =
+        match Supervisor::spawn_roles(ctx, &journals, binaries, args, process_faults) {
+            Ok(supervisor) => supervisor,
+            Err(e) => {
+                if let Some(recording) = recording {
+                    recording.abandon();
+                }
+                return Err(e);
+            }
+        };
     while supervisor.poll_children() {
         let now = monotonic_ns();
         supervisor.follow_journals(now, on_status);
@@ -626,9 +672,21 @@ pub fn launch(
         supervisor.kill_after_grace(now);
         std::thread::sleep(Duration::from_millis(2));
     }
-    let outcome = supervisor.collect();
+    // Before the run's shared memory is cleaned: the recorder's ports are the last of the run.
+    let stopped = recording.as_mut().map(etic_record::Recording::stop);
+    let mut outcome = supervisor.collect();
     drop(journals);
-    Ok(outcome)
+    if let Some(Err(e)) = stopped {
+        outcome
+            .failure
+            .get_or_insert(format!("the recording failed: {e}"));
+    }
+    outcome.launcher_cpu_seconds = self_cpu_seconds() - cpu_before;
+    Ok((outcome, recording))
+}
+
+fn self_cpu_seconds() -> f64 {
+    cpu_seconds(libc::RUSAGE_SELF)
 }
 
 /// The flags every role gets: the run's spec, one file that holds all of it (scenario, settings,
@@ -1025,6 +1083,8 @@ impl<'a> Supervisor<'a> {
                 None
             },
             journal,
+            clock: self.watch.clock,
+            launcher_cpu_seconds: 0.0,
         }
     }
 

@@ -1,6 +1,7 @@
 //! The etic command's library: the one-process closed loop in virtual time ([`closed_loop`]),
 //! the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
-//! ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the figures
+//! ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the replay of a recording
+//! ([`replay`]), the figures
 //! ([`figures`]), the output checks ([`output_paths`]) and the command line over them
 //! ([`commands`]). `main.rs` only parses flags and maps outcomes to exit codes.
 
@@ -10,6 +11,7 @@ pub mod figures;
 pub mod launch;
 pub mod output_paths;
 pub mod progress;
+pub mod replay;
 pub mod report;
 pub mod run_dir;
 pub mod sweep;

@@ -1024,3 +1024,7 @@ mod second_user;
 // per id, a killed launcher's directory removed by the next run, binaries found on PATH.
 #[path = "real_loop/files.rs"]
 mod files;
+
+// --record: the MCAP file read back by the Python mcap package, and bad recording paths refused.
+#[path = "real_loop/recording.rs"]
+mod recording;

@@ -11,7 +11,7 @@ use etic_common::ipc::journal::{Journal, JournalError, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
-    wait_precisely_until, ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS,
+    wait_precisely_until, FaultyOutbox, Inbox, LoopService, Outbox, IMPULSE_QOS, STATE_QOS,
 };
 use etic_common::ipc::run::{
     RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
@@ -256,8 +256,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             None => None,
         };
         let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-        let impulses =
-            Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, ChannelQos::queue(64))?;
+        let impulses = Inbox::<S, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
         // A restarted plant joins a run in progress: its peers are there, or coming back.
         if resume.is_none()
             && !wait_for_peers(&node, &states, &impulses, ctx.settings.plant_replicas)?
@@ -442,6 +441,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 .outbox()
                 .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
         }
+        self.part.observer_drops = self.states.outbox().dropped_for_observers();
         Finished {
             part: self.part.clone(),
             faults: self.states.log().to_vec(),

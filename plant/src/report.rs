@@ -32,6 +32,9 @@ pub struct PlantPart {
     /// With replicas: samples discarded for a receiver whose queue was full.
     #[serde(default)]
     pub samples_discarded: u64,
+    /// Messages an observer (a recorder, a watcher) missed, its queue full: dropped for it alone.
+    #[serde(default)]
+    pub observer_drops: u64,
     /// The shadow's counts (`plant.1` of `--plant-replicas 2`; absent for the plant itself).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub shadow: Option<ShadowCounts>,
@@ -65,6 +68,7 @@ impl PlantPart {
             max_lag: f64::NEG_INFINITY,
             duplicate_impulses: 0,
             samples_discarded: 0,
+            observer_drops: 0,
             shadow: None,
         }
     }

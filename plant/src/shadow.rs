@@ -10,7 +10,7 @@ use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
+use etic_common::ipc::ports::{FaultyOutbox, Inbox, LoopService, Outbox, SNAPSHOT_QOS, STATE_QOS};
 use etic_common::ipc::run::{
     RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
@@ -243,12 +243,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let s = &ctx.scenario;
         let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         let plant_samples = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-        let snapshots = Inbox::<S, ControllerSnapshot>::open(
-            &node,
-            ctx,
-            SNAPSHOT_CHANNEL,
-            ChannelQos::queue(64),
-        )?;
+        let snapshots =
+            Inbox::<S, ControllerSnapshot>::open(&node, ctx, SNAPSHOT_CHANNEL, SNAPSHOT_QOS)?;
         // The state channel's faults hit the shadow's copies as they hit the plant's: a fault
         // injected on the channel is not masked by the copy that bypassed it.
         let states = FaultyOutbox::new(states, etic_spec::faults::Channel::State, ctx.faults.state);
@@ -294,6 +290,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         self.part.final_time = self.plant.time();
         self.part.steps = self.plant.stats().steps;
         self.part.samples_discarded = self.states.outbox().discarded();
+        self.part.observer_drops = self.states.outbox().dropped_for_observers();
         self.part.shadow = Some(self.counts);
         Finished {
             part: self.part.clone(),

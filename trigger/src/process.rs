@@ -8,7 +8,7 @@ use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::DetectedEvent;
 use etic_common::ipc::journal::{read_journal, Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{ChannelQos, FaultyOutbox, Inbox, LoopService, Outbox, STATE_QOS};
+use etic_common::ipc::ports::{FaultyOutbox, Inbox, LoopService, Outbox, SNAPSHOT_QOS, STATE_QOS};
 use etic_common::ipc::run::{
     RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
@@ -246,12 +246,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
     type Part = TriggerPart;
 
     fn open(ctx: &'a RunContext, node: Node<S>, model: P) -> Result<Option<Self>, RoleError> {
-        let snapshots = Outbox::<S, ControllerSnapshot>::open(
-            &node,
-            ctx,
-            SNAPSHOT_CHANNEL,
-            ChannelQos::queue(64),
-        )?;
+        let snapshots =
+            Outbox::<S, ControllerSnapshot>::open(&node, ctx, SNAPSHOT_CHANNEL, SNAPSHOT_QOS)?;
         let states = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         let s = &ctx.scenario;
         let (journal, earlier) = Journal::open(ctx.journal.as_ref())?;
@@ -287,6 +283,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 stale_samples: 0,
                 shadow_samples: 0,
                 differing_copies: 0,
+                observer_drops: 0,
             },
             state_hop: LatencyHistogram::new(),
             detection_lag: LatencyHistogram::new(),
@@ -377,6 +374,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         }
         self.part.rule_samples = self.rule.samples_examined();
         self.part.snapshots_discarded = self.snapshots.outbox().discarded();
+        self.part.observer_drops = self.snapshots.outbox().dropped_for_observers();
         self.part.missed_impulses = self.rule.missed_impulses();
         Finished {
             part: self.part.clone(),

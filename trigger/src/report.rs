@@ -22,6 +22,9 @@ pub struct TriggerPart {
     /// With replicas: snapshots discarded for an actuator replica whose queue was full.
     #[serde(default)]
     pub snapshots_discarded: u64,
+    /// Messages an observer (a recorder, a watcher) missed, its queue full: dropped for it alone.
+    #[serde(default)]
+    pub observer_drops: u64,
     /// With plant replicas: later copies of samples already taken, dropped.
     #[serde(default)]
     pub duplicate_samples: u64,

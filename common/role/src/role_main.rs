@@ -44,6 +44,11 @@ pub struct RoleCli {
     /// --replicas (`etic run` gives each its own).
     #[arg(long, default_value_t = 0)]
     replica: u32,
+    /// Record the run's channels (every process's messages, not only this one's) to FILE.mcap,
+    /// with this process's report attached; give it to one process of a run started by hand
+    /// (`etic run --record` records from the launcher).
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
 }
 
 /// The body of a role binary: parses flags, validates, places the process, runs `body` and prints
@@ -83,8 +88,19 @@ where
         resume: cli.resume,
     });
     ctx.replica = cli.replica;
+    // Before the process is pinned: the recorder's threads keep the CPUs the process was given,
+    // and do not take the pinned role's.
+    let mut recording = match cli.record.as_ref().map(|path| start_recording(path, &ctx)) {
+        Some(Err(e)) => {
+            eprintln!("{}: {e}", role.as_str());
+            return ExitCode::from(if e.is_bad_input() { 2 } else { 3 });
+        }
+        Some(Ok(recording)) => Some(recording),
+        None => None,
+    };
     place_process(role, &ctx);
     let (mut report, histograms, error) = body(&ctx);
+    let recorded = recording.as_mut().map(etic_record::Recording::stop);
     report.stop_signal = signals::stop_signal();
     // The last process of a run to leave takes the run's domain segment with it.
     ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);
@@ -101,8 +117,36 @@ where
             code = code.max(3);
         }
     }
+    if let Some(recording) = recording {
+        let counts = recording.counts();
+        let json = serde_json::to_string_pretty(&report).unwrap_or_default();
+        match recorded
+            .unwrap_or(Ok(()))
+            .and_then(|()| recording.finish(json.as_bytes()))
+        {
+            Ok(path) => eprintln!(
+                "{}: recorded {} messages to {} ({} the recorder's queue dropped)",
+                role.as_str(),
+                counts.messages.values().sum::<u64>(),
+                path.display(),
+                counts.queue_drops
+            ),
+            Err(e) => {
+                eprintln!("{}: {e}", role.as_str());
+                code = code.max(3);
+            }
+        }
+    }
     print_report(&cli, role, &report, failure_code == 0);
     ExitCode::from(code)
+}
+
+fn start_recording(
+    path: &std::path::Path,
+    ctx: &RunContext,
+) -> Result<etic_record::Recording, etic_record::RecordError> {
+    let spec = ctx.spec().to_toml();
+    etic_record::Recording::start::<iceoryx2::prelude::ipc::Service>(path, ctx, &spec)
 }
 
 /// Help and version are printed (exit 0); any other flag error is one line, exit 2.

@@ -57,6 +57,20 @@ pub fn favour_this_process() {
     }
 }
 
+/// Puts the calling thread in the idle scheduling class (`SCHED_IDLE`; on Linux a thread's policy
+/// is its own): it runs on CPU time nothing else wants and never preempts a thread of the normal
+/// class. For threads beside the loop, such as a recorder's, which must not take a CPU from a
+/// role that wakes or spins; falls back to nice 19 where the class is refused.
+pub fn defer_this_thread() {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler and setpriority on the calling thread, with a valid parameter.
+    unsafe {
+        if libc::sched_setscheduler(0, libc::SCHED_IDLE, &param) != 0 {
+            libc::setpriority(libc::PRIO_PROCESS, 0, 19);
+        }
+    }
+}
+
 /// Why a thread could not be pinned to a CPU.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum PinError {

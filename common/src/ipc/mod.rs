@@ -8,4 +8,5 @@ pub mod latency;
 pub mod ports;
 pub mod run;
 pub mod signals;
+pub mod tap;
 pub mod wire;

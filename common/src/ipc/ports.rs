@@ -55,10 +55,18 @@ const SUMMARY_KEY: &str = "etic.summary";
 /// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.
 pub const HYBRID_SPIN_NS: u64 = 1_000_000;
 
+/// The port name of an observer's receivers (a recorder, a watcher): the loop's senders never wait
+/// for them, drop what a full observer cannot take and count it, and leave them out of the
+/// receivers they count as the loop's.
+pub const OBSERVER_PORT: &str = "etic.observer";
+
+/// Observers a channel has room for beside the loop's own receivers: a recorder and two watchers.
+pub const OBSERVER_ROOM: usize = 3;
+
 /// iceoryx2's error behind one of ours, kept whole as its `source()`.
 pub type TransportCause = Box<dyn std::error::Error + Send + Sync + 'static>;
 
-fn cause(e: impl std::error::Error + Send + Sync + 'static) -> TransportCause {
+pub(crate) fn cause(e: impl std::error::Error + Send + Sync + 'static) -> TransportCause {
     Box::new(e)
 }
 
@@ -146,6 +154,12 @@ pub const STATE_QOS: ChannelQos = ChannelQos {
     buffer: 256,
     history: 128,
 };
+
+/// The snapshot channel: a queue of 64, far more than the events pending at once.
+pub const SNAPSHOT_QOS: ChannelQos = ChannelQos::queue(64);
+
+/// The impulse channel: as the snapshot channel (announcements and impulses).
+pub const IMPULSE_QOS: ChannelQos = ChannelQos::queue(64);
 
 impl ChannelQos {
     /// A queue of `buffer` samples and no history.
@@ -284,13 +298,13 @@ fn summary_value(ctx: &RunContext) -> String {
     line
 }
 
-struct Services<S: Service, T: Debug + ZeroCopySend + 'static> {
-    name: String,
-    pubsub: PubSubFactory<S, T, ()>,
+pub(crate) struct Services<S: Service, T: Debug + ZeroCopySend + 'static> {
+    pub(crate) name: String,
+    pub(crate) pubsub: PubSubFactory<S, T, ()>,
     event: iceoryx2::service::port_factory::event::PortFactory<S>,
 }
 
-fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+pub(crate) fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     node: &Node<S>,
     ctx: &RunContext,
     channel: &str,
@@ -328,8 +342,8 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
             .subscriber_max_buffer_size(qos.buffer)
             .subscriber_max_borrowed_samples(2)
             .max_publishers(replicas)
-            .max_subscribers(replicas + 1)
-            .max_nodes(2 * replicas + 2)
+            .max_subscribers(replicas + 1 + OBSERVER_ROOM)
+            .max_nodes(2 * replicas + 2 + OBSERVER_ROOM)
     };
     let pubsub = match builder().open_or_create_with_attributes(&verifier) {
         Ok(f) => f,
@@ -363,6 +377,34 @@ fn open_services<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     })
 }
 
+/// Opens the publish/subscribe service `name` as it is, whatever its settings.
+pub(crate) fn reopen<S: Service, T: Debug + ZeroCopySend + 'static>(
+    node: &Node<S>,
+    name: &str,
+) -> Result<PubSubFactory<S, T, ()>, TransportCause> {
+    let service_name = ServiceName::new(name).map_err(cause)?;
+    node.service_builder(&service_name)
+        .publish_subscribe::<T>()
+        .open()
+        .map_err(cause)
+}
+
+/// Whether the receiver `port_id` of the service is an observer's.
+fn is_observer<S: Service, T: Debug + ZeroCopySend + 'static>(
+    directory: &PubSubFactory<S, T, ()>,
+    port_id: u128,
+) -> bool {
+    let mut observer = false;
+    directory.dynamic_config().list_subscribers(|details| {
+        if details.subscriber_id.value() == port_id {
+            observer = details.subscriber_name.as_str() == OBSERVER_PORT;
+            return CallbackProgression::Stop;
+        }
+        CallbackProgression::Continue
+    });
+    observer
+}
+
 /// A received message, still in the sender's shared memory until dropped.
 type Sample<S, T> = iceoryx2::sample::Sample<S, T, ()>;
 
@@ -385,6 +427,8 @@ pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     notify: bool,
     /// Messages not delivered to a receiver whose queue was full (replicated runs only).
     discarded: std::sync::Arc<std::sync::atomic::AtomicU64>,
+    /// Messages not delivered to an observer whose queue was full.
+    dropped_for_observers: std::sync::Arc<std::sync::atomic::AtomicU64>,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
@@ -397,7 +441,10 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         ctx: &RunContext,
         channel: &str,
         qos: ChannelQos,
-    ) -> Result<Self, ConnectError> {
+    ) -> Result<Self, ConnectError>
+    where
+        S: 'static,
+    {
         let services = open_services::<S, T>(node, ctx, channel, qos)?;
         let err = |source: TransportCause| ConnectError::Service {
             name: services.name.clone(),
@@ -406,14 +453,23 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         let stall = Duration::from_nanos(ctx.settings.stall_timeout_ns);
         let replicated = ctx.settings.replicas > 1;
         let discarded = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+        let dropped_for_observers = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
         let publisher = while_the_dead_linger::<S, _, _>(ctx, || {
             let discarded = discarded.clone();
+            let dropped_for_observers = dropped_for_observers.clone();
+            // The handler's own view of the service: it looks up who a full receiver is.
+            let directory = reopen::<S, T>(node, &services.name).map_err(|e| (false, e))?;
             services
                 .pubsub
                 .publisher_builder()
                 .backpressure_strategy(BackpressureStrategy::RetryUntilDelivered)
                 .set_backpressure_handler(move |info: &BackpressureInfo| {
-                    if replicated {
+                    // Asked once per message and full receiver on the first try, again on every
+                    // retry: an observer is never retried, so later tries are the loop's own.
+                    if info.retries == 0 && is_observer(&directory, info.receiver_port_id) {
+                        dropped_for_observers.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        BackpressureAction::DiscardData
+                    } else if replicated {
                         // Called once per message and full receiver, on the first try.
                         discarded.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
                         BackpressureAction::DiscardData
@@ -427,10 +483,10 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
                 .map_err(|e| {
                     let lingering =
                         matches!(e, PublisherCreateError::ExceedsMaxSupportedPublishers);
-                    (lingering, e)
+                    (lingering, cause(e))
                 })
         })
-        .map_err(|e| err(cause(e)))?;
+        .map_err(err)?;
         let notifier = while_the_dead_linger::<S, _, _>(ctx, || {
             services.event.notifier_builder().create().map_err(|e| {
                 let lingering = matches!(e, NotifierCreateError::ExceedsMaxSupportedNotifiers);
@@ -448,12 +504,19 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
             // Spinning receivers never sleep, so waking them would cost a syscall for nothing.
             notify: ctx.settings.wait != WaitStrategy::Spin,
             discarded,
+            dropped_for_observers,
         })
     }
 
     /// Messages a replicated run discarded for a receiver whose queue was full.
     pub fn discarded(&self) -> u64 {
         self.discarded.load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// Messages an observer (a recorder, a watcher) missed because its queue was full.
+    pub fn dropped_for_observers(&self) -> u64 {
+        self.dropped_for_observers
+            .load(std::sync::atomic::Ordering::Relaxed)
     }
 
     /// Sends a copy of `value` and wakes a blocked receiver.
@@ -519,12 +582,17 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
         Ok(())
     }
 
-    /// Receivers connected.
+    /// The loop's receivers connected (observers left out).
     pub fn receivers(&self) -> usize {
+        let mut loop_receivers = 0;
         self.services
             .pubsub
             .dynamic_config()
-            .number_of_subscribers()
+            .list_subscribers(|details| {
+                loop_receivers += usize::from(details.subscriber_name.as_str() != OBSERVER_PORT);
+                CallbackProgression::Continue
+            });
+        loop_receivers
     }
 
     /// Waits (at most `timeout_ns`) until every receiver has left, so the last messages are read

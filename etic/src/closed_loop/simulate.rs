@@ -231,6 +231,52 @@ impl EnvelopeMonitor {
     }
 }
 
+/// When each event's impulse is due, by event number `k` (from 1).
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum DelaySchedule {
+    /// `tau` after its event: the paper's loop.
+    #[default]
+    Nominal,
+    /// `delays[k - 1]` after its event (`None`: never applied); past the list, the list again from
+    /// its start, or its last entry held. A real run's delays applied to another scenario.
+    Delays {
+        /// The delays, by event number.
+        delays: Vec<Option<f64>>,
+        /// What events past the list get.
+        beyond: Beyond,
+    },
+}
+
+/// What [`DelaySchedule::Delays`] gives events past its list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Beyond {
+    /// The list again from its start.
+    #[default]
+    Cycle,
+    /// Its last entry, for ever.
+    Hold,
+}
+
+impl DelaySchedule {
+    /// When event `k` at `t_event` has its impulse due, `None` if never.
+    pub fn fire_at(&self, k: u64, t_event: f64, tau: f64) -> Option<f64> {
+        let index = (k as usize).saturating_sub(1);
+        match self {
+            Self::Nominal => Some(t_event + tau),
+            Self::Delays { delays, .. } if delays.is_empty() => Some(t_event + tau),
+            Self::Delays { delays, beyond } => {
+                let delay = match (delays.get(index), beyond) {
+                    (Some(d), _) => *d,
+                    (None, Beyond::Cycle) => delays[index % delays.len()],
+                    (None, Beyond::Hold) => delays[delays.len() - 1],
+                };
+                delay.map(|d| t_event + d)
+            }
+        }
+    }
+}
+
 /// Runs the loop from `x0` until the horizon (or until it diverges or goes Zeno).
 pub fn run_loop<P: Plant<N>, const N: usize>(
     model: P,
@@ -251,7 +297,18 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
     cfg: &LoopConfig,
     progress: &mut dyn FnMut(f64),
 ) -> LoopOutcome {
-    let mut closed = ClosedLoop::new(model, x0, cfg);
+    run_loop_scheduled(model, x0, cfg, &DelaySchedule::Nominal, progress)
+}
+
+/// As [`run_loop_observed`], each impulse due when `schedule` says.
+pub fn run_loop_scheduled<P: Plant<N>, const N: usize>(
+    model: P,
+    x0: State<N>,
+    cfg: &LoopConfig,
+    schedule: &DelaySchedule,
+    progress: &mut dyn FnMut(f64),
+) -> LoopOutcome {
+    let mut closed = ClosedLoop::new(model, x0, cfg, schedule);
     let stop = loop {
         if let Some(stop) = closed.step(progress) {
             break stop;
@@ -264,6 +321,7 @@ pub fn run_loop_observed<P: Plant<N>, const N: usize>(
 /// actuator's buffer, the three channels' faults, and what the run records.
 struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
     cfg: &'c LoopConfig,
+    schedule: &'c DelaySchedule,
     plant: PlantSimulator<P, N>,
     trigger: Trigger,
     buffer: SnapshotBuffer<N>,
@@ -287,7 +345,7 @@ struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
 }
 
 impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
-    fn new(model: P, x0: State<N>, cfg: &'c LoopConfig) -> Self {
+    fn new(model: P, x0: State<N>, cfg: &'c LoopConfig, schedule: &'c DelaySchedule) -> Self {
         let plant = PlantSimulator::new(model, x0, cfg.tolerances);
         let v0 = plant.lyapunov();
         let mut monitor = EnvelopeMonitor {
@@ -307,6 +365,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
         }
         Self {
             cfg,
+            schedule,
             trigger: Trigger::new(cfg.trigger, cfg.line, cfg.delta, cfg.period)
                 .with_impulse_deadline(cfg.impulse_deadline),
             buffer: SnapshotBuffer::<N>::new(),
@@ -441,13 +500,17 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
                 norm_after_impulse: None,
                 real_delay: None,
             });
+            // The schedule's impulse never fired: the trigger waits for it as for a lost one.
+            let Some(due) = self.schedule.fire_at(k, hit.t, cfg.tau) else {
+                continue;
+            };
             // The snapshot leaves the trigger once it has seen the sample; the actuator fires
             // each copy that arrives at t_k + tau, or on arrival if that is later; the impulse
             // then travels to the plant. Held copies leave behind the next message.
             let snapshot = Snapshot {
                 k,
                 t_event: hit.t,
-                fire_at: hit.t + cfg.tau,
+                fire_at: due,
                 u: model.impulse(hit.t, &hit.x),
             };
             let arrivals = self
@@ -456,7 +519,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
             self.fault_log.extend(self.snapshot_faults.take_log());
             for arrival in arrivals {
                 let s = arrival.value;
-                let fired = (s.t_event + cfg.tau).max(arrival.at);
+                let fired = s.fire_at.max(arrival.at);
                 let delivered = self.impulse_faults.offer(s, s.k, s.t_event, fired);
                 self.fault_log.extend(self.impulse_faults.take_log());
                 for impulse in delivered {

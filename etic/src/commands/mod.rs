@@ -15,12 +15,14 @@ use std::path::{Path, PathBuf};
 
 mod bench;
 mod bounds;
+mod replay;
 mod run;
 mod scenario;
 mod simulate;
 mod sweep;
 
 pub use bounds::BoundsArgs;
+pub use replay::ReplayArgs;
 pub use run::RunCommandArgs;
 pub use scenario::{ScenarioCommand, ShowArgs};
 pub use simulate::SimulateArgs;
@@ -55,6 +57,11 @@ pub enum Command {
     /// measured against the admissible bound.
     #[command(after_help = RUN_EXIT_CODES)]
     Run(RunCommandArgs),
+    /// Re-simulate a recording (`etic run --record FILE.mcap`) in virtual time with the event
+    /// times and delays the real run had, and compare: per event the state the trigger
+    /// snapshotted, per impulse the state after the jump, and every sample of the trajectory.
+    #[command(after_help = REPLAY_EXIT_CODES)]
+    Replay(ReplayArgs),
     /// Scenario files: `etic scenario show` prints the effective scenario (file, then flags).
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -75,6 +82,10 @@ pub enum Command {
 const RUN_EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held (every real \
 delay below tau_max, stable); 1 it completed but a bound was violated or the loop went unstable; \
 2 bad input; 3 a process or the machine failed; 130 interrupted by Ctrl-C (the report covers what ran).";
+
+const REPLAY_EXIT_CODES: &str = "Exit codes: 0 real and replay agree within the tolerance the \
+run's integrator tolerances give; 1 they part (the first disagreement is named); 2 bad input (not \
+an MCAP file, a truncated one, one from another etic version, no such file).";
 
 const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exploration: a point \
 where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
@@ -126,6 +137,15 @@ pub enum CliError {
     /// A figure could not be written.
     #[error(transparent)]
     Figure(#[from] crate::figures::FigureError),
+    /// The recording could not be finished.
+    #[error(transparent)]
+    Record(#[from] etic_record::RecordError),
+    /// A file is not a recording etic can read.
+    #[error(transparent)]
+    Recording(#[from] etic_record::read::ReadError),
+    /// A recording that cannot be replayed.
+    #[error("{0}")]
+    BadRecording(String),
 }
 
 impl From<RunSpecError> for CliError {
@@ -149,9 +169,16 @@ impl CliError {
             | Self::ProcessFault(_)
             | Self::BadProcessFault(_)
             | Self::Sweep(_)
-            | Self::BadOutputPath(_) => 2,
+            | Self::BadOutputPath(_)
+            | Self::Recording(_)
+            | Self::BadRecording(_) => 2,
             Self::Launch(e) => e.exit_code(),
-            Self::Write { .. } | Self::Stdout(_) | Self::Figure(_) | Self::SweepRun(_) => 3,
+            Self::Record(e) if e.is_bad_input() => 2,
+            Self::Write { .. }
+            | Self::Stdout(_)
+            | Self::Figure(_)
+            | Self::SweepRun(_)
+            | Self::Record(_) => 3,
         }
     }
 }
@@ -212,6 +239,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Bounds(args) => bounds::run(&args),
         Command::Simulate(args) => simulate::run(&args),
         Command::Run(args) => run::run(args),
+        Command::Replay(args) => replay::run(&args),
         Command::Scenario(ScenarioCommand::Show(args)) => scenario::show(&args),
         Command::Sweep(args) => sweep::run(&args),
         Command::Bench { args } => bench::run(&args),

@@ -26,6 +26,12 @@ pub struct RunCommandArgs {
     /// (per-hop latency percentiles from the report's summaries).
     #[arg(long, value_name = "DIR")]
     plot_dir: Option<PathBuf>,
+    /// Record the run to FILE.mcap: every message of the state, snapshot and impulse channels,
+    /// the run's events and faults, its spec and report (JSON with a JSON Schema per channel;
+    /// Foxglove and PlotJuggler open it). The loop never waits for the recorder: what it could
+    /// not take is counted in the report's `recording`.
+    #[arg(long, value_name = "FILE.mcap")]
+    record: Option<PathBuf>,
     /// Message faults, repeatable: CHANNEL:SPEC as for `etic simulate`; each process injects
     /// those of the channel it sends on, delays measured on the model clock.
     #[arg(long, value_name = "CHANNEL:SPEC")]
@@ -53,6 +59,9 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     if let Some(dir) = &args.plot_dir {
         check_plot_dir(dir)?;
     }
+    if let Some(path) = &args.record {
+        check_output_path("record", path, &["mcap"])?;
+    }
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
     let ctx = RunContext::of(run);
@@ -62,18 +71,61 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         ctx.scenario.tau,
         ctx.scenario.analysis().tau_max,
     );
-    let launched = crate::launch::launch(&ctx, args.histograms.as_deref(), &mut |s| {
-        status.update(|| crate::progress::run_status(s, horizon, tau, tau_max))
-    })?;
+    let (launched, recording) = crate::launch::launch_recorded(
+        &ctx,
+        args.histograms.as_deref(),
+        args.record.as_deref(),
+        &mut |s| status.update(|| crate::progress::run_status(s, horizon, tau, tau_max)),
+    )?;
     status.finish();
     for child in &launched.children {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());
         }
     }
-    let report = crate::report::run::merge(&ctx, &launched);
+    let mut report = crate::report::run::merge(&ctx, &launched);
+    if let Some(recording) = recording {
+        finish_recording(recording, &launched, &mut report)?;
+    }
     write_report(&args, &ctx, &report)?;
     Ok(report.exit_code())
+}
+
+/// Writes the run's records (events, faults, process faults) into the recording, says what it
+/// holds in the report, attaches the report and puts the file in place.
+fn finish_recording(
+    mut recording: etic_record::Recording,
+    launched: &crate::launch::LaunchOutcome,
+    report: &mut crate::report::run::RunReport,
+) -> Result<(), CliError> {
+    use etic_record::json::{EVENT_TOPIC, FAULT_TOPIC, PROCESS_FAULT_TOPIC};
+    let wall_of = |t: f64| launched.clock.map_or(0, |c| c.wall_ns_at(t));
+    let mut records: Vec<(&'static str, f64, serde_json::Value)> = Vec::new();
+    for event in &report.events {
+        records.push((EVENT_TOPIC, event.event.t_event, json_of(event)));
+    }
+    for fault in report.faults.iter().flat_map(|f| &f.log) {
+        records.push((FAULT_TOPIC, fault.t, json_of(fault)));
+    }
+    for fault in report.process_faults.iter().flat_map(|f| &f.log) {
+        records.push((PROCESS_FAULT_TOPIC, fault.fault.at, json_of(fault)));
+    }
+    for (topic, t, mut record) in records {
+        if let Some(fields) = record.as_object_mut() {
+            fields.insert("t".into(), t.into());
+        }
+        recording.write_record(topic, wall_of(t), &record)?;
+    }
+    let mut counts = recording.counts();
+    counts.tap_drops = crate::report::run::observer_drops(launched);
+    report.recording = Some(counts);
+    let json = serde_json::to_string_pretty(report).unwrap_or_default();
+    recording.finish(json.as_bytes())?;
+    Ok(())
+}
+
+fn json_of(value: &impl serde::Serialize) -> serde_json::Value {
+    serde_json::to_value(value).unwrap_or_default()
 }
 
 /// Refuses the process faults that can only end the run as a failure: a pause longer than the

@@ -34,6 +34,55 @@ pub struct SimulateArgs {
     /// reorder=P (not on state) and seed=N; e.g. --fault impulse:delay=0.005,jitter=0.002,seed=7.
     #[arg(long, value_name = "CHANNEL:SPEC")]
     fault: Vec<String>,
+    /// Apply the realised delays of a real run (a recording, `etic run --record FILE.mcap`) to
+    /// this scenario instead of tau: event k's impulse is the recorded event k's real delay after
+    /// it (none where that run lost it); events past the recording's get them again from the
+    /// first (`--beyond cycle`) or its last one (`--beyond hold`).
+    #[arg(long, value_name = "FILE.mcap")]
+    delays_from: Option<PathBuf>,
+    /// With --delays-from: what events past the recording's get.
+    #[arg(long, value_enum, default_value = "cycle", requires = "delays_from")]
+    beyond: BeyondArg,
+}
+
+/// `--beyond`.
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BeyondArg {
+    /// The recorded delays again from the first.
+    Cycle,
+    /// The last recorded delay for ever.
+    Hold,
+}
+
+/// The schedule `--delays-from` asks for (the nominal one without it).
+fn delay_schedule(
+    args: &SimulateArgs,
+) -> Result<crate::closed_loop::simulate::DelaySchedule, CliError> {
+    use crate::closed_loop::simulate::{Beyond, DelaySchedule};
+    let Some(path) = &args.delays_from else {
+        return Ok(DelaySchedule::Nominal);
+    };
+    let recorded = etic_record::read::RecordedRun::read(path)?;
+    let real = crate::replay::RealRun::of(&recorded)
+        .filter(|r| !r.events.is_empty())
+        .ok_or_else(|| {
+            CliError::BadRecording(format!(
+                "--delays-from {}: the recording holds no events with their delays (a run \
+                 killed before it ended, or one without events)",
+                path.display()
+            ))
+        })?;
+    Ok(DelaySchedule::Delays {
+        delays: real
+            .events
+            .iter()
+            .map(|e| e.t_impulse.map(|t| t - e.t_event))
+            .collect(),
+        beyond: match args.beyond {
+            BeyondArg::Cycle => Beyond::Cycle,
+            BeyondArg::Hold => Beyond::Hold,
+        },
+    })
 }
 
 /// Runs `etic simulate`.
@@ -47,8 +96,10 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
         &Default::default(),
     )?;
     check_outputs(args)?;
+    let schedule = delay_schedule(args)?;
     let record = args.plot.is_some() || args.csv.is_some() || args.plot_dir.is_some();
-    let (report, outcome) = simulate_with_progress(&scenario, record, &faults, args.quiet);
+    let (report, outcome) =
+        simulate_with_progress(&scenario, record, &faults, &schedule, args.quiet);
     if let Some(t) = outcome.trajectory_truncated_at {
         eprintln!(
             "etic: warning: the trajectory's recording stopped at t = {t} after {} \
@@ -100,18 +151,25 @@ fn simulate_with_progress(
     scenario: &Scenario,
     record: bool,
     faults: &FaultPlan,
+    schedule: &crate::closed_loop::simulate::DelaySchedule,
     quiet: bool,
 ) -> (SimulationReport, LoopOutcome) {
     let mut status = crate::progress::StatusLine::new(quiet);
     let horizon = scenario.horizon;
-    let simulated = crate::report::simulate_observed(scenario, record, faults, &mut |t| {
-        status.update(|| {
-            format!(
-                "{} t {t:.1}/{horizon} model s",
-                crate::progress::bar(t, horizon, 20)
-            )
-        })
-    });
+    let simulated = crate::report::simulation::simulate_scheduled(
+        scenario,
+        record,
+        faults,
+        schedule,
+        &mut |t| {
+            status.update(|| {
+                format!(
+                    "{} t {t:.1}/{horizon} model s",
+                    crate::progress::bar(t, horizon, 20)
+                )
+            })
+        },
+    );
     status.finish();
     simulated
 }

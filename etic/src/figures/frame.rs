@@ -550,8 +550,11 @@ pub fn decades(lo: f64, hi: f64) -> (f64, f64) {
 pub fn log_ticks(lo: f64, hi: f64) -> Vec<(f64, String)> {
     let (first, last) = (lo.log10().round() as i32, hi.log10().round() as i32);
     let fine = last - first <= 3;
+    // Past about 8 decades (a long run's state falls through 30), every few decades a tick, so
+    // the labels do not overlap.
+    let stride = ((last - first) as usize).div_ceil(8).max(1);
     let mut out = Vec::new();
-    for e in first..=last {
+    for e in (first..=last).step_by(stride) {
         let decade = 10f64.powi(e);
         for m in [1.0, 2.0, 5.0] {
             let v = m * decade;

@@ -6,6 +6,7 @@ pub mod faults_plot;
 pub mod frame;
 pub mod plot;
 pub mod png;
+pub mod replay_plot;
 pub mod run_plot;
 pub mod sweep_plot;
 

@@ -226,6 +226,9 @@ pub struct Resources {
     /// The run's files still in /dev/shm or under iceoryx2's root (`/tmp/iceoryx2`) after
     /// cleanup (should be empty).
     pub leftover_resources: Vec<String>,
+    /// CPU seconds of the launcher itself (its supervision, and the recorder's threads with
+    /// `--record`), apart from `cpu_seconds`.
+    pub launcher_cpu_seconds: f64,
 }
 
 /// Why the run stopped.
@@ -296,6 +299,10 @@ pub struct RunReport {
     /// The plant's shadow (left out without `--plant-replicas 2`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plant_shadow: Option<ShadowReport>,
+    /// The recording (left out without `--record`): messages written per topic, and what the
+    /// recorder missed.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub recording: Option<etic_record::RecordingCounts>,
     /// The verdict.
     pub verdict: RunVerdict,
 }
@@ -370,6 +377,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
             cores_used: launched.cpu_seconds / launched.wall_seconds.max(1e-9),
             cleaned_dead_nodes: launched.cleaned_dead_nodes,
             leftover_resources: launched.leftover_resources.clone(),
+            launcher_cpu_seconds: launched.launcher_cpu_seconds,
         },
         stop,
         faults: network_fault_report(ctx, launched),
@@ -378,8 +386,25 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
             log: launched.process_faults.clone(),
         }),
         plant_shadow,
+        recording: None,
         verdict,
     }
+}
+
+/// What the loop's senders dropped for a full observer, over every process's report.
+pub fn observer_drops(launched: &LaunchOutcome) -> u64 {
+    launched
+        .children
+        .iter()
+        .filter_map(|c| {
+            c.report
+                .as_ref()?
+                .part
+                .as_ref()?
+                .get("observer_drops")?
+                .as_u64()
+        })
+        .sum()
 }
 
 /// What the plant and the trigger did over all their lives, from their reports or, where the
@@ -441,6 +466,7 @@ impl Parts {
                 stale_samples: 0,
                 shadow_samples: 0,
                 differing_copies: 0,
+                observer_drops: 0,
             })
         };
         // Replicas publish copies of the same events: their journals, merged by event number,

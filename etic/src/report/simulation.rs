@@ -246,16 +246,34 @@ pub fn simulate_observed(
     faults: &FaultPlan,
     progress: &mut dyn FnMut(f64),
 ) -> (SimulationReport, LoopOutcome) {
+    simulate_scheduled(
+        s,
+        record_trajectory,
+        faults,
+        &crate::closed_loop::simulate::DelaySchedule::Nominal,
+        progress,
+    )
+}
+
+/// As [`simulate_observed`], each impulse due when `schedule` says (a real run's delays).
+pub fn simulate_scheduled(
+    s: &Scenario,
+    record_trajectory: bool,
+    faults: &FaultPlan,
+    schedule: &crate::closed_loop::simulate::DelaySchedule,
+    progress: &mut dyn FnMut(f64),
+) -> (SimulationReport, LoopOutcome) {
     let analysis = s.analysis();
     let cfg = LoopConfig {
         faults: *faults,
         ..loop_config(s, &analysis, record_trajectory)
     };
     let outcome = etic_model::with_plant!(&s.plant, |plant, N| {
-        crate::closed_loop::simulate::run_loop_observed::<_, N>(
+        crate::closed_loop::simulate::run_loop_scheduled::<_, N>(
             plant,
             s.x0_state::<N>(),
             &cfg,
+            schedule,
             progress,
         )
     });

@@ -45,7 +45,7 @@ fn is_gone(pid: i32) -> bool {
 }
 
 /// Waits until every pid in `pids` has ended; fails naming the survivors after `limit`.
-fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
+pub(super) fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
     let start = Instant::now();
     loop {
         let alive: Vec<_> = pids.iter().filter(|(_, p)| !is_gone(*p)).collect();
@@ -63,13 +63,13 @@ fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
     }
 }
 
-fn role_pids(id: &str) -> Vec<(&'static str, i32)> {
+pub(super) fn role_pids(id: &str) -> Vec<(&'static str, i32)> {
     ROLES.iter().map(|&r| (r, wait_for_pid(r, id))).collect()
 }
 
 /// A short run with `id` after a dead one: it cleans what the dead run left, and nothing of
 /// either is left after it.
-fn next_run_leaves_nothing(id: &str) {
+pub(super) fn next_run_leaves_nothing(id: &str) {
     let out = wait_with_timeout(
         etic_run(&[
             "--speed",

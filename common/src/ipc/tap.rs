@@ -1,0 +1,83 @@
+//! An observer's end of a channel (a recorder's, a watcher's): a receiver the loop's senders never
+//! wait for. What a full tap cannot take is dropped for it alone and counted by the sender.
+
+use super::ports::{cause, open_services, reopen, ChannelQos, ConnectError, TransferError};
+use super::ports::{TransportCause, OBSERVER_PORT};
+use super::run::RunContext;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+use std::fmt::Debug;
+
+/// An observer's receiver on one channel.
+pub struct Tap<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
+    name: String,
+    subscriber: Subscriber<S, T, ()>,
+}
+
+impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
+    /// Joins `channel` of the run `ctx` describes, creating it if no role has yet: a recorder
+    /// that joins before the roles start sees every message.
+    pub fn join(
+        node: &Node<S>,
+        ctx: &RunContext,
+        channel: &str,
+        qos: ChannelQos,
+    ) -> Result<Self, ConnectError> {
+        let services = open_services::<S, T>(node, ctx, channel, qos)?;
+        let subscriber =
+            subscribe(&services.pubsub, qos.buffer).map_err(|source| ConnectError::Service {
+                name: services.name.clone(),
+                source,
+            })?;
+        Ok(Self {
+            name: services.name,
+            subscriber,
+        })
+    }
+
+    /// Attaches to the running loop's service `name` as it is, without knowing its run's
+    /// settings (a watcher in another terminal); fails if no such service exists.
+    pub fn attach(node: &Node<S>, name: &str) -> Result<Self, ConnectError> {
+        let err = |source: TransportCause| ConnectError::Service {
+            name: name.to_string(),
+            source,
+        };
+        let factory = reopen::<S, T>(node, name).map_err(err)?;
+        let buffer = factory.static_config().subscriber_max_buffer_size();
+        let subscriber = subscribe(&factory, buffer).map_err(err)?;
+        Ok(Self {
+            name: name.to_string(),
+            subscriber,
+        })
+    }
+
+    /// Hands every message waiting to `each`, in the order they arrived; returns how many.
+    pub fn drain(&self, mut each: impl FnMut(&T)) -> Result<usize, TransferError> {
+        let mut taken = 0;
+        while let Some(sample) = self
+            .subscriber
+            .receive()
+            .map_err(|e| TransferError::Receive {
+                name: self.name.clone(),
+                source: cause(e),
+            })?
+        {
+            each(sample.payload());
+            taken += 1;
+        }
+        Ok(taken)
+    }
+}
+
+fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
+    buffer: usize,
+) -> Result<Subscriber<S, T, ()>, TransportCause> {
+    let port = PortName::new(OBSERVER_PORT).map_err(cause)?;
+    factory
+        .subscriber_builder()
+        .name(&port)
+        .buffer_size(buffer)
+        .create()
+        .map_err(cause)
+}

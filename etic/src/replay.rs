@@ -1,0 +1,507 @@
+//! The sim-vs-real certificate: a recorded run re-simulated in virtual time with the event times
+//! and delays it really had (each impulse applied at the model time the real plant applied it),
+//! then compared event by event (`x(t_k)` the trigger snapshotted), jump by jump (the state after
+//! each impulse) and sample by sample along the whole trajectory.
+//!
+//! Real and replay agree when every compared component differs by at most
+//! `TOLERANCE_FACTOR * (atol * a e^{-bt} / a + rtol * max_i |x_i|)`: the error per step the
+//! integrators of both are held to (the absolute tolerance scaled with the threshold line, as both
+//! scale it), times a factor for the steps the error accumulates over. Measured on the paper's
+//! example over 750 model s (1208 events, 61518 samples, at 100x): the worst sample differed by
+//! 0.2 of this tolerance, 1.8e-11 at most in absolute terms. The two integrate the same flow with
+//! different steps (the plant cuts its steps at the sample interval and where impulses arrive, the
+//! replay where they are due), so they differ by what the tolerances allow, and by no more.
+
+use etic_model::{DenseSegment, State};
+use etic_record::json::{SnapshotJson, StateJson};
+use etic_record::read::RecordedRun;
+use etic_spec::scenario::Scenario;
+use serde::Serialize;
+use std::collections::HashMap;
+
+/// How many per-step errors real and replay may differ by (see the module's documentation).
+pub const TOLERANCE_FACTOR: f64 = 1000.0;
+
+/// A recorded event, as the replay uses it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RealEvent {
+    /// Event number.
+    pub k: u64,
+    /// `t_k`.
+    pub t_event: f64,
+    /// When the real plant applied its impulse (`None`: never).
+    pub t_impulse: Option<f64>,
+    /// `x(t_k)` as the trigger snapshotted it (`None` when no snapshot was recorded).
+    pub x: Option<Vec<f64>>,
+}
+
+/// The real run as the recording has it.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct RealRun {
+    /// Its events, by number.
+    pub events: Vec<RealEvent>,
+    /// The plant's samples (replica 0), in order.
+    pub samples: Vec<StateJson>,
+}
+
+impl RealRun {
+    /// The events (from the run's `/events` records, with `x(t_k)` from the first snapshot of
+    /// each) and the plant's samples of a recording; `None` without event records (a run killed
+    /// before it could write them).
+    pub fn of(recorded: &RecordedRun) -> Option<Self> {
+        let mut snapshots: HashMap<u64, &SnapshotJson> = HashMap::new();
+        for s in recorded.snapshots.iter().filter(|s| !s.end) {
+            snapshots.entry(s.k).or_insert(s);
+        }
+        let report_events = recorded
+            .report
+            .as_ref()
+            .and_then(|r| r["events"].as_array())
+            .map(Vec::len);
+        if recorded.events.is_empty() && report_events != Some(0) {
+            return None;
+        }
+        let mut events: Vec<RealEvent> = recorded
+            .events
+            .iter()
+            .filter_map(|e| {
+                let k = e["k"].as_u64()?;
+                Some(RealEvent {
+                    k,
+                    t_event: e["t_event"].as_f64()?,
+                    t_impulse: e["t_impulse"].as_f64(),
+                    x: snapshots.get(&k).map(|s| s.x.clone()),
+                })
+            })
+            .collect();
+        events.sort_by_key(|e| e.k);
+        let samples = recorded
+            .states
+            .iter()
+            .filter(|s| s.replica == 0)
+            .cloned()
+            .collect();
+        Some(Self { events, samples })
+    }
+}
+
+/// The largest difference found in one kind of comparison.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Worst {
+    /// Comparisons made.
+    pub compared: u64,
+    /// The largest difference of one component.
+    pub max_difference: f64,
+    /// The largest difference over its tolerance (at most 1 when they agree).
+    pub max_over_tolerance: f64,
+    /// Model time of the largest difference over tolerance.
+    pub at: Option<f64>,
+}
+
+impl Worst {
+    fn add(&mut self, t: f64, difference: f64, tolerance: f64) {
+        self.compared += 1;
+        self.max_difference = self.max_difference.max(difference);
+        let ratio = difference / tolerance;
+        if ratio > self.max_over_tolerance || ratio.is_nan() {
+            self.max_over_tolerance = ratio;
+            self.at = Some(t);
+        }
+    }
+}
+
+/// The first place real and replay part.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Disagreement {
+    /// `event`, `impulse`, `sample` or `events` (a count that differs).
+    pub what: &'static str,
+    /// The event or impulse number, or the sample's sequence number.
+    pub number: u64,
+    /// Model time.
+    pub t: f64,
+    /// What the real run had.
+    pub real: Vec<f64>,
+    /// What the replay had.
+    pub replayed: Vec<f64>,
+    /// The component that differs most, and by how much.
+    pub component: usize,
+    /// Its difference.
+    pub difference: f64,
+    /// Its tolerance.
+    pub tolerance: f64,
+}
+
+impl std::fmt::Display for Disagreement {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let vector = |v: &[f64]| {
+            let parts: Vec<String> = v.iter().map(|x| format!("{x:.9}")).collect();
+            format!("({})", parts.join(", "))
+        };
+        match self.what {
+            "integrator" => write!(f, "t = {:.6}: the replay's integrator failed", self.t),
+            "events" => write!(
+                f,
+                "event {} at t = {:.6}: the {} run has it, the other does not",
+                self.number,
+                self.t,
+                if self.real.is_empty() {
+                    "replayed"
+                } else {
+                    "real"
+                }
+            ),
+            what => write!(
+                f,
+                "{what} {} at t = {:.6}: real {} against replayed {}: component {} differs by {:.3e}, \
+                 more than the tolerance {:.3e}",
+                self.number,
+                self.t,
+                vector(&self.real),
+                vector(&self.replayed),
+                self.component,
+                self.difference,
+                self.tolerance
+            ),
+        }
+    }
+}
+
+/// What the replay found.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ReplayOutcome {
+    /// Events in the real run and in the replay.
+    pub events: [u64; 2],
+    /// `V(x(t_k)) / (a e^{-b t_k})` of the replay's state at the real event times, lowest and
+    /// highest: 1 for ETM1's crossings, at least 1 for the periodic triggers' samples.
+    pub event_norm_over_line: [f64; 2],
+    /// `x(t_k)` snapshotted against the replay's.
+    pub event_states: Worst,
+    /// The state after each jump against the replay's.
+    pub jumps: Worst,
+    /// Every sample of the plant against the replay's flow.
+    pub samples: Worst,
+    /// The largest difference of `||x||` over all samples.
+    pub max_norm_difference: f64,
+    /// The largest difference per component over all samples.
+    pub max_component_difference: Vec<f64>,
+    /// The tolerance factor applied.
+    pub tolerance_factor: f64,
+    /// The first disagreement in model time, if any.
+    pub first_disagreement: Option<Disagreement>,
+    /// Real and replay agree within tolerance everywhere.
+    pub agree: bool,
+    /// Points for the figure: `(t, ||x|| real, ||x|| replayed)` per sample.
+    #[serde(skip)]
+    pub norms: Vec<[f64; 3]>,
+}
+
+/// What the replay did: its flow step by step, its state at each event, and each jump.
+struct Replayed<const N: usize> {
+    segments: Vec<DenseSegment<N>>,
+    events: Vec<(u64, f64, State<N>)>,
+    jumps: HashMap<u64, (f64, State<N>)>,
+    /// `V(x(t_k)) / (a e^{-b t_k})` at each event, lowest and highest.
+    norm_over_line: [f64; 2],
+    /// Where the integrator failed, if it did.
+    failed_at: Option<(f64, String)>,
+}
+
+impl<const N: usize> Replayed<N> {
+    /// The replay's state at `t` on the flow (before a jump at `t`).
+    fn flow_at(&self, t: f64) -> Option<State<N>> {
+        let i = self.segments.partition_point(|s| s.t1 < t);
+        let s = self.segments.get(i)?;
+        (s.t0 <= t + 1e-12).then(|| s.eval(t))
+    }
+}
+
+/// A moment the replay stops at: an event of the real run, or the real plant's jump.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stop {
+    /// Event `k`: the replay takes its own `x(t_k)` and computes `g` of it.
+    Event(u64),
+    /// Event `k`'s impulse, applied where the real plant applied it.
+    Impulse(u64),
+}
+
+/// Replays `real` under `scenario` (the recording's own) and compares. The replay does not
+/// detect events itself: at each real event time it takes its own state and control, and applies
+/// the impulse at the model time the real plant did, so what is compared is the flow and the
+/// jumps the real loop computed, not where two event detectors place a crossing (a crossing the
+/// flow meets at a shallow angle moves by far more than the state's error).
+pub fn replay(scenario: &Scenario, real: &RealRun) -> ReplayOutcome {
+    etic_model::with_plant!(&scenario.plant, |plant, N| {
+        let replayed = replay_flow::<_, N>(plant, scenario, real);
+        compare(scenario, real, &replayed)
+    })
+}
+
+fn replay_flow<P: etic_model::Plant<N>, const N: usize>(
+    model: P,
+    scenario: &Scenario,
+    real: &RealRun,
+) -> Replayed<N> {
+    let mut stops: Vec<(f64, Stop)> = Vec::new();
+    for e in real.events.iter().filter(|e| e.t_event <= scenario.horizon) {
+        stops.push((e.t_event, Stop::Event(e.k)));
+        if let Some(t) = e.t_impulse.filter(|t| *t <= scenario.horizon) {
+            stops.push((t, Stop::Impulse(e.k)));
+        }
+    }
+    // In time order. At one instant, by event number, then an event before its own impulse: an
+    // impulse that lands where the next event is found comes first (that event is found in the
+    // jump's sample: the state after it is still above the line), and with tau = 0 an event
+    // comes before its own impulse.
+    let order = |stop: &Stop| match *stop {
+        Stop::Event(k) => (k, 0),
+        Stop::Impulse(k) => (k, 1),
+    };
+    stops.sort_by(|a, b| a.0.total_cmp(&b.0).then(order(&a.1).cmp(&order(&b.1))));
+    stops.push((scenario.horizon, Stop::Event(0)));
+    let line = scenario.line;
+    let mut plant =
+        etic_plant::PlantSimulator::new(model, scenario.x0_state::<N>(), scenario.tolerances);
+    let mut replayed = Replayed {
+        segments: Vec::new(),
+        events: Vec::new(),
+        jumps: HashMap::new(),
+        norm_over_line: [f64::INFINITY, f64::NEG_INFINITY],
+        failed_at: None,
+    };
+    let mut controls: HashMap<u64, State<N>> = HashMap::new();
+    for (t, stop) in stops {
+        while plant.time() < t {
+            // The integrators of the loop scale the absolute tolerance with the threshold line.
+            plant.set_atol_scale(line.at(plant.time()) / line.a);
+            match plant.advance_toward(t) {
+                Ok(segment) => replayed.segments.push(segment),
+                Err(e) => {
+                    replayed.failed_at = Some((plant.time(), e.to_string()));
+                    return replayed;
+                }
+            }
+        }
+        match stop {
+            Stop::Event(0) => {}
+            Stop::Event(k) => {
+                let x = *plant.state();
+                let ratio = plant.model().lyapunov(&x) / line.at(t);
+                replayed.norm_over_line[0] = replayed.norm_over_line[0].min(ratio);
+                replayed.norm_over_line[1] = replayed.norm_over_line[1].max(ratio);
+                controls.insert(k, plant.model().impulse(t, &x));
+                replayed.events.push((k, t, x));
+            }
+            Stop::Impulse(k) => {
+                if let Some(u) = controls.get(&k) {
+                    let applied = plant.apply_impulse(u);
+                    replayed
+                        .jumps
+                        .entry(k)
+                        .or_insert((applied.t, applied.after));
+                }
+            }
+        }
+    }
+    replayed
+}
+
+/// Per-component tolerance at `t` for state `x`.
+fn tolerance(scenario: &Scenario, t: f64, x: &[f64]) -> f64 {
+    let tol = scenario.tolerances;
+    let scale = scenario.line.at(t) / scenario.line.a;
+    let largest = x.iter().fold(0.0, |m: f64, c| m.max(c.abs()));
+    TOLERANCE_FACTOR * (tol.atol * scale + tol.rtol * largest)
+}
+
+/// The component that differs most over its tolerance: `(index, difference, tolerance)`.
+fn worst_component(
+    scenario: &Scenario,
+    t: f64,
+    real: &[f64],
+    replayed: &[f64],
+) -> (usize, f64, f64) {
+    let tol = tolerance(scenario, t, real);
+    let mut worst = (0, 0.0, tol);
+    for (i, (&a, &b)) in real.iter().zip(replayed).enumerate() {
+        let difference = (a - b).abs();
+        if difference / tol > worst.1 / worst.2 || difference.is_nan() {
+            worst = (i, difference, tol);
+        }
+    }
+    worst
+}
+
+fn compare<const N: usize>(
+    scenario: &Scenario,
+    real: &RealRun,
+    watched: &Replayed<N>,
+) -> ReplayOutcome {
+    let mut disagreements: Vec<Disagreement> = Vec::new();
+    let check = |disagreements: &mut Vec<Disagreement>,
+                 what: &'static str,
+                 number: u64,
+                 t: f64,
+                 r: &[f64],
+                 p: &[f64],
+                 worst: &mut Worst| {
+        let (component, difference, tol) = worst_component(scenario, t, r, p);
+        worst.add(t, difference, tol);
+        if difference > tol || difference.is_nan() {
+            disagreements.push(Disagreement {
+                what,
+                number,
+                t,
+                real: r.to_vec(),
+                replayed: p.to_vec(),
+                component,
+                difference,
+                tolerance: tol,
+            });
+        }
+    };
+    let (mut event_states, mut jumps, mut samples) =
+        (Worst::default(), Worst::default(), Worst::default());
+    let replayed: HashMap<u64, (f64, State<N>)> = watched
+        .events
+        .iter()
+        .map(|&(k, t, x)| (k, (t, x)))
+        .collect();
+    for e in &real.events {
+        let Some((_, x)) = replayed.get(&e.k) else {
+            continue;
+        };
+        if let Some(snapshot) = &e.x {
+            check(
+                &mut disagreements,
+                "event",
+                e.k,
+                e.t_event,
+                snapshot,
+                x.as_slice(),
+                &mut event_states,
+            );
+        }
+    }
+    let mut counted = Vec::new();
+    let real_ks: std::collections::HashSet<u64> = real.events.iter().map(|e| e.k).collect();
+    for e in real.events.iter().filter(|e| !replayed.contains_key(&e.k)) {
+        counted.push((e.k, e.t_event, true));
+    }
+    for (k, t, _) in watched
+        .events
+        .iter()
+        .filter(|(k, _, _)| !real_ks.contains(k))
+    {
+        counted.push((*k, *t, false));
+    }
+    for (k, t, real_has_it) in counted {
+        disagreements.push(Disagreement {
+            what: "events",
+            number: k,
+            t,
+            real: if real_has_it { vec![t] } else { Vec::new() },
+            replayed: if real_has_it { Vec::new() } else { vec![t] },
+            component: 0,
+            difference: f64::INFINITY,
+            tolerance: 0.0,
+        });
+    }
+    let mut max_norm_difference: f64 = 0.0;
+    let mut max_component_difference = vec![0.0; N];
+    let mut norms = Vec::with_capacity(real.samples.len());
+    for s in &real.samples {
+        let replayed_state = if s.impulse {
+            watched.jumps.get(&s.last_impulse_k).map(|(_, x)| *x)
+        } else {
+            watched.flow_at(s.t)
+        };
+        let Some(p) = replayed_state else {
+            continue;
+        };
+        let p = p.as_slice();
+        if s.impulse {
+            check(
+                &mut disagreements,
+                "impulse",
+                s.last_impulse_k,
+                s.t,
+                &s.x,
+                p,
+                &mut jumps,
+            );
+        } else {
+            check(
+                &mut disagreements,
+                "sample",
+                s.seq,
+                s.t,
+                &s.x,
+                p,
+                &mut samples,
+            );
+        }
+        let norm = |v: &[f64]| v.iter().map(|c| c * c).sum::<f64>().sqrt();
+        let (nr, np) = (norm(&s.x), norm(p));
+        max_norm_difference = max_norm_difference.max((nr - np).abs());
+        for (m, (a, b)) in max_component_difference.iter_mut().zip(s.x.iter().zip(p)) {
+            *m = f64::max(*m, (a - b).abs());
+        }
+        norms.push([s.t, nr, np]);
+    }
+    if let Some((t, message)) = &watched.failed_at {
+        disagreements.push(Disagreement {
+            what: "integrator",
+            number: 0,
+            t: *t,
+            real: Vec::new(),
+            replayed: Vec::new(),
+            component: 0,
+            difference: f64::INFINITY,
+            tolerance: 0.0,
+        });
+        eprintln!("etic: the replay's integrator failed at t = {t}: {message}");
+    }
+    let first_disagreement = disagreements.into_iter().min_by(|a, b| a.t.total_cmp(&b.t));
+    ReplayOutcome {
+        events: [real.events.len() as u64, watched.events.len() as u64],
+        event_norm_over_line: watched.norm_over_line,
+        event_states,
+        jumps,
+        samples,
+        max_norm_difference,
+        max_component_difference,
+        tolerance_factor: TOLERANCE_FACTOR,
+        agree: first_disagreement.is_none(),
+        first_disagreement,
+        norms,
+    }
+}
+
+/// How real and replay are held to agree.
+#[derive(Debug, Clone, Serialize)]
+pub struct ToleranceRule {
+    /// The factor on the per-step tolerance.
+    pub factor: f64,
+    /// The run's relative tolerance.
+    pub rtol: f64,
+    /// The run's absolute tolerance (scaled with the threshold line, as the integrators scale it).
+    pub atol: f64,
+    /// The rule in words.
+    pub rule: &'static str,
+}
+
+/// The certificate.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    /// The recording.
+    pub recording: String,
+    /// The recorded run's id.
+    pub run_id: String,
+    /// The recorded run's summary line.
+    pub summary: String,
+    /// The tolerance applied.
+    pub tolerance: ToleranceRule,
+    /// What the comparison found.
+    #[serde(flatten)]
+    pub outcome: ReplayOutcome,
+}

@@ -1,0 +1,359 @@
+//! `etic run --record`: the recording read back by an independent reader (the Python `mcap`
+//! package) holds every message the loop's receivers counted, and a recording asked for where it
+//! cannot be made is refused before anything starts.
+
+use super::lifecycle::{next_run_leaves_nothing, role_pids, wait_until_gone};
+use super::{etic_run, json, shm_leftovers, unique_id, wait_with_timeout};
+use serde_json::Value;
+use std::path::Path;
+use std::process::Command;
+use std::time::{Duration, Instant};
+
+/// What `support/read_mcap.py` finds in `file` (`args` before it: `--stream`).
+fn read_with_python(args: &[&str], file: &Path) -> Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/read_mcap.py");
+    let out = Command::new("python3")
+        .arg(&script)
+        .args(args)
+        .arg(file)
+        .output()
+        .expect("python3 runs (CI installs the mcap package: pip install mcap)");
+    assert!(
+        out.status.success(),
+        "the Python mcap reader failed on {}: {}",
+        file.display(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// `etic run --json` of `horizon` model s at `speed` with run id `id` and `extra` flags, recorded
+/// to `file`; its output once it completed (a loaded machine may make an impulse late: exit 1).
+fn recorded_run(
+    id: &str,
+    speed: &str,
+    horizon: &str,
+    file: &Path,
+    extra: &[&str],
+) -> std::process::Output {
+    let mut args = vec![
+        "--speed",
+        speed,
+        "--horizon",
+        horizon,
+        "--run-id",
+        id,
+        "--json",
+    ];
+    args.extend_from_slice(extra);
+    args.extend_from_slice(&["--record", file.to_str().unwrap()]);
+    let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    out
+}
+
+#[test]
+fn a_recorded_run_reads_back_in_pythons_mcap_reader_with_the_reports_counts() {
+    let id = unique_id("rec");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-rec-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("run.mcap");
+    let out = recorded_run(&id, "10", "8", &file, &["--fault", "snapshot:delay=0.001"]);
+    let report = json(&out);
+    let recording = &report["recording"];
+    let read = read_with_python(&[], &file);
+    // What the file holds is what the writer says it wrote, topic by topic...
+    assert_eq!(read["topics"], recording["messages"], "{recording}");
+    // ... and what the loop's own receivers counted: every sample the trigger took, every
+    // snapshot of an event, every impulse the plant applied, but for what the recorder missed
+    // and counted (the whole suite on two cores can starve it; alone it misses nothing).
+    let drops =
+        recording["queue_drops"].as_u64().unwrap() + recording["tap_drops"].as_u64().unwrap();
+    let holds = |what: &str, recorded: &Value, sent: &Value| {
+        let (recorded, sent) = (recorded.as_u64().unwrap(), sent.as_u64().unwrap());
+        assert!(
+            recorded <= sent && sent <= recorded + drops,
+            "{what}: {recorded} recorded of {sent} sent, {drops} dropped"
+        );
+    };
+    holds(
+        "samples",
+        &read["topics"]["/state"],
+        &report["histograms"]["trigger.state"]["count"],
+    );
+    let events = report["events"].as_array().unwrap().len() as u64;
+    assert!(events > 5, "{events} events");
+    holds("snapshots", &read["snapshots"], &events.into());
+    holds("impulses", &read["impulses"], &report["impulses"]);
+    assert!(read["final_samples"].as_u64().unwrap() <= 1);
+    // The run's records are written whole when it ends.
+    assert_eq!(read["topics"]["/events"], events);
+    assert_eq!(
+        read["topics"]["/faults"],
+        report["faults"]["log"].as_array().unwrap().len() as u64
+    );
+    for topic in ["/state", "/snapshot", "/impulse", "/events", "/faults"] {
+        assert_eq!(
+            read["encodings"][topic],
+            serde_json::json!(["json", "jsonschema"]),
+            "{topic}"
+        );
+    }
+    assert_eq!(read["metadata"]["etic"]["format"], "1");
+    assert_eq!(read["metadata"]["etic"]["run_id"], id.as_str());
+    assert_eq!(
+        read["attachments"],
+        serde_json::json!(["report.json", "run.toml"])
+    );
+    // Nothing but the recording beside it: the partial file was renamed into place.
+    let names: Vec<String> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    assert_eq!(names, ["run.mcap"]);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+#[test]
+fn a_recording_that_cannot_be_made_is_refused_in_one_line_before_the_run() {
+    let dir = tempfile::Builder::new()
+        .prefix("etic-rec-bad-")
+        .tempdir()
+        .unwrap();
+    let missing = dir.path().join("no-such-dir/run.mcap");
+    let not_mcap = dir.path().join("run.json");
+    for (path, expected) in [
+        (&missing, "does not exist"),
+        (&not_mcap, "expected a file name ending in .mcap"),
+        (
+            &dir.path().to_path_buf(),
+            "expected a file name ending in .mcap",
+        ),
+    ] {
+        let id = unique_id("recbad");
+        let out = wait_with_timeout(
+            etic_run(&["--run-id", &id, "--record", path.to_str().unwrap()]),
+            Duration::from_secs(30),
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{stderr}");
+        assert!(stderr.contains("--record"), "{stderr}");
+        assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    }
+    assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 0);
+}
+
+// SIGKILL cannot be caught: the launcher dies with the recording unfinished. What it wrote up to
+// its last closed chunk reads back in a reader that streams the file, as a viewer does.
+#[test]
+fn a_killed_launcher_leaves_a_partial_recording_that_reads_up_to_its_last_chunk() {
+    let id = unique_id("reckill");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-rec-kill-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("run.mcap");
+    let mut launcher = etic_run(&[
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+        "--run-id",
+        &id,
+        "--record",
+        file.to_str().unwrap(),
+    ]);
+    let pids = role_pids(&id);
+    let partial_with_chunks = || {
+        std::fs::read_dir(dir.path())
+            .ok()?
+            .flatten()
+            .map(|e| e.path())
+            .find(|p| p.to_string_lossy().ends_with(".partial"))
+            .filter(|p| std::fs::metadata(p).is_ok_and(|m| m.len() > 64 * 1024))
+    };
+    let start = Instant::now();
+    let partial = loop {
+        if let Some(p) = partial_with_chunks() {
+            break p;
+        }
+        if start.elapsed() > Duration::from_secs(30) {
+            let _ = launcher.kill();
+            panic!("no chunk of the recording written after 30 s");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    wait_until_gone(&pids, Duration::from_secs(10));
+    assert!(!file.exists(), "only a finished recording takes its name");
+    let read = read_with_python(&["--stream"], &partial);
+    let samples = read["topics"]["/state"].as_u64().unwrap_or(0);
+    assert!(samples > 50, "{read}");
+    assert_eq!(read["metadata"]["etic"]["run_id"], id.as_str());
+    next_run_leaves_nothing(&id);
+}
+
+/// `etic replay` on `file`, its exit code and its JSON report.
+fn etic_replay(file: &Path) -> (Option<i32>, Value, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["replay", "--json"])
+        .arg(file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    let report = serde_json::from_slice(&out.stdout).unwrap_or(Value::Null);
+    (out.status.code(), report, stderr)
+}
+
+/// `support/doctor_mcap.py SOURCE TARGET ARGS`.
+fn doctor(source: &Path, target: &Path, args: &[&str]) -> Value {
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/doctor_mcap.py");
+    let out = Command::new("python3")
+        .arg(script)
+        .arg(source)
+        .arg(target)
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+// The sim-vs-real certificate: a real run replayed in virtual time with the delays it had agrees
+// with it event by event, jump by jump and sample by sample; the same recording with one
+// snapshot's state changed does not, and the replay names that event; files that are not whole
+// recordings of this etic are refused in one line.
+#[test]
+fn a_replayed_recording_agrees_and_a_doctored_one_is_caught_at_its_event() {
+    let id = unique_id("replay");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-replay-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("run.mcap");
+    let out = recorded_run(&id, "10", "8", &file, &[]);
+    let run = json(&out);
+    let events = run["events"].as_array().unwrap().len() as u64;
+    let (code, replay, stderr) = etic_replay(&file);
+    assert_eq!(code, Some(0), "{replay}\n{stderr}");
+    assert_eq!(replay["agree"], true);
+    assert_eq!(replay["events"], serde_json::json!([events, events]));
+    assert_eq!(replay["event_states"]["compared"], events);
+    assert_eq!(replay["jumps"]["compared"], run["impulses"]);
+    assert!(
+        replay["samples"]["compared"].as_u64().unwrap() > 1000,
+        "{replay}"
+    );
+    assert!(replay["samples"]["max_over_tolerance"].as_f64().unwrap() <= 1.0);
+    assert_eq!(replay["first_disagreement"], Value::Null);
+
+    let doctored = dir.path().join("doctored.mcap");
+    let changed = doctor(&file, &doctored, &["--snapshot-x", "3", "1e-4"]);
+    assert_eq!(changed["doctored"], 1);
+    let (code, replay, stderr) = etic_replay(&doctored);
+    assert_eq!(code, Some(1), "{replay}\n{stderr}");
+    assert_eq!(replay["agree"], false);
+    let first = &replay["first_disagreement"];
+    assert_eq!(first["what"], "event", "{first}");
+    assert_eq!(first["number"], 3, "{first}");
+
+    let other_version = dir.path().join("other-version.mcap");
+    doctor(&file, &other_version, &["--format", "0"]);
+    let truncated = dir.path().join("truncated.mcap");
+    let bytes = std::fs::read(&file).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let not_mcap = dir.path().join("report.mcap");
+    std::fs::write(&not_mcap, serde_json::to_vec(&run).unwrap()).unwrap();
+    let missing = dir.path().join("missing.mcap");
+    for (path, expected) in [
+        (&other_version, "format 0"),
+        (&truncated, "truncated"),
+        (&not_mcap, "not an MCAP file"),
+        (&missing, "No such file"),
+    ] {
+        let (code, report, stderr) = etic_replay(path);
+        assert_eq!(code, Some(2), "{}: {stderr}", path.display());
+        assert_eq!(report, Value::Null, "nothing on stdout");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{stderr}");
+    }
+}
+
+// What-if from a real run: this machine's realised delays, by event number, applied to the
+// simulated loop; past the recording's events they cycle, or the last one holds.
+#[test]
+fn simulate_applies_a_recorded_runs_delays_by_event_number() {
+    let id = unique_id("whatif");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-whatif-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("run.mcap");
+    let out = recorded_run(&id, "10", "4", &file, &[]);
+    let real: Vec<f64> = json(&out)["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["real_delay"].as_f64().unwrap())
+        .collect();
+    assert!(real.len() >= 3, "{real:?}");
+    let simulate = |beyond: &str| {
+        let out = Command::new(env!("CARGO_BIN_EXE_etic"))
+            .args(["simulate", "--horizon", "20", "--json", "--beyond", beyond])
+            .arg("--delays-from")
+            .arg(&file)
+            .output()
+            .unwrap();
+        assert!(
+            matches!(out.status.code(), Some(0 | 1)),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let delays: Vec<f64> = report["events"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|e| e["real_delay"].as_f64())
+            .collect();
+        delays
+    };
+    let close = |a: f64, b: f64| (a - b).abs() < 1e-9;
+    let cycled = simulate("cycle");
+    assert!(cycled.len() > real.len(), "{cycled:?}");
+    for (i, d) in cycled.iter().enumerate() {
+        assert!(
+            close(*d, real[i % real.len()]),
+            "event {}: {d} against {real:?}",
+            i + 1
+        );
+    }
+    let held = simulate("hold");
+    for (i, d) in held.iter().enumerate() {
+        let expected = real[i.min(real.len() - 1)];
+        assert!(
+            close(*d, expected),
+            "event {}: {d} against {expected}",
+            i + 1
+        );
+    }
+    let bad = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["simulate", "--delays-from"])
+        .arg(dir.path().join("none.mcap"))
+        .output()
+        .unwrap();
+    assert_eq!(bad.status.code(), Some(2));
+    assert_eq!(
+        String::from_utf8_lossy(&bad.stderr).trim().lines().count(),
+        1
+    );
+}
