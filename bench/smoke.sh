@@ -38,13 +38,14 @@ run loop "0 1" loop --speeds 10 --replicas 1,2 --impulses 20
 run faults "0" faults --seeds 1
 run sim-speed "0" sim-speed --repeat 3 --horizon 10 --no-scipy
 run jitter "0" jitter --seconds 0.5
+run observers "0" observers --speeds 100 --rounds 1 --horizon 20
 
 python3 - "$out" <<'PY' || failed=1
 import json, os, sys
 out = sys.argv[1]
 bad = []
 docs = {}
-for name in ["latency", "loop", "faults", "sim-speed", "jitter"]:
+for name in ["latency", "loop", "faults", "sim-speed", "jitter", "observers"]:
     path = os.path.join(out, name + ".json")
     try:
         with open(path) as f:
@@ -70,6 +71,9 @@ if lat is not None:
 loop = docs.get("loop")
 if loop is not None and not loop.get("rows"):
     bad.append("loop: no row")
+observers = docs.get("observers")
+if observers is not None and len(observers.get("summary", [])) != 3:
+    bad.append("observers: not one summary per observer (none, record, watch)")
 for msg in bad:
     print("smoke: FAIL " + msg, file=sys.stderr)
 sys.exit(1 if bad else 0)

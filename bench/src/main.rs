@@ -5,6 +5,7 @@ mod faults_bench;
 mod jitter;
 mod latency;
 mod loop_bench;
+mod observers;
 mod results;
 mod sim_speed;
 mod stalls;
@@ -36,8 +37,11 @@ enum Command {
     /// and lateness of absolute sleeps, and per loop speed the share of time inside stalls longer
     /// than the wall slack (what no wait strategy can beat).
     Jitter(jitter::Args),
+    /// The real loop without an observer, recorded (`--record`) and watched (`etic watch`),
+    /// alternated: whether observing changes its timing.
+    Observers(observers::Args),
     /// Every benchmark in turn, written to bench/RESULTS.md with the date, the machine, the
-    /// commands and the figures (about 16 minutes with the defaults: the loop at speed 1 runs
+    /// commands and the figures (about 20 minutes with the defaults: the loop at speed 1 runs
     /// 1000 impulses in real time).
     Results(results::Args),
     /// A campaign of injected impulse delays and drop rates in virtual time, and the empirical
@@ -115,6 +119,7 @@ fn main() -> ExitCode {
         Command::SimSpeed(args) => sim_speed::run(&args),
         Command::Latency(args) => latency::run(&args),
         Command::Loop(args) => loop_bench::run(&args),
+        Command::Observers(args) => observers::run(&args),
         Command::Faults(args) => faults_bench::run(&args),
         Command::Jitter(args) => jitter::run(&args),
         Command::Results(args) => results::run(&args),

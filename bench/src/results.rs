@@ -562,6 +562,10 @@ fn steps(args: &Args) -> Vec<Step> {
             &impulses,
         ]),
     });
+    steps.push(Step {
+        title: "observers",
+        args: strings(&["observers", "--speeds", "10,100", "--rounds", "2"]),
+    });
     steps
 }
 
@@ -622,7 +626,45 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
         "\n## Speed of the one-process simulation (`etic bench sim-speed`)\n"
     );
     sim_section(&mut out, &outputs[2]);
+    let _ = writeln!(
+        out,
+        "\n## Recording and watching the loop (`etic bench observers --speeds 10,100 --rounds 2`)\n"
+    );
+    observers_section(&mut out, &outputs[7]);
     out
+}
+
+/// Without an observer, recorded and watched, per speed: the summary over the rounds.
+fn observers_section(out: &mut String, o: &Value) {
+    let _ = writeln!(
+        out,
+        "The real loop for 300 model s per run without an observer, with `etic run --record` and with \
+         `etic watch` attached from a process of its own, alternated round by round. Violations are \
+         late or lost impulses over all rounds; the fire error is the plant's (applied against aimed \
+         at), the median over the rounds of each run's p99; the launcher's cores hold the \
+         recorder's threads (in the idle scheduling class, as the watcher); missed is what the \
+         observer could not take (the recorder's drops, the watcher's missed samples).\n"
+    );
+    let _ = writeln!(
+        out,
+        "| speed | observer | violations / events | fire error p99 | roles' cores | launcher's cores | watcher's cores | missed |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|");
+    for s in o["summary"].as_array().into_iter().flatten() {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {} / {} | {:.1} us | {:.3} | {:.4} | {} | {} |",
+            s["speed"],
+            s["observer"].as_str().unwrap_or("?"),
+            s["violations"],
+            s["events"],
+            f(&s["median_fire_error_p99_us"]),
+            f(&s["median_cores"]),
+            f(&s["median_launcher_cores"]),
+            opt(&s["median_watcher_cores"], 4),
+            s["missed"]
+        );
+    }
 }
 
 #[cfg(test)]
@@ -725,6 +767,28 @@ mod tests {
         assert!(out.contains("| 0.050% | 250.00 | 500.00 |"), "{out}");
         assert!(
             out.contains("zero violations over 10 impulses, 2 replica(s): **none**"),
+            "{out}"
+        );
+    }
+
+    #[test]
+    fn the_observers_section_has_a_row_per_speed_and_observer() {
+        let mut out = String::new();
+        let o: Value = serde_json::json!({"summary": [
+            {"speed": 10.0, "observer": "none", "violations": 1, "events": 400,
+             "median_fire_error_p99_us": 11.7, "median_cores": 0.128,
+             "median_launcher_cores": 0.0083, "median_watcher_cores": null, "missed": 0},
+            {"speed": 10.0, "observer": "watch", "violations": 3, "events": 401,
+             "median_fire_error_p99_us": 15.9, "median_cores": 0.134,
+             "median_launcher_cores": 0.0085, "median_watcher_cores": 0.0021, "missed": 2}
+        ]});
+        observers_section(&mut out, &o);
+        assert!(
+            out.contains("| 10.0 | none | 1 / 400 | 11.7 us | 0.128 | 0.0083 | - | 0 |"),
+            "{out}"
+        );
+        assert!(
+            out.contains("| 10.0 | watch | 3 / 401 | 15.9 us | 0.134 | 0.0085 | 0.0021 | 2 |"),
             "{out}"
         );
     }

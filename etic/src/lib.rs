@@ -1,7 +1,7 @@
 //! The etic command's library: the one-process closed loop in virtual time ([`closed_loop`]),
 //! the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
 //! ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the replay of a recording
-//! ([`replay`]), the figures
+//! ([`replay`]), the view of a running loop ([`watch`]), the figures
 //! ([`figures`]), the output checks ([`output_paths`]) and the command line over them
 //! ([`commands`]). `main.rs` only parses flags and maps outcomes to exit codes.
 
@@ -15,3 +15,4 @@ pub mod replay;
 pub mod report;
 pub mod run_dir;
 pub mod sweep;
+pub mod watch;

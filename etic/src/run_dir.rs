@@ -124,6 +124,43 @@ impl RunDir {
 }
 
 /// `$TMPDIR`, which must be a directory if it is set (an empty one counts as unset), or `/tmp`.
+/// A run whose launcher is alive: what `etic watch` lists.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct LiveRun {
+    /// The run id.
+    pub id: String,
+    /// The launcher's pid.
+    pub pid: u32,
+    /// Its run directory (holds `run.toml`, the run's spec).
+    pub dir: PathBuf,
+}
+
+/// Every run of this user whose launcher is alive, by the locks of their run directories.
+pub fn live_runs() -> Vec<LiveRun> {
+    let Ok(base) = base_dir() else {
+        return Vec::new();
+    };
+    let Ok(entries) = std::fs::read_dir(&base) else {
+        return Vec::new();
+    };
+    // SAFETY: geteuid has no preconditions.
+    let uid = unsafe { libc::geteuid() };
+    let mut runs: Vec<LiveRun> = entries
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(DIR_PREFIX))
+        .filter_map(|e| match examine(&e.path(), uid) {
+            Found::Live { pid, id } => Some(LiveRun {
+                id,
+                pid,
+                dir: e.path(),
+            }),
+            _ => None,
+        })
+        .collect();
+    runs.sort_by(|a, b| a.id.cmp(&b.id));
+    runs
+}
+
 fn base_dir() -> Result<PathBuf, RunDirError> {
     match std::env::var_os("TMPDIR") {
         Some(value) if !value.is_empty() => {

@@ -44,8 +44,8 @@ const LONGEST_DRAIN_PERIOD: Duration = Duration::from_millis(20);
 /// role on two cores.
 const SHORTEST_DRAIN_PERIOD: Duration = Duration::from_millis(1);
 
-/// How often the tap thread of run `ctx` drains its taps.
-fn drain_period(ctx: &RunContext) -> Duration {
+/// How often an observer of run `ctx` drains its taps (the recorder's tap thread, a watcher).
+pub fn drain_period(ctx: &RunContext) -> Duration {
     let fill_wall_s =
         STATE_QOS.buffer as f64 * ctx.settings.sample_interval / ctx.settings.speed.max(1e-9);
     Duration::from_secs_f64(fill_wall_s / 4.0).clamp(SHORTEST_DRAIN_PERIOD, LONGEST_DRAIN_PERIOD)

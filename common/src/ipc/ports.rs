@@ -49,7 +49,7 @@ const SPIN_BURST: usize = 64;
 const SCENARIO_KEY: &str = "etic.scenario";
 /// A line a person can read of what the run runs, beside the fingerprint: what a refused process
 /// shows of the run it was refused by.
-const SUMMARY_KEY: &str = "etic.summary";
+pub(crate) const SUMMARY_KEY: &str = "etic.summary";
 /// Hybrid waits start spinning this long before a deadline or an announced impulse. Wake-ups from
 /// a sleep are usually 50-100 us late here, but one in a few hundred is a millisecond late (a
 /// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.

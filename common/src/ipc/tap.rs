@@ -2,7 +2,7 @@
 //! wait for. What a full tap cannot take is dropped for it alone and counted by the sender.
 
 use super::ports::{cause, open_services, reopen, ChannelQos, ConnectError, TransferError};
-use super::ports::{TransportCause, OBSERVER_PORT};
+use super::ports::{TransportCause, OBSERVER_PORT, SUMMARY_KEY};
 use super::run::RunContext;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -12,6 +12,8 @@ use std::fmt::Debug;
 pub struct Tap<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     name: String,
     subscriber: Subscriber<S, T, ()>,
+    /// The run's summary line, from the service's attributes.
+    summary: Option<String>,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
@@ -30,6 +32,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
                 source,
             })?;
         Ok(Self {
+            summary: summary_of(&services.pubsub),
             name: services.name,
             subscriber,
         })
@@ -48,7 +51,13 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
         Ok(Self {
             name: name.to_string(),
             subscriber,
+            summary: summary_of(&factory),
         })
+    }
+
+    /// The summary line of the run that created the channel.
+    pub fn summary(&self) -> Option<&str> {
+        self.summary.as_deref()
     }
 
     /// Hands every message waiting to `each`, in the order they arrived; returns how many.
@@ -67,6 +76,14 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
         }
         Ok(taken)
     }
+}
+
+fn summary_of<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
+    factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
+) -> Option<String> {
+    let key = iceoryx2::service::attribute::AttributeKey::new(SUMMARY_KEY.as_bytes()).ok()?;
+    let value = factory.attributes().key_value(&key, 0)?;
+    Some(value.to_string())
 }
 
 fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(

@@ -20,6 +20,7 @@ mod run;
 mod scenario;
 mod simulate;
 mod sweep;
+mod watch;
 
 pub use bounds::BoundsArgs;
 pub use replay::ReplayArgs;
@@ -27,6 +28,7 @@ pub use run::RunCommandArgs;
 pub use scenario::{ScenarioCommand, ShowArgs};
 pub use simulate::SimulateArgs;
 pub use sweep::SweepArgs;
+pub use watch::WatchArgs;
 
 const EXIT_CODES: &str = "Exit codes: 0 the run completed and the guarantee held; 1 it completed \
 but a bound was violated or the loop went unstable; 2 bad input; 3 a process or the machine failed.";
@@ -62,6 +64,11 @@ pub enum Command {
     /// snapshotted, per impulse the state after the jump, and every sample of the trajectory.
     #[command(after_help = REPLAY_EXIT_CODES)]
     Replay(ReplayArgs),
+    /// Watch a running loop from another terminal, read-only (the loop never waits for the
+    /// watcher): per-channel rates, per-hop latencies over the last seconds, events, impulses,
+    /// the largest real delay against tau_max; without a run id, the live runs.
+    #[command(after_help = WATCH_EXIT_CODES)]
+    Watch(WatchArgs),
     /// Scenario files: `etic scenario show` prints the effective scenario (file, then flags).
     #[command(subcommand)]
     Scenario(ScenarioCommand),
@@ -86,6 +93,10 @@ delay below tau_max, stable); 1 it completed but a bound was violated or the loo
 const REPLAY_EXIT_CODES: &str = "Exit codes: 0 real and replay agree within the tolerance the \
 run's integrator tolerances give; 1 they part (the first disagreement is named); 2 bad input (not \
 an MCAP file, a truncated one, one from another etic version, no such file).";
+
+const WATCH_EXIT_CODES: &str = "Exit codes: 0 the list was printed, or the watched run ended (its \
+final line printed) or the watcher was interrupted; 2 bad input (no running run with that id, a \
+bad --interval or --window). With --json stdout carries JSON lines: one document per refresh.";
 
 const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exploration: a point \
 where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
@@ -146,6 +157,9 @@ pub enum CliError {
     /// A recording that cannot be replayed.
     #[error("{0}")]
     BadRecording(String),
+    /// `etic watch` cannot watch what it was asked to.
+    #[error("{0}")]
+    BadWatch(String),
 }
 
 impl From<RunSpecError> for CliError {
@@ -171,7 +185,8 @@ impl CliError {
             | Self::Sweep(_)
             | Self::BadOutputPath(_)
             | Self::Recording(_)
-            | Self::BadRecording(_) => 2,
+            | Self::BadRecording(_)
+            | Self::BadWatch(_) => 2,
             Self::Launch(e) => e.exit_code(),
             Self::Record(e) if e.is_bad_input() => 2,
             Self::Write { .. }
@@ -240,6 +255,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Simulate(args) => simulate::run(&args),
         Command::Run(args) => run::run(args),
         Command::Replay(args) => replay::run(&args),
+        Command::Watch(args) => watch::run(&args),
         Command::Scenario(ScenarioCommand::Show(args)) => scenario::show(&args),
         Command::Sweep(args) => sweep::run(&args),
         Command::Bench { args } => bench::run(&args),

@@ -357,3 +357,65 @@ fn simulate_applies_a_recorded_runs_delays_by_event_number() {
         1
     );
 }
+
+// `etic watch` from another terminal: the live run is listed with its processes, the watcher
+// follows it in JSON lines and exits 0 with the run's end; a run id no run has is refused.
+#[test]
+fn a_watcher_lists_and_follows_a_live_run_to_its_end() {
+    let id = unique_id("watch");
+    let launcher = etic_run(&["--speed", "1", "--horizon", "4", "--run-id", &id, "--json"]);
+    super::wait_for_state_service(&super::context_of(&id));
+    let etic = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_etic"))
+            .arg("watch")
+            .args(args)
+            .output()
+            .unwrap()
+    };
+    let listed = etic(&["--json"]);
+    assert_eq!(listed.status.code(), Some(0));
+    let listed: Value = serde_json::from_slice(&listed.stdout).unwrap();
+    let ours = listed["runs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|r| r["run_id"] == id.as_str())
+        .unwrap_or_else(|| panic!("{id} not in {listed}"))
+        .clone();
+    assert!(
+        ours["summary"].as_str().unwrap().contains("horizon = 4"),
+        "{ours}"
+    );
+    let watched = etic(&[&id, "--json", "--interval", "0.5"]);
+    let out = wait_with_timeout(launcher, Duration::from_secs(60));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    let run = json(&out);
+    assert_eq!(
+        watched.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&watched.stderr)
+    );
+    let lines: Vec<Value> = String::from_utf8_lossy(&watched.stdout)
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect();
+    assert!(lines.len() >= 2, "{lines:?}");
+    let last = lines.last().unwrap();
+    assert_eq!(last["ended"], true, "{last}");
+    assert!(
+        (last["model_time"].as_f64().unwrap() - 4.0).abs() < 1e-9,
+        "{last}"
+    );
+    // The watcher joined a moment after the start: it may have missed the first events.
+    let events = run["events"].as_array().unwrap().len() as u64;
+    let seen = last["events"].as_u64().unwrap();
+    assert!(seen >= 1 && seen <= events, "{seen} of {events}");
+    assert!(last["tau_max"].as_f64().unwrap() > 0.05);
+    let refused = etic(&["no-such-run"]);
+    assert_eq!(refused.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&refused.stderr);
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("no-such-run"), "{stderr}");
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}

@@ -1,0 +1,286 @@
+//! `etic watch`: a running loop seen from another terminal, read-only. Without a run id it lists
+//! the live runs; with one it attaches an observer (the loop never waits for it) and shows the
+//! last seconds of the run, refreshed, until the run ends.
+//!
+//! A plain refreshing view rather than a terminal-UI crate: a dozen figures need no widgets, the
+//! same text serves a terminal (redrawn in place) and a log (a block per refresh), and a UI crate
+//! would be the largest dependency of the workspace for it.
+
+use super::*;
+use crate::watch::{WatchLine, WatchStats, Watcher};
+use etic_common::ipc::clock::monotonic_ns;
+use iceoryx2::prelude::ipc;
+use serde::Serialize;
+use std::io::IsTerminal;
+
+/// Flags of `etic watch`.
+#[derive(Debug, Args)]
+pub struct WatchArgs {
+    /// The run to watch (its `--run-id`); without it, the live runs are listed.
+    #[arg(value_name = "RUN-ID")]
+    run_id: Option<String>,
+    /// JSON lines on stdout: one document per refresh (and per listing), for scripts.
+    #[arg(long)]
+    json: bool,
+    /// Seconds between two refreshes.
+    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    interval: f64,
+    /// The last seconds the rates and latencies are taken over.
+    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    window: f64,
+}
+
+/// A live run as `etic watch` lists it.
+#[derive(Debug, Serialize)]
+struct ListedRun {
+    run_id: String,
+    launcher_pid: u32,
+    processes: Vec<Process>,
+    summary: String,
+}
+
+/// One process of a live run.
+#[derive(Debug, Serialize)]
+struct Process {
+    name: String,
+    pid: u32,
+}
+
+/// Runs `etic watch`.
+pub(super) fn run(args: &WatchArgs) -> Result<u8, CliError> {
+    for (flag, value) in [("--interval", args.interval), ("--window", args.window)] {
+        if !(value.is_finite() && (0.01..=3600.0).contains(&value)) {
+            return Err(CliError::BadWatch(format!(
+                "{flag} {value}: expected seconds between 0.01 and 3600"
+            )));
+        }
+    }
+    etic_common::ipc::run::quiet_transport_logs();
+    etic_common::ipc::signals::install_stop_handler();
+    match &args.run_id {
+        None => list(args),
+        Some(id) => watch(args, id),
+    }
+}
+
+/// The run's context: from the spec its launcher wrote when it has one, else from the id alone
+/// (a run started by hand: its channels, not its parameters).
+fn context_of(id: &str) -> Result<(RunContext, Option<f64>), CliError> {
+    let bad = |detail: String| CliError::BadWatch(format!("run id {id}: {detail}"));
+    let live = crate::run_dir::live_runs().into_iter().find(|r| r.id == id);
+    let spec = live.map(|r| r.dir.join("run.toml")).filter(|p| p.is_file());
+    let resolved = match &spec {
+        Some(path) => {
+            let path = path.display().to_string();
+            ResolvedRun::from_flags(&["--spec", &path, "--run-id", id])
+        }
+        None => ResolvedRun::from_flags(&["--run-id", id]),
+    }
+    .map_err(|e| bad(e.to_string()))?;
+    let tau_max = spec
+        .is_some()
+        .then(|| resolved.scenario.analysis().tau_max)
+        .flatten();
+    Ok((RunContext::of(resolved), tau_max))
+}
+
+/// The live run's processes, by the nodes of its channels: `(name, pid)`.
+fn processes_of(ctx: &RunContext) -> Vec<(String, u32)> {
+    let mut found = Vec::new();
+    let _ = iceoryx2::node::Node::<ipc::Service>::list(&ctx.config, |state| {
+        if let iceoryx2::node::NodeState::Alive(view) = &state {
+            use iceoryx2::node::NodeView;
+            let name = view
+                .details()
+                .as_ref()
+                .map(|d| d.name().to_string())
+                .unwrap_or_default();
+            let pid = view
+                .id()
+                .pid::<ipc::Service>()
+                .map_or(0, |p| p.value() as u32);
+            let prefix = format!("etic-{}-", ctx.settings.run_id);
+            if let Some(process) = name.strip_prefix(&prefix) {
+                found.push((process.to_string(), pid));
+            }
+        }
+        iceoryx2::prelude::CallbackProgression::Continue
+    });
+    found.sort();
+    found
+}
+
+fn list(args: &WatchArgs) -> Result<u8, CliError> {
+    let mut runs = Vec::new();
+    for live in crate::run_dir::live_runs() {
+        let Ok((ctx, _)) = context_of(&live.id) else {
+            continue;
+        };
+        runs.push(ListedRun {
+            summary: ctx.spec().summary(),
+            processes: processes_of(&ctx)
+                .into_iter()
+                .map(|(name, pid)| Process { name, pid })
+                .collect(),
+            run_id: live.id,
+            launcher_pid: live.pid,
+        });
+    }
+    if args.json {
+        print_json(&serde_json::json!({ "runs": runs }))?;
+        return Ok(0);
+    }
+    let mut text = String::new();
+    if runs.is_empty() {
+        text.push_str(
+            "no live etic run of this user (etic watch RUN-ID attaches to one started by hand)\n",
+        );
+    }
+    for r in &runs {
+        let processes: Vec<String> = r
+            .processes
+            .iter()
+            .map(|p| format!("{} {}", p.name, p.pid))
+            .collect();
+        text.push_str(&format!(
+            "{}  launcher {}  {}\n  {}\n",
+            r.run_id,
+            r.launcher_pid,
+            processes.join(", "),
+            r.summary
+        ));
+    }
+    emit(&text)?;
+    Ok(0)
+}
+
+fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
+    let (ctx, tau_max) = context_of(id)?;
+    let missing = || {
+        CliError::BadWatch(format!(
+            "run id {id}: no running run has that id (`etic watch` lists the live runs)"
+        ))
+    };
+    // Looked for before a node is made: a node would leave the id's shared memory behind.
+    if !state_service_exists(&ctx) {
+        return Err(missing());
+    }
+    // Runs on CPU time the loop leaves, as the recorder does.
+    etic_common::ipc::clock::defer_this_thread();
+    let watched = Watcher::<ipc::Service>::attach(&ctx)
+        .map_err(|_| missing())
+        .and_then(|watcher| follow(args, &ctx, tau_max, &watcher));
+    // The watcher may be the run's last process to leave: it takes the run's domain with it.
+    etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
+    watched
+}
+
+fn state_service_exists(ctx: &RunContext) -> bool {
+    use iceoryx2::prelude::{MessagingPattern, ServiceName};
+    use iceoryx2::service::Service as _;
+    let Ok(name) = ServiceName::new(&ctx.service_name(etic_common::ipc::run::STATE_CHANNEL)) else {
+        return false;
+    };
+    ipc::Service::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe)
+        .unwrap_or(false)
+}
+
+/// Shows the watched run, refreshed, until it ends or the watcher is interrupted.
+fn follow(
+    args: &WatchArgs,
+    ctx: &RunContext,
+    tau_max: Option<f64>,
+    watcher: &Watcher<ipc::Service>,
+) -> Result<u8, CliError> {
+    let id = ctx.settings.run_id.to_string();
+    let id = id.as_str();
+    let summary = watcher
+        .summary()
+        .map(str::to_string)
+        .unwrap_or_else(|| ctx.spec().summary());
+    let terminal = !args.json && std::io::stdout().is_terminal();
+    let interval_ns = (args.interval * 1e9) as u64;
+    let drain = etic_record::recording::drain_period(ctx);
+    let mut stats = WatchStats::new(id, tau_max, (args.window * 1e9) as u64, monotonic_ns());
+    let mut next_line = monotonic_ns() + interval_ns;
+    let mut drawn_lines = 0;
+    loop {
+        watcher
+            .drain(&mut stats)
+            .map_err(|e| CliError::BadWatch(e.to_string()))?;
+        let now = monotonic_ns();
+        if now >= next_line || stats.ended() {
+            if !stats.ended() && processes_of(ctx).is_empty() {
+                stats.run_gone();
+            }
+            let line = stats.line(now);
+            drawn_lines = show(&line, &summary, args.json, terminal, drawn_lines)?;
+            if line.ended || etic_common::ipc::signals::stop_requested() {
+                return Ok(0);
+            }
+            next_line = now + interval_ns;
+        }
+        std::thread::sleep(drain.min(std::time::Duration::from_nanos(interval_ns)));
+    }
+}
+
+/// Prints one refresh; on a terminal it redraws the previous one (`drawn` lines) in place.
+fn show(
+    line: &WatchLine,
+    summary: &str,
+    json: bool,
+    terminal: bool,
+    drawn: usize,
+) -> Result<usize, CliError> {
+    if json {
+        let text = serde_json::to_string(line).unwrap_or_default();
+        emit(&format!("{text}\n"))?;
+        return Ok(0);
+    }
+    let text = view(line, summary);
+    let lines = text.lines().count();
+    let redraw = if terminal && drawn > 0 {
+        format!("\x1b[{drawn}A\x1b[J")
+    } else {
+        String::new()
+    };
+    emit(&format!("{redraw}{text}"))?;
+    Ok(lines)
+}
+
+fn view(line: &WatchLine, summary: &str) -> String {
+    let hop = |name: &str, h: &crate::watch::HopLatency| {
+        format!(
+            "  {name:<18} p50 {:>9.1} us  p99 {:>9.1} us  max {:>9.1} us  ({} in the window)\n",
+            h.p50, h.p99, h.max, h.count
+        )
+    };
+    let delay = match (line.max_real_delay, line.tau_max, line.slack) {
+        (Some(d), Some(m), Some(s)) => {
+            format!("max real delay {d:.6} against tau_max {m:.6}: slack {s:.6}")
+        }
+        (Some(d), _, _) => {
+            format!("max real delay {d:.6} (tau_max unknown: no run spec for this run)")
+        }
+        _ => "no impulse yet".to_string(),
+    };
+    let mut text = format!(
+        "{} at t = {:.3}{}\n  {summary}\n",
+        line.run_id,
+        line.model_time,
+        if line.ended { " (ended)" } else { "" }
+    );
+    text.push_str(&format!(
+        "  per second: {:.0} samples, {:.1} snapshots, {:.1} impulse messages (announcements too)\n",
+        line.rates[0], line.rates[1], line.rates[2]
+    ));
+    text.push_str(&hop("plant publish lag", &line.publish_lag_us));
+    text.push_str(&hop("sample->snapshot", &line.detection_us));
+    text.push_str(&hop("fire error", &line.fire_error_us));
+    text.push_str(&hop("impulse->jump", &line.impulse_to_jump_us));
+    text.push_str(&format!(
+        "  {} events, {} impulses; {delay}; {} samples this watcher missed\n",
+        line.events, line.impulses, line.missed_samples
+    ));
+    text
+}
