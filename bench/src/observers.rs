@@ -294,7 +294,10 @@ fn spawn_watcher(ctx: &RunContext) -> std::thread::JoinHandle<Result<std::proces
         .unwrap_or_else(|| "etic".into());
     std::thread::spawn(move || {
         let start = Instant::now();
-        while !state_channel_exists(&ctx) {
+        while !etic_common::ipc::tap::channel_exists::<iceoryx2::prelude::ipc::Service>(
+            &ctx,
+            etic_common::ipc::run::STATE_CHANNEL,
+        ) {
             if start.elapsed() > Duration::from_secs(20) {
                 anyhow::bail!("run {id} had no state channel after 20 s");
             }
@@ -307,16 +310,6 @@ fn spawn_watcher(ctx: &RunContext) -> std::thread::JoinHandle<Result<std::proces
             .spawn()
             .with_context(|| format!("starting {}", etic.display()))
     })
-}
-
-fn state_channel_exists(ctx: &RunContext) -> bool {
-    use iceoryx2::prelude::{ipc, MessagingPattern, ServiceName};
-    use iceoryx2::service::Service as _;
-    let Ok(name) = ServiceName::new(&ctx.service_name(etic_common::ipc::run::STATE_CHANNEL)) else {
-        return false;
-    };
-    ipc::Service::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe)
-        .unwrap_or(false)
 }
 
 /// Waits for the watcher (reaped only now, after the launcher has counted its children's CPU,

@@ -646,6 +646,7 @@ pub fn launch_recorded(
             path,
             ctx,
             &ctx.spec().to_toml(),
+            Some(journals.path().join(etic_record::recording::STATUS_FILE)),
         )?),
         None => None,
     };

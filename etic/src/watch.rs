@@ -105,6 +105,8 @@ pub struct WatchLine {
     pub slack: Option<f64>,
     /// Samples this watcher missed (its queue full): gaps in the plant's sequence numbers.
     pub missed_samples: u64,
+    /// The run's recorder, when it has one (`etic run --record`): what it has written and lost.
+    pub recorder: Option<etic_record::recording::RecorderStatus>,
     /// The run has ended (the plant's final sample seen, or no process of the run left).
     pub ended: bool,
 }
@@ -267,6 +269,7 @@ impl WatchStats {
             tau_max: self.tau_max,
             slack: self.tau_max.zip(self.max_real_delay).map(|(m, d)| m - d),
             missed_samples: self.missed_samples,
+            recorder: None,
             ended: self.ended,
         };
         // The window slides: intervals older than it go; the next interval starts now.

@@ -113,6 +113,25 @@ pub struct RecordingCounts {
     /// Messages the loop's senders dropped for a tap that was full (the roles' `observer_drops`,
     /// filled in by whoever merges their reports).
     pub tap_drops: u64,
+    /// Gaps in the plant's sample numbers the recorder saw: samples its tap missed (or that a
+    /// state fault dropped before they were sent).
+    #[serde(default)]
+    pub samples_missing: u64,
+}
+
+/// The name of the status file a recording keeps in the run directory while it runs.
+pub const STATUS_FILE: &str = "recording.json";
+
+/// What a recording has done so far, written to its status file at every chunk (what
+/// `etic watch` shows of the recorder).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct RecorderStatus {
+    /// Messages written.
+    pub messages: u64,
+    /// Messages the writer's queue had no room for.
+    pub queue_drops: u64,
+    /// Gaps in the plant's sample numbers.
+    pub samples_missing: u64,
 }
 
 // Messages travel by value: a box per message would put an allocation on the tap thread's path
@@ -134,6 +153,16 @@ struct Sink {
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC: MCAP log times are wall time since 1970.
     realtime_offset_ns: i128,
     buffer: Vec<u8>,
+    /// Where the status goes at every chunk (in the run's private directory), if anywhere.
+    status: Option<PathBuf>,
+    losses: Arc<Losses>,
+}
+
+/// What the tap thread lost, counted where the writer and the report read it.
+#[derive(Debug, Default)]
+struct Losses {
+    queue_drops: AtomicU64,
+    samples_missing: AtomicU64,
 }
 
 impl Sink {
@@ -221,9 +250,29 @@ impl Sink {
             if monotonic_ns() >= chunk_closes {
                 let flushed = self.writer.flush();
                 flushed.map_err(|e| self.error(e))?;
+                self.write_status();
                 chunk_closes = monotonic_ns() + CHUNK_PERIOD.as_nanos() as u64;
             }
         }
+    }
+
+    /// The status file, replaced whole (a reader never sees half of it); a failure to write it
+    /// costs the watcher its view of the recorder, not the recording.
+    fn write_status(&self) {
+        let Some(path) = &self.status else {
+            return;
+        };
+        let status = RecorderStatus {
+            messages: self.counts.values().sum(),
+            queue_drops: self.losses.queue_drops.load(Ordering::Relaxed),
+            samples_missing: self.losses.samples_missing.load(Ordering::Relaxed),
+        };
+        let next = path.with_extension("json.next");
+        let written = serde_json::to_vec(&status)
+            .map_err(std::io::Error::other)
+            .and_then(|bytes| std::fs::write(&next, bytes))
+            .and_then(|()| std::fs::rename(&next, path));
+        let _ = written;
     }
 }
 
@@ -232,7 +281,7 @@ pub struct Recording {
     path: PathBuf,
     partial: Option<tempfile::TempPath>,
     stop: Arc<AtomicBool>,
-    queue_drops: Arc<AtomicU64>,
+    losses: Arc<Losses>,
     taps: Option<JoinHandle<Result<(), RecordError>>>,
     writer: Option<JoinHandle<Result<Sink, RecordError>>>,
     /// The sink once the run's messages are all written (after [`Recording::stop`]).
@@ -274,10 +323,13 @@ fn create_partial(path: &Path) -> Result<(File, tempfile::TempPath), std::io::Er
 impl Recording {
     /// Creates the recording of run `ctx` at `path` (the run's spec, `spec_toml`, attached at once)
     /// and joins the loop's channels: a recording started before the roles sees every message.
+    /// With `status`, what it has done is written there at every chunk (a file in a private
+    /// directory: the run's).
     pub fn start<S: LoopService>(
         path: &Path,
         ctx: &RunContext,
         spec_toml: &str,
+        status: Option<PathBuf>,
     ) -> Result<Self, RecordError> {
         let create_error = |source| RecordError::Create {
             path: path.display().to_string(),
@@ -312,6 +364,8 @@ impl Recording {
             counts: BTreeMap::new(),
             realtime_offset_ns: realtime_offset_ns(),
             buffer: Vec::with_capacity(2048),
+            status,
+            losses: Arc::new(Losses::default()),
         };
         let metadata = mcap::records::Metadata {
             name: "etic".to_string(),
@@ -327,13 +381,13 @@ impl Recording {
         sink.attach("run.toml", "application/toml", spec_toml.as_bytes())?;
         let (sender, queue) = sync_channel(QUEUE_LENGTH);
         let stop = Arc::new(AtomicBool::new(false));
-        let queue_drops = Arc::new(AtomicU64::new(0));
+        let losses = sink.losses.clone();
         let (joined, join_result) = sync_channel(1);
         let taps = {
-            let (ctx, stop, drops) = (ctx.clone(), stop.clone(), queue_drops.clone());
+            let (ctx, stop, losses) = (ctx.clone(), stop.clone(), losses.clone());
             std::thread::Builder::new()
                 .name("recorder-taps".into())
-                .spawn(move || run_taps::<S>(&ctx, &joined, &sender, &stop, &drops))
+                .spawn(move || run_taps::<S>(&ctx, &joined, &sender, &stop, &losses))
                 .map_err(create_error)?
         };
         // Nodes are not shared across threads: the tap thread joins the channels itself, and
@@ -357,7 +411,7 @@ impl Recording {
             path: path.to_path_buf(),
             partial: Some(partial),
             stop,
-            queue_drops,
+            losses,
             taps: Some(taps),
             writer: Some(writer),
             sink: None,
@@ -402,8 +456,9 @@ impl Recording {
                 .as_ref()
                 .map(|s| s.counts.clone())
                 .unwrap_or_default(),
-            queue_drops: self.queue_drops.load(Ordering::Relaxed),
+            queue_drops: self.losses.queue_drops.load(Ordering::Relaxed),
             tap_drops: 0,
+            samples_missing: self.losses.samples_missing.load(Ordering::Relaxed),
         }
     }
 
@@ -454,13 +509,13 @@ impl Drop for Recording {
 }
 
 /// The tap thread: joins the three channels, says so through `joined`, then drains them every
-/// [`DRAIN_PERIOD`] into `queue` until `stop` (and once more after it).
+/// [`drain_period`] into `queue` until `stop` (and once more after it).
 fn run_taps<S: LoopService>(
     ctx: &RunContext,
     joined: &SyncSender<Result<(), RecordError>>,
     queue: &SyncSender<Entry>,
     stop: &AtomicBool,
-    queue_drops: &AtomicU64,
+    losses: &Losses,
 ) -> Result<(), RecordError> {
     etic_common::ipc::clock::defer_this_thread();
     let period = drain_period(ctx);
@@ -484,13 +539,22 @@ fn run_taps<S: LoopService>(
     };
     let put = |entry: Entry| {
         if let Err(TrySendError::Full(_)) = queue.try_send(entry) {
-            queue_drops.fetch_add(1, Ordering::Relaxed);
+            losses.queue_drops.fetch_add(1, Ordering::Relaxed);
         }
     };
+    let mut next_seq: Option<u64> = None;
     loop {
         let last = stop.load(Ordering::Relaxed);
         states
-            .drain(|s| put(Entry::State(*s)))
+            .drain(|s| {
+                // The plant's numbers only: its shadow holds and skips some by design.
+                if s.replica == 0 {
+                    let missing = next_seq.map_or(0, |n| s.seq.saturating_sub(n));
+                    losses.samples_missing.fetch_add(missing, Ordering::Relaxed);
+                    next_seq = Some(s.seq + 1);
+                }
+                put(Entry::State(*s))
+            })
             .map_err(RecordError::Tap)?;
         snapshots
             .drain(|s| put(Entry::Snapshot(*s)))

@@ -146,7 +146,7 @@ fn start_recording(
     ctx: &RunContext,
 ) -> Result<etic_record::Recording, etic_record::RecordError> {
     let spec = ctx.spec().to_toml();
-    etic_record::Recording::start::<iceoryx2::prelude::ipc::Service>(path, ctx, &spec)
+    etic_record::Recording::start::<iceoryx2::prelude::ipc::Service>(path, ctx, &spec, None)
 }
 
 /// Help and version are printed (exit 0); any other flag error is one line, exit 2.

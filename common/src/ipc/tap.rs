@@ -78,6 +78,15 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Tap<S, T> {
     }
 }
 
+/// Whether run `ctx` has its `channel` (an observer looks before it makes a node: a node would
+/// leave the run id's shared memory behind if there is no run).
+pub fn channel_exists<S: Service>(ctx: &RunContext, channel: &str) -> bool {
+    let Ok(name) = ServiceName::new(&ctx.service_name(channel)) else {
+        return false;
+    };
+    S::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe).unwrap_or(false)
+}
+
 fn summary_of<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
 ) -> Option<String> {

@@ -65,10 +65,14 @@ pub(super) fn run(args: &WatchArgs) -> Result<u8, CliError> {
 
 /// The run's context: from the spec its launcher wrote when it has one, else from the id alone
 /// (a run started by hand: its channels, not its parameters).
-fn context_of(id: &str) -> Result<(RunContext, Option<f64>), CliError> {
+fn context_of(id: &str) -> Result<(RunContext, Option<f64>, Option<PathBuf>), CliError> {
     let bad = |detail: String| CliError::BadWatch(format!("run id {id}: {detail}"));
     let live = crate::run_dir::live_runs().into_iter().find(|r| r.id == id);
-    let spec = live.map(|r| r.dir.join("run.toml")).filter(|p| p.is_file());
+    let dir = live.map(|r| r.dir);
+    let spec = dir
+        .as_ref()
+        .map(|d| d.join("run.toml"))
+        .filter(|p| p.is_file());
     let resolved = match &spec {
         Some(path) => {
             let path = path.display().to_string();
@@ -81,7 +85,7 @@ fn context_of(id: &str) -> Result<(RunContext, Option<f64>), CliError> {
         .is_some()
         .then(|| resolved.scenario.analysis().tau_max)
         .flatten();
-    Ok((RunContext::of(resolved), tau_max))
+    Ok((RunContext::of(resolved), tau_max, dir))
 }
 
 /// The live run's processes, by the nodes of its channels: `(name, pid)`.
@@ -113,7 +117,7 @@ fn processes_of(ctx: &RunContext) -> Vec<(String, u32)> {
 fn list(args: &WatchArgs) -> Result<u8, CliError> {
     let mut runs = Vec::new();
     for live in crate::run_dir::live_runs() {
-        let Ok((ctx, _)) = context_of(&live.id) else {
+        let Ok((ctx, _, _)) = context_of(&live.id) else {
             continue;
         };
         runs.push(ListedRun {
@@ -155,43 +159,41 @@ fn list(args: &WatchArgs) -> Result<u8, CliError> {
 }
 
 fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
-    let (ctx, tau_max) = context_of(id)?;
+    let (ctx, tau_max, dir) = context_of(id)?;
     let missing = || {
         CliError::BadWatch(format!(
             "run id {id}: no running run has that id (`etic watch` lists the live runs)"
         ))
     };
     // Looked for before a node is made: a node would leave the id's shared memory behind.
-    if !state_service_exists(&ctx) {
+    if !etic_common::ipc::tap::channel_exists::<ipc::Service>(
+        &ctx,
+        etic_common::ipc::run::STATE_CHANNEL,
+    ) {
         return Err(missing());
     }
     // Runs on CPU time the loop leaves, as the recorder does.
     etic_common::ipc::clock::defer_this_thread();
     let watched = Watcher::<ipc::Service>::attach(&ctx)
         .map_err(|_| missing())
-        .and_then(|watcher| follow(args, &ctx, tau_max, &watcher));
+        .and_then(|watcher| follow(args, (&ctx, tau_max, dir.as_deref()), &watcher));
     // The watcher may be the run's last process to leave: it takes the run's domain with it.
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
     watched
 }
 
-fn state_service_exists(ctx: &RunContext) -> bool {
-    use iceoryx2::prelude::{MessagingPattern, ServiceName};
-    use iceoryx2::service::Service as _;
-    let Ok(name) = ServiceName::new(&ctx.service_name(etic_common::ipc::run::STATE_CHANNEL)) else {
-        return false;
-    };
-    ipc::Service::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe)
-        .unwrap_or(false)
-}
-
 /// Shows the watched run, refreshed, until it ends or the watcher is interrupted.
 fn follow(
     args: &WatchArgs,
-    ctx: &RunContext,
-    tau_max: Option<f64>,
+    (ctx, tau_max, dir): (&RunContext, Option<f64>, Option<&Path>),
     watcher: &Watcher<ipc::Service>,
 ) -> Result<u8, CliError> {
+    // The recorder's status, when the run is recorded: its launcher's run directory holds it.
+    let status = dir.map(|d| d.join(etic_record::recording::STATUS_FILE));
+    let recorder = || {
+        let text = std::fs::read(status.as_ref()?).ok()?;
+        serde_json::from_slice::<etic_record::recording::RecorderStatus>(&text).ok()
+    };
     let id = ctx.settings.run_id.to_string();
     let id = id.as_str();
     let summary = watcher
@@ -213,7 +215,8 @@ fn follow(
             if !stats.ended() && processes_of(ctx).is_empty() {
                 stats.run_gone();
             }
-            let line = stats.line(now);
+            let mut line = stats.line(now);
+            line.recorder = recorder();
             drawn_lines = show(&line, &summary, args.json, terminal, drawn_lines)?;
             if line.ended || etic_common::ipc::signals::stop_requested() {
                 return Ok(0);
@@ -282,5 +285,11 @@ fn view(line: &WatchLine, summary: &str) -> String {
         "  {} events, {} impulses; {delay}; {} samples this watcher missed\n",
         line.events, line.impulses, line.missed_samples
     ));
+    if let Some(r) = &line.recorder {
+        text.push_str(&format!(
+            "  recorder: {} messages written, {} dropped by its queue, {} samples missing\n",
+            r.messages, r.queue_drops, r.samples_missing
+        ));
+    }
     text
 }

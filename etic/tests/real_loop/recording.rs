@@ -363,7 +363,22 @@ fn simulate_applies_a_recorded_runs_delays_by_event_number() {
 #[test]
 fn a_watcher_lists_and_follows_a_live_run_to_its_end() {
     let id = unique_id("watch");
-    let launcher = etic_run(&["--speed", "1", "--horizon", "4", "--run-id", &id, "--json"]);
+    let dir = tempfile::Builder::new()
+        .prefix("etic-watch-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("watched.mcap");
+    let launcher = etic_run(&[
+        "--speed",
+        "1",
+        "--horizon",
+        "4",
+        "--run-id",
+        &id,
+        "--json",
+        "--record",
+        file.to_str().unwrap(),
+    ]);
     super::wait_for_state_service(&super::context_of(&id));
     let etic = |args: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_etic"))
@@ -412,10 +427,66 @@ fn a_watcher_lists_and_follows_a_live_run_to_its_end() {
     let seen = last["events"].as_u64().unwrap();
     assert!(seen >= 1 && seen <= events, "{seen} of {events}");
     assert!(last["tau_max"].as_f64().unwrap() > 0.05);
+    // The recorder's status, as its last chunk before the watcher's last view left it.
+    let lines_with_recorder = lines.iter().filter(|l| l["recorder"].is_object()).count();
+    assert!(lines_with_recorder >= 1, "{lines:?}");
+    let recorder = &lines
+        .iter()
+        .rev()
+        .find(|l| l["recorder"].is_object())
+        .unwrap()["recorder"];
+    assert!(recorder["messages"].as_u64().unwrap() > 0, "{recorder}");
     let refused = etic(&["no-such-run"]);
     assert_eq!(refused.status.code(), Some(2));
     let stderr = String::from_utf8_lossy(&refused.stderr);
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(stderr.contains("no-such-run"), "{stderr}");
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+// A run started by hand records too: --record given to one of the three binaries records every
+// process's messages, with that process's report attached.
+#[test]
+fn a_role_started_by_hand_records_the_whole_loop() {
+    let id = unique_id("handrec");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-handrec-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("by-hand.mcap");
+    let flags = ["--run-id", id.as_str(), "--speed", "10", "--horizon", "3"];
+    let start = |role: &str, extra: &[&str]| {
+        Command::new(super::role_bin(role))
+            .args(flags)
+            .args(extra)
+            .stdout(std::process::Stdio::null())
+            .stderr(std::process::Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let plant = start("plant", &["--record", file.to_str().unwrap()]);
+    let trigger = start("trigger", &[]);
+    let actuator = start("actuator", &[]);
+    for (role, child) in [
+        ("plant", plant),
+        ("trigger", trigger),
+        ("actuator", actuator),
+    ] {
+        let out = wait_with_timeout(child, Duration::from_secs(60));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{role}: {stderr}");
+        if role == "plant" {
+            assert!(stderr.contains("recorded"), "{stderr}");
+        }
+    }
+    let read = read_with_python(&[], &file);
+    assert!(read["topics"]["/state"].as_u64().unwrap() > 100, "{read}");
+    assert!(read["snapshots"].as_u64().unwrap() >= 1, "{read}");
+    assert!(read["impulses"].as_u64().unwrap() >= 1, "{read}");
+    assert_eq!(read["final_samples"], 1, "{read}");
+    assert_eq!(
+        read["attachments"],
+        serde_json::json!(["report.json", "run.toml"])
+    );
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
