@@ -107,3 +107,51 @@ fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
         .create()
         .map_err(cause)
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ipc::ports::{create_node, Inbox, Outbox};
+    use iceoryx2::prelude::local;
+
+    // A stalled observer never holds up the loop: with its queue full, every further message is
+    // dropped for it alone and counted, while the loop's own receiver gets every one; the loop's
+    // receiver count leaves the observer out.
+    #[test]
+    fn a_full_observer_costs_the_loop_nothing_and_its_losses_are_counted() {
+        let ctx =
+            RunContext::from_flags(&["--run-id", &format!("tap{}", std::process::id())]).unwrap();
+        let qos = ChannelQos::queue(4);
+        {
+            let node = create_node::<local::Service>(&ctx, "etic-tap-test").unwrap();
+            let out = Outbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+            let inbox = Inbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+            let tap = Tap::<local::Service, u64>::join(&node, &ctx, "x", qos).unwrap();
+            assert_eq!(
+                out.receivers(),
+                1,
+                "the observer is not one of the loop's receivers"
+            );
+            assert!(tap.summary().is_some_and(|s| s.contains("etm1")));
+            let mut received = Vec::new();
+            for i in 0..20u64 {
+                // Fails (after the stall timeout) if the sender waited for the tap.
+                out.send(i).unwrap();
+                received.push(inbox.try_receive().unwrap().unwrap());
+            }
+            assert_eq!(received, (0..20).collect::<Vec<_>>());
+            let mut observed = Vec::new();
+            assert_eq!(tap.drain(|v| observed.push(*v)).unwrap(), 4);
+            assert_eq!(observed, [0, 1, 2, 3], "it keeps what it had room for");
+            assert_eq!(out.dropped_for_observers(), 16);
+            out.send(20).unwrap();
+            assert_eq!(tap.drain(|v| observed.push(*v)).unwrap(), 1);
+            assert_eq!(
+                observed.last(),
+                Some(&20),
+                "drained, it takes messages again"
+            );
+        }
+        crate::ipc::ports::remove_domain_if_unused::<local::Service>(&ctx);
+    }
+}
