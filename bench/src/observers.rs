@@ -237,10 +237,10 @@ fn run_one(
     }
     let mut observer_cpu_seconds = launched.launcher_cpu_seconds;
     if let Some(watcher) = watcher {
-        let child = watcher
+        let watched = watcher
             .join()
             .map_err(|_| anyhow::anyhow!("the watcher's thread panicked"))??;
-        (missed, observer_cpu_seconds) = finish_watcher(child)?;
+        (missed, observer_cpu_seconds) = finish_watcher(watched)?;
     }
     let observed = Observed {
         missed,
@@ -285,7 +285,9 @@ fn row(
 
 /// `etic watch RUN-ID --json` in a process of its own, started by a thread once the run's
 /// state channel exists (the loop is launched from this thread meanwhile).
-fn spawn_watcher(ctx: &RunContext) -> std::thread::JoinHandle<Result<std::process::Child>> {
+fn spawn_watcher(
+    ctx: &RunContext,
+) -> std::thread::JoinHandle<Result<(std::process::Child, String)>> {
     let id = ctx.settings.run_id.to_string();
     let ctx = ctx.clone();
     let etic = std::env::current_exe()
@@ -294,33 +296,38 @@ fn spawn_watcher(ctx: &RunContext) -> std::thread::JoinHandle<Result<std::proces
         .unwrap_or_else(|| "etic".into());
     std::thread::spawn(move || {
         let start = Instant::now();
-        while !etic_common::ipc::tap::channel_exists::<iceoryx2::prelude::ipc::Service>(
-            &ctx,
-            etic_common::ipc::run::STATE_CHANNEL,
-        ) {
+        use etic_common::ipc::run::{IMPULSE_CHANNEL, SNAPSHOT_CHANNEL, STATE_CHANNEL};
+        let exists =
+            |c| etic_common::ipc::tap::channel_exists::<iceoryx2::prelude::ipc::Service>(&ctx, c);
+        while ![STATE_CHANNEL, SNAPSHOT_CHANNEL, IMPULSE_CHANNEL]
+            .iter()
+            .all(|c| exists(c))
+        {
             if start.elapsed() > Duration::from_secs(20) {
                 anyhow::bail!("run {id} had no state channel after 20 s");
             }
             std::thread::sleep(Duration::from_millis(5));
         }
-        Command::new(&etic)
+        let mut child = Command::new(&etic)
             .args(["watch", &id, "--json"])
             .stdout(Stdio::piped())
             .stderr(Stdio::null())
             .spawn()
-            .with_context(|| format!("starting {}", etic.display()))
+            .with_context(|| format!("starting {}", etic.display()))?;
+        // Read as it comes: a watcher whose pipe filled would stop draining its taps.
+        let mut text = String::new();
+        if let Some(mut out) = child.stdout.take() {
+            use std::io::Read;
+            out.read_to_string(&mut text)?;
+        }
+        Ok((child, text))
     })
 }
 
-/// Waits for the watcher (reaped only now, after the launcher has counted its children's CPU,
-/// so the roles' cores hold none of it): the samples it missed, from its last line, and its CPU
-/// seconds.
-fn finish_watcher(mut child: std::process::Child) -> Result<(u64, f64)> {
-    use std::io::Read;
-    let mut text = String::new();
-    if let Some(mut out) = child.stdout.take() {
-        out.read_to_string(&mut text)?;
-    }
+/// Reaps the watcher (only now, after the launcher has counted its children's CPU, so the roles'
+/// cores hold none of it) with its output: the samples it missed, from its last line, and its
+/// CPU seconds; an error if it did not follow the run to its end.
+fn finish_watcher((child, text): (std::process::Child, String)) -> Result<(u64, f64)> {
     let mut status = 0;
     // SAFETY: wait4 on our own child, into a zeroed rusage we own; the Child is not waited on
     // after this.
@@ -329,12 +336,15 @@ fn finish_watcher(mut child: std::process::Child) -> Result<(u64, f64)> {
         libc::wait4(child.id() as libc::pid_t, &mut status, 0, &mut usage);
         usage
     };
+    if !(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
+        anyhow::bail!("etic watch did not watch the run to its end (wait status {status})");
+    }
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     let last: serde_json::Value = text
         .lines()
         .last()
         .and_then(|l| serde_json::from_str(l).ok())
-        .unwrap_or_default();
+        .ok_or_else(|| anyhow::anyhow!("etic watch printed no line"))?;
     Ok((
         last["missed_samples"].as_u64().unwrap_or(0),
         tv(usage.ru_utime) + tv(usage.ru_stime),

@@ -658,6 +658,8 @@ pub fn launch_recorded(
             Err(e) => {
                 if let Some(recording) = recording {
                     recording.abandon();
+                    // The recorder made the run's first iceoryx2 resources: nothing of them stays.
+                    clean_run_resources(ctx);
                 }
                 return Err(e);
             }

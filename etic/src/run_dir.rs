@@ -123,7 +123,6 @@ impl RunDir {
     }
 }
 
-/// `$TMPDIR`, which must be a directory if it is set (an empty one counts as unset), or `/tmp`.
 /// A run whose launcher is alive: what `etic watch` lists.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct LiveRun {
@@ -161,6 +160,7 @@ pub fn live_runs() -> Vec<LiveRun> {
     runs
 }
 
+/// `$TMPDIR`, which must be a directory if it is set (an empty one counts as unset), or `/tmp`.
 fn base_dir() -> Result<PathBuf, RunDirError> {
     match std::env::var_os("TMPDIR") {
         Some(value) if !value.is_empty() => {

@@ -191,7 +191,6 @@ const BOOLEAN: &str = r#"{"type":"boolean"}"#;
 const VECTOR: &str = r#"{"type":"array","items":{"type":["number","null"]}}"#;
 const MATRIX: &str =
     r#"{"type":"array","items":{"type":"array","items":{"type":["number","null"]}}}"#;
-const ANY_OBJECT: &str = r#"{"type":"object"}"#;
 
 fn object_schema(title: &str, fields: &[(&str, &str, &str)]) -> String {
     let properties: Vec<String> = fields
@@ -305,7 +304,7 @@ fn record_schema(title: &str) -> String {
     format!(
         "{{\"$schema\":\"https://json-schema.org/draft/2020-12/schema\",\"title\":\"{title}\",\
          \"type\":\"object\",\"properties\":{{\"t\":{NUMBER}}},\"required\":[\"t\"],\
-         \"additionalProperties\":{ANY_OBJECT}}}"
+         \"additionalProperties\":true}}"
     )
 }
 

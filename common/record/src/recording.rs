@@ -92,6 +92,21 @@ pub enum RecordError {
     /// One of the recorder's threads ended without its result.
     #[error("the recorder's {0} thread panicked")]
     Thread(&'static str),
+    /// A thread of the recorder could not be started.
+    #[error("cannot start the recorder's threads: {0}")]
+    Spawn(#[source] std::io::Error),
+    /// The finished file could not be put on disk or in place.
+    #[error("finishing the recording {path} failed: {source}")]
+    Finish {
+        /// The file.
+        path: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The recording failed while the run went on (what `stop` found).
+    #[error("the recording failed during the run: {0}")]
+    Failed(String),
 }
 
 impl RecordError {
@@ -110,8 +125,9 @@ pub struct RecordingCounts {
     pub messages: BTreeMap<String, u64>,
     /// Messages the tap thread took but the writer's queue had no room for.
     pub queue_drops: u64,
-    /// Messages the loop's senders dropped for a tap that was full (the roles' `observer_drops`,
-    /// filled in by whoever merges their reports).
+    /// Messages the loop's senders dropped for a full observer (the roles' `observer_drops`,
+    /// filled in by whoever merges their reports): the recorder's taps, and those of any watcher
+    /// attached at the time.
     pub tap_drops: u64,
     /// Gaps in the plant's sample numbers the recorder saw: samples its tap missed (or that a
     /// state fault dropped before they were sent).
@@ -286,6 +302,8 @@ pub struct Recording {
     writer: Option<JoinHandle<Result<Sink, RecordError>>>,
     /// The sink once the run's messages are all written (after [`Recording::stop`]).
     sink: Option<Sink>,
+    /// What made the recording fail during the run, once `stop` found it.
+    failure: Option<String>,
 }
 
 fn realtime_offset_ns() -> i128 {
@@ -388,7 +406,7 @@ impl Recording {
             std::thread::Builder::new()
                 .name("recorder-taps".into())
                 .spawn(move || run_taps::<S>(&ctx, &joined, &sender, &stop, &losses))
-                .map_err(create_error)?
+                .map_err(RecordError::Spawn)?
         };
         // Nodes are not shared across threads: the tap thread joins the channels itself, and
         // says whether it could before the run goes on.
@@ -405,8 +423,16 @@ impl Recording {
             .spawn(move || {
                 etic_common::ipc::clock::defer_this_thread();
                 sink.drain(queue)
-            })
-            .map_err(create_error)?;
+            });
+        let writer = match writer {
+            Ok(writer) => writer,
+            Err(e) => {
+                // The tap thread leaves the channels before the error goes up.
+                stop.store(true, Ordering::Relaxed);
+                let _ = taps.join();
+                return Err(RecordError::Spawn(e));
+            }
+        };
         Ok(Self {
             path: path.to_path_buf(),
             partial: Some(partial),
@@ -415,6 +441,7 @@ impl Recording {
             taps: Some(taps),
             writer: Some(writer),
             sink: None,
+            failure: None,
         })
     }
 
@@ -424,13 +451,19 @@ impl Recording {
         self.stop.store(true, Ordering::Relaxed);
         let taps = self.taps.take().map(|t| t.join());
         let writer = self.writer.take().map(|w| w.join());
-        if let Some(writer) = writer {
-            self.sink = Some(writer.map_err(|_| RecordError::Thread("writer"))??);
+        let stopped: Result<(), RecordError> = (|| {
+            if let Some(writer) = writer {
+                self.sink = Some(writer.map_err(|_| RecordError::Thread("writer"))??);
+            }
+            if let Some(taps) = taps {
+                taps.map_err(|_| RecordError::Thread("taps"))??;
+            }
+            Ok(())
+        })();
+        if let Err(e) = &stopped {
+            self.failure = Some(e.to_string());
         }
-        if let Some(taps) = taps {
-            taps.map_err(|_| RecordError::Thread("taps"))??;
-        }
-        Ok(())
+        stopped
     }
 
     /// Writes one of the run's records (an event, a fault) on `topic`, logged at CLOCK_MONOTONIC
@@ -466,7 +499,10 @@ impl Recording {
     pub fn finish(mut self, report_json: &[u8]) -> Result<PathBuf, RecordError> {
         self.stop()?;
         let Some(mut sink) = self.sink.take() else {
-            return Err(RecordError::Thread("writer"));
+            let failure = self.failure.take();
+            return Err(RecordError::Failed(
+                failure.unwrap_or_else(|| "the writer ended".into()),
+            ));
         };
         sink.attach("report.json", "application/json", report_json)?;
         let finished = sink.writer.finish();
@@ -476,15 +512,15 @@ impl Recording {
             .into_inner()
             .map_err(|e| e.into_error())
             .and_then(|f| f.sync_all());
-        let create_error = |source| RecordError::Create {
+        let finish_error = |source| RecordError::Finish {
             path: self.path.display().to_string(),
             source,
         };
-        flushed.map_err(create_error)?;
+        flushed.map_err(finish_error)?;
         if let Some(partial) = self.partial.take() {
             partial
                 .persist(&self.path)
-                .map_err(|e| create_error(e.error))?;
+                .map_err(|e| finish_error(e.error))?;
         }
         Ok(self.path.clone())
     }

@@ -2,7 +2,7 @@
 //! wait for. What a full tap cannot take is dropped for it alone and counted by the sender.
 
 use super::ports::{cause, open_services, reopen, ChannelQos, ConnectError, TransferError};
-use super::ports::{TransportCause, OBSERVER_PORT, SUMMARY_KEY};
+use super::ports::{TransportCause, OBSERVER_PORT, OBSERVER_ROOM, SUMMARY_KEY};
 use super::run::RunContext;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
@@ -95,10 +95,25 @@ fn summary_of<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     Some(value.to_string())
 }
 
+/// An observer's receiver on the service of `factory`. The channel keeps room for
+/// [`OBSERVER_ROOM`] observers beside the loop's receivers and a restarted process's: one more
+/// is refused, so that observers never take a slot the loop needs.
 fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
     buffer: usize,
 ) -> Result<Subscriber<S, T, ()>, TransportCause> {
+    let mut observers = 0;
+    factory.dynamic_config().list_subscribers(|details| {
+        observers += usize::from(details.subscriber_name.as_str() == OBSERVER_PORT);
+        CallbackProgression::Continue
+    });
+    if observers >= OBSERVER_ROOM {
+        return Err(format!(
+            "the channel has {observers} observers already, as many as it has room for \
+             (a recorder and watchers); end one first"
+        )
+        .into());
+    }
     let port = PortName::new(OBSERVER_PORT).map_err(cause)?;
     factory
         .subscriber_builder()

@@ -160,6 +160,9 @@ pub enum CliError {
     /// `etic watch` cannot watch what it was asked to.
     #[error("{0}")]
     BadWatch(String),
+    /// `etic watch` failed while attaching or watching (the transport, not the user's input).
+    #[error("{0}")]
+    WatchFailed(String),
 }
 
 impl From<RunSpecError> for CliError {
@@ -193,7 +196,8 @@ impl CliError {
             | Self::Stdout(_)
             | Self::Figure(_)
             | Self::SweepRun(_)
-            | Self::Record(_) => 3,
+            | Self::Record(_)
+            | Self::WatchFailed(_) => 3,
         }
     }
 }

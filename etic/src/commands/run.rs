@@ -84,10 +84,16 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         }
     }
     let mut report = crate::report::run::merge(&ctx, &launched);
-    if let Some(recording) = recording {
-        finish_recording(recording, &launched, &mut report)?;
-    }
+    // A recording that fails costs the recording, not the run's report: it is said, and the run
+    // exits as a machine failure.
+    let recording_failed = recording
+        .map(|r| finish_recording(r, &launched, &mut report))
+        .and_then(Result::err);
     write_report(&args, &ctx, &report)?;
+    if let Some(e) = recording_failed {
+        eprintln!("etic: {e}");
+        return Ok(report.exit_code().max(3));
+    }
     Ok(report.exit_code())
 }
 

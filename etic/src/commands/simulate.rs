@@ -72,12 +72,14 @@ fn delay_schedule(
                 path.display()
             ))
         })?;
+    // By event number: a number missing from the recording (its record lost) has no delay.
+    let last = real.events.iter().map(|e| e.k).max().unwrap_or(0) as usize;
+    let mut delays = vec![None; last];
+    for e in real.events.iter().filter(|e| e.k >= 1) {
+        delays[(e.k - 1) as usize] = e.t_impulse.map(|t| t - e.t_event);
+    }
     Ok(DelaySchedule::Delays {
-        delays: real
-            .events
-            .iter()
-            .map(|e| e.t_impulse.map(|t| t - e.t_event))
-            .collect(),
+        delays,
         beyond: match args.beyond {
             BeyondArg::Cycle => Beyond::Cycle,
             BeyondArg::Hold => Beyond::Hold,

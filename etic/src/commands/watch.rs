@@ -65,10 +65,12 @@ pub(super) fn run(args: &WatchArgs) -> Result<u8, CliError> {
 
 /// The run's context: from the spec its launcher wrote when it has one, else from the id alone
 /// (a run started by hand: its channels, not its parameters).
-fn context_of(id: &str) -> Result<(RunContext, Option<f64>, Option<PathBuf>), CliError> {
+fn context_of(
+    id: &str,
+    live: Option<&crate::run_dir::LiveRun>,
+) -> Result<(RunContext, Option<f64>, Option<PathBuf>), CliError> {
     let bad = |detail: String| CliError::BadWatch(format!("run id {id}: {detail}"));
-    let live = crate::run_dir::live_runs().into_iter().find(|r| r.id == id);
-    let dir = live.map(|r| r.dir);
+    let dir = live.map(|r| r.dir.clone());
     let spec = dir
         .as_ref()
         .map(|d| d.join("run.toml"))
@@ -117,7 +119,7 @@ fn processes_of(ctx: &RunContext) -> Vec<(String, u32)> {
 fn list(args: &WatchArgs) -> Result<u8, CliError> {
     let mut runs = Vec::new();
     for live in crate::run_dir::live_runs() {
-        let Ok((ctx, _, _)) = context_of(&live.id) else {
+        let Ok((ctx, _, _)) = context_of(&live.id, Some(&live)) else {
             continue;
         };
         runs.push(ListedRun {
@@ -159,23 +161,38 @@ fn list(args: &WatchArgs) -> Result<u8, CliError> {
 }
 
 fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
-    let (ctx, tau_max, dir) = context_of(id)?;
-    let missing = || {
-        CliError::BadWatch(format!(
-            "run id {id}: no running run has that id (`etic watch` lists the live runs)"
-        ))
-    };
+    let live = crate::run_dir::live_runs().into_iter().find(|r| r.id == id);
+    let (ctx, tau_max, dir) = context_of(id, live.as_ref())?;
     // Looked for before a node is made: a node would leave the id's shared memory behind.
-    if !etic_common::ipc::tap::channel_exists::<ipc::Service>(
-        &ctx,
-        etic_common::ipc::run::STATE_CHANNEL,
-    ) {
-        return Err(missing());
+    let exists = |channel| etic_common::ipc::tap::channel_exists::<ipc::Service>(&ctx, channel);
+    if !exists(etic_common::ipc::run::STATE_CHANNEL) {
+        return Err(CliError::BadWatch(format!(
+            "run id {id}: no running run has that id (`etic watch` lists the live runs)"
+        )));
+    }
+    // The roles make the channels one after the other: a watcher that comes between waits.
+    let start = monotonic_ns();
+    let channels = [
+        etic_common::ipc::run::SNAPSHOT_CHANNEL,
+        etic_common::ipc::run::IMPULSE_CHANNEL,
+    ];
+    while !channels.iter().all(|c| exists(c)) {
+        if monotonic_ns() - start > 5_000_000_000 {
+            return Err(CliError::WatchFailed(format!(
+                "run {id} has its state channel but not its snapshot and impulse channels after 5 s"
+            )));
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
     }
     // Runs on CPU time the loop leaves, as the recorder does.
     etic_common::ipc::clock::defer_this_thread();
     let watched = Watcher::<ipc::Service>::attach(&ctx)
-        .map_err(|_| missing())
+        .map_err(|e| {
+            CliError::WatchFailed(format!(
+                "attaching to run {id}: {}",
+                etic_common::causes::with_causes(&e)
+            ))
+        })
         .and_then(|watcher| follow(args, (&ctx, tau_max, dir.as_deref()), &watcher));
     // The watcher may be the run's last process to leave: it takes the run's domain with it.
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
@@ -206,19 +223,25 @@ fn follow(
     let mut stats = WatchStats::new(id, tau_max, (args.window * 1e9) as u64, monotonic_ns());
     let mut next_line = monotonic_ns() + interval_ns;
     let mut drawn_lines = 0;
+    // A recorded run's channels exist before its roles do (the recorder makes them): the run
+    // is gone only once a process of it was seen and none is left.
+    let mut seen_a_process = false;
     loop {
         watcher
             .drain(&mut stats)
-            .map_err(|e| CliError::BadWatch(e.to_string()))?;
+            .map_err(|e| CliError::WatchFailed(etic_common::causes::with_causes(&e)))?;
         let now = monotonic_ns();
-        if now >= next_line || stats.ended() {
-            if !stats.ended() && processes_of(ctx).is_empty() {
+        let interrupted = etic_common::ipc::signals::stop_requested();
+        if now >= next_line || stats.ended() || interrupted {
+            let running = !processes_of(ctx).is_empty();
+            seen_a_process |= running;
+            if !stats.ended() && seen_a_process && !running {
                 stats.run_gone();
             }
             let mut line = stats.line(now);
             line.recorder = recorder();
             drawn_lines = show(&line, &summary, args.json, terminal, drawn_lines)?;
-            if line.ended || etic_common::ipc::signals::stop_requested() {
+            if line.ended || interrupted {
                 return Ok(0);
             }
             next_line = now + interval_ns;

@@ -1,6 +1,7 @@
 """Writes a doctored copy of an etic recording with the Python mcap package, for the tests that
-check `etic replay` notices: `--snapshot-x K DELTA` adds DELTA to x[0] of event K's snapshot (the
-state the trigger saw), `--format V` gives the file another recording format version."""
+check `etic replay` notices: `--snapshot-x K DELTA` adds DELTA to x[0] of the first recorded
+snapshot of an event from K on (the state the trigger saw), `--format V` gives the file another
+recording format version. Prints how many messages it changed and which event."""
 
 import argparse
 import json
@@ -17,6 +18,15 @@ def main():
     parser.add_argument("--format")
     args = parser.parse_args()
     doctored = 0
+    # The first recorded snapshot of an event from K on: a recorder starved under load may have
+    # missed event K's own.
+    target_k = None
+    if args.snapshot_x:
+        with open(args.source, "rb") as f:
+            for _s, _c, message in make_reader(f).iter_messages(topics=["/snapshot"]):
+                k = json.loads(message.data)["k"]
+                if k >= int(args.snapshot_x[0]) and (target_k is None or k < target_k):
+                    target_k = k
     with open(args.source, "rb") as f, open(args.target, "wb") as out:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -45,7 +55,7 @@ def main():
             data = message.data
             if args.snapshot_x and channel.topic == "/snapshot":
                 body = json.loads(data)
-                if body["k"] == int(args.snapshot_x[0]):
+                if body["k"] == target_k and doctored == 0:
                     body["x"][0] += float(args.snapshot_x[1])
                     data = json.dumps(body).encode()
                     doctored += 1
@@ -57,7 +67,7 @@ def main():
                 message.sequence,
             )
         writer.finish()
-    print(json.dumps({"doctored": doctored}))
+    print(json.dumps({"doctored": doctored, "k": target_k}))
 
 
 if __name__ == "__main__":
