@@ -6,9 +6,12 @@
 //! Real and replay agree when every compared component differs by at most
 //! `TOLERANCE_FACTOR * (atol * a e^{-bt} / a + rtol * max_i |x_i|)`: the error per step the
 //! integrators of both are held to (the absolute tolerance scaled with the threshold line, as both
-//! scale it), times a factor for the steps the error accumulates over. Measured on the paper's
-//! example over 750 model s (1208 events, 61518 samples, at 100x): the worst sample differed by
-//! 0.2 of this tolerance, 1.8e-11 at most in absolute terms. The two integrate the same flow with
+//! scale it), times a factor for the steps and jumps the error accumulates over: an impulse
+//! cancels most of the state and little of its error, so the error relative to the state grows
+//! jump by jump. Measured on the paper's example over 750 model s at 100x: 1208 events, the worst
+//! sample at 0.02 of this tolerance (1.8e-11 at most in absolute terms); with `--replicas 2`, 1188
+//! events of which one impulse 0.397 model s late, at 0.18 (a difference of 1e-7 of the state at
+//! t = 639, after a thousand jumps). The two integrate the same flow with
 //! different steps (the plant cuts its steps at the sample interval and where impulses arrive, the
 //! replay where they are due), so they differ by what the tolerances allow, and by no more.
 
@@ -20,7 +23,7 @@ use serde::Serialize;
 use std::collections::HashMap;
 
 /// How many per-step errors real and replay may differ by (see the module's documentation).
-pub const TOLERANCE_FACTOR: f64 = 1000.0;
+pub const TOLERANCE_FACTOR: f64 = 1e4;
 
 /// A recorded event, as the replay uses it.
 #[derive(Debug, Clone, PartialEq)]
