@@ -280,12 +280,8 @@ fn wait_for_pid(role: &str, run_id: &str) -> i32 {
 /// Whether the run of `ctx` has its state service: the plant made its node and opened the
 /// channel, so a process that joins now joins the plant's run.
 fn state_service_exists(ctx: &RunContext) -> bool {
-    use iceoryx2::prelude::{ipc, MessagingPattern, ServiceName};
-    use iceoryx2::service::Service as _;
-    let name = ServiceName::new(&ctx.service_name(STATE_CHANNEL)).unwrap();
     // An error is a service still being made: not yet.
-    ipc::Service::does_exist(&name, &ctx.config, MessagingPattern::PublishSubscribe)
-        .unwrap_or(false)
+    etic_common::ipc::tap::channel_exists::<iceoryx2::prelude::ipc::Service>(ctx, STATE_CHANNEL)
 }
 
 /// Waits until the run of `ctx` has its state service (see [`state_service_exists`]).

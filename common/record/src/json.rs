@@ -184,33 +184,57 @@ impl ImpulseJson {
     }
 }
 
-// `null` stands for a number that is not finite (see `nullable`).
-const NUMBER: &str = r#"{"type":["number","null"]}"#;
-const INTEGER: &str = r#"{"type":"integer"}"#;
-const BOOLEAN: &str = r#"{"type":"boolean"}"#;
-const VECTOR: &str = r#"{"type":"array","items":{"type":["number","null"]}}"#;
-const MATRIX: &str =
-    r#"{"type":"array","items":{"type":"array","items":{"type":["number","null"]}}}"#;
+/// What a field of a message is, for its JSON Schema.
+#[derive(Debug, Clone, Copy)]
+enum Kind {
+    Number,
+    Integer,
+    Boolean,
+    Vector,
+    Matrix,
+}
 
-fn object_schema(title: &str, fields: &[(&str, &str, &str)]) -> String {
-    let properties: Vec<String> = fields
-        .iter()
-        .map(|(name, schema, description)| {
-            let with_description = format!(
-                "{},\"description\":{}}}",
-                &schema[..schema.len() - 1],
-                serde_json::Value::from(*description)
-            );
-            format!("\"{name}\":{with_description}")
-        })
-        .collect();
-    let required: Vec<String> = fields.iter().map(|(n, _, _)| format!("\"{n}\"")).collect();
-    format!(
-        "{{\"$schema\":\"https://json-schema.org/draft/2020-12/schema\",\"title\":\"{title}\",\
-         \"type\":\"object\",\"properties\":{{{}}},\"required\":[{}]}}",
-        properties.join(","),
-        required.join(",")
-    )
+const NUMBER: Kind = Kind::Number;
+const INTEGER: Kind = Kind::Integer;
+const BOOLEAN: Kind = Kind::Boolean;
+const VECTOR: Kind = Kind::Vector;
+const MATRIX: Kind = Kind::Matrix;
+
+impl Kind {
+    fn schema(self) -> serde_json::Value {
+        // `null` stands for a number that is not finite (see `nullable`).
+        let number = serde_json::json!({"type": ["number", "null"]});
+        match self {
+            Kind::Number => number,
+            Kind::Integer => serde_json::json!({"type": "integer"}),
+            Kind::Boolean => serde_json::json!({"type": "boolean"}),
+            Kind::Vector => serde_json::json!({"type": "array", "items": number}),
+            Kind::Matrix => serde_json::json!({
+                "type": "array",
+                "items": {"type": "array", "items": number}
+            }),
+        }
+    }
+}
+
+const SCHEMA_DIALECT: &str = "https://json-schema.org/draft/2020-12/schema";
+
+fn object_schema(title: &str, fields: &[(&str, Kind, &str)]) -> String {
+    let mut properties = serde_json::Map::new();
+    for (name, kind, description) in fields {
+        let mut schema = kind.schema();
+        schema["description"] = (*description).into();
+        properties.insert(name.to_string(), schema);
+    }
+    let required: Vec<&str> = fields.iter().map(|(n, _, _)| *n).collect();
+    serde_json::json!({
+        "$schema": SCHEMA_DIALECT,
+        "title": title,
+        "type": "object",
+        "properties": properties,
+        "required": required,
+    })
+    .to_string()
 }
 
 /// The JSON Schema of each topic's messages, with the schema's name.
@@ -301,11 +325,15 @@ pub fn schema_of(topic: &str) -> (&'static str, String) {
 /// The run's records are the report's own JSON objects: the report's documentation says what
 /// each field is, and every one carries its model time as `t`.
 fn record_schema(title: &str) -> String {
-    format!(
-        "{{\"$schema\":\"https://json-schema.org/draft/2020-12/schema\",\"title\":\"{title}\",\
-         \"type\":\"object\",\"properties\":{{\"t\":{NUMBER}}},\"required\":[\"t\"],\
-         \"additionalProperties\":true}}"
-    )
+    serde_json::json!({
+        "$schema": SCHEMA_DIALECT,
+        "title": title,
+        "type": "object",
+        "properties": {"t": NUMBER.schema()},
+        "required": ["t"],
+        "additionalProperties": true,
+    })
+    .to_string()
 }
 
 #[cfg(test)]

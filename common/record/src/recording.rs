@@ -165,7 +165,7 @@ struct Sink {
     writer: mcap::Writer<BufWriter<File>>,
     channels: HashMap<&'static str, u16>,
     sequence: u32,
-    counts: BTreeMap<String, u64>,
+    counts: BTreeMap<&'static str, u64>,
     /// CLOCK_REALTIME minus CLOCK_MONOTONIC: MCAP log times are wall time since 1970.
     realtime_offset_ns: i128,
     buffer: Vec<u8>,
@@ -227,7 +227,7 @@ impl Sink {
         };
         let written = self.writer.write_to_known_channel(&header, &self.buffer);
         written.map_err(|e| self.error(e))?;
-        *self.counts.entry(topic.to_string()).or_default() += 1;
+        *self.counts.entry(topic).or_default() += 1;
         Ok(())
     }
 
@@ -487,7 +487,7 @@ impl Recording {
             messages: self
                 .sink
                 .as_ref()
-                .map(|s| s.counts.clone())
+                .map(|s| s.counts.iter().map(|(t, n)| (t.to_string(), *n)).collect())
                 .unwrap_or_default(),
             queue_drops: self.losses.queue_drops.load(Ordering::Relaxed),
             tap_drops: 0,

@@ -389,6 +389,22 @@ pub(crate) fn reopen<S: Service, T: Debug + ZeroCopySend + 'static>(
         .map_err(cause)
 }
 
+/// The service's receivers: the loop's and the observers'.
+pub(crate) fn count_receivers<S: Service, T: Debug + ZeroCopySend + 'static>(
+    factory: &PubSubFactory<S, T, ()>,
+) -> (usize, usize) {
+    let (mut loop_receivers, mut observers) = (0, 0);
+    factory.dynamic_config().list_subscribers(|details| {
+        if details.subscriber_name.as_str() == OBSERVER_PORT {
+            observers += 1;
+        } else {
+            loop_receivers += 1;
+        }
+        CallbackProgression::Continue
+    });
+    (loop_receivers, observers)
+}
+
 /// Whether the receiver `port_id` of the service is an observer's.
 fn is_observer<S: Service, T: Debug + ZeroCopySend + 'static>(
     directory: &PubSubFactory<S, T, ()>,
@@ -584,15 +600,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
 
     /// The loop's receivers connected (observers left out).
     pub fn receivers(&self) -> usize {
-        let mut loop_receivers = 0;
-        self.services
-            .pubsub
-            .dynamic_config()
-            .list_subscribers(|details| {
-                loop_receivers += usize::from(details.subscriber_name.as_str() != OBSERVER_PORT);
-                CallbackProgression::Continue
-            });
-        loop_receivers
+        count_receivers(&self.services.pubsub).0
     }
 
     /// Waits (at most `timeout_ns`) until every receiver has left, so the last messages are read

@@ -1,7 +1,9 @@
 //! An observer's end of a channel (a recorder's, a watcher's): a receiver the loop's senders never
 //! wait for. What a full tap cannot take is dropped for it alone and counted by the sender.
 
-use super::ports::{cause, open_services, reopen, ChannelQos, ConnectError, TransferError};
+use super::ports::{
+    cause, count_receivers, open_services, reopen, ChannelQos, ConnectError, TransferError,
+};
 use super::ports::{TransportCause, OBSERVER_PORT, OBSERVER_ROOM, SUMMARY_KEY};
 use super::run::RunContext;
 use iceoryx2::port::subscriber::Subscriber;
@@ -102,11 +104,7 @@ fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
     factory: &iceoryx2::service::port_factory::publish_subscribe::PortFactory<S, T, ()>,
     buffer: usize,
 ) -> Result<Subscriber<S, T, ()>, TransportCause> {
-    let mut observers = 0;
-    factory.dynamic_config().list_subscribers(|details| {
-        observers += usize::from(details.subscriber_name.as_str() == OBSERVER_PORT);
-        CallbackProgression::Continue
-    });
+    let (_, observers) = count_receivers(factory);
     if observers >= OBSERVER_ROOM {
         return Err(format!(
             "the channel has {observers} observers already, as many as it has room for \
