@@ -33,6 +33,11 @@ pub struct Args {
     /// Wait strategy for every speed (default: each speed's own default).
     #[arg(long, value_enum)]
     wait: Option<etic_common::ipc::run::WaitStrategy>,
+    /// Scheduling of the roles, comma separated: off (the fair scheduler), on (`--realtime`:
+    /// SCHED_FIFO, which needs CAP_SYS_NICE or an rtprio limit), or off,on (one run of each per
+    /// speed and replica count, alternated).
+    #[arg(long, default_value = "off", value_name = "off,on")]
+    realtime: String,
     /// Wall seconds of the machine probe beside each run (both CPUs spinning at once). Stalls
     /// of both CPUs together come a few times a minute: a short probe often sees none.
     #[arg(long, default_value_t = MACHINE_PROBE_SECONDS, value_name = "SECONDS")]
@@ -73,6 +78,8 @@ struct Row {
     /// Plant replicas.
     plant_replicas: u32,
     wait: String,
+    /// Whether the roles ran under SCHED_FIFO (`--realtime`).
+    realtime: bool,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
     events: u64,
@@ -175,6 +182,7 @@ fn row(
         amplification_vs_both_cpus: ratio(violation_rate, floor.both_share_of_time_inside),
         replicas: r.params.run.replicas.unwrap_or(1),
         plant_replicas: r.params.run.plant_replicas.unwrap_or(1),
+        realtime: r.params.run.realtime.unwrap_or(false),
         events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
@@ -215,6 +223,12 @@ const MACHINE_PROBE_SECONDS: f64 = 2.0;
 pub fn run(args: &Args) -> Result<()> {
     let speeds = crate::parse_speeds(&args.speeds)?;
     let replica_counts = parse_replicas(&args.replicas)?;
+    let realtimes = parse_realtime(&args.realtime)?;
+    if realtimes.contains(&true) {
+        if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
+            return Err(crate::BadInput(format!("--realtime on: {why}")).into());
+        }
+    }
     let mut scenario = args
         .scenario
         .validate()
@@ -240,16 +254,22 @@ pub fn run(args: &Args) -> Result<()> {
     let mut rows = Vec::new();
     for (i, &speed) in speeds.iter().enumerate() {
         for &layout in &replica_counts {
-            rows.push(run_speed(
-                args,
-                &scenario,
-                (
-                    format!("{prefix}s{i}r{}", layout_name(layout).replace('/', "p")),
-                    layout,
-                ),
-                speed,
-                &mut figures,
-            )?);
+            for &realtime in &realtimes {
+                rows.push(run_speed(
+                    args,
+                    &scenario,
+                    (
+                        format!(
+                            "{prefix}s{i}r{}{}",
+                            layout_name(layout).replace('/', "p"),
+                            if realtime { "t" } else { "" }
+                        ),
+                        (layout, realtime),
+                    ),
+                    speed,
+                    &mut figures,
+                )?);
+            }
         }
     }
     let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
@@ -262,11 +282,12 @@ pub fn run(args: &Args) -> Result<()> {
         highest_speed_without_violations: highest_of(&mut rows.iter()),
         highest_speed_without_violations_by_replicas: replica_counts
             .iter()
-            .map(|&(n, p)| {
+            .flat_map(|&layout| realtimes.iter().map(move |&rt| (layout, rt)))
+            .map(|((n, p), rt)| {
                 let mut of_n = rows
                     .iter()
-                    .filter(|r| (r.replicas, r.plant_replicas) == (n, p));
-                (layout_name((n, p)), highest_of(&mut of_n))
+                    .filter(|r| (r.replicas, r.plant_replicas, r.realtime) == (n, p, rt));
+                (run_layout_name((n, p), rt), highest_of(&mut of_n))
             })
             .collect(),
         rows,
@@ -287,6 +308,42 @@ fn layout_name((replicas, plant_replicas): (u32, u32)) -> String {
     } else {
         format!("{replicas}/{plant_replicas}")
     }
+}
+
+/// As [`layout_name`], with ` realtime` for a run under SCHED_FIFO.
+fn run_layout_name(layout: (u32, u32), realtime: bool) -> String {
+    let name = layout_name(layout);
+    if realtime {
+        format!("{name} realtime")
+    } else {
+        name
+    }
+}
+
+/// `--realtime`: off, on, or both, comma separated, each once.
+fn parse_realtime(text: &str) -> Result<Vec<bool>> {
+    let mut chosen = Vec::new();
+    for part in text.split(',') {
+        let realtime = match part.trim() {
+            "off" => false,
+            "on" => true,
+            _ => {
+                return Err(crate::BadInput(format!(
+                    "--realtime must be off, on or off,on, got {text:?}"
+                ))
+                .into())
+            }
+        };
+        if chosen.contains(&realtime) {
+            return Err(crate::BadInput(format!(
+                "--realtime names {} twice in {text:?}; expected off, on or off,on",
+                part.trim()
+            ))
+            .into());
+        }
+        chosen.push(realtime);
+    }
+    Ok(chosen)
 }
 
 /// `--replicas`: replica counts from 1 to [`etic_spec::settings::MAX_REPLICAS`], each `R` (as
@@ -338,7 +395,7 @@ fn horizon_for(scenario: &etic_spec::scenario::Scenario, impulses: u64) -> Resul
 fn run_speed(
     args: &Args,
     scenario: &etic_spec::scenario::Scenario,
-    (run_id, (replicas, plant_replicas)): (String, (u32, u32)),
+    (run_id, ((replicas, plant_replicas), realtime)): (String, ((u32, u32), bool)),
     speed: f64,
     figures: &mut etic::figures::FigureWriter,
 ) -> Result<Row> {
@@ -353,15 +410,17 @@ fn run_speed(
         stall_timeout: Some(3.0),
         replicas: Some(replicas),
         plant_replicas: Some(plant_replicas),
+        realtime: realtime.then_some(true),
     };
     let settings = run_args
         .validate(scenario)
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if !args.json {
         eprintln!(
-            "speed {speed}, {} replica(s) ({}): {} model s, about {:.0} s of wall time...",
+            "speed {speed}, {} replica(s) ({}{}): {} model s, about {:.0} s of wall time...",
             layout_name((replicas, plant_replicas)),
             settings.wait.as_str(),
+            if realtime { ", realtime" } else { "" },
             scenario.horizon,
             scenario.horizon / speed
         );
@@ -395,7 +454,12 @@ fn run_speed(
     let fire_floor = crate::jitter::fire_floor(&probe, replicas);
     let r = row(speed, &report, scenario.tau, (&floor[0], fire_floor));
     if let Some(dir) = &args.plot_dir {
-        write_speed_figures(figures, dir, &report, (speed, (replicas, plant_replicas)))?;
+        write_speed_figures(
+            figures,
+            dir,
+            &report,
+            (speed, (replicas, plant_replicas), realtime),
+        )?;
     }
     if !args.json {
         print_speed_line(&r);
@@ -408,14 +472,17 @@ fn write_speed_figures(
     figures: &mut etic::figures::FigureWriter,
     dir: &std::path::Path,
     report: &RunReport,
-    (speed, layout): (f64, (u32, u32)),
+    (speed, layout, realtime): (f64, (u32, u32), bool),
 ) -> Result<()> {
     // One replica keeps the names figures had before replicas.
-    let suffix = match layout {
+    let mut suffix = match layout {
         (1, _) => format!("{speed}"),
         (replicas, 1) => format!("{speed}-replicas-{replicas}"),
         (replicas, plants) => format!("{speed}-replicas-{replicas}-plants-{plants}"),
     };
+    if realtime {
+        suffix.push_str("-realtime");
+    }
     let delays = etic::figures::run_plot::real_delays(report);
     let title = format!(
         "real delay of each impulse: {} at speed {speed}",
@@ -486,7 +553,7 @@ fn both_percent(r: &Row) -> String {
 /// The text table of every speed and the highest speed without a violation.
 fn print_table(report: &Report) {
     println!(
-        "{:>7} {:>4} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
+        "{:>7} {:>4} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
         "speed",
         "repl",
         "wait",
@@ -510,10 +577,14 @@ fn print_table(report: &Report) {
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>4} {:>7} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
+            "{:>7} {:>4} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
             r.speed,
             layout_name((r.replicas, r.plant_replicas)),
-            r.wait,
+            if r.realtime {
+                format!("{}+rt", r.wait)
+            } else {
+                r.wait.clone()
+            },
             r.events,
             r.impulses,
             format!("{} ({:.1}%)", r.violations, r.violation_rate * 100.0),
@@ -578,6 +649,23 @@ mod tests {
             let e = parse_replicas(bad).unwrap_err().to_string();
             assert!(e.contains("--replicas must be counts from 1 to 2"), "{e}");
         }
+    }
+
+    #[test]
+    fn realtime_is_off_on_or_both_each_once() {
+        assert_eq!(parse_realtime("off").unwrap(), [false]);
+        assert_eq!(parse_realtime(" off, on").unwrap(), [false, true]);
+        assert_eq!(parse_realtime("on,off").unwrap(), [true, false]);
+        for (bad, expected) in [
+            ("yes", "--realtime must be off, on or off,on, got \"yes\""),
+            ("", "--realtime must be off, on"),
+            ("on,on", "--realtime names on twice"),
+        ] {
+            let e = parse_realtime(bad).unwrap_err().to_string();
+            assert!(e.contains(expected), "{e}");
+        }
+        assert_eq!(run_layout_name((2, 1), true), "2/1 realtime");
+        assert_eq!(run_layout_name((2, 2), false), "2");
     }
 
     #[test]

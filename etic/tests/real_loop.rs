@@ -1035,3 +1035,98 @@ mod recording;
 // A plant of the user's own, in Python, in the real loop.
 #[path = "real_loop/foreign_plant.rs"]
 mod foreign_plant;
+
+// `--realtime` runs every role under SCHED_FIFO and keeps the guarantee; each process says how
+// it was scheduled, and a run without it says the fair scheduler.
+#[test]
+fn realtime_runs_every_role_under_fifo_and_the_guarantee_holds() {
+    if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
+        // The refusal itself is what the next test checks, as a user without the privilege.
+        eprintln!("skipped: this test process may not use SCHED_FIFO: {why}");
+        return;
+    }
+    for realtime in [true, false] {
+        let id = unique_id(if realtime { "rt" } else { "nort" });
+        let mut args = vec!["--speed", VERDICT_SPEED, "--horizon", "1", "--json"];
+        args.extend(["--run-id", &id]);
+        if realtime {
+            args.push("--realtime");
+        }
+        let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "stderr: {stderr}");
+        let r = json(&out);
+        assert_eq!(r["params"]["realtime"].as_bool(), realtime.then_some(true));
+        let scheduling: Vec<&str> = r["processes"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["scheduling"].as_str().unwrap())
+            .collect();
+        assert_eq!(scheduling.len(), 3);
+        for s in &scheduling {
+            if realtime {
+                assert_eq!(*s, "fifo 10", "{scheduling:?}");
+            } else {
+                assert!(s.starts_with("normal nice"), "{scheduling:?}");
+            }
+        }
+        assert_eq!(
+            r["verdict"]["guarantee_held"],
+            Value::Bool(true),
+            "{}",
+            r["verdict"]
+        );
+        assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    }
+}
+
+// A user who may not use SCHED_FIFO (no CAP_SYS_NICE, an rtprio limit of 0) asking for
+// `--realtime` gets one line naming what is missing, exit 2, and nothing is started; so does
+// `--realtime` with a wait that never blocks, for anyone.
+#[test]
+fn realtime_without_the_privilege_or_with_spinning_is_refused_before_anything_starts() {
+    let id = unique_id("rtspin");
+    let out = wait_with_timeout(
+        etic_run(&["--realtime", "--wait", "spin", "--run-id", &id]),
+        Duration::from_secs(30),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("--wait spin") && stderr.contains("hybrid"),
+        "{stderr}"
+    );
+    assert!(run_dirs_of(&id).is_empty() && shm_leftovers(&id).is_empty());
+
+    // SAFETY: geteuid cannot fail.
+    if unsafe { libc::geteuid() } != 0 {
+        eprintln!("skipped the unprivileged half: not root, so no other user can be run as");
+        return;
+    }
+    let id = unique_id("rtnopriv");
+    let unprivileged = Command::new("setpriv")
+        .args(["--reuid=65534", "--regid=65534", "--clear-groups", "--"])
+        .arg(env!("CARGO_BIN_EXE_etic"))
+        .args(["run", "--realtime", "--horizon", "1", "--run-id", &id])
+        .env("TMPDIR", std::env::temp_dir())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn();
+    let Ok(child) = unprivileged else {
+        eprintln!("skipped the unprivileged half: no setpriv to run as another user");
+        return;
+    };
+    let out = wait_with_timeout(child, Duration::from_secs(30));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("--realtime")
+            && stderr.contains("CAP_SYS_NICE")
+            && stderr.contains("ulimit -r"),
+        "{stderr}"
+    );
+    assert!(run_dirs_of(&id).is_empty() && shm_leftovers(&id).is_empty());
+}

@@ -29,6 +29,9 @@ pub enum RoleError {
         /// How many the role has.
         replicas: u32,
     },
+    /// `--realtime`, and this process may not use SCHED_FIFO.
+    #[error("--realtime: {0}")]
+    RealtimeRefused(String),
     /// Ports could not be opened (includes a scenario that differs from the run's).
     #[error(transparent)]
     Connect(#[from] ConnectError),
@@ -89,7 +92,11 @@ impl RoleError {
     /// Exit code: 2 for bad input (including a refused scenario), 3 for failures.
     pub fn exit_code(&self) -> u8 {
         match self {
-            Self::Spec(_) | Self::Run(_) | Self::NoRunId | Self::NoSuchReplica { .. } => 2,
+            Self::Spec(_)
+            | Self::Run(_)
+            | Self::NoRunId
+            | Self::NoSuchReplica { .. }
+            | Self::RealtimeRefused(_) => 2,
             Self::Connect(ConnectError::ScenarioMismatch { .. }) => 2,
             // Another release's process, or one of the user's own that speaks another version.
             Self::Connect(ConnectError::ProtocolMismatch { .. }) => 2,

@@ -44,6 +44,10 @@ pub struct ProcessReport<P> {
     /// a stop it asked for from one nobody in the run asked for.
     #[serde(default)]
     pub stop_signal: Option<i32>,
+    /// How its main thread was scheduled while it ran its loop (`fifo 10` under `--realtime`,
+    /// `normal nice -10`); absent from a plant of the user's own.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub scheduling: Option<String>,
 }
 
 /// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
@@ -61,6 +65,7 @@ impl<P> ProcessReport<P> {
             part: None,
             faults: Vec::new(),
             stop_signal: None,
+            scheduling: None,
         }
     }
 

@@ -99,7 +99,9 @@ where
         None => None,
     };
     place_process(role, &ctx);
+    let scheduling = clock::scheduling_of_this_thread();
     let (mut report, histograms, error) = body(&ctx);
+    report.scheduling = Some(scheduling);
     let recorded = recording.as_mut().map(etic_record::Recording::stop);
     report.stop_signal = signals::stop_signal();
     // The last process of a run to leave takes the run's domain segment with it.
@@ -180,6 +182,11 @@ fn validate(cli: &RoleCli, role: Role) -> Result<ResolvedRun, RoleError> {
     // the loop cannot serve is refused here, not found out after a stall.
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
+    if run.settings.realtime {
+        if let Some(why) = clock::realtime_refusal() {
+            return Err(RoleError::RealtimeRefused(why));
+        }
+    }
     let replicas = run.settings.replicas_of(role);
     if cli.replica >= replicas {
         return Err(RoleError::NoSuchReplica {
@@ -196,7 +203,7 @@ fn install_signal_and_log_handlers() {
     clock::tighten_timer_slack();
 }
 
-/// Where the process runs. The plant and the actuator both spin around each impulse. On one core
+/// Where the process runs, and how it is scheduled. The plant and the actuator both spin around each impulse. On one core
 /// the one that wakes second waits out the other's scheduler slice (measured: 2-5 ms fire errors
 /// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
 /// trigger, which only blocks; both spinners get the scheduler's favour. With replicas, replica
@@ -227,6 +234,13 @@ fn place_process(role: Role, ctx: &RunContext) {
     }
     if role != Role::Trigger && !blocking {
         clock::favour_this_process();
+    }
+    // Checked before the run began (`validate`); a refusal now would be another process's
+    // doing, and the report's `scheduling` says what the role got.
+    if ctx.settings.realtime {
+        if let Err(e) = clock::make_this_thread_realtime() {
+            eprintln!("{}: running without SCHED_FIFO: {e}", role.as_str());
+        }
     }
 }
 

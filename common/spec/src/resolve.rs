@@ -326,6 +326,26 @@ mod tests {
     }
 
     #[test]
+    fn realtime_comes_from_the_file_unless_a_flag_says_otherwise_and_is_written_back() {
+        let on = resolve_file("[run]\nrealtime = true\n", &[]).unwrap();
+        assert!(on.settings.realtime);
+        assert!(on.spec().to_toml().contains("realtime = true"));
+        let again = resolve_file(&on.spec().to_toml(), &[]).unwrap();
+        assert!(again.settings.realtime);
+        let overridden = resolve_file("[run]\nrealtime = true\n", &["--realtime=false"]).unwrap();
+        assert!(!overridden.settings.realtime);
+        // Off, it is left out of the written spec, which reads as the specs before it.
+        assert!(!overridden.spec().to_toml().contains("realtime"));
+        let spinning = resolve_file("[run]\nrealtime = true\nwait = \"spin\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            spinning.contains("--realtime with --wait spin"),
+            "{spinning}"
+        );
+    }
+
+    #[test]
     fn a_bad_value_of_the_file_is_placed_where_it_stands() {
         for (text, expected) in [
             (

@@ -211,6 +211,9 @@ pub struct RunTable {
     pub replicas: Option<u32>,
     /// Plant replicas, 1 or 2 (at most `replicas`).
     pub plant_replicas: Option<u32>,
+    /// Whether the roles run under `SCHED_FIFO`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub realtime: Option<bool>,
 }
 
 impl RunSpec {

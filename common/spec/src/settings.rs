@@ -79,6 +79,12 @@ pub struct RunArgs {
     /// [default: --replicas].
     #[arg(long)]
     pub plant_replicas: Option<u32>,
+    /// Run the three roles under SCHED_FIFO (priority 10), so that a role's wake-up preempts
+    /// whatever else holds its CPU at once; needs CAP_SYS_NICE or an rtprio limit of at least 10
+    /// (`ulimit -r`), and a wait that blocks (hybrid or block) [default: false; `--realtime` alone
+    /// means true].
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true")]
+    pub realtime: Option<bool>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -176,6 +182,12 @@ pub enum RunArgsError {
         /// The accepted range and why.
         reason: String,
     },
+    /// `--realtime` with a wait that never blocks.
+    #[error(
+        "--realtime with --wait spin: three spinning processes under SCHED_FIFO would hold both \
+         CPUs from everything else; use --wait hybrid (precise to microseconds) or block"
+    )]
+    RealtimeSpin,
     /// The wait strategy is not one etic knows.
     #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::quote::excerpt(.0))]
     UnknownWait(String),
@@ -201,6 +213,8 @@ pub struct RunSettings {
     pub replicas: u32,
     /// Plant replicas (1, or 2 with two trigger and actuator replicas).
     pub plant_replicas: u32,
+    /// Whether the roles run under `SCHED_FIFO`.
+    pub realtime: bool,
 }
 
 impl RunSettings {
@@ -345,6 +359,9 @@ impl RunArgs {
                     .map(|o| ("plant-replicas", o)),
             );
         }
+        if merged.realtime.is_none() {
+            merged.realtime = run.realtime;
+        }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
                 let wait = WaitStrategy::from_str(v, false).map_err(|_| {
@@ -378,15 +395,21 @@ impl RunArgs {
             None => default_sample_interval(scenario, speed, stall),
         };
         let replicas = check_replicas(self.replicas)?;
+        let wait = self.wait.unwrap_or(WaitStrategy::DEFAULT);
+        let realtime = self.realtime.unwrap_or(false);
+        if realtime && wait == WaitStrategy::Spin {
+            return Err(RunArgsError::RealtimeSpin);
+        }
         Ok(RunSettings {
             run_id: RunId(id),
             speed,
-            wait: self.wait.unwrap_or(WaitStrategy::DEFAULT),
+            wait,
             sample_interval,
             // Rounded, so that seconds written back (`RunTable::of`) read back to the same nanoseconds.
             stall_timeout_ns: (stall * 1e9).round() as u64,
             replicas,
             plant_replicas: check_plant_replicas(self.plant_replicas, replicas)?,
+            realtime,
         })
     }
 }
@@ -561,6 +584,8 @@ impl crate::run_spec::RunTable {
             stall_timeout: Some(settings.stall_timeout_ns as f64 / 1e9),
             replicas: Some(settings.replicas),
             plant_replicas: Some(settings.plant_replicas),
+            // Left out when off, so the specs of runs without it read as before.
+            realtime: settings.realtime.then_some(true),
         }
     }
 }
@@ -695,6 +720,29 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn realtime_is_off_unless_asked_and_never_with_a_spinning_wait() {
+        assert!(!settings_of(&[]).unwrap().realtime);
+        assert!(settings_of(&["--realtime"]).unwrap().realtime);
+        assert!(
+            settings_of(&["--realtime=true", "--wait", "block"])
+                .unwrap()
+                .realtime
+        );
+        assert!(
+            !settings_of(&["--realtime=false", "--wait", "spin"])
+                .unwrap()
+                .realtime
+        );
+        let e = settings_of(&["--realtime", "--wait", "spin"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--realtime with --wait spin") && e.contains("hybrid"),
+            "{e}"
+        );
     }
 
     #[test]

@@ -57,6 +57,68 @@ pub fn favour_this_process() {
     }
 }
 
+/// The `SCHED_FIFO` priority of a `--realtime` run's roles: one for all three, so that none
+/// preempts another (a role's spin before an impulse is bounded and ends in a block), and low
+/// enough that the kernel's own real-time threads (priority 50 and up) still preempt them.
+pub const REALTIME_PRIORITY: i32 = 10;
+
+/// Puts the calling thread, and the threads it starts later, under `SCHED_FIFO` at
+/// [`REALTIME_PRIORITY`]: a wake-up then preempts whatever normal thread holds the CPU at once,
+/// where the fair scheduler lets the running thread finish its slice. Needs `CAP_SYS_NICE` or an
+/// rtprio limit (`ulimit -r`) of at least the priority.
+pub fn make_this_thread_realtime() -> std::io::Result<()> {
+    let param = libc::sched_param {
+        sched_priority: REALTIME_PRIORITY,
+    };
+    // SAFETY: sched_setscheduler on the calling thread with a valid parameter.
+    if unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) } == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// Why this process may not run threads under `SCHED_FIFO` at [`REALTIME_PRIORITY`], or `None`
+/// when it may: tried on a thread of its own, which ends with the try, so the caller's own
+/// scheduling is untouched.
+pub fn realtime_refusal() -> Option<String> {
+    let tried = std::thread::spawn(make_this_thread_realtime).join();
+    match tried {
+        Ok(Ok(())) => None,
+        Ok(Err(e)) => {
+            let mut limit = libc::rlimit {
+                rlim_cur: 0,
+                rlim_max: 0,
+            };
+            // SAFETY: getrlimit writes one rlimit.
+            unsafe { libc::getrlimit(libc::RLIMIT_RTPRIO, &mut limit) };
+            Some(format!(
+                "SCHED_FIFO at priority {REALTIME_PRIORITY} refused ({e}): it needs CAP_SYS_NICE \
+                 or an rtprio limit of at least {REALTIME_PRIORITY} (`ulimit -r`, here {})",
+                limit.rlim_cur
+            ))
+        }
+        Err(_) => Some("the thread that tried SCHED_FIFO panicked".to_string()),
+    }
+}
+
+/// The calling thread's scheduling as a report shows it: `fifo 10`, `normal nice -10`, `idle`.
+pub fn scheduling_of_this_thread() -> String {
+    // SAFETY: sched_getscheduler, sched_getparam and getpriority read the calling thread's own.
+    unsafe {
+        let policy = libc::sched_getscheduler(0);
+        let mut param = libc::sched_param { sched_priority: 0 };
+        libc::sched_getparam(0, &mut param);
+        match policy {
+            libc::SCHED_FIFO => format!("fifo {}", param.sched_priority),
+            libc::SCHED_RR => format!("rr {}", param.sched_priority),
+            libc::SCHED_IDLE => "idle".to_string(),
+            libc::SCHED_BATCH => "batch".to_string(),
+            _ => format!("normal nice {}", libc::getpriority(libc::PRIO_PROCESS, 0)),
+        }
+    }
+}
+
 /// Puts the calling thread in the idle scheduling class (`SCHED_IDLE`; on Linux a thread's policy
 /// is its own): it runs on CPU time nothing else wants and never preempts a thread of the normal
 /// class. For threads beside the loop, such as a recorder's, which must not take a CPU from a
@@ -341,6 +403,32 @@ mod tests {
             }
             other => panic!("index {n} of {n} CPUs was not refused: {other:?}"),
         }
+    }
+
+    /// Where the probe says SCHED_FIFO is allowed, a thread that asks for it gets it, and says
+    /// so; where it is not, the refusal names what would allow it. Either way the probing thread
+    /// itself keeps its scheduling.
+    #[test]
+    fn realtime_is_granted_where_the_probe_says_so_and_the_refusal_says_what_is_missing() {
+        let before = scheduling_of_this_thread();
+        match realtime_refusal() {
+            None => {
+                let seen = std::thread::spawn(|| {
+                    make_this_thread_realtime().map(|()| scheduling_of_this_thread())
+                })
+                .join()
+                .unwrap();
+                assert_eq!(seen.unwrap(), format!("fifo {REALTIME_PRIORITY}"));
+            }
+            Some(why) => {
+                assert!(
+                    why.contains("CAP_SYS_NICE") && why.contains("ulimit -r"),
+                    "{why}"
+                );
+            }
+        }
+        assert_eq!(scheduling_of_this_thread(), before);
+        assert!(before.starts_with("normal nice"), "{before}");
     }
 
     /// The regression of issue 9: threads spawned by an already pinned thread inherit its one-CPU

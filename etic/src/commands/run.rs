@@ -56,6 +56,11 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         .check_servable(&run.scenario, run.sample_interval_given)?;
     let (scenario, settings, process_faults) = (&run.scenario, &run.settings, &run.process_faults);
     refuse_process_faults_that_cannot_end_well(process_faults, scenario, settings)?;
+    if settings.realtime {
+        if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
+            return Err(CliError::Usage(format!("--realtime: {why}")));
+        }
+    }
     if let Some(command) = &args.plant_cmd {
         refuse_what_a_foreign_plant_cannot_do(command, &run.faults, process_faults, settings)?;
     }

@@ -137,6 +137,9 @@ pub struct ProcessEntry {
     pub life: u32,
     /// A scheduled `--kill` ended it.
     pub killed_by_fault: bool,
+    /// How its loop was scheduled, as it reported (`fifo 10` under `--realtime`, `normal nice
+    /// -10`); `null` for a process that reported none (a plant of the user's own).
+    pub scheduling: Option<String>,
 }
 
 /// The process faults of the run and what the launcher did about each.
@@ -839,6 +842,7 @@ fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
             stop_signal: c.report.as_ref().and_then(|r| r.stop_signal),
             life: c.life,
             killed_by_fault: c.killed_by_fault,
+            scheduling: c.report.as_ref().and_then(|r| r.scheduling.clone()),
         })
         .collect()
 }
