@@ -1130,3 +1130,44 @@ fn realtime_without_the_privilege_or_with_spinning_is_refused_before_anything_st
     );
     assert!(run_dirs_of(&id).is_empty() && shm_leftovers(&id).is_empty());
 }
+
+// The three binaries started by hand on one host of several that this machine plays (`--host`):
+// they meet in that host's domain, every file of which carries the host's tag after the run's
+// prefix, and run the loop to its end; the run's own domain (no host) never holds its channels.
+#[test]
+fn the_binaries_of_one_host_meet_in_its_own_domain() {
+    let id = unique_id("host");
+    let flags = ["--run-id", &id, "--speed", "10", "--horizon", "1"];
+    let host = etic_common::ipc::run::HostTag::new("a").unwrap();
+    let spawn = |role: &str| {
+        Command::new(role_bin(role))
+            .args(flags)
+            .args(["--host", "a", "--json"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let plant = spawn("plant");
+    let on_host = context_with(&flags).on_host(Some(host));
+    wait_for_state_service(&on_host);
+    assert!(!state_service_exists(&context_with(&flags)));
+    let files = shm_leftovers(&id);
+    let host_prefix = format!("iox2_etic_{id}_ha_");
+    assert!(
+        !files.is_empty() && files.iter().all(|f| f.starts_with(&host_prefix)),
+        "{files:?}"
+    );
+    let (trigger, actuator) = (spawn("trigger"), spawn("actuator"));
+    for (role, child) in [
+        ("plant", plant),
+        ("trigger", trigger),
+        ("actuator", actuator),
+    ] {
+        let out = wait_with_timeout(child, Duration::from_secs(60));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(0), "{role}: {stderr}");
+        assert_eq!(json(&out)["status"]["kind"], "completed", "{role}");
+    }
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}

@@ -5,7 +5,7 @@ use crate::error::{with_causes, RoleError};
 use crate::lifecycle::RoleRun;
 use crate::report::{write_histograms, ProcessReport, ProcessStatus};
 use clap::Parser;
-use etic_common::ipc::run::{quiet_transport_logs, RunArgs, RunContext, WaitStrategy};
+use etic_common::ipc::run::{quiet_transport_logs, HostTag, RunArgs, RunContext, WaitStrategy};
 use etic_common::ipc::{clock, journal, ports, signals};
 use etic_spec::resolve::{ResolvedRun, RunFlags};
 use etic_spec::role::Role;
@@ -49,6 +49,12 @@ pub struct RoleCli {
     /// (`etic run --record` records from the launcher).
     #[arg(long, value_name = "FILE.mcap")]
     record: Option<PathBuf>,
+    /// The host this process stands on when one machine plays several: the processes given one
+    /// tag meet in their own iceoryx2 domain and see no other's shared memory, as on separate
+    /// machines, and a bridge carries the channels between them (1 to 8 lowercase letters and
+    /// digits) [default: none, the machine is the host].
+    #[arg(long, value_name = "TAG", value_parser = |t: &str| HostTag::new(t))]
+    host: Option<HostTag>,
 }
 
 /// The body of a role binary: parses flags, validates, places the process, runs `body` and prints
@@ -64,7 +70,7 @@ where
         Err(e) => return refuse_flags(role, &e),
     };
     let mut ctx = match validate(&cli, role) {
-        Ok(run) => RunContext::of(run),
+        Ok(run) => RunContext::of(run).on_host(cli.host.clone()),
         Err(e) => {
             eprintln!("{}: {}", role.as_str(), with_causes(&e));
             return ExitCode::from(e.exit_code());

@@ -1150,6 +1150,56 @@ mod tests {
         assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
     }
 
+    /// Two hosts that one machine plays are two domains: a channel opened on host a is not
+    /// there for host b, which opens its own under the same service name, and neither's
+    /// messages reach the other; on one host two nodes meet as always. Every file of either
+    /// domain starts with the run's prefix, so the launcher's cleanup of the run covers both.
+    #[test]
+    fn two_hosts_of_one_run_do_not_see_each_others_channels() {
+        use crate::ipc::run::HostTag;
+        let ctx = context(&format!("hosts{}", std::process::id()));
+        let on = |tag: &str| ctx.clone().on_host(Some(HostTag::new(tag).unwrap()));
+        let (a, b) = (on("a"), on("b"));
+        let qos = ChannelQos::queue(4);
+        let node_a = create_node::<ipc::Service>(&a, "etic-host-a").unwrap();
+        let out_a = Outbox::<ipc::Service, u64>::open(&node_a, &a, "x", qos).unwrap();
+        let node_a2 = create_node::<ipc::Service>(&a, "etic-host-a2").unwrap();
+        let in_a = Inbox::<ipc::Service, u64>::open(&node_a2, &a, "x", qos).unwrap();
+        let node_b = create_node::<ipc::Service>(&b, "etic-host-b").unwrap();
+        let in_b = Inbox::<ipc::Service, u64>::open(&node_b, &b, "x", qos).unwrap();
+        assert_eq!(
+            out_a.receivers(),
+            1,
+            "host b's inbox joined host a's channel"
+        );
+        out_a.send(7).unwrap();
+        assert_eq!(
+            in_a.receive_until(monotonic_ns() + 1_000_000_000).unwrap(),
+            Some(7)
+        );
+        assert_eq!(in_b.try_receive().unwrap(), None);
+        assert!(a
+            .config
+            .global
+            .prefix
+            .as_string()
+            .to_string()
+            .starts_with(&resource_prefix(&ctx.settings.run_id)));
+        assert_ne!(a.config.global.prefix, b.config.global.prefix);
+        assert!(!shm_files(&ctx).is_empty());
+        drop((out_a, in_a, in_b, node_a, node_a2, node_b));
+        assert!(remove_domain_if_unused::<ipc::Service>(&a));
+        assert!(remove_domain_if_unused::<ipc::Service>(&b));
+        assert!(shm_files(&ctx).is_empty(), "{:?}", shm_files(&ctx));
+        for bad in ["", "A", "a-b", "toolonghost"] {
+            let e = HostTag::new(bad).unwrap_err().to_string();
+            assert!(
+                e.contains("expected 1 to 8 lowercase letters and digits"),
+                "{e}"
+            );
+        }
+    }
+
     /// Both ends of one channel (a queue of 4) of a fresh run named `tag`, on one node.
     fn loopback<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static>(
         tag: &str,

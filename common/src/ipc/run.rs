@@ -37,33 +37,85 @@ pub struct RunContext {
     /// Which replica of its role this process is, from 0 (the plant is always 0; not part of what
     /// processes agree on).
     pub replica: u32,
+    /// The host this process stands on when one machine plays several (`--host`): the processes
+    /// of one host meet in their own iceoryx2 domain and see none of another's shared memory, as
+    /// on separate machines; a bridge carries the channels between them. `None` on a real host.
+    pub host: Option<HostTag>,
+}
+
+/// The name of a host of a run that one machine plays (`etic run --hosts`): 1 to 8 lowercase
+/// letters and digits, so that it fits every shared-memory name and says which side it is.
+#[derive(Debug, Clone, PartialEq, Eq, Hash)]
+pub struct HostTag(String);
+
+/// A host tag that is not 1 to 8 lowercase letters and digits.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("host tag {:?}: expected 1 to 8 lowercase letters and digits, e.g. a or plant", etic_spec::quote::excerpt(.0))]
+pub struct BadHostTag(pub String);
+
+impl HostTag {
+    /// The tag `text`, if it is 1 to 8 lowercase ASCII letters and digits.
+    pub fn new(text: &str) -> Result<Self, BadHostTag> {
+        let valid = (1..=8).contains(&text.len())
+            && text
+                .bytes()
+                .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit());
+        if valid {
+            Ok(Self(text.to_string()))
+        } else {
+            Err(BadHostTag(text.to_string()))
+        }
+    }
+
+    /// The tag as given.
+    pub fn as_str(&self) -> &str {
+        &self.0
+    }
+}
+
+impl std::fmt::Display for HostTag {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
 }
 
 /// The prefix of every shared-memory and file name of run `id` (what cleanup checks are made on).
+/// A host's domain (`--host`) adds its tag after it, so the run's prefix still covers it.
 pub fn resource_prefix(id: &RunId) -> String {
     format!("iox2_etic_{id}_")
+}
+
+/// The prefix of the iceoryx2 domain of run `id` on `host`: the run's own without a host.
+pub fn domain_prefix(id: &RunId, host: Option<&HostTag>) -> String {
+    match host {
+        Some(host) => format!("{}h{host}_", resource_prefix(id)),
+        None => resource_prefix(id),
+    }
 }
 
 impl RunContext {
     /// The context of a run.
     pub fn new(scenario: Scenario, settings: RunSettings) -> Self {
-        let mut config = Config::default();
-        // A run id is validated to letters, digits, '-' and '_', all valid in file names.
-        if let Ok(prefix) = FileName::new(resource_prefix(&settings.run_id).as_bytes()) {
-            config.global.prefix = prefix;
-        }
         let mut ctx = Self {
+            config: domain_config(&settings.run_id, None),
             settings,
             scenario,
-            config,
             fingerprint: String::new(),
             faults: etic_spec::faults::FaultPlan::default(),
             process_faults: etic_spec::process_faults::ProcessFaultPlan::default(),
             journal: None,
             replica: 0,
+            host: None,
         };
         ctx.fingerprint = ctx.spec().fingerprint();
         ctx
+    }
+
+    /// The same run as a process on `host` sees it: in that host's iceoryx2 domain.
+    pub fn on_host(mut self, host: Option<HostTag>) -> Self {
+        self.config = domain_config(&self.settings.run_id, host.as_ref());
+        self.host = host;
+        self
     }
 
     /// The context of a resolved run: its scenario, settings and faults.
@@ -121,6 +173,17 @@ impl RunContext {
     pub fn process_name(&self, role: Role) -> String {
         self.settings.process_name(role, self.replica)
     }
+}
+
+/// iceoryx2's configuration for the domain of run `id` on `host` (see [`domain_prefix`]).
+fn domain_config(id: &RunId, host: Option<&HostTag>) -> Config {
+    let mut config = Config::default();
+    // A run id is validated to letters, digits, '-' and '_', a host tag to lowercase letters and
+    // digits, all valid in file names.
+    if let Ok(prefix) = FileName::new(domain_prefix(id, host).as_bytes()) {
+        config.global.prefix = prefix;
+    }
+    config
 }
 
 /// iceoryx2's log messages, passed to stderr with one exception (see [`quiet_transport_logs`]).

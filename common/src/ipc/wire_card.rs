@@ -7,7 +7,7 @@
 use super::ports::{
     service_attributes, ChannelQos, ServiceLimits, IMPULSE_QOS, SNAPSHOT_QOS, STATE_QOS,
 };
-use super::run::{resource_prefix, RunContext, IMPULSE_CHANNEL, SNAPSHOT_CHANNEL, STATE_CHANNEL};
+use super::run::{domain_prefix, RunContext, IMPULSE_CHANNEL, SNAPSHOT_CHANNEL, STATE_CHANNEL};
 use super::wire::{type_name_of, ControllerSnapshot, Impulse, StateSample, PROTOCOL_VERSION};
 use serde::Serialize;
 
@@ -103,7 +103,7 @@ impl WireCard {
         WireCard {
             protocol: PROTOCOL_VERSION,
             run_id: settings.run_id.to_string(),
-            prefix: resource_prefix(&settings.run_id),
+            prefix: domain_prefix(&settings.run_id, ctx.host.as_ref()),
             nodes,
             attributes: service_attributes(ctx).into_iter().collect(),
             observer_port: super::ports::OBSERVER_PORT,
