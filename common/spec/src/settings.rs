@@ -99,6 +99,11 @@ impl RunId {
     pub fn fresh() -> Self {
         Self(format!("r{:016x}", random_u64()))
     }
+
+    /// The id `text`, if it is 1 to 32 letters, digits, `-` and `_`.
+    pub fn parse(text: &str) -> Result<Self, RunArgsError> {
+        check_run_id(Some(text)).map(Self)
+    }
 }
 
 /// 64 bits from the kernel's random source, for names no other local user can guess.

@@ -1,0 +1,190 @@
+//! `etic-bridge`: the command line over the bridge library; exit 0 done, 2 bad input, 3 when the
+//! link or the other host failed.
+
+use clap::{Parser, Subcommand};
+use etic_bridge::clock_sync;
+use etic_bridge::link::{self, Endpoint, Side};
+use std::process::ExitCode;
+use std::time::Duration;
+
+/// Carries an etic run between hosts over Zenoh (TCP on explicit endpoints, no scouting).
+#[derive(Debug, Parser)]
+#[command(name = "etic-bridge", version)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+/// Where the session meets the other host: one of the two.
+#[derive(Debug, clap::Args)]
+#[group(required = true, multiple = false)]
+struct SideArgs {
+    /// Listen on this endpoint, tcp/IP:PORT (the other host connects to it).
+    #[arg(long, value_name = "tcp/IP:PORT")]
+    listen: Option<String>,
+    /// Connect to the other host's endpoint, tcp/IP:PORT.
+    #[arg(long, value_name = "tcp/IP:PORT")]
+    connect: Option<String>,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Answer the clock probes of run ID until stopped (SIGINT or SIGTERM), on the host whose
+    /// clock the other measures against.
+    ClockServe {
+        /// The run whose probes to answer.
+        #[arg(long)]
+        run_id: String,
+        #[command(flatten)]
+        side: SideArgs,
+    },
+    /// Time round trips with the other host's `clock-serve` and print the offset of its clock
+    /// from this one's, the uncertainty, and the one-way latency each way.
+    Clock {
+        /// The run whose probes these are.
+        #[arg(long)]
+        run_id: String,
+        #[command(flatten)]
+        side: SideArgs,
+        /// Round trips to time, 1 to 100000.
+        #[arg(long, default_value_t = 200)]
+        rounds: usize,
+        /// Wall milliseconds between two round trips, 0 to 1000.
+        #[arg(long, default_value_t = 1.0)]
+        interval_ms: f64,
+        /// Print one JSON document instead of text.
+        #[arg(long)]
+        json: bool,
+    },
+}
+
+/// A user mistake, said in one line with exit 2.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+struct BadInput(String);
+
+fn side_of(args: &SideArgs) -> Result<Side, BadInput> {
+    let bad = |e: link::BadEndpoint| BadInput(e.to_string());
+    match (&args.listen, &args.connect) {
+        (Some(l), _) => Ok(Side::Listen(Endpoint::parse("--listen", l).map_err(bad)?)),
+        (_, Some(c)) => Ok(Side::Connect(Endpoint::parse("--connect", c).map_err(bad)?)),
+        (None, None) => Err(BadInput("expected --listen or --connect".into())),
+    }
+}
+
+fn run_id_of(text: &str) -> Result<String, BadInput> {
+    etic_common::ipc::run::RunId::parse(text)
+        .map(|id| id.to_string())
+        .map_err(|e| BadInput(e.to_string()))
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::ClockServe { run_id, side } => {
+            let run_id = run_id_of(&run_id)?;
+            let side = side_of(&side)?;
+            let session = link::open(&side)?;
+            eprintln!("etic-bridge: answering the clock probes of run {run_id}, {side}");
+            clock_sync::serve(&session, &run_id)?;
+            let _ = zenoh::Wait::wait(session.close());
+            Ok(())
+        }
+        Command::Clock {
+            run_id,
+            side,
+            rounds,
+            interval_ms,
+            json,
+        } => {
+            let run_id = run_id_of(&run_id)?;
+            let side = side_of(&side)?;
+            if !(1..=100_000).contains(&rounds) {
+                return Err(BadInput(format!("--rounds {rounds}: expected 1 to 100000")).into());
+            }
+            if !(interval_ms.is_finite() && (0.0..=1000.0).contains(&interval_ms)) {
+                return Err(BadInput(format!(
+                    "--interval-ms {interval_ms}: expected 0 to 1000 wall milliseconds"
+                ))
+                .into());
+            }
+            let session = link::open(&side)?;
+            let report = clock_sync::measure(
+                &session,
+                &run_id,
+                rounds,
+                Duration::from_secs_f64(interval_ms / 1e3),
+            )?;
+            let _ = zenoh::Wait::wait(session.close());
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                let us = |ns: u64| ns as f64 / 1e3;
+                println!(
+                    "clock of the other host: {:+.1} us +- {:.1} us over {} round trips (quickest {:.1} us)",
+                    report.offset_ns / 1e3,
+                    report.uncertainty_ns / 1e3,
+                    report.round_trips,
+                    report.min_round_trip_ns / 1e3
+                );
+                for (way, s) in [
+                    ("there", &report.one_way_there_ns),
+                    ("back", &report.one_way_back_ns),
+                ] {
+                    println!(
+                        "one way {way}: p50 {:.1} us, p99 {:.1} us, max {:.1} us (+- the clock's uncertainty)",
+                        us(s.p50),
+                        us(s.p99),
+                        us(s.max)
+                    );
+                }
+            }
+            Ok(())
+        }
+    }
+}
+
+fn main() -> ExitCode {
+    // A bridge started by a launcher or a test dies with it; a reader that closes the pipe early
+    // (`| head`) ends it quietly, as it does any Unix tool, not with a panic on the next print.
+    // SAFETY: prctl(PR_SET_PDEATHSIG) and signal() set this process's own dispositions, before
+    // any thread exists.
+    unsafe {
+        libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM);
+        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
+    }
+    etic_common::ipc::signals::install_stop_handler();
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => {
+            use clap::error::ErrorKind;
+            if matches!(e.kind(), ErrorKind::DisplayHelp | ErrorKind::DisplayVersion) {
+                let _ = e.print();
+                return ExitCode::SUCCESS;
+            }
+            // clap's message up to its usage, in one line (a missing argument is named on the
+            // line after the first).
+            let text = e.render().to_string();
+            let message: Vec<&str> = text
+                .lines()
+                .map(str::trim)
+                .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
+                .collect();
+            eprintln!(
+                "etic-bridge: {}",
+                message.join(" ").trim_start_matches("error: ")
+            );
+            return ExitCode::from(2);
+        }
+    };
+    match run(cli) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("etic-bridge: {e}");
+            if e.downcast_ref::<BadInput>().is_some() {
+                ExitCode::from(2)
+            } else {
+                ExitCode::from(3)
+            }
+        }
+    }
+}

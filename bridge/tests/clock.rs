@@ -1,0 +1,179 @@
+//! The clock exchange between two real `etic-bridge` processes over Zenoh on 127.0.0.1: on one
+//! machine both share CLOCK_MONOTONIC, so the true offset is zero and must lie inside the bounds
+//! the round trips give.
+
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bridge() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_etic-bridge"))
+}
+
+/// A port nobody listens on now (the kernel's choice for an ephemeral bind, released).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "timed out; stderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}
+
+/// The answering side, listening on a free port of 127.0.0.1, once it says it is up.
+fn serve(run_id: &str) -> (Child, String) {
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let mut server = bridge()
+        .args(["clock-serve", "--run-id", run_id, "--listen", &endpoint])
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stderr.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains("answering the clock probes"), "{line}");
+    (server, endpoint)
+}
+
+fn stop(mut server: Child) {
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(server.id() as i32, libc::SIGTERM) };
+    let start = Instant::now();
+    while server.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(10),
+            "the server did not stop"
+        );
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    assert_eq!(server.wait().unwrap().code(), Some(0));
+}
+
+#[test]
+fn two_bridges_on_loopback_bound_a_zero_offset_and_time_each_way() {
+    let run_id = format!("tclock{}", std::process::id());
+    let (server, endpoint) = serve(&run_id);
+    let started = Instant::now();
+    let out = wait_with_timeout(
+        bridge()
+            .args(["clock", "--run-id", &run_id, "--connect", &endpoint])
+            .args(["--rounds", "100", "--interval-ms", "0.5", "--json"])
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_secs(60),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["round_trips"], 100);
+    let (offset, uncertainty) = (
+        r["offset_ns"].as_f64().unwrap(),
+        r["uncertainty_ns"].as_f64().unwrap(),
+    );
+    // One clock: zero is inside the bounds, and the bounds are no wider than the quickest round
+    // trip, but for the clocks' allowed drift (100 ppm) over the exchange.
+    let drift = 100e-6 * started.elapsed().as_nanos() as f64;
+    assert!(offset.abs() <= uncertainty, "{r}");
+    assert!(
+        uncertainty > 0.0 && uncertainty <= r["min_round_trip_ns"].as_f64().unwrap() / 2.0 + drift,
+        "{r}"
+    );
+    for way in ["one_way_there_ns", "one_way_back_ns"] {
+        assert_eq!(r[way]["count"], 100, "{way}");
+        assert!(r[way]["p50"].as_u64().unwrap() > 0, "{way}: {r}");
+    }
+    stop(server);
+}
+
+#[test]
+fn bad_input_is_one_line_and_exit_2_and_no_answer_is_exit_3() {
+    for (args, expected) in [
+        (
+            vec!["clock", "--run-id", "r1", "--connect", "127.0.0.1:7447"],
+            "--connect \"127.0.0.1:7447\": expected tcp/IP:PORT",
+        ),
+        (
+            vec![
+                "clock",
+                "--run-id",
+                "a/b",
+                "--connect",
+                "tcp/127.0.0.1:7447",
+            ],
+            "a/b",
+        ),
+        (
+            vec![
+                "clock",
+                "--run-id",
+                "r1",
+                "--connect",
+                "tcp/127.0.0.1:7447",
+                "--rounds",
+                "0",
+            ],
+            "--rounds 0: expected 1 to 100000",
+        ),
+        (vec!["clock-serve", "--run-id", "r1"], "--listen"),
+    ] {
+        let out = wait_with_timeout(
+            bridge()
+                .args(&args)
+                .stderr(Stdio::piped())
+                .stdout(Stdio::piped())
+                .spawn()
+                .unwrap(),
+            Duration::from_secs(30),
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert!(out.stdout.is_empty());
+    }
+    // A server of another run answers nothing of this one's: the probes go unanswered.
+    let (server, endpoint) = serve(&format!("tother{}", std::process::id()));
+    let out = wait_with_timeout(
+        bridge()
+            .args([
+                "clock",
+                "--run-id",
+                "tnobody",
+                "--connect",
+                &endpoint,
+                "--json",
+            ])
+            .stderr(Stdio::piped())
+            .stdout(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_secs(60),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("no answer to clock probes of run tnobody"),
+        "{stderr}"
+    );
+    assert!(out.stdout.is_empty(), "no half a report");
+    stop(server);
+}
