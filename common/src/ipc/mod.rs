@@ -4,6 +4,7 @@
 
 pub mod clock;
 pub mod clock_offset;
+pub mod host_stamps;
 pub mod journal;
 pub mod latency;
 pub mod ports;
