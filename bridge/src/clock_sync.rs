@@ -58,10 +58,14 @@ fn zenoh_error(e: impl std::fmt::Display) -> ClockSyncError {
     ClockSyncError::Zenoh(e.to_string())
 }
 
-/// Answers clock probes of run `run_id` on `session` until a stop is requested: each answer
-/// carries the probe's number and send time, and this host's clock when the probe came and when
-/// the answer left.
-pub fn serve(session: &zenoh::Session, run_id: &str) -> Result<(), ClockSyncError> {
+/// Answers clock probes of run `run_id` on `session` until a stop is requested or `done` says
+/// so: each answer carries the probe's number and send time, and this host's clock when the probe
+/// came and when the answer left.
+pub fn serve(
+    session: &zenoh::Session,
+    run_id: &str,
+    done: &dyn Fn() -> bool,
+) -> Result<(), ClockSyncError> {
     let answers = session
         .declare_publisher(answer_key(run_id))
         .congestion_control(CongestionControl::Block)
@@ -73,7 +77,7 @@ pub fn serve(session: &zenoh::Session, run_id: &str) -> Result<(), ClockSyncErro
         .with(FifoChannel::new(64))
         .wait()
         .map_err(zenoh_error)?;
-    while !stop_requested() {
+    while !stop_requested() && !done() {
         let Some(probe) = probes
             .recv_timeout(Duration::from_millis(50))
             .map_err(zenoh_error)?
@@ -112,6 +116,15 @@ pub struct ClockReport {
     pub one_way_back_ns: LatencySummary,
 }
 
+/// The offset [`measure`] found, to map instants with, and its figures.
+#[derive(Debug, Clone)]
+pub struct Measured {
+    /// The other host's clock against this one's.
+    pub offset: ClockOffset,
+    /// The figures of the exchange.
+    pub report: ClockReport,
+}
+
 /// Times `rounds` round trips with the other host's [`serve`], `interval` apart, and bounds the
 /// offset of its clock from them.
 pub fn measure(
@@ -119,7 +132,7 @@ pub fn measure(
     run_id: &str,
     rounds: usize,
     interval: Duration,
-) -> Result<ClockReport, ClockSyncError> {
+) -> Result<Measured, ClockSyncError> {
     let probes = session
         .declare_publisher(probe_key(run_id))
         .congestion_control(CongestionControl::Block)
@@ -170,7 +183,11 @@ pub fn measure(
         }
         std::thread::sleep(interval);
     }
-    report(run_id, &trips)
+    let offset = ClockOffset::estimate(&trips, DRIFT_PPM)?;
+    Ok(Measured {
+        report: report(run_id, &trips)?,
+        offset,
+    })
 }
 
 /// The answer to probe `number`, stamped on arrival, or `None` after `patience`; answers to

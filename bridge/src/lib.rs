@@ -3,4 +3,5 @@
 //! clock. The forwarding of the run's three channels builds on these.
 
 pub mod clock_sync;
+pub mod forward;
 pub mod link;

@@ -29,6 +29,25 @@ struct SideArgs {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Carry run ID's state and impulse channels between this host and the other over Zenoh,
+    /// standing in, in this host's domain, for the processes of the other; ends when the run
+    /// has. The run flags after `--` are the role binaries' (`--run-id`, `--spec`, ...).
+    Run {
+        /// Which host this is: the plant's, or the trigger's and the actuator's.
+        #[arg(long, value_enum)]
+        side: etic_bridge::forward::BridgeSide,
+        /// The host's domain when one machine plays both hosts (as the role binaries' --host).
+        #[arg(long, value_name = "TAG")]
+        host: Option<String>,
+        #[command(flatten)]
+        link: SideArgs,
+        /// Print the bridge's report as one JSON document at the end.
+        #[arg(long)]
+        json: bool,
+        /// The run's flags, as the role binaries take them.
+        #[arg(last = true, required = true, value_name = "RUN FLAGS")]
+        run: Vec<String>,
+    },
     /// Answer the clock probes of run ID until stopped (SIGINT or SIGTERM), on the host whose
     /// clock the other measures against.
     ClockServe {
@@ -80,12 +99,63 @@ fn run_id_of(text: &str) -> Result<String, BadInput> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Run {
+            side,
+            host,
+            link: link_args,
+            json,
+            run,
+        } => {
+            let link_side = side_of(&link_args)?;
+            let host = host
+                .map(|h| etic_common::ipc::run::HostTag::new(&h))
+                .transpose()
+                .map_err(|e| BadInput(e.to_string()))?;
+            let flags: Vec<&str> = run.iter().map(String::as_str).collect();
+            let ctx = etic_common::ipc::run::RunContext::from_flags(&flags)
+                .map_err(|e| BadInput(etic_common::causes::with_causes(&e)))?
+                .on_host(host);
+            etic_common::ipc::run::quiet_transport_logs();
+            let session = link::open(&link_side)?;
+            eprintln!(
+                "etic-bridge: carrying run {} on the {} host, {link_side}",
+                ctx.settings.run_id,
+                match side {
+                    etic_bridge::forward::BridgeSide::Plant => "plant's",
+                    etic_bridge::forward::BridgeSide::Control => "control",
+                }
+            );
+            let report = match side {
+                etic_bridge::forward::BridgeSide::Plant => {
+                    etic_bridge::forward::run_plant_side(&session, &ctx)
+                }
+                etic_bridge::forward::BridgeSide::Control => {
+                    etic_bridge::forward::run_control_side(&session, &ctx)
+                }
+            };
+            let _ = zenoh::Wait::wait(session.close());
+            // The bridge's nodes are gone: the last of the host's processes to leave takes the
+            // domain's segment with it, whichever it is.
+            etic_common::ipc::ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(
+                &ctx,
+            );
+            let report = report?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                eprintln!(
+                    "etic-bridge: carried {} samples and {} impulses",
+                    report.states, report.impulses
+                );
+            }
+            Ok(())
+        }
         Command::ClockServe { run_id, side } => {
             let run_id = run_id_of(&run_id)?;
             let side = side_of(&side)?;
             let session = link::open(&side)?;
             eprintln!("etic-bridge: answering the clock probes of run {run_id}, {side}");
-            clock_sync::serve(&session, &run_id)?;
+            clock_sync::serve(&session, &run_id, &|| false)?;
             let _ = zenoh::Wait::wait(session.close());
             Ok(())
         }
@@ -108,13 +178,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .into());
             }
             let session = link::open(&side)?;
-            let report = clock_sync::measure(
+            let measured = clock_sync::measure(
                 &session,
                 &run_id,
                 rounds,
                 Duration::from_secs_f64(interval_ms / 1e3),
             )?;
             let _ = zenoh::Wait::wait(session.close());
+            let report = measured.report;
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {

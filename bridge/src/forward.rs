@@ -1,0 +1,394 @@
+//! The run's channels carried between two hosts over Zenoh: the plant's host (its domain holds
+//! the plant) and the control host (the trigger and the actuator). Each side's bridge stands in,
+//! in its own host's domain, for the processes of the other: on the plant's host it subscribes
+//! to the state channel as the trigger would and publishes impulses as the actuator; on the
+//! control host it publishes states as the plant and subscribes to impulses. The control host's
+//! bridge measures the other host's clock first and carries every instant across it: samples
+//! onto its own clock as they come in, impulses onto the plant's as they go out, so each host's
+//! processes see instants of their own clock only.
+
+use crate::clock_sync::{self, ClockReport};
+use etic_common::ipc::clock::monotonic_ns;
+use etic_common::ipc::clock_offset::ClockOffset;
+use etic_common::ipc::host_stamps::HostMessage;
+use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
+use etic_common::ipc::ports::{
+    create_node, ConnectError, Inbox, Outbox, TransferError, IMPULSE_QOS, STATE_QOS,
+};
+use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, STATE_CHANNEL};
+use etic_common::ipc::signals::stop_requested;
+use etic_common::ipc::wire::{Impulse, StateSample, SAMPLE_FINAL};
+use iceoryx2::prelude::ipc;
+use serde::Serialize;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
+use zenoh::handlers::FifoChannel;
+use zenoh::qos::CongestionControl;
+use zenoh::Wait;
+
+/// Which host this bridge stands on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum BridgeSide {
+    /// The plant's host: its clock is the run's reference.
+    Plant,
+    /// The trigger's and the actuator's host.
+    Control,
+}
+
+/// How long a bridge waits for the other host's bridge and processes to be there.
+pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
+
+/// Round trips timed before the run (back to back: about 20 ms on loopback).
+pub const CLOCK_ROUNDS: usize = 200;
+
+/// Why a bridge could not carry the run.
+#[derive(Debug, thiserror::Error)]
+pub enum BridgeError {
+    /// Zenoh failed to declare or move a message.
+    #[error("Zenoh: {0}")]
+    Zenoh(String),
+    /// The host's domain could not be joined.
+    #[error(transparent)]
+    Connect(#[from] ConnectError),
+    /// A message could not be moved in the host's domain.
+    #[error(transparent)]
+    Transfer(#[from] TransferError),
+    /// The clock exchange failed.
+    #[error(transparent)]
+    Clock(#[from] clock_sync::ClockSyncError),
+    /// The other side did not do its part in time.
+    #[error("{what} within {waited_s} s")]
+    Silent {
+        /// What did not come.
+        what: &'static str,
+        /// How long was waited [s].
+        waited_s: f64,
+    },
+    /// A stop was requested.
+    #[error("stopped")]
+    Stopped,
+}
+
+fn zenoh_error(e: impl std::fmt::Display) -> BridgeError {
+    BridgeError::Zenoh(e.to_string())
+}
+
+/// What a bridge did.
+#[derive(Debug, Clone, Serialize)]
+pub struct BridgeReport {
+    /// Which host it stood on.
+    pub side: BridgeSide,
+    /// The clock exchange (the control host's bridge only).
+    pub clock: Option<ClockReport>,
+    /// State samples carried.
+    pub states: u64,
+    /// Impulses (and notices) carried.
+    pub impulses: u64,
+    /// On the control host: from the plant's send to the sample's publication here [wall ns],
+    /// uncertain by the clock's uncertainty.
+    pub state_hop_ns: Option<LatencySummary>,
+    /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
+    pub impulse_hop_ns: Option<LatencySummary>,
+}
+
+fn key(ctx: &RunContext, what: &str) -> String {
+    format!("etic/{}/bridge/{what}", ctx.settings.run_id)
+}
+
+fn publisher<'a>(
+    session: &'a zenoh::Session,
+    key: String,
+) -> Result<zenoh::pubsub::Publisher<'a>, BridgeError> {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(zenoh_error)
+}
+
+type Subscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+fn subscriber(session: &zenoh::Session, key: String) -> Result<Subscriber, BridgeError> {
+    session
+        .declare_subscriber(key)
+        .with(FifoChannel::new(256))
+        .wait()
+        .map_err(zenoh_error)
+}
+
+/// The next message on `from`, within 50 ms, decoded; `None` when nothing came (or a message of
+/// another length, which no bridge of this version sends).
+fn next_message<T: HostMessage>(from: &Subscriber) -> Result<Option<T>, BridgeError> {
+    Ok(from
+        .recv_timeout(Duration::from_millis(50))
+        .map_err(zenoh_error)?
+        .and_then(|sample| T::from_bytes(&sample.payload().to_bytes())))
+}
+
+/// Carries the run on the plant's host until its plant has finished: answers the other host's
+/// clock probes, waits for it to say its trigger and actuator are there, then stands in for them.
+pub fn run_plant_side(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+) -> Result<BridgeReport, BridgeError> {
+    let run_id = ctx.settings.run_id.to_string();
+    let finished = AtomicBool::new(false);
+    let ready = subscriber(session, key(ctx, "ready"))?;
+    let state_done = subscriber(session, key(ctx, "state-done"))?;
+    std::thread::scope(|scope| {
+        let clock = scope
+            .spawn(|| clock_sync::serve(session, &run_id, &|| finished.load(Ordering::Relaxed)));
+        let outcome = (|| {
+            wait_for(
+                &ready,
+                "the control host's bridge did not say its processes are there",
+            )?;
+            let impulses = scope.spawn(|| impulses_into_plant_host(session, ctx, &finished));
+            let states = states_out_of_plant_host(session, ctx, &state_done);
+            finished.store(true, Ordering::Relaxed);
+            let (impulses, impulse_hop) = impulses.join().expect("the impulse thread panicked")?;
+            let states = states?;
+            Ok(BridgeReport {
+                side: BridgeSide::Plant,
+                clock: None,
+                states,
+                impulses,
+                state_hop_ns: None,
+                impulse_hop_ns: Some(impulse_hop.summary()),
+            })
+        })();
+        finished.store(true, Ordering::Relaxed);
+        clock.join().expect("the clock thread panicked")?;
+        outcome
+    })
+}
+
+/// Waits for one message on `from`, or fails with `what` after [`JOIN_TIMEOUT`].
+fn wait_for(from: &Subscriber, what: &'static str) -> Result<(), BridgeError> {
+    let give_up = std::time::Instant::now() + JOIN_TIMEOUT;
+    loop {
+        if stop_requested() {
+            return Err(BridgeError::Stopped);
+        }
+        if from
+            .recv_timeout(Duration::from_millis(50))
+            .map_err(zenoh_error)?
+            .is_some()
+        {
+            return Ok(());
+        }
+        if std::time::Instant::now() > give_up {
+            return Err(BridgeError::Silent {
+                what,
+                waited_s: JOIN_TIMEOUT.as_secs_f64(),
+            });
+        }
+    }
+}
+
+/// The plant's samples, out to the control host, until the last one has been read there.
+fn states_out_of_plant_host(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+    state_done: &Subscriber,
+) -> Result<u64, BridgeError> {
+    let node =
+        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-state", ctx.settings.run_id))?;
+    let states = Inbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
+    let out = publisher(session, key(ctx, "state"))?;
+    let mut carried = 0;
+    loop {
+        if stop_requested() {
+            return Err(BridgeError::Stopped);
+        }
+        let Some(sample) = states.receive_until(monotonic_ns() + 50_000_000)? else {
+            continue;
+        };
+        out.put(sample.to_bytes()).wait().map_err(zenoh_error)?;
+        carried += 1;
+        if sample.flags & SAMPLE_FINAL != 0 {
+            break;
+        }
+    }
+    // The plant stays until its trigger has read the last sample and left: this inbox is that
+    // trigger here, so it stays until the real one has left on the other host.
+    let waited = Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT;
+    let give_up = std::time::Instant::now() + waited;
+    while state_done
+        .recv_timeout(Duration::from_millis(50))
+        .map_err(zenoh_error)?
+        .is_none()
+    {
+        if stop_requested() {
+            return Err(BridgeError::Stopped);
+        }
+        if std::time::Instant::now() > give_up {
+            return Err(BridgeError::Silent {
+                what: "the control host's trigger did not finish reading the last sample",
+                waited_s: waited.as_secs_f64(),
+            });
+        }
+    }
+    Ok(carried)
+}
+
+/// The control host's impulses, published to the plant, until the plant has left.
+fn impulses_into_plant_host(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+    finished: &AtomicBool,
+) -> Result<(u64, LatencyHistogram), BridgeError> {
+    let node =
+        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-impulse", ctx.settings.run_id))?;
+    let impulses = Outbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
+    let from = subscriber(session, key(ctx, "impulse"))?;
+    let (mut carried, mut hop, mut plant_seen) = (0, LatencyHistogram::new(), false);
+    while !stop_requested() {
+        let plant_there = impulses.receivers() > 0;
+        plant_seen |= plant_there;
+        if plant_seen && !plant_there && finished.load(Ordering::Relaxed) {
+            break;
+        }
+        if let Some(impulse) = next_message::<Impulse>(&from)? {
+            hop.record(monotonic_ns() as i64 - impulse.send_ns as i64);
+            impulses.send(impulse)?;
+            carried += 1;
+        } else if finished.load(Ordering::Relaxed) && !plant_there {
+            break;
+        }
+    }
+    Ok((carried, hop))
+}
+
+/// Carries the run on the control host: measures the plant host's clock, stands in for the plant
+/// once its trigger and actuator are there, and says so to the other host, until the trigger has
+/// read the last sample and the actuator has left.
+pub fn run_control_side(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+) -> Result<BridgeReport, BridgeError> {
+    let clock = clock_sync::measure(
+        session,
+        &ctx.settings.run_id.to_string(),
+        CLOCK_ROUNDS,
+        Duration::ZERO,
+    )?;
+    // The exchange's own bounds, once more, for mapping instants (the report keeps the figures).
+    let offset = clock.offset;
+    let ready = publisher(session, key(ctx, "ready"))?;
+    let (trigger_there, actuator_there) = (AtomicBool::new(false), AtomicBool::new(false));
+    let states_carried = AtomicU64::new(0);
+    let states_done = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let states = scope.spawn(|| {
+            let result =
+                states_into_control_host(session, ctx, &offset, &trigger_there, &states_carried);
+            states_done.store(true, Ordering::Relaxed);
+            result
+        });
+        let impulses = scope.spawn(|| {
+            impulses_out_of_control_host(session, ctx, &offset, &actuator_there, &states_done)
+        });
+        // Say the processes are there until the first sample shows the other side heard it.
+        let give_up = std::time::Instant::now() + JOIN_TIMEOUT;
+        let said = (|| {
+            while states_carried.load(Ordering::Relaxed) == 0
+                && !states_done.load(Ordering::Relaxed)
+            {
+                if stop_requested() {
+                    return Err(BridgeError::Stopped);
+                }
+                if std::time::Instant::now() > give_up {
+                    return Err(BridgeError::Silent {
+                        what: "no state sample came from the plant's host",
+                        waited_s: JOIN_TIMEOUT.as_secs_f64(),
+                    });
+                }
+                if trigger_there.load(Ordering::Relaxed) && actuator_there.load(Ordering::Relaxed) {
+                    ready.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
+                }
+                std::thread::sleep(Duration::from_millis(20));
+            }
+            Ok(())
+        })();
+        let (states, state_hop) = states.join().expect("the state thread panicked")?;
+        let impulses = impulses.join().expect("the impulse thread panicked")?;
+        said?;
+        Ok(BridgeReport {
+            side: BridgeSide::Control,
+            clock: Some(clock.report),
+            states,
+            impulses,
+            state_hop_ns: Some(state_hop.summary()),
+            impulse_hop_ns: None,
+        })
+    })
+}
+
+/// The plant host's samples, published here with their instants on this host's clock, until
+/// the trigger has read the last one and left; then says so to the plant's host.
+fn states_into_control_host(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+    offset: &ClockOffset,
+    trigger_there: &AtomicBool,
+    carried: &AtomicU64,
+) -> Result<(u64, LatencyHistogram), BridgeError> {
+    let node =
+        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-state", ctx.settings.run_id))?;
+    let states = Outbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
+    let from = subscriber(session, key(ctx, "state"))?;
+    let done = publisher(session, key(ctx, "state-done"))?;
+    let mut hop = LatencyHistogram::new();
+    loop {
+        if stop_requested() {
+            return Err(BridgeError::Stopped);
+        }
+        trigger_there.store(states.receivers() > 0, Ordering::Relaxed);
+        let Some(mut sample) = next_message::<StateSample>(&from)? else {
+            continue;
+        };
+        sample.map_instants(|there| offset.to_local(there));
+        hop.record(monotonic_ns() as i64 - sample.send_ns as i64);
+        states.send(sample)?;
+        carried.fetch_add(1, Ordering::Relaxed);
+        if sample.flags & SAMPLE_FINAL != 0 {
+            break;
+        }
+    }
+    states.wait_for_receivers_to_leave(&node, ctx.settings.stall_timeout_ns);
+    done.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
+    Ok((carried.load(Ordering::Relaxed), hop))
+}
+
+/// The actuator's impulses, sent to the plant's host with their instants on its clock, until the
+/// actuator has left after the last sample.
+fn impulses_out_of_control_host(
+    session: &zenoh::Session,
+    ctx: &RunContext,
+    offset: &ClockOffset,
+    actuator_there: &AtomicBool,
+    states_done: &AtomicBool,
+) -> Result<u64, BridgeError> {
+    let node =
+        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-impulse", ctx.settings.run_id))?;
+    let impulses = Inbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
+    let out = publisher(session, key(ctx, "impulse"))?;
+    let (mut carried, mut seen) = (0, false);
+    while !stop_requested() {
+        let there = impulses.senders() > 0;
+        actuator_there.store(there, Ordering::Relaxed);
+        seen |= there;
+        if let Some(mut impulse) = impulses.receive_until(monotonic_ns() + 50_000_000)? {
+            impulse.map_instants(|here| offset.to_remote(here));
+            out.put(impulse.to_bytes()).wait().map_err(zenoh_error)?;
+            carried += 1;
+        } else if seen && !there && states_done.load(Ordering::Relaxed) {
+            break;
+        }
+    }
+    Ok(carried)
+}

@@ -1,0 +1,149 @@
+//! The real loop across two hosts that one machine plays: the plant in host a's iceoryx2
+//! domain, the trigger and the actuator in host b's, which see none of each other's shared
+//! memory, and two `etic-bridge run` processes carrying the channels over Zenoh on 127.0.0.1.
+
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bridge() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_etic-bridge"))
+}
+
+/// A role binary of the main workspace, built in the same target directory (CI builds both
+/// there; `cargo test --workspace` at the root builds the roles).
+fn role(name: &str) -> Command {
+    let dir = PathBuf::from(env!("CARGO_BIN_EXE_etic-bridge"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: build the main workspace into the same target directory first (cargo \
+         build --workspace)",
+        path.display()
+    );
+    Command::new(path)
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
+    let start = Instant::now();
+    while child.try_wait().unwrap().is_none() {
+        if start.elapsed() > limit {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "timed out; stderr: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    child.wait_with_output().unwrap()
+}
+
+fn shm_files(run_id: &str) -> Vec<String> {
+    let prefix = format!("iox2_etic_{run_id}_");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
+}
+
+fn spawn(mut command: Command) -> Child {
+    command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// At speed 0.25 the wall slack is 31 ms: a margin for the bridge's two hops beside the rest
+/// of the suite on two cores.
+#[test]
+fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_on_time() {
+    let run_id = format!("tbridge{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let run = [
+        "--run-id",
+        run_id.as_str(),
+        "--speed",
+        "0.25",
+        "--horizon",
+        "2.5",
+    ];
+    let bridge_on = |side: &str, host: &str, link: &str| {
+        let mut c = bridge();
+        c.args([
+            "run", "--side", side, "--host", host, link, &endpoint, "--json", "--",
+        ])
+        .args(run);
+        spawn(c)
+    };
+    let plant_bridge = bridge_on("plant", "a", "--listen");
+    let control_bridge = bridge_on("control", "b", "--connect");
+    let on_host = |name: &str, host: &str| {
+        let mut c = role(name);
+        c.args(run).args(["--host", host, "--json"]);
+        spawn(c)
+    };
+    let plant = on_host("plant", "a");
+    let trigger = on_host("trigger", "b");
+    let actuator = on_host("actuator", "b");
+    let mut outputs = Vec::new();
+    for (name, child) in [
+        ("plant", plant),
+        ("trigger", trigger),
+        ("actuator", actuator),
+        ("plant's bridge", plant_bridge),
+        ("control bridge", control_bridge),
+    ] {
+        let out = wait_with_timeout(child, Duration::from_secs(90));
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(0), "{name}: {stderr}");
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{name}: stdout is not one JSON document ({e}): {stderr}"));
+        outputs.push(report);
+    }
+    let [plant, trigger, _actuator, plant_bridge, control_bridge] = &outputs[..] else {
+        unreachable!()
+    };
+    // Every sample the plant published crossed, and every one reached the trigger.
+    let samples = plant["part"]["samples"].as_u64().unwrap();
+    assert!(samples > 100, "{samples}");
+    assert_eq!(plant_bridge["states"], control_bridge["states"]);
+    assert_eq!(
+        plant_bridge["states"].as_u64().unwrap(),
+        samples + 1,
+        "and the final one"
+    );
+    assert_eq!(trigger["part"]["samples"].as_u64().unwrap(), samples + 1);
+    // The impulses came back across and were applied, each a delay of at least tau and below
+    // tau_max (0.0578) after its event: the clocks of the two sides agree.
+    let impulses = plant["part"]["impulses"].as_array().unwrap();
+    assert!(impulses.len() >= 2, "{impulses:?}");
+    for i in impulses {
+        let delay = i["real_delay"].as_f64().unwrap();
+        assert!((0.05..0.0578).contains(&delay), "{i}");
+    }
+    let events = trigger["part"]["events"].as_array().unwrap();
+    assert_eq!(events.len(), impulses.len(), "{events:?}");
+    // One machine, one clock: the offset the control side measured bounds zero.
+    let clock = &control_bridge["clock"];
+    assert!(
+        clock["offset_ns"].as_f64().unwrap().abs() <= clock["uncertainty_ns"].as_f64().unwrap(),
+        "{clock}"
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
