@@ -17,7 +17,7 @@ use etic_common::ipc::ports::{
 };
 use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, STATE_CHANNEL};
 use etic_common::ipc::signals::stop_requested;
-use etic_common::ipc::wire::{Impulse, StateSample, SAMPLE_FINAL};
+use etic_common::ipc::wire::{Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL};
 use iceoryx2::prelude::ipc;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -383,6 +383,14 @@ fn impulses_out_of_control_host(
         actuator_there.store(there, Ordering::Relaxed);
         seen |= there;
         if let Some(mut impulse) = impulses.receive_until(monotonic_ns() + 50_000_000)? {
+            // The notice that an impulse is due makes the plant spin from 1 ms before it, to
+            // apply it within microseconds of its send; across the network it comes hundreds of
+            // microseconds later anyway, and the spinning plant holds the CPU the bridges need
+            // to carry it (measured at speed 10: 34-48 of 75 impulses late with the notices,
+            // the plant's hop p50 0.9-1.3 ms; 2 of 78 and 0.29 ms with every process blocking).
+            if impulse.flags & IMPULSE_ANNOUNCE != 0 {
+                continue;
+            }
             impulse.map_instants(|here| offset.to_remote(here));
             out.put(impulse.to_bytes()).wait().map_err(zenoh_error)?;
             carried += 1;

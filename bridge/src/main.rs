@@ -116,6 +116,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .map_err(|e| BadInput(etic_common::causes::with_causes(&e)))?
                 .on_host(host);
             etic_common::ipc::run::quiet_transport_logs();
+            // Around each impulse the plant and the actuator spin (nice -10) on the two CPUs: a
+            // bridge of normal priority then waits out their slices before it can carry the
+            // impulse (measured: 1.3 ms at p50 from the actuator's send to the plant's host).
+            etic_common::ipc::clock::favour_this_process();
             let session = link::open(&link_side)?;
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {link_side}",
