@@ -65,6 +65,14 @@ pub enum BridgeError {
         /// How long was waited [s].
         waited_s: f64,
     },
+    /// A process this bridge stands in for the other host's peer of left before the run's end.
+    #[error("the {who} left before the end of the run (its last sample not {what})")]
+    Left {
+        /// `plant` or `trigger`.
+        who: &'static str,
+        /// What did not happen.
+        what: &'static str,
+    },
     /// A stop was requested.
     #[error("stopped")]
     Stopped,
@@ -199,12 +207,21 @@ fn states_out_of_plant_host(
         create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-state", ctx.settings.run_id))?;
     let states = Inbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
     let out = publisher(session, key(ctx, "state"))?;
-    let mut carried = 0;
+    let (mut carried, mut plant_seen) = (0, false);
     loop {
         if stop_requested() {
             return Err(BridgeError::Stopped);
         }
+        let plant_there = states.senders() > 0;
+        plant_seen |= plant_there;
         let Some(sample) = states.receive_until(monotonic_ns() + 50_000_000)? else {
+            // Gone without its last sample (killed, interrupted): nothing more will come.
+            if plant_seen && !plant_there {
+                return Err(BridgeError::Left {
+                    who: "plant",
+                    what: "sent",
+                });
+            }
             continue;
         };
         out.put(sample.to_bytes()).wait().map_err(zenoh_error)?;
@@ -342,19 +359,31 @@ fn states_into_control_host(
     let states = Outbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
     let from = subscriber(session, key(ctx, "state"))?;
     let done = publisher(session, key(ctx, "state-done"))?;
-    let mut hop = LatencyHistogram::new();
+    let (mut hop, mut trigger_seen) = (LatencyHistogram::new(), false);
     loop {
         if stop_requested() {
             return Err(BridgeError::Stopped);
         }
-        trigger_there.store(states.receivers() > 0, Ordering::Relaxed);
+        let there = states.receivers() > 0;
+        trigger_there.store(there, Ordering::Relaxed);
+        trigger_seen |= there;
+        // Gone before the last sample (it gave up on a silent plant, or was stopped): no one
+        // here reads the rest.
+        if trigger_seen && !there {
+            return Err(BridgeError::Left {
+                who: "trigger",
+                what: "read",
+            });
+        }
         let Some(mut sample) = next_message::<StateSample>(&from)? else {
             continue;
         };
         sample.map_instants(|there| offset.to_local(there));
         hop.record(monotonic_ns() as i64 - sample.send_ns as i64);
         states.send(sample)?;
-        carried.fetch_add(1, Ordering::Relaxed);
+        if carried.fetch_add(1, Ordering::Relaxed) == 0 {
+            eprintln!("etic-bridge: the first sample crossed: the run is under way");
+        }
         if sample.flags & SAMPLE_FINAL != 0 {
             break;
         }

@@ -120,6 +120,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // bridge of normal priority then waits out their slices before it can carry the
             // impulse (measured: 1.3 ms at p50 from the actuator's send to the plant's host).
             etic_common::ipc::clock::favour_this_process();
+            // A peer killed outright leaves its ports behind until someone removes them: only
+            // then does its count drop, which is how the bridge sees it gone.
+            let janitor =
+                etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
             let session = link::open(&link_side)?;
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {link_side}",
@@ -140,6 +144,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let _ = zenoh::Wait::wait(session.close());
             // The bridge's nodes are gone: the last of the host's processes to leave takes the
             // domain's segment with it, whichever it is.
+            drop(janitor);
+            etic_common::ipc::ports::remove_dead_nodes::<iceoryx2::prelude::ipc::Service>(
+                &ctx.config,
+            );
             etic_common::ipc::ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(
                 &ctx,
             );

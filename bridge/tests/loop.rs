@@ -147,3 +147,69 @@ fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_
     );
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
 }
+
+// The plant killed mid-run (SIGKILL: it leaves without its last sample, its ports behind): the
+// bridge on its host sees it gone, says the plant left and exits 3; on the other host the trigger gives up on the silent plant,
+// and that bridge says the trigger left, exit 3; every process ends and nothing is left behind.
+#[test]
+fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
+    use std::io::{BufRead, BufReader};
+    let run_id = format!("tbleft{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let run = [
+        "--run-id",
+        run_id.as_str(),
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+    ];
+    let bridge_on = |side: &str, host: &str, link: &str| {
+        let mut c = bridge();
+        c.args(["run", "--side", side, "--host", host, link, &endpoint, "--"])
+            .args(run);
+        spawn(c)
+    };
+    let plant_bridge = bridge_on("plant", "a", "--listen");
+    let mut control_bridge = bridge_on("control", "b", "--connect");
+    let on_host = |name: &str, host: &str| {
+        let mut c = role(name);
+        c.args(run).args(["--host", host]);
+        spawn(c)
+    };
+    let plant = on_host("plant", "a");
+    let trigger = on_host("trigger", "b");
+    let actuator = on_host("actuator", "b");
+    // Under way once the control bridge has carried the first sample.
+    let mut control_stderr = BufReader::new(control_bridge.stderr.take().unwrap());
+    let mut seen = String::new();
+    loop {
+        let mut line = String::new();
+        assert!(control_stderr.read_line(&mut line).unwrap() > 0, "{seen}");
+        seen.push_str(&line);
+        if line.contains("the run is under way") {
+            break;
+        }
+    }
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(plant.id() as i32, libc::SIGKILL) };
+    let out = wait_with_timeout(plant_bridge, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains("the plant left before the end of the run"),
+        "{stderr}"
+    );
+    let out = wait_with_timeout(control_bridge, Duration::from_secs(60));
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut control_stderr, &mut rest).unwrap();
+    assert_eq!(out.status.code(), Some(3), "{seen}{rest}");
+    assert!(
+        rest.contains("the trigger left before the end of the run"),
+        "{rest}"
+    );
+    for child in [plant, trigger, actuator] {
+        wait_with_timeout(child, Duration::from_secs(60));
+    }
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
