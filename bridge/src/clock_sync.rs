@@ -2,14 +2,13 @@
 //! answers probes ([`serve`]), the other times round trips and bounds the offset between the two
 //! hosts' `CLOCK_MONOTONIC` from them ([`measure`]), with the one-way latency of each direction.
 
+use crate::link::{publisher, subscriber, Subscriber};
 use etic_common::ipc::clock::monotonic_ns;
 use etic_common::ipc::clock_offset::{ClockOffset, ClockOffsetError, RoundTrip};
 use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
 use etic_common::ipc::signals::stop_requested;
 use serde::Serialize;
 use std::time::Duration;
-use zenoh::handlers::FifoChannel;
-use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 /// How far apart two hosts' clocks may run: quartz oscillators stay within 100 ppm of each other.
@@ -66,17 +65,8 @@ pub fn serve(
     run_id: &str,
     done: &dyn Fn() -> bool,
 ) -> Result<(), ClockSyncError> {
-    let answers = session
-        .declare_publisher(answer_key(run_id))
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(zenoh_error)?;
-    let probes = session
-        .declare_subscriber(probe_key(run_id))
-        .with(FifoChannel::new(64))
-        .wait()
-        .map_err(zenoh_error)?;
+    let answers = publisher(session, answer_key(run_id)).map_err(zenoh_error)?;
+    let probes = subscriber(session, probe_key(run_id), 64).map_err(zenoh_error)?;
     while !stop_requested() && !done() {
         let Some(probe) = probes
             .recv_timeout(Duration::from_millis(50))
@@ -133,17 +123,8 @@ pub fn measure(
     rounds: usize,
     interval: Duration,
 ) -> Result<Measured, ClockSyncError> {
-    let probes = session
-        .declare_publisher(probe_key(run_id))
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(zenoh_error)?;
-    let answers = session
-        .declare_subscriber(answer_key(run_id))
-        .with(FifoChannel::new(64))
-        .wait()
-        .map_err(zenoh_error)?;
+    let probes = publisher(session, probe_key(run_id)).map_err(zenoh_error)?;
+    let answers = subscriber(session, answer_key(run_id), 64).map_err(zenoh_error)?;
     // Until the other side has declared its subscriber, probes go nowhere: probe until answered.
     let started = monotonic_ns();
     let mut trips = Vec::with_capacity(rounds);
@@ -183,17 +164,13 @@ pub fn measure(
         }
         std::thread::sleep(interval);
     }
-    let offset = ClockOffset::estimate(&trips, DRIFT_PPM)?;
-    Ok(Measured {
-        report: report(run_id, &trips)?,
-        offset,
-    })
+    measured(run_id, &trips)
 }
 
 /// The answer to probe `number`, stamped on arrival, or `None` after `patience`; answers to
 /// earlier probes (one that timed out, answered late) are passed over.
 fn receive_answer(
-    answers: &zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>,
+    answers: &Subscriber,
     number: u64,
     patience: Duration,
 ) -> Result<Option<RoundTrip>, ClockSyncError> {
@@ -217,8 +194,8 @@ fn receive_answer(
     }
 }
 
-/// The report of the round trips `trips`.
-pub fn report(run_id: &str, trips: &[RoundTrip]) -> Result<ClockReport, ClockSyncError> {
+/// The offset the round trips `trips` bound, and the exchange's figures on it.
+pub fn measured(run_id: &str, trips: &[RoundTrip]) -> Result<Measured, ClockSyncError> {
     let offset = ClockOffset::estimate(trips, DRIFT_PPM)?;
     let (mut round_trip, mut there, mut back) = (
         LatencyHistogram::new(),
@@ -231,7 +208,7 @@ pub fn report(run_id: &str, trips: &[RoundTrip]) -> Result<ClockReport, ClockSyn
         there.record(offset.to_local(trip.t1) as i64 - trip.t0 as i64);
         back.record(trip.t3 as i64 - offset.to_local(trip.t2) as i64);
     }
-    Ok(ClockReport {
+    let report = ClockReport {
         run_id: run_id.to_string(),
         round_trips: trips.len(),
         offset_ns: offset.offset_ns,
@@ -240,7 +217,8 @@ pub fn report(run_id: &str, trips: &[RoundTrip]) -> Result<ClockReport, ClockSyn
         round_trip_ns: round_trip.summary(),
         one_way_there_ns: there.summary(),
         one_way_back_ns: back.summary(),
-    })
+    };
+    Ok(Measured { offset, report })
 }
 
 fn encode_probe(number: u64, sent: u64) -> [u8; 16] {
@@ -310,7 +288,7 @@ mod tests {
                 }
             })
             .collect();
-        let r = report("r1", &trips).unwrap();
+        let r = measured("r1", &trips).unwrap().report;
         assert_eq!(r.round_trips, 10);
         // Bounds [t2 - t3, t1 - t0] = [950 us, 1030 us]: the middle, 990 us, +-40 us (and drift).
         assert!((r.offset_ns - 990_000.0).abs() < 1_000.0, "{r:?}");

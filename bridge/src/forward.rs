@@ -8,6 +8,7 @@
 //! processes see instants of their own clock only.
 
 use crate::clock_sync::{self, ClockReport};
+use crate::link::{self, Subscriber};
 use etic_common::ipc::clock::monotonic_ns;
 use etic_common::ipc::clock_offset::ClockOffset;
 use etic_common::ipc::host_stamps::HostMessage;
@@ -19,11 +20,10 @@ use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, STATE_CHANNEL};
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL};
 use iceoryx2::prelude::ipc;
+use iceoryx2::prelude::Node;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
-use zenoh::handlers::FifoChannel;
-use zenoh::qos::CongestionControl;
 use zenoh::Wait;
 
 /// Which host this bridge stands on.
@@ -34,6 +34,28 @@ pub enum BridgeSide {
     Plant,
     /// The trigger's and the actuator's host.
     Control,
+}
+
+impl BridgeSide {
+    /// The host, as a message names it.
+    pub fn host_name(self) -> &'static str {
+        match self {
+            Self::Plant => "plant's",
+            Self::Control => "control",
+        }
+    }
+
+    /// Carries the run on this side ([`run_plant_side`] or [`run_control_side`]).
+    pub fn carry(
+        self,
+        session: &zenoh::Session,
+        ctx: &RunContext,
+    ) -> Result<BridgeReport, BridgeError> {
+        match self {
+            Self::Plant => run_plant_side(session, ctx),
+            Self::Control => run_control_side(session, ctx),
+        }
+    }
 }
 
 /// How long a bridge waits for the other host's bridge and processes to be there.
@@ -108,23 +130,18 @@ fn publisher<'a>(
     session: &'a zenoh::Session,
     key: String,
 ) -> Result<zenoh::pubsub::Publisher<'a>, BridgeError> {
-    session
-        .declare_publisher(key)
-        .congestion_control(CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(zenoh_error)
+    link::publisher(session, key).map_err(zenoh_error)
 }
 
-type Subscriber =
-    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
-
 fn subscriber(session: &zenoh::Session, key: String) -> Result<Subscriber, BridgeError> {
-    session
-        .declare_subscriber(key)
-        .with(FifoChannel::new(256))
-        .wait()
-        .map_err(zenoh_error)
+    link::subscriber(session, key, 256).map_err(zenoh_error)
+}
+
+/// The node of this host's bridge that carries `channel`: one per channel, each on a thread of
+/// its own (iceoryx2's ports stay on the thread that made them).
+fn bridge_node(ctx: &RunContext, channel: &str) -> Result<Node<ipc::Service>, BridgeError> {
+    let name = format!("etic-{}-bridge-{channel}", ctx.settings.run_id);
+    Ok(create_node::<ipc::Service>(ctx, &name)?)
 }
 
 /// The next message on `from`, within 50 ms, decoded; `None` when nothing came (or a message of
@@ -152,6 +169,7 @@ pub fn run_plant_side(
         let outcome = (|| {
             wait_for(
                 &ready,
+                JOIN_TIMEOUT,
                 "the control host's bridge did not say its processes are there",
             )?;
             let impulses = scope.spawn(|| impulses_into_plant_host(session, ctx, &finished));
@@ -174,9 +192,9 @@ pub fn run_plant_side(
     })
 }
 
-/// Waits for one message on `from`, or fails with `what` after [`JOIN_TIMEOUT`].
-fn wait_for(from: &Subscriber, what: &'static str) -> Result<(), BridgeError> {
-    let give_up = std::time::Instant::now() + JOIN_TIMEOUT;
+/// Waits for one message on `from`, or fails with `what` after `timeout`.
+fn wait_for(from: &Subscriber, timeout: Duration, what: &'static str) -> Result<(), BridgeError> {
+    let give_up = std::time::Instant::now() + timeout;
     loop {
         if stop_requested() {
             return Err(BridgeError::Stopped);
@@ -191,7 +209,7 @@ fn wait_for(from: &Subscriber, what: &'static str) -> Result<(), BridgeError> {
         if std::time::Instant::now() > give_up {
             return Err(BridgeError::Silent {
                 what,
-                waited_s: JOIN_TIMEOUT.as_secs_f64(),
+                waited_s: timeout.as_secs_f64(),
             });
         }
     }
@@ -203,8 +221,7 @@ fn states_out_of_plant_host(
     ctx: &RunContext,
     state_done: &Subscriber,
 ) -> Result<u64, BridgeError> {
-    let node =
-        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-state", ctx.settings.run_id))?;
+    let node = bridge_node(ctx, STATE_CHANNEL)?;
     let states = Inbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
     let out = publisher(session, key(ctx, "state"))?;
     let (mut carried, mut plant_seen) = (0, false);
@@ -212,11 +229,13 @@ fn states_out_of_plant_host(
         if stop_requested() {
             return Err(BridgeError::Stopped);
         }
-        let plant_there = states.senders() > 0;
-        plant_seen |= plant_there;
         let Some(sample) = states.receive_until(monotonic_ns() + 50_000_000)? else {
-            // Gone without its last sample (killed, interrupted): nothing more will come.
-            if plant_seen && !plant_there {
+            // Gone without its last sample (killed, interrupted): nothing more will come. A
+            // sample says the plant is there, so its presence is looked up only in a silence.
+            let plant_there = states.senders() > 0;
+            let gone = (plant_seen || carried > 0) && !plant_there;
+            plant_seen |= plant_there;
+            if gone {
                 return Err(BridgeError::Left {
                     who: "plant",
                     what: "sent",
@@ -232,23 +251,11 @@ fn states_out_of_plant_host(
     }
     // The plant stays until its trigger has read the last sample and left: this inbox is that
     // trigger here, so it stays until the real one has left on the other host.
-    let waited = Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT;
-    let give_up = std::time::Instant::now() + waited;
-    while state_done
-        .recv_timeout(Duration::from_millis(50))
-        .map_err(zenoh_error)?
-        .is_none()
-    {
-        if stop_requested() {
-            return Err(BridgeError::Stopped);
-        }
-        if std::time::Instant::now() > give_up {
-            return Err(BridgeError::Silent {
-                what: "the control host's trigger did not finish reading the last sample",
-                waited_s: waited.as_secs_f64(),
-            });
-        }
-    }
+    wait_for(
+        state_done,
+        Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT,
+        "the control host's trigger did not finish reading the last sample",
+    )?;
     Ok(carried)
 }
 
@@ -258,8 +265,7 @@ fn impulses_into_plant_host(
     ctx: &RunContext,
     finished: &AtomicBool,
 ) -> Result<(u64, LatencyHistogram), BridgeError> {
-    let node =
-        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-impulse", ctx.settings.run_id))?;
+    let node = bridge_node(ctx, IMPULSE_CHANNEL)?;
     let impulses = Outbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
     let from = subscriber(session, key(ctx, "impulse"))?;
     let (mut carried, mut hop, mut plant_seen) = (0, LatencyHistogram::new(), false);
@@ -293,7 +299,6 @@ pub fn run_control_side(
         CLOCK_ROUNDS,
         Duration::ZERO,
     )?;
-    // The exchange's own bounds, once more, for mapping instants (the report keeps the figures).
     let offset = clock.offset;
     let ready = publisher(session, key(ctx, "ready"))?;
     let (trigger_there, actuator_there) = (AtomicBool::new(false), AtomicBool::new(false));
@@ -354,8 +359,7 @@ fn states_into_control_host(
     trigger_there: &AtomicBool,
     carried: &AtomicU64,
 ) -> Result<(u64, LatencyHistogram), BridgeError> {
-    let node =
-        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-state", ctx.settings.run_id))?;
+    let node = bridge_node(ctx, STATE_CHANNEL)?;
     let states = Outbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
     let from = subscriber(session, key(ctx, "state"))?;
     let done = publisher(session, key(ctx, "state-done"))?;
@@ -402,8 +406,7 @@ fn impulses_out_of_control_host(
     actuator_there: &AtomicBool,
     states_done: &AtomicBool,
 ) -> Result<u64, BridgeError> {
-    let node =
-        create_node::<ipc::Service>(ctx, &format!("etic-{}-bridge-impulse", ctx.settings.run_id))?;
+    let node = bridge_node(ctx, IMPULSE_CHANNEL)?;
     let impulses = Inbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
     let out = publisher(session, key(ctx, "impulse"))?;
     let (mut carried, mut seen) = (0, false);

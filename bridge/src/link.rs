@@ -116,6 +116,35 @@ pub fn config(side: &Side) -> Result<zenoh::Config, LinkError> {
     Ok(config)
 }
 
+/// A subscriber's queue of the samples that came for it.
+pub type Subscriber =
+    zenoh::pubsub::Subscriber<zenoh::handlers::FifoChannelHandler<zenoh::sample::Sample>>;
+
+/// A publisher on `key` as every message of the bridge is sent: sent at once (no batching), and
+/// waiting rather than dropping when the link is congested (nothing of the loop is lost silently).
+pub fn publisher<'a>(
+    session: &'a zenoh::Session,
+    key: String,
+) -> zenoh::Result<zenoh::pubsub::Publisher<'a>> {
+    session
+        .declare_publisher(key)
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+}
+
+/// A subscriber on `key` whose queue holds `depth` samples.
+pub fn subscriber(
+    session: &zenoh::Session,
+    key: String,
+    depth: usize,
+) -> zenoh::Result<Subscriber> {
+    session
+        .declare_subscriber(key)
+        .with(zenoh::handlers::FifoChannel::new(depth))
+        .wait()
+}
+
 /// Opens the session of `side`.
 pub fn open(side: &Side) -> Result<zenoh::Session, LinkError> {
     zenoh::open(config(side)?)

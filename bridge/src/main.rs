@@ -128,19 +128,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {link_side}",
                 ctx.settings.run_id,
-                match side {
-                    etic_bridge::forward::BridgeSide::Plant => "plant's",
-                    etic_bridge::forward::BridgeSide::Control => "control",
-                }
+                side.host_name()
             );
-            let report = match side {
-                etic_bridge::forward::BridgeSide::Plant => {
-                    etic_bridge::forward::run_plant_side(&session, &ctx)
-                }
-                etic_bridge::forward::BridgeSide::Control => {
-                    etic_bridge::forward::run_control_side(&session, &ctx)
-                }
-            };
+            let report = side.carry(&session, &ctx);
             let _ = zenoh::Wait::wait(session.close());
             // The bridge's nodes are gone: the last of the host's processes to leave takes the
             // domain's segment with it, whichever it is.

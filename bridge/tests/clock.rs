@@ -3,37 +3,11 @@
 //! the round trips give.
 
 use std::io::{BufRead, BufReader};
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
-fn bridge() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_etic-bridge"))
-}
-
-/// A port nobody listens on now (the kernel's choice for an ephemeral bind, released).
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "timed out; stderr: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.wait_with_output().unwrap()
-}
+mod support;
+use support::{bridge, free_port, wait_with_timeout};
 
 /// The answering side, listening on a free port of 127.0.0.1, once it says it is up.
 fn serve(run_id: &str) -> (Child, String) {

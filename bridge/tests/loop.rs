@@ -3,12 +3,11 @@
 //! memory, and two `etic-bridge run` processes carrying the channels over Zenoh on 127.0.0.1.
 
 use std::path::PathBuf;
-use std::process::{Child, Command, Output, Stdio};
-use std::time::{Duration, Instant};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
 
-fn bridge() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_etic-bridge"))
-}
+mod support;
+use support::{bridge, free_port, wait_with_timeout};
 
 /// A role binary of the main workspace, built in the same target directory (CI builds both
 /// there; `cargo test --workspace` at the root builds the roles).
@@ -25,30 +24,6 @@ fn role(name: &str) -> Command {
         path.display()
     );
     Command::new(path)
-}
-
-fn free_port() -> u16 {
-    std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
-
-fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
-    let start = Instant::now();
-    while child.try_wait().unwrap().is_none() {
-        if start.elapsed() > limit {
-            let _ = child.kill();
-            let out = child.wait_with_output().unwrap();
-            panic!(
-                "timed out; stderr: {}",
-                String::from_utf8_lossy(&out.stderr)
-            );
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    child.wait_with_output().unwrap()
 }
 
 fn shm_files(run_id: &str) -> Vec<String> {
