@@ -1348,8 +1348,9 @@ mod tests {
     /// notification woke it and every wait ran to its 50 ms cap (iceoryx2 0.10; see
     /// `wait_for_sample`). Both senders send at the same instant, round after round, to a
     /// receiver asleep, which wakes for the first and takes the notifications while the second
-    /// notifies. Every round must end well before the cap: the bound is half of it, wide for a
-    /// wake-up on a busy machine (about 0.1 ms here) and never met by a wait that sleeps to it.
+    /// notifies. Every round must end before the cap: the bound is 40 ms, four fifths of it,
+    /// wide for a wake-up on a busy machine (about 0.1 ms here, but 26 ms once in CI in an hour
+    /// when the host stalled a CPU for up to 22 ms) and never met by a wait that sleeps to it.
     #[test]
     fn two_senders_at_once_never_leave_a_blocked_receiver_asleep() {
         const ROUNDS: u64 = 30000;
@@ -1399,7 +1400,7 @@ mod tests {
                 assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(at));
             }
             slowest = slowest.max(monotonic_ns().saturating_sub(at));
-            if slowest >= 25_000_000 {
+            if slowest >= 40_000_000 {
                 break;
             }
         }
@@ -1411,7 +1412,7 @@ mod tests {
         drop((inbox, node));
         remove_domain_if_unused::<ipc::Service>(&ctx);
         assert!(
-            slowest < 25_000_000,
+            slowest < 40_000_000,
             "a wake-up took {} ms",
             slowest / 1_000_000
         );
