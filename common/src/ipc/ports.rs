@@ -1346,76 +1346,110 @@ mod tests {
     /// Two senders notifying at once (two plants publishing the same step) used to leave the
     /// receiver's listener marked as notified with nothing in its socket, after which no
     /// notification woke it and every wait ran to its 50 ms cap (iceoryx2 0.10; see
-    /// `wait_for_sample`). Both senders send at the same instant, round after round, to a
-    /// receiver asleep, which wakes for the first and takes the notifications while the second
-    /// notifies. Every round must end before the cap: the bound is 40 ms, four fifths of it,
-    /// wide for a wake-up on a busy machine (about 0.1 ms here, but 26 ms once in CI in an hour
-    /// when the host stalled a CPU for up to 22 ms) and never met by a wait that sleeps to it.
+    /// `wait_for_sample`). The race that leads there is a window of a few microseconds, too
+    /// rare to meet on demand, so the test puts the listener in that state itself: a message
+    /// is taken from the queue and its notification read straight off the listener's socket,
+    /// which leaves the mark set. Then, once the receiver is asleep, a message is sent. A wait
+    /// that clears the mark before it sleeps wakes for it; one that does not sleeps to the cap.
+    /// The verdict is on the median of the rounds, so a host stall in one round (CI met 48 ms)
+    /// does not decide it: the bug makes every round last about 50 ms, a wake-up here takes
+    /// about 0.1 ms.
     #[test]
-    fn two_senders_at_once_never_leave_a_blocked_receiver_asleep() {
-        const ROUNDS: u64 = 30000;
+    fn a_listener_left_marked_without_a_notification_still_wakes_the_receiver() {
+        const ROUNDS: usize = 9;
         let ctx = test_context(&[
             "--run-id",
-            &format!("two{}", std::process::id()),
+            &format!("mark{}", std::process::id()),
             "--wait",
             "block",
-            // A channel has room for one sender per replica.
-            "--replicas",
-            "2",
         ]);
-        let node = create_node::<ipc::Service>(&ctx, "etic-two-rx").unwrap();
-        let qos = ChannelQos::queue(256);
-        let inbox = Inbox::<ipc::Service, u64>::open(&node, &ctx, "two", qos).unwrap();
-        let senders: Vec<_> = (0..2u64)
-            .map(|id| {
-                let ctx = ctx.clone();
-                let (ready_tx, ready_rx) = std::sync::mpsc::channel::<u64>();
-                let handle = std::thread::spawn(move || {
-                    let node =
-                        create_node::<ipc::Service>(&ctx, &format!("etic-two-tx{id}")).unwrap();
-                    let out = Outbox::<ipc::Service, u64>::open(&node, &ctx, "two", qos).unwrap();
-                    // Each round's instant comes from the receiver; both spin to it and send.
-                    while let Ok(at) = ready_rx.recv() {
-                        // The second sends a little later each round, sweeping the instant the
-                        // receiver is taking the first one's notification.
-                        let lag = if id == 1 {
-                            (at / 100_000) % 64 * 1_000
-                        } else {
-                            0
-                        };
-                        spin_until_ns(at + lag);
-                        out.send(at).unwrap();
-                    }
-                });
-                (handle, ready_tx)
+        let node = create_node::<ipc::Service>(&ctx, "etic-mark-rx").unwrap();
+        let qos = ChannelQos::queue(16);
+        let inbox = Inbox::<ipc::Service, u64>::open(&node, &ctx, "mark", qos).unwrap();
+        let (send_tx, send_rx) = std::sync::mpsc::channel::<u64>();
+        let (sent_tx, sent_rx) = std::sync::mpsc::channel::<u64>();
+        let sender = {
+            let ctx = ctx.clone();
+            std::thread::spawn(move || {
+                let node = create_node::<ipc::Service>(&ctx, "etic-mark-tx").unwrap();
+                let out = Outbox::<ipc::Service, u64>::open(&node, &ctx, "mark", qos).unwrap();
+                while let Ok(value) = send_rx.recv() {
+                    out.send(value).unwrap();
+                    sent_tx.send(monotonic_ns()).unwrap();
+                }
             })
-            .collect();
-        let mut slowest = 0;
-        for _ in 0..ROUNDS {
-            let at = monotonic_ns() + 100_000;
-            for (_, ready) in &senders {
-                ready.send(at).unwrap();
+        };
+        let receiver_tid = unsafe { libc::gettid() };
+        let mut wake_ups = Vec::with_capacity(ROUNDS);
+        for round in 0..ROUNDS as u64 {
+            // The mark set, the socket empty: the state the race leaves behind.
+            send_tx.send(round * 2).unwrap();
+            sent_rx.recv().unwrap();
+            let deadline = monotonic_ns() + 5_000_000_000;
+            while inbox.try_receive().unwrap().is_none() {
+                assert!(monotonic_ns() < deadline, "the first message never came");
             }
-            for _ in 0..2 {
-                assert_eq!(inbox.receive_until(u64::MAX).unwrap(), Some(at));
-            }
-            slowest = slowest.max(monotonic_ns().saturating_sub(at));
-            if slowest >= 40_000_000 {
-                break;
-            }
+            // A send either writes to the socket and sets the mark, or finds the mark set and
+            // writes nothing (a receiver that never clears it), so with the socket emptied the
+            // mark is set and the socket empty either way.
+            let mut byte = [0u8; 64];
+            // SAFETY: a valid descriptor and buffer; MSG_DONTWAIT keeps it from blocking.
+            while unsafe {
+                libc::recv(
+                    inbox.fd,
+                    byte.as_mut_ptr().cast(),
+                    byte.len(),
+                    libc::MSG_DONTWAIT,
+                )
+            } > 0
+            {}
+            // The second message goes once this thread sleeps in its wait, seen in /proc.
+            let watcher = {
+                let send_tx = send_tx.clone();
+                std::thread::spawn(move || {
+                    let deadline = monotonic_ns() + 5_000_000_000;
+                    while !thread_is_asleep(receiver_tid) {
+                        assert!(monotonic_ns() < deadline, "the receiver never slept");
+                        std::thread::yield_now();
+                    }
+                    send_tx.send(round * 2 + 1).unwrap();
+                })
+            };
+            let got = inbox.receive_until(monotonic_ns() + 5_000_000_000).unwrap();
+            let received = monotonic_ns();
+            watcher.join().unwrap();
+            let sent = sent_rx.recv().unwrap();
+            assert_eq!(got, Some(round * 2 + 1));
+            wake_ups.push(received.saturating_sub(sent));
         }
-        for (handle, ready) in senders {
-            drop(ready);
-            handle.join().unwrap();
-        }
+        drop(send_tx);
+        sender.join().unwrap();
         // Cleaned up before the verdict, so a failure leaves nothing in /dev/shm.
         drop((inbox, node));
         remove_domain_if_unused::<ipc::Service>(&ctx);
+        wake_ups.sort_unstable();
+        let median = wake_ups[ROUNDS / 2];
         assert!(
-            slowest < 40_000_000,
-            "a wake-up took {} ms",
-            slowest / 1_000_000
+            median < 25_000_000,
+            "the median wake-up took {} us (all: {:?} us): the receiver sleeps to the cap",
+            median / 1_000,
+            wake_ups.iter().map(|ns| ns / 1_000).collect::<Vec<_>>()
         );
+    }
+
+    /// Whether thread `tid` of this process is in an interruptible sleep.
+    fn thread_is_asleep(tid: i32) -> bool {
+        std::fs::read_to_string(format!("/proc/self/task/{tid}/stat"))
+            .ok()
+            .and_then(|stat| {
+                // The state follows the command name, which is in parentheses and may hold spaces.
+                let after_name = &stat[stat.rfind(')')? + 1..];
+                after_name
+                    .split_whitespace()
+                    .next()
+                    .map(|state| state == "S")
+            })
+            .unwrap_or(false)
     }
 
     #[test]
