@@ -1,7 +1,8 @@
 //! `etic-bench loop`: the real three-process loop at a list of speeds and replica counts, each
 //! until at least N impulses, reporting violations, the largest real delay against `tau_max`,
 //! the share of the slack used, the tails of every hop, CPU, the violation rate against the
-//! machine's own stalls probed beside each run, and the highest speed with zero violations.
+//! machine's own stalls probed beside each run, and the highest speed with zero violations; over
+//! shared memory, or across two host domains bridged over Zenoh (`--transport`).
 
 use anyhow::{Context, Result};
 use etic::launch::launch;
@@ -38,6 +39,12 @@ pub struct Args {
     /// speed and replica count, alternated).
     #[arg(long, default_value = "off", value_name = "off,on")]
     realtime: String,
+    /// How the plant's host and the control host meet, comma separated: shm (one iceoryx2
+    /// domain, the plain loop), zenoh (`etic run --hosts`: two domains bridged over Zenoh on
+    /// 127.0.0.1; needs etic-bridge built beside etic-bench), or shm,zenoh (one run of each per
+    /// speed, replica count and scheduling, alternated).
+    #[arg(long, default_value = "shm", value_name = "shm,zenoh")]
+    transport: String,
     /// Wall seconds of the machine probe beside each run (both CPUs spinning at once). Stalls
     /// of both CPUs together come a few times a minute: a short probe often sees none.
     #[arg(long, default_value_t = MACHINE_PROBE_SECONDS, value_name = "SECONDS")]
@@ -53,6 +60,24 @@ pub struct Args {
     /// the runs (letters, digits, - and _; at most 24) [default: a random one].
     #[arg(long, value_name = "PREFIX")]
     run_id_prefix: Option<String>,
+}
+
+/// A network hop's median and tail.
+#[derive(Debug, Serialize)]
+struct NetHop {
+    p50: u64,
+    p99: u64,
+    max: u64,
+}
+
+impl NetHop {
+    fn of(s: &Option<LatencySummary>) -> Option<Self> {
+        s.map(|s| Self {
+            p50: s.p50,
+            p99: s.p99,
+            max: s.max,
+        })
+    }
 }
 
 #[derive(Debug, Serialize)]
@@ -80,6 +105,8 @@ struct Row {
     wait: String,
     /// Whether the roles ran under SCHED_FIFO (`--realtime`).
     realtime: bool,
+    /// `shm`, or `zenoh` across two host domains.
+    transport: &'static str,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
     events: u64,
@@ -89,6 +116,13 @@ struct Row {
     violations: u64,
     /// Violations whose snapshot was published after `t_k + tau` (the state path was late).
     late_snapshot: u64,
+    /// Across hosts: impulses on time by no more than the clock uncertainty, so not certified.
+    uncertain: u64,
+    /// Across hosts: the clock uncertainty at the end of the run [wall us].
+    clock_uncertainty_us: Option<f64>,
+    /// Across hosts: the network hop of the samples and of the impulses, one way [wall ns].
+    net_state_ns: Option<NetHop>,
+    net_impulse_ns: Option<NetHop>,
     tau: f64,
     tau_max: Option<f64>,
     max_delay: Option<f64>,
@@ -183,6 +217,14 @@ fn row(
         replicas: r.params.run.replicas.unwrap_or(1),
         plant_replicas: r.params.run.plant_replicas.unwrap_or(1),
         realtime: r.params.run.realtime.unwrap_or(false),
+        transport: transport_name(r.params.run.hosts.unwrap_or(false)),
+        uncertain: v.uncertain,
+        clock_uncertainty_us: v.clock_uncertainty.map(|u| u / speed * 1e6),
+        net_state_ns: r.network.as_ref().and_then(|n| NetHop::of(&n.state_hop_ns)),
+        net_impulse_ns: r
+            .network
+            .as_ref()
+            .and_then(|n| NetHop::of(&n.impulse_hop_ns)),
         events: r.accounting.events,
         machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
         machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
@@ -224,6 +266,7 @@ pub fn run(args: &Args) -> Result<()> {
     let speeds = crate::parse_speeds(&args.speeds)?;
     let replica_counts = parse_replicas(&args.replicas)?;
     let realtimes = parse_realtime(&args.realtime)?;
+    let transports = parse_choice("transport", &args.transport, ["shm", "zenoh"])?;
     if realtimes.contains(&true) {
         if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
             return Err(crate::BadInput(format!("--realtime on: {why}")).into());
@@ -252,42 +295,57 @@ pub fn run(args: &Args) -> Result<()> {
     etic_common::ipc::run::quiet_transport_logs();
 
     let mut rows = Vec::new();
+    let kinds: Vec<RunKind> = replica_counts
+        .iter()
+        .flat_map(|&layout| realtimes.iter().map(move |&realtime| (layout, realtime)))
+        .flat_map(|(layout, realtime)| {
+            transports.iter().map(move |&zenoh| RunKind {
+                layout,
+                realtime,
+                zenoh,
+            })
+        })
+        .collect();
     for (i, &speed) in speeds.iter().enumerate() {
-        for &layout in &replica_counts {
-            for &realtime in &realtimes {
-                rows.push(run_speed(
-                    args,
-                    &scenario,
-                    (
-                        format!(
-                            "{prefix}s{i}r{}{}",
-                            layout_name(layout).replace('/', "p"),
-                            if realtime { "t" } else { "" }
-                        ),
-                        (layout, realtime),
-                    ),
-                    speed,
-                    &mut figures,
-                )?);
-            }
+        for &kind in &kinds {
+            let run_id = format!(
+                "{prefix}s{i}r{}{}{}",
+                layout_name(kind.layout).replace('/', "p"),
+                if kind.realtime { "t" } else { "" },
+                if kind.zenoh { "z" } else { "" }
+            );
+            rows.push(run_speed(
+                args,
+                &scenario,
+                (run_id, kind),
+                speed,
+                &mut figures,
+            )?);
         }
     }
+    // An impulse on time by less than the clock uncertainty is not certified: no zero.
     let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
-        rows.filter(|r| r.violations == 0 && r.stop == "horizon" && r.impulses >= args.impulses)
-            .map(|r| r.speed)
-            .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+        rows.filter(|r| {
+            r.violations == 0
+                && r.uncertain == 0
+                && r.stop == "horizon"
+                && r.impulses >= args.impulses
+        })
+        .map(|r| r.speed)
+        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
     };
     let report = Report {
         impulses_per_speed: args.impulses,
         highest_speed_without_violations: highest_of(&mut rows.iter()),
-        highest_speed_without_violations_by_replicas: replica_counts
+        highest_speed_without_violations_by_replicas: kinds
             .iter()
-            .flat_map(|&layout| realtimes.iter().map(move |&rt| (layout, rt)))
-            .map(|((n, p), rt)| {
-                let mut of_n = rows
-                    .iter()
-                    .filter(|r| (r.replicas, r.plant_replicas, r.realtime) == (n, p, rt));
-                (run_layout_name((n, p), rt), highest_of(&mut of_n))
+            .map(|kind| {
+                let mut of_kind = rows.iter().filter(|r| {
+                    (r.replicas, r.plant_replicas) == kind.layout
+                        && r.realtime == kind.realtime
+                        && r.transport == transport_name(kind.zenoh)
+                });
+                (kind.name(), highest_of(&mut of_kind))
             })
             .collect(),
         rows,
@@ -320,28 +378,66 @@ fn run_layout_name(layout: (u32, u32), realtime: bool) -> String {
     }
 }
 
+/// What one run of a speed is: its replicas, its scheduling and its transport.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct RunKind {
+    /// Trigger and actuator replicas, and plant replicas.
+    layout: (u32, u32),
+    /// Under SCHED_FIFO.
+    realtime: bool,
+    /// Across two host domains over Zenoh.
+    zenoh: bool,
+}
+
+impl RunKind {
+    /// As [`run_layout_name`], with ` zenoh` for a run across hosts.
+    fn name(self) -> String {
+        let name = run_layout_name(self.layout, self.realtime);
+        if self.zenoh {
+            format!("{name} zenoh")
+        } else {
+            name
+        }
+    }
+}
+
+/// `shm` or `zenoh`.
+fn transport_name(zenoh: bool) -> &'static str {
+    if zenoh {
+        "zenoh"
+    } else {
+        "shm"
+    }
+}
+
 /// `--realtime`: off, on, or both, comma separated, each once.
 fn parse_realtime(text: &str) -> Result<Vec<bool>> {
+    parse_choice("realtime", text, ["off", "on"])
+}
+
+/// A flag that names one or both of two choices, comma separated, each once: `false` for the
+/// first, `true` for the second, in the order given.
+fn parse_choice(flag: &str, text: &str, [first, second]: [&str; 2]) -> Result<Vec<bool>> {
+    let expected = format!("{first}, {second} or {first},{second}");
     let mut chosen = Vec::new();
     for part in text.split(',') {
-        let realtime = match part.trim() {
-            "off" => false,
-            "on" => true,
+        let choice = match part.trim() {
+            p if p == first => false,
+            p if p == second => true,
             _ => {
-                return Err(crate::BadInput(format!(
-                    "--realtime must be off, on or off,on, got {text:?}"
-                ))
-                .into())
+                return Err(
+                    crate::BadInput(format!("--{flag} must be {expected}, got {text:?}")).into(),
+                )
             }
         };
-        if chosen.contains(&realtime) {
+        if chosen.contains(&choice) {
             return Err(crate::BadInput(format!(
-                "--realtime names {} twice in {text:?}; expected off, on or off,on",
+                "--{flag} names {} twice in {text:?}; expected {expected}",
                 part.trim()
             ))
             .into());
         }
-        chosen.push(realtime);
+        chosen.push(choice);
     }
     Ok(chosen)
 }
@@ -395,13 +491,14 @@ fn horizon_for(scenario: &etic_spec::scenario::Scenario, impulses: u64) -> Resul
 fn run_speed(
     args: &Args,
     scenario: &etic_spec::scenario::Scenario,
-    (run_id, ((replicas, plant_replicas), realtime)): (String, ((u32, u32), bool)),
+    (run_id, kind): (String, RunKind),
     speed: f64,
     figures: &mut etic::figures::FigureWriter,
 ) -> Result<Row> {
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
+    let ((replicas, plant_replicas), realtime) = (kind.layout, kind.realtime);
     let run_args = RunArgs {
         run_id: Some(run_id),
         speed: Some(speed),
@@ -411,16 +508,22 @@ fn run_speed(
         replicas: Some(replicas),
         plant_replicas: Some(plant_replicas),
         realtime: realtime.then_some(true),
+        hosts: kind.zenoh.then_some(true),
     };
     let settings = run_args
         .validate(scenario)
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if !args.json {
         eprintln!(
-            "speed {speed}, {} replica(s) ({}{}): {} model s, about {:.0} s of wall time...",
+            "speed {speed}, {} replica(s) ({}{}{}): {} model s, about {:.0} s of wall time...",
             layout_name((replicas, plant_replicas)),
             settings.wait.as_str(),
             if realtime { ", realtime" } else { "" },
+            if kind.zenoh {
+                ", across hosts over zenoh"
+            } else {
+                ""
+            },
             scenario.horizon,
             scenario.horizon / speed
         );
@@ -454,12 +557,7 @@ fn run_speed(
     let fire_floor = crate::jitter::fire_floor(&probe, replicas);
     let r = row(speed, &report, scenario.tau, (&floor[0], fire_floor));
     if let Some(dir) = &args.plot_dir {
-        write_speed_figures(
-            figures,
-            dir,
-            &report,
-            (speed, (replicas, plant_replicas), realtime),
-        )?;
+        write_speed_figures(figures, dir, &report, (speed, kind))?;
     }
     if !args.json {
         print_speed_line(&r);
@@ -472,16 +570,19 @@ fn write_speed_figures(
     figures: &mut etic::figures::FigureWriter,
     dir: &std::path::Path,
     report: &RunReport,
-    (speed, layout, realtime): (f64, (u32, u32), bool),
+    (speed, kind): (f64, RunKind),
 ) -> Result<()> {
     // One replica keeps the names figures had before replicas.
-    let mut suffix = match layout {
+    let mut suffix = match kind.layout {
         (1, _) => format!("{speed}"),
         (replicas, 1) => format!("{speed}-replicas-{replicas}"),
         (replicas, plants) => format!("{speed}-replicas-{replicas}-plants-{plants}"),
     };
-    if realtime {
+    if kind.realtime {
         suffix.push_str("-realtime");
+    }
+    if kind.zenoh {
+        suffix.push_str("-zenoh");
     }
     let delays = etic::figures::run_plot::real_delays(report);
     let title = format!(
@@ -502,6 +603,21 @@ fn write_speed_figures(
 
 /// The line printed on stderr once a speed's run is done.
 fn print_speed_line(r: &Row) {
+    if r.transport == "zenoh" {
+        let p50 = |h: &Option<NetHop>| {
+            h.as_ref()
+                .map_or("-".into(), |h| format!("{:.0}", h.p50 as f64 / 1e3))
+        };
+        eprintln!(
+            "  across hosts: network hop p50 state {} us, impulse {} us; clock uncertainty {} us; \
+             {} on time by less than it",
+            p50(&r.net_state_ns),
+            p50(&r.net_impulse_ns),
+            r.clock_uncertainty_us
+                .map_or("-".into(), |u| format!("{u:.0}")),
+            r.uncertain
+        );
+    }
     eprintln!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
          {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
@@ -553,9 +669,10 @@ fn both_percent(r: &Row) -> String {
 /// The text table of every speed and the highest speed without a violation.
 fn print_table(report: &Report) {
     println!(
-        "{:>7} {:>4} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
+        "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
         "speed",
         "repl",
+        "via",
         "wait",
         "events",
         "impulses",
@@ -577,9 +694,10 @@ fn print_table(report: &Report) {
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>4} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
+            "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
             r.speed,
             layout_name((r.replicas, r.plant_replicas)),
+            r.transport,
             if r.realtime {
                 format!("{}+rt", r.wait)
             } else {
@@ -587,7 +705,16 @@ fn print_table(report: &Report) {
             },
             r.events,
             r.impulses,
-            format!("{} ({:.1}%)", r.violations, r.violation_rate * 100.0),
+            if r.uncertain > 0 {
+                format!(
+                    "{}+{}u ({:.1}%)",
+                    r.violations,
+                    r.uncertain,
+                    r.violation_rate * 100.0
+                )
+            } else {
+                format!("{} ({:.1}%)", r.violations, r.violation_rate * 100.0)
+            },
             r.late_snapshot,
             r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
             r.tau_max.map_or("-".into(), |d| format!("{d:.5}")),
@@ -605,13 +732,35 @@ fn print_table(report: &Report) {
         );
     }
     println!(
-        "(viol: events whose impulse came at or past tau_max or never came, and their share of \
-         events; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
+        "(via: shm, one iceoryx2 domain, or zenoh, two host domains over the bridge; viol: events \
+         whose impulse came at or past tau_max or never came, and their share of events, +Nu: \
+         across hosts, N more on time by less than the clock uncertainty; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
          microseconds, fire: of the impulses the plant applied (with replicas, the first copy); slack% = (max delay - tau) / (tau_max - tau); machine% = share of time a \
          spinning thread spent inside stalls longer than the wall slack, probed beside the run; \
          both% = share of time both CPUs, spinning at once, were inside such stalls together; \
          amp1, amp2 = the violation share of events over machine% and over both%)"
     );
+    for r in report.rows.iter().filter(|r| r.transport == "zenoh") {
+        let hop = |h: &Option<NetHop>| {
+            h.as_ref().map_or("-".into(), |h| {
+                format!(
+                    "{:.0}/{:.0}/{:.0}",
+                    h.p50 as f64 / 1e3,
+                    h.p99 as f64 / 1e3,
+                    h.max as f64 / 1e3
+                )
+            })
+        };
+        println!(
+            "speed {} over zenoh: network hop p50/p99/max state {} us, impulse {} us; clock \
+             uncertainty at the end {} us",
+            r.speed,
+            hop(&r.net_state_ns),
+            hop(&r.net_impulse_ns),
+            r.clock_uncertainty_us
+                .map_or("-".into(), |u| format!("{u:.0}"))
+        );
+    }
     for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {
         match highest {
             Some(s) => println!(
@@ -664,6 +813,17 @@ mod tests {
             let e = parse_realtime(bad).unwrap_err().to_string();
             assert!(e.contains(expected), "{e}");
         }
+        assert_eq!(
+            parse_choice("transport", "shm,zenoh", ["shm", "zenoh"]).unwrap(),
+            [false, true]
+        );
+        let e = parse_choice("transport", "tcp", ["shm", "zenoh"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--transport must be shm, zenoh or shm,zenoh, got \"tcp\""),
+            "{e}"
+        );
         assert_eq!(run_layout_name((2, 1), true), "2/1 realtime");
         assert_eq!(run_layout_name((2, 2), false), "2");
     }

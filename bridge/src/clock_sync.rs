@@ -3,11 +3,11 @@
 //! hosts' `CLOCK_MONOTONIC` from them ([`measure`]), with the one-way latency of each direction.
 
 use crate::link::{publisher, subscriber, Subscriber};
+use etic_common::ipc::bridge_report::ClockReport;
 use etic_common::ipc::clock::monotonic_ns;
 use etic_common::ipc::clock_offset::{ClockOffset, ClockOffsetError, RoundTrip};
-use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
+use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::signals::stop_requested;
-use serde::Serialize;
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -82,28 +82,6 @@ pub fn serve(
         answers.put(answer.to_vec()).wait().map_err(zenoh_error)?;
     }
     Ok(())
-}
-
-/// The figures of one exchange.
-#[derive(Debug, Clone, Serialize)]
-pub struct ClockReport {
-    /// The run id the probes carried.
-    pub run_id: String,
-    /// Round trips timed.
-    pub round_trips: usize,
-    /// The other host's clock minus this one's [ns], the middle of the bounds.
-    pub offset_ns: f64,
-    /// The true offset is within this of `offset_ns` [ns] (half the bounds' width, with
-    /// [`DRIFT_PPM`] of drift over the exchange).
-    pub uncertainty_ns: f64,
-    /// The quickest round trip, the other host's turnaround left out [ns].
-    pub min_round_trip_ns: f64,
-    /// Round trips, the turnaround left out [ns].
-    pub round_trip_ns: LatencySummary,
-    /// One way, this host to the other, on the offset found [ns]; uncertain by `uncertainty_ns`.
-    pub one_way_there_ns: LatencySummary,
-    /// One way, the other host to this one [ns]; uncertain by `uncertainty_ns`.
-    pub one_way_back_ns: LatencySummary,
 }
 
 /// The offset [`measure`] found, to map instants with, and its figures.
@@ -217,6 +195,8 @@ pub fn measured(run_id: &str, trips: &[RoundTrip]) -> Result<Measured, ClockSync
         round_trip_ns: round_trip.summary(),
         one_way_there_ns: there.summary(),
         one_way_back_ns: back.summary(),
+        measured_at_ns: offset.at_local_ns,
+        drift_ppm: DRIFT_PPM,
     };
     Ok(Measured { offset, report })
 }

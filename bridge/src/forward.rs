@@ -7,12 +7,13 @@
 //! onto its own clock as they come in, impulses onto the plant's as they go out, so each host's
 //! processes see instants of their own clock only.
 
-use crate::clock_sync::{self, ClockReport};
+use crate::clock_sync;
 use crate::link::{self, Subscriber};
+use etic_common::ipc::bridge_report::{BridgeReport, HostSide};
 use etic_common::ipc::clock::monotonic_ns;
 use etic_common::ipc::clock_offset::ClockOffset;
 use etic_common::ipc::host_stamps::HostMessage;
-use etic_common::ipc::latency::{LatencyHistogram, LatencySummary};
+use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
     create_node, ConnectError, Inbox, Outbox, TransferError, IMPULSE_QOS, STATE_QOS,
 };
@@ -37,12 +38,17 @@ pub enum BridgeSide {
 }
 
 impl BridgeSide {
+    /// The side, as reports name it.
+    pub fn host(self) -> HostSide {
+        match self {
+            Self::Plant => HostSide::Plant,
+            Self::Control => HostSide::Control,
+        }
+    }
+
     /// The host, as a message names it.
     pub fn host_name(self) -> &'static str {
-        match self {
-            Self::Plant => "plant's",
-            Self::Control => "control",
-        }
+        self.host().host_name()
     }
 
     /// Carries the run on this side ([`run_plant_side`] or [`run_control_side`]).
@@ -104,24 +110,6 @@ fn zenoh_error(e: impl std::fmt::Display) -> BridgeError {
     BridgeError::Zenoh(e.to_string())
 }
 
-/// What a bridge did.
-#[derive(Debug, Clone, Serialize)]
-pub struct BridgeReport {
-    /// Which host it stood on.
-    pub side: BridgeSide,
-    /// The clock exchange (the control host's bridge only).
-    pub clock: Option<ClockReport>,
-    /// State samples carried.
-    pub states: u64,
-    /// Impulses (and notices) carried.
-    pub impulses: u64,
-    /// On the control host: from the plant's send to the sample's publication here [wall ns],
-    /// uncertain by the clock's uncertainty.
-    pub state_hop_ns: Option<LatencySummary>,
-    /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
-    pub impulse_hop_ns: Option<LatencySummary>,
-}
-
 fn key(ctx: &RunContext, what: &str) -> String {
     format!("etic/{}/bridge/{what}", ctx.settings.run_id)
 }
@@ -178,7 +166,7 @@ pub fn run_plant_side(
             let (impulses, impulse_hop) = impulses.join().expect("the impulse thread panicked")?;
             let states = states?;
             Ok(BridgeReport {
-                side: BridgeSide::Plant,
+                side: HostSide::Plant,
                 clock: None,
                 states,
                 impulses,
@@ -340,7 +328,7 @@ pub fn run_control_side(
         let impulses = impulses.join().expect("the impulse thread panicked")?;
         said?;
         Ok(BridgeReport {
-            side: BridgeSide::Control,
+            side: HostSide::Control,
             clock: Some(clock.report),
             states,
             impulses,

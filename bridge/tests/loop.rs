@@ -2,46 +2,14 @@
 //! domain, the trigger and the actuator in host b's, which see none of each other's shared
 //! memory, and two `etic-bridge run` processes carrying the channels over Zenoh on 127.0.0.1.
 
-use std::path::PathBuf;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::Duration;
 
 mod support;
-use support::{bridge, free_port, wait_with_timeout};
+use support::{bridge, free_port, main_binary, shm_files, spawn, wait_with_timeout};
 
-/// A role binary of the main workspace, built in the same target directory (CI builds both
-/// there; `cargo test --workspace` at the root builds the roles).
 fn role(name: &str) -> Command {
-    let dir = PathBuf::from(env!("CARGO_BIN_EXE_etic-bridge"))
-        .parent()
-        .unwrap()
-        .to_path_buf();
-    let path = dir.join(name);
-    assert!(
-        path.is_file(),
-        "{} is missing: build the main workspace into the same target directory first (cargo \
-         build --workspace)",
-        path.display()
-    );
-    Command::new(path)
-}
-
-fn shm_files(run_id: &str) -> Vec<String> {
-    let prefix = format!("iox2_etic_{run_id}_");
-    std::fs::read_dir("/dev/shm")
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n.starts_with(&prefix))
-        .collect()
-}
-
-fn spawn(mut command: Command) -> Child {
-    command
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    Command::new(main_binary(name))
 }
 
 /// At speed 0.25 the wall slack is 31 ms: a margin for the bridge's two hops beside the rest

@@ -1,7 +1,9 @@
-//! `etic run`: launches plant, trigger and actuator as child processes, watches them, carries out
-//! the scheduled process faults (kill and restart, pause and continue), reaps them, cleans what a
-//! dead one left in shared memory, and merges their reports.
+//! `etic run`: launches plant, trigger and actuator as child processes (with `--hosts`, in two
+//! host domains with a bridge on each), watches them, carries out the scheduled process faults
+//! (kill and restart, pause and continue), reaps them, cleans what a dead one left in shared
+//! memory, and merges their reports.
 
+use etic_common::ipc::bridge_report::{BridgeReport, HostSide};
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::{AppliedImpulse, DetectedEvent};
 use etic_common::ipc::journal::{JournalRecord, JournalTail};
@@ -51,6 +53,19 @@ pub enum LaunchError {
         /// The OS error.
         source: std::io::Error,
     },
+    /// `etic run --hosts` without the bridge built.
+    #[error(
+        "--hosts needs the etic-bridge binary, which is not in {next_to} (beside etic) nor on \
+         PATH; build it with `cargo build --release --manifest-path bridge/Cargo.toml \
+         --target-dir target` (it stays out of the workspace's build for Zenoh's size)"
+    )]
+    MissingBridge {
+        /// The directory of the running `etic`.
+        next_to: String,
+    },
+    /// No port of 127.0.0.1 for the bridges to meet on.
+    #[error("cannot find a free TCP port on 127.0.0.1 for the bridges: {0}")]
+    NoPort(std::io::Error),
     /// The run's directory could not be made, or the run id is taken.
     #[error(transparent)]
     RunDir(#[from] crate::run_dir::RunDirError),
@@ -73,6 +88,7 @@ impl LaunchError {
         match self {
             Self::RunDir(e) if e.is_bad_input() => 2,
             Self::Record(e) if e.is_bad_input() => 2,
+            Self::MissingBridge { .. } => 2,
             _ => 3,
         }
     }
@@ -250,10 +266,83 @@ pub struct LaunchOutcome {
     pub launcher_cpu_seconds: f64,
     /// The command that ran the plant in place of etic's (`--plant-cmd`).
     pub plant_command: Option<String>,
+    /// With `--hosts`: the Zenoh endpoint the bridges met on, and what each bridge did.
+    pub network: Option<NetworkOutcome>,
+}
+
+/// What the bridges of a run of two hosts did.
+#[derive(Debug, Clone)]
+pub struct NetworkOutcome {
+    /// The endpoint the plant's bridge listened on and the control bridge connected to.
+    pub endpoint: String,
+    /// Each bridge, the plant's first.
+    pub bridges: Vec<BridgeOutcome>,
+}
+
+/// What one bridge did.
+#[derive(Debug, Clone)]
+pub struct BridgeOutcome {
+    /// The host it stood on.
+    pub side: HostSide,
+    /// `bridge.plant` or `bridge.control`.
+    pub name: String,
+    /// Its pid.
+    pub pid: u32,
+    /// Its exit code (`None` when killed by a signal).
+    pub exit_code: Option<i32>,
+    /// The signal that ended it, if any.
+    pub signal: Option<i32>,
+    /// Its report, if it printed one.
+    pub report: Option<BridgeReport>,
+    /// What it printed on stderr.
+    pub stderr: String,
+}
+
+/// A child of the launcher: a process of one of the loop's roles or, in a run of two hosts, the
+/// bridge of one host.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Member {
+    Role(Role),
+    Bridge(HostSide),
+}
+
+impl Member {
+    /// Its binary's name.
+    fn binary(self) -> &'static str {
+        match self {
+            Self::Role(role) => role.as_str(),
+            Self::Bridge(_) => BRIDGE_BINARY,
+        }
+    }
+}
+
+/// The bridge's binary, built on its own (bridge/Cargo.toml).
+pub const BRIDGE_BINARY: &str = "etic-bridge";
+
+/// The host tag of a role's domain in a run of two hosts: the plant's, or the control host's.
+fn host_of(role: Role) -> HostSide {
+    match role {
+        Role::Plant => HostSide::Plant,
+        Role::Trigger | Role::Actuator => HostSide::Control,
+    }
+}
+
+/// The domain of each host of a run of two hosts, then the run's own (the launcher's); the
+/// run's own alone otherwise.
+pub fn run_domains(ctx: &RunContext) -> Vec<RunContext> {
+    let mut domains = Vec::new();
+    if ctx.settings.hosts {
+        for side in HostSide::BOTH {
+            let tag = etic_common::ipc::run::HostTag::new(side.as_str()).expect("a valid tag");
+            domains.push(ctx.clone().on_host(Some(tag)));
+        }
+    }
+    domains.push(ctx.clone());
+    domains
 }
 
 struct Running {
-    role: Role,
+    member: Member,
     replica: u32,
     /// `trigger`, or with replicas `trigger.1`: in every message about it.
     name: String,
@@ -306,7 +395,7 @@ pub fn die_with_parent(command: &mut Command) {
 
 impl Running {
     fn start(
-        (role, replica, name): (Role, u32, String),
+        (member, replica, name): (Member, u32, String),
         path: &Path,
         args: &[String],
         env: &[(&str, std::ffi::OsString)],
@@ -329,13 +418,13 @@ impl Running {
         // which lives as long as the launcher runs the loop.
         die_with_parent(&mut command);
         let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
-            role: role.as_str(),
+            role: member.binary(),
             source,
         })?;
         let stdout = child.stdout.take().map(drain);
         let stderr = child.stderr.take().map(drain);
         Ok(Self {
-            role,
+            member,
             replica,
             name,
             child,
@@ -360,6 +449,10 @@ impl Running {
     fn ended(&mut self, status: std::process::ExitStatus, clock: Option<ModelClock>) {
         self.status = Some(status);
         self.ended_at = clock.map(|c| c.model_at(monotonic_ns()));
+        // A bridge's report is of another shape: read when the run is collected.
+        if matches!(self.member, Member::Bridge(_)) {
+            return;
+        }
         if let Some(h) = self.stdout.take() {
             let text = h.join().unwrap_or_default();
             // A plant of the user's own may print other lines before its report.
@@ -482,17 +575,20 @@ fn cpu_seconds(who: libc::c_int) -> f64 {
     tv(usage.ru_utime) + tv(usage.ru_stime)
 }
 
-/// Removes the ports and nodes that dead processes of the run left behind; returns how many.
+/// Removes the ports and nodes that dead processes of the run left behind, in each of its
+/// domains; returns how many.
 fn clean_dead_nodes(ctx: &RunContext) -> u64 {
     let mut cleaned = 0;
-    let _ = Node::<ipc::Service>::list(&ctx.config, |state| {
-        if let NodeState::Dead(view) = state {
-            if view.try_remove_stale_resources().is_ok() {
-                cleaned += 1;
+    for domain in run_domains(ctx) {
+        let _ = Node::<ipc::Service>::list(&domain.config, |state| {
+            if let NodeState::Dead(view) = state {
+                if view.try_remove_stale_resources().is_ok() {
+                    cleaned += 1;
+                }
             }
-        }
-        CallbackProgression::Continue
-    });
+            CallbackProgression::Continue
+        });
+    }
     cleaned
 }
 
@@ -610,9 +706,12 @@ fn remove_orphans(ctx: &RunContext) {
 /// Removes what dead nodes of the run left behind and lists the run's files still present, in
 /// /dev/shm and under iceoryx2's root. Called once every process of the run has been reaped.
 pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
-    let cleaned = clean_dead_nodes(ctx) + remove_half_made_nodes(ctx);
-    remove_orphans(ctx);
-    etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(ctx);
+    let mut cleaned = clean_dead_nodes(ctx);
+    for domain in run_domains(ctx) {
+        cleaned += remove_half_made_nodes(&domain);
+        remove_orphans(&domain);
+        etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&domain);
+    }
     let leftovers = run_files(ctx)
         .iter()
         .map(|p| p.display().to_string())
@@ -656,6 +755,11 @@ pub fn launch_recorded(
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
     let args = role_args(ctx, &journals, histograms)?;
+    let bridges = if ctx.settings.hosts {
+        Some(BridgeLaunch::prepare(&args)?)
+    } else {
+        None
+    };
     let foreign_plant = plant_command
         .map(|command| PlantCommand::prepare(command, ctx, &journals))
         .transpose()?;
@@ -680,6 +784,7 @@ pub fn launch_recorded(
         args,
         process_faults,
         foreign_plant,
+        bridges,
     ) {
         Ok(supervisor) => supervisor,
         Err(e) => {
@@ -746,6 +851,66 @@ fn role_args(
         args.extend(["--histograms".into(), dir.display().to_string()]);
     }
     Ok(args)
+}
+
+/// The two bridges of a run of two hosts (`etic run --hosts`): `etic-bridge run` on each host's
+/// domain, the plant's listening on a port of 127.0.0.1 and the control host's connecting to it.
+struct BridgeLaunch {
+    path: PathBuf,
+    endpoint: String,
+    /// The run's flags, as the roles get them, without their `--json`.
+    run_flags: Vec<String>,
+}
+
+impl BridgeLaunch {
+    fn prepare(role_args: &[String]) -> Result<Self, LaunchError> {
+        let path = find_binary(BRIDGE_BINARY).map_err(|e| match e {
+            LaunchError::MissingBinary { next_to, .. } => LaunchError::MissingBridge { next_to },
+            other => other,
+        })?;
+        let port = free_loopback_port().map_err(LaunchError::NoPort)?;
+        Ok(Self {
+            path,
+            endpoint: format!("tcp/127.0.0.1:{port}"),
+            run_flags: role_args
+                .iter()
+                .filter(|a| *a != "--json")
+                .cloned()
+                .collect(),
+        })
+    }
+
+    /// `etic-bridge run` for the bridge on `side`.
+    fn args(&self, side: HostSide) -> Vec<String> {
+        let link = match side {
+            HostSide::Plant => "--listen",
+            HostSide::Control => "--connect",
+        };
+        let mut args: Vec<String> = [
+            "run",
+            "--side",
+            side.as_str(),
+            "--host",
+            side.as_str(),
+            link,
+            &self.endpoint,
+            "--json",
+            "--",
+        ]
+        .iter()
+        .map(|a| a.to_string())
+        .collect();
+        args.extend(self.run_flags.iter().cloned());
+        args
+    }
+}
+
+/// A TCP port of 127.0.0.1 free a moment ago: the kernel's pick for a socket bound to port 0,
+/// closed again for the plant's bridge to listen on. Another process may take it in between;
+/// the bridge then fails to listen and the run ends naming it.
+fn free_loopback_port() -> std::io::Result<u16> {
+    let socket = std::net::TcpListener::bind(("127.0.0.1", 0))?;
+    Ok(socket.local_addr()?.port())
 }
 
 /// A plant of the user's own in place of etic's (`etic run --plant-cmd`): any process that speaks
@@ -827,7 +992,9 @@ struct Supervisor<'a> {
     args: Vec<String>,
     /// The plant of the user's own, when it is one.
     foreign_plant: Option<PlantCommand>,
-    /// Every life of every role, in the order they were spawned.
+    /// The bridges, in a run of two hosts.
+    bridges: Option<BridgeLaunch>,
+    /// Every life of every role, and the bridges, in the order they were spawned.
     running: Vec<Running>,
     faults: Vec<ProcessFaultRecord>,
     watch: Watch,
@@ -853,6 +1020,7 @@ impl<'a> Supervisor<'a> {
         args: Vec<String>,
         process_faults: &ProcessFaultPlan,
         foreign_plant: Option<PlantCommand>,
+        bridges: Option<BridgeLaunch>,
     ) -> Result<Self, LaunchError> {
         let started = monotonic_ns();
         let cpu_before = children_cpu_seconds();
@@ -862,6 +1030,7 @@ impl<'a> Supervisor<'a> {
             binaries,
             args,
             foreign_plant,
+            bridges,
             running: Vec::new(),
             faults: process_faults
                 .faults
@@ -901,16 +1070,44 @@ impl<'a> Supervisor<'a> {
         let members = Role::ALL
             .into_iter()
             .flat_map(|role| (0..ctx.settings.replicas_of(role)).map(move |i| (role, i)));
+        // The bridges first: the plant's listens before the control host's connects, and both
+        // are there when the roles look for their peers.
+        let bridge_sides = if supervisor.bridges.is_some() {
+            &HostSide::BOTH[..]
+        } else {
+            &[]
+        };
+        let mut spawned = Ok(());
+        for &side in bridge_sides {
+            spawned = spawned.and_then(|()| supervisor.spawn_bridge(side));
+        }
         for (role, replica) in members {
-            if let Err(e) = supervisor.spawn_role(role, replica, false, 0) {
-                for r in &mut supervisor.running {
-                    let _ = r.child.kill();
-                    let _ = r.child.wait();
-                }
-                return Err(e);
+            spawned =
+                spawned.and_then(|()| supervisor.spawn_role(role, replica, false, 0).map(drop));
+        }
+        if let Err(e) = spawned {
+            for r in &mut supervisor.running {
+                let _ = r.child.kill();
+                let _ = r.child.wait();
             }
+            return Err(e);
         }
         Ok(supervisor)
+    }
+
+    /// Spawns the bridge of the host on `side`.
+    fn spawn_bridge(&mut self, side: HostSide) -> Result<(), LaunchError> {
+        let bridges = self.bridges.as_ref().expect("a run of two hosts");
+        let name = format!("bridge.{}", side.as_str());
+        let next = Running::start(
+            (Member::Bridge(side), 0, name),
+            &bridges.path,
+            &bridges.args(side),
+            &[],
+            0,
+        )?;
+        self.running.push(next);
+        Ok(())
     }
 
     /// Spawns one life of replica `replica` of `role`, resuming its journal after a restart;
@@ -929,7 +1126,7 @@ impl<'a> Supervisor<'a> {
                 (REPORT_ENV, "json".into()),
             ];
             let next = Running::start(
-                (role, replica, name),
+                (Member::Role(role), replica, name),
                 Path::new("/bin/sh"),
                 &plant.args,
                 &env,
@@ -957,7 +1154,10 @@ impl<'a> Supervisor<'a> {
         if resume {
             args.push("--resume".into());
         }
-        let next = Running::start((role, replica, name), path, &args, &[], life)?;
+        if self.ctx.settings.hosts {
+            args.extend(["--host".into(), host_of(role).as_str().into()]);
+        }
+        let next = Running::start((Member::Role(role), replica, name), path, &args, &[], life)?;
         let pid = next.child.id();
         self.running.push(next);
         Ok(pid)
@@ -1040,11 +1240,9 @@ impl<'a> Supervisor<'a> {
     fn apply_process_fault(&mut self, record: &mut ProcessFaultRecord, clock: ModelClock) {
         let (role, replica) = (record.fault.role, record.fault.replica_index());
         let name = self.ctx.settings.process_name(role, replica);
-        let Some(i) = self
-            .running
-            .iter()
-            .rposition(|r| r.role == role && r.replica == replica && r.is_running())
-        else {
+        let Some(i) = self.running.iter().rposition(|r| {
+            r.member == Member::Role(role) && r.replica == replica && r.is_running()
+        }) else {
             record.skipped = Some(format!("the {name} process had already ended"));
             return;
         };
@@ -1070,7 +1268,7 @@ impl<'a> Supervisor<'a> {
         record.done_at = Some(clock.model_at(monotonic_ns()));
         victim.status = victim.child.wait().ok();
         victim.killed_by_fault = true;
-        let (role, replica, life) = (victim.role, victim.replica, victim.life + 1);
+        let (role, replica, life) = (record.fault.role, victim.replica, victim.life + 1);
         // The dead process's ports must go before its successor opens its own.
         clean_dead_nodes(self.ctx);
         match self.spawn_role(role, replica, true, life) {
@@ -1185,8 +1383,13 @@ impl<'a> Supervisor<'a> {
         let cpu_seconds = children_cpu_seconds() - self.cpu_before;
         self.skip_faults_not_done();
         let journal = self.read_journals();
-        let children = self.collect_children();
+        let (children, bridges) = self.collect_children();
         self.name_the_failure(&children);
+        self.say_why_a_bridge_failed(&bridges);
+        let network = self.bridges.as_ref().map(|b| NetworkOutcome {
+            endpoint: b.endpoint.clone(),
+            bridges,
+        });
         let (cleaned_dead_nodes, leftover_resources) = clean_run_resources(self.ctx);
         LaunchOutcome {
             children,
@@ -1206,6 +1409,7 @@ impl<'a> Supervisor<'a> {
             clock: self.watch.clock,
             launcher_cpu_seconds: 0.0,
             plant_command: None,
+            network,
         }
     }
 
@@ -1234,27 +1438,46 @@ impl<'a> Supervisor<'a> {
             .running
             .iter()
             .rev()
-            .find(|r| r.role == Role::Plant && r.replica == 0)
+            .find(|r| r.member == Member::Role(Role::Plant) && r.replica == 0)
             .and_then(|r| r.ended_at)
             .map(|t| t.min(self.ctx.scenario.horizon));
         journal
     }
 
-    /// Each child's outcome with its report and stderr; the first failure a report names, when
-    /// nothing else failed first.
-    fn collect_children(&mut self) -> Vec<ChildOutcome> {
-        let mut children = Vec::new();
+    /// Each child's outcome with its report and stderr, the bridges' apart; the first failure a
+    /// report names, when nothing else failed first.
+    fn collect_children(&mut self) -> (Vec<ChildOutcome>, Vec<BridgeOutcome>) {
+        let (mut children, mut bridges) = (Vec::new(), Vec::new());
         for mut r in std::mem::take(&mut self.running) {
-            if let Some(h) = r.stdout.take() {
-                let text = h.join().unwrap_or_default();
-                r.report = serde_json::from_str(text.trim()).ok();
-            }
+            let stdout = r
+                .stdout
+                .take()
+                .and_then(|h| h.join().ok())
+                .unwrap_or_default();
             let stderr = r
                 .stderr
                 .take()
                 .and_then(|h| h.join().ok())
                 .unwrap_or_default();
             let status = r.status.take();
+            let role = match r.member {
+                Member::Role(role) => role,
+                Member::Bridge(side) => {
+                    bridges.push(BridgeOutcome {
+                        side,
+                        name: r.name.clone(),
+                        pid: r.child.id(),
+                        exit_code: status.and_then(|s| s.code()),
+                        signal: status.and_then(|s| s.signal()),
+                        report: serde_json::from_str(stdout.trim()).ok(),
+                        stderr,
+                    });
+                    continue;
+                }
+            };
+            if !stdout.is_empty() {
+                r.report = serde_json::from_str(stdout.trim()).ok();
+            }
             let report = r.report.take();
             if let (Some(rep), None) = (&report, &self.failure) {
                 if let ProcessStatus::Failed { message } = &rep.status {
@@ -1262,7 +1485,7 @@ impl<'a> Supervisor<'a> {
                 }
             }
             children.push(ChildOutcome {
-                role: r.role,
+                role,
                 replica: r.replica,
                 name: r.name.clone(),
                 pid: r.child.id(),
@@ -1275,7 +1498,26 @@ impl<'a> Supervisor<'a> {
                 killed_by_fault: r.killed_by_fault,
             });
         }
-        children
+        (children, bridges)
+    }
+
+    /// A failure that names a bridge's exit code gets what the bridge said of it: its own last
+    /// line on stderr (`the trigger left before the end of the run ...`).
+    fn say_why_a_bridge_failed(&mut self, bridges: &[BridgeOutcome]) {
+        let Some(failure) = &mut self.failure else {
+            return;
+        };
+        for b in bridges {
+            let names_it = failure.contains(&format!("the {} process exited with code", b.name));
+            let said = b
+                .stderr
+                .lines()
+                .rev()
+                .find(|l| l.starts_with("etic-bridge: ") && !l.contains("carrying run"));
+            if let (true, Some(said)) = (names_it, said) {
+                failure.push_str(&format!(" ({})", said.trim_start_matches("etic-bridge: ")));
+            }
+        }
     }
 
     /// Names the process whose own error started the failure, not the ones that noticed it; when
@@ -1348,7 +1590,7 @@ mod tests {
     #[test]
     fn a_child_stopped_by_a_signal_is_seen_stopped() {
         let mut r = Running::start(
-            (Role::Trigger, 0, "trigger".into()),
+            (Member::Role(Role::Trigger), 0, "trigger".into()),
             Path::new("/bin/sleep"),
             &["30".into()],
             &[],
@@ -1370,7 +1612,7 @@ mod tests {
     fn a_child_gets_sigterm_when_its_spawning_thread_ends() {
         let pid = std::thread::spawn(|| {
             let r = Running::start(
-                (Role::Plant, 0, "plant".into()),
+                (Member::Role(Role::Plant), 0, "plant".into()),
                 Path::new("/bin/sleep"),
                 &["30".into()],
                 &[],

@@ -1,9 +1,11 @@
-//! What the bridge's integration tests share: the binary, a free port, a deadline on a child.
+//! What the bridge's integration tests share: the binaries, a free port, a deadline on a child,
+//! the run's files in /dev/shm.
 
 // Each test binary uses its own part of it.
 #![allow(dead_code)]
 
-use std::process::{Child, Command, Output};
+use std::path::PathBuf;
+use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
 /// The `etic-bridge` binary under test.
@@ -35,4 +37,41 @@ pub fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
         std::thread::sleep(Duration::from_millis(10));
     }
     child.wait_with_output().unwrap()
+}
+
+/// A binary of the main workspace (`etic`, `plant`, ...), built in the same target directory as
+/// the bridge (CI builds both there; `cargo build --workspace` at the root builds them).
+pub fn main_binary(name: &str) -> PathBuf {
+    let dir = PathBuf::from(env!("CARGO_BIN_EXE_etic-bridge"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let path = dir.join(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: build the main workspace into the same target directory first (cargo \
+         build --workspace)",
+        path.display()
+    );
+    path
+}
+
+/// Starts `command` with its stdout and stderr piped.
+pub fn spawn(mut command: Command) -> Child {
+    command
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+/// The files of run `run_id` in /dev/shm, every host domain's included.
+pub fn shm_files(run_id: &str) -> Vec<String> {
+    let prefix = format!("iox2_etic_{run_id}_");
+    std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect()
 }

@@ -214,6 +214,9 @@ pub struct RunTable {
     /// Whether the roles run under `SCHED_FIFO`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub realtime: Option<bool>,
+    /// Whether one machine plays two hosts bridged over Zenoh.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub hosts: Option<bool>,
 }
 
 impl RunSpec {

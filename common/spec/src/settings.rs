@@ -85,6 +85,14 @@ pub struct RunArgs {
     /// means true].
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true")]
     pub realtime: Option<bool>,
+    /// Play two hosts on this machine: the plant in one iceoryx2 domain, the trigger and the
+    /// actuator in another that sees none of its shared memory, the channels carried between
+    /// them by two `etic-bridge` processes over Zenoh (TCP on 127.0.0.1, no scouting). The
+    /// report adds the clocks' offset, its uncertainty and each network hop, and an impulse is
+    /// certified on time only by more than the clock uncertainty. Needs etic-bridge built (see
+    /// the README) [default: false; `--hosts` alone means true].
+    #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true")]
+    pub hosts: Option<bool>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -193,6 +201,12 @@ pub enum RunArgsError {
          CPUs from everything else; use --wait hybrid (precise to microseconds) or block"
     )]
     RealtimeSpin,
+    /// `--hosts` with replicas.
+    #[error(
+        "--hosts with {0} replicas: the bridge carries one trigger's and one actuator's \
+         channels between the hosts; expected --replicas 1"
+    )]
+    HostsWithReplicas(u32),
     /// The wait strategy is not one etic knows.
     #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::quote::excerpt(.0))]
     UnknownWait(String),
@@ -220,6 +234,8 @@ pub struct RunSettings {
     pub plant_replicas: u32,
     /// Whether the roles run under `SCHED_FIFO`.
     pub realtime: bool,
+    /// Whether one machine plays two hosts bridged over Zenoh (`--hosts`).
+    pub hosts: bool,
 }
 
 impl RunSettings {
@@ -367,6 +383,9 @@ impl RunArgs {
         if merged.realtime.is_none() {
             merged.realtime = run.realtime;
         }
+        if merged.hosts.is_none() {
+            merged.hosts = run.hosts;
+        }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
                 let wait = WaitStrategy::from_str(v, false).map_err(|_| {
@@ -405,6 +424,10 @@ impl RunArgs {
         if realtime && wait == WaitStrategy::Spin {
             return Err(RunArgsError::RealtimeSpin);
         }
+        let hosts = self.hosts.unwrap_or(false);
+        if hosts && replicas > 1 {
+            return Err(RunArgsError::HostsWithReplicas(replicas));
+        }
         Ok(RunSettings {
             run_id: RunId(id),
             speed,
@@ -415,6 +438,7 @@ impl RunArgs {
             replicas,
             plant_replicas: check_plant_replicas(self.plant_replicas, replicas)?,
             realtime,
+            hosts,
         })
     }
 }
@@ -591,6 +615,7 @@ impl crate::run_spec::RunTable {
             plant_replicas: Some(settings.plant_replicas),
             // Left out when off, so the specs of runs without it read as before.
             realtime: settings.realtime.then_some(true),
+            hosts: settings.hosts.then_some(true),
         }
     }
 }
@@ -725,6 +750,24 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn two_hosts_are_off_unless_asked_and_never_with_replicas() {
+        assert!(!settings_of(&[]).unwrap().hosts);
+        assert!(settings_of(&["--hosts"]).unwrap().hosts);
+        assert!(
+            !settings_of(&["--hosts=false", "--replicas", "2"])
+                .unwrap()
+                .hosts
+        );
+        let e = settings_of(&["--hosts", "--replicas", "2"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--hosts with 2 replicas") && e.contains("--replicas 1"),
+            "{e}"
+        );
     }
 
     #[test]

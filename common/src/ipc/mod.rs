@@ -2,6 +2,7 @@
 //! over iceoryx2, latency histograms, journals, run settings and stop signals. The life of a role's
 //! process is the `etic-role` crate, above this one.
 
+pub mod bridge_report;
 pub mod clock;
 pub mod clock_offset;
 pub mod host_stamps;

@@ -64,6 +64,9 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     if let Some(command) = &args.plant_cmd {
         refuse_what_a_foreign_plant_cannot_do(command, &run.faults, process_faults, settings)?;
     }
+    if settings.hosts {
+        refuse_what_two_hosts_cannot_do(&args, process_faults)?;
+    }
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
     }
@@ -96,6 +99,11 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     for child in &launched.children {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());
+        }
+    }
+    for bridge in launched.network.iter().flat_map(|n| &n.bridges) {
+        for line in bridge.stderr.lines() {
+            eprintln!("  [{}] {line}", bridge.name);
         }
     }
     let mut report = crate::report::run::merge(&ctx, &launched);
@@ -250,6 +258,40 @@ fn refuse_what_a_foreign_plant_cannot_do(
         )));
     }
     Ok(())
+}
+
+/// Refuses what a run of two hosts (`--hosts`) does not carry out yet: a recording (the recorder
+/// joins one iceoryx2 domain, and such a run has two), a plant of the user's own, and process
+/// faults (a bridge ends the run when a process it stands in for leaves, so a killed process's
+/// restart would not be waited for).
+fn refuse_what_two_hosts_cannot_do(
+    args: &RunCommandArgs,
+    process_faults: &etic_spec::process_faults::ProcessFaultPlan,
+) -> Result<(), CliError> {
+    let refused = if args.record.is_some() {
+        Some((
+            "--record".to_string(),
+            "the recorder joins one host's channels",
+        ))
+    } else if args.plant_cmd.is_some() {
+        Some((
+            "--plant-cmd".to_string(),
+            "a plant of your own is found on one host",
+        ))
+    } else {
+        process_faults.faults.first().map(|f| {
+            (
+                f.to_string(),
+                "a bridge ends the run when a process it stands in for leaves",
+            )
+        })
+    };
+    match refused {
+        Some((what, why)) => Err(CliError::Usage(format!(
+            "{what} with --hosts: not carried across hosts yet ({why}); leave out one of the two"
+        ))),
+        None => Ok(()),
+    }
 }
 
 /// The program of a plant command (its first word after `NAME=value` assignments) when it is

@@ -5,6 +5,8 @@ use crate::launch::LaunchOutcome;
 use crate::report::{
     fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
 };
+use etic_common::ipc::bridge_report::{ClockReport, HostSide};
+use etic_common::ipc::clock::ModelClock;
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::RunContext;
@@ -90,6 +92,9 @@ pub enum EventOutcome {
     OnTime,
     /// Its impulse was applied, but with a real delay at or past `tau_max`.
     Late,
+    /// Its impulse was applied below `tau_max`, but by no more than the clocks' uncertainty (a
+    /// run across hosts): on time only perhaps, so not certified.
+    Uncertain,
     /// Its impulse was never applied, and the trigger's deadline for it passed inside the run.
     Lost,
     /// Its impulse was not applied, and its deadline had not passed when the run ended.
@@ -105,6 +110,8 @@ pub struct Accounting {
     pub on_time: u64,
     /// Applied at or past `tau_max`.
     pub late: u64,
+    /// Applied below `tau_max` by no more than the clocks' uncertainty (runs across hosts).
+    pub uncertain: u64,
     /// Never applied, though the trigger's deadline for it (`2 max(tau, tau_max)` after the
     /// event) passed inside the run.
     pub lost: u64,
@@ -203,6 +210,12 @@ pub struct RunVerdict {
     pub max_delay: Option<f64>,
     /// `tau_max - max_delay`.
     pub slack: Option<f64>,
+    /// Across hosts: how uncertain the real delays are for the clocks' offset [model s], at the
+    /// end of the run (the largest; `null` on one host). An impulse is certified on time only if
+    /// it is by more than this.
+    pub clock_uncertainty: Option<f64>,
+    /// Impulses applied below `tau_max` by no more than the clock uncertainty.
+    pub uncertain: u64,
     /// Every gap between events respects the inter-event bound.
     pub zeno_free: bool,
     /// `V` stayed inside the theorem's envelope at every checked point.
@@ -317,8 +330,127 @@ pub struct RunReport {
     /// recorder missed.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub recording: Option<etic_record::RecordingCounts>,
+    /// The network between the hosts (left out without `--hosts`): the clocks' offset and its
+    /// uncertainty, each hop's one-way latency, and the bridges.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub network: Option<NetworkReport>,
     /// The verdict.
     pub verdict: RunVerdict,
+}
+
+/// The network of a run across hosts, as its bridges measured it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct NetworkReport {
+    /// The transport: `zenoh`.
+    pub transport: &'static str,
+    /// The endpoint the bridges met on.
+    pub endpoint: String,
+    /// The control host's bridge's clock exchange with the plant's: the offset of the plant's
+    /// host's clock from the control host's, its uncertainty, round trips and one-way latency
+    /// each way (`null` if the exchange never completed).
+    pub clock: Option<ClockReport>,
+    /// One way across the network, the plant's send to the sample's publication on the control
+    /// host [wall ns]; uncertain by the clock's uncertainty.
+    pub state_hop_ns: Option<LatencySummary>,
+    /// One way across the network, the actuator's send to the impulse's publication on the
+    /// plant's host [wall ns]; uncertain by the clock's uncertainty.
+    pub impulse_hop_ns: Option<LatencySummary>,
+    /// Samples the plant's bridge sent and the control host's carried in.
+    pub states: [Option<u64>; 2],
+    /// Impulses the control host's bridge sent and the plant's carried in.
+    pub impulses: [Option<u64>; 2],
+    /// Each bridge, the plant's first.
+    pub bridges: Vec<BridgeEntry>,
+}
+
+/// One bridge process.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BridgeEntry {
+    /// `bridge.plant` or `bridge.control`.
+    pub name: String,
+    /// The host it stood on.
+    pub side: HostSide,
+    /// Its pid.
+    pub pid: u32,
+    /// Its exit code (`null` when a signal ended it).
+    pub exit_code: Option<i32>,
+    /// The signal that ended it.
+    pub signal: Option<i32>,
+}
+
+impl NetworkReport {
+    fn of(network: &crate::launch::NetworkOutcome) -> Self {
+        let report_of = |side: HostSide| {
+            network
+                .bridges
+                .iter()
+                .find(|b| b.side == side)
+                .and_then(|b| b.report.as_ref())
+        };
+        let (plant, control) = (report_of(HostSide::Plant), report_of(HostSide::Control));
+        Self {
+            transport: "zenoh",
+            endpoint: network.endpoint.clone(),
+            clock: control.and_then(|c| c.clock.clone()),
+            state_hop_ns: control.and_then(|c| c.state_hop_ns),
+            impulse_hop_ns: plant.and_then(|p| p.impulse_hop_ns),
+            states: [plant.map(|p| p.states), control.map(|c| c.states)],
+            impulses: [control.map(|c| c.impulses), plant.map(|p| p.impulses)],
+            bridges: network
+                .bridges
+                .iter()
+                .map(|b| BridgeEntry {
+                    name: b.name.clone(),
+                    side: b.side,
+                    pid: b.pid,
+                    exit_code: b.exit_code,
+                    signal: b.signal,
+                })
+                .collect(),
+        }
+    }
+}
+
+/// How uncertain the real delays of a run across hosts are: the plant applies each impulse at
+/// the actuator's fire instant carried onto its clock over the measured offset, which is only
+/// known to within the exchange's uncertainty, widened by the clocks' drift since.
+#[derive(Debug, Clone, Copy)]
+struct ClockUncertainty {
+    /// At the exchange [wall ns]; infinite when the exchange never completed.
+    at_exchange_ns: f64,
+    drift_ppm: f64,
+    /// The exchange's end in model time.
+    exchange_t: f64,
+    speed: f64,
+}
+
+impl ClockUncertainty {
+    fn of(network: &NetworkReport, clock: Option<ModelClock>, speed: f64) -> Self {
+        let unknown = Self {
+            at_exchange_ns: f64::INFINITY,
+            drift_ppm: 0.0,
+            exchange_t: 0.0,
+            speed,
+        };
+        let (Some(exchange), Some(clock)) = (&network.clock, clock) else {
+            return unknown;
+        };
+        // The exchange's end on the plant's clock, the run's: the offset is the plant's host's
+        // clock minus the control host's.
+        let on_plant_clock = exchange.measured_at_ns as f64 + exchange.offset_ns;
+        Self {
+            at_exchange_ns: exchange.uncertainty_ns,
+            drift_ppm: exchange.drift_ppm,
+            exchange_t: clock.model_at(on_plant_clock.max(0.0) as u64),
+            speed,
+        }
+    }
+
+    /// At model time `t` [model s].
+    fn at(&self, t: f64) -> f64 {
+        let elapsed_ns = (t - self.exchange_t).max(0.0) / self.speed * 1e9;
+        (self.at_exchange_ns + self.drift_ppm * 1e-6 * elapsed_ns) * 1e-9 * self.speed
+    }
 }
 
 impl RunReport {
@@ -347,7 +479,11 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let analysis = s.analysis();
     let parts = Parts::of(launched, &ctx.settings);
     let plant = parts.plant.as_ref();
-    let events = run_events(s, &analysis, &parts, &launched.journal);
+    let network = launched.network.as_ref().map(NetworkReport::of);
+    let uncertainty = network
+        .as_ref()
+        .map(|n| ClockUncertainty::of(n, launched.clock, ctx.settings.speed));
+    let events = run_events(s, &analysis, &parts, &launched.journal, uncertainty);
     let real_delay = real_delay(&parts.applied);
     let accounting = accounting(&events, parts.trigger.as_ref());
     let stop = run_stop(launched, plant);
@@ -358,7 +494,10 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         &events,
         &accounting,
         &stop,
-        real_delay.map(|d| d.max),
+        (
+            real_delay.map(|d| d.max),
+            uncertainty.map(|u| u.at(parts.final_time)),
+        ),
     );
     let histograms = histograms(launched);
     let latency = Latency::of(&histograms, &ctx.settings);
@@ -403,6 +542,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         plant_shadow,
         plant_command: launched.plant_command.clone(),
         recording: None,
+        network,
         verdict,
     }
 }
@@ -569,6 +709,7 @@ fn run_events(
     analysis: &Analysis,
     parts: &Parts,
     journal: &crate::launch::JournalAccounting,
+    uncertainty: Option<ClockUncertainty>,
 ) -> Vec<RunEvent> {
     let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
     let Some(trigger) = &parts.trigger else {
@@ -606,7 +747,14 @@ fn run_events(
                     ..r
                 }),
                 outcome: match (imp, analysis.tau_max) {
-                    (Some(a), Some(tm)) if a.real_delay < tm => EventOutcome::OnTime,
+                    (Some(a), Some(tm)) if a.real_delay < tm => {
+                        let doubt = uncertainty.map_or(0.0, |u| u.at(a.t_apply));
+                        if a.real_delay + doubt < tm {
+                            EventOutcome::OnTime
+                        } else {
+                            EventOutcome::Uncertain
+                        }
+                    }
                     (Some(_), _) => EventOutcome::Late,
                     // Lost once the trigger would have given up on it inside the run; an
                     // impulse still on its way when the plant stopped is pending.
@@ -687,6 +835,7 @@ fn accounting(events: &[RunEvent], trigger: Option<&TriggerPart>) -> Accounting 
         events: events.len() as u64,
         on_time: count(EventOutcome::OnTime),
         late: count(EventOutcome::Late),
+        uncertain: count(EventOutcome::Uncertain),
         lost: count(EventOutcome::Lost),
         pending: count(EventOutcome::Pending),
         max_late_delay: events
@@ -730,7 +879,7 @@ fn verdict(
     events: &[RunEvent],
     accounting: &Accounting,
     stop: &RunStop,
-    max_delay: Option<f64>,
+    (max_delay, clock_uncertainty): (Option<f64>, Option<f64>),
 ) -> RunVerdict {
     // A lost impulse breaks the theorem's premise as much as a late one: both count.
     let violations = accounting.late + accounting.lost;
@@ -751,7 +900,7 @@ fn verdict(
         plant.is_some_and(|p| within_bound(p.envelope_ratio, analysis.envelope_factor));
     let zeno_free = min_inter_event(events)
         .is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
-    let admissible = analysis.admissible && violations == 0 && stable;
+    let admissible = analysis.admissible && violations == 0 && accounting.uncertain == 0 && stable;
     RunVerdict {
         admissible,
         violations,
@@ -759,6 +908,8 @@ fn verdict(
         tau_max: analysis.tau_max,
         max_delay,
         slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
+        clock_uncertainty,
+        uncertain: accounting.uncertain,
         zeno_free,
         envelope_ok,
         stable,
@@ -909,9 +1060,14 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     let a = &r.accounting;
     let _ = writeln!(
         out,
-        "  events {}: {} on time, {} late{}, {} lost, {} pending at the end; impulses {}",
+        "  events {}: {} on time, {}{} late{}, {} lost, {} pending at the end; impulses {}",
         a.events,
         a.on_time,
+        if a.uncertain > 0 {
+            format!("{} uncertain, ", a.uncertain)
+        } else {
+            String::new()
+        },
         a.late,
         a.max_late_delay
             .map_or(String::new(), |d| format!(" (max delay {d:.6})")),
@@ -933,6 +1089,9 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
             "  real delay  min {:.6}  p50 {:.6}  p99 {:.6}  max {:.6} (model s; tau = {})",
             d.min, d.p50, d.p99, d.max, ctx.scenario.tau
         );
+    }
+    if let Some(n) = &r.network {
+        write_network(&mut out, n, v);
     }
     let _ = writeln!(
         out,
@@ -971,6 +1130,46 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
     );
     out
+}
+
+/// The network's lines of a run across hosts: the clocks, each hop, and what the uncertainty
+/// left uncertified.
+fn write_network(out: &mut String, n: &NetworkReport, v: &RunVerdict) {
+    let us = |ns: f64| ns / 1e3;
+    match &n.clock {
+        Some(c) => {
+            let _ = writeln!(
+                out,
+                "  network {} on {}: the plant's clock {:+.1} us +- {:.1} us from the control \
+                 host's ({} round trips, quickest {:.1} us); one way {:.1} us there, {:.1} us \
+                 back at p50",
+                n.transport,
+                n.endpoint,
+                us(c.offset_ns),
+                us(c.uncertainty_ns),
+                c.round_trips,
+                us(c.min_round_trip_ns),
+                us(c.one_way_there_ns.p50 as f64),
+                us(c.one_way_back_ns.p50 as f64)
+            );
+        }
+        None => {
+            let _ = writeln!(
+                out,
+                "  network {} on {}: the clocks were never compared, so no delay is certified",
+                n.transport, n.endpoint
+            );
+        }
+    }
+    let _ = writeln!(out, "{}", hop("net state", &n.state_hop_ns));
+    let _ = writeln!(out, "{}", hop("net impulse", &n.impulse_hop_ns));
+    let _ = writeln!(
+        out,
+        "  clock uncertainty at the end {} model s: {} impulses on time by less than it (not \
+         certified)",
+        fmt_opt(v.clock_uncertainty),
+        v.uncertain
+    );
 }
 
 /// Each process's lines: how each life ended, and what became of each scheduled process fault.

@@ -254,7 +254,9 @@ fn python_plant_command_with_an_assignment() -> String {
 fn etic_run_launches_the_python_plant_in_place_of_its_own() {
     let id = unique_id("pycmd");
     let command = python_plant_command_with_an_assignment();
-    let out = run_with_plant_cmd(&id, &command, &["--horizon", "6"]);
+    // At speed 0.5 the wall slack is 15.6 ms: this test is about the protocol, and at speed 1
+    // (7.8 ms) a host that stalls a CPU for up to 20-35 ms now and then failed it in the suite.
+    let out = run_with_plant_cmd(&id, &command, &["--horizon", "6", "--speed", "0.5"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     let r = json(&out);
@@ -263,8 +265,7 @@ fn etic_run_launches_the_python_plant_in_place_of_its_own() {
     assert_eq!(r["processes"].as_array().unwrap().len(), 3);
     // The plant's figures, read by the trigger in the Python plant's samples: every impulse of
     // an event in time applied, none before its event's t_k + tau (a plant that applied an
-    // impulse before the actuator fired it would show here), each within tau_max (7.8 ms of wall
-    // slack at speed 1: see the test above).
+    // impulse before the actuator fired it would show here), each within tau_max.
     let events = r["events"].as_array().unwrap();
     assert!(events.len() >= 4, "{} events", events.len());
     let accounting = &r["accounting"];
@@ -460,7 +461,8 @@ fn any_program_of_the_protocol_runs_by_plant_cmd_etics_own_plant_included() {
         "{} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
         role_bin("plant").display()
     );
-    let out = run_with_plant_cmd(&id, &command, &["--speed", "2", "--horizon", "4"]);
+    // Speed 1, not 2: 7.8 ms of wall slack, not 3.9 ms, which a stall of the host's failed.
+    let out = run_with_plant_cmd(&id, &command, &["--speed", "1", "--horizon", "4"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     let r = json(&out);

@@ -1,0 +1,360 @@
+//! `etic run --hosts`: the whole loop launched across two host domains of one machine, bridged
+//! over Zenoh on 127.0.0.1 by two `etic-bridge` processes the launcher starts, and its report:
+//! the clocks' offset and uncertainty, each network hop, a verdict that certifies a delay only by
+//! more than the clock uncertainty, and a bridge that dies named.
+
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+use std::time::{Duration, Instant};
+
+mod support;
+use support::{main_binary, shm_files, spawn, wait_with_timeout};
+
+fn binary(name: &str) -> PathBuf {
+    main_binary(name)
+}
+
+/// `etic run --hosts --json --run-id RUN_ID` with `flags`, once it has ended: its output, and
+/// its report (stdout being exactly one JSON document).
+fn run_across_hosts(run_id: &str, flags: &[&str]) -> (Output, Value) {
+    let mut args = vec!["run", "--hosts", "--json", "--run-id", run_id];
+    args.extend_from_slice(flags);
+    let out = wait_with_timeout(spawn(etic(&args)), Duration::from_secs(120));
+    let report = report_of(&out);
+    (out, report)
+}
+
+fn etic(args: &[&str]) -> Command {
+    let mut c = Command::new(binary("etic"));
+    c.args(args);
+    c
+}
+
+/// The run's JSON report and exit code, stdout being exactly one JSON document.
+fn report_of(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON document ({e}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// What every run across hosts must show, whatever its timing: the network section with both
+/// bridges, a clock exchange that bounds the one machine's zero offset, every impulse classed as
+/// its delay and the clock uncertainty say, and nothing left in shared memory.
+fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
+    let network = &report["network"];
+    assert_eq!(network["transport"], "zenoh", "{network}");
+    assert!(
+        network["endpoint"]
+            .as_str()
+            .unwrap()
+            .starts_with("tcp/127.0.0.1:"),
+        "{network}"
+    );
+    let bridges = network["bridges"].as_array().unwrap();
+    let names: Vec<&str> = bridges
+        .iter()
+        .map(|b| b["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["bridge.plant", "bridge.control"]);
+    for b in bridges {
+        assert_eq!(b["exit_code"], 0, "{b}");
+    }
+    // One machine, one clock: the offset measured bounds zero, to well under a millisecond.
+    let clock = &network["clock"];
+    let (offset, uncertainty) = (
+        clock["offset_ns"].as_f64().unwrap(),
+        clock["uncertainty_ns"].as_f64().unwrap(),
+    );
+    assert!(offset.abs() <= uncertainty, "{clock}");
+    assert!(uncertainty < 1e6, "{clock}");
+    assert!(clock["round_trips"].as_u64().unwrap() >= 100, "{clock}");
+    // Every sample the plant's bridge sent, the control host's carried in, and likewise back.
+    assert_eq!(network["states"][0], network["states"][1], "{network}");
+    assert!(network["states"][0].as_u64().unwrap() > 100, "{network}");
+    assert_eq!(network["impulses"][0], network["impulses"][1], "{network}");
+    for hop in ["state_hop_ns", "impulse_hop_ns"] {
+        assert!(network[hop]["count"].as_u64().unwrap() > 0, "{network}");
+    }
+    // Each applied impulse is on time only if it is by more than the clock uncertainty at the
+    // end of the run (the largest), and never below tau.
+    let verdict = &report["verdict"];
+    let tau = report["params"]["tau"].as_f64().unwrap();
+    let tau_max = verdict["tau_max"].as_f64().unwrap();
+    let doubt = verdict["clock_uncertainty"].as_f64().unwrap();
+    assert!(doubt > 0.0 && doubt < tau_max - tau, "{verdict}");
+    for e in report["events"].as_array().unwrap() {
+        let Some(delay) = e["real_delay"].as_f64() else {
+            continue;
+        };
+        assert!(delay >= tau - 1e-9, "{e}");
+        match e["outcome"].as_str().unwrap() {
+            "on_time" => assert!(delay < tau_max, "{e}"),
+            "uncertain" => assert!(delay < tau_max && delay + doubt >= tau_max - 1e-12, "{e}"),
+            "late" => assert!(delay >= tau_max, "{e}"),
+            other => panic!("an applied impulse counted {other}: {e}"),
+        }
+    }
+    assert_eq!(
+        report["resources"]["leftover_resources"],
+        Value::Array(vec![])
+    );
+    assert!(shm_files(run_id).is_empty(), "{:?}", shm_files(run_id));
+}
+
+/// At speed 0.25 the wall slack is 31 ms: a margin for the two network hops of these debug
+/// builds (p50 about 1.4 ms each, p99 10-13 ms, against 0.2-0.8 ms in a release build), the
+/// clock uncertainty (about 0.05 ms, and 100 ppm of drift: 1 ms over the run) and the host's
+/// stalls of a CPU (up to 20-35 ms, rarely) while the rest of the suite runs on two cores.
+/// Speeds 1 and 10 (7.8 and 0.78 ms) are the benchmark's (`etic bench loop --transport
+/// shm,zenoh`, release builds). (A shorter tau would widen the slack but not the envelope,
+/// which is the nominal tau's: a delay well past tau breaks it.)
+#[test]
+fn etic_run_hosts_keeps_the_guarantee_across_the_bridge() {
+    let run_id = format!("thosts{}", std::process::id());
+    let (out, report) = run_across_hosts(&run_id, &["--speed", "0.25", "--horizon", "2.5"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(0), "{stderr}\n{}", report["stop"]);
+    assert_eq!(report["params"]["hosts"], true);
+    check_the_network_and_the_classes(&report, &run_id);
+    let accounting = &report["accounting"];
+    assert!(accounting["on_time"].as_u64().unwrap() >= 2, "{accounting}");
+    for zero in ["late", "uncertain", "lost"] {
+        assert_eq!(accounting[zero], 0, "{accounting}");
+    }
+    assert_eq!(report["verdict"]["guarantee_held"], true);
+}
+
+/// At speed 10 the wall slack is 0.78 ms, of which the clock uncertainty takes 0.05-0.15 ms: a
+/// release build's two hops fit at p50 (0.2-0.4 ms each) but a debug build's do not (1.4 ms),
+/// and a stall of the host's past the rest makes an impulse late. So this test holds the loop
+/// to closing over the bridge with every impulse classed by its delay; `etic-bench loop
+/// --transport zenoh` measures how often a release build keeps the guarantee.
+#[test]
+fn etic_run_hosts_closes_the_loop_at_speed_10_and_classes_every_impulse() {
+    let run_id = format!("thosts10x{}", std::process::id());
+    let (out, report) = run_across_hosts(&run_id, &["--speed", "10", "--horizon", "8"]);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    // 0: the guarantee held; 1: an impulse was late or uncertain. Never a failure.
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{stderr}\n{}",
+        report["stop"]
+    );
+    assert_eq!(report["stop"]["kind"], "horizon", "{}", report["stop"]);
+    check_the_network_and_the_classes(&report, &run_id);
+    // Every event accounted for, most with their impulse back across the bridge (in a debug
+    // build on a loaded host many of them late, and one late past the trigger's deadline is
+    // counted lost).
+    let a = &report["accounting"];
+    let n = |k: &str| a[k].as_u64().unwrap();
+    assert!(n("events") >= 10, "{a}");
+    assert_eq!(
+        n("on_time") + n("uncertain") + n("late") + n("lost") + n("pending"),
+        n("events"),
+        "{a}"
+    );
+    assert!(
+        report["impulses"].as_u64().unwrap() * 2 >= n("events"),
+        "{a}"
+    );
+}
+
+/// The plant's pid in run `run_id` and its journal, once the plant runs.
+fn wait_for_plant_journal(run_id: &str) -> PathBuf {
+    let start = Instant::now();
+    loop {
+        if let Some(args) = process_args("plant", run_id, None) {
+            let i = args.iter().position(|a| a == "--journal").unwrap();
+            return PathBuf::from(&args[i + 1]);
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no plant process"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+/// The arguments of the process of `binary` in run `run_id` (with `word` among them, if given),
+/// and its pid first.
+fn process_args(binary: &str, run_id: &str, word: Option<&str>) -> Option<Vec<String>> {
+    for entry in std::fs::read_dir("/proc").ok()?.flatten() {
+        let Ok(pid) = entry.file_name().to_string_lossy().parse::<i32>() else {
+            continue;
+        };
+        let Ok(cmdline) = std::fs::read(entry.path().join("cmdline")) else {
+            continue;
+        };
+        let mut args: Vec<String> = cmdline
+            .split(|&b| b == 0)
+            .map(|a| String::from_utf8_lossy(a).into_owned())
+            .collect();
+        let is_it = args
+            .first()
+            .is_some_and(|a| a.ends_with(&format!("/{binary}")));
+        if is_it
+            && args.iter().any(|a| a == run_id)
+            && word.is_none_or(|w| args.iter().any(|a| a == w))
+        {
+            args.insert(0, pid.to_string());
+            return Some(args);
+        }
+    }
+    None
+}
+
+/// How many impulses the journal at `path` holds as applied.
+fn applied_in(path: &Path) -> usize {
+    std::fs::read_to_string(path)
+        .unwrap_or_default()
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|r| r["kind"] == "applied")
+        .count()
+}
+
+// The plant's bridge SIGKILLed once an impulse has crossed both ways: the run fails naming it
+// (exit 3), every process ends, and nothing is left in shared memory.
+#[test]
+fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
+    let run_id = format!("thkill{}", std::process::id());
+    let run = spawn(etic(&[
+        "run",
+        "--hosts",
+        "--json",
+        "--run-id",
+        &run_id,
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+    ]));
+    let journal = wait_for_plant_journal(&run_id);
+    let start = Instant::now();
+    while applied_in(&journal) == 0 {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "no impulse crossed"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let bridge = process_args("etic-bridge", &run_id, Some("plant")).expect("the plant's bridge");
+    let pid: i32 = bridge[0].parse().unwrap();
+    // SAFETY: signalling a process of our own run.
+    unsafe { libc::kill(pid, libc::SIGKILL) };
+    let out = wait_with_timeout(run, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let report = report_of(&out);
+    let message = report["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.contains(&format!(
+            "the bridge.plant process (pid {pid}) was killed by signal 9"
+        )),
+        "{}",
+        report["stop"]
+    );
+    assert_eq!(report["network"]["bridges"][0]["signal"], 9);
+    assert_eq!(
+        report["resources"]["leftover_resources"],
+        Value::Array(vec![])
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+    assert!(process_args("etic-bridge", &run_id, None).is_none());
+}
+
+/// Every impulse delayed 10 ms of model time on its way from the actuator, past the slack of
+/// 7.8 ms (at speed 1), crosses the bridge late: the verdict flips to violated (exit 1).
+#[test]
+fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
+    let run_id = format!("thdelay{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--speed",
+            "1",
+            "--horizon",
+            "2",
+            "--fault",
+            "impulse:delay=0.01",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    let verdict = &report["verdict"];
+    assert_eq!(verdict["guarantee_held"], false);
+    let late = report["accounting"]["late"].as_u64().unwrap();
+    assert!(
+        late >= 1 && verdict["violations"].as_u64().unwrap() >= late,
+        "{verdict}"
+    );
+    assert_eq!(
+        report["accounting"]["on_time"], 0,
+        "{}",
+        report["accounting"]
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
+
+/// What `--hosts` does not carry yet is refused in one line with exit 2, before any process
+/// starts; so is a run of two hosts without the bridge built.
+#[test]
+fn what_two_hosts_cannot_do_is_refused_in_one_line() {
+    for (args, expected) in [
+        (&["--replicas", "2"][..], "--hosts with 2 replicas"),
+        (&["--record", "x.mcap"][..], "--record with --hosts"),
+        (
+            &["--kill", "trigger@0.5"][..],
+            "with --hosts: not carried across hosts yet",
+        ),
+    ] {
+        let mut all = vec!["run", "--hosts", "--horizon", "1"];
+        all.extend_from_slice(args);
+        let out = etic(&all).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+    }
+    // The main workspace's binaries alone, without the bridge, and nothing on PATH.
+    let dir = private_dir();
+    for name in ["etic", "plant", "trigger", "actuator"] {
+        std::fs::copy(binary(name), dir.join(name)).unwrap();
+    }
+    let run_id = format!("thnobridge{}", std::process::id());
+    let out = Command::new(dir.join("etic"))
+        .args(["run", "--hosts", "--horizon", "1", "--run-id", &run_id])
+        .env("PATH", "")
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--hosts needs the etic-bridge binary")
+            && stderr.contains("--manifest-path bridge/Cargo.toml"),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
+
+/// A directory of random name and mode 0700 in the temporary directory (mkdtemp).
+fn private_dir() -> PathBuf {
+    let template = std::env::temp_dir().join("etic-hosts-test-XXXXXX");
+    let mut bytes = std::ffi::CString::new(template.as_os_str().as_encoded_bytes())
+        .unwrap()
+        .into_bytes_with_nul();
+    // SAFETY: a writable, NUL-terminated template that mkdtemp fills in place.
+    let made = unsafe { libc::mkdtemp(bytes.as_mut_ptr().cast()) };
+    assert!(
+        !made.is_null(),
+        "mkdtemp: {}",
+        std::io::Error::last_os_error()
+    );
+    bytes.pop();
+    PathBuf::from(String::from_utf8(bytes).unwrap())
+}

@@ -1,0 +1,115 @@
+//! What an `etic-bridge run` process reports of the run it carried between two hosts: the clock
+//! exchange and each network hop. The bridge writes it and `etic run --hosts` reads it into the
+//! run's report, so its shape is defined once, here, outside the Zenoh crate.
+
+use crate::ipc::latency::LatencySummary;
+use serde::{Deserialize, Serialize};
+
+/// Which host of a networked run a process stands on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum HostSide {
+    /// The plant's host: its clock is the run's reference.
+    Plant,
+    /// The trigger's and the actuator's host.
+    Control,
+}
+
+impl HostSide {
+    /// Both sides, the plant's first.
+    pub const BOTH: [HostSide; 2] = [HostSide::Plant, HostSide::Control];
+
+    /// The side's name on command lines (`--side`) and in process names (`bridge.plant`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Control => "control",
+        }
+    }
+
+    /// The host, as a sentence names it.
+    pub fn host_name(self) -> &'static str {
+        match self {
+            Self::Plant => "plant's",
+            Self::Control => "control",
+        }
+    }
+}
+
+/// The figures of one clock exchange (NTP's four timestamps, round trip after round trip).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ClockReport {
+    /// The run id the probes carried.
+    pub run_id: String,
+    /// Round trips timed.
+    pub round_trips: usize,
+    /// The other host's clock minus this one's [ns], the middle of the bounds.
+    pub offset_ns: f64,
+    /// The true offset is within this of `offset_ns` [ns] (half the bounds' width, with the
+    /// clocks' drift over the exchange).
+    pub uncertainty_ns: f64,
+    /// The quickest round trip, the other host's turnaround left out [ns].
+    pub min_round_trip_ns: f64,
+    /// Round trips, the turnaround left out [ns].
+    pub round_trip_ns: LatencySummary,
+    /// One way, this host to the other, on the offset found [ns]; uncertain by `uncertainty_ns`.
+    pub one_way_there_ns: LatencySummary,
+    /// One way, the other host to this one [ns]; uncertain by `uncertainty_ns`.
+    pub one_way_back_ns: LatencySummary,
+    /// When the exchange ended, on this host's monotonic clock [ns]: from here the clocks'
+    /// drift widens the uncertainty.
+    pub measured_at_ns: u64,
+    /// How far apart the two clocks may run [parts per million].
+    pub drift_ppm: f64,
+}
+
+impl ClockReport {
+    /// How uncertain an instant mapped across `elapsed_ns` of wall time after the exchange is
+    /// [ns]: the exchange's own uncertainty, widened by the drift since.
+    pub fn uncertainty_after_ns(&self, elapsed_ns: f64) -> f64 {
+        self.uncertainty_ns + self.drift_ppm * 1e-6 * elapsed_ns.max(0.0)
+    }
+}
+
+/// What one bridge did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BridgeReport {
+    /// Which host it stood on.
+    pub side: HostSide,
+    /// The clock exchange (the control host's bridge only).
+    pub clock: Option<ClockReport>,
+    /// State samples carried.
+    pub states: u64,
+    /// Impulses (and notices) carried.
+    pub impulses: u64,
+    /// On the control host: from the plant's send to the sample's publication here [wall ns],
+    /// uncertain by the clock's uncertainty.
+    pub state_hop_ns: Option<LatencySummary>,
+    /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
+    pub impulse_hop_ns: Option<LatencySummary>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_uncertainty_grows_with_the_drift_from_the_exchange_on() {
+        let summary = crate::ipc::latency::LatencyHistogram::new().summary();
+        let clock = ClockReport {
+            run_id: "r".into(),
+            round_trips: 1,
+            offset_ns: 0.0,
+            uncertainty_ns: 40_000.0,
+            min_round_trip_ns: 80_000.0,
+            round_trip_ns: summary,
+            one_way_there_ns: summary,
+            one_way_back_ns: summary,
+            measured_at_ns: 0,
+            drift_ppm: 100.0,
+        };
+        assert_eq!(clock.uncertainty_after_ns(-5.0), 40_000.0);
+        // 100 ppm of 10 s is 1 ms.
+        assert!((clock.uncertainty_after_ns(10e9) - 1_040_000.0).abs() < 1e-6);
+    }
+}
