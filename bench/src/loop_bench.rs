@@ -138,6 +138,11 @@ struct Row {
     state_ns: Tail,
     snapshot_ns: Tail,
     impulse_ns: Tail,
+    /// The state and impulse hops' median and p99 [wall ns]: over the network across hosts.
+    state_p50_ns: Option<u64>,
+    state_p99_ns: Option<u64>,
+    impulse_p50_ns: Option<u64>,
+    impulse_p99_ns: Option<u64>,
     cores_used: f64,
     wall_seconds: f64,
     stop: String,
@@ -249,6 +254,10 @@ fn row(
         state_ns: (&r.latency.state).into(),
         snapshot_ns: (&r.latency.snapshot).into(),
         impulse_ns: (&r.latency.impulse).into(),
+        state_p50_ns: r.latency.state.map(|s| s.p50),
+        state_p99_ns: r.latency.state.map(|s| s.p99),
+        impulse_p50_ns: r.latency.impulse.map(|s| s.p50),
+        impulse_p99_ns: r.latency.impulse.map(|s| s.p99),
         cores_used: r.resources.cores_used,
         wall_seconds: r.resources.wall_seconds,
         stop: serde_json::to_value(&r.stop)

@@ -514,6 +514,15 @@ fn check_args(args: &Args) -> Result<()> {
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
+    if etic::launch::find_binary(etic::launch::BRIDGE_BINARY).is_err() {
+        return Err(crate::BadInput(
+            "the results include the loop across hosts, which needs etic-bridge beside \
+             etic-bench: build it with `cargo build --release --manifest-path bridge/Cargo.toml \
+             --target-dir target`"
+                .into(),
+        )
+        .into());
+    }
     match args.out.parent() {
         Some(dir) if !dir.as_os_str().is_empty() && !dir.is_dir() => Err(crate::BadInput(format!(
             "--out {}: the directory {} does not exist",
@@ -566,8 +575,26 @@ fn steps(args: &Args) -> Vec<Step> {
         title: "observers",
         args: strings(&["observers", "--speeds", "10,100", "--rounds", "2"]),
     });
+    steps.push(Step {
+        title: "the loop across hosts",
+        args: strings(&[
+            "loop",
+            "--speeds",
+            NETWORK_SPEEDS,
+            "--transport",
+            "shm,zenoh",
+            "--probe-seconds",
+            "10",
+            "--impulses",
+            &impulses,
+        ]),
+    });
     steps
 }
+
+/// Speeds of the shm-against-zenoh loop: past 100 no delay across the network is certified (the
+/// clock uncertainty alone is as wide as the slack).
+const NETWORK_SPEEDS: &str = "1,10,100";
 
 /// Runs each step in turn, saying on stderr which one and how long the run has taken so far.
 fn run_steps(steps: &[Step], started: std::time::Instant) -> Result<Vec<Value>> {
@@ -631,7 +658,78 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
         "\n## Recording and watching the loop (`etic bench observers --speeds 10,100 --rounds 2`)\n"
     );
     observers_section(&mut out, &outputs[7]);
+    let _ = writeln!(
+        out,
+        "\n## The loop across hosts against shared memory (`etic bench loop --speeds {NETWORK_SPEEDS} --transport shm,zenoh --probe-seconds 10 --impulses {}`)\n",
+        args.impulses
+    );
+    network_section(&mut out, &outputs[8]);
     out
+}
+
+/// The loop over one iceoryx2 domain and across two host domains over the Zenoh bridge, per
+/// speed, side by side.
+fn network_section(out: &mut String, l: &Value) {
+    let _ = writeln!(
+        out,
+        "The real loop at each speed over shared memory (shm) and across two host domains of this \
+         machine bridged over Zenoh on 127.0.0.1 (`etic run --hosts`), alternated, each until at \
+         least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \
+         than the clock uncertainty (not certified); the state and impulse hops are end to end \
+         (over the network for zenoh), the network hops one way between the bridges, p50 / p99 / \
+         max in wall microseconds; `clock` the uncertainty of the plant's clock at the end of the \
+         run (wall us).\n",
+        l["impulses_per_speed"]
+    );
+    let _ = writeln!(
+        out,
+        "| speed | via | events | violations (of events) | uncertain | max delay | state p50 / p99 | impulse p50 / p99 | net state | net impulse | clock | cores | machine |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let hop = |h: &Value| {
+        if h.is_object() {
+            format!("{} / {} / {}", us(&h["p50"]), us(&h["p99"]), us(&h["max"]))
+        } else {
+            "-".into()
+        }
+    };
+    for r in l["rows"].as_array().cloned().unwrap_or_default() {
+        let _ =
+            writeln!(
+            out,
+            "| {} | {} | {} | {} ({:.2}%) | {} | {} | {} / {} | {} / {} | {} | {} | {} | {:.2} | {:.3}% |",
+            r["speed"],
+            r["transport"].as_str().unwrap_or("?"),
+            r["events"],
+            r["violations"],
+            f(&r["violation_rate"]) * 100.0,
+            r["uncertain"],
+            opt(&r["max_delay"], 5),
+            us(&r["state_p50_ns"]),
+            us(&r["state_p99_ns"]),
+            us(&r["impulse_p50_ns"]),
+            us(&r["impulse_p99_ns"]),
+            hop(&r["net_state_ns"]),
+            hop(&r["net_impulse_ns"]),
+            opt(&r["clock_uncertainty_us"], 0),
+            f(&r["cores_used"]),
+            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
+        );
+    }
+    for (kind, highest) in l["highest_speed_without_violations_by_replicas"]
+        .as_object()
+        .cloned()
+        .unwrap_or_default()
+    {
+        let _ = writeln!(
+            out,
+            "\nHighest speed with zero violations over {} impulses, {kind}: **{}**.",
+            l["impulses_per_speed"],
+            highest
+                .as_f64()
+                .map_or("none".to_string(), |s| s.to_string())
+        );
+    }
 }
 
 /// Without an observer, recorded and watched, per speed: the summary over the rounds.
@@ -769,6 +867,40 @@ mod tests {
             out.contains("zero violations over 10 impulses, 2 replica(s): **none**"),
             "{out}"
         );
+    }
+
+    #[test]
+    fn the_network_section_sets_zenoh_beside_shm_with_the_network_hops() {
+        let mut out = String::new();
+        let row = |via: &str, net: Value| {
+            serde_json::json!({"speed": 10.0, "transport": via, "events": 300,
+                "violations": 3, "violation_rate": 0.01, "uncertain": 1, "max_delay": 0.0601,
+                "state_p50_ns": 150000, "state_p99_ns": 900000,
+                "impulse_p50_ns": 320000, "impulse_p99_ns": 1200000,
+                "net_state_ns": net.clone(), "net_impulse_ns": net,
+                "clock_uncertainty_us": 61.4, "cores_used": 0.61,
+                "machine_share_inside_stalls_longer_than_slack": 0.02})
+        };
+        let l: Value = serde_json::json!({
+            "impulses_per_speed": 300,
+            "rows": [row("shm", Value::Null),
+                     row("zenoh", serde_json::json!({"p50": 140000, "p99": 800000, "max": 2000000}))],
+            "highest_speed_without_violations_by_replicas": {"1": 1.0, "1 zenoh": null}
+        });
+        network_section(&mut out, &l);
+        assert!(
+            out.contains("| 10.0 | shm | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | - | - | 61 | 0.61 | 2.000% |"),
+            "{out}"
+        );
+        assert!(
+            out.contains("| 10.0 | zenoh | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | 140.0 / 800.0 / 2000.0 | 140.0 / 800.0 / 2000.0 |"),
+            "{out}"
+        );
+        assert!(
+            out.contains("over 300 impulses, 1 zenoh: **none**"),
+            "{out}"
+        );
+        assert!(out.contains("over 300 impulses, 1: **1**"), "{out}");
     }
 
     #[test]

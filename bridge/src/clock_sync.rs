@@ -91,6 +91,8 @@ pub struct Measured {
     pub offset: ClockOffset,
     /// The figures of the exchange.
     pub report: ClockReport,
+    /// The round trips it was made from, in order.
+    pub trips: Vec<RoundTrip>,
 }
 
 /// Times `rounds` round trips with the other host's [`serve`], `interval` apart, and bounds the
@@ -101,48 +103,79 @@ pub fn measure(
     rounds: usize,
     interval: Duration,
 ) -> Result<Measured, ClockSyncError> {
-    let probes = publisher(session, probe_key(run_id)).map_err(zenoh_error)?;
-    let answers = subscriber(session, answer_key(run_id), 64).map_err(zenoh_error)?;
-    // Until the other side has declared its subscriber, probes go nowhere: probe until answered.
-    let started = monotonic_ns();
-    let mut trips = Vec::with_capacity(rounds);
-    let mut number = 0u64;
-    while trips.len() < rounds {
-        if stop_requested() {
-            return Err(ClockSyncError::Stopped);
-        }
-        number += 1;
-        let sent = monotonic_ns();
-        probes
-            .put(encode_probe(number, sent).to_vec())
-            .wait()
-            .map_err(zenoh_error)?;
-        let patience = if trips.is_empty() {
-            Duration::from_millis(100)
-        } else {
-            ANSWER_TIMEOUT
-        };
-        match receive_answer(&answers, number, patience)? {
-            Some(trip) => trips.push(trip),
-            None if trips.is_empty()
-                && monotonic_ns() - started < FIRST_ANSWER_TIMEOUT.as_nanos() as u64 =>
-            {
-                continue
-            }
-            None => {
-                return Err(ClockSyncError::NoAnswer {
-                    run_id: run_id.to_string(),
-                    waited_s: if trips.is_empty() {
-                        FIRST_ANSWER_TIMEOUT.as_secs_f64()
-                    } else {
-                        ANSWER_TIMEOUT.as_secs_f64()
-                    },
-                })
-            }
-        }
-        std::thread::sleep(interval);
-    }
+    let trips = Prober::new(session, run_id)?.exchange(rounds, interval, FIRST_ANSWER_TIMEOUT)?;
     measured(run_id, &trips)
+}
+
+/// Times round trips with the other host's [`serve`], exchange after exchange, numbering its
+/// probes on from one to the next, so that a late answer to an earlier exchange is never taken
+/// for a later one's.
+pub struct Prober<'a> {
+    probes: zenoh::pubsub::Publisher<'a>,
+    answers: Subscriber,
+    run_id: String,
+    number: u64,
+}
+
+impl<'a> Prober<'a> {
+    /// Declares the probes' publisher and the answers' subscriber of run `run_id`.
+    pub fn new(session: &'a zenoh::Session, run_id: &str) -> Result<Self, ClockSyncError> {
+        Ok(Self {
+            probes: publisher(session, probe_key(run_id)).map_err(zenoh_error)?,
+            answers: subscriber(session, answer_key(run_id), 64).map_err(zenoh_error)?,
+            run_id: run_id.to_string(),
+            number: 0,
+        })
+    }
+
+    /// `rounds` round trips, `interval` apart. Until the other side has declared its
+    /// subscriber, probes go nowhere: the first is repeated until answered, for at most
+    /// `first_within`.
+    pub fn exchange(
+        &mut self,
+        rounds: usize,
+        interval: Duration,
+        first_within: Duration,
+    ) -> Result<Vec<RoundTrip>, ClockSyncError> {
+        let started = monotonic_ns();
+        let mut trips = Vec::with_capacity(rounds);
+        while trips.len() < rounds {
+            if stop_requested() {
+                return Err(ClockSyncError::Stopped);
+            }
+            self.number += 1;
+            let sent = monotonic_ns();
+            self.probes
+                .put(encode_probe(self.number, sent).to_vec())
+                .wait()
+                .map_err(zenoh_error)?;
+            let patience = if trips.is_empty() {
+                Duration::from_millis(100)
+            } else {
+                ANSWER_TIMEOUT
+            };
+            match receive_answer(&self.answers, self.number, patience)? {
+                Some(trip) => trips.push(trip),
+                None if trips.is_empty()
+                    && monotonic_ns() - started < first_within.as_nanos() as u64 =>
+                {
+                    continue
+                }
+                None => {
+                    return Err(ClockSyncError::NoAnswer {
+                        run_id: self.run_id.clone(),
+                        waited_s: if trips.is_empty() {
+                            first_within.as_secs_f64()
+                        } else {
+                            ANSWER_TIMEOUT.as_secs_f64()
+                        },
+                    })
+                }
+            }
+            std::thread::sleep(interval);
+        }
+        Ok(trips)
+    }
 }
 
 /// The answer to probe `number`, stamped on arrival, or `None` after `patience`; answers to
@@ -172,7 +205,7 @@ fn receive_answer(
     }
 }
 
-/// The offset the round trips `trips` bound, and the exchange's figures on it.
+/// The offset the round trips `trips` bound, the exchange's figures on it, and the trips.
 pub fn measured(run_id: &str, trips: &[RoundTrip]) -> Result<Measured, ClockSyncError> {
     let offset = ClockOffset::estimate(trips, DRIFT_PPM)?;
     let (mut round_trip, mut there, mut back) = (
@@ -197,8 +230,14 @@ pub fn measured(run_id: &str, trips: &[RoundTrip]) -> Result<Measured, ClockSync
         one_way_back_ns: back.summary(),
         measured_at_ns: offset.at_local_ns,
         drift_ppm: DRIFT_PPM,
+        refreshed: Vec::new(),
+        inconsistent: 0,
     };
-    Ok(Measured { offset, report })
+    Ok(Measured {
+        offset,
+        report,
+        trips: trips.to_vec(),
+    })
 }
 
 fn encode_probe(number: u64, sent: u64) -> [u8; 16] {

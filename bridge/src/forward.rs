@@ -9,9 +9,9 @@
 
 use crate::clock_sync;
 use crate::link::{self, Subscriber};
-use etic_common::ipc::bridge_report::{BridgeReport, HostSide};
+use etic_common::ipc::bridge_report::{BridgeReport, ClockPoint, HostSide, ImpulseClock};
 use etic_common::ipc::clock::monotonic_ns;
-use etic_common::ipc::clock_offset::ClockOffset;
+use etic_common::ipc::clock_offset::{ClockOffset, RoundTrip};
 use etic_common::ipc::host_stamps::HostMessage;
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
@@ -24,6 +24,7 @@ use iceoryx2::prelude::ipc;
 use iceoryx2::prelude::Node;
 use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::Mutex;
 use std::time::Duration;
 use zenoh::Wait;
 
@@ -69,6 +70,22 @@ pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
 
 /// Round trips timed before the run (back to back: about 20 ms on loopback).
 pub const CLOCK_ROUNDS: usize = 200;
+
+/// Wall time between two measurements of the offset during the run: 100 ppm of drift widens the
+/// uncertainty by 0.1 ms a second, as much as the whole exchange's own on loopback, and past the
+/// slack at speed 10 (0.78 ms of wall time) within 8 s.
+pub const CLOCK_REFRESH: Duration = Duration::from_secs(1);
+
+/// Round trips of each measurement during the run, back to back.
+const REFRESH_ROUNDS: usize = 10;
+
+/// The newest round trips an estimate during the run is made from (each widened by the drift to
+/// the newest): 20 s of refreshes after the first exchange's 200.
+const CLOCK_WINDOW: usize = 400;
+
+/// How long a measurement during the run waits for its first answer: past it, the other host's
+/// bridge has stopped answering, which happens only as the run ends.
+const REFRESH_PATIENCE: Duration = Duration::from_millis(300);
 
 /// Why a bridge could not carry the run.
 #[derive(Debug, thiserror::Error)]
@@ -172,6 +189,7 @@ pub fn run_plant_side(
                 impulses,
                 state_hop_ns: None,
                 impulse_hop_ns: Some(impulse_hop.summary()),
+                impulse_clocks: Vec::new(),
             })
         })();
         finished.store(true, Ordering::Relaxed);
@@ -281,18 +299,18 @@ pub fn run_control_side(
     session: &zenoh::Session,
     ctx: &RunContext,
 ) -> Result<BridgeReport, BridgeError> {
-    let clock = clock_sync::measure(
-        session,
-        &ctx.settings.run_id.to_string(),
-        CLOCK_ROUNDS,
-        Duration::ZERO,
-    )?;
-    let offset = clock.offset;
+    let run_id = ctx.settings.run_id.to_string();
+    let mut clock = clock_sync::measure(session, &run_id, CLOCK_ROUNDS, Duration::ZERO)?;
+    let offset = LiveOffset(Mutex::new(clock.offset));
     let ready = publisher(session, key(ctx, "ready"))?;
     let (trigger_there, actuator_there) = (AtomicBool::new(false), AtomicBool::new(false));
     let states_carried = AtomicU64::new(0);
     let states_done = AtomicBool::new(false);
+    let carried_all = AtomicBool::new(false);
+    let first_trips = std::mem::take(&mut clock.trips);
     std::thread::scope(|scope| {
+        let keeper =
+            scope.spawn(|| keep_the_clock(session, &run_id, &offset, first_trips, &carried_all));
         let states = scope.spawn(|| {
             let result =
                 states_into_control_host(session, ctx, &offset, &trigger_there, &states_carried);
@@ -324,18 +342,92 @@ pub fn run_control_side(
             }
             Ok(())
         })();
-        let (states, state_hop) = states.join().expect("the state thread panicked")?;
-        let impulses = impulses.join().expect("the impulse thread panicked")?;
+        let states = states.join().expect("the state thread panicked");
+        let impulses = impulses.join().expect("the impulse thread panicked");
+        carried_all.store(true, Ordering::Relaxed);
+        let (refreshed, inconsistent) = keeper.join().expect("the clock thread panicked");
+        let (states, state_hop) = states?;
+        let (impulses, impulse_clocks) = impulses?;
         said?;
+        let mut report = clock.report;
+        report.refreshed = refreshed;
+        report.inconsistent = inconsistent;
         Ok(BridgeReport {
             side: HostSide::Control,
-            clock: Some(clock.report),
+            clock: Some(report),
             states,
             impulses,
             state_hop_ns: Some(state_hop.summary()),
             impulse_hop_ns: None,
+            impulse_clocks,
         })
     })
+}
+
+/// The offset the control host's bridge carries instants with: measured again every
+/// [`CLOCK_REFRESH`] of the run, and replaced whenever the new estimate is narrower than the one
+/// in use has become with the drift.
+struct LiveOffset(Mutex<ClockOffset>);
+
+impl LiveOffset {
+    fn now(&self) -> ClockOffset {
+        *self
+            .0
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+    }
+}
+
+/// Measures the offset every [`CLOCK_REFRESH`] until `done`, from the newest [`CLOCK_WINDOW`]
+/// round trips (the first exchange's `trips` among them at first), and puts each estimate that
+/// beats the one in use into `offset`; returns the estimates put, and how many measurements bound
+/// no offset. Ends early, quietly, when the other host's bridge stops answering: the run is
+/// ending.
+fn keep_the_clock(
+    session: &zenoh::Session,
+    run_id: &str,
+    offset: &LiveOffset,
+    mut trips: Vec<RoundTrip>,
+    done: &AtomicBool,
+) -> (Vec<ClockPoint>, u64) {
+    let (mut points, mut inconsistent) = (Vec::new(), 0);
+    let Ok(mut prober) = clock_sync::Prober::new(session, run_id) else {
+        return (points, inconsistent);
+    };
+    let mut next = std::time::Instant::now() + CLOCK_REFRESH;
+    while !done.load(Ordering::Relaxed) && !stop_requested() {
+        let now = std::time::Instant::now();
+        if now < next {
+            std::thread::sleep((next - now).min(Duration::from_millis(50)));
+            continue;
+        }
+        next += CLOCK_REFRESH;
+        let Ok(more) = prober.exchange(REFRESH_ROUNDS, Duration::ZERO, REFRESH_PATIENCE) else {
+            break;
+        };
+        trips.extend(more);
+        let old = trips.len().saturating_sub(CLOCK_WINDOW);
+        trips.drain(..old);
+        let Ok(estimate) = ClockOffset::estimate(&trips, clock_sync::DRIFT_PPM) else {
+            inconsistent += 1;
+            continue;
+        };
+        let mut in_use = offset
+            .0
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        if estimate.uncertainty_ns
+            <= in_use.uncertainty_at(estimate.at_local_ns, clock_sync::DRIFT_PPM)
+        {
+            *in_use = estimate;
+            points.push(ClockPoint {
+                measured_at_ns: estimate.at_local_ns,
+                offset_ns: estimate.offset_ns,
+                uncertainty_ns: estimate.uncertainty_ns,
+            });
+        }
+    }
+    (points, inconsistent)
 }
 
 /// The plant host's samples, published here with their instants on this host's clock, until
@@ -343,7 +435,7 @@ pub fn run_control_side(
 fn states_into_control_host(
     session: &zenoh::Session,
     ctx: &RunContext,
-    offset: &ClockOffset,
+    offset: &LiveOffset,
     trigger_there: &AtomicBool,
     carried: &AtomicU64,
 ) -> Result<(u64, LatencyHistogram), BridgeError> {
@@ -370,6 +462,7 @@ fn states_into_control_host(
         let Some(mut sample) = next_message::<StateSample>(&from)? else {
             continue;
         };
+        let offset = offset.now();
         sample.map_instants(|there| offset.to_local(there));
         hop.record(monotonic_ns() as i64 - sample.send_ns as i64);
         states.send(sample)?;
@@ -386,18 +479,18 @@ fn states_into_control_host(
 }
 
 /// The actuator's impulses, sent to the plant's host with their instants on its clock, until the
-/// actuator has left after the last sample.
+/// actuator has left after the last sample; with the uncertainty each was carried with.
 fn impulses_out_of_control_host(
     session: &zenoh::Session,
     ctx: &RunContext,
-    offset: &ClockOffset,
+    offset: &LiveOffset,
     actuator_there: &AtomicBool,
     states_done: &AtomicBool,
-) -> Result<u64, BridgeError> {
+) -> Result<(u64, Vec<ImpulseClock>), BridgeError> {
     let node = bridge_node(ctx, IMPULSE_CHANNEL)?;
     let impulses = Inbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
     let out = publisher(session, key(ctx, "impulse"))?;
-    let (mut carried, mut seen) = (0, false);
+    let (mut carried, mut seen, mut clocks) = (0, false, Vec::new());
     while !stop_requested() {
         let there = impulses.senders() > 0;
         actuator_there.store(there, Ordering::Relaxed);
@@ -411,12 +504,17 @@ fn impulses_out_of_control_host(
             if impulse.flags & IMPULSE_ANNOUNCE != 0 {
                 continue;
             }
+            let offset = offset.now();
             impulse.map_instants(|here| offset.to_remote(here));
             out.put(impulse.to_bytes()).wait().map_err(zenoh_error)?;
+            clocks.push(ImpulseClock {
+                k: impulse.k,
+                uncertainty_ns: offset.uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
+            });
             carried += 1;
         } else if seen && !there && states_done.load(Ordering::Relaxed) {
             break;
         }
     }
-    Ok(carried)
+    Ok((carried, clocks))
 }

@@ -79,17 +79,22 @@ fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     for hop in ["state_hop_ns", "impulse_hop_ns"] {
         assert!(network[hop]["count"].as_u64().unwrap() > 0, "{network}");
     }
-    // Each applied impulse is on time only if it is by more than the clock uncertainty at the
-    // end of the run (the largest), and never below tau.
+    // The offset measured again about every second of the run, each measurement consistent
+    // with the ones before.
+    assert_eq!(clock["inconsistent"], 0, "{clock}");
+    // Each applied impulse is on time only if it is by more than its clock uncertainty, never
+    // above the verdict's (the largest), and never below tau.
     let verdict = &report["verdict"];
     let tau = report["params"]["tau"].as_f64().unwrap();
     let tau_max = verdict["tau_max"].as_f64().unwrap();
-    let doubt = verdict["clock_uncertainty"].as_f64().unwrap();
-    assert!(doubt > 0.0 && doubt < tau_max - tau, "{verdict}");
+    let largest = verdict["clock_uncertainty"].as_f64().unwrap();
+    assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
     for e in report["events"].as_array().unwrap() {
         let Some(delay) = e["real_delay"].as_f64() else {
             continue;
         };
+        let doubt = e["clock_uncertainty"].as_f64().unwrap();
+        assert!(doubt > 0.0 && doubt <= largest, "{e}");
         assert!(delay >= tau - 1e-9, "{e}");
         match e["outcome"].as_str().unwrap() {
             "on_time" => assert!(delay < tau_max, "{e}"),
@@ -120,6 +125,14 @@ fn etic_run_hosts_keeps_the_guarantee_across_the_bridge() {
     assert_eq!(out.status.code(), Some(0), "{stderr}\n{}", report["stop"]);
     assert_eq!(report["params"]["hosts"], true);
     check_the_network_and_the_classes(&report, &run_id);
+    // 10 s of wall time: the offset narrowed again during the run, so the uncertainty of the
+    // later impulses is the refreshed one, not the first exchange's grown by 1 ms of drift.
+    let clock = &report["network"]["clock"];
+    assert!(clock["refreshed"].as_array().unwrap().len() >= 2, "{clock}");
+    let largest = report["verdict"]["clock_uncertainty"].as_f64().unwrap();
+    let first = clock["uncertainty_ns"].as_f64().unwrap() * 1e-9 * 0.25;
+    let drifted = first + 100e-6 * 10.0 * 0.25;
+    assert!(largest < drifted, "{largest} against {drifted}: {clock}");
     let accounting = &report["accounting"];
     assert!(accounting["on_time"].as_u64().unwrap() >= 2, "{accounting}");
     for zero in ["late", "uncertain", "lost"] {

@@ -61,6 +61,36 @@ pub struct ClockReport {
     pub measured_at_ns: u64,
     /// How far apart the two clocks may run [parts per million].
     pub drift_ppm: f64,
+    /// The offset measured again during the run, each time it came out narrower than the one
+    /// in use had become with the drift (the first exchange is the fields above).
+    #[serde(default)]
+    pub refreshed: Vec<ClockPoint>,
+    /// Measurements during the run whose round trips bound no offset together with the ones
+    /// before (the clocks drifted apart faster than `drift_ppm`, or a stamp was wrong): each
+    /// one makes every certification after it suspect.
+    #[serde(default)]
+    pub inconsistent: u64,
+}
+
+/// One estimate of the offset during the run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ClockPoint {
+    /// When it was made, on the measuring host's clock [ns].
+    pub measured_at_ns: u64,
+    /// The other host's clock minus this one's [ns].
+    pub offset_ns: f64,
+    /// Its uncertainty then [ns].
+    pub uncertainty_ns: f64,
+}
+
+/// How uncertain one impulse's instants were when the control host's bridge carried them onto
+/// the plant's clock: the offset in use, widened by the drift since it was measured.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ImpulseClock {
+    /// The impulse's event number.
+    pub k: u64,
+    /// The uncertainty of its instants on the plant's clock [ns].
+    pub uncertainty_ns: f64,
 }
 
 impl ClockReport {
@@ -87,6 +117,9 @@ pub struct BridgeReport {
     pub state_hop_ns: Option<LatencySummary>,
     /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
     pub impulse_hop_ns: Option<LatencySummary>,
+    /// On the control host: each impulse's clock uncertainty as it was carried.
+    #[serde(default)]
+    pub impulse_clocks: Vec<ImpulseClock>,
 }
 
 #[cfg(test)]
@@ -107,6 +140,8 @@ mod tests {
             one_way_back_ns: summary,
             measured_at_ns: 0,
             drift_ppm: 100.0,
+            refreshed: Vec::new(),
+            inconsistent: 0,
         };
         assert_eq!(clock.uncertainty_after_ns(-5.0), 40_000.0);
         // 100 ppm of 10 s is 1 ms.

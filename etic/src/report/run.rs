@@ -5,7 +5,7 @@ use crate::launch::LaunchOutcome;
 use crate::report::{
     fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
 };
-use etic_common::ipc::bridge_report::{ClockReport, HostSide};
+use etic_common::ipc::bridge_report::{ClockReport, HostSide, ImpulseClock};
 use etic_common::ipc::clock::ModelClock;
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
@@ -42,6 +42,10 @@ pub struct RunEvent {
     pub t_snapshot: f64,
     /// What became of it.
     pub outcome: EventOutcome,
+    /// Across hosts: how uncertain its real delay is for the clocks' offset [model s] (left out
+    /// on one host).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub clock_uncertainty: Option<f64>,
     /// With replicas: which replica of each hop was first, and by how much the other trailed.
     #[serde(flatten)]
     pub replicas: Option<ReplicaRecord>,
@@ -210,9 +214,9 @@ pub struct RunVerdict {
     pub max_delay: Option<f64>,
     /// `tau_max - max_delay`.
     pub slack: Option<f64>,
-    /// Across hosts: how uncertain the real delays are for the clocks' offset [model s], at the
-    /// end of the run (the largest; `null` on one host). An impulse is certified on time only if
-    /// it is by more than this.
+    /// Across hosts: how uncertain the real delays are for the clocks' offset [model s], the
+    /// largest of any impulse (`null` on one host). An impulse is certified on time only if it
+    /// is by more than its own (`events[].clock_uncertainty`).
     pub clock_uncertainty: Option<f64>,
     /// Impulses applied below `tau_max` by no more than the clock uncertainty.
     pub uncertain: u64,
@@ -361,6 +365,10 @@ pub struct NetworkReport {
     pub impulses: [Option<u64>; 2],
     /// Each bridge, the plant's first.
     pub bridges: Vec<BridgeEntry>,
+    /// Each impulse's clock uncertainty as the control host's bridge carried it (in the events,
+    /// as `clock_uncertainty`).
+    #[serde(skip)]
+    pub impulse_clocks: Vec<ImpulseClock>,
 }
 
 /// One bridge process.
@@ -394,6 +402,7 @@ impl NetworkReport {
             clock: control.and_then(|c| c.clock.clone()),
             state_hop_ns: control.and_then(|c| c.state_hop_ns),
             impulse_hop_ns: plant.and_then(|p| p.impulse_hop_ns),
+            impulse_clocks: control.map_or_else(Vec::new, |c| c.impulse_clocks.clone()),
             states: [plant.map(|p| p.states), control.map(|c| c.states)],
             impulses: [control.map(|c| c.impulses), plant.map(|p| p.impulses)],
             bridges: network
@@ -413,15 +422,20 @@ impl NetworkReport {
 
 /// How uncertain the real delays of a run across hosts are: the plant applies each impulse at
 /// the actuator's fire instant carried onto its clock over the measured offset, which is only
-/// known to within the exchange's uncertainty, widened by the clocks' drift since.
-#[derive(Debug, Clone, Copy)]
+/// known to within the exchange's uncertainty, widened by the clocks' drift since. The control
+/// host's bridge says, per impulse, how uncertain the offset it carried it with was (measured
+/// again every second of the run); an impulse it did not list gets the first exchange's
+/// uncertainty widened by the drift since, never less than the one in use was.
+#[derive(Debug, Clone)]
 struct ClockUncertainty {
-    /// At the exchange [wall ns]; infinite when the exchange never completed.
+    /// At the first exchange [wall ns]; infinite when the exchange never completed.
     at_exchange_ns: f64,
     drift_ppm: f64,
-    /// The exchange's end in model time.
+    /// The first exchange's end in model time.
     exchange_t: f64,
     speed: f64,
+    /// Each impulse's, by event number [wall ns].
+    per_impulse: std::collections::HashMap<u64, f64>,
 }
 
 impl ClockUncertainty {
@@ -431,6 +445,7 @@ impl ClockUncertainty {
             drift_ppm: 0.0,
             exchange_t: 0.0,
             speed,
+            per_impulse: Default::default(),
         };
         let (Some(exchange), Some(clock)) = (&network.clock, clock) else {
             return unknown;
@@ -443,13 +458,26 @@ impl ClockUncertainty {
             drift_ppm: exchange.drift_ppm,
             exchange_t: clock.model_at(on_plant_clock.max(0.0) as u64),
             speed,
+            per_impulse: network
+                .impulse_clocks
+                .iter()
+                .map(|c| (c.k, c.uncertainty_ns))
+                .collect(),
         }
     }
 
-    /// At model time `t` [model s].
+    /// Of an instant carried with the first exchange's offset at model time `t` [model s].
     fn at(&self, t: f64) -> f64 {
         let elapsed_ns = (t - self.exchange_t).max(0.0) / self.speed * 1e9;
         (self.at_exchange_ns + self.drift_ppm * 1e-6 * elapsed_ns) * 1e-9 * self.speed
+    }
+
+    /// Of impulse `k`, applied at model time `t` [model s].
+    fn of_impulse(&self, k: u64, t: f64) -> f64 {
+        match self.per_impulse.get(&k) {
+            Some(ns) => ns * 1e-9 * self.speed,
+            None => self.at(t),
+        }
     }
 }
 
@@ -483,7 +511,13 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let uncertainty = network
         .as_ref()
         .map(|n| ClockUncertainty::of(n, launched.clock, ctx.settings.speed));
-    let events = run_events(s, &analysis, &parts, &launched.journal, uncertainty);
+    let events = run_events(
+        s,
+        &analysis,
+        &parts,
+        &launched.journal,
+        uncertainty.as_ref(),
+    );
     let real_delay = real_delay(&parts.applied);
     let accounting = accounting(&events, parts.trigger.as_ref());
     let stop = run_stop(launched, plant);
@@ -496,7 +530,9 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         &stop,
         (
             real_delay.map(|d| d.max),
-            uncertainty.map(|u| u.at(parts.final_time)),
+            uncertainty
+                .as_ref()
+                .map(|u| largest_uncertainty(u, &parts.applied, parts.final_time)),
         ),
     );
     let histograms = histograms(launched);
@@ -709,7 +745,7 @@ fn run_events(
     analysis: &Analysis,
     parts: &Parts,
     journal: &crate::launch::JournalAccounting,
-    uncertainty: Option<ClockUncertainty>,
+    uncertainty: Option<&ClockUncertainty>,
 ) -> Vec<RunEvent> {
     let deadline = etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max);
     let Some(trigger) = &parts.trigger else {
@@ -731,7 +767,11 @@ fn run_events(
         .iter()
         .map(|e| {
             let imp = parts.applied.iter().find(|a| a.k == e.k);
+            let doubt = imp
+                .zip(uncertainty)
+                .map(|(a, u)| u.of_impulse(a.k, a.t_apply));
             RunEvent {
+                clock_uncertainty: doubt,
                 event: crate::closed_loop::simulate::EventRecord {
                     k: e.k,
                     t_event: e.t_event,
@@ -748,8 +788,7 @@ fn run_events(
                 }),
                 outcome: match (imp, analysis.tau_max) {
                     (Some(a), Some(tm)) if a.real_delay < tm => {
-                        let doubt = uncertainty.map_or(0.0, |u| u.at(a.t_apply));
-                        if a.real_delay + doubt < tm {
+                        if a.real_delay + doubt.unwrap_or(0.0) < tm {
                             EventOutcome::OnTime
                         } else {
                             EventOutcome::Uncertain
@@ -764,6 +803,16 @@ fn run_events(
             }
         })
         .collect()
+}
+
+/// The largest clock uncertainty of the impulses `applied` [model s]; without one, that of an
+/// instant carried at the run's end with the first exchange's offset.
+fn largest_uncertainty(u: &ClockUncertainty, applied: &[AppliedImpulse], end: f64) -> f64 {
+    applied
+        .iter()
+        .map(|a| u.of_impulse(a.k, a.t_apply))
+        .reduce(f64::max)
+        .unwrap_or_else(|| u.at(end))
 }
 
 /// Which replicas carried an event (`None` without replicas): of its `copies` (trigger replica
@@ -1163,11 +1212,20 @@ fn write_network(out: &mut String, n: &NetworkReport, v: &RunVerdict) {
     }
     let _ = writeln!(out, "{}", hop("net state", &n.state_hop_ns));
     let _ = writeln!(out, "{}", hop("net impulse", &n.impulse_hop_ns));
+    let (refreshed, inconsistent) = n
+        .clock
+        .as_ref()
+        .map_or((0, 0), |c| (c.refreshed.len(), c.inconsistent));
     let _ = writeln!(
         out,
-        "  clock uncertainty at the end {} model s: {} impulses on time by less than it (not \
-         certified)",
+        "  clock uncertainty of an impulse at most {} model s (offset narrowed {refreshed} times \
+         during the run{}); {} impulses on time by less than theirs (not certified)",
         fmt_opt(v.clock_uncertainty),
+        if inconsistent > 0 {
+            format!(", {inconsistent} measurements INCONSISTENT with 100 ppm of drift")
+        } else {
+            String::new()
+        },
         v.uncertain
     );
 }
