@@ -461,11 +461,18 @@ fn any_program_of_the_protocol_runs_by_plant_cmd_etics_own_plant_included() {
         "{} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
         role_bin("plant").display()
     );
-    // Speed 1, not 2: 7.8 ms of wall slack, not 3.9 ms, which a stall of the host's failed.
-    let out = run_with_plant_cmd(&id, &command, &["--speed", "1", "--horizon", "4"]);
+    // Speed 0.5: 15.6 ms of wall slack. At speed 2 (3.9 ms) and at speed 1 (7.8 ms) the whole
+    // suite on two cores of a host that stalls a CPU for up to 20-35 ms failed it, each once.
+    let out = run_with_plant_cmd(&id, &command, &["--speed", "0.5", "--horizon", "4"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
     let r = json(&out);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stderr}\n{}\n{}",
+        r["verdict"],
+        r["accounting"]
+    );
     assert_eq!(r["plant_command"], command.as_str());
     assert_eq!(r["detection"], "dense");
     assert_eq!(r["verdict"]["guarantee_held"], true, "{}", r["verdict"]);
