@@ -380,15 +380,22 @@ fn loop_section(out: &mut String, l: &Value) {
             opt(&r["amplification_vs_both_cpus"], 2)
         );
     }
-    let by_replicas = l["highest_speed_without_violations_by_replicas"]
+    write_highest(out, l, |replicas| format!("{replicas} replica(s)"));
+}
+
+/// The highest speed without a violation of each kind of run of the loop benchmark `l`, each
+/// kind as `name` says it.
+fn write_highest(out: &mut String, l: &Value, name: impl Fn(&str) -> String) {
+    for (kind, highest) in l["highest_speed_without_violations_by_replicas"]
         .as_object()
         .cloned()
-        .unwrap_or_default();
-    for (replicas, highest) in by_replicas {
+        .unwrap_or_default()
+    {
         let _ = writeln!(
             out,
-            "\nHighest speed with zero violations over {} impulses, {replicas} replica(s): **{}**.",
+            "\nHighest speed with zero violations over {} impulses, {}: **{}**.",
             l["impulses_per_speed"],
+            name(&kind),
             highest
                 .as_f64()
                 .map_or("none".to_string(), |s| s.to_string())
@@ -716,20 +723,7 @@ fn network_section(out: &mut String, l: &Value) {
             f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
         );
     }
-    for (kind, highest) in l["highest_speed_without_violations_by_replicas"]
-        .as_object()
-        .cloned()
-        .unwrap_or_default()
-    {
-        let _ = writeln!(
-            out,
-            "\nHighest speed with zero violations over {} impulses, {kind}: **{}**.",
-            l["impulses_per_speed"],
-            highest
-                .as_f64()
-                .map_or("none".to_string(), |s| s.to_string())
-        );
-    }
+    write_highest(out, l, str::to_string);
 }
 
 /// Without an observer, recorded and watched, per speed: the summary over the rounds.

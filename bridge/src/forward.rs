@@ -22,46 +22,20 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL};
 use iceoryx2::prelude::ipc;
 use iceoryx2::prelude::Node;
-use serde::Serialize;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
 use zenoh::Wait;
 
-/// Which host this bridge stands on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, Serialize)]
-#[serde(rename_all = "lowercase")]
-pub enum BridgeSide {
-    /// The plant's host: its clock is the run's reference.
-    Plant,
-    /// The trigger's and the actuator's host.
-    Control,
-}
-
-impl BridgeSide {
-    /// The side, as reports name it.
-    pub fn host(self) -> HostSide {
-        match self {
-            Self::Plant => HostSide::Plant,
-            Self::Control => HostSide::Control,
-        }
-    }
-
-    /// The host, as a message names it.
-    pub fn host_name(self) -> &'static str {
-        self.host().host_name()
-    }
-
-    /// Carries the run on this side ([`run_plant_side`] or [`run_control_side`]).
-    pub fn carry(
-        self,
-        session: &zenoh::Session,
-        ctx: &RunContext,
-    ) -> Result<BridgeReport, BridgeError> {
-        match self {
-            Self::Plant => run_plant_side(session, ctx),
-            Self::Control => run_control_side(session, ctx),
-        }
+/// Carries the run on the host of `side` ([`run_plant_side`] or [`run_control_side`]).
+pub fn carry(
+    side: HostSide,
+    session: &zenoh::Session,
+    ctx: &RunContext,
+) -> Result<BridgeReport, BridgeError> {
+    match side {
+        HostSide::Plant => run_plant_side(session, ctx),
+        HostSide::Control => run_control_side(session, ctx),
     }
 }
 

@@ -35,7 +35,7 @@ enum Command {
     Run {
         /// Which host this is: the plant's, or the trigger's and the actuator's.
         #[arg(long, value_enum)]
-        side: etic_bridge::forward::BridgeSide,
+        side: etic_common::ipc::bridge_report::HostSide,
         /// The host's domain when one machine plays both hosts (as the role binaries' --host).
         #[arg(long, value_name = "TAG")]
         host: Option<String>,
@@ -130,7 +130,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ctx.settings.run_id,
                 side.host_name()
             );
-            let report = side.carry(&session, &ctx);
+            let report = etic_bridge::forward::carry(side, &session, &ctx);
             let _ = zenoh::Wait::wait(session.close());
             // The bridge's nodes are gone: the last of the host's processes to leave takes the
             // domain's segment with it, whichever it is.

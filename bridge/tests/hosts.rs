@@ -11,10 +11,6 @@ use std::time::{Duration, Instant};
 mod support;
 use support::{main_binary, shm_files, spawn, wait_with_timeout};
 
-fn binary(name: &str) -> PathBuf {
-    main_binary(name)
-}
-
 /// `etic run --hosts --json --run-id RUN_ID` with `flags`, once it has ended: its output, and
 /// its report (stdout being exactly one JSON document).
 fn run_across_hosts(run_id: &str, flags: &[&str]) -> (Output, Value) {
@@ -26,7 +22,7 @@ fn run_across_hosts(run_id: &str, flags: &[&str]) -> (Output, Value) {
 }
 
 fn etic(args: &[&str]) -> Command {
-    let mut c = Command::new(binary("etic"));
+    let mut c = Command::new(main_binary("etic"));
     c.args(args);
     c
 }
@@ -336,7 +332,7 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
     // The main workspace's binaries alone, without the bridge, and nothing on PATH.
     let dir = private_dir();
     for name in ["etic", "plant", "trigger", "actuator"] {
-        std::fs::copy(binary(name), dir.join(name)).unwrap();
+        std::fs::copy(main_binary(name), dir.join(name)).unwrap();
     }
     let run_id = format!("thnobridge{}", std::process::id());
     let out = Command::new(dir.join("etic"))

@@ -6,7 +6,7 @@ use crate::ipc::latency::LatencySummary;
 use serde::{Deserialize, Serialize};
 
 /// Which host of a networked run a process stands on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "lowercase")]
 pub enum HostSide {
     /// The plant's host: its clock is the run's reference.

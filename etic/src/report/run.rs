@@ -5,7 +5,7 @@ use crate::launch::LaunchOutcome;
 use crate::report::{
     fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
 };
-use etic_common::ipc::bridge_report::{ClockReport, HostSide, ImpulseClock};
+use etic_common::ipc::bridge_report::{ClockReport, HostSide};
 use etic_common::ipc::clock::ModelClock;
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
@@ -365,10 +365,6 @@ pub struct NetworkReport {
     pub impulses: [Option<u64>; 2],
     /// Each bridge, the plant's first.
     pub bridges: Vec<BridgeEntry>,
-    /// Each impulse's clock uncertainty as the control host's bridge carried it (in the events,
-    /// as `clock_uncertainty`).
-    #[serde(skip)]
-    pub impulse_clocks: Vec<ImpulseClock>,
 }
 
 /// One bridge process.
@@ -402,7 +398,6 @@ impl NetworkReport {
             clock: control.and_then(|c| c.clock.clone()),
             state_hop_ns: control.and_then(|c| c.state_hop_ns),
             impulse_hop_ns: plant.and_then(|p| p.impulse_hop_ns),
-            impulse_clocks: control.map_or_else(Vec::new, |c| c.impulse_clocks.clone()),
             states: [plant.map(|p| p.states), control.map(|c| c.states)],
             impulses: [control.map(|c| c.impulses), plant.map(|p| p.impulses)],
             bridges: network
@@ -439,7 +434,8 @@ struct ClockUncertainty {
 }
 
 impl ClockUncertainty {
-    fn of(network: &NetworkReport, clock: Option<ModelClock>, speed: f64) -> Self {
+    /// From the control host's bridge's report in `network`, on the run's `clock`.
+    fn of(network: &crate::launch::NetworkOutcome, clock: Option<ModelClock>, speed: f64) -> Self {
         let unknown = Self {
             at_exchange_ns: f64::INFINITY,
             drift_ppm: 0.0,
@@ -447,7 +443,15 @@ impl ClockUncertainty {
             speed,
             per_impulse: Default::default(),
         };
-        let (Some(exchange), Some(clock)) = (&network.clock, clock) else {
+        let control = network
+            .bridges
+            .iter()
+            .find(|b| b.side == HostSide::Control)
+            .and_then(|b| b.report.as_ref());
+        let (Some((exchange, impulse_clocks)), Some(clock)) = (
+            control.and_then(|c| Some((c.clock.as_ref()?, &c.impulse_clocks))),
+            clock,
+        ) else {
             return unknown;
         };
         // The exchange's end on the plant's clock, the run's: the offset is the plant's host's
@@ -458,8 +462,7 @@ impl ClockUncertainty {
             drift_ppm: exchange.drift_ppm,
             exchange_t: clock.model_at(on_plant_clock.max(0.0) as u64),
             speed,
-            per_impulse: network
-                .impulse_clocks
+            per_impulse: impulse_clocks
                 .iter()
                 .map(|c| (c.k, c.uncertainty_ns))
                 .collect(),
@@ -508,7 +511,8 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let parts = Parts::of(launched, &ctx.settings);
     let plant = parts.plant.as_ref();
     let network = launched.network.as_ref().map(NetworkReport::of);
-    let uncertainty = network
+    let uncertainty = launched
+        .network
         .as_ref()
         .map(|n| ClockUncertainty::of(n, launched.clock, ctx.settings.speed));
     let events = run_events(
