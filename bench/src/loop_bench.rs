@@ -518,6 +518,7 @@ fn run_speed(
         plant_replicas: Some(plant_replicas),
         realtime: realtime.then_some(true),
         hosts: kind.zenoh.then_some(true),
+        split: None,
     };
     let settings = run_args
         .validate(scenario)

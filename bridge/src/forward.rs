@@ -1,27 +1,32 @@
-//! The run's channels carried between two hosts over Zenoh: the plant's host (its domain holds
-//! the plant) and the control host (the trigger and the actuator). Each side's bridge stands in,
-//! in its own host's domain, for the processes of the other: on the plant's host it subscribes
-//! to the state channel as the trigger would and publishes impulses as the actuator; on the
-//! control host it publishes states as the plant and subscribes to impulses. The control host's
-//! bridge measures the other host's clock first and carries every instant across it: samples
-//! onto its own clock as they come in, impulses onto the plant's as they go out, so each host's
-//! processes see instants of their own clock only.
+//! The run's channels carried between two hosts over Zenoh: the plant's host and the control
+//! host, which roles stand on which by the run's split. Every channel between a role of one host
+//! and a role of the other crosses: on the host of its sender the bridge stands in for the
+//! receiver (reads the channel and puts each message on Zenoh), on the host of its receiver for
+//! the sender (takes each message off Zenoh and publishes it). The control host's bridge
+//! measures the other host's clock first and carries every instant across it: messages onto its
+//! own clock as they come in, onto the plant's as they go out, so each host's processes see
+//! instants of their own clock only.
 
 use crate::clock_sync;
 use crate::link::{self, Subscriber};
-use etic_common::ipc::bridge_report::{BridgeReport, ClockPoint, HostSide, ImpulseClock};
+use etic_common::ipc::bridge_report::{
+    crossings, BridgeReport, ClockPoint, Crossing, HostSide, ImpulseClock,
+};
 use etic_common::ipc::clock::monotonic_ns;
 use etic_common::ipc::clock_offset::{ClockOffset, RoundTrip};
 use etic_common::ipc::host_stamps::HostMessage;
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    create_node, ConnectError, Inbox, Outbox, TransferError, IMPULSE_QOS, STATE_QOS,
+    create_node, ChannelQos, ConnectError, Inbox, Outbox, TransferError, IMPULSE_QOS, SNAPSHOT_QOS,
+    STATE_QOS,
 };
-use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, STATE_CHANNEL};
+use etic_common::ipc::run::RunContext;
 use etic_common::ipc::signals::stop_requested;
-use etic_common::ipc::wire::{Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL};
-use iceoryx2::prelude::ipc;
-use iceoryx2::prelude::Node;
+use etic_common::ipc::wire::{
+    ControllerSnapshot, Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL, SNAPSHOT_END,
+};
+use etic_spec::faults::Channel;
+use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
 use std::time::Duration;
@@ -61,6 +66,9 @@ const CLOCK_WINDOW: usize = 400;
 /// bridge has stopped answering, which happens only as the run ends.
 const REFRESH_PATIENCE: Duration = Duration::from_millis(300);
 
+/// How long a bridge waits at once for a message, between two looks at who is there.
+const LOOK_AROUND: Duration = Duration::from_millis(50);
+
 /// Why a bridge could not carry the run.
 #[derive(Debug, thiserror::Error)]
 pub enum BridgeError {
@@ -85,9 +93,9 @@ pub enum BridgeError {
         waited_s: f64,
     },
     /// A process this bridge stands in for the other host's peer of left before the run's end.
-    #[error("the {who} left before the end of the run (its last sample not {what})")]
+    #[error("the {who} left before the end of the run (its last {what})")]
     Left {
-        /// `plant` or `trigger`.
+        /// `plant`, `trigger` or `actuator`.
         who: &'static str,
         /// What did not happen.
         what: &'static str,
@@ -116,60 +124,133 @@ fn subscriber(session: &zenoh::Session, key: String) -> Result<Subscriber, Bridg
     link::subscriber(session, key, 256).map_err(zenoh_error)
 }
 
+/// A message of the loop as a bridge carries it.
+trait Carried: HostMessage + std::fmt::Debug + ZeroCopySend + 'static {
+    /// Its channel.
+    const CHANNEL: Channel;
+    /// The channel's quality of service, as its roles open it.
+    const QOS: ChannelQos;
+    /// Whether its sender marks its last message (the final sample, the end of the snapshots):
+    /// then a sender gone without it, or a receiver gone before it, has left the run unfinished.
+    /// The actuator marks none: it leaves when the trigger has ended, and the plant at its
+    /// horizon.
+    const MARKS_ITS_LAST: bool;
+    /// Whether it is its sender's last.
+    fn is_last(&self) -> bool;
+    /// Whether it stays on its host (see [`Impulse`]'s).
+    fn stays_home(&self) -> bool {
+        false
+    }
+    /// Its sender's stamp [ns].
+    fn send_ns(&self) -> u64;
+    /// The event it is of (0 for a state sample).
+    fn event(&self) -> u64 {
+        0
+    }
+    /// On the plant's host, puts the plant's epoch in place of the one carried back and forth
+    /// across the offset (exact where the other is uncertain).
+    fn restamp_epoch(&mut self, _plant_epoch_ns: u64) {}
+    /// The plant's epoch, for messages that carry it from the plant.
+    fn plant_epoch_ns(&self) -> Option<u64> {
+        None
+    }
+}
+
+impl Carried for StateSample {
+    const CHANNEL: Channel = Channel::State;
+    const QOS: ChannelQos = STATE_QOS;
+    const MARKS_ITS_LAST: bool = true;
+    fn is_last(&self) -> bool {
+        self.flags & SAMPLE_FINAL != 0
+    }
+    fn send_ns(&self) -> u64 {
+        self.send_ns
+    }
+    fn plant_epoch_ns(&self) -> Option<u64> {
+        Some(self.epoch_ns)
+    }
+}
+
+impl Carried for ControllerSnapshot {
+    const CHANNEL: Channel = Channel::Snapshot;
+    const QOS: ChannelQos = SNAPSHOT_QOS;
+    const MARKS_ITS_LAST: bool = true;
+    fn is_last(&self) -> bool {
+        self.flags & SNAPSHOT_END != 0
+    }
+    fn send_ns(&self) -> u64 {
+        self.send_ns
+    }
+    fn event(&self) -> u64 {
+        self.k
+    }
+    fn restamp_epoch(&mut self, plant_epoch_ns: u64) {
+        if plant_epoch_ns != 0 {
+            self.epoch_ns = plant_epoch_ns;
+        }
+    }
+}
+
+impl Carried for Impulse {
+    const CHANNEL: Channel = Channel::Impulse;
+    const QOS: ChannelQos = IMPULSE_QOS;
+    const MARKS_ITS_LAST: bool = false;
+    fn is_last(&self) -> bool {
+        false
+    }
+    /// The notice that an impulse is due makes the plant spin from 1 ms before it, to apply it
+    /// within microseconds of its send; across the network it comes hundreds of microseconds
+    /// later anyway, and the spinning plant holds the CPU the bridges need to carry it
+    /// (measured at speed 10: 34-48 of 75 impulses late with the notices, the plant's hop p50
+    /// 0.9-1.3 ms; 2 of 78 and 0.29 ms with every process blocking).
+    fn stays_home(&self) -> bool {
+        self.flags & IMPULSE_ANNOUNCE != 0
+    }
+    fn send_ns(&self) -> u64 {
+        self.send_ns
+    }
+    fn event(&self) -> u64 {
+        self.k
+    }
+}
+
+/// What this host's bridge shares between the threads that carry the channels.
+struct Host<'a> {
+    ctx: &'a RunContext,
+    session: &'a zenoh::Session,
+    side: HostSide,
+    /// The offset to the plant's host's clock: the control host's bridge only.
+    offset: Option<&'a LiveOffset>,
+    /// The plant's epoch, once a sample has shown it (0 before): the plant's host only.
+    plant_epoch_ns: AtomicU64,
+    /// Messages that came in from the other host, all channels together.
+    came_in: AtomicU64,
+}
+
+/// What one channel's carrier did.
+#[derive(Debug, Default)]
+struct Leg {
+    carried: u64,
+    /// Coming in: from the sender's stamp to the publication here.
+    hop: Option<LatencyHistogram>,
+    /// Impulses going out to the plant's host: the clock uncertainty of each.
+    clocks: Vec<ImpulseClock>,
+}
+
 /// The node of this host's bridge that carries `channel`: one per channel, each on a thread of
 /// its own (iceoryx2's ports stay on the thread that made them).
-fn bridge_node(ctx: &RunContext, channel: &str) -> Result<Node<ipc::Service>, BridgeError> {
-    let name = format!("etic-{}-bridge-{channel}", ctx.settings.run_id);
+fn bridge_node(ctx: &RunContext, channel: Channel) -> Result<Node<ipc::Service>, BridgeError> {
+    let name = format!("etic-{}-bridge-{}", ctx.settings.run_id, channel.as_str());
     Ok(create_node::<ipc::Service>(ctx, &name)?)
 }
 
-/// The next message on `from`, within 50 ms, decoded; `None` when nothing came (or a message of
-/// another length, which no bridge of this version sends).
+/// The next message on `from`, within [`LOOK_AROUND`], decoded; `None` when nothing came (or a
+/// message of another length, which no bridge of this version sends).
 fn next_message<T: HostMessage>(from: &Subscriber) -> Result<Option<T>, BridgeError> {
     Ok(from
-        .recv_timeout(Duration::from_millis(50))
+        .recv_timeout(LOOK_AROUND)
         .map_err(zenoh_error)?
         .and_then(|sample| T::from_bytes(&sample.payload().to_bytes())))
-}
-
-/// Carries the run on the plant's host until its plant has finished: answers the other host's
-/// clock probes, waits for it to say its trigger and actuator are there, then stands in for them.
-pub fn run_plant_side(
-    session: &zenoh::Session,
-    ctx: &RunContext,
-) -> Result<BridgeReport, BridgeError> {
-    let run_id = ctx.settings.run_id.to_string();
-    let finished = AtomicBool::new(false);
-    let ready = subscriber(session, key(ctx, "ready"))?;
-    let state_done = subscriber(session, key(ctx, "state-done"))?;
-    std::thread::scope(|scope| {
-        let clock = scope
-            .spawn(|| clock_sync::serve(session, &run_id, &|| finished.load(Ordering::Relaxed)));
-        let outcome = (|| {
-            wait_for(
-                &ready,
-                JOIN_TIMEOUT,
-                "the control host's bridge did not say its processes are there",
-            )?;
-            let impulses = scope.spawn(|| impulses_into_plant_host(session, ctx, &finished));
-            let states = states_out_of_plant_host(session, ctx, &state_done);
-            finished.store(true, Ordering::Relaxed);
-            let (impulses, impulse_hop) = impulses.join().expect("the impulse thread panicked")?;
-            let states = states?;
-            Ok(BridgeReport {
-                side: HostSide::Plant,
-                clock: None,
-                states,
-                impulses,
-                state_hop_ns: None,
-                impulse_hop_ns: Some(impulse_hop.summary()),
-                impulse_clocks: Vec::new(),
-            })
-        })();
-        finished.store(true, Ordering::Relaxed);
-        clock.join().expect("the clock thread panicked")?;
-        outcome
-    })
 }
 
 /// Waits for one message on `from`, or fails with `what` after `timeout`.
@@ -180,7 +261,7 @@ fn wait_for(from: &Subscriber, timeout: Duration, what: &'static str) -> Result<
             return Err(BridgeError::Stopped);
         }
         if from
-            .recv_timeout(Duration::from_millis(50))
+            .recv_timeout(LOOK_AROUND)
             .map_err(zenoh_error)?
             .is_some()
         {
@@ -195,80 +276,231 @@ fn wait_for(from: &Subscriber, timeout: Duration, what: &'static str) -> Result<
     }
 }
 
-/// The plant's samples, out to the control host, until the last one has been read there.
-fn states_out_of_plant_host(
-    session: &zenoh::Session,
-    ctx: &RunContext,
-    state_done: &Subscriber,
-) -> Result<u64, BridgeError> {
-    let node = bridge_node(ctx, STATE_CHANNEL)?;
-    let states = Inbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-    let out = publisher(session, key(ctx, "state"))?;
-    let (mut carried, mut plant_seen) = (0, false);
-    loop {
-        if stop_requested() {
-            return Err(BridgeError::Stopped);
+impl Host<'_> {
+    /// Carries `crossing` on this host until its end, saying in `there` whether the role this
+    /// host holds of it is there.
+    fn carry(&self, crossing: Crossing, there: &AtomicBool) -> Result<Leg, BridgeError> {
+        match (crossing.channel, crossing.from == self.side) {
+            (Channel::State, true) => self.carry_out::<StateSample>(there),
+            (Channel::State, false) => self.carry_in::<StateSample>(there),
+            (Channel::Snapshot, true) => self.carry_out::<ControllerSnapshot>(there),
+            (Channel::Snapshot, false) => self.carry_in::<ControllerSnapshot>(there),
+            (Channel::Impulse, true) => self.carry_out::<Impulse>(there),
+            (Channel::Impulse, false) => self.carry_in::<Impulse>(there),
         }
-        let Some(sample) = states.receive_until(monotonic_ns() + 50_000_000)? else {
-            // Gone without its last sample (killed, interrupted): nothing more will come. A
-            // sample says the plant is there, so its presence is looked up only in a silence.
-            let plant_there = states.senders() > 0;
-            let gone = (plant_seen || carried > 0) && !plant_there;
-            plant_seen |= plant_there;
-            if gone {
-                return Err(BridgeError::Left {
-                    who: "plant",
-                    what: "sent",
-                });
+    }
+
+    /// Reads the channel of `T` here as its receiver would and puts each message on Zenoh, until
+    /// its sender's last; then stays, as the receiver, until the real one on the other host has
+    /// left (a sender may wait for its receivers to go).
+    fn carry_out<T: Carried>(&self, there: &AtomicBool) -> Result<Leg, BridgeError> {
+        let (ctx, channel) = (self.ctx, T::CHANNEL);
+        let node = bridge_node(ctx, channel)?;
+        let inbox = Inbox::<ipc::Service, T>::open(&node, ctx, channel.as_str(), T::QOS)?;
+        let out = publisher(self.session, key(ctx, channel.as_str()))?;
+        let done = subscriber(
+            self.session,
+            key(ctx, &format!("{}-done", channel.as_str())),
+        )?;
+        let (mut leg, mut seen) = (Leg::default(), false);
+        loop {
+            if stop_requested() {
+                return Err(BridgeError::Stopped);
             }
-            continue;
-        };
-        out.put(sample.to_bytes()).wait().map_err(zenoh_error)?;
-        carried += 1;
-        if sample.flags & SAMPLE_FINAL != 0 {
-            break;
+            let Some(mut message) = inbox.receive_until(monotonic_ns() + 50_000_000)? else {
+                // Gone without its last message (killed, interrupted): nothing more will come.
+                // A message says the sender is there, so its presence is looked up only in a
+                // silence.
+                let sender_there = inbox.senders() > 0;
+                there.store(sender_there, Ordering::Relaxed);
+                let gone = (seen || leg.carried > 0) && !sender_there;
+                seen |= sender_there;
+                if gone && T::MARKS_ITS_LAST {
+                    return Err(BridgeError::Left {
+                        who: channel.sender().as_str(),
+                        what: "message not sent",
+                    });
+                }
+                if gone {
+                    return Ok(leg);
+                }
+                continue;
+            };
+            there.store(true, Ordering::Relaxed);
+            if message.stays_home() {
+                continue;
+            }
+            if let Some(epoch) = message.plant_epoch_ns() {
+                self.plant_epoch_ns.store(epoch, Ordering::Relaxed);
+            }
+            if let Some(offset) = self.offset {
+                let offset = offset.now();
+                message.map_instants(|here| offset.to_remote(here));
+                if channel == Channel::Impulse {
+                    leg.clocks.push(ImpulseClock {
+                        k: message.event(),
+                        uncertainty_ns: offset
+                            .uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
+                    });
+                }
+            }
+            out.put(message.to_bytes()).wait().map_err(zenoh_error)?;
+            leg.carried += 1;
+            if message.is_last() {
+                break;
+            }
         }
+        wait_for(
+            &done,
+            Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT,
+            "the other host's bridge did not say the last message was read there",
+        )?;
+        Ok(leg)
     }
-    // The plant stays until its trigger has read the last sample and left: this inbox is that
-    // trigger here, so it stays until the real one has left on the other host.
-    wait_for(
-        state_done,
-        Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT,
-        "the control host's trigger did not finish reading the last sample",
-    )?;
-    Ok(carried)
+
+    /// Takes the channel of `T` off Zenoh and publishes each message here as its sender would,
+    /// until the sender's last (then waits for its receivers to leave and says so to the other
+    /// host) or, on a channel without a last, until its receiver has left.
+    fn carry_in<T: Carried>(&self, there: &AtomicBool) -> Result<Leg, BridgeError> {
+        let (ctx, channel) = (self.ctx, T::CHANNEL);
+        let node = bridge_node(ctx, channel)?;
+        let outbox = Outbox::<ipc::Service, T>::open(&node, ctx, channel.as_str(), T::QOS)?;
+        let from = subscriber(self.session, key(ctx, channel.as_str()))?;
+        let done = publisher(
+            self.session,
+            key(ctx, &format!("{}-done", channel.as_str())),
+        )?;
+        let (mut leg, mut seen) = (Leg::default(), false);
+        let mut hop = LatencyHistogram::new();
+        loop {
+            if stop_requested() {
+                return Err(BridgeError::Stopped);
+            }
+            let receiver_there = outbox.receivers() > 0;
+            there.store(receiver_there, Ordering::Relaxed);
+            seen |= receiver_there;
+            if seen && !receiver_there {
+                // A receiver gone before the last message gave up (on a silent peer, or was
+                // stopped): no one here reads the rest. The plant, the impulses' receiver,
+                // leaves at its horizon.
+                if T::MARKS_ITS_LAST {
+                    return Err(BridgeError::Left {
+                        who: channel.receiver().as_str(),
+                        what: "message not read",
+                    });
+                }
+                break;
+            }
+            let Some(mut message) = next_message::<T>(&from)? else {
+                continue;
+            };
+            if let Some(offset) = self.offset {
+                let offset = offset.now();
+                message.map_instants(|there| offset.to_local(there));
+            } else {
+                message.restamp_epoch(self.plant_epoch_ns.load(Ordering::Relaxed));
+            }
+            hop.record(monotonic_ns() as i64 - message.send_ns() as i64);
+            outbox.send(message)?;
+            leg.carried += 1;
+            if self.came_in.fetch_add(1, Ordering::Relaxed) == 0 {
+                eprintln!("etic-bridge: the first message crossed: the run is under way");
+            }
+            if message.is_last() {
+                outbox.wait_for_receivers_to_leave(&node, ctx.settings.stall_timeout_ns);
+                done.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
+                break;
+            }
+        }
+        leg.hop = Some(hop);
+        Ok(leg)
+    }
+
+    /// Carries every channel that crosses, a thread each, until each has ended; `there` says
+    /// whether each channel's role on this host is there.
+    fn carry_all(&self, there: &[AtomicBool]) -> Result<BridgeReport, BridgeError> {
+        let crossings = crossings(self.ctx.settings.split);
+        let legs: Vec<Result<Leg, BridgeError>> = std::thread::scope(|scope| {
+            let carriers: Vec<_> = crossings
+                .iter()
+                .zip(there)
+                .map(|(crossing, there)| scope.spawn(move || self.carry(*crossing, there)))
+                .collect();
+            carriers
+                .into_iter()
+                .map(|c| c.join().expect("a carrier thread panicked"))
+                .collect()
+        });
+        let mut report = BridgeReport {
+            side: self.side,
+            clock: None,
+            states: 0,
+            snapshots: 0,
+            impulses: 0,
+            state_hop_ns: None,
+            snapshot_hop_ns: None,
+            impulse_hop_ns: None,
+            impulse_clocks: Vec::new(),
+        };
+        for (crossing, leg) in crossings.iter().zip(legs) {
+            let leg = leg?;
+            let hop = leg.hop.map(|h| h.summary());
+            match crossing.channel {
+                Channel::State => (report.states, report.state_hop_ns) = (leg.carried, hop),
+                Channel::Snapshot => {
+                    (report.snapshots, report.snapshot_hop_ns) = (leg.carried, hop)
+                }
+                Channel::Impulse => (report.impulses, report.impulse_hop_ns) = (leg.carried, hop),
+            }
+            report.impulse_clocks.extend(leg.clocks);
+        }
+        Ok(report)
+    }
 }
 
-/// The control host's impulses, published to the plant, until the plant has left.
-fn impulses_into_plant_host(
+/// Carries the run on the plant's host until its processes have finished: answers the other
+/// host's clock probes, waits for it to say its processes are there, then stands in for them.
+pub fn run_plant_side(
     session: &zenoh::Session,
     ctx: &RunContext,
-    finished: &AtomicBool,
-) -> Result<(u64, LatencyHistogram), BridgeError> {
-    let node = bridge_node(ctx, IMPULSE_CHANNEL)?;
-    let impulses = Outbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
-    let from = subscriber(session, key(ctx, "impulse"))?;
-    let (mut carried, mut hop, mut plant_seen) = (0, LatencyHistogram::new(), false);
-    while !stop_requested() {
-        let plant_there = impulses.receivers() > 0;
-        plant_seen |= plant_there;
-        if plant_seen && !plant_there && finished.load(Ordering::Relaxed) {
-            break;
-        }
-        if let Some(impulse) = next_message::<Impulse>(&from)? {
-            hop.record(monotonic_ns() as i64 - impulse.send_ns as i64);
-            impulses.send(impulse)?;
-            carried += 1;
-        } else if finished.load(Ordering::Relaxed) && !plant_there {
-            break;
-        }
-    }
-    Ok((carried, hop))
+) -> Result<BridgeReport, BridgeError> {
+    let run_id = ctx.settings.run_id.to_string();
+    let finished = AtomicBool::new(false);
+    let ready = subscriber(session, key(ctx, "ready"))?;
+    let joined = publisher(session, key(ctx, "joined"))?;
+    let host = Host {
+        ctx,
+        session,
+        side: HostSide::Plant,
+        offset: None,
+        plant_epoch_ns: AtomicU64::new(0),
+        came_in: AtomicU64::new(0),
+    };
+    let there: Vec<AtomicBool> = crossings(ctx.settings.split)
+        .iter()
+        .map(|_| AtomicBool::new(false))
+        .collect();
+    std::thread::scope(|scope| {
+        let clock = scope
+            .spawn(|| clock_sync::serve(session, &run_id, &|| finished.load(Ordering::Relaxed)));
+        let outcome = (|| {
+            wait_for(
+                &ready,
+                JOIN_TIMEOUT,
+                "the control host's bridge did not say its processes are there",
+            )?;
+            joined.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
+            host.carry_all(&there)
+        })();
+        finished.store(true, Ordering::Relaxed);
+        clock.join().expect("the clock thread panicked")?;
+        outcome
+    })
 }
 
-/// Carries the run on the control host: measures the plant host's clock, stands in for the plant
-/// once its trigger and actuator are there, and says so to the other host, until the trigger has
-/// read the last sample and the actuator has left.
+/// Carries the run on the control host: measures the plant host's clock, stands in for the
+/// plant's host's processes once its own are there, and says so to the other host, until every
+/// channel that crosses has ended.
 pub fn run_control_side(
     session: &zenoh::Session,
     ctx: &RunContext,
@@ -277,64 +509,65 @@ pub fn run_control_side(
     let mut clock = clock_sync::measure(session, &run_id, CLOCK_ROUNDS, Duration::ZERO)?;
     let offset = LiveOffset(Mutex::new(clock.offset));
     let ready = publisher(session, key(ctx, "ready"))?;
-    let (trigger_there, actuator_there) = (AtomicBool::new(false), AtomicBool::new(false));
-    let states_carried = AtomicU64::new(0);
-    let states_done = AtomicBool::new(false);
+    let joined = subscriber(session, key(ctx, "joined"))?;
+    let host = Host {
+        ctx,
+        session,
+        side: HostSide::Control,
+        offset: Some(&offset),
+        plant_epoch_ns: AtomicU64::new(0),
+        came_in: AtomicU64::new(0),
+    };
+    let there: Vec<AtomicBool> = crossings(ctx.settings.split)
+        .iter()
+        .map(|_| AtomicBool::new(false))
+        .collect();
     let carried_all = AtomicBool::new(false);
     let first_trips = std::mem::take(&mut clock.trips);
     std::thread::scope(|scope| {
         let keeper =
             scope.spawn(|| keep_the_clock(session, &run_id, &offset, first_trips, &carried_all));
-        let states = scope.spawn(|| {
-            let result =
-                states_into_control_host(session, ctx, &offset, &trigger_there, &states_carried);
-            states_done.store(true, Ordering::Relaxed);
-            result
+        let carriers = scope.spawn(|| {
+            let report = host.carry_all(&there);
+            carried_all.store(true, Ordering::Relaxed);
+            report
         });
-        let impulses = scope.spawn(|| {
-            impulses_out_of_control_host(session, ctx, &offset, &actuator_there, &states_done)
-        });
-        // Say the processes are there until the first sample shows the other side heard it.
+        // Say the processes are there until the other host's bridge says it heard it.
         let give_up = std::time::Instant::now() + JOIN_TIMEOUT;
         let said = (|| {
-            while states_carried.load(Ordering::Relaxed) == 0
-                && !states_done.load(Ordering::Relaxed)
-            {
+            while !carried_all.load(Ordering::Relaxed) {
                 if stop_requested() {
                     return Err(BridgeError::Stopped);
                 }
                 if std::time::Instant::now() > give_up {
                     return Err(BridgeError::Silent {
-                        what: "no state sample came from the plant's host",
+                        what: "the plant's host's bridge did not join",
                         waited_s: JOIN_TIMEOUT.as_secs_f64(),
                     });
                 }
-                if trigger_there.load(Ordering::Relaxed) && actuator_there.load(Ordering::Relaxed) {
+                if there.iter().all(|t| t.load(Ordering::Relaxed)) {
                     ready.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
                 }
-                std::thread::sleep(Duration::from_millis(20));
+                if joined
+                    .recv_timeout(Duration::from_millis(20))
+                    .map_err(zenoh_error)?
+                    .is_some()
+                {
+                    break;
+                }
             }
             Ok(())
         })();
-        let states = states.join().expect("the state thread panicked");
-        let impulses = impulses.join().expect("the impulse thread panicked");
+        let report = carriers.join().expect("the carrier threads panicked");
         carried_all.store(true, Ordering::Relaxed);
         let (refreshed, inconsistent) = keeper.join().expect("the clock thread panicked");
-        let (states, state_hop) = states?;
-        let (impulses, impulse_clocks) = impulses?;
+        let mut report = report?;
         said?;
-        let mut report = clock.report;
-        report.refreshed = refreshed;
-        report.inconsistent = inconsistent;
-        Ok(BridgeReport {
-            side: HostSide::Control,
-            clock: Some(report),
-            states,
-            impulses,
-            state_hop_ns: Some(state_hop.summary()),
-            impulse_hop_ns: None,
-            impulse_clocks,
-        })
+        let mut clock_report = clock.report;
+        clock_report.refreshed = refreshed;
+        clock_report.inconsistent = inconsistent;
+        report.clock = Some(clock_report);
+        Ok(report)
     })
 }
 
@@ -402,93 +635,4 @@ fn keep_the_clock(
         }
     }
     (points, inconsistent)
-}
-
-/// The plant host's samples, published here with their instants on this host's clock, until
-/// the trigger has read the last one and left; then says so to the plant's host.
-fn states_into_control_host(
-    session: &zenoh::Session,
-    ctx: &RunContext,
-    offset: &LiveOffset,
-    trigger_there: &AtomicBool,
-    carried: &AtomicU64,
-) -> Result<(u64, LatencyHistogram), BridgeError> {
-    let node = bridge_node(ctx, STATE_CHANNEL)?;
-    let states = Outbox::<ipc::Service, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
-    let from = subscriber(session, key(ctx, "state"))?;
-    let done = publisher(session, key(ctx, "state-done"))?;
-    let (mut hop, mut trigger_seen) = (LatencyHistogram::new(), false);
-    loop {
-        if stop_requested() {
-            return Err(BridgeError::Stopped);
-        }
-        let there = states.receivers() > 0;
-        trigger_there.store(there, Ordering::Relaxed);
-        trigger_seen |= there;
-        // Gone before the last sample (it gave up on a silent plant, or was stopped): no one
-        // here reads the rest.
-        if trigger_seen && !there {
-            return Err(BridgeError::Left {
-                who: "trigger",
-                what: "read",
-            });
-        }
-        let Some(mut sample) = next_message::<StateSample>(&from)? else {
-            continue;
-        };
-        let offset = offset.now();
-        sample.map_instants(|there| offset.to_local(there));
-        hop.record(monotonic_ns() as i64 - sample.send_ns as i64);
-        states.send(sample)?;
-        if carried.fetch_add(1, Ordering::Relaxed) == 0 {
-            eprintln!("etic-bridge: the first sample crossed: the run is under way");
-        }
-        if sample.flags & SAMPLE_FINAL != 0 {
-            break;
-        }
-    }
-    states.wait_for_receivers_to_leave(&node, ctx.settings.stall_timeout_ns);
-    done.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
-    Ok((carried.load(Ordering::Relaxed), hop))
-}
-
-/// The actuator's impulses, sent to the plant's host with their instants on its clock, until the
-/// actuator has left after the last sample; with the uncertainty each was carried with.
-fn impulses_out_of_control_host(
-    session: &zenoh::Session,
-    ctx: &RunContext,
-    offset: &LiveOffset,
-    actuator_there: &AtomicBool,
-    states_done: &AtomicBool,
-) -> Result<(u64, Vec<ImpulseClock>), BridgeError> {
-    let node = bridge_node(ctx, IMPULSE_CHANNEL)?;
-    let impulses = Inbox::<ipc::Service, Impulse>::open(&node, ctx, IMPULSE_CHANNEL, IMPULSE_QOS)?;
-    let out = publisher(session, key(ctx, "impulse"))?;
-    let (mut carried, mut seen, mut clocks) = (0, false, Vec::new());
-    while !stop_requested() {
-        let there = impulses.senders() > 0;
-        actuator_there.store(there, Ordering::Relaxed);
-        seen |= there;
-        if let Some(mut impulse) = impulses.receive_until(monotonic_ns() + 50_000_000)? {
-            // The notice that an impulse is due makes the plant spin from 1 ms before it, to
-            // apply it within microseconds of its send; across the network it comes hundreds of
-            // microseconds later anyway, and the spinning plant holds the CPU the bridges need
-            // to carry it (measured at speed 10: 34-48 of 75 impulses late with the notices,
-            // the plant's hop p50 0.9-1.3 ms; 2 of 78 and 0.29 ms with every process blocking).
-            if impulse.flags & IMPULSE_ANNOUNCE != 0 {
-                continue;
-            }
-            let offset = offset.now();
-            impulse.map_instants(|here| offset.to_remote(here));
-            out.put(impulse.to_bytes()).wait().map_err(zenoh_error)?;
-            clocks.push(ImpulseClock {
-                k: impulse.k,
-                uncertainty_ns: offset.uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
-            });
-            carried += 1;
-        } else if seen && !there && states_done.load(Ordering::Relaxed) {
-            break;
-        }
-    }
-    Ok((carried, clocks))
 }

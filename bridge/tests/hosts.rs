@@ -68,35 +68,70 @@ fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     assert!(offset.abs() <= uncertainty, "{clock}");
     assert!(uncertainty < 1e6, "{clock}");
     assert!(clock["round_trips"].as_u64().unwrap() >= 100, "{clock}");
-    // Every sample the plant's bridge sent, the control host's carried in, and likewise back.
-    assert_eq!(network["states"][0], network["states"][1], "{network}");
-    assert!(network["states"][0].as_u64().unwrap() > 100, "{network}");
-    assert_eq!(network["impulses"][0], network["impulses"][1], "{network}");
-    for hop in ["state_hop_ns", "impulse_hop_ns"] {
-        assert!(network[hop]["count"].as_u64().unwrap() > 0, "{network}");
+    // Every message of a channel that crosses, the sending host's bridge sent and the other
+    // carried in; the channels between roles of one host stay off the network.
+    let split = network["split"].as_str().unwrap();
+    let crossing: &[&str] = match split {
+        "plant" => &["states", "impulses"],
+        "plant-actuator" => &["states", "snapshots"],
+        "plant-trigger" => &["snapshots", "impulses"],
+        other => panic!("split {other}"),
+    };
+    for channel in ["states", "snapshots", "impulses"] {
+        let hop = format!("{}_hop_ns", channel.trim_end_matches('s'));
+        if crossing.contains(&channel) {
+            assert_eq!(network[channel][0], network[channel][1], "{network}");
+            assert!(network[channel][0].as_u64().unwrap() > 1, "{network}");
+            assert!(network[&hop]["count"].as_u64().unwrap() > 0, "{network}");
+        } else {
+            assert_eq!(
+                network[channel],
+                serde_json::json!([null, null]),
+                "{network}"
+            );
+            assert_eq!(network[&hop], Value::Null, "{network}");
+        }
+    }
+    if crossing.contains(&"states") {
+        assert!(network["states"][0].as_u64().unwrap() > 100, "{network}");
     }
     // The offset measured again about every second of the run, each measurement consistent
     // with the ones before.
     assert_eq!(clock["inconsistent"], 0, "{clock}");
-    // Each applied impulse is on time only if it is by more than its clock uncertainty, never
-    // above the verdict's (the largest), and never below tau.
     let verdict = &report["verdict"];
     let tau = report["params"]["tau"].as_f64().unwrap();
     let tau_max = verdict["tau_max"].as_f64().unwrap();
-    let largest = verdict["clock_uncertainty"].as_f64().unwrap();
-    assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
-    for e in report["events"].as_array().unwrap() {
-        let Some(delay) = e["real_delay"].as_f64() else {
-            continue;
-        };
-        let doubt = e["clock_uncertainty"].as_f64().unwrap();
-        assert!(doubt > 0.0 && doubt <= largest, "{e}");
-        assert!(delay >= tau - 1e-9, "{e}");
-        match e["outcome"].as_str().unwrap() {
-            "on_time" => assert!(delay < tau_max, "{e}"),
-            "uncertain" => assert!(delay < tau_max && delay + doubt >= tau_max - 1e-12, "{e}"),
-            "late" => assert!(delay >= tau_max, "{e}"),
-            other => panic!("an applied impulse counted {other}: {e}"),
+    // With the actuator beside the plant an impulse is fired and applied on one clock: no real
+    // delay is uncertain for the offset.
+    if !crossing.contains(&"impulses") {
+        assert_eq!(verdict["clock_uncertainty"], Value::Null, "{verdict}");
+        for e in report["events"].as_array().unwrap() {
+            assert_eq!(e.get("clock_uncertainty"), None, "{e}");
+            if let Some(delay) = e["real_delay"].as_f64() {
+                assert!(delay >= tau - 1e-9, "{e}");
+            }
+        }
+        assert_eq!(report["accounting"]["uncertain"], 0);
+    } else {
+        // Each applied impulse is on time only if it is by more than its clock uncertainty,
+        // never above the verdict's (the largest), and never below tau.
+        let largest = verdict["clock_uncertainty"].as_f64().unwrap();
+        assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
+        for e in report["events"].as_array().unwrap() {
+            let Some(delay) = e["real_delay"].as_f64() else {
+                continue;
+            };
+            let doubt = e["clock_uncertainty"].as_f64().unwrap();
+            assert!(doubt > 0.0 && doubt <= largest, "{e}");
+            assert!(delay >= tau - 1e-9, "{e}");
+            match e["outcome"].as_str().unwrap() {
+                "on_time" => assert!(delay < tau_max, "{e}"),
+                "uncertain" => {
+                    assert!(delay < tau_max && delay + doubt >= tau_max - 1e-12, "{e}")
+                }
+                "late" => assert!(delay >= tau_max, "{e}"),
+                other => panic!("an applied impulse counted {other}: {e}"),
+            }
         }
     }
     assert_eq!(
@@ -135,6 +170,68 @@ fn etic_run_hosts_keeps_the_guarantee_across_the_bridge() {
         assert_eq!(accounting[zero], 0, "{accounting}");
     }
     assert_eq!(report["verdict"]["guarantee_held"], true);
+}
+
+/// The two other splits, at speed 0.25 as above: the plant and the actuator on one host, the
+/// trigger alone on the other (the samples go out and the snapshots come back); the plant and
+/// the trigger on one, the actuator alone on the other (the snapshots go out and the impulses
+/// come back). Each carries its own channels, keeps the guarantee and leaves nothing behind.
+#[test]
+fn every_split_carries_the_channels_between_its_hosts_and_keeps_the_guarantee() {
+    for split in ["plant-actuator", "plant-trigger"] {
+        let run_id = format!("thsplit{}{}", &split[6..7], std::process::id());
+        let (out, report) = run_across_hosts(
+            &run_id,
+            &["--split", split, "--speed", "0.25", "--horizon", "2"],
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(
+            out.status.code(),
+            Some(0),
+            "{split}: {stderr}\n{}",
+            report["stop"]
+        );
+        assert_eq!(report["network"]["split"], split);
+        assert_eq!(report["params"]["split"], split, "{}", report["params"]);
+        check_the_network_and_the_classes(&report, &run_id);
+        let accounting = &report["accounting"];
+        assert!(accounting["on_time"].as_u64().unwrap() >= 2, "{accounting}");
+        for zero in ["late", "uncertain", "lost"] {
+            assert_eq!(accounting[zero], 0, "{split}: {accounting}");
+        }
+    }
+}
+
+/// With the actuator beside the plant, the network's latency comes out of tau (50 ms of wall
+/// time at speed 1) and only the actuator's local hop out of the slack (7.8 ms): at speed 1
+/// the loop across hosts keeps the guarantee in these debug builds (network hops p50 0.4-1.1
+/// ms, p99 2-6 ms here), as the plant split does only at lower speeds.
+#[test]
+fn with_the_actuator_beside_the_plant_the_guarantee_holds_at_speed_1() {
+    let run_id = format!("thspeed1{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--split",
+            "plant-actuator",
+            "--speed",
+            "1",
+            "--horizon",
+            "6",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stderr}\n{}\n{}\n{}",
+        report["verdict"],
+        report["accounting"],
+        report["network"]
+    );
+    check_the_network_and_the_classes(&report, &run_id);
+    assert_eq!(report["verdict"]["guarantee_held"], true);
+    assert!(report["accounting"]["on_time"].as_u64().unwrap() >= 5);
 }
 
 /// At speed 10 the wall slack is 0.78 ms, of which the clock uncertainty takes 0.05-0.15 ms: a

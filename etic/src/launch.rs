@@ -319,14 +319,6 @@ impl Member {
 /// The bridge's binary, built on its own (bridge/Cargo.toml).
 pub const BRIDGE_BINARY: &str = "etic-bridge";
 
-/// The host tag of a role's domain in a run of two hosts: the plant's, or the control host's.
-fn host_of(role: Role) -> HostSide {
-    match role {
-        Role::Plant => HostSide::Plant,
-        Role::Trigger | Role::Actuator => HostSide::Control,
-    }
-}
-
 /// The domain of each host of a run of two hosts, then the run's own (the launcher's); the
 /// run's own alone otherwise.
 pub fn run_domains(ctx: &RunContext) -> Vec<RunContext> {
@@ -1155,7 +1147,8 @@ impl<'a> Supervisor<'a> {
             args.push("--resume".into());
         }
         if self.ctx.settings.hosts {
-            args.extend(["--host".into(), host_of(role).as_str().into()]);
+            let host = HostSide::of(role, self.ctx.settings.split);
+            args.extend(["--host".into(), host.as_str().into()]);
         }
         let next = Running::start((Member::Role(role), replica, name), path, &args, &[], life)?;
         let pid = next.child.id();

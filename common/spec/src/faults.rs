@@ -29,6 +29,26 @@ impl Channel {
             Self::Impulse => "impulse",
         }
     }
+
+    /// The role that sends on it.
+    pub fn sender(self) -> crate::role::Role {
+        use crate::role::Role;
+        match self {
+            Self::State => Role::Plant,
+            Self::Snapshot => Role::Trigger,
+            Self::Impulse => Role::Actuator,
+        }
+    }
+
+    /// The role that reads it.
+    pub fn receiver(self) -> crate::role::Role {
+        use crate::role::Role;
+        match self {
+            Self::State => Role::Trigger,
+            Self::Snapshot => Role::Actuator,
+            Self::Impulse => Role::Plant,
+        }
+    }
 }
 
 /// What may happen to each message of one channel: a `--fault CHANNEL:SPEC`, or a

@@ -217,6 +217,9 @@ pub struct RunTable {
     /// Whether one machine plays two hosts bridged over Zenoh.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub hosts: Option<bool>,
+    /// Which roles share the plant's host across hosts: plant, plant-actuator or plant-trigger.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub split: Option<String>,
 }
 
 impl RunSpec {

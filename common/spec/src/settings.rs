@@ -41,6 +41,59 @@ impl WaitStrategy {
     }
 }
 
+/// Which roles share the plant's host in a run of two hosts (`--split`); the others stand on the
+/// control host, and every channel between a role of one and a role of the other crosses the
+/// network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, ValueEnum)]
+pub enum HostSplit {
+    /// The plant alone; the trigger and the actuator on the control host (the state samples and
+    /// the impulses cross). An impulse's network hop comes out of the slack `tau_max - tau`.
+    #[default]
+    Plant,
+    /// The plant and the actuator; the trigger on the control host (the state samples and the
+    /// snapshots cross). The actuator holds each snapshot to `t_k + tau` beside the plant, so
+    /// the network's latency comes out of `tau` itself, not the slack: the networked-control
+    /// layout the paper's delay is for.
+    PlantActuator,
+    /// The plant and the trigger; the actuator on the control host (the snapshots and the
+    /// impulses cross).
+    PlantTrigger,
+}
+
+impl HostSplit {
+    /// The three splits.
+    pub const ALL: [HostSplit; 3] = [Self::Plant, Self::PlantActuator, Self::PlantTrigger];
+
+    /// The name on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::PlantActuator => "plant-actuator",
+            Self::PlantTrigger => "plant-trigger",
+        }
+    }
+
+    /// Whether `role` stands on the plant's host.
+    pub fn beside_plant(self, role: Role) -> bool {
+        match role {
+            Role::Plant => true,
+            Role::Trigger => self == Self::PlantTrigger,
+            Role::Actuator => self == Self::PlantActuator,
+        }
+    }
+
+    /// Whether the channel from `sender` to `receiver` crosses between the hosts.
+    pub fn crosses(self, sender: Role, receiver: Role) -> bool {
+        self.beside_plant(sender) != self.beside_plant(receiver)
+    }
+}
+
+impl fmt::Display for HostSplit {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
 /// The flags that place a process in a run.
 #[derive(Debug, Clone, Default, Args)]
 pub struct RunArgs {
@@ -93,6 +146,12 @@ pub struct RunArgs {
     /// the README) [default: false; `--hosts` alone means true].
     #[arg(long, num_args = 0..=1, require_equals = true, default_missing_value = "true")]
     pub hosts: Option<bool>,
+    /// With `--hosts`, which roles share the plant's host: `plant` (the trigger and the actuator
+    /// on the other), `plant-actuator` (the trigger alone on the other: the network's latency
+    /// comes out of tau, not the slack) or `plant-trigger` (the actuator alone on the other)
+    /// [default: plant].
+    #[arg(long, value_enum)]
+    pub split: Option<HostSplit>,
 }
 
 /// A run identifier that is safe in service and file names.
@@ -207,6 +266,12 @@ pub enum RunArgsError {
          channels between the hosts; expected --replicas 1"
     )]
     HostsWithReplicas(u32),
+    /// `--split` without `--hosts`.
+    #[error("--split {0} without --hosts: a split places roles on two hosts; add --hosts")]
+    SplitWithoutHosts(HostSplit),
+    /// A split that is not one etic knows.
+    #[error("unknown split {:?}, expected plant, plant-actuator or plant-trigger", crate::quote::excerpt(.0))]
+    UnknownSplit(String),
     /// The wait strategy is not one etic knows.
     #[error("unknown wait strategy {:?}, expected block, spin or hybrid", crate::quote::excerpt(.0))]
     UnknownWait(String),
@@ -236,6 +301,8 @@ pub struct RunSettings {
     pub realtime: bool,
     /// Whether one machine plays two hosts bridged over Zenoh (`--hosts`).
     pub hosts: bool,
+    /// Which roles share the plant's host when the run is across hosts.
+    pub split: HostSplit,
 }
 
 impl RunSettings {
@@ -386,6 +453,17 @@ impl RunArgs {
         if merged.hosts.is_none() {
             merged.hosts = run.hosts;
         }
+        if merged.split.is_none() {
+            if let Some(v) = &run.split {
+                let split = HostSplit::from_str(v, false).map_err(|_| {
+                    loaded.error_at_key(
+                        "run.split",
+                        RunArgsError::UnknownSplit(v.clone()).to_string(),
+                    )
+                })?;
+                merged.split = Some(split);
+            }
+        }
         if merged.wait.is_none() {
             if let Some(v) = &run.wait {
                 let wait = WaitStrategy::from_str(v, false).map_err(|_| {
@@ -428,6 +506,10 @@ impl RunArgs {
         if hosts && replicas > 1 {
             return Err(RunArgsError::HostsWithReplicas(replicas));
         }
+        let split = self.split.unwrap_or_default();
+        if !hosts && self.split.is_some_and(|s| s != HostSplit::Plant) {
+            return Err(RunArgsError::SplitWithoutHosts(split));
+        }
         Ok(RunSettings {
             run_id: RunId(id),
             speed,
@@ -439,6 +521,7 @@ impl RunArgs {
             plant_replicas: check_plant_replicas(self.plant_replicas, replicas)?,
             realtime,
             hosts,
+            split,
         })
     }
 }
@@ -616,6 +699,8 @@ impl crate::run_spec::RunTable {
             // Left out when off, so the specs of runs without it read as before.
             realtime: settings.realtime.then_some(true),
             hosts: settings.hosts.then_some(true),
+            // Left out at its default, so the specs of runs without it read as before.
+            split: (settings.split != HostSplit::Plant).then(|| settings.split.as_str().into()),
         }
     }
 }
@@ -750,6 +835,24 @@ mod tests {
                 "{e}"
             );
         }
+    }
+
+    #[test]
+    fn a_split_needs_two_hosts_and_defaults_to_the_plant_alone() {
+        assert_eq!(settings_of(&["--hosts"]).unwrap().split, HostSplit::Plant);
+        let s = settings_of(&["--hosts", "--split", "plant-actuator"]).unwrap();
+        assert_eq!(s.split, HostSplit::PlantActuator);
+        assert!(HostSplit::PlantActuator.beside_plant(Role::Actuator));
+        assert!(HostSplit::PlantActuator.crosses(Role::Plant, Role::Trigger));
+        assert!(!HostSplit::PlantActuator.crosses(Role::Actuator, Role::Plant));
+        let e = settings_of(&["--split", "plant-trigger"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--split plant-trigger without --hosts") && e.contains("add --hosts"),
+            "{e}"
+        );
+        assert!(settings_of(&["--split", "plant"]).is_ok());
     }
 
     #[test]

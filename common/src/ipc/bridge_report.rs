@@ -3,6 +3,9 @@
 //! run's report, so its shape is defined once, here, outside the Zenoh crate.
 
 use crate::ipc::latency::LatencySummary;
+use etic_spec::faults::Channel;
+use etic_spec::role::Role;
+use etic_spec::settings::HostSplit;
 use serde::{Deserialize, Serialize};
 
 /// Which host of a networked run a process stands on.
@@ -34,6 +37,44 @@ impl HostSide {
             Self::Control => "control",
         }
     }
+
+    /// The host `role` stands on in `split`.
+    pub fn of(role: Role, split: HostSplit) -> Self {
+        if split.beside_plant(role) {
+            Self::Plant
+        } else {
+            Self::Control
+        }
+    }
+
+    /// The other host.
+    pub fn other(self) -> Self {
+        match self {
+            Self::Plant => Self::Control,
+            Self::Control => Self::Plant,
+        }
+    }
+}
+
+/// A channel of the loop that crosses between the hosts of a split, leaving the host `from`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Crossing {
+    /// The channel.
+    pub channel: Channel,
+    /// The host of its sender.
+    pub from: HostSide,
+}
+
+/// The channels that cross between the hosts of `split`, in the loop's order.
+pub fn crossings(split: HostSplit) -> Vec<Crossing> {
+    Channel::ALL
+        .into_iter()
+        .filter(|c| split.crosses(c.sender(), c.receiver()))
+        .map(|channel| Crossing {
+            channel,
+            from: HostSide::of(channel.sender(), split),
+        })
+        .collect()
 }
 
 /// The figures of one clock exchange (NTP's four timestamps, round trip after round trip).
@@ -110,11 +151,18 @@ pub struct BridgeReport {
     pub clock: Option<ClockReport>,
     /// State samples carried.
     pub states: u64,
-    /// Impulses (and notices) carried.
+    /// Controller snapshots carried (the split's trigger and actuator on different hosts).
+    #[serde(default)]
+    pub snapshots: u64,
+    /// Impulses carried.
     pub impulses: u64,
-    /// On the control host: from the plant's send to the sample's publication here [wall ns],
-    /// uncertain by the clock's uncertainty.
+    /// On the host the samples come into: from the plant's send to the sample's publication
+    /// here [wall ns], uncertain by the clock's uncertainty.
     pub state_hop_ns: Option<LatencySummary>,
+    /// On the host the snapshots come into: from the trigger's send to the snapshot's
+    /// publication here [wall ns].
+    #[serde(default)]
+    pub snapshot_hop_ns: Option<LatencySummary>,
     /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
     pub impulse_hop_ns: Option<LatencySummary>,
     /// On the control host: each impulse's clock uncertainty as it was carried.
@@ -125,6 +173,49 @@ pub struct BridgeReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn each_split_sends_across_the_channels_between_its_hosts() {
+        let of = |split| {
+            crossings(split)
+                .into_iter()
+                .map(|c| (c.channel, c.from))
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            of(HostSplit::Plant),
+            [
+                (Channel::State, HostSide::Plant),
+                (Channel::Impulse, HostSide::Control)
+            ]
+        );
+        assert_eq!(
+            of(HostSplit::PlantActuator),
+            [
+                (Channel::State, HostSide::Plant),
+                (Channel::Snapshot, HostSide::Control)
+            ]
+        );
+        assert_eq!(
+            of(HostSplit::PlantTrigger),
+            [
+                (Channel::Snapshot, HostSide::Plant),
+                (Channel::Impulse, HostSide::Control)
+            ]
+        );
+        for split in HostSplit::ALL {
+            assert_eq!(HostSide::of(Role::Plant, split), HostSide::Plant);
+            // Every role of the control host has a channel that crosses: its bridge sees it
+            // there by the channel's port.
+            for role in [Role::Trigger, Role::Actuator] {
+                if HostSide::of(role, split) == HostSide::Control {
+                    assert!(crossings(split)
+                        .iter()
+                        .any(|c| c.channel.sender() == role || c.channel.receiver() == role));
+                }
+            }
+        }
+    }
 
     #[test]
     fn the_uncertainty_grows_with_the_drift_from_the_exchange_on() {

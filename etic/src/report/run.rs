@@ -5,7 +5,7 @@ use crate::launch::LaunchOutcome;
 use crate::report::{
     fmt_opt, theorem_name, time_triggered_comparison, yes_no, Comparison, Params, GAP_TOLERANCE,
 };
-use etic_common::ipc::bridge_report::{ClockReport, HostSide};
+use etic_common::ipc::bridge_report::{BridgeReport, ClockReport, HostSide};
 use etic_common::ipc::clock::ModelClock;
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_common::ipc::latency::LatencySummary;
@@ -13,8 +13,10 @@ use etic_common::ipc::run::RunContext;
 use etic_model::theory::{decayed, within_bound, Analysis};
 use etic_plant::report::PlantPart;
 use etic_role::ProcessStatus;
+use etic_spec::faults::Channel;
 use etic_spec::role::Role;
 use etic_spec::scenario::Scenario;
+use etic_spec::settings::HostSplit;
 use etic_trigger::report::TriggerPart;
 use serde::Serialize;
 use std::fmt::Write as _;
@@ -349,6 +351,9 @@ pub struct NetworkReport {
     pub transport: &'static str,
     /// The endpoint the bridges met on.
     pub endpoint: String,
+    /// Which roles shared the plant's host (`plant`, `plant-actuator`, `plant-trigger`); the
+    /// others stood on the control host.
+    pub split: &'static str,
     /// The control host's bridge's clock exchange with the plant's: the offset of the plant's
     /// host's clock from the control host's, its uncertainty, round trips and one-way latency
     /// each way (`null` if the exchange never completed).
@@ -356,12 +361,18 @@ pub struct NetworkReport {
     /// One way across the network, the plant's send to the sample's publication on the control
     /// host [wall ns]; uncertain by the clock's uncertainty.
     pub state_hop_ns: Option<LatencySummary>,
+    /// One way across the network, the trigger's send to the snapshot's publication on the
+    /// actuator's host [wall ns], when they stood apart; uncertain by the clock's uncertainty.
+    pub snapshot_hop_ns: Option<LatencySummary>,
     /// One way across the network, the actuator's send to the impulse's publication on the
     /// plant's host [wall ns]; uncertain by the clock's uncertainty.
     pub impulse_hop_ns: Option<LatencySummary>,
-    /// Samples the plant's bridge sent and the control host's carried in.
+    /// Samples the sending host's bridge sent and the other carried in (`null` where the
+    /// channel did not cross).
     pub states: [Option<u64>; 2],
-    /// Impulses the control host's bridge sent and the plant's carried in.
+    /// Snapshots, likewise.
+    pub snapshots: [Option<u64>; 2],
+    /// Impulses, likewise.
     pub impulses: [Option<u64>; 2],
     /// Each bridge, the plant's first.
     pub bridges: Vec<BridgeEntry>,
@@ -383,7 +394,7 @@ pub struct BridgeEntry {
 }
 
 impl NetworkReport {
-    fn of(network: &crate::launch::NetworkOutcome) -> Self {
+    fn of(network: &crate::launch::NetworkOutcome, split: HostSplit) -> Self {
         let report_of = |side: HostSide| {
             network
                 .bridges
@@ -391,15 +402,37 @@ impl NetworkReport {
                 .find(|b| b.side == side)
                 .and_then(|b| b.report.as_ref())
         };
-        let (plant, control) = (report_of(HostSide::Plant), report_of(HostSide::Control));
+        let crossings = etic_common::ipc::bridge_report::crossings(split);
+        // Where `channel` comes in, the report of that host's bridge.
+        let into = |channel: Channel| {
+            crossings
+                .iter()
+                .find(|c| c.channel == channel)
+                .and_then(|c| report_of(c.from.other()))
+        };
+        // What the sending host's bridge and then the receiving host's counted of `channel`.
+        let counts = |channel: Channel, count: fn(&BridgeReport) -> u64| {
+            crossings
+                .iter()
+                .find(|c| c.channel == channel)
+                .map_or([None, None], |c| {
+                    [
+                        report_of(c.from).map(count),
+                        report_of(c.from.other()).map(count),
+                    ]
+                })
+        };
         Self {
             transport: "zenoh",
             endpoint: network.endpoint.clone(),
-            clock: control.and_then(|c| c.clock.clone()),
-            state_hop_ns: control.and_then(|c| c.state_hop_ns),
-            impulse_hop_ns: plant.and_then(|p| p.impulse_hop_ns),
-            states: [plant.map(|p| p.states), control.map(|c| c.states)],
-            impulses: [control.map(|c| c.impulses), plant.map(|p| p.impulses)],
+            split: split.as_str(),
+            clock: report_of(HostSide::Control).and_then(|c| c.clock.clone()),
+            state_hop_ns: into(Channel::State).and_then(|r| r.state_hop_ns),
+            snapshot_hop_ns: into(Channel::Snapshot).and_then(|r| r.snapshot_hop_ns),
+            impulse_hop_ns: into(Channel::Impulse).and_then(|r| r.impulse_hop_ns),
+            states: counts(Channel::State, |r| r.states),
+            snapshots: counts(Channel::Snapshot, |r| r.snapshots),
+            impulses: counts(Channel::Impulse, |r| r.impulses),
             bridges: network
                 .bridges
                 .iter()
@@ -510,10 +543,19 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let analysis = s.analysis();
     let parts = Parts::of(launched, &ctx.settings);
     let plant = parts.plant.as_ref();
-    let network = launched.network.as_ref().map(NetworkReport::of);
+    let split = ctx.settings.split;
+    let network = launched
+        .network
+        .as_ref()
+        .map(|n| NetworkReport::of(n, split));
+    // The plant's host holds the actuator in some splits: then an impulse's fire instant and its
+    // application are on one clock, and the offset between the hosts makes no real delay
+    // uncertain.
+    let impulses_cross = split.crosses(Role::Actuator, Role::Plant);
     let uncertainty = launched
         .network
         .as_ref()
+        .filter(|_| impulses_cross)
         .map(|n| ClockUncertainty::of(n, launched.clock, ctx.settings.speed));
     let events = run_events(
         s,
