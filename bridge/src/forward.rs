@@ -66,6 +66,12 @@ const CLOCK_WINDOW: usize = 400;
 /// bridge has stopped answering, which happens only as the run ends.
 const REFRESH_PATIENCE: Duration = Duration::from_millis(300);
 
+/// How often the control host's bridge says its processes are there before the other host's
+/// has joined, and after: a bridge started again on the plant's host mid-run rejoins within
+/// this.
+const READY_FIRST: Duration = Duration::from_millis(20);
+const READY_AGAIN: Duration = Duration::from_millis(100);
+
 /// How long a bridge waits at once for a message, between two looks at who is there.
 const LOOK_AROUND: Duration = Duration::from_millis(50);
 
@@ -147,6 +153,10 @@ trait Carried: HostMessage + std::fmt::Debug + ZeroCopySend + 'static {
     fn event(&self) -> u64 {
         0
     }
+    /// Its place in its sender's order: a sample's sequence number, an event's number.
+    fn order(&self) -> u64 {
+        self.event()
+    }
     /// On the plant's host, puts the plant's epoch in place of the one carried back and forth
     /// across the offset (exact where the other is uncertain).
     fn restamp_epoch(&mut self, _plant_epoch_ns: u64) {}
@@ -168,6 +178,9 @@ impl Carried for StateSample {
     }
     fn plant_epoch_ns(&self) -> Option<u64> {
         Some(self.epoch_ns)
+    }
+    fn order(&self) -> u64 {
+        self.seq
     }
 }
 
@@ -231,6 +244,8 @@ struct Host<'a> {
 #[derive(Debug, Default)]
 struct Leg {
     carried: u64,
+    /// Coming in: messages carried already, read again by a bridge started again over there.
+    repeated: u64,
     /// Coming in: from the sender's stamp to the publication here.
     hop: Option<LatencyHistogram>,
     /// Impulses going out to the plant's host: the clock uncertainty of each.
@@ -372,6 +387,10 @@ impl Host<'_> {
         )?;
         let (mut leg, mut seen) = (Leg::default(), false);
         let mut hop = LatencyHistogram::new();
+        // A bridge started again on the other host reads the channel's history (the state
+        // channel's last 128 samples, kept for a trigger that restarts): those this one has
+        // carried already are dropped, the rest (the gap's) go on.
+        let mut last_order = None;
         loop {
             if stop_requested() {
                 return Err(BridgeError::Stopped);
@@ -394,6 +413,11 @@ impl Host<'_> {
             let Some(mut message) = next_message::<T>(&from)? else {
                 continue;
             };
+            if !message.is_last() && last_order.is_some_and(|last| message.order() <= last) {
+                leg.repeated += 1;
+                continue;
+            }
+            last_order = Some(message.order());
             if let Some(offset) = self.offset {
                 let offset = offset.now();
                 message.map_instants(|there| offset.to_local(there));
@@ -440,6 +464,7 @@ impl Host<'_> {
             state_hop_ns: None,
             snapshot_hop_ns: None,
             impulse_hop_ns: None,
+            repeated: 0,
             impulse_clocks: Vec::new(),
         };
         for (crossing, leg) in crossings.iter().zip(legs) {
@@ -453,6 +478,7 @@ impl Host<'_> {
                 Channel::Impulse => (report.impulses, report.impulse_hop_ns) = (leg.carried, hop),
             }
             report.impulse_clocks.extend(leg.clocks);
+            report.repeated += leg.repeated;
         }
         Ok(report)
     }
@@ -532,28 +558,34 @@ pub fn run_control_side(
             carried_all.store(true, Ordering::Relaxed);
             report
         });
-        // Say the processes are there until the other host's bridge says it heard it.
+        // Say the processes are there, often until the other host's bridge says it heard it,
+        // then now and then until the run's end: a bridge started again there mid-run (after
+        // a crash, or the link dropped) hears it and takes up the run.
         let give_up = std::time::Instant::now() + JOIN_TIMEOUT;
         let said = (|| {
+            let mut heard = false;
+            let mut next_say = std::time::Instant::now();
             while !carried_all.load(Ordering::Relaxed) {
                 if stop_requested() {
                     return Err(BridgeError::Stopped);
                 }
-                if std::time::Instant::now() > give_up {
+                let now = std::time::Instant::now();
+                if !heard && now > give_up {
                     return Err(BridgeError::Silent {
                         what: "the plant's host's bridge did not join",
                         waited_s: JOIN_TIMEOUT.as_secs_f64(),
                     });
                 }
-                if there.iter().all(|t| t.load(Ordering::Relaxed)) {
+                if now >= next_say && there.iter().all(|t| t.load(Ordering::Relaxed)) {
                     ready.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
+                    next_say = now + if heard { READY_AGAIN } else { READY_FIRST };
                 }
                 if joined
                     .recv_timeout(Duration::from_millis(20))
                     .map_err(zenoh_error)?
                     .is_some()
                 {
-                    break;
+                    heard = true;
                 }
             }
             Ok(())
@@ -588,8 +620,7 @@ impl LiveOffset {
 /// Measures the offset every [`CLOCK_REFRESH`] until `done`, from the newest [`CLOCK_WINDOW`]
 /// round trips (the first exchange's `trips` among them at first), and puts each estimate that
 /// beats the one in use into `offset`; returns the estimates put, and how many measurements bound
-/// no offset. Ends early, quietly, when the other host's bridge stops answering: the run is
-/// ending.
+/// no offset.
 fn keep_the_clock(
     session: &zenoh::Session,
     run_id: &str,
@@ -609,8 +640,10 @@ fn keep_the_clock(
             continue;
         }
         next += CLOCK_REFRESH;
+        // No answer: the other host's bridge is gone, for good as the run ends, or for a while
+        // (restarted, the link dropped); the offset in use stays, widening with the drift.
         let Ok(more) = prober.exchange(REFRESH_ROUNDS, Duration::ZERO, REFRESH_PATIENCE) else {
-            break;
+            continue;
         };
         trips.extend(more);
         let old = trips.len().saturating_sub(CLOCK_WINDOW);

@@ -107,6 +107,13 @@ pub fn config(side: &Side) -> Result<zenoh::Config, LinkError> {
             "connect/endpoints",
             serde_json::to_string(&connect).unwrap_or_default(),
         ),
+        // A link that drops (the other host's bridge restarted, a cable pulled) is connected
+        // again within a few tenths of a second, not Zenoh's default 1-4 s: the roles give up
+        // on a silent peer after the stall timeout (3 s by default).
+        (
+            "connect/retry",
+            "{ period_init_ms: 100, period_max_ms: 400, period_increase_factor: 1.5 }".to_string(),
+        ),
     ];
     for (key, value) in settings {
         config

@@ -156,3 +156,116 @@ fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
     }
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
 }
+
+// The plant's bridge SIGKILLed once the run is under way, then started again as a real host's
+// supervisor would: the control host's bridge connects to it again (Zenoh retries the endpoint
+// every 0.1-0.4 s), it hears the control host say its processes are there and takes up the
+// run; the roles, away from each other for less than their stall timeout (3 s), carry on, and
+// the run ends as usual, every process with exit 0 and nothing left behind. The samples of the
+// gap are lost (the trigger counts fewer than the plant sent) and the clock is measured again
+// after it.
+#[test]
+fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
+    use std::io::{BufRead, BufReader};
+    let run_id = format!("tbagain{}", std::process::id());
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let run = [
+        "--run-id",
+        run_id.as_str(),
+        "--speed",
+        "0.5",
+        "--horizon",
+        "6",
+    ];
+    let bridge_on = |side: &str, host: &str, link: &str| {
+        let mut c = bridge();
+        c.args([
+            "run", "--side", side, "--host", host, link, &endpoint, "--json", "--",
+        ])
+        .args(run);
+        spawn(c)
+    };
+    let mut first_plant_bridge = bridge_on("plant", "a", "--listen");
+    let control_bridge = bridge_on("control", "b", "--connect");
+    let on_host = |name: &str, host: &str| {
+        let mut c = role(name);
+        c.args(run).args(["--host", host, "--json"]);
+        spawn(c)
+    };
+    let plant = on_host("plant", "a");
+    let trigger = on_host("trigger", "b");
+    let actuator = on_host("actuator", "b");
+    // Under way once the plant's bridge has carried the first impulse in.
+    let mut first_stderr = BufReader::new(first_plant_bridge.stderr.take().unwrap());
+    let mut seen = String::new();
+    loop {
+        let mut line = String::new();
+        assert!(first_stderr.read_line(&mut line).unwrap() > 0, "{seen}");
+        seen.push_str(&line);
+        if line.contains("the run is under way") {
+            break;
+        }
+    }
+    // SAFETY: signalling our own child.
+    unsafe { libc::kill(first_plant_bridge.id() as i32, libc::SIGKILL) };
+    let killed = first_plant_bridge.wait().unwrap();
+    assert_eq!(
+        std::os::unix::process::ExitStatusExt::signal(&killed),
+        Some(9)
+    );
+    let again_at = etic_common::ipc::clock::monotonic_ns();
+    let plant_bridge = bridge_on("plant", "a", "--listen");
+    let mut outputs = Vec::new();
+    for (name, child) in [
+        ("plant", plant),
+        ("trigger", trigger),
+        ("actuator", actuator),
+        ("plant's bridge started again", plant_bridge),
+        ("control bridge", control_bridge),
+    ] {
+        let out = wait_with_timeout(child, Duration::from_secs(90));
+        let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(0), "{name}: {stderr}");
+        let report: serde_json::Value = serde_json::from_slice(&out.stdout)
+            .unwrap_or_else(|e| panic!("{name}: stdout is not one JSON document ({e}): {stderr}"));
+        outputs.push(report);
+    }
+    let [plant, trigger, _actuator, plant_bridge, control_bridge] = &outputs[..] else {
+        unreachable!()
+    };
+    // The bridge started again carried the rest of the run both ways, to the final sample.
+    let samples = plant["part"]["samples"].as_u64().unwrap();
+    let read = trigger["part"]["samples"].as_u64().unwrap();
+    assert!(
+        plant_bridge["states"].as_u64().unwrap() > 100,
+        "{plant_bridge}"
+    );
+    assert!(read <= samples + 1, "{read} of {samples}");
+    assert_eq!(control_bridge["states"].as_u64().unwrap(), read);
+    // It read the state channel's history first: what the first had carried came again and
+    // was dropped over there.
+    assert!(
+        control_bridge["repeated"].as_u64().unwrap() > 0,
+        "{control_bridge}"
+    );
+    assert!(
+        plant_bridge["impulses"].as_u64().unwrap() >= 1,
+        "{plant_bridge}"
+    );
+    let applied = plant["part"]["impulses"].as_array().unwrap().len() as u64;
+    assert!(applied >= 2, "{plant}");
+    // Those it carried were applied, besides those the first one had.
+    assert!(
+        applied >= plant_bridge["impulses"].as_u64().unwrap(),
+        "{plant}"
+    );
+    // The offset measured again with the bridge started again.
+    let refreshed = control_bridge["clock"]["refreshed"].as_array().unwrap();
+    assert!(
+        refreshed
+            .iter()
+            .any(|p| p["measured_at_ns"].as_u64().unwrap() > again_at),
+        "{refreshed:?}"
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}

@@ -165,6 +165,10 @@ pub struct BridgeReport {
     pub snapshot_hop_ns: Option<LatencySummary>,
     /// On the plant's host: from the actuator's send to the impulse's publication here [wall ns].
     pub impulse_hop_ns: Option<LatencySummary>,
+    /// Messages that came in a second time and were dropped: carried already, and read again
+    /// from a channel's history by the other host's bridge started again mid-run.
+    #[serde(default)]
+    pub repeated: u64,
     /// On the control host: each impulse's clock uncertainty as it was carried.
     #[serde(default)]
     pub impulse_clocks: Vec<ImpulseClock>,
