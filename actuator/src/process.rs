@@ -134,7 +134,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
         let impulses = FaultyOutbox::new(
             impulses,
             etic_spec::faults::Channel::Impulse,
-            ctx.faults.impulse,
+            ctx.faults_sent_by_role(etic_spec::faults::Channel::Impulse),
         );
         Ok(Some(ActuatorLoop {
             ctx,

@@ -12,7 +12,7 @@ use crate::link::{self, Subscriber};
 use etic_common::ipc::bridge_report::{
     crossings, BridgeReport, ClockPoint, Crossing, HostSide, ImpulseClock,
 };
-use etic_common::ipc::clock::monotonic_ns;
+use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::clock_offset::{ClockOffset, RoundTrip};
 use etic_common::ipc::host_stamps::HostMessage;
 use etic_common::ipc::latency::LatencyHistogram;
@@ -25,7 +25,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL, SNAPSHOT_END,
 };
-use etic_spec::faults::Channel;
+use etic_spec::faults::{Channel, FaultRecord, ReleaseQueue};
 use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -149,6 +149,10 @@ trait Carried: HostMessage + std::fmt::Debug + ZeroCopySend + 'static {
     }
     /// Its sender's stamp [ns].
     fn send_ns(&self) -> u64;
+    /// Stamps it as sent at `ns`.
+    fn restamp_send(&mut self, ns: u64);
+    /// Its model time, as a fault log records it: the sample's end, the event's time.
+    fn model_t(&self) -> f64;
     /// The event it is of (0 for a state sample).
     fn event(&self) -> u64 {
         0
@@ -170,6 +174,12 @@ impl Carried for StateSample {
     const CHANNEL: Channel = Channel::State;
     const QOS: ChannelQos = STATE_QOS;
     const MARKS_ITS_LAST: bool = true;
+    fn restamp_send(&mut self, ns: u64) {
+        self.send_ns = ns;
+    }
+    fn model_t(&self) -> f64 {
+        self.t1
+    }
     fn is_last(&self) -> bool {
         self.flags & SAMPLE_FINAL != 0
     }
@@ -188,6 +198,15 @@ impl Carried for ControllerSnapshot {
     const CHANNEL: Channel = Channel::Snapshot;
     const QOS: ChannelQos = SNAPSHOT_QOS;
     const MARKS_ITS_LAST: bool = true;
+    fn restamp_send(&mut self, ns: u64) {
+        self.send_ns = ns;
+    }
+    fn model_t(&self) -> f64 {
+        self.t_event
+    }
+    fn plant_epoch_ns(&self) -> Option<u64> {
+        Some(self.epoch_ns)
+    }
     fn is_last(&self) -> bool {
         self.flags & SNAPSHOT_END != 0
     }
@@ -208,6 +227,12 @@ impl Carried for Impulse {
     const CHANNEL: Channel = Channel::Impulse;
     const QOS: ChannelQos = IMPULSE_QOS;
     const MARKS_ITS_LAST: bool = false;
+    fn restamp_send(&mut self, ns: u64) {
+        self.send_ns = ns;
+    }
+    fn model_t(&self) -> f64 {
+        self.t_event
+    }
     fn is_last(&self) -> bool {
         false
     }
@@ -234,7 +259,8 @@ struct Host<'a> {
     side: HostSide,
     /// The offset to the plant's host's clock: the control host's bridge only.
     offset: Option<&'a LiveOffset>,
-    /// The plant's epoch, once a sample has shown it (0 before): the plant's host only.
+    /// The plant's epoch on this host's clock, once a message has shown it (0 before): on the
+    /// plant's host from its own samples (exact), on the control host carried in.
     plant_epoch_ns: AtomicU64,
     /// Messages that came in from the other host, all channels together.
     came_in: AtomicU64,
@@ -250,6 +276,90 @@ struct Leg {
     hop: Option<LatencyHistogram>,
     /// Impulses going out to the plant's host: the clock uncertainty of each.
     clocks: Vec<ImpulseClock>,
+    /// Going out: the faults injected on the network hop.
+    faults: Vec<FaultRecord>,
+}
+
+/// The faults of one channel on the network hop, injected by the bridge of the sending host as
+/// the roles' faulty ends inject theirs (the same [`ReleaseQueue`]): each message offered is
+/// dropped, delayed, duplicated or held back behind the next, and one released later is
+/// stamped as sent then.
+struct NetworkFaults<T> {
+    queue: Option<ReleaseQueue<T>>,
+    /// Released, waiting for their wall instant [ns].
+    waiting: Vec<(u64, T)>,
+}
+
+impl<T: Carried> NetworkFaults<T> {
+    /// The network hop's faults of `channel` in `ctx`'s run, if it has any.
+    fn of(ctx: &RunContext, channel: Channel) -> Self {
+        let spec = ctx
+            .faults_on_network_hop(channel)
+            .then(|| ctx.faults.channel(channel))
+            .flatten();
+        Self {
+            queue: spec.map(|spec| ReleaseQueue::new(channel, Some(spec))),
+            waiting: Vec::new(),
+        }
+    }
+
+    /// Offers `message` on the model clock of `epoch_ns` (this host's clock) at `speed`: what
+    /// goes now, or `None` without faults (or before the epoch is known).
+    fn offer(&mut self, message: T, epoch_ns: u64, speed: f64) -> Option<Vec<T>> {
+        let queue = self.queue.as_mut().filter(|_| epoch_ns != 0)?;
+        let clock = ModelClock { epoch_ns, speed };
+        let now = monotonic_ns();
+        let sent_at = clock.model_at(now);
+        for released in queue.offer(message, message.order(), message.model_t(), sent_at) {
+            self.waiting
+                .push((clock.wall_ns_at(released.at), released.value));
+        }
+        Some(self.due(now))
+    }
+
+    /// The messages whose instant has come by `now_ns`, in order, stamped as sent now.
+    fn due(&mut self, now_ns: u64) -> Vec<T> {
+        if self.waiting.is_empty() {
+            return Vec::new();
+        }
+        self.waiting.sort_by_key(|(at, _)| *at);
+        let due = self.waiting.partition_point(|(at, _)| *at <= now_ns);
+        self.waiting
+            .drain(..due)
+            .map(|(_, mut m)| {
+                m.restamp_send(monotonic_ns());
+                m
+            })
+            .collect()
+    }
+
+    /// When the next waiting message is due.
+    fn next_release(&self) -> Option<u64> {
+        self.waiting.iter().map(|(at, _)| *at).min()
+    }
+
+    /// Every waiting message, each at its instant (waited for here), and those still held back
+    /// behind a next that will not come.
+    fn drain_waiting(&mut self) -> Result<Vec<T>, BridgeError> {
+        let mut out = Vec::new();
+        while let Some(at) = self.next_release() {
+            if stop_requested() {
+                return Err(BridgeError::Stopped);
+            }
+            let now = monotonic_ns();
+            if at > now {
+                std::thread::sleep(Duration::from_nanos(at - now));
+            }
+            out.extend(self.due(monotonic_ns()));
+        }
+        Ok(out)
+    }
+
+    fn log(&self) -> Vec<FaultRecord> {
+        self.queue
+            .as_ref()
+            .map_or_else(Vec::new, |q| q.log().to_vec())
+    }
 }
 
 /// The node of this host's bridge that carries `channel`: one per channel, each on a thread of
@@ -317,12 +427,22 @@ impl Host<'_> {
             self.session,
             key(ctx, &format!("{}-done", channel.as_str())),
         )?;
+        let mut faults = NetworkFaults::<T>::of(ctx, channel);
         let (mut leg, mut seen) = (Leg::default(), false);
         loop {
             if stop_requested() {
                 return Err(BridgeError::Stopped);
             }
-            let Some(mut message) = inbox.receive_until(monotonic_ns() + 50_000_000)? else {
+            let deadline = faults
+                .next_release()
+                .map_or(monotonic_ns() + 50_000_000, |r| {
+                    r.min(monotonic_ns() + 50_000_000)
+                });
+            let received = inbox.receive_until(deadline)?;
+            for released in faults.due(monotonic_ns()) {
+                self.put_out(&out, released, &mut leg)?;
+            }
+            let Some(mut message) = received else {
                 // Gone without its last message (killed, interrupted): nothing more will come.
                 // A message says the sender is there, so its presence is looked up only in a
                 // silence.
@@ -337,7 +457,7 @@ impl Host<'_> {
                     });
                 }
                 if gone {
-                    return Ok(leg);
+                    break;
                 }
                 continue;
             };
@@ -348,29 +468,56 @@ impl Host<'_> {
             if let Some(epoch) = message.plant_epoch_ns() {
                 self.plant_epoch_ns.store(epoch, Ordering::Relaxed);
             }
-            if let Some(offset) = self.offset {
-                let offset = offset.now();
-                message.map_instants(|here| offset.to_remote(here));
-                if channel == Channel::Impulse {
-                    leg.clocks.push(ImpulseClock {
-                        k: message.event(),
-                        uncertainty_ns: offset
-                            .uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
-                    });
-                }
-            }
-            out.put(message.to_bytes()).wait().map_err(zenoh_error)?;
-            leg.carried += 1;
             if message.is_last() {
+                // The last goes behind everything a fault still holds, as the roles' own
+                // faulty ends send theirs.
+                for held in faults.drain_waiting()? {
+                    self.put_out(&out, held, &mut leg)?;
+                }
+                message.restamp_send(monotonic_ns());
+                self.put_out(&out, message, &mut leg)?;
+                wait_for(
+                    &done,
+                    Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT,
+                    "the other host's bridge did not say the last message was read there",
+                )?;
                 break;
             }
+            let epoch = self.plant_epoch_ns.load(Ordering::Relaxed);
+            match faults.offer(message, epoch, ctx.settings.speed) {
+                Some(released) => {
+                    for m in released {
+                        self.put_out(&out, m, &mut leg)?;
+                    }
+                }
+                None => self.put_out(&out, message, &mut leg)?,
+            }
         }
-        wait_for(
-            &done,
-            Duration::from_nanos(ctx.settings.stall_timeout_ns) + JOIN_TIMEOUT,
-            "the other host's bridge did not say the last message was read there",
-        )?;
+        leg.faults = faults.log();
         Ok(leg)
+    }
+
+    /// Puts `message` on Zenoh, its instants carried onto the other host's clock on the control
+    /// host (an impulse's uncertainty noted).
+    fn put_out<T: Carried>(
+        &self,
+        out: &zenoh::pubsub::Publisher<'_>,
+        mut message: T,
+        leg: &mut Leg,
+    ) -> Result<(), BridgeError> {
+        if let Some(offset) = self.offset {
+            let offset = offset.now();
+            message.map_instants(|here| offset.to_remote(here));
+            if T::CHANNEL == Channel::Impulse {
+                leg.clocks.push(ImpulseClock {
+                    k: message.event(),
+                    uncertainty_ns: offset.uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
+                });
+            }
+        }
+        out.put(message.to_bytes()).wait().map_err(zenoh_error)?;
+        leg.carried += 1;
+        Ok(())
     }
 
     /// Takes the channel of `T` off Zenoh and publishes each message here as its sender would,
@@ -389,8 +536,10 @@ impl Host<'_> {
         let mut hop = LatencyHistogram::new();
         // A bridge started again on the other host reads the channel's history (the state
         // channel's last 128 samples, kept for a trigger that restarts): those this one has
-        // carried already are dropped, the rest (the gap's) go on.
-        let mut last_order = None;
+        // carried already are dropped, the rest (the gap's) go on. A replay is behind the last
+        // carried both in order and in its send stamp; a copy or a reordering a fault made was
+        // stamped when it was released, later, and goes on.
+        let mut last: Option<(u64, u64)> = None;
         loop {
             if stop_requested() {
                 return Err(BridgeError::Stopped);
@@ -413,14 +562,19 @@ impl Host<'_> {
             let Some(mut message) = next_message::<T>(&from)? else {
                 continue;
             };
-            if !message.is_last() && last_order.is_some_and(|last| message.order() <= last) {
+            let (order, sent) = (message.order(), message.send_ns());
+            let replayed = last.is_some_and(|(o, s)| order <= o && sent <= s);
+            if replayed && !message.is_last() {
                 leg.repeated += 1;
                 continue;
             }
-            last_order = Some(message.order());
+            last = Some(last.map_or((order, sent), |(o, s)| (o.max(order), s.max(sent))));
             if let Some(offset) = self.offset {
                 let offset = offset.now();
                 message.map_instants(|there| offset.to_local(there));
+                if let Some(epoch) = message.plant_epoch_ns() {
+                    self.plant_epoch_ns.store(epoch, Ordering::Relaxed);
+                }
             } else {
                 message.restamp_epoch(self.plant_epoch_ns.load(Ordering::Relaxed));
             }
@@ -465,6 +619,7 @@ impl Host<'_> {
             snapshot_hop_ns: None,
             impulse_hop_ns: None,
             repeated: 0,
+            faults: Vec::new(),
             impulse_clocks: Vec::new(),
         };
         for (crossing, leg) in crossings.iter().zip(legs) {
@@ -479,6 +634,7 @@ impl Host<'_> {
             }
             report.impulse_clocks.extend(leg.clocks);
             report.repeated += leg.repeated;
+            report.faults.extend(leg.faults);
         }
         Ok(report)
     }
@@ -668,4 +824,67 @@ fn keep_the_clock(
         }
     }
     (points, inconsistent)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn across_hosts(flags: &[&str]) -> RunContext {
+        let mut all = vec!["--run-id", "tnetfaults", "--hosts"];
+        all.extend_from_slice(flags);
+        RunContext::from_flags(&all).unwrap()
+    }
+
+    fn impulse(k: u64) -> Impulse {
+        let mut i = Impulse::from_bytes(&vec![0; std::mem::size_of::<Impulse>()]).unwrap();
+        i.k = k;
+        i.t_event = k as f64;
+        i
+    }
+
+    #[test]
+    fn a_crossing_channels_faults_are_the_network_hops_and_the_role_injects_none() {
+        let ctx = across_hosts(&["--fault", "impulse:drop=1", "--fault", "snapshot:dup=1"]);
+        // The plant split: the impulses cross, the snapshots stay on the control host.
+        assert!(ctx.faults_on_network_hop(Channel::Impulse));
+        assert_eq!(ctx.faults_sent_by_role(Channel::Impulse), None);
+        assert!(!ctx.faults_on_network_hop(Channel::Snapshot));
+        assert!(ctx.faults_sent_by_role(Channel::Snapshot).is_some());
+        let mut dropped = NetworkFaults::<Impulse>::of(&ctx, Channel::Impulse);
+        let epoch = monotonic_ns();
+        assert_eq!(
+            dropped.offer(impulse(1), epoch, 1.0).map(|v| v.len()),
+            Some(0)
+        );
+        assert_eq!(dropped.log().len(), 1);
+        assert!(dropped.log()[0].decision.dropped);
+        // No faults on the network hop for a channel that does not cross.
+        let none = NetworkFaults::<ControllerSnapshot>::of(&ctx, Channel::Snapshot);
+        assert!(none.queue.is_none());
+    }
+
+    #[test]
+    fn a_delayed_message_waits_for_its_instant_and_is_stamped_as_sent_then() {
+        let ctx = across_hosts(&["--fault", "impulse:delay=0.02,dup=1"]);
+        let mut faults = NetworkFaults::<Impulse>::of(&ctx, Channel::Impulse);
+        let epoch = monotonic_ns();
+        let offered_at = monotonic_ns();
+        assert_eq!(
+            faults.offer(impulse(1), epoch, 1.0).map(|v| v.len()),
+            Some(0)
+        );
+        // 20 ms of model time at speed 1: both copies due 20 ms after the offer.
+        let release = faults.next_release().unwrap();
+        assert!(
+            release >= offered_at + 19_000_000,
+            "{}",
+            release - offered_at
+        );
+        assert!(faults.due(release - 1).is_empty());
+        let out = faults.drain_waiting().unwrap();
+        assert_eq!(out.len(), 2);
+        assert!(out.iter().all(|i| i.k == 1 && i.send_ns >= release));
+        assert_eq!(faults.log().len(), 1);
+    }
 }

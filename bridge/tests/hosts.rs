@@ -374,8 +374,9 @@ fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
     assert!(process_args("etic-bridge", &run_id, None).is_none());
 }
 
-/// Every impulse delayed 10 ms of model time on its way from the actuator, past the slack of
-/// 7.8 ms (at speed 1), crosses the bridge late: the verdict flips to violated (exit 1).
+/// Every impulse delayed 10 ms of model time on the network hop (the impulse crosses, so the
+/// control host's bridge injects the fault, not the actuator), past the slack of 7.8 ms (at
+/// speed 1), arrives late: the verdict flips to violated (exit 1).
 #[test]
 fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
     let run_id = format!("thdelay{}", std::process::id());
@@ -404,6 +405,57 @@ fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
         "{}",
         report["accounting"]
     );
+    let faults = &report["faults"];
+    assert_eq!(
+        faults["on_network_hop"],
+        serde_json::json!(["impulse"]),
+        "{faults}"
+    );
+    let log = faults["log"].as_array().unwrap();
+    assert!(log.len() as u64 >= late, "{faults}");
+    for f in log {
+        assert_eq!(f["decision"]["extra_delay"], 0.01, "{f}");
+    }
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
+
+/// With the actuator beside the plant the snapshots cross instead, and the actuator holds each
+/// to `t_k + tau`: 10 ms of model time more on the network hop (20 % of tau) still lands every
+/// impulse on time, where the same delay on the impulses breaks the guarantee (above).
+#[test]
+fn a_delayed_snapshot_on_the_network_hop_comes_out_of_tau_with_the_actuator_beside_the_plant() {
+    let run_id = format!("thsnapdelay{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--split",
+            "plant-actuator",
+            "--speed",
+            "0.5",
+            "--horizon",
+            "2",
+            "--fault",
+            "snapshot:delay=0.01",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stderr}\n{}\n{}",
+        report["verdict"],
+        report["accounting"]
+    );
+    let faults = &report["faults"];
+    assert_eq!(
+        faults["on_network_hop"],
+        serde_json::json!(["snapshot"]),
+        "{faults}"
+    );
+    let delayed = faults["log"].as_array().unwrap().len() as u64;
+    assert!(delayed >= 1, "{faults}");
+    let accounting = &report["accounting"];
+    assert_eq!(accounting["on_time"], accounting["events"], "{accounting}");
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
 }
 

@@ -278,7 +278,11 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 speed: clock.speed,
             })?;
         }
-        let states = FaultyOutbox::new(states, etic_spec::faults::Channel::State, ctx.faults.state);
+        let states = FaultyOutbox::new(
+            states,
+            etic_spec::faults::Channel::State,
+            ctx.faults_sent_by_role(etic_spec::faults::Channel::State),
+        );
         let (plant, seq, last_impulse, part, resumed_at) = match resume {
             Some(r) => (
                 PlantSimulator::resume_at(

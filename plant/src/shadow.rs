@@ -247,7 +247,11 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             Inbox::<S, ControllerSnapshot>::open(&node, ctx, SNAPSHOT_CHANNEL, SNAPSHOT_QOS)?;
         // The state channel's faults hit the shadow's copies as they hit the plant's: a fault
         // injected on the channel is not masked by the copy that bypassed it.
-        let states = FaultyOutbox::new(states, etic_spec::faults::Channel::State, ctx.faults.state);
+        let states = FaultyOutbox::new(
+            states,
+            etic_spec::faults::Channel::State,
+            ctx.faults_sent_by_role(etic_spec::faults::Channel::State),
+        );
         Ok(Some(ShadowLoop {
             ctx,
             _node: node,

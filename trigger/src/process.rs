@@ -309,7 +309,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let snapshots = FaultyOutbox::new(
             snapshots,
             etic_spec::faults::Channel::Snapshot,
-            ctx.faults.snapshot,
+            ctx.faults_sent_by_role(etic_spec::faults::Channel::Snapshot),
         );
         let mut lp = TriggerLoop {
             ctx,

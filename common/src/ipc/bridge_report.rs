@@ -169,6 +169,9 @@ pub struct BridgeReport {
     /// from a channel's history by the other host's bridge started again mid-run.
     #[serde(default)]
     pub repeated: u64,
+    /// The faults this bridge injected on the network hop, on the channels it sent out.
+    #[serde(default)]
+    pub faults: Vec<etic_spec::faults::FaultRecord>,
     /// On the control host: each impulse's clock uncertainty as it was carried.
     #[serde(default)]
     pub impulse_clocks: Vec<ImpulseClock>,

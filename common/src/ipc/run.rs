@@ -148,6 +148,29 @@ impl RunContext {
         self
     }
 
+    /// Whether the faults planned for `channel` are injected on the network hop, by the bridge
+    /// of the sending host: in a run across hosts, on a channel that crosses between them.
+    pub fn faults_on_network_hop(&self, channel: etic_spec::faults::Channel) -> bool {
+        self.settings.hosts
+            && self
+                .settings
+                .split
+                .crosses(channel.sender(), channel.receiver())
+    }
+
+    /// The faults the role sending on `channel` injects: the plan's, unless they are the
+    /// network hop's ([`Self::faults_on_network_hop`]).
+    pub fn faults_sent_by_role(
+        &self,
+        channel: etic_spec::faults::Channel,
+    ) -> Option<etic_spec::faults::FaultSpec> {
+        if self.faults_on_network_hop(channel) {
+            None
+        } else {
+            self.faults.channel(channel)
+        }
+    }
+
     /// The run's description, every default filled in: what the launcher hands its children.
     pub fn spec(&self) -> RunSpec {
         RunSpec::of(

@@ -1099,16 +1099,27 @@ fn network_fault_report(
     launched: &LaunchOutcome,
 ) -> Option<crate::report::FaultReport> {
     (!ctx.faults.is_empty()).then(|| {
+        let by_bridges = launched
+            .network
+            .iter()
+            .flat_map(|n| &n.bridges)
+            .filter_map(|b| b.report.as_ref())
+            .flat_map(|r| r.faults.iter().copied());
         let mut log: Vec<_> = launched
             .children
             .iter()
             .filter_map(|c| c.report.as_ref())
             .flat_map(|r| r.faults.iter().copied())
+            .chain(by_bridges)
             .collect();
         log.sort_by(|a, b| a.t.total_cmp(&b.t));
         crate::report::FaultReport {
             plan: ctx.faults,
             log,
+            on_network_hop: Channel::ALL
+                .into_iter()
+                .filter(|c| ctx.faults.channel(*c).is_some() && ctx.faults_on_network_hop(*c))
+                .collect(),
         }
     })
 }

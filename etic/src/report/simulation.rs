@@ -91,6 +91,10 @@ pub struct FaultReport {
     pub plan: FaultPlan,
     /// Every fault injected, in order.
     pub log: Vec<FaultRecord>,
+    /// Across hosts, the channels whose faults the bridge of the sending host injected on the
+    /// network hop (those that cross; the others' were the sending role's). Left out when none.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub on_network_hop: Vec<etic_spec::faults::Channel>,
 }
 
 /// Did the theorem's guarantee hold?
@@ -367,6 +371,7 @@ pub fn simulate_scheduled(
         faults: (!faults.is_empty()).then(|| FaultReport {
             plan: *faults,
             log: outcome.faults.clone(),
+            on_network_hop: Vec::new(),
         }),
         detection,
         verdict,
