@@ -12,6 +12,7 @@ use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::{RunArgs, RunContext};
 use etic_common::ipc::signals::stop_requested;
 use etic_spec::scenario::ScenarioArgs;
+use etic_spec::settings::HostSplit;
 use serde::Serialize;
 
 /// Flags of `etic-bench loop`.
@@ -41,8 +42,9 @@ pub struct Args {
     realtime: String,
     /// How the plant's host and the control host meet, comma separated: shm (one iceoryx2
     /// domain, the plain loop), zenoh (`etic run --hosts`: two domains bridged over Zenoh on
-    /// 127.0.0.1; needs etic-bridge built beside etic-bench), or shm,zenoh (one run of each per
-    /// speed, replica count and scheduling, alternated).
+    /// 127.0.0.1, the plant alone on its host; needs etic-bridge built beside etic-bench),
+    /// zenoh:plant-actuator or zenoh:plant-trigger (`--split`: that role beside the plant); one
+    /// run of each per speed, replica count and scheduling, alternated.
     #[arg(long, default_value = "shm", value_name = "shm,zenoh")]
     transport: String,
     /// Wall seconds of the machine probe beside each run (both CPUs spinning at once). Stalls
@@ -105,7 +107,7 @@ struct Row {
     wait: String,
     /// Whether the roles ran under SCHED_FIFO (`--realtime`).
     realtime: bool,
-    /// `shm`, or `zenoh` across two host domains.
+    /// `shm`, or `zenoh` across two host domains (`zenoh:SPLIT` with a role beside the plant).
     transport: &'static str,
     horizon: f64,
     /// Events the trigger published (each is applied on time, late, lost or still pending).
@@ -120,8 +122,11 @@ struct Row {
     uncertain: u64,
     /// Across hosts: the clock uncertainty at the end of the run [wall us].
     clock_uncertainty_us: Option<f64>,
-    /// Across hosts: the network hop of the samples and of the impulses, one way [wall ns].
+    /// Across hosts: the network hop of the samples, of the snapshots (when the trigger and
+    /// the actuator stand apart) and of the impulses, one way [wall ns].
     net_state_ns: Option<NetHop>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    net_snapshot_ns: Option<NetHop>,
     net_impulse_ns: Option<NetHop>,
     tau: f64,
     tau_max: Option<f64>,
@@ -222,10 +227,14 @@ fn row(
         replicas: r.params.run.replicas.unwrap_or(1),
         plant_replicas: r.params.run.plant_replicas.unwrap_or(1),
         realtime: r.params.run.realtime.unwrap_or(false),
-        transport: transport_name(r.params.run.hosts.unwrap_or(false)),
+        transport: Transport::of_run(&r.params.run).name(),
         uncertain: v.uncertain,
         clock_uncertainty_us: v.clock_uncertainty.map(|u| u / speed * 1e6),
         net_state_ns: r.network.as_ref().and_then(|n| NetHop::of(&n.state_hop_ns)),
+        net_snapshot_ns: r
+            .network
+            .as_ref()
+            .and_then(|n| NetHop::of(&n.snapshot_hop_ns)),
         net_impulse_ns: r
             .network
             .as_ref()
@@ -275,7 +284,7 @@ pub fn run(args: &Args) -> Result<()> {
     let speeds = crate::parse_speeds(&args.speeds)?;
     let replica_counts = parse_replicas(&args.replicas)?;
     let realtimes = parse_realtime(&args.realtime)?;
-    let transports = parse_choice("transport", &args.transport, ["shm", "zenoh"])?;
+    let transports = parse_transports(&args.transport)?;
     if realtimes.contains(&true) {
         if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
             return Err(crate::BadInput(format!("--realtime on: {why}")).into());
@@ -308,10 +317,10 @@ pub fn run(args: &Args) -> Result<()> {
         .iter()
         .flat_map(|&layout| realtimes.iter().map(move |&realtime| (layout, realtime)))
         .flat_map(|(layout, realtime)| {
-            transports.iter().map(move |&zenoh| RunKind {
+            transports.iter().map(move |&transport| RunKind {
                 layout,
                 realtime,
-                zenoh,
+                transport,
             })
         })
         .collect();
@@ -321,7 +330,7 @@ pub fn run(args: &Args) -> Result<()> {
                 "{prefix}s{i}r{}{}{}",
                 layout_name(kind.layout).replace('/', "p"),
                 if kind.realtime { "t" } else { "" },
-                if kind.zenoh { "z" } else { "" }
+                kind.transport.run_id_mark()
             );
             rows.push(run_speed(
                 args,
@@ -352,7 +361,7 @@ pub fn run(args: &Args) -> Result<()> {
                 let mut of_kind = rows.iter().filter(|r| {
                     (r.replicas, r.plant_replicas) == kind.layout
                         && r.realtime == kind.realtime
-                        && r.transport == transport_name(kind.zenoh)
+                        && r.transport == kind.transport.name()
                 });
                 (kind.name(), highest_of(&mut of_kind))
             })
@@ -394,29 +403,99 @@ struct RunKind {
     layout: (u32, u32),
     /// Under SCHED_FIFO.
     realtime: bool,
-    /// Across two host domains over Zenoh.
-    zenoh: bool,
+    /// Shared memory, or across two host domains over Zenoh.
+    transport: Transport,
 }
 
 impl RunKind {
-    /// As [`run_layout_name`], with ` zenoh` for a run across hosts.
+    /// As [`run_layout_name`], with the transport for a run across hosts (` zenoh`).
     fn name(self) -> String {
         let name = run_layout_name(self.layout, self.realtime);
-        if self.zenoh {
-            format!("{name} zenoh")
-        } else {
-            name
+        match self.transport {
+            Transport::Shm => name,
+            across => format!("{name} {}", across.name()),
         }
     }
 }
 
-/// `shm` or `zenoh`.
-fn transport_name(zenoh: bool) -> &'static str {
-    if zenoh {
-        "zenoh"
-    } else {
-        "shm"
+/// How the hosts of a run meet: one iceoryx2 domain, or two bridged over Zenoh with a split.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Transport {
+    Shm,
+    Zenoh(HostSplit),
+}
+
+impl Transport {
+    /// Every transport, as `--transport` names them.
+    const ALL: [Transport; 4] = [
+        Self::Shm,
+        Self::Zenoh(HostSplit::Plant),
+        Self::Zenoh(HostSplit::PlantActuator),
+        Self::Zenoh(HostSplit::PlantTrigger),
+    ];
+
+    /// Its name in `--transport` and in the rows.
+    fn name(self) -> &'static str {
+        match self {
+            Self::Shm => "shm",
+            Self::Zenoh(HostSplit::Plant) => "zenoh",
+            Self::Zenoh(HostSplit::PlantActuator) => "zenoh:plant-actuator",
+            Self::Zenoh(HostSplit::PlantTrigger) => "zenoh:plant-trigger",
+        }
     }
+
+    /// The transport of a run, from its report's run table.
+    fn of_run(run: &etic_spec::run_spec::RunTable) -> Self {
+        if !run.hosts.unwrap_or(false) {
+            return Self::Shm;
+        }
+        let split = run.split.as_deref().unwrap_or("plant");
+        Self::ALL
+            .into_iter()
+            .find(|t| matches!(t, Self::Zenoh(s) if s.as_str() == split))
+            .unwrap_or(Self::Zenoh(HostSplit::Plant))
+    }
+
+    /// What the run ids of its runs carry.
+    fn run_id_mark(self) -> &'static str {
+        match self {
+            Self::Shm => "",
+            Self::Zenoh(HostSplit::Plant) => "z",
+            Self::Zenoh(HostSplit::PlantActuator) => "za",
+            Self::Zenoh(HostSplit::PlantTrigger) => "zt",
+        }
+    }
+
+    /// The split across hosts, `None` on shared memory.
+    fn split(self) -> Option<HostSplit> {
+        match self {
+            Self::Shm => None,
+            Self::Zenoh(split) => Some(split),
+        }
+    }
+}
+
+/// `--transport`: transports of [`Transport::ALL`], comma separated, each once.
+fn parse_transports(text: &str) -> Result<Vec<Transport>> {
+    let names: Vec<&str> = Transport::ALL.iter().map(|t| t.name()).collect();
+    let expected = format!("one or more of {}, comma separated", names.join(", "));
+    let mut chosen = Vec::new();
+    for part in text.split(',') {
+        let Some(t) = Transport::ALL.into_iter().find(|t| t.name() == part.trim()) else {
+            return Err(
+                crate::BadInput(format!("--transport must be {expected}, got {text:?}")).into(),
+            );
+        };
+        if chosen.contains(&t) {
+            return Err(crate::BadInput(format!(
+                "--transport names {} twice in {text:?}; expected {expected}",
+                part.trim()
+            ))
+            .into());
+        }
+        chosen.push(t);
+    }
+    Ok(chosen)
 }
 
 /// `--realtime`: off, on, or both, comma separated, each once.
@@ -517,8 +596,8 @@ fn run_speed(
         replicas: Some(replicas),
         plant_replicas: Some(plant_replicas),
         realtime: realtime.then_some(true),
-        hosts: kind.zenoh.then_some(true),
-        split: None,
+        hosts: kind.transport.split().map(|_| true),
+        split: kind.transport.split(),
     };
     let settings = run_args
         .validate(scenario)
@@ -529,10 +608,9 @@ fn run_speed(
             layout_name((replicas, plant_replicas)),
             settings.wait.as_str(),
             if realtime { ", realtime" } else { "" },
-            if kind.zenoh {
-                ", across hosts over zenoh"
-            } else {
-                ""
+            match kind.transport {
+                Transport::Shm => String::new(),
+                across => format!(", across hosts over {}", across.name()),
             },
             scenario.horizon,
             scenario.horizon / speed
@@ -591,8 +669,12 @@ fn write_speed_figures(
     if kind.realtime {
         suffix.push_str("-realtime");
     }
-    if kind.zenoh {
+    if let Some(split) = kind.transport.split() {
         suffix.push_str("-zenoh");
+        if split != HostSplit::Plant {
+            suffix.push('-');
+            suffix.push_str(split.as_str());
+        }
     }
     let delays = etic::figures::run_plot::real_delays(report);
     let title = format!(
@@ -613,15 +695,16 @@ fn write_speed_figures(
 
 /// The line printed on stderr once a speed's run is done.
 fn print_speed_line(r: &Row) {
-    if r.transport == "zenoh" {
+    if r.transport.starts_with("zenoh") {
         let p50 = |h: &Option<NetHop>| {
             h.as_ref()
                 .map_or("-".into(), |h| format!("{:.0}", h.p50 as f64 / 1e3))
         };
         eprintln!(
-            "  across hosts: network hop p50 state {} us, impulse {} us; clock uncertainty {} us; \
-             {} on time by less than it",
+            "  across hosts: network hop p50 state {} us, snapshot {} us, impulse {} us; clock \
+             uncertainty {} us; {} on time by less than it",
             p50(&r.net_state_ns),
+            p50(&r.net_snapshot_ns),
             p50(&r.net_impulse_ns),
             r.clock_uncertainty_us
                 .map_or("-".into(), |u| format!("{u:.0}")),
@@ -750,7 +833,11 @@ fn print_table(report: &Report) {
          both% = share of time both CPUs, spinning at once, were inside such stalls together; \
          amp1, amp2 = the violation share of events over machine% and over both%)"
     );
-    for r in report.rows.iter().filter(|r| r.transport == "zenoh") {
+    for r in report
+        .rows
+        .iter()
+        .filter(|r| r.transport.starts_with("zenoh"))
+    {
         let hop = |h: &Option<NetHop>| {
             h.as_ref().map_or("-".into(), |h| {
                 format!(
@@ -762,10 +849,12 @@ fn print_table(report: &Report) {
             })
         };
         println!(
-            "speed {} over zenoh: network hop p50/p99/max state {} us, impulse {} us; clock \
-             uncertainty at the end {} us",
+            "speed {} over {}: network hop p50/p99/max state {} us, snapshot {} us, impulse {} \
+             us; clock uncertainty at the end {} us",
             r.speed,
+            r.transport,
             hop(&r.net_state_ns),
+            hop(&r.net_snapshot_ns),
             hop(&r.net_impulse_ns),
             r.clock_uncertainty_us
                 .map_or("-".into(), |u| format!("{u:.0}"))
@@ -824,16 +913,19 @@ mod tests {
             assert!(e.contains(expected), "{e}");
         }
         assert_eq!(
-            parse_choice("transport", "shm,zenoh", ["shm", "zenoh"]).unwrap(),
-            [false, true]
+            parse_transports("shm,zenoh:plant-actuator").unwrap(),
+            [Transport::Shm, Transport::Zenoh(HostSplit::PlantActuator)]
         );
-        let e = parse_choice("transport", "tcp", ["shm", "zenoh"])
-            .unwrap_err()
-            .to_string();
+        let e = parse_transports("tcp").unwrap_err().to_string();
         assert!(
-            e.contains("--transport must be shm, zenoh or shm,zenoh, got \"tcp\""),
+            e.contains(
+                "--transport must be one or more of shm, zenoh, zenoh:plant-actuator, \
+                 zenoh:plant-trigger, comma separated, got \"tcp\""
+            ),
             "{e}"
         );
+        let e = parse_transports("zenoh,zenoh").unwrap_err().to_string();
+        assert!(e.contains("--transport names zenoh twice"), "{e}");
         assert_eq!(run_layout_name((2, 1), true), "2/1 realtime");
         assert_eq!(run_layout_name((2, 2), false), "2");
     }

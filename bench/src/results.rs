@@ -589,7 +589,7 @@ fn steps(args: &Args) -> Vec<Step> {
             "--speeds",
             NETWORK_SPEEDS,
             "--transport",
-            "shm,zenoh",
+            NETWORK_TRANSPORTS,
             "--probe-seconds",
             "10",
             "--impulses",
@@ -602,6 +602,10 @@ fn steps(args: &Args) -> Vec<Step> {
 /// Speeds of the shm-against-zenoh loop: past 100 no delay across the network is certified (the
 /// clock uncertainty alone is as wide as the slack).
 const NETWORK_SPEEDS: &str = "1,10,100";
+
+/// The transports the results set side by side: shared memory, the plant alone on its host, and
+/// the actuator beside it (the network's latency out of tau instead of the slack).
+const NETWORK_TRANSPORTS: &str = "shm,zenoh,zenoh:plant-actuator";
 
 /// Runs each step in turn, saying on stderr which one and how long the run has taken so far.
 fn run_steps(steps: &[Step], started: std::time::Instant) -> Result<Vec<Value>> {
@@ -667,7 +671,7 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
     observers_section(&mut out, &outputs[7]);
     let _ = writeln!(
         out,
-        "\n## The loop across hosts against shared memory (`etic bench loop --speeds {NETWORK_SPEEDS} --transport shm,zenoh --probe-seconds 10 --impulses {}`)\n",
+        "\n## The loop across hosts against shared memory (`etic bench loop --speeds {NETWORK_SPEEDS} --transport {NETWORK_TRANSPORTS} --probe-seconds 10 --impulses {}`)\n",
         args.impulses
     );
     network_section(&mut out, &outputs[8]);
@@ -680,17 +684,19 @@ fn network_section(out: &mut String, l: &Value) {
     let _ = writeln!(
         out,
         "The real loop at each speed over shared memory (shm) and across two host domains of this \
-         machine bridged over Zenoh on 127.0.0.1 (`etic run --hosts`), alternated, each until at \
-         least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \
+         machine bridged over Zenoh on 127.0.0.1 (`etic run --hosts`: zenoh, the plant alone on its \
+         host; zenoh:plant-actuator, the actuator beside it and the trigger alone across, with \
+         `--split plant-actuator`), alternated, each until at least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \
          than the clock uncertainty (not certified); the state and impulse hops are end to end \
-         (over the network for zenoh), the network hops one way between the bridges, p50 / p99 / \
-         max in wall microseconds; `clock` the uncertainty of the plant's clock at the end of the \
+         (over the network for zenoh), the network hops one way between the bridges (the \
+         impulses' for zenoh, the snapshots' for zenoh:plant-actuator), p50 / p99 / max in wall \
+         microseconds; `clock` the uncertainty of the plant's clock at the end of the \
          run (wall us).\n",
         l["impulses_per_speed"]
     );
     let _ = writeln!(
         out,
-        "| speed | via | events | violations (of events) | uncertain | max delay | state p50 / p99 | impulse p50 / p99 | net state | net impulse | clock | cores | machine |"
+        "| speed | via | events | violations (of events) | uncertain | max delay | state p50 / p99 | impulse p50 / p99 | net state | net snapshot or impulse | clock | cores | machine |"
     );
     let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
     let hop = |h: &Value| {
@@ -717,7 +723,11 @@ fn network_section(out: &mut String, l: &Value) {
             us(&r["impulse_p50_ns"]),
             us(&r["impulse_p99_ns"]),
             hop(&r["net_state_ns"]),
-            hop(&r["net_impulse_ns"]),
+            hop(if r["net_snapshot_ns"].is_object() {
+                &r["net_snapshot_ns"]
+            } else {
+                &r["net_impulse_ns"]
+            }),
             opt(&r["clock_uncertainty_us"], 0),
             f(&r["cores_used"]),
             f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
