@@ -1,56 +1,94 @@
-//! One Zenoh session on explicit TCP endpoints: peer mode, multicast and gossip scouting off, so
-//! the bridge talks to the endpoints it is given and to nothing else on the network.
+//! One Zenoh session on explicit TCP (or TLS) endpoints: peer mode, multicast and gossip
+//! scouting off, so the bridge talks to the endpoints it is given and to nothing else on the
+//! network.
 
 use std::net::SocketAddr;
+use std::path::PathBuf;
 use zenoh::Wait;
 
-/// A TCP endpoint the bridge listens on or connects to: `tcp/IP:PORT`, IPv6 in brackets.
+/// An endpoint the bridge listens on or connects to: `tcp/IP:PORT`, or `tls/IP:PORT` (a bridge
+/// built with the `tls` feature), IPv6 in brackets.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Endpoint(SocketAddr);
+pub struct Endpoint {
+    address: SocketAddr,
+    tls: bool,
+}
 
-/// An endpoint that is not `tcp/IP:PORT`.
+/// Whether this bridge was built with Zenoh's TLS link.
+pub const TLS_BUILT: bool = cfg!(feature = "tls");
+
+/// An endpoint that is not `tcp/IP:PORT` (or `tls/IP:PORT`).
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error(
-    "{flag} {given:?}: expected tcp/IP:PORT with an IP address and a port from 1 to 65535, e.g. \
-     tcp/127.0.0.1:7447 or tcp/[::1]:7447"
-)]
+#[error("{flag} {given:?}: {expected}")]
 pub struct BadEndpoint {
     /// The flag it was given to.
     pub flag: &'static str,
     /// What was given.
     pub given: String,
+    /// What was expected.
+    pub expected: &'static str,
 }
 
 impl Endpoint {
     /// Parses `text` given to `flag`.
     pub fn parse(flag: &'static str, text: &str) -> Result<Self, BadEndpoint> {
-        let bad = || BadEndpoint {
+        let bad = |expected| BadEndpoint {
             flag,
             given: text.to_string(),
+            expected,
         };
-        let address = text.strip_prefix("tcp/").ok_or_else(bad)?;
-        let address: SocketAddr = address.parse().map_err(|_| bad())?;
+        let expected = "expected tcp/IP:PORT (or tls/IP:PORT) with an IP address and a port from \
+                        1 to 65535, e.g. tcp/127.0.0.1:7447 or tcp/[::1]:7447";
+        let (tls, address) =
+            match (text.strip_prefix("tcp/"), text.strip_prefix("tls/")) {
+                (Some(address), _) => (false, address),
+                (_, Some(_)) if !TLS_BUILT => return Err(bad(
+                    "this etic-bridge is built without TLS; build it with `cargo build --release \
+                     --manifest-path bridge/Cargo.toml --features tls`, or use tcp/IP:PORT",
+                )),
+                (_, Some(address)) => (true, address),
+                _ => return Err(bad(expected)),
+            };
+        let address: SocketAddr = address.parse().map_err(|_| bad(expected))?;
         if address.port() == 0 {
-            return Err(bad());
+            return Err(bad(expected));
         }
-        Ok(Self(address))
+        Ok(Self { address, tls })
     }
 
     /// Whether it is on this machine's loopback interface.
     pub fn is_loopback(&self) -> bool {
-        self.0.ip().is_loopback()
+        self.address.ip().is_loopback()
     }
 
     /// The socket address.
     pub fn address(&self) -> SocketAddr {
-        self.0
+        self.address
+    }
+
+    /// Whether the link is TLS.
+    pub fn is_tls(&self) -> bool {
+        self.tls
     }
 }
 
 impl std::fmt::Display for Endpoint {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(f, "tcp/{}", self.0)
+        let protocol = if self.tls { "tls" } else { "tcp" };
+        write!(f, "{protocol}/{}", self.address)
     }
+}
+
+/// The files of a TLS link with mutual authentication: each host presents its certificate
+/// and takes the other's only if the one certificate authority signed it.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct TlsFiles {
+    /// The certificate authority's certificate (PEM).
+    pub ca: PathBuf,
+    /// This host's certificate (PEM), signed by the authority, naming its IP address.
+    pub cert: PathBuf,
+    /// This host's private key (PEM).
+    pub key: PathBuf,
 }
 
 /// Which way a session meets its peer.
@@ -84,8 +122,18 @@ impl std::fmt::Display for Side {
     }
 }
 
-/// The Zenoh configuration of `side`: peer mode, that one endpoint, no scouting of any kind.
-pub fn config(side: &Side) -> Result<zenoh::Config, LinkError> {
+impl Side {
+    /// Its endpoint.
+    pub fn endpoint(&self) -> &Endpoint {
+        match self {
+            Self::Listen(e) | Self::Connect(e) => e,
+        }
+    }
+}
+
+/// The Zenoh configuration of `side`: peer mode, that one endpoint, no scouting of any kind,
+/// and with `tls` mutual authentication on a TLS endpoint.
+pub fn config(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Config, LinkError> {
     let refused = |reason: String| LinkError::Open {
         side: side.to_string(),
         reason,
@@ -95,7 +143,7 @@ pub fn config(side: &Side) -> Result<zenoh::Config, LinkError> {
         Side::Connect(e) => (vec![], vec![e.to_string()]),
     };
     let mut config = zenoh::Config::default();
-    let settings = [
+    let mut settings = vec![
         ("mode", "\"peer\"".to_string()),
         ("scouting/multicast/enabled", "false".to_string()),
         ("scouting/gossip/enabled", "false".to_string()),
@@ -115,6 +163,21 @@ pub fn config(side: &Side) -> Result<zenoh::Config, LinkError> {
             "{ period_init_ms: 100, period_max_ms: 400, period_increase_factor: 1.5 }".to_string(),
         ),
     ];
+    if let Some(tls) = tls {
+        let path =
+            |p: &PathBuf| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
+        settings.push((
+            "transport/link/tls",
+            format!(
+                "{{ root_ca_certificate: {ca}, listen_private_key: {key}, listen_certificate: \
+                 {cert}, connect_private_key: {key}, connect_certificate: {cert}, enable_mtls: \
+                 true, verify_name_on_connect: true, close_link_on_expiration: true }}",
+                ca = path(&tls.ca),
+                key = path(&tls.key),
+                cert = path(&tls.cert),
+            ),
+        ));
+    }
     for (key, value) in settings {
         config
             .insert_json5(key, &value)
@@ -152,9 +215,9 @@ pub fn subscriber(
         .wait()
 }
 
-/// Opens the session of `side`.
-pub fn open(side: &Side) -> Result<zenoh::Session, LinkError> {
-    zenoh::open(config(side)?)
+/// Opens the session of `side` (with `tls` on a TLS endpoint).
+pub fn open(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Session, LinkError> {
+    zenoh::open(config(side, tls)?)
         .wait()
         .map_err(|e| LinkError::Open {
             side: side.to_string(),
@@ -190,16 +253,41 @@ mod tests {
         ] {
             let e = Endpoint::parse("--connect", bad).unwrap_err().to_string();
             assert!(
-                e.starts_with(&format!("--connect {bad:?}: expected tcp/IP:PORT")),
+                e.starts_with(&format!("--connect {bad:?}: expected tcp/IP:PORT (or tls/")),
                 "{e}"
             );
         }
     }
 
     #[test]
+    fn a_tls_endpoint_needs_a_bridge_built_with_tls() {
+        let parsed = Endpoint::parse("--listen", "tls/127.0.0.1:7447");
+        if TLS_BUILT {
+            let e = parsed.unwrap();
+            assert!(e.is_tls());
+            assert_eq!(e.to_string(), "tls/127.0.0.1:7447");
+            let files = TlsFiles {
+                ca: "ca.pem".into(),
+                cert: "a.pem".into(),
+                key: "a.key".into(),
+            };
+            let json = format!("{}", config(&Side::Listen(e), Some(&files)).unwrap());
+            let value: serde_json::Value = serde_json::from_str(&json).unwrap();
+            let tls = &value["transport"]["link"]["tls"];
+            assert_eq!(tls["enable_mtls"], true, "{tls}");
+            assert_eq!(tls["root_ca_certificate"], "ca.pem", "{tls}");
+            assert_eq!(tls["listen_certificate"], "a.pem", "{tls}");
+            assert_eq!(tls["connect_private_key"], "a.key", "{tls}");
+        } else {
+            let e = parsed.unwrap_err().to_string();
+            assert!(e.contains("built without TLS") && e.contains("--features tls"), "{e}");
+        }
+    }
+
+    #[test]
     fn the_configuration_names_one_endpoint_and_scouts_nothing() {
         let side = Side::Connect(Endpoint::parse("--connect", "tcp/127.0.0.1:7447").unwrap());
-        let json = format!("{}", config(&side).unwrap());
+        let json = format!("{}", config(&side, None).unwrap());
         let value: serde_json::Value = serde_json::from_str(&json).unwrap();
         assert_eq!(value["mode"], "peer");
         assert_eq!(value["scouting"]["multicast"]["enabled"], false);

@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use etic_bridge::clock_sync;
-use etic_bridge::link::{self, Endpoint, Side};
+use etic_bridge::link::{self, Endpoint, Side, TlsFiles};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -27,6 +27,21 @@ struct SideArgs {
     connect: Option<String>,
 }
 
+/// The files of a TLS link (a `tls/IP:PORT` endpoint): mutual authentication, each host
+/// presenting its certificate and taking only the other's that the one authority signed.
+#[derive(Debug, clap::Args)]
+struct TlsArgs {
+    /// The certificate authority's certificate (PEM) both hosts' certificates are signed by.
+    #[arg(long, value_name = "PEM")]
+    tls_ca: Option<std::path::PathBuf>,
+    /// This host's certificate (PEM), naming its IP address (subjectAltName IP:...).
+    #[arg(long, value_name = "PEM")]
+    tls_cert: Option<std::path::PathBuf>,
+    /// This host's private key (PEM).
+    #[arg(long, value_name = "PEM")]
+    tls_key: Option<std::path::PathBuf>,
+}
+
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Carry run ID's state and impulse channels between this host and the other over Zenoh,
@@ -41,6 +56,8 @@ enum Command {
         host: Option<String>,
         #[command(flatten)]
         link: SideArgs,
+        #[command(flatten)]
+        tls: TlsArgs,
         /// Print the bridge's report as one JSON document at the end.
         #[arg(long)]
         json: bool,
@@ -56,6 +73,8 @@ enum Command {
         run_id: String,
         #[command(flatten)]
         side: SideArgs,
+        #[command(flatten)]
+        tls: TlsArgs,
     },
     /// Time round trips with the other host's `clock-serve` and print the offset of its clock
     /// from this one's, the uncertainty, and the one-way latency each way.
@@ -65,6 +84,8 @@ enum Command {
         run_id: String,
         #[command(flatten)]
         side: SideArgs,
+        #[command(flatten)]
+        tls: TlsArgs,
         /// Round trips to time, 1 to 100000.
         #[arg(long, default_value_t = 200)]
         rounds: usize,
@@ -82,13 +103,49 @@ enum Command {
 #[error("{0}")]
 struct BadInput(String);
 
-fn side_of(args: &SideArgs) -> Result<Side, BadInput> {
+fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), BadInput> {
     let bad = |e: link::BadEndpoint| BadInput(e.to_string());
-    match (&args.listen, &args.connect) {
-        (Some(l), _) => Ok(Side::Listen(Endpoint::parse("--listen", l).map_err(bad)?)),
-        (_, Some(c)) => Ok(Side::Connect(Endpoint::parse("--connect", c).map_err(bad)?)),
-        (None, None) => Err(BadInput("expected --listen or --connect".into())),
+    let side = match (&args.listen, &args.connect) {
+        (Some(l), _) => Side::Listen(Endpoint::parse("--listen", l).map_err(bad)?),
+        (_, Some(c)) => Side::Connect(Endpoint::parse("--connect", c).map_err(bad)?),
+        (None, None) => return Err(BadInput("expected --listen or --connect".into())),
+    };
+    let files = [
+        ("--tls-ca", &tls.tls_ca),
+        ("--tls-cert", &tls.tls_cert),
+        ("--tls-key", &tls.tls_key),
+    ];
+    let endpoint = side.endpoint().to_string();
+    if !side.endpoint().is_tls() {
+        if let Some((flag, _)) = files.iter().find(|(_, f)| f.is_some()) {
+            return Err(BadInput(format!(
+                "{flag} with the tcp endpoint {endpoint}: the files are for a TLS link; use \
+                 tls/IP:PORT or leave them out"
+            )));
+        }
+        return Ok((side, None));
     }
+    for (flag, file) in files {
+        let Some(file) = file else {
+            return Err(BadInput(format!(
+                "the TLS endpoint {endpoint} without {flag}: a TLS link needs --tls-ca, \
+                 --tls-cert and --tls-key (PEM files)"
+            )));
+        };
+        if let Err(e) = std::fs::File::open(file) {
+            return Err(BadInput(format!(
+                "{flag} {}: cannot read it ({e}); expected a PEM file",
+                file.display()
+            )));
+        }
+    }
+    let path = |f: &Option<std::path::PathBuf>| f.clone().expect("checked above");
+    let files = TlsFiles {
+        ca: path(&tls.tls_ca),
+        cert: path(&tls.tls_cert),
+        key: path(&tls.tls_key),
+    };
+    Ok((side, Some(files)))
 }
 
 fn run_id_of(text: &str) -> Result<String, BadInput> {
@@ -103,10 +160,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             side,
             host,
             link: link_args,
+            tls,
             json,
             run,
         } => {
-            let link_side = side_of(&link_args)?;
+            let (link_side, tls) = side_of(&link_args, &tls)?;
             let host = host
                 .map(|h| etic_common::ipc::run::HostTag::new(&h))
                 .transpose()
@@ -124,7 +182,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // then does its count drop, which is how the bridge sees it gone.
             let janitor =
                 etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
-            let session = link::open(&link_side)?;
+            let session = link::open(&link_side, tls.as_ref())?;
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {link_side}",
                 ctx.settings.run_id,
@@ -152,10 +210,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::ClockServe { run_id, side } => {
+        Command::ClockServe { run_id, side, tls } => {
             let run_id = run_id_of(&run_id)?;
-            let side = side_of(&side)?;
-            let session = link::open(&side)?;
+            let (side, tls) = side_of(&side, &tls)?;
+            let session = link::open(&side, tls.as_ref())?;
             eprintln!("etic-bridge: answering the clock probes of run {run_id}, {side}");
             clock_sync::serve(&session, &run_id, &|| false)?;
             let _ = zenoh::Wait::wait(session.close());
@@ -164,12 +222,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Clock {
             run_id,
             side,
+            tls,
             rounds,
             interval_ms,
             json,
         } => {
             let run_id = run_id_of(&run_id)?;
-            let side = side_of(&side)?;
+            let (side, tls) = side_of(&side, &tls)?;
             if !(1..=100_000).contains(&rounds) {
                 return Err(BadInput(format!("--rounds {rounds}: expected 1 to 100000")).into());
             }
@@ -179,7 +238,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ))
                 .into());
             }
-            let session = link::open(&side)?;
+            let session = link::open(&side, tls.as_ref())?;
             let measured = clock_sync::measure(
                 &session,
                 &run_id,

@@ -1,0 +1,238 @@
+//! The bridge's link over Zenoh's TLS with mutual authentication, between two real
+//! `etic-bridge` processes on 127.0.0.1: with certificates one authority signed the clock
+//! exchange runs; a host whose certificate another authority signed is refused the link; and
+//! the TLS flags are checked before anything opens. The certificates are made for each test
+//! with the `openssl` command, in a private directory.
+
+#![cfg(feature = "tls")]
+
+use std::io::{BufRead, BufReader};
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::Duration;
+
+mod support;
+use support::{bridge, free_port, wait_with_timeout};
+
+/// A directory of random name and mode 0700 in the temporary directory (mkdtemp).
+fn private_dir() -> PathBuf {
+    let template = std::env::temp_dir().join("etic-tls-test-XXXXXX");
+    let mut bytes = std::ffi::CString::new(template.as_os_str().as_encoded_bytes())
+        .unwrap()
+        .into_bytes_with_nul();
+    // SAFETY: a writable, NUL-terminated template that mkdtemp fills in place.
+    let made = unsafe { libc::mkdtemp(bytes.as_mut_ptr().cast()) };
+    assert!(!made.is_null(), "mkdtemp failed");
+    bytes.pop();
+    PathBuf::from(String::from_utf8(bytes).unwrap())
+}
+
+fn openssl(dir: &Path, args: &[&str]) {
+    let out = Command::new("openssl")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("the openssl command, to make the test's certificates");
+    assert!(
+        out.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+/// In `dir`: authority `ca` (`ca.pem`, `ca.key`) and host `name`'s key and certificate
+/// (`name.key`, `name.pem`) signed by it, for IP 127.0.0.1.
+fn authority(dir: &Path, ca: &str) {
+    openssl(
+        dir,
+        &[
+            "req",
+            "-x509",
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+            "-nodes",
+            "-keyout",
+            &format!("{ca}.key"),
+            "-out",
+            &format!("{ca}.pem"),
+            "-days",
+            "2",
+            "-subj",
+            &format!("/CN=etic test {ca}"),
+        ],
+    );
+}
+
+fn host(dir: &Path, ca: &str, name: &str) {
+    openssl(
+        dir,
+        &[
+            "req",
+            "-newkey",
+            "ec",
+            "-pkeyopt",
+            "ec_paramgen_curve:prime256v1",
+            "-nodes",
+            "-keyout",
+            &format!("{name}.key"),
+            "-out",
+            &format!("{name}.csr"),
+            "-subj",
+            &format!("/CN=etic test {name}"),
+        ],
+    );
+    std::fs::write(
+        dir.join(format!("{name}.ext")),
+        "subjectAltName=IP:127.0.0.1\n",
+    )
+    .unwrap();
+    openssl(
+        dir,
+        &[
+            "x509",
+            "-req",
+            "-in",
+            &format!("{name}.csr"),
+            "-CA",
+            &format!("{ca}.pem"),
+            "-CAkey",
+            &format!("{ca}.key"),
+            "-CAcreateserial",
+            "-out",
+            &format!("{name}.pem"),
+            "-days",
+            "2",
+            "-extfile",
+            &format!("{name}.ext"),
+        ],
+    );
+}
+
+/// The TLS flags of host `name` under authority `ca` in `dir`.
+fn tls_flags(dir: &Path, ca: &str, name: &str) -> Vec<String> {
+    let file = |f: String| dir.join(f).display().to_string();
+    vec![
+        "--tls-ca".into(),
+        file(format!("{ca}.pem")),
+        "--tls-cert".into(),
+        file(format!("{name}.pem")),
+        "--tls-key".into(),
+        file(format!("{name}.key")),
+    ]
+}
+
+/// `clock-serve` on a TLS endpoint of 127.0.0.1, once it says it is up.
+fn serve(run_id: &str, tls: &[String]) -> (Child, String) {
+    let endpoint = format!("tls/127.0.0.1:{}", free_port());
+    let mut server = bridge()
+        .args(["clock-serve", "--run-id", run_id, "--listen", &endpoint])
+        .args(tls)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    BufReader::new(server.stderr.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains("answering the clock probes"), "{line}");
+    (server, endpoint)
+}
+
+fn clock(run_id: &str, endpoint: &str, tls: &[String]) -> std::process::Output {
+    wait_with_timeout(
+        bridge()
+            .args(["clock", "--run-id", run_id, "--connect", endpoint])
+            .args(["--rounds", "50", "--interval-ms", "0", "--json"])
+            .args(tls)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap(),
+        Duration::from_secs(60),
+    )
+}
+
+fn stop(mut server: Child) {
+    let _ = server.kill();
+    let _ = server.wait();
+}
+
+#[test]
+fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
+    let dir = private_dir();
+    authority(&dir, "ca");
+    authority(&dir, "rogue");
+    for (ca, name) in [("ca", "plant"), ("ca", "control"), ("rogue", "intruder")] {
+        host(&dir, ca, name);
+    }
+    let run_id = format!("ttls{}", std::process::id());
+    let (server, endpoint) = serve(&run_id, &tls_flags(&dir, "ca", "plant"));
+    let out = clock(&run_id, &endpoint, &tls_flags(&dir, "ca", "control"));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(r["round_trips"], 50, "{r}");
+    assert!(
+        r["offset_ns"].as_f64().unwrap().abs() <= r["uncertainty_ns"].as_f64().unwrap(),
+        "{r}"
+    );
+    // A host whose certificate another authority signed gets no link (mutual authentication:
+    // the listener checks the connecting host's certificate too): no probe is answered.
+    let rogue = [
+        "--tls-ca".to_string(),
+        dir.join("ca.pem").display().to_string(),
+        "--tls-cert".into(),
+        dir.join("intruder.pem").display().to_string(),
+        "--tls-key".into(),
+        dir.join("intruder.key").display().to_string(),
+    ];
+    let out = clock(&run_id, &endpoint, &rogue);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(out.stdout.is_empty());
+    stop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
+    let dir = private_dir();
+    let missing = dir.join("nowhere.pem").display().to_string();
+    for (args, expected) in [
+        (
+            vec!["--connect", "tls/127.0.0.1:7447"],
+            "the TLS endpoint tls/127.0.0.1:7447 without --tls-ca",
+        ),
+        (
+            vec!["--connect", "tcp/127.0.0.1:7447", "--tls-ca", &missing],
+            "--tls-ca with the tcp endpoint tcp/127.0.0.1:7447",
+        ),
+        (
+            vec![
+                "--connect",
+                "tls/127.0.0.1:7447",
+                "--tls-ca",
+                &missing,
+                "--tls-cert",
+                &missing,
+                "--tls-key",
+                &missing,
+            ],
+            "--tls-ca ",
+        ),
+    ] {
+        let out = bridge()
+            .args(["clock", "--run-id", "r1"])
+            .args(&args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
