@@ -10,7 +10,7 @@
 use crate::clock_sync;
 use crate::link::{self, Subscriber};
 use etic_common::ipc::bridge_report::{
-    crossings, BridgeReport, ClockPoint, Crossing, HostSide, ImpulseClock,
+    crossings, BridgeReport, ClockPoint, Crossing, HostSide, ImpulseClock, LinkDown,
 };
 use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::clock_offset::{ClockOffset, RoundTrip};
@@ -598,17 +598,29 @@ impl Host<'_> {
     /// whether each channel's role on this host is there.
     fn carry_all(&self, there: &[AtomicBool]) -> Result<BridgeReport, BridgeError> {
         let crossings = crossings(self.ctx.settings.split);
-        let legs: Vec<Result<Leg, BridgeError>> = std::thread::scope(|scope| {
+        let carried = AtomicBool::new(false);
+        // Each bridge says it is leaving when its carriers are done: a link that drops after
+        // the other's notice is the run's end, not a drop.
+        let leaving = |side: HostSide| key(self.ctx, &format!("leaving-{}", side.as_str()));
+        let other_leaves = subscriber(self.session, leaving(self.side.other()))?;
+        let (legs, link_downs): (Vec<Result<Leg, BridgeError>>, _) = std::thread::scope(|scope| {
+            let watcher = scope.spawn(|| watch_the_link(self.session, &other_leaves, &carried));
             let carriers: Vec<_> = crossings
                 .iter()
                 .zip(there)
                 .map(|(crossing, there)| scope.spawn(move || self.carry(*crossing, there)))
                 .collect();
-            carriers
+            let legs = carriers
                 .into_iter()
                 .map(|c| c.join().expect("a carrier thread panicked"))
-                .collect()
+                .collect();
+            carried.store(true, Ordering::Relaxed);
+            (legs, watcher.join().expect("the link watcher panicked"))
         });
+        publisher(self.session, leaving(self.side))?
+            .put(Vec::<u8>::new())
+            .wait()
+            .map_err(zenoh_error)?;
         let mut report = BridgeReport {
             side: self.side,
             clock: None,
@@ -619,6 +631,7 @@ impl Host<'_> {
             snapshot_hop_ns: None,
             impulse_hop_ns: None,
             repeated: 0,
+            link_downs,
             faults: Vec::new(),
             impulse_clocks: Vec::new(),
         };
@@ -757,6 +770,49 @@ pub fn run_control_side(
         report.clock = Some(clock_report);
         Ok(report)
     })
+}
+
+/// How often a bridge looks whether the other host's bridge is connected.
+const LINK_LOOK: Duration = Duration::from_millis(10);
+
+/// Watches the session's peers every [`LINK_LOOK`] until `done` or the other host's bridge
+/// says on `other_leaves` that it is leaving: each time the other host's bridge, once
+/// connected, is gone, until it is back (or to the end).
+fn watch_the_link(
+    session: &zenoh::Session,
+    other_leaves: &Subscriber,
+    done: &AtomicBool,
+) -> Vec<LinkDown> {
+    let (mut downs, mut up_once, mut down_since) = (Vec::new(), false, None);
+    while !done.load(Ordering::Relaxed) {
+        if matches!(other_leaves.try_recv(), Ok(Some(_))) {
+            // Down since a moment before its notice came: the notice came first.
+            down_since = None;
+            break;
+        }
+        let connected = session.info().peers_zid().wait().next().is_some();
+        let now = monotonic_ns();
+        match (connected, down_since) {
+            (true, Some(from_ns)) => {
+                downs.push(LinkDown {
+                    from_ns,
+                    to_ns: Some(now),
+                });
+                down_since = None;
+            }
+            (false, None) if up_once => down_since = Some(now),
+            _ => {}
+        }
+        up_once |= connected;
+        std::thread::sleep(LINK_LOOK);
+    }
+    if let Some(from_ns) = down_since {
+        downs.push(LinkDown {
+            from_ns,
+            to_ns: None,
+        });
+    }
+    downs
 }
 
 /// The offset the control host's bridge carries instants with: measured again every

@@ -280,7 +280,10 @@ mod tests {
             assert_eq!(tls["connect_private_key"], "a.key", "{tls}");
         } else {
             let e = parsed.unwrap_err().to_string();
-            assert!(e.contains("built without TLS") && e.contains("--features tls"), "{e}");
+            assert!(
+                e.contains("built without TLS") && e.contains("--features tls"),
+                "{e}"
+            );
         }
     }
 

@@ -98,7 +98,10 @@ fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     // The offset measured again about every second of the run, each measurement consistent
     // with the ones before.
     assert_eq!(clock["inconsistent"], 0, "{clock}");
+    // The link stayed up from the first message to the bridges' leaving.
+    assert_eq!(network["link_downs"], serde_json::json!([]), "{network}");
     let verdict = &report["verdict"];
+    assert_eq!(verdict["link_downs"], 0, "{verdict}");
     let tau = report["params"]["tau"].as_f64().unwrap();
     let tau_max = verdict["tau_max"].as_f64().unwrap();
     // With the actuator beside the plant an impulse is fired and applied on one clock: no real

@@ -206,6 +206,7 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
             break;
         }
     }
+    let killed_at = etic_common::ipc::clock::monotonic_ns();
     // SAFETY: signalling our own child.
     unsafe { libc::kill(first_plant_bridge.id() as i32, libc::SIGKILL) };
     let killed = first_plant_bridge.wait().unwrap();
@@ -258,6 +259,18 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
     assert!(
         applied >= plant_bridge["impulses"].as_u64().unwrap(),
         "{plant}"
+    );
+    // The control host's bridge saw the link go down with the first and come up with the
+    // second, once.
+    let downs = control_bridge["link_downs"].as_array().unwrap();
+    assert_eq!(downs.len(), 1, "{downs:?}");
+    let (from, to) = (
+        downs[0]["from_ns"].as_u64().unwrap(),
+        downs[0]["to_ns"].as_u64().unwrap(),
+    );
+    assert!(
+        killed_at <= from && again_at < to,
+        "{downs:?} against {killed_at} and {again_at}"
     );
     // The offset measured again with the bridge started again.
     let refreshed = control_bridge["clock"]["refreshed"].as_array().unwrap();

@@ -142,6 +142,15 @@ impl ClockReport {
     }
 }
 
+/// A time the link to the other host was down, as one bridge saw it (on its host's clock).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct LinkDown {
+    /// When the other host's bridge was last seen connected [ns].
+    pub from_ns: u64,
+    /// When it was connected again (`None`: never, before this bridge ended) [ns].
+    pub to_ns: Option<u64>,
+}
+
 /// What one bridge did.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct BridgeReport {
@@ -169,6 +178,10 @@ pub struct BridgeReport {
     /// from a channel's history by the other host's bridge started again mid-run.
     #[serde(default)]
     pub repeated: u64,
+    /// The times the link to the other host's bridge was down after it had first come up (the
+    /// other bridge died or restarted, the network dropped), on this host's clock.
+    #[serde(default)]
+    pub link_downs: Vec<LinkDown>,
     /// The faults this bridge injected on the network hop, on the channels it sent out.
     #[serde(default)]
     pub faults: Vec<etic_spec::faults::FaultRecord>,

@@ -222,6 +222,10 @@ pub struct RunVerdict {
     pub clock_uncertainty: Option<f64>,
     /// Impulses applied below `tau_max` by no more than the clock uncertainty.
     pub uncertain: u64,
+    /// Across hosts: the times the link between them was down during the run (`null` on one
+    /// host; `network.link_downs` says when). What a drop cost shows in the impulses: late
+    /// or lost ones count among the violations.
+    pub link_downs: Option<u64>,
     /// Every gap between events respects the inter-event bound.
     pub zeno_free: bool,
     /// `V` stayed inside the theorem's envelope at every checked point.
@@ -374,8 +378,24 @@ pub struct NetworkReport {
     pub snapshots: [Option<u64>; 2],
     /// Impulses, likewise.
     pub impulses: [Option<u64>; 2],
+    /// Each time the link between the hosts was down after it first came up, as the control
+    /// host's bridge saw it (the plant's, if that one saw none), in the run's model time.
+    pub link_downs: Vec<LinkDownReport>,
     /// Each bridge, the plant's first.
     pub bridges: Vec<BridgeEntry>,
+}
+
+/// A time the link between the hosts was down.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LinkDownReport {
+    /// When it went down [model s].
+    pub from: f64,
+    /// When it was up again [model s]; `null` if it never was before the bridge ended.
+    pub to: Option<f64>,
+    /// How long it was down [wall s].
+    pub wall_seconds: Option<f64>,
+    /// The host whose bridge saw it.
+    pub seen_by: HostSide,
 }
 
 /// One bridge process.
@@ -394,7 +414,11 @@ pub struct BridgeEntry {
 }
 
 impl NetworkReport {
-    fn of(network: &crate::launch::NetworkOutcome, split: HostSplit) -> Self {
+    fn of(
+        network: &crate::launch::NetworkOutcome,
+        split: HostSplit,
+        clock: Option<ModelClock>,
+    ) -> Self {
         let report_of = |side: HostSide| {
             network
                 .bridges
@@ -433,6 +457,11 @@ impl NetworkReport {
             states: counts(Channel::State, |r| r.states),
             snapshots: counts(Channel::Snapshot, |r| r.snapshots),
             impulses: counts(Channel::Impulse, |r| r.impulses),
+            link_downs: link_downs(
+                report_of(HostSide::Control),
+                report_of(HostSide::Plant),
+                clock,
+            ),
             bridges: network
                 .bridges
                 .iter()
@@ -547,7 +576,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let network = launched
         .network
         .as_ref()
-        .map(|n| NetworkReport::of(n, split));
+        .map(|n| NetworkReport::of(n, split, launched.clock));
     // The plant's host holds the actuator in some splits: then an impulse's fire instant and its
     // application are on one clock, and the offset between the hosts makes no real delay
     // uncertain.
@@ -581,6 +610,8 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
                 .map(|u| largest_uncertainty(u, &parts.applied, parts.final_time)),
         ),
     );
+    let mut verdict = verdict;
+    verdict.link_downs = network.as_ref().map(|n| n.link_downs.len() as u64);
     let histograms = histograms(launched);
     let latency = Latency::of(&histograms, &ctx.settings);
     let plant_shadow = shadow_report(launched, &events);
@@ -1005,6 +1036,7 @@ fn verdict(
         slack: analysis.tau_max.zip(max_delay).map(|(t, m)| t - m),
         clock_uncertainty,
         uncertain: accounting.uncertain,
+        link_downs: None,
         zeno_free,
         envelope_ok,
         stable,
@@ -1238,6 +1270,42 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
     out
 }
 
+/// The link's times down, from the control host's bridge's report (on its clock, carried onto
+/// the plant's by the offset it measured) or else the plant's, in model time.
+fn link_downs(
+    control: Option<&BridgeReport>,
+    plant: Option<&BridgeReport>,
+    clock: Option<ModelClock>,
+) -> Vec<LinkDownReport> {
+    let Some(clock) = clock else {
+        return Vec::new();
+    };
+    let seen = |report: Option<&BridgeReport>, side: HostSide| {
+        let report = report?;
+        if report.link_downs.is_empty() {
+            return None;
+        }
+        // Onto the plant's clock: the offset is the plant's host's clock minus this one's.
+        let shift = report.clock.as_ref().map_or(0.0, |c| c.offset_ns);
+        let model = |ns: u64| clock.model_at((ns as f64 + shift).max(0.0) as u64);
+        Some(
+            report
+                .link_downs
+                .iter()
+                .map(|d| LinkDownReport {
+                    from: model(d.from_ns),
+                    to: d.to_ns.map(model),
+                    wall_seconds: d.to_ns.map(|to| to.saturating_sub(d.from_ns) as f64 / 1e9),
+                    seen_by: side,
+                })
+                .collect(),
+        )
+    };
+    seen(control, HostSide::Control)
+        .or_else(|| seen(plant, HostSide::Plant))
+        .unwrap_or_default()
+}
+
 /// The network's lines of a run across hosts: the clocks, each hop, and what the uncertainty
 /// left uncertified.
 fn write_network(out: &mut String, n: &NetworkReport, v: &RunVerdict) {
@@ -1267,8 +1335,28 @@ fn write_network(out: &mut String, n: &NetworkReport, v: &RunVerdict) {
             );
         }
     }
-    let _ = writeln!(out, "{}", hop("net state", &n.state_hop_ns));
-    let _ = writeln!(out, "{}", hop("net impulse", &n.impulse_hop_ns));
+    // The channels that crossed, by the split.
+    for (name, summary) in [
+        ("net state", &n.state_hop_ns),
+        ("net snapshot", &n.snapshot_hop_ns),
+        ("net impulse", &n.impulse_hop_ns),
+    ] {
+        if summary.is_some() {
+            let _ = writeln!(out, "{}", hop(name, summary));
+        }
+    }
+    for d in &n.link_downs {
+        let _ = writeln!(
+            out,
+            "  link DOWN at t = {:.4}{} (seen by the {} host's bridge)",
+            d.from,
+            match (d.to, d.wall_seconds) {
+                (Some(to), Some(wall)) => format!(", up again at t = {to:.4} ({wall:.3} wall s)"),
+                _ => ", and not up again".to_string(),
+            },
+            d.seen_by.host_name()
+        );
+    }
     let (refreshed, inconsistent) = n
         .clock
         .as_ref()
