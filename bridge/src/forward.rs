@@ -684,6 +684,11 @@ pub fn run_plant_side(
                 JOIN_TIMEOUT,
                 "the control host's bridge did not say its processes are there",
             )?;
+            // The other host says it every 100 ms to the end: a subscriber left declared fills
+            // its queue in 26 s, and a full queue blocks Zenoh's receiving thread, every
+            // channel's messages with it (measured: at speed 10, from 26 s of wall time on,
+            // every impulse lost).
+            drop(ready);
             joined.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
             host.carry_all(&there)
         })();

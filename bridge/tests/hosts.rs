@@ -245,7 +245,9 @@ fn with_the_actuator_beside_the_plant_the_guarantee_holds_at_speed_1() {
 #[test]
 fn etic_run_hosts_closes_the_loop_at_speed_10_and_classes_every_impulse() {
     let run_id = format!("thosts10x{}", std::process::id());
-    let (out, report) = run_across_hosts(&run_id, &["--speed", "10", "--horizon", "8"]);
+    // 30 s of wall time: past the 26 s in which a Zenoh queue nobody reads (the ready notices
+    // every 100 ms) once filled and blocked every channel's messages.
+    let (out, report) = run_across_hosts(&run_id, &["--speed", "10", "--horizon", "300"]);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     // 0: the guarantee held; 1: an impulse was late or uncertain. Never a failure.
     assert!(
@@ -260,15 +262,18 @@ fn etic_run_hosts_closes_the_loop_at_speed_10_and_classes_every_impulse() {
     // counted lost).
     let a = &report["accounting"];
     let n = |k: &str| a[k].as_u64().unwrap();
-    // (8 to 17 events over these 8 model s: where each impulse lands changes the ones after.)
-    assert!(n("events") >= 5, "{a}");
+    // (1 to 2 events a model second: where each impulse lands changes the ones after.)
+    assert!(n("events") >= 150, "{a}");
     assert_eq!(
         n("on_time") + n("uncertain") + n("late") + n("lost") + n("pending"),
         n("events"),
         "{a}"
     );
+    // Lost are those whose impulse never came back across: a few in a debug build, never the
+    // rest of the run.
+    assert!(n("lost") * 20 <= n("events"), "{a}");
     assert!(
-        report["impulses"].as_u64().unwrap() * 2 >= n("events"),
+        report["impulses"].as_u64().unwrap() * 10 >= n("events") * 9,
         "{a}"
     );
 }
