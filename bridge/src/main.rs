@@ -44,11 +44,11 @@ struct TlsArgs {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Carry run ID's state and impulse channels between this host and the other over Zenoh,
-    /// standing in, in this host's domain, for the processes of the other; ends when the run
-    /// has. The run flags after `--` are the role binaries' (`--run-id`, `--spec`, ...).
+    /// Carry the run's channels that cross (by its --split) between this host and the other
+    /// over Zenoh, standing in, in this host's domain, for the processes of the other; ends when
+    /// the run has. The run flags after `--` are the role binaries' (`--run-id`, `--spec`, ...).
     Run {
-        /// Which host this is: the plant's, or the trigger's and the actuator's.
+        /// Which host this is: the plant's, or the other (the control host).
         #[arg(long, value_enum)]
         side: etic_common::ipc::bridge_report::HostSide,
         /// The host's domain when one machine plays both hosts (as the role binaries' --host).

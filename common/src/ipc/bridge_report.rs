@@ -14,7 +14,8 @@ use serde::{Deserialize, Serialize};
 pub enum HostSide {
     /// The plant's host: its clock is the run's reference.
     Plant,
-    /// The trigger's and the actuator's host.
+    /// The other host: the trigger's and the actuator's, or the one of them the split does not
+    /// put beside the plant.
     Control,
 }
 
