@@ -477,46 +477,36 @@ impl Transport {
 
 /// `--transport`: transports of [`Transport::ALL`], comma separated, each once.
 fn parse_transports(text: &str) -> Result<Vec<Transport>> {
-    let names: Vec<&str> = Transport::ALL.iter().map(|t| t.name()).collect();
+    let choices: Vec<(&str, Transport)> = Transport::ALL.iter().map(|&t| (t.name(), t)).collect();
+    let names: Vec<&str> = choices.iter().map(|(name, _)| *name).collect();
     let expected = format!("one or more of {}, comma separated", names.join(", "));
-    let mut chosen = Vec::new();
-    for part in text.split(',') {
-        let Some(t) = Transport::ALL.into_iter().find(|t| t.name() == part.trim()) else {
-            return Err(
-                crate::BadInput(format!("--transport must be {expected}, got {text:?}")).into(),
-            );
-        };
-        if chosen.contains(&t) {
-            return Err(crate::BadInput(format!(
-                "--transport names {} twice in {text:?}; expected {expected}",
-                part.trim()
-            ))
-            .into());
-        }
-        chosen.push(t);
-    }
-    Ok(chosen)
+    parse_list("transport", text, &choices, &expected)
 }
 
 /// `--realtime`: off, on, or both, comma separated, each once.
 fn parse_realtime(text: &str) -> Result<Vec<bool>> {
-    parse_choice("realtime", text, ["off", "on"])
+    parse_list(
+        "realtime",
+        text,
+        &[("off", false), ("on", true)],
+        "off, on or off,on",
+    )
 }
 
-/// A flag that names one or both of two choices, comma separated, each once: `false` for the
-/// first, `true` for the second, in the order given.
-fn parse_choice(flag: &str, text: &str, [first, second]: [&str; 2]) -> Result<Vec<bool>> {
-    let expected = format!("{first}, {second} or {first},{second}");
+/// A flag that names some of `choices`, comma separated, each once, in the order given;
+/// `expected` says what it takes.
+fn parse_list<T: Copy + PartialEq>(
+    flag: &str,
+    text: &str,
+    choices: &[(&str, T)],
+    expected: &str,
+) -> Result<Vec<T>> {
     let mut chosen = Vec::new();
     for part in text.split(',') {
-        let choice = match part.trim() {
-            p if p == first => false,
-            p if p == second => true,
-            _ => {
-                return Err(
-                    crate::BadInput(format!("--{flag} must be {expected}, got {text:?}")).into(),
-                )
-            }
+        let Some(&(_, choice)) = choices.iter().find(|(name, _)| *name == part.trim()) else {
+            return Err(
+                crate::BadInput(format!("--{flag} must be {expected}, got {text:?}")).into(),
+            );
         };
         if chosen.contains(&choice) {
             return Err(crate::BadInput(format!(

@@ -17,15 +17,15 @@ use etic_common::ipc::clock_offset::{ClockOffset, RoundTrip};
 use etic_common::ipc::host_stamps::HostMessage;
 use etic_common::ipc::latency::LatencyHistogram;
 use etic_common::ipc::ports::{
-    create_node, ChannelQos, ConnectError, Inbox, Outbox, TransferError, IMPULSE_QOS, SNAPSHOT_QOS,
-    STATE_QOS,
+    create_node, ChannelQos, ConnectError, Inbox, Outbox, TransferError, WallFaults, IMPULSE_QOS,
+    SNAPSHOT_QOS, STATE_QOS,
 };
 use etic_common::ipc::run::RunContext;
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL, SNAPSHOT_END,
 };
-use etic_spec::faults::{Channel, FaultRecord, ReleaseQueue};
+use etic_spec::faults::{Channel, FaultRecord};
 use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -153,14 +153,8 @@ trait Carried: HostMessage + std::fmt::Debug + ZeroCopySend + 'static {
     fn restamp_send(&mut self, ns: u64);
     /// Its model time, as a fault log records it: the sample's end, the event's time.
     fn model_t(&self) -> f64;
-    /// The event it is of (0 for a state sample).
-    fn event(&self) -> u64 {
-        0
-    }
     /// Its place in its sender's order: a sample's sequence number, an event's number.
-    fn order(&self) -> u64 {
-        self.event()
-    }
+    fn order(&self) -> u64;
     /// On the plant's host, puts the plant's epoch in place of the one carried back and forth
     /// across the offset (exact where the other is uncertain).
     fn restamp_epoch(&mut self, _plant_epoch_ns: u64) {}
@@ -213,7 +207,7 @@ impl Carried for ControllerSnapshot {
     fn send_ns(&self) -> u64 {
         self.send_ns
     }
-    fn event(&self) -> u64 {
+    fn order(&self) -> u64 {
         self.k
     }
     fn restamp_epoch(&mut self, plant_epoch_ns: u64) {
@@ -247,7 +241,7 @@ impl Carried for Impulse {
     fn send_ns(&self) -> u64 {
         self.send_ns
     }
-    fn event(&self) -> u64 {
+    fn order(&self) -> u64 {
         self.k
     }
 }
@@ -264,6 +258,35 @@ struct Host<'a> {
     plant_epoch_ns: AtomicU64,
     /// Messages that came in from the other host, all channels together.
     came_in: AtomicU64,
+    /// Per crossing channel (in [`crossings`]' order), whether this host's role of it is there.
+    there: Vec<AtomicBool>,
+}
+
+impl<'a> Host<'a> {
+    fn new(
+        ctx: &'a RunContext,
+        session: &'a zenoh::Session,
+        side: HostSide,
+        offset: Option<&'a LiveOffset>,
+    ) -> Self {
+        Self {
+            ctx,
+            session,
+            side,
+            offset,
+            plant_epoch_ns: AtomicU64::new(0),
+            came_in: AtomicU64::new(0),
+            there: crossings(ctx.settings.split)
+                .iter()
+                .map(|_| AtomicBool::new(false))
+                .collect(),
+        }
+    }
+
+    /// Whether every role of this host that a crossing channel has is there.
+    fn all_there(&self) -> bool {
+        self.there.iter().all(|t| t.load(Ordering::Relaxed))
+    }
 }
 
 /// What one channel's carrier did.
@@ -281,13 +304,10 @@ struct Leg {
 }
 
 /// The faults of one channel on the network hop, injected by the bridge of the sending host as
-/// the roles' faulty ends inject theirs (the same [`ReleaseQueue`]): each message offered is
-/// dropped, delayed, duplicated or held back behind the next, and one released later is
+/// the roles' faulty ends inject theirs (the same [`WallFaults`]): a message released later is
 /// stamped as sent then.
 struct NetworkFaults<T> {
-    queue: Option<ReleaseQueue<T>>,
-    /// Released, waiting for their wall instant [ns].
-    waiting: Vec<(u64, T)>,
+    faults: WallFaults<T>,
 }
 
 impl<T: Carried> NetworkFaults<T> {
@@ -298,48 +318,37 @@ impl<T: Carried> NetworkFaults<T> {
             .then(|| ctx.faults.channel(channel))
             .flatten();
         Self {
-            queue: spec.map(|spec| ReleaseQueue::new(channel, Some(spec))),
-            waiting: Vec::new(),
+            faults: WallFaults::new(channel, spec),
         }
     }
 
     /// Offers `message` on the model clock of `epoch_ns` (this host's clock) at `speed`: what
     /// goes now, or `None` without faults (or before the epoch is known).
     fn offer(&mut self, message: T, epoch_ns: u64, speed: f64) -> Option<Vec<T>> {
-        let queue = self.queue.as_mut().filter(|_| epoch_ns != 0)?;
-        let clock = ModelClock { epoch_ns, speed };
-        let now = monotonic_ns();
-        let sent_at = clock.model_at(now);
-        for released in queue.offer(message, message.order(), message.model_t(), sent_at) {
-            self.waiting
-                .push((clock.wall_ns_at(released.at), released.value));
+        if !self.faults.is_active() || epoch_ns == 0 {
+            return None;
         }
-        Some(self.due(now))
+        let clock = ModelClock { epoch_ns, speed };
+        self.faults
+            .offer(message, message.order(), message.model_t(), &clock);
+        Some(self.due(monotonic_ns()))
     }
 
     /// The messages whose instant has come by `now_ns`, in order, stamped as sent now.
     fn due(&mut self, now_ns: u64) -> Vec<T> {
-        if self.waiting.is_empty() {
-            return Vec::new();
+        let mut due = self.faults.take_due(now_ns);
+        for m in &mut due {
+            m.restamp_send(monotonic_ns());
         }
-        self.waiting.sort_by_key(|(at, _)| *at);
-        let due = self.waiting.partition_point(|(at, _)| *at <= now_ns);
-        self.waiting
-            .drain(..due)
-            .map(|(_, mut m)| {
-                m.restamp_send(monotonic_ns());
-                m
-            })
-            .collect()
+        due
     }
 
     /// When the next waiting message is due.
     fn next_release(&self) -> Option<u64> {
-        self.waiting.iter().map(|(at, _)| *at).min()
+        self.faults.next_release()
     }
 
-    /// Every waiting message, each at its instant (waited for here), and those still held back
-    /// behind a next that will not come.
+    /// Every waiting message, each at its instant (waited for here).
     fn drain_waiting(&mut self) -> Result<Vec<T>, BridgeError> {
         let mut out = Vec::new();
         while let Some(at) = self.next_release() {
@@ -356,9 +365,7 @@ impl<T: Carried> NetworkFaults<T> {
     }
 
     fn log(&self) -> Vec<FaultRecord> {
-        self.queue
-            .as_ref()
-            .map_or_else(Vec::new, |q| q.log().to_vec())
+        self.faults.log().to_vec()
     }
 }
 
@@ -510,7 +517,7 @@ impl Host<'_> {
             message.map_instants(|here| offset.to_remote(here));
             if T::CHANNEL == Channel::Impulse {
                 leg.clocks.push(ImpulseClock {
-                    k: message.event(),
+                    k: message.order(),
                     uncertainty_ns: offset.uncertainty_at(monotonic_ns(), clock_sync::DRIFT_PPM),
                 });
             }
@@ -594,9 +601,9 @@ impl Host<'_> {
         Ok(leg)
     }
 
-    /// Carries every channel that crosses, a thread each, until each has ended; `there` says
-    /// whether each channel's role on this host is there.
-    fn carry_all(&self, there: &[AtomicBool]) -> Result<BridgeReport, BridgeError> {
+    /// Carries every channel that crosses, a thread each, until each has ended, saying in
+    /// `there` whether each channel's role on this host is there.
+    fn carry_all(&self) -> Result<BridgeReport, BridgeError> {
         let crossings = crossings(self.ctx.settings.split);
         let carried = AtomicBool::new(false);
         // Each bridge says it is leaving when its carriers are done: a link that drops after
@@ -607,7 +614,7 @@ impl Host<'_> {
             let watcher = scope.spawn(|| watch_the_link(self.session, &other_leaves, &carried));
             let carriers: Vec<_> = crossings
                 .iter()
-                .zip(there)
+                .zip(&self.there)
                 .map(|(crossing, there)| scope.spawn(move || self.carry(*crossing, there)))
                 .collect();
             let legs = carriers
@@ -663,18 +670,7 @@ pub fn run_plant_side(
     let finished = AtomicBool::new(false);
     let ready = subscriber(session, key(ctx, "ready"))?;
     let joined = publisher(session, key(ctx, "joined"))?;
-    let host = Host {
-        ctx,
-        session,
-        side: HostSide::Plant,
-        offset: None,
-        plant_epoch_ns: AtomicU64::new(0),
-        came_in: AtomicU64::new(0),
-    };
-    let there: Vec<AtomicBool> = crossings(ctx.settings.split)
-        .iter()
-        .map(|_| AtomicBool::new(false))
-        .collect();
+    let host = Host::new(ctx, session, HostSide::Plant, None);
     std::thread::scope(|scope| {
         let clock = scope
             .spawn(|| clock_sync::serve(session, &run_id, &|| finished.load(Ordering::Relaxed)));
@@ -690,7 +686,7 @@ pub fn run_plant_side(
             // every impulse lost).
             drop(ready);
             joined.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
-            host.carry_all(&there)
+            host.carry_all()
         })();
         finished.store(true, Ordering::Relaxed);
         clock.join().expect("the clock thread panicked")?;
@@ -710,25 +706,14 @@ pub fn run_control_side(
     let offset = LiveOffset(Mutex::new(clock.offset));
     let ready = publisher(session, key(ctx, "ready"))?;
     let joined = subscriber(session, key(ctx, "joined"))?;
-    let host = Host {
-        ctx,
-        session,
-        side: HostSide::Control,
-        offset: Some(&offset),
-        plant_epoch_ns: AtomicU64::new(0),
-        came_in: AtomicU64::new(0),
-    };
-    let there: Vec<AtomicBool> = crossings(ctx.settings.split)
-        .iter()
-        .map(|_| AtomicBool::new(false))
-        .collect();
+    let host = Host::new(ctx, session, HostSide::Control, Some(&offset));
     let carried_all = AtomicBool::new(false);
     let first_trips = std::mem::take(&mut clock.trips);
     std::thread::scope(|scope| {
         let keeper =
             scope.spawn(|| keep_the_clock(session, &run_id, &offset, first_trips, &carried_all));
         let carriers = scope.spawn(|| {
-            let report = host.carry_all(&there);
+            let report = host.carry_all();
             carried_all.store(true, Ordering::Relaxed);
             report
         });
@@ -750,7 +735,7 @@ pub fn run_control_side(
                         waited_s: JOIN_TIMEOUT.as_secs_f64(),
                     });
                 }
-                if now >= next_say && there.iter().all(|t| t.load(Ordering::Relaxed)) {
+                if now >= next_say && host.all_there() {
                     ready.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
                     next_say = now + if heard { READY_AGAIN } else { READY_FIRST };
                 }
@@ -922,7 +907,7 @@ mod tests {
         assert!(dropped.log()[0].decision.dropped);
         // No faults on the network hop for a channel that does not cross.
         let none = NetworkFaults::<ControllerSnapshot>::of(&ctx, Channel::Snapshot);
-        assert!(none.queue.is_none());
+        assert!(!none.faults.is_active());
     }
 
     #[test]

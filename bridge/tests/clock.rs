@@ -2,29 +2,11 @@
 //! machine both share CLOCK_MONOTONIC, so the true offset is zero and must lie inside the bounds
 //! the round trips give.
 
-use std::io::{BufRead, BufReader};
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{bridge, free_port, wait_with_timeout};
-
-/// The answering side, listening on a free port of 127.0.0.1, once it says it is up.
-fn serve(run_id: &str) -> (Child, String) {
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
-    let mut server = bridge()
-        .args(["clock-serve", "--run-id", run_id, "--listen", &endpoint])
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stderr.as_mut().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.contains("answering the clock probes"), "{line}");
-    (server, endpoint)
-}
+use support::{bridge, clock_server, wait_with_timeout};
 
 fn stop(mut server: Child) {
     // SAFETY: signalling our own child.
@@ -43,7 +25,7 @@ fn stop(mut server: Child) {
 #[test]
 fn two_bridges_on_loopback_bound_a_zero_offset_and_time_each_way() {
     let run_id = format!("tclock{}", std::process::id());
-    let (server, endpoint) = serve(&run_id);
+    let (server, endpoint) = clock_server(&run_id, "tcp", &[]);
     let started = Instant::now();
     let out = wait_with_timeout(
         bridge()
@@ -125,7 +107,7 @@ fn bad_input_is_one_line_and_exit_2_and_no_answer_is_exit_3() {
         assert!(out.stdout.is_empty());
     }
     // A server of another run answers nothing of this one's: the probes go unanswered.
-    let (server, endpoint) = serve(&format!("tother{}", std::process::id()));
+    let (server, endpoint) = clock_server(&format!("tother{}", std::process::id()), "tcp", &[]);
     let out = wait_with_timeout(
         bridge()
             .args([

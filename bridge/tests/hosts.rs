@@ -9,7 +9,7 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{main_binary, shm_files, spawn, wait_with_timeout};
+use support::{main_binary, private_dir, shm_files, spawn, wait_with_timeout};
 
 /// `etic run --hosts --json --run-id RUN_ID` with `flags`, once it has ended: its output, and
 /// its report (stdout being exactly one JSON document).
@@ -488,7 +488,7 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
     }
     // The main workspace's binaries alone, without the bridge, and nothing on PATH.
-    let dir = private_dir();
+    let dir = private_dir("hosts-test");
     for name in ["etic", "plant", "trigger", "actuator"] {
         std::fs::copy(main_binary(name), dir.join(name)).unwrap();
     }
@@ -507,21 +507,4 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
     );
     std::fs::remove_dir_all(&dir).unwrap();
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
-}
-
-/// A directory of random name and mode 0700 in the temporary directory (mkdtemp).
-fn private_dir() -> PathBuf {
-    let template = std::env::temp_dir().join("etic-hosts-test-XXXXXX");
-    let mut bytes = std::ffi::CString::new(template.as_os_str().as_encoded_bytes())
-        .unwrap()
-        .into_bytes_with_nul();
-    // SAFETY: a writable, NUL-terminated template that mkdtemp fills in place.
-    let made = unsafe { libc::mkdtemp(bytes.as_mut_ptr().cast()) };
-    assert!(
-        !made.is_null(),
-        "mkdtemp: {}",
-        std::io::Error::last_os_error()
-    );
-    bytes.pop();
-    PathBuf::from(String::from_utf8(bytes).unwrap())
 }

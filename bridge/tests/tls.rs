@@ -6,26 +6,12 @@
 
 #![cfg(feature = "tls")]
 
-use std::io::{BufRead, BufReader};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 mod support;
-use support::{bridge, free_port, wait_with_timeout};
-
-/// A directory of random name and mode 0700 in the temporary directory (mkdtemp).
-fn private_dir() -> PathBuf {
-    let template = std::env::temp_dir().join("etic-tls-test-XXXXXX");
-    let mut bytes = std::ffi::CString::new(template.as_os_str().as_encoded_bytes())
-        .unwrap()
-        .into_bytes_with_nul();
-    // SAFETY: a writable, NUL-terminated template that mkdtemp fills in place.
-    let made = unsafe { libc::mkdtemp(bytes.as_mut_ptr().cast()) };
-    assert!(!made.is_null(), "mkdtemp failed");
-    bytes.pop();
-    PathBuf::from(String::from_utf8(bytes).unwrap())
-}
+use support::{bridge, clock_server, private_dir, wait_with_timeout};
 
 fn openssl(dir: &Path, args: &[&str]) {
     let out = Command::new("openssl")
@@ -123,24 +109,6 @@ fn tls_flags(dir: &Path, ca: &str, name: &str) -> Vec<String> {
     ]
 }
 
-/// `clock-serve` on a TLS endpoint of 127.0.0.1, once it says it is up.
-fn serve(run_id: &str, tls: &[String]) -> (Child, String) {
-    let endpoint = format!("tls/127.0.0.1:{}", free_port());
-    let mut server = bridge()
-        .args(["clock-serve", "--run-id", run_id, "--listen", &endpoint])
-        .args(tls)
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let mut line = String::new();
-    BufReader::new(server.stderr.as_mut().unwrap())
-        .read_line(&mut line)
-        .unwrap();
-    assert!(line.contains("answering the clock probes"), "{line}");
-    (server, endpoint)
-}
-
 fn clock(run_id: &str, endpoint: &str, tls: &[String]) -> std::process::Output {
     wait_with_timeout(
         bridge()
@@ -162,14 +130,14 @@ fn stop(mut server: Child) {
 
 #[test]
 fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
-    let dir = private_dir();
+    let dir = private_dir("tls-test");
     authority(&dir, "ca");
     authority(&dir, "rogue");
     for (ca, name) in [("ca", "plant"), ("ca", "control"), ("rogue", "intruder")] {
         host(&dir, ca, name);
     }
     let run_id = format!("ttls{}", std::process::id());
-    let (server, endpoint) = serve(&run_id, &tls_flags(&dir, "ca", "plant"));
+    let (server, endpoint) = clock_server(&run_id, "tls", &tls_flags(&dir, "ca", "plant"));
     let out = clock(&run_id, &endpoint, &tls_flags(&dir, "ca", "control"));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
@@ -199,7 +167,7 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
 
 #[test]
 fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
-    let dir = private_dir();
+    let dir = private_dir("tls-test");
     let missing = dir.join("nowhere.pem").display().to_string();
     for (args, expected) in [
         (

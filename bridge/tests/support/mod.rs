@@ -60,6 +60,44 @@ pub fn wait_with_timeout(mut child: Child, limit: Duration) -> Output {
     }
 }
 
+/// A directory of random name and mode 0700 in the temporary directory (mkdtemp), its name
+/// beginning `etic-NAME-`.
+pub fn private_dir(name: &str) -> PathBuf {
+    let template = std::env::temp_dir().join(format!("etic-{name}-XXXXXX"));
+    let mut bytes = std::ffi::CString::new(template.as_os_str().as_encoded_bytes())
+        .unwrap()
+        .into_bytes_with_nul();
+    // SAFETY: a writable, NUL-terminated template that mkdtemp fills in place.
+    let made = unsafe { libc::mkdtemp(bytes.as_mut_ptr().cast()) };
+    assert!(
+        !made.is_null(),
+        "mkdtemp: {}",
+        std::io::Error::last_os_error()
+    );
+    bytes.pop();
+    PathBuf::from(String::from_utf8(bytes).unwrap())
+}
+
+/// `etic-bridge clock-serve` for `run_id` on a free port of 127.0.0.1 over `protocol` (`tcp`
+/// or `tls`, with `extra` flags), once it says it is up; and its endpoint.
+pub fn clock_server(run_id: &str, protocol: &str, extra: &[String]) -> (Child, String) {
+    use std::io::BufRead;
+    let endpoint = format!("{protocol}/127.0.0.1:{}", free_port());
+    let mut server = bridge()
+        .args(["clock-serve", "--run-id", run_id, "--listen", &endpoint])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut line = String::new();
+    std::io::BufReader::new(server.stderr.as_mut().unwrap())
+        .read_line(&mut line)
+        .unwrap();
+    assert!(line.contains("answering the clock probes"), "{line}");
+    (server, endpoint)
+}
+
 /// A binary of the main workspace (`etic`, `plant`, ...), built in the same target directory as
 /// the bridge (CI builds both there; `cargo build --workspace` at the root builds them).
 pub fn main_binary(name: &str) -> PathBuf {

@@ -1030,15 +1030,75 @@ pub fn remove_domain_if_unused<S: LoopService>(ctx: &RunContext) -> bool {
     unsafe { iceoryx2::testing::remove_global_mgmt_segment::<S>(&ctx.config) }.unwrap_or(false)
 }
 
+/// A channel's message faults on the wall clock: each message offered goes through the
+/// channel's [`ReleaseQueue`](etic_spec::faults::ReleaseQueue) (dropped, delayed, duplicated or
+/// held back behind the next), and what it releases waits here for its wall instant. The roles'
+/// faulty sending ends and the bridge's network hop both send through one.
+#[derive(Debug)]
+pub struct WallFaults<T> {
+    /// What the faults release and when (model time); `None` without faults.
+    queue: Option<etic_spec::faults::ReleaseQueue<T>>,
+    /// Released messages waiting for their wall instant [ns].
+    waiting: Vec<(u64, T)>,
+}
+
+impl<T: Copy> WallFaults<T> {
+    /// The faults of `channel` under `spec` (none: every message goes as sent).
+    pub fn new(
+        channel: etic_spec::faults::Channel,
+        spec: Option<etic_spec::faults::FaultSpec>,
+    ) -> Self {
+        Self {
+            queue: spec.map(|spec| etic_spec::faults::ReleaseQueue::new(channel, Some(spec))),
+            waiting: Vec::new(),
+        }
+    }
+
+    /// Whether the channel has faults at all.
+    pub fn is_active(&self) -> bool {
+        self.queue.is_some()
+    }
+
+    /// Offers `value` (message number `message`, model time `t`), sent now by `clock`: what
+    /// the faults release waits for its instant ([`Self::take_due`]). Without faults, nothing.
+    pub fn offer(&mut self, value: T, message: u64, t: f64, clock: &super::clock::ModelClock) {
+        let Some(queue) = self.queue.as_mut() else {
+            return;
+        };
+        let sent_at = clock.model_at(monotonic_ns());
+        for released in queue.offer(value, message, t, sent_at) {
+            self.waiting
+                .push((clock.wall_ns_at(released.at), released.value));
+        }
+    }
+
+    /// The waiting messages whose instant has come by `now_ns`, in release order.
+    pub fn take_due(&mut self, now_ns: u64) -> Vec<T> {
+        if self.waiting.is_empty() {
+            return Vec::new();
+        }
+        self.waiting.sort_by_key(|(at, _)| *at);
+        let due = self.waiting.partition_point(|(at, _)| *at <= now_ns);
+        self.waiting.drain(..due).map(|(_, v)| v).collect()
+    }
+
+    /// When the next waiting message is due.
+    pub fn next_release(&self) -> Option<u64> {
+        self.waiting.iter().map(|(at, _)| *at).min()
+    }
+
+    /// Every fault injected so far.
+    pub fn log(&self) -> &[etic_spec::faults::FaultRecord] {
+        self.queue.as_ref().map_or(&[], |q| q.log())
+    }
+}
+
 /// A sending end with message faults: each message goes through the channel's
-/// [`FaultInjector`](etic_spec::faults::FaultInjector) and is sent at once, later, twice, after the
-/// next one, or not at all. Without a fault plan for the channel it sends directly.
+/// [`WallFaults`] and is sent at once, later, twice, after the next one, or not at all. Without
+/// a fault plan for the channel it sends directly.
 pub struct FaultyOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     outbox: Outbox<S, T>,
-    /// What the faults release and when (model time); `None` without faults.
-    faults: Option<etic_spec::faults::ReleaseQueue<T>>,
-    /// Released messages waiting for their wall time.
-    delayed: Vec<(u64, T)>,
+    faults: WallFaults<T>,
 }
 
 impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
@@ -1050,8 +1110,7 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
     ) -> Self {
         Self {
             outbox,
-            faults: spec.map(|spec| etic_spec::faults::ReleaseQueue::new(channel, Some(spec))),
-            delayed: Vec::new(),
+            faults: WallFaults::new(channel, spec),
         }
     }
 
@@ -1071,28 +1130,18 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
         clock: &super::clock::ModelClock,
         stamp: impl Fn(&mut T),
     ) -> Result<(), TransferError> {
-        let Some(faults) = self.faults.as_mut() else {
+        if !self.faults.is_active() {
             let mut v = value;
             stamp(&mut v);
             return self.outbox.send(v);
-        };
-        let sent_at = clock.model_at(monotonic_ns());
-        for released in faults.offer(value, message, t, sent_at) {
-            self.delayed
-                .push((clock.wall_ns_at(released.at), released.value));
         }
+        self.faults.offer(value, message, t, clock);
         self.flush(stamp)
     }
 
     /// Sends every delayed message whose time has come, in order.
     pub fn flush(&mut self, stamp: impl Fn(&mut T)) -> Result<(), TransferError> {
-        if self.delayed.is_empty() {
-            return Ok(());
-        }
-        let now = monotonic_ns();
-        self.delayed.sort_by_key(|(release, _)| *release);
-        let due = self.delayed.partition_point(|(release, _)| *release <= now);
-        for (_, mut v) in self.delayed.drain(..due).collect::<Vec<_>>() {
+        for mut v in self.faults.take_due(monotonic_ns()) {
             stamp(&mut v);
             self.outbox.send(v)?;
         }
@@ -1101,12 +1150,12 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
 
     /// When the next delayed message is due.
     pub fn next_release(&self) -> Option<u64> {
-        self.delayed.iter().map(|(r, _)| *r).min()
+        self.faults.next_release()
     }
 
     /// Every fault injected so far.
     pub fn log(&self) -> &[etic_spec::faults::FaultRecord] {
-        self.faults.as_ref().map_or(&[], |q| q.log())
+        self.faults.log()
     }
 }
 
