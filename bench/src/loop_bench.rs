@@ -387,6 +387,21 @@ fn layout_name((replicas, plant_replicas): (u32, u32)) -> String {
 }
 
 /// As [`layout_name`], with ` realtime` for a run under SCHED_FIFO.
+/// A kind of run as its key names it (`2`, `1 realtime`, `2 zenoh:plant-actuator`), in words:
+/// `2 replica(s)`, `1 replica(s), realtime`, `2 replica(s) over zenoh:plant-actuator`.
+pub(crate) fn kind_in_words(key: &str) -> String {
+    let mut words = key.split_whitespace();
+    let mut out = format!("{} replica(s)", words.next().unwrap_or(key));
+    for word in words {
+        if word == "realtime" {
+            out.push_str(", realtime");
+        } else {
+            out.push_str(&format!(" over {word}"));
+        }
+    }
+    out
+}
+
 fn run_layout_name(layout: (u32, u32), realtime: bool) -> String {
     let name = layout_name(layout);
     if realtime {
@@ -853,12 +868,14 @@ fn print_table(report: &Report) {
     for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {
         match highest {
             Some(s) => println!(
-                "highest speed with zero violations over {} impulses, {replicas} replica(s): {s}",
-                report.impulses_per_speed
+                "highest speed with zero violations over {} impulses, {}: {s}",
+                report.impulses_per_speed,
+                kind_in_words(replicas)
             ),
             None => println!(
-                "no speed ran {} impulses without a violation with {replicas} replica(s)",
-                report.impulses_per_speed
+                "no speed ran {} impulses without a violation with {}",
+                report.impulses_per_speed,
+                kind_in_words(replicas)
             ),
         }
     }
@@ -867,6 +884,16 @@ fn print_table(report: &Report) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_kind_of_run_reads_as_words() {
+        assert_eq!(kind_in_words("2"), "2 replica(s)");
+        assert_eq!(kind_in_words("2/1 realtime"), "2/1 replica(s), realtime");
+        assert_eq!(
+            kind_in_words("2 zenoh:plant-actuator"),
+            "2 replica(s) over zenoh:plant-actuator"
+        );
+    }
 
     /// RESULTS.md once showed "1409 (100.07%)": 1409 violations over 1408 impulses applied, the
     /// lost events counted against impulses. Against events the share stays within 100%.

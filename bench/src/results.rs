@@ -380,7 +380,7 @@ fn loop_section(out: &mut String, l: &Value) {
             opt(&r["amplification_vs_both_cpus"], 2)
         );
     }
-    write_highest(out, l, |replicas| format!("{replicas} replica(s)"));
+    write_highest(out, l, crate::loop_bench::kind_in_words);
 }
 
 /// The highest speed without a violation of each kind of run of the loop benchmark `l`, each
@@ -590,6 +590,8 @@ fn steps(args: &Args) -> Vec<Step> {
             NETWORK_SPEEDS,
             "--transport",
             NETWORK_TRANSPORTS,
+            "--replicas",
+            NETWORK_REPLICAS,
             "--probe-seconds",
             "10",
             "--impulses",
@@ -600,8 +602,13 @@ fn steps(args: &Args) -> Vec<Step> {
 }
 
 /// Speeds of the shm-against-zenoh loop: past 100 no delay across the network is certified (the
-/// clock uncertainty alone is as wide as the slack).
-const NETWORK_SPEEDS: &str = "1,10,100";
+/// clock uncertainty alone is as wide as the slack); speed 1 (every kind without violations in
+/// 300 impulses, 3.5 minutes of wall time a run) is left to the tests.
+const NETWORK_SPEEDS: &str = "10,100";
+
+/// Without and with replicas: one actuator caught in a CPU's stall fires late, two on the two
+/// CPUs rarely both.
+const NETWORK_REPLICAS: &str = "1,2";
 
 /// The transports the results set side by side: shared memory, the plant alone on its host, and
 /// the actuator beside it (the network's latency out of tau instead of the slack).
@@ -671,7 +678,7 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
     observers_section(&mut out, &outputs[7]);
     let _ = writeln!(
         out,
-        "\n## The loop across hosts against shared memory (`etic bench loop --speeds {NETWORK_SPEEDS} --transport {NETWORK_TRANSPORTS} --probe-seconds 10 --impulses {}`)\n",
+        "\n## The loop across hosts against shared memory (`etic bench loop --speeds {NETWORK_SPEEDS} --transport {NETWORK_TRANSPORTS} --replicas {NETWORK_REPLICAS} --probe-seconds 10 --impulses {}`)\n",
         args.impulses
     );
     network_section(&mut out, &outputs[8]);
@@ -686,7 +693,8 @@ fn network_section(out: &mut String, l: &Value) {
         "The real loop at each speed over shared memory (shm) and across two host domains of this \
          machine bridged over Zenoh on 127.0.0.1 (`etic run --hosts`: zenoh, the plant alone on its \
          host; zenoh:plant-actuator, the actuator beside it and the trigger alone across, with \
-         `--split plant-actuator`), alternated, each until at least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \
+         `--split plant-actuator`), with one replica of the trigger and the actuator and with two \
+         (and the plant's shadow; the two of a role on the two CPUs), alternated, each until at least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \
          than the clock uncertainty (not certified); the state and impulse hops are end to end \
          (over the network for zenoh), the network hops one way between the bridges (the \
          impulses' for zenoh, the snapshots' for zenoh:plant-actuator), p50 / p99 / max in wall \
@@ -696,9 +704,12 @@ fn network_section(out: &mut String, l: &Value) {
     );
     let _ = writeln!(
         out,
-        "| speed | via | events | violations (of events) | uncertain | max delay | state p50 / p99 | impulse p50 / p99 | net state | net snapshot or impulse | clock | cores | machine |"
+        "| speed | via | replicas | events | violations (of events) | uncertain | max delay | state p50 / p99 | impulse p50 / p99 | net state | net snapshot or impulse | clock | cores | machine |"
     );
-    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(
+        out,
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"
+    );
     let hop = |h: &Value| {
         if h.is_object() {
             format!("{} / {} / {}", us(&h["p50"]), us(&h["p99"]), us(&h["max"]))
@@ -710,9 +721,14 @@ fn network_section(out: &mut String, l: &Value) {
         let _ =
             writeln!(
             out,
-            "| {} | {} | {} | {} ({:.2}%) | {} | {} | {} / {} | {} / {} | {} | {} | {} | {:.2} | {:.3}% |",
+            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} / {} | {} / {} | {} | {} | {} | {:.2} | {:.3}% |",
             r["speed"],
             r["transport"].as_str().unwrap_or("?"),
+            if r["plant_replicas"] == r["replicas"] {
+                r["replicas"].to_string()
+            } else {
+                format!("{}/{}", r["replicas"], r["plant_replicas"])
+            },
             r["events"],
             r["violations"],
             f(&r["violation_rate"]) * 100.0,
@@ -733,7 +749,7 @@ fn network_section(out: &mut String, l: &Value) {
             f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
         );
     }
-    write_highest(out, l, str::to_string);
+    write_highest(out, l, crate::loop_bench::kind_in_words);
 }
 
 /// Without an observer, recorded and watched, per speed: the summary over the rounds.
@@ -877,7 +893,8 @@ mod tests {
     fn the_network_section_sets_zenoh_beside_shm_with_the_network_hops() {
         let mut out = String::new();
         let row = |via: &str, net: Value| {
-            serde_json::json!({"speed": 10.0, "transport": via, "events": 300,
+            serde_json::json!({"speed": 10.0, "transport": via, "replicas": 1,
+                "plant_replicas": 1, "events": 300,
                 "violations": 3, "violation_rate": 0.01, "uncertain": 1, "max_delay": 0.0601,
                 "state_p50_ns": 150000, "state_p99_ns": 900000,
                 "impulse_p50_ns": 320000, "impulse_p99_ns": 1200000,
@@ -889,22 +906,30 @@ mod tests {
             "impulses_per_speed": 300,
             "rows": [row("shm", Value::Null),
                      row("zenoh", serde_json::json!({"p50": 140000, "p99": 800000, "max": 2000000}))],
-            "highest_speed_without_violations_by_replicas": {"1": 1.0, "1 zenoh": null}
+            "highest_speed_without_violations_by_replicas": {"1": 1.0, "1 zenoh": null,
+                "2 zenoh:plant-actuator": 10.0}
         });
         network_section(&mut out, &l);
         assert!(
-            out.contains("| 10.0 | shm | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | - | - | 61 | 0.61 | 2.000% |"),
+            out.contains("| 10.0 | shm | 1 | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | - | - | 61 | 0.61 | 2.000% |"),
             "{out}"
         );
         assert!(
-            out.contains("| 10.0 | zenoh | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | 140.0 / 800.0 / 2000.0 | 140.0 / 800.0 / 2000.0 |"),
+            out.contains("| 10.0 | zenoh | 1 | 300 | 3 (1.00%) | 1 | 0.06010 | 150.0 / 900.0 | 320.0 / 1200.0 | 140.0 / 800.0 / 2000.0 | 140.0 / 800.0 / 2000.0 |"),
             "{out}"
         );
         assert!(
-            out.contains("over 300 impulses, 1 zenoh: **none**"),
+            out.contains("over 300 impulses, 1 replica(s) over zenoh: **none**"),
             "{out}"
         );
-        assert!(out.contains("over 300 impulses, 1: **1**"), "{out}");
+        assert!(
+            out.contains("over 300 impulses, 2 replica(s) over zenoh:plant-actuator: **10**"),
+            "{out}"
+        );
+        assert!(
+            out.contains("over 300 impulses, 1 replica(s): **1**"),
+            "{out}"
+        );
     }
 
     #[test]

@@ -276,7 +276,7 @@ impl<'a> Host<'a> {
             offset,
             plant_epoch_ns: AtomicU64::new(0),
             came_in: AtomicU64::new(0),
-            there: crossings(ctx.settings.split)
+            there: crossings(ctx.settings.split, ctx.settings.plant_replicas > 1)
                 .iter()
                 .map(|_| AtomicBool::new(false))
                 .collect(),
@@ -295,6 +295,8 @@ struct Leg {
     carried: u64,
     /// Coming in: messages carried already, read again by a bridge started again over there.
     repeated: u64,
+    /// Going out, with replicas: the later copies of messages the first of which crossed.
+    later_copies: u64,
     /// Coming in: from the sender's stamp to the publication here.
     hop: Option<LatencyHistogram>,
     /// Impulses going out to the plant's host: the clock uncertainty of each.
@@ -436,6 +438,12 @@ impl Host<'_> {
         )?;
         let mut faults = NetworkFaults::<T>::of(ctx, channel);
         let (mut leg, mut seen) = (Leg::default(), false);
+        // Two replicas of the sender number their messages alike (the plant and its shadow
+        // their samples, two triggers or two actuators their events): the first copy of each
+        // goes across, as the receivers over there would keep it, and the later one stays, so
+        // the network carries each message once.
+        let replicated = ctx.settings.replicas_of(channel.sender()) > 1;
+        let mut newest_carried: Option<u64> = None;
         loop {
             if stop_requested() {
                 return Err(BridgeError::Stopped);
@@ -471,6 +479,14 @@ impl Host<'_> {
             there.store(true, Ordering::Relaxed);
             if message.stays_home() {
                 continue;
+            }
+            if replicated && !message.is_last() {
+                let order = message.order();
+                if newest_carried.is_some_and(|newest| order <= newest) {
+                    leg.later_copies += 1;
+                    continue;
+                }
+                newest_carried = Some(order);
             }
             if let Some(epoch) = message.plant_epoch_ns() {
                 self.plant_epoch_ns.store(epoch, Ordering::Relaxed);
@@ -541,6 +557,11 @@ impl Host<'_> {
         )?;
         let (mut leg, mut seen) = (Leg::default(), false);
         let mut hop = LatencyHistogram::new();
+        // The snapshots come to the plant's host for the plant's shadow alone when the
+        // actuators stand on the other host: the shadow leaves at its horizon, before the last
+        // snapshot, and that ends the channel here.
+        let only_the_shadow_reads_here =
+            HostSide::of(channel.receiver(), ctx.settings.split) != self.side;
         // A bridge started again on the other host reads the channel's history (the state
         // channel's last 128 samples, kept for a trigger that restarts): those this one has
         // carried already are dropped, the rest (the gap's) go on. A replay is behind the last
@@ -558,11 +579,15 @@ impl Host<'_> {
                 // A receiver gone before the last message gave up (on a silent peer, or was
                 // stopped): no one here reads the rest. The plant, the impulses' receiver,
                 // leaves at its horizon.
-                if T::MARKS_ITS_LAST {
+                if T::MARKS_ITS_LAST && !only_the_shadow_reads_here {
                     return Err(BridgeError::Left {
                         who: channel.receiver().as_str(),
                         what: "message not read",
                     });
+                }
+                if T::MARKS_ITS_LAST {
+                    // The other host's bridge waits to hear that the last was read here.
+                    done.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
                 }
                 break;
             }
@@ -604,7 +629,10 @@ impl Host<'_> {
     /// Carries every channel that crosses, a thread each, until each has ended, saying in
     /// `there` whether each channel's role on this host is there.
     fn carry_all(&self) -> Result<BridgeReport, BridgeError> {
-        let crossings = crossings(self.ctx.settings.split);
+        let crossings = crossings(
+            self.ctx.settings.split,
+            self.ctx.settings.plant_replicas > 1,
+        );
         let carried = AtomicBool::new(false);
         // Each bridge says it is leaving when its carriers are done: a link that drops after
         // the other's notice is the run's end, not a drop.
@@ -638,6 +666,7 @@ impl Host<'_> {
             snapshot_hop_ns: None,
             impulse_hop_ns: None,
             repeated: 0,
+            later_copies: 0,
             link_downs,
             faults: Vec::new(),
             impulse_clocks: Vec::new(),
@@ -654,6 +683,7 @@ impl Host<'_> {
             }
             report.impulse_clocks.extend(leg.clocks);
             report.repeated += leg.repeated;
+            report.later_copies += leg.later_copies;
             report.faults.extend(leg.faults);
         }
         Ok(report)

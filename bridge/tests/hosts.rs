@@ -5,144 +5,14 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{main_binary, private_dir, shm_files, spawn, wait_with_timeout};
-
-/// `etic run --hosts --json --run-id RUN_ID` with `flags`, once it has ended: its output, and
-/// its report (stdout being exactly one JSON document).
-fn run_across_hosts(run_id: &str, flags: &[&str]) -> (Output, Value) {
-    let mut args = vec!["run", "--hosts", "--json", "--run-id", run_id];
-    args.extend_from_slice(flags);
-    let out = wait_with_timeout(spawn(etic(&args)), Duration::from_secs(120));
-    let report = report_of(&out);
-    (out, report)
-}
-
-fn etic(args: &[&str]) -> Command {
-    let mut c = Command::new(main_binary("etic"));
-    c.args(args);
-    c
-}
-
-/// The run's JSON report and exit code, stdout being exactly one JSON document.
-fn report_of(out: &Output) -> Value {
-    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
-        panic!(
-            "stdout is not one JSON document ({e}): {}",
-            String::from_utf8_lossy(&out.stderr)
-        )
-    })
-}
-
-/// What every run across hosts must show, whatever its timing: the network section with both
-/// bridges, a clock exchange that bounds the one machine's zero offset, every impulse classed as
-/// its delay and the clock uncertainty say, and nothing left in shared memory.
-fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
-    let network = &report["network"];
-    assert_eq!(network["transport"], "zenoh", "{network}");
-    assert!(
-        network["endpoint"]
-            .as_str()
-            .unwrap()
-            .starts_with("tcp/127.0.0.1:"),
-        "{network}"
-    );
-    let bridges = network["bridges"].as_array().unwrap();
-    let names: Vec<&str> = bridges
-        .iter()
-        .map(|b| b["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["bridge.plant", "bridge.control"]);
-    for b in bridges {
-        assert_eq!(b["exit_code"], 0, "{b}");
-    }
-    // One machine, one clock: the offset measured bounds zero, to well under a millisecond.
-    let clock = &network["clock"];
-    let (offset, uncertainty) = (
-        clock["offset_ns"].as_f64().unwrap(),
-        clock["uncertainty_ns"].as_f64().unwrap(),
-    );
-    assert!(offset.abs() <= uncertainty, "{clock}");
-    assert!(uncertainty < 1e6, "{clock}");
-    assert!(clock["round_trips"].as_u64().unwrap() >= 100, "{clock}");
-    // Every message of a channel that crosses, the sending host's bridge sent and the other
-    // carried in; the channels between roles of one host stay off the network.
-    let split = network["split"].as_str().unwrap();
-    let crossing: &[&str] = match split {
-        "plant" => &["states", "impulses"],
-        "plant-actuator" => &["states", "snapshots"],
-        "plant-trigger" => &["snapshots", "impulses"],
-        other => panic!("split {other}"),
-    };
-    for channel in ["states", "snapshots", "impulses"] {
-        let hop = format!("{}_hop_ns", channel.trim_end_matches('s'));
-        if crossing.contains(&channel) {
-            assert_eq!(network[channel][0], network[channel][1], "{network}");
-            assert!(network[channel][0].as_u64().unwrap() > 1, "{network}");
-            assert!(network[&hop]["count"].as_u64().unwrap() > 0, "{network}");
-        } else {
-            assert_eq!(
-                network[channel],
-                serde_json::json!([null, null]),
-                "{network}"
-            );
-            assert_eq!(network[&hop], Value::Null, "{network}");
-        }
-    }
-    if crossing.contains(&"states") {
-        assert!(network["states"][0].as_u64().unwrap() > 100, "{network}");
-    }
-    // The offset measured again about every second of the run, each measurement consistent
-    // with the ones before.
-    assert_eq!(clock["inconsistent"], 0, "{clock}");
-    // The link stayed up from the first message to the bridges' leaving.
-    assert_eq!(network["link_downs"], serde_json::json!([]), "{network}");
-    let verdict = &report["verdict"];
-    assert_eq!(verdict["link_downs"], 0, "{verdict}");
-    let tau = report["params"]["tau"].as_f64().unwrap();
-    let tau_max = verdict["tau_max"].as_f64().unwrap();
-    // With the actuator beside the plant an impulse is fired and applied on one clock: no real
-    // delay is uncertain for the offset.
-    if !crossing.contains(&"impulses") {
-        assert_eq!(verdict["clock_uncertainty"], Value::Null, "{verdict}");
-        for e in report["events"].as_array().unwrap() {
-            assert_eq!(e.get("clock_uncertainty"), None, "{e}");
-            if let Some(delay) = e["real_delay"].as_f64() {
-                assert!(delay >= tau - 1e-9, "{e}");
-            }
-        }
-        assert_eq!(report["accounting"]["uncertain"], 0);
-    } else {
-        // Each applied impulse is on time only if it is by more than its clock uncertainty,
-        // never above the verdict's (the largest), and never below tau.
-        let largest = verdict["clock_uncertainty"].as_f64().unwrap();
-        assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
-        for e in report["events"].as_array().unwrap() {
-            let Some(delay) = e["real_delay"].as_f64() else {
-                continue;
-            };
-            let doubt = e["clock_uncertainty"].as_f64().unwrap();
-            assert!(doubt > 0.0 && doubt <= largest, "{e}");
-            assert!(delay >= tau - 1e-9, "{e}");
-            match e["outcome"].as_str().unwrap() {
-                "on_time" => assert!(delay < tau_max, "{e}"),
-                "uncertain" => {
-                    assert!(delay < tau_max && delay + doubt >= tau_max - 1e-12, "{e}")
-                }
-                "late" => assert!(delay >= tau_max, "{e}"),
-                other => panic!("an applied impulse counted {other}: {e}"),
-            }
-        }
-    }
-    assert_eq!(
-        report["resources"]["leftover_resources"],
-        Value::Array(vec![])
-    );
-    assert!(shm_files(run_id).is_empty(), "{:?}", shm_files(run_id));
-}
+use support::{
+    check_the_network_and_the_classes, etic, main_binary, private_dir, report_of, run_across_hosts,
+    shm_files, spawn, wait_with_timeout,
+};
 
 /// At speed 0.25 the wall slack is 31 ms: a margin for the two network hops of these debug
 /// builds (p50 about 1.4 ms each, p99 10-13 ms, against 0.2-0.8 ms in a release build), the
@@ -235,6 +105,45 @@ fn with_the_actuator_beside_the_plant_the_guarantee_holds_at_speed_1() {
     check_the_network_and_the_classes(&report, &run_id);
     assert_eq!(report["verdict"]["guarantee_held"], true);
     assert!(report["accounting"]["on_time"].as_u64().unwrap() >= 5);
+}
+
+/// Replicas across hosts with the plant alone on its host: the plant's shadow there holds from
+/// each event's snapshot, so the snapshots cross to it from the triggers' host besides the
+/// impulses from the two actuators' host; each bridge carries the first copy of every message
+/// and leaves the later one on its host. At speed 1, in these debug builds, alongside the
+/// suite's other loops: the guarantee holds, and the shadow never missed an event's snapshot.
+#[test]
+fn replicas_cross_with_the_plants_shadow_fed_the_snapshots_over_the_network() {
+    let run_id = format!("threpl{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &["--replicas", "2", "--speed", "1", "--horizon", "4"],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stderr}\n{}\n{}",
+        report["verdict"],
+        report["accounting"]
+    );
+    assert_eq!(report["params"]["replicas"], 2);
+    check_the_network_and_the_classes(&report, &run_id);
+    let network = &report["network"];
+    let events = report["accounting"]["events"].as_u64().unwrap();
+    assert!(events >= 4, "{}", report["accounting"]);
+    // Every event's snapshot crossed once, and the end's.
+    assert_eq!(
+        network["snapshots"][0].as_u64().unwrap(),
+        events + 1,
+        "{network}"
+    );
+    let shadow = &report["plant_shadow"];
+    assert_eq!(shadow["overruns"], 0, "{shadow}");
+    assert!(shadow["holds"].as_u64().unwrap() >= events, "{shadow}");
+    for b in network["bridges"].as_array().unwrap() {
+        assert!(b["later_copies"].as_u64().unwrap() >= events, "{b}");
+    }
 }
 
 /// At speed 10 the wall slack is 0.78 ms, of which the clock uncertainty takes 0.05-0.15 ms: a
@@ -472,7 +381,6 @@ fn a_delayed_snapshot_on_the_network_hop_comes_out_of_tau_with_the_actuator_besi
 #[test]
 fn what_two_hosts_cannot_do_is_refused_in_one_line() {
     for (args, expected) in [
-        (&["--replicas", "2"][..], "--hosts with 2 replicas"),
         (&["--record", "x.mcap"][..], "--record with --hosts"),
         (
             &["--kill", "trigger@0.5"][..],

@@ -1,9 +1,10 @@
 //! What the bridge's integration tests share: the binaries, a free port, a deadline on a child,
-//! the run's files in /dev/shm.
+//! the run's files in /dev/shm, a run across hosts and what every such run must show.
 
 // Each test binary uses its own part of it.
 #![allow(dead_code)]
 
+use serde_json::Value;
 use std::path::PathBuf;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -133,4 +134,140 @@ pub fn shm_files(run_id: &str) -> Vec<String> {
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .filter(|n| n.starts_with(&prefix))
         .collect()
+}
+
+/// `etic run --hosts --json --run-id RUN_ID` with `flags`, once it has ended: its output, and
+/// its report (stdout being exactly one JSON document).
+pub fn run_across_hosts(run_id: &str, flags: &[&str]) -> (Output, Value) {
+    let mut args = vec!["run", "--hosts", "--json", "--run-id", run_id];
+    args.extend_from_slice(flags);
+    let out = wait_with_timeout(spawn(etic(&args)), Duration::from_secs(120));
+    let report = report_of(&out);
+    (out, report)
+}
+
+pub fn etic(args: &[&str]) -> Command {
+    let mut c = Command::new(main_binary("etic"));
+    c.args(args);
+    c
+}
+
+/// The run's JSON report and exit code, stdout being exactly one JSON document.
+pub fn report_of(out: &Output) -> Value {
+    serde_json::from_slice(&out.stdout).unwrap_or_else(|e| {
+        panic!(
+            "stdout is not one JSON document ({e}): {}",
+            String::from_utf8_lossy(&out.stderr)
+        )
+    })
+}
+
+/// What every run across hosts must show, whatever its timing: the network section with both
+/// bridges, a clock exchange that bounds the one machine's zero offset, every impulse classed as
+/// its delay and the clock uncertainty say, and nothing left in shared memory.
+pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
+    let network = &report["network"];
+    assert_eq!(network["transport"], "zenoh", "{network}");
+    assert!(
+        network["endpoint"]
+            .as_str()
+            .unwrap()
+            .starts_with("tcp/127.0.0.1:"),
+        "{network}"
+    );
+    let bridges = network["bridges"].as_array().unwrap();
+    let names: Vec<&str> = bridges
+        .iter()
+        .map(|b| b["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["bridge.plant", "bridge.control"]);
+    for b in bridges {
+        assert_eq!(b["exit_code"], 0, "{b}");
+    }
+    // One machine, one clock: the offset measured bounds zero, to well under a millisecond.
+    let clock = &network["clock"];
+    let (offset, uncertainty) = (
+        clock["offset_ns"].as_f64().unwrap(),
+        clock["uncertainty_ns"].as_f64().unwrap(),
+    );
+    assert!(offset.abs() <= uncertainty, "{clock}");
+    assert!(uncertainty < 1e6, "{clock}");
+    assert!(clock["round_trips"].as_u64().unwrap() >= 100, "{clock}");
+    // Every message of a channel that crosses, the sending host's bridge sent and the other
+    // carried in; the channels between roles of one host stay off the network.
+    let split = network["split"].as_str().unwrap();
+    // (The plant's shadow reads the snapshots: they cross to it from the triggers' host.)
+    let shadowed = report["params"]["plant_replicas"] == 2;
+    let crossing: &[&str] = match split {
+        "plant" if shadowed => &["states", "snapshots", "impulses"],
+        "plant" => &["states", "impulses"],
+        "plant-actuator" => &["states", "snapshots"],
+        "plant-trigger" => &["snapshots", "impulses"],
+        other => panic!("split {other}"),
+    };
+    for channel in ["states", "snapshots", "impulses"] {
+        let hop = format!("{}_hop_ns", channel.trim_end_matches('s'));
+        if crossing.contains(&channel) {
+            assert_eq!(network[channel][0], network[channel][1], "{network}");
+            assert!(network[channel][0].as_u64().unwrap() > 1, "{network}");
+            assert!(network[&hop]["count"].as_u64().unwrap() > 0, "{network}");
+        } else {
+            assert_eq!(
+                network[channel],
+                serde_json::json!([null, null]),
+                "{network}"
+            );
+            assert_eq!(network[&hop], Value::Null, "{network}");
+        }
+    }
+    if crossing.contains(&"states") {
+        assert!(network["states"][0].as_u64().unwrap() > 100, "{network}");
+    }
+    // The offset measured again about every second of the run, each measurement consistent
+    // with the ones before.
+    assert_eq!(clock["inconsistent"], 0, "{clock}");
+    // The link stayed up from the first message to the bridges' leaving.
+    assert_eq!(network["link_downs"], serde_json::json!([]), "{network}");
+    let verdict = &report["verdict"];
+    assert_eq!(verdict["link_downs"], 0, "{verdict}");
+    let tau = report["params"]["tau"].as_f64().unwrap();
+    let tau_max = verdict["tau_max"].as_f64().unwrap();
+    // With the actuator beside the plant an impulse is fired and applied on one clock: no real
+    // delay is uncertain for the offset.
+    if !crossing.contains(&"impulses") {
+        assert_eq!(verdict["clock_uncertainty"], Value::Null, "{verdict}");
+        for e in report["events"].as_array().unwrap() {
+            assert_eq!(e.get("clock_uncertainty"), None, "{e}");
+            if let Some(delay) = e["real_delay"].as_f64() {
+                assert!(delay >= tau - 1e-9, "{e}");
+            }
+        }
+        assert_eq!(report["accounting"]["uncertain"], 0);
+    } else {
+        // Each applied impulse is on time only if it is by more than its clock uncertainty,
+        // never above the verdict's (the largest), and never below tau.
+        let largest = verdict["clock_uncertainty"].as_f64().unwrap();
+        assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
+        for e in report["events"].as_array().unwrap() {
+            let Some(delay) = e["real_delay"].as_f64() else {
+                continue;
+            };
+            let doubt = e["clock_uncertainty"].as_f64().unwrap();
+            assert!(doubt > 0.0 && doubt <= largest, "{e}");
+            assert!(delay >= tau - 1e-9, "{e}");
+            match e["outcome"].as_str().unwrap() {
+                "on_time" => assert!(delay < tau_max, "{e}"),
+                "uncertain" => {
+                    assert!(delay < tau_max && delay + doubt >= tau_max - 1e-12, "{e}")
+                }
+                "late" => assert!(delay >= tau_max, "{e}"),
+                other => panic!("an applied impulse counted {other}: {e}"),
+            }
+        }
+    }
+    assert_eq!(
+        report["resources"]["leftover_resources"],
+        Value::Array(vec![])
+    );
+    assert!(shm_files(run_id).is_empty(), "{:?}", shm_files(run_id));
 }

@@ -260,12 +260,6 @@ pub enum RunArgsError {
          CPUs from everything else; use --wait hybrid (precise to microseconds) or block"
     )]
     RealtimeSpin,
-    /// `--hosts` with replicas.
-    #[error(
-        "--hosts with {0} replicas: the bridge carries one trigger's and one actuator's \
-         channels between the hosts; expected --replicas 1"
-    )]
-    HostsWithReplicas(u32),
     /// `--split` without `--hosts`.
     #[error("--split {0} without --hosts: a split places roles on two hosts; add --hosts")]
     SplitWithoutHosts(HostSplit),
@@ -503,9 +497,6 @@ impl RunArgs {
             return Err(RunArgsError::RealtimeSpin);
         }
         let hosts = self.hosts.unwrap_or(false);
-        if hosts && replicas > 1 {
-            return Err(RunArgsError::HostsWithReplicas(replicas));
-        }
         let split = self.split.unwrap_or_default();
         if !hosts && self.split.is_some_and(|s| s != HostSplit::Plant) {
             return Err(RunArgsError::SplitWithoutHosts(split));
@@ -856,7 +847,7 @@ mod tests {
     }
 
     #[test]
-    fn two_hosts_are_off_unless_asked_and_never_with_replicas() {
+    fn two_hosts_are_off_unless_asked() {
         assert!(!settings_of(&[]).unwrap().hosts);
         assert!(settings_of(&["--hosts"]).unwrap().hosts);
         assert!(
@@ -864,13 +855,8 @@ mod tests {
                 .unwrap()
                 .hosts
         );
-        let e = settings_of(&["--hosts", "--replicas", "2"])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains("--hosts with 2 replicas") && e.contains("--replicas 1"),
-            "{e}"
-        );
+        let replicated = settings_of(&["--hosts", "--replicas", "2"]).unwrap();
+        assert!(replicated.hosts && replicated.replicas == 2 && replicated.plant_replicas == 2);
     }
 
     #[test]

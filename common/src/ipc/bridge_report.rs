@@ -66,11 +66,16 @@ pub struct Crossing {
     pub from: HostSide,
 }
 
-/// The channels that cross between the hosts of `split`, in the loop's order.
-pub fn crossings(split: HostSplit) -> Vec<Crossing> {
+/// The channels that cross between the hosts of `split`, in the loop's order. With the plant's
+/// shadow (`shadowed`) the snapshots have a second reader on the plant's host, the shadow, which
+/// holds from each event's snapshot: they cross whenever the triggers are on the other host.
+pub fn crossings(split: HostSplit, shadowed: bool) -> Vec<Crossing> {
     Channel::ALL
         .into_iter()
-        .filter(|c| split.crosses(c.sender(), c.receiver()))
+        .filter(|c| {
+            split.crosses(c.sender(), c.receiver())
+                || (shadowed && *c == Channel::Snapshot && split.crosses(c.sender(), Role::Plant))
+        })
         .map(|channel| Crossing {
             channel,
             from: HostSide::of(channel.sender(), split),
@@ -179,6 +184,11 @@ pub struct BridgeReport {
     /// from a channel's history by the other host's bridge started again mid-run.
     #[serde(default)]
     pub repeated: u64,
+    /// With replicas: the later copies of messages two replicas sent alike (the plant and its
+    /// shadow's samples, both triggers' snapshots, both actuators' impulses), left on this host:
+    /// the first copy crossed, as the receivers keep the first.
+    #[serde(default)]
+    pub later_copies: u64,
     /// The times the link to the other host's bridge was down after it had first come up (the
     /// other bridge died or restarted, the network dropped), on this host's clock.
     #[serde(default)]
@@ -198,7 +208,7 @@ mod tests {
     #[test]
     fn each_split_sends_across_the_channels_between_its_hosts() {
         let of = |split| {
-            crossings(split)
+            crossings(split, false)
                 .into_iter()
                 .map(|c| (c.channel, c.from))
                 .collect::<Vec<_>>()
@@ -224,13 +234,25 @@ mod tests {
                 (Channel::Impulse, HostSide::Control)
             ]
         );
+        // The shadow on the plant's host reads the snapshots too: with the triggers on the
+        // other host they cross to it, beside the actuators or not.
+        assert_eq!(crossings(HostSplit::Plant, true), {
+            let mut c = of(HostSplit::Plant);
+            c.insert(1, (Channel::Snapshot, HostSide::Control));
+            c.into_iter()
+                .map(|(channel, from)| Crossing { channel, from })
+                .collect::<Vec<_>>()
+        });
+        for split in [HostSplit::PlantActuator, HostSplit::PlantTrigger] {
+            assert_eq!(crossings(split, true), crossings(split, false));
+        }
         for split in HostSplit::ALL {
             assert_eq!(HostSide::of(Role::Plant, split), HostSide::Plant);
             // Every role of the control host has a channel that crosses: its bridge sees it
             // there by the channel's port.
             for role in [Role::Trigger, Role::Actuator] {
                 if HostSide::of(role, split) == HostSide::Control {
-                    assert!(crossings(split)
+                    assert!(crossings(split, false)
                         .iter()
                         .any(|c| c.channel.sender() == role || c.channel.receiver() == role));
                 }

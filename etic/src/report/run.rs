@@ -411,12 +411,16 @@ pub struct BridgeEntry {
     pub exit_code: Option<i32>,
     /// The signal that ended it.
     pub signal: Option<i32>,
+    /// With replicas: the later copies of its host's replicas' messages it left on its host,
+    /// the first copy of each having crossed (`null` without its report).
+    pub later_copies: Option<u64>,
 }
 
 impl NetworkReport {
     fn of(
         network: &crate::launch::NetworkOutcome,
         split: HostSplit,
+        shadowed: bool,
         clock: Option<ModelClock>,
     ) -> Self {
         let report_of = |side: HostSide| {
@@ -426,7 +430,7 @@ impl NetworkReport {
                 .find(|b| b.side == side)
                 .and_then(|b| b.report.as_ref())
         };
-        let crossings = etic_common::ipc::bridge_report::crossings(split);
+        let crossings = etic_common::ipc::bridge_report::crossings(split, shadowed);
         // Where `channel` comes in, the report of that host's bridge.
         let into = |channel: Channel| {
             crossings
@@ -471,6 +475,7 @@ impl NetworkReport {
                     pid: b.pid,
                     exit_code: b.exit_code,
                     signal: b.signal,
+                    later_copies: b.report.as_ref().map(|r| r.later_copies),
                 })
                 .collect(),
         }
@@ -576,7 +581,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let network = launched
         .network
         .as_ref()
-        .map(|n| NetworkReport::of(n, split, launched.clock));
+        .map(|n| NetworkReport::of(n, split, ctx.settings.plant_replicas > 1, launched.clock));
     // The plant's host holds the actuator in some splits: then an impulse's fire instant and its
     // application are on one clock, and the offset between the hosts makes no real delay
     // uncertain.
