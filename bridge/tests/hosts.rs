@@ -291,6 +291,133 @@ fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
     assert!(process_args("etic-bridge", &run_id, None).is_none());
 }
 
+/// `--kill bridge.plant@T` under `etic run --hosts`: the launcher kills the plant's bridge
+/// between two events and starts it again; the new one takes the run up (the control host's
+/// bridge says its processes are there every 100 ms, and the state channel's history fills the
+/// samples of the gap, those carried before dropped as repeated). At speed 0.25 no impulse is
+/// due in the gap: every event on time, exit 0, the drop in the report.
+#[test]
+fn a_bridge_killed_by_a_fault_is_started_again_and_the_run_goes_on() {
+    let run_id = format!("thfkill{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--speed",
+            "0.25",
+            "--horizon",
+            "2.5",
+            "--kill",
+            "bridge.plant@1.0",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{stderr}\n{}\n{}",
+        report["stop"],
+        report["accounting"]
+    );
+    let log = &report["process_faults"]["log"][0];
+    assert_eq!(log["role"], "bridge.plant", "{log}");
+    assert_eq!(log["kind"], "kill", "{log}");
+    assert!(
+        log["new_pid"].as_u64().is_some() && log["back_at"].as_f64().is_some(),
+        "{log}"
+    );
+    let bridges = report["network"]["bridges"].as_array().unwrap();
+    let lives: Vec<(&str, u64, bool)> = bridges
+        .iter()
+        .map(|b| {
+            (
+                b["name"].as_str().unwrap(),
+                b["life"].as_u64().unwrap(),
+                b["killed_by_fault"].as_bool().unwrap(),
+            )
+        })
+        .collect();
+    assert_eq!(
+        lives,
+        [
+            ("bridge.plant", 0, true),
+            ("bridge.control", 0, false),
+            ("bridge.plant", 1, false)
+        ],
+        "{bridges:?}"
+    );
+    assert_eq!(bridges[0]["signal"], 9, "{bridges:?}");
+    assert_eq!(bridges[0]["pid"], log["pid"], "{bridges:?}");
+    assert_eq!(bridges[2]["exit_code"], 0, "{bridges:?}");
+    // The control host's bridge saw the link drop at the kill and come back.
+    let downs = report["network"]["link_downs"].as_array().unwrap();
+    assert!(!downs.is_empty(), "{}", report["network"]);
+    let killed_at = log["done_at"].as_f64().unwrap();
+    assert!(
+        downs
+            .iter()
+            .any(|d| (d["from"].as_f64().unwrap() - killed_at).abs() < 0.2
+                && d["to"].as_f64().is_some()),
+        "{downs:?} against the kill at {killed_at}"
+    );
+    let a = &report["accounting"];
+    assert!(a["events"].as_u64().unwrap() >= 2, "{a}");
+    assert_eq!(a["on_time"], a["events"], "{a}");
+    assert_eq!(report["verdict"]["guarantee_held"], true);
+    assert_eq!(
+        report["resources"]["leftover_resources"],
+        Value::Array(vec![])
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
+
+/// `--pause bridge.control@T:D` over the first impulse's fire time (t_1 + tau = 0.388): the
+/// control host's bridge, stopped for 0.05 model s, holds the impulse until it continues, and
+/// it reaches the plant past tau_max (0.0578): the verdict flips (exit 1), the loop goes on.
+/// (The plant applies a late impulse at the time it has integrated to, which trails the wall
+/// clock by up to a step: before the pause's end, but long past the fire instant.)
+#[test]
+fn a_paused_bridge_holds_the_impulse_past_the_slack() {
+    let run_id = format!("thfpause{}", std::process::id());
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--speed",
+            "0.25",
+            "--horizon",
+            "1",
+            "--pause",
+            "bridge.control@0.36:0.05",
+        ],
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(
+        out.status.code(),
+        Some(1),
+        "{stderr}\n{}\n{}",
+        report["stop"],
+        report["accounting"]
+    );
+    let log = &report["process_faults"]["log"][0];
+    assert_eq!(
+        (log["role"].as_str(), log["kind"].as_str()),
+        (Some("bridge.control"), Some("pause")),
+        "{log}"
+    );
+    assert!(log["back_at"].as_f64().unwrap() >= 0.41 - 1e-3, "{log}");
+    let first = &report["events"][0];
+    assert_eq!(first["outcome"], "late", "{first}");
+    let delay = first["real_delay"].as_f64().unwrap();
+    assert!(
+        delay >= report["verdict"]["tau_max"].as_f64().unwrap(),
+        "{first}"
+    );
+    for b in report["network"]["bridges"].as_array().unwrap() {
+        assert_eq!(b["exit_code"], 0, "{b}");
+    }
+    assert_eq!(report["stop"]["kind"], "horizon", "{}", report["stop"]);
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+}
+
 /// Every impulse delayed 10 ms of model time on the network hop (the impulse crosses, so the
 /// control host's bridge injects the fault, not the actuator), past the slack of 7.8 ms (at
 /// speed 1), arrives late: the verdict flips to violated (exit 1).
@@ -386,6 +513,10 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
             &["--kill", "trigger@0.5"][..],
             "with --hosts: not carried across hosts yet",
         ),
+        (
+            &["--kill", "bridge.control@0.5"][..],
+            "--kill bridge.control@0.5 with --hosts: not carried across hosts yet",
+        ),
     ] {
         let mut all = vec!["run", "--hosts", "--horizon", "1"];
         all.extend_from_slice(args);
@@ -395,6 +526,18 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
     }
+    // A bridge is a process of a run across hosts only.
+    let out = etic(&["run", "--horizon", "1", "--kill", "bridge.plant@0.5"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--kill bridge.plant@0.5 without --hosts")
+            && stderr.contains("add --hosts"),
+        "{stderr}"
+    );
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     // The main workspace's binaries alone, without the bridge, and nothing on PATH.
     let dir = private_dir("hosts-test");
     for name in ["etic", "plant", "trigger", "actuator"] {

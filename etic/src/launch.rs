@@ -14,7 +14,7 @@ use etic_role::ProcessStatus;
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
 use etic_common::ipc::run::{resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
-use etic_spec::process_faults::{ProcessAction, ProcessFault, ProcessFaultPlan};
+use etic_spec::process_faults::{FaultProcess, ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 use std::collections::HashSet;
@@ -296,6 +296,10 @@ pub struct BridgeOutcome {
     pub report: Option<BridgeReport>,
     /// What it printed on stderr.
     pub stderr: String,
+    /// Which life of the host's bridge it was: 0, then one more after each `--kill`.
+    pub life: u32,
+    /// A `--kill` fault ended it.
+    pub killed_by_fault: bool,
 }
 
 /// A child of the launcher: a process of one of the loop's roles or, in a run of two hosts, the
@@ -1071,7 +1075,7 @@ impl<'a> Supervisor<'a> {
         };
         let mut spawned = Ok(());
         for &side in bridge_sides {
-            spawned = spawned.and_then(|()| supervisor.spawn_bridge(side));
+            spawned = spawned.and_then(|()| supervisor.spawn_bridge(side, 0).map(drop));
         }
         for (role, replica) in members {
             spawned =
@@ -1087,19 +1091,20 @@ impl<'a> Supervisor<'a> {
         Ok(supervisor)
     }
 
-    /// Spawns the bridge of the host on `side`.
-    fn spawn_bridge(&mut self, side: HostSide) -> Result<(), LaunchError> {
+    /// Spawns life `life` of the bridge of the host on `side`; returns its pid.
+    fn spawn_bridge(&mut self, side: HostSide, life: u32) -> Result<u32, LaunchError> {
         let bridges = self.bridges.as_ref().expect("a run of two hosts");
-        let name = format!("bridge.{}", side.as_str());
+        let name = FaultProcess::Bridge(side).as_str().to_string();
         let next = Running::start(
             (Member::Bridge(side), 0, name),
             &bridges.path,
             &bridges.args(side),
             &[],
-            0,
+            life,
         )?;
+        let pid = next.child.id();
         self.running.push(next);
-        Ok(())
+        Ok(pid)
     }
 
     /// Spawns one life of replica `replica` of `role`, resuming its journal after a restart;
@@ -1231,11 +1236,21 @@ impl<'a> Supervisor<'a> {
     /// Carries out one due fault on the newest running life of the process it names, or says
     /// why not.
     fn apply_process_fault(&mut self, record: &mut ProcessFaultRecord, clock: ModelClock) {
-        let (role, replica) = (record.fault.role, record.fault.replica_index());
-        let name = self.ctx.settings.process_name(role, replica);
-        let Some(i) = self.running.iter().rposition(|r| {
-            r.member == Member::Role(role) && r.replica == replica && r.is_running()
-        }) else {
+        let (member, replica, name) = match record.fault.process {
+            FaultProcess::Role(role) => {
+                let replica = record.fault.replica_index();
+                let name = self.ctx.settings.process_name(role, replica);
+                (Member::Role(role), replica, name)
+            }
+            bridge @ FaultProcess::Bridge(side) => {
+                (Member::Bridge(side), 0, bridge.as_str().to_string())
+            }
+        };
+        let Some(i) = self
+            .running
+            .iter()
+            .rposition(|r| r.member == member && r.replica == replica && r.is_running())
+        else {
             record.skipped = Some(format!("the {name} process had already ended"));
             return;
         };
@@ -1261,10 +1276,15 @@ impl<'a> Supervisor<'a> {
         record.done_at = Some(clock.model_at(monotonic_ns()));
         victim.status = victim.child.wait().ok();
         victim.killed_by_fault = true;
-        let (role, replica, life) = (record.fault.role, victim.replica, victim.life + 1);
+        let (member, replica, life) = (victim.member, victim.replica, victim.life + 1);
         // The dead process's ports must go before its successor opens its own.
         clean_dead_nodes(self.ctx);
-        match self.spawn_role(role, replica, true, life) {
+        let next = match member {
+            Member::Role(role) => self.spawn_role(role, replica, true, life),
+            // A bridge started again takes the run up where the other host's left off.
+            Member::Bridge(side) => self.spawn_bridge(side, life),
+        };
+        match next {
             Ok(pid) => {
                 record.new_pid = Some(pid);
                 record.back_at = Some(clock.model_at(monotonic_ns()));
@@ -1464,6 +1484,8 @@ impl<'a> Supervisor<'a> {
                         signal: status.and_then(|s| s.signal()),
                         report: serde_json::from_str(stdout.trim()).ok(),
                         stderr,
+                        life: r.life,
+                        killed_by_fault: r.killed_by_fault,
                     });
                     continue;
                 }

@@ -208,7 +208,17 @@ pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     for channel in ["states", "snapshots", "impulses"] {
         let hop = format!("{}_hop_ns", channel.trim_end_matches('s'));
         if crossing.contains(&channel) {
-            assert_eq!(network[channel][0], network[channel][1], "{network}");
+            let (sent, carried) = (
+                network[channel][0].as_u64().unwrap(),
+                network[channel][1].as_u64().unwrap(),
+            );
+            if split == "plant" && channel == "snapshots" {
+                // The shadow, their only reader on the plant's host, leaves at its horizon:
+                // the end of the snapshots may come after it.
+                assert!(carried + 1 >= sent && carried <= sent, "{network}");
+            } else {
+                assert_eq!(sent, carried, "{network}");
+            }
             assert!(network[channel][0].as_u64().unwrap() > 1, "{network}");
             assert!(network[&hop]["count"].as_u64().unwrap() > 0, "{network}");
         } else {
@@ -245,7 +255,8 @@ pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
         assert_eq!(report["accounting"]["uncertain"], 0);
     } else {
         // Each applied impulse is on time only if it is by more than its clock uncertainty,
-        // never above the verdict's (the largest), and never below tau.
+        // never above the verdict's (the largest), and never below tau by more than it (the
+        // fire instant is carried onto the plant's clock over the offset as measured).
         let largest = verdict["clock_uncertainty"].as_f64().unwrap();
         assert!(largest > 0.0 && largest < tau_max - tau, "{verdict}");
         for e in report["events"].as_array().unwrap() {
@@ -254,7 +265,7 @@ pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
             };
             let doubt = e["clock_uncertainty"].as_f64().unwrap();
             assert!(doubt > 0.0 && doubt <= largest, "{e}");
-            assert!(delay >= tau - 1e-9, "{e}");
+            assert!(delay >= tau - doubt - 1e-9, "{e}");
             match e["outcome"].as_str().unwrap() {
                 "on_time" => assert!(delay < tau_max, "{e}"),
                 "uncertain" => {

@@ -1,9 +1,10 @@
 //! Process faults of `etic run`: `--kill ROLE@T` (SIGKILL at model time T, then a restart) and
-//! `--pause ROLE@T:D` (SIGSTOP for D of model time, then SIGCONT), parsed and checked here; the
-//! launcher carries them out.
+//! `--pause ROLE@T:D` (SIGSTOP for D of model time, then SIGCONT), on a role or, across hosts, on
+//! a host's bridge; parsed and checked here, carried out by the launcher.
 
 use crate::quote::excerpt;
 use crate::role::Role;
+use crate::settings::HostSide;
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -15,11 +16,13 @@ pub struct ProcessFaultArgs {
     /// its last impulse, the trigger keeps its event numbers and awaits the impulse in flight,
     /// the actuator loses the snapshots it held. ROLE is plant, trigger or actuator; with
     /// `--replicas 2`, trigger.I or actuator.I names one replica (trigger alone is trigger.0),
-    /// with `--plant-replicas 2` plant.I.
+    /// with `--plant-replicas 2` plant.I; with `--hosts`, bridge.plant is the plant's host's
+    /// bridge (started again, it takes the run up where the other left off).
     #[arg(long, value_name = "ROLE@T")]
     pub kill: Vec<String>,
     /// Stop a process at model time T with SIGSTOP for D of model time, then SIGCONT [model s],
-    /// repeatable; e.g. --pause actuator@2.5:0.1, or --pause trigger.1@2.5:0.1 for one replica.
+    /// repeatable; e.g. --pause actuator@2.5:0.1, or --pause trigger.1@2.5:0.1 for one replica;
+    /// with `--hosts`, bridge.plant or bridge.control (the network hop held up).
     #[arg(long, value_name = "ROLE@T:D")]
     pub pause: Vec<String>,
 }
@@ -37,14 +40,75 @@ pub enum ProcessAction {
     },
 }
 
+/// The process a fault hits: (a replica of) one of the loop's roles or, in a run across hosts,
+/// the bridge of one host. Written `plant`, `trigger`, `actuator`, `bridge.plant` or
+/// `bridge.control`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(try_from = "String", into = "String")]
+pub enum FaultProcess {
+    /// A role's process.
+    Role(Role),
+    /// The bridge of the host on this side.
+    Bridge(HostSide),
+}
+
+impl FaultProcess {
+    /// Every name, as a message lists them.
+    const NAMES: &'static str = "plant, trigger, actuator, bridge.plant or bridge.control";
+
+    /// Its name: the role's, or `bridge.plant`, `bridge.control`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Role(role) => role.as_str(),
+            Self::Bridge(HostSide::Plant) => "bridge.plant",
+            Self::Bridge(HostSide::Control) => "bridge.control",
+        }
+    }
+
+    /// The role it is, if it is one.
+    pub fn role(self) -> Option<Role> {
+        match self {
+            Self::Role(role) => Some(role),
+            Self::Bridge(_) => None,
+        }
+    }
+
+    fn named(name: &str) -> Option<Self> {
+        Role::ALL
+            .into_iter()
+            .map(Self::Role)
+            .chain(HostSide::BOTH.map(Self::Bridge))
+            .find(|p| p.as_str() == name)
+    }
+}
+
+impl TryFrom<String> for FaultProcess {
+    type Error = String;
+    fn try_from(name: String) -> Result<Self, Self::Error> {
+        Self::named(&name).ok_or_else(|| {
+            format!(
+                "unknown process {:?}, expected {}",
+                excerpt(&name),
+                Self::NAMES
+            )
+        })
+    }
+}
+
+impl From<FaultProcess> for String {
+    fn from(p: FaultProcess) -> Self {
+        p.as_str().to_string()
+    }
+}
+
 /// One scheduled process fault; in a run spec a `[[process_faults]]` table
 /// `{ role, at, kind = "kill" }` or `{ role, at, kind = "pause", duration }`, with `replica = I`
-/// to name one replica of a replicated role.
+/// to name one replica of a replicated role (`role = "bridge.plant"` for a host's bridge).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(try_from = "ProcessFaultTable", into = "ProcessFaultTable")]
 pub struct ProcessFault {
     /// The process it hits.
-    pub role: Role,
+    pub process: FaultProcess,
     /// Which replica of the role (`trigger.1`); `None` names replica 0, the only one without
     /// `--replicas`.
     pub replica: Option<u32>,
@@ -67,7 +131,7 @@ enum ProcessFaultKind {
 #[derive(Debug, Clone, Copy, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct ProcessFaultTable {
-    role: Role,
+    role: FaultProcess,
     #[serde(default, skip_serializing_if = "Option::is_none")]
     replica: Option<u32>,
     at: f64,
@@ -87,8 +151,11 @@ impl TryFrom<ProcessFaultTable> for ProcessFault {
             }
             (ProcessFaultKind::Pause, None) => return Err("a pause needs a duration [model s]"),
         };
+        if t.replica.is_some() && t.role.role().is_none() {
+            return Err("a bridge has no replicas (leave out replica)");
+        }
         Ok(Self {
-            role: t.role,
+            process: t.role,
             replica: t.replica,
             at: t.at,
             action,
@@ -103,7 +170,7 @@ impl From<ProcessFault> for ProcessFaultTable {
             ProcessAction::Pause { duration } => (ProcessFaultKind::Pause, Some(duration)),
         };
         Self {
-            role: f.role,
+            role: f.process,
             replica: f.replica,
             at: f.at,
             kind,
@@ -116,9 +183,14 @@ impl ProcessFault {
     /// The process it names, as typed: `trigger`, or `trigger.1` for one replica.
     pub fn target(&self) -> String {
         match self.replica {
-            Some(i) => format!("{}.{i}", self.role.as_str()),
-            None => self.role.as_str().to_string(),
+            Some(i) => format!("{}.{i}", self.process.as_str()),
+            None => self.process.as_str().to_string(),
         }
+    }
+
+    /// The process it hits.
+    pub fn process(&self) -> FaultProcess {
+        self.process
     }
 
     /// The replica it hits: the one named, else replica 0.
@@ -165,8 +237,8 @@ pub enum ProcessFaultError {
         /// The expected form.
         expected: &'static str,
     },
-    /// Not one of the three roles.
-    #[error("--{flag} {:?}: unknown process {:?}, expected plant, trigger or actuator", excerpt(.text), excerpt(.role))]
+    /// Not one of the three roles, nor a host's bridge.
+    #[error("--{flag} {:?}: unknown process {:?}, expected plant, trigger, actuator, bridge.plant or bridge.control", excerpt(.text), excerpt(.role))]
     UnknownRole {
         /// `kill` or `pause`.
         flag: &'static str,
@@ -249,12 +321,15 @@ pub struct ProcessFaultPlan {
 /// rejoin before it can be hit again.
 const MIN_SPACING: f64 = 1e-3;
 
-/// `ROLE` or `ROLE.I`: the role, and the replica if one is named.
+/// `ROLE`, `ROLE.I` or `bridge.SIDE`: the process, and the replica if one is named.
 fn parse_target(
     flag: &'static str,
     text: &str,
     target: &str,
-) -> Result<(Role, Option<u32>), ProcessFaultError> {
+) -> Result<(FaultProcess, Option<u32>), ProcessFaultError> {
+    if let Some(bridge) = FaultProcess::named(target).filter(|p| p.role().is_none()) {
+        return Ok((bridge, None));
+    }
     let (role, replica) = match target.split_once('.') {
         Some((role, replica)) => (role, Some(replica)),
         None => (target, None),
@@ -262,6 +337,7 @@ fn parse_target(
     let role = Role::ALL
         .into_iter()
         .find(|r| r.as_str() == role)
+        .map(FaultProcess::Role)
         .ok_or_else(|| ProcessFaultError::UnknownRole {
             flag,
             text: text.to_string(),
@@ -311,10 +387,10 @@ impl ProcessFaultPlan {
                 expected: "ROLE@T, e.g. actuator@2.5",
             };
             let (role, at) = text.split_once('@').ok_or_else(syntax)?;
-            let (role, replica) = parse_target("kill", text, role.trim())?;
+            let (process, replica) = parse_target("kill", text, role.trim())?;
             let at = in_run("kill", text, parse_number(at).ok_or_else(syntax)?)?;
             faults.push(ProcessFault {
-                role,
+                process,
                 replica,
                 at,
                 action: ProcessAction::Kill,
@@ -327,7 +403,7 @@ impl ProcessFaultPlan {
                 expected: "ROLE@T:D, e.g. trigger@2.5:0.2",
             };
             let (role, rest) = text.split_once('@').ok_or_else(syntax)?;
-            let (role, replica) = parse_target("pause", text, role.trim())?;
+            let (process, replica) = parse_target("pause", text, role.trim())?;
             let (at, duration) = rest.split_once(':').ok_or_else(syntax)?;
             let at = in_run("pause", text, parse_number(at).ok_or_else(syntax)?)?;
             let duration = parse_number(duration).ok_or_else(syntax)?;
@@ -338,7 +414,7 @@ impl ProcessFaultPlan {
                 });
             }
             faults.push(ProcessFault {
-                role,
+                process,
                 replica,
                 at,
                 action: ProcessAction::Pause { duration },
@@ -357,7 +433,7 @@ impl ProcessFaultPlan {
                     ProcessAction::Pause { duration } => duration + MIN_SPACING,
                 };
             if let Some(second) = faults[i + 1..].iter().find(|f| {
-                (f.role, f.replica_index()) == (first.role, first.replica_index())
+                (f.process, f.replica_index()) == (first.process, first.replica_index())
                     && f.at < busy_until
             }) {
                 return Err(ProcessFaultError::Overlap {
@@ -376,14 +452,17 @@ impl ProcessFaultPlan {
         &self,
         replicas_of: impl Fn(Role) -> u32,
     ) -> Result<(), ProcessFaultError> {
-        let beyond = |f: &&ProcessFault| f.replica_index() >= replicas_of(f.role);
-        match self.faults.iter().find(beyond) {
-            Some(f) => Err(ProcessFaultError::NoSuchReplica {
+        let beyond = |f| -> Option<(&ProcessFault, Role)> {
+            let role = ProcessFault::process(f).role()?;
+            (f.replica_index() >= replicas_of(role)).then_some((f, role))
+        };
+        match self.faults.iter().find_map(beyond) {
+            Some((f, role)) => Err(ProcessFaultError::NoSuchReplica {
                 fault: f.to_string(),
                 target: f.target(),
-                replicas: replicas_of(f.role),
-                role: f.role.as_str(),
-                flag: match f.role {
+                replicas: replicas_of(role),
+                role: role.as_str(),
+                flag: match role {
                     Role::Plant => "plant-replicas",
                     Role::Trigger | Role::Actuator => "replicas",
                 },
@@ -505,5 +584,67 @@ mod tests {
         assert!(err("trigger.x@1").contains("\"x\" is no replica index"));
         assert!(err("trigger.01@1").contains("is no replica index"));
         assert!(err("motor.1@1").contains("unknown process \"motor\""));
+    }
+
+    #[test]
+    fn a_fault_may_name_a_hosts_bridge() {
+        let plan = ProcessFaultPlan::parse(
+            &strings(&["bridge.plant@1"]),
+            &strings(&["bridge.control@1:0.5"]),
+            10.0,
+        )
+        .unwrap();
+        let got: Vec<(FaultProcess, String)> = plan
+            .faults
+            .iter()
+            .map(|f| (f.process, f.to_string()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                (
+                    FaultProcess::Bridge(HostSide::Plant),
+                    "--kill bridge.plant@1".to_string()
+                ),
+                (
+                    FaultProcess::Bridge(HostSide::Control),
+                    "--pause bridge.control@1:0.5".to_string()
+                )
+            ]
+        );
+        // A bridge is no role: no replicas to check, and none to name.
+        assert_eq!(plan.check_replicas(|_| 1), Ok(()));
+        let e = ProcessFaultPlan::parse(&strings(&["bridge.trigger@1"]), &[], 10.0)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("unknown process \"bridge\"")
+                && e.contains("bridge.plant or bridge.control"),
+            "{e}"
+        );
+        // As a run spec writes it, and back.
+        #[derive(Deserialize, Serialize)]
+        struct Spec {
+            process_faults: Vec<ProcessFault>,
+        }
+        let spec: Spec = toml::from_str(
+            "[[process_faults]]\nrole = \"bridge.plant\"\nat = 1.0\nkind = \"kill\"\n",
+        )
+        .unwrap();
+        assert_eq!(spec.process_faults, [plan.faults[0]]);
+        let text = toml::to_string(&spec).unwrap();
+        assert!(text.contains("role = \"bridge.plant\""), "{text}");
+        let bad = |table: &str| {
+            toml::from_str::<Spec>(&format!("[[process_faults]]\n{table}"))
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default()
+        };
+        assert!(
+            bad("role = \"bridge.plant\"\nreplica = 1\nat = 1.0\nkind = \"kill\"\n")
+                .contains("a bridge has no replicas")
+        );
+        assert!(bad("role = \"bridge\"\nat = 1.0\nkind = \"kill\"\n")
+            .contains("expected plant, trigger, actuator, bridge.plant or bridge.control"));
     }
 }

@@ -370,7 +370,7 @@ mod tests {
             ),
             (
                 "[[process_faults]]\nrole = \"motor\"\nat = 2.0\nkind = \"kill\"\n",
-                "unknown variant `motor`",
+                ":2:8: unknown process \"motor\", expected plant, trigger, actuator, bridge.plant",
             ),
             (
                 "[run]\nstall_timeout = 0.1\n",

@@ -1,6 +1,8 @@
 //! `etic run`: the real loop launched as three processes, its report and figures.
 
 use super::*;
+use etic_spec::process_faults::{FaultProcess, ProcessAction};
+use etic_spec::settings::HostSide;
 
 /// Wall seconds a killed process is given to start again and rejoin before the run ends.
 const KILL_REJOIN_WALL_S: f64 = 0.2;
@@ -66,6 +68,15 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     if settings.hosts {
         refuse_what_two_hosts_cannot_do(&args, process_faults)?;
+    } else if let Some(f) = process_faults
+        .faults
+        .iter()
+        .find(|f| f.process.role().is_none())
+    {
+        return Err(CliError::Usage(format!(
+            "{f} without --hosts: a run on one host has no bridge; add --hosts, or name plant, \
+             trigger or actuator"
+        )));
     }
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
@@ -247,8 +258,8 @@ fn refuse_what_a_foreign_plant_cannot_do(
         )));
     }
     if let Some(kill) = process_faults.faults.iter().find(|f| {
-        f.action == etic_spec::process_faults::ProcessAction::Kill
-            && f.role != etic_spec::role::Role::Actuator
+        f.action == ProcessAction::Kill
+            && f.process != FaultProcess::Role(etic_spec::role::Role::Actuator)
     }) {
         return Err(CliError::Usage(format!(
             "--plant-cmd with {kill}: etic restarts a killed process from its journal, which a \
@@ -261,9 +272,11 @@ fn refuse_what_a_foreign_plant_cannot_do(
 }
 
 /// Refuses what a run of two hosts (`--hosts`) does not carry out yet: a recording (the recorder
-/// joins one iceoryx2 domain, and such a run has two), a plant of the user's own, and process
-/// faults (a bridge ends the run when a process it stands in for leaves, so a killed process's
-/// restart would not be waited for).
+/// joins one iceoryx2 domain, and such a run has two), a plant of the user's own, process faults
+/// on the roles (a bridge ends the run when a process it stands in for leaves, so a killed
+/// process's restart would not be waited for), and a kill of the control host's bridge (the
+/// samples sent while it is down would reach no trigger; a plant's bridge started again reads
+/// them again from the state channel's history).
 fn refuse_what_two_hosts_cannot_do(
     args: &RunCommandArgs,
     process_faults: &etic_spec::process_faults::ProcessFaultPlan,
@@ -278,17 +291,37 @@ fn refuse_what_two_hosts_cannot_do(
             "--plant-cmd".to_string(),
             "a plant of your own is found on one host",
         ))
+    } else if let Some(f) = process_faults
+        .faults
+        .iter()
+        .find(|f| f.process.role().is_some())
+    {
+        Some((
+            f.to_string(),
+            "a bridge ends the run when a process it stands in for leaves; a fault on a \
+             bridge, --kill bridge.plant@T or --pause bridge.plant@T:D or bridge.control@T:D, \
+             is",
+        ))
     } else {
-        process_faults.faults.first().map(|f| {
-            (
-                f.to_string(),
-                "a bridge ends the run when a process it stands in for leaves",
-            )
-        })
+        process_faults
+            .faults
+            .iter()
+            .find(|f| {
+                f.process == FaultProcess::Bridge(HostSide::Control)
+                    && f.action == ProcessAction::Kill
+            })
+            .map(|f| {
+                (
+                    f.to_string(),
+                    "the samples sent while the control host's bridge is down would reach no \
+                     trigger; --pause bridge.control@T:D or --kill bridge.plant@T is",
+                )
+            })
     };
     match refused {
         Some((what, why)) => Err(CliError::Usage(format!(
-            "{what} with --hosts: not carried across hosts yet ({why}); leave out one of the two"
+            "{what} with --hosts: not carried across hosts yet ({why}); leave out one of the \
+             two"
         ))),
         None => Ok(()),
     }

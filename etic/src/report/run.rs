@@ -414,6 +414,11 @@ pub struct BridgeEntry {
     /// With replicas: the later copies of its host's replicas' messages it left on its host,
     /// the first copy of each having crossed (`null` without its report).
     pub later_copies: Option<u64>,
+    /// Which life of its host's bridge: 0, one more after each `--kill bridge.SIDE@T`.
+    pub life: u32,
+    /// A `--kill` fault ended it (then it printed no report; its successor's counts start
+    /// from the restart).
+    pub killed_by_fault: bool,
 }
 
 impl NetworkReport {
@@ -423,10 +428,12 @@ impl NetworkReport {
         shadowed: bool,
         clock: Option<ModelClock>,
     ) -> Self {
+        // A bridge killed by a fault printed no report: the host's last life did.
         let report_of = |side: HostSide| {
             network
                 .bridges
                 .iter()
+                .rev()
                 .find(|b| b.side == side)
                 .and_then(|b| b.report.as_ref())
         };
@@ -476,6 +483,8 @@ impl NetworkReport {
                     exit_code: b.exit_code,
                     signal: b.signal,
                     later_copies: b.report.as_ref().map(|r| r.later_copies),
+                    life: b.life,
+                    killed_by_fault: b.killed_by_fault,
                 })
                 .collect(),
         }
@@ -513,6 +522,7 @@ impl ClockUncertainty {
         let control = network
             .bridges
             .iter()
+            .rev()
             .find(|b| b.side == HostSide::Control)
             .and_then(|b| b.report.as_ref());
         let (Some((exchange, impulse_clocks)), Some(clock)) = (
