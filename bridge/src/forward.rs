@@ -276,7 +276,7 @@ impl<'a> Host<'a> {
             offset,
             plant_epoch_ns: AtomicU64::new(0),
             came_in: AtomicU64::new(0),
-            there: crossings(ctx.settings.split, ctx.settings.plant_replicas > 1)
+            there: crossings(ctx.settings.split)
                 .iter()
                 .map(|_| AtomicBool::new(false))
                 .collect(),
@@ -557,11 +557,6 @@ impl Host<'_> {
         )?;
         let (mut leg, mut seen) = (Leg::default(), false);
         let mut hop = LatencyHistogram::new();
-        // The snapshots come to the plant's host for the plant's shadow alone when the
-        // actuators stand on the other host: the shadow leaves at its horizon, before the last
-        // snapshot, and that ends the channel here.
-        let only_the_shadow_reads_here =
-            HostSide::of(channel.receiver(), ctx.settings.split) != self.side;
         // A bridge started again on the other host reads the channel's history (the state
         // channel's last 128 samples, kept for a trigger that restarts): those this one has
         // carried already are dropped, the rest (the gap's) go on. A replay is behind the last
@@ -579,15 +574,11 @@ impl Host<'_> {
                 // A receiver gone before the last message gave up (on a silent peer, or was
                 // stopped): no one here reads the rest. The plant, the impulses' receiver,
                 // leaves at its horizon.
-                if T::MARKS_ITS_LAST && !only_the_shadow_reads_here {
+                if T::MARKS_ITS_LAST {
                     return Err(BridgeError::Left {
                         who: channel.receiver().as_str(),
                         what: "message not read",
                     });
-                }
-                if T::MARKS_ITS_LAST {
-                    // The other host's bridge waits to hear that the last was read here.
-                    done.put(Vec::<u8>::new()).wait().map_err(zenoh_error)?;
                 }
                 break;
             }
@@ -629,10 +620,7 @@ impl Host<'_> {
     /// Carries every channel that crosses, a thread each, until each has ended, saying in
     /// `there` whether each channel's role on this host is there.
     fn carry_all(&self) -> Result<BridgeReport, BridgeError> {
-        let crossings = crossings(
-            self.ctx.settings.split,
-            self.ctx.settings.plant_replicas > 1,
-        );
+        let crossings = crossings(self.ctx.settings.split);
         let carried = AtomicBool::new(false);
         // Each bridge says it is leaving when its carriers are done: a link that drops after
         // the other's notice is the run's end, not a drop.

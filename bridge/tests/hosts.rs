@@ -107,13 +107,13 @@ fn with_the_actuator_beside_the_plant_the_guarantee_holds_at_speed_1() {
     assert!(report["accounting"]["on_time"].as_u64().unwrap() >= 5);
 }
 
-/// Replicas across hosts with the plant alone on its host: the plant's shadow there holds from
-/// each event's snapshot, so the snapshots cross to it from the triggers' host besides the
-/// impulses from the two actuators' host; each bridge carries the first copy of every message
-/// and leaves the later one on its host. At speed 1, in these debug builds, alongside the
-/// suite's other loops: the guarantee holds, and the shadow never missed an event's snapshot.
+/// Replicas across hosts with the plant alone on its host: two triggers and two actuators on
+/// the control host, each bridge carrying the first copy of every message and leaving the later
+/// one home, and no shadow (it would hold from snapshots that cross the network only tau before
+/// their impulses). At speed 1, in these debug builds, alongside the suite's other loops: the
+/// guarantee holds.
 #[test]
-fn replicas_cross_with_the_plants_shadow_fed_the_snapshots_over_the_network() {
+fn replicas_of_the_trigger_and_the_actuator_cross_with_the_plant_alone_on_its_host() {
     let run_id = format!("threpl{}", std::process::id());
     let (out, report) = run_across_hosts(
         &run_id,
@@ -128,22 +128,19 @@ fn replicas_cross_with_the_plants_shadow_fed_the_snapshots_over_the_network() {
         report["accounting"]
     );
     assert_eq!(report["params"]["replicas"], 2);
+    assert_eq!(report["params"]["plant_replicas"], 1);
+    assert_eq!(report["plant_shadow"], Value::Null);
     check_the_network_and_the_classes(&report, &run_id);
-    let network = &report["network"];
     let events = report["accounting"]["events"].as_u64().unwrap();
     assert!(events >= 4, "{}", report["accounting"]);
-    // Every event's snapshot crossed once, and the end's.
-    assert_eq!(
-        network["snapshots"][0].as_u64().unwrap(),
-        events + 1,
-        "{network}"
+    // Both actuators fired every impulse; the second copy of each stayed on the control host.
+    let bridges = report["network"]["bridges"].as_array().unwrap();
+    assert_eq!(bridges[0]["later_copies"], 0, "{bridges:?}");
+    assert!(
+        bridges[1]["later_copies"].as_u64().unwrap() >= events,
+        "{bridges:?}"
     );
-    let shadow = &report["plant_shadow"];
-    assert_eq!(shadow["overruns"], 0, "{shadow}");
-    assert!(shadow["holds"].as_u64().unwrap() >= events, "{shadow}");
-    for b in network["bridges"].as_array().unwrap() {
-        assert!(b["later_copies"].as_u64().unwrap() >= events, "{b}");
-    }
+    assert_eq!(report["network"]["impulses"][0], report["impulses"]);
 }
 
 /// At speed 10 the wall slack is 0.78 ms, of which the clock uncertainty takes 0.05-0.15 ms: a
@@ -512,6 +509,10 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
         (
             &["--kill", "trigger@0.5"][..],
             "with --hosts: not carried across hosts yet",
+        ),
+        (
+            &["--replicas", "2", "--plant-replicas", "2"][..],
+            "--plant-replicas 2 with --hosts and the plant alone on its host",
         ),
         (
             &["--kill", "bridge.control@0.5"][..],

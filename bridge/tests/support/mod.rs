@@ -196,10 +196,7 @@ pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     // Every message of a channel that crosses, the sending host's bridge sent and the other
     // carried in; the channels between roles of one host stay off the network.
     let split = network["split"].as_str().unwrap();
-    // (The plant's shadow reads the snapshots: they cross to it from the triggers' host.)
-    let shadowed = report["params"]["plant_replicas"] == 2;
     let crossing: &[&str] = match split {
-        "plant" if shadowed => &["states", "snapshots", "impulses"],
         "plant" => &["states", "impulses"],
         "plant-actuator" => &["states", "snapshots"],
         "plant-trigger" => &["snapshots", "impulses"],
@@ -208,17 +205,7 @@ pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     for channel in ["states", "snapshots", "impulses"] {
         let hop = format!("{}_hop_ns", channel.trim_end_matches('s'));
         if crossing.contains(&channel) {
-            let (sent, carried) = (
-                network[channel][0].as_u64().unwrap(),
-                network[channel][1].as_u64().unwrap(),
-            );
-            if split == "plant" && channel == "snapshots" {
-                // The shadow, their only reader on the plant's host, leaves at its horizon:
-                // the end of the snapshots may come after it.
-                assert!(carried + 1 >= sent && carried <= sent, "{network}");
-            } else {
-                assert_eq!(sent, carried, "{network}");
-            }
+            assert_eq!(network[channel][0], network[channel][1], "{network}");
             assert!(network[channel][0].as_u64().unwrap() > 1, "{network}");
             assert!(network[&hop]["count"].as_u64().unwrap() > 0, "{network}");
         } else {

@@ -311,6 +311,14 @@ pub enum RunArgsError {
          CPUs from everything else; use --wait hybrid (precise to microseconds) or block"
     )]
     RealtimeSpin,
+    /// The plant's shadow with the plant alone on its host.
+    #[error(
+        "--plant-replicas {0} with --hosts and the plant alone on its host: the shadow holds \
+         from each event's snapshot, which would cross the network as the impulse does, only \
+         tau before it, and at high speeds come after it; use --split plant-actuator (the \
+         snapshots reach the shadow beside the actuators) or --plant-replicas 1"
+    )]
+    ShadowAcrossHosts(u32),
     /// `--split` without `--hosts`.
     #[error("--split {0} without --hosts: a split places roles on two hosts; add --hosts")]
     SplitWithoutHosts(HostSplit),
@@ -560,7 +568,14 @@ impl RunArgs {
             // Rounded, so that seconds written back (`RunTable::of`) read back to the same nanoseconds.
             stall_timeout_ns: (stall * 1e9).round() as u64,
             replicas,
-            plant_replicas: check_plant_replicas(self.plant_replicas, replicas)?,
+            plant_replicas: if hosts && split == HostSplit::Plant {
+                match self.plant_replicas {
+                    Some(p) if p > 1 => return Err(RunArgsError::ShadowAcrossHosts(p)),
+                    given => check_plant_replicas(given.or(Some(1)), replicas)?,
+                }
+            } else {
+                check_plant_replicas(self.plant_replicas, replicas)?
+            },
             realtime,
             hosts,
             split,
@@ -906,8 +921,21 @@ mod tests {
                 .unwrap()
                 .hosts
         );
+        // The plant alone on its host runs without its shadow (whose snapshots would cross
+        // the network as late as the impulses); beside the actuators it has it.
         let replicated = settings_of(&["--hosts", "--replicas", "2"]).unwrap();
-        assert!(replicated.hosts && replicated.replicas == 2 && replicated.plant_replicas == 2);
+        assert!(replicated.hosts && replicated.replicas == 2 && replicated.plant_replicas == 1);
+        let beside =
+            settings_of(&["--hosts", "--split", "plant-actuator", "--replicas", "2"]).unwrap();
+        assert_eq!(beside.plant_replicas, 2);
+        let e = settings_of(&["--hosts", "--replicas", "2", "--plant-replicas", "2"])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.starts_with("--plant-replicas 2 with --hosts")
+                && e.contains("--split plant-actuator"),
+            "{e}"
+        );
     }
 
     #[test]

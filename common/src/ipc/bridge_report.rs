@@ -4,7 +4,6 @@
 
 use crate::ipc::latency::LatencySummary;
 use etic_spec::faults::Channel;
-use etic_spec::role::Role;
 use etic_spec::settings::HostSplit;
 use serde::{Deserialize, Serialize};
 
@@ -19,16 +18,13 @@ pub struct Crossing {
     pub from: HostSide,
 }
 
-/// The channels that cross between the hosts of `split`, in the loop's order. With the plant's
-/// shadow (`shadowed`) the snapshots have a second reader on the plant's host, the shadow, which
-/// holds from each event's snapshot: they cross whenever the triggers are on the other host.
-pub fn crossings(split: HostSplit, shadowed: bool) -> Vec<Crossing> {
+/// The channels that cross between the hosts of `split`, in the loop's order. (The plant's
+/// shadow, which reads the snapshots too, runs only in splits that bring them to its host:
+/// `RunArgsError::ShadowAcrossHosts`.)
+pub fn crossings(split: HostSplit) -> Vec<Crossing> {
     Channel::ALL
         .into_iter()
-        .filter(|c| {
-            split.crosses(c.sender(), c.receiver())
-                || (shadowed && *c == Channel::Snapshot && split.crosses(c.sender(), Role::Plant))
-        })
+        .filter(|c| split.crosses(c.sender(), c.receiver()))
         .map(|channel| Crossing {
             channel,
             from: HostSide::of(channel.sender(), split),
@@ -157,11 +153,12 @@ pub struct BridgeReport {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use etic_spec::role::Role;
 
     #[test]
     fn each_split_sends_across_the_channels_between_its_hosts() {
         let of = |split| {
-            crossings(split, false)
+            crossings(split)
                 .into_iter()
                 .map(|c| (c.channel, c.from))
                 .collect::<Vec<_>>()
@@ -187,25 +184,13 @@ mod tests {
                 (Channel::Impulse, HostSide::Control)
             ]
         );
-        // The shadow on the plant's host reads the snapshots too: with the triggers on the
-        // other host they cross to it, beside the actuators or not.
-        assert_eq!(crossings(HostSplit::Plant, true), {
-            let mut c = of(HostSplit::Plant);
-            c.insert(1, (Channel::Snapshot, HostSide::Control));
-            c.into_iter()
-                .map(|(channel, from)| Crossing { channel, from })
-                .collect::<Vec<_>>()
-        });
-        for split in [HostSplit::PlantActuator, HostSplit::PlantTrigger] {
-            assert_eq!(crossings(split, true), crossings(split, false));
-        }
         for split in HostSplit::ALL {
             assert_eq!(HostSide::of(Role::Plant, split), HostSide::Plant);
             // Every role of the control host has a channel that crosses: its bridge sees it
             // there by the channel's port.
             for role in [Role::Trigger, Role::Actuator] {
                 if HostSide::of(role, split) == HostSide::Control {
-                    assert!(crossings(split, false)
+                    assert!(crossings(split)
                         .iter()
                         .any(|c| c.channel.sender() == role || c.channel.receiver() == role));
                 }

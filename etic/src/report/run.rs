@@ -425,7 +425,6 @@ impl NetworkReport {
     fn of(
         network: &crate::launch::NetworkOutcome,
         split: HostSplit,
-        shadowed: bool,
         clock: Option<ModelClock>,
     ) -> Self {
         // A bridge killed by a fault printed no report: the host's last life did.
@@ -437,7 +436,7 @@ impl NetworkReport {
                 .find(|b| b.side == side)
                 .and_then(|b| b.report.as_ref())
         };
-        let crossings = etic_common::ipc::bridge_report::crossings(split, shadowed);
+        let crossings = etic_common::ipc::bridge_report::crossings(split);
         // Where `channel` comes in, the report of that host's bridge.
         let into = |channel: Channel| {
             crossings
@@ -591,7 +590,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let network = launched
         .network
         .as_ref()
-        .map(|n| NetworkReport::of(n, split, ctx.settings.plant_replicas > 1, launched.clock));
+        .map(|n| NetworkReport::of(n, split, launched.clock));
     // The plant's host holds the actuator in some splits: then an impulse's fire instant and its
     // application are on one clock, and the offset between the hosts makes no real delay
     // uncertain.
