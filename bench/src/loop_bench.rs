@@ -26,7 +26,8 @@ pub struct Args {
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
     /// run per speed and count, alternated, so that the counts meet the same machine); R/P for
     /// P plant replicas beside R (R alone: as many as R, as `etic run --replicas R`; 2/1: the
-    /// trigger and actuator replicas without the plant's shadow).
+    /// trigger and actuator replicas without the plant's shadow; over zenoh with the plant alone
+    /// on its host always R/1).
     #[arg(long, default_value = "1")]
     replicas: String,
     /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
@@ -318,12 +319,22 @@ pub fn run(args: &Args) -> Result<()> {
         .flat_map(|&layout| realtimes.iter().map(move |&realtime| (layout, realtime)))
         .flat_map(|(layout, realtime)| {
             transports.iter().map(move |&transport| RunKind {
-                layout,
+                // With the plant alone on its host the run has no shadow (`etic run --hosts`
+                // refuses it there): R replicas are R/1.
+                layout: match transport {
+                    Transport::Zenoh(HostSplit::Plant) => (layout.0, 1),
+                    _ => layout,
+                },
                 realtime,
                 transport,
             })
         })
-        .collect();
+        .fold(Vec::new(), |mut unique, kind| {
+            if !unique.contains(&kind) {
+                unique.push(kind);
+            }
+            unique
+        });
     for (i, &speed) in speeds.iter().enumerate() {
         for &kind in &kinds {
             let run_id = format!(
