@@ -3,8 +3,7 @@
 //! a host's bridge; parsed and checked here, carried out by the launcher.
 
 use crate::quote::excerpt;
-use crate::role::Role;
-use crate::settings::HostSide;
+use crate::role::{HostSide, Role};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 

@@ -25,3 +25,45 @@ impl Role {
         }
     }
 }
+
+/// Which host of a networked run a process stands on.
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum,
+)]
+#[serde(rename_all = "lowercase")]
+pub enum HostSide {
+    /// The plant's host: its clock is the run's reference.
+    Plant,
+    /// The other host: the trigger's and the actuator's, or the one of them the split does not
+    /// put beside the plant.
+    Control,
+}
+
+impl HostSide {
+    /// Both sides, the plant's first.
+    pub const BOTH: [HostSide; 2] = [HostSide::Plant, HostSide::Control];
+
+    /// The side's name on command lines (`--side`) and in process names (`bridge.plant`).
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Plant => "plant",
+            Self::Control => "control",
+        }
+    }
+
+    /// The host, as a sentence names it.
+    pub fn host_name(self) -> &'static str {
+        match self {
+            Self::Plant => "plant's",
+            Self::Control => "control",
+        }
+    }
+
+    /// The other host.
+    pub fn other(self) -> Self {
+        match self {
+            Self::Plant => Self::Control,
+            Self::Control => Self::Plant,
+        }
+    }
+}

@@ -94,53 +94,16 @@ impl fmt::Display for HostSplit {
     }
 }
 
-/// Which host of a networked run a process stands on.
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize, clap::ValueEnum,
-)]
-#[serde(rename_all = "lowercase")]
-pub enum HostSide {
-    /// The plant's host: its clock is the run's reference.
-    Plant,
-    /// The other host: the trigger's and the actuator's, or the one of them the split does not
-    /// put beside the plant.
-    Control,
-}
+pub use crate::role::HostSide;
 
+/// Where a role stands in a split (the side itself is defined beside the roles).
 impl HostSide {
-    /// Both sides, the plant's first.
-    pub const BOTH: [HostSide; 2] = [HostSide::Plant, HostSide::Control];
-
-    /// The side's name on command lines (`--side`) and in process names (`bridge.plant`).
-    pub fn as_str(self) -> &'static str {
-        match self {
-            Self::Plant => "plant",
-            Self::Control => "control",
-        }
-    }
-
-    /// The host, as a sentence names it.
-    pub fn host_name(self) -> &'static str {
-        match self {
-            Self::Plant => "plant's",
-            Self::Control => "control",
-        }
-    }
-
     /// The host `role` stands on in `split`.
     pub fn of(role: Role, split: HostSplit) -> Self {
         if split.beside_plant(role) {
             Self::Plant
         } else {
             Self::Control
-        }
-    }
-
-    /// The other host.
-    pub fn other(self) -> Self {
-        match self {
-            Self::Plant => Self::Control,
-            Self::Control => Self::Plant,
         }
     }
 }
