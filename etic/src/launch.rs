@@ -279,6 +279,18 @@ pub struct NetworkOutcome {
     pub bridges: Vec<BridgeOutcome>,
 }
 
+impl NetworkOutcome {
+    /// The report of the bridge of the host on `side`: its last life's (one a `--kill` ended
+    /// printed none).
+    pub fn report_of(&self, side: HostSide) -> Option<&BridgeReport> {
+        self.bridges
+            .iter()
+            .rev()
+            .find(|b| b.side == side)
+            .and_then(|b| b.report.as_ref())
+    }
+}
+
 /// What one bridge did.
 #[derive(Debug, Clone)]
 pub struct BridgeOutcome {

@@ -187,11 +187,6 @@ impl ProcessFault {
         }
     }
 
-    /// The process it hits.
-    pub fn process(&self) -> FaultProcess {
-        self.process
-    }
-
     /// The replica it hits: the one named, else replica 0.
     pub fn replica_index(&self) -> u32 {
         self.replica.unwrap_or(0)
@@ -451,11 +446,11 @@ impl ProcessFaultPlan {
         &self,
         replicas_of: impl Fn(Role) -> u32,
     ) -> Result<(), ProcessFaultError> {
-        let beyond = |f| -> Option<(&ProcessFault, Role)> {
-            let role = ProcessFault::process(f).role()?;
+        let beyond = self.faults.iter().find_map(|f| {
+            let role = f.process.role()?;
             (f.replica_index() >= replicas_of(role)).then_some((f, role))
-        };
-        match self.faults.iter().find_map(beyond) {
+        });
+        match beyond {
             Some((f, role)) => Err(ProcessFaultError::NoSuchReplica {
                 fault: f.to_string(),
                 target: f.target(),

@@ -427,15 +427,7 @@ impl NetworkReport {
         split: HostSplit,
         clock: Option<ModelClock>,
     ) -> Self {
-        // A bridge killed by a fault printed no report: the host's last life did.
-        let report_of = |side: HostSide| {
-            network
-                .bridges
-                .iter()
-                .rev()
-                .find(|b| b.side == side)
-                .and_then(|b| b.report.as_ref())
-        };
+        let report_of = |side: HostSide| network.report_of(side);
         let crossings = etic_common::ipc::bridge_report::crossings(split);
         // Where `channel` comes in, the report of that host's bridge.
         let into = |channel: Channel| {
@@ -518,12 +510,7 @@ impl ClockUncertainty {
             speed,
             per_impulse: Default::default(),
         };
-        let control = network
-            .bridges
-            .iter()
-            .rev()
-            .find(|b| b.side == HostSide::Control)
-            .and_then(|b| b.report.as_ref());
+        let control = network.report_of(HostSide::Control);
         let (Some((exchange, impulse_clocks)), Some(clock)) = (
             control.and_then(|c| Some((c.clock.as_ref()?, &c.impulse_clocks))),
             clock,
