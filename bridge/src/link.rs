@@ -3,7 +3,7 @@
 //! network.
 
 use std::net::SocketAddr;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use zenoh::Wait;
 
 /// An endpoint the bridge listens on or connects to: `tcp/IP:PORT`, or `tls/IP:PORT` (a bridge
@@ -91,6 +91,108 @@ pub struct TlsFiles {
     pub key: PathBuf,
 }
 
+/// What a file of a TLS link must hold.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PemKind {
+    /// A certificate (the authority's, or this host's).
+    Certificate,
+    /// A private key.
+    PrivateKey,
+}
+
+/// A TLS file that cannot serve: unreadable (a directory, ...) or not the PEM it should be.
+#[derive(Debug, thiserror::Error)]
+#[error("{flag} {path}: {reason}; expected {expected}")]
+pub struct BadTlsFile {
+    /// The flag that named it.
+    pub flag: &'static str,
+    /// The file.
+    pub path: String,
+    /// What is wrong with it.
+    pub reason: String,
+    /// What the flag takes.
+    pub expected: &'static str,
+}
+
+/// Checks that `path` (given as `flag`) is a readable PEM file holding a `kind`, before Zenoh
+/// reads it: a bad file given to Zenoh fails only when a listener starts, in words of its own,
+/// and on the connecting side not at all (the link is retried in silence).
+pub fn check_pem(flag: &'static str, path: &Path, kind: PemKind) -> Result<(), BadTlsFile> {
+    let (marker, expected) = match kind {
+        PemKind::Certificate => (
+            "-----BEGIN CERTIFICATE-----",
+            "a PEM certificate (-----BEGIN CERTIFICATE-----)",
+        ),
+        PemKind::PrivateKey => (
+            "PRIVATE KEY-----",
+            "a PEM private key (-----BEGIN PRIVATE KEY----- or of RSA or EC)",
+        ),
+    };
+    let bad = |reason: String| BadTlsFile {
+        flag,
+        path: path.display().to_string(),
+        reason,
+        expected,
+    };
+    let bytes = std::fs::read(path).map_err(|e| bad(format!("cannot read it ({e})")))?;
+    let text = String::from_utf8_lossy(&bytes);
+    let holds = match kind {
+        PemKind::Certificate => text.contains(marker),
+        PemKind::PrivateKey => text
+            .lines()
+            .any(|l| l.starts_with("-----BEGIN ") && l.ends_with(marker)),
+    };
+    if holds {
+        Ok(())
+    } else if bytes.is_empty() {
+        Err(bad("the file is empty".into()))
+    } else {
+        let holds_instead = if text.contains("-----BEGIN CERTIFICATE-----") {
+            "it holds a certificate"
+        } else if text.contains("PRIVATE KEY-----") {
+            "it holds a private key"
+        } else {
+            "it is not PEM"
+        };
+        Err(bad(holds_instead.into()))
+    }
+}
+
+/// Zenoh's error text without the source locations it appends (` at /path/to/file.rs:61.`),
+/// which name the crate's sources on the machine that built it, not anything the user gave.
+pub fn without_source_locations(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    while let Some(at) = rest.find(" at ") {
+        let after = &rest[at + 4..];
+        let token = &after[..after.find(char::is_whitespace).unwrap_or(after.len())];
+        let location_end = token.rfind(".rs:").and_then(|rs| {
+            let digits = token[rs + 4..]
+                .bytes()
+                .take_while(u8::is_ascii_digit)
+                .count();
+            (digits > 0).then_some(rs + 4 + digits)
+        });
+        out.push_str(&rest[..at]);
+        match location_end {
+            Some(end) => {
+                let end = if token[end..].starts_with('.') {
+                    end + 1
+                } else {
+                    end
+                };
+                rest = &after[end..];
+            }
+            None => {
+                out.push_str(" at ");
+                rest = after;
+            }
+        }
+    }
+    out.push_str(rest);
+    out
+}
+
 /// Which way a session meets its peer.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Side {
@@ -103,7 +205,7 @@ pub enum Side {
 /// Why a session could not be opened.
 #[derive(Debug, thiserror::Error)]
 pub enum LinkError {
-    /// Zenoh refused the configuration or could not open the session (the port taken, ...).
+    /// Zenoh refused the configuration or could not open the session.
     #[error("cannot open the Zenoh session ({side}): {reason}")]
     Open {
         /// The endpoint, with listen or connect.
@@ -111,6 +213,21 @@ pub enum LinkError {
         /// Zenoh's reason.
         reason: String,
     },
+}
+
+impl LinkError {
+    /// Whether what the user gave is what failed: a listening endpoint whose port is taken or
+    /// whose address is not this host's, or a key that is not the certificate's.
+    pub fn is_bad_input(&self) -> bool {
+        let Self::Open { reason, .. } = self;
+        [
+            "Address already in use",
+            "Cannot assign requested address",
+            "KeyMismatch",
+        ]
+        .iter()
+        .any(|cause| reason.contains(cause))
+    }
 }
 
 impl std::fmt::Display for Side {
@@ -221,13 +338,70 @@ pub fn open(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Session, LinkE
         .wait()
         .map_err(|e| LinkError::Open {
             side: side.to_string(),
-            reason: e.to_string(),
+            reason: without_source_locations(&e.to_string()),
         })
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn source_locations_leave_zenoh_s_errors() {
+        let zenoh = "Can not create a new TCP listener bound to tcp/127.0.0.1:47030: \
+                     [127.0.0.1:47030: Address already in use (os error 98) at \
+                     /root/.cargo/registry/src/x/zenoh-link-commons-1.10.2/src/tcp.rs:61.] at \
+                     /root/.cargo/registry/src/x/zenoh-link-tcp-1.10.2/src/unicast.rs:338.";
+        assert_eq!(
+            without_source_locations(zenoh),
+            "Can not create a new TCP listener bound to tcp/127.0.0.1:47030: \
+             [127.0.0.1:47030: Address already in use (os error 98)]"
+        );
+        // An "at" that is not a location stays.
+        let plain = "no answer at 127.0.0.1:7447 at all";
+        assert_eq!(without_source_locations(plain), plain);
+    }
+
+    #[test]
+    fn a_tls_file_must_be_the_pem_its_flag_takes() {
+        let private = tempfile::Builder::new()
+            .prefix("etic-pem-")
+            .tempdir()
+            .unwrap();
+        let dir = private.path().to_path_buf();
+        let write = |name: &str, text: &str| {
+            let path = dir.join(name);
+            std::fs::write(&path, text).unwrap();
+            path
+        };
+        let cert = write(
+            "c.pem",
+            "-----BEGIN CERTIFICATE-----\nMII\n-----END CERTIFICATE-----\n",
+        );
+        let key = write(
+            "k.pem",
+            "-----BEGIN EC PRIVATE KEY-----\nMHc\n-----END EC PRIVATE KEY-----\n",
+        );
+        let junk = write("j.pem", "not a certificate\n");
+        let empty = write("e.pem", "");
+        assert!(check_pem("--tls-cert", &cert, PemKind::Certificate).is_ok());
+        assert!(check_pem("--tls-key", &key, PemKind::PrivateKey).is_ok());
+        let said = |flag, path: &Path, kind| check_pem(flag, path, kind).unwrap_err().to_string();
+        let swapped = said("--tls-key", &cert, PemKind::PrivateKey);
+        assert!(swapped.starts_with("--tls-key "), "{swapped}");
+        assert!(
+            swapped.contains("it holds a certificate; expected a PEM private key"),
+            "{swapped}"
+        );
+        assert!(said("--tls-cert", &key, PemKind::Certificate).contains("it holds a private key"));
+        assert!(said("--tls-ca", &junk, PemKind::Certificate).contains("it is not PEM"));
+        assert!(said("--tls-ca", &empty, PemKind::Certificate).contains("the file is empty"));
+        let directory = said("--tls-ca", &dir, PemKind::Certificate);
+        assert!(
+            directory.contains("cannot read it (Is a directory"),
+            "{directory}"
+        );
+    }
 
     #[test]
     fn endpoints_are_tcp_ip_and_port() {

@@ -3,7 +3,7 @@
 
 use clap::{Parser, Subcommand};
 use etic_bridge::clock_sync;
-use etic_bridge::link::{self, Endpoint, Side, TlsFiles};
+use etic_bridge::link::{self, Endpoint, PemKind, Side, TlsFiles};
 use std::process::ExitCode;
 use std::time::Duration;
 
@@ -87,10 +87,10 @@ enum Command {
         #[command(flatten)]
         tls: TlsArgs,
         /// Round trips to time, 1 to 100000.
-        #[arg(long, default_value_t = 200)]
+        #[arg(long, default_value_t = 200, allow_hyphen_values = true)]
         rounds: usize,
         /// Wall milliseconds between two round trips, 0 to 1000.
-        #[arg(long, default_value_t = 1.0)]
+        #[arg(long, default_value_t = 1.0, allow_hyphen_values = true)]
         interval_ms: f64,
         /// Print one JSON document instead of text.
         #[arg(long)]
@@ -111,13 +111,13 @@ fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), B
         (None, None) => return Err(BadInput("expected --listen or --connect".into())),
     };
     let files = [
-        ("--tls-ca", &tls.tls_ca),
-        ("--tls-cert", &tls.tls_cert),
-        ("--tls-key", &tls.tls_key),
+        ("--tls-ca", &tls.tls_ca, PemKind::Certificate),
+        ("--tls-cert", &tls.tls_cert, PemKind::Certificate),
+        ("--tls-key", &tls.tls_key, PemKind::PrivateKey),
     ];
     let endpoint = side.endpoint().to_string();
     if !side.endpoint().is_tls() {
-        if let Some((flag, _)) = files.iter().find(|(_, f)| f.is_some()) {
+        if let Some((flag, ..)) = files.iter().find(|(_, f, _)| f.is_some()) {
             return Err(BadInput(format!(
                 "{flag} with the tcp endpoint {endpoint}: the files are for a TLS link; use \
                  tls/IP:PORT or leave them out"
@@ -125,19 +125,14 @@ fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), B
         }
         return Ok((side, None));
     }
-    for (flag, file) in files {
+    for (flag, file, kind) in files {
         let Some(file) = file else {
             return Err(BadInput(format!(
                 "the TLS endpoint {endpoint} without {flag}: a TLS link needs --tls-ca, \
                  --tls-cert and --tls-key (PEM files)"
             )));
         };
-        if let Err(e) = std::fs::File::open(file) {
-            return Err(BadInput(format!(
-                "{flag} {}: cannot read it ({e}); expected a PEM file",
-                file.display()
-            )));
-        }
+        link::check_pem(flag, file, kind).map_err(|e| BadInput(e.to_string()))?;
     }
     let path = |f: &Option<std::path::PathBuf>| f.clone().expect("checked above");
     let files = TlsFiles {
@@ -146,6 +141,29 @@ fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), B
         key: path(&tls.tls_key),
     };
     Ok((side, Some(files)))
+}
+
+/// Opens the session; what failed for what the user gave (a port taken, an address not this
+/// host's, a key not the certificate's) is bad input.
+fn open(side: &Side, tls: Option<&TlsFiles>) -> anyhow::Result<zenoh::Session> {
+    link::open(side, tls).map_err(|e| {
+        if e.is_bad_input() {
+            BadInput(e.to_string()).into()
+        } else {
+            e.into()
+        }
+    })
+}
+
+/// clap's message up to its usage, in one line (a missing argument is named on the line after
+/// the first, a bad value's possible values on one of their own).
+fn one_line(clap_text: &str) -> String {
+    let message: Vec<&str> = clap_text
+        .lines()
+        .map(str::trim)
+        .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
+        .collect();
+    message.join(" ").trim_start_matches("error: ").to_string()
 }
 
 fn run_id_of(text: &str) -> Result<String, BadInput> {
@@ -170,9 +188,23 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .transpose()
                 .map_err(|e| BadInput(e.to_string()))?;
             let flags: Vec<&str> = run.iter().map(String::as_str).collect();
-            let ctx = etic_common::ipc::run::RunContext::from_flags(&flags)
-                .map_err(|e| BadInput(etic_common::causes::with_causes(&e)))?
-                .on_host(host);
+            let run = etic_spec::resolve::ResolvedRun::from_flags(&flags).map_err(|e| {
+                BadInput(format!(
+                    "in the run flags after --: {}",
+                    one_line(&etic_common::causes::with_causes(&e))
+                ))
+            })?;
+            // Without one (a flag or the spec's run.run_id) the run flags make up a fresh id,
+            // which no role of the run has: the bridge would wait for no one.
+            if !run.run_id_given {
+                return Err(BadInput(
+                    "the run flags after -- give no run id: expected --run-id ID, or a --spec \
+                     or --scenario file with run.run_id, as the run's roles get it"
+                        .into(),
+                )
+                .into());
+            }
+            let ctx = etic_common::ipc::run::RunContext::of(run).on_host(host);
             etic_common::ipc::run::quiet_transport_logs();
             // Around each impulse the plant and the actuator spin (nice -10) on the two CPUs: a
             // bridge of normal priority then waits out their slices before it can carry the
@@ -182,7 +214,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // then does its count drop, which is how the bridge sees it gone.
             let janitor =
                 etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
-            let session = link::open(&link_side, tls.as_ref())?;
+            let session = open(&link_side, tls.as_ref())?;
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {link_side}",
                 ctx.settings.run_id,
@@ -213,7 +245,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::ClockServe { run_id, side, tls } => {
             let run_id = run_id_of(&run_id)?;
             let (side, tls) = side_of(&side, &tls)?;
-            let session = link::open(&side, tls.as_ref())?;
+            let session = open(&side, tls.as_ref())?;
             eprintln!("etic-bridge: answering the clock probes of run {run_id}, {side}");
             clock_sync::serve(&session, &run_id, &|| false)?;
             let _ = zenoh::Wait::wait(session.close());
@@ -238,7 +270,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ))
                 .into());
             }
-            let session = link::open(&side, tls.as_ref())?;
+            let session = open(&side, tls.as_ref())?;
             let measured = clock_sync::measure(
                 &session,
                 &run_id,
@@ -293,23 +325,20 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
-            // clap's message up to its usage, in one line (a missing argument is named on the
-            // line after the first).
-            let text = e.render().to_string();
-            let message: Vec<&str> = text
-                .lines()
-                .map(str::trim)
-                .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
-                .collect();
-            eprintln!(
-                "etic-bridge: {}",
-                message.join(" ").trim_start_matches("error: ")
-            );
+            eprintln!("etic-bridge: {}", one_line(&e.render().to_string()));
             return ExitCode::from(2);
         }
     };
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
+        Err(_) if etic_common::ipc::signals::stop_requested() => {
+            // Stopped (SIGINT, SIGTERM) before the end: no failure, and exit 128 + the signal
+            // as `etic run` and a shell say it.
+            use etic_common::ipc::signals::{interrupted_exit_code, signal_name, stop_signal};
+            let by = stop_signal().map_or_else(|| "a stop request".to_string(), signal_name);
+            eprintln!("etic-bridge: stopped by {by}");
+            ExitCode::from(interrupted_exit_code(stop_signal()))
+        }
         Err(e) => {
             eprintln!("etic-bridge: {e}");
             if e.downcast_ref::<BadInput>().is_some() {

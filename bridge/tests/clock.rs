@@ -6,7 +6,7 @@ use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{bridge, clock_server, wait_with_timeout};
+use support::{bridge, clock_server, refused_in_one_line, wait_with_timeout};
 
 fn stop(mut server: Child) {
     // SAFETY: signalling our own child.
@@ -90,22 +90,50 @@ fn bad_input_is_one_line_and_exit_2_and_no_answer_is_exit_3() {
             "--rounds 0: expected 1 to 100000",
         ),
         (vec!["clock-serve", "--run-id", "r1"], "--listen"),
+        // The run flags after `--` are the roles': without the run's id no role would meet
+        // the bridge, and clap's many lines about them come out as one.
+        (
+            vec![
+                "run",
+                "--side",
+                "plant",
+                "--listen",
+                "tcp/127.0.0.1:7447",
+                "--",
+                "--speed",
+                "10",
+            ],
+            "the run flags after -- give no run id",
+        ),
+        (
+            vec![
+                "run",
+                "--side",
+                "plant",
+                "--listen",
+                "tcp/127.0.0.1:7447",
+                "--",
+                "--run-id",
+                "r1",
+                "--split",
+                "bogus",
+            ],
+            "in the run flags after --: invalid value 'bogus' for '--split <SPLIT>'",
+        ),
     ] {
-        let out = wait_with_timeout(
-            bridge()
-                .args(&args)
-                .stderr(Stdio::piped())
-                .stdout(Stdio::piped())
-                .spawn()
-                .unwrap(),
-            Duration::from_secs(30),
-        );
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
-        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        let stderr = refused_in_one_line(&args);
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
-        assert!(out.stdout.is_empty());
     }
+    // A port another process holds is a bad --listen, said without Zenoh's source locations.
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let endpoint = format!("tcp/{}", taken.local_addr().unwrap());
+    let stderr = refused_in_one_line(&["clock-serve", "--run-id", "r1", "--listen", &endpoint]);
+    assert!(
+        stderr.contains(&format!("listening on {endpoint}"))
+            && stderr.contains("Address already in use"),
+        "{stderr}"
+    );
+    drop(taken);
     // A server of another run answers nothing of this one's: the probes go unanswered.
     let (server, endpoint) = clock_server(&format!("tother{}", std::process::id()), "tcp", &[]);
     let out = wait_with_timeout(

@@ -24,9 +24,29 @@ use support::{
 #[test]
 fn etic_run_hosts_keeps_the_guarantee_across_the_bridge() {
     let run_id = format!("thosts{}", std::process::id());
-    let (out, report) = run_across_hosts(&run_id, &["--speed", "0.25", "--horizon", "2.5"]);
+    let histograms = private_dir("hosts-histograms");
+    let (out, report) = run_across_hosts(
+        &run_id,
+        &[
+            "--speed",
+            "0.25",
+            "--horizon",
+            "2.5",
+            "--histograms",
+            histograms.to_str().unwrap(),
+        ],
+    );
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert_eq!(out.status.code(), Some(0), "{stderr}\n{}", report["stop"]);
+    // The roles on both hosts write their histograms (the bridges take no --histograms).
+    for name in [
+        "plant-real_delay.hgrm",
+        "trigger-state.hgrm",
+        "actuator-fire_error.hgrm",
+    ] {
+        assert!(histograms.join(name).is_file(), "no {name}: {stderr}");
+    }
+    std::fs::remove_dir_all(&histograms).unwrap();
     assert_eq!(report["params"]["hosts"], true);
     check_the_network_and_the_classes(&report, &run_id);
     // 10 s of wall time: the offset narrowed again during the run, so the uncertainty of the
@@ -501,7 +521,8 @@ fn a_delayed_snapshot_on_the_network_hop_comes_out_of_tau_with_the_actuator_besi
 }
 
 /// What `--hosts` does not carry yet is refused in one line with exit 2, before any process
-/// starts; so is a run of two hosts without the bridge built.
+/// starts (and by `etic scenario show`, whose file must load back to a run); so is a run of two
+/// hosts without the bridge built.
 #[test]
 fn what_two_hosts_cannot_do_is_refused_in_one_line() {
     for (args, expected) in [
@@ -526,19 +547,47 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
         assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+        if args[0] == "--kill" {
+            all[0] = "scenario";
+            all.insert(1, "show");
+            let out = etic(&all).output().unwrap();
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+            assert!(stderr.contains(expected), "{args:?}: {stderr}");
+            assert!(out.stdout.is_empty(), "{args:?}");
+        }
     }
-    // A bridge is a process of a run across hosts only.
-    let out = etic(&["run", "--horizon", "1", "--kill", "bridge.plant@0.5"])
-        .output()
-        .unwrap();
+    // The fault's process is refused before its time: at speed 10 a kill at 1 of a horizon of
+    // 2 is also too close to the horizon for a restart, which is not what is wrong with it.
+    let out = etic(&[
+        "run",
+        "--hosts",
+        "--speed",
+        "10",
+        "--horizon",
+        "2",
+        "--kill",
+        "bridge.control@1",
+    ])
+    .output()
+    .unwrap();
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{stderr}");
-    assert!(
-        stderr.contains("--kill bridge.plant@0.5 without --hosts")
-            && stderr.contains("add --hosts"),
-        "{stderr}"
-    );
-    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("not carried across hosts yet"), "{stderr}");
+    // A bridge is a process of a run across hosts only.
+    for command in [&["run"][..], &["scenario", "show"]] {
+        let mut all = command.to_vec();
+        all.extend(["--horizon", "1", "--kill", "bridge.plant@0.5"]);
+        let out = etic(&all).output().unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        assert!(
+            stderr.contains("--kill bridge.plant@0.5 without --hosts")
+                && stderr.contains("add --hosts"),
+            "{stderr}"
+        );
+        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    }
     // The main workspace's binaries alone, without the bridge, and nothing on PATH.
     let dir = private_dir("hosts-test");
     for name in ["etic", "plant", "trigger", "actuator"] {

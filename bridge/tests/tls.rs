@@ -11,7 +11,9 @@ use std::process::{Child, Command, Stdio};
 use std::time::Duration;
 
 mod support;
-use support::{bridge, clock_server, private_dir, wait_with_timeout};
+use support::{
+    bridge, clock_server, free_port, private_dir, refused_in_one_line, wait_with_timeout,
+};
 
 fn openssl(dir: &Path, args: &[&str]) {
     let out = Command::new("openssl")
@@ -192,15 +194,64 @@ fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
             "--tls-ca ",
         ),
     ] {
-        let out = bridge()
-            .args(["clock", "--run-id", "r1"])
-            .args(&args)
-            .output()
-            .unwrap();
-        let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
-        assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+        let mut all = vec!["clock", "--run-id", "r1"];
+        all.extend_from_slice(&args);
+        let stderr = refused_in_one_line(&all);
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
+    }
+    // Files that are there but cannot serve, on either side: Zenoh would find them out only
+    // when a listener starts, and on the connecting side never (it retries the link in
+    // silence), so the bridge reads them first and names the flag and the file.
+    authority(&dir, "ca");
+    host(&dir, "ca", "plant");
+    host(&dir, "ca", "control");
+    let file = |name: &str| dir.join(name).display().to_string();
+    std::fs::write(dir.join("junk.pem"), "not a certificate\n").unwrap();
+    let (ca, cert, key) = (file("ca.pem"), file("plant.pem"), file("plant.key"));
+    let (junk, other_key, subdir) = (file("junk.pem"), file("control.key"), file(""));
+    let free = format!("tls/127.0.0.1:{}", free_port());
+    for (side, files, expected) in [
+        (
+            "--connect",
+            [&junk, &cert, &key],
+            "--tls-ca ".to_string() + &junk + ": it is not PEM",
+        ),
+        (
+            "--listen",
+            [&subdir, &cert, &key],
+            "--tls-ca ".to_string() + &subdir + ": cannot read it",
+        ),
+        (
+            "--connect",
+            [&ca, &key, &key],
+            "--tls-cert ".to_string() + &key + ": it holds a private key",
+        ),
+        (
+            "--listen",
+            [&ca, &cert, &cert],
+            "--tls-key ".to_string() + &cert + ": it holds a certificate",
+        ),
+        // A key of another certificate is PEM: Zenoh refuses it when it listens.
+        (
+            "--listen",
+            [&ca, &cert, &other_key],
+            "KeyMismatch".to_string(),
+        ),
+    ] {
+        let stderr = refused_in_one_line(&[
+            "clock-serve",
+            "--run-id",
+            "r1",
+            side,
+            &free,
+            "--tls-ca",
+            files[0],
+            "--tls-cert",
+            files[1],
+            "--tls-key",
+            files[2],
+        ]);
+        assert!(stderr.contains(&expected), "{files:?}: {stderr}");
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -866,7 +866,8 @@ fn role_args(
 struct BridgeLaunch {
     path: PathBuf,
     endpoint: String,
-    /// The run's flags, as the roles get them, without their `--json`.
+    /// The run's spec and id, as the roles get them: the bridge takes neither their `--json`
+    /// nor `--histograms` (the roles write theirs; the network's hops are in the report).
     run_flags: Vec<String>,
 }
 
@@ -880,10 +881,15 @@ impl BridgeLaunch {
         Ok(Self {
             path,
             endpoint: format!("tcp/127.0.0.1:{port}"),
-            run_flags: role_args
+            run_flags: ["--spec", "--run-id"]
                 .iter()
-                .filter(|a| *a != "--json")
-                .cloned()
+                .flat_map(|flag| {
+                    let at = role_args
+                        .iter()
+                        .position(|a| a == flag)
+                        .expect("role_args gives every role the spec and the run id");
+                    role_args[at..at + 2].iter().cloned()
+                })
                 .collect(),
         })
     }

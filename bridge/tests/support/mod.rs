@@ -23,6 +23,24 @@ pub fn free_port() -> u16 {
         .port()
 }
 
+/// Runs `etic-bridge ARGS`, which must refuse them as bad input: exit 2, one line on stderr
+/// (returned), nothing on stdout, and no source location of a crate in the line.
+pub fn refused_in_one_line(args: &[&str]) -> String {
+    let child = bridge()
+        .args(args)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let out = wait_with_timeout(child, Duration::from_secs(30));
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{args:?}: {stderr}");
+    assert!(out.stdout.is_empty(), "{args:?}");
+    assert!(!stderr.contains(".rs:"), "a source location: {stderr}");
+    stderr
+}
+
 /// Waits for a child with a deadline; kills it (and fails) if it does not finish. Its stdout
 /// and stderr are read as they come (a report of 200 KB would otherwise fill the pipe and block
 /// the child until the deadline).

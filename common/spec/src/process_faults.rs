@@ -238,7 +238,7 @@ pub enum ProcessFaultError {
         flag: &'static str,
         /// What was typed.
         text: String,
-        /// The role given.
+        /// The process given.
         role: String,
     },
     /// A replica index that is not a number, or one given to the plant.
@@ -335,7 +335,8 @@ fn parse_target(
         .ok_or_else(|| ProcessFaultError::UnknownRole {
             flag,
             text: text.to_string(),
-            role: role.to_string(),
+            // The process as typed (`bridge.x`, `motor.1`), not the part before its dot.
+            role: target.to_string(),
         })?;
     let Some(replica) = replica else {
         return Ok((role, None));
@@ -577,7 +578,7 @@ mod tests {
         assert!(ProcessFaultPlan::parse(&strings(&["plant.1@1"]), &[], 10.0).is_ok());
         assert!(err("trigger.x@1").contains("\"x\" is no replica index"));
         assert!(err("trigger.01@1").contains("is no replica index"));
-        assert!(err("motor.1@1").contains("unknown process \"motor\""));
+        assert!(err("motor.1@1").contains("unknown process \"motor.1\""));
     }
 
     #[test]
@@ -612,7 +613,7 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("unknown process \"bridge\"")
+            e.contains("unknown process \"bridge.trigger\"")
                 && e.contains("bridge.plant or bridge.control"),
             "{e}"
         );

@@ -137,14 +137,14 @@ pub struct RunArgs {
     /// per CPU) watch the same state samples and fire every snapshot; the first snapshot of an
     /// event an actuator holds, and the first impulse of an event the plant receives, win, so no
     /// single stalled CPU delays an impulse [default: 1].
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub replicas: Option<u32>,
     /// Plant replicas, 1 or 2, at most --replicas: with 2, a second plant on the other CPU
     /// integrates the same flow (taking the first plant's state after each impulse) and publishes
     /// the same samples, the triggers taking the first copy of each, so a stalled plant CPU does
     /// not hold up the sample an event is found in. Impulses are applied by the first plant only
     /// [default: --replicas].
-    #[arg(long)]
+    #[arg(long, allow_hyphen_values = true)]
     pub plant_replicas: Option<u32>,
     /// Run the three roles under SCHED_FIFO (priority 10), so that a role's wake-up preempts
     /// whatever else holds its CPU at once; needs CAP_SYS_NICE or an rtprio limit of at least 10

@@ -57,6 +57,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
     let (scenario, settings, process_faults) = (&run.scenario, &run.settings, &run.process_faults);
+    refuse_process_faults_the_layout_cannot_take(process_faults, settings)?;
     refuse_process_faults_that_cannot_end_well(process_faults, scenario, settings)?;
     if settings.realtime {
         if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
@@ -67,16 +68,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         refuse_what_a_foreign_plant_cannot_do(command, &run.faults, process_faults, settings)?;
     }
     if settings.hosts {
-        refuse_what_two_hosts_cannot_do(&args, process_faults)?;
-    } else if let Some(f) = process_faults
-        .faults
-        .iter()
-        .find(|f| f.process.role().is_none())
-    {
-        return Err(CliError::Usage(format!(
-            "{f} without --hosts: a run on one host has no bridge; add --hosts, or name plant, \
-             trigger or actuator"
-        )));
+        refuse_what_two_hosts_cannot_do(&args)?;
     }
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
@@ -272,26 +264,52 @@ fn refuse_what_a_foreign_plant_cannot_do(
 }
 
 /// Refuses what a run of two hosts (`--hosts`) does not carry out yet: a recording (the recorder
-/// joins one iceoryx2 domain, and such a run has two), a plant of the user's own, process faults
-/// on the roles (a bridge ends the run when a process it stands in for leaves, so a killed
-/// process's restart would not be waited for), and a kill of the control host's bridge (the
-/// samples sent while it is down would reach no trigger; a plant's bridge started again reads
-/// them again from the state channel's history).
-fn refuse_what_two_hosts_cannot_do(
-    args: &RunCommandArgs,
-    process_faults: &etic_spec::process_faults::ProcessFaultPlan,
-) -> Result<(), CliError> {
+/// joins one iceoryx2 domain, and such a run has two) and a plant of the user's own.
+fn refuse_what_two_hosts_cannot_do(args: &RunCommandArgs) -> Result<(), CliError> {
     let refused = if args.record.is_some() {
-        Some((
-            "--record".to_string(),
-            "the recorder joins one host's channels",
-        ))
+        Some(("--record", "the recorder joins one host's channels"))
     } else if args.plant_cmd.is_some() {
-        Some((
-            "--plant-cmd".to_string(),
-            "a plant of your own is found on one host",
-        ))
-    } else if let Some(f) = process_faults
+        Some(("--plant-cmd", "a plant of your own is found on one host"))
+    } else {
+        None
+    };
+    match refused {
+        Some((what, why)) => Err(refused_across_hosts(what, why)),
+        None => Ok(()),
+    }
+}
+
+fn refused_across_hosts(what: &str, why: &str) -> CliError {
+    CliError::Usage(format!(
+        "{what} with --hosts: not carried across hosts yet ({why}); leave out one of the two"
+    ))
+}
+
+/// Process faults the run's layout has no process for, or cannot carry: a bridge's without
+/// `--hosts`; across hosts, a role's (a bridge ends the run when a process it stands in for
+/// leaves, so a killed process's restart would not be waited for), or a kill of the control
+/// host's bridge (the samples sent while it is down would reach no trigger; a plant's bridge
+/// started again reads them again from the state channel's history). Checked before the faults'
+/// timing, so the refusal names what cannot be, and by `etic scenario show` too: what it prints
+/// must load back to a run.
+pub(super) fn refuse_process_faults_the_layout_cannot_take(
+    process_faults: &etic_spec::process_faults::ProcessFaultPlan,
+    settings: &etic_spec::settings::RunSettings,
+) -> Result<(), CliError> {
+    if !settings.hosts {
+        return match process_faults
+            .faults
+            .iter()
+            .find(|f| f.process.role().is_none())
+        {
+            Some(f) => Err(CliError::Usage(format!(
+                "{f} without --hosts: a run on one host has no bridge; add --hosts, or name \
+                 plant, trigger or actuator"
+            ))),
+            None => Ok(()),
+        };
+    }
+    let refused = if let Some(f) = process_faults
         .faults
         .iter()
         .find(|f| f.process.role().is_some())
@@ -319,10 +337,7 @@ fn refuse_what_two_hosts_cannot_do(
             })
     };
     match refused {
-        Some((what, why)) => Err(CliError::Usage(format!(
-            "{what} with --hosts: not carried across hosts yet ({why}); leave out one of the \
-             two"
-        ))),
+        Some((what, why)) => Err(refused_across_hosts(&what, why)),
         None => Ok(()),
     }
 }

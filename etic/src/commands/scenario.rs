@@ -51,6 +51,7 @@ pub(super) fn wire(args: &ShowArgs) -> Result<u8, CliError> {
 /// Runs `etic scenario show`.
 pub(super) fn show(args: &ShowArgs) -> Result<u8, CliError> {
     let run = resolve_all(&args.scenario, &args.fault, &args.run, &args.process_faults)?;
+    super::run::refuse_process_faults_the_layout_cannot_take(&run.process_faults, &run.settings)?;
     let mut spec = run.spec();
     // A fresh id is this showing's, not the scenario's: a file meant for many runs has none.
     if !run.run_id_given {
