@@ -22,7 +22,7 @@ use std::io::Read;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::thread::JoinHandle;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// Grace period between SIGTERM and SIGKILL when the launcher tears a run down.
@@ -355,8 +355,8 @@ struct Running {
     /// `trigger`, or with replicas `trigger.1`: in every message about it.
     name: String,
     child: Child,
-    stdout: Option<JoinHandle<String>>,
-    stderr: Option<JoinHandle<String>>,
+    stdout: Option<Drained>,
+    stderr: Option<Drained>,
     status: Option<std::process::ExitStatus>,
     /// The launcher itself sent it SIGTERM or SIGKILL.
     stopped_by_launcher: bool,
@@ -462,7 +462,7 @@ impl Running {
             return;
         }
         if let Some(h) = self.stdout.take() {
-            let text = h.join().unwrap_or_default();
+            let text = h.text();
             // A plant of the user's own may print other lines before its report.
             self.report = serde_json::from_str(text.trim()).ok().or_else(|| {
                 let last = text.lines().rev().find(|l| !l.trim().is_empty())?;
@@ -518,14 +518,45 @@ impl Running {
     }
 }
 
-fn drain(mut pipe: impl Read + Send + 'static) -> JoinHandle<String> {
-    // Each pipe is read on its own thread: a report larger than the pipe buffer would otherwise
-    // block the child before it exits.
+/// How long a child's pipes are read on after it exited: what it wrote is in the pipe by then,
+/// and a process it left behind (a plant command's `helper &`) may hold the pipe open for ever.
+const PIPE_GRACE: Duration = Duration::from_secs(1);
+
+/// A child's pipe, read on a thread of its own: a report larger than the pipe buffer would
+/// otherwise block the child before it exits.
+struct Drained {
+    text: Arc<Mutex<Vec<u8>>>,
+    /// Disconnected when the reader has met the end of the pipe.
+    closed: std::sync::mpsc::Receiver<()>,
+}
+
+impl Drained {
+    /// What was read, once the pipe closed or, after the child exited, `PIPE_GRACE` has passed
+    /// (the reader is then left to whoever holds the pipe, not waited for).
+    fn text(self) -> String {
+        let _ = self.closed.recv_timeout(PIPE_GRACE);
+        let text = self.text.lock().unwrap_or_else(|p| p.into_inner());
+        String::from_utf8_lossy(&text).into_owned()
+    }
+}
+
+fn drain(mut pipe: impl Read + Send + 'static) -> Drained {
+    let text = Arc::new(Mutex::new(Vec::new()));
+    let into = Arc::clone(&text);
+    let (closing, closed) = std::sync::mpsc::channel::<()>();
     std::thread::spawn(move || {
-        let mut text = String::new();
-        let _ = pipe.read_to_string(&mut text);
-        text
-    })
+        let _closing = closing;
+        let mut chunk = [0u8; 8192];
+        while let Ok(n) = pipe.read(&mut chunk) {
+            if n == 0 {
+                break;
+            }
+            into.lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .extend_from_slice(&chunk[..n]);
+        }
+    });
+    Drained { text, closed }
 }
 
 /// Whether `path` is a file someone may execute.
@@ -1480,16 +1511,8 @@ impl<'a> Supervisor<'a> {
     fn collect_children(&mut self) -> (Vec<ChildOutcome>, Vec<BridgeOutcome>) {
         let (mut children, mut bridges) = (Vec::new(), Vec::new());
         for mut r in std::mem::take(&mut self.running) {
-            let stdout = r
-                .stdout
-                .take()
-                .and_then(|h| h.join().ok())
-                .unwrap_or_default();
-            let stderr = r
-                .stderr
-                .take()
-                .and_then(|h| h.join().ok())
-                .unwrap_or_default();
+            let stdout = r.stdout.take().map(Drained::text).unwrap_or_default();
+            let stderr = r.stderr.take().map(Drained::text).unwrap_or_default();
             let status = r.status.take();
             let role = match r.member {
                 Member::Role(role) => role,

@@ -518,3 +518,41 @@ fn a_killed_actuator_is_restarted_beside_the_python_plant() {
     );
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
+
+// A plant command that leaves a process of its own behind (`helper &`) hands it the plant's
+// pipes: the launcher reads them for a second after the plant exited, not until the helper
+// ends (it waited out a 30 s helper before).
+#[test]
+fn a_helper_the_plant_command_leaves_running_does_not_hold_the_run_up() {
+    let id = unique_id("helper");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-helper-")
+        .tempdir()
+        .unwrap();
+    let pid_file = dir.path().join("helper.pid");
+    let command = format!(
+        "sh -c 'echo $$ > {}; exec sleep 60' & exec {} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
+        pid_file.display(),
+        role_bin("plant").display()
+    );
+    let started = std::time::Instant::now();
+    let out = run_with_plant_cmd(&id, &command, &["--speed", "2", "--horizon", "2"]);
+    let took = started.elapsed();
+    let helper: i32 = std::fs::read_to_string(&pid_file)
+        .unwrap()
+        .trim()
+        .parse()
+        .unwrap();
+    // SAFETY: kill(2) of the helper this test's command started.
+    unsafe { libc::kill(helper, libc::SIGKILL) };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // 1 s of model time at speed 2 and a second's grace per pipe, against the helper's 60 s.
+    assert!(took < Duration::from_secs(30), "{took:?}: {stderr}");
+    // The run itself is judged as any other (a late impulse is exit 1, never a failure), and
+    // the plant's report was read before the grace ran out.
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    let r = json(&out);
+    assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
+    assert!(r["impulses"].as_u64().unwrap() >= 1, "{}", r["impulses"]);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
