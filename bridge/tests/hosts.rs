@@ -5,7 +5,7 @@
 
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 mod support;
@@ -258,11 +258,10 @@ fn applied_in(path: &Path) -> usize {
         .count()
 }
 
-// The plant's bridge SIGKILLed once an impulse has crossed both ways: the run fails naming it
-// (exit 3), every process ends, and nothing is left in shared memory.
-#[test]
-fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
-    let run_id = format!("thkill{}", std::process::id());
+/// Runs across hosts until an impulse has crossed both ways, then sends `signal` to the bridge
+/// of host `side` (`plant` or `control`); the run's end, its report and the bridge's pid.
+fn signal_a_bridge_mid_run(tag: &str, side: &str, signal: i32) -> (Output, Value, i32) {
+    let run_id = format!("th{tag}{}", std::process::id());
     let run = spawn(etic(&[
         "run",
         "--hosts",
@@ -283,14 +282,30 @@ fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
-    let bridge = process_args("etic-bridge", &run_id, Some("plant")).expect("the plant's bridge");
+    let bridge = process_args("etic-bridge", &run_id, Some(side)).expect("the bridge");
     let pid: i32 = bridge[0].parse().unwrap();
     // SAFETY: signalling a process of our own run.
-    unsafe { libc::kill(pid, libc::SIGKILL) };
+    unsafe { libc::kill(pid, signal) };
     let out = wait_with_timeout(run, Duration::from_secs(60));
+    let report = report_of(&out);
+    assert_eq!(
+        report["resources"]["leftover_resources"],
+        Value::Array(vec![])
+    );
+    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
+    assert!(process_args("etic-bridge", &run_id, None).is_none());
+    (out, report, pid)
+}
+
+// The plant's bridge SIGKILLed once an impulse has crossed both ways: the run fails naming it
+// (exit 3), every process ends, and nothing is left in shared memory. The control host's bridge
+// stopped by a SIGTERM from outside the run: it leaves cleanly (exit 143), and the run fails
+// naming the signal as one etic did not send.
+#[test]
+fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
+    let (out, report, pid) = signal_a_bridge_mid_run("kill", "plant", libc::SIGKILL);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     assert_eq!(out.status.code(), Some(3), "{stderr}");
-    let report = report_of(&out);
     let message = report["stop"]["message"].as_str().unwrap_or_default();
     assert!(
         message.contains(&format!(
@@ -300,12 +315,25 @@ fn a_bridge_killed_mid_run_is_named_and_nothing_is_left_behind() {
         report["stop"]
     );
     assert_eq!(report["network"]["bridges"][0]["signal"], 9);
-    assert_eq!(
-        report["resources"]["leftover_resources"],
-        Value::Array(vec![])
+
+    let (out, report, pid) = signal_a_bridge_mid_run("term", "control", libc::SIGTERM);
+    let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let message = report["stop"]["message"].as_str().unwrap_or_default();
+    assert!(
+        message.contains(&format!(
+            "the bridge.control process (pid {pid}) was stopped by signal 15 (SIGTERM)"
+        )) && message.contains("which etic did not send"),
+        "{}",
+        report["stop"]
     );
-    assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
-    assert!(process_args("etic-bridge", &run_id, None).is_none());
+    let control = report["network"]["bridges"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|b| b["name"] == "bridge.control")
+        .unwrap();
+    assert_eq!(control["exit_code"], 143, "{control}");
 }
 
 /// `--kill bridge.plant@T` under `etic run --hosts`: the launcher kills the plant's bridge

@@ -502,6 +502,16 @@ impl Running {
         }
         match status.code() {
             Some(0) | None => None,
+            // A bridge stopped by a signal says so by its exit code, 128 + the signal, as `etic
+            // run` does.
+            Some(code @ 129..=191) if matches!(self.member, Member::Bridge(_)) => {
+                let sig = code - 128;
+                Some(format!(
+                    "the {role} process (pid {pid}) was stopped by signal {sig} ({}) {at}, which \
+                     etic did not send",
+                    signal_name(sig)
+                ))
+            }
             Some(code) => Some(format!("the {role} process exited with code {code}")),
         }
     }
