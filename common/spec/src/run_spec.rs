@@ -242,6 +242,17 @@ impl RunSpec {
         if let Some(interval) = r.sample_interval {
             line.push_str(&format!(", samples every {interval}"));
         }
+        // What makes two processes' specs differ is said here, so that a refusal to join shows
+        // it: the replicas and the hosts' split too.
+        match (r.replicas.unwrap_or(1), r.plant_replicas.unwrap_or(1)) {
+            (1, 1) => {}
+            (roles, 1) => line.push_str(&format!("; {roles} replicas")),
+            (roles, plant) => line.push_str(&format!("; {roles} replicas, {plant} of the plant")),
+        }
+        if r.hosts == Some(true) {
+            let split = r.split.as_deref().unwrap_or("plant");
+            line.push_str(&format!("; across hosts, split {split}"));
+        }
         let faulted: Vec<&str> = crate::faults::Channel::ALL
             .into_iter()
             .filter(|&c| self.faults.channel(c).is_some())
@@ -368,6 +379,32 @@ mod tests {
         assert_eq!(
             Params::of(&s).summary(),
             "etm1: a = 0.294, b = 0.1, tau = 0.05, horizon = 10, x0 = (0.1, 0.2, -0.1)"
+        );
+    }
+
+    #[test]
+    fn the_spec_summary_says_the_replicas_and_the_split_across_hosts() {
+        let s = ScenarioArgs::default().validate().unwrap();
+        let mut spec = RunSpec::of_scenario(&s);
+        let plain = spec.summary();
+        assert!(
+            !plain.contains("replicas") && !plain.contains("hosts"),
+            "{plain}"
+        );
+        spec.run.replicas = Some(2);
+        spec.run.hosts = Some(true);
+        spec.run.split = Some("plant-actuator".into());
+        let line = spec.summary();
+        assert!(
+            line.contains("; 2 replicas; across hosts, split plant-actuator"),
+            "{line}"
+        );
+        spec.run.plant_replicas = Some(2);
+        spec.run.split = None;
+        let line = spec.summary();
+        assert!(
+            line.contains("; 2 replicas, 2 of the plant; across hosts, split plant"),
+            "{line}"
         );
     }
 
