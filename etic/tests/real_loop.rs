@@ -769,6 +769,37 @@ fn a_paused_actuator_fires_late_and_the_delay_is_reported() {
     assert!((0.19..0.3).contains(&paused_for), "{log}");
 }
 
+// An impulse fired after the horizon lands after the run's end: its event is pending, never
+// applied at the horizon with a real delay below tau. The plant is paused across the end of the
+// run (0.35 to 0.45, the horizon 0.36), so it reads the first impulse (fired at 0.388) only
+// after its last step; it was applied at 0.36, a delay of 0.022, and counted on time (found by
+// a speed-10 run across hosts whose last event came within tau of the horizon).
+#[test]
+fn an_impulse_fired_after_the_horizon_is_pending_not_applied() {
+    let id = unique_id("pastend");
+    let args = [
+        "--horizon",
+        "0.36",
+        "--pause",
+        "plant@0.35:0.1",
+        "--json",
+        "--run-id",
+        &id,
+    ];
+    let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
+    let r = json(&out);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    let first = &r["events"][0];
+    assert!(
+        (0.3..0.36).contains(&first["t_event"].as_f64().unwrap()),
+        "{first}"
+    );
+    assert_eq!(first["outcome"], "pending", "{first}");
+    assert_eq!(first["real_delay"], Value::Null, "{first}");
+    assert_eq!(r["impulses"], 0, "{}", r["accounting"]);
+    assert_eq!(r["accounting"]["pending"], 1, "{}", r["accounting"]);
+}
+
 // Hot standby (issue 11): every fault below hits one replica while its peer carries the loop.
 // actuator.0 sleeps through the first event (0.338, fired at 0.388); trigger.1 is killed and
 // restarted before the second event (1.88-1.90), which it then detects alone, trigger.0 being

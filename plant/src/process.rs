@@ -139,13 +139,21 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
     /// published (`segment.t0`); normally it lies inside the step, which is cut there. If the
     /// plant had fallen behind the clock, it first publishes the step, integrates on to the
     /// delivery time and applies the jump there.
-    fn apply(&mut self, impulse: &Impulse, segment: &DenseSegment<N>) -> Result<(), RoleError> {
+    ///
+    /// Returns whether it applied it: an impulse delivered after the horizon (read late by a plant
+    /// held up before its last step's end) lands after the run has ended, and its event is left
+    /// pending, as one whose impulse is still on its way at the end. Applying it at the horizon
+    /// would give it a real delay below tau.
+    fn apply(&mut self, impulse: &Impulse, segment: &DenseSegment<N>) -> Result<bool, RoleError> {
         let received = monotonic_ns();
         self.impulse_hop
             .record(received as i64 - impulse.send_ns as i64);
         let horizon = self.ctx.scenario.horizon;
-        let delivered = impulse.send_ns.min(received);
-        let t_arrival = self.clock.model_at(delivered).max(segment.t0).min(horizon);
+        let delivered = self.clock.model_at(impulse.send_ns.min(received));
+        if delivered > horizon {
+            return Ok(false);
+        }
+        let t_arrival = delivered.max(segment.t0);
         let cut = if t_arrival <= segment.t1 {
             let mut cut = *segment;
             cut.truncate(t_arrival);
@@ -164,13 +172,13 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
                     self.observe(step.t1, self.plant.lyapunov());
                 } else {
                     // The last piece is published below, with the jump at its end.
-                    return self.jump(impulse, &step, t_arrival);
+                    return self.jump(impulse, &step, t_arrival).map(|()| true);
                 }
             }
             let x = *self.plant.state();
             DenseSegment::point(t_arrival, x)
         };
-        self.jump(impulse, &cut, t_arrival)
+        self.jump(impulse, &cut, t_arrival).map(|()| true)
     }
 
     /// Adds the impulse to the state at `t_apply` (the end of `cut`) and publishes `cut` with the
@@ -408,8 +416,10 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 }
                 self.announced.retain(|&(k, _)| k != impulse.k);
                 if self.ctx.settings.replicas == 1 {
-                    self.apply(&impulse, &segment)?;
-                    continue 'run;
+                    if self.apply(&impulse, &segment)? {
+                        continue 'run;
+                    }
+                    continue;
                 }
                 if !self.first_copies.take(impulse.k) {
                     self.note_trailing_copy(&impulse);
@@ -426,11 +436,13 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                             // Notices are never copies of an impulse.
                             (if copy { i.k } else { u64::MAX }, i.send_ns)
                         });
-                self.apply(&earliest, &segment)?;
+                let applied = self.apply(&earliest, &segment)?;
                 for copy in &later {
                     self.note_trailing_copy(copy);
                 }
-                continue 'run;
+                if applied {
+                    continue 'run;
+                }
             }
             if stop_requested() {
                 return Ok(ProcessStatus::Interrupted);
