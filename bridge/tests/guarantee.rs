@@ -47,7 +47,11 @@ fn replicated_across_hosts_with_the_actuators_beside_the_plant_the_guarantee_hol
     assert_eq!(verdict["violations"], 0, "{verdict}");
     let a = &report["accounting"];
     assert!(a["events"].as_u64().unwrap() >= 30, "{a}");
-    assert_eq!(a["on_time"], a["events"], "{a}");
+    // Every event on time but one within tau of the horizon, whose impulse lands after the
+    // run's end (pending; its event times vary with the run's timing).
+    let n = |k: &str| a[k].as_u64().unwrap();
+    assert_eq!(n("on_time") + n("pending"), n("events"), "{a}");
+    assert!(n("pending") <= 1, "{a}");
     // Both replicas of each role ran, and each message crossed once: the later copy of every
     // sample (plant and shadow) and of every snapshot (two triggers) stayed on its host.
     let bridges = report["network"]["bridges"].as_array().unwrap();
