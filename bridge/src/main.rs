@@ -155,17 +155,6 @@ fn open(side: &Side, tls: Option<&TlsFiles>) -> anyhow::Result<zenoh::Session> {
     })
 }
 
-/// clap's message up to its usage, in one line (a missing argument is named on the line after
-/// the first, a bad value's possible values on one of their own).
-fn one_line(clap_text: &str) -> String {
-    let message: Vec<&str> = clap_text
-        .lines()
-        .map(str::trim)
-        .take_while(|l| !l.is_empty() && !l.starts_with("Usage:"))
-        .collect();
-    message.join(" ").trim_start_matches("error: ").to_string()
-}
-
 fn run_id_of(text: &str) -> Result<String, BadInput> {
     etic_common::ipc::run::RunId::parse(text)
         .map(|id| id.to_string())
@@ -191,7 +180,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let run = etic_spec::resolve::ResolvedRun::from_flags(&flags).map_err(|e| {
                 BadInput(format!(
                     "in the run flags after --: {}",
-                    one_line(&etic_common::causes::with_causes(&e))
+                    etic_common::causes::clap_one_line(&etic_common::causes::with_causes(&e))
                 ))
             })?;
             // Without one (a flag or the spec's run.run_id) the run flags make up a fresh id,
@@ -325,7 +314,10 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
-            eprintln!("etic-bridge: {}", one_line(&e.render().to_string()));
+            eprintln!(
+                "etic-bridge: {}",
+                etic_common::causes::clap_one_line(&e.render().to_string())
+            );
             return ExitCode::from(2);
         }
     };

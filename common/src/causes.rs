@@ -12,3 +12,23 @@ pub fn with_causes(e: &(dyn std::error::Error + 'static)) -> String {
     }
     text
 }
+
+/// clap's rendered error in one line: its first line names the flag and the value, the usage
+/// block after it is noise. A missing argument, or a bad value's possible values, come on the
+/// indented lines right after the first, so those join it.
+pub fn clap_one_line(rendered: &str) -> String {
+    let mut lines = rendered.lines();
+    let first = lines
+        .next()
+        .unwrap_or("invalid arguments")
+        .trim_start_matches("error: ");
+    let named: Vec<&str> = lines
+        .take_while(|l| l.starts_with("  "))
+        .map(str::trim)
+        .collect();
+    if named.is_empty() {
+        first.to_string()
+    } else {
+        format!("{first} {}", named.join(", "))
+    }
+}

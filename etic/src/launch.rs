@@ -803,9 +803,10 @@ pub fn launch_recorded(
         .filter(|&&r| r != Role::Plant || plant_command.is_none())
         .map(|&r| role_binary(r).map(|p| (r, p)))
         .collect::<Result<Vec<_>, _>>()?;
-    let args = role_args(ctx, &journals, histograms)?;
+    let run_flags = run_flags(ctx, &journals)?;
+    let args = role_args(&run_flags, histograms);
     let bridges = if ctx.settings.hosts {
-        Some(BridgeLaunch::prepare(&args)?)
+        Some(BridgeLaunch::prepare(&run_flags)?)
     } else {
         None
     };
@@ -874,12 +875,11 @@ fn self_cpu_seconds() -> f64 {
     cpu_seconds(libc::RUSAGE_SELF)
 }
 
-/// The flags every role gets: the run's spec, one file that holds all of it (scenario, settings,
-/// faults), and where the report and the histograms go.
-fn role_args(
+/// The flags that name the run, which every role and bridge gets: its spec, one file that holds
+/// all of it (scenario, settings, faults), and its id.
+fn run_flags(
     ctx: &RunContext,
     journals: &crate::run_dir::RunDir,
-    histograms: Option<&Path>,
 ) -> Result<Vec<String>, LaunchError> {
     let spec_file = journals
         .write_file("run.toml", ctx.spec().to_toml().as_bytes())
@@ -889,17 +889,22 @@ fn role_args(
         })?;
     // The run id is in the spec too; on the command line as well, it lets `ps` and `pgrep`
     // tell which run a process belongs to.
-    let mut args = vec![
+    Ok(vec![
         "--spec".to_string(),
         spec_file.display().to_string(),
         "--run-id".into(),
         ctx.settings.run_id.to_string(),
-        "--json".into(),
-    ];
+    ])
+}
+
+/// The flags every role gets: the run's, and where its report and histograms go.
+fn role_args(run_flags: &[String], histograms: Option<&Path>) -> Vec<String> {
+    let mut args = run_flags.to_vec();
+    args.push("--json".into());
     if let Some(dir) = histograms {
         args.extend(["--histograms".into(), dir.display().to_string()]);
     }
-    Ok(args)
+    args
 }
 
 /// The two bridges of a run of two hosts (`etic run --hosts`): `etic-bridge run` on each host's
@@ -907,13 +912,13 @@ fn role_args(
 struct BridgeLaunch {
     path: PathBuf,
     endpoint: String,
-    /// The run's spec and id, as the roles get them: the bridge takes neither their `--json`
-    /// nor `--histograms` (the roles write theirs; the network's hops are in the report).
+    /// The run's spec and id (not the roles' `--json` and `--histograms`: the roles write
+    /// their histograms; the network's hops are in the report).
     run_flags: Vec<String>,
 }
 
 impl BridgeLaunch {
-    fn prepare(role_args: &[String]) -> Result<Self, LaunchError> {
+    fn prepare(run_flags: &[String]) -> Result<Self, LaunchError> {
         let path = find_binary(BRIDGE_BINARY).map_err(|e| match e {
             LaunchError::MissingBinary { next_to, .. } => LaunchError::MissingBridge { next_to },
             other => other,
@@ -922,16 +927,7 @@ impl BridgeLaunch {
         Ok(Self {
             path,
             endpoint: format!("tcp/127.0.0.1:{port}"),
-            run_flags: ["--spec", "--run-id"]
-                .iter()
-                .flat_map(|flag| {
-                    let at = role_args
-                        .iter()
-                        .position(|a| a == flag)
-                        .expect("role_args gives every role the spec and the run id");
-                    role_args[at..at + 2].iter().cloned()
-                })
-                .collect(),
+            run_flags: run_flags.to_vec(),
         })
     }
 

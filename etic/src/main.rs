@@ -16,21 +16,8 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::from(2);
             }
-            // One line: clap's first line names the flag and the value; the usage block is noise.
-            // A missing argument is named on the indented lines after it, so those join it.
-            let text = e.render().to_string();
-            let mut lines = text.lines();
-            let first = lines.next().unwrap_or("invalid arguments");
-            let named: Vec<&str> = lines
-                .take_while(|l| l.starts_with("  "))
-                .map(str::trim)
-                .collect();
-            let first = first.trim_start_matches("error: ");
-            if named.is_empty() {
-                eprintln!("etic: {first}");
-            } else {
-                eprintln!("etic: {first} {}", named.join(", "));
-            }
+            let message = etic_common::causes::clap_one_line(&e.render().to_string());
+            eprintln!("etic: {message}");
             return ExitCode::from(2);
         }
     };

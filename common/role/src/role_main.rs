@@ -164,9 +164,8 @@ fn refuse_flags(role: Role, e: &clap::Error) -> ExitCode {
         let _ = e.print();
         return ExitCode::SUCCESS;
     }
-    let text = e.render().to_string();
-    let first = text.lines().next().unwrap_or("invalid arguments");
-    eprintln!("{}: {}", role.as_str(), first.trim_start_matches("error: "));
+    let message = etic_common::causes::clap_one_line(&e.render().to_string());
+    eprintln!("{}: {message}", role.as_str());
     ExitCode::from(2)
 }
 

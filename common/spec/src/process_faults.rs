@@ -232,7 +232,7 @@ pub enum ProcessFaultError {
         expected: &'static str,
     },
     /// Not one of the three roles, nor a host's bridge.
-    #[error("--{flag} {:?}: unknown process {:?}, expected plant, trigger, actuator, bridge.plant or bridge.control", excerpt(.text), excerpt(.role))]
+    #[error("--{flag} {:?}: unknown process {:?}, expected {}", excerpt(.text), excerpt(.role), FaultProcess::NAMES)]
     UnknownRole {
         /// `kill` or `pause`.
         flag: &'static str,

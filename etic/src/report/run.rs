@@ -427,14 +427,13 @@ impl NetworkReport {
         split: HostSplit,
         clock: Option<ModelClock>,
     ) -> Self {
-        let report_of = |side: HostSide| network.report_of(side);
         let crossings = etic_common::ipc::bridge_report::crossings(split);
         // Where `channel` comes in, the report of that host's bridge.
         let into = |channel: Channel| {
             crossings
                 .iter()
                 .find(|c| c.channel == channel)
-                .and_then(|c| report_of(c.from.other()))
+                .and_then(|c| network.report_of(c.from.other()))
         };
         // What the sending host's bridge and then the receiving host's counted of `channel`.
         let counts = |channel: Channel, count: fn(&BridgeReport) -> u64| {
@@ -443,8 +442,8 @@ impl NetworkReport {
                 .find(|c| c.channel == channel)
                 .map_or([None, None], |c| {
                     [
-                        report_of(c.from).map(count),
-                        report_of(c.from.other()).map(count),
+                        network.report_of(c.from).map(count),
+                        network.report_of(c.from.other()).map(count),
                     ]
                 })
         };
@@ -452,7 +451,9 @@ impl NetworkReport {
             transport: "zenoh",
             endpoint: network.endpoint.clone(),
             split: split.as_str(),
-            clock: report_of(HostSide::Control).and_then(|c| c.clock.clone()),
+            clock: network
+                .report_of(HostSide::Control)
+                .and_then(|c| c.clock.clone()),
             state_hop_ns: into(Channel::State).and_then(|r| r.state_hop_ns),
             snapshot_hop_ns: into(Channel::Snapshot).and_then(|r| r.snapshot_hop_ns),
             impulse_hop_ns: into(Channel::Impulse).and_then(|r| r.impulse_hop_ns),
@@ -460,8 +461,8 @@ impl NetworkReport {
             snapshots: counts(Channel::Snapshot, |r| r.snapshots),
             impulses: counts(Channel::Impulse, |r| r.impulses),
             link_downs: link_downs(
-                report_of(HostSide::Control),
-                report_of(HostSide::Plant),
+                network.report_of(HostSide::Control),
+                network.report_of(HostSide::Plant),
                 clock,
             ),
             bridges: network
