@@ -3,6 +3,7 @@
 //! open it with no plugin), the run's spec and report attached.
 
 pub mod json;
+pub mod mcap_file;
 pub mod read;
 pub mod recording;
 

@@ -5,12 +5,10 @@ use crate::json::{
     ImpulseJson, SnapshotJson, StateJson, EVENT_TOPIC, FAULT_TOPIC, IMPULSE_TOPIC,
     PROCESS_FAULT_TOPIC, SNAPSHOT_TOPIC, STATE_TOPIC,
 };
+use crate::mcap_file::{read_records, McapRecord};
 use crate::recording::FORMAT_VERSION;
 use std::collections::{BTreeMap, HashMap};
 use std::path::Path;
-
-/// The 8 bytes an MCAP file starts and ends with.
-const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
 /// Why a file could not be read as an etic recording. Every one is the user's to fix (exit 2).
 #[derive(Debug, thiserror::Error)]
@@ -23,6 +21,14 @@ pub enum ReadError {
         /// The OS error.
         #[source]
         source: std::io::Error,
+    },
+    /// The path is not a regular file (a device never ends, a FIFO blocks).
+    #[error("{path}: not a regular file (it is a {kind}); expected a recording made by etic run --record")]
+    NotRegular {
+        /// The path.
+        path: String,
+        /// What it is.
+        kind: &'static str,
     },
     /// The file is not MCAP.
     #[error("{path}: not an MCAP file (it does not start with MCAP's magic bytes); expected a recording made by etic run --record")]
@@ -99,67 +105,48 @@ pub struct RecordedRun {
 }
 
 impl RecordedRun {
-    /// Reads the recording at `path`.
+    /// Reads the recording at `path`, record by record (see [`crate::mcap_file`]): never more
+    /// than one record of the file in memory beside what is kept of it.
     pub fn read(path: &Path) -> Result<Self, ReadError> {
         let name = path.display().to_string();
-        let bytes = std::fs::read(path).map_err(|source| ReadError::Io {
-            path: name.clone(),
-            source,
-        })?;
-        Self::parse(&name, &bytes)
-    }
-
-    /// Reads a recording held in `bytes`; `name` is what errors call it.
-    pub fn parse(name: &str, bytes: &[u8]) -> Result<Self, ReadError> {
-        if !bytes.starts_with(MAGIC) {
-            return Err(ReadError::NotMcap { path: name.into() });
-        }
-        if bytes.len() < 2 * MAGIC.len() || !bytes.ends_with(MAGIC) {
-            return Err(ReadError::Truncated {
-                path: name.into(),
-                bytes: bytes.len() as u64,
-            });
-        }
-        let corrupt = |e: mcap::McapError| ReadError::Corrupt {
-            path: name.into(),
-            detail: e.to_string(),
-        };
         let mut run = RecordedRun::default();
         let mut topics: HashMap<u16, String> = HashMap::new();
         let mut counts: HashMap<String, u64> = HashMap::new();
-        for record in mcap::read::ChunkFlattener::new(bytes).map_err(corrupt)? {
-            match record.map_err(corrupt)? {
-                mcap::records::Record::Channel(c) => {
-                    topics.insert(c.id, c.topic);
+        read_records(path, &mut |record| {
+            match record {
+                McapRecord::Channel { id, topic } => {
+                    topics.insert(id, topic.to_string());
                 }
-                mcap::records::Record::Message { header, data } => {
-                    let topic = topics.get(&header.channel_id).cloned().unwrap_or_default();
+                McapRecord::Message { channel_id, data } => {
+                    let topic = topics.get(&channel_id).cloned().unwrap_or_default();
                     let index = counts.entry(topic.clone()).or_default();
-                    run.take(name, &topic, *index, &data)?;
+                    run.take(&name, &topic, *index, data)?;
                     *index += 1;
                 }
-                mcap::records::Record::Metadata(m) if m.name == "etic" => run.metadata = m.metadata,
-                mcap::records::Record::Attachment { header, data, .. } => {
-                    match header.name.as_str() {
-                        "run.toml" => run.spec_toml = String::from_utf8_lossy(&data).into_owned(),
-                        "report.json" => run.report = serde_json::from_slice(&data).ok(),
-                        _ => {}
-                    }
-                }
-                _ => {}
+                McapRecord::Metadata {
+                    name: "etic",
+                    entries,
+                } => run.metadata = entries,
+                McapRecord::Attachment { name, data } => match name {
+                    "run.toml" => run.spec_toml = String::from_utf8_lossy(data).into_owned(),
+                    "report.json" => run.report = serde_json::from_slice(data).ok(),
+                    _ => {}
+                },
+                McapRecord::Metadata { .. } => {}
             }
-        }
+            Ok(())
+        })?;
         let Some(format) = run.metadata.get("format") else {
-            return Err(ReadError::NotEtic { path: name.into() });
+            return Err(ReadError::NotEtic { path: name });
         };
         if format != FORMAT_VERSION {
             return Err(ReadError::OtherVersion {
-                path: name.into(),
+                path: name,
                 found: format.clone(),
             });
         }
         if run.spec_toml.is_empty() {
-            return Err(ReadError::NotEtic { path: name.into() });
+            return Err(ReadError::NotEtic { path: name });
         }
         Ok(run)
     }

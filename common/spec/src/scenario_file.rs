@@ -38,7 +38,7 @@ fn read_bounded(path: &Path) -> Result<String, String> {
         if !meta.is_file() {
             return Err(format!(
                 "is not a regular file (it is a {}): a scenario is read from a file",
-                kind_of(meta)
+                file_kind(meta)
             ));
         }
         if meta.len() > MAX_SCENARIO_BYTES {
@@ -69,7 +69,8 @@ fn too_large(len: u64) -> String {
     )
 }
 
-fn kind_of(meta: &std::fs::Metadata) -> &'static str {
+/// What a path that is not a regular file is, in words (`FIFO`, `character device`, ...).
+pub fn file_kind(meta: &std::fs::Metadata) -> &'static str {
     use std::os::unix::fs::FileTypeExt as _;
     let t = meta.file_type();
     if t.is_dir() {

@@ -326,6 +326,46 @@ fn unbounded_inputs_are_refused_at_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+// A recording is read as a scenario file is: `etic replay /dev/zero` never returned, a FIFO
+// blocked, and a record whose length is 2^64-1 panicked inside the mcap crate (exit 101); each is
+// refused in one line, exit 2, by `replay` and by `simulate --delays-from`.
+#[test]
+fn hostile_recordings_are_refused_at_once() {
+    let dir = scratch_dir("valid-recordings");
+    let fifo = dir.join("fifo.mcap");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: a valid NUL-terminated path.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    // The magic, then a header record claiming 2^64-1 bytes, then the closing magic.
+    let overlong = dir.join("overlong.mcap");
+    let mut bytes = b"\x89MCAP0\r\n\x01".to_vec();
+    bytes.extend_from_slice(&u64::MAX.to_le_bytes());
+    bytes.extend_from_slice(&[0; 16]);
+    bytes.extend_from_slice(b"\x89MCAP0\r\n");
+    std::fs::write(&overlong, bytes).unwrap();
+    let not_mcap = dir.join("big.mcap");
+    std::fs::write(&not_mcap, b"not a recording").unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&not_mcap)
+        .unwrap()
+        .set_len(3 << 30)
+        .unwrap();
+    for (file, expected) in [
+        ("/dev/zero", "not a regular file (it is a character device)"),
+        (fifo.to_str().unwrap(), "not a regular file (it is a FIFO)"),
+        (
+            overlong.to_str().unwrap(),
+            "the record at byte 8 (opcode 0x01) claims 18446744073709551615 bytes",
+        ),
+        (not_mcap.to_str().unwrap(), "not an MCAP file"),
+    ] {
+        assert_refused(&["replay", file], &[file, expected]);
+        assert_refused(&["simulate", "--delays-from", file], &[file, expected]);
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 // A reader that goes away ends the command quietly with its verdict; a full disk is one line,
 // exit 3.
 #[test]

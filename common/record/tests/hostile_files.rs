@@ -1,0 +1,190 @@
+//! Hostile files refused in words: record lengths that overrun the file, devices and FIFOs, huge
+//! files that are not MCAP.
+
+use etic_record::json::{StateJson, STATE_TOPIC};
+use etic_record::read::{ReadError, RecordedRun};
+use std::borrow::Cow;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+fn state(seq: u64) -> StateJson {
+    StateJson {
+        t: seq as f64 * 0.005,
+        t0: (seq as f64 - 1.0) * 0.005,
+        h: 0.005,
+        seq,
+        replica: 0,
+        x: vec![1.0 / (seq + 1) as f64, -0.5, 0.25],
+        impulse: false,
+        last: false,
+        last_impulse_k: 0,
+        coefficients: vec![vec![0.0; 3]; 5],
+        send_ns: 1_000 + seq,
+        interpolant: 0,
+        dx: vec![0.0; 3],
+    }
+}
+
+/// An etic recording of `samples` state samples, written by the mcap crate's writer with
+/// `compression` in chunks of `chunk_size` bytes.
+fn write_recording(
+    path: &Path,
+    compression: Option<mcap::Compression>,
+    chunk_size: u64,
+    samples: u64,
+) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut writer = mcap::WriteOptions::new()
+        .compression(compression)
+        .chunk_size(Some(chunk_size))
+        .create(file)
+        .unwrap();
+    writer
+        .write_metadata(&mcap::records::Metadata {
+            name: "etic".into(),
+            metadata: BTreeMap::from([
+                ("format".into(), "1".into()),
+                ("run_id".into(), "hostile".into()),
+            ]),
+        })
+        .unwrap();
+    writer
+        .attach(&mcap::Attachment {
+            log_time: 0,
+            create_time: 0,
+            name: "run.toml".into(),
+            media_type: "application/toml".into(),
+            data: Cow::Borrowed(b"[plant]\n"),
+        })
+        .unwrap();
+    let schema = writer.add_schema("state", "jsonschema", b"{}").unwrap();
+    let channel = writer
+        .add_channel(schema, STATE_TOPIC, "json", &BTreeMap::new())
+        .unwrap();
+    for seq in 0..samples {
+        let data = serde_json::to_vec(&state(seq)).unwrap();
+        let header = mcap::records::MessageHeader {
+            channel_id: channel,
+            sequence: seq as u32,
+            log_time: seq,
+            publish_time: seq,
+        };
+        writer.write_to_known_channel(&header, &data).unwrap();
+    }
+    writer.finish().unwrap();
+}
+
+fn temp_dir() -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix("etic-hostile-")
+        .tempdir()
+        .unwrap()
+}
+
+/// The offset of every top-level record of `bytes` (a well-formed MCAP file) with its opcode.
+fn records_of(bytes: &[u8]) -> Vec<(usize, u8)> {
+    let mut at = 8;
+    let mut found = Vec::new();
+    while at + 9 <= bytes.len() - 8 {
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        found.push((at, bytes[at]));
+        at += 9 + len;
+    }
+    found
+}
+
+fn refusal(path: &Path) -> String {
+    match RecordedRun::read(path) {
+        Ok(run) => panic!("{} read: {} states", path.display(), run.states.len()),
+        Err(e) => e.to_string(),
+    }
+}
+
+/// A copy of `source` at `dir/name` with `change` applied to its bytes.
+fn doctored(dir: &Path, source: &Path, name: &str, change: impl Fn(&mut Vec<u8>)) -> PathBuf {
+    let mut bytes = std::fs::read(source).unwrap();
+    change(&mut bytes);
+    let path = dir.join(name);
+    std::fs::write(&path, bytes).unwrap();
+    path
+}
+
+// The file: a record whose length is 2^64-1 made the mcap crate's linear reader panic
+// (an addition overflowed); at the file's first record, at a chunk, and at a record inside one.
+#[test]
+fn a_record_length_past_the_file_is_refused_naming_it_not_a_panic() {
+    let dir = temp_dir();
+    let source = dir.path().join("plain.mcap");
+    write_recording(&source, None, 1 << 20, 20);
+    let records = records_of(&std::fs::read(&source).unwrap());
+    let chunk = records.iter().find(|(_, op)| *op == 0x06).unwrap().0;
+    let set_len = |at: usize| move |b: &mut Vec<u8>| b[at + 1..at + 9].fill(0xff);
+    let header = doctored(dir.path(), &source, "header.mcap", set_len(8));
+    let e = refusal(&header);
+    assert!(
+        e.contains("the record at byte 8 (opcode 0x01) claims 18446744073709551615 bytes"),
+        "{e}"
+    );
+    let e = refusal(&doctored(dir.path(), &source, "chunk.mcap", set_len(chunk)));
+    assert!(
+        e.contains(&format!("at byte {chunk} (opcode 0x06) claims")),
+        "{e}"
+    );
+    // Inside the chunk: its header is 40 bytes and its compression name empty, so its first
+    // record starts 9 + 40 bytes in.
+    let inner = doctored(dir.path(), &source, "inner.mcap", set_len(chunk + 9 + 40));
+    let e = refusal(&inner);
+    assert!(e.contains("chunk 0"), "{e}");
+    for e in [refusal(&header), refusal(&inner)] {
+        assert_eq!(e.lines().count(), 1, "{e}");
+    }
+}
+
+// `etic replay /dev/zero` never returned and a FIFO blocked: neither is a file to read.
+#[test]
+fn devices_and_fifos_are_refused_before_they_are_read() {
+    let e = refusal(Path::new("/dev/zero"));
+    assert!(
+        e.contains("not a regular file (it is a character device)"),
+        "{e}"
+    );
+    let dir = temp_dir();
+    let fifo = dir.path().join("fifo.mcap");
+    let c = std::ffi::CString::new(fifo.to_str().unwrap()).unwrap();
+    // SAFETY: mkfifo reads the NUL-terminated path we own.
+    assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+    let e = refusal(&fifo);
+    assert!(e.contains("(it is a FIFO)"), "{e}");
+    assert!(matches!(
+        RecordedRun::read(&dir.path().join("missing.mcap")),
+        Err(ReadError::Io { .. })
+    ));
+}
+
+// A 3 GB file that was not MCAP was read whole before "not an MCAP file". These files are sparse,
+// 64 GiB each: read whole, they would not fit in this machine's memory; the magic at the start
+// (and then the records' lengths) refuse them at once.
+#[test]
+fn a_huge_file_is_refused_by_its_first_bytes_not_read_whole() {
+    let dir = temp_dir();
+    let huge = 64u64 << 30;
+    let not_mcap = dir.path().join("not.mcap");
+    std::fs::write(&not_mcap, b"PK\x03\x04 a zip, say").unwrap();
+    std::fs::File::options()
+        .write(true)
+        .open(&not_mcap)
+        .unwrap()
+        .set_len(huge)
+        .unwrap();
+    assert!(refusal(&not_mcap).contains("not an MCAP file"));
+    // MCAP's magic at both ends and nothing between: zeros are opcode 0.
+    let hollow = dir.path().join("hollow.mcap");
+    {
+        use std::os::unix::fs::FileExt as _;
+        let file = std::fs::File::create(&hollow).unwrap();
+        file.write_all_at(b"\x89MCAP0\r\n", 0).unwrap();
+        file.write_all_at(b"\x89MCAP0\r\n", huge - 8).unwrap();
+    }
+    let e = refusal(&hollow);
+    assert!(e.contains("opcode 0"), "{e}");
+}
