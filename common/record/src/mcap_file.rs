@@ -1,6 +1,8 @@
 //! An MCAP file read record by record, each length checked against what holds it before a byte
 //! of the record is looked at: the file's regular-ness and both magics first, then every record's
-//! length against the bytes left in the file (or in its chunk).
+//! length against the bytes left in the file (or in its chunk), chunks decompressed (zstd, lz4:
+//! what other writers produce by default) into exactly the size they declare, and the CRCs of
+//! chunks, attachments and the data section checked.
 //!
 //! The mcap crate's readers trust a record's length: 2^64-1 overflows an addition inside its
 //! linear reader (a panic), and its in-memory readers need the whole file in memory. This reader
@@ -81,9 +83,13 @@ pub fn read_records(
         input: BufReader::with_capacity(1 << 16, file),
         pos: MAGIC.len() as u64,
         end: len - MAGIC.len() as u64,
+        data_crc: Some(crc32fast::Hasher::new()),
         body: Vec::new(),
         chunks: 0,
     };
+    if let Some(hasher) = walk.data_crc.as_mut() {
+        hasher.update(MAGIC);
+    }
     walk.run(visit).map_err(|e| e.at(&name))
 }
 
@@ -177,6 +183,8 @@ struct FileWalk<R> {
     pos: u64,
     /// Where the closing magic starts.
     end: u64,
+    /// The data section's CRC so far (until the data end record).
+    data_crc: Option<crc32fast::Hasher>,
     body: Vec<u8>,
     chunks: u64,
 }
@@ -196,6 +204,8 @@ impl<R: Read> FileWalk<R> {
                      a record"
                 )));
             }
+            // The data section's CRC covers the bytes before the data end record.
+            let crc_before = self.data_crc.clone();
             let mut header = [0u8; RECORD_HEADER as usize];
             self.take(&mut header)?;
             let (op, len) = (
@@ -216,8 +226,11 @@ impl<R: Read> FileWalk<R> {
             }
             match op {
                 opcode::FOOTER => return self.footer(at, len),
-                opcode::DATA_END => {
-                    self.skip(len)?;
+                opcode::DATA_END if !in_summary => {
+                    let computed = crc_before.map(|h| h.finalize());
+                    self.data_crc = None;
+                    self.read_body(at, op, len)?;
+                    check_data_crc(&self.body, computed)?;
                     in_summary = true;
                 }
                 opcode::CHUNK if !in_summary => {
@@ -251,6 +264,9 @@ impl<R: Read> FileWalk<R> {
     /// Reads exactly `buf.len()` bytes (the file cut short meanwhile is an error).
     fn take(&mut self, buf: &mut [u8]) -> Result<(), Fault> {
         self.input.read_exact(buf)?;
+        if let Some(hasher) = self.data_crc.as_mut() {
+            hasher.update(buf);
+        }
         self.pos += buf.len() as u64;
         Ok(())
     }
@@ -270,7 +286,7 @@ impl<R: Read> FileWalk<R> {
         read
     }
 
-    /// Passes over `len` bytes.
+    /// Passes over `len` bytes (hashed while in the data section).
     fn skip(&mut self, mut len: u64) -> Result<(), Fault> {
         let mut scratch = [0u8; 8192];
         while len > 0 {
@@ -289,7 +305,22 @@ fn too_large(what: &str, len: u64) -> Fault {
     ))
 }
 
-/// Chunk number `chunk` (at byte `at`): its records walked as the file's are.
+/// The data end record's CRC of everything before it (0: the writer computed none).
+fn check_data_crc(body: &[u8], computed: Option<u32>) -> Result<(), Fault> {
+    let saved = Fields::new(body)
+        .u32()
+        .ok_or_else(|| malformed("a data end record too short"))?;
+    match computed {
+        Some(computed) if saved != 0 && saved != computed => Err(malformed(format!(
+            "the data section's CRC is 0x{saved:08x} but its bytes hash to 0x{computed:08x}: \
+             the file was changed or damaged after it was written"
+        ))),
+        _ => Ok(()),
+    }
+}
+
+/// Chunk number `chunk` (at byte `at`): its records decompressed, their CRC checked, each of
+/// them walked as the file's are.
 fn read_chunk(
     body: &[u8],
     chunk: u64,
@@ -301,21 +332,30 @@ fn read_chunk(
     let mut f = Fields::new(body);
     let header = (|| {
         let (_start, _end) = (f.u64()?, f.u64()?);
-        let (size, _crc, compression) = (f.u64()?, f.u32()?, f.str()?);
-        Some((size, compression, f.bytes_u64()?))
+        let (size, crc, compression) = (f.u64()?, f.u32()?, f.str()?);
+        Some((size, crc, compression, f.bytes_u64()?))
     })();
-    let (size, compression, stored) =
+    let (size, crc, compression, stored) =
         header.ok_or_else(|| bad("its header does not fit in its record"))?;
     let compression = compression.ok_or_else(|| bad("its compression name is not UTF-8"))?;
     if size > MAX_RECORD_BYTES {
         return Err(too_large(&format!("{name} uncompressed"), size));
     }
+    let decompressed;
     let records = match compression {
         "" => stored,
+        "zstd" => {
+            decompressed = unzstd(stored, size as usize).map_err(|e| bad(&e))?;
+            &decompressed[..]
+        }
+        "lz4" => {
+            decompressed = unlz4(stored, size as usize).map_err(|e| bad(&e))?;
+            &decompressed[..]
+        }
         other => {
             return Err(bad(&format!(
-                "compressed with `{other}`, which etic does not read (it reads uncompressed \
-                 chunks)"
+                "compressed with `{other}`, which etic does not read (it reads zstd, lz4 and \
+                 uncompressed chunks)"
             )))
         }
     };
@@ -323,6 +363,13 @@ fn read_chunk(
         return Err(bad(&format!(
             "it declares {size} bytes of records but holds {}",
             records.len()
+        )));
+    }
+    let calculated = crc32fast::hash(records);
+    if crc != 0 && crc != calculated {
+        return Err(bad(&format!(
+            "its records' CRC is 0x{crc:08x} but they hash to 0x{calculated:08x}: the file was \
+             changed or damaged after it was written"
         )));
     }
     walk_chunk(records, &name, visit)
@@ -370,7 +417,7 @@ fn visit_record(
         opcode::CHANNEL => channel(body),
         opcode::MESSAGE => message(body),
         opcode::METADATA => metadata(body),
-        _ => attachment(body),
+        _ => attachment(body)?,
     };
     let what = match op {
         opcode::CHANNEL => "channel",
@@ -419,13 +466,47 @@ fn metadata(body: &[u8]) -> Option<McapRecord<'_>> {
     Some(McapRecord::Metadata { name, entries })
 }
 
-fn attachment(body: &[u8]) -> Option<McapRecord<'_>> {
+/// An attachment, its CRC checked (0: the writer computed none).
+fn attachment(body: &[u8]) -> Result<Option<McapRecord<'_>>, Fault> {
     let mut f = Fields::new(body);
-    let (_log_time, _create_time) = (f.u64()?, f.u64()?);
-    let (name, _media_type) = (f.str()??, f.str()??);
-    let data = f.bytes_u64()?;
-    let _crc = f.u32()?;
-    Some(McapRecord::Attachment { name, data })
+    let parsed = (|| {
+        let (_log_time, _create_time) = (f.u64()?, f.u64()?);
+        let (name, _media_type) = (f.str()??, f.str()??);
+        let data = f.bytes_u64()?;
+        let covered = body.len() - f.left();
+        Some((name, data, covered, f.u32()?))
+    })();
+    let Some((name, data, covered, crc)) = parsed else {
+        return Ok(None);
+    };
+    let calculated = crc32fast::hash(&body[..covered]);
+    if crc != 0 && crc != calculated {
+        return Err(malformed(format!(
+            "the attachment {name}'s CRC is 0x{crc:08x} but it hashes to 0x{calculated:08x}: \
+             the file was changed or damaged after it was written"
+        )));
+    }
+    Ok(Some(McapRecord::Attachment { name, data }))
+}
+
+/// Decompresses zstd `frames` into exactly `size` bytes (more is an error, not an allocation).
+fn unzstd(frames: &[u8], size: usize) -> Result<Vec<u8>, String> {
+    let mut out = Vec::with_capacity(size);
+    ruzstd::decoding::FrameDecoder::new()
+        .decode_all_to_vec(frames, &mut out)
+        .map_err(|e| format!("its zstd data does not decompress: {e}"))?;
+    Ok(out)
+}
+
+/// Decompresses lz4 `frames` into `size` bytes at most, and one more to tell a chunk that holds
+/// more than it declares.
+fn unlz4(frames: &[u8], size: usize) -> Result<Vec<u8>, String> {
+    let mut out = Vec::with_capacity(size);
+    lz4_flex::frame::FrameDecoder::new(frames)
+        .take(size as u64 + 1)
+        .read_to_end(&mut out)
+        .map_err(|e| format!("its lz4 data does not decompress: {e}"))?;
+    Ok(out)
 }
 
 /// Little-endian fields read off a record's bytes, each only if it is all there.

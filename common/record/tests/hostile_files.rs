@@ -1,5 +1,6 @@
-//! Hostile files refused in words: record lengths that overrun the file, devices and FIFOs, huge
-//! files that are not MCAP.
+//! Recordings as other writers make them (zstd, lz4) read back, and hostile files refused in
+//! words: record lengths that overrun the file, devices and FIFOs, huge files that are not MCAP,
+//! chunks changed after they were written.
 
 use etic_record::json::{StateJson, STATE_TOPIC};
 use etic_record::read::{ReadError, RecordedRun};
@@ -187,4 +188,61 @@ fn a_huge_file_is_refused_by_its_first_bytes_not_read_whole() {
     }
     let e = refusal(&hollow);
     assert!(e.contains("opcode 0"), "{e}");
+}
+
+// Other writers compress their chunks by default (zstd, or lz4): etic read neither ("not
+// readable"). Both read back to the same samples as the uncompressed file, over several chunks.
+#[test]
+fn zstd_and_lz4_recordings_read_back_like_uncompressed_ones() {
+    let dir = temp_dir();
+    let plain = dir.path().join("plain.mcap");
+    write_recording(&plain, None, 4096, 200);
+    let expected = RecordedRun::read(&plain).unwrap();
+    assert_eq!(expected.states.len(), 200);
+    assert_eq!(expected.metadata["run_id"], "hostile");
+    assert_eq!(expected.spec_toml, "[plant]\n");
+    for (name, compression) in [
+        ("zstd", mcap::Compression::Zstd),
+        ("lz4", mcap::Compression::Lz4),
+    ] {
+        let path = dir.path().join(format!("{name}.mcap"));
+        write_recording(&path, Some(compression), 4096, 200);
+        let bytes = std::fs::read(&path).unwrap();
+        let chunks = records_of(&bytes).iter().filter(|r| r.1 == 0x06).count();
+        assert!(chunks > 3, "{name}: {chunks} chunks");
+        let run = RecordedRun::read(&path).unwrap_or_else(|e| panic!("{name}: {e}"));
+        assert_eq!(run.states, expected.states, "{name}");
+        assert_eq!(run.metadata, expected.metadata, "{name}");
+    }
+}
+
+// A chunk changed after it was written (one byte of its data, compressed or not) is refused,
+// naming the chunk, where its records' CRC no longer matches (or the data no longer
+// decompresses).
+#[test]
+fn a_corrupted_chunk_is_refused_naming_it() {
+    let dir = temp_dir();
+    for (name, compression) in [
+        ("plain", None),
+        ("zstd", Some(mcap::Compression::Zstd)),
+        ("lz4", Some(mcap::Compression::Lz4)),
+    ] {
+        let source = dir.path().join(format!("{name}.mcap"));
+        write_recording(&source, compression, 4096, 200);
+        let records = records_of(&std::fs::read(&source).unwrap());
+        let (third, _) = *records.iter().filter(|r| r.1 == 0x06).nth(2).unwrap();
+        let flipped = doctored(dir.path(), &source, &format!("{name}-bad.mcap"), |b| {
+            // Well inside the chunk's data, past its header.
+            b[third + 9 + 48 + 40] ^= 0x20;
+        });
+        let e = refusal(&flipped);
+        assert!(
+            e.contains(&format!("chunk 2 (at byte {third})")),
+            "{name}: {e}"
+        );
+        assert!(
+            e.contains("CRC") || e.contains("does not decompress"),
+            "{name}: {e}"
+        );
+    }
 }
