@@ -15,8 +15,8 @@
 //! different steps (the plant cuts its steps at the sample interval and where impulses arrive, the
 //! replay where they are due), so they differ by what the tolerances allow, and by no more.
 
-use etic_model::{DenseSegment, State};
-use etic_record::json::{SnapshotJson, StateJson};
+use etic_model::{DenseSegment, Plant, State};
+use etic_record::json::{ImpulseJson, SnapshotJson, StateJson};
 use etic_record::read::RecordedRun;
 use etic_spec::scenario::Scenario;
 use serde::Serialize;
@@ -45,6 +45,10 @@ pub struct RealRun {
     pub events: Vec<RealEvent>,
     /// The plant's samples (replica 0), in order.
     pub samples: Vec<StateJson>,
+    /// The triggers' snapshots of events (end markers left out), in order.
+    pub snapshots: Vec<SnapshotJson>,
+    /// The actuators' impulses and announcements (end markers left out), in order.
+    pub impulses: Vec<ImpulseJson>,
 }
 
 impl RealRun {
@@ -84,8 +88,127 @@ impl RealRun {
             .filter(|s| s.replica == 0)
             .cloned()
             .collect();
-        Some(Self { events, samples })
+        Some(Self {
+            events,
+            samples,
+            snapshots: recorded
+                .snapshots
+                .iter()
+                .filter(|s| !s.end)
+                .cloned()
+                .collect(),
+            impulses: recorded
+                .impulses
+                .iter()
+                .filter(|i| !i.end)
+                .cloned()
+                .collect(),
+        })
     }
+
+    /// The events as a run numbers them: 1 to n in the order of their times, each time finite
+    /// and each impulse after its event (what `--delays-from` relies on, and the replay).
+    pub fn check_events(&self) -> Result<(), String> {
+        let mut previous = f64::NEG_INFINITY;
+        for (i, e) in self.events.iter().enumerate() {
+            if e.k != i as u64 + 1 {
+                return Err(format!(
+                    "its event records skip or repeat a number: by number, record {} of {} is \
+                     event {}, expected each of 1 to {} once (event numbers were changed or \
+                     records lost)",
+                    i + 1,
+                    self.events.len(),
+                    e.k,
+                    self.events.len()
+                ));
+            }
+            let impulse_ok = e.t_impulse.is_none_or(|t| t.is_finite() && t >= e.t_event);
+            if !e.t_event.is_finite() || e.t_event < previous || !impulse_ok {
+                return Err(format!(
+                    "event {} has t_event = {} and t_impulse = {:?}: expected finite times, \
+                     events in time order and each impulse at or after its event",
+                    e.k, e.t_event, e.t_impulse
+                ));
+            }
+            previous = e.t_event;
+        }
+        Ok(())
+    }
+
+    /// The recording against the spec it holds: every message of the plant's dimension, every
+    /// model time within the run, every snapshot and impulse due `tau` after its event and at
+    /// the time its event has. A doctored file is refused here, before any comparison.
+    pub fn check_against(&self, scenario: &Scenario) -> Result<(), String> {
+        self.check_events()?;
+        if self.samples.is_empty() {
+            return Err(
+                "it holds no state samples of the plant (/state): nothing to compare \
+                        the replay with"
+                    .into(),
+            );
+        }
+        let n = scenario.x0.len();
+        let within = |t: f64| t.is_finite() && t >= 0.0 && t <= scenario.horizon * (1.0 + 1e-12);
+        for (i, s) in self.samples.iter().enumerate() {
+            let rows_ok = s.coefficients.iter().all(|c| c.len() == n);
+            let dx_ok = s.dx.is_empty() || s.dx.len() == n;
+            if s.x.len() != n || !rows_ok || !dx_ok {
+                return Err(dimension_error("/state", i, s.x.len().max(s.dx.len()), n));
+            }
+            if !within(s.t) || !within(s.t0) || s.t0 > s.t {
+                return Err(format!(
+                    "sample {} on /state is at t = {} from t0 = {}: expected 0 <= t0 <= t <= \
+                     {} (the recorded spec's horizon)",
+                    s.seq, s.t, s.t0, scenario.horizon
+                ));
+            }
+        }
+        let event_at: HashMap<u64, f64> = self.events.iter().map(|e| (e.k, e.t_event)).collect();
+        let timed = |topic: &str, i: usize, k: u64, t_event: f64, fire_at: f64| {
+            let known = event_at.get(&k).is_none_or(|&t| same_time(t, t_event));
+            if !known {
+                return Err(format!(
+                    "message {i} on {topic} is of event {k} at t = {t_event}, but the event \
+                     records have event {k} at t = {}",
+                    event_at[&k]
+                ));
+            }
+            if !same_time(fire_at - t_event, scenario.tau) {
+                return Err(format!(
+                    "message {i} on {topic}: event {k} at t = {t_event} is due at {fire_at}, \
+                     {} after it, but the recorded spec's tau is {}",
+                    fire_at - t_event,
+                    scenario.tau
+                ));
+            }
+            Ok(())
+        };
+        for (i, s) in self.snapshots.iter().enumerate() {
+            if s.x.len() != n || s.u.len() != n {
+                return Err(dimension_error("/snapshot", i, s.x.len().max(s.u.len()), n));
+            }
+            timed("/snapshot", i, s.k, s.t, s.fire_at)?;
+        }
+        for (i, m) in self.impulses.iter().enumerate() {
+            if m.u.len() != n {
+                return Err(dimension_error("/impulse", i, m.u.len(), n));
+            }
+            timed("/impulse", i, m.k, m.t_event, m.t)?;
+        }
+        Ok(())
+    }
+}
+
+/// Two model times that are one (a difference of rounding, in the sum `t_k + tau`).
+fn same_time(a: f64, b: f64) -> bool {
+    (a - b).abs() <= 1e-9 * a.abs().max(b.abs()).max(1.0)
+}
+
+fn dimension_error(topic: &str, index: usize, found: usize, n: usize) -> String {
+    format!(
+        "message {index} on {topic} has vectors of {found} components, but the recorded spec's \
+         plant has {n}"
+    )
 }
 
 /// The largest difference found in one kind of comparison.
@@ -179,6 +302,9 @@ pub struct ReplayOutcome {
     pub event_norm_over_line: [f64; 2],
     /// `x(t_k)` snapshotted against the replay's.
     pub event_states: Worst,
+    /// The recorded controls (each snapshot's and impulse's `u_k`) against the model's control
+    /// of the snapshotted `x(t_k)`.
+    pub controls: Worst,
     /// The state after each jump against the replay's.
     pub jumps: Worst,
     /// Every sample of the plant against the replay's flow.
@@ -232,11 +358,20 @@ enum Stop {
 /// the impulse at the model time the real plant did, so what is compared is the flow and the
 /// jumps the real loop computed, not where two event detectors place a crossing (a crossing the
 /// flow meets at a shallow angle moves by far more than the state's error).
-pub fn replay(scenario: &Scenario, real: &RealRun) -> ReplayOutcome {
-    etic_model::with_plant!(&scenario.plant, |plant, N| {
+///
+/// `real` is checked against `scenario` first ([`RealRun::check_against`]): a recording that
+/// contradicts its spec or itself is refused, with what is wrong.
+pub fn replay(scenario: &Scenario, real: &RealRun) -> Result<ReplayOutcome, String> {
+    real.check_against(scenario)?;
+    Ok(etic_model::with_plant!(&scenario.plant, |plant, N| {
+        let mut verdicts = Verdicts {
+            scenario,
+            disagreements: Vec::new(),
+        };
+        let controls = compare_controls::<_, N>(&plant, real, &mut verdicts);
         let replayed = replay_flow::<_, N>(plant, scenario, real);
-        compare(scenario, real, &replayed)
-    })
+        compare(real, &replayed, controls, verdicts)
+    }))
 }
 
 fn replay_flow<P: etic_model::Plant<N>, const N: usize>(
@@ -334,34 +469,70 @@ fn worst_component(
     worst
 }
 
-fn compare<const N: usize>(
-    scenario: &Scenario,
-    real: &RealRun,
-    watched: &Replayed<N>,
-) -> ReplayOutcome {
-    let mut disagreements: Vec<Disagreement> = Vec::new();
-    let check = |disagreements: &mut Vec<Disagreement>,
-                 what: &'static str,
-                 number: u64,
-                 t: f64,
-                 r: &[f64],
-                 p: &[f64],
-                 worst: &mut Worst| {
-        let (component, difference, tol) = worst_component(scenario, t, r, p);
+/// The comparisons made so far: where real and replay parted.
+struct Verdicts<'a> {
+    scenario: &'a Scenario,
+    disagreements: Vec<Disagreement>,
+}
+
+impl Verdicts<'_> {
+    /// Compares `real` with `replayed` (the `what` numbered `number` at `t`) into `worst`.
+    fn check(
+        &mut self,
+        what: &'static str,
+        number: u64,
+        t: f64,
+        real: &[f64],
+        replayed: &[f64],
+        worst: &mut Worst,
+    ) {
+        let (component, difference, tol) = worst_component(self.scenario, t, real, replayed);
         worst.add(t, difference, tol);
-        if difference > tol || difference.is_nan() {
-            disagreements.push(Disagreement {
+        if difference > tol || difference.is_nan() || real.len() != replayed.len() {
+            self.disagreements.push(Disagreement {
                 what,
                 number,
                 t,
-                real: r.to_vec(),
-                replayed: p.to_vec(),
+                real: real.to_vec(),
+                replayed: replayed.to_vec(),
                 component,
                 difference,
                 tolerance: tol,
             });
         }
-    };
+    }
+}
+
+/// The recorded controls, each snapshot's `u_k` and each impulse's, against the control the
+/// model computes of the snapshotted `x(t_k)`: the same function of the same state, so they
+/// differ by rounding at most.
+fn compare_controls<P: Plant<N>, const N: usize>(
+    model: &P,
+    real: &RealRun,
+    verdicts: &mut Verdicts<'_>,
+) -> Worst {
+    let mut controls = Worst::default();
+    let mut computed: HashMap<u64, (f64, State<N>)> = HashMap::new();
+    for s in real.snapshots.iter().filter(|s| s.x.len() == N) {
+        let u = model.impulse(s.t, &State::<N>::from_column_slice(&s.x));
+        computed.entry(s.k).or_insert((s.t, u));
+        verdicts.check("control", s.k, s.t, &s.u, u.as_slice(), &mut controls);
+    }
+    // An announcement carries no control.
+    for m in real.impulses.iter().filter(|m| !m.announce) {
+        if let Some((t, u)) = computed.get(&m.k) {
+            verdicts.check("control", m.k, *t, &m.u, u.as_slice(), &mut controls);
+        }
+    }
+    controls
+}
+
+fn compare<const N: usize>(
+    real: &RealRun,
+    watched: &Replayed<N>,
+    controls: Worst,
+    mut verdicts: Verdicts<'_>,
+) -> ReplayOutcome {
     let (mut event_states, mut jumps, mut samples) =
         (Worst::default(), Worst::default(), Worst::default());
     let replayed: HashMap<u64, (f64, State<N>)> = watched
@@ -374,8 +545,7 @@ fn compare<const N: usize>(
             continue;
         };
         if let Some(snapshot) = &e.x {
-            check(
-                &mut disagreements,
+            verdicts.check(
                 "event",
                 e.k,
                 e.t_event,
@@ -398,7 +568,7 @@ fn compare<const N: usize>(
         counted.push((*k, *t, false));
     }
     for (k, t, real_has_it) in counted {
-        disagreements.push(Disagreement {
+        verdicts.disagreements.push(Disagreement {
             what: "events",
             number: k,
             t,
@@ -419,29 +589,26 @@ fn compare<const N: usize>(
             watched.flow_at(s.t)
         };
         let Some(p) = replayed_state else {
+            if s.impulse {
+                // A jump the real plant made that the replay has no impulse for.
+                verdicts.disagreements.push(Disagreement {
+                    what: "impulse",
+                    number: s.last_impulse_k,
+                    t: s.t,
+                    real: s.x.clone(),
+                    replayed: Vec::new(),
+                    component: 0,
+                    difference: f64::INFINITY,
+                    tolerance: 0.0,
+                });
+            }
             continue;
         };
         let p = p.as_slice();
         if s.impulse {
-            check(
-                &mut disagreements,
-                "impulse",
-                s.last_impulse_k,
-                s.t,
-                &s.x,
-                p,
-                &mut jumps,
-            );
+            verdicts.check("impulse", s.last_impulse_k, s.t, &s.x, p, &mut jumps);
         } else {
-            check(
-                &mut disagreements,
-                "sample",
-                s.seq,
-                s.t,
-                &s.x,
-                p,
-                &mut samples,
-            );
+            verdicts.check("sample", s.seq, s.t, &s.x, p, &mut samples);
         }
         let norm = |v: &[f64]| v.iter().map(|c| c * c).sum::<f64>().sqrt();
         let (nr, np) = (norm(&s.x), norm(p));
@@ -452,7 +619,7 @@ fn compare<const N: usize>(
         norms.push([s.t, nr, np]);
     }
     if let Some((t, message)) = &watched.failed_at {
-        disagreements.push(Disagreement {
+        verdicts.disagreements.push(Disagreement {
             what: "integrator",
             number: 0,
             t: *t,
@@ -464,11 +631,15 @@ fn compare<const N: usize>(
         });
         eprintln!("etic: the replay's integrator failed at t = {t}: {message}");
     }
-    let first_disagreement = disagreements.into_iter().min_by(|a, b| a.t.total_cmp(&b.t));
+    let first_disagreement = verdicts
+        .disagreements
+        .into_iter()
+        .min_by(|a, b| a.t.total_cmp(&b.t));
     ReplayOutcome {
         events: [real.events.len() as u64, watched.events.len() as u64],
         event_norm_over_line: watched.norm_over_line,
         event_states,
+        controls,
         jumps,
         samples,
         max_norm_difference,

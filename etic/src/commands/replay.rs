@@ -34,7 +34,12 @@ pub(super) fn run(args: &ReplayArgs) -> Result<u8, CliError> {
             args.file.display()
         ))
     })?;
-    let outcome = replay(&run.scenario, &real);
+    let outcome = replay(&run.scenario, &real).map_err(|detail| {
+        CliError::BadRecording(format!(
+            "{}: cannot be replayed: {detail}",
+            args.file.display()
+        ))
+    })?;
     let report = ReplayReport {
         recording: args.file.display().to_string(),
         run_id: recorded.metadata.get("run_id").cloned().unwrap_or_default(),
@@ -99,6 +104,7 @@ fn replay_text(report: &ReplayReport) -> String {
     ));
     for (name, worst) in [
         ("x(t_k) snapshotted", &o.event_states),
+        ("u_k recorded", &o.controls),
         ("state after each jump", &o.jumps),
         ("every sample", &o.samples),
     ] {

@@ -114,7 +114,10 @@ fn delay_schedule(
                 path.display()
             ))
         })?;
-    // By event number: a number missing from the recording (its record lost) has no delay.
+    real.check_events().map_err(|detail| {
+        CliError::BadRecording(format!("--delays-from {}: {detail}", path.display()))
+    })?;
+    // By event number.
     let last = real.events.iter().map(|e| e.k).max().unwrap_or(0) as usize;
     let mut delays = vec![None; last];
     for e in real.events.iter().filter(|e| e.k >= 1) {

@@ -511,3 +511,223 @@ fn a_role_started_by_hand_records_the_whole_loop() {
     );
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
+
+/// A change to each message's JSON, by topic and number on it (`None` drops it).
+type MessageChange<'a> = &'a dyn Fn(&str, u64, Value) -> Option<Value>;
+
+/// How [`rewrite`] changes a recording: each message's JSON by its topic (`None` drops it), and
+/// the run.toml attachment's text.
+struct Doctoring<'a> {
+    message: MessageChange<'a>,
+    spec: &'a dyn Fn(String) -> String,
+    compression: Option<mcap::Compression>,
+}
+
+impl Default for Doctoring<'_> {
+    fn default() -> Self {
+        Self {
+            message: &|_, _, v| Some(v),
+            spec: &|s| s,
+            compression: None,
+        }
+    }
+}
+
+/// `source` (a recording of this etic) rewritten to `target` by the mcap crate's writer, with
+/// `doctoring` applied; messages are numbered per topic from 0, as the reader's errors number
+/// them.
+fn rewrite(source: &Path, target: &Path, doctoring: &Doctoring<'_>) {
+    use mcap::records::Record;
+    use std::collections::HashMap;
+    let bytes = std::fs::read(source).unwrap();
+    let out = std::io::BufWriter::new(std::fs::File::create(target).unwrap());
+    let mut writer = mcap::WriteOptions::new()
+        .compression(doctoring.compression)
+        .chunk_size(Some(1 << 16))
+        .create(out)
+        .unwrap();
+    let (mut schemas, mut channels) = (HashMap::new(), HashMap::new());
+    let mut topics: HashMap<u16, String> = HashMap::new();
+    let mut counts: HashMap<String, u64> = HashMap::new();
+    for record in mcap::read::ChunkFlattener::new(&bytes).unwrap() {
+        match record.unwrap() {
+            Record::Schema { header, data } => {
+                let id = writer
+                    .add_schema(&header.name, &header.encoding, &data)
+                    .unwrap();
+                schemas.insert(header.id, id);
+            }
+            Record::Channel(c) => {
+                let schema = schemas.get(&c.schema_id).copied().unwrap_or(0);
+                let id = writer
+                    .add_channel(schema, &c.topic, &c.message_encoding, &c.metadata)
+                    .unwrap();
+                channels.insert(c.id, id);
+                topics.insert(c.id, c.topic);
+            }
+            Record::Message { header, data } => {
+                let topic = &topics[&header.channel_id];
+                let index = counts.entry(topic.clone()).or_default();
+                let value: Value = serde_json::from_slice(&data).unwrap();
+                let kept = (doctoring.message)(topic, *index, value);
+                *index += 1;
+                let Some(value) = kept else { continue };
+                let header = mcap::records::MessageHeader {
+                    channel_id: channels[&header.channel_id],
+                    ..header
+                };
+                let data = serde_json::to_vec(&value).unwrap();
+                writer.write_to_known_channel(&header, &data).unwrap();
+            }
+            Record::Metadata(m) => writer.write_metadata(&m).unwrap(),
+            Record::Attachment { header, data, .. } => {
+                let data = if header.name == "run.toml" {
+                    (doctoring.spec)(String::from_utf8(data.into_owned()).unwrap()).into_bytes()
+                } else {
+                    data.into_owned()
+                };
+                let attachment = mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data: std::borrow::Cow::Owned(data),
+                };
+                writer.attach(&attachment).unwrap();
+            }
+            _ => {}
+        }
+    }
+    writer.finish().unwrap();
+}
+
+/// A run of 6 model s at 10x recorded into `dir`, and its replay's verdict (it must agree).
+fn recorded_and_replayed(tag: &str, dir: &Path) -> std::path::PathBuf {
+    let file = dir.join("run.mcap");
+    recorded_run(&unique_id(tag), "10", "6", &file, &[]);
+    let (code, replay, stderr) = etic_replay(&file);
+    assert_eq!(code, Some(0), "{replay}\n{stderr}");
+    file
+}
+
+// Doctored content never agrees: a recording with every /state message removed compared nothing
+// and "agreed" (exit 0); a sample of 200 000 components under a 3-D spec made a 2.6 MB line; an
+// impulse's u, an event's k, a sample at t = -5 and the spec's tau changed all agreed. Each is
+// now refused in one short line (exit 2), or disagrees (exit 1) where the loop computed it.
+#[test]
+fn doctored_recordings_are_refused_or_disagree_never_agree() {
+    let dir = tempfile::Builder::new()
+        .prefix("etic-doctored-")
+        .tempdir()
+        .unwrap();
+    let file = recorded_and_replayed("doctor", dir.path());
+    let on = |topic: &'static str, change: &'static dyn Fn(u64, &mut Value) -> bool| {
+        move |t: &str, i: u64, mut v: Value| {
+            if t == topic {
+                return change(i, &mut v).then_some(v);
+            }
+            Some(v)
+        }
+    };
+    let no_states = on("/state", &|_, _| false);
+    let wide = on("/state", &|i, v| {
+        if i == 10 {
+            v["x"] = Value::from(vec![0.5; 200_000]);
+        }
+        true
+    });
+    let before_zero = on("/state", &|i, v| {
+        if i == 10 {
+            v["t"] = Value::from(-5.0);
+        }
+        true
+    });
+    let renumbered = on("/events", &|_, v| {
+        if v["k"] == 2 {
+            v["k"] = Value::from(7);
+        }
+        true
+    });
+    let huge_u = on("/impulse", &|_, v| {
+        if v["k"] == 2 && v["announce"] == false {
+            v["u"][0] = Value::from(1e308);
+        }
+        true
+    });
+    let refused: [(&str, MessageChange<'_>, &str); 4] = [
+        (
+            "no-states",
+            &no_states,
+            "holds no state samples of the plant",
+        ),
+        (
+            "wide",
+            &wide,
+            "message 10 on /state has vectors of 200000 components, but the recorded spec's \
+             plant has 3",
+        ),
+        ("before-zero", &before_zero, "is at t = -5"),
+        (
+            "renumbered",
+            &renumbered,
+            "is event 3, expected each of 1 to",
+        ),
+    ];
+    for (name, message, expected) in refused {
+        let target = dir.path().join(format!("{name}.mcap"));
+        let doctoring = Doctoring {
+            message,
+            ..Doctoring::default()
+        };
+        rewrite(&file, &target, &doctoring);
+        let (code, report, stderr) = etic_replay(&target);
+        assert_eq!(code, Some(2), "{name}: {report}\n{stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{name}: {stderr}");
+        assert!(stderr.len() < 400, "{name}: {} bytes", stderr.len());
+        assert!(stderr.contains(expected), "{name}: {stderr}");
+    }
+    let retimed = dir.path().join("tau.mcap");
+    let doctoring = Doctoring {
+        spec: &|s| s.replace("tau = 0.05", "tau = 0.04"),
+        ..Doctoring::default()
+    };
+    rewrite(&file, &retimed, &doctoring);
+    let (code, _, stderr) = etic_replay(&retimed);
+    assert_eq!(code, Some(2), "{stderr}");
+    assert!(
+        stderr.contains("but the recorded spec's tau is 0.04"),
+        "{stderr}"
+    );
+    let pushed = dir.path().join("huge-u.mcap");
+    let doctoring = Doctoring {
+        message: &huge_u,
+        ..Doctoring::default()
+    };
+    rewrite(&file, &pushed, &doctoring);
+    let (code, replay, stderr) = etic_replay(&pushed);
+    assert_eq!(code, Some(1), "{replay}\n{stderr}");
+    let first = &replay["first_disagreement"];
+    assert_eq!(first["what"], "control", "{first}");
+    assert_eq!(first["number"], 2, "{first}");
+    // `--delays-from` numbers its delays by event: a number near 2^64 was a vector that long.
+    let far = on("/events", &|_, v| {
+        if v["k"] == 2 {
+            v["k"] = Value::from(u64::MAX);
+        }
+        true
+    });
+    let far_file = dir.path().join("far.mcap");
+    let doctoring = Doctoring {
+        message: &far,
+        ..Doctoring::default()
+    };
+    rewrite(&file, &far_file, &doctoring);
+    let out = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["simulate", "--horizon", "5", "--delays-from"])
+        .arg(&far_file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("skip or repeat a number"), "{stderr}");
+}
