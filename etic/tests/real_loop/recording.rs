@@ -731,3 +731,59 @@ fn doctored_recordings_are_refused_or_disagree_never_agree() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert!(stderr.contains("skip or repeat a number"), "{stderr}");
 }
+
+// Other writers compress chunks by default (zstd, lz4), which etic refused as "not readable": a
+// real recording rewritten so replays as the original does. A digit of a state sample changed
+// in the file after it was written is refused naming its chunk (its CRC), not replayed.
+#[test]
+fn compressed_recordings_replay_and_a_changed_chunk_is_refused() {
+    let dir = tempfile::Builder::new()
+        .prefix("etic-compressed-")
+        .tempdir()
+        .unwrap();
+    let file = recorded_and_replayed("zstd", dir.path());
+    let (_, plain, _) = etic_replay(&file);
+    for (name, compression) in [
+        ("zstd", mcap::Compression::Zstd),
+        ("lz4", mcap::Compression::Lz4),
+    ] {
+        let target = dir.path().join(format!("{name}.mcap"));
+        let doctoring = Doctoring {
+            compression: Some(compression),
+            ..Doctoring::default()
+        };
+        rewrite(&file, &target, &doctoring);
+        let (code, replay, stderr) = etic_replay(&target);
+        assert_eq!(code, Some(0), "{name}: {replay}\n{stderr}");
+        for field in ["events", "samples", "jumps", "controls", "event_states"] {
+            assert_eq!(replay[field], plain[field], "{name}: {field}");
+        }
+    }
+    let mut bytes = std::fs::read(&file).unwrap();
+    let samples: Vec<usize> = bytes
+        .windows(5)
+        .enumerate()
+        .filter(|(_, w)| w == b"\"x\":[")
+        .map(|(i, _)| i)
+        .collect();
+    let middle = samples[samples.len() / 2];
+    let digit = middle
+        + bytes[middle..]
+            .iter()
+            .position(|b| (b'1'..=b'9').contains(b))
+            .unwrap();
+    bytes[digit] = if bytes[digit] == b'9' {
+        b'1'
+    } else {
+        bytes[digit] + 1
+    };
+    let changed = dir.path().join("changed.mcap");
+    std::fs::write(&changed, &bytes).unwrap();
+    let (code, report, stderr) = etic_replay(&changed);
+    assert_eq!(code, Some(2), "{report}\n{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.contains("chunk ") && stderr.contains("CRC is 0x"),
+        "{stderr}"
+    );
+}
