@@ -79,18 +79,40 @@ pub fn read_records(
     check_magics(&file, len).map_err(|e| e.at(&name))?;
     file.seek(std::io::SeekFrom::Start(MAGIC.len() as u64))
         .map_err(|e| Fault::Io(e).at(&name))?;
-    let mut walk = FileWalk {
-        input: BufReader::with_capacity(1 << 16, file),
-        pos: MAGIC.len() as u64,
-        end: len - MAGIC.len() as u64,
-        data_crc: Some(crc32fast::Hasher::new()),
-        body: Vec::new(),
-        chunks: 0,
-    };
-    if let Some(hasher) = walk.data_crc.as_mut() {
-        hasher.update(MAGIC);
-    }
+    let mut walk = FileWalk::new(file, len - MAGIC.len() as u64, false);
     walk.run(visit).map_err(|e| e.at(&name))
+}
+
+/// The messages per topic of a file cut short (a recording's partial file: a killed run's, or
+/// one whose disk filled), up to its last whole record: what a reader of it gets.
+pub fn messages_up_to_the_cut(path: &Path) -> Result<BTreeMap<String, u64>, ReadError> {
+    use std::os::unix::fs::FileExt as _;
+    let name = path.display().to_string();
+    let (mut file, len) = open_regular(path).map_err(|e| e.at(&name))?;
+    let mut head = [0u8; 8];
+    if file.read_exact_at(&mut head, 0).is_err() || &head != MAGIC {
+        return Err(ReadError::NotMcap { path: name });
+    }
+    file.seek(std::io::SeekFrom::Start(MAGIC.len() as u64))
+        .map_err(|e| Fault::Io(e).at(&name))?;
+    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
+    let mut counts: BTreeMap<String, u64> = BTreeMap::new();
+    let mut walk = FileWalk::new(file, len, true);
+    walk.run(&mut |record| {
+        match record {
+            McapRecord::Channel { id, topic } => {
+                topics.insert(id, topic.to_string());
+            }
+            McapRecord::Message { channel_id, .. } => {
+                let topic = topics.get(&channel_id).cloned().unwrap_or_default();
+                *counts.entry(topic).or_default() += 1;
+            }
+            _ => {}
+        }
+        Ok(())
+    })
+    .map_err(|e| e.at(&name))?;
+    Ok(counts)
 }
 
 /// What is wrong with the file, before the reader names it.
@@ -187,6 +209,25 @@ struct FileWalk<R> {
     data_crc: Option<crc32fast::Hasher>,
     body: Vec<u8>,
     chunks: u64,
+    /// The file may end anywhere: a record cut by its end ends the walk, as a footer does.
+    cut_short: bool,
+}
+
+impl FileWalk<BufReader<std::fs::File>> {
+    /// The walk of `file`, positioned after the opening magic, up to byte `end`.
+    fn new(file: std::fs::File, end: u64, cut_short: bool) -> Self {
+        let mut data_crc = crc32fast::Hasher::new();
+        data_crc.update(MAGIC);
+        Self {
+            input: BufReader::with_capacity(1 << 16, file),
+            pos: MAGIC.len() as u64,
+            end,
+            data_crc: Some(data_crc),
+            body: Vec::new(),
+            chunks: 0,
+            cut_short,
+        }
+    }
 }
 
 impl<R: Read> FileWalk<R> {
@@ -198,6 +239,9 @@ impl<R: Read> FileWalk<R> {
         loop {
             let at = self.pos;
             let left = self.end - at;
+            if self.cut_short && left < RECORD_HEADER {
+                return Ok(());
+            }
             if left < RECORD_HEADER {
                 return Err(malformed(format!(
                     "no footer: {left} bytes at byte {at} before the closing magic, too few for \
@@ -216,6 +260,9 @@ impl<R: Read> FileWalk<R> {
                 return Err(malformed(format!(
                     "the record at byte {at} has opcode 0, which MCAP reserves as invalid"
                 )));
+            }
+            if self.cut_short && len > left - RECORD_HEADER {
+                return Ok(());
             }
             if len > left - RECORD_HEADER {
                 return Err(malformed(format!(

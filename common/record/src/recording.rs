@@ -95,11 +95,39 @@ pub enum RecordError {
     /// A thread of the recorder could not be started.
     #[error("cannot start the recorder's threads: {0}")]
     Spawn(#[source] std::io::Error),
-    /// The finished file could not be put on disk or in place.
+    /// The finished file could not be put on disk.
     #[error("finishing the recording {path} failed: {source}")]
     Finish {
         /// The file.
         path: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The finished file could not be renamed into place: it is kept under its partial name.
+    #[error(
+        "the recording is complete in {partial} but could not be renamed to {path}: {source}; \
+         it is kept there"
+    )]
+    Rename {
+        /// Where the finished recording is.
+        partial: String,
+        /// Where it was to go.
+        path: String,
+        /// The OS error.
+        #[source]
+        source: std::io::Error,
+    },
+    /// The disk the recording is written to is full.
+    #[error(
+        "the disk holding {dir} is full ({source}): the recording stopped there; what it holds \
+         up to its last whole chunk is kept in {partial}"
+    )]
+    DiskFull {
+        /// The directory of the recording.
+        dir: String,
+        /// The partial file kept.
+        partial: String,
         /// The OS error.
         #[source]
         source: std::io::Error,
@@ -133,6 +161,10 @@ pub struct RecordingCounts {
     /// state fault dropped before they were sent).
     #[serde(default)]
     pub samples_missing: u64,
+    /// Why the recording stopped before the run's end, if it did: `file` is then the partial
+    /// file kept, and `messages` what it holds up to its last whole chunk (read back from it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub failure: Option<String>,
 }
 
 /// The name of the status file a recording keeps in the run directory while it runs.
@@ -183,9 +215,22 @@ struct Losses {
 
 impl Sink {
     fn error(&self, source: mcap::McapError) -> RecordError {
-        RecordError::Write {
-            path: self.path.display().to_string(),
-            source,
+        let partial = self.path.display().to_string();
+        match source {
+            mcap::McapError::Io(e)
+                if matches!(e.raw_os_error(), Some(libc::ENOSPC | libc::EDQUOT)) =>
+            {
+                let dir = self.path.parent().unwrap_or(Path::new("."));
+                RecordError::DiskFull {
+                    dir: dir.display().to_string(),
+                    partial,
+                    source: e,
+                }
+            }
+            source => RecordError::Write {
+                path: partial,
+                source,
+            },
         }
     }
 
@@ -253,15 +298,21 @@ impl Sink {
     }
 
     /// Writes what the queue holds until the tap thread hangs up, closing a chunk every
-    /// [`CHUNK_PERIOD`].
-    fn drain(mut self, queue: Receiver<Entry>) -> Result<Self, RecordError> {
+    /// [`CHUNK_PERIOD`]; hands itself back with the error that stopped it, if one did (the
+    /// partial file is still to be named and read back).
+    fn drain(mut self, queue: Receiver<Entry>) -> (Self, Result<(), RecordError>) {
+        let drained = self.write_queue(queue);
+        (self, drained)
+    }
+
+    fn write_queue(&mut self, queue: Receiver<Entry>) -> Result<(), RecordError> {
         let mut chunk_closes = monotonic_ns() + CHUNK_PERIOD.as_nanos() as u64;
         loop {
             let wait = chunk_closes.saturating_sub(monotonic_ns());
             match queue.recv_timeout(Duration::from_nanos(wait)) {
                 Ok(entry) => self.write_entry(&entry)?,
                 Err(RecvTimeoutError::Timeout) => {}
-                Err(RecvTimeoutError::Disconnected) => return Ok(self),
+                Err(RecvTimeoutError::Disconnected) => return Ok(()),
             }
             if monotonic_ns() >= chunk_closes {
                 let flushed = self.writer.flush();
@@ -299,7 +350,7 @@ pub struct Recording {
     stop: Arc<AtomicBool>,
     losses: Arc<Losses>,
     taps: Option<JoinHandle<Result<(), RecordError>>>,
-    writer: Option<JoinHandle<Result<Sink, RecordError>>>,
+    writer: Option<JoinHandle<(Sink, Result<(), RecordError>)>>,
     /// The sink once the run's messages are all written (after [`Recording::stop`]).
     sink: Option<Sink>,
     /// What made the recording fail during the run, once `stop` found it.
@@ -453,7 +504,9 @@ impl Recording {
         let writer = self.writer.take().map(|w| w.join());
         let stopped: Result<(), RecordError> = (|| {
             if let Some(writer) = writer {
-                self.sink = Some(writer.map_err(|_| RecordError::Thread("writer"))??);
+                let (sink, drained) = writer.map_err(|_| RecordError::Thread("writer"))?;
+                self.sink = Some(sink);
+                drained?;
             }
             if let Some(taps) = taps {
                 taps.map_err(|_| RecordError::Thread("taps"))??;
@@ -475,14 +528,15 @@ impl Recording {
         record: &impl Serialize,
     ) -> Result<(), RecordError> {
         match self.sink.as_mut() {
-            Some(sink) => sink.write(topic, monotonic_ns, record),
-            None => Ok(()),
+            Some(sink) if self.failure.is_none() => sink.write(topic, monotonic_ns, record),
+            _ => Ok(()),
         }
     }
 
-    /// What the recording holds so far (after [`Recording::stop`]: all its messages).
+    /// What the recording holds so far (after [`Recording::stop`]: all its messages). Of one
+    /// that failed, the partial file and what it holds, read back from it.
     pub fn counts(&self) -> RecordingCounts {
-        RecordingCounts {
+        let mut counts = RecordingCounts {
             file: self.path.display().to_string(),
             messages: self
                 .sink
@@ -492,17 +546,23 @@ impl Recording {
             queue_drops: self.losses.queue_drops.load(Ordering::Relaxed),
             tap_drops: 0,
             samples_missing: self.losses.samples_missing.load(Ordering::Relaxed),
+            failure: self.failure.clone(),
+        };
+        if let (Some(_), Some(partial)) = (&self.failure, &self.partial) {
+            counts.file = partial.display().to_string();
+            counts.messages = crate::mcap_file::messages_up_to_the_cut(partial).unwrap_or_default();
         }
+        counts
     }
 
     /// Attaches the run's report, writes the file's summary and puts the file in place.
     pub fn finish(mut self, report_json: &[u8]) -> Result<PathBuf, RecordError> {
         self.stop()?;
+        if let Some(failure) = self.failure.take() {
+            return Err(RecordError::Failed(failure));
+        }
         let Some(mut sink) = self.sink.take() else {
-            let failure = self.failure.take();
-            return Err(RecordError::Failed(
-                failure.unwrap_or_else(|| "the writer ended".into()),
-            ));
+            return Err(RecordError::Failed("the writer ended".into()));
         };
         sink.attach("report.json", "application/json", report_json)?;
         let finished = sink.writer.finish();
@@ -518,9 +578,16 @@ impl Recording {
         };
         flushed.map_err(finish_error)?;
         if let Some(partial) = self.partial.take() {
-            partial
-                .persist(&self.path)
-                .map_err(|e| finish_error(e.error))?;
+            if let Err(e) = partial.persist(&self.path) {
+                // The finished recording stays where it is, named, rather than going with the
+                // temporary name's guard.
+                let kept = e.path.keep().map_err(|k| finish_error(k.error))?;
+                return Err(RecordError::Rename {
+                    partial: kept.display().to_string(),
+                    path: self.path.display().to_string(),
+                    source: e.error,
+                });
+            }
         }
         Ok(self.path.clone())
     }

@@ -787,3 +787,189 @@ fn compressed_recordings_replay_and_a_changed_chunk_is_refused() {
         "{stderr}"
     );
 }
+
+/// The messages per topic in the whole chunks of `file` (cut short anywhere), as the mcap
+/// crate's reader finds them: what any reader of a partial recording gets.
+fn messages_in_whole_chunks(file: &Path) -> std::collections::BTreeMap<String, u64> {
+    use mcap::records::Record;
+    let bytes = std::fs::read(file).unwrap();
+    let options = mcap::read::Options::IgnoreEndMagic.into();
+    let mut topics = std::collections::HashMap::new();
+    let mut counts = std::collections::BTreeMap::new();
+    for record in mcap::read::LinearReader::new_with_options(&bytes, options).unwrap() {
+        let Ok(Record::Chunk { header, data }) = record else {
+            if record.is_err() {
+                break;
+            }
+            continue;
+        };
+        for inner in mcap::read::ChunkReader::new(header, &data).unwrap() {
+            match inner.unwrap() {
+                Record::Channel(c) => {
+                    topics.insert(c.id, c.topic);
+                }
+                Record::Message { header, .. } => {
+                    *counts
+                        .entry(topics[&header.channel_id].clone())
+                        .or_default() += 1;
+                }
+                _ => {}
+            }
+        }
+    }
+    counts
+}
+
+/// The one `.partial` file in `dir`, if there is one.
+fn partial_in(dir: &Path) -> Option<std::path::PathBuf> {
+    std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .find(|p| p.to_string_lossy().ends_with(".partial"))
+}
+
+// A final rename that failed (here: a directory put where the recording goes, during the run)
+// deleted the recording with its temporary name. The finished file is kept under its partial
+// name, named in the error, and replays.
+#[test]
+fn a_failed_final_rename_keeps_the_recording_and_names_it() {
+    let id = unique_id("rename");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-rename-")
+        .tempdir()
+        .unwrap();
+    let file = dir.path().join("run.mcap");
+    let file_arg = file.to_str().unwrap().to_string();
+    let args = [
+        "--speed",
+        "10",
+        "--horizon",
+        "8",
+        "--run-id",
+        &id,
+        "--quiet",
+        "--record",
+        &file_arg,
+    ];
+    let child = etic_run(&args);
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while partial_in(dir.path()).is_none() {
+        assert!(Instant::now() < deadline, "no partial file appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    std::fs::create_dir(&file).unwrap();
+    std::fs::write(file.join("occupied"), b"").unwrap();
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let partial = partial_in(dir.path()).expect("the partial file is kept");
+    let line = stderr.lines().last().unwrap();
+    assert!(
+        line.contains(&format!(
+            "the recording is complete in {} but could not be renamed to {}",
+            partial.display(),
+            file.display()
+        )),
+        "{stderr}"
+    );
+    let (code, replay, stderr) = etic_replay(&partial);
+    assert_eq!(code, Some(0), "{replay}\n{stderr}");
+    next_run_leaves_nothing(&id);
+}
+
+/// A tmpfs of `size` mounted on a private directory, unmounted when dropped; `Err` says why
+/// none could be mounted (not root, no mount namespace rights).
+struct SmallDisk {
+    dir: tempfile::TempDir,
+}
+
+impl SmallDisk {
+    fn mount(size: &str) -> Result<Self, String> {
+        let dir = tempfile::Builder::new()
+            .prefix("etic-full-")
+            .tempdir()
+            .unwrap();
+        let out = Command::new("mount")
+            .args([
+                "-t",
+                "tmpfs",
+                "-o",
+                &format!("size={size},mode=0700"),
+                "tmpfs",
+            ])
+            .arg(dir.path())
+            .output()
+            .map_err(|e| format!("mount: {e}"))?;
+        if !out.status.success() {
+            return Err(format!(
+                "mount -t tmpfs failed: {}",
+                String::from_utf8_lossy(&out.stderr).trim()
+            ));
+        }
+        Ok(Self { dir })
+    }
+}
+
+impl Drop for SmallDisk {
+    fn drop(&mut self) {
+        let _ = Command::new("umount").arg(self.dir.path()).status();
+    }
+}
+
+// A disk that fills while recording: the error names the full disk, the partial file stays and
+// reads up to its last whole chunk, and the report's `recording` says exactly what that holds.
+#[test]
+fn a_full_disk_while_recording_keeps_the_partial_and_says_what_it_holds() {
+    let disk = match SmallDisk::mount("512k") {
+        Ok(disk) => disk,
+        Err(reason) => {
+            eprintln!("skipped: {reason}");
+            return;
+        }
+    };
+    let id = unique_id("diskfull");
+    let file = disk.dir.path().join("run.mcap");
+    let args = [
+        "--speed",
+        "10",
+        "--horizon",
+        "20",
+        "--run-id",
+        &id,
+        "--json",
+        "--record",
+        file.to_str().unwrap(),
+    ];
+    let out = wait_with_timeout(etic_run(&args), Duration::from_secs(90));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let dir = disk.dir.path().display().to_string();
+    let last = stderr.lines().last().unwrap();
+    assert!(
+        last.contains(&format!("the disk holding {dir} is full")),
+        "{stderr}"
+    );
+    let report = json(&out);
+    let recording = &report["recording"];
+    let partial = std::path::PathBuf::from(recording["file"].as_str().unwrap());
+    assert_eq!(
+        partial_in(disk.dir.path()).as_ref(),
+        Some(&partial),
+        "{recording}"
+    );
+    assert!(last.contains(&partial.display().to_string()), "{stderr}");
+    assert!(
+        recording["failure"].as_str().unwrap().contains("is full"),
+        "{recording}"
+    );
+    let on_disk = messages_in_whole_chunks(&partial);
+    assert!(
+        on_disk.get("/state").copied().unwrap_or(0) > 0,
+        "{on_disk:?}"
+    );
+    let said: std::collections::BTreeMap<String, u64> =
+        serde_json::from_value(recording["messages"].clone()).unwrap();
+    assert_eq!(said, on_disk, "{recording}");
+    assert!(!file.exists());
+    next_run_leaves_nothing(&id);
+}
