@@ -30,7 +30,7 @@ def main():
     with open(args.source, "rb") as f, open(args.target, "wb") as out:
         reader = make_reader(f)
         summary = reader.get_summary()
-        # Uncompressed, as etic writes: etic reads no compressed chunks.
+        # Uncompressed, as etic writes.
         writer = Writer(out, compression=CompressionType.NONE)
         header = reader.get_header()
         writer.start(header.profile, header.library)
