@@ -12,17 +12,16 @@ use etic_role::ProcessStatus;
 /// A child's report as the launcher reads it: every field but the role's own part, which stays
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
+use crate::child_output::{CapturedOutput, FollowedPipe};
 use etic_common::ipc::run::{resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{FaultProcess, ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 use std::collections::HashSet;
-use std::io::Read;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
-use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
 /// Grace period between SIGTERM and SIGKILL when the launcher tears a run down.
@@ -232,8 +231,21 @@ pub struct ChildOutcome {
     pub life: u32,
     /// It was killed by a scheduled `--kill` fault (and restarted).
     pub killed_by_fault: bool,
-    /// What it printed on stderr.
+    /// What it printed on stderr: the end of it, after a line saying how much came before if the
+    /// launcher dropped some.
     pub stderr: String,
+    /// What the launcher dropped of its output.
+    pub output_dropped: OutputDropped,
+}
+
+/// How many bytes of a child's output the launcher dropped, keeping only the end of each stream
+/// ([`crate::child_output::TAIL_LIMIT`]) and its report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize)]
+pub struct OutputDropped {
+    /// Of its stdout.
+    pub stdout: u64,
+    /// Of its stderr.
+    pub stderr: u64,
 }
 
 /// What the launcher saw.
@@ -306,8 +318,10 @@ pub struct BridgeOutcome {
     pub signal: Option<i32>,
     /// Its report, if it printed one.
     pub report: Option<BridgeReport>,
-    /// What it printed on stderr.
+    /// What it printed on stderr (the end of it, as a role's).
     pub stderr: String,
+    /// What the launcher dropped of its output.
+    pub output_dropped: OutputDropped,
     /// Which life of the host's bridge it was: 0, then one more after each `--kill`.
     pub life: u32,
     /// A `--kill` fault ended it.
@@ -355,8 +369,10 @@ struct Running {
     /// `trigger`, or with replicas `trigger.1`: in every message about it.
     name: String,
     child: Child,
-    stdout: Option<Drained>,
-    stderr: Option<Drained>,
+    stdout: Option<FollowedPipe>,
+    stderr: Option<FollowedPipe>,
+    /// Bytes of its stdout dropped before the tail the launcher kept.
+    stdout_dropped: u64,
     status: Option<std::process::ExitStatus>,
     /// The launcher itself sent it SIGTERM or SIGKILL.
     stopped_by_launcher: bool,
@@ -429,8 +445,8 @@ impl Running {
             role: member.binary(),
             source,
         })?;
-        let stdout = child.stdout.take().map(drain);
-        let stderr = child.stderr.take().map(drain);
+        let stdout = child.stdout.take().map(FollowedPipe::start);
+        let stderr = child.stderr.take().map(FollowedPipe::start);
         Ok(Self {
             member,
             replica,
@@ -438,6 +454,7 @@ impl Running {
             child,
             stdout,
             stderr,
+            stdout_dropped: 0,
             status: None,
             stopped_by_launcher: false,
             life,
@@ -461,13 +478,10 @@ impl Running {
         if matches!(self.member, Member::Bridge(_)) {
             return;
         }
-        if let Some(h) = self.stdout.take() {
-            let text = h.text();
-            // A plant of the user's own may print other lines before its report.
-            self.report = serde_json::from_str(text.trim()).ok().or_else(|| {
-                let last = text.lines().rev().find(|l| !l.trim().is_empty())?;
-                serde_json::from_str(last).ok()
-            });
+        if let Some(pipe) = self.stdout.take() {
+            let output = pipe.finish();
+            self.stdout_dropped = output.dropped;
+            self.report = output.report();
         }
     }
 
@@ -526,47 +540,6 @@ impl Running {
                 .is_some_and(|state| state == "T" || state == "t")
         })
     }
-}
-
-/// How long a child's pipes are read on after it exited: what it wrote is in the pipe by then,
-/// and a process it left behind (a plant command's `helper &`) may hold the pipe open for ever.
-const PIPE_GRACE: Duration = Duration::from_secs(1);
-
-/// A child's pipe, read on a thread of its own: a report larger than the pipe buffer would
-/// otherwise block the child before it exits.
-struct Drained {
-    text: Arc<Mutex<Vec<u8>>>,
-    /// Disconnected when the reader has met the end of the pipe.
-    closed: std::sync::mpsc::Receiver<()>,
-}
-
-impl Drained {
-    /// What was read, once the pipe closed or, after the child exited, `PIPE_GRACE` has passed
-    /// (the reader is then left to whoever holds the pipe, not waited for).
-    fn text(self) -> String {
-        let _ = self.closed.recv_timeout(PIPE_GRACE);
-        let text = self.text.lock().unwrap_or_else(|p| p.into_inner());
-        String::from_utf8_lossy(&text).into_owned()
-    }
-}
-
-fn drain(mut pipe: impl Read + Send + 'static) -> Drained {
-    let text = Arc::new(Mutex::new(Vec::new()));
-    let into = Arc::clone(&text);
-    let (closing, closed) = std::sync::mpsc::channel::<()>();
-    std::thread::spawn(move || {
-        let _closing = closing;
-        let mut chunk = [0u8; 8192];
-        while let Ok(n) = pipe.read(&mut chunk) {
-            if n == 0 {
-                break;
-            }
-            into.lock()
-                .unwrap_or_else(|p| p.into_inner())
-                .extend_from_slice(&chunk[..n]);
-        }
-    });
-    Drained { text, closed }
 }
 
 /// Whether `path` is a file someone may execute.
@@ -1517,9 +1490,17 @@ impl<'a> Supervisor<'a> {
     fn collect_children(&mut self) -> (Vec<ChildOutcome>, Vec<BridgeOutcome>) {
         let (mut children, mut bridges) = (Vec::new(), Vec::new());
         for mut r in std::mem::take(&mut self.running) {
-            let stdout = r.stdout.take().map(Drained::text).unwrap_or_default();
-            let stderr = r.stderr.take().map(Drained::text).unwrap_or_default();
+            let stdout = r.stdout.take().map(FollowedPipe::finish);
+            let stderr = r
+                .stderr
+                .take()
+                .map(FollowedPipe::finish)
+                .unwrap_or_default();
             let status = r.status.take();
+            let output = OutputDropped {
+                stdout: stdout.as_ref().map_or(r.stdout_dropped, |o| o.dropped),
+                stderr: stderr.dropped,
+            };
             let role = match r.member {
                 Member::Role(role) => role,
                 Member::Bridge(side) => {
@@ -1529,16 +1510,17 @@ impl<'a> Supervisor<'a> {
                         pid: r.child.id(),
                         exit_code: status.and_then(|s| s.code()),
                         signal: status.and_then(|s| s.signal()),
-                        report: serde_json::from_str(stdout.trim()).ok(),
-                        stderr,
+                        report: stdout.as_ref().and_then(CapturedOutput::report),
+                        stderr: stderr.text_with_notice(),
+                        output_dropped: output,
                         life: r.life,
                         killed_by_fault: r.killed_by_fault,
                     });
                     continue;
                 }
             };
-            if !stdout.is_empty() {
-                r.report = serde_json::from_str(stdout.trim()).ok();
+            if stdout.is_some() {
+                r.report = stdout.as_ref().and_then(CapturedOutput::report);
             }
             let report = r.report.take();
             if let (Some(rep), None) = (&report, &self.failure) {
@@ -1554,7 +1536,8 @@ impl<'a> Supervisor<'a> {
                 exit_code: status.and_then(|s| s.code()),
                 signal: status.and_then(|s| s.signal()),
                 report,
-                stderr,
+                stderr: stderr.text_with_notice(),
+                output_dropped: output,
                 stopped_by_launcher: r.stopped_by_launcher,
                 life: r.life,
                 killed_by_fault: r.killed_by_fault,

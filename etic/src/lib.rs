@@ -1,10 +1,11 @@
 //! The etic command's library: the one-process closed loop in virtual time ([`closed_loop`]),
-//! the launcher of the real loop ([`launch`], [`run_dir`], [`progress`]), the reports
-//! ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the replay of a recording
-//! ([`replay`]), the view of a running loop ([`watch`]), the figures
+//! the launcher of the real loop ([`launch`], [`child_output`], [`run_dir`], [`progress`]), the
+//! reports ([`report`]), the parameter sweep over simulated reports ([`sweep`]), the replay of a
+//! recording ([`replay`]), the view of a running loop ([`watch`]), the figures
 //! ([`figures`]), the output checks ([`output_paths`]) and the command line over them
 //! ([`commands`]). `main.rs` only parses flags and maps outcomes to exit codes.
 
+pub mod child_output;
 pub mod closed_loop;
 pub mod commands;
 pub mod figures;

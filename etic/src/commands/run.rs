@@ -103,6 +103,15 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         for line in child.stderr.lines() {
             eprintln!("  [{}] {line}", child.role.as_str());
         }
+        if child.output_dropped.stdout > 0 {
+            eprintln!(
+                "  [{}] ({} bytes of its stdout dropped: etic keeps its report and the last {} \
+                 KiB)",
+                child.role.as_str(),
+                child.output_dropped.stdout,
+                crate::child_output::TAIL_LIMIT / 1024
+            );
+        }
     }
     for bridge in launched.network.iter().flat_map(|n| &n.bridges) {
         for line in bridge.stderr.lines() {

@@ -153,6 +153,9 @@ pub struct ProcessEntry {
     /// How its loop was scheduled, as it reported (`fifo 10` under `--realtime`, `normal nice
     /// -10`); `null` for a process that reported none (a plant of the user's own).
     pub scheduling: Option<String>,
+    /// Bytes of its stdout and stderr the launcher dropped: it keeps the end of each stream and
+    /// the report, so that a process writing without end costs no memory.
+    pub output_dropped: crate::launch::OutputDropped,
 }
 
 /// The process faults of the run and what the launcher did about each.
@@ -1123,6 +1126,7 @@ fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
             life: c.life,
             killed_by_fault: c.killed_by_fault,
             scheduling: c.report.as_ref().and_then(|r| r.scheduling.clone()),
+            output_dropped: c.output_dropped,
         })
         .collect()
 }

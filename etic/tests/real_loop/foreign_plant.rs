@@ -556,3 +556,99 @@ fn a_helper_the_plant_command_leaves_running_does_not_hold_the_run_up() {
     assert!(r["impulses"].as_u64().unwrap() >= 1, "{}", r["impulses"]);
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
+
+/// Waits for `child` as [`wait_with_timeout`] does, and returns with its output the largest
+/// resident set, in KiB, of it and each process it waited for (`ru_maxrss` of wait4).
+fn wait_with_max_rss(
+    mut child: std::process::Child,
+    limit: Duration,
+) -> (std::process::Output, i64) {
+    use std::io::Read;
+    let read_on = |mut pipe: Box<dyn Read + Send>| {
+        std::thread::spawn(move || {
+            let mut bytes = Vec::new();
+            let _ = pipe.read_to_end(&mut bytes);
+            bytes
+        })
+    };
+    let stdout = read_on(Box::new(child.stdout.take().unwrap()));
+    let stderr = read_on(Box::new(child.stderr.take().unwrap()));
+    let pid = child.id() as libc::pid_t;
+    let deadline = std::time::Instant::now() + limit;
+    let (status, usage) = loop {
+        let mut status = 0;
+        // SAFETY: wait4 on our own child, writing into the zeroed struct we own.
+        let (reaped, usage) = unsafe {
+            let mut usage: libc::rusage = std::mem::zeroed();
+            let reaped = libc::wait4(pid, &mut status, libc::WNOHANG, &mut usage);
+            (reaped, usage)
+        };
+        if reaped == pid {
+            break (status, usage);
+        }
+        if std::time::Instant::now() > deadline {
+            let _ = child.kill();
+            panic!("timed out after {limit:?}");
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    use std::os::unix::process::ExitStatusExt;
+    let output = std::process::Output {
+        status: std::process::ExitStatus::from_raw(status),
+        stdout: stdout.join().unwrap(),
+        stderr: stderr.join().unwrap(),
+    };
+    (output, usage.ru_maxrss)
+}
+
+// A plant command whose helper floods the plant's stdout (`yes`), before and after its report:
+// the launcher keeps the end of the stream and the report, at no cost in memory, and the run
+// ends at its time (`yes garbage` grew the launcher to 10.3 GB in 36 s, and a 0.2 s run took
+// 39 s; issue 24, item 3).
+#[test]
+fn a_helper_flooding_the_plants_stdout_costs_no_memory_and_keeps_its_report() {
+    let id = unique_id("flood");
+    let command = format!(
+        "yes garbage & exec {} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
+        role_bin("plant").display()
+    );
+    let args = [
+        "--run-id",
+        &id,
+        "--json",
+        "--plant-cmd",
+        &command,
+        "--speed",
+        "1",
+        "--horizon",
+        "3",
+    ];
+    let started = std::time::Instant::now();
+    let (out, max_rss_kib) = wait_with_max_rss(etic_run(&args), Duration::from_secs(120));
+    let took = started.elapsed();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    // 3 s of model time at speed 1 and a second's grace per pipe.
+    assert!(took < Duration::from_secs(30), "{took:?}: {stderr}");
+    // A launcher that held the flood grew by a few hundred MB a second; the largest process of
+    // the run (a role's debug binary or the launcher) is some tens of MB.
+    assert!(max_rss_kib < 150 * 1024, "{max_rss_kib} KiB: {stderr}");
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    let r = json(&out);
+    assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
+    let plant = &r["processes"][0];
+    assert_eq!(plant["role"], "plant", "{plant}");
+    // The flood was dropped, and said to be.
+    assert!(
+        plant["output_dropped"]["stdout"].as_u64().unwrap() > 1 << 20,
+        "{plant}"
+    );
+    assert!(stderr.contains("bytes of its stdout dropped"), "{stderr}");
+    // The plant's report was read through the flood: its own histograms are the run's.
+    assert_eq!(plant["status"]["kind"], "completed", "{plant}");
+    assert!(
+        r["histograms"]["plant.impulse"]["count"].as_u64().unwrap() >= 1,
+        "{}",
+        r["histograms"]
+    );
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
