@@ -208,6 +208,32 @@ pub struct ProcessFaultRecord {
     pub skipped: Option<String>,
 }
 
+/// A replica that died by a signal from outside the run while its peer ran on (hot standby):
+/// the run goes on, and the replica is started again as after a `--kill`.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct ReplicaCrash {
+    /// Its name, `trigger.1`.
+    pub process: String,
+    /// Its pid.
+    pub pid: u32,
+    /// The signal that killed it, or that it caught and stopped on.
+    pub signal: Option<i32>,
+    /// Model time it was seen dead.
+    pub at: Option<f64>,
+    /// What ended it, in words.
+    pub message: String,
+    /// The pid of its next life.
+    pub new_pid: Option<u32>,
+    /// Model time its next life was started.
+    pub back_at: Option<f64>,
+    /// Why it was not started again, if it was not.
+    pub not_restarted: Option<String>,
+}
+
+/// Wall seconds a restarted process needs to rejoin the run: one started again later than that
+/// before the horizon would miss the end of the run and hang its peers.
+pub const RESTART_REJOIN_WALL_S: f64 = 0.2;
+
 /// What one child did.
 #[derive(Debug, Clone)]
 pub struct ChildOutcome {
@@ -267,6 +293,8 @@ pub struct LaunchOutcome {
     pub cleaned_dead_nodes: u64,
     /// What became of each scheduled process fault.
     pub process_faults: Vec<ProcessFaultRecord>,
+    /// The replicas killed from outside the run that their peers outlived.
+    pub replica_crashes: Vec<ReplicaCrash>,
     /// The signal that stopped the launcher itself, when `interrupted` by one.
     pub stop_signal: Option<i32>,
     /// The accounting read back from the journals.
@@ -1021,6 +1049,8 @@ struct Supervisor<'a> {
     /// Every life of every role, and the bridges, in the order they were spawned.
     running: Vec<Running>,
     faults: Vec<ProcessFaultRecord>,
+    /// Replicas killed from outside whose peers carried the loop on.
+    crashes: Vec<ReplicaCrash>,
     watch: Watch,
     started: u64,
     cpu_before: f64,
@@ -1068,6 +1098,7 @@ impl<'a> Supervisor<'a> {
                     skipped: None,
                 })
                 .collect(),
+            crashes: Vec::new(),
             watch: Watch {
                 plant: JournalTail::new(
                     journals.journal_of(&ctx.settings.process_name(Role::Plant, 0)),
@@ -1189,32 +1220,104 @@ impl<'a> Supervisor<'a> {
         Ok(pid)
     }
 
-    /// Reaps the children that ended and names the first that ended unbidden; returns whether
-    /// any is still running.
+    /// Reaps the children that ended and names the first that ended unbidden, unless it is a
+    /// replica killed from outside whose peer carries on; returns whether any is still running.
     fn poll_children(&mut self) -> bool {
-        for r in &mut self.running {
+        let mut unbidden = Vec::new();
+        for (i, r) in self.running.iter_mut().enumerate() {
             if r.status.is_none() {
                 if let Ok(Some(status)) = r.child.try_wait() {
                     r.ended(status, self.watch.clock);
                     // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
                     // a stop asked for, even before the launcher's loop has seen its own flag.
                     let asked = self.interrupted || stop_requested() || r.stopped_by_launcher;
-                    if self.failure.is_none() && !asked {
-                        if let Some(why) = r.unbidden_end() {
-                            let from_outside = status.signal().is_some()
-                                || r.report
-                                    .as_ref()
-                                    .is_some_and(|rep| rep.status == ProcessStatus::Interrupted);
-                            if from_outside {
-                                self.cause = Some((r.child.id(), why.clone()));
-                            }
-                            self.failure = Some(why);
-                        }
+                    if let (Some(why), false) = (r.unbidden_end(), asked) {
+                        let from_outside = status.signal().is_some()
+                            || r.report
+                                .as_ref()
+                                .is_some_and(|rep| rep.status == ProcessStatus::Interrupted);
+                        unbidden.push((i, why, from_outside));
                     }
                 }
             }
         }
+        for (i, why, from_outside) in unbidden {
+            if self.failure.is_some() {
+                break;
+            }
+            if from_outside && self.standby_carries_on(i) {
+                self.survive_replica_crash(i, why);
+                continue;
+            }
+            if from_outside {
+                self.cause = Some((self.running[i].child.id(), why.clone()));
+            }
+            self.failure = Some(why);
+        }
         !self.running.iter().all(|r| r.status.is_some())
+    }
+
+    /// Whether the loop goes on without the ended child `i`: it is one replica of a role whose
+    /// other replica runs (not paused or stopped), in a mid-run on one host (across hosts a
+    /// bridge ends the run when a process it stands in for leaves) and not a plant of the user's
+    /// own (which keeps no journal to start again from).
+    fn standby_carries_on(&self, i: usize) -> bool {
+        let dead = &self.running[i];
+        let Member::Role(role) = dead.member else {
+            return false;
+        };
+        let restartable = !(role == Role::Plant && self.foreign_plant.is_some());
+        let peer_runs = self.running.iter().any(|r| {
+            r.member == dead.member
+                && r.replica != dead.replica
+                && r.is_running()
+                && r.paused_until.is_none()
+                && r.stopped_since.is_none()
+        });
+        self.watch.clock.is_some()
+            && !self.ctx.settings.hosts
+            && self.ctx.settings.replicas_of(role) > 1
+            && restartable
+            && peer_runs
+    }
+
+    /// Records the crash of the replica `i` its peer outlives and starts its next life, as a
+    /// `--kill` would, unless the run is too near its end for it to rejoin.
+    fn survive_replica_crash(&mut self, i: usize, message: String) {
+        let dead = &self.running[i];
+        let signal = dead
+            .status
+            .and_then(|s| s.signal())
+            .or(dead.report.as_ref().and_then(|r| r.stop_signal));
+        let mut crash = ReplicaCrash {
+            process: dead.name.clone(),
+            pid: dead.child.id(),
+            signal,
+            at: dead.ended_at,
+            message,
+            new_pid: None,
+            back_at: None,
+            not_restarted: None,
+        };
+        let clock = self.watch.clock.expect("a crash survived in mid-run");
+        let rejoin = RESTART_REJOIN_WALL_S * self.ctx.settings.speed;
+        if clock.now() + rejoin >= self.ctx.scenario.horizon {
+            crash.not_restarted = Some(format!(
+                "within {rejoin} model s ({RESTART_REJOIN_WALL_S} s of wall time) of the \
+                 horizon: too late to rejoin"
+            ));
+        } else {
+            match self.restart(i) {
+                Ok(pid) => {
+                    crash.new_pid = Some(pid);
+                    crash.back_at = Some(clock.model_at(monotonic_ns()));
+                    // The restart takes its time as a planned one's does.
+                    self.overall_deadline += self.ctx.settings.stall_timeout_ns;
+                }
+                Err(e) => self.failure = Some(format!("{}; starting it again: {e}", crash.message)),
+            }
+        }
+        self.crashes.push(crash);
     }
 
     /// Reads the journals, reports the status about every 100 ms and notes which children are
@@ -1304,20 +1407,26 @@ impl<'a> Supervisor<'a> {
         record.done_at = Some(clock.model_at(monotonic_ns()));
         victim.status = victim.child.wait().ok();
         victim.killed_by_fault = true;
-        let (member, replica, life) = (victim.member, victim.replica, victim.life + 1);
-        // The dead process's ports must go before its successor opens its own.
-        clean_dead_nodes(self.ctx);
-        let next = match member {
-            Member::Role(role) => self.spawn_role(role, replica, true, life),
-            // A bridge started again takes the run up where the other host's left off.
-            Member::Bridge(side) => self.spawn_bridge(side, life),
-        };
-        match next {
+        match self.restart(i) {
             Ok(pid) => {
                 record.new_pid = Some(pid);
                 record.back_at = Some(clock.model_at(monotonic_ns()));
             }
             Err(e) => self.failure = Some(format!("restarting after {}: {e}", record.fault)),
+        }
+    }
+
+    /// Starts the next life of the child `i`, which has ended, once the ports it left are gone;
+    /// returns the new pid.
+    fn restart(&mut self, i: usize) -> Result<u32, LaunchError> {
+        let dead = &self.running[i];
+        let (member, replica, life) = (dead.member, dead.replica, dead.life + 1);
+        // The dead process's ports must go before its successor opens its own.
+        clean_dead_nodes(self.ctx);
+        match member {
+            Member::Role(role) => self.spawn_role(role, replica, true, life),
+            // A bridge started again takes the run up where the other host's left off.
+            Member::Bridge(side) => self.spawn_bridge(side, life),
         }
     }
 
@@ -1441,6 +1550,7 @@ impl<'a> Supervisor<'a> {
             leftover_resources,
             cleaned_dead_nodes,
             process_faults: self.faults,
+            replica_crashes: self.crashes,
             stop_signal: if self.interrupted {
                 stop_signal()
             } else {

@@ -863,6 +863,108 @@ fn replicas_carry_the_loop_through_a_killed_or_paused_replica() {
     }
 }
 
+/// The pid of replica `replica` of `role` in run `id`, once it runs with a pid other than
+/// `not` (a replica started again).
+fn wait_for_replica(role: &str, replica: u32, id: &str, not: Option<i32>) -> i32 {
+    let start = Instant::now();
+    loop {
+        let found = std::fs::read_dir("/proc").unwrap().flatten().find_map(|e| {
+            let pid = e.file_name().to_string_lossy().parse::<i32>().ok()?;
+            let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+            let args: Vec<String> = cmdline
+                .split(|&b| b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let ours = args.first()?.ends_with(&format!("/{role}"))
+                && args.iter().any(|a| a == id)
+                && args
+                    .windows(2)
+                    .any(|w| w[0] == "--replica" && w[1] == replica.to_string());
+            (ours && Some(pid) != not).then_some(pid)
+        });
+        if let Some(pid) = found {
+            return pid;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(20),
+            "no {role}.{replica} process"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+// Hot standby against a crash from outside (issue 24, item 11): trigger.1 SIGKILLed by someone
+// else after the first event (0.338) and, once it is back, actuator.0 likewise, both well before
+// the second event (1.88-1.90). Each peer carries the loop; the launcher names each crash (which
+// process, signal, model time), starts the replica again as after a `--kill`, and the run is
+// judged on its impulses. Before, the first crash ended the run with exit 3.
+#[test]
+fn an_external_crash_of_a_replica_is_survived_and_reported() {
+    let id = unique_id("xcrash");
+    let args = [
+        "--replicas",
+        "2",
+        "--plant-replicas",
+        "1",
+        "--speed",
+        VERDICT_SPEED,
+        "--horizon",
+        "2.5",
+        "--json",
+        "--run-id",
+        &id,
+    ];
+    let child = etic_run(&args);
+    let trigger = wait_for_replica("trigger", 1, &id, None);
+    wait_for_records(&journal_of(trigger), "event", 1);
+    // SAFETY: signalling a process of the run this test started.
+    unsafe { libc::kill(trigger, libc::SIGKILL) };
+    wait_for_replica("trigger", 1, &id, Some(trigger));
+    let actuator = wait_for_replica("actuator", 0, &id, None);
+    // SAFETY: as above.
+    unsafe { libc::kill(actuator, libc::SIGKILL) };
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let r = json(&out);
+    assert_eq!(out.status.code(), Some(0), "{}\n{stderr}", r["stop"]);
+    assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
+    assert_eq!(r["verdict"]["violations"], 0, "{}", r["verdict"]);
+    let events = r["events"].as_array().unwrap();
+    assert!(events.len() >= 2, "{events:?}");
+    for (i, e) in events.iter().enumerate() {
+        assert_eq!(e["k"], i as u64 + 1, "{events:?}");
+        assert_eq!(e["outcome"], "on_time", "{e}");
+    }
+    let crashes = r["replica_crashes"].as_array().unwrap();
+    assert_eq!(crashes.len(), 2, "{crashes:?}");
+    for (crash, (name, pid)) in crashes
+        .iter()
+        .zip([("trigger.1", trigger), ("actuator.0", actuator)])
+    {
+        assert_eq!(crash["process"], name, "{crash}");
+        assert_eq!(crash["pid"], pid, "{crash}");
+        assert_eq!(crash["signal"], libc::SIGKILL, "{crash}");
+        let at = crash["at"].as_f64().unwrap();
+        assert!((0.3..1.88).contains(&at), "{crash}");
+        assert!(crash["new_pid"].as_u64().is_some(), "{crash}");
+        assert!(crash["back_at"].as_f64().unwrap() >= at, "{crash}");
+    }
+    let text = stderr.to_string();
+    assert!(
+        text.contains(&format!(
+            "the trigger.1 process (pid {trigger}) was killed by signal 9 (SIGKILL)"
+        )),
+        "{text}"
+    );
+    let processes = r["processes"].as_array().unwrap();
+    let lives = |name: &str| processes.iter().filter(|p| p["name"] == name).count();
+    assert_eq!([lives("trigger.0"), lives("trigger.1")], [1, 2]);
+    assert_eq!([lives("actuator.0"), lives("actuator.1")], [2, 1]);
+    assert_eq!(r["final_time"], 2.5);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    assert!(run_dirs_of(&id).is_empty(), "{:?}", run_dirs_of(&id));
+}
+
 // The plant's shadow (issue 11): plant.0 is paused across the second event (1.88-1.90), which
 // the triggers then find in the shadow's samples; its impulse waits in plant.0's queue and is
 // applied at the instant it was fired once plant.0 runs again (before the trigger's deadline for

@@ -5,7 +5,7 @@ use etic_spec::process_faults::{FaultProcess, ProcessAction};
 use etic_spec::settings::HostSide;
 
 /// Wall seconds a killed process is given to start again and rejoin before the run ends.
-const KILL_REJOIN_WALL_S: f64 = 0.2;
+const KILL_REJOIN_WALL_S: f64 = crate::launch::RESTART_REJOIN_WALL_S;
 
 /// Flags of `etic run`.
 #[derive(Debug, Args)]
@@ -112,6 +112,13 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
                 crate::child_output::TAIL_LIMIT / 1024
             );
         }
+    }
+    for crash in &launched.replica_crashes {
+        eprintln!(
+            "etic: {}; {}",
+            crash.message,
+            crate::report::run::crash_sequel(crash)
+        );
     }
     for bridge in launched.network.iter().flat_map(|n| &n.bridges) {
         for line in bridge.stderr.lines() {

@@ -325,6 +325,9 @@ pub struct RunReport {
     pub faults: Option<crate::report::FaultReport>,
     /// Process faults (`null` without `--kill` or `--pause`).
     pub process_faults: Option<ProcessFaultReport>,
+    /// Replicas a signal from outside the run killed while their peers carried the loop on,
+    /// each started again (hot standby; empty without replicas or crashes).
+    pub replica_crashes: Vec<crate::launch::ReplicaCrash>,
     /// How the triggers located events: on the plant's dense output (`dense`), or on an
     /// interpolant built from bare samples (`hermite`, `linear`: a plant that sends no dense
     /// output; see docs/wire.md and `etic simulate --detection` for what it costs); the least
@@ -656,6 +659,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
             plan: ctx.process_faults.clone(),
             log: launched.process_faults.clone(),
         }),
+        replica_crashes: launched.replica_crashes.clone(),
         detection: detection(launched),
         plant_shadow,
         plant_command: launched.plant_command.clone(),
@@ -1412,6 +1416,19 @@ fn write_processes(out: &mut String, r: &RunReport) {
             let _ = writeln!(out, "  fault {}: {what}", f.fault);
         }
     }
+    for c in &r.replica_crashes {
+        let _ = writeln!(out, "  crash: {}; {}", c.message, crash_sequel(c));
+    }
+}
+
+/// What became of a replica killed from outside: its peer carried the loop, and it came back.
+pub fn crash_sequel(c: &crate::launch::ReplicaCrash) -> String {
+    let back = match (&c.not_restarted, c.new_pid, c.back_at) {
+        (Some(why), _, _) => format!("not started again: {why}"),
+        (None, Some(pid), Some(t)) => format!("started again as pid {pid} at t = {t:.4}"),
+        _ => "not started again".to_string(),
+    };
+    format!("its peer carried the loop; {back}")
 }
 
 /// Why the run stopped, when it did not reach its horizon.
