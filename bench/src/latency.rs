@@ -911,6 +911,10 @@ impl Plan {
         let mut per_transport: Vec<Vec<Measured>> =
             self.transports.iter().map(|_| Vec::new()).collect();
         let mut own_per_round: Vec<(String, f64)> = Vec::new();
+        // What benchmarks and runs killed before left, under the configuration the rows use.
+        if let Ok(ctx) = bench_context(&self.prefix, WaitStrategy::Spin) {
+            etic_common::ipc::dead_runs::sweep_dead_runs(&ctx.config);
+        }
         for round in 1..=args.rounds {
             for (i, &t) in self.transports.iter().enumerate() {
                 let trips = Plan::trips(t, args);

@@ -194,6 +194,62 @@ fn sigint_stops_the_loop_bench_and_its_roles_clean_with_130() {
     assert!(alive.is_empty(), "roles still running: {alive:?}");
 }
 
+// SIGKILL cannot be caught: the bench's nodes are left dead in shared memory, and the next
+// bench, of another prefix, removes them (issue 24, item 10: only a run of the same id did). The
+// domain's node counter, which iceoryx2 never removes, goes once nothing of it changed for a
+// while (the_next_run_of_any_id_removes_what_a_killed_run_left in etic's real_loop waits that
+// out).
+#[test]
+fn the_next_latency_bench_removes_what_a_sigkilled_one_left() {
+    let prefix = unique_prefix("lk");
+    let args = |prefix: &str, trips: &'static str| {
+        [
+            "latency",
+            "--transport",
+            "iceoryx2",
+            "--round-trips",
+            trips,
+            "--run-id-prefix",
+            prefix,
+        ]
+        .map(str::to_string)
+    };
+    let mut child = Command::new(bench_bin())
+        .args(args(&prefix, "100000000"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    wait_for(
+        &mut child,
+        Duration::from_secs(60),
+        "the bench's two nodes connected",
+        || {
+            files_of(&prefix)
+                .iter()
+                .any(|f| f.to_string_lossy().ends_with(".connection"))
+        },
+    );
+    child.kill().unwrap();
+    child.wait().unwrap();
+    assert!(!files_of(&prefix).is_empty());
+    let next = Command::new(bench_bin())
+        .args(args(&unique_prefix("ln"), "1000"))
+        .output()
+        .unwrap();
+    assert_eq!(
+        next.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&next.stderr)
+    );
+    let left: Vec<PathBuf> = files_of(&prefix)
+        .into_iter()
+        .filter(|f| !f.to_string_lossy().ends_with(".global_mgmt"))
+        .collect();
+    assert!(left.is_empty(), "left behind: {left:?}");
+}
+
 #[test]
 fn zero_counts_are_refused_naming_the_value() {
     for (args, value) in [

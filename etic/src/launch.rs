@@ -799,6 +799,9 @@ pub fn launch_recorded(
     // First what the user can fix by what they typed (TMPDIR, a run id in use), and before any
     // iceoryx2 resource exists.
     let journals = crate::run_dir::RunDir::create(&ctx.settings.run_id)?;
+    // What runs of any id left when their processes were killed (a launcher's recorder, a
+    // benchmark) goes before this run makes anything.
+    etic_common::ipc::dead_runs::sweep_dead_runs(&ctx.config);
     let binaries = Role::ALL
         .iter()
         .filter(|&&r| r != Role::Plant || plant_command.is_none())

@@ -5,6 +5,7 @@
 pub mod bridge_report;
 pub mod clock;
 pub mod clock_offset;
+pub mod dead_runs;
 pub mod host_stamps;
 pub mod journal;
 pub mod latency;

@@ -446,3 +446,107 @@ fn an_early_interrupt_says_one_line() {
         assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
     }
 }
+
+/// Waits until every file of run `id` under iceoryx2's root and in /dev/shm was last changed at
+/// least `age` ago (what the next run waits for before it takes files no node owns for a dead
+/// run's); fails after `limit`.
+fn wait_until_files_are_older_than(id: &str, age: Duration, limit: Duration) {
+    let start = Instant::now();
+    loop {
+        let files: Vec<PathBuf> = iceoryx2_leftovers(id)
+            .into_iter()
+            .map(PathBuf::from)
+            .chain(
+                shm_leftovers(id)
+                    .iter()
+                    .map(|n| Path::new("/dev/shm").join(n)),
+            )
+            .collect();
+        let young = files.iter().any(|f| {
+            std::fs::metadata(f)
+                .and_then(|m| m.modified())
+                .is_ok_and(|t| t.elapsed().unwrap_or_default() < age)
+        });
+        if !young {
+            return;
+        }
+        assert!(
+            start.elapsed() < limit,
+            "files of {id} still changing: {files:?}"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
+/// A short run of its own id, which must end well.
+fn a_short_run(tag: &str) {
+    let id = unique_id(tag);
+    let out = wait_with_timeout(
+        etic_run(&["--horizon", "0.3", "--json", "--run-id", &id]),
+        Duration::from_secs(60),
+    );
+    assert!(
+        matches!(out.status.code(), Some(0 | 1)),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
+
+// Every process of a recorded run SIGKILLed at once (the launcher with its recorder, and the
+// roles before they could act on their death signal) leaves its nodes dead in shared memory; a
+// later run of another id removes them (issue 24, item 10: only a run of the same id did), then,
+// once nothing of them has changed for a while, what no node owns (the domain's node counter).
+#[test]
+fn the_next_run_of_any_id_removes_what_a_killed_run_left() {
+    let id = unique_id("lsweep");
+    let dir = tempfile::Builder::new()
+        .prefix("etic-lsweep-")
+        .tempdir()
+        .unwrap();
+    let record = dir.path().join("run.mcap");
+    let mut launcher = etic_run(&[
+        "--speed",
+        "1",
+        "--horizon",
+        "60",
+        "--run-id",
+        &id,
+        "--record",
+        record.to_str().unwrap(),
+    ]);
+    let pids = role_pids(&id);
+    wait_until_mid_run(&id);
+    // SAFETY: signalling the launcher this test started and its children.
+    unsafe { libc::kill(launcher.id() as i32, libc::SIGSTOP) };
+    for (_, pid) in &pids {
+        // SAFETY: as above.
+        unsafe { libc::kill(*pid, libc::SIGKILL) };
+    }
+    launcher.kill().unwrap();
+    launcher.wait().unwrap();
+    wait_until_gone(&pids, Duration::from_secs(10));
+    let left = iceoryx2_leftovers(&id);
+    assert!(
+        left.iter().any(|f| f.ends_with("node.details")),
+        "the killed run left no node: {left:?}"
+    );
+    a_short_run("lsweepb");
+    // The dead nodes are gone; at most the domain's counter segment, which iceoryx2 never
+    // removes, waits for its files to be quiet.
+    assert!(
+        iceoryx2_leftovers(&id).is_empty(),
+        "{:?}",
+        iceoryx2_leftovers(&id)
+    );
+    let counter_only = shm_leftovers(&id)
+        .iter()
+        .all(|f| f.ends_with(".global_mgmt"));
+    assert!(counter_only, "{:?}", shm_leftovers(&id));
+    wait_until_files_are_older_than(
+        &id,
+        etic_common::ipc::dead_runs::QUIET_FOR,
+        Duration::from_secs(60),
+    );
+    a_short_run("lsweepc");
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}

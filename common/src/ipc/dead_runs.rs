@@ -1,0 +1,308 @@
+//! What the runs whose processes are all gone left in shared memory, whatever their run id: a
+//! launcher or a benchmark killed by SIGKILL leaves its own nodes (the recorder's, the
+//! benchmark's), and only a run of the same id used to clean them.
+//!
+//! Every iceoryx2 name of an etic run starts with its domain's prefix ([`run::domain_prefix`],
+//! `iox2_etic_ID_`), and iceoryx2 lists and cleans nodes one prefix at a time. So the domains are
+//! read off the names in iceoryx2's node and service directories and in /dev/shm, and each gets
+//! iceoryx2's own dead-node cleanup under a configuration of its prefix, the caller's otherwise
+//! (the root path above all). A node whose process is alive (another run's, another user's) is
+//! left alone, as is what a user may not remove. What no node owns any more (a process killed
+//! while it shut down, or while its node was made) is removed by name only once no node of the
+//! domain, or of a domain within it, may be alive, and nothing of it has changed for
+//! [`QUIET_FOR`]: a run being started has files before its first node is listed.
+//!
+//! [`run::domain_prefix`]: super::run::domain_prefix
+
+use iceoryx2::prelude::*;
+use std::collections::BTreeSet;
+use std::path::{Path, PathBuf};
+use std::time::{Duration, SystemTime};
+
+/// How every etic domain's prefix starts (see [`super::run::resource_prefix`]).
+pub const ETIC_PREFIX: &str = "iox2_etic_";
+
+/// How long the files of a domain without nodes must have been left unchanged before they are
+/// taken for a dead run's: a process being started makes its node within a second.
+pub const QUIET_FOR: Duration = Duration::from_secs(10);
+
+/// Where POSIX shared memory lives on Linux, where iceoryx2 puts its segments.
+const SHM_DIR: &str = "/dev/shm";
+
+/// What [`sweep_dead_runs`] found and removed.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SweptRuns {
+    /// etic domains found in iceoryx2's directories and /dev/shm.
+    pub domains: usize,
+    /// Dead nodes whose resources iceoryx2 removed.
+    pub dead_nodes: u64,
+    /// Files no node owned any more, of domains without a node, removed.
+    pub orphan_files: u64,
+}
+
+/// Cleans what dead processes left in every etic domain under the root path of `config` (its
+/// prefix is replaced by each domain's), leaving every live node and what belongs to it.
+pub fn sweep_dead_runs(config: &Config) -> SweptRuns {
+    let domains = etic_domains(config);
+    let mut swept = SweptRuns {
+        domains: domains.len(),
+        ..SweptRuns::default()
+    };
+    let mut nodes_left = Vec::new();
+    for prefix in &domains {
+        let Some(domain) = domain_config(config, prefix) else {
+            continue;
+        };
+        swept.dead_nodes += remove_dead_nodes(&domain);
+        swept.dead_nodes += remove_dead_nodes_without_details(&domain, prefix);
+        nodes_left.push((prefix.clone(), living_nodes(&domain)));
+    }
+    for (prefix, _) in nodes_left.iter().filter(|(_, n)| *n == Some(0)) {
+        // A domain within this one (a host's, `iox2_etic_ID_hplant_`) shares its names' start.
+        let inner_alive = nodes_left
+            .iter()
+            .any(|(p, n)| p.starts_with(prefix.as_str()) && *n != Some(0));
+        if !inner_alive {
+            if let Some(domain) = domain_config(config, prefix) {
+                swept.orphan_files += remove_quiet_orphans(&domain, prefix);
+            }
+        }
+    }
+    swept
+}
+
+/// `config` with the prefix of another domain.
+fn domain_config(config: &Config, prefix: &str) -> Option<Config> {
+    let mut domain = config.clone();
+    domain.global.prefix = FileName::new(prefix.as_bytes()).ok()?;
+    Some(domain)
+}
+
+/// Removes the resources of the dead nodes of a domain; returns how many iceoryx2 cleaned.
+fn remove_dead_nodes(domain: &Config) -> u64 {
+    let mut cleaned = 0;
+    let _ = Node::<ipc::Service>::list(domain, |state| {
+        if let NodeState::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                cleaned += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    cleaned
+}
+
+/// Removes the dead nodes of a domain that iceoryx2 cannot clean, having no details to read: a
+/// node killed while iceoryx2 cleaned it up, or while it was made. Such a node is provably
+/// stale: iceoryx2 writes a node's details before its monitoring token, so a node being made is
+/// not listed without them, and its token's lock says its process is gone. What is left of it
+/// is its token and its directory, removed by name; returns how many.
+fn remove_dead_nodes_without_details(domain: &Config, prefix: &str) -> u64 {
+    let mut stale = Vec::new();
+    let _ = Node::<ipc::Service>::list(domain, |state| {
+        if let NodeState::Dead(view) = &state {
+            if iceoryx2::node::NodeView::details(view).is_none() {
+                stale.push(state.node_id().value().to_string());
+            }
+        }
+        CallbackProgression::Continue
+    });
+    let node_dir = PathBuf::from(domain.global.node_dir().as_str());
+    let mut removed = 0;
+    for id in &stale {
+        let token = format!("{prefix}{id}.");
+        let own_dir = node_dir.join(id);
+        let mut files: Vec<PathBuf> = names_in(&node_dir)
+            .into_iter()
+            .filter(|(n, is_dir)| !is_dir && n.starts_with(&token))
+            .map(|(n, _)| node_dir.join(n))
+            .collect();
+        let in_dir = names_in(&own_dir);
+        // Another domain's files, or something not iceoryx2's, in its directory: not ours.
+        if in_dir
+            .iter()
+            .any(|(n, is_dir)| *is_dir || !n.starts_with(prefix))
+        {
+            continue;
+        }
+        files.extend(in_dir.into_iter().map(|(n, _)| own_dir.join(n)));
+        for f in &files {
+            let _ = std::fs::remove_file(f);
+        }
+        let _ = std::fs::remove_dir(&own_dir);
+        removed += 1;
+    }
+    removed
+}
+
+/// The names in `dir`, each with whether it is a directory.
+fn names_in(dir: &Path) -> Vec<(String, bool)> {
+    std::fs::read_dir(dir)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .map(|e| {
+            let is_dir = e.file_type().is_ok_and(|t| t.is_dir());
+            (e.file_name().to_string_lossy().into_owned(), is_dir)
+        })
+        .collect()
+}
+
+/// The nodes of a domain that may be alive (alive, or not ours to tell), `None` if they cannot
+/// be listed. A dead node iceoryx2 could not clean (one killed while it was made, whose details
+/// are missing, sends the cleanup to iceoryx2's global configuration) and an undefined one are
+/// left to the quiet rule with the domain's other files.
+fn living_nodes(domain: &Config) -> Option<usize> {
+    let mut nodes = 0;
+    Node::<ipc::Service>::list(domain, |state| {
+        if matches!(state, NodeState::Alive(_) | NodeState::Inaccessible(_)) {
+            nodes += 1;
+        }
+        CallbackProgression::Continue
+    })
+    .ok()
+    .map(|_| nodes)
+}
+
+/// Removes the files of a domain without a living node once all of them have been left
+/// unchanged for [`QUIET_FOR`]; returns how many. The domain's counter segment goes through
+/// iceoryx2.
+fn remove_quiet_orphans(domain: &Config, prefix: &str) -> u64 {
+    let files = files_of(domain, prefix);
+    let quiet = |f: &PathBuf| {
+        std::fs::symlink_metadata(f)
+            .and_then(|m| m.modified())
+            .is_ok_and(|t| {
+                SystemTime::now()
+                    .duration_since(t)
+                    .is_ok_and(|age| age >= QUIET_FOR)
+            })
+    };
+    if files.is_empty() || !files.iter().all(quiet) {
+        return 0;
+    }
+    let node_dir = PathBuf::from(domain.global.node_dir().as_str());
+    let mut removed = 0;
+    for f in &files {
+        let is_file = std::fs::symlink_metadata(f).is_ok_and(|m| m.is_file());
+        if is_file && !f.to_string_lossy().ends_with(".global_mgmt") {
+            removed += u64::from(std::fs::remove_file(f).is_ok());
+            // The node's own directory, once it holds nothing more.
+            if let Some(dir) = f
+                .parent()
+                .filter(|d| d.parent() == Some(node_dir.as_path()))
+            {
+                let _ = std::fs::remove_dir(dir);
+            }
+        }
+    }
+    // SAFETY: no node of the domain is alive and nothing of it changed for QUIET_FOR, so no
+    // process uses its counter segment.
+    if unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(domain) }
+        .unwrap_or(false)
+    {
+        removed += 1;
+    }
+    removed
+}
+
+/// The files of the domain of `prefix` in /dev/shm and under iceoryx2's root: in the root
+/// itself, its service and node directories and each node's directory.
+fn files_of(domain: &Config, prefix: &str) -> Vec<PathBuf> {
+    let mut found = Vec::new();
+    let mut look = |dir: &Path| {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            if entry.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(entry.path());
+            }
+        }
+    };
+    look(Path::new(SHM_DIR));
+    // Event connections lie in the root itself.
+    look(&PathBuf::from(domain.global.root_path().as_str()));
+    look(&PathBuf::from(domain.global.service_dir().as_str()));
+    let node_dir = PathBuf::from(domain.global.node_dir().as_str());
+    look(&node_dir);
+    for entry in std::fs::read_dir(&node_dir).into_iter().flatten().flatten() {
+        if entry.file_type().is_ok_and(|t| t.is_dir()) {
+            look(&entry.path());
+        }
+    }
+    found
+}
+
+/// The prefixes of the etic domains that have a name under the root path of `config` or in
+/// /dev/shm.
+pub fn etic_domains(config: &Config) -> BTreeSet<String> {
+    let node = &config.global.node;
+    let details = format!("node{}", node.static_config_suffix.as_str());
+    let monitor = node.monitor_suffix.as_str().to_string();
+    let mut domains: BTreeSet<String> = BTreeSet::new();
+    let node_dir = PathBuf::from(config.global.node_dir().as_str());
+    for (name, is_dir) in names_in(&node_dir) {
+        if is_dir {
+            let in_dir = names_in(&node_dir.join(&name));
+            domains.extend(
+                in_dir
+                    .iter()
+                    .filter_map(|(f, _)| f.strip_suffix(details.as_str()))
+                    .map(str::to_string),
+            );
+        } else if let Some((before, _)) = name.split_once(monitor.as_str()) {
+            // `PREFIX` then the node id's digits.
+            domains.insert(
+                before
+                    .trim_end_matches(|c: char| c.is_ascii_digit())
+                    .to_string(),
+            );
+        }
+    }
+    let service_dir = PathBuf::from(config.global.service_dir().as_str());
+    for dir in [service_dir.as_path(), Path::new(SHM_DIR)] {
+        for (name, _) in names_in(dir) {
+            if let Some(prefix) = prefix_before_hash(&name) {
+                domains.insert(prefix.to_string());
+            }
+        }
+    }
+    domains
+        .into_iter()
+        .filter(|p| p.starts_with(ETIC_PREFIX) && p.ends_with('_') && p.len() > ETIC_PREFIX.len())
+        .collect()
+}
+
+/// The prefix of a service's or a segment's name: what comes before the first 40 lowercase hex
+/// digits that follow a `_` and end the name's stem (`PREFIX` `HASH` then `.service` or `_...`).
+fn prefix_before_hash(name: &str) -> Option<&str> {
+    const HASH: usize = 40;
+    let bytes = name.as_bytes();
+    (ETIC_PREFIX.len()..bytes.len().saturating_sub(HASH))
+        .find(|&p| {
+            bytes[p - 1] == b'_'
+                && bytes[p..p + HASH]
+                    .iter()
+                    .all(|b| b.is_ascii_digit() || (b'a'..=b'f').contains(b))
+                && matches!(bytes.get(p + HASH), None | Some(b'_' | b'.'))
+        })
+        .map(|p| &name[..p])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_domains_prefix_is_read_off_its_names() {
+        let hash = "0354a209029e7d094a819e2d4030ea331e6caaf0";
+        assert_eq!(
+            prefix_before_hash(&format!("iox2_etic_r1_{hash}_2376.data")),
+            Some("iox2_etic_r1_")
+        );
+        assert_eq!(
+            prefix_before_hash(&format!("iox2_etic_a_b_hplant_{hash}.service")),
+            Some("iox2_etic_a_b_hplant_")
+        );
+        assert_eq!(prefix_before_hash("iox2_etic_r1_node.details"), None);
+        assert_eq!(prefix_before_hash(&format!("iox2_etic_{hash}")), None);
+    }
+}
