@@ -13,6 +13,7 @@ use etic_role::ProcessStatus;
 /// JSON until the run report takes it as its role's type (the launcher needs none of it).
 pub type ChildReport = etic_role::ProcessReport<serde_json::Value>;
 use crate::child_output::{CapturedOutput, FollowedPipe};
+use etic_common::ipc::dead_runs::LiveHoldings;
 use etic_common::ipc::run::{resource_prefix, RunContext};
 use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{FaultProcess, ProcessAction, ProcessFault, ProcessFaultPlan};
@@ -754,7 +755,8 @@ fn remove_orphans(ctx: &RunContext) {
 }
 
 /// Removes what dead nodes of the run left behind and lists the run's files still present, in
-/// /dev/shm and under iceoryx2's root. Called once every process of the run has been reaped.
+/// /dev/shm and under iceoryx2's root, but those a live node holds (a watcher still attached).
+/// Called once every process of the run has been reaped.
 pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
     let mut cleaned = clean_dead_nodes(ctx);
     for domain in run_domains(ctx) {
@@ -762,8 +764,14 @@ pub fn clean_run_resources(ctx: &RunContext) -> (u64, Vec<String>) {
         remove_orphans(&domain);
         etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&domain);
     }
+    // A watcher still attached holds what it opened: not the run's.
+    let held: Vec<LiveHoldings> = run_domains(ctx)
+        .iter()
+        .map(|d| LiveHoldings::of(&d.config))
+        .collect();
     let leftovers = run_files(ctx)
         .iter()
+        .filter(|f| !held.iter().any(|h| h.holds(f)))
         .map(|p| p.display().to_string())
         .collect();
     (cleaned, leftovers)

@@ -231,6 +231,88 @@ fn files_of(domain: &Config, prefix: &str) -> Vec<PathBuf> {
     found
 }
 
+/// What the live nodes of a domain hold: the files a process still attached to a finished run
+/// (`etic watch`) keeps, which are not the run's leftovers. A file is held when it lies in a live
+/// node's directory, or its name carries the id of a live node, of one of its ports, of a service
+/// it has opened (hash or unique id), or is the domain's counter segment while any node lives.
+#[derive(Debug, Default)]
+pub struct LiveHoldings {
+    /// Live node ids, their port ids, the hashes and unique ids of their services.
+    ids: std::collections::HashSet<String>,
+    node_ids: std::collections::HashSet<String>,
+    counter_suffix: String,
+}
+
+impl LiveHoldings {
+    /// What the live nodes of the domain of `domain` (its prefix) hold now.
+    pub fn of(domain: &Config) -> Self {
+        let mut held = Self {
+            counter_suffix: domain.global.node.global_mgmt_suffix.as_str().to_string(),
+            ..Self::default()
+        };
+        let _ = Node::<ipc::Service>::list(domain, |state| {
+            if let NodeState::Alive(_) = &state {
+                held.node_ids.insert(state.node_id().value().to_string());
+            }
+            CallbackProgression::Continue
+        });
+        let prefix = domain.global.prefix.as_str().to_string();
+        let node_dir = PathBuf::from(domain.global.node_dir().as_str());
+        for id in &held.node_ids {
+            // `PREFIX<port id>.port_tag`, `PREFIX<service hash>.service_tag`.
+            for (name, _) in names_in(&node_dir.join(id)) {
+                if let Some((stem, _)) = name
+                    .strip_prefix(prefix.as_str())
+                    .and_then(|n| n.split_once('.'))
+                {
+                    held.ids.insert(stem.to_string());
+                }
+            }
+        }
+        held.ids.extend(held.node_ids.iter().cloned());
+        let node_ids = &held.node_ids;
+        let mut services = Vec::new();
+        let _ = <ipc::Service as iceoryx2::service::Service>::list(domain, |service| {
+            let used = service.dynamic_details.as_ref().is_some_and(|d| {
+                d.nodes.iter().any(|n| {
+                    matches!(n, NodeState::Alive(_))
+                        && node_ids.contains(&n.node_id().value().to_string())
+                })
+            });
+            if used {
+                let id = service.static_details.unique_service_id();
+                services.push(
+                    iceoryx2::testing::dynamic_config_name(id)
+                        .as_str()
+                        .to_string(),
+                );
+                services.push(service.static_details.service_hash().as_str().to_string());
+            }
+            CallbackProgression::Continue
+        });
+        held.ids.extend(services);
+        held
+    }
+
+    /// Whether a live node holds the file at `path`.
+    pub fn holds(&self, path: &Path) -> bool {
+        if self.node_ids.is_empty() {
+            return false;
+        }
+        let in_live_node_dir = path
+            .parent()
+            .and_then(Path::file_name)
+            .is_some_and(|d| self.node_ids.contains(d.to_string_lossy().as_ref()));
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        in_live_node_dir
+            || name.ends_with(&self.counter_suffix)
+            || name.split(['_', '.']).any(|token| self.ids.contains(token))
+    }
+}
+
 /// The prefixes of the etic domains that have a name under the root path of `config` or in
 /// /dev/shm.
 pub fn etic_domains(config: &Config) -> BTreeSet<String> {

@@ -465,6 +465,58 @@ fn a_watcher_lists_and_follows_a_live_run_to_its_end() {
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
 
+// A watcher still attached when the run ends (stopped here, so that it is) holds the files it
+// opened: they are not the run's leftovers (issue 24, item 10: 20 of them were listed), and they
+// go with the watcher.
+#[test]
+fn a_watchers_files_are_not_the_runs_leftovers() {
+    use std::io::BufRead;
+    let id = unique_id("watchleft");
+    let launcher = etic_run(&["--speed", "1", "--horizon", "3", "--run-id", &id, "--json"]);
+    super::wait_for_state_service(&super::context_of(&id));
+    let mut watcher = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["watch", &id, "--json", "--interval", "0.2"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let mut lines = std::io::BufReader::new(watcher.stdout.take().unwrap()).lines();
+    // Attached once it printed a line (it exits at once if it cannot attach).
+    let first = lines.next().and_then(Result::ok);
+    assert!(first.is_some(), "the watcher printed nothing");
+    let pid = watcher.id() as libc::pid_t;
+    // SAFETY: signalling the watcher this test started.
+    unsafe { libc::kill(pid, libc::SIGSTOP) };
+    let out = wait_with_timeout(launcher, Duration::from_secs(60));
+    let held = shm_leftovers(&id);
+    // SAFETY: as above.
+    unsafe { libc::kill(pid, libc::SIGCONT) };
+    let rest = std::thread::spawn(move || lines.count());
+    let r = json(&out);
+    assert!(
+        r["resources"]["leftover_resources"]
+            .as_array()
+            .unwrap()
+            .is_empty(),
+        "{}",
+        r["resources"]
+    );
+    assert!(
+        !held.is_empty(),
+        "the watcher held nothing: the test shows nothing"
+    );
+    let start = Instant::now();
+    while watcher.try_wait().unwrap().is_none() {
+        assert!(
+            start.elapsed() < Duration::from_secs(30),
+            "the watcher did not end"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    rest.join().unwrap();
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
 // A run started by hand records too: --record given to one of the three binaries records every
 // process's messages, with that process's report attached.
 #[test]
