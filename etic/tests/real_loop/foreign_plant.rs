@@ -601,15 +601,17 @@ fn wait_with_max_rss(
     (output, usage.ru_maxrss)
 }
 
-// A plant command whose helper floods the plant's stdout (`yes`), before and after its report:
-// the launcher keeps the end of the stream and the report, at no cost in memory, and the run
-// ends at its time (`yes garbage` grew the launcher to 10.3 GB in 36 s, and a 0.2 s run took
-// 39 s; issue 24, item 3).
+// A plant command whose helper floods the plant's stdout (`yes`) for the first 2 s of a run of
+// 3: the launcher keeps the end of the stream and the plant's report, at no cost in memory, and
+// the run ends at its time (`yes garbage` grew the launcher to 10.3 GB in 36 s, and a 0.2 s run
+// took 39 s; issue 24, item 3). The flood stops before the report because a report longer than
+// the pipe's atomic write (4 KiB) and a helper writing at once interleave in the pipe, which no
+// reader can undo; a flood after the report is child_output's unit test.
 #[test]
 fn a_helper_flooding_the_plants_stdout_costs_no_memory_and_keeps_its_report() {
     let id = unique_id("flood");
     let command = format!(
-        "yes garbage & exec {} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
+        "timeout 2 yes garbage & exec {} --spec \"${{ETIC_WIRE%/wire.json}}/run.toml\" --json",
         role_bin("plant").display()
     );
     let args = [
@@ -629,9 +631,10 @@ fn a_helper_flooding_the_plants_stdout_costs_no_memory_and_keeps_its_report() {
     let stderr = String::from_utf8_lossy(&out.stderr);
     // 3 s of model time at speed 1 and a second's grace per pipe.
     assert!(took < Duration::from_secs(30), "{took:?}: {stderr}");
-    // A launcher that held the flood grew by a few hundred MB a second; the largest process of
-    // the run (a role's debug binary or the launcher) is some tens of MB.
-    assert!(max_rss_kib < 150 * 1024, "{max_rss_kib} KiB: {stderr}");
+    // A launcher that held the flood grew by 60-200 MB a second (as fast as `yes` wrote on this
+    // 2-core machine) and copied it once more into text at the end; the largest process of the
+    // run (the launcher or a role's debug binary) is about 18 MB.
+    assert!(max_rss_kib < 64 * 1024, "{max_rss_kib} KiB: {stderr}");
     assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
     let r = json(&out);
     assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
