@@ -402,6 +402,8 @@ struct Running {
     stderr: Option<FollowedPipe>,
     /// Bytes of its stdout dropped before the tail the launcher kept.
     stdout_dropped: u64,
+    /// It leads a process group of its own (a plant command), which goes when it does.
+    own_group: bool,
     status: Option<std::process::ExitStatus>,
     /// The launcher itself sent it SIGTERM or SIGKILL.
     stopped_by_launcher: bool,
@@ -448,11 +450,23 @@ pub fn die_with_parent(command: &mut Command) {
 
 impl Running {
     fn start(
+        who: (Member, u32, String),
+        path: &Path,
+        args: &[String],
+        env: &[(&str, std::ffi::OsString)],
+        life: u32,
+    ) -> Result<Self, LaunchError> {
+        Self::start_with(who, path, args, env, life, |_| {})
+    }
+
+    /// As [`Running::start`], with `configure` applied to the command before it is spawned.
+    fn start_with(
         (member, replica, name): (Member, u32, String),
         path: &Path,
         args: &[String],
         env: &[(&str, std::ffi::OsString)],
         life: u32,
+        configure: impl FnOnce(&mut Command),
     ) -> Result<Self, LaunchError> {
         let mut command = Command::new(path);
         command
@@ -470,6 +484,7 @@ impl Running {
         // ends, so every child, restarts included, is spawned by `launch` on its own thread,
         // which lives as long as the launcher runs the loop.
         die_with_parent(&mut command);
+        configure(&mut command);
         let mut child = command.spawn().map_err(|source| LaunchError::Spawn {
             role: member.binary(),
             source,
@@ -484,6 +499,7 @@ impl Running {
             stdout,
             stderr,
             stdout_dropped: 0,
+            own_group: false,
             status: None,
             stopped_by_launcher: false,
             life,
@@ -497,6 +513,17 @@ impl Running {
 
     fn is_running(&self) -> bool {
         self.status.is_none()
+    }
+
+    /// Sends `signal` to what is left of its process group, if it leads one: the helpers a plant
+    /// command left behind. Its pid, the group's id, is not reused while the group has members.
+    fn end_group(&self, signal: libc::c_int) {
+        if self.own_group {
+            // SAFETY: kill(2) of the group this child was made the leader of.
+            unsafe {
+                libc::kill(-(self.child.id() as libc::pid_t), signal);
+            }
+        }
     }
 
     /// Records that it ended: when, and what it reported (its stdout closes as it exits).
@@ -1045,6 +1072,40 @@ fn exec_line(command: &str) -> String {
     }
 }
 
+/// The first shell operator of `command`, outside quotes and substitutions, after which nothing
+/// would run: the launcher runs `exec COMMAND`, so the shell becomes the first command (`a; b`,
+/// `a && b`, `a || b` run `a` alone; `a | b` leaves the plant a grandchild). A `&` is not one: a
+/// helper started in the background before the plant (`helper & exec plant`) runs.
+pub fn unreached_operator(command: &str) -> Option<&'static str> {
+    let bytes = command.as_bytes();
+    let (mut single, mut double, mut backtick, mut depth) = (false, false, false, 0u32);
+    let mut i = 0;
+    while i < bytes.len() {
+        let (c, next) = (bytes[i], bytes.get(i + 1).copied());
+        let quoted = single || double || backtick || depth > 0;
+        match c {
+            b'\\' if !single => i += 1,
+            b'\'' if !double && !backtick && depth == 0 => single = !single,
+            b'"' if !single => double = !double,
+            b'`' if !single => backtick = !backtick,
+            b'$' if !single && next == Some(b'(') => {
+                depth += 1;
+                i += 1;
+            }
+            b')' if depth > 0 && !single => depth -= 1,
+            _ if quoted => {}
+            b';' => return Some(";"),
+            b'\n' => return Some("a newline"),
+            b'&' if next == Some(b'&') => return Some("&&"),
+            b'|' if next == Some(b'|') => return Some("||"),
+            b'|' => return Some("|"),
+            _ => {}
+        }
+        i += 1;
+    }
+    None
+}
+
 /// One run's children and what the launcher knows of them, stepped by `launch` until every
 /// child has been reaped.
 struct Supervisor<'a> {
@@ -1192,13 +1253,19 @@ impl<'a> Supervisor<'a> {
                 (WIRE_CARD_ENV, plant.wire_card.clone().into_os_string()),
                 (REPORT_ENV, "json".into()),
             ];
-            let next = Running::start(
+            // In a process group of its own, so that the helpers it starts (`helper &`) can be
+            // ended with it: the launcher forwards a stop to it as to the roles.
+            let mut next = Running::start_with(
                 (Member::Role(role), replica, name),
                 Path::new("/bin/sh"),
                 &plant.args,
                 &env,
                 life,
+                |command| {
+                    command.process_group(0);
+                },
             )?;
+            next.own_group = true;
             let pid = next.child.id();
             self.running.push(next);
             return Ok(pid);
@@ -1239,6 +1306,7 @@ impl<'a> Supervisor<'a> {
             if r.status.is_none() {
                 if let Ok(Some(status)) = r.child.try_wait() {
                     r.ended(status, self.watch.clock);
+                    r.end_group(libc::SIGTERM);
                     // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
                     // a stop asked for, even before the launcher's loop has seen its own flag.
                     let asked = self.interrupted || stop_requested() || r.stopped_by_launcher;
@@ -1542,6 +1610,10 @@ impl<'a> Supervisor<'a> {
     fn collect(mut self) -> LaunchOutcome {
         let wall_seconds = (monotonic_ns() - self.started) as f64 * 1e-9;
         let cpu_seconds = children_cpu_seconds() - self.cpu_before;
+        // A helper that did not go on SIGTERM when the plant command ended goes now.
+        for r in &self.running {
+            r.end_group(libc::SIGKILL);
+        }
         self.skip_faults_not_done();
         let journal = self.read_journals();
         let (children, bridges) = self.collect_children();
@@ -1751,6 +1823,27 @@ mod tests {
         assert_eq!(exec_line("A='1 2' p"), "exec A='1 2' p");
         assert_eq!(exec_line("A-B=1 p"), "exec A-B=1 p");
         assert!(!is_assignment("--flag=1") && !is_assignment("=1") && !is_assignment("1A=2"));
+    }
+
+    #[test]
+    fn an_operator_after_which_nothing_runs_is_found_outside_quotes() {
+        for (command, operator) in [
+            ("a; b", ";"),
+            ("a && b", "&&"),
+            ("a || b", "||"),
+            ("a | b", "|"),
+            ("a\nb", "a newline"),
+            ("x='1;2' a;b", ";"),
+        ] {
+            assert_eq!(unreached_operator(command), Some(operator), "{command}");
+        }
+        for command in [
+            "helper & exec plant --x",
+            "sh -c 'echo $$ > f; exec sleep 60' & exec plant",
+            "plant \"a;b\" --y=$(echo 1; echo 2) `date; date` a\\;b",
+        ] {
+            assert_eq!(unreached_operator(command), None, "{command}");
+        }
     }
 
     #[test]

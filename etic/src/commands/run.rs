@@ -243,6 +243,13 @@ fn refuse_what_a_foreign_plant_cannot_do(
                 .into(),
         ));
     }
+    if let Some(operator) = crate::launch::unreached_operator(command) {
+        return Err(CliError::Usage(format!(
+            "--plant-cmd {command:?}: nothing after its {operator} would run (etic runs `exec \
+             COMMAND`, so the shell becomes its first command); expected one command, helpers \
+             started before it with `&`, or a script whose last line `exec`s the plant"
+        )));
+    }
     if let Some(program) = missing_program(command) {
         return Err(CliError::Usage(format!(
             "--plant-cmd {command:?}: no executable {program:?}{}; expected the command that \

@@ -422,6 +422,10 @@ fn what_a_plant_of_the_users_own_cannot_do_is_refused_before_anything_starts() {
             "no executable \"./no/such/plant.py\";",
         ),
         (
+            vec!["--plant-cmd", "true; python3 plant.py"],
+            "--plant-cmd \"true; python3 plant.py\": nothing after its ; would run",
+        ),
+        (
             vec!["--plant-cmd", &plant, "--replicas", "2"],
             "--plant-cmd with --replicas 2: a plant of your own runs alone",
         ),
@@ -521,7 +525,8 @@ fn a_killed_actuator_is_restarted_beside_the_python_plant() {
 
 // A plant command that leaves a process of its own behind (`helper &`) hands it the plant's
 // pipes: the launcher reads them for a second after the plant exited, not until the helper
-// ends (it waited out a 30 s helper before).
+// ends (it waited out a 30 s helper before); and the helper, in the plant command's process
+// group, is ended with it (issue 24: it ran on for its 60 s).
 #[test]
 fn a_helper_the_plant_command_leaves_running_does_not_hold_the_run_up() {
     let id = unique_id("helper");
@@ -543,8 +548,12 @@ fn a_helper_the_plant_command_leaves_running_does_not_hold_the_run_up() {
         .trim()
         .parse()
         .unwrap();
-    // SAFETY: kill(2) of the helper this test's command started.
-    unsafe { libc::kill(helper, libc::SIGKILL) };
+    let gone = super::lifecycle::wait_until_gone_or(helper, Duration::from_secs(10));
+    if !gone {
+        // SAFETY: kill(2) of the helper this test's command started.
+        unsafe { libc::kill(helper, libc::SIGKILL) };
+    }
+    assert!(gone, "the plant command's helper outlived the run");
     let stderr = String::from_utf8_lossy(&out.stderr);
     // 1 s of model time at speed 2 and a second's grace per pipe, against the helper's 60 s.
     assert!(took < Duration::from_secs(30), "{took:?}: {stderr}");

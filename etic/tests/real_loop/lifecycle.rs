@@ -63,6 +63,18 @@ pub(super) fn wait_until_gone(pids: &[(&str, i32)], limit: Duration) {
     }
 }
 
+/// Whether `pid` ends within `limit`.
+pub(super) fn wait_until_gone_or(pid: i32, limit: Duration) -> bool {
+    let start = Instant::now();
+    while !is_gone(pid) {
+        if start.elapsed() > limit {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    true
+}
+
 pub(super) fn role_pids(id: &str) -> Vec<(&'static str, i32)> {
     ROLES.iter().map(|&r| (r, wait_for_pid(r, id))).collect()
 }
