@@ -232,7 +232,8 @@ fn the_next_latency_bench_removes_what_a_sigkilled_one_left() {
     );
     child.kill().unwrap();
     child.wait().unwrap();
-    assert!(!files_of(&prefix).is_empty());
+    // Its dead nodes are there now, unless a bench of another test, in parallel, has already
+    // removed them as this test's next bench is to.
     let next = Command::new(bench_bin())
         .args(args(&unique_prefix("ln"), "1000"))
         .output()

@@ -537,11 +537,8 @@ fn the_next_run_of_any_id_removes_what_a_killed_run_left() {
     launcher.kill().unwrap();
     launcher.wait().unwrap();
     wait_until_gone(&pids, Duration::from_secs(10));
-    let left = iceoryx2_leftovers(&id);
-    assert!(
-        left.iter().any(|f| f.ends_with("node.details")),
-        "the killed run left no node: {left:?}"
-    );
+    // Its dead nodes are there now, unless a run of another test, in parallel, has already
+    // removed them as this test's next run is to.
     a_short_run("lsweepb");
     // The dead nodes are gone; at most the domain's counter segment, which iceoryx2 never
     // removes, waits for its files to be quiet.
