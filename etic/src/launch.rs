@@ -19,11 +19,14 @@ use etic_common::ipc::signals::{signal_name, stop_requested, stop_signal};
 use etic_spec::process_faults::{FaultProcess, ProcessAction, ProcessFault, ProcessFaultPlan};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
+pub use standby::{ReplicaCrash, RESTART_REJOIN_WALL_S};
 use std::collections::HashSet;
 use std::os::unix::process::{CommandExt, ExitStatusExt};
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::Duration;
+
+mod standby;
 
 /// Grace period between SIGTERM and SIGKILL when the launcher tears a run down.
 const TERMINATE_GRACE_NS: u64 = 3_000_000_000;
@@ -208,32 +211,6 @@ pub struct ProcessFaultRecord {
     /// Why it was not carried out, if it was not.
     pub skipped: Option<String>,
 }
-
-/// A replica that died by a signal from outside the run while its peer ran on (hot standby):
-/// the run goes on, and the replica is started again as after a `--kill`.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct ReplicaCrash {
-    /// Its name, `trigger.1`.
-    pub process: String,
-    /// Its pid.
-    pub pid: u32,
-    /// The signal that killed it, or that it caught and stopped on.
-    pub signal: Option<i32>,
-    /// Model time it was seen dead.
-    pub at: Option<f64>,
-    /// What ended it, in words.
-    pub message: String,
-    /// The pid of its next life.
-    pub new_pid: Option<u32>,
-    /// Model time its next life was started.
-    pub back_at: Option<f64>,
-    /// Why it was not started again, if it was not.
-    pub not_restarted: Option<String>,
-}
-
-/// Wall seconds a restarted process needs to rejoin the run: one started again later than that
-/// before the horizon would miss the end of the run and hang its peers.
-pub const RESTART_REJOIN_WALL_S: f64 = 0.2;
 
 /// What one child did.
 #[derive(Debug, Clone)]
@@ -1072,40 +1049,6 @@ fn exec_line(command: &str) -> String {
     }
 }
 
-/// The first shell operator of `command`, outside quotes and substitutions, after which nothing
-/// would run: the launcher runs `exec COMMAND`, so the shell becomes the first command (`a; b`,
-/// `a && b`, `a || b` run `a` alone; `a | b` leaves the plant a grandchild). A `&` is not one: a
-/// helper started in the background before the plant (`helper & exec plant`) runs.
-pub fn unreached_operator(command: &str) -> Option<&'static str> {
-    let bytes = command.as_bytes();
-    let (mut single, mut double, mut backtick, mut depth) = (false, false, false, 0u32);
-    let mut i = 0;
-    while i < bytes.len() {
-        let (c, next) = (bytes[i], bytes.get(i + 1).copied());
-        let quoted = single || double || backtick || depth > 0;
-        match c {
-            b'\\' if !single => i += 1,
-            b'\'' if !double && !backtick && depth == 0 => single = !single,
-            b'"' if !single => double = !double,
-            b'`' if !single => backtick = !backtick,
-            b'$' if !single && next == Some(b'(') => {
-                depth += 1;
-                i += 1;
-            }
-            b')' if depth > 0 && !single => depth -= 1,
-            _ if quoted => {}
-            b';' => return Some(";"),
-            b'\n' => return Some("a newline"),
-            b'&' if next == Some(b'&') => return Some("&&"),
-            b'|' if next == Some(b'|') => return Some("||"),
-            b'|' => return Some("|"),
-            _ => {}
-        }
-        i += 1;
-    }
-    None
-}
-
 /// One run's children and what the launcher knows of them, stepped by `launch` until every
 /// child has been reaped.
 struct Supervisor<'a> {
@@ -1334,69 +1277,6 @@ impl<'a> Supervisor<'a> {
             self.failure = Some(why);
         }
         !self.running.iter().all(|r| r.status.is_some())
-    }
-
-    /// Whether the loop goes on without the ended child `i`: it is one replica of a role whose
-    /// other replica runs (not paused or stopped), in a mid-run on one host (across hosts a
-    /// bridge ends the run when a process it stands in for leaves) and not a plant of the user's
-    /// own (which keeps no journal to start again from).
-    fn standby_carries_on(&self, i: usize) -> bool {
-        let dead = &self.running[i];
-        let Member::Role(role) = dead.member else {
-            return false;
-        };
-        let restartable = !(role == Role::Plant && self.foreign_plant.is_some());
-        let peer_runs = self.running.iter().any(|r| {
-            r.member == dead.member
-                && r.replica != dead.replica
-                && r.is_running()
-                && r.paused_until.is_none()
-                && r.stopped_since.is_none()
-        });
-        self.watch.clock.is_some()
-            && !self.ctx.settings.hosts
-            && self.ctx.settings.replicas_of(role) > 1
-            && restartable
-            && peer_runs
-    }
-
-    /// Records the crash of the replica `i` its peer outlives and starts its next life, as a
-    /// `--kill` would, unless the run is too near its end for it to rejoin.
-    fn survive_replica_crash(&mut self, i: usize, message: String) {
-        let dead = &self.running[i];
-        let signal = dead
-            .status
-            .and_then(|s| s.signal())
-            .or(dead.report.as_ref().and_then(|r| r.stop_signal));
-        let mut crash = ReplicaCrash {
-            process: dead.name.clone(),
-            pid: dead.child.id(),
-            signal,
-            at: dead.ended_at,
-            message,
-            new_pid: None,
-            back_at: None,
-            not_restarted: None,
-        };
-        let clock = self.watch.clock.expect("a crash survived in mid-run");
-        let rejoin = RESTART_REJOIN_WALL_S * self.ctx.settings.speed;
-        if clock.now() + rejoin >= self.ctx.scenario.horizon {
-            crash.not_restarted = Some(format!(
-                "within {rejoin} model s ({RESTART_REJOIN_WALL_S} s of wall time) of the \
-                 horizon: too late to rejoin"
-            ));
-        } else {
-            match self.restart(i) {
-                Ok(pid) => {
-                    crash.new_pid = Some(pid);
-                    crash.back_at = Some(clock.model_at(monotonic_ns()));
-                    // The restart takes its time as a planned one's does.
-                    self.overall_deadline += self.ctx.settings.stall_timeout_ns;
-                }
-                Err(e) => self.failure = Some(format!("{}; starting it again: {e}", crash.message)),
-            }
-        }
-        self.crashes.push(crash);
     }
 
     /// Reads the journals, reports the status about every 100 ms and notes which children are
@@ -1823,27 +1703,6 @@ mod tests {
         assert_eq!(exec_line("A='1 2' p"), "exec A='1 2' p");
         assert_eq!(exec_line("A-B=1 p"), "exec A-B=1 p");
         assert!(!is_assignment("--flag=1") && !is_assignment("=1") && !is_assignment("1A=2"));
-    }
-
-    #[test]
-    fn an_operator_after_which_nothing_runs_is_found_outside_quotes() {
-        for (command, operator) in [
-            ("a; b", ";"),
-            ("a && b", "&&"),
-            ("a || b", "||"),
-            ("a | b", "|"),
-            ("a\nb", "a newline"),
-            ("x='1;2' a;b", ";"),
-        ] {
-            assert_eq!(unreached_operator(command), Some(operator), "{command}");
-        }
-        for command in [
-            "helper & exec plant --x",
-            "sh -c 'echo $$ > f; exec sleep 60' & exec plant",
-            "plant \"a;b\" --y=$(echo 1; echo 2) `date; date` a\\;b",
-        ] {
-            assert_eq!(unreached_operator(command), None, "{command}");
-        }
     }
 
     #[test]

@@ -243,7 +243,7 @@ fn refuse_what_a_foreign_plant_cannot_do(
                 .into(),
         ));
     }
-    if let Some(operator) = crate::launch::unreached_operator(command) {
+    if let Some(operator) = crate::shell_line::unreached_operator(command) {
         return Err(CliError::Usage(format!(
             "--plant-cmd {command:?}: nothing after its {operator} would run (etic runs `exec \
              COMMAND`, so the shell becomes its first command); expected one command, helpers \
