@@ -127,8 +127,9 @@ pub struct JournalAccounting {
     pub plant_ended_at: Option<f64>,
 }
 
-/// Follows the plant's and the triggers' journals.
-struct Watch {
+/// Follows the plant's and the triggers' journals: the launcher's status and accounting as the
+/// run goes, and what `etic watch` counts of a run it attached to late.
+pub(crate) struct JournalWatch {
     plant: JournalTail,
     /// Each trigger replica's journal.
     triggers: Vec<(u32, JournalTail)>,
@@ -137,8 +138,37 @@ struct Watch {
     journal: JournalAccounting,
 }
 
-impl Watch {
-    fn poll(&mut self) {
+impl JournalWatch {
+    /// Follows, from their start, the journals of the run of `settings` in its directory `dir`.
+    pub(crate) fn new(dir: &Path, settings: &etic_spec::settings::RunSettings) -> Self {
+        let journal_of = |role, replica| {
+            let name = settings.process_name(role, replica);
+            dir.join(etic_common::ipc::journal::journal_file_name(&name))
+        };
+        Self {
+            plant: JournalTail::new(journal_of(Role::Plant, 0)),
+            triggers: (0..settings.replicas)
+                .map(|i| (i, JournalTail::new(journal_of(Role::Trigger, i))))
+                .collect(),
+            clock: None,
+            status: LiveStatus::default(),
+            journal: JournalAccounting::default(),
+        }
+    }
+
+    /// What the journals held at the last [`poll`](Self::poll).
+    pub(crate) fn status(&self) -> &LiveStatus {
+        &self.status
+    }
+
+    /// Whether the plant's journal was found at the last [`poll`](Self::poll) (a plant of the
+    /// user's own keeps none, so the impulses it applied are not in the journals).
+    pub(crate) fn plant_journals(&self) -> bool {
+        self.plant.found()
+    }
+
+    /// Reads what the journals gained since the last call.
+    pub(crate) fn poll(&mut self) {
         for record in self.plant.poll() {
             match record {
                 JournalRecord::Start { epoch_ns, speed } => {
@@ -1066,7 +1096,7 @@ struct Supervisor<'a> {
     faults: Vec<ProcessFaultRecord>,
     /// Replicas killed from outside whose peers carried the loop on.
     crashes: Vec<ReplicaCrash>,
-    watch: Watch,
+    watch: JournalWatch,
     started: u64,
     cpu_before: f64,
     next_status: u64,
@@ -1114,20 +1144,7 @@ impl<'a> Supervisor<'a> {
                 })
                 .collect(),
             crashes: Vec::new(),
-            watch: Watch {
-                plant: JournalTail::new(
-                    journals.journal_of(&ctx.settings.process_name(Role::Plant, 0)),
-                ),
-                triggers: (0..ctx.settings.replicas)
-                    .map(|i| {
-                        let name = ctx.settings.process_name(Role::Trigger, i);
-                        (i, JournalTail::new(journals.journal_of(&name)))
-                    })
-                    .collect(),
-                clock: None,
-                status: LiveStatus::default(),
-                journal: JournalAccounting::default(),
-            },
+            watch: JournalWatch::new(journals.path(), &ctx.settings),
             started,
             cpu_before,
             next_status: 0,

@@ -1,7 +1,14 @@
 //! `etic watch`'s view of a running loop: what an observer's taps see, summed up over the last
 //! seconds (per-channel rates, per-hop latencies from the messages' own stamps, events, impulses,
-//! the largest real delay against `tau_max`). [`WatchStats`] is pure: it is fed messages and the
-//! clock; [`Watcher`] owns the taps.
+//! the largest real delay against `tau_max`), and the view drawn of it. [`WatchStats`] is pure:
+//! it is fed messages and the clock; [`Watcher`] owns the taps; [`render`] draws a line to fit a
+//! terminal's width.
+//!
+//! A watcher attached late has missed the messages before it (the snapshot and impulse channels
+//! keep no history): the run's totals from its start come from the roles' journals, as the run's
+//! report counts them, and [`WatchLine::count_from_run_start`] puts them in. A run without
+//! journals (started by hand, or with a plant of the user's own) is counted from the messages
+//! alone, and the line says from when ([`CountedFrom`]).
 
 use etic_common::ipc::ports::{create_node, ConnectError, LoopService, TransferError};
 use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, SNAPSHOT_CHANNEL, STATE_CHANNEL};
@@ -93,12 +100,14 @@ pub struct WatchLine {
     pub fire_error_us: HopLatency,
     /// Impulse to jump sample over the window.
     pub impulse_to_jump_us: HopLatency,
-    /// Events seen (snapshots of distinct events).
+    /// Events so far: from the run's start, or those seen (see `counted_from`).
     pub events: u64,
-    /// Impulses the plant applied (its jump samples).
+    /// Impulses the plant applied: from the run's start, or those seen (see `counted_from`).
     pub impulses: u64,
-    /// The largest real delay so far [model s].
+    /// The largest real delay so far [model s] (see `counted_from`).
     pub max_real_delay: Option<f64>,
+    /// Where `events`, `impulses` and `max_real_delay` count from.
+    pub counted_from: CountedFrom,
     /// The theorem's bound, when the run's spec was found.
     pub tau_max: Option<f64>,
     /// `tau_max - max_real_delay`: what is left before a violation.
@@ -109,6 +118,28 @@ pub struct WatchLine {
     pub recorder: Option<etic_record::recording::RecorderStatus>,
     /// The run has ended (the plant's final sample seen, or no process of the run left).
     pub ended: bool,
+}
+
+/// Where a line's totals count from.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CountedFrom {
+    /// The run's start: the roles' journals, as the run's report counts.
+    RunStart,
+    /// The messages this watcher received, from the first sample it got (its model time): a
+    /// watcher attached late has missed the events before it.
+    FirstSample(f64),
+}
+
+impl WatchLine {
+    /// Takes the totals from the run's start, as its journals hold them.
+    pub fn count_from_run_start(&mut self, journals: &crate::launch::LiveStatus) {
+        self.events = journals.events;
+        self.impulses = journals.impulses;
+        self.max_real_delay = journals.max_delay;
+        self.slack = self.tau_max.zip(self.max_real_delay).map(|(m, d)| m - d);
+        self.counted_from = CountedFrom::RunStart;
+    }
 }
 
 /// The figures of a watched run, fed message by message.
@@ -128,7 +159,14 @@ pub struct WatchStats {
     max_real_delay: Option<f64>,
     next_seq: Option<u64>,
     missed_samples: u64,
-    ended: bool,
+    /// The model time of the first sample received.
+    first_sample_t: Option<f64>,
+    /// The plant's final sample was seen.
+    plant_ended: bool,
+    /// A trigger's end marker was seen: it sends it after its last event.
+    trigger_ended: bool,
+    /// No process of the run is left.
+    run_gone: bool,
 }
 
 impl WatchStats {
@@ -147,7 +185,10 @@ impl WatchStats {
             max_real_delay: None,
             next_seq: None,
             missed_samples: 0,
-            ended: false,
+            first_sample_t: None,
+            plant_ended: false,
+            trigger_ended: false,
+            run_gone: false,
         }
     }
 
@@ -165,6 +206,7 @@ impl WatchStats {
             self.missed_samples += s.seq.saturating_sub(expected);
         }
         self.next_seq = Some(s.seq + 1);
+        self.first_sample_t.get_or_insert(s.t0);
         self.model_time = self.model_time.max(s.t1);
         if s.speed > 0.0 && s.epoch_ns > 0 {
             let due = s.epoch_ns as f64 + s.t1 / s.speed * 1e9;
@@ -184,14 +226,18 @@ impl WatchStats {
             }
         }
         if s.flags & SAMPLE_FINAL != 0 {
-            self.ended = true;
+            self.plant_ended = true;
         }
     }
 
     /// A snapshot (the first copy of each event counts).
     pub fn on_snapshot(&mut self, s: &ControllerSnapshot) {
         self.bucket().messages[1] += 1;
-        if s.flags & SNAPSHOT_END != 0 || self.events.contains_key(&s.k) {
+        if s.flags & SNAPSHOT_END != 0 {
+            self.trigger_ended = true;
+            return;
+        }
+        if self.events.contains_key(&s.k) {
             return;
         }
         self.events.insert(s.k, s.t_event);
@@ -223,12 +269,20 @@ impl WatchStats {
 
     /// The run has no process left.
     pub fn run_gone(&mut self) {
-        self.ended = true;
+        self.run_gone = true;
     }
 
-    /// Whether the run has ended.
+    /// Whether the run has ended: the plant's final sample and the trigger's end marker seen
+    /// (the trigger may still find an event in the plant's last samples), or no process left.
     pub fn ended(&self) -> bool {
-        self.ended
+        self.run_gone || (self.plant_ended && self.trigger_ended)
+    }
+
+    /// Events seen: snapshots, and jumps whose snapshot went before this watcher came (a jump
+    /// of impulse `k` is event `k`'s).
+    fn events_seen(&self) -> u64 {
+        let jumps_only = self.jumps.keys().filter(|k| !self.events.contains_key(k));
+        (self.events.len() + jumps_only.count()) as u64
     }
 
     /// The line for now (CLOCK_MONOTONIC `now_ns`); starts the next interval.
@@ -263,14 +317,15 @@ impl WatchStats {
             detection_us: latency(HOPS[1]),
             fire_error_us: latency(HOPS[2]),
             impulse_to_jump_us: latency(HOPS[3]),
-            events: self.events.len() as u64,
+            events: self.events_seen(),
             impulses: self.impulses,
             max_real_delay: self.max_real_delay,
+            counted_from: CountedFrom::FirstSample(self.first_sample_t.unwrap_or(0.0)),
             tau_max: self.tau_max,
             slack: self.tau_max.zip(self.max_real_delay).map(|(m, d)| m - d),
             missed_samples: self.missed_samples,
             recorder: None,
-            ended: self.ended,
+            ended: self.ended(),
         };
         // The window slides: intervals older than it go; the next interval starts now.
         self.buckets.push_back(Bucket::new(now_ns));
@@ -283,6 +338,110 @@ impl WatchStats {
         }
         line
     }
+}
+
+/// The view of `line` for a reader: the run's `summary` under its first line, then the figures;
+/// with a `width`, every row fits in that many columns (the summary wrapped, other lines cut
+/// short with `~`), so that a terminal shows each line on one row and a redraw that moves back
+/// over the lines it drew lands on the first.
+pub fn render(line: &WatchLine, summary: &str, width: Option<usize>) -> String {
+    let mut rows = vec![format!(
+        "{} at t = {:.3}{}",
+        line.run_id,
+        line.model_time,
+        if line.ended { " (ended)" } else { "" }
+    )];
+    let wrap_at = width.map_or(usize::MAX, |w| w.saturating_sub(2).max(1));
+    rows.extend(wrap(summary, wrap_at).into_iter().map(|r| format!("  {r}")));
+    rows.push(format!(
+        "  per second: {:.0} samples, {:.1} snapshots, {:.1} impulse messages",
+        line.rates[0], line.rates[1], line.rates[2]
+    ));
+    rows.push(format!(
+        "  {:<22} {:>10} {:>10} {:>10} {:>10}",
+        "over the window [us]", "p50", "p99", "max", "count"
+    ));
+    for (name, hop) in [
+        ("plant publish lag", &line.publish_lag_us),
+        ("sample->snapshot", &line.detection_us),
+        ("fire error", &line.fire_error_us),
+        ("impulse->jump", &line.impulse_to_jump_us),
+    ] {
+        rows.push(format!(
+            "    {name:<20} {:>10.1} {:>10.1} {:>10.1} {:>10}",
+            hop.p50, hop.p99, hop.max, hop.count
+        ));
+    }
+    rows.extend(totals_rows(line));
+    if let Some(r) = &line.recorder {
+        rows.push(format!(
+            "  recorder: {} messages written, {} dropped by its queue, {} samples missing",
+            r.messages, r.queue_drops, r.samples_missing
+        ));
+    }
+    let mut text = String::new();
+    for row in rows {
+        text.push_str(&width.map_or(row.clone(), |w| cut(&row, w)));
+        text.push('\n');
+    }
+    text
+}
+
+/// The totals' rows: events, impulses, where they count from, the largest delay.
+fn totals_rows(line: &WatchLine) -> Vec<String> {
+    let counted = match line.counted_from {
+        CountedFrom::RunStart => "from the run's start".to_string(),
+        CountedFrom::FirstSample(t) => format!("seen since t = {t:.3}"),
+    };
+    let mut rows = vec![format!(
+        "  {} events, {} impulses {counted}",
+        line.events, line.impulses
+    )];
+    if matches!(line.counted_from, CountedFrom::FirstSample(_)) {
+        rows.push("  (no journals of this run: earlier ones not counted)".to_string());
+    }
+    rows.push(match (line.max_real_delay, line.tau_max, line.slack) {
+        (Some(d), Some(m), Some(s)) => {
+            format!("  max real delay {d:.6}, tau_max {m:.6}: slack {s:.6}")
+        }
+        (Some(d), _, _) => format!("  max real delay {d:.6} (tau_max unknown: no run spec)"),
+        _ => "  max real delay: none measured yet".to_string(),
+    });
+    rows.push(format!(
+        "  {} samples this watcher missed",
+        line.missed_samples
+    ));
+    rows
+}
+
+/// `text` in rows of at most `width` characters, broken at spaces where it can be.
+fn wrap(text: &str, width: usize) -> Vec<String> {
+    let mut rows = Vec::new();
+    let mut row = String::new();
+    for word in text.split(' ') {
+        let fits = row.chars().count() + 1 + word.chars().count() <= width;
+        if !row.is_empty() && !fits {
+            rows.push(std::mem::take(&mut row));
+        }
+        if !row.is_empty() {
+            row.push(' ');
+        }
+        row.push_str(word);
+    }
+    rows.push(row);
+    rows.into_iter().map(|r| cut(&r, width)).collect()
+}
+
+/// `row` cut to `width` characters, its last one `~` when something was cut.
+fn cut(row: &str, width: usize) -> String {
+    if row.chars().count() <= width {
+        return row.to_string();
+    }
+    let mut kept: String = row.chars().take(width.saturating_sub(1)).collect();
+    if width > 0 {
+        kept.push('~');
+    }
+    kept
 }
 
 /// An observer attached to a running loop's three channels.
@@ -397,6 +556,82 @@ mod tests {
         assert_eq!(later.detection_us.count, 0);
         assert_eq!(later.events, 2);
         stats.on_state(&sample(5, 0.6, SAMPLE_FINAL, 2));
-        assert!(stats.line(13 * second).ended);
+        assert!(
+            !stats.line(13 * second).ended,
+            "the trigger may still find an event in the last samples"
+        );
+        let mut end = ControllerSnapshot::new(0, 0.0, f64::INFINITY, &x, &x);
+        end.flags = SNAPSHOT_END;
+        stats.on_snapshot(&end);
+        assert!(stats.line(14 * second).ended);
+    }
+
+    /// A line of a run watched from t = 2.49 on, with figures as wide as they come.
+    fn late_line() -> WatchLine {
+        let x = State::<2>::new(0.1, 0.0);
+        let mut stats = WatchStats::new("watchlate-123456", Some(0.0578), 5_000_000_000, 0);
+        stats.on_state(&sample(300, 2.49, 0, 0));
+        // A jump whose event came before the watcher: counted as an event too.
+        stats.on_state(&sample(301, 2.5, SAMPLE_IMPULSE, 4));
+        let snap = ControllerSnapshot::new(5, 2.6, 2.65, &x, &x);
+        stats.on_snapshot(&snap);
+        let mut line = stats.line(1_000_000_000);
+        line.publish_lag_us.max = 123_456_789.5;
+        line.recorder = Some(etic_record::recording::RecorderStatus::default());
+        line
+    }
+
+    const SUMMARY: &str = "etm1: a = 0.294, b = 0.1, tau = 0.05, horizon = 10, \
+        x0 = (0.1, 0.2, -0.1) at speed 1 (hybrid wait)";
+
+    // Each row fits the terminal: a row wider than it wraps on the terminal and takes two rows,
+    // and the redraw, which moves back over the rows it drew, then piles a header above a stale
+    // body. The summary wraps rather than losing its end.
+    #[test]
+    fn the_view_fits_the_terminals_width() {
+        let line = late_line();
+        for width in [80, 40] {
+            let text = render(&line, SUMMARY, Some(width));
+            for row in text.lines() {
+                assert!(row.chars().count() <= width, "{width}: {row:?}\n{text}");
+            }
+            let words: Vec<&str> = text.split_whitespace().collect();
+            for word in SUMMARY.split(' ') {
+                assert!(words.contains(&word), "{width}: {word:?} lost\n{text}");
+            }
+        }
+        // A log (no terminal) keeps every line whole.
+        let whole = render(&line, SUMMARY, None);
+        assert!(whole.contains(SUMMARY), "{whole}");
+        assert!(!whole.contains('~'), "{whole}");
+    }
+
+    // A watcher attached late says what its totals count: what it saw since its first sample,
+    // or, from the run's journals, the run's totals from its start.
+    #[test]
+    fn the_totals_say_where_they_count_from() {
+        let mut line = late_line();
+        assert_eq!(line.counted_from, CountedFrom::FirstSample(2.49));
+        assert_eq!((line.events, line.impulses), (2, 1));
+        let text = render(&line, SUMMARY, Some(80));
+        assert!(
+            text.contains("2 events, 1 impulses seen since t = 2.490"),
+            "{text}"
+        );
+        assert!(text.contains("earlier ones not counted"), "{text}");
+        line.count_from_run_start(&crate::launch::LiveStatus {
+            model_time: 2.6,
+            events: 5,
+            impulses: 4,
+            max_delay: Some(0.0512),
+        });
+        assert!((line.slack.unwrap() - 0.0066).abs() < 1e-12);
+        let text = render(&line, SUMMARY, Some(80));
+        assert!(
+            text.contains("5 events, 4 impulses from the run's start"),
+            "{text}"
+        );
+        let json = serde_json::to_value(&line).unwrap();
+        assert_eq!(json["counted_from"], "run_start");
     }
 }

@@ -245,9 +245,13 @@ pub fn read_journal(path: &Path) -> Result<Vec<JournalRecord>, JournalError> {
 }
 
 /// Follows a journal as it grows: each call returns the records appended since the last one.
+/// Once the journal exists it is kept open, so that what it holds can still be read after its
+/// directory is removed (the launcher's, at the run's end, before a watcher's last look): every
+/// life of a role appends to the same file.
 #[derive(Debug)]
 pub struct JournalTail {
     path: PathBuf,
+    file: Option<File>,
     offset: u64,
     partial: String,
 }
@@ -257,16 +261,25 @@ impl JournalTail {
     pub fn new(path: PathBuf) -> Self {
         Self {
             path,
+            file: None,
             offset: 0,
             partial: String::new(),
         }
+    }
+
+    /// Whether the journal has been found (a process that keeps none never makes it).
+    pub fn found(&self) -> bool {
+        self.file.is_some()
     }
 
     /// The whole records appended since the last call; a line still being written waits for the
     /// next call.
     pub fn poll(&mut self) -> Vec<JournalRecord> {
         use std::io::{Read, Seek, SeekFrom};
-        let Ok(mut file) = File::open(&self.path) else {
+        if self.file.is_none() {
+            self.file = File::open(&self.path).ok();
+        }
+        let Some(file) = self.file.as_mut() else {
             return Vec::new();
         };
         // A file shorter than what was read is a fresh start of the same journal.

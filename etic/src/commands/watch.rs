@@ -7,7 +7,7 @@
 //! would be the largest dependency of the workspace for it.
 
 use super::*;
-use crate::watch::{WatchLine, WatchStats, Watcher};
+use crate::watch::{render, WatchLine, WatchStats, Watcher};
 use etic_common::ipc::clock::monotonic_ns;
 use iceoryx2::prelude::ipc;
 use serde::Serialize;
@@ -222,7 +222,9 @@ fn follow(
     let drain = etic_record::recording::drain_period(ctx);
     let mut stats = WatchStats::new(id, tau_max, (args.window * 1e9) as u64, monotonic_ns());
     let mut next_line = monotonic_ns() + interval_ns;
-    let mut drawn_lines = 0;
+    let mut drawn = (0, None);
+    // A run `etic run` launched keeps journals in its directory: the totals from its start.
+    let mut journals = dir.map(|d| crate::launch::JournalWatch::new(d, &ctx.settings));
     // A recorded run's channels exist before its roles do (the recorder makes them): the run
     // is gone only once a process of it was seen and none is left.
     let mut seen_a_process = false;
@@ -240,7 +242,14 @@ fn follow(
             }
             let mut line = stats.line(now);
             line.recorder = recorder();
-            drawn_lines = show(&line, &summary, args.json, terminal, drawn_lines)?;
+            if let Some(journals) = journals.as_mut() {
+                journals.poll();
+                // A plant of the user's own keeps no journal of the impulses it applied.
+                if journals.plant_journals() {
+                    line.count_from_run_start(journals.status());
+                }
+            }
+            drawn = show(&line, &summary, args.json, terminal, drawn)?;
             if line.ended || interrupted {
                 return Ok(0);
             }
@@ -250,69 +259,47 @@ fn follow(
     }
 }
 
-/// Prints one refresh; on a terminal it redraws the previous one (`drawn` lines) in place.
+/// Prints one refresh; on a terminal it redraws the previous one in place. `drawn` is the rows
+/// the last refresh drew and the width it fitted them to; a terminal whose width changed since
+/// has re-wrapped those rows, so it is cleared instead.
 fn show(
     line: &WatchLine,
     summary: &str,
     json: bool,
     terminal: bool,
-    drawn: usize,
-) -> Result<usize, CliError> {
+    drawn: (usize, Option<usize>),
+) -> Result<(usize, Option<usize>), CliError> {
     if json {
         let text = serde_json::to_string(line).unwrap_or_default();
         emit(&format!("{text}\n"))?;
-        return Ok(0);
+        return Ok((0, None));
     }
-    let text = view(line, summary);
-    let lines = text.lines().count();
-    let redraw = if terminal && drawn > 0 {
-        format!("\x1b[{drawn}A\x1b[J")
-    } else {
-        String::new()
+    let width = terminal.then(terminal_width);
+    let text = render(line, summary, width);
+    let redraw = match drawn {
+        (0, _) => String::new(),
+        _ if !terminal => String::new(),
+        (rows, w) if w == width => format!("\x1b[{rows}A\x1b[J"),
+        _ => "\x1b[H\x1b[2J".to_string(),
     };
     emit(&format!("{redraw}{text}"))?;
-    Ok(lines)
+    Ok((text.lines().count(), width))
 }
 
-fn view(line: &WatchLine, summary: &str) -> String {
-    let hop = |name: &str, h: &crate::watch::HopLatency| {
-        format!(
-            "  {name:<18} p50 {:>9.1} us  p99 {:>9.1} us  max {:>9.1} us  ({} in the window)\n",
-            h.p50, h.p99, h.max, h.count
-        )
+/// The columns of the terminal on stdout: its window size, else `$COLUMNS`, else 80.
+fn terminal_width() -> usize {
+    // SAFETY: TIOCGWINSZ fills the winsize we own; on error it is left zeroed.
+    let columns = unsafe {
+        let mut size: libc::winsize = std::mem::zeroed();
+        libc::ioctl(libc::STDOUT_FILENO, libc::TIOCGWINSZ, &mut size);
+        size.ws_col as usize
     };
-    let delay = match (line.max_real_delay, line.tau_max, line.slack) {
-        (Some(d), Some(m), Some(s)) => {
-            format!("max real delay {d:.6} against tau_max {m:.6}: slack {s:.6}")
-        }
-        (Some(d), _, _) => {
-            format!("max real delay {d:.6} (tau_max unknown: no run spec for this run)")
-        }
-        _ => "no impulse yet".to_string(),
-    };
-    let mut text = format!(
-        "{} at t = {:.3}{}\n  {summary}\n",
-        line.run_id,
-        line.model_time,
-        if line.ended { " (ended)" } else { "" }
-    );
-    text.push_str(&format!(
-        "  per second: {:.0} samples, {:.1} snapshots, {:.1} impulse messages (announcements too)\n",
-        line.rates[0], line.rates[1], line.rates[2]
-    ));
-    text.push_str(&hop("plant publish lag", &line.publish_lag_us));
-    text.push_str(&hop("sample->snapshot", &line.detection_us));
-    text.push_str(&hop("fire error", &line.fire_error_us));
-    text.push_str(&hop("impulse->jump", &line.impulse_to_jump_us));
-    text.push_str(&format!(
-        "  {} events, {} impulses; {delay}; {} samples this watcher missed\n",
-        line.events, line.impulses, line.missed_samples
-    ));
-    if let Some(r) = &line.recorder {
-        text.push_str(&format!(
-            "  recorder: {} messages written, {} dropped by its queue, {} samples missing\n",
-            r.messages, r.queue_drops, r.samples_missing
-        ));
+    if columns > 0 {
+        return columns;
     }
-    text
+    std::env::var("COLUMNS")
+        .ok()
+        .and_then(|c| c.trim().parse().ok())
+        .filter(|&c: &usize| c > 0)
+        .unwrap_or(80)
 }

@@ -517,6 +517,36 @@ fn a_watchers_files_are_not_the_runs_leftovers() {
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
 
+// `etic watch` attached late (after the run's second event) counts the run's totals from its
+// start, as the run's report does: the events, the impulses and the largest real delay the
+// run had before the watcher came, read from the roles' journals, not only what its taps saw.
+#[test]
+fn a_watcher_attached_late_counts_the_runs_totals_from_its_start() {
+    let id = unique_id("watchlate");
+    let launcher = etic_run(&["--speed", "2", "--horizon", "8", "--run-id", &id, "--json"]);
+    let trigger = super::journal_of(super::wait_for_pid("trigger", &id));
+    super::wait_for_records(&trigger, "event", 2);
+    let watched = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["watch", &id, "--json", "--interval", "0.5"])
+        .output()
+        .unwrap();
+    let out = wait_with_timeout(launcher, Duration::from_secs(60));
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    let run = json(&out);
+    let stderr = String::from_utf8_lossy(&watched.stderr);
+    assert_eq!(watched.status.code(), Some(0), "{stderr}");
+    let text = String::from_utf8_lossy(&watched.stdout);
+    let last: Value = serde_json::from_str(text.lines().last().unwrap()).unwrap();
+    assert_eq!(last["ended"], true, "{last}");
+    assert_eq!(last["counted_from"], "run_start", "{last}");
+    let events = run["events"].as_array().unwrap().len() as u64;
+    assert!(events >= 3, "{run}");
+    assert_eq!(last["events"].as_u64(), Some(events), "{last}");
+    assert_eq!(last["impulses"], run["impulses"], "{last}");
+    assert_eq!(last["max_real_delay"], run["real_delay"]["max"], "{last}");
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
 // A run started by hand records too: --record given to one of the three binaries records every
 // process's messages, with that process's report attached.
 #[test]
