@@ -3,10 +3,10 @@
 
 use anyhow::{bail, Context, Result};
 use etic::closed_loop::simulate::run_loop;
+use etic::closed_loop::simulate::{LoopOutcome, StopReason};
 use etic::report::loop_config;
-use etic_model::theory::{ThresholdLine, TriggerKind};
-use etic_model::{PaperExample, Tolerances};
-use etic_spec::scenario::{Scenario, PLANT_DIM};
+use etic_model::PaperExample;
+use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, PLANT_DIM};
 use serde::Serialize;
 use std::path::PathBuf;
 use std::process::Command;
@@ -84,18 +84,31 @@ struct Report {
     cross_check: Option<CrossCheck>,
 }
 
-fn scenario(horizon: f64, rtol: f64, atol: f64) -> Scenario {
-    Scenario {
-        plant: etic_model::plants::PlantSpec::Paper,
-        trigger: TriggerKind::Etm1,
-        line: ThresholdLine { a: 0.294, b: 0.1 },
-        tau: 0.05,
-        delta: None,
-        period: None,
-        horizon,
-        x0: vec![0.1, 0.2, -0.1],
-        tolerances: Tolerances { rtol, atol },
+/// The paper's ETM1 case over `horizon` at tolerances `rtol` and `atol`, checked as `etic
+/// simulate` checks its flags (a horizon past which `V` underflows, an rtol out of its range):
+/// bad input, named by its flag.
+fn scenario(horizon: f64, rtol: f64, atol: f64) -> Result<Scenario, crate::BadInput> {
+    let flags = ScenarioArgs {
+        trigger: Some(TriggerArg::Etm1),
+        horizon: Some(horizon),
+        rtol: Some(rtol),
+        atol: Some(atol),
+        ..ScenarioArgs::default()
+    };
+    flags.validate().map_err(|e| crate::BadInput(e.to_string()))
+}
+
+/// Refuses to time a run that stopped before its horizon (at the event cap, diverged, Zeno):
+/// its wall time measures a shorter run than the one named, so it is no speed.
+fn reached_horizon(out: &LoopOutcome, horizon: f64) -> Result<()> {
+    if out.stop != StopReason::Horizon {
+        bail!(
+            "the timed run stopped before its horizon {horizon}: {}; its wall time is not a \
+             speed of {horizon} model s (a shorter --horizon)",
+            out.stop
+        );
     }
+    Ok(())
 }
 
 fn event_times(s: &Scenario) -> Vec<f64> {
@@ -108,13 +121,13 @@ fn event_times(s: &Scenario) -> Vec<f64> {
         .collect()
 }
 
-fn time_etic(args: &Args) -> Result<EticTiming> {
-    let s = scenario(args.horizon, args.rtol, 1e-12);
+fn time_etic(args: &Args, s: &Scenario) -> Result<EticTiming> {
     let plant = PaperExample::new();
-    let cfg = loop_config(&s, &s.analysis(), false);
+    let cfg = loop_config(s, &s.analysis(), false);
     let x0 = s.x0_state::<PLANT_DIM>();
     // One untimed run warms caches and gives the work counters.
     let warm = run_loop::<_, PLANT_DIM>(plant.clone(), x0, &cfg);
+    reached_horizon(&warm, s.horizon)?;
     let mut ms: Vec<f64> = (0..args.repeat)
         .map(|_| {
             if etic_common::ipc::signals::stop_requested() {
@@ -204,7 +217,7 @@ fn cross_check() -> Result<CrossCheck> {
         .iter()
         .filter_map(|e| e["t_event"].as_f64())
         .collect();
-    let ours = event_times(&scenario(10.0, 1e-12, 1e-14));
+    let ours = event_times(&scenario(10.0, 1e-12, 1e-14)?);
     let n = ours.len().min(theirs.len());
     let diffs: Vec<f64> = ours
         .iter()
@@ -220,13 +233,14 @@ fn cross_check() -> Result<CrossCheck> {
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    if !(args.horizon > 0.0 && args.rtol > 0.0 && args.horizon.is_finite()) {
-        return Err(crate::BadInput(format!(
-            "--horizon and --rtol must be positive finite numbers, got {} and {}",
-            args.horizon, args.rtol
+    let timed = scenario(args.horizon, args.rtol, 1e-12)?;
+    // SciPy's run is the same loop: its flags are held to the same checks.
+    scenario(args.scipy_horizon, args.scipy_rtol, 1e-12).map_err(|e| {
+        crate::BadInput(format!(
+            "for SciPy (--scipy-horizon, --scipy-rtol): {}",
+            e.0
         ))
-        .into());
-    }
+    })?;
     if args.repeat == 0 {
         return Err(crate::BadInput(
             "--repeat 0: at least 1 timed run is needed for a median".into(),
@@ -242,7 +256,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut ran_on = etic_common::ipc::clock::CpusSeen::default();
     ran_on.sample();
-    let etic = time_etic(args)?;
+    let etic = time_etic(args, &timed)?;
     ran_on.sample();
     let (scipy, cross) = if use_scipy {
         if !args.json {
@@ -297,4 +311,24 @@ pub fn run(args: &Args) -> Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // A run cut short at the event cap measured a shorter run than the one named: it is refused,
+    // naming the stop; a run to its horizon is timed.
+    #[test]
+    fn a_run_stopped_at_the_event_cap_is_no_speed() {
+        let s = scenario(20.0, 1e-10, 1e-12).unwrap();
+        let mut cfg = loop_config(&s, &s.analysis(), false);
+        let whole = run_loop::<_, PLANT_DIM>(PaperExample::new(), s.x0_state(), &cfg);
+        assert!(reached_horizon(&whole, s.horizon).is_ok());
+        cfg.max_events = 5;
+        let capped = run_loop::<_, PLANT_DIM>(PaperExample::new(), s.x0_state(), &cfg);
+        let refused = reached_horizon(&capped, s.horizon).unwrap_err().to_string();
+        assert!(refused.contains("before its horizon 20"), "{refused}");
+        assert!(refused.contains(&capped.stop.to_string()), "{refused}");
+    }
 }
