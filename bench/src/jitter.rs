@@ -347,6 +347,30 @@ pub fn spin_probes(seconds: f64) -> Result<Vec<SpinProbe>> {
     on_every_cpu(|index| spin_on(index, seconds, &start))
 }
 
+/// A probe across which the benchmark was stopped and continued: its longest gap is the stop.
+#[derive(Debug, thiserror::Error)]
+#[error(
+    "the benchmark was stopped (SIGSTOP or Ctrl-Z) and continued while it probed the machine: \
+     the probe's longest gap, {longest_s:.3} s, may be the stop rather than the machine's noise, \
+     so the probe gives no figure"
+)]
+pub struct ProbeStopped {
+    /// The longest gap any probe recorded [s].
+    pub longest_s: f64,
+}
+
+/// Refuses `probes` if the process was continued after a stop since [`crate::stop::continued`]
+/// read `continued_before` (taken before the probes began).
+pub fn check_not_stopped(probes: &[SpinProbe], continued_before: u64) -> Result<(), ProbeStopped> {
+    if crate::stop::continued() == continued_before {
+        return Ok(());
+    }
+    let longest_ns = probes.iter().map(|p| p.max_ns).max().unwrap_or(0);
+    Err(ProbeStopped {
+        longest_s: longest_ns as f64 * 1e-9,
+    })
+}
+
 fn sleep_probes(seconds: f64) -> Result<Vec<SleepProbe>> {
     on_every_cpu(|index| sleep_on(index, seconds))
 }
@@ -445,6 +469,7 @@ pub fn run(args: &Args) -> Result<()> {
         .scenario
         .validate()
         .map_err(|e| crate::BadInput(e.to_string()))?;
+    let continued_before = crate::stop::continued();
     if !args.json {
         eprintln!(
             "spinning on {} CPUs for {} s, then sleeping for {} s...",
@@ -455,6 +480,8 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let spinning = spin_probes(args.seconds)?;
     let sleeping = sleep_probes(args.seconds)?;
+    // The sleeps' lateness would hold the stop too.
+    check_not_stopped(&spinning, continued_before)?;
     let slack = slack_of(&scenario);
     let report = Report {
         cpus: cpus(),

@@ -155,11 +155,15 @@ struct Row {
     /// Violations per event (at most 1: a lost event is a violation without an impulse, so a
     /// share of impulses could pass 100%).
     violation_rate: f64,
-    /// The machine's floor at this speed, probed just before the run (see `etic bench jitter`):
-    /// share of time a spinning thread spent inside stalls longer than the wall slack.
-    machine_share_inside_stalls_longer_than_slack: f64,
+    /// The machine's floor at this speed, probed just after the run (see `etic bench jitter`):
+    /// share of time a spinning thread spent inside stalls longer than the wall slack (`null`
+    /// when the probe was invalid: see `machine_probe_invalid`).
+    machine_share_inside_stalls_longer_than_slack: Option<f64>,
     /// Such stalls per second on the worst CPU.
-    machine_stalls_longer_than_slack_per_second: f64,
+    machine_stalls_longer_than_slack_per_second: Option<f64>,
+    /// Why the machine probe gave no figure (the benchmark was stopped while it ran), if it did
+    /// not.
+    machine_probe_invalid: Option<String>,
     /// Share of time the first two CPUs, spinning at once, were both inside such a stall: the
     /// floor under replicas spread over them (none with a single CPU).
     machine_both_share_inside_stalls_longer_than_slack: Option<f64>,
@@ -208,23 +212,32 @@ fn row(
     speed: f64,
     r: &RunReport,
     tau: f64,
-    (floor, fire_floor): (
-        &crate::jitter::SpeedFloor,
-        Option<crate::jitter::LatenessFloor>,
-    ),
+    machine: Result<
+        (
+            crate::jitter::SpeedFloor,
+            Option<crate::jitter::LatenessFloor>,
+        ),
+        String,
+    >,
 ) -> Row {
     let v = &r.verdict;
     let violation_rate = violation_share(v.violations, r.accounting.events);
+    let (floor, fire_floor, machine_probe_invalid) = match machine {
+        Ok((floor, fire_floor)) => (Some(floor), fire_floor, None),
+        Err(why) => (None, None, Some(why)),
+    };
     let chances = fire_floor
         .as_ref()
         .map(|f| f.chance_of_fire_targets(r.impulses));
+    let share = floor.as_ref().map(|f| f.share_of_time_inside);
+    let both_share = floor.as_ref().and_then(|f| f.both_share_of_time_inside);
     Row {
         machine_fire_floor: fire_floor,
         machine_chance_fire_p99_within_5_us: chances.map(|c| c.0),
         machine_chance_fire_max_within_50_us: chances.map(|c| c.1),
         violation_rate,
-        amplification_vs_single_cpu: ratio(violation_rate, Some(floor.share_of_time_inside)),
-        amplification_vs_both_cpus: ratio(violation_rate, floor.both_share_of_time_inside),
+        amplification_vs_single_cpu: ratio(violation_rate, share),
+        amplification_vs_both_cpus: ratio(violation_rate, both_share),
         replicas: r.params.run.replicas.unwrap_or(1),
         plant_replicas: r.params.run.plant_replicas.unwrap_or(1),
         realtime: r.params.run.realtime.unwrap_or(false),
@@ -241,9 +254,12 @@ fn row(
             .as_ref()
             .and_then(|n| NetHop::of(&n.impulse_hop_ns)),
         events: r.accounting.events,
-        machine_share_inside_stalls_longer_than_slack: floor.share_of_time_inside,
-        machine_stalls_longer_than_slack_per_second: floor.stalls_longer_than_slack_per_second,
-        machine_both_share_inside_stalls_longer_than_slack: floor.both_share_of_time_inside,
+        machine_share_inside_stalls_longer_than_slack: share,
+        machine_stalls_longer_than_slack_per_second: floor
+            .as_ref()
+            .map(|f| f.stalls_longer_than_slack_per_second),
+        machine_both_share_inside_stalls_longer_than_slack: both_share,
+        machine_probe_invalid,
         speed,
         wait: r.params.run.wait.clone().unwrap_or_default(),
         horizon: r.params.scenario.simulation.horizon.unwrap_or(0.0),
@@ -602,6 +618,8 @@ fn run_speed(
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
+    // From here: a stop of the benchmark during the run or the probe voids the probe.
+    let continued_before = crate::stop::continued();
     let ((replicas, plant_replicas), realtime) = (kind.layout, kind.realtime);
     let run_args = RunArgs {
         run_id: Some(run_id),
@@ -651,15 +669,20 @@ fn run_speed(
         return Err(crate::stop::Stopped.into());
     }
     let report = merge(&ctx, &launched);
-    // The machine's noise right before this speed's run, side by side with it.
+    // The machine's noise right after this speed's run, side by side with it.
     let probe = crate::jitter::spin_probes(args.probe_seconds)?;
     if stop_requested() {
         return Err(crate::stop::Stopped.into());
     }
     // Every CPU spun at once, so the probe also gives the share of time both were stalled.
-    let floor = crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
-    let fire_floor = crate::jitter::fire_floor(&probe, replicas);
-    let r = row(speed, &report, scenario.tau, (&floor[0], fire_floor));
+    let machine = crate::jitter::check_not_stopped(&probe, continued_before)
+        .map(|()| {
+            let mut floor =
+                crate::jitter::floors(&probe, crate::jitter::slack_of(scenario), &[speed]);
+            (floor.remove(0), crate::jitter::fire_floor(&probe, replicas))
+        })
+        .map_err(|e| e.to_string());
+    let r = row(speed, &report, scenario.tau, machine);
     if let Some(dir) = &args.plot_dir {
         write_speed_figures(figures, dir, &report, (speed, kind))?;
     }
@@ -727,22 +750,30 @@ fn print_speed_line(r: &Row) {
             r.uncertain
         );
     }
+    let machine = match (
+        &r.machine_probe_invalid,
+        r.machine_stalls_longer_than_slack_per_second,
+        r.machine_share_inside_stalls_longer_than_slack,
+    ) {
+        (None, Some(rate), Some(share)) => format!(
+            "{rate:.1} stalls/s longer than the slack, {:.3}% of the time inside them, {} on \
+             both CPUs at once; violation rate {} x the one-CPU share, {} x the both-CPUs share",
+            share * 100.0,
+            both_percent(r),
+            times(r.amplification_vs_single_cpu),
+            times(r.amplification_vs_both_cpus)
+        ),
+        (why, _, _) => format!("no figure: {}", why.as_deref().unwrap_or("no probe")),
+    };
     eprintln!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
-         {:.2}; machine: {:.1} stalls/s longer than the slack, {:.3}% of the time inside \
-         them, {} on both CPUs at once; violation rate {} x the one-CPU share, {} x the both-CPUs \
-         share",
+         {:.2}; machine: {machine}",
         r.events,
         r.impulses,
         r.violations,
         r.violation_rate * 100.0,
         r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
         r.cores_used,
-        r.machine_stalls_longer_than_slack_per_second,
-        r.machine_share_inside_stalls_longer_than_slack * 100.0,
-        both_percent(r),
-        times(r.amplification_vs_single_cpu),
-        times(r.amplification_vs_both_cpus)
     );
     if let Some(f) = &r.machine_fire_floor {
         let us = |ns: u64| format!("{:.1}", ns as f64 / 1e3);
@@ -803,7 +834,7 @@ fn print_table(report: &Report) {
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
         println!(
-            "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8.3} {:>6} {:>6} {:>6}",
+            "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8} {:>6} {:>6} {:>6}",
             r.speed,
             layout_name((r.replicas, r.plant_replicas)),
             r.transport,
@@ -834,7 +865,8 @@ fn print_table(report: &Report) {
             us(&r.snapshot_ns),
             us(&r.impulse_ns),
             r.cores_used,
-            r.machine_share_inside_stalls_longer_than_slack * 100.0,
+            r.machine_share_inside_stalls_longer_than_slack
+                .map_or("-".into(), |s| format!("{:.3}", s * 100.0)),
             both_percent(r),
             times(r.amplification_vs_single_cpu),
             times(r.amplification_vs_both_cpus)

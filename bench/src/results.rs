@@ -135,6 +135,12 @@ fn us(v: &Value) -> String {
     format!("{:.1}", f(v) / 1e3)
 }
 
+/// A share in percent to 3 decimals, "-" where there is none (an invalid probe's).
+fn percent(v: &Value) -> String {
+    v.as_f64()
+        .map_or("-".to_string(), |x| format!("{:.3}%", x * 100.0))
+}
+
 fn opt(v: &Value, digits: usize) -> String {
     v.as_f64()
         .map_or("-".to_string(), |x| format!("{x:.digits$}"))
@@ -344,7 +350,7 @@ fn loop_section(out: &mut String, l: &Value) {
         let tail = |t: &Value| format!("{} / {}", us(&t["p9999"]), us(&t["max"]));
         let _ = writeln!(
             out,
-            "| {} | {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {:.3}% | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} | {} | {} | {} | {} | {:.2} | {} | {} | {} | {} |",
             r["speed"],
             match (
                 r["replicas"].as_u64().unwrap_or(1),
@@ -372,7 +378,7 @@ fn loop_section(out: &mut String, l: &Value) {
             tail(&r["snapshot_ns"]),
             tail(&r["impulse_ns"]),
             f(&r["cores_used"]),
-            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
+            percent(&r["machine_share_inside_stalls_longer_than_slack"]),
             r["machine_both_share_inside_stalls_longer_than_slack"]
                 .as_f64()
                 .map_or("-".into(), |s| format!("{:.3}%", s * 100.0)),
@@ -721,7 +727,7 @@ fn network_section(out: &mut String, l: &Value) {
         let _ =
             writeln!(
             out,
-            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} / {} | {} / {} | {} | {} | {} | {:.2} | {:.3}% |",
+            "| {} | {} | {} | {} | {} ({:.2}%) | {} | {} | {} / {} | {} / {} | {} | {} | {} | {:.2} | {} |",
             r["speed"],
             r["transport"].as_str().unwrap_or("?"),
             if r["plant_replicas"] == r["replicas"] {
@@ -746,7 +752,7 @@ fn network_section(out: &mut String, l: &Value) {
             }),
             opt(&r["clock_uncertainty_us"], 0),
             f(&r["cores_used"]),
-            f(&r["machine_share_inside_stalls_longer_than_slack"]) * 100.0,
+            percent(&r["machine_share_inside_stalls_longer_than_slack"]),
         );
     }
     write_highest(out, l, crate::loop_bench::kind_in_words);

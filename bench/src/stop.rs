@@ -8,10 +8,28 @@ use etic_common::ipc::signals::{
     install_stop_handler, interrupted_exit_code, stop_requested, stop_signal,
 };
 
-/// Installs etic's stop handler (SIGINT, SIGTERM, SIGHUP set the flag every loop checks); call
-/// before any thread is spawned, so every thread shares it.
+/// Installs etic's stop handler (SIGINT, SIGTERM, SIGHUP set the flag every loop checks) and the
+/// count of [`continued`]; call before any thread is spawned, so every thread shares them.
 pub fn install() {
     install_stop_handler();
+    // SAFETY: the handler only adds to an atomic, which is async-signal-safe.
+    unsafe {
+        let handler = on_continue as extern "C" fn(libc::c_int) as libc::sighandler_t;
+        libc::signal(libc::SIGCONT, handler);
+    }
+}
+
+/// SIGCONTs received: the process was stopped (SIGSTOP, Ctrl-Z) and continued.
+static CONTINUED: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
+
+extern "C" fn on_continue(_: libc::c_int) {
+    CONTINUED.fetch_add(1, Ordering::SeqCst);
+}
+
+/// How many times the process was continued after a stop so far: a measurement across which
+/// this changed timed the stop, not the machine.
+pub fn continued() -> u64 {
+    CONTINUED.load(Ordering::SeqCst)
 }
 
 /// The exit code of a run that was stopped by a signal: 128 + its number (130 for SIGINT, 143

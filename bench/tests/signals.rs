@@ -251,6 +251,96 @@ fn the_next_latency_bench_removes_what_a_sigkilled_one_left() {
     assert!(left.is_empty(), "left behind: {left:?}");
 }
 
+/// Stops `child` (SIGSTOP) and continues it at once (SIGCONT): the gap its spinning threads
+/// see is the stop's, not the machine's.
+fn stop_and_continue(child: &Child) {
+    // SAFETY: kill on our own child's pid.
+    unsafe {
+        libc::kill(child.id() as libc::pid_t, libc::SIGSTOP);
+        libc::kill(child.id() as libc::pid_t, libc::SIGCONT);
+    }
+}
+
+/// The output of `child` once it exits, failing after `limit`.
+fn output_within(child: Child, limit: Duration) -> std::process::Output {
+    let pid = child.id();
+    let (done, wait) = std::sync::mpsc::channel();
+    std::thread::spawn(move || done.send(child.wait_with_output()));
+    wait.recv_timeout(limit)
+        .unwrap_or_else(|_| {
+            // SAFETY: kill on our own child's pid.
+            unsafe { libc::kill(pid as libc::pid_t, libc::SIGKILL) };
+            panic!("still running after {limit:?}")
+        })
+        .unwrap()
+}
+
+// `jitter` stopped and continued while it probes: the stop would read as a stall of the
+// machine (1209 % of the time inside stalls was seen), so the probe is named invalid, exit 3.
+#[test]
+fn a_stopped_jitter_probe_is_named_not_a_figure() {
+    let mut child = spawn(
+        &bench_bin(),
+        &["jitter", "--seconds", "2", "--speeds", "10"],
+    );
+    let mut stderr = std::io::BufReader::new(child.stderr.take().unwrap());
+    let mut first = String::new();
+    std::io::BufRead::read_line(&mut stderr, &mut first).unwrap();
+    assert!(first.starts_with("spinning on"), "{first}");
+    stop_and_continue(&child);
+    let out = output_within(child, Duration::from_secs(60));
+    let mut rest = String::new();
+    std::io::Read::read_to_string(&mut stderr, &mut rest).unwrap();
+    assert_eq!(out.status.code(), Some(3), "{rest}");
+    assert!(rest.contains("stopped (SIGSTOP or Ctrl-Z)"), "{rest}");
+    assert!(rest.contains("gives no figure"), "{rest}");
+}
+
+// `loop` stopped and continued while a speed runs: its row has no machine figure, and says why.
+#[test]
+fn a_stopped_loop_bench_names_its_probe_invalid() {
+    let prefix = unique_prefix("ls");
+    let mut child = Command::new(bench_bin())
+        .args([
+            "loop",
+            "--speeds",
+            "10",
+            "--impulses",
+            "20",
+            "--probe-seconds",
+            "0.5",
+        ])
+        .args(["--json", "--run-id-prefix", &prefix])
+        .stdin(Stdio::null())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    wait_for(
+        &mut child,
+        Duration::from_secs(60),
+        "the three roles running",
+        || processes_of(&format!("{prefix}s0")).len() >= 3,
+    );
+    stop_and_continue(&child);
+    let out = output_within(child, Duration::from_secs(120));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let row = &report["rows"][0];
+    assert!(
+        row["machine_probe_invalid"]
+            .as_str()
+            .is_some_and(|w| w.contains("stopped")),
+        "{row}"
+    );
+    assert!(
+        row["machine_share_inside_stalls_longer_than_slack"].is_null(),
+        "{row}"
+    );
+    assert!(row["amplification_vs_single_cpu"].is_null(), "{row}");
+}
+
 #[test]
 fn zero_counts_are_refused_naming_the_value() {
     for (args, value) in [
