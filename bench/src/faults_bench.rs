@@ -14,7 +14,7 @@ pub struct Args {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Seeds per row (the row reports the worst).
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 3)]
     seeds: u64,
     /// Print one JSON document instead of text.
     #[arg(long)]

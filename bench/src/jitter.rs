@@ -36,10 +36,10 @@ pub struct Args {
     #[command(flatten)]
     scenario: etic_spec::scenario::ScenarioArgs,
     /// Wall seconds of each probe (spinning, then sleeping) on every CPU at once.
-    #[arg(long, default_value_t = 5.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 5.0)]
     seconds: f64,
     /// Loop speeds to relate the stalls to (the scenario's wall slack at each).
-    #[arg(long, default_value = "1,10,100,1000")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
     speeds: String,
     /// Print one JSON document instead of text.
     #[arg(long)]

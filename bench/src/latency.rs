@@ -34,17 +34,27 @@ const WARM_UP: usize = 1000;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Round trips per measurement of each spinning transport (the blocking ones use a fifth).
-    #[arg(long, default_value_t = 50_000)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 50_000)]
     round_trips: usize,
     /// Measure every transport (and iceoryx2's own benchmark) this many times, interleaved, and
     /// report medians of the rounds' means and the percentiles of all rounds together: on a
     /// shared VM a figure drifts by 10-20 % from one minute to the next, and interleaving puts
     /// that drift on every row alike.
-    #[arg(long, default_value_t = 1, value_name = "N")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value_t = 1,
+        value_name = "N"
+    )]
     rounds: usize,
     /// The two CPUs the ping and the pong threads are pinned to, as indices into the CPUs this
     /// process may run on (0 is the first allowed CPU); distinct for the spinning transports.
-    #[arg(long, default_value = "0,1", value_name = "A,B")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value = "0,1",
+        value_name = "A,B"
+    )]
     cpu: String,
     /// Print one JSON document instead of text.
     #[arg(long)]

@@ -21,17 +21,17 @@ pub struct Args {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Speeds to run at, comma separated.
-    #[arg(long, default_value = "1,10,100,1000")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
     speeds: String,
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
     /// run per speed and count, alternated, so that the counts meet the same machine); R/P for
     /// P plant replicas beside R (R alone: as many as R, as `etic run --replicas R`; 2/1: the
     /// trigger and actuator replicas without the plant's shadow; over zenoh with the plant alone
     /// on its host always R/1).
-    #[arg(long, default_value = "1")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1")]
     replicas: String,
     /// Impulses to reach at each speed (the horizon is chosen from a simulation's impulse rate).
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1000)]
     impulses: u64,
     /// Wait strategy for every speed (default: each speed's own default).
     #[arg(long, value_enum)]
@@ -50,7 +50,7 @@ pub struct Args {
     transport: String,
     /// Wall seconds of the machine probe beside each run (both CPUs spinning at once). Stalls
     /// of both CPUs together come a few times a minute: a short probe often sees none.
-    #[arg(long, default_value_t = MACHINE_PROBE_SECONDS, value_name = "SECONDS")]
+    #[arg(long, allow_hyphen_values = true, default_value_t = MACHINE_PROBE_SECONDS, value_name = "SECONDS")]
     probe_seconds: f64,
     /// Print one JSON document instead of text.
     #[arg(long)]

@@ -109,10 +109,19 @@ fn main() -> ExitCode {
     stop::install();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
+        Err(e) if !e.use_stderr() => {
             let _ = e.print();
-            return ExitCode::from(code);
+            return ExitCode::SUCCESS;
+        }
+        Err(e) if e.kind() == clap::error::ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => {
+            let _ = e.print();
+            return ExitCode::from(2);
+        }
+        // In one line naming the value, as etic says its own.
+        Err(e) => {
+            let message = etic_common::causes::clap_one_line(&e.render().to_string());
+            eprintln!("etic-bench: {message}");
+            return ExitCode::from(2);
         }
     };
     let result = match cli.command {

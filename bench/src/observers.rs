@@ -22,10 +22,10 @@ pub struct Args {
     #[command(flatten)]
     scenario: ScenarioArgs,
     /// Speeds to run at, comma separated.
-    #[arg(long, default_value = "10,100")]
+    #[arg(long, allow_hyphen_values = true, default_value = "10,100")]
     speeds: String,
     /// Rounds of the three runs per speed.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 3)]
     rounds: u32,
     /// Print one JSON document instead of text.
     #[arg(long)]

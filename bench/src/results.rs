@@ -16,14 +16,14 @@ pub struct Args {
     #[arg(long, default_value = "bench/RESULTS.md", value_name = "FILE.md")]
     out: PathBuf,
     /// Impulses per speed of the loop benchmark.
-    #[arg(long, default_value_t = 1000)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1000)]
     impulses: u64,
     /// Speeds of the loop benchmark.
-    #[arg(long, default_value = "1,10,100,1000")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
     speeds: String,
     /// Replica counts of the loop benchmark (each speed runs with each, alternated; R/P with P
     /// plant replicas).
-    #[arg(long, default_value = "1,2/1,2")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,2/1,2")]
     replicas: String,
     /// iceoryx2's own `benchmark-publish-subscribe`, run beside the latency rows as their
     /// reference (see `etic-bench latency --iceoryx2-benchmark`).

@@ -16,23 +16,23 @@ use std::time::Instant;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Model seconds per timed run.
-    #[arg(long, default_value_t = 100.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 100.0)]
     horizon: f64,
     /// Relative tolerance of etic's integrator.
-    #[arg(long, default_value_t = 1e-10)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-10)]
     rtol: f64,
     /// Timed runs of etic (the median is reported).
-    #[arg(long, default_value_t = 31)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 31)]
     repeat: usize,
     /// Skip the SciPy reference even when it is available.
     #[arg(long)]
     no_scipy: bool,
     /// Relative tolerance given to SciPy's DOP853 for its timing (its error per step is smaller
     /// than etic's Dormand-Prince 5(4) at the same number, so it is run one decade tighter).
-    #[arg(long, default_value_t = 1e-11)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-11)]
     scipy_rtol: f64,
     /// Model seconds per SciPy timed run (SciPy is slow: its figure is scaled per 10 model s).
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, allow_hyphen_values = true, default_value_t = 10.0)]
     scipy_horizon: f64,
     /// Print one JSON document instead of text.
     #[arg(long)]

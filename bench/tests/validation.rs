@@ -38,3 +38,18 @@ fn sim_speed_refuses_what_simulate_refuses() {
         &["SciPy", "--rtol 5"],
     );
 }
+
+// A negative value is named as such, in one line, not taken for a flag by clap.
+#[test]
+fn negative_values_are_named() {
+    assert_refused(&["loop", "--speeds", "-1"], &["--speeds", "\"-1\""]);
+    assert_refused(&["jitter", "--speeds", "-1,10"], &["--speeds", "-1,10"]);
+    assert_refused(&["observers", "--speeds", "-10"], &["--speeds", "-10"]);
+    assert_refused(&["results", "--speeds", "-1"], &["--speeds", "-1"]);
+    assert_refused(&["jitter", "--seconds", "-1"], &["--seconds", "-1"]);
+    assert_refused(&["sim-speed", "--repeat", "-1"], &["--repeat", "-1"]);
+    assert_refused(
+        &["loop", "--probe-seconds", "-1"],
+        &["--probe-seconds", "-1"],
+    );
+}

@@ -52,7 +52,7 @@ pub struct SimulateArgs {
     /// The longest step between samples [model s], as a plant sampling at a fixed step sends
     /// them, or etic's plant at `--sample-interval` in the real loop (default: the integrator's
     /// own steps).
-    #[arg(long, value_name = "SECONDS")]
+    #[arg(long, allow_hyphen_values = true, value_name = "SECONDS")]
     sample_interval: Option<f64>,
 }
 

@@ -23,10 +23,20 @@ pub struct WatchArgs {
     #[arg(long)]
     json: bool,
     /// Seconds between two refreshes.
-    #[arg(long, default_value_t = 1.0, value_name = "S")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value_t = 1.0,
+        value_name = "S"
+    )]
     interval: f64,
     /// The last seconds the rates and latencies are taken over.
-    #[arg(long, default_value_t = 5.0, value_name = "S")]
+    #[arg(
+        long,
+        allow_hyphen_values = true,
+        default_value_t = 5.0,
+        value_name = "S"
+    )]
     window: f64,
 }
 

@@ -403,3 +403,17 @@ fn a_closed_pipe_ends_quietly_and_a_full_stdout_is_one_line() {
         "{stderr}"
     );
 }
+
+// A negative value is named as such, in one line, not taken by clap for a flag of its own.
+#[test]
+fn negative_values_are_named() {
+    assert_refused(
+        &["watch", "some-run", "--interval", "-1"],
+        &["--interval -1"],
+    );
+    assert_refused(&["watch", "some-run", "--window", "-5"], &["--window -5"]);
+    assert_refused(
+        &["simulate", "--sample-interval", "-1"],
+        &["--sample-interval", "-1"],
+    );
+}
