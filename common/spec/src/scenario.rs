@@ -180,6 +180,18 @@ pub enum ScenarioError {
         /// The value given.
         value: f64,
     },
+    /// `V(x0) = ||x0||` is not finite in f64: the loop would start at `V = inf`.
+    #[error(
+        "--x0 {}: V(x0) = ||x0|| = {v0} in f64 (the sum of the squares overflows): expected an \
+         initial state of norm below {MAX_X0_NORM:e}",
+        excerpt(.text)
+    )]
+    X0NormNotFinite {
+        /// The value given.
+        text: String,
+        /// `V(x0)` as the loop computes it.
+        v0: f64,
+    },
     /// A flag that the chosen trigger does not use.
     #[error("--{flag} does not apply to --trigger {trigger} (it is used by {used_by})")]
     NotApplicable {
@@ -255,8 +267,20 @@ fn parse_x0(text: &str, dim: usize, plant: &'static str) -> Result<Vec<f64>, Sce
             value,
         });
     }
+    // Computed as the loop computes V, unscaled: finite components can still overflow it.
+    let v0 = values.iter().map(|v| v * v).sum::<f64>().sqrt();
+    if !v0.is_finite() {
+        return Err(ScenarioError::X0NormNotFinite {
+            text: text.to_string(),
+            v0,
+        });
+    }
     Ok(values)
 }
+
+/// The largest norm of an initial state whose `V = ||x||` f64 computes: the square root of the
+/// largest f64, about 1.3e154.
+pub const MAX_X0_NORM: f64 = 1.3e154;
 
 /// The plant of a scenario file's `[plant]` table (the paper's example when there is none).
 fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
@@ -454,6 +478,7 @@ impl ScenarioError {
             Self::X0Syntax { .. }
             | Self::X0Length { .. }
             | Self::X0NotFinite { .. }
+            | Self::X0NormNotFinite { .. }
             | Self::X0Missing { .. } => Some("x0"),
             Self::BadPlant(_) => Some("plant"),
             Self::UnknownTrigger(_) => Some("trigger"),

@@ -417,3 +417,18 @@ fn negative_values_are_named() {
         &["--sample-interval", "-1"],
     );
 }
+
+// An initial state whose V = ||x0|| overflows f64 is refused before any run (simulate exited 1
+// after a run at V = inf, run exited 3), naming the value.
+#[test]
+fn an_initial_state_of_infinite_norm_is_refused() {
+    let expected = ["--x0 1e200,0,0", "V(x0)", "inf", "below 1.3e154"];
+    assert_refused(&["simulate", "--x0", "1e200,0,0"], &expected);
+    assert_refused(&["run", "--x0", "1e200,0,0", "--quiet"], &expected);
+    assert_refused(&["bounds", "--x0", "1e200,0,0"], &expected);
+    // In a file, at its line.
+    let dir = scratch_dir("x0norm");
+    let file = write_scenario(&dir, "big.toml", "[simulation]\nx0 = [1e200, 0.0, 0.0]\n");
+    assert_refused(&["simulate", "--scenario", &file], &["big.toml:2", "V(x0)"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
