@@ -460,7 +460,7 @@ pub fn run(args: &Args) -> Result<()> {
     if !(args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 600.0) {
         return Err(crate::BadInput(format!(
             "--seconds must be a number in (0, 600], got {}",
-            args.seconds
+            etic_model::short_number::short(args.seconds)
         ))
         .into());
     }

@@ -317,7 +317,7 @@ pub fn run(args: &Args) -> Result<()> {
     if !(args.probe_seconds.is_finite() && (0.1..=600.0).contains(&args.probe_seconds)) {
         return Err(crate::BadInput(format!(
             "--probe-seconds must be from 0.1 to 600, got {}",
-            args.probe_seconds
+            etic_model::short_number::short(args.probe_seconds)
         ))
         .into());
     }

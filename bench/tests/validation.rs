@@ -29,7 +29,7 @@ fn assert_refused(args: &[&str], expected: &[&str]) -> String {
 fn sim_speed_refuses_what_simulate_refuses() {
     assert_refused(
         &["sim-speed", "--horizon", "1e308"],
-        &["--horizon", "expected at most"],
+        &["--horizon 1e308:", "expected at most"],
     );
     assert_refused(&["sim-speed", "--horizon", "100000"], &["--horizon 100000"]);
     assert_refused(&["sim-speed", "--rtol", "5"], &["--rtol 5"]);

@@ -5,6 +5,7 @@
 use crate::closed_loop::simulate::StopReason;
 use crate::report::{bounds_report, fmt_opt, theorem_name, Params};
 use clap::ValueEnum;
+use etic_model::short_number::short;
 use etic_model::theory::TriggerKind;
 use etic_spec::scenario::{Scenario, ScenarioArgs, ScenarioError};
 use serde::Serialize;
@@ -85,7 +86,7 @@ pub enum SweepError {
     #[error(transparent)]
     Base(ScenarioError),
     /// `--from` or `--to` is not a finite number.
-    #[error("--{flag} must be a finite number, got {value}")]
+    #[error("--{flag} must be a finite number, got {}", short(*.value))]
     NotFinite {
         /// The flag, without dashes.
         flag: &'static str,
@@ -99,13 +100,13 @@ pub enum SweepError {
         steps: usize,
     },
     /// `--from` and `--to` are the same, so there is nothing to sweep.
-    #[error("--to must differ from --from, got {value} for both")]
+    #[error("--to must differ from --from, got {} for both", short(*.value))]
     EmptyRange {
         /// The value given for both.
         value: f64,
     },
     /// A value of the grid is not valid for the scenario; `reason` is the scenario's own message.
-    #[error("--param {param} at {value} (point {index} of {steps}): {reason}")]
+    #[error("--param {param} at {} (point {index} of {steps}): {reason}", short(*.value))]
     Point {
         /// The swept parameter.
         param: &'static str,
@@ -124,7 +125,10 @@ pub enum SweepError {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SweepRunError {
     /// A worker stopped (it panicked) before this point's result came back.
-    #[error("the simulation at --param {param} {value} did not finish: its worker thread failed")]
+    #[error(
+        "the simulation at --param {param} {} did not finish: its worker thread failed",
+        short(*.value)
+    )]
     PointLost {
         /// The swept parameter.
         param: &'static str,

@@ -9,6 +9,7 @@ pub mod norms;
 pub mod plants;
 pub mod roots;
 pub mod sampled;
+pub mod short_number;
 pub mod theory;
 
 pub use integrator::{DenseSegment, Dopri5, Tolerances};

@@ -3,6 +3,7 @@
 //! reorder). The same plan gives the same decisions in virtual time and in the real loop.
 
 use crate::quote::excerpt;
+use etic_model::short_number::short;
 use serde::{Deserialize, Serialize};
 
 /// A channel of the loop.
@@ -91,12 +92,16 @@ impl FaultSpec {
     /// whether it came from a flag or from a file.
     pub fn check_key(&self, channel: Channel, key: &str) -> Option<String> {
         let duration = |v: f64| {
-            (!(v.is_finite() && v >= 0.0))
-                .then(|| format!("{key}={v}: expected a non-negative number of model seconds"))
+            (!(v.is_finite() && v >= 0.0)).then(|| {
+                format!(
+                    "{key}={}: expected a non-negative number of model seconds",
+                    short(v)
+                )
+            })
         };
         let probability = |v: f64| {
             (!(0.0..=1.0).contains(&v))
-                .then(|| format!("{key}={v}: expected a probability in [0, 1]"))
+                .then(|| format!("{key}={}: expected a probability in [0, 1]", short(v)))
         };
         match key {
             "delay" => duration(self.delay),
@@ -146,8 +151,10 @@ pub enum FaultParseError {
     },
     /// A constant delay that no message of the run could outlast.
     #[error(
-        "--fault {channel}:delay={delay}: the extra delay is not shorter than the horizon \
-         {horizon}, so no message on the {channel} channel could arrive within the run"
+        "--fault {channel}:delay={}: the extra delay is not shorter than the horizon {}, so no \
+         message on the {channel} channel could arrive within the run",
+        short(*.delay),
+        short(*.horizon)
     )]
     BeyondHorizon {
         /// The channel.

@@ -4,6 +4,7 @@
 
 use crate::quote::excerpt;
 use crate::role::{HostSide, Role};
+use etic_model::short_number::{exact, short};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -196,25 +197,16 @@ impl ProcessFault {
 impl fmt::Display for ProcessFault {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
         match self.action {
-            ProcessAction::Kill => write!(f, "--kill {}@{}", self.target(), short(self.at)),
+            // As typed, every digit kept: a fault is named as the flag that makes it.
+            ProcessAction::Kill => write!(f, "--kill {}@{}", self.target(), exact(self.at)),
             ProcessAction::Pause { duration } => write!(
                 f,
                 "--pause {}@{}:{}",
                 self.target(),
-                short(self.at),
-                short(duration)
+                exact(self.at),
+                exact(duration)
             ),
         }
-    }
-}
-
-/// `v` as typed back in a message: plainly, or in scientific notation where plain decimals
-/// would run to hundreds of digits (a pause of 1e300).
-pub fn short(v: f64) -> String {
-    if v.is_finite() && v != 0.0 && (v.abs() >= 1e9 || v.abs() < 1e-6) {
-        format!("{v:e}")
-    } else {
-        format!("{v}")
     }
 }
 
@@ -267,8 +259,9 @@ pub enum ProcessFaultError {
     },
     /// The time is not inside the run.
     #[error(
-        "--{flag} {:?}: the time must be a number in [0, {horizon}) (the horizon), got {}",
+        "--{flag} {:?}: the time must be a number in [0, {}) (the horizon), got {}",
         excerpt(.text),
+        short(*.horizon),
         short(*.value)
     )]
     TimeOutside {

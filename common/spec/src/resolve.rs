@@ -3,11 +3,12 @@
 //! the one [`RunSpec`]. Above every other module of the crate: it is where they meet.
 
 use crate::faults::{Channel, FaultParseError, FaultPlan, FaultSpec};
-use crate::process_faults::{short, ProcessAction, ProcessFaultError, ProcessFaultPlan};
+use crate::process_faults::{ProcessAction, ProcessFaultError, ProcessFaultPlan};
 use crate::run_spec::{RunSpec, RunTable};
 use crate::scenario::Scenario;
 use crate::scenario_file::LoadedFile;
 use crate::settings::RunSettings;
+use etic_model::short_number::short;
 
 impl RunSpec {
     /// The description of a validated run, every default filled in: written by `toml`, it loads
@@ -223,7 +224,8 @@ fn process_faults_over_file(
                 .error_at_key(
                     &format!("process_faults.{i}.at"),
                     format!(
-                        "at must be a model time in [0, {horizon}) (the horizon), got {}",
+                        "at must be a model time in [0, {}) (the horizon), got {}",
+                        short(horizon),
                         short(f.at)
                     ),
                 )

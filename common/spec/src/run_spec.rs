@@ -11,6 +11,7 @@
 use crate::faults::FaultPlan;
 use crate::plants::GainEntry;
 use crate::process_faults::ProcessFault;
+use etic_model::short_number::short;
 use serde::{Deserialize, Serialize};
 
 /// The whole description of a run.
@@ -237,10 +238,10 @@ impl RunSpec {
         );
         let r = &self.run;
         if let (Some(speed), Some(wait)) = (r.speed, &r.wait) {
-            line.push_str(&format!("; speed {speed}, {wait} wait"));
+            line.push_str(&format!("; speed {}, {wait} wait", short(speed)));
         }
         if let Some(interval) = r.sample_interval {
-            line.push_str(&format!(", samples every {interval}"));
+            line.push_str(&format!(", samples every {}", short(interval)));
         }
         // What makes two processes' specs differ is said here, so that a refusal to join shows
         // it: the replicas and the hosts' split too.
@@ -274,6 +275,13 @@ impl RunSpec {
         toml::to_string(self).unwrap_or_default()
     }
 
+    /// The spec as `etic scenario show` prints it for a reader: [`to_toml`](Self::to_toml) with
+    /// every long number in exponent form (`tau = 1e-300`, not 300 zeros). It reads back to the
+    /// same spec, every digit kept; the fingerprint stays that of `to_toml`.
+    pub fn to_toml_for_reading(&self) -> String {
+        compact_long_floats(&self.to_toml())
+    }
+
     /// What the processes of a run compare before they join: a hash of the whole spec as
     /// written, so that a process started with any other value (a scenario, a setting or a
     /// fault) is refused. FNV-1a, whose value is fixed by its definition: every binary of a run
@@ -302,6 +310,57 @@ pub struct Params {
     pub simulation: SimulationTable,
 }
 
+/// Float literals of TOML `text` that are longer than a reader can take in, rewritten in their
+/// shortest exact form (strings left alone).
+fn compact_long_floats(text: &str) -> String {
+    const LONG: usize = 20;
+    let mut out = String::with_capacity(text.len());
+    let mut rest = text;
+    let mut quote: Option<char> = None;
+    let mut previous = '\n';
+    while let Some(c) = rest.chars().next() {
+        let number_starts = quote.is_none()
+            && !(previous.is_ascii_alphanumeric() || previous == '_' || previous == '.')
+            && (c.is_ascii_digit()
+                || ((c == '-' || c == '+') && rest[1..].starts_with(|d: char| d.is_ascii_digit())));
+        if number_starts {
+            let end = rest
+                .find(|d: char| !(d.is_ascii_alphanumeric() || matches!(d, '.' | '_' | '+' | '-')))
+                .unwrap_or(rest.len());
+            let token = &rest[..end];
+            let float = token.contains(['.', 'e', 'E']);
+            match token.replace('_', "").parse::<f64>() {
+                Ok(v) if float && token.len() > LONG => {
+                    let exact = etic_model::short_number::exact(v);
+                    out.push_str(&exact);
+                    // Still a float to TOML, never an integer.
+                    if !exact.contains(['.', 'e', 'i', 'N']) {
+                        out.push_str(".0");
+                    }
+                }
+                _ => out.push_str(token),
+            }
+            previous = token.chars().last().unwrap_or(previous);
+            rest = &rest[end..];
+            continue;
+        }
+        match quote {
+            Some(q) if c == q && previous != '\\' => quote = None,
+            None if c == '"' || c == '\'' => quote = Some(c),
+            _ => {}
+        }
+        // An escaped backslash escapes nothing after it.
+        previous = if previous == '\\' && c == '\\' {
+            ' '
+        } else {
+            c
+        };
+        out.push(c);
+        rest = &rest[c.len_utf8()..];
+    }
+    out
+}
+
 impl Params {
     /// One line for titles and summaries: `etm1: a = 0.294, b = 0.1, tau = 0.05, horizon = 10,
     /// x0 = (0.1, 0.2, -0.1)`, the values the spec gives, in the tables' order.
@@ -311,7 +370,7 @@ impl Params {
         let mut parts = Vec::new();
         let mut number = |name: &str, v: Option<f64>| {
             if let Some(v) = v {
-                parts.push(format!("{name} = {v}"));
+                parts.push(format!("{name} = {}", short(v)));
             }
         };
         number("a", t.a);
@@ -321,7 +380,7 @@ impl Params {
         number("period", t.period.map(|p| (p * 1e6).round() / 1e6));
         number("horizon", s.horizon);
         if let Some(x0) = &s.x0 {
-            let cells: Vec<String> = x0.iter().map(f64::to_string).collect();
+            let cells: Vec<String> = x0.iter().map(|&v| short(v).to_string()).collect();
             parts.push(format!("x0 = ({})", cells.join(", ")));
         }
         format!(
@@ -336,6 +395,41 @@ impl Params {
 mod tests {
     use super::*;
     use crate::scenario::ScenarioArgs;
+
+    // Long numbers read as exponents, and read back to the same spec; strings stay as they are.
+    #[test]
+    fn a_spec_for_reading_has_no_long_numbers_and_reads_back_the_same() {
+        let args = ScenarioArgs {
+            tau: Some(1e-300),
+            horizon: Some(1e3),
+            x0: Some("0.123456789012345678,2e-200,-1e150".into()),
+            ..ScenarioArgs::default()
+        };
+        let spec = crate::resolve::ResolvedRun::resolve(crate::resolve::RunFlags {
+            scenario: &args,
+            run: &Default::default(),
+            faults: &[],
+            kills: &[],
+            pauses: &[],
+        })
+        .unwrap()
+        .spec();
+        let text = spec.to_toml_for_reading();
+        assert!(text.contains("tau = 1e-300\n"), "{text}");
+        assert!(text.contains("2e-200") && text.contains("-1e150"), "{text}");
+        for line in text.lines() {
+            assert!(line.len() < 100, "{line}");
+        }
+        let back: RunSpec = toml::from_str(&text).unwrap();
+        assert_eq!(back.fingerprint(), spec.fingerprint(), "{text}");
+        let quoted = compact_long_floats(
+            "run_id = \"0.000000000000000000000001 \\\" 0.000000000000000000000001\"\ny = 5.0000000000000000000001\n",
+        );
+        assert_eq!(
+            quoted,
+            "run_id = \"0.000000000000000000000001 \\\" 0.000000000000000000000001\"\ny = 5.0\n"
+        );
+    }
 
     #[test]
     fn a_linear_plant_with_sinusoidal_gains_round_trips_through_toml() {

@@ -9,6 +9,7 @@ use crate::scenario_file::LoadedFile;
 use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
 use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
+use etic_model::short_number::{exact, short};
 use std::path::PathBuf;
 
 /// Dimension of the paper's Section V example.
@@ -126,7 +127,7 @@ pub enum ScenarioError {
     #[error("unknown trigger kind {:?}, expected etm1, etm2, etm3 or tt", excerpt(.0))]
     UnknownTrigger(String),
     /// A value that must be positive and finite is not.
-    #[error("--{flag} must be a positive finite number, got {value}")]
+    #[error("--{flag} must be a positive finite number, got {}", short(*.value))]
     NotPositive {
         /// The flag, without dashes.
         flag: &'static str,
@@ -134,7 +135,7 @@ pub enum ScenarioError {
         value: f64,
     },
     /// A value that must be non-negative and finite is not.
-    #[error("--{flag} must be a non-negative finite number, got {value}")]
+    #[error("--{flag} must be a non-negative finite number, got {}", short(*.value))]
     Negative {
         /// The flag, without dashes.
         flag: &'static str,
@@ -203,7 +204,7 @@ pub enum ScenarioError {
         used_by: &'static str,
     },
     /// A value outside the range the run can serve, with the reason.
-    #[error("--{flag} {value}: {reason}")]
+    #[error("--{flag} {}: {reason}", short(*.value))]
     OutOfRange {
         /// The flag, without dashes.
         flag: &'static str,
@@ -214,8 +215,10 @@ pub enum ScenarioError {
     },
     /// The time-triggered default period does not exist for this delay.
     #[error(
-        "--trigger tt needs --period: the default T* = ln(1/rho(tau))/(L1 + b) is {t_star} at \
-         tau = {tau}, not positive, because rho(tau) >= 1"
+        "--trigger tt needs --period: the default T* = ln(1/rho(tau))/(L1 + b) is {} at \
+         tau = {}, not positive, because rho(tau) >= 1",
+        short(*.t_star),
+        short(*.tau)
     )]
     NoDefaultPeriod {
         /// The delay.
@@ -368,7 +371,7 @@ impl PlantFile<'_> {
             Some(v) if v.is_finite() && v > 0.0 => Ok(v),
             Some(v) => Err(self.at_key(
                 name,
-                format!("{name} must be a positive finite number, got {v}"),
+                format!("{name} must be a positive finite number, got {}", short(v)),
             )),
             None => Err(self.at_key("model", format!("the {} plant needs {name}", self.model))),
         }
@@ -388,7 +391,10 @@ impl PlantFile<'_> {
         }
         let flat: Vec<f64> = rows.iter().flatten().copied().collect();
         if let Some(v) = flat.iter().find(|v| !v.is_finite()) {
-            return Err(self.at_key(name, format!("{name} must have finite entries, got {v}")));
+            return Err(self.at_key(
+                name,
+                format!("{name} must have finite entries, got {}", short(*v)),
+            ));
         }
         Ok(flat)
     }
@@ -556,7 +562,8 @@ impl ScenarioArgs {
         let file = self.scenario.as_deref().map(LoadedFile::load).transpose()?;
         let plant = plant_of(file.as_ref())?;
         let f = file.as_ref();
-        let x0_text = |x0: &Vec<f64>| x0.iter().map(f64::to_string).collect::<Vec<_>>().join(",");
+        // Read back as typed, and shown in a refusal: every digit, in exponent form if long.
+        let x0_text = |x0: &Vec<f64>| x0.iter().map(|&v| exact(v)).collect::<Vec<_>>().join(",");
         let raw = Raw {
             trigger: pick(
                 &self
@@ -755,7 +762,8 @@ fn check_horizon(horizon: f64, line: ThresholdLine) -> Result<(), ScenarioError>
                  a e^(-bt) falls below {MIN_LINE_HEIGHT:e}, and V = ||x|| of a state that small \
                  can no longer be computed in f64 (its squares underflow); the state has then \
                  decayed by 140 orders of magnitude, and a shorter horizon shows all there is",
-                line.a, line.b
+                short(line.a),
+                short(line.b)
             ),
         });
     }
@@ -777,9 +785,11 @@ fn check_schedule(
                 flag: "period",
                 value: p,
                 reason: format!(
-                    "the time-triggered period {p:e} over horizon {horizon} schedules {n:e} \
+                    "the time-triggered period {} over horizon {} schedules {n:e} \
                      impulses; at most {MAX_EVENTS:e} are allowed (a longer period, or a shorter \
-                     horizon)"
+                     horizon)",
+                    short(p),
+                    short(horizon)
                 ),
             });
         }
@@ -791,8 +801,10 @@ fn check_schedule(
                 flag: "delta",
                 value: d,
                 reason: format!(
-                    "the sampling period {d:e} over horizon {horizon} is {n:e} samples; at most \
-                     {MAX_GRID_SAMPLES:e} are allowed (a longer delta, or a shorter horizon)"
+                    "the sampling period {} over horizon {} is {n:e} samples; at most \
+                     {MAX_GRID_SAMPLES:e} are allowed (a longer delta, or a shorter horizon)",
+                    short(d),
+                    short(horizon)
                 ),
             });
         }

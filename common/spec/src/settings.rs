@@ -4,6 +4,7 @@
 use crate::role::Role;
 use crate::scenario::Scenario;
 use clap::{Args, ValueEnum};
+use etic_model::short_number::short;
 use std::fmt;
 
 /// Wall time the plant waits for the trigger and the actuator to join before giving up.
@@ -241,7 +242,7 @@ pub enum RunArgsError {
     #[error("--run-id must be 1 to 32 characters of letters, digits, '-' and '_', got {:?}", crate::quote::excerpt(.0))]
     BadRunId(String),
     /// A number that must be positive is not.
-    #[error("--{flag} must be a positive finite number, got {value}")]
+    #[error("--{flag} must be a positive finite number, got {}", short(*.value))]
     NotPositive {
         /// The flag.
         flag: &'static str,
@@ -249,7 +250,7 @@ pub enum RunArgsError {
         value: f64,
     },
     /// A duration beyond what a run can use.
-    #[error("--{flag} must be a positive number of seconds up to {max}, got {value}")]
+    #[error("--{flag} must be a positive number of seconds up to {}, got {}", short(*.max), short(*.value))]
     TooLong {
         /// The flag.
         flag: &'static str,
@@ -259,7 +260,7 @@ pub enum RunArgsError {
         max: f64,
     },
     /// A value outside the range the run can serve, with the reason.
-    #[error("--{flag} {value}: {reason}")]
+    #[error("--{flag} {}: {reason}", short(*.value))]
     OutOfRange {
         /// The flag.
         flag: &'static str,
@@ -366,10 +367,11 @@ impl RunSettings {
                 flag: "speed",
                 value: speed,
                 reason: format!(
-                    "the horizon {} at speed {speed} lasts {wall_s:.3e} s of wall time, more than \
+                    "the horizon {} at speed {} lasts {wall_s:.3e} s of wall time, more than \
                      the {MAX_RUN_WALL_S:e} s (a year) a run may last; raise --speed or shorten \
                      --horizon",
-                    scenario.horizon
+                    short(scenario.horizon),
+                    short(speed)
                 ),
             });
         }
@@ -379,10 +381,12 @@ impl RunSettings {
                 flag: "sample-interval",
                 value: sample_interval,
                 reason: format!(
-                    "expected at least {shortest_interval:e} model s at speed {speed}: a sample \
-                     every {:e} s of wall time is more often than one message hop (about 1 us) \
-                     can carry, so samples would queue up and the trigger fall behind{}",
-                    sample_interval / speed,
+                    "expected at least {} model s at speed {}: a sample every {} s of wall \
+                     time is more often than one message hop (about 1 us) can carry, so samples \
+                     would queue up and the trigger fall behind{}",
+                    short(shortest_interval),
+                    short(speed),
+                    short(sample_interval / speed),
                     if explicit {
                         ""
                     } else {
@@ -396,12 +400,15 @@ impl RunSettings {
                 flag: "sample-interval",
                 value: sample_interval,
                 reason: format!(
-                    "expected at most {longest_interval:e} model s at speed {speed}: the trigger \
-                     hears from the plant only through samples and gives up on it after \
-                     --stall-timeout {stall} s of silence, and a sample every {:e} s of wall time \
-                     would leave it silent longer than {:e} s",
-                    sample_interval / speed,
-                    stall / SAMPLES_PER_STALL
+                    "expected at most {} model s at speed {}: the trigger hears from the plant \
+                     only through samples and gives up on it after --stall-timeout {} s of \
+                     silence, and a sample every {} s of wall time would leave it silent longer \
+                     than {} s",
+                    short(longest_interval),
+                    short(speed),
+                    short(stall),
+                    short(sample_interval / speed),
+                    short(stall / SAMPLES_PER_STALL)
                 ),
             });
         }
@@ -769,14 +776,14 @@ mod tests {
             ),
             (
                 with(None, Some(10.0)),
-                "expected at most 7.5e-1 model s at speed 1",
+                "expected at most 0.75 model s at speed 1",
             ),
             (
                 RunArgs {
                     stall_timeout: Some(1e-9),
                     ..Default::default()
                 },
-                "--stall-timeout 0.000000001: expected at least 0.5 s",
+                "--stall-timeout 1e-9: expected at least 0.5 s",
             ),
         ];
         for (args, expected) in cases {

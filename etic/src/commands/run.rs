@@ -202,14 +202,14 @@ fn refuse_process_faults_that_cannot_end_well(
             let wall = duration / settings.speed;
             let stall = settings.stall_timeout_ns as f64 / 1e9;
             if wall >= stall {
-                use etic_spec::process_faults::short;
+                use etic_model::short_number::short;
                 return Err(CliError::BadProcessFault(format!(
                     "{f}: {} model s is {} s of wall time at speed {}, not shorter than the \
                      stall timeout ({stall} s) after which the peers give up; raise \
                      --stall-timeout or shorten the pause",
                     short(duration),
                     short(wall),
-                    settings.speed
+                    short(settings.speed)
                 )));
             }
         }

@@ -60,7 +60,7 @@ pub(super) fn show(args: &ShowArgs) -> Result<u8, CliError> {
     if args.json {
         print_json(&spec)?;
     } else {
-        emit(&spec.to_toml())?;
+        emit(&spec.to_toml_for_reading())?;
     }
     Ok(0)
 }

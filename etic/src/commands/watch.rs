@@ -61,7 +61,8 @@ pub(super) fn run(args: &WatchArgs) -> Result<u8, CliError> {
     for (flag, value) in [("--interval", args.interval), ("--window", args.window)] {
         if !(value.is_finite() && (0.01..=3600.0).contains(&value)) {
             return Err(CliError::BadWatch(format!(
-                "{flag} {value}: expected seconds between 0.01 and 3600"
+                "{flag} {}: expected seconds between 0.01 and 3600",
+                etic_model::short_number::short(value)
             )));
         }
     }

@@ -4,6 +4,7 @@
 use crate::closed_loop::simulate::{
     run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
 };
+use etic_model::short_number::{short, SIGNIFICANT_DIGITS};
 use etic_model::theory::{Analysis, TriggerKind};
 use etic_spec::faults::{FaultPlan, FaultRecord};
 use etic_spec::scenario::Scenario;
@@ -400,16 +401,22 @@ pub(crate) fn fmt_opt(v: Option<f64>) -> String {
     v.map_or_else(|| "none".to_string(), |v| num(v, 6))
 }
 
-/// `v` with `digits` decimals, or in scientific notation where fixed decimals would print a
+/// `v` with `digits` decimals (fewer where it has so many integer digits that it would pass
+/// [`SIGNIFICANT_DIGITS`]), or in scientific notation where fixed decimals would print a
 /// hundred-digit integer (L1 of a plant with entries of 1e155) or hide a non-zero value as 0
 /// (its tau_max of 1e-155).
 pub(crate) fn num(v: f64, digits: usize) -> String {
     let tiny = 10f64.powi(2 - digits as i32);
     if v.is_finite() && v != 0.0 && (v.abs() >= 1e9 || v.abs() < tiny) {
-        format!("{v:.digits$e}")
-    } else {
-        format!("{v:.digits$}")
+        return format!("{v:.digits$e}");
     }
+    let integer_digits = if v.is_finite() && v.abs() >= 1.0 {
+        v.abs().log10().floor() as usize + 1
+    } else {
+        1
+    };
+    let decimals = digits.min(SIGNIFICANT_DIGITS.saturating_sub(integer_digits));
+    format!("{v:.decimals$}")
 }
 
 /// The human text of `etic bounds`.
@@ -421,15 +428,15 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
         out,
         "  L1 = {}  L2 = {}  mu = {}  R = {}",
         num(b.l1, 10),
-        b.l2,
+        short(b.l2),
         num(b.mu, 10),
-        b.radius
+        short(b.radius)
     );
     let _ = writeln!(
         out,
         "  rho(tau) = {}  eps1 = {}  eps2 = {}",
         num(b.rho, 10),
-        b.eps1,
+        short(b.eps1),
         num(b.eps2, 10)
     );
     let _ = writeln!(
@@ -444,7 +451,7 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
     let _ = writeln!(
         out,
         "  time-triggered at tau = {}: sigma = {}  T* = {}",
-        tt.tau,
+        short(tt.tau),
         num(tt.sigma, 10),
         num(tt.t_star, 10)
     );
@@ -481,9 +488,9 @@ pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
     let _ = writeln!(out, "etic simulate: {}", Params::of(s).summary());
     let _ = writeln!(
         out,
-        "  {}: rho = {:.4}, Gamma = {}, tau_max = {}: {}",
+        "  {}: rho = {}, Gamma = {}, tau_max = {}: {}",
         theorem_name(s.trigger),
-        b.rho,
+        num(b.rho, 4),
         fmt_opt(b.gamma),
         fmt_opt(b.tau_max),
         yes_no(v.admissible, "admissible", "NOT admissible")
@@ -491,8 +498,11 @@ pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
     for c in b.conditions.iter().filter(|c| !c.holds) {
         let _ = writeln!(
             out,
-            "    fails {}: {} ({:.6} vs {:.6})",
-            c.name, c.statement, c.lhs, c.rhs
+            "    fails {}: {} ({} vs {})",
+            c.name,
+            c.statement,
+            num(c.lhs, 6),
+            num(c.rhs, 6)
         );
     }
     let _ = writeln!(out, "  events {}, impulses {}", r.events.len(), r.impulses);

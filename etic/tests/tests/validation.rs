@@ -137,10 +137,7 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
         &["simulate", "--rtol", "1"],
         &["--rtol 1: expected", "0.1]"],
     );
-    assert_refused(
-        &["simulate", "--rtol", "1e-20"],
-        &["--rtol 0.00000000000000000001"],
-    );
+    assert_refused(&["simulate", "--rtol", "1e-20"], &["--rtol 1e-20"]);
     assert_refused(
         &["simulate", "--horizon", "1e6"],
         &[
@@ -154,10 +151,7 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
     );
     assert_refused(
         &["simulate", "--trigger", "etm2", "--delta", "1e-12"],
-        &[
-            "--delta 0.000000000001: the sampling period 1e-12",
-            "at most 1e9",
-        ],
+        &["--delta 1e-12: the sampling period 1e-12", "at most 1e9"],
     );
     // The real loop's limits are checked before any process starts: these come back at once.
     let id = format!("tvalid{}", std::process::id());
@@ -165,11 +159,11 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
         // (a slow threshold line, so that the horizon itself is not refused first)
         (
             vec!["run", "--b", "1e-12", "--horizon", "1e12"],
-            "--speed 1: the horizon 1000000000000 at speed 1 lasts 1.000e12 s of wall time",
+            "--speed 1: the horizon 1e12 at speed 1 lasts 1.000e12 s of wall time",
         ),
         (
             vec!["run", "--horizon", "1e12"],
-            "--horizon 1000000000000: expected at most",
+            "--horizon 1e12: expected at most",
         ),
         (
             vec!["run", "--speed", "1e-12"],
@@ -181,7 +175,7 @@ fn values_a_run_cannot_serve_are_refused_before_it() {
         ),
         (
             vec!["run", "--sample-interval", "1e-12"],
-            "--sample-interval 0.000000000001: expected at least 1e-6 model s",
+            "--sample-interval 1e-12: expected at least 1e-6 model s",
         ),
         (
             vec!["run", "--sample-interval", "10"],
@@ -430,5 +424,58 @@ fn an_initial_state_of_infinite_norm_is_refused() {
     let dir = scratch_dir("x0norm");
     let file = write_scenario(&dir, "big.toml", "[simulation]\nx0 = [1e200, 0.0, 0.0]\n");
     assert_refused(&["simulate", "--scenario", &file], &["big.toml:2", "V(x0)"]);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+/// The longest run of consecutive digits in `text`.
+fn longest_digit_run(text: &str) -> usize {
+    text.split(|c: char| !c.is_ascii_digit())
+        .map(str::len)
+        .max()
+        .unwrap_or(0)
+}
+
+// Numbers are shown with at most 12 significant digits, in exponent form where they are long:
+// `--horizon 1e308` printed 309 digits, L2 of a plant with C = 1e200 201, scenario show a tau
+// of 1e-300 as 300 zeros. JSON keeps every value whole.
+#[test]
+fn numbers_are_shown_short() {
+    let refused = assert_refused(&["simulate", "--horizon", "1e308"], &["--horizon 1e308:"]);
+    assert!(longest_digit_run(&refused) <= 12, "{refused}");
+    let dir = scratch_dir("shortnum");
+    let plant = write_scenario(
+        &dir,
+        "huge-gain.toml",
+        "[plant]\nmodel = \"linear\"\na = [[0.5, 1.0], [-1.0, 0.2]]\nb = [[0.0, 0.0], [0.0, 0.0]]\n\
+         c = [[1e200, 0.0], [0.0, -0.8]]\n\n[simulation]\nx0 = [0.3, -0.2]\n",
+    );
+    let bounds = etic(&["bounds", "--scenario", &plant]);
+    let text = String::from_utf8_lossy(&bounds.stdout);
+    assert!(text.contains("L2 = 1e200"), "{text}");
+    assert!(longest_digit_run(&text) <= 12, "{text}");
+    let simulated = etic(&["simulate", "--scenario", &plant, "--horizon", "1"]);
+    let text = String::from_utf8_lossy(&simulated.stdout);
+    assert!(text.contains("rho = 1.0000e200"), "{text}");
+    assert!(longest_digit_run(&text) <= 12, "{text}");
+    let shown = etic(&[
+        "scenario",
+        "show",
+        "--tau",
+        "1e-300",
+        "--horizon",
+        "123.456789012345678",
+    ]);
+    let text = String::from_utf8_lossy(&shown.stdout);
+    assert_eq!(shown.status.code(), Some(0), "{text}");
+    assert!(text.contains("tau = 1e-300\n"), "{text}");
+    assert!(longest_digit_run(&text) <= 17, "{text}");
+    let json = json_of(&etic(&[
+        "scenario",
+        "show",
+        "--json",
+        "--horizon",
+        "123.456789012345678",
+    ]));
+    assert_eq!(json["simulation"]["horizon"], 123.45678901234568);
     let _ = std::fs::remove_dir_all(&dir);
 }
