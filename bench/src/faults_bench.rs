@@ -119,7 +119,7 @@ pub fn run(args: &Args) -> Result<()> {
         campaign.write_figure(dir, &report)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     print_text(&s, args.seeds, &report);
@@ -233,7 +233,7 @@ impl Campaign<'_> {
 }
 
 fn print_text(s: &Scenario, seeds: u64, report: &Report) {
-    println!(
+    outln!(
         "{} in virtual time, tau = {}, tau_max = {}, slack = {} (worst of {} seeds per row; ran \
          on CPU {})",
         s.trigger.as_str(),
@@ -243,18 +243,28 @@ fn print_text(s: &Scenario, seeds: u64, report: &Report) {
         seeds,
         report.ran_on
     );
-    println!(
+    outln!(
         "{:>12} {:>6} {:>10} {:>9} {:>12} {:>7}",
-        "extra delay", "drop", "violations", "impulses", "final norm", "stable"
+        "extra delay",
+        "drop",
+        "violations",
+        "impulses",
+        "final norm",
+        "stable"
     );
     for r in &report.rows {
-        println!(
+        outln!(
             "{:>12.6} {:>6.2} {:>10} {:>9} {:>12.4e} {:>7}",
-            r.extra_delay, r.drop, r.violations, r.impulses, r.final_norm, r.stable
+            r.extra_delay,
+            r.drop,
+            r.violations,
+            r.impulses,
+            r.final_norm,
+            r.stable
         );
     }
     match (report.empirical_boundary_extra_delay, report.tau_max) {
-        (Some(b), Some(m)) => println!(
+        (Some(b), Some(m)) => outln!(
             "empirical boundary: the loop stops converging at an extra delay of {:.4} (total delay \
              {:.4}), {:.1}x the theorem's tau_max = {:.4}",
             b,
@@ -262,7 +272,7 @@ fn print_text(s: &Scenario, seeds: u64, report: &Report) {
             (s.tau + b) / m,
             m
         ),
-        (Some(b), None) => println!("empirical boundary: extra delay {b:.4}"),
-        _ => println!("the loop stayed stable up to 50x the slack"),
+        (Some(b), None) => outln!("empirical boundary: extra delay {b:.4}"),
+        _ => outln!("the loop stayed stable up to 50x the slack"),
     }
 }

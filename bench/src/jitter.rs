@@ -495,7 +495,7 @@ pub fn run(args: &Args) -> Result<()> {
         slack_model_s: slack,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     print_text(&report, &scenario);
@@ -513,7 +513,7 @@ fn threshold_label(ns: u64) -> String {
 
 /// Per CPU and threshold: stalls per second and the share of time inside them; the longest.
 fn print_per_cpu(report: &Report) {
-    println!(
+    outln!(
         "stalls of a spinning thread, every CPU spinning at once: per second / share of time \
          inside them, longer than each threshold; and the longest:"
     );
@@ -521,7 +521,7 @@ fn print_per_cpu(report: &Report) {
     for &t in &report.thresholds_ns {
         head += &format!(" {:>17}", format!("> {}", threshold_label(t)));
     }
-    println!("{head} {:>9}", "longest");
+    outln!("{head} {:>9}", "longest");
     for p in &report.spinning {
         let mut line = format!("  {:<14}", format!("{} ({})", p.cpu, p.ran_on));
         for t in &p.per_threshold {
@@ -537,7 +537,7 @@ fn print_per_cpu(report: &Report) {
         } else {
             ""
         };
-        println!("{line} {:>6.0} us{truncated}", p.max_ns as f64 / 1e3);
+        outln!("{line} {:>6.0} us{truncated}", p.max_ns as f64 / 1e3);
     }
 }
 
@@ -545,12 +545,12 @@ fn print_per_cpu(report: &Report) {
 fn print_overlap(report: &Report) {
     for o in &report.overlap {
         let [a, b] = o.cpus;
-        println!(
+        outln!(
             "overlap of cpus {a} and {b} over {:.1} s (two stalls meet when their intervals \
              intersect; both above the same threshold):",
             o.seconds
         );
-        println!(
+        outln!(
             "  {:>9} {:>12} {:>9} {:>22} {:>9} {:>22}",
             "threshold",
             "both time%",
@@ -568,7 +568,7 @@ fn print_overlap(report: &Report) {
             format!("{met} ({pct:.1}%)")
         };
         for t in &o.per_threshold {
-            println!(
+            outln!(
                 "  {:>9} {:>12.4} {:>9} {:>22} {:>9} {:>22}",
                 format!("> {}", threshold_label(t.threshold_ns)),
                 t.share_of_time_both_inside * 100.0,
@@ -583,14 +583,14 @@ fn print_overlap(report: &Report) {
 
 /// The lateness floors as text, one line each.
 fn print_lateness(floors: &[LatenessFloor]) {
-    println!(
+    outln!(
         "lateness of a thread spinning for an instant drawn at random (held to the end of the \
          stall it falls into; a pair: the first of two, one per CPU), wall us:"
     );
     for f in floors {
         let cpus: Vec<String> = f.cpus.iter().map(usize::to_string).collect();
         let (p99, max) = f.chance_of_fire_targets(100);
-        println!(
+        outln!(
             "  cpu {:<5} p50 {:.1}  p99 {:.1}  p99.9 {:.1}  p99.99 {:.1}; late > 5 us {:.3}%, \
              > 50 us {:.4}%; chance over 100 instants of p99 <= 5 us {:.0}%, of max <= 50 us \
              {:.0}%",
@@ -613,10 +613,10 @@ fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
     print_per_cpu(report);
     print_overlap(report);
     print_lateness(&report.lateness);
-    println!("lateness of absolute sleeps (clock_nanosleep, 1 us timer slack), wall us:");
+    outln!("lateness of absolute sleeps (clock_nanosleep, 1 us timer slack), wall us:");
     for p in &report.sleeping {
         let s = &p.late_ns;
-        println!(
+        outln!(
             "  cpu {} (ran on {}): p50 {:.1}  p99 {:.1}  p99.9 {:.1}  max {:.0}  ({} wake-ups)",
             p.cpu,
             p.ran_on,
@@ -627,13 +627,13 @@ fn print_text(report: &Report, scenario: &etic_spec::scenario::Scenario) {
             p.wakeups
         );
     }
-    println!(
+    outln!(
         "against the slack tau_max - tau = {:.6} model s of {}:",
         report.slack_model_s,
         etic::report::Params::of(scenario).summary()
     );
     for f in &report.per_speed {
-        println!(
+        outln!(
             "  speed {:>6}: slack {:>9.1} us wall; stalls longer: {:>7.2}/s; share of time inside them {:.4}%; both CPUs at once {}",
             f.speed,
             f.slack_wall_ns / 1e3,

@@ -835,7 +835,7 @@ pub fn run(args: &Args) -> Result<()> {
         write_latency_figure(dir, &report)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     print_text(&report);
@@ -1125,7 +1125,7 @@ fn write_latency_figure(dir: &std::path::Path, report: &Report) -> Result<()> {
 }
 
 fn print_text(report: &Report) {
-    println!(
+    outln!(
         "one-way latency (half round trip), {} byte payload, threads pinned to CPUs {} and {} \
          (this process may run on CPUs {}):",
         report.payload_bytes,
@@ -1133,13 +1133,20 @@ fn print_text(report: &Report) {
         report.cpus[1],
         cpu_list(&report.allowed_cpus)
     );
-    println!(
+    outln!(
         "  {:<36} {:>8} {:>8} {:>9} {:>9} {:>9} {:>6} {:>9}",
-        "transport", "p50 ns", "p99 ns", "p99.9 ns", "max ns", "mean ns", "/floor", "ran on"
+        "transport",
+        "p50 ns",
+        "p99 ns",
+        "p99.9 ns",
+        "max ns",
+        "mean ns",
+        "/floor",
+        "ran on"
     );
     for r in &report.rows {
         let s = &r.one_way_ns;
-        println!(
+        outln!(
             "  {:<36} {:>8} {:>8} {:>9} {:>9} {:>9.0} {:>6.1} {:>9}",
             r.transport,
             s.p50,
@@ -1151,7 +1158,7 @@ fn print_text(report: &Report) {
             format!("{}|{}", r.ping_cpus, r.pong_cpus)
         );
     }
-    println!(
+    outln!(
         "  (p50..max: each round trip timed alone, halved; mean: one batch of round trips timed \
          together over twice their number, as iceoryx2's own benchmark reports; ran on: CPUs the \
          ping|pong thread was seen on)"
@@ -1160,7 +1167,7 @@ fn print_text(report: &Report) {
         report.etic_spin_over_bare,
         report.etic_spin_over_bare_batch_mean,
     ) {
-        println!(
+        outln!(
             "  etic ports (spin, copied out) / bare iceoryx2: {p:.2} at p50, {m:.2} in batch mean"
         );
     }
@@ -1168,7 +1175,7 @@ fn print_text(report: &Report) {
         report.etic_untouched_over_bare,
         report.etic_untouched_over_bare_batch_mean,
     ) {
-        println!(
+        outln!(
             "  etic ports (spin, payload untouched) / bare iceoryx2: {p:.2} at p50, {m:.2} in \
              batch mean (target <= 1.2)"
         );
@@ -1177,17 +1184,17 @@ fn print_text(report: &Report) {
         report.etic_spin_over_bare_with_payload,
         report.etic_spin_over_bare_with_payload_batch_mean,
     ) {
-        println!(
+        outln!(
             "  etic ports (spin) / iceoryx2 with the payload written and read: {p:.2} at p50, \
              {m:.2} in batch mean"
         );
     }
     if let Some(r) = report.bare_over_socket {
-        println!("  bare iceoryx2 / unix socket at p50: {r:.2} (target <= 0.5)");
+        outln!("  bare iceoryx2 / unix socket at p50: {r:.2} (target <= 0.5)");
     }
     if let Some(own) = &report.iceoryx2_own {
         let f = |r: Option<f64>| r.map_or("-".to_string(), |r| format!("{r:.2}"));
-        println!(
+        outln!(
             "  iceoryx2's own benchmark: {:.0} ns mean one-way ({}); batch means over it: bare \
              iceoryx2 {}, etic ports untouched {} (target <= 1.2), 1 field in place {}, copied \
              out {}",

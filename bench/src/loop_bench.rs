@@ -396,7 +396,7 @@ pub fn run(args: &Args) -> Result<()> {
         rows,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     print_table(&report);
@@ -808,7 +808,7 @@ fn both_percent(r: &Row) -> String {
 
 /// The text table of every speed and the highest speed without a violation.
 fn print_table(report: &Report) {
-    println!(
+    outln!(
         "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
         "speed",
         "repl",
@@ -833,7 +833,7 @@ fn print_table(report: &Report) {
     );
     let us = |t: &Tail| format!("{:.0}/{:.0}", t.p9999 as f64 / 1e3, t.max as f64 / 1e3);
     for r in &report.rows {
-        println!(
+        outln!(
             "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6.2} {:>8} {:>6} {:>6} {:>6}",
             r.speed,
             layout_name((r.replicas, r.plant_replicas)),
@@ -872,7 +872,7 @@ fn print_table(report: &Report) {
             times(r.amplification_vs_both_cpus)
         );
     }
-    println!(
+    outln!(
         "(via: shm, one iceoryx2 domain, or zenoh, two host domains over the bridge; viol: events \
          whose impulse came at or past tau_max or never came, and their share of events, +Nu: \
          across hosts, N more on time by less than the clock uncertainty; late: violations whose snapshot was published after t_k + tau; latency tails in wall \
@@ -896,7 +896,7 @@ fn print_table(report: &Report) {
                 )
             })
         };
-        println!(
+        outln!(
             "speed {} over {}: network hop p50/p99/max state {} us, snapshot {} us, impulse {} \
              us; clock uncertainty at the end {} us",
             r.speed,
@@ -910,12 +910,12 @@ fn print_table(report: &Report) {
     }
     for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {
         match highest {
-            Some(s) => println!(
+            Some(s) => outln!(
                 "highest speed with zero violations over {} impulses, {}: {s}",
                 report.impulses_per_speed,
                 kind_in_words(replicas)
             ),
-            None => println!(
+            None => outln!(
                 "no speed ran {} impulses without a violation with {}",
                 report.impulses_per_speed,
                 kind_in_words(replicas)

@@ -1,6 +1,14 @@
 //! `etic-bench`: benchmarks that print figures. Each subcommand measures side by side in one run
 //! and prints medians and ratios; none of them asserts a time.
 
+/// Adds a line to the figures the benchmark prints at its end ([`print_figures`]): what
+/// `println!` would print, without its panic when stdout fails.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::add_figures(&format!($($arg)*))
+    };
+}
+
 mod faults_bench;
 mod jitter;
 mod latency;
@@ -91,6 +99,29 @@ pub fn write_figure(
         .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
+/// The figures for stdout, gathered as the benchmark runs: a benchmark prints its figures only
+/// after it has cleaned up.
+static FIGURES: std::sync::Mutex<String> = std::sync::Mutex::new(String::new());
+
+/// Adds `line` and a newline to the figures (see [`outln!`]).
+pub fn add_figures(line: &str) {
+    let mut figures = FIGURES
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    figures.push_str(line);
+    figures.push('\n');
+}
+
+/// Writes the figures to stdout under etic's one policy (`etic_common::report_out`): a reader
+/// gone (`| head`) is a quiet end, a stdout not open for writing exit 2, a failed write exit 3.
+fn print_figures() -> Result<(), etic_common::report_out::StdoutError> {
+    let figures = std::mem::take(&mut *FIGURES.lock().unwrap_or_else(|p| p.into_inner()));
+    if figures.is_empty() {
+        return Ok(());
+    }
+    etic_common::report_out::write_report(&figures)
+}
+
 /// A flag value the benchmark cannot use: exit code 2, as for every etic command.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
@@ -100,12 +131,6 @@ fn main() -> ExitCode {
     // Before any thread exists or pins itself: the CPUs the process may use, and the handler
     // every spawned thread shares.
     let _ = etic_common::ipc::clock::allowed_cpus();
-    // A closed stdout (`| head`) ends the benchmark quietly, as it does any Unix filter, instead
-    // of a panic in println!: a benchmark prints its figures only after it has cleaned up.
-    // SAFETY: setting a signal's disposition before any thread exists.
-    unsafe {
-        libc::signal(libc::SIGPIPE, libc::SIG_DFL);
-    }
     stop::install();
     let cli = match Cli::try_parse() {
         Ok(cli) => cli,
@@ -137,6 +162,10 @@ fn main() -> ExitCode {
     if let Some(code) = stop::exit_code() {
         eprintln!("etic-bench: stopped by a signal");
         return ExitCode::from(code);
+    }
+    if let Err(e) = print_figures() {
+        eprintln!("etic-bench: {e}");
+        return ExitCode::from(e.exit_code());
     }
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -125,7 +125,7 @@ pub struct Report {
 pub fn run(args: &Args) -> Result<()> {
     let report = measure(args)?;
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
     } else {
         print!("{}", table(&report));
     }

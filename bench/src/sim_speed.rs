@@ -277,37 +277,43 @@ pub fn run(args: &Args) -> Result<()> {
         cross_check: cross,
     };
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     let e = &report.etic;
-    println!(
+    outln!(
         "etic   ETM1, {} model s, rtol {:e}: median {:.3} ms (min {:.3}, max {:.3}, {} runs) = {:.4} ms per 10 model s",
         e.horizon, e.rtol, e.median_ms, e.min_ms, e.max_ms, e.runs, e.ms_per_10_model_s
     );
-    println!(
+    outln!(
         "       {} impulses, {} steps, {} f evaluations, {:.0} ns per step; ran on CPU {}",
-        e.impulses, e.steps, e.f_evals, e.ns_per_step, report.ran_on
+        e.impulses,
+        e.steps,
+        e.f_evals,
+        e.ns_per_step,
+        report.ran_on
     );
     match (&report.scipy, report.speedup_vs_scipy) {
         (Some(s), Some(x)) => {
-            println!(
+            outln!(
                 "{}, {} model s, rtol {:e}: median {:.1} ms = {:.2} ms per 10 model s",
                 s.solver, s.horizon, s.rtol, s.median_ms, s.ms_per_10_model_s
             );
-            println!("speed-up of etic over SciPy (per 10 model s, medians): {x:.0}x (target >= 20x)");
+            outln!("speed-up of etic over SciPy (per 10 model s, medians): {x:.0}x (target >= 20x)");
         }
-        _ => println!(
+        _ => outln!(
             "SciPy not available (pip install scipy) or --no-scipy: the brief's reference figure is \
              about 17 ms per 10 model s, giving {:.0}x",
             17.0 / e.ms_per_10_model_s
         ),
     }
     if let Some(c) = &report.cross_check {
-        println!(
+        outln!(
             "event times against SciPy at rtol 1e-12: first 10 agree to {:.1e}, all {} to {:.1e} \
              (ETM1 amplifies differences about tenfold per few events)",
-            c.max_abs_diff_first_10, c.events_compared, c.max_abs_diff_compared
+            c.max_abs_diff_first_10,
+            c.events_compared,
+            c.max_abs_diff_compared
         );
     }
     Ok(())

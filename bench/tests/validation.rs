@@ -53,3 +53,57 @@ fn negative_values_are_named() {
         &["--probe-seconds", "-1"],
     );
 }
+
+/// `etic-bench args` with stdout `stdout`.
+fn bench_with_stdout(args: &[&str], stdout: std::process::Stdio) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_etic-bench"))
+        .args(args)
+        .stdout(stdout)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("etic-bench runs")
+}
+
+// etic's one stdout policy: a full stdout is one line and exit 3 (was println!'s panic, exit
+// 101 with a backtrace), one opened read-only exit 2 (was exit 0, the figures dropped), a reader
+// gone a quiet exit 0 with the verdict (was death by SIGPIPE).
+#[test]
+fn stdout_fails_as_in_etic() {
+    let args = [
+        "sim-speed",
+        "--no-scipy",
+        "--horizon",
+        "1",
+        "--repeat",
+        "1",
+        "--json",
+    ];
+    let full = std::fs::OpenOptions::new()
+        .write(true)
+        .open("/dev/full")
+        .unwrap();
+    let out = bench_with_stdout(&args, full.into());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.ends_with(
+            "etic-bench: writing the report to stdout: No space left on device (os error 28)\n"
+        ),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    let read_only = std::fs::File::open("/dev/null").unwrap();
+    let out = bench_with_stdout(&args, read_only.into());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("stdout is not open for writing"),
+        "{stderr}"
+    );
+    let (reader, writer) = std::io::pipe().unwrap();
+    drop(reader);
+    let out = bench_with_stdout(&args, writer.into());
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    assert!(stderr.is_empty(), "{stderr}");
+}

@@ -10,7 +10,6 @@ use etic_common::ipc::run::{RunArgs, RunArgsError, RunContext, RunSettings};
 use etic_spec::process_faults::ProcessFaultArgs;
 use etic_spec::resolve::{ResolvedRun, RunFlags, RunSpecError};
 use etic_spec::scenario::{ScenarioArgs, ScenarioError};
-use std::io::Write;
 use std::path::{Path, PathBuf};
 
 mod bench;
@@ -144,8 +143,8 @@ pub enum CliError {
         source: std::io::Error,
     },
     /// The report could not be written to stdout (other than to a closed pipe).
-    #[error("writing the report to stdout: {0}")]
-    Stdout(std::io::Error),
+    #[error(transparent)]
+    Stdout(#[from] etic_common::report_out::StdoutError),
     /// A figure could not be written.
     #[error(transparent)]
     Figure(#[from] crate::figures::FigureError),
@@ -196,9 +195,9 @@ impl CliError {
             | Self::BadWatch(_)
             | Self::Usage(_) => 2,
             Self::Launch(e) => e.exit_code(),
+            Self::Stdout(e) => e.exit_code(),
             Self::Record(e) if e.is_bad_input() => 2,
             Self::Write { .. }
-            | Self::Stdout(_)
             | Self::Figure(_)
             | Self::SweepRun(_)
             | Self::Record(_)
@@ -220,17 +219,11 @@ pub fn write_atomically(path: &Path, contents: &[u8]) -> Result<(), CliError> {
     })
 }
 
-/// Writes `text` to stdout, where every report goes: `print!` panics when stdout fails. A reader
-/// that stopped reading (`etic simulate --json | head -c 10`: a closed pipe) is not an error of
-/// the run: the rest is dropped quietly and the command still exits with its verdict, as if the
-/// reader had read it all (so `PIPESTATUS` keeps the verdict). Any other write error (stdout on
-/// a full disk, `/dev/full`) means the report is lost: one line and exit 3.
+/// Writes `text` to stdout, where every report goes, under etic's one policy
+/// ([`etic_common::report_out`]): a reader that went away is a quiet end with the verdict, a
+/// stdout not open for writing exit 2, a failed write (a full disk) exit 3.
 fn emit(text: &str) -> Result<(), CliError> {
-    let mut out = std::io::stdout().lock();
-    match out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
-        Err(e) if e.kind() != std::io::ErrorKind::BrokenPipe => Err(CliError::Stdout(e)),
-        _ => Ok(()),
-    }
+    Ok(etic_common::report_out::write_report(text)?)
 }
 
 fn print_json<T: serde::Serialize>(value: &T) -> Result<(), CliError> {

@@ -360,6 +360,63 @@ fn hostile_recordings_are_refused_at_once() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+/// `etic args` with its stdout set by `stdout` (`None`: closed before it starts).
+fn etic_with_stdout(args: &[&str], stdout: Option<std::fs::File>) -> std::process::Output {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_etic"));
+    command.args(args).stderr(Stdio::piped());
+    match stdout {
+        Some(file) => {
+            command.stdout(file);
+        }
+        None => {
+            use std::os::unix::process::CommandExt;
+            // SAFETY: close is async-signal-safe; fd 1 of the child only.
+            unsafe {
+                command.pre_exec(|| {
+                    libc::close(1);
+                    Ok(())
+                });
+            }
+        }
+    }
+    command.output().unwrap()
+}
+
+// One policy for stdout in every command: a stdout opened read-only is the user's doing (one
+// line, exit 2, was exit 0 with the report dropped); a stdout closed before the start (`>&-`)
+// is /dev/null to Rust's runtime, so the report is discarded and the verdict stands; a full one
+// is one line, exit 3.
+#[test]
+fn a_stdout_not_open_for_writing_is_one_line_and_exit_2() {
+    for args in [
+        &["bounds"][..],
+        &["simulate", "--json", "--horizon", "1"],
+        &["scenario", "show"],
+    ] {
+        let read_only = std::fs::File::open("/dev/null").unwrap();
+        let out = etic_with_stdout(args, Some(read_only));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(
+            stderr.starts_with("etic: stdout is not open for writing"),
+            "{stderr}"
+        );
+        let closed = etic_with_stdout(args, None);
+        let stderr = String::from_utf8_lossy(&closed.stderr);
+        assert_eq!(closed.status.code(), Some(0), "{args:?}: {stderr}");
+        assert!(stderr.is_empty(), "{args:?}: {stderr}");
+        let full = std::fs::OpenOptions::new()
+            .write(true)
+            .open("/dev/full")
+            .unwrap();
+        let out = etic_with_stdout(args, Some(full));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+    }
+}
+
 // A reader that goes away ends the command quietly with its verdict; a full disk is one line,
 // exit 3.
 #[test]
