@@ -30,19 +30,18 @@ pub fn short(v: f64) -> ShortNumber {
 impl std::fmt::Display for ShortNumber {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         let v = self.0;
-        if !v.is_finite() || v == 0.0 {
-            return write!(f, "{v}");
-        }
         // The f64 nearest the value rounded to the digits shown: its shortest form has no more.
         let rounded: f64 = format!("{v:.*e}", SIGNIFICANT_DIGITS - 1)
             .parse()
             .unwrap_or(v);
         // Plain between 1e-5 and 1e12 (what a value of a run usually is), exponent form outside.
-        if (1e-5..1e12).contains(&rounded.abs()) {
-            write!(f, "{rounded}")
+        let text = if !v.is_finite() || v == 0.0 || (1e-5..1e12).contains(&rounded.abs()) {
+            format!("{rounded}")
         } else {
-            write!(f, "{rounded:e}")
-        }
+            format!("{rounded:e}")
+        };
+        // A width asked for (`{:>10}`) is honoured.
+        f.pad(&text)
     }
 }
 
@@ -80,6 +79,7 @@ mod tests {
             (f64::NEG_INFINITY, "-inf"),
             (0.0, "0"),
         ] {
+            assert_eq!(format!("{:>20}", short(v)), format!("{shown:>20}"));
             assert_eq!(short(v).to_string(), shown, "{v:e}");
         }
     }
