@@ -16,6 +16,7 @@ use etic_common::ipc::run::{
 };
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
+use etic_common::ipc::wire_check::RunLimits;
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
 use etic_role::{PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
@@ -38,11 +39,19 @@ struct ActuatorLoop<'a, S: LoopService, const N: usize> {
     /// With replicas, the events whose snapshot this actuator holds or fired: the other trigger's
     /// copy is dropped.
     first_copies: FirstCopies,
+    /// What the run's snapshots can hold.
+    limits: RunLimits,
 }
 
 impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
     fn on_snapshot(&mut self, s: &ControllerSnapshot) -> Result<(), RoleError> {
         let received = monotonic_ns();
+        self.limits
+            .check_snapshot(s, received)
+            .map_err(|e| RoleError::BadMessage {
+                peer: Role::Trigger.as_str().to_string(),
+                reason: e.to_string(),
+            })?;
         self.snapshot_hop.record(received as i64 - s.send_ns as i64);
         if self.ctx.settings.replicas > 1 && !self.first_copies.take(s.k) {
             return Ok(());
@@ -157,6 +166,7 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
             staged: Vec::with_capacity(4),
             journal,
             first_copies,
+            limits: RunLimits::of(ctx, N),
         }))
     }
 

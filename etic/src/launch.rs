@@ -1148,7 +1148,7 @@ impl<'a> Supervisor<'a> {
             started,
             cpu_before,
             next_status: 0,
-            overall_deadline: overall_deadline(ctx, process_faults, started),
+            overall_deadline: overall_deadline(ctx, started),
             failure: None,
             cause: None,
             interrupted: false,
@@ -1682,17 +1682,9 @@ impl<'a> Supervisor<'a> {
     }
 }
 
-/// When a run that has not ended has hung: the horizon and the pauses at the run's speed, plus
-/// the join timeout, a stall timeout per restart and a few more, and ten seconds.
-fn overall_deadline(ctx: &RunContext, process_faults: &ProcessFaultPlan, started: u64) -> u64 {
-    let speed = ctx.settings.speed;
-    let expected_ns = (ctx.scenario.horizon + process_faults.total_pause()) / speed * 1e9;
-    let restarts = process_faults.faults.len() as u64;
-    started
-        + expected_ns as u64
-        + etic_common::ipc::run::JOIN_TIMEOUT_NS
-        + (4 + restarts) * ctx.settings.stall_timeout_ns
-        + 10_000_000_000
+/// When a run that has not ended has hung (see [`RunContext::longest_run_ns`]).
+fn overall_deadline(ctx: &RunContext, started: u64) -> u64 {
+    started + ctx.longest_run_ns()
 }
 
 #[cfg(test)]

@@ -1169,6 +1169,10 @@ mod recording;
 #[path = "real_loop/foreign_plant.rs"]
 mod foreign_plant;
 
+// Peers that send what no process of the protocol may, refused at once naming the field.
+#[path = "real_loop/hostile_peers.rs"]
+mod hostile_peers;
+
 // `--realtime` runs every role under SCHED_FIFO and keeps the guarantee; each process says how
 // it was scheduled, and a run without it says the fair scheduler.
 #[test]

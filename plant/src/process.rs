@@ -20,6 +20,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
 };
+use etic_common::ipc::wire_check::RunLimits;
 use etic_model::integrator::DenseSegment;
 use etic_model::{Plant, State};
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
@@ -60,6 +61,8 @@ struct PlantLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     /// With replicas, impulses read ahead while looking for an earlier-stamped copy of the one
     /// in hand: taken before the inbox.
     read_ahead: std::collections::VecDeque<Impulse>,
+    /// What the run's impulses can hold.
+    limits: RunLimits,
 }
 
 impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
@@ -113,6 +116,19 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             (&mut part.envelope_ratio, &mut part.envelope_t),
             &mut part.half_peaks,
         );
+    }
+
+    /// Refuses an impulse no actuator of this run may send (see `RunLimits`).
+    fn check(&self, impulse: &Impulse) -> Result<(), RoleError> {
+        self.limits
+            .check_impulse(impulse, monotonic_ns)
+            .map_err(|e| RoleError::BadMessage {
+                peer: self
+                    .ctx
+                    .settings
+                    .process_name(Role::Actuator, impulse.replica),
+                reason: e.to_string(),
+            })
     }
 
     fn check_peers(&mut self) -> Result<(), RoleError> {
@@ -341,6 +357,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             resumed_at,
             first_copies,
             read_ahead: std::collections::VecDeque::new(),
+            limits: RunLimits::of(ctx, N),
         }))
     }
 
@@ -394,8 +411,16 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 };
                 let wake = self.states.next_release().map_or(due, |r| r.min(due));
                 let next = match self.read_ahead.pop_front() {
+                    // Checked as it was read ahead.
                     Some(impulse) => Some(impulse),
-                    None => self.impulses.receive_until_spinning_from(wake, spin_from)?,
+                    None => {
+                        let received =
+                            self.impulses.receive_until_spinning_from(wake, spin_from)?;
+                        if let Some(impulse) = &received {
+                            self.check(impulse)?;
+                        }
+                        received
+                    }
                 };
                 let Some(impulse) = next else {
                     self.states.flush(|s| s.send_ns = monotonic_ns())?;
@@ -427,6 +452,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 }
                 // The other replica's copy may be waiting too, stamped earlier.
                 while let Some(queued) = self.impulses.try_receive()? {
+                    self.check(&queued)?;
                     self.read_ahead.push_back(queued);
                 }
                 let (earliest, later) =

@@ -16,6 +16,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, StateSample, SAMPLE_FINAL, SAMPLE_IMPULSE, SNAPSHOT_END,
 };
+use etic_common::ipc::wire_check::{RunLimits, WireViolation};
 use etic_model::Plant;
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
 use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
@@ -45,6 +46,8 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     recent: std::collections::VecDeque<StateSample>,
     /// The segment each sample shows (its dense output, or one built from bare samples).
     segments: crate::sampled::SampleSegments<N>,
+    /// What the run's samples can hold.
+    limits: RunLimits,
 }
 
 /// Samples kept to compare a later copy with: the other plant's copy comes within a few steps.
@@ -92,8 +95,35 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         true
     }
 
+    /// Refuses a sample no plant of this run may send: a number, time or clock no run reaches
+    /// (see `RunLimits`), or, with one trigger, an impulse applied that this trigger never
+    /// numbered (with replicas the peer may have numbered it: `Trigger::catch_up`).
+    fn check(&self, sample: &StateSample, received: u64) -> Result<(), RoleError> {
+        let checked = self.limits.check_sample(sample, received).and_then(|()| {
+            let published = self.rule.detections();
+            if self.ctx.settings.replicas == 1 && sample.last_impulse_k > published {
+                return Err(WireViolation {
+                    message: "sample",
+                    number: sample.seq,
+                    field: "last_impulse_k",
+                    value: sample.last_impulse_k.to_string(),
+                    expected: format!(
+                        "at most {published}, the events the trigger published (an impulse is \
+                         fired for one only)"
+                    ),
+                });
+            }
+            Ok(())
+        });
+        checked.map_err(|e| RoleError::BadMessage {
+            peer: self.ctx.settings.process_name(Role::Plant, sample.replica),
+            reason: e.to_string(),
+        })
+    }
+
     fn on_sample(&mut self, sample: &StateSample) -> Result<(), RoleError> {
         let received = monotonic_ns();
+        self.check(sample, received)?;
         self.state_hop
             .record(received as i64 - sample.send_ns as i64);
         if !self.first_copy(sample) {
@@ -353,6 +383,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             // Kept only with plant replicas: grown, not allocated up front.
             recent: std::collections::VecDeque::new(),
             segments: crate::sampled::SampleSegments::new(),
+            limits: RunLimits::of(ctx, N),
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
             lp.resume_from(&earlier)?;

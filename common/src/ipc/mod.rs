@@ -15,3 +15,4 @@ pub mod signals;
 pub mod tap;
 pub mod wire;
 pub mod wire_card;
+pub mod wire_check;

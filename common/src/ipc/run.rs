@@ -181,6 +181,20 @@ impl RunContext {
         )
     }
 
+    /// The longest wall time [ns] this run may last from its launch before it has hung: the
+    /// horizon and the pauses at the run's speed, plus the join timeout, a stall timeout per
+    /// restart and a few more, and ten seconds. The launcher gives up on the run after it, and a
+    /// message whose clock started longer ago than this is of no live run.
+    pub fn longest_run_ns(&self) -> u64 {
+        let speed = self.settings.speed;
+        let expected_ns = (self.scenario.horizon + self.process_faults.total_pause()) / speed * 1e9;
+        let restarts = self.process_faults.faults.len() as u64;
+        expected_ns as u64
+            + JOIN_TIMEOUT_NS
+            + (4 + restarts) * self.settings.stall_timeout_ns
+            + 10_000_000_000
+    }
+
     /// The service name of a channel of this run.
     pub fn service_name(&self, channel: &str) -> String {
         format!("etic/{}/{channel}", self.settings.run_id)
