@@ -17,8 +17,8 @@ use etic_common::ipc::run::{
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, Impulse, IMPULSE_ANNOUNCE, SNAPSHOT_END};
 use etic_common::ipc::wire_check::RunLimits;
+use etic_role::{give_up_unless_joined, PeerPresence, ProcessStatus, RoleError};
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
-use etic_role::{PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
@@ -181,6 +181,9 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
         };
         let mut ending = false;
         let mut trigger = PeerPresence::new("trigger", self.ctx.settings.stall_timeout_ns);
+        // The plant is only waited for: once there, its absence shows in the trigger.
+        let mut plant_joined = false;
+        let started = monotonic_ns();
         let mut next_peer_check = 0;
         loop {
             if stop_requested() {
@@ -191,6 +194,9 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 next_peer_check = now + PEER_CHECK_NS;
                 let trigger_there = self.snapshots.senders() > 0 || ending;
                 trigger.observe(trigger_there, now)?;
+                plant_joined |= self.impulses.outbox().receivers() > 0;
+                let joined = [("plant", plant_joined), ("trigger", trigger.has_joined())];
+                give_up_unless_joined(&joined, started, now)?;
             }
             let next_fire = self
                 .clock

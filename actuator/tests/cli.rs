@@ -12,3 +12,12 @@ fn bad_input_is_refused_with_exit_2() {
 fn help_names_the_run_flags() {
     role_cli::help_names_the_run_flags(env!("CARGO_BIN_EXE_actuator"));
 }
+
+#[test]
+fn alone_gives_up_naming_what_it_waited_for() {
+    role_cli::alone_gives_up_naming_what_it_waited_for(
+        env!("CARGO_BIN_EXE_actuator"),
+        "actuator",
+        "plant and trigger",
+    );
+}

@@ -45,3 +45,42 @@ pub fn help_names_the_run_flags(bin: &str) {
         assert!(text.contains(flag), "{flag} missing from --help");
     }
 }
+
+/// Started alone by hand, the role gives up on the peers it waited for after the join timeout
+/// (15 s, the same for every role), naming them in the same words, with exit 3 and nothing left
+/// in /dev/shm. Guarded by a watchdog well past the join timeout: a role that waits for ever
+/// fails here instead of hanging the suite.
+pub fn alone_gives_up_naming_what_it_waited_for(bin: &str, role: &str, waited_for: &str) {
+    let id = format!("talone{role}{}", std::process::id());
+    let mut child = Command::new(bin)
+        .args(["--run-id", id.as_str(), "--horizon", "1"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let watchdog = std::time::Instant::now() + std::time::Duration::from_secs(45);
+    while child.try_wait().unwrap().is_none() {
+        if std::time::Instant::now() > watchdog {
+            let _ = child.kill();
+            let out = child.wait_with_output().unwrap();
+            panic!(
+                "{role} alone still waits after 45 s: {}",
+                String::from_utf8_lossy(&out.stderr)
+            );
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let said = format!("{role}: the {waited_for} did not join within 15 s");
+    assert!(stderr.lines().any(|l| l == said), "{stderr}");
+    let prefix = format!("iox2_etic_{id}_");
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .filter(|n| n.starts_with(&prefix))
+        .collect();
+    assert!(left.is_empty(), "{left:?}");
+}

@@ -424,6 +424,8 @@ struct Running {
     ended_at: Option<f64>,
     /// Its report, read once it ended.
     report: Option<ChildReport>,
+    /// The command of a plant of the user's own (`--plant-cmd`), named in what is said of it.
+    command: Option<String>,
 }
 
 /// Makes the child of `command` get SIGTERM when the thread that spawns it ends (the launcher
@@ -515,6 +517,7 @@ impl Running {
             stopped_since: None,
             ended_at: None,
             report: None,
+            command: None,
         })
     }
 
@@ -589,8 +592,31 @@ impl Running {
                     signal_name(sig)
                 ))
             }
-            Some(code) => Some(format!("the {role} process exited with code {code}")),
+            Some(code) => {
+                Some(match &self.command {
+                    Some(command) => {
+                        format!("the plant command {command:?} (pid {pid}) exited with code {code} {at}")
+                    }
+                    None => format!("the {role} process exited with code {code}"),
+                })
+            }
         }
+    }
+
+    /// Why a plant of the user's own that exited with code 0 ended too early: before the run's
+    /// clock started (it never published a sample) or before the horizon, where a plant exits
+    /// only once it has published its final sample.
+    fn left_before_the_horizon(&self, horizon: f64) -> Option<String> {
+        let command = self.command.as_ref()?;
+        if self.status?.code() != Some(0) || self.ended_at.is_some_and(|t| t >= horizon) {
+            return None;
+        }
+        Some(format!(
+            "the plant command {command:?} (pid {}) exited with code 0 {}: a plant exits only \
+             once it has published its final sample, at the horizon {horizon}",
+            self.child.id(),
+            self.at(self.ended_at)
+        ))
     }
 
     /// Whether the process is stopped (SIGSTOP, SIGTSTP or a tracer), from its /proc state.
@@ -1015,6 +1041,8 @@ fn free_loopback_port() -> std::io::Result<u16> {
 /// quoting and variables apply and the plant is the launcher's child itself, which dies with it
 /// as the roles do; it finds the run's wire card at the path in `ETIC_WIRE`.
 struct PlantCommand {
+    /// The command as the user gave it.
+    command: String,
     /// `-c`, `exec COMMAND`.
     args: Vec<String>,
     /// The run's wire card, in the run's directory.
@@ -1042,6 +1070,7 @@ impl PlantCommand {
                 source,
             })?;
         Ok(Self {
+            command: command.to_string(),
             args: vec!["-c".into(), exec_line(command)],
             wire_card,
         })
@@ -1226,6 +1255,7 @@ impl<'a> Supervisor<'a> {
                 },
             )?;
             next.own_group = true;
+            next.command = Some(plant.command.clone());
             let pid = next.child.id();
             self.running.push(next);
             return Ok(pid);
@@ -1261,6 +1291,12 @@ impl<'a> Supervisor<'a> {
     /// Reaps the children that ended and names the first that ended unbidden, unless it is a
     /// replica killed from outside whose peer carries on; returns whether any is still running.
     fn poll_children(&mut self) -> bool {
+        // A plant of the user's own keeps no journal: the clock its exit is judged by is the one
+        // the trigger journals, read before its exit is (see `left_before_the_horizon`).
+        if self.foreign_plant.is_some() && self.watch.clock.is_none() {
+            self.watch.poll();
+        }
+        let horizon = self.ctx.scenario.horizon;
         let mut unbidden = Vec::new();
         for (i, r) in self.running.iter_mut().enumerate() {
             if r.status.is_none() {
@@ -1270,7 +1306,13 @@ impl<'a> Supervisor<'a> {
                     // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
                     // a stop asked for, even before the launcher's loop has seen its own flag.
                     let asked = self.interrupted || stop_requested() || r.stopped_by_launcher;
-                    if let (Some(why), false) = (r.unbidden_end(), asked) {
+                    let why = if asked {
+                        None
+                    } else {
+                        r.unbidden_end()
+                            .or_else(|| r.left_before_the_horizon(horizon))
+                    };
+                    if let Some(why) = why {
                         let from_outside = status.signal().is_some()
                             || r.report
                                 .as_ref()

@@ -13,9 +13,7 @@ use etic_common::ipc::ports::HYBRID_SPIN_NS;
 use etic_common::ipc::ports::{
     wait_precisely_until, FaultyOutbox, Inbox, LoopService, Outbox, IMPULSE_QOS, STATE_QOS,
 };
-use etic_common::ipc::run::{
-    RunContext, IMPULSE_CHANNEL, JOIN_TIMEOUT_NS, PEER_CHECK_NS, STATE_CHANNEL,
-};
+use etic_common::ipc::run::{RunContext, IMPULSE_CHANNEL, PEER_CHECK_NS, STATE_CHANNEL};
 use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     Impulse, StateSample, IMPULSE_ANNOUNCE, IMPULSE_END, SAMPLE_FINAL, SAMPLE_IMPULSE,
@@ -23,8 +21,8 @@ use etic_common::ipc::wire::{
 use etic_common::ipc::wire_check::RunLimits;
 use etic_model::integrator::DenseSegment;
 use etic_model::{Plant, State};
+use etic_role::{give_up_unless_joined, PeerPresence, ProcessStatus, RoleError};
 use etic_role::{run_role, Finished, FirstCopies, RoleProcess, RoleRun};
-use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
@@ -590,29 +588,25 @@ fn wait_for_peers<S: LoopService>(
     impulses: &Inbox<S, Impulse>,
     plant_replicas: u32,
 ) -> Result<bool, RoleError> {
-    let give_up = monotonic_ns() + JOIN_TIMEOUT_NS;
+    let started = monotonic_ns();
     loop {
-        if states.receivers() >= plant_replicas as usize && impulses.senders() > 0 {
+        let receivers = states.receivers();
+        let joined = [
+            ("trigger", receivers > 0),
+            // The shadow, when the run has one.
+            (
+                "plant.1",
+                plant_replicas == 1 || receivers >= plant_replicas as usize,
+            ),
+            ("actuator", impulses.senders() > 0),
+        ];
+        if joined.iter().all(|&(_, j)| j) {
             return Ok(true);
         }
         if stop_requested() {
             return Ok(false);
         }
-        if monotonic_ns() > give_up {
-            let missing: Vec<&str> = [
-                (states.receivers() == 0, "trigger"),
-                (impulses.senders() == 0, "actuator"),
-            ]
-            .iter()
-            .filter(|(m, _)| *m)
-            .map(|(_, n)| *n)
-            .collect();
-            return Err(PeerError::DidNotJoin {
-                missing: missing.join(" and "),
-                timeout_s: JOIN_TIMEOUT_NS / 1_000_000_000,
-            }
-            .into());
-        }
+        give_up_unless_joined(&joined, started, monotonic_ns())?;
         node.try_cleanup_dead_nodes();
         std::thread::sleep(std::time::Duration::from_millis(1));
     }

@@ -32,3 +32,12 @@ fn resuming_from_a_journal_without_a_start_is_refused() {
     assert!(stderr.contains("cannot resume"), "{stderr}");
     assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
 }
+
+#[test]
+fn alone_gives_up_naming_what_it_waited_for() {
+    role_cli::alone_gives_up_naming_what_it_waited_for(
+        env!("CARGO_BIN_EXE_plant"),
+        "plant",
+        "trigger and actuator",
+    );
+}

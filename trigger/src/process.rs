@@ -18,8 +18,8 @@ use etic_common::ipc::wire::{
 };
 use etic_common::ipc::wire_check::{RunLimits, WireViolation};
 use etic_model::Plant;
+use etic_role::{give_up_unless_joined, PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_role::{run_role, Finished, RoleProcess, RoleRun};
-use etic_role::{PeerError, PeerPresence, ProcessStatus, RoleError};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
@@ -393,7 +393,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
 
     fn run(&mut self) -> Result<ProcessStatus, RoleError> {
         let stall = self.ctx.settings.stall_timeout_ns;
-        let mut silent_since = monotonic_ns();
+        let started = monotonic_ns();
+        let mut silent_since = started;
         let mut next_peer_check = 0;
         loop {
             // Before the first sample the plant may still be waiting for the actuator.
@@ -409,6 +410,11 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                     .observe(self.states.senders() > 0, now)?;
                 self.actuator_presence
                     .observe(self.snapshots.outbox().receivers() > 0, now)?;
+                let joined = [
+                    ("plant", self.plant_presence.has_joined()),
+                    ("actuator", self.actuator_presence.has_joined()),
+                ];
+                give_up_unless_joined(&joined, started, now)?;
             }
             let deadline = (silent_since + patience).min(next_peer_check);
             let deadline = self

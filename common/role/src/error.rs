@@ -4,7 +4,7 @@
 pub use etic_common::causes::with_causes;
 use etic_common::ipc::journal::JournalError;
 use etic_common::ipc::ports::{ConnectError, TransferError};
-use etic_common::ipc::run::RunArgsError;
+use etic_common::ipc::run::{RunArgsError, JOIN_TIMEOUT_NS};
 
 /// Why a role could not run.
 #[derive(Debug, thiserror::Error)]
@@ -154,6 +154,29 @@ impl PeerPresence {
     pub fn is_absent(&self) -> bool {
         self.absent_since.is_some()
     }
+
+    /// Whether the peer has been there at least once.
+    pub fn has_joined(&self) -> bool {
+        self.seen
+    }
+}
+
+/// How every role gives up on peers that never came: once [`JOIN_TIMEOUT_NS`] has passed since
+/// the role started at `started_ns`, each peer `(name, joined)` not yet joined is named, in the
+/// order given. A role started alone by hand ends so instead of waiting for ever.
+pub fn give_up_unless_joined(
+    peers: &[(&'static str, bool)],
+    started_ns: u64,
+    now_ns: u64,
+) -> Result<(), PeerError> {
+    if now_ns.saturating_sub(started_ns) <= JOIN_TIMEOUT_NS || peers.iter().all(|&(_, j)| j) {
+        return Ok(());
+    }
+    let missing: Vec<&str> = peers.iter().filter(|(_, j)| !j).map(|(p, _)| *p).collect();
+    Err(PeerError::DidNotJoin {
+        missing: missing.join(" and "),
+        timeout_s: JOIN_TIMEOUT_NS / 1_000_000_000,
+    })
 }
 
 #[cfg(test)]
@@ -176,5 +199,23 @@ mod tests {
         assert!(peer.observe(false, 9_000).is_ok());
         let err = peer.observe(false, 10_001).unwrap_err().to_string();
         assert!(err.contains("the trigger is gone"), "{err}");
+    }
+
+    #[test]
+    fn peers_that_never_joined_are_named_after_the_join_timeout() {
+        let start = 1_000;
+        let end = start + JOIN_TIMEOUT_NS;
+        let peers = [("plant", false), ("trigger", true)];
+        assert!(give_up_unless_joined(&peers, start, end).is_ok());
+        let err = give_up_unless_joined(&peers, start, end + 1).unwrap_err();
+        assert_eq!(err.to_string(), "the plant did not join within 15 s");
+        let none = [("plant", false), ("trigger", false)];
+        let err = give_up_unless_joined(&none, start, end + 1).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "the plant and trigger did not join within 15 s"
+        );
+        // Once both have joined, never again.
+        assert!(give_up_unless_joined(&[("plant", true)], start, u64::MAX).is_ok());
     }
 }

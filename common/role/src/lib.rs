@@ -11,7 +11,7 @@ pub mod lifecycle;
 pub mod report;
 pub mod role_main;
 
-pub use error::{PeerError, PeerPresence, RoleError};
+pub use error::{give_up_unless_joined, PeerError, PeerPresence, RoleError};
 pub use first_copy::FirstCopies;
 pub use lifecycle::{run_role, Finished, RoleProcess, RoleRun};
 pub use report::{NamedHistograms, ProcessReport, ProcessStatus};

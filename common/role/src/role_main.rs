@@ -256,7 +256,11 @@ fn settle_error<P>(role: Role, report: &mut ProcessReport<P>, error: Option<&Rol
     };
     // An error while a stop was requested is the stop's doing (iceoryx2 gives up opening a
     // service when a signal interrupts it): the process was interrupted, and says nothing more.
-    if signals::stop_requested() {
+    // Not a message no peer may send: that is the peer's doing, which the stop (a plant of the
+    // user's own leaving once its trigger refused it, and the launcher then stopping the run)
+    // must not hide.
+    let peers_doing = matches!(e, RoleError::BadMessage { .. });
+    if signals::stop_requested() && !peers_doing {
         report.status = ProcessStatus::Interrupted;
         return 0;
     }

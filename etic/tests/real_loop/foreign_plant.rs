@@ -455,6 +455,39 @@ fn what_a_plant_of_the_users_own_cannot_do_is_refused_before_anything_starts() {
     }
 }
 
+// A plant command that exits at once, with code 0 or not, ends the run at once naming the command
+// and its exit status: with `true` the trigger used to wait 18 s for a first sample.
+#[test]
+fn a_plant_command_that_exits_at_once_ends_the_run_at_once_naming_it() {
+    for (command, said) in [
+        (
+            "true",
+            "exited with code 0 before the run's clock started: a plant exits only once",
+        ),
+        (
+            "sh -c 'exit 3'",
+            "exited with code 3 before the run's clock started",
+        ),
+    ] {
+        let id = unique_id("pyquits");
+        let started = std::time::Instant::now();
+        let out = run_with_plant_cmd(&id, command, &["--horizon", "3"]);
+        let took = started.elapsed();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{command}: {stderr}");
+        let stop = &json(&out)["stop"];
+        let message = stop["message"].as_str().unwrap_or_default();
+        let named = format!("the plant command {command:?} (pid ");
+        assert!(
+            message.starts_with(&named) && message.contains(said),
+            "{stop}"
+        );
+        // Its peers are stopped at once, not left to give up on it.
+        assert!(took < Duration::from_secs(10), "{command}: took {took:?}");
+        assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+    }
+}
+
 // Any program that speaks the protocol is a plant for --plant-cmd: etic's own plant binary, given
 // the spec that lies beside the wire card, is one. The trigger's reading of its samples and its
 // own report then agree to the last digit.
