@@ -6,7 +6,7 @@ use super::ports::{
 };
 use super::ports::{TransportCause, OBSERVER_PORT, OBSERVER_ROOM, SUMMARY_KEY};
 use super::run::RunContext;
-use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::port::subscriber::{Subscriber, SubscriberCreateError};
 use iceoryx2::prelude::*;
 use std::fmt::Debug;
 
@@ -106,19 +106,40 @@ fn subscribe<S: Service, T: Debug + ZeroCopySend + Copy + 'static>(
 ) -> Result<Subscriber<S, T, ()>, TransportCause> {
     let (_, observers) = count_receivers(factory);
     if observers >= OBSERVER_ROOM {
-        return Err(format!(
-            "the channel has {observers} observers already, as many as it has room for \
-             (a recorder and watchers); end one first"
-        )
-        .into());
+        return Err(no_room(observers));
     }
     let port = PortName::new(OBSERVER_PORT).map_err(cause)?;
-    factory
+    let subscriber = factory
         .subscriber_builder()
         .name(&port)
         .buffer_size(buffer)
         .create()
-        .map_err(cause)
+        .map_err(|e| match e {
+            // Observers that looked at once all found room, and took the loop's places too.
+            SubscriberCreateError::ExceedsMaxSupportedSubscribers => format!(
+                "the channel has no place left for an observer ({} observers and the loop's \
+                 receivers fill it); end one first",
+                count_receivers(factory).1
+            )
+            .into(),
+            e => cause(e),
+        })?;
+    // Of observers that looked at once, each that finds the room over-full backs out: none
+    // keeps a place the loop needs (a restarted process's), even if all of them back out.
+    let (_, observers) = count_receivers(factory);
+    if observers > OBSERVER_ROOM {
+        drop(subscriber);
+        return Err(no_room(observers - 1));
+    }
+    Ok(subscriber)
+}
+
+fn no_room(observers: usize) -> TransportCause {
+    format!(
+        "the channel has {observers} observers already, and room for {OBSERVER_ROOM} (a recorder \
+         and watchers); end one first"
+    )
+    .into()
 }
 
 #[cfg(test)]
@@ -163,6 +184,57 @@ mod tests {
                 observed.last(),
                 Some(&20),
                 "drained, it takes messages again"
+            );
+        }
+        crate::ipc::ports::remove_domain_if_unused::<local::Service>(&ctx);
+    }
+
+    // Room for OBSERVER_ROOM observers, and one more refused in words, also when the places are
+    // all taken (observers attaching at once found room together): never iceoryx2's error name.
+    #[test]
+    fn an_observer_past_the_room_is_refused_in_words() {
+        let ctx = RunContext::from_flags(&["--run-id", &format!("taproom{}", std::process::id())])
+            .unwrap();
+        let qos = ChannelQos::queue(4);
+        {
+            let node = create_node::<local::Service>(&ctx, "etic-tap-room").unwrap();
+            let _out = Outbox::<local::Service, u64>::open(&node, &ctx, "x", qos).unwrap();
+            let room: Vec<_> = (0..OBSERVER_ROOM)
+                .map(|_| Tap::<local::Service, u64>::join(&node, &ctx, "x", qos).unwrap())
+                .collect();
+            let refused = |e: ConnectError| {
+                let text = crate::causes::with_causes(&e);
+                assert!(
+                    text.ends_with(&format!(
+                        "the channel has {OBSERVER_ROOM} observers already, and room for \
+                         {OBSERVER_ROOM} (a recorder and watchers); end one first"
+                    )),
+                    "{text}"
+                );
+                assert!(!text.contains("Exceeds"), "{text}");
+            };
+            refused(
+                Tap::<local::Service, u64>::join(&node, &ctx, "x", qos)
+                    .err()
+                    .unwrap(),
+            );
+            // Every place taken by the loop's own receivers: a tap finds no room either.
+            drop(room);
+            let places = ctx.settings.replicas as usize + 1 + OBSERVER_ROOM;
+            let services = open_services::<local::Service, u64>(&node, &ctx, "x", qos).unwrap();
+            let _loop: Vec<_> = (0..places)
+                .map(|_| services.pubsub.subscriber_builder().create().unwrap())
+                .collect();
+            let e = Tap::<local::Service, u64>::join(&node, &ctx, "x", qos)
+                .err()
+                .unwrap();
+            let text = crate::causes::with_causes(&e);
+            assert!(
+                text.ends_with(
+                    "the channel has no place left for an observer (0 observers and the loop's \
+                     receivers fill it); end one first"
+                ),
+                "{text}"
             );
         }
         crate::ipc::ports::remove_domain_if_unused::<local::Service>(&ctx);
