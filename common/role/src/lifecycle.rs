@@ -76,16 +76,34 @@ pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
             report.status = ProcessStatus::Interrupted;
             return (report, Vec::new(), None);
         }
-        Err(e) => return (report, Vec::new(), Some(e)),
+        Err(e) => {
+            let error = the_stops_doing(&mut report, e);
+            return (report, Vec::new(), error);
+        }
     };
     // Declared after the role, so it stops before the role's ports close.
     let _janitor = Janitor::start::<S>(ctx);
     let outcome = role.run();
+    let error = report
+        .settle(outcome)
+        .and_then(|e| the_stops_doing(&mut report, e));
     let finished = role.finish();
-    let error = report.settle(outcome);
     report.part = Some(finished.part);
     report.faults = finished.faults;
     (report, finished.histograms, error)
+}
+
+/// `error`, unless a stop was requested when it came: then it is the stop's doing (iceoryx2 gives
+/// up opening a service when a signal interrupts it), and the role was interrupted. Judged when
+/// the error comes, not once the role has wound down: a stop that arrives later (the launcher
+/// stopping the run once a plant of the user's own left after this role refused it) does not
+/// hide why this role failed.
+fn the_stops_doing<P>(report: &mut ProcessReport<P>, error: RoleError) -> Option<RoleError> {
+    if etic_common::ipc::signals::stop_requested() {
+        report.status = ProcessStatus::Interrupted;
+        return None;
+    }
+    Some(error)
 }
 
 #[cfg(test)]

@@ -254,16 +254,7 @@ fn settle_error<P>(role: Role, report: &mut ProcessReport<P>, error: Option<&Rol
     let Some(e) = error else {
         return 0;
     };
-    // An error while a stop was requested is the stop's doing (iceoryx2 gives up opening a
-    // service when a signal interrupts it): the process was interrupted, and says nothing more.
-    // Not a message no peer may send: that is the peer's doing, which the stop (a plant of the
-    // user's own leaving once its trigger refused it, and the launcher then stopping the run)
-    // must not hide.
-    let peers_doing = matches!(e, RoleError::BadMessage { .. });
-    if signals::stop_requested() && !peers_doing {
-        report.status = ProcessStatus::Interrupted;
-        return 0;
-    }
+    // An error the stop caused is no error (`run_role` judged it when it came).
     let message = with_causes(e);
     eprintln!("{}: {message}", role.as_str());
     report.status = ProcessStatus::Failed { message };
