@@ -396,13 +396,16 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let started = monotonic_ns();
         let mut silent_since = started;
         let mut next_peer_check = 0;
+        // Before the first sample the plant may still be waiting for the actuator. Once both are
+        // there, a plant of this host with no shadow starts the clock at once (its first sample
+        // comes 20 ms later, docs/wire.md), and its silence from then on is a stall like any
+        // other. Not across hosts, where the ports seen are a bridge's, nor with the shadow, which
+        // the plant also waits for and the trigger does not see.
+        let mut patience = JOIN_TIMEOUT_NS + stall;
+        let starts_at_once = self.ctx.host.is_none()
+            && !self.ctx.settings.hosts
+            && self.ctx.settings.plant_replicas == 1;
         loop {
-            // Before the first sample the plant may still be waiting for the actuator.
-            let patience = if self.part.samples == 0 {
-                JOIN_TIMEOUT_NS + stall
-            } else {
-                stall
-            };
             let now = monotonic_ns();
             if now >= next_peer_check {
                 next_peer_check = now + PEER_CHECK_NS;
@@ -415,6 +418,11 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                     ("actuator", self.actuator_presence.has_joined()),
                 ];
                 give_up_unless_joined(&joined, started, now)?;
+                let both_there = joined.iter().all(|&(_, j)| j);
+                if starts_at_once && both_there && self.part.samples == 0 && patience > stall {
+                    patience = stall;
+                    silent_since = now;
+                }
             }
             let deadline = (silent_since + patience).min(next_peer_check);
             let deadline = self
@@ -426,6 +434,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             match received {
                 Some(sample) => {
                     silent_since = monotonic_ns();
+                    patience = stall;
                     self.on_sample(&sample)?;
                     if sample.flags & SAMPLE_FINAL != 0 {
                         return Ok(ProcessStatus::Completed);

@@ -48,7 +48,8 @@ fn resting_sample(ctx: &RunContext, seq: u64, t: f64, epoch_ns: u64) -> StateSam
 }
 
 /// The plant of the run whose wire card `ETIC_WIRE` names: five good samples, then one with
-/// `field` spoiled, then it stays until the trigger has left.
+/// `field` spoiled, then it stays until the trigger has left; `silent`, it joins and sends
+/// nothing.
 fn hostile_plant(field: &str) {
     let card = std::env::var("ETIC_WIRE").expect("run by --plant-cmd");
     let spec = std::path::Path::new(&card).with_file_name("run.toml");
@@ -58,7 +59,8 @@ fn hostile_plant(field: &str) {
         Outbox::<ipc::Service, StateSample>::open(&node, &ctx, STATE_CHANNEL, STATE_QOS).unwrap();
     let impulses =
         Inbox::<ipc::Service, Impulse>::open(&node, &ctx, IMPULSE_CHANNEL, IMPULSE_QOS).unwrap();
-    if !wait_for(|| states.receivers() > 0 && impulses.senders() > 0) {
+    if !wait_for(|| states.receivers() > 0 && impulses.senders() > 0) || field == "silent" {
+        wait_for(|| states.receivers() == 0);
         return;
     }
     let epoch = monotonic_ns() + 20_000_000;
@@ -257,5 +259,42 @@ fn a_snapshot_numbered_near_u64_max_is_refused_naming_the_trigger() {
     }
     // This test's node was the run's last: the run's domain goes with it.
     remove_domain_if_unused::<ipc::Service>(&ctx);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
+// A plant command that joins and never publishes is named after the stall timeout from the moment
+// its peers are all there, not after the join timeout and a stall timeout (18 s).
+#[test]
+fn a_plant_command_that_joins_and_stays_silent_is_named_after_the_stall_timeout() {
+    let exe = std::env::current_exe().unwrap();
+    let name =
+        "hostile_peers::a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field";
+    let id = unique_id("hostilesilent");
+    let command = format!(
+        "{HOSTILE_ENV}=silent {} {name} --exact --test-threads 1",
+        exe.display()
+    );
+    let started = Instant::now();
+    let flags = [
+        "--json",
+        "--run-id",
+        &id,
+        "--horizon",
+        "3",
+        "--plant-cmd",
+        &command,
+    ];
+    let out = wait_with_timeout(etic_run(&flags), Duration::from_secs(60));
+    let took = started.elapsed();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(3), "{stderr}");
+    let stop = &json(&out)["stop"];
+    assert!(
+        stop["message"]
+            .as_str()
+            .is_some_and(|m| m.contains("no state sample from the plant for 3.0 s")),
+        "{stop}"
+    );
+    assert!(took < Duration::from_secs(10), "took {took:?}");
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
