@@ -965,6 +965,54 @@ fn an_external_crash_of_a_replica_is_survived_and_reported() {
     assert!(run_dirs_of(&id).is_empty(), "{:?}", run_dirs_of(&id));
 }
 
+// The primary plant, plant.0, SIGKILLed from outside once the first impulse is applied (0.388;
+// the next event is at 1.88) while its shadow runs (--replicas 2): started again from its
+// journal as after a `--kill plant@T`, the run goes on to its horizon and is judged on its
+// impulses. A restart can make the next event's snapshot late on a loaded machine, as
+// killed_processes_are_restarted_... allows; nothing else may go wrong. (Killed between an event
+// and its impulse, the impulse is lost with it: the shadow applies none, and the verdict says
+// so, exit 1.)
+#[test]
+fn an_external_crash_of_the_primary_plant_is_survived_beside_its_shadow() {
+    let id = unique_id("xplant");
+    let args = [
+        "--replicas",
+        "2",
+        "--speed",
+        VERDICT_SPEED,
+        "--horizon",
+        "2.5",
+        "--json",
+        "--run-id",
+        &id,
+    ];
+    let child = etic_run(&args);
+    let plant = wait_for_replica("plant", 0, &id, None);
+    wait_for_records(&journal_of(plant), "applied", 1);
+    // SAFETY: signalling a process of the run this test started.
+    unsafe { libc::kill(plant, libc::SIGKILL) };
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    let r = json(&out);
+    assert_eq!(r["stop"]["kind"], "horizon", "{}\n{stderr}", r["stop"]);
+    let late = r["verdict"]["violations_with_late_snapshot"]
+        .as_u64()
+        .unwrap();
+    assert_eq!(r["verdict"]["violations"], late, "{}", r["verdict"]);
+    assert!(late <= 1, "{}", r["verdict"]);
+    assert_eq!(out.status.code(), Some(if late == 0 { 0 } else { 1 }));
+    let crash = &r["replica_crashes"][0];
+    assert_eq!(crash["process"], "plant.0", "{crash}");
+    assert_eq!(crash["signal"], libc::SIGKILL, "{crash}");
+    assert!(crash["new_pid"].as_u64().is_some(), "{crash}");
+    assert_eq!(r["accounting"]["lost"], 0, "{}", r["accounting"]);
+    let processes = r["processes"].as_array().unwrap();
+    let lives = |name: &str| processes.iter().filter(|p| p["name"] == name).count();
+    assert_eq!([lives("plant.0"), lives("plant.1")], [2, 1]);
+    assert_eq!(r["final_time"], 2.5);
+    assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
+}
+
 // The plant's shadow (issue 11): plant.0 is paused across the second event (1.88-1.90), which
 // the triggers then find in the shadow's samples; its impulse waits in plant.0's queue and is
 // applied at the instant it was fired once plant.0 runs again (before the trigger's deadline for
