@@ -373,6 +373,68 @@ fn prefix_before_hash(name: &str) -> Option<&str> {
 mod tests {
     use super::*;
 
+    /// A configuration whose root is a directory of the test's own, with an etic prefix.
+    fn private_config(root: &Path, prefix: &str) -> Config {
+        let mut config = Config::default();
+        let root = iceoryx2::prelude::Path::new(root.to_str().unwrap().as_bytes()).unwrap();
+        config.global.set_root_path(&root);
+        config.global.prefix = FileName::new(prefix.as_bytes()).unwrap();
+        config
+    }
+
+    /// Sets the last change of `path` to `age` ago.
+    fn age_file(path: &Path, age: Duration) {
+        let when = SystemTime::now() - age;
+        let file = std::fs::File::options().write(true).open(path).unwrap();
+        file.set_modified(when).unwrap();
+    }
+
+    // Under a root of its own: a live node is found and left alone; files no node owns are
+    // left while they are young, and removed once quiet.
+    #[test]
+    fn a_live_node_stays_and_quiet_orphans_go() {
+        let root = tempfile::tempdir().unwrap();
+        let (live_prefix, gone_prefix) = (
+            format!("iox2_etic_unitlive{}_", std::process::id()),
+            format!("iox2_etic_unitgone{}_", std::process::id()),
+        );
+        let live = private_config(root.path(), &live_prefix);
+        let node = NodeBuilder::new()
+            .config(&live)
+            .create::<ipc::Service>()
+            .unwrap();
+        let services = root.path().join("services");
+        std::fs::create_dir_all(&services).unwrap();
+        let orphan = services.join(format!("{gone_prefix}{}.service", "ab".repeat(20)));
+        std::fs::write(&orphan, b"").unwrap();
+        let domains = etic_domains(&live);
+        assert!(
+            domains.contains(&live_prefix) && domains.contains(&gone_prefix),
+            "{domains:?}"
+        );
+        // (/dev/shm is the machine's: what other dead runs left there may be swept too.)
+        sweep_dead_runs(&live);
+        assert!(orphan.exists());
+        age_file(&orphan, QUIET_FOR + Duration::from_secs(1));
+        let swept = sweep_dead_runs(&live);
+        assert!(swept.orphan_files >= 1);
+        assert!(!orphan.exists());
+        let mut alive = 0;
+        Node::<ipc::Service>::list(&live, |state| {
+            alive += usize::from(matches!(state, NodeState::Alive(_)));
+            CallbackProgression::Continue
+        })
+        .unwrap();
+        assert_eq!(alive, 1);
+        let held = LiveHoldings::of(&live);
+        let id = node.id().value().to_string();
+        assert!(held.holds(&root.path().join("nodes").join(&id).join("x")));
+        assert!(!held.holds(&orphan));
+        drop(node);
+        // SAFETY: the domain's only node is gone; its counter segment is the test's to remove.
+        unsafe { iceoryx2::testing::remove_global_mgmt_segment::<ipc::Service>(&live) }.unwrap();
+    }
+
     #[test]
     fn a_domains_prefix_is_read_off_its_names() {
         let hash = "0354a209029e7d094a819e2d4030ea331e6caaf0";
