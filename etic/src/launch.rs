@@ -1301,8 +1301,9 @@ impl<'a> Supervisor<'a> {
         for (i, r) in self.running.iter_mut().enumerate() {
             if r.status.is_none() {
                 if let Ok(Some(status)) = r.child.try_wait() {
-                    r.ended(status, self.watch.clock);
+                    // Its helpers first: one holding its pipes would hold up reading them.
                     r.end_group(libc::SIGTERM);
+                    r.ended(status, self.watch.clock);
                     // A Ctrl-C at the terminal reaches the children with the launcher: theirs is
                     // a stop asked for, even before the launcher's loop has seen its own flag.
                     let asked = self.interrupted || stop_requested() || r.stopped_by_launcher;
