@@ -35,13 +35,13 @@ pub struct CapturedOutput {
     pub tail: String,
     /// How many bytes came before the tail and were dropped.
     pub dropped: u64,
-    /// The last whole line that began with `{`, if it was no longer than [`REPORT_LINE_LIMIT`].
+    /// The last whole line that began with `{` (after blanks), if it was no longer than [`REPORT_LINE_LIMIT`].
     pub last_object_line: Option<String>,
 }
 
 impl CapturedOutput {
     /// The JSON document the child printed as its report: the whole output when it was kept
-    /// whole, else its last line that began with `{` (a process may print other lines first).
+    /// whole, else its last line that began with `{` (after blanks) (a process may print other lines first).
     pub fn report<T: serde::de::DeserializeOwned>(&self) -> Option<T> {
         let whole = (self.dropped == 0)
             .then(|| serde_json::from_str(self.tail.trim()).ok())
@@ -101,9 +101,9 @@ struct Kept {
     tail: Vec<u8>,
     /// Bytes read in all.
     total: u64,
-    /// The line being read, when it began with `{` and is not yet too long.
+    /// The line being read, when it began with `{` (after blanks) and is not yet too long.
     line: Vec<u8>,
-    /// Whether the line being read is a candidate (began with `{`, not too long).
+    /// Whether the line being read is a candidate (began with `{` (after blanks), not too long).
     candidate: bool,
     /// Whether the last byte read was inside a line (not its newline).
     mid_line: bool,
@@ -126,7 +126,8 @@ impl Kept {
     /// Follows the lines: a piece is a line's start, middle or end (with its newline).
     fn take_line_piece(&mut self, piece: &[u8]) {
         if !self.mid_line {
-            self.candidate = piece.first() == Some(&b'{');
+            // serde_json takes leading blanks, so may a report.
+            self.candidate = piece.trim_ascii_start().first() == Some(&b'{');
             self.line.clear();
         }
         let ends = piece.last() == Some(&b'\n');
@@ -199,7 +200,7 @@ mod tests {
         assert_eq!(out.text_with_notice(), "{\n  \"a\": 2\n}\n");
         assert_eq!(out.report::<serde_json::Value>().unwrap()["a"], 2);
         // The last line that opens an object, even without its newline.
-        let out = kept_of(&[b"noise\n{\"b\":3}\nmore noise\n{\"c\"", b":4}"]);
+        let out = kept_of(&[b"noise\n{\"b\":3}\nmore noise\n  {\"c\"", b":4}"]);
         assert_eq!(out.report::<serde_json::Value>().unwrap()["c"], 4);
     }
 
