@@ -35,13 +35,15 @@ pub struct CapturedOutput {
     pub tail: String,
     /// How many bytes came before the tail and were dropped.
     pub dropped: u64,
-    /// The last whole line that began with `{` (after blanks), if it was no longer than [`REPORT_LINE_LIMIT`].
+    /// The last whole line that began with `{` (after blanks), if it was no longer than
+    /// [`REPORT_LINE_LIMIT`].
     pub last_object_line: Option<String>,
 }
 
 impl CapturedOutput {
     /// The JSON document the child printed as its report: the whole output when it was kept
-    /// whole, else its last line that began with `{` (after blanks) (a process may print other lines first).
+    /// whole, else its last line that began with `{` after blanks (a process may print other
+    /// lines first).
     pub fn report<T: serde::de::DeserializeOwned>(&self) -> Option<T> {
         let whole = (self.dropped == 0)
             .then(|| serde_json::from_str(self.tail.trim()).ok())
