@@ -22,6 +22,12 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// hostile file, refused before anything is allocated for it.
 pub const MAX_RECORD_BYTES: u64 = 256 << 20;
 
+/// The most a recording's records may come to [bytes], decompressed: what is read of them is held
+/// in memory to be replayed. etic writes some 0.6 KB a sample of a 3-D plant, so this is millions
+/// of samples; a larger file, or chunks that decompress to more (a few KB of zstd can declare
+/// gigabytes), is refused before it is read or decompressed.
+pub const MAX_RECORDING_BYTES: u64 = 4 << 30;
+
 /// The records a recording's reader uses; the rest (schemas, indexes, statistics, the summary)
 /// are skipped.
 #[derive(Debug)]
@@ -77,6 +83,9 @@ pub fn read_records(
     let name = path.display().to_string();
     let (mut file, len) = open_regular(path).map_err(|e| e.at(&name))?;
     check_magics(&file, len).map_err(|e| e.at(&name))?;
+    if len > MAX_RECORDING_BYTES {
+        return Err(Fault::TooLarge(format!("the file is {len} bytes, more")).at(&name));
+    }
     file.seek(std::io::SeekFrom::Start(MAGIC.len() as u64))
         .map_err(|e| Fault::Io(e).at(&name))?;
     let mut walk = FileWalk::new(file, len - MAGIC.len() as u64, false);
@@ -123,6 +132,7 @@ pub(crate) enum Fault {
     NotMcap,
     Truncated(u64),
     Malformed(String),
+    TooLarge(String),
     Visit(ReadError),
 }
 
@@ -135,6 +145,7 @@ impl Fault {
             Fault::NotMcap => ReadError::NotMcap { path },
             Fault::Truncated(bytes) => ReadError::Truncated { path, bytes },
             Fault::Malformed(detail) => ReadError::Corrupt { path, detail },
+            Fault::TooLarge(what) => ReadError::TooLarge { path, what },
             Fault::Visit(e) => e,
         }
     }
@@ -209,6 +220,8 @@ struct FileWalk<R> {
     data_crc: Option<crc32fast::Hasher>,
     body: Vec<u8>,
     chunks: u64,
+    /// What the records read may still come to, decompressed ([`MAX_RECORDING_BYTES`] at first).
+    budget: u64,
     /// The file may end anywhere: a record cut by its end ends the walk, as a footer does.
     cut_short: bool,
 }
@@ -225,6 +238,7 @@ impl FileWalk<BufReader<std::fs::File>> {
             data_crc: Some(data_crc),
             body: Vec::new(),
             chunks: 0,
+            budget: MAX_RECORDING_BYTES,
             cut_short,
         }
     }
@@ -284,7 +298,7 @@ impl<R: Read> FileWalk<R> {
                     self.read_body(at, op, len)?;
                     let chunk = self.chunks;
                     self.chunks += 1;
-                    read_chunk(&self.body, chunk, at, visit)?;
+                    read_chunk(&self.body, chunk, at, &mut self.budget, visit)?;
                 }
                 opcode::CHANNEL | opcode::MESSAGE | opcode::METADATA | opcode::ATTACHMENT
                     if !in_summary =>
@@ -326,6 +340,9 @@ impl<R: Read> FileWalk<R> {
                 len,
             ));
         }
+        spend(&mut self.budget, len, || {
+            format!("the records up to byte {at}")
+        })?;
         let mut body = std::mem::take(&mut self.body);
         body.resize(len as usize, 0);
         let read = self.take(&mut body);
@@ -343,6 +360,14 @@ impl<R: Read> FileWalk<R> {
         }
         Ok(())
     }
+}
+
+/// Takes `len` bytes off `budget`, or says what (`what`) would pass [`MAX_RECORDING_BYTES`].
+fn spend(budget: &mut u64, len: u64, what: impl Fn() -> String) -> Result<(), Fault> {
+    *budget = budget
+        .checked_sub(len)
+        .ok_or_else(|| Fault::TooLarge(format!("{} come to more", what())))?;
+    Ok(())
 }
 
 fn too_large(what: &str, len: u64) -> Fault {
@@ -372,6 +397,7 @@ fn read_chunk(
     body: &[u8],
     chunk: u64,
     at: u64,
+    budget: &mut u64,
     visit: &mut dyn FnMut(McapRecord<'_>) -> Result<(), ReadError>,
 ) -> Result<(), Fault> {
     let name = format!("chunk {chunk} (at byte {at})");
@@ -387,6 +413,11 @@ fn read_chunk(
     let compression = compression.ok_or_else(|| bad("its compression name is not UTF-8"))?;
     if size > MAX_RECORD_BYTES {
         return Err(too_large(&format!("{name} uncompressed"), size));
+    }
+    if !compression.is_empty() {
+        spend(budget, size, || {
+            format!("{name}'s records decompressed, with those before,")
+        })?;
     }
     let decompressed;
     let records = match compression {
@@ -616,5 +647,60 @@ impl<'a> Fields<'a> {
 
     fn rest(&mut self) -> &'a [u8] {
         std::mem::take(&mut self.bytes)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    // Chunks that decompress to more than the reader takes are refused before they are
+    // decompressed; the budget here is a few of this file's chunks.
+    #[test]
+    fn records_past_the_budget_are_refused_before_they_are_decompressed() {
+        let dir = tempfile::Builder::new()
+            .prefix("etic-budget-")
+            .tempdir()
+            .unwrap();
+        let path = dir.path().join("zstd.mcap");
+        let file = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(4096))
+            .create(file)
+            .unwrap();
+        let schema = writer.add_schema("s", "jsonschema", b"{}").unwrap();
+        let channel = writer
+            .add_channel(schema, "/state", "json", &BTreeMap::new())
+            .unwrap();
+        for seq in 0..100 {
+            let header = mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: seq,
+                log_time: seq as u64,
+                publish_time: seq as u64,
+            };
+            writer
+                .write_to_known_channel(&header, &[b'7'; 500])
+                .unwrap();
+        }
+        writer.finish().unwrap();
+        let (mut file, len) = open_regular(&path).unwrap();
+        file.seek(std::io::SeekFrom::Start(8)).unwrap();
+        let mut walk = FileWalk::new(file, len - 8, false);
+        walk.budget = 20_000;
+        let mut messages = 0;
+        let walked = walk.run(&mut |r| {
+            messages += matches!(r, McapRecord::Message { .. }) as u64;
+            Ok(())
+        });
+        let Err(Fault::TooLarge(what)) = walked else {
+            panic!("{walked:?}");
+        };
+        assert!(
+            what.contains("decompressed, with those before, come to more"),
+            "{what}"
+        );
+        assert!(messages > 0 && messages < 100, "{messages}");
     }
 }

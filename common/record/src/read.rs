@@ -36,6 +36,18 @@ pub enum ReadError {
         /// The file.
         path: String,
     },
+    /// The file is larger than a recording etic reads.
+    #[error(
+        "{path}: {what} than the {} bytes (4 GiB) etic reads of a recording (it holds what it \
+         reads in memory to replay it)",
+        crate::mcap_file::MAX_RECORDING_BYTES
+    )]
+    TooLarge {
+        /// The file.
+        path: String,
+        /// What is too large.
+        what: String,
+    },
     /// The file stops before its footer.
     #[error(
         "{path}: truncated: it ends after {bytes} bytes without MCAP's footer (a killed run's \

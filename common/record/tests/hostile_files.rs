@@ -178,15 +178,22 @@ fn a_huge_file_is_refused_by_its_first_bytes_not_read_whole() {
         .set_len(huge)
         .unwrap();
     assert!(refusal(&not_mcap).contains("not an MCAP file"));
-    // MCAP's magic at both ends and nothing between: zeros are opcode 0.
-    let hollow = dir.path().join("hollow.mcap");
-    {
+    // MCAP's magic at both ends and nothing between: past what a replay can hold in memory, and
+    // under it, zeros that are opcode 0.
+    let hollow = |name: &str, len: u64| {
         use std::os::unix::fs::FileExt as _;
-        let file = std::fs::File::create(&hollow).unwrap();
+        let path = dir.path().join(name);
+        let file = std::fs::File::create(&path).unwrap();
         file.write_all_at(b"\x89MCAP0\r\n", 0).unwrap();
-        file.write_all_at(b"\x89MCAP0\r\n", huge - 8).unwrap();
-    }
-    let e = refusal(&hollow);
+        file.write_all_at(b"\x89MCAP0\r\n", len - 8).unwrap();
+        path
+    };
+    let e = refusal(&hollow("huge.mcap", huge));
+    assert!(
+        e.contains("the file is 68719476736 bytes, more than the 4294967296 bytes (4 GiB)"),
+        "{e}"
+    );
+    let e = refusal(&hollow("hollow.mcap", 2 << 30));
     assert!(e.contains("opcode 0"), "{e}");
 }
 
