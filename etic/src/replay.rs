@@ -125,9 +125,11 @@ impl RealRun {
             let impulse_ok = e.t_impulse.is_none_or(|t| t.is_finite() && t >= e.t_event);
             if !e.t_event.is_finite() || e.t_event < previous || !impulse_ok {
                 return Err(format!(
-                    "event {} has t_event = {} and t_impulse = {:?}: expected finite times, \
+                    "event {} has t_event = {} and t_impulse = {}: expected finite times, \
                      events in time order and each impulse at or after its event",
-                    e.k, e.t_event, e.t_impulse
+                    e.k,
+                    shown(e.t_event),
+                    e.t_impulse.map_or("none".into(), shown)
                 ));
             }
             previous = e.t_event;
@@ -159,7 +161,10 @@ impl RealRun {
                 return Err(format!(
                     "sample {} on /state is at t = {} from t0 = {}: expected 0 <= t0 <= t <= \
                      {} (the recorded spec's horizon)",
-                    s.seq, s.t, s.t0, scenario.horizon
+                    s.seq,
+                    shown(s.t),
+                    shown(s.t0),
+                    scenario.horizon
                 ));
             }
         }
@@ -168,16 +173,19 @@ impl RealRun {
             let known = event_at.get(&k).is_none_or(|&t| same_time(t, t_event));
             if !known {
                 return Err(format!(
-                    "message {i} on {topic} is of event {k} at t = {t_event}, but the event \
-                     records have event {k} at t = {}",
-                    event_at[&k]
+                    "message {i} on {topic} is of event {k} at t = {}, but the event records \
+                     have event {k} at t = {}",
+                    shown(t_event),
+                    shown(event_at[&k])
                 ));
             }
             if !same_time(fire_at - t_event, scenario.tau) {
                 return Err(format!(
-                    "message {i} on {topic}: event {k} at t = {t_event} is due at {fire_at}, \
-                     {} after it, but the recorded spec's tau is {}",
-                    fire_at - t_event,
+                    "message {i} on {topic}: event {k} at t = {} is due at {}, {} after it, but \
+                     the recorded spec's tau is {}",
+                    shown(t_event),
+                    shown(fire_at),
+                    shown(fire_at - t_event),
                     scenario.tau
                 ));
             }
@@ -197,6 +205,16 @@ impl RealRun {
         }
         Ok(())
     }
+}
+
+/// A model time or value in a message: 10 significant digits at most, never 300.
+fn shown(x: f64) -> String {
+    if x != 0.0 && x.is_finite() && !(1e-4..1e6).contains(&x.abs()) {
+        return format!("{x:.6e}");
+    }
+    let fixed = format!("{x:.10}");
+    let trimmed = fixed.trim_end_matches('0').trim_end_matches('.');
+    trimmed.to_string()
 }
 
 /// Two model times that are one (a difference of rounding, in the sum `t_k + tau`).

@@ -34,6 +34,7 @@ pub(super) fn run(args: &ReplayArgs) -> Result<u8, CliError> {
             args.file.display()
         ))
     })?;
+    refuse_a_spec_unlike_its_summary(&args.file, &recorded, &run)?;
     let outcome = replay(&run.scenario, &real).map_err(|detail| {
         CliError::BadRecording(format!(
             "{}: cannot be replayed: {detail}",
@@ -90,6 +91,24 @@ fn resolve_recorded_spec(file: &Path, recorded: &RecordedRun) -> Result<Resolved
     std::fs::write(&path, &recorded.spec_toml).map_err(|e| bad(e.to_string()))?;
     let path = path.display().to_string();
     ResolvedRun::from_flags(&["--spec", &path]).map_err(|e| bad(e.to_string()))
+}
+
+/// The recording's run.toml against the summary line its metadata has of the run: a spec
+/// changed after the run (its `tau`, `a`, `x0`, ...) no longer says what ran.
+fn refuse_a_spec_unlike_its_summary(
+    file: &Path,
+    recorded: &RecordedRun,
+    run: &ResolvedRun,
+) -> Result<(), CliError> {
+    let of_spec = RunContext::of(run.clone()).spec().summary();
+    match recorded.metadata.get("summary") {
+        Some(summary) if *summary != of_spec => Err(CliError::BadRecording(format!(
+            "{}: its run.toml says `{of_spec}` but the recording's metadata says the run was \
+             `{summary}`: the spec was changed after the run",
+            file.display()
+        ))),
+        _ => Ok(()),
+    }
 }
 
 fn replay_text(report: &ReplayReport) -> String {

@@ -597,11 +597,15 @@ fn a_role_started_by_hand_records_the_whole_loop() {
 /// A change to each message's JSON, by topic and number on it (`None` drops it).
 type MessageChange<'a> = &'a dyn Fn(&str, u64, Value) -> Option<Value>;
 
+/// A change to the run.toml attachment's text.
+type SpecChange<'a> = &'a dyn Fn(String) -> String;
+
 /// How [`rewrite`] changes a recording: each message's JSON by its topic (`None` drops it), and
-/// the run.toml attachment's text.
+/// the run.toml attachment's text (with `summary`, the metadata's summary line too).
 struct Doctoring<'a> {
     message: MessageChange<'a>,
-    spec: &'a dyn Fn(String) -> String,
+    spec: SpecChange<'a>,
+    summary: bool,
     compression: Option<mcap::Compression>,
 }
 
@@ -610,6 +614,7 @@ impl Default for Doctoring<'_> {
         Self {
             message: &|_, _, v| Some(v),
             spec: &|s| s,
+            summary: false,
             compression: None,
         }
     }
@@ -661,7 +666,12 @@ fn rewrite(source: &Path, target: &Path, doctoring: &Doctoring<'_>) {
                 let data = serde_json::to_vec(&value).unwrap();
                 writer.write_to_known_channel(&header, &data).unwrap();
             }
-            Record::Metadata(m) => writer.write_metadata(&m).unwrap(),
+            Record::Metadata(mut m) => {
+                if let Some(line) = m.metadata.get_mut("summary").filter(|_| doctoring.summary) {
+                    *line = (doctoring.spec)(line.clone());
+                }
+                writer.write_metadata(&m).unwrap()
+            }
             Record::Attachment { header, data, .. } => {
                 let data = if header.name == "run.toml" {
                     (doctoring.spec)(String::from_utf8(data.into_owned()).unwrap()).into_bytes()
@@ -768,18 +778,35 @@ fn doctored_recordings_are_refused_or_disagree_never_agree() {
         assert!(stderr.len() < 400, "{name}: {} bytes", stderr.len());
         assert!(stderr.contains(expected), "{name}: {stderr}");
     }
-    let retimed = dir.path().join("tau.mcap");
-    let doctoring = Doctoring {
-        spec: &|s| s.replace("tau = 0.05", "tau = 0.04"),
-        ..Doctoring::default()
-    };
-    rewrite(&file, &retimed, &doctoring);
-    let (code, _, stderr) = etic_replay(&retimed);
-    assert_eq!(code, Some(2), "{stderr}");
-    assert!(
-        stderr.contains("but the recorded spec's tau is 0.04"),
-        "{stderr}"
-    );
+    // The spec changed alone no longer says what its summary line says; changed with it, its
+    // tau is not the delay every snapshot and impulse was due at.
+    let changes: [(&str, SpecChange<'_>, bool, &str); 2] = [
+        (
+            "a",
+            &|s| s.replace("a = 0.294", "a = 0.3"),
+            false,
+            "the spec was changed after the run",
+        ),
+        (
+            "tau",
+            &|s| s.replace("tau = 0.05", "tau = 0.04"),
+            true,
+            "0.05 after it, but the recorded spec's tau is 0.04",
+        ),
+    ];
+    for (name, change, summary, expected) in changes {
+        let target = dir.path().join(format!("spec-{name}.mcap"));
+        let doctoring = Doctoring {
+            spec: change,
+            summary,
+            ..Doctoring::default()
+        };
+        rewrite(&file, &target, &doctoring);
+        let (code, _, stderr) = etic_replay(&target);
+        assert_eq!(code, Some(2), "{name}: {stderr}");
+        assert_eq!(stderr.trim().lines().count(), 1, "{name}: {stderr}");
+        assert!(stderr.contains(expected), "{name}: {stderr}");
+    }
     let pushed = dir.path().join("huge-u.mcap");
     let doctoring = Doctoring {
         message: &huge_u,
