@@ -18,6 +18,7 @@ fn alone_gives_up_naming_what_it_waited_for() {
     role_cli::alone_gives_up_naming_what_it_waited_for(
         env!("CARGO_BIN_EXE_actuator"),
         "actuator",
+        &[],
         "plant and trigger",
     );
 }

@@ -46,14 +46,20 @@ pub fn help_names_the_run_flags(bin: &str) {
     }
 }
 
-/// Started alone by hand, the role gives up on the peers it waited for after the join timeout
-/// (15 s, the same for every role), naming them in the same words, with exit 3 and nothing left
-/// in /dev/shm. Guarded by a watchdog well past the join timeout: a role that waits for ever
+/// Started alone by hand (with `args` beside its run id), the role gives up on the peers it
+/// waited for after the join timeout (15 s, the same for every role), naming them in the same
+/// words, with exit 3 and nothing left in /dev/shm. Guarded by a watchdog well past the join timeout: a role that waits for ever
 /// fails here instead of hanging the suite.
-pub fn alone_gives_up_naming_what_it_waited_for(bin: &str, role: &str, waited_for: &str) {
-    let id = format!("talone{role}{}", std::process::id());
+pub fn alone_gives_up_naming_what_it_waited_for(
+    bin: &str,
+    role: &str,
+    args: &[&str],
+    waited_for: &str,
+) {
+    let id = format!("talone{role}{}{}", args.len(), std::process::id());
     let mut child = Command::new(bin)
         .args(["--run-id", id.as_str(), "--horizon", "1"])
+        .args(args)
         .stdout(std::process::Stdio::null())
         .stderr(std::process::Stdio::piped())
         .spawn()

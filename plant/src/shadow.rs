@@ -18,7 +18,8 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{ControllerSnapshot, StateSample, SAMPLE_FINAL, SNAPSHOT_END};
 use etic_model::integrator::StepController;
 use etic_model::Plant;
-use etic_role::{Finished, PeerError, PeerPresence, ProcessStatus, RoleError, RoleProcess};
+use etic_role::{give_up_unless_joined, Finished, PeerError, PeerPresence, ProcessStatus};
+use etic_role::{RoleError, RoleProcess};
 use etic_spec::role::Role;
 use iceoryx2::prelude::*;
 
@@ -51,6 +52,8 @@ pub(crate) struct ShadowLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     publish_lag: LatencyHistogram,
     plant_presence: PeerPresence,
     silent_since: u64,
+    /// When it started: the plant must have joined within the join timeout.
+    started: u64,
 }
 
 /// What the plant's samples did to the shadow.
@@ -163,6 +166,8 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
         let now = monotonic_ns();
         self.plant_presence
             .observe(self.plant_samples.senders() > 1, now)?;
+        let joined = [("plant", self.plant_presence.has_joined())];
+        give_up_unless_joined(&joined, self.started, now)?;
         // Before the first sample the plant may still be waiting for its peers.
         let patience = match self.header {
             None => JOIN_TIMEOUT_NS + self.ctx.settings.stall_timeout_ns,
@@ -272,6 +277,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             publish_lag: LatencyHistogram::new(),
             plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
             silent_since: monotonic_ns(),
+            started: monotonic_ns(),
         }))
     }
 

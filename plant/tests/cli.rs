@@ -38,6 +38,17 @@ fn alone_gives_up_naming_what_it_waited_for() {
     role_cli::alone_gives_up_naming_what_it_waited_for(
         env!("CARGO_BIN_EXE_plant"),
         "plant",
+        &[],
         "trigger and actuator",
+    );
+}
+
+#[test]
+fn the_shadow_alone_gives_up_on_the_plant_as_every_role_does() {
+    role_cli::alone_gives_up_naming_what_it_waited_for(
+        env!("CARGO_BIN_EXE_plant"),
+        "plant",
+        &["--replicas", "2", "--replica", "1"],
+        "plant",
     );
 }
