@@ -830,11 +830,14 @@ mod tests {
         flags.run.validate(&scenario)
     }
 
+    // Not derived from the pid as the old ids were (`r<pid>...`): 16 random hex digits hold a
+    // pid's decimal digits somewhere often enough (2 % of 100 ids for a 5-digit pid) that a
+    // check for the pid anywhere in them failed now and then; the old ids began with it.
     fn is_random_id(id: &str) -> bool {
         id.len() == 17
             && id.starts_with('r')
             && id[1..].chars().all(|c| c.is_ascii_hexdigit())
-            && !id.contains(&std::process::id().to_string())
+            && !id[1..].starts_with(&std::process::id().to_string())
     }
 
     #[test]
