@@ -382,13 +382,19 @@ enum Stop {
 pub fn replay(scenario: &Scenario, real: &RealRun) -> Result<ReplayOutcome, String> {
     real.check_against(scenario)?;
     Ok(etic_model::with_plant!(&scenario.plant, |plant, N| {
-        let mut verdicts = Verdicts {
+        let new_verdicts = || Verdicts {
             scenario,
             disagreements: Vec::new(),
         };
-        let controls = compare_controls::<_, N>(&plant, real, &mut verdicts);
+        let mut control_verdicts = new_verdicts();
+        let controls = compare_controls::<_, N>(&plant, real, &mut control_verdicts);
         let replayed = replay_flow::<_, N>(plant, scenario, real);
-        compare(real, &replayed, controls, verdicts)
+        compare(
+            real,
+            &replayed,
+            (controls, control_verdicts),
+            new_verdicts(),
+        )
     }))
 }
 
@@ -548,7 +554,7 @@ fn compare_controls<P: Plant<N>, const N: usize>(
 fn compare<const N: usize>(
     real: &RealRun,
     watched: &Replayed<N>,
-    controls: Worst,
+    (controls, control_verdicts): (Worst, Verdicts<'_>),
     mut verdicts: Verdicts<'_>,
 ) -> ReplayOutcome {
     let (mut event_states, mut jumps, mut samples) =
@@ -649,6 +655,11 @@ fn compare<const N: usize>(
         });
         eprintln!("etic: the replay's integrator failed at t = {t}: {message}");
     }
+    // After the states: at one instant, a snapshotted state that differs is named before the
+    // control computed of it (the first of equals wins).
+    verdicts
+        .disagreements
+        .extend(control_verdicts.disagreements);
     let first_disagreement = verdicts
         .disagreements
         .into_iter()
