@@ -126,7 +126,7 @@ pub fn messages_up_to_the_cut(path: &Path) -> Result<BTreeMap<String, u64>, Read
 
 /// What is wrong with the file, before the reader names it.
 #[derive(Debug)]
-pub(crate) enum Fault {
+enum Fault {
     Io(std::io::Error),
     NotRegular(&'static str),
     NotMcap,
@@ -311,10 +311,11 @@ impl<R: Read> FileWalk<R> {
         }
     }
 
-    /// The footer ends the file: the closing magic must come right after it.
+    /// The footer ends the file: the closing magic must come right after it (of a file that may
+    /// be cut short, the walk's end is the file's, the magic included).
     fn footer(&mut self, at: u64, len: u64) -> Result<(), Fault> {
         let after = self.end - self.pos - len;
-        if after != 0 {
+        if after != 0 && !self.cut_short {
             return Err(malformed(format!(
                 "the footer at byte {at} is followed by {after} bytes before the closing magic"
             )));
