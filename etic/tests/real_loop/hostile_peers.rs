@@ -19,6 +19,19 @@ use std::time::{Duration, Instant};
 /// Set for this test binary run as a plant by `--plant-cmd`: the field its sample spoils.
 const HOSTILE_ENV: &str = "ETIC_HOSTILE_PLANT";
 
+/// The test that plays the plant when run with [`HOSTILE_ENV`] set.
+const HOSTILE_PLANT_TEST: &str =
+    "hostile_peers::a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field";
+
+/// The `--plant-cmd` that runs this test binary as a plant spoiling `field`.
+fn hostile_plant_command(field: &str) -> String {
+    let exe = std::env::current_exe().unwrap();
+    format!(
+        "{HOSTILE_ENV}={field} {} {HOSTILE_PLANT_TEST} --exact --test-threads 1",
+        exe.display()
+    )
+}
+
 /// How long any wait of a hostile peer lasts at most.
 const PEER_PATIENCE: Duration = Duration::from_secs(20);
 
@@ -93,9 +106,6 @@ fn a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field() 
     if let Ok(field) = std::env::var(HOSTILE_ENV) {
         return hostile_plant(&field);
     }
-    let exe = std::env::current_exe().unwrap();
-    let name =
-        "hostile_peers::a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field";
     let cases = [
         (
             "t1",
@@ -116,10 +126,7 @@ fn a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field() 
         .iter()
         .map(|&(field, said)| {
             let id = unique_id(&format!("hostile{}", field.replace('_', "")));
-            let command = format!(
-                "{HOSTILE_ENV}={field} {} {name} --exact --test-threads 1",
-                exe.display()
-            );
+            let command = hostile_plant_command(field);
             let flags = [
                 "--json",
                 "--run-id",
@@ -266,14 +273,8 @@ fn a_snapshot_numbered_near_u64_max_is_refused_naming_the_trigger() {
 // its peers are all there, not after the join timeout and a stall timeout (18 s).
 #[test]
 fn a_plant_command_that_joins_and_stays_silent_is_named_after_the_stall_timeout() {
-    let exe = std::env::current_exe().unwrap();
-    let name =
-        "hostile_peers::a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field";
     let id = unique_id("hostilesilent");
-    let command = format!(
-        "{HOSTILE_ENV}=silent {} {name} --exact --test-threads 1",
-        exe.display()
-    );
+    let command = hostile_plant_command("silent");
     let started = Instant::now();
     let flags = [
         "--json",
