@@ -41,6 +41,9 @@ pub struct RunLimits {
     horizon: f64,
     speed: f64,
     tau: f64,
+    /// How many plants and actuators the run has: a sample's and an impulse's `replica` is below.
+    plant_replicas: u32,
+    replicas: u32,
     /// How far a sample's time may lie ahead of its clock [model s]: one sample interval (a
     /// stopped plant's final sample is at the end of the step it computed ahead) and a stall
     /// timeout of the clocks of two hosts disagreeing.
@@ -71,6 +74,8 @@ impl RunLimits {
             horizon: ctx.scenario.horizon,
             speed,
             tau: ctx.scenario.tau,
+            plant_replicas: ctx.settings.plant_replicas,
+            replicas: ctx.settings.replicas,
             ahead: ctx.settings.sample_interval + stall_s * speed,
             longest_run_ns: ctx.longest_run_ns(),
         }
@@ -153,6 +158,9 @@ impl RunLimits {
                 ),
             ));
         }
+        if s.replica >= self.plant_replicas {
+            return Err(not_a_replica(at, s.replica, self.plant_replicas, "plant"));
+        }
         if s.last_impulse_k >= NUMBER_LIMIT {
             return Err(too_large(at, "last_impulse_k", s.last_impulse_k));
         }
@@ -205,6 +213,9 @@ impl RunLimits {
         }
         let at = ("impulse", i.k);
         self.check_event(at, i.k, i.dim, i.t_event)?;
+        if i.replica >= self.replicas {
+            return Err(not_a_replica(at, i.replica, self.replicas, "actuator"));
+        }
         if i.flags & IMPULSE_ANNOUNCE != 0 {
             let received_ns = received_ns();
             if i.target_ns == 0 || i.target_ns > received_ns.saturating_add(self.longest_run_ns) {
@@ -299,6 +310,21 @@ fn violation(
 }
 
 #[cold]
+fn not_a_replica(
+    at: (&'static str, u64),
+    replica: u32,
+    replicas: u32,
+    role: &str,
+) -> WireViolation {
+    violation(
+        at,
+        "replica",
+        replica.to_string(),
+        format!("below {replicas}, the run's {role} replicas"),
+    )
+}
+
+#[cold]
 fn too_large(at: (&'static str, u64), field: &'static str, value: u64) -> WireViolation {
     violation(
         at,
@@ -355,7 +381,8 @@ mod tests {
     #[test]
     fn a_sample_no_run_sends_is_refused_naming_the_field() {
         let limits = limits();
-        let cases: [Spoil<StateSample>; 9] = [
+        let cases: [Spoil<StateSample>; 10] = [
+            ("replica", |s| s.replica = 4),
             ("t1", |s| {
                 s.t1 = 1e6;
             }),
@@ -423,7 +450,8 @@ mod tests {
         let mut impulse = Impulse::of(&good());
         impulse.send_ns = now;
         limits.check_impulse(&impulse, || now).unwrap();
-        let cases: [Spoil<Impulse>; 4] = [
+        let cases: [Spoil<Impulse>; 5] = [
+            ("replica", |i| i.replica = u32::MAX),
             ("k", |i| i.k = u64::MAX - 1),
             ("t_event", |i| i.t_event = 1e6),
             ("u", |i| i.u[0] = f64::INFINITY),
