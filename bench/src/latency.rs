@@ -361,7 +361,7 @@ fn bench_context(prefix: &str, wait: WaitStrategy) -> Result<RunContext> {
     let flags = Flags::try_parse_from(["bench", "--run-id", &id, "--wait", wait.as_str()])?;
     let scenario = flags.scenario.validate()?;
     let settings = flags.run.validate(&scenario)?;
-    Ok(RunContext::new(scenario, settings))
+    Ok(RunContext::new(scenario, settings)?)
 }
 
 fn sample() -> StateSample {

@@ -650,7 +650,7 @@ fn run_speed(
             scenario.horizon / speed
         );
     }
-    let ctx = RunContext::new(scenario.clone(), settings);
+    let ctx = RunContext::new(scenario.clone(), settings)?;
     let mut status = etic::progress::StatusLine::new(false);
     let (horizon, tau) = (scenario.horizon, scenario.tau);
     let tau_max = scenario.analysis().tau_max;

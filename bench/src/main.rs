@@ -171,10 +171,11 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("etic-bench: {e:#}");
+            let root = e.downcast_ref::<etic_common::ipc::run::PrivateRootError>();
             ExitCode::from(if e.downcast_ref::<BadInput>().is_some() {
                 2
             } else {
-                3
+                root.map_or(3, |e| e.exit_code())
             })
         }
     }

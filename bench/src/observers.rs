@@ -215,7 +215,7 @@ fn run_one(
     }
     .validate(scenario)
     .map_err(|e| crate::BadInput(e.to_string()))?;
-    let ctx = RunContext::new(scenario.clone(), settings);
+    let ctx = RunContext::new(scenario.clone(), settings)?;
     let file = dir.join(format!("{id}.mcap"));
     let watcher = (observer == Observer::Watch).then(|| spawn_watcher(&ctx));
     let record = (observer == Observer::Record).then_some(file.as_path());

@@ -1,6 +1,6 @@
 //! How a benchmark ends and what it leaves: etic's stop handler and flag, which every loop
 //! of etic checks (plus which signal it was, so a stopped benchmark exits 130 or 143), and run ids
-//! no other run can guess, so nothing of two runs meets in /dev/shm or /tmp/iceoryx2.
+//! no other run can guess, so nothing of two runs meets in /dev/shm or iceoryx2's root.
 
 use std::sync::atomic::Ordering;
 

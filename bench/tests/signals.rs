@@ -18,7 +18,7 @@ fn unique_prefix(tag: &str) -> String {
     format!("t{tag}{}x{nanos:x}", std::process::id())
 }
 
-/// Every file under /dev/shm and /tmp/iceoryx2 whose name contains `prefix`.
+/// Every file under /dev/shm and this user's iceoryx2 root whose name contains `prefix`.
 fn files_of(prefix: &str) -> Vec<PathBuf> {
     fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
         let Ok(entries) = std::fs::read_dir(dir) else {
@@ -36,7 +36,8 @@ fn files_of(prefix: &str) -> Vec<PathBuf> {
     }
     let mut found = Vec::new();
     walk(Path::new("/dev/shm"), prefix, &mut found);
-    walk(Path::new("/tmp/iceoryx2"), prefix, &mut found);
+    let root = etic_common::ipc::run::iceoryx2_root().expect("a private iceoryx2 root");
+    walk(root, prefix, &mut found);
     found
 }
 

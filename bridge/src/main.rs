@@ -193,7 +193,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 )
                 .into());
             }
-            let ctx = etic_common::ipc::run::RunContext::of(run).on_host(host);
+            let ctx = etic_common::ipc::run::RunContext::of(run)?.on_host(host);
             etic_common::ipc::run::quiet_transport_logs();
             // Around each impulse the plant and the actuator spin (nice -10) on the two CPUs: a
             // bridge of normal priority then waits out their slices before it can carry the
@@ -333,10 +333,11 @@ fn main() -> ExitCode {
         }
         Err(e) => {
             eprintln!("etic-bridge: {e}");
+            let root = e.downcast_ref::<etic_common::ipc::run::PrivateRootError>();
             if e.downcast_ref::<BadInput>().is_some() {
                 ExitCode::from(2)
             } else {
-                ExitCode::from(3)
+                ExitCode::from(root.map_or(3, |e| e.exit_code()))
             }
         }
     }

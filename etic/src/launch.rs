@@ -720,7 +720,7 @@ fn files_with_prefix(dir: &Path, prefix: &str, depth: u32, found: &mut Vec<PathB
 }
 
 /// The run's files in /dev/shm and under iceoryx2's root directory (node details and service
-/// descriptions, `/tmp/iceoryx2/{nodes/ID,services}/PREFIX*` by default).
+/// descriptions, `ROOT/{nodes/ID,services}/PREFIX*` in the user's private root).
 fn run_files(ctx: &RunContext) -> Vec<PathBuf> {
     let prefix = resource_prefix(&ctx.settings.run_id);
     let mut found = Vec::new();

@@ -86,7 +86,7 @@ fn context_with(args: &[&str]) -> RunContext {
     let flags = Flags::parse_from(std::iter::once("test").chain(args.iter().copied()));
     let scenario: Scenario = flags.scenario.validate().unwrap();
     let settings = flags.run.validate(&scenario).unwrap();
-    RunContext::new(scenario, settings)
+    RunContext::new(scenario, settings).unwrap()
 }
 
 /// The private run directories of run `id` in $TMPDIR: those whose `run.lock` names it.
@@ -1208,6 +1208,10 @@ mod second_user;
 // per id, a killed launcher's directory removed by the next run, binaries found on PATH.
 #[path = "real_loop/files.rs"]
 mod files;
+
+// iceoryx2's root: private to the run's user, and refused when another user holds it.
+#[path = "real_loop/ipc_root.rs"]
+mod ipc_root;
 
 // --record: the MCAP file read back by the Python mcap package, and bad recording paths refused.
 #[path = "real_loop/recording.rs"]

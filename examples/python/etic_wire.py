@@ -1,4 +1,4 @@
-"""etic's wire protocol, version 2, in Python (docs/wire.md): the three payloads as ctypes
+"""etic's wire protocol, version 3, in Python (docs/wire.md): the three payloads as ctypes
 structures whose iceoryx2 type names, sizes and alignment are the Rust types', and the opening
 of a run's channels from its wire card (`etic scenario wire --run-id ID`, or the file `etic run
 --plant-cmd` hands over in ETIC_WIRE).
@@ -14,7 +14,7 @@ import time
 
 import iceoryx2 as iox2
 
-PROTOCOL_VERSION = 2
+PROTOCOL_VERSION = 3
 MAX_DIM = 8
 
 SAMPLE_FINAL = 1
@@ -179,9 +179,10 @@ def open_channel(node, card: dict, name: str):
 
 
 def config_of(card: dict) -> "iox2.config.Config":
-    """iceoryx2's default configuration with the run's prefix."""
+    """iceoryx2's default configuration with the run's prefix and root directory."""
     config = iox2.config.default()
     config.global_cfg.prefix = iox2.FileName.new(card["prefix"])
+    config.global_cfg.root_path = iox2.Path.new(card["root_path"])
     return config
 
 

@@ -70,7 +70,13 @@ where
         Err(e) => return refuse_flags(role, &e),
     };
     let mut ctx = match validate(&cli, role) {
-        Ok(run) => RunContext::of(run).on_host(cli.host.clone()),
+        Ok(run) => match RunContext::of(run) {
+            Ok(ctx) => ctx.on_host(cli.host.clone()),
+            Err(e) => {
+                eprintln!("{}: {e}", role.as_str());
+                return ExitCode::from(e.exit_code());
+            }
+        },
         Err(e) => {
             eprintln!("{}: {}", role.as_str(), with_causes(&e));
             return ExitCode::from(e.exit_code());

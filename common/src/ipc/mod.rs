@@ -10,6 +10,7 @@ pub mod host_stamps;
 pub mod journal;
 pub mod latency;
 pub mod ports;
+pub mod root;
 pub mod run;
 pub mod signals;
 pub mod tap;

@@ -5,6 +5,7 @@
 
 pub use etic_spec::settings::*;
 
+pub use super::root::{iceoryx2_root, PrivateRootError};
 use etic_spec::role::Role;
 use etic_spec::run_spec::RunSpec;
 use etic_spec::scenario::Scenario;
@@ -24,7 +25,8 @@ pub struct RunContext {
     pub settings: RunSettings,
     /// The scenario.
     pub scenario: Scenario,
-    /// iceoryx2 configuration with the run's prefix.
+    /// iceoryx2 configuration with the run's prefix and this user's private root
+    /// ([`super::root::iceoryx2_root`]).
     pub config: Config,
     /// The run's whole description ([`RunSpec::fingerprint`]); processes must agree on it to join.
     pub fingerprint: String,
@@ -94,10 +96,10 @@ pub fn domain_prefix(id: &RunId, host: Option<&HostTag>) -> String {
 }
 
 impl RunContext {
-    /// The context of a run.
-    pub fn new(scenario: Scenario, settings: RunSettings) -> Self {
+    /// The context of a run; it fails when this user's iceoryx2 root cannot be made private.
+    pub fn new(scenario: Scenario, settings: RunSettings) -> Result<Self, PrivateRootError> {
         let mut ctx = Self {
-            config: domain_config(&settings.run_id, None),
+            config: domain_config(&settings.run_id, None)?,
             settings,
             scenario,
             fingerprint: String::new(),
@@ -108,27 +110,30 @@ impl RunContext {
             host: None,
         };
         ctx.fingerprint = ctx.spec().fingerprint();
-        ctx
+        Ok(ctx)
     }
 
     /// The same run as a process on `host` sees it: in that host's iceoryx2 domain.
     pub fn on_host(mut self, host: Option<HostTag>) -> Self {
-        self.config = domain_config(&self.settings.run_id, host.as_ref());
+        let root = *self.config.global.root_path();
+        self.config = domain_config_in(root, &self.settings.run_id, host.as_ref());
         self.host = host;
         self
     }
 
     /// The context of a resolved run: its scenario, settings and faults.
-    pub fn of(run: etic_spec::resolve::ResolvedRun) -> Self {
-        Self::new(run.scenario, run.settings)
+    pub fn of(run: etic_spec::resolve::ResolvedRun) -> Result<Self, PrivateRootError> {
+        Ok(Self::new(run.scenario, run.settings)?
             .with_faults(run.faults)
-            .with_process_faults(run.process_faults)
+            .with_process_faults(run.process_faults))
     }
 
     /// The context the scenario, run and fault flags `args` (as a role binary takes them) describe,
     /// without the pre-run checks of `etic run`: for tests and tools that make a run by hand.
-    pub fn from_flags(args: &[&str]) -> Result<Self, etic_spec::resolve::FromFlagsError> {
-        etic_spec::resolve::ResolvedRun::from_flags(args).map(Self::of)
+    pub fn from_flags(args: &[&str]) -> Result<Self, ContextFromFlagsError> {
+        Ok(Self::of(etic_spec::resolve::ResolvedRun::from_flags(
+            args,
+        )?)?)
     }
 
     /// The same run with message faults; they are part of what processes must agree on.
@@ -212,9 +217,27 @@ impl RunContext {
     }
 }
 
-/// iceoryx2's configuration for the domain of run `id` on `host` (see [`domain_prefix`]).
-fn domain_config(id: &RunId, host: Option<&HostTag>) -> Config {
+/// Why the context of a run made from flags could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ContextFromFlagsError {
+    /// The flags describe no valid run.
+    #[error(transparent)]
+    Flags(#[from] etic_spec::resolve::FromFlagsError),
+    /// This user's iceoryx2 root is not private.
+    #[error(transparent)]
+    Root(#[from] PrivateRootError),
+}
+
+/// iceoryx2's configuration for the domain of run `id` on `host` (see [`domain_prefix`]), in this
+/// user's private root: the one configuration every etic process builds its nodes with.
+pub fn domain_config(id: &RunId, host: Option<&HostTag>) -> Result<Config, PrivateRootError> {
+    let root = super::root::iceoryx2_root_path()?;
+    Ok(domain_config_in(root, id, host))
+}
+
+fn domain_config_in(root: iceoryx2::prelude::Path, id: &RunId, host: Option<&HostTag>) -> Config {
     let mut config = Config::default();
+    config.global.set_root_path(&root);
     // A run id is validated to letters, digits, '-' and '_', a host tag to lowercase letters and
     // digits, all valid in file names.
     if let Ok(prefix) = FileName::new(domain_prefix(id, host).as_bytes()) {

@@ -18,7 +18,7 @@ use iceoryx2::prelude::ZeroCopySend;
 /// attribute, and a process of another version is refused with both versions named. Version 2
 /// added the samples without dense output (`StateSample::interpolant`, `dx_end`); version 1 was
 /// every etic before, whose services carry no such attribute.
-pub const PROTOCOL_VERSION: u32 = 2;
+pub const PROTOCOL_VERSION: u32 = 3;
 
 /// Largest plant dimension a message can carry.
 pub const MAX_DIM: usize = etic_model::plants::MAX_PLANT_DIM;

@@ -59,6 +59,9 @@ pub struct WireCard {
     pub run_id: String,
     /// iceoryx2's `global.prefix` for the run.
     pub prefix: String,
+    /// iceoryx2's `global.root-path` for the run: this user's private root
+    /// ([`super::root::iceoryx2_root`]).
+    pub root_path: String,
     /// The node name of each process of the run, by process name.
     pub nodes: std::collections::BTreeMap<String, String>,
     /// The attributes every publish/subscribe service carries, to require when opening it.
@@ -104,6 +107,7 @@ impl WireCard {
             protocol: PROTOCOL_VERSION,
             run_id: settings.run_id.to_string(),
             prefix: domain_prefix(&settings.run_id, ctx.host.as_ref()),
+            root_path: ctx.config.global.root_path().to_string(),
             nodes,
             attributes: service_attributes(ctx).into_iter().collect(),
             observer_port: super::ports::OBSERVER_PORT,

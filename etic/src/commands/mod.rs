@@ -134,6 +134,9 @@ pub enum CliError {
     /// The loop could not be launched.
     #[error(transparent)]
     Launch(#[from] crate::launch::LaunchError),
+    /// This user's iceoryx2 root is not private.
+    #[error(transparent)]
+    Root(#[from] etic_common::ipc::run::PrivateRootError),
     /// Writing an output failed.
     #[error("writing {path}: {source}")]
     Write {
@@ -196,6 +199,7 @@ impl CliError {
             | Self::Usage(_) => 2,
             Self::Launch(e) => e.exit_code(),
             Self::Stdout(e) => e.exit_code(),
+            Self::Root(e) => e.exit_code(),
             Self::Record(e) if e.is_bad_input() => 2,
             Self::Write { .. }
             | Self::Figure(_)

@@ -84,7 +84,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     etic_common::ipc::signals::install_stop_handler();
     etic_common::ipc::run::quiet_transport_logs();
-    let ctx = RunContext::of(run);
+    let ctx = RunContext::of(run)?;
     let mut status = crate::progress::StatusLine::new(args.quiet);
     let (horizon, tau, tau_max) = (
         ctx.scenario.horizon,

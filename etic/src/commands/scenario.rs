@@ -43,7 +43,7 @@ pub(super) fn wire(args: &ShowArgs) -> Result<u8, CliError> {
                 .into(),
         ));
     }
-    let ctx = etic_common::ipc::run::RunContext::of(run);
+    let ctx = etic_common::ipc::run::RunContext::of(run)?;
     print_json(&etic_common::ipc::wire_card::WireCard::of(&ctx))?;
     Ok(0)
 }

@@ -98,7 +98,7 @@ fn context_of(
         .is_some()
         .then(|| resolved.scenario.analysis().tau_max)
         .flatten();
-    Ok((RunContext::of(resolved), tau_max, dir))
+    Ok((RunContext::of(resolved)?, tau_max, dir))
 }
 
 /// The live run's processes, by the nodes of its channels: `(name, pid)`.

@@ -252,8 +252,8 @@ pub struct Resources {
     pub cores_used: f64,
     /// Dead nodes the launcher cleaned up.
     pub cleaned_dead_nodes: u64,
-    /// The run's files still in /dev/shm or under iceoryx2's root (`/tmp/iceoryx2`) after
-    /// cleanup (should be empty).
+    /// The run's files still in /dev/shm or under iceoryx2's root (the user's private one,
+    /// `etic_common::ipc::run::iceoryx2_root`) after cleanup (should be empty).
     pub leftover_resources: Vec<String>,
     /// CPU seconds of the launcher itself (its supervision, and the recorder's threads with
     /// `--record`), apart from `cpu_seconds`.

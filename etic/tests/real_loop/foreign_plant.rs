@@ -132,7 +132,7 @@ fn a_wire_card_of_another_protocol_version_is_refused_naming_both() {
     assert_eq!(out.status.code(), Some(2), "{stderr}");
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(
-        stderr.contains("speaks etic wire protocol 1, this module speaks 2"),
+        stderr.contains("speaks etic wire protocol 1, this module speaks 3"),
         "{stderr}"
     );
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));

@@ -7,7 +7,7 @@ use super::{
     wait_for_records, wait_until_mid_run, wait_with_timeout,
 };
 use serde_json::Value;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::{Duration, Instant};
 
 const ROLES: [&str; 3] = ["plant", "trigger", "actuator"];
@@ -26,10 +26,9 @@ fn iceoryx2_leftovers(id: &str) -> Vec<String> {
             }
         }
     }
-    let config = iceoryx2::config::Config::default();
-    let root = PathBuf::from(config.global.root_path().as_str());
+    let root = etic_common::ipc::run::iceoryx2_root().expect("a private iceoryx2 root");
     let mut found = Vec::new();
-    walk(&root, &format!("iox2_etic_{id}_"), &mut found);
+    walk(root, &format!("iox2_etic_{id}_"), &mut found);
     found
 }
 
