@@ -25,6 +25,21 @@ fn role_bin(name: &str) -> PathBuf {
     path
 }
 
+/// The Python interpreter of the tests that run Python (the mcap reader, the Python plant):
+/// `ETIC_TEST_PYTHON`, which `./test.sh` sets to the virtual environment it makes with the
+/// tests' packages; else that environment (`TARGET/py`) when a run of `./test.sh` left it; else
+/// `python3`, for a Python that has the packages of etic/tests/support/requirements.txt itself.
+fn python() -> PathBuf {
+    if let Some(path) = std::env::var_os("ETIC_TEST_PYTHON").filter(|p| !p.is_empty()) {
+        return PathBuf::from(path);
+    }
+    let made = bin_dir()
+        .parent()
+        .map(|target| target.join("py/bin/python3"));
+    made.filter(|p| p.is_file())
+        .unwrap_or_else(|| PathBuf::from("python3"))
+}
+
 fn unique_id(tag: &str) -> String {
     format!("t{tag}{}", std::process::id())
 }
@@ -1224,6 +1239,42 @@ mod foreign_plant;
 // Peers that send what no process of the protocol may, refused at once naming the field.
 #[path = "real_loop/hostile_peers.rs"]
 mod hostile_peers;
+
+// The Python the tests above run is a virtual environment of the project's own with the tests'
+// packages, not the system's Python (which Debian 12 and Ubuntu 23.04 on refuse to pip into);
+// made by ./test.sh from ETIC_PYTHON when that is set (CI: Debian's /usr/bin/python3).
+#[test]
+fn the_tests_python_is_the_projects_own_environment_with_their_packages() {
+    let check = "import sys, importlib.metadata as m, mcap, numpy, iceoryx2\n\
+                 assert sys.prefix != sys.base_prefix, 'not a virtual environment: ' + sys.prefix\n\
+                 print(sys._base_executable)\n\
+                 print(m.version('iceoryx2'))";
+    let out = Command::new(python()).args(["-c", check]).output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        out.status.success(),
+        "{}: {stderr} (./test.sh makes the tests' environment)",
+        python().display()
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let mut lines = stdout.lines();
+    let made_from = std::fs::canonicalize(lines.next().unwrap()).unwrap();
+    assert_eq!(lines.next(), Some("0.10.0"), "etic's iceoryx2 release");
+    let Some(base) = std::env::var_os("ETIC_PYTHON").filter(|b| !b.is_empty()) else {
+        return;
+    };
+    // The interpreter itself, not a launcher of it (pyenv's shims are shell scripts).
+    let base = Command::new(base)
+        .args(["-c", "import sys; print(sys.executable)"])
+        .output()
+        .unwrap();
+    let base = String::from_utf8_lossy(&base.stdout).trim().to_string();
+    assert_eq!(
+        made_from,
+        std::fs::canonicalize(&base).unwrap(),
+        "made from ETIC_PYTHON"
+    );
+}
 
 // `--realtime` runs every role under SCHED_FIFO and keeps the guarantee; each process says how
 // it was scheduled, and a run without it says the fair scheduler.

@@ -935,3 +935,36 @@ mod second_user;
 // Files in shared places: no symlink another user planted is followed, nothing is left behind.
 #[path = "tests/files.rs"]
 mod files;
+
+// The README's second command is the test command, CI runs that same command, and neither
+// installs into the system's Python, which Debian 12 and Ubuntu 23.04 on refuse (PEP 668).
+#[test]
+fn the_readmes_test_command_is_the_one_ci_runs_and_pips_into_no_system_python() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let read = |name: &str| std::fs::read_to_string(root.join(name)).unwrap();
+    let readme = read("README.md");
+    let first_block = readme
+        .split("```sh\n")
+        .nth(1)
+        .and_then(|b| b.split("```").next())
+        .unwrap();
+    let second = first_block.lines().nth(1).unwrap();
+    let command = second.split('#').next().unwrap().trim();
+    assert_eq!(command, "./test.sh", "{first_block}");
+    let ci = read(".ci/run");
+    let runs =
+        |line: &str| !line.trim_start().starts_with('#') && line.trim_end().ends_with(command);
+    assert!(ci.lines().any(runs), "CI runs {command}");
+    for (name, text) in [
+        ("README's commands", first_block),
+        (".ci/run", &ci),
+        ("test.sh", &read("test.sh")),
+    ] {
+        let system_pip = text
+            .lines()
+            .filter(|l| !l.trim_start().starts_with('#'))
+            .filter(|l| l.contains("pip install") && !l.contains("\"$venv/bin/python3\" -m pip"))
+            .collect::<Vec<_>>();
+        assert!(system_pip.is_empty(), "{name}: {system_pip:?}");
+    }
+}

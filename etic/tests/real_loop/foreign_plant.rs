@@ -3,7 +3,7 @@
 //! binaries by the run's wire card (docs/wire.md).
 
 use super::lifecycle::{next_run_leaves_nothing, wait_until_gone};
-use super::{etic_run, json, role_bin, shm_leftovers, unique_id, wait_with_timeout};
+use super::{etic_run, json, python, role_bin, shm_leftovers, unique_id, wait_with_timeout};
 use serde_json::Value;
 use std::process::{Command, Stdio};
 use std::time::Duration;
@@ -50,7 +50,7 @@ fn the_python_plant_closes_the_loop_with_the_real_trigger_and_actuator() {
     };
     let trigger = start("trigger");
     let actuator = start("actuator");
-    let plant = Command::new("python3")
+    let plant = Command::new(python())
         .arg(python_plant())
         .args(["--wire", card.to_str().unwrap(), "--json"])
         .stdout(Stdio::piped())
@@ -123,7 +123,7 @@ fn a_wire_card_of_another_protocol_version_is_refused_naming_both() {
     let mut value: Value = serde_json::from_str(&std::fs::read_to_string(&card).unwrap()).unwrap();
     value["protocol"] = 1.into();
     std::fs::write(&card, value.to_string()).unwrap();
-    let out = Command::new("python3")
+    let out = Command::new(python())
         .arg(python_plant())
         .args(["--wire", card.to_str().unwrap()])
         .output()
@@ -184,7 +184,7 @@ fn beside_a_bad_plant(mode: &str) -> (Option<i32>, String) {
     };
     let trigger = start("trigger");
     let actuator = start("actuator");
-    let plant = Command::new("python3")
+    let plant = Command::new(python())
         .arg(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/bad_plant.py"))
         .args([card.to_str().unwrap(), mode])
         .stdout(Stdio::null())
@@ -235,7 +235,9 @@ fn a_plant_that_falls_silent_is_named() {
 
 /// The command that runs the Python plant, from any working directory.
 fn python_plant_command() -> String {
-    format!("python3 {}", python_plant().display())
+    let quoted =
+        |p: std::path::PathBuf| format!("'{}'", p.display().to_string().replace('\'', "'\\''"));
+    format!("{} {}", quoted(python()), quoted(python_plant()))
 }
 
 /// `etic run --json --run-id ID --plant-cmd COMMAND` with `flags`, once it has ended.
@@ -370,7 +372,7 @@ fn a_plant_whose_sample_is_another_size_is_refused_naming_both() {
         .unwrap();
     let flags = ["--run-id", id.as_str(), "--horizon", "5"];
     let card = wire_card(&flags, dir.path());
-    let mut plant = Command::new("python3")
+    let mut plant = Command::new(python())
         .arg(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/bad_plant.py"))
         .args([card.to_str().unwrap(), "wide"])
         .stdout(Stdio::piped())

@@ -3,7 +3,7 @@
 //! cannot be made is refused before anything starts.
 
 use super::lifecycle::{next_run_leaves_nothing, role_pids, wait_until_gone};
-use super::{etic_run, json, shm_leftovers, unique_id, wait_with_timeout};
+use super::{etic_run, json, python, shm_leftovers, unique_id, wait_with_timeout};
 use serde_json::Value;
 use std::path::Path;
 use std::process::Command;
@@ -12,12 +12,12 @@ use std::time::{Duration, Instant};
 /// What `support/read_mcap.py` finds in `file` (`args` before it: `--stream`).
 fn read_with_python(args: &[&str], file: &Path) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/read_mcap.py");
-    let out = Command::new("python3")
+    let out = Command::new(python())
         .arg(&script)
         .args(args)
         .arg(file)
         .output()
-        .expect("python3 runs (CI installs the mcap package: pip install mcap)");
+        .expect("the tests' Python runs (./test.sh makes it, with the mcap package)");
     assert!(
         out.status.success(),
         "the Python mcap reader failed on {}: {}",
@@ -213,7 +213,7 @@ fn etic_replay(file: &Path) -> (Option<i32>, Value, String) {
 /// `support/doctor_mcap.py SOURCE TARGET ARGS`.
 fn doctor(source: &Path, target: &Path, args: &[&str]) -> Value {
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/support/doctor_mcap.py");
-    let out = Command::new("python3")
+    let out = Command::new(python())
         .arg(script)
         .arg(source)
         .arg(target)
