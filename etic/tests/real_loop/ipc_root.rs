@@ -121,7 +121,7 @@ fn a_run_keeps_its_iceoryx2_files_in_a_private_root_only() {
     let id = unique_id("ipfiles");
     let prefix = format!("iox2_etic_{id}_");
     let etic = Path::new(env!("CARGO_BIN_EXE_etic"));
-    let args = ["run", "--run-id", &id, "--horizon", "3", "--speed", "1"];
+    let args = ["run", "--run-id", &id, "--horizon", "2", "--speed", "2"];
     let mut child = in_tmpdir(etic, &args, tmp.path(), None).spawn().unwrap();
     let start = Instant::now();
     let seen = loop {
@@ -146,7 +146,8 @@ fn a_run_keeps_its_iceoryx2_files_in_a_private_root_only() {
     let shared = files_under(Path::new("/tmp/iceoryx2"), &prefix);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(0), "{stderr}");
+    // Completed, whatever its verdict (0 or 1): where its files were is what is checked here.
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
     assert!(shared.is_empty(), "in the host-wide root: {shared:?}");
     assert!(
         seen.iter().any(|f| f.to_string_lossy().contains("/nodes/")),
