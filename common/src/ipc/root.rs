@@ -99,7 +99,7 @@ fn checked_root() -> Result<&'static (PathBuf, iceoryx2::prelude::Path), Private
     static ROOT: OnceLock<Result<(PathBuf, iceoryx2::prelude::Path), PrivateRootError>> =
         OnceLock::new();
     ROOT.get_or_init(|| {
-        let (path, named_by_user) = chosen_root();
+        let (path, named_by_user) = chosen_root()?;
         let root = make_private(&path, named_by_user)?;
         make_global_config_private(&root.0, named_by_user)?;
         Ok(root)
@@ -109,21 +109,32 @@ fn checked_root() -> Result<&'static (PathBuf, iceoryx2::prelude::Path), Private
 }
 
 /// The root this environment names, and whether the user named it.
-fn chosen_root() -> (PathBuf, bool) {
+fn chosen_root() -> Result<(PathBuf, bool), PrivateRootError> {
     let set = |name: &str| std::env::var_os(name).filter(|v| !v.is_empty());
     if let Some(path) = set(ROOT_ENV) {
-        return (PathBuf::from(path), true);
+        return Ok((PathBuf::from(path), true));
     }
     let uid = this_uid();
     if let Some(runtime) = set("XDG_RUNTIME_DIR").map(PathBuf::from) {
         let private = std::fs::symlink_metadata(&runtime)
             .is_ok_and(|m| m.is_dir() && m.uid() == uid && m.mode() & 0o077 == 0);
         if runtime.is_absolute() && private {
-            return (runtime.join("etic-iceoryx2"), false);
+            return Ok((runtime.join("etic-iceoryx2"), false));
         }
     }
-    let base = set("TMPDIR").map_or_else(|| PathBuf::from("/tmp"), PathBuf::from);
-    (base.join(format!("etic-iceoryx2-{uid}")), false)
+    let tmpdir = set("TMPDIR").map(PathBuf::from);
+    // As for the run directories: a TMPDIR the user set that names no directory is theirs to fix.
+    if tmpdir.as_ref().is_some_and(|t| !t.is_dir()) {
+        return Err(PrivateRootError::Unusable {
+            path: format!("TMPDIR={}", tmpdir.unwrap_or_default().display()),
+            detail: "not an existing directory".into(),
+            fix: "create it, or unset TMPDIR to use /tmp".into(),
+            named_by_user: true,
+            source: None,
+        });
+    }
+    let base = tmpdir.unwrap_or_else(|| PathBuf::from("/tmp"));
+    Ok((base.join(format!("etic-iceoryx2-{uid}")), false))
 }
 
 fn this_uid() -> u32 {
@@ -149,7 +160,7 @@ pub fn make_private(
     let unusable = |detail: &str, source: Option<std::io::Error>| PrivateRootError::Unusable {
         path: shown.clone(),
         detail: detail.to_string(),
-        fix: fix.clone(),
+        fix: format!("set {ROOT_ENV} to a directory of yours that nobody else can write"),
         named_by_user,
         source: source.map(Arc::new),
     };
