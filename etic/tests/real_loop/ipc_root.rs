@@ -4,7 +4,7 @@
 
 use super::second_user::{as_second_user, private_dir, shared_dir, Act, UID};
 use super::{role_bin, shm_leftovers, unique_id, wait_with_timeout};
-use std::os::unix::fs::MetadataExt;
+use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -164,4 +164,45 @@ fn a_run_keeps_its_iceoryx2_files_in_a_private_root_only() {
         .map(|e| e.path())
         .collect();
     assert_eq!(entries, [root], "the run directory is gone, the root stays");
+}
+
+// The root is the user's runtime directory's when that is private to them (as the login manager
+// makes $XDG_RUNTIME_DIR), and TMPDIR's otherwise; the wire card hands it to a plant of the
+// user's own.
+#[test]
+fn the_root_is_in_a_private_runtime_directory_else_in_tmpdir() {
+    let tmp = private_dir("ipxdg");
+    let runtime = tmp.path().join("runtime");
+    std::fs::create_dir(&runtime).unwrap();
+    // SAFETY: geteuid cannot fail.
+    let uid = unsafe { libc::geteuid() };
+    let root_of = |mode: u32| {
+        std::fs::set_permissions(&runtime, std::fs::Permissions::from_mode(mode)).unwrap();
+        let etic = Path::new(env!("CARGO_BIN_EXE_etic"));
+        let args = ["scenario", "wire", "--run-id", "ipxdg"];
+        let out = in_tmpdir(etic, &args, tmp.path(), None)
+            .env("XDG_RUNTIME_DIR", &runtime)
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let card: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        PathBuf::from(card["root_path"].as_str().unwrap())
+    };
+    assert_eq!(root_of(0o700), runtime.join("etic-iceoryx2"));
+    let fallback = tmp.path().join(format!("etic-iceoryx2-{uid}"));
+    assert_eq!(
+        root_of(0o755),
+        fallback,
+        "a runtime directory others may enter"
+    );
+    for root in [runtime.join("etic-iceoryx2"), fallback] {
+        assert_eq!(
+            std::fs::symlink_metadata(&root).unwrap().mode() & 0o7777,
+            0o700
+        );
+    }
 }
