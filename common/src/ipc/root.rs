@@ -264,15 +264,18 @@ fn make_global_config_private(root: &Path, named_by_user: bool) -> Result<(), Pr
         .replace('\\', "\\\\")
         .replace('"', "\\\"");
     let text = format!("[global]\nroot-path = \"{quoted}\"\n");
-    // Written whole under a fresh name, then renamed: a process reading it never sees half.
-    let mut tmp = tempfile_in(root).map_err(|e| unusable("cannot write it", Some(e)))?;
-    tmp.1
-        .write_all(text.as_bytes())
-        .and_then(|()| std::fs::rename(&tmp.0, &file))
-        .map_err(|e| {
-            let _ = std::fs::remove_file(&tmp.0);
-            unusable("cannot write it", Some(e))
-        })?;
+    // Written once, whole under a fresh name, then renamed: a process reading it never sees half,
+    // and one killed while writing leaves its temporary file only the first time.
+    if std::fs::read_to_string(&file).ok().as_deref() != Some(text.as_str()) {
+        let mut tmp = tempfile_in(root).map_err(|e| unusable("cannot write it", Some(e)))?;
+        tmp.1
+            .write_all(text.as_bytes())
+            .and_then(|()| std::fs::rename(&tmp.0, &file))
+            .map_err(|e| {
+                let _ = std::fs::remove_file(&tmp.0);
+                unusable("cannot write it", Some(e))
+            })?;
+    }
     let path = iceoryx2::prelude::FilePath::new(file.as_os_str().as_encoded_bytes())
         .map_err(|_| unusable("not a path iceoryx2 takes", None))?;
     iceoryx2::config::Config::setup_global_config_from_file(&path)
