@@ -4,6 +4,7 @@
 use super::*;
 use crate::replay::{replay, RealRun, ReplayReport, ToleranceRule, TOLERANCE_FACTOR};
 use etic_record::read::RecordedRun;
+use etic_spec::run_spec::RunSpec;
 
 /// Flags of `etic replay`.
 #[derive(Debug, Args)]
@@ -100,7 +101,14 @@ fn refuse_a_spec_unlike_its_summary(
     recorded: &RecordedRun,
     run: &ResolvedRun,
 ) -> Result<(), CliError> {
-    let of_spec = RunContext::of(run.clone()).spec().summary();
+    // The spec alone: what processes agree on needs no iceoryx2 root to be read back.
+    let of_spec = RunSpec::of(
+        &run.scenario,
+        &run.settings,
+        &run.faults,
+        &run.process_faults,
+    )
+    .summary();
     match recorded.metadata.get("summary") {
         Some(summary) if *summary != of_spec => Err(CliError::BadRecording(format!(
             "{}: its run.toml says `{of_spec}` but the recording's metadata says the run was \

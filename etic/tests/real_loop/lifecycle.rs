@@ -7,7 +7,7 @@ use super::{
     wait_for_records, wait_until_mid_run, wait_with_timeout,
 };
 use serde_json::Value;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 const ROLES: [&str; 3] = ["plant", "trigger", "actuator"];
