@@ -91,7 +91,8 @@ def misbehave(card: dict, mode: str, stop: list) -> int:
     if mode == "nan":
         publish(0.02, 0.025, float("nan"))
     elif mode == "backwards":
-        publish(0.02, 0.01, 1e-3)
+        # A segment whole in itself (t0 <= t1), behind the last one sent.
+        publish(0.01, 0.01, 1e-3)
     # Then silence: the trigger has refused the sample, or notices nothing comes.
     while True:
         while subscriber.receive() is not None:
