@@ -11,9 +11,12 @@ ID=tab$$r$mode
 RUN="--run-id $ID --speed ${SPEED:-10} --horizon ${HORIZON:-200} ${EXTRA}"
 HA=""; HB=""
 if [ $mode = zenoh ]; then
+  # Plain TCP on 127.0.0.1 (what the figures measured), the run's link secret in $T.
   P=$(python3 -c "import socket;s=socket.socket();s.bind(('127.0.0.1',0));print(s.getsockname()[1])")
-  $D/etic-bridge run --side plant --host a --listen tcp/127.0.0.1:$P --json -- $RUN > $T/$ID.ba.json 2>/dev/null &
-  $D/etic-bridge run --side control --host b --connect tcp/127.0.0.1:$P --json -- $RUN > $T/$ID.bb.json 2>/dev/null &
+  $D/etic-bridge secret $T/$ID.secret 2>/dev/null
+  L="--insecure-tcp --secret-file $T/$ID.secret"
+  $D/etic-bridge run --side plant --host a --listen tcp/127.0.0.1:$P $L --json -- $RUN > $T/$ID.ba.json 2>/dev/null &
+  $D/etic-bridge run --side control --host b --connect tcp/127.0.0.1:$P $L --json -- $RUN > $T/$ID.bb.json 2>/dev/null &
   HA="--host a"; HB="--host b"
 fi
 $D/plant $RUN $HA --json > $T/$ID.plant.json 2>/dev/null &

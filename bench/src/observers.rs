@@ -220,7 +220,8 @@ fn run_one(
     let watcher = (observer == Observer::Watch).then(|| spawn_watcher(&ctx));
     let record = (observer == Observer::Record).then_some(file.as_path());
     let (launched, recording) =
-        launch_recorded(&ctx, None, record, None, &mut |_| {}).context("launching the loop")?;
+        launch_recorded(&ctx, None, record, None, Default::default(), &mut |_| {})
+            .context("launching the loop")?;
     let mut report = merge(&ctx, &launched);
     let mut missed = 0;
     let mut file_bytes = None;

@@ -5,9 +5,12 @@
 //! the sender (takes each message off Zenoh and publishes it). The control host's bridge
 //! measures the other host's clock first and carries every instant across it: messages onto its
 //! own clock as they come in, onto the plant's as they go out, so each host's processes see
-//! instants of their own clock only.
+//! instants of their own clock only. Before anything of the run crosses (a clock probe, a
+//! sample), the two bridges prove to each other that they hold the run's secret and were
+//! started with its spec ([`crate::handshake`]).
 
 use crate::clock_sync;
+use crate::handshake::{Handshake, HandshakeError, Party};
 use crate::link::{self, Subscriber};
 use etic_common::ipc::bridge_report::{
     crossings, BridgeReport, ClockPoint, Crossing, HostSide, ImpulseClock, LinkDown,
@@ -25,6 +28,7 @@ use etic_common::ipc::signals::stop_requested;
 use etic_common::ipc::wire::{
     ControllerSnapshot, Impulse, StateSample, IMPULSE_ANNOUNCE, SAMPLE_FINAL, SNAPSHOT_END,
 };
+use etic_common::secret::LinkSecret;
 use etic_spec::faults::{Channel, FaultRecord};
 use iceoryx2::prelude::{ipc, Node, ZeroCopySend};
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -32,16 +36,36 @@ use std::sync::Mutex;
 use std::time::Duration;
 use zenoh::Wait;
 
-/// Carries the run on the host of `side` ([`run_plant_side`] or [`run_control_side`]).
+/// Carries the run on the host of `side` ([`run_plant_side`] or [`run_control_side`]), once
+/// the other host's bridge has proved it holds `secret` and the run's spec.
 pub fn carry(
     side: HostSide,
     session: &zenoh::Session,
     ctx: &RunContext,
+    secret: &LinkSecret,
 ) -> Result<BridgeReport, BridgeError> {
-    match side {
-        HostSide::Plant => run_plant_side(session, ctx),
-        HostSide::Control => run_control_side(session, ctx),
-    }
+    let party = Party {
+        side,
+        run_id: ctx.settings.run_id.to_string(),
+        fingerprint: ctx.fingerprint.clone(),
+        summary: ctx.spec().summary(),
+    };
+    let handshake = Handshake::new(session, party, secret)?;
+    // Nothing of the run is there to read before the proof: no clock answer, no sample.
+    handshake.prove()?;
+    let carried = AtomicBool::new(false);
+    std::thread::scope(|scope| {
+        let answers = scope.spawn(|| handshake.answer_until(&|| carried.load(Ordering::Relaxed)));
+        let report = match side {
+            HostSide::Plant => run_plant_side(session, ctx),
+            HostSide::Control => run_control_side(session, ctx),
+        };
+        carried.store(true, Ordering::Relaxed);
+        let answered = answers.join().expect("the handshake thread panicked");
+        let report = report?;
+        answered?;
+        Ok(report)
+    })
 }
 
 /// How long a bridge waits for the other host's bridge and processes to be there.
@@ -90,6 +114,9 @@ pub enum BridgeError {
     /// The clock exchange failed.
     #[error(transparent)]
     Clock(#[from] clock_sync::ClockSyncError),
+    /// The other host's bridge did not prove it belongs to the run.
+    #[error(transparent)]
+    Handshake(#[from] HandshakeError),
     /// The other side did not do its part in time.
     #[error("{what} within {waited_s} s")]
     Silent {
@@ -109,6 +136,13 @@ pub enum BridgeError {
     /// A stop was requested.
     #[error("stopped")]
     Stopped,
+}
+
+impl BridgeError {
+    /// Whether what the user gave is what failed: the other host's bridge has another spec.
+    pub fn is_bad_input(&self) -> bool {
+        matches!(self, Self::Handshake(e) if e.is_bad_input())
+    }
 }
 
 fn zenoh_error(e: impl std::fmt::Display) -> BridgeError {
@@ -679,7 +713,8 @@ impl Host<'_> {
 }
 
 /// Carries the run on the plant's host until its processes have finished: answers the other
-/// host's clock probes, waits for it to say its processes are there, then stands in for them.
+/// host's clock probes, waits for it to say its processes
+/// are there, then stands in for them.
 pub fn run_plant_side(
     session: &zenoh::Session,
     ctx: &RunContext,

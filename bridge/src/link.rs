@@ -1,23 +1,34 @@
-//! One Zenoh session on explicit TCP (or TLS) endpoints: peer mode, multicast and gossip
-//! scouting off, so the bridge talks to the endpoints it is given and to nothing else on the
-//! network.
+//! One Zenoh session on one explicit endpoint (a Unix socket, TLS, or TCP when asked for): peer
+//! mode, multicast and gossip scouting off, so the bridge talks to the endpoint it is given and
+//! to nothing else on the network; and a session only a holder of the run's secret can open
+//! (Zenoh's user-password authentication, the password derived from the secret).
 
+use etic_common::secret::LinkSecret;
 use std::net::SocketAddr;
 use std::path::{Path, PathBuf};
+use std::time::Duration;
 use zenoh::Wait;
 
-/// An endpoint the bridge listens on or connects to: `tcp/IP:PORT`, or `tls/IP:PORT` (a bridge
-/// built with the `tls` feature), IPv6 in brackets.
+/// An endpoint the bridge listens on or connects to: `unixsock-stream/PATH` (one machine, a
+/// socket only its directory's owner can reach), `tcp/IP:PORT` (refused without
+/// `--insecure-tcp`), or `tls/IP:PORT` (a bridge built with the `tls` feature), IPv6 in brackets.
 #[derive(Debug, Clone, PartialEq, Eq)]
-pub struct Endpoint {
-    address: SocketAddr,
-    tls: bool,
+pub enum Endpoint {
+    /// A Unix-domain stream socket at this path.
+    Unix(PathBuf),
+    /// Plain TCP: neither encrypted nor authenticated by the network.
+    Tcp(SocketAddr),
+    /// TLS over TCP with mutual authentication.
+    Tls(SocketAddr),
 }
 
 /// Whether this bridge was built with Zenoh's TLS link.
 pub const TLS_BUILT: bool = cfg!(feature = "tls");
 
-/// An endpoint that is not `tcp/IP:PORT` (or `tls/IP:PORT`).
+/// The longest path a Unix-domain socket's address holds (`sun_path`, its NUL aside).
+const UNIX_PATH_MAX: usize = 107;
+
+/// An endpoint that is not one of [`Endpoint`]'s.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("{flag} {given:?}: {expected}")]
 pub struct BadEndpoint {
@@ -37,8 +48,18 @@ impl Endpoint {
             given: text.to_string(),
             expected,
         };
-        let expected = "expected tcp/IP:PORT (or tls/IP:PORT) with an IP address and a port from \
-                        1 to 65535, e.g. tcp/127.0.0.1:7447 or tcp/[::1]:7447";
+        let expected = "expected unixsock-stream/PATH, tls/IP:PORT or tcp/IP:PORT with an IP \
+                        address and a port from 1 to 65535, e.g. tls/127.0.0.1:7447 or \
+                        tcp/[::1]:7447";
+        if let Some(path) = text.strip_prefix("unixsock-stream/") {
+            if path.is_empty() || path.len() > UNIX_PATH_MAX || path.contains(['\0', '?', '#']) {
+                return Err(bad(
+                    "expected unixsock-stream/PATH with a path of at most 107 bytes (a Unix \
+                     socket's limit), e.g. unixsock-stream//run/user/1000/etic.sock",
+                ));
+            }
+            return Ok(Self::Unix(PathBuf::from(path)));
+        }
         let (tls, address) =
             match (text.strip_prefix("tcp/"), text.strip_prefix("tls/")) {
                 (Some(address), _) => (false, address),
@@ -53,29 +74,31 @@ impl Endpoint {
         if address.port() == 0 {
             return Err(bad(expected));
         }
-        Ok(Self { address, tls })
-    }
-
-    /// Whether it is on this machine's loopback interface.
-    pub fn is_loopback(&self) -> bool {
-        self.address.ip().is_loopback()
-    }
-
-    /// The socket address.
-    pub fn address(&self) -> SocketAddr {
-        self.address
+        Ok(if tls {
+            Self::Tls(address)
+        } else {
+            Self::Tcp(address)
+        })
     }
 
     /// Whether the link is TLS.
     pub fn is_tls(&self) -> bool {
-        self.tls
+        matches!(self, Self::Tls(_))
+    }
+
+    /// Whether the link is plain TCP, which only `--insecure-tcp` allows.
+    pub fn is_plain_tcp(&self) -> bool {
+        matches!(self, Self::Tcp(_))
     }
 }
 
 impl std::fmt::Display for Endpoint {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        let protocol = if self.tls { "tls" } else { "tcp" };
-        write!(f, "{protocol}/{}", self.address)
+        match self {
+            Self::Unix(path) => write!(f, "unixsock-stream/{}", path.display()),
+            Self::Tcp(address) => write!(f, "tcp/{address}"),
+            Self::Tls(address) => write!(f, "tls/{address}"),
+        }
     }
 }
 
@@ -213,13 +236,28 @@ pub enum LinkError {
         /// Zenoh's reason.
         reason: String,
     },
+    /// The link's password file could not be written.
+    #[error("cannot write the link's password file: {0}")]
+    Auth(std::io::Error),
+    /// No session came up with the other host's bridge on the endpoint connected to.
+    #[error("no link: {endpoint} gave none within {waited_s} s; {why}")]
+    NoLink {
+        /// The endpoint connected to.
+        endpoint: String,
+        /// How long was waited [s].
+        waited_s: f64,
+        /// What may have refused it, by the endpoint's kind.
+        why: &'static str,
+    },
 }
 
 impl LinkError {
     /// Whether what the user gave is what failed: a listening endpoint whose port is taken or
     /// whose address is not this host's, or a key that is not the certificate's.
     pub fn is_bad_input(&self) -> bool {
-        let Self::Open { reason, .. } = self;
+        let Self::Open { reason, .. } = self else {
+            return false;
+        };
         [
             "Address already in use",
             "Cannot assign requested address",
@@ -249,8 +287,13 @@ impl Side {
 }
 
 /// The Zenoh configuration of `side`: peer mode, that one endpoint, no scouting of any kind,
-/// and with `tls` mutual authentication on a TLS endpoint.
-pub fn config(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Config, LinkError> {
+/// with `tls` mutual authentication on a TLS endpoint, and `auth`'s password required of the
+/// other host's bridge and given to it.
+pub fn config(
+    side: &Side,
+    tls: Option<&TlsFiles>,
+    auth: &LinkAuth,
+) -> Result<zenoh::Config, LinkError> {
     let refused = |reason: String| LinkError::Open {
         side: side.to_string(),
         reason,
@@ -280,6 +323,16 @@ pub fn config(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Config, Link
             "{ period_init_ms: 100, period_max_ms: 400, period_increase_factor: 1.5 }".to_string(),
         ),
     ];
+    let quoted = |text: &str| serde_json::to_string(text).unwrap_or_default();
+    settings.push((
+        "transport/auth/usrpwd",
+        format!(
+            "{{ user: {user}, password: {password}, dictionary_file: {dictionary} }}",
+            user = quoted(LINK_USER),
+            password = quoted(&auth.password),
+            dictionary = quoted(&auth.dictionary_file().display().to_string()),
+        ),
+    ));
     if let Some(tls) = tls {
         let path =
             |p: &PathBuf| serde_json::to_string(&p.display().to_string()).unwrap_or_default();
@@ -301,6 +354,57 @@ pub fn config(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Config, Link
             .map_err(|e| refused(format!("{key} = {value}: {e}")))?;
     }
     Ok(config)
+}
+
+/// The user name every bridge gives Zenoh: the password is what is proven.
+const LINK_USER: &str = "etic-bridge";
+
+/// What a session proves itself with at the link, and requires of the other host's: Zenoh's
+/// user-password authentication (a challenge-response: a fresh nonce from the accepting side,
+/// an HMAC of the password under it back), so that a peer without the run's secret gets no
+/// session at all, no declaration and no message of the run. The password is an HMAC of the
+/// run id under the secret, so the secret itself is not handed to Zenoh and a password seen in
+/// one run is worth nothing in another. Zenoh reads it from a dictionary file: a private
+/// directory holds it until the session is open.
+pub struct LinkAuth {
+    password: String,
+    dictionary: tempfile::TempDir,
+}
+
+impl LinkAuth {
+    /// The link's password for run `run_id` under `secret`, its dictionary file written.
+    pub fn of(secret: &LinkSecret, run_id: &str) -> Result<Self, LinkError> {
+        let mac = crate::handshake::mac(
+            secret,
+            &[b"etic-bridge link password v1", run_id.as_bytes()],
+        );
+        let password: String = mac.iter().map(|b| format!("{b:02x}")).collect();
+        // A directory of mode 0700 (exactly: the mode given is narrowed by the umask) and
+        // random name; tempfile makes the file in it 0600.
+        use std::os::unix::fs::PermissionsExt;
+        let private = std::fs::Permissions::from_mode(0o700);
+        let dictionary = tempfile::Builder::new()
+            .prefix("etic-bridge-link-")
+            .permissions(private.clone())
+            .tempdir()
+            .map_err(LinkError::Auth)?;
+        std::fs::set_permissions(dictionary.path(), private).map_err(LinkError::Auth)?;
+        let mut file = tempfile::Builder::new()
+            .tempfile_in(dictionary.path())
+            .map_err(LinkError::Auth)?;
+        std::io::Write::write_all(&mut file, format!("{LINK_USER}:{password}\n").as_bytes())
+            .map_err(LinkError::Auth)?;
+        file.persist(dictionary.path().join("users"))
+            .map_err(|e| LinkError::Auth(e.error))?;
+        Ok(Self {
+            password,
+            dictionary,
+        })
+    }
+
+    fn dictionary_file(&self) -> PathBuf {
+        self.dictionary.path().join("users")
+    }
 }
 
 /// A subscriber's queue of the samples that came for it.
@@ -332,9 +436,17 @@ pub fn subscriber(
         .wait()
 }
 
-/// Opens the session of `side` (with `tls` on a TLS endpoint).
-pub fn open(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Session, LinkError> {
-    zenoh::open(config(side, tls)?)
+/// Opens the session of `side` (with `tls` on a TLS endpoint), proving `secret` of run
+/// `run_id` to the other host's bridge and requiring it of it.
+pub fn open(
+    side: &Side,
+    tls: Option<&TlsFiles>,
+    secret: &LinkSecret,
+    run_id: &str,
+) -> Result<zenoh::Session, LinkError> {
+    let auth = LinkAuth::of(secret, run_id)?;
+    // Zenoh has read the dictionary once the session is open; `auth` removes it when it goes.
+    zenoh::open(config(side, tls, &auth)?)
         .wait()
         .map_err(|e| LinkError::Open {
             side: side.to_string(),
@@ -342,9 +454,56 @@ pub fn open(side: &Side, tls: Option<&TlsFiles>) -> Result<zenoh::Session, LinkE
         })
 }
 
+/// How long a connecting bridge waits for the link to come up.
+pub const LINK_TIMEOUT: Duration = Duration::from_secs(10);
+
+/// On the connecting side, waits up to [`LINK_TIMEOUT`] for a session with the other host's
+/// bridge; the error names what may have refused it. Zenoh retries a refused link in silence:
+/// without this a TLS handshake refused, or a secret not the other's, would show only as
+/// unanswered clock probes.
+pub fn wait_for_link(session: &zenoh::Session, side: &Side) -> Result<(), LinkError> {
+    let Side::Connect(endpoint) = side else {
+        return Ok(());
+    };
+    let give_up = std::time::Instant::now() + LINK_TIMEOUT;
+    while std::time::Instant::now() < give_up {
+        if etic_common::ipc::signals::stop_requested() {
+            return Ok(());
+        }
+        if session.info().peers_zid().wait().next().is_some() {
+            return Ok(());
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let why = match endpoint {
+        Endpoint::Tls(_) => {
+            "the TLS handshake failed or was refused: check that both certificates are signed by \
+             --tls-ca and name their host's IP address, that the other host's bridge listens \
+             there, and that both bridges have the same --secret-file"
+        }
+        Endpoint::Unix(_) => {
+            "no bridge listens on that socket, this user may not open it, or the bridge there \
+             refused this one's link secret (both need the same --secret-file)"
+        }
+        Endpoint::Tcp(_) => {
+            "no bridge listens there, or it refused this one's link secret (both need the same \
+             --secret-file)"
+        }
+    };
+    Err(LinkError::NoLink {
+        endpoint: endpoint.to_string(),
+        waited_s: LINK_TIMEOUT.as_secs_f64(),
+        why,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn test_auth() -> LinkAuth {
+        LinkAuth::of(&LinkSecret::fresh().unwrap(), "r1").unwrap()
+    }
 
     #[test]
     fn source_locations_leave_zenoh_s_errors() {
@@ -406,17 +565,23 @@ mod tests {
     #[test]
     fn endpoints_are_tcp_ip_and_port() {
         let e = Endpoint::parse("--listen", "tcp/127.0.0.1:7447").unwrap();
-        assert!(e.is_loopback());
+        assert!(e.is_plain_tcp());
         assert_eq!(e.to_string(), "tcp/127.0.0.1:7447");
+        let unix = Endpoint::parse("--listen", "unixsock-stream//tmp/etic-x/bridge.sock").unwrap();
+        assert_eq!(unix, Endpoint::Unix("/tmp/etic-x/bridge.sock".into()));
+        assert_eq!(unix.to_string(), "unixsock-stream//tmp/etic-x/bridge.sock");
+        assert!(!unix.is_plain_tcp() && !unix.is_tls());
+        let long = format!("unixsock-stream//{}", "d".repeat(120));
+        assert!(Endpoint::parse("--listen", &long)
+            .unwrap_err()
+            .to_string()
+            .contains("at most 107 bytes"));
         assert_eq!(
             Endpoint::parse("--listen", "tcp/[::1]:7447")
                 .unwrap()
                 .to_string(),
             "tcp/[::1]:7447"
         );
-        assert!(!Endpoint::parse("--connect", "tcp/10.0.0.2:7447")
-            .unwrap()
-            .is_loopback());
         for bad in [
             "127.0.0.1:7447",
             "udp/127.0.0.1:7447",
@@ -427,7 +592,9 @@ mod tests {
         ] {
             let e = Endpoint::parse("--connect", bad).unwrap_err().to_string();
             assert!(
-                e.starts_with(&format!("--connect {bad:?}: expected tcp/IP:PORT (or tls/")),
+                e.starts_with(&format!(
+                    "--connect {bad:?}: expected unixsock-stream/PATH, tls/IP:PORT or tcp/"
+                )),
                 "{e}"
             );
         }
@@ -445,7 +612,10 @@ mod tests {
                 cert: "a.pem".into(),
                 key: "a.key".into(),
             };
-            let json = format!("{}", config(&Side::Listen(e), Some(&files)).unwrap());
+            let json = format!(
+                "{}",
+                config(&Side::Listen(e), Some(&files), &test_auth()).unwrap()
+            );
             let value: serde_json::Value = serde_json::from_str(&json).unwrap();
             let tls = &value["transport"]["link"]["tls"];
             assert_eq!(tls["enable_mtls"], true, "{tls}");
@@ -464,8 +634,25 @@ mod tests {
     #[test]
     fn the_configuration_names_one_endpoint_and_scouts_nothing() {
         let side = Side::Connect(Endpoint::parse("--connect", "tcp/127.0.0.1:7447").unwrap());
-        let json = format!("{}", config(&side, None).unwrap());
+        let auth = test_auth();
+        let json = format!("{}", config(&side, None, &auth).unwrap());
         let value: serde_json::Value = serde_json::from_str(&json).unwrap();
+        // The other host's bridge must prove the password, derived from the secret, not it.
+        let usrpwd = &value["transport"]["auth"]["usrpwd"];
+        assert_eq!(usrpwd["user"], LINK_USER, "{usrpwd}");
+        assert_eq!(usrpwd["password"].as_str().unwrap().len(), 64, "{usrpwd}");
+        let dictionary = PathBuf::from(usrpwd["dictionary_file"].as_str().unwrap());
+        let listed = std::fs::read_to_string(&dictionary).unwrap();
+        assert_eq!(listed.trim(), format!("{LINK_USER}:{}", auth.password));
+        use std::os::unix::fs::PermissionsExt;
+        let mode = |p: &Path| std::fs::metadata(p).unwrap().permissions().mode() & 0o777;
+        assert_eq!(mode(&dictionary), 0o600);
+        assert_eq!(mode(dictionary.parent().unwrap()), 0o700);
+        drop(auth);
+        assert!(
+            !dictionary.exists(),
+            "the password file goes with the session's opening"
+        );
         assert_eq!(value["mode"], "peer");
         assert_eq!(value["scouting"]["multicast"]["enabled"], false);
         assert_eq!(value["scouting"]["gossip"]["enabled"], false);

@@ -1,13 +1,16 @@
 //! `etic-bridge`: the command line over the bridge library; exit 0 done, 2 bad input, 3 when the
-//! link or the other host failed.
+//! link or the other host failed (no link at all included).
 
 use clap::{Parser, Subcommand};
 use etic_bridge::clock_sync;
 use etic_bridge::link::{self, Endpoint, PemKind, Side, TlsFiles};
+use etic_common::secret::LinkSecret;
 use std::process::ExitCode;
 use std::time::Duration;
 
-/// Carries an etic run between hosts over Zenoh (TCP on explicit endpoints, no scouting).
+/// Carries an etic run between hosts over Zenoh (a Unix socket, TLS, or TCP when asked for, on
+/// explicit endpoints, no scouting), with the other host's bridge only once it has proved it
+/// holds the run's secret.
 #[derive(Debug, Parser)]
 #[command(name = "etic-bridge", version)]
 struct Cli {
@@ -19,12 +22,25 @@ struct Cli {
 #[derive(Debug, clap::Args)]
 #[group(required = true, multiple = false)]
 struct SideArgs {
-    /// Listen on this endpoint, tcp/IP:PORT (the other host connects to it).
-    #[arg(long, value_name = "tcp/IP:PORT")]
+    /// Listen on this endpoint (the other host connects to it): tls/IP:PORT,
+    /// unixsock-stream/PATH on one machine, or tcp/IP:PORT with --insecure-tcp.
+    #[arg(long, value_name = "ENDPOINT")]
     listen: Option<String>,
-    /// Connect to the other host's endpoint, tcp/IP:PORT.
-    #[arg(long, value_name = "tcp/IP:PORT")]
+    /// Connect to the other host's endpoint (as --listen takes it).
+    #[arg(long, value_name = "ENDPOINT")]
     connect: Option<String>,
+}
+
+/// What the two bridges prove to each other, and the risk a plain TCP link takes.
+#[derive(Debug, clap::Args)]
+struct TrustArgs {
+    /// The run's link secret (`etic-bridge secret FILE` makes one), the same file on both
+    /// hosts, readable by its owner only: a bridge that does not hold it gets no link.
+    #[arg(long, value_name = "FILE")]
+    secret_file: std::path::PathBuf,
+    /// Allow a tcp/IP:PORT endpoint: plain TCP, which anyone on the network path can read.
+    #[arg(long)]
+    insecure_tcp: bool,
 }
 
 /// The files of a TLS link (a `tls/IP:PORT` endpoint): mutual authentication, each host
@@ -58,6 +74,8 @@ enum Command {
         link: SideArgs,
         #[command(flatten)]
         tls: TlsArgs,
+        #[command(flatten)]
+        trust: TrustArgs,
         /// Print the bridge's report as one JSON document at the end.
         #[arg(long)]
         json: bool,
@@ -75,6 +93,8 @@ enum Command {
         side: SideArgs,
         #[command(flatten)]
         tls: TlsArgs,
+        #[command(flatten)]
+        trust: TrustArgs,
     },
     /// Time round trips with the other host's `clock-serve` and print the offset of its clock
     /// from this one's, the uncertainty, and the one-way latency each way.
@@ -86,6 +106,8 @@ enum Command {
         side: SideArgs,
         #[command(flatten)]
         tls: TlsArgs,
+        #[command(flatten)]
+        trust: TrustArgs,
         /// Round trips to time, 1 to 100000.
         #[arg(long, default_value_t = 200, allow_hyphen_values = true)]
         rounds: usize,
@@ -96,12 +118,49 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Write a fresh link secret (32 random bytes, as hexadecimal) into FILE, a new file of
+    /// mode 0600; copy it to the other host (scp) and give both bridges --secret-file FILE.
+    Secret {
+        /// The file to create (never over an existing one).
+        file: std::path::PathBuf,
+    },
 }
 
 /// A user mistake, said in one line with exit 2.
 #[derive(Debug, thiserror::Error)]
 #[error("{0}")]
 struct BadInput(String);
+
+/// The link a bridge opens: its side and endpoint, its TLS files on a TLS endpoint, and the
+/// run's secret.
+struct LinkChoice {
+    side: Side,
+    tls: Option<TlsFiles>,
+    secret: LinkSecret,
+}
+
+fn link_of(args: &SideArgs, tls: &TlsArgs, trust: &TrustArgs) -> Result<LinkChoice, BadInput> {
+    let (side, tls) = side_of(args, tls)?;
+    let endpoint = side.endpoint();
+    match (endpoint.is_plain_tcp(), trust.insecure_tcp) {
+        (true, false) => {
+            return Err(BadInput(format!(
+                "{endpoint}: plain TCP is neither encrypted nor authenticated, anyone on the \
+                 network path reads the run; use tls/IP:PORT with --tls-ca, --tls-cert and \
+                 --tls-key, unixsock-stream/PATH on one machine, or --insecure-tcp to take that risk"
+            )))
+        }
+        (false, true) => {
+            return Err(BadInput(format!(
+                "--insecure-tcp with {endpoint}: it allows tcp/IP:PORT endpoints only; leave it out"
+            )))
+        }
+        (true, true) | (false, false) => {}
+    }
+    let secret =
+        LinkSecret::read(&trust.secret_file).map_err(|e| BadInput(format!("--secret-file {e}")))?;
+    Ok(LinkChoice { side, tls, secret })
+}
 
 fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), BadInput> {
     let bad = |e: link::BadEndpoint| BadInput(e.to_string());
@@ -119,7 +178,7 @@ fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), B
     if !side.endpoint().is_tls() {
         if let Some((flag, ..)) = files.iter().find(|(_, f, _)| f.is_some()) {
             return Err(BadInput(format!(
-                "{flag} with the tcp endpoint {endpoint}: the files are for a TLS link; use \
+                "{flag} with the endpoint {endpoint}: the files are for a TLS link; use \
                  tls/IP:PORT or leave them out"
             )));
         }
@@ -143,16 +202,32 @@ fn side_of(args: &SideArgs, tls: &TlsArgs) -> Result<(Side, Option<TlsFiles>), B
     Ok((side, Some(files)))
 }
 
-/// Opens the session; what failed for what the user gave (a port taken, an address not this
-/// host's, a key not the certificate's) is bad input.
-fn open(side: &Side, tls: Option<&TlsFiles>) -> anyhow::Result<zenoh::Session> {
-    link::open(side, tls).map_err(|e| {
-        if e.is_bad_input() {
-            BadInput(e.to_string()).into()
-        } else {
-            e.into()
-        }
-    })
+/// Opens the session of run `run_id` and, on the connecting side, waits for the link; what
+/// failed for what the user gave (a port taken, an address not this host's, a key not the
+/// certificate's) is bad input.
+fn open(link: &LinkChoice, run_id: &str) -> anyhow::Result<zenoh::Session> {
+    let session = link::open(&link.side, link.tls.as_ref(), &link.secret, run_id).map_err(
+        |e| -> anyhow::Error {
+            if e.is_bad_input() {
+                BadInput(e.to_string()).into()
+            } else {
+                e.into()
+            }
+        },
+    )?;
+    let endpoint = link.side.endpoint();
+    if endpoint.is_plain_tcp() {
+        eprintln!(
+            "etic-bridge: warning: --insecure-tcp: {endpoint} is plain TCP: anyone on the network \
+             path can read every sample and impulse of the run; only the link secret keeps \
+             another peer out (across hosts use tls/IP:PORT)"
+        );
+    }
+    if let Err(e) = link::wait_for_link(&session, &link.side) {
+        let _ = zenoh::Wait::wait(session.close());
+        return Err(e.into());
+    }
+    Ok(session)
 }
 
 fn run_id_of(text: &str) -> Result<String, BadInput> {
@@ -168,10 +243,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             host,
             link: link_args,
             tls,
+            trust,
             json,
             run,
         } => {
-            let (link_side, tls) = side_of(&link_args, &tls)?;
+            let link = link_of(&link_args, &tls, &trust)?;
             let host = host
                 .map(|h| etic_common::ipc::run::HostTag::new(&h))
                 .transpose()
@@ -203,13 +279,14 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // then does its count drop, which is how the bridge sees it gone.
             let janitor =
                 etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
-            let session = open(&link_side, tls.as_ref())?;
+            let session = open(&link, &ctx.settings.run_id.to_string())?;
             eprintln!(
-                "etic-bridge: carrying run {} on the {} host, {link_side}",
+                "etic-bridge: carrying run {} on the {} host, {}",
                 ctx.settings.run_id,
-                side.host_name()
+                side.host_name(),
+                link.side
             );
-            let report = etic_bridge::forward::carry(side, &session, &ctx);
+            let report = etic_bridge::forward::carry(side, &session, &ctx, &link.secret);
             let _ = zenoh::Wait::wait(session.close());
             // The bridge's nodes are gone: the last of the host's processes to leave takes the
             // domain's segment with it, whichever it is.
@@ -231,11 +308,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             }
             Ok(())
         }
-        Command::ClockServe { run_id, side, tls } => {
+        Command::ClockServe {
+            run_id,
+            side,
+            tls,
+            trust,
+        } => {
             let run_id = run_id_of(&run_id)?;
-            let (side, tls) = side_of(&side, &tls)?;
-            let session = open(&side, tls.as_ref())?;
-            eprintln!("etic-bridge: answering the clock probes of run {run_id}, {side}");
+            let link = link_of(&side, &tls, &trust)?;
+            let session = open(&link, &run_id)?;
+            eprintln!(
+                "etic-bridge: answering the clock probes of run {run_id}, {}",
+                link.side
+            );
             clock_sync::serve(&session, &run_id, &|| false)?;
             let _ = zenoh::Wait::wait(session.close());
             Ok(())
@@ -244,12 +329,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             run_id,
             side,
             tls,
+            trust,
             rounds,
             interval_ms,
             json,
         } => {
             let run_id = run_id_of(&run_id)?;
-            let (side, tls) = side_of(&side, &tls)?;
+            let link = link_of(&side, &tls, &trust)?;
             if !(1..=100_000).contains(&rounds) {
                 return Err(BadInput(format!("--rounds {rounds}: expected 1 to 100000")).into());
             }
@@ -259,7 +345,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 ))
                 .into());
             }
-            let session = open(&side, tls.as_ref())?;
+            let session = open(&link, &run_id)?;
             let measured = clock_sync::measure(
                 &session,
                 &run_id,
@@ -291,6 +377,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     );
                 }
             }
+            Ok(())
+        }
+        Command::Secret { file } => {
+            LinkSecret::create(&file).map_err(|e| -> anyhow::Error {
+                if e.is_bad_input() {
+                    BadInput(e.to_string()).into()
+                } else {
+                    e.into()
+                }
+            })?;
+            eprintln!(
+                "etic-bridge: wrote a link secret to {} (mode 0600): copy it to the other host \
+                 and give both bridges --secret-file",
+                file.display()
+            );
             Ok(())
         }
     }
@@ -334,7 +435,10 @@ fn main() -> ExitCode {
         Err(e) => {
             eprintln!("etic-bridge: {e}");
             let root = e.downcast_ref::<etic_common::ipc::run::PrivateRootError>();
-            if e.downcast_ref::<BadInput>().is_some() {
+            let spec_refused = e
+                .downcast_ref::<etic_bridge::forward::BridgeError>()
+                .is_some_and(etic_bridge::forward::BridgeError::is_bad_input);
+            if e.downcast_ref::<BadInput>().is_some() || spec_refused {
                 ExitCode::from(2)
             } else {
                 ExitCode::from(root.map_or(3, |e| e.exit_code()))

@@ -1,12 +1,15 @@
-//! The clock exchange between two real `etic-bridge` processes over Zenoh on 127.0.0.1: on one
-//! machine both share CLOCK_MONOTONIC, so the true offset is zero and must lie inside the bounds
-//! the round trips give.
+//! The clock exchange between two real `etic-bridge` processes over Zenoh on 127.0.0.1 (plain
+//! TCP, asked for): on one machine both share CLOCK_MONOTONIC, so the true offset is zero and
+//! must lie inside the bounds the round trips give; and what the command line refuses.
 
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
 
 mod support;
-use support::{bridge, clock_server, refused_in_one_line, wait_with_timeout};
+use support::{
+    bridge, clock_server, refused_in_one_line, secret_file, secret_flags, tcp_trust,
+    wait_with_timeout,
+};
 
 fn stop(mut server: Child) {
     // SAFETY: signalling our own child.
@@ -25,11 +28,13 @@ fn stop(mut server: Child) {
 #[test]
 fn two_bridges_on_loopback_bound_a_zero_offset_and_time_each_way() {
     let run_id = format!("tclock{}", std::process::id());
-    let (server, endpoint) = clock_server(&run_id, "tcp", &[]);
+    let trust = tcp_trust("clock");
+    let (server, endpoint) = clock_server(&run_id, "tcp", &trust);
     let started = Instant::now();
     let out = wait_with_timeout(
         bridge()
             .args(["clock", "--run-id", &run_id, "--connect", &endpoint])
+            .args(&trust)
             .args(["--rounds", "100", "--interval-ms", "0.5", "--json"])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -61,11 +66,25 @@ fn two_bridges_on_loopback_bound_a_zero_offset_and_time_each_way() {
 }
 
 #[test]
-fn bad_input_is_one_line_and_exit_2_and_no_answer_is_exit_3() {
+fn bad_input_is_one_line_and_exit_2_and_no_link_is_exit_3() {
+    let secret = secret_file("clockbad");
+    let trust = tcp_trust("clockbad");
+    let trust: Vec<&str> = trust.iter().map(String::as_str).collect();
+    let with_trust = |args: &[&str]| -> Vec<String> {
+        let (head, tail) = match args.iter().position(|a| *a == "--") {
+            Some(at) => args.split_at(at),
+            None => (args, &[][..]),
+        };
+        head.iter()
+            .chain(&trust)
+            .chain(tail)
+            .map(|a| a.to_string())
+            .collect()
+    };
     for (args, expected) in [
         (
             vec!["clock", "--run-id", "r1", "--connect", "127.0.0.1:7447"],
-            "--connect \"127.0.0.1:7447\": expected tcp/IP:PORT",
+            "--connect \"127.0.0.1:7447\": expected unixsock-stream/PATH, tls/IP:PORT or tcp/",
         ),
         (
             vec![
@@ -121,43 +140,119 @@ fn bad_input_is_one_line_and_exit_2_and_no_answer_is_exit_3() {
             "in the run flags after --: invalid value 'bogus' for '--split <SPLIT>'",
         ),
     ] {
+        let args = with_trust(&args);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
         let stderr = refused_in_one_line(&args);
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
+    // Plain TCP only when asked for, naming the risk; a link without the secret's file, or
+    // with one that other users may read, is none.
+    let secret_arg = secret.display().to_string();
+    let tcp = ["--listen", "tcp/127.0.0.1:7447"];
+    let serve = |extra: &[&str]| {
+        let mut args = vec!["clock-serve", "--run-id", "r1"];
+        args.extend_from_slice(&tcp);
+        args.extend_from_slice(extra);
+        refused_in_one_line(&args)
+    };
+    let stderr = serve(&["--secret-file", &secret_arg]);
+    assert!(
+        stderr.contains("tcp/127.0.0.1:7447: plain TCP is neither encrypted nor authenticated")
+            && stderr.contains("or --insecure-tcp to take that risk"),
+        "{stderr}"
+    );
+    let stderr = serve(&["--insecure-tcp"]);
+    assert!(stderr.contains("--secret-file"), "{stderr}");
+    let exposed = secret.with_file_name("exposed.secret");
+    std::fs::copy(&secret, &exposed).unwrap();
+    let readable: std::fs::Permissions = std::os::unix::fs::PermissionsExt::from_mode(0o644);
+    std::fs::set_permissions(&exposed, readable).unwrap();
+    let stderr = serve(&[
+        "--insecure-tcp",
+        "--secret-file",
+        &exposed.display().to_string(),
+    ]);
+    assert!(
+        stderr.contains("mode 0644 lets other users at it"),
+        "{stderr}"
+    );
+    let unix = format!(
+        "unixsock-stream/{}",
+        secret.with_file_name("s.sock").display()
+    );
+    let stderr = refused_in_one_line(&[
+        "clock-serve",
+        "--run-id",
+        "r1",
+        "--listen",
+        &unix,
+        "--secret-file",
+        &secret_arg,
+        "--insecure-tcp",
+    ]);
+    assert!(
+        stderr.contains("--insecure-tcp with unixsock-stream/"),
+        "{stderr}"
+    );
+    let stderr = refused_in_one_line(&["secret", &secret_arg]);
+    assert!(
+        stderr.contains("File exists"),
+        "never over a secret: {stderr}"
+    );
     // A port another process holds is a bad --listen, said without Zenoh's source locations.
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let endpoint = format!("tcp/{}", taken.local_addr().unwrap());
-    let stderr = refused_in_one_line(&["clock-serve", "--run-id", "r1", "--listen", &endpoint]);
+    let mut args = vec!["clock-serve", "--run-id", "r1", "--listen", &endpoint];
+    args.extend_from_slice(&trust);
+    let stderr = refused_in_one_line(&args);
     assert!(
         stderr.contains(&format!("listening on {endpoint}"))
             && stderr.contains("Address already in use"),
         "{stderr}"
     );
     drop(taken);
-    // A server of another run answers nothing of this one's: the probes go unanswered.
-    let (server, endpoint) = clock_server(&format!("tother{}", std::process::id()), "tcp", &[]);
-    let out = wait_with_timeout(
-        bridge()
-            .args([
-                "clock",
-                "--run-id",
-                "tnobody",
-                "--connect",
-                &endpoint,
-                "--json",
-            ])
-            .stderr(Stdio::piped())
-            .stdout(Stdio::piped())
-            .spawn()
-            .unwrap(),
-        Duration::from_secs(60),
+    // A server of another run gives this one no link (its password is the run's), and one
+    // with another secret none either: each is named as no link, exit 3, not as probes
+    // unanswered.
+    let trust_strings: Vec<String> = trust.iter().map(|a| a.to_string()).collect();
+    let (server, endpoint) = clock_server(
+        &format!("tother{}", std::process::id()),
+        "tcp",
+        &trust_strings,
     );
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert_eq!(out.status.code(), Some(3), "{stderr}");
-    assert!(
-        stderr.contains("no answer to clock probes of run tnobody"),
-        "{stderr}"
-    );
-    assert!(out.stdout.is_empty(), "no half a report");
+    let mut other_secret = secret_flags(&secret_file("clockother"));
+    other_secret.push("--insecure-tcp".into());
+    for (run_id, flags) in [("tnobody", &trust_strings), ("tother", &other_secret)] {
+        let run_id = if run_id == "tother" {
+            format!("tother{}", std::process::id())
+        } else {
+            run_id.to_string()
+        };
+        let out = wait_with_timeout(
+            bridge()
+                .args([
+                    "clock",
+                    "--run-id",
+                    &run_id,
+                    "--connect",
+                    &endpoint,
+                    "--json",
+                ])
+                .args(flags)
+                .stderr(Stdio::piped())
+                .stdout(Stdio::piped())
+                .spawn()
+                .unwrap(),
+            Duration::from_secs(60),
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{stderr}");
+        assert!(
+            stderr.contains(&format!("no link: {endpoint} gave none within 10 s"))
+                && stderr.contains("refused this one's link secret"),
+            "{stderr}"
+        );
+        assert!(out.stdout.is_empty(), "no half a report");
+    }
     stop(server);
 }

@@ -1,12 +1,15 @@
 //! The real loop across two hosts that one machine plays: the plant in host a's iceoryx2
 //! domain, the trigger and the actuator in host b's, which see none of each other's shared
-//! memory, and two `etic-bridge run` processes carrying the channels over Zenoh on 127.0.0.1.
+//! memory, and two `etic-bridge run` processes carrying the channels over Zenoh on a Unix
+//! socket in a private directory.
 
 use std::process::Command;
 use std::time::Duration;
 
 mod support;
-use support::{bridge, free_port, main_binary, shm_files, spawn, wait_with_timeout};
+use support::{
+    bridge, main_binary, secret_file, shm_files, spawn, unix_endpoint, wait_with_timeout,
+};
 
 fn role(name: &str) -> Command {
     Command::new(main_binary(name))
@@ -17,7 +20,8 @@ fn role(name: &str) -> Command {
 #[test]
 fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_on_time() {
     let run_id = format!("tbridge{}", std::process::id());
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = unix_endpoint("loop");
+    let secret = secret_file("loop").display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -29,7 +33,17 @@ fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_
     let bridge_on = |side: &str, host: &str, link: &str| {
         let mut c = bridge();
         c.args([
-            "run", "--side", side, "--host", host, link, &endpoint, "--json", "--",
+            "run",
+            "--side",
+            side,
+            "--host",
+            host,
+            link,
+            &endpoint,
+            "--secret-file",
+            &secret,
+            "--json",
+            "--",
         ])
         .args(run);
         spawn(c)
@@ -98,7 +112,8 @@ fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_
 fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
     use std::io::{BufRead, BufReader};
     let run_id = format!("tbleft{}", std::process::id());
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = unix_endpoint("loop");
+    let secret = secret_file("loop").display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -109,8 +124,19 @@ fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
     ];
     let bridge_on = |side: &str, host: &str, link: &str| {
         let mut c = bridge();
-        c.args(["run", "--side", side, "--host", host, link, &endpoint, "--"])
-            .args(run);
+        c.args([
+            "run",
+            "--side",
+            side,
+            "--host",
+            host,
+            link,
+            &endpoint,
+            "--secret-file",
+            &secret,
+            "--",
+        ])
+        .args(run);
         spawn(c)
     };
     let plant_bridge = bridge_on("plant", "a", "--listen");
@@ -168,7 +194,8 @@ fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
 fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
     use std::io::{BufRead, BufReader};
     let run_id = format!("tbagain{}", std::process::id());
-    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let endpoint = unix_endpoint("loop");
+    let secret = secret_file("loop").display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -180,7 +207,17 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
     let bridge_on = |side: &str, host: &str, link: &str| {
         let mut c = bridge();
         c.args([
-            "run", "--side", side, "--host", host, link, &endpoint, "--json", "--",
+            "run",
+            "--side",
+            side,
+            "--host",
+            host,
+            link,
+            &endpoint,
+            "--secret-file",
+            &secret,
+            "--json",
+            "--",
         ])
         .args(run);
         spawn(c)

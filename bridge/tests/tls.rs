@@ -12,7 +12,8 @@ use std::time::Duration;
 
 mod support;
 use support::{
-    bridge, clock_server, free_port, private_dir, refused_in_one_line, wait_with_timeout,
+    bridge, clock_server, free_port, private_dir, refused_in_one_line, secret_file, secret_flags,
+    tcp_trust, wait_with_timeout,
 };
 
 fn openssl(dir: &Path, args: &[&str]) {
@@ -139,8 +140,18 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
         host(&dir, ca, name);
     }
     let run_id = format!("ttls{}", std::process::id());
-    let (server, endpoint) = clock_server(&run_id, "tls", &tls_flags(&dir, "ca", "plant"));
-    let out = clock(&run_id, &endpoint, &tls_flags(&dir, "ca", "control"));
+    let secret = secret_flags(&secret_file("tls"));
+    let with_secret = |mut flags: Vec<String>| {
+        flags.extend(secret.iter().cloned());
+        flags
+    };
+    let (server, endpoint) =
+        clock_server(&run_id, "tls", &with_secret(tls_flags(&dir, "ca", "plant")));
+    let out = clock(
+        &run_id,
+        &endpoint,
+        &with_secret(tls_flags(&dir, "ca", "control")),
+    );
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
@@ -150,8 +161,9 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
         "{r}"
     );
     // A host whose certificate another authority signed gets no link (mutual authentication:
-    // the listener checks the connecting host's certificate too): no probe is answered.
-    let rogue = [
+    // the listener checks the connecting host's certificate too), said as the TLS handshake
+    // refused, not as probes unanswered; exit 3.
+    let rogue = vec![
         "--tls-ca".to_string(),
         dir.join("ca.pem").display().to_string(),
         "--tls-cert".into(),
@@ -159,9 +171,17 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
         "--tls-key".into(),
         dir.join("intruder.key").display().to_string(),
     ];
-    let out = clock(&run_id, &endpoint, &rogue);
+    let out = clock(&run_id, &endpoint, &with_secret(rogue));
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(3), "{stderr}");
+    assert!(
+        stderr.contains(&format!(
+            "no link: {endpoint} gave none within 10 s; the TLS handshake failed or was refused: \
+             check that both certificates are signed by --tls-ca"
+        )),
+        "{stderr}"
+    );
+    assert!(!stderr.contains("clock probes"), "{stderr}");
     assert!(out.stdout.is_empty());
     stop(server);
     std::fs::remove_dir_all(&dir).unwrap();
@@ -171,6 +191,8 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
 fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
     let dir = private_dir("tls-test");
     let missing = dir.join("nowhere.pem").display().to_string();
+    let trust = tcp_trust("tlsflags");
+    let trust: Vec<&str> = trust.iter().map(String::as_str).collect();
     for (args, expected) in [
         (
             vec!["--connect", "tls/127.0.0.1:7447"],
@@ -178,7 +200,7 @@ fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
         ),
         (
             vec!["--connect", "tcp/127.0.0.1:7447", "--tls-ca", &missing],
-            "--tls-ca with the tcp endpoint tcp/127.0.0.1:7447",
+            "--tls-ca with the endpoint tcp/127.0.0.1:7447",
         ),
         (
             vec![
@@ -196,6 +218,7 @@ fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
     ] {
         let mut all = vec!["clock", "--run-id", "r1"];
         all.extend_from_slice(&args);
+        all.extend_from_slice(&trust);
         let stderr = refused_in_one_line(&all);
         assert!(stderr.contains(expected), "{args:?}: {stderr}");
     }
@@ -250,6 +273,8 @@ fn the_tls_flags_are_checked_in_one_line_with_exit_2() {
             files[1],
             "--tls-key",
             files[2],
+            trust[0],
+            trust[1],
         ]);
         assert!(stderr.contains(&expected), "{files:?}: {stderr}");
     }

@@ -69,6 +69,18 @@ pub enum LaunchError {
     /// No port of 127.0.0.1 for the bridges to meet on.
     #[error("cannot find a free TCP port on 127.0.0.1 for the bridges: {0}")]
     NoPort(std::io::Error),
+    /// The bridges' link secret could not be made.
+    #[error("cannot make the bridges' link secret: {0}")]
+    Secret(etic_common::secret::SecretError),
+    /// The run directory's path is too long for the bridges' Unix socket.
+    #[error(
+        "the bridges' socket {path} is longer than a Unix socket's 107 bytes: set TMPDIR to a \
+         shorter directory, or give --insecure-tcp"
+    )]
+    SocketPath {
+        /// The socket's path.
+        path: String,
+    },
     /// The run's directory could not be made, or the run id is taken.
     #[error(transparent)]
     RunDir(#[from] crate::run_dir::RunDirError),
@@ -91,7 +103,7 @@ impl LaunchError {
         match self {
             Self::RunDir(e) if e.is_bad_input() => 2,
             Self::Record(e) if e.is_bad_input() => 2,
-            Self::MissingBridge { .. } => 2,
+            Self::MissingBridge { .. } | Self::SocketPath { .. } => 2,
             _ => 3,
         }
     }
@@ -849,18 +861,28 @@ pub fn launch(
     histograms: Option<&Path>,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<LaunchOutcome, LaunchError> {
-    Ok(launch_recorded(ctx, histograms, None, None, on_status)?.0)
+    Ok(launch_recorded(
+        ctx,
+        histograms,
+        None,
+        None,
+        BridgeLink::UnixSocket,
+        on_status,
+    )?
+    .0)
 }
 
 /// As [`launch`], recording the run's messages to `record` (an MCAP file) when given: the
 /// recording joins the channels before the roles start, and is handed back stopped, for the
 /// caller to add the run's records and report and finish. With `plant_command`, that command
-/// runs the plant in place of etic's (see [`PlantCommand`]).
+/// runs the plant in place of etic's (see [`PlantCommand`]). Across hosts the bridges meet on
+/// `bridge_link`.
 pub fn launch_recorded(
     ctx: &RunContext,
     histograms: Option<&Path>,
     record: Option<&Path>,
     plant_command: Option<&str>,
+    bridge_link: BridgeLink,
     on_status: &mut dyn FnMut(&LiveStatus),
 ) -> Result<(LaunchOutcome, Option<etic_record::Recording>), LaunchError> {
     let process_faults = &ctx.process_faults;
@@ -878,7 +900,7 @@ pub fn launch_recorded(
     let run_flags = run_flags(ctx, &journals)?;
     let args = role_args(&run_flags, histograms);
     let bridges = if ctx.settings.hosts {
-        Some(BridgeLaunch::prepare(&run_flags)?)
+        Some(BridgeLaunch::prepare(&run_flags, &journals, bridge_link)?)
     } else {
         None
     };
@@ -979,26 +1001,63 @@ fn role_args(run_flags: &[String], histograms: Option<&Path>) -> Vec<String> {
     args
 }
 
+/// Where the two bridges of `etic run --hosts` meet.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BridgeLink {
+    /// A Unix-domain socket in the run's private directory (mode 0700): only the run's user
+    /// can open it.
+    #[default]
+    UnixSocket,
+    /// Plain TCP on a free port of 127.0.0.1 (`--insecure-tcp`): any local user can connect,
+    /// and only the link secret keeps them out.
+    InsecureTcp,
+}
+
 /// The two bridges of a run of two hosts (`etic run --hosts`): `etic-bridge run` on each host's
-/// domain, the plant's listening on a port of 127.0.0.1 and the control host's connecting to it.
+/// domain, the plant's listening on the run's endpoint and the control host's connecting to it,
+/// both given the run's link secret (a file of the run's directory, mode 0600: by path, never
+/// on a command line that `ps` shows).
 struct BridgeLaunch {
     path: PathBuf,
     endpoint: String,
+    link: BridgeLink,
+    secret_file: PathBuf,
     /// The run's spec and id (not the roles' `--json` and `--histograms`: the roles write
     /// their histograms; the network's hops are in the report).
     run_flags: Vec<String>,
 }
 
 impl BridgeLaunch {
-    fn prepare(run_flags: &[String]) -> Result<Self, LaunchError> {
+    fn prepare(
+        run_flags: &[String],
+        run_dir: &crate::run_dir::RunDir,
+        link: BridgeLink,
+    ) -> Result<Self, LaunchError> {
         let path = find_binary(BRIDGE_BINARY).map_err(|e| match e {
             LaunchError::MissingBinary { next_to, .. } => LaunchError::MissingBridge { next_to },
             other => other,
         })?;
-        let port = free_loopback_port().map_err(LaunchError::NoPort)?;
+        let endpoint = match link {
+            BridgeLink::UnixSocket => {
+                let socket = run_dir.path().join("bridge.sock");
+                if socket.as_os_str().len() > 107 {
+                    return Err(LaunchError::SocketPath {
+                        path: socket.display().to_string(),
+                    });
+                }
+                format!("unixsock-stream/{}", socket.display())
+            }
+            BridgeLink::InsecureTcp => {
+                let port = free_loopback_port().map_err(LaunchError::NoPort)?;
+                format!("tcp/127.0.0.1:{port}")
+            }
+        };
+        let secret_file = run_dir.create_link_secret().map_err(LaunchError::Secret)?;
         Ok(Self {
             path,
-            endpoint: format!("tcp/127.0.0.1:{port}"),
+            endpoint,
+            link,
+            secret_file,
             run_flags: run_flags.to_vec(),
         })
     }
@@ -1017,12 +1076,17 @@ impl BridgeLaunch {
             side.as_str(),
             link,
             &self.endpoint,
+            "--secret-file",
+            &self.secret_file.display().to_string(),
             "--json",
-            "--",
         ]
         .iter()
         .map(|a| a.to_string())
         .collect();
+        if self.link == BridgeLink::InsecureTcp {
+            args.push("--insecure-tcp".into());
+        }
+        args.push("--".into());
         args.extend(self.run_flags.iter().cloned());
         args
     }

@@ -1,6 +1,7 @@
 //! The run directory of `etic run`: one private directory per run, under `$TMPDIR` with a random
-//! name and mode 0700, that holds the roles' journals, the plant's scenario file and the run's
-//! lock; removed when the launcher is done.
+//! name and mode 0700, that holds the roles' journals, the plant's scenario file, the run's
+//! lock and, across hosts, the bridges' link secret and socket; removed when the launcher is
+//! done.
 //!
 //! The lock (`run.lock`, mode 0600) holds the launcher's pid and the run id, and the launcher
 //! keeps an exclusive `flock` on it for as long as it lives. The kernel drops that lock when the
@@ -27,6 +28,8 @@ use std::path::{Path, PathBuf};
 const DIR_PREFIX: &str = "etic-";
 /// The lock file in a run directory, its marker as etic's.
 const LOCK_NAME: &str = "run.lock";
+/// The bridges' link secret in a run directory.
+const LINK_SECRET_NAME: &str = "link.secret";
 
 /// Why the run directory could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -119,6 +122,14 @@ impl RunDir {
             .mode(0o600)
             .open(&path)?
             .write_all(contents)?;
+        Ok(path)
+    }
+
+    /// Makes the run's link secret (`link.secret`, mode 0600), which the bridges of a run
+    /// across hosts prove they hold: a file of the directory only the run's user can enter.
+    pub fn create_link_secret(&self) -> Result<PathBuf, etic_common::secret::SecretError> {
+        let path = self.path().join(LINK_SECRET_NAME);
+        etic_common::secret::LinkSecret::create(&path)?;
         Ok(path)
     }
 }
@@ -289,6 +300,10 @@ mod tests {
             run.write_file("plant.toml", b"y").is_err(),
             "never overwritten"
         );
+        let secret = run.create_link_secret().unwrap();
+        assert_eq!(std::fs::metadata(&secret).unwrap().mode() & 0o777, 0o600);
+        assert!(etic_common::secret::LinkSecret::read(&secret).is_ok());
+        assert!(run.create_link_secret().is_err(), "one secret per run");
         drop(run);
         assert!(!path.exists());
     }

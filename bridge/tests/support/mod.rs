@@ -97,8 +97,45 @@ pub fn private_dir(name: &str) -> PathBuf {
     PathBuf::from(String::from_utf8(bytes).unwrap())
 }
 
+/// A fresh link secret, made by `etic-bridge secret` in a private directory of its own.
+pub fn secret_file(tag: &str) -> PathBuf {
+    let path = private_dir(&format!("{tag}-secret")).join("link.secret");
+    let out = bridge().arg("secret").arg(&path).output().unwrap();
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    path
+}
+
+/// The flags that give a bridge the link secret at `path`.
+pub fn secret_flags(path: &std::path::Path) -> Vec<String> {
+    vec!["--secret-file".into(), path.display().to_string()]
+}
+
+/// A Unix socket's endpoint in a private directory of its own, where only this user reaches it.
+pub fn unix_endpoint(tag: &str) -> String {
+    format!(
+        "unixsock-stream/{}",
+        private_dir(&format!("{tag}-link"))
+            .join("bridge.sock")
+            .display()
+    )
+}
+
+/// The flags that give a bridge a fresh link secret and allow plain TCP: the tests' links on
+/// 127.0.0.1 whose protocol is what they test.
+pub fn tcp_trust(tag: &str) -> Vec<String> {
+    let mut flags = secret_flags(&secret_file(tag));
+    flags.push("--insecure-tcp".into());
+    flags
+}
+
 /// `etic-bridge clock-serve` for `run_id` on a free port of 127.0.0.1 over `protocol` (`tcp`
-/// or `tls`, with `extra` flags), once it says it is up; and its endpoint.
+/// or `tls`, with `extra` flags: the link secret's among them), once it says it is up; and its
+/// endpoint.
 pub fn clock_server(run_id: &str, protocol: &str, extra: &[String]) -> (Child, String) {
     use std::io::BufRead;
     let endpoint = format!("{protocol}/127.0.0.1:{}", free_port());
@@ -110,9 +147,12 @@ pub fn clock_server(run_id: &str, protocol: &str, extra: &[String]) -> (Child, S
         .spawn()
         .unwrap();
     let mut line = String::new();
-    std::io::BufReader::new(server.stderr.as_mut().unwrap())
-        .read_line(&mut line)
-        .unwrap();
+    let mut reader = std::io::BufReader::new(server.stderr.as_mut().unwrap());
+    // Past the warning of a plain TCP link.
+    while line.is_empty() || line.contains("warning: --insecure-tcp") {
+        line.clear();
+        reader.read_line(&mut line).unwrap();
+    }
     assert!(line.contains("answering the clock probes"), "{line}");
     (server, endpoint)
 }
@@ -186,11 +226,11 @@ pub fn report_of(out: &Output) -> Value {
 pub fn check_the_network_and_the_classes(report: &Value, run_id: &str) {
     let network = &report["network"];
     assert_eq!(network["transport"], "zenoh", "{network}");
+    // A Unix socket in the run's private directory, or plain TCP on 127.0.0.1 when asked for.
+    let endpoint = network["endpoint"].as_str().unwrap();
     assert!(
-        network["endpoint"]
-            .as_str()
-            .unwrap()
-            .starts_with("tcp/127.0.0.1:"),
+        endpoint.starts_with("unixsock-stream//") && endpoint.ends_with("/bridge.sock")
+            || endpoint.starts_with("tcp/127.0.0.1:"),
         "{network}"
     );
     let bridges = network["bridges"].as_array().unwrap();

@@ -46,6 +46,11 @@ pub struct RunCommandArgs {
     /// report's plant figures are then the trigger's reading of its samples.
     #[arg(long, value_name = "COMMAND")]
     plant_cmd: Option<String>,
+    /// With --hosts: let the bridges meet on plain TCP on a port of 127.0.0.1, which every local
+    /// user can reach (only the run's link secret keeps them out), in place of a Unix socket in
+    /// the run's private directory: to measure the loop across a TCP stack.
+    #[arg(long)]
+    insecure_tcp: bool,
     /// No live status line on stderr (it is shown only when stderr is a terminal).
     #[arg(long, short)]
     quiet: bool,
@@ -69,7 +74,22 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     if settings.hosts {
         refuse_what_two_hosts_cannot_do(&args)?;
+    } else if args.insecure_tcp {
+        return Err(CliError::Usage(
+            "--insecure-tcp without --hosts: it chooses the bridges' link, and only a run across \
+             hosts has bridges; add --hosts or leave it out"
+                .into(),
+        ));
     }
+    let bridge_link = if args.insecure_tcp {
+        eprintln!(
+            "etic: warning: --insecure-tcp: the bridges meet on plain TCP on 127.0.0.1, which \
+             every local user can connect to and read; only the run's link secret keeps them out"
+        );
+        crate::launch::BridgeLink::InsecureTcp
+    } else {
+        crate::launch::BridgeLink::UnixSocket
+    };
     if let Some(path) = &args.report {
         check_output_path("report", path, &["json"])?;
     }
@@ -96,6 +116,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         args.histograms.as_deref(),
         args.record.as_deref(),
         args.plant_cmd.as_deref(),
+        bridge_link,
         &mut |s| status.update(|| crate::progress::run_status(s, horizon, tau, tau_max)),
     )?;
     status.finish();
