@@ -92,7 +92,18 @@ pub enum HandshakeError {
         /// The run.
         run_id: String,
     },
-    /// No proof came in time.
+    /// No bridge of the run connected in time.
+    #[error(
+        "no bridge of run {run_id} connected within {waited_s} s (a bridge without this run's \
+         secret gets no link: give both the same --secret-file)"
+    )]
+    NoPeer {
+        /// The run.
+        run_id: String,
+        /// How long was waited [s].
+        waited_s: f64,
+    },
+    /// No proof came in time from the bridge connected.
     #[error(
         "the other host's bridge did not prove within {waited_s} s that it belongs to run {run_id}"
     )]
@@ -139,6 +150,7 @@ fn key(run_id: &str, what: &str, side: HostSide) -> String {
 
 /// One side of the handshake on a session: its hello and proofs out, the other's in.
 pub struct Handshake<'a> {
+    session: &'a zenoh::Session,
     party: Party,
     secret: &'a LinkSecret,
     nonce: [u8; NONCE_BYTES],
@@ -163,6 +175,7 @@ impl<'a> Handshake<'a> {
             proofs_out: publisher(session, key(run, "proof", me)).map_err(zenoh_error)?,
             hellos_in: subscriber(session, key(run, "hello", other), 64).map_err(zenoh_error)?,
             proofs_in: subscriber(session, key(run, "proof", other), 64).map_err(zenoh_error)?,
+            session,
             party,
             secret,
             nonce,
@@ -298,9 +311,12 @@ impl<'a> Handshake<'a> {
                 return Ok(());
             }
             if Instant::now() > give_up {
-                return Err(HandshakeError::NoProof {
-                    run_id: self.party.run_id.clone(),
-                    waited_s: PROOF_TIMEOUT.as_secs_f64(),
+                let (run_id, waited_s) = (self.party.run_id.clone(), PROOF_TIMEOUT.as_secs_f64());
+                let connected = self.session.info().peers_zid().wait().next().is_some();
+                return Err(if connected {
+                    HandshakeError::NoProof { run_id, waited_s }
+                } else {
+                    HandshakeError::NoPeer { run_id, waited_s }
                 });
             }
         }
