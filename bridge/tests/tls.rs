@@ -12,8 +12,8 @@ use std::time::Duration;
 
 mod support;
 use support::{
-    bridge, clock_server, free_port, private_dir, refused_in_one_line, secret_file, secret_flags,
-    tcp_trust, wait_with_timeout,
+    bridge, clock_server, free_port, main_binary, private_dir, refused_in_one_line, secret_file,
+    secret_flags, spawn, tcp_trust, wait_with_timeout,
 };
 
 fn openssl(dir: &Path, args: &[&str]) {
@@ -183,6 +183,70 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
     );
     assert!(!stderr.contains("clock probes"), "{stderr}");
     assert!(out.stdout.is_empty());
+    stop(server);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+/// A control host whose certificate another authority signed, its trigger and actuator run
+/// by hand as on a real host: the bridge names the refused TLS handshake (exit 3), the trigger
+/// gives up on the plant it never heard of (exit 3), and the actuator, whose trigger failed,
+/// ends as a failure too (exit 3), not "completed": a run that never linked is no success on
+/// the control host.
+#[test]
+fn a_control_host_that_never_linked_ends_every_process_with_exit_3() {
+    let dir = private_dir("tls-nolink");
+    authority(&dir, "ca");
+    authority(&dir, "rogue");
+    host(&dir, "ca", "plant");
+    host(&dir, "rogue", "intruder");
+    let run_id = format!("ttlsnolink{}", std::process::id());
+    let secret = secret_flags(&secret_file("tlsnolink"));
+    let mut plant_flags = tls_flags(&dir, "ca", "plant");
+    plant_flags.extend(secret.iter().cloned());
+    let (server, endpoint) = clock_server(&run_id, "tls", &plant_flags);
+    let run = ["--run-id", &run_id, "--stall-timeout", "1"];
+    let mut control = bridge();
+    control
+        .args([
+            "run",
+            "--side",
+            "control",
+            "--host",
+            "b",
+            "--connect",
+            &endpoint,
+        ])
+        .args(tls_flags(&dir, "ca", "intruder"))
+        .args(&secret)
+        .args(["--json", "--"])
+        .args(run);
+    let role = |name: &str| {
+        let mut c = Command::new(main_binary(name));
+        c.args(run).args(["--host", "b", "--json"]);
+        spawn(c)
+    };
+    let children = [
+        ("control bridge", spawn(control)),
+        ("trigger", role("trigger")),
+        ("actuator", role("actuator")),
+    ];
+    for (name, child) in children {
+        let out = wait_with_timeout(child, Duration::from_secs(90));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(3), "{name}: {stderr}");
+        match name {
+            "control bridge" => assert!(
+                stderr.contains("the TLS handshake failed or was refused"),
+                "{stderr}"
+            ),
+            "actuator" => {
+                let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+                assert_ne!(report["status"]["kind"], "completed", "{report}");
+                assert!(stderr.contains("trigger"), "{stderr}");
+            }
+            _ => {}
+        }
+    }
     stop(server);
     std::fs::remove_dir_all(&dir).unwrap();
 }

@@ -48,12 +48,44 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     segments: crate::sampled::SampleSegments<N>,
     /// What the run's samples can hold.
     limits: RunLimits,
+    /// The loop failed (a silent plant, a protocol error): no end marker goes out.
+    failed: bool,
 }
 
 /// Samples kept to compare a later copy with: the other plant's copy comes within a few steps.
 const RECENT_SAMPLES: usize = 64;
 
 impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
+    /// Says the snapshots have ended (after those a delay fault still holds), and gives the
+    /// actuators the time to read it: they end their run on it.
+    fn send_end_marker(&mut self) {
+        let mut end = ControllerSnapshot::new::<N>(
+            0,
+            0.0,
+            f64::INFINITY,
+            &etic_model::State::<N>::zeros(),
+            &etic_model::State::<N>::zeros(),
+        );
+        end.flags = SNAPSHOT_END;
+        // Delayed snapshots still on their way go out first; the end marker is never faulted.
+        while let Some(r) = self.snapshots.next_release() {
+            etic_common::ipc::clock::sleep_until_ns(r);
+            if self
+                .snapshots
+                .flush(|s| s.send_ns = monotonic_ns())
+                .is_err()
+            {
+                break;
+            }
+        }
+        end.send_ns = monotonic_ns();
+        if self.snapshots.outbox().send(end).is_ok() {
+            self.snapshots
+                .outbox()
+                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
+        }
+    }
+
     /// Whether `sample` is the first copy of its step (always, with one plant); a later copy is
     /// compared with the first and dropped.
     ///
@@ -384,6 +416,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             recent: std::collections::VecDeque::new(),
             segments: crate::sampled::SampleSegments::new(),
             limits: RunLimits::of(ctx, N),
+            failed: false,
         };
         if ctx.journal.as_ref().is_some_and(|j| j.resume) {
             lp.resume_from(&earlier)?;
@@ -452,31 +485,13 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         }
     }
 
+    fn loop_failed(&mut self) {
+        self.failed = true;
+    }
+
     fn finish(&mut self) -> Finished<TriggerPart> {
-        let mut end = ControllerSnapshot::new::<N>(
-            0,
-            0.0,
-            f64::INFINITY,
-            &etic_model::State::<N>::zeros(),
-            &etic_model::State::<N>::zeros(),
-        );
-        end.flags = SNAPSHOT_END;
-        // Delayed snapshots still on their way go out first; the end marker is never faulted.
-        while let Some(r) = self.snapshots.next_release() {
-            etic_common::ipc::clock::sleep_until_ns(r);
-            if self
-                .snapshots
-                .flush(|s| s.send_ns = monotonic_ns())
-                .is_err()
-            {
-                break;
-            }
-        }
-        end.send_ns = monotonic_ns();
-        if self.snapshots.outbox().send(end).is_ok() {
-            self.snapshots
-                .outbox()
-                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
+        if !self.failed {
+            self.send_end_marker();
         }
         self.part.rule_samples = self.rule.samples_examined();
         self.part.snapshots_discarded = self.snapshots.outbox().discarded();

@@ -38,6 +38,11 @@ pub trait RoleProcess<'a, S: LoopService>: Sized {
     /// Runs the loop until the run ends, a stop is requested, or it fails.
     fn run(&mut self) -> Result<ProcessStatus, RoleError>;
 
+    /// Told, before [`RoleProcess::finish`], that the loop failed: a role whose end marker tells
+    /// its peers that the run ended leaves it out, so that they do not take a failed run for a
+    /// completed one.
+    fn loop_failed(&mut self) {}
+
     /// Winds down after the loop however it ended (end markers out, peers given the time to read
     /// them), and gives what goes into the report. Takes `&mut self`: the ports stay open until
     /// the janitor has stopped.
@@ -84,6 +89,9 @@ pub fn run_role<'a, S: LoopService, R: RoleProcess<'a, S>>(
     // Declared after the role, so it stops before the role's ports close.
     let _janitor = Janitor::start::<S>(ctx);
     let outcome = role.run();
+    if outcome.is_err() {
+        role.loop_failed();
+    }
     let error = report
         .settle(outcome)
         .and_then(|e| the_stops_doing(&mut report, e));

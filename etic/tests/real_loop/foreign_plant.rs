@@ -192,8 +192,8 @@ fn beside_a_bad_plant(mode: &str) -> (Option<i32>, String) {
         .spawn()
         .unwrap();
     let out = wait_with_timeout(trigger, Duration::from_secs(30));
-    // The actuator ends with the trigger (how is its own business: a trigger that failed sends
-    // its end marker on the way out).
+    // The actuator ends after the trigger: a trigger that failed sends no end marker, so the
+    // actuator gives up on it after the stall timeout, a failure too.
     wait_with_timeout(actuator, Duration::from_secs(30));
     // The bad plant goes once its peers are gone, or, silent, when it is told to.
     end_bad_plant(plant, &id, mode == "silence");
