@@ -42,8 +42,8 @@ pub struct Args {
     #[arg(long, default_value = "off", value_name = "off,on")]
     realtime: String,
     /// How the plant's host and the control host meet, comma separated: shm (one iceoryx2
-    /// domain, the plain loop), zenoh (`etic run --hosts`: two domains bridged over Zenoh on
-    /// 127.0.0.1, the plant alone on its host; needs etic-bridge built beside etic-bench),
+    /// domain, the plain loop), zenoh (`etic run --hosts`: two domains bridged over Zenoh on a
+    /// Unix socket, the plant alone on its host; needs etic-bridge built beside etic-bench),
     /// zenoh:plant-actuator or zenoh:plant-trigger (`--split`: that role beside the plant); one
     /// run of each per speed, replica count and scheduling, alternated.
     #[arg(long, default_value = "shm", value_name = "shm,zenoh")]

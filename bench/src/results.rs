@@ -697,7 +697,7 @@ fn network_section(out: &mut String, l: &Value) {
     let _ = writeln!(
         out,
         "The real loop at each speed over shared memory (shm) and across two host domains of this \
-         machine bridged over Zenoh on 127.0.0.1 (`etic run --hosts`: zenoh, the plant alone on its \
+         machine bridged over Zenoh on a Unix socket (`etic run --hosts`: zenoh, the plant alone on its \
          host; zenoh:plant-actuator, the actuator beside it and the trigger alone across, with \
          `--split plant-actuator`), with one replica of the trigger and the actuator and with two \
          (and the plant's shadow; the two of a role on the two CPUs), alternated, each until at least {} impulses. Violations are late or lost impulses; `uncertain` are on time by less \

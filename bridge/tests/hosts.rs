@@ -585,6 +585,16 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
             assert!(out.stdout.is_empty(), "{args:?}");
         }
     }
+    // The bridges' link is chosen only for a run that has bridges.
+    let out = etic(&["run", "--insecure-tcp", "--horizon", "1"])
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("--insecure-tcp without --hosts") && stderr.trim().lines().count() == 1,
+        "{stderr}"
+    );
     // The fault's process is refused before its time: at speed 10 a kill at 1 of a horizon of
     // 2 is also too close to the horizon for a restart, which is not what is wrong with it.
     let out = etic(&[

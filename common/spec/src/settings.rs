@@ -155,7 +155,8 @@ pub struct RunArgs {
     pub realtime: Option<bool>,
     /// Play two hosts on this machine: the plant in one iceoryx2 domain, the trigger and the
     /// actuator in another that sees none of its shared memory, the channels carried between
-    /// them by two `etic-bridge` processes over Zenoh (TCP on 127.0.0.1, no scouting). The
+    /// them by two `etic-bridge` processes over Zenoh (a Unix socket in the run's private
+    /// directory, or TCP on 127.0.0.1 with `etic run --insecure-tcp`; no scouting). The
     /// report adds the clocks' offset, its uncertainty and each network hop, and an impulse is
     /// certified on time only by more than the clock uncertainty. Needs etic-bridge built (see
     /// the README) [default: false; `--hosts` alone means true].
