@@ -349,6 +349,77 @@ mod tests {
         assert_ne!(a, mac(&LinkSecret::fresh().unwrap(), &[b"ab", b"c"]));
     }
 
+    /// Two sessions of run `run_id` on a Unix socket of a private directory, the plant's
+    /// listening, each with its secret.
+    fn two_sessions(
+        run_id: &str,
+        secrets: [&LinkSecret; 2],
+    ) -> (tempfile::TempDir, zenoh::Session, zenoh::Session) {
+        use crate::link::{open, Endpoint, Side};
+        let dir = tempfile::tempdir().unwrap();
+        let endpoint = Endpoint::Unix(dir.path().join("s.sock"));
+        let plant = open(&Side::Listen(endpoint.clone()), None, secrets[0], run_id).unwrap();
+        let control = open(&Side::Connect(endpoint), None, secrets[1], run_id).unwrap();
+        (dir, plant, control)
+    }
+
+    fn party(side: HostSide, fingerprint: &str) -> Party {
+        Party {
+            side,
+            run_id: "thandshake".into(),
+            fingerprint: fingerprint.into(),
+            summary: format!("etm1: {fingerprint}"),
+        }
+    }
+
+    /// Each side's outcome of the handshake, both run at once; each answers the other's hellos
+    /// until both are done.
+    fn both_prove(
+        sessions: (&zenoh::Session, &zenoh::Session),
+        fingerprints: [&str; 2],
+        secret: &LinkSecret,
+    ) -> [Result<(), HandshakeError>; 2] {
+        use std::sync::atomic::{AtomicUsize, Ordering};
+        let done = AtomicUsize::new(0);
+        let sides = [
+            (sessions.0, HostSide::Plant, fingerprints[0]),
+            (sessions.1, HostSide::Control, fingerprints[1]),
+        ];
+        std::thread::scope(|scope| {
+            let runs: Vec<_> = sides
+                .into_iter()
+                .map(|(session, side, fingerprint)| {
+                    let done = &done;
+                    scope.spawn(move || {
+                        let h = Handshake::new(session, party(side, fingerprint), secret)?;
+                        let proved = h.prove();
+                        done.fetch_add(1, Ordering::Relaxed);
+                        h.answer_until(&|| done.load(Ordering::Relaxed) == 2)?;
+                        proved
+                    })
+                })
+                .collect();
+            let mut out = runs.into_iter().map(|r| r.join().unwrap());
+            [out.next().unwrap(), out.next().unwrap()]
+        })
+    }
+
+    #[test]
+    fn two_bridges_of_one_run_prove_themselves_and_another_spec_is_refused_by_both() {
+        let secret = LinkSecret::fresh().unwrap();
+        let (_dir, plant, control) = two_sessions("thandshake", [&secret, &secret]);
+        let [a, b] = both_prove((&plant, &control), ["spec-1", "spec-1"], &secret);
+        assert!(a.is_ok() && b.is_ok(), "{a:?} {b:?}");
+        let (_dir, plant, control) = two_sessions("thandshake", [&secret, &secret]);
+        for refused in both_prove((&plant, &control), ["spec-1", "spec-2"], &secret) {
+            let said = refused.unwrap_err().to_string();
+            assert!(
+                said.contains("etm1: spec-1 [spec-1]") && said.contains("etm1: spec-2 [spec-2]"),
+                "{said}"
+            );
+        }
+    }
+
     #[test]
     fn nonces_go_over_as_hex_and_back() {
         let nonce = [7u8; NONCE_BYTES];
