@@ -275,11 +275,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // bridge of normal priority then waits out their slices before it can carry the
             // impulse (measured: 1.3 ms at p50 from the actuator's send to the plant's host).
             etic_common::ipc::clock::favour_this_process();
+            // The link first: a bridge that gets none touches nothing of the host's domain.
+            let session = open(&link, &ctx.settings.run_id.to_string())?;
             // A peer killed outright leaves its ports behind until someone removes them: only
             // then does its count drop, which is how the bridge sees it gone.
             let janitor =
                 etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
-            let session = open(&link, &ctx.settings.run_id.to_string())?;
             eprintln!(
                 "etic-bridge: carrying run {} on the {} host, {}",
                 ctx.settings.run_id,
