@@ -585,6 +585,23 @@ fn what_two_hosts_cannot_do_is_refused_in_one_line() {
             assert!(out.stdout.is_empty(), "{args:?}");
         }
     }
+    // A run directory too deep for the bridges' Unix socket (a socket's path holds 107
+    // bytes) is named, with what to do, before any process starts; nothing is left in it.
+    let deep = private_dir("hosts-deep").join("d".repeat(100));
+    std::fs::create_dir(&deep).unwrap();
+    let out = etic(&["run", "--hosts", "--horizon", "1"])
+        .env("TMPDIR", &deep)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("is longer than a Unix socket's 107 bytes: set TMPDIR to a shorter")
+            && stderr.trim().lines().count() == 1,
+        "{stderr}"
+    );
+    assert_eq!(std::fs::read_dir(&deep).unwrap().count(), 0, "left behind");
+    std::fs::remove_dir_all(deep.parent().unwrap()).unwrap();
     // The bridges' link is chosen only for a run that has bridges.
     let out = etic(&["run", "--insecure-tcp", "--horizon", "1"])
         .output()
