@@ -145,8 +145,8 @@ fn link_of(args: &SideArgs, tls: &TlsArgs, trust: &TrustArgs) -> Result<LinkChoi
     match (endpoint.is_plain_tcp(), trust.insecure_tcp) {
         (true, false) => {
             return Err(BadInput(format!(
-                "{endpoint}: plain TCP is neither encrypted nor authenticated, anyone on the \
-                 network path reads the run; use tls/IP:PORT with --tls-ca, --tls-cert and \
+                "{endpoint}: plain TCP is neither encrypted nor authenticated (anyone on the \
+                 network path can read the run); use tls/IP:PORT with --tls-ca, --tls-cert and \
                  --tls-key, unixsock-stream/PATH on one machine, or --insecure-tcp to take that risk"
             )))
         }
