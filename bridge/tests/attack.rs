@@ -148,8 +148,12 @@ fn second_users_secret() -> PathBuf {
 /// The attacker's control host's bridge against `endpoint` of run `run_id`, as the second user,
 /// with its own secret and its own trigger's spec.
 fn attackers_bridge(endpoint: &str, run_id: &str, extra: &[&str]) -> Child {
+    use std::os::fd::AsRawFd;
     let secret = second_users_secret();
-    let mut command = bridge();
+    // Run by its open file, which the second user may execute wherever the build lies (a
+    // checkout in a private directory it could not search).
+    let binary = std::fs::File::open(env!("CARGO_BIN_EXE_etic-bridge")).unwrap();
+    let mut command = Command::new(format!("/proc/self/fd/{}", binary.as_raw_fd()));
     command
         .args(["run", "--side", "control", "--host", "attacker"])
         .args(["--connect", endpoint])
@@ -158,7 +162,9 @@ fn attackers_bridge(endpoint: &str, run_id: &str, extra: &[&str]) -> Child {
         .args(extra)
         .args(["--json", "--", "--run-id", run_id, "--tau", "0.001"])
         .current_dir("/");
-    spawn(as_second_user(command))
+    let child = spawn(as_second_user(command));
+    drop(binary);
+    child
 }
 
 /// Root's `etic run --hosts` of `run_id` (with `extra` flags): 16 s of wall time, past the
