@@ -713,12 +713,9 @@ impl Host<'_> {
 }
 
 /// Carries the run on the plant's host until its processes have finished: answers the other
-/// host's clock probes, waits for it to say its processes
-/// are there, then stands in for them.
-pub fn run_plant_side(
-    session: &zenoh::Session,
-    ctx: &RunContext,
-) -> Result<BridgeReport, BridgeError> {
+/// host's clock probes, waits for it to say its processes are there, then stands in for them.
+/// Only after the handshake ([`carry`]).
+fn run_plant_side(session: &zenoh::Session, ctx: &RunContext) -> Result<BridgeReport, BridgeError> {
     let run_id = ctx.settings.run_id.to_string();
     let finished = AtomicBool::new(false);
     let ready = subscriber(session, key(ctx, "ready"))?;
@@ -749,8 +746,8 @@ pub fn run_plant_side(
 
 /// Carries the run on the control host: measures the plant host's clock, stands in for the
 /// plant's host's processes once its own are there, and says so to the other host, until every
-/// channel that crosses has ended.
-pub fn run_control_side(
+/// channel that crosses has ended. Only after the handshake ([`carry`]).
+fn run_control_side(
     session: &zenoh::Session,
     ctx: &RunContext,
 ) -> Result<BridgeReport, BridgeError> {
