@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 mod support;
 use support::{
     bridge, check_the_network_and_the_classes, etic, report_of, secret_file, spawn, unix_endpoint,
-    wait_with_timeout,
+    wait_with_timeout, Kept,
 };
 
 /// The second user's uid (and gid): `nobody`.
@@ -130,7 +130,7 @@ fn value_of<'a>(args: &'a [String], flag: &str) -> &'a str {
 
 /// A link secret of the second user's own: a file of its own, mode 0600, in a directory of its
 /// own.
-fn second_users_secret() -> PathBuf {
+fn second_users_secret() -> Kept<PathBuf> {
     let path = secret_file("attacker");
     let owned = |p: &Path| {
         let c = std::ffi::CString::new(p.as_os_str().as_encoded_bytes()).unwrap();
@@ -146,8 +146,8 @@ fn second_users_secret() -> PathBuf {
 }
 
 /// The attacker's control host's bridge against `endpoint` of run `run_id`, as the second user,
-/// with its own secret and its own trigger's spec.
-fn attackers_bridge(endpoint: &str, run_id: &str, extra: &[&str]) -> Child {
+/// with its own secret (kept until it has ended) and its own trigger's spec.
+fn attackers_bridge(endpoint: &str, run_id: &str, extra: &[&str]) -> (Child, Kept<PathBuf>) {
     use std::os::fd::AsRawFd;
     let secret = second_users_secret();
     // Run by its open file, which the second user may execute wherever the build lies (a
@@ -158,13 +158,13 @@ fn attackers_bridge(endpoint: &str, run_id: &str, extra: &[&str]) -> Child {
         .args(["run", "--side", "control", "--host", "attacker"])
         .args(["--connect", endpoint])
         .arg("--secret-file")
-        .arg(&secret)
+        .arg(&*secret)
         .args(extra)
         .args(["--json", "--", "--run-id", run_id, "--tau", "0.001"])
         .current_dir("/");
     let child = spawn(as_second_user(command));
     drop(binary);
-    child
+    (child, secret)
 }
 
 /// Root's `etic run --hosts` of `run_id` (with `extra` flags): 16 s of wall time, past the
@@ -237,7 +237,7 @@ fn a_second_user_cannot_reach_the_plant_of_roots_run_on_its_unix_socket() {
         std::thread::sleep(Duration::from_millis(20));
     }
     assert_eq!(second_user_connects_to(&socket), libc::EACCES);
-    let attacker = attackers_bridge(&endpoint, &run_id, &[]);
+    let (attacker, _its_secret) = attackers_bridge(&endpoint, &run_id, &[]);
     let attacked = wait_with_timeout(attacker, Duration::from_secs(60));
     check_the_attacker_got_nothing(&attacked, &endpoint);
     let out = wait_with_timeout(run, Duration::from_secs(120));
@@ -257,7 +257,7 @@ fn over_insecure_tcp_a_second_users_bridge_without_the_secret_is_refused() {
     let args = plant_bridge_args(&run_id);
     let endpoint = value_of(&args, "--listen").to_string();
     assert!(endpoint.starts_with("tcp/127.0.0.1:"), "{endpoint}");
-    let attacker = attackers_bridge(&endpoint, &run_id, &["--insecure-tcp"]);
+    let (attacker, _its_secret) = attackers_bridge(&endpoint, &run_id, &["--insecure-tcp"]);
     let attacked = wait_with_timeout(attacker, Duration::from_secs(60));
     check_the_attacker_got_nothing(&attacked, &endpoint);
     let out = wait_with_timeout(run, Duration::from_secs(120));
@@ -280,7 +280,7 @@ fn a_bridge_with_the_secret_but_another_spec_is_refused_naming_both() {
         let mut c = bridge();
         c.args(["run", "--side", side, "--host", side, link, &endpoint])
             .arg("--secret-file")
-            .arg(&secret)
+            .arg(&*secret)
             .args(["--json", "--", "--run-id", &run_id, "--tau", tau]);
         spawn(c)
     };

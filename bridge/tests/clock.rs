@@ -34,7 +34,7 @@ fn two_bridges_on_loopback_bound_a_zero_offset_and_time_each_way() {
     let out = wait_with_timeout(
         bridge()
             .args(["clock", "--run-id", &run_id, "--connect", &endpoint])
-            .args(&trust)
+            .args(trust.iter())
             .args(["--rounds", "100", "--interval-ms", "0.5", "--json"])
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
@@ -164,7 +164,7 @@ fn bad_input_is_one_line_and_exit_2_and_no_link_is_exit_3() {
     let stderr = serve(&["--insecure-tcp"]);
     assert!(stderr.contains("--secret-file"), "{stderr}");
     let exposed = secret.with_file_name("exposed.secret");
-    std::fs::copy(&secret, &exposed).unwrap();
+    std::fs::copy(&*secret, &exposed).unwrap();
     let readable: std::fs::Permissions = std::os::unix::fs::PermissionsExt::from_mode(0o644);
     std::fs::set_permissions(&exposed, readable).unwrap();
     let stderr = serve(&[
@@ -220,7 +220,8 @@ fn bad_input_is_one_line_and_exit_2_and_no_link_is_exit_3() {
         "tcp",
         &trust_strings,
     );
-    let mut other_secret = secret_flags(&secret_file("clockother"));
+    let other_kept = secret_file("clockother");
+    let mut other_secret = secret_flags(&other_kept);
     other_secret.push("--insecure-tcp".into());
     for (run_id, flags) in [("tnobody", &trust_strings), ("tother", &other_secret)] {
         let run_id = if run_id == "tother" {

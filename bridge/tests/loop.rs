@@ -21,7 +21,8 @@ fn role(name: &str) -> Command {
 fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_on_time() {
     let run_id = format!("tbridge{}", std::process::id());
     let endpoint = unix_endpoint("loop");
-    let secret = secret_file("loop").display().to_string();
+    let secret_kept = secret_file("loop");
+    let secret = secret_kept.display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -39,7 +40,7 @@ fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_
             "--host",
             host,
             link,
-            &endpoint,
+            &*endpoint,
             "--secret-file",
             &secret,
             "--json",
@@ -113,7 +114,8 @@ fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
     use std::io::{BufRead, BufReader};
     let run_id = format!("tbleft{}", std::process::id());
     let endpoint = unix_endpoint("loop");
-    let secret = secret_file("loop").display().to_string();
+    let secret_kept = secret_file("loop");
+    let secret = secret_kept.display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -131,7 +133,7 @@ fn a_plant_that_leaves_mid_run_ends_both_bridges_naming_who_left() {
             "--host",
             host,
             link,
-            &endpoint,
+            &*endpoint,
             "--secret-file",
             &secret,
             "--",
@@ -195,7 +197,8 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
     use std::io::{BufRead, BufReader};
     let run_id = format!("tbagain{}", std::process::id());
     let endpoint = unix_endpoint("loop");
-    let secret = secret_file("loop").display().to_string();
+    let secret_kept = secret_file("loop");
+    let secret = secret_kept.display().to_string();
     let run = [
         "--run-id",
         run_id.as_str(),
@@ -213,7 +216,7 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
             "--host",
             host,
             link,
-            &endpoint,
+            &*endpoint,
             "--secret-file",
             &secret,
             "--json",

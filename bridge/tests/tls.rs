@@ -140,7 +140,8 @@ fn over_tls_the_hosts_one_authority_signed_exchange_and_another_is_refused() {
         host(&dir, ca, name);
     }
     let run_id = format!("ttls{}", std::process::id());
-    let secret = secret_flags(&secret_file("tls"));
+    let secret_kept = secret_file("tls");
+    let secret = secret_flags(&secret_kept);
     let with_secret = |mut flags: Vec<String>| {
         flags.extend(secret.iter().cloned());
         flags
@@ -200,7 +201,8 @@ fn a_control_host_that_never_linked_ends_every_process_with_exit_3() {
     host(&dir, "ca", "plant");
     host(&dir, "rogue", "intruder");
     let run_id = format!("ttlsnolink{}", std::process::id());
-    let secret = secret_flags(&secret_file("tlsnolink"));
+    let secret_kept = secret_file("tlsnolink");
+    let secret = secret_flags(&secret_kept);
     let mut plant_flags = tls_flags(&dir, "ca", "plant");
     plant_flags.extend(secret.iter().cloned());
     let (server, endpoint) = clock_server(&run_id, "tls", &plant_flags);

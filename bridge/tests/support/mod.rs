@@ -97,9 +97,37 @@ pub fn private_dir(name: &str) -> PathBuf {
     PathBuf::from(String::from_utf8(bytes).unwrap())
 }
 
+/// A value that lives in a private directory of the test's (mode 0700), removed with it when
+/// the value goes: bind it for as long as a process may use it.
+pub struct Kept<T> {
+    value: T,
+    _dir: tempfile::TempDir,
+}
+
+impl<T> std::ops::Deref for Kept<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.value
+    }
+}
+
+/// A private directory of the test's, removed when it goes.
+fn kept_dir(tag: &str) -> tempfile::TempDir {
+    use std::os::unix::fs::PermissionsExt;
+    let private = std::fs::Permissions::from_mode(0o700);
+    let dir = tempfile::Builder::new()
+        .prefix(&format!("etic-{tag}-"))
+        .permissions(private.clone())
+        .tempdir()
+        .unwrap();
+    std::fs::set_permissions(dir.path(), private).unwrap();
+    dir
+}
+
 /// A fresh link secret, made by `etic-bridge secret` in a private directory of its own.
-pub fn secret_file(tag: &str) -> PathBuf {
-    let path = private_dir(&format!("{tag}-secret")).join("link.secret");
+pub fn secret_file(tag: &str) -> Kept<PathBuf> {
+    let dir = kept_dir(&format!("{tag}-secret"));
+    let path = dir.path().join("link.secret");
     let out = bridge().arg("secret").arg(&path).output().unwrap();
     assert_eq!(
         out.status.code(),
@@ -107,7 +135,10 @@ pub fn secret_file(tag: &str) -> PathBuf {
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
-    path
+    Kept {
+        value: path,
+        _dir: dir,
+    }
 }
 
 /// The flags that give a bridge the link secret at `path`.
@@ -116,21 +147,27 @@ pub fn secret_flags(path: &std::path::Path) -> Vec<String> {
 }
 
 /// A Unix socket's endpoint in a private directory of its own, where only this user reaches it.
-pub fn unix_endpoint(tag: &str) -> String {
-    format!(
-        "unixsock-stream/{}",
-        private_dir(&format!("{tag}-link"))
-            .join("bridge.sock")
-            .display()
-    )
+pub fn unix_endpoint(tag: &str) -> Kept<String> {
+    let dir = kept_dir(&format!("{tag}-link"));
+    Kept {
+        value: format!(
+            "unixsock-stream/{}",
+            dir.path().join("bridge.sock").display()
+        ),
+        _dir: dir,
+    }
 }
 
 /// The flags that give a bridge a fresh link secret and allow plain TCP: the tests' links on
 /// 127.0.0.1 whose protocol is what they test.
-pub fn tcp_trust(tag: &str) -> Vec<String> {
-    let mut flags = secret_flags(&secret_file(tag));
+pub fn tcp_trust(tag: &str) -> Kept<Vec<String>> {
+    let secret = secret_file(tag);
+    let mut flags = secret_flags(&secret);
     flags.push("--insecure-tcp".into());
-    flags
+    Kept {
+        value: flags,
+        _dir: secret._dir,
+    }
 }
 
 /// `etic-bridge clock-serve` for `run_id` on a free port of 127.0.0.1 over `protocol` (`tcp`
