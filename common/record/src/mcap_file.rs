@@ -9,7 +9,7 @@
 //! streams the file, holds one record at a time (at most [`MAX_RECORD_BYTES`]), and parses only
 //! the records a recording's reader needs, each field against the bytes that are there.
 
-use crate::read::ReadError;
+use crate::read_error::ReadError;
 use std::collections::BTreeMap;
 use std::io::{BufReader, Read, Seek};
 use std::path::Path;
@@ -22,11 +22,7 @@ pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 /// hostile file, refused before anything is allocated for it.
 pub const MAX_RECORD_BYTES: u64 = 256 << 20;
 
-/// The most a recording's records may come to [bytes], decompressed: what is read of them is held
-/// in memory to be replayed. etic writes some 0.6 KB a sample of a 3-D plant, so this is millions
-/// of samples; a larger file, or chunks that decompress to more (a few KB of zstd can declare
-/// gigabytes), is refused before it is read or decompressed.
-pub const MAX_RECORDING_BYTES: u64 = 4 << 30;
+pub use crate::format::MAX_RECORDING_BYTES;
 
 /// The records a recording's reader uses; the rest (schemas, indexes, statistics, the summary)
 /// are skipped.

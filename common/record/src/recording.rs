@@ -30,8 +30,7 @@ use std::sync::Arc;
 use std::thread::JoinHandle;
 use std::time::Duration;
 
-/// The recording format's version, in the file's `etic` metadata: a reader refuses other ones.
-pub const FORMAT_VERSION: &str = "1";
+pub use crate::format::FORMAT_VERSION;
 
 /// The longest a message waits in the writer before its chunk is closed and on disk.
 pub const CHUNK_PERIOD: Duration = Duration::from_millis(250);
