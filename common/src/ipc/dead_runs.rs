@@ -178,7 +178,16 @@ fn remove_quiet_orphans(domain: &Config, prefix: &str) -> u64 {
                     .is_ok_and(|age| age >= QUIET_FOR)
             })
     };
-    if files.is_empty() || !files.iter().all(quiet) {
+    // /dev/shm is every root's and every user's: a domain none of whose names is under this
+    // root may be a live run of another root (ETIC_IPC_ROOT, another XDG_RUNTIME_DIR), whose
+    // segments do not change their times when written through their mappings. Only a lone
+    // counter segment, which iceoryx2 leaves after the rest of a run is gone, is taken for such
+    // a domain's.
+    let under_root = files.iter().any(|f| !f.starts_with(SHM_DIR));
+    let only_counter = files
+        .iter()
+        .all(|f| f.to_string_lossy().ends_with(".global_mgmt"));
+    if files.is_empty() || !(under_root || only_counter) || !files.iter().all(quiet) {
         return 0;
     }
     let node_dir = PathBuf::from(domain.global.node_dir().as_str());
@@ -209,10 +218,15 @@ fn remove_quiet_orphans(domain: &Config, prefix: &str) -> u64 {
 /// The files of the domain of `prefix` in /dev/shm and under iceoryx2's root: in the root
 /// itself, its service and node directories and each node's directory.
 fn files_of(domain: &Config, prefix: &str) -> Vec<PathBuf> {
+    use std::os::unix::fs::MetadataExt;
+    // SAFETY: geteuid cannot fail.
+    let me = unsafe { libc::geteuid() };
     let mut found = Vec::new();
+    // Only this user's: run as root, etic would otherwise take other users' segments too.
     let mut look = |dir: &Path| {
         for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            if entry.file_name().to_string_lossy().starts_with(prefix) {
+            let ours = entry.metadata().is_ok_and(|m| m.uid() == me);
+            if ours && entry.file_name().to_string_lossy().starts_with(prefix) {
                 found.push(entry.path());
             }
         }
@@ -387,6 +401,24 @@ mod tests {
         let when = SystemTime::now() - age;
         let file = std::fs::File::options().write(true).open(path).unwrap();
         file.set_modified(when).unwrap();
+    }
+
+    // A domain with segments in /dev/shm but no name under this root may be a live run of
+    // another root (whose segments' times do not move as they are written): left alone, however
+    // quiet, but for a lone counter segment.
+    #[test]
+    fn segments_of_a_domain_under_another_root_stay() {
+        let root = tempfile::tempdir().unwrap();
+        let config = private_config(root.path(), "iox2_etic_unitown_");
+        let prefix = format!("iox2_etic_unitother{}_", std::process::id());
+        let segment = Path::new(SHM_DIR).join(format!("{prefix}{}.dynamic", "cd".repeat(20)));
+        std::fs::write(&segment, b"").unwrap();
+        age_file(&segment, QUIET_FOR + Duration::from_secs(1));
+        assert!(etic_domains(&config).contains(&prefix));
+        sweep_dead_runs(&config);
+        let kept = segment.exists();
+        let _ = std::fs::remove_file(&segment);
+        assert!(kept, "a segment of a domain under another root was removed");
     }
 
     // Under a root of its own: a live node is found and left alone; files no node owns are
