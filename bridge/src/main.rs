@@ -219,7 +219,8 @@ fn open(link: &LinkChoice, run_id: &str) -> anyhow::Result<zenoh::Session> {
     if endpoint.is_plain_tcp() {
         eprintln!(
             "etic-bridge: warning: --insecure-tcp: {endpoint} is plain TCP: anyone on the network \
-             path can read every sample and impulse of the run; only the link secret keeps \
+             path can read every sample and impulse of the run, and alter them once the bridges \
+             have proved themselves (the messages carry no MAC); only the link secret keeps \
              another peer out (across hosts use tls/IP:PORT)"
         );
     }
