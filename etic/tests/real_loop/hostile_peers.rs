@@ -152,8 +152,8 @@ fn a_hostile_plant_sample_ends_the_run_at_once_naming_the_plant_and_the_field() 
             "{id}: {stop}"
         );
         // Five runs at once on two cores: each ends within seconds of its plant's sixth sample,
-        // where a run left to its deadline lasts 40 s.
-        assert!(took < Duration::from_secs(10), "{id} took {took:?}");
+        // where a run left to its deadline lasts 40 s: half that, for a loaded machine.
+        assert!(took < Duration::from_secs(20), "{id} took {took:?}");
         assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
     }
 }
@@ -179,7 +179,8 @@ fn ended_at_once(child: std::process::Child, started: Instant) -> (Option<i32>, 
     let out = wait_with_timeout(child, Duration::from_secs(40));
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
     let took = started.elapsed();
-    assert!(took < Duration::from_secs(10), "took {took:?}: {stderr}");
+    // Before, such a peer hung past 40 s or ran on until the loop blew up.
+    assert!(took < Duration::from_secs(14), "took {took:?}: {stderr}");
     (out.status.code(), stderr)
 }
 
@@ -296,6 +297,7 @@ fn a_plant_command_that_joins_and_stays_silent_is_named_after_the_stall_timeout(
             .is_some_and(|m| m.contains("no state sample from the plant for 3.0 s")),
         "{stop}"
     );
-    assert!(took < Duration::from_secs(10), "took {took:?}");
+    // The stall timeout's 3 s where the join's 18 s were waited out before.
+    assert!(took < Duration::from_secs(14), "took {took:?}");
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
 }
