@@ -1027,6 +1027,19 @@ struct BridgeLaunch {
     run_flags: Vec<String>,
 }
 
+/// The bridges' Unix socket in the run's directory.
+pub const BRIDGE_SOCKET: &str = "bridge.sock";
+
+/// A socket's path holds 107 bytes (`sun_path`, NUL-terminated).
+pub fn refuse_a_socket_path_too_long(socket: &Path) -> Result<(), LaunchError> {
+    if socket.as_os_str().len() > 107 {
+        return Err(LaunchError::SocketPath {
+            path: socket.display().to_string(),
+        });
+    }
+    Ok(())
+}
+
 impl BridgeLaunch {
     fn prepare(
         run_flags: &[String],
@@ -1039,12 +1052,8 @@ impl BridgeLaunch {
         })?;
         let endpoint = match link {
             BridgeLink::UnixSocket => {
-                let socket = run_dir.path().join("bridge.sock");
-                if socket.as_os_str().len() > 107 {
-                    return Err(LaunchError::SocketPath {
-                        path: socket.display().to_string(),
-                    });
-                }
+                let socket = run_dir.path().join(BRIDGE_SOCKET);
+                refuse_a_socket_path_too_long(&socket)?;
                 format!("unixsock-stream/{}", socket.display())
             }
             BridgeLink::InsecureTcp => {

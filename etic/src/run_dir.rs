@@ -26,6 +26,8 @@ use std::path::{Path, PathBuf};
 
 /// How every run directory's name starts.
 const DIR_PREFIX: &str = "etic-";
+/// The random characters of a run directory's name after [`DIR_PREFIX`].
+const RAND_CHARS: usize = 10;
 /// The lock file in a run directory, its marker as etic's.
 const LOCK_NAME: &str = "run.lock";
 /// The bridges' link secret in a run directory.
@@ -85,7 +87,7 @@ impl RunDir {
         let private = std::fs::Permissions::from_mode(0o700);
         let dir = tempfile::Builder::new()
             .prefix(DIR_PREFIX)
-            .rand_bytes(10)
+            .rand_bytes(RAND_CHARS)
             .permissions(private.clone())
             .tempdir_in(&base)
             .map_err(create_error)?;
@@ -172,6 +174,14 @@ pub fn live_runs() -> Vec<LiveRun> {
 }
 
 /// `$TMPDIR`, which must be a directory if it is set (an empty one counts as unset), or `/tmp`.
+/// The path file `name` of a run's directory will have (every run directory's name has the same
+/// length), for a limit to check before anything of the run is made.
+pub fn path_in_a_run_dir(name: &str) -> Result<PathBuf, RunDirError> {
+    Ok(base_dir()?
+        .join(format!("{DIR_PREFIX}{}", "x".repeat(RAND_CHARS)))
+        .join(name))
+}
+
 fn base_dir() -> Result<PathBuf, RunDirError> {
     match std::env::var_os("TMPDIR") {
         Some(value) if !value.is_empty() => {

@@ -88,6 +88,12 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         );
         crate::launch::BridgeLink::InsecureTcp
     } else {
+        if settings.hosts {
+            // Before anything of the run is made (the iceoryx2 root in TMPDIR among them).
+            let socket = crate::run_dir::path_in_a_run_dir(crate::launch::BRIDGE_SOCKET)
+                .map_err(crate::launch::LaunchError::from)?;
+            crate::launch::refuse_a_socket_path_too_long(&socket)?;
+        }
         crate::launch::BridgeLink::UnixSocket
     };
     if let Some(path) = &args.report {
