@@ -244,7 +244,13 @@ fn a_control_host_that_never_linked_ends_every_process_with_exit_3() {
             "actuator" => {
                 let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
                 assert_ne!(report["status"]["kind"], "completed", "{report}");
-                assert!(stderr.contains("trigger"), "{stderr}");
+                // Whichever it gave up on first: the plant its host's bridge never stood in
+                // for (every role's join give-up), or the trigger that failed without an end
+                // marker.
+                assert!(
+                    stderr.contains("the plant did not join") || stderr.contains("trigger"),
+                    "{stderr}"
+                );
             }
             _ => {}
         }
