@@ -86,7 +86,15 @@ fn a_recorded_run_reads_back_in_pythons_mcap_reader_with_the_reports_counts() {
     let events = report["events"].as_array().unwrap().len() as u64;
     assert!(events > 5, "{events} events");
     holds("snapshots", &read["snapshots"], &events.into());
-    holds("impulses", &read["impulses"], &report["impulses"]);
+    // An impulse fired just before the horizon may be recorded yet land after the run's end,
+    // unapplied, its event pending (d576959): between the applied and those plus the pending.
+    let pending = report["accounting"]["pending"].as_u64().unwrap();
+    let applied = report["impulses"].as_u64().unwrap();
+    let recorded = read["impulses"].as_u64().unwrap();
+    assert!(
+        applied <= recorded + drops && recorded <= applied + pending,
+        "impulses: {recorded} recorded, {applied} applied, {pending} pending, {drops} dropped"
+    );
     assert!(read["final_samples"].as_u64().unwrap() <= 1);
     // The run's records are written whole when it ends.
     assert_eq!(read["topics"]["/events"], events);
