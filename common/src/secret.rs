@@ -64,21 +64,7 @@ impl SecretError {
 
 /// Fills `buf` from `getrandom(2)`; unlike a run id, a secret has no guessable fallback.
 pub fn fill_random(buf: &mut [u8]) -> Result<(), SecretError> {
-    let mut filled = 0;
-    while filled < buf.len() {
-        // SAFETY: the kernel writes at most `buf.len() - filled` bytes into the rest of `buf`.
-        let n =
-            unsafe { libc::getrandom(buf[filled..].as_mut_ptr().cast(), buf.len() - filled, 0) };
-        if n > 0 {
-            filled += n as usize;
-            continue;
-        }
-        let e = std::io::Error::last_os_error();
-        if e.kind() != std::io::ErrorKind::Interrupted {
-            return Err(SecretError::NoRandom(e));
-        }
-    }
-    Ok(())
+    etic_spec::settings::getrandom_exact(buf).map_err(SecretError::NoRandom)
 }
 
 impl LinkSecret {

@@ -492,22 +492,15 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         self.part.steps = self.plant.stats().steps;
         self.part.duplicate_impulses = self.first_copies.dropped();
         self.part.samples_discarded = self.states.outbox().discarded();
-        // Delayed samples still on their way go out first, and the final marker is never faulted.
-        let mut end_sample = self.sample(&end, &x, SAMPLE_FINAL);
-        while let Some(r) = self.states.next_release() {
-            etic_common::ipc::clock::sleep_until_ns(r);
-            if self.states.flush(|s| s.send_ns = monotonic_ns()).is_err() {
-                break;
-            }
-        }
-        end_sample.send_ns = monotonic_ns();
-        if self.states.outbox().send(end_sample).is_ok() {
-            // Stay until the trigger has read the final sample and left, so it is not lost with
-            // this publisher.
-            self.states
-                .outbox()
-                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
-        }
+        // Delayed samples still on their way go out first; the trigger reads the final sample
+        // and leaves before this publisher goes.
+        let end_sample = self.sample(&end, &x, SAMPLE_FINAL);
+        self.states.close_with(
+            end_sample,
+            &self.node,
+            self.ctx.settings.stall_timeout_ns,
+            |s| s.send_ns = monotonic_ns(),
+        );
         self.part.observer_drops = self.states.outbox().dropped_for_observers();
         Finished {
             part: self.part.clone(),

@@ -67,23 +67,11 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
             &etic_model::State::<N>::zeros(),
         );
         end.flags = SNAPSHOT_END;
-        // Delayed snapshots still on their way go out first; the end marker is never faulted.
-        while let Some(r) = self.snapshots.next_release() {
-            etic_common::ipc::clock::sleep_until_ns(r);
-            if self
-                .snapshots
-                .flush(|s| s.send_ns = monotonic_ns())
-                .is_err()
-            {
-                break;
-            }
-        }
-        end.send_ns = monotonic_ns();
-        if self.snapshots.outbox().send(end).is_ok() {
-            self.snapshots
-                .outbox()
-                .wait_for_receivers_to_leave(&self.node, self.ctx.settings.stall_timeout_ns);
-        }
+        // Delayed snapshots still on their way go out first.
+        self.snapshots
+            .close_with(end, &self.node, self.ctx.settings.stall_timeout_ns, |s| {
+                s.send_ns = monotonic_ns()
+            });
     }
 
     /// Whether `sample` is the first copy of its step (always, with one plant); a later copy is

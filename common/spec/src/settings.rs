@@ -196,10 +196,9 @@ pub fn random_u64() -> u64 {
     u64::from_ne_bytes(bytes)
 }
 
-/// Fills `buf` from the kernel's random source (`getrandom(2)`, else `/dev/urandom`). Both are
-/// always there on Linux; should neither answer, the pid and the clock are the last resort, so an
-/// id is still unique, though guessable.
-fn fill_random(buf: &mut [u8]) {
+/// Fills `buf` from `getrandom(2)`, or says why the kernel gave nothing: for what must be
+/// secret, with no fallback (the bridges' link secret and nonces).
+pub fn getrandom_exact(buf: &mut [u8]) -> std::io::Result<()> {
     let mut filled = 0;
     while filled < buf.len() {
         // SAFETY: the kernel writes at most `buf.len() - filled` bytes into the rest of `buf`.
@@ -207,11 +206,21 @@ fn fill_random(buf: &mut [u8]) {
             unsafe { libc::getrandom(buf[filled..].as_mut_ptr().cast(), buf.len() - filled, 0) };
         if n > 0 {
             filled += n as usize;
-        } else if std::io::Error::last_os_error().kind() != std::io::ErrorKind::Interrupted {
-            break;
+            continue;
+        }
+        let e = std::io::Error::last_os_error();
+        if e.kind() != std::io::ErrorKind::Interrupted {
+            return Err(e);
         }
     }
-    if filled == buf.len() {
+    Ok(())
+}
+
+/// Fills `buf` from the kernel's random source (`getrandom(2)`, else `/dev/urandom`). Both are
+/// always there on Linux; should neither answer, the pid and the clock are the last resort, so an
+/// id is still unique, though guessable.
+fn fill_random(buf: &mut [u8]) {
+    if getrandom_exact(buf).is_ok() {
         return;
     }
     use std::io::Read;

@@ -1153,6 +1153,28 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> FaultyOutbox<S, T> {
         self.faults.next_release()
     }
 
+    /// Ends the channel: the delayed messages still held go out at their release times, then
+    /// `end` (never faulted), each stamped by `stamp` as it goes; then waits, up to
+    /// `timeout_ns`, for the receivers to read it and leave, so it is not lost with this port.
+    pub fn close_with(
+        &mut self,
+        mut end: T,
+        node: &Node<S>,
+        timeout_ns: u64,
+        stamp: impl Fn(&mut T),
+    ) {
+        while let Some(release) = self.next_release() {
+            crate::ipc::clock::sleep_until_ns(release);
+            if self.flush(&stamp).is_err() {
+                break;
+            }
+        }
+        stamp(&mut end);
+        if self.outbox.send(end).is_ok() {
+            self.outbox.wait_for_receivers_to_leave(node, timeout_ns);
+        }
+    }
+
     /// Every fault injected so far.
     pub fn log(&self) -> &[etic_spec::faults::FaultRecord] {
         self.faults.log()
