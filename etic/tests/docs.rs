@@ -71,8 +71,8 @@ fn every_command_of_the_readme_and_the_guide_runs_as_shown() {
     if !bridge.is_empty() {
         let names: Vec<&str> = bridge.iter().map(|p| p.name.as_str()).collect();
         eprintln!(
-            "doc test: skipped {}: run by the bridge's tests (cargo test --manifest-path \
-             bridge/Cargo.toml --target-dir target --test docs)",
+            "doc test: skipped {}: run by the bridge's tests (./test.sh --bridge --test \
+             docs)",
             names.join(", ")
         );
     }
@@ -189,4 +189,64 @@ fn the_matcher_takes_wildcards_cwd_and_trailing_spaces_as_the_format_says() {
         diff.contains("three = 3") && diff.contains("three = 4"),
         "{diff}"
     );
+}
+
+/// Whether process `pid` has ended (gone, or a zombie nobody has reaped yet).
+fn ended(pid: &str) -> bool {
+    std::fs::read_to_string(format!("/proc/{pid}/status"))
+        .map_or(true, |status| status.contains("State:\tZ"))
+}
+
+/// Waits until process `pid` has ended, for at most 10 s.
+fn wait_until_ended(pid: &str) -> bool {
+    let start = std::time::Instant::now();
+    while !ended(pid) {
+        if start.elapsed() > std::time::Duration::from_secs(10) {
+            return false;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    true
+}
+
+// A command past its time is killed with what it started; what a command that has ended left in
+// the background is ended too, at once (its output closed), not after the grace period.
+#[test]
+fn a_command_is_killed_with_its_process_group_past_its_time_or_once_it_ends() {
+    use docs_harness::shell::run as run_command;
+    use std::time::{Duration, Instant};
+    let dir = tempfile::tempdir().unwrap();
+    let path = std::env::var_os("PATH").unwrap();
+    let start = Instant::now();
+    let outcome = run_command(
+        "sleep 60 & echo $!; wait",
+        dir.path(),
+        &path,
+        Duration::from_secs(1),
+    )
+    .unwrap();
+    assert!(outcome.status.is_none(), "killed, not ended");
+    assert!(
+        start.elapsed() < Duration::from_secs(10),
+        "{:?}",
+        start.elapsed()
+    );
+    let pid = outcome.output.trim().to_string();
+    assert!(wait_until_ended(&pid), "sleep {pid} outlived its command");
+    let start = Instant::now();
+    let outcome = run_command(
+        "sleep 60 & echo $!",
+        dir.path(),
+        &path,
+        Duration::from_secs(60),
+    )
+    .unwrap();
+    assert_eq!(outcome.status.and_then(|s| s.code()), Some(0));
+    assert!(
+        start.elapsed() < Duration::from_secs(5),
+        "{:?}",
+        start.elapsed()
+    );
+    let pid = outcome.output.trim().to_string();
+    assert!(wait_until_ended(&pid), "sleep {pid} outlived its command");
 }

@@ -7,7 +7,7 @@
 
 mod expect;
 mod page;
-mod shell;
+pub mod shell;
 
 pub use expect::matches;
 pub use page::{parse, Page};
@@ -51,7 +51,7 @@ impl Report {
     pub fn assert_passed(&self) {
         if self.failures.is_empty() {
             eprintln!(
-                "doc test: {} commands of {} pages as shown ({} blocks skipped)",
+                "doc test: {} commands of {} page(s) as shown, {} block(s) skipped",
                 self.commands,
                 self.pages,
                 self.skipped.len()
