@@ -3,16 +3,30 @@
 # the Python packages the tests use (etic/tests/support/requirements.txt) go into a virtual
 # environment of the project's own, TARGET/py, never into the system's Python, which Debian 12
 # and Ubuntu 23.04 on refuse to pip into (PEP 668, "externally-managed-environment"); then every
-# test of the workspace, run with that environment's interpreter (ETIC_TEST_PYTHON).
+# test the project has, run with that environment's interpreter (ETIC_TEST_PYTHON): the
+# workspace's, then the Zenoh bridge's (bridge/, a workspace of its own, built in the same target
+# directory with its TLS link, `--features tls`; its tests use the workspace's binaries there).
 #
-#   ./test.sh [CARGO TEST ARGUMENTS]    e.g. ./test.sh -p etic --test real_loop foreign_plant
-#
-# Arguments replace cargo test's default, --workspace.
+#   ./test.sh                           every test: the workspace's, then the bridge's
+#   ./test.sh [CARGO TEST ARGUMENTS]    the workspace's only, these arguments replacing
+#                                       --workspace, e.g. ./test.sh -p etic --test real_loop foreign_plant
+#   ./test.sh --bridge [ARGUMENTS]      the bridge's only (after building the workspace's binaries
+#                                       its tests run), e.g. ./test.sh --bridge --test docs
 #
 # ETIC_PYTHON names the interpreter the environment is made from (default: python3 on PATH; CI
 # uses Debian's /usr/bin/python3). The environment is made again when that interpreter or the
-# requirements change, and is otherwise reused: a second run needs no network. Exit 2 for an
-# ETIC_PYTHON that is no Python 3, 3 when no environment can be made, else cargo's exit code.
+# requirements change, and is otherwise reused: a second run needs no network.
+#
+# ETIC_TEST_LINT=1 (CI sets it) also lints the bridge, in the build its tests need: clippy-driver
+# compiles the bridge's own crates (library, binary, tests) as `cargo clippy` has it do, every
+# lint an error, while Zenoh's crates are built once; `cargo clippy` would first check them all
+# in a build of their own that nothing reuses. Off by default: a newcomer's command tests, and
+# does not fail on a lint a newer clippy adds or for want of the clippy component.
+#
+# Exit 2 for an ETIC_PYTHON that is no Python 3, 3 when no environment can be made (or
+# ETIC_TEST_LINT=1 finds no clippy-driver); else the first failing cargo's exit code, 0 when
+# every test passed. The bridge's tests run even when the workspace's failed, so one run shows
+# every failure.
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -41,7 +55,31 @@ if [ "$(cat "$venv/etic-made-from" 2>/dev/null)" != "$stamp" ]; then
 fi
 export ETIC_TEST_PYTHON="$venv/bin/python3"
 
-if [ $# -eq 0 ]; then
-    set -- --workspace
+# The bridge's tests with arguments "$@", linted when ETIC_TEST_LINT=1.
+bridge_tests() {
+    local lint=()
+    if [ "${ETIC_TEST_LINT:-}" = 1 ]; then
+        local driver
+        if ! driver="$(command -v clippy-driver)"; then
+            echo "test.sh: ETIC_TEST_LINT=1 lints the bridge with clippy-driver, which is not on" \
+                "PATH (rustup component add clippy)" >&2
+            exit 3
+        fi
+        lint=(RUSTC_WORKSPACE_WRAPPER="$driver" CLIPPY_ARGS="-D__CLIPPY_HACKERY__warnings__CLIPPY_HACKERY__")
+    fi
+    env ${lint[@]+"${lint[@]}"} \
+        cargo test --manifest-path bridge/Cargo.toml --target-dir "$target" --features tls "$@"
+}
+
+if [ "${1:-}" = --bridge ]; then
+    shift
+    cargo build --workspace --bins
+    bridge_tests "$@"
+elif [ $# -gt 0 ]; then
+    cargo test "$@"
+else
+    status=0
+    cargo test --workspace || status=$?
+    bridge_tests || { bridge=$?; [ "$status" -ne 0 ] || status=$bridge; }
+    exit "$status"
 fi
-cargo test "$@"
