@@ -157,6 +157,28 @@ fn a_page_broken_on_purpose_fails_with_each_fault_at_its_line() {
     assert_eq!(report.commands, 5);
 }
 
+// `cargo test -p etic` builds etic but not plant, trigger, actuator or etic-bench: the test says
+// which are missing and to build the workspace, instead of commands failing one by one.
+#[test]
+fn missing_binaries_are_named_with_what_builds_them() {
+    let etic = PathBuf::from(env!("CARGO_BIN_EXE_etic"));
+    let missing = etic.with_file_name("etic-no-such-binary");
+    let error = Env::new(
+        &[etic, missing.clone()],
+        &root().join("examples"),
+        "build it",
+    )
+    .err()
+    .expect("a missing binary is refused");
+    assert_eq!(
+        error,
+        format!(
+            "the doc test runs the binaries under test, and {} is missing: build it",
+            missing.display()
+        )
+    );
+}
+
 #[test]
 fn the_matcher_takes_wildcards_cwd_and_trailing_spaces_as_the_format_says() {
     use docs_harness::matches;

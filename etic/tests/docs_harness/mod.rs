@@ -194,7 +194,11 @@ fn run_page(page: &Page, env: &Env) -> PageRun {
             return run;
         }
     };
-    let cwd = sandbox.path();
+    // Its real path, as `pwd` and the commands print it ($TMPDIR may be a link).
+    let cwd = &sandbox
+        .path()
+        .canonicalize()
+        .unwrap_or(sandbox.path().to_path_buf());
     for block in &page.blocks {
         if let Some(reason) = &block.skip {
             run.skipped

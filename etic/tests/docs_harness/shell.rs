@@ -30,6 +30,7 @@ pub fn run(text: &str, cwd: &Path, path: &OsStr, limit: Duration) -> std::io::Re
         .arg("-c")
         .arg(text)
         .current_dir(cwd)
+        .env("PWD", cwd)
         .env("PATH", path)
         .stdin(Stdio::null())
         .stdout(writer.try_clone()?)
