@@ -25,8 +25,8 @@
 #
 # Exit 2 for an ETIC_PYTHON that is no Python 3, 3 when no environment can be made (or
 # ETIC_TEST_LINT=1 finds no clippy-driver); else the first failing cargo's exit code, 0 when
-# every test passed. The bridge's tests run even when the workspace's failed, so one run shows
-# every failure.
+# every test passed. Every test binary runs even when one failed (`--no-fail-fast`), the bridge's
+# too when the workspace's failed, so that one run shows every failure.
 set -euo pipefail
 cd "$(dirname "$0")"
 
@@ -79,7 +79,7 @@ elif [ $# -gt 0 ]; then
     cargo test "$@"
 else
     status=0
-    cargo test --workspace || status=$?
-    bridge_tests || { bridge=$?; [ "$status" -ne 0 ] || status=$bridge; }
+    cargo test --workspace --no-fail-fast || status=$?
+    bridge_tests --no-fail-fast || { bridge=$?; [ "$status" -ne 0 ] || status=$bridge; }
     exit "$status"
 fi
