@@ -94,8 +94,8 @@ fn a_page_whose_commands_hold_passes() {
     );
 }
 
-// The page broken on purpose: each fault is reported at its line, and the commands after the
-// first failure still run (the last one fails too).
+// The page broken on purpose: each fault is reported at its line (a `bash` block indented in a
+// list item too), and the commands after the first failure still run (the last one fails too).
 #[test]
 fn a_page_broken_on_purpose_fails_with_each_fault_at_its_line() {
     let report = fixture("broken.md");
@@ -152,7 +152,11 @@ fn a_page_broken_on_purpose_fails_with_each_fault_at_its_line() {
         "{}",
         at(40)
     );
-    assert_eq!(report.failures.len(), 6, "{:#?}", report.failures);
+    assert_eq!(
+        at(48).to_string(),
+        "broken.md:48: a `bash` block: write commands as console blocks"
+    );
+    assert_eq!(report.failures.len(), 7, "{:#?}", report.failures);
     // The skip directive without a reason is a fault; its block still runs.
     assert_eq!(report.commands, 5);
 }

@@ -233,7 +233,8 @@ fn opening_fence(line: &str) -> Option<(usize, &str, String)> {
     let rest = &line[indent..];
     let mark = rest.chars().next().filter(|c| *c == '`' || *c == '~')?;
     let length = rest.len() - rest.trim_start_matches(mark).len();
-    if indent > 3 || length < 3 {
+    // Any indentation (a block in a nested list item): no fenced block may escape the test.
+    if length < 3 {
         return None;
     }
     let info = rest[length..].trim();
