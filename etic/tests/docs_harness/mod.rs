@@ -86,9 +86,10 @@ impl Env {
             .map(|b| b.display().to_string())
             .collect();
         if !missing.is_empty() {
+            let verb = if missing.len() == 1 { "is" } else { "are" };
             return Err(format!(
-                "the doc test runs the binaries under test, and {} missing: {build_hint}",
-                missing.join(", ") + if missing.len() == 1 { " is" } else { " are" }
+                "the doc test runs the binaries under test, and {} {verb} missing: {build_hint}",
+                missing.join(", ")
             ));
         }
         let dir = private_dir("etic-doc-bin-").map_err(|e| format!("a private directory: {e}"))?;
