@@ -471,7 +471,7 @@ pub fn run(args: &Args) -> Result<()> {
         .map_err(|e| crate::BadInput(e.to_string()))?;
     let continued_before = crate::stop::continued();
     if !args.json {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "spinning on {} CPUs for {} s, then sleeping for {} s...",
             cpus(),
             args.seconds,

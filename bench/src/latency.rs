@@ -929,7 +929,7 @@ impl Plan {
             for (i, &t) in self.transports.iter().enumerate() {
                 let trips = Plan::trips(t, args);
                 if progress {
-                    eprintln!(
+                    etic_common::eprintln_whole!(
                         "round {round}/{}: measuring {} (2 x {trips} round trips)...",
                         args.rounds,
                         t.title()
@@ -939,7 +939,7 @@ impl Plan {
             }
             if let Some(path) = &args.iceoryx2_benchmark {
                 if progress {
-                    eprintln!(
+                    etic_common::eprintln_whole!(
                         "round {round}/{}: iceoryx2's own benchmark ({n} round trips)...",
                         args.rounds
                     );

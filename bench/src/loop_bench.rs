@@ -637,7 +637,7 @@ fn run_speed(
         .validate(scenario)
         .map_err(|e| crate::BadInput(e.to_string()))?;
     if !args.json {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "speed {speed}, {} replica(s) ({}{}{}): {} model s, about {:.0} s of wall time...",
             layout_name((replicas, plant_replicas)),
             settings.wait.as_str(),
@@ -739,7 +739,7 @@ fn print_speed_line(r: &Row) {
             h.as_ref()
                 .map_or("-".into(), |h| format!("{:.0}", h.p50 as f64 / 1e3))
         };
-        eprintln!(
+        etic_common::eprintln_whole!(
             "  across hosts: network hop p50 state {} us, snapshot {} us, impulse {} us; clock \
              uncertainty {} us; {} on time by less than it",
             p50(&r.net_state_ns),
@@ -765,7 +765,7 @@ fn print_speed_line(r: &Row) {
         ),
         (why, _, _) => format!("no figure: {}", why.as_deref().unwrap_or("no probe")),
     };
-    eprintln!(
+    etic_common::eprintln_whole!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
          {:.2}; machine: {machine}",
         r.events,
@@ -778,7 +778,7 @@ fn print_speed_line(r: &Row) {
     if let Some(f) = &r.machine_fire_floor {
         let us = |ns: u64| format!("{:.1}", ns as f64 / 1e3);
         let pct = |c: Option<f64>| c.map_or("-".into(), |c| format!("{:.0}%", c * 100.0));
-        eprintln!(
+        etic_common::eprintln_whole!(
             "  fire error p99 {} / max {} us (the plant's copies: p99 {} / max {}); a thread \
              spinning here: p99 {} / p99.9 {} us, chance over {} impulses of p99 <= 5 us {}, of \
              max <= 50 us {}",

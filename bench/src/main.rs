@@ -145,7 +145,7 @@ fn main() -> ExitCode {
         // In one line naming the value, as etic says its own.
         Err(e) => {
             let message = etic_common::causes::clap_one_line(&e.render().to_string());
-            eprintln!("etic-bench: {message}");
+            etic_common::eprintln_whole!("etic-bench: {message}");
             return ExitCode::from(2);
         }
     };
@@ -160,17 +160,17 @@ fn main() -> ExitCode {
     };
     // A stopped benchmark has cleaned up on its way out; it exits as an interrupted command.
     if let Some(code) = stop::exit_code() {
-        eprintln!("etic-bench: stopped by a signal");
+        etic_common::eprintln_whole!("etic-bench: stopped by a signal");
         return ExitCode::from(code);
     }
     if let Err(e) = print_figures() {
-        eprintln!("etic-bench: {e}");
+        etic_common::eprintln_whole!("etic-bench: {e}");
         return ExitCode::from(e.exit_code());
     }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("etic-bench: {e:#}");
+            etic_common::eprintln_whole!("etic-bench: {e:#}");
             let root = e.downcast_ref::<etic_common::ipc::run::PrivateRootError>();
             ExitCode::from(if e.downcast_ref::<BadInput>().is_some() {
                 2

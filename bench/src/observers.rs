@@ -161,7 +161,7 @@ pub fn measure(args: &Args) -> Result<Report> {
                 }
                 let id = format!("{prefix}o{s}{}{round}", observer.name());
                 if !args.json {
-                    eprintln!(
+                    etic_common::eprintln_whole!(
                         "round {round}, speed {speed}, observer {}: {} model s...",
                         observer.name(),
                         scenario.horizon

@@ -513,7 +513,7 @@ pub fn run(args: &Args) -> Result<()> {
     let outputs = run_steps(&steps, started)?;
     let text = results_text(args, &outputs, started);
     write_atomically(&args.out, &text)?;
-    eprintln!(
+    etic_common::eprintln_whole!(
         "wrote {} in {:.0} s",
         args.out.display(),
         started.elapsed().as_secs_f64()
@@ -624,7 +624,7 @@ const NETWORK_TRANSPORTS: &str = "shm,zenoh,zenoh:plant-actuator";
 fn run_steps(steps: &[Step], started: std::time::Instant) -> Result<Vec<Value>> {
     let mut outputs = Vec::new();
     for (i, step) in steps.iter().enumerate() {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "[{}/{}] {} (etic bench {}), {:.0} s so far",
             i + 1,
             steps.len(),

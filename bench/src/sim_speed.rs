@@ -249,9 +249,11 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let use_scipy = !args.no_scipy && scipy_available();
     if !args.json {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "timing etic: {} runs of {} model s of ETM1 at rtol {:e}...",
-            args.repeat, args.horizon, args.rtol
+            args.repeat,
+            args.horizon,
+            args.rtol
         );
     }
     let mut ran_on = etic_common::ipc::clock::CpusSeen::default();
@@ -260,7 +262,9 @@ pub fn run(args: &Args) -> Result<()> {
     ran_on.sample();
     let (scipy, cross) = if use_scipy {
         if !args.json {
-            eprintln!("timing SciPy's DOP853 on the same loop, and cross-checking event times...");
+            etic_common::eprintln_whole!(
+                "timing SciPy's DOP853 on the same loop, and cross-checking event times..."
+            );
         }
         (Some(time_scipy(args)?), Some(cross_check()?))
     } else {

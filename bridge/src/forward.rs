@@ -639,7 +639,9 @@ impl Host<'_> {
             outbox.send(message)?;
             leg.carried += 1;
             if self.came_in.fetch_add(1, Ordering::Relaxed) == 0 {
-                eprintln!("etic-bridge: the first message crossed: the run is under way");
+                etic_common::eprintln_whole!(
+                    "etic-bridge: the first message crossed: the run is under way"
+                );
             }
             if message.is_last() {
                 outbox.wait_for_receivers_to_leave(&node, ctx.settings.stall_timeout_ns);

@@ -217,7 +217,7 @@ fn open(link: &LinkChoice, run_id: &str) -> anyhow::Result<zenoh::Session> {
     )?;
     let endpoint = link.side.endpoint();
     if endpoint.is_plain_tcp() {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "etic-bridge: warning: --insecure-tcp: {endpoint} is plain TCP: anyone on the network \
              path can read every sample and impulse of the run, and alter them once the bridges \
              have proved themselves (the messages carry no MAC); only the link secret keeps \
@@ -282,7 +282,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             // then does its count drop, which is how the bridge sees it gone.
             let janitor =
                 etic_common::ipc::ports::Janitor::start::<iceoryx2::prelude::ipc::Service>(&ctx);
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "etic-bridge: carrying run {} on the {} host, {}",
                 ctx.settings.run_id,
                 side.host_name(),
@@ -303,9 +303,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             if json {
                 println!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                eprintln!(
+                etic_common::eprintln_whole!(
                     "etic-bridge: carried {} samples and {} impulses",
-                    report.states, report.impulses
+                    report.states,
+                    report.impulses
                 );
             }
             Ok(())
@@ -319,7 +320,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let run_id = run_id_of(&run_id)?;
             let link = link_of(&side, &tls, &trust)?;
             let session = open(&link, &run_id)?;
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "etic-bridge: answering the clock probes of run {run_id}, {}",
                 link.side
             );
@@ -389,7 +390,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     e.into()
                 }
             })?;
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "etic-bridge: wrote a link secret to {} (mode 0600): copy it to the other host \
                  and give both bridges --secret-file",
                 file.display()
@@ -417,7 +418,7 @@ fn main() -> ExitCode {
                 let _ = e.print();
                 return ExitCode::SUCCESS;
             }
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "etic-bridge: {}",
                 etic_common::causes::clap_one_line(&e.render().to_string())
             );
@@ -431,11 +432,11 @@ fn main() -> ExitCode {
             // as `etic run` and a shell say it.
             use etic_common::ipc::signals::{interrupted_exit_code, signal_name, stop_signal};
             let by = stop_signal().map_or_else(|| "a stop request".to_string(), signal_name);
-            eprintln!("etic-bridge: stopped by {by}");
+            etic_common::eprintln_whole!("etic-bridge: stopped by {by}");
             ExitCode::from(interrupted_exit_code(stop_signal()))
         }
         Err(e) => {
-            eprintln!("etic-bridge: {e}");
+            etic_common::eprintln_whole!("etic-bridge: {e}");
             let root = e.downcast_ref::<etic_common::ipc::run::PrivateRootError>();
             let spec_refused = e
                 .downcast_ref::<etic_bridge::forward::BridgeError>()

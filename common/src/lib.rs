@@ -8,3 +8,4 @@ pub mod causes;
 pub mod ipc;
 pub mod report_out;
 pub mod secret;
+pub mod stderr_line;

@@ -17,14 +17,14 @@ fn main() -> ExitCode {
                 return ExitCode::from(2);
             }
             let message = etic_common::causes::clap_one_line(&e.render().to_string());
-            eprintln!("etic: {message}");
+            etic_common::eprintln_whole!("etic: {message}");
             return ExitCode::from(2);
         }
     };
     match etic::commands::run(cli) {
         Ok(code) => ExitCode::from(code),
         Err(e) => {
-            eprintln!("etic: {e}");
+            etic_common::eprintln_whole!("etic: {e}");
             ExitCode::from(e.exit_code())
         }
     }

@@ -653,7 +653,7 @@ fn compare<const N: usize>(
             difference: f64::INFINITY,
             tolerance: 0.0,
         });
-        eprintln!("etic: the replay's integrator failed at t = {t}: {message}");
+        etic_common::eprintln_whole!("etic: the replay's integrator failed at t = {t}: {message}");
     }
     // After the states: at one instant, a snapshotted state that differs is named before the
     // control computed of it (the first of equals wins).

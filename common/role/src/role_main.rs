@@ -73,12 +73,12 @@ where
         Ok(run) => match RunContext::of(run) {
             Ok(ctx) => ctx.on_host(cli.host.clone()),
             Err(e) => {
-                eprintln!("{}: {e}", role.as_str());
+                etic_common::eprintln_whole!("{}: {e}", role.as_str());
                 return ExitCode::from(e.exit_code());
             }
         },
         Err(e) => {
-            eprintln!("{}: {}", role.as_str(), with_causes(&e));
+            etic_common::eprintln_whole!("{}: {}", role.as_str(), with_causes(&e));
             return ExitCode::from(e.exit_code());
         }
     };
@@ -87,7 +87,7 @@ where
         .as_ref()
         .filter(|d| d.exists() && !d.is_dir())
     {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "{}: --histograms {}: exists and is not a directory",
             role.as_str(),
             dir.display()
@@ -104,7 +104,7 @@ where
     // and do not take the pinned role's.
     let mut recording = match cli.record.as_ref().map(|path| start_recording(path, &ctx)) {
         Some(Err(e)) => {
-            eprintln!("{}: {e}", role.as_str());
+            etic_common::eprintln_whole!("{}: {e}", role.as_str());
             return ExitCode::from(if e.is_bad_input() { 2 } else { 3 });
         }
         Some(Ok(recording)) => Some(recording),
@@ -123,7 +123,7 @@ where
     let mut code = failure_code;
     if let Some(dir) = &cli.histograms {
         if let Err(e) = write_histograms(dir, &ctx.process_name(role), &histograms) {
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "{}: writing histograms to {}: {e}",
                 role.as_str(),
                 dir.display()
@@ -138,7 +138,7 @@ where
             .unwrap_or(Ok(()))
             .and_then(|()| recording.finish(json.as_bytes()))
         {
-            Ok(path) => eprintln!(
+            Ok(path) => etic_common::eprintln_whole!(
                 "{}: recorded {} messages to {} ({} the recorder's queue dropped)",
                 role.as_str(),
                 counts.messages.values().sum::<u64>(),
@@ -146,7 +146,7 @@ where
                 counts.queue_drops
             ),
             Err(e) => {
-                eprintln!("{}: {e}", role.as_str());
+                etic_common::eprintln_whole!("{}: {e}", role.as_str());
                 code = code.max(3);
             }
         }
@@ -171,7 +171,7 @@ fn refuse_flags(role: Role, e: &clap::Error) -> ExitCode {
         return ExitCode::SUCCESS;
     }
     let message = etic_common::causes::clap_one_line(&e.render().to_string());
-    eprintln!("{}: {message}", role.as_str());
+    etic_common::eprintln_whole!("{}: {message}", role.as_str());
     ExitCode::from(2)
 }
 
@@ -240,7 +240,7 @@ fn place_process(role: Role, ctx: &RunContext) {
     // One allowed CPU: nothing to spread over, and the process runs where it may.
     if clock::allowed_cpus().len() >= 2 {
         if let Err(e) = clock::pin_to_cpu(index) {
-            eprintln!("{}: running unpinned: {e}", role.as_str());
+            etic_common::eprintln_whole!("{}: running unpinned: {e}", role.as_str());
         }
     }
     if role != Role::Trigger && !blocking {
@@ -250,7 +250,7 @@ fn place_process(role: Role, ctx: &RunContext) {
     // doing, and the report's `scheduling` says what the role got.
     if ctx.settings.realtime {
         if let Err(e) = clock::make_this_thread_realtime() {
-            eprintln!("{}: running without SCHED_FIFO: {e}", role.as_str());
+            etic_common::eprintln_whole!("{}: running without SCHED_FIFO: {e}", role.as_str());
         }
     }
 }
@@ -262,7 +262,7 @@ fn settle_error<P>(role: Role, report: &mut ProcessReport<P>, error: Option<&Rol
     };
     // An error the stop caused is no error (`run_role` judged it when it came).
     let message = with_causes(e);
-    eprintln!("{}: {message}", role.as_str());
+    etic_common::eprintln_whole!("{}: {message}", role.as_str());
     report.status = ProcessStatus::Failed { message };
     e.exit_code()
 }
@@ -282,7 +282,7 @@ fn print_report<P: serde::Serialize>(
         let json = serde_json::to_string(report).unwrap_or_else(|_| "{}".to_string());
         let _ = writeln!(std::io::stdout(), "{json}");
     } else if went_well {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "{} (pid {}): {:?}; {}",
             role.as_str(),
             report.pid,

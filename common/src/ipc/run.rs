@@ -272,7 +272,7 @@ impl iceoryx2_log::Log for TransportLog {
             .collect::<String>();
         let text = text.lines().next().unwrap_or_default();
         let text: String = text.chars().take(300).collect();
-        eprintln!("iceoryx2 {level:?} {origin}: {text}");
+        crate::eprintln_whole!("iceoryx2 {level:?} {origin}: {text}");
     }
 }
 

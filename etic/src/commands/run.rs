@@ -82,7 +82,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         ));
     }
     let bridge_link = if args.insecure_tcp {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "etic: warning: --insecure-tcp: the bridges meet on plain TCP on 127.0.0.1, which \
              every local user can connect to and read; only the run's link secret keeps them out"
         );
@@ -128,10 +128,10 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     status.finish();
     for child in &launched.children {
         for line in child.stderr.lines() {
-            eprintln!("  [{}] {line}", child.role.as_str());
+            etic_common::eprintln_whole!("  [{}] {line}", child.role.as_str());
         }
         if child.output_dropped.stdout > 0 {
-            eprintln!(
+            etic_common::eprintln_whole!(
                 "  [{}] ({} bytes of its stdout dropped: etic keeps its report and the last {} \
                  KiB)",
                 child.role.as_str(),
@@ -141,7 +141,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         }
     }
     for crash in &launched.replica_crashes {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "etic: {}; {}",
             crash.message,
             crate::report::run::crash_sequel(crash)
@@ -149,7 +149,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     }
     for bridge in launched.network.iter().flat_map(|n| &n.bridges) {
         for line in bridge.stderr.lines() {
-            eprintln!("  [{}] {line}", bridge.name);
+            etic_common::eprintln_whole!("  [{}] {line}", bridge.name);
         }
     }
     let mut report = crate::report::run::merge(&ctx, &launched);
@@ -160,7 +160,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
         .and_then(Result::err);
     write_report(&args, &ctx, &report)?;
     if let Some(e) = recording_failed {
-        eprintln!("etic: {e}");
+        etic_common::eprintln_whole!("etic: {e}");
         return Ok(report.exit_code().max(3));
     }
     Ok(report.exit_code())

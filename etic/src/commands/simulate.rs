@@ -154,7 +154,7 @@ pub(super) fn run(args: &SimulateArgs) -> Result<u8, CliError> {
         args.quiet,
     );
     if let Some(t) = outcome.trajectory_truncated_at {
-        eprintln!(
+        etic_common::eprintln_whole!(
             "etic: warning: the trajectory's recording stopped at t = {t} after {} \
              points, the most a run records; the figures and the CSV end there (a \
              shorter --horizon records all of it)",

@@ -66,7 +66,7 @@ impl FigureWriter {
             let renderer = self.renderer.get_or_insert_with(|| {
                 let r = PngRenderer::with_system_fonts();
                 if !r.has_fonts() {
-                    eprintln!(
+                    etic_common::eprintln_whole!(
                         "etic: warning: no system font was found, so the PNG figures have no text"
                     );
                 }
