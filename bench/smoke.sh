@@ -38,7 +38,7 @@ run loop "0 1" loop --speeds 10 --replicas 1,2 --impulses 20
 run faults "0" faults --seeds 1
 run sim-speed "0" sim-speed --repeat 3 --horizon 10 --no-scipy
 run jitter "0" jitter --seconds 0.5
-run observers "0" observers --speeds 100 --rounds 1 --horizon 20
+run observers "0" observers --speeds 100 --rounds 1 --horizon 100
 
 python3 - "$out" <<'PY' || failed=1
 import json, os, sys
