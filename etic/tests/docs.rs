@@ -5,7 +5,8 @@
 //! - A fenced block whose info string is `console` is run; `toml`, `json`, `text`, ... are not;
 //!   a `sh`, `bash` or `shell` block is a failure ("write commands as console blocks").
 //! - `$ COMMAND` starts a command, run by `sh -c` in the page's sandbox; a line ending in `\`
-//!   continues onto the next. `? N` on the line after it is the expected exit code (default 0).
+//!   continues onto the next. `? N` on the line after it is the expected exit code (default 0);
+//!   `? 0|1` accepts either (a real loop's timing verdict on a loaded machine).
 //!   The lines after it up to the next `$ ` or the fence are the expected output, stdout and
 //!   stderr together as `2>&1` gives them; none means the output is not checked (the exit code
 //!   is). `...` alone on a line matches any lines, `[..]` any characters in a line, `[CWD]` the
@@ -15,7 +16,7 @@
 //!   COMMAND -->` (run unseen before it); `<!-- doc-test: page bridge -->` anywhere: the page is
 //!   the bridge's (bridge/tests/docs.rs runs it; this test skips it and says so).
 //! - Each page runs in a fresh private directory (mode 0700) holding a copy of examples/, its
-//!   blocks in order; pages run in parallel. PATH is a private directory of links to the test
+//!   blocks in order; pages run in parallel, as many as there are CPUs. PATH is a private directory of links to the test
 //!   build's etic, plant, trigger, actuator and etic-bench, then the bin directory of
 //!   ETIC_TEST_PYTHON's environment if set, then the inherited PATH. A command is killed (its
 //!   process group) after 120 s, and with the test.
@@ -85,7 +86,7 @@ fn every_command_of_the_readme_and_the_guide_runs_as_shown() {
 fn a_page_whose_commands_hold_passes() {
     let report = fixture("passing.md");
     report.assert_passed();
-    assert_eq!(report.commands, 17, "every command of the page ran");
+    assert_eq!(report.commands, 18, "every command of the page ran");
     assert_eq!(report.skipped.len(), 1, "{:?}", report.skipped);
     assert!(
         report.skipped[0].contains("fails if run"),
@@ -156,9 +157,16 @@ fn a_page_broken_on_purpose_fails_with_each_fault_at_its_line() {
         at(48).to_string(),
         "broken.md:48: a `bash` block: write commands as console blocks"
     );
-    assert_eq!(report.failures.len(), 7, "{:#?}", report.failures);
+    assert!(
+        at(55)
+            .to_string()
+            .starts_with("broken.md:55: $ sh -c 'exit 1': exit 1, expected 2 or 3"),
+        "{}",
+        at(55)
+    );
+    assert_eq!(report.failures.len(), 8, "{:#?}", report.failures);
     // The skip directive without a reason is a fault; its block still runs.
-    assert_eq!(report.commands, 5);
+    assert_eq!(report.commands, 6);
 }
 
 // `cargo test -p etic` builds etic but not plant, trigger, actuator or etic-bench: the test says

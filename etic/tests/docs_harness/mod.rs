@@ -143,18 +143,36 @@ pub fn read_page(name: &str, path: &Path) -> Page {
     }
 }
 
-/// Runs `pages` in parallel, each in a sandbox of its own, and reports every failure.
+/// Runs `pages`, each in a sandbox of its own, as many at once as the machine has CPUs (at least
+/// two), and reports every failure. Not all at once: the pages' real loops are timed against
+/// wall-clock slack, which a dozen pages competing for two cores would eat.
 pub fn run_pages(pages: Vec<Page>, env: &Env) -> Report {
-    let results: Vec<PageRun> = std::thread::scope(|scope| {
-        let running: Vec<_> = pages
-            .iter()
-            .map(|page| scope.spawn(move || run_page(page, env)))
+    let workers = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(2)
+        .max(2)
+        .min(pages.len().max(1));
+    let next = std::sync::atomic::AtomicUsize::new(0);
+    let mut results: Vec<(usize, PageRun)> = std::thread::scope(|scope| {
+        let running: Vec<_> = (0..workers)
+            .map(|_| {
+                scope.spawn(|| {
+                    let mut done = Vec::new();
+                    loop {
+                        let i = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                        let Some(page) = pages.get(i) else { break done };
+                        done.push((i, run_page(page, env)));
+                    }
+                })
+            })
             .collect();
         running
             .into_iter()
-            .map(|r| r.join().expect("a page's thread does not panic"))
+            .flat_map(|r| r.join().expect("a page's thread does not panic"))
             .collect()
     });
+    results.sort_by_key(|(i, _)| *i);
+    let results = results.into_iter().map(|(_, run)| run);
     let mut report = Report {
         pages: pages.len(),
         ..Report::default()
@@ -208,7 +226,7 @@ fn run_page(page: &Page, env: &Env) -> PageRun {
         }
         for (line, command) in &block.setup {
             let outcome = shell::run(command, cwd, &env.path, COMMAND_LIMIT);
-            if let Some(message) = verdict(outcome, 0, None, cwd) {
+            if let Some(message) = verdict(outcome, &[0], None, cwd) {
                 run.failures
                     .push(fail(*line, format!("setup `{command}`: {message}")));
             }
@@ -220,7 +238,7 @@ fn run_page(page: &Page, env: &Env) -> PageRun {
             };
             run.commands += 1;
             let outcome = shell::run(&text, cwd, &env.path, COMMAND_LIMIT);
-            if let Some(message) = verdict(outcome, shown.exit, shown.expected.as_deref(), cwd) {
+            if let Some(message) = verdict(outcome, &shown.exits, shown.expected.as_deref(), cwd) {
                 run.failures.push(fail(
                     shown.line,
                     format!("$ {}: {message}", one_line(&text)),
@@ -234,20 +252,25 @@ fn run_page(page: &Page, env: &Env) -> PageRun {
 /// What is wrong with a command's outcome, if anything: its exit code, then its output.
 fn verdict(
     outcome: std::io::Result<shell::Outcome>,
-    exit: i32,
+    exits: &[i32],
     expected: Option<&str>,
     cwd: &Path,
 ) -> Option<String> {
+    let expected_exit = exits
+        .iter()
+        .map(i32::to_string)
+        .collect::<Vec<_>>()
+        .join(" or ");
     let outcome = match outcome {
         Ok(outcome) => outcome,
         Err(e) => return Some(format!("cannot be started: {e}")),
     };
     let wrong_exit = match outcome.status {
         None => Some(format!("killed after {} s", COMMAND_LIMIT.as_secs())),
-        Some(status) if status.code() == Some(exit) => None,
+        Some(status) if status.code().is_some_and(|code| exits.contains(&code)) => None,
         Some(status) => Some(match status.code() {
-            Some(code) => format!("exit {code}, expected {exit}"),
-            None => format!("ended by {status}, expected exit {exit}"),
+            Some(code) => format!("exit {code}, expected {expected_exit}"),
+            None => format!("ended by {status}, expected exit {expected_exit}"),
         }),
     };
     let diff = expected.and_then(|e| matches(e, &outcome.output, cwd).err());

@@ -28,7 +28,9 @@ pub struct Shown {
     pub line: usize,
     /// What `sh -c` runs: the lines after `$ `, a continuation's `\` and newline kept.
     pub text: String,
-    pub exit: i32,
+    /// The exit codes it may give: one, or alternatives (`? 0|1`) where the code is a timing
+    /// verdict of the real loop on a loaded machine.
+    pub exits: Vec<i32>,
     /// The expected output, trailing spaces and blank lines cut; `None`: not checked.
     pub expected: Option<String>,
 }
@@ -154,13 +156,15 @@ impl Page {
                 text.push_str(body[j]);
             }
             j += 1;
-            let mut exit = 0;
+            let mut exits = vec![0];
             if let Some(code) = body.get(j).and_then(|l| l.trim_end().strip_prefix("? ")) {
-                match code.trim().parse() {
-                    Ok(code) => exit = code,
+                match code.split('|').map(|c| c.trim().parse()).collect() {
+                    Ok(codes) => exits = codes,
                     Err(_) => self.fault(
                         fence_line + 1 + j,
-                        format!("`? {code}`: the exit code must be a number"),
+                        format!(
+                            "`? {code}`: the exit code must be a number, or numbers joined by `|`"
+                        ),
                     ),
                 }
                 j += 1;
@@ -172,7 +176,7 @@ impl Page {
             block.commands.push(Shown {
                 line,
                 text,
-                exit,
+                exits,
                 expected: expected_output(&body[start..j]),
             });
         }
