@@ -234,9 +234,11 @@ fn the_next_latency_bench_removes_what_a_sigkilled_one_left() {
     child.kill().unwrap();
     child.wait().unwrap();
     // Its dead nodes are there now, unless a bench of another test, in parallel, has already
-    // removed them as this test's next bench is to.
+    // removed them as this test's next bench is to. Ten round trips: the next bench is here to
+    // clean up, and a thousand, spinning beside the suite's other spinners on two CPUs, once took
+    // minutes.
     let next = Command::new(bench_bin())
-        .args(args(&unique_prefix("ln"), "1000"))
+        .args(args(&unique_prefix("ln"), "10"))
         .output()
         .unwrap();
     assert_eq!(
