@@ -944,12 +944,17 @@ fn the_readmes_test_command_is_the_one_ci_runs_and_pips_into_no_system_python() 
     let read = |name: &str| std::fs::read_to_string(root.join(name)).unwrap();
     let readme = read("README.md");
     let first_block = readme
-        .split("```sh\n")
+        .split("```console\n")
         .nth(1)
         .and_then(|b| b.split("```").next())
         .unwrap();
     let second = first_block.lines().nth(1).unwrap();
-    let command = second.split('#').next().unwrap().trim();
+    let command = second
+        .trim_start_matches("$ ")
+        .split('#')
+        .next()
+        .unwrap()
+        .trim();
     assert_eq!(command, "./test.sh", "{first_block}");
     let ci = read(".ci/run");
     let runs =

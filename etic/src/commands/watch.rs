@@ -197,7 +197,7 @@ fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
     }
     // Runs on CPU time the loop leaves, as the recorder does.
     etic_common::ipc::clock::defer_this_thread();
-    let watched = Watcher::<ipc::Service>::attach(&ctx)
+    let watched = attach_within(&ctx, start, 5_000_000_000)
         .map_err(|e| {
             CliError::WatchFailed(format!(
                 "attaching to run {id}: {}",
@@ -208,6 +208,25 @@ fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
     // The watcher may be the run's last process to leave: it takes the run's domain with it.
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
     watched
+}
+
+/// Attaches to the run's channels, tried again until `limit_ns` after `start_ns`: a channel
+/// that a role is still creating is seen to exist before it can be opened (`DoesNotExist` on
+/// open), which a watcher started with the run meets on a loaded machine.
+fn attach_within(
+    ctx: &RunContext,
+    start_ns: u64,
+    limit_ns: u64,
+) -> Result<Watcher<ipc::Service>, etic_common::ipc::ports::ConnectError> {
+    loop {
+        match Watcher::<ipc::Service>::attach(ctx) {
+            Ok(watcher) => return Ok(watcher),
+            Err(_) if monotonic_ns() - start_ns < limit_ns => {
+                std::thread::sleep(std::time::Duration::from_millis(10));
+            }
+            Err(e) => return Err(e),
+        }
+    }
 }
 
 /// Shows the watched run, refreshed, until it ends or the watcher is interrupted.
