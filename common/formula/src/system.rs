@@ -1,0 +1,433 @@
+//! A system `x' = f(t, x)`, impulse `u = g(t, x)`, of dimension `n`: its formulas parsed into one
+//! graph, their Jacobians in `x` derived symbolically, and the four tapes (`f`, `g`, `J_f`,
+//! `J_g`) compiled once.
+
+use crate::graph::{Graph, Id, Origin};
+use crate::interval::{DomainError, Interval};
+use crate::parse::{parse, FormulaError};
+use crate::tape::{Tape, TapeFault};
+use crate::{Component, MAX_DIMENSION};
+
+/// Why a system cannot be built from its formulas.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum SystemError {
+    /// `f` has no component, or more than [`MAX_DIMENSION`].
+    #[error("f has {0} components: expected 1 to {MAX_DIMENSION} (the dimension n of x1..xn)")]
+    Dimension(usize),
+    /// `g` has another number of components than `f`.
+    #[error("g has {g} components but f has {f}: the impulse must have one per state component")]
+    Mismatch {
+        /// Components of `f`.
+        f: usize,
+        /// Components of `g`.
+        g: usize,
+    },
+    /// A formula does not parse.
+    #[error(transparent)]
+    Formula(#[from] FormulaError),
+}
+
+/// Where an expression has no bounded value on a box: the expression, where it was written, why.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{component}, column {column}: `{expression}`: {reason}")]
+pub struct EvalError {
+    /// The formula.
+    pub component: Component,
+    /// The expression's first column, 1-based.
+    pub column: usize,
+    /// The expression's text.
+    pub expression: String,
+    /// Why it has no bounded value.
+    pub reason: DomainError,
+}
+
+/// A parsed, differentiated and compiled system.
+#[derive(Debug, Clone)]
+pub struct System {
+    n: usize,
+    f_sources: Vec<String>,
+    g_sources: Vec<String>,
+    graph: Graph,
+    f: Vec<Id>,
+    g: Vec<Id>,
+    // Read by the certifier's dependency analysis (next commit) and the tests.
+    #[allow(dead_code)]
+    jf: Vec<Id>,
+    #[allow(dead_code)]
+    jg: Vec<Id>,
+    pub(crate) f_tape: Tape,
+    pub(crate) g_tape: Tape,
+    pub(crate) jf_tape: Tape,
+    pub(crate) jg_tape: Tape,
+}
+
+/// Which of a system's tapes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Output {
+    /// `f(t, x)`.
+    F,
+    /// `g(t, x)`.
+    G,
+    /// `J_f(t, x)`, row-major.
+    JacobianF,
+    /// `J_g(t, x)`, row-major.
+    JacobianG,
+}
+
+/// Evaluates one tape on boxes `t x x` in interval arithmetic with outward rounding: each output
+/// holds every value the formula takes on the box, or the error names the expression that has no
+/// bounded value there. Its scratch is kept from box to box.
+#[derive(Debug, Clone)]
+pub struct IntervalEvaluator<'s> {
+    system: &'s System,
+    tape: &'s Tape,
+    regs: Vec<Interval>,
+}
+
+impl IntervalEvaluator<'_> {
+    /// Writes the outputs' intervals on the box into `out`.
+    pub fn eval(
+        &mut self,
+        t: Interval,
+        x: &[Interval],
+        out: &mut [Interval],
+    ) -> Result<(), EvalError> {
+        System::eval_box(self.tape, t, x, &mut self.regs, out).map_err(|f| self.system.fault(f))
+    }
+
+    /// How many values [`IntervalEvaluator::eval`] writes.
+    pub fn outputs(&self) -> usize {
+        self.tape.outputs()
+    }
+}
+
+/// Evaluates one tape in points into a caller's buffer, without allocating: it owns its scratch.
+#[derive(Debug, Clone)]
+pub struct Evaluator {
+    tape: Tape,
+    regs: Vec<f64>,
+}
+
+impl Evaluator {
+    fn new(tape: &Tape) -> Self {
+        Evaluator {
+            tape: tape.clone(),
+            regs: vec![0.0; tape.registers()],
+        }
+    }
+
+    /// Writes the outputs at `(t, x)` into `out` (`x` and `out` of the system's dimension, or
+    /// `n * n` for a Jacobian, row-major).
+    pub fn eval(&mut self, t: f64, x: &[f64], out: &mut [f64]) {
+        self.tape.eval(t, x, &mut self.regs, out);
+    }
+
+    /// How many values [`Evaluator::eval`] writes.
+    pub fn outputs(&self) -> usize {
+        self.tape.outputs()
+    }
+}
+
+impl System {
+    /// Parses `f` and `g` (`n` components each, `1 <= n <=` [`MAX_DIMENSION`]), derives the
+    /// Jacobians and compiles the tapes.
+    pub fn parse<S: AsRef<str>>(f: &[S], g: &[S]) -> Result<System, SystemError> {
+        let n = f.len();
+        if !(1..=MAX_DIMENSION).contains(&n) {
+            return Err(SystemError::Dimension(n));
+        }
+        if g.len() != n {
+            return Err(SystemError::Mismatch { f: n, g: g.len() });
+        }
+        let mut graph = Graph::new();
+        let mut roots =
+            |sources: &[S], component: fn(usize) -> Component| -> Result<Vec<Id>, FormulaError> {
+                sources
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| parse(&mut graph, s.as_ref(), component(i + 1), n))
+                    .collect()
+            };
+        let f_roots = roots(f, Component::F)?;
+        let g_roots = roots(g, Component::G)?;
+        let jacobian = |graph: &mut Graph, rows: &[Id]| -> Vec<Id> {
+            rows.iter()
+                .flat_map(|&r| (0..n).map(move |j| (r, j)))
+                .map(|(r, j)| graph.derivative(r, j))
+                .collect()
+        };
+        let jf = jacobian(&mut graph, &f_roots);
+        let jg = jacobian(&mut graph, &g_roots);
+        Ok(System {
+            n,
+            f_sources: f.iter().map(|s| s.as_ref().to_string()).collect(),
+            g_sources: g.iter().map(|s| s.as_ref().to_string()).collect(),
+            f_tape: Tape::compile(&graph, &f_roots),
+            g_tape: Tape::compile(&graph, &g_roots),
+            jf_tape: Tape::compile(&graph, &jf),
+            jg_tape: Tape::compile(&graph, &jg),
+            graph,
+            f: f_roots,
+            g: g_roots,
+            jf,
+            jg,
+        })
+    }
+
+    /// The dimension `n`.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
+    /// The formulas of `f` as written.
+    pub fn f_sources(&self) -> &[String] {
+        &self.f_sources
+    }
+
+    /// The formulas of `g` as written.
+    pub fn g_sources(&self) -> &[String] {
+        &self.g_sources
+    }
+
+    /// Evaluates `f(t, x)`.
+    pub fn f_evaluator(&self) -> Evaluator {
+        Evaluator::new(&self.f_tape)
+    }
+
+    /// Evaluates `g(t, x)`, the impulse.
+    pub fn g_evaluator(&self) -> Evaluator {
+        Evaluator::new(&self.g_tape)
+    }
+
+    /// Evaluates the Jacobian of `f` in `x`, row-major (`J[i][j] = d f_i / d x_j`).
+    pub fn jf_evaluator(&self) -> Evaluator {
+        Evaluator::new(&self.jf_tape)
+    }
+
+    /// Evaluates the Jacobian of `g` in `x`, row-major.
+    pub fn jg_evaluator(&self) -> Evaluator {
+        Evaluator::new(&self.jg_tape)
+    }
+
+    /// Whether any formula of `f` (or of `g`) reads `t`.
+    pub fn reads_time(&self, of_g: bool) -> bool {
+        let roots = if of_g { &self.g } else { &self.f };
+        roots.iter().any(|&r| self.graph.reads(r, None))
+    }
+
+    /// The error for a fault of an interval evaluation: the expression's text and columns.
+    pub(crate) fn eval_error(&self, origin: Origin, reason: DomainError) -> EvalError {
+        EvalError {
+            component: origin.component,
+            column: origin.start,
+            expression: self.expression_text(origin),
+            reason,
+        }
+    }
+
+    /// The text the origin's columns hold.
+    pub(crate) fn expression_text(&self, origin: Origin) -> String {
+        let source = match origin.component {
+            Component::F(i) => &self.f_sources[i - 1],
+            Component::G(i) => &self.g_sources[i - 1],
+        };
+        source
+            .chars()
+            .skip(origin.start - 1)
+            .take(origin.end.saturating_sub(origin.start))
+            .collect()
+    }
+
+    pub(crate) fn fault(&self, fault: TapeFault) -> EvalError {
+        self.eval_error(fault.origin, fault.reason)
+    }
+
+    /// Evaluates one tape on a box into `out`, with `regs` as scratch (grown as needed, so a
+    /// caller that keeps it allocates once).
+    pub(crate) fn eval_box(
+        tape: &Tape,
+        t: Interval,
+        x: &[Interval],
+        regs: &mut Vec<Interval>,
+        out: &mut [Interval],
+    ) -> Result<(), TapeFault> {
+        regs.resize(tape.registers(), Interval::point(0.0));
+        tape.eval_interval(t, x, regs, out)
+    }
+
+    /// Evaluates `f`, `g` or a Jacobian on boxes.
+    pub fn interval_evaluator(&self, which: Output) -> IntervalEvaluator<'_> {
+        let tape = match which {
+            Output::F => &self.f_tape,
+            Output::G => &self.g_tape,
+            Output::JacobianF => &self.jf_tape,
+            Output::JacobianG => &self.jg_tape,
+        };
+        IntervalEvaluator {
+            system: self,
+            tape,
+            regs: Vec::new(),
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::graph::{Func, Op};
+
+    /// The graph's value at a point by walking the tree, with no tape: what the tape must match.
+    fn direct(graph: &Graph, id: Id, t: f64, x: &[f64]) -> f64 {
+        let d = |c| direct(graph, c, t, x);
+        match graph.op(id) {
+            Op::Const { bits, .. } => f64::from_bits(bits),
+            Op::X(i) => x[i],
+            Op::T => t,
+            Op::Neg(a) => -d(a),
+            Op::Add(a, b) => d(a) + d(b),
+            Op::Sub(a, b) => d(a) - d(b),
+            Op::Mul(a, b) => d(a) * d(b),
+            Op::Div(a, b) => d(a) / d(b),
+            Op::Pow(a, k) => d(a).powi(k),
+            Op::Min(a, b) => d(a).min(d(b)),
+            Op::Max(a, b) => d(a).max(d(b)),
+            Op::Call(f, a) => {
+                let v = d(a);
+                match f {
+                    Func::Sin => v.sin(),
+                    Func::Cos => v.cos(),
+                    Func::Tan => v.tan(),
+                    Func::Tanh => v.tanh(),
+                    Func::Exp => v.exp(),
+                    Func::Log => v.ln(),
+                    Func::Sqrt => v.sqrt(),
+                    Func::Abs => v.abs(),
+                    Func::Sat => v.clamp(-1.0, 1.0),
+                    Func::SignOf => {
+                        if v >= 0.0 {
+                            1.0
+                        } else {
+                            -1.0
+                        }
+                    }
+                    Func::SatSlope => f64::from(u8::from((-1.0..1.0).contains(&v))),
+                    Func::Step => f64::from(u8::from(v >= 0.0)),
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn tape_matches_direct_evaluation() {
+        let f = [
+            "10*(x2 - x1) + sin(t)*x3^3 - cos(x1)*x2 / (2 + x3^2)",
+            "x1*(28 - x3) - x2 + tanh(x2) - exp(-x1^2) + 1 - log(1 + x3^2)",
+            "x1*x2 - 8/3*x3 + sqrt(1 + x1^2) - 1 + abs(x2) - sat(x3) + min(x1, x2, 0) - max(x3, 0)",
+        ];
+        let g = ["-(0.9 + 0.05*sin(t))*x1", "-x2 ** 2", "tan(x3 / 4)"];
+        let s = System::parse(&f, &g).unwrap();
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut next = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+        };
+        let mut evals = [
+            s.f_evaluator(),
+            s.g_evaluator(),
+            s.jf_evaluator(),
+            s.jg_evaluator(),
+        ];
+        let roots = [s.f.clone(), s.g.clone(), s.jf.clone(), s.jg.clone()];
+        for _ in 0..500 {
+            let (t, x) = (next(), [next(), next(), next()]);
+            for (e, r) in evals.iter_mut().zip(&roots) {
+                let mut out = vec![0.0; e.outputs()];
+                e.eval(t, &x, &mut out);
+                for (o, &id) in out.iter().zip(r) {
+                    let want = direct(&s.graph, id, t, &x);
+                    assert!(
+                        o.to_bits() == want.to_bits(),
+                        "{o} != {want} at t = {t}, x = {x:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn jacobian_is_the_derivative() {
+        let s = System::parse(
+            &[
+                "x1*x2 - sin(x3)",
+                "exp(x1)/(1 + x2^2)",
+                "sqrt(2 + x3) * tanh(x1)",
+            ],
+            &["-x1", "-x2", "-x3"],
+        )
+        .unwrap();
+        let (mut f, mut j) = (s.f_evaluator(), s.jf_evaluator());
+        let x = [0.3, -0.7, 0.4];
+        let mut jac = [0.0; 9];
+        j.eval(0.0, &x, &mut jac);
+        for col in 0..3 {
+            let h = 1e-6;
+            let (mut up, mut down) = (x, x);
+            up[col] += h;
+            down[col] -= h;
+            let (mut fu, mut fd) = ([0.0; 3], [0.0; 3]);
+            f.eval(0.0, &up, &mut fu);
+            f.eval(0.0, &down, &mut fd);
+            for row in 0..3 {
+                let numeric = (fu[row] - fd[row]) / (2.0 * h);
+                assert!(
+                    (numeric - jac[row * 3 + col]).abs() < 1e-8,
+                    "J[{row}][{col}]"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn intervals_enclose_points() {
+        let s = System::parse(
+            &[
+                "x1*(28 - x3) - x2/(3 + x1^2)",
+                "sat(x2) + abs(x1 - 1) + min(x1, x3)",
+                "exp(sin(t) * x3) - cos(x2)",
+            ],
+            &["-x1", "-x2", "-x3"],
+        )
+        .unwrap();
+        let mut rng = 7u64;
+        let mut next = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for _ in 0..300 {
+            let lo = [next() * 4.0 - 2.0, next() * 4.0 - 2.0, next() * 4.0 - 2.0];
+            let x: Vec<Interval> = lo.iter().map(|&l| Interval::new(l, l + next())).collect();
+            let t = Interval::new(0.0, next() * 3.0);
+            for (which, mut e) in [
+                (Output::F, s.f_evaluator()),
+                (Output::JacobianF, s.jf_evaluator()),
+            ] {
+                let mut boxes = s.interval_evaluator(which);
+                let mut out = vec![Interval::point(0.0); boxes.outputs()];
+                boxes.eval(t, &x, &mut out).unwrap();
+                for _ in 0..20 {
+                    let p: Vec<f64> = x.iter().map(|i| i.lo + (i.hi - i.lo) * next()).collect();
+                    let tp = t.hi * next();
+                    let mut v = vec![0.0; e.outputs()];
+                    e.eval(tp, &p, &mut v);
+                    for (iv, pv) in out.iter().zip(&v) {
+                        assert!(iv.contains(*pv), "{pv} outside {iv:?} at {p:?}");
+                    }
+                }
+            }
+        }
+    }
+}
