@@ -43,6 +43,16 @@ pub(crate) enum Func {
     Step,
 }
 
+impl Func {
+    /// Whether the function has kinks where its derivative jumps.
+    pub(crate) fn has_kinks(self) -> bool {
+        matches!(
+            self,
+            Func::Abs | Func::Sat | Func::SignOf | Func::SatSlope | Func::Step
+        )
+    }
+}
+
 /// One node of the graph.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub(crate) enum Op {
@@ -302,6 +312,12 @@ impl Graph {
         d
     }
 
+    /// The derivative already built by [`Graph::derivative`], if any (building a Jacobian
+    /// entry builds those of every term below it).
+    pub(crate) fn derivative_of(&self, id: Id, var: usize) -> Option<Id> {
+        self.derivatives.get(&(id, var)).copied()
+    }
+
     fn derivative_of_op(&mut self, id: Id, var: usize) -> Id {
         let zero = self.constant(0.0, true);
         match self.nodes[id] {
@@ -436,6 +452,52 @@ impl Graph {
         };
         a.into_iter().chain(b)
     }
+
+    /// `id` as `a * x_{i+1} + b` (or `a * t + b` with `i = None`) when it is affine in one
+    /// variable with exact constants: where kinks of `sat(x1)`, `abs(x2 - 1)` lie, so that the
+    /// branch and bound splits there.
+    pub(crate) fn affine_in_one(&self, id: Id) -> Option<(Option<Option<usize>>, f64, f64)> {
+        // The variable: None for a constant, Some(None) for t, Some(Some(i)) for x_{i+1}.
+        let join = |u: Option<Option<usize>>, v: Option<Option<usize>>| match (u, v) {
+            (None, w) | (w, None) => Some(w),
+            (Some(p), Some(q)) if p == q => Some(Some(p)),
+            _ => None,
+        };
+        match self.nodes[id] {
+            Op::Const { bits, .. } => Some((None, 0.0, f64::from_bits(bits))),
+            Op::X(i) => Some((Some(Some(i)), 1.0, 0.0)),
+            Op::T => Some((Some(None), 1.0, 0.0)),
+            Op::Neg(a) => self.affine_in_one(a).map(|(v, s, c)| (v, -s, -c)),
+            Op::Add(a, b) | Op::Sub(a, b) => {
+                let (u, s1, c1) = self.affine_in_one(a)?;
+                let (w, s2, c2) = self.affine_in_one(b)?;
+                let sign = if matches!(self.nodes[id], Op::Add(..)) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                Some((join(u, w)?, s1 + sign * s2, c1 + sign * c2))
+            }
+            Op::Mul(a, b) => {
+                let (u, s1, c1) = self.affine_in_one(a)?;
+                let (w, s2, c2) = self.affine_in_one(b)?;
+                match (u, w) {
+                    (None, _) => Some((w, c1 * s2, c1 * c2)),
+                    (_, None) => Some((u, s1 * c2, c1 * c2)),
+                    _ => None,
+                }
+            }
+            Op::Div(a, b) => {
+                let (u, s1, c1) = self.affine_in_one(a)?;
+                let c = match self.nodes[b] {
+                    Op::Const { bits, .. } => f64::from_bits(bits),
+                    _ => return None,
+                };
+                Some((u, s1 / c, c1 / c))
+            }
+            _ => None,
+        }
+    }
 }
 
 /// Whether a decimal literal (digits with an optional `.` and exponent) is exactly the `f64` it
@@ -517,7 +579,8 @@ mod tests {
         let d1 = g.derivative(a, 1);
         assert_eq!(g.exact_const(d1), Some(0.0));
         let s = g.call(Func::Sat, y);
-        let d = g.derivative(s, 1);
-        assert_eq!(g.op(d), Op::Call(Func::SatSlope, y));
+        assert_eq!(g.affine_in_one(s), None);
+        let shifted = g.sub(y, two);
+        assert_eq!(g.affine_in_one(shifted), Some((Some(Some(1)), 1.0, -2.0)));
     }
 }

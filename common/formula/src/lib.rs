@@ -1,7 +1,8 @@
 //! Plants written as formulas: the language `f = ["10*(x2 - x1)", ...]`, `g = [...]` is parsed
 //! once into a shared expression graph, differentiated symbolically, compiled to flat tapes that
 //! evaluate in points without allocation (the integrator's hot path) or on boxes in interval
-//! arithmetic with outward rounding.
+//! arithmetic with outward rounding, and the theorem's constants `L1`, `mu`, `L2` are certified
+//! on a ball by branch and bound ([`certify`]).
 //!
 //! The parser is our own, not a crate's: the certifier needs one tree that evaluates in points,
 //! in intervals with outward rounding, and differentiates with one-sided derivative intervals at
@@ -25,8 +26,10 @@
 //! assert_eq!(dx, [10.0, 23.0, 2.0 - 8.0]);
 //! ```
 
+pub mod certify;
 mod graph;
 pub mod interval;
+mod matrix;
 mod parse;
 mod system;
 mod tape;

@@ -2,7 +2,7 @@
 //! graph, their Jacobians in `x` derived symbolically, and the four tapes (`f`, `g`, `J_f`,
 //! `J_g`) compiled once.
 
-use crate::graph::{Graph, Id, Origin};
+use crate::graph::{Graph, Id, Op, Origin};
 use crate::interval::{DomainError, Interval};
 use crate::parse::{parse, FormulaError};
 use crate::tape::{Tape, TapeFault};
@@ -50,10 +50,7 @@ pub struct System {
     graph: Graph,
     f: Vec<Id>,
     g: Vec<Id>,
-    // Read by the certifier's dependency analysis (next commit) and the tests.
-    #[allow(dead_code)]
     jf: Vec<Id>,
-    #[allow(dead_code)]
     jg: Vec<Id>,
     pub(crate) f_tape: Tape,
     pub(crate) g_tape: Tape,
@@ -215,6 +212,60 @@ impl System {
         roots.iter().any(|&r| self.graph.reads(r, None))
     }
 
+    /// For each `x_j`, whether the Jacobian of `f` (or of `g`) depends on it; the last entry is
+    /// for `t`.
+    pub(crate) fn jacobian_reads(&self, of_g: bool) -> Vec<bool> {
+        let entries = if of_g { &self.jg } else { &self.jf };
+        (0..self.n)
+            .map(Some)
+            .chain([None])
+            .map(|v| entries.iter().any(|&e| self.graph.reads(e, v)))
+            .collect()
+    }
+
+    /// Where the kinks of the formulas lie along each axis (`x_j`, then `t` last), as far as a
+    /// kink's argument is affine in one variable: the branch and bound splits there first.
+    pub(crate) fn kinks(&self) -> Vec<Vec<f64>> {
+        let mut out = vec![Vec::new(); self.n + 1];
+        for id in 0..self.graph.len() {
+            // Each kink as (the affine argument's variable, slope, offset, where it kinks).
+            let (arg, levels): (_, &[f64]) = match self.graph.op(id) {
+                Op::Call(f, a) if f.has_kinks() => {
+                    let sat = matches!(f, crate::graph::Func::Sat | crate::graph::Func::SatSlope);
+                    (
+                        self.graph.affine_in_one(a),
+                        if sat { &[-1.0, 1.0] } else { &[0.0] },
+                    )
+                }
+                // min(a, b) and max(a, b) kink where a - b = 0.
+                Op::Min(a, b) | Op::Max(a, b) => {
+                    let diff = match (self.graph.affine_in_one(a), self.graph.affine_in_one(b)) {
+                        (Some((va, sa, ca)), Some((vb, sb, cb)))
+                            if va == vb || va.is_none() || vb.is_none() =>
+                        {
+                            Some((va.or(vb), sa - sb, ca - cb))
+                        }
+                        _ => None,
+                    };
+                    (diff, &[0.0])
+                }
+                _ => continue,
+            };
+            if let Some((Some(var), slope, offset)) = arg {
+                if slope != 0.0 {
+                    let axis = var.unwrap_or(self.n);
+                    out[axis].extend(levels.iter().map(|l| (l - offset) / slope));
+                }
+            }
+        }
+        for axis in &mut out {
+            axis.retain(|v| v.is_finite());
+            axis.sort_by(f64::total_cmp);
+            axis.dedup();
+        }
+        out
+    }
+
     /// The error for a fault of an interval evaluation: the expression's text and columns.
     pub(crate) fn eval_error(&self, origin: Origin, reason: DomainError) -> EvalError {
         EvalError {
@@ -240,6 +291,20 @@ impl System {
 
     pub(crate) fn fault(&self, fault: TapeFault) -> EvalError {
         self.eval_error(fault.origin, fault.reason)
+    }
+
+    /// The roots of `f` (or `g`), the Jacobian entries, and the graph, for the certifier's
+    /// refusals.
+    pub(crate) fn graph(&self) -> &Graph {
+        &self.graph
+    }
+
+    pub(crate) fn roots(&self, of_g: bool) -> &[Id] {
+        if of_g {
+            &self.g
+        } else {
+            &self.f
+        }
     }
 
     /// Evaluates one tape on a box into `out`, with `regs` as scratch (grown as needed, so a
@@ -274,7 +339,7 @@ impl System {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::graph::{Func, Op};
+    use crate::graph::Func;
 
     /// The graph's value at a point by walking the tree, with no tape: what the tape must match.
     fn direct(graph: &Graph, id: Id, t: f64, x: &[f64]) -> f64 {
@@ -429,5 +494,18 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn kinks_are_found_on_their_axes() {
+        let s = System::parse(
+            &["sat(x1) + abs(x2 - 2) + max(x1, 0.5)", "-x2"],
+            &["-x1", "sat(2*t - 1)"],
+        )
+        .unwrap();
+        let k = s.kinks();
+        assert_eq!(k[0], vec![-1.0, 0.5, 1.0]);
+        assert_eq!(k[1], vec![2.0]);
+        assert_eq!(k[2], vec![0.0, 1.0]);
     }
 }
