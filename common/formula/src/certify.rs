@@ -736,8 +736,9 @@ impl<'s> Search<'s> {
             if top.upper <= self.stop_level() {
                 break;
             }
-            let out_of_budget = self.boxes >= self.options.max_boxes
-                || (self.boxes.is_multiple_of(32) && started.elapsed() >= self.options.max_time);
+            // The clock is read every split: a box costs microseconds, a clock read nanoseconds.
+            let out_of_budget =
+                self.boxes >= self.options.max_boxes || started.elapsed() >= self.options.max_time;
             if out_of_budget {
                 break;
             }
