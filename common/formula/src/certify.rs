@@ -611,7 +611,8 @@ impl<'s> Search<'s> {
                 // Splitting cannot narrow the entries of an unbounded box, nor those a kink
                 // across the box makes wide (a `sat(x1 + x2)`, whose kink is not along an axis):
                 // where the cheap bound is not yet good enough, the vertices are tried.
-                if cell.upper > self.stop_level() {
+                let unbounded = cell.lo.iter().chain(&cell.hi).any(|v| v.is_infinite());
+                if (unbounded || self.on_boxes.straddled_kink()) && cell.upper > self.stop_level() {
                     cell.upper = cell.upper.min(vertex_bound(n, self.quantity, &j));
                 }
             }

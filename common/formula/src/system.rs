@@ -92,6 +92,12 @@ impl IntervalEvaluator<'_> {
         System::eval_box(self.tape, t, x, &mut self.regs, out).map_err(|f| self.system.fault(f))
     }
 
+    /// Whether the last box evaluated lies across a kink of `abs`, `sat`, `min` or `max` that the
+    /// outputs depend on (a slope took the values of both sides).
+    pub fn straddled_kink(&self) -> bool {
+        self.tape.straddles_kink(&self.regs)
+    }
+
     /// How many values [`IntervalEvaluator::eval`] writes.
     pub fn outputs(&self) -> usize {
         self.tape.outputs()

@@ -103,6 +103,17 @@ impl Tape {
         self.outputs.len()
     }
 
+    /// Whether, in the registers of the last interval evaluation, a kink's slope took both sides'
+    /// values: the box lies across a kink, and splitting may never narrow that entry.
+    pub(crate) fn straddles_kink(&self, regs: &[Interval]) -> bool {
+        self.instrs.iter().zip(regs).any(|(instr, r)| {
+            matches!(
+                instr,
+                Instr::Call(Func::SignOf | Func::SatSlope | Func::Step, _)
+            ) && r.lo < r.hi
+        })
+    }
+
     /// Evaluates at the point `(t, x)` into `out`, with `regs` of [`Tape::registers`] entries as
     /// scratch: no allocation. At a kink the derivative nodes take their right-hand value.
     pub fn eval(&self, t: f64, x: &[f64], regs: &mut [f64], out: &mut [f64]) {
