@@ -174,12 +174,40 @@ pub enum CertifyError {
     Domain(EvalError, f64, f64),
 }
 
+/// How a certification is getting on, reported while it runs (for a command's progress line).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Progress {
+    /// The constant being bounded.
+    pub quantity: Quantity,
+    /// Boxes evaluated so far.
+    pub boxes: usize,
+    /// The upper bound so far (the largest bound of the boxes not yet split).
+    pub upper: f64,
+    /// The best point value of the supremum bounded found so far.
+    pub jacobian_lower: f64,
+    /// Time spent on this constant.
+    pub elapsed: Duration,
+}
+
+/// How often [`certify_with_progress`] reports.
+pub const PROGRESS_INTERVAL: Duration = Duration::from_millis(250);
+
 /// Certifies `L1`, `mu` and `L2`.
 pub fn certify(system: &System, options: &CertifyOptions) -> Result<Certificate, CertifyError> {
+    certify_with_progress(system, options, &mut |_| {})
+}
+
+/// Certifies `L1`, `mu` and `L2`, calling `progress` every [`PROGRESS_INTERVAL`] while a branch
+/// and bound runs (a command prints it once a certification has taken more than a second).
+pub fn certify_with_progress(
+    system: &System,
+    options: &CertifyOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Certificate, CertifyError> {
     Ok(Certificate {
-        l1: certify_one(system, Quantity::L1, options)?,
-        mu: certify_one(system, Quantity::Mu, options)?,
-        l2: certify_one(system, Quantity::L2, options)?,
+        l1: certify_one_with_progress(system, Quantity::L1, options, progress)?,
+        mu: certify_one_with_progress(system, Quantity::Mu, options, progress)?,
+        l2: certify_one_with_progress(system, Quantity::L2, options, progress)?,
     })
 }
 
@@ -188,6 +216,16 @@ pub fn certify_one(
     system: &System,
     quantity: Quantity,
     options: &CertifyOptions,
+) -> Result<Bound, CertifyError> {
+    certify_one_with_progress(system, quantity, options, &mut |_| {})
+}
+
+/// Certifies one constant, reporting progress as [`certify_with_progress`] does.
+pub fn certify_one_with_progress(
+    system: &System,
+    quantity: Quantity,
+    options: &CertifyOptions,
+    progress: &mut dyn FnMut(&Progress),
 ) -> Result<Bound, CertifyError> {
     check_options(options)?;
     check_equilibrium(system, options)?;
@@ -199,7 +237,7 @@ pub fn certify_one(
     let mut search = Search::new(system, quantity, options);
     search.sample();
     search.climb(true);
-    search.branch_and_bound(started)?;
+    search.branch_and_bound(started, progress)?;
     search.climb(false);
     Ok(search.bound(started))
 }
@@ -729,7 +767,12 @@ impl<'s> Search<'s> {
         Some((axis, at(axis)?))
     }
 
-    fn branch_and_bound(&mut self, started: Instant) -> Result<(), CertifyError> {
+    fn branch_and_bound(
+        &mut self,
+        started: Instant,
+        progress: &mut dyn FnMut(&Progress),
+    ) -> Result<(), CertifyError> {
+        let mut reported = started;
         let first = self.evaluate(self.initial_cell());
         let mut heap = BinaryHeap::from([first]);
         let mut finished: Vec<Cell> = Vec::new();
@@ -743,6 +786,17 @@ impl<'s> Search<'s> {
             if out_of_budget {
                 break;
             }
+            if reported.elapsed() >= PROGRESS_INTERVAL {
+                reported = Instant::now();
+                let upper = finished.iter().map(|c| c.upper).fold(top.upper, f64::max);
+                progress(&Progress {
+                    quantity: self.quantity,
+                    boxes: self.boxes,
+                    upper,
+                    jacobian_lower: self.jacobian_best,
+                    elapsed: started.elapsed(),
+                });
+            }
             let cell = heap.pop().expect("peeked");
             let Some((axis, at)) = self.split_point(&cell) else {
                 if let Some(fault) = cell.fault {
@@ -753,16 +807,23 @@ impl<'s> Search<'s> {
                 finished.push(cell);
                 continue;
             };
+            let parent = cell.upper;
             let (mut left, mut right) = (cell.clone(), cell);
             left.hi[axis] = at;
             right.lo[axis] = at;
             for child in [left, right] {
                 if self.meets_ball(&child) {
-                    let child = self.evaluate(Cell {
+                    let mut child = self.evaluate(Cell {
                         fault: None,
                         upper: f64::INFINITY,
                         ..child
                     });
+                    // The parent's bound holds on the child too: the bound never grows by a split
+                    // (the midpoint-radius norm is not monotone under inclusion by itself).
+                    if child.upper > parent {
+                        child.upper = parent;
+                        child.fault = None;
+                    }
                     heap.push(child);
                 }
             }

@@ -5,7 +5,8 @@
 use std::time::Duration;
 
 use etic_formula::certify::{
-    certify, certify_one, Bound, Certificate, CertifyError, CertifyOptions, Quantity,
+    certify, certify_one, certify_one_with_progress, Bound, Certificate, CertifyError,
+    CertifyOptions, Quantity,
 };
 use etic_formula::{Component, DomainError, System};
 use nalgebra::DMatrix;
@@ -369,6 +370,35 @@ fn a_time_budget_ends_the_search_with_a_sound_bound() {
     assert!(
         b.upper >= b.lower && b.upper >= b.jacobian_lower && b.upper.is_finite(),
         "{b:?}"
+    );
+}
+
+#[test]
+fn a_long_search_reports_its_progress() {
+    let options = CertifyOptions {
+        max_time: Duration::from_millis(800),
+        max_boxes: usize::MAX,
+        target_gap: 1e-9,
+        ..options(5.0)
+    };
+    let mut reports = Vec::new();
+    let b = certify_one_with_progress(&six(), Quantity::Mu, &options, &mut |p| {
+        reports.push(p.clone())
+    })
+    .unwrap();
+    assert!(!reports.is_empty(), "no progress in {:?}", b.elapsed);
+    for pair in reports.windows(2) {
+        assert!(
+            pair[1].boxes > pair[0].boxes
+                && pair[1].elapsed > pair[0].elapsed
+                && pair[1].upper <= pair[0].upper,
+            "{pair:?}"
+        );
+    }
+    let last = reports.last().unwrap();
+    assert!(
+        last.quantity == Quantity::Mu && last.upper >= b.upper && last.jacobian_lower <= b.upper,
+        "{last:?} {b:?}"
     );
 }
 
