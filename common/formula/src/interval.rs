@@ -128,20 +128,17 @@ impl Interval {
 
     /// `self * o`.
     pub fn times(self, o: Self) -> Result<Self, DomainError> {
-        let ends = [
+        let (lo, hi) = [
             (self.lo, o.lo),
             (self.lo, o.hi),
             (self.hi, o.lo),
             (self.hi, o.hi),
-        ];
-        let lo = ends
-            .iter()
-            .map(|&(a, b)| mul_down(a, b))
-            .fold(f64::INFINITY, f64::min);
-        let hi = ends
-            .iter()
-            .map(|&(a, b)| mul_up(a, b))
-            .fold(f64::NEG_INFINITY, f64::max);
+        ]
+        .iter()
+        .map(|&(a, b)| mul_both(a, b))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (d, u)| {
+            (lo.min(d), hi.max(u))
+        });
         Interval::new(lo, hi).checked()
     }
 
@@ -150,20 +147,17 @@ impl Interval {
         if o.lo <= 0.0 && o.hi >= 0.0 {
             return Err(DomainError::DivisionByZero);
         }
-        let ends = [
+        let (lo, hi) = [
             (self.lo, o.lo),
             (self.lo, o.hi),
             (self.hi, o.lo),
             (self.hi, o.hi),
-        ];
-        let lo = ends
-            .iter()
-            .map(|&(a, b)| div_down(a, b))
-            .fold(f64::INFINITY, f64::min);
-        let hi = ends
-            .iter()
-            .map(|&(a, b)| div_up(a, b))
-            .fold(f64::NEG_INFINITY, f64::max);
+        ]
+        .iter()
+        .map(|&(a, b)| div_both(a, b))
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (d, u)| {
+            (lo.min(d), hi.max(u))
+        });
         Interval::new(lo, hi).checked()
     }
 
@@ -376,59 +370,90 @@ pub fn sub_up(a: f64, b: f64) -> f64 {
     add_up(a, -b)
 }
 
-/// `a * b` rounded down, with `0 * inf = 0` (the reals an interval holds are finite).
-pub fn mul_down(a: f64, b: f64) -> f64 {
+/// `a * b` rounded down and rounded up, with `0 * inf = 0` (the reals an interval holds are
+/// finite): one product and the exact error term of an FMA say on which side the exact one lies.
+fn mul_both(a: f64, b: f64) -> (f64, f64) {
     if a == 0.0 || b == 0.0 {
-        return 0.0;
+        return (0.0, 0.0);
     }
     let p = a * b;
     if !a.is_finite() || !b.is_finite() {
-        return p;
+        return (p, p);
     }
     if inexact_range(p) {
-        return if p == f64::INFINITY {
-            f64::MAX
-        } else {
-            p.next_down()
-        };
+        return widened(p);
     }
-    if a.mul_add(b, -p) < 0.0 {
-        p.next_down()
+    let err = fused(a, b, -p);
+    (
+        if err < 0.0 { p.next_down() } else { p },
+        if err > 0.0 { p.next_up() } else { p },
+    )
+}
+
+/// `a / b` (`b` nonzero) rounded down and up: `a - q b` is exact, and the exact quotient is
+/// `q + (a - q b) / b`.
+fn div_both(a: f64, b: f64) -> (f64, f64) {
+    let q = a / b;
+    if a == 0.0 || !a.is_finite() || !b.is_finite() {
+        return (q, q);
+    }
+    if inexact_range(q) {
+        return widened(q);
+    }
+    let r = fused(-q, b, a);
+    let above = r != 0.0 && (r > 0.0) == (b > 0.0);
+    let below = r != 0.0 && !above;
+    (
+        if below { q.next_down() } else { q },
+        if above { q.next_up() } else { q },
+    )
+}
+
+/// An overflowed or possibly underflowed result of finite arguments, widened by an ulp each way
+/// (an overflow to infinity is the largest `f64` on its finite side).
+fn widened(r: f64) -> (f64, f64) {
+    let down = if r == f64::INFINITY {
+        f64::MAX
     } else {
-        p
-    }
+        r.next_down()
+    };
+    let up = if r == f64::NEG_INFINITY {
+        -f64::MAX
+    } else {
+        r.next_up()
+    };
+    (down, up)
+}
+
+/// `a * b` rounded down.
+pub fn mul_down(a: f64, b: f64) -> f64 {
+    mul_both(a, b).0
 }
 
 /// `a * b` rounded up.
 pub fn mul_up(a: f64, b: f64) -> f64 {
-    -mul_down(-a, b)
+    mul_both(a, b).1
 }
 
-/// `a / b` rounded down (`b` nonzero).
-fn div_down(a: f64, b: f64) -> f64 {
-    let q = a / b;
-    if a == 0.0 || !a.is_finite() || !b.is_finite() {
-        return q;
+/// `a * b + c` with one rounding. Rust's `mul_add` is exact everywhere, but without the CPU
+/// feature at compile time it is a call to a software FMA, which made a third of the
+/// certifier's time: the hardware instruction is used where the CPU has it (the same result).
+#[inline]
+fn fused(a: f64, b: f64, c: f64) -> f64 {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("fma") {
+            // SAFETY: the CPU has just been seen to support FMA.
+            return unsafe { fused_in_hardware(a, b, c) };
+        }
     }
-    if inexact_range(q) {
-        return if q == f64::INFINITY {
-            f64::MAX
-        } else {
-            q.next_down()
-        };
-    }
-    // a - q b, exact: the exact quotient is q + r / b.
-    let r = (-q).mul_add(b, a);
-    if (r < 0.0) == (b > 0.0) && r != 0.0 {
-        q.next_down()
-    } else {
-        q
-    }
+    a.mul_add(b, c)
 }
 
-/// `a / b` rounded up (`b` nonzero).
-fn div_up(a: f64, b: f64) -> f64 {
-    -div_down(-a, b)
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "fma")]
+fn fused_in_hardware(a: f64, b: f64, c: f64) -> f64 {
+    a.mul_add(b, c)
 }
 
 fn sqrt_down(x: f64) -> f64 {
@@ -439,7 +464,7 @@ fn sqrt_down(x: f64) -> f64 {
     if s < 1e-140 {
         return s.next_down().max(0.0);
     }
-    if (-s).mul_add(s, x) < 0.0 {
+    if fused(-s, s, x) < 0.0 {
         s.next_down()
     } else {
         s
@@ -454,7 +479,7 @@ fn sqrt_up(x: f64) -> f64 {
     if s < 1e-140 {
         return s.next_up();
     }
-    if (-s).mul_add(s, x) > 0.0 {
+    if fused(-s, s, x) > 0.0 {
         s.next_up()
     } else {
         s
