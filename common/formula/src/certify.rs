@@ -392,6 +392,7 @@ struct Search<'s> {
     value: crate::Evaluator,
     jacobian: crate::Evaluator,
     on_boxes: crate::IntervalEvaluator<'s>,
+    curvature: crate::IntervalEvaluator<'s>,
     kinks: Vec<Vec<f64>>,
     reads: Vec<bool>,
     best: (f64, Vec<f64>, f64),
@@ -426,6 +427,11 @@ impl<'s> Search<'s> {
                 Output::JacobianG
             } else {
                 Output::JacobianF
+            }),
+            curvature: system.interval_evaluator(if of_g {
+                Output::CurvatureG
+            } else {
+                Output::CurvatureF
             }),
             kinks: system.kinks(),
             reads: system.jacobian_reads(of_g),
@@ -702,10 +708,11 @@ impl<'s> Search<'s> {
         d2 <= mul_up(r, r)
     }
 
-    /// Where to split: a kink inside a side the Jacobian depends on first, else the widest such
-    /// side's middle (an unbounded side at 0 or doubling its finite end). None when no side is
-    /// worth splitting.
-    fn split_point(&self, cell: &Cell) -> Option<(usize, f64)> {
+    /// Where to split: at a kink inside a side the Jacobian depends on first, else at the middle
+    /// of the side with the largest weight ([`Search::side_weights`]); an unbounded side at 0,
+    /// then at its finite end grown fourfold. None when no side is worth splitting.
+    fn split_point(&mut self, cell: &Cell) -> Option<(usize, f64)> {
+        let weight = self.side_weights(cell);
         let extent = |axis: usize| -> f64 {
             let e = if axis < self.n {
                 2.0 * self.options.radius
@@ -758,13 +765,59 @@ impl<'s> Search<'s> {
             };
             (at > lo && at < hi).then_some(at)
         };
-        let axis = (0..=self.n)
+        let splittable: Vec<usize> = (0..=self.n)
             .filter(|&a| relevant(a) && at(a).is_some())
-            .max_by(|&a, &b| {
-                ((cell.hi[a] - cell.lo[a]) / extent(a))
-                    .total_cmp(&((cell.hi[b] - cell.lo[b]) / extent(b)))
-            })?;
+            .collect();
+        let axis = splittable
+            .iter()
+            .copied()
+            .max_by(|&a, &b| weight[a].total_cmp(&weight[b]))?;
         Some((axis, at(axis)?))
+    }
+
+    /// How much each side of the box widens the Jacobian's entries: its width times the sum of
+    /// the magnitudes of the entries' derivatives along it, so the box is split where splitting
+    /// narrows the bound most.
+    /// Where that is not known (an unbounded side, a derivative with no bounded value, or all
+    /// zero: a Jacobian that is piecewise constant), the widest side relative to the domain.
+    fn side_weights(&mut self, cell: &Cell) -> Vec<f64> {
+        let n = self.n;
+        let width = |a: usize| cell.hi[a] - cell.lo[a];
+        let relative: Vec<f64> = (0..=n)
+            .map(|a| {
+                let e = if a < n {
+                    2.0 * self.options.radius
+                } else {
+                    self.options.horizon
+                };
+                width(a) / if e.is_finite() && e > 0.0 { e } else { 1.0 }
+            })
+            .collect();
+        if relative.iter().any(|w| w.is_infinite()) {
+            return relative;
+        }
+        let x: Vec<Interval> = (0..n)
+            .map(|i| Interval::new(cell.lo[i], cell.hi[i]))
+            .collect();
+        let t = Interval::new(cell.lo[n], cell.hi[n]);
+        let mut d = vec![Interval::point(0.0); (n + 1) * n * n];
+        if self.curvature.eval(t, &x, &mut d).is_err() {
+            return relative;
+        }
+        let weights: Vec<f64> = (0..=n)
+            .map(|a| {
+                width(a)
+                    * d[a * n * n..(a + 1) * n * n]
+                        .iter()
+                        .map(|e| e.mag())
+                        .sum::<f64>()
+            })
+            .collect();
+        if weights.iter().all(|w| w.is_finite()) && weights.iter().any(|&w| w > 0.0) {
+            weights
+        } else {
+            relative
+        }
     }
 
     fn branch_and_bound(

@@ -20,6 +20,9 @@ use std::collections::HashMap;
 use crate::interval::Interval;
 use crate::Component;
 
+/// The `var` of [`Graph::derivative`] that differentiates in `t`.
+pub(crate) const TIME: usize = usize::MAX;
+
 /// A node's index in the graph.
 pub(crate) type Id = usize;
 
@@ -298,7 +301,7 @@ impl Graph {
         self.push(Op::Max(a, b))
     }
 
-    /// `d id / d x_{var+1}`, built in the graph (memoised). The new nodes keep the origin of the
+    /// `d id / d x_{var+1}` (in `t` for [`TIME`]), built in the graph (memoised). The new nodes keep the origin of the
     /// node they differentiate, so an error in a derivative names the term it came from.
     pub(crate) fn derivative(&mut self, id: Id, var: usize) -> Id {
         if let Some(&d) = self.derivatives.get(&(id, var)) {
@@ -321,7 +324,8 @@ impl Graph {
     fn derivative_of_op(&mut self, id: Id, var: usize) -> Id {
         let zero = self.constant(0.0, true);
         match self.nodes[id] {
-            Op::Const { .. } | Op::T => zero,
+            Op::Const { .. } => zero,
+            Op::T => self.constant(if var == TIME { 1.0 } else { 0.0 }, true),
             Op::X(i) => self.constant(if i == var { 1.0 } else { 0.0 }, true),
             Op::Neg(a) => {
                 let da = self.derivative(a, var);

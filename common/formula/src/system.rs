@@ -2,7 +2,7 @@
 //! graph, their Jacobians in `x` derived symbolically, and the four tapes (`f`, `g`, `J_f`,
 //! `J_g`) compiled once.
 
-use crate::graph::{Graph, Id, Op, Origin};
+use crate::graph::{Graph, Id, Op, Origin, TIME};
 use crate::interval::{DomainError, Interval};
 use crate::parse::{parse, FormulaError};
 use crate::tape::{Tape, TapeFault};
@@ -56,6 +56,10 @@ pub struct System {
     pub(crate) g_tape: Tape,
     pub(crate) jf_tape: Tape,
     pub(crate) jg_tape: Tape,
+    /// The Jacobians' derivatives in each `x_k` and then `t`, `(n + 1) n^2` entries, axis-major:
+    /// how fast each entry changes along each side, to pick the side of a box to split.
+    pub(crate) jf_curvature_tape: Tape,
+    pub(crate) jg_curvature_tape: Tape,
 }
 
 /// Which of a system's tapes.
@@ -69,6 +73,10 @@ pub enum Output {
     JacobianF,
     /// `J_g(t, x)`, row-major.
     JacobianG,
+    /// The derivatives of `J_f` in `x_1 .. x_n` and `t`: `(n + 1) n^2` entries, axis-major.
+    CurvatureF,
+    /// The derivatives of `J_g` likewise.
+    CurvatureG,
 }
 
 /// Evaluates one tape on boxes `t x x` in interval arithmetic with outward rounding: each output
@@ -161,6 +169,15 @@ impl System {
         };
         let jf = jacobian(&mut graph, &f_roots);
         let jg = jacobian(&mut graph, &g_roots);
+        let curvature = |graph: &mut Graph, entries: &[Id]| -> Vec<Id> {
+            let axes: Vec<usize> = (0..n).chain([TIME]).collect();
+            axes.iter()
+                .flat_map(|&k| entries.iter().map(move |&e| (e, k)))
+                .map(|(e, k)| graph.derivative(e, k))
+                .collect()
+        };
+        let jf_curvature = curvature(&mut graph, &jf);
+        let jg_curvature = curvature(&mut graph, &jg);
         Ok(System {
             n,
             f_sources: f.iter().map(|s| s.as_ref().to_string()).collect(),
@@ -169,6 +186,8 @@ impl System {
             g_tape: Tape::compile(&graph, &g_roots),
             jf_tape: Tape::compile(&graph, &jf),
             jg_tape: Tape::compile(&graph, &jg),
+            jf_curvature_tape: Tape::compile(&graph, &jf_curvature),
+            jg_curvature_tape: Tape::compile(&graph, &jg_curvature),
             graph,
             f: f_roots,
             g: g_roots,
@@ -333,6 +352,8 @@ impl System {
             Output::G => &self.g_tape,
             Output::JacobianF => &self.jf_tape,
             Output::JacobianG => &self.jg_tape,
+            Output::CurvatureF => &self.jf_curvature_tape,
+            Output::CurvatureG => &self.jg_curvature_tape,
         };
         IntervalEvaluator {
             system: self,
