@@ -157,6 +157,18 @@ pub enum CertifyError {
         /// `f` or `g`.
         which: &'static str,
     },
+    /// `f(t, 0)` or `g(t, 0)` was 0 wherever sampled but could not be proven 0 for every `t`.
+    #[error("{component} = `{formula}` could not be proven to be 0 at x = 0 for every t in [0, {horizon}]: the origin must be an equilibrium ({which}(t, 0) = 0); write the formula so that each term vanishes at x = 0 (e.g. as a product with x1)")]
+    EquilibriumUnproven {
+        /// The formula.
+        component: Component,
+        /// Its text.
+        formula: String,
+        /// `f` or `g`.
+        which: &'static str,
+        /// The horizon `T`.
+        horizon: f64,
+    },
     /// With `R = inf`, a term whose derivative is unbounded on all of `R^n`.
     #[error("{component}, column {column}: `{expression}` has a derivative in x{variable} that is unbounded on all of R^n: give a finite radius")]
     Unbounded {
@@ -255,41 +267,77 @@ fn check_options(o: &CertifyOptions) -> Result<(), CertifyError> {
     Ok(())
 }
 
-/// `f(t, 0) = 0` and `g(t, 0) = 0` at `t = 0`, `T` and points between.
+/// `f(t, 0) = 0` and `g(t, 0) = 0` for every `t` in `[0, T]`, proven by evaluating them at
+/// the origin on the whole interval of `t`: the mean-value bound needs it exactly. A component
+/// whose interval is not exactly 0 is sampled at 65 irregular times to name a nonzero value;
+/// where none is found it is refused as unproven rather than trusted.
 fn check_equilibrium(system: &System, o: &CertifyOptions) -> Result<(), CertifyError> {
     let n = system.dim();
-    let zero = vec![0.0; n];
-    let mut out = vec![0.0; n];
-    for (which, mut eval, sources) in [
-        ("f", system.f_evaluator(), system.f_sources()),
-        ("g", system.g_evaluator(), system.g_sources()),
-    ] {
-        for k in 0..=64 {
-            // Irregularly spaced, so that no periodic term vanishes at every point checked.
-            let s = if k == 0 {
-                0.0
-            } else {
-                ((k as f64 * 0.618_033_988_749_895).fract() + k as f64 / 64.0) / 2.0
-            };
-            let t = o.horizon * s.min(1.0);
-            eval.eval(t, &zero, &mut out);
-            if let Some(i) = out.iter().position(|&v| v != 0.0) {
-                let component = if which == "f" {
-                    Component::F(i + 1)
-                } else {
-                    Component::G(i + 1)
-                };
-                return Err(CertifyError::NotEquilibrium {
-                    component,
-                    formula: sources[i].clone(),
-                    value: out[i],
-                    t,
-                    which,
-                });
+    let origin = vec![Interval::point(0.0); n];
+    let times = Interval::new(0.0, o.horizon);
+    let mut enclosure = vec![Interval::point(0.0); n];
+    for (which, output) in [("f", Output::F), ("g", Output::G)] {
+        let proven = system
+            .interval_evaluator(output)
+            .eval(times, &origin, &mut enclosure)
+            .is_ok();
+        for i in 0..n {
+            if proven && enclosure[i] == Interval::point(0.0) {
+                continue;
             }
+            let component = if which == "f" {
+                Component::F(i + 1)
+            } else {
+                Component::G(i + 1)
+            };
+            let sources = if which == "f" {
+                system.f_sources()
+            } else {
+                system.g_sources()
+            };
+            let formula = sources[i].clone();
+            return Err(
+                match nonzero_at_origin(system, which == "g", i, o.horizon) {
+                    Some((t, value)) => CertifyError::NotEquilibrium {
+                        component,
+                        formula,
+                        value,
+                        t,
+                        which,
+                    },
+                    None => CertifyError::EquilibriumUnproven {
+                        component,
+                        formula,
+                        which,
+                        horizon: o.horizon,
+                    },
+                },
+            );
         }
     }
     Ok(())
+}
+
+/// A time at which component `i` of `f` (or `g`) is not 0 at the origin, and its value there.
+fn nonzero_at_origin(system: &System, of_g: bool, i: usize, horizon: f64) -> Option<(f64, f64)> {
+    let n = system.dim();
+    let mut eval = if of_g {
+        system.g_evaluator()
+    } else {
+        system.f_evaluator()
+    };
+    let (zero, mut out) = (vec![0.0; n], vec![0.0; n]);
+    (0..=64).find_map(|k| {
+        // Irregularly spaced, so that no periodic term vanishes at every point checked.
+        let s = if k == 0 {
+            0.0
+        } else {
+            ((k as f64 * 0.618_033_988_749_895).fract() + k as f64 / 64.0) / 2.0
+        };
+        let t = horizon * s.min(1.0);
+        eval.eval(t, &zero, &mut out);
+        (out[i] != 0.0).then_some((t, out[i]))
+    })
 }
 
 /// With `R = inf`, every Jacobian entry must be bounded on all of `R^n`: else the term of the
@@ -392,6 +440,7 @@ struct Search<'s> {
     value: crate::Evaluator,
     jacobian: crate::Evaluator,
     on_boxes: crate::IntervalEvaluator<'s>,
+    values_on_boxes: crate::IntervalEvaluator<'s>,
     curvature: crate::IntervalEvaluator<'s>,
     kinks: Vec<Vec<f64>>,
     reads: Vec<bool>,
@@ -428,6 +477,7 @@ impl<'s> Search<'s> {
             } else {
                 Output::JacobianF
             }),
+            values_on_boxes: system.interval_evaluator(if of_g { Output::G } else { Output::F }),
             curvature: system.interval_evaluator(if of_g {
                 Output::CurvatureG
             } else {
@@ -636,7 +686,12 @@ impl<'s> Search<'s> {
             .collect();
         let t = Interval::new(cell.lo[n], cell.hi[n]);
         let mut j = vec![Interval::point(0.0); n * n];
-        match self.on_boxes.eval(t, &x, &mut j) {
+        // The formulas themselves must have a value on the box too (the mean-value form needs f
+        // defined along every segment); the Jacobian's tape usually holds every term whose domain
+        // is restricted, but not a term that no x or t enters through a derivative.
+        let mut value = [Interval::point(0.0); crate::MAX_DIMENSION];
+        let defined = self.values_on_boxes.eval(t, &x, &mut value[..n]);
+        match defined.and_then(|()| self.on_boxes.eval(t, &x, &mut j)) {
             Ok(()) => {
                 if self.quantity == Quantity::L2 {
                     for i in 0..n {

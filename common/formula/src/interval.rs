@@ -241,8 +241,18 @@ impl Interval {
         Interval::new(self.lo.min(o.lo), self.hi.max(o.hi))
     }
 
+    /// `Some(value)` where `self` is the one point `at`: the values IEC 60559 (C99 Annex F)
+    /// requires to be exact (`sin(0) = 0`, `exp(0) = 1`, `log(1) = 0`, ...), kept thin so that
+    /// `f(t, 0) = 0` can be proven by evaluating `f` at the origin.
+    fn exact_at(self, at: f64, value: f64) -> Option<Self> {
+        (self.lo == at && self.hi == at).then_some(Interval::point(value))
+    }
+
     /// `exp(self)`.
     pub fn exp(self) -> Self {
+        if let Some(one) = self.exact_at(0.0, 1.0) {
+            return one;
+        }
         Interval::new(widen_down(self.lo.exp()).max(0.0), widen_up(self.hi.exp()))
     }
 
@@ -250,6 +260,9 @@ impl Interval {
     pub fn log(self) -> Result<Self, DomainError> {
         if self.lo <= 0.0 {
             return Err(DomainError::LogDomain);
+        }
+        if let Some(zero) = self.exact_at(1.0, 0.0) {
+            return Ok(zero);
         }
         Ok(Interval::new(
             widen_down(self.lo.ln()),
@@ -259,6 +272,9 @@ impl Interval {
 
     /// `tanh(self)`.
     pub fn tanh(self) -> Self {
+        if let Some(zero) = self.exact_at(0.0, 0.0) {
+            return zero;
+        }
         Interval::new(
             widen_down(self.lo.tanh()).max(-1.0),
             widen_up(self.hi.tanh()).min(1.0),
@@ -267,12 +283,18 @@ impl Interval {
 
     /// `sin(self)`.
     pub fn sin(self) -> Self {
+        if let Some(zero) = self.exact_at(0.0, 0.0) {
+            return zero;
+        }
         // sin has its maxima at pi/2 + 2 k pi and its minima at -pi/2 + 2 k pi.
         self.periodic(f64::sin, std::f64::consts::FRAC_PI_2)
     }
 
     /// `cos(self)`.
     pub fn cos(self) -> Self {
+        if let Some(one) = self.exact_at(0.0, 1.0) {
+            return one;
+        }
         // cos has its maxima at 2 k pi and its minima at pi + 2 k pi.
         self.periodic(f64::cos, 0.0)
     }
@@ -302,6 +324,9 @@ impl Interval {
 
     /// `tan(self)`; an error where the interval may contain a pole.
     pub fn tan(self) -> Result<Self, DomainError> {
+        if let Some(zero) = self.exact_at(0.0, 0.0) {
+            return Ok(zero);
+        }
         let (a, b) = (self.lo, self.hi);
         if !self.is_bounded() || b - a >= std::f64::consts::PI || a.abs().max(b.abs()) > 1e12 {
             return Err(DomainError::TanPole);
@@ -522,6 +547,21 @@ mod tests {
             .unwrap()
             .lo
             .is_infinite());
+    }
+
+    #[test]
+    fn values_exact_by_iec_60559_stay_thin() {
+        let (zero, one) = (Interval::point(0.0), Interval::point(1.0));
+        assert_eq!(
+            (zero.sin(), zero.cos(), zero.tanh(), zero.exp()),
+            (zero, one, zero, one)
+        );
+        assert_eq!((zero.tan().unwrap(), one.log().unwrap()), (zero, zero));
+        let near = Interval::point(1e-300);
+        assert!(
+            near.sin().lo < near.sin().hi,
+            "only the exact points are thin"
+        );
     }
 
     #[test]

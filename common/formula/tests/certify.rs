@@ -291,6 +291,37 @@ fn refuses_an_origin_that_is_not_an_equilibrium() {
 }
 
 #[test]
+fn refuses_an_origin_it_cannot_prove_an_equilibrium() {
+    // sin(t)*sin(t) - sin(t)^2 is 0 at every point evaluated, but interval arithmetic cannot show
+    // it is 0 for every t: refused rather than trusted.
+    let s = System::parse(&["-x1 + sin(t)*sin(t) - sin(t)^2"], &["-x1"]).unwrap();
+    let e = certify(&s, &options(1.0)).unwrap_err();
+    assert!(
+        matches!(
+            e,
+            CertifyError::EquilibriumUnproven {
+                component: Component::F(1),
+                ..
+            }
+        ),
+        "{e:?}"
+    );
+    assert!(
+        e.to_string()
+            .starts_with("f[1] = `-x1 + sin(t)*sin(t) - sin(t)^2` could not be proven"),
+        "{e}"
+    );
+    // Terms that vanish at the origin through exact values are proven: sin(0), exp(0) - 1,
+    // log(1), cos(0) - 1, sqrt(1) - 1, and a product with x.
+    let s = System::parse(
+        &["sin(x1) + exp(x2) - 1 + log(1 + x1^2) + cos(x2) - 1 + sqrt(1 + x1^2) - 1 + 0.3*cos(pi*t)*x2", "tanh(x1) - x2"],
+        &["-x1", "-x2"],
+    )
+    .unwrap();
+    assert!(certify_one(&s, Quantity::L1, &options(1.0)).is_ok());
+}
+
+#[test]
 fn refuses_an_unbounded_term_on_all_of_rn() {
     let e = certify(&lorenz(), &options(f64::INFINITY)).unwrap_err();
     assert_eq!(
