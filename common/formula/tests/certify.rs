@@ -185,10 +185,10 @@ fn check_samples(name: &str, system: &System, c: &Certificate, radius: f64, seed
         }
     }
     for b in [&c.l1, &c.mu, &c.l2] {
-        assert!(
-            b.lower <= b.upper && b.jacobian_lower <= b.upper,
-            "{name}: {b:?}"
-        );
+        // The Jacobian's sup bounds the constant from above too, so the shell's bound may be below
+        // it; the Jacobian's bound may not.
+        let jacobian_ok = b.shell_radius.is_some() || b.jacobian_lower <= b.upper;
+        assert!(b.lower <= b.upper && jacobian_ok, "{name}: {b:?}");
     }
 }
 
@@ -209,6 +209,43 @@ fn sampled_ratios_never_exceed_the_certified_bounds() {
         let c = certify(&system, &small(radius)).unwrap();
         check_samples(name, &system, &c, radius, 0x5eed ^ radius.to_bits());
     }
+}
+
+#[test]
+fn the_shell_bound_is_tighter_on_a_finite_ball_and_still_above_every_sample() {
+    // Lorenz on B(50): the Jacobian's sup is about 78.7 but the ratio's about 47.2; the inner
+    // ball and shell get within a few per cent of the latter.
+    let c = certify(&lorenz(), &options(50.0)).unwrap();
+    assert!(
+        c.l1.shell_radius.is_some() && c.l1.upper < 0.7 * c.l1.jacobian_lower,
+        "{:?}",
+        c.l1
+    );
+    assert!(c.l1.upper <= c.l1.lower * 1.05, "{:?}", c.l1);
+    assert!(c.mu.upper < 0.7 * c.mu.jacobian_lower, "{:?}", c.mu);
+    check_samples("lorenz (shell)", &lorenz(), &c, 50.0, 77);
+    // Samples concentrated on the shell's inner spheres, where its bound is the loosest.
+    let mut rng = Rng(5);
+    for _ in 0..1000 {
+        let dir: Vec<f64> = (0..3).map(|_| rng.normal()).collect();
+        let r =
+            [50.0 / 4.0, 50.0 / 16.0][usize::from(rng.unit() < 0.5)] * (0.95 + 0.1 * rng.unit());
+        let x: Vec<f64> = dir.iter().map(|d| d / norm(&dir) * r).collect();
+        let [l1, mu, _] = ratios(&lorenz(), 0.0, &x);
+        assert!(l1 <= c.l1.upper && mu <= c.mu.upper, "{l1} / {mu} at {x:?}");
+    }
+    // The six-D system with a looser target, so that the first search leaves budget to the shell
+    // (whose bound is kept where it is the smaller).
+    let c6 = certify(
+        &six(),
+        &CertifyOptions {
+            max_boxes: 20_000,
+            target_gap: 0.2,
+            ..options(5.0)
+        },
+    )
+    .unwrap();
+    check_samples("six (shell)", &six(), &c6, 5.0, 78);
 }
 
 fn linear_formulas(m: &DMatrix<f64>) -> Vec<String> {
@@ -489,7 +526,7 @@ fn measure_certification_times() {
                 b.jacobian_lower,
                 b.boxes,
                 b.elapsed.as_secs_f64(),
-                if b.converged { "" } else { " (budget spent)" }
+                if b.converged { "" } else { " (target gap not reached)" }
             );
         }
     }
