@@ -259,7 +259,18 @@ pub fn certify_one_with_progress(
         check_globally_bounded(system, of_g, options)?;
     }
     let started = Instant::now();
-    let mut search = Search::new(system, quantity, options);
+    // On a finite ball the shell's method may do better than the Jacobian's (see the module's
+    // docs): the Jacobian's search gets half the budget, the shell what is left of it.
+    let first = if options.radius.is_finite() {
+        CertifyOptions {
+            max_boxes: options.max_boxes / 2,
+            max_time: options.max_time / 2,
+            ..options.clone()
+        }
+    } else {
+        options.clone()
+    };
+    let mut search = Search::new(system, quantity, &first);
     search.sample();
     search.climb(true);
     search.branch_and_bound(started, progress)?;

@@ -424,8 +424,9 @@ fn refuses_an_expression_without_a_bounded_value_on_the_ball() {
 
 #[test]
 fn a_time_budget_ends_the_search_with_a_sound_bound() {
-    // No box budget and a gap no search reaches: only the clock can end it (before the budget was
-    // read on every split, this ran on for minutes).
+    // No box budget and a gap no search reaches: only the clock can end the Jacobian's search,
+    // which gets half of it on a finite ball (before the budget was read on every split, this
+    // ran on for minutes); the shell's may end sooner, when it cannot beat that bound.
     let budget = Duration::from_millis(200);
     let options = CertifyOptions {
         max_time: budget,
@@ -434,7 +435,7 @@ fn a_time_budget_ends_the_search_with_a_sound_bound() {
         ..options(5.0)
     };
     let b = certify_one(&six(), Quantity::Mu, &options).unwrap();
-    assert!(!b.converged && b.elapsed >= budget, "{b:?}");
+    assert!(!b.converged && b.elapsed >= budget / 2, "{b:?}");
     assert!(
         b.upper >= b.lower && b.upper >= b.jacobian_lower && b.upper.is_finite(),
         "{b:?}"
