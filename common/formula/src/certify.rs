@@ -133,6 +133,36 @@ impl Bound {
     }
 }
 
+/// One line: `L1 in [6.398452, 6.454904] (gap 0.88 %, 29 boxes, 0.004 s), lower at x* = [..],
+/// t* = 0`, with what did not converge or which method gave the bound said.
+impl std::fmt::Display for Bound {
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            out,
+            "{} in [{:.6}, {:.6}] (gap {:.2} %, {} boxes, {:.3} s",
+            self.quantity,
+            self.lower,
+            self.upper,
+            100.0 * self.gap(),
+            self.boxes,
+            self.elapsed.as_secs_f64()
+        )?;
+        if let Some(r0) = self.shell_radius {
+            write!(out, ", by the ball of radius {r0} and the shell around it")?;
+        }
+        if !self.converged {
+            write!(out, ", target gap not reached")?;
+        }
+        let x: Vec<String> = self.witness_x.iter().map(|v| format!("{v:.6}")).collect();
+        write!(
+            out,
+            "), lower at x* = [{}], t* = {:.6}",
+            x.join(", "),
+            self.witness_t
+        )
+    }
+}
+
 /// The three constants of a system.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Certificate {

@@ -134,6 +134,15 @@ fn papers_example_is_certified_at_its_vertex_values() {
         "{:?}",
         c.l2
     );
+    let line = c.l1.to_string();
+    assert!(
+        line.starts_with("L1 in [6.398") && line.contains("boxes") && line.contains("x* = ["),
+        "{line}"
+    );
+    assert!(
+        !line.contains('\n') && !line.contains("not reached"),
+        "{line}"
+    );
     // The witness reproduces the lower bound.
     let mut f = paper().f_evaluator();
     let mut v = [0.0; 3];
