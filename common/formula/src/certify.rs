@@ -313,6 +313,49 @@ pub fn certify_one_with_progress(
     Ok(bound)
 }
 
+/// The constant's ratio at the point `(t, x)`, `x != 0` (`||f|| / ||x||`, `<x, f> / ||x||^2` or
+/// `||x + g|| / ||x||`), enclosed with outward rounding: its lower end is a lower bound of the
+/// constant even where the plain `f64` ratio is off by cancellation.
+pub fn ratio_at(
+    system: &System,
+    quantity: Quantity,
+    t: f64,
+    x: &[f64],
+) -> Result<Interval, EvalError> {
+    let n = system.dim();
+    let which = if quantity == Quantity::L2 {
+        Output::G
+    } else {
+        Output::F
+    };
+    let xs: Vec<Interval> = x.iter().map(|&a| Interval::point(a)).collect();
+    let mut v = vec![Interval::point(0.0); n];
+    system
+        .interval_evaluator(which)
+        .eval(Interval::point(t), &xs, &mut v)?;
+    Ok(ratio_enclosure(quantity, x, &v).unwrap_or(Interval::ENTIRE))
+}
+
+/// The ratio's enclosure from the enclosures `v` of `f(t, x)` (or `g`) at the point `x`.
+pub(crate) fn ratio_enclosure(quantity: Quantity, x: &[f64], v: &[Interval]) -> Option<Interval> {
+    fn sum(
+        mut terms: impl Iterator<Item = Result<Interval, crate::DomainError>>,
+    ) -> Result<Interval, crate::DomainError> {
+        terms.try_fold(Interval::point(0.0), |acc, e| acc.plus(e?))
+    }
+    let point = |a: f64| Interval::point(a);
+    let norm2 = sum(x.iter().map(|&a| point(a).powi(2))).ok()?;
+    let ratio = match quantity {
+        Quantity::L1 => sum(v.iter().map(|e| e.powi(2))).and_then(|s| s.over(norm2)?.sqrt()),
+        Quantity::Mu => {
+            sum(x.iter().zip(v).map(|(&a, e)| point(a).times(*e))).and_then(|s| s.over(norm2))
+        }
+        Quantity::L2 => sum(x.iter().zip(v).map(|(&a, e)| point(a).plus(*e)?.powi(2)))
+            .and_then(|s| s.over(norm2)?.sqrt()),
+    };
+    ratio.ok()
+}
+
 /// The largest upper bound that counts as within the target gap of `lower`.
 pub(crate) fn stop_level_of(lower: f64, gap: f64) -> f64 {
     lower + gap * lower.abs()

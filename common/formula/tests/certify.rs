@@ -5,7 +5,7 @@
 use std::time::Duration;
 
 use etic_formula::certify::{
-    certify, certify_one, certify_one_with_progress, Bound, Certificate, CertifyError,
+    certify, certify_one, certify_one_with_progress, ratio_at, Bound, Certificate, CertifyError,
     CertifyOptions, Quantity,
 };
 use etic_formula::{Component, DomainError, System};
@@ -186,9 +186,14 @@ fn check_samples(name: &str, system: &System, c: &Certificate, radius: f64, seed
         let t = 10.0 * rng.unit();
         let [l1, mu, l2] = ratios(system, t, &x);
         for (value, bound) in [(l1, &c.l1), (mu, &c.mu), (l2, &c.l2)] {
+            // The exact ratio is at least the enclosure's lower end: that may never exceed the
+            // bound. The plain f64 ratio may, by its own rounding (near the origin terms such as
+            // abs(x1 + 1) - 1 cancel), but only by that: a relative 1e-9.
+            let exact_at_least = ratio_at(system, bound.quantity, t, &x).unwrap().lo;
+            let slack = 1e-9 * bound.upper.abs().max(1e-300);
             assert!(
-                value <= bound.upper,
-                "{name}: {} = {value} at x = {x:?}, t = {t} exceeds {bound:?}",
+                exact_at_least <= bound.upper && value <= bound.upper + slack,
+                "{name}: {} = {value} (>= {exact_at_least}) at x = {x:?}, t = {t} exceeds {bound:?}",
                 bound.quantity
             );
         }
@@ -255,6 +260,55 @@ fn the_shell_bound_is_tighter_on_a_finite_ball_and_still_above_every_sample() {
     )
     .unwrap();
     check_samples("six (shell)", &six(), &c6, 5.0, 78);
+}
+
+/// Chua's circuit, piecewise linear: its Jacobian is one of two matrices (the diode's inner and
+/// outer slopes), so on R^n the certified bounds must be the larger of their values, exactly.
+#[test]
+fn chuas_circuit_is_certified_at_its_two_slopes() {
+    let (alpha, beta, m0, m1) = (15.6, 28.0, -8.0 / 7.0, -5.0 / 7.0);
+    let chua = System::parse(
+        &[
+            "15.6*(x2 - x1 - (-5/7*x1 + 0.5*(-8/7 + 5/7)*(abs(x1 + 1) - abs(x1 - 1))))",
+            "x1 - x2 + x3",
+            "-28*x2",
+        ],
+        &["-0.9*x1", "-0.9*x2", "-0.9*x3"],
+    )
+    .unwrap();
+    let c = certify(&chua, &options(f64::INFINITY)).unwrap();
+    let (mut l1, mut mu) = (0.0f64, f64::NEG_INFINITY);
+    for slope in [m0, m1] {
+        let j = DMatrix::from_row_slice(
+            3,
+            3,
+            &[
+                alpha * (-1.0 - slope),
+                alpha,
+                0.0,
+                1.0,
+                -1.0,
+                1.0,
+                0.0,
+                -beta,
+                0.0,
+            ],
+        );
+        l1 = l1.max(j.singular_values().max());
+        mu = mu.max(((&j + j.transpose()) * 0.5).symmetric_eigenvalues().max());
+    }
+    assert!(
+        c.l1.upper >= l1 && c.l1.upper <= l1 * (1.0 + 1e-9),
+        "{l1} vs {:?}",
+        c.l1
+    );
+    assert!(
+        c.mu.upper >= mu && c.mu.upper <= mu + 1e-9 * l1,
+        "{mu} vs {:?}",
+        c.mu
+    );
+    assert!((c.l2.upper - 0.1).abs() < 1e-12, "{:?}", c.l2);
+    check_samples("chua", &chua, &c, f64::INFINITY, 99);
 }
 
 fn linear_formulas(m: &DMatrix<f64>) -> Vec<String> {

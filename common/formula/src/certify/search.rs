@@ -6,7 +6,9 @@ use std::cmp::Ordering;
 use std::collections::BinaryHeap;
 use std::time::Instant;
 
-use super::{Bound, CertifyError, CertifyOptions, Progress, Quantity, PROGRESS_INTERVAL};
+use super::{
+    ratio_enclosure, Bound, CertifyError, CertifyOptions, Progress, Quantity, PROGRESS_INTERVAL,
+};
 use crate::interval::{add_down, mul_down, mul_up, Interval};
 use crate::matrix::{
     point_lambda_max_estimate, point_norm_estimate, spectral_norm_upper, sym_lambda_max_upper,
@@ -139,7 +141,20 @@ impl<'s> Search<'s> {
                 .sqrt(),
         };
         if r.is_finite() && r > self.best.0 {
-            self.best = (r, x.to_vec(), t);
+            // The f64 value can overshoot the exact one (near the origin `abs(x1 + 1) - 1`
+            // cancels): what is kept as the lower bound is the enclosure's lower end.
+            let xs: Vec<Interval> = x.iter().map(|&a| Interval::point(a)).collect();
+            let mut vs = [Interval::point(0.0); crate::MAX_DIMENSION];
+            let enclosed = self
+                .values_on_boxes
+                .eval(Interval::point(t), &xs, &mut vs[..self.n])
+                .ok();
+            let lower = enclosed
+                .and_then(|()| ratio_enclosure(self.quantity, x, &vs[..self.n]))
+                .map(|e| e.lo);
+            if let Some(lower) = lower.filter(|l| *l > self.best.0) {
+                self.best = (lower, x.to_vec(), t);
+            }
         }
         r
     }
