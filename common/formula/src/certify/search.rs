@@ -73,6 +73,8 @@ pub(super) struct Search<'s> {
     kinks: Vec<Vec<f64>>,
     reads: Vec<bool>,
     best: (f64, Vec<f64>, f64),
+    /// The best few points of the ratio seen (by their f64 values), where hill climbing starts.
+    starts: Vec<(f64, Vec<f64>, f64)>,
     jacobian_best: f64,
     jacobian_point: (Vec<f64>, f64),
     scale: f64,
@@ -114,6 +116,7 @@ impl<'s> Search<'s> {
             kinks: system.kinks(),
             reads: system.jacobian_reads(of_g),
             best: (f64::NEG_INFINITY, vec![0.0; n], 0.0),
+            starts: Vec::new(),
             jacobian_best: f64::NEG_INFINITY,
             jacobian_point: (vec![0.0; n], 0.0),
             scale: 0.0,
@@ -140,6 +143,11 @@ impl<'s> Search<'s> {
                 / norm2)
                 .sqrt(),
         };
+        if r.is_finite() && (self.starts.len() < STARTS || r > self.starts[STARTS - 1].0) {
+            let at = self.starts.partition_point(|s| s.0 >= r);
+            self.starts.insert(at, (r, x.to_vec(), t));
+            self.starts.truncate(STARTS);
+        }
         if r.is_finite() && r > self.best.0 {
             // The f64 value can overshoot the exact one (near the origin `abs(x1 + 1) - 1`
             // cancels): what is kept as the lower bound is the enclosure's lower end.
@@ -247,15 +255,24 @@ impl<'s> Search<'s> {
     /// Hill climbing from the best point found, with shrinking random steps inside the ball: of
     /// the constant's ratio, or (`jacobian`) of the Jacobian's value that the upper bound bounds.
     pub(super) fn climb(&mut self, jacobian: bool) {
-        let (mut value, mut x, mut t) = if jacobian {
-            (
+        if jacobian {
+            let start = (
                 self.jacobian_best,
                 self.jacobian_point.0.clone(),
                 self.jacobian_point.1,
-            )
+            );
+            self.climb_from(true, start);
         } else {
-            self.best.clone()
-        };
+            // From each of the best few points seen, not only the best: the ratio's maxima are
+            // often several (the linearisation's near the origin, the nonlinearity's farther out).
+            for start in std::mem::take(&mut self.starts) {
+                self.climb_from(false, start);
+            }
+        }
+    }
+
+    fn climb_from(&mut self, jacobian: bool, start: (f64, Vec<f64>, f64)) {
+        let (mut value, mut x, mut t) = start;
         if !value.is_finite() {
             return;
         }
@@ -648,6 +665,9 @@ fn vertex_bound(n: usize, quantity: Quantity, m: &[Interval]) -> f64 {
     }
     worst
 }
+
+/// How many of the best points seen the ratio's hill climbing starts from.
+const STARTS: usize = 8;
 
 /// Where splitting an unbounded side stops (see [`Search::split_point`]).
 const FAR: f64 = 1e6;
