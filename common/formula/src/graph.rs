@@ -95,6 +95,8 @@ pub struct Origin {
 pub(crate) struct Graph {
     nodes: Vec<Op>,
     origins: Vec<Origin>,
+    /// Each node's depth: 1 for a leaf, one more than its deepest child.
+    depths: Vec<usize>,
     dedup: HashMap<Op, Id>,
     derivatives: HashMap<(Id, usize), Id>,
     /// The origin given to nodes created now.
@@ -106,6 +108,7 @@ impl Graph {
         Graph {
             nodes: Vec::new(),
             origins: Vec::new(),
+            depths: Vec::new(),
             dedup: HashMap::new(),
             derivatives: HashMap::new(),
             origin: Origin {
@@ -114,6 +117,11 @@ impl Graph {
                 end: 1,
             },
         }
+    }
+
+    /// The node's depth (1 for a leaf).
+    pub(crate) fn depth(&self, id: Id) -> usize {
+        self.depths[id]
     }
 
     pub(crate) fn op(&self, id: Id) -> Op {
@@ -135,6 +143,8 @@ impl Graph {
         let id = self.nodes.len();
         self.nodes.push(op);
         self.origins.push(self.origin);
+        let depth = 1 + self.children(id).map(|c| self.depths[c]).max().unwrap_or(0);
+        self.depths.push(depth);
         self.dedup.insert(op, id);
         id
     }

@@ -71,10 +71,17 @@ pub enum FormulaErrorKind {
     /// A number that is not a finite `f64`.
     #[error("`{0}` is not a finite number")]
     BadNumber(String),
+    /// A formula nested deeper than [`MAX_DEPTH`] (parentheses, unary signs, or a chain of terms):
+    /// refused so that no formula can exhaust the stack of the recursive passes over it.
+    #[error("the formula nests deeper than {MAX_DEPTH} levels (parentheses, signs or terms in a chain): split it into simpler formulas")]
+    TooDeep,
     /// A power whose exponent is not an integer constant.
     #[error("the exponent must be an integer constant of magnitude at most 64 (for a real power write exp(y*log(x)))")]
     BadExponent,
 }
+
+/// How deep a formula's tree may be (see [`FormulaErrorKind::TooDeep`]).
+pub const MAX_DEPTH: usize = 500;
 
 #[derive(Debug, Clone, PartialEq)]
 enum Token {
@@ -189,8 +196,12 @@ pub(crate) fn parse(
         component,
         n,
         end_column,
+        nesting: 0,
     };
     let root = p.expr()?;
+    if p.graph.depth(root) > MAX_DEPTH {
+        return Err(p.error(1, FormulaErrorKind::TooDeep));
+    }
     if let Some((t, col, _)) = p.tokens.get(p.pos) {
         return Err(p.error(
             *col,
@@ -210,6 +221,8 @@ struct Parser<'g> {
     component: Component,
     n: usize,
     end_column: usize,
+    /// How many `unary` calls are open: parentheses and signs nest through it.
+    nesting: usize,
 }
 
 const OPERAND: &str = "a number, a variable, a function or `(`";
@@ -297,6 +310,16 @@ impl Parser<'_> {
     }
 
     fn unary(&mut self) -> Result<Id, FormulaError> {
+        if self.nesting >= MAX_DEPTH {
+            return Err(self.error(self.start_col(), FormulaErrorKind::TooDeep));
+        }
+        self.nesting += 1;
+        let result = self.unary_unnested();
+        self.nesting -= 1;
+        result
+    }
+
+    fn unary_unnested(&mut self) -> Result<Id, FormulaError> {
         let start = self.start_col();
         match self.peek() {
             Some(Token::Op('-')) => {

@@ -164,6 +164,41 @@ fn errors_name_the_column_and_reason() {
 }
 
 #[test]
+fn hostile_formulas_are_refused_not_crashed_on() {
+    // Nesting that would exhaust the stack of a recursive parser or of the differentiation.
+    let parens = format!("{}x1{}", "(".repeat(100_000), ")".repeat(100_000));
+    assert_eq!(error(&parens, 1).1, FormulaErrorKind::TooDeep);
+    let signs = format!("{}x1", "-".repeat(100_000));
+    assert_eq!(error(&signs, 1).1, FormulaErrorKind::TooDeep);
+    let chain = vec!["x1"; 100_000].join(" * ");
+    assert_eq!(error(&chain, 1), (1, FormulaErrorKind::TooDeep));
+    let terms: Vec<String> = (0..100_000).map(|i| format!("x1 + {i}")).collect();
+    let args = format!("min({})", terms.join(", "));
+    assert_eq!(error(&args, 1).1, FormulaErrorKind::TooDeep);
+    // Just under the limit parses, and differentiates.
+    let ok = vec!["x1"; 400].join(" * ");
+    assert_eq!(value(&ok, 0.0, &[1.0]), 1.0);
+    // Odd characters, numbers and names are errors with a column.
+    assert!(matches!(
+        error("x1 + é", 1),
+        (6, FormulaErrorKind::UnknownName { .. })
+    ));
+    assert!(matches!(
+        error("1.2.3*x1", 1),
+        (1, FormulaErrorKind::BadNumber(_))
+    ));
+    assert!(matches!(
+        error(". + x1", 1),
+        (1, FormulaErrorKind::BadNumber(_))
+    ));
+    assert_eq!(error("x1^99999999999", 1).1, FormulaErrorKind::BadExponent);
+    assert!(matches!(
+        error("x1 + \u{0}", 1),
+        (6, FormulaErrorKind::UnexpectedChar('\u{0}'))
+    ));
+}
+
+#[test]
 fn jacobians_in_points() {
     let s = System::parse(
         &["10*(x2 - x1)", "x1*(28 - x3) - x2", "x1*x2 - 8/3*x3"],
