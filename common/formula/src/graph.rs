@@ -88,6 +88,8 @@ pub struct Origin {
     pub start: usize,
     /// One past the last character's column.
     pub end: usize,
+    /// Whether the node belongs to a derivative of the expression rather than to it.
+    pub in_derivative: bool,
 }
 
 /// The arena of nodes.
@@ -115,6 +117,7 @@ impl Graph {
                 component: Component::F(1),
                 start: 1,
                 end: 1,
+                in_derivative: false,
             },
         }
     }
@@ -318,7 +321,10 @@ impl Graph {
             return d;
         }
         let saved = self.origin;
-        self.origin = self.origins[id];
+        self.origin = Origin {
+            in_derivative: true,
+            ..self.origins[id]
+        };
         let d = self.derivative_of_op(id, var);
         self.origin = saved;
         self.derivatives.insert((id, var), d);

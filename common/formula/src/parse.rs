@@ -257,6 +257,7 @@ impl Parser<'_> {
             component: self.component,
             start,
             end,
+            in_derivative: false,
         };
     }
 

@@ -29,7 +29,7 @@ pub enum SystemError {
 
 /// Where an expression has no bounded value on a box: the expression, where it was written, why.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
-#[error("{component}, column {column}: `{expression}`: {reason}")]
+#[error("{component}, column {column}: `{expression}`{}: {reason}", if *.in_derivative { " (in its derivative)" } else { "" })]
 pub struct EvalError {
     /// The formula.
     pub component: Component,
@@ -39,6 +39,9 @@ pub struct EvalError {
     pub expression: String,
     /// Why it has no bounded value.
     pub reason: DomainError,
+    /// Whether it is the expression's derivative (which the certifier evaluates) that has none:
+    /// `log(1 + x1)` is defined where its derivative `1 / (1 + x1)` still divides by 0.
+    pub in_derivative: bool,
 }
 
 /// A parsed, differentiated and compiled system.
@@ -298,6 +301,7 @@ impl System {
             column: origin.start,
             expression: self.expression_text(origin),
             reason,
+            in_derivative: origin.in_derivative,
         }
     }
 

@@ -466,9 +466,18 @@ fn refuses_an_expression_without_a_bounded_value_on_the_ball() {
         }
         other => panic!("{other:?}"),
     }
-    assert!(
-        e.to_string().starts_with("f[1], column 1: `log(1 + x1)`: "),
-        "{e}"
+    assert_eq!(
+        e.to_string(),
+        "f[1], column 1: `log(1 + x1)`: it takes log of an interval reaching 0 or below \
+         (on the ball of radius 2, t in [0, 10])"
+    );
+    // Defined everywhere, but not differentiable at 0: the message says it is the derivative.
+    let s = System::parse(&["-x1 + sqrt(x1^2)"], &["-x1"]).unwrap();
+    let e = certify_one(&s, Quantity::L1, &options(1.0)).unwrap_err();
+    assert_eq!(
+        e.to_string(),
+        "f[1], column 7: `sqrt(x1^2)` (in its derivative): it divides by an interval that \
+         contains 0 (on the ball of radius 1, t in [0, 10])"
     );
     let s = System::parse(&["-x1", "x1/(1 - x2) - x2"], &["-x1", "-x2"]).unwrap();
     let e = certify_one(&s, Quantity::L1, &options(3.0)).unwrap_err();
