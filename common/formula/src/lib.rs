@@ -24,6 +24,13 @@
 //! let mut dx = [0.0; 3];
 //! f.eval(0.0, &[1.0, 2.0, 3.0], &mut dx);
 //! assert_eq!(dx, [10.0, 23.0, 2.0 - 8.0]);
+//!
+//! // The theorem's constants on the ball of radius 50, t in [0, 10].
+//! use etic_formula::certify::{certify, CertifyOptions};
+//! let options = CertifyOptions { radius: 50.0, horizon: 10.0, ..CertifyOptions::default() };
+//! let c = certify(&lorenz, &options).unwrap();
+//! assert!(c.l1.lower <= c.l1.upper && c.l2.upper >= 0.1);
+//! println!("{}", c.l1); // L1 in [47.2.., 47.6..] (gap 1.00 %, ...), lower at x* = [..], t* = ..
 //! ```
 
 pub mod certify;
@@ -36,7 +43,7 @@ mod tape;
 
 pub use graph::Origin;
 pub use interval::{DomainError, Interval};
-pub use parse::{FormulaError, FormulaErrorKind};
+pub use parse::{FormulaError, FormulaErrorKind, MAX_DEPTH};
 pub use system::{EvalError, Evaluator, IntervalEvaluator, Output, System, SystemError};
 
 /// The largest dimension a system may have: the wire's (`etic_common::ipc::wire::MAX_DIM`, the

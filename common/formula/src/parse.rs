@@ -71,7 +71,7 @@ pub enum FormulaErrorKind {
     /// A number that is not a finite `f64`.
     #[error("`{0}` is not a finite number")]
     BadNumber(String),
-    /// A formula nested deeper than [`MAX_DEPTH`] (parentheses, unary signs, or a chain of terms):
+    /// A formula nested deeper than [`MAX_DEPTH`](crate::MAX_DEPTH) (parentheses, unary signs, or a chain of terms):
     /// refused so that no formula can exhaust the stack of the recursive passes over it.
     #[error("the formula nests deeper than {MAX_DEPTH} levels (parentheses, signs or terms in a chain): split it into simpler formulas")]
     TooDeep,
@@ -80,7 +80,7 @@ pub enum FormulaErrorKind {
     BadExponent,
 }
 
-/// How deep a formula's tree may be (see [`FormulaErrorKind::TooDeep`]).
+/// How deep a formula's tree may be (see [`FormulaErrorKind::TooDeep`](crate::FormulaErrorKind::TooDeep)).
 pub const MAX_DEPTH: usize = 500;
 
 #[derive(Debug, Clone, PartialEq)]
