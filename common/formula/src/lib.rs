@@ -40,6 +40,7 @@ mod matrix;
 mod parse;
 mod system;
 mod tape;
+pub mod weighted;
 
 pub use graph::Origin;
 pub use interval::{DomainError, Interval};

@@ -164,6 +164,26 @@ impl System {
             };
         let f_roots = roots(f, Component::F)?;
         let g_roots = roots(g, Component::G)?;
+        let sources = |s: &[S]| s.iter().map(|s| s.as_ref().to_string()).collect();
+        Ok(System::from_graph(
+            n,
+            sources(f),
+            sources(g),
+            graph,
+            f_roots,
+            g_roots,
+        ))
+    }
+
+    /// Differentiates the roots of `f` and `g` in `graph` and compiles the tapes.
+    fn from_graph(
+        n: usize,
+        f_sources: Vec<String>,
+        g_sources: Vec<String>,
+        mut graph: Graph,
+        f_roots: Vec<Id>,
+        g_roots: Vec<Id>,
+    ) -> System {
         let jacobian = |graph: &mut Graph, rows: &[Id]| -> Vec<Id> {
             rows.iter()
                 .flat_map(|&r| (0..n).map(move |j| (r, j)))
@@ -181,10 +201,10 @@ impl System {
         };
         let jf_curvature = curvature(&mut graph, &jf);
         let jg_curvature = curvature(&mut graph, &jg);
-        Ok(System {
+        System {
             n,
-            f_sources: f.iter().map(|s| s.as_ref().to_string()).collect(),
-            g_sources: g.iter().map(|s| s.as_ref().to_string()).collect(),
+            f_sources,
+            g_sources,
             f_tape: Tape::compile(&graph, &f_roots),
             g_tape: Tape::compile(&graph, &g_roots),
             jf_tape: Tape::compile(&graph, &jf),
@@ -196,7 +216,68 @@ impl System {
             g: g_roots,
             jf,
             jg,
-        })
+        }
+    }
+
+    /// The system in the coordinates `z` with `x = T z`: `z' = S f(t, T z)`, impulse
+    /// `S g(t, T z)`, for `n x n` row-major `S` and `T` taken exactly as the `f64` they are (the
+    /// caller bounds `||S T - I||`). Each node keeps the origin of the one it replaces, so errors
+    /// still name the formulas as written.
+    pub(crate) fn in_coordinates(&self, s: &[f64], t: &[f64]) -> System {
+        let n = self.n;
+        let old = &self.graph;
+        let mut g = Graph::new();
+        let mut map: Vec<Id> = Vec::with_capacity(old.len());
+        for id in 0..old.len() {
+            g.origin = old.origin_of(id);
+            let m = |c: Id| map[c];
+            let new = match old.op(id) {
+                Op::Const { bits, exact } => g.constant(f64::from_bits(bits), exact),
+                Op::X(i) => {
+                    let terms: Vec<Id> = (0..n)
+                        .map(|j| {
+                            let (c, z) = (g.constant(t[i * n + j], true), g.var(j));
+                            g.mul(c, z)
+                        })
+                        .collect();
+                    let zero = g.constant(0.0, true);
+                    terms.into_iter().fold(zero, |acc, term| g.add(acc, term))
+                }
+                Op::T => g.time(),
+                Op::Neg(a) => g.neg(m(a)),
+                Op::Add(a, b) => g.add(m(a), m(b)),
+                Op::Sub(a, b) => g.sub(m(a), m(b)),
+                Op::Mul(a, b) => g.mul(m(a), m(b)),
+                Op::Div(a, b) => g.div(m(a), m(b)),
+                Op::Pow(a, k) => g.pow(m(a), k),
+                Op::Call(f, a) => g.call(f, m(a)),
+                Op::Min(a, b) => g.min(m(a), m(b)),
+                Op::Max(a, b) => g.max(m(a), m(b)),
+            };
+            map.push(new);
+        }
+        let mut rows = |roots: &[Id]| -> Vec<Id> {
+            (0..n)
+                .map(|i| {
+                    let zero = g.constant(0.0, true);
+                    (0..n).fold(zero, |acc, j| {
+                        g.origin = old.origin_of(roots[j]);
+                        let c = g.constant(s[i * n + j], true);
+                        let term = g.mul(c, map[roots[j]]);
+                        g.add(acc, term)
+                    })
+                })
+                .collect()
+        };
+        let (f_roots, g_roots) = (rows(&self.f), rows(&self.g));
+        System::from_graph(
+            n,
+            self.f_sources.clone(),
+            self.g_sources.clone(),
+            g,
+            f_roots,
+            g_roots,
+        )
     }
 
     /// The dimension `n`.
