@@ -361,7 +361,7 @@ pub(crate) fn stop_level_of(lower: f64, gap: f64) -> f64 {
     lower + gap * lower.abs()
 }
 
-fn check_options(o: &CertifyOptions) -> Result<(), CertifyError> {
+pub(crate) fn check_options(o: &CertifyOptions) -> Result<(), CertifyError> {
     if o.radius.is_nan() || o.radius <= 0.0 {
         return Err(CertifyError::BadRadius(o.radius));
     }
@@ -378,7 +378,7 @@ fn check_options(o: &CertifyOptions) -> Result<(), CertifyError> {
 /// the origin on the whole interval of `t`: the mean-value bound needs it exactly. A component
 /// whose interval is not exactly 0 is sampled at 65 irregular times to name a nonzero value;
 /// where none is found it is refused as unproven rather than trusted.
-fn check_equilibrium(system: &System, o: &CertifyOptions) -> Result<(), CertifyError> {
+pub(crate) fn check_equilibrium(system: &System, o: &CertifyOptions) -> Result<(), CertifyError> {
     let n = system.dim();
     let origin = vec![Interval::point(0.0); n];
     let times = Interval::new(0.0, o.horizon);

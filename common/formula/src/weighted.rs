@@ -164,6 +164,9 @@ pub fn certify_weighted(
     norm: &WeightedNorm,
     options: &CertifyOptions,
 ) -> Result<Certificate, CertifyError> {
+    // Refusals about the origin name the formulas as written, not their combinations in z.
+    crate::certify::check_options(options)?;
+    crate::certify::check_equilibrium(system, options)?;
     let d = norm.delta;
     let z_system = system.in_coordinates(&norm.s, &norm.t);
     let shrink = 1.0 - d;

@@ -149,6 +149,17 @@ fn nonlinear_weighted_bounds_hold_at_sampled_points() {
 }
 
 #[test]
+fn a_weighted_refusal_names_the_formula_as_written() {
+    let system = System::parse(&["-x1", "-x2 + 1"], &["-x1", "-x2"]).unwrap();
+    let norm = WeightedNorm::from_p(2, &[2.0, 0.5, 0.5, 1.0]).unwrap();
+    let e = certify_weighted(&system, &norm, &CertifyOptions::default()).unwrap_err();
+    assert!(
+        e.to_string().starts_with("f[2] = `-x2 + 1` is 1 at x = 0"),
+        "{e}"
+    );
+}
+
+#[test]
 fn bad_weights_are_refused() {
     assert_eq!(
         WeightedNorm::from_p(2, &[1.0, 0.0, 0.0]),
