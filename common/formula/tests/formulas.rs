@@ -229,3 +229,33 @@ fn jacobians_in_points() {
     );
     assert!(s.reads_time(true) && !s.reads_time(false));
 }
+
+#[test]
+fn an_eight_dimensional_network_parses_and_evaluates() {
+    // The wire's largest dimension, every term coupled: the parse derives 64 Jacobian entries and
+    // their 576 derivatives, once.
+    let f: Vec<String> = (1..=8)
+        .map(|i| {
+            let terms: Vec<String> = (1..=8)
+                .map(|j| format!("{}*tanh(x{j})", 0.1 * (i + j) as f64))
+                .collect();
+            format!(
+                "-x{i} + {} + 0.01*sin(t)*x{i}*x{}",
+                terms.join(" + "),
+                i % 8 + 1
+            )
+        })
+        .collect();
+    let g: Vec<String> = (1..=8).map(|i| format!("-0.9*x{i}")).collect();
+    let s = System::parse(&f, &g).unwrap();
+    let (mut e, mut j) = (s.f_evaluator(), s.jf_evaluator());
+    let (mut out, mut jac) = ([0.0; 8], [0.0; 64]);
+    e.eval(0.0, &[0.0; 8], &mut out);
+    assert_eq!(out, [0.0; 8]);
+    j.eval(0.0, &[0.0; 8], &mut jac);
+    // tanh'(0) = 1: the entries are the weights.
+    assert!(
+        (jac[0] - (-1.0 + 0.2)).abs() < 1e-15 && (jac[1] - 0.3).abs() < 1e-15,
+        "{jac:?}"
+    );
+}
