@@ -1,8 +1,10 @@
 //! etic's pure mathematics: the plant model `x' = f(x)` with its impulses, the plants a run can
 //! name, the Dormand-Prince integrator with dense output, root finding, and the bounds the
 //! paper's theorems give. No transport, no command line, no I/O: every other layer builds on this
-//! one and the compiler keeps it so (its only dependencies are nalgebra, serde and thiserror).
+//! one and the compiler keeps it so (its only dependencies are nalgebra, serde, thiserror and
+//! etic-formula, the formulas' own pure mathematics).
 
+pub mod formula_plant;
 pub mod integrator;
 pub mod model;
 pub mod norms;

@@ -1,9 +1,11 @@
 //! The plants a scenario can name, chosen at run time: the paper's Section V example, the family
 //! `x' = A x + B h(x)`, `dx = C(t) x` of any dimension up to [`MAX_PLANT_DIM`] with `L1`, `L2` and
-//! `mu` computed from the matrices, and the two scalar examples of the paper's remark on `R`.
+//! `mu` computed from the matrices, the two scalar examples of the paper's remark on `R`, and
+//! plants written as formulas with certified constants ([`FormulaSpec`]).
 //! [`with_plant!`](crate::with_plant) turns a [`PlantSpec`] into a concrete [`Plant`] of its
 //! dimension for code that is generic over both.
 
+pub use crate::formula_plant::{FormulaPlant, FormulaPlantError, FormulaSpec};
 use crate::model::{PaperExample, Plant, PlantConstants, State};
 use crate::norms::{largest_entry, spectral_norm_of, sum_of_norms, NormError};
 use nalgebra::SMatrix;
@@ -71,6 +73,8 @@ pub enum PlantSpec {
         /// Radius of the ball.
         radius: f64,
     },
+    /// A plant written as formulas, its constants certified once when it was made.
+    Formula(FormulaSpec),
 }
 
 impl PlantSpec {
@@ -80,6 +84,7 @@ impl PlantSpec {
             Self::Paper => 3,
             Self::Linear(l) => l.dim,
             Self::Cubic { .. } | Self::PowerImpulse { .. } => 1,
+            Self::Formula(f) => f.dim(),
         }
     }
 
@@ -90,6 +95,7 @@ impl PlantSpec {
             Self::Linear(_) => "linear",
             Self::Cubic { .. } => "cubic",
             Self::PowerImpulse { .. } => "power-impulse",
+            Self::Formula(_) => "formula",
         }
     }
 
@@ -124,6 +130,7 @@ impl PlantSpec {
                 mu: *c,
                 radius: *radius,
             },
+            Self::Formula(f) => f.constants(),
         };
         // The cubic example squares its radius: R^2 overflows for R above about 1.3e154.
         match self {
@@ -322,7 +329,7 @@ impl Plant<1> for PowerImpulsePlant {
 #[macro_export]
 macro_rules! with_plant {
     ($spec:expr, |$plant:ident, $n:ident| $body:expr) => {{
-        use $crate::plants::{CubicPlant, LinearPlant, PlantSpec, PowerImpulsePlant};
+        use $crate::plants::{CubicPlant, FormulaPlant, LinearPlant, PlantSpec, PowerImpulsePlant};
         match $spec {
             PlantSpec::Paper => {
                 const $n: usize = 3;
@@ -379,6 +386,49 @@ macro_rules! with_plant {
                     // Scenario validation admits 1..=MAX_PLANT_DIM only.
                     const $n: usize = 8;
                     let $plant = LinearPlant::<8>::new(spec);
+                    $body
+                }
+            },
+            PlantSpec::Formula(spec) => match spec.dim() {
+                1 => {
+                    const $n: usize = 1;
+                    let $plant = FormulaPlant::<1>::new(spec);
+                    $body
+                }
+                2 => {
+                    const $n: usize = 2;
+                    let $plant = FormulaPlant::<2>::new(spec);
+                    $body
+                }
+                3 => {
+                    const $n: usize = 3;
+                    let $plant = FormulaPlant::<3>::new(spec);
+                    $body
+                }
+                4 => {
+                    const $n: usize = 4;
+                    let $plant = FormulaPlant::<4>::new(spec);
+                    $body
+                }
+                5 => {
+                    const $n: usize = 5;
+                    let $plant = FormulaPlant::<5>::new(spec);
+                    $body
+                }
+                6 => {
+                    const $n: usize = 6;
+                    let $plant = FormulaPlant::<6>::new(spec);
+                    $body
+                }
+                7 => {
+                    const $n: usize = 7;
+                    let $plant = FormulaPlant::<7>::new(spec);
+                    $body
+                }
+                _ => {
+                    // etic_formula admits 1..=MAX_DIMENSION (= MAX_PLANT_DIM) only.
+                    const $n: usize = 8;
+                    let $plant = FormulaPlant::<8>::new(spec);
                     $body
                 }
             },

@@ -60,8 +60,20 @@ pub struct RunSpec {
 #[serde(deny_unknown_fields)]
 pub struct PlantTable {
     /// `"paper"` (the paper's Section V example), `"linear"` (`x' = A x + B h(x)`,
-    /// `dx = C(t) x`), `"cubic"` (`f = g = x^3`) or `"power-impulse"` (`f = c x`, `g = x^{3/2}`).
+    /// `dx = C(t) x`), `"cubic"` (`f = g = x^3`), `"power-impulse"` (`f = c x`, `g = x^{3/2}`)
+    /// or `"formula"` (`f` and `g` written as formulas).
     pub model: Option<String>,
+    /// `f` of a formula plant: one formula of `x1..xn` per component.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub f: Option<Vec<String>>,
+    /// `g` of a formula plant, the impulse `u = g(t, x)`: one formula of `t, x1..xn` per
+    /// component.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub g: Option<Vec<String>>,
+    /// The Lyapunov function's weight `P` of a formula plant (`V = sqrt(x' P x)`), as rows or
+    /// `"lyapunov"`: read so that it is refused by name, not supported yet.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub p: Option<toml::Value>,
     /// `A` of a linear plant, as rows.
     pub a: Option<Vec<Vec<f64>>>,
     /// `B` of a linear plant, as rows (default zero).
@@ -71,7 +83,8 @@ pub struct PlantTable {
     /// `C(t)` of a linear plant, as rows; each entry a number or a table
     /// `{ value, amplitude, omega, phase }` for `value + amplitude sin(omega t + phase)`.
     pub c: Option<Vec<Vec<GainValue>>>,
-    /// The radius `R` of the ball of the scalar examples.
+    /// The radius `R` of the ball of the scalar examples and of a formula plant (for which
+    /// leaving it out means `R = inf`).
     pub radius: Option<f64>,
     /// The growth rate `c` of the power-impulse example.
     pub rate: Option<f64>,

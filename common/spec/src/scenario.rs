@@ -2,7 +2,7 @@
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
 use crate::file_error::ScenarioFileError;
-use crate::plants::{GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
+use crate::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
 use crate::quote::excerpt;
 use crate::run_spec::{GainValue, Params, PlantTable, RunSpec, SimulationTable, TriggerTable};
 use crate::scenario_file::LoadedFile;
@@ -121,7 +121,7 @@ pub enum ScenarioError {
     #[error(transparent)]
     File(#[from] ScenarioFileError),
     /// The plant model is not one etic knows.
-    #[error("unknown plant model {:?}, expected paper, linear, cubic or power-impulse", excerpt(.0))]
+    #[error("unknown plant model {:?}, expected paper, linear, cubic, power-impulse or formula", excerpt(.0))]
     UnknownPlant(String),
     /// The trigger kind is not one etic knows.
     #[error("unknown trigger kind {:?}, expected etm1, etm2, etm3 or tt", excerpt(.0))]
@@ -285,46 +285,145 @@ fn parse_x0(text: &str, dim: usize, plant: &'static str) -> Result<Vec<f64>, Sce
 /// largest f64, about 1.3e154.
 pub const MAX_X0_NORM: f64 = 1.3e154;
 
+/// A plant as the `[plant]` table gives it: ready, or formulas whose constants are certified
+/// once the horizon (the range of `t`) is known.
+enum PlantDraft {
+    Ready(PlantSpec),
+    Formula(FormulaDraft),
+}
+
+/// The checked keys of a formula plant, not yet compiled and certified.
+struct FormulaDraft {
+    f: Vec<String>,
+    g: Vec<String>,
+    radius: f64,
+}
+
 /// The plant of a scenario file's `[plant]` table (the paper's example when there is none).
-fn plant_of(file: Option<&LoadedFile>) -> Result<PlantSpec, ScenarioError> {
+fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft, ScenarioError> {
     let Some(loaded) = file else {
-        return Ok(PlantSpec::Paper);
+        return Ok(PlantDraft::Ready(PlantSpec::Paper));
     };
     let plant = PlantFile {
         loaded,
         table: &loaded.spec.plant,
         model: loaded.spec.plant.model.as_deref().unwrap_or("paper"),
     };
-    match plant.model {
+    const FORMULA_KEYS: [&str; 3] = ["f", "g", "p"];
+    let refuse = |keys: &[&str]| plant.refuse_keys_of_other_models(&[keys, &FORMULA_KEYS].concat());
+    let ready = match plant.model {
         "paper" => {
-            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation", "radius", "rate"])?;
-            Ok(PlantSpec::Paper)
+            refuse(&["a", "b", "c", "saturation", "radius", "rate"])?;
+            PlantSpec::Paper
         }
         "cubic" => {
-            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation", "rate"])?;
+            refuse(&["a", "b", "c", "saturation", "rate"])?;
             let spec = PlantSpec::Cubic {
                 radius: plant.positive("radius", plant.table.radius)?,
             };
             spec.try_constants()
                 .map_err(|e| plant.at_key("radius", e.to_string()))?;
-            Ok(spec)
+            spec
         }
         "power-impulse" => {
-            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation"])?;
-            Ok(PlantSpec::PowerImpulse {
+            refuse(&["a", "b", "c", "saturation"])?;
+            PlantSpec::PowerImpulse {
                 c: plant.positive("rate", plant.table.rate)?,
                 radius: plant.positive("radius", plant.table.radius)?,
-            })
+            }
         }
         "linear" => {
-            plant.refuse_keys_of_other_models(&["radius", "rate"])?;
-            plant.linear()
+            refuse(&["radius", "rate"])?;
+            plant.linear()?
         }
-        other => Err(plant.at_key(
-            "model",
-            ScenarioError::UnknownPlant(other.to_string()).to_string(),
-        )),
+        "formula" => {
+            plant.refuse_keys_of_other_models(&["a", "b", "c", "saturation", "rate"])?;
+            return plant.formula().map(PlantDraft::Formula);
+        }
+        other => {
+            return Err(plant.at_key(
+                "model",
+                ScenarioError::UnknownPlant(other.to_string()).to_string(),
+            ))
+        }
+    };
+    Ok(PlantDraft::Ready(ready))
+}
+
+impl FormulaDraft {
+    /// Compiles the formulas and certifies the constants for `t` in `[0, horizon]`; a refusal
+    /// is placed at the formula's character in the file (`f[2]` at its line and column).
+    fn certify(self, loaded: &LoadedFile, horizon: f64) -> Result<PlantSpec, ScenarioError> {
+        let e = match FormulaSpec::new(&self.f, &self.g, self.radius, horizon) {
+            Ok(spec) => return Ok(PlantSpec::Formula(spec)),
+            Err(e) => e,
+        };
+        let offset = match e.place() {
+            Some((component, column)) => {
+                let key = match component {
+                    etic_formula::Component::F(i) => format!("plant.f.{}", i - 1),
+                    etic_formula::Component::G(i) => format!("plant.g.{}", i - 1),
+                };
+                loaded
+                    .offset(&key)
+                    .map(|start| start + offset_in_string(&loaded.text[start..], column))
+            }
+            None => None,
+        };
+        let at = offset
+            .or_else(|| loaded.offset("plant.f"))
+            .or_else(|| loaded.offset("plant.model"))
+            .unwrap_or(0);
+        Err(loaded.error_at(at, e.detail()).into())
     }
+}
+
+/// The byte offset, from the opening quote of the TOML string `raw` starts with, of the
+/// character at 1-based `column` of the string's value: escapes (`\"`, `\u00e9`, a line-ending
+/// backslash) take more bytes in the file than characters in the value.
+fn offset_in_string(raw: &str, column: usize) -> usize {
+    let (open, escapes) = if raw.starts_with("\"\"\"") {
+        (3, true)
+    } else if raw.starts_with("'''") {
+        (3, false)
+    } else {
+        (1, raw.starts_with('"'))
+    };
+    let mut pos = open.min(raw.len());
+    // A multi-line string drops the newline right after its opening delimiter.
+    if open == 3 {
+        pos += ["\r\n", "\n"]
+            .iter()
+            .find(|nl| raw[pos..].starts_with(**nl))
+            .map_or(0, |nl| nl.len());
+    }
+    let mut decoded = 1;
+    while decoded < column {
+        let Some(c) = raw[pos..].chars().next() else {
+            break;
+        };
+        if !(escapes && c == '\\') {
+            pos += c.len_utf8();
+            decoded += 1;
+            continue;
+        }
+        match raw[pos + 1..].chars().next() {
+            Some('u') => pos += 6,
+            Some('U') => pos += 10,
+            // A line-ending backslash drops the whitespace up to the next character.
+            Some(w) if w.is_whitespace() => {
+                pos += 1;
+                while let Some(w) = raw[pos..].chars().next().filter(|w| w.is_whitespace()) {
+                    pos += w.len_utf8();
+                }
+                continue;
+            }
+            Some(e) => pos += 1 + e.len_utf8(),
+            None => break,
+        }
+        decoded += 1;
+    }
+    pos.min(raw.len())
 }
 
 /// A `[plant]` table being checked, with the file that places its values.
@@ -355,6 +454,9 @@ impl PlantFile<'_> {
             "c" => t.c.is_some(),
             "saturation" => t.saturation.is_some(),
             "radius" => t.radius.is_some(),
+            "f" => t.f.is_some(),
+            "g" => t.g.is_some(),
+            "p" => t.p.is_some(),
             _ => t.rate.is_some(),
         };
         match keys.iter().find(|k| given(k)) {
@@ -419,6 +521,64 @@ impl PlantFile<'_> {
             return Err(self.at_key("c", "c must have finite entries".into()));
         }
         Ok(entries)
+    }
+
+    /// The keys of a formula plant: `f` and `g` of one dimension `n` in 1..=8, `radius` positive
+    /// or left out (`R = inf`), no `p` (not supported yet).
+    fn formula(&self) -> Result<FormulaDraft, ScenarioError> {
+        let t = self.table;
+        if t.p.is_some() {
+            return Err(self.at_key(
+                "p",
+                "p is not supported yet: a formula plant is certified for V = ||x|| (leave p out)"
+                    .into(),
+            ));
+        }
+        let needs = |key: &str, what: &str| {
+            self.at_key(
+                "model",
+                format!("the formula plant needs {key} ({what}, one formula per component)"),
+            )
+        };
+        let f =
+            t.f.clone()
+                .ok_or_else(|| needs("f", "its vector field x' = f(x)"))?;
+        let g =
+            t.g.clone()
+                .ok_or_else(|| needs("g", "its impulse u = g(t, x)"))?;
+        if f.is_empty() || f.len() > MAX_PLANT_DIM {
+            return Err(self.at_key(
+                "f",
+                format!(
+                    "f must have 1 to {MAX_PLANT_DIM} formulas (the dimension n of x1..xn), got {}",
+                    f.len()
+                ),
+            ));
+        }
+        if g.len() != f.len() {
+            return Err(self.at_key(
+                "g",
+                format!(
+                    "g must have {} formulas like f (one per state component), got {}",
+                    f.len(),
+                    g.len()
+                ),
+            ));
+        }
+        let radius = match t.radius {
+            None => f64::INFINITY,
+            Some(r) if r > 0.0 => r,
+            Some(r) => {
+                return Err(self.at_key(
+                    "radius",
+                    format!(
+                        "radius must be a positive number (or left out for R = inf), got {}",
+                        short(r)
+                    ),
+                ))
+            }
+        };
+        Ok(FormulaDraft { f, g, radius })
     }
 
     fn linear(&self) -> Result<PlantSpec, ScenarioError> {
@@ -599,17 +759,33 @@ impl ScenarioArgs {
                 raw.period = None;
             }
         }
+        let plant = match (plant, &file) {
+            (PlantDraft::Ready(plant), _) => plant,
+            (PlantDraft::Formula(draft), Some(loaded)) => {
+                // The certificate covers t in [0, horizon]: the horizon is checked first.
+                let horizon = positive("horizon", value(&raw.horizon, 10.0))
+                    .map_err(|e| placed(e, &raw, Some(loaded)))?;
+                draft.certify(loaded, horizon)?
+            }
+            // Only a file gives formulas.
+            (PlantDraft::Formula(_), None) => PlantSpec::Paper,
+        };
         match check(&raw, plant) {
             Ok(scenario) => Ok(ResolvedScenario { scenario, file }),
-            Err(e) => match (e.flag().and_then(|flag| raw.origin(flag)), &file) {
-                (Some(offset), Some(loaded)) => {
-                    // In a file the value has no dashes: "tau must be ...", not "--tau ...".
-                    let text = e.to_string().replacen("--", "", 1);
-                    Err(loaded.error_at(offset, text).into())
-                }
-                _ => Err(e),
-            },
+            Err(e) => Err(placed(e, &raw, file.as_ref())),
         }
+    }
+}
+
+/// `e` placed at the file's line and column when the value it is about came from the file.
+fn placed(e: ScenarioError, raw: &Raw, file: Option<&LoadedFile>) -> ScenarioError {
+    match (e.flag().and_then(|flag| raw.origin(flag)), file) {
+        (Some(offset), Some(loaded)) => {
+            // In a file the value has no dashes: "tau must be ...", not "--tau ...".
+            let text = e.to_string().replacen("--", "", 1);
+            loaded.error_at(offset, text).into()
+        }
+        _ => e,
     }
 }
 
@@ -861,6 +1037,13 @@ impl PlantTable {
                 rate: Some(*c),
                 radius: Some(*radius),
                 ..named("power-impulse")
+            },
+            PlantSpec::Formula(spec) => Self {
+                f: Some(spec.f().to_vec()),
+                g: Some(spec.g().to_vec()),
+                // Left out, the radius is infinite.
+                radius: Some(spec.radius()).filter(|r| r.is_finite()),
+                ..named("formula")
             },
             PlantSpec::Linear(l) => {
                 let rows = |m: &[f64]| m.chunks(l.dim).map(<[f64]>::to_vec).collect();
@@ -1130,6 +1313,89 @@ mod tests {
             "{c:?}"
         );
         assert!(matches!(&s.plant, PlantSpec::Linear(l) if !l.saturation && l.b == [0.0; 4]));
+    }
+
+    #[test]
+    fn a_column_of_a_formula_is_found_in_the_files_text() {
+        // Plain, with escapes, a literal string, and a multi-line one after its newline.
+        assert_eq!(offset_in_string("\"-x1 + t\"", 7), 7);
+        assert_eq!(offset_in_string(r#""\u0020-x1 + t""#, 7), 12);
+        assert_eq!(offset_in_string(r#""\"a\" + t""#, 7), 9);
+        assert_eq!(offset_in_string("'-x1 + t'", 7), 7);
+        assert_eq!(offset_in_string("\"\"\"\n-x1 + t\"\"\"", 7), 10);
+        assert_eq!(offset_in_string("\"-x1\"", 9), 5);
+    }
+
+    #[test]
+    fn formula_plants_are_refused_at_the_character_of_the_formula() {
+        let head = "[plant]\nmodel = \"formula\"\n";
+        let x0 = "[simulation]\nx0 = [0.1, 0.2]\n";
+        let cases: &[(&str, &str)] = &[
+            (
+                "f = [\"x2\", \"-x1 + \\u0020t\"]\ng = [\"-x1\", \"-x2\"]\n",
+                ":3:25: f[2]: `t` in f",
+            ),
+            (
+                "f = [\"x2\", \"-x1 +\"]\ng = [\"-x1\", \"-x2\"]\n",
+                ":3:18: f[2]: the formula ends early",
+            ),
+            (
+                "f = [\"x2\", \"1 - x1\"]\ng = [\"-x1\", \"-x2\"]\n",
+                ":3:13: f[2] = `1 - x1` is 1 at x = 0",
+            ),
+            (
+                "f = [\"x2\", \"-x1^3\"]\ng = [\"-x1\", \"-x2\"]\n",
+                ":3:14: f[2]: `x1^3` has a derivative in x1",
+            ),
+            (
+                "f = [\"x2\", \"-x1/(x2 - 1)\"]\ng = [\"-x1\", \"-x2\"]\nradius = 2\n",
+                ":3:13: f[2]: `-x1/(x2 - 1)`: it divides",
+            ),
+            (
+                "f = [\"x2\", \"-x1\"]\ng = [\"-x1\"]\n",
+                ":4:5: g must have 2 formulas like f",
+            ),
+            (
+                "f = [\"x2\", \"-x1\"]\ng = [\"-x1\", \"-x2\"]\np = \"lyapunov\"\n",
+                ":5:5: p is not supported yet",
+            ),
+            (
+                "f = [\"x2\", \"-x1\"]\ng = [\"-x1\", \"-x2\"]\nradius = -1\n",
+                ":5:10: radius must be a positive number",
+            ),
+            ("f = []\ng = []\n", ":3:5: f must have 1 to 8 formulas"),
+            (
+                "g = [\"-x1\", \"-x2\"]\n",
+                ":2:9: the formula plant needs f",
+            ),
+        ];
+        for (i, (plant, expected)) in cases.iter().enumerate() {
+            let text = format!("{head}{plant}{x0}");
+            let err = with_file(&format!("formula{i}"), &text, &[])
+                .unwrap_err()
+                .to_string();
+            assert!(err.contains(expected), "{text:?}: {err}");
+            assert!(!err.contains('\n'), "{err}");
+        }
+        let s = with_file(
+            "formula-ok",
+            &format!(
+                "{head}f = [\"x2\", \"-sin(x1) - 0.5*x2\"]\ng = [\"-0.8*x1\", \"-0.8*x2\"]\n{x0}"
+            ),
+            &["--horizon", "3"],
+        )
+        .unwrap();
+        let PlantSpec::Formula(spec) = &s.plant else {
+            panic!("{:?}", s.plant)
+        };
+        assert_eq!(
+            (spec.dim(), spec.horizon(), spec.radius()),
+            (2, 3.0, f64::INFINITY)
+        );
+        // Written back and read again, the same plant.
+        let text = RunSpec::of_scenario(&s).to_toml();
+        let back = with_file("formula-back", &text, &[]).unwrap();
+        assert_eq!(back, s);
     }
 
     #[test]

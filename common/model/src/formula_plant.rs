@@ -1,0 +1,310 @@
+//! Plants written as formulas: a [`FormulaSpec`] holds the user's `f` and `g`, parsed and
+//! compiled once, with the theorem's constants certified once by [`etic_formula::certify`] on the
+//! ball `B(R)` and `t` in `[0, horizon]`; a [`FormulaPlant`] evaluates the compiled tapes on the
+//! integrator's hot path without allocating.
+//!
+//! The constants are the certificate's rigorous upper bounds: `L1` and `L2` as they are, `mu` as
+//! `min(mu, L1)` (`<x, f(x)> <= ||x|| ||f(x)||`) raised to [`MU_FLOOR`] when the logarithmic norm
+//! is not positive: any `mu` above the supremum is a valid constant, and the theorems ask for a
+//! positive one.
+
+use crate::model::{Plant, PlantConstants, State};
+use etic_formula::certify::{certify, Certificate, CertifyError, CertifyOptions};
+use etic_formula::{Component, Evaluator, System, SystemError};
+use std::cell::RefCell;
+use std::sync::Arc;
+use std::time::Duration;
+
+/// The smallest `mu` a formula plant is given: the theorems need `mu > 0`, and a plant whose
+/// logarithmic norm is at most 0 satisfies `D+V <= mu V` for every positive `mu`.
+pub const MU_FLOOR: f64 = 1e-9;
+
+/// A plant `x' = f(x)`, impulse `u = g(t, x)`, given as formulas, compiled and certified.
+#[derive(Debug, Clone)]
+pub struct FormulaSpec {
+    radius: f64,
+    horizon: f64,
+    compiled: Arc<Compiled>,
+}
+
+#[derive(Debug)]
+struct Compiled {
+    system: System,
+    certificate: Certificate,
+    constants: PlantConstants,
+}
+
+impl PartialEq for FormulaSpec {
+    fn eq(&self, other: &Self) -> bool {
+        // The certificate is a function of these (its budget is one of boxes, fixed).
+        self.f() == other.f()
+            && self.g() == other.g()
+            && self.radius.to_bits() == other.radius.to_bits()
+            && self.horizon.to_bits() == other.horizon.to_bits()
+    }
+}
+
+/// Why formulas make no plant.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FormulaPlantError {
+    /// The formulas do not parse, or their counts are wrong.
+    #[error(transparent)]
+    System(#[from] SystemError),
+    /// A formula of `f` reads `t`: the paper's `x' = f(x)` is autonomous.
+    #[error("{component}, column {column}: `t` in f: the flow x' = f(x) is autonomous (only g, the impulse, may depend on t)")]
+    FlowReadsTime {
+        /// The formula.
+        component: Component,
+        /// The column of its first `t`, 1-based.
+        column: usize,
+    },
+    /// The certifier refuses the system.
+    #[error(transparent)]
+    Certify(#[from] CertifyError),
+}
+
+impl FormulaPlantError {
+    /// The formula and the column in it (1-based, in characters) the error is at, if at one.
+    pub fn place(&self) -> Option<(Component, usize)> {
+        match self {
+            Self::System(SystemError::Formula(e)) => Some((e.component, e.column)),
+            Self::System(_) => None,
+            Self::FlowReadsTime { component, column } => Some((*component, *column)),
+            Self::Certify(CertifyError::Unbounded {
+                component, column, ..
+            }) => Some((*component, *column)),
+            Self::Certify(CertifyError::Domain(e, ..)) => Some((e.component, e.column)),
+            Self::Certify(CertifyError::NotEquilibrium { component, .. }) => Some((*component, 1)),
+            Self::Certify(_) => None,
+        }
+    }
+
+    /// The error's text without the place [`Self::place`] gives (`f[2]: ...`), for a caller
+    /// that names the place itself.
+    pub fn detail(&self) -> String {
+        match self {
+            Self::System(SystemError::Formula(e)) => format!("{}: {}", e.component, e.kind),
+            Self::FlowReadsTime { component, .. } => format!(
+                "{component}: `t` in f: the flow x' = f(x) is autonomous (only g, the impulse, \
+                 may depend on t)"
+            ),
+            Self::Certify(CertifyError::Unbounded {
+                component,
+                expression,
+                variable,
+                ..
+            }) => format!(
+                "{component}: `{expression}` has a derivative in x{variable} that is unbounded \
+                 on all of R^n: give a finite radius"
+            ),
+            Self::Certify(CertifyError::Domain(e, radius, horizon)) => format!(
+                "{}: `{}`: {} (on the ball of radius {radius}, t in [0, {horizon}])",
+                e.component, e.expression, e.reason
+            ),
+            other => other.to_string(),
+        }
+    }
+}
+
+/// The first column (1-based, in characters) where `source` names the variable `t`.
+fn column_of_t(source: &str) -> Option<usize> {
+    let chars: Vec<char> = source.chars().collect();
+    let word = |c: char| c.is_alphanumeric() || c == '_';
+    let mut i = 0;
+    while i < chars.len() {
+        if word(chars[i]) {
+            let start = i;
+            while i < chars.len() && word(chars[i]) {
+                i += 1;
+            }
+            if chars[start..i] == ['t'] {
+                return Some(start + 1);
+            }
+        } else {
+            i += 1;
+        }
+    }
+    None
+}
+
+impl FormulaSpec {
+    /// Parses `f` and `g`, checks that `f` does not read `t`, and certifies the constants on
+    /// `B(radius)` (`f64::INFINITY` for all of `R^n`) for `t` in `[0, horizon]`.
+    pub fn new<S: AsRef<str>>(
+        f: &[S],
+        g: &[S],
+        radius: f64,
+        horizon: f64,
+    ) -> Result<Self, FormulaPlantError> {
+        let system = System::parse(f, g)?;
+        if system.reads_time(false) {
+            let (i, column) = system
+                .f_sources()
+                .iter()
+                .enumerate()
+                .find_map(|(i, s)| column_of_t(s).map(|c| (i, c)))
+                .unwrap_or((0, 1));
+            return Err(FormulaPlantError::FlowReadsTime {
+                component: Component::F(i + 1),
+                column,
+            });
+        }
+        let certificate = certify(&system, &certify_options(radius, horizon))?;
+        let l1 = certificate.l1.upper;
+        let constants = PlantConstants {
+            l1,
+            l2: certificate.l2.upper,
+            mu: certificate.mu.upper.min(l1).max(MU_FLOOR),
+            radius,
+        };
+        Ok(Self {
+            radius,
+            horizon,
+            compiled: Arc::new(Compiled {
+                system,
+                certificate,
+                constants,
+            }),
+        })
+    }
+
+    /// The dimension `n`.
+    pub fn dim(&self) -> usize {
+        self.compiled.system.dim()
+    }
+
+    /// The formulas of `f` as written.
+    pub fn f(&self) -> &[String] {
+        self.compiled.system.f_sources()
+    }
+
+    /// The formulas of `g` as written.
+    pub fn g(&self) -> &[String] {
+        self.compiled.system.g_sources()
+    }
+
+    /// `R` (`f64::INFINITY` for all of `R^n`).
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+
+    /// The horizon the certificate covers `t` over.
+    pub fn horizon(&self) -> f64 {
+        self.horizon
+    }
+
+    /// The certificate: each constant's `[lower, upper]`, witness, boxes and time.
+    pub fn certificate(&self) -> &Certificate {
+        &self.compiled.certificate
+    }
+
+    /// The constants the theorems are evaluated with (the certified upper bounds).
+    pub fn constants(&self) -> PlantConstants {
+        self.compiled.constants
+    }
+
+    /// The compiled system.
+    pub fn system(&self) -> &System {
+        &self.compiled.system
+    }
+}
+
+/// The certifier's budget: a fixed count of boxes, so that every process of a run computes the
+/// same constants, and a time limit that only a system far larger than the examples reaches.
+fn certify_options(radius: f64, horizon: f64) -> CertifyOptions {
+    CertifyOptions {
+        radius,
+        horizon,
+        max_boxes: 200_000,
+        max_time: Duration::from_secs(60),
+        ..CertifyOptions::default()
+    }
+}
+
+/// A [`FormulaSpec`] as a plant of dimension `N`. The tapes' scratch lives in a `RefCell`, since
+/// [`Plant::flow`] takes `&self` and the evaluator writes its registers.
+#[derive(Debug)]
+pub struct FormulaPlant<const N: usize> {
+    f: RefCell<Evaluator>,
+    g: RefCell<Evaluator>,
+    constants: PlantConstants,
+}
+
+impl<const N: usize> FormulaPlant<N> {
+    /// The plant of `spec`, whose dimension must be `N`.
+    pub fn new(spec: &FormulaSpec) -> Self {
+        debug_assert_eq!(spec.dim(), N);
+        Self {
+            f: RefCell::new(spec.system().f_evaluator()),
+            g: RefCell::new(spec.system().g_evaluator()),
+            constants: spec.constants(),
+        }
+    }
+}
+
+impl<const N: usize> Plant<N> for FormulaPlant<N> {
+    fn name(&self) -> &'static str {
+        "formula"
+    }
+
+    fn flow(&self, x: &State<N>, dx: &mut State<N>) {
+        // f does not read t (refused at construction), so any t will do.
+        self.f
+            .borrow_mut()
+            .eval(0.0, x.as_slice(), dx.as_mut_slice());
+    }
+
+    fn impulse(&self, t_event: f64, x: &State<N>) -> State<N> {
+        let mut u = State::<N>::zeros();
+        self.g
+            .borrow_mut()
+            .eval(t_event, x.as_slice(), u.as_mut_slice());
+        u
+    }
+
+    fn constants(&self) -> PlantConstants {
+        self.constants
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_first_t_is_found_as_a_word() {
+        assert_eq!(column_of_t("x1*tanh(t)"), Some(9));
+        assert_eq!(column_of_t("tan(x1) + t2"), None);
+        assert_eq!(column_of_t("t"), Some(1));
+    }
+
+    #[test]
+    fn a_flow_that_reads_t_is_refused_at_its_column() {
+        let e = FormulaSpec::new(&["-x1 + sin(t)*x1"], &["-x1"], 1.0, 1.0).unwrap_err();
+        assert_eq!(e.place(), Some((Component::F(1), 11)));
+        assert!(e.detail().starts_with("f[1]: `t` in f"), "{}", e.detail());
+    }
+
+    #[test]
+    fn a_formula_plant_flows_and_jumps_as_written() {
+        let spec = FormulaSpec::new(
+            &["x2", "-sin(x1) - 0.5*x2"],
+            &["-0.8*x1", "-0.8*x2*(1 + 0.1*sin(t))"],
+            2.0,
+            5.0,
+        )
+        .unwrap();
+        let plant = FormulaPlant::<2>::new(&spec);
+        let x = State::<2>::new(0.3, -0.4);
+        let mut dx = State::<2>::zeros();
+        plant.flow(&x, &mut dx);
+        assert_eq!(dx, State::<2>::new(-0.4, -(0.3f64.sin()) + 0.2));
+        let u = plant.impulse(1.0, &x);
+        assert_eq!(u[1], -0.8 * -0.4 * (1.0 + 0.1 * 1.0f64.sin()));
+        let c = spec.constants();
+        let cert = spec.certificate();
+        assert_eq!((c.l1, c.l2), (cert.l1.upper, cert.l2.upper));
+        assert!(c.mu > 0.0 && c.mu <= c.l1, "{c:?}");
+        assert!(cert.l1.lower <= cert.l1.upper);
+    }
+}
