@@ -4,6 +4,8 @@
 use crate::closed_loop::simulate::{
     run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
 };
+use crate::report::certificate::CertificateReport;
+use etic_model::plants::PlantSpec;
 use etic_model::short_number::{short, SIGNIFICANT_DIGITS};
 use etic_model::theory::{Analysis, TriggerKind};
 use etic_spec::faults::{FaultPlan, FaultRecord};
@@ -29,6 +31,9 @@ pub struct BoundsReport {
     pub params: Params,
     /// Constants and conditions.
     pub bounds: Analysis,
+    /// For a plant written as formulas: each constant's certified interval, witness and cost.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certificate: Option<CertificateReport>,
 }
 
 /// Builds the bounds report of a scenario.
@@ -38,6 +43,10 @@ pub fn bounds_report(s: &Scenario) -> BoundsReport {
         plant: s.plant.name(),
         params: Params::of(s),
         bounds: s.analysis(),
+        certificate: match &s.plant {
+            PlantSpec::Formula(spec) => Some(CertificateReport::of(spec)),
+            _ => None,
+        },
     }
 }
 
@@ -424,6 +433,9 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
     let b = &r.bounds;
     let mut out = String::new();
     let _ = writeln!(out, "etic bounds: {}", Params::of(s).summary());
+    if let Some(c) = &r.certificate {
+        out.push_str(&c.text());
+    }
     let _ = writeln!(
         out,
         "  L1 = {}  L2 = {}  mu = {}  R = {}",

@@ -1,0 +1,122 @@
+//! The certificate of a plant written as formulas, as `etic bounds` reports it: each constant's
+//! interval `[lower, upper]`, its witness, the boxes and the time the branch and bound took, and
+//! which value the theorem is evaluated with (field names are a stable interface).
+
+use crate::report::num;
+use etic_formula::certify::Bound;
+use etic_model::formula_plant::{FormulaSpec, MU_FLOOR};
+use etic_model::short_number::short;
+use serde::Serialize;
+use std::fmt::Write as _;
+
+/// The certified constants of a formula plant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CertificateReport {
+    /// `R` of the ball the constants hold on (`null` when infinite: all of `R^n`).
+    #[serde(rename = "R")]
+    pub radius: f64,
+    /// `t` ranges over `[0, horizon]`.
+    pub horizon: f64,
+    /// The Lyapunov function the constants are for.
+    pub lyapunov: &'static str,
+    /// `L1 = sup ||f(x)|| / ||x||`.
+    #[serde(rename = "L1")]
+    pub l1: ConstantReport,
+    /// `mu = sup <x, f(x)> / ||x||^2`.
+    pub mu: ConstantReport,
+    /// `L2 = sup ||x + g(t, x)|| / ||x||`.
+    #[serde(rename = "L2")]
+    pub l2: ConstantReport,
+}
+
+/// One certified constant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConstantReport {
+    /// The best value found by sampling and local search: the constant is at least this.
+    pub lower: f64,
+    /// A rigorous upper bound (interval arithmetic with outward rounding, branch and bound).
+    pub upper: f64,
+    /// The value the theorem is evaluated with (`upper`; for `mu`, `min(upper, L1)` kept
+    /// positive).
+    pub used: f64,
+    /// `upper / lower - 1`.
+    pub gap: f64,
+    /// The point `x*` where `lower` was found.
+    pub witness_x: Vec<f64>,
+    /// The time `t*` where `lower` was found.
+    pub witness_t: f64,
+    /// Whether the branch and bound met its target gap (else its budget ran out: `upper` is
+    /// still a bound).
+    pub converged: bool,
+    /// Boxes the branch and bound evaluated.
+    pub boxes: usize,
+    /// Seconds it took.
+    pub seconds: f64,
+}
+
+impl ConstantReport {
+    fn of(bound: &Bound, used: f64) -> Self {
+        Self {
+            lower: bound.lower,
+            upper: bound.upper,
+            used,
+            gap: bound.gap(),
+            witness_x: bound.witness_x.clone(),
+            witness_t: bound.witness_t,
+            converged: bound.converged,
+            boxes: bound.boxes,
+            seconds: bound.elapsed.as_secs_f64(),
+        }
+    }
+}
+
+impl CertificateReport {
+    /// The report of `spec`'s certificate.
+    pub fn of(spec: &FormulaSpec) -> Self {
+        let c = spec.certificate();
+        let used = spec.constants();
+        Self {
+            radius: spec.radius(),
+            horizon: spec.horizon(),
+            lyapunov: "||x||",
+            l1: ConstantReport::of(&c.l1, used.l1),
+            mu: ConstantReport::of(&c.mu, used.mu),
+            l2: ConstantReport::of(&c.l2, used.l2),
+        }
+    }
+
+    /// The lines `etic bounds` prints for it.
+    pub fn text(&self) -> String {
+        let mut out = String::new();
+        let _ = writeln!(
+            out,
+            "  certified for V = {} on B(R), R = {}, t in [0, {}] (the theorem uses the upper bounds):",
+            self.lyapunov,
+            short(self.radius),
+            short(self.horizon)
+        );
+        for (name, c) in [("L1", &self.l1), ("mu", &self.mu), ("L2", &self.l2)] {
+            let x: Vec<String> = c.witness_x.iter().map(|&v| num(v, 4)).collect();
+            let _ = writeln!(
+                out,
+                "    {name:<2} in [{}, {}]  gap {:.2}%  witness x* = ({}), t* = {}  ({} boxes, {:.3} s{})",
+                num(c.lower, 6),
+                num(c.upper, 6),
+                100.0 * c.gap,
+                x.join(", "),
+                num(c.witness_t, 4),
+                c.boxes,
+                c.seconds,
+                if c.converged { "" } else { ", budget spent" }
+            );
+        }
+        if self.mu.used != self.mu.upper {
+            let _ = writeln!(
+                out,
+                "    mu used = {}: min(upper, L1), at least {MU_FLOOR:e} (the theorem needs mu > 0)",
+                num(self.mu.used, 6)
+            );
+        }
+        out
+    }
+}
