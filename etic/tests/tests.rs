@@ -929,6 +929,11 @@ fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
 #[path = "tests/validation.rs"]
 mod validation;
 
+// Plants written as formulas: certified constants, the same events as the built-in plant, the
+// refusals at their file, line and column.
+#[path = "tests/formula.rs"]
+mod formula;
+
 #[path = "support/second_user.rs"]
 mod second_user;
 

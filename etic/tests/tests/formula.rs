@@ -1,0 +1,253 @@
+//! Plants written as formulas, from the command line: the paper's example as formulas certifies
+//! tighter constants than the paper's and holds the guarantee at a delay the paper's refuse, runs
+//! the same events as the built-in plant, round-trips through `etic scenario show`, every example
+//! runs, and every bad formula is refused in one line at its file, line and column.
+
+use super::{etic, example, json_of, scratch_dir};
+use serde_json::Value;
+
+fn event_times(report: &Value) -> Vec<f64> {
+    report["events"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|e| e["t_event"].as_f64().unwrap())
+        .collect()
+}
+
+#[test]
+fn the_papers_example_as_formulas_certifies_l1_below_6_46_and_tau_max_above_0_0715() {
+    let paper = example("paper-formula.toml");
+    let out = etic(&["bounds", "--scenario", &paper, "--json"]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    let c = &r["certificate"];
+    let (lower, upper) = (
+        c["L1"]["lower"].as_f64().unwrap(),
+        c["L1"]["upper"].as_f64().unwrap(),
+    );
+    // The true L1 lies in [||A + B||, max over the vertices ||A + B D||] = [6.3985, 6.4549].
+    assert!((6.4549..=6.46).contains(&upper), "{c}");
+    assert!(lower <= upper && lower >= 6.39, "{c}");
+    assert_eq!(r["bounds"]["L1"], c["L1"]["upper"]);
+    assert!(c["mu"]["upper"].as_f64().unwrap() <= 4.68, "{c}");
+    assert!(
+        r["bounds"]["tau_max"].as_f64().unwrap() >= 0.0715,
+        "{}",
+        r["bounds"]
+    );
+    for key in [
+        "witness_x",
+        "witness_t",
+        "boxes",
+        "seconds",
+        "gap",
+        "converged",
+    ] {
+        assert!(c["L1"].get(key).is_some(), "certificate.L1.{key}");
+    }
+    let text = String::from_utf8(etic(&["bounds", "--scenario", &paper]).stdout).unwrap();
+    assert!(
+        text.contains("    L1 in [6.39") && text.contains("  tau_max = 0.0716"),
+        "{text}"
+    );
+    // The built-in plant's report is as it was: no certificate.
+    assert!(json_of(&etic(&["bounds", "--json"]))
+        .get("certificate")
+        .is_none());
+}
+
+#[test]
+fn at_tau_0_065_the_certified_constants_hold_the_guarantee_the_papers_refuse() {
+    let out = etic(&[
+        "simulate",
+        "--scenario",
+        &example("paper-formula.toml"),
+        "--tau",
+        "0.065",
+        "--json",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    for key in ["admissible", "zeno_free", "envelope_ok", "stable"] {
+        assert_eq!(r["verdict"][key], Value::Bool(true), "verdict.{key}");
+    }
+    let paper = etic(&[
+        "bounds",
+        "--scenario",
+        &example("etm1.toml"),
+        "--tau",
+        "0.065",
+    ]);
+    assert_eq!(paper.status.code(), Some(1));
+    assert!(String::from_utf8_lossy(&paper.stdout).contains("verdict: NOT admissible"));
+}
+
+#[test]
+fn the_papers_example_as_formulas_fires_the_built_in_plants_events() {
+    for trigger in ["etm1", "etm2", "etm3"] {
+        let run = |file: &str| {
+            let out = etic(&[
+                "simulate",
+                "--scenario",
+                &example(file),
+                "--trigger",
+                trigger,
+                "--json",
+            ]);
+            event_times(&json_of(&out))
+        };
+        let (formula, built_in) = (run("paper-formula.toml"), run("etm1.toml"));
+        assert!(built_in.len() >= 5, "{trigger}: {built_in:?}");
+        assert_eq!(formula.len(), built_in.len(), "{trigger}");
+        for (a, b) in formula.iter().zip(&built_in) {
+            assert!(
+                (a - b).abs() < 1e-6,
+                "{trigger}: {formula:?} vs {built_in:?}"
+            );
+        }
+    }
+}
+
+#[test]
+fn scenario_show_writes_a_formula_plant_back_as_a_file_that_runs_the_same() {
+    let dir = scratch_dir("formula-show");
+    let shown = etic(&["scenario", "show", "--scenario", &example("lorenz.toml")]);
+    assert_eq!(shown.status.code(), Some(0));
+    let text = String::from_utf8(shown.stdout).unwrap();
+    assert!(
+        text.contains("model = \"formula\"") && text.contains("radius = 10"),
+        "{text}"
+    );
+    let path = dir.join("shown.toml");
+    std::fs::write(&path, &text).unwrap();
+    let again = etic(&["scenario", "show", "--scenario", path.to_str().unwrap()]);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), text);
+    let simulate = |file: &str| {
+        let mut r = json_of(&etic(&["simulate", "--scenario", file, "--json"]));
+        r["stats"] = Value::Null;
+        r
+    };
+    assert_eq!(
+        simulate(path.to_str().unwrap()),
+        simulate(&example("lorenz.toml"))
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn every_formula_example_certifies_and_holds_its_guarantee() {
+    for name in ["paper-formula", "lorenz", "chua", "pendulum"] {
+        let file = example(&format!("{name}.toml"));
+        let bounds = json_of(&etic(&["bounds", "--scenario", &file, "--json"]));
+        let tau_max = bounds["bounds"]["tau_max"].as_f64().unwrap();
+        let tau = bounds["params"]["tau"].as_f64().unwrap();
+        assert!(tau < tau_max, "{name}: tau {tau}, tau_max {tau_max}");
+        for constant in ["L1", "mu", "L2"] {
+            let c = &bounds["certificate"][constant];
+            assert!(
+                c["lower"].as_f64() <= c["upper"].as_f64(),
+                "{name} {constant}: {c}"
+            );
+        }
+        for trigger in ["etm1", "etm2", "etm3"] {
+            let out = etic(&[
+                "simulate",
+                "--scenario",
+                &file,
+                "--trigger",
+                trigger,
+                "--json",
+            ]);
+            let r = json_of(&out);
+            assert_eq!(
+                out.status.code(),
+                Some(0),
+                "{name} {trigger}: {}",
+                r["verdict"]
+            );
+        }
+    }
+}
+
+#[test]
+fn a_bad_formula_plant_is_refused_in_one_line_at_its_place() {
+    let dir = scratch_dir("formula-bad");
+    let plant = |f: &str, g: &str, extra: &str| {
+        format!("[plant]\nmodel = \"formula\"\nf = {f}\ng = {g}\n{extra}[simulation]\nx0 = [0.1, 0.2]\n")
+    };
+    let ok_g = r#"["-x1", "-x2"]"#;
+    let cases: Vec<(String, &str)> = vec![
+        (
+            plant(r#"["x2", "-x1*(1 + sin(t))"]"#, ok_g, ""),
+            ":3:26: f[2]: `t` in f",
+        ),
+        (
+            plant(r#"["x2", "-x1 * * x2"]"#, ok_g, ""),
+            ":3:19: f[2]: unexpected `*`",
+        ),
+        (
+            plant(r#"["x2", "-x1 + \u00e9"]"#, ok_g, ""),
+            ":3:19: f[2]: unknown name `é`",
+        ),
+        (
+            plant(r#"["x2", "cos(x1) - x2"]"#, ok_g, ""),
+            ":3:13: f[2] = `cos(x1) - x2` is 1 at x = 0",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, r#"["-x1", "0.1 - x2"]"#, ""),
+            ":4:14: g[2] = `0.1 - x2` is 0.1",
+        ),
+        (
+            plant(r#"["x2", "-x1 - x1*x2"]"#, ok_g, ""),
+            ":3:19: f[2]: `x1*x2` has a derivative",
+        ),
+        (
+            plant(r#"["x2", "-x1/(1 - x2)"]"#, ok_g, "radius = 2\n"),
+            ":3:13: f[2]: `-x1/(1 - x2)`: it divides by an interval that contains 0",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, r#"["-x1"]"#, ""),
+            ":4:5: g must have 2 formulas like f",
+        ),
+        (
+            plant(r#"["x2", "-x3"]"#, ok_g, ""),
+            ":3:14: f[2]: `x3` is not a variable",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, ok_g, "p = [[1.0, 0.0], [0.0, 1.0]]\n"),
+            ":5:5: p is not supported yet",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, ok_g, "radius = 0\n"),
+            ":5:10: radius must be a positive number",
+        ),
+        (
+            plant(&format!("[{}]", ["\"-x1\""; 9].join(", ")), ok_g, ""),
+            ":3:5: f must have 1 to 8 formulas",
+        ),
+        (
+            plant(r#"["x2", "-x1", "-x3"]"#, r#"["-x1", "-x2", "-x3"]"#, ""),
+            ":6:6: x0 must have 3 components for the formula plant, got 2",
+        ),
+    ];
+    for (i, (text, expected)) in cases.iter().enumerate() {
+        let path = dir.join(format!("bad{i}.toml"));
+        std::fs::write(&path, text).unwrap();
+        for command in ["bounds", "simulate"] {
+            let out = etic(&[command, "--scenario", path.to_str().unwrap()]);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{text}: {stderr}");
+            assert!(out.stdout.is_empty(), "{text}");
+            assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+            let place = format!("etic: {}{expected}", path.display());
+            assert!(
+                stderr.starts_with(&place),
+                "{text}\n{stderr}\nexpected {place}"
+            );
+        }
+    }
+    // Nothing left behind: only the files the test wrote.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), cases.len());
+    std::fs::remove_dir_all(&dir).unwrap();
+}
