@@ -1147,6 +1147,44 @@ fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
     assert!(shm_leftovers(&id).is_empty());
 }
 
+// The paper's example written as formulas in the real loop, each role process evaluating the
+// formulas and certifying the constants itself: at tau = 0.065, past the paper's tau_max = 0.0578
+// and below the certified 0.0716, the guarantee holds. At VERDICT_SPEED: 26 ms of wall slack.
+#[test]
+fn a_plant_written_as_formulas_holds_the_guarantee_past_the_papers_tau_max() {
+    let id = unique_id("formula");
+    let file = format!(
+        "{}/../examples/paper-formula.toml",
+        env!("CARGO_MANIFEST_DIR")
+    );
+    let child = etic_run(&[
+        "--scenario",
+        &file,
+        "--tau",
+        "0.065",
+        "--speed",
+        VERDICT_SPEED,
+        "--horizon",
+        "2",
+        "--json",
+        "--run-id",
+        &id,
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let r = json(&out);
+    let v = &r["verdict"];
+    assert_eq!(out.status.code(), Some(0), "{v}");
+    assert_eq!(r["plant"], "formula");
+    assert!(v["tau_max"].as_f64().unwrap() >= 0.0715, "{v}");
+    assert_eq!(
+        (v["admissible"].as_bool(), v["violations"].as_u64()),
+        (Some(true), Some(0)),
+        "{v}"
+    );
+    assert!(r["impulses"].as_u64().unwrap() >= 1);
+    assert!(shm_leftovers(&id).is_empty());
+}
+
 // --plot-dir on the real loop: the real-delay histogram and the per-hop latency figure, each as
 // SVG and PNG, and nothing left in shared memory.
 #[test]
