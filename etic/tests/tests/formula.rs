@@ -251,3 +251,53 @@ fn a_bad_formula_plant_is_refused_in_one_line_at_its_place() {
     assert_eq!(std::fs::read_dir(&dir).unwrap().count(), cases.len());
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// Soundness: at 1000 random points of each example's ball (and times of its horizon) no ratio
+// the constants bound exceeds the certified bound the theorem is evaluated with.
+#[test]
+fn no_sampled_point_of_an_example_exceeds_its_certified_constants() {
+    use etic_model::plants::PlantSpec;
+    let mut seed = 0x9e37_79b9_7f4a_7c15u64;
+    let mut unit = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for name in ["paper-formula", "lorenz", "chua", "pendulum"] {
+        let scenario = etic_spec::scenario::ScenarioArgs {
+            scenario: Some(example(&format!("{name}.toml")).into()),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap();
+        let PlantSpec::Formula(spec) = &scenario.plant else {
+            panic!("{name}: {:?}", scenario.plant)
+        };
+        let c = spec.constants();
+        let n = spec.dim();
+        let (mut f, mut g) = (spec.system().f_evaluator(), spec.system().g_evaluator());
+        let (mut fx, mut gx) = (vec![0.0; n], vec![0.0; n]);
+        for _ in 0..1000 {
+            // A direction, and a norm spread over many scales inside the ball.
+            let mut x: Vec<f64> = (0..n).map(|_| unit() * 2.0 - 1.0).collect();
+            let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let r = c.radius.min(100.0) * 10f64.powf(-4.0 * unit());
+            x.iter_mut().for_each(|v| *v *= r / norm);
+            let t = unit() * scenario.horizon;
+            f.eval(t, &x, &mut fx);
+            g.eval(t, &x, &mut gx);
+            let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+            let nx = norm(&x);
+            let jump: Vec<f64> = x.iter().zip(&gx).map(|(a, b)| a + b).collect();
+            let inner: f64 = x.iter().zip(&fx).map(|(a, b)| a * b).sum();
+            let slack = 1.0 + 1e-12;
+            assert!(norm(&fx) / nx <= c.l1 * slack, "{name} L1 at {x:?}");
+            assert!(inner / (nx * nx) <= c.mu * slack, "{name} mu at {x:?}");
+            assert!(
+                norm(&jump) / nx <= c.l2 * slack,
+                "{name} L2 at {x:?}, t = {t}"
+            );
+        }
+    }
+}
