@@ -59,6 +59,43 @@ impl Drop for StatusLine {
     }
 }
 
+/// How long a certification runs before its status line shows.
+const CERTIFY_QUIET: Duration = Duration::from_secs(1);
+
+thread_local! {
+    static CERTIFY_STATUS: std::cell::RefCell<Option<StatusLine>> =
+        const { std::cell::RefCell::new(None) };
+}
+
+/// The status line of a certification that takes more than a second (a formula plant of many
+/// dimensions on a large ball): the constant, the boxes so far, the bound and the best value
+/// found; cleared when it is over (shown on a terminal only, as every status line). The hook [`etic_model::formula_plant::ProgressHook`].
+pub fn certify_status(progress: Option<&etic_formula::certify::Progress>) {
+    CERTIFY_STATUS.with(|status| {
+        let mut status = status.borrow_mut();
+        match progress {
+            Some(p) if p.elapsed >= CERTIFY_QUIET => status
+                .get_or_insert_with(|| StatusLine::new(false))
+                .update(|| {
+                    format!(
+                        "certifying {}: {} boxes, its Jacobian bound in [{:.6}, {:.6}], {:.1} s",
+                        p.quantity,
+                        p.boxes,
+                        p.jacobian_lower,
+                        p.upper,
+                        p.elapsed.as_secs_f64()
+                    )
+                }),
+            Some(_) => {}
+            None => {
+                if let Some(mut line) = status.take() {
+                    line.finish();
+                }
+            }
+        }
+    });
+}
+
 /// A text bar of `width` cells for `done` of `total`, e.g. `[#####.....]`.
 pub fn bar(done: f64, total: f64, width: usize) -> String {
     let share = if total > 0.0 {

@@ -9,15 +9,30 @@
 //! positive one.
 
 use crate::model::{Plant, PlantConstants, State};
-use etic_formula::certify::{certify, Certificate, CertifyError, CertifyOptions};
+use etic_formula::certify::{
+    certify_with_progress, Certificate, CertifyError, CertifyOptions, Progress,
+};
 use etic_formula::{Component, Evaluator, System, SystemError};
 use std::cell::RefCell;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 use std::time::Duration;
 
 /// The smallest `mu` a formula plant is given: the theorems need `mu > 0`, and a plant whose
 /// logarithmic norm is at most 0 satisfies `D+V <= mu V` for every positive `mu`.
 pub const MU_FLOOR: f64 = 1e-9;
+
+/// Where a certification reports how it is getting on: `Some` every
+/// [`etic_formula::certify::PROGRESS_INTERVAL`] while a branch and bound runs, `None` when the
+/// certification is over.
+pub type ProgressHook = fn(Option<&Progress>);
+
+static PROGRESS_HOOK: OnceLock<ProgressHook> = OnceLock::new();
+
+/// Has every certification of this process report to `hook` (a command's status line; the role
+/// processes set none). Only the first call takes effect.
+pub fn report_certification_progress(hook: ProgressHook) {
+    let _ = PROGRESS_HOOK.set(hook);
+}
 
 /// A plant `x' = f(x)`, impulse `u = g(t, x)`, given as formulas, compiled and certified.
 #[derive(Debug, Clone)]
@@ -149,7 +164,17 @@ impl FormulaSpec {
                 column,
             });
         }
-        let certificate = certify(&system, &certify_options(radius, horizon))?;
+        let hook = PROGRESS_HOOK.get().copied();
+        let certified =
+            certify_with_progress(&system, &certify_options(radius, horizon), &mut |p| {
+                if let Some(h) = hook {
+                    h(Some(p));
+                }
+            });
+        if let Some(h) = hook {
+            h(None);
+        }
+        let certificate = certified?;
         let l1 = certificate.l1.upper;
         let constants = PlantConstants {
             l1,

@@ -256,6 +256,7 @@ fn resolve_all(
 
 /// Runs a parsed command and returns its exit code.
 pub fn run(cli: Cli) -> Result<u8, CliError> {
+    etic_model::formula_plant::report_certification_progress(crate::progress::certify_status);
     match cli.command {
         Command::Bounds(args) => bounds::run(&args),
         Command::Simulate(args) => simulate::run(&args),
