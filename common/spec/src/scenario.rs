@@ -287,20 +287,22 @@ pub const MAX_X0_NORM: f64 = 1.3e154;
 
 /// A plant as the `[plant]` table gives it: ready, or formulas whose constants are certified
 /// once the horizon (the range of `t`) is known.
-enum PlantDraft {
+enum PlantDraft<'a> {
     Ready(PlantSpec),
-    Formula(FormulaDraft),
+    Formula(FormulaDraft<'a>),
 }
 
 /// The checked keys of a formula plant, not yet compiled and certified.
-struct FormulaDraft {
+struct FormulaDraft<'a> {
+    /// The file the formulas stand in, which places a refusal.
+    loaded: &'a LoadedFile,
     f: Vec<String>,
     g: Vec<String>,
     radius: f64,
 }
 
 /// The plant of a scenario file's `[plant]` table (the paper's example when there is none).
-fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft, ScenarioError> {
+fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft<'_>, ScenarioError> {
     let Some(loaded) = file else {
         return Ok(PlantDraft::Ready(PlantSpec::Paper));
     };
@@ -350,10 +352,11 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft, ScenarioError> {
     Ok(PlantDraft::Ready(ready))
 }
 
-impl FormulaDraft {
+impl FormulaDraft<'_> {
     /// Compiles the formulas and certifies the constants for `t` in `[0, horizon]`; a refusal
     /// is placed at the formula's character in the file (`f[2]` at its line and column).
-    fn certify(self, loaded: &LoadedFile, horizon: f64) -> Result<PlantSpec, ScenarioError> {
+    fn certify(self, horizon: f64) -> Result<PlantSpec, ScenarioError> {
+        let loaded = self.loaded;
         let e = match FormulaSpec::new(&self.f, &self.g, self.radius, horizon) {
             Ok(spec) => return Ok(PlantSpec::Formula(spec)),
             Err(e) => e,
@@ -433,7 +436,7 @@ struct PlantFile<'a> {
     model: &'a str,
 }
 
-impl PlantFile<'_> {
+impl<'a> PlantFile<'a> {
     /// An error at `key` of the table, or at the model's name if the file does not give `key`.
     fn at_key(&self, key: &str, message: String) -> ScenarioError {
         let path = format!("plant.{key}");
@@ -525,7 +528,7 @@ impl PlantFile<'_> {
 
     /// The keys of a formula plant: `f` and `g` of one dimension `n` in 1..=8, `radius` positive
     /// or left out (`R = inf`), no `p` (not supported yet).
-    fn formula(&self) -> Result<FormulaDraft, ScenarioError> {
+    fn formula(&self) -> Result<FormulaDraft<'a>, ScenarioError> {
         let t = self.table;
         if t.p.is_some() {
             return Err(self.at_key(
@@ -578,7 +581,12 @@ impl PlantFile<'_> {
                 ))
             }
         };
-        Ok(FormulaDraft { f, g, radius })
+        Ok(FormulaDraft {
+            loaded: self.loaded,
+            f,
+            g,
+            radius,
+        })
     }
 
     fn linear(&self) -> Result<PlantSpec, ScenarioError> {
@@ -759,16 +767,14 @@ impl ScenarioArgs {
                 raw.period = None;
             }
         }
-        let plant = match (plant, &file) {
-            (PlantDraft::Ready(plant), _) => plant,
-            (PlantDraft::Formula(draft), Some(loaded)) => {
+        let plant = match plant {
+            PlantDraft::Ready(plant) => plant,
+            PlantDraft::Formula(draft) => {
                 // The certificate covers t in [0, horizon]: the horizon is checked first.
                 let horizon = positive("horizon", value(&raw.horizon, 10.0))
-                    .map_err(|e| placed(e, &raw, Some(loaded)))?;
-                draft.certify(loaded, horizon)?
+                    .map_err(|e| placed(e, &raw, Some(draft.loaded)))?;
+                draft.certify(horizon)?
             }
-            // Only a file gives formulas.
-            (PlantDraft::Formula(_), None) => PlantSpec::Paper,
         };
         match check(&raw, plant) {
             Ok(scenario) => Ok(ResolvedScenario { scenario, file }),
