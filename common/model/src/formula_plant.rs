@@ -1,7 +1,7 @@
 //! Plants written as formulas: a [`FormulaSpec`] holds the user's `f` and `g`, parsed and
-//! compiled once, with the theorem's constants certified once by [`etic_formula::certify`] on the
-//! ball `B(R)` and `t` in `[0, horizon]`; a [`FormulaPlant`] evaluates the compiled tapes on the
-//! integrator's hot path without allocating.
+//! compiled once, with the theorem's constants certified by [`etic_formula::certify`] on the ball
+//! `B(R)` and `t` in `[0, horizon]` once per process (a scenario validated again reuses them); a
+//! [`FormulaPlant`] evaluates the compiled tapes on the integrator's hot path without allocating.
 //!
 //! The constants are the certificate's rigorous upper bounds: `L1` and `L2` as they are, `mu` as
 //! `min(mu, L1)` (`<x, f(x)> <= ||x|| ||f(x)||`) raised to [`MU_FLOOR`] when the logarithmic norm
@@ -14,7 +14,7 @@ use etic_formula::certify::{
 };
 use etic_formula::{Component, Evaluator, System, SystemError};
 use std::cell::RefCell;
-use std::sync::{Arc, OnceLock};
+use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
 /// The smallest `mu` a formula plant is given: the theorems need `mu > 0`, and a plant whose
@@ -47,6 +47,85 @@ struct Compiled {
     system: System,
     certificate: Certificate,
     constants: PlantConstants,
+}
+
+/// What a certificate is a function of.
+#[derive(Debug, Clone, PartialEq, Eq)]
+struct CacheKey {
+    f: Vec<String>,
+    g: Vec<String>,
+    radius: u64,
+    horizon: u64,
+}
+
+/// The systems this process certified, most recent last: a scenario validated again (each point
+/// of a sweep, each command's second look at its flags) reuses its certificate instead of
+/// running the branch and bound again, which takes seconds for a large system.
+static CERTIFIED: Mutex<Vec<(CacheKey, Arc<Compiled>)>> = Mutex::new(Vec::new());
+
+/// How many certified systems a process keeps.
+const CERTIFIED_KEPT: usize = 8;
+
+fn cached(key: &CacheKey) -> Option<Arc<Compiled>> {
+    let certified = CERTIFIED.lock().unwrap_or_else(|e| e.into_inner());
+    certified
+        .iter()
+        .find(|(k, _)| k == key)
+        .map(|(_, c)| Arc::clone(c))
+}
+
+fn remember(key: CacheKey, compiled: &Arc<Compiled>) {
+    let mut certified = CERTIFIED.lock().unwrap_or_else(|e| e.into_inner());
+    if certified.len() == CERTIFIED_KEPT {
+        certified.remove(0);
+    }
+    certified.push((key, Arc::clone(compiled)));
+}
+
+impl Compiled {
+    fn new<S: AsRef<str>>(
+        f: &[S],
+        g: &[S],
+        radius: f64,
+        horizon: f64,
+    ) -> Result<Self, FormulaPlantError> {
+        let system = System::parse(f, g)?;
+        if system.reads_time(false) {
+            let (i, column) = system
+                .f_sources()
+                .iter()
+                .enumerate()
+                .find_map(|(i, s)| column_of_t(s).map(|c| (i, c)))
+                .unwrap_or((0, 1));
+            return Err(FormulaPlantError::FlowReadsTime {
+                component: Component::F(i + 1),
+                column,
+            });
+        }
+        let hook = PROGRESS_HOOK.get().copied();
+        let certified =
+            certify_with_progress(&system, &certify_options(radius, horizon), &mut |p| {
+                if let Some(h) = hook {
+                    h(Some(p));
+                }
+            });
+        if let Some(h) = hook {
+            h(None);
+        }
+        let certificate = certified?;
+        let l1 = certificate.l1.upper;
+        let constants = PlantConstants {
+            l1,
+            l2: certificate.l2.upper,
+            mu: certificate.mu.upper.min(l1).max(MU_FLOOR),
+            radius,
+        };
+        Ok(Self {
+            system,
+            certificate,
+            constants,
+        })
+    }
 }
 
 impl PartialEq for FormulaSpec {
@@ -151,45 +230,24 @@ impl FormulaSpec {
         radius: f64,
         horizon: f64,
     ) -> Result<Self, FormulaPlantError> {
-        let system = System::parse(f, g)?;
-        if system.reads_time(false) {
-            let (i, column) = system
-                .f_sources()
-                .iter()
-                .enumerate()
-                .find_map(|(i, s)| column_of_t(s).map(|c| (i, c)))
-                .unwrap_or((0, 1));
-            return Err(FormulaPlantError::FlowReadsTime {
-                component: Component::F(i + 1),
-                column,
-            });
-        }
-        let hook = PROGRESS_HOOK.get().copied();
-        let certified =
-            certify_with_progress(&system, &certify_options(radius, horizon), &mut |p| {
-                if let Some(h) = hook {
-                    h(Some(p));
-                }
-            });
-        if let Some(h) = hook {
-            h(None);
-        }
-        let certificate = certified?;
-        let l1 = certificate.l1.upper;
-        let constants = PlantConstants {
-            l1,
-            l2: certificate.l2.upper,
-            mu: certificate.mu.upper.min(l1).max(MU_FLOOR),
-            radius,
+        let key = CacheKey {
+            f: f.iter().map(|s| s.as_ref().to_string()).collect(),
+            g: g.iter().map(|s| s.as_ref().to_string()).collect(),
+            radius: radius.to_bits(),
+            horizon: horizon.to_bits(),
+        };
+        let compiled = match cached(&key) {
+            Some(compiled) => compiled,
+            None => {
+                let compiled = Arc::new(Compiled::new(f, g, radius, horizon)?);
+                remember(key, &compiled);
+                compiled
+            }
         };
         Ok(Self {
             radius,
             horizon,
-            compiled: Arc::new(Compiled {
-                system,
-                certificate,
-                constants,
-            }),
+            compiled,
         })
     }
 
@@ -295,6 +353,16 @@ impl<const N: usize> Plant<N> for FormulaPlant<N> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_system_certified_once_is_not_certified_again() {
+        let make = |horizon| FormulaSpec::new(&["-x1 + 0.5*sin(x1)"], &["-0.5*x1"], 3.0, horizon);
+        let (a, b, other) = (make(2.0).unwrap(), make(2.0).unwrap(), make(4.0).unwrap());
+        assert!(Arc::ptr_eq(&a.compiled, &b.compiled));
+        assert!(!Arc::ptr_eq(&a.compiled, &other.compiled));
+        assert_eq!(a, b);
+        assert_ne!(a, other);
+    }
 
     #[test]
     fn the_first_t_is_found_as_a_word() {
