@@ -83,6 +83,38 @@ fn remember(key: CacheKey, compiled: &Arc<Compiled>) {
 }
 
 impl Compiled {
+    /// [`Compiled::new`] on a thread of [`CERTIFY_STACK`], after refusing a formula longer than
+    /// [`MAX_FORMULA_CHARS`].
+    fn on_a_deep_stack(
+        f: &[String],
+        g: &[String],
+        radius: f64,
+        horizon: f64,
+    ) -> Result<Self, FormulaPlantError> {
+        let components = (f.iter().enumerate().map(|(i, s)| (Component::F(i + 1), s)))
+            .chain(g.iter().enumerate().map(|(i, s)| (Component::G(i + 1), s)));
+        for (component, formula) in components {
+            let chars = formula.chars().count();
+            if chars > MAX_FORMULA_CHARS {
+                return Err(FormulaPlantError::TooLong { component, chars });
+            }
+        }
+        std::thread::scope(|scope| {
+            let worker = std::thread::Builder::new()
+                .name("certify".into())
+                .stack_size(CERTIFY_STACK)
+                .spawn_scoped(scope, || Self::new(f, g, radius, horizon));
+            match worker {
+                Ok(worker) => worker
+                    .join()
+                    .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
+                // No thread to be had (a process at its limit): the caller's stack, which holds
+                // every formula a person writes.
+                Err(_) => Self::new(f, g, radius, horizon),
+            }
+        })
+    }
+
     fn new<S: AsRef<str>>(
         f: &[S],
         g: &[S],
@@ -155,7 +187,26 @@ pub enum FormulaPlantError {
     /// The certifier refuses the system.
     #[error(transparent)]
     Certify(#[from] CertifyError),
+    /// A formula longer than [`MAX_FORMULA_CHARS`].
+    #[error("{component}: the formula has {chars} characters, more than the {MAX_FORMULA_CHARS} a formula may have")]
+    TooLong {
+        /// The formula.
+        component: Component,
+        /// Its length in characters.
+        chars: usize,
+    },
 }
+
+/// The longest formula read [characters]. A plant's formula is a few hundred characters (a small
+/// neural network's layer a few thousand); the limit bounds the depth of the expression tree
+/// that parsing and differentiation walk, so that no file can overflow their stack.
+pub const MAX_FORMULA_CHARS: usize = 20_000;
+
+/// The stack of the thread that parses, differentiates and certifies [bytes]: the walks over
+/// the tree recurse once per level, and a formula of [`MAX_FORMULA_CHARS`] nested to the full
+/// depth (`((((x1))))`, or `x1 + x1 + ...`, whose sum is a left-deep tree) needs several times the
+/// 8 MiB of a main thread. Reserved, not committed: pages are used only as deep as it goes.
+const CERTIFY_STACK: usize = 256 << 20;
 
 impl FormulaPlantError {
     /// The formula and the column in it (1-based, in characters) the error is at, if at one.
@@ -164,6 +215,7 @@ impl FormulaPlantError {
             Self::System(SystemError::Formula(e)) => Some((e.component, e.column)),
             Self::System(_) => None,
             Self::FlowReadsTime { component, column } => Some((*component, *column)),
+            Self::TooLong { component, .. } => Some((*component, 1)),
             Self::Certify(CertifyError::Unbounded {
                 component, column, ..
             }) => Some((*component, *column)),
@@ -239,7 +291,8 @@ impl FormulaSpec {
         let compiled = match cached(&key) {
             Some(compiled) => compiled,
             None => {
-                let compiled = Arc::new(Compiled::new(f, g, radius, horizon)?);
+                let compiled =
+                    Arc::new(Compiled::on_a_deep_stack(&key.f, &key.g, radius, horizon)?);
                 remember(key, &compiled);
                 compiled
             }
@@ -299,7 +352,7 @@ fn certify_options(radius: f64, horizon: f64) -> CertifyOptions {
         radius,
         horizon,
         max_boxes: 200_000,
-        max_time: Duration::from_secs(60),
+        max_time: Duration::from_secs(20),
         ..CertifyOptions::default()
     }
 }

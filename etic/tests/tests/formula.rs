@@ -301,3 +301,50 @@ fn no_sampled_point_of_an_example_exceeds_its_certified_constants() {
         }
     }
 }
+
+// A hostile file cannot overflow the stack: a formula past the length limit is refused in one
+// line, and one at the limit nested to its full depth (or a sum of as many terms, a left-deep
+// tree) is parsed, differentiated and certified.
+#[test]
+fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_refused() {
+    let dir = scratch_dir("formula-deep");
+    let file = |name: &str, f: &str| {
+        let path = dir.join(name);
+        let text = format!(
+            "[plant]\nmodel = \"formula\"\nf = [\"{f}\"]\ng = [\"-x1\"]\nradius = 1\n[simulation]\nx0 = [0.1]\n"
+        );
+        std::fs::write(&path, text).unwrap();
+        path.to_str().unwrap().to_string()
+    };
+    let deep = format!("{}x1{}", "(".repeat(9999), ")".repeat(9999));
+    let sum = vec!["-x1"; 6666].join("");
+    let nested_max = format!("{}0{}", "max(x1,".repeat(2499), ")".repeat(2499));
+    for (name, f) in [
+        ("deep.toml", deep),
+        ("sum.toml", sum),
+        ("max.toml", nested_max),
+    ] {
+        let out = etic(&["bounds", "--scenario", &file(name, &f), "--json"]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(matches!(out.status.code(), Some(0 | 1)), "{name}: {stderr}");
+        assert!(
+            json_of(&out)["certificate"]["L1"]["upper"]
+                .as_f64()
+                .is_some(),
+            "{name}"
+        );
+    }
+    let long = format!("{}x1{}", "(".repeat(10_000), ")".repeat(10_000));
+    let path = file("long.toml", &long);
+    let out = etic(&["bounds", "--scenario", &path]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+    assert!(
+        stderr.starts_with(&format!(
+            "etic: {path}:3:7: f[1]: the formula has 20002 characters"
+        )),
+        "{stderr}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
