@@ -48,6 +48,22 @@ pub struct PlantCard {
     pub stall_timeout: f64,
     /// Plant replicas (2: etic's shadow `plant.1` publishes beside the plant).
     pub plant_replicas: u32,
+    /// For a plant written as formulas, the system the run certifies and etic's plant integrates:
+    /// a plant of the user's own can check that it runs the same one.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub formulas: Option<FormulaCard>,
+}
+
+/// A plant written as formulas, as the scenario gives it.
+#[derive(Debug, Clone, Serialize)]
+pub struct FormulaCard {
+    /// `x' = f(x)`, one formula of `x1..xn` per component.
+    pub f: Vec<String>,
+    /// The impulse `u = g(t, x)`, one formula of `t, x1..xn` per component.
+    pub g: Vec<String>,
+    /// `R` of the ball the constants are certified on (`null`: all of `R^n`).
+    #[serde(rename = "R")]
+    pub radius: f64,
 }
 
 /// Everything a process needs to join the run.
@@ -142,6 +158,14 @@ impl WireCard {
                 sample_interval: settings.sample_interval,
                 stall_timeout: settings.stall_timeout_ns as f64 / 1e9,
                 plant_replicas: settings.plant_replicas,
+                formulas: match &s.plant {
+                    etic_model::plants::PlantSpec::Formula(spec) => Some(FormulaCard {
+                        f: spec.f().to_vec(),
+                        g: spec.g().to_vec(),
+                        radius: spec.radius(),
+                    }),
+                    _ => None,
+                },
             },
         }
     }

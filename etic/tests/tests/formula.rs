@@ -348,3 +348,20 @@ fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_r
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+// The wire card carries the formulas, so that a plant of the user's own can check it runs the
+// system the run certifies; a built-in plant's card has none.
+#[test]
+fn the_wire_card_carries_a_formula_plants_system() {
+    let card = |args: &[&str]| {
+        let mut all = vec!["scenario", "wire", "--run-id", "tformulacard"];
+        all.extend_from_slice(args);
+        json_of(&etic(&all))["plant"].clone()
+    };
+    let plant = card(&["--scenario", &example("lorenz.toml")]);
+    assert_eq!(plant["model"], "formula");
+    assert_eq!(plant["formulas"]["f"][1], "x1*(28 - x3) - x2");
+    assert_eq!(plant["formulas"]["g"][0], "-(0.9 + 0.05*sin(t))*x1");
+    assert_eq!(plant["formulas"]["R"], 10.0);
+    assert!(card(&[]).get("formulas").is_none());
+}
