@@ -480,6 +480,15 @@ fn sim_section(out: &mut String, s: &Value) {
         f(&e["ns_per_step"]),
         cpus(&s["ran_on"])
     );
+    if s["formula"].is_object() {
+        let _ = writeln!(
+            out,
+            "The same case written as formulas (`examples/paper-formula.toml`): {:.3} ms per 10 \
+             model s, **{:.2}x** the built-in plant's (target at most 2x).",
+            f(&s["formula"]["ms_per_10_model_s"]),
+            f(&s["formula_over_built_in"])
+        );
+    }
     match s["scipy"].as_object() {
         Some(sc) => {
             let _ = writeln!(
@@ -794,6 +803,23 @@ fn observers_section(out: &mut String, o: &Value) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_simulation_section_sets_the_formula_plant_beside_the_built_in() {
+        let mut out = String::new();
+        let s: Value = serde_json::json!({
+            "etic": {"horizon": 100.0, "rtol": 1e-10, "median_ms": 1.1, "runs": 31,
+                     "ms_per_10_model_s": 0.11, "impulses": 153, "steps": 6741, "ns_per_step": 163.0},
+            "formula": {"ms_per_10_model_s": 0.2478},
+            "formula_over_built_in": 2.25,
+            "ran_on": {"start": 0, "end": 0},
+        });
+        sim_section(&mut out, &s);
+        assert!(
+            out.contains("written as formulas (`examples/paper-formula.toml`): 0.248 ms per 10 model s, **2.25x**"),
+            "{out}"
+        );
+    }
 
     #[test]
     fn the_date_is_a_civil_date() {

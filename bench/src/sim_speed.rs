@@ -1,11 +1,14 @@
-//! Speed and accuracy of the one-process simulation on the paper's ETM1 case, beside a SciPy
-//! reference (`reference/etm1_scipy.py`) run in the same session when python3 has SciPy.
+//! Speed and accuracy of the one-process simulation on the paper's ETM1 case, beside the same
+//! case written as formulas (`examples/paper-formula.toml`, its tapes evaluated in place of the
+//! built-in plant's matrices) and a SciPy reference (`reference/etm1_scipy.py`) run in the same
+//! session when python3 has SciPy.
 
 use anyhow::{bail, Context, Result};
 use etic::closed_loop::simulate::run_loop;
 use etic::closed_loop::simulate::{LoopOutcome, StopReason};
 use etic::report::loop_config;
-use etic_model::PaperExample;
+use etic_model::plants::{FormulaPlant, FormulaSpec, PlantSpec};
+use etic_model::{PaperExample, Plant};
 use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, PLANT_DIM};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -79,6 +82,10 @@ struct Report {
     /// CPUs etic's timed runs were seen on (start and end).
     ran_on: etic_common::ipc::clock::CpusSeen,
     etic: EticTiming,
+    /// The same loop with the paper's plant written as formulas.
+    formula: EticTiming,
+    /// Its time per model second over the built-in plant's (medians).
+    formula_over_built_in: f64,
     scipy: Option<ScipyTiming>,
     speedup_vs_scipy: Option<f64>,
     cross_check: Option<CrossCheck>,
@@ -121,8 +128,36 @@ fn event_times(s: &Scenario) -> Vec<f64> {
         .collect()
 }
 
-fn time_etic(args: &Args, s: &Scenario) -> Result<EticTiming> {
-    let plant = PaperExample::new();
+/// The paper's Section V example as formulas, as `examples/paper-formula.toml` writes it.
+const PAPER_F: [&str; 3] = [
+    "-x1 + 1.25*sat(x1) - 3.2*sat(x2) - 3.2*sat(x3)",
+    "-x2 - 3.2*sat(x1) + 1.1*sat(x2) - 4.4*sat(x3)",
+    "-x3 - 3.2*sat(x1) + 4.4*sat(x2) + 1.0*sat(x3)",
+];
+/// Its impulse `C(t) x`.
+const PAPER_G: [&str; 3] = [
+    "-x1 - 0.4*cos(pi*t)*x3",
+    "-(1 + 0.4*sin(pi*t))*x2",
+    "-0.4*sin(2*t)*x1 - x3",
+];
+
+/// The scenario `s` with the paper's plant written as formulas, and that plant.
+fn as_formulas(s: &Scenario) -> Result<(Scenario, FormulaPlant<PLANT_DIM>)> {
+    let spec = FormulaSpec::new(&PAPER_F, &PAPER_G, f64::INFINITY, s.horizon)
+        .context("the paper's example as formulas")?;
+    let plant = FormulaPlant::new(&spec);
+    let scenario = Scenario {
+        plant: PlantSpec::Formula(spec),
+        ..s.clone()
+    };
+    Ok((scenario, plant))
+}
+
+fn time_etic<P: Plant<PLANT_DIM> + Clone>(
+    args: &Args,
+    s: &Scenario,
+    plant: P,
+) -> Result<EticTiming> {
     let cfg = loop_config(s, &s.analysis(), false);
     let x0 = s.x0_state::<PLANT_DIM>();
     // One untimed run warms caches and gives the work counters.
@@ -258,7 +293,9 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let mut ran_on = etic_common::ipc::clock::CpusSeen::default();
     ran_on.sample();
-    let etic = time_etic(args, &timed)?;
+    let etic = time_etic(args, &timed, PaperExample::new())?;
+    let (formula_scenario, formula_plant) = as_formulas(&timed)?;
+    let formula = time_etic(args, &formula_scenario, formula_plant)?;
     ran_on.sample();
     let (scipy, cross) = if use_scipy {
         if !args.json {
@@ -276,7 +313,9 @@ pub fn run(args: &Args) -> Result<()> {
         speedup_vs_scipy: scipy
             .as_ref()
             .map(|s| s.ms_per_10_model_s / etic.ms_per_10_model_s),
+        formula_over_built_in: formula.ms_per_10_model_s / etic.ms_per_10_model_s,
         etic,
+        formula,
         scipy,
         cross_check: cross,
     };
@@ -296,6 +335,16 @@ pub fn run(args: &Args) -> Result<()> {
         e.f_evals,
         e.ns_per_step,
         report.ran_on
+    );
+    let p = &report.formula;
+    outln!(
+        "as formulas (examples/paper-formula.toml): median {:.3} ms = {:.4} ms per 10 model s, \
+         {:.2}x the built-in plant's (target <= 2x); {} impulses, {:.0} ns per step",
+        p.median_ms,
+        p.ms_per_10_model_s,
+        report.formula_over_built_in,
+        p.impulses,
+        p.ns_per_step
     );
     match (&report.scipy, report.speedup_vs_scipy) {
         (Some(s), Some(x)) => {

@@ -359,7 +359,7 @@ fn certify_options(radius: f64, horizon: f64) -> CertifyOptions {
 
 /// A [`FormulaSpec`] as a plant of dimension `N`. The tapes' scratch lives in a `RefCell`, since
 /// [`Plant::flow`] takes `&self` and the evaluator writes its registers.
-#[derive(Debug)]
+#[derive(Debug, Clone)]
 pub struct FormulaPlant<const N: usize> {
     f: RefCell<Evaluator>,
     g: RefCell<Evaluator>,
