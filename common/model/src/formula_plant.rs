@@ -221,6 +221,9 @@ impl FormulaPlantError {
             }) => Some((*component, *column)),
             Self::Certify(CertifyError::Domain(e, ..)) => Some((e.component, e.column)),
             Self::Certify(CertifyError::NotEquilibrium { component, .. }) => Some((*component, 1)),
+            Self::Certify(CertifyError::EquilibriumUnproven { component, .. }) => {
+                Some((*component, 1))
+            }
             Self::Certify(_) => None,
         }
     }
