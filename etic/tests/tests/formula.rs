@@ -302,9 +302,9 @@ fn no_sampled_point_of_an_example_exceeds_its_certified_constants() {
     }
 }
 
-// A hostile file cannot overflow the stack: a formula past the length limit is refused in one
-// line, and one at the limit nested to its full depth (or a sum of as many terms, a left-deep
-// tree) is parsed, differentiated and certified.
+// A hostile file cannot overflow the stack: a formula nested deeper than etic-formula's limit
+// (parentheses, a chain of terms, nested calls) or past the length limit is refused in one line,
+// exit 2; one nested just inside the depth limit is parsed, differentiated and certified.
 #[test]
 fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_refused() {
     let dir = scratch_dir("formula-deep");
@@ -316,6 +316,19 @@ fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_r
         std::fs::write(&path, text).unwrap();
         path.to_str().unwrap().to_string()
     };
+    let depth = etic_formula::MAX_DEPTH;
+    let inside = format!("-{}x1{}", "(".repeat(depth - 10), ")".repeat(depth - 10));
+    let out = etic(&[
+        "bounds",
+        "--scenario",
+        &file("inside.toml", &inside),
+        "--json",
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(matches!(out.status.code(), Some(0 | 1)), "inside: {stderr}");
+    assert!(json_of(&out)["certificate"]["L1"]["upper"]
+        .as_f64()
+        .is_some());
     let deep = format!("{}x1{}", "(".repeat(9999), ")".repeat(9999));
     let sum = vec!["-x1"; 6666].join("");
     let nested_max = format!("{}0{}", "max(x1,".repeat(2499), ")".repeat(2499));
@@ -324,14 +337,13 @@ fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_r
         ("sum.toml", sum),
         ("max.toml", nested_max),
     ] {
-        let out = etic(&["bounds", "--scenario", &file(name, &f), "--json"]);
+        let out = etic(&["bounds", "--scenario", &file(name, &f)]);
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert!(matches!(out.status.code(), Some(0 | 1)), "{name}: {stderr}");
+        assert_eq!(out.status.code(), Some(2), "{name}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{name}: {stderr}");
         assert!(
-            json_of(&out)["certificate"]["L1"]["upper"]
-                .as_f64()
-                .is_some(),
-            "{name}"
+            stderr.contains(&format!("nests deeper than {depth} levels")),
+            "{name}: {stderr}"
         );
     }
     let long = format!("{}x1{}", "(".repeat(10_000), ")".repeat(10_000));
