@@ -128,18 +128,7 @@ impl Interval {
 
     /// `self * o`.
     pub fn times(self, o: Self) -> Result<Self, DomainError> {
-        let (lo, hi) = [
-            (self.lo, o.lo),
-            (self.lo, o.hi),
-            (self.hi, o.lo),
-            (self.hi, o.hi),
-        ]
-        .iter()
-        .map(|&(a, b)| mul_both(a, b))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (d, u)| {
-            (lo.min(d), hi.max(u))
-        });
-        Interval::new(lo, hi).checked()
+        self.corner_hull(o, mul_both)
     }
 
     /// `self / o`; an error where `o` contains 0.
@@ -147,6 +136,12 @@ impl Interval {
         if o.lo <= 0.0 && o.hi >= 0.0 {
             return Err(DomainError::DivisionByZero);
         }
+        self.corner_hull(o, div_both)
+    }
+
+    /// The hull of `op` over the four corners of `self` x `o`, each corner's result rounded
+    /// down and up by `op`: the whole range of `*` and of `/` (away from 0) on two intervals.
+    fn corner_hull(self, o: Self, op: fn(f64, f64) -> (f64, f64)) -> Result<Self, DomainError> {
         let (lo, hi) = [
             (self.lo, o.lo),
             (self.lo, o.hi),
@@ -154,7 +149,7 @@ impl Interval {
             (self.hi, o.hi),
         ]
         .iter()
-        .map(|&(a, b)| div_both(a, b))
+        .map(|&(a, b)| op(a, b))
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), (d, u)| {
             (lo.min(d), hi.max(u))
         });
