@@ -18,7 +18,24 @@
 /// others); 4 covers twice that, so that an error counted in ulps of the neighbouring binade (half
 /// as wide, where the exact result lies across a power of two from the rounded one) is covered
 /// too.
+#[cfg(all(
+    target_os = "linux",
+    target_env = "gnu",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+))]
 pub const LIBM_ULPS: u32 = 4;
+
+/// Ulps each endpoint of `sin cos tan tanh exp log` is widened by, on a platform whose libm is
+/// not glibc on x86_64 or aarch64 (whose table of known errors the 4 ulps there rest on). musl's
+/// and Apple's libms derive from FreeBSD's msun, documented below 1 ulp for these functions; 16
+/// is an order of magnitude above that, and rests on those libms' documentation as the 4 ulps
+/// rest on glibc's. It costs a certificate nothing it shows: 3.6e-15 relative on an endpoint.
+#[cfg(not(all(
+    target_os = "linux",
+    target_env = "gnu",
+    any(target_arch = "x86_64", target_arch = "aarch64")
+)))]
+pub const LIBM_ULPS: u32 = 16;
 
 /// Results below this magnitude may have underflowed, where TwoSum and FMA residuals are no
 /// longer exact: their endpoints are widened by an ulp unconditionally.
