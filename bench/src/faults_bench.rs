@@ -1,12 +1,25 @@
 //! `etic-bench faults`: a campaign of injected impulse delays (0 to 3x the slack) and drop rates
 //! over the one-process loop in virtual time, and the empirical stability boundary (the smallest
 //! extra delay that destabilises the loop) beside the theorem's `tau_max`.
+//!
+//! Stability is the decay fit's ([`etic_model::decay`]): the rate of `log V`'s envelope over the
+//! run's second half, with its 95 % interval. A run the fit cannot decide is run again with a
+//! longer horizon, up to 2^[`MAX_HORIZON_DOUBLINGS`] times the scenario's, so that a slow drift is
+//! not called stable for ending on a low point; one still undecided then counts as not converging.
 
 use anyhow::Result;
 use etic::report::simulate_with_faults;
+use etic_model::decay::{DecayRate, DecayVerdict, CONCLUSIVE_CYCLES};
 use etic_spec::faults::{FaultPlan, FaultSpec};
-use etic_spec::scenario::{Scenario, ScenarioArgs};
+use etic_spec::scenario::{Scenario, ScenarioArgs, MIN_LINE_HEIGHT};
 use serde::Serialize;
+
+/// How many times an undecided run's horizon is doubled before it counts as not converging.
+pub const MAX_HORIZON_DOUBLINGS: u32 = 3;
+
+/// Bisection steps after the scan: they shrink its quarter-unit bracket 4096-fold, past the four
+/// decimals the boundary is printed with.
+const BISECTION_STEPS: u32 = 12;
 
 /// Flags of `etic-bench faults`.
 #[derive(Debug, clap::Args)]
@@ -33,7 +46,14 @@ struct Row {
     violations: u64,
     impulses: u64,
     final_norm: f64,
+    /// Every seed's run decays (the fit's verdict).
     stable: bool,
+    /// The worst seed's verdict: `grows` over `undecided` over `decays`.
+    stability: DecayVerdict,
+    /// The worst seed's fit (the largest rate), `null` when a run stopped before its second half.
+    decay: Option<DecayRate>,
+    /// The longest horizon a seed needed for a verdict [model s].
+    horizon: f64,
 }
 
 #[derive(Debug, Serialize)]
@@ -48,6 +68,40 @@ struct Report {
     empirical_boundary_extra_delay: Option<f64>,
     /// `tau + empirical boundary`: the largest delay the example tolerates in practice.
     empirical_tau: Option<f64>,
+    /// The row at the boundary: why the loop is not judged converging there.
+    boundary_row: Option<Row>,
+}
+
+/// How bad a verdict is, for the worst of the seeds.
+fn badness(v: DecayVerdict) -> u8 {
+    match v {
+        DecayVerdict::Decays => 0,
+        DecayVerdict::Undecided => 1,
+        DecayVerdict::Grows => 2,
+    }
+}
+
+/// Runs `s` under `plan`, doubling the horizon while the decay fit is undecided: at once as often
+/// as the first run's rate of impulses says the second half needs to hold
+/// [`CONCLUSIVE_CYCLES`] of them, then once at a time.
+fn judged(s: &Scenario, plan: &FaultPlan) -> (etic::report::SimulationReport, DecayVerdict, f64) {
+    let longest = ((s.line.a / MIN_LINE_HEIGHT).ln() / s.line.b)
+        .min(s.horizon * f64::from(1u32 << MAX_HORIZON_DOUBLINGS));
+    let mut run = s.clone();
+    loop {
+        let (r, outcome) = simulate_with_faults(&run, false, plan);
+        let verdict = outcome.stability();
+        if verdict != DecayVerdict::Undecided || run.horizon >= longest {
+            return (r, verdict, run.horizon);
+        }
+        // The second half's share of the impulses per model s seen so far, with a quarter to spare.
+        let needed = 2.5 * CONCLUSIVE_CYCLES as f64 * run.horizon / r.impulses.max(1) as f64;
+        let mut longer = run.horizon * 2.0;
+        while longer < needed && longer < longest {
+            longer *= 2.0;
+        }
+        run.horizon = longer.min(longest);
+    }
 }
 
 fn row(s: &Scenario, extra: f64, drop: f64, seeds: u64) -> Row {
@@ -58,6 +112,9 @@ fn row(s: &Scenario, extra: f64, drop: f64, seeds: u64) -> Row {
         impulses: 0,
         final_norm: 0.0,
         stable: true,
+        stability: DecayVerdict::Decays,
+        decay: None,
+        horizon: s.horizon,
     };
     for seed in 1..=seeds {
         let plan = FaultPlan {
@@ -69,12 +126,22 @@ fn row(s: &Scenario, extra: f64, drop: f64, seeds: u64) -> Row {
             }),
             ..FaultPlan::default()
         };
-        let (r, _) = simulate_with_faults(s, false, &plan);
+        let (r, verdict, horizon) = judged(s, &plan);
         worst.violations = worst.violations.max(r.verdict.violations);
         worst.impulses = worst.impulses.max(r.impulses);
         worst.final_norm = worst.final_norm.max(r.final_norm);
-        worst.stable &= r.verdict.stable;
+        worst.horizon = worst.horizon.max(horizon);
+        if badness(verdict) > badness(worst.stability) {
+            worst.stability = verdict;
+        }
+        if worst
+            .decay
+            .is_none_or(|d| r.decay.is_some_and(|n| n.rate > d.rate))
+        {
+            worst.decay = r.decay;
+        }
     }
+    worst.stable = worst.stability == DecayVerdict::Decays;
     worst
 }
 
@@ -114,6 +181,7 @@ pub fn run(args: &Args) -> Result<()> {
         rows,
         empirical_boundary_extra_delay: boundary,
         empirical_tau: boundary.map(|b| s.tau + b),
+        boundary_row: boundary.map(|b| row(&s, b, 0.0, args.seeds)),
     };
     if let Some(dir) = &args.plot_dir {
         campaign.write_figure(dir, &report)?;
@@ -181,7 +249,7 @@ impl Campaign<'_> {
             lo = extra;
         }
         Ok(hi.map(|mut hi| {
-            for _ in 0..20 {
+            for _ in 0..BISECTION_STEPS {
                 if etic_common::ipc::signals::stop_requested() {
                     break;
                 }
@@ -244,29 +312,46 @@ fn print_text(s: &Scenario, seeds: u64, report: &Report) {
         report.ran_on
     );
     outln!(
-        "{:>12} {:>6} {:>10} {:>9} {:>12} {:>7}",
+        "{:>12} {:>6} {:>10} {:>9} {:>12} {:>20} {:>8} {:>10}",
         "extra delay",
         "drop",
         "violations",
         "impulses",
         "final norm",
-        "stable"
+        "log V rate (95 %)",
+        "horizon",
+        "stability"
     );
     for r in &report.rows {
+        let rate = r
+            .decay
+            .map_or("-".into(), |d| format!("{:.4} +- {:.4}", d.rate, d.margin));
         outln!(
-            "{:>12.6} {:>6.2} {:>10} {:>9} {:>12.4e} {:>7}",
+            "{:>12.6} {:>6.2} {:>10} {:>9} {:>12.4e} {:>20} {:>8} {:>10}",
             r.extra_delay,
             r.drop,
             r.violations,
             r.impulses,
             r.final_norm,
-            r.stable
+            rate,
+            r.horizon,
+            r.stability.as_str()
         );
     }
+    let why = report.boundary_row.as_ref().map_or(String::new(), |r| {
+        let rate = r.decay.map_or("no fit".into(), |d| {
+            format!("log V's rate {:.4} +- {:.4}", d.rate, d.margin)
+        });
+        format!(
+            "; there {rate} over {} model s: {}",
+            r.horizon,
+            r.stability.as_str()
+        )
+    });
     match (report.empirical_boundary_extra_delay, report.tau_max) {
         (Some(b), Some(m)) => outln!(
             "empirical boundary: the loop stops converging at an extra delay of {:.4} (total delay \
-             {:.4}), {:.1}x the theorem's tau_max = {:.4}",
+             {:.4}), {:.1}x the theorem's tau_max = {:.4}{why}",
             b,
             s.tau + b,
             (s.tau + b) / m,
@@ -274,5 +359,45 @@ fn print_text(s: &Scenario, seeds: u64, report: &Report) {
         ),
         (Some(b), None) => outln!("empirical boundary: extra delay {b:.4}"),
         _ => outln!("the loop stayed stable up to 50x the slack"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn delayed_by(extra: f64) -> FaultPlan {
+        FaultPlan {
+            impulse: Some(FaultSpec {
+                delay: extra,
+                seed: 1,
+                ..FaultSpec::default()
+            }),
+            ..FaultPlan::default()
+        }
+    }
+
+    #[test]
+    fn a_run_too_short_to_decide_is_run_longer_until_it_decays() {
+        let s = ScenarioArgs::default().validate().unwrap();
+        let (_, alone) = simulate_with_faults(&s, false, &FaultPlan::default());
+        assert_eq!(alone.stability(), DecayVerdict::Undecided);
+        let (r, verdict, horizon) = judged(&s, &FaultPlan::default());
+        assert_eq!(verdict, DecayVerdict::Decays);
+        assert!(
+            horizon > s.horizon && horizon <= 8.0 * s.horizon,
+            "{horizon}"
+        );
+        let rate = r.decay.unwrap();
+        // The envelope follows the threshold line, a e^{-0.1 t}.
+        assert!((rate.rate + 0.1).abs() < 0.02, "{rate:?}");
+    }
+
+    #[test]
+    fn a_delay_far_past_the_boundary_grows() {
+        let s = ScenarioArgs::default().validate().unwrap();
+        let (_, verdict, _) = judged(&s, &delayed_by(0.5));
+        assert_eq!(verdict, DecayVerdict::Grows);
+        assert!(!row(&s, 0.5, 0.0, 1).stable);
     }
 }

@@ -3,6 +3,7 @@
 //! theorems' promises (inter-event bound, envelope, stability).
 
 use etic_actuator::{Snapshot, SnapshotBuffer};
+use etic_model::decay::{DecayFit, DecayRate, DecayVerdict};
 use etic_model::integrator::IntegratorStats;
 use etic_model::theory::{ThresholdLine, TriggerKind};
 use etic_model::DenseSegment;
@@ -219,6 +220,9 @@ pub struct LoopOutcome {
     pub envelope: EnvelopePeak,
     /// Largest `V` over the first and the second half of the horizon.
     pub half_peaks: [f64; 2],
+    /// The decay rate of `log V` fitted over the second half of the horizon
+    /// ([`etic_model::decay`]); `None` when the run stopped before the second half began.
+    pub decay: Option<DecayRate>,
     /// Why it stopped.
     pub stop: StopReason,
     /// Integrator work.
@@ -248,11 +252,23 @@ impl LoopOutcome {
     }
 
     /// The run reached the horizon and `V` peaked lower in its second half than in its first: the
-    /// finite-horizon evidence of convergence. It asks for no particular rate (asymptotic stability
-    /// does not), and it is independent of the theorem, so it still means something for parameters
-    /// the theorem does not cover.
+    /// finite-horizon evidence of convergence that needs no long horizon. It asks for no
+    /// particular rate (asymptotic stability does not), and it is independent of the theorem, so
+    /// it still means something for parameters the theorem does not cover. [`Self::stability`] is
+    /// the stricter judge.
     pub fn stable(&self) -> bool {
         self.stop == StopReason::Horizon && etic_model::theory::decayed(self.half_peaks)
+    }
+
+    /// What the run says of convergence: [`DecayVerdict::Grows`] also when it diverged or stopped
+    /// early (too many events, Zeno), [`DecayVerdict::Undecided`] when the second half's rate
+    /// cannot be told from 0 (a longer horizon can).
+    pub fn stability(&self) -> DecayVerdict {
+        match (&self.stop, self.decay) {
+            (StopReason::Horizon, Some(d)) => d.verdict,
+            (StopReason::Horizon, None) => DecayVerdict::Undecided,
+            _ => DecayVerdict::Grows,
+        }
     }
 }
 
@@ -261,12 +277,14 @@ struct EnvelopeMonitor {
     peak: EnvelopePeak,
     half_time: f64,
     half_peaks: [f64; 2],
+    decay: DecayFit,
 }
 
 impl EnvelopeMonitor {
     fn check(&mut self, t: f64, v: f64) {
         let half = usize::from(t >= self.half_time);
         self.half_peaks[half] = self.half_peaks[half].max(v);
+        self.decay.observe(t, v);
         let ratio = v / self.line.at(t);
         self.peak.points += 1;
         if ratio > self.peak.ratio || ratio.is_nan() {
@@ -405,6 +423,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
             },
             half_time: cfg.horizon / 2.0,
             half_peaks: [0.0; 2],
+            decay: DecayFit::new(cfg.horizon / 2.0, cfg.horizon),
         };
         monitor.check(0.0, v0);
         let mut trajectory = Vec::new();
@@ -692,6 +711,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
                 record.norm_after_impulse = Some(after);
             }
             self.monitor.check(applied.t, after);
+            self.monitor.decay.impulse_at(applied.t);
             if self.cfg.record_trajectory && self.truncated_at.is_none() {
                 self.trajectory
                     .push(TrajectoryPoint::new(model, applied.t, &applied.after));
@@ -708,6 +728,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
             min_inter_event: self.min_gap,
             envelope: self.monitor.peak,
             half_peaks: self.monitor.half_peaks,
+            decay: self.monitor.decay.rate(),
             stop,
             integrator: self.plant.stats(),
             trigger_samples: self.trigger.samples_examined(),

@@ -5,6 +5,7 @@ use crate::closed_loop::simulate::{
     run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
 };
 use crate::report::certificate::CertificateReport;
+use etic_model::decay::{DecayRate, DecayVerdict};
 use etic_model::plants::PlantSpec;
 use etic_model::short_number::{short, SIGNIFICANT_DIGITS};
 use etic_model::theory::{Analysis, TriggerKind};
@@ -122,7 +123,11 @@ pub struct Verdict {
     pub envelope_ok: bool,
     /// The run reached the horizon and `V` peaked lower in its second half than in its first.
     pub stable: bool,
-    /// All of the above.
+    /// What the decay fit of `log V` over the second half says (`decay`): `decays`, `grows`
+    /// (also when the run diverged or stopped early), or `undecided` (the horizon is too short
+    /// to separate decay from drift).
+    pub stability: DecayVerdict,
+    /// All of the above but `stability`.
     pub guarantee_held: bool,
 }
 
@@ -145,8 +150,11 @@ pub struct SimulationReport {
     pub final_norm: f64,
     /// Model time reached.
     pub final_time: f64,
-    /// Largest `V` over the first and the second half of the horizon (the stability evidence).
+    /// Largest `V` over the first and the second half of the horizon.
     pub half_peaks: [f64; 2],
+    /// The decay rate of `log V` fitted over the second half, with its uncertainty (the
+    /// stability evidence); `null` when the run stopped before the second half began.
+    pub decay: Option<DecayRate>,
     /// Smallest gap between events (`null` with fewer than two events).
     pub min_inter_event: Option<f64>,
     /// The envelope check.
@@ -328,6 +336,7 @@ pub fn simulate_scheduled(
         && !matches!(outcome.stop, StopReason::Zeno { .. });
     let envelope_ok = outcome.envelope_ok(analysis.envelope_factor);
     let stable = outcome.stable();
+    let stability = outcome.stability();
     let violations = outcome
         .events
         .iter()
@@ -354,6 +363,7 @@ pub fn simulate_scheduled(
         zeno_free,
         envelope_ok,
         stable,
+        stability,
         guarantee_held: admissible && zeno_free && envelope_ok && stable,
     };
     let report = SimulationReport {
@@ -366,6 +376,7 @@ pub fn simulate_scheduled(
         final_norm: outcome.final_norm,
         final_time: outcome.final_time,
         half_peaks: outcome.half_peaks,
+        decay: outcome.decay,
         min_inter_event: outcome.min_inter_event,
         envelope: outcome.envelope,
         comparison,
