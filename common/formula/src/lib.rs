@@ -36,7 +36,7 @@
 pub mod certify;
 mod graph;
 pub mod interval;
-mod matrix;
+pub mod matrix;
 mod parse;
 mod system;
 mod tape;

@@ -18,7 +18,7 @@ use nalgebra::DMatrix;
 use crate::interval::{add_up, mul_up, sub_up, Interval};
 
 /// `sup ||M||_2` over `M` in `m`, an upper bound (infinite if an entry is unbounded).
-pub(crate) fn spectral_norm_upper(n: usize, m: &[Interval]) -> f64 {
+pub fn spectral_norm_upper(n: usize, m: &[Interval]) -> f64 {
     if m.iter().any(|e| !e.is_bounded()) {
         return f64::INFINITY;
     }
@@ -27,7 +27,7 @@ pub(crate) fn spectral_norm_upper(n: usize, m: &[Interval]) -> f64 {
 }
 
 /// `sup lambda_max((M + M^T) / 2)` over `M` in `m`, an upper bound.
-pub(crate) fn sym_lambda_max_upper(n: usize, m: &[Interval]) -> f64 {
+pub fn sym_lambda_max_upper(n: usize, m: &[Interval]) -> f64 {
     if m.iter().any(|e| !e.is_bounded()) {
         return f64::INFINITY;
     }
@@ -150,12 +150,12 @@ pub(crate) fn point_lambda_max_upper(n: usize, s: &[f64]) -> f64 {
 }
 
 /// The largest singular value by nalgebra's SVD: an estimate, and the point value of a witness.
-pub(crate) fn point_norm_estimate(n: usize, c: &[f64]) -> f64 {
+pub fn point_norm_estimate(n: usize, c: &[f64]) -> f64 {
     DMatrix::from_row_slice(n, n, c).singular_values().max()
 }
 
 /// The largest eigenvalue of a symmetric matrix by nalgebra's eigen-solver: an estimate.
-pub(crate) fn point_lambda_max_estimate(n: usize, s: &[f64]) -> f64 {
+pub fn point_lambda_max_estimate(n: usize, s: &[f64]) -> f64 {
     DMatrix::from_row_slice(n, n, s)
         .symmetric_eigenvalues()
         .max()

@@ -4,6 +4,7 @@
 //! one and the compiler keeps it so (its only dependencies are nalgebra, serde, thiserror and
 //! etic-formula, the formulas' own pure mathematics).
 
+pub mod certified_linear;
 pub mod decay;
 pub mod formula_plant;
 pub mod integrator;

@@ -63,7 +63,9 @@ impl Default for PaperExample {
 }
 
 impl PaperExample {
-    /// The example with the paper's matrices; `L1 = ||A|| + ||B||` is computed, never typed in.
+    /// The example with the paper's matrices and the paper's constants: `L1 = ||A|| + ||B||` is
+    /// computed, never typed in (etic's certified, tighter ones are
+    /// [`crate::certified_linear`]'s, which the theorems use by default).
     pub fn new() -> Self {
         let a = -Matrix3::identity();
         let b = Matrix3::new(1.25, -3.2, -3.2, -3.2, 1.1, -4.4, -3.2, 4.4, 1.0);

@@ -1,7 +1,9 @@
 //! The plants a scenario can name, chosen at run time: the paper's Section V example, the family
 //! `x' = A x + B h(x)`, `dx = C(t) x` of any dimension up to [`MAX_PLANT_DIM`] with `L1`, `L2` and
 //! `mu` computed from the matrices, the two scalar examples of the paper's remark on `R`, and
-//! plants written as formulas with certified constants ([`FormulaSpec`]).
+//! plants written as formulas with certified constants ([`FormulaSpec`]). Each built-in plant has
+//! two sets of constants ([`ConstantSet`]): etic's certified ones ([`crate::certified_linear`]),
+//! which the theorems use by default, and the paper's closed forms, kept to reproduce its numbers.
 //! [`with_plant!`](crate::with_plant) turns a [`PlantSpec`] into a concrete [`Plant`] of its
 //! dimension for code that is generic over both.
 
@@ -52,6 +54,72 @@ pub struct LinearSpec {
     pub c: Vec<GainEntry>,
 }
 
+/// Which constants the theorems are evaluated with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ConstantSet {
+    /// etic's certified upper bounds: for the linear family and the paper's example the hull of
+    /// the vertex matrices `A + B D` ([`crate::certified_linear`]); a formula plant's certificate.
+    #[default]
+    Certified,
+    /// The paper's closed forms (`L1 = ||A|| + ||B||`, `mu = L1`, floating-point norms), kept for
+    /// reproducing its numbers. A formula plant has none.
+    Paper,
+}
+
+impl ConstantSet {
+    /// The name in files, flags and reports: `certified` or `paper`.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Certified => "certified",
+            Self::Paper => "paper",
+        }
+    }
+
+    /// The set named `name`, if it is one.
+    pub fn named(name: &str) -> Option<Self> {
+        match name {
+            "certified" => Some(Self::Certified),
+            "paper" => Some(Self::Paper),
+            _ => None,
+        }
+    }
+}
+
+impl LinearSpec {
+    /// The paper's Section V example as a member of the family: `A = -I`, its `B`, the
+    /// saturation, and `C(t)` with the cosine written as a sine of phase `pi/2`.
+    pub fn paper() -> Self {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let e = |value: f64| GainEntry {
+            value,
+            ..Default::default()
+        };
+        let s = |value: f64, amplitude: f64, omega: f64, phase: f64| GainEntry {
+            value,
+            amplitude,
+            omega,
+            phase,
+        };
+        LinearSpec {
+            dim: 3,
+            a: vec![-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0],
+            b: vec![1.25, -3.2, -3.2, -3.2, 1.1, -4.4, -3.2, 4.4, 1.0],
+            saturation: true,
+            c: vec![
+                e(-1.0),
+                e(0.0),
+                s(0.0, -0.4, PI, FRAC_PI_2),
+                e(0.0),
+                s(-1.0, -0.4, PI, 0.0),
+                e(0.0),
+                s(0.0, -0.4, 2.0, 0.0),
+                e(0.0),
+                e(-1.0),
+            ],
+        }
+    }
+}
+
 /// A plant a scenario names.
 #[derive(Debug, Clone, PartialEq)]
 pub enum PlantSpec {
@@ -99,20 +167,61 @@ impl PlantSpec {
         }
     }
 
-    /// The assumptions' constants, computed from the plant's definition. A plant whose constants
-    /// are not finite (see [`Self::try_constants`]) is refused by scenario validation; should an
-    /// unchecked one get here, its constants are NaN, for which no condition of any theorem holds.
+    /// The certified constants (the default set), computed from the plant's definition. A plant
+    /// whose constants are not finite (see [`Self::try_constants`]) is refused by scenario
+    /// validation; should an unchecked one get here, its constants are NaN, for which no condition
+    /// of any theorem holds.
     pub fn constants(&self) -> PlantConstants {
-        self.try_constants().unwrap_or(PlantConstants {
+        self.constants_for(ConstantSet::Certified)
+    }
+
+    /// The constants of `set`; for a formula plant, which has only certified ones, those.
+    pub fn constants_for(&self, set: ConstantSet) -> PlantConstants {
+        let nan = PlantConstants {
             l1: f64::NAN,
             l2: f64::NAN,
             mu: f64::NAN,
             radius: f64::NAN,
-        })
+        };
+        match set {
+            ConstantSet::Certified => self.try_constants().unwrap_or(nan),
+            ConstantSet::Paper => match self.try_paper_constants() {
+                Ok(Some(c)) => c,
+                Ok(None) => self.constants(),
+                Err(_) => nan,
+            },
+        }
     }
 
-    /// The assumptions' constants, or which matrix makes them not finite.
+    /// The paper's closed-form constants, or `None` for a formula plant (it has only certified
+    /// ones). For the cubic and power-impulse examples they are the certified ones: their closed
+    /// forms are the exact suprema.
+    pub fn paper_constants(&self) -> Option<PlantConstants> {
+        self.try_paper_constants().ok().flatten()
+    }
+
+    /// The certified constants, or which matrix makes them not finite. The paper's closed forms
+    /// are checked too, so that a plant refused by neither set has both to show.
     pub fn try_constants(&self) -> Result<PlantConstants, PlantConstantsError> {
+        self.try_paper_constants()?;
+        match self {
+            Self::Paper => Ok(crate::certified_linear::certified(&LinearSpec::paper())?.constants),
+            Self::Linear(l) => Ok(crate::certified_linear::certified(l)?.constants),
+            Self::Formula(f) => Ok(f.constants()),
+            Self::Cubic { .. } | Self::PowerImpulse { .. } => {
+                Ok(self.try_paper_constants()?.unwrap_or(PlantConstants {
+                    l1: f64::NAN,
+                    l2: f64::NAN,
+                    mu: f64::NAN,
+                    radius: f64::NAN,
+                }))
+            }
+        }
+    }
+
+    /// The paper's closed-form constants (`None` for a formula plant), or which matrix makes
+    /// them not finite.
+    pub fn try_paper_constants(&self) -> Result<Option<PlantConstants>, PlantConstantsError> {
         let c = match self {
             Self::Paper => PaperExample::new().constants(),
             Self::Linear(l) => linear_constants(l)?,
@@ -130,7 +239,7 @@ impl PlantSpec {
                 mu: *c,
                 radius: *radius,
             },
-            Self::Formula(f) => f.constants(),
+            Self::Formula(_) => return Ok(None),
         };
         // The cubic example squares its radius: R^2 overflows for R above about 1.3e154.
         match self {
@@ -140,7 +249,7 @@ impl PlantSpec {
                     source: NormError::RadiusTooLarge(*radius),
                 })
             }
-            _ => Ok(c),
+            _ => Ok(Some(c)),
         }
     }
 
@@ -442,44 +551,22 @@ mod tests {
 
     /// The paper's example written as a user's linear plant.
     pub fn paper_as_linear() -> LinearSpec {
-        use std::f64::consts::{FRAC_PI_2, PI};
-        let e = |value: f64| GainEntry {
-            value,
-            ..Default::default()
-        };
-        let s = |value: f64, amplitude: f64, omega: f64, phase: f64| GainEntry {
-            value,
-            amplitude,
-            omega,
-            phase,
-        };
-        LinearSpec {
-            dim: 3,
-            a: vec![-1.0, 0.0, 0.0, 0.0, -1.0, 0.0, 0.0, 0.0, -1.0],
-            b: vec![1.25, -3.2, -3.2, -3.2, 1.1, -4.4, -3.2, 4.4, 1.0],
-            saturation: true,
-            c: vec![
-                e(-1.0),
-                e(0.0),
-                s(0.0, -0.4, PI, FRAC_PI_2),
-                e(0.0),
-                s(-1.0, -0.4, PI, 0.0),
-                e(0.0),
-                s(0.0, -0.4, 2.0, 0.0),
-                e(0.0),
-                e(-1.0),
-            ],
-        }
+        LinearSpec::paper()
     }
 
     #[test]
     fn the_paper_as_a_linear_plant_has_the_papers_constants() {
-        let c = PlantSpec::Linear(paper_as_linear()).constants();
+        let spec = PlantSpec::Linear(paper_as_linear());
+        let c = spec.paper_constants().unwrap();
         let paper = PaperExample::new().constants();
         assert!((c.l1 - paper.l1).abs() < 1e-12, "L1 {}", c.l1);
         assert!((c.l2 - 0.4).abs() < 1e-12, "L2 {}", c.l2);
         assert_eq!(c.mu, c.l1);
         assert!(c.radius.is_infinite());
+        // The certified set is the paper's example's, built-in or written as a linear plant.
+        assert_eq!(spec.constants(), PlantSpec::Paper.constants());
+        assert_eq!(spec.constants_for(ConstantSet::Paper), c);
+        assert!(spec.constants().l1 < 6.46 && spec.constants().mu < 4.68);
     }
 
     #[test]
