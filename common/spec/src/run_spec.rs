@@ -88,6 +88,10 @@ pub struct PlantTable {
     pub radius: Option<f64>,
     /// The growth rate `c` of the power-impulse example.
     pub rate: Option<f64>,
+    /// The constants the theorems use: `"certified"` (default; etic's rigorous bounds) or
+    /// `"paper"` (the paper's closed forms, for the built-in plants only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub constants: Option<String>,
 }
 
 /// One entry of `C(t)` in a file.

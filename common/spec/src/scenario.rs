@@ -2,7 +2,7 @@
 //! input is rejected here, in one place, with one line that names the value and what is expected.
 
 use crate::file_error::ScenarioFileError;
-use crate::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
+use crate::plants::{ConstantSet, FormulaSpec, GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
 use crate::quote::excerpt;
 use crate::run_spec::{GainValue, Params, PlantTable, RunSpec, SimulationTable, TriggerTable};
 use crate::scenario_file::LoadedFile;
@@ -10,6 +10,7 @@ use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
 use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
 use etic_model::short_number::{exact, short};
+use etic_model::PlantConstants;
 use std::path::PathBuf;
 
 /// Dimension of the paper's Section V example.
@@ -35,6 +36,24 @@ impl From<TriggerArg> for TriggerKind {
             TriggerArg::Etm2 => Self::Etm2,
             TriggerArg::Etm3 => Self::Etm3,
             TriggerArg::Tt => Self::Tt,
+        }
+    }
+}
+
+/// `--constants` values.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum ConstantsArg {
+    /// etic's certified upper bounds (for the paper's example L1 = 6.4549, mu = 4.677).
+    Certified,
+    /// The paper's closed forms (L1 = ||A|| + ||B|| = 8.0099, mu = L1), to reproduce its numbers.
+    Paper,
+}
+
+impl From<ConstantsArg> for ConstantSet {
+    fn from(c: ConstantsArg) -> Self {
+        match c {
+            ConstantsArg::Certified => Self::Certified,
+            ConstantsArg::Paper => Self::Paper,
         }
     }
 }
@@ -72,6 +91,10 @@ pub struct ScenarioArgs {
     /// Initial state, comma separated [units of x; default 0.1,0.2,-0.1].
     #[arg(long, allow_hyphen_values = true)]
     pub x0: Option<String>,
+    /// The constants the theorems use: certified (etic's rigorous bounds) or paper (the paper's
+    /// closed forms, for reproducing its numbers) [default: certified].
+    #[arg(long, value_enum)]
+    pub constants: Option<ConstantsArg>,
     /// Relative tolerance of the integrator, 1e-14 to 0.1 [default 1e-10].
     #[arg(long, allow_hyphen_values = true)]
     pub rtol: Option<f64>,
@@ -112,6 +135,8 @@ pub struct Scenario {
     pub x0: Vec<f64>,
     /// Integrator tolerances.
     pub tolerances: Tolerances,
+    /// The constants the theorems are evaluated with.
+    pub constants: ConstantSet,
 }
 
 /// Why a scenario was refused.
@@ -213,6 +238,18 @@ pub enum ScenarioError {
         /// The accepted range and why.
         reason: String,
     },
+    /// The paper's constants asked of a plant that has none.
+    #[error(
+        "--constants paper: a {plant} plant has only certified constants (the paper's closed \
+         forms are of its Section V example and the linear family); leave it out or give certified"
+    )]
+    NoPaperConstants {
+        /// The plant's name.
+        plant: &'static str,
+    },
+    /// The file's `constants` is not a set etic knows.
+    #[error("unknown constants {:?}, expected certified or paper", excerpt(.0))]
+    UnknownConstants(String),
     /// The time-triggered default period does not exist for this delay.
     #[error(
         "--trigger tt needs --period: the default T* = ln(1/rho(tau))/(L1 + b) is {} at \
@@ -658,6 +695,7 @@ impl ScenarioError {
             Self::UnknownTrigger(_) => Some("trigger"),
             Self::UnknownPlant(_) => Some("plant"),
             Self::NoDefaultPeriod { .. } => Some("period"),
+            Self::NoPaperConstants { .. } | Self::UnknownConstants(_) => Some("constants"),
             Self::File(_) => None,
         }
     }
@@ -692,6 +730,7 @@ struct Raw {
     x0: Sourced<String>,
     rtol: Sourced<f64>,
     atol: Sourced<f64>,
+    constants: Sourced<String>,
 }
 
 impl Raw {
@@ -701,6 +740,7 @@ impl Raw {
         match flag {
             "trigger" => self.trigger.as_ref().and_then(|(_, o)| *o),
             "x0" => self.x0.as_ref().and_then(|(_, o)| *o),
+            "constants" => self.constants.as_ref().and_then(|(_, o)| *o),
             "a" => at(&self.a),
             "b" => at(&self.b),
             "tau" => at(&self.tau),
@@ -754,6 +794,14 @@ impl ScenarioArgs {
             }),
             rtol: pick(&self.rtol, f, "simulation.rtol", |s| s.simulation.rtol),
             atol: pick(&self.atol, f, "simulation.atol", |s| s.simulation.atol),
+            constants: pick(
+                &self
+                    .constants
+                    .map(|c| ConstantSet::from(c).as_str().to_string()),
+                f,
+                "plant.constants",
+                |s| s.plant.constants.clone(),
+            ),
         };
         // A trigger given as a flag overrides the file's, and with it the file's keys that only
         // the file's trigger uses.
@@ -808,7 +856,8 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
     };
     let tau = non_negative("tau", value(&raw.tau, default_tau))?;
     let delta = check_delta(raw, trigger)?;
-    let period = check_period(raw, trigger, &plant, tau, line)?;
+    let constants = check_constants(raw, &plant)?;
+    let period = check_period(raw, trigger, &plant, constants, tau, line)?;
     let x0 = check_x0(raw, &plant)?;
     let horizon = positive("horizon", value(&raw.horizon, 10.0))?;
     check_horizon(horizon, line)?;
@@ -824,7 +873,20 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
         horizon,
         x0,
         tolerances,
+        constants,
     })
+}
+
+/// The constant set: certified unless `paper` is asked for, which a formula plant has not.
+fn check_constants(raw: &Raw, plant: &PlantSpec) -> Result<ConstantSet, ScenarioError> {
+    let name = value(&raw.constants, "certified".to_string());
+    let set = ConstantSet::named(&name).ok_or(ScenarioError::UnknownConstants(name))?;
+    if set == ConstantSet::Paper && plant.paper_constants().is_none() {
+        return Err(ScenarioError::NoPaperConstants {
+            plant: plant.name(),
+        });
+    }
+    Ok(set)
 }
 
 /// The trigger's name, `etm1` when none was given.
@@ -857,6 +919,7 @@ fn check_period(
     raw: &Raw,
     trigger: TriggerKind,
     plant: &PlantSpec,
+    constants: ConstantSet,
     tau: f64,
     line: ThresholdLine,
 ) -> Result<Option<f64>, ScenarioError> {
@@ -864,7 +927,7 @@ fn check_period(
     match (trigger, given_period) {
         (TriggerKind::Tt, Some(p)) => Ok(Some(positive("period", p)?)),
         (TriggerKind::Tt, None) => {
-            let constants = plant.constants();
+            let constants = plant.constants_for(constants);
             let t_star = (1.0 / constants.rho(tau)).ln() / (constants.l1 + line.b);
             if t_star.is_nan() || t_star <= 0.0 {
                 return Err(ScenarioError::NoDefaultPeriod { tau, t_star });
@@ -1014,9 +1077,14 @@ impl Scenario {
 impl Scenario {
     /// The theorems' constants and conditions for this scenario's plant and parameters.
     pub fn analysis(&self) -> Analysis {
-        let mut analysis = crate::theory::analyse(&self.plant.constants(), &self.run_parameters());
+        let mut analysis = crate::theory::analyse(&self.plant_constants(), &self.run_parameters());
         analysis.notes.extend(self.plant.note());
         analysis
+    }
+
+    /// The plant's constants of the scenario's set: what the theorems are evaluated with.
+    pub fn plant_constants(&self) -> PlantConstants {
+        self.plant.constants_for(self.constants)
     }
 
     /// The initial state as a vector of the plant's dimension `N`.
@@ -1099,7 +1167,10 @@ impl RunSpec {
     /// The description of a scenario alone (no run settings, no faults).
     pub fn of_scenario(scenario: &Scenario) -> Self {
         Self {
-            plant: PlantTable::of(&scenario.plant),
+            plant: PlantTable {
+                constants: Some(scenario.constants.as_str().to_string()),
+                ..PlantTable::of(&scenario.plant)
+            },
             trigger: TriggerTable::of(scenario),
             simulation: SimulationTable::of(scenario),
             ..Self::default()
@@ -1143,8 +1214,15 @@ mod tests {
         assert_eq!(s.x0, vec![0.1, 0.2, -0.1]);
         let s = parse(&["--trigger", "etm2"]).unwrap();
         assert_eq!((s.tau, s.delta), (0.04, Some(0.015)));
-        let s = parse(&["--trigger", "tt"]).unwrap();
+        // T* of the constants used: the paper's 0.0136 with its own, 0.0374 with etic's.
+        let s = parse(&["--trigger", "tt", "--constants", "paper"]).unwrap();
         assert!((s.period.unwrap() - 0.0135639768).abs() < 1e-9);
+        let s = parse(&["--trigger", "tt"]).unwrap();
+        assert!(
+            (s.period.unwrap() - 0.0374047271).abs() < 1e-9,
+            "{:?}",
+            s.period
+        );
     }
 
     #[test]
@@ -1233,6 +1311,63 @@ mod tests {
         let mut all = vec!["--scenario", path_text.as_str()];
         all.extend_from_slice(args);
         parse(&all)
+    }
+
+    #[test]
+    fn the_constants_are_certified_by_default_and_the_papers_on_request() {
+        let certified = parse(&[]).unwrap();
+        assert_eq!(certified.constants, ConstantSet::Certified);
+        let a = certified.analysis();
+        assert!(a.l1 <= 6.46 && a.tau_max.unwrap() >= 0.0715, "{a:?}");
+        let paper = parse(&["--constants", "paper"]).unwrap();
+        let a = paper.analysis();
+        assert!((a.l1 - 8.0098581551).abs() < 1e-9, "{}", a.l1);
+        assert!(
+            (a.tau_max.unwrap() - 0.057818).abs() < 1e-6,
+            "{:?}",
+            a.tau_max
+        );
+        // tt's default period is T* of the set used.
+        let tt = |flags: &[&str]| {
+            parse(&[&["--trigger", "tt"], flags].concat())
+                .unwrap()
+                .period
+        };
+        assert!((tt(&["--constants", "paper"]).unwrap() - 0.0135639768).abs() < 1e-9);
+        assert!(tt(&[]).unwrap() > 0.03);
+        // The file's key, written back by the run spec, and the flag over it.
+        let file = "[plant]\nmodel = \"paper\"\nconstants = \"paper\"\n";
+        let s = with_file("paper-constants", file, &[]).unwrap();
+        assert_eq!(s.constants, ConstantSet::Paper);
+        assert_eq!(
+            RunSpec::of_scenario(&s).plant.constants.as_deref(),
+            Some("paper")
+        );
+        let s = with_file("flag-over", file, &["--constants", "certified"]).unwrap();
+        assert_eq!(s.constants, ConstantSet::Certified);
+        let e = with_file("bad", "[plant]\nconstants = \"exact\"\n", &[]).unwrap_err();
+        assert!(
+            e.to_string()
+                .ends_with(":2:13: unknown constants \"exact\", expected certified or paper"),
+            "{e}"
+        );
+        // A formula plant has only certified constants.
+        let formula = "[plant]\nmodel = \"formula\"\nf = [\"-x1\"]\ng = [\"-0.5*x1\"]\nconstants = \"paper\"\n[simulation]\nx0 = [1.0]\n";
+        let e = with_file("formula-paper", formula, &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(":5:13: constants paper: a formula plant has only certified"),
+            "{e}"
+        );
+        let e = with_file(
+            "formula-flag",
+            &formula.replace("constants = \"paper\"\n", ""),
+            &["--constants", "paper"],
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.starts_with("--constants paper: a formula plant"), "{e}");
     }
 
     #[test]

@@ -48,6 +48,9 @@ pub struct PlantCard {
     pub stall_timeout: f64,
     /// Plant replicas (2: etic's shadow `plant.1` publishes beside the plant).
     pub plant_replicas: u32,
+    /// The constants every process of the run evaluates the theorems with: `certified` or
+    /// `paper` (the scenario's `[plant] constants`, `--constants`).
+    pub constants: &'static str,
     /// For a plant written as formulas, the system the run certifies and etic's plant integrates:
     /// a plant of the user's own can check that it runs the same one.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -158,6 +161,7 @@ impl WireCard {
                 sample_interval: settings.sample_interval,
                 stall_timeout: settings.stall_timeout_ns as f64 / 1e9,
                 plant_replicas: settings.plant_replicas,
+                constants: s.constants.as_str(),
                 formulas: match &s.plant {
                     etic_model::plants::PlantSpec::Formula(spec) => Some(FormulaCard {
                         f: spec.f().to_vec(),
