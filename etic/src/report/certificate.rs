@@ -1,17 +1,25 @@
-//! The certificate of a plant written as formulas, as `etic bounds` reports it: each constant's
-//! interval `[lower, upper]`, its witness, the boxes and the time the branch and bound took, and
-//! which value the theorem is evaluated with (field names are a stable interface).
+//! The certificate of a plant's constants, as `etic bounds` reports it: each constant's interval
+//! `[lower, upper]`, its witness, the boxes (or vertices) and the time it took, and which value the
+//! theorem is evaluated with (field names are a stable interface); for a formula plant the branch
+//! and bound's, for the built-in linear family and the paper's example the hull's
+//! ([`etic_model::certified_linear`]).
 
 use crate::report::num;
-use etic_formula::certify::Bound;
+use etic_formula::certify::{Bound, Certificate};
 use etic_model::formula_plant::{FormulaSpec, MU_FLOOR};
 use etic_model::short_number::short;
+use etic_model::PlantConstants;
 use serde::Serialize;
 use std::fmt::Write as _;
 
-/// The certified constants of a formula plant.
+/// The certified constants of a plant.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct CertificateReport {
+    /// How the upper bounds were found: `branch and bound` over boxes of the ball, or `vertices`
+    /// of the hull of `A + B D` (the built-in linear family and the paper's example).
+    pub method: &'static str,
+    /// Whether the theorems use these constants (else `--constants paper` chose the paper's).
+    pub used_by_theorems: bool,
     /// `R` of the ball the constants hold on (`null` when infinite: all of `R^n`).
     #[serde(rename = "R")]
     pub radius: f64,
@@ -48,7 +56,7 @@ pub struct ConstantReport {
     /// Whether the branch and bound met its target gap (else its budget ran out: `upper` is
     /// still a bound).
     pub converged: bool,
-    /// Boxes the branch and bound evaluated.
+    /// Boxes the branch and bound evaluated (vertices, for the hull's bounds).
     pub boxes: usize,
     /// Seconds it took.
     pub seconds: f64,
@@ -73,11 +81,47 @@ impl ConstantReport {
 impl CertificateReport {
     /// The report of `spec`'s certificate.
     pub fn of(spec: &FormulaSpec) -> Self {
-        let c = spec.certificate();
-        let used = spec.constants();
+        Self::of_certificate(
+            "branch and bound",
+            spec.certificate(),
+            spec.constants(),
+            true,
+            spec.radius(),
+            spec.horizon(),
+        )
+    }
+
+    /// The report of the hull's certificate of a built-in linear plant; `used` are the constants
+    /// the theorems are evaluated with, which are the paper's when `used_by_theorems` is false.
+    pub fn of_hull(
+        c: &Certificate,
+        used: PlantConstants,
+        used_by_theorems: bool,
+        horizon: f64,
+    ) -> Self {
+        Self::of_certificate(
+            "vertices",
+            c,
+            used,
+            used_by_theorems,
+            f64::INFINITY,
+            horizon,
+        )
+    }
+
+    fn of_certificate(
+        method: &'static str,
+        c: &Certificate,
+        used: PlantConstants,
+        used_by_theorems: bool,
+        radius: f64,
+        horizon: f64,
+    ) -> Self {
         Self {
-            radius: spec.radius(),
-            horizon: spec.horizon(),
+            method,
+            used_by_theorems,
+            radius,
+            horizon,
             lyapunov: "||x||",
             l1: ConstantReport::of(&c.l1, used.l1),
             mu: ConstantReport::of(&c.mu, used.mu),
@@ -88,29 +132,48 @@ impl CertificateReport {
     /// The lines `etic bounds` prints for it.
     pub fn text(&self) -> String {
         let mut out = String::new();
-        let _ = writeln!(
-            out,
-            "  certified for V = {} on B(R), R = {}, t in [0, {}] (the theorem uses the upper bounds):",
-            self.lyapunov,
-            short(self.radius),
-            short(self.horizon)
-        );
+        let hull = self.method == "vertices";
+        let used = if !self.used_by_theorems {
+            "not used: --constants paper"
+        } else {
+            "the theorem uses the upper bounds"
+        };
+        if hull {
+            let _ = writeln!(
+                out,
+                "  certified for V = {} on R^n by the {} vertices A + B D of the Jacobian's hull, t in [0, {}] ({used}):",
+                self.lyapunov,
+                self.l1.boxes,
+                short(self.horizon)
+            );
+        } else {
+            let _ = writeln!(
+                out,
+                "  certified for V = {} on B(R), R = {}, t in [0, {}] ({used}):",
+                self.lyapunov,
+                short(self.radius),
+                short(self.horizon)
+            );
+        }
         for (name, c) in [("L1", &self.l1), ("mu", &self.mu), ("L2", &self.l2)] {
+            let cost = if hull {
+                format!("{:.3} s", c.seconds)
+            } else {
+                format!("{} boxes, {:.3} s", c.boxes, c.seconds)
+            };
             let x: Vec<String> = c.witness_x.iter().map(|&v| num(v, 4)).collect();
             let _ = writeln!(
                 out,
-                "    {name:<2} in [{}, {}]  gap {:.2}%  witness x* = ({}), t* = {}  ({} boxes, {:.3} s{})",
+                "    {name:<2} in [{}, {}]  gap {:.2}%  witness x* = ({}), t* = {}  ({cost}{})",
                 num(c.lower, 6),
                 num(c.upper, 6),
                 100.0 * c.gap,
                 x.join(", "),
                 num(c.witness_t, 4),
-                c.boxes,
-                c.seconds,
                 if c.converged { "" } else { ", budget spent" }
             );
         }
-        if self.mu.used != self.mu.upper {
+        if self.used_by_theorems && self.mu.used != self.mu.upper {
             let _ = writeln!(
                 out,
                 "    mu used = {}: min(upper, L1), at least {MU_FLOOR:e} (the theorem needs mu > 0)",

@@ -5,10 +5,12 @@ use crate::closed_loop::simulate::{
     run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
 };
 use crate::report::certificate::CertificateReport;
+use etic_model::certified_linear;
 use etic_model::decay::{DecayRate, DecayVerdict};
-use etic_model::plants::PlantSpec;
+use etic_model::plants::{ConstantSet, LinearSpec, PlantSpec};
 use etic_model::short_number::{short, SIGNIFICANT_DIGITS};
 use etic_model::theory::{Analysis, TriggerKind};
+use etic_model::PlantConstants;
 use etic_spec::faults::{FaultPlan, FaultRecord};
 use etic_spec::scenario::Scenario;
 use serde::Serialize;
@@ -32,9 +34,81 @@ pub struct BoundsReport {
     pub params: Params,
     /// Constants and conditions.
     pub bounds: Analysis,
-    /// For a plant written as formulas: each constant's certified interval, witness and cost.
+    /// Both sets of constants and which one the theorems use.
+    pub constants: ConstantSets,
+    /// For a plant written as formulas, the built-in linear family and the paper's example: each
+    /// constant's certified interval, witness and cost.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub certificate: Option<CertificateReport>,
+}
+
+/// The two sets of constants of a plant: etic's certified ones and the paper's closed forms.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConstantSets {
+    /// The set the theorems use: `certified` (default) or `paper` (`--constants paper`).
+    pub used: &'static str,
+    /// etic's certified upper bounds.
+    pub certified: ConstantSetReport,
+    /// The paper's closed forms (`null` for a formula plant, which has none). For the cubic and
+    /// power-impulse examples they are the certified ones: the closed forms are exact.
+    pub paper: Option<ConstantSetReport>,
+}
+
+/// One set of constants, and the delay bound it gives.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConstantSetReport {
+    /// `L1`.
+    #[serde(rename = "L1")]
+    pub l1: f64,
+    /// `mu`.
+    pub mu: f64,
+    /// `L2`.
+    #[serde(rename = "L2")]
+    pub l2: f64,
+    /// `tau_max` of the scenario's trigger with these constants (`null` if none is admissible).
+    pub tau_max: Option<f64>,
+}
+
+impl ConstantSetReport {
+    fn of(s: &Scenario, c: PlantConstants) -> Self {
+        Self {
+            l1: c.l1,
+            mu: c.mu,
+            l2: c.l2,
+            tau_max: etic_model::theory::analyse(&c, &s.run_parameters()).tau_max,
+        }
+    }
+}
+
+impl ConstantSets {
+    /// Both sets of `s`'s plant.
+    pub fn of(s: &Scenario) -> Self {
+        Self {
+            used: s.constants.as_str(),
+            certified: ConstantSetReport::of(s, s.plant.constants()),
+            paper: s
+                .plant
+                .paper_constants()
+                .map(|c| ConstantSetReport::of(s, c)),
+        }
+    }
+}
+
+/// The certificate of `s`'s plant, for the plants etic certifies.
+fn certificate_of(s: &Scenario) -> Option<CertificateReport> {
+    let spec = match &s.plant {
+        PlantSpec::Formula(spec) => return Some(CertificateReport::of(spec)),
+        PlantSpec::Paper => LinearSpec::paper(),
+        PlantSpec::Linear(spec) => spec.clone(),
+        PlantSpec::Cubic { .. } | PlantSpec::PowerImpulse { .. } => return None,
+    };
+    let c = certified_linear::certificate(&spec, s.horizon).ok()?;
+    Some(CertificateReport::of_hull(
+        &c,
+        s.plant_constants(),
+        s.constants == ConstantSet::Certified,
+        s.horizon,
+    ))
 }
 
 /// Builds the bounds report of a scenario.
@@ -44,10 +118,8 @@ pub fn bounds_report(s: &Scenario) -> BoundsReport {
         plant: s.plant.name(),
         params: Params::of(s),
         bounds: s.analysis(),
-        certificate: match &s.plant {
-            PlantSpec::Formula(spec) => Some(CertificateReport::of(spec)),
-            _ => None,
-        },
+        constants: ConstantSets::of(s),
+        certificate: certificate_of(s),
     }
 }
 
@@ -447,6 +519,7 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
     if let Some(c) = &r.certificate {
         out.push_str(&c.text());
     }
+    out.push_str(&constant_sets_text(&r.constants));
     let _ = writeln!(
         out,
         "  L1 = {}  L2 = {}  mu = {}  R = {}",
@@ -500,6 +573,31 @@ pub fn bounds_text(s: &Scenario, r: &BoundsReport) -> String {
         "  verdict: {}",
         yes_no(b.admissible, "admissible", "NOT admissible")
     );
+    out
+}
+
+/// The two sets side by side, for a plant that has two different ones (the built-in linear
+/// family and the paper's example); nothing for the others.
+fn constant_sets_text(c: &ConstantSets) -> String {
+    let Some(paper) = c.paper.as_ref().filter(|p| **p != c.certified) else {
+        return String::new();
+    };
+    let mut out = String::new();
+    out.push_str(if c.used == "paper" {
+        "  constants (the theorems use the paper's, --constants paper; the certified ones are the default):\n"
+    } else {
+        "  constants (the theorems use the certified ones; --constants paper for the paper's):\n"
+    });
+    for (name, set) in [("certified", &c.certified), ("paper", paper)] {
+        let _ = writeln!(
+            out,
+            "    {name:<9}  L1 = {}  mu = {}  L2 = {}  tau_max = {}",
+            num(set.l1, 10),
+            num(set.mu, 10),
+            short(set.l2),
+            fmt_opt(set.tau_max)
+        );
+    }
     out
 }
 
