@@ -416,8 +416,9 @@ fn a_bridge_killed_by_a_fault_is_started_again_and_the_run_goes_on() {
 }
 
 /// `--pause bridge.control@T:D` over the first impulse's fire time (t_1 + tau = 0.388): the
-/// control host's bridge, stopped for 0.05 model s, holds the impulse until it continues, and
-/// it reaches the plant past tau_max (0.0578): the verdict flips (exit 1), the loop goes on.
+/// control host's bridge, stopped for 0.07 model s, holds the impulse until it continues, and
+/// it reaches the plant past tau_max (0.0716; back at 0.43, a real delay of at least 0.092): the
+/// verdict flips (exit 1), the loop goes on.
 /// (The plant applies a late impulse at the time it has integrated to, which trails the wall
 /// clock by up to a step: before the pause's end, but long past the fire instant.)
 #[test]
@@ -431,7 +432,7 @@ fn a_paused_bridge_holds_the_impulse_past_the_slack() {
             "--horizon",
             "1",
             "--pause",
-            "bridge.control@0.36:0.05",
+            "bridge.control@0.36:0.07",
         ],
     );
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -448,7 +449,7 @@ fn a_paused_bridge_holds_the_impulse_past_the_slack() {
         (Some("bridge.control"), Some("pause")),
         "{log}"
     );
-    assert!(log["back_at"].as_f64().unwrap() >= 0.41 - 1e-3, "{log}");
+    assert!(log["back_at"].as_f64().unwrap() >= 0.43 - 1e-3, "{log}");
     let first = &report["events"][0];
     assert_eq!(first["outcome"], "late", "{first}");
     let delay = first["real_delay"].as_f64().unwrap();
@@ -463,8 +464,8 @@ fn a_paused_bridge_holds_the_impulse_past_the_slack() {
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
 }
 
-/// Every impulse delayed 10 ms of model time on the network hop (the impulse crosses, so the
-/// control host's bridge injects the fault, not the actuator), past the slack of 7.8 ms (at
+/// Every impulse delayed 30 ms of model time on the network hop (the impulse crosses, so the
+/// control host's bridge injects the fault, not the actuator), past the slack of 21.6 ms (at
 /// speed 1), arrives late: the verdict flips to violated (exit 1).
 #[test]
 fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
@@ -477,7 +478,7 @@ fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
             "--horizon",
             "2",
             "--fault",
-            "impulse:delay=0.01",
+            "impulse:delay=0.03",
         ],
     );
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
@@ -503,14 +504,14 @@ fn injected_delay_past_the_slack_across_the_bridge_flips_the_verdict() {
     let log = faults["log"].as_array().unwrap();
     assert!(log.len() as u64 >= late, "{faults}");
     for f in log {
-        assert_eq!(f["decision"]["extra_delay"], 0.01, "{f}");
+        assert_eq!(f["decision"]["extra_delay"], 0.03, "{f}");
     }
     assert!(shm_files(&run_id).is_empty(), "{:?}", shm_files(&run_id));
 }
 
 /// With the actuator beside the plant the snapshots cross instead, and the actuator holds each
 /// to `t_k + tau`: 10 ms of model time more on the network hop (20 % of tau) still lands every
-/// impulse on time, where the same delay on the impulses breaks the guarantee (above).
+/// impulse on time, where 30 ms on the impulses breaks the guarantee (above).
 #[test]
 fn a_delayed_snapshot_on_the_network_hop_comes_out_of_tau_with_the_actuator_beside_the_plant() {
     let run_id = format!("thsnapdelay{}", std::process::id());

@@ -88,7 +88,8 @@ fn the_loop_closes_across_two_host_domains_over_the_bridge_and_every_impulse_is_
     );
     assert_eq!(trigger["part"]["samples"].as_u64().unwrap(), samples + 1);
     // The impulses came back across and were applied, each a delay of at least tau and below
-    // tau_max (0.0578) after its event: the clocks of the two sides agree.
+    // the paper's tau_max (0.0578, below the certified 0.0716) after its event: the clocks of the
+    // two sides agree.
     let impulses = plant["part"]["impulses"].as_array().unwrap();
     assert!(impulses.len() >= 2, "{impulses:?}");
     for i in impulses {

@@ -3,7 +3,7 @@
 //! theorem's conditions hold.
 
 use crate::closed_loop::simulate::StopReason;
-use crate::report::{bounds_report, fmt_opt, theorem_name, Params};
+use crate::report::{fmt_opt, theorem_name, Params};
 use clap::ValueEnum;
 use etic_model::short_number::short;
 use etic_model::theory::TriggerKind;
@@ -399,7 +399,7 @@ fn report_of(plan: &SweepPlan, points: Vec<SweepPoint>) -> SweepReport {
     let theorem_bound = (plan.spec.param == SweepParam::Tau).then(|| AxisBound {
         name: "tau_max",
         theorem: theorem_name(base.trigger),
-        value: bounds_report(base).bounds.tau_max,
+        value: base.analysis().tau_max,
     });
     SweepReport {
         trigger: base.trigger.as_str(),
@@ -699,7 +699,8 @@ mod tests {
         let bound = r.theorem_bound.as_ref().unwrap();
         assert_eq!((bound.name, bound.theorem), ("tau_max", "Theorem 1"));
         let tau_max = bound.value.unwrap();
-        assert!(tau_max > 0.05 && tau_max < 0.06, "{tau_max}");
+        // The certified constants' bound (the paper's would be 0.0578).
+        assert!(tau_max > 0.0715 && tau_max < 0.072, "{tau_max}");
         assert!(r.points[0].stable && r.points[0].admissible && r.points[0].guarantee_held);
         for p in &r.points {
             assert_eq!(p.admissible, p.value < tau_max, "{p:?}");
@@ -709,7 +710,7 @@ mod tests {
             r.points.iter().find(|p| !p.stable).map(|p| p.value)
         );
         let text = sweep_text(&plan, &r);
-        assert!(text.contains("tau_max = 0.0578"), "{text}");
+        assert!(text.contains("tau_max = 0.0716"), "{text}");
         assert_eq!(text.lines().count(), 2 + 1 + 4 + 2, "{text}");
 
         let plan = SweepPlan::new(

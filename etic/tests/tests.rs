@@ -79,10 +79,10 @@ fn bad_input_gets_one_line_and_exit_2() {
     );
 }
 
-// The paper's numbers, from the JSON of `etic bounds`.
+// The paper's numbers, from the JSON of `etic bounds` with the paper's constants.
 #[test]
 fn bounds_reproduce_the_paper() {
-    let out = etic(&["bounds", "--json"]);
+    let out = etic(&["bounds", "--json", "--constants", "paper"]);
     assert_eq!(out.status.code(), Some(0));
     let r = json_of(&out);
     let b = &r["bounds"];
@@ -94,13 +94,82 @@ fn bounds_reproduce_the_paper() {
     assert!(b["tau_max"].as_f64().unwrap() > 0.05);
     assert_eq!(b["admissible"], Value::Bool(true));
 
-    let r = json_of(&etic(&["bounds", "--trigger", "etm2", "--json"]));
+    let r = json_of(&etic(&[
+        "bounds",
+        "--trigger",
+        "etm2",
+        "--json",
+        "--constants",
+        "paper",
+    ]));
     assert!(close(&r["bounds"]["rho"], 0.779, 5e-4));
     assert!(close(&r["bounds"]["gamma"], 0.055, 5e-4));
     let notes = r["bounds"]["notes"].as_array().unwrap();
     assert!(notes
         .iter()
         .any(|n| n.as_str().unwrap().contains("e^{mu delta}")));
+}
+
+// By default the theorems use etic's certified constants, tighter than the paper's: the hull of
+// A + B D gives L1 <= 6.46 and tau_max >= 0.0715 where the paper's give 8.0099 and 0.0578, and
+// the report carries both sets, the certificate and which set is used.
+#[test]
+fn bounds_certify_the_paper_tighter_than_the_paper_by_default() {
+    let r = json_of(&etic(&["bounds", "--json"]));
+    let b = &r["bounds"];
+    assert!(b["L1"].as_f64().unwrap() <= 6.46, "{}", b["L1"]);
+    assert!(close(&b["L1"], 6.4549036, 1e-6), "{}", b["L1"]);
+    assert!(close(&b["mu"], 4.677, 1e-3), "{}", b["mu"]);
+    assert!(b["tau_max"].as_f64().unwrap() >= 0.0715, "{}", b["tau_max"]);
+    let c = &r["constants"];
+    assert_eq!(c["used"], "certified");
+    assert_eq!(c["certified"]["L1"], b["L1"]);
+    assert!(close(&c["paper"]["L1"], 8.0098581551, 1e-9), "{c}");
+    assert!(close(&c["paper"]["tau_max"], 0.057818, 1e-6), "{c}");
+    let l1 = &r["certificate"]["L1"];
+    assert_eq!(r["certificate"]["method"], "vertices");
+    assert!(l1["lower"].as_f64().unwrap() > 6.398 && l1["upper"] == b["L1"], "{l1}");
+    let paper = json_of(&etic(&["bounds", "--json", "--constants", "paper"]));
+    assert_eq!(paper["constants"]["used"], "paper");
+    assert_eq!(paper["constants"]["certified"], r["constants"]["certified"]);
+    assert_eq!(paper["certificate"]["used_by_theorems"], false);
+    // The same numbers for the paper's example typed in as a linear plant.
+    let linear = json_of(&etic(&[
+        "bounds",
+        "--json",
+        "--scenario",
+        &example("paper-as-linear.toml"),
+    ]));
+    assert_eq!(linear["constants"], r["constants"]);
+}
+
+// At tau = 0.065, between the two tau_max, the paper's example holds the guarantee with etic's
+// constants (exit 0); with the paper's the delay is outside the theorem (exit 1).
+#[test]
+fn simulate_holds_the_guarantee_past_the_papers_tau_max() {
+    let certified = etic(&["simulate", "--json", "--tau", "0.065"]);
+    assert_eq!(certified.status.code(), Some(0));
+    let r = json_of(&certified);
+    assert_eq!(r["verdict"]["admissible"], true);
+    assert_eq!(r["verdict"]["guarantee_held"], true);
+    let paper = etic(&["simulate", "--json", "--tau", "0.065", "--constants", "paper"]);
+    assert_eq!(paper.status.code(), Some(1));
+    assert_eq!(json_of(&paper)["verdict"]["admissible"], false);
+    // A formula plant has no closed form to fall back on: refused, in one line.
+    let formula = etic(&[
+        "bounds",
+        "--scenario",
+        &example("paper-formula.toml"),
+        "--constants",
+        "paper",
+    ]);
+    assert_eq!(formula.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&formula.stderr);
+    assert!(
+        stderr.starts_with("etic: --constants paper: a formula plant has only certified")
+            && stderr.lines().count() == 1,
+        "{stderr}"
+    );
 }
 
 // The simulate report: required fields, stability, and fewer impulses than time-triggered.
@@ -361,7 +430,7 @@ fn help_documents_exit_codes() {
 // counted; the same seed replays the same run.
 #[test]
 fn faults_in_simulate_move_the_verdict_across_the_slack() {
-    // tau_max - tau = 0.0078 model s for the paper's ETM1.
+    // tau_max - tau = 0.0216 model s for the paper's ETM1 (certified constants).
     let below = etic(&["simulate", "--json", "--fault", "impulse:delay=0.004"]);
     assert_eq!(below.status.code(), Some(0));
     let r = json_of(&below);
@@ -380,7 +449,7 @@ fn faults_in_simulate_move_the_verdict_across_the_slack() {
         "{delays:?}"
     );
 
-    let above = etic(&["simulate", "--json", "--fault", "impulse:delay=0.02"]);
+    let above = etic(&["simulate", "--json", "--fault", "impulse:delay=0.025"]);
     assert_eq!(above.status.code(), Some(1));
     let r = json_of(&above);
     assert!(r["verdict"]["violations"].as_u64().unwrap() > 5);
@@ -537,7 +606,16 @@ fn the_paper_typed_in_as_a_linear_plant_reproduces_the_paper() {
     ]));
     let paper = json_of(&etic(&["simulate", "--json"]));
     assert_eq!(linear["plant"], "linear");
-    assert!(close(&linear["bounds"]["L1"], 8.0098581551, 1e-9));
+    assert_eq!(linear["bounds"]["L1"], paper["bounds"]["L1"]);
+    let typed_in_paper = json_of(&etic(&[
+        "bounds",
+        "--json",
+        "--constants",
+        "paper",
+        "--scenario",
+        &example("paper-as-linear.toml"),
+    ]));
+    assert!(close(&typed_in_paper["bounds"]["L1"], 8.0098581551, 1e-9));
     assert!(close(&linear["bounds"]["L2"], 0.4, 1e-6));
     assert_eq!(linear["impulses"], paper["impulses"]);
     for k in 0..5 {
@@ -693,7 +771,7 @@ mod sweep {
         assert_eq!(r["theorem_bound"]["name"], "tau_max");
         let tau_max = r["theorem_bound"]["value"].as_f64().unwrap();
         assert!(
-            close(&r["theorem_bound"]["value"], 0.0578, 1e-4),
+            close(&r["theorem_bound"]["value"], 0.071615, 1e-6),
             "{tau_max}"
         );
         let points = r["points"].as_array().unwrap();
@@ -734,7 +812,7 @@ mod sweep {
         let out = etic(&args);
         assert_eq!(out.status.code(), Some(0));
         let text = String::from_utf8_lossy(&out.stdout);
-        assert!(text.contains("tau_max = 0.0578"), "{text}");
+        assert!(text.contains("tau_max = 0.071615"), "{text}");
         assert!(
             text.contains("tau [model s]") && text.contains("empirical boundary"),
             "{text}"
@@ -917,9 +995,12 @@ fn a_sweep_injects_the_faults_it_is_given_at_every_point() {
         args.extend_from_slice(extra);
         json_of(&etic(&args))
     };
-    let clean = sweep(&[]);
-    let delayed = sweep(&["--fault", "impulse:delay=0.02"]);
-    // tau = 0.05 plus 0.02 is past tau_max = 0.0578: the guarantee goes at that point only.
+    // With the paper's constants: etic's certified mu (4.677, against the paper's mu = L1) makes
+    // the envelope so much tighter that a 20 ms late impulse overshoots it at every tau.
+    let clean = sweep(&["--constants", "paper"]);
+    let delayed = sweep(&["--fault", "impulse:delay=0.02", "--constants", "paper"]);
+    // tau = 0.05 plus 0.02 is past the paper's tau_max = 0.0578: the guarantee goes at that point
+    // only.
     assert_eq!(clean["points"][1]["guarantee_held"], true);
     assert_eq!(delayed["points"][1]["guarantee_held"], false);
     assert_eq!(delayed["points"][0]["guarantee_held"], true);

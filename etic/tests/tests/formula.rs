@@ -51,10 +51,14 @@ fn the_papers_example_as_formulas_certifies_l1_below_6_46_and_tau_max_above_0_07
         text.contains("    L1 in [6.39") && text.contains("  tau_max = 0.0716"),
         "{text}"
     );
-    // The built-in plant's report is as it was: no certificate.
-    assert!(json_of(&etic(&["bounds", "--json"]))
-        .get("certificate")
-        .is_none());
+    // The built-in plant is certified by the hull of its vertex matrices, to the same L1.
+    let built_in = json_of(&etic(&["bounds", "--json"]));
+    assert_eq!(built_in["certificate"]["method"], "vertices");
+    let (hull, formula) = (&built_in["bounds"]["L1"], &r["bounds"]["L1"]);
+    assert!(
+        (hull.as_f64().unwrap() - formula.as_f64().unwrap()).abs() < 1e-9,
+        "{hull} vs {formula}"
+    );
 }
 
 #[test]
@@ -78,6 +82,8 @@ fn at_tau_0_065_the_certified_constants_hold_the_guarantee_the_papers_refuse() {
         &example("etm1.toml"),
         "--tau",
         "0.065",
+        "--constants",
+        "paper",
     ]);
     assert_eq!(paper.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&paper.stdout).contains("verdict: NOT admissible"));
