@@ -120,7 +120,10 @@ fn a_page_broken_on_purpose_fails_with_each_fault_at_its_line() {
         diff.contains("- |   L1 = 9.0 [..]") || diff.contains("-   L1 = 9.0 [..]"),
         "{diff}"
     );
-    assert!(diff.contains("+   certified for V = ||x|| on R^n"), "{diff}");
+    assert!(
+        diff.contains("+   certified for V = ||x|| on R^n"),
+        "{diff}"
+    );
     assert!(
         diff.contains("| ...") && !diff.contains("x0_in_ball"),
         "{diff}"

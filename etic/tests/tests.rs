@@ -128,7 +128,10 @@ fn bounds_certify_the_paper_tighter_than_the_paper_by_default() {
     assert!(close(&c["paper"]["tau_max"], 0.057818, 1e-6), "{c}");
     let l1 = &r["certificate"]["L1"];
     assert_eq!(r["certificate"]["method"], "vertices");
-    assert!(l1["lower"].as_f64().unwrap() > 6.398 && l1["upper"] == b["L1"], "{l1}");
+    assert!(
+        l1["lower"].as_f64().unwrap() > 6.398 && l1["upper"] == b["L1"],
+        "{l1}"
+    );
     let paper = json_of(&etic(&["bounds", "--json", "--constants", "paper"]));
     assert_eq!(paper["constants"]["used"], "paper");
     assert_eq!(paper["constants"]["certified"], r["constants"]["certified"]);
@@ -152,7 +155,14 @@ fn simulate_holds_the_guarantee_past_the_papers_tau_max() {
     let r = json_of(&certified);
     assert_eq!(r["verdict"]["admissible"], true);
     assert_eq!(r["verdict"]["guarantee_held"], true);
-    let paper = etic(&["simulate", "--json", "--tau", "0.065", "--constants", "paper"]);
+    let paper = etic(&[
+        "simulate",
+        "--json",
+        "--tau",
+        "0.065",
+        "--constants",
+        "paper",
+    ]);
     assert_eq!(paper.status.code(), Some(1));
     assert_eq!(json_of(&paper)["verdict"]["admissible"], false);
     // A formula plant has no closed form to fall back on: refused, in one line.
