@@ -1185,6 +1185,51 @@ fn a_plant_written_as_formulas_holds_the_guarantee_past_the_papers_tau_max() {
     assert!(shm_leftovers(&id).is_empty());
 }
 
+// The built-in paper's example in the real loop at tau = 0.065: every role process resolves the
+// run spec's `[plant] constants` (certified by default) and evaluates the theorem with etic's
+// certified constants, so the guarantee holds where the paper's tau_max = 0.0578 would refuse
+// the delay; with `--constants paper` the same run is outside the theorem (exit 1). At
+// VERDICT_SPEED: 26 ms of wall slack.
+#[test]
+fn the_built_in_example_holds_the_guarantee_past_the_papers_tau_max() {
+    let run = |tag: &str, extra: &[&str]| {
+        let id = unique_id(tag);
+        let mut args = vec![
+            "--tau",
+            "0.065",
+            "--speed",
+            VERDICT_SPEED,
+            "--horizon",
+            "2",
+            "--json",
+            "--run-id",
+            &id,
+        ];
+        args.extend_from_slice(extra);
+        let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
+        assert!(shm_leftovers(&id).is_empty());
+        (out.status.code(), json(&out))
+    };
+    let (code, r) = run("certified", &[]);
+    let v = &r["verdict"];
+    assert_eq!(code, Some(0), "{v}");
+    assert_eq!(r["plant"], "paper-example");
+    assert!(v["tau_max"].as_f64().unwrap() >= 0.0715, "{v}");
+    assert_eq!(
+        (v["admissible"].as_bool(), v["violations"].as_u64()),
+        (Some(true), Some(0)),
+        "{v}"
+    );
+    let (code, r) = run("paper", &["--constants", "paper"]);
+    let v = &r["verdict"];
+    assert_eq!(code, Some(1), "{v}");
+    assert!(
+        (v["tau_max"].as_f64().unwrap() - 0.057818).abs() < 1e-6,
+        "{v}"
+    );
+    assert_eq!(v["admissible"], false, "{v}");
+}
+
 // --plot-dir on the real loop: the real-delay histogram and the per-hop latency figure, each as
 // SVG and PNG, and nothing left in shared memory.
 #[test]
