@@ -139,11 +139,14 @@ impl CertificateReport {
             "the theorem uses the upper bounds"
         };
         if hull {
+            let matrices = match self.l1.boxes {
+                1 => "its Jacobian A + B (h the identity)".to_string(),
+                n => format!("the {n} vertices A + B D of the Jacobian's hull"),
+            };
             let _ = writeln!(
                 out,
-                "  certified for V = {} on R^n by the {} vertices A + B D of the Jacobian's hull, t in [0, {}] ({used}):",
+                "  certified for V = {} on R^n by {matrices}, t in [0, {}] ({used}):",
                 self.lyapunov,
-                self.l1.boxes,
                 short(self.horizon)
             );
         } else {
