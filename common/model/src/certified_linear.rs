@@ -132,26 +132,8 @@ fn uppers_of(spec: &LinearSpec) -> Result<Uppers, PlantConstantsError> {
     let family = if spec.saturation { "a and b" } else { "a + b" };
     let both: Vec<f64> = spec.a.iter().chain(&spec.b).copied().collect();
     let scale = scale_of(&both);
-    let vertices: Vec<Vec<bool>> = if spec.saturation {
-        (0..1usize << n)
-            .map(|bits| (0..n).map(|j| bits >> j & 1 == 1).collect())
-            .collect()
-    } else {
-        vec![vec![true; n]]
-    };
-    let mut l1 = (f64::NEG_INFINITY, 0);
-    let mut mu = (f64::NEG_INFINITY, 0);
-    for (k, d) in vertices.iter().enumerate() {
-        let m = vertex_matrix(spec, d, scale);
-        let norm = spectral_norm_upper(n, &m).min(remainder_norm(n, &m));
-        let lambda = sym_lambda_max_upper(n, &m);
-        if norm > l1.0 {
-            l1 = (norm, k);
-        }
-        if lambda > mu.0 {
-            mu = (lambda, k);
-        }
-    }
+    let vertices = vertices_of(spec);
+    let (l1, mu) = largest_over(spec, &vertices, scale);
     let l1_upper = unscaled(l1.0, scale);
     let mu_upper = unscaled(mu.0, scale);
     if !(l1_upper.is_finite() && mu_upper.is_finite()) {
@@ -186,6 +168,45 @@ fn uppers_of(spec: &LinearSpec) -> Result<Uppers, PlantConstantsError> {
         vertices: vertices.len(),
         elapsed: started.elapsed(),
     })
+}
+
+/// The diagonals of the vertices `D`: all `2^n` of 0s and 1s with the saturation, the identity
+/// without.
+fn vertices_of(spec: &LinearSpec) -> Vec<Vec<bool>> {
+    let n = spec.dim;
+    if spec.saturation {
+        (0..1usize << n)
+            .map(|bits| (0..n).map(|j| bits >> j & 1 == 1).collect())
+            .collect()
+    } else {
+        vec![vec![true; n]]
+    }
+}
+
+/// The largest upper bound of `||A + B D||` and of `lambda_max(sym(A + B D))` over the vertices
+/// (of the matrices divided by `scale`), each with the index of its vertex. A bound that came out
+/// NaN counts as infinite: a vertex is never skipped for want of a number.
+fn largest_over(
+    spec: &LinearSpec,
+    vertices: &[Vec<bool>],
+    scale: f64,
+) -> ((f64, usize), (f64, usize)) {
+    let n = spec.dim;
+    let sound = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+    let mut l1 = (f64::NEG_INFINITY, 0);
+    let mut mu = (f64::NEG_INFINITY, 0);
+    for (k, d) in vertices.iter().enumerate() {
+        let m = vertex_matrix(spec, d, scale);
+        let norm = sound(spectral_norm_upper(n, &m)).min(sound(remainder_norm(n, &m)));
+        let lambda = sound(sym_lambda_max_upper(n, &m));
+        if norm > l1.0 {
+            l1 = (norm, k);
+        }
+        if lambda > mu.0 {
+            mu = (lambda, k);
+        }
+    }
+    (l1, mu)
 }
 
 /// `(A + B D) / scale` as an interval matrix, row-major: `a_ij + b_ij` where `d_j` holds.
@@ -270,7 +291,8 @@ fn l2_upper(spec: &LinearSpec) -> Option<f64> {
         .iter()
         .map(|e| scaled(e.amplitude.abs(), scale))
         .collect();
-    let norm = |m: &[Interval]| spectral_norm_upper(n, m).min(remainder_norm(n, m));
+    let sound = |v: f64| if v.is_nan() { f64::INFINITY } else { v };
+    let norm = |m: &[Interval]| sound(spectral_norm_upper(n, m)).min(sound(remainder_norm(n, m)));
     let sum = etic_formula::interval::add_up(norm(&constant), norm(&amplitudes));
     Some(unscaled(sum, scale)).filter(|v| v.is_finite())
 }
@@ -372,11 +394,12 @@ fn with_lower_bounds(spec: &LinearSpec, uppers: &Uppers, horizon: f64) -> Certif
             } else {
                 uppers.vertices
             },
+            // The search's time, and for L1 and mu the enumeration's, which bounded both at once.
             elapsed: started.elapsed()
                 + if quantity == Quantity::L2 {
                     Duration::ZERO
                 } else {
-                    uppers.elapsed / 2
+                    uppers.elapsed
                 },
             shell_radius: None,
         }
