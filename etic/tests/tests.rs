@@ -144,6 +144,16 @@ fn bounds_certify_the_paper_tighter_than_the_paper_by_default() {
         &example("paper-as-linear.toml"),
     ]));
     assert_eq!(linear["constants"], r["constants"]);
+    // The run spec and the wire card say which set a run's processes use.
+    let card = |extra: &[&str]| {
+        let mut args = vec!["scenario", "wire", "--run-id", "constants1"];
+        args.extend_from_slice(extra);
+        json_of(&etic(&args))["plant"]["constants"].clone()
+    };
+    assert_eq!(card(&[]), "certified");
+    assert_eq!(card(&["--constants", "paper"]), "paper");
+    let shown = etic(&["scenario", "show", "--constants", "paper"]);
+    assert!(String::from_utf8_lossy(&shown.stdout).contains("constants = \"paper\"\n"));
 }
 
 // At tau = 0.065, between the two tau_max, the paper's example holds the guarantee with etic's
