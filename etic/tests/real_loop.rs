@@ -119,10 +119,10 @@ fn run_dirs_of(id: &str) -> Vec<PathBuf> {
 }
 
 /// The speed of the tests that assert a timing verdict (no impulse late, every event on time).
-/// The wall slack is `(tau_max - tau) / speed`: 7.8 ms at speed 1 is less than the stalls this
-/// 2-core machine shows with two CPU hogs beside the suite (an impulse 19 ms late was measured;
-/// scheduler slices among the hogs and the run's own processes), while at 0.25 it is 31 ms, and
-/// every model-time window of these tests (a snapshot held, a restart, a pause) is four times
+/// The wall slack is `(tau_max - tau) / speed`: at speed 1 it is 21.6 ms (7.8 ms with the paper's
+/// constants), within reach of the stalls this 2-core machine shows with two CPU hogs beside the
+/// suite (an impulse 19 ms late was measured; scheduler slices among the hogs and the run's own
+/// processes), while at 0.25 it is 86 ms (31 ms), and every model-time window of these tests (a snapshot held, a restart, a pause) is four times
 /// wider in wall time. Slower beats a test-binary lock: the hogs are outside the binary.
 const VERDICT_SPEED: &str = "0.25";
 
@@ -136,7 +136,7 @@ fn json(out: &Output) -> Value {
 }
 
 // The three real binaries over shared memory: a short run, checked end to end. The verdict is
-// asserted, so at VERDICT_SPEED (31 ms of wall slack).
+// asserted, so at VERDICT_SPEED (86 ms of wall slack).
 #[test]
 fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     for name in ["plant", "trigger", "actuator"] {
@@ -602,7 +602,7 @@ fn injected_delays_in_the_real_loop_move_the_verdict_across_the_slack() {
         assert!(shm_leftovers(&id).is_empty());
         (out.status.code(), json(&out))
     };
-    // tau_max - tau = 0.0078 model s; 0.002 leaves 5.8 ms of model slack, 23 ms of wall time at
+    // tau_max - tau = 0.0216 model s; 0.002 leaves 19.6 ms of model slack, 78 ms of wall time at
     // VERDICT_SPEED: a margin above the stalls of a loaded 2-core machine.
     let (code, r) = run("fok", "impulse:delay=0.002");
     assert_eq!(code, Some(0), "{}", r["verdict"]);
