@@ -13,7 +13,9 @@
 
 use nalgebra::DMatrix;
 
-use crate::certify::{certify, Bound, Certificate, CertifyError, CertifyOptions};
+use crate::certify::{
+    certify_with_progress, Bound, Certificate, CertifyError, CertifyOptions, Progress,
+};
 use crate::interval::{add_up, Interval};
 use crate::matrix::spectral_norm_upper;
 use crate::system::System;
@@ -56,6 +58,7 @@ pub enum WeightError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct WeightedNorm {
     n: usize,
+    p: Vec<f64>,
     s: Vec<f64>,
     t: Vec<f64>,
     delta: f64,
@@ -94,7 +97,13 @@ impl WeightedNorm {
         if delta.is_nan() || delta >= 0.5 {
             return Err(WeightError::IllConditioned(delta));
         }
-        Ok(WeightedNorm { n, s, t, delta })
+        Ok(WeightedNorm {
+            n,
+            p: p.to_vec(),
+            s,
+            t,
+            delta,
+        })
     }
 
     /// `P` solving `J0^T P + P J0 = -I` for the linearisation `J0 = J_f(0, 0)` of the system,
@@ -131,6 +140,16 @@ impl WeightedNorm {
         WeightedNorm::from_p(n, &p)
     }
 
+    /// `P`, row-major: `V(x) = sqrt(x' P x)` (as given, or as solved and made symmetric).
+    pub fn weight(&self) -> &[f64] {
+        &self.p
+    }
+
+    /// The dimension `n`.
+    pub fn dim(&self) -> usize {
+        self.n
+    }
+
     /// `S`, row-major: `V(x) = ||S x||`.
     pub fn factor(&self) -> &[f64] {
         &self.s
@@ -164,6 +183,16 @@ pub fn certify_weighted(
     norm: &WeightedNorm,
     options: &CertifyOptions,
 ) -> Result<Certificate, CertifyError> {
+    certify_weighted_with_progress(system, norm, options, &mut |_| {})
+}
+
+/// [`certify_weighted`], calling `progress` as [`crate::certify::certify_with_progress`] does.
+pub fn certify_weighted_with_progress(
+    system: &System,
+    norm: &WeightedNorm,
+    options: &CertifyOptions,
+    progress: &mut dyn FnMut(&Progress),
+) -> Result<Certificate, CertifyError> {
     // Refusals about the origin name the formulas as written, not their combinations in z.
     crate::certify::check_options(options)?;
     crate::certify::check_equilibrium(system, options)?;
@@ -175,12 +204,13 @@ pub fn certify_weighted(
     } else {
         options.radius
     };
-    let c = certify(
+    let c = certify_with_progress(
         &z_system,
         &CertifyOptions {
             radius,
             ..options.clone()
         },
+        progress,
     )?;
     let in_x = |b: &Bound| -> Vec<f64> {
         (0..norm.n)

@@ -12,8 +12,11 @@ use crate::model::{Plant, PlantConstants, State};
 use etic_formula::certify::{
     certify_with_progress, Certificate, CertifyError, CertifyOptions, Progress,
 };
+use etic_formula::weighted::{certify_weighted_with_progress, WeightError, WeightedNorm};
 use etic_formula::{Component, Evaluator, System, SystemError};
+use nalgebra::SMatrix;
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex, OnceLock};
 use std::time::Duration;
 
@@ -34,17 +37,174 @@ pub fn report_certification_progress(hook: ProgressHook) {
     let _ = PROGRESS_HOOK.set(hook);
 }
 
+static BOXES_ONLY: AtomicBool = AtomicBool::new(false);
+
+/// Has every certification of this process stop by its budget of boxes alone, never by its clock:
+/// the processes of a run (the launcher of `etic run` and each role) each certify the run's
+/// formulas, and only a budget of boxes brings them all to the same constants (a time budget
+/// stops each where its own clock says, which on a loaded machine is at different boxes). A time
+/// budget given to such a process is refused ([`CertifyBudget::time`]).
+pub fn certify_by_boxes_only() {
+    BOXES_ONLY.store(true, Ordering::Relaxed);
+}
+
+/// Whether [`certify_by_boxes_only`] was called in this process.
+pub fn certifies_by_boxes_only() -> bool {
+    BOXES_ONLY.load(Ordering::Relaxed)
+}
+
+/// The Lyapunov function `V` a formula plant is certified for.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub enum Weight {
+    /// `V(x) = ||x||`.
+    #[default]
+    Euclidean,
+    /// `V(x) = sqrt(x' P x)`, `P` given: `n x n` row-major, symmetric positive definite.
+    Given(Vec<f64>),
+    /// `V(x) = sqrt(x' P x)` with `P` solving `J0' P + P J0 = -I` for the linearisation `J0` of
+    /// `f` at the origin (which must be Hurwitz).
+    Lyapunov,
+}
+
+/// The certifier's budget per constant: at most `boxes` boxes of the branch and bound, and at
+/// most `time` of wall time (none: boxes alone).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct CertifyBudget {
+    /// Boxes per constant.
+    pub boxes: usize,
+    /// Wall time per constant, if the budget has one.
+    pub time: Option<Duration>,
+}
+
+/// The default budget: boxes that certify the shipped examples to 1 % or close within seconds,
+/// and a time limit that only a system far larger than they are reaches.
+pub const DEFAULT_CERTIFY_BUDGET: CertifyBudget = CertifyBudget {
+    boxes: 200_000,
+    time: Some(Duration::from_secs(20)),
+};
+
+/// The most boxes a budget may give a constant: the boxes not yet split are held in memory (a
+/// few hundred bytes each), so this bounds what a certification can take to a few GB.
+pub const MAX_CERTIFY_BOXES: usize = 10_000_000;
+
+/// The longest time a budget may give a constant [s].
+pub const MAX_CERTIFY_SECONDS: u64 = 3600;
+
+impl Default for CertifyBudget {
+    fn default() -> Self {
+        DEFAULT_CERTIFY_BUDGET
+    }
+}
+
+/// Why a `--certify-budget` (or `certify_budget`) value is refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CertifyBudgetError {
+    /// Not a count of boxes, a time or both.
+    #[error("{0:?}: expected a number of boxes per constant (e.g. 500000), a time per constant in seconds (e.g. 30s), or both (500000,30s)")]
+    Syntax(String),
+    /// A count of boxes out of range.
+    #[error("{0} boxes: expected 1 to {MAX_CERTIFY_BOXES} boxes per constant (the boxes not yet split are held in memory)")]
+    Boxes(String),
+    /// A time out of range.
+    #[error(
+        "{0}: expected a time per constant of more than 0 and at most {MAX_CERTIFY_SECONDS} s"
+    )]
+    Time(String),
+}
+
+impl std::str::FromStr for CertifyBudget {
+    type Err = CertifyBudgetError;
+
+    /// `500000` (boxes, the default time), `30s` (time, the default boxes), or `500000,30s`.
+    fn from_str(text: &str) -> Result<Self, Self::Err> {
+        let syntax = || CertifyBudgetError::Syntax(text.to_string());
+        let parts: Vec<&str> = text.split(',').map(str::trim).collect();
+        if parts.len() > 2 || parts.iter().any(|p| p.is_empty()) {
+            return Err(syntax());
+        }
+        let mut budget = CertifyBudget::default();
+        let (mut boxes_given, mut time_given) = (false, false);
+        for part in parts {
+            if let Some(seconds) = part.strip_suffix('s') {
+                let number = seconds.trim();
+                let decimal = !number.is_empty()
+                    && number.bytes().all(|b| b.is_ascii_digit() || b == b'.')
+                    && !time_given;
+                let value: f64 = number.parse().ok().filter(|_| decimal).ok_or_else(syntax)?;
+                if !(value > 0.0 && value <= MAX_CERTIFY_SECONDS as f64) {
+                    return Err(CertifyBudgetError::Time(part.to_string()));
+                }
+                budget.time = Some(Duration::from_secs_f64(value));
+                time_given = true;
+            } else {
+                let digits = part.replace('_', "");
+                if boxes_given || digits.is_empty() || !digits.bytes().all(|b| b.is_ascii_digit()) {
+                    return Err(syntax());
+                }
+                let boxes = digits.parse::<usize>().unwrap_or(usize::MAX);
+                if boxes == 0 || boxes > MAX_CERTIFY_BOXES {
+                    return Err(CertifyBudgetError::Boxes(part.to_string()));
+                }
+                budget.boxes = boxes;
+                boxes_given = true;
+            }
+        }
+        Ok(budget)
+    }
+}
+
+/// `500000,30s` (the syntax it reads from).
+impl std::fmt::Display for CertifyBudget {
+    fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(out, "{}", self.boxes)?;
+        if let Some(time) = self.time {
+            write!(out, ",{}s", time.as_secs_f64())?;
+        }
+        Ok(())
+    }
+}
+
+impl CertifyBudget {
+    /// The budget in words: `200000 boxes and 20 s per constant`.
+    pub fn describe(&self) -> String {
+        match self.time {
+            Some(time) if !certifies_by_boxes_only() => format!(
+                "{} boxes and {} s per constant",
+                self.boxes,
+                time.as_secs_f64()
+            ),
+            _ => format!("{} boxes per constant", self.boxes),
+        }
+    }
+}
+
+/// What a formula plant is made of besides its formulas.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FormulaOptions {
+    /// `R` (`f64::INFINITY` for all of `R^n`), of the ball `{x : V(x) <= R}`.
+    pub radius: f64,
+    /// `t` ranges over `[0, horizon]`.
+    pub horizon: f64,
+    /// The Lyapunov function.
+    pub weight: Weight,
+    /// The certifier's budget.
+    pub budget: CertifyBudget,
+}
+
 /// A plant `x' = f(x)`, impulse `u = g(t, x)`, given as formulas, compiled and certified.
 #[derive(Debug, Clone)]
 pub struct FormulaSpec {
     radius: f64,
     horizon: f64,
+    weight: Weight,
+    budget: CertifyBudget,
     compiled: Arc<Compiled>,
 }
 
 #[derive(Debug)]
 struct Compiled {
     system: System,
+    norm: Option<WeightedNorm>,
     certificate: Certificate,
     constants: PlantConstants,
 }
@@ -56,6 +216,11 @@ struct CacheKey {
     g: Vec<String>,
     radius: u64,
     horizon: u64,
+    /// `None` for `||x||`, `Some(empty)` for the Lyapunov equation's `P`, else `P`'s bits.
+    weight: Option<Vec<u64>>,
+    boxes: usize,
+    /// `None` when the clock does not stop the certification.
+    time: Option<Duration>,
 }
 
 /// The systems this process certified, most recent last: a scenario validated again (each point
@@ -88,8 +253,7 @@ impl Compiled {
     fn on_a_deep_stack(
         f: &[String],
         g: &[String],
-        radius: f64,
-        horizon: f64,
+        options: &FormulaOptions,
     ) -> Result<Self, FormulaPlantError> {
         let components = (f.iter().enumerate().map(|(i, s)| (Component::F(i + 1), s)))
             .chain(g.iter().enumerate().map(|(i, s)| (Component::G(i + 1), s)));
@@ -103,14 +267,14 @@ impl Compiled {
             let worker = std::thread::Builder::new()
                 .name("certify".into())
                 .stack_size(CERTIFY_STACK)
-                .spawn_scoped(scope, || Self::new(f, g, radius, horizon));
+                .spawn_scoped(scope, || Self::new(f, g, options));
             match worker {
                 Ok(worker) => worker
                     .join()
                     .unwrap_or_else(|panic| std::panic::resume_unwind(panic)),
                 // No thread to be had (a process at its limit): the caller's stack, which holds
                 // every formula a person writes.
-                Err(_) => Self::new(f, g, radius, horizon),
+                Err(_) => Self::new(f, g, options),
             }
         })
     }
@@ -118,8 +282,7 @@ impl Compiled {
     fn new<S: AsRef<str>>(
         f: &[S],
         g: &[S],
-        radius: f64,
-        horizon: f64,
+        options: &FormulaOptions,
     ) -> Result<Self, FormulaPlantError> {
         let system = System::parse(f, g)?;
         if system.reads_time(false) {
@@ -134,17 +297,29 @@ impl Compiled {
                 column,
             });
         }
+        let norm = match &options.weight {
+            Weight::Euclidean => None,
+            Weight::Given(p) => Some(WeightedNorm::from_p(system.dim(), p)?),
+            Weight::Lyapunov => Some(WeightedNorm::lyapunov(&system)?),
+        };
         let hook = PROGRESS_HOOK.get().copied();
-        let certified =
-            certify_with_progress(&system, &certify_options(radius, horizon), &mut |p| {
-                if let Some(h) = hook {
-                    h(Some(p));
-                }
-            });
+        let mut report = |p: &Progress| {
+            if let Some(h) = hook {
+                h(Some(p));
+            }
+        };
+        let certify_options = certify_options(options);
+        let certified = match &norm {
+            None => certify_with_progress(&system, &certify_options, &mut report),
+            Some(norm) => {
+                certify_weighted_with_progress(&system, norm, &certify_options, &mut report)
+            }
+        };
         if let Some(h) = hook {
             h(None);
         }
         let certificate = certified?;
+        let radius = options.radius;
         let l1 = certificate.l1.upper;
         let constants = PlantConstants {
             l1,
@@ -154,6 +329,7 @@ impl Compiled {
         };
         Ok(Self {
             system,
+            norm,
             certificate,
             constants,
         })
@@ -162,11 +338,13 @@ impl Compiled {
 
 impl PartialEq for FormulaSpec {
     fn eq(&self, other: &Self) -> bool {
-        // The certificate is a function of these (its budget is one of boxes, fixed).
+        // The certificate is a function of these.
         self.f() == other.f()
             && self.g() == other.g()
             && self.radius.to_bits() == other.radius.to_bits()
             && self.horizon.to_bits() == other.horizon.to_bits()
+            && self.weight == other.weight
+            && self.budget == other.budget
     }
 }
 
@@ -187,6 +365,9 @@ pub enum FormulaPlantError {
     /// The certifier refuses the system.
     #[error(transparent)]
     Certify(#[from] CertifyError),
+    /// The weight `P` of `V = sqrt(x' P x)` cannot be used.
+    #[error(transparent)]
+    Weight(#[from] WeightError),
     /// A formula longer than [`MAX_FORMULA_CHARS`].
     #[error("{component}: the formula has {chars} characters, more than the {MAX_FORMULA_CHARS} a formula may have")]
     TooLong {
@@ -213,7 +394,7 @@ impl FormulaPlantError {
     pub fn place(&self) -> Option<(Component, usize)> {
         match self {
             Self::System(SystemError::Formula(e)) => Some((e.component, e.column)),
-            Self::System(_) => None,
+            Self::System(_) | Self::Weight(_) => None,
             Self::FlowReadsTime { component, column } => Some((*component, *column)),
             Self::TooLong { component, .. } => Some((*component, 1)),
             Self::Certify(CertifyError::Unbounded {
@@ -279,30 +460,59 @@ fn column_of_t(source: &str) -> Option<usize> {
 impl FormulaSpec {
     /// Parses `f` and `g`, checks that `f` does not read `t`, and certifies the constants on
     /// `B(radius)` (`f64::INFINITY` for all of `R^n`) for `t` in `[0, horizon]`.
+    /// `V = ||x||`, with the default budget.
     pub fn new<S: AsRef<str>>(
         f: &[S],
         g: &[S],
         radius: f64,
         horizon: f64,
     ) -> Result<Self, FormulaPlantError> {
+        Self::with_options(
+            f,
+            g,
+            &FormulaOptions {
+                radius,
+                horizon,
+                weight: Weight::Euclidean,
+                budget: CertifyBudget::default(),
+            },
+        )
+    }
+
+    /// Parses `f` and `g`, checks that `f` does not read `t`, makes the weight's norm and
+    /// certifies the constants for `V` on `{x : V(x) <= radius}`, `t` in `[0, horizon]`, within
+    /// the budget.
+    pub fn with_options<S: AsRef<str>>(
+        f: &[S],
+        g: &[S],
+        options: &FormulaOptions,
+    ) -> Result<Self, FormulaPlantError> {
         let key = CacheKey {
             f: f.iter().map(|s| s.as_ref().to_string()).collect(),
             g: g.iter().map(|s| s.as_ref().to_string()).collect(),
-            radius: radius.to_bits(),
-            horizon: horizon.to_bits(),
+            radius: options.radius.to_bits(),
+            horizon: options.horizon.to_bits(),
+            weight: match &options.weight {
+                Weight::Euclidean => None,
+                Weight::Lyapunov => Some(Vec::new()),
+                Weight::Given(p) => Some(p.iter().map(|v| v.to_bits()).collect()),
+            },
+            boxes: options.budget.boxes,
+            time: effective_time(&options.budget),
         };
         let compiled = match cached(&key) {
             Some(compiled) => compiled,
             None => {
-                let compiled =
-                    Arc::new(Compiled::on_a_deep_stack(&key.f, &key.g, radius, horizon)?);
+                let compiled = Arc::new(Compiled::on_a_deep_stack(&key.f, &key.g, options)?);
                 remember(key, &compiled);
                 compiled
             }
         };
         Ok(Self {
-            radius,
-            horizon,
+            radius: options.radius,
+            horizon: options.horizon,
+            weight: options.weight.clone(),
+            budget: options.budget,
             compiled,
         })
     }
@@ -346,19 +556,62 @@ impl FormulaSpec {
     pub fn system(&self) -> &System {
         &self.compiled.system
     }
+
+    /// The Lyapunov function as the scenario gives it.
+    pub fn weight(&self) -> &Weight {
+        &self.weight
+    }
+
+    /// The budget the certificate was made within.
+    pub fn budget(&self) -> CertifyBudget {
+        self.budget
+    }
+
+    /// `P` of `V = sqrt(x' P x)`, row-major (as given, or as solved), or `None` for `V = ||x||`.
+    pub fn p(&self) -> Option<&[f64]> {
+        self.compiled.norm.as_ref().map(WeightedNorm::weight)
+    }
+
+    /// `S`, row-major, upper triangular, with `P = S'S`: `V(x) = ||S x||` (`None` for `||x||`).
+    pub fn factor(&self) -> Option<&[f64]> {
+        self.compiled.norm.as_ref().map(WeightedNorm::factor)
+    }
+
+    /// `V(x)`: `||S x||`, or `||x||`.
+    pub fn lyapunov(&self, x: &[f64]) -> f64 {
+        match self.factor() {
+            None => x.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            Some(s) => {
+                let n = x.len();
+                (0..n)
+                    .map(|i| (0..n).map(|j| s[i * n + j] * x[j]).sum::<f64>().powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            }
+        }
+    }
 }
 
-/// The certifier's budget: a fixed count of boxes, so that every process of a run computes the
-/// same constants, and a time limit that only a system far larger than the examples reaches.
-fn certify_options(radius: f64, horizon: f64) -> CertifyOptions {
+/// The certifier's options for `options`: its budget's boxes, and its time unless this process
+/// certifies by boxes only ([`certify_by_boxes_only`]).
+fn certify_options(options: &FormulaOptions) -> CertifyOptions {
     CertifyOptions {
-        radius,
-        horizon,
-        max_boxes: 200_000,
-        max_time: Duration::from_secs(20),
+        radius: options.radius,
+        horizon: options.horizon,
+        max_boxes: options.budget.boxes,
+        max_time: effective_time(&options.budget).unwrap_or(NO_TIME_LIMIT),
         ..CertifyOptions::default()
     }
 }
+
+/// The time limit a certification within `budget` runs under in this process, if any.
+fn effective_time(budget: &CertifyBudget) -> Option<Duration> {
+    budget.time.filter(|_| !certifies_by_boxes_only())
+}
+
+/// The time limit of a budget without one: longer than any certification, short enough that the
+/// clock's arithmetic on it cannot overflow.
+const NO_TIME_LIMIT: Duration = Duration::from_secs(1 << 32);
 
 /// A [`FormulaSpec`] as a plant of dimension `N`. The tapes' scratch lives in a `RefCell`, since
 /// [`Plant::flow`] takes `&self` and the evaluator writes its registers.
@@ -366,6 +619,8 @@ fn certify_options(radius: f64, horizon: f64) -> CertifyOptions {
 pub struct FormulaPlant<const N: usize> {
     f: RefCell<Evaluator>,
     g: RefCell<Evaluator>,
+    /// `S` of `V(x) = ||S x||`, `None` for `V = ||x||`.
+    factor: Option<SMatrix<f64, N, N>>,
     constants: PlantConstants,
 }
 
@@ -376,6 +631,7 @@ impl<const N: usize> FormulaPlant<N> {
         Self {
             f: RefCell::new(spec.system().f_evaluator()),
             g: RefCell::new(spec.system().g_evaluator()),
+            factor: spec.factor().map(SMatrix::from_row_slice),
             constants: spec.constants(),
         }
     }
@@ -399,6 +655,13 @@ impl<const N: usize> Plant<N> for FormulaPlant<N> {
             .borrow_mut()
             .eval(t_event, x.as_slice(), u.as_mut_slice());
         u
+    }
+
+    fn lyapunov(&self, x: &State<N>) -> f64 {
+        match &self.factor {
+            None => x.norm(),
+            Some(s) => (s * x).norm(),
+        }
     }
 
     fn constants(&self) -> PlantConstants {

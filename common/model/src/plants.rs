@@ -167,6 +167,15 @@ impl PlantSpec {
         }
     }
 
+    /// The Lyapunov function `V(x)` of the plant: `||x||`, or a formula plant's `||S x||` with
+    /// `P = S'S` (`V = sqrt(x' P x)`), as its [`Plant::lyapunov`] computes it.
+    pub fn lyapunov(&self, x: &[f64]) -> f64 {
+        match self {
+            Self::Formula(f) => f.lyapunov(x),
+            _ => x.iter().map(|v| v * v).sum::<f64>().sqrt(),
+        }
+    }
+
     /// The certified constants (the default set), computed from the plant's definition. A plant
     /// whose constants are not finite (see [`Self::try_constants`]) is refused by scenario
     /// validation; should an unchecked one get here, its constants are NaN, for which no condition

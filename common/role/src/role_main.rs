@@ -69,6 +69,9 @@ where
         Ok(cli) => cli,
         Err(e) => return refuse_flags(role, &e),
     };
+    // Every process of a run certifies a formula plant by boxes alone, so all reach the same
+    // constants (a time budget is refused).
+    etic_model::formula_plant::certify_by_boxes_only();
     let mut ctx = match validate(&cli, role) {
         Ok(run) => match RunContext::of(run) {
             Ok(ctx) => ctx.on_host(cli.host.clone()),

@@ -70,10 +70,15 @@ pub struct PlantTable {
     /// component.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub g: Option<Vec<String>>,
-    /// The Lyapunov function's weight `P` of a formula plant (`V = sqrt(x' P x)`), as rows or
-    /// `"lyapunov"`: read so that it is refused by name, not supported yet.
+    /// The Lyapunov function's weight `P` of a formula plant (`V = sqrt(x' P x)`), as rows
+    /// (`n x n`, symmetric positive definite) or `"lyapunov"` (solved from `J0' P + P J0 = -I`);
+    /// left out, `V = ||x||`.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub p: Option<toml::Value>,
+    /// The certifier's budget of a formula plant: a number of boxes per constant (`500000`), a
+    /// time per constant (`"30s"`) or both (`"500000,30s"`); left out, the default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certify_budget: Option<toml::Value>,
     /// `A` of a linear plant, as rows.
     pub a: Option<Vec<Vec<f64>>>,
     /// `B` of a linear plant, as rows (default zero).

@@ -9,6 +9,7 @@ use crate::scenario_file::LoadedFile;
 use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
 use crate::{State, Tolerances};
 use clap::{Args, ValueEnum};
+use etic_model::formula_plant::{certifies_by_boxes_only, CertifyBudget, FormulaOptions, Weight};
 use etic_model::short_number::{exact, short};
 use etic_model::PlantConstants;
 use std::path::PathBuf;
@@ -102,6 +103,12 @@ pub struct ScenarioArgs {
     /// the threshold line, as e^(-b t), so long runs keep their accuracy as the state decays.
     #[arg(long, allow_hyphen_values = true)]
     pub atol: Option<f64>,
+    /// The budget of the certifier of a formula plant's constants: boxes per constant (500000),
+    /// a time per constant (30s), or both (500000,30s) [default: 200000,20s]. Where it is spent
+    /// the bounds are still sound, only looser; `etic run` takes boxes only (its processes each
+    /// certify, and a clock would stop each at a different box).
+    #[arg(long, value_name = "BOXES|SECONDSs", allow_hyphen_values = true)]
+    pub certify_budget: Option<String>,
 }
 
 /// A scenario with the file it came from, whose `[run]` and `[faults]` tables the run flags and
@@ -198,6 +205,14 @@ pub enum ScenarioError {
     /// The `[plant]` table of the scenario file is wrong.
     #[error("{0}")]
     BadPlant(String),
+    /// `--certify-budget` is refused.
+    #[error("--certify-budget {}: {detail}", excerpt(.text))]
+    CertifyBudget {
+        /// What was typed.
+        text: String,
+        /// What is wrong with it.
+        detail: String,
+    },
     /// A component of `--x0` is not finite.
     #[error("--x0 component {index} must be finite, got {value}")]
     X0NotFinite {
@@ -336,6 +351,9 @@ struct FormulaDraft<'a> {
     f: Vec<String>,
     g: Vec<String>,
     radius: f64,
+    weight: Weight,
+    /// The file's `certify_budget`, as written.
+    budget: Option<String>,
 }
 
 /// The plant of a scenario file's `[plant]` table (the paper's example when there is none).
@@ -348,7 +366,7 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft<'_>, ScenarioError> 
         table: &loaded.spec.plant,
         model: loaded.spec.plant.model.as_deref().unwrap_or("paper"),
     };
-    const FORMULA_KEYS: [&str; 3] = ["f", "g", "p"];
+    const FORMULA_KEYS: [&str; 4] = ["f", "g", "p", "certify_budget"];
     let refuse = |keys: &[&str]| plant.refuse_keys_of_other_models(&[keys, &FORMULA_KEYS].concat());
     let ready = match plant.model {
         "paper" => {
@@ -389,15 +407,66 @@ fn plant_of(file: Option<&LoadedFile>) -> Result<PlantDraft<'_>, ScenarioError> 
     Ok(PlantDraft::Ready(ready))
 }
 
+/// The certify budget `text` (from `--certify-budget`, or the file's key when `flag` is false),
+/// refused with the reason in words.
+fn certify_budget(text: &str) -> Result<CertifyBudget, String> {
+    let budget: CertifyBudget = text.parse().map_err(|e| format!("{e}"))?;
+    let gives_time = text.split(',').any(|part| part.trim().ends_with('s'));
+    if gives_time && certifies_by_boxes_only() {
+        return Err(
+            "a run's processes each certify the plant, and only a budget of boxes brings them \
+             to the same constants (a clock stops each at a different box): give boxes only, \
+             e.g. 500000"
+                .into(),
+        );
+    }
+    Ok(budget)
+}
+
 impl FormulaDraft<'_> {
-    /// Compiles the formulas and certifies the constants for `t` in `[0, horizon]`; a refusal
-    /// is placed at the formula's character in the file (`f[2]` at its line and column).
-    fn certify(self, horizon: f64) -> Result<PlantSpec, ScenarioError> {
+    /// Compiles the formulas and certifies the constants for `t` in `[0, horizon]` within the
+    /// budget (`flagged`, else the file's); a refusal is placed at the formula's character in the
+    /// file (`f[2]` at its line and column), or at `p` or `certify_budget`.
+    fn certify(self, horizon: f64, flagged: Option<&str>) -> Result<PlantSpec, ScenarioError> {
         let loaded = self.loaded;
-        let e = match FormulaSpec::new(&self.f, &self.g, self.radius, horizon) {
+        let budget = match (flagged, &self.budget) {
+            (Some(text), _) => {
+                certify_budget(text).map_err(|detail| ScenarioError::CertifyBudget {
+                    text: text.to_string(),
+                    detail,
+                })?
+            }
+            (None, Some(text)) => certify_budget(text).map_err(|detail| {
+                loaded.error_at_key(
+                    "plant.certify_budget",
+                    format!("certify_budget {}: {detail}", excerpt(text)),
+                )
+            })?,
+            (None, None) => CertifyBudget::default(),
+        };
+        let options = FormulaOptions {
+            radius: self.radius,
+            horizon,
+            weight: self.weight.clone(),
+            budget,
+        };
+        let e = match FormulaSpec::with_options(&self.f, &self.g, &options) {
             Ok(spec) => return Ok(PlantSpec::Formula(spec)),
             Err(e) => e,
         };
+        if let etic_model::formula_plant::FormulaPlantError::Weight(w) = &e {
+            let key = match w {
+                etic_formula::weighted::WeightError::NotSymmetric { i, j, .. } => {
+                    format!("plant.p.{}.{}", j - 1, i - 1)
+                }
+                _ => "plant.p".to_string(),
+            };
+            let at = loaded
+                .offset(&key)
+                .or_else(|| loaded.offset("plant.p"))
+                .unwrap_or(0);
+            return Err(loaded.error_at(at, w.to_string()).into());
+        }
         let offset = match e.place() {
             Some((component, column)) => {
                 let key = match component {
@@ -497,6 +566,7 @@ impl<'a> PlantFile<'a> {
             "f" => t.f.is_some(),
             "g" => t.g.is_some(),
             "p" => t.p.is_some(),
+            "certify_budget" => t.certify_budget.is_some(),
             _ => t.rate.is_some(),
         };
         match keys.iter().find(|k| given(k)) {
@@ -564,16 +634,9 @@ impl<'a> PlantFile<'a> {
     }
 
     /// The keys of a formula plant: `f` and `g` of one dimension `n` in 1..=8, `radius` positive
-    /// or left out (`R = inf`), no `p` (not supported yet).
+    /// or left out (`R = inf`), `p` rows or `"lyapunov"` or left out, `certify_budget`.
     fn formula(&self) -> Result<FormulaDraft<'a>, ScenarioError> {
         let t = self.table;
-        if t.p.is_some() {
-            return Err(self.at_key(
-                "p",
-                "p is not supported yet: a formula plant is certified for V = ||x|| (leave p out)"
-                    .into(),
-            ));
-        }
         let needs = |key: &str, what: &str| {
             self.at_key(
                 "model",
@@ -618,12 +681,99 @@ impl<'a> PlantFile<'a> {
                 ))
             }
         };
+        let budget = match &t.certify_budget {
+            None => None,
+            Some(toml::Value::Integer(boxes)) => Some(boxes.to_string()),
+            Some(toml::Value::String(text)) => Some(text.clone()),
+            Some(other) => {
+                return Err(self.at_key(
+                    "certify_budget",
+                    format!(
+                        "certify_budget must be a number of boxes (500000) or a string \
+                         (\"30s\", \"500000,30s\"), got a {}",
+                        other.type_str()
+                    ),
+                ))
+            }
+        };
         Ok(FormulaDraft {
             loaded: self.loaded,
+            weight: self.weight(f.len())?,
             f,
             g,
             radius,
+            budget,
         })
+    }
+
+    /// The Lyapunov function of a formula plant of dimension `n`: `p` as `n` rows of `n` finite
+    /// numbers, `"lyapunov"`, or left out for `V = ||x||`.
+    fn weight(&self, n: usize) -> Result<Weight, ScenarioError> {
+        let expected = || {
+            format!(
+                "p must be {n} rows of {n} numbers (a symmetric positive definite P for \
+                 V = sqrt(x' P x)) or \"lyapunov\""
+            )
+        };
+        let rows = match &self.table.p {
+            None => return Ok(Weight::Euclidean),
+            Some(toml::Value::String(s)) if s == "lyapunov" => return Ok(Weight::Lyapunov),
+            Some(toml::Value::String(s)) => {
+                return Err(self.at_key("p", format!("{}, got {:?}", expected(), excerpt(s))))
+            }
+            Some(toml::Value::Array(rows)) => rows,
+            Some(other) => {
+                return Err(self.at_key("p", format!("{}, got a {}", expected(), other.type_str())))
+            }
+        };
+        let shape: Vec<String> = rows
+            .iter()
+            .map(|r| {
+                r.as_array()
+                    .map_or("not a row".into(), |r| r.len().to_string())
+            })
+            .collect();
+        if rows.len() != n
+            || rows
+                .iter()
+                .any(|r| r.as_array().is_none_or(|r| r.len() != n))
+        {
+            return Err(self.at_key(
+                "p",
+                format!(
+                    "{}, got {} rows ({})",
+                    expected(),
+                    rows.len(),
+                    if shape.is_empty() {
+                        "none".into()
+                    } else {
+                        format!("of {} entries", shape.join(", "))
+                    }
+                ),
+            ));
+        }
+        let mut flat = Vec::with_capacity(n * n);
+        for (i, row) in rows.iter().enumerate() {
+            for (j, entry) in row.as_array().into_iter().flatten().enumerate() {
+                let value = match entry {
+                    toml::Value::Float(v) => *v,
+                    toml::Value::Integer(v) => *v as f64,
+                    _ => f64::NAN,
+                };
+                if !value.is_finite() {
+                    return Err(self.at_key(
+                        &format!("p.{i}.{j}"),
+                        format!(
+                            "p[{}][{}] must be a finite number, got {entry}",
+                            i + 1,
+                            j + 1
+                        ),
+                    ));
+                }
+                flat.push(value);
+            }
+        }
+        Ok(Weight::Given(flat))
     }
 
     fn linear(&self) -> Result<PlantSpec, ScenarioError> {
@@ -696,6 +846,7 @@ impl ScenarioError {
             Self::UnknownPlant(_) => Some("plant"),
             Self::NoDefaultPeriod { .. } => Some("period"),
             Self::NoPaperConstants { .. } | Self::UnknownConstants(_) => Some("constants"),
+            Self::CertifyBudget { .. } => Some("certify-budget"),
             Self::File(_) => None,
         }
     }
@@ -816,12 +967,21 @@ impl ScenarioArgs {
             }
         }
         let plant = match plant {
+            PlantDraft::Ready(_) if self.certify_budget.is_some() => {
+                let detail = "it applies to a formula plant only (model = \"formula\"): the \
+                              other plants' constants are not found by a search"
+                    .to_string();
+                return Err(ScenarioError::CertifyBudget {
+                    text: self.certify_budget.clone().unwrap_or_default(),
+                    detail,
+                });
+            }
             PlantDraft::Ready(plant) => plant,
             PlantDraft::Formula(draft) => {
                 // The certificate covers t in [0, horizon]: the horizon is checked first.
                 let horizon = positive("horizon", value(&raw.horizon, 10.0))
                     .map_err(|e| placed(e, &raw, Some(draft.loaded)))?;
-                draft.certify(horizon)?
+                draft.certify(horizon, self.certify_budget.as_deref())?
             }
         };
         match check(&raw, plant) {
@@ -947,6 +1107,18 @@ fn check_period(
 /// default.
 fn check_x0(raw: &Raw, plant: &PlantSpec) -> Result<Vec<f64>, ScenarioError> {
     match (&raw.x0, plant) {
+        (Some((text, _)), PlantSpec::Formula(_)) => {
+            let x0 = parse_x0(text, plant.dim(), plant.name())?;
+            // A weighted V can overflow where ||x0|| does not.
+            let v0 = plant.lyapunov(&x0);
+            if !v0.is_finite() {
+                return Err(ScenarioError::X0NormNotFinite {
+                    text: text.clone(),
+                    v0,
+                });
+            }
+            Ok(x0)
+        }
         (Some((text, _)), _) => parse_x0(text, plant.dim(), plant.name()),
         (None, PlantSpec::Paper) => Ok(vec![0.1, 0.2, -0.1]),
         (None, _) => Err(ScenarioError::X0Missing {
@@ -1068,8 +1240,8 @@ impl Scenario {
             tau: self.tau,
             delta: self.delta.unwrap_or(0.0),
             period: self.period.unwrap_or(0.0),
-            // V = ||x|| for every plant etic knows.
-            v0: self.x0.iter().map(|v| v * v).sum::<f64>().sqrt(),
+            // V of the plant: ||x||, or a formula plant's sqrt(x' P x).
+            v0: self.plant.lyapunov(&self.x0),
         }
     }
 }
@@ -1117,6 +1289,25 @@ impl PlantTable {
                 g: Some(spec.g().to_vec()),
                 // Left out, the radius is infinite.
                 radius: Some(spec.radius()).filter(|r| r.is_finite()),
+                // The keyword, not the solved matrix: the file says what P is for, and a file
+                // edited to another f solves for its own P.
+                p: match spec.weight() {
+                    Weight::Euclidean => None,
+                    Weight::Lyapunov => Some(toml::Value::String("lyapunov".into())),
+                    Weight::Given(p) => Some(toml::Value::Array(
+                        p.chunks(spec.dim())
+                            .map(|row| {
+                                toml::Value::Array(
+                                    row.iter().map(|&v| toml::Value::Float(v)).collect(),
+                                )
+                            })
+                            .collect(),
+                    )),
+                },
+                // Left out, the default: specs without a budget read as before.
+                certify_budget: Some(spec.budget())
+                    .filter(|b| *b != CertifyBudget::default())
+                    .map(|b| toml::Value::String(b.to_string())),
                 ..named("formula")
             },
             PlantSpec::Linear(l) => {

@@ -64,9 +64,15 @@ pub struct FormulaCard {
     pub f: Vec<String>,
     /// The impulse `u = g(t, x)`, one formula of `t, x1..xn` per component.
     pub g: Vec<String>,
-    /// `R` of the ball the constants are certified on (`null`: all of `R^n`).
+    /// `R` of the ball the constants are certified on (`null`: all of `R^n`), the ball
+    /// `{x : V(x) <= R}`.
     #[serde(rename = "R")]
     pub radius: f64,
+    /// `P` of the Lyapunov function `V(x) = sqrt(x' P x)` the constants, the ball and the
+    /// trigger's `V` are of, as rows (as given, or as solved for `p = "lyapunov"`); left out for
+    /// `V = ||x||`.
+    #[serde(rename = "P", skip_serializing_if = "Option::is_none")]
+    pub p: Option<Vec<Vec<f64>>>,
 }
 
 /// Everything a process needs to join the run.
@@ -167,6 +173,9 @@ impl WireCard {
                         f: spec.f().to_vec(),
                         g: spec.g().to_vec(),
                         radius: spec.radius(),
+                        p: spec
+                            .p()
+                            .map(|p| p.chunks(spec.dim()).map(<[f64]>::to_vec).collect()),
                     }),
                     _ => None,
                 },

@@ -58,6 +58,8 @@ pub struct RunCommandArgs {
 
 /// Runs `etic run`.
 pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
+    // Before the scenario is certified: the launcher's constants must be its children's.
+    etic_model::formula_plant::certify_by_boxes_only();
     let run = resolve_all(&args.scenario, &args.fault, &args.run, &args.process_faults)?;
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;

@@ -1,12 +1,13 @@
 //! The certificate of a plant's constants, as `etic bounds` reports it: each constant's interval
 //! `[lower, upper]`, its witness, the boxes (or vertices) and the time it took, and which value the
-//! theorem is evaluated with (field names are a stable interface); for a formula plant the branch
-//! and bound's, for the built-in linear family and the paper's example the hull's
-//! ([`etic_model::certified_linear`]).
+//! theorem is evaluated with, the Lyapunov function `V` they are for (with its weight `P` and the
+//! coordinates `z = S x` it is certified in) and the budget (field names are a stable interface);
+//! for a formula plant the branch and bound's, for the built-in linear family and the paper's
+//! example the hull's ([`etic_model::certified_linear`]).
 
 use crate::report::num;
 use etic_formula::certify::{Bound, Certificate};
-use etic_model::formula_plant::{FormulaSpec, MU_FLOOR};
+use etic_model::formula_plant::{certifies_by_boxes_only, FormulaSpec, Weight, MU_FLOOR};
 use etic_model::short_number::short;
 use etic_model::PlantConstants;
 use serde::Serialize;
@@ -25,8 +26,22 @@ pub struct CertificateReport {
     pub radius: f64,
     /// `t` ranges over `[0, horizon]`.
     pub horizon: f64,
-    /// The Lyapunov function the constants are for.
+    /// The Lyapunov function the constants are for: `||x||` or `sqrt(x' P x)`.
     pub lyapunov: &'static str,
+    /// `P` of `V = sqrt(x' P x)`, as rows (`null` for `V = ||x||`).
+    #[serde(rename = "P")]
+    pub p: Option<Vec<Vec<f64>>>,
+    /// `S`, upper triangular with `P = S'S` (the Cholesky factor), as rows: the constants are
+    /// certified for the system in the coordinates `z = S x`, where `V = ||z||` (`null` for
+    /// `V = ||x||`).
+    #[serde(rename = "S")]
+    pub s: Option<Vec<Vec<f64>>>,
+    /// Where `P` came from: `given`, or `lyapunov` (solved from `J0' P + P J0 = -I`); `null`
+    /// for `V = ||x||`.
+    pub p_from: Option<&'static str>,
+    /// The budget the branch and bound had per constant (`null` for the hull's vertices, which
+    /// need none).
+    pub budget: Option<BudgetReport>,
     /// `L1 = sup ||f(x)|| / ||x||`.
     #[serde(rename = "L1")]
     pub l1: ConstantReport,
@@ -35,6 +50,17 @@ pub struct CertificateReport {
     /// `L2 = sup ||x + g(t, x)|| / ||x||`.
     #[serde(rename = "L2")]
     pub l2: ConstantReport,
+}
+
+/// The certifier's budget per constant.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BudgetReport {
+    /// Boxes per constant.
+    pub boxes: usize,
+    /// Seconds per constant (`null`: boxes only, as in every process of `etic run`).
+    pub seconds: Option<f64>,
+    /// Whether a constant stopped at the budget before its target gap.
+    pub spent: bool,
 }
 
 /// One certified constant.
@@ -81,14 +107,37 @@ impl ConstantReport {
 impl CertificateReport {
     /// The report of `spec`'s certificate.
     pub fn of(spec: &FormulaSpec) -> Self {
-        Self::of_certificate(
+        let c = spec.certificate();
+        let n = spec.dim();
+        let rows = |m: &[f64]| m.chunks(n).map(<[f64]>::to_vec).collect::<Vec<_>>();
+        let budget = spec.budget();
+        let mut report = Self::of_certificate(
             "branch and bound",
-            spec.certificate(),
+            c,
             spec.constants(),
             true,
             spec.radius(),
             spec.horizon(),
-        )
+        );
+        if spec.p().is_some() {
+            report.lyapunov = "sqrt(x' P x)";
+        }
+        report.p = spec.p().map(rows);
+        report.s = spec.factor().map(rows);
+        report.p_from = match spec.weight() {
+            Weight::Euclidean => None,
+            Weight::Given(_) => Some("given"),
+            Weight::Lyapunov => Some("lyapunov"),
+        };
+        report.budget = Some(BudgetReport {
+            boxes: budget.boxes,
+            seconds: budget
+                .time
+                .filter(|_| !certifies_by_boxes_only())
+                .map(|t| t.as_secs_f64()),
+            spent: [&c.l1, &c.mu, &c.l2].iter().any(|b| !b.converged),
+        });
+        report
     }
 
     /// The report of the hull's certificate of a built-in linear plant; `used` are the constants
@@ -123,6 +172,10 @@ impl CertificateReport {
             radius,
             horizon,
             lyapunov: "||x||",
+            p: None,
+            s: None,
+            p_from: None,
+            budget: None,
             l1: ConstantReport::of(&c.l1, used.l1),
             mu: ConstantReport::of(&c.mu, used.mu),
             l2: ConstantReport::of(&c.l2, used.l2),
@@ -148,6 +201,24 @@ impl CertificateReport {
                 "  certified for V = {} on R^n by {matrices}, t in [0, {}] ({used}):",
                 self.lyapunov,
                 short(self.horizon)
+            );
+        } else if let (Some(p), Some(s)) = (&self.p, &self.s) {
+            let _ = writeln!(
+                out,
+                "  certified for V = sqrt(x' P x) in the coordinates z = S x, where V = ||z||, on \
+                 B(R) = {{x : V(x) <= R}}, R = {}, t in [0, {}] ({used}):",
+                short(self.radius),
+                short(self.horizon)
+            );
+            let from = match self.p_from {
+                Some("lyapunov") => " (solved from J0' P + P J0 = -I)",
+                _ => "",
+            };
+            let _ = writeln!(out, "    P = {}{from}", matrix_text(p));
+            let _ = writeln!(
+                out,
+                "    S = {} (P = S'S, S upper triangular: the Cholesky factor)",
+                matrix_text(s)
             );
         } else {
             let _ = writeln!(
@@ -176,6 +247,17 @@ impl CertificateReport {
                 if c.converged { "" } else { ", budget spent" }
             );
         }
+        if let Some(budget) = self.budget.as_ref().filter(|b| b.spent) {
+            let time = budget
+                .seconds
+                .map_or(String::new(), |s| format!(" and {} s", short(s)));
+            let _ = writeln!(
+                out,
+                "    budget spent: {} boxes{time} per constant (--certify-budget); the bounds \
+                 hold, only looser",
+                budget.boxes
+            );
+        }
         if self.used_by_theorems && self.mu.used != self.mu.upper {
             let _ = writeln!(
                 out,
@@ -185,4 +267,16 @@ impl CertificateReport {
         }
         out
     }
+}
+
+/// `[[a, b], [c, d]]`, each entry to 6 significant digits.
+fn matrix_text(rows: &[Vec<f64>]) -> String {
+    let rows: Vec<String> = rows
+        .iter()
+        .map(|r| {
+            let cells: Vec<String> = r.iter().map(|&v| num(v, 6)).collect();
+            format!("[{}]", cells.join(", "))
+        })
+        .collect();
+    format!("[{}]", rows.join(", "))
 }
