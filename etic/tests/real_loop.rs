@@ -1230,6 +1230,57 @@ fn the_built_in_example_holds_the_guarantee_past_the_papers_tau_max() {
     assert_eq!(v["admissible"], false, "{v}");
 }
 
+// Every process of a run certifies the formula plant itself: with a budget of boxes small enough
+// to stop Lorenz's branch and bound early, the launcher, the plant, the trigger and the actuator
+// all report the same constants, spent on the same boxes. (Each process's report reaches the
+// launcher as JSON text, read back without float round-tripping: equal to a few ulps.)
+#[test]
+fn a_certify_budget_reaches_every_process_of_a_run() {
+    let id = unique_id("budget");
+    let file = format!("{}/../examples/lorenz.toml", env!("CARGO_MANIFEST_DIR"));
+    let child = etic_run(&[
+        "--scenario",
+        &file,
+        "--certify-budget",
+        "300",
+        "--speed",
+        "10",
+        "--horizon",
+        "1",
+        "--json",
+        "--run-id",
+        &id,
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let r = json(&out);
+    // The subject is the constants, not the verdict (tau_max falls with the budget).
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
+    let b = &r["bounds"];
+    let processes = r["processes"].as_array().unwrap();
+    assert_eq!(processes.len(), 3, "{processes:?}");
+    let close = |a: &serde_json::Value, b: &serde_json::Value| {
+        let (a, b) = (a.as_f64().unwrap(), b.as_f64().unwrap());
+        (a - b).abs() <= 4.0 * f64::EPSILON * a.abs()
+    };
+    let mut boxes = Vec::new();
+    for p in processes {
+        let c = &p["certified"];
+        for constant in ["L1", "mu", "L2"] {
+            assert!(
+                close(&c[constant], &b[constant]),
+                "{}: {c} against {b}",
+                p["name"]
+            );
+        }
+        boxes.push(c["boxes"].clone());
+    }
+    assert!(boxes.windows(2).all(|w| w[0] == w[1]), "{boxes:?}");
+    assert!(boxes[0][0].as_u64().unwrap() <= 301, "{boxes:?}");
+    // A smaller budget than the default's: a looser L1 than the default certifies (32.07).
+    assert!(b["L1"].as_f64().unwrap() > 33.0, "{b}");
+    assert!(shm_leftovers(&id).is_empty());
+}
+
 // --plot-dir on the real loop: the real-delay histogram and the per-hop latency figure, each as
 // SVG and PNG, and nothing left in shared memory.
 #[test]

@@ -117,7 +117,8 @@ impl std::str::FromStr for CertifyBudget {
 
     /// `500000` (boxes, the default time), `30s` (time, the default boxes), or `500000,30s`.
     fn from_str(text: &str) -> Result<Self, Self::Err> {
-        let syntax = || CertifyBudgetError::Syntax(text.to_string());
+        // Quoted back in an error, so a long hostile value is cut.
+        let syntax = || CertifyBudgetError::Syntax(text.chars().take(40).collect());
         let parts: Vec<&str> = text.split(',').map(str::trim).collect();
         if parts.len() > 2 || parts.iter().any(|p| p.is_empty()) {
             return Err(syntax());
@@ -153,14 +154,21 @@ impl std::str::FromStr for CertifyBudget {
     }
 }
 
-/// `500000,30s` (the syntax it reads from).
+/// In the syntax it reads from, the parts that differ from the default: `500000`, `30s` or
+/// `500000,30s` (the default itself as its boxes). A budget without a time (made in code) is
+/// written as its boxes, which read back with the default time.
 impl std::fmt::Display for CertifyBudget {
     fn fmt(&self, out: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        write!(out, "{}", self.boxes)?;
-        if let Some(time) = self.time {
-            write!(out, ",{}s", time.as_secs_f64())?;
+        let time = self
+            .time
+            .filter(|&t| Some(t) != DEFAULT_CERTIFY_BUDGET.time);
+        match time {
+            Some(time) if self.boxes == DEFAULT_CERTIFY_BUDGET.boxes => {
+                write!(out, "{}s", time.as_secs_f64())
+            }
+            Some(time) => write!(out, "{},{}s", self.boxes, time.as_secs_f64()),
+            None => write!(out, "{}", self.boxes),
         }
-        Ok(())
     }
 }
 
@@ -681,6 +689,78 @@ mod tests {
         assert!(!Arc::ptr_eq(&a.compiled, &other.compiled));
         assert_eq!(a, b);
         assert_ne!(a, other);
+    }
+
+    #[test]
+    fn a_budget_reads_boxes_time_or_both_and_writes_back_what_differs_from_the_default() {
+        let read = |text: &str| text.parse::<CertifyBudget>();
+        let secs = |s: u64| Some(Duration::from_secs(s));
+        assert_eq!(
+            read("500000").unwrap(),
+            CertifyBudget {
+                boxes: 500_000,
+                time: secs(20)
+            }
+        );
+        assert_eq!(
+            read("30s").unwrap(),
+            CertifyBudget {
+                boxes: 200_000,
+                time: secs(30)
+            }
+        );
+        assert_eq!(
+            read("1_000, 2.5s").unwrap().time,
+            Some(Duration::from_millis(2500))
+        );
+        assert_eq!(read("30s,1000").unwrap().boxes, 1000);
+        for text in ["500000", "30s", "1000,2.5s", "200000"] {
+            let budget = read(text).unwrap();
+            assert_eq!(read(&budget.to_string()).unwrap(), budget, "{text}");
+        }
+        assert_eq!(read("1000,20s").unwrap().to_string(), "1000");
+        for bad in [
+            "", "0", "-5", "5x", "1,2", "1s,2s", "s", "-1s", "1e3", "10000001", "3601s", "0s",
+        ] {
+            assert!(read(bad).is_err(), "{bad:?}");
+        }
+    }
+
+    #[test]
+    fn a_weighted_plants_v_is_the_norm_of_s_x_and_its_key_tells_weights_apart() {
+        let f = ["x2", "-4*x1 - x2"];
+        let g = ["-0.5*x1", "-0.5*x2"];
+        let options = |weight| FormulaOptions {
+            radius: f64::INFINITY,
+            horizon: 1.0,
+            weight,
+            budget: CertifyBudget::default(),
+        };
+        let given =
+            FormulaSpec::with_options(&f, &g, &options(Weight::Given(vec![4.0, 1.0, 1.0, 1.0])))
+                .unwrap();
+        // P = S'S with S = [[2, 0.5], [0, sqrt(0.75)]].
+        let s = given.factor().unwrap();
+        assert!((s[0] - 2.0).abs() < 1e-15 && (s[1] - 0.5).abs() < 1e-15 && s[2] == 0.0);
+        let x = State::<2>::new(0.3, -0.7);
+        let quadratic: f64 = 4.0 * 0.09 + 2.0 * 0.3 * -0.7 + 0.49;
+        let plant = FormulaPlant::<2>::new(&given);
+        assert!((plant.lyapunov(&x) - quadratic.sqrt()).abs() < 1e-15);
+        assert_eq!(given.lyapunov(x.as_slice()), plant.lyapunov(&x));
+        let solved = FormulaSpec::with_options(&f, &g, &options(Weight::Lyapunov)).unwrap();
+        let euclidean = FormulaSpec::new(&f, &g, f64::INFINITY, 1.0).unwrap();
+        assert!(!Arc::ptr_eq(&solved.compiled, &euclidean.compiled));
+        assert!(!Arc::ptr_eq(&solved.compiled, &given.compiled));
+        assert_ne!(solved, euclidean);
+        assert_eq!(FormulaPlant::<2>::new(&euclidean).lyapunov(&x), x.norm());
+        let p = solved.p().unwrap();
+        assert_eq!(p[1], p[2]);
+        let e =
+            FormulaSpec::with_options(&["x2", "x1"], &g, &options(Weight::Lyapunov)).unwrap_err();
+        assert!(
+            matches!(e, FormulaPlantError::Weight(WeightError::NotHurwitz(_))),
+            "{e}"
+        );
     }
 
     #[test]

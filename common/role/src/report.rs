@@ -48,6 +48,41 @@ pub struct ProcessReport<P> {
     /// `normal nice -10`); absent from a plant of the user's own.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub scheduling: Option<String>,
+    /// For a plant written as formulas: the constants this process's own certification gave
+    /// (every process of a run certifies the run's formulas, by the same budget of boxes).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub certified: Option<CertifiedConstants>,
+}
+
+/// The constants of a formula plant's certificate, as one process computed them.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CertifiedConstants {
+    /// `L1` the theorem is evaluated with.
+    #[serde(rename = "L1")]
+    pub l1: f64,
+    /// `mu` the theorem is evaluated with.
+    pub mu: f64,
+    /// `L2` the theorem is evaluated with.
+    #[serde(rename = "L2")]
+    pub l2: f64,
+    /// Boxes the branch and bound evaluated for `L1`, `mu`, `L2`.
+    pub boxes: [usize; 3],
+}
+
+impl CertifiedConstants {
+    /// Those of `plant`, if it is written as formulas.
+    pub fn of(plant: &etic_model::plants::PlantSpec) -> Option<Self> {
+        let etic_model::plants::PlantSpec::Formula(spec) = plant else {
+            return None;
+        };
+        let (used, c) = (spec.constants(), spec.certificate());
+        Some(Self {
+            l1: used.l1,
+            mu: used.mu,
+            l2: used.l2,
+            boxes: [c.l1.boxes, c.mu.boxes, c.l2.boxes],
+        })
+    }
 }
 
 /// A role's histograms while it runs: name, histogram, and the divisor for `.hgrm` text (1000 for
@@ -66,6 +101,7 @@ impl<P> ProcessReport<P> {
             faults: Vec::new(),
             stop_signal: None,
             scheduling: None,
+            certified: None,
         }
     }
 

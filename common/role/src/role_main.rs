@@ -117,6 +117,7 @@ where
     let scheduling = clock::scheduling_of_this_thread();
     let (mut report, histograms, error) = body(&ctx);
     report.scheduling = Some(scheduling);
+    report.certified = crate::report::CertifiedConstants::of(&ctx.scenario.plant);
     let recorded = recording.as_mut().map(etic_record::Recording::stop);
     report.stop_signal = signals::stop_signal();
     // The last process of a run to leave takes the run's domain segment with it.

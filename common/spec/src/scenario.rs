@@ -206,7 +206,7 @@ pub enum ScenarioError {
     #[error("{0}")]
     BadPlant(String),
     /// `--certify-budget` is refused.
-    #[error("--certify-budget {}: {detail}", excerpt(.text))]
+    #[error("--certify-budget: {detail}")]
     CertifyBudget {
         /// What was typed.
         text: String,
@@ -413,12 +413,12 @@ fn certify_budget(text: &str) -> Result<CertifyBudget, String> {
     let budget: CertifyBudget = text.parse().map_err(|e| format!("{e}"))?;
     let gives_time = text.split(',').any(|part| part.trim().ends_with('s'));
     if gives_time && certifies_by_boxes_only() {
-        return Err(
-            "a run's processes each certify the plant, and only a budget of boxes brings them \
-             to the same constants (a clock stops each at a different box): give boxes only, \
-             e.g. 500000"
-                .into(),
-        );
+        return Err(format!(
+            "{:?}: a time budget does not apply to a run: its processes each certify the plant, \
+             and only a budget of boxes brings them to the same constants (a clock stops each at \
+             a different box); give boxes only, e.g. 500000",
+            excerpt(text)
+        ));
     }
     Ok(budget)
 }
@@ -437,10 +437,7 @@ impl FormulaDraft<'_> {
                 })?
             }
             (None, Some(text)) => certify_budget(text).map_err(|detail| {
-                loaded.error_at_key(
-                    "plant.certify_budget",
-                    format!("certify_budget {}: {detail}", excerpt(text)),
-                )
+                loaded.error_at_key("plant.certify_budget", format!("certify_budget: {detail}"))
             })?,
             (None, None) => CertifyBudget::default(),
         };
@@ -1689,7 +1686,7 @@ mod tests {
             ),
             (
                 "f = [\"x2\", \"-x1\"]\ng = [\"-x1\", \"-x2\"]\np = \"lyapunov\"\n",
-                ":5:5: p is not supported yet",
+                ":5:5: the linearisation J0 = J_f(0, 0) has an eigenvalue with real part 0 >= 0",
             ),
             (
                 "f = [\"x2\", \"-x1\"]\ng = [\"-x1\", \"-x2\"]\nradius = -1\n",

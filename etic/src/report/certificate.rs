@@ -280,3 +280,52 @@ fn matrix_text(rows: &[Vec<f64>]) -> String {
         .collect();
     format!("[{}]", rows.join(", "))
 }
+
+/// The Lyapunov function of a plant whose `V` is a weighted norm, as `simulate` and `run`
+/// report it (left out of their reports for `V = ||x||`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct WeightReport {
+    /// `sqrt(x' P x)`.
+    #[serde(rename = "V")]
+    pub v: &'static str,
+    /// `P`, as rows.
+    #[serde(rename = "P")]
+    pub p: Vec<Vec<f64>>,
+    /// `S` with `P = S'S` (upper triangular, the Cholesky factor): `V(x) = ||S x||`, and the
+    /// constants are certified in the coordinates `z = S x`.
+    #[serde(rename = "S")]
+    pub s: Vec<Vec<f64>>,
+    /// `given`, or `lyapunov` (solved from `J0' P + P J0 = -I`).
+    pub p_from: &'static str,
+}
+
+impl WeightReport {
+    /// The weighted `V` of `plant`, if it has one.
+    pub fn of(plant: &etic_model::plants::PlantSpec) -> Option<Self> {
+        let etic_model::plants::PlantSpec::Formula(spec) = plant else {
+            return None;
+        };
+        let c = CertificateReport::of(spec);
+        Some(Self {
+            v: c.lyapunov,
+            p: c.p?,
+            s: c.s?,
+            p_from: c.p_from?,
+        })
+    }
+
+    /// One line for a report: `V = sqrt(x' P x), P = [..] (...): certified in z = S x`.
+    pub fn line(&self) -> String {
+        let from = if self.p_from == "lyapunov" {
+            " solved from J0' P + P J0 = -I"
+        } else {
+            ""
+        };
+        format!(
+            "  V = sqrt(x' P x), P = {}{from}: the constants are certified in the coordinates \
+             z = S x, S = {} (P = S'S)",
+            matrix_text(&self.p),
+            matrix_text(&self.s)
+        )
+    }
+}

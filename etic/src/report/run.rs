@@ -156,6 +156,10 @@ pub struct ProcessEntry {
     /// Bytes of its stdout and stderr the launcher dropped: it keeps the end of each stream and
     /// the report, so that a process writing without end costs no memory.
     pub output_dropped: crate::launch::OutputDropped,
+    /// For a plant written as formulas: the constants the process's own certification gave
+    /// (`null` for other plants, and for a process that reported none).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub certified: Option<etic_role::report::CertifiedConstants>,
 }
 
 /// The process faults of the run and what the launcher did about each.
@@ -291,6 +295,10 @@ pub struct RunReport {
     pub params: RunParams,
     /// The theorem's constants and conditions for the nominal parameters.
     pub bounds: Analysis,
+    /// The Lyapunov function `V = sqrt(x' P x)` of a formula plant with a weight (left out for
+    /// `V = ||x||`): every `V` of the report, the trigger's, is it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lyapunov: Option<crate::report::certificate::WeightReport>,
     /// Every event.
     pub events: Vec<RunEvent>,
     /// Every event accounted for: on time, late or lost.
@@ -633,6 +641,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         },
         comparison: time_triggered_comparison(s, &analysis, impulses),
         bounds: analysis,
+        lyapunov: crate::report::certificate::WeightReport::of(&s.plant),
         min_inter_event: min_inter_event(&events),
         events,
         accounting,
@@ -1131,6 +1140,7 @@ fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
             killed_by_fault: c.killed_by_fault,
             scheduling: c.report.as_ref().and_then(|r| r.scheduling.clone()),
             output_dropped: c.output_dropped,
+            certified: c.report.as_ref().and_then(|r| r.certified.clone()),
         })
         .collect()
 }
@@ -1191,6 +1201,9 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         ctx.settings.speed,
         ctx.settings.wait.as_str()
     );
+    if let Some(w) = &r.lyapunov {
+        let _ = writeln!(out, "{}", w.line());
+    }
     write_processes(&mut out, r);
     if let Some(command) = &r.plant_command {
         let _ = writeln!(

@@ -4,7 +4,7 @@
 use crate::closed_loop::simulate::{
     run_loop, EnvelopePeak, EventRecord, LoopConfig, LoopOutcome, StopReason,
 };
-use crate::report::certificate::CertificateReport;
+use crate::report::certificate::{CertificateReport, WeightReport};
 use etic_model::certified_linear;
 use etic_model::decay::{DecayRate, DecayVerdict};
 use etic_model::plants::{ConstantSet, LinearSpec, PlantSpec};
@@ -214,6 +214,10 @@ pub struct SimulationReport {
     pub params: Params,
     /// Constants and conditions.
     pub bounds: Analysis,
+    /// The Lyapunov function `V = sqrt(x' P x)` of a formula plant with a weight (left out for
+    /// `V = ||x||`): every `V` of the report is it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lyapunov: Option<WeightReport>,
     /// Every event.
     pub events: Vec<EventRecord>,
     /// Impulses applied.
@@ -442,6 +446,7 @@ pub fn simulate_scheduled(
         trigger: s.trigger.as_str(),
         plant: s.plant.name(),
         params: Params::of(s),
+        lyapunov: WeightReport::of(&s.plant),
         bounds: analysis,
         events: outcome.events.clone(),
         impulses: outcome.impulses,
@@ -607,6 +612,9 @@ pub fn simulation_text(s: &Scenario, r: &SimulationReport) -> String {
     let v = &r.verdict;
     let mut out = String::new();
     let _ = writeln!(out, "etic simulate: {}", Params::of(s).summary());
+    if let Some(w) = &r.lyapunov {
+        let _ = writeln!(out, "{}", w.line());
+    }
     let _ = writeln!(
         out,
         "  {}: rho = {}, Gamma = {}, tau_max = {}: {}",

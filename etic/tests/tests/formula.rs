@@ -143,7 +143,7 @@ fn scenario_show_writes_a_formula_plant_back_as_a_file_that_runs_the_same() {
 
 #[test]
 fn every_formula_example_certifies_and_holds_its_guarantee() {
-    for name in ["paper-formula", "lorenz", "chua", "pendulum"] {
+    for name in ["paper-formula", "lorenz", "chua", "pendulum", "oscillator"] {
         let file = example(&format!("{name}.toml"));
         let bounds = json_of(&etic(&["bounds", "--scenario", &file, "--json"]));
         let tau_max = bounds["bounds"]["tau_max"].as_f64().unwrap();
@@ -221,8 +221,52 @@ fn a_bad_formula_plant_is_refused_in_one_line_at_its_place() {
             ":3:14: f[2]: `x3` is not a variable",
         ),
         (
-            plant(r#"["x2", "-x1"]"#, ok_g, "p = [[1.0, 0.0], [0.0, 1.0]]\n"),
-            ":5:5: p is not supported yet",
+            plant(r#"["x2", "-x1"]"#, ok_g, "p = [[1.0, 0.5], [0.0, 1.0]]\n"),
+            ":5:19: p is not symmetric: p[1][2] = 0.5 but p[2][1] = 0",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, ok_g, "p = [[1.0, 2.0], [2.0, 1.0]]\n"),
+            ":5:5: p is not positive definite",
+        ),
+        (
+            plant(
+                r#"["x2", "-x1"]"#,
+                ok_g,
+                "p = [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]\n",
+            ),
+            ":5:5: p must be 2 rows of 2 numbers",
+        ),
+        (
+            plant(
+                r#"["x2", "-x1"]"#,
+                ok_g,
+                "p = [[1.0, 0.0], [0.0, \"one\"]]\n",
+            ),
+            ":5:24: p[2][2] must be a finite number, got \"one\"",
+        ),
+        (
+            plant(r#"["x2", "-x1"]"#, ok_g, "p = \"lyapunov\"\n"),
+            ":5:5: the linearisation J0 = J_f(0, 0) has an eigenvalue with real part 0 >= 0",
+        ),
+        (
+            plant(r#"["x2", "-x1 - x2"]"#, ok_g, "p = \"cholesky\"\n"),
+            ":5:5: p must be 2 rows of 2 numbers",
+        ),
+        (
+            plant(r#"["x2", "-x1 - x2"]"#, ok_g, "certify_budget = 0\n"),
+            ":5:18: certify_budget: 0 boxes: expected 1 to 10000000 boxes",
+        ),
+        (
+            plant(
+                r#"["x2", "-x1 - x2"]"#,
+                ok_g,
+                "certify_budget = \"30 minutes\"\n",
+            ),
+            ":5:18: certify_budget: \"30 minutes\": expected a number of boxes",
+        ),
+        (
+            plant(r#"["x2", "-x1 - x2"]"#, ok_g, "certify_budget = 2.5\n"),
+            ":5:18: certify_budget must be a number of boxes (500000) or a string",
         ),
         (
             plant(r#"["x2", "-x1"]"#, ok_g, "radius = 0\n"),
@@ -381,5 +425,345 @@ fn the_wire_card_carries_a_formula_plants_system() {
     assert_eq!(plant["formulas"]["f"][1], "x1*(28 - x3) - x2");
     assert_eq!(plant["formulas"]["g"][0], "-(0.9 + 0.05*sin(t))*x1");
     assert_eq!(plant["formulas"]["R"], 10.0);
+    assert!(plant["formulas"].get("P").is_none(), "V = ||x|| has no P");
     assert!(card(&[]).get("formulas").is_none());
+    // A weighted V: the card carries P, solved, so that a plant of one's own sees the same V.
+    let weighted = card(&["--scenario", &example("oscillator.toml")]);
+    let p = &weighted["formulas"]["P"];
+    assert_eq!(p.as_array().map(Vec::len), Some(2), "{weighted}");
+    assert_eq!(p[0][1], p[1][0]);
+    assert!(p[0][0].as_f64().unwrap() > 8.0, "{p}");
+}
+
+/// `V(x) = ||S x||` for `S` row-major.
+fn weighted_norm(s: &[f64], x: &[f64]) -> f64 {
+    let n = x.len();
+    (0..n)
+        .map(|i| (0..n).map(|j| s[i * n + j] * x[j]).sum::<f64>().powi(2))
+        .sum::<f64>()
+        .sqrt()
+}
+
+// The oscillator of examples/oscillator.toml: in V = ||x|| its skewed Jacobian gives L1 = 25.3
+// and tau_max = 0.0241; in the Lyapunov equation's P norm L1 = 5.74 and tau_max = 0.0944, and a
+// P given by hand (the solved one, rounded) certifies as much. The report says which V, with P
+// and S.
+#[test]
+fn a_weight_solved_or_given_certifies_the_oscillator_a_larger_tau_max() {
+    let dir = scratch_dir("formula-weight");
+    let oscillator = example("oscillator.toml");
+    let text = std::fs::read_to_string(&oscillator).unwrap();
+    let bounds = |path: &std::path::Path| {
+        json_of(&etic(&[
+            "bounds",
+            "--scenario",
+            path.to_str().unwrap(),
+            "--json",
+        ]))
+    };
+    let solved = bounds(std::path::Path::new(&oscillator));
+    let c = &solved["certificate"];
+    assert_eq!(c["lyapunov"], "sqrt(x' P x)");
+    assert_eq!(c["p_from"], "lyapunov");
+    assert_eq!(c["P"].as_array().unwrap().len(), 2);
+    assert!(
+        c["S"][1][0].as_f64() == Some(0.0),
+        "S is upper triangular: {c}"
+    );
+    let tau_max = |r: &Value| r["bounds"]["tau_max"].as_f64().unwrap();
+    assert!(tau_max(&solved) > 0.09, "{}", solved["bounds"]);
+    assert!(c["L1"]["upper"].as_f64().unwrap() < 6.0, "{c}");
+    assert!(
+        c["mu"]["upper"].as_f64().unwrap() < 0.0,
+        "the P log norm is negative: {c}"
+    );
+    let euclidean_path = dir.join("euclid.toml");
+    std::fs::write(&euclidean_path, text.replace("p = \"lyapunov\"\n", "")).unwrap();
+    let euclidean = bounds(&euclidean_path);
+    assert!(tau_max(&euclidean) < 0.025, "{}", euclidean["bounds"]);
+    assert!(euclidean["certificate"]["mu"]["upper"].as_f64().unwrap() > 10.0);
+    assert!(euclidean["certificate"]["P"].is_null());
+    let given_path = dir.join("given.toml");
+    std::fs::write(
+        &given_path,
+        text.replace("p = \"lyapunov\"", "p = [[8.7, 0.02], [0.02, 0.35]]"),
+    )
+    .unwrap();
+    let given = bounds(&given_path);
+    assert_eq!(given["certificate"]["p_from"], "given");
+    assert_eq!(given["certificate"]["P"][1][1], 0.35);
+    assert!(tau_max(&given) > 0.09, "{}", given["bounds"]);
+    let human = String::from_utf8(etic(&["bounds", "--scenario", &oscillator]).stdout).unwrap();
+    assert!(
+        human.contains("certified for V = sqrt(x' P x) in the coordinates z = S x")
+            && human.contains("(solved from J0' P + P J0 = -I)"),
+        "{human}"
+    );
+    // Written back with the keyword, and the file that reads back runs the same.
+    let shown =
+        String::from_utf8(etic(&["scenario", "show", "--scenario", &oscillator]).stdout).unwrap();
+    assert!(shown.contains("p = \"lyapunov\""), "{shown}");
+    let shown_given = etic(&[
+        "scenario",
+        "show",
+        "--scenario",
+        given_path.to_str().unwrap(),
+    ]);
+    let shown_given = String::from_utf8(shown_given.stdout).unwrap();
+    assert!(
+        shown_given.contains("p = [[8.7, 0.02], [0.02, 0.35]]"),
+        "{shown_given}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// Soundness in the P norm: at 1000 random points of the ball per system (and times of its
+// horizon) the sampled ||S f(x)|| / ||S x||, <S x, S f(x)> / ||S x||^2 and ||S (x + g)|| / ||S x||
+// never exceed the certified L1, mu (its upper bound, before the floor) and L2.
+#[test]
+fn no_sampled_point_exceeds_the_constants_certified_in_a_p_norm() {
+    use etic_model::plants::PlantSpec;
+    let dir = scratch_dir("formula-p-sound");
+    let pendulum = std::fs::read_to_string(example("pendulum.toml")).unwrap();
+    let weighted_pendulum = dir.join("pendulum-p.toml");
+    std::fs::write(
+        &weighted_pendulum,
+        pendulum.replace("g = [", "p = \"lyapunov\"\ng = ["),
+    )
+    .unwrap();
+    let lorenz = std::fs::read_to_string(example("lorenz.toml")).unwrap();
+    let weighted_lorenz = dir.join("lorenz-p.toml");
+    std::fs::write(
+        &weighted_lorenz,
+        lorenz.replace(
+            "g = [",
+            "p = [[2.0, 0.5, 0.0], [0.5, 1.0, 0.0], [0.0, 0.0, 1.5]]\ng = [",
+        ),
+    )
+    .unwrap();
+    let mut seed = 0x2545_f491_4f6c_dd1du64;
+    let mut unit = move || {
+        seed ^= seed << 13;
+        seed ^= seed >> 7;
+        seed ^= seed << 17;
+        (seed >> 11) as f64 / (1u64 << 53) as f64
+    };
+    for file in [
+        example("oscillator.toml"),
+        weighted_pendulum.display().to_string(),
+        weighted_lorenz.display().to_string(),
+    ] {
+        let scenario = etic_spec::scenario::ScenarioArgs {
+            scenario: Some(file.clone().into()),
+            ..Default::default()
+        }
+        .validate()
+        .unwrap();
+        let PlantSpec::Formula(spec) = &scenario.plant else {
+            panic!("{file}: {:?}", scenario.plant)
+        };
+        let s = spec.factor().expect("a weighted V").to_vec();
+        let c = spec.constants();
+        let mu_upper = spec.certificate().mu.upper;
+        let n = spec.dim();
+        let (mut f, mut g) = (spec.system().f_evaluator(), spec.system().g_evaluator());
+        let (mut fx, mut gx) = (vec![0.0; n], vec![0.0; n]);
+        let sv = |v: &[f64]| -> Vec<f64> {
+            (0..n)
+                .map(|i| (0..n).map(|j| s[i * n + j] * v[j]).sum())
+                .collect()
+        };
+        for _ in 0..1000 {
+            // A direction, scaled to a V spread over many scales inside {x : V(x) <= R}.
+            let mut x: Vec<f64> = (0..n).map(|_| unit() * 2.0 - 1.0).collect();
+            let v = weighted_norm(&s, &x);
+            let r = c.radius.min(100.0) * 10f64.powf(-4.0 * unit());
+            x.iter_mut().for_each(|a| *a *= r / v);
+            let t = unit() * scenario.horizon;
+            f.eval(t, &x, &mut fx);
+            g.eval(t, &x, &mut gx);
+            let vx = weighted_norm(&s, &x);
+            assert!(vx <= c.radius * (1.0 + 1e-12));
+            let jump: Vec<f64> = x.iter().zip(&gx).map(|(a, b)| a + b).collect();
+            let inner: f64 = sv(&x).iter().zip(sv(&fx)).map(|(a, b)| a * b).sum();
+            let slack = 1.0 + 1e-12;
+            assert!(
+                weighted_norm(&s, &fx) / vx <= c.l1 * slack,
+                "{file} L1 at {x:?}"
+            );
+            assert!(
+                inner / (vx * vx) <= mu_upper + 1e-12 * mu_upper.abs().max(1.0),
+                "{file} mu at {x:?}: {} > {mu_upper}",
+                inner / (vx * vx)
+            );
+            assert!(
+                weighted_norm(&s, &jump) / vx <= c.l2 * slack,
+                "{file} L2 at {x:?}, t = {t}"
+            );
+        }
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// The trigger's V is the plant's: in simulate's trajectory V at t = 0 is sqrt(x0' P x0), not
+// ||x0||, every ETM1 event is where that V crosses the line, and the report names V with P.
+#[test]
+fn the_loops_v_is_sqrt_x_p_x() {
+    let dir = scratch_dir("formula-v");
+    let csv = dir.join("trajectory.csv");
+    let out = etic(&[
+        "simulate",
+        "--scenario",
+        &example("oscillator.toml"),
+        "--csv",
+        csv.to_str().unwrap(),
+        "--json",
+    ]);
+    assert_eq!(out.status.code(), Some(0));
+    let r = json_of(&out);
+    let w = &r["lyapunov"];
+    assert_eq!(w["V"], "sqrt(x' P x)");
+    let p: Vec<f64> = w["P"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .flat_map(|row| row.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+        .collect();
+    let x0 = [0.2, 0.4];
+    let quadratic = x0[0] * (p[0] * x0[0] + p[1] * x0[1]) + x0[1] * (p[2] * x0[0] + p[3] * x0[1]);
+    let v0 = quadratic.sqrt();
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let first: Vec<f64> = text
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .map(|c| c.parse().unwrap())
+        .collect();
+    let column = header.iter().position(|h| *h == "V").unwrap();
+    assert_eq!(first[0], 0.0);
+    assert!(
+        (first[column] - v0).abs() <= 1e-12 * v0,
+        "V(x0) = {} against {v0}",
+        first[column]
+    );
+    assert!(
+        (v0 - (0.2f64.hypot(0.4))).abs() > 0.1,
+        "the weighted V differs from ||x0||"
+    );
+    let bounds_v0 = r["bounds"]["conditions"][0]["lhs"].as_f64().unwrap();
+    assert!(
+        (bounds_v0 - v0).abs() <= 1e-12 * v0,
+        "x0_in_ball's V(x0) {bounds_v0}"
+    );
+    let (a, b) = (1.0, 2.0);
+    let events = r["events"].as_array().unwrap();
+    assert!(!events.is_empty());
+    for e in events {
+        let (t, v) = (
+            e["t_event"].as_f64().unwrap(),
+            e["norm_at_event"].as_f64().unwrap(),
+        );
+        let line = a * f64::exp(-b * t);
+        assert!(
+            (v / line - 1.0).abs() < 1e-6,
+            "event at {t}: V {v}, line {line}"
+        );
+    }
+    let human =
+        String::from_utf8(etic(&["simulate", "--scenario", &example("oscillator.toml")]).stdout)
+            .unwrap();
+    assert!(
+        human
+            .lines()
+            .nth(1)
+            .unwrap()
+            .starts_with("  V = sqrt(x' P x), P = [["),
+        "{human}"
+    );
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// --certify-budget: a budget of boxes is spent and said so; its value is written back to the spec;
+// a bad one, one for a plant it does not apply to, and a time budget for `etic run` are refused in
+// one line, exit 2.
+#[test]
+fn the_certify_budget_is_spent_shown_and_refused_when_bad() {
+    let lorenz = example("lorenz.toml");
+    let small = json_of(&etic(&[
+        "bounds",
+        "--scenario",
+        &lorenz,
+        "--certify-budget",
+        "300",
+        "--json",
+    ]));
+    let budget = &small["certificate"]["budget"];
+    assert_eq!(budget["boxes"], 300);
+    assert_eq!(budget["seconds"], 20.0);
+    assert_eq!(budget["spent"], true);
+    let l1 = &small["certificate"]["L1"];
+    assert!(l1["boxes"].as_u64().unwrap() <= 301, "{l1}");
+    let default = json_of(&etic(&["bounds", "--scenario", &lorenz, "--json"]));
+    assert!(
+        small["bounds"]["L1"].as_f64() > default["bounds"]["L1"].as_f64(),
+        "a smaller budget gives a looser bound"
+    );
+    let human = String::from_utf8(
+        etic(&[
+            "bounds",
+            "--scenario",
+            &lorenz,
+            "--certify-budget",
+            "300,5s",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    assert!(
+        human.contains("    budget spent: 300 boxes and 5 s per constant (--certify-budget)"),
+        "{human}"
+    );
+    let shown = String::from_utf8(
+        etic(&[
+            "scenario",
+            "show",
+            "--scenario",
+            &lorenz,
+            "--certify-budget",
+            "300,5s",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    assert!(shown.contains("certify_budget = \"300,5s\""), "{shown}");
+    for (args, expected) in [
+        (
+            vec!["bounds", "--scenario", &lorenz, "--certify-budget", "0"],
+            "etic: --certify-budget: 0 boxes: expected 1 to 10000000",
+        ),
+        (
+            vec!["bounds", "--scenario", &lorenz, "--certify-budget", "5x"],
+            "etic: --certify-budget: \"5x\": expected a number of boxes",
+        ),
+        (
+            vec!["bounds", "--scenario", &lorenz, "--certify-budget", "0s"],
+            "etic: --certify-budget: 0s: expected a time per constant",
+        ),
+        (
+            vec!["bounds", "--certify-budget", "1000"],
+            "etic: --certify-budget: it applies to a formula plant only",
+        ),
+        (
+            vec!["run", "--scenario", &lorenz, "--certify-budget", "1000,30s"],
+            "etic: --certify-budget: \"1000,30s\": a time budget does not apply to a run",
+        ),
+    ] {
+        let out = etic(&args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.starts_with(expected), "{args:?}: {stderr}");
+    }
 }
