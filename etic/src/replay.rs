@@ -337,7 +337,7 @@ pub struct ReplayOutcome {
     pub first_disagreement: Option<Disagreement>,
     /// Real and replay agree within tolerance everywhere.
     pub agree: bool,
-    /// Points for the figure: `(t, ||x|| real, ||x|| replayed)` per sample.
+    /// Points for the figure: `(t, V real, V replayed)` per sample.
     #[serde(skip)]
     pub norms: Vec<[f64; 3]>,
 }
@@ -606,6 +606,7 @@ fn compare<const N: usize>(
     let mut max_norm_difference: f64 = 0.0;
     let mut max_component_difference = vec![0.0; N];
     let mut norms = Vec::with_capacity(real.samples.len());
+    let plant = &verdicts.scenario.plant;
     for s in &real.samples {
         let replayed_state = if s.impulse {
             watched.jumps.get(&s.last_impulse_k).map(|(_, x)| *x)
@@ -634,8 +635,8 @@ fn compare<const N: usize>(
         } else {
             verdicts.check("sample", s.seq, s.t, &s.x, p, &mut samples);
         }
-        let norm = |v: &[f64]| v.iter().map(|c| c * c).sum::<f64>().sqrt();
-        let (nr, np) = (norm(&s.x), norm(p));
+        // The plant's V: ||x||, or a formula plant's sqrt(x' P x).
+        let (nr, np) = (plant.lyapunov(&s.x), plant.lyapunov(p));
         max_norm_difference = max_norm_difference.max((nr - np).abs());
         for (m, (a, b)) in max_component_difference.iter_mut().zip(s.x.iter().zip(p)) {
             *m = f64::max(*m, (a - b).abs());

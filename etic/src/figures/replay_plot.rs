@@ -53,14 +53,14 @@ impl<'a> ReplayFigure<'a> {
                     colour: PALETTE[0],
                     dash: None,
                 },
-                "||x|| real (plant's samples)",
+                "V real (plant's samples)",
             ),
             LegendEntry::new(
                 Symbol::Line {
                     colour: PALETTE[1],
                     dash: Some("5 3"),
                 },
-                "||x|| replayed",
+                "V replayed",
             ),
             LegendEntry::new(
                 Symbol::Line {
