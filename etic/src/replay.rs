@@ -327,7 +327,7 @@ pub struct ReplayOutcome {
     pub jumps: Worst,
     /// Every sample of the plant against the replay's flow.
     pub samples: Worst,
-    /// The largest difference of `||x||` over all samples.
+    /// The largest difference of `V` (`||x||`, or `sqrt(x' P x)`) over all samples.
     pub max_norm_difference: f64,
     /// The largest difference per component over all samples.
     pub max_component_difference: Vec<f64>,
