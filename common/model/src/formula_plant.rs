@@ -118,7 +118,8 @@ impl std::str::FromStr for CertifyBudget {
     /// `500000` (boxes, the default time), `30s` (time, the default boxes), or `500000,30s`.
     fn from_str(text: &str) -> Result<Self, Self::Err> {
         // Quoted back in an error, so a long hostile value is cut.
-        let syntax = || CertifyBudgetError::Syntax(text.chars().take(40).collect());
+        let cut = |t: &str| t.chars().take(40).collect::<String>();
+        let syntax = || CertifyBudgetError::Syntax(cut(text));
         let parts: Vec<&str> = text.split(',').map(str::trim).collect();
         if parts.len() > 2 || parts.iter().any(|p| p.is_empty()) {
             return Err(syntax());
@@ -133,7 +134,7 @@ impl std::str::FromStr for CertifyBudget {
                     && !time_given;
                 let value: f64 = number.parse().ok().filter(|_| decimal).ok_or_else(syntax)?;
                 if !(value > 0.0 && value <= MAX_CERTIFY_SECONDS as f64) {
-                    return Err(CertifyBudgetError::Time(part.to_string()));
+                    return Err(CertifyBudgetError::Time(cut(part)));
                 }
                 budget.time = Some(Duration::from_secs_f64(value));
                 time_given = true;
@@ -144,7 +145,7 @@ impl std::str::FromStr for CertifyBudget {
                 }
                 let boxes = digits.parse::<usize>().unwrap_or(usize::MAX);
                 if boxes == 0 || boxes > MAX_CERTIFY_BOXES {
-                    return Err(CertifyBudgetError::Boxes(part.to_string()));
+                    return Err(CertifyBudgetError::Boxes(cut(part)));
                 }
                 budget.boxes = boxes;
                 boxes_given = true;
