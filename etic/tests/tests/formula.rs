@@ -435,6 +435,20 @@ fn the_wire_card_carries_a_formula_plants_system() {
     assert!(p[0][0].as_f64().unwrap() > 8.0, "{p}");
 }
 
+/// A role binary (built beside `etic` by `cargo test --workspace`) run with `args`.
+fn role(name: &str, args: &[&str]) -> std::process::Output {
+    let path = std::path::Path::new(env!("CARGO_BIN_EXE_etic")).with_file_name(name);
+    assert!(
+        path.is_file(),
+        "{} is missing: run the tests with `cargo test --workspace`",
+        path.display()
+    );
+    std::process::Command::new(path)
+        .args(args)
+        .output()
+        .expect("the role binary runs")
+}
+
 /// `V(x) = ||S x||` for `S` row-major.
 fn weighted_norm(s: &[f64], x: &[f64]) -> f64 {
     let n = x.len();
@@ -738,6 +752,55 @@ fn the_certify_budget_is_spent_shown_and_refused_when_bad() {
     )
     .unwrap();
     assert!(shown.contains("certify_budget = \"300,5s\""), "{shown}");
+    // The spec written back reads back to itself, budget and weight included.
+    let dir = scratch_dir("formula-budget");
+    let written = dir.join("shown.toml");
+    let oscillator = String::from_utf8(
+        etic(&[
+            "scenario",
+            "show",
+            "--scenario",
+            &example("oscillator.toml"),
+            "--certify-budget",
+            "5000",
+        ])
+        .stdout,
+    )
+    .unwrap();
+    std::fs::write(&written, &oscillator).unwrap();
+    let again = etic(&["scenario", "show", "--scenario", written.to_str().unwrap()]);
+    assert_eq!(String::from_utf8(again.stdout).unwrap(), oscillator);
+    assert!(
+        oscillator.contains("certify_budget = \"5000\"") && oscillator.contains("p = \"lyapunov\"")
+    );
+    // A time budget in the file is refused by `etic run` (and by every role) where it stands.
+    let timed = dir.join("timed.toml");
+    let lorenz_text = std::fs::read_to_string(&lorenz).unwrap();
+    std::fs::write(
+        &timed,
+        lorenz_text.replace("g = [", "certify_budget = \"30s\"\ng = ["),
+    )
+    .unwrap();
+    for program in ["run", "plant"] {
+        let out = if program == "run" {
+            etic(&["run", "--scenario", timed.to_str().unwrap()])
+        } else {
+            role(
+                "plant",
+                &["--scenario", timed.to_str().unwrap(), "--run-id", "tbudget"],
+            )
+        };
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{program}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(
+            stderr.contains(&format!("{}:", timed.display()))
+                && stderr
+                    .contains(": certify_budget: \"30s\": a time budget does not apply to a run"),
+            "{program}: {stderr}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).unwrap();
     for (args, expected) in [
         (
             vec!["bounds", "--scenario", &lorenz, "--certify-budget", "0"],
