@@ -1281,6 +1281,44 @@ fn a_certify_budget_reaches_every_process_of_a_run() {
     assert!(shm_leftovers(&id).is_empty());
 }
 
+// The trigger process's V is the plant's: in the real loop the oscillator's first event is where
+// sqrt(x' P x) crosses the line, the instant `simulate` finds (0.26296), not where ||x|| does
+// (0.21410), and the run's report names its V with P.
+#[test]
+fn the_real_loops_v_is_the_weighted_norm_of_the_plant() {
+    let id = unique_id("weighted");
+    let file = format!("{}/../examples/oscillator.toml", env!("CARGO_MANIFEST_DIR"));
+    let child = etic_run(&[
+        "--scenario",
+        &file,
+        "--speed",
+        "10",
+        "--horizon",
+        "1",
+        "--json",
+        "--run-id",
+        &id,
+    ]);
+    let out = wait_with_timeout(child, Duration::from_secs(60));
+    let r = json(&out);
+    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
+    assert_eq!(r["lyapunov"]["V"], "sqrt(x' P x)", "{}", r["lyapunov"]);
+    let simulated = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .args(["simulate", "--scenario", &file, "--horizon", "1", "--json"])
+        .output()
+        .unwrap();
+    let s = json(&simulated);
+    let first = |report: &Value| report["events"][0]["t_event"].as_f64().unwrap();
+    assert!(
+        (first(&r) - first(&s)).abs() < 1e-6,
+        "real {} against simulated {}",
+        first(&r),
+        first(&s)
+    );
+    assert!((first(&s) - 0.26296).abs() < 1e-4, "{}", first(&s));
+    assert!(shm_leftovers(&id).is_empty());
+}
+
 // --plot-dir on the real loop: the real-delay histogram and the per-hop latency figure, each as
 // SVG and PNG, and nothing left in shared memory.
 #[test]
