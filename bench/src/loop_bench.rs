@@ -307,6 +307,8 @@ pub fn run(args: &Args) -> Result<()> {
             return Err(crate::BadInput(format!("--realtime on: {why}")).into());
         }
     }
+    // The launched roles certify a formula plant by boxes only: so does this launcher.
+    etic_model::formula_plant::certify_by_boxes_only();
     let mut scenario = args
         .scenario
         .validate()

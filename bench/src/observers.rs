@@ -135,6 +135,8 @@ pub fn run(args: &Args) -> Result<()> {
 /// Every round of every speed, alternated.
 pub fn measure(args: &Args) -> Result<Report> {
     let speeds = crate::parse_speeds(&args.speeds)?;
+    // The launched roles certify a formula plant by boxes only: so does this launcher.
+    etic_model::formula_plant::certify_by_boxes_only();
     let mut scenario = args
         .scenario
         .validate()
