@@ -428,13 +428,15 @@ fn mul_both(a: f64, b: f64) -> (f64, f64) {
 }
 
 /// `a / b` (`b` nonzero) rounded down and up: `a - q b` is exact, and the exact quotient is
-/// `q + (a - q b) / b`.
+/// `q + (a - q b) / b`. The remainder is exact only where `a` is far from underflow (its last
+/// bit is then above those of `q b`): a tiny dividend, even with a quotient of ordinary size
+/// (`2^-1074 / 3 2^-1074`), is widened instead.
 fn div_both(a: f64, b: f64) -> (f64, f64) {
     let q = a / b;
     if a == 0.0 || !a.is_finite() || !b.is_finite() {
         return (q, q);
     }
-    if inexact_range(q) {
+    if inexact_range(q) || a.abs() < TINY {
         return widened(q);
     }
     let r = fused(-q, b, a);
@@ -590,6 +592,35 @@ mod tests {
         );
         assert_eq!(Interval::new(1.0, 2.0).tan(), Err(DomainError::TanPole));
         assert_eq!(e.powi(-2), Err(DomainError::NegativePowerOfZero));
+    }
+
+    /// A quotient whose dividend is subnormal: the remainder `a - q b` is below the smallest
+    /// subnormal, so the FMA cannot give it exactly, and it must not be read as "q is exact".
+    /// The dividends and divisors are `k 2^-1074`, so the quotient's exact value is that of the
+    /// integers `ka / kb`, checked by the sign of an FMA on the integers (exact in sign).
+    #[test]
+    fn quotients_of_subnormals_enclose_the_exact_one() {
+        let unit = f64::from_bits(1);
+        for ka in 1..120u32 {
+            for kb in 1..120u32 {
+                let (a, b) = (f64::from(ka), f64::from(kb));
+                let q = Interval::point(a * unit)
+                    .over(Interval::point(b * unit))
+                    .unwrap();
+                assert!(
+                    q.lo.mul_add(b, -a) <= 0.0 && q.hi.mul_add(b, -a) >= 0.0,
+                    "{ka} ulp / {kb} ulp = {q:?}"
+                );
+                // A normal divisor too: the dividend's smallness alone decides.
+                let big = Interval::point(b * 2f64.powi(-1000));
+                let q = Interval::point(a * unit).over(big).unwrap();
+                let (qs_lo, qs_hi) = (q.lo * 2f64.powi(74), q.hi * 2f64.powi(74));
+                assert!(
+                    qs_lo.mul_add(b, -a) <= 0.0 && qs_hi.mul_add(b, -a) >= 0.0,
+                    "{ka} ulp / {kb} 2^-1000 = {q:?}"
+                );
+            }
+        }
     }
 
     #[test]
