@@ -249,3 +249,335 @@ impl<'s> Shell<'s> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    //! The shell's box bound checked against exact values: on point boxes of integers (whose
+    //! squares the `f64` sums round) the exact ratio of a linear system is a fraction of
+    //! integers, compared exactly; on boxes of width, against every ratio sampled in the box;
+    //! and a box is dropped only where exact arithmetic on its corners says it may be.
+
+    use super::*;
+    use crate::certify::ratio_at;
+
+    /// xorshift64*, the tests' own randomness.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 >> 12;
+            self.0 ^= self.0 << 25;
+            self.0 ^= self.0 >> 27;
+            self.0.wrapping_mul(0x2545_f491_4f6c_dd1d)
+        }
+
+        fn int(&mut self, below: i64) -> i64 {
+            (self.next() >> 1) as i64 % (2 * below + 1) - below
+        }
+
+        fn unit(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    /// `a b` as 256 bits, `(high, low)`.
+    fn mul_wide(a: u128, b: u128) -> (u128, u128) {
+        let mask = u128::from(u64::MAX);
+        let (a1, a0, b1, b0) = (a >> 64, a & mask, b >> 64, b & mask);
+        let (p00, p01, p10, p11) = (a0 * b0, a0 * b1, a1 * b0, a1 * b1);
+        let mid = (p00 >> 64) + (p01 & mask) + (p10 & mask);
+        (
+            p11 + (p01 >> 64) + (p10 >> 64) + (mid >> 64),
+            (p00 & mask) | (mid << 64),
+        )
+    }
+
+    /// `a 2^s` as 256 bits (`s < 128`, no overflow beyond).
+    fn shl_wide(a: u128, s: u32) -> (u128, u128) {
+        if s == 0 {
+            (0, a)
+        } else {
+            (a >> (128 - s), a << s)
+        }
+    }
+
+    /// A finite `v >= 0` below 2^52 as `m 2^-e` with `e > 0`.
+    fn decompose(v: f64) -> (u128, u32) {
+        assert!(v >= 0.0 && v < 2f64.powi(52), "{v}");
+        let bits = v.to_bits();
+        let exp = ((bits >> 52) & 0x7ff) as i32;
+        let mant = u128::from(bits & ((1u64 << 52) - 1));
+        if exp == 0 {
+            (mant, 1074)
+        } else {
+            (mant | 1 << 52, (1075 - exp) as u32)
+        }
+    }
+
+    /// `v^power` against `num / den` exactly (`v >= 0`, power 1 or 2).
+    fn compare_power(v: f64, power: u32, num: u128, den: u128) -> std::cmp::Ordering {
+        if v == 0.0 {
+            return 0.cmp(&num);
+        }
+        let (m, e) = decompose(v);
+        let (m, e) = if power == 2 { (m * m, 2 * e) } else { (m, e) };
+        // m 2^-e against num / den: m den against num 2^e.
+        assert!(e < 128, "{v} too small to compare");
+        mul_wide(m, den).cmp(&shl_wide(num, e))
+    }
+
+    /// Whether `v^power >= num / den` exactly.
+    fn power_at_least(v: f64, power: u32, num: u128, den: u128) -> bool {
+        compare_power(v, power, num, den).is_ge()
+    }
+
+    fn linear_formulas(a: &[i64], n: usize, minus_identity: bool) -> Vec<String> {
+        (0..n)
+            .map(|i| {
+                (0..n)
+                    .map(|j| {
+                        let c = a[i * n + j] - i64::from(minus_identity && i == j);
+                        format!("{c}*x{}", j + 1)
+                    })
+                    .collect::<Vec<_>>()
+                    .join(" + ")
+            })
+            .collect()
+    }
+
+    fn options(radius: f64) -> CertifyOptions {
+        CertifyOptions {
+            radius,
+            horizon: 0.0,
+            ..CertifyOptions::default()
+        }
+    }
+
+    /// The box bound at a point of integers of a linear system is at least the exact ratio:
+    /// the sums of squares of integers up to 2^30 are rounded by `f64`, so each rounding of the
+    /// bound (the numerator up, `||x||^2` down, the quotient and the root up) must go the safe
+    /// way for this to hold at every point.
+    #[test]
+    fn point_boxes_bound_the_exact_ratio_of_a_linear_system() {
+        let mut rng = Rng(0x5e11);
+        for case in 0..400 {
+            let n = 1 + case % 8;
+            let a: Vec<i64> = (0..n * n).map(|_| rng.int(4)).collect();
+            let jump_system = System::parse(
+                &linear_formulas(&a, n, false),
+                &linear_formulas(&a, n, true),
+            )
+            .unwrap();
+            let o = options(1e12);
+            for _ in 0..10 {
+                let x: Vec<i64> = (0..n).map(|_| rng.int(1 << 30)).collect();
+                if x.iter().all(|&v| v == 0) {
+                    continue;
+                }
+                let ax: Vec<i128> = (0..n)
+                    .map(|i| (0..n).map(|j| i128::from(a[i * n + j] * x[j])).sum())
+                    .collect();
+                let norm2: u128 = x
+                    .iter()
+                    .map(|&v| (i128::from(v) * i128::from(v)) as u128)
+                    .sum();
+                let f_norm2: u128 = ax.iter().map(|&v| (v * v) as u128).sum();
+                let inner: i128 = ax.iter().zip(&x).map(|(&f, &v)| f * i128::from(v)).sum();
+                let mut bounds = Vec::new();
+                for quantity in [Quantity::L1, Quantity::Mu, Quantity::L2] {
+                    let mut shell = Shell::new(&jump_system, quantity, &o, 1.0);
+                    let mut lo: Vec<f64> = x.iter().map(|&v| v as f64).collect();
+                    lo.push(0.0);
+                    let cell = shell.evaluate(lo.clone(), lo).expect("inside the shell");
+                    bounds.push(cell.upper);
+                }
+                let [l1, mu, l2] = [bounds[0], bounds[1], bounds[2]];
+                assert!(
+                    power_at_least(l1, 2, f_norm2, norm2) && power_at_least(l2, 2, f_norm2, norm2),
+                    "A = {a:?}, x = {x:?}: L1 {l1}, L2 {l2} below the exact sqrt({f_norm2} / {norm2})"
+                );
+                let mu_ok = if inner >= 0 {
+                    mu >= 0.0 && power_at_least(mu, 1, inner as u128, norm2)
+                } else {
+                    // mu >= -|inner| / norm2  <=>  |mu| <= |inner| / norm2 (or mu >= 0)
+                    mu >= 0.0 || !power_at_least(-mu, 1, inner.unsigned_abs(), norm2) || {
+                        let (m, e) = decompose(-mu);
+                        mul_wide(m, norm2) == shl_wide(inner.unsigned_abs(), e)
+                    }
+                };
+                assert!(
+                    mu_ok,
+                    "A = {a:?}, x = {x:?}: mu {mu} below the exact {inner} / {norm2}"
+                );
+            }
+        }
+    }
+
+    /// On boxes of width the bound is at least every ratio found in the box: at its corners,
+    /// the middles of its edges and random points, enclosed (the enclosure's lower end is below
+    /// the exact ratio). Systems with a negative definite part make `<x, f>` negative on the
+    /// whole box, where the bound must divide by the largest `||x||^2`, not the smallest.
+    #[test]
+    fn boxes_of_width_bound_every_ratio_sampled_in_them() {
+        let mut rng = Rng(0xb0c5);
+        let mut systems = vec![System::parse(&["-x1", "-2*x2"], &["-x1", "-0.5*x2"]).unwrap()];
+        for case in 0..60 {
+            let n = 1 + case % 4;
+            let a: Vec<i64> = (0..n * n)
+                .map(|k| rng.int(3) - if k % (n + 1) == 0 { 4 } else { 0 })
+                .collect();
+            systems.push(
+                System::parse(
+                    &linear_formulas(&a, n, false),
+                    &linear_formulas(&a, n, true),
+                )
+                .unwrap(),
+            );
+        }
+        systems.push(
+            System::parse(
+                &["10*(x2 - x1)", "x1*(28 - x3) - x2", "x1*x2 - 8/3*x3"],
+                &["-0.9*x1", "-0.9*x2", "-0.9*x3"],
+            )
+            .unwrap(),
+        );
+        let o = options(10.0);
+        let mut negative_boxes = 0;
+        for system in &systems {
+            let n = system.dim();
+            for _ in 0..40 {
+                // A box of the shell 1 <= |x| <= 10 away from the origin.
+                let lo: Vec<f64> = (0..n).map(|_| 1.0 + 4.0 * rng.unit()).collect();
+                let sign: Vec<f64> = (0..n)
+                    .map(|_| if rng.unit() < 0.5 { -1.0 } else { 1.0 })
+                    .collect();
+                let width: Vec<f64> = (0..n).map(|_| 2.0 * rng.unit()).collect();
+                let (mut a, mut b): (Vec<f64>, Vec<f64>) = (0..n)
+                    .map(|i| {
+                        let (p, q) = (sign[i] * lo[i], sign[i] * (lo[i] + width[i]));
+                        (p.min(q), p.max(q))
+                    })
+                    .unzip();
+                a.push(0.0);
+                b.push(0.0);
+                for quantity in [Quantity::L1, Quantity::Mu, Quantity::L2] {
+                    let mut shell = Shell::new(system, quantity, &o, 1.0);
+                    let Some(cell) = shell.evaluate(a.clone(), b.clone()) else {
+                        continue;
+                    };
+                    let mut points: Vec<Vec<f64>> = (0..1usize << n)
+                        .map(|c| {
+                            (0..n)
+                                .map(|i| if c >> i & 1 == 1 { b[i] } else { a[i] })
+                                .collect()
+                        })
+                        .collect();
+                    for _ in 0..200 {
+                        points.push((0..n).map(|i| a[i] + (b[i] - a[i]) * rng.unit()).collect());
+                    }
+                    for i in 0..n {
+                        let mut p: Vec<f64> = (0..n).map(|k| a[k]).collect();
+                        p[i] = 0.5 * (a[i] + b[i]);
+                        points.push(p);
+                    }
+                    let mut highest = f64::NEG_INFINITY;
+                    for p in &points {
+                        let r = ratio_at(system, quantity, 0.0, p).unwrap().lo;
+                        highest = highest.max(r);
+                        assert!(
+                            r <= cell.upper,
+                            "{quantity} {r} at {p:?} above the box bound {} on {a:?}..{b:?} of {:?}",
+                            cell.upper,
+                            system.f_sources()
+                        );
+                    }
+                    if quantity == Quantity::Mu && highest < 0.0 {
+                        negative_boxes += 1;
+                    }
+                }
+            }
+        }
+        assert!(
+            negative_boxes > 100,
+            "only {negative_boxes} boxes with <x, f> < 0"
+        );
+    }
+
+    /// A box is dropped only if exact arithmetic on its corners puts it outside the ball or
+    /// strictly inside the inner ball: integer corners whose squared distances the `f64` sums
+    /// round, against radii whose squares they round too, placed within a few units of them.
+    #[test]
+    fn boxes_are_dropped_only_outside_the_shell() {
+        let mut rng = Rng(0xd209);
+        let system = System::parse(&["-x1", "-x2", "-x3"], &["-x1", "-x2", "-x3"]).unwrap();
+        let (mut dropped, mut kept) = (0, 0);
+        for _ in 0..20_000 {
+            let lo: Vec<i64> = (0..3).map(|_| rng.int(1 << 28)).collect();
+            let hi: Vec<i64> = lo.iter().map(|&l| l + rng.int(1 << 27).abs()).collect();
+            let near2: u128 = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &h)| {
+                    let d = if l > 0 {
+                        l
+                    } else if h < 0 {
+                        -h
+                    } else {
+                        0
+                    };
+                    (i128::from(d) * i128::from(d)) as u128
+                })
+                .sum();
+            let far2: u128 = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &h)| {
+                    let e = i128::from(l.abs().max(h.abs()));
+                    (e * e) as u128
+                })
+                .sum();
+            // Radii at the box's own distances, give or take a few ulps: their squares and the
+            // distances (57 bits) are not f64s, so each rounding decides.
+            let around = |rng: &mut Rng, v: u128| {
+                let mut r = (v as f64).sqrt().max(1.0);
+                for _ in 0..rng.int(3).abs() {
+                    r = if rng.unit() < 0.5 {
+                        r.next_up()
+                    } else {
+                        r.next_down()
+                    };
+                }
+                r
+            };
+            // Each box against the outer sphere or the inner one, in turn.
+            let against_outer = rng.unit() < 0.5;
+            let (r0, r) = if against_outer {
+                (1.0, around(&mut rng, near2))
+            } else {
+                (around(&mut rng, far2), 1e12)
+            };
+            let o = options(r);
+            let mut shell = Shell::new(&system, Quantity::L1, &o, r0);
+            let mut l: Vec<f64> = lo.iter().map(|&v| v as f64).collect();
+            let mut h: Vec<f64> = hi.iter().map(|&v| v as f64).collect();
+            l.push(0.0);
+            h.push(0.0);
+            let exact_outside = compare_power(r, 2, near2, 1).is_lt();
+            let exact_inside = compare_power(r0, 2, far2, 1).is_gt();
+            match shell.evaluate(l, h) {
+                None => {
+                    dropped += 1;
+                    assert!(
+                        exact_outside || exact_inside,
+                        "box {lo:?}..{hi:?} dropped: near^2 {near2}, far^2 {far2}, R {r}, r0 {r0}"
+                    );
+                }
+                Some(_) => kept += 1,
+            }
+        }
+        assert!(
+            dropped > 1000 && kept > 1000,
+            "{dropped} dropped, {kept} kept"
+        );
+    }
+}
