@@ -360,9 +360,17 @@ mod tests {
     #[test]
     fn point_boxes_bound_the_exact_ratio_of_a_linear_system() {
         let mut rng = Rng(0x5e11);
-        for case in 0..400 {
+        for case in 0..800 {
             let n = 1 + case % 8;
-            let a: Vec<i64> = (0..n * n).map(|_| rng.int(4)).collect();
+            // Half the cases with large coefficients and small x: ||x||^2 is then exact and only
+            // the numerator's roundings decide, half the other way round.
+            let small_x = case % 16 >= 8;
+            let (coefficient, entry) = if small_x {
+                (1 << 12, 1 << 24)
+            } else {
+                (4, 1 << 30)
+            };
+            let a: Vec<i64> = (0..n * n).map(|_| rng.int(coefficient)).collect();
             let jump_system = System::parse(
                 &linear_formulas(&a, n, false),
                 &linear_formulas(&a, n, true),
@@ -370,7 +378,7 @@ mod tests {
             .unwrap();
             let o = options(1e12);
             for _ in 0..10 {
-                let x: Vec<i64> = (0..n).map(|_| rng.int(1 << 30)).collect();
+                let x: Vec<i64> = (0..n).map(|_| rng.int(entry)).collect();
                 if x.iter().all(|&v| v == 0) {
                     continue;
                 }
