@@ -316,6 +316,95 @@ fn one_sided_suprema_at_kinks_are_bounded() {
     }
 }
 
+/// Kinks at the ball's radius, `f` linear on the ball (so the Jacobian's supremum is the
+/// ratio's, and a slope from the wrong side is not hidden by a looser bound): the boxes that end
+/// at the radius end at the kink, and must take the inner side's slope. And `sat`'s two kinks
+/// apart, one inside the ball and one at its radius, so that the first box lies across only one
+/// of them.
+#[test]
+fn kinks_at_the_radius_take_the_inner_slope() {
+    let two = [Some(2.0), Some(2.0), Some(1.5)];
+    let seven_thirds = [Some(7.0 / 3.0), Some(7.0 / 3.0), Some(0.5)];
+    let cases = [
+        case(
+            "sat at R",
+            &["x1 + sat(x1)"],
+            &["sat(x1) - 0.5*x1"],
+            1.0,
+            &[&[1.0], &[-1.0]],
+            two,
+        ),
+        case(
+            "abs(x1 - 1) at R",
+            &["x1 + 1 - abs(x1 - 1)"],
+            &["1 - abs(x1 - 1) - 0.5*x1"],
+            1.0,
+            &[&[1.0], &[-1.0]],
+            two,
+        ),
+        case(
+            "abs(x1 + 1) at -R",
+            &["x1 + abs(x1 + 1) - 1"],
+            &["abs(x1 + 1) - 1 - 0.5*x1"],
+            1.0,
+            &[&[1.0], &[-1.0]],
+            two,
+        ),
+        case(
+            "min(x1, 1) at R",
+            &["x1 + min(x1, 1)"],
+            &["min(x1, 1) - 0.5*x1"],
+            1.0,
+            &[&[1.0]],
+            two,
+        ),
+        case(
+            "min(1, x1) at R",
+            &["x1 + min(1, x1)"],
+            &["min(1, x1) - 0.5*x1"],
+            1.0,
+            &[&[1.0]],
+            two,
+        ),
+        case(
+            "max(x1, -1) at -R",
+            &["x1 + max(x1, -1)"],
+            &["max(x1, -1) - 0.5*x1"],
+            1.0,
+            &[&[-1.0]],
+            two,
+        ),
+        case(
+            "max(-1, x1) at -R",
+            &["x1 + max(-1, x1)"],
+            &["max(-1, x1) - 0.5*x1"],
+            1.0,
+            &[&[-1.0]],
+            two,
+        ),
+        // Slope 1 on (-0.5, 1.5), 3 below -0.5: ratio (3|x| - 1)/|x| up to 7/3 at x = -1.5.
+        case(
+            "sat's lower kink inside, upper at R",
+            &["3*x1 - 2*(sat(x1 - 0.5) + 0.5)"],
+            &["-0.5*x1"],
+            1.5,
+            &[&[-1.5], &[-0.5], &[1.5]],
+            seven_thirds,
+        ),
+        case(
+            "sat's upper kink inside, lower at -R",
+            &["3*x1 - 2*(sat(x1 + 0.5) - 0.5)"],
+            &["-0.5*x1"],
+            1.5,
+            &[&[1.5], &[0.5], &[-1.5]],
+            seven_thirds,
+        ),
+    ];
+    for c in &cases {
+        check(c);
+    }
+}
+
 /// Kinks off the axes (`sat(x1 + x2)`, a tie `min(x1, x2)` along the diagonal), kinks of kinks
 /// (`abs(sat(x1) - x2)`), and a kink in `t`: no exact value, but sampling hits the kink sets.
 #[test]
