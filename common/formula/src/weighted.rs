@@ -16,7 +16,7 @@ use nalgebra::DMatrix;
 use crate::certify::{
     certify_with_progress, Bound, Certificate, CertifyError, CertifyOptions, Progress,
 };
-use crate::interval::{add_up, Interval};
+use crate::interval::{add_down, add_up, mul_up, Interval};
 use crate::matrix::spectral_norm_upper;
 use crate::system::System;
 
@@ -198,9 +198,8 @@ pub fn certify_weighted_with_progress(
     crate::certify::check_equilibrium(system, options)?;
     let d = norm.delta;
     let z_system = system.in_coordinates(&norm.s, &norm.t);
-    let shrink = 1.0 - d;
     let radius = if options.radius.is_finite() {
-        up(options.radius / shrink)
+        radius_in_z(options.radius, d)
     } else {
         options.radius
     };
@@ -221,46 +220,194 @@ pub fn certify_weighted_with_progress(
             })
             .collect()
     };
-    let l1_upper = up(c.l1.upper / shrink);
     let l1 = Bound {
-        upper: l1_upper,
-        lower: down(c.l1.lower / (1.0 + d)),
+        upper: l1_upper(c.l1.upper, d),
+        lower: l1_lower(c.l1.lower, d),
         witness_x: in_x(&c.l1),
         ..c.l1.clone()
     };
     let l2 = Bound {
-        upper: up(add_up(c.l2.upper, d) / shrink),
-        lower: down((c.l2.lower - d) / (1.0 + d)).max(0.0),
+        upper: l2_upper(c.l2.upper, d),
+        lower: l2_lower(c.l2.lower, d),
         witness_x: in_x(&c.l2),
         ..c.l2.clone()
     };
-    let mu_numerator = add_up(c.mu.upper, up(d * c.l1.upper));
-    let mu_upper = if mu_numerator >= 0.0 {
-        up(mu_numerator / (shrink * shrink))
-    } else {
-        up(mu_numerator / ((1.0 + d) * (1.0 + d)))
-    };
-    let mu_low_numerator = c.mu.lower - d * c.l1.upper;
-    let mu_lower = if mu_low_numerator >= 0.0 {
-        mu_low_numerator / ((1.0 + d) * (1.0 + d))
-    } else {
-        mu_low_numerator / (shrink * shrink)
-    };
     let mu = Bound {
-        upper: mu_upper,
-        lower: down(mu_lower),
+        upper: mu_upper(c.mu.upper, c.l1.upper, d),
+        lower: mu_lower(c.mu.lower, c.l1.upper, d),
         witness_x: in_x(&c.mu),
         ..c.mu.clone()
     };
     Ok(Certificate { l1, mu, l2 })
 }
 
-/// Rounded up by a few ulps: the few `f64` operations of the carrying back.
-fn up(v: f64) -> f64 {
-    v.next_up().next_up().next_up()
+/// `1 - d` and `1 + d`, enclosed.
+fn shrink_and_grow(d: f64) -> (Interval, Interval) {
+    let (one, d) = (Interval::point(1.0), Interval::point(d));
+    (
+        one.minus(d).unwrap_or(Interval::ENTIRE),
+        one.plus(d).unwrap_or(Interval::ENTIRE),
+    )
 }
 
-/// Rounded down by a few ulps.
-fn down(v: f64) -> f64 {
-    v.next_down().next_down().next_down()
+/// `a / b` rounded up and rounded down (`b` positive).
+fn quotient(a: f64, b: Interval) -> Interval {
+    Interval::point(a).over(b).unwrap_or(Interval::ENTIRE)
+}
+
+/// `R / (1 - d)`, rounded up: the radius in `z` of the ball `V(x) <= R`.
+fn radius_in_z(radius: f64, d: f64) -> f64 {
+    quotient(radius, shrink_and_grow(d).0).hi
+}
+
+/// `L1 <= L1' / (1 - d)`, rounded up.
+pub(crate) fn l1_upper(l1: f64, d: f64) -> f64 {
+    quotient(l1, shrink_and_grow(d).0).hi
+}
+
+fn l1_lower(l1: f64, d: f64) -> f64 {
+    quotient(l1, shrink_and_grow(d).1).lo
+}
+
+/// `L2 <= (L2' + d) / (1 - d)`, rounded up.
+pub(crate) fn l2_upper(l2: f64, d: f64) -> f64 {
+    quotient(add_up(l2, d), shrink_and_grow(d).0).hi
+}
+
+fn l2_lower(l2: f64, d: f64) -> f64 {
+    quotient(add_down(l2, -d), shrink_and_grow(d).1).lo.max(0.0)
+}
+
+/// `mu <= (mu' + d L1') / (1 - d)^2` where that is positive, `/ (1 + d)^2` where negative.
+pub(crate) fn mu_upper(mu: f64, l1: f64, d: f64) -> f64 {
+    over_square_up(add_up(mu, mul_up(d, l1)), d)
+}
+
+/// `a / (1 - d)^2` for `a >= 0`, `a / (1 + d)^2` for `a < 0`, rounded up: the larger value
+/// over the smaller square where `a` is positive, over the larger where it is negative.
+fn over_square_up(a: f64, d: f64) -> f64 {
+    let (shrink, grow) = shrink_and_grow(d);
+    let base = if a >= 0.0 { shrink } else { grow };
+    quotient(a, base.powi(2).unwrap_or(Interval::ENTIRE)).hi
+}
+
+fn mu_lower(mu: f64, l1: f64, d: f64) -> f64 {
+    let (shrink, grow) = shrink_and_grow(d);
+    let numerator = add_down(mu, -mul_up(d, l1));
+    let base = if numerator >= 0.0 { grow } else { shrink };
+    quotient(numerator, base.powi(2).unwrap_or(Interval::ENTIRE)).lo
+}
+
+#[cfg(test)]
+mod tests {
+    //! The carrying back checked in exact arithmetic: `d`, the bounds and the results are
+    //! `f64`, so `result (1 - d)^k >= bound` is a comparison of integers times powers of two.
+
+    use super::*;
+
+    /// `m 2^e` of a finite nonzero `f64`'s magnitude.
+    fn parts(v: f64) -> (u128, i32) {
+        let bits = v.abs().to_bits();
+        let exp = ((bits >> 52) & 0x7ff) as i32;
+        let mant = u128::from(bits & ((1u64 << 52) - 1));
+        if exp == 0 {
+            (mant, -1074)
+        } else {
+            (mant | 1 << 52, exp - 1075)
+        }
+    }
+
+    /// A number `hi 2^128 + lo`.
+    type Wide = (u128, u128);
+
+    fn mul(a: u128, b: u128) -> Wide {
+        let mask = u128::from(u64::MAX);
+        let (a1, a0, b1, b0) = (a >> 64, a & mask, b >> 64, b & mask);
+        let (p00, p01, p10, p11) = (a0 * b0, a0 * b1, a1 * b0, a1 * b1);
+        let mid = (p00 >> 64) + (p01 & mask) + (p10 & mask);
+        (
+            p11 + (p01 >> 64) + (p10 >> 64) + (mid >> 64),
+            (p00 & mask) | (mid << 64),
+        )
+    }
+
+    fn shl((hi, lo): Wide, s: u32) -> Wide {
+        assert!(s < 128 && hi >> (127 - s) >> 1 == 0, "shift {s} overflows");
+        if s == 0 {
+            (hi, lo)
+        } else {
+            ((hi << s) | (lo >> (128 - s)), lo << s)
+        }
+    }
+
+    /// `|v| (1 +- d)^k` against `|b|` exactly, `d = D 2^-62` (`d < 0.5`), `k` 1 or 2.
+    fn scaled_cmp(v: f64, d: f64, plus: bool, k: u32, b: f64) -> std::cmp::Ordering {
+        let big_d = (d * 2f64.powi(62)) as u128;
+        assert_eq!(
+            big_d as f64 * 2f64.powi(-62),
+            d,
+            "d must be a multiple of 2^-62"
+        );
+        let factor = if plus {
+            (1u128 << 62) + big_d
+        } else {
+            (1u128 << 62) - big_d
+        };
+        let factor = if k == 2 { factor * factor } else { factor };
+        let (mv, ev) = parts(v);
+        let (mb, eb) = parts(b);
+        // mv 2^ev factor 2^(-62 k)  against  mb 2^eb
+        let lhs = mul(mv, factor);
+        let shift = ev - 62 * k as i32 - eb;
+        if shift >= 0 {
+            shl(lhs, shift as u32).cmp(&(0, mb))
+        } else {
+            lhs.cmp(&shl((0, mb), (-shift) as u32))
+        }
+    }
+
+    /// xorshift64*, the tests' own randomness.
+    fn next(state: &mut u64) -> f64 {
+        *state ^= *state >> 12;
+        *state ^= *state << 25;
+        *state ^= *state >> 27;
+        (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 11) as f64 / (1u64 << 53) as f64
+    }
+
+    /// Every upper bound carried back is at least its exact value, for `d` over `[0, 0.5)`
+    /// (where `1 - d` and its square round the most) and bounds over several binades.
+    #[test]
+    fn carried_back_upper_bounds_are_at_least_the_exact_ones() {
+        let mut state = 0xca11u64;
+        for k in 0..400_000 {
+            // Half the cases near 0.5, where 1 - d is near 0.5 and rounds relatively the most.
+            let spread = if k % 2 == 0 { 0.5 } else { 0.05 };
+            let d = ((0.5 - spread * next(&mut state)) * 2f64.powi(62)).floor() * 2f64.powi(-62);
+            let value =
+                (0.5 + 3.5 * next(&mut state)) * 2f64.powi((next(&mut state) * 20.0) as i32 - 10);
+            // L1' / (1 - d): result (1 - d) >= L1'.
+            assert!(
+                scaled_cmp(l1_upper(value, d), d, false, 1, value).is_ge(),
+                "L1 {value} d {d}"
+            );
+            // mu's numerator / (1 - d)^2 where it is >= 0 (mu_upper's numerator is an upper
+            // bound by add_up and mul_up).
+            let positive = over_square_up(value, d);
+            assert!(
+                scaled_cmp(positive, d, false, 2, value).is_ge(),
+                "mu {value} d {d}"
+            );
+            // / (1 + d)^2 where it is < 0: |result| (1 + d)^2 <= |numerator|.
+            let negative = over_square_up(-value, d);
+            assert!(
+                negative >= 0.0 || scaled_cmp(negative, d, true, 2, value).is_le(),
+                "mu {} d {d}",
+                -value
+            );
+            assert!(
+                scaled_cmp(radius_in_z(value, d), d, false, 1, value).is_ge(),
+                "R {value} d {d}"
+            );
+        }
+    }
 }
