@@ -623,6 +623,30 @@ mod tests {
         }
     }
 
+    /// A product below the normal range: its FMA residual is below the smallest subnormal and
+    /// cannot be exact, so it is widened. The factors are `ka 2^-560` and `kb 2^-530`, so the
+    /// exact product is `ka kb 2^-1090`, checked after scaling by `2^1090` (exact).
+    #[test]
+    fn products_below_the_normal_range_enclose_the_exact_one() {
+        let (scale_a, scale_b) = (2f64.powi(-560), 2f64.powi(-530));
+        for ka in (1..4000u32).step_by(37) {
+            for kb in (1..4000u32).step_by(41) {
+                let (a, b) = (f64::from(ka), f64::from(kb));
+                let p = Interval::point(a * scale_a)
+                    .times(Interval::point(b * scale_b))
+                    .unwrap();
+                let (lo, hi) = (
+                    p.lo * 2f64.powi(545) * 2f64.powi(545),
+                    p.hi * 2f64.powi(545) * 2f64.powi(545),
+                );
+                assert!(
+                    lo <= a * b && a * b <= hi,
+                    "{ka} 2^-560 * {kb} 2^-530 = {p:?}"
+                );
+            }
+        }
+    }
+
     #[test]
     fn functions_enclose_sampled_values() {
         let mut seed = 0x9e37_79b9_7f4a_7c15u64;

@@ -12,7 +12,7 @@
 use std::time::Duration;
 
 use etic_formula::certify::{certify, ratio_at, Bound, Certificate, CertifyOptions, Quantity};
-use etic_formula::System;
+use etic_formula::{Interval, System};
 
 /// xorshift64*, the tests' own randomness.
 struct Rng(u64);
@@ -382,6 +382,24 @@ fn kinks_at_the_radius_take_the_inner_slope() {
             &[&[-1.0]],
             two,
         ),
+        // Slope 6 below -R/2 only, 1 above: ratio (6|x| - 2.5)/|x| up to 3.5 at x = -R, which
+        // a cover of the ball that missed its far side would not see.
+        case(
+            "slope 6 below -R/2",
+            &["x1 + 5*min(x1 + 0.5, 0)"],
+            &["-0.5*x1"],
+            1.0,
+            &[&[-1.0], &[-0.5]],
+            [Some(3.5), Some(3.5), Some(0.5)],
+        ),
+        case(
+            "slope 6 above R/2",
+            &["x1 + 5*max(x1 - 0.5, 0)"],
+            &["-0.5*x1"],
+            1.0,
+            &[&[1.0], &[0.5]],
+            [Some(3.5), Some(3.5), Some(0.5)],
+        ),
         // Slope 1 on (-0.5, 1.5), 3 below -0.5: ratio (3|x| - 1)/|x| up to 7/3 at x = -1.5.
         case(
             "sat's lower kink inside, upper at R",
@@ -591,5 +609,74 @@ fn inexact_literals_are_enclosed_exact_ones_stay_thin() {
         let v: f64 = literal.parse().unwrap();
         let r = ratio_at(&system, Quantity::Mu, 0.0, &[1.0]).unwrap();
         assert!(r.lo == v && r.hi == v, "{literal}: {r:?}");
+    }
+}
+
+/// `sin` and `cos` of intervals far from 0 that hold an extremum within an ulp or so of an
+/// endpoint: `k 2 pi` computed in `f64` is off by about `k 2.4e-16` (plus its rounding), so an
+/// extremum is found only with the margin `periodic` gives it. The intervals were found by a
+/// search in 60-digit arithmetic; that each holds its extremum is checked here in double-double
+/// arithmetic (`pi = PI + PI_LO`).
+#[test]
+fn extrema_of_sin_and_cos_far_from_zero_are_not_missed() {
+    const PI_LO: f64 = 1.2246467991473532e-16;
+    // (a, b, the extremum's multiple m of pi, sin or cos, max or min)
+    let cases: [(f64, f64, f64, bool, bool); 4] = [
+        (
+            6283185402.998162,
+            6283185402.999163,
+            2.0 * 1000000015.0 + 0.5,
+            true,
+            true,
+        ),
+        (
+            6283185421.847718,
+            6283185421.848719,
+            2.0 * 1000000018.0 + 0.5,
+            true,
+            true,
+        ),
+        (
+            -6283183551.030293,
+            -6283183551.029293,
+            2.0 * -999999721.0 + 1.0,
+            false,
+            false,
+        ),
+        (
+            -6283183431.649773,
+            -6283183431.648772,
+            2.0 * -999999702.0 + 1.0,
+            false,
+            false,
+        ),
+    ];
+    for (a, b, m, is_sin, is_max) in cases {
+        // m pi = p + e + m PI_LO exactly up to 1e-22: p - a and b - p are exact (Sterbenz).
+        let p = m * std::f64::consts::PI;
+        let e = m.mul_add(std::f64::consts::PI, -p);
+        let tail = e + m * PI_LO;
+        let (after_a, before_b) = ((p - a) + tail, (b - p) - tail);
+        assert!(
+            after_a > 1e-15 && before_b > 1e-15,
+            "{a}..{b} does not hold {m} pi: {after_a}, {before_b}"
+        );
+        let x = Interval::new(a, b);
+        let y = if is_sin { x.sin() } else { x.cos() };
+        if is_max {
+            assert_eq!(
+                y.hi,
+                1.0,
+                "{} on {x:?}: {y:?}",
+                if is_sin { "sin" } else { "cos" }
+            );
+        } else {
+            assert_eq!(
+                y.lo,
+                -1.0,
+                "{} on {x:?}: {y:?}",
+                if is_sin { "sin" } else { "cos" }
+            );
+        }
     }
 }

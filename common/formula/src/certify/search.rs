@@ -674,3 +674,94 @@ const FAR: f64 = 1e6;
 
 /// How many wide entries [`vertex_bound`] enumerates (2^k corners).
 const VERTEX_ENTRIES: usize = 4;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A box is dropped (not meeting the ball) only where exact arithmetic says so: integer
+    /// corners whose squared distance (57 bits) the `f64` sum rounds, against radii within a few
+    /// ulps of that distance.
+    #[test]
+    fn a_box_is_dropped_only_if_it_misses_the_ball() {
+        let system = System::parse(&["-x1", "-x2", "-x3"], &["-x1", "-x2", "-x3"]).unwrap();
+        let mut state = 0x3e75u64;
+        let mut int = |below: i64| {
+            state ^= state >> 12;
+            state ^= state << 25;
+            state ^= state >> 27;
+            (state.wrapping_mul(0x2545_f491_4f6c_dd1d) >> 1) as i64 % (2 * below + 1) - below
+        };
+        let (mut met, mut missed) = (0, 0);
+        for _ in 0..100_000 {
+            // Mostly boxes away from every axis, so that all three squares are rounded.
+            let lo: Vec<i64> = (0..3)
+                .map(|_| {
+                    let v = int(1 << 28);
+                    if int(3) == 0 {
+                        v
+                    } else {
+                        v.signum() * (v.abs() | 1 << 27)
+                    }
+                })
+                .collect();
+            let hi: Vec<i64> = lo
+                .iter()
+                .map(|&l| {
+                    if l < 0 {
+                        l + int(1 << 26).abs()
+                    } else {
+                        l + int(1 << 27).abs()
+                    }
+                })
+                .collect();
+            let near2: i128 = lo
+                .iter()
+                .zip(&hi)
+                .map(|(&l, &h)| {
+                    let d = i128::from(if l > 0 {
+                        l
+                    } else if h < 0 {
+                        -h
+                    } else {
+                        0
+                    });
+                    d * d
+                })
+                .sum();
+            let mut r = (near2 as f64).sqrt().max(1.0);
+            for _ in 0..int(3).abs() {
+                r = if int(1) > 0 {
+                    r.next_up()
+                } else {
+                    r.next_down()
+                };
+            }
+            // r = m 2^-e exactly (e > 0 here): r^2 < near2 <=> floor(m^2 / 2^2e) < near2, near2
+            // being an integer.
+            let bits = r.to_bits();
+            let m = u128::from((bits & ((1u64 << 52) - 1)) | 1 << 52);
+            let e = 1075 - ((bits >> 52) & 0x7ff) as u32;
+            assert!(e > 0);
+            let outside = (m * m).checked_shr(2 * e).unwrap_or(0) < near2 as u128;
+            let options = CertifyOptions {
+                radius: r,
+                horizon: 0.0,
+                ..CertifyOptions::default()
+            };
+            let search = Search::new(&system, Quantity::L1, &options);
+            let mut cell = search.initial_cell();
+            for i in 0..3 {
+                cell.lo[i] = lo[i] as f64;
+                cell.hi[i] = hi[i] as f64;
+            }
+            if search.meets_ball(&cell) {
+                met += 1;
+            } else {
+                missed += 1;
+                assert!(outside, "box {lo:?}..{hi:?} dropped: near^2 {near2}, R {r}");
+            }
+        }
+        assert!(met > 1000 && missed > 1000, "{met} met, {missed} missed");
+    }
+}
