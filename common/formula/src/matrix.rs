@@ -260,6 +260,39 @@ mod tests {
         }
     }
 
+    /// Diagonal interval matrices of entries below 1e-100, where the point bound is the
+    /// Frobenius norm with no margin: the bound must still reach the largest endpoint magnitude
+    /// (the exact supremum of the norm on a diagonal matrix), whichever way the midpoint rounds.
+    #[test]
+    fn tiny_diagonal_interval_matrices_are_covered_exactly() {
+        let mut seed = 0x7e57u64;
+        let mut next = || {
+            seed = seed
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (seed >> 11) as f64 / (1u64 << 53) as f64
+        };
+        for case in 0..20_000 {
+            let n = 1 + case % 3;
+            let mut m = vec![Interval::point(0.0); n * n];
+            let mut sup_norm = 0.0f64;
+            let mut sup_lambda = f64::NEG_INFINITY;
+            for i in 0..n {
+                let sign = if next() < 0.5 { -1.0 } else { 1.0 };
+                let lo = sign * (1.0 + next()) * 1e-120;
+                let mut hi = lo;
+                for _ in 0..1 + (next() * 8.0) as usize {
+                    hi = hi.next_up();
+                }
+                m[i * n + i] = Interval::new(lo, hi);
+                sup_norm = sup_norm.max(lo.abs()).max(hi.abs());
+                sup_lambda = sup_lambda.max(hi);
+            }
+            assert!(spectral_norm_upper(n, &m) >= sup_norm, "{m:?}");
+            assert!(sym_lambda_max_upper(n, &m) >= sup_lambda, "{m:?}");
+        }
+    }
+
     #[test]
     fn interval_matrix_bound_covers_its_members() {
         let m = [
