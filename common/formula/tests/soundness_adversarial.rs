@@ -584,7 +584,7 @@ fn tiny_and_huge_scales_are_bounded() {
     }
 }
 
-/// A literal that no `f64` is (`0.1`, `3.2`, `8/3` written out) is enclosed, not taken as its
+/// A literal that no `f64` is (`0.1`, `3.2`, `8/3` written out, `pi`) is enclosed, not taken as its
 /// nearest `f64`: the ratio `<x, c x> / |x|^2 = c` at `x = 1` is then an interval strictly
 /// around the `f64`, on whichever side the real number lies. An exact one (`1.25`) stays thin,
 /// which the kinks' one-sided slopes rely on (`sat(1.25*x1 - 1.25)` ends exactly at 0).
@@ -598,9 +598,10 @@ fn inexact_literals_are_enclosed_exact_ones_stay_thin() {
         "1e-3",
         "0.7",
         "1e-300",
+        "pi",
     ] {
         let system = System::parse(&[format!("{literal}*x1")], &["-x1".to_string()]).unwrap();
-        let v: f64 = literal.parse().unwrap();
+        let v: f64 = literal.parse().unwrap_or(std::f64::consts::PI);
         let r = ratio_at(&system, Quantity::Mu, 0.0, &[1.0]).unwrap();
         assert!(r.lo < v && v < r.hi, "{literal}: {r:?}");
     }
