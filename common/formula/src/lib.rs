@@ -38,6 +38,7 @@ mod graph;
 pub mod interval;
 pub mod matrix;
 mod parse;
+mod point;
 mod system;
 mod tape;
 pub mod weighted;

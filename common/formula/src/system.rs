@@ -5,6 +5,7 @@
 use crate::graph::{Graph, Id, Op, Origin, TIME};
 use crate::interval::{DomainError, Interval};
 use crate::parse::{parse, FormulaError};
+use crate::point::PointProgram;
 use crate::tape::{Tape, TapeFault};
 use crate::{Component, MAX_DIMENSION};
 
@@ -118,27 +119,29 @@ impl IntervalEvaluator<'_> {
 /// Evaluates one tape in points into a caller's buffer, without allocating: it owns its scratch.
 #[derive(Debug, Clone)]
 pub struct Evaluator {
-    tape: Tape,
+    program: PointProgram,
     regs: Vec<f64>,
 }
 
 impl Evaluator {
-    fn new(tape: &Tape) -> Self {
+    fn new(tape: &Tape, n: usize) -> Self {
+        let program = PointProgram::compile(tape, n);
         Evaluator {
-            tape: tape.clone(),
-            regs: vec![0.0; tape.registers()],
+            regs: program.scratch(),
+            program,
         }
     }
 
     /// Writes the outputs at `(t, x)` into `out` (`x` and `out` of the system's dimension, or
     /// `n * n` for a Jacobian, row-major).
+    #[inline]
     pub fn eval(&mut self, t: f64, x: &[f64], out: &mut [f64]) {
-        self.tape.eval(t, x, &mut self.regs, out);
+        self.program.eval(t, x, &mut self.regs, out);
     }
 
     /// How many values [`Evaluator::eval`] writes.
     pub fn outputs(&self) -> usize {
-        self.tape.outputs()
+        self.program.outputs()
     }
 }
 
@@ -297,22 +300,22 @@ impl System {
 
     /// Evaluates `f(t, x)`.
     pub fn f_evaluator(&self) -> Evaluator {
-        Evaluator::new(&self.f_tape)
+        Evaluator::new(&self.f_tape, self.n)
     }
 
     /// Evaluates `g(t, x)`, the impulse.
     pub fn g_evaluator(&self) -> Evaluator {
-        Evaluator::new(&self.g_tape)
+        Evaluator::new(&self.g_tape, self.n)
     }
 
     /// Evaluates the Jacobian of `f` in `x`, row-major (`J[i][j] = d f_i / d x_j`).
     pub fn jf_evaluator(&self) -> Evaluator {
-        Evaluator::new(&self.jf_tape)
+        Evaluator::new(&self.jf_tape, self.n)
     }
 
     /// Evaluates the Jacobian of `g` in `x`, row-major.
     pub fn jg_evaluator(&self) -> Evaluator {
-        Evaluator::new(&self.jg_tape)
+        Evaluator::new(&self.jg_tape, self.n)
     }
 
     /// Whether any formula of `f` (or of `g`) reads `t`.
@@ -466,8 +469,27 @@ mod tests {
             Op::Mul(a, b) => d(a) * d(b),
             Op::Div(a, b) => d(a) / d(b),
             Op::Pow(a, k) => d(a).powi(k),
-            Op::Min(a, b) => d(a).min(d(b)),
-            Op::Max(a, b) => d(a).max(d(b)),
+            // The first of equal operands (the sign of a zero), NaN where they are unordered.
+            Op::Min(a, b) => {
+                let (a, b) = (d(a), d(b));
+                if a <= b {
+                    a
+                } else if b < a {
+                    b
+                } else {
+                    f64::NAN
+                }
+            }
+            Op::Max(a, b) => {
+                let (a, b) = (d(a), d(b));
+                if a >= b {
+                    a
+                } else if b > a {
+                    b
+                } else {
+                    f64::NAN
+                }
+            }
             Op::Call(f, a) => {
                 let v = d(a);
                 match f {
@@ -480,6 +502,8 @@ mod tests {
                     Func::Sqrt => v.sqrt(),
                     Func::Abs => v.abs(),
                     Func::Sat => v.clamp(-1.0, 1.0),
+                    // The slopes of a kink have none at NaN.
+                    Func::SignOf | Func::SatSlope | Func::Step if v.is_nan() => v,
                     Func::SignOf => {
                         if v >= 0.0 {
                             1.0
@@ -531,6 +555,108 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Xorshift: reproducible random numbers for the tests.
+    struct Rng(u64);
+
+    impl Rng {
+        fn next(&mut self) -> u64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            self.0
+        }
+
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+
+        /// Uniform in `[-3, 3)`.
+        fn coordinate(&mut self) -> f64 {
+            (self.next() >> 11) as f64 / (1u64 << 53) as f64 * 6.0 - 3.0
+        }
+    }
+
+    /// A random formula in `x1..x3` and `t` of at most `depth` levels: every operator and
+    /// function, exact and inexact constants, products of constants with `sat` as the paper's.
+    fn random_formula(rng: &mut Rng, depth: u32) -> String {
+        const LEAVES: [&str; 14] = [
+            "x1", "x2", "x3", "t", "x1", "x2", "x3", "0", "1", "2", "0.1", "1.25", "8/3", "pi",
+        ];
+        const FUNCS: [&str; 9] = [
+            "sin", "cos", "tan", "tanh", "exp", "log", "sqrt", "abs", "sat",
+        ];
+        if depth == 0 || rng.below(5) == 0 {
+            return LEAVES[rng.below(LEAVES.len())].to_string();
+        }
+        let sub = |rng: &mut Rng| random_formula(rng, depth - 1);
+        match rng.below(12) {
+            0..=3 => {
+                let op = ["+", "-", "*", "/"][rng.below(4)];
+                format!("({} {op} {})", sub(rng), sub(rng))
+            }
+            4 => format!("-{}", sub(rng)),
+            5 => format!("({})^{}", sub(rng), [2, 3, -1, -2][rng.below(4)]),
+            6 | 7 => format!("{}({})", FUNCS[rng.below(FUNCS.len())], sub(rng)),
+            8 => format!("{}*sat({})", ["3.2", "1.1", "-4.4"][rng.below(3)], sub(rng)),
+            9 => format!("min({}, {})", sub(rng), sub(rng)),
+            10 => format!("max({}, {}, {})", sub(rng), sub(rng), sub(rng)),
+            _ => format!("{} - {}*{}", sub(rng), sub(rng), sub(rng)),
+        }
+    }
+
+    // The point programs (folded, merged, pruned) compute what the graph means, bit for bit
+    // (NaN for NaN), on random formulas at random points: f, g and both Jacobians.
+    #[test]
+    fn point_programs_equal_the_tree_on_random_formulas() {
+        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut compared = 0;
+        for _ in 0..300 {
+            let formulas: Vec<String> = (0..6).map(|_| random_formula(&mut rng, 5)).collect();
+            let s = System::parse(&formulas[..3], &formulas[3..]).unwrap();
+            let mut evals = [
+                s.f_evaluator(),
+                s.g_evaluator(),
+                s.jf_evaluator(),
+                s.jg_evaluator(),
+            ];
+            let roots = [&s.f, &s.g, &s.jf, &s.jg];
+            for _ in 0..20 {
+                let t = rng.coordinate();
+                let x = [rng.coordinate(), rng.coordinate(), rng.coordinate()];
+                for (e, r) in evals.iter_mut().zip(roots) {
+                    let mut out = vec![0.0; e.outputs()];
+                    e.eval(t, &x, &mut out);
+                    for (o, &id) in out.iter().zip(r) {
+                        let want = direct(&s.graph, id, t, &x);
+                        assert!(
+                            o.to_bits() == want.to_bits() || (o.is_nan() && want.is_nan()),
+                            "{o:e} != {want:e} at t = {t}, x = {x:?}, f = {formulas:?}"
+                        );
+                        compared += 1;
+                    }
+                }
+            }
+        }
+        assert_eq!(compared, 300 * 20 * (3 + 3 + 9 + 9));
+    }
+
+    // The paper's f, 29 tape instructions, runs as 14: the three sats, then each row's terms
+    // merged into products-and-sums (3.2*sat(x1), used by two rows, taken into both).
+    #[test]
+    fn the_papers_flow_runs_in_fourteen_instructions() {
+        let s = System::parse(
+            &[
+                "-x1 + 1.25*sat(x1) - 3.2*sat(x2) - 3.2*sat(x3)",
+                "-x2 - 3.2*sat(x1) + 1.1*sat(x2) - 4.4*sat(x3)",
+                "-x3 - 3.2*sat(x1) + 4.4*sat(x2) + 1.0*sat(x3)",
+            ],
+            &["-x1", "-x2", "-x3"],
+        )
+        .unwrap();
+        assert_eq!(s.f_tape.registers(), 29);
+        assert_eq!(crate::point::PointProgram::compile(&s.f_tape, 3).len(), 14);
     }
 
     #[test]

@@ -1,13 +1,14 @@
 //! Tapes: the nodes a set of outputs needs, flattened once into a list of instructions over
-//! registers, evaluated in points (`f64`, no allocation: the hot path) or on boxes (intervals,
-//! with outward rounding, an error naming the expression where no bounded result exists).
+//! registers, evaluated on boxes (intervals, with outward rounding, an error naming the expression
+//! where no bounded result exists) or, recompiled by [`crate::point`], in points (`f64`, no
+//! allocation: the hot path).
 
 use crate::graph::{Func, Graph, Id, Op, Origin};
 use crate::interval::{DomainError, Interval};
 
 /// One instruction; operands are register numbers (earlier instructions' results).
 #[derive(Debug, Clone, Copy, PartialEq)]
-enum Instr {
+pub(crate) enum Instr {
     /// A constant: its `f64` and the interval that holds the number the formula means.
     Const(f64, Interval),
     X(usize),
@@ -114,28 +115,14 @@ impl Tape {
         })
     }
 
-    /// Evaluates at the point `(t, x)` into `out`, with `regs` of [`Tape::registers`] entries as
-    /// scratch: no allocation. At a kink the derivative nodes take their right-hand value.
-    pub fn eval(&self, t: f64, x: &[f64], regs: &mut [f64], out: &mut [f64]) {
-        for (k, instr) in self.instrs.iter().enumerate() {
-            regs[k] = match *instr {
-                Instr::Const(v, _) => v,
-                Instr::X(i) => x[i],
-                Instr::T => t,
-                Instr::Neg(a) => -regs[a],
-                Instr::Add(a, b) => regs[a] + regs[b],
-                Instr::Sub(a, b) => regs[a] - regs[b],
-                Instr::Mul(a, b) => regs[a] * regs[b],
-                Instr::Div(a, b) => regs[a] / regs[b],
-                Instr::Pow(a, k) => regs[a].powi(k),
-                Instr::Call(f, a) => call_point(f, regs[a]),
-                Instr::Min(a, b) => min_point(regs[a], regs[b]),
-                Instr::Max(a, b) => -min_point(-regs[a], -regs[b]),
-            };
-        }
-        for (o, &r) in out.iter_mut().zip(&self.outputs) {
-            *o = regs[r];
-        }
+    /// The instructions; each writes the register of its index.
+    pub(crate) fn instrs(&self) -> &[Instr] {
+        &self.instrs
+    }
+
+    /// The registers holding the outputs, in order.
+    pub(crate) fn output_registers(&self) -> &[usize] {
+        &self.outputs
     }
 
     /// Evaluates on the box `t x x` into `out` (`regs` as scratch): every output's interval holds
@@ -174,7 +161,8 @@ impl Tape {
     }
 }
 
-fn min_point(a: f64, b: f64) -> f64 {
+/// `min` in points: NaN when the two are unordered.
+pub(crate) fn min_point(a: f64, b: f64) -> f64 {
     if a <= b {
         a
     } else if b < a {
@@ -184,7 +172,13 @@ fn min_point(a: f64, b: f64) -> f64 {
     }
 }
 
-fn call_point(f: Func, v: f64) -> f64 {
+/// `max` in points, as `-min(-a, -b)`.
+pub(crate) fn max_point(a: f64, b: f64) -> f64 {
+    -min_point(-a, -b)
+}
+
+/// A function of one argument in points.
+pub(crate) fn call_point(f: Func, v: f64) -> f64 {
     match f {
         Func::Sin => v.sin(),
         Func::Cos => v.cos(),
