@@ -7,17 +7,21 @@
 //! - constants, and every instruction whose operands are all constants, are folded, by the same
 //!   functions the evaluation calls (`8/3` is a division the interval evaluator must see, but its
 //!   `f64` is the same every time);
-//! - a product feeding a sum or a difference is merged into it: `a + p*q`, `a - p*q`, `p*q - a`,
-//!   still rounded twice as written (no fused multiply-add, whose single rounding would make the
-//!   point values differ from the tape's);
+//! - a chain of three or more sums and differences is one instruction, a loop over its terms
+//!   `c*y` summed left to right as written: `-3.2*sat(x2)` as `(-3.2)*sat(x2)`, `-x1` as
+//!   `(-1)*x1`, a term that is no product as `1*y` (each exactly the `f64` it replaces);
+//! - a product feeding a single sum or difference is merged into it: `a + p*q`, `a - p*q`,
+//!   `p*q - a`;
 //! - a negation feeding a sum becomes a difference (IEEE 754 defines `b - a` as `b + (-a)`), and
 //!   `a - (-b)` a sum;
 //! - `sat` is a clamp of its own, not a call through the table of functions;
 //! - what no output needs once merged (a product every user of which took it in) is dropped.
 //!
-//! Sums and products commute exactly in IEEE 754 arithmetic, signs of zero included, so every
-//! result is the tape's bit for bit; only the payload of a NaN, which Rust leaves unspecified,
-//! may differ.
+//! Every product is still rounded, then every sum, as written: no fused multiply-add, whose single
+//! rounding would make the point values differ from the tape's (and from what the interval
+//! evaluator encloses). Sums and products commute exactly in IEEE 754 arithmetic, signs of zero
+//! included, and negating or multiplying by 1 is exact, so every result is the tape's bit for
+//! bit; only the payload of a NaN, which Rust leaves unspecified, may differ.
 
 use std::cell::Cell;
 use std::collections::HashMap;
@@ -42,6 +46,9 @@ enum PointOp {
     SubMul(Reg, Reg, Reg),
     /// `p * q - a`, as `(p, q, a)`.
     MulSub(Reg, Reg, Reg),
+    /// A chain of sums `c0*y0 + c1*y1 + ...`, left to right, its terms `(c, y)` the `len`
+    /// entries of [`PointProgram::terms`] from `start`, as `(start, len)`.
+    Dot(u32, u32),
     Sat(Reg),
     Pow(Reg, i32),
     Call(Func, Reg),
@@ -58,6 +65,8 @@ pub(crate) struct PointProgram {
     /// The dimension `n` of `x`.
     inputs: usize,
     ops: Vec<PointOp>,
+    /// The terms of the [`PointOp::Dot`] instructions, one after another.
+    terms: Vec<(Reg, Reg)>,
     outputs: Vec<Reg>,
 }
 
@@ -141,6 +150,12 @@ impl PointProgram {
                 PointOp::MulAdd(p, q, a) => r(p) * r(q) + r(a),
                 PointOp::SubMul(a, p, q) => r(a) - r(p) * r(q),
                 PointOp::MulSub(p, q, a) => r(p) * r(q) - r(a),
+                PointOp::Dot(start, len) => {
+                    let terms = &self.terms[start as usize..][..len as usize];
+                    let (&(c, y), rest) = terms.split_first().expect("a chain has terms");
+                    rest.iter()
+                        .fold(r(c) * r(y), |sum, &(c, y)| sum + r(c) * r(y))
+                }
                 PointOp::Sat(a) => r(a).clamp(-1.0, 1.0),
                 PointOp::Pow(a, k) => r(a).powi(k),
                 PointOp::Call(f, a) => call_point(f, r(a)),
@@ -185,8 +200,16 @@ fn fold(instrs: &[Instr], inputs: usize) -> Vec<Value> {
     values
 }
 
-/// An instruction after merging, its operands tape indices.
+/// An operand of a merged instruction: a tape index's value, or a constant the merging made
+/// (a negated coefficient, the 1 of a term that is no product).
 #[derive(Debug, Clone, Copy, PartialEq)]
+enum Operand {
+    Tape(usize),
+    Const(f64),
+}
+
+/// An instruction after merging, its operands tape indices.
+#[derive(Debug, Clone, PartialEq)]
 enum Merged {
     Neg(usize),
     Add(usize, usize),
@@ -196,6 +219,7 @@ enum Merged {
     MulAdd(usize, usize, usize),
     SubMul(usize, usize, usize),
     MulSub(usize, usize, usize),
+    Dot(Vec<(Operand, Operand)>),
     Sat(usize),
     Pow(usize, i32),
     Call(Func, usize),
@@ -204,27 +228,42 @@ enum Merged {
 }
 
 impl Merged {
-    fn operands(self) -> impl Iterator<Item = usize> {
-        let (a, b, c) = match self {
-            Merged::Neg(a) | Merged::Sat(a) | Merged::Pow(a, _) | Merged::Call(_, a) => {
-                (Some(a), None, None)
-            }
+    fn operands(&self) -> Vec<usize> {
+        match *self {
+            Merged::Neg(a) | Merged::Sat(a) | Merged::Pow(a, _) | Merged::Call(_, a) => vec![a],
             Merged::Add(a, b)
             | Merged::Sub(a, b)
             | Merged::Mul(a, b)
             | Merged::Div(a, b)
             | Merged::Min(a, b)
-            | Merged::Max(a, b) => (Some(a), Some(b), None),
+            | Merged::Max(a, b) => vec![a, b],
             Merged::MulAdd(a, b, c) | Merged::SubMul(a, b, c) | Merged::MulSub(a, b, c) => {
-                (Some(a), Some(b), Some(c))
+                vec![a, b, c]
             }
-        };
-        a.into_iter().chain(b).chain(c)
+            Merged::Dot(ref terms) => terms
+                .iter()
+                .flat_map(|&(c, y)| [c, y])
+                .filter_map(|o| match o {
+                    Operand::Tape(k) => Some(k),
+                    Operand::Const(_) => None,
+                })
+                .collect(),
+        }
     }
 }
 
+/// The shortest chain of sums made one [`PointOp::Dot`]: a single sum is better merged with its
+/// product ([`PointOp::MulAdd`] and its kin), with no loop.
+const SHORTEST_CHAIN: usize = 3;
+
 /// `instr` with the products and negations it reads merged into it.
 fn merge(instr: Instr, values: &[Value]) -> Merged {
+    if matches!(instr, Instr::Add(..) | Instr::Sub(..)) {
+        let terms = chain(instr, values);
+        if terms.len() >= SHORTEST_CHAIN {
+            return Merged::Dot(terms);
+        }
+    }
     let product = |k: usize| match values[k] {
         Value::Op(Instr::Mul(p, q)) => Some((p, q)),
         _ => None,
@@ -264,6 +303,58 @@ fn merge(instr: Instr, values: &[Value]) -> Merged {
     }
 }
 
+/// The sum or difference `instr` and the sums and differences it continues, as the terms
+/// `(c, y)` of `c0*y0 + c1*y1 + ...` summed left to right, each `c*y` exactly the `f64` the term
+/// is: `p*q` itself, `-y` as `(-1)*y`, `a - y` as `a + (-1)*y`, `a - c*y` as `a + (-c)*y`, and
+/// a term that is no product as `1*y` (negating and multiplying by 1 are exact, and
+/// `a - y` is `a + (-y)` by IEEE 754's definition). A sum's operands commute, so either may be
+/// the chain; a difference continues only its left one.
+fn chain(instr: Instr, values: &[Value]) -> Vec<(Operand, Operand)> {
+    let sum = |k: usize| match values[k] {
+        Value::Op(i @ (Instr::Add(..) | Instr::Sub(..))) => Some(i),
+        _ => None,
+    };
+    let constant = |k: usize| match values[k] {
+        Value::Const(v) => Some(v),
+        _ => None,
+    };
+    // The term of the value `y` added (`minus`: subtracted).
+    let term = |y: usize, minus: bool| -> (Operand, Operand) {
+        let sign = if minus { -1.0 } else { 1.0 };
+        match values[y] {
+            Value::Op(Instr::Mul(p, q)) => match (constant(p), constant(q), minus) {
+                (_, _, false) => (Operand::Tape(p), Operand::Tape(q)),
+                (Some(c), _, true) => (Operand::Const(-c), Operand::Tape(q)),
+                (None, Some(c), true) => (Operand::Const(-c), Operand::Tape(p)),
+                (None, None, true) => (Operand::Const(-1.0), Operand::Tape(y)),
+            },
+            Value::Op(Instr::Neg(z)) => (Operand::Const(-sign), Operand::Tape(z)),
+            _ => (Operand::Const(sign), Operand::Tape(y)),
+        }
+    };
+    // Walked from the last term down to the first, then reversed.
+    let mut terms = Vec::new();
+    let mut at = instr;
+    loop {
+        let (rest, last, minus) = match at {
+            Instr::Add(a, b) if sum(a).is_none() && sum(b).is_some() => (b, a, false),
+            Instr::Add(a, b) => (a, b, false),
+            Instr::Sub(a, b) => (a, b, true),
+            _ => unreachable!("a chain is of sums and differences"),
+        };
+        terms.push(term(last, minus));
+        match sum(rest) {
+            Some(next) => at = next,
+            None => {
+                terms.push(term(rest, false));
+                break;
+            }
+        }
+    }
+    terms.reverse();
+    terms
+}
+
 /// Which tape indices the outputs need once merged.
 fn live(merged: &[Option<Merged>], outputs: &[usize]) -> Vec<bool> {
     let mut live = vec![false; merged.len()];
@@ -271,7 +362,7 @@ fn live(merged: &[Option<Merged>], outputs: &[usize]) -> Vec<bool> {
         live[o] = true;
     }
     for k in (0..merged.len()).rev() {
-        if let (true, Some(m)) = (live[k], merged[k]) {
+        if let (true, Some(m)) = (live[k], &merged[k]) {
             for operand in m.operands() {
                 live[operand] = true;
             }
@@ -286,6 +377,10 @@ struct Emitter<'v> {
     inputs: usize,
     /// Each live tape index's register.
     register: Vec<Reg>,
+    /// The constants' registers, by their bits.
+    constants: HashMap<u64, Reg>,
+    initial: Vec<f64>,
+    terms: Vec<(Reg, Reg)>,
 }
 
 impl<'v> Emitter<'v> {
@@ -294,43 +389,63 @@ impl<'v> Emitter<'v> {
             values,
             inputs,
             register: vec![Reg::MAX; values.len()],
+            constants: HashMap::new(),
+            initial: vec![0.0; inputs + 1],
+            terms: Vec::new(),
         }
     }
 
+    fn constant(&mut self, v: f64) -> Reg {
+        let initial = &mut self.initial;
+        *self.constants.entry(v.to_bits()).or_insert_with(|| {
+            initial.push(v);
+            (initial.len() - 1) as Reg
+        })
+    }
+
     fn emit(mut self, merged: &[Option<Merged>], live: &[bool], outputs: &[usize]) -> PointProgram {
-        let mut initial = vec![0.0; self.inputs + 1];
-        let mut constants: HashMap<u64, Reg> = HashMap::new();
+        // The constants first, the merging's own among them: the results' registers follow.
         for (k, value) in self.values.iter().enumerate() {
             match *value {
                 Value::Input(reg) => self.register[k] = reg,
-                Value::Const(v) if live[k] => {
-                    self.register[k] = *constants.entry(v.to_bits()).or_insert_with(|| {
-                        initial.push(v);
-                        (initial.len() - 1) as Reg
-                    });
-                }
+                Value::Const(v) if live[k] => self.register[k] = self.constant(v),
                 _ => {}
             }
         }
-        let mut ops = Vec::new();
         for (k, m) in merged.iter().enumerate() {
-            if let (true, Some(m)) = (live[k], *m) {
-                ops.push(self.op(m));
-                self.register[k] = (initial.len() + ops.len() - 1) as Reg;
+            if let (true, Some(Merged::Dot(terms))) = (live[k], m) {
+                for &(c, y) in terms {
+                    for o in [c, y] {
+                        if let Operand::Const(v) = o {
+                            self.constant(v);
+                        }
+                    }
+                }
             }
         }
-        initial.resize(initial.len() + ops.len(), 0.0);
+        let mut ops = Vec::new();
+        let first_result = self.initial.len();
+        for (k, m) in merged.iter().enumerate() {
+            if let (true, Some(m)) = (live[k], m) {
+                let op = self.op(m);
+                ops.push(op);
+                self.register[k] = (first_result + ops.len() - 1) as Reg;
+            }
+        }
+        let mut initial = self.initial;
+        initial.resize(first_result + ops.len(), 0.0);
         PointProgram {
             initial,
             inputs: self.inputs,
             ops,
+            terms: self.terms,
             outputs: outputs.iter().map(|&o| self.register[o]).collect(),
         }
     }
 
-    fn op(&self, m: Merged) -> PointOp {
+    fn op(&mut self, m: &Merged) -> PointOp {
         let r = |k: usize| self.register[k];
-        match m {
+        match *m {
             Merged::Neg(a) => PointOp::Neg(r(a)),
             Merged::Add(a, b) => PointOp::Add(r(a), r(b)),
             Merged::Sub(a, b) => PointOp::Sub(r(a), r(b)),
@@ -344,6 +459,21 @@ impl<'v> Emitter<'v> {
             Merged::Call(f, a) => PointOp::Call(f, r(a)),
             Merged::Min(a, b) => PointOp::Min(r(a), r(b)),
             Merged::Max(a, b) => PointOp::Max(r(a), r(b)),
+            Merged::Dot(ref terms) => {
+                let start = self.terms.len() as u32;
+                for &(c, y) in terms {
+                    let (c, y) = (self.operand(c), self.operand(y));
+                    self.terms.push((c, y));
+                }
+                PointOp::Dot(start, terms.len() as u32)
+            }
+        }
+    }
+
+    fn operand(&self, o: Operand) -> Reg {
+        match o {
+            Operand::Tape(k) => self.register[k],
+            Operand::Const(v) => self.constants[&v.to_bits()],
         }
     }
 }

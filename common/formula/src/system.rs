@@ -642,10 +642,10 @@ mod tests {
         assert_eq!(compared, 300 * 20 * (3 + 3 + 9 + 9));
     }
 
-    // The paper's f, 29 tape instructions, runs as 14: the three sats, then each row's terms
-    // merged into products-and-sums (3.2*sat(x1), used by two rows, taken into both).
+    // The paper's f, 29 tape instructions, runs as 6: the three sats, then each row one chain
+    // of four terms (-x_i as (-1)*x_i; 3.2*sat(x1), used by two rows, taken into both).
     #[test]
-    fn the_papers_flow_runs_in_fourteen_instructions() {
+    fn the_papers_flow_runs_in_six_instructions() {
         let s = System::parse(
             &[
                 "-x1 + 1.25*sat(x1) - 3.2*sat(x2) - 3.2*sat(x3)",
@@ -656,7 +656,7 @@ mod tests {
         )
         .unwrap();
         assert_eq!(s.f_tape.registers(), 29);
-        assert_eq!(crate::point::PointProgram::compile(&s.f_tape, 3).len(), 14);
+        assert_eq!(crate::point::PointProgram::compile(&s.f_tape, 3).len(), 6);
     }
 
     #[test]
