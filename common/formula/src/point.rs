@@ -46,8 +46,9 @@ enum PointOp {
     SubMul(Reg, Reg, Reg),
     /// `p * q - a`, as `(p, q, a)`.
     MulSub(Reg, Reg, Reg),
-    /// A chain of sums `c0*y0 + c1*y1 + ...`, left to right, its terms `(c, y)` the `len`
-    /// entries of [`PointProgram::terms`] from `start`, as `(start, len)`.
+    /// A chain of sums `c0*y0 + c1*y1 + ...`, left to right, its terms `(c, y)` (a constant
+    /// `c`, a register `y`) the `len` entries of [`PointProgram::terms`] from `start`, as
+    /// `(start, len)`.
     Dot(u32, u32),
     Sat(Reg),
     Pow(Reg, i32),
@@ -66,7 +67,7 @@ pub(crate) struct PointProgram {
     inputs: usize,
     ops: Vec<PointOp>,
     /// The terms of the [`PointOp::Dot`] instructions, one after another.
-    terms: Vec<(Reg, Reg)>,
+    terms: Vec<(f64, Reg)>,
     outputs: Vec<Reg>,
 }
 
@@ -153,8 +154,7 @@ impl PointProgram {
                 PointOp::Dot(start, len) => {
                     let terms = &self.terms[start as usize..][..len as usize];
                     let (&(c, y), rest) = terms.split_first().expect("a chain has terms");
-                    rest.iter()
-                        .fold(r(c) * r(y), |sum, &(c, y)| sum + r(c) * r(y))
+                    rest.iter().fold(c * r(y), |sum, &(c, y)| sum + c * r(y))
                 }
                 PointOp::Sat(a) => r(a).clamp(-1.0, 1.0),
                 PointOp::Pow(a, k) => r(a).powi(k),
@@ -200,14 +200,6 @@ fn fold(instrs: &[Instr], inputs: usize) -> Vec<Value> {
     values
 }
 
-/// An operand of a merged instruction: a tape index's value, or a constant the merging made
-/// (a negated coefficient, the 1 of a term that is no product).
-#[derive(Debug, Clone, Copy, PartialEq)]
-enum Operand {
-    Tape(usize),
-    Const(f64),
-}
-
 /// An instruction after merging, its operands tape indices.
 #[derive(Debug, Clone, PartialEq)]
 enum Merged {
@@ -219,7 +211,7 @@ enum Merged {
     MulAdd(usize, usize, usize),
     SubMul(usize, usize, usize),
     MulSub(usize, usize, usize),
-    Dot(Vec<(Operand, Operand)>),
+    Dot(Vec<(f64, usize)>),
     Sat(usize),
     Pow(usize, i32),
     Call(Func, usize),
@@ -240,14 +232,7 @@ impl Merged {
             Merged::MulAdd(a, b, c) | Merged::SubMul(a, b, c) | Merged::MulSub(a, b, c) => {
                 vec![a, b, c]
             }
-            Merged::Dot(ref terms) => terms
-                .iter()
-                .flat_map(|&(c, y)| [c, y])
-                .filter_map(|o| match o {
-                    Operand::Tape(k) => Some(k),
-                    Operand::Const(_) => None,
-                })
-                .collect(),
+            Merged::Dot(ref terms) => terms.iter().map(|&(_, y)| y).collect(),
         }
     }
 }
@@ -304,12 +289,13 @@ fn merge(instr: Instr, values: &[Value]) -> Merged {
 }
 
 /// The sum or difference `instr` and the sums and differences it continues, as the terms
-/// `(c, y)` of `c0*y0 + c1*y1 + ...` summed left to right, each `c*y` exactly the `f64` the term
-/// is: `p*q` itself, `-y` as `(-1)*y`, `a - y` as `a + (-1)*y`, `a - c*y` as `a + (-c)*y`, and
-/// a term that is no product as `1*y` (negating and multiplying by 1 are exact, and
-/// `a - y` is `a + (-y)` by IEEE 754's definition). A sum's operands commute, so either may be
-/// the chain; a difference continues only its left one.
-fn chain(instr: Instr, values: &[Value]) -> Vec<(Operand, Operand)> {
+/// `(c, y)` (a constant, a tape index) of `c0*y0 + c1*y1 + ...` summed left to right, each
+/// `c*y` exactly the `f64` the term is: `c*y` itself, `-y` as `(-1)*y`, `a - y` as
+/// `a + (-1)*y`, `a - c*y` as `a + (-c)*y`, and any other term, a product of two variables
+/// among them, as `1*y` (negating and multiplying by 1 are exact, and `a - y` is `a + (-y)` by
+/// IEEE 754's definition). A sum's operands commute, so either may be the chain; a difference
+/// continues only its left one.
+fn chain(instr: Instr, values: &[Value]) -> Vec<(f64, usize)> {
     let sum = |k: usize| match values[k] {
         Value::Op(i @ (Instr::Add(..) | Instr::Sub(..))) => Some(i),
         _ => None,
@@ -319,17 +305,16 @@ fn chain(instr: Instr, values: &[Value]) -> Vec<(Operand, Operand)> {
         _ => None,
     };
     // The term of the value `y` added (`minus`: subtracted).
-    let term = |y: usize, minus: bool| -> (Operand, Operand) {
+    let term = |y: usize, minus: bool| -> (f64, usize) {
         let sign = if minus { -1.0 } else { 1.0 };
         match values[y] {
-            Value::Op(Instr::Mul(p, q)) => match (constant(p), constant(q), minus) {
-                (_, _, false) => (Operand::Tape(p), Operand::Tape(q)),
-                (Some(c), _, true) => (Operand::Const(-c), Operand::Tape(q)),
-                (None, Some(c), true) => (Operand::Const(-c), Operand::Tape(p)),
-                (None, None, true) => (Operand::Const(-1.0), Operand::Tape(y)),
+            Value::Op(Instr::Mul(p, q)) => match (constant(p), constant(q)) {
+                (Some(c), _) => (sign * c, q),
+                (None, Some(c)) => (sign * c, p),
+                (None, None) => (sign, y),
             },
-            Value::Op(Instr::Neg(z)) => (Operand::Const(-sign), Operand::Tape(z)),
-            _ => (Operand::Const(sign), Operand::Tape(y)),
+            Value::Op(Instr::Neg(z)) => (-sign, z),
+            _ => (sign, y),
         }
     };
     // Walked from the last term down to the first, then reversed.
@@ -380,7 +365,7 @@ struct Emitter<'v> {
     /// The constants' registers, by their bits.
     constants: HashMap<u64, Reg>,
     initial: Vec<f64>,
-    terms: Vec<(Reg, Reg)>,
+    terms: Vec<(f64, Reg)>,
 }
 
 impl<'v> Emitter<'v> {
@@ -404,23 +389,12 @@ impl<'v> Emitter<'v> {
     }
 
     fn emit(mut self, merged: &[Option<Merged>], live: &[bool], outputs: &[usize]) -> PointProgram {
-        // The constants first, the merging's own among them: the results' registers follow.
+        // The constants first: the results' registers follow.
         for (k, value) in self.values.iter().enumerate() {
             match *value {
                 Value::Input(reg) => self.register[k] = reg,
                 Value::Const(v) if live[k] => self.register[k] = self.constant(v),
                 _ => {}
-            }
-        }
-        for (k, m) in merged.iter().enumerate() {
-            if let (true, Some(Merged::Dot(terms))) = (live[k], m) {
-                for &(c, y) in terms {
-                    for o in [c, y] {
-                        if let Operand::Const(v) = o {
-                            self.constant(v);
-                        }
-                    }
-                }
             }
         }
         let mut ops = Vec::new();
@@ -462,18 +436,10 @@ impl<'v> Emitter<'v> {
             Merged::Dot(ref terms) => {
                 let start = self.terms.len() as u32;
                 for &(c, y) in terms {
-                    let (c, y) = (self.operand(c), self.operand(y));
-                    self.terms.push((c, y));
+                    self.terms.push((c, self.register[y]));
                 }
                 PointOp::Dot(start, terms.len() as u32)
             }
-        }
-    }
-
-    fn operand(&self, o: Operand) -> Reg {
-        match o {
-            Operand::Tape(k) => self.register[k],
-            Operand::Const(v) => self.constants[&v.to_bits()],
         }
     }
 }
