@@ -1412,6 +1412,10 @@ mod foreign_plant;
 #[path = "real_loop/hostile_peers.rs"]
 mod hostile_peers;
 
+// The trigger's check of a plant of the user's own against its declared f.
+#[path = "real_loop/plant_drift.rs"]
+mod plant_drift;
+
 // The Python the tests above run is a virtual environment of the project's own with the tests'
 // packages, not the system's Python (which Debian 12 and Ubuntu 23.04 on refuse to pip into);
 // made by ./test.sh from ETIC_PYTHON when that is set (CI: Debian's /usr/bin/python3).

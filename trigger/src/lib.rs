@@ -3,6 +3,7 @@
 //! simulation and the trigger process drive the same code.
 
 mod continuous;
+pub mod drift;
 mod periodic;
 pub mod plant_seen;
 pub mod process;

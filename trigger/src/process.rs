@@ -46,6 +46,8 @@ struct TriggerLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     recent: std::collections::VecDeque<StateSample>,
     /// The segment each sample shows (its dense output, or one built from bare samples).
     segments: crate::sampled::SampleSegments<N>,
+    /// Each sample against the plant's declared `f`.
+    drift: crate::drift::DriftCheck<N>,
     /// What the run's samples can hold.
     limits: RunLimits,
     /// The loop failed (a silent plant, a protocol error): no end marker goes out.
@@ -224,7 +226,27 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
         // Every sample names the last impulse applied, so a re-arm is not lost with one sample.
         self.rule
             .impulse_applied(sample.last_impulse_k, sample.last_impulse_t);
+        // Last, after the sample's event decision: the check never delays a snapshot.
+        self.check_drift(sample, carries_jump);
         Ok(())
+    }
+
+    /// Predicts `sample` from the one before by the declared `f` (see `DriftCheck`), and says
+    /// the first drift on stderr, for a trigger started by hand.
+    fn check_drift(&mut self, sample: &StateSample, carries_jump: bool) {
+        let checked = crate::drift::DriftSample {
+            seq: sample.seq,
+            t: sample.t1,
+            x: etic_model::State::<N>::from_column_slice(&sample.x_end[..N]),
+            carries_jump,
+            last_impulse_k: sample.last_impulse_k,
+        };
+        let first = self.drift.report().first.is_none();
+        if let Some(drift) = self.drift.take(&self.model, checked, monotonic_ns) {
+            if first {
+                etic_common::eprintln_whole!("trigger: {drift}");
+            }
+        }
     }
 
     /// Adds `sample` to what the trigger sees of the plant.
@@ -391,6 +413,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 observer_drops: 0,
                 interpolation: None,
                 plant_seen: Default::default(),
+                drift: Default::default(),
             },
             state_hop: LatencyHistogram::new(),
             detection_lag: LatencyHistogram::new(),
@@ -403,6 +426,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             // Kept only with plant replicas: grown, not allocated up front.
             recent: std::collections::VecDeque::new(),
             segments: crate::sampled::SampleSegments::new(),
+            drift: crate::drift::DriftCheck::new(s.tolerances),
             limits: RunLimits::of(ctx, N),
             failed: false,
         };
@@ -485,6 +509,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         self.part.snapshots_discarded = self.snapshots.outbox().discarded();
         self.part.observer_drops = self.snapshots.outbox().dropped_for_observers();
         self.part.missed_impulses = self.rule.missed_impulses();
+        self.part.drift = self.drift.report().clone();
         Finished {
             part: self.part.clone(),
             faults: self.snapshots.log().to_vec(),

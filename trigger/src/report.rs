@@ -47,4 +47,8 @@ pub struct TriggerPart {
     /// is a process of the user's own.
     #[serde(default)]
     pub plant_seen: crate::plant_seen::PlantSeen,
+    /// The samples checked against the plant's declared `f`: how many, and the first that
+    /// drifted from it (see [`crate::drift`]).
+    #[serde(default)]
+    pub drift: crate::drift::DriftReport,
 }

@@ -241,6 +241,9 @@ pub struct RunVerdict {
     pub stable: bool,
     /// All processes completed.
     pub completed: bool,
+    /// No sample the trigger checked drifted from the plant's declared `f` (see `plant_drift`):
+    /// the certificate is of that `f`, so it says nothing of a plant that runs another.
+    pub follows_declared_f: bool,
     /// All of the above.
     pub guarantee_held: bool,
 }
@@ -350,6 +353,10 @@ pub struct RunReport {
     /// `publish_lag`) come from the report it printed, if it printed one.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plant_command: Option<String>,
+    /// The plant's samples checked against its declared `f` by the trigger: how many were
+    /// predicted and compared, how many skipped and why, and the first that drifted (`null` when
+    /// no trigger reported).
+    pub plant_drift: Option<etic_trigger::drift::DriftReport>,
     /// The recording (left out without `--record`): messages written per topic, and what the
     /// recorder missed.
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -612,10 +619,11 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
     let real_delay = real_delay(&parts.applied);
     let accounting = accounting(&events, parts.trigger.as_ref());
     let stop = run_stop(launched, plant);
+    let plant_drift = plant_drift(launched);
     let verdict = verdict(
         s,
         &analysis,
-        plant,
+        (plant, plant_drift.as_ref()),
         &events,
         &accounting,
         &stop,
@@ -672,6 +680,7 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         detection: detection(launched),
         plant_shadow,
         plant_command: launched.plant_command.clone(),
+        plant_drift,
         recording: None,
         network,
         verdict,
@@ -694,6 +703,24 @@ fn detection(launched: &LaunchOutcome) -> Option<etic_model::Interpolation> {
         })
         .filter_map(|v| serde_json::from_value::<etic_model::Interpolation>(v).ok())
         .max()
+}
+
+/// The drift check of the trigger that found the earliest drift, else of the one that checked
+/// the most samples (the replicas see the same samples).
+fn plant_drift(launched: &LaunchOutcome) -> Option<etic_trigger::drift::DriftReport> {
+    use etic_trigger::drift::DriftReport;
+    let reports = launched
+        .children
+        .iter()
+        .filter(|c| c.role == Role::Trigger)
+        .filter_map(|c| c.report.as_ref()?.part.as_ref()?.get("drift").cloned())
+        .filter_map(|v| serde_json::from_value::<DriftReport>(v).ok());
+    let first_drift = |r: &DriftReport| r.first.as_ref().map_or(f64::INFINITY, |d| d.t);
+    reports.min_by(|a, b| {
+        first_drift(a)
+            .total_cmp(&first_drift(b))
+            .then(b.checked.cmp(&a.checked))
+    })
 }
 
 /// What the loop's senders dropped for a full observer, over every process's report.
@@ -785,6 +812,7 @@ impl Parts {
                 observer_drops: 0,
                 interpolation: None,
                 plant_seen: Default::default(),
+                drift: Default::default(),
             })
         };
         // Replicas publish copies of the same events: their journals, merged by event number,
@@ -1019,7 +1047,10 @@ fn run_stop(launched: &LaunchOutcome, plant: Option<&PlantPart>) -> RunStop {
 fn verdict(
     s: &Scenario,
     analysis: &Analysis,
-    plant: Option<&PlantPart>,
+    (plant, drift): (
+        Option<&PlantPart>,
+        Option<&etic_trigger::drift::DriftReport>,
+    ),
     events: &[RunEvent],
     accounting: &Accounting,
     stop: &RunStop,
@@ -1045,6 +1076,7 @@ fn verdict(
     let zeno_free = min_inter_event(events)
         .is_none_or(|g| g >= analysis.inter_event_bound * (1.0 - GAP_TOLERANCE));
     let admissible = analysis.admissible && violations == 0 && accounting.uncertain == 0 && stable;
+    let follows_declared_f = drift.is_none_or(|d| d.first.is_none());
     RunVerdict {
         admissible,
         violations,
@@ -1059,7 +1091,8 @@ fn verdict(
         envelope_ok,
         stable,
         completed,
-        guarantee_held: admissible && zeno_free && envelope_ok && completed,
+        follows_declared_f,
+        guarantee_held: admissible && zeno_free && envelope_ok && completed && follows_declared_f,
     }
 }
 
@@ -1218,6 +1251,7 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
             }
         );
     }
+    write_drift(&mut out, r);
     let a = &r.accounting;
     let _ = writeln!(
         out,
@@ -1291,6 +1325,32 @@ pub fn run_text(ctx: &RunContext, r: &RunReport) -> String {
         yes_no(v.guarantee_held, "guarantee held", "guarantee NOT held")
     );
     out
+}
+
+/// The drift check's line: the first drift whenever there is one; for a plant of the user's own,
+/// what was checked (etic's own plant runs the trigger's `f` itself, so its check is news only
+/// if it finds something).
+fn write_drift(out: &mut String, r: &RunReport) {
+    let Some(d) = &r.plant_drift else {
+        return;
+    };
+    if let Some(first) = &d.first {
+        let _ = writeln!(
+            out,
+            "  {first} ({} of {} intervals drifted)",
+            d.drifting, d.checked
+        );
+    } else if r.plant_command.is_some() {
+        let skipped = d.across_impulses + d.after_gaps + d.over_budget + d.not_integrable;
+        let _ = writeln!(
+            out,
+            "  plant against its declared f ({}): {} intervals checked, none drifted (at most \
+             {:.2} % of the tolerance); {skipped} skipped (impulses, gaps, budget)",
+            r.plant,
+            d.checked,
+            d.worst * 100.0
+        );
+    }
 }
 
 /// The link's times down, from the control host's bridge's report (on its clock, carried onto
