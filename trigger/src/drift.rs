@@ -13,7 +13,8 @@
 //! the samples themselves say (the jump's own sample carries `SAMPLE_IMPULSE`, and every sample
 //! names the last impulse applied). An interval is predicted with the crate's Dormand-Prince at
 //! the scenario's tolerances, and a component differing by more than
-//! `DRIFT_SAFETY * (rtol * |x| + atol)` is drift (see [`DRIFT_SAFETY`]). The wire carries `f64`
+//! `DRIFT_SAFETY * (rtol * |x| + atol)` is off (see [`DRIFT_SAFETY`]); [`DRIFT_PERSISTENCE`]
+//! checked intervals off in a row are drift, named at the first of them. The wire carries `f64`
 //! states as they are, so it adds nothing to the tolerance.
 //!
 //! The check must never delay event detection: it runs after the sample's event decision, each
@@ -34,6 +35,14 @@ use serde::{Deserialize, Serialize};
 /// tolerances), while a plant whose `f` differs by a coefficient misses by orders of magnitude
 /// more (a change of 0.1 in one entry of the paper's `B` by about 1e5 tolerances per 5 ms step).
 pub const DRIFT_SAFETY: f64 = 100.0;
+
+/// How many checked intervals in a row must be off for the plant to be named. A plant that runs
+/// another `f` is off on every interval of flow; one that runs the declared `f` with a fixed-step
+/// method is off, alone, on an interval where its order drops: one that steps across a kink of
+/// `sat`, `abs`, `min` or `max` (seen: examples/python/plant.py's RK4 across `sat`'s kink at
+/// `x1 = 1`, once the state had grown past it while impulses came late, off by 250 times the
+/// tolerance for that one interval, the next predicted from its state matching again).
+pub const DRIFT_PERSISTENCE: u32 = 3;
 
 /// The most integrator steps an interval between two samples is given; one that needs more
 /// (a stiff stretch, a state far out) is left unchecked and counted.
@@ -102,7 +111,8 @@ impl std::fmt::Display for PlantDrift {
 pub struct DriftReport {
     /// Intervals predicted and compared.
     pub checked: u64,
-    /// Of those, intervals whose end drifted.
+    /// Of those, intervals whose end was off by more than the tolerance, in a run of
+    /// [`DRIFT_PERSISTENCE`] or alone.
     pub drifting: u64,
     /// Intervals skipped because an impulse was applied in them.
     pub across_impulses: u64,
@@ -116,7 +126,8 @@ pub struct DriftReport {
     /// The largest `|predicted - received| / tolerance` of any checked interval (below 1: no
     /// drift).
     pub worst: f64,
-    /// The first drifting sample (`null`: none drifted).
+    /// The first sample of the first run of [`DRIFT_PERSISTENCE`] checked intervals in a row
+    /// that were off (`null`: the plant followed its declared `f`).
     pub first: Option<PlantDrift>,
     /// Wall time the predictions took, all together [ns]: divided by `checked`, the check's
     /// cost per sample.
@@ -160,6 +171,8 @@ pub struct DriftCheck<const N: usize> {
     /// the last one found, not with the starting-step heuristic's extra evaluations.
     integrator: Option<Dopri5<N>>,
     budget: Budget,
+    /// Checked intervals off in a row, and the first of them.
+    streak: (u32, Option<PlantDrift>),
     report: DriftReport,
 }
 
@@ -174,6 +187,7 @@ impl<const N: usize> DriftCheck<N> {
                 since_ns: None,
                 spent_ns: 0,
             },
+            streak: (0, None),
             report: DriftReport {
                 rtol: tolerances.rtol,
                 atol: tolerances.atol,
@@ -189,8 +203,8 @@ impl<const N: usize> DriftCheck<N> {
 
     /// Takes the next sample (the first copy of its step): predicts it from the previous one
     /// with `plant`'s `f` when the interval between them is pure flow and the budget allows,
-    /// reading the wall clock `now_ns` before and after. Returns the drift, if this sample
-    /// drifted.
+    /// reading the wall clock `now_ns` before and after. Returns the drift when this sample
+    /// makes it one: the first of [`DRIFT_PERSISTENCE`] intervals off in a row, once per run.
     pub fn take<P: Plant<N>>(
         &mut self,
         plant: &P,
@@ -276,6 +290,7 @@ impl<const N: usize> DriftCheck<N> {
         self.report.worst = self.report.worst.max(deviation / tolerance);
         // Not `<=`: a NaN prediction is no match.
         if !(deviation > tolerance) && deviation.is_finite() {
+            self.streak = (0, None);
             return None;
         }
         self.report.drifting += 1;
@@ -291,10 +306,14 @@ impl<const N: usize> DriftCheck<N> {
             predicted: predicted.as_slice().to_vec(),
             received: sample.x.as_slice().to_vec(),
         };
-        if self.report.first.is_none() {
-            self.report.first = Some(drift.clone());
+        let (in_a_row, first_of_them) = &mut self.streak;
+        *in_a_row += 1;
+        let first_of_them = first_of_them.get_or_insert(drift);
+        if *in_a_row < DRIFT_PERSISTENCE || self.report.first.is_some() {
+            return None;
         }
-        Some(drift)
+        self.report.first = Some(first_of_them.clone());
+        self.report.first.clone()
     }
 }
 
@@ -373,13 +392,10 @@ mod tests {
         let (declared, clock) = (Decay(2.0), ticking(1_000));
         let mut check = check();
         assert_eq!(check.take(&declared, sample(0, 0.0, 1.0), &clock), None);
-        let drift = check
-            .take(
-                &declared,
-                sample(1, 0.005, (-2.02_f64 * 0.005).exp()),
-                &clock,
-            )
-            .expect("drift");
+        let off = |i: u64| sample(i, i as f64 * 0.005, (-2.02 * i as f64 * 0.005).exp());
+        assert_eq!(check.take(&declared, off(1), &clock), None);
+        assert_eq!(check.take(&declared, off(2), &clock), None);
+        let drift = check.take(&declared, off(3), &clock).expect("drift");
         assert_eq!(
             (drift.t, drift.t_from, drift.components.clone()),
             (0.005, 0.0, vec![1])
@@ -391,20 +407,34 @@ mod tests {
             "the plant drifts from its declared f at t = 0.005: |predicted - received| = 9.90"
         ));
         // Later drifts are counted; the first stays the one named.
-        check.take(&declared, sample(2, 0.01, (-2.02_f64 * 0.01).exp()), &clock);
+        assert_eq!(check.take(&declared, off(4), &clock), None);
         let report = check.report();
-        assert_eq!((report.checked, report.drifting), (2, 2));
+        assert_eq!((report.checked, report.drifting), (4, 4));
         assert_eq!(report.first.as_ref().unwrap().t, 0.005);
     }
 
     #[test]
-    fn a_jump_no_flow_explains_is_drift() {
+    fn one_interval_off_alone_is_counted_but_not_drift() {
+        // A fixed-step plant across a kink: off on one interval, the next predicted from its
+        // state matching again.
         let (plant, clock) = (Decay(1.0), ticking(1_000));
         let mut check = check();
-        check.take(&plant, sample(0, 0.0, 1.0), &clock);
-        // Halved with no impulse announced.
-        let drift = check.take(&plant, sample(1, 0.01, 0.5 * (-0.01_f64).exp()), &clock);
-        assert!(drift.is_some());
+        let mut x = 1.0;
+        for i in 0..20u64 {
+            if i > 0 {
+                x *= (-0.01_f64).exp();
+            }
+            if i % 5 == 4 {
+                x *= 1.0 + 1e-6;
+            }
+            assert_eq!(
+                check.take(&plant, sample(i, i as f64 * 0.01, x), &clock),
+                None
+            );
+        }
+        let report = check.report();
+        assert_eq!((report.checked, report.drifting), (19, 4));
+        assert!(report.first.is_none() && report.worst > 1.0, "{report:?}");
     }
 
     #[test]

@@ -241,11 +241,8 @@ impl<S: LoopService, P: Plant<N>, const N: usize> TriggerLoop<'_, S, P, N> {
             carries_jump,
             last_impulse_k: sample.last_impulse_k,
         };
-        let first = self.drift.report().first.is_none();
         if let Some(drift) = self.drift.take(&self.model, checked, monotonic_ns) {
-            if first {
-                etic_common::eprintln_whole!("trigger: {drift}");
-            }
+            etic_common::eprintln_whole!("trigger: {drift}");
         }
     }
 

@@ -1342,10 +1342,17 @@ fn write_drift(out: &mut String, r: &RunReport) {
         );
     } else if r.plant_command.is_some() {
         let skipped = d.across_impulses + d.after_gaps + d.over_budget + d.not_integrable;
+        let alone = match d.drifting {
+            0 => String::new(),
+            n => format!(
+                ", {n} off alone (never {} in a row)",
+                etic_trigger::drift::DRIFT_PERSISTENCE
+            ),
+        };
         let _ = writeln!(
             out,
-            "  plant against its declared f ({}): {} intervals checked, none drifted (at most \
-             {:.2} % of the tolerance); {skipped} skipped (impulses, gaps, budget)",
+            "  plant against its declared f ({}): {} intervals checked, none drifted{alone} (at \
+             most {:.2} % of the tolerance); {skipped} skipped (impulses, gaps, budget)",
             r.plant,
             d.checked,
             d.worst * 100.0
