@@ -288,8 +288,8 @@ impl<const N: usize> DriftCheck<N> {
         let difference = predicted - sample.x;
         let deviation = difference.amax();
         self.report.worst = self.report.worst.max(deviation / tolerance);
-        // Not `<=`: a NaN prediction is no match.
-        if !(deviation > tolerance) && deviation.is_finite() {
+        // A NaN anywhere (a tolerance of NaN included) fails this, and is no match.
+        if deviation <= tolerance {
             self.streak = (0, None);
             return None;
         }
@@ -300,7 +300,7 @@ impl<const N: usize> DriftCheck<N> {
             deviation,
             tolerance,
             components: (0..N)
-                .filter(|&i| !(difference[i].abs() <= tolerance))
+                .filter(|&i| difference[i].abs() > tolerance || difference[i].is_nan())
                 .map(|i| i + 1)
                 .collect(),
             predicted: predicted.as_slice().to_vec(),
