@@ -55,7 +55,10 @@ fn assert_follows(out: &std::process::Output) -> Value {
     assert!(checked >= 300, "{drift}");
     // Off alone now and then, where a fixed-step plant steps across sat's kink (which the state
     // reaches only when impulses come late on a loaded machine), never in a run.
-    assert!(drift["drifting"].as_u64().unwrap() * 10 < checked, "{drift}");
+    assert!(
+        drift["drifting"].as_u64().unwrap() * 10 < checked,
+        "{drift}"
+    );
     assert_eq!(r["verdict"]["follows_declared_f"], true);
     // 1 only for the timing verdict's parts (late impulses, the envelope), not this test's.
     assert!(
