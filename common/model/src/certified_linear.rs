@@ -35,9 +35,9 @@
 //! the upper bounds only.
 
 use crate::formula_plant::MU_FLOOR;
+use crate::linear_spec::{LinearSpec, PlantConstantsError};
 use crate::model::PlantConstants;
 use crate::norms::NormError;
-use crate::plants::{LinearSpec, PlantConstantsError};
 use etic_formula::certify::{certify_one, Bound, Certificate, CertifyOptions, Quantity};
 use etic_formula::interval::{mul_up, Interval};
 use etic_formula::matrix::{

@@ -8,6 +8,7 @@ pub mod certified_linear;
 pub mod decay;
 pub mod formula_plant;
 pub mod integrator;
+pub mod linear_spec;
 pub mod model;
 pub mod norms;
 pub mod plants;
