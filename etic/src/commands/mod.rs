@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 
 mod bench;
 mod bounds;
+mod campaign;
 mod replay;
 mod run;
 mod scenario;
@@ -22,6 +23,7 @@ mod sweep;
 mod watch;
 
 pub use bounds::BoundsArgs;
+pub use campaign::CampaignArgs;
 pub use replay::ReplayArgs;
 pub use run::RunCommandArgs;
 pub use scenario::{ScenarioCommand, ShowArgs};
@@ -77,6 +79,12 @@ pub enum Command {
     /// theorem's conditions hold and, for tau, the theorem's tau_max.
     #[command(after_help = SWEEP_EXIT_CODES)]
     Sweep(SweepArgs),
+    /// Check the theorems on many random systems: draw --systems N plants (linear family and
+    /// formula plants), certify their constants, pick trigger parameters inside the theorem's
+    /// conditions, simulate, and check every promise; each broken one is a counterexample, kept
+    /// as a scenario file (docs/campaign.md). `etic campaign merge` joins sharded runs.
+    #[command(after_help = CAMPAIGN_EXIT_CODES)]
+    Campaign(CampaignArgs),
     /// Benchmarks that print figures (`etic bench latency`, `etic bench sim-speed`); runs the
     /// `etic-bench` binary next to `etic` with the rest of the command line.
     Bench {
@@ -102,6 +110,11 @@ const SWEEP_EXIT_CODES: &str = "Exit codes: 0 every point ran (a sweep is an exp
 where the loop is not stable or the theorem's conditions fail is a finding, shown in the table, not \
 a failure); 2 bad input (a value of the grid that the scenario refuses, e.g. a negative tau or \
 --param delta with etm1, included); 3 a point could not be run or an output could not be written.";
+
+const CAMPAIGN_EXIT_CODES: &str = "Exit codes: 0 no counterexample of the certificate's kind \
+nor of the theorem's (those of the integrator's tolerance are reported only); 1 a counterexample of \
+either kind; 2 bad input (also for merge: reports of different campaigns, a shard missing); 3 a run \
+failed or a file could not be written.";
 
 /// Why a command could not do its work.
 #[derive(Debug, thiserror::Error)]
@@ -163,6 +176,12 @@ pub enum CliError {
     /// `etic watch` cannot watch what it was asked to.
     #[error("{0}")]
     BadWatch(String),
+    /// A campaign could not finish.
+    #[error(transparent)]
+    Campaign(#[from] crate::campaign::CampaignError),
+    /// Campaign reports that cannot be merged.
+    #[error(transparent)]
+    Merge(#[from] crate::campaign::report::MergeError),
     /// Flags that do not go together, or a value out of its range.
     #[error("{0}")]
     Usage(String),
@@ -196,6 +215,7 @@ impl CliError {
             | Self::Recording(_)
             | Self::BadRecording(_)
             | Self::BadWatch(_)
+            | Self::Merge(_)
             | Self::Usage(_) => 2,
             Self::Launch(e) => e.exit_code(),
             Self::Stdout(e) => e.exit_code(),
@@ -204,6 +224,7 @@ impl CliError {
             Self::Write { .. }
             | Self::Figure(_)
             | Self::SweepRun(_)
+            | Self::Campaign(_)
             | Self::Record(_)
             | Self::WatchFailed(_) => 3,
         }
@@ -256,7 +277,10 @@ fn resolve_all(
 
 /// Runs a parsed command and returns its exit code.
 pub fn run(cli: Cli) -> Result<u8, CliError> {
-    etic_model::formula_plant::report_certification_progress(crate::progress::certify_status);
+    // A campaign certifies on many threads at once: its own status line says how it goes.
+    if !matches!(cli.command, Command::Campaign(_)) {
+        etic_model::formula_plant::report_certification_progress(crate::progress::certify_status);
+    }
     match cli.command {
         Command::Bounds(args) => bounds::run(&args),
         Command::Simulate(args) => simulate::run(&args),
@@ -266,6 +290,7 @@ pub fn run(cli: Cli) -> Result<u8, CliError> {
         Command::Scenario(ScenarioCommand::Show(args)) => scenario::show(&args),
         Command::Scenario(ScenarioCommand::Wire(args)) => scenario::wire(&args),
         Command::Sweep(args) => sweep::run(&args),
+        Command::Campaign(args) => campaign::run(&args),
         Command::Bench { args } => bench::run(&args),
     }
 }
