@@ -1035,6 +1035,10 @@ mod validation;
 #[path = "tests/formula.rs"]
 mod formula;
 
+// `etic campaign`: random systems, every promise checked, shards merged, a planted bug caught.
+#[path = "tests/campaign.rs"]
+mod campaign;
+
 #[path = "support/second_user.rs"]
 mod second_user;
 

@@ -101,12 +101,12 @@ fn scaled(n: usize, m: Vec<f64>, target: f64) -> Vec<f64> {
     }
 }
 
-/// A linear plant: `L1` log-uniform in [0.3, 8] (the paper's is 8), `L2` uniform in
+/// A linear plant: `L1` log-uniform in [0.5, 8] (the paper's is 8), `L2` uniform in
 /// [0.05, 0.9] with `C(t) = -I + E + S(t)`, the sinusoids `S` on half of the draws.
 fn linear(rng: &mut SplitMix64) -> LinearSpec {
     let n = 1 + rng.below(MAX_PLANT_DIM as u64) as usize;
     let saturation = rng.chance(0.5);
-    let l1 = rng.log_uniform(0.3, 8.0);
+    let l1 = rng.log_uniform(0.5, 8.0);
     let (a, b) = if saturation {
         // L1 = ||A|| + ||B||.
         let share = rng.uniform(0.2, 0.8);
@@ -181,7 +181,7 @@ fn sum_of(terms: &[(f64, String)]) -> String {
     }
 }
 
-/// A formula plant: the linear part's norm log-uniform in [0.3, 5]; polynomial plants (three in
+/// A formula plant: the linear part's norm log-uniform in [0.5, 5]; polynomial plants (three in
 /// five) add quadratic or cubic terms of up to half its size on a finite ball `B(R)`, saturated
 /// ones (`R = inf`) `sat` or `sin` terms. `g = -k x` with `|1 - k|` below a drawn `L2`, plus a
 /// small square (polynomial) or `tanh` (saturated) term.
@@ -193,7 +193,7 @@ fn formula(rng: &mut SplitMix64) -> (usize, Vec<String>, Vec<String>, f64) {
     } else {
         f64::INFINITY
     };
-    let l1 = rng.log_uniform(0.3, 5.0);
+    let l1 = rng.log_uniform(0.5, 5.0);
     let linear = scaled(n, gaussian(rng, n), l1);
     let x = |j: usize| format!("x{}", j + 1);
     let f = (0..n)

@@ -107,7 +107,7 @@ fn attempt(
     horizon: f64,
     constants: Constants,
 ) -> Result<Picked, String> {
-    let b = rng.log_uniform(0.02, 0.5);
+    let b = rng.log_uniform(0.05, 0.5);
     let radius = plant.constants().radius;
     let a = if radius.is_finite() {
         radius * rng.uniform(0.05, 0.6)

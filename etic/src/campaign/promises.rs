@@ -3,9 +3,10 @@
 //! exceeds the constant it is bounded by: etic's bug), `tolerance` (the run again at a tight
 //! `rtol` keeps the promise: the integrator's error), or `theorem` (neither).
 //!
-//! Convergence is the decay fit's verdict ([`etic_model::decay`]); a run it cannot decide is run
-//! again with the horizon doubled, up to [`MAX_HORIZON_DOUBLINGS`] times (as `etic bench faults`
-//! does), and one still undecided is recorded as undecided, not as a broken promise.
+//! Convergence is the decay fit's verdict ([`etic_model::decay`]); a run it does not find
+//! decaying is run again with the horizon doubled, up to [`MAX_HORIZON_DOUBLINGS`] times (as
+//! `etic bench faults` does for undecided runs), and one still undecided is recorded as
+//! undecided, not as a broken promise.
 
 use super::rng::SplitMix64;
 use crate::closed_loop::simulate::{LoopOutcome, StopReason, TrajectoryPoint};
@@ -105,16 +106,21 @@ pub fn finite(v: f64) -> Option<f64> {
     v.is_finite().then_some(v)
 }
 
-/// Runs `s`, doubling the horizon while the decay fit is undecided (first as often as the rate of
-/// impulses says the second half needs to hold [`CONCLUSIVE_CYCLES`] of them); returns the
-/// last run, its outcome and the scenario with the horizon it ran.
+/// Runs `s`, doubling the horizon while the decay fit does not find `V` decaying in a run that
+/// reached its horizon (first as often as the rate of impulses says the second half needs to
+/// hold [`CONCLUSIVE_CYCLES`] of them); returns the last run, its outcome and the scenario with
+/// the horizon it ran. So a growth the fit sees is kept as a broken promise only when it is seen
+/// at the longest horizon too, or when the loop diverged.
 pub fn judged(s: &Scenario, record: bool) -> (SimulationReport, LoopOutcome, Scenario) {
     let longest = ((s.line.a / MIN_LINE_HEIGHT).ln() / s.line.b)
         .min(s.horizon * f64::from(1u32 << MAX_HORIZON_DOUBLINGS));
     let mut run = s.clone();
     loop {
         let (r, outcome) = simulate_scenario(&run, record);
-        if outcome.stability() != DecayVerdict::Undecided || run.horizon >= longest {
+        // Growth seen over a second half without a single impulse in it is the flow between two
+        // impulses (the line far above V), not the loop's trend: only a longer horizon tells.
+        let reached = outcome.stop == StopReason::Horizon;
+        if outcome.stability() == DecayVerdict::Decays || !reached || run.horizon >= longest {
             return (r, outcome, run);
         }
         let needed = 2.5 * CONCLUSIVE_CYCLES as f64 * run.horizon / r.impulses.max(1) as f64;

@@ -1,0 +1,276 @@
+//! `etic campaign`, through the binary: the same seed draws the same rows whatever the threads,
+//! three shards run as separate processes merge into the unsharded report, a planted bug (the
+//! test hook scaling L1 by 0.5) is caught as counterexamples of class "certificate" whose files
+//! `etic simulate --scenario` reproduces, and bad input is refused in one line with exit 2.
+
+use super::{json_of, scratch_dir};
+use serde_json::Value;
+use std::path::Path;
+use std::process::{Command, Output};
+
+const HOOK: &str = "ETIC_TEST_HOOK_CAMPAIGN_WEAKEN_L1";
+
+fn campaign(dir: &Path, args: &[&str]) -> Command {
+    let mut command = Command::new(env!("CARGO_BIN_EXE_etic"));
+    command
+        .current_dir(dir)
+        .arg("campaign")
+        .args(args)
+        .env_remove(HOOK);
+    command
+}
+
+fn output(mut command: Command) -> Output {
+    command.output().expect("the etic binary runs")
+}
+
+/// The report without its wall-clock figures, which differ run to run.
+fn without_timing(mut report: Value) -> Value {
+    report.as_object_mut().unwrap().remove("timing");
+    report
+}
+
+fn ok_json(out: &Output) -> Value {
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    json_of(out)
+}
+
+const SMALL: [&str; 6] = ["--systems", "6", "--seed", "3", "--horizon", "10"];
+
+#[test]
+fn the_same_seed_draws_the_same_rows_on_any_number_of_threads() {
+    let dir = scratch_dir("campaign-seed");
+    let run = |jobs: &str| {
+        let mut args = SMALL.to_vec();
+        args.extend(["--json", "--jobs", jobs]);
+        without_timing(ok_json(&output(campaign(&dir, &args))))
+    };
+    let one = run("1");
+    assert_eq!(one, run("2"));
+    let rows = one["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 6 * 3);
+    let families: Vec<&str> = rows.iter().map(|r| r["family"].as_str().unwrap()).collect();
+    assert!(
+        families.contains(&"linear") && families.contains(&"formula"),
+        "{families:?}"
+    );
+    assert!(
+        one["total"]["checked"].as_u64().unwrap() > 0,
+        "{}",
+        one["total"]
+    );
+    for row in rows.iter().filter(|r| r["status"] == "checked") {
+        let p = &row["params"];
+        let share = p["tau_share"].as_f64().unwrap();
+        assert!((0.1..0.95).contains(&share), "{row}");
+        assert!(p["x0_share"].as_f64().unwrap() < 1.0, "{row}");
+        assert!(p["tau"].as_f64().unwrap() < p["tau_max"].as_f64().unwrap());
+    }
+    // A trigger's rows do not depend on which other triggers run.
+    let mut args = SMALL.to_vec();
+    args.extend(["--json", "--trigger", "etm2"]);
+    let etm2 = ok_json(&output(campaign(&dir, &args)));
+    let alone: Vec<&Value> = etm2["rows"].as_array().unwrap().iter().collect();
+    let among: Vec<&Value> = rows.iter().filter(|r| r["trigger"] == "etm2").collect();
+    assert_eq!(alone, among);
+    // Nothing broke, so nothing was written.
+    assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn three_shards_run_apart_merge_into_the_unsharded_report() {
+    let dir = scratch_dir("campaign-shards");
+    let mut args = SMALL.to_vec();
+    args.push("--json");
+    // The shards run as three processes at once, as a scheduler would start them.
+    let shards: Vec<std::process::Child> = (0..3)
+        .map(|i| {
+            let shard = format!("{i}/3");
+            let mut command = campaign(&dir, &args);
+            command
+                .args(["--shard", &shard, "--jobs", "1"])
+                .stdout(std::fs::File::create(dir.join(format!("shard-{i}.json"))).unwrap());
+            command.spawn().unwrap()
+        })
+        .collect();
+    let whole = without_timing(ok_json(&output(campaign(&dir, &args))));
+    for mut shard in shards {
+        assert!(shard.wait().unwrap().success());
+    }
+    let part: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("shard-1.json")).unwrap()).unwrap();
+    assert_eq!(part["shard"]["index"], 1);
+    let systems: Vec<u64> = (part["rows"].as_array().unwrap().iter())
+        .map(|r| r["system"].as_u64().unwrap())
+        .collect();
+    assert_eq!(systems, [1, 1, 1, 4, 4, 4]);
+    let mut command = Command::new(env!("CARGO_BIN_EXE_etic"));
+    command
+        .current_dir(&dir)
+        .args(["campaign", "merge", "--json", "."]);
+    let merged = without_timing(ok_json(&output(command)));
+    assert_eq!(merged, whole);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
+    let dir = scratch_dir("campaign-bug");
+    let args = [
+        "--systems",
+        "30",
+        "--seed",
+        "1",
+        "--family",
+        "linear",
+        "--trigger",
+        "etm1",
+        "--json",
+        "--out",
+        "found",
+    ];
+    let mut command = campaign(&dir, &args);
+    command.env(HOOK, "0.5");
+    let out = output(command);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains(HOOK), "the hook says it is on: {stderr}");
+    let r = json_of(&out);
+    assert_eq!(r["planted_bug_l1_factor"], 0.5);
+    assert!(
+        r["total"]["counterexamples"]["certificate"]
+            .as_u64()
+            .unwrap()
+            > 0,
+        "{}",
+        r["total"]
+    );
+    let found = dir.join("found");
+    use std::os::unix::fs::PermissionsExt;
+    let mode = std::fs::metadata(&found).unwrap().permissions().mode();
+    assert_eq!(mode & 0o777, 0o700);
+    let rows: Vec<&Value> = (r["rows"].as_array().unwrap().iter())
+        .filter(|row| row["class"] == "certificate")
+        .collect();
+    for row in &rows {
+        let witness = &row["witness"];
+        assert!(
+            witness["value"].as_f64() > witness["bound"].as_f64(),
+            "{row}"
+        );
+    }
+    // The first counterexample's file, run by `etic simulate`, breaks the same promise the same
+    // way: the same events, the same largest envelope ratio, the same smallest gap.
+    let row = rows[0];
+    let file = found.join(row["file"].as_str().unwrap());
+    let mut simulate = Command::new(env!("CARGO_BIN_EXE_etic"));
+    simulate
+        .current_dir(&dir)
+        .args(["simulate", "--json", "--scenario", file.to_str().unwrap()]);
+    let sim = output(simulate);
+    assert_eq!(
+        sim.status.code(),
+        Some(1),
+        "the true constants do not cover it either"
+    );
+    let s = json_of(&sim);
+    let v = &row["verdicts"];
+    assert_eq!(s["impulses"], v["impulses"]);
+    assert_eq!(s["envelope"]["ratio"], v["envelope_ratio"]);
+    assert_eq!(s["min_inter_event"], v["min_gap"]);
+    assert_eq!(s["params"]["horizon"], v["horizon"]);
+    assert_eq!(s["verdict"]["stability"], v["stability"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn bad_input_is_refused_in_one_line_with_exit_2_and_nothing_written() {
+    let dir = scratch_dir("campaign-bad");
+    let cases: &[(&[&str], &str)] = &[
+        (&["--systems", "0"], "--systems must be between 1"),
+        (&["--shard", "3/2"], "--shard 3/2: expected I/N"),
+        (&["--shard", "1"], "--shard 1: expected I/N"),
+        (&["--family", "nope"], "nope"),
+        (&["--trigger", "tt"], "tt"),
+        (&["--jobs", "0"], "--jobs must be at least 1"),
+        (&["--horizon", "nan"], "--horizon must be a positive number"),
+        (&["--out", "/proc/version/x"], "--out /proc/version/x"),
+    ];
+    for (flags, expected) in cases {
+        let mut args = flags.to_vec();
+        if !flags.contains(&"--out") {
+            args.extend(["--out", "out"]);
+        }
+        let out = output(campaign(&dir, &args));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(out.stdout.is_empty(), "{args:?}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{args:?}: {stderr}");
+        assert!(
+            stderr.starts_with("etic: ") && stderr.contains(expected),
+            "{args:?}: {stderr}"
+        );
+    }
+    let mut bad_hook = campaign(&dir, &["--systems", "1"]);
+    bad_hook.env(HOOK, "2");
+    let out = output(bad_hook);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("(0, 1]"));
+    // Shards of two campaigns do not merge.
+    for seed in ["1", "2"] {
+        let args = [
+            "--systems",
+            "2",
+            "--seed",
+            seed,
+            "--shard",
+            "0/2",
+            "--family",
+            "linear",
+            "--trigger",
+            "etm1",
+            "--horizon",
+            "5",
+            "--json",
+        ];
+        let out = output(campaign(&dir, &args));
+        std::fs::write(dir.join(format!("seed-{seed}.json")), &out.stdout).unwrap();
+    }
+    let merge = |files: &[&str]| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_etic"));
+        command
+            .current_dir(&dir)
+            .args(["campaign", "merge"])
+            .args(files);
+        output(command)
+    };
+    for (files, expected) in [
+        (
+            &["seed-1.json", "seed-2.json"][..],
+            "seed differs: 2 against 1",
+        ),
+        (&["seed-1.json"], "shard 1/2 is missing"),
+        (&["seed-1.json", "seed-1.json"], "is shard 0/2 again"),
+        (&["nothing.json"], "nothing.json"),
+    ] {
+        let out = merge(files);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{files:?}: {stderr}");
+        assert_eq!(stderr.trim_end().lines().count(), 1, "{stderr}");
+        assert!(stderr.contains(expected), "{files:?}: {stderr}");
+        assert!(out.stdout.is_empty());
+    }
+    let mut names: Vec<String> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    assert_eq!(names, ["seed-1.json", "seed-2.json"]);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
