@@ -142,7 +142,7 @@ fn linear(rng: &mut SplitMix64) -> LinearSpec {
             } else {
                 (
                     tidy(rng.log_uniform(0.3, 5.0)),
-                    tidy(rng.uniform(0.0, 6.28)),
+                    tidy(rng.uniform(0.0, std::f64::consts::TAU)),
                 )
             };
             GainEntry {
@@ -244,8 +244,8 @@ mod tests {
     fn a_system_is_a_function_of_seed_and_index() {
         let both = [Family::Linear, Family::Formula];
         for index in 0..6 {
-            let a = draw(5, index, &both, 10.0);
-            let b = draw(5, index, &both, 10.0);
+            let a = draw(4, index, &both, 10.0);
+            let b = draw(4, index, &both, 10.0);
             assert_eq!((a.family, a.dim), (b.family, b.dim));
             assert_eq!(a.plant, b.plant);
         }
@@ -264,17 +264,23 @@ mod tests {
     }
 
     #[test]
-    fn drawn_formulas_vanish_at_the_origin_and_most_are_certified() {
-        let mut certified = 0;
-        for index in 0..12 {
-            let s = draw(2, index, &[Family::Formula], 10.0);
-            assert!((1..=MAX_FORMULA_DIM).contains(&s.dim));
-            if let Ok(PlantSpec::Formula(spec)) = &s.plant {
-                certified += 1;
-                assert!(spec.constants().l2 < 1.5, "{:?}", spec.g());
+    fn drawn_formulas_vanish_at_the_origin_and_are_certified() {
+        // Seed 4's systems 2 to 4 are formula plants of dimensions 3, 2 and 1, cheap to certify
+        // in a debug build (a 4-D polynomial plant takes seconds).
+        let both = [Family::Linear, Family::Formula];
+        let mut formulas = 0;
+        for index in 0..6 {
+            let s = draw(4, index, &both, 10.0);
+            if s.family == Family::Formula {
+                formulas += 1;
+                assert!((1..=MAX_FORMULA_DIM).contains(&s.dim));
+                let Ok(PlantSpec::Formula(spec)) = &s.plant else {
+                    panic!("{index}: {:?}", s.plant.err());
+                };
+                assert!(spec.constants().l2 < 1.0, "{:?}", spec.g());
             }
         }
-        assert!(certified >= 10, "{certified} of 12");
+        assert_eq!(formulas, 3);
     }
 
     #[test]
