@@ -185,6 +185,7 @@ fn check_system(
             class: None,
             witness: None,
             file: None,
+            file_horizon: None,
         };
         match &system.plant {
             Err(refusal) => row.reason = Some(format!("the certifier refused it: {refusal}")),
@@ -284,6 +285,8 @@ fn check_run(
     let (class, witness) = promises::classify(&ran, a, &row.broken, &mut rng);
     row.class = Some(class);
     row.witness = witness;
+    let ran = promises::shrunk(&ran, a, &row.broken).unwrap_or(ran);
+    row.file_horizon = Some(ran.horizon);
     let name = format!(
         "counterexample-{}-{}-{}.toml",
         d.seed,
@@ -319,6 +322,12 @@ fn counterexample_file(d: &Definition, row: &Row, s: &Scenario) -> String {
         text.push_str(&format!(
             "# witness: {} ratio {} > {} at x = {:?}, t = {}\n",
             w.constant, w.value, w.bound, w.x, w.t
+        ));
+    }
+    if let Some(v) = row.verdicts.as_ref().filter(|v| v.horizon > s.horizon) {
+        text.push_str(&format!(
+            "# horizon: {} (the campaign ran {}; cut to just past the break, which it still shows)\n",
+            s.horizon, v.horizon
         ));
     }
     if let Some(c) = &row.constants {

@@ -132,6 +132,10 @@ pub struct Row {
     pub witness: Option<Witness>,
     /// The counterexample's scenario file, relative to `--out`.
     pub file: Option<String>,
+    /// The file's horizon [model s]: shrunk to just past the latest first break when every
+    /// promise broken is the envelope's or the inter-event bound's and the shorter run still
+    /// breaks them all; the run's horizon otherwise.
+    pub file_horizon: Option<f64>,
 }
 
 /// Counterexamples by class.

@@ -166,27 +166,47 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
             "{row}"
         );
     }
-    // The first counterexample's file, run by `etic simulate`, breaks the same promise the same
-    // way: the same events, the same largest envelope ratio, the same smallest gap.
-    let row = rows[0];
-    let file = found.join(row["file"].as_str().unwrap());
-    let mut simulate = Command::new(env!("CARGO_BIN_EXE_etic"));
-    simulate
-        .current_dir(&dir)
-        .args(["simulate", "--json", "--scenario", file.to_str().unwrap()]);
-    let sim = output(simulate);
-    assert_eq!(
-        sim.status.code(),
-        Some(1),
-        "the true constants do not cover it either"
+    // Each counterexample's file, run by `etic simulate`, breaks the promises the row names:
+    // the same envelope ratio over the same bound, the same short gap.
+    for row in &rows {
+        let file = found.join(row["file"].as_str().unwrap());
+        let mut simulate = Command::new(env!("CARGO_BIN_EXE_etic"));
+        simulate.current_dir(&dir).args([
+            "simulate",
+            "--json",
+            "--scenario",
+            file.to_str().unwrap(),
+        ]);
+        let sim = output(simulate);
+        assert_eq!(
+            sim.status.code(),
+            Some(1),
+            "the true constants do not cover it either"
+        );
+        let s = json_of(&sim);
+        let v = &row["verdicts"];
+        assert_eq!(s["params"]["horizon"], row["file_horizon"]);
+        for broken in row["broken"].as_array().unwrap() {
+            let (measured, bound) = (&broken["measured"], broken["bound"].as_f64());
+            match broken["promise"].as_str().unwrap() {
+                "envelope" => {
+                    assert_eq!(s["envelope"]["ratio"], *measured, "{row}");
+                    assert!(s["envelope"]["ratio"].as_f64() > bound, "{row}");
+                }
+                "inter_event" => {
+                    assert!(s["min_inter_event"].as_f64() < bound, "{row}");
+                }
+                "convergence" => assert_eq!(s["verdict"]["stability"], v["stability"]),
+                other => panic!("{other}: {row}"),
+            }
+        }
+    }
+    // A counterexample that only the envelope or the gaps break is cut to just past its break.
+    assert!(
+        rows.iter()
+            .any(|r| r["file_horizon"].as_f64() < r["verdicts"]["horizon"].as_f64()),
+        "none shrunk"
     );
-    let s = json_of(&sim);
-    let v = &row["verdicts"];
-    assert_eq!(s["impulses"], v["impulses"]);
-    assert_eq!(s["envelope"]["ratio"], v["envelope_ratio"]);
-    assert_eq!(s["min_inter_event"], v["min_gap"]);
-    assert_eq!(s["params"]["horizon"], v["horizon"]);
-    assert_eq!(s["verdict"]["stability"], v["stability"]);
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
