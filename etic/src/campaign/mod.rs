@@ -115,16 +115,18 @@ pub fn run(
     slots.resize_with(indices.len(), || None);
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::channel();
-        for _ in 0..spec.jobs.clamp(1, indices.len().max(1)) {
-            let (tx, next, indices, writer) = (tx.clone(), &next, &indices, &writer);
-            scope.spawn(move || loop {
-                let k = next.fetch_add(1, Ordering::Relaxed);
-                let Some(&index) = indices.get(k) else { break };
-                if tx.send((k, check_system(spec, index, writer))).is_err() {
-                    break;
-                }
-            });
-        }
+        let workers: Vec<_> = (0..spec.jobs.clamp(1, indices.len().max(1)))
+            .map(|_| {
+                let (tx, next, indices, writer) = (tx.clone(), &next, &indices, &writer);
+                scope.spawn(move || loop {
+                    let k = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&index) = indices.get(k) else { break };
+                    if tx.send((k, check_system(spec, index, writer))).is_err() {
+                        break;
+                    }
+                })
+            })
+            .collect();
         drop(tx);
         let mut progress = Progress {
             total: indices.len(),
@@ -137,6 +139,11 @@ pub fn run(
             }
             slots[k] = Some(rows);
             on_progress(progress);
+        }
+        for worker in workers {
+            // Joined here, a worker that panicked shows below as its system without rows (exit
+            // 3), instead of the scope panicking.
+            let _ = worker.join();
         }
     });
     let mut rows = Vec::new();
