@@ -279,7 +279,7 @@ fn check_run(
         envelope_factor: promises::finite(a.envelope_factor),
         min_gap: r.min_inter_event.and_then(promises::finite),
         gap_bound: promises::finite(a.inter_event_bound),
-        stability: r.verdict.stability.into(),
+        stability: promises::stability(&r).into(),
         decay_rate: r.decay.map(|d| d.rate).and_then(promises::finite),
     });
     row.broken = promises::broken_promises(a, &r);

@@ -132,6 +132,20 @@ pub fn judged(s: &Scenario, record: bool) -> (SimulationReport, LoopOutcome, Sce
     }
 }
 
+/// The decay fit's verdict as the campaign takes it: growth over a second half with fewer than
+/// [`CONCLUSIVE_CYCLES`] impulses in a run that reached its horizon is undecided (the fit calls
+/// such a window conclusive, but the flow between impulses grows by design, and V cannot grow
+/// for long without meeting the line and drawing an impulse); divergence is growth.
+pub fn stability(r: &SimulationReport) -> DecayVerdict {
+    let few_cycles = r.decay.is_some_and(|d| d.cycles < CONCLUSIVE_CYCLES);
+    match r.verdict.stability {
+        DecayVerdict::Grows if r.stop == StopReason::Horizon && few_cycles => {
+            DecayVerdict::Undecided
+        }
+        v => v,
+    }
+}
+
 /// Every promise `r` broke against `analysis` (the constants the campaign picked with).
 pub fn broken_promises(analysis: &Analysis, r: &SimulationReport) -> Vec<Broken> {
     let mut broken = Vec::new();
@@ -164,7 +178,7 @@ pub fn broken_promises(analysis: &Analysis, r: &SimulationReport) -> Vec<Broken>
             at: Some(t),
         });
     }
-    if r.verdict.stability == DecayVerdict::Grows {
+    if stability(r) == DecayVerdict::Grows {
         let at = match r.stop {
             StopReason::Diverged { t, .. } => Some(t),
             _ => None,

@@ -42,7 +42,7 @@ pub struct CampaignArgs {
     /// `etic campaign merge` joins the slices' --json reports.
     #[arg(long, value_name = "I/N")]
     shard: Option<String>,
-    /// The base horizon [model s]; doubled (up to 8x) while the decay fit cannot decide.
+    /// The base horizon [model s]; doubled (up to 8x) while the decay fit does not find V decaying.
     #[arg(long, default_value_t = 20.0, allow_hyphen_values = true)]
     horizon: f64,
     /// Where counterexample files go (made, mode 0700, at the first one).

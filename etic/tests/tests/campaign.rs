@@ -184,7 +184,6 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
             "the true constants do not cover it either"
         );
         let s = json_of(&sim);
-        let v = &row["verdicts"];
         assert_eq!(s["params"]["horizon"], row["file_horizon"]);
         for broken in row["broken"].as_array().unwrap() {
             let (measured, bound) = (&broken["measured"], broken["bound"].as_f64());
@@ -196,7 +195,7 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
                 "inter_event" => {
                     assert!(s["min_inter_event"].as_f64() < bound, "{row}");
                 }
-                "convergence" => assert_eq!(s["verdict"]["stability"], v["stability"]),
+                "convergence" => assert_eq!(s["verdict"]["stability"], "grows"),
                 other => panic!("{other}: {row}"),
             }
         }
