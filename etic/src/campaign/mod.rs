@@ -229,6 +229,7 @@ fn constants_of(
         horizon: 1.0,
         x0: vec![0.0; plant.dim()],
         tolerances: Default::default(),
+        constants: etic_model::plants::ConstantSet::Certified,
     };
     let a = c.analysis(&s);
     RowConstants {

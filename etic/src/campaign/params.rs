@@ -97,6 +97,8 @@ fn scenario(
         horizon,
         x0: vec![0.0; plant.dim()],
         tolerances: Tolerances::default(),
+        // The campaign tests etic's certificate: the certified constants, whatever the default.
+        constants: etic_model::plants::ConstantSet::Certified,
     }
 }
 
