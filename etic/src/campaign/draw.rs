@@ -163,7 +163,7 @@ fn linear(rng: &mut SplitMix64) -> LinearSpec {
 }
 
 /// A sum of `coefficient*monomial` terms as a formula, zero coefficients left out.
-fn sum_of(terms: &[(f64, String)]) -> String {
+pub(super) fn sum_of(terms: &[(f64, String)]) -> String {
     let mut out = String::new();
     for (c, m) in terms.iter().filter(|(c, _)| *c != 0.0) {
         if out.is_empty() {

@@ -2,8 +2,8 @@
 //! of the seed and `i` alone ([`rng`], [`draw`]), so any thread or shard draws the same one; for
 //! each trigger, parameters are picked inside the theorem's conditions ([`params`]), the loop is
 //! simulated in virtual time with the exact delay, and every promise is checked ([`promises`]). A
-//! broken promise is a counterexample: classified, and written as a scenario file that
-//! `etic simulate --scenario` reproduces. The report ([`report`]) counts per family and trigger
+//! broken promise is a counterexample: classified, shrunk ([`shrink`]), and written as a scenario
+//! file that `etic simulate --scenario` reproduces. The report ([`report`]) counts per family and trigger
 //! from the rows alone, so shards (`--shard I/N`, systems `i % N == I`) merge into the report of
 //! the unsharded run.
 //!
@@ -15,6 +15,7 @@ pub mod params;
 pub mod promises;
 pub mod report;
 pub mod rng;
+pub mod shrink;
 
 use draw::Family;
 use etic_model::theory::TriggerKind;
@@ -193,6 +194,7 @@ fn check_system(
             witness: None,
             file: None,
             file_horizon: None,
+            shrunk: None,
         };
         match &system.plant {
             Err(refusal) => row.reason = Some(format!("the certifier refused it: {refusal}")),
@@ -292,23 +294,33 @@ fn check_run(
         rng::SplitMix64::for_system(d.seed, row.system, params::trigger_stream(ran.trigger));
     let (class, witness) = promises::classify(&ran, a, &row.broken, &mut rng);
     row.class = Some(class);
-    row.witness = witness;
-    let ran = promises::shrunk(&ran, a, &row.broken).unwrap_or(ran);
-    row.file_horizon = Some(ran.horizon);
+    row.witness = witness.clone();
+    let found = shrink::Counterexample {
+        scenario: ran,
+        analysis: a.clone(),
+        broken: row.broken.clone(),
+        class,
+        witness,
+        file_verdict: shrink::FileVerdict::of(&r),
+    };
+    let shrunk = shrink::shrink(found, spec.constants(), (d.seed, row.system));
+    row.file_horizon = Some(shrunk.counterexample.scenario.horizon);
+    row.shrunk = Some(shrunk.summary.clone());
     let name = format!(
         "counterexample-{}-{}-{}.toml",
         d.seed,
         row.system,
-        ran.trigger.as_str()
+        row.trigger.as_str()
     );
-    writer.write(&name, &counterexample_file(d, row, &ran))?;
+    writer.write(&name, &counterexample_file(d, row, &shrunk))?;
     row.file = Some(name);
     Ok(())
 }
 
-/// The counterexample as a scenario file: what broke, in comments, over the scenario as
-/// `etic scenario show` writes it.
-fn counterexample_file(d: &Definition, row: &Row, s: &Scenario) -> String {
+/// The counterexample as a scenario file: what was shrunk and what the file's scenario breaks,
+/// in comments, over the scenario as `etic scenario show` writes it.
+fn counterexample_file(d: &Definition, row: &Row, shrunk: &shrink::Shrunk) -> String {
+    let c = &shrunk.counterexample;
     let mut text = format!(
         "# etic campaign counterexample: seed {}, system {} ({}, dim {}), trigger {}\n",
         d.seed,
@@ -317,40 +329,35 @@ fn counterexample_file(d: &Definition, row: &Row, s: &Scenario) -> String {
         row.dim,
         row.trigger.as_str()
     );
-    let class = match row.class {
-        Some(Class::Certificate) => "certificate (a sampled ratio exceeds the certified constant)",
-        Some(Class::Tolerance) => "tolerance (the promise holds at rtol 1e-13)",
-        _ => "theorem (the promise breaks at rtol 1e-13 too, and no sampled ratio exceeds its constant)",
+    let class = match c.class {
+        Class::Certificate => "certificate (a sampled ratio exceeds the certified constant)",
+        Class::Tolerance => "tolerance (the promise holds at rtol 1e-13)",
+        Class::Theorem => "theorem (the promise breaks at rtol 1e-13 too, and no sampled ratio exceeds its constant)",
     };
     text.push_str(&format!("# class: {class}\n"));
-    for b in &row.broken {
+    for line in shrunk.header() {
+        text.push_str(&format!("{line}\n"));
+    }
+    for b in &c.broken {
         text.push_str(&format!("# broken: {}\n", describe(b)));
     }
-    if let Some(w) = &row.witness {
+    if let Some(w) = &c.witness {
         text.push_str(&format!(
             "# witness: {} ratio {} > {} at x = {:?}, t = {}\n",
             w.constant, w.value, w.bound, w.x, w.t
         ));
     }
-    if let Some(v) = row.verdicts.as_ref().filter(|v| v.horizon > s.horizon) {
-        text.push_str(&format!(
-            "# horizon: {} (the campaign ran {}; cut to just past the break, which it still shows)\n",
-            s.horizon, v.horizon
-        ));
-    }
-    if let Some(c) = &row.constants {
-        text.push_str(&format!(
-            "# the campaign's constants: L1 = {}, L2 = {}, mu = {}\n",
-            c.l1, c.l2, c.mu
-        ));
-    }
+    text.push_str(&format!(
+        "# the campaign's constants for this plant: L1 = {}, L2 = {}, mu = {}\n",
+        c.analysis.l1, c.analysis.l2, c.analysis.mu
+    ));
     if let Some(k) = d.planted_bug_l1_factor {
         text.push_str(&format!(
             "# PLANTED BUG: L1 scaled by {k} ({WEAKEN_L1_HOOK}); etic simulate uses the true constants\n"
         ));
     }
     text.push_str("# reproduce: etic simulate --scenario THIS_FILE\n\n");
-    text.push_str(&RunSpec::of_scenario(s).to_toml_for_reading());
+    text.push_str(&RunSpec::of_scenario(&c.scenario).to_toml_for_reading());
     text
 }
 

@@ -201,7 +201,18 @@ pub fn classify(
     rng: &mut SplitMix64,
 ) -> (Class, Option<Witness>) {
     let (_, recorded) = simulate_scenario(s, true);
-    if let Some(w) = certificate_witness(s, analysis, &recorded.trajectory, rng) {
+    classify_run(s, analysis, broken, &recorded.trajectory, rng)
+}
+
+/// As [`classify`], given the trajectory of `s`'s run (recorded).
+pub fn classify_run(
+    s: &Scenario,
+    analysis: &Analysis,
+    broken: &[Broken],
+    trajectory: &[TrajectoryPoint],
+    rng: &mut SplitMix64,
+) -> (Class, Option<Witness>) {
+    if let Some(w) = certificate_witness(s, analysis, trajectory, rng) {
         return (Class::Certificate, Some(w));
     }
     let tight = Scenario {
@@ -279,33 +290,4 @@ fn exceeded<P: Plant<N>, const N: usize>(
             x: x.to_vec(),
             t,
         })
-}
-
-/// `s` with its horizon shrunk to just past the latest first break of `broken`, when every
-/// promise broken is one a prefix of the run shows (the envelope, the inter-event bound) and the
-/// shorter run still breaks each of them; `None` otherwise. The loop's steps do not depend on
-/// the horizon before it, so the prefix is the same run.
-pub fn shrunk(s: &Scenario, analysis: &Analysis, broken: &[Broken]) -> Option<Scenario> {
-    let prefix = |b: &Broken| matches!(b.promise, Promise::Envelope | Promise::InterEvent);
-    if !broken.iter().all(prefix) {
-        return None;
-    }
-    let latest = broken
-        .iter()
-        .map(|b| b.at)
-        .try_fold(0.0f64, |m, at| at.map(|t| m.max(t)))?;
-    let horizon = latest * (1.0 + 1e-6) + 1e-6;
-    if horizon >= s.horizon {
-        return None;
-    }
-    let shorter = Scenario {
-        horizon,
-        ..s.clone()
-    };
-    let (r, _) = simulate_scenario(&shorter, false);
-    let still = broken_promises(analysis, &r);
-    (broken)
-        .iter()
-        .all(|b| still.iter().any(|t| t.promise == b.promise))
-        .then_some(shorter)
 }

@@ -4,6 +4,7 @@
 
 use super::draw::Family;
 use super::promises::{Broken, Class, Witness};
+use super::shrink::ShrinkSummary;
 use etic_model::decay::DecayVerdict;
 use etic_model::theory::TriggerKind;
 use serde::{Deserialize, Serialize};
@@ -132,10 +133,12 @@ pub struct Row {
     pub witness: Option<Witness>,
     /// The counterexample's scenario file, relative to `--out`.
     pub file: Option<String>,
-    /// The file's horizon [model s]: shrunk to just past the latest first break when every
-    /// promise broken is the envelope's or the inter-event bound's and the shorter run still
-    /// breaks them all; the run's horizon otherwise.
+    /// The file's horizon [model s]: the shrinker cuts it to just past the latest first break
+    /// when every promise broken is the envelope's or the inter-event bound's and the shorter run
+    /// still breaks them all; the run's horizon otherwise.
     pub file_horizon: Option<f64>,
+    /// What the shrinker made of the counterexample the file holds (`null` without one).
+    pub shrunk: Option<ShrinkSummary>,
 }
 
 /// Counterexamples by class.
@@ -536,9 +539,12 @@ pub fn text(r: &CampaignReport, out_dir: &str) -> String {
             .file
             .as_deref()
             .map_or(String::new(), |f| format!(": {out_dir}/{f}"));
+        let shrunk = (row.shrunk.as_ref())
+            .filter(|s| s.dim < row.dim)
+            .map_or(String::new(), |s| format!(", shrunk to {}", s.dim));
         let _ = writeln!(
             out,
-            "  counterexample ({class}): system {} ({}, dim {}) {}: {} broken{file}",
+            "  counterexample ({class}): system {} ({}, dim {}{shrunk}) {}: {} broken{file}",
             row.system,
             row.family.as_str(),
             row.dim,

@@ -1,7 +1,9 @@
 //! `etic campaign`, through the binary: the same seed draws the same rows whatever the threads,
 //! three shards run as separate processes merge into the unsharded report, a planted bug (the
-//! test hook scaling L1 by 0.5) is caught as counterexamples of class "certificate" whose files
-//! `etic simulate --scenario` reproduces, and bad input is refused in one line with exit 2.
+//! test hook scaling L1 by 0.5) is caught as counterexamples of class "certificate" whose files,
+//! shrunk, `etic simulate --scenario` reproduces, a shrunk counterexample of the tolerance stays
+//! one, shards run through GNU parallel merge into the unsharded report, and bad input is refused
+//! in one line with exit 2.
 
 use super::{json_of, scratch_dir};
 use serde_json::Value;
@@ -120,6 +122,76 @@ fn three_shards_run_apart_merge_into_the_unsharded_report() {
     std::fs::remove_dir_all(&dir).unwrap();
 }
 
+/// GNU parallel, or a failure saying to install it.
+fn gnu_parallel() -> Command {
+    let version = Command::new("parallel")
+        .arg("--version")
+        .stdin(std::process::Stdio::null())
+        .output();
+    let gnu = version
+        .as_ref()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).starts_with("GNU parallel"));
+    assert!(
+        gnu,
+        "GNU parallel is not installed (or `parallel` is another program, such as moreutils'): \
+         this test runs the campaign's shards through it; install Debian's package `parallel` \
+         (`sudo apt-get install parallel`, as .ci/run does)"
+    );
+    Command::new("parallel")
+}
+
+#[test]
+fn shards_run_through_gnu_parallel_merge_into_the_unsharded_report() {
+    let dir = scratch_dir("campaign-parallel");
+    let bin = Path::new(env!("CARGO_BIN_EXE_etic")).parent().unwrap();
+    let path = std::env::join_paths(std::iter::once(bin.to_path_buf()).chain(
+        std::env::split_paths(&std::env::var_os("PATH").unwrap_or_default()),
+    ))
+    .unwrap();
+    let mut parallel = gnu_parallel();
+    // As a user would write it: `etic` on PATH, the shell's redirection per job. `--will-cite`:
+    // no citation notice to answer; HOME and --tmpdir in the scratch directory: GNU parallel
+    // writes nothing outside it; no `-S`: every job on this machine.
+    parallel
+        .current_dir(&dir)
+        .env("PATH", path)
+        .env("HOME", &dir)
+        .env_remove(HOOK)
+        .stdin(std::process::Stdio::null())
+        .args(["--will-cite", "--halt", "never", "--jobs", "4", "--tmpdir"])
+        .arg(&dir)
+        .args(["etic", "campaign"])
+        .args(SMALL)
+        .args(["--jobs", "1", "--quiet", "--json", "--shard", "{}/4"])
+        .args([">", "shard-{}.json", ":::", "0", "1", "2", "3"]);
+    let out = output(parallel);
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let shards: Vec<String> = (0..4).map(|i| format!("shard-{i}.json")).collect();
+    for (i, shard) in shards.iter().enumerate() {
+        let text = std::fs::read_to_string(dir.join(shard)).unwrap();
+        let report: Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(report["shard"]["index"], i, "{shard}");
+    }
+    let mut merge = Command::new(env!("CARGO_BIN_EXE_etic"));
+    merge
+        .current_dir(&dir)
+        .args(["campaign", "merge", "--json"])
+        .args(&shards);
+    let merged = without_timing(ok_json(&output(merge)));
+    let mut args = SMALL.to_vec();
+    args.push("--json");
+    let whole = without_timing(ok_json(&output(campaign(&dir, &args))));
+    assert_eq!(merged["rows"], whole["rows"]);
+    assert_eq!(merged["counts"], whole["counts"]);
+    assert_eq!(merged, whole);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
 #[test]
 fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
     let dir = scratch_dir("campaign-bug");
@@ -166,9 +238,22 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
             "{row}"
         );
     }
-    // Each counterexample's file, run by `etic simulate`, breaks the promises the row names:
-    // the same envelope ratio over the same bound, the same short gap.
+    // Each counterexample's file (shrunk), run by `etic simulate`, breaks the promises the row
+    // names: the same envelope ratio over the same bound, the same short gap as the shrunk
+    // counterexample the row describes, in the dimension it gives.
+    let promises = |broken: &Value| -> Vec<Value> {
+        (broken.as_array().unwrap().iter())
+            .map(|b| b["promise"].clone())
+            .collect()
+    };
     for row in &rows {
+        let shrunk = &row["shrunk"];
+        assert_eq!(
+            promises(&shrunk["broken"]),
+            promises(&row["broken"]),
+            "{row}"
+        );
+        assert!(shrunk["candidates"].as_u64().unwrap() <= 200, "{row}");
         let file = found.join(row["file"].as_str().unwrap());
         let mut simulate = Command::new(env!("CARGO_BIN_EXE_etic"));
         simulate.current_dir(&dir).args([
@@ -178,14 +263,21 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
             file.to_str().unwrap(),
         ]);
         let sim = output(simulate);
-        assert_eq!(
-            sim.status.code(),
-            Some(1),
-            "the true constants do not cover it either"
-        );
+        // The envelope's factor and the decay do not depend on L1, so `etic simulate`, with the
+        // true constants, fails the file too; the inter-event bound the planted bug raised is
+        // the true one's double, which the true one need not break.
+        let guaranteed =
+            |b: &Value| matches!(b["promise"].as_str(), Some("envelope" | "convergence"));
+        if shrunk["broken"].as_array().unwrap().iter().any(guaranteed) {
+            assert_eq!(sim.status.code(), Some(1), "{row}");
+        }
         let s = json_of(&sim);
         assert_eq!(s["params"]["horizon"], row["file_horizon"]);
-        for broken in row["broken"].as_array().unwrap() {
+        assert_eq!(
+            s["params"]["x0"].as_array().unwrap().len() as u64,
+            shrunk["dim"]
+        );
+        for broken in shrunk["broken"].as_array().unwrap() {
             let (measured, bound) = (&broken["measured"], broken["bound"].as_f64());
             match broken["promise"].as_str().unwrap() {
                 "envelope" => {
@@ -200,11 +292,84 @@ fn a_planted_bug_is_caught_and_its_counterexample_reproduces() {
             }
         }
     }
-    // A counterexample that only the envelope or the gaps break is cut to just past its break.
+    // A counterexample that only the envelope or the gaps break is cut to just past its break;
+    // one is shrunk to a lower dimension, its file saying from what to what.
     assert!(
         rows.iter()
             .any(|r| r["file_horizon"].as_f64() < r["verdicts"]["horizon"].as_f64()),
-        "none shrunk"
+        "no horizon cut"
+    );
+    let envelope = |r: &Value| {
+        (r["shrunk"]["broken"].as_array().unwrap().iter()).any(|b| b["promise"] == "envelope")
+    };
+    let lower = rows
+        .iter()
+        .find(|r| r["shrunk"]["dim"].as_u64() < r["dim"].as_u64() && envelope(r))
+        .expect("a counterexample of the envelope shrunk to a lower dimension");
+    let text = std::fs::read_to_string(found.join(lower["file"].as_str().unwrap())).unwrap();
+    let from_to = format!("dim {} -> {}", lower["dim"], lower["shrunk"]["dim"]);
+    assert!(
+        text.lines()
+            .any(|l| l.starts_with("# shrunk: ") && l.contains(&from_to)),
+        "{text}"
+    );
+    let rounded = |r: &Value| {
+        (r["shrunk"]["steps"].as_array().unwrap().iter())
+            .any(|s| s.as_str().unwrap().contains("significant digit"))
+    };
+    assert!(rows.iter().any(|r| rounded(r)), "no magnitude rounded");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
+fn a_tolerance_counterexample_is_still_one_when_shrunk() {
+    // Seed 4's system 1 is a 1-D linear plant whose envelope is met with equality: the
+    // integrator's error at rtol 1e-10 breaks it, rtol 1e-13 does not (class "tolerance").
+    let dir = scratch_dir("campaign-tolerance");
+    let args = [
+        "--systems",
+        "2",
+        "--seed",
+        "4",
+        "--horizon",
+        "3",
+        "--trigger",
+        "etm1",
+        "--json",
+    ];
+    let r = ok_json(&output(campaign(&dir, &args)));
+    let row = (r["rows"].as_array().unwrap().iter())
+        .find(|row| row["system"] == 1)
+        .unwrap();
+    assert_eq!(row["class"], "tolerance", "{row}");
+    let shrunk = &row["shrunk"];
+    assert!(!shrunk["steps"].as_array().unwrap().is_empty(), "{row}");
+    let file = dir.join("campaign").join(row["file"].as_str().unwrap());
+    let text = std::fs::read_to_string(&file).unwrap();
+    assert!(text.contains("\n# class: tolerance"), "{text}");
+    let simulate = |tight: bool| {
+        let mut command = Command::new(env!("CARGO_BIN_EXE_etic"));
+        command.current_dir(&dir).args([
+            "simulate",
+            "--json",
+            "--scenario",
+            file.to_str().unwrap(),
+        ]);
+        if tight {
+            command.args(["--rtol", "1e-13", "--atol", "1e-15"]);
+        }
+        json_of(&output(command))
+    };
+    let (loose, tight) = (simulate(false), simulate(true));
+    let factor = loose["bounds"]["envelope_factor"].as_f64().unwrap();
+    assert_eq!(loose["envelope"]["ratio"], shrunk["broken"][0]["measured"]);
+    assert!(
+        loose["envelope"]["ratio"].as_f64().unwrap() > factor,
+        "{loose}"
+    );
+    assert!(
+        tight["envelope"]["ratio"].as_f64().unwrap() <= factor,
+        "{tight}"
     );
     std::fs::remove_dir_all(&dir).unwrap();
 }
