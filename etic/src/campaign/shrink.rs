@@ -510,9 +510,7 @@ fn leading_block(l: &LinearSpec, k: usize) -> LinearSpec {
         a: block(&l.a),
         b: block(&l.b),
         saturation: l.saturation,
-        c: (0..k * k)
-            .map(|e| l.c[(e / k) * n + e % k])
-            .collect(),
+        c: (0..k * k).map(|e| l.c[(e / k) * n + e % k]).collect(),
     }
 }
 
@@ -805,6 +803,24 @@ mod tests {
         // A formula the campaign did not write is left alone.
         assert_eq!(terms("x1*exp(x2)"), None);
         assert_eq!(terms("0.5*x1 * x2"), None);
+    }
+
+    #[test]
+    fn a_formula_plant_loses_its_last_components_and_is_certified_again() {
+        let f = ["-1*x1 + 0.5*x2", "0.3*x1*x2 - 2*x2"];
+        let g = ["-0.5*x1", "-0.5*x2 + 0.1*x1^2"];
+        let spec = FormulaSpec::new(&f, &g, 1.0, 10.0).unwrap();
+        let one = first_components(&spec, 1).unwrap();
+        assert_eq!(
+            (one.f(), one.g()),
+            (&["-1*x1".to_string()][..], &["-0.5*x1".to_string()][..])
+        );
+        assert_eq!((one.radius(), one.horizon()), (1.0, 10.0));
+        let c = one.constants();
+        assert!(
+            (1.0..1.01).contains(&c.l1) && (0.5..0.51).contains(&c.l2),
+            "{c:?}"
+        );
     }
 
     #[test]
