@@ -19,7 +19,7 @@ use crate::closed_loop::simulate::StopReason;
 use crate::report::{simulate_scenario, SimulationReport};
 use etic_model::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec};
 use etic_model::theory::Analysis;
-use etic_spec::scenario::Scenario;
+use etic_spec::scenario::{Scenario, MIN_LINE_HEIGHT};
 use serde::{Deserialize, Serialize};
 
 /// Most candidates judged per counterexample (the horizon's cut, the last, included).
@@ -425,8 +425,12 @@ fn judge(
     constants: Constants,
     rng: &mut SplitMix64,
 ) -> Option<Counterexample> {
+    // The horizon `etic simulate` allows a file (a larger b or smaller a lowers it).
+    let readable =
+        candidate.horizon <= (candidate.line.a / MIN_LINE_HEIGHT).ln() / candidate.line.b;
     let analysis = constants.analysis(&candidate);
-    let inside = analysis.l2 < 1.0
+    let inside = readable
+        && analysis.l2 < 1.0
         && analysis.admissible
         && (analysis.tau_max).is_some_and(|m| m.is_finite() && candidate.tau < m);
     if !inside {
