@@ -239,8 +239,36 @@ impl Shrinker {
                 self.steps.push(format!(
                     "dim {original} -> {k} ({how}; x0's {first}, scaled to x0's norm)"
                 ));
-                return;
+                break;
             }
+        }
+        self.drop_coordinates();
+    }
+
+    /// A linear plant's coordinates dropped one at a time, any of them (the leading blocks are
+    /// only some of the principal ones), the last first, while a smaller one still breaks.
+    fn drop_coordinates(&mut self) {
+        // The leading blocks nest: without its last coordinate, the plant is one tried already.
+        let mut last_tried = true;
+        'smaller: while let PlantSpec::Linear(l) = &self.current.scenario.plant {
+            let n = l.dim;
+            let untried = if last_tried { n.saturating_sub(1) } else { n };
+            for j in (0..untried).rev().filter(|_| n > 1) {
+                if !self.budget_left() {
+                    return;
+                }
+                if self.try_keep(without_coordinate(&self.current.scenario, j)) {
+                    self.steps.push(format!(
+                        "dim {n} -> {} (coordinate {} dropped: its row and column of A, B and \
+                         C(t), its component of x0, x0 scaled to its norm)",
+                        n - 1,
+                        j + 1
+                    ));
+                    last_tried = false;
+                    continue 'smaller;
+                }
+            }
+            return;
         }
     }
 
@@ -484,37 +512,57 @@ fn toward_zero(v: f64, digits: usize) -> f64 {
 /// formula plant with the others' variables set to 0 (certified again), `x0`'s first `k`
 /// components at `x0`'s norm; `None` where that is not possible.
 fn lower(s: &Scenario, k: usize) -> Option<Scenario> {
+    let first: Vec<usize> = (0..k).collect();
     let plant = match &s.plant {
-        PlantSpec::Linear(l) => PlantSpec::Linear(leading_block(l, k)),
+        PlantSpec::Linear(l) => PlantSpec::Linear(principal_block(l, &first)),
         PlantSpec::Formula(f) => PlantSpec::Formula(first_components(f, k)?),
         _ => return None,
     };
-    let norm = euclidean(&s.x0);
-    let kept = &s.x0[..k];
-    let kept_norm = euclidean(kept);
-    let x0 = if kept_norm > 0.0 {
-        kept.iter().map(|v| v * norm / kept_norm).collect()
-    } else {
-        let mut e1 = vec![0.0; k];
-        e1[0] = norm;
-        e1
-    };
     Some(Scenario {
         plant,
-        x0,
+        x0: x0_restricted(&s.x0, &first),
         ..s.clone()
     })
 }
 
-fn leading_block(l: &LinearSpec, k: usize) -> LinearSpec {
-    let n = l.dim;
-    let block = |m: &[f64]| -> Vec<f64> { (0..k * k).map(|e| m[(e / k) * n + e % k]).collect() };
+/// A linear `s` without coordinate `j`: row and column `j` of `A`, `B`, `C(t)` and component `j`
+/// of `x0` dropped (`x0` at its norm); `None` for another plant.
+fn without_coordinate(s: &Scenario, j: usize) -> Option<Scenario> {
+    let PlantSpec::Linear(l) = &s.plant else {
+        return None;
+    };
+    let keep: Vec<usize> = (0..l.dim).filter(|&i| i != j).collect();
+    Some(Scenario {
+        plant: PlantSpec::Linear(principal_block(l, &keep)),
+        x0: x0_restricted(&s.x0, &keep),
+        ..s.clone()
+    })
+}
+
+/// The components `keep` of `x0`, scaled to `x0`'s norm (along the first axis when they are 0).
+fn x0_restricted(x0: &[f64], keep: &[usize]) -> Vec<f64> {
+    let norm = euclidean(x0);
+    let kept: Vec<f64> = keep.iter().map(|&i| x0[i]).collect();
+    let kept_norm = euclidean(&kept);
+    if kept_norm > 0.0 {
+        kept.iter().map(|v| v * norm / kept_norm).collect()
+    } else {
+        let mut e1 = vec![0.0; keep.len()];
+        e1[0] = norm;
+        e1
+    }
+}
+
+/// The principal block of rows and columns `keep` of a linear plant.
+fn principal_block(l: &LinearSpec, keep: &[usize]) -> LinearSpec {
+    let (n, k) = (l.dim, keep.len());
+    let index = |e: usize| keep[e / k] * n + keep[e % k];
     LinearSpec {
         dim: k,
-        a: block(&l.a),
-        b: block(&l.b),
+        a: (0..k * k).map(|e| l.a[index(e)]).collect(),
+        b: (0..k * k).map(|e| l.b[index(e)]).collect(),
         saturation: l.saturation,
-        c: (0..k * k).map(|e| l.c[(e / k) * n + e % k]).collect(),
+        c: (0..k * k).map(|e| l.c[index(e)]).collect(),
     }
 }
 
@@ -828,7 +876,7 @@ mod tests {
     }
 
     #[test]
-    fn the_leading_block_of_a_linear_plant() {
+    fn principal_blocks_of_a_linear_plant() {
         let entry = |value| GainEntry {
             value,
             amplitude: 0.0,
@@ -842,11 +890,15 @@ mod tests {
             saturation: true,
             c: (21..=29).map(|v| entry(f64::from(v))).collect(),
         };
-        let two = leading_block(&l, 2);
+        let two = principal_block(&l, &[0, 1]);
         assert_eq!(
             (two.a, two.b),
             (vec![1.0, 2.0, 4.0, 5.0], vec![11.0, 12.0, 14.0, 15.0])
         );
         assert_eq!(two.c[3].value, 25.0);
+        let outer = principal_block(&l, &[0, 2]);
+        assert_eq!(outer.a, [1.0, 3.0, 7.0, 9.0]);
+        assert_eq!(x0_restricted(&[3.0, 4.0, 0.0], &[1, 2]), [5.0, 0.0]);
+        assert_eq!(x0_restricted(&[3.0, 0.0, 0.0], &[1, 2]), [3.0, 0.0]);
     }
 }
