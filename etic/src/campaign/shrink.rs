@@ -214,7 +214,8 @@ impl Shrinker {
 
     /// The smallest dimension that still breaks: the leading blocks of `A`, `B`, `C(t)`, or the
     /// first components of `f` and `g` with the dropped variables set to 0; `x0`'s first
-    /// components scaled to the norm `x0` had.
+    /// components scaled to the norm `x0` had; then, for a linear plant, any one coordinate at a
+    /// time ([`Self::drop_coordinates`]).
     fn lower_dimension(&mut self, original: usize) {
         for k in 1..self.current.scenario.plant.dim() {
             if !self.budget_left() {
