@@ -10,6 +10,7 @@
 //! The parts are pure: [`run`] takes a validated [`CampaignSpec`] and returns the report; the
 //! command (`commands/campaign.rs`) parses flags, shows progress and prints.
 
+pub mod boundary;
 pub mod draw;
 pub mod params;
 pub mod promises;
@@ -151,6 +152,7 @@ pub fn run(
     for (slot, &index) in slots.into_iter().zip(&indices) {
         rows.extend(slot.ok_or(CampaignError::Lost { index })??);
     }
+    let paper_example = boundary::paper_example(spec);
     let wall = started.elapsed().as_secs_f64();
     let timing = Timing {
         wall_seconds: wall,
@@ -161,12 +163,9 @@ pub fn run(
         },
         jobs: spec.jobs,
     };
-    Ok(CampaignReport::new(
-        spec.definition.clone(),
-        spec.shard,
-        rows,
-        timing,
-    ))
+    let mut report = CampaignReport::new(spec.definition.clone(), spec.shard, rows, timing);
+    report.paper_example = paper_example;
+    Ok(report)
 }
 
 /// Draws system `index` and checks it under every trigger.
@@ -195,6 +194,7 @@ fn check_system(
             file: None,
             file_horizon: None,
             shrunk: None,
+            boundary: None,
         };
         match &system.plant {
             Err(refusal) => row.reason = Some(format!("the certifier refused it: {refusal}")),
@@ -286,6 +286,9 @@ fn check_run(
         decay_rate: r.decay.map(|d| d.rate).and_then(promises::finite),
     });
     row.broken = promises::broken_promises(a, &r);
+    if spec.definition.boundary {
+        row.boundary = boundary::of_row(row, s);
+    }
     if row.broken.is_empty() {
         return Ok(());
     }

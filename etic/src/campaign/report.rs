@@ -139,6 +139,9 @@ pub struct Row {
     pub file_horizon: Option<f64>,
     /// What the shrinker made of the counterexample the file holds (`null` without one).
     pub shrunk: Option<ShrinkSummary>,
+    /// The empirical boundary over `tau_max` (with `--boundary`, on checked rows).
+    #[serde(default)]
+    pub boundary: Option<super::boundary::Boundary>,
 }
 
 /// Counterexamples by class.
@@ -232,6 +235,9 @@ pub struct Definition {
     pub horizon: f64,
     /// The test hook's factor on `L1` (`null` in every real campaign; see docs/campaign.md).
     pub planted_bug_l1_factor: Option<f64>,
+    /// Each checked row's empirical boundary is found (`--boundary`).
+    #[serde(default)]
+    pub boundary: bool,
 }
 
 /// The report of `etic campaign`.
@@ -250,6 +256,10 @@ pub struct CampaignReport {
     pub total: Count,
     /// Every row, by system index, then trigger.
     pub rows: Vec<Row>,
+    /// With `--boundary`: the paper's example under each trigger, its boundary found the same
+    /// way (computed by the unsharded run and shard 0).
+    #[serde(default)]
+    pub paper_example: Vec<super::boundary::PaperPoint>,
     /// Wall-clock figures.
     pub timing: Timing,
 }
@@ -294,6 +304,7 @@ impl CampaignReport {
             counts,
             total,
             rows,
+            paper_example: Vec::new(),
             timing,
         }
     }
@@ -391,6 +402,13 @@ fn mismatch(definition: &Definition, other: &Definition) -> Option<(&'static str
         })
         .or_else(|| {
             pair(
+                "boundary",
+                definition.boundary.to_string(),
+                other.boundary.to_string(),
+            )
+        })
+        .or_else(|| {
+            pair(
                 "planted bug",
                 format!("{:?}", definition.planted_bug_l1_factor),
                 format!("{:?}", other.planted_bug_l1_factor),
@@ -461,6 +479,10 @@ pub fn merge(reports: Vec<(String, CampaignReport)>) -> Result<CampaignReport, M
         .map(|(_, r)| r.timing.jobs)
         .max()
         .unwrap_or(1);
+    let paper_example = (reports.iter())
+        .map(|(_, r)| r.paper_example.clone())
+        .find(|p| !p.is_empty())
+        .unwrap_or_default();
     let rows = reports.into_iter().flat_map(|(_, r)| r.rows).collect();
     let timing = Timing {
         wall_seconds: wall,
@@ -471,7 +493,9 @@ pub fn merge(reports: Vec<(String, CampaignReport)>) -> Result<CampaignReport, M
         },
         jobs,
     };
-    Ok(CampaignReport::new(definition, None, rows, timing))
+    let mut merged = CampaignReport::new(definition, None, rows, timing);
+    merged.paper_example = paper_example;
+    Ok(merged)
 }
 
 /// The human summary: the table of counts, each counterexample, the spread of `tau/tau_max`
@@ -564,6 +588,7 @@ pub fn text(r: &CampaignReport, out_dir: &str) -> String {
             shares.len()
         );
     }
+    out.push_str(&super::boundary::text(r));
     let t = &r.timing;
     let _ = writeln!(
         out,

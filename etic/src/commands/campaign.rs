@@ -48,6 +48,14 @@ pub struct CampaignArgs {
     /// Where counterexample files go (made, mode 0700, at the first one).
     #[arg(long, value_name = "DIR", default_value = "campaign")]
     out: PathBuf,
+    /// Find each checked row's empirical boundary: the smallest total delay at which the decay
+    /// fit finds the loop growing, by bisection, over tau_max (about ten runs per row).
+    #[arg(long)]
+    boundary: bool,
+    /// Write the histogram of boundary / tau_max per trigger and family to this file: SVG or PNG,
+    /// by its extension (implies --boundary).
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    plot: Option<PathBuf>,
     /// Print one JSON document on stdout instead of the summary.
     #[arg(long)]
     json: bool,
@@ -73,6 +81,10 @@ struct MergeArgs {
     /// Print one JSON document on stdout instead of the summary.
     #[arg(long)]
     json: bool,
+    /// Write the histogram of boundary / tau_max (the shards must have run with --boundary):
+    /// SVG or PNG, by its extension.
+    #[arg(long, value_name = "FILE.svg|FILE.png")]
+    plot: Option<PathBuf>,
 }
 
 /// `--trigger` values: the event triggers the theorems cover.
@@ -160,6 +172,7 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
             triggers: triggers.into_iter().map(TriggerKind::from).collect(),
             horizon: args.horizon,
             planted_bug_l1_factor: planted_bug()?,
+            boundary: args.boundary || args.plot.is_some(),
         },
         shard,
         jobs,
@@ -173,6 +186,9 @@ pub(super) fn run(args: &CampaignArgs) -> Result<u8, CliError> {
         return run_merge(merge);
     }
     let spec = spec_of(args)?;
+    if let Some(path) = &args.plot {
+        check_output_path("plot", path, FIGURE_EXTENSIONS)?;
+    }
     if let Some(k) = spec.definition.planted_bug_l1_factor {
         etic_common::eprintln_whole!(
             "etic: test hook {WEAKEN_L1_HOOK}={k}: every L1 is scaled by {k}, a planted bug the campaign must catch"
@@ -189,10 +205,12 @@ pub(super) fn run(args: &CampaignArgs) -> Result<u8, CliError> {
         status.update(|| progress_text(p, started.elapsed().as_secs_f64()));
     })?;
     status.finish();
+    let figure = write_plot(args.plot.as_deref(), &report)?;
     if args.json {
         print_json(&report)?;
     } else {
-        emit(&report::text(&report, &spec.out.display().to_string()))?;
+        let text = report::text(&report, &spec.out.display().to_string());
+        emit(&format!("{text}{figure}"))?;
     }
     Ok(report.exit_code())
 }
@@ -265,16 +283,38 @@ fn read_report(path: &Path) -> Result<CampaignReport, CliError> {
     Ok(report)
 }
 
+/// Writes the boundary histogram to `path`, if given; returns the text report's line naming it.
+fn write_plot(path: Option<&Path>, report: &CampaignReport) -> Result<String, CliError> {
+    let Some(path) = path else {
+        return Ok(String::new());
+    };
+    let svg = crate::figures::campaign_plot::BoundaryFigure::of(report).to_svg();
+    let mut figures = FigureWriter::new();
+    figures.write(path, &svg)?;
+    Ok(figures
+        .summary_line()
+        .map_or(String::new(), |l| format!("{l}\n")))
+}
+
 fn run_merge(args: &MergeArgs) -> Result<u8, CliError> {
+    if let Some(path) = &args.plot {
+        check_output_path("plot", path, FIGURE_EXTENSIONS)?;
+    }
     let mut reports = Vec::new();
     for path in report_files(&args.paths)? {
         reports.push((path.display().to_string(), read_report(&path)?));
     }
     let merged = report::merge(reports)?;
+    if args.plot.is_some() && !merged.definition.boundary {
+        return Err(CliError::Usage(
+            "campaign merge --plot: the shards ran without --boundary, so they hold no boundary to plot (run them with --boundary or --plot)".into(),
+        ));
+    }
+    let figure = write_plot(args.plot.as_deref(), &merged)?;
     if args.json {
         print_json(&merged)?;
     } else {
-        emit(&report::text(&merged, "campaign"))?;
+        emit(&format!("{}{figure}", report::text(&merged, "campaign")))?;
     }
     Ok(merged.exit_code())
 }

@@ -1,6 +1,7 @@
 //! Every figure etic draws (on one [`frame`]), and the writer that puts them on disk as SVG or
 //! PNG. The commands and the benchmarks use this module; it knows nothing of either.
 
+pub mod campaign_plot;
 pub mod components_plot;
 pub mod faults_plot;
 pub mod frame;

@@ -1,0 +1,299 @@
+//! How conservative the theorem is on one checked row: the empirical boundary, the smallest total
+//! delay `tau` at which the decay fit no longer finds the loop converging, found by bisection in
+//! virtual time with every other parameter of the row's scenario fixed, over the row's `tau_max`.
+//!
+//! Each delay is judged by the campaign's decay verdict ([`promises::stability`]: growth over a
+//! window of few impulses is undecided) on one run at the longest horizon the campaign's
+//! extension reaches ([`promises::judged`]: eight times the base, or where the line reaches its
+//! floor), not at the first horizon that finds decay: past the boundary a saturated loop falls
+//! from its first overshoot onto a bounded oscillation, and over a short window that fall looks
+//! like decay (the paper's example under ETM1 at horizon 10: judged's early verdicts put its
+//! boundary at 12.5 `tau_max`). And decay needs the run to have come down ([`PEAK_FALL`]). The
+//! delay is set exactly: the
+//! scenario's `tau`, so the trigger's impulse deadline (twice the larger of `tau` and `tau_max`)
+//! moves with it and never cuts an impulse short.
+//!
+//! The lower bracket is the row's own `tau`, where the theorem promised convergence and the
+//! campaign's run found it. The upper one is the first of `tau_max`, `2 tau_max`, ...
+//! [`CAP_FACTOR`]` tau_max` at which the fit does not find decay; a row that decays at all of
+//! them is *censored*: its boundary is at least the cap, reported so and not dropped. Then the
+//! bracket is halved until it is [`PRECISION`] of its upper end wide.
+//!
+//! A delay the fit leaves undecided at the longest horizon counts as *destabilising*, as in
+//! `etic bench faults`: a saturated plant past its boundary settles on a bounded oscillation whose
+//! `log V` has no trend, which the fit never calls growth, yet the loop has stopped converging.
+//! The points judged undecided are counted in the result, so a reader sees which boundaries rest
+//! on them. For the same reason a row whose own run the fit left undecided gets no boundary (at
+//! its own delay convergence is not shown, so a bracket cannot start there): the text report
+//! counts such rows.
+
+use super::promises;
+use super::report::{CampaignReport, Row, Stability, Status};
+use etic_model::decay::DecayVerdict;
+use etic_model::theory::TriggerKind;
+use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, MIN_LINE_HEIGHT};
+use serde::{Deserialize, Serialize};
+use std::fmt::Write as _;
+
+/// The largest delay tried, in units of `tau_max`: a row still converging there is censored.
+pub const CAP_FACTOR: f64 = 64.0;
+
+/// The bisection stops when the bracket is this share of its upper end wide. The fit's own
+/// undecided band near the boundary is of a few percent of the delay at the default horizon, so a
+/// finer bracket would measure the fit, not the loop; and each halving costs a whole judged run.
+pub const PRECISION: f64 = 0.02;
+
+/// A converging run's second half peaks at most this share of its first half's. The decay fit
+/// alone, over a bounded oscillation past the boundary, now and then finds a small negative rate
+/// whose 95 % interval misses 0 (the paper's example under ETM1 at 8 tau_max: -0.018 +- 0.013,
+/// while both halves peak at V = 6.6 and 6.7); a loop that converges comes down, by `e^{-b H/2}`
+/// along the line (below 0.14 for the smallest `b` at the default horizon's 160 model s).
+pub const PEAK_FALL: f64 = 0.5;
+
+/// The empirical boundary of one row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Boundary {
+    /// The smallest total delay found not converging [model s]; for a censored row, the largest
+    /// delay tried (`CAP_FACTOR tau_max`), a lower bound.
+    pub tau: f64,
+    /// The largest delay found converging [model s]: the boundary lies in `(lower, tau]` (for a
+    /// censored row, `lower == tau`).
+    pub lower: f64,
+    /// `tau / tau_max`: above 1 where the theorem is conservative.
+    pub ratio: f64,
+    /// Every delay tried up to the cap converged: `tau` is a lower bound.
+    pub censored: bool,
+    /// Delays judged (one run each, at the campaign's longest horizon).
+    pub simulations: u32,
+    /// How many of those the fit left undecided (counted as not converging).
+    pub undecided: u32,
+}
+
+/// The boundary of the scenario `s` (a checked row's, stable at its own `s.tau`) over `tau_max`.
+pub fn find(s: &Scenario, tau_max: f64) -> Boundary {
+    let longest = ((s.line.a / MIN_LINE_HEIGHT).ln() / s.line.b)
+        .min(s.horizon * f64::from(1u32 << promises::MAX_HORIZON_DOUBLINGS));
+    let mut judge = Judge {
+        s: Scenario {
+            horizon: longest.max(s.horizon),
+            ..s.clone()
+        },
+        simulations: 0,
+        undecided: 0,
+    };
+    let mut lower = s.tau;
+    let mut upper = None;
+    let mut factor = 1.0;
+    while factor <= CAP_FACTOR {
+        let tau = tau_max * factor;
+        if tau > lower {
+            if !judge.converges_at(tau) {
+                upper = Some(tau);
+                break;
+            }
+            lower = tau;
+        }
+        factor *= 2.0;
+    }
+    let Some(mut upper) = upper else {
+        return judge.result(lower, lower, tau_max, true);
+    };
+    while upper - lower > PRECISION * upper {
+        let mid = 0.5 * (lower + upper);
+        if judge.converges_at(mid) {
+            lower = mid;
+        } else {
+            upper = mid;
+        }
+    }
+    judge.result(upper, lower, tau_max, false)
+}
+
+/// The paper's example (Section V, `etic bench faults`' scenario) under one trigger, its
+/// boundary found the same way: one point to set beside the campaign's rows.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PaperPoint {
+    /// The trigger.
+    pub trigger: TriggerKind,
+    /// The example's delay [model s].
+    pub tau: f64,
+    /// Its `tau_max` [model s].
+    pub tau_max: f64,
+    /// Its boundary.
+    pub boundary: Boundary,
+}
+
+/// The paper's example under `trigger` at the campaign's base `horizon`, or `None` when the
+/// theorem gives it no `tau_max`.
+pub fn paper_point(trigger: TriggerKind, horizon: f64) -> Option<PaperPoint> {
+    let arg = match trigger {
+        TriggerKind::Etm1 => TriggerArg::Etm1,
+        TriggerKind::Etm2 => TriggerArg::Etm2,
+        TriggerKind::Etm3 => TriggerArg::Etm3,
+        TriggerKind::Tt => return None,
+    };
+    let s = ScenarioArgs {
+        trigger: Some(arg),
+        horizon: Some(horizon),
+        ..ScenarioArgs::default()
+    }
+    .validate()
+    .ok()?;
+    let tau_max = s
+        .analysis()
+        .tau_max
+        .filter(|m| m.is_finite() && *m > s.tau)?;
+    Some(PaperPoint {
+        trigger,
+        tau: s.tau,
+        tau_max,
+        boundary: find(&s, tau_max),
+    })
+}
+
+/// The paper's example under each trigger of a campaign run with `--boundary`, found by the
+/// unsharded run and by shard 0 only (a merge takes it from there); empty otherwise.
+pub fn paper_example(spec: &super::CampaignSpec) -> Vec<PaperPoint> {
+    let d = &spec.definition;
+    if !d.boundary || spec.shard.is_some_and(|s| s.index != 0) {
+        return Vec::new();
+    }
+    (d.triggers.iter())
+        .filter_map(|&t| paper_point(t, d.horizon))
+        .collect()
+}
+
+/// Quartiles and extremes of the ratios of one trigger's rows.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Spread {
+    /// Rows with a boundary.
+    pub rows: usize,
+    /// Smallest ratio.
+    pub min: f64,
+    /// First quartile.
+    pub q1: f64,
+    /// Median.
+    pub median: f64,
+    /// Third quartile.
+    pub q3: f64,
+    /// Rows censored (their ratio a lower bound, counted at the cap).
+    pub censored: usize,
+    /// Rows whose ratio is below 1: not converging at a delay the theorem admits.
+    pub below_one: usize,
+}
+
+/// The spread of the ratios of `trigger`'s rows (`None` when none has a boundary). A censored
+/// ratio is a lower bound at the cap, above every decided one, so the quantiles stay right as long
+/// as they fall below the censored share.
+pub fn spread(r: &CampaignReport, trigger: TriggerKind) -> Option<Spread> {
+    let bounds: Vec<&Boundary> = (r.rows.iter())
+        .filter(|row| row.trigger == trigger)
+        .filter_map(|row| row.boundary.as_ref())
+        .collect();
+    let mut ratios: Vec<f64> = bounds.iter().map(|b| b.ratio).collect();
+    ratios.sort_by(f64::total_cmp);
+    let at = |q: f64| ratios[((ratios.len() - 1) as f64 * q).round() as usize];
+    (!ratios.is_empty()).then(|| Spread {
+        rows: ratios.len(),
+        min: ratios[0],
+        q1: at(0.25),
+        median: at(0.5),
+        q3: at(0.75),
+        censored: bounds.iter().filter(|b| b.censored).count(),
+        below_one: ratios.iter().filter(|&&v| v < 1.0).count(),
+    })
+}
+
+/// The text report's lines: per trigger the spread of `boundary / tau_max`, then the paper's
+/// example measured the same way.
+pub fn text(r: &CampaignReport) -> String {
+    let mut out = String::new();
+    for &trigger in &r.definition.triggers {
+        let Some(s) = spread(r, trigger) else {
+            continue;
+        };
+        let below = if s.below_one > 0 {
+            format!(
+                ", {} BELOW 1 (not converging at a delay the theorem admits)",
+                s.below_one
+            )
+        } else {
+            String::new()
+        };
+        let unmeasured = (r.rows.iter())
+            .filter(|row| row.trigger == trigger && row.status == Status::Checked)
+            .filter(|row| row.boundary.is_none())
+            .count();
+        let unmeasured = if unmeasured > 0 {
+            format!(" ({unmeasured} checked rows not found decaying at their own tau: none)")
+        } else {
+            String::new()
+        };
+        let _ = writeln!(
+            out,
+            "  boundary/tau_max {}: median {:.2}, quartiles {:.2} to {:.2}, min {:.2}, {} of {} censored (>= {CAP_FACTOR}){below}{unmeasured}",
+            trigger.as_str(),
+            s.median,
+            s.q1,
+            s.q3,
+            s.min,
+            s.censored,
+            s.rows
+        );
+    }
+    for p in &r.paper_example {
+        let b = &p.boundary;
+        let _ = writeln!(
+            out,
+            "  the paper's example, {}: boundary {:.4} = {:.2}x tau_max {:.4} (tau {}){}",
+            p.trigger.as_str(),
+            b.tau,
+            b.ratio,
+            p.tau_max,
+            p.tau,
+            if b.censored { ", censored" } else { "" }
+        );
+    }
+    out
+}
+
+/// The boundary of a checked row whose own run the fit found decaying (`None` for any other:
+/// nothing was promised, or convergence was not shown where it was).
+pub fn of_row(row: &Row, s: &Scenario) -> Option<Boundary> {
+    let params = row.params.as_ref()?;
+    let decays = (row.verdicts.as_ref()).is_some_and(|v| v.stability == Stability::Decays);
+    (row.status == Status::Checked && decays).then(|| find(s, params.tau_max))
+}
+
+/// Runs the scenario at one delay after another, counting.
+struct Judge {
+    s: Scenario,
+    simulations: u32,
+    undecided: u32,
+}
+
+impl Judge {
+    /// Whether the loop converges at total delay `tau`: the campaign's decay verdict is decay
+    /// (divergence, a run stopped early and a failed integration are growth; undecided is
+    /// counted), and the second half's peak of `V` is at most [`PEAK_FALL`] of the first half's.
+    fn converges_at(&mut self, tau: f64) -> bool {
+        self.s.tau = tau;
+        let (r, _) = crate::report::simulate_scenario(&self.s, false);
+        self.simulations += 1;
+        let verdict = promises::stability(&r);
+        self.undecided += u32::from(verdict == DecayVerdict::Undecided);
+        let [first, second] = r.half_peaks;
+        verdict == DecayVerdict::Decays && second <= PEAK_FALL * first
+    }
+
+    fn result(&self, tau: f64, lower: f64, tau_max: f64, censored: bool) -> Boundary {
+        Boundary {
+            tau,
+            lower,
+            ratio: tau / tau_max,
+            censored,
+            simulations: self.simulations,
+            undecided: self.undecided,
+        }
+    }
+}
