@@ -1039,6 +1039,10 @@ mod formula;
 #[path = "tests/campaign.rs"]
 mod campaign;
 
+// `etic campaign --boundary`: empirical delay boundaries, their merge and their figure.
+#[path = "tests/campaign_boundary.rs"]
+mod campaign_boundary;
+
 #[path = "support/second_user.rs"]
 mod second_user;
 
