@@ -8,24 +8,25 @@
 //! floor), not at the first horizon that finds decay: past the boundary a saturated loop falls
 //! from its first overshoot onto a bounded oscillation, and over a short window that fall looks
 //! like decay (the paper's example under ETM1 at horizon 10: judged's early verdicts put its
-//! boundary at 12.5 `tau_max`). And decay needs the run to have come down ([`PEAK_FALL`]). The
-//! delay is set exactly: the
-//! scenario's `tau`, so the trigger's impulse deadline (twice the larger of `tau` and `tau_max`)
-//! moves with it and never cuts an impulse short.
+//! boundary at 12.5 `tau_max`). Decay also needs the peak of `V` to have come down as the fitted
+//! rate says ([`PEAK_FALL`]). The delay is set exactly: the scenario's `tau`, so the trigger's
+//! impulse deadline (twice the larger of `tau` and `tau_max`) moves with it and never cuts an
+//! impulse short.
 //!
-//! The lower bracket is the row's own `tau`, where the theorem promised convergence and the
-//! campaign's run found it. The upper one is the first of `tau_max`, `2 tau_max`, ...
-//! [`CAP_FACTOR`]` tau_max` at which the fit does not find decay; a row that decays at all of
+//! The lower bracket is the row's own `tau`, where the theorem promised convergence, judged first
+//! by the same judge. The upper one is the first of `tau_max`, `2 tau_max`, ...
+//! [`CAP_FACTOR`]` tau_max` at which the loop is not found converging; a row converging at all of
 //! them is *censored*: its boundary is at least the cap, reported so and not dropped. Then the
 //! bracket is halved until it is [`PRECISION`] of its upper end wide.
 //!
-//! A delay the fit leaves undecided at the longest horizon counts as *destabilising*, as in
+//! A delay the fit leaves undecided at the longest horizon counts as *not converging*, as in
 //! `etic bench faults`: a saturated plant past its boundary settles on a bounded oscillation whose
 //! `log V` has no trend, which the fit never calls growth, yet the loop has stopped converging.
 //! The points judged undecided are counted in the result, so a reader sees which boundaries rest
-//! on them. For the same reason a row whose own run the fit left undecided gets no boundary (at
-//! its own delay convergence is not shown, so a bracket cannot start there): the text report
-//! counts such rows.
+//! on them. For the same reason a row not found converging at its own `tau` (the campaign's run
+//! undecided, or the longest horizon's run undecided: an open-loop stable plant whose flow meets
+//! the line only late, with too few impulses in the window) gets no boundary, since the bracket
+//! has no lower end: the text report counts such rows.
 
 use super::promises;
 use super::report::{CampaignReport, Row, Stability, Status};
@@ -43,11 +44,12 @@ pub const CAP_FACTOR: f64 = 64.0;
 /// finer bracket would measure the fit, not the loop; and each halving costs a whole judged run.
 pub const PRECISION: f64 = 0.02;
 
-/// A converging run's second half peaks at most this share of its first half's. The decay fit
+/// A converging run's peak of `V` falls from the first half to the second by at least this share
+/// of what the fitted rate says (`e^{rate H/2}` over the half-horizon between them). The decay fit
 /// alone, over a bounded oscillation past the boundary, now and then finds a small negative rate
-/// whose 95 % interval misses 0 (the paper's example under ETM1 at 8 tau_max: -0.018 +- 0.013,
-/// while both halves peak at V = 6.6 and 6.7); a loop that converges comes down, by `e^{-b H/2}`
-/// along the line (below 0.14 for the smallest `b` at the default horizon's 160 model s).
+/// whose 95 % interval misses 0 (the paper's example under ETM1 at 8 tau_max over 80 model s:
+/// -0.018 +- 0.013, which says the peak falls to 0.48, while the halves peak at V = 6.6 and 6.7);
+/// a loop that converges comes down as its rate says, however slowly.
 pub const PEAK_FALL: f64 = 0.5;
 
 /// The empirical boundary of one row.
@@ -69,8 +71,9 @@ pub struct Boundary {
     pub undecided: u32,
 }
 
-/// The boundary of the scenario `s` (a checked row's, stable at its own `s.tau`) over `tau_max`.
-pub fn find(s: &Scenario, tau_max: f64) -> Boundary {
+/// The boundary of the scenario `s` (a checked row's) over `tau_max`, or `None` when the loop is
+/// not found converging at its own `s.tau` by the same judge (the bracket has no lower end).
+pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
     let longest = ((s.line.a / MIN_LINE_HEIGHT).ln() / s.line.b)
         .min(s.horizon * f64::from(1u32 << promises::MAX_HORIZON_DOUBLINGS));
     let mut judge = Judge {
@@ -81,6 +84,9 @@ pub fn find(s: &Scenario, tau_max: f64) -> Boundary {
         simulations: 0,
         undecided: 0,
     };
+    if !judge.converges_at(s.tau) {
+        return None;
+    }
     let mut lower = s.tau;
     let mut upper = None;
     let mut factor = 1.0;
@@ -96,7 +102,7 @@ pub fn find(s: &Scenario, tau_max: f64) -> Boundary {
         factor *= 2.0;
     }
     let Some(mut upper) = upper else {
-        return judge.result(lower, lower, tau_max, true);
+        return Some(judge.result(lower, lower, tau_max, true));
     };
     while upper - lower > PRECISION * upper {
         let mid = 0.5 * (lower + upper);
@@ -106,7 +112,7 @@ pub fn find(s: &Scenario, tau_max: f64) -> Boundary {
             upper = mid;
         }
     }
-    judge.result(upper, lower, tau_max, false)
+    Some(judge.result(upper, lower, tau_max, false))
 }
 
 /// The paper's example (Section V, `etic bench faults`' scenario) under one trigger, its
@@ -147,7 +153,7 @@ pub fn paper_point(trigger: TriggerKind, horizon: f64) -> Option<PaperPoint> {
         trigger,
         tau: s.tau,
         tau_max,
-        boundary: find(&s, tau_max),
+        boundary: find(&s, tau_max)?,
     })
 }
 
@@ -163,19 +169,38 @@ pub fn paper_example(spec: &super::CampaignSpec) -> Vec<PaperPoint> {
         .collect()
 }
 
+/// A quantile of the ratios: a value, or a censored row's lower bound.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Quantile {
+    /// The ratio (for a censored row, the cap).
+    pub ratio: f64,
+    /// It is a censored row's: the boundary is at least this.
+    pub censored: bool,
+}
+
+impl std::fmt::Display for Quantile {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        if self.censored {
+            write!(f, ">= {}", self.ratio.round())
+        } else {
+            write!(f, "{:.2}", self.ratio)
+        }
+    }
+}
+
 /// Quartiles and extremes of the ratios of one trigger's rows.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Spread {
     /// Rows with a boundary.
     pub rows: usize,
     /// Smallest ratio.
-    pub min: f64,
+    pub min: Quantile,
     /// First quartile.
-    pub q1: f64,
+    pub q1: Quantile,
     /// Median.
-    pub median: f64,
+    pub median: Quantile,
     /// Third quartile.
-    pub q3: f64,
+    pub q3: Quantile,
     /// Rows censored (their ratio a lower bound, counted at the cap).
     pub censored: usize,
     /// Rows whose ratio is below 1: not converging at a delay the theorem admits.
@@ -190,8 +215,18 @@ pub fn spread(r: &CampaignReport, trigger: TriggerKind) -> Option<Spread> {
         .filter(|row| row.trigger == trigger)
         .filter_map(|row| row.boundary.as_ref())
         .collect();
-    let mut ratios: Vec<f64> = bounds.iter().map(|b| b.ratio).collect();
-    ratios.sort_by(f64::total_cmp);
+    // A censored row's true ratio lies above every decided one: it sorts last.
+    let mut ratios: Vec<Quantile> = (bounds.iter())
+        .map(|b| Quantile {
+            ratio: b.ratio,
+            censored: b.censored,
+        })
+        .collect();
+    ratios.sort_by(|x, y| {
+        (x.censored, x.ratio)
+            .partial_cmp(&(y.censored, y.ratio))
+            .unwrap()
+    });
     let at = |q: f64| ratios[((ratios.len() - 1) as f64 * q).round() as usize];
     (!ratios.is_empty()).then(|| Spread {
         rows: ratios.len(),
@@ -200,7 +235,7 @@ pub fn spread(r: &CampaignReport, trigger: TriggerKind) -> Option<Spread> {
         median: at(0.5),
         q3: at(0.75),
         censored: bounds.iter().filter(|b| b.censored).count(),
-        below_one: ratios.iter().filter(|&&v| v < 1.0).count(),
+        below_one: ratios.iter().filter(|v| v.ratio < 1.0).count(),
     })
 }
 
@@ -225,13 +260,13 @@ pub fn text(r: &CampaignReport) -> String {
             .filter(|row| row.boundary.is_none())
             .count();
         let unmeasured = if unmeasured > 0 {
-            format!(" ({unmeasured} checked rows not found decaying at their own tau: none)")
+            format!("; {unmeasured} checked not found converging at their own tau: none")
         } else {
             String::new()
         };
         let _ = writeln!(
             out,
-            "  boundary/tau_max {}: median {:.2}, quartiles {:.2} to {:.2}, min {:.2}, {} of {} censored (>= {CAP_FACTOR}){below}{unmeasured}",
+            "  boundary/tau_max {}: median {}, quartiles {} to {}, min {}, {} of {} censored at {CAP_FACTOR}x{below}{unmeasured}",
             trigger.as_str(),
             s.median,
             s.q1,
@@ -257,12 +292,15 @@ pub fn text(r: &CampaignReport) -> String {
     out
 }
 
-/// The boundary of a checked row whose own run the fit found decaying (`None` for any other:
-/// nothing was promised, or convergence was not shown where it was).
+/// The boundary of a checked row whose own run the campaign found decaying (`None` for any other,
+/// and when [`find`] does not find it converging at its own delay: nothing was promised, or
+/// convergence was not shown where it was).
 pub fn of_row(row: &Row, s: &Scenario) -> Option<Boundary> {
     let params = row.params.as_ref()?;
     let decays = (row.verdicts.as_ref()).is_some_and(|v| v.stability == Stability::Decays);
-    (row.status == Status::Checked && decays).then(|| find(s, params.tau_max))
+    (row.status == Status::Checked && decays)
+        .then(|| find(s, params.tau_max))
+        .flatten()
 }
 
 /// Runs the scenario at one delay after another, counting.
@@ -275,7 +313,8 @@ struct Judge {
 impl Judge {
     /// Whether the loop converges at total delay `tau`: the campaign's decay verdict is decay
     /// (divergence, a run stopped early and a failed integration are growth; undecided is
-    /// counted), and the second half's peak of `V` is at most [`PEAK_FALL`] of the first half's.
+    /// counted), and the peak of `V` fell from the first half to the second as that rate says
+    /// ([`PEAK_FALL`]).
     fn converges_at(&mut self, tau: f64) -> bool {
         self.s.tau = tau;
         let (r, _) = crate::report::simulate_scenario(&self.s, false);
@@ -283,7 +322,10 @@ impl Judge {
         let verdict = promises::stability(&r);
         self.undecided += u32::from(verdict == DecayVerdict::Undecided);
         let [first, second] = r.half_peaks;
-        verdict == DecayVerdict::Decays && second <= PEAK_FALL * first
+        let fall = r
+            .decay
+            .map_or(1.0, |d| (d.rate * self.s.horizon / 2.0).exp());
+        verdict == DecayVerdict::Decays && second <= first * fall.powf(PEAK_FALL)
     }
 
     fn result(&self, tau: f64, lower: f64, tau_max: f64, censored: bool) -> Boundary {
