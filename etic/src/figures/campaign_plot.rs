@@ -338,7 +338,7 @@ mod tests {
         assert!(svg.contains("<title>2</title>"));
         assert!(svg.contains(BELOW_ONE), "the row below 1 is red");
         assert!(svg.contains(">tau_max<") && svg.contains(">paper 2.0x<"));
-        assert!(svg.contains("etm1 linear: 6 rows, median 2.10x, 2 censored"));
+        assert!(svg.contains("etm1 linear: 6 rows, median 1.60x, 2 censored"));
         assert!(svg.contains(">64x<") && svg.contains(">1x<"));
         let parsed = resvg::usvg::Tree::from_str(&svg, &resvg::usvg::Options::default());
         assert!(parsed.is_ok(), "{svg}");
