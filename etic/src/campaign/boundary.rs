@@ -30,7 +30,8 @@
 
 use super::promises;
 use super::report::{CampaignReport, Row, Stability, Status};
-use etic_model::decay::DecayVerdict;
+use crate::closed_loop::simulate::{LoopOutcome, StopReason};
+use etic_model::decay::{DecayVerdict, CONCLUSIVE_CYCLES};
 use etic_model::theory::TriggerKind;
 use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, MIN_LINE_HEIGHT};
 use serde::{Deserialize, Serialize};
@@ -303,6 +304,18 @@ pub fn of_row(row: &Row, s: &Scenario) -> Option<Boundary> {
         .flatten()
 }
 
+/// [`promises::stability`] of the loop's outcome: the loop alone is run, without the report's
+/// time-triggered comparison (a second run as long, which the verdict does not use).
+fn stability(o: &LoopOutcome) -> DecayVerdict {
+    let few_cycles = o.decay.is_some_and(|d| d.cycles < CONCLUSIVE_CYCLES);
+    match o.stability() {
+        DecayVerdict::Grows if o.stop == StopReason::Horizon && few_cycles => {
+            DecayVerdict::Undecided
+        }
+        v => v,
+    }
+}
+
 /// Runs the scenario at one delay after another, counting.
 struct Judge {
     s: Scenario,
@@ -317,9 +330,12 @@ impl Judge {
     /// ([`PEAK_FALL`]).
     fn converges_at(&mut self, tau: f64) -> bool {
         self.s.tau = tau;
-        let (r, _) = crate::report::simulate_scenario(&self.s, false);
+        let cfg = crate::report::loop_config(&self.s, &self.s.analysis(), false);
+        let r = etic_model::with_plant!(&self.s.plant, |plant, N| {
+            crate::closed_loop::simulate::run_loop::<_, N>(plant, self.s.x0_state::<N>(), &cfg)
+        });
         self.simulations += 1;
-        let verdict = promises::stability(&r);
+        let verdict = stability(&r);
         self.undecided += u32::from(verdict == DecayVerdict::Undecided);
         let [first, second] = r.half_peaks;
         let fall = r
