@@ -8,10 +8,10 @@
 //! floor), not at the first horizon that finds decay: past the boundary a saturated loop falls
 //! from its first overshoot onto a bounded oscillation, and over a short window that fall looks
 //! like decay (the paper's example under ETM1 at horizon 10: judged's early verdicts put its
-//! boundary at 12.5 `tau_max`). Decay also needs the peak of `V` to have come down as the fitted
-//! rate says ([`PEAK_FALL`]). The delay is set exactly: the scenario's `tau`, so the trigger's
-//! impulse deadline (twice the larger of `tau` and `tau_max`) moves with it and never cuts an
-//! impulse short.
+//! boundary about three times too far). Decay also needs the peak of `V` to have come down as
+//! the fitted rate says ([`PEAK_FALL`]). The delay is set exactly: the scenario's `tau`, so the
+//! trigger's impulse deadline (twice the larger of `tau` and `tau_max`) moves with it and never
+//! cuts an impulse short.
 //!
 //! The lower bracket is the row's own `tau`, where the theorem promised convergence, judged first
 //! by the same judge. The upper one is the first of `tau_max`, `2 tau_max`, ...
@@ -40,17 +40,18 @@ use std::fmt::Write as _;
 /// The largest delay tried, in units of `tau_max`: a row still converging there is censored.
 pub const CAP_FACTOR: f64 = 64.0;
 
-/// The bisection stops when the bracket is this share of its upper end wide. The fit's own
-/// undecided band near the boundary is of a few percent of the delay at the default horizon, so a
-/// finer bracket would measure the fit, not the loop; and each halving costs a whole judged run.
+/// The bisection stops when the bracket is this share of its upper end wide: the boundary the
+/// judge finds moves by about as much with the horizon (the fit's resolution, near a boundary
+/// where the rate of `log V` crosses 0), so a finer bracket would measure the fit, not the loop;
+/// and each halving costs a whole run.
 pub const PRECISION: f64 = 0.02;
 
 /// A converging run's peak of `V` falls from the first half to the second by at least this share
-/// of what the fitted rate says (`e^{rate H/2}` over the half-horizon between them). The decay fit
-/// alone, over a bounded oscillation past the boundary, now and then finds a small negative rate
-/// whose 95 % interval misses 0 (the paper's example under ETM1 at 8 tau_max over 80 model s:
-/// -0.018 +- 0.013, which says the peak falls to 0.48, while the halves peak at V = 6.6 and 6.7);
-/// a loop that converges comes down as its rate says, however slowly.
+/// (in log) of what the fitted rate says (`e^{rate H/2}` over the half-horizon between them). The
+/// decay fit alone, over a bounded oscillation past the boundary, now and then finds a small
+/// negative rate whose 95 % interval misses 0 while both halves peak at the same `V` (the paper's
+/// example under ETM1 at 8 `tau_max`); a loop that converges comes down as its rate says, however
+/// slowly.
 pub const PEAK_FALL: f64 = 0.5;
 
 /// The empirical boundary of one row.
@@ -88,20 +89,7 @@ pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
     if !judge.converges_at(s.tau) {
         return None;
     }
-    let mut lower = s.tau;
-    let mut upper = None;
-    let mut factor = 1.0;
-    while factor <= CAP_FACTOR {
-        let tau = tau_max * factor;
-        if tau > lower {
-            if !judge.converges_at(tau) {
-                upper = Some(tau);
-                break;
-            }
-            lower = tau;
-        }
-        factor *= 2.0;
-    }
+    let (mut lower, upper) = bracket(&mut judge, s.tau, tau_max);
     let Some(mut upper) = upper else {
         return Some(judge.result(lower, lower, tau_max, true));
     };
@@ -114,6 +102,24 @@ pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
         }
     }
     Some(judge.result(upper, lower, tau_max, false))
+}
+
+/// From `tau` (converging), the last of `tau_max`, `2 tau_max`, ... up to the cap that converges
+/// and the first that does not (`None`: every one converged).
+fn bracket(judge: &mut Judge, tau: f64, tau_max: f64) -> (f64, Option<f64>) {
+    let mut lower = tau;
+    let mut factor = 1.0;
+    while factor <= CAP_FACTOR {
+        let at = tau_max * factor;
+        if at > lower {
+            if !judge.converges_at(at) {
+                return (lower, Some(at));
+            }
+            lower = at;
+        }
+        factor *= 2.0;
+    }
+    (lower, None)
 }
 
 /// The paper's example (Section V, `etic bench faults`' scenario) under one trigger, its

@@ -1,9 +1,9 @@
 //! The campaign's conservativeness figure (`etic campaign --plot`, `etic campaign merge --plot`):
 //! per trigger (rows) and family (columns), the histogram of each checked row's empirical boundary
 //! over its `tau_max`, on a log-2 axis in quarter octaves. Rows below 1 (not converging at a
-//! delay the theorem admits) are drawn red, censored rows (converging up to the cap) as one grey bar past
-//! it, `tau_max` is the line at 1, and the paper's example, measured the same way, a dashed line
-//! in its trigger's panels.
+//! delay the theorem admits) are drawn red, censored rows (converging up to the cap) as one grey
+//! bar past it, `tau_max` is the line at 1, and the paper's example, measured the same way, a
+//! dotted line in its trigger's panels.
 
 use crate::campaign::boundary::{Boundary, CAP_FACTOR};
 use crate::campaign::draw::Family;
