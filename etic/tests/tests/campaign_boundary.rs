@@ -1,5 +1,6 @@
 //! `etic campaign --boundary`, through the binary: a one-dimensional linear loop's boundary is the
-//! delay its flow and impulse give in closed form, shards with boundaries merge into the unsharded
+//! delay its flow and impulse give in closed form, the paper's example's bracket is what `etic
+//! simulate` finds at its two ends, shards with boundaries merge into the unsharded
 //! report bit for bit with no checked row's boundary below its `tau_max`, the figure is written
 //! as a well-formed SVG (and PNG) with its bars, and a merge asked for a figure of shards without
 //! boundaries is refused in one line.
@@ -242,5 +243,50 @@ fn a_figure_of_shards_without_boundaries_is_refused_in_one_line() {
     let bad = etic(&dir, &["campaign", "--systems", "1", "--plot", "x.txt"]);
     assert_eq!(bad.status.code(), Some(2));
     assert_eq!(String::from_utf8_lossy(&bad.stderr).lines().count(), 1);
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// The paper's example, measured by the campaign (ETM1, horizon 10: each delay run over 80 model
+// s), and its bracket checked by `etic simulate` at the same exact delays: the documented rule
+// (the fit decays and the peak fell at least halfway, in log, to what the rate says) holds at
+// the lower end and fails at the upper one.
+#[test]
+fn the_paper_examples_bracket_is_what_etic_simulate_finds_at_its_ends() {
+    let dir = scratch_dir("boundary-paper");
+    let args = [
+        "campaign",
+        "--systems",
+        "1",
+        "--seed",
+        "4",
+        "--family",
+        "linear",
+        "--trigger",
+        "etm1",
+        "--horizon",
+        "10",
+        "--boundary",
+        "--json",
+    ];
+    let report = json_of(&etic(&dir, &args));
+    let paper = &report["paper_example"][0];
+    assert_eq!(paper["trigger"], "etm1", "{report}");
+    let b = &paper["boundary"];
+    assert_eq!(b["censored"], false, "{b}");
+    let converges = |tau: f64| {
+        let tau = format!("{tau:?}");
+        let out = etic(
+            &dir,
+            &["simulate", "--tau", &tau, "--horizon", "80", "--json"],
+        );
+        let r = json_of(&out);
+        let decay = &r["decay"];
+        let fall = (number(&decay["rate"]) * 40.0).exp();
+        let peaks = &r["half_peaks"];
+        decay["verdict"] == "decays" && number(&peaks[1]) <= number(&peaks[0]) * fall.sqrt()
+    };
+    assert!(converges(number(&b["lower"])), "{b}");
+    assert!(!converges(number(&b["tau"])), "{b}");
+    assert!(number(&b["ratio"]) > 1.0, "{b}");
     std::fs::remove_dir_all(&dir).unwrap();
 }
