@@ -3,7 +3,8 @@
 //! simulate` finds at its two ends, shards with boundaries merge into the unsharded
 //! report bit for bit with no checked row's boundary below its `tau_max`, the figure is written
 //! as a well-formed SVG (and PNG) with its bars, and a merge asked for a figure of shards without
-//! boundaries is refused in one line.
+//! boundaries is refused in one line; and a planted bug (L1 halved) shows as a boundary below
+//! `tau_max`, stated in the report.
 
 use super::{json_of, scratch_dir};
 use serde_json::Value;
@@ -288,5 +289,44 @@ fn the_paper_examples_bracket_is_what_etic_simulate_finds_at_its_ends() {
     assert!(converges(number(&b["lower"])), "{b}");
     assert!(!converges(number(&b["tau"])), "{b}");
     assert!(number(&b["ratio"]) > 1.0, "{b}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+// The ratio's check has teeth: with L1 halved by the test hook, tau_max is too large, and seed
+// 1's system 1 (the planted bug's first counterexample) stops converging below it; the report
+// says so in capitals rather than hiding it.
+#[test]
+fn a_planted_bug_puts_a_boundary_below_tau_max_and_the_report_says_so() {
+    let dir = scratch_dir("boundary-planted");
+    let out = Command::new(env!("CARGO_BIN_EXE_etic"))
+        .current_dir(&dir)
+        .args([
+            "campaign",
+            "--systems",
+            "2",
+            "--seed",
+            "1",
+            "--shard",
+            "1/2",
+            "--family",
+            "linear",
+            "--trigger",
+            "etm1",
+            "--horizon",
+            "10",
+            "--out",
+            "planted",
+            "--boundary",
+        ])
+        .env("ETIC_TEST_HOOK_CAMPAIGN_WEAKEN_L1", "0.5")
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(1), "a certificate counterexample");
+    let text = String::from_utf8(out.stdout).unwrap();
+    assert!(
+        text.contains("  boundary/tau_max etm1: median 0.")
+            && text.contains("1 BELOW 1 (not converging at a delay the theorem admits)"),
+        "{text}"
+    );
     std::fs::remove_dir_all(&dir).unwrap();
 }
