@@ -222,9 +222,10 @@ impl BoundaryFigure {
             PANEL.width / 2.0,
             PANEL.title_size,
             xml_escape(&format!(
-                "{} {}: {rows} rows{median}, {} censored",
+                "{} {}: {rows} row{}{median}, {} censored",
                 panel.trigger.as_str(),
                 panel.family.as_str(),
+                if rows == 1 { "" } else { "s" },
                 panel.censored
             ))
         );
