@@ -8,7 +8,7 @@ mod sample;
 mod shadow;
 
 use etic_model::integrator::{IntegratorStats, StepController, StepError};
-use etic_model::{DenseSegment, Dopri5, Plant, State, Tolerances};
+use etic_model::{DenseSegment, Integrator, Method, Plant, State, Tolerances};
 
 /// What an applied impulse did to the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -25,14 +25,21 @@ pub struct AppliedImpulse<const N: usize> {
 #[derive(Debug, Clone)]
 pub struct PlantSimulator<P, const N: usize> {
     model: P,
-    integrator: Dopri5<N>,
+    integrator: Integrator<N>,
     impulses: u64,
 }
 
 impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
-    /// Starts `model` at `x0` at model time 0.
+    /// Starts `model` at `x0` at model time 0, stepping with DOPRI5: the plant process's
+    /// integrator, whose samples carry DOPRI5's dense output.
     pub fn new(model: P, x0: State<N>, tolerances: Tolerances) -> Self {
-        let integrator = Dopri5::new(&model, 0.0, x0, tolerances);
+        Self::with_method(model, x0, tolerances, Method::Dopri5)
+    }
+
+    /// Starts `model` at `x0` at model time 0, stepping with `method` (the one-process loop's
+    /// `--method`).
+    pub fn with_method(model: P, x0: State<N>, tolerances: Tolerances, method: Method) -> Self {
+        let integrator = Integrator::new(&model, 0.0, x0, tolerances, method);
         Self {
             model,
             integrator,
@@ -43,7 +50,7 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
     /// Starts `model` at `x` at model time `t`: a restarted plant process going on from the state
     /// its journal recorded.
     pub fn resume_at(model: P, t: f64, x: State<N>, tolerances: Tolerances, impulses: u64) -> Self {
-        let integrator = Dopri5::new(&model, t, x, tolerances);
+        let integrator = Integrator::new(&model, t, x, tolerances, Method::Dopri5);
         Self {
             model,
             integrator,
@@ -81,7 +88,7 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
         self.integrator.stats()
     }
 
-    /// Scales the integrator's absolute tolerance (see [`Dopri5::set_atol_scale`]).
+    /// Scales the integrator's absolute tolerance (see [`Integrator::set_atol_scale`]).
     pub fn set_atol_scale(&mut self, scale: f64) {
         self.integrator.set_atol_scale(scale);
     }
@@ -91,13 +98,13 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
         self.integrator.step_toward(&self.model, t_limit)
     }
 
-    /// The integrator's step controller (see [`Dopri5::controller`]).
+    /// The integrator's step controller (see [`Integrator::controller`]).
     pub fn controller(&self) -> StepController {
         self.integrator.controller()
     }
 
     /// Goes on from another plant's sample: its time, state and step controller, so that the
-    /// steps that follow are the other's (see [`Dopri5::resume_exactly`]).
+    /// steps that follow are the other's (see [`Integrator::resume_exactly`]).
     pub fn follow(&mut self, t: f64, x: State<N>, controller: StepController) {
         self.integrator
             .resume_exactly(&self.model, t, x, controller);

@@ -368,13 +368,7 @@ pub(crate) mod test_support {
             t0,
             t1,
             h: t1 - t0,
-            coefficients: [
-                State::<1>::new(x0),
-                State::<1>::new(x1 - x0),
-                State::<1>::zeros(),
-                State::<1>::zeros(),
-                State::<1>::zeros(),
-            ],
+            coefficients: DenseSegment::padded([State::<1>::new(x0), State::<1>::new(x1 - x0)]),
         }
     }
 

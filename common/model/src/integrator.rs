@@ -1,10 +1,56 @@
-//! A Dormand-Prince 5(4) integrator with Hairer's dense output, driven one step at a time: it
-//! advances exactly to a stop time, hands out each step's interpolant, and restarts after a jump.
+//! The explicit Runge-Kutta integrator with dense output, driven one step at a time: Dormand-Prince
+//! 5(4) (Hairer's DOPRI5 with `contd5`) or Dormand-Prince 8(5,3) (Hairer's DOP853 with `contd8`,
+//! in [`dop853`]); it advances exactly to a stop time, hands out each step's interpolant, and
+//! restarts after a jump.
 //!
 //! Written here rather than taken from a crate: no Rust ODE crate combines a correct Dormand-Prince
 //! interpolant with step-by-step control and state jumps (see the README's design section).
 
+mod dop853;
+
 use crate::model::{Plant, State};
+
+/// The Runge-Kutta pair an [`Integrator`] steps with.
+///
+/// DOPRI5 is the default everywhere: the real plant process steps with it (its samples carry
+/// DOPRI5's five dense-output coefficients, see docs/wire.md), and a run reproduces bit for bit
+/// from the same scenario. DOP853 takes far fewer steps at tight tolerances (rtol 1e-9 and below)
+/// and is chosen for the one-process simulation by `--method dop853`.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Dormand-Prince 5(4) with Hairer's 4th-order dense output (`contd5`): 6 evaluations of `f`
+    /// per accepted step (FSAL).
+    #[default]
+    Dopri5,
+    /// Dormand-Prince 8(5,3) with Hairer's 7th-order dense output (`contd8`): 12 evaluations of
+    /// `f` per accepted step (FSAL) and 3 more for the interpolant.
+    Dop853,
+}
+
+impl Method {
+    /// The name used on the command line and in files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Dopri5 => "dopri5",
+            Self::Dop853 => "dop853",
+        }
+    }
+
+    /// The order of the step's solution, which sets the starting step's exponent.
+    fn order(self) -> i32 {
+        match self {
+            Self::Dopri5 => 5,
+            Self::Dop853 => 8,
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
 
 /// Error tolerances of the adaptive step control.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -27,15 +73,16 @@ impl Default for Tolerances {
 /// One accepted step's continuous extension: `x(t)` for `t` in `[t0, t1]`, accurate to the order
 /// of the step's own error.
 ///
-/// The five coefficient vectors are all a receiver needs to rebuild the plant's interpolant, so a
+/// The coefficient vectors are all a receiver needs to rebuild the plant's interpolant, so a
 /// segment can travel between processes and the trigger locates crossings exactly as in-process.
+/// DOPRI5 fills the first five (the last three are zero: the wire carries five); DOP853 all eight.
 ///
 /// ```
-/// use etic_model::{Dopri5, PaperExample, Plant, State, Tolerances};
+/// use etic_model::{Integrator, Method, PaperExample, Plant, State, Tolerances};
 ///
 /// let plant = PaperExample::new();
 /// let x0 = State::<3>::new(1.0, -1.0, 0.5);
-/// let mut integrator = Dopri5::new(&plant, 0.0, x0, Tolerances::default());
+/// let mut integrator = Integrator::new(&plant, 0.0, x0, Tolerances::default(), Method::Dop853);
 /// integrator.advance_to(&plant, 0.1).unwrap();
 /// let segment = integrator.last_segment().unwrap();
 /// // The interpolant meets the integrator's state at the step's end, and x(t) between steps
@@ -52,8 +99,9 @@ pub struct DenseSegment<const N: usize> {
     pub t1: f64,
     /// Length of the step that produced the coefficients.
     pub h: f64,
-    /// Hairer's `rcont1..rcont5`.
-    pub coefficients: [State<N>; 5],
+    /// Hairer's `rcont1..rcont5` (DOPRI5, then zeros) or `cont(1..8)` (DOP853): with
+    /// `s = (t - t0)/h`, `x(t) = c0 + s(c1 + (1-s)(c2 + s(c3 + (1-s)(c4 + s(c5 + (1-s)(c6 + s c7))))))`.
+    pub coefficients: [State<N>; 8],
 }
 
 impl<const N: usize> DenseSegment<N> {
@@ -64,14 +112,15 @@ impl<const N: usize> DenseSegment<N> {
             t0: t,
             t1: t,
             h: 0.0,
-            coefficients: [
-                x,
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-                State::zeros(),
-            ],
+            coefficients: Self::padded([x]),
         }
+    }
+
+    /// `coefficients` followed by zeros: a lower-order interpolant in the eight slots.
+    pub fn padded<const K: usize>(coefficients: [State<N>; K]) -> [State<N>; 8] {
+        let mut all = [State::zeros(); 8];
+        all[..K].copy_from_slice(&coefficients);
+        all
     }
 
     /// The interpolated state at `t`; `t` is clamped into the step so rounding never extrapolates.
@@ -82,8 +131,11 @@ impl<const N: usize> DenseSegment<N> {
             0.0
         };
         let theta1 = 1.0 - theta;
-        let [r1, r2, r3, r4, r5] = &self.coefficients;
-        r1 + (r2 + (r3 + (r4 + r5 * theta1) * theta) * theta1) * theta
+        let [c0, c1, c2, c3, c4, c5, c6, c7] = &self.coefficients;
+        // With c5 = c6 = c7 = 0 the inner sum is c4 exactly: a DOPRI5 segment evaluates bit for
+        // bit as Hairer's contd5.
+        let high = c4 + (c5 + (c6 + c7 * theta) * theta1) * theta;
+        c0 + (c1 + (c2 + (c3 + high * theta1) * theta) * theta1) * theta
     }
 
     /// The state at the start of the step.
@@ -175,7 +227,7 @@ const MAX_SHRINK: f64 = 5.0;
 const BETA: f64 = 0.04;
 const EXPO1: f64 = 0.2 - BETA * 0.75;
 
-/// What decides an integrator's next step besides its state: see [`Dopri5::controller`].
+/// What decides an integrator's next step besides its state: see [`Integrator::controller`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepController {
     /// The next step's size [model s].
@@ -187,7 +239,8 @@ pub struct StepController {
 /// The integrator state: current time and state, the FSAL derivative, the step-size proposal and
 /// the last accepted step's interpolant.
 #[derive(Debug, Clone)]
-pub struct Dopri5<const N: usize> {
+pub struct Integrator<const N: usize> {
+    method: Method,
     t: f64,
     x: State<N>,
     dx: State<N>,
@@ -199,10 +252,17 @@ pub struct Dopri5<const N: usize> {
     stats: IntegratorStats,
 }
 
-impl<const N: usize> Dopri5<N> {
-    /// Starts at `(t, x)`.
-    pub fn new<P: Plant<N>>(plant: &P, t: f64, x: State<N>, tolerances: Tolerances) -> Self {
+impl<const N: usize> Integrator<N> {
+    /// Starts at `(t, x)`, stepping with `method`.
+    pub fn new<P: Plant<N>>(
+        plant: &P,
+        t: f64,
+        x: State<N>,
+        tolerances: Tolerances,
+        method: Method,
+    ) -> Self {
         let mut me = Self {
+            method,
             t,
             x,
             dx: State::zeros(),
@@ -220,6 +280,11 @@ impl<const N: usize> Dopri5<N> {
     /// Current model time.
     pub fn time(&self) -> f64 {
         self.t
+    }
+
+    /// The pair it steps with.
+    pub fn method(&self) -> Method {
+        self.method
     }
 
     /// Current state.
@@ -331,9 +396,23 @@ impl<const N: usize> Dopri5<N> {
         let h1 = if der12 <= 1e-15 {
             (h0 * 1e-3).max(1e-6)
         } else {
-            (0.01 / der12).powf(0.2)
+            (0.01 / der12).powf(1.0 / f64::from(self.method.order()))
         };
         (100.0 * h0).min(h1)
+    }
+
+    /// Takes one accepted step that ends no later than `t_stop` (exactly at it when it is within
+    /// reach) and returns the step's interpolant.
+    #[inline]
+    pub fn step_toward<P: Plant<N>>(
+        &mut self,
+        plant: &P,
+        t_stop: f64,
+    ) -> Result<DenseSegment<N>, StepError> {
+        match self.method {
+            Method::Dopri5 => self.step_dopri5(plant, t_stop),
+            Method::Dop853 => self.step_dop853(plant, t_stop),
+        }
     }
 
     // One function of about 90 lines, on purpose: one step of Dormand-Prince with its error
@@ -341,9 +420,7 @@ impl<const N: usize> Dopri5<N> {
     // coefficients), kept together so the optimiser sees the stages and the accepted step's
     // use of them as one body, and the figure `etic-bench sim-speed` measures holds. Its error
     // paths are single `return`s already: there is no cold part worth moving out.
-    /// Takes one accepted step that ends no later than `t_stop` (exactly at it when it is within
-    /// reach) and returns the step's interpolant.
-    pub fn step_toward<P: Plant<N>>(
+    fn step_dopri5<P: Plant<N>>(
         &mut self,
         plant: &P,
         t_stop: f64,
@@ -404,13 +481,13 @@ impl<const N: usize> Dopri5<N> {
                     t0: self.t,
                     t1: t_new,
                     h,
-                    coefficients: [
+                    coefficients: DenseSegment::padded([
                         x,
                         ydiff,
                         bspl,
                         ydiff - k7 * h - bspl,
                         (k1 * D1 + k3 * D3 + k4 * D4 + k5 * D5 + k6 * D6 + k7 * D7) * h,
-                    ],
+                    ]),
                 };
                 // A step clipped to the stop time says little about the natural step size; keep
                 // the larger of the old proposal and the new one so the next step is not crippled.
@@ -512,11 +589,23 @@ mod tests {
     fn an_integrator_resumed_with_anothers_controller_takes_the_same_steps_bit_for_bit() {
         let plant = DampedRotation::new();
         let tol = Tolerances::default();
-        let mut leader = Dopri5::new(&plant, 0.0, State::<3>::new(1.0, 0.5, -0.2), tol);
+        let mut leader = Integrator::new(
+            &plant,
+            0.0,
+            State::<3>::new(1.0, 0.5, -0.2),
+            tol,
+            Method::Dopri5,
+        );
         for _ in 0..7 {
             leader.step_toward(&plant, 10.0).unwrap();
         }
-        let mut follower = Dopri5::new(&plant, 3.0, State::<3>::new(9.0, 9.0, 9.0), tol);
+        let mut follower = Integrator::new(
+            &plant,
+            3.0,
+            State::<3>::new(9.0, 9.0, 9.0),
+            tol,
+            Method::Dopri5,
+        );
         follower.resume_exactly(&plant, leader.time(), *leader.state(), leader.controller());
         for _ in 0..50 {
             let (a, b) = (
@@ -528,7 +617,8 @@ mod tests {
         }
         assert_eq!(leader.state(), follower.state());
         // Resumed from its state alone (a fresh controller) it would not: the steps differ.
-        let mut fresh = Dopri5::new(&plant, leader.time(), *leader.state(), tol);
+        let mut fresh =
+            Integrator::new(&plant, leader.time(), *leader.state(), tol, Method::Dopri5);
         let (a, b) = (
             leader.step_toward(&plant, 10.0).unwrap(),
             fresh.step_toward(&plant, 10.0).unwrap(),
@@ -540,7 +630,7 @@ mod tests {
     fn step_ends_match_the_closed_form() {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
-        let mut integ = Dopri5::new(&p, 0.0, x0, Tolerances::default());
+        let mut integ = Integrator::new(&p, 0.0, x0, Tolerances::default(), Method::Dopri5);
         integ.advance_to(&p, 10.0).unwrap();
         assert_eq!(integ.time(), 10.0);
         let err = (integ.state() - p.exact(10.0, &x0)).norm();
@@ -551,7 +641,7 @@ mod tests {
     fn dense_output_is_accurate_between_steps() {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
-        let mut integ = Dopri5::new(&p, 0.0, x0, Tolerances::default());
+        let mut integ = Integrator::new(&p, 0.0, x0, Tolerances::default(), Method::Dopri5);
         let mut worst: f64 = 0.0;
         while integ.time() < 10.0 {
             let seg = integ.step_toward(&p, 10.0).unwrap();
@@ -567,7 +657,13 @@ mod tests {
     fn tighter_tolerance_gives_smaller_error() {
         let x0 = State::<1>::new(1.0);
         let run = |rtol: f64| {
-            let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances { rtol, atol: 0.0 });
+            let mut integ = Integrator::new(
+                &Growth,
+                0.0,
+                x0,
+                Tolerances { rtol, atol: 0.0 },
+                Method::Dopri5,
+            );
             integ.advance_to(&Growth, 5.0).unwrap();
             ((integ.state()[0] - 5.0_f64.exp()) / 5.0_f64.exp()).abs()
         };
@@ -580,7 +676,7 @@ mod tests {
     #[test]
     fn stops_exactly_at_the_stop_time() {
         let x0 = State::<1>::new(1.0);
-        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
+        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
         let stop = 0.123456789;
         let mut last = 0.0;
         while integ.time() < stop {
@@ -596,7 +692,7 @@ mod tests {
     fn jump_and_continue_follows_the_piecewise_solution() {
         // x' = x, x(0) = 1, jump x -> x/2 at t = 1, then on to t = 2: x(2) = e^2 / 2.
         let x0 = State::<1>::new(1.0);
-        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
+        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
         integ.advance_to(&Growth, 1.0).unwrap();
         let x = *integ.state() * 0.5;
         integ.restart(&Growth, 1.0, x);
@@ -608,7 +704,7 @@ mod tests {
     #[test]
     fn rewind_continues_from_the_interpolant() {
         let x0 = State::<1>::new(1.0);
-        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
+        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
         let seg = integ.step_toward(&Growth, 10.0).unwrap();
         let mid = 0.5 * (seg.t0 + seg.t1);
         integ.rewind_to(&Growth, mid);
@@ -645,7 +741,7 @@ mod tests {
         }
         let run = |scale: f64| {
             let x0 = State::<1>::new(1e-20);
-            let mut integ = Dopri5::new(&Decay, 0.0, x0, Tolerances::default());
+            let mut integ = Integrator::new(&Decay, 0.0, x0, Tolerances::default(), Method::Dopri5);
             integ.set_atol_scale(scale);
             integ.restart(&Decay, 0.0, x0);
             integ.advance_to(&Decay, 5.0).unwrap();
@@ -678,7 +774,161 @@ mod tests {
             }
         }
         // x' = x^3 from x(0) = 1 escapes at t = 1/2.
-        let mut integ = Dopri5::new(&Cubic, 0.0, State::<1>::new(1.0), Tolerances::default());
+        let mut integ = Integrator::new(
+            &Cubic,
+            0.0,
+            State::<1>::new(1.0),
+            Tolerances::default(),
+            Method::Dopri5,
+        );
         assert!(integ.advance_to(&Cubic, 1.0).is_err());
+    }
+
+    /// Global error at t = 4 of `x' = M x` (the damped rotation) in fixed steps of `h`: the
+    /// tolerances are so loose that no step is rejected or shortened, and each step ends on the
+    /// stop time it is given.
+    fn fixed_step_error(method: Method, h: f64) -> f64 {
+        let p = DampedRotation::new();
+        let x0 = State::<3>::new(1.0, 0.0, 0.5);
+        let loose = Tolerances {
+            rtol: 1e3,
+            atol: 1e3,
+        };
+        let mut integ = Integrator::new(&p, 0.0, x0, loose, method);
+        let steps = (4.0 / h).round() as usize;
+        for i in 1..=steps {
+            let seg = integ.step_toward(&p, i as f64 * h).unwrap();
+            assert_eq!(seg.h, h * i as f64 - seg.t0, "a step was not the fixed one");
+        }
+        assert_eq!(integ.stats().rejected, 0);
+        (integ.state() - p.exact(4.0, &x0)).norm()
+    }
+
+    /// The worst error of the interpolant over one step of `h` from the exact state at t = 0.3.
+    fn one_step_interpolation_error(method: Method, h: f64) -> f64 {
+        let p = DampedRotation::new();
+        let x0 = State::<3>::new(1.0, 0.0, 0.5);
+        let t0 = 0.3;
+        let loose = Tolerances {
+            rtol: 1e3,
+            atol: 1e3,
+        };
+        let mut integ = Integrator::new(&p, t0, p.exact(t0, &x0), loose, method);
+        let seg = integ.step_toward(&p, t0 + h).unwrap();
+        assert_eq!(seg.t1, t0 + h);
+        (1..20)
+            .map(|i| {
+                let t = t0 + h * i as f64 / 20.0;
+                (seg.eval(t) - p.exact(t, &x0)).norm()
+            })
+            .fold(0.0, f64::max)
+    }
+
+    #[test]
+    fn dop853_converges_with_order_8_on_halving_the_step() {
+        let (coarse, fine) = (
+            fixed_step_error(Method::Dop853, 0.4),
+            fixed_step_error(Method::Dop853, 0.2),
+        );
+        let ratio = coarse / fine;
+        // 2^8 = 256 for an 8th-order method (a 5th-order one gives 32).
+        assert!(
+            (200.0..330.0).contains(&ratio),
+            "{coarse:e} / {fine:e} = {ratio}"
+        );
+        assert!(fine < 1e-8, "{fine:e}");
+    }
+
+    #[test]
+    fn dopri5_converges_with_order_5_on_halving_the_step() {
+        let ratio = fixed_step_error(Method::Dopri5, 0.2) / fixed_step_error(Method::Dopri5, 0.1);
+        assert!((26.0..40.0).contains(&ratio), "{ratio}");
+    }
+
+    #[test]
+    fn dop853_dense_output_is_of_order_7() {
+        // A 7th-order interpolant is off by O(h^8) inside one step: halving h divides its error
+        // by about 2^8.
+        let coarse = one_step_interpolation_error(Method::Dop853, 0.8);
+        let fine = one_step_interpolation_error(Method::Dop853, 0.4);
+        let ratio = coarse / fine;
+        assert!(
+            (180.0..360.0).contains(&ratio),
+            "{coarse:e} / {fine:e} = {ratio}"
+        );
+        // DOPRI5's 4th-order interpolant: O(h^5), a ratio near 32.
+        let dopri = one_step_interpolation_error(Method::Dopri5, 0.8)
+            / one_step_interpolation_error(Method::Dopri5, 0.4);
+        assert!((24.0..44.0).contains(&dopri), "{dopri}");
+    }
+
+    #[test]
+    fn dop853_meets_tight_tolerances_in_fewer_steps_than_dopri5() {
+        let p = DampedRotation::new();
+        let x0 = State::<3>::new(1.0, 0.0, 0.5);
+        let tol = Tolerances {
+            rtol: 1e-12,
+            atol: 1e-14,
+        };
+        let run = |method| {
+            let mut integ = Integrator::new(&p, 0.0, x0, tol, method);
+            let mut worst: f64 = 0.0;
+            while integ.time() < 10.0 {
+                let seg = integ.step_toward(&p, 10.0).unwrap();
+                for i in 1..10 {
+                    let t = seg.t0 + (seg.t1 - seg.t0) * i as f64 / 10.0;
+                    worst = worst.max((seg.eval(t) - p.exact(t, &x0)).norm());
+                }
+            }
+            (worst, integ.stats().steps)
+        };
+        let (dop853_err, dop853_steps) = run(Method::Dop853);
+        let (dopri5_err, dopri5_steps) = run(Method::Dopri5);
+        assert!(dop853_err < 1e-10, "DOP853 between steps: {dop853_err:e}");
+        assert!(dopri5_err < 1e-10, "DOPRI5 between steps: {dopri5_err:e}");
+        assert!(
+            dop853_steps * 3 < dopri5_steps,
+            "DOP853 {dop853_steps} steps, DOPRI5 {dopri5_steps}"
+        );
+    }
+
+    #[test]
+    fn dop853_stops_jumps_and_rewinds_as_dopri5_does() {
+        let x0 = State::<1>::new(1.0);
+        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dop853);
+        integ.advance_to(&Growth, 1.0).unwrap();
+        assert_eq!(integ.time(), 1.0);
+        let x = *integ.state() * 0.5;
+        integ.restart(&Growth, 1.0, x);
+        let seg = integ.step_toward(&Growth, 10.0).unwrap();
+        let mid = 0.5 * (seg.t0 + seg.t1);
+        integ.rewind_to(&Growth, mid);
+        assert!((integ.state()[0] - mid.exp() / 2.0).abs() < 1e-10 * mid.exp());
+        integ.advance_to(&Growth, 2.0).unwrap();
+        let rel = (integ.state()[0] - 2.0_f64.exp() / 2.0).abs() / (2.0_f64.exp() / 2.0);
+        assert!(rel < 1e-10, "relative error {rel:e}");
+    }
+
+    #[test]
+    fn a_dopri5_segment_evaluates_as_contd5() {
+        // The three slots DOPRI5 leaves zero change nothing: Hairer's contd5, bit for bit.
+        let p = DampedRotation::new();
+        let mut integ = Integrator::new(
+            &p,
+            0.0,
+            State::<3>::new(1.0, 0.0, 0.5),
+            Tolerances::default(),
+            Method::Dopri5,
+        );
+        let seg = integ.step_toward(&p, 10.0).unwrap();
+        let [r1, r2, r3, r4, r5, ..] = seg.coefficients;
+        for i in 0..=10 {
+            let theta = i as f64 / 10.0;
+            let t = seg.t0 + seg.h * theta;
+            let theta = ((t - seg.t0) / seg.h).clamp(0.0, 1.0);
+            let theta1 = 1.0 - theta;
+            let contd5 = r1 + (r2 + (r3 + (r4 + r5 * theta1) * theta) * theta1) * theta;
+            assert_eq!(seg.eval(t), contd5);
+        }
     }
 }
