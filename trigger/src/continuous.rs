@@ -26,6 +26,7 @@ pub struct Etm1 {
     line: ThresholdLine,
     monitoring: Monitoring,
     samples: u64,
+    root_samples: u64,
 }
 
 impl Etm1 {
@@ -35,6 +36,7 @@ impl Etm1 {
             line,
             monitoring: Monitoring::From(0.0),
             samples: 0,
+            root_samples: 0,
         }
     }
 
@@ -46,6 +48,12 @@ impl Etm1 {
     /// Interpolant evaluations so far.
     pub fn samples_examined(&self) -> u64 {
         self.samples
+    }
+
+    /// The part of [`Self::samples_examined`] the root finder took, locating crossings inside the
+    /// probes' brackets.
+    pub fn root_samples_examined(&self) -> u64 {
+        self.root_samples
     }
 
     /// The first `t` in the monitored part of `segment` with `V(x(t)) >= a e^{-bt}`.
@@ -81,7 +89,13 @@ impl Etm1 {
                 };
                 let excess_t = excess(t);
                 if excess_t >= 0.0 {
-                    t_event = Some(first_crossing(&mut excess, lo, t));
+                    let mut roots = 0u64;
+                    let counted = |t: f64| {
+                        roots += 1;
+                        excess(t)
+                    };
+                    t_event = Some(first_crossing(counted, lo, t));
+                    self.root_samples += roots;
                     break;
                 }
                 lo = t;

@@ -118,6 +118,15 @@ impl Rule {
             Self::Tt(t) => t.samples_examined(),
         }
     }
+
+    /// The part of [`Self::samples_examined`] spent locating ETM1's crossings by root finding
+    /// (0 for the other triggers, which find no roots).
+    pub fn root_samples_examined(&self) -> u64 {
+        match self {
+            Self::Etm1(t) => t.root_samples_examined(),
+            Self::Periodic(_) | Self::Tt(_) => 0,
+        }
+    }
 }
 
 /// A rule with the bookkeeping every event trigger needs: which event's impulse it waits for, and
@@ -262,6 +271,11 @@ impl Trigger {
     /// State samples the rule examined.
     pub fn samples_examined(&self) -> u64 {
         self.rule.samples_examined()
+    }
+
+    /// The part of them spent on root finding (see [`Rule::root_samples_examined`]).
+    pub fn root_samples_examined(&self) -> u64 {
+        self.rule.root_samples_examined()
     }
 }
 

@@ -21,4 +21,4 @@ pub mod scenario_file;
 pub mod settings;
 
 // The model's modules under the paths this crate's code names them by.
-pub(crate) use etic_model::{plants, theory, State, Tolerances};
+pub(crate) use etic_model::{plants, theory, Method, State, Tolerances};

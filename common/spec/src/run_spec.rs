@@ -214,6 +214,9 @@ pub struct SimulationTable {
     pub rtol: Option<f64>,
     /// Absolute tolerance at t = 0.
     pub atol: Option<f64>,
+    /// The one-process simulation's integrator, `dopri5` (left out) or `dop853`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub method: Option<String>,
 }
 
 /// The `[run]` table: how the real loop runs; also part of `etic run`'s `params`.

@@ -7,7 +7,7 @@ use crate::quote::excerpt;
 use crate::run_spec::{GainValue, Params, PlantTable, RunSpec, SimulationTable, TriggerTable};
 use crate::scenario_file::LoadedFile;
 use crate::theory::{Analysis, RunParameters, ThresholdLine, TriggerKind};
-use crate::{State, Tolerances};
+use crate::{Method, State, Tolerances};
 use clap::{Args, ValueEnum};
 use etic_model::formula_plant::{certifies_by_boxes_only, CertifyBudget, FormulaOptions, Weight};
 use etic_model::short_number::{exact, short};
@@ -55,6 +55,24 @@ impl From<ConstantsArg> for ConstantSet {
         match c {
             ConstantsArg::Certified => Self::Certified,
             ConstantsArg::Paper => Self::Paper,
+        }
+    }
+}
+
+/// `--method` values: the one-process simulation's integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum MethodArg {
+    /// Dormand-Prince 5(4) with its 4th-order dense output: the real plant's integrator.
+    Dopri5,
+    /// Dormand-Prince 8(5,3) with its 7th-order dense output: fewer steps at tight tolerances.
+    Dop853,
+}
+
+impl From<MethodArg> for Method {
+    fn from(m: MethodArg) -> Self {
+        match m {
+            MethodArg::Dopri5 => Self::Dopri5,
+            MethodArg::Dop853 => Self::Dop853,
         }
     }
 }
@@ -109,6 +127,10 @@ pub struct ScenarioArgs {
     /// certify, and a clock would stop each at a different box).
     #[arg(long, value_name = "BOXES|SECONDSs", allow_hyphen_values = true)]
     pub certify_budget: Option<String>,
+    /// Integrator of the one-process simulation [default: dopri5]: dop853 takes far fewer steps
+    /// at rtol 1e-9 and below; the real plant process (`etic run`) steps with dopri5.
+    #[arg(long, value_enum)]
+    pub method: Option<MethodArg>,
 }
 
 /// A scenario with the file it came from, whose `[run]` and `[faults]` tables the run flags and
@@ -144,6 +166,8 @@ pub struct Scenario {
     pub tolerances: Tolerances,
     /// The constants the theorems are evaluated with.
     pub constants: ConstantSet,
+    /// The one-process simulation's integrator.
+    pub method: Method,
 }
 
 /// Why a scenario was refused.
@@ -155,6 +179,9 @@ pub enum ScenarioError {
     /// The plant model is not one etic knows.
     #[error("unknown plant model {:?}, expected paper, linear, cubic, power-impulse or formula", excerpt(.0))]
     UnknownPlant(String),
+    /// The integration method is not one etic knows.
+    #[error("unknown integration method {:?}, expected dopri5 or dop853", excerpt(.0))]
+    UnknownMethod(String),
     /// The trigger kind is not one etic knows.
     #[error("unknown trigger kind {:?}, expected etm1, etm2, etm3 or tt", excerpt(.0))]
     UnknownTrigger(String),
@@ -840,6 +867,7 @@ impl ScenarioError {
             | Self::X0Missing { .. } => Some("x0"),
             Self::BadPlant(_) => Some("plant"),
             Self::UnknownTrigger(_) => Some("trigger"),
+            Self::UnknownMethod(_) => Some("method"),
             Self::UnknownPlant(_) => Some("plant"),
             Self::NoDefaultPeriod { .. } => Some("period"),
             Self::NoPaperConstants { .. } | Self::UnknownConstants(_) => Some("constants"),
@@ -879,6 +907,7 @@ struct Raw {
     rtol: Sourced<f64>,
     atol: Sourced<f64>,
     constants: Sourced<String>,
+    method: Sourced<String>,
 }
 
 impl Raw {
@@ -897,6 +926,7 @@ impl Raw {
             "horizon" => at(&self.horizon),
             "rtol" => at(&self.rtol),
             "atol" => at(&self.atol),
+            "method" => self.method.as_ref().and_then(|(_, o)| *o),
             _ => None,
         }
     }
@@ -949,6 +979,12 @@ impl ScenarioArgs {
                 f,
                 "plant.constants",
                 |s| s.plant.constants.clone(),
+            ),
+            method: pick(
+                &self.method.map(|m| Method::from(m).as_str().to_string()),
+                f,
+                "simulation.method",
+                |s| s.simulation.method.clone(),
             ),
         };
         // A trigger given as a flag overrides the file's, and with it the file's keys that only
@@ -1020,6 +1056,7 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
     check_horizon(horizon, line)?;
     check_schedule(trigger, horizon, delta, period)?;
     let tolerances = check_tolerances(raw)?;
+    let method = check_method(raw)?;
     Ok(Scenario {
         plant,
         trigger,
@@ -1031,6 +1068,7 @@ fn check(raw: &Raw, plant: PlantSpec) -> Result<Scenario, ScenarioError> {
         x0,
         tolerances,
         constants,
+        method,
     })
 }
 
@@ -1044,6 +1082,14 @@ fn check_constants(raw: &Raw, plant: &PlantSpec) -> Result<ConstantSet, Scenario
         });
     }
     Ok(set)
+}
+
+/// The integration method's name, `dopri5` when none was given.
+fn check_method(raw: &Raw) -> Result<Method, ScenarioError> {
+    let name = value(&raw.method, Method::default().as_str().to_string());
+    MethodArg::from_str(&name, false)
+        .map(Method::from)
+        .map_err(|_| ScenarioError::UnknownMethod(name.clone()))
 }
 
 /// The trigger's name, `etm1` when none was given.
@@ -1347,6 +1393,8 @@ impl SimulationTable {
             x0: Some(scenario.x0.clone()),
             rtol: Some(scenario.tolerances.rtol),
             atol: Some(scenario.tolerances.atol),
+            // Left out at the default, so files and reports of DOPRI5 runs read as before.
+            method: (scenario.method != Method::default()).then(|| scenario.method.to_string()),
         }
     }
 }
@@ -1569,6 +1617,34 @@ mod tests {
         assert_eq!(s.line.a, 0.294);
         let s = with_file("override", text, &["--tau", "0.02", "--horizon", "2"]).unwrap();
         assert_eq!((s.tau, s.delta, s.horizon), (0.02, Some(0.01), 2.0));
+    }
+
+    #[test]
+    fn the_method_is_dopri5_unless_a_flag_or_the_file_says_dop853() {
+        assert_eq!(parse(&[]).unwrap().method, Method::Dopri5);
+        assert_eq!(
+            parse(&["--method", "dop853"]).unwrap().method,
+            Method::Dop853
+        );
+        let file = "[simulation]\nmethod = \"dop853\"\n";
+        let s = with_file("dop853", file, &[]).unwrap();
+        assert_eq!(s.method, Method::Dop853);
+        assert_eq!(
+            with_file("flagged", file, &["--method", "dopri5"])
+                .unwrap()
+                .method,
+            Method::Dopri5
+        );
+        // The run spec of a DOP853 run names it, and one of a DOPRI5 run reads as before.
+        assert_eq!(SimulationTable::of(&s).method.as_deref(), Some("dop853"));
+        assert_eq!(SimulationTable::of(&parse(&[]).unwrap()).method, None);
+        let err = with_file("rk4", "[simulation]\nmethod = \"rk4\"\n", &[])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.ends_with(":2:10: unknown integration method \"rk4\", expected dopri5 or dop853"),
+            "{err}"
+        );
     }
 
     #[test]

@@ -7,7 +7,7 @@ use etic_model::decay::{DecayFit, DecayRate, DecayVerdict};
 use etic_model::integrator::IntegratorStats;
 use etic_model::theory::{ThresholdLine, TriggerKind};
 use etic_model::DenseSegment;
-use etic_model::{Plant, State, Tolerances};
+use etic_model::{Method, Plant, State, Tolerances};
 use etic_plant::PlantSimulator;
 use etic_spec::faults::{Channel, FaultPlan, FaultRecord, Release, ReleaseQueue};
 use etic_trigger::Trigger;
@@ -45,6 +45,8 @@ pub struct LoopConfig {
     pub horizon: f64,
     /// Integrator tolerances.
     pub tolerances: Tolerances,
+    /// The integrator's Runge-Kutta pair.
+    pub method: Method,
     /// `V < a e^{-bt} * envelope_factor` is the promise checked along the run.
     pub envelope_factor: f64,
     /// Keep `(t, V)` points for figures.
@@ -229,6 +231,8 @@ pub struct LoopOutcome {
     pub integrator: IntegratorStats,
     /// Samples the trigger examined.
     pub trigger_samples: u64,
+    /// The part of them its root finder took (ETM1).
+    pub trigger_root_samples: u64,
     /// Impulses the trigger gave up on.
     pub missed_impulses: u64,
     /// Most snapshots pending in the actuator at once.
@@ -412,7 +416,7 @@ struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
 
 impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     fn new(model: P, x0: State<N>, cfg: &'c LoopConfig, schedule: &'c DelaySchedule) -> Self {
-        let plant = PlantSimulator::new(model, x0, cfg.tolerances);
+        let plant = PlantSimulator::with_method(model, x0, cfg.tolerances, cfg.method);
         let v0 = plant.lyapunov();
         let mut monitor = EnvelopeMonitor {
             line: cfg.line,
@@ -732,6 +736,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
             stop,
             integrator: self.plant.stats(),
             trigger_samples: self.trigger.samples_examined(),
+            trigger_root_samples: self.trigger.root_samples_examined(),
             missed_impulses: self.trigger.missed_impulses(),
             max_pending: self.buffer.max_pending(),
             trajectory: self.trajectory,
@@ -776,6 +781,7 @@ mod tests {
             period: 0.0,
             horizon,
             tolerances: Tolerances::default(),
+            method: Method::default(),
             envelope_factor: analysis.envelope_factor,
             record_trajectory: false,
             faults: FaultPlan::default(),

@@ -64,6 +64,7 @@ pub(super) fn run(args: RunCommandArgs) -> Result<u8, CliError> {
     run.settings
         .check_servable(&run.scenario, run.sample_interval_given)?;
     let (scenario, settings, process_faults) = (&run.scenario, &run.settings, &run.process_faults);
+    refuse_a_method_the_plant_does_not_step_with(scenario)?;
     refuse_process_faults_the_layout_cannot_take(process_faults, settings)?;
     refuse_process_faults_that_cannot_end_well(process_faults, scenario, settings)?;
     if settings.realtime {
@@ -208,6 +209,21 @@ fn json_of(value: &impl serde::Serialize) -> serde_json::Value {
 /// Refuses the process faults that can only end the run as a failure: a pause longer than the
 /// stall timeout, after which the peers give up on the process paused, and a kill too close to
 /// the horizon for the restarted process to rejoin.
+/// The plant process steps with DOPRI5: its samples carry DOPRI5's five dense-output
+/// coefficients (docs/wire.md), and its step sizes set when samples are published.
+fn refuse_a_method_the_plant_does_not_step_with(
+    scenario: &etic_spec::scenario::Scenario,
+) -> Result<(), CliError> {
+    if scenario.method == etic_model::Method::Dopri5 {
+        return Ok(());
+    }
+    Err(CliError::Usage(format!(
+        "--method {}: the real plant process steps with dopri5 (its samples carry DOPRI5's dense \
+         output); {} is for the one-process simulation, `etic simulate --method {}`",
+        scenario.method, scenario.method, scenario.method
+    )))
+}
+
 fn refuse_process_faults_that_cannot_end_well(
     process_faults: &etic_spec::process_faults::ProcessFaultPlan,
     scenario: &etic_spec::scenario::Scenario,

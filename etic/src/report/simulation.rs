@@ -290,6 +290,7 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         period: s.period.unwrap_or(0.0),
         horizon: s.horizon,
         tolerances: s.tolerances,
+        method: s.method,
         envelope_factor: analysis.envelope_factor,
         record_trajectory,
         faults: FaultPlan::default(),

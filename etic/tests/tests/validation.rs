@@ -484,6 +484,49 @@ fn an_initial_state_of_infinite_norm_is_refused() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+// The real plant steps with DOPRI5 (its samples carry DOPRI5's dense output): `etic run`
+// refuses DOP853 before starting anything, while `etic simulate` runs it; an unknown method is
+// named.
+#[test]
+fn the_real_loop_refuses_dop853_and_simulate_runs_it() {
+    assert_refused(
+        &["run", "--method", "dop853", "--quiet"],
+        &[
+            "--method dop853",
+            "steps with dopri5",
+            "etic simulate --method dop853",
+        ],
+    );
+    let dir = scratch_dir("method");
+    let file = write_scenario(&dir, "m.toml", "[simulation]\nmethod = \"dop853\"\n");
+    assert_refused(
+        &["run", "--scenario", &file, "--quiet"],
+        &["--method dop853"],
+    );
+    assert_refused(
+        &[
+            "simulate",
+            "--scenario",
+            &write_scenario(&dir, "x.toml", "[simulation]\nmethod = \"rk4\"\n"),
+        ],
+        &["x.toml:2", "unknown integration method \"rk4\""],
+    );
+    let out = etic_within(
+        &["simulate", "--method", "dop853", "--json"],
+        Duration::from_secs(60),
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(report["params"]["method"], "dop853");
+    assert_eq!(report["impulses"], 13);
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 /// The longest run of consecutive digits in `text`.
 fn longest_digit_run(text: &str) -> usize {
     text.split(|c: char| !c.is_ascii_digit())
