@@ -20,9 +20,12 @@ Horizon convention (same as the Rust loop): an event found at t_k <= horizon is
 reported; its impulse is applied only if t_k + tau <= horizon, otherwise its
 t_impulse / norm fields are null. "impulses" counts impulses actually applied.
 
-Usage:
-    python3 etm1_scipy.py events --horizon 10 --rtol 1e-12 --atol 1e-14
-    python3 etm1_scipy.py time   --horizon 10 --rtol 1e-11 --repeat 7
+Usage (python3 of the bench's environment, bench/reference/venv.sh):
+    python3 etm1_scipy.py events --horizon 10 --rtol 1e-13 --atol 1e-15
+    python3 etm1_scipy.py time   --horizon 10 --rtol 1e-10 --repeat 7
+
+The fixture etm1_scipy_events.json, read by the bench's tests where SciPy may be missing, is
+    python3 etm1_scipy.py events --horizon 10 --rtol 1e-13 --atol 1e-15 > etm1_scipy_events.json
 
 Defaults: horizon 10, rtol 1e-11, atol 1e-12.
 """
@@ -175,6 +178,7 @@ def cmd_events(args):
     doc = {
         "solver": "scipy DOP853",
         "scipy_version": scipy.__version__,
+        "command": " ".join(["etm1_scipy.py"] + sys.argv[1:]),
         "rtol": args.rtol,
         "atol": args.atol,
         "horizon": args.horizon,

@@ -493,8 +493,9 @@ fn sim_section(out: &mut String, s: &Value) {
         Some(sc) => {
             let _ = writeln!(
                 out,
-                "SciPy's {} driving the same events, side by side: {:.2} ms per 10 model s, so etic \
-                 is **{:.0}x** faster (target 20x). Event times agree to {:.1e} over the first 10.",
+                "SciPy's {} driving the same events at the same rtol, side by side: {:.2} ms per 10 \
+                 model s, so etic is **{:.0}x** faster (target 200x). Event times agree to {:.1e} \
+                 over the first 10.",
                 sc.get("solver").and_then(Value::as_str).unwrap_or("DOP853"),
                 sc.get("ms_per_10_model_s").map_or(f64::NAN, f),
                 f(&s["speedup_vs_scipy"]),
@@ -504,6 +505,52 @@ fn sim_section(out: &mut String, s: &Value) {
         None => {
             let _ = writeln!(out, "SciPy was not available: no reference figure.");
         }
+    }
+    comparisons_table(out, s);
+}
+
+/// DOPRI5, DOP853 and SciPy side by side at each pair of tolerances `sim-speed` compared.
+fn comparisons_table(out: &mut String, s: &Value) {
+    let Some(rows) = s["comparisons"].as_array() else {
+        return;
+    };
+    let _ = writeln!(
+        out,
+        "\nAt equal tolerances, side by side in one run (ms per 10 model s, medians; SciPy's \
+         DOP853 over its first 10 model s, etic's over the whole run; event times are the first \
+         10 against SciPy's at rtol 1e-13; root evaluations are the root finder's per event):\n"
+    );
+    let _ = writeln!(
+        out,
+        "| rtol | atol | DOPRI5 | steps | DOP853 | steps | SciPy | DOPRI5 vs SciPy | DOP853 vs SciPy | root evaluations per event | events to SciPy, DOPRI5 / DOP853 |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|---|---|");
+    let diff = |c: &Value, i: usize| {
+        c["cross_check"][i]["max_abs_diff_first_10"]
+            .as_f64()
+            .map_or("-".into(), |d| format!("{d:.1e}"))
+    };
+    let times = |v: &Value| v.as_f64().map_or("-".into(), |x| format!("{x:.0}x"));
+    for c in rows {
+        let _ = writeln!(
+            out,
+            "| {} | {} | {:.4} | {} | {:.4} | {} | {} | {} | {} | {:.1} / {:.1} | {} / {} |",
+            c["rtol"],
+            c["atol"],
+            f(&c["dopri5"]["ms_per_10_model_s"]),
+            c["dopri5"]["steps"],
+            f(&c["dop853"]["ms_per_10_model_s"]),
+            c["dop853"]["steps"],
+            c["scipy"]["ms_per_10_model_s"]
+                .as_f64()
+                .map_or("-".into(), |x| format!("{x:.2}")),
+            times(&c["dopri5_speedup_vs_scipy"]),
+            times(&c["dop853_speedup_vs_scipy"]),
+            f(&c["dopri5"]["root_evals_per_event"]),
+            f(&c["dop853"]["root_evals_per_event"]),
+            diff(c, 0),
+            diff(c, 1)
+        );
     }
 }
 
@@ -817,6 +864,30 @@ mod tests {
         sim_section(&mut out, &s);
         assert!(
             out.contains("written as formulas (`examples/paper-formula.toml`): 0.248 ms per 10 model s, **2.25x**"),
+            "{out}"
+        );
+    }
+
+    #[test]
+    fn the_simulation_section_sets_dopri5_dop853_and_scipy_side_by_side_per_tolerance() {
+        let mut out = String::new();
+        let timing = |ms: f64, steps: u64| serde_json::json!({"ms_per_10_model_s": ms, "steps": steps, "root_evals_per_event": 9.5});
+        let check = |d: f64| serde_json::json!({"max_abs_diff_first_10": d});
+        let s: Value = serde_json::json!({
+            "etic": {"horizon": 100.0, "rtol": 1e-10, "median_ms": 1.1, "runs": 31,
+                     "ms_per_10_model_s": 0.11, "impulses": 153, "steps": 6741, "ns_per_step": 163.0},
+            "ran_on": {"start": 0, "end": 0},
+            "comparisons": [{
+                "rtol": 1e-12, "atol": 1e-14,
+                "dopri5": timing(0.3, 9447), "dop853": timing(0.1, 2000),
+                "scipy": {"ms_per_10_model_s": 50.0},
+                "dopri5_speedup_vs_scipy": 166.7, "dop853_speedup_vs_scipy": 500.0,
+                "cross_check": [check(3.3e-12), check(2.0e-11)],
+            }],
+        });
+        sim_section(&mut out, &s);
+        assert!(
+            out.contains("| 1e-12 | 1e-14 | 0.3000 | 9447 | 0.1000 | 2000 | 50.00 | 167x | 500x | 9.5 / 9.5 | 3.3e-12 / 2.0e-11 |"),
             "{out}"
         );
     }

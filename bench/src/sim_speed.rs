@@ -1,14 +1,15 @@
-//! Speed and accuracy of the one-process simulation on the paper's ETM1 case, beside the same
-//! case written as formulas (`examples/paper-formula.toml`, its tapes evaluated in place of the
-//! built-in plant's matrices) and a SciPy reference (`reference/etm1_scipy.py`) run in the same
-//! session when python3 has SciPy.
+//! Speed and accuracy of the one-process simulation on the paper's ETM1 case, with DOPRI5 and with
+//! DOP853 at the same tolerances, beside the same case written as formulas
+//! (`examples/paper-formula.toml`, its tapes evaluated in place of the built-in plant's matrices)
+//! and a SciPy reference (`reference/etm1_scipy.py`) at the same tolerances, run in the same
+//! session when the bench's Python has SciPy (see [`bench_python`]).
 
 use anyhow::{bail, Context, Result};
 use etic::closed_loop::simulate::run_loop;
 use etic::closed_loop::simulate::{LoopOutcome, StopReason};
 use etic::report::loop_config;
 use etic_model::plants::{FormulaPlant, FormulaSpec, PlantSpec};
-use etic_model::{PaperExample, Plant};
+use etic_model::{Method, PaperExample, Plant, Tolerances};
 use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, PLANT_DIM};
 use serde::Serialize;
 use std::path::PathBuf;
@@ -21,19 +22,30 @@ pub struct Args {
     /// Model seconds per timed run.
     #[arg(long, allow_hyphen_values = true, default_value_t = 100.0)]
     horizon: f64,
-    /// Relative tolerance of etic's integrator.
+    /// Relative tolerance of the timed runs (etic's and, unless --scipy-rtol is given, SciPy's).
     #[arg(long, allow_hyphen_values = true, default_value_t = 1e-10)]
     rtol: f64,
+    /// Absolute tolerance at t = 0 of the timed runs (etic's decays with the threshold line,
+    /// SciPy's is fixed).
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-12)]
+    atol: f64,
+    /// Relative tolerance of the second comparison, the tight one, where DOPRI5, DOP853 and SciPy
+    /// are timed again side by side (and event times are held to 1e-9 of SciPy's).
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-12)]
+    tight_rtol: f64,
+    /// Absolute tolerance at t = 0 of the tight comparison.
+    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-14)]
+    tight_atol: f64,
     /// Timed runs of etic (the median is reported).
     #[arg(long, allow_hyphen_values = true, default_value_t = 31)]
     repeat: usize,
     /// Skip the SciPy reference even when it is available.
     #[arg(long)]
     no_scipy: bool,
-    /// Relative tolerance given to SciPy's DOP853 for its timing (its error per step is smaller
-    /// than etic's Dormand-Prince 5(4) at the same number, so it is run one decade tighter).
-    #[arg(long, allow_hyphen_values = true, default_value_t = 1e-11)]
-    scipy_rtol: f64,
+    /// Relative tolerance given to SciPy's DOP853 for its timing at --rtol [default: --rtol, so
+    /// the rows compare at equal tolerances].
+    #[arg(long, allow_hyphen_values = true)]
+    scipy_rtol: Option<f64>,
     /// Model seconds per SciPy timed run (SciPy is slow: its figure is scaled per 10 model s).
     #[arg(long, allow_hyphen_values = true, default_value_t = 10.0)]
     scipy_horizon: f64,
@@ -42,8 +54,9 @@ pub struct Args {
     json: bool,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 struct EticTiming {
+    method: Method,
     horizon: f64,
     rtol: f64,
     runs: usize,
@@ -55,9 +68,15 @@ struct EticTiming {
     steps: u64,
     f_evals: u64,
     ns_per_step: f64,
+    /// The trigger's evaluations of the interpolant (its probes and its root finder).
+    trigger_evals: u64,
+    /// Events found.
+    events: usize,
+    /// The root finder's evaluations per event (the rest are the probes, about 5 per step).
+    root_evals_per_event: f64,
 }
 
-#[derive(Debug, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Serialize, serde::Deserialize)]
 struct ScipyTiming {
     solver: String,
     horizon: f64,
@@ -68,8 +87,10 @@ struct ScipyTiming {
     impulses: u64,
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Clone, Serialize)]
 struct CrossCheck {
+    /// The integrator checked, at the timed runs' tolerances.
+    method: Method,
     events_compared: usize,
     max_abs_diff_first_10: f64,
     max_abs_diff_compared: f64,
@@ -81,15 +102,47 @@ struct Report {
     machine_cores: usize,
     /// CPUs etic's timed runs were seen on (start and end).
     ran_on: etic_common::ipc::clock::CpusSeen,
+    /// DOPRI5 at --rtol, the default method.
     etic: EticTiming,
     /// The same loop with the paper's plant written as formulas.
     formula: EticTiming,
     /// Its time per model second over the built-in plant's (medians).
     formula_over_built_in: f64,
+    /// SciPy at --rtol.
     scipy: Option<ScipyTiming>,
+    /// SciPy's time per model second over DOPRI5's at --rtol (medians).
     speedup_vs_scipy: Option<f64>,
+    /// DOPRI5's first events at --rtol against SciPy's at rtol [`REFERENCE_RTOL`].
     cross_check: Option<CrossCheck>,
+    /// DOPRI5, DOP853 and SciPy side by side at --rtol, then at --tight-rtol.
+    comparisons: Vec<Comparison>,
 }
+
+/// The three integrators timed side by side at one pair of tolerances.
+#[derive(Debug, Serialize)]
+struct Comparison {
+    rtol: f64,
+    atol: f64,
+    dopri5: EticTiming,
+    dop853: EticTiming,
+    scipy: Option<ScipyTiming>,
+    /// DOPRI5's time per model second over DOP853's (medians).
+    dopri5_over_dop853: f64,
+    /// SciPy's time per model second over DOPRI5's.
+    dopri5_speedup_vs_scipy: Option<f64>,
+    /// SciPy's over DOP853's.
+    dop853_speedup_vs_scipy: Option<f64>,
+    /// DOPRI5's and DOP853's first events against SciPy's at rtol [`REFERENCE_RTOL`].
+    cross_check: Vec<CrossCheck>,
+}
+
+/// The SciPy reference's tolerances for event times: tight enough that its own first ten events
+/// move by about 1e-12 from rtol 1e-12 to 1e-13.
+const REFERENCE_RTOL: f64 = 1e-13;
+/// See [`REFERENCE_RTOL`].
+const REFERENCE_ATOL: f64 = 1e-15;
+/// Model seconds of the cross-check: past ten events (there are 13 by t = 10).
+const CROSS_CHECK_HORIZON: f64 = 10.0;
 
 /// The paper's ETM1 case over `horizon` at tolerances `rtol` and `atol`, checked as `etic
 /// simulate` checks its flags (a horizon past which `V` underflows, an rtol out of its range):
@@ -118,6 +171,7 @@ fn reached_horizon(out: &LoopOutcome, horizon: f64) -> Result<()> {
     Ok(())
 }
 
+/// The event times of the paper's ETM1 loop under scenario `s` (its method and tolerances).
 fn event_times(s: &Scenario) -> Vec<f64> {
     let plant = PaperExample::new();
     let cfg = loop_config(s, &s.analysis(), false);
@@ -177,7 +231,9 @@ fn time_etic<P: Plant<PLANT_DIM> + Clone>(
         .collect::<Result<_, _>>()?;
     ms.sort_by(f64::total_cmp);
     let med = crate::median(&ms);
+    let events = warm.events.len();
     Ok(EticTiming {
+        method: s.method,
         horizon: args.horizon,
         rtol: args.rtol,
         runs: ms.len(),
@@ -189,6 +245,9 @@ fn time_etic<P: Plant<PLANT_DIM> + Clone>(
         steps: warm.integrator.steps,
         f_evals: warm.integrator.f_evals,
         ns_per_step: med * 1e6 / warm.integrator.steps as f64,
+        trigger_evals: warm.trigger_samples,
+        events,
+        root_evals_per_event: warm.trigger_root_samples as f64 / events.max(1) as f64,
     })
 }
 
@@ -196,8 +255,26 @@ fn reference_script() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("reference/etm1_scipy.py")
 }
 
+/// The interpreter the SciPy rows run with: `ETIC_BENCH_PYTHON` if set, else the bench's own
+/// environment `TARGET/py-bench` beside the binary (made by `bench/reference/venv.sh`, so
+/// `etic bench results` finds it too), else `python3` on PATH.
+fn bench_python() -> PathBuf {
+    if let Some(p) = std::env::var_os("ETIC_BENCH_PYTHON") {
+        return PathBuf::from(p);
+    }
+    // target/release/etic-bench -> target/py-bench/bin/python3
+    let own = std::env::current_exe().ok().and_then(|exe| {
+        let target = exe.parent()?.parent()?;
+        Some(target.join("py-bench/bin/python3"))
+    });
+    match own {
+        Some(p) if p.is_file() => p,
+        _ => PathBuf::from("python3"),
+    }
+}
+
 fn scipy_available() -> bool {
-    Command::new("python3")
+    Command::new(bench_python())
         .args(["-c", "import scipy"])
         .output()
         .is_ok_and(|o| o.status.success())
@@ -205,7 +282,7 @@ fn scipy_available() -> bool {
 
 fn run_reference(args: &[&str]) -> Result<serde_json::Value> {
     let script = reference_script();
-    let out = Command::new("python3")
+    let out = Command::new(bench_python())
         .arg(&script)
         .args(args)
         .output()
@@ -221,56 +298,79 @@ fn run_reference(args: &[&str]) -> Result<serde_json::Value> {
     serde_json::from_slice(&out.stdout).context("parsing the reference's JSON")
 }
 
-fn time_scipy(args: &Args) -> Result<ScipyTiming> {
+fn time_scipy(args: &Args, rtol: f64, atol: f64) -> Result<ScipyTiming> {
     let v = run_reference(&[
         "time",
         "--horizon",
         &args.scipy_horizon.to_string(),
         "--rtol",
-        &args.scipy_rtol.to_string(),
+        &rtol.to_string(),
         "--atol",
-        "1e-12",
+        &atol.to_string(),
         "--repeat",
         "7",
     ])?;
     serde_json::from_value(v).context("reading the reference's timing")
 }
 
-fn cross_check() -> Result<CrossCheck> {
-    let v = run_reference(&[
-        "events",
-        "--horizon",
-        "10",
-        "--rtol",
-        "1e-12",
-        "--atol",
-        "1e-14",
-    ])?;
-    let theirs: Vec<f64> = v["events"]
+/// The event times of a reference document of `etm1_scipy.py events`.
+fn reference_events(v: &serde_json::Value) -> Result<Vec<f64>> {
+    Ok(v["events"]
         .as_array()
         .context("reference events")?
         .iter()
         .filter_map(|e| e["t_event"].as_f64())
-        .collect();
-    let ours = event_times(&scenario(10.0, 1e-12, 1e-14)?);
+        .collect())
+}
+
+/// DOPRI5's and DOP853's first events at `rtol`, `atol` against SciPy's at [`REFERENCE_RTOL`].
+fn cross_check(rtol: f64, atol: f64) -> Result<Vec<CrossCheck>> {
+    let v = run_reference(&[
+        "events",
+        "--horizon",
+        &CROSS_CHECK_HORIZON.to_string(),
+        "--rtol",
+        &REFERENCE_RTOL.to_string(),
+        "--atol",
+        &REFERENCE_ATOL.to_string(),
+    ])?;
+    let theirs = reference_events(&v)?;
+    [Method::Dopri5, Method::Dop853]
+        .into_iter()
+        .map(|method| {
+            let s = Scenario {
+                method,
+                ..scenario(CROSS_CHECK_HORIZON, rtol, atol)?
+            };
+            Ok(compare_events(method, &event_times(&s), &theirs))
+        })
+        .collect()
+}
+
+/// How far `ours` are from `theirs`, event by event.
+fn compare_events(method: Method, ours: &[f64], theirs: &[f64]) -> CrossCheck {
     let n = ours.len().min(theirs.len());
     let diffs: Vec<f64> = ours
         .iter()
-        .zip(&theirs)
+        .zip(theirs)
         .map(|(a, b)| (a - b).abs())
         .collect();
-    Ok(CrossCheck {
+    CrossCheck {
+        method,
         events_compared: n,
         max_abs_diff_first_10: diffs.iter().take(10).copied().fold(0.0, f64::max),
         max_abs_diff_compared: diffs.iter().copied().fold(0.0, f64::max),
-    })
+    }
 }
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    let timed = scenario(args.horizon, args.rtol, 1e-12)?;
+    let timed = scenario(args.horizon, args.rtol, args.atol)?;
+    let tight = scenario(args.horizon, args.tight_rtol, args.tight_atol)
+        .map_err(|e| crate::BadInput(format!("for --tight-rtol, --tight-atol: {}", e.0)))?;
+    let scipy_rtol = args.scipy_rtol.unwrap_or(args.rtol);
     // SciPy's run is the same loop: its flags are held to the same checks.
-    scenario(args.scipy_horizon, args.scipy_rtol, 1e-12).map_err(|e| {
+    scenario(args.scipy_horizon, scipy_rtol, args.atol).map_err(|e| {
         crate::BadInput(format!(
             "for SciPy (--scipy-horizon, --scipy-rtol): {}",
             e.0
@@ -296,46 +396,108 @@ pub fn run(args: &Args) -> Result<()> {
     let etic = time_etic(args, &timed, PaperExample::new())?;
     let (formula_scenario, formula_plant) = as_formulas(&timed)?;
     let formula = time_etic(args, &formula_scenario, formula_plant)?;
+    if use_scipy && !args.json {
+        etic_common::eprintln_whole!(
+            "timing DOPRI5, DOP853 and SciPy's DOP853 on the same loop at rtol {:e} and {:e}, and \
+             cross-checking event times...",
+            args.rtol,
+            args.tight_rtol
+        );
+    }
+    let comparisons = vec![
+        compare(args, &timed, etic.clone(), use_scipy.then_some(scipy_rtol))?,
+        compare(
+            args,
+            &tight,
+            time_etic(args, &tight, PaperExample::new())?,
+            use_scipy.then_some(args.tight_rtol),
+        )?,
+    ];
     ran_on.sample();
-    let (scipy, cross) = if use_scipy {
-        if !args.json {
-            etic_common::eprintln_whole!(
-                "timing SciPy's DOP853 on the same loop, and cross-checking event times..."
-            );
-        }
-        (Some(time_scipy(args)?), Some(cross_check()?))
-    } else {
-        (None, None)
-    };
+    let first = &comparisons[0];
     let report = Report {
         machine_cores: etic_common::ipc::clock::allowed_cpus().len(),
         ran_on,
-        speedup_vs_scipy: scipy
-            .as_ref()
-            .map(|s| s.ms_per_10_model_s / etic.ms_per_10_model_s),
+        speedup_vs_scipy: first.dopri5_speedup_vs_scipy,
         formula_over_built_in: formula.ms_per_10_model_s / etic.ms_per_10_model_s,
+        scipy: first.scipy.clone(),
+        cross_check: first.cross_check.first().cloned(),
         etic,
         formula,
-        scipy,
-        cross_check: cross,
+        comparisons,
     };
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    let e = &report.etic;
+    print_text(&report);
+    Ok(())
+}
+
+/// DOPRI5 (timed already) beside DOP853 under `s`'s tolerances, and SciPy at `scipy_rtol` with
+/// the same atol when it is given.
+fn compare(
+    args: &Args,
+    s: &Scenario,
+    dopri5: EticTiming,
+    scipy_rtol: Option<f64>,
+) -> Result<Comparison> {
+    let Tolerances { rtol, atol } = s.tolerances;
+    let dop853_scenario = Scenario {
+        method: Method::Dop853,
+        ..s.clone()
+    };
+    let dop853 = time_etic(args, &dop853_scenario, PaperExample::new())?;
+    let (scipy, cross_check) = match scipy_rtol {
+        Some(r) => (Some(time_scipy(args, r, atol)?), cross_check(rtol, atol)?),
+        None => (None, Vec::new()),
+    };
+    let over = |e: &EticTiming| {
+        scipy
+            .as_ref()
+            .map(|s| s.ms_per_10_model_s / e.ms_per_10_model_s)
+    };
+    Ok(Comparison {
+        rtol,
+        atol,
+        dopri5_over_dop853: dopri5.ms_per_10_model_s / dop853.ms_per_10_model_s,
+        dopri5_speedup_vs_scipy: over(&dopri5),
+        dop853_speedup_vs_scipy: over(&dop853),
+        dopri5,
+        dop853,
+        scipy,
+        cross_check,
+    })
+}
+
+/// The lines of one of etic's timed rows.
+fn print_timing(label: &str, e: &EticTiming, ran_on: &etic_common::ipc::clock::CpusSeen) {
     outln!(
-        "etic   ETM1, {} model s, rtol {:e}: median {:.3} ms (min {:.3}, max {:.3}, {} runs) = {:.4} ms per 10 model s",
+        "{label} ETM1, {} model s, rtol {:e}: median {:.3} ms (min {:.3}, max {:.3}, {} runs) = {:.4} ms per 10 model s",
         e.horizon, e.rtol, e.median_ms, e.min_ms, e.max_ms, e.runs, e.ms_per_10_model_s
     );
     outln!(
-        "       {} impulses, {} steps, {} f evaluations, {:.0} ns per step; ran on CPU {}",
+        "       {}: {} impulses, {} steps, {} f evaluations, {:.0} ns per step; ran on CPU {}",
+        e.method,
         e.impulses,
         e.steps,
         e.f_evals,
         e.ns_per_step,
-        report.ran_on
+        ran_on
     );
+    outln!(
+        "       trigger: {} interpolant evaluations ({:.2} per step), {:.1} per event by the root \
+         finder over {} events",
+        e.trigger_evals,
+        e.trigger_evals as f64 / e.steps as f64,
+        e.root_evals_per_event,
+        e.events
+    );
+}
+
+fn print_text(report: &Report) {
+    let e = &report.etic;
+    print_timing("etic  ", e, &report.ran_on);
     let p = &report.formula;
     outln!(
         "as formulas (examples/paper-formula.toml): median {:.3} ms = {:.4} ms per 10 model s, \
@@ -346,35 +508,119 @@ pub fn run(args: &Args) -> Result<()> {
         p.impulses,
         p.ns_per_step
     );
-    match (&report.scipy, report.speedup_vs_scipy) {
-        (Some(s), Some(x)) => {
-            outln!(
-                "{}, {} model s, rtol {:e}: median {:.1} ms = {:.2} ms per 10 model s",
-                s.solver, s.horizon, s.rtol, s.median_ms, s.ms_per_10_model_s
-            );
-            outln!("speed-up of etic over SciPy (per 10 model s, medians): {x:.0}x (target >= 20x)");
-        }
-        _ => outln!(
-            "SciPy not available (pip install scipy) or --no-scipy: the brief's reference figure is \
-             about 17 ms per 10 model s, giving {:.0}x",
-            17.0 / e.ms_per_10_model_s
-        ),
+    for c in &report.comparisons {
+        print_comparison(c, &report.ran_on);
     }
-    if let Some(c) = &report.cross_check {
+    if report.scipy.is_none() {
         outln!(
-            "event times against SciPy at rtol 1e-12: first 10 agree to {:.1e}, all {} to {:.1e} \
-             (ETM1 amplifies differences about tenfold per few events)",
-            c.max_abs_diff_first_10,
-            c.events_compared,
-            c.max_abs_diff_compared
+            "SciPy not available to {} (make the bench's environment with \
+             bench/reference/venv.sh) or --no-scipy: no reference figure",
+            bench_python().display()
         );
     }
-    Ok(())
+}
+
+/// One comparison's rows: DOP853's lines, SciPy's, the speed-ups and the event times.
+fn print_comparison(c: &Comparison, ran_on: &etic_common::ipc::clock::CpusSeen) {
+    outln!("at rtol {:e}, atol {:e}:", c.rtol, c.atol);
+    print_timing("dopri5", &c.dopri5, ran_on);
+    print_timing("dop853", &c.dop853, ran_on);
+    outln!(
+        "       DOP853 runs {:.2}x DOPRI5's speed (medians per 10 model s)",
+        c.dopri5_over_dop853
+    );
+    if let (Some(s), Some(x), Some(y)) = (
+        &c.scipy,
+        c.dopri5_speedup_vs_scipy,
+        c.dop853_speedup_vs_scipy,
+    ) {
+        outln!(
+            "{}, {} model s, rtol {:e}, atol {:e}: median {:.1} ms = {:.2} ms per 10 model s",
+            s.solver,
+            s.horizon,
+            s.rtol,
+            c.atol,
+            s.median_ms,
+            s.ms_per_10_model_s
+        );
+        outln!(
+            "speed-up of etic over SciPy at rtol {:e} (per 10 model s, medians): dopri5 {x:.0}x, \
+             dop853 {y:.0}x (target >= 200x)",
+            s.rtol
+        );
+    }
+    for x in &c.cross_check {
+        outln!(
+            "event times of {} against SciPy's at rtol {REFERENCE_RTOL:e}: first 10 agree to \
+             {:.1e} (target 1e-9), all {} to {:.1e} (ETM1 amplifies differences about tenfold \
+             per few events)",
+            x.method,
+            x.max_abs_diff_first_10,
+            x.events_compared,
+            x.max_abs_diff_compared
+        );
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// SciPy's first events at rtol 1e-13, computed once (the command is in the file, and in
+    /// `reference/etm1_scipy.py`): the tests need no SciPy.
+    fn scipy_reference() -> Vec<f64> {
+        let path = reference_script().with_file_name("etm1_scipy_events.json");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let doc: serde_json::Value = serde_json::from_str(&text).unwrap();
+        assert_eq!(
+            doc["rtol"].as_f64(),
+            Some(REFERENCE_RTOL),
+            "{}",
+            path.display()
+        );
+        reference_events(&doc).unwrap()
+    }
+
+    fn first_events(method: Method, rtol: f64, atol: f64) -> Vec<f64> {
+        let s = Scenario {
+            method,
+            ..scenario(CROSS_CHECK_HORIZON, rtol, atol).unwrap()
+        };
+        event_times(&s)
+    }
+
+    // Issue 27: the event times stay within 1e-9 of SciPy's for the first ten events, at the
+    // bench's tight tolerances (at rtol 1e-10 DOP853's are 3e-8 off: a looser tolerance meets
+    // its error per step, which is what the tolerance asks, with larger steps than DOPRI5).
+    #[test]
+    fn dop853_at_the_bench_tight_tolerances_meets_scipys_first_ten_events_within_1e_9() {
+        let theirs = scipy_reference();
+        let ours = first_events(Method::Dop853, 1e-12, 1e-14);
+        assert!(
+            ours.len() >= 10 && theirs.len() >= 10,
+            "{ours:?} {theirs:?}"
+        );
+        let c = compare_events(Method::Dop853, &ours, &theirs);
+        assert!(
+            c.max_abs_diff_first_10 < 1e-9,
+            "{:e}",
+            c.max_abs_diff_first_10
+        );
+    }
+
+    // Two integrators of different order, both tight: the same first ten events.
+    #[test]
+    fn dop853_and_dopri5_at_rtol_1e_13_agree_on_the_first_ten_events() {
+        let dop853 = first_events(Method::Dop853, 1e-13, 1e-15);
+        let dopri5 = first_events(Method::Dopri5, 1e-13, 1e-15);
+        let c = compare_events(Method::Dop853, &dop853, &dopri5);
+        assert!(c.events_compared >= 10, "{c:?}");
+        assert!(
+            c.max_abs_diff_first_10 < 1e-10,
+            "{:e}",
+            c.max_abs_diff_first_10
+        );
+    }
 
     // A run cut short at the event cap measured a shorter run than the one named: it is refused,
     // naming the stop; a run to its horizon is timed.
