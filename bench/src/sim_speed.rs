@@ -235,7 +235,7 @@ fn time_etic<P: Plant<PLANT_DIM> + Clone>(
     Ok(EticTiming {
         method: s.method,
         horizon: args.horizon,
-        rtol: args.rtol,
+        rtol: s.tolerances.rtol,
         runs: ms.len(),
         median_ms: med,
         min_ms: ms[0],

@@ -2,7 +2,7 @@
 //! root finding on the integrator's dense output.
 
 use crate::Detection;
-use etic_model::roots::first_crossing;
+use etic_model::roots::first_crossing_bracketed;
 use etic_model::theory::ThresholdLine;
 use etic_model::{DenseSegment, State};
 
@@ -78,7 +78,8 @@ impl Etm1 {
         // The inf in ETM1 includes equality: at or above the line at the window's start is an event.
         let mut t_event = None;
         let mut lo = start;
-        if excess(start) >= 0.0 {
+        let mut excess_lo = excess(start);
+        if excess_lo >= 0.0 {
             t_event = Some(start);
         } else {
             for i in 1..=PROBES_PER_SEGMENT {
@@ -94,11 +95,17 @@ impl Etm1 {
                         roots += 1;
                         excess(t)
                     };
-                    t_event = Some(first_crossing(counted, lo, t));
+                    // The probes' values are the bracket's ends: not evaluated again.
+                    t_event = Some(first_crossing_bracketed(
+                        counted,
+                        (lo, excess_lo),
+                        (t, excess_t),
+                    ));
                     self.root_samples += roots;
                     break;
                 }
                 lo = t;
+                excess_lo = excess_t;
             }
         }
         self.samples += samples;
