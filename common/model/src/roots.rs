@@ -5,22 +5,16 @@
 /// `phi(lo) < 0 <= phi(hi)`, and returns the smallest such `t` the bracket resolves, taken from
 /// the non-negative side so that `phi(t) >= 0` holds for the returned time.
 ///
-/// Anderson-Bjorck-modified regula falsi (see [`first_crossing_bracketed`]): superlinear on
-/// smooth functions, and each iteration keeps a valid bracket, so it cannot leave it the way a
-/// secant or Newton step can.
+/// Illinois-modified regula falsi: superlinear on smooth functions, and each iteration keeps a
+/// valid bracket, so it cannot leave it the way a secant or Newton step can.
 pub fn first_crossing(mut phi: impl FnMut(f64) -> f64, lo: f64, hi: f64) -> f64 {
     let (f_lo, f_hi) = (phi(lo), phi(hi));
     first_crossing_bracketed(phi, (lo, f_lo), (hi, f_hi))
 }
 
 /// [`first_crossing`] of a bracket whose ends' values are known already (the probes that found
-/// it), so they are not evaluated again.
-///
-/// Each step is the secant through the bracket's ends. When the same end is replaced twice in a
-/// row, the other's value is scaled by Anderson and Bjorck's `m = 1 - f(c)/f(b)` (0.5 when that is
-/// not positive, Illinois' factor), which pulls the next secant point across the root; and a
-/// point closer than the resolution to an end is moved to the resolution, so the last step
-/// collapses the bracket instead of creeping along one side.
+/// it), so they are not evaluated again: the same steps and the same root, bit for bit, two
+/// evaluations fewer.
 pub fn first_crossing_bracketed(
     mut phi: impl FnMut(f64) -> f64,
     (lo, f_lo): (f64, f64),
@@ -29,13 +23,9 @@ pub fn first_crossing_bracketed(
     let (mut a, mut b) = (lo, hi);
     let (mut fa, mut fb) = (f_lo, f_hi);
     debug_assert!(fa < 0.0 && fb >= 0.0);
-    if fb == 0.0 {
-        return b;
-    }
     let mut side = 0i8;
     for _ in 0..200 {
-        let resolution = 2.0 * f64::EPSILON * a.abs().max(b.abs()).max(f64::MIN_POSITIVE);
-        if b - a <= resolution {
+        if b - a <= 2.0 * f64::EPSILON * a.abs().max(b.abs()).max(f64::MIN_POSITIVE) {
             break;
         }
         let mut c = b - fb * (b - a) / (fb - fa);
@@ -43,24 +33,20 @@ pub fn first_crossing_bracketed(
         if !(c > a && c < b) {
             c = 0.5 * (a + b);
         }
-        // At least the resolution away from either end (the bracket is wider than twice it
-        // unless it is within two resolutions, where the midpoint does).
-        let step = resolution.min(0.5 * (b - a));
-        c = c.clamp(a + step, b - step);
         let fc = phi(c);
         if fc >= 0.0 {
-            if side == 1 {
-                fa *= anderson_bjorck(fc, fb);
-            }
             b = c;
             fb = fc;
+            if side == 1 {
+                fa *= 0.5;
+            }
             side = 1;
         } else {
-            if side == -1 {
-                fb *= anderson_bjorck(fc, fa);
-            }
             a = c;
             fa = fc;
+            if side == -1 {
+                fb *= 0.5;
+            }
             side = -1;
         }
         if fb == 0.0 {
@@ -68,17 +54,6 @@ pub fn first_crossing_bracketed(
         }
     }
     b
-}
-
-/// The factor on the kept end's value when the end at `f_replaced` was replaced by `f_new` on the
-/// same side twice in a row.
-fn anderson_bjorck(f_new: f64, f_replaced: f64) -> f64 {
-    let m = 1.0 - f_new / f_replaced;
-    if m > 0.0 {
-        m
-    } else {
-        0.5
-    }
 }
 
 /// The supremum of `{x >= lo : holds(x)}` for a condition that holds on `[lo, x*)` and fails
@@ -123,11 +98,10 @@ pub fn monotone_boundary(holds: impl Fn(f64) -> bool, lo: f64, scale: f64) -> Op
 mod tests {
     use super::*;
 
-    // Each probe of ETM1's trigger costs an evaluation of the interpolant: the root finder reuses
-    // the ends' known values and, on these smooth crossings, needs at most 9 more (Illinois took
-    // 11, 12 and 10 beyond the ends; Anderson-Bjorck with the minimum step, 9, 9 and 8).
+    // ETM1's probes found the bracket and know its ends' values: given them, the root finder
+    // takes the same steps to the same root, two evaluations fewer.
     #[test]
-    fn few_evaluations_locate_a_smooth_crossing() {
+    fn a_bracket_with_known_ends_is_not_evaluated_again() {
         let cases: [(fn(f64) -> f64, f64, f64); 3] = [
             (|t| t * t - 2.0, 0.0, 2.0),
             (|t| (3.0 * t).exp() - 5.0, 0.0, 1.0),
@@ -138,18 +112,25 @@ mod tests {
             ),
         ];
         for (f, lo, hi) in cases {
-            let mut n = 0;
-            let root = first_crossing_bracketed(
+            let (mut whole, mut known) = (0, 0);
+            let plain = first_crossing(
                 |t| {
-                    n += 1;
+                    whole += 1;
+                    f(t)
+                },
+                lo,
+                hi,
+            );
+            let bracketed = first_crossing_bracketed(
+                |t| {
+                    known += 1;
                     f(t)
                 },
                 (lo, f(lo)),
                 (hi, f(hi)),
             );
-            assert!(f(root) >= 0.0);
-            assert!(f(root - 4.0 * f64::EPSILON * root) < 0.0, "{root}");
-            assert!(n <= 9, "{n} evaluations");
+            assert_eq!(plain.to_bits(), bracketed.to_bits());
+            assert_eq!(known + 2, whole);
         }
     }
 
