@@ -8,7 +8,7 @@ mod sample;
 mod shadow;
 
 use etic_model::integrator::{IntegratorStats, StepController, StepError};
-use etic_model::{DenseSegment, Integrator, Method, Plant, State, Tolerances};
+use etic_model::{DenseSegment, Integrator, Plant, State, Tolerances};
 
 /// What an applied impulse did to the state.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -21,40 +21,42 @@ pub struct AppliedImpulse<const N: usize> {
     pub after: State<N>,
 }
 
-/// A plant model with its integrator.
+/// A plant model with its integrator, whose segments carry `K` coefficients: 5 for DOPRI5 (the
+/// plant process's, whose samples carry its dense output), 8 for DOP853 (the one-process loop's
+/// `--method dop853`); see [`Integrator`].
 #[derive(Debug, Clone)]
-pub struct PlantSimulator<P, const N: usize> {
+pub struct PlantSimulator<P, const N: usize, const K: usize = 5> {
     model: P,
-    integrator: Integrator<N>,
+    integrator: Integrator<N, K>,
     impulses: u64,
 }
 
 impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
-    /// Starts `model` at `x0` at model time 0, stepping with DOPRI5: the plant process's
-    /// integrator, whose samples carry DOPRI5's dense output.
+    /// Starts `model` at `x0` at model time 0, stepping with DOPRI5.
     pub fn new(model: P, x0: State<N>, tolerances: Tolerances) -> Self {
-        Self::with_method(model, x0, tolerances, Method::Dopri5)
-    }
-
-    /// Starts `model` at `x0` at model time 0, stepping with `method` (the one-process loop's
-    /// `--method`).
-    pub fn with_method(model: P, x0: State<N>, tolerances: Tolerances, method: Method) -> Self {
-        let integrator = Integrator::new(&model, 0.0, x0, tolerances, method);
-        Self {
-            model,
-            integrator,
-            impulses: 0,
-        }
+        Self::starting(model, x0, tolerances)
     }
 
     /// Starts `model` at `x` at model time `t`: a restarted plant process going on from the state
     /// its journal recorded.
     pub fn resume_at(model: P, t: f64, x: State<N>, tolerances: Tolerances, impulses: u64) -> Self {
-        let integrator = Integrator::new(&model, t, x, tolerances, Method::Dopri5);
+        let integrator = Integrator::new(&model, t, x, tolerances);
         Self {
             model,
             integrator,
             impulses,
+        }
+    }
+}
+
+impl<P: Plant<N>, const N: usize, const K: usize> PlantSimulator<P, N, K> {
+    /// Starts `model` at `x0` at model time 0, stepping with the pair of `K`.
+    pub fn starting(model: P, x0: State<N>, tolerances: Tolerances) -> Self {
+        let integrator = Integrator::new(&model, 0.0, x0, tolerances);
+        Self {
+            model,
+            integrator,
+            impulses: 0,
         }
     }
 
@@ -94,7 +96,7 @@ impl<P: Plant<N>, const N: usize> PlantSimulator<P, N> {
     }
 
     /// One accepted step toward `t_limit`, ending at it exactly when within reach.
-    pub fn advance_toward(&mut self, t_limit: f64) -> Result<DenseSegment<N>, StepError> {
+    pub fn advance_toward(&mut self, t_limit: f64) -> Result<DenseSegment<N, K>, StepError> {
         self.integrator.step_toward(&self.model, t_limit)
     }
 

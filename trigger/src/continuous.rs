@@ -57,9 +57,9 @@ impl Etm1 {
     }
 
     /// The first `t` in the monitored part of `segment` with `V(x(t)) >= a e^{-bt}`.
-    pub fn inspect<const N: usize>(
+    pub fn inspect<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
         let Monitoring::From(from) = self.monitoring else {

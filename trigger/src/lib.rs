@@ -69,9 +69,9 @@ impl Rule {
     /// Sampled triggers take a grid time lying on the segment's end (within rounding) as belonging
     /// to the next segment, which starts with the post-impulse state if an impulse lands there:
     /// that is the paper's right continuity.
-    pub fn inspect<const N: usize>(
+    pub fn inspect<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
         match self {
@@ -183,9 +183,9 @@ impl Trigger {
 
     /// Looks at the flow on `segment` and returns the next event in it (see [`Rule::inspect`]);
     /// the event number is [`Self::detections`] afterwards.
-    pub fn inspect<const N: usize>(
+    pub fn inspect<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
         if let Some((_, waiting_since)) = self.awaiting {
@@ -382,7 +382,13 @@ pub(crate) mod test_support {
             t0,
             t1,
             h: t1 - t0,
-            coefficients: DenseSegment::padded([State::<1>::new(x0), State::<1>::new(x1 - x0)]),
+            coefficients: [
+                State::<1>::new(x0),
+                State::<1>::new(x1 - x0),
+                State::<1>::zeros(),
+                State::<1>::zeros(),
+                State::<1>::zeros(),
+            ],
         }
     }
 

@@ -45,9 +45,9 @@ impl SampleGrid {
 
     /// Walks the grid times that fall into `[t0, t1)` of `segment`, calling `fires(t, x)` at each
     /// until it returns true; that time is consumed and returned with its state.
-    fn scan<const N: usize>(
+    fn scan<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         mut fires: impl FnMut(f64, &State<N>) -> bool,
         samples: &mut u64,
     ) -> Option<Detection<N>> {
@@ -90,9 +90,9 @@ impl LineSampler {
         }
     }
 
-    fn inspect<const N: usize>(
+    fn inspect<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
         if !self.armed {
@@ -151,9 +151,9 @@ impl PeriodicTrigger {
     }
 
     /// The first grid time in the segment whose sample is at or above the line.
-    pub fn inspect<const N: usize>(
+    pub fn inspect<const N: usize, const K: usize>(
         &mut self,
-        segment: &DenseSegment<N>,
+        segment: &DenseSegment<N, K>,
         lyapunov: impl Fn(&State<N>) -> f64,
     ) -> Option<Detection<N>> {
         self.sampler.inspect(segment, lyapunov)
@@ -196,7 +196,10 @@ impl TimeTriggered {
     }
 
     /// The next scheduled snapshot inside the segment.
-    pub fn inspect<const N: usize>(&mut self, segment: &DenseSegment<N>) -> Option<Detection<N>> {
+    pub fn inspect<const N: usize, const K: usize>(
+        &mut self,
+        segment: &DenseSegment<N, K>,
+    ) -> Option<Detection<N>> {
         self.grid.scan(segment, |_, _| true, &mut self.samples)
     }
 }

@@ -75,14 +75,16 @@ impl Default for Tolerances {
 ///
 /// The coefficient vectors are all a receiver needs to rebuild the plant's interpolant, so a
 /// segment can travel between processes and the trigger locates crossings exactly as in-process.
-/// DOPRI5 fills the first five (the last three are zero: the wire carries five); DOP853 all eight.
+/// `K` is their number: 5 for DOPRI5 (the default, the segment the plant process sends), 8 for
+/// DOP853. The count is in the type so that a DOPRI5 segment evaluates and copies its five and
+/// nothing more, with no test of the method at run time.
 ///
 /// ```
-/// use etic_model::{Integrator, Method, PaperExample, Plant, State, Tolerances};
+/// use etic_model::{Dop853, PaperExample, Plant, State, Tolerances};
 ///
 /// let plant = PaperExample::new();
 /// let x0 = State::<3>::new(1.0, -1.0, 0.5);
-/// let mut integrator = Integrator::new(&plant, 0.0, x0, Tolerances::default(), Method::Dop853);
+/// let mut integrator = Dop853::new(&plant, 0.0, x0, Tolerances::default());
 /// integrator.advance_to(&plant, 0.1).unwrap();
 /// let segment = integrator.last_segment().unwrap();
 /// // The interpolant meets the integrator's state at the step's end, and x(t) between steps
@@ -92,19 +94,20 @@ impl Default for Tolerances {
 /// assert!(midway.iter().all(|v| v.is_finite()));
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DenseSegment<const N: usize> {
+pub struct DenseSegment<const N: usize, const K: usize = 5> {
     /// Start of the step.
     pub t0: f64,
     /// End of the step; may be pulled back below the integrator's step end (see [`Self::truncate`]).
     pub t1: f64,
     /// Length of the step that produced the coefficients.
     pub h: f64,
-    /// Hairer's `rcont1..rcont5` (DOPRI5, then zeros) or `cont(1..8)` (DOP853): with
-    /// `s = (t - t0)/h`, `x(t) = c0 + s(c1 + (1-s)(c2 + s(c3 + (1-s)(c4 + s(c5 + (1-s)(c6 + s c7))))))`.
-    pub coefficients: [State<N>; 8],
+    /// Hairer's `rcont1..rcont5` (DOPRI5) or `cont(1..8)` (DOP853): with `s = (t - t0)/h`,
+    /// `x(t) = c0 + s(c1 + (1-s)(c2 + s(c3 + (1-s)(c4 + ...))))`, the factors alternating to the
+    /// last coefficient.
+    pub coefficients: [State<N>; K],
 }
 
-impl<const N: usize> DenseSegment<N> {
+impl<const N: usize, const K: usize> DenseSegment<N, K> {
     /// A segment of length zero at `(t, x)`: the first sample of a run, or the piece before a
     /// jump that lands exactly where the plant stands.
     pub fn point(t: f64, x: State<N>) -> Self {
@@ -112,15 +115,8 @@ impl<const N: usize> DenseSegment<N> {
             t0: t,
             t1: t,
             h: 0.0,
-            coefficients: Self::padded([x]),
+            coefficients: std::array::from_fn(|i| if i == 0 { x } else { State::zeros() }),
         }
-    }
-
-    /// `coefficients` followed by zeros: a lower-order interpolant in the eight slots.
-    pub fn padded<const K: usize>(coefficients: [State<N>; K]) -> [State<N>; 8] {
-        let mut all = [State::zeros(); 8];
-        all[..K].copy_from_slice(&coefficients);
-        all
     }
 
     /// The interpolated state at `t`; `t` is clamped into the step so rounding never extrapolates.
@@ -131,11 +127,15 @@ impl<const N: usize> DenseSegment<N> {
             0.0
         };
         let theta1 = 1.0 - theta;
-        let [c0, c1, c2, c3, c4, c5, c6, c7] = &self.coefficients;
-        // With c5 = c6 = c7 = 0 the inner sum is c4 exactly: a DOPRI5 segment evaluates bit for
-        // bit as Hairer's contd5.
-        let high = c4 + (c5 + (c6 + c7 * theta) * theta1) * theta;
-        c0 + (c1 + (c2 + (c3 + high * theta1) * theta) * theta1) * theta
+        // Horner's scheme from the innermost coefficient out, unrolled for the constant `K`: for
+        // K = 5 the same operations in the same order as Hairer's contd5, for K = 8 as contd8.
+        let c = &self.coefficients;
+        let mut sum = c[K - 1];
+        for k in (0..K - 1).rev() {
+            let factor = if k % 2 == 0 { theta } else { theta1 };
+            sum = c[k] + sum * factor;
+        }
+        sum
     }
 
     /// The state at the start of the step.
@@ -238,9 +238,11 @@ pub struct StepController {
 
 /// The integrator state: current time and state, the FSAL derivative, the step-size proposal and
 /// the last accepted step's interpolant.
+///
+/// `K`, its segments' coefficient count, is the pair it steps with: 5 for DOPRI5 ([`Dopri5`]),
+/// 8 for DOP853 ([`Dop853`]); no other count compiles.
 #[derive(Debug, Clone)]
-pub struct Integrator<const N: usize> {
-    method: Method,
+pub struct Integrator<const N: usize, const K: usize = 5> {
     t: f64,
     x: State<N>,
     dx: State<N>,
@@ -248,21 +250,27 @@ pub struct Integrator<const N: usize> {
     err_old: f64,
     tolerances: Tolerances,
     atol_scale: f64,
-    last: Option<DenseSegment<N>>,
+    last: Option<DenseSegment<N, K>>,
     stats: IntegratorStats,
 }
 
-impl<const N: usize> Integrator<N> {
-    /// Starts at `(t, x)`, stepping with `method`.
-    pub fn new<P: Plant<N>>(
-        plant: &P,
-        t: f64,
-        x: State<N>,
-        tolerances: Tolerances,
-        method: Method,
-    ) -> Self {
+/// Dormand-Prince 5(4): the integrator of the plant process and the default everywhere.
+pub type Dopri5<const N: usize> = Integrator<N, 5>;
+
+/// Dormand-Prince 8(5,3): the one-process simulation's `--method dop853`.
+pub type Dop853<const N: usize> = Integrator<N, 8>;
+
+impl<const N: usize, const K: usize> Integrator<N, K> {
+    /// The pair of a `K`-coefficient segment; any other `K` fails to compile where it is used.
+    pub const METHOD: Method = match K {
+        5 => Method::Dopri5,
+        8 => Method::Dop853,
+        _ => panic!("an integrator's segments carry 5 (DOPRI5) or 8 (DOP853) coefficients"),
+    };
+
+    /// Starts at `(t, x)`.
+    pub fn new<P: Plant<N>>(plant: &P, t: f64, x: State<N>, tolerances: Tolerances) -> Self {
         let mut me = Self {
-            method,
             t,
             x,
             dx: State::zeros(),
@@ -284,7 +292,7 @@ impl<const N: usize> Integrator<N> {
 
     /// The pair it steps with.
     pub fn method(&self) -> Method {
-        self.method
+        Self::METHOD
     }
 
     /// Current state.
@@ -293,7 +301,7 @@ impl<const N: usize> Integrator<N> {
     }
 
     /// The last accepted step's interpolant.
-    pub fn last_segment(&self) -> Option<&DenseSegment<N>> {
+    pub fn last_segment(&self) -> Option<&DenseSegment<N, K>> {
         self.last.as_ref()
     }
 
@@ -396,7 +404,7 @@ impl<const N: usize> Integrator<N> {
         let h1 = if der12 <= 1e-15 {
             (h0 * 1e-3).max(1e-6)
         } else {
-            (0.01 / der12).powf(1.0 / f64::from(self.method.order()))
+            (0.01 / der12).powf(1.0 / f64::from(Self::METHOD.order()))
         };
         (100.0 * h0).min(h1)
     }
@@ -408,11 +416,19 @@ impl<const N: usize> Integrator<N> {
         &mut self,
         plant: &P,
         t_stop: f64,
-    ) -> Result<DenseSegment<N>, StepError> {
-        match self.method {
+    ) -> Result<DenseSegment<N, K>, StepError> {
+        // A constant: each integrator type compiles to one of the two.
+        match Self::METHOD {
             Method::Dopri5 => self.step_dopri5(plant, t_stop),
             Method::Dop853 => self.step_dop853(plant, t_stop),
         }
+    }
+
+    /// `coefficients` as the segment's `K`: the same array for the pair's own count (the other
+    /// pair's step is never taken by this type, see [`Self::step_toward`]).
+    #[inline(always)]
+    fn fitted<const M: usize>(coefficients: [State<N>; M]) -> [State<N>; K] {
+        std::array::from_fn(|i| coefficients.get(i).copied().unwrap_or_else(State::zeros))
     }
 
     // One function of about 90 lines, on purpose: one step of Dormand-Prince with its error
@@ -424,7 +440,7 @@ impl<const N: usize> Integrator<N> {
         &mut self,
         plant: &P,
         t_stop: f64,
-    ) -> Result<DenseSegment<N>, StepError> {
+    ) -> Result<DenseSegment<N, K>, StepError> {
         debug_assert!(t_stop > self.t);
         let mut h = self.h;
         let (mut k2, mut k3, mut k4, mut k5, mut k6, mut k7) = (
@@ -481,7 +497,7 @@ impl<const N: usize> Integrator<N> {
                     t0: self.t,
                     t1: t_new,
                     h,
-                    coefficients: DenseSegment::padded([
+                    coefficients: Self::fitted([
                         x,
                         ydiff,
                         bspl,
@@ -589,23 +605,11 @@ mod tests {
     fn an_integrator_resumed_with_anothers_controller_takes_the_same_steps_bit_for_bit() {
         let plant = DampedRotation::new();
         let tol = Tolerances::default();
-        let mut leader = Integrator::new(
-            &plant,
-            0.0,
-            State::<3>::new(1.0, 0.5, -0.2),
-            tol,
-            Method::Dopri5,
-        );
+        let mut leader = Dopri5::new(&plant, 0.0, State::<3>::new(1.0, 0.5, -0.2), tol);
         for _ in 0..7 {
             leader.step_toward(&plant, 10.0).unwrap();
         }
-        let mut follower = Integrator::new(
-            &plant,
-            3.0,
-            State::<3>::new(9.0, 9.0, 9.0),
-            tol,
-            Method::Dopri5,
-        );
+        let mut follower = Dopri5::new(&plant, 3.0, State::<3>::new(9.0, 9.0, 9.0), tol);
         follower.resume_exactly(&plant, leader.time(), *leader.state(), leader.controller());
         for _ in 0..50 {
             let (a, b) = (
@@ -617,8 +621,7 @@ mod tests {
         }
         assert_eq!(leader.state(), follower.state());
         // Resumed from its state alone (a fresh controller) it would not: the steps differ.
-        let mut fresh =
-            Integrator::new(&plant, leader.time(), *leader.state(), tol, Method::Dopri5);
+        let mut fresh = Dopri5::new(&plant, leader.time(), *leader.state(), tol);
         let (a, b) = (
             leader.step_toward(&plant, 10.0).unwrap(),
             fresh.step_toward(&plant, 10.0).unwrap(),
@@ -630,7 +633,7 @@ mod tests {
     fn step_ends_match_the_closed_form() {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
-        let mut integ = Integrator::new(&p, 0.0, x0, Tolerances::default(), Method::Dopri5);
+        let mut integ = Dopri5::new(&p, 0.0, x0, Tolerances::default());
         integ.advance_to(&p, 10.0).unwrap();
         assert_eq!(integ.time(), 10.0);
         let err = (integ.state() - p.exact(10.0, &x0)).norm();
@@ -641,7 +644,7 @@ mod tests {
     fn dense_output_is_accurate_between_steps() {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
-        let mut integ = Integrator::new(&p, 0.0, x0, Tolerances::default(), Method::Dopri5);
+        let mut integ = Dopri5::new(&p, 0.0, x0, Tolerances::default());
         let mut worst: f64 = 0.0;
         while integ.time() < 10.0 {
             let seg = integ.step_toward(&p, 10.0).unwrap();
@@ -657,13 +660,7 @@ mod tests {
     fn tighter_tolerance_gives_smaller_error() {
         let x0 = State::<1>::new(1.0);
         let run = |rtol: f64| {
-            let mut integ = Integrator::new(
-                &Growth,
-                0.0,
-                x0,
-                Tolerances { rtol, atol: 0.0 },
-                Method::Dopri5,
-            );
+            let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances { rtol, atol: 0.0 });
             integ.advance_to(&Growth, 5.0).unwrap();
             ((integ.state()[0] - 5.0_f64.exp()) / 5.0_f64.exp()).abs()
         };
@@ -676,7 +673,7 @@ mod tests {
     #[test]
     fn stops_exactly_at_the_stop_time() {
         let x0 = State::<1>::new(1.0);
-        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
+        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
         let stop = 0.123456789;
         let mut last = 0.0;
         while integ.time() < stop {
@@ -692,7 +689,7 @@ mod tests {
     fn jump_and_continue_follows_the_piecewise_solution() {
         // x' = x, x(0) = 1, jump x -> x/2 at t = 1, then on to t = 2: x(2) = e^2 / 2.
         let x0 = State::<1>::new(1.0);
-        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
+        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
         integ.advance_to(&Growth, 1.0).unwrap();
         let x = *integ.state() * 0.5;
         integ.restart(&Growth, 1.0, x);
@@ -704,7 +701,7 @@ mod tests {
     #[test]
     fn rewind_continues_from_the_interpolant() {
         let x0 = State::<1>::new(1.0);
-        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dopri5);
+        let mut integ = Dopri5::new(&Growth, 0.0, x0, Tolerances::default());
         let seg = integ.step_toward(&Growth, 10.0).unwrap();
         let mid = 0.5 * (seg.t0 + seg.t1);
         integ.rewind_to(&Growth, mid);
@@ -741,7 +738,7 @@ mod tests {
         }
         let run = |scale: f64| {
             let x0 = State::<1>::new(1e-20);
-            let mut integ = Integrator::new(&Decay, 0.0, x0, Tolerances::default(), Method::Dopri5);
+            let mut integ = Dopri5::new(&Decay, 0.0, x0, Tolerances::default());
             integ.set_atol_scale(scale);
             integ.restart(&Decay, 0.0, x0);
             integ.advance_to(&Decay, 5.0).unwrap();
@@ -774,27 +771,21 @@ mod tests {
             }
         }
         // x' = x^3 from x(0) = 1 escapes at t = 1/2.
-        let mut integ = Integrator::new(
-            &Cubic,
-            0.0,
-            State::<1>::new(1.0),
-            Tolerances::default(),
-            Method::Dopri5,
-        );
+        let mut integ = Dopri5::new(&Cubic, 0.0, State::<1>::new(1.0), Tolerances::default());
         assert!(integ.advance_to(&Cubic, 1.0).is_err());
     }
 
     /// Global error at t = 4 of `x' = M x` (the damped rotation) in fixed steps of `h`: the
     /// tolerances are so loose that no step is rejected or shortened, and each step ends on the
     /// stop time it is given.
-    fn fixed_step_error(method: Method, h: f64) -> f64 {
+    fn fixed_step_error<const K: usize>(h: f64) -> f64 {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
         let loose = Tolerances {
             rtol: 1e3,
             atol: 1e3,
         };
-        let mut integ = Integrator::new(&p, 0.0, x0, loose, method);
+        let mut integ = Integrator::<3, K>::new(&p, 0.0, x0, loose);
         let steps = (4.0 / h).round() as usize;
         for i in 1..=steps {
             let seg = integ.step_toward(&p, i as f64 * h).unwrap();
@@ -805,7 +796,7 @@ mod tests {
     }
 
     /// The worst error of the interpolant over one step of `h` from the exact state at t = 0.3.
-    fn one_step_interpolation_error(method: Method, h: f64) -> f64 {
+    fn one_step_interpolation_error<const K: usize>(h: f64) -> f64 {
         let p = DampedRotation::new();
         let x0 = State::<3>::new(1.0, 0.0, 0.5);
         let t0 = 0.3;
@@ -813,7 +804,7 @@ mod tests {
             rtol: 1e3,
             atol: 1e3,
         };
-        let mut integ = Integrator::new(&p, t0, p.exact(t0, &x0), loose, method);
+        let mut integ = Integrator::<3, K>::new(&p, t0, p.exact(t0, &x0), loose);
         let seg = integ.step_toward(&p, t0 + h).unwrap();
         assert_eq!(seg.t1, t0 + h);
         (1..20)
@@ -826,10 +817,7 @@ mod tests {
 
     #[test]
     fn dop853_converges_with_order_8_on_halving_the_step() {
-        let (coarse, fine) = (
-            fixed_step_error(Method::Dop853, 0.4),
-            fixed_step_error(Method::Dop853, 0.2),
-        );
+        let (coarse, fine) = (fixed_step_error::<8>(0.4), fixed_step_error::<8>(0.2));
         let ratio = coarse / fine;
         // 2^8 = 256 for an 8th-order method (a 5th-order one gives 32).
         assert!(
@@ -841,7 +829,7 @@ mod tests {
 
     #[test]
     fn dopri5_converges_with_order_5_on_halving_the_step() {
-        let ratio = fixed_step_error(Method::Dopri5, 0.2) / fixed_step_error(Method::Dopri5, 0.1);
+        let ratio = fixed_step_error::<5>(0.2) / fixed_step_error::<5>(0.1);
         assert!((26.0..40.0).contains(&ratio), "{ratio}");
     }
 
@@ -849,16 +837,15 @@ mod tests {
     fn dop853_dense_output_is_of_order_7() {
         // A 7th-order interpolant is off by O(h^8) inside one step: halving h divides its error
         // by about 2^8.
-        let coarse = one_step_interpolation_error(Method::Dop853, 0.8);
-        let fine = one_step_interpolation_error(Method::Dop853, 0.4);
+        let coarse = one_step_interpolation_error::<8>(0.8);
+        let fine = one_step_interpolation_error::<8>(0.4);
         let ratio = coarse / fine;
         assert!(
             (180.0..360.0).contains(&ratio),
             "{coarse:e} / {fine:e} = {ratio}"
         );
         // DOPRI5's 4th-order interpolant: O(h^5), a ratio near 32.
-        let dopri = one_step_interpolation_error(Method::Dopri5, 0.8)
-            / one_step_interpolation_error(Method::Dopri5, 0.4);
+        let dopri = one_step_interpolation_error::<5>(0.8) / one_step_interpolation_error::<5>(0.4);
         assert!((24.0..44.0).contains(&dopri), "{dopri}");
     }
 
@@ -870,20 +857,20 @@ mod tests {
             rtol: 1e-12,
             atol: 1e-14,
         };
-        let run = |method| {
-            let mut integ = Integrator::new(&p, 0.0, x0, tol, method);
+        fn run<const K: usize>(p: &DampedRotation, x0: State<3>, tol: Tolerances) -> (f64, u64) {
+            let mut integ = Integrator::<3, K>::new(p, 0.0, x0, tol);
             let mut worst: f64 = 0.0;
             while integ.time() < 10.0 {
-                let seg = integ.step_toward(&p, 10.0).unwrap();
+                let seg = integ.step_toward(p, 10.0).unwrap();
                 for i in 1..10 {
                     let t = seg.t0 + (seg.t1 - seg.t0) * i as f64 / 10.0;
                     worst = worst.max((seg.eval(t) - p.exact(t, &x0)).norm());
                 }
             }
             (worst, integ.stats().steps)
-        };
-        let (dop853_err, dop853_steps) = run(Method::Dop853);
-        let (dopri5_err, dopri5_steps) = run(Method::Dopri5);
+        }
+        let (dop853_err, dop853_steps) = run::<8>(&p, x0, tol);
+        let (dopri5_err, dopri5_steps) = run::<5>(&p, x0, tol);
         assert!(dop853_err < 1e-10, "DOP853 between steps: {dop853_err:e}");
         assert!(dopri5_err < 1e-10, "DOPRI5 between steps: {dopri5_err:e}");
         assert!(
@@ -895,7 +882,7 @@ mod tests {
     #[test]
     fn dop853_stops_jumps_and_rewinds_as_dopri5_does() {
         let x0 = State::<1>::new(1.0);
-        let mut integ = Integrator::new(&Growth, 0.0, x0, Tolerances::default(), Method::Dop853);
+        let mut integ = Dop853::new(&Growth, 0.0, x0, Tolerances::default());
         integ.advance_to(&Growth, 1.0).unwrap();
         assert_eq!(integ.time(), 1.0);
         let x = *integ.state() * 0.5;
@@ -910,25 +897,42 @@ mod tests {
     }
 
     #[test]
-    fn a_dopri5_segment_evaluates_as_contd5() {
-        // The three slots DOPRI5 leaves zero change nothing: Hairer's contd5, bit for bit.
+    fn a_dopri5_segment_holds_its_five_coefficients_and_no_more() {
+        // The plant process's segment, copied per step and evaluated by the trigger about five
+        // times per step: DOP853's eight would widen every copy and evaluation (issue 27).
+        let f64s = |n: usize| n * std::mem::size_of::<f64>();
+        assert_eq!(std::mem::size_of::<DenseSegment<3>>(), f64s(3 + 5 * 3));
+        assert_eq!(std::mem::size_of::<DenseSegment<3, 8>>(), f64s(3 + 8 * 3));
+        assert_eq!(Dopri5::<3>::METHOD, Method::Dopri5);
+        assert_eq!(Dop853::<3>::METHOD, Method::Dop853);
+    }
+
+    #[test]
+    fn segments_evaluate_as_contd5_and_contd8() {
+        // The generic Horner loop is Hairer's two formulas, operation for operation, bit for bit.
         let p = DampedRotation::new();
-        let mut integ = Integrator::new(
-            &p,
-            0.0,
-            State::<3>::new(1.0, 0.0, 0.5),
-            Tolerances::default(),
-            Method::Dopri5,
-        );
-        let seg = integ.step_toward(&p, 10.0).unwrap();
-        let [r1, r2, r3, r4, r5, ..] = seg.coefficients;
+        let x0 = State::<3>::new(1.0, 0.0, 0.5);
+        let five = Dopri5::new(&p, 0.0, x0, Tolerances::default())
+            .step_toward(&p, 10.0)
+            .unwrap();
+        let eight = Dop853::new(&p, 0.0, x0, Tolerances::default())
+            .step_toward(&p, 10.0)
+            .unwrap();
+        let [r1, r2, r3, r4, r5] = five.coefficients;
+        let [c0, c1, c2, c3, c4, c5, c6, c7] = eight.coefficients;
         for i in 0..=10 {
-            let theta = i as f64 / 10.0;
-            let t = seg.t0 + seg.h * theta;
-            let theta = ((t - seg.t0) / seg.h).clamp(0.0, 1.0);
+            let s = f64::from(i) / 10.0;
+            let t = five.t0 + five.h * s;
+            let theta = ((t - five.t0) / five.h).clamp(0.0, 1.0);
             let theta1 = 1.0 - theta;
             let contd5 = r1 + (r2 + (r3 + (r4 + r5 * theta1) * theta) * theta1) * theta;
-            assert_eq!(seg.eval(t), contd5);
+            assert_eq!(five.eval(t), contd5);
+            let t = eight.t0 + eight.h * s;
+            let s = ((t - eight.t0) / eight.h).clamp(0.0, 1.0);
+            let s1 = 1.0 - s;
+            let conpar = c4 + (c5 + (c6 + c7 * s) * s1) * s;
+            let contd8 = c0 + (c1 + (c2 + (c3 + conpar * s1) * s) * s1) * s;
+            assert_eq!(eight.eval(t), contd8);
         }
     }
 }

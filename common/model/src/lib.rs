@@ -17,7 +17,7 @@ pub mod sampled;
 pub mod short_number;
 pub mod theory;
 
-pub use integrator::{DenseSegment, Integrator, Method, Tolerances};
+pub use integrator::{DenseSegment, Dop853, Dopri5, Integrator, Method, Tolerances};
 pub use model::{PaperExample, Plant, PlantConstants, State};
 pub use sampled::{Interpolation, SamplePoint};
 pub use theory::{ThresholdLine, TriggerKind};

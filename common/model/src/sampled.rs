@@ -84,7 +84,7 @@ impl<const N: usize> DenseSegment<N> {
             t0,
             t1,
             h,
-            coefficients: Self::padded([x0, r2, r3, r4]),
+            coefficients: [x0, r2, r3, r4, State::zeros()],
         }
     }
 
@@ -98,7 +98,7 @@ impl<const N: usize> DenseSegment<N> {
             t0,
             t1,
             h,
-            coefficients: Self::padded([x0, x1 - x0]),
+            coefficients: [x0, x1 - x0, State::zeros(), State::zeros(), State::zeros()],
         }
     }
 

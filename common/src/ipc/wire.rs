@@ -112,16 +112,7 @@ pub struct StateSample {
 
 impl StateSample {
     /// A sample of `segment` ending in state `x_end`.
-    ///
-    /// The sample carries DOPRI5's five dense-output coefficients, the interpolant the plant
-    /// process steps with; a DOP853 segment's three further ones do not travel.
     pub fn new<const N: usize>(segment: &DenseSegment<N>, x_end: &State<N>) -> Self {
-        debug_assert!(
-            segment.coefficients[5..]
-                .iter()
-                .all(|c| c.iter().all(|&v| v == 0.0)),
-            "only a DOPRI5 segment fits a state sample"
-        );
         let mut coefficients = [[0.0; MAX_DIM]; 5];
         for (slot, c) in coefficients.iter_mut().zip(&segment.coefficients) {
             *slot = pack(c);
@@ -154,7 +145,7 @@ impl StateSample {
             t0: self.t0,
             t1: self.t1,
             h: self.h,
-            coefficients: DenseSegment::padded(self.coefficients.map(|c| unpack(&c))),
+            coefficients: self.coefficients.map(|c| unpack(&c)),
         }
     }
 
@@ -300,13 +291,13 @@ mod tests {
             t0: 1.0,
             t1: 1.5,
             h: 0.5,
-            coefficients: DenseSegment::padded([
+            coefficients: [
                 State::<3>::new(1.0, 2.0, 3.0),
                 State::<3>::new(0.1, 0.2, 0.3),
                 State::<3>::new(-0.01, 0.0, 0.02),
                 State::<3>::new(0.001, 0.002, 0.003),
                 State::<3>::new(1e-4, -1e-4, 0.0),
-            ]),
+            ],
         };
         let sample = StateSample::new(&seg, &seg.end());
         let back: DenseSegment<3> = sample.segment();

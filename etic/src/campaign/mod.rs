@@ -232,6 +232,7 @@ fn constants_of(
         x0: vec![0.0; plant.dim()],
         tolerances: Default::default(),
         constants: etic_model::plants::ConstantSet::Certified,
+        method: etic_model::Method::default(),
     };
     let a = c.analysis(&s);
     RowConstants {

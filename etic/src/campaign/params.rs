@@ -99,6 +99,7 @@ fn scenario(
         tolerances: Tolerances::default(),
         // The campaign tests etic's certificate: the certified constants, whatever the default.
         constants: etic_model::plants::ConstantSet::Certified,
+        method: etic_model::Method::default(),
     }
 }
 

@@ -375,7 +375,24 @@ pub fn run_loop_scheduled<P: Plant<N>, const N: usize>(
     schedule: &DelaySchedule,
     progress: &mut dyn FnMut(f64),
 ) -> LoopOutcome {
-    let mut closed = ClosedLoop::new(model, x0, cfg, schedule);
+    // The pair is a type: each loop compiles with its own segment, DOPRI5's of five coefficients.
+    match cfg.method {
+        Method::Dopri5 => drive(
+            ClosedLoop::<P, N, 5>::new(model, x0, cfg, schedule),
+            progress,
+        ),
+        Method::Dop853 => drive(
+            ClosedLoop::<P, N, 8>::new(model, x0, cfg, schedule),
+            progress,
+        ),
+    }
+}
+
+/// Steps `closed` until it stops.
+fn drive<P: Plant<N>, const N: usize, const K: usize>(
+    mut closed: ClosedLoop<'_, P, N, K>,
+    progress: &mut dyn FnMut(f64),
+) -> LoopOutcome {
     let stop = loop {
         if let Some(stop) = closed.step(progress) {
             break stop;
@@ -385,11 +402,12 @@ pub fn run_loop_scheduled<P: Plant<N>, const N: usize>(
 }
 
 /// The closed loop in virtual time, one integrator step at a time: the plant, the trigger, the
-/// actuator's buffer, the three channels' faults, and what the run records.
-struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
+/// actuator's buffer, the three channels' faults, and what the run records. `K` is the count of
+/// the integrator's dense-output coefficients: its pair (see [`etic_model::Integrator`]).
+struct ClosedLoop<'c, P: Plant<N>, const N: usize, const K: usize> {
     cfg: &'c LoopConfig,
     schedule: &'c DelaySchedule,
-    plant: PlantSimulator<P, N>,
+    plant: PlantSimulator<P, N, K>,
     trigger: Trigger,
     buffer: SnapshotBuffer<N>,
     events: Vec<EventRecord>,
@@ -414,9 +432,9 @@ struct ClosedLoop<'c, P: Plant<N>, const N: usize> {
     checked_up_to: u64,
 }
 
-impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
+impl<'c, P: Plant<N>, const N: usize, const K: usize> ClosedLoop<'c, P, N, K> {
     fn new(model: P, x0: State<N>, cfg: &'c LoopConfig, schedule: &'c DelaySchedule) -> Self {
-        let plant = PlantSimulator::with_method(model, x0, cfg.tolerances, cfg.method);
+        let plant = PlantSimulator::starting(model, x0, cfg.tolerances);
         let v0 = plant.lyapunov();
         let mut monitor = EnvelopeMonitor {
             line: cfg.line,
@@ -526,7 +544,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
 
     /// The step as a plant without dense output shows it: the interpolant through the samples
     /// at its two ends (with `f(x)` at each for Hermite).
-    fn sampled(&self, segment: &DenseSegment<N>) -> DenseSegment<N> {
+    fn sampled(&self, segment: &DenseSegment<N, K>) -> DenseSegment<N> {
         let model = self.plant.model();
         let point = |t: f64| {
             let x = segment.eval(t);
@@ -541,7 +559,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     /// Checks the events the trigger found in `seen` (the sampled view of `truth`, this step's
     /// dense output) against the true flow: how late or early each was, and how far from the
     /// line the true `V` stood at it.
-    fn note_detection_cost(&mut self, truth: &DenseSegment<N>, seen: &DenseSegment<N>) {
+    fn note_detection_cost(&mut self, truth: &DenseSegment<N, K>, seen: &DenseSegment<N>) {
         let model = self.plant.model();
         let line = self.cfg.line;
         let excess = |t: f64| model.lyapunov(&truth.eval(t)) - line.at(t);
@@ -576,7 +594,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     /// The state channel's fault for this step's sample: its delay, `None` when it is dropped.
     /// The sample leaves the plant at its end time; a state delay makes everything the trigger
     /// decides from it later by as much.
-    fn deliver_sample(&mut self, segment: &DenseSegment<N>) -> Option<f64> {
+    fn deliver_sample(&mut self, segment: &DenseSegment<N, K>) -> Option<f64> {
         // Without state faults (the common case, once per integrator step) no queue is asked.
         let delay = if self.state_faults.has_faults() {
             self.released_samples.clear();
@@ -600,8 +618,13 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
 
     /// Every event the trigger finds in `segment`, each snapshot sent through the snapshot and
     /// impulse channels into the actuator's buffer; the segment is cut at the first impulse
-    /// that lands inside it. `Some` when the run stops (Zeno, too many events).
-    fn inspect(&mut self, segment: &mut DenseSegment<N>, state_delay: f64) -> Option<StopReason> {
+    /// that lands inside it. `Some` when the run stops (Zeno, too many events). The segment is
+    /// the integrator's (`M = K`) or its sampled view (DOPRI5's five coefficients).
+    fn inspect<const M: usize>(
+        &mut self,
+        segment: &mut DenseSegment<N, M>,
+        state_delay: f64,
+    ) -> Option<StopReason> {
         let cfg = self.cfg;
         let model = self.plant.model();
         while let Some(hit) = self.trigger.inspect(segment, |x| model.lyapunov(x)) {
@@ -675,7 +698,7 @@ impl<'c, P: Plant<N>, const N: usize> ClosedLoop<'c, P, N> {
     }
 
     /// The step's points of the trajectory, while the recording has room.
-    fn record_trajectory(&mut self, segment: &DenseSegment<N>) {
+    fn record_trajectory(&mut self, segment: &DenseSegment<N, K>) {
         let cfg = self.cfg;
         if cfg.record_trajectory && self.trajectory.len() >= cfg.max_trajectory_points {
             self.truncated_at.get_or_insert(segment.t0);

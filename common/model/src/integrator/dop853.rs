@@ -175,7 +175,7 @@ struct Stages<const N: usize> {
     k: [State<N>; 12],
 }
 
-impl<const N: usize> Integrator<N> {
+impl<const N: usize, const K: usize> Integrator<N, K> {
     /// The twelve stages of a step of size `h` from `(x, k1)`.
     fn dop853_stages<P: Plant<N>>(&mut self, plant: &P, x: &State<N>, h: f64) -> Stages<N> {
         let mut k = [State::zeros(); 12];
@@ -357,7 +357,7 @@ impl<const N: usize> Integrator<N> {
         &mut self,
         plant: &P,
         t_stop: f64,
-    ) -> Result<DenseSegment<N>, StepError> {
+    ) -> Result<DenseSegment<N, K>, StepError> {
         debug_assert!(t_stop > self.t);
         let mut h = self.h;
         let mut rejected = false;
@@ -400,7 +400,7 @@ impl<const N: usize> Integrator<N> {
                     t0: self.t,
                     t1: t_new,
                     h,
-                    coefficients,
+                    coefficients: Self::fitted(coefficients),
                 };
                 // After a rejection the step does not grow at once (Hairer's DOP853); a step
                 // clipped to the stop time keeps the larger proposal, as in DOPRI5.
