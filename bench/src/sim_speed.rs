@@ -54,7 +54,7 @@ pub struct Args {
     json: bool,
 }
 
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Default, Serialize)]
 struct EticTiming {
     method: Method,
     horizon: f64,
@@ -76,7 +76,7 @@ struct EticTiming {
     root_evals_per_event: f64,
 }
 
-#[derive(Debug, Clone, Serialize, serde::Deserialize)]
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
 struct ScipyTiming {
     solver: String,
     horizon: f64,
@@ -143,6 +143,10 @@ const REFERENCE_RTOL: f64 = 1e-13;
 const REFERENCE_ATOL: f64 = 1e-15;
 /// Model seconds of the cross-check: past ten events (there are 13 by t = 10).
 const CROSS_CHECK_HORIZON: f64 = 10.0;
+/// Issue 27's targets: etic at least this many times SciPy's speed at equal rtol...
+const TARGET_SPEEDUP: f64 = 200.0;
+/// ...with its first ten event times within this of SciPy's reference [model s].
+const TARGET_EVENT_DIFF: f64 = 1e-9;
 
 /// The paper's ETM1 case over `horizon` at tolerances `rtol` and `atol`, checked as `etic
 /// simulate` checks its flags (a horizon past which `V` underflows, an rtol out of its range):
@@ -485,13 +489,16 @@ fn print_timing(label: &str, e: &EticTiming, ran_on: &etic_common::ipc::clock::C
         e.ns_per_step,
         ran_on
     );
+    // The root finder starts from the probes' values at the bracket's ends: two evaluations an
+    // event that a finder given only the bracket would make (etic_model::roots, tested there).
     outln!(
         "       trigger: {} interpolant evaluations ({:.2} per step), {:.1} per event by the root \
-         finder over {} events",
+         finder over {} events ({:.1} without the probes' values reused)",
         e.trigger_evals,
         e.trigger_evals as f64 / e.steps as f64,
         e.root_evals_per_event,
-        e.events
+        e.events,
+        e.root_evals_per_event + 2.0
     );
 }
 
@@ -510,6 +517,9 @@ fn print_text(report: &Report) {
     );
     for c in &report.comparisons {
         print_comparison(c, &report.ran_on);
+    }
+    if report.scipy.is_some() {
+        print_verdict(&report.comparisons);
     }
     if report.scipy.is_none() {
         outln!(
@@ -552,12 +562,55 @@ fn print_comparison(c: &Comparison, ran_on: &etic_common::ipc::clock::CpusSeen) 
     for x in &c.cross_check {
         outln!(
             "event times of {} against SciPy's at rtol {REFERENCE_RTOL:e}: first 10 agree to \
-             {:.1e} (target 1e-9), all {} to {:.1e} (ETM1 amplifies differences about tenfold \
-             per few events)",
+             {:.1e} (target {TARGET_EVENT_DIFF:e}: {}), all {} to {:.1e} (ETM1 amplifies \
+             differences about tenfold per few events)",
             x.method,
             x.max_abs_diff_first_10,
+            if x.max_abs_diff_first_10 <= TARGET_EVENT_DIFF {
+                "met"
+            } else {
+                "missed"
+            },
             x.events_compared,
             x.max_abs_diff_compared
+        );
+    }
+}
+
+/// The rows that meet both of issue 27's targets at once: the speed-up over SciPy run at the
+/// same rtol, and the first ten event times.
+fn targets_met(comparisons: &[Comparison]) -> Vec<String> {
+    let mut met = Vec::new();
+    for c in comparisons {
+        if !c.scipy.as_ref().is_some_and(|s| s.rtol == c.rtol) {
+            continue;
+        }
+        let speedups = [c.dopri5_speedup_vs_scipy, c.dop853_speedup_vs_scipy];
+        for (x, speedup) in c.cross_check.iter().zip(speedups) {
+            let Some(speedup) = speedup else { continue };
+            if speedup >= TARGET_SPEEDUP && x.max_abs_diff_first_10 <= TARGET_EVENT_DIFF {
+                met.push(format!(
+                    "{} at rtol {:e} ({speedup:.0}x, {:.1e})",
+                    x.method, c.rtol, x.max_abs_diff_first_10
+                ));
+            }
+        }
+    }
+    met
+}
+
+fn print_verdict(comparisons: &[Comparison]) {
+    let met = targets_met(comparisons);
+    if met.is_empty() {
+        outln!(
+            "targets (>= {TARGET_SPEEDUP:.0}x SciPy at equal rtol, first 10 events within \
+             {TARGET_EVENT_DIFF:e}): met by no row"
+        );
+    } else {
+        outln!(
+            "targets (>= {TARGET_SPEEDUP:.0}x SciPy at equal rtol, first 10 events within \
+             {TARGET_EVENT_DIFF:e}) both met by: {}",
+            met.join(", ")
         );
     }
 }
@@ -620,6 +673,39 @@ mod tests {
             "{:e}",
             c.max_abs_diff_first_10
         );
+    }
+
+    // A row meets the targets when its speed-up is over SciPy at the same rtol and its events
+    // are within 1e-9; DOP853 at rtol 1e-10 (fast, events 3e-8 off) does not, nor a SciPy row at
+    // another rtol.
+    #[test]
+    fn only_a_row_fast_enough_at_equal_rtol_with_close_events_meets_the_targets() {
+        let check = |method, d| CrossCheck {
+            method,
+            events_compared: 13,
+            max_abs_diff_first_10: d,
+            max_abs_diff_compared: d,
+        };
+        let row = |rtol, scipy_rtol, dopri5: f64, dop853: f64, d5, d8| Comparison {
+            rtol,
+            atol: 1e-12,
+            dopri5: EticTiming::default(),
+            dop853: EticTiming::default(),
+            scipy: Some(ScipyTiming {
+                rtol: scipy_rtol,
+                ..ScipyTiming::default()
+            }),
+            dopri5_over_dop853: dop853 / dopri5,
+            dopri5_speedup_vs_scipy: Some(dopri5),
+            dop853_speedup_vs_scipy: Some(dop853),
+            cross_check: vec![check(Method::Dopri5, d5), check(Method::Dop853, d8)],
+        };
+        let rows = [
+            row(1e-10, 1e-10, 99.0, 346.0, 5.1e-10, 3.3e-8),
+            row(1e-12, 1e-12, 56.0, 326.0, 3.3e-12, 2.0e-11),
+            row(1e-11, 1e-12, 80.0, 900.0, 1e-11, 1e-11),
+        ];
+        assert_eq!(targets_met(&rows), ["dop853 at rtol 1e-12 (326x, 2.0e-11)"]);
     }
 
     // A run cut short at the event cap measured a shorter run than the one named: it is refused,
