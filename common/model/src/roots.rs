@@ -102,7 +102,9 @@ mod tests {
     // takes the same steps to the same root, two evaluations fewer.
     #[test]
     fn a_bracket_with_known_ends_is_not_evaluated_again() {
-        let cases: [(fn(f64) -> f64, f64, f64); 3] = [
+        // A function and the bracket of its crossing.
+        type Case = (fn(f64) -> f64, f64, f64);
+        let cases: [Case; 3] = [
             (|t| t * t - 2.0, 0.0, 2.0),
             (|t| (3.0 * t).exp() - 5.0, 0.0, 1.0),
             (
