@@ -378,8 +378,43 @@ pub fn simulate_observed(
     )
 }
 
+/// As [`simulate_scenario`], without the paper's comparison (`comparison` is `None`): the
+/// time-triggered run at `T*` is a second simulation, as long as the first or, with a short `T*`,
+/// far longer, which a check of the event-triggered run's promises (`etic campaign`) does not read.
+pub fn simulate_without_comparison(
+    s: &Scenario,
+    record_trajectory: bool,
+) -> (SimulationReport, LoopOutcome) {
+    let nominal = (
+        &crate::closed_loop::simulate::DelaySchedule::Nominal,
+        crate::closed_loop::simulate::Sampling::DENSE,
+    );
+    simulate_compared(
+        s,
+        record_trajectory,
+        &FaultPlan::default(),
+        nominal,
+        &mut |_| {},
+        false,
+    )
+}
+
 /// As [`simulate_observed`], each impulse due when `schedule` says (a real run's delays).
 pub fn simulate_scheduled(
+    s: &Scenario,
+    record_trajectory: bool,
+    faults: &FaultPlan,
+    schedule: (
+        &crate::closed_loop::simulate::DelaySchedule,
+        crate::closed_loop::simulate::Sampling,
+    ),
+    progress: &mut dyn FnMut(f64),
+) -> (SimulationReport, LoopOutcome) {
+    simulate_compared(s, record_trajectory, faults, schedule, progress, true)
+}
+
+/// [`simulate_scheduled`], the time-triggered comparison run only when `compare` is set.
+fn simulate_compared(
     s: &Scenario,
     record_trajectory: bool,
     faults: &FaultPlan,
@@ -388,6 +423,7 @@ pub fn simulate_scheduled(
         crate::closed_loop::simulate::Sampling,
     ),
     progress: &mut dyn FnMut(f64),
+    compare: bool,
 ) -> (SimulationReport, LoopOutcome) {
     let analysis = s.analysis();
     let cfg = LoopConfig {
@@ -405,7 +441,9 @@ pub fn simulate_scheduled(
         )
     });
 
-    let comparison = time_triggered_comparison(s, &analysis, outcome.impulses);
+    let comparison = compare
+        .then(|| time_triggered_comparison(s, &analysis, outcome.impulses))
+        .flatten();
 
     let zeno_free = outcome
         .min_inter_event
