@@ -5,12 +5,25 @@
 //! small nonlinear term, certified by etic's certifier like any user's formula plant.
 
 use super::rng::{SplitMix64, Stream};
+use etic_model::formula_plant::{CertifyBudget, FormulaOptions, Weight};
 use etic_model::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
 use serde::{Deserialize, Serialize};
 
 /// Largest dimension of a drawn formula plant: certification grows with the dimension (a 4-D
 /// polynomial plant takes about a second), the linear family goes to [`MAX_PLANT_DIM`].
 pub const MAX_FORMULA_DIM: usize = 4;
+
+/// Boxes per constant the certifier of a drawn formula plant spends by default (`--certify-budget`):
+/// a tenth of a user's default, enough for a bound within a few percent of the constant on most
+/// 3-D plants (the default's last boxes mostly go to a shell bound that gains nothing on them),
+/// in a tenth of the time. By boxes only, with no clock: every machine and shard, however loaded,
+/// certifies a system to the same constants.
+pub const DEFAULT_CERTIFY_BOXES: usize = 20_000;
+
+/// The budget a formula plant of a campaign is certified within: `boxes` per constant, no clock.
+pub fn certify_budget(boxes: usize) -> CertifyBudget {
+    CertifyBudget { boxes, time: None }
+}
 
 /// A family of random systems.
 #[derive(
@@ -32,6 +45,81 @@ impl Family {
             Self::Formula => "formula",
         }
     }
+
+    /// The largest dimension the family draws.
+    pub fn max_dim(self) -> usize {
+        match self {
+            Self::Linear => MAX_PLANT_DIM,
+            Self::Formula => MAX_FORMULA_DIM,
+        }
+    }
+}
+
+/// The dimensions a campaign draws (`--dims LO-HI`): each family's own range, cut to these. The
+/// dimension is drawn uniformly from what is left, from the same place in the system's stream, so
+/// a campaign without the restriction draws exactly the systems it always drew.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Dims {
+    /// The smallest dimension drawn.
+    pub min: usize,
+    /// The largest.
+    pub max: usize,
+}
+
+impl Dims {
+    /// `family`'s dimensions within `dims` (all of the family's without a restriction), `None`
+    /// when none is left.
+    pub fn of(dims: Option<Dims>, family: Family) -> Option<Dims> {
+        let top = family.max_dim();
+        let Dims { min, max } = dims.unwrap_or(Dims { min: 1, max: top });
+        let max = max.min(top);
+        (min.max(1) <= max).then_some(Dims {
+            min: min.max(1),
+            max,
+        })
+    }
+
+    /// `--dims D` or `--dims LO-HI` with `1 <= LO <= HI <= 8`, every family in `families` keeping
+    /// a dimension in it; the one-line refusal otherwise.
+    pub fn parse(text: &str, families: &[Family]) -> Result<Dims, String> {
+        let top = MAX_PLANT_DIM;
+        let cut: String = text.chars().take(40).collect();
+        let bad = || {
+            format!(
+                "--dims {cut}: expected D or LO-HI, dimensions with 1 <= LO <= HI <= {top} (e.g. 3 or 1-3)"
+            )
+        };
+        let (lo, hi) = text.split_once('-').unwrap_or((text, text));
+        let (min, max): (usize, usize) = (
+            lo.trim().parse().map_err(|_| bad())?,
+            hi.trim().parse().map_err(|_| bad())?,
+        );
+        if min == 0 || min > max || max > top {
+            return Err(bad());
+        }
+        let dims = Dims { min, max };
+        match families.iter().find(|&&f| Dims::of(Some(dims), f).is_none()) {
+            Some(family) => Err(format!(
+                "--dims {cut}: the {} family has no plant of these dimensions (it draws 1 to {}); pick --family or --dims",
+                family.as_str(),
+                family.max_dim()
+            )),
+            None => Ok(dims),
+        }
+    }
+
+    /// As `--dims` takes it: `3` or `1-3`.
+    pub fn label(self) -> String {
+        if self.min == self.max {
+            self.min.to_string()
+        } else {
+            format!("{}-{}", self.min, self.max)
+        }
+    }
+
+    fn draw(self, rng: &mut SplitMix64) -> usize {
+        self.min + rng.below((self.max - self.min + 1) as u64) as usize
+    }
 }
 
 /// A drawn system: what it is, and its plant with the constants certified, or why it has none.
@@ -48,13 +136,49 @@ pub struct DrawnSystem {
 }
 
 /// Draws system `index` of the campaign `seed` from `families` (in the order given), its
-/// certificate covering `t` in `[0, horizon]`.
+/// certificate covering `t` in `[0, horizon]` within [`DEFAULT_CERTIFY_BOXES`].
 pub fn draw(seed: u64, index: u64, families: &[Family], horizon: f64) -> DrawnSystem {
+    let certify = Certify {
+        horizon,
+        boxes: DEFAULT_CERTIFY_BOXES,
+    };
+    draw_within(seed, index, families, None, certify)
+}
+
+/// What a drawn formula plant's certificate covers, and its budget.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Certify {
+    /// `t` in `[0, horizon]`.
+    pub horizon: f64,
+    /// Boxes per constant ([`certify_budget`]).
+    pub boxes: usize,
+}
+
+/// [`draw`], the dimension drawn within `dims` (every family in `families` must have one there:
+/// [`Dims::of`]) and a formula plant certified as `certify` says.
+pub fn draw_within(
+    seed: u64,
+    index: u64,
+    families: &[Family],
+    dims: Option<Dims>,
+    certify: Certify,
+) -> DrawnSystem {
     let mut rng = SplitMix64::for_system(seed, index, Stream::Plant);
     let family = families[rng.below(families.len() as u64) as usize];
+    let within = Dims::of(dims, family);
+    debug_assert!(
+        within.is_some(),
+        "the campaign checks --dims against its families"
+    );
+    let n = within
+        .unwrap_or(Dims {
+            min: 1,
+            max: family.max_dim(),
+        })
+        .draw(&mut rng);
     match family {
         Family::Linear => {
-            let spec = linear(&mut rng);
+            let spec = linear(&mut rng, n);
             DrawnSystem {
                 index,
                 family,
@@ -63,8 +187,14 @@ pub fn draw(seed: u64, index: u64, families: &[Family], horizon: f64) -> DrawnSy
             }
         }
         Family::Formula => {
-            let (dim, f, g, radius) = formula(&mut rng);
-            let plant = FormulaSpec::new(&f, &g, radius, horizon)
+            let (dim, f, g, radius) = formula(&mut rng, n);
+            let options = FormulaOptions {
+                radius,
+                horizon: certify.horizon,
+                weight: Weight::Euclidean,
+                budget: certify_budget(certify.boxes),
+            };
+            let plant = FormulaSpec::with_options(&f, &g, &options)
                 .map(PlantSpec::Formula)
                 .map_err(|e| e.to_string());
             DrawnSystem {
@@ -103,8 +233,7 @@ fn scaled(n: usize, m: Vec<f64>, target: f64) -> Vec<f64> {
 
 /// A linear plant: `L1` log-uniform in [0.5, 8] (the paper's is 8), `L2` uniform in
 /// [0.05, 0.9] with `C(t) = -I + E + S(t)`, the sinusoids `S` on half of the draws.
-fn linear(rng: &mut SplitMix64) -> LinearSpec {
-    let n = 1 + rng.below(MAX_PLANT_DIM as u64) as usize;
+fn linear(rng: &mut SplitMix64, n: usize) -> LinearSpec {
     let saturation = rng.chance(0.5);
     let l1 = rng.log_uniform(0.5, 8.0);
     let (a, b) = if saturation {
@@ -185,8 +314,7 @@ pub(super) fn sum_of(terms: &[(f64, String)]) -> String {
 /// five) add quadratic or cubic terms of up to half its size on a finite ball `B(R)`, saturated
 /// ones (`R = inf`) `sat` or `sin` terms. `g = -k x` with `|1 - k|` below a drawn `L2`, plus a
 /// small square (polynomial) or `tanh` (saturated) term.
-fn formula(rng: &mut SplitMix64) -> (usize, Vec<String>, Vec<String>, f64) {
-    let n = 1 + rng.below(MAX_FORMULA_DIM as u64) as usize;
+fn formula(rng: &mut SplitMix64, n: usize) -> (usize, Vec<String>, Vec<String>, f64) {
     let polynomial = rng.chance(0.6);
     let radius = if polynomial {
         tidy(rng.log_uniform(0.5, 3.0))
@@ -281,6 +409,34 @@ mod tests {
             }
         }
         assert_eq!(formulas, 3);
+    }
+
+    #[test]
+    fn the_dimensions_drawn_are_cut_to_dims_and_the_full_range_draws_as_before() {
+        let both = [Family::Linear, Family::Formula];
+        let three = Some(Dims { min: 3, max: 3 });
+        let everything = Some(Dims { min: 1, max: 8 });
+        let certify = Certify {
+            horizon: 10.0,
+            boxes: DEFAULT_CERTIFY_BOXES,
+        };
+        for index in 0..40 {
+            let s = draw_within(2, index, &[Family::Linear], three, certify);
+            assert_eq!((s.dim, s.plant.unwrap().dim()), (3, 3));
+            let (all, none) = (
+                draw_within(2, index, &[Family::Linear], everything, certify),
+                draw(2, index, &[Family::Linear], 10.0),
+            );
+            assert_eq!((all.dim, all.plant), (none.dim, none.plant));
+        }
+        let formula = draw_within(4, 2, &both, Some(Dims { min: 1, max: 2 }), certify);
+        assert_eq!(formula.family, Family::Formula);
+        assert!(formula.dim <= 2);
+        assert_eq!(
+            Dims::of(Some(Dims { min: 5, max: 8 }), Family::Formula),
+            None
+        );
+        assert_eq!(Dims { min: 1, max: 3 }.label(), "1-3");
     }
 
     #[test]

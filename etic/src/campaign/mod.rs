@@ -17,6 +17,7 @@ pub mod promises;
 pub mod report;
 pub mod rng;
 pub mod shrink;
+pub mod worktime;
 
 use draw::Family;
 use etic_model::theory::TriggerKind;
@@ -30,6 +31,7 @@ use report::{
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::sync::{mpsc, Mutex};
+use worktime::{charged, Part, WorkerSeconds};
 
 /// The environment variable of the test hook that plants a bug: `L1` scaled by its value (in
 /// (0, 1]) wherever the campaign uses it, so that the campaign must find counterexamples of class
@@ -115,17 +117,21 @@ pub fn run(
     let writer = Writer::new(&spec.out);
     let mut slots: Vec<Option<Result<Vec<Row>, CampaignError>>> = Vec::new();
     slots.resize_with(indices.len(), || None);
+    let mut worker_seconds = WorkerSeconds::default();
     std::thread::scope(|scope| {
         let (tx, rx) = mpsc::channel();
         let workers: Vec<_> = (0..spec.jobs.clamp(1, indices.len().max(1)))
             .map(|_| {
                 let (tx, next, indices, writer) = (tx.clone(), &next, &indices, &writer);
-                scope.spawn(move || loop {
-                    let k = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&index) = indices.get(k) else { break };
-                    if tx.send((k, check_system(spec, index, writer))).is_err() {
-                        break;
+                scope.spawn(move || {
+                    loop {
+                        let k = next.fetch_add(1, Ordering::Relaxed);
+                        let Some(&index) = indices.get(k) else { break };
+                        if tx.send((k, check_system(spec, index, writer))).is_err() {
+                            break;
+                        }
                     }
+                    worktime::take()
                 })
             })
             .collect();
@@ -145,7 +151,9 @@ pub fn run(
         for worker in workers {
             // Joined here, a worker that panicked shows below as its system without rows (exit
             // 3), instead of the scope panicking.
-            let _ = worker.join();
+            if let Ok(split) = worker.join() {
+                worker_seconds = worker_seconds.plus(&split);
+            }
         }
     });
     let mut rows = Vec::new();
@@ -162,6 +170,7 @@ pub fn run(
             0.0
         },
         jobs: spec.jobs,
+        worker_seconds,
     };
     let mut report = CampaignReport::new(spec.definition.clone(), spec.shard, rows, timing);
     report.paper_example = paper_example;
@@ -175,7 +184,13 @@ fn check_system(
     writer: &Writer,
 ) -> Result<Vec<Row>, CampaignError> {
     let d = &spec.definition;
-    let system = draw::draw(d.seed, index, &d.families, spec.certified_horizon());
+    let system = charged(Part::Certification, || {
+        let certify = draw::Certify {
+            horizon: spec.certified_horizon(),
+            boxes: d.certify_boxes,
+        };
+        draw::draw_within(d.seed, index, &d.families, d.dims, certify)
+    });
     let mut rows = Vec::new();
     for &trigger in &d.triggers {
         let mut row = Row {
@@ -199,8 +214,9 @@ fn check_system(
         match &system.plant {
             Err(refusal) => row.reason = Some(format!("the certifier refused it: {refusal}")),
             Ok(plant) => {
-                let picked =
-                    params::pick((d.seed, index), plant, trigger, d.horizon, spec.constants());
+                let picked = charged(Part::Parameters, || {
+                    params::pick((d.seed, index), plant, trigger, d.horizon, spec.constants())
+                });
                 match picked {
                     Err(reason) => {
                         row.constants = Some(constants_of(&spec.constants(), plant, trigger));
@@ -296,7 +312,9 @@ fn check_run(
     let d = &spec.definition;
     let mut rng =
         rng::SplitMix64::for_system(d.seed, row.system, params::trigger_stream(ran.trigger));
-    let (class, witness) = promises::classify(&ran, a, &row.broken, &mut rng);
+    let (class, witness) = charged(Part::Classification, || {
+        promises::classify(&ran, a, &row.broken, &mut rng)
+    });
     row.class = Some(class);
     row.witness = witness.clone();
     let found = shrink::Counterexample {
@@ -307,7 +325,9 @@ fn check_run(
         witness,
         file_verdict: shrink::FileVerdict::of(&r),
     };
-    let shrunk = shrink::shrink(found, spec.constants(), (d.seed, row.system));
+    let shrunk = charged(Part::Classification, || {
+        shrink::shrink(found, spec.constants(), (d.seed, row.system))
+    });
     row.file_horizon = Some(shrunk.counterexample.scenario.horizon);
     row.shrunk = Some(shrunk.summary.clone());
     let name = format!(
@@ -316,7 +336,9 @@ fn check_run(
         row.system,
         row.trigger.as_str()
     );
-    writer.write(&name, &counterexample_file(d, row, &shrunk))?;
+    charged(Part::Files, || {
+        writer.write(&name, &counterexample_file(d, row, &shrunk))
+    })?;
     row.file = Some(name);
     Ok(())
 }

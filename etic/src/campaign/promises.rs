@@ -9,9 +9,11 @@
 //! undecided, not as a broken promise.
 
 use super::rng::SplitMix64;
+use super::worktime::{charged, Part};
 use crate::closed_loop::simulate::{LoopOutcome, StopReason, TrajectoryPoint};
+use crate::report::simulation::simulate_without_comparison;
 use crate::report::simulation::GAP_TOLERANCE;
-use crate::report::{simulate_scenario, SimulationReport};
+use crate::report::SimulationReport;
 use etic_model::decay::{DecayVerdict, CONCLUSIVE_CYCLES};
 use etic_model::integrator::Tolerances;
 use etic_model::theory::{within_bound, Analysis};
@@ -115,8 +117,10 @@ pub fn judged(s: &Scenario, record: bool) -> (SimulationReport, LoopOutcome, Sce
     let longest = ((s.line.a / MIN_LINE_HEIGHT).ln() / s.line.b)
         .min(s.horizon * f64::from(1u32 << MAX_HORIZON_DOUBLINGS));
     let mut run = s.clone();
+    let mut part = Part::Simulation;
     loop {
-        let (r, outcome) = simulate_scenario(&run, record);
+        let (r, outcome) = charged(part, || simulate_without_comparison(&run, record));
+        part = Part::LongerHorizons;
         // Growth seen over a second half without a single impulse in it is the flow between two
         // impulses (the line far above V), not the loop's trend: only a longer horizon tells.
         let reached = outcome.stop == StopReason::Horizon;
@@ -200,7 +204,7 @@ pub fn classify(
     broken: &[Broken],
     rng: &mut SplitMix64,
 ) -> (Class, Option<Witness>) {
-    let (_, recorded) = simulate_scenario(s, true);
+    let (_, recorded) = simulate_without_comparison(s, true);
     classify_run(s, analysis, broken, &recorded.trajectory, rng)
 }
 
@@ -219,7 +223,7 @@ pub fn classify_run(
         tolerances: TIGHT,
         ..s.clone()
     };
-    let (r, _) = simulate_scenario(&tight, false);
+    let (r, _) = simulate_without_comparison(&tight, false);
     let still = broken_promises(analysis, &r);
     if broken
         .iter()

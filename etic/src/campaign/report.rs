@@ -2,7 +2,7 @@
 //! computed from the rows alone (so a merge of shards counts as the unsharded run does), the
 //! wall-clock figures kept apart in `timing`, the text summary, and the merge of shards' JSON.
 
-use super::draw::Family;
+use super::draw::{Dims, Family};
 use super::promises::{Broken, Class, Witness};
 use super::shrink::ShrinkSummary;
 use etic_model::decay::DecayVerdict;
@@ -10,8 +10,9 @@ use etic_model::theory::TriggerKind;
 use serde::{Deserialize, Serialize};
 use std::fmt::Write as _;
 
-/// The version of the report's JSON layout; a merge refuses documents of another.
-pub const FORMAT: u32 = 1;
+/// The version of the report's JSON layout; a merge refuses documents of another. Format 2: formula
+/// plants certified within `certify_boxes` boxes per constant and no clock.
+pub const FORMAT: u32 = 2;
 
 /// What became of one system under one trigger.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -218,6 +219,10 @@ pub struct Timing {
     pub systems_per_second: f64,
     /// Worker threads (for a merge: the largest shard's).
     pub jobs: usize,
+    /// Seconds the workers spent in each part of the work, summed over them (and, for a merge,
+    /// the shards).
+    #[serde(default)]
+    pub worker_seconds: super::worktime::WorkerSeconds,
 }
 
 /// What defines a campaign: two runs with the same definition draw the same systems.
@@ -233,6 +238,12 @@ pub struct Definition {
     pub triggers: Vec<TriggerKind>,
     /// The base horizon [model s] (doubled while the decay fit is undecided).
     pub horizon: f64,
+    /// The dimensions drawn (`--dims`; absent: each family's whole range).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub dims: Option<Dims>,
+    /// Boxes per constant the certifier of a formula plant spends (`--certify-budget`).
+    #[serde(default)]
+    pub certify_boxes: usize,
     /// The test hook's factor on `L1` (`null` in every real campaign; see docs/campaign.md).
     pub planted_bug_l1_factor: Option<f64>,
     /// Each checked row's empirical boundary is found (`--boundary`).
@@ -338,7 +349,7 @@ pub enum MergeError {
         reason: String,
     },
     /// Two reports are of different campaigns.
-    #[error("campaign merge: {path} is of another campaign than {first} ({what} differs: {theirs} against {ours}); shards of one campaign share seed, systems, families, triggers and horizon")]
+    #[error("campaign merge: {path} is of another campaign than {first} ({what} differs: {theirs} against {ours}); shards of one campaign share seed, systems, families, triggers, dims, certify budget and horizon")]
     Mismatch {
         /// The file that differs.
         path: String,
@@ -406,6 +417,17 @@ fn mismatch(definition: &Definition, other: &Definition) -> Option<(&'static str
                 definition.boundary.to_string(),
                 other.boundary.to_string(),
             )
+        })
+        .or_else(|| {
+            pair(
+                "certify budget",
+                definition.certify_boxes.to_string(),
+                other.certify_boxes.to_string(),
+            )
+        })
+        .or_else(|| {
+            let label = |d: Option<Dims>| d.map_or("all".to_string(), Dims::label);
+            pair("dims", label(definition.dims), label(other.dims))
         })
         .or_else(|| {
             pair(
@@ -483,6 +505,10 @@ pub fn merge(reports: Vec<(String, CampaignReport)>) -> Result<CampaignReport, M
         .map(|(_, r)| r.paper_example.clone())
         .find(|p| !p.is_empty())
         .unwrap_or_default();
+    let worker_seconds = (reports.iter())
+        .fold(super::worktime::WorkerSeconds::default(), |sum, (_, r)| {
+            sum.plus(&r.timing.worker_seconds)
+        });
     let rows = reports.into_iter().flat_map(|(_, r)| r.rows).collect();
     let timing = Timing {
         wall_seconds: wall,
@@ -492,6 +518,7 @@ pub fn merge(reports: Vec<(String, CampaignReport)>) -> Result<CampaignReport, M
             0.0
         },
         jobs,
+        worker_seconds,
     };
     let mut merged = CampaignReport::new(definition, None, rows, timing);
     merged.paper_example = paper_example;
@@ -508,9 +535,15 @@ pub fn text(r: &CampaignReport, out_dir: &str) -> String {
     let shard = r.shard.map_or(String::new(), |s| {
         format!(", shard {}/{}", s.index, s.count)
     });
+    let mut dims = d
+        .dims
+        .map_or(String::new(), |x| format!(", dims {}", x.label()));
+    if d.certify_boxes != super::draw::DEFAULT_CERTIFY_BOXES {
+        let _ = write!(dims, ", certify budget {} boxes", d.certify_boxes);
+    }
     let _ = writeln!(
         out,
-        "etic campaign: seed {}, {} systems{shard}, families {}, triggers {}, horizon {} model s",
+        "etic campaign: seed {}, {} systems{shard}, families {}, triggers {}{dims}, horizon {} model s",
         d.seed,
         d.systems,
         families.join(","),

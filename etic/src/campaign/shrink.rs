@@ -16,7 +16,8 @@ use super::params::{trigger_stream, Constants};
 use super::promises::{self, Broken, Class, Promise, Witness};
 use super::rng::SplitMix64;
 use crate::closed_loop::simulate::StopReason;
-use crate::report::{simulate_scenario, SimulationReport};
+use crate::report::simulation::simulate_without_comparison;
+use crate::report::SimulationReport;
 use etic_model::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec};
 use etic_model::theory::Analysis;
 use etic_spec::scenario::{Scenario, MIN_LINE_HEIGHT};
@@ -465,7 +466,7 @@ fn judge(
     if !inside {
         return None;
     }
-    let (r, recorded) = simulate_scenario(&candidate, true);
+    let (r, recorded) = simulate_without_comparison(&candidate, true);
     if let StopReason::IntegratorFailed { .. } = r.stop {
         return None;
     }

@@ -2,7 +2,7 @@
 //! joins the shards' JSON reports into the unsharded run's.
 
 use super::*;
-use crate::campaign::draw::Family;
+use crate::campaign::draw::{Dims, Family};
 use crate::campaign::report::{self, CampaignReport, Definition, Shard};
 use crate::campaign::{CampaignSpec, Progress, MAX_SYSTEMS, WEAKEN_L1_HOOK};
 use etic_model::theory::TriggerKind;
@@ -35,6 +35,14 @@ pub struct CampaignArgs {
         default_value = "etm1,etm2,etm3"
     )]
     trigger: Vec<CampaignTrigger>,
+    /// Only plants of these dimensions: D or LO-HI (each family's range cut to it; default all,
+    /// linear 1 to 8, formula 1 to 4).
+    #[arg(long, value_name = "D|LO-HI")]
+    dims: Option<String>,
+    /// Boxes per constant the certifier of a formula plant may spend (by boxes only: every
+    /// machine certifies a system to the same constants); more, tighter constants.
+    #[arg(long, value_name = "BOXES", default_value_t = crate::campaign::draw::DEFAULT_CERTIFY_BOXES)]
+    certify_budget: usize,
     /// Worker threads (default: one per CPU).
     #[arg(long)]
     jobs: Option<usize>,
@@ -164,6 +172,16 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
     let mut triggers = args.trigger.clone();
     triggers.sort();
     triggers.dedup();
+    let dims = (args.dims.as_deref())
+        .map(|text| Dims::parse(text, &families).map_err(CliError::Usage))
+        .transpose()?;
+    let top = etic_model::formula_plant::MAX_CERTIFY_BOXES;
+    if !(1..=top).contains(&args.certify_budget) {
+        return Err(CliError::Usage(format!(
+            "--certify-budget must be between 1 and {top} boxes per constant, got {}",
+            args.certify_budget
+        )));
+    }
     Ok(CampaignSpec {
         definition: Definition {
             seed: args.seed,
@@ -171,6 +189,8 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
             families,
             triggers: triggers.into_iter().map(TriggerKind::from).collect(),
             horizon: args.horizon,
+            dims,
+            certify_boxes: args.certify_budget,
             planted_bug_l1_factor: planted_bug()?,
             boundary: args.boundary || args.plot.is_some(),
         },

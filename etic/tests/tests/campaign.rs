@@ -375,6 +375,69 @@ fn a_tolerance_counterexample_is_still_one_when_shrunk() {
 }
 
 #[test]
+fn dims_restrict_the_draw_and_name_the_campaign() {
+    let dir = scratch_dir("campaign-dims");
+    let args = [
+        "--systems",
+        "8",
+        "--seed",
+        "4",
+        "--horizon",
+        "2",
+        "--trigger",
+        "etm1",
+        "--dims",
+        "2",
+        "--json",
+    ];
+    let report = ok_json(&output(campaign(&dir, &args)));
+    assert_eq!(report["dims"], serde_json::json!({"min": 2, "max": 2}));
+    let rows = report["rows"].as_array().unwrap();
+    assert_eq!(rows.len(), 8);
+    assert!(rows.iter().all(|r| r["dim"] == 2), "{rows:?}");
+    let split = &report["timing"]["worker_seconds"];
+    assert!(split["certification"].as_f64().unwrap() > 0.0, "{split}");
+    assert!(split["simulation"].as_f64().unwrap() > 0.0, "{split}");
+    // The whole range draws the systems a campaign without --dims draws.
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "--systems",
+            "4",
+            "--seed",
+            "4",
+            "--horizon",
+            "2",
+            "--trigger",
+            "etm1",
+            "--family",
+            "linear",
+            "--json",
+        ];
+        args.extend(extra);
+        without_timing(ok_json(&output(campaign(&dir, &args))))
+    };
+    let (mut all, none) = (run(&["--dims", "1-8"]), run(&[]));
+    all.as_object_mut().unwrap().remove("dims");
+    assert_eq!(all, none);
+    // A merge refuses shards of other dimensions.
+    for dims in ["2", "3"] {
+        let mut args = vec!["--systems", "2", "--family", "linear", "--trigger", "etm1"];
+        args.extend(["--horizon", "2", "--shard", "0/2", "--json", "--dims", dims]);
+        let out = output(campaign(&dir, &args));
+        std::fs::write(dir.join(format!("dims-{dims}.json")), &out.stdout).unwrap();
+    }
+    let mut merge = Command::new(env!("CARGO_BIN_EXE_etic"));
+    merge
+        .current_dir(&dir)
+        .args(["campaign", "merge", "dims-2.json", "dims-3.json"]);
+    let out = output(merge);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("dims differs: 3 against 2"), "{stderr}");
+    std::fs::remove_dir_all(&dir).unwrap();
+}
+
+#[test]
 fn bad_input_is_refused_in_one_line_with_exit_2_and_nothing_written() {
     let dir = scratch_dir("campaign-bad");
     let cases: &[(&[&str], &str)] = &[
@@ -386,6 +449,19 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_nothing_written() {
         (&["--jobs", "0"], "--jobs must be at least 1"),
         (&["--horizon", "nan"], "--horizon must be a positive number"),
         (&["--out", "/proc/version/x"], "--out /proc/version/x"),
+        (&["--dims", "0"], "--dims 0: expected D or LO-HI"),
+        (&["--dims", "3-2"], "--dims 3-2: expected D or LO-HI"),
+        (&["--dims", "9"], "--dims 9: expected D or LO-HI"),
+        (&["--dims", "x"], "--dims x: expected D or LO-HI"),
+        (
+            &["--dims", "5-8"],
+            "--dims 5-8: the formula family has no plant",
+        ),
+        (
+            &["--certify-budget", "0"],
+            "--certify-budget must be between 1",
+        ),
+        (&["--certify-budget", "20s"], "20s"),
     ];
     for (flags, expected) in cases {
         let mut args = flags.to_vec();
