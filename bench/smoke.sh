@@ -39,13 +39,14 @@ run faults "0" faults --seeds 1
 run sim-speed "0" sim-speed --repeat 3 --horizon 10 --no-scipy
 run jitter "0" jitter --seconds 0.5
 run observers "0" observers --speeds 100 --rounds 1 --horizon 100
+run campaign "0" campaign --systems 2 --horizon 5 --jobs 2
 
 python3 - "$out" <<'PY' || failed=1
 import json, os, sys
 out = sys.argv[1]
 bad = []
 docs = {}
-for name in ["latency", "loop", "faults", "sim-speed", "jitter", "observers"]:
+for name in ["latency", "loop", "faults", "sim-speed", "jitter", "observers", "campaign"]:
     path = os.path.join(out, name + ".json")
     try:
         with open(path) as f:
@@ -74,6 +75,9 @@ if loop is not None and not loop.get("rows"):
 observers = docs.get("observers")
 if observers is not None and len(observers.get("summary", [])) != 3:
     bad.append("observers: not one summary per observer (none, record, watch)")
+campaign = docs.get("campaign")
+if campaign is not None and [t.get("family") for t in campaign.get("families", [])] != ["linear", "formula"]:
+    bad.append("campaign: not one timing per family (linear, formula)")
 for msg in bad:
     print("smoke: FAIL " + msg, file=sys.stderr)
 sys.exit(1 if bad else 0)

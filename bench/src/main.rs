@@ -9,6 +9,7 @@ macro_rules! outln {
     };
 }
 
+mod campaign_bench;
 mod faults_bench;
 mod jitter;
 mod latency;
@@ -52,6 +53,10 @@ enum Command {
     /// commands and the figures (about 20 minutes with the defaults: the loop at speed 1 runs
     /// 1000 impulses in real time).
     Results(results::Args),
+    /// Throughput of `etic campaign` on the paper-sized case (3-D systems, 100 model s, constants
+    /// certified), one family at a time: systems per second, the projected time of 10 000 systems
+    /// and where the time goes.
+    Campaign(campaign_bench::Args),
     /// A campaign of injected impulse delays and drop rates in virtual time, and the empirical
     /// stability boundary beside the theorem's tau_max.
     Faults(faults_bench::Args),
@@ -155,6 +160,7 @@ fn main() -> ExitCode {
         Command::Loop(args) => loop_bench::run(&args),
         Command::Observers(args) => observers::run(&args),
         Command::Faults(args) => faults_bench::run(&args),
+        Command::Campaign(args) => campaign_bench::run(&args),
         Command::Jitter(args) => jitter::run(&args),
         Command::Results(args) => results::run(&args),
     };

@@ -554,6 +554,51 @@ fn comparisons_table(out: &mut String, s: &Value) {
     }
 }
 
+/// A row per family (systems per second over the jobs, the projected time of 10 000 systems, the
+/// workers' seconds per part), then the projection for the campaign's mix against its target.
+fn campaign_section(out: &mut String, c: &Value) {
+    let _ = writeln!(
+        out,
+        "{} systems per family of dimension {}, horizon {} model s, every trigger, constants \
+         certified (formula plants within {} boxes per constant), on {} jobs:\n",
+        c["families"][0]["systems"], c["dims"]["min"], c["horizon"], c["certify_boxes"], c["jobs"]
+    );
+    let _ = writeln!(
+        out,
+        "| family | systems/s | wall s | 10 000 systems in | certify s | simulate s | longer horizons s | classify s | process CPU s |"
+    );
+    let _ = writeln!(out, "|---|---|---|---|---|---|---|---|---|");
+    for t in c["families"].as_array().into_iter().flatten() {
+        let w = &t["worker_seconds"];
+        let _ = writeln!(
+            out,
+            "| {} | **{:.2}** | {:.2} | {:.0} s | {:.2} | {:.2} | {:.2} | {:.2} | {:.2} |",
+            t["family"].as_str().unwrap_or("?"),
+            f(&t["systems_per_second"]),
+            f(&t["wall_seconds"]),
+            f(&t["projected_seconds"]),
+            f(&w["certification"]) + f(&w["parameters"]),
+            f(&w["simulation"]),
+            f(&w["longer_horizons"]),
+            f(&w["classification"]) + f(&w["files"]),
+            f(&t["process_cpu_seconds"])
+        );
+    }
+    if let Some(mix) = c["projected_mix_seconds"].as_f64() {
+        let met = c["target_met"].as_bool() == Some(true);
+        let _ = writeln!(
+            out,
+            "\n10 000 systems of both families, half each as `etic campaign` draws them: **{:.0} s** \
+             ({:.1} min; target under {:.0} min: {}). The seconds per part are the workers' wall \
+             seconds, summed over the jobs.",
+            mix,
+            mix / 60.0,
+            f(&c["target_seconds"]) / 60.0,
+            if met { "met" } else { "missed" }
+        );
+    }
+}
+
 fn write_atomically(path: &Path, text: &str) -> Result<()> {
     // A random-named temporary file created exclusively beside the destination, then renamed: a
     // fixed `.partial` name could be a symlink someone planted.
@@ -660,6 +705,10 @@ fn steps(args: &Args) -> Vec<Step> {
             &impulses,
         ]),
     });
+    steps.push(Step {
+        title: "campaign throughput",
+        args: strings(&["campaign", "--jobs", "2"]),
+    });
     steps
 }
 
@@ -744,6 +793,11 @@ fn results_text(args: &Args, outputs: &[Value], started: std::time::Instant) -> 
         args.impulses
     );
     network_section(&mut out, &outputs[8]);
+    let _ = writeln!(
+        out,
+        "\n## Throughput of the campaign (`etic bench campaign --jobs 2`)\n"
+    );
+    campaign_section(&mut out, &outputs[9]);
     out
 }
 
@@ -888,6 +942,31 @@ mod tests {
         sim_section(&mut out, &s);
         assert!(
             out.contains("| 1e-12 | 1e-14 | 0.3000 | 9447 | 0.1000 | 2000 | 50.00 | 167x | 500x | 9.5 / 9.5 | 3.3e-12 / 2.0e-11 |"),
+            "{out}"
+        );
+    }
+
+    #[test]
+    fn the_campaign_section_has_a_row_per_family_and_the_projection() {
+        let mut out = String::new();
+        let family = |name: &str, rate: f64| {
+            serde_json::json!({"family": name, "systems": 100, "systems_per_second": rate,
+                "wall_seconds": 100.0 / rate, "projected_seconds": 10_000.0 / rate,
+                "process_cpu_seconds": 1.0,
+                "worker_seconds": {"certification": 1.5, "parameters": 0.0, "simulation": 0.5,
+                    "longer_horizons": 0.25, "classification": 0.0, "files": 0.0}})
+        };
+        let c = serde_json::json!({"dims": {"min": 3, "max": 3}, "horizon": 100.0,
+            "certify_boxes": 20000, "jobs": 2, "target_seconds": 600.0,
+            "families": [family("linear", 200.0), family("formula", 20.0)],
+            "projected_mix_seconds": 275.0, "target_met": true});
+        campaign_section(&mut out, &c);
+        assert!(
+            out.contains("| formula | **20.00** | 5.00 | 500 s | 1.50 | 0.50 | 0.25 |"),
+            "{out}"
+        );
+        assert!(
+            out.contains("**275 s** (4.6 min; target under 10 min: met)"),
             "{out}"
         );
     }
