@@ -234,11 +234,11 @@ pub fn run(args: &Args) -> Result<()> {
         f.dedup();
         f
     };
-    // Every flag checked before any work.
+    // Every flag checked before any work, the directory made after.
+    let first = spec_of(args, families[0], std::path::Path::new("."))?;
     let out = tempfile::Builder::new()
         .prefix("etic-bench-campaign-")
         .tempdir()?;
-    let first = spec_of(args, families[0], out.path())?;
     let mut timings = Vec::new();
     for &family in &families {
         timings.push(time_family(args, family, out.path())?);

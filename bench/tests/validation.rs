@@ -39,6 +39,27 @@ fn sim_speed_refuses_what_simulate_refuses() {
     );
 }
 
+// The campaign's throughput bench checks its flags as `etic campaign` does, before any work.
+#[test]
+fn campaign_refuses_bad_flags_before_any_work() {
+    assert_refused(
+        &["campaign", "--dims", "9"],
+        &["--dims 9: expected D or LO-HI"],
+    );
+    assert_refused(
+        &["campaign", "--family", "formula", "--dims", "5-8"],
+        &["--dims 5-8", "formula family"],
+    );
+    assert_refused(&["campaign", "--systems", "0"], &["--systems must be"]);
+    assert_refused(&["campaign", "--trigger", "tt"], &["--trigger \"tt\""]);
+    assert_refused(&["campaign", "--jobs", "0"], &["--jobs must be at least 1"]);
+    assert_refused(&["campaign", "--horizon", "-1"], &["--horizon", "-1"]);
+    assert_refused(
+        &["campaign", "--certify-budget", "0"],
+        &["--certify-budget"],
+    );
+}
+
 // A negative value is named as such, in one line, not taken for a flag by clap.
 #[test]
 fn negative_values_are_named() {
