@@ -9,8 +9,8 @@ use etic_model::formula_plant::{CertifyBudget, FormulaOptions, Weight};
 use etic_model::plants::{FormulaSpec, GainEntry, LinearSpec, PlantSpec, MAX_PLANT_DIM};
 use serde::{Deserialize, Serialize};
 
-/// Largest dimension of a drawn formula plant: certification grows with the dimension (a 4-D
-/// polynomial plant takes about a second), the linear family goes to [`MAX_PLANT_DIM`].
+/// Largest dimension of a drawn formula plant: certification grows with the dimension, the
+/// linear family goes to [`MAX_PLANT_DIM`].
 pub const MAX_FORMULA_DIM: usize = 4;
 
 /// Boxes per constant the certifier of a drawn formula plant spends by default (`--certify-budget`):
