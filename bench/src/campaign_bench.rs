@@ -154,6 +154,7 @@ fn spec_of(args: &Args, family: Family, out: &std::path::Path) -> Result<Campaig
             dims: Some(dims),
             certify_boxes: args.certify_budget,
             planted_bug_l1_factor: None,
+            boundary: false,
         },
         shard: None,
         jobs,
