@@ -230,6 +230,11 @@ impl WatchStats {
         }
     }
 
+    /// A sample of the run's plant was received: a process of the run was alive to send it.
+    pub fn heard_from_the_run(&self) -> bool {
+        self.first_sample_t.is_some()
+    }
+
     /// A snapshot (the first copy of each event counts).
     pub fn on_snapshot(&mut self, s: &ControllerSnapshot) {
         self.bucket().messages[1] += 1;

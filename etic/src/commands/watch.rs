@@ -266,7 +266,9 @@ fn follow(
         let interrupted = etic_common::ipc::signals::stop_requested();
         if now >= next_line || stats.ended() || interrupted {
             let running = !processes_of(ctx).is_empty();
-            seen_a_process |= running;
+            // A sample counts as a process seen: a watcher attached late on a loaded machine
+            // may first look after the run's processes are gone, and would wait for ever.
+            seen_a_process |= running || stats.heard_from_the_run();
             if !stats.ended() && seen_a_process && !running {
                 stats.run_gone();
             }
