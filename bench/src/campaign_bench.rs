@@ -119,19 +119,8 @@ fn spec_of(args: &Args, family: Family, out: &std::path::Path) -> Result<Campaig
             args.systems
         )));
     }
-    if !(args.horizon.is_finite() && args.horizon > 0.0 && args.horizon <= 1000.0) {
-        bail!(bad(format!(
-            "--horizon must be a positive number of model seconds up to 1000, got {}",
-            args.horizon
-        )));
-    }
-    let top = etic_model::formula_plant::MAX_CERTIFY_BOXES;
-    if !(1..=top).contains(&args.certify_budget) {
-        bail!(bad(format!(
-            "--certify-budget must be between 1 and {top} boxes per constant, got {}",
-            args.certify_budget
-        )));
-    }
+    etic::campaign::check_horizon(args.horizon).map_err(bad)?;
+    etic::campaign::check_certify_boxes(args.certify_budget).map_err(bad)?;
     let jobs = match args.jobs {
         Some(0) => bail!(bad("--jobs must be at least 1, got 0".into())),
         Some(j) => j,

@@ -41,6 +41,28 @@ pub const WEAKEN_L1_HOOK: &str = "ETIC_TEST_HOOK_CAMPAIGN_WEAKEN_L1";
 /// Most systems one campaign draws.
 pub const MAX_SYSTEMS: u64 = 100_000_000;
 
+/// `--horizon`'s limits, as `etic campaign` and `etic bench campaign` check them: the message of a
+/// refusal, naming the bad value.
+pub fn check_horizon(horizon: f64) -> Result<(), String> {
+    if horizon.is_finite() && horizon > 0.0 && horizon <= 1000.0 {
+        return Ok(());
+    }
+    Err(format!(
+        "--horizon must be a positive number of model seconds up to 1000, got {horizon}"
+    ))
+}
+
+/// `--certify-budget`'s limits (boxes per constant), as [`check_horizon`].
+pub fn check_certify_boxes(boxes: usize) -> Result<(), String> {
+    let top = etic_model::formula_plant::MAX_CERTIFY_BOXES;
+    if (1..=top).contains(&boxes) {
+        return Ok(());
+    }
+    Err(format!(
+        "--certify-budget must be between 1 and {top} boxes per constant, got {boxes}"
+    ))
+}
+
 /// A validated campaign.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CampaignSpec {

@@ -4,7 +4,9 @@
 use super::*;
 use crate::campaign::draw::{Dims, Family};
 use crate::campaign::report::{self, CampaignReport, Definition, Shard};
-use crate::campaign::{CampaignSpec, Progress, MAX_SYSTEMS, WEAKEN_L1_HOOK};
+use crate::campaign::{
+    check_certify_boxes, check_horizon, CampaignSpec, Progress, MAX_SYSTEMS, WEAKEN_L1_HOOK,
+};
 use etic_model::theory::TriggerKind;
 
 /// Flags of `etic campaign`.
@@ -153,12 +155,7 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
             args.systems
         )));
     }
-    if !(args.horizon.is_finite() && args.horizon > 0.0 && args.horizon <= 1000.0) {
-        return Err(CliError::Usage(format!(
-            "--horizon must be a positive number of model seconds up to 1000, got {}",
-            args.horizon
-        )));
-    }
+    check_horizon(args.horizon).map_err(CliError::Usage)?;
     let jobs = match args.jobs {
         Some(0) => return Err(CliError::Usage("--jobs must be at least 1, got 0".into())),
         Some(j) => j,
@@ -175,13 +172,7 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
     let dims = (args.dims.as_deref())
         .map(|text| Dims::parse(text, &families).map_err(CliError::Usage))
         .transpose()?;
-    let top = etic_model::formula_plant::MAX_CERTIFY_BOXES;
-    if !(1..=top).contains(&args.certify_budget) {
-        return Err(CliError::Usage(format!(
-            "--certify-budget must be between 1 and {top} boxes per constant, got {}",
-            args.certify_budget
-        )));
-    }
+    check_certify_boxes(args.certify_budget).map_err(CliError::Usage)?;
     Ok(CampaignSpec {
         definition: Definition {
             seed: args.seed,
