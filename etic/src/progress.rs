@@ -1,16 +1,26 @@
-//! Progress on a terminal: one status line on stderr, redrawn in place, shown only when stderr is
-//! a terminal and the user did not ask for quiet; a pipe or a log file never sees it.
+//! Progress on stderr: on a terminal one status line, redrawn in place, unless the user asked for
+//! quiet; a pipe or a log file sees nothing of it, except from a long batch command (a campaign
+//! under GNU parallel or Slurm) that asks for log lines: one plain line every few seconds.
 
 use std::io::{IsTerminal, Write};
 use std::time::{Duration, Instant};
 
 /// Least time between two redraws: a terminal needs no more, and a slow one would lag.
 const REDRAW: Duration = Duration::from_millis(100);
+/// Where the status goes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Mode {
+    Off,
+    /// Redrawn in place on a terminal.
+    Terminal,
+    /// A whole line every so often, for a log.
+    Log(Duration),
+}
 
 /// A status line on stderr.
 #[derive(Debug)]
 pub struct StatusLine {
-    enabled: bool,
+    mode: Mode,
     drawn: bool,
     last: Option<Instant>,
 }
@@ -18,28 +28,58 @@ pub struct StatusLine {
 impl StatusLine {
     /// A status line, drawn only if stderr is a terminal and `quiet` is false.
     pub fn new(quiet: bool) -> Self {
+        let terminal = std::io::stderr().is_terminal();
+        Self::in_mode(if !quiet && terminal {
+            Mode::Terminal
+        } else {
+            Mode::Off
+        })
+    }
+
+    /// A status line on a terminal, and where stderr is not one a whole line at most `every`
+    /// (the first after that long, so a short run writes none): nothing when `quiet`.
+    pub fn with_log_lines(quiet: bool, every: Duration) -> Self {
+        let terminal = std::io::stderr().is_terminal();
+        Self::in_mode(match (quiet, terminal) {
+            (true, _) => Mode::Off,
+            (false, true) => Mode::Terminal,
+            (false, false) => Mode::Log(every),
+        })
+    }
+
+    fn in_mode(mode: Mode) -> Self {
         Self {
-            enabled: !quiet && std::io::stderr().is_terminal(),
+            mode,
             drawn: false,
-            last: None,
+            last: matches!(mode, Mode::Log(_)).then(Instant::now),
         }
     }
 
     /// Whether anything will be drawn.
     pub fn is_enabled(&self) -> bool {
-        self.enabled
+        self.mode != Mode::Off
     }
 
-    /// Redraws the line with `text` (at most every 100 ms).
+    /// Redraws the line with `text` (at most every 100 ms), or writes it as a line of the log
+    /// (at most as often as [`with_log_lines`](Self::with_log_lines) was told).
     pub fn update(&mut self, text: impl FnOnce() -> String) {
-        if !self.enabled || self.last.is_some_and(|t| t.elapsed() < REDRAW) {
+        let every = match self.mode {
+            Mode::Off => return,
+            Mode::Terminal => REDRAW,
+            Mode::Log(every) => every,
+        };
+        if self.last.is_some_and(|t| t.elapsed() < every) {
             return;
         }
         self.last = Some(Instant::now());
         let mut err = std::io::stderr().lock();
-        let _ = write!(err, "\r{}\x1b[K", text());
+        if matches!(self.mode, Mode::Log(_)) {
+            let _ = writeln!(err, "{}", text());
+        } else {
+            let _ = write!(err, "\r{}\x1b[K", text());
+            self.drawn = true;
+        }
         let _ = err.flush();
-        self.drawn = true;
     }
 
     /// Clears the line, so what follows starts on a clean one.

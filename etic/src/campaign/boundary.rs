@@ -23,14 +23,20 @@
 //! `etic bench faults`: a saturated plant past its boundary settles on a bounded oscillation whose
 //! `log V` has no trend, which the fit never calls growth, yet the loop has stopped converging.
 //! The points judged undecided are counted in the result, so a reader sees which boundaries rest
-//! on them. For the same reason a row not found converging at its own `tau` (the campaign's run
+//! on them; and a boundary below `tau_max` where no delay below `tau_max` was judged not
+//! converging but by undecided verdicts is no finding about the theorem (the fit could not tell,
+//! at delays the theorem admits): it is flagged ([`Boundary::undecided_below_tau_max`]) and kept out of the ratios, the
+//! text report counting it apart. A judged run also stops at [`STEP_BUDGET`] integrator steps
+//! (undecided too): past the boundary a polynomial plant can grow into a region where its flow
+//! needs ever smaller steps without yet reaching the divergence limit, and one such run would hold
+//! up the whole campaign. For the same reason a row not found converging at its own `tau` (the campaign's run
 //! undecided, or the longest horizon's run undecided: an open-loop stable plant whose flow meets
 //! the line only late, with too few impulses in the window) gets no boundary, since the bracket
 //! has no lower end: the text report counts such rows.
 
 use super::promises;
 use super::report::{CampaignReport, Row, Stability, Status};
-use crate::closed_loop::simulate::{LoopOutcome, StopReason};
+use crate::closed_loop::simulate::{LoopConfig, LoopOutcome, StopReason};
 use etic_model::decay::{DecayVerdict, CONCLUSIVE_CYCLES};
 use etic_model::theory::TriggerKind;
 use etic_spec::scenario::{Scenario, ScenarioArgs, TriggerArg, MIN_LINE_HEIGHT};
@@ -54,6 +60,11 @@ pub const PRECISION: f64 = 0.02;
 /// slowly.
 pub const PEAK_FALL: f64 = 0.5;
 
+/// The most integrator steps one judged run takes: several times what the costliest converging
+/// run of `etic campaign --systems 2000 --seed 1 --boundary` takes, so it stops only runs gone
+/// far past the boundary; counted in steps, not seconds, so every machine and shard judges alike.
+pub const STEP_BUDGET: u64 = 2_000_000;
+
 /// The empirical boundary of one row.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Boundary {
@@ -69,8 +80,25 @@ pub struct Boundary {
     pub censored: bool,
     /// Delays judged (one run each, at the campaign's longest horizon).
     pub simulations: u32,
-    /// How many of those the fit left undecided (counted as not converging).
+    /// How many of those the fit left undecided (counted as not converging), runs stopped at
+    /// [`STEP_BUDGET`] included.
     pub undecided: u32,
+    /// How many of those stopped at [`STEP_BUDGET`] steps.
+    #[serde(default)]
+    pub out_of_steps: u32,
+    /// `tau` is below the row's `tau_max`, yet no delay below `tau_max` was judged not converging
+    /// but by undecided verdicts: the ratio is no finding, and is left out of the spread and the
+    /// figure. (Near any boundary the rate of `log V` crosses 0, so the delays closest to it are
+    /// often undecided; a boundary below `tau_max` counts once a delay below `tau_max` grew.)
+    #[serde(default)]
+    pub undecided_below_tau_max: bool,
+}
+
+impl Boundary {
+    /// The ratio counts: it is not an undecided one below `tau_max`.
+    pub fn measured(&self) -> bool {
+        !self.undecided_below_tau_max
+    }
 }
 
 /// The boundary of the scenario `s` (a checked row's) over `tau_max`, or `None` when the loop is
@@ -85,6 +113,9 @@ pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
         },
         simulations: 0,
         undecided: 0,
+        out_of_steps: 0,
+        tau_max,
+        grew_below_tau_max: false,
     };
     if !judge.converges_at(s.tau) {
         return None;
@@ -221,6 +252,7 @@ pub fn spread(r: &CampaignReport, trigger: TriggerKind) -> Option<Spread> {
     let bounds: Vec<&Boundary> = (r.rows.iter())
         .filter(|row| row.trigger == trigger)
         .filter_map(|row| row.boundary.as_ref())
+        .filter(|b| b.measured())
         .collect();
     // A censored row's true ratio lies above every decided one: it sorts last.
     let mut ratios: Vec<Quantile> = (bounds.iter())
@@ -251,37 +283,9 @@ pub fn spread(r: &CampaignReport, trigger: TriggerKind) -> Option<Spread> {
 pub fn text(r: &CampaignReport) -> String {
     let mut out = String::new();
     for &trigger in &r.definition.triggers {
-        let Some(s) = spread(r, trigger) else {
-            continue;
-        };
-        let below = if s.below_one > 0 {
-            format!(
-                ", {} BELOW 1 (not converging at a delay the theorem admits)",
-                s.below_one
-            )
-        } else {
-            String::new()
-        };
-        let unmeasured = (r.rows.iter())
-            .filter(|row| row.trigger == trigger && row.status == Status::Checked)
-            .filter(|row| row.boundary.is_none())
-            .count();
-        let unmeasured = if unmeasured > 0 {
-            format!("; {unmeasured} checked not found converging at their own tau: none")
-        } else {
-            String::new()
-        };
-        let _ = writeln!(
-            out,
-            "  boundary/tau_max {}: median {}, quartiles {} to {}, min {}, {} of {} censored at {CAP_FACTOR}x{below}{unmeasured}",
-            trigger.as_str(),
-            s.median,
-            s.q1,
-            s.q3,
-            s.min,
-            s.censored,
-            s.rows
-        );
+        if let Some(line) = trigger_line(r, trigger) {
+            let _ = writeln!(out, "  boundary/tau_max {}: {line}", trigger.as_str());
+        }
     }
     for p in &r.paper_example {
         let b = &p.boundary;
@@ -297,6 +301,46 @@ pub fn text(r: &CampaignReport) -> String {
         );
     }
     out
+}
+
+/// The spread of `trigger`'s ratios and what was left out of it (`None` when no row has a
+/// boundary and none was left out).
+fn trigger_line(r: &CampaignReport, trigger: TriggerKind) -> Option<String> {
+    let checked =
+        || (r.rows.iter()).filter(|row| row.trigger == trigger && row.status == Status::Checked);
+    let unmeasured = checked().filter(|row| row.boundary.is_none()).count();
+    let undecided = (checked().filter_map(|row| row.boundary.as_ref()))
+        .filter(|b| !b.measured())
+        .count();
+    let spread = spread(r, trigger);
+    let mut line = match spread {
+        Some(s) => format!(
+            "median {}, quartiles {} to {}, min {}, {} of {} censored at {CAP_FACTOR}x",
+            s.median, s.q1, s.q3, s.min, s.censored, s.rows
+        ),
+        None if undecided > 0 => "no ratio measured".to_string(),
+        None => return None,
+    };
+    let below = spread.map_or(0, |s| s.below_one);
+    if below > 0 {
+        let _ = write!(
+            line,
+            ", {below} BELOW 1 (not converging at a delay the theorem admits)"
+        );
+    }
+    if unmeasured > 0 {
+        let _ = write!(
+            line,
+            "; {unmeasured} checked not found converging at their own tau: none"
+        );
+    }
+    if undecided > 0 {
+        let _ = write!(
+            line,
+            "; {undecided} undecided below tau_max (the fit could not tell): no ratio"
+        );
+    }
+    Some(line)
 }
 
 /// The boundary of a checked row whose own run the campaign found decaying (`None` for any other,
@@ -327,6 +371,11 @@ struct Judge {
     s: Scenario,
     simulations: u32,
     undecided: u32,
+    out_of_steps: u32,
+    tau_max: f64,
+    /// A delay below `tau_max` was judged not converging by a decided verdict (growth, or decay
+    /// without the fall of the peak it implies), not for want of one.
+    grew_below_tau_max: bool,
 }
 
 impl Judge {
@@ -336,18 +385,25 @@ impl Judge {
     /// ([`PEAK_FALL`]).
     fn converges_at(&mut self, tau: f64) -> bool {
         self.s.tau = tau;
-        let cfg = crate::report::loop_config(&self.s, &self.s.analysis(), false);
+        let cfg = LoopConfig {
+            max_steps: STEP_BUDGET,
+            ..crate::report::loop_config(&self.s, &self.s.analysis(), false)
+        };
         let r = etic_model::with_plant!(&self.s.plant, |plant, N| {
             crate::closed_loop::simulate::run_loop::<_, N>(plant, self.s.x0_state::<N>(), &cfg)
         });
         self.simulations += 1;
         let verdict = stability(&r);
-        self.undecided += u32::from(verdict == DecayVerdict::Undecided);
+        let undecided = verdict == DecayVerdict::Undecided;
+        self.undecided += u32::from(undecided);
+        self.out_of_steps += u32::from(matches!(r.stop, StopReason::StepBudget { .. }));
         let [first, second] = r.half_peaks;
         let fall = r
             .decay
             .map_or(1.0, |d| (d.rate * self.s.horizon / 2.0).exp());
-        verdict == DecayVerdict::Decays && second <= first * fall.powf(PEAK_FALL)
+        let converges = verdict == DecayVerdict::Decays && second <= first * fall.powf(PEAK_FALL);
+        self.grew_below_tau_max |= !converges && !undecided && tau < self.tau_max;
+        converges
     }
 
     fn result(&self, tau: f64, lower: f64, tau_max: f64, censored: bool) -> Boundary {
@@ -358,6 +414,8 @@ impl Judge {
             censored,
             simulations: self.simulations,
             undecided: self.undecided,
+            out_of_steps: self.out_of_steps,
+            undecided_below_tau_max: tau < tau_max && !self.grew_below_tau_max,
         }
     }
 }

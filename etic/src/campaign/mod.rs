@@ -326,7 +326,7 @@ fn check_run(
     });
     row.broken = promises::broken_promises(a, &r);
     if spec.definition.boundary {
-        row.boundary = boundary::of_row(row, s);
+        row.boundary = charged(Part::Boundary, || boundary::of_row(row, s));
     }
     if row.broken.is_empty() {
         return Ok(());

@@ -1,6 +1,6 @@
 //! Where a campaign's time goes: each worker's time in each part of a system's check (certifying
 //! its constants, picking parameters, the first run, the runs at longer horizons, classifying and
-//! shrinking a counterexample), summed over the workers. Wall time of the worker, not its thread's
+//! shrinking a counterexample, finding the empirical boundary), summed over the workers. Wall time of the worker, not its thread's
 //! CPU clock: the certifier runs on a thread of its own (a deep stack) while the worker waits, so
 //! the worker's CPU clock would miss it; on a loaded machine the figures count other processes'
 //! turns too (compare their total with the process's CPU time).
@@ -24,6 +24,9 @@ pub struct WorkerSeconds {
     pub classification: f64,
     /// Writing counterexample files.
     pub files: f64,
+    /// Finding each row's empirical boundary (`--boundary`).
+    #[serde(default)]
+    pub boundary: f64,
 }
 
 /// A part of the campaign, as [`WorkerSeconds`] counts it.
@@ -41,6 +44,8 @@ pub enum Part {
     Classification,
     /// [`WorkerSeconds::files`].
     Files,
+    /// [`WorkerSeconds::boundary`].
+    Boundary,
 }
 
 impl WorkerSeconds {
@@ -52,6 +57,7 @@ impl WorkerSeconds {
             + self.longer_horizons
             + self.classification
             + self.files
+            + self.boundary
     }
 
     /// `self` plus `other`, part by part.
@@ -63,6 +69,7 @@ impl WorkerSeconds {
             longer_horizons: self.longer_horizons + other.longer_horizons,
             classification: self.classification + other.classification,
             files: self.files + other.files,
+            boundary: self.boundary + other.boundary,
         }
     }
 
@@ -74,6 +81,7 @@ impl WorkerSeconds {
             Part::LongerHorizons => &mut self.longer_horizons,
             Part::Classification => &mut self.classification,
             Part::Files => &mut self.files,
+            Part::Boundary => &mut self.boundary,
         }
     }
 }
@@ -86,6 +94,7 @@ std::thread_local! {
         longer_horizons: 0.0,
         classification: 0.0,
         files: 0.0,
+        boundary: 0.0,
     }) };
 }
 

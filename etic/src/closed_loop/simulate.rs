@@ -59,6 +59,10 @@ pub struct LoopConfig {
     pub max_events: usize,
     /// The most trajectory points recorded ([`MAX_TRAJECTORY_POINTS`] for every command).
     pub max_trajectory_points: usize,
+    /// The most integrator steps before the run stops ([`StopReason::StepBudget`]): unlimited
+    /// (`u64::MAX`) for every command; a bound where a caller runs many loops and one must not
+    /// hold up the rest (the campaign's boundary search).
+    pub max_steps: u64,
     /// How the trigger sees the flow: the integrator's dense output, or only the samples at each
     /// step's ends (a plant that sends no interpolant).
     pub sampling: Sampling,
@@ -148,6 +152,13 @@ pub enum StopReason {
         /// Events recorded.
         events: usize,
     },
+    /// The run took [`LoopConfig::max_steps`] integrator steps before the horizon.
+    StepBudget {
+        /// Model time.
+        t: f64,
+        /// Steps taken.
+        steps: u64,
+    },
     /// The integrator failed.
     IntegratorFailed {
         /// Model time.
@@ -165,6 +176,9 @@ impl std::fmt::Display for StopReason {
             Self::Zeno { t } => write!(f, "Zeno behaviour at t = {t:.4}"),
             Self::TooManyEvents { t, events } => {
                 write!(f, "too many events: {events} by t = {t:.4}")
+            }
+            Self::StepBudget { t, steps } => {
+                write!(f, "stopped at its step budget: {steps} steps by t = {t:.4}")
             }
             Self::IntegratorFailed { t, message } => {
                 write!(f, "the integrator failed at t = {t:.4}: {message}")
@@ -266,11 +280,14 @@ impl LoopOutcome {
 
     /// What the run says of convergence: [`DecayVerdict::Grows`] also when it diverged or stopped
     /// early (too many events, Zeno), [`DecayVerdict::Undecided`] when the second half's rate
-    /// cannot be told from 0 (a longer horizon can).
+    /// cannot be told from 0 (a longer horizon can) or the run ran out of steps first (it says
+    /// nothing of the trend: only that the flow became costly to follow).
     pub fn stability(&self) -> DecayVerdict {
         match (&self.stop, self.decay) {
             (StopReason::Horizon, Some(d)) => d.verdict,
-            (StopReason::Horizon, None) => DecayVerdict::Undecided,
+            (StopReason::Horizon, None) | (StopReason::StepBudget { .. }, _) => {
+                DecayVerdict::Undecided
+            }
             _ => DecayVerdict::Grows,
         }
     }
@@ -484,6 +501,12 @@ impl<'c, P: Plant<N>, const N: usize, const K: usize> ClosedLoop<'c, P, N, K> {
         let cfg = self.cfg;
         if self.plant.time() >= cfg.horizon {
             return Some(StopReason::Horizon);
+        }
+        if self.sample_seq >= cfg.max_steps {
+            return Some(StopReason::StepBudget {
+                t: self.plant.time(),
+                steps: self.sample_seq,
+            });
         }
         let limit = self
             .buffer
@@ -811,6 +834,7 @@ mod tests {
             impulse_deadline: Trigger::default_impulse_deadline(tau, analysis.tau_max),
             max_events: MAX_EVENTS,
             max_trajectory_points: MAX_TRAJECTORY_POINTS,
+            max_steps: u64::MAX,
             sampling: Sampling::DENSE,
         }
     }

@@ -69,10 +69,22 @@ pub struct CampaignArgs {
     /// Print one JSON document on stdout instead of the summary.
     #[arg(long)]
     json: bool,
-    /// No progress line on stderr (it is shown only when stderr is a terminal).
+    /// No progress on stderr (a status line on a terminal; otherwise, as in a batch job's log, a
+    /// plain line every --progress-every seconds).
     #[arg(long, short)]
     quiet: bool,
+    /// Seconds between two progress lines when stderr is not a terminal (a batch job's log).
+    #[arg(
+        long,
+        value_name = "SECONDS",
+        default_value_t = 10.0,
+        allow_hyphen_values = true
+    )]
+    progress_every: f64,
 }
+
+/// The longest `--progress-every` [s]: a day.
+const MAX_PROGRESS_EVERY: f64 = 86_400.0;
 
 /// `etic campaign merge`.
 #[derive(Debug, Subcommand)]
@@ -156,6 +168,12 @@ fn spec_of(args: &CampaignArgs) -> Result<CampaignSpec, CliError> {
         )));
     }
     check_horizon(args.horizon).map_err(CliError::Usage)?;
+    if !(args.progress_every > 0.0 && args.progress_every <= MAX_PROGRESS_EVERY) {
+        return Err(CliError::Usage(format!(
+            "--progress-every must be a number of seconds above 0 and at most {MAX_PROGRESS_EVERY}, got {}",
+            args.progress_every
+        )));
+    }
     let jobs = match args.jobs {
         Some(0) => return Err(CliError::Usage("--jobs must be at least 1, got 0".into())),
         Some(j) => j,
@@ -205,7 +223,8 @@ pub(super) fn run(args: &CampaignArgs) -> Result<u8, CliError> {
             "etic: test hook {WEAKEN_L1_HOOK}={k}: every L1 is scaled by {k}, a planted bug the campaign must catch"
         );
     }
-    let mut status = crate::progress::StatusLine::new(args.quiet);
+    let every = std::time::Duration::from_secs_f64(args.progress_every);
+    let mut status = crate::progress::StatusLine::with_log_lines(args.quiet, every);
     let started = std::time::Instant::now();
     let mut last: Option<std::time::Instant> = None;
     let report = crate::campaign::run(&spec, &mut |p: Progress| {

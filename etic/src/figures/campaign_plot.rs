@@ -77,6 +77,7 @@ impl BoundaryFigure {
                 let bounds: Vec<&Boundary> = (r.rows.iter())
                     .filter(|row| row.trigger == trigger && row.family == family)
                     .filter_map(|row| row.boundary.as_ref())
+                    .filter(|b| b.measured())
                     .collect();
                 panels.push(Panel {
                     trigger,

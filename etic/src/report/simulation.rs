@@ -297,6 +297,7 @@ pub fn loop_config(s: &Scenario, analysis: &Analysis, record_trajectory: bool) -
         impulse_deadline: etic_trigger::Trigger::default_impulse_deadline(s.tau, analysis.tau_max),
         max_events: crate::closed_loop::simulate::MAX_EVENTS,
         max_trajectory_points: crate::closed_loop::simulate::MAX_TRAJECTORY_POINTS,
+        max_steps: u64::MAX,
         sampling: crate::closed_loop::simulate::Sampling::DENSE,
     }
 }

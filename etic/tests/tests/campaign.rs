@@ -1,5 +1,5 @@
-//! `etic campaign`, through the binary: the same seed draws the same rows whatever the threads,
-//! three shards run as separate processes merge into the unsharded report, a planted bug (the
+//! `etic campaign`, through the binary: the same seed draws the same rows whatever the threads
+//! (progress going to a log as plain lines), three shards run as separate processes merge into the unsharded report, a planted bug (the
 //! test hook scaling L1 by 0.5) is caught as counterexamples of class "certificate" whose files,
 //! shrunk, `etic simulate --scenario` reproduces, a shrunk counterexample of the tolerance stays
 //! one, shards run through GNU parallel merge into the unsharded report, and bad input is refused
@@ -50,13 +50,27 @@ const SMALL: [&str; 6] = ["--systems", "6", "--seed", "4", "--horizon", "3"];
 #[test]
 fn the_same_seed_draws_the_same_rows_on_any_number_of_threads() {
     let dir = scratch_dir("campaign-seed");
-    let run = |jobs: &str| {
+    let run = |jobs: &str, progress: &str| {
         let mut args = SMALL.to_vec();
-        args.extend(["--json", "--jobs", jobs]);
-        without_timing(ok_json(&output(campaign(&dir, &args))))
+        args.extend(["--json", "--jobs", jobs, progress]);
+        let out = output(campaign(&dir, &args));
+        (
+            without_timing(ok_json(&out)),
+            String::from_utf8(out.stderr).unwrap(),
+        )
     };
-    let one = run("1");
-    assert_eq!(one, run("2"));
+    // stderr is a pipe here, as in a batch job's log: plain progress lines, or none when quiet.
+    let (one, log) = run("1", "--progress-every=0.001");
+    let (two, quiet) = run("2", "--quiet");
+    assert_eq!(one, two);
+    assert_eq!(quiet, "");
+    assert!(!log.is_empty() && !log.contains('\r'), "{log:?}");
+    for line in log.lines() {
+        assert!(
+            line.contains("/6 systems,") && line.contains("counterexamples, ETA"),
+            "{line}"
+        );
+    }
     let rows = one["rows"].as_array().unwrap();
     assert_eq!(rows.len(), 6 * 3);
     let families: Vec<&str> = rows.iter().map(|r| r["family"].as_str().unwrap()).collect();
@@ -462,6 +476,11 @@ fn bad_input_is_refused_in_one_line_with_exit_2_and_nothing_written() {
             "--certify-budget must be between 1",
         ),
         (&["--certify-budget", "20s"], "20s"),
+        (
+            &["--progress-every", "0"],
+            "--progress-every must be a number of seconds above 0",
+        ),
+        (&["--progress-every", "-1"], "got -1"),
     ];
     for (flags, expected) in cases {
         let mut args = flags.to_vec();
