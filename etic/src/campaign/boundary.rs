@@ -419,3 +419,86 @@ impl Judge {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::campaign::draw::Family;
+    use crate::campaign::report::{Definition, Timing};
+
+    fn row(system: u64, ratio: f64, undecided_below_tau_max: bool) -> Row {
+        Row {
+            system,
+            family: Family::Linear,
+            dim: 1,
+            trigger: TriggerKind::Etm1,
+            status: Status::Checked,
+            reason: None,
+            constants: None,
+            params: None,
+            verdicts: None,
+            broken: Vec::new(),
+            class: None,
+            witness: None,
+            file: None,
+            file_horizon: None,
+            shrunk: None,
+            boundary: Some(Boundary {
+                tau: ratio,
+                lower: ratio * 0.99,
+                ratio,
+                censored: false,
+                simulations: 8,
+                undecided: 3,
+                out_of_steps: 0,
+                undecided_below_tau_max,
+            }),
+        }
+    }
+
+    fn report(rows: Vec<Row>) -> CampaignReport {
+        let definition = Definition {
+            seed: 1,
+            systems: rows.len() as u64,
+            families: vec![Family::Linear],
+            triggers: vec![TriggerKind::Etm1],
+            horizon: 20.0,
+            dims: None,
+            certify_boxes: 1,
+            planted_bug_l1_factor: None,
+            boundary: true,
+        };
+        let timing = Timing {
+            wall_seconds: 1.0,
+            systems_per_second: 1.0,
+            jobs: 1,
+            worker_seconds: Default::default(),
+        };
+        CampaignReport::new(definition, None, rows, timing)
+    }
+
+    #[test]
+    fn a_boundary_below_tau_max_on_undecided_delays_only_is_counted_apart_not_below_one() {
+        let r = report(vec![
+            row(0, 2.0, false),
+            row(1, 0.3, true),
+            row(2, 4.0, false),
+        ]);
+        let s = spread(&r, TriggerKind::Etm1).unwrap();
+        assert_eq!((s.rows, s.below_one, s.min.ratio), (2, 0, 2.0));
+        let lines = text(&r);
+        assert!(!lines.contains("BELOW"), "{lines}");
+        assert!(
+            lines.contains("; 1 undecided below tau_max (the fit could not tell): no ratio"),
+            "{lines}"
+        );
+        let decided = report(vec![row(0, 2.0, false), row(1, 0.3, false)]);
+        assert!(text(&decided).contains("min 0.30, 0 of 2 censored at 64x, 1 BELOW 1"));
+        let only = report(vec![row(0, 0.3, true)]);
+        assert!(
+            text(&only).starts_with("  boundary/tau_max etm1: no ratio measured; 1 undecided"),
+            "{}",
+            text(&only)
+        );
+    }
+}

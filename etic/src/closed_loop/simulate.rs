@@ -860,6 +860,26 @@ mod tests {
         assert!(out.trajectory.len() <= 100 + TRAJECTORY_POINTS_PER_STEP + 2);
     }
 
+    #[test]
+    fn a_loop_out_of_steps_stops_there_and_says_nothing_of_its_trend() {
+        let mut cfg = config(TriggerKind::Etm1, 0.05, 0.0, 10.0);
+        let whole = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(whole.stop, StopReason::Horizon);
+        cfg.max_steps = whole.integrator.steps / 2;
+        let cut = run_loop(PaperExample::new(), x0(), &cfg);
+        assert_eq!(
+            cut.stop,
+            StopReason::StepBudget {
+                t: cut.final_time,
+                steps: cfg.max_steps
+            }
+        );
+        assert!(cut.final_time > 0.0 && cut.final_time < 10.0);
+        assert_eq!(cut.integrator.steps, cfg.max_steps);
+        assert_eq!(cut.stability(), DecayVerdict::Undecided);
+        assert!(!cut.stable());
+    }
+
     /// The real loop's trigger sends a reordered snapshot right behind the next one, and the
     /// actuator fires it then (its `t_k + tau` long past): the virtual-time loop, through the same
     /// release queue, must do the same, not hold it until the next impulse.
