@@ -7,6 +7,7 @@ use std::time::{Duration, Instant};
 
 /// Least time between two redraws: a terminal needs no more, and a slow one would lag.
 const REDRAW: Duration = Duration::from_millis(100);
+
 /// Where the status goes.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
