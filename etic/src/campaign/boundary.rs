@@ -25,8 +25,8 @@
 //! The points judged undecided are counted in the result, so a reader sees which boundaries rest
 //! on them; and a boundary below `tau_max` where no delay below `tau_max` was judged not
 //! converging but by undecided verdicts is no finding about the theorem (the fit could not tell,
-//! at delays the theorem admits): it is flagged ([`Boundary::undecided_below_tau_max`]) and kept out of the ratios, the
-//! text report counting it apart. A judged run also stops at [`STEP_BUDGET`] integrator steps
+//! at delays the theorem admits): it is flagged ([`Boundary::undecided_below_tau_max`]) and kept
+//! out of the ratios, the text report counting it apart. A judged run also stops at [`STEP_BUDGET`] integrator steps
 //! (undecided too): past the boundary a polynomial plant can grow into a region where its flow
 //! needs ever smaller steps without yet reaching the divergence limit, and one such run would hold
 //! up the whole campaign. For the same reason a row not found converging at its own `tau` (the campaign's run
@@ -122,7 +122,7 @@ pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
     }
     let (mut lower, upper) = bracket(&mut judge, s.tau, tau_max);
     let Some(mut upper) = upper else {
-        return Some(judge.result(lower, lower, tau_max, true));
+        return Some(judge.result(lower, lower, true));
     };
     while upper - lower > PRECISION * upper {
         let mid = 0.5 * (lower + upper);
@@ -132,7 +132,7 @@ pub fn find(s: &Scenario, tau_max: f64) -> Option<Boundary> {
             upper = mid;
         }
     }
-    Some(judge.result(upper, lower, tau_max, false))
+    Some(judge.result(upper, lower, false))
 }
 
 /// From `tau` (converging), the last of `tau_max`, `2 tau_max`, ... up to the cap that converges
@@ -406,16 +406,16 @@ impl Judge {
         converges
     }
 
-    fn result(&self, tau: f64, lower: f64, tau_max: f64, censored: bool) -> Boundary {
+    fn result(&self, tau: f64, lower: f64, censored: bool) -> Boundary {
         Boundary {
             tau,
             lower,
-            ratio: tau / tau_max,
+            ratio: tau / self.tau_max,
             censored,
             simulations: self.simulations,
             undecided: self.undecided,
             out_of_steps: self.out_of_steps,
-            undecided_below_tau_max: tau < tau_max && !self.grew_below_tau_max,
+            undecided_below_tau_max: tau < self.tau_max && !self.grew_below_tau_max,
         }
     }
 }
@@ -428,21 +428,7 @@ mod tests {
 
     fn row(system: u64, ratio: f64, undecided_below_tau_max: bool) -> Row {
         Row {
-            system,
-            family: Family::Linear,
-            dim: 1,
-            trigger: TriggerKind::Etm1,
             status: Status::Checked,
-            reason: None,
-            constants: None,
-            params: None,
-            verdicts: None,
-            broken: Vec::new(),
-            class: None,
-            witness: None,
-            file: None,
-            file_horizon: None,
-            shrunk: None,
             boundary: Some(Boundary {
                 tau: ratio,
                 lower: ratio * 0.99,
@@ -453,6 +439,7 @@ mod tests {
                 out_of_steps: 0,
                 undecided_below_tau_max,
             }),
+            ..Row::unchecked(system, Family::Linear, 1, TriggerKind::Etm1)
         }
     }
 

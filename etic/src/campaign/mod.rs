@@ -215,24 +215,7 @@ fn check_system(
     });
     let mut rows = Vec::new();
     for &trigger in &d.triggers {
-        let mut row = Row {
-            system: index,
-            family: system.family,
-            dim: system.dim,
-            trigger,
-            status: Status::NoGuarantee,
-            reason: None,
-            constants: None,
-            params: None,
-            verdicts: None,
-            broken: Vec::new(),
-            class: None,
-            witness: None,
-            file: None,
-            file_horizon: None,
-            shrunk: None,
-            boundary: None,
-        };
+        let mut row = Row::unchecked(index, system.family, system.dim, trigger);
         match &system.plant {
             Err(refusal) => row.reason = Some(format!("the certifier refused it: {refusal}")),
             Ok(plant) => {

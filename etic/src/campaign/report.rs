@@ -145,6 +145,31 @@ pub struct Row {
     pub boundary: Option<super::boundary::Boundary>,
 }
 
+impl Row {
+    /// The row of `system` under `trigger` before anything is known of it: no guarantee yet,
+    /// every finding empty.
+    pub fn unchecked(system: u64, family: Family, dim: usize, trigger: TriggerKind) -> Self {
+        Self {
+            system,
+            family,
+            dim,
+            trigger,
+            status: Status::NoGuarantee,
+            reason: None,
+            constants: None,
+            params: None,
+            verdicts: None,
+            broken: Vec::new(),
+            class: None,
+            witness: None,
+            file: None,
+            file_horizon: None,
+            shrunk: None,
+            boundary: None,
+        }
+    }
+}
+
 /// Counterexamples by class.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct ByClass {
