@@ -620,8 +620,7 @@ impl Host<'_> {
                 continue;
             };
             let (order, sent) = (message.order(), message.send_ns());
-            let replayed = last.is_some_and(|(o, s)| order <= o && sent <= s);
-            if replayed && !message.is_last() {
+            if replayed(last, order, sent) && !message.is_last() {
                 leg.repeated += 1;
                 continue;
             }
@@ -814,27 +813,39 @@ fn run_control_side(
     })
 }
 
+/// Whether a message of `order` sent at `sent` [ns] is a replay of the channel's history, given
+/// the highest order and send stamp carried so far: behind both. A copy or a reordering a fault
+/// made was stamped when it was released, later, and is not.
+fn replayed(last: Option<(u64, u64)>, order: u64, sent: u64) -> bool {
+    last.is_some_and(|(o, s)| order <= o && sent <= s)
+}
+
 /// How often a bridge looks whether the other host's bridge is connected.
 const LINK_LOOK: Duration = Duration::from_millis(10);
 
 /// Watches the session's peers every [`LINK_LOOK`] until `done` or the other host's bridge
-/// says on `other_leaves` that it is leaving: each time the other host's bridge, once
-/// connected, is gone, until it is back (or to the end).
+/// says on `other_leaves` that it is leaving: each time the other host's bridge is gone, until
+/// it is back (or to the end). The watch starts on a link the handshake has just proved up, so
+/// a drop before its first look counts; and a bridge of another identity than the last one
+/// seen is a restart between two looks (a busy machine can delay a look past a short drop),
+/// counted as a drop at the look that saw it.
 fn watch_the_link(
     session: &zenoh::Session,
     other_leaves: &Subscriber,
     done: &AtomicBool,
 ) -> Vec<LinkDown> {
-    let (mut downs, mut up_once, mut down_since) = (Vec::new(), false, None);
+    let (mut downs, mut down_since) = (Vec::new(), None);
+    let mut last_peer = None;
     while !done.load(Ordering::Relaxed) {
         if matches!(other_leaves.try_recv(), Ok(Some(_))) {
             // Down since a moment before its notice came: the notice came first.
             down_since = None;
             break;
         }
-        let connected = session.info().peers_zid().wait().next().is_some();
+        let peer = session.info().peers_zid().wait().next();
         let now = monotonic_ns();
-        match (connected, down_since) {
+        let replaced = peer.is_some() && last_peer.is_some() && peer != last_peer;
+        match (peer.is_some(), down_since) {
             (true, Some(from_ns)) => {
                 downs.push(LinkDown {
                     from_ns,
@@ -842,10 +853,14 @@ fn watch_the_link(
                 });
                 down_since = None;
             }
-            (false, None) if up_once => down_since = Some(now),
+            (true, None) if replaced => downs.push(LinkDown {
+                from_ns: now,
+                to_ns: Some(now),
+            }),
+            (false, None) => down_since = Some(now),
             _ => {}
         }
-        up_once |= connected;
+        last_peer = peer.or(last_peer);
         std::thread::sleep(LINK_LOOK);
     }
     if let Some(from_ns) = down_since {
@@ -939,6 +954,22 @@ mod tests {
         i.k = k;
         i.t_event = k as f64;
         i
+    }
+
+    #[test]
+    fn a_replay_is_behind_the_last_carried_in_order_and_stamp_and_a_late_copy_is_not() {
+        assert!(
+            !replayed(None, 1, 10),
+            "nothing carried yet: nothing replayed"
+        );
+        let last = Some((5, 50));
+        assert!(replayed(last, 5, 50), "the last carried, again");
+        assert!(replayed(last, 3, 30), "an older one of the history");
+        assert!(!replayed(last, 6, 60), "the next one");
+        assert!(
+            !replayed(last, 4, 70),
+            "a reordering a fault released later goes on"
+        );
     }
 
     #[test]

@@ -283,13 +283,12 @@ fn a_bridge_killed_and_started_again_mid_run_takes_the_run_up_again() {
         "{plant_bridge}"
     );
     assert!(read <= samples + 1, "{read} of {samples}");
-    assert_eq!(control_bridge["states"].as_u64().unwrap(), read);
     // It read the state channel's history first: what the first had carried came again and
-    // was dropped over there.
-    assert!(
-        control_bridge["repeated"].as_u64().unwrap() > 0,
-        "{control_bridge}"
-    );
+    // was dropped over there, so the trigger read each sample the control host's bridge put
+    // out once. How many came again depends on how far behind the first bridge was when it
+    // died (on a busy machine, past the whole history: none); the rule that drops them is
+    // unit-tested in forward.rs.
+    assert_eq!(control_bridge["states"].as_u64().unwrap(), read);
     assert!(
         plant_bridge["impulses"].as_u64().unwrap() >= 1,
         "{plant_bridge}"
