@@ -288,9 +288,7 @@ fn row(
 
 /// `etic watch RUN-ID --json` in a process of its own, started by a thread once the run's
 /// state channel exists (the loop is launched from this thread meanwhile).
-fn spawn_watcher(
-    ctx: &RunContext,
-) -> std::thread::JoinHandle<Result<(std::process::Child, String)>> {
+fn spawn_watcher(ctx: &RunContext) -> std::thread::JoinHandle<Result<Watched>> {
     let id = ctx.settings.run_id.to_string();
     let ctx = ctx.clone();
     let etic = std::env::current_exe()
@@ -314,23 +312,34 @@ fn spawn_watcher(
         let mut child = Command::new(&etic)
             .args(["watch", &id, "--json"])
             .stdout(Stdio::piped())
-            .stderr(Stdio::null())
+            .stderr(Stdio::piped())
             .spawn()
             .with_context(|| format!("starting {}", etic.display()))?;
-        // Read as it comes: a watcher whose pipe filled would stop draining its taps.
-        let mut text = String::new();
+        // Read as it comes: a watcher whose pipe filled would stop draining its taps. Its
+        // stderr holds at most its one-line error, read once its stdout has ended.
+        let (mut text, mut error) = (String::new(), String::new());
+        use std::io::Read;
         if let Some(mut out) = child.stdout.take() {
-            use std::io::Read;
             out.read_to_string(&mut text)?;
         }
-        Ok((child, text))
+        if let Some(mut err) = child.stderr.take() {
+            err.read_to_string(&mut error)?;
+        }
+        Ok(Watched { child, text, error })
     })
+}
+
+/// The watcher's process, what it printed on stdout and on stderr.
+struct Watched {
+    child: std::process::Child,
+    text: String,
+    error: String,
 }
 
 /// Reaps the watcher (only now, after the launcher has counted its children's CPU, so the roles'
 /// cores hold none of it) with its output: the samples it missed, from its last line, and its
 /// CPU seconds; an error if it did not follow the run to its end.
-fn finish_watcher((child, text): (std::process::Child, String)) -> Result<(u64, f64)> {
+fn finish_watcher(Watched { child, text, error }: Watched) -> Result<(u64, f64)> {
     let mut status = 0;
     // SAFETY: wait4 on our own child, into a zeroed rusage we own; the Child is not waited on
     // after this.
@@ -340,7 +349,10 @@ fn finish_watcher((child, text): (std::process::Child, String)) -> Result<(u64, 
         usage
     };
     if !(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0) {
-        anyhow::bail!("etic watch did not watch the run to its end (wait status {status})");
+        anyhow::bail!(
+            "etic watch did not watch the run to its end (wait status {status}): {}",
+            error.trim()
+        );
     }
     let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
     let last: serde_json::Value = text

@@ -195,8 +195,6 @@ fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
         }
         std::thread::sleep(std::time::Duration::from_millis(10));
     }
-    // Runs on CPU time the loop leaves, as the recorder does.
-    etic_common::ipc::clock::defer_this_thread();
     let watched = attach_within(&ctx, start, 5_000_000_000)
         .map_err(|e| {
             CliError::WatchFailed(format!(
@@ -204,7 +202,14 @@ fn watch(args: &WatchArgs, id: &str) -> Result<u8, CliError> {
                 etic_common::causes::with_causes(&e)
             ))
         })
-        .and_then(|watcher| follow(args, (&ctx, tau_max, dir.as_deref()), &watcher));
+        .and_then(|watcher| {
+            // Follows on CPU time the loop leaves, as the recorder does; attached first at the
+            // normal class (three ports opened once), or on a busy machine an idle-class
+            // watcher gets its first slice only after a short run has ended and finds its
+            // channels gone.
+            etic_common::ipc::clock::defer_this_thread();
+            follow(args, (&ctx, tau_max, dir.as_deref()), &watcher)
+        });
     // The watcher may be the run's last process to leave: it takes the run's domain with it.
     etic_common::ipc::ports::remove_domain_if_unused::<ipc::Service>(&ctx);
     watched
