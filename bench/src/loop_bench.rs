@@ -150,6 +150,10 @@ struct Row {
     impulse_p50_ns: Option<u64>,
     impulse_p99_ns: Option<u64>,
     cores_used: f64,
+    /// Cores each process used over the run (its lives together), as it reported its CPU
+    /// seconds: `plant`, `plant.1`, `trigger.0`, ... (a process killed before it reported counts
+    /// only in `cores_used`).
+    cores_by_process: Vec<ProcessCores>,
     wall_seconds: f64,
     stop: String,
     /// Violations per event (at most 1: a lost event is a violation without an impulse, so a
@@ -285,12 +289,47 @@ fn row(
         impulse_p50_ns: r.latency.impulse.map(|s| s.p50),
         impulse_p99_ns: r.latency.impulse.map(|s| s.p99),
         cores_used: r.resources.cores_used,
+        cores_by_process: cores_by_process(r),
         wall_seconds: r.resources.wall_seconds,
         stop: serde_json::to_value(&r.stop)
             .ok()
             .and_then(|v| v["kind"].as_str().map(str::to_string))
             .unwrap_or_default(),
     }
+}
+
+/// The cores one process of a run used.
+#[derive(Debug, Serialize)]
+struct ProcessCores {
+    /// `plant`, `plant.1`, `trigger.0`, ...
+    process: String,
+    cores: f64,
+}
+
+/// Each process's cores over the run, in launch order, its lives summed.
+fn cores_by_process(r: &RunReport) -> Vec<ProcessCores> {
+    let wall = r.resources.wall_seconds.max(1e-9);
+    let mut cores: Vec<ProcessCores> = Vec::new();
+    for p in &r.processes {
+        let Some(cpu) = p.cpu_seconds else { continue };
+        match cores.iter_mut().find(|c| c.process == p.name) {
+            Some(c) => c.cores += cpu / wall,
+            None => cores.push(ProcessCores {
+                process: p.name.clone(),
+                cores: cpu / wall,
+            }),
+        }
+    }
+    cores
+}
+
+/// `plant 0.310, trigger 0.120, ...`.
+fn cores_in_words(cores: &[ProcessCores]) -> String {
+    let each: Vec<String> = cores
+        .iter()
+        .map(|c| format!("{} {:.3}", c.process, c.cores))
+        .collect();
+    each.join(", ")
 }
 
 /// Wall seconds of the machine-noise probe beside each speed's run.
@@ -769,13 +808,14 @@ fn print_speed_line(r: &Row) {
     };
     etic_common::eprintln_whole!(
         "  {} events, {} impulses, {} violations ({:.2}% of events), max delay {}, cores \
-         {:.2}; machine: {machine}",
+         {:.2} ({}); machine: {machine}",
         r.events,
         r.impulses,
         r.violations,
         r.violation_rate * 100.0,
         r.max_delay.map_or("-".into(), |d| format!("{d:.5}")),
         r.cores_used,
+        cores_in_words(&r.cores_by_process),
     );
     if let Some(f) = &r.machine_fire_floor {
         let us = |ns: u64| format!("{:.1}", ns as f64 / 1e3);
@@ -908,6 +948,14 @@ fn print_table(report: &Report) {
             hop(&r.net_impulse_ns),
             r.clock_uncertainty_us
                 .map_or("-".into(), |u| format!("{u:.0}"))
+        );
+    }
+    for r in &report.rows {
+        outln!(
+            "speed {} {}: cores by process {}",
+            r.speed,
+            layout_name((r.replicas, r.plant_replicas)),
+            cores_in_words(&r.cores_by_process)
         );
     }
     for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {

@@ -170,6 +170,21 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
         .collect();
     assert_eq!(pids.len(), 3, "{}", r["processes"]);
     assert!(!pids.contains(&(std::process::id() as u64)));
+    // Each process reports its own CPU time, and together they are what the launcher counted
+    // of its children (getrusage rounds each to the microsecond; the launcher's figure also
+    // holds what each process did after its report).
+    let own: Vec<f64> = r["processes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["cpu_seconds"].as_f64().unwrap())
+        .collect();
+    assert!(own.iter().all(|&s| s > 0.0), "{own:?}");
+    let children = r["resources"]["cpu_seconds"].as_f64().unwrap();
+    assert!(
+        own.iter().sum::<f64>() <= children + 1e-3,
+        "{own:?} {children}"
+    );
     let events = r["events"].as_array().unwrap();
     assert!(events.len() >= 2, "{} events", events.len());
     // An event too close to the horizon has no impulse (null delay).

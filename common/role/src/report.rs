@@ -52,6 +52,10 @@ pub struct ProcessReport<P> {
     /// (every process of a run certifies the run's formulas, by the same budget of boxes).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub certified: Option<CertifiedConstants>,
+    /// CPU seconds (user and system, every thread) the process used to the end of its part:
+    /// what `bench loop` divides into cores per role.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_seconds: Option<f64>,
 }
 
 /// The constants of a formula plant's certificate, as one process computed them.
@@ -102,6 +106,7 @@ impl<P> ProcessReport<P> {
             stop_signal: None,
             scheduling: None,
             certified: None,
+            cpu_seconds: None,
         }
     }
 

@@ -123,6 +123,7 @@ where
     // The last process of a run to leave takes the run's domain segment with it.
     ports::remove_domain_if_unused::<iceoryx2::prelude::ipc::Service>(&ctx);
     report.add_histograms(&histograms);
+    report.cpu_seconds = Some(clock::process_cpu_seconds());
     let failure_code = settle_error(role, &mut report, error.as_ref());
     let mut code = failure_code;
     if let Some(dir) = &cli.histograms {

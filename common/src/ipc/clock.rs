@@ -102,6 +102,18 @@ pub fn realtime_refusal() -> Option<String> {
     }
 }
 
+/// CPU seconds (user and system, every thread) this process has used so far.
+pub fn process_cpu_seconds() -> f64 {
+    // SAFETY: getrusage into a zeroed rusage we own.
+    let usage = unsafe {
+        let mut usage: libc::rusage = std::mem::zeroed();
+        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        usage
+    };
+    let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
+    seconds(usage.ru_utime) + seconds(usage.ru_stime)
+}
+
 /// The calling thread's scheduling as a report shows it: `fifo 10`, `normal nice -10`, `idle`.
 pub fn scheduling_of_this_thread() -> String {
     // SAFETY: sched_getscheduler, sched_getparam and getpriority read the calling thread's own.

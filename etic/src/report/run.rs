@@ -160,6 +160,9 @@ pub struct ProcessEntry {
     /// (`null` for other plants, and for a process that reported none).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub certified: Option<etic_role::report::CertifiedConstants>,
+    /// CPU seconds it used, as it reported (`null` for a process that reported none: killed,
+    /// or a plant of the user's own).
+    pub cpu_seconds: Option<f64>,
 }
 
 /// The process faults of the run and what the launcher did about each.
@@ -1174,6 +1177,7 @@ fn processes(launched: &LaunchOutcome) -> Vec<ProcessEntry> {
             scheduling: c.report.as_ref().and_then(|r| r.scheduling.clone()),
             output_dropped: c.output_dropped,
             certified: c.report.as_ref().and_then(|r| r.certified.clone()),
+            cpu_seconds: c.report.as_ref().and_then(|r| r.cpu_seconds),
         })
         .collect()
 }
