@@ -20,7 +20,9 @@ use serde::Serialize;
 pub struct Args {
     #[command(flatten)]
     scenario: ScenarioArgs,
-    /// Speeds to run at, comma separated.
+    /// Speeds to run at, comma separated, or `auto`: for each kind of run, the highest speed
+    /// with zero violations over the impulses, searched from 10 by half decades up to the first
+    /// failure, then bisected to within 25 % (every speed tried is a row).
     #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
     speeds: String,
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
@@ -337,7 +339,10 @@ const MACHINE_PROBE_SECONDS: f64 = 2.0;
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    let speeds = crate::parse_speeds(&args.speeds)?;
+    let speeds = match args.speeds.trim() {
+        "auto" => None,
+        listed => Some(crate::parse_speeds(listed)?),
+    };
     let replica_counts = parse_replicas(&args.replicas)?;
     let realtimes = parse_realtime(&args.realtime)?;
     let transports = parse_transports(&args.transport)?;
@@ -392,33 +397,30 @@ pub fn run(args: &Args) -> Result<()> {
             }
             unique
         });
-    for (i, &speed) in speeds.iter().enumerate() {
-        for &kind in &kinds {
-            let run_id = format!(
-                "{prefix}s{i}r{}{}{}",
-                layout_name(kind.layout).replace('/', "p"),
-                if kind.realtime { "t" } else { "" },
-                kind.transport.run_id_mark()
-            );
-            rows.push(run_speed(
-                args,
-                &scenario,
-                (run_id, kind),
-                speed,
-                &mut figures,
-            )?);
+    let mut run_one = |i: usize, kind: RunKind, speed: f64| {
+        let run_id = format!(
+            "{prefix}s{i}r{}{}{}",
+            layout_name(kind.layout).replace('/', "p"),
+            if kind.realtime { "t" } else { "" },
+            kind.transport.run_id_mark()
+        );
+        run_speed(args, &scenario, (run_id, kind), speed, &mut figures)
+    };
+    match &speeds {
+        Some(speeds) => {
+            for (i, &speed) in speeds.iter().enumerate() {
+                for &kind in &kinds {
+                    rows.push(run_one(i, kind, speed)?);
+                }
+            }
         }
+        None => rows = search_frontiers(&kinds, args.impulses, &mut run_one)?,
     }
     // An impulse on time by less than the clock uncertainty is not certified: no zero.
     let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
-        rows.filter(|r| {
-            r.violations == 0
-                && r.uncertain == 0
-                && r.stop == "horizon"
-                && r.impulses >= args.impulses
-        })
-        .map(|r| r.speed)
-        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+        rows.filter(|r| held(r, args.impulses))
+            .map(|r| r.speed)
+            .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
     };
     let report = Report {
         impulses_per_speed: args.impulses,
@@ -442,6 +444,40 @@ pub fn run(args: &Args) -> Result<()> {
     }
     print_table(&report);
     Ok(())
+}
+
+/// Whether a run held the guarantee over the impulses asked for: no violation, none uncertain
+/// (an impulse on time by less than the clock uncertainty is not certified), to the horizon.
+fn held(r: &Row, impulses: u64) -> bool {
+    r.violations == 0 && r.uncertain == 0 && r.stop == "horizon" && r.impulses >= impulses
+}
+
+/// `--speeds auto`: a frontier search per kind of run, the kinds taking turns so that each
+/// round of runs meets the same machine; every run is a row.
+fn search_frontiers(
+    kinds: &[RunKind],
+    impulses: u64,
+    run_one: &mut dyn FnMut(usize, RunKind, f64) -> Result<Row>,
+) -> Result<Vec<Row>> {
+    let fastest = etic_spec::settings::MAX_SPEED;
+    let mut searches = vec![crate::frontier::FrontierSearch::new(fastest); kinds.len()];
+    let mut rows = Vec::new();
+    for round in 0.. {
+        let mut ran = false;
+        for (&kind, search) in kinds.iter().zip(&mut searches) {
+            let Some(speed) = search.next_speed() else {
+                continue;
+            };
+            let row = run_one(round, kind, speed)?;
+            search.record(speed, held(&row, impulses));
+            rows.push(row);
+            ran = true;
+        }
+        if !ran {
+            break;
+        }
+    }
+    Ok(rows)
 }
 
 /// Trigger and actuator replicas, and plant replicas, of one run: `R`, or `R/P` with plant

@@ -11,6 +11,7 @@ macro_rules! outln {
 
 mod campaign_bench;
 mod faults_bench;
+mod frontier;
 mod jitter;
 mod latency;
 mod loop_bench;
