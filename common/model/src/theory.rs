@@ -42,6 +42,27 @@ impl ThresholdLine {
     }
 }
 
+impl ThresholdLine {
+    /// The earliest model time at which `V`, equal to `v` at `t`, can reach this line while no
+    /// impulse lands, given `D+V <= mu V`: `V` grows at most as `v e^{mu (s - t)}` and the line
+    /// falls as `e^{-b s}`, so they meet no sooner than `t + ln(line(t) / v) / (mu + b)`. Every
+    /// trigger's event needs `V` at or above the line (ETM1 anywhere, ETM2 and ETM3 at a grid
+    /// time), so none comes before. `t` when `v` is already there (or is NaN), infinity when `V`
+    /// is 0 or cannot catch the line (`mu + b <= 0`). Rounded toward `t` by a relative 1e-12 of
+    /// the interval, more than the rounding of the logarithm and the division.
+    pub fn earliest_crossing(&self, mu: f64, t: f64, v: f64) -> f64 {
+        let line = self.at(t);
+        if v.is_nan() || v >= line {
+            return t;
+        }
+        if v <= 0.0 || mu + self.b <= 0.0 {
+            return f64::INFINITY;
+        }
+        let interval = (line / v).ln() / (mu + self.b);
+        t + interval * (1.0 - ROUNDING_TOLERANCE)
+    }
+}
+
 /// `V` growing this many times past `max(a, V(x0))` counts as divergence: etic's plant ends the
 /// run there, and the trigger judges a plant of the user's own by the same level.
 pub const DIVERGENCE_FACTOR: f64 = 1e6;
@@ -426,6 +447,59 @@ pub fn admissible_delay(c: &PlantConstants, params: &RunParameters) -> Option<f6
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The bound holds against the flow sampled densely, and is tight enough that half of `mu`
+    /// breaks it (checked by hand when written: with `mu / 2` this test fails).
+    #[test]
+    fn no_sampled_state_of_the_flow_reaches_the_line_before_its_earliest_crossing() {
+        use crate::{Dopri5, PaperExample, Plant, State, Tolerances};
+        let plant = PaperExample::new();
+        let mu = plant.constants().mu;
+        let line = ThresholdLine { a: 0.294, b: 0.1 };
+        let starts = [
+            State::<3>::new(0.1, 0.2, -0.1),
+            State::<3>::new(-0.05, 0.01, 0.02),
+            State::<3>::new(0.001, -0.002, 0.0005),
+            State::<3>::new(0.2, -0.1, 0.15),
+        ];
+        let mut checked = 0;
+        for x0 in starts {
+            let mut integrator = Dopri5::new(&plant, 0.0, x0, Tolerances::default());
+            let mut samples = vec![(0.0, plant.lyapunov(&x0))];
+            while integrator.time() < 20.0 {
+                let segment = integrator.step_toward(&plant, 20.0).unwrap();
+                // Dense points between the steps too: the bound is for every instant.
+                for i in 1..=8 {
+                    let t = segment.t0 + (segment.t1 - segment.t0) * f64::from(i) / 8.0;
+                    samples.push((t, plant.lyapunov(&segment.eval(t))));
+                }
+            }
+            for (i, &(t, v)) in samples.iter().enumerate() {
+                let earliest = line.earliest_crossing(mu, t, v);
+                assert!(earliest >= t, "{earliest} before {t}");
+                for &(s, w) in samples[i + 1..].iter().take_while(|&&(s, _)| s < earliest) {
+                    assert!(
+                        w < line.at(s),
+                        "from t = {t} (V = {v}): V = {w} at {s} < {earliest}"
+                    );
+                    checked += 1;
+                }
+            }
+        }
+        assert!(checked > 10_000, "{checked} pairs checked");
+    }
+
+    #[test]
+    fn the_earliest_crossing_is_now_at_the_line_and_never_for_a_state_at_rest() {
+        let line = ThresholdLine { a: 1.0, b: 0.5 };
+        assert_eq!(line.earliest_crossing(2.0, 3.0, line.at(3.0)), 3.0);
+        assert_eq!(line.earliest_crossing(2.0, 3.0, f64::NAN), 3.0);
+        assert_eq!(line.earliest_crossing(2.0, 3.0, 0.0), f64::INFINITY);
+        assert_eq!(line.earliest_crossing(-1.0, 3.0, 0.1), f64::INFINITY);
+        // V = line(t) / e grows to the line in 1 / (mu + b) at most.
+        let t = line.earliest_crossing(2.0, 1.0, line.at(1.0) / std::f64::consts::E);
+        assert!((t - 1.4).abs() < 1e-9 && t <= 1.4, "{t}");
+    }
     use crate::model::{PaperExample, Plant};
 
     fn paper(trigger: TriggerKind, tau: f64, delta: f64, period: f64) -> RunParameters {
