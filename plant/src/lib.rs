@@ -2,6 +2,7 @@
 //! at a time and never past the time it is allowed to reach, and applies each impulse at the model
 //! time it is handed.
 
+mod group;
 pub mod process;
 pub mod report;
 mod sample;
@@ -116,6 +117,12 @@ impl<P: Plant<N>, const N: usize, const K: usize> PlantSimulator<P, N, K> {
     /// used when an impulse turns out to be due before the step's end.
     pub fn rewind_to(&mut self, t: f64) {
         self.integrator.rewind_to(&self.model, t);
+    }
+
+    /// Takes the plant back to `t` inside `segment`, one of its accepted steps (an earlier one
+    /// than the last when it went on ahead of the clock), as [`Self::rewind_to`] does.
+    pub fn rewind_into(&mut self, segment: &DenseSegment<N, K>, t: f64) {
+        self.integrator.rewind_into(&self.model, segment, t);
     }
 
     /// Adds `u` to the state at the current model time.

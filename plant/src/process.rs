@@ -2,6 +2,7 @@
 //! but published only when the clock reaches its end), and applies each impulse at the model time
 //! it arrives, cutting the step there. It is never told `t_k + tau`, so the delay it sees is real.
 
+use crate::group::{group_until, integrate_group, Step, MAX_GROUP_STEPS};
 use crate::report::PlantPart;
 use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
@@ -61,6 +62,8 @@ struct PlantLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     read_ahead: std::collections::VecDeque<Impulse>,
     /// What the run's impulses can hold.
     limits: RunLimits,
+    /// The model's `D+V <= mu V`: how soon an event can come (see `crate::group`).
+    mu: f64,
 }
 
 impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
@@ -102,6 +105,29 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             &mut self.publish_lag,
         )?;
         self.seq += 1;
+        Ok(())
+    }
+
+    /// Publishes one step of a group with the step controller it ended with, and takes its end
+    /// into the running figures.
+    fn publish_step(&mut self, step: &Step<N>) -> Result<(), RoleError> {
+        let header = SampleHeader {
+            seq: self.seq,
+            clock: self.clock,
+            last_impulse: self.last_impulse,
+            replica: 0,
+        };
+        let sample = header.sample(&step.segment, &step.x_end, step.controller, 0);
+        publish_sample(
+            &mut self.states,
+            sample,
+            &self.clock,
+            &mut self.part,
+            &mut self.publish_lag,
+        )?;
+        self.seq += 1;
+        let v = self.plant.model().lyapunov(&step.x_end);
+        self.observe(step.segment.t1, v);
         Ok(())
     }
 
@@ -158,7 +184,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
     /// held up before its last step's end) lands after the run has ended, and its event is left
     /// pending, as one whose impulse is still on its way at the end. Applying it at the horizon
     /// would give it a real delay below tau.
-    fn apply(&mut self, impulse: &Impulse, segment: &DenseSegment<N>) -> Result<bool, RoleError> {
+    fn apply(&mut self, impulse: &Impulse, group: &[Step<N>]) -> Result<bool, RoleError> {
         let received = monotonic_ns();
         self.impulse_hop
             .record(received as i64 - impulse.send_ns as i64);
@@ -167,16 +193,25 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         if delivered > horizon {
             return Ok(false);
         }
-        let t_arrival = delivered.max(segment.t0);
-        let cut = if t_arrival <= segment.t1 {
-            let mut cut = *segment;
+        let t_arrival = delivered.max(group[0].segment.t0);
+        let landed_in = group.iter().position(|s| t_arrival <= s.segment.t1);
+        let cut = if let Some(j) = landed_in {
+            // The group's steps before it go out whole, the one it lands in is cut there.
+            for step in &group[..j] {
+                self.publish_step(step)?;
+            }
+            let mut cut = group[j].segment;
             cut.truncate(t_arrival);
-            self.plant.rewind_to(t_arrival);
+            if j + 1 == group.len() {
+                self.plant.rewind_to(t_arrival);
+            } else {
+                self.plant.rewind_into(&group[j].segment, t_arrival);
+            }
             cut
         } else {
-            let x = *self.plant.state();
-            self.publish(segment, &x, 0)?;
-            self.observe(segment.t1, self.plant.lyapunov());
+            for step in group {
+                self.publish_step(step)?;
+            }
             while self.plant.time() < t_arrival {
                 let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(t_arrival);
                 let step = self.plant.advance_toward(limit)?;
@@ -328,6 +363,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             ),
         };
         let grace = ctx.settings.stall_timeout_ns;
+        let mu = plant.model().constants().mu;
         // A restarted plant drops the copies of impulses its dead self applied.
         let mut first_copies = FirstCopies::default();
         for applied in &part.impulses {
@@ -356,6 +392,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             first_copies,
             read_ahead: std::collections::VecDeque::new(),
             limits: RunLimits::of(ctx, N),
+            mu,
         }))
     }
 
@@ -375,18 +412,18 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 self.publish(&start, &x0, 0)?;
             }
         }
+        let mut group = Vec::with_capacity(MAX_GROUP_STEPS);
         'run: while self.plant.time() < horizon {
             if stop_requested() {
                 return Ok(ProcessStatus::Interrupted);
             }
             self.check_peers()?;
-            // The absolute tolerance decays with the threshold line, as in the one-process loop.
             let line = self.ctx.scenario.line;
-            self.plant
-                .set_atol_scale(line.at(self.plant.time()) / line.a);
-            let limit = (self.plant.time() + interval).min(horizon);
-            let segment = self.plant.advance_toward(limit)?;
-            let due = self.clock.wall_ns_at(segment.t1);
+            let (t, v) = (self.plant.time(), self.plant.lyapunov());
+            let until = group_until(&line, self.mu, t, v, self.clock.speed);
+            let bounds = (until, horizon, interval);
+            integrate_group(&mut self.plant, &mut group, bounds, &line, divergence)?;
+            let due = self.clock.wall_ns_at(group[group.len() - 1].segment.t1);
             loop {
                 // A hybrid wait spins only around announced impulses: publishing a sample a few
                 // microseconds late costs nothing, applying an impulse late costs slack. Not with
@@ -439,7 +476,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 }
                 self.announced.retain(|&(k, _)| k != impulse.k);
                 if self.ctx.settings.replicas == 1 {
-                    if self.apply(&impulse, &segment)? {
+                    if self.apply(&impulse, &group)? {
                         continue 'run;
                     }
                     continue;
@@ -460,7 +497,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                             // Notices are never copies of an impulse.
                             (if copy { i.k } else { u64::MAX }, i.send_ns)
                         });
-                let applied = self.apply(&earliest, &segment)?;
+                let applied = self.apply(&earliest, &group)?;
                 for copy in &later {
                     self.note_trailing_copy(copy);
                 }
@@ -471,10 +508,10 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             if stop_requested() {
                 return Ok(ProcessStatus::Interrupted);
             }
-            let x = *self.plant.state();
-            self.publish(&segment, &x, 0)?;
+            for step in &group {
+                self.publish_step(step)?;
+            }
             let v = self.plant.lyapunov();
-            self.observe(segment.t1, v);
             if v.is_nan() || v > divergence {
                 self.part.diverged = true;
                 break;

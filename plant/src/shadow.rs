@@ -5,6 +5,7 @@
 //! shows the impulse applied, and goes on from that sample's state and step controller, so its
 //! steps are the plant's, bit for bit.
 
+use crate::group::{group_until, integrate_group, Step, MAX_GROUP_STEPS};
 use crate::report::{PlantPart, ShadowCounts};
 use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
@@ -54,6 +55,10 @@ pub(crate) struct ShadowLoop<'a, S: LoopService, P: Plant<N>, const N: usize> {
     silent_since: u64,
     /// When it started: the plant must have joined within the join timeout.
     started: u64,
+    /// The model's `D+V <= mu V`, for grouping steps as the plant does.
+    mu: f64,
+    /// The steps of the group in hand (kept to reuse its room).
+    group: Vec<Step<N>>,
 }
 
 /// What the plant's samples did to the shadow.
@@ -187,8 +192,9 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
         self.take_plant_samples(first)
     }
 
-    /// One step of its own: integrated, held back until the clock reaches its end, and
-    /// published unless an event came in meanwhile.
+    /// One group of steps of its own, grouped by the plant's rule (`crate::group`): integrated,
+    /// held back until the clock reaches the last one's end, and published unless an event came
+    /// in meanwhile.
     fn step(&mut self, header: SampleHeader) -> Result<Followed, RoleError> {
         let horizon = self.ctx.scenario.horizon;
         if self.plant.time() >= horizon {
@@ -196,11 +202,25 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
             return Ok(Followed::Same);
         }
         let line = self.ctx.scenario.line;
-        self.plant
-            .set_atol_scale(line.at(self.plant.time()) / line.a);
-        let limit = (self.plant.time() + self.ctx.settings.sample_interval).min(horizon);
-        let segment = self.plant.advance_toward(limit)?;
-        let due = header.clock.wall_ns_at(segment.t1);
+        let (t, v) = (self.plant.time(), self.plant.lyapunov());
+        let until = group_until(&line, self.mu, t, v, header.clock.speed);
+        let bounds = (until, horizon, self.ctx.settings.sample_interval);
+        let mut group = std::mem::take(&mut self.group);
+        integrate_group(&mut self.plant, &mut group, bounds, &line, f64::INFINITY)?;
+        let published = self.wait_and_publish(header, &group);
+        self.group = group;
+        published
+    }
+
+    /// Waits for the clock to reach the end of `group`'s last step, then publishes its steps,
+    /// unless an event came in meanwhile (then it holds, and the group is dropped: the plant's
+    /// copies carry it).
+    fn wait_and_publish(
+        &mut self,
+        header: SampleHeader,
+        group: &[Step<N>],
+    ) -> Result<Followed, RoleError> {
+        let due = header.clock.wall_ns_at(group[group.len() - 1].segment.t1);
         loop {
             let wake = self.states.next_release().map_or(due, |r| r.min(due));
             if let Some(snapshot) = self.snapshots.receive_until_spinning_from(wake, u64::MAX)? {
@@ -219,20 +239,20 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
             Followed::Same if self.holding.is_none() => {}
             other => return Ok(other),
         }
-        let x = *self.plant.state();
-        let sample = header.sample(&segment, &x, self.plant.controller(), 0);
-        publish_sample(
-            &mut self.states,
-            sample,
-            &header.clock,
-            &mut self.part,
-            &mut self.publish_lag,
-        )?;
-        self.published_to = segment.t1;
-        self.header = Some(SampleHeader {
-            seq: header.seq + 1,
-            ..header
-        });
+        let mut header = header;
+        for step in group {
+            let sample = header.sample(&step.segment, &step.x_end, step.controller, 0);
+            publish_sample(
+                &mut self.states,
+                sample,
+                &header.clock,
+                &mut self.part,
+                &mut self.publish_lag,
+            )?;
+            self.published_to = step.segment.t1;
+            header.seq += 1;
+        }
+        self.header = Some(header);
         Ok(Followed::Same)
     }
 }
@@ -246,6 +266,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
 
     fn open(ctx: &'a RunContext, node: Node<S>, model: P) -> Result<Option<Self>, RoleError> {
         let s = &ctx.scenario;
+        let mu = model.constants().mu;
         let states = Outbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         let plant_samples = Inbox::<S, StateSample>::open(&node, ctx, STATE_CHANNEL, STATE_QOS)?;
         let snapshots =
@@ -278,6 +299,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             plant_presence: PeerPresence::new("plant", ctx.settings.stall_timeout_ns),
             silent_since: monotonic_ns(),
             started: monotonic_ns(),
+            mu,
+            group: Vec::with_capacity(MAX_GROUP_STEPS),
         }))
     }
 

@@ -360,6 +360,13 @@ impl<const N: usize, const K: usize> Integrator<N, K> {
         self.last = None;
     }
 
+    /// Moves back to time `t` inside `segment`, an accepted step of this integrator's (not
+    /// necessarily the last), taking the state from its interpolant as [`Self::rewind_to`] does.
+    pub fn rewind_into<P: Plant<N>>(&mut self, plant: &P, segment: &DenseSegment<N, K>, t: f64) {
+        self.last = Some(*segment);
+        self.rewind_to(plant, t);
+    }
+
     /// Moves back to time `t` inside the last accepted step, taking the state from its interpolant.
     /// Without an accepted step there is nothing to rewind into, and the call does nothing.
     pub fn rewind_to<P: Plant<N>>(&mut self, plant: &P, t: f64) {

@@ -1,0 +1,120 @@
+//! Which of a plant's steps go out together: those that end before any trigger's event could
+//! come, by the theorem's own bound (`ThresholdLine::earliest_crossing`), published at the last
+//! one's due with one sleep and one wake instead of one per step.
+
+use crate::PlantSimulator;
+use etic_common::ipc::ports::STATE_QOS;
+use etic_model::integrator::{DenseSegment, StepController, StepError};
+use etic_model::theory::ThresholdLine;
+use etic_model::{Plant, State};
+
+/// One accepted step, as it is published: its interpolant, the state at its end and the step
+/// controller after it (what a shadow needs to go on from it bit for bit).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Step<const N: usize> {
+    pub segment: DenseSegment<N>,
+    pub x_end: State<N>,
+    pub controller: StepController,
+}
+
+/// The share of the time to the earliest possible crossing over which steps are grouped: the
+/// rest is the margin for the integrator's error in `V` and for the trigger's own tolerance.
+const GROUP_SHARE: f64 = 0.5;
+
+/// The longest wall time a sample is held back in a group [s]: so a watcher or a recorder sees
+/// the run move, and the trigger's silence is never near its stall timeout.
+const MAX_GROUP_WALL_S: f64 = 0.02;
+
+/// The most steps in one group: a quarter of the state channel's queue, so a trigger a little
+/// behind never sees one overwritten.
+pub(crate) const MAX_GROUP_STEPS: usize = STATE_QOS.buffer / 4;
+
+/// The model time up to which steps starting at `t`, where `V = v`, may go out together: half
+/// the way to the earliest crossing of `line` that `D+V <= mu V` allows, and at most
+/// [`MAX_GROUP_WALL_S`] of wall time at `speed`. `t` itself (every step prompt) once `V` is at
+/// the line or could reach it within a step.
+pub(crate) fn group_until(line: &ThresholdLine, mu: f64, t: f64, v: f64, speed: f64) -> f64 {
+    let earliest = line.earliest_crossing(mu, t, v);
+    let by_theorem = t + GROUP_SHARE * (earliest - t);
+    by_theorem.min(t + speed * MAX_GROUP_WALL_S)
+}
+
+/// Integrates the next group into `group` (emptied first): steps of at most `interval`, as
+/// one at a time would take them, until one ends at or past `until`, the horizon, or `V` past
+/// `divergence`, or [`MAX_GROUP_STEPS`]. At least one step.
+pub(crate) fn integrate_group<P: Plant<N>, const N: usize>(
+    plant: &mut PlantSimulator<P, N>,
+    group: &mut Vec<Step<N>>,
+    (until, horizon, interval): (f64, f64, f64),
+    line: &ThresholdLine,
+    divergence: f64,
+) -> Result<(), StepError> {
+    group.clear();
+    loop {
+        // The absolute tolerance decays with the threshold line, as in the one-process loop.
+        plant.set_atol_scale(line.at(plant.time()) / line.a);
+        let limit = (plant.time() + interval).min(horizon);
+        let segment = plant.advance_toward(limit)?;
+        let x_end = *plant.state();
+        group.push(Step {
+            segment,
+            x_end,
+            controller: plant.controller(),
+        });
+        let v = plant.model().lyapunov(&x_end);
+        let ends = segment.t1 >= until.min(horizon) || v.is_nan() || v > divergence;
+        if ends || group.len() >= MAX_GROUP_STEPS {
+            return Ok(());
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use etic_model::{PaperExample, Tolerances};
+
+    const LINE: ThresholdLine = ThresholdLine { a: 0.294, b: 0.1 };
+
+    #[test]
+    fn steps_are_grouped_only_far_from_the_line_and_never_past_the_wall_cap() {
+        let mu = PaperExample::new().constants().mu;
+        // At the line and above: every step prompt.
+        assert_eq!(group_until(&LINE, mu, 2.0, LINE.at(2.0), 100.0), 2.0);
+        assert_eq!(group_until(&LINE, mu, 2.0, 1.0, 100.0), 2.0);
+        // Far below: half the way to the earliest crossing.
+        let v = LINE.at(2.0) / 100.0;
+        let half = 0.5 * (LINE.earliest_crossing(mu, 2.0, v) - 2.0);
+        assert_eq!(group_until(&LINE, mu, 2.0, v, 1e3), 2.0 + half);
+        // At speed 1 the wall cap binds: 20 ms.
+        assert!((group_until(&LINE, mu, 2.0, v, 1.0) - 2.02).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_group_takes_the_steps_one_at_a_time_would_and_ends_past_its_bound() {
+        let model = PaperExample::new();
+        let x0 = State::<3>::new(0.1, 0.2, -0.1);
+        let mut grouped = PlantSimulator::new(model.clone(), x0, Tolerances::default());
+        let mut single = PlantSimulator::new(model, x0, Tolerances::default());
+        let mut group = Vec::new();
+        integrate_group(
+            &mut grouped,
+            &mut group,
+            (0.1, 10.0, 0.0125),
+            &LINE,
+            f64::MAX,
+        )
+        .unwrap();
+        assert!(group.len() > 2, "{} steps", group.len());
+        assert!(group.last().unwrap().segment.t1 >= 0.1);
+        assert!(group[group.len() - 2].segment.t1 < 0.1);
+        for step in &group {
+            let mut one = Vec::new();
+            integrate_group(&mut single, &mut one, (0.0, 10.0, 0.0125), &LINE, f64::MAX).unwrap();
+            assert_eq!(one.len(), 1);
+            assert_eq!(one[0].segment, step.segment);
+            assert_eq!(one[0].x_end, step.x_end);
+            assert_eq!(one[0].controller, step.controller);
+        }
+    }
+}
