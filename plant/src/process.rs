@@ -79,15 +79,20 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         }
     }
 
-    /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
-    fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
-        let header = SampleHeader {
+    /// Where the next sample stands: its number, the run's clock, the last impulse applied.
+    fn header(&self) -> SampleHeader {
+        SampleHeader {
             seq: self.seq,
             clock: self.clock,
             last_impulse: self.last_impulse,
             replica: 0,
-        };
-        header.sample(segment, x_end, self.plant.controller(), flags)
+        }
+    }
+
+    /// The next sample of `segment`, carrying the run's clock and the last impulse applied.
+    fn sample(&self, segment: &DenseSegment<N>, x_end: &State<N>, flags: u32) -> StateSample {
+        self.header()
+            .sample(segment, x_end, self.plant.controller(), flags)
     }
 
     fn publish(
@@ -97,6 +102,10 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
         flags: u32,
     ) -> Result<(), RoleError> {
         let sample = self.sample(segment, x_end, flags);
+        self.send_sample(sample)
+    }
+
+    fn send_sample(&mut self, sample: StateSample) -> Result<(), RoleError> {
         publish_sample(
             &mut self.states,
             sample,
@@ -111,21 +120,10 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
     /// Publishes one step of a group with the step controller it ended with, and takes its end
     /// into the running figures.
     fn publish_step(&mut self, step: &Step<N>) -> Result<(), RoleError> {
-        let header = SampleHeader {
-            seq: self.seq,
-            clock: self.clock,
-            last_impulse: self.last_impulse,
-            replica: 0,
-        };
-        let sample = header.sample(&step.segment, &step.x_end, step.controller, 0);
-        publish_sample(
-            &mut self.states,
-            sample,
-            &self.clock,
-            &mut self.part,
-            &mut self.publish_lag,
-        )?;
-        self.seq += 1;
+        let sample = self
+            .header()
+            .sample(&step.segment, &step.x_end, step.controller, 0);
+        self.send_sample(sample)?;
         let v = self.plant.model().lyapunov(&step.x_end);
         self.observe(step.segment.t1, v);
         Ok(())
