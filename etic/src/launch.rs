@@ -683,19 +683,7 @@ fn signal_child(pid: u32, signal: libc::c_int) {
 }
 
 fn children_cpu_seconds() -> f64 {
-    cpu_seconds(libc::RUSAGE_CHILDREN)
-}
-
-/// User and system CPU seconds of `who` (`RUSAGE_SELF` or `RUSAGE_CHILDREN`).
-fn cpu_seconds(who: libc::c_int) -> f64 {
-    // SAFETY: getrusage writes into the zeroed struct we own.
-    let usage = unsafe {
-        let mut u: libc::rusage = std::mem::zeroed();
-        libc::getrusage(who, &mut u);
-        u
-    };
-    let tv = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    tv(usage.ru_utime) + tv(usage.ru_stime)
+    etic_common::ipc::clock::cpu_seconds_of(libc::RUSAGE_CHILDREN)
 }
 
 /// Removes the ports and nodes that dead processes of the run left behind, in each of its
@@ -966,7 +954,7 @@ pub fn launch_recorded(
 }
 
 fn self_cpu_seconds() -> f64 {
-    cpu_seconds(libc::RUSAGE_SELF)
+    etic_common::ipc::clock::process_cpu_seconds()
 }
 
 /// The flags that name the run, which every role and bridge gets: its spec, one file that holds

@@ -104,10 +104,16 @@ pub fn realtime_refusal() -> Option<String> {
 
 /// CPU seconds (user and system, every thread) this process has used so far.
 pub fn process_cpu_seconds() -> f64 {
+    cpu_seconds_of(libc::RUSAGE_SELF)
+}
+
+/// User and system CPU seconds of `who` (`RUSAGE_SELF`, or `RUSAGE_CHILDREN`: the children
+/// reaped so far).
+pub fn cpu_seconds_of(who: libc::c_int) -> f64 {
     // SAFETY: getrusage into a zeroed rusage we own.
     let usage = unsafe {
         let mut usage: libc::rusage = std::mem::zeroed();
-        libc::getrusage(libc::RUSAGE_SELF, &mut usage);
+        libc::getrusage(who, &mut usage);
         usage
     };
     let seconds = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
