@@ -226,6 +226,13 @@ fn install_signal_and_log_handlers() {
 /// `i` of the trigger and of the actuator runs on CPU `i`, so that a stall of one CPU leaves the
 /// other's pair on time; the plant stays on CPU 0, and its shadow (`--plant-replicas 2`) runs on
 /// CPU 1. Blocking waits need none of it, but for the replicas' spread.
+///
+/// The favour goes to the actuators and to a plant without a shadow, which spins around impulses
+/// with one actuator (with two it does not, but favoured it took less CPU for the same
+/// violations). A plant and its shadow never spin (see `PlantLoop::run`), and each shares its
+/// CPU with a trigger and an actuator: favoured, their every wake took the CPU from the trigger
+/// in the middle of a detection, and at speed 300 most impulses came late (`etic-bench loop
+/// --speeds 300 --replicas 2,2/1`, with and without: docs/benchmarks.md).
 fn place_process(role: Role, ctx: &RunContext) {
     let blocking = ctx.settings.wait == WaitStrategy::Block;
     // Replicas are spread over the CPUs whatever the wait: their point is that one CPU's stall
@@ -248,7 +255,7 @@ fn place_process(role: Role, ctx: &RunContext) {
             etic_common::eprintln_whole!("{}: running unpinned: {e}", role.as_str());
         }
     }
-    if role != Role::Trigger && !blocking {
+    if is_favoured(role, ctx) {
         clock::favour_this_process();
     }
     // Checked before the run began (`validate`); a refusal now would be another process's
@@ -257,6 +264,18 @@ fn place_process(role: Role, ctx: &RunContext) {
         if let Err(e) = clock::make_this_thread_realtime() {
             etic_common::eprintln_whole!("{}: running without SCHED_FIFO: {e}", role.as_str());
         }
+    }
+}
+
+/// Whether `role` gets the scheduler's favour (see `place_process`).
+fn is_favoured(role: Role, ctx: &RunContext) -> bool {
+    if ctx.settings.wait == WaitStrategy::Block {
+        return false;
+    }
+    match role {
+        Role::Actuator => true,
+        Role::Plant => ctx.settings.replicas_of(Role::Plant) == 1,
+        Role::Trigger => false,
     }
 }
 
