@@ -71,8 +71,10 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
             u: s.control::<N>(),
         });
         self.part.max_pending = self.buffer.max_pending();
-        if self.ctx.settings.wait == WaitStrategy::Hybrid {
-            // Tell the plant when to be awake; the impulse itself still decides when it jumps.
+        // Tell the plant when to be awake; the impulse itself still decides when it jumps. With
+        // replicas the plant spins for no impulse (`place_process`), and each notice only woke it
+        // between an event and its fire time, on both CPUs.
+        if self.ctx.settings.wait == WaitStrategy::Hybrid && self.ctx.settings.replicas == 1 {
             let mut notice = Impulse::of(s);
             notice.flags = IMPULSE_ANNOUNCE;
             notice.u = [0.0; etic_common::ipc::wire::MAX_DIM];
