@@ -8,7 +8,9 @@ use etic_common::ipc::clock::{monotonic_ns, ModelClock};
 use etic_common::ipc::journal::DetectedEvent;
 use etic_common::ipc::journal::{read_journal, Journal, JournalRecord};
 use etic_common::ipc::latency::LatencyHistogram;
-use etic_common::ipc::ports::{FaultyOutbox, Inbox, LoopService, Outbox, SNAPSHOT_QOS, STATE_QOS};
+use etic_common::ipc::ports::{
+    FaultyOutbox, Inbox, LoopService, Outbox, HYBRID_SPIN_NS, SNAPSHOT_QOS, STATE_QOS,
+};
 use etic_common::ipc::run::{
     RunContext, JOIN_TIMEOUT_NS, PEER_CHECK_NS, SNAPSHOT_CHANNEL, STATE_CHANNEL,
 };
@@ -467,11 +469,14 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 }
             }
             let deadline = (silent_since + patience).min(next_peer_check);
-            let deadline = self
-                .snapshots
-                .next_release()
-                .map_or(deadline, |r| r.min(deadline));
-            let received = self.states.receive_until(deadline)?;
+            let release = self.snapshots.next_release();
+            let deadline = release.map_or(deadline, |r| r.min(deadline));
+            // Only a held-back snapshot's release is a time to keep: a hybrid spin before each
+            // peer check (every 100 ms) cost a hundredth of a core at speed 1 for nothing.
+            let spin_from = release.map_or(u64::MAX, |r| r.saturating_sub(HYBRID_SPIN_NS));
+            let received = self
+                .states
+                .receive_until_spinning_from(deadline, spin_from)?;
             self.snapshots.flush(|s| s.send_ns = monotonic_ns())?;
             match received {
                 Some(sample) => {
