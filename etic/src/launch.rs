@@ -937,7 +937,7 @@ pub fn launch_recorded(
         supervisor.check_overall_deadline(now);
         supervisor.stop_all_after_failure(now);
         supervisor.kill_after_grace(now);
-        std::thread::sleep(Duration::from_millis(2));
+        std::thread::sleep(supervisor.tick());
     }
     // Before the run's shared memory is cleaned: the recorder's ports are the last of the run.
     let stopped = recording.as_mut().map(etic_record::Recording::stop);
@@ -1598,6 +1598,24 @@ impl<'a> Supervisor<'a> {
     }
 
     /// Kills what still runs once the grace after SIGTERM or SIGINT has passed.
+    /// How long the launcher sleeps between two looks at its children: 2 ms while it has a time
+    /// to keep (a process fault to apply, a paused process to resume, a run to stop), else 20 ms,
+    /// which only delays its noticing a child's exit. A 2 ms tick throughout was a fiftieth of a
+    /// core at speed 1 (`etic run --speed 1 --json`: `resources.launcher_cpu_seconds`).
+    fn tick(&self) -> Duration {
+        let fault_pending = self
+            .faults
+            .iter()
+            .any(|f| f.done_at.is_none() && f.skipped.is_none());
+        let pause_pending = self.running.iter().any(|r| r.paused_until.is_some());
+        let ending = self.failure.is_some() || self.interrupted || self.terminate_at.is_some();
+        if fault_pending || pause_pending || ending || stop_requested() {
+            Duration::from_millis(2)
+        } else {
+            Duration::from_millis(20)
+        }
+    }
+
     fn kill_after_grace(&mut self, now: u64) {
         if self.terminate_at.is_some_and(|t| now > t) {
             for r in self.running.iter_mut().filter(|r| r.is_running()) {
