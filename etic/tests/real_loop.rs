@@ -185,6 +185,21 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
         own.iter().sum::<f64>() <= children + 1e-3,
         "{own:?} {children}"
     );
+    // One sample per step, the steps far from the line in groups of several, none past the wall
+    // cap (20 ms) by more than its last step.
+    let pacing = &r["pacing"];
+    let (samples, groups) = (pacing["samples"].as_u64(), pacing["groups"].as_u64());
+    assert!(
+        groups.is_some_and(|g| g > 0 && Some(g) < samples),
+        "{pacing}"
+    );
+    let longest = pacing["longest_group_steps"].as_u64().unwrap();
+    assert!((2..=64).contains(&longest), "{pacing}");
+    let step_wall =
+        pacing["sample_interval"].as_f64().unwrap() / r["params"]["speed"].as_f64().unwrap();
+    let longest_wall = pacing["longest_group_wall_s"].as_f64().unwrap();
+    assert!(longest_wall <= 0.02 + step_wall + 1e-9, "{pacing}");
+    assert!(pacing["rule"].as_str().unwrap().contains("mu"), "{pacing}");
     let events = r["events"].as_array().unwrap();
     assert!(events.len() >= 2, "{} events", events.len());
     // An event too close to the horizon has no impulse (null delay).

@@ -25,6 +25,16 @@ const GROUP_SHARE: f64 = 0.5;
 /// the run move, and the trigger's silence is never near its stall timeout.
 const MAX_GROUP_WALL_S: f64 = 0.02;
 
+/// The grouping rule in words, for the run report's `pacing`.
+pub fn grouping_rule() -> String {
+    format!(
+        "steps go out together up to {GROUP_SHARE} of the way to the earliest event that \
+         D+V <= mu V allows, at most {} ms of wall time and {MAX_GROUP_STEPS} steps; \
+         each step is its own sample",
+        MAX_GROUP_WALL_S * 1e3
+    )
+}
+
 /// The most steps in one group: a quarter of the state channel's queue, so a trigger a little
 /// behind never sees one overwritten.
 pub(crate) const MAX_GROUP_STEPS: usize = STATE_QOS.buffer / 4;

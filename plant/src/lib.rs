@@ -3,6 +3,7 @@
 //! time it is handed.
 
 mod group;
+pub use group::grouping_rule;
 pub mod process;
 pub mod report;
 mod sample;

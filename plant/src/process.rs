@@ -421,6 +421,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             let until = group_until(&line, self.mu, t, v, self.clock.speed);
             let bounds = (until, horizon, interval);
             integrate_group(&mut self.plant, &mut group, bounds, &line, divergence)?;
+            self.part.count_group(&group);
             let due = self.clock.wall_ns_at(group[group.len() - 1].segment.t1);
             loop {
                 // A hybrid wait spins only around announced impulses: publishing a sample a few

@@ -22,6 +22,15 @@ pub struct PlantPart {
     pub samples: u64,
     /// Integrator steps.
     pub steps: u64,
+    /// Groups of steps published together at the last one's due (`crate::group`).
+    #[serde(default)]
+    pub groups: u64,
+    /// The most steps in one group.
+    #[serde(default)]
+    pub longest_group: u64,
+    /// The model time the longest group (by model time) covered [model s].
+    #[serde(default)]
+    pub longest_group_span: f64,
     /// Whether `V` diverged (the run stops).
     pub diverged: bool,
     /// Largest lag of the plant behind the model clock when publishing [model s].
@@ -53,6 +62,17 @@ pub struct ShadowCounts {
 }
 
 impl PlantPart {
+    /// Counts one group of steps integrated together.
+    pub(crate) fn count_group<const N: usize>(&mut self, group: &[crate::group::Step<N>]) {
+        let (Some(first), Some(last)) = (group.first(), group.last()) else {
+            return;
+        };
+        self.groups += 1;
+        self.longest_group = self.longest_group.max(group.len() as u64);
+        let span = last.segment.t1 - first.segment.t0;
+        self.longest_group_span = self.longest_group_span.max(span);
+    }
+
     /// A part with nothing in it yet.
     pub fn empty() -> Self {
         PlantPart {
@@ -64,6 +84,9 @@ impl PlantPart {
             half_peaks: [0.0; 2],
             samples: 0,
             steps: 0,
+            groups: 0,
+            longest_group: 0,
+            longest_group_span: 0.0,
             diverged: false,
             max_lag: f64::NEG_INFINITY,
             duplicate_impulses: 0,

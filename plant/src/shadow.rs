@@ -207,6 +207,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
         let bounds = (until, horizon, self.ctx.settings.sample_interval);
         let mut group = std::mem::take(&mut self.group);
         integrate_group(&mut self.plant, &mut group, bounds, &line, f64::INFINITY)?;
+        self.part.count_group(&group);
         let published = self.wait_and_publish(header, &group);
         self.group = group;
         published

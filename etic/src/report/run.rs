@@ -90,6 +90,36 @@ pub struct ShadowReport {
     pub stale_samples: u64,
 }
 
+/// How the plant paced its samples (etic's own plant; left out for a plant of the user's own).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Pacing {
+    /// The longest step, hence the longest time between two samples [model s].
+    pub sample_interval: f64,
+    /// Samples the plant published, one per integrator step.
+    pub samples: u64,
+    /// Groups of steps it published together, at the last one's due: one sleep and one wake each.
+    pub groups: u64,
+    /// The most steps in one group.
+    pub longest_group_steps: u64,
+    /// The wall time the longest group covered, at the run's speed [s].
+    pub longest_group_wall_s: f64,
+    /// Why the groups end where they do.
+    pub rule: String,
+}
+
+impl Pacing {
+    fn of(plant: &PlantPart, ctx: &RunContext) -> Option<Self> {
+        (plant.groups > 0).then(|| Pacing {
+            sample_interval: ctx.settings.sample_interval,
+            samples: plant.samples,
+            groups: plant.groups,
+            longest_group_steps: plant.longest_group,
+            longest_group_wall_s: plant.longest_group_span / ctx.settings.speed,
+            rule: etic_plant::grouping_rule(),
+        })
+    }
+}
+
 /// What became of an event.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -350,6 +380,9 @@ pub struct RunReport {
     /// The plant's shadow (left out without `--plant-replicas 2`).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub plant_shadow: Option<ShadowReport>,
+    /// How the plant paced its samples (left out for a plant of the user's own).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub pacing: Option<Pacing>,
     /// The command that ran the plant in place of etic's (`--plant-cmd`; left out without):
     /// the plant's figures (impulses, `V`, envelope) are then the trigger's reading of its
     /// samples, and the hops measured at the plant (`impulse`, `applied_fire_error`,
@@ -682,6 +715,9 @@ pub fn merge(ctx: &RunContext, launched: &LaunchOutcome) -> RunReport {
         replica_crashes: launched.replica_crashes.clone(),
         detection: detection(launched),
         plant_shadow,
+        pacing: plant
+            .filter(|_| launched.plant_command.is_none())
+            .and_then(|p| Pacing::of(p, ctx)),
         plant_command: launched.plant_command.clone(),
         plant_drift,
         recording: None,

@@ -264,6 +264,8 @@ fn etic_run_launches_the_python_plant_in_place_of_its_own() {
     assert_eq!(out.status.code(), Some(0), "{stderr}");
     let r = json(&out);
     assert_eq!(r["plant_command"], command.as_str());
+    // etic knows nothing of how a plant of the user's own paces its samples.
+    assert!(r.get("pacing").is_none(), "{}", r["pacing"]);
     assert_eq!(r["detection"], "hermite");
     assert_eq!(r["processes"].as_array().unwrap().len(), 3);
     // The plant's figures, read by the trigger in the Python plant's samples: every impulse of
