@@ -4,6 +4,7 @@
 //! machine's own stalls probed beside each run, and the highest speed with zero violations; over
 //! shared memory, or across two host domains bridged over Zenoh (`--transport`).
 
+use crate::compare;
 use anyhow::{Context, Result};
 use etic::launch::launch;
 use etic::report::run::{merge, RunReport};
@@ -65,6 +66,12 @@ pub struct Args {
     /// the runs (letters, digits, - and _; at most 24) [default: a random one].
     #[arg(long, value_name = "PREFIX")]
     run_id_prefix: Option<String>,
+    /// Another build to compare with: DIR holds its etic-bench and roles (a target/release
+    /// directory). Each run of this build is followed by that build's run of the same speed and
+    /// kind, its own `etic-bench loop` for one speed; with `--speeds auto` each build searches its
+    /// own frontier, the two taking turns.
+    #[arg(long, value_name = "DIR")]
+    compare: Option<std::path::PathBuf>,
 }
 
 /// A network hop's median and tail.
@@ -197,6 +204,18 @@ struct Report {
     /// Over every replica count.
     highest_speed_without_violations: Option<f64>,
     /// Per replica count (`"1"`, `"2"`).
+    highest_speed_without_violations_by_replicas: std::collections::BTreeMap<String, Option<f64>>,
+    /// With `--compare`: the other build's runs, alternated with these.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    compared: Option<ComparedReport>,
+}
+
+/// The other build's runs of `--compare`.
+#[derive(Debug, Serialize)]
+struct ComparedReport {
+    dir: std::path::PathBuf,
+    rows: Vec<crate::compare::ComparedRow>,
+    /// Per kind of run, as `highest_speed_without_violations_by_replicas`.
     highest_speed_without_violations_by_replicas: std::collections::BTreeMap<String, Option<f64>>,
 }
 
@@ -368,6 +387,11 @@ pub fn run(args: &Args) -> Result<()> {
         .into());
     }
     let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
+    let compared_bench = args
+        .compare
+        .as_deref()
+        .map(compare::compared_bench)
+        .transpose()?;
     if let Some(dir) = &args.plot_dir {
         crate::check_plot_dir(dir)?;
     }
@@ -406,15 +430,36 @@ pub fn run(args: &Args) -> Result<()> {
         );
         run_speed(args, &scenario, (run_id, kind), speed, &mut figures)
     };
+    let argv: Vec<String> = std::env::args().collect();
+    let mut run_other = compared_bench.as_ref().map(|bench| {
+        let argv = &argv;
+        move |kind: RunKind, speed: f64| {
+            let realtime = if kind.realtime { "on" } else { "off" };
+            let layout = layout_name(kind.layout);
+            let kind_of = (layout.as_str(), realtime, kind.transport.name());
+            let prefix = crate::stop::unique_run_id("c");
+            let other = compare::compared_args(argv, speed, kind_of, (args.impulses, &prefix));
+            compare::run_compared(bench, &other, kind.name())
+        }
+    });
+    let mut compared_rows = Vec::new();
     match &speeds {
         Some(speeds) => {
             for (i, &speed) in speeds.iter().enumerate() {
                 for &kind in &kinds {
                     rows.push(run_one(i, kind, speed)?);
+                    if let Some(run_other) = run_other.as_mut() {
+                        compared_rows.push(run_other(kind, speed)?);
+                    }
                 }
             }
         }
-        None => rows = search_frontiers(&kinds, args.impulses, &mut run_one)?,
+        None => {
+            let other = run_other
+                .as_mut()
+                .map(|r| r as &mut dyn FnMut(RunKind, f64) -> Result<compare::ComparedRow>);
+            (rows, compared_rows) = search_frontiers(&kinds, args.impulses, &mut run_one, other)?;
+        }
     }
     // An impulse on time by less than the clock uncertainty is not certified: no zero.
     let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
@@ -437,6 +482,21 @@ pub fn run(args: &Args) -> Result<()> {
             })
             .collect(),
         rows,
+        compared: args.compare.clone().map(|dir| ComparedReport {
+            dir,
+            highest_speed_without_violations_by_replicas: kinds
+                .iter()
+                .map(|kind| {
+                    let highest = compared_rows
+                        .iter()
+                        .filter(|r| r.kind == kind.name() && r.held(args.impulses))
+                        .map(|r| r.speed)
+                        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))));
+                    (kind.name(), highest)
+                })
+                .collect(),
+            rows: compared_rows,
+        }),
     };
     if args.json {
         outln!("{}", serde_json::to_string_pretty(&report)?);
@@ -452,32 +512,46 @@ fn held(r: &Row, impulses: u64) -> bool {
     r.violations == 0 && r.uncertain == 0 && r.stop == "horizon" && r.impulses >= impulses
 }
 
-/// `--speeds auto`: a frontier search per kind of run, the kinds taking turns so that each
-/// round of runs meets the same machine; every run is a row.
+/// The other build's runner of `--compare`: one run of a kind at a speed.
+type CompareRunner<'a> = &'a mut dyn FnMut(RunKind, f64) -> Result<compare::ComparedRow>;
+
+/// `--speeds auto`: a frontier search per kind of run (and per build, with `--compare`), the
+/// kinds and builds taking turns so that each round of runs meets the same machine; every run
+/// is a row.
 fn search_frontiers(
     kinds: &[RunKind],
     impulses: u64,
     run_one: &mut dyn FnMut(usize, RunKind, f64) -> Result<Row>,
-) -> Result<Vec<Row>> {
+    mut run_other: Option<CompareRunner<'_>>,
+) -> Result<(Vec<Row>, Vec<compare::ComparedRow>)> {
     let fastest = etic_spec::settings::MAX_SPEED;
     let mut searches = vec![crate::frontier::FrontierSearch::new(fastest); kinds.len()];
-    let mut rows = Vec::new();
+    let mut others = searches.clone();
+    let (mut rows, mut compared) = (Vec::new(), Vec::new());
     for round in 0.. {
         let mut ran = false;
-        for (&kind, search) in kinds.iter().zip(&mut searches) {
-            let Some(speed) = search.next_speed() else {
+        for (i, &kind) in kinds.iter().enumerate() {
+            if let Some(speed) = searches[i].next_speed() {
+                let row = run_one(round, kind, speed)?;
+                searches[i].record(speed, held(&row, impulses));
+                rows.push(row);
+                ran = true;
+            }
+            let Some(run_other) = run_other.as_mut() else {
                 continue;
             };
-            let row = run_one(round, kind, speed)?;
-            search.record(speed, held(&row, impulses));
-            rows.push(row);
-            ran = true;
+            if let Some(speed) = others[i].next_speed() {
+                let row = run_other(kind, speed)?;
+                others[i].record(speed, row.held(impulses));
+                compared.push(row);
+                ran = true;
+            }
         }
         if !ran {
             break;
         }
     }
-    Ok(rows)
+    Ok((rows, compared))
 }
 
 /// Trigger and actuator replicas, and plant replicas, of one run: `R`, or `R/P` with plant
@@ -885,6 +959,38 @@ fn both_percent(r: &Row) -> String {
 }
 
 /// The text table of every speed and the highest speed without a violation.
+/// The other build's runs of `--compare`, a line each, and its frontier per kind of run.
+fn print_compared(compared: &ComparedReport, impulses: u64) {
+    let dir = compared.dir.display();
+    for r in &compared.rows {
+        outln!(
+            "compared {dir}: speed {} {}: {} violations ({} late) of {} events, {} impulses, \
+             cores {:.2}, stop {}",
+            r.speed,
+            r.kind,
+            r.violations,
+            r.late_snapshot,
+            r.events,
+            r.impulses,
+            r.cores_used,
+            r.stop
+        );
+    }
+    for (kind, highest) in &compared.highest_speed_without_violations_by_replicas {
+        match highest {
+            Some(s) => outln!(
+                "compared {dir}: highest speed with zero violations over {impulses} impulses, \
+                 {}: {s}",
+                kind_in_words(kind)
+            ),
+            None => outln!(
+                "compared {dir}: no speed ran {impulses} impulses without a violation with {}",
+                kind_in_words(kind)
+            ),
+        }
+    }
+}
+
 fn print_table(report: &Report) {
     outln!(
         "{:>7} {:>4} {:>5} {:>9} {:>7} {:>8} {:>13} {:>5} {:>9} {:>9} {:>6} {:>14} {:>14} {:>14} {:>14} {:>6} {:>8} {:>6} {:>6} {:>6}",
@@ -993,6 +1099,9 @@ fn print_table(report: &Report) {
             layout_name((r.replicas, r.plant_replicas)),
             cores_in_words(&r.cores_by_process)
         );
+    }
+    if let Some(compared) = &report.compared {
+        print_compared(compared, report.impulses_per_speed);
     }
     for (replicas, highest) in &report.highest_speed_without_violations_by_replicas {
         match highest {

@@ -10,6 +10,7 @@ macro_rules! outln {
 }
 
 mod campaign_bench;
+mod compare;
 mod faults_bench;
 mod frontier;
 mod jitter;

@@ -75,6 +75,17 @@ fn negative_values_are_named() {
     );
 }
 
+// A build to compare with must be there: refused before any run starts.
+#[test]
+fn a_missing_build_to_compare_with_is_refused() {
+    let dir = std::env::temp_dir().join(format!("etic-no-build-{}", std::process::id()));
+    let shown = dir.display().to_string();
+    assert_refused(
+        &["loop", "--speeds", "10", "--compare", &shown],
+        &["--compare", &shown, "no etic-bench there"],
+    );
+}
+
 /// `etic-bench args` with stdout `stdout`.
 fn bench_with_stdout(args: &[&str], stdout: std::process::Stdio) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_etic-bench"))
