@@ -1597,7 +1597,6 @@ impl<'a> Supervisor<'a> {
             })
     }
 
-    /// Kills what still runs once the grace after SIGTERM or SIGINT has passed.
     /// How long the launcher sleeps between two looks at its children: 2 ms while it has a time
     /// to keep (a process fault to apply, a paused process to resume, a run to stop), else 20 ms,
     /// which only delays its noticing a child's exit. A 2 ms tick throughout was a fiftieth of a
@@ -1616,6 +1615,7 @@ impl<'a> Supervisor<'a> {
         }
     }
 
+    /// Kills what still runs once the grace after SIGTERM or SIGINT has passed.
     fn kill_after_grace(&mut self, now: u64) {
         if self.terminate_at.is_some_and(|t| now > t) {
             for r in self.running.iter_mut().filter(|r| r.is_running()) {

@@ -15,6 +15,35 @@ pub(crate) struct Step<const N: usize> {
     pub segment: DenseSegment<N>,
     pub x_end: State<N>,
     pub controller: StepController,
+    /// `V` at `x_end`.
+    pub v: f64,
+}
+
+/// What a plant groups its steps by: the line, `mu`, the run's speed, horizon, sample interval
+/// and divergence level, fixed for the run.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct GroupRule {
+    pub line: ThresholdLine,
+    pub mu: f64,
+    pub speed: f64,
+    pub horizon: f64,
+    pub interval: f64,
+    pub divergence: f64,
+}
+
+impl GroupRule {
+    /// Integrates the next group from where `plant` stands into `group` (see [`group_until`]
+    /// and [`integrate_group`]).
+    pub fn next_group<P: Plant<N>, const N: usize>(
+        &self,
+        plant: &mut PlantSimulator<P, N>,
+        group: &mut Vec<Step<N>>,
+    ) -> Result<(), StepError> {
+        let (t, v) = (plant.time(), plant.lyapunov());
+        let until = group_until(&self.line, self.mu, t, v, self.speed);
+        let bounds = (until, self.horizon, self.interval);
+        integrate_group(plant, group, bounds, &self.line, self.divergence)
+    }
 }
 
 /// The share of the time to the earliest possible crossing over which steps are grouped: the
@@ -66,12 +95,13 @@ pub(crate) fn integrate_group<P: Plant<N>, const N: usize>(
         let limit = (plant.time() + interval).min(horizon);
         let segment = plant.advance_toward(limit)?;
         let x_end = *plant.state();
+        let v = plant.model().lyapunov(&x_end);
         group.push(Step {
             segment,
             x_end,
             controller: plant.controller(),
+            v,
         });
-        let v = plant.model().lyapunov(&x_end);
         let ends = segment.t1 >= until.min(horizon) || v.is_nan() || v > divergence;
         if ends || group.len() >= MAX_GROUP_STEPS {
             return Ok(());

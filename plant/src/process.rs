@@ -2,7 +2,7 @@
 //! but published only when the clock reaches its end), and applies each impulse at the model time
 //! it arrives, cutting the step there. It is never told `t_k + tau`, so the delay it sees is real.
 
-use crate::group::{group_until, integrate_group, Step, MAX_GROUP_STEPS};
+use crate::group::{GroupRule, Step, MAX_GROUP_STEPS};
 use crate::report::PlantPart;
 use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
@@ -124,8 +124,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             .header()
             .sample(&step.segment, &step.x_end, step.controller, 0);
         self.send_sample(sample)?;
-        let v = self.plant.model().lyapunov(&step.x_end);
-        self.observe(step.segment.t1, v);
+        self.observe(step.segment.t1, step.v);
         Ok(())
     }
 
@@ -200,11 +199,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> PlantLoop<'_, S, P, N> {
             }
             let mut cut = group[j].segment;
             cut.truncate(t_arrival);
-            if j + 1 == group.len() {
-                self.plant.rewind_to(t_arrival);
-            } else {
-                self.plant.rewind_into(&group[j].segment, t_arrival);
-            }
+            self.plant.rewind_into(&group[j].segment, t_arrival);
             cut
         } else {
             for step in group {
@@ -400,6 +395,14 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let wait = self.ctx.settings.wait;
         let v0 = self.plant.lyapunov();
         let divergence = DIVERGENCE_FACTOR * self.ctx.scenario.line.a.max(v0);
+        let grouping = GroupRule {
+            line: self.ctx.scenario.line,
+            mu: self.mu,
+            speed: self.clock.speed,
+            horizon,
+            interval,
+            divergence,
+        };
         match self.resumed_at {
             Some(from) => self.catch_up(from)?,
             None => {
@@ -416,11 +419,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 return Ok(ProcessStatus::Interrupted);
             }
             self.check_peers()?;
-            let line = self.ctx.scenario.line;
-            let (t, v) = (self.plant.time(), self.plant.lyapunov());
-            let until = group_until(&line, self.mu, t, v, self.clock.speed);
-            let bounds = (until, horizon, interval);
-            integrate_group(&mut self.plant, &mut group, bounds, &line, divergence)?;
+            grouping.next_group(&mut self.plant, &mut group)?;
             self.part.count_group(&group);
             let due = self.clock.wall_ns_at(group[group.len() - 1].segment.t1);
             loop {
@@ -510,7 +509,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             for step in &group {
                 self.publish_step(step)?;
             }
-            let v = self.plant.lyapunov();
+            let v = group[group.len() - 1].v;
             if v.is_nan() || v > divergence {
                 self.part.diverged = true;
                 break;

@@ -5,7 +5,7 @@
 //! shows the impulse applied, and goes on from that sample's state and step controller, so its
 //! steps are the plant's, bit for bit.
 
-use crate::group::{group_until, integrate_group, Step, MAX_GROUP_STEPS};
+use crate::group::{GroupRule, Step, MAX_GROUP_STEPS};
 use crate::report::{PlantPart, ShadowCounts};
 use crate::sample::{publish_sample, SampleHeader};
 use crate::PlantSimulator;
@@ -201,12 +201,16 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
             self.holding = Some(Holding::End);
             return Ok(Followed::Same);
         }
-        let line = self.ctx.scenario.line;
-        let (t, v) = (self.plant.time(), self.plant.lyapunov());
-        let until = group_until(&line, self.mu, t, v, header.clock.speed);
-        let bounds = (until, horizon, self.ctx.settings.sample_interval);
+        let grouping = GroupRule {
+            line: self.ctx.scenario.line,
+            mu: self.mu,
+            speed: header.clock.speed,
+            horizon,
+            interval: self.ctx.settings.sample_interval,
+            divergence: f64::INFINITY,
+        };
         let mut group = std::mem::take(&mut self.group);
-        integrate_group(&mut self.plant, &mut group, bounds, &line, f64::INFINITY)?;
+        grouping.next_group(&mut self.plant, &mut group)?;
         self.part.count_group(&group);
         let published = self.wait_and_publish(header, &group);
         self.group = group;
