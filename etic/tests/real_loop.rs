@@ -200,6 +200,9 @@ fn etic_run_launches_three_processes_and_the_guarantee_holds() {
     let longest_wall = pacing["longest_group_wall_s"].as_f64().unwrap();
     assert!(longest_wall <= 0.02 + step_wall + 1e-9, "{pacing}");
     assert!(pacing["rule"].as_str().unwrap().contains("mu"), "{pacing}");
+    // At VERDICT_SPEED the default 0.005 model s lies far above the wall floor.
+    let reason = pacing["sample_interval_reason"].as_str().unwrap();
+    assert!(reason.starts_with("the default: the finest"), "{pacing}");
     let events = r["events"].as_array().unwrap();
     assert!(events.len() >= 2, "{} events", events.len());
     // An event too close to the horizon has no impulse (null delay).

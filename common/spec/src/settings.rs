@@ -661,25 +661,109 @@ fn check_stall_timeout(given: Option<f64>) -> Result<f64, RunArgsError> {
 /// the delay and the sampling period, not so fine at high speed that samples crowd the wall
 /// clock, and always well within the stall timeout.
 fn default_sample_interval(scenario: &Scenario, speed: f64, stall: f64) -> f64 {
-    // The trigger hears from the plant only through samples and gives up on it after the
-    // stall timeout of silence: samples must come well within it at any speed.
-    let longest_interval = speed * stall / SAMPLES_PER_STALL;
-    let mut i = 0.005f64;
-    if scenario.tau > 0.0 {
-        i = i.min(scenario.tau / 10.0);
+    DefaultInterval::of(scenario, speed, stall).0
+}
+
+/// Which term set the default sample interval, for the run report's `pacing`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum DefaultInterval {
+    /// The finest default, [`FINEST_DEFAULT_INTERVAL`].
+    Finest,
+    /// A tenth of `tau`.
+    TenthOfTau,
+    /// A third of the sampling period `delta`.
+    ThirdOfDelta,
+    /// [`MIN_SAMPLE_WALL_NS`] of wall time at the run's speed.
+    WallFloor,
+    /// A quarter of `tau`, below the wall floor.
+    QuarterOfTau,
+    /// A quarter of the stall timeout's wall time at the run's speed.
+    StallTimeout,
+}
+
+/// The default sample interval where neither `tau`, `delta`, the speed nor the stall timeout
+/// asks for another [model s].
+const FINEST_DEFAULT_INTERVAL: f64 = 0.005;
+
+impl DefaultInterval {
+    /// The default interval [model s] and the term that set it.
+    fn of(scenario: &Scenario, speed: f64, stall: f64) -> (f64, Self) {
+        let mut pick = (FINEST_DEFAULT_INTERVAL, Self::Finest);
+        let mut lower = |value: f64, term: Self| {
+            if value < pick.0 {
+                pick = (value, term);
+            }
+        };
+        if scenario.tau > 0.0 {
+            lower(scenario.tau / 10.0, Self::TenthOfTau);
+        }
+        if let Some(d) = scenario.delta {
+            lower(d / 3.0, Self::ThirdOfDelta);
+        }
+        // At high speed a sample every 0.005 model s is one every few microseconds of wall
+        // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
+        // the delay, so a snapshot still reaches the actuator well before its fire time. The
+        // slack past `tau` is left to the machine's stalls.
+        let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
+        let floor = if scenario.tau > 0.0 && scenario.tau / 4.0 < wall_floor {
+            (scenario.tau / 4.0, Self::QuarterOfTau)
+        } else {
+            (wall_floor, Self::WallFloor)
+        };
+        if floor.0 > pick.0 {
+            pick = floor;
+        }
+        // The trigger hears from the plant only through samples and gives up on it after the
+        // stall timeout of silence: samples must come well within it at any speed.
+        let longest_interval = speed * stall / SAMPLES_PER_STALL;
+        if longest_interval < pick.0 {
+            pick = (longest_interval, Self::StallTimeout);
+        }
+        pick
     }
-    if let Some(d) = scenario.delta {
-        i = i.min(d / 3.0);
+
+    /// The reason in words, for an interval of `value` at `speed`.
+    fn says(self, value: f64, speed: f64) -> String {
+        let wall = short(value / speed);
+        match self {
+            Self::Finest => format!("the finest default, {FINEST_DEFAULT_INTERVAL} model s"),
+            Self::TenthOfTau => {
+                "a tenth of tau: a detected event's snapshot reaches the actuator well inside \
+                 the delay"
+                    .to_string()
+            }
+            Self::ThirdOfDelta => "a third of the sampling period delta".to_string(),
+            Self::WallFloor => format!(
+                "the wall floor, {} us of wall time at speed {}: finer samples would crowd the \
+                 wall clock",
+                MIN_SAMPLE_WALL_NS / 1000,
+                short(speed)
+            ),
+            Self::QuarterOfTau => format!(
+                "a quarter of tau ({wall} s of wall time), below the wall floor of {} us at \
+                 speed {}: a detected event's snapshot still reaches the actuator before its \
+                 fire time",
+                MIN_SAMPLE_WALL_NS / 1000,
+                short(speed)
+            ),
+            Self::StallTimeout => format!(
+                "a quarter of the stall timeout ({wall} s of wall time): the trigger takes a \
+                 silent plant for hung"
+            ),
+        }
     }
-    // At high speed a sample every 0.005 model s is one every few microseconds of wall
-    // time; keep samples at least MIN_SAMPLE_WALL_NS apart, but no more than a quarter of
-    // the delay, so a snapshot still reaches the actuator well before its fire time.
-    let wall_floor = speed * MIN_SAMPLE_WALL_NS as f64 * 1e-9;
-    let mut ceiling = f64::INFINITY;
-    if scenario.tau > 0.0 {
-        ceiling = scenario.tau / 4.0;
+}
+
+/// Why the run samples every `settings.sample_interval` model s, for the run report's `pacing`:
+/// the default's deciding term, or that it was given (a value other than the default's).
+pub fn sample_interval_reason(scenario: &Scenario, settings: &RunSettings) -> String {
+    let stall = settings.stall_timeout_ns as f64 / 1e9;
+    let (value, term) = DefaultInterval::of(scenario, settings.speed, stall);
+    if value.to_bits() == settings.sample_interval.to_bits() {
+        format!("the default: {}", term.says(value, settings.speed))
+    } else {
+        "given (--sample-interval, or run.sample_interval in the scenario file)".to_string()
     }
-    i.max(wall_floor.min(ceiling)).min(longest_interval)
 }
 
 /// The longest `--stall-timeout` accepted [s].
@@ -822,6 +906,42 @@ mod tests {
                 "speed {speed}: {got:?}"
             );
         }
+    }
+
+    #[test]
+    fn the_reason_for_the_sample_interval_names_the_term_that_set_it() {
+        let s = scenario(10.0, 0.1);
+        assert_eq!(s.tau, 0.05);
+        let reason_at = |speed: f64, sample_interval: Option<f64>| {
+            let args = RunArgs {
+                speed: Some(speed),
+                sample_interval,
+                ..Default::default()
+            };
+            sample_interval_reason(&s, &settings(&s, args).unwrap())
+        };
+        // 0.005 is a tenth of tau too: the finest default holds unless something asks for less.
+        assert!(reason_at(1.0, None).contains("the finest default"));
+        assert!(reason_at(50.0, None).contains("the wall floor, 200 us"));
+        assert!(reason_at(300.0, None).contains("a quarter of tau"));
+        assert!(reason_at(1e-3, None).contains("a quarter of the stall timeout"));
+        assert!(reason_at(1.0, Some(0.003)).starts_with("given"));
+        for speed in [1e-3, 1.0, 50.0, 300.0] {
+            assert!(reason_at(speed, None).starts_with("the default: "));
+        }
+        let short_tau = Scenario {
+            tau: 0.02,
+            ..s.clone()
+        };
+        let at_one = settings(&short_tau, RunArgs::default()).unwrap();
+        assert_eq!(at_one.sample_interval, 0.002);
+        assert!(sample_interval_reason(&short_tau, &at_one).contains("a tenth of tau"));
+        let gridded = Scenario {
+            delta: Some(0.009),
+            ..s.clone()
+        };
+        let at_one = settings(&gridded, RunArgs::default()).unwrap();
+        assert!(sample_interval_reason(&gridded, &at_one).contains("a third of the sampling"));
     }
 
     use clap::Parser;

@@ -95,6 +95,9 @@ pub struct ShadowReport {
 pub struct Pacing {
     /// The longest step, hence the longest time between two samples [model s].
     pub sample_interval: f64,
+    /// Why the interval is what it is: the default's deciding term (tau, delta, the wall floor
+    /// at the run's speed, the stall timeout), or given.
+    pub sample_interval_reason: String,
     /// Samples the plant published, one per integrator step.
     pub samples: u64,
     /// Groups of steps it published together, at the last one's due: one sleep and one wake each.
@@ -111,6 +114,10 @@ impl Pacing {
     fn of(plant: &PlantPart, ctx: &RunContext) -> Option<Self> {
         (plant.groups > 0).then(|| Pacing {
             sample_interval: ctx.settings.sample_interval,
+            sample_interval_reason: etic_spec::settings::sample_interval_reason(
+                &ctx.scenario,
+                &ctx.settings,
+            ),
             samples: plant.samples,
             groups: plant.groups,
             longest_group_steps: plant.longest_group,
