@@ -531,20 +531,11 @@ fn search_frontiers(
     for round in 0.. {
         let mut ran = false;
         for (i, &kind) in kinds.iter().enumerate() {
-            if let Some(speed) = searches[i].next_speed() {
-                let row = run_one(round, kind, speed)?;
-                searches[i].record(speed, held(&row, impulses));
-                rows.push(row);
-                ran = true;
-            }
-            let Some(run_other) = run_other.as_mut() else {
-                continue;
-            };
-            if let Some(speed) = others[i].next_speed() {
-                let row = run_other(kind, speed)?;
-                others[i].record(speed, row.held(impulses));
-                compared.push(row);
-                ran = true;
+            let mine = |speed| run_one(round, kind, speed);
+            ran |= search_step(&mut searches[i], mine, |r| held(r, impulses), &mut rows)?;
+            if let Some(run_other) = run_other.as_mut() {
+                let theirs = |speed| run_other(kind, speed);
+                ran |= search_step(&mut others[i], theirs, |r| r.held(impulses), &mut compared)?;
             }
         }
         if !ran {
@@ -552,6 +543,23 @@ fn search_frontiers(
         }
     }
     Ok((rows, compared))
+}
+
+/// One run of `search` at its next speed, if it has one, recorded in it and pushed onto `rows`;
+/// whether it ran.
+fn search_step<R>(
+    search: &mut crate::frontier::FrontierSearch,
+    run: impl FnOnce(f64) -> Result<R>,
+    held: impl Fn(&R) -> bool,
+    rows: &mut Vec<R>,
+) -> Result<bool> {
+    let Some(speed) = search.next_speed() else {
+        return Ok(false);
+    };
+    let row = run(speed)?;
+    search.record(speed, held(&row));
+    rows.push(row);
+    Ok(true)
 }
 
 /// Trigger and actuator replicas, and plant replicas, of one run: `R`, or `R/P` with plant
@@ -1122,6 +1130,32 @@ fn print_table(report: &Report) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Each step runs the search's next speed once and records its outcome, until the search
+    /// is over; a run that fails ends the search with its error.
+    #[test]
+    fn a_search_step_runs_the_next_speed_and_records_it() {
+        let mut search = crate::frontier::FrontierSearch::new(1e4);
+        let mut rows = Vec::new();
+        let run = |speed: f64| Ok((speed, speed < 50.0));
+        while search_step(&mut search, run, |r| r.1, &mut rows).unwrap() {}
+        assert_eq!(rows[..2], [(10.0, true), (32.0, true)]);
+        let held = rows.iter().filter(|r| r.1).map(|r| r.0).fold(0.0, f64::max);
+        let failed = rows
+            .iter()
+            .filter(|r| !r.1)
+            .map(|r| r.0)
+            .fold(1e9, f64::min);
+        assert!(
+            held < 50.0 && failed >= 50.0 && failed / held <= 1.25,
+            "{rows:?}"
+        );
+        assert!(!search_step(&mut search, run, |r| r.1, &mut rows).unwrap());
+        let mut fresh = crate::frontier::FrontierSearch::new(1e4);
+        let broken = |_: f64| -> Result<(f64, bool)> { anyhow::bail!("the run failed") };
+        let e = search_step(&mut fresh, broken, |r| r.1, &mut rows).unwrap_err();
+        assert_eq!(e.to_string(), "the run failed");
+    }
 
     #[test]
     fn a_kind_of_run_reads_as_words() {
