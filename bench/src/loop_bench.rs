@@ -24,7 +24,7 @@ pub struct Args {
     /// Speeds to run at, comma separated, or `auto`: for each kind of run, the highest speed
     /// with zero violations over the impulses, searched from 10 by half decades up to the first
     /// failure, then bisected to within 25 % (every speed tried is a row).
-    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,300,1000")]
     speeds: String,
     /// Trigger and actuator replicas to run each speed with, comma separated (1, 2 or both: one
     /// run per speed and count, alternated, so that the counts meet the same machine); R/P for

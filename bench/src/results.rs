@@ -19,7 +19,7 @@ pub struct Args {
     #[arg(long, allow_hyphen_values = true, default_value_t = 1000)]
     impulses: u64,
     /// Speeds of the loop benchmark.
-    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,1000")]
+    #[arg(long, allow_hyphen_values = true, default_value = "1,10,100,300,1000")]
     speeds: String,
     /// Replica counts of the loop benchmark (each speed runs with each, alternated; R/P with P
     /// plant replicas).
