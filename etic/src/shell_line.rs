@@ -1,5 +1,6 @@
 //! What the shell makes of a plant command's line (`etic run --plant-cmd`): the operators after
-//! which the launcher's `exec COMMAND` would run nothing.
+//! which the launcher's `exec COMMAND` would run nothing. By hand: `shell-words` splits a line
+//! into words but knows no operators (it reads `a;b` as one word).
 
 /// The first shell operator of `command`, outside quotes and substitutions, after which nothing
 /// would run: the launcher runs `exec COMMAND`, so the shell becomes the first command (`a; b`,

@@ -412,17 +412,20 @@ pub(super) fn refuse_process_faults_the_layout_cannot_take(
 
 /// The program of a plant command (its first word after `NAME=value` assignments) when it is
 /// plainly missing: a path that is not an executable file, or a name on no directory of `PATH`.
-/// A word the shell would expand first (quotes, `$`, a glob) is left to the shell to resolve.
-fn missing_program(command: &str) -> Option<&str> {
+/// Words as the shell splits them, quotes removed (`shell-words`); a line it cannot split
+/// (an open quote) and a word the shell would expand first (`$`, a glob, a substitution) are left
+/// to the shell to resolve.
+fn missing_program(command: &str) -> Option<String> {
     use crate::launch::is_executable;
-    let program = command
-        .split_whitespace()
-        .find(|w| !crate::launch::is_assignment(w) && *w != "exec")?;
-    if program.contains(|c: char| "$'\"`\\*?[~(){}<>|;&".contains(c)) {
+    let words = shell_words::split(command).ok()?;
+    let program = words
+        .into_iter()
+        .find(|w| !crate::launch::is_assignment(w) && w != "exec")?;
+    if program.contains(|c: char| "$`\\*?[~(){}<>|;&".contains(c)) {
         return None;
     }
     let found = if program.contains('/') {
-        is_executable(Path::new(program))
+        is_executable(Path::new(&program))
     } else {
         // Without PATH the shell searches a default of its own: left to it. An empty entry is
         // the working directory, to the shell as here.
@@ -435,7 +438,7 @@ fn missing_program(command: &str) -> Option<&str> {
                     d
                 }
             })
-            .any(|d| is_executable(&d.join(program)))
+            .any(|d| is_executable(&d.join(&program)))
     };
     (!found).then_some(program)
 }
@@ -493,4 +496,28 @@ fn write_run_figures(
     }
     .to_svg();
     Ok(figures.write_both(dir, "latency", &svg)?)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The program is the shell's first word after the assignments, quotes removed; a line the
+    /// shell expands or cannot split is the shell's to judge.
+    #[test]
+    fn a_missing_program_is_found_in_the_words_the_shell_would_split() {
+        let missing = |command: &str| missing_program(command);
+        assert_eq!(
+            missing("'./no such plant' --fast").as_deref(),
+            Some("./no such plant")
+        );
+        assert_eq!(
+            missing("A='1 2' exec /nonexistent/plant").as_deref(),
+            Some("/nonexistent/plant")
+        );
+        assert_eq!(missing("/bin/sh -c 'exit 0'"), None);
+        for left_to_the_shell in ["$HOME/plant", "./plant*", "'./open quote", "`which p`"] {
+            assert_eq!(missing(left_to_the_shell), None, "{left_to_the_shell}");
+        }
+    }
 }
