@@ -13,6 +13,7 @@
 //! run's end: the other may still be waiting for its answer, or be a bridge started again there.
 
 use crate::link::{publisher, subscriber, Subscriber};
+use crate::secret_mac::mac_of;
 use etic_common::ipc::bridge_report::HostSide;
 use etic_common::ipc::signals::stop_requested;
 use etic_common::secret::{fill_random, LinkSecret, SecretError};
@@ -33,21 +34,6 @@ const HELLO_EVERY: Duration = Duration::from_millis(50);
 
 /// What a proof's MAC begins with: a MAC of this handshake is worth nothing elsewhere.
 const PROOF_CONTEXT: &[u8] = b"etic-bridge handshake v1";
-
-/// HMAC-SHA256 under `secret` of `parts`, each length-prefixed so that no two lists of parts
-/// give the same input.
-pub fn mac(secret: &LinkSecret, parts: &[&[u8]]) -> [u8; 32] {
-    mac_of(secret, parts).finalize().into_bytes().into()
-}
-
-fn mac_of(secret: &LinkSecret, parts: &[&[u8]]) -> Hmac<Sha256> {
-    let mut mac = Hmac::<Sha256>::new_from_slice(secret.bytes()).expect("HMAC takes any key");
-    for part in parts {
-        mac.update(&(part.len() as u64).to_be_bytes());
-        mac.update(part);
-    }
-    mac
-}
 
 /// Who a bridge says it is: its host side, and the run it was started for.
 #[derive(Debug, Clone)]
@@ -339,15 +325,6 @@ impl<'a> Handshake<'a> {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn a_mac_covers_every_part_and_their_bounds() {
-        let secret = LinkSecret::fresh().unwrap();
-        let a = mac(&secret, &[b"ab", b"c"]);
-        assert_eq!(a, mac(&secret, &[b"ab", b"c"]));
-        assert_ne!(a, mac(&secret, &[b"a", b"bc"]), "the parts' bounds count");
-        assert_ne!(a, mac(&LinkSecret::fresh().unwrap(), &[b"ab", b"c"]));
-    }
 
     /// Two sessions of run `run_id` on a Unix socket of a private directory, the plant's
     /// listening, each with its secret.

@@ -7,3 +7,4 @@ pub mod clock_sync;
 pub mod forward;
 pub mod handshake;
 pub mod link;
+pub mod secret_mac;

@@ -374,7 +374,7 @@ pub struct LinkAuth {
 impl LinkAuth {
     /// The link's password for run `run_id` under `secret`, its dictionary file written.
     pub fn of(secret: &LinkSecret, run_id: &str) -> Result<Self, LinkError> {
-        let mac = crate::handshake::mac(
+        let mac = crate::secret_mac::mac(
             secret,
             &[b"etic-bridge link password v1", run_id.as_bytes()],
         );

@@ -3,7 +3,7 @@
 //! ...), message faults and process faults, and the exclusive writer of output files. It may use
 //! the model, clap, serde and toml; it knows nothing of iceoryx2 (the compiler holds it to that).
 //!
-//! Inside, each module uses only those before it in this order (no cycles; `.ci/module-cycles`
+//! Inside, each module uses only those before it in this order (no cycles; `etic-codecheck cycles`
 //! checks): the leaves `quote`, `role`, `file_error`, `output_file`; the fault plans `faults`,
 //! `process_faults`; the one description `run_spec` (types only); the file `scenario_file`; the
 //! validation `scenario`, `settings`; and `resolve`, where file and flags meet.
