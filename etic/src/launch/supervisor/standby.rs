@@ -2,7 +2,8 @@
 //! send, while the other replica of its role runs, is named and started again as a `--kill`
 //! would start it, and the run goes on.
 
-use super::{Member, Supervisor};
+use super::Supervisor;
+use crate::launch::child::Member;
 use etic_common::ipc::clock::monotonic_ns;
 use etic_spec::role::Role;
 use std::os::unix::process::ExitStatusExt;
