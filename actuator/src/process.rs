@@ -89,7 +89,8 @@ impl<S: LoopService, const N: usize> ActuatorLoop<'_, S, N> {
     /// Takes every snapshot due by wall instant `fire_ns` from the buffer and makes its impulse,
     /// ahead of the instant: after the wait only the stamp and the send are left. Done after it,
     /// this bookkeeping ran on caches cold from the sleep before the spin and made the fire error
-    /// 1-3 us (a spin alone ends 0.06-0.4 us past its target here).
+    /// several times what a spin alone leaves (`etic run --horizon 75 --json`, alternated:
+    /// docs/benchmarks.md, "Speed 1, the default wait and the fire path").
     fn stage_due(&mut self, clock: ModelClock, fire_ns: u64) {
         let due_at = clock.model_at(fire_ns);
         while let Some(s) = self.buffer.pop_due(due_at) {
@@ -218,8 +219,9 @@ impl<'a, S: LoopService, const N: usize> RoleProcess<'a, S> for ActuatorLoop<'a,
                 .map_or(next_peer_check, |f| f.saturating_sub(margin))
                 .min(next_peer_check);
             let wake = self.impulses.next_release().map_or(wake, |r| r.min(wake));
-            // Listening never spins: most wakes are peer checks (every 100 ms), and a spin before
-            // each cost 1 % of a core; the spin belongs to the fire time alone, below.
+            // Listening never spins: most wakes are peer checks (every 100 ms), and a hybrid spin
+            // before each is CPU spent for nothing (the cores per process of `etic bench loop
+            // --speeds 1` show it); the spin belongs to the fire time alone, below.
             let received = self.snapshots.receive_until_spinning_from(wake, u64::MAX)?;
             self.impulses.flush(|i| i.send_ns = monotonic_ns())?;
             if let Some(s) = received {

@@ -21,11 +21,12 @@ const GAP_FLOOR_NS: u64 = 2_000;
 /// Thresholds the report counts stalls above [ns]: the paper example's wall slacks at speeds 100
 /// (78 us) and 10 (782 us), and round numbers around them.
 pub const THRESHOLDS_NS: [u64; 5] = [20_000, 78_000, 400_000, 782_000, 1_000_000];
-/// Stalls kept per CPU at most: 16 MiB, 40 minutes at the ~400 stalls/s seen here. Past it the
-/// probe keeps spinning, records nothing more and says so (`truncated`).
+/// Stalls kept per CPU at most: 16 MiB, tens of minutes at the rates this probe records
+/// (`stalls_recorded` over `seconds` in its JSON). Past it the probe keeps spinning, records
+/// nothing more and says so (`truncated`).
 const MAX_STALLS_PER_CPU: usize = 1 << 20;
-/// Room reserved up front per probed second, about ten times the rate seen here, so that the
-/// spinning loop seldom reallocates (a reallocation would itself show as a stall).
+/// Room reserved up front per probed second, about ten times the rate this probe records, so
+/// that the spinning loop seldom reallocates (a reallocation would itself show as a stall).
 const STALLS_RESERVED_PER_SECOND: f64 = 4_000.0;
 
 /// Flags of `etic-bench jitter`.

@@ -38,8 +38,8 @@ pub struct Args {
     round_trips: usize,
     /// Measure every transport (and iceoryx2's own benchmark) this many times, interleaved, and
     /// report medians of the rounds' means and the percentiles of all rounds together: on a
-    /// shared VM a figure drifts by 10-20 % from one minute to the next, and interleaving puts
-    /// that drift on every row alike.
+    /// shared VM a figure drifts from one minute to the next (docs/benchmarks.md, "One hop"),
+    /// and interleaving puts that drift on every row alike.
     #[arg(
         long,
         allow_hyphen_values = true,
@@ -143,7 +143,8 @@ impl Transport {
         !matches!(self, Transport::Block | Transport::Socket)
     }
 
-    /// Blocking transports wake through the kernel (30-70 us a hop): a fifth of the round trips.
+    /// Blocking transports wake through the kernel, far slower than a spin (their rows against
+    /// the spin rows): a fifth of the round trips.
     fn blocks(self) -> bool {
         matches!(
             self,
@@ -400,7 +401,7 @@ fn bare_service(
 
 /// Bare iceoryx2, measured the way iceoryx2 measures itself: each side loans its next sample and
 /// writes the payload before it waits, so the hop is a `send` and a busy `receive` loop (no spin
-/// hint: on this VM a `pause` per poll adds to the hop).
+/// hint, as in etic's ports: a `pause` per poll adds to the hop).
 fn bare_iceoryx2(prefix: &str, cpus: [usize; 2], n: usize) -> Result<Measured> {
     let ctx = bench_context(&format!("{prefix}i"), WaitStrategy::Spin)?;
     let payload = sample();

@@ -52,7 +52,7 @@ enum Command {
     /// alternated: whether observing changes its timing.
     Observers(observers::Args),
     /// Every benchmark in turn, written to bench/RESULTS.md with the date, the machine, the
-    /// commands and the figures (about 20 minutes with the defaults: the loop at speed 1 runs
+    /// commands and the figures, and the seconds it took (long: the loop at speed 1 alone runs
     /// 1000 impulses in real time).
     Results(results::Args),
     /// Throughput of `etic campaign` on the paper-sized case (3-D systems, 100 model s, constants

@@ -713,8 +713,9 @@ fn steps(args: &Args) -> Vec<Step> {
 }
 
 /// Speeds of the shm-against-zenoh loop: past 100 no delay across the network is certified (the
-/// clock uncertainty alone is as wide as the slack); speed 1 (every kind without violations in
-/// 300 impulses, 3.5 minutes of wall time a run) is left to the tests.
+/// clock uncertainty alone is as wide as the slack); speed 1, whose slack the network hops fit
+/// far inside (`bench/bridge-ab.sh` at `SPEED=1`: docs/benchmarks.md) and whose runs take
+/// minutes of wall time each, is left to the tests.
 const NETWORK_SPEEDS: &str = "10,100";
 
 /// Without and with replicas: one actuator caught in a CPU's stall fires late, two on the two

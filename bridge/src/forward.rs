@@ -71,7 +71,8 @@ pub fn carry(
 /// How long a bridge waits for the other host's bridge and processes to be there.
 pub const JOIN_TIMEOUT: Duration = Duration::from_secs(30);
 
-/// Round trips timed before the run (back to back: about 20 ms on loopback).
+/// Round trips timed before the run, back to back: a moment of the run's start (`etic-bridge
+/// clock --rounds 200 --interval-ms 0` times such an exchange: docs/benchmarks.md).
 pub const CLOCK_ROUNDS: usize = 200;
 
 /// Wall time between two measurements of the offset during the run: 100 ppm of drift widens the
@@ -267,8 +268,8 @@ impl Carried for Impulse {
     /// The notice that an impulse is due makes the plant spin from 1 ms before it, to apply it
     /// within microseconds of its send; across the network it comes hundreds of microseconds
     /// later anyway, and the spinning plant holds the CPU the bridges need to carry it
-    /// (measured at speed 10: 34-48 of 75 impulses late with the notices, the plant's hop p50
-    /// 0.9-1.3 ms; 2 of 78 and 0.29 ms with every process blocking).
+    /// (measured at speed 10 with and without the notices, alternated in `bench/bridge-ab.sh`:
+    /// docs/benchmarks.md).
     fn stays_home(&self) -> bool {
         self.flags & IMPULSE_ANNOUNCE != 0
     }

@@ -274,7 +274,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             etic_common::ipc::run::quiet_transport_logs();
             // Around each impulse the plant and the actuator spin (nice -10) on the two CPUs: a
             // bridge of normal priority then waits out their slices before it can carry the
-            // impulse (measured: 1.3 ms at p50 from the actuator's send to the plant's host).
+            // impulse (the impulse hop `bench/bridge-ab.sh` prints across hosts shows it:
+            // docs/benchmarks.md).
             etic_common::ipc::clock::favour_this_process();
             // The link first: a bridge that gets none touches nothing of the host's domain.
             let session = open(&link, &ctx.settings.run_id.to_string())?;

@@ -472,7 +472,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             let release = self.snapshots.next_release();
             let deadline = release.map_or(deadline, |r| r.min(deadline));
             // Only a held-back snapshot's release is a time to keep: a hybrid spin before each
-            // peer check (every 100 ms) cost a hundredth of a core at speed 1 for nothing.
+            // peer check (every 100 ms) was CPU spent at speed 1 for nothing (`etic run --speed 1
+            // --horizon 20 --replicas 2 --json`, before and after: docs/benchmarks.md).
             let spin_from = release.map_or(u64::MAX, |r| r.saturating_sub(HYBRID_SPIN_NS));
             let received = self
                 .states

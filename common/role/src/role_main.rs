@@ -219,13 +219,14 @@ fn install_signal_and_log_handlers() {
     clock::tighten_timer_slack();
 }
 
-/// Where the process runs, and how it is scheduled. The plant and the actuator both spin around each impulse. On one core
-/// the one that wakes second waits out the other's scheduler slice (measured: 2-5 ms fire errors
-/// at speed 100), so the actuator gets a core of its own and the plant shares the other with the
-/// trigger, which only blocks; both spinners get the scheduler's favour. With replicas, replica
-/// `i` of the trigger and of the actuator runs on CPU `i`, so that a stall of one CPU leaves the
-/// other's pair on time; the plant stays on CPU 0, and its shadow (`--plant-replicas 2`) runs on
-/// CPU 1. Blocking waits need none of it, but for the replicas' spread.
+/// Where the process runs, and how it is scheduled. The plant and the actuator both spin around
+/// each impulse. On one core the one that wakes second waits out the other's scheduler slice (fire
+/// errors of milliseconds at speed 100: docs/real-loop.md, "Wait strategies"), so the actuator gets
+/// a core of its own and the plant shares the other with the trigger, which only blocks; both
+/// spinners get the scheduler's favour. With replicas, replica `i` of the trigger and of the
+/// actuator runs on CPU `i`, so that a stall of one CPU leaves the other's pair on time; the plant
+/// stays on CPU 0, and its shadow (`--plant-replicas 2`) runs on CPU 1. Blocking waits need none of
+/// it, but for the replicas' spread.
 ///
 /// The favour goes to the actuators and to a plant without a shadow, which spins around impulses
 /// with one actuator (with two it does not, but favoured it took less CPU for the same

@@ -1206,8 +1206,8 @@ pub const MIN_LINE_HEIGHT: f64 = 1e-140;
 /// The most events a run may schedule or record (each event record is about 100 bytes, the
 /// trigger's and the report's copies included: about 0.2 GB at the limit).
 pub const MAX_EVENTS: f64 = 1e6;
-/// The most samples a periodic trigger may take over a run (each costs an interpolation, about
-/// 100 ns: 1e9 of them are a couple of minutes).
+/// The most samples a periodic trigger may take over a run (each costs an interpolation, less
+/// than the integrator step `etic bench sim-speed` times: 1e9 of them are minutes).
 pub const MAX_GRID_SAMPLES: f64 = 1e9;
 
 /// Refuses a horizon past which the threshold line `a e^{-bt}` falls below [`MIN_LINE_HEIGHT`].

@@ -26,10 +26,12 @@ pub enum WaitStrategy {
 
 impl WaitStrategy {
     /// The default for every run: hybrid, so that the actuator fires on time to a few
-    /// microseconds at every speed (a blocked wake-up is usually 50-150 us late here and now and
-    /// then 1 ms; hybrid blocks until shortly before each deadline and spins the rest, at speed 1
-    /// for about 0.05 cores). `block` stays for users who want the least CPU. Plain spinning is
-    /// never the default: three spinners on two cores preempt each other for milliseconds.
+    /// microseconds at every speed (a blocked wake-up is tens of microseconds late and now and
+    /// then milliseconds, as `etic bench jitter`'s sleeps show; hybrid blocks until shortly
+    /// before each deadline and spins the rest, at speed 1 for a little more CPU than block:
+    /// `etic bench loop --speeds 1` with and without `--wait block`, docs/benchmarks.md).
+    /// `block` stays for users who want the least CPU. Plain spinning is never the default:
+    /// three spinners on two cores preempt each other for milliseconds.
     pub const DEFAULT: Self = Self::Hybrid;
 
     /// The name on the command line.
@@ -121,7 +123,7 @@ pub struct RunArgs {
     #[arg(long, allow_hyphen_values = true)]
     pub speed: Option<f64>,
     /// Wait strategy [default: hybrid, precise to microseconds at every speed; block uses the
-    /// least CPU, at the cost of fire errors of 50 us to 1 ms].
+    /// least CPU, but fires as late as its wake-ups come].
     #[arg(long, value_enum)]
     pub wait: Option<WaitStrategy>,
     /// Longest model time between two state samples [model s]; default tau/10 (delta/3 for etm2
@@ -787,8 +789,8 @@ const SAMPLES_PER_STALL: f64 = 4.0;
 
 /// `--plant-replicas`, 1 or 2 and at most `replicas`: a second plant is of use only beside a
 /// second trigger on the other CPU. By default as many as `replicas`: measured at speed 10, two
-/// triggers and actuators alone still lost an event or two per thousand to a stall of the
-/// plant's CPU, and none with the shadow (bench/RESULTS.md).
+/// triggers and actuators alone still lost events to a stall of the plant's CPU, and none with
+/// the shadow (`etic bench loop --replicas 1,2/1,2`: docs/benchmarks.md, "Replicas").
 fn check_plant_replicas(given: Option<u32>, replicas: u32) -> Result<u32, RunArgsError> {
     replica_count(
         "plant-replicas",

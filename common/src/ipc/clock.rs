@@ -39,7 +39,8 @@ pub fn spin_until_ns(target_ns: u64) {
 }
 
 /// Makes this process's timed sleeps precise: Linux lets a sleep end up to the "timer slack"
-/// (50 us by default) late so it can batch wake-ups; 1 us costs nothing here.
+/// (50 us by default) late so it can batch wake-ups; 1 us costs no CPU worth counting
+/// (`etic bench jitter` measures how late such sleeps still wake).
 pub fn tighten_timer_slack() {
     // SAFETY: PR_SET_TIMERSLACK takes a plain integer and affects only this thread.
     unsafe {
@@ -336,7 +337,8 @@ impl ModelClock {
     /// The first monotonic instant [ns] at which [`Self::model_at`] reads at least `t`: what a
     /// waiter for `t` spins to. [`Self::wall_ns_at`] rounds to the nearest nanosecond, which half
     /// the time reads back a hair before `t`: a waiter woken there finds `t` not yet due and goes
-    /// round its loop once more (the actuator's fire error p50 was that round, 2-3 us).
+    /// round its loop once more (that round was the actuator's median fire error, as `etic bench
+    /// loop --speeds 1` measures it).
     pub fn wall_ns_reaching(&self, t: f64) -> u64 {
         let mut ns = self.wall_ns_at(t);
         // A few nanoseconds at most: one for the rounding, more only where f64 no longer tells

@@ -22,7 +22,8 @@ use std::time::Duration;
 
 /// The iceoryx2 service types etic runs over: those whose event listener is a socket, so a wait
 /// can poll its file descriptor with a nanosecond timeout (the listener's own timed wait is a
-/// socket timeout, rounded to kernel ticks of 4 ms here).
+/// socket timeout, rounded to kernel ticks of milliseconds: docs/real-loop.md, "Wait
+/// strategies").
 pub trait LoopService: Service + 'static {
     /// The listener's file descriptor.
     fn listener_fd(listener: &iceoryx2::port::listener::Listener<Self>) -> i32;
@@ -43,7 +44,7 @@ impl LoopService for local::Service {
 }
 
 /// Polls of an empty queue between two clock reads while spinning (a deadline is seen at most
-/// this many polls late, about 2 us here).
+/// this many polls late: microseconds, part of the fire error `etic bench loop` measures).
 const SPIN_BURST: usize = 64;
 
 /// Attribute key under which a service records the scenario of the run that created it.
@@ -55,8 +56,9 @@ pub(crate) const SUMMARY_KEY: &str = "etic.summary";
 /// ([`PROTOCOL_VERSION`], docs/wire.md).
 pub(crate) const PROTOCOL_KEY: &str = "etic.protocol";
 /// Hybrid waits start spinning this long before a deadline or an announced impulse. Wake-ups from
-/// a sleep are usually 50-100 us late here, but one in a few hundred is a millisecond late (a
-/// busy core, the hypervisor): a 1 ms lead absorbs those at a cost of 1 ms of CPU per impulse.
+/// a sleep are usually tens of microseconds late, but now and then a millisecond (a busy core,
+/// the hypervisor: `etic bench jitter`'s sleeps, bench/RESULTS.md): a 1 ms lead absorbs those at
+/// a cost of 1 ms of CPU per impulse.
 pub const HYBRID_SPIN_NS: u64 = 1_000_000;
 
 /// The port name of an observer's receivers (a recorder, a watcher): the loop's senders never wait
@@ -204,8 +206,9 @@ impl ChannelQos {
 /// its own at idle priority, every [`JANITOR_INTERVAL_NS`].
 ///
 /// Only then do a dead peer's port counts drop, which is how a process notices the peer is gone.
-/// A scan costs 200-400 us here (measured with three nodes); on the loop's own thread it landed
-/// every 100 ms inside some impulse's window and ate the whole wall slack at speed 100 (78 us).
+/// On the loop's own thread a scan landed every 100 ms inside some impulse's window and ate the
+/// whole wall slack at speed 100 (78 us; violations in `etic bench loop --speeds 100`:
+/// docs/benchmarks.md, "What the loop itself added").
 /// Under SCHED_IDLE it runs only on time the loop leaves free.
 #[derive(Debug)]
 pub struct Janitor {
@@ -238,10 +241,11 @@ impl Janitor {
     }
 }
 
-/// How often the janitor scans. Every 100 ms, the three janitors of a run took 1.5 % of a core
-/// each (measured in /proc with six processes), most of what the loop costs at speed 1; a dead
-/// peer must be noticed within the stall timeout (0.5 s at least), and a restarted role removes
-/// the dead before it opens its ports, so neither needs a faster scan.
+/// How often the janitor scans. Every 100 ms, the three janitors of a run took most of what the
+/// loop costs at speed 1 (docs/real-loop.md, "Peers that fail"; `etic bench loop --speeds 1`
+/// gives the cores per process); a dead peer must be noticed within the stall timeout (0.5 s at
+/// least), and a restarted role removes the dead before it opens its ports, so neither needs a
+/// faster scan.
 pub const JANITOR_INTERVAL_NS: u64 = 400_000_000;
 
 /// How long a port waits for a dead process's port to be removed before it gives up.
@@ -579,9 +583,9 @@ type Loan<S, T> = iceoryx2::sample_mut_uninit::SampleMutUninit<S, std::mem::Mayb
 /// The sending end of a channel.
 pub struct Outbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     /// The sample the next `send` fills: loaned right after the previous send, while the message
-    /// is in flight, so the loan (a walk over returned samples and a pool allocation, about half
-    /// of a 400 ns hop here) is not on the sender's path. Declared first: it goes back to the
-    /// publisher before the publisher goes.
+    /// is in flight, so the loan (a walk over returned samples and a pool allocation, a large
+    /// share of the spinning hop `etic bench latency` times) is not on the sender's path.
+    /// Declared first: it goes back to the publisher before the publisher goes.
     next: std::cell::RefCell<Option<Loan<S, T>>>,
     /// Whether `next` is written with the value the last send gave as ahead (not so for the
     /// first loan, taken at open).
@@ -766,7 +770,8 @@ impl<S: Service, T: Debug + ZeroCopySend + Copy + 'static> Outbox<S, T> {
 /// A sending end whose messages are one template with a few fields changed each time (a
 /// sequence number, a time stamp): each sample is loaned and written with the template ahead,
 /// while the previous message is in flight, so a send writes only what `update` changes. Writing
-/// a whole 464-byte state sample on the sender's path costs about 40 ns of a 350 ns hop here.
+/// a whole state sample on the sender's path was most of the port layer's cost over bare
+/// iceoryx2 (`etic bench latency`: docs/benchmarks.md, "Targets, and where the cost went").
 pub struct TemplateOutbox<S: Service, T: Debug + ZeroCopySend + Copy + 'static> {
     outbox: Outbox<S, T>,
     template: T,
@@ -934,8 +939,8 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
 
     /// As [`Self::receive_until`], but `read` looks at the message where the sender wrote it,
     /// in shared memory, and only what it returns leaves the port: a receiver that needs a few
-    /// fields of a large message does not pay for copying the rest across CPUs (464 bytes of a
-    /// state sample are 8 cache lines, about 100 ns of a 500 ns hop here).
+    /// fields of a large message does not pay for copying the rest across CPUs (a state sample
+    /// is several cache lines: `etic bench latency`'s `1 field in place` row against `spin`).
     pub fn receive_in_place_until<R>(
         &self,
         deadline_ns: u64,
@@ -958,8 +963,9 @@ impl<S: LoopService, T: Debug + ZeroCopySend + Copy + 'static> Inbox<S, T> {
         let mut spinning = self.wait == WaitStrategy::Spin;
         loop {
             let polls = if spinning { SPIN_BURST } else { 1 };
-            // No spin hint between polls: on this VM's CPUs a `pause` takes about 140 cycles, a
-            // third of a hop, and the poll itself already waits on the cache line.
+            // No spin hint between polls: on many x86 CPUs a `pause` takes a large share of a
+            // spinning hop (`etic bench latency`), and the poll itself already waits on the cache
+            // line.
             for _ in 0..polls {
                 if let Some(sample) = self.try_receive_sample()? {
                     return Ok(Some(sample));

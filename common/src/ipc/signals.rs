@@ -1,5 +1,9 @@
 //! Ctrl-C, SIGTERM and SIGHUP as a flag: every loop of the roles and the launcher checks it, so a
-//! stop request ends the run cleanly and the report of what ran is still written.
+//! stop request ends the run cleanly and the report of what ran is still written. Written here
+//! rather than with `signal-hook`: its safe API (`flag::register_usize`) keeps the last signal
+//! of several, and the report names the first (a child gets the terminal's SIGINT before its
+//! launcher forwards one), which only its `unsafe` low-level API could keep, as this handler of
+//! two atomic stores does.
 
 use std::sync::atomic::{AtomicBool, AtomicI32, Ordering};
 
