@@ -4,9 +4,11 @@
 
 use crate::PlantSimulator;
 use etic_common::ipc::ports::STATE_QOS;
+use etic_common::ipc::run::RunContext;
 use etic_model::integrator::{DenseSegment, StepController, StepError};
 use etic_model::theory::ThresholdLine;
 use etic_model::{Plant, State};
+use etic_spec::role::Role;
 
 /// One accepted step, as it is published: its interpolant, the state at its end and the step
 /// controller after it (what a shadow needs to go on from it bit for bit).
@@ -19,13 +21,15 @@ pub(crate) struct Step<const N: usize> {
     pub v: f64,
 }
 
-/// What a plant groups its steps by: the line, `mu`, the run's speed, horizon, sample interval
-/// and divergence level, fixed for the run.
+/// What a plant groups its steps by: the line, `mu`, the run's speed, the longest wall time a
+/// group may hold a sample back ([`group_wall_cap`]), horizon, sample interval and divergence
+/// level, fixed for the run.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct GroupRule {
     pub line: ThresholdLine,
     pub mu: f64,
     pub speed: f64,
+    pub wall_cap_s: f64,
     pub horizon: f64,
     pub interval: f64,
     pub divergence: f64,
@@ -40,7 +44,8 @@ impl GroupRule {
         group: &mut Vec<Step<N>>,
     ) -> Result<(), StepError> {
         let (t, v) = (plant.time(), plant.lyapunov());
-        let until = group_until(&self.line, self.mu, t, v, self.speed);
+        let longest = self.speed * self.wall_cap_s;
+        let until = group_until(&self.line, self.mu, t, v, longest);
         let bounds = (until, self.horizon, self.interval);
         integrate_group(plant, group, bounds, &self.line, self.divergence)
     }
@@ -54,8 +59,26 @@ const GROUP_SHARE: f64 = 0.5;
 /// the run move, and the trigger's silence is never near its stall timeout.
 const MAX_GROUP_WALL_S: f64 = 0.02;
 
-/// The grouping rule in words, for the run report's `pacing`.
-pub fn grouping_rule() -> String {
+/// The longest wall time the plant of `ctx` holds a sample back in a group [s]: none when its
+/// samples cross to the trigger's host over a bridge, which carries a group's samples one by one
+/// ahead of the next sample (`etic-bench loop --speeds 100 --transport zenoh:plant-actuator`,
+/// alternated with and without: docs/benchmarks.md), else [`MAX_GROUP_WALL_S`].
+pub fn group_wall_cap(ctx: &RunContext) -> f64 {
+    let settings = &ctx.settings;
+    if settings.hosts && settings.split.crosses(Role::Plant, Role::Trigger) {
+        0.0
+    } else {
+        MAX_GROUP_WALL_S
+    }
+}
+
+/// The grouping rule of the plant of `ctx` in words, for the run report's `pacing`.
+pub fn grouping_rule(ctx: &RunContext) -> String {
+    if group_wall_cap(ctx) == 0.0 {
+        return "each step goes out alone at its due: the samples cross to the trigger's host \
+                over a bridge, which would carry a group's samples one by one ahead of the next"
+            .to_string();
+    }
     format!(
         "steps go out together up to {GROUP_SHARE} of the way to the earliest event that \
          D+V <= mu V allows, at most {} ms of wall time and {MAX_GROUP_STEPS} steps; \
@@ -69,13 +92,13 @@ pub fn grouping_rule() -> String {
 pub(crate) const MAX_GROUP_STEPS: usize = STATE_QOS.buffer / 4;
 
 /// The model time up to which steps starting at `t`, where `V = v`, may go out together: half
-/// the way to the earliest crossing of `line` that `D+V <= mu V` allows, and at most
-/// [`MAX_GROUP_WALL_S`] of wall time at `speed`. `t` itself (every step prompt) once `V` is at
+/// the way to the earliest crossing of `line` that `D+V <= mu V` allows, and at most `longest`
+/// model time (the wall cap at the run's speed). `t` itself (every step prompt) once `V` is at
 /// the line or could reach it within a step.
-pub(crate) fn group_until(line: &ThresholdLine, mu: f64, t: f64, v: f64, speed: f64) -> f64 {
+pub(crate) fn group_until(line: &ThresholdLine, mu: f64, t: f64, v: f64, longest: f64) -> f64 {
     let earliest = line.earliest_crossing(mu, t, v);
     let by_theorem = t + GROUP_SHARE * (earliest - t);
-    by_theorem.min(t + speed * MAX_GROUP_WALL_S)
+    by_theorem.min(t + longest)
 }
 
 /// Integrates the next group into `group` (emptied first): steps of at most `interval`, as
@@ -120,14 +143,23 @@ mod tests {
     fn steps_are_grouped_only_far_from_the_line_and_never_past_the_wall_cap() {
         let mu = PaperExample::new().constants().mu;
         // At the line and above: every step prompt.
-        assert_eq!(group_until(&LINE, mu, 2.0, LINE.at(2.0), 100.0), 2.0);
-        assert_eq!(group_until(&LINE, mu, 2.0, 1.0, 100.0), 2.0);
+        assert_eq!(
+            group_until(&LINE, mu, 2.0, LINE.at(2.0), 100.0 * MAX_GROUP_WALL_S),
+            2.0
+        );
+        assert_eq!(
+            group_until(&LINE, mu, 2.0, 1.0, 100.0 * MAX_GROUP_WALL_S),
+            2.0
+        );
         // Far below: half the way to the earliest crossing.
         let v = LINE.at(2.0) / 100.0;
         let half = 0.5 * (LINE.earliest_crossing(mu, 2.0, v) - 2.0);
-        assert_eq!(group_until(&LINE, mu, 2.0, v, 1e3), 2.0 + half);
+        assert_eq!(
+            group_until(&LINE, mu, 2.0, v, 1e3 * MAX_GROUP_WALL_S),
+            2.0 + half
+        );
         // At speed 1 the wall cap binds: 20 ms.
-        assert!((group_until(&LINE, mu, 2.0, v, 1.0) - 2.02).abs() < 1e-12);
+        assert!((group_until(&LINE, mu, 2.0, v, MAX_GROUP_WALL_S) - 2.02).abs() < 1e-12);
     }
 
     #[test]

@@ -399,6 +399,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
             line: self.ctx.scenario.line,
             mu: self.mu,
             speed: self.clock.speed,
+            wall_cap_s: crate::group::group_wall_cap(self.ctx),
             horizon,
             interval,
             divergence,
@@ -426,7 +427,8 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
                 // A hybrid wait spins only around announced impulses: publishing a sample a few
                 // microseconds late costs nothing, applying an impulse late costs slack. Not with
                 // replicas: actuator.0 spins on the plant's CPU then, and of two spinners on one
-                // CPU the second waits out the first's slice (fire errors of 2-5 ms).
+                // CPU the second waits out the first's slice (fire errors of milliseconds:
+                // docs/real-loop.md, "Wait strategies").
                 // Nor past 1 ms after the aim: an impulse that late was held up (its actuator's
                 // CPU stalled), and spinning on for it at the plant's priority would take the
                 // CPU from the trigger beside it, making the state path late too. The jump

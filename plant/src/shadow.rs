@@ -205,6 +205,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
             line: self.ctx.scenario.line,
             mu: self.mu,
             speed: header.clock.speed,
+            wall_cap_s: crate::group::group_wall_cap(self.ctx),
             horizon,
             interval: self.ctx.settings.sample_interval,
             divergence: f64::INFINITY,

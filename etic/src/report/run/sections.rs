@@ -111,7 +111,7 @@ impl Pacing {
             groups: plant.groups,
             longest_group_steps: plant.longest_group,
             longest_group_wall_s: plant.longest_group_span / ctx.settings.speed,
-            rule: etic_plant::grouping_rule(),
+            rule: etic_plant::grouping_rule(ctx),
         })
     }
 }
