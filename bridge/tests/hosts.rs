@@ -9,6 +9,8 @@ use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
 mod support;
+#[path = "../../common/tests-shared/verdict.rs"]
+mod verdict;
 use support::{
     check_the_network_and_the_classes, etic, main_binary, private_dir, report_of, run_across_hosts,
     shm_files, spawn, wait_with_timeout,
@@ -175,14 +177,19 @@ fn etic_run_hosts_closes_the_loop_at_speed_10_and_classes_every_impulse() {
     // every 100 ms) once filled and blocked every channel's messages.
     let (out, report) = run_across_hosts(&run_id, &["--speed", "10", "--horizon", "300"]);
     let stderr = String::from_utf8_lossy(&out.stderr).into_owned();
-    // 0: the guarantee held; 1: an impulse was late or uncertain. Never a failure.
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{stderr}\n{}",
-        report["stop"]
-    );
+    // 0: the guarantee held; 1: an impulse was late or uncertain, as the report accounts.
+    // Never a failure.
+    assert!(out.status.code() != Some(3), "{stderr}\n{}", report["stop"]);
+    verdict::assert_exit_is_the_verdict(out.status.code(), &report);
     assert_eq!(report["stop"]["kind"], "horizon", "{}", report["stop"]);
     check_the_network_and_the_classes(&report, &run_id);
+    // The samples cross to the trigger's host: each goes out alone, none held in a group.
+    let pacing = &report["pacing"];
+    assert_eq!(pacing["groups"], pacing["samples"], "{pacing}");
+    assert!(
+        pacing["rule"].as_str().unwrap().contains("alone"),
+        "{pacing}"
+    );
     // Every event accounted for, most with their impulse back across the bridge (in a debug
     // build on a loaded host many of them late, and one late past the trigger's deadline is
     // counted lost).

@@ -1172,8 +1172,8 @@ fn a_users_plant_from_a_scenario_file_runs_in_the_real_loop() {
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let r = json(&out);
     // The subject is the user's plant in the loop, not the verdict at speed 10 (78 us of wall
-    // slack): a loaded machine may make an impulse late (exit 1).
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
+    // slack): a loaded machine may make an impulse late (exit 1), and the report says which.
+    assert_exit_is_the_verdict(out.status.code(), &r);
     assert_eq!(r["plant"], "linear");
     assert!(r["impulses"].as_u64().unwrap() >= 1);
     assert_eq!(r["params"]["x0"].as_array().unwrap().len(), 2);
@@ -1286,8 +1286,9 @@ fn a_certify_budget_reaches_every_process_of_a_run() {
     ]);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let r = json(&out);
-    // The subject is the constants, not the verdict (tau_max falls with the budget).
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
+    // The subject is the constants, not the verdict (tau_max falls with the budget); the
+    // verdict's accounting holds whatever the timing.
+    assert_exit_is_the_verdict(out.status.code(), &r);
     let b = &r["bounds"];
     let processes = r["processes"].as_array().unwrap();
     assert_eq!(processes.len(), 3, "{processes:?}");
@@ -1334,7 +1335,7 @@ fn the_real_loops_v_is_the_weighted_norm_of_the_plant() {
     ]);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let r = json(&out);
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{}", r["verdict"]);
+    assert_exit_is_the_verdict(out.status.code(), &r);
     assert_eq!(r["lyapunov"]["V"], "sqrt(x' P x)", "{}", r["lyapunov"]);
     let simulated = Command::new(env!("CARGO_BIN_EXE_etic"))
         .args(["simulate", "--scenario", &file, "--horizon", "1", "--json"])
@@ -1375,10 +1376,19 @@ fn etic_run_writes_its_figures_into_plot_dir() {
     ]);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&out.stderr)
+    // The subject is the figures; the verdict at speed 10 may go either way on a loaded
+    // machine, and the exit code says what the text's verdict line says.
+    let held = if stdout.contains("guarantee NOT held") {
+        false
+    } else {
+        assert!(stdout.contains("guarantee held"), "{stdout}");
+        true
+    };
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(
+        out.status.code(),
+        Some(if held { 0 } else { 1 }),
+        "{stdout}\n{stderr}"
     );
     assert!(stdout.contains("figures: "), "{stdout}");
     let mut names: Vec<String> = std::fs::read_dir(&figures)
@@ -1423,6 +1433,10 @@ mod lifecycle;
 
 #[path = "support/second_user.rs"]
 mod second_user;
+
+#[path = "../../common/tests-shared/verdict.rs"]
+mod verdict;
+use verdict::assert_exit_is_the_verdict;
 
 // A shared host: the private run directory, outputs another user cannot redirect, one live run
 // per id, a killed launcher's directory removed by the next run, binaries found on PATH.

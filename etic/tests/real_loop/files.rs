@@ -7,8 +7,8 @@ use super::second_user::{
     PID_WINDOW, UID,
 };
 use super::{
-    bin_dir, etic_run, json, role_bin, run_dirs_of, shm_leftovers, unique_id, wait_for_pid,
-    wait_with_timeout,
+    assert_exit_is_the_verdict, bin_dir, etic_run, json, role_bin, run_dirs_of, shm_leftovers,
+    unique_id, wait_for_pid, wait_with_timeout,
 };
 use std::os::unix::fs::MetadataExt;
 use std::path::{Path, PathBuf};
@@ -102,12 +102,10 @@ fn the_run_directory_is_private_and_one_planted_at_the_old_path_is_left_alone() 
         assert_eq!(mode(file), 0o600, "{}", file.display());
     }
     let out = launcher.finish();
-    // The subject is the run directory, not the verdict: a loaded machine may make an impulse late (exit 1).
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    // The subject is the run directory, not the verdict: a loaded machine may make an impulse late
+    // (exit 1), and the report accounts for it.
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     json(&out);
     precious.assert_untouched();
     let planted = std::fs::symlink_metadata(&old).unwrap();
@@ -187,12 +185,10 @@ fn run_outputs_never_follow_a_symlink_another_user_planted() {
     if !(first..first + PID_WINDOW).contains(&pid) {
         eprintln!("note: etic ran as pid {pid}, outside the planted window from {first}");
     }
-    // The subject is where the outputs went, not the verdict: a loaded machine may make an impulse late (exit 1).
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    // The subject is where the outputs went, not the verdict: a loaded machine may make an impulse
+    // late (exit 1), and the report accounts for it.
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     precious.assert_untouched();
     let written: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&report).unwrap()).unwrap();
@@ -253,12 +249,10 @@ fn a_second_run_with_the_same_id_is_refused_and_the_first_is_untouched() {
     assert!(!figures.exists() && !report.exists());
     assert_eq!(run_dirs_of(&id).len(), 1);
     let out = first.finish();
-    // The subject is the first run going on untouched, not the verdict: a loaded machine may make an impulse late (exit 1).
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    // The subject is the first run going on untouched, not the verdict: a loaded machine may make
+    // an impulse late (exit 1), and the report accounts for it.
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     let r = json(&out);
     assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
     assert!(run_dirs_of(&id).is_empty());
@@ -316,12 +310,10 @@ fn the_next_run_removes_the_directory_a_killed_launcher_left() {
         "--json",
     ])
     .finish();
-    // The subject is the dead run's directory, not the verdict: a loaded machine may make an impulse late (exit 1).
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    // The subject is the dead run's directory, not the verdict: a loaded machine may make an
+    // impulse late (exit 1), and the report accounts for it.
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     assert!(!dir.exists(), "{} left behind", dir.display());
     assert!(run_dirs_of(&id).is_empty());
     assert!(!std::env::temp_dir().join(format!("etic-{id}")).exists());
@@ -370,12 +362,10 @@ fn role_binaries_are_found_on_path_and_a_missing_one_says_where_it_looked() {
         wait_with_timeout(child, Duration::from_secs(60))
     };
     let out = run(&bin_dir(), &id);
-    // The subject is finding the binaries, not the verdict: a loaded machine may make an impulse late (exit 1).
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    // The subject is finding the binaries, not the verdict: a loaded machine may make an impulse
+    // late (exit 1), and the report accounts for it.
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     assert_eq!(json(&out)["processes"].as_array().unwrap().len(), 3);
 
     let empty = private_dir("empty-path");
@@ -405,11 +395,8 @@ fn a_run_without_an_id_gets_an_unpredictable_one_and_the_roles_want_one() {
     let out = launcher.finish();
     // The run's id is the subject here, not its verdict: a loaded machine may make one impulse
     // late (exit 1), which says nothing about the id.
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{}",
-        stderr_of(&out)
-    );
+    assert!(out.status.code() != Some(3), "{}", stderr_of(&out));
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     let r = json(&out);
     let id = r["params"]["run_id"].as_str().unwrap();
     assert!(

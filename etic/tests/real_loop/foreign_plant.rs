@@ -2,6 +2,7 @@
 //! (examples/python/plant.py, iceoryx2's Python package), joining etic's trigger and actuator
 //! binaries by the run's wire card (docs/wire.md).
 
+use super::assert_exit_is_the_verdict;
 use super::lifecycle::{next_run_leaves_nothing, wait_until_gone};
 use super::{etic_run, json, python, role_bin, shm_leftovers, unique_id, wait_with_timeout};
 use serde_json::Value;
@@ -535,9 +536,10 @@ fn a_killed_actuator_is_restarted_beside_the_python_plant() {
     let command = python_plant_command();
     let out = run_with_plant_cmd(&id, &command, &["--horizon", "5", "--kill", "actuator@2"]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    // Exit 1 if the killed actuator's buffered snapshot was lost (a violation), never 3.
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    // Exit 1 if the killed actuator's buffered snapshot was lost (a violation, named), never 3.
+    assert!(out.status.code() != Some(3), "{stderr}");
     let r = json(&out);
+    assert_exit_is_the_verdict(out.status.code(), &r);
     let kill = &r["process_faults"]["log"][0];
     assert!(
         kill["done_at"].is_number() && kill["back_at"].is_number(),
@@ -597,8 +599,9 @@ fn a_helper_the_plant_command_leaves_running_does_not_hold_the_run_up() {
     assert!(took < Duration::from_secs(30), "{took:?}: {stderr}");
     // The run itself is judged as any other (a late impulse is exit 1, never a failure), and
     // the plant's report was read before the grace ran out.
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    assert!(out.status.code() != Some(3), "{stderr}");
     let r = json(&out);
+    assert_exit_is_the_verdict(out.status.code(), &r);
     assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
     assert!(r["impulses"].as_u64().unwrap() >= 1, "{}", r["impulses"]);
     assert!(shm_leftovers(&id).is_empty(), "{:?}", shm_leftovers(&id));
@@ -682,8 +685,9 @@ fn a_helper_flooding_the_plants_stdout_costs_no_memory_and_keeps_its_report() {
     // 2-core machine) and copied it once more into text at the end; the largest process of the
     // run (the launcher or a role's debug binary) is about 18 MB.
     assert!(max_rss_kib < 64 * 1024, "{max_rss_kib} KiB: {stderr}");
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    assert!(out.status.code() != Some(3), "{stderr}");
     let r = json(&out);
+    assert_exit_is_the_verdict(out.status.code(), &r);
     assert_eq!(r["stop"]["kind"], "horizon", "{}", r["stop"]);
     let plant = &r["processes"][0];
     assert_eq!(plant["role"], "plant", "{plant}");

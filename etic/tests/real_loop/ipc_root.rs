@@ -3,7 +3,7 @@
 //! /tmp/iceoryx2, and refuses, naming the path and its owner, a root another user holds.
 
 use super::second_user::{as_second_user, private_dir, shared_dir, Act, UID};
-use super::{role_bin, shm_leftovers, unique_id, wait_with_timeout};
+use super::{assert_exit_is_the_verdict, role_bin, shm_leftovers, unique_id, wait_with_timeout};
 use std::os::unix::fs::{MetadataExt, PermissionsExt};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
@@ -121,7 +121,16 @@ fn a_run_keeps_its_iceoryx2_files_in_a_private_root_only() {
     let id = unique_id("ipfiles");
     let prefix = format!("iox2_etic_{id}_");
     let etic = Path::new(env!("CARGO_BIN_EXE_etic"));
-    let args = ["run", "--run-id", &id, "--horizon", "2", "--speed", "2"];
+    let args = [
+        "run",
+        "--run-id",
+        &id,
+        "--horizon",
+        "2",
+        "--speed",
+        "2",
+        "--json",
+    ];
     let mut child = in_tmpdir(etic, &args, tmp.path(), None).spawn().unwrap();
     let start = Instant::now();
     let seen = loop {
@@ -146,8 +155,10 @@ fn a_run_keeps_its_iceoryx2_files_in_a_private_root_only() {
     let shared = files_under(Path::new("/tmp/iceoryx2"), &prefix);
     let out = wait_with_timeout(child, Duration::from_secs(60));
     let stderr = String::from_utf8_lossy(&out.stderr);
-    // Completed, whatever its verdict (0 or 1): where its files were is what is checked here.
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{stderr}");
+    // Completed, whatever its verdict (0 or 1, as its report accounts): where its files were is
+    // what is checked here.
+    assert!(out.status.code() != Some(3), "{stderr}");
+    assert_exit_is_the_verdict(out.status.code(), &super::json(&out));
     assert!(shared.is_empty(), "in the host-wide root: {shared:?}");
     assert!(
         seen.iter().any(|f| f.to_string_lossy().contains("/nodes/")),

@@ -3,8 +3,8 @@
 //! run ended or stopped, with the accounting its journals hold.
 
 use super::{
-    etic_run, journal_of, journal_records, json, pid_of, shm_leftovers, unique_id, wait_for_pid,
-    wait_for_records, wait_until_mid_run, wait_with_timeout,
+    assert_exit_is_the_verdict, etic_run, journal_of, journal_records, json, pid_of, shm_leftovers,
+    unique_id, wait_for_pid, wait_for_records, wait_until_mid_run, wait_with_timeout,
 };
 use serde_json::Value;
 use std::path::{Path, PathBuf};
@@ -497,10 +497,11 @@ fn a_short_run(tag: &str) {
         Duration::from_secs(60),
     );
     assert!(
-        matches!(out.status.code(), Some(0 | 1)),
+        out.status.code() != Some(3),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
+    assert_exit_is_the_verdict(out.status.code(), &super::json(&out));
 }
 
 // Every process of a recorded run SIGKILLed at once (the launcher with its recorder, and the

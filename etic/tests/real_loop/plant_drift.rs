@@ -2,6 +2,7 @@
 //! runs the system the spec declares passes it, one that runs another `f` is named and the run
 //! exits 1, whether the spec declares formulas or a built-in model.
 
+use super::assert_exit_is_the_verdict;
 use super::{etic_run, json, python, role_bin, shm_leftovers, unique_id, wait_with_timeout};
 use serde_json::Value;
 use std::time::Duration;
@@ -60,12 +61,10 @@ fn assert_follows(out: &std::process::Output) -> Value {
         "{drift}"
     );
     assert_eq!(r["verdict"]["follows_declared_f"], true);
-    // 1 only for the timing verdict's parts (late impulses, the envelope), not this test's.
-    assert!(
-        matches!(out.status.code(), Some(0 | 1)),
-        "{:?}: {stderr}",
-        out.status
-    );
+    // 1 only for the timing verdict's parts (late impulses, the envelope), not this test's;
+    // whichever, the report accounts for it.
+    assert!(out.status.code() != Some(3), "{:?}: {stderr}", out.status);
+    assert_exit_is_the_verdict(out.status.code(), &r);
     r
 }
 

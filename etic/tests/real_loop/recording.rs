@@ -2,6 +2,7 @@
 //! package) holds every message the loop's receivers counted, and a recording asked for where it
 //! cannot be made is refused before anything starts.
 
+use super::assert_exit_is_the_verdict;
 use super::lifecycle::{next_run_leaves_nothing, role_pids, wait_until_gone};
 use super::{etic_run, json, python, shm_leftovers, unique_id, wait_with_timeout};
 use serde_json::Value;
@@ -48,7 +49,10 @@ fn recorded_run(
     args.extend_from_slice(extra);
     args.extend_from_slice(&["--record", file.to_str().unwrap()]);
     let out = wait_with_timeout(etic_run(&args), Duration::from_secs(60));
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    // The subject is the recording: the verdict may go either way on a loaded machine, and the
+    // report accounts for it.
+    assert!(out.status.code() != Some(3), "{out:?}");
+    assert_exit_is_the_verdict(out.status.code(), &json(&out));
     out
 }
 
@@ -338,12 +342,15 @@ fn simulate_applies_a_recorded_runs_delays_by_event_number() {
             .arg(&file)
             .output()
             .unwrap();
-        assert!(
-            matches!(out.status.code(), Some(0 | 1)),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        // The recorded delays decide the verdict: its exit code is the report's.
         let report: Value = serde_json::from_slice(&out.stdout).unwrap();
+        let held = report["verdict"]["guarantee_held"].as_bool();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(
+            out.status.code(),
+            held.map(|h| if h { 0 } else { 1 }),
+            "{stderr}"
+        );
         let delays: Vec<f64> = report["events"]
             .as_array()
             .unwrap()
@@ -428,8 +435,9 @@ fn a_watcher_lists_and_follows_a_live_run_to_its_end() {
     );
     let watched = etic(&[&id, "--json", "--interval", "0.5"]);
     let out = wait_with_timeout(launcher, Duration::from_secs(60));
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    assert!(out.status.code() != Some(3), "{out:?}");
     let run = json(&out);
+    assert_exit_is_the_verdict(out.status.code(), &run);
     assert_eq!(
         watched.status.code(),
         Some(0),
@@ -539,8 +547,9 @@ fn a_watcher_attached_late_counts_the_runs_totals_from_its_start() {
         .output()
         .unwrap();
     let out = wait_with_timeout(launcher, Duration::from_secs(60));
-    assert!(matches!(out.status.code(), Some(0 | 1)), "{out:?}");
+    assert!(out.status.code() != Some(3), "{out:?}");
     let run = json(&out);
+    assert_exit_is_the_verdict(out.status.code(), &run);
     let stderr = String::from_utf8_lossy(&watched.stderr);
     assert_eq!(watched.status.code(), Some(0), "{stderr}");
     let text = String::from_utf8_lossy(&watched.stdout);

@@ -375,7 +375,8 @@ fn a_formula_nested_as_deep_as_its_length_allows_is_certified_and_a_longer_one_r
         "--json",
     ]);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(matches!(out.status.code(), Some(0 | 1)), "inside: {stderr}");
+    // x1' = -x1 with g = -x1 meets every condition: bounds exits 0, whatever the nesting.
+    assert_eq!(out.status.code(), Some(0), "inside: {stderr}");
     assert!(json_of(&out)["certificate"]["L1"]["upper"]
         .as_f64()
         .is_some());
