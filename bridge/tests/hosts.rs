@@ -183,9 +183,10 @@ fn etic_run_hosts_closes_the_loop_at_speed_10_and_classes_every_impulse() {
     verdict::assert_exit_is_the_verdict(out.status.code(), &report);
     assert_eq!(report["stop"]["kind"], "horizon", "{}", report["stop"]);
     check_the_network_and_the_classes(&report, &run_id);
-    // The samples cross to the trigger's host: each goes out alone, none held in a group.
+    // The samples cross to the trigger's host: each step goes out alone, none held in a group
+    // (the samples also count the jumps' and the last, which are no group).
     let pacing = &report["pacing"];
-    assert_eq!(pacing["groups"], pacing["samples"], "{pacing}");
+    assert_eq!(pacing["longest_group_steps"], 1, "{pacing}");
     assert!(
         pacing["rule"].as_str().unwrap().contains("alone"),
         "{pacing}"
