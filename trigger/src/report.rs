@@ -4,7 +4,7 @@ use etic_common::ipc::journal::DetectedEvent;
 use serde::{Deserialize, Serialize};
 
 /// The trigger's part of a run.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct TriggerPart {
     /// Every event.
     pub events: Vec<DetectedEvent>,

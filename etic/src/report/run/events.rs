@@ -209,19 +209,8 @@ pub(super) mod tests {
     fn trigger_of(events: Vec<DetectedEvent>) -> TriggerPart {
         TriggerPart {
             events,
-            samples: 0,
-            rule_samples: 0,
             missed_impulses: 2,
-            caught_up: 0,
-            snapshots_discarded: 0,
-            duplicate_samples: 0,
-            stale_samples: 0,
-            shadow_samples: 0,
-            differing_copies: 0,
-            observer_drops: 0,
-            interpolation: None,
-            plant_seen: Default::default(),
-            drift: Default::default(),
+            ..TriggerPart::default()
         }
     }
 

@@ -71,19 +71,8 @@ impl Parts {
         let from_journal = || {
             (!journal.events.is_empty()).then(|| TriggerPart {
                 events: journal.events.clone(),
-                samples: 0,
-                rule_samples: 0,
                 missed_impulses: journal.missed,
-                caught_up: 0,
-                snapshots_discarded: 0,
-                duplicate_samples: 0,
-                stale_samples: 0,
-                shadow_samples: 0,
-                differing_copies: 0,
-                observer_drops: 0,
-                interpolation: None,
-                plant_seen: Default::default(),
-                drift: Default::default(),
+                ..TriggerPart::default()
             })
         };
         // Replicas publish copies of the same events: their journals, merged by event number,
