@@ -358,24 +358,69 @@ const MACHINE_PROBE_SECONDS: f64 = 2.0;
 
 /// Runs the benchmark and prints its figures.
 pub fn run(args: &Args) -> Result<()> {
-    let speeds = match args.speeds.trim() {
-        "auto" => None,
-        listed => Some(crate::parse_speeds(listed)?),
-    };
-    let replica_counts = parse_replicas(&args.replicas)?;
-    let realtimes = parse_realtime(&args.realtime)?;
-    let transports = parse_transports(&args.transport)?;
-    if realtimes.contains(&true) {
-        if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
-            return Err(crate::BadInput(format!("--realtime on: {why}")).into());
-        }
+    let plan = Plan::of(args)?;
+    let mut figures = etic::figures::FigureWriter::new();
+    let (rows, compared_rows) = run_plan(args, &plan, &mut figures)?;
+    let report = report_of(args, &plan.kinds, rows, compared_rows);
+    if args.json {
+        outln!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
     }
-    // The launched roles certify a formula plant by boxes only: so does this launcher.
-    etic_model::formula_plant::certify_by_boxes_only();
-    let mut scenario = args
-        .scenario
-        .validate()
-        .map_err(|e| crate::BadInput(e.to_string()))?;
+    print_table(&report);
+    Ok(())
+}
+
+/// What one `bench loop` runs, from its flags, every one checked before the first run.
+struct Plan {
+    /// The speeds listed, or `None` for `--speeds auto`.
+    speeds: Option<Vec<f64>>,
+    /// Each kind of run once, in the order the flags give them.
+    kinds: Vec<RunKind>,
+    /// The scenario, its horizon set for the impulses asked for.
+    scenario: etic_spec::scenario::Scenario,
+    /// The run ids' prefix.
+    prefix: String,
+    /// `--compare`'s `etic-bench`.
+    compared_bench: Option<std::path::PathBuf>,
+}
+
+impl Plan {
+    fn of(args: &Args) -> Result<Self> {
+        let speeds = match args.speeds.trim() {
+            "auto" => None,
+            listed => Some(crate::parse_speeds(listed)?),
+        };
+        let kinds = kinds_of(args)?;
+        // The launched roles certify a formula plant by boxes only: so does this launcher.
+        etic_model::formula_plant::certify_by_boxes_only();
+        let mut scenario = args
+            .scenario
+            .validate()
+            .map_err(|e| crate::BadInput(e.to_string()))?;
+        check_sizes(args)?;
+        let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
+        let compared_bench = args
+            .compare
+            .as_deref()
+            .map(compare::compared_bench)
+            .transpose()?;
+        if let Some(dir) = &args.plot_dir {
+            crate::check_plot_dir(dir)?;
+        }
+        scenario.horizon = horizon_for(&scenario, args.impulses)?;
+        etic_common::ipc::run::quiet_transport_logs();
+        Ok(Self {
+            speeds,
+            kinds,
+            scenario,
+            prefix,
+            compared_bench,
+        })
+    }
+}
+
+/// `--impulses` and `--probe-seconds` within what a run can use.
+fn check_sizes(args: &Args) -> Result<()> {
     if args.impulses == 0 {
         return Err(crate::BadInput("--impulses must be at least 1".into()).into());
     }
@@ -386,21 +431,21 @@ pub fn run(args: &Args) -> Result<()> {
         ))
         .into());
     }
-    let prefix = crate::stop::run_id_prefix(args.run_id_prefix.as_deref())?;
-    let compared_bench = args
-        .compare
-        .as_deref()
-        .map(compare::compared_bench)
-        .transpose()?;
-    if let Some(dir) = &args.plot_dir {
-        crate::check_plot_dir(dir)?;
-    }
-    let mut figures = etic::figures::FigureWriter::new();
-    scenario.horizon = horizon_for(&scenario, args.impulses)?;
-    etic_common::ipc::run::quiet_transport_logs();
+    Ok(())
+}
 
-    let mut rows = Vec::new();
-    let kinds: Vec<RunKind> = replica_counts
+/// Every kind of run the flags ask for (replicas x scheduling x transport), each once; real-time
+/// ones refused up front where this process may not have them.
+fn kinds_of(args: &Args) -> Result<Vec<RunKind>> {
+    let replica_counts = parse_replicas(&args.replicas)?;
+    let realtimes = parse_realtime(&args.realtime)?;
+    let transports = parse_transports(&args.transport)?;
+    if realtimes.contains(&true) {
+        if let Some(why) = etic_common::ipc::clock::realtime_refusal() {
+            return Err(crate::BadInput(format!("--realtime on: {why}")).into());
+        }
+    }
+    let kinds = replica_counts
         .iter()
         .flat_map(|&layout| realtimes.iter().map(move |&realtime| (layout, realtime)))
         .flat_map(|(layout, realtime)| {
@@ -421,17 +466,28 @@ pub fn run(args: &Args) -> Result<()> {
             }
             unique
         });
+    Ok(kinds)
+}
+
+/// Runs the plan: each listed speed with each kind in turn, or each kind's frontier search;
+/// with `--compare`, the other build's run of the same speed and kind after each.
+fn run_plan(
+    args: &Args,
+    plan: &Plan,
+    figures: &mut etic::figures::FigureWriter,
+) -> Result<(Vec<Row>, Vec<compare::ComparedRow>)> {
     let mut run_one = |i: usize, kind: RunKind, speed: f64| {
         let run_id = format!(
-            "{prefix}s{i}r{}{}{}",
+            "{}s{i}r{}{}{}",
+            plan.prefix,
             layout_name(kind.layout).replace('/', "p"),
             if kind.realtime { "t" } else { "" },
             kind.transport.run_id_mark()
         );
-        run_speed(args, &scenario, (run_id, kind), speed, &mut figures)
+        run_speed(args, &plan.scenario, (run_id, kind), speed, figures)
     };
     let argv: Vec<String> = std::env::args().collect();
-    let mut run_other = compared_bench.as_ref().map(|bench| {
+    let mut run_other = plan.compared_bench.as_ref().map(|bench| {
         let argv = &argv;
         move |kind: RunKind, speed: f64| {
             let realtime = if kind.realtime { "on" } else { "off" };
@@ -442,68 +498,76 @@ pub fn run(args: &Args) -> Result<()> {
             compare::run_compared(bench, &other, kind.name())
         }
     });
-    let mut compared_rows = Vec::new();
-    match &speeds {
-        Some(speeds) => {
-            for (i, &speed) in speeds.iter().enumerate() {
-                for &kind in &kinds {
-                    rows.push(run_one(i, kind, speed)?);
-                    if let Some(run_other) = run_other.as_mut() {
-                        compared_rows.push(run_other(kind, speed)?);
-                    }
-                }
+    let Some(speeds) = &plan.speeds else {
+        let other = run_other
+            .as_mut()
+            .map(|r| r as &mut dyn FnMut(RunKind, f64) -> Result<compare::ComparedRow>);
+        return search_frontiers(&plan.kinds, args.impulses, &mut run_one, other);
+    };
+    let (mut rows, mut compared_rows) = (Vec::new(), Vec::new());
+    for (i, &speed) in speeds.iter().enumerate() {
+        for &kind in &plan.kinds {
+            rows.push(run_one(i, kind, speed)?);
+            if let Some(run_other) = run_other.as_mut() {
+                compared_rows.push(run_other(kind, speed)?);
             }
         }
-        None => {
-            let other = run_other
-                .as_mut()
-                .map(|r| r as &mut dyn FnMut(RunKind, f64) -> Result<compare::ComparedRow>);
-            (rows, compared_rows) = search_frontiers(&kinds, args.impulses, &mut run_one, other)?;
-        }
     }
+    Ok((rows, compared_rows))
+}
+
+/// The highest speed of `speeds` (`None` if there is none).
+fn highest(speeds: impl Iterator<Item = f64>) -> Option<f64> {
+    speeds.fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+}
+
+/// The report of the runs: every row, and each kind's highest speed that held, this build's
+/// and the compared one's.
+fn report_of(
+    args: &Args,
+    kinds: &[RunKind],
+    rows: Vec<Row>,
+    compared_rows: Vec<compare::ComparedRow>,
+) -> Report {
     // An impulse on time by less than the clock uncertainty is not certified: no zero.
-    let highest_of = |rows: &mut dyn Iterator<Item = &Row>| {
-        rows.filter(|r| held(r, args.impulses))
-            .map(|r| r.speed)
-            .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))))
+    let held_speeds = |of_kind: &dyn Fn(&Row) -> bool| {
+        highest(
+            rows.iter()
+                .filter(|r| of_kind(r) && held(r, args.impulses))
+                .map(|r| r.speed),
+        )
     };
-    let report = Report {
-        impulses_per_speed: args.impulses,
-        highest_speed_without_violations: highest_of(&mut rows.iter()),
+    let by_kind = kinds
+        .iter()
+        .map(|kind| {
+            let of_kind = |r: &Row| {
+                (r.replicas, r.plant_replicas) == kind.layout
+                    && r.realtime == kind.realtime
+                    && r.transport == kind.transport.name()
+            };
+            (kind.name(), held_speeds(&of_kind))
+        })
+        .collect();
+    let compared = args.compare.clone().map(|dir| ComparedReport {
+        dir,
         highest_speed_without_violations_by_replicas: kinds
             .iter()
             .map(|kind| {
-                let mut of_kind = rows.iter().filter(|r| {
-                    (r.replicas, r.plant_replicas) == kind.layout
-                        && r.realtime == kind.realtime
-                        && r.transport == kind.transport.name()
-                });
-                (kind.name(), highest_of(&mut of_kind))
+                let of_kind = compared_rows
+                    .iter()
+                    .filter(|r| r.kind == kind.name() && r.held(args.impulses));
+                (kind.name(), highest(of_kind.map(|r| r.speed)))
             })
             .collect(),
+        rows: compared_rows,
+    });
+    Report {
+        impulses_per_speed: args.impulses,
+        highest_speed_without_violations: held_speeds(&|_| true),
+        highest_speed_without_violations_by_replicas: by_kind,
         rows,
-        compared: args.compare.clone().map(|dir| ComparedReport {
-            dir,
-            highest_speed_without_violations_by_replicas: kinds
-                .iter()
-                .map(|kind| {
-                    let highest = compared_rows
-                        .iter()
-                        .filter(|r| r.kind == kind.name() && r.held(args.impulses))
-                        .map(|r| r.speed)
-                        .fold(None, |m: Option<f64>, s| Some(m.map_or(s, |m| m.max(s))));
-                    (kind.name(), highest)
-                })
-                .collect(),
-            rows: compared_rows,
-        }),
-    };
-    if args.json {
-        outln!("{}", serde_json::to_string_pretty(&report)?);
-        return Ok(());
+        compared,
     }
-    print_table(&report);
-    Ok(())
 }
 
 /// Whether a run held the guarantee over the impulses asked for: no violation, none uncertain

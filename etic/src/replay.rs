@@ -557,92 +557,9 @@ fn compare<const N: usize>(
     (controls, control_verdicts): (Worst, Verdicts<'_>),
     mut verdicts: Verdicts<'_>,
 ) -> ReplayOutcome {
-    let (mut event_states, mut jumps, mut samples) =
-        (Worst::default(), Worst::default(), Worst::default());
-    let replayed: HashMap<u64, (f64, State<N>)> = watched
-        .events
-        .iter()
-        .map(|&(k, t, x)| (k, (t, x)))
-        .collect();
-    for e in &real.events {
-        let Some((_, x)) = replayed.get(&e.k) else {
-            continue;
-        };
-        if let Some(snapshot) = &e.x {
-            verdicts.check(
-                "event",
-                e.k,
-                e.t_event,
-                snapshot,
-                x.as_slice(),
-                &mut event_states,
-            );
-        }
-    }
-    let mut counted = Vec::new();
-    let real_ks: std::collections::HashSet<u64> = real.events.iter().map(|e| e.k).collect();
-    for e in real.events.iter().filter(|e| !replayed.contains_key(&e.k)) {
-        counted.push((e.k, e.t_event, true));
-    }
-    for (k, t, _) in watched
-        .events
-        .iter()
-        .filter(|(k, _, _)| !real_ks.contains(k))
-    {
-        counted.push((*k, *t, false));
-    }
-    for (k, t, real_has_it) in counted {
-        verdicts.disagreements.push(Disagreement {
-            what: "events",
-            number: k,
-            t,
-            real: if real_has_it { vec![t] } else { Vec::new() },
-            replayed: if real_has_it { Vec::new() } else { vec![t] },
-            component: 0,
-            difference: f64::INFINITY,
-            tolerance: 0.0,
-        });
-    }
-    let mut max_norm_difference: f64 = 0.0;
-    let mut max_component_difference = vec![0.0; N];
-    let mut norms = Vec::with_capacity(real.samples.len());
-    let plant = &verdicts.scenario.plant;
-    for s in &real.samples {
-        let replayed_state = if s.impulse {
-            watched.jumps.get(&s.last_impulse_k).map(|(_, x)| *x)
-        } else {
-            watched.flow_at(s.t)
-        };
-        let Some(p) = replayed_state else {
-            if s.impulse {
-                // A jump the real plant made that the replay has no impulse for.
-                verdicts.disagreements.push(Disagreement {
-                    what: "impulse",
-                    number: s.last_impulse_k,
-                    t: s.t,
-                    real: s.x.clone(),
-                    replayed: Vec::new(),
-                    component: 0,
-                    difference: f64::INFINITY,
-                    tolerance: 0.0,
-                });
-            }
-            continue;
-        };
-        let p = p.as_slice();
-        if s.impulse {
-            verdicts.check("impulse", s.last_impulse_k, s.t, &s.x, p, &mut jumps);
-        } else {
-            verdicts.check("sample", s.seq, s.t, &s.x, p, &mut samples);
-        }
-        // The plant's V: ||x||, or a formula plant's sqrt(x' P x).
-        let (nr, np) = (plant.lyapunov(&s.x), plant.lyapunov(p));
-        max_norm_difference = max_norm_difference.max((nr - np).abs());
-        for (m, (a, b)) in max_component_difference.iter_mut().zip(s.x.iter().zip(p)) {
-            *m = f64::max(*m, (a - b).abs());
-        }
-        norms.push([s.t, nr, np]);
-    }
+    let event_states = compare_event_states(real, watched, &mut verdicts);
+    note_unmatched_events(real, watched, &mut verdicts);
+    let states = compare_samples(real, watched, &mut verdicts);
     if let Some((t, message)) = &watched.failed_at {
         verdicts.disagreements.push(Disagreement {
             what: "integrator",
@@ -670,15 +587,132 @@ fn compare<const N: usize>(
         event_norm_over_line: watched.norm_over_line,
         event_states,
         controls,
-        jumps,
-        samples,
-        max_norm_difference,
-        max_component_difference,
+        jumps: states.jumps,
+        samples: states.samples,
+        max_norm_difference: states.max_norm_difference,
+        max_component_difference: states.max_component_difference,
         tolerance_factor: TOLERANCE_FACTOR,
         agree: first_disagreement.is_none(),
         first_disagreement,
-        norms,
+        norms: states.norms,
     }
+}
+
+/// The state each event's snapshot carried against the replay's at that event.
+fn compare_event_states<const N: usize>(
+    real: &RealRun,
+    watched: &Replayed<N>,
+    verdicts: &mut Verdicts<'_>,
+) -> Worst {
+    let mut event_states = Worst::default();
+    let replayed: HashMap<u64, &State<N>> =
+        watched.events.iter().map(|(k, _, x)| (*k, x)).collect();
+    for e in &real.events {
+        let (Some(x), Some(snapshot)) = (replayed.get(&e.k), &e.x) else {
+            continue;
+        };
+        let (k, t) = (e.k, e.t_event);
+        verdicts.check("event", k, t, snapshot, x.as_slice(), &mut event_states);
+    }
+    event_states
+}
+
+/// An event one side has and the other has not, each a disagreement at its time.
+fn note_unmatched_events<const N: usize>(
+    real: &RealRun,
+    watched: &Replayed<N>,
+    verdicts: &mut Verdicts<'_>,
+) {
+    let replayed_ks: std::collections::HashSet<u64> =
+        watched.events.iter().map(|(k, _, _)| *k).collect();
+    let real_ks: std::collections::HashSet<u64> = real.events.iter().map(|e| e.k).collect();
+    let only_real = real
+        .events
+        .iter()
+        .filter(|e| !replayed_ks.contains(&e.k))
+        .map(|e| (e.k, e.t_event, true));
+    let only_replayed = watched
+        .events
+        .iter()
+        .filter(|(k, _, _)| !real_ks.contains(k))
+        .map(|(k, t, _)| (*k, *t, false));
+    let counted: Vec<_> = only_real.chain(only_replayed).collect();
+    for (k, t, real_has_it) in counted {
+        verdicts.disagreements.push(Disagreement {
+            what: "events",
+            number: k,
+            t,
+            real: if real_has_it { vec![t] } else { Vec::new() },
+            replayed: if real_has_it { Vec::new() } else { vec![t] },
+            component: 0,
+            difference: f64::INFINITY,
+            tolerance: 0.0,
+        });
+    }
+}
+
+/// How the real plant's samples and jumps compare with the replay's states at their times.
+struct SampleComparison {
+    jumps: Worst,
+    samples: Worst,
+    max_norm_difference: f64,
+    max_component_difference: Vec<f64>,
+    /// `[t, V real, V replayed]` per sample.
+    norms: Vec<[f64; 3]>,
+}
+
+/// Each real sample against the replay's flow at its time, each jump against the replay's jump.
+fn compare_samples<const N: usize>(
+    real: &RealRun,
+    watched: &Replayed<N>,
+    verdicts: &mut Verdicts<'_>,
+) -> SampleComparison {
+    let mut out = SampleComparison {
+        jumps: Worst::default(),
+        samples: Worst::default(),
+        max_norm_difference: 0.0,
+        max_component_difference: vec![0.0; N],
+        norms: Vec::with_capacity(real.samples.len()),
+    };
+    let plant = &verdicts.scenario.plant;
+    for s in &real.samples {
+        let replayed_state = if s.impulse {
+            watched.jumps.get(&s.last_impulse_k).map(|(_, x)| *x)
+        } else {
+            watched.flow_at(s.t)
+        };
+        let Some(p) = replayed_state else {
+            if s.impulse {
+                // A jump the real plant made that the replay has no impulse for.
+                verdicts.disagreements.push(Disagreement {
+                    what: "impulse",
+                    number: s.last_impulse_k,
+                    t: s.t,
+                    real: s.x.clone(),
+                    replayed: Vec::new(),
+                    component: 0,
+                    difference: f64::INFINITY,
+                    tolerance: 0.0,
+                });
+            }
+            continue;
+        };
+        let p = p.as_slice();
+        if s.impulse {
+            verdicts.check("impulse", s.last_impulse_k, s.t, &s.x, p, &mut out.jumps);
+        } else {
+            verdicts.check("sample", s.seq, s.t, &s.x, p, &mut out.samples);
+        }
+        // The plant's V: ||x||, or a formula plant's sqrt(x' P x).
+        let (nr, np) = (plant.lyapunov(&s.x), plant.lyapunov(p));
+        out.max_norm_difference = out.max_norm_difference.max((nr - np).abs());
+        let components = out.max_component_difference.iter_mut();
+        for (m, (a, b)) in components.zip(s.x.iter().zip(p)) {
+            *m = f64::max(*m, (a - b).abs());
+        }
+        out.norms.push([s.t, nr, np]);
+    }
+    out
 }
 
 /// How real and replay are held to agree.
