@@ -2,7 +2,9 @@
 //! the replicas that carried it, and what follows from them: the accounting, the spread of
 //! the real delays, the shortest gap, the plant's shadow.
 
-use super::*;
+use super::network::ClockUncertainty;
+use super::parts::Parts;
+use super::sections::{Accounting, EventOutcome, RealDelay, ReplicaRecord, RunEvent, ShadowReport};
 use crate::launch::LaunchOutcome;
 use etic_common::ipc::journal::AppliedImpulse;
 use etic_model::theory::Analysis;

@@ -1,6 +1,6 @@
 //! The latency of each hop from the processes' histograms, replicas' pooled from above.
 
-use super::*;
+use super::sections::Latency;
 use crate::launch::LaunchOutcome;
 use etic_common::ipc::latency::LatencySummary;
 use etic_spec::role::Role;

@@ -1,6 +1,8 @@
 //! The human text of `etic run`'s report.
 
-use super::*;
+use super::network::NetworkReport;
+use super::sections::{RunStop, RunVerdict};
+use super::RunReport;
 use crate::report::{fmt_opt, theorem_name, yes_no, Params};
 use etic_common::ipc::latency::LatencySummary;
 use etic_common::ipc::run::RunContext;

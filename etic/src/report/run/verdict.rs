@@ -1,6 +1,7 @@
 //! Why the run stopped and the verdict against the theorem.
 
-use super::*;
+use super::events::min_inter_event;
+use super::sections::{Accounting, RunEvent, RunStop, RunVerdict};
 use crate::launch::LaunchOutcome;
 use crate::report::GAP_TOLERANCE;
 use etic_model::theory::{decayed, within_bound, Analysis};
@@ -78,6 +79,7 @@ pub(super) fn verdict(
 
 #[cfg(test)]
 mod tests {
+    use super::super::events::accounting;
     use super::super::events::tests::one_of_each;
     use super::*;
 
