@@ -21,15 +21,13 @@ pub(crate) struct Step<const N: usize> {
     pub v: f64,
 }
 
-/// What a plant groups its steps by: the line, `mu`, the run's speed, the longest wall time a
-/// group may hold a sample back ([`group_wall_cap`]), horizon, sample interval and divergence
-/// level, fixed for the run.
+/// What a plant groups its steps by: the line, `mu`, the longest model time a group may span
+/// ([`longest_group`]), horizon, sample interval and divergence level, fixed for the run.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct GroupRule {
     pub line: ThresholdLine,
     pub mu: f64,
-    pub speed: f64,
-    pub wall_cap_s: f64,
+    pub longest: f64,
     pub horizon: f64,
     pub interval: f64,
     pub divergence: f64,
@@ -44,8 +42,7 @@ impl GroupRule {
         group: &mut Vec<Step<N>>,
     ) -> Result<(), StepError> {
         let (t, v) = (plant.time(), plant.lyapunov());
-        let longest = self.speed * self.wall_cap_s;
-        let until = group_until(&self.line, self.mu, t, v, longest);
+        let until = group_until(&self.line, self.mu, t, v, self.longest);
         let bounds = (until, self.horizon, self.interval);
         integrate_group(plant, group, bounds, &self.line, self.divergence)
     }
@@ -70,6 +67,11 @@ pub fn group_wall_cap(ctx: &RunContext) -> f64 {
     } else {
         MAX_GROUP_WALL_S
     }
+}
+
+/// The longest model time a group of the plant of `ctx` may span at `speed`: its wall cap there.
+pub(crate) fn longest_group(ctx: &RunContext, speed: f64) -> f64 {
+    speed * group_wall_cap(ctx)
 }
 
 /// The grouping rule of the plant of `ctx` in words, for the run report's `pacing`.

@@ -398,8 +398,7 @@ impl<'a, S: LoopService, P: Plant<N>, const N: usize> RoleProcess<'a, S>
         let grouping = GroupRule {
             line: self.ctx.scenario.line,
             mu: self.mu,
-            speed: self.clock.speed,
-            wall_cap_s: crate::group::group_wall_cap(self.ctx),
+            longest: crate::group::longest_group(self.ctx, self.clock.speed),
             horizon,
             interval,
             divergence,

@@ -204,8 +204,7 @@ impl<S: LoopService, P: Plant<N>, const N: usize> ShadowLoop<'_, S, P, N> {
         let grouping = GroupRule {
             line: self.ctx.scenario.line,
             mu: self.mu,
-            speed: header.clock.speed,
-            wall_cap_s: crate::group::group_wall_cap(self.ctx),
+            longest: crate::group::longest_group(self.ctx, header.clock.speed),
             horizon,
             interval: self.ctx.settings.sample_interval,
             divergence: f64::INFINITY,
